@@ -1,0 +1,33 @@
+"""ioext-pin: input-output extension of underactuated robots (Mizzoni, Afifi, Franchi).
+
+Public entry points (imported lazily so that the CLI starts fast):
+
+- :func:`load_platform` -- a platform file (TOML + URDF) as an immutable :class:`Platform`.
+- :func:`load_problem` -- the Quad-IO input-output extension problem built from a platform.
+- :func:`check` -- Theorem 1's conditions over an operating envelope.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "Platform": "ioext_pin.model",
+    "Rotor": "ioext_pin.model",
+    "load_platform": "ioext_pin.model",
+    "bundled_platform": "ioext_pin.model",
+    "load_problem": "ioext_pin.quadrotor",
+    "check": "ioext_pin.theorem",
+    "Envelope": "ioext_pin.envelope",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'ioext_pin' has no attribute {name!r}")

@@ -1,0 +1,46 @@
+"""``ioext platform [FILE] [--json]``: the platform summary (masses, inertia, rotors, tool tip)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+NAME = "platform"
+HELP = "print a platform's summary: mass, CoM, inertia, rotor table, tool tip"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("platform", nargs="?", default=None,
+                        help="platform file (TOML); default: the bundled Quad-IO")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def format_summary(summary: dict) -> str:
+    """Human-readable multi-line rendering of :meth:`Platform.summary`."""
+    inertia = summary["inertia_kgm2"]
+    lines = [
+        f"platform  {summary['name']}  ({summary['platform_file']})",
+        f"urdf      {summary['urdf']}",
+        f"mass      {summary['mass_kg']:.4f} kg    g = {summary['gravity_mps2']} m/s^2",
+        "com       [{:.4f}, {:.4f}, {:.4f}] m (body frame)".format(*summary["com_m"]),
+        "inertia   about the CoM, body axes (kg m^2):",
+        *("          [{:9.6f} {:9.6f} {:9.6f}]".format(*row) for row in inertia),
+        "tool tip  " + ("none" if summary["tool_tip_m"] is None
+                        else "[{:.3f}, {:.3f}, {:.3f}] m (body frame)".format(*summary["tool_tip_m"])),
+        "",
+        f"{'rotor':<18} {'role':<9} {'position (m)':<26} {'axis':<22} {'spin':<4} {'limits (N)':<14}",
+    ]
+    for r in summary["rotors"]:
+        pos = "[{:6.3f} {:6.3f} {:6.3f}]".format(*r["position_m"])
+        axis = "[{:5.2f} {:5.2f} {:5.2f}]".format(*r["axis"])
+        lim = "[{:g}, {:g}]".format(*r["thrust_limits_N"])
+        lines.append(f"{r['name']:<18} {r['role']:<9} {pos:<26} {axis:<22} {r['spin']:<4} {lim:<14}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.model import load_platform
+
+    summary = load_platform(args.platform).summary()
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0

@@ -1,0 +1,46 @@
+"""Exception types: every user-facing failure is one line that names the problem.
+
+The CLI turns an :class:`IOExtError` into ``ioext: error: <message>`` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = [
+    "IOExtError",
+    "PlatformError",
+    "ConfigError",
+    "GainError",
+    "SingularityError",
+    "SimulationError",
+]
+
+
+class IOExtError(Exception):
+    """Base class of all errors the tool reports to its users (bad input, failed preconditions)."""
+
+
+class PlatformError(IOExtError):
+    """A platform file or its URDF is missing, malformed or physically invalid."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class ConfigError(IOExtError):
+    """An envelope, scenario or command-line setting is missing or out of range."""
+
+
+class GainError(IOExtError):
+    """Tracking or internal-controller gains do not give Hurwitz error dynamics."""
+
+
+class SingularityError(IOExtError):
+    """A decoupling matrix (Γ or the internal A) is singular where it must be inverted."""
+
+
+class SimulationError(IOExtError):
+    """A simulation could not be set up or its result file cannot be read."""

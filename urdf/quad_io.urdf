@@ -1,0 +1,87 @@
+<?xml version="1.0"?>
+<!-- Quad-IO: the paper's re-targeted quadrotor (Mizzoni, Afifi, Franchi), variant "none".
+     Airframe 2.25 kg, 0.0207 I3 kg m^2 about the CoM (body origin); four legacy rotors in X layout
+     (thrust along their frame z = body +z); two auxiliary rotors whose thrust lines pass through
+     the CoM along body +x (aux_x, the paper's f1) and body +y (aux_y, f2).
+     Rotor constants and limits are in the platform file (quad_io*.toml) next to this URDF. -->
+<robot name="quad_io">
+  <link name="base_link">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="2.25"/>
+      <inertia ixx="0.0207" ixy="0" ixz="0" iyy="0.0207" iyz="0" izz="0.0207"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry>
+        <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae"/>
+      </geometry>
+    </visual>
+  </link>
+  <link name="rotor_front_left">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
+    </visual>
+  </link>
+  <joint name="rotor_front_left_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_front_left"/>
+    <origin xyz="0.162635 0.162635 0.02" rpy="0 0 0"/>
+  </joint>
+  <link name="rotor_rear_left">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
+    </visual>
+  </link>
+  <joint name="rotor_rear_left_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_rear_left"/>
+    <origin xyz="-0.162635 0.162635 0.02" rpy="0 0 0"/>
+  </joint>
+  <link name="rotor_rear_right">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
+    </visual>
+  </link>
+  <joint name="rotor_rear_right_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_rear_right"/>
+    <origin xyz="-0.162635 -0.162635 0.02" rpy="0 0 0"/>
+  </joint>
+  <link name="rotor_front_right">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
+    </visual>
+  </link>
+  <joint name="rotor_front_right_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_front_right"/>
+    <origin xyz="0.162635 -0.162635 0.02" rpy="0 0 0"/>
+  </joint>
+  <link name="aux_x">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="aux_orange"><color rgba="1.0 0.5 0.0 0.8"/></material>
+    </visual>
+  </link>
+  <joint name="aux_x_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="aux_x"/>
+    <origin xyz="-0.25 0 0" rpy="0 1.5707963267948966 0"/>
+  </joint>
+  <link name="aux_y">
+    <visual>
+      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
+      <material name="aux_orange"><color rgba="1.0 0.5 0.0 0.8"/></material>
+    </visual>
+  </link>
+  <joint name="aux_y_mount" type="fixed">
+    <parent link="base_link"/>
+    <child link="aux_y"/>
+    <origin xyz="0 -0.25 0" rpy="-1.5707963267948966 0 0"/>
+  </joint>
+</robot>
