@@ -1,0 +1,56 @@
+"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--samples N] [--seed S] [--json]``.
+
+Checks Theorem 1's conditions for the Quad-IO problem of a platform over an operating envelope:
+relative degrees, the Condition 1 table, Condition 2 statistics of Gamma, one verdict line.
+Exit code 0 when both conditions hold, 1 when one fails, 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+NAME = "check"
+HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over an envelope"
+
+EXIT_VIOLATED = 1
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("platform", nargs="?", default=None,
+                        help="platform file (TOML); default: the bundled Quad-IO")
+    parser.add_argument("--envelope", default=None, metavar="FILE",
+                        help="operating envelope TOML "
+                             "(default: ioext_pin/data/quad_io_envelope.toml)")
+    parser.add_argument("--aux", default="double_integrator",
+                        choices=("double_integrator", "single_integrator", "static"),
+                        help="auxiliary actuation model (the last two are the paper's Remark)")
+    parser.add_argument("--samples", type=_positive_int, default=2000,
+                        help="number of uniform envelope samples (default 2000)")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.envelope import Envelope
+    from ioext_pin.quadrotor import load_problem
+    from ioext_pin.theorem import check
+
+    problem = load_problem(args.platform, aux=args.aux)
+    envelope = Envelope.load(args.envelope) if args.envelope else None
+    report = check(problem, envelope, samples=args.samples, seed=args.seed)
+    if args.json:
+        data = report.to_dict()
+        data["platform"] = args.platform or "bundled quad_io"
+        data["aux"] = args.aux
+        print(json.dumps(data, indent=2, allow_nan=False))
+    else:
+        print(report.summary())
+    return 0 if report.holds else EXIT_VIOLATED

@@ -1,0 +1,145 @@
+"""``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--mc N] [--seed S]
+[--workers W] [--scheduler ADDR] [--out DIR] [--json]``.
+
+Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
+unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
+``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
+``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
+``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
+"std", "mean_last_10s"}}, "peak_contact_force", ...}]}``. Exit code 0 when the runs were made
+(their status is data), 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+NAME = "simulate"
+HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
+
+OUTPUTS = ("vx", "vy", "vz", "psi", "phi", "theta")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario1, scenario2 or a scenario TOML file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
+                             "repeatable")
+    parser.add_argument("--mc", type=_positive_int, default=None, metavar="N",
+                        help="Monte-Carlo: N runs per controller with random mismatch within the "
+                             "mass_mismatch / inertia_mismatch bounds")
+    parser.add_argument("--seed", type=_seed, default=None, metavar="S",
+                        help="seed (default: the scenario's); run i of --mc uses S + i")
+    parser.add_argument("--workers", type=_positive_int, default=None, metavar="W",
+                        help="local worker processes for --mc (default: all CPUs)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDR",
+                        help="Dask scheduler address (tcp://host:port) for --mc")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="write run files, plots and summary.json here")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _fmt_errors(errors: dict[str, dict[str, float]], key: str = "mean") -> str:
+    return " ".join(f"{errors[n][key]:8.4f}" for n in OUTPUTS)
+
+
+def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
+                   files: list[Path]) -> list[str]:
+    head = (f"{scenario.name}: platform {Path(scenario.platform_path).name}, "
+            f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}, "
+            f"noise {'on' if scenario.noise else 'off'}, perturbations "
+            f"{'on' if scenario.ref_perturbation else 'off'}, integral "
+            f"{'on' if scenario.integral else 'off'}")
+    lines = [head, ""]
+    cols = " ".join(f"{n:>8}" for n in OUTPUTS)
+    if mc is None:
+        lines.append(f"{'controller':<10} {'t_end':>7} {'peak|F|':>8}  mean |e|: {cols}   status")
+        for r in runs:
+            lines.append(f"{r['controller']:<10} {r['t_end']:7.2f} {r['peak_contact_force']:8.2f}"
+                         f"            {_fmt_errors(r['errors'])}   {r['status']}")
+    else:
+        lines.append(f"{'controller':<10} {'runs':>5} {'done':>5}  mean of mean |e|: {cols}")
+        for c in dict.fromkeys(r["controller"] for r in runs):
+            mine = [r for r in runs if r["controller"] == c]
+            done = sum(r["status"] == "completed" for r in mine)
+            means = {n: {"mean": sum(r["errors"][n]["mean"] for r in mine) / len(mine)}
+                     for n in OUTPUTS}
+            lines.append(f"{c:<10} {len(mine):5d} {done:5d}                    "
+                         f"{_fmt_errors(means)}")
+            bad = [r for r in mine if r["status"] != "completed"][:3]
+            lines += [f"    seed {r['seed']}: {r['status']}" for r in bad]
+    if files:
+        lines += ["", f"wrote {len(files)} files to {files[0].parent}"]
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    seed = scenario.seed if args.seed is None else args.seed
+    out = Path(args.out) if args.out else None
+    files: list[Path] = []
+    if args.mc is None:
+        if args.scheduler or args.workers:
+            print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
+        from ioext_pin.sim.simulate import simulate
+
+        runs = []
+        for controller in scenario.controllers:
+            result = simulate(scenario, controller=controller, seed=seed)
+            runs.append(result.summary() | {"seed": seed})
+            if out is not None:
+                stem = f"{scenario.name}_{controller}"
+                files.append(result.save(out / f"{stem}.npz"))
+                result.plot(out / f"{stem}.png")
+                files.append(out / f"{stem}.png")
+    else:
+        from ioext_pin.sim.montecarlo import make_executor, run_study
+        from ioext_pin.sim.studies import monte_carlo_specs
+
+        executor = make_executor(args.workers, args.scheduler)
+        try:
+            specs = monte_carlo_specs(scenario, args.mc, seed)
+            digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
+        finally:
+            close = getattr(executor, "close", None)
+            if close is not None:
+                close()
+        runs = [d.summary | {"seed": d.seed, **d.mismatch} for d in digests]
+    payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
+               "runs": runs}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(payload, indent=1))
+        files.append(out / "summary.json")
+    if args.json:
+        print(json.dumps(payload, indent=1))
+    else:
+        print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
+    return 0

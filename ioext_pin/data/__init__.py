@@ -1,0 +1,1 @@
+"""Bundled scenario files (``scenario1.toml``, ``scenario2.toml``)."""

@@ -1,0 +1,148 @@
+"""Operating envelopes: a box of states (TOML), validated against a problem and sampled with a seed.
+
+File format (every state of the problem needs a range; values are SI unless a unit is given)::
+
+    [state]
+    vx  = [-5.0, 5.0]                               # m/s
+    phi = { range = [-60, 60], unit = "deg" }       # converted to rad
+    f3  = { range = [0.3, 2.0], unit = "weight" }   # multiples of the platform weight m g (N)
+
+``unit`` is one of ``"si"`` (default), ``"deg"`` and ``"weight"``. ``lo == hi`` fixes a state.
+A state a problem variant does not have (listed in its ``ignored_state_names``, e.g. ``df1`` for
+the single-integrator counterexample) is ignored; any other unknown name is an error.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+
+__all__ = ["Envelope", "StateRange", "DEFAULT_ENVELOPE", "UNITS"]
+
+DEFAULT_ENVELOPE = Path(__file__).resolve().parent / "data" / "quad_io_envelope.toml"
+UNITS = ("si", "deg", "weight")
+
+
+class _HasStates(Protocol):
+    state_names: tuple[str, ...]
+    ignored_state_names: tuple[str, ...]
+    weight: float | None
+
+
+@dataclass(frozen=True)
+class StateRange:
+    """A closed interval ``[lo, hi]`` in ``unit`` (``"si"``, ``"deg"`` or ``"weight"``)."""
+
+    lo: float
+    hi: float
+    unit: str = "si"
+
+    def si(self, weight: float | None, where: str) -> tuple[float, float]:
+        """The interval in SI units (``weight`` is ``m g`` in N for ``unit = "weight"``)."""
+        if self.unit == "deg":
+            return math.radians(self.lo), math.radians(self.hi)
+        if self.unit == "weight":
+            if weight is None:
+                raise ConfigError(f"{where}: unit 'weight' needs a problem with a weight (m g)")
+            return self.lo * weight, self.hi * weight
+        return self.lo, self.hi
+
+
+def _parse_range(source: str, name: str, spec: Any) -> StateRange:
+    where = f"{source}: state.{name}"
+    unit = "si"
+    if isinstance(spec, Mapping):
+        extra = sorted(set(spec) - {"range", "unit"})
+        if extra or "range" not in spec:
+            raise ConfigError(f"{where}: expected {{ range = [lo, hi], unit = ... }}, "
+                              f"got keys {sorted(spec)}")
+        unit = spec.get("unit", "si")
+        spec = spec["range"]
+        if unit not in UNITS:
+            raise ConfigError(f"{where}: unknown unit {unit!r} (one of {', '.join(UNITS)})")
+    if (not isinstance(spec, list) or len(spec) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec)):
+        raise ConfigError(f"{where}: range must be [lo, hi] with two numbers, got {spec!r}")
+    lo, hi = float(spec[0]), float(spec[1])
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ConfigError(f"{where}: range must be finite, got [{lo}, {hi}]")
+    if lo > hi:
+        raise ConfigError(f"{where}: lo > hi ({lo} > {hi})")
+    return StateRange(lo, hi, unit)
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A box of states, one :class:`StateRange` per state name."""
+
+    ranges: Mapping[str, StateRange]
+    source: str = field(default="<code>")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Envelope:
+        """Read an envelope TOML file (:class:`ConfigError` with one line on any problem)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: envelope file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read envelope file ({exc})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: malformed TOML ({exc})") from None
+        return cls.from_mapping(data, str(path))
+
+    @classmethod
+    def default(cls) -> Envelope:
+        """The shipped Quad-IO envelope (``ioext_pin/data/quad_io_envelope.toml``)."""
+        return cls.load(DEFAULT_ENVELOPE)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = "<code>") -> Envelope:
+        """Envelope from parsed TOML (``{"state": {name: [lo, hi] | {range, unit}}}``)."""
+        extra = sorted(set(data) - {"state", "name", "description"})
+        if extra:
+            raise ConfigError(f"{source}: unknown top-level keys {extra} (expected [state])")
+        states = data.get("state")
+        if not isinstance(states, Mapping) or not states:
+            raise ConfigError(f"{source}: missing [state] table with one range per state")
+        return cls({str(k): _parse_range(source, str(k), v) for k, v in states.items()}, source)
+
+    @classmethod
+    def from_ranges(cls, ranges: Mapping[str, tuple[float, float]]) -> Envelope:
+        """Envelope from SI ranges given in code."""
+        return cls.from_mapping({"state": {k: list(v) for k, v in ranges.items()}})
+
+    def bounds(self, problem: _HasStates) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` in SI, in the order of ``problem.state_names``."""
+        names = problem.state_names
+        missing = [n for n in names if n not in self.ranges]
+        if missing:
+            raise ConfigError(f"{self.source}: no range for state(s) {', '.join(missing)}")
+        unknown = sorted(set(self.ranges) - set(names) - set(problem.ignored_state_names))
+        if unknown:
+            raise ConfigError(f"{self.source}: unknown state name(s) {', '.join(unknown)} "
+                              f"(states: {', '.join(names)})")
+        pairs = [self.ranges[n].si(problem.weight, f"{self.source}: state.{n}") for n in names]
+        return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+    def sample(self, problem: _HasStates, samples: int, seed: int) -> np.ndarray:
+        """``(samples, n)`` uniform states from the box (``numpy.random.default_rng(seed)``)."""
+        if samples < 1:
+            raise ConfigError(f"samples must be >= 1, got {samples}")
+        lo, hi = self.bounds(problem)
+        return lo + (hi - lo) * np.random.default_rng(seed).random((int(samples), lo.size))
+
+    def to_dict(self, problem: _HasStates) -> dict[str, Any]:
+        """``{"source": ..., "state": {name: [lo, hi]}}`` in SI (rad, N, m/s, ...)."""
+        lo, hi = self.bounds(problem)
+        return {"source": self.source,
+                "state": {n: [float(a), float(b)] for n, a, b in zip(problem.state_names, lo, hi)}}

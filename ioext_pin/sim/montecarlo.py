@@ -1,0 +1,190 @@
+"""Monte-Carlo studies through one executor interface: local processes or a Dask cluster.
+
+A study is a list of :class:`RunSpec` (scenario + controller + seed); every run is reduced in the
+worker to a :class:`RunDigest` (status, summary statistics and the decimated absolute tracking
+errors), so that only small arrays travel back. Executors:
+
+- :class:`LocalExecutor` (default): a pool of local worker processes (``fork`` where available,
+  so the compiled simulation kernels built by the parent are inherited, not rebuilt); ``workers=1``
+  runs in-process.
+- :class:`DaskExecutor`: a ``distributed.Client`` connected to a scheduler address
+  (``tcp://host:port``) or given directly (e.g. a ``LocalCluster``'s client); needs the ``dask``
+  extra (``pip install ioext-pin[dask]``).
+
+Progress is a tqdm bar on stderr.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.sim.scenario import Scenario
+
+__all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
+           "run_digest", "run_study"]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: the scenario (mismatch already set), the controller and the seed."""
+
+    scenario: Scenario
+    controller: str
+    seed: int
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class RunDigest:
+    """What a worker returns for one run.
+
+    Attributes
+    ----------
+    label, controller, seed, status : identify the run and how it ended.
+    t : (M,) decimated sample times (s); ``abs_error`` (M, 6) ``|y - yd|`` at those times
+        (angles wrapped), NaN after a divergence so that every digest has the same length.
+    summary : :meth:`SimResult.summary` of the full-rate run.
+    mismatch : ``{"mass_mismatch", "inertia_mismatch", "delta_J"}`` used.
+    """
+
+    label: str
+    controller: str
+    seed: int
+    status: str
+    t: np.ndarray
+    abs_error: np.ndarray
+    summary: dict[str, Any] = field(default_factory=dict)
+    mismatch: dict[str, Any] = field(default_factory=dict)
+
+
+def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
+    """Simulate ``spec`` and reduce it to a :class:`RunDigest` (every ``decimate``-th sample)."""
+    from ioext_pin.sim.simulate import simulate
+
+    result = simulate(spec.scenario, controller=spec.controller, seed=spec.seed)
+    steps = spec.scenario.steps + 1
+    t_full = np.arange(steps) * spec.scenario.dt
+    err = np.full((steps, 6), np.nan)
+    err[:len(result.t)] = np.abs(result.errors)
+    return RunDigest(label=spec.label, controller=spec.controller, seed=spec.seed,
+                     status=result.status, t=t_full[::decimate], abs_error=err[::decimate],
+                     summary=result.summary(),
+                     mismatch={"mass_mismatch": spec.scenario.mass_mismatch,
+                               "inertia_mismatch": spec.scenario.inertia_mismatch,
+                               "delta_J": result.config["delta_J"]})
+
+
+class Executor(Protocol):
+    """Runs a function over items, in any order, returning results in item order."""
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any], *,
+            progress: bool = False, desc: str = "") -> list[Any]: ...
+
+
+def _bar(total: int, progress: bool, desc: str) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, disable=not progress, desc=desc, file=sys.stderr, unit="run",
+                leave=False)
+
+
+class LocalExecutor:
+    """Local worker processes (``workers`` = None: all CPUs; 1: in this process)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        if workers is not None and workers < 1:
+            raise ConfigError(f"--workers must be >= 1, got {workers}")
+        self.workers = workers or os.cpu_count() or 1
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any], *,
+            progress: bool = False, desc: str = "") -> list[Any]:
+        items = list(items)
+        out: list[Any] = [None] * len(items)
+        with _bar(len(items), progress, desc) as bar:
+            if self.workers == 1 or len(items) <= 1:
+                for i, item in enumerate(items):
+                    out[i] = fn(item)
+                    bar.update()
+                return out
+            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method)) as pool:
+                futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+                for future in as_completed(futures):
+                    out[futures[future]] = future.result()
+                    bar.update()
+        return out
+
+
+class DaskExecutor:
+    """A Dask ``distributed`` cluster: ``scheduler`` is an address or an existing Client."""
+
+    def __init__(self, scheduler: Any) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler needs Dask: pip install 'ioext-pin[dask]'") from None
+        if isinstance(scheduler, Client):
+            self.client, self._owned = scheduler, False
+        else:
+            try:
+                self.client, self._owned = Client(str(scheduler), timeout="10s"), True
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ConfigError(f"cannot reach Dask scheduler {scheduler}: {exc}") from None
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any], *,
+            progress: bool = False, desc: str = "") -> list[Any]:
+        from distributed import as_completed as dask_completed
+
+        items = list(items)
+        futures = self.client.map(fn, items, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        out: list[Any] = [None] * len(items)
+        with _bar(len(items), progress, desc) as bar:
+            for future in dask_completed(futures):
+                out[index[future.key]] = future.result()
+                bar.update()
+        return out
+
+    def close(self) -> None:
+        """Close the client if this executor opened it."""
+        if self._owned:
+            self.client.close()
+
+
+def make_executor(workers: int | None = None, scheduler: Any = None) -> LocalExecutor | DaskExecutor:
+    """Dask when a scheduler is given, else local processes."""
+    return DaskExecutor(scheduler) if scheduler else LocalExecutor(workers)
+
+
+def _warm(specs: Iterable[RunSpec]) -> None:
+    """Build (and compile) each distinct simulation kernel once in this process."""
+    from ioext_pin.sim.simulate import prepare
+
+    seen = set()
+    for spec in specs:
+        key = (spec.scenario.replace(mass_mismatch=0.0, inertia_mismatch=0.0, seed=0),
+               spec.controller)
+        if key not in seen:
+            seen.add(key)
+            prepare(spec.scenario, spec.controller)
+
+
+def run_study(specs: Sequence[RunSpec], executor: Executor | None = None, *,
+              decimate: int = 10, progress: bool = False, desc: str = "runs") -> list[RunDigest]:
+    """Run every spec through ``executor`` (default: local processes) and return the digests."""
+    from functools import partial
+
+    executor = executor or LocalExecutor()
+    if isinstance(executor, LocalExecutor):
+        _warm(specs)
+    return executor.map(partial(run_digest, decimate=decimate), list(specs), progress=progress,
+                        desc=desc)

@@ -1,0 +1,105 @@
+"""Actuation noise and internal-reference perturbations (the paper's simulation set-up).
+
+Actuation noise is the low-pass filtered Gaussian process ``dn/dt = -k n + mu``,
+``mu ~ N(0, q^2 I6)``, on the six actuation channels ``[f1, f2, f3, tau_x, tau_y, tau_z]``
+(N, N, N, N m, N m, N m). It is ADDED to the actuation the plant receives, held over each
+integration step:
+
+- ``f1, f2``: added to the auxiliary-rotor thrust states before the auxiliary thrust limits;
+- ``f3``: added to the collective-thrust state before mixing to the legacy rotors;
+- ``tau``: added to the internal controller's torque command before mixing.
+
+The controllers never see the noise (they measure the actuator states, not the applied forces).
+
+Discretisations of one step of length ``dt`` (``n_{k+1} = a n_k + s mu_k``):
+
+- ``"paper"`` (default, reproduces the paper's set-up): forward Euler with the white sample used
+  as a rate, ``n_{k+1} = n_k + dt (-k n_k + mu_k)``: ``a = 1 - k dt``, ``s = dt``. Its stationary
+  standard deviation ``q sqrt(dt / (2k - k^2 dt))`` shrinks with the step size.
+- ``"euler-maruyama"``: ``n_{k+1} = n_k - k n_k dt + sqrt(dt) mu_k`` (white-noise intensity
+  ``q^2``, step-size independent statistics ``q / sqrt(2k)``).
+- ``"exact"``: the exact Ornstein-Uhlenbeck transition, ``a = exp(-k dt)``,
+  ``s = sqrt((1 - a^2) / (2k))``.
+
+The process is linear, so the whole sequence is generated before the run (one ``lfilter``) and
+passed to either plant back-end as data. Reference perturbations ``Delta ~ U(-eps, eps)`` are drawn
+independently for every internal reference slot at every control step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from ioext_pin.errors import ConfigError
+
+__all__ = ["ActuationNoise", "ReferencePerturbation", "NOISE_CHANNELS", "DISCRETISATIONS"]
+
+NOISE_CHANNELS = ("f1", "f2", "f3", "tau_x", "tau_y", "tau_z")
+DISCRETISATIONS = ("paper", "euler-maruyama", "exact")
+
+
+@dataclass(frozen=True)
+class ActuationNoise:
+    """Low-pass filtered Gaussian actuation noise ``dn/dt = -k n + mu``, ``mu ~ N(0, q^2 I6)``.
+
+    Attributes
+    ----------
+    q : standard deviation of ``mu`` (channel units per second for ``"paper"``).
+    k : filter pole (1/s), > 0.
+    discretisation : ``"paper"``, ``"euler-maruyama"`` or ``"exact"`` (see module docstring).
+    """
+
+    q: float = 0.4
+    k: float = 0.1
+    discretisation: str = "paper"
+
+    def __post_init__(self) -> None:
+        if not self.q >= 0.0:
+            raise ConfigError(f"noise q must be >= 0, got {self.q}")
+        if not self.k > 0.0:
+            raise ConfigError(f"noise k must be > 0, got {self.k}")
+        if self.discretisation not in DISCRETISATIONS:
+            raise ConfigError(f"noise discretisation must be one of {', '.join(DISCRETISATIONS)}, "
+                              f"got {self.discretisation!r}")
+
+    def coefficients(self, dt: float) -> tuple[float, float]:
+        """``(a, s)`` of the one-step recursion ``n_{k+1} = a n_k + s mu_k`` for step ``dt`` (s)."""
+        if self.discretisation == "paper":
+            return 1.0 - self.k * dt, dt
+        if self.discretisation == "euler-maruyama":
+            return 1.0 - self.k * dt, float(np.sqrt(dt))
+        a = float(np.exp(-self.k * dt))
+        return a, float(np.sqrt((1.0 - a * a) / (2.0 * self.k)))
+
+    def stationary_std(self, dt: float) -> float:
+        """Stationary standard deviation of each channel for step ``dt`` (channel units)."""
+        a, s = self.coefficients(dt)
+        return float(self.q * s / np.sqrt(1.0 - a * a))
+
+    def sample(self, rng: np.random.Generator, steps: int, dt: float) -> np.ndarray:
+        """Noise held over each step, ``(steps, 6)``, starting from ``n_0 = 0``."""
+        mu = rng.normal(0.0, self.q, size=(steps, 6))
+        a, s = self.coefficients(dt)
+        # n_0 = 0, n_{k+1} = a n_k + s mu_k  ->  n_k = sum_{j<k} a^(k-1-j) s mu_j
+        out = np.zeros((steps, 6))
+        if steps > 1:
+            out[1:] = lfilter([s], [1.0, -a], mu[:-1], axis=0)
+        return out
+
+
+@dataclass(frozen=True)
+class ReferencePerturbation:
+    """Bounded perturbations ``Delta ~ U(-eps, eps)`` on every internal reference slot."""
+
+    eps: float = 0.001
+
+    def __post_init__(self) -> None:
+        if not self.eps >= 0.0:
+            raise ConfigError(f"ref_perturbation eps must be >= 0, got {self.eps}")
+
+    def sample(self, rng: np.random.Generator, steps: int, slots: int) -> np.ndarray:
+        """One perturbation per step and slot, ``(steps, slots)``."""
+        return rng.uniform(-self.eps, self.eps, size=(steps, slots))

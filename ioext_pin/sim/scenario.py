@@ -1,0 +1,285 @@
+"""Scenario files (TOML) loaded into frozen dataclasses, with ``KEY=VALUE`` overrides.
+
+A scenario file has top-level run settings and a few tables (every key optional, defaults are the
+paper's set-up)::
+
+    name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
+    platform = "quad_io"          # true plant: bundled name or platform file (relative to here)
+    duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
+    noise = true  ref_perturbation = true  integral = false  saturation = false
+    mass_mismatch = 0.0           # Delta m
+    inertia_mismatch = 0.0        # ||Delta J|| (spectral norm); direction drawn from the seed
+    seed = 0
+    [noise_model]  q, k, discretisation          [perturbation]  eps
+    [initial]  position, velocity, rpy, omega    [reference]  kind = "lissajous"|"line"|"force", ...
+    [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_condition
+    [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
+
+Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
+literals, bare words are strings. Unknown keys and wrong types raise :class:`ConfigError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.model import BUNDLED_PLATFORMS, bundled_platform
+from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
+
+__all__ = ["Scenario", "InitialState", "Reference", "Limits", "load_scenario", "BUNDLED_SCENARIOS",
+           "CONTROLLERS", "BACKENDS", "REFERENCE_KINDS"]
+
+BUNDLED_SCENARIOS = ("scenario1", "scenario2")
+CONTROLLERS = ("quad", "quad-io")
+BACKENDS = ("compiled", "pinocchio")
+REFERENCE_KINDS = ("lissajous", "line", "force")
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial body state: position (m, world), velocity (m/s, world), RPY (rad), body rates
+    (rad/s). Actuators start trimmed: ``f3 = m g`` of the true plant, ``f1 = f2 = 0``."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 10.0)
+    velocity: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def state(self, weight: float) -> np.ndarray:
+        """The 18-state initial condition with the collective thrust at ``weight`` (N)."""
+        x = np.zeros(18)
+        x[0:3], x[3:6], x[6:9], x[9:12] = self.position, self.velocity, self.rpy, self.omega
+        x[12] = weight
+        return x
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired outputs ``yd = [v_d, psi_d, 0, 0]`` (roll and pitch always zero).
+
+    ``kind``:
+
+    - ``"lissajous"``: ``v_d = [-A w sin(w t), A w cos(2 w t), 0]`` (``amplitude`` A m,
+      ``frequency`` w rad/s);
+    - ``"line"``: constant ``v_d = velocity`` (m/s);
+    - ``"force"``: the force task along the wall normal (Quad-IO outer loop and Quad alike):
+      ``v_n = min(approach_speed, approach_gain * max(d, 0) + force_gain * (force - F_n))``
+      with ``d`` the tool tip's distance to the wall (m) and ``F_n`` the measured normal contact
+      force (N); the tangential components of ``velocity`` are kept. Far away it cruises at
+      ``approach_speed``, it slows down exponentially (rate ``approach_gain``, 1/s) to the
+      contact speed ``force_gain * force``, and in contact it is an admittance law whose only
+      equilibrium is ``F_n = force``.
+    ``yaw`` is the constant desired yaw (rad).
+    """
+
+    kind: str = "lissajous"
+    amplitude: float = 3.0
+    frequency: float = 0.25
+    velocity: tuple[float, float, float] = (0.0, 3.0, 0.0)
+    yaw: float = 0.0
+    force: float = 5.0
+    approach_speed: float = 1.0
+    approach_gain: float = 1.0
+    force_gain: float = 0.002
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Divergence bounds: ``|phi|, |theta|`` (deg; the RPY chart ends at 90), the wrapped attitude
+    tracking error ``|yd - y|`` of yaw, roll and pitch (deg; 180 = off), speed (m/s), and the
+    condition number of the decoupling matrix beyond which the run is called singular."""
+
+    max_attitude_deg: float = 85.0
+    max_attitude_error_deg: float = 180.0
+    max_speed: float = 50.0
+    max_condition: float = 1.0e8
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated simulation set-up (see the module docstring for the keys)."""
+
+    name: str = "custom"
+    description: str = ""
+    controller: str = "quad-io"
+    platform: str = "quad_io_tool"
+    duration: float = 40.0
+    dt: float = 0.001
+    backend: str = "compiled"
+    noise: bool = True
+    ref_perturbation: bool = True
+    mass_mismatch: float = 0.0
+    inertia_mismatch: float = 0.0
+    integral: bool = False
+    saturation: bool = False
+    seed: int = 0
+    noise_model: ActuationNoise = field(default_factory=ActuationNoise)
+    perturbation: ReferencePerturbation = field(default_factory=ReferencePerturbation)
+    initial: InitialState = field(default_factory=InitialState)
+    reference: Reference = field(default_factory=Reference)
+    limits: Limits = field(default_factory=Limits)
+    wall: Wall | None = None
+    base_dir: str = ""
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS + ("both",):
+            raise ConfigError(f"controller must be quad, quad-io or both, got {self.controller!r}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if self.reference.kind not in REFERENCE_KINDS:
+            raise ConfigError(f"reference.kind must be one of {', '.join(REFERENCE_KINDS)}, "
+                              f"got {self.reference.kind!r}")
+        if self.reference.kind == "force" and self.wall is None:
+            raise ConfigError("reference.kind = 'force' needs a [wall] table")
+        if not 0.0 < self.dt <= 0.1:
+            raise ConfigError(f"dt must be in (0, 0.1] s, got {self.dt}")
+        if not self.dt <= self.duration <= 1.0e5:
+            raise ConfigError(f"duration must be in [dt, 1e5] s, got {self.duration}")
+        if not abs(self.mass_mismatch) < 1.0:
+            raise ConfigError(f"mass_mismatch must satisfy |dm| < 1, got {self.mass_mismatch}")
+        if not 0.0 <= self.inertia_mismatch < 1.0:
+            raise ConfigError(f"inertia_mismatch (||dJ||) must be in [0, 1), got "
+                              f"{self.inertia_mismatch}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be >= 0, got {self.seed}")
+
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        """The controllers this scenario runs (``"both"`` = Quad then Quad-IO)."""
+        return CONTROLLERS if self.controller == "both" else (self.controller,)
+
+    @property
+    def steps(self) -> int:
+        """Number of integration steps."""
+        return int(round(self.duration / self.dt))
+
+    @property
+    def platform_path(self) -> Path:
+        """The true plant's platform file."""
+        if self.platform in BUNDLED_PLATFORMS:
+            return bundled_platform(self.platform)
+        path = Path(self.platform)
+        return path if path.is_absolute() else (Path(self.base_dir or ".") / path).resolve()
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready configuration (platform as a resolved file path)."""
+        out = dataclasses.asdict(self)
+        out.pop("base_dir")
+        out["platform"] = str(self.platform_path)
+        out["scenario"] = out.pop("name")
+        return out
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _set(table: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    for part in parts[:-1]:
+        sub = table.setdefault(part, {})
+        if not isinstance(sub, dict):
+            raise ConfigError(f"--set {key}: '{part}' is not a table")
+        table = sub
+    table[parts[-1]] = value
+
+
+def _coerce(where: str, default: Any, value: Any) -> Any:
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    if isinstance(default, tuple):
+        if (not isinstance(value, list) or len(value) != len(default)
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise ConfigError(f"{where} must be a list of {len(default)} numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    raise ConfigError(f"{where}: unsupported setting")
+
+
+def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] = ()) -> Any:
+    defaults = cls()
+    names = {f.name for f in dataclasses.fields(cls)} - set(skip)
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise ConfigError(f"unknown key '{where}{unknown[0]}' (known: {', '.join(sorted(names))})")
+    values = {k: _coerce(f"{where}{k}", getattr(defaults, k), v) for k, v in table.items()}
+    return cls(**values)
+
+
+_TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
+           "initial": InitialState, "reference": Reference, "limits": Limits, "wall": Wall}
+
+
+def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Scenario:
+    """Validate a raw (TOML) mapping into a :class:`Scenario`."""
+    raw = dict(raw)
+    tables = {}
+    for key, cls in _TABLES.items():
+        if key in raw:
+            sub = raw.pop(key)
+            if not isinstance(sub, dict):
+                raise ConfigError(f"'{key}' must be a table")
+            tables["wall" if key == "wall" else key] = _build(cls, sub, f"{key}.")
+    scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + ("base_dir",))
+    return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
+
+
+def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+    """Load ``scenario1``/``scenario2`` (bundled) or a scenario TOML file, then apply
+    ``KEY=VALUE`` overrides.
+
+    Raises
+    ------
+    ConfigError
+        Missing or malformed file, unknown key, wrong type or out-of-range value.
+    """
+    if str(source) in BUNDLED_SCENARIOS:
+        text = resources.files("ioext_pin.data").joinpath(f"{source}.toml").read_text()
+        base_dir: Path = Path.cwd()
+        where = f"{source}.toml"
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError(f"scenario file not found: {path} (or use "
+                              f"{' / '.join(BUNDLED_SCENARIOS)})")
+        text, base_dir, where = path.read_text(), path.resolve().parent, str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: malformed TOML: {exc}") from None
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+        _set(raw, key.strip(), _parse_value(value.strip()))
+    return scenario_from_dict(raw, base_dir)

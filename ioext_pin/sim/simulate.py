@@ -1,0 +1,389 @@
+"""Fixed-step closed-loop simulation: RK4 on the true plant, the controller held over each step.
+
+One step from ``t_k`` (step ``dt``):
+
+1. the sensors read the state ``x_k`` and the contact force ``F_c(x_k)``;
+2. the controller (:class:`~ioext_pin.sim.controllers.ControlLaw`) returns the internal
+   controller's command ``v1`` and the auxiliary command ``u2`` (plus records);
+3. the plant is integrated over ``[t_k, t_k + dt]`` with classical RK4, ``v1``, ``u2`` and the
+   actuation noise ``n_k`` held constant; the outer loop's integral state is advanced by
+   ``dt * zeta_dot_k`` (forward Euler, the discrete-time controller).
+
+Randomness comes from one ``numpy`` Generator seeded by the run's seed, drawn in this order:
+the inertia-mismatch direction (a symmetric 3x3 matrix of unit spectral norm), the actuation
+noise sequence, the reference perturbations. The same arrays feed both back-ends.
+
+Back-ends: ``"compiled"`` (default) folds one CasADi step function over chunks of steps
+(``mapaccum``, compiled to C, evaluated through ``Function.buffer`` on NumPy memory);
+``"pinocchio"`` runs the same loop in Python with ``pinocchio.aba`` (the reference).
+
+Status: the run stops at the first bad sample and the arrays are truncated before it:
+non-finite values, ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart ends at
+90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``, speed
+beyond ``limits.max_speed`` -> ``"diverged at t = ... s: <reason>"``; the condition
+number of the decoupling matrix beyond ``limits.max_condition`` -> ``"singular at t = ... s"``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.model import Platform, load_platform
+from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.controllers import ControlLaw, control_law
+from ioext_pin.sim.plant import N_STATE, N_THETA, PinocchioPlant, PlantParameters, casadi_plant
+from ioext_pin.sim.result import SimResult
+from ioext_pin.sim.scenario import Scenario
+
+__all__ = ["simulate", "run_scenario", "prepare", "true_platform", "random_symmetric_direction",
+           "compile_function", "CHUNK"]
+
+CHUNK = 2000
+COND_STRIDE = 10
+# record layout of one step: y (6), yd (6), u (6), contact force (3), tip (3), aux thrust (2)
+_REC = {"y": slice(0, 6), "yd": slice(6, 12), "u": slice(12, 18), "contact_force": slice(18, 21),
+        "tip_position": slice(21, 24), "aux_thrust": slice(24, 26)}
+N_REC = 26
+
+
+def compile_function(fn: ca.Function) -> ca.Function:
+    """Compile a CasADi Function to C (cached on disk) via :mod:`ioext_pin.codegen`.
+
+    The one place the simulator compiles; without the code generator module the CasADi virtual
+    machine is used (same results, slower) and a warning says so.
+    """
+    try:
+        from ioext_pin.codegen import compile_function as _compile
+    except ImportError:
+        warnings.warn("ioext_pin.codegen not available: running CasADi functions in the virtual "
+                      "machine (slow)", RuntimeWarning, stacklevel=2)
+        return fn
+    return _compile(fn)
+
+
+def random_symmetric_direction(rng: np.random.Generator) -> np.ndarray:
+    """A random symmetric 3x3 matrix with spectral norm 1 (inertia-mismatch direction)."""
+    a = rng.normal(size=(3, 3))
+    a = 0.5 * (a + a.T)
+    return a / np.linalg.norm(a, 2)
+
+
+def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platform, np.ndarray]:
+    """The true plant's platform with the scenario's mismatch applied, and ``delta_J`` used.
+
+    Draws the inertia-mismatch direction from ``rng`` (always, so the later streams do not depend
+    on whether inertia mismatch is on).
+    """
+    direction = random_symmetric_direction(rng)
+    delta_J = scenario.inertia_mismatch * direction
+    platform = load_platform(scenario.platform_path)
+    if scenario.mass_mismatch or scenario.inertia_mismatch:
+        platform = platform.with_mismatch(scenario.mass_mismatch, delta_J)
+    return platform, delta_J
+
+
+def _step_function(law: ControlLaw, plant: ca.Function, dt: float) -> ca.Function:
+    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``."""
+    nz = law.n_integral
+    X = ca.SX.sym("X", N_STATE + nz + N_THETA)
+    x, z, theta = X[:N_STATE], X[N_STATE:N_STATE + nz], X[N_STATE + nz:]
+    t, n, delta = ca.SX.sym("t"), ca.SX.sym("n", 6), ca.SX.sym("delta", law.n_slots)
+    _, fc, tip, aux = plant(x, ca.SX.zeros(4), ca.SX.zeros(2), n, theta)
+    v1, u2, u, y, yd, zdot = law.function(x, t, z, delta, fc)
+
+    def f(xs: ca.SX) -> ca.SX:
+        return plant(xs, v1, u2, n, theta)[0]
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * dt * k1)
+    k3 = f(x + 0.5 * dt * k2)
+    k4 = f(x + dt * k3)
+    x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    X_next = ca.vertcat(x_next, z + dt * zdot, theta)
+    rec = ca.vertcat(y, yd, u, fc, tip, aux)
+    # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
+    # common subexpressions of controller and plant merged (halves the instruction count)
+    X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
+    return ca.Function("sim_step", [X, t, n, delta], [X_next, rec],
+                       ["X", "t", "n", "delta"], ["X_next", "rec"])
+
+
+@lru_cache(maxsize=16)
+def _compiled_chunk(law: ControlLaw, params_key: Any, wall: Wall | None, dt: float,
+                    chunk: int) -> ca.Function:
+    params = params_key.params
+    step = _step_function(law, casadi_plant(params, wall), dt)
+    folded = step.mapaccum("sim_chunk", chunk)
+    assert folded.size_in(0) == (step.size1_in(0), 1)      # only X is accumulated
+    assert folded.size_in(2) == (6, chunk)                  # noise mapped over the chunk
+    return compile_function(folded)
+
+
+@dataclass(frozen=True)
+class _ParamsKey:
+    """Hashable wrapper: everything of the plant but mass/CoM/inertia (those are inputs)."""
+
+    params: PlantParameters
+
+    def _key(self) -> tuple:
+        p = self.params
+        return (p.gravity, p.saturation, p.tip.tobytes(), p.legacy_wrench.tobytes(),
+                p.auxiliary_wrench.tobytes(), p.mixer.tobytes(), p.legacy_limits.tobytes(),
+                p.auxiliary_limits.tobytes())
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _ParamsKey) and self._key() == other._key()
+
+
+def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
+                  X0: np.ndarray, times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+                  check: _Checker) -> tuple[np.ndarray, np.ndarray]:
+    steps = len(times)
+    chunk = min(CHUNK, steps)
+    fn = _compiled_chunk(law, _ParamsKey(params), wall, dt, chunk)
+    buf, trigger = fn.buffer()
+    S = len(X0)
+    xs = np.empty((steps + 1, S))
+    recs = np.empty((steps, N_REC))
+    xs[0] = X0
+    t_in, n_in = np.zeros(chunk), np.zeros((chunk, 6))
+    d_in = np.zeros((chunk, delta.shape[1]))
+    x_in = np.empty(S)
+    x_out, r_out = np.empty((chunk, S)), np.empty((chunk, N_REC))
+    for i, arr in enumerate((x_in, t_in, n_in, d_in)):
+        buf.set_arg(i, memoryview(arr))
+    buf.set_res(0, memoryview(x_out))
+    buf.set_res(1, memoryview(r_out))
+    done = 0
+    while done < steps:
+        m = min(chunk, steps - done)
+        x_in[:] = xs[done]
+        t_in[:m], n_in[:m], d_in[:m] = times[done:done + m], noise[done:done + m], delta[done:done + m]
+        if m < chunk:
+            t_in[m:], n_in[m:], d_in[m:] = times[-1], 0.0, 0.0
+        trigger()
+        xs[done + 1:done + m + 1] = x_out[:m]
+        recs[done:done + m] = r_out[:m]
+        if check(xs[done:done + m], recs[done:done + m], done):
+            break
+        done += m
+    return xs, recs
+
+
+def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
+                   wall: Wall | None, dt: float, X0: np.ndarray, times: np.ndarray,
+                   noise: np.ndarray, delta: np.ndarray,
+                   check: _Checker) -> tuple[np.ndarray, np.ndarray]:
+    plant = PinocchioPlant(platform, params, wall)
+    buf, trigger = _compiled_control(law).buffer()
+    nz = law.n_integral
+    steps = len(times)
+    xs = np.empty((steps + 1, N_STATE + nz + N_THETA))
+    recs = np.empty((steps, N_REC))
+    xs[0] = X0
+    x = X0[:N_STATE].copy()
+    z = X0[N_STATE:N_STATE + nz].copy()
+    theta = X0[N_STATE + nz:]
+    t_in, d_in, fc_in = np.zeros(1), np.zeros(law.n_slots), np.zeros(3)
+    v1, u2, u, y, yd = (np.zeros(k) for k in (4, 2, 6, 6, 6))
+    zdot = np.zeros(nz)
+    for i, arr in enumerate((x, t_in, z, d_in, fc_in)):
+        buf.set_arg(i, memoryview(arr))
+    for i, arr in enumerate((v1, u2, u, y, yd, zdot)):
+        buf.set_res(i, memoryview(arr))
+    rhs = plant.rhs
+    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+    start = 0
+    for k in range(steps):
+        n = noise[k]
+        fc, tip, aux = plant.observe(x, n)
+        fc_in[:] = fc
+        t_in[0] = times[k]
+        d_in[:] = delta[k]
+        trigger()
+        rec = recs[k]
+        rec[0:6], rec[6:12], rec[12:18] = y, yd, u
+        rec[18:21], rec[21:24], rec[24:26] = fc, tip, aux
+        k1 = rhs(x, v1, u2, n)
+        k2 = rhs(x + h2 * k1, v1, u2, n)
+        k3 = rhs(x + h2 * k2, v1, u2, n)
+        k4 = rhs(x + h * k3, v1, u2, n)
+        x += h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        z += dt * zdot
+        row = xs[k + 1]
+        row[:N_STATE], row[N_STATE:N_STATE + nz], row[N_STATE + nz:] = x, z, theta
+        finite = math.isfinite(x.sum())
+        if k + 1 - start == CHUNK or k + 1 == steps or not finite:
+            if check(xs[start:k + 1], recs[start:k + 1], start):
+                break
+            if not finite:
+                check.mark(k + 1, "diverged", "non-finite state")
+                break
+            start = k + 1
+    return xs, recs
+
+
+@lru_cache(maxsize=4)
+def _decoupling_kernel(law: ControlLaw) -> Any:
+    from ioext_pin.codegen import batch_kernel
+
+    return batch_kernel(law.decoupling)
+
+
+class _Checker:
+    """Finds the first bad sample and records the status (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, times: np.ndarray, law: ControlLaw) -> None:
+        self.limits = scenario.limits
+        self.kernel = _decoupling_kernel(law)
+        self.matrix = "Gamma" if law.kind == "quad-io" else "internal A"
+        self.times = times
+        self.status = "completed"
+        self.bad: int | None = None
+
+    def _condition(self, x: np.ndarray) -> np.ndarray:
+        """Condition numbers on every ``COND_STRIDE``-th sample, refined to every sample in the
+        stretch before the first one beyond the threshold (+inf marks unchecked samples)."""
+        cond = np.zeros(len(x))
+        coarse = self.kernel.metric(x[::COND_STRIDE], "cond")
+        bad = np.flatnonzero(~(coarse <= self.limits.max_condition))
+        if bad.size:
+            stop = bad[0] * COND_STRIDE + 1
+            start = max(stop - COND_STRIDE, 0)
+            cond[start:stop] = self.kernel.metric(x[start:stop], "cond")
+            cond[stop:] = np.inf
+        return cond
+
+    def mark(self, index: int, kind: str, reason: str) -> None:
+        """Record that sample ``index`` is the first bad one."""
+        self.bad = index
+        t = self.times[min(index, len(self.times) - 1)]
+        self.status = f"{kind} at t = {t:.3f} s: {reason}"
+
+    def __call__(self, xs: np.ndarray, recs: np.ndarray, offset: int) -> bool:
+        """Check a block of samples starting at ``offset``; True when a bad one was found."""
+        lim = self.limits
+        max_att = math.radians(lim.max_attitude_deg)
+        x = xs[:, :N_STATE]
+        with np.errstate(invalid="ignore", over="ignore"):
+            speed = np.linalg.norm(x[:, 3:6], axis=1)
+            cond = self._condition(x)
+            err = recs[:, 3:6] - recs[:, 9:12]
+            att_err = np.degrees(np.abs(np.arctan2(np.sin(err), np.cos(err)))).max(axis=1)
+            tests = [
+                (~np.isfinite(x).all(axis=1) | ~np.isfinite(recs).all(axis=1),
+                 "diverged", lambda i: "non-finite state"),
+                (np.abs(x[:, 7]) > max_att, "diverged",
+                 lambda i: f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond the RPY chart "
+                           f"(limits.max_attitude_deg = {lim.max_attitude_deg:g})"),
+                (np.abs(x[:, 6]) > max_att, "diverged",
+                 lambda i: f"|phi| = {math.degrees(abs(x[i, 6])):.1f} deg > "
+                           f"limits.max_attitude_deg = {lim.max_attitude_deg:g}"),
+                (att_err > lim.max_attitude_error_deg, "diverged",
+                 lambda i: f"attitude error {att_err[i]:.1f} deg > "
+                           f"limits.max_attitude_error_deg = {lim.max_attitude_error_deg:g}"),
+                (speed > lim.max_speed, "diverged",
+                 lambda i: f"speed {speed[i]:.1f} m/s > limits.max_speed = {lim.max_speed:g}"),
+                (~(cond <= lim.max_condition), "singular",
+                 lambda i: f"cond({self.matrix}) = {cond[i]:.3g} > limits.max_condition = "
+                           f"{lim.max_condition:g}"),
+            ]
+        hits = [(int(np.argmax(mask)), kind, reason) for mask, kind, reason in tests if mask.any()]
+        if not hits:
+            return False
+        i, kind, reason = min(hits, key=lambda item: item[0])
+        self.mark(offset + i, kind, reason(i))
+        return True
+
+
+def prepare(scenario: Scenario, controller: str) -> None:
+    """Build (and compile, or load from the disk cache) what a run of ``scenario`` with
+    ``controller`` needs, without running it: lets worker processes inherit ready kernels."""
+    law = control_law(controller, scenario)
+    _decoupling_kernel(law)
+    platform = load_platform(scenario.platform_path)
+    params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
+    if scenario.backend == "compiled":
+        _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt,
+                        min(CHUNK, scenario.steps + 1))
+    else:
+        _compiled_control(law)
+
+
+@lru_cache(maxsize=8)
+def _compiled_control(law: ControlLaw) -> ca.Function:
+    return compile_function(law.function)
+
+
+def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | None = None,
+             backend: str | None = None) -> SimResult:
+    """Run one closed-loop simulation.
+
+    Parameters
+    ----------
+    scenario : the validated set-up (:func:`~ioext_pin.sim.scenario.load_scenario`).
+    controller : ``"quad"`` or ``"quad-io"``; default the scenario's (which must then not be
+        ``"both"``).
+    seed : overrides ``scenario.seed``; all randomness of the run derives from it.
+    backend : overrides ``scenario.backend`` (``"compiled"`` or ``"pinocchio"``).
+
+    Returns
+    -------
+    SimResult with ``t`` the sample times ``0, dt, ..., T`` (s), truncated at the first bad sample.
+    """
+    controller = controller or scenario.controller
+    if controller not in ("quad", "quad-io"):
+        raise ConfigError(f"simulate() runs one controller (quad or quad-io), got {controller!r}")
+    seed = scenario.seed if seed is None else int(seed)
+    backend = backend or scenario.backend
+    if backend not in ("compiled", "pinocchio"):
+        raise ConfigError(f"backend must be compiled or pinocchio, got {backend!r}")
+    rng = np.random.default_rng(seed)
+    platform, delta_J = true_platform(scenario, rng)
+    params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
+    law = control_law(controller, scenario)
+    steps = scenario.steps + 1                      # samples t_0 .. t_N inclusive
+    dt = scenario.dt
+    times = np.arange(steps) * dt
+    noise = (scenario.noise_model.sample(rng, steps, dt) if scenario.noise
+             else np.zeros((steps, 6)))
+    delta = (scenario.perturbation.sample(rng, steps, law.n_slots) if scenario.ref_perturbation
+             else np.zeros((steps, law.n_slots)))
+    X0 = np.concatenate([scenario.initial.state(params.mass * params.gravity),
+                         np.zeros(law.n_integral), params.theta])
+    check = _Checker(scenario, times, law)
+    if backend == "compiled":
+        xs, recs = _run_compiled(law, params, scenario.wall, dt, X0, times, noise, delta, check)
+    else:
+        xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt, X0, times, noise, delta,
+                              check)
+    m = steps if check.bad is None else check.bad
+    xs, rec = xs[:m, :N_STATE], recs[:m]
+    config = scenario.to_dict()
+    config.update(controller=controller, seed=seed, backend=backend,
+                  delta_J=delta_J.tolist(), true_mass=params.mass,
+                  true_inertia=params.inertia.tolist(), controller_info=law.info)
+    if scenario.wall is not None:
+        config["wall"] = scenario.wall.to_dict()
+    return SimResult(t=times[:m], x=xs, y=rec[:, _REC["y"]],
+                     yd=rec[:, _REC["yd"]], u=rec[:, _REC["u"]],
+                     contact_force=rec[:, _REC["contact_force"]],
+                     tip_position=rec[:, _REC["tip_position"]],
+                     aux_thrust=rec[:, _REC["aux_thrust"]], status=check.status, config=config)
+
+
+def run_scenario(scenario: Scenario, *, seed: int | None = None) -> list[SimResult]:
+    """Run every controller of the scenario (``"both"``: Quad then Quad-IO) with identical
+    conditions (same seed, hence the same noise and perturbation sequences)."""
+    return [simulate(scenario, controller=c, seed=seed) for c in scenario.controllers]

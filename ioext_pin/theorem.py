@@ -1,0 +1,459 @@
+"""Theorem 1: relative degree, Conditions 1 and 2, Gamma(x), l(x), the compensator, ``check``.
+
+For the compact system ``x' = f + G1 u1 + G2 u2``, ``y = h`` of a :class:`~ioext_pin.systems.
+CompactSystem`, :class:`IOExtProblem` builds, for ``rho = (rho1, rho2)`` (``rho1`` = the internal
+controller's design relative degree, ``rho2`` = the structural relative degree of ``h2``):
+
+- ``Gamma_fn``: ``x -> Gamma`` with ``Gamma_ij = L_gj L_f^(r_i - 1) h_i`` (p x p),
+- ``l_fn``: ``x -> l`` with ``l_i = L_f^(r_i) h_i``, so ``y^(rho) = l + Gamma u``,
+- ``compensator_fn``: ``(x, w) -> u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk),
+- ``output_derivatives_fn``: ``x -> y_derivs`` = ``y_i^(k)`` for ``k < r_i`` (output-major),
+- ``lie_terms_fn``: ``x -> terms``: every ``L_G L_f^k h_i``, ``k < r_i``, as a flat vector
+  (row-major over ``(i, k)`` blocks of ``p`` entries; the last block of each output is a row of
+  Gamma).
+
+:func:`check` decides the conditions over envelope samples. A Lie term is zero when CasADi proves it
+(structural zero) or when its largest magnitude over the samples is at most
+``tol * max(1, max |Gamma|)`` (default ``tol = DEFAULT_TOL = 1e-9``). Condition 2 counts the rank
+of Gamma with singular values above ``rank_tol * sigma_max`` (default 1e-9); the internal matrix A
+of the certified controller must be nonsingular too (the theorem assumes it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.envelope import Envelope
+from ioext_pin.errors import ConfigError, SingularityError
+from ioext_pin.lie import LieChain, is_structural_zero
+from ioext_pin.systems import CompactSystem, InternalController
+
+__all__ = [
+    "IOExtProblem",
+    "CheckReport",
+    "Condition1Term",
+    "MatrixStats",
+    "check",
+    "DEFAULT_TOL",
+    "DEFAULT_RANK_TOL",
+    "SINGULAR_COND",
+]
+
+DEFAULT_TOL = 1e-9
+DEFAULT_RANK_TOL = 1e-9
+#: :meth:`IOExtProblem.compensator` refuses Gamma with a condition number above this.
+SINGULAR_COND = 1e12
+
+
+def _as_vector(value: Any, size: int, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).ravel()
+    if arr.size != size:
+        raise ConfigError(f"{what}: expected {size} entries, got {arr.size}")
+    return arr
+
+
+class IOExtProblem:
+    """An input-output extension problem: a compact system plus everything Theorem 1 needs.
+
+    Parameters
+    ----------
+    system : the composed system (:func:`ioext_pin.systems.compose`).
+    weight : ``m g`` (N) for envelopes written in units of weight, or None.
+    ignored_state_names : state names an envelope may list although this variant lacks them.
+    default_envelope : envelope :func:`check` uses when none is given.
+    description : label for reports (e.g. ``"Quad-IO (aux: double_integrator)"``).
+    """
+
+    def __init__(self, system: CompactSystem, *, weight: float | None = None,
+                 ignored_state_names: Sequence[str] = (),
+                 default_envelope: Envelope | None = None, description: str = "") -> None:
+        self.system = system
+        self.description = description or system.name
+        self.weight = weight
+        self.ignored_state_names = tuple(ignored_state_names)
+        self.default_envelope = default_envelope
+        self.state_names = system.state_names
+        self.output_names = system.output_names
+        self.input_names = system.input_names
+        self.p1, self.p, self.n = system.p1, len(system.output_names), system.n
+        if self.p != system.p1 + system.p2:
+            raise ConfigError(f"{self.description}: {self.p} outputs for {system.p1 + system.p2} "
+                              "inputs; Gamma must be square")
+        x = system.x
+        self.chains = [LieChain(system.h[i], x, system.f, system.G) for i in range(self.p)]
+        rho2 = []
+        for i in range(self.p1, self.p):
+            r = self.chains[i].structural_relative_degree(self.n)
+            if r is None:
+                raise ConfigError(f"{self.description}: auxiliary output {self.output_names[i]} "
+                                  "does not depend on any input")
+            rho2.append(r)
+        self.rho1 = system.rho1
+        self.relative_degree = tuple(self.rho1) + tuple(rho2)
+        rho = self.relative_degree
+        Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
+        l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
+        w = ca.SX.sym("w", self.p)
+        self.Gamma_fn = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
+        self.l_fn = ca.Function("l", [x], [l], ["x"], ["l"])
+        self.compensator_fn = ca.Function("compensator", [x, w], [ca.solve(Gamma, w - l)],
+                                          ["x", "w"], ["u"])
+        derivs = [self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)]
+        self.output_derivatives_fn = ca.Function("output_derivatives", [x], [ca.vertcat(*derivs)],
+                                                 ["x"], ["y_derivs"])
+        self.term_index = [(i, k) for i, r in enumerate(rho) for k in range(r)]
+        terms = [self.chains[i].inputs(k).T for i, k in self.term_index]
+        self.lie_terms_fn = ca.Function("lie_terms", [x], [ca.vertcat(*terms)], ["x"], ["terms"])
+        self.internal_controller = InternalController.default(system)
+        for attr in ("f_fn", "G_fn", "h_fn", "internal_A_fn", "internal_b_fn",
+                     "internal_controller_fn", "internal_derivatives_fn",
+                     "reference_assignment_fn", "open_loop_fn"):
+            setattr(self, attr, getattr(system, attr))
+
+    def __repr__(self) -> str:
+        return (f"IOExtProblem({self.description!r}, n={self.n}, outputs={self.output_names}, "
+                f"rho={self.relative_degree})")
+
+    @property
+    def primary_output_names(self) -> tuple[str, ...]:
+        """Names of ``y1``."""
+        return self.output_names[:self.p1]
+
+    @property
+    def auxiliary_output_names(self) -> tuple[str, ...]:
+        """Names of ``y2``."""
+        return self.output_names[self.p1:]
+
+    def _x(self, x: Any) -> np.ndarray:
+        return _as_vector(x, self.n, "state x")
+
+    def Gamma(self, x: Any) -> np.ndarray:
+        """Decoupling matrix ``Gamma(x)`` (p x p) of the compact system."""
+        return np.asarray(self.Gamma_fn(self._x(x)), dtype=float)
+
+    def l(self, x: Any) -> np.ndarray:
+        """Drift ``l(x)`` (p) with ``y^(rho) = l + Gamma u``."""
+        return np.asarray(self.l_fn(self._x(x)), dtype=float).ravel()
+
+    def _x_or_x1(self, x: Any) -> np.ndarray:
+        arr = np.asarray(x, dtype=float).ravel()
+        if arr.size == self.system.n1:
+            arr = np.concatenate([arr, np.zeros(self.n - self.system.n1)])
+        return self._x(arr)
+
+    def internal_A(self, x: Any) -> np.ndarray:
+        """Internal decoupling matrix ``A(x1)`` (p1 x p1); accepts ``x1`` or the full ``x``."""
+        return np.asarray(self.internal_A_fn(self._x_or_x1(x)), dtype=float)
+
+    def internal_b(self, x: Any) -> np.ndarray:
+        """Internal drift ``b1(x1)`` (p1); accepts ``x1`` or the full ``x``."""
+        return np.asarray(self.internal_b_fn(self._x_or_x1(x)), dtype=float).ravel()
+
+    def output_derivatives(self, x: Any) -> np.ndarray:
+        """``y_i^(k)`` for ``k < r_i`` (output-major slots)."""
+        return np.asarray(self.output_derivatives_fn(self._x(x)), dtype=float).ravel()
+
+    def reference_assignment(self, x: Any, u1: Any) -> np.ndarray:
+        """Reference slots ``y1r^(i) = y1^(i)`` (internal model), ``y1r^(rho1) = u1``."""
+        out = self.reference_assignment_fn(self._x(x), _as_vector(u1, self.p1, "u1"))
+        return np.asarray(out, dtype=float).ravel()
+
+    def compensator(self, x: Any, w: Any) -> np.ndarray:
+        """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk).
+
+        Raises :class:`SingularityError` when Gamma is singular (condition number above
+        ``SINGULAR_COND``) or undefined at ``x``.
+        """
+        x = self._x(x)
+        w = _as_vector(w, self.p, "w")
+        Gam, l = self.Gamma(x), self.l(x)
+        s = np.linalg.svd(Gam, compute_uv=False) if np.all(np.isfinite(Gam)) else None
+        if s is None or not np.all(np.isfinite(l)) or s[-1] <= s[0] / SINGULAR_COND:
+            cond = math.inf if s is None or s[-1] == 0 else s[0] / s[-1]
+            raise SingularityError(f"Gamma is singular at x (condition number {cond:.3g}); "
+                                   "the compensator is undefined there")
+        return np.linalg.solve(Gam, w - l)
+
+
+@dataclass(frozen=True)
+class Condition1Term:
+    """One ``L_gj L_f^k h_i`` that Condition 1 requires to vanish."""
+
+    output: str
+    input: str
+    order: int
+    structural: bool
+    value: float
+    violated: bool
+    repair: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {"output": self.output, "input": self.input, "order": self.order,
+               "structural_zero": self.structural, "value": _finite(self.value)}
+        if self.violated:
+            out["repair"] = self.repair
+        return out
+
+
+@dataclass(frozen=True)
+class MatrixStats:
+    """Singular-value statistics of a matrix function over the samples."""
+
+    holds: bool
+    size: int
+    rank_min: int
+    sigma_min: tuple[float, float, float]  # min / median / max over samples of sigma_min
+    cond: tuple[float, float, float]       # min / median / max of the condition number
+    worst_index: int
+    worst_state: dict[str, float]
+    non_finite: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"holds": self.holds, "size": self.size, "rank_min": self.rank_min,
+                "sigma_min": _finite(self.sigma_min[0]), "cond_max": _finite(self.cond[2]),
+                "sigma_min_stats": dict(zip(_STATS, map(_finite, self.sigma_min))),
+                "cond_stats": dict(zip(_STATS, map(_finite, self.cond))),
+                "non_finite_samples": self.non_finite, "worst_state": self.worst_state}
+
+
+_STATS = ("min", "median", "max")
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str],
+                  rank_tol: float) -> MatrixStats:
+    n_s, m = mats.shape[0], mats.shape[1]
+    finite = np.all(np.isfinite(mats.reshape(n_s, -1)), axis=1)
+    sv = np.full((n_s, m), np.nan)
+    if finite.any():
+        sv[finite] = np.linalg.svd(mats[finite], compute_uv=False)
+    smin = np.where(finite, sv[:, -1], np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(finite, sv[:, 0] / sv[:, -1], np.inf)
+    cond = np.where(np.isnan(cond), np.inf, cond)
+    rank = np.where(finite, np.sum(sv > rank_tol * sv[:, :1], axis=1), 0)
+    worst = int(np.argmax(np.where(finite, cond, np.inf)))
+    fin_smin = smin[finite] if finite.any() else np.array([np.nan])
+    return MatrixStats(
+        holds=bool(finite.all() and rank.min() == m), size=m, rank_min=int(rank.min()),
+        sigma_min=(float(np.min(fin_smin)), float(np.median(fin_smin)), float(np.max(fin_smin))),
+        cond=(float(np.min(cond)), float(np.median(cond)), float(np.max(cond))),
+        worst_index=worst, worst_state={n: float(v) for n, v in zip(names, X[worst])},
+        non_finite=int((~finite).sum()))
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Verdict of :func:`check`: ``holds``, ``to_dict()`` (JSON-ready), ``summary()`` (text)."""
+
+    problem: str
+    output_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    p1: int
+    rho: tuple[int, ...]
+    envelope_relative_degree: tuple[int | str | None, ...]
+    relative_degree_counts: tuple[dict[str, int], ...]
+    condition1: tuple[Condition1Term, ...]
+    condition2: MatrixStats
+    internal: MatrixStats
+    envelope: dict[str, Any]
+    samples: int
+    seed: int
+    tol: float
+    zero_threshold: float
+
+    @property
+    def condition1_holds(self) -> bool:
+        return not any(t.violated for t in self.condition1)
+
+    @property
+    def holds(self) -> bool:
+        """Both conditions (and the internal controller's well-posedness) hold on every sample."""
+        return self.condition1_holds and self.condition2.holds and self.internal.holds
+
+    @property
+    def violations(self) -> tuple[Condition1Term, ...]:
+        return tuple(t for t in self.condition1 if t.violated)
+
+    def to_dict(self) -> dict[str, Any]:
+        p1 = self.p1
+        return {
+            "verdict": "satisfied" if self.holds else "violated",
+            "problem": self.problem,
+            "outputs": {"primary": list(self.output_names[:p1]),
+                        "auxiliary": list(self.output_names[p1:])},
+            "inputs": list(self.input_names),
+            "relative_degree": {
+                "primary": list(self.envelope_relative_degree[:p1]),
+                "auxiliary": list(self.envelope_relative_degree[p1:]),
+                "design_primary": list(self.rho[:p1]),
+                "theorem": list(self.rho),
+                "counts": {n: c for n, c in zip(self.output_names, self.relative_degree_counts)},
+            },
+            "condition1": {"holds": self.condition1_holds,
+                           "violations": [t.to_dict() for t in self.violations],
+                           "terms": [t.to_dict() for t in self.condition1]},
+            "condition2": self.condition2.to_dict(),
+            "internal_A": self.internal.to_dict(),
+            "envelope": self.envelope,
+            "samples": self.samples,
+            "seed": self.seed,
+            "tolerance": {"relative": self.tol, "zero_threshold": self.zero_threshold},
+        }
+
+    def verdict_line(self) -> str:
+        if self.holds:
+            return "verdict: satisfied (Theorem 1 holds on every sample of the envelope)"
+        why = []
+        if not self.condition1_holds:
+            v = self.violations[0]
+            why.append(f"Condition 1 fails: {v.input} enters {v.output} at order {v.order}; "
+                       f"{v.repair}")
+        if not self.condition2.holds:
+            why.append(f"Condition 2 fails: Gamma rank {self.condition2.rank_min} < "
+                       f"{self.condition2.size}")
+        if not self.internal.holds:
+            why.append("the internal controller's A is singular in the envelope")
+        return "verdict: violated (" + "; ".join(why) + ")"
+
+    def summary(self) -> str:
+        p1, names = self.p1, self.output_names
+        rd = self.envelope_relative_degree
+
+        def tup(vals: Sequence[Any]) -> str:
+            return "(" + ", ".join(str(v) for v in vals) + ")"
+
+        lines = [f"{self.problem}: {self.samples} samples, seed {self.seed}, "
+                 f"envelope {self.envelope.get('source', '?')}",
+                 f"relative degree  primary {tup(names[:p1])} = {tup(rd[:p1])}"
+                 f" (internal design rho1 = {tup(self.rho[:p1])})",
+                 f"                 auxiliary {tup(names[p1:])} = {tup(rd[p1:])}"]
+        for name, counts in zip(names, self.relative_degree_counts):
+            if len(counts) > 1:
+                lines.append(f"  {name}: relative degree varies over the envelope {counts}")
+        lines.append("Condition 1 (invariance of rho1): L_gj L_f^k h_i = 0 for k < r_i - 1")
+        width = max([len(n) for n in self.input_names] + [9])
+        lines.append("  " + f"{'output':<8}{'k':>2}  " + "".join(f"{n:>{width + 1}}"
+                                                                  for n in self.input_names))
+        rows: dict[tuple[str, int], list[Condition1Term]] = {}
+        for t in self.condition1:
+            rows.setdefault((t.output, t.order), []).append(t)
+        for (out, k), terms in rows.items():
+            cells = ["0" if t.structural else (f"{t.value:.2e}" + ("!" if t.violated else ""))
+                     for t in terms]
+            lines.append("  " + f"{out:<8}{k:>2}  " + "".join(f"{c:>{width + 1}}" for c in cells))
+        if not rows:
+            lines.append("  (no terms: every primary output has relative degree 1)")
+        lines.append(f"  0 = structurally zero; numbers = max |.| over samples; ! = above "
+                     f"{self.zero_threshold:.1e}")
+        for v in self.violations:
+            lines.append(f"  violated: {v.input} enters {v.output} at order {v.order} "
+                         f"(max |L_g L_f^k h| = {v.value:.3g}); {v.repair}")
+        lines.append(f"  -> {'holds' if self.condition1_holds else 'VIOLATED'}")
+        for title, st in (("Condition 2 (Gamma nonsingular)", self.condition2),
+                          ("Internal controller A (well-posedness)", self.internal)):
+            lines.append(f"{title}: rank min {st.rank_min}/{st.size}, sigma_min min/median/max = "
+                         f"{st.sigma_min[0]:.4g} / {st.sigma_min[1]:.4g} / {st.sigma_min[2]:.4g}, "
+                         f"cond min/median/max = {st.cond[0]:.4g} / {st.cond[1]:.4g} / "
+                         f"{st.cond[2]:.4g}")
+            if st.non_finite:
+                lines.append(f"  undefined (non-finite) at {st.non_finite} samples")
+            worst = ", ".join(f"{k}={v:.4g}" for k, v in st.worst_state.items())
+            lines.append(f"  worst state: {worst}")
+            lines.append(f"  -> {'holds' if st.holds else 'VIOLATED'}")
+        lines.append(self.verdict_line())
+        return "\n".join(lines)
+
+
+def _batch(fn: ca.Function, X: np.ndarray) -> np.ndarray:
+    """Evaluate a one-input Function on the rows of ``X`` in one mapped call (N, rows, cols)."""
+    out = np.asarray(fn.map(X.shape[0])(X.T), dtype=float)
+    return out.reshape(fn.size1_out(0), X.shape[0], fn.size2_out(0)).transpose(1, 0, 2)
+
+
+def _first_nonzero(block: np.ndarray, threshold: float) -> np.ndarray:
+    """Per sample: is any entry of ``block`` (N, p) above ``threshold`` (or non-finite)?"""
+    return np.any(~(np.abs(block) <= threshold), axis=1)
+
+
+def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: int = 2000,
+          seed: int = 0, tol: float = DEFAULT_TOL,
+          rank_tol: float = DEFAULT_RANK_TOL) -> CheckReport:
+    """Check Theorem 1's conditions for ``problem`` over ``samples`` states of ``envelope``.
+
+    Parameters
+    ----------
+    problem : the problem (e.g. :func:`ioext_pin.quadrotor.load_problem`).
+    envelope : operating envelope; default ``problem.default_envelope``.
+    samples, seed : number of uniform samples and the seed of ``numpy.random.default_rng``.
+    tol : relative tolerance for zero tests (module docstring).
+    rank_tol : relative singular-value threshold for the rank of Gamma and A.
+    """
+    envelope = envelope if envelope is not None else problem.default_envelope
+    if envelope is None:
+        raise ConfigError(f"{problem.description}: no envelope given and no default envelope")
+    X = envelope.sample(problem, samples, seed)
+    N, p, rho = X.shape[0], problem.p, problem.relative_degree
+    terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), p)
+    index = {ik: m for m, ik in enumerate(problem.term_index)}
+    Gam = terms[:, [index[(i, r - 1)] for i, r in enumerate(rho)], :]
+    finite = Gam[np.isfinite(Gam)]
+    threshold = tol * max(1.0, float(np.max(np.abs(finite))) if finite.size else 1.0)
+
+    # Relative degree at every sample, extending the Lie chain where all computed terms vanish.
+    env_rd, counts = [], []
+    for i, r in enumerate(rho):
+        rd = np.zeros(N, dtype=int)
+        for k in range(r):
+            hit = (rd == 0) & _first_nonzero(terms[:, index[(i, k)], :], threshold)
+            rd[hit] = k + 1
+        k = r
+        while (rd == 0).any() and k < problem.n:
+            pending = np.flatnonzero(rd == 0)
+            fn = ca.Function("lie_term", [problem.system.x], [problem.chains[i].inputs(k)])
+            block = _batch(fn, X[pending]).reshape(pending.size, p)
+            rd[pending[_first_nonzero(block, threshold)]] = k + 1
+            k += 1
+        c = Counter(int(v) for v in rd)
+        counts.append({("none" if v == 0 else str(v)): n for v, n in sorted(c.items())})
+        env_rd.append((None if rd[0] == 0 else int(rd[0])) if len(c) == 1 else "varies")
+
+    # Condition 1: L_gj L_f^k h_i = 0 for primary outputs, k < r_i - 1, every input j.
+    cond1 = []
+    for i in range(problem.p1):
+        for k in range(rho[i] - 1):
+            row = problem.chains[i].inputs(k)
+            for j, jname in enumerate(problem.input_names):
+                structural = is_structural_zero(row[0, j])
+                vals = terms[:, index[(i, k)], j]
+                value = 0.0 if structural else (
+                    float(np.max(np.abs(vals))) if np.all(np.isfinite(vals)) else math.inf)
+                violated = not structural and not value <= threshold
+                more = rho[i] - 1 - k
+                repair = (f"add {more} integrator{'s' if more > 1 else ''} on {jname} "
+                          f"(dynamic extension) so that it enters {problem.output_names[i]} "
+                          f"at order {rho[i] - 1}") if violated else ""
+                cond1.append(Condition1Term(problem.output_names[i], jname, k, structural,
+                                            value, violated, repair))
+
+    A = _batch(problem.internal_A_fn, X)
+    report = CheckReport(
+        problem=problem.description, output_names=problem.output_names,
+        input_names=problem.input_names, p1=problem.p1, rho=rho,
+        envelope_relative_degree=tuple(env_rd), relative_degree_counts=tuple(counts),
+        condition1=tuple(cond1),
+        condition2=_matrix_stats(Gam, X, problem.state_names, rank_tol),
+        internal=_matrix_stats(A, X, problem.state_names, rank_tol),
+        envelope=envelope.to_dict(problem), samples=N, seed=int(seed), tol=tol,
+        zero_threshold=threshold)
+    return report

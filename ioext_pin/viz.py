@@ -1,0 +1,825 @@
+"""Meshcat playback of saved runs: one self-contained HTML file, or a live viewer on loopback.
+
+The airframe comes from the platform's URDF through Pinocchio's
+:class:`~pinocchio.visualize.MeshcatVisualizer` (meshes resolved with the platform's
+``package_dirs``). Everything that moves is baked into one :class:`meshcat.animation.Animation`
+(so the timeline is part of the scene and survives export): the airframe pose, the contact force
+at the tool tip (arrow, length proportional to magnitude), the auxiliary rotor thrusts (arrows in
+the body frame), and the growing tool-tip trail. The wall and each run's reference path (the
+integral of the desired velocity from the initial position) are static.
+
+Scene layout (meshcat paths under ``/meshcat``)::
+
+    runs/r<i>                   static translation: scene anchor + side-by-side offset (world)
+    runs/r<i>/airframe          animated base pose relative to the anchor (body frame)
+    runs/r<i>/airframe/robot    Pinocchio's visuals; aux/<j> thrust arrows; halo (run colour)
+    runs/r<i>/contact           animated contact-force arrow at the tool tip
+    runs/r<i>/trail/s<k>        tool-tip trail pieces, each shown once its time has passed
+    runs/r<i>/reference         reference path
+    walls/w<k>                  the contact wall(s)
+    ground                      1 m grid on z = 0
+
+The ``/meshcat`` node itself is animated to keep the first completed run at the viewer origin
+(meshcat 0.3.2's orbit camera always aims at the origin), so poses are read in its frame.
+
+Positions inside a run group are relative to a common anchor (the centre of the scene) so that
+the viewer's float32 keyframes keep sub-micrometre resolution.
+
+Export does not need a meshcat server: the command stream that meshcat would send to a browser is
+recorded and replayed synchronously by an inline script next to meshcat's own viewer bundle.
+The live viewer runs meshcat's server in a background thread bound to 127.0.0.1 only (meshcat
+0.3.2's own server listens on every interface).
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import html
+import io
+import json
+import re
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError, SimulationError
+
+__all__ = [
+    "PlaybackRun",
+    "PlaybackOptions",
+    "SceneLayout",
+    "LiveViewer",
+    "LOOPBACK",
+    "playback_run",
+    "frame_indices",
+    "rpy_to_quaternion",
+    "build_scene",
+    "playback_html",
+    "write_playback_html",
+    "external_references",
+]
+
+LOOPBACK = "127.0.0.1"
+PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
+_CONTROLLER_LABELS = {"quad-io": "Quad-IO", "quad": "Quad"}
+_FORCE_ARROW_M = 1.5      # the largest contact force of all runs is drawn this long (m)
+_THRUST_ARROW_M = 0.5     # an auxiliary thrust at its limit is drawn this long (m)
+_TRAIL_PIECES = 150       # the tool-tip trail grows in at most this many steps
+_GHOST_OPACITY = 0.35
+
+
+# --------------------------------------------------------------------------- runs
+
+@dataclass(frozen=True)
+class PlaybackRun:
+    """One saved run reduced to what playback draws (world frame, SI units).
+
+    Attributes
+    ----------
+    label : name shown in the legend (controller, else file name).
+    t : (N,) sample times (s), strictly increasing.
+    position : (N, 3) body-origin position (m).
+    rpy : (N, 3) roll, pitch, yaw (rad); ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+    tip : (N, 3) tool-tip position (m).
+    contact_force : (N, 3) force on the robot at the tool tip (N).
+    aux_thrust : (N, n_aux) auxiliary rotor thrusts (N).
+    reference : (N, 3) reference path: initial position plus the integral of the desired
+        velocity (m).
+    wall : ``(normal (3,), offset)`` of the wall ``normal . p = offset``, or ``None``.
+    platform_file : platform file named by the run's configuration, or ``None``.
+    status : the run's status string.
+    """
+
+    label: str
+    t: np.ndarray
+    position: np.ndarray
+    rpy: np.ndarray
+    tip: np.ndarray
+    contact_force: np.ndarray
+    aux_thrust: np.ndarray
+    reference: np.ndarray
+    wall: tuple[np.ndarray, float] | None
+    platform_file: str | None
+    status: str
+
+    @property
+    def duration(self) -> float:
+        """Length of the run (s)."""
+        return float(self.t[-1] - self.t[0])
+
+
+def playback_run(result: Any, label: str | None = None) -> PlaybackRun:
+    """Prepare a run for playback.
+
+    Parameters
+    ----------
+    result : a :class:`~ioext_pin.sim.result.SimResult` or the path of a run file (NPZ).
+    label : legend name; default the controller ("Quad-IO", "Quad"), else the file stem.
+
+    Raises
+    ------
+    SimulationError
+        The file is not a run file, has fewer than two samples, or its time is not increasing.
+    """
+    from ioext_pin.sim.result import SimResult
+
+    source = None
+    if not isinstance(result, SimResult):
+        source = Path(result)
+        result = SimResult.load(source)
+    where = f"{source}: " if source is not None else ""
+    t = np.asarray(result.t, dtype=float)
+    if len(t) < 2:
+        raise SimulationError(f"{where}a run needs at least two samples to play, got {len(t)}")
+    if not np.all(np.diff(t) > 0):
+        raise SimulationError(f"{where}sample times are not strictly increasing")
+    names = tuple(result.state_names)
+    try:
+        cols = [names.index(n) for n in ("px", "py", "pz", "phi", "theta", "psi")]
+    except ValueError:
+        raise SimulationError(f"{where}state_names lack px/py/pz/phi/theta/psi") from None
+    x = np.asarray(result.x, dtype=float)
+    position, rpy = x[:, cols[:3]], x[:, cols[3:]]
+    vd = np.asarray(result.yd, dtype=float)[:, :3]
+    steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
+    reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    config = dict(result.config)
+    wall = config.get("wall")
+    if wall is not None:
+        normal = np.asarray(wall["normal"], dtype=float)
+        wall = (normal / np.linalg.norm(normal), float(wall["offset"]))
+    controller = config.get("controller")
+    if label is None:
+        label = _CONTROLLER_LABELS.get(controller, controller) or (
+            source.stem if source is not None else "run")
+    return PlaybackRun(
+        label=str(label), t=t, position=position, rpy=rpy,
+        tip=np.asarray(result.tip_position, dtype=float),
+        contact_force=np.asarray(result.contact_force, dtype=float),
+        aux_thrust=np.asarray(result.aux_thrust, dtype=float).reshape(len(t), -1),
+        reference=reference, wall=wall,
+        platform_file=config.get("platform"), status=str(result.status),
+    )
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of the samples shown at ``fps`` frames per second of run time.
+
+    The first sample at or after each multiple of ``1/fps``, plus the last sample, so the
+    animation starts and ends with the run and every keyframe is a saved sample.
+    """
+    if not fps > 0:
+        raise ConfigError(f"frame rate must be positive, got {fps}")
+    t = np.asarray(t, dtype=float)
+    grid = t[0] + np.arange(0.0, t[-1] - t[0], 1.0 / fps)
+    idx = np.searchsorted(t, grid, side="left")
+    return np.unique(np.r_[idx[idx < len(t)], len(t) - 1])
+
+
+def rpy_to_quaternion(rpy: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions ``(x, y, z, w)`` of ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    half = 0.5 * np.asarray(rpy, dtype=float).reshape(-1, 3)
+    cr, cp, cy = np.cos(half).T
+    sr, sp, sy = np.sin(half).T
+    return np.column_stack([
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ])
+
+
+def _y_to(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quaternions (x, y, z, w) turning +y onto each vector, and the vectors' lengths.
+
+    Zero vectors keep +y; the antiparallel case turns by pi about x.
+    """
+    v = np.asarray(vectors, dtype=float).reshape(-1, 3)
+    length = np.linalg.norm(v, axis=1)
+    d = np.where(length[:, None] > 1e-12, v / np.maximum(length, 1e-300)[:, None], [0.0, 1.0, 0.0])
+    q = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0], 1.0 + d[:, 1]])
+    flip = q[:, 3] < 1e-9
+    q[flip] = [1.0, 0.0, 0.0, 0.0]
+    return q / np.linalg.norm(q, axis=1)[:, None], length
+
+
+def _homogeneous(rotation: np.ndarray | None = None, translation: Any = (0.0, 0.0, 0.0)) -> np.ndarray:
+    out = np.eye(4)
+    if rotation is not None:
+        out[:3, :3] = rotation
+    out[:3, 3] = translation
+    return out
+
+
+# --------------------------------------------------------------------------- scene
+
+@dataclass(frozen=True)
+class PlaybackOptions:
+    """How runs are drawn.
+
+    Attributes
+    ----------
+    fps : keyframes per second of run time (frame decimation).
+    speed : playback speed factor; the timeline runs ``speed`` times faster than the run.
+    ghost : overlay all runs in place and draw every run after the first as a translucent ghost
+        in its colour (default: side by side, ``spacing`` apart along the wall).
+    spacing : side-by-side distance between runs (m).
+    """
+
+    fps: float = 30.0
+    speed: float = 1.0
+    ghost: bool = False
+    spacing: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise ConfigError(f"--fps must be a positive number, got {self.fps}")
+        if not (np.isfinite(self.speed) and self.speed > 0):
+            raise ConfigError(f"--speed must be a positive number, got {self.speed}")
+        if not (np.isfinite(self.spacing) and self.spacing >= 0):
+            raise ConfigError(f"spacing must be non-negative, got {self.spacing}")
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    """What :func:`build_scene` drew, for legends and tests.
+
+    Attributes
+    ----------
+    duration : animation length (s of playback time).
+    anchor : world point the run groups are placed relative to (m). The world frame is the
+        frame of the ``/meshcat`` node, which is moved to follow the first completed run.
+    runs : per run: ``label``, ``colour`` (``#rrggbb``), ``airframe`` (meshcat path), ``offset``
+        (side-by-side world offset, m), ``key_times`` (playback s) and ``key_samples`` (indices
+        into the run), ``status``, ``ghost``.
+    force_scale : contact-force arrow length per newton (m/N).
+    thrust_scale : auxiliary-thrust arrow length per newton (m/N).
+    speed : playback speed factor the timeline was built with.
+    walls : the walls drawn (``normal``, ``offset``).
+    """
+
+    duration: float
+    anchor: list[float]
+    runs: list[dict[str, Any]]
+    force_scale: float
+    thrust_scale: float
+    speed: float = 1.0
+    walls: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready copy."""
+        return {"duration": self.duration, "anchor": self.anchor, "runs": self.runs,
+                "force_scale": self.force_scale, "thrust_scale": self.thrust_scale,
+                "speed": self.speed, "walls": self.walls}
+
+
+def _colour_hex(colour: int) -> str:
+    return f"#{colour:06x}"
+
+
+def _rgba(colour: int, alpha: float) -> np.ndarray:
+    return np.array([(colour >> 16 & 255) / 255, (colour >> 8 & 255) / 255, (colour & 255) / 255, alpha])
+
+
+def _material(colour: int, opacity: float = 1.0) -> Any:
+    import meshcat.geometry as mg
+
+    if opacity < 1.0:
+        return mg.MeshPhongMaterial(color=colour, transparent=True, opacity=opacity)
+    return mg.MeshPhongMaterial(color=colour)
+
+
+def _track(name: str, jstype: str, times: Sequence[float], values: Sequence[Any]) -> Any:
+    from meshcat.animation import AnimationTrack
+
+    return AnimationTrack(name, jstype, frames=[float(s) for s in times], values=list(values))
+
+
+def _clip(*tracks: Any) -> Any:
+    from meshcat.animation import AnimationClip
+
+    # fps = 1: keyframe "frames" are seconds, so sample times go through unscaled.
+    return AnimationClip(tracks={tr.name: tr for tr in tracks}, fps=1)
+
+
+def _vec_values(a: np.ndarray) -> list[list[float]]:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def _draw_arrow(vis: Any, colour: int, shaft_radius: float, head_radius: float,
+                head_length: float, opacity: float = 1.0) -> None:
+    """A unit arrow along local +y at ``vis``: ``shaft`` (scale y = length), ``head``."""
+    import meshcat.geometry as mg
+
+    material = _material(colour, opacity)
+    vis["shaft"].set_object(mg.Cylinder(1.0, shaft_radius), material)
+    vis["shaft/<object>"].set_transform(_homogeneous(translation=(0.0, 0.5, 0.0)))
+    vis["head"].set_object(mg.Cylinder(head_length, radiusTop=0.0, radiusBottom=head_radius),
+                           material)
+    vis["head/<object>"].set_transform(_homogeneous(translation=(0.0, 0.5 * head_length, 0.0)))
+
+
+def _arrow_clips(path: Any, times: Sequence[float], vectors: np.ndarray,
+                 origins: np.ndarray | None = None) -> dict[Any, Any]:
+    """Animation clips turning the arrow at ``path`` onto ``vectors`` (already scaled, m)."""
+    quat, length = _y_to(vectors)
+    tracks = [_track("quaternion", "quaternion", times, _vec_values(quat))]
+    if origins is not None:
+        tracks.append(_track("position", "vector3", times, _vec_values(origins)))
+    ones = np.ones_like(length)
+    return {
+        path: _clip(*tracks),
+        path.append("shaft"): _clip(_track("scale", "vector3", times,
+                                           _vec_values(np.column_stack([ones, length, ones])))),
+        path.append("head"): _clip(_track("position", "vector3", times,
+                                          _vec_values(np.column_stack([0 * ones, length, 0 * ones])))),
+    }
+
+
+def _load_airframe(vis: Any, platform: Any, node: str, colour: int, ghost: bool) -> None:
+    """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``."""
+    import warnings
+
+    import pinocchio as pin
+    from pinocchio.visualize import MeshcatVisualizer
+
+    visual_model = pin.buildGeomFromUrdf(platform.model, str(platform.urdf_path),
+                                         pin.GeometryType.VISUAL,
+                                         package_dirs=[str(d) for d in platform.package_dirs])
+    if ghost:
+        for geom in visual_model.geometryObjects:
+            # meshcat's viewer keeps a Collada file's own materials, so a translucent ghost
+            # draws the mesh's STL sibling (same geometry, no materials) when there is one.
+            stl = Path(geom.meshPath).with_suffix(".stl")
+            if geom.meshPath.lower().endswith(".dae") and stl.is_file():
+                geom.meshPath = str(stl)
+    viewer = MeshcatVisualizer(platform.model, None, visual_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)   # "no get_image" on a recording window
+        viewer.initViewer(viewer=vis)
+    viewer.loadViewerModel(rootNodeName=node,
+                           visual_color=list(_rgba(colour, _GHOST_OPACITY)) if ghost else None)
+    viewer.display(pin.neutral(platform.model))
+
+
+def _scene_anchor(runs: Sequence[PlaybackRun]) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-extent of the flown region (robust to the tail of a diverged run)."""
+    points = np.vstack([r.position for r in runs])
+    lo, hi = np.percentile(points, 2, axis=0), np.percentile(points, 98, axis=0)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _side_direction(runs: Sequence[PlaybackRun]) -> np.ndarray:
+    """Horizontal direction along every wall (world x unless a wall faces x)."""
+    normals = [r.wall[0] for r in runs if r.wall is not None]
+    for candidate in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        if all(abs(n @ candidate) < 0.5 for n in normals):
+            return candidate
+    return np.array([1.0, 0.0, 0.0])
+
+
+def _draw_wall(vis: Any, normal: np.ndarray, offset: float, centre: np.ndarray,
+               half: np.ndarray) -> dict[str, Any]:
+    import meshcat.geometry as mg
+
+    up = np.array([0.0, 0.0, 1.0]) - normal[2] * normal
+    up = up / np.linalg.norm(up) if np.linalg.norm(up) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    side = np.cross(normal, up)
+    thickness = 0.05
+    size_side = 2.0 * max(3.0, abs(half @ side) + 2.0)
+    size_up = 2.0 * max(3.0, abs(half @ up) + 2.0)
+    on_plane = centre - (normal @ centre - offset) * normal
+    vis.set_object(mg.Box([size_side, thickness, size_up]),
+                   mg.MeshPhongMaterial(color=0xB0A090, transparent=True, opacity=0.6))
+    vis.set_transform(_homogeneous(np.column_stack([side, normal, up]),
+                                   on_plane + 0.5 * thickness * normal))
+    return {"normal": normal.tolist(), "offset": offset}
+
+
+def _draw_run(vis: Any, run: PlaybackRun, platform: Any, index: int, anchor: np.ndarray,
+              offset: np.ndarray, opts: PlaybackOptions, force_scale: float,
+              thrust_scale: float, animation: Any) -> dict[str, Any]:
+    import meshcat.geometry as mg
+
+    colour = PALETTE[index % len(PALETTE)]
+    ghost = opts.ghost and index > 0
+    group = vis["runs"][f"r{index}"]
+    group.set_transform(_homogeneous(translation=anchor + offset))
+    keys = frame_indices(run.t, opts.fps)
+    times = (run.t[keys] - run.t[0]) / opts.speed
+
+    airframe = group["airframe"]
+    _load_airframe(vis, platform, f"{airframe.path.lower().removeprefix('/meshcat/')}/robot",
+                   colour, ghost)
+    airframe["halo"].set_object(mg.Cylinder(0.01, 0.35), _material(colour, 0.35))
+    airframe["halo"].set_transform(_homogeneous(
+        np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]), (0.0, 0.0, -0.06)))
+    clips = {airframe.path: _clip(
+        _track("position", "vector3", times, _vec_values(run.position[keys] - anchor)),
+        _track("quaternion", "quaternion", times, _vec_values(rpy_to_quaternion(run.rpy[keys]))),
+    )}
+
+    for j, rotor in enumerate(platform.auxiliary_rotors[: run.aux_thrust.shape[1]]):
+        arrow = airframe["aux"][f"a{j}"]
+        _draw_arrow(arrow, colour, 0.01, 0.03, 0.06)
+        arrow.set_transform(_homogeneous(translation=np.asarray(rotor.position, dtype=float)))
+        vectors = run.aux_thrust[keys, j, None] * thrust_scale * np.asarray(rotor.axis, dtype=float)
+        clips.update(_arrow_clips(arrow.path, times, vectors))
+
+    if np.any(run.contact_force):
+        contact = group["contact"]
+        _draw_arrow(contact, 0xD62728 if not ghost else colour, 0.02, 0.06, 0.15)
+        clips.update(_arrow_clips(contact.path, times, run.contact_force[keys] * force_scale,
+                                  origins=run.tip[keys] - anchor))
+
+    trail = run.tip if platform.tip is not None else run.position   # no tool: the body origin
+    trail_material = mg.LineBasicMaterial(color=colour, linewidth=2)
+    pieces = np.array_split(np.arange(len(keys)), min(_TRAIL_PIECES, len(keys) - 1) or 1)
+    for k, piece in enumerate(pieces):
+        lo, hi = piece[0], min(piece[-1] + 1, len(keys) - 1)   # pieces share end points
+        segment = group["trail"][f"s{k}"]
+        points = (trail[keys[lo:hi + 1]] - anchor).T.astype(np.float32)
+        segment.set_object(mg.Line(mg.PointsGeometry(points), trail_material))
+        clips[segment.path] = _clip(_track("visible", "boolean", [0.0, times[hi]], [False, True]))
+
+    reference = (run.reference[keys] - anchor).T.astype(np.float32)
+    group["reference"].set_object(mg.Line(mg.PointsGeometry(reference),
+                                          mg.LineBasicMaterial(color=0x333333, linewidth=1)))
+    animation.clips.update(clips)
+    return {
+        "label": run.label, "colour": _colour_hex(colour), "ghost": ghost,
+        "airframe": airframe.path.lower(), "offset": offset.tolist(),
+        "key_times": times.tolist(), "key_samples": keys.tolist(), "status": run.status,
+    }
+
+
+def _set_camera(vis: Any, eye_offset: np.ndarray) -> None:
+    """Place the orbit camera at ``eye_offset`` (world axes, m) from the viewer origin.
+
+    meshcat 0.3.2 lacks the ``set_cam_*`` methods Pinocchio's camera helpers call, and its orbit
+    controls always aim at the viewer origin; so the camera stays put and the scene is moved
+    (see :func:`build_scene`). The camera sits in a y-up frame: ``(x, z, -y)``.
+    """
+    camera = vis["/Cameras/default/rotated/<object>"]
+    camera.set_property("position", [float(eye_offset[0]), float(eye_offset[2]),
+                                     float(-eye_offset[1])])
+    camera.set_property("far", float(20.0 * np.linalg.norm(eye_offset) + 200.0))
+
+
+def _draw_ground(vis: Any, centre: np.ndarray, half: np.ndarray) -> None:
+    """A 1 m grid on the ground plane ``z = 0`` under the scene (world frame)."""
+    import meshcat.geometry as mg
+
+    lo = np.floor(centre[:2] - half[:2] - 10.0)
+    hi = np.ceil(centre[:2] + half[:2] + 10.0)
+    xs, ys = np.arange(lo[0], hi[0] + 1.0), np.arange(lo[1], hi[1] + 1.0)
+    segments = [[(x, lo[1], 0.0), (x, hi[1], 0.0)] for x in xs]
+    segments += [[(lo[0], y, 0.0), (hi[0], y, 0.0)] for y in ys]
+    points = np.asarray(segments, dtype=np.float32).reshape(-1, 3).T
+    vis.set_object(mg.LineSegments(mg.PointsGeometry(points),
+                                   mg.LineBasicMaterial(color=0x8899AA, linewidth=1)))
+
+
+def build_scene(vis: Any, runs: Sequence[PlaybackRun], platforms: Sequence[Any],
+                options: PlaybackOptions | None = None) -> SceneLayout:
+    """Draw ``runs`` into the meshcat visualizer ``vis`` and start their common animation.
+
+    Parameters
+    ----------
+    vis : a :class:`meshcat.Visualizer` (live, or recording for export).
+    runs : runs from :func:`playback_run`.
+    platforms : the :class:`~ioext_pin.model.Platform` flown in each run (same order).
+    options : drawing options.
+    """
+    from meshcat.animation import Animation
+
+    options = options or PlaybackOptions()
+    if not runs:
+        raise ConfigError("nothing to play: give at least one run file")
+    if len(platforms) != len(runs):
+        raise ConfigError(f"{len(runs)} runs but {len(platforms)} platforms")
+    anchor, half = _scene_anchor(runs)
+    side = _side_direction(runs)
+    spacing = 0.0 if options.ghost else options.spacing
+    offsets = [(i - 0.5 * (len(runs) - 1)) * spacing * side for i in range(len(runs))]
+    peak_force = max(float(np.linalg.norm(r.contact_force, axis=1).max()) for r in runs)
+    force_scale = _FORCE_ARROW_M / peak_force if peak_force > 0 else 0.0
+    limits = [max(abs(rot.thrust_min), abs(rot.thrust_max)) for p in platforms
+              for rot in p.auxiliary_rotors]
+    peak_thrust = max(limits + [float(np.abs(r.aux_thrust).max(initial=0.0)) for r in runs]
+                      + [1e-9])
+    thrust_scale = _THRUST_ARROW_M / peak_thrust
+
+    vis.delete()
+    animation = Animation(default_framerate=1)
+    walls = []
+    seen = set()
+    for run in runs:
+        if run.wall is not None and (key := (tuple(np.round(run.wall[0], 9)), run.wall[1])) not in seen:
+            seen.add(key)
+            walls.append(_draw_wall(vis["walls"][f"w{len(walls)}"], run.wall[0], run.wall[1],
+                                    anchor, half + np.abs(offsets[-1])))
+    drawn = [_draw_run(vis, run, platform, i, anchor, offsets[i], options, force_scale,
+                       thrust_scale, animation)
+             for i, (run, platform) in enumerate(zip(runs, platforms))]
+    _draw_ground(vis["ground"], anchor, half + np.abs(offsets[-1]))
+    # Follow camera: meshcat's orbit controls aim at the viewer origin, so the whole scene
+    # (/meshcat) is shifted to keep the first completed run there; orbit/zoom with the mouse.
+    for helper in ("/Grid", "/Axes"):
+        vis[helper].set_property("visible", False)
+    view = np.array([-1.0, -0.35, 0.45])
+    _set_camera(vis, (3.0 + spacing * (len(runs) - 1)) * view / np.linalg.norm(view))
+    lead = next((r for r in runs if r.status == "completed"), runs[0])
+    keys = frame_indices(lead.t, options.fps)
+    centre = lead.position[keys] + np.mean(offsets, axis=0)
+    vis.set_transform(_homogeneous(translation=-centre[0]))
+    animation.clips[vis.path] = _clip(_track(
+        "position", "vector3", (lead.t[keys] - lead.t[0]) / options.speed, _vec_values(-centre)))
+    vis.set_animation(animation, play=True, repetitions=1)
+    duration = max(r.duration for r in runs) / options.speed
+    return SceneLayout(duration=duration, anchor=anchor.tolist(), runs=drawn,
+                       force_scale=force_scale, thrust_scale=thrust_scale, speed=options.speed,
+                       walls=walls)
+
+
+# --------------------------------------------------------------------------- export
+
+class _CommandRecorder:
+    """Stands in for meshcat's ``ViewerWindow``: keeps the packed command stream, no server."""
+
+    def __init__(self) -> None:
+        self.commands: list[bytes] = []
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+
+        self.commands.append(umsgpack.packb(command.lower()))
+
+
+def _viewer_bundle() -> str:
+    import meshcat
+
+    return (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; font-family: sans-serif; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#ioext-legend {{ position: absolute; left: 8px; top: 8px; padding: 6px 10px; font-size: 13px;
+  background: rgba(255, 255, 255, 0.85); border-radius: 4px; line-height: 1.5; }}
+#ioext-legend .swatch {{ display: inline-block; width: 12px; height: 12px; margin-right: 6px;
+  vertical-align: -1px; border-radius: 2px; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="ioext-legend">{legend}<div>t = <span id="ioext-time">0.00</span> s</div></div>
+<script type="application/json" id="ioext-layout">{layout}</script>
+<script>
+{bundle}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+(function () {{
+  var commands = {commands};
+  for (var i = 0; i < commands.length; i++) {{
+    var raw = atob(commands[i]);
+    var bytes = new Uint8Array(raw.length);
+    for (var j = 0; j < raw.length; j++) bytes[j] = raw.charCodeAt(j);
+    viewer.handle_command_bytearray(bytes);
+  }}
+  var clock = document.getElementById("ioext-time");
+  var speed = {speed};
+  (function tick() {{
+    clock.textContent = (viewer.animator.time * speed).toFixed(2);
+    requestAnimationFrame(tick);
+  }})();
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def _legend(layout: SceneLayout) -> str:
+    rows = []
+    for run in layout.runs:
+        ghost = " (ghost)" if run["ghost"] else ""
+        rows.append(f'<div><span class="swatch" style="background:{run["colour"]}"></span>'
+                    f'{html.escape(run["label"])}{ghost}: {html.escape(run["status"])}</div>')
+    if layout.force_scale > 0:
+        rows.append(f"<div>red arrow: contact force, 1 m = {1 / layout.force_scale:.3g} N</div>")
+    rows.append(f"<div>body arrows: auxiliary thrust, 1 m = {1 / layout.thrust_scale:.3g} N</div>")
+    rows.append("<div>grey line: reference path; coloured line: tool-tip trail</div>")
+    if layout.speed != 1.0:
+        rows.append(f"<div>playback speed x{layout.speed:g}</div>")
+    return "\n".join(rows)
+
+
+def playback_html(runs: Sequence[PlaybackRun], platforms: Sequence[Any],
+                  options: PlaybackOptions | None = None,
+                  title: str = "ioext play") -> tuple[str, SceneLayout]:
+    """The self-contained playback page (meshcat viewer, scene and animation inlined).
+
+    Returns the HTML text and the :class:`SceneLayout` it shows. The page exposes meshcat's
+    viewer as the global ``viewer`` and the layout as JSON in ``<script id="ioext-layout">``.
+    """
+    import meshcat
+
+    recorder = _CommandRecorder()
+    layout = build_scene(meshcat.Visualizer(window=recorder), runs, platforms, options)
+    commands = json.dumps([base64.b64encode(c).decode("ascii") for c in recorder.commands])
+    page = _PAGE.format(
+        title=html.escape(title), legend=_legend(layout),
+        layout=json.dumps(layout.to_dict()).replace("</", "<\\/"),
+        bundle=_viewer_bundle(), commands=commands, speed=repr(float(layout.speed)))
+    return page, layout
+
+
+def write_playback_html(runs: Sequence[Any], path: str | Path, *,
+                        options: PlaybackOptions | None = None,
+                        platform_loader: Callable[[str | None], Any] | None = None,
+                        ) -> tuple[Path, SceneLayout]:
+    """Write one self-contained HTML playback of ``runs`` to ``path``.
+
+    Parameters
+    ----------
+    runs : run files (NPZ paths), :class:`~ioext_pin.sim.result.SimResult` or
+        :class:`PlaybackRun` objects.
+    path : output file.
+    options : drawing options (frame rate, speed, ghosting).
+    platform_loader : maps a run's platform file (or ``None``) to a Platform; default
+        :func:`ioext_pin.model.load_platform` (``None`` = the bundled Quad-IO).
+
+    Returns
+    -------
+    The written path and the scene layout.
+    """
+    prepared = [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
+    platforms = _platforms(prepared, platform_loader)
+    title = "ioext play: " + ", ".join(r.label for r in prepared)
+    page, layout = playback_html(prepared, platforms, options, title=title)
+    leaks = external_references(page)
+    if leaks:
+        raise SimulationError(f"playback page would load external resources: {leaks[:3]}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page, encoding="utf-8")
+    return path, layout
+
+
+def _platforms(runs: Sequence[PlaybackRun],
+               loader: Callable[[str | None], Any] | None) -> list[Any]:
+    if loader is None:
+        from ioext_pin.model import load_platform as loader
+    cache: dict[str | None, Any] = {}
+    for run in runs:
+        if run.platform_file not in cache:
+            cache[run.platform_file] = loader(run.platform_file)
+    return [cache[r.platform_file] for r in runs]
+
+
+_LOADING = re.compile(
+    r"""(?:\b(?:src|href|action|poster|data)\s*=\s*["']?\s*|url\(\s*["']?|"""
+    r"""\b(?:fetch|import|importScripts)\s*\(\s*["'`])((?:https?:)?//[^"'`)\s>]+)""",
+    re.IGNORECASE)
+
+
+def external_references(page: str) -> list[str]:
+    """URLs the page would load from the network: ``src=``/``href=`` attributes, CSS ``url()``,
+    ``fetch``/``import`` of absolute or protocol-relative http(s) URLs.
+
+    Namespace strings and licence comments (``xmlns="http://..."`` in Collada data, URLs in the
+    viewer bundle's comments) are not loads and are not reported.
+    """
+    return sorted(set(_LOADING.findall(page)))
+
+
+# --------------------------------------------------------------------------- live viewer
+
+class LiveViewer:
+    """meshcat's server on loopback (127.0.0.1) in a background thread, plus a connected
+    :class:`meshcat.Visualizer`.
+
+    meshcat 0.3.2's own server listens on every interface and its ``Visualizer.close`` raises;
+    this one binds the web server and the ZeroMQ socket to ``127.0.0.1`` only, and
+    :meth:`close` shuts both down. Use as a context manager.
+    """
+
+    def __init__(self, host: str = LOOPBACK) -> None:
+        if host not in ("127.0.0.1", "::1", "localhost"):
+            raise ConfigError(f"the live viewer binds to loopback only, not {host!r}")
+        self.host = host
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._bridge: Any = None
+        self._servers: list[Any] = []
+        self._thread = threading.Thread(target=self._serve, name="ioext-meshcat", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout=30):
+            raise SimulationError("the meshcat server did not start within 30 s")
+        if self._error is not None:
+            raise SimulationError(f"the meshcat server did not start: {self._error}")
+        import meshcat
+
+        with contextlib.redirect_stdout(io.StringIO()):   # meshcat prints the URL itself
+            self.visualizer = meshcat.Visualizer(zmq_url=self.zmq_url)
+
+    def _serve(self) -> None:
+        import asyncio
+
+        import tornado.web
+        from meshcat.servers import zmqserver
+
+        servers = self._servers
+        host = self.host
+
+        class LoopbackApplication(tornado.web.Application):
+            def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:
+                server = super().listen(port, address=host, **kwargs)
+                servers.append(server)
+                return server
+
+        class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+            def make_app(self) -> tornado.web.Application:
+                return LoopbackApplication([
+                    (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
+                     {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
+                    (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
+                ])
+
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        try:
+            with contextlib.redirect_stderr(io.StringIO()):   # "Port in use, trying another"
+                self._bridge = LoopbackBridge(host=host)
+        except BaseException as exc:  # reported to the caller by __init__
+            self._error = exc
+            self._ready.set()
+            loop.close()
+            return
+        self._ready.set()
+        try:
+            self._bridge.run()
+        finally:
+            loop.close()
+
+    @property
+    def web_url(self) -> str:
+        """The viewer page (``http://127.0.0.1:<port>/static/``)."""
+        return self._bridge.web_url
+
+    @property
+    def zmq_url(self) -> str:
+        """The ZeroMQ command socket (``tcp://127.0.0.1:<port>``)."""
+        return self._bridge.zmq_url
+
+    @property
+    def running(self) -> bool:
+        """True until :meth:`close` has stopped the server."""
+        return self._thread.is_alive()
+
+    def addresses(self) -> list[tuple[str, int]]:
+        """(host, port) of every listening web socket (empty once closed)."""
+        return [sock.getsockname()[:2] for server in self._servers
+                for sock in server._sockets.values() if sock.fileno() != -1]
+
+    def close(self) -> None:
+        """Stop the server and disconnect (idempotent)."""
+        if not self._thread.is_alive():
+            return
+        with contextlib.suppress(Exception):
+            self.visualizer.window.zmq_socket.close(linger=0)
+        bridge = self._bridge
+
+        def shutdown() -> None:
+            for server in self._servers:
+                server.stop()
+            bridge.zmq_stream.close()
+            bridge.ioloop.stop()
+
+        bridge.ioloop.add_callback(shutdown)
+        self._thread.join(timeout=10)
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def show(self, runs: Sequence[Any], *, options: PlaybackOptions | None = None,
+             platform_loader: Callable[[str | None], Any] | None = None) -> SceneLayout:
+        """Draw ``runs`` (as for :func:`write_playback_html`) in the live viewer."""
+        prepared = [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
+        return build_scene(self.visualizer, prepared, _platforms(prepared, platform_loader),
+                           options)

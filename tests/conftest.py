@@ -1,0 +1,51 @@
+"""Shared fixtures: synthetic run files and a headless Chromium driven by Playwright."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from _runs import write_run
+
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--disable-sync",
+]
+
+
+@pytest.fixture(scope="session")
+def run_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Two synthetic Scenario-2-like run files (12 s at 200 Hz): Quad-IO and Quad."""
+    folder = tmp_path_factory.mktemp("runs")
+    return (write_run(folder / "quad_io.npz", controller="quad-io"),
+            write_run(folder / "quad.npz", controller="quad", phase=1.0))
+
+
+def chromium_path() -> str | None:
+    """Debian's chromium (installed by ``make browser``), or ``None``."""
+    for name in ("chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """A headless Chromium (software WebGL) through Playwright; skips when none can be found."""
+    executable = chromium_path()
+    if executable is None:
+        pytest.skip("no chromium on PATH: `make browser` installs Debian's chromium "
+                    "(needs root and apt-get); Playwright's own download does not work offline")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    with sync_api.sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(executable_path=executable, headless=True,
+                                              args=CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()

@@ -1,0 +1,168 @@
+"""The exported playback in a real browser (headless Chromium, software WebGL, network blocked)."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from _runs import page_clips
+
+from ioext_pin import viz
+
+pytestmark = pytest.mark.browser
+
+_READY = "window.viewer && viewer.animator && viewer.animator.actions.length > 0"
+_MATRICES = """([time, paths]) => {
+  viewer.animator.seek(time);
+  viewer.scene.updateMatrixWorld(true);
+  const find = (p) => viewer.scene_tree.find(p.split("/").filter((s) => s.length)).object;
+  return paths.map((p) => Array.from(find(p).matrixWorld.elements));
+}"""
+
+
+@pytest.fixture(scope="module")
+def exported(run_pair, tmp_path_factory):
+    path, layout = viz.write_playback_html(run_pair, tmp_path_factory.mktemp("html") / "play.html")
+    return path, layout, [viz.playback_run(r) for r in run_pair]
+
+
+@pytest.fixture(scope="module")
+def page(browser, exported):
+    """The exported file opened from disk with every http(s) request blocked and recorded."""
+    context = browser.new_context(viewport={"width": 800, "height": 500})
+    page = context.new_page()
+    page.requests, page.errors = [], []
+    page.on("request", lambda request: page.requests.append(request.url))
+    page.on("pageerror", lambda error: page.errors.append(str(error)))
+    context.route("http://**/*", lambda route: route.abort())
+    context.route("https://**/*", lambda route: route.abort())
+    page.goto(exported[0].as_uri())
+    page.wait_for_function(_READY, timeout=30_000)
+    page.evaluate("viewer.animator.pause()")
+    yield page
+    context.close()
+
+
+def _pose(matrix: list[float]) -> np.ndarray:
+    return np.array(matrix).reshape(4, 4).T      # three.js stores column-major
+
+
+def test_loads_offline_without_errors(page, exported):
+    assert page.errors == []
+    assert page.requests == [exported[0].as_uri()]        # the file itself, nothing else
+    clips = page_clips(exported[0].read_text())
+    assert page.evaluate("viewer.animator.actions.length") == len(clips)
+
+
+def test_duration_equals_the_run(page, exported):
+    _, layout, runs = exported
+    assert page.evaluate("viewer.animator.duration") == pytest.approx(
+        max(r.duration for r in runs), abs=1e-5)
+
+
+def test_seeking_puts_the_airframe_at_the_saved_pose(page, exported):
+    _, layout, runs = exported
+    for entry, run in zip(layout.runs, runs):
+        keys = entry["key_samples"]
+        for k in (1, len(keys) // 3, 2 * len(keys) // 3, len(keys) - 2):
+            # keyframe times are float32 in three.js: seek to the stored value exactly
+            time = float(np.float32(entry["key_times"][k]))
+            root, airframe = page.evaluate(_MATRICES, [time, ["/meshcat", entry["airframe"]]])
+            pose = np.linalg.inv(_pose(root)) @ _pose(airframe)     # in the /meshcat frame
+            sample = keys[k]
+            expected = np.eye(4)
+            expected[:3, :3] = pin.rpy.rpyToMatrix(run.rpy[sample])
+            expected[:3, 3] = run.position[sample] + entry["offset"]
+            assert np.abs(pose - expected).max() < 1e-6, (entry["label"], time)
+
+
+def test_contact_arrow_points_along_the_force(page, exported):
+    _, layout, runs = exported
+    entry, run = layout.runs[0], runs[0]
+    keys = np.array(entry["key_samples"])
+    k = int(np.argmax(np.linalg.norm(run.contact_force[keys], axis=1)))
+    base = entry["airframe"].removesuffix("/airframe")
+    root, arrow, head = page.evaluate(_MATRICES, [float(np.float32(entry["key_times"][k])),
+                                                  ["/meshcat", base + "/contact", base + "/contact/head"]])
+    tail = np.linalg.inv(_pose(root)) @ _pose(arrow)
+    tip = np.linalg.inv(_pose(root)) @ _pose(head)
+    force = run.contact_force[keys[k]]
+    assert np.allclose(tail[:3, 3], run.tip[keys[k]] + entry["offset"], atol=1e-5)
+    assert np.allclose(tip[:3, 3] - tail[:3, 3], force * layout.force_scale, atol=1e-5)
+
+
+def test_screenshots_differ_and_are_not_blank(page, exported):
+    from PIL import Image, ImageChops
+
+    _, layout, _ = exported
+    shots = []
+    for time in (0.5, 0.8 * layout.duration):
+        page.evaluate("(t) => { viewer.animator.seek(t); viewer.render(); }", time)
+        shots.append(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
+    for shot in shots:
+        pixels = np.asarray(shot, dtype=float)
+        assert pixels.std() > 10.0                       # not a flat colour
+        assert len(set(map(tuple, pixels.reshape(-1, 3)[::97].astype(int)))) > 50
+    difference = np.asarray(ImageChops.difference(*shots), dtype=float)
+    assert (difference.max(axis=2) > 30).mean() > 0.01  # more than 1 % of the pixels changed
+
+
+def test_live_viewer_in_the_browser(browser, run_pair):
+    """The loopback server feeds a browser the same animated scene (only 127.0.0.1 allowed)."""
+    context = browser.new_context()
+    page = context.new_page()
+    errors, foreign = [], []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+
+    def gate(route):
+        if route.request.url.startswith(("http://127.0.0.1:", "ws://127.0.0.1:")):
+            route.continue_()
+        else:
+            foreign.append(route.request.url)
+            route.abort()
+
+    context.route("**/*", gate)
+    try:
+        with viz.LiveViewer() as live:
+            layout = live.show([run_pair[0]])
+            page.goto(live.web_url)
+            page.wait_for_function(_READY, timeout=30_000)
+            assert page.evaluate("viewer.animator.duration") == pytest.approx(layout.duration,
+                                                                              abs=1e-5)
+            names = page.evaluate("Object.keys(viewer.scene_tree.find(['meshcat', 'runs']).children)")
+            assert names == ["r0"]
+    finally:
+        context.close()
+    assert errors == [] and foreign == []
+    assert json.dumps(layout.to_dict())            # the layout is JSON-ready
+
+
+def test_report_embeds_the_playback(browser, run_pair, tmp_path):
+    """The report opens offline; its iframe runs the playback from the same folder."""
+    from ioext_pin.report import build_report
+
+    viz.write_playback_html(run_pair, tmp_path / "playback.html")
+    context = browser.new_context(viewport={"width": 1000, "height": 900})
+    page = context.new_page()
+    errors, requests = [], []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    context.on("request", lambda request: requests.append(request.url))
+    context.route("http://**/*", lambda route: route.abort())
+    context.route("https://**/*", lambda route: route.abort())
+    try:
+        page.goto(build_report(tmp_path).as_uri())
+        frame = page.frame_locator("iframe.playback")
+        frame.locator("#ioext-legend").wait_for(timeout=30_000)
+        (playback,) = [f for f in page.frames if f.url.endswith("playback.html")]
+        playback.wait_for_function(_READY, timeout=30_000)
+        assert playback.evaluate("viewer.animator.duration") == pytest.approx(12.0, abs=1e-5)
+        assert "Quad-IO" in frame.locator("#ioext-legend").inner_text()
+    finally:
+        context.close()
+    assert errors == []
+    assert sorted(requests) == sorted([(tmp_path / "report.html").as_uri(),
+                                       (tmp_path / "playback.html").as_uri()])

@@ -1,0 +1,51 @@
+"""Lie derivatives and structural zeros against hand-derived expressions."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.lie import LieChain, is_structural_zero, lie_derivatives
+
+
+def _pendulum():
+    x = ca.SX.sym("x", 2)
+    f = ca.vertcat(x[1], -ca.sin(x[0]))
+    G = ca.horzcat(ca.vertcat(0, 1 + x[0] ** 2), ca.vertcat(x[1], 0))
+    return x, f, G
+
+
+def test_first_order_by_hand():
+    x, f, G = _pendulum()
+    h = x[0] * x[1]
+    lf, lg = lie_derivatives(h, x, f, G)
+    fn = ca.Function("t", [x], [lf, lg])
+    rng = np.random.default_rng(0)
+    for a, b in rng.normal(size=(5, 2)):
+        lf_v, lg_v = (np.asarray(v).ravel() for v in fn([a, b]))
+        # grad h = [b, a]; L_f h = b*b + a*(-sin a); L_g1 h = a (1 + a^2); L_g2 h = b*b
+        np.testing.assert_allclose(lf_v, [b * b - a * np.sin(a)], rtol=1e-14)
+        np.testing.assert_allclose(lg_v, [a * (1 + a * a), b * b], rtol=1e-14)
+
+
+def test_chain_and_structural_relative_degree():
+    x = ca.SX.sym("x", 3)
+    f = ca.vertcat(x[1], x[2], -x[0])
+    G = ca.vertcat(0, 0, ca.cos(x[0]) + 2)
+    chain = LieChain(x[0], x, f, G)
+    assert chain.structural_relative_degree(3) == 3
+    fn = ca.Function("t", [x], [chain.drift(3), chain.inputs(2)])
+    d3, g2 = (float(v) for v in fn([0.3, -0.2, 0.5]))
+    assert d3 == -0.3 and g2 == np.cos(0.3) + 2
+    assert LieChain(ca.SX(1.0), x, f, G).structural_relative_degree(3) is None
+
+
+def test_structural_zero():
+    x = ca.SX.sym("x", 2)
+    assert is_structural_zero(0 * x[0])
+    assert is_structural_zero(x[0] - x[0])
+    assert is_structural_zero(ca.SX(2, 3))
+    assert not is_structural_zero(ca.vertcat(0, x[1]))
+    assert is_structural_zero(ca.sin(x[0]) ** 2 + ca.cos(x[0]) ** 2 - 1)  # simplify knows this
+    # numerically zero but not provably: left to the sampled test of the theorem module
+    assert not is_structural_zero(ca.sin(2 * x[0]) - 2 * ca.sin(x[0]) * ca.cos(x[0]))

@@ -1,0 +1,115 @@
+"""Closed-loop behaviour, status reporting and the run file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ioext_pin.sim.result import SimResult
+from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.simulate import run_scenario, simulate
+from ioext_pin.tracking import PAPER_GAINS
+
+QUIET = ["noise=false", "ref_perturbation=false"]
+
+
+def test_quad_io_tracks_lissajous_with_exact_model() -> None:
+    r = simulate(load_scenario("scenario1", QUIET + ["duration=12"]))
+    assert r.completed and r.t_end == pytest.approx(12.0)
+    late = r.t > 8.0
+    assert np.abs(r.errors[late]).max() < 1e-4
+    # the initial velocity error (vy(0) = 1 vs 0.75 m/s) really was there
+    assert abs(r.errors[0, 1]) == pytest.approx(0.25)
+
+
+def test_mass_mismatch_bias_and_integral_action() -> None:
+    """10 % mass mismatch: steady vz error = L1 g dm / L0 (analysis of the z chain at rest:
+    the model acceleration f3/m_n - g = g dm must be balanced by L0 e), removed by integral."""
+    dm = 0.1
+    base = QUIET + ["duration=15", f"mass_mismatch={dm}"]
+    plain = simulate(load_scenario("scenario1", base))
+    with_i = simulate(load_scenario("scenario1", base + ["integral=true"]))
+    L0, L1, _ = PAPER_GAINS[3]
+    predicted = L1 * 9.81 * dm / L0
+    tail = plain.t > 12.0
+    assert plain.errors[tail, 2].mean() == pytest.approx(-predicted, rel=1e-3)   # y - yd: sinks
+    assert np.abs(with_i.errors[tail, 2]).max() < 0.02 * predicted
+    assert with_i.config["controller_info"]["integral_outputs"] == ["vx", "vy", "vz", "psi",
+                                                                    "phi", "theta"]
+
+
+def test_inertia_mismatch_barely_matters() -> None:
+    base = QUIET + ["duration=10"]
+    exact = simulate(load_scenario("scenario1", base))
+    off = simulate(load_scenario("scenario1", base + ["inertia_mismatch=0.3"]))
+    assert np.linalg.norm(off.config["delta_J"], 2) == pytest.approx(0.3)
+    assert np.abs(off.errors[off.t > 6]).max() < 1e-3
+    assert np.abs(off.errors - exact.errors).max() < 0.01
+
+
+def test_seed_reproducible_and_recorded() -> None:
+    s = load_scenario("scenario1", ["duration=1"])
+    a, b, c = simulate(s, seed=5), simulate(s, seed=5), simulate(s, seed=6)
+    assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
+    assert a.config["seed"] == 5
+
+
+@pytest.mark.parametrize("overrides, kind, reason", [
+    (["limits.max_speed=1.0"], "diverged", "speed"),
+    (["limits.max_condition=5"], "singular", "cond(Gamma)"),
+    (["initial.omega=[30, 0, 0]"], "diverged", "|phi|"),
+    (["limits.max_attitude_deg=1e300", "limits.max_speed=1e300", "limits.max_condition=1e300",
+      "initial.omega=[1, 1, 1]",
+      "initial.rpy=[0, 1.5707963267948966, 0]"], "diverged", "non-finite state"),
+])
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+def test_status_and_truncation(tmp_path: Path, overrides: list[str], kind: str, reason: str,
+                               backend: str) -> None:
+    r = simulate(load_scenario("scenario1", QUIET + ["duration=6"] + overrides), backend=backend)
+    assert r.status.startswith(f"{kind} at t = ") and reason in r.status
+    t_bad = float(r.status.split("t = ")[1].split(" s")[0])
+    assert len(r.t) == round(t_bad / 0.001) and (len(r.t) == 0 or r.t_end < t_bad)
+    loaded = SimResult.load(r.save(tmp_path / "run.npz"))
+    for name in ("x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust"):
+        assert np.all(np.isfinite(getattr(loaded, name)))
+
+
+def test_run_file_round_trip(tmp_path: Path) -> None:
+    r = simulate(load_scenario("scenario2", ["duration=1", "controller=quad-io"]), seed=11)
+    path = r.save(tmp_path / "run.npz")
+    raw = np.load(path)
+    assert set(raw.files) >= {"t", "x", "state_names", "y", "yd", "u", "contact_force",
+                              "tip_position", "aux_thrust", "status", "config"}
+    config = json.loads(str(raw["config"]))
+    assert config["seed"] == 11 and config["controller"] == "quad-io"
+    assert config["scenario"] == "scenario2" and config["platform"].endswith("quad_io_tool.toml")
+    assert config["wall"]["normal"] == [0.0, 1.0, 0.0] and config["wall"]["offset"] == 24.6
+    back = SimResult.load(path)
+    assert back.status == r.status and back.state_names == r.state_names
+    for name in ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust"):
+        assert np.array_equal(getattr(back, name), getattr(r, name))
+    assert back.config == json.loads(json.dumps(r.config))
+
+
+def test_plain_quad_commands_no_auxiliary_thrust() -> None:
+    r = simulate(load_scenario("scenario1", QUIET + ["duration=3", "controller=quad"]))
+    assert r.completed
+    assert np.abs(r.aux_thrust).max() == 0.0 and np.abs(r.u[:, 4:]).max() == 0.0
+    assert np.abs(r.errors[r.t > 2.5, :4]).max() < 0.05        # the platform does fly
+
+
+def test_wall_contact_quad_io_stays_level_quad_tilts() -> None:
+    """Short Scenario 2 (wall moved to y = 12 m): both hit the wall at 3 m/s; Quad-IO pushes
+    with its auxiliary rotor and stays level, the plain Quad has to roll to push."""
+    quad, quad_io = run_scenario(load_scenario("scenario2", QUIET + ["duration=10",
+                                                                     "wall.offset=12"]))
+    for r in (quad, quad_io):
+        assert r.in_contact.any() and r.peak_contact_force > 50.0
+    contact = quad_io.t > quad_io.t[quad_io.in_contact][0]
+    assert np.degrees(np.abs(quad_io.x[contact, 6:8])).max() < 5.0
+    assert quad_io.aux_thrust[-1000:, 1].mean() > 5.0          # f2 presses against the wall
+    assert np.degrees(np.abs(quad.x[:, 6])).max() > 10.0
+    assert quad.config["seed"] == quad_io.config["seed"]

@@ -1,0 +1,55 @@
+"""Actuation noise discretisations and reference perturbations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
+
+
+def test_paper_recursion_is_what_is_sampled() -> None:
+    """n_{k+1} = n_k + dt (-k n_k + mu_k) with n_0 = 0, replayed from the same draws."""
+    noise, dt, steps = ActuationNoise(q=0.4, k=0.1), 1e-3, 500
+    sampled = noise.sample(np.random.default_rng(7), steps, dt)
+    mu = np.random.default_rng(7).normal(0.0, 0.4, size=(steps, 6))
+    n = np.zeros(6)
+    for k in range(steps):
+        assert np.allclose(sampled[k], n, atol=1e-15)
+        n = n + dt * (-0.1 * n + mu[k])
+
+
+@pytest.mark.parametrize("kind", ["paper", "euler-maruyama", "exact"])
+def test_stationary_statistics(kind: str) -> None:
+    """Long-run variance and lag-1 correlation of each channel match the AR(1) theory."""
+    noise, dt = ActuationNoise(q=0.4, k=5.0, discretisation=kind), 1e-2
+    n = noise.sample(np.random.default_rng(0), 200_000, dt)[2000:]
+    a, _ = noise.coefficients(dt)
+    assert np.allclose(n.std(axis=0), noise.stationary_std(dt), rtol=0.05)
+    lag1 = np.mean(n[1:] * n[:-1], axis=0) / n.var(axis=0)
+    assert np.allclose(lag1, a, atol=0.01)
+    assert np.all(np.abs(n.mean(axis=0)) < 0.1 * noise.stationary_std(dt))
+
+
+def test_discretisations_differ_as_documented() -> None:
+    dt = 1e-3
+    paper = ActuationNoise(discretisation="paper").stationary_std(dt)
+    em = ActuationNoise(discretisation="euler-maruyama").stationary_std(dt)
+    exact = ActuationNoise(discretisation="exact").stationary_std(dt)
+    assert paper == pytest.approx(0.4 * np.sqrt(dt / (0.2 - 0.01 * dt)))
+    assert em == pytest.approx(exact, rel=1e-3)
+    assert exact == pytest.approx(0.4 / np.sqrt(0.2), rel=1e-6)
+
+
+def test_reference_perturbation_bounds() -> None:
+    d = ReferencePerturbation(eps=0.001).sample(np.random.default_rng(1), 10_000, 15)
+    assert d.shape == (10_000, 15)
+    assert np.abs(d).max() <= 0.001
+    assert d.std() == pytest.approx(0.001 / np.sqrt(3), rel=0.02)
+
+
+@pytest.mark.parametrize("kwargs", [{"q": -1.0}, {"k": 0.0}, {"discretisation": "rk4"}])
+def test_bad_noise_settings(kwargs: dict) -> None:
+    with pytest.raises(ConfigError):
+        ActuationNoise(**kwargs)

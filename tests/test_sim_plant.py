@@ -1,0 +1,121 @@
+"""True plant: the two back-ends against each other, contact law and actuation mixing."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.model import bundled_platform, load_platform
+from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
+from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.simulate import simulate
+
+
+@pytest.mark.parametrize("name", ["quad_io_tool", "quad_io_tool_tip"])
+@pytest.mark.parametrize("saturation", [False, True])
+def test_plant_rhs_casadi_matches_pinocchio(name: str, saturation: bool) -> None:
+    platform = load_platform(bundled_platform(name)).with_mismatch(0.2, np.diag([0.1, -0.2, 0.3]))
+    params = PlantParameters.from_platform(platform, saturation=saturation)
+    wall = Wall(offset=0.2)
+    fn = casadi_plant(params, wall)
+    ref = PinocchioPlant(platform, params, wall)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = rng.normal(size=18)
+        x[12] = rng.uniform(5, 40)
+        v1, u2, n = rng.normal(size=4), rng.normal(size=2), rng.normal(size=6)
+        xdot, force, tip, aux = (np.asarray(v).ravel() for v in fn(x, v1, u2, n, params.theta))
+        expected = ref.rhs(x, v1, u2, n)
+        assert np.allclose(xdot, expected, rtol=1e-12, atol=1e-10)
+        assert np.allclose(force, ref.contact_force, atol=1e-10)
+        assert np.allclose(tip, ref.tip_position, atol=1e-12)
+        assert np.allclose(aux, ref.aux_thrust, atol=1e-12)
+
+
+def test_unsaturated_mixing_gives_commanded_wrench() -> None:
+    """Without limits the legacy rotors reproduce [0, 0, f3, tau] exactly (independent check:
+    Newton-Euler by hand for the lumped tool, CoM at the origin)."""
+    platform = load_platform(bundled_platform("quad_io_tool"))
+    params = PlantParameters.from_platform(platform)
+    fn = casadi_plant(params, None)
+    x = np.zeros(18)
+    x[12], x[14], x[15] = 30.0, 1.0, -2.0
+    tau = np.array([0.1, -0.2, 0.05])
+    xdot = np.asarray(fn(x, np.r_[0.0, tau], np.zeros(2), np.zeros(6), params.theta)[0]).ravel()
+    m, J = platform.mass, platform.inertia
+    assert np.allclose(xdot[3:6], [1.0 / m, -2.0 / m, 30.0 / m - platform.gravity], atol=1e-12)
+    assert np.allclose(xdot[9:12], np.linalg.solve(J, tau), atol=1e-12)
+
+
+def test_saturation_clips_rotor_thrusts() -> None:
+    platform = load_platform(bundled_platform("quad_io_tool"))
+    params = PlantParameters.from_platform(platform, saturation=True)
+    fn = casadi_plant(params, None)
+    x = np.zeros(18)
+    x[12], x[14] = 1000.0, 50.0                        # far beyond 4 x 12 N and 8 N
+    xdot, _, _, aux = fn(x, np.zeros(4), np.zeros(2), np.zeros(6), params.theta)
+    assert float(aux[0]) == pytest.approx(8.0)
+    acc_z = float(xdot[5]) + platform.gravity
+    assert acc_z == pytest.approx(48.0 / platform.mass)
+
+
+def test_wall_contact_law_signs_and_magnitudes() -> None:
+    wall = Wall(normal=(0.0, 2.0, 0.0), offset=1.0, stiffness=1e4, damping=2e3, friction=0.3,
+                friction_velocity=0.01)
+    assert wall.normal == (0.0, 1.0, 0.0)
+    # outside, or touching: no force
+    assert np.allclose(wall.force([0, 0.99, 0], [0, 5.0, 0]), 0.0)
+    # static penetration of 1 cm: F_n = k d^1.5, pushing the robot back along -n
+    f = np.array(wall.force([0, 1.01, 0], [0, 0, 0]))
+    assert f == pytest.approx([0.0, -1e4 * 0.01 ** 1.5, 0.0])
+    # moving in: damping adds b d^1.5 d_dot; pulling out fast: clipped at zero (no adhesion)
+    f_in = np.array(wall.force([0, 1.01, 0], [0, 0.5, 0]))
+    assert -f_in[1] == pytest.approx((1e4 + 2e3 * 0.5) * 0.01 ** 1.5)
+    assert np.allclose(wall.force([0, 1.01, 0], [0, -10.0, 0]), 0.0)
+    # sliding along +x and +z: friction opposes the tangential velocity, ~ mu F_n when fast
+    f_slide = np.array(wall.force([0, 1.01, 0], [3.0, 0.0, -4.0]))
+    fn = 1e4 * 0.01 ** 1.5
+    assert np.linalg.norm(f_slide[[0, 2]]) == pytest.approx(0.3 * fn * 5 / np.sqrt(25 + 1e-4))
+    assert f_slide[0] < 0 < f_slide[2]
+    # regularisation: at |v_t| = v_reg the friction is 1/sqrt(2) of the Coulomb bound
+    f_reg = np.array(wall.force([0, 1.01, 0], [0.01, 0.0, 0.0]))
+    assert -f_reg[0] == pytest.approx(0.3 * fn / np.sqrt(2))
+
+
+def test_wall_casadi_matches_numpy() -> None:
+    wall = Wall(normal=(0.3, 1.0, -0.2), offset=0.5)
+    p, v = ca.SX.sym("p", 3), ca.SX.sym("v", 3)
+    fn = ca.Function("f", [p, v], [ca.vertcat(*wall.force(p, v, ca))])
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pp, vv = rng.normal(size=3), rng.normal(size=3)
+        assert np.allclose(np.asarray(fn(pp, vv)).ravel(), wall.force(pp, vv), atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [{"normal": (0, 0, 0)}, {"stiffness": -1.0},
+                                 {"friction_velocity": 0.0}])
+def test_wall_rejects_bad_parameters(bad: dict) -> None:
+    with pytest.raises(ConfigError):
+        Wall(**bad)
+
+
+def test_backends_agree_over_ten_seconds_with_contact() -> None:
+    """Closed loop (Quad-IO, noise, perturbations, tool-tip contact from t ~ 5 s): the compiled
+    plant and pinocchio.aba stay within 1e-8 over 10 s."""
+    scenario = load_scenario("scenario2", ["duration=10", "wall.offset=14", "controller=quad-io"])
+    fast = simulate(scenario, backend="compiled", seed=3)
+    slow = simulate(scenario, backend="pinocchio", seed=3)
+    assert fast.completed and slow.completed
+    assert fast.in_contact.any()
+    assert np.max(np.abs(fast.x - slow.x)) < 1e-8
+    assert np.max(np.abs(fast.contact_force - slow.contact_force)) < 1e-6
+
+
+def test_backends_agree_for_plain_quad() -> None:
+    scenario = load_scenario("scenario1", ["duration=3", "controller=quad", "mass_mismatch=0.1"])
+    fast = simulate(scenario, backend="compiled")
+    slow = simulate(scenario, backend="pinocchio")
+    assert np.max(np.abs(fast.x - slow.x)) < 1e-8
