@@ -12,6 +12,7 @@ import pytest
 from _runs import page_clips, page_commands, synthetic_result, write_run
 
 from ioext_pin import viz
+from ioext_pin.viz import scene
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError, SimulationError
 
@@ -26,12 +27,12 @@ def test_rpy_quaternion_matches_pinocchio():
 
 def test_arrow_rotation_turns_y_onto_vector():
     vectors = np.array([[0.0, 2.0, 0.0], [0.0, -3.0, 0.0], [1.0, 1.0, -1.0], [0.0, 0.0, 0.0],
-                        [-5.0, 0.0, 0.0]])
-    quat, length = viz._y_to(vectors)
+                        [-5.0, 0.0, 0.0], [1e-6, -1.0, 0.0]])   # last: nearly antiparallel
+    quat, length = scene._y_to(vectors)
     assert np.allclose(length, np.linalg.norm(vectors, axis=1))
     for q, v, n in zip(quat, vectors, length):
         turned = pin.Quaternion(q[3], *q[:3]).toRotationMatrix() @ [0.0, 1.0, 0.0]
-        assert np.allclose(turned * n, v, atol=1e-12)
+        assert np.allclose(turned * n, v, rtol=0.0, atol=1e-12)
     assert np.allclose(quat[3], [0.0, 0.0, 0.0, 1.0])   # zero vector: identity
 
 
@@ -124,7 +125,7 @@ def test_contact_arrow_scaled_by_magnitude(run_pair, tmp_path):
     assert magnitude.max() > 0
     assert np.allclose(length, magnitude * layout.force_scale, atol=1e-12)
     peak = np.linalg.norm(run.contact_force, axis=1).max()   # over all samples, not just keys
-    assert layout.force_scale == pytest.approx(viz._FORCE_ARROW_M / peak)
+    assert layout.force_scale == pytest.approx(scene._FORCE_ARROW_M / peak)
     origin = np.array([k["value"] for k in clips[base + "/contact"][".position"]]) + layout.anchor
     assert np.allclose(origin, run.tip[keys], atol=1e-9)
     thrust = np.array([k["value"][1] for k in clips[base + "/airframe/aux/a0/shaft"][".scale"]])
@@ -171,8 +172,8 @@ def test_live_viewer_is_loopback_only(run_pair):
         with urllib.request.urlopen(live.web_url, timeout=5) as response:
             assert "MeshCat" in response.read().decode()
         layout = live.show([run_pair[0]])
-        scene = live.visualizer.static_html()      # the server holds the scene for browsers
-        assert scene.count("handle_command_bytearray") > 100
+        static = live.visualizer.static_html()     # the server holds the scene for browsers
+        assert static.count("handle_command_bytearray") > 100
         assert layout.runs[0]["label"] == "Quad-IO"
     assert not live.running and live.addresses() == []     # closed cleanly, sockets released
     live.close()                                             # idempotent

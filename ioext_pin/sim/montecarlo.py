@@ -125,9 +125,10 @@ class LocalExecutor:
 
 
 class DaskExecutor:
-    """A Dask ``distributed`` cluster: ``scheduler`` is an address or an existing Client."""
+    """A Dask ``distributed`` cluster: ``scheduler`` is an address or an existing Client;
+    ``timeout`` (s) bounds the connection attempt."""
 
-    def __init__(self, scheduler: Any) -> None:
+    def __init__(self, scheduler: Any, timeout: float = 10.0) -> None:
         try:
             from distributed import Client
         except ImportError:
@@ -136,7 +137,7 @@ class DaskExecutor:
             self.client, self._owned = scheduler, False
         else:
             try:
-                self.client, self._owned = Client(str(scheduler), timeout="10s"), True
+                self.client, self._owned = Client(str(scheduler), timeout=f"{timeout}s"), True
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ConfigError(f"cannot reach Dask scheduler {scheduler}: {exc}") from None
 
@@ -160,7 +161,8 @@ class DaskExecutor:
             self.client.close()
 
 
-def make_executor(workers: int | None = None, scheduler: Any = None) -> LocalExecutor | DaskExecutor:
+def make_executor(workers: int | None = None,
+                  scheduler: Any = None) -> LocalExecutor | DaskExecutor:
     """Dask when a scheduler is given, else local processes."""
     return DaskExecutor(scheduler) if scheduler else LocalExecutor(workers)
 

@@ -22,8 +22,8 @@ Two back-ends integrate the same ODE in the same chart:
 
 - :class:`PinocchioPlant` (the reference): ``pinocchio.aba`` on the platform's free-flyer model,
   rotor and contact wrenches given as the free-flyer's joint torque (body frame, about the origin).
-- :func:`casadi_plant`: the same equations in CasADi through :func:`ioext_pin.rigid_body.newton_euler`
-  with mass, CoM and inertia read from the Pinocchio model.
+- :func:`casadi_plant`: the same equations in CasADi through
+  :func:`ioext_pin.rigid_body.newton_euler` with mass, CoM and inertia read from the Pinocchio model.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ __all__ = ["PlantParameters", "PinocchioPlant", "casadi_plant", "STATE_NAMES", "
 STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz",
                "f3", "df3", "f1", "f2", "df1", "df2")
 N_STATE = len(STATE_NAMES)
-N_THETA = 13
+N_THETA = 10
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,8 @@ class PlantParameters:
         read from ``model.inertias[1]`` (the whole rigid body, tool included).
     gravity : g (m/s^2) from ``model.gravity``.
     tip : tool-tip position in the body frame (m); zeros when the platform has no tool.
-    legacy_wrench, auxiliary_wrench : (6, n) body-frame wrench per unit thrust about the body ORIGIN.
+    legacy_wrench, auxiliary_wrench : (6, n) body-frame wrench per unit thrust about the body
+        ORIGIN.
     mixer : (n_legacy, 4) map from ``[f3, tau]`` to legacy rotor thrusts.
     legacy_limits, auxiliary_limits : (n, 2) thrust limits [min, max] (N).
     saturation : whether thrust limits are applied.
@@ -78,8 +79,16 @@ class PlantParameters:
 
     @property
     def theta(self) -> np.ndarray:
-        """``[mass, com, inertia.ravel(order="F")]`` (13,): the input of :func:`casadi_plant`."""
-        return np.concatenate([[self.mass], self.com, self.inertia.ravel(order="F")])
+        """``[mass, inertia.ravel(order="F")]`` (10,): the input of :func:`casadi_plant`."""
+        return np.concatenate([[self.mass], self.inertia.ravel(order="F")])
+
+    @property
+    def actuation_matrix(self) -> np.ndarray:
+        """(6, 4) body wrench about the origin per ``[f3, tau]`` when no limit is active
+        (``legacy_wrench @ mixer``, round-off below 1e-12 of its largest entry set to zero)."""
+        B = self.legacy_wrench @ self.mixer
+        B[np.abs(B) < 1e-12 * np.abs(B).max()] = 0.0
+        return B
 
     @classmethod
     def from_platform(cls, platform: Platform, *, saturation: bool = False) -> PlantParameters:
@@ -112,10 +121,11 @@ def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
 
     ``plant(x, v1, u2, n, theta) -> (xdot, contact_force, tip_position, aux_thrust)``: state
     derivative (18), contact force on the robot (3, N, world), tool-tip position (3, m, world)
-    and applied auxiliary thrusts (2, N). The rigid-body parameters are an input,
-    ``theta = [mass, com (3), inertia about the CoM (9, column-major)]`` (:attr:`PlantParameters.theta`),
-    so one compiled function serves every mass/inertia mismatch; rotor geometry, limits, tool tip
-    and wall are constants.
+    and applied auxiliary thrusts (2, N). Mass and inertia are an input,
+    ``theta = [mass, inertia about the CoM (9, column-major)]`` (:attr:`PlantParameters.theta`),
+    so one compiled function serves every mass/inertia mismatch; CoM, rotor geometry, limits,
+    tool tip and wall are constants. Without saturation the mixing and the wrench map are
+    folded into :attr:`PlantParameters.actuation_matrix`.
     """
     x = ca.SX.sym("x", N_STATE)
     v1 = ca.SX.sym("v1", 4)
@@ -126,12 +136,14 @@ def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
     rot = rotation_rpy(rpy)
     aux = x[14:16] + n[0:2]
     command = ca.vertcat(x[12] + n[2], v1[1:4] + n[3:6])
-    thrust = ca.mtimes(ca.DM(params.mixer), command)
     if params.saturation:
+        thrust = ca.mtimes(ca.DM(params.mixer), command)
         aux = ca.fmin(ca.fmax(aux, params.auxiliary_limits[:, 0]), params.auxiliary_limits[:, 1])
         thrust = ca.fmin(ca.fmax(thrust, params.legacy_limits[:, 0]), params.legacy_limits[:, 1])
-    wrench = ca.mtimes(ca.DM(params.legacy_wrench), thrust) + ca.mtimes(
-        ca.DM(params.auxiliary_wrench), aux)
+        legacy = ca.mtimes(ca.DM(params.legacy_wrench), thrust)
+    else:
+        legacy = ca.mtimes(ca.sparsify(ca.DM(params.actuation_matrix)), command)
+    wrench = legacy + ca.mtimes(ca.sparsify(ca.DM(params.auxiliary_wrench)), aux)
     tip = ca.DM(params.tip)
     tip_position = x[0:3] + ca.mtimes(rot, tip)
     if wall is None:
@@ -143,7 +155,7 @@ def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
         contact_body = ca.mtimes(rot.T, force_world)
         force_body = wrench[0:3] + contact_body
         torque_body = wrench[3:6] + ca.cross(tip, contact_body)
-    acc, omega_dot = newton_euler(theta[0], theta[1:4], ca.reshape(theta[4:13], 3, 3),
+    acc, omega_dot = newton_euler(theta[0], ca.DM(params.com), ca.reshape(theta[1:10], 3, 3),
                                   params.gravity, rot, omega, force_body, torque_body)
     xdot = ca.vertcat(x[3:6], acc, euler_rates(rpy, omega), omega_dot,
                       x[13], v1[0], x[16], x[17], u2[0], u2[1])

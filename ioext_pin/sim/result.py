@@ -1,8 +1,8 @@
 """Simulation results as data: arrays, status, configuration; NPZ save/load and a plot.
 
 The NPZ layout is the project's run-file contract (read by playback, report and verification):
-``t`` (N,) s; ``x`` (N, 18) true-plant state; ``state_names`` (18,); ``y``, ``yd`` (N, 6) outputs and
-desired outputs in the order ``vx, vy, vz, psi, phi, theta``; ``u`` (N, 6) outer-loop inputs;
+``t`` (N,) s; ``x`` (N, 18) true-plant state; ``state_names`` (18,); ``y``, ``yd`` (N, 6) outputs
+and desired outputs in the order ``vx, vy, vz, psi, phi, theta``; ``u`` (N, 6) outer-loop inputs;
 ``contact_force`` (N, 3) world-frame force ON the robot at the tool tip; ``tip_position`` (N, 3)
 world; ``aux_thrust`` (N, 2) applied auxiliary thrusts (N); ``status`` (str); ``config`` (JSON str).
 Arrays are truncated at the first bad step, so a saved run never contains NaN.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -27,8 +28,9 @@ _ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrus
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """``atan2(sin a, cos a)``: angles (rad) wrapped to (-pi, pi]."""
-    return np.arctan2(np.sin(angle), np.cos(angle))
+    """Angles (rad) wrapped to [-pi, pi): ``atan2(sin a, cos a)`` computed as
+    ``a - 2 pi round(a / 2 pi)`` (same values, no trigonometry)."""
+    return angle - (2.0 * np.pi) * np.round(np.asarray(angle) / (2.0 * np.pi))
 
 
 @dataclass(frozen=True)
@@ -83,11 +85,12 @@ class SimResult:
         """Time of the last valid sample (s)."""
         return float(self.t[-1]) if len(self.t) else 0.0
 
-    @property
+    @cached_property
     def errors(self) -> np.ndarray:
-        """(N, 6) tracking errors ``y - yd``; angle differences wrapped with ``atan2``."""
+        """(N, 6) tracking errors ``y - yd`` (read-only); angle differences wrapped to [-pi, pi)."""
         e = self.y - self.yd
         e[:, ANGLE_OUTPUTS] = wrap_angle(e[:, ANGLE_OUTPUTS])
+        e.setflags(write=False)
         return e
 
     @property
@@ -114,7 +117,7 @@ class SimResult:
         out = {}
         for i, name in enumerate(self.output_names):
             if len(e) == 0:
-                out[name] = {"mean": float("nan"), "std": float("nan"), "mean_last_10s": float("nan")}
+                out[name] = dict.fromkeys(("mean", "std", "mean_last_10s"), float("nan"))
                 continue
             out[name] = {"mean": float(e[:, i].mean()), "std": float(e[:, i].std()),
                          "mean_last_10s": float(e[tail, i].mean())}

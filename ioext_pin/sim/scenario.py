@@ -6,6 +6,7 @@ paper's set-up)::
     name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
     platform = "quad_io"          # true plant: bundled name or platform file (relative to here)
     duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
+    substeps = 1                  # RK4 steps of dt / substeps per control step (stiff contact)
     noise = true  ref_perturbation = true  integral = false  saturation = false
     mass_mismatch = 0.0           # Delta m
     inertia_mismatch = 0.0        # ||Delta J|| (spectral norm); direction drawn from the seed
@@ -13,6 +14,7 @@ paper's set-up)::
     [noise_model]  q, k, discretisation          [perturbation]  eps
     [initial]  position, velocity, rpy, omega    [reference]  kind = "lissajous"|"line"|"force", ...
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_condition
+    [gains]  velocity = [L0, L1, L2], attitude = [L0, L1]       (Quad-IO outer loop)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
@@ -36,7 +38,8 @@ from ioext_pin.model import BUNDLED_PLATFORMS, bundled_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 
-__all__ = ["Scenario", "InitialState", "Reference", "Limits", "load_scenario", "BUNDLED_SCENARIOS",
+__all__ = ["Scenario", "InitialState", "Reference", "Limits", "Gains", "load_scenario",
+           "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLERS", "BACKENDS", "REFERENCE_KINDS"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2")
@@ -72,13 +75,20 @@ class Reference:
     - ``"lissajous"``: ``v_d = [-A w sin(w t), A w cos(2 w t), 0]`` (``amplitude`` A m,
       ``frequency`` w rad/s);
     - ``"line"``: constant ``v_d = velocity`` (m/s);
-    - ``"force"``: the force task along the wall normal (Quad-IO outer loop and Quad alike):
-      ``v_n = min(approach_speed, approach_gain * max(d, 0) + force_gain * (force - F_n))``
-      with ``d`` the tool tip's distance to the wall (m) and ``F_n`` the measured normal contact
-      force (N); the tangential components of ``velocity`` are kept. Far away it cruises at
-      ``approach_speed``, it slows down exponentially (rate ``approach_gain``, 1/s) to the
-      contact speed ``force_gain * force``, and in contact it is an admittance law whose only
-      equilibrium is ``F_n = force``.
+    - ``"force"``: the force task along the wall normal ``n`` (the tangential components of
+      ``velocity`` are kept). With ``d`` the tool tip's distance to the wall (m), ``F_n`` the
+      measured normal contact force (N), ``c = [F_n > 0]`` the contact flag and
+      ``s = clip(1 - d / engage_distance, 0, 1)`` the engagement ramp (0 far away, 1 at the wall):
+
+      - velocity set-point ``v_n = (1 - s) min(approach_speed, approach_gain * max(d, 0) +
+        contact_speed)``: cruise, slow down exponentially (rate ``approach_gain``, 1/s) near the
+        wall, arrive at about ``contact_speed`` (m/s), stop at the wall;
+      - acceleration set-point along ``n``: ``s (force + force_gain * zeta_F) / m_n`` with
+        ``zeta_F' = c (force - F_n)``: at the wall the outer loop regulates its model
+        acceleration, i.e. the pushing force, to the command, and the force integral (gain
+        ``force_gain``, 1/s, frozen out of contact) removes what the model does not know (noise,
+        friction, tilt). The ramp is on the measured distance, not on the contact flag, so
+        bounces do not switch the command. The desired jerk and snap are zero.
     ``yaw`` is the constant desired yaw (rad).
     """
 
@@ -90,7 +100,20 @@ class Reference:
     force: float = 5.0
     approach_speed: float = 1.0
     approach_gain: float = 1.0
-    force_gain: float = 0.002
+    contact_speed: float = 0.05
+    engage_distance: float = 0.02
+    force_gain: float = 1.0
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Outer-loop (Quad-IO) tracking gains ``L_0..L_{r-1}`` (order-``k`` error first): ``velocity``
+    for ``vx, vy, vz`` (relative degree 3), ``attitude`` for ``psi, phi, theta`` (degree 2).
+    Defaults: the paper's ``30, 20, 7.5`` and ``32, 15``. The internal controller's gains are
+    fixed (certified) and not set here."""
+
+    velocity: tuple[float, float, float] = (30.0, 20.0, 7.5)
+    attitude: tuple[float, float] = (32.0, 15.0)
 
 
 @dataclass(frozen=True)
@@ -115,6 +138,7 @@ class Scenario:
     platform: str = "quad_io_tool"
     duration: float = 40.0
     dt: float = 0.001
+    substeps: int = 1
     backend: str = "compiled"
     noise: bool = True
     ref_perturbation: bool = True
@@ -128,6 +152,7 @@ class Scenario:
     initial: InitialState = field(default_factory=InitialState)
     reference: Reference = field(default_factory=Reference)
     limits: Limits = field(default_factory=Limits)
+    gains: Gains = field(default_factory=Gains)
     wall: Wall | None = None
     base_dir: str = ""
 
@@ -143,6 +168,8 @@ class Scenario:
             raise ConfigError("reference.kind = 'force' needs a [wall] table")
         if not 0.0 < self.dt <= 0.1:
             raise ConfigError(f"dt must be in (0, 0.1] s, got {self.dt}")
+        if not 1 <= self.substeps <= 1000:
+            raise ConfigError(f"substeps must be in [1, 1000], got {self.substeps}")
         if not self.dt <= self.duration <= 1.0e5:
             raise ConfigError(f"duration must be in [dt, 1e5] s, got {self.duration}")
         if not abs(self.mass_mismatch) < 1.0:
@@ -237,7 +264,8 @@ def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] 
 
 
 _TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
-           "initial": InitialState, "reference": Reference, "limits": Limits, "wall": Wall}
+           "initial": InitialState, "reference": Reference, "limits": Limits, "gains": Gains,
+           "wall": Wall}
 
 
 def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Scenario:

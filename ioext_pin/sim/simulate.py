@@ -18,8 +18,8 @@ Back-ends: ``"compiled"`` (default) folds one CasADi step function over chunks o
 ``"pinocchio"`` runs the same loop in Python with ``pinocchio.aba`` (the reference).
 
 Status: the run stops at the first bad sample and the arrays are truncated before it:
-non-finite values, ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart ends at
-90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``, speed
+non-finite values, ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart
+ends at 90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``, speed
 beyond ``limits.max_speed`` -> ``"diverged at t = ... s: <reason>"``; the condition
 number of the decoupling matrix beyond ``limits.max_condition`` -> ``"singular at t = ... s"``.
 """
@@ -90,23 +90,40 @@ def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platfor
     return platform, delta_J
 
 
-def _step_function(law: ControlLaw, plant: ca.Function, dt: float) -> ca.Function:
-    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``."""
+def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
+    """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``."""
+    x, v1, u2 = ca.SX.sym("x", N_STATE), ca.SX.sym("v1", 4), ca.SX.sym("u2", 2)
+    n, theta = ca.SX.sym("n", 6), ca.SX.sym("theta", N_THETA)
+
+    def f(xs: ca.SX) -> ca.SX:
+        return plant(xs, v1, u2, n, theta)[0]
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    x_next = ca.cse(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    return ca.Function("rk4", [x, v1, u2, n, theta], [x_next], ["x", "v1", "u2", "n", "theta"],
+                       ["x_next"])
+
+
+def _step_function(law: ControlLaw, plant: ca.Function, dt: float, substeps: int) -> ca.Function:
+    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``: the controller
+    once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when > 1)."""
     nz = law.n_integral
     X = ca.SX.sym("X", N_STATE + nz + N_THETA)
     x, z, theta = X[:N_STATE], X[N_STATE:N_STATE + nz], X[N_STATE + nz:]
     t, n, delta = ca.SX.sym("t"), ca.SX.sym("n", 6), ca.SX.sym("delta", law.n_slots)
     _, fc, tip, aux = plant(x, ca.SX.zeros(4), ca.SX.zeros(2), n, theta)
     v1, u2, u, y, yd, zdot = law.function(x, t, z, delta, fc)
-
-    def f(xs: ca.SX) -> ca.SX:
-        return plant(xs, v1, u2, n, theta)[0]
-
-    k1 = f(x)
-    k2 = f(x + 0.5 * dt * k1)
-    k3 = f(x + 0.5 * dt * k2)
-    k4 = f(x + dt * k3)
-    x_next = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    rk4 = _rk4_function(plant, dt / substeps)
+    if substeps == 1:
+        x_next = rk4(x, v1, u2, n, theta)
+    else:
+        sub = rk4.mapaccum("rk4_substeps", substeps)
+        assert sub.size_in(1) == (4, substeps)               # held inputs repeated per substep
+        held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
+        x_next = sub(x, *held)[:, -1]
     X_next = ca.vertcat(x_next, z + dt * zdot, theta)
     rec = ca.vertcat(y, yd, u, fc, tip, aux)
     # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
@@ -118,9 +135,9 @@ def _step_function(law: ControlLaw, plant: ca.Function, dt: float) -> ca.Functio
 
 @lru_cache(maxsize=16)
 def _compiled_chunk(law: ControlLaw, params_key: Any, wall: Wall | None, dt: float,
-                    chunk: int) -> ca.Function:
+                    substeps: int, chunk: int) -> ca.Function:
     params = params_key.params
-    step = _step_function(law, casadi_plant(params, wall), dt)
+    step = _step_function(law, casadi_plant(params, wall), dt, substeps)
     folded = step.mapaccum("sim_chunk", chunk)
     assert folded.size_in(0) == (step.size1_in(0), 1)      # only X is accumulated
     assert folded.size_in(2) == (6, chunk)                  # noise mapped over the chunk
@@ -129,13 +146,14 @@ def _compiled_chunk(law: ControlLaw, params_key: Any, wall: Wall | None, dt: flo
 
 @dataclass(frozen=True)
 class _ParamsKey:
-    """Hashable wrapper: everything of the plant but mass/CoM/inertia (those are inputs)."""
+    """Hashable wrapper: everything of the plant but mass and inertia (those are inputs)."""
 
     params: PlantParameters
 
     def _key(self) -> tuple:
         p = self.params
-        return (p.gravity, p.saturation, p.tip.tobytes(), p.legacy_wrench.tobytes(),
+        return (p.gravity, p.saturation, p.com.tobytes(), p.tip.tobytes(),
+                p.legacy_wrench.tobytes(),
                 p.auxiliary_wrench.tobytes(), p.mixer.tobytes(), p.legacy_limits.tobytes(),
                 p.auxiliary_limits.tobytes())
 
@@ -147,11 +165,12 @@ class _ParamsKey:
 
 
 def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
-                  X0: np.ndarray, times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+                  substeps: int, X0: np.ndarray, times: np.ndarray, noise: np.ndarray,
+                  delta: np.ndarray,
                   check: _Checker) -> tuple[np.ndarray, np.ndarray]:
     steps = len(times)
-    chunk = min(CHUNK, steps)
-    fn = _compiled_chunk(law, _ParamsKey(params), wall, dt, chunk)
+    chunk = CHUNK
+    fn = _compiled_chunk(law, _ParamsKey(params), wall, dt, substeps, chunk)
     buf, trigger = fn.buffer()
     S = len(X0)
     xs = np.empty((steps + 1, S))
@@ -169,7 +188,8 @@ def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
     while done < steps:
         m = min(chunk, steps - done)
         x_in[:] = xs[done]
-        t_in[:m], n_in[:m], d_in[:m] = times[done:done + m], noise[done:done + m], delta[done:done + m]
+        t_in[:m], n_in[:m] = times[done:done + m], noise[done:done + m]
+        d_in[:m] = delta[done:done + m]
         if m < chunk:
             t_in[m:], n_in[m:], d_in[m:] = times[-1], 0.0, 0.0
         trigger()
@@ -182,7 +202,7 @@ def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
 
 
 def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
-                   wall: Wall | None, dt: float, X0: np.ndarray, times: np.ndarray,
+                   wall: Wall | None, dt: float, substeps: int, X0: np.ndarray, times: np.ndarray,
                    noise: np.ndarray, delta: np.ndarray,
                    check: _Checker) -> tuple[np.ndarray, np.ndarray]:
     plant = PinocchioPlant(platform, params, wall)
@@ -203,7 +223,8 @@ def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
     for i, arr in enumerate((v1, u2, u, y, yd, zdot)):
         buf.set_res(i, memoryview(arr))
     rhs = plant.rhs
-    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+    h = dt / substeps
+    h2, h6 = 0.5 * h, h / 6.0
     start = 0
     for k in range(steps):
         n = noise[k]
@@ -215,11 +236,12 @@ def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
         rec = recs[k]
         rec[0:6], rec[6:12], rec[12:18] = y, yd, u
         rec[18:21], rec[21:24], rec[24:26] = fc, tip, aux
-        k1 = rhs(x, v1, u2, n)
-        k2 = rhs(x + h2 * k1, v1, u2, n)
-        k3 = rhs(x + h2 * k2, v1, u2, n)
-        k4 = rhs(x + h * k3, v1, u2, n)
-        x += h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        for _ in range(substeps):
+            k1 = rhs(x, v1, u2, n)
+            k2 = rhs(x + h2 * k1, v1, u2, n)
+            k3 = rhs(x + h2 * k2, v1, u2, n)
+            k4 = rhs(x + h * k3, v1, u2, n)
+            x += h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         z += dt * zdot
         row = xs[k + 1]
         row[:N_STATE], row[N_STATE:N_STATE + nz], row[N_STATE + nz:] = x, z, theta
@@ -274,31 +296,35 @@ class _Checker:
     def __call__(self, xs: np.ndarray, recs: np.ndarray, offset: int) -> bool:
         """Check a block of samples starting at ``offset``; True when a bad one was found."""
         lim = self.limits
-        max_att = math.radians(lim.max_attitude_deg)
+        max_att = math.radians(min(lim.max_attitude_deg, 1e300))
+        max_speed2 = min(lim.max_speed, 1e150) ** 2
         x = xs[:, :N_STATE]
         with np.errstate(invalid="ignore", over="ignore"):
-            speed = np.linalg.norm(x[:, 3:6], axis=1)
+            finite = np.isfinite(x.sum(axis=1) + recs.sum(axis=1))
+            speed2 = np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6])
             cond = self._condition(x)
-            err = recs[:, 3:6] - recs[:, 9:12]
-            att_err = np.degrees(np.abs(np.arctan2(np.sin(err), np.cos(err)))).max(axis=1)
             tests = [
-                (~np.isfinite(x).all(axis=1) | ~np.isfinite(recs).all(axis=1),
-                 "diverged", lambda i: "non-finite state"),
+                (~finite, "diverged", lambda i: "non-finite state"),
                 (np.abs(x[:, 7]) > max_att, "diverged",
                  lambda i: f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond the RPY chart "
                            f"(limits.max_attitude_deg = {lim.max_attitude_deg:g})"),
                 (np.abs(x[:, 6]) > max_att, "diverged",
                  lambda i: f"|phi| = {math.degrees(abs(x[i, 6])):.1f} deg > "
                            f"limits.max_attitude_deg = {lim.max_attitude_deg:g}"),
-                (att_err > lim.max_attitude_error_deg, "diverged",
-                 lambda i: f"attitude error {att_err[i]:.1f} deg > "
-                           f"limits.max_attitude_error_deg = {lim.max_attitude_error_deg:g}"),
-                (speed > lim.max_speed, "diverged",
-                 lambda i: f"speed {speed[i]:.1f} m/s > limits.max_speed = {lim.max_speed:g}"),
+                (speed2 > max_speed2, "diverged",
+                 lambda i: f"speed {math.sqrt(speed2[i]):.1f} m/s > limits.max_speed = "
+                           f"{lim.max_speed:g}"),
                 (~(cond <= lim.max_condition), "singular",
                  lambda i: f"cond({self.matrix}) = {cond[i]:.3g} > limits.max_condition = "
                            f"{lim.max_condition:g}"),
             ]
+            if lim.max_attitude_error_deg < 180.0:
+                err = recs[:, 3:6] - recs[:, 9:12]
+                att_err = np.degrees(np.abs(np.arctan2(np.sin(err), np.cos(err)))).max(axis=1)
+                tests.append((att_err > lim.max_attitude_error_deg, "diverged",
+                              lambda i: f"attitude error {att_err[i]:.1f} deg > "
+                                        f"limits.max_attitude_error_deg = "
+                                        f"{lim.max_attitude_error_deg:g}"))
         hits = [(int(np.argmax(mask)), kind, reason) for mask, kind, reason in tests if mask.any()]
         if not hits:
             return False
@@ -315,8 +341,8 @@ def prepare(scenario: Scenario, controller: str) -> None:
     platform = load_platform(scenario.platform_path)
     params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
     if scenario.backend == "compiled":
-        _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt,
-                        min(CHUNK, scenario.steps + 1))
+        _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt, scenario.substeps,
+                        CHUNK)
     else:
         _compiled_control(law)
 
@@ -364,9 +390,11 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
                          np.zeros(law.n_integral), params.theta])
     check = _Checker(scenario, times, law)
     if backend == "compiled":
-        xs, recs = _run_compiled(law, params, scenario.wall, dt, X0, times, noise, delta, check)
+        xs, recs = _run_compiled(law, params, scenario.wall, dt, scenario.substeps, X0, times,
+                                 noise, delta, check)
     else:
-        xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt, X0, times, noise, delta,
+        xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt, scenario.substeps,
+                                  X0, times, noise, delta,
                               check)
     m = steps if check.bad is None else check.bad
     xs, rec = xs[:m, :N_STATE], recs[:m]

@@ -182,13 +182,25 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     return [npz, js]
 
 
-def force_task_scenario(scenario: Scenario, **changes: Any) -> Scenario:
-    """Scenario 2 turned into the force task (reference kind ``"force"``); keyword arguments
-    change top-level fields (e.g. ``duration``)."""
+def force_task_scenario(scenario: Scenario, *, duration: float = 30.0, start_y: float = 18.0,
+                        approach_gain: float = 0.3, noise: bool = False,
+                        integral: bool = True) -> Scenario:
+    """Scenario 2 turned into the force task (reference kind ``"force"``).
+
+    Defaults: start at ``y = start_y`` m (same height and speed as Scenario 2), slow down with
+    ``approach_gain`` 1/s, integral action on (it removes the tool's unmodelled weight), 30 s;
+    actuation noise OFF by default (reference perturbations stay on): with the paper's noise the
+    slowly drifting torque noise and the "push on a stick" yaw/roll moment of the normal force at
+    the 0.5 m tool make the contact chatter (see the analysis script's second run).
+    """
     import dataclasses
 
-    return dataclasses.replace(scenario, reference=dataclasses.replace(scenario.reference,
-                                                                       kind="force"), **changes)
+    reference = dataclasses.replace(scenario.reference, kind="force", approach_gain=approach_gain)
+    initial = dataclasses.replace(scenario.initial, position=(scenario.initial.position[0],
+                                                              start_y,
+                                                              scenario.initial.position[2]))
+    return dataclasses.replace(scenario, reference=reference, initial=initial, duration=duration,
+                               noise=noise, integral=integral)
 
 
 def force_task_metrics(result: SimResult, force: float, settle: float = 5.0) -> dict[str, Any]:

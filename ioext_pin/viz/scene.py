@@ -1,12 +1,12 @@
-"""Meshcat playback of saved runs: one self-contained HTML file, or a live viewer on loopback.
+"""The meshcat scene of one or more runs: airframes, arrows, trails, walls, and one animation.
 
 The airframe comes from the platform's URDF through Pinocchio's
 :class:`~pinocchio.visualize.MeshcatVisualizer` (meshes resolved with the platform's
 ``package_dirs``). Everything that moves is baked into one :class:`meshcat.animation.Animation`
 (so the timeline is part of the scene and survives export): the airframe pose, the contact force
 at the tool tip (arrow, length proportional to magnitude), the auxiliary rotor thrusts (arrows in
-the body frame), and the growing tool-tip trail. The wall and each run's reference path (the
-integral of the desired velocity from the initial position) are static.
+the body frame), and the growing tool-tip trail. The wall and each run's reference path are
+static.
 
 Scene layout (meshcat paths under ``/meshcat``)::
 
@@ -23,200 +23,31 @@ The ``/meshcat`` node itself is animated to keep the first completed run at the 
 (meshcat 0.3.2's orbit camera always aims at the origin), so poses are read in its frame.
 
 Positions inside a run group are relative to a common anchor (the centre of the scene) so that
-the viewer's float32 keyframes keep sub-micrometre resolution.
-
-Export does not need a meshcat server: the command stream that meshcat would send to a browser is
-recorded and replayed synchronously by an inline script next to meshcat's own viewer bundle.
-The live viewer runs meshcat's server in a background thread bound to 127.0.0.1 only (meshcat
-0.3.2's own server listens on every interface).
+the viewer's float32 keyframes keep sub-micrometre resolution. Rotations (body attitude, arrow
+directions) are computed with :class:`scipy.spatial.transform.Rotation`.
 """
 
 from __future__ import annotations
 
-import base64
-import contextlib
-import html
-import io
-import json
-import re
-import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from ioext_pin.errors import ConfigError, SimulationError
+from ioext_pin.errors import ConfigError
+from ioext_pin.viz.runs import PlaybackRun, frame_indices
 
-__all__ = [
-    "PlaybackRun",
-    "PlaybackOptions",
-    "SceneLayout",
-    "LiveViewer",
-    "LOOPBACK",
-    "playback_run",
-    "frame_indices",
-    "rpy_to_quaternion",
-    "build_scene",
-    "playback_html",
-    "write_playback_html",
-    "external_references",
-]
+__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene"]
 
-LOOPBACK = "127.0.0.1"
 PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
-_CONTROLLER_LABELS = {"quad-io": "Quad-IO", "quad": "Quad"}
 _FORCE_ARROW_M = 1.5      # the largest contact force of all runs is drawn this long (m)
 _THRUST_ARROW_M = 0.5     # an auxiliary thrust at its limit is drawn this long (m)
 _TRAIL_PIECES = 150       # the tool-tip trail grows in at most this many steps
 _GHOST_OPACITY = 0.35
 
-
-# --------------------------------------------------------------------------- runs
-
-@dataclass(frozen=True)
-class PlaybackRun:
-    """One saved run reduced to what playback draws (world frame, SI units).
-
-    Attributes
-    ----------
-    label : name shown in the legend (controller, else file name).
-    t : (N,) sample times (s), strictly increasing.
-    position : (N, 3) body-origin position (m).
-    rpy : (N, 3) roll, pitch, yaw (rad); ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
-    tip : (N, 3) tool-tip position (m).
-    contact_force : (N, 3) force on the robot at the tool tip (N).
-    aux_thrust : (N, n_aux) auxiliary rotor thrusts (N).
-    reference : (N, 3) reference path: initial position plus the integral of the desired
-        velocity (m).
-    wall : ``(normal (3,), offset)`` of the wall ``normal . p = offset``, or ``None``.
-    platform_file : platform file named by the run's configuration, or ``None``.
-    status : the run's status string.
-    """
-
-    label: str
-    t: np.ndarray
-    position: np.ndarray
-    rpy: np.ndarray
-    tip: np.ndarray
-    contact_force: np.ndarray
-    aux_thrust: np.ndarray
-    reference: np.ndarray
-    wall: tuple[np.ndarray, float] | None
-    platform_file: str | None
-    status: str
-
-    @property
-    def duration(self) -> float:
-        """Length of the run (s)."""
-        return float(self.t[-1] - self.t[0])
-
-
-def playback_run(result: Any, label: str | None = None) -> PlaybackRun:
-    """Prepare a run for playback.
-
-    Parameters
-    ----------
-    result : a :class:`~ioext_pin.sim.result.SimResult` or the path of a run file (NPZ).
-    label : legend name; default the controller ("Quad-IO", "Quad"), else the file stem.
-
-    Raises
-    ------
-    SimulationError
-        The file is not a run file, has fewer than two samples, or its time is not increasing.
-    """
-    from ioext_pin.sim.result import SimResult
-
-    source = None
-    if not isinstance(result, SimResult):
-        source = Path(result)
-        result = SimResult.load(source)
-    where = f"{source}: " if source is not None else ""
-    t = np.asarray(result.t, dtype=float)
-    if len(t) < 2:
-        raise SimulationError(f"{where}a run needs at least two samples to play, got {len(t)}")
-    if not np.all(np.diff(t) > 0):
-        raise SimulationError(f"{where}sample times are not strictly increasing")
-    names = tuple(result.state_names)
-    try:
-        cols = [names.index(n) for n in ("px", "py", "pz", "phi", "theta", "psi")]
-    except ValueError:
-        raise SimulationError(f"{where}state_names lack px/py/pz/phi/theta/psi") from None
-    x = np.asarray(result.x, dtype=float)
-    position, rpy = x[:, cols[:3]], x[:, cols[3:]]
-    vd = np.asarray(result.yd, dtype=float)[:, :3]
-    steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
-    reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
-    config = dict(result.config)
-    wall = config.get("wall")
-    if wall is not None:
-        normal = np.asarray(wall["normal"], dtype=float)
-        wall = (normal / np.linalg.norm(normal), float(wall["offset"]))
-    controller = config.get("controller")
-    if label is None:
-        label = _CONTROLLER_LABELS.get(controller, controller) or (
-            source.stem if source is not None else "run")
-    return PlaybackRun(
-        label=str(label), t=t, position=position, rpy=rpy,
-        tip=np.asarray(result.tip_position, dtype=float),
-        contact_force=np.asarray(result.contact_force, dtype=float),
-        aux_thrust=np.asarray(result.aux_thrust, dtype=float).reshape(len(t), -1),
-        reference=reference, wall=wall,
-        platform_file=config.get("platform"), status=str(result.status),
-    )
-
-
-def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
-    """Indices of the samples shown at ``fps`` frames per second of run time.
-
-    The first sample at or after each multiple of ``1/fps``, plus the last sample, so the
-    animation starts and ends with the run and every keyframe is a saved sample.
-    """
-    if not fps > 0:
-        raise ConfigError(f"frame rate must be positive, got {fps}")
-    t = np.asarray(t, dtype=float)
-    grid = t[0] + np.arange(0.0, t[-1] - t[0], 1.0 / fps)
-    idx = np.searchsorted(t, grid, side="left")
-    return np.unique(np.r_[idx[idx < len(t)], len(t) - 1])
-
-
-def rpy_to_quaternion(rpy: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions ``(x, y, z, w)`` of ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    half = 0.5 * np.asarray(rpy, dtype=float).reshape(-1, 3)
-    cr, cp, cy = np.cos(half).T
-    sr, sp, sy = np.sin(half).T
-    return np.column_stack([
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    ])
-
-
-def _y_to(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Quaternions (x, y, z, w) turning +y onto each vector, and the vectors' lengths.
-
-    Zero vectors keep +y; the antiparallel case turns by pi about x.
-    """
-    v = np.asarray(vectors, dtype=float).reshape(-1, 3)
-    length = np.linalg.norm(v, axis=1)
-    d = np.where(length[:, None] > 1e-12, v / np.maximum(length, 1e-300)[:, None], [0.0, 1.0, 0.0])
-    q = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0], 1.0 + d[:, 1]])
-    flip = q[:, 3] < 1e-9
-    q[flip] = [1.0, 0.0, 0.0, 0.0]
-    return q / np.linalg.norm(q, axis=1)[:, None], length
-
-
-def _homogeneous(rotation: np.ndarray | None = None, translation: Any = (0.0, 0.0, 0.0)) -> np.ndarray:
-    out = np.eye(4)
-    if rotation is not None:
-        out[:3, :3] = rotation
-    out[:3, 3] = translation
-    return out
-
-
-# --------------------------------------------------------------------------- scene
 
 @dataclass(frozen=True)
 class PlaybackOptions:
@@ -276,6 +107,40 @@ class SceneLayout:
         return {"duration": self.duration, "anchor": self.anchor, "runs": self.runs,
                 "force_scale": self.force_scale, "thrust_scale": self.thrust_scale,
                 "speed": self.speed, "walls": self.walls}
+
+
+def rpy_to_quaternion(rpy: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions ``(x, y, z, w)`` of ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+
+    ``rpy`` is (N, 3) or (3,) roll, pitch, yaw (rad).
+    """
+    rpy = np.asarray(rpy, dtype=float).reshape(-1, 3)
+    return Rotation.from_euler("ZYX", rpy[:, ::-1]).as_quat()
+
+
+def _y_to(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quaternions (x, y, z, w) turning +y onto each vector, and the vectors' lengths.
+
+    The rotation about ``+y x v`` by the angle between +y and ``v``; zero vectors keep +y, and
+    antiparallel vectors turn by pi about x.
+    """
+    v = np.asarray(vectors, dtype=float).reshape(-1, 3)
+    length = np.linalg.norm(v, axis=1)
+    d = np.where(length[:, None] > 1e-12, v / np.maximum(length, 1e-300)[:, None], [0.0, 1.0, 0.0])
+    axis = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0]])     # +y x d
+    sine = np.linalg.norm(axis, axis=1)
+    unit = np.where(sine[:, None] > 1e-12, axis / np.maximum(sine, 1e-300)[:, None],
+                    [1.0, 0.0, 0.0])
+    angle = np.arctan2(sine, d[:, 1])
+    return Rotation.from_rotvec(unit * angle[:, None]).as_quat(), length
+
+
+def _homogeneous(rotation: np.ndarray | None = None, translation: Any = (0.0, 0.0, 0.0)) -> np.ndarray:
+    out = np.eye(4)
+    if rotation is not None:
+        out[:3, :3] = rotation
+    out[:3, 3] = translation
+    return out
 
 
 def _colour_hex(colour: int) -> str:
@@ -545,281 +410,3 @@ def build_scene(vis: Any, runs: Sequence[PlaybackRun], platforms: Sequence[Any],
     return SceneLayout(duration=duration, anchor=anchor.tolist(), runs=drawn,
                        force_scale=force_scale, thrust_scale=thrust_scale, speed=options.speed,
                        walls=walls)
-
-
-# --------------------------------------------------------------------------- export
-
-class _CommandRecorder:
-    """Stands in for meshcat's ``ViewerWindow``: keeps the packed command stream, no server."""
-
-    def __init__(self) -> None:
-        self.commands: list[bytes] = []
-
-    def send(self, command: Any) -> None:
-        import umsgpack
-
-        self.commands.append(umsgpack.packb(command.lower()))
-
-
-def _viewer_bundle() -> str:
-    import meshcat
-
-    return (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
-
-
-_PAGE = """<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
-body {{ margin: 0; font-family: sans-serif; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#ioext-legend {{ position: absolute; left: 8px; top: 8px; padding: 6px 10px; font-size: 13px;
-  background: rgba(255, 255, 255, 0.85); border-radius: 4px; line-height: 1.5; }}
-#ioext-legend .swatch {{ display: inline-block; width: 12px; height: 12px; margin-right: 6px;
-  vertical-align: -1px; border-radius: 2px; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="ioext-legend">{legend}<div>t = <span id="ioext-time">0.00</span> s</div></div>
-<script type="application/json" id="ioext-layout">{layout}</script>
-<script>
-{bundle}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-(function () {{
-  var commands = {commands};
-  for (var i = 0; i < commands.length; i++) {{
-    var raw = atob(commands[i]);
-    var bytes = new Uint8Array(raw.length);
-    for (var j = 0; j < raw.length; j++) bytes[j] = raw.charCodeAt(j);
-    viewer.handle_command_bytearray(bytes);
-  }}
-  var clock = document.getElementById("ioext-time");
-  var speed = {speed};
-  (function tick() {{
-    clock.textContent = (viewer.animator.time * speed).toFixed(2);
-    requestAnimationFrame(tick);
-  }})();
-}})();
-</script>
-</body>
-</html>
-"""
-
-
-def _legend(layout: SceneLayout) -> str:
-    rows = []
-    for run in layout.runs:
-        ghost = " (ghost)" if run["ghost"] else ""
-        rows.append(f'<div><span class="swatch" style="background:{run["colour"]}"></span>'
-                    f'{html.escape(run["label"])}{ghost}: {html.escape(run["status"])}</div>')
-    if layout.force_scale > 0:
-        rows.append(f"<div>red arrow: contact force, 1 m = {1 / layout.force_scale:.3g} N</div>")
-    rows.append(f"<div>body arrows: auxiliary thrust, 1 m = {1 / layout.thrust_scale:.3g} N</div>")
-    rows.append("<div>grey line: reference path; coloured line: tool-tip trail</div>")
-    if layout.speed != 1.0:
-        rows.append(f"<div>playback speed x{layout.speed:g}</div>")
-    return "\n".join(rows)
-
-
-def playback_html(runs: Sequence[PlaybackRun], platforms: Sequence[Any],
-                  options: PlaybackOptions | None = None,
-                  title: str = "ioext play") -> tuple[str, SceneLayout]:
-    """The self-contained playback page (meshcat viewer, scene and animation inlined).
-
-    Returns the HTML text and the :class:`SceneLayout` it shows. The page exposes meshcat's
-    viewer as the global ``viewer`` and the layout as JSON in ``<script id="ioext-layout">``.
-    """
-    import meshcat
-
-    recorder = _CommandRecorder()
-    layout = build_scene(meshcat.Visualizer(window=recorder), runs, platforms, options)
-    commands = json.dumps([base64.b64encode(c).decode("ascii") for c in recorder.commands])
-    page = _PAGE.format(
-        title=html.escape(title), legend=_legend(layout),
-        layout=json.dumps(layout.to_dict()).replace("</", "<\\/"),
-        bundle=_viewer_bundle(), commands=commands, speed=repr(float(layout.speed)))
-    return page, layout
-
-
-def write_playback_html(runs: Sequence[Any], path: str | Path, *,
-                        options: PlaybackOptions | None = None,
-                        platform_loader: Callable[[str | None], Any] | None = None,
-                        ) -> tuple[Path, SceneLayout]:
-    """Write one self-contained HTML playback of ``runs`` to ``path``.
-
-    Parameters
-    ----------
-    runs : run files (NPZ paths), :class:`~ioext_pin.sim.result.SimResult` or
-        :class:`PlaybackRun` objects.
-    path : output file.
-    options : drawing options (frame rate, speed, ghosting).
-    platform_loader : maps a run's platform file (or ``None``) to a Platform; default
-        :func:`ioext_pin.model.load_platform` (``None`` = the bundled Quad-IO).
-
-    Returns
-    -------
-    The written path and the scene layout.
-    """
-    prepared = [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
-    platforms = _platforms(prepared, platform_loader)
-    title = "ioext play: " + ", ".join(r.label for r in prepared)
-    page, layout = playback_html(prepared, platforms, options, title=title)
-    leaks = external_references(page)
-    if leaks:
-        raise SimulationError(f"playback page would load external resources: {leaks[:3]}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(page, encoding="utf-8")
-    return path, layout
-
-
-def _platforms(runs: Sequence[PlaybackRun],
-               loader: Callable[[str | None], Any] | None) -> list[Any]:
-    if loader is None:
-        from ioext_pin.model import load_platform as loader
-    cache: dict[str | None, Any] = {}
-    for run in runs:
-        if run.platform_file not in cache:
-            cache[run.platform_file] = loader(run.platform_file)
-    return [cache[r.platform_file] for r in runs]
-
-
-_LOADING = re.compile(
-    r"""(?:\b(?:src|href|action|poster|data)\s*=\s*["']?\s*|url\(\s*["']?|"""
-    r"""\b(?:fetch|import|importScripts)\s*\(\s*["'`])((?:https?:)?//[^"'`)\s>]+)""",
-    re.IGNORECASE)
-
-
-def external_references(page: str) -> list[str]:
-    """URLs the page would load from the network: ``src=``/``href=`` attributes, CSS ``url()``,
-    ``fetch``/``import`` of absolute or protocol-relative http(s) URLs.
-
-    Namespace strings and licence comments (``xmlns="http://..."`` in Collada data, URLs in the
-    viewer bundle's comments) are not loads and are not reported.
-    """
-    return sorted(set(_LOADING.findall(page)))
-
-
-# --------------------------------------------------------------------------- live viewer
-
-class LiveViewer:
-    """meshcat's server on loopback (127.0.0.1) in a background thread, plus a connected
-    :class:`meshcat.Visualizer`.
-
-    meshcat 0.3.2's own server listens on every interface and its ``Visualizer.close`` raises;
-    this one binds the web server and the ZeroMQ socket to ``127.0.0.1`` only, and
-    :meth:`close` shuts both down. Use as a context manager.
-    """
-
-    def __init__(self, host: str = LOOPBACK) -> None:
-        if host not in ("127.0.0.1", "::1", "localhost"):
-            raise ConfigError(f"the live viewer binds to loopback only, not {host!r}")
-        self.host = host
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self._bridge: Any = None
-        self._servers: list[Any] = []
-        self._thread = threading.Thread(target=self._serve, name="ioext-meshcat", daemon=True)
-        self._thread.start()
-        if not self._ready.wait(timeout=30):
-            raise SimulationError("the meshcat server did not start within 30 s")
-        if self._error is not None:
-            raise SimulationError(f"the meshcat server did not start: {self._error}")
-        import meshcat
-
-        with contextlib.redirect_stdout(io.StringIO()):   # meshcat prints the URL itself
-            self.visualizer = meshcat.Visualizer(zmq_url=self.zmq_url)
-
-    def _serve(self) -> None:
-        import asyncio
-
-        import tornado.web
-        from meshcat.servers import zmqserver
-
-        servers = self._servers
-        host = self.host
-
-        class LoopbackApplication(tornado.web.Application):
-            def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:
-                server = super().listen(port, address=host, **kwargs)
-                servers.append(server)
-                return server
-
-        class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
-            def make_app(self) -> tornado.web.Application:
-                return LoopbackApplication([
-                    (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
-                     {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
-                    (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
-                ])
-
-        loop = asyncio.new_event_loop()
-        asyncio.set_event_loop(loop)
-        try:
-            with contextlib.redirect_stderr(io.StringIO()):   # "Port in use, trying another"
-                self._bridge = LoopbackBridge(host=host)
-        except BaseException as exc:  # reported to the caller by __init__
-            self._error = exc
-            self._ready.set()
-            loop.close()
-            return
-        self._ready.set()
-        try:
-            self._bridge.run()
-        finally:
-            loop.close()
-
-    @property
-    def web_url(self) -> str:
-        """The viewer page (``http://127.0.0.1:<port>/static/``)."""
-        return self._bridge.web_url
-
-    @property
-    def zmq_url(self) -> str:
-        """The ZeroMQ command socket (``tcp://127.0.0.1:<port>``)."""
-        return self._bridge.zmq_url
-
-    @property
-    def running(self) -> bool:
-        """True until :meth:`close` has stopped the server."""
-        return self._thread.is_alive()
-
-    def addresses(self) -> list[tuple[str, int]]:
-        """(host, port) of every listening web socket (empty once closed)."""
-        return [sock.getsockname()[:2] for server in self._servers
-                for sock in server._sockets.values() if sock.fileno() != -1]
-
-    def close(self) -> None:
-        """Stop the server and disconnect (idempotent)."""
-        if not self._thread.is_alive():
-            return
-        with contextlib.suppress(Exception):
-            self.visualizer.window.zmq_socket.close(linger=0)
-        bridge = self._bridge
-
-        def shutdown() -> None:
-            for server in self._servers:
-                server.stop()
-            bridge.zmq_stream.close()
-            bridge.ioloop.stop()
-
-        bridge.ioloop.add_callback(shutdown)
-        self._thread.join(timeout=10)
-
-    def __enter__(self) -> LiveViewer:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    def show(self, runs: Sequence[Any], *, options: PlaybackOptions | None = None,
-             platform_loader: Callable[[str | None], Any] | None = None) -> SceneLayout:
-        """Draw ``runs`` (as for :func:`write_playback_html`) in the live viewer."""
-        prepared = [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
-        return build_scene(self.visualizer, prepared, _platforms(prepared, platform_loader),
-                           options)

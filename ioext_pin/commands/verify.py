@@ -1,0 +1,122 @@
+"""``ioext verify [PLATFORM] [--json] [--out DIR] [--quick]``: linear verification (python-control).
+
+Prints the designed error poles, the poles of the exact linearization of the simulator's closed
+loop (hover and Scenario-1 points), the match error, the finite-difference cross-check, the
+unobservable modes, the mass-mismatch stability boundary, the steady-state error predicted vs
+simulated, and the tip-velocity zeros of Quad and Quad-IO. ``PLATFORM`` is the true plant
+(default: the bundled nominal Quad-IO, the controllers' own model).
+
+Files written into ``DIR`` (default ``./verify-output``), names stable for the report:
+``verify.json`` (the ``--json`` object), ``verify.npz`` (pole arrays: ``<loop>_dm``,
+``<loop>_mass_poles``, ``<loop>_norms``, ``<loop>_inertia_poles``, ``<loop>_designed``) and
+the figures of :data:`ioext_pin.linear.plots.FIGURES`: ``designed_responses.png``, ``poles.png``,
+``mass_migration.png``, ``inertia_migration.png``, ``steady_state.png``, ``zeros.png``.
+
+Exit code 0 when every designed pole is matched and every loop is stable, 1 otherwise, 2 for
+bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+NAME = "verify"
+HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
+
+EXIT_FAILED = 1
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("platform", nargs="?", default=None,
+                        help="true plant's platform file (TOML); default: the bundled Quad-IO")
+    parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    parser.add_argument("--out", default="verify-output", metavar="DIR",
+                        help="folder for verify.json, verify.npz and the PNG figures "
+                             "(default: ./verify-output)")
+    parser.add_argument("--quick", action="store_true",
+                        help="coarse robustness grids (smoke runs); same pole match and zeros")
+
+
+def _fmt(pairs: list[list[float]]) -> str:
+    return ", ".join(f"{re:.4g}{im:+.4g}j" if abs(im) > 1e-12 else f"{re:.4g}" for re, im in pairs)
+
+
+def summary(report: dict[str, Any]) -> str:
+    """Human-readable summary of a verification report."""
+    lines = [f"platform (true plant): {report['platform']}"]
+    for label, loop in report["loops"].items():
+        rob = loop["robustness"]
+        b, bx = rob["mass_mismatch_boundary"], rob["mass_mismatch_boundary_extended"]
+        lines += [
+            f"[{label}]",
+            f"  designed poles      : {_fmt(loop['designed_poles'])}",
+            f"  linearization (hover): {_fmt(loop['linearization_poles'])}",
+            f"  match error         : {loop['match_error']:.3g} over {len(loop['points'])} points "
+            f"(spread {max(p['match_spread'] for p in loop['points']):.3g}, structure "
+            f"{loop['structure_error']:.3g})",
+            f"  control.linearize   : relative error {loop['crosscheck_error']:.3g}",
+            "  unobservable modes  : " + (", ".join(
+                f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'])})"
+                for m in loop["unobservable_modes"]) or "none")
+            + f"  [PBH {loop['unobservable_dimension_pbh']}, "
+              f"obsv {loop['unobservable_dimension_obsv']}]",
+            "  other modes         : " + (", ".join(
+                f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'][:6])})"
+                for m in loop["remaining_modes"] if not m["unobservable"]) or "none"),
+            f"  mass mismatch       : "
+            + ("stable over dm in [-0.5, 0.5]" if b["stable_over_range"] else
+               f"unstable at dm = {b['lower']} / {b['upper']}")
+            + f" (max Re {b['max_real_part']:.3g} at dm = {b['argmax']:g}); |dm| < 0.95: "
+            + f"boundary lower {bx['lower']}, upper {bx['upper']}",
+            f"  inertia mismatch    : max Re {rob['inertia_mismatch']['max_real_part']:.3g} "
+            f"over ||dJ|| <= 0.5",
+            "  vz steady state     : " + ", ".join(
+                f"dm {r['delta_m']:+g}: pred {r['predicted']:.4f} / sim {r['simulated']:.4f}"
+                for r in rob["steady_state_vz"]),
+        ]
+    for kind, z in report["zeros"].items():
+        lines.append(f"[zeros {kind}, tip {report['zeros_tip']}] "
+                     f"{_fmt(z['zeros']) or 'none'}; non-minimum phase: "
+                     f"{_fmt(z['nonminimum_phase']) or 'none'}")
+    for dz, entry in report["zeros_tip_height_sweep"].items():
+        lines.append(f"  tip height {dz} m: quad {_fmt(entry['quad']['zeros']) or 'none'}; "
+                     f"quad-io {_fmt(entry['quad-io']['zeros']) or 'none'}")
+    lines.append(f"verdict: {'PASSED' if report['passed'] else 'FAILED'} (match error "
+                 f"{report['match_error']:.3g} <= {report['tolerances']['match']:g}, cross-check "
+                 f"{report['crosscheck_error']:.3g} <= {report['tolerances']['crosscheck']:g}, "
+                 f"stable: {report['stable']})")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.linear.plots import write_figures
+    from ioext_pin.linear.verification import verify
+
+    if args.platform is not None and not Path(args.platform).is_file():
+        raise ConfigError(f"platform file not found: {args.platform}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report, arrays = verify(args.platform, quick=args.quick,
+                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
+    paths = write_figures(arrays, out)
+    report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
+    npz = {}
+    for label in report["loops"]:
+        a = arrays[label]
+        key = label.replace("+", "_").replace("-", "_")
+        npz.update({f"{key}_dm": a["dm"], f"{key}_mass_poles": a["mass_poles"],
+                    f"{key}_norms": a["norms"], f"{key}_inertia_poles": a["inertia_poles"],
+                    f"{key}_designed": a["designed"]})
+    np.savez(out / "verify.npz", **npz)
+    text = json.dumps(report, indent=2, allow_nan=False)
+    (out / "verify.json").write_text(text)
+    print(text if args.json else summary(report) + f"\nfiles in {out}/: "
+          + ", ".join(report["files"]))
+    return 0 if report["passed"] else EXIT_FAILED

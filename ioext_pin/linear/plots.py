@@ -1,0 +1,172 @@
+"""Figures of the linear verification (matplotlib, Agg), written next to ``verify.json``.
+
+File names are stable (the one-page report reads them): see :data:`FIGURES`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["FIGURES", "write_figures"]
+
+#: file name -> what it shows
+FIGURES = {
+    "designed_responses.png": "designed error dynamics: initial-error and step-disturbance "
+                              "responses, with and without integral action",
+    "poles.png": "designed poles vs eigenvalues of the exact linearization (hover and "
+                 "Scenario-1 points), per loop",
+    "mass_migration.png": "pole migration under mass mismatch dm in [-0.5, 0.5] and the largest "
+                          "real part over |dm| < 0.95",
+    "inertia_migration.png": "pole migration under inertia mismatch ||dJ|| <= 0.5 (seeded "
+                             "directions)",
+    "steady_state.png": "vz steady-state error under mass mismatch: predicted (linearization) "
+                        "vs simulated",
+    "zeros.png": "tip-velocity task: transmission zeros at hover, Quad vs Quad-IO, for the tool "
+                 "tip and for tips moved vertically",
+}
+_LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
+
+
+def _responses(fig: Any, arrays: dict[str, Any]) -> None:
+    t = np.linspace(0.0, 6.0, 601)
+    axes = fig.subplots(2, 2)
+    for label in ("quad-io", "quad-io+integral", "quad"):
+        designed = arrays[label]["responses"]
+        names = designed.gains.output_names
+        init = designed.initial(t)
+        step = designed.step(t)
+        for col, out in enumerate(("vx", "psi")):
+            i = names.index(out)
+            style = dict(color=_LOOP_COLORS[label], label=label)
+            axes[0, col].plot(t, np.asarray(init.outputs)[i], **style)
+            axes[1, col].plot(t, np.asarray(step.outputs)[i, i], **style)
+            axes[0, col].set_title(f"e_{out}: initial error 1")
+            axes[1, col].set_title(f"e_{out}: unit step disturbance on {out}^(r)")
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend()
+
+
+def _poles(fig: Any, arrays: dict[str, Any]) -> None:
+    labels = ("quad-io", "quad-io+integral", "quad")
+    axes = fig.subplots(1, len(labels))
+    for ax, label in zip(axes, labels):
+        data = arrays[label]
+        for k, (poles, name) in enumerate(zip(data["points"], data["point_labels"])):
+            ax.plot(poles.real, poles.imag, "o", ms=9 - k, mfc="none", alpha=0.7,
+                    label=name if k < 2 else None)
+        d = data["designed"]
+        ax.plot(d.real, d.imag, "kx", ms=9, label="designed")
+        ax.set_title(label)
+        ax.set_xlabel("Re [1/s]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("Im [1/s]")
+    axes[0].legend(fontsize=7)
+
+
+def _mass(fig: Any, arrays: dict[str, Any]) -> None:
+    import matplotlib.pyplot as plt
+
+    labels = ("quad-io", "quad-io+integral", "quad")
+    axes = fig.subplots(2, len(labels))
+    for col, label in enumerate(labels):
+        data = arrays[label]
+        dm, poles = data["dm"], data["mass_poles"]
+        ax = axes[0, col]
+        sc = None
+        for j in range(poles.shape[1]):
+            sc = ax.scatter(poles[:, j].real, poles[:, j].imag, c=dm, cmap="coolwarm", s=10)
+        ax.plot(data["designed"].real, data["designed"].imag, "kx")
+        ax.set_title(f"{label}: poles vs dm")
+        ax.set_xlabel("Re [1/s]")
+        ax.grid(True, alpha=0.3)
+        if sc is not None:
+            plt.colorbar(sc, ax=ax, label="dm")
+        ax = axes[1, col]
+        ax.plot(data["dm_extended"], data["max_re_extended"], color=_LOOP_COLORS[label])
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.axvspan(-0.5, 0.5, color="0.9")
+        ax.set_xlabel("dm")
+        ax.set_ylabel("max Re [1/s]")
+        ax.grid(True, alpha=0.3)
+
+
+def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
+    import matplotlib.pyplot as plt
+
+    labels = ("quad-io", "quad-io+integral", "quad")
+    axes = fig.subplots(1, len(labels))
+    for ax, label in zip(axes, labels):
+        data = arrays[label]
+        poles, norms = data["inertia_poles"], data["norms"]
+        sc = None
+        for d in range(poles.shape[0]):
+            for j in range(poles.shape[2]):
+                sc = ax.scatter(poles[d, :, j].real, poles[d, :, j].imag, c=norms,
+                                cmap="viridis", s=8)
+        ax.plot(data["designed"].real, data["designed"].imag, "kx")
+        ax.set_title(f"{label}: poles vs ||dJ||")
+        ax.set_xlabel("Re [1/s]")
+        ax.grid(True, alpha=0.3)
+        if sc is not None:
+            plt.colorbar(sc, ax=ax, label="||dJ||")
+
+
+def _steady(fig: Any, arrays: dict[str, Any]) -> None:
+    ax = fig.subplots(1, 1)
+    for label in ("quad-io", "quad-io+integral", "quad"):
+        rows = arrays[label]["steady"]
+        dm = [r["delta_m"] for r in rows]
+        c = _LOOP_COLORS[label]
+        ax.plot(dm, [r["predicted"] for r in rows], "-", color=c, label=f"{label} predicted")
+        ax.plot(dm, [r["simulated"] for r in rows], "o", color=c, mfc="none",
+                label=f"{label} simulated")
+    ax.set_xlabel("mass mismatch dm")
+    ax.set_ylabel("steady-state e_vz [m/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
+    zeros, sweep = arrays["zeros"], arrays["zeros_sweep"]
+    axes = fig.subplots(1, len(zeros))
+    for ax, (kind, z) in zip(axes, zeros.items()):
+        tip = ", ".join(f"{v:g}" for v in z.tip)
+        ax.plot(z.zeros.real, z.zeros.imag, "ko", ms=10, mfc="none",
+                label=f"tip [{tip}]: {z.zeros.size} zeros")
+        for k, (dz, entry) in enumerate(sweep.items()):
+            zz = entry[kind].zeros
+            ax.plot(zz.real, zz.imag, "os^v"[k % 4], label=f"tip z = {dz} m: {zz.size} zeros")
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_title(f"{kind}: tip-velocity transmission zeros at hover")
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [1/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+
+
+_WRITERS = {"designed_responses.png": (_responses, (10, 7)), "poles.png": (_poles, (14, 4.5)),
+            "mass_migration.png": (_mass, (15, 8)), "inertia_migration.png": (_inertia, (15, 4.5)),
+            "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
+
+
+def write_figures(arrays: dict[str, Any], out: Path) -> list[Path]:
+    """Write every figure of :data:`FIGURES` into ``out``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for name, (draw, size) in _WRITERS.items():
+        fig = plt.figure(figsize=size, layout="constrained")
+        draw(fig, arrays)
+        path = Path(out) / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,233 @@
+"""The whole linear verification of ``ioext verify``: numbers (JSON-ready) and arrays for the plots.
+
+Loops analysed (all built by :class:`~ioext_pin.linear.loop.ClosedLoop` from the simulator):
+``"quad-io"`` (paper gains), ``"quad-io+integral"`` (integral action on every output) and
+``"quad"`` (commercial platform alone, internal gains). For each: the designed error poles and
+damping, the exact linearization in error coordinates at hover and at points of the noise-free
+Scenario-1 trajectory (states from :func:`ioext_pin.sim.simulate.simulate`), the pole match,
+the finite-difference cross-check (``control.linearize`` of ``nlsys`` / ``error_nlsys``), the
+remaining modes with their observability, and the robustness study (mass and inertia mismatch,
+steady-state error predicted vs simulated). Then the tip-velocity zeros of both platforms.
+
+Verdict: ``passed`` when every loop matches its designed poles to ``MATCH_TOL`` at every point,
+the finite-difference cross-check agrees to ``CROSSCHECK_TOL`` and every loop is stable at the
+nominal parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from ioext_pin.linear import modes as M
+from ioext_pin.linear import robustness as R
+from ioext_pin.linear.loop import ClosedLoop, hover_reference
+from ioext_pin.linear.zeros import tip_zeros
+from ioext_pin.model import bundled_platform, load_platform
+from ioext_pin.sim.scenario import Scenario, load_scenario
+from ioext_pin.tracking import characteristic_polynomial
+
+__all__ = ["verify", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL", "TRAJECTORY_TIMES", "crosscheck"]
+
+#: loop label -> (controller kind, integral action)
+LOOPS: dict[str, tuple[str, bool]] = {"quad-io": ("quad-io", False),
+                                      "quad-io+integral": ("quad-io", True),
+                                      "quad": ("quad", False)}
+MATCH_TOL = 1e-6
+CROSSCHECK_TOL = 1e-5
+#: finite-difference step of the cross-check (control.linearize's default)
+FD_STEP = 1e-6
+TRAJECTORY_TIMES = (0.0, 5.0, 10.0, 20.0, 30.0)
+STEADY_DM = (-0.2, -0.1, 0.1, 0.2)
+TIP_HEIGHTS = (-0.2, -0.1, 0.1, 0.2)
+
+
+def _relative_error(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+
+
+def _central(sys: control.NonlinearIOSystem, x: np.ndarray, t: float,
+             step: float) -> control.StateSpace:
+    """``control.linearize`` with steps ``+step`` and ``-step`` averaged: central differences."""
+    fwd = control.linearize(sys, x, [0.0], t=t, eps=step)
+    bwd = control.linearize(sys, x, [0.0], t=t, eps=-step)
+    return control.StateSpace(0.5 * (fwd.A + bwd.A), 0.5 * (fwd.B + bwd.B),
+                              0.5 * (fwd.C + bwd.C), 0.5 * (fwd.D + bwd.D))
+
+
+def crosscheck(loop: ClosedLoop, X: np.ndarray, t: float, *,
+               step: float = FD_STEP) -> dict[str, float]:
+    """Finite differences (``control.linearize`` of :meth:`ClosedLoop.nlsys` and
+    :meth:`ClosedLoop.error_nlsys`, steps ``+-step`` averaged, i.e. central differences) vs
+    CasADi AD at ``(X, t)``: relative max-norm errors of ``dF/dX`` (state chart) and of
+    ``A_xi``, ``b_xi``, ``C_xi`` (error coordinates)."""
+    FX, _ = loop.jacobian(X, t)
+    fd = _central(loop.nlsys(), X, t, step)
+    lin = loop.linearize(X, t)
+    xi, _ = loop.coordinates(X, t)
+    fde = _central(loop.error_nlsys(X, t), xi, t, step)
+    return {"F_X": _relative_error(fd.A, FX), "A_xi": _relative_error(fde.A, lin.A),
+            "b_xi": _relative_error(fde.B, lin.b), "C_xi": _relative_error(fde.C, lin.C)}
+
+
+def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    from ioext_pin.sim.simulate import simulate
+
+    run = simulate(scenario.replace(noise=False, ref_perturbation=False,
+                                    duration=max(TRAJECTORY_TIMES)), controller=kind)
+    idx = [int(np.argmin(np.abs(run.t - t))) for t in TRAJECTORY_TIMES]
+    return run.t[idx], run.x[idx]
+
+
+def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Any,
+                 progress: Callable[[str], None], quick: bool
+                 ) -> tuple[dict[str, Any], dict[str, Any]]:
+    base = scenario.replace(integral=integral)
+    hover = ClosedLoop(kind, base.replace(reference=hover_reference()), platform)
+    moving = ClosedLoop(kind, base, platform)
+    designed = hover.designed.poles
+    progress(f"{label}: linearizing")
+    X0 = hover.hover_state()
+    points = [hover.linearize(X0, 0.0, label="hover")]
+    times, states = _trajectory(base, kind)
+    nz = moving.law.n_integral
+    for t, x in zip(times, states):
+        X = np.concatenate([x, np.zeros(nz)])
+        points.append(moving.linearize(X, float(t), label=f"scenario1 t = {t:g} s"))
+    rows = []
+    for lin in points:
+        match = M.match_poles(designed, np.linalg.eigvals(lin.A))
+        ne = lin.n_error
+        rows.append({"label": lin.label, "t": lin.t, "match_error": match.error,
+                     "match_spread": match.spread,
+                     "structure_error": float(np.max(np.abs(lin.A[:ne, :ne]
+                                                            - hover.designed.system.A))),
+                     "poles": M.complex_pairs(lin.poles)})
+    hover_lin = points[0]
+    hover_match = M.match_poles(designed, np.linalg.eigvals(hover_lin.A))
+    modes = M.remaining_modes(hover_lin, hover_match, hover.state_names)
+    progress(f"{label}: finite-difference cross-check")
+    checks = {"hover": crosscheck(hover, X0, 0.0),
+              "trajectory": crosscheck(moving, points[2].X, points[2].t)}
+    progress(f"{label}: robustness")
+    dms = np.linspace(-0.5, 0.5, 5 if quick else 21)
+    mass_poles = R.mass_migration(hover, dms)
+    f = lambda s: R.max_real_part(hover, s)  # noqa: E731
+    grid = 5 if quick else 21
+    boundary = R.stability_boundary(f, -0.5, 0.5, grid=grid)
+    extended = R.stability_boundary(f, -0.95, 0.95, grid=grid)
+    rng = np.random.default_rng(0)
+    from ioext_pin.sim.simulate import random_symmetric_direction
+
+    directions = np.array([random_symmetric_direction(rng) for _ in range(2 if quick else 6)])
+    norms = np.linspace(0.0, 0.5, 3 if quick else 11)
+    inertia_poles = R.inertia_migration(hover, norms, directions)
+    vz = hover.output_names.index("vz")
+    steady = []
+    for dm in STEADY_DM[1:3] if quick else STEADY_DM:
+        steady.append({"delta_m": dm,
+                       "predicted": float(R.predicted_steady_state_error(hover, dm)[vz]),
+                       "equilibrium": float(R.equilibrium_steady_state_error(hover, dm)[vz]),
+                       "simulated": float(R.simulated_steady_state_error(base, kind, dm)[vz])})
+    nominal_max_re = float(np.max(R.mismatch_poles(hover).real))
+    report = {
+        "controller": kind, "integral": integral,
+        "designed_poles": M.complex_pairs(designed),
+        "damping": hover.designed.damping(),
+        "designed_polynomials": {n: characteristic_polynomial(g, li).tolist() for n, g, li in
+                                 zip(hover.gains.output_names, hover.gains.gains,
+                                     hover.gains.integral)},
+        "linearization_poles": M.complex_pairs(hover_lin.poles),
+        "points": rows,
+        "match_error": max(r["match_error"] for r in rows),
+        "structure_error": max(r["structure_error"] for r in rows),
+        "crosscheck": checks,
+        "crosscheck_error": max(max(c.values()) for c in checks.values()),
+        "remaining_modes": [m.to_dict() for m in modes],
+        "unobservable_modes": [m.to_dict() for m in modes if m.unobservable],
+        "unobservable_dimension_pbh": sum(m.dimension for m in modes if m.unobservable),
+        "unobservable_dimension_obsv": M.unobservable_dimension(hover_lin.A, hover_lin.C),
+        "nominal_max_real_part": nominal_max_re,
+        "stable": nominal_max_re < 0.0,
+        "robustness": {
+            "mass_mismatch_boundary": boundary.to_dict(),
+            "mass_mismatch_boundary_extended": extended.to_dict(),
+            "inertia_mismatch": {"norms": norms.tolist(), "directions": directions.tolist(),
+                                 "seed": 0,
+                                 "max_real_part": float(np.max(inertia_poles.real)),
+                                 "stable": bool(np.max(inertia_poles.real) < 0.0)},
+            "steady_state_vz": steady,
+        },
+    }
+    extended_dm = np.linspace(-0.95, 0.95, 9 if quick else 39)
+    arrays = {"designed": designed, "points": [lin.poles for lin in points],
+              "point_labels": [lin.label for lin in points], "dm": dms, "mass_poles": mass_poles,
+              "norms": norms, "inertia_poles": inertia_poles,
+              "dm_extended": extended_dm,
+              "max_re_extended": np.array([f(float(s)) for s in extended_dm]),
+              "steady": steady, "responses": hover.designed}
+    return report, arrays
+
+
+def verify(platform_path: str | Path | None = None, *, quick: bool = False,
+           progress: Callable[[str], None] = lambda message: None
+           ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run the full verification; returns ``(report, arrays)`` (report JSON-ready).
+
+    Parameters
+    ----------
+    platform_path : the TRUE plant's platform file (default: the bundled nominal Quad-IO, i.e.
+        the controllers' own model: the exact-model check). Another platform is a model mismatch.
+    quick : coarse robustness grids (smoke runs and tests); the pole match, cross-check, modes
+        and zeros are the same.
+    progress : called with a short message before each stage.
+    """
+    from ioext_pin.quadrotor import build_problem
+
+    scenario = load_scenario("scenario1")
+    if platform_path is not None:
+        scenario = scenario.replace(platform=str(Path(platform_path).resolve()))
+    platform = load_platform(scenario.platform_path)
+    loops, arrays = {}, {}
+    for label, (kind, integral) in LOOPS.items():
+        loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, platform,
+                                                   progress, quick)
+    progress("zeros of the tip-velocity task")
+    tool = platform if platform.tip is not None else load_platform(bundled_platform("quad_io_tool"))
+    problem = build_problem(tool)
+    zeros = {kind: tip_zeros(problem, tool, kind) for kind in ("quad", "quad-io")}
+    sweep = {}
+    for dz in TIP_HEIGHTS:
+        moved = dataclasses.replace(tool, tip=np.array([tool.tip[0], tool.tip[1], dz]))
+        sweep[f"{dz:g}"] = {k: tip_zeros(problem, moved, k) for k in ("quad", "quad-io")}
+    main = loops["quad-io"]
+    match_error = max(r["match_error"] for r in loops.values())
+    cross = max(r["crosscheck_error"] for r in loops.values())
+    stable = all(r["stable"] for r in loops.values())
+    report = {
+        "platform": str(scenario.platform_path),
+        "designed_poles": main["designed_poles"],
+        "linearization_poles": main["linearization_poles"],
+        "match_error": match_error,
+        "crosscheck_error": cross,
+        "unobservable_modes": main["unobservable_modes"],
+        "robustness": main["robustness"],
+        "zeros": {k: z.to_dict() for k, z in zeros.items()},
+        "zeros_tip": tool.tip.tolist(),
+        "zeros_platform": str(tool.platform_file),
+        "zeros_tip_height_sweep": {dz: {k: z.to_dict() for k, z in entry.items()}
+                                   for dz, entry in sweep.items()},
+        "loops": loops,
+        "tolerances": {"match": MATCH_TOL, "crosscheck": CROSSCHECK_TOL},
+        "stable": stable,
+        "quick": quick,
+        "passed": bool(match_error <= MATCH_TOL and cross <= CROSSCHECK_TOL and stable),
+    }
+    arrays["zeros"] = zeros
+    arrays["zeros_sweep"] = sweep
+    return report, arrays

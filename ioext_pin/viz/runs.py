@@ -1,0 +1,154 @@
+"""Saved runs reduced to what playback draws, and the keyframe decimation of their timeline.
+
+A run file (the NPZ written by :meth:`~ioext_pin.sim.result.SimResult.save`) becomes a
+:class:`PlaybackRun`: body-origin pose, tool tip, contact force, auxiliary thrusts, the reference
+path (the integral of the desired velocity from the initial position) and the contact wall, all
+in the world frame. :func:`frame_indices` picks the saved samples shown as keyframes, so every
+keyframe of an animation is a saved sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError, SimulationError
+
+__all__ = ["PlaybackRun", "playback_run", "as_playback_runs", "run_platforms", "frame_indices"]
+
+_CONTROLLER_LABELS = {"quad-io": "Quad-IO", "quad": "Quad"}
+
+
+@dataclass(frozen=True)
+class PlaybackRun:
+    """One saved run reduced to what playback draws (world frame, SI units).
+
+    Attributes
+    ----------
+    label : name shown in the legend (controller, else file name).
+    t : (N,) sample times (s), strictly increasing.
+    position : (N, 3) body-origin position (m).
+    rpy : (N, 3) roll, pitch, yaw (rad); ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+    tip : (N, 3) tool-tip position (m).
+    contact_force : (N, 3) force on the robot at the tool tip (N).
+    aux_thrust : (N, n_aux) auxiliary rotor thrusts (N).
+    reference : (N, 3) reference path: initial position plus the integral of the desired
+        velocity (m).
+    wall : ``(normal (3,), offset)`` of the wall ``normal . p = offset``, or ``None``.
+    platform_file : platform file named by the run's configuration, or ``None``.
+    status : the run's status string.
+    """
+
+    label: str
+    t: np.ndarray
+    position: np.ndarray
+    rpy: np.ndarray
+    tip: np.ndarray
+    contact_force: np.ndarray
+    aux_thrust: np.ndarray
+    reference: np.ndarray
+    wall: tuple[np.ndarray, float] | None
+    platform_file: str | None
+    status: str
+
+    @property
+    def duration(self) -> float:
+        """Length of the run (s)."""
+        return float(self.t[-1] - self.t[0])
+
+
+def playback_run(result: Any, label: str | None = None) -> PlaybackRun:
+    """Prepare a run for playback.
+
+    Parameters
+    ----------
+    result : a :class:`~ioext_pin.sim.result.SimResult` or the path of a run file (NPZ).
+    label : legend name; default the controller ("Quad-IO", "Quad"), else the file stem.
+
+    Raises
+    ------
+    SimulationError
+        The file is not a run file, has fewer than two samples, or its time is not increasing.
+    """
+    from ioext_pin.sim.result import SimResult
+
+    source = None
+    if not isinstance(result, SimResult):
+        source = Path(result)
+        result = SimResult.load(source)
+    where = f"{source}: " if source is not None else ""
+    t = np.asarray(result.t, dtype=float)
+    if len(t) < 2:
+        raise SimulationError(f"{where}a run needs at least two samples to play, got {len(t)}")
+    if not np.all(np.diff(t) > 0):
+        raise SimulationError(f"{where}sample times are not strictly increasing")
+    names = tuple(result.state_names)
+    try:
+        cols = [names.index(n) for n in ("px", "py", "pz", "phi", "theta", "psi")]
+    except ValueError:
+        raise SimulationError(f"{where}state_names lack px/py/pz/phi/theta/psi") from None
+    x = np.asarray(result.x, dtype=float)
+    position, rpy = x[:, cols[:3]], x[:, cols[3:]]
+    vd = np.asarray(result.yd, dtype=float)[:, :3]
+    steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
+    reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    config = dict(result.config)
+    wall = config.get("wall")
+    if wall is not None:
+        normal = np.asarray(wall["normal"], dtype=float)
+        wall = (normal / np.linalg.norm(normal), float(wall["offset"]))
+    controller = config.get("controller")
+    if label is None:
+        label = _CONTROLLER_LABELS.get(controller, controller) or (
+            source.stem if source is not None else "run")
+    return PlaybackRun(
+        label=str(label), t=t, position=position, rpy=rpy,
+        tip=np.asarray(result.tip_position, dtype=float),
+        contact_force=np.asarray(result.contact_force, dtype=float),
+        aux_thrust=np.asarray(result.aux_thrust, dtype=float).reshape(len(t), -1),
+        reference=reference, wall=wall,
+        platform_file=config.get("platform"), status=str(result.status),
+    )
+
+
+def as_playback_runs(runs: Sequence[Any]) -> list[PlaybackRun]:
+    """``runs`` (run files, :class:`~ioext_pin.sim.result.SimResult` or :class:`PlaybackRun`
+    objects) as :class:`PlaybackRun` objects, in order."""
+    return [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
+
+
+def run_platforms(runs: Sequence[PlaybackRun],
+                  loader: Callable[[str | None], Any] | None = None) -> list[Any]:
+    """The Platform flown in each run (same order), each platform file loaded once.
+
+    Parameters
+    ----------
+    runs : prepared runs.
+    loader : maps a run's platform file (or ``None``) to a Platform; default
+        :func:`ioext_pin.model.load_platform` (``None`` = the bundled Quad-IO).
+    """
+    if loader is None:
+        from ioext_pin.model import load_platform as loader
+    cache: dict[str | None, Any] = {}
+    for run in runs:
+        if run.platform_file not in cache:
+            cache[run.platform_file] = loader(run.platform_file)
+    return [cache[r.platform_file] for r in runs]
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of the samples shown at ``fps`` frames per second of run time.
+
+    The first sample at or after each multiple of ``1/fps``, plus the last sample, so the
+    animation starts and ends with the run and every keyframe is a saved sample.
+    """
+    if not fps > 0:
+        raise ConfigError(f"frame rate must be positive, got {fps}")
+    t = np.asarray(t, dtype=float)
+    grid = t[0] + np.arange(0.0, t[-1] - t[0], 1.0 / fps)
+    idx = np.searchsorted(t, grid, side="left")
+    return np.unique(np.r_[idx[idx < len(t)], len(t) - 1])

@@ -1,0 +1,109 @@
+"""``ioext simulate``: exit codes, JSON keys, files, Monte-Carlo through both executors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ioext_pin.cli import main
+from ioext_pin.sim.result import OUTPUT_NAMES, SimResult
+
+SHORT = ["--set", "duration=2"]
+
+
+def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
+                                         tmp_path: Path) -> None:
+    code = main(["simulate", "scenario2", *SHORT, "--set", "wall.offset=2.5", "--seed", "4",
+                 "--json", "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [r["controller"] for r in data["runs"]] == ["quad", "quad-io"]
+    for run in data["runs"]:
+        assert run["status"].startswith(("completed", "diverged"))
+        assert run["t_end"] == pytest.approx(2.0)
+        assert set(run["errors"]) == set(OUTPUT_NAMES)
+        for stats in run["errors"].values():
+            assert set(stats) == {"mean", "std", "mean_last_10s"}
+        assert run["peak_contact_force"] > 0.0 and run["seed"] == 4
+    saved = SimResult.load(tmp_path / "scenario2_quad-io.npz")
+    assert saved.config["seed"] == 4 and saved.config["wall"]["offset"] == 2.5
+    assert (tmp_path / "scenario2_quad.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "summary.json").read_text())["runs"] == data["runs"]
+
+
+def test_one_screen_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "scenario1", *SHORT, "--set", "controller=quad"]) == 0
+    out = capsys.readouterr().out
+    assert "scenario1" in out and "quad " in out and "completed" in out
+    assert len(out.splitlines()) < 25
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["simulate", "scenario1", "--set", "nope=1"], "unknown key 'nope'"),
+    (["simulate", "scenario1", "--set", "mass_mismatch=2"], "|dm| < 1"),
+    (["simulate", "missing.toml"], "scenario file not found"),
+    (["simulate", "scenario1", "--set", "duration"], "KEY=VALUE"),
+])
+def test_bad_input_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str],
+                          message: str) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ioext: error:") and message in err and "\n" not in err
+
+
+def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["simulate", "scenario1", "--set", "duration=1", "--set", "mass_mismatch=0.2",
+                 "--set", "inertia_mismatch=0.2", "--mc", "4", "--workers", "2", "--seed", "7",
+                 "--json"])
+    assert code == 0
+    captured = capsys.readouterr()
+    runs = json.loads(captured.out)["runs"]
+    assert [r["seed"] for r in runs] == [7, 8, 9, 10]
+    dm = np.array([r["mass_mismatch"] for r in runs])
+    assert np.all(np.abs(dm) <= 0.2) and len(set(dm)) == 4
+    assert all(np.linalg.norm(r["delta_J"], 2) <= 0.2 + 1e-12 for r in runs)
+    assert "runs" in captured.err                   # the progress bar went to stderr
+
+
+def test_monte_carlo_on_a_local_dask_cluster() -> None:
+    distributed = pytest.importorskip("distributed")
+    from ioext_pin.sim.montecarlo import DaskExecutor, LocalExecutor, run_study
+    from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.sim.studies import monte_carlo_specs
+
+    specs = monte_carlo_specs(load_scenario("scenario1", ["duration=0.5", "mass_mismatch=0.1"]),
+                              3, seed=2)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        on_dask = run_study(specs, DaskExecutor(client))
+    local = run_study(specs, LocalExecutor(1))
+    assert [d.seed for d in on_dask] == [2, 3, 4]
+    for a, b in zip(on_dask, local):
+        assert a.status == b.status == "completed"
+        assert np.array_equal(a.abs_error, b.abs_error)
+
+
+def test_unreachable_scheduler_is_a_config_error() -> None:
+    pytest.importorskip("distributed")
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.sim.montecarlo import DaskExecutor
+
+    with pytest.raises(ConfigError, match="cannot reach Dask scheduler tcp://127.0.0.1:9"):
+        DaskExecutor("tcp://127.0.0.1:9", timeout=1.0)
+
+
+def test_console_script_subprocess(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "ioext_pin", "simulate", "scenario1",
+                           "--set", "duration=0.5", "--json"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["runs"][0]["controller"] == "quad-io"
+    bad = subprocess.run([sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--set",
+                          "dt=-1"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("ioext: error: dt must be")

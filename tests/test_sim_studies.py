@@ -1,0 +1,100 @@
+"""Studies and the analysis scripts (short versions), result helpers."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ioext_pin.sim.montecarlo import LocalExecutor, RunDigest
+from ioext_pin.sim.result import wrap_angle
+from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.studies import aggregate, force_task_scenario, monte_carlo_specs
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "analysis" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_wrap_angle_matches_atan2() -> None:
+    a = np.random.default_rng(0).uniform(-30, 30, 10_000)
+    assert np.allclose(wrap_angle(a), np.arctan2(np.sin(a), np.cos(a)), atol=1e-12)
+
+
+def test_specs_seeds_and_bounds() -> None:
+    s = load_scenario("scenario2", ["mass_mismatch=0.1", "inertia_mismatch=0.3"])
+    specs = monte_carlo_specs(s, 5, seed=3)
+    assert [(sp.controller, sp.seed) for sp in specs[:4]] == [("quad", 3), ("quad-io", 3),
+                                                              ("quad", 4), ("quad-io", 4)]
+    assert all(abs(sp.scenario.mass_mismatch) <= 0.1 for sp in specs)
+    assert all(0 <= sp.scenario.inertia_mismatch <= 0.3 for sp in specs)
+    assert specs[0].scenario == specs[1].scenario           # identical conditions per pair
+    again = monte_carlo_specs(s, 5, seed=3)
+    assert [sp.scenario for sp in again] == [sp.scenario for sp in specs]
+
+
+def test_aggregate_ignores_runs_after_divergence() -> None:
+    t = np.arange(3.0)
+    a = RunDigest("x", "quad-io", 0, "completed", t, np.ones((3, 6)))
+    b_err = np.full((3, 6), 3.0)
+    b_err[2] = np.nan
+    b = RunDigest("x", "quad-io", 1, "diverged at t = 2.000 s: x", t, b_err)
+    agg = aggregate([a, b])
+    assert np.allclose(agg["mean"][:2], 2.0) and np.allclose(agg["std"][:2], 1.0)
+    assert np.allclose(agg["mean"][2], 1.0) and list(agg["count"]) == [2, 2, 1]
+
+
+def test_scenario1_robustness_script_short(tmp_path: Path) -> None:
+    table = _script("scenario1_robustness").main(
+        ["--runs", "2", "--duration", "12", "--workers", "2", "--out", str(tmp_path)])
+    for name in ("scenario1_mass.png", "scenario1_inertia.png", "scenario1_robustness.npz"):
+        assert (tmp_path / name).stat().st_size > 1000
+    meta = json.loads((tmp_path / "scenario1_robustness.json").read_text())
+    assert meta["seed"] == 0 and len(meta["runs_detail"]["mass/integral"]) == 2
+    # mass mismatch: integral action removes the steady vz error; inertia barely matters
+    assert (table["mass/integral"]["vz"]["mean_last_10s"]
+            < 0.5 * table["mass/no integral"]["vz"]["mean_last_10s"])
+    assert (abs(table["inertia/integral"]["vz"]["mean_last_10s"]
+                - table["inertia/no integral"]["vz"]["mean_last_10s"]) < 0.05)
+
+
+def test_force_task_short_quad_io_holds(tmp_path: Path) -> None:
+    """Noise-free force task (perturbations on), shortened: Quad-IO reaches the wall slowly and
+    presses with ~F_des through f2 while staying level; the plain Quad has to roll."""
+    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim.studies import force_task_metrics
+
+    task = force_task_scenario(load_scenario("scenario2"), duration=14.0, start_y=22.0)
+    quad_io = simulate(task, controller="quad-io")
+    quad = simulate(task, controller="quad")
+    m = force_task_metrics(quad_io, task.reference.force, settle=2.0)
+    assert m["t_first_contact"] is not None and m["peak_contact_force"] < 3 * task.reference.force
+    assert abs(m["mean_force"] - task.reference.force) < 0.1 * task.reference.force
+    assert m["max_roll_deg"] < 0.1 and m["max_pitch_deg"] < 0.1
+    assert quad_io.aux_thrust[-1, 1] == pytest.approx(task.reference.force, rel=0.2)
+    assert not force_task_metrics(quad, task.reference.force, settle=2.0)["held"]
+
+
+def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
+    summary = _script("scenario2_contact").main(
+        ["--duration", "6", "--task-duration", "6", "--out", str(tmp_path)])
+    assert {r["controller"] for r in summary["wall"]} == {"quad", "quad-io"}
+    for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv",
+                 "scenario2_quad.npz", "force_task_quad-io.npz"):
+        assert (tmp_path / name).is_file()
+    assert "force_task_with_noise" in json.loads((tmp_path / "scenario2.json").read_text())
+
+
+def test_local_executor_rejects_zero_workers() -> None:
+    from ioext_pin.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        LocalExecutor(0)
