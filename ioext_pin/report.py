@@ -1,14 +1,15 @@
 """The one-page HTML report, assembled from the artifacts other commands write into a folder.
 
 Expected layout of the output folder (each part is optional; a missing part is named in the
-report together with the command that produces it)::
+report together with the command that produces it; the commands are the stages of
+:mod:`ioext_pin.pipeline`, which ``ioext demo`` runs)::
 
-    check.json                      ioext check --json
-    maps/*.png, maps/*.json         ioext map ... --out DIR/maps  (closed_form.json: closed forms)
-    verify/verify.json, verify/*.png  ioext verify --json --out DIR/verify
-    scenario1/*.{png,json,csv}      ioext simulate scenario1 --out DIR/scenario1
-    scenario2/*.{png,json,csv,npz}  ioext simulate scenario2 --out DIR/scenario2
-    playback.html                   ioext play DIR/scenario2/*.npz --html DIR/playback.html
+    check.json                        ioext check --json > DIR/check.json
+    maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps
+    verify/verify.json, verify/*.png  ioext verify --out DIR/verify
+    scenario1/*.{png,json,csv}        ioext simulate scenario1 --study --out DIR/scenario1
+    scenario2/*.{png,json,csv,npz}    ioext simulate scenario2 --study --out DIR/scenario2
+    playback.html                     ioext play DIR/scenario2/*.npz --html DIR/playback.html
 
 Figures are embedded (data URIs), tables are rendered from the JSON/CSV beside them, and the
 playback is shown in an iframe that loads ``playback.html`` from the same folder.
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.pipeline import stage
 
 __all__ = ["Section", "SECTIONS", "build_report", "missing_sections", "REPORT_NAME"]
 
@@ -43,16 +45,20 @@ class Section:
     ----------
     key : anchor name.
     title : heading.
-    command : the command line that regenerates the part (``{out}`` = the output folder).
+    stages : keys of the :mod:`ioext_pin.pipeline` stages that regenerate the part.
     needs : description of the files the part is built from (shown when they are missing).
     render : ``render(out_dir) -> html | None``; ``None`` when the files are missing.
     """
 
     key: str
     title: str
-    command: str
+    stages: tuple[str, ...]
     needs: str
     render: Callable[[Path], str | None]
+
+    def command(self, out: str | Path) -> str:
+        """The command line that regenerates this part into output folder ``out``."""
+        return " && ".join(stage(key).command(out) for key in self.stages)
 
 
 # --------------------------------------------------------------------------- rendering helpers
@@ -236,22 +242,16 @@ def _playback(out: Path) -> str | None:
 
 
 SECTIONS: tuple[Section, ...] = (
-    Section("check", "Condition check (Theorem 1)", "ioext check --json > {out}/check.json",
-            "check.json", _check),
-    Section("maps", "Singularity maps and closed forms",
-            "ioext map --x phi --y theta --out {out}/maps", "maps/*.png, maps/closed_form.json",
-            _maps),
-    Section("verify", "Verification (linearization, poles, robustness, zeros)",
-            "ioext verify --json --out {out}/verify", "verify/verify.json, verify/*.png", _verify),
-    Section("scenario1", "Scenario 1: Lissajous path and robustness",
-            "ioext simulate scenario1 --out {out}/scenario1", "scenario1/*.png|json|csv",
-            _scenario("scenario1")),
-    Section("scenario2", "Scenario 2: wall contact, Quad vs Quad-IO",
-            "ioext simulate scenario2 --out {out}/scenario2", "scenario2/*.png|json|csv",
-            _scenario("scenario2")),
-    Section("playback", "Playback (Scenario 2)",
-            "ioext play {out}/scenario2/*.npz --html {out}/playback.html", "playback.html",
-            _playback),
+    Section("check", "Condition check (Theorem 1)", ("check",), "check.json", _check),
+    Section("maps", "Singularity maps and closed forms", ("maps",),
+            "maps/*.png, maps/closed_form.json", _maps),
+    Section("verify", "Verification (linearization, poles, robustness, zeros)", ("verify",),
+            "verify/verify.json, verify/*.png", _verify),
+    Section("scenario1", "Scenario 1: Lissajous path and robustness", ("scenario1",),
+            "scenario1/*.png|json|csv", _scenario("scenario1")),
+    Section("scenario2", "Scenario 2: wall contact, Quad vs Quad-IO", ("scenario2",),
+            "scenario2/*.png|json|csv", _scenario("scenario2")),
+    Section("playback", "Playback (Scenario 2)", ("playback",), "playback.html", _playback),
 )
 
 _STYLE = """
@@ -300,7 +300,7 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     path = out / REPORT_NAME if path is None else Path(path)
     body, missing = [], []
     for section in SECTIONS:
-        command = section.command.format(out=out)
+        command = section.command(out)
         content = section.render(out)
         if content is None:
             missing.append(section.title)

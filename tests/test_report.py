@@ -63,7 +63,7 @@ def test_empty_folder_lists_every_part_with_its_command(tmp_path, capsys):
     page = (tmp_path / "report.html").read_text()
     assert page.count('class="missing"') == len(report.SECTIONS)
     for section in report.SECTIONS:
-        assert html.escape(section.command.format(out=tmp_path)) in page
+        assert html.escape(section.command(tmp_path)) in page
     printed = capsys.readouterr().out
     assert str((tmp_path / "report.html").resolve()) in printed
     assert printed.count("missing:") == len(report.SECTIONS)
@@ -84,7 +84,7 @@ def test_complete_folder(artifacts):
     assert row is not None                                       # simulate --json runs table
     assert 'href="scenario2/quad_io.npz"' in page
     for section in report.SECTIONS:                              # every part says how to redo it
-        assert f"regenerate: <code>{html.escape(section.command.format(out=artifacts))}</code>" in page
+        assert f"regenerate: <code>{html.escape(section.command(artifacts))}</code>" in page
 
 
 def test_partial_and_malformed_artifacts(tmp_path):

@@ -1,48 +1,54 @@
-"""``ioext demo [--out DIR]``: the main job on the bundled model, writing every report.
+"""``ioext demo [--out DIR] [--quick]``: the main job on the bundled model, writing every report.
 
-Runs, in order, the same sub-commands a user would (so each stage's command line is also the way
-to regenerate its part) and ends with the one-page report.
+Runs the stages of :mod:`ioext_pin.pipeline` in order -- the same sub-commands a user would, so
+each stage's command line is also the way to regenerate its part -- and ends with the one-page
+report, whose path it prints.
 """
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
+import time
+from contextlib import redirect_stdout
 from pathlib import Path
 
 NAME = "demo"
 HELP = "run the main job on the bundled Quad-IO and write all reports into one folder"
 
-
-def stages(out: Path, quick: bool) -> list[list[str]]:
-    """The demo's stages as ``ioext`` argument vectors (``quick`` shortens the studies)."""
-    return [
-        ["platform", "--json"],
-    ]
+#: exit codes that are verdicts (a condition or verification failed), not failures of the job
+VERDICT_CODES = (0, 1)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
     parser.add_argument("--quick", action="store_true",
-                        help="short Monte-Carlo and coarse maps (for tests and smoke runs)")
+                        help="short Monte-Carlo and coarse maps (smoke runs)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from contextlib import redirect_stdout
-
     from ioext_pin.cli import main
+    from ioext_pin.pipeline import STAGES
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    status = 0
-    for argv in stages(out, args.quick):
-        print(f"$ ioext {shlex.join(argv)}", file=sys.stderr, flush=True)
-        log = out / f"{argv[0]}.log"
-        with open(log, "w") as fh, redirect_stdout(fh):
-            code = main(argv)
-        print(f"  -> exit {code}, output in {log}", file=sys.stderr)
-        if code not in (0, 1):  # 1 = a condition/verification verdict, still a valid report
+    verdicts = {}
+    for stage in STAGES:
+        target = stage.output_file(out)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        print(f"[demo] $ {stage.command(out, args.quick)}", file=sys.stderr, flush=True)
+        start = time.perf_counter()
+        with open(target, "w") as fh, redirect_stdout(fh):
+            code = main(stage.arguments(out, args.quick))
+        print(f"[demo]   exit {code} in {time.perf_counter() - start:.1f} s -> {target}",
+              file=sys.stderr, flush=True)
+        if code not in VERDICT_CODES:
+            print(f"ioext: error: demo stage '{stage.key}' failed (exit {code}); "
+                  f"see the message above", file=sys.stderr)
             return code
-        status = max(status, code)
+        verdicts[stage.key] = code
+    failed = [key for key, code in verdicts.items() if code]
+    print(f"report: {(out / 'report.html').resolve()}")
+    if failed:
+        print(f"note: verdicts to read in the report: {', '.join(failed)} reported a violation")
     return 0

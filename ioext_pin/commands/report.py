@@ -20,5 +20,5 @@ def run(args: argparse.Namespace) -> int:
     path = build_report(args.out)
     print(f"wrote {path.resolve()}")
     for section in missing_sections(args.out):
-        print(f"  missing: {section.title} -> {section.command.format(out=args.out)}")
+        print(f"  missing: {section.title} -> {section.command(args.out)}")
     return 0

@@ -1,0 +1,72 @@
+"""The main job as data: the ``ioext`` command lines that produce every part of the report.
+
+``ioext demo`` runs these stages in order into one output folder and the report
+(:mod:`ioext_pin.report`) shows each part with the command that regenerates it, both from this
+single list. ``{out}`` in an argument stands for the output folder.
+"""
+
+from __future__ import annotations
+
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["Stage", "STAGES", "stage"]
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One ``ioext`` invocation of the main job.
+
+    Attributes
+    ----------
+    key : name of the stage (and of the report section it feeds).
+    argv : arguments after ``ioext``; ``{out}`` is replaced by the output folder.
+    quick : extra arguments for ``ioext demo --quick`` (shorter studies, coarser maps).
+    stdout : file (relative to the output folder) that receives the command's standard output;
+        ``None`` sends it to ``logs/<key>.txt``.
+    """
+
+    key: str
+    argv: tuple[str, ...]
+    quick: tuple[str, ...] = ()
+    stdout: str | None = None
+
+    def arguments(self, out: str | Path, quick: bool = False) -> list[str]:
+        """The argument vector for output folder ``out``."""
+        args = self.argv + (self.quick if quick else ())
+        return [a.replace("{out}", str(out)) for a in args]
+
+    def output_file(self, out: str | Path) -> Path:
+        """Where the stage's standard output goes."""
+        return Path(out) / (self.stdout or f"logs/{self.key}.txt")
+
+    def command(self, out: str | Path = "{out}", quick: bool = False) -> str:
+        """The shell command line that regenerates this stage's part."""
+        line = "ioext " + shlex.join(self.arguments(out, quick))
+        return line + (f" > {Path(out) / self.stdout}" if self.stdout else "")
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("platform", ("platform", "--json"), stdout="platform.json"),
+    Stage("check", ("check", "--json"), stdout="check.json"),
+    Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
+          quick=("--res", "120")),
+    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25")),
+    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",)),
+    Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",
+                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6")),
+    Stage("scenario2", ("simulate", "scenario2", "--study", "--out", "{out}/scenario2"),
+          quick=("--set", "duration=12")),
+    Stage("playback", ("play", "{out}/scenario2/scenario2_quad.npz",
+                       "{out}/scenario2/scenario2_quad-io.npz", "--html", "{out}/playback.html")),
+    Stage("report", ("report", "--out", "{out}")),
+)
+
+
+def stage(key: str) -> Stage:
+    """The stage called ``key``."""
+    for s in STAGES:
+        if s.key == key:
+            return s
+    raise KeyError(key)
