@@ -55,6 +55,12 @@ LANES = 8
 #: no longer vectorises.
 _OPT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-builtin-sin", "-fno-builtin-cos",
               "-fopenmp-simd", "-fPIC", "-shared")
+#: Flags of :func:`compile_function`. ``-march=native`` code only runs on this CPU model, hence
+#: the CPU fingerprint in every cache key; ``-ffp-contract=off`` forbids fused multiply-adds, so
+#: the results stay bit-identical to a portable ``-O2`` build (the fallback when these fail).
+_FUNCTION_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC",
+                   "-shared")
+_PORTABLE_FLAGS = ("-O2", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
 
 
@@ -88,21 +94,28 @@ def _toolchain_id(compiler: str) -> str:
                                  timeout=30).stdout.splitlines()[:1]
     except (OSError, subprocess.SubprocessError):
         version = []
-    cpu = _platform.processor() or _platform.machine()
+    return f"{compiler}|{''.join(version)}|{_cpu_fingerprint()}|casadi {ca.__version__}"
+
+
+def _cpu_fingerprint() -> str:
+    """CPU model and a digest of its instruction-set flags (what ``-march=native`` targets)."""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
     except OSError:
         pass
-    return f"{compiler}|{''.join(version)}|{cpu}|casadi {ca.__version__}"
+    model = fields.get("model name") or _platform.processor() or _platform.machine()
+    flags = " ".join(sorted((fields.get("flags") or fields.get("Features", "")).split()))
+    return f"{model}|{hashlib.sha256(flags.encode()).hexdigest()[:16]}"
 
 
-def _cache_key(fn: ca.Function, kind: str, compiler: str, extra: str = "") -> str:
+def _cache_key(fn: ca.Function, kind: str, compiler: str, flags: Sequence[str],
+               extra: str = "") -> str:
     digest = hashlib.sha256()
     for part in (fn.serialize().encode(), kind.encode(), _toolchain_id(compiler).encode(),
-                 " ".join(_OPT_FLAGS).encode(), extra.encode()):
+                 " ".join(flags).encode(), extra.encode()):
         digest.update(part)
         digest.update(b"\0")
     return digest.hexdigest()[:24]
@@ -144,13 +157,17 @@ def compile_function(fn: ca.Function) -> ca.Function:
     if compiler is None:
         _warn(f"no C compiler found (set CC): {fn.name()} runs in the CasADi virtual machine")
         return fn
-    key = _cache_key(fn, "casadi-codegen", compiler)
+    key = _cache_key(fn, "casadi-codegen", compiler, _FUNCTION_FLAGS)
     target = cache_directory() / f"{fn.name()}_{key}.so"
     if not target.exists():
         generator = ca.CodeGenerator(f"{fn.name()}_{key}.c", {"with_header": False})
         generator.add(fn)
+        source = generator.dump()
         try:
-            _build(generator.dump(), target, compiler, ("-O2", "-fPIC", "-shared"), ("-lm",))
+            try:
+                _build(source, target, compiler, _FUNCTION_FLAGS, ("-lm",))
+            except RuntimeError:                 # e.g. a compiler without -march=native
+                _build(source, target, compiler, _PORTABLE_FLAGS, ("-lm",))
         except RuntimeError as exc:
             _warn(f"compiling {fn.name()} failed ({exc}): using the CasADi virtual machine")
             return fn
@@ -580,26 +597,43 @@ class BatchKernel:
         Returns an array of shape (len(ys), len(xs)) (row j = ``ys[j]``); the states are built
         inside the kernel, so no (N, n_in) array is allocated.
         """
+        if name == "det":
+            return np.abs(self.grid_det(x0, ix, xs, iy, ys))
+        return _svals_metric(*self.grid_singular_values(x0, ix, xs, iy, ys), name)
+
+    def grid_singular_values(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int,
+                             ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest and largest singular values on the grid of :meth:`grid`, each (ny, nx)."""
+        return self._grid_run(x0, ix, xs, iy, ys, 1)
+
+    def grid_det(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int,
+                 ys: np.ndarray) -> np.ndarray:
+        """Signed determinant on the grid of :meth:`grid`, (ny, nx)."""
+        self._require_square()
+        return self._grid_run(x0, ix, xs, iy, ys, 2)[0]
+
+    def _grid_run(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int, ys: np.ndarray,
+                  what: int) -> tuple[np.ndarray, np.ndarray]:
         x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
-        xs = np.ascontiguousarray(xs, dtype=float)
-        ys = np.ascontiguousarray(ys, dtype=float)
+        xs = np.ascontiguousarray(xs, dtype=float).reshape(-1)
+        ys = np.ascontiguousarray(ys, dtype=float).reshape(-1)
         if x0.size != self.n_in or not (0 <= ix < self.n_in and 0 <= iy < self.n_in) or ix == iy:
             raise ConfigError(f"{self.function.name()}: bad grid (x0 size {x0.size}, "
                               f"coordinates {ix}, {iy})")
-        if name == "det":
-            self._require_square()
+        shape = (ys.size, xs.size)
         if not self.compiled:
             X = np.repeat(x0[None, :], xs.size * ys.size, axis=0)
             X[:, ix] = np.tile(xs, ys.size)
             X[:, iy] = np.repeat(ys, xs.size)
-            return self.metric(X, name).reshape(ys.size, xs.size)
+            if what == 2:
+                return self.det(X).reshape(shape), np.empty(0)
+            smin, smax = self.singular_values(X)
+            return smin.reshape(shape), smax.reshape(shape)
         n = xs.size * ys.size
         o1, o2 = np.empty(n), np.empty(n)
-        what = 2 if name == "det" else 1
         self._grid(x0.ctypes.data, ix, xs.ctypes.data, xs.size, iy, ys.ctypes.data, ys.size,
                    what, o1.ctypes.data, o2.ctypes.data)
-        values = np.abs(o1) if name == "det" else _svals_metric(o1, o2, name)
-        return values.reshape(ys.size, xs.size)
+        return o1.reshape(shape), o2.reshape(shape)
 
     def _require_square(self) -> None:
         if self.shape[0] != self.shape[1]:
@@ -666,7 +700,7 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
         _warn(f"no C compiler found (set CC): batch evaluation of {fn.name()} runs in the "
               "CasADi virtual machine")
         return BatchKernel(sx, None)
-    key = _cache_key(sx, "batch", compiler, _KERNEL_TEMPLATE)
+    key = _cache_key(sx, "batch", compiler, _OPT_FLAGS, _KERNEL_TEMPLATE)
     if key in _KERNELS:
         return _KERNELS[key]
     prefix = f"ioext_batch_{key}"

@@ -11,6 +11,7 @@ from ioext_pin.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim import simulate as sim
 from ioext_pin.sim.simulate import simulate
 
 
@@ -119,3 +120,16 @@ def test_backends_agree_for_plain_quad() -> None:
     fast = simulate(scenario, backend="compiled")
     slow = simulate(scenario, backend="pinocchio")
     assert np.max(np.abs(fast.x - slow.x)) < 1e-8
+
+
+def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
+    """Blocks of CHUNK steps, a remainder in TAIL blocks and a padded last block: bit-identical
+    to other block sizes (301 samples: 6 x 50 + 1 by default, 4 x 64 + 5 x 8 + 5 below)."""
+    scenario = load_scenario("scenario1", ["duration=0.3", "mass_mismatch=0.1"])
+    reference = simulate(scenario, seed=5)
+    monkeypatch.setattr(sim, "CHUNK", 64)
+    monkeypatch.setattr(sim, "TAIL", 8)
+    other = simulate(scenario, seed=5)
+    assert len(reference.t) == 301 and reference.completed
+    for name in ("x", "y", "yd", "u", "aux_thrust"):
+        assert np.array_equal(getattr(reference, name), getattr(other, name)), name

@@ -46,7 +46,9 @@ from ioext_pin.sim.scenario import Scenario
 __all__ = ["simulate", "run_scenario", "prepare", "true_platform", "random_symmetric_direction",
            "compile_function", "CHUNK"]
 
+#: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
 CHUNK = 2000
+TAIL = 50
 COND_STRIDE = 10
 # record layout of one step: y (6), yd (6), u (6), contact force (3), tip (3), aux thrust (2)
 _REC = {"y": slice(0, 6), "yd": slice(6, 12), "u": slice(12, 18), "contact_force": slice(18, 21),
@@ -76,6 +78,12 @@ def random_symmetric_direction(rng: np.random.Generator) -> np.ndarray:
     return a / np.linalg.norm(a, 2)
 
 
+@lru_cache(maxsize=8)
+def _platform(path: Any) -> Platform:
+    """Platforms are immutable: parse each platform file once per process."""
+    return load_platform(path)
+
+
 def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platform, np.ndarray]:
     """The true plant's platform with the scenario's mismatch applied, and ``delta_J`` used.
 
@@ -84,7 +92,7 @@ def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platfor
     """
     direction = random_symmetric_direction(rng)
     delta_J = scenario.inertia_mismatch * direction
-    platform = load_platform(scenario.platform_path)
+    platform = _platform(scenario.platform_path)
     if scenario.mass_mismatch or scenario.inertia_mismatch:
         platform = platform.with_mismatch(scenario.mass_mismatch, delta_J)
     return platform, delta_J
@@ -164,40 +172,65 @@ class _ParamsKey:
         return isinstance(other, _ParamsKey) and self._key() == other._key()
 
 
+class _Fold:
+    """One compiled fold of ``size`` steps bound to NumPy memory through ``Function.buffer``."""
+
+    def __init__(self, fn: ca.Function, size: int, n_state: int, n_slots: int) -> None:
+        self.size = size
+        self.buffer, self.trigger = fn.buffer()
+        # a partial block is padded (held last time, zero noise/perturbation) and its extra
+        # steps discarded
+        self.pad_in = (np.empty(size), np.zeros((size, 6)), np.zeros((size, n_slots)))
+        self.pad_out = (np.empty((size, n_state)), np.empty((size, N_REC)))
+
+    def run(self, x0: np.ndarray, t: np.ndarray, n: np.ndarray, d: np.ndarray,
+            x_out: np.ndarray, r_out: np.ndarray) -> None:
+        """``len(t) <= size`` steps from ``x0``: states into ``x_out``, records into ``r_out``."""
+        m = len(t)
+        full = m == self.size
+        if not full:
+            for pad, arr in zip(self.pad_in, (t, n, d)):
+                pad[:m] = arr
+            self.pad_in[0][m:] = t[-1]
+            t, n, d = self.pad_in
+        xo, ro = (x_out, r_out) if full else self.pad_out
+        buf = self.buffer
+        for i, arr in enumerate((x0, t, n, d)):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(xo))
+        buf.set_res(1, memoryview(ro))
+        self.trigger()
+        if not full:
+            x_out[:] = xo[:m]
+            r_out[:] = ro[:m]
+
+
 def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
                   substeps: int, X0: np.ndarray, times: np.ndarray, noise: np.ndarray,
                   delta: np.ndarray,
                   check: _Checker) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks of ``CHUNK`` steps (the remainder in blocks of ``TAIL``), the kernel reading and
+    writing the run's arrays in place; each block is checked before the next one starts."""
     steps = len(times)
-    chunk = CHUNK
-    fn = _compiled_chunk(law, _ParamsKey(params), wall, dt, substeps, chunk)
-    buf, trigger = fn.buffer()
+    key = _ParamsKey(params)
     S = len(X0)
     xs = np.empty((steps + 1, S))
     recs = np.empty((steps, N_REC))
     xs[0] = X0
-    t_in, n_in = np.zeros(chunk), np.zeros((chunk, 6))
-    d_in = np.zeros((chunk, delta.shape[1]))
-    x_in = np.empty(S)
-    x_out, r_out = np.empty((chunk, S)), np.empty((chunk, N_REC))
-    for i, arr in enumerate((x_in, t_in, n_in, d_in)):
-        buf.set_arg(i, memoryview(arr))
-    buf.set_res(0, memoryview(x_out))
-    buf.set_res(1, memoryview(r_out))
+    times, noise, delta = (np.ascontiguousarray(a, dtype=float) for a in (times, noise, delta))
+    folds: dict[int, _Fold] = {}
     done = 0
     while done < steps:
-        m = min(chunk, steps - done)
-        x_in[:] = xs[done]
-        t_in[:m], n_in[:m] = times[done:done + m], noise[done:done + m]
-        d_in[:m] = delta[done:done + m]
-        if m < chunk:
-            t_in[m:], n_in[m:], d_in[m:] = times[-1], 0.0, 0.0
-        trigger()
-        xs[done + 1:done + m + 1] = x_out[:m]
-        recs[done:done + m] = r_out[:m]
-        if check(xs[done:done + m], recs[done:done + m], done):
+        size = CHUNK if steps - done >= CHUNK else TAIL
+        if size not in folds:
+            fn = _compiled_chunk(law, key, wall, dt, substeps, size)
+            folds[size] = _Fold(fn, size, S, delta.shape[1])
+        end = min(done + size, steps)
+        folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
+                        xs[done + 1:end + 1], recs[done:end])
+        if check(xs[done:end], recs[done:end], done):
             break
-        done += m
+        done = end
     return xs, recs
 
 
@@ -293,16 +326,33 @@ class _Checker:
         t = self.times[min(index, len(self.times) - 1)]
         self.status = f"{kind} at t = {t:.3f} s: {reason}"
 
+    def _clean(self, x: np.ndarray, recs: np.ndarray, cond: np.ndarray) -> bool:
+        """Whole-block bounds (cheap): True guarantees that no sample breaks a limit."""
+        lim = self.limits
+        with np.errstate(invalid="ignore", over="ignore"):
+            if not (math.isfinite(float(x.sum()) + float(recs.sum()))
+                    and np.abs(x[:, 6:8]).max() <= math.radians(min(lim.max_attitude_deg, 1e300))
+                    and np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6]).max()
+                    <= min(lim.max_speed, 1e150) ** 2
+                    and cond.max() <= lim.max_condition):
+                return False
+            # the wrapped attitude error is at most the raw one
+            return (lim.max_attitude_error_deg >= 180.0
+                    or np.abs(recs[:, 3:6] - recs[:, 9:12]).max()
+                    <= math.radians(lim.max_attitude_error_deg))
+
     def __call__(self, xs: np.ndarray, recs: np.ndarray, offset: int) -> bool:
         """Check a block of samples starting at ``offset``; True when a bad one was found."""
+        x = xs[:, :N_STATE]
+        cond = self._condition(x)
+        if self._clean(x, recs, cond):
+            return False
         lim = self.limits
         max_att = math.radians(min(lim.max_attitude_deg, 1e300))
         max_speed2 = min(lim.max_speed, 1e150) ** 2
-        x = xs[:, :N_STATE]
         with np.errstate(invalid="ignore", over="ignore"):
             finite = np.isfinite(x.sum(axis=1) + recs.sum(axis=1))
             speed2 = np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6])
-            cond = self._condition(x)
             tests = [
                 (~finite, "diverged", lambda i: "non-finite state"),
                 (np.abs(x[:, 7]) > max_att, "diverged",
@@ -319,8 +369,8 @@ class _Checker:
                            f"{lim.max_condition:g}"),
             ]
             if lim.max_attitude_error_deg < 180.0:
-                err = recs[:, 3:6] - recs[:, 9:12]
-                att_err = np.degrees(np.abs(np.arctan2(np.sin(err), np.cos(err)))).max(axis=1)
+                err = np.remainder(recs[:, 3:6] - recs[:, 9:12] + math.pi, 2.0 * math.pi)
+                att_err = np.degrees(np.abs(err - math.pi).max(axis=1))   # wrapped to [-pi, pi)
                 tests.append((att_err > lim.max_attitude_error_deg, "diverged",
                               lambda i: f"attitude error {att_err[i]:.1f} deg > "
                                         f"limits.max_attitude_error_deg = "
@@ -338,11 +388,12 @@ def prepare(scenario: Scenario, controller: str) -> None:
     ``controller`` needs, without running it: lets worker processes inherit ready kernels."""
     law = control_law(controller, scenario)
     _decoupling_kernel(law)
-    platform = load_platform(scenario.platform_path)
+    platform = _platform(scenario.platform_path)
     params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
     if scenario.backend == "compiled":
-        _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt, scenario.substeps,
-                        CHUNK)
+        for size in (CHUNK, TAIL):
+            _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt,
+                            scenario.substeps, size)
     else:
         _compiled_control(law)
 
