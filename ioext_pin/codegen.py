@@ -53,8 +53,9 @@ __all__ = [
 LANES = 8
 #: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
 #: no longer vectorises.
-_OPT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-builtin-sin", "-fno-builtin-cos",
-              "-fopenmp-simd", "-fPIC", "-shared")
+#: -mprefer-vector-width=256: measured faster than 512-bit vectors on AMD Zen 4 (double-pumped).
+_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
+              "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 #: Flags of :func:`compile_function`. ``-march=native`` code only runs on this CPU model, hence
 #: the CPU fingerprint in every cache key; ``-ffp-contract=off`` forbids fused multiply-adds, so
 #: the results stay bit-identical to a portable ``-O2`` build (the fallback when these fail).
@@ -230,10 +231,12 @@ static void block_eval(const double* restrict X, double u[NK][NM][L]) {
 /* One sweep of one-sided Jacobi (Hestenes) rotations in round-robin order: the NK/2 rotations
    of a round touch disjoint columns, so they are independent (instruction-level parallelism) and
    a round is skipped when every lane already has those pairs orthogonal. Returns the largest
-   g^2 - TOL n_i n_j seen (<= 0: all pairs orthogonal to |cos| <= sqrt(TOL), converged).
+   g^2 - TOL n_i n_j seen (<= 0: all pairs orthogonal to |cos| <= sqrt(TOL) = 1e-6 before this
+   sweep's rotations, i.e. to ~1e-12 after them (quadratic convergence): singular values to
+   ~1e-10 relative, the smallest included, measured against LAPACK).
    Rotation with one division: h = sqrt(d^2 + 4 g^2), c = (h + |d|) / sqrt(2 h (h + |d|)),
    s = sign(d) 2 g / sqrt(2 h (h + |d|)), and the squared norms move by sign(d) (h - |d|) / 2. */
-#define TOL 1e-16
+#define TOL 1e-12
 #define DOT(p, i, j) { \
     double g = 0.0; \
     for (int k = 0; k < NM; ++k) g += u[i][k][l] * u[j][k][l]; \

@@ -52,6 +52,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("check", ("check", "--json"), stdout="check.json"),
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
           quick=("--res", "120")),
+    Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
+                          "--out", "{out}/maps"), quick=("--res", "120")),
     Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25")),
     Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",)),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",

@@ -6,6 +6,7 @@ report together with the command that produces it; the commands are the stages o
 
     check.json                        ioext check --json > DIR/check.json
     maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps
+    mount/mount.json, mount/*.png     ioext map --mount --out DIR/mount
     verify/verify.json, verify/*.png  ioext verify --out DIR/verify
     scenario1/*.{png,json,csv}        ioext simulate scenario1 --study --out DIR/scenario1
     scenario2/*.{png,json,csv,npz}    ioext simulate scenario2 --study --out DIR/scenario2
@@ -206,12 +207,17 @@ def _maps(out: Path) -> str | None:
     return "".join(parts)
 
 
-def _verify(out: Path) -> str | None:
-    folder = out / "verify"
-    path = folder / "verify.json"
-    if not path.is_file():
-        return None
-    return _json_block(path) + _figures(folder, out)
+def _folder(name: str, required: str) -> Callable[[Path], str | None]:
+    """Renderer of a folder holding ``required`` (JSON) and figures, with links to its pages."""
+    def render(out: Path) -> str | None:
+        folder = out / name
+        path = folder / required
+        if not path.is_file():
+            return None
+        links = [f'<p><a href="{_esc(p.relative_to(out))}">{_esc(p.relative_to(out))}</a></p>'
+                 for p in sorted(folder.glob("*.html"))]
+        return _json_block(path) + _figures(folder, out) + "".join(links)
+    return render
 
 
 def _scenario(name: str) -> Callable[[Path], str | None]:
@@ -243,10 +249,12 @@ def _playback(out: Path) -> str | None:
 
 SECTIONS: tuple[Section, ...] = (
     Section("check", "Condition check (Theorem 1)", ("check",), "check.json", _check),
-    Section("maps", "Singularity maps and closed forms", ("maps",),
+    Section("maps", "Singularity maps and closed forms", ("maps", "maps_thrust"),
             "maps/*.png, maps/closed_form.json", _maps),
+    Section("mount", "Where to mount the auxiliary rotors", ("mount",),
+            "mount/mount.json, mount/*.png", _folder("mount", "mount.json")),
     Section("verify", "Verification (linearization, poles, robustness, zeros)", ("verify",),
-            "verify/verify.json, verify/*.png", _verify),
+            "verify/verify.json, verify/*.png", _folder("verify", "verify.json")),
     Section("scenario1", "Scenario 1: Lissajous path and robustness", ("scenario1",),
             "scenario1/*.png|json|csv", _scenario("scenario1")),
     Section("scenario2", "Scenario 2: wall contact, Quad vs Quad-IO", ("scenario2",),

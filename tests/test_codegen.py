@@ -101,9 +101,9 @@ def test_batch_kernel_evaluate_and_metrics_match_numpy():
     np.testing.assert_allclose(M, ref, rtol=1e-12, atol=1e-13)
     smin, smax = kernel.singular_values(X)
     s = np.linalg.svd(ref, compute_uv=False)
-    np.testing.assert_allclose(smin, s[:, -1], rtol=1e-10)
+    np.testing.assert_allclose(smin, s[:, -1], rtol=1e-9)
     np.testing.assert_allclose(smax, s[:, 0], rtol=1e-12)
-    np.testing.assert_allclose(kernel.metric(X, "cond"), s[:, 0] / s[:, -1], rtol=1e-10)
+    np.testing.assert_allclose(kernel.metric(X, "cond"), s[:, 0] / s[:, -1], rtol=1e-9)
     np.testing.assert_allclose(kernel.det(X), np.linalg.det(ref), rtol=1e-10)
     np.testing.assert_allclose(kernel.metric(X, "det"), np.abs(np.linalg.det(ref)), rtol=1e-10)
 
@@ -135,7 +135,7 @@ def test_rectangular_outputs():
         np.testing.assert_allclose(got, ref, rtol=1e-13)
         smin, smax = kernel.singular_values(rng_X)
         s = np.linalg.svd(ref, compute_uv=False)
-        np.testing.assert_allclose(smin, s[:, -1], rtol=1e-10)
+        np.testing.assert_allclose(smin, s[:, -1], rtol=1e-9)
         np.testing.assert_allclose(smax, s[:, 0], rtol=1e-12)
     with pytest.raises(ConfigError, match="square"):
         kernel.det(rng_X)

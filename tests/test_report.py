@@ -39,9 +39,12 @@ def artifacts(tmp_path_factory, run_pair):
     with contextlib.redirect_stdout(buffer):
         main(["check", "--samples", "200", "--json"])
     (out / "check.json").write_text(buffer.getvalue())
-    _png(out / "maps" / "gamma_phi_theta.png", "sigma_min")
-    (out / "maps" / "closed_form.json").write_text(json.dumps(
-        {"det_Gamma": "f3**3*cos(phi)**2*cos(theta)/m**3", "singular_set": "cos(phi)*cos(theta) = 0"}))
+    with contextlib.redirect_stdout(buffer):
+        assert main(["map", "--x", "phi", "--y", "theta", "--res", "30", "--no-worst-case",
+                     "--out", str(out / "maps")]) == 0
+    (out / "mount").mkdir()
+    (out / "mount" / "mount.json").write_text(json.dumps({"best": {"aux_y.azimuth": 90.0}}))
+    _png(out / "mount" / "mount.png", "mount")
     (out / "verify").mkdir()
     (out / "verify" / "verify.json").write_text(json.dumps(
         {"designed_poles": [[-2.0, 1.5], [-2.0, -1.5]], "linearization_poles": [[-2.0, 1.5]],
@@ -75,8 +78,9 @@ def test_complete_folder(artifacts):
     check = json.loads((artifacts / "check.json").read_text())
     assert f"verdict: {check['verdict']}" in page
     pngs = sorted(artifacts.rglob("*.png"))
-    assert page.count('src="data:image/png;base64,') == len(pngs) == 4
-    assert "cos(phi)*cos(theta) = 0" in page                     # closed form shown
+    assert page.count('src="data:image/png;base64,') == len(pngs) == 5
+    closed = json.loads((artifacts / "maps" / "closed_form.json").read_text())
+    assert html.escape(closed["det_gamma"]) in page                 # closed form shown
     assert "-2+1.5j, -2-1.5j" in page                            # poles as complex numbers
     assert '<iframe class="playback" src="playback.html"' in page
     assert "<td>vy</td><td>0.02</td>" in page                    # CSV table
@@ -94,7 +98,7 @@ def test_partial_and_malformed_artifacts(tmp_path):
     assert "could not read check.json" in page
     assert "closed forms missing" in page
     missing = {s.key for s in report.missing_sections(tmp_path)}
-    assert missing == {"verify", "scenario1", "scenario2", "playback"}
+    assert missing == {"mount", "verify", "scenario1", "scenario2", "playback"}
 
 
 def test_missing_folder_is_a_user_error(tmp_path, capsys):

@@ -1,0 +1,294 @@
+"""Closed forms of det Γ and of the internal det A for a Quad-IO platform (sympy).
+
+An independent second derivation of the engine's matrices, straight from the paper's equations
+(eq. sigma_p_quad, sigma_a_1_quad, sigma_a_quad) rather than through Lie derivatives: the outputs
+``y = [v, psi, phi, theta]`` are differentiated along the open-loop plant with the inputs
+``v1 = [d2f3, tau]`` and ``u2 = [d2f1, d2f2]`` until an input appears, which gives
+``y^(rho) = l0(x) + D(x) [v1; u2]``. The certified internal controller computes its ``A(x1)`` from
+the same rows with the auxiliary thrusts off (``c2 = 0``) and applies ``v1 = A^-1 (u1 - b1)``, so
+
+    Γ(x) = D(x) blockdiag(A(x1)^-1, I2),        det Γ = det D / det A.
+
+The platform's parameters enter as exact rationals; determinants are taken over a polynomial
+domain in ``cos``/``sin`` symbols and reduced modulo ``cos^2 + sin^2 = 1``. For the bundled
+platform this gives ``det Γ = 1 / (f3^2 cos(phi))`` and ``det A = f3^2 cos(phi) / (m^3 J^3
+cos(theta))``: Γ is never singular where it is defined; it is undefined where the internal
+controller is (``f3 = 0`` or ``cos(phi) = 0``) and at the Euler-angle singularity
+``cos(theta) = 0``.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from ioext_pin.errors import ConfigError, PlatformError
+
+__all__ = ["ClosedForm", "derive", "summary", "evaluate", "STATE_NAMES"]
+
+STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz",
+               "f3", "df3", "f1", "f2", "df1", "df2")
+_OUTPUTS = (("vx", 3), ("vy", 3), ("vz", 3), ("psi", 2), ("phi", 2), ("theta", 2))
+_MAX_DENOMINATOR = 10**12
+_VERSION = 1  # bump when the derivation changes (invalidates the on-disk cache)
+
+
+def _exact(value: float) -> sp.Rational:
+    """A float parameter as an exact rational (denominator <= 1e12)."""
+    frac = Fraction(float(value)).limit_denominator(_MAX_DENOMINATOR)
+    return sp.Rational(frac.numerator, frac.denominator)
+
+
+def _exact_matrix(values: Any) -> sp.Matrix:
+    arr = np.atleast_2d(np.asarray(values, float))
+    return sp.Matrix(arr.shape[0], arr.shape[1], [_exact(v) for v in arr.ravel()])
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """det Γ, det A and the sets where Γ is singular or undefined, in the state symbols.
+
+    Attributes
+    ----------
+    platform : name of the platform the parameters came from.
+    symbols : state name -> sympy Symbol (angles in rad, thrusts in N).
+    det_gamma, det_A : simplified determinants (sympy expressions of the states).
+    singular_factors : factors of det Γ's numerator: Γ is singular exactly where one vanishes
+        (empty: never singular where defined).
+    A_singular_factors : factors of det A's numerator: the internal controller (and so Γ) is
+        undefined where one vanishes.
+    pole_factors : factors of the denominators of D's and A's entries (Euler-angle singularity).
+    D, A : the open-loop decoupling matrix D (6x6) and the internal A (4x4), sympy.
+    """
+
+    platform: str
+    symbols: dict[str, sp.Symbol]
+    det_gamma: sp.Expr
+    det_A: sp.Expr
+    singular_factors: tuple[sp.Expr, ...]
+    A_singular_factors: tuple[sp.Expr, ...]
+    pole_factors: tuple[sp.Expr, ...]
+    D: sp.Matrix = field(repr=False)
+    A: sp.Matrix = field(repr=False)
+
+    @functools.cached_property
+    def _numeric(self) -> dict[str, Any]:
+        x = [self.symbols[n] for n in STATE_NAMES]
+        return {
+            "det_gamma": sp.lambdify([x], self.det_gamma, "numpy"),
+            "det_A": sp.lambdify([x], self.det_A, "numpy"),
+            "D": sp.lambdify([x], self.D, "numpy"),
+            "A": sp.lambdify([x], self.A, "numpy"),
+        }
+
+    def _columns(self, X: np.ndarray) -> list[np.ndarray]:
+        X = np.atleast_2d(np.asarray(X, float))
+        if X.shape[-1] != len(STATE_NAMES):
+            raise ConfigError(f"states must have {len(STATE_NAMES)} columns, got {X.shape}")
+        return list(X.T)
+
+    def det_gamma_at(self, X: np.ndarray) -> np.ndarray:
+        """det Γ at states X (N, 18) by the closed form, (N,)."""
+        cols = self._columns(X)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.broadcast_to(self._numeric["det_gamma"](cols), (len(cols[0]),)).astype(float)
+
+    def det_A_at(self, X: np.ndarray) -> np.ndarray:
+        """det A at states X (N, 18) (only the first 14 states matter), (N,)."""
+        cols = self._columns(X)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.broadcast_to(self._numeric["det_A"](cols), (len(cols[0]),)).astype(float)
+
+    def gamma_at(self, x: np.ndarray) -> np.ndarray:
+        """Γ(x) = D(x) blockdiag(A^-1, I2) from this derivation, (6, 6); one state (18,)."""
+        x = np.asarray(x, float).reshape(-1)
+        D = np.array(self._numeric["D"](x), float)
+        A = np.array(self._numeric["A"](x), float)
+        return np.hstack([D[:, :4] @ np.linalg.inv(A), D[:, 4:]])
+
+    def singular_set(self) -> str:
+        """The set where Γ is singular, as a formula (``"empty"`` when there is none)."""
+        return _zero_set(self.singular_factors)
+
+    def undefined_set(self) -> str:
+        """The set where Γ is undefined (A singular or a pole of the equations), as a formula."""
+        return _zero_set(self.A_singular_factors + self.pole_factors)
+
+    def to_dict(self) -> dict[str, str]:
+        """Plain-text and LaTeX forms for reports (JSON-ready)."""
+        return {
+            "platform": self.platform,
+            "det_gamma": sp.sstr(self.det_gamma),
+            "det_A": sp.sstr(self.det_A),
+            "det_gamma_latex": sp.latex(self.det_gamma),
+            "det_A_latex": sp.latex(self.det_A),
+            "singular_set": self.singular_set(),
+            "undefined_set": self.undefined_set(),
+        }
+
+
+def _zero_set(factors: tuple[sp.Expr, ...]) -> str:
+    if not factors:
+        return "empty"
+    return " or ".join(f"{sp.sstr(f)} = 0" for f in factors)
+
+
+def _state_symbols() -> dict[str, sp.Symbol]:
+    return {name: sp.Symbol(name, real=True) for name in STATE_NAMES}
+
+
+def _open_loop_decoupling(mass: sp.Expr, inertia: sp.Matrix, gravity: sp.Expr,
+                          aux_wrench: sp.Matrix, s: dict[str, sp.Symbol],
+                          trig: dict[str, sp.Symbol]) -> sp.Matrix:
+    """D(x): coefficients of [d2f3, tau, d2f1, d2f2] in y^(rho), trig as symbols ``c_*``/``s_*``.
+
+    Also asserts the lower derivatives are input-free (Condition 1 / the relative degree)."""
+    cf, sf, ct, st, cp, sp_ = (trig[k] for k in ("c_phi", "s_phi", "c_theta", "s_theta",
+                                                  "c_psi", "s_psi"))
+    R = (sp.Matrix([[cp, -sp_, 0], [sp_, cp, 0], [0, 0, 1]])
+         * sp.Matrix([[ct, 0, st], [0, 1, 0], [-st, 0, ct]])
+         * sp.Matrix([[1, 0, 0], [0, cf, -sf], [0, sf, cf]]))
+    omega = sp.Matrix([s["wx"], s["wy"], s["wz"]])
+    c2 = sp.Matrix([s["f1"], s["f2"]])
+    tau = sp.Matrix(sp.symbols("tau_x tau_y tau_z", real=True))
+    d2 = sp.symbols("d2f3 d2f1 d2f2", real=True)
+    inputs = [d2[0], *tau, d2[1], d2[2]]
+    force = sp.Matrix([0, 0, s["f3"]]) + aux_wrench[:3, :] * c2
+    torque = tau + aux_wrench[3:, :] * c2
+    acc = sp.Matrix([0, 0, -gravity]) + R * force / mass
+    wy, wz = omega[1], omega[2]
+    rpy_rate = sp.Matrix([omega[0] + (wy * sf + wz * cf) * st / ct, wy * cf - wz * sf,
+                          (wy * sf + wz * cf) / ct])
+    omega_dot = inertia.inv() * (torque - omega.cross(inertia * omega))
+    rates = {  # time derivative of every symbol (states and trig symbols)
+        **{s[n]: e for n, e in zip(("px", "py", "pz"), (s["vx"], s["vy"], s["vz"]))},
+        **{s[n]: acc[i] for i, n in enumerate(("vx", "vy", "vz"))},
+        **{s[n]: rpy_rate[i] for i, n in enumerate(("phi", "theta", "psi"))},
+        **{s[n]: omega_dot[i] for i, n in enumerate(("wx", "wy", "wz"))},
+        s["f3"]: s["df3"], s["df3"]: d2[0], s["f1"]: s["df1"], s["f2"]: s["df2"],
+        s["df1"]: d2[1], s["df2"]: d2[2],
+    }
+    for k, angle in enumerate(("phi", "theta", "psi")):
+        rates[trig[f"c_{angle}"]] = -trig[f"s_{angle}"] * rpy_rate[k]
+        rates[trig[f"s_{angle}"]] = trig[f"c_{angle}"] * rpy_rate[k]
+
+    def dt(expr: sp.Expr) -> sp.Expr:
+        return sp.expand(sum(sp.diff(expr, v) * r for v, r in rates.items() if expr.has(v)))
+
+    start = {"vx": s["vx"], "vy": s["vy"], "vz": s["vz"], "psi": s["psi"], "phi": s["phi"],
+             "theta": s["theta"]}
+    rows = []
+    for name, order in _OUTPUTS:
+        expr = start[name]
+        for k in range(order):
+            if k > 0 and any(sp.diff(expr, u) != 0 for u in inputs):
+                raise AssertionError(f"an input reaches {name} at derivative {k}")
+            expr = dt(expr)
+        rows.append([sp.diff(expr, u) for u in inputs])
+    return sp.Matrix(rows)
+
+
+def _reduce(expr: sp.Expr, trig_pairs: list[tuple[sp.Symbol, sp.Symbol]]) -> sp.Expr:
+    """Cancel and reduce modulo cos^2 + sin^2 = 1."""
+    expr = sp.cancel(sp.together(expr))
+    ideal = [c**2 + s**2 - 1 for c, s in trig_pairs]
+    gens = [g for pair in trig_pairs for g in pair]
+    return sp.factor(sp.ratsimpmodprime(expr, ideal, *gens))
+
+
+def _nonconstant_factors(expr: sp.Expr) -> tuple[sp.Expr, ...]:
+    _, factors = sp.factor_list(expr)
+    return tuple(f for f, _ in factors if f.free_symbols)
+
+
+@functools.lru_cache(maxsize=16)
+def _derive_cached(name: str, params: tuple) -> ClosedForm:
+    mass, inertia, gravity, wrench = params
+    s = _state_symbols()
+    trig = {f"{f}_{a}": sp.Symbol(f"{f}_{a}", real=True)
+            for a in ("phi", "theta", "psi") for f in ("c", "s")}
+    pairs = [(trig[f"c_{a}"], trig[f"s_{a}"]) for a in ("phi", "theta", "psi")]
+    D = _open_loop_decoupling(_exact(mass), _exact_matrix(inertia).reshape(3, 3), _exact(gravity),
+                              _exact_matrix(wrench).reshape(6, 2), s, trig)
+    A = D[:4, :4].subs({s["f1"]: 0, s["f2"]: 0})
+    det_A = _reduce(A.det(method="domain-ge"), pairs)
+    det_D = _reduce(D.det(method="domain-ge"), pairs)
+    det_gamma = sp.factor(sp.cancel(det_D / det_A))
+    poles = set()
+    for entry in list(D) + list(A):
+        poles.update(_nonconstant_factors(sp.denom(sp.together(entry))))
+    back = {trig[f"{f}_{a}"]: (sp.cos if f == "c" else sp.sin)(s[a])
+            for a in ("phi", "theta", "psi") for f in ("c", "s")}
+
+    def restore(e: sp.Expr) -> sp.Expr:
+        return e.subs(back)
+
+    return ClosedForm(
+        platform=name, symbols=s,
+        det_gamma=restore(det_gamma), det_A=restore(det_A),
+        singular_factors=tuple(restore(f) for f in _nonconstant_factors(sp.numer(det_gamma))),
+        A_singular_factors=tuple(restore(f) for f in _nonconstant_factors(sp.numer(det_A))),
+        pole_factors=tuple(sorted((restore(f) for f in poles), key=sp.default_sort_key)),
+        D=D.applyfunc(restore), A=A.applyfunc(restore))
+
+
+def _parameters(platform: Any) -> tuple:
+    wrench = np.asarray(platform.auxiliary_wrench, float)
+    if wrench.shape != (6, 2):
+        raise PlatformError(platform.platform_file, "Quad-IO closed forms need 2 auxiliary "
+                            f"rotors, found {wrench.shape[1]}")
+    return (float(platform.mass), tuple(np.asarray(platform.inertia, float).ravel()),
+            float(platform.gravity), tuple(wrench.ravel()))
+
+
+def derive(platform: Any) -> ClosedForm:
+    """Closed forms for a :class:`ioext_pin.model.Platform` (nominal model, CoM at the origin).
+
+    Uses the platform's mass (kg), inertia about the CoM (kg m^2, body axes), gravity (m/s^2)
+    and auxiliary wrench per unit thrust (6x2, body frame, about the CoM). Takes about a second;
+    results are memoised per parameter set.
+    """
+    return _derive_cached(str(platform.name), _parameters(platform))
+
+
+def summary(platform: Any) -> dict[str, str]:
+    """:meth:`ClosedForm.to_dict` of ``derive(platform)``, cached on disk by parameter hash.
+
+    The derivation takes seconds; the JSON is kept under :func:`ioext_pin.codegen.cache_directory`
+    (written to a temporary name, then :func:`os.replace`), so maps start fast.
+    """
+    from ioext_pin.codegen import cache_directory
+
+    params = _parameters(platform)
+    key = hashlib.sha256(repr((_VERSION, params)).encode()).hexdigest()[:20]
+    path = cache_directory() / f"closed_form_{key}.json"
+    try:
+        data = json.loads(path.read_text())
+        if data.get("platform") == str(platform.name):
+            return data
+    except (OSError, ValueError):
+        pass
+    data = derive(platform).to_dict()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+    return data
+
+
+def evaluate(expression: str, X: np.ndarray) -> np.ndarray:
+    """Evaluate a closed-form expression of the state names (e.g. ``summary(...)["det_gamma"]``)
+    at states X (N, 18); (N,), inf/NaN where the expression has a pole."""
+    symbols = _state_symbols()
+    expr = sp.sympify(expression, locals=symbols)
+    fn = sp.lambdify([[symbols[n] for n in STATE_NAMES]], expr, "numpy")
+    X = np.atleast_2d(np.asarray(X, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.broadcast_to(np.asarray(fn(list(X.T)), float), (X.shape[0],)).copy()

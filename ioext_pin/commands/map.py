@@ -1,0 +1,142 @@
+"""``ioext map``: singularity maps of Γ and the internal A, or the auxiliary-rotor mounting study.
+
+State maps::
+
+    ioext map [PLATFORM] --x NAME --y NAME [--range-x A:B] [--range-y A:B] [--res N]
+              [--metric sigma_min|cond|det] [--fix NAME=VALUE ...] [--out DIR]
+
+write ``gamma_<x>_<y>.png/.npz/.html`` and ``closed_form.json`` (plus ``worst_case.json``, the
+multi-start worst case over the envelope) into ``--out``. Mounting study::
+
+    ioext map [PLATFORM] --mount [--x ROTOR.PARAM --y ROTOR.PARAM] [--range-x A:B] [--res N]
+              [--samples N] [--seed S] [--out DIR]
+
+writes ``mount.png/.npz/.json/.html``. Angles of states are in rad, mount angles in deg.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+NAME = "map"
+HELP = "singularity maps of Gamma and the internal A over two states (or --mount: rotor mounting)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("platform", nargs="?", default=None,
+                        help="platform file (default: the bundled Quad-IO)")
+    parser.add_argument("--x", help="state to sweep along x (or ROTOR.PARAM with --mount)")
+    parser.add_argument("--y", help="state to sweep along y (or ROTOR.PARAM with --mount)")
+    parser.add_argument("--range-x", help="A:B (default: the envelope; angles -pi:pi)")
+    parser.add_argument("--range-y", help="A:B (default: the envelope; angles -pi:pi)")
+    parser.add_argument("--res", type=int, default=None,
+                        help="grid points per axis (default 400; 121 with --mount)")
+    parser.add_argument("--metric", default="sigma_min", choices=("sigma_min", "cond", "det"),
+                        help="metric of Gamma and A (default sigma_min)")
+    parser.add_argument("--fix", nargs="+", default=[], metavar="NAME=VALUE",
+                        help="values of non-swept states (SI; default hover)")
+    parser.add_argument("--envelope", help="operating envelope TOML (default: the shipped one)")
+    parser.add_argument("--aux", default="double_integrator",
+                        choices=("double_integrator", "single_integrator", "static"),
+                        help="auxiliary actuation model (default double_integrator)")
+    parser.add_argument("--no-worst-case", action="store_true",
+                        help="skip the multi-start worst-case search over the envelope")
+    parser.add_argument("--mount", action="store_true",
+                        help="map Gamma's conditioning over the auxiliary rotors' mounting")
+    parser.add_argument("--samples", type=int, default=256,
+                        help="--mount: envelope states per mounting (default 256)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random sample")
+    parser.add_argument("--out", default="maps", help="output folder (default: maps)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.envelope import Envelope
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.maps import parse_range
+    from ioext_pin.model import load_platform
+
+    platform = load_platform(args.platform)
+    envelope = Envelope.load(args.envelope) if args.envelope else None
+    xr = parse_range(args.range_x, "--range-x") if args.range_x is not None else None
+    yr = parse_range(args.range_y, "--range-y") if args.range_y is not None else None
+    out = Path(args.out)
+    command = f"ioext map {shlex.join(_argv(args))}"
+    if args.mount:
+        return _mount(args, platform, envelope, xr, yr, out, command)
+    if not args.x or not args.y:
+        raise ConfigError("--x and --y are required (state names, e.g. --x phi --y theta)")
+    res = 400 if args.res is None else args.res
+    return _states(args, platform, envelope, xr, yr, res, out, command)
+
+
+def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
+    from ioext_pin.maps import compute_map, parse_fixed
+    from ioext_pin.quadrotor import build_problem
+    from ioext_pin.worst_case import problem_worst_case
+
+    problem = build_problem(platform, aux=args.aux)
+    result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
+                         metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
+                         platform=platform if args.aux == "double_integrator" else None,
+                         command=command)
+    files = result.save(out)
+    if not args.no_worst_case:
+        worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
+        (out / "worst_case.json").write_text(json.dumps(worst.to_dict(), indent=1))
+        print(f"worst case over the envelope: {worst.summary()}")
+    stats = result.stats()
+    print(f"map {args.y} vs {args.x} ({res}x{res}, {args.metric}) in {result.elapsed:.3f} s: "
+          f"Gamma {stats['Gamma'].get('min', float('nan')):.4g}..."
+          f"{stats['Gamma'].get('max', float('nan')):.4g}, undefined "
+          f"{100 * stats['Gamma']['undefined_fraction']:.2f}%, singular "
+          f"{100 * stats['Gamma']['singular_fraction']:.2f}%")
+    if result.closed_form:
+        cf = result.closed_form
+        print(f"closed form: det Gamma = {cf['det_gamma']}; det A = {cf['det_A']}; "
+              f"singular set: {cf['singular_set']}; undefined where {cf['undefined_set']}; "
+              f"max rel. difference to the numeric map {cf['grid_max_rel_error']:.2e}")
+    for kind, path in files.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _mount(args, platform, envelope, xr, yr, out, command) -> int:
+    from ioext_pin.mounting import default_study_axes, mount_study
+
+    dx, dy, drx, dry = default_study_axes(platform)
+    study = mount_study(platform, args.x or dx, args.y or dy, x_range=xr or drx,
+                        y_range=yr or dry, res=121 if args.res is None else args.res,
+                        samples=args.samples, seed=args.seed, envelope=envelope, aux=args.aux,
+                        worst_case=not args.no_worst_case, command=command)
+    files = study.save(out)
+    best, nominal = study.best, study.nominal
+    print(f"mounting study {study.y.name} vs {study.x.name} ({study.xs.size}x{study.ys.size}, "
+          f"{study.samples} envelope states, seed {study.seed}) in {study.elapsed:.2f} s: "
+          f"Condition 2 fails on {100 * study.fails.mean():.2f}% of the grid")
+    print(f"platform file mounting {nominal['params']}: worst sigma_min "
+          f"{nominal['worst_sigma_min']:.4g}")
+    print(f"best mounting {best['params']}: worst sigma_min {best['worst_sigma_min']:.4g}, "
+          f"axes {best['axes']}")
+    for label, entry in study.named.items():
+        print(f"{label}: {'Condition 2 FAILS' if entry['fails'] else 'holds'} "
+              f"(worst sigma_min {entry['worst_sigma_min']:.3g})")
+    for kind, path in files.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _argv(args: argparse.Namespace) -> list[str]:
+    """A command line equivalent to ``args`` (for the reports' regenerate line)."""
+    argv = [args.platform] if args.platform else []
+    for flag in ("x", "y", "range_x", "range_y", "res", "metric", "envelope", "out"):
+        value = getattr(args, flag)
+        if value is not None:
+            argv += [f"--{flag.replace('_', '-')}", str(value)]
+    if args.fix:
+        argv += ["--fix", *args.fix]
+    if args.mount:
+        argv += ["--mount", "--samples", str(args.samples), "--seed", str(args.seed)]
+    return argv

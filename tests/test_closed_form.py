@@ -1,0 +1,103 @@
+"""Closed forms (sympy, second derivation) against the engine's numeric Γ and A."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from ioext_pin import closed_form, codegen
+from ioext_pin.model import load_platform
+from ioext_pin.quadrotor import build_problem
+
+
+@pytest.fixture(scope="module")
+def platform():
+    return load_platform()
+
+
+@pytest.fixture(scope="module")
+def form(platform):
+    return closed_form.derive(platform)
+
+
+@pytest.fixture(scope="module")
+def problem(platform):
+    return build_problem(platform)
+
+
+def test_shipped_platform_closed_forms_are_exact(form, platform):
+    s = form.symbols
+    m = sp.Rational(9, 4)
+    j = sp.Rational(207, 10000)
+    assert float(m) == platform.mass and np.allclose(platform.inertia, float(j) * np.eye(3))
+    assert sp.simplify(form.det_gamma - 1 / (s["f3"] ** 2 * sp.cos(s["phi"]))) == 0
+    expected_A = s["f3"] ** 2 * sp.cos(s["phi"]) / (m**3 * j**3 * sp.cos(s["theta"]))
+    assert sp.simplify(form.det_A - expected_A) == 0
+    assert form.singular_set() == "empty"
+    assert set(map(str, form.A_singular_factors)) == {"f3", "cos(phi)"}
+    assert set(map(str, form.pole_factors)) == {"cos(theta)"}
+
+
+def test_second_derivation_matches_engine_gamma(form, problem):
+    rng = np.random.default_rng(11)
+    for _ in range(8):
+        x = rng.uniform(-1.0, 1.0, 18)
+        x[12] = rng.uniform(5.0, 40.0)
+        np.testing.assert_allclose(form.gamma_at(x), problem.Gamma(x), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.array(form._numeric["A"](x), float), problem.internal_A(x),
+                                   rtol=1e-12, atol=1e-9)
+
+
+def test_closed_form_matches_numeric_map(form, problem):
+    """det Γ and det A over a (phi, f3) and a (phi, theta) grid, compiled numerics vs formula."""
+    g, a = codegen.batch_kernel(problem.Gamma_fn), codegen.batch_kernel(problem.internal_A_fn)
+    x0 = np.zeros(18)
+    x0[12] = problem.weight
+    x0[[3, 9, 10, 14, 15]] = [1.0, 0.3, -0.2, 2.0, -3.0]
+    for (ix, xs), (iy, ys) in (((6, np.linspace(-1.5, 1.5, 120)), (12, np.linspace(0.5, 45, 90))),
+                               ((6, np.linspace(-1.5, 1.5, 100)), (7, np.linspace(-1.5, 1.5, 80)))):
+        X, Y = np.meshgrid(xs, ys)
+        states = np.repeat(x0[None], X.size, axis=0)
+        states[:, ix], states[:, iy] = X.ravel(), Y.ravel()
+        np.testing.assert_allclose(g.grid_det(x0, ix, xs, iy, ys).ravel(),
+                                   form.det_gamma_at(states), rtol=1e-9)
+        np.testing.assert_allclose(a.grid_det(x0, ix, xs, iy, ys).ravel(),
+                                   form.det_A_at(states), rtol=1e-9)
+
+
+def test_undefined_set_is_where_the_numeric_gamma_is_undefined(problem):
+    """f3 = 0 (A singular): the engine's Gamma is non-finite there and finite nearby."""
+    g = codegen.batch_kernel(problem.Gamma_fn)
+    x = np.zeros((2, 18))
+    x[1, 12] = 1e-3
+    smin, _ = g.singular_values(x)
+    assert np.isnan(smin[0]) and np.isfinite(smin[1])
+
+
+def test_remounted_platform_closed_form(platform):
+    """A tilted second rotor: det Γ = e3.(a1 x a2) / (f3^2 cos phi), checked numerically."""
+    import dataclasses
+
+    first, second = platform.auxiliary_rotors
+    axis = np.array([0.6, 0.48, 0.64])
+    tilted = platform.with_auxiliary_rotors((first, dataclasses.replace(second, axis=axis)))
+    form = closed_form.derive(tilted)
+    s = form.symbols
+    factor = np.cross(first.axis, axis)[2]
+    value = form.det_gamma.subs({s["f3"]: 10.0, s["phi"]: 0.3})
+    assert float(value) == pytest.approx(factor / (100.0 * np.cos(0.3)), rel=1e-9)
+    problem = build_problem(tilted)
+    x = np.zeros(18)
+    x[[6, 7, 12, 14]] = [0.3, -0.4, 10.0, 1.5]
+    assert np.linalg.det(problem.Gamma(x)) == pytest.approx(factor / (100.0 * np.cos(0.3)), rel=1e-9)
+
+
+def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):
+    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
+    first = closed_form.summary(platform)
+    files = list(tmp_path.glob("closed_form_*.json"))
+    assert len(files) == 1 and first["det_gamma"] == "1/(f3**2*cos(phi))"
+    assert closed_form.summary(platform) == first
+    X = np.array([[0.0] * 6 + [0.5] + [0.0] * 5 + [2.0] + [0.0] * 5])
+    assert closed_form.evaluate(first["det_gamma"], X)[0] == pytest.approx(1 / (4 * np.cos(0.5)))

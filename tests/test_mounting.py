@@ -1,0 +1,89 @@
+"""Mounting study: affine Γ(x, W) vs direct builds, Condition 2 failures, best mounting."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ioext_pin import mounting
+from ioext_pin.errors import ConfigError
+from ioext_pin.model import load_platform
+from ioext_pin.quadrotor import build_problem
+
+
+@pytest.fixture(scope="module")
+def platform():
+    return load_platform()
+
+
+@pytest.fixture(scope="module")
+def study(platform):
+    return mounting.mount_study(platform, "aux_y.azimuth", "aux_y.elevation", res=13,
+                                samples=16, seed=2, x_range=(-180, 180), y_range=(-90, 90))
+
+
+def test_mounted_gamma_equals_a_direct_build(platform):
+    """Re-mounted rotor (tilt + offset): the interpolated Γ(x, W) equals the engine's own Γ."""
+    fn = mounting.mounted_gamma_function(platform)
+    params = {mounting.parse_parameter(platform, "aux_y.azimuth"): 30.0,
+              mounting.parse_parameter(platform, "aux_y.elevation"): 25.0,
+              mounting.parse_parameter(platform, "aux_x.dz"): 0.1}
+    remounted = platform.with_auxiliary_rotors(mounting.mounted_rotors(platform, params))
+    direct = build_problem(remounted)
+    rng = np.random.default_rng(8)
+    for _ in range(4):
+        x = rng.uniform(-1, 1, 18)
+        x[12] = rng.uniform(5, 40)
+        got = np.array(fn(np.concatenate([x, remounted.auxiliary_wrench.ravel(order="F")])))
+        np.testing.assert_allclose(got, direct.Gamma(x), rtol=1e-10, atol=1e-12)
+
+
+def test_collinear_and_vertical_mountings_violate_condition_2(study):
+    named = study.named
+    assert named["both along the axis of aux_x (collinear)"]["fails"]
+    assert named["aux_y along body z"]["fails"]
+    assert not named["perpendicular in the x-y plane"]["fails"]
+    assert not study.nominal["fails"]
+    # the failure set on the grid is the closed form's: e3.(a1 x a2) = cos(el) sin(az) = 0
+    expected = np.isclose(np.cos(np.radians(study.ys))[:, None]
+                          * np.sin(np.radians(study.xs))[None, :], 0.0, atol=1e-12)
+    np.testing.assert_array_equal(study.fails, expected)
+    np.testing.assert_allclose(study.axis_det, np.cos(np.radians(study.ys))[:, None]
+                               * np.sin(np.radians(study.xs))[None, :], atol=1e-12)
+
+
+def test_best_mounting_is_well_conditioned_and_verified(study):
+    best = study.best
+    assert not best["fails"] and abs(best["axis_det"]) > 0.9
+    assert best["worst_sigma_min"] == pytest.approx(np.nanmax(
+        np.where(study.fails, np.nan, study.worst_sigma_min)))
+    assert best["worst_case"]["value"] <= best["worst_sigma_min"]
+    assert study.nominal["worst_case"]["improves_on_sampling"]
+
+
+def test_position_offsets_do_not_change_gamma(platform):
+    result = mounting.mount_study(platform, "aux_y.dx", "aux_y.dz", res=5, samples=8, seed=0,
+                                  worst_case=False)
+    for grid in (result.hover_sigma_min, result.worst_sigma_min):
+        np.testing.assert_allclose(grid, grid[0, 0], rtol=1e-9)
+
+
+def test_study_files(study, tmp_path):
+    files = study.save(tmp_path)
+    assert files["png"].read_bytes()[:4] == b"\x89PNG"
+    data = json.loads(files["json"].read_text())
+    assert data["seed"] == 2 and data["samples"] == 16 and "best" in data
+    with np.load(files["npz"]) as npz:
+        assert npz["fails"].shape == (13, 13)
+    assert "Condition 2" in files["html"].read_text()
+
+
+def test_bad_mount_parameters(platform):
+    with pytest.raises(ConfigError, match="ROTOR.PARAM"):
+        mounting.parse_parameter(platform, "aux_z.azimuth")
+    with pytest.raises(ConfigError, match="ROTOR.PARAM"):
+        mounting.parse_parameter(platform, "aux_y.roll")
+    with pytest.raises(ConfigError, match="differ"):
+        mounting.mount_study(platform, "aux_y.dx", "aux_y.dx")
