@@ -4,6 +4,8 @@ uncertainty, each with and without integral action, actuation noise and referenc
 Writes ``scenario1_mass.png``, ``scenario1_inertia.png`` (mean |e| +- one std over the runs; with
 integral action solid blue, without dashed black), ``scenario1_robustness.npz`` and
 ``scenario1_robustness.json`` (table, statuses, seeds and mismatch draws) to ``--out``.
+Same functions as ``ioext simulate scenario1 --study``
+(:func:`ioext_pin.sim.studies.robustness_report`).
 
 Usage: python analysis/scenario1_robustness.py [--runs 50] [--seed 0] [--mass-bound 0.1]
        [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--out DIR]
@@ -12,12 +14,10 @@ Usage: python analysis/scenario1_robustness.py [--runs 50] [--seed 0] [--mass-bo
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 from ioext_pin.sim.montecarlo import make_executor
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.studies import plot_robustness, robustness_study, save_robustness
+from ioext_pin.sim.studies import robustness_lines, robustness_report
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -34,21 +34,16 @@ def main(argv: list[str] | None = None) -> dict:
 
     scenario = load_scenario("scenario1", [f"duration={args.duration}"])
     executor = make_executor(args.workers, args.scheduler)
-    study = robustness_study(scenario, args.runs, args.seed, mass_bound=args.mass_bound,
-                             inertia_bound=args.inertia_bound, executor=executor, progress=True)
-    out = Path(args.out)
-    files = plot_robustness(study, out) + save_robustness(study, out)
-    table = study.table()
-    print(f"Scenario 1 robustness: {args.runs} runs per case, seed {args.seed}, "
-          f"|dm| <= {args.mass_bound}, ||dJ|| <= {args.inertia_bound}")
-    print(f"{'case':<24} " + " ".join(f"{n:>15}" for n in table[next(iter(table))]))
-    for case, rows in table.items():
-        print(f"{case:<24} " + " ".join(f"{r['mean']:7.4f}/{r['mean_last_10s']:7.4f}"
-                                        for r in rows.values()))
-    print("(mean |e| over the run / over the last 10 s; m/s and rad)")
-    print("statuses:", json.dumps(study.statuses()))
-    print("wrote", ", ".join(str(f) for f in files))
-    return table
+    try:
+        report = robustness_report(scenario, args.runs, args.seed, args.out,
+                                   mass_bound=args.mass_bound, inertia_bound=args.inertia_bound,
+                                   executor=executor, progress=True)
+    finally:
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()
+    print("\n".join(robustness_lines(report)))
+    return report["table"]
 
 
 if __name__ == "__main__":

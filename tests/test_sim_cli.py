@@ -70,6 +70,40 @@ def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None
     assert "runs" in captured.err                   # the progress bar went to stderr
 
 
+def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code = main(["simulate", "scenario1", "--study", "--mc", "1", "--seed", "3", "--workers", "1",
+                 "--set", "duration=1", "--out", str(tmp_path), "--json"])
+    assert code == 0
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    assert report["seed"] == 3 and report["runs"] == 1
+    assert set(report["table"]) == {"mass/integral", "mass/no integral", "inertia/integral",
+                                    "inertia/no integral"}
+    for rows in report["table"].values():
+        assert set(rows) == set(OUTPUT_NAMES)
+        assert all(set(r) == {"mean", "std", "mean_last_10s"} for r in rows.values())
+    for name in ("scenario1_mass.png", "scenario1_inertia.png", "scenario1_robustness.npz"):
+        assert (tmp_path / name).stat().st_size > 1000
+    meta = json.loads((tmp_path / "scenario1_robustness.json").read_text())
+    assert [d["seed"] for d in meta["runs_detail"]["mass/integral"]] == [3]
+    assert "Monte-Carlo" in captured.err                     # progress bar on stderr
+
+
+def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--out",
+                 str(tmp_path)])
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "force task quad-io" in captured.out and len(captured.out.splitlines()) < 25
+    assert "scenario 2 runs" in captured.err
+    for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv", "scenario2.json",
+                 "scenario2_quad.npz", "scenario2_quad-io.npz", "force_task_quad.npz",
+                 "force_task_quad-io.npz"):
+        assert (tmp_path / name).is_file()
+    rows = (tmp_path / "scenario2.csv").read_text().splitlines()
+    assert rows[0].startswith("task,controller") and len(rows) == 5
+
+
 def test_monte_carlo_on_a_local_dask_cluster() -> None:
     distributed = pytest.importorskip("distributed")
     from ioext_pin.sim.montecarlo import DaskExecutor, LocalExecutor, run_study

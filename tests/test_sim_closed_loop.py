@@ -113,3 +113,50 @@ def test_wall_contact_quad_io_stays_level_quad_tilts() -> None:
     assert quad_io.aux_thrust[-1000:, 1].mean() > 5.0          # f2 presses against the wall
     assert np.degrees(np.abs(quad.x[:, 6])).max() > 10.0
     assert quad.config["seed"] == quad_io.config["seed"]
+
+
+def test_contact_feedforward_matches_rigid_body_terms() -> None:
+    """The fed-forward contact wrench equals, for the angles, ``T^-1 J^-1 (r x R^T F)`` reordered
+    to (psi, phi, theta), and for the velocities ``R ((J^-1 tau) x f) / m`` (its effect on the
+    model jerk), computed here independently with NumPy."""
+    import casadi as ca
+    from scipy.spatial.transform import Rotation
+
+    from ioext_pin.model import load_platform
+    from ioext_pin.sim.controllers import contact_feedforward, nominal_problem
+
+    problem = nominal_problem()
+    nominal = load_platform()
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.3, size=18)
+    x[12], x[14:16] = 21.0, (1.5, -2.0)
+    force, tip = rng.normal(size=3) * 4.0, np.array([0.0, 0.5, 0.0])
+    xs, fs = ca.SX.sym("x", 18), ca.SX.sym("f", 3)
+    ff = ca.Function("ff", [xs, fs], [contact_feedforward(problem, xs, fs, tip)])
+    got = np.asarray(ff(x, force)).ravel()
+    phi, theta, psi = x[6:9]
+    R = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+    tau = np.cross(tip, R.T @ force)
+    alpha = np.linalg.solve(nominal.inertia, tau)
+    rates = np.array([alpha[0] + (alpha[1] * np.sin(phi) + alpha[2] * np.cos(phi)) * np.tan(theta),
+                      alpha[1] * np.cos(phi) - alpha[2] * np.sin(phi),
+                      (alpha[1] * np.sin(phi) + alpha[2] * np.cos(phi)) / np.cos(theta)])
+    assert np.allclose(got[3:6], rates[[2, 0, 1]], rtol=1e-9, atol=1e-12)
+    thrust = np.array([x[14], x[15], x[12]])
+    assert np.allclose(got[0:3], R @ np.cross(alpha, thrust) / nominal.mass, rtol=1e-9)
+
+
+def test_force_task_gains_are_hurwitz() -> None:
+    """The force task's tracking gains with integral action, and the thrust-integral loop
+    ``s^3 + L2 s^2 + L1 s + L1 k_T``, are Hurwitz (checked by the engine)."""
+    from ioext_pin.sim.controllers import FORCE_LAW
+    from ioext_pin.sim.studies import FORCE_TASK_GAINS
+    from ioext_pin.tracking import TrackingGains, hurwitz_roots_check
+
+    names = ("vx", "vy", "vz", "psi", "phi", "theta")
+    rows = (FORCE_TASK_GAINS.velocity,) * 3 + (FORCE_TASK_GAINS.attitude,) * 3
+    gains = TrackingGains(names, rows).with_integral(names)
+    assert all(g > 0 for g in gains.integral)
+    L0, L1, L2 = FORCE_TASK_GAINS.velocity
+    roots = hurwitz_roots_check("thrust integral", (L1, L2), L1 * FORCE_LAW.thrust_factor * L2)
+    assert np.max(roots.real) < -1.0

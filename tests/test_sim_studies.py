@@ -66,31 +66,64 @@ def test_scenario1_robustness_script_short(tmp_path: Path) -> None:
                 - table["inertia/no integral"]["vz"]["mean_last_10s"]) < 0.05)
 
 
-def test_force_task_short_quad_io_holds(tmp_path: Path) -> None:
-    """Noise-free force task (perturbations on), shortened: Quad-IO reaches the wall slowly and
-    presses with ~F_des through f2 while staying level; the plain Quad has to roll."""
+def test_force_task_holds_with_noise_quad_fails() -> None:
+    """Shortened force task with the paper's actuation noise and perturbations ON: Quad-IO
+    touches at ~5 mm/s, settles into the 10 % band quickly and holds F_des through f2 while
+    staying level; the plain Quad (same reference, seed and noise) does not hold the force."""
     from ioext_pin.sim.simulate import simulate
     from ioext_pin.sim.studies import force_task_metrics
 
-    task = force_task_scenario(load_scenario("scenario2"), duration=14.0, start_y=22.0)
-    quad_io = simulate(task, controller="quad-io")
-    quad = simulate(task, controller="quad")
-    m = force_task_metrics(quad_io, task.reference.force, settle=2.0)
-    assert m["t_first_contact"] is not None and m["peak_contact_force"] < 3 * task.reference.force
-    assert abs(m["mean_force"] - task.reference.force) < 0.1 * task.reference.force
-    assert m["max_roll_deg"] < 0.1 and m["max_pitch_deg"] < 0.1
-    assert quad_io.aux_thrust[-1, 1] == pytest.approx(task.reference.force, rel=0.2)
-    assert not force_task_metrics(quad, task.reference.force, settle=2.0)["held"]
+    task = force_task_scenario(load_scenario("scenario2"), duration=11.0, start_y=22.0)
+    assert task.noise and task.ref_perturbation and task.integral
+    quad_io = simulate(task, controller="quad-io", seed=1)
+    quad = simulate(task, controller="quad", seed=1)
+    f = task.reference.force
+    m = force_task_metrics(quad_io, f)
+    assert m["held"], m
+    assert m["hold_window_s"][1] - m["hold_window_s"][0] > 1.5       # >= 1.5 s of holding
+    assert m["worst_relative_error"] < 0.1 and abs(m["mean_force"] - f) < 0.02 * f
+    assert m["settling_time"] < 2.5 and m["peak_contact_force"] < 1.2 * f    # well damped
+    assert m["max_roll_deg"] < 2.0 and m["max_pitch_deg"] < 2.0
+    # the measured force is the one the platform applies: f2 carries it (level flight)
+    late = quad_io.t > m["hold_window_s"][0]
+    assert quad_io.aux_thrust[late, 1].mean() == pytest.approx(f, rel=0.05)
+    q = force_task_metrics(quad, f)
+    assert not q["held"] and q["max_roll_deg"] > 2.0
+
+
+def test_force_task_metrics_on_a_synthetic_run() -> None:
+    """Settling time and hold window read off a known force history."""
+    from ioext_pin.sim.result import SimResult
+
+    t = np.arange(0.0, 10.0, 0.01)
+    force = np.where(t < 2.0, 0.0, 5.0 + 2.0 * np.exp(-(t - 2.0)))   # 7 N at contact, decays
+    n = len(t)
+    fc = np.zeros((n, 3))
+    fc[:, 1] = -force
+    run = SimResult(t=t, x=np.zeros((n, 18)), y=np.zeros((n, 6)), yd=np.zeros((n, 6)),
+                    u=np.zeros((n, 6)), contact_force=fc, tip_position=np.zeros((n, 3)),
+                    aux_thrust=np.zeros((n, 2)), status="completed",
+                    config={"controller": "quad-io", "wall": {"normal": [0.0, 1.0, 0.0]}})
+    from ioext_pin.sim.studies import force_task_metrics
+
+    m = force_task_metrics(run, 5.0, hold_delay=3.0)
+    assert m["t_first_contact"] == pytest.approx(2.0)
+    assert m["settling_time"] == pytest.approx(np.log(2.0 / 0.5), abs=0.011)   # 2 e^-s = 0.5
+    assert m["hold_window_s"][0] == pytest.approx(5.0)
+    assert m["worst_relative_error"] == pytest.approx(2.0 * np.exp(-3.0) / 5.0, rel=1e-2)
+    assert m["held"]
 
 
 def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     summary = _script("scenario2_contact").main(
-        ["--duration", "6", "--task-duration", "6", "--out", str(tmp_path)])
+        ["--duration", "3", "--task-duration", "3", "--out", str(tmp_path)])
     assert {r["controller"] for r in summary["wall"]} == {"quad", "quad-io"}
     for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv",
                  "scenario2_quad.npz", "force_task_quad-io.npz"):
         assert (tmp_path / name).is_file()
-    assert "force_task_with_noise" in json.loads((tmp_path / "scenario2.json").read_text())
+    saved = json.loads((tmp_path / "scenario2.json").read_text())
+    assert [m["controller"] for m in saved["force_task"]] == ["quad", "quad-io"]
+    assert saved["seed"] == 0
 
 
 def test_local_executor_rejects_zero_workers() -> None:

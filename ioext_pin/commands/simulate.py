@@ -1,5 +1,5 @@
 """``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--mc N] [--seed S]
-[--workers W] [--scheduler ADDR] [--out DIR] [--json]``.
+[--workers W] [--scheduler ADDR] [--out DIR] [--study] [--json]``.
 
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
@@ -8,6 +8,14 @@ unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in 
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", ...}]}``. Exit code 0 when the runs were made
 (their status is data), 2 for bad input.
+
+``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
+analysis scripts call the same functions): without a wall (Scenario 1) the robustness
+Monte-Carlo, ``--mc N`` runs (default 20) per case, mass and inertia uncertainty (bounds
+``mass_mismatch`` / ``inertia_mismatch`` when set, else 0.1 and 0.3) each with and without
+integral action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO
+under identical conditions plus the force task, plots, run files, CSV and JSON. Files go to
+``--out`` (default ``<scenario>_study``); ``--json`` prints the study summary.
 """
 
 from __future__ import annotations
@@ -61,6 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Dask scheduler address (tcp://host:port) for --mc")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="write run files, plots and summary.json here")
+    parser.add_argument("--study", action="store_true",
+                        help="run the scenario's study: robustness Monte-Carlo (no wall) or "
+                             "Quad vs Quad-IO plus the force task (wall)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -98,11 +109,48 @@ def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
     return lines
 
 
+def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]:
+    from ioext_pin.sim import studies
+
+    out = Path(args.out) if args.out else Path(f"{scenario.name}_study")
+    if scenario.wall is None:
+        from ioext_pin.sim.montecarlo import make_executor
+
+        executor = make_executor(args.workers, args.scheduler)
+        try:
+            report = studies.robustness_report(
+                scenario, args.mc or 20, seed, out,
+                mass_bound=abs(scenario.mass_mismatch) or 0.1,
+                inertia_bound=scenario.inertia_mismatch or 0.3, executor=executor,
+                progress=True)
+        finally:
+            close = getattr(executor, "close", None)
+            if close is not None:
+                close()
+        lines = studies.robustness_lines(report)
+    else:
+        if args.mc is not None or args.workers or args.scheduler:
+            print("ioext: note: --mc/--workers/--scheduler do not apply to the contact study",
+                  file=sys.stderr)
+        report = studies.contact_study(scenario, out, seed=seed,
+                                       force_task=studies.force_task_scenario(scenario),
+                                       progress=True)
+        lines = studies.contact_lines(report)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        print("\n".join(lines))
+    return report
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
     seed = scenario.seed if args.seed is None else args.seed
+    if args.study:
+        _study(scenario, args, seed)
+        return 0
     out = Path(args.out) if args.out else None
     files: list[Path] = []
     if args.mc is None:

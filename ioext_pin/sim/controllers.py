@@ -17,13 +17,36 @@ m = 2.25 kg, J = 0.0207 I, no tool, no contact model) and its certified internal
   ``refs = assignment(x, u1)`` (+ perturbations) into the internal controller, ``u2`` to the
   auxiliary actuators.
 
+Force task (``reference.kind = "force"``, the same reference for both controllers; n the wall
+normal, d the tool tip's distance to the wall, F_n = -n . F_c the measured normal force, m the
+nominal mass, c = [F_n > 0] the contact flag):
+
+- approach (c = 0): ``v_n = v_touch + (v_max - v_touch) tanh(k_a d / v_max)``
+  (``contact_speed``, ``approach_speed``, ``approach_gain``) with its rate along the motion in the
+  acceleration slot: cruise, decelerate at most ``k_a v_max``, touch at ``v_touch``;
+- contact (c = 1): the normal channel regulates the pushing force through the model
+  acceleration (``m a = F`` at rest on the wall). The command ``F_cmd`` follows ``c F_des`` through
+  a third-order filter (poles at ``-ramp_factor k_i``, jerk continuous: the lightly damped contact
+  mode of the tool, ~22 rad/s, is not kicked), ``a_d = (F_cmd + k_i zeta_F) / m + k_T zeta_T -
+  D v_n / m`` with ``zeta_F' = F_cmd - F_n`` (``force_gain`` k_i: what the model does not know),
+  ``zeta_T' = (F_cmd + k_i zeta_F) / m - a_n`` (thrust integral, ``k_T = thrust_factor L2``: rejects
+  the torque noise's effect on the model acceleration) and the damping ``D`` injected with its
+  derivatives (jerk and snap slots from the measured acceleration ``a_n - F_n / m`` and the model
+  jerk). The normal velocity slot is the measured one (no velocity feedback along ``n`` in
+  contact: through the thrust loop's lag it would anti-damp the contact mode). The design
+  constants beyond the ``[reference]`` keys are :data:`FORCE_LAW`;
+- Quad-IO only: the measured contact wrench is fed forward (:func:`contact_feedforward`: its
+  moment about the CoM through the known tip offset, and its effect on the model jerk), which
+  removes the destabilising "push on a stick" moment ``~0.5 F_n`` N m/rad of the 0.5 m tool.
+
 Signature of :attr:`ControlLaw.function`::
 
     (x[18], t, zeta[n_integral], delta[15], contact_force[3])
         -> (v1[4], u2[2], u[6], y[6], yd[6], zeta_dot[n_integral])
 
 ``zeta`` holds the outer loop's integral states (one per output with integral action, Quad-IO
-only) followed, for the force task, by the force integral ``zeta_F`` (both controllers).
+only) followed, for the force task, by its :data:`N_FORCE_STATES` states ``[zeta_F, F_cmd,
+F_cmd', F_cmd'', zeta_T]`` (both controllers).
 ``delta`` perturbs every internal reference slot (output-major ``[vx^(0..3), vy^(0..3),
 vz^(0..3), psi^(0..2)]``), ``contact_force`` is the measured force on the robot (world frame, N;
 used by the force task only). :attr:`ControlLaw.decoupling` is the matrix the loop inverts,
@@ -45,7 +68,8 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.scenario import Gains, Reference, Scenario
 from ioext_pin.tracking import TrackingGains, tracking_law_fn
 
-__all__ = ["ControlLaw", "control_law", "reference_function", "nominal_problem"]
+__all__ = ["ControlLaw", "control_law", "reference_function", "nominal_problem",
+           "contact_feedforward", "ForceLawDesign", "FORCE_LAW", "N_FORCE_STATES"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,23 +116,97 @@ def _derivative_slots(expr: ca.SX, t: ca.SX, order: int) -> list[ca.SX]:
     return out
 
 
+N_FORCE_STATES = 5
+
+
+@dataclass(frozen=True)
+class ForceLawDesign:
+    """Design constants of the force law beyond the scenario's ``[reference]`` keys.
+
+    Attributes
+    ----------
+    ramp_factor : bandwidth of the third-order force-command filter in units of ``force_gain``
+        (filter poles at ``-ramp_factor * force_gain`` rad/s).
+    thrust_factor : gain of the thrust integral in units of the velocity gain ``L_2`` (the loop
+        ``s^3 + L2 s^2 + L1 s + L1 k_T`` is Hurwitz for ``k_T < L2``).
+    damping : contact damping ``D`` (N s/m) injected along the wall normal in contact.
+    """
+
+    ramp_factor: float = 4.0
+    thrust_factor: float = 0.25
+    damping: float = 20.0
+
+
+FORCE_LAW = ForceLawDesign()
+
+
+def _force_task_slots(reference: Reference, wall: Wall, tip: np.ndarray, x: ca.SX, fc: ca.SX,
+                      zeta: ca.SX, relative_degree: tuple[int, ...], mass: float,
+                      model_derivatives: ca.SX,
+                      thrust_gain: float) -> tuple[list[list[ca.SX]], ca.SX]:
+    """Desired slots of ``vx, vy, vz`` and the force-law state derivative (module docstring).
+
+    ``model_derivatives`` (6,) is the nominal model's acceleration and jerk (world, no contact).
+    """
+    from ioext_pin.rigid_body import rotation_rpy
+
+    n = ca.DM(wall.normal)
+    R = rotation_rpy(x[6:9])
+    tip_world = x[0:3] + ca.mtimes(R, ca.DM(tip))
+    tip_velocity = x[3:6] + ca.mtimes(R, ca.cross(x[9:12], ca.DM(tip)))
+    distance = ca.fmax(-wall.penetration(tip_world), 0.0)
+    pushing = -ca.dot(n, fc)
+    contact = ca.if_else(pushing > 0.0, 1.0, 0.0)
+    free = 1.0 - contact
+    # approach: v = v_touch + (v_max - v_touch) tanh(k_a d / v_max), its rate along the motion
+    v_max, v_touch = reference.approach_speed, reference.contact_speed
+    profile = ca.tanh(reference.approach_gain * distance / v_max)
+    speed = v_touch + (v_max - v_touch) * profile
+    speed_rate = (-reference.approach_gain * (v_max - v_touch) / v_max * (1.0 - profile ** 2)
+                  * ca.dot(n, tip_velocity))
+    # contact: third-order command filter, force integral, thrust integral, damping
+    zeta_f, command, command_rate, command_acc, zeta_t = (zeta[i] for i in range(5))
+    k_i = reference.force_gain
+    bw = FORCE_LAW.ramp_factor * k_i
+    command_jerk = (bw ** 3 * (contact * reference.force - command)
+                    - 3.0 * bw ** 2 * command_rate - 3.0 * bw * command_acc)
+    push = (command + k_i * zeta_f) / mass
+    d_m = FORCE_LAW.damping / mass
+    normal_speed = ca.dot(n, x[3:6])
+    model_acc, model_jerk = ca.dot(n, model_derivatives[0:3]), ca.dot(n, model_derivatives[3:6])
+    true_acc = model_acc - pushing / mass
+    v_ref = ca.DM(reference.velocity)
+    tangential = v_ref - ca.dot(n, v_ref) * n
+    vel = tangential + (free * speed + contact * normal_speed) * n
+    acc = (free * speed_rate + push + thrust_gain * zeta_t - contact * d_m * normal_speed) * n
+    jerk = (command_rate / mass - contact * d_m * true_acc) * n
+    snap = (command_acc / mass - contact * d_m * model_jerk) * n
+    slots = [[vel[i], acc[i], jerk[i], snap[i]][:r + 1] + [ca.SX(0.0)] * max(0, r - 3)
+             for i, r in enumerate(relative_degree[:3])]
+    zeta_dot = ca.vertcat(contact * (command - pushing), command_rate, command_acc, command_jerk,
+                          contact * (push - model_acc))
+    return slots, zeta_dot
+
+
 def reference_function(reference: Reference, wall: Wall | None, tip: np.ndarray,
-                       relative_degree: tuple[int, ...], mass: float) -> ca.Function:
-    """Desired output slots ``(t, x, contact_force, zeta_F) -> (yd, zeta_F_dot)``.
+                       relative_degree: tuple[int, ...], mass: float,
+                       model_derivatives: ca.Function | None = None,
+                       thrust_gain: float = 0.0) -> ca.Function:
+    """Desired output slots ``(t, x, contact_force, zeta_ref) -> (yd, zeta_ref_dot)``.
 
     ``yd`` is output-major with orders ``0..r_i``. ``"lissajous"`` and ``"line"`` depend on ``t``
-    only (derivatives exact, by CasADi AD). ``"force"`` is the force task of
-    :class:`~ioext_pin.sim.scenario.Reference`: a state-dependent velocity set-point in free
-    flight, an acceleration (force) command in contact, with the force integral ``zeta_F``
-    (``zeta_F_dot`` is 0 for the other kinds). ``tip`` (body frame, m) locates the tool tip,
+    only (derivatives exact, by CasADi AD; ``zeta_ref`` is empty). ``"force"`` is the force task
+    of the module docstring with its :data:`N_FORCE_STATES` states; it needs
+    ``model_derivatives`` (``x -> [a, j]``, the nominal model's acceleration and jerk, world) and
+    the thrust-integral gain ``thrust_gain`` (1/s). ``tip`` (body frame, m) locates the tool tip,
     ``mass`` (kg) is the controller's nominal mass. Roll and pitch set-points are zero.
     """
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 18)
     fc = ca.SX.sym("contact_force", 3)
-    zeta_f = ca.SX.sym("zeta_F")
-    zeta_dot = ca.SX(0.0)
-    setpoints = []
+    n_ref = N_FORCE_STATES if reference.kind == "force" else 0
+    zeta = ca.SX.sym("zeta_ref", n_ref)
+    zeta_dot = ca.SX(0, 1)
     if reference.kind == "lissajous":
         a, w = reference.amplitude, reference.frequency
         vel = [-a * w * ca.sin(w * t), a * w * ca.cos(2 * w * t), 0 * t]
@@ -119,27 +217,49 @@ def reference_function(reference: Reference, wall: Wall | None, tip: np.ndarray,
     else:
         if wall is None:
             raise ConfigError("the force task needs a wall")
-        from ioext_pin.rigid_body import rotation_rpy
-
-        n = ca.DM(wall.normal)
-        tip_world = x[0:3] + ca.mtimes(rotation_rpy(x[6:9]), ca.DM(tip))
-        distance = -wall.penetration(tip_world)
-        pushing = -ca.dot(n, fc)
-        contact = ca.if_else(pushing > 0.0, 1.0, 0.0)
-        engage = ca.fmin(ca.fmax(1.0 - distance / reference.engage_distance, 0.0), 1.0)
-        v_free = ca.fmin(reference.approach_speed,
-                         reference.approach_gain * ca.fmax(distance, 0.0) + reference.contact_speed)
-        v_ref = ca.DM(reference.velocity)
-        v = v_ref - ca.dot(n, v_ref) * n + (1.0 - engage) * v_free * n
-        acc = engage * (reference.force + reference.force_gain * zeta_f) / mass * n
-        zeta_dot = contact * (reference.force - pushing)
-        setpoints = [[v[i], acc[i]] + [ca.SX(0.0)] * (r - 1)
-                     for i, r in enumerate(relative_degree[:3])]
+        setpoints, zeta_dot = _force_task_slots(reference, wall, tip, x, fc, zeta,
+                                                relative_degree, mass, model_derivatives(x),
+                                                thrust_gain)
     setpoints = setpoints[:3] + [[ca.SX(s)] + [ca.SX(0.0)] * r for s, r in
                                  zip((reference.yaw, 0.0, 0.0), relative_degree[3:])]
     slots = ca.vertcat(*[e for row in setpoints for e in row])
-    return ca.Function("reference", [t, x, fc, zeta_f], [slots, zeta_dot],
-                       ["t", "x", "contact_force", "zeta_F"], ["yd", "zeta_F_dot"])
+    return ca.Function("reference", [t, x, fc, zeta], [slots, zeta_dot],
+                       ["t", "x", "contact_force", "zeta_ref"], ["yd", "zeta_ref_dot"])
+
+
+def _model_derivatives(problem: Any) -> ca.Function:
+    """``x -> [a (3), j (3)]``: the nominal model's acceleration and jerk (world frame)."""
+    x = ca.SX.sym("x", problem.n)
+    slots = problem.output_derivatives_fn(x)
+    offsets = np.concatenate([[0], np.cumsum(problem.relative_degree)]).astype(int)
+    acc = [slots[int(offsets[i]) + 1] for i in range(3)]
+    jerk = [slots[int(offsets[i]) + 2] for i in range(3)]
+    return ca.Function("model_derivatives", [x], [ca.vertcat(*acc, *jerk)])
+
+
+def contact_feedforward(problem: Any, x: ca.SX, contact_force: ca.SX,
+                        tip: np.ndarray) -> ca.SX:
+    """Contribution of the measured contact wrench to ``y^(rho)`` under the nominal model.
+
+    The contact force ``F`` (world frame, N, on the robot at the body-frame point ``tip``) adds
+    the state derivative ``dx_c`` (accelerations of the nominal rigid body under the wrench
+    ``(R^T F, tip x R^T F)``, no gravity); the top measured output derivatives ``Y_{r-1}(x)``
+    change at the rate ``dY_{r-1}/dx . dx_c``, which is returned (6,) in output order. Subtracting
+    it from ``w`` makes the outer loop's ``y^(rho) = w`` exact again in contact (up to the
+    mismatch of the true plant).
+    """
+    from ioext_pin.model import load_platform
+    from ioext_pin.rigid_body import newton_euler, rotation_rpy
+
+    nominal = load_platform()
+    R = rotation_rpy(x[6:9])
+    force_body = ca.mtimes(R.T, contact_force)
+    acc, alpha = newton_euler(nominal.mass, ca.DM(nominal.com), ca.DM(nominal.inertia), 0.0, R,
+                              ca.SX.zeros(3), force_body, ca.cross(ca.DM(tip), force_body))
+    dx = ca.vertcat(ca.SX.zeros(3), acc, ca.SX.zeros(3), alpha, ca.SX.zeros(problem.n - 12))
+    slots = problem.output_derivatives_fn(x)
+    top = np.cumsum(problem.relative_degree) - 1
+    return ca.vertcat(*[ca.dot(ca.gradient(slots[int(i)], x), dx) for i in top])
 
 
 def control_law(kind: str, scenario: Scenario) -> ControlLaw:
@@ -169,13 +289,14 @@ def _control_law(kind: str, reference: Reference, integral: bool, wall: Wall | N
     internal = problem.internal_controller.function()
     mass = problem.weight / nominal_gravity()
     yd_fn = reference_function(reference, wall, np.zeros(3) if tip is None else np.array(tip),
-                               rho, mass)
+                               rho, mass, _model_derivatives(problem),
+                               FORCE_LAW.thrust_factor * settings.velocity[-1])
     n_slots = sum(rho1) + len(rho1)
     rows = [settings.velocity if r == 3 else settings.attitude for r in rho]
     gains = TrackingGains(problem.output_names, tuple(rows)).with_integral(
         problem.output_names if integral else ())
     n_track = len(gains.integral_indices)
-    n_force = 1 if reference.kind == "force" else 0
+    n_force = N_FORCE_STATES if reference.kind == "force" else 0
     nz = n_track + n_force
 
     x = ca.SX.sym("x", problem.n)
@@ -183,8 +304,7 @@ def _control_law(kind: str, reference: Reference, integral: bool, wall: Wall | N
     zeta = ca.SX.sym("zeta", nz)
     delta = ca.SX.sym("delta", n_slots)
     fc = ca.SX.sym("contact_force", 3)
-    zeta_f = zeta[n_track] if n_force else ca.SX(0.0)
-    yd_slots, zf_dot = yd_fn(t, x, fc, zeta_f)
+    yd_slots, zf_dot = yd_fn(t, x, fc, zeta[n_track:])
     offsets = np.concatenate([[0], np.cumsum([r + 1 for r in rho])]).astype(int)
     yd = ca.vertcat(*[yd_slots[int(o)] for o in offsets[:-1]])
     y = problem.h_fn(x)
@@ -200,6 +320,8 @@ def _control_law(kind: str, reference: Reference, integral: bool, wall: Wall | N
     else:
         w, zdot = tracking_law_fn(gains)(yd_slots, problem.output_derivatives_fn(x),
                                          zeta[:n_track])
+        if reference.kind == "force":
+            w = w - contact_feedforward(problem, x, fc, np.array(tip))
         u = problem.compensator_fn(x, w)
         refs = problem.reference_assignment_fn(x, u[:len(rho1)])
         u2 = u[len(rho1):]

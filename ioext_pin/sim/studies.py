@@ -8,13 +8,19 @@
   with and without integral action: mean and standard deviation over the runs of ``|e_i(t)|``
   per output (angles wrapped), the paper's figure (mean +- one std; with integral solid, without
   dashed), NPZ + JSON beside it.
-- :func:`contact_study`: Scenario 2, Quad vs Quad-IO under identical conditions, and the force
-  task; plots with the contact phase shaded, run files, CSV/JSON summaries.
+  :func:`robustness_report` adds the files, :func:`robustness_lines` the one-screen summary.
+- :func:`contact_study`: Scenario 2, Quad vs Quad-IO under identical conditions (the paper's
+  straight line at 3 m/s, unchanged), and the force task (:func:`force_task_scenario`, noise and
+  perturbations on, scored by :func:`force_task_metrics`); plots with the contact phase shaded,
+  run files, CSV/JSON summaries; :func:`contact_lines` the one-screen summary.
+
+``ioext simulate scenario1|scenario2 --study`` and the ``analysis/`` scripts call these.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -25,11 +31,12 @@ import numpy as np
 
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.sim.result import OUTPUT_NAMES, SimResult, shade_phase
-from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.scenario import Gains, Scenario
 
 __all__ = ["monte_carlo_specs", "aggregate", "robustness_study", "RobustnessStudy",
-           "contact_study", "force_task_scenario", "force_task_metrics", "plot_robustness",
-           "plot_comparison"]
+           "robustness_report", "robustness_lines", "save_robustness", "contact_study",
+           "contact_lines", "force_task_scenario", "force_task_metrics", "FORCE_TASK_GAINS",
+           "plot_robustness", "plot_comparison"]
 
 
 def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
@@ -182,49 +189,77 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     return [npz, js]
 
 
-def force_task_scenario(scenario: Scenario, *, duration: float = 30.0, start_y: float = 18.0,
-                        approach_gain: float = 0.3, noise: bool = False,
-                        integral: bool = True) -> Scenario:
-    """Scenario 2 turned into the force task (reference kind ``"force"``).
+FORCE_TASK_GAINS = Gains(velocity=(216.0, 108.0, 18.0), attitude=(100.0, 20.0))
+"""Outer-loop gains of the force task: ``(s + 6)^3`` for the velocities (thrust loop ``s^2 + 18 s
++ 108``, 10 rad/s, so the torque noise's effect on the pushing force ``~ m g tau / (J L_1)`` is
+5x smaller than with the paper's ``L_1 = 20``) and ``(s + 10)^2`` for the angles (attitude
+stiffness ``J L_0 = 2.07`` N m/rad, tilt under the 0.028 N m torque noise ~0.1 deg)."""
 
-    Defaults: start at ``y = start_y`` m (same height and speed as Scenario 2), slow down with
-    ``approach_gain`` 1/s, integral action on (it removes the tool's unmodelled weight), 30 s;
-    actuation noise OFF by default (reference perturbations stay on): with the paper's noise the
-    slowly drifting torque noise and the "push on a stick" yaw/roll moment of the normal force at
-    the 0.5 m tool make the contact chatter (see the analysis script's second run).
+
+def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
+                        start_y: float | None = 18.0) -> Scenario:
+    """Scenario 2 turned into the force task (reference kind ``"force"``, the mode documented in
+    ``scenario2.toml`` and :mod:`ioext_pin.sim.controllers`).
+
+    Changes: ``reference.kind = "force"``, integral action on all outputs, the
+    :data:`FORCE_TASK_GAINS`, start at ``y = start_y`` m (``None`` keeps the scenario's start),
+    ``duration`` s (``None``: the scenario's; from the default start the tool touches the wall
+    after about 10 s). Everything else (noise, perturbations, wall, ``[reference]`` force keys,
+    seed) is the scenario's: with the bundled file the paper's actuation noise and perturbations
+    are on.
     """
     import dataclasses
 
-    reference = dataclasses.replace(scenario.reference, kind="force", approach_gain=approach_gain)
-    initial = dataclasses.replace(scenario.initial, position=(scenario.initial.position[0],
-                                                              start_y,
-                                                              scenario.initial.position[2]))
-    return dataclasses.replace(scenario, reference=reference, initial=initial, duration=duration,
-                               noise=noise, integral=integral)
+    reference = dataclasses.replace(scenario.reference, kind="force")
+    position = scenario.initial.position
+    if start_y is not None:
+        position = (position[0], float(start_y), position[2])
+    initial = dataclasses.replace(scenario.initial, position=position)
+    return dataclasses.replace(scenario, reference=reference, initial=initial,
+                               duration=scenario.duration if duration is None else duration,
+                               integral=True, gains=FORCE_TASK_GAINS)
 
 
-def force_task_metrics(result: SimResult, force: float, settle: float = 5.0) -> dict[str, Any]:
-    """How well a force-task run holds ``force`` (N): over the last ``settle`` seconds, the mean,
-    min and max of the normal contact force, the worst relative error, and max ``|roll|``,
-    ``|pitch|`` (deg) over the whole contact phase."""
+def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
+                       band: float = 0.1) -> dict[str, Any]:
+    """How well a force-task run holds ``force`` (N).
+
+    With ``F_n = -n . F_c`` the normal contact force (N) and ``t_c`` the first contact:
+    ``settling_time`` (s after ``t_c``) is when ``F_n`` enters the ``+-band`` band for good;
+    over the hold window ``[t_c + hold_delay, t_end]``: mean, min and max of ``F_n`` and the worst
+    relative error; ``max_roll_deg``/``max_pitch_deg`` are ``|phi|``, ``|theta|`` over the whole
+    run. ``held``: completed, worst error <= ``band`` and roll and pitch below 2 deg.
+    """
     t = result.t
-    in_contact = result.in_contact
+    normal = np.asarray(result.config.get("wall", {}).get("normal", (0.0, 1.0, 0.0)))
+    fn = -result.contact_force @ normal if len(t) else np.zeros(0)
+    touching = np.flatnonzero(fn > 0.0)
     out: dict[str, Any] = {"controller": result.config.get("controller"), "status": result.status,
                            "t_end": result.t_end, "force_setpoint": force,
-                           "t_first_contact": float(t[in_contact][0]) if in_contact.any() else None}
-    if not in_contact.any() or not result.completed:
-        out.update(held=False)
+                           "hold_window_s": None, "t_first_contact": None, "settling_time": None,
+                           "mean_force": None, "min_force": None, "max_force": None,
+                           "worst_relative_error": None,
+                           "max_roll_deg": float(np.degrees(np.abs(result.x[:, 6])).max())
+                           if len(t) else None,
+                           "max_pitch_deg": float(np.degrees(np.abs(result.x[:, 7])).max())
+                           if len(t) else None,
+                           "peak_contact_force": float(fn.max()) if len(fn) else 0.0,
+                           "held": False}
+    if not touching.size:
         return out
-    fn = result.contact_normal_force
-    window = t >= t[-1] - settle
-    contact = t >= out["t_first_contact"]
-    attitude = np.degrees(np.abs(result.x[contact][:, 6:8])).max(axis=0)
+    t_c = float(t[touching[0]])
+    outside = np.flatnonzero((np.abs(fn - force) > band * force) & (t >= t_c))
+    out.update(t_first_contact=t_c,
+               settling_time=float(t[outside[-1]] - t_c) if outside.size else 0.0)
+    window = t >= t_c + hold_delay
+    if not window.any():
+        return out
     worst = float(np.max(np.abs(fn[window] - force)) / force)
-    out.update(mean_force=float(fn[window].mean()), min_force=float(fn[window].min()),
-               max_force=float(fn[window].max()), worst_relative_error=worst,
-               max_roll_deg=float(attitude[0]), max_pitch_deg=float(attitude[1]),
-               peak_contact_force=result.peak_contact_force,
-               held=bool(worst <= 0.1 and attitude.max() < 2.0))
+    out.update(hold_window_s=[t_c + hold_delay, result.t_end],
+               mean_force=float(fn[window].mean()), min_force=float(fn[window].min()),
+               max_force=float(fn[window].max()), worst_relative_error=worst)
+    out["held"] = bool(result.completed and worst <= band and out["max_roll_deg"] < 2.0
+                       and out["max_pitch_deg"] < 2.0)
     return out
 
 
@@ -272,31 +307,42 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
 
 
 def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    import csv
+
     keys = list(dict.fromkeys(k for row in rows for k in row))
-    lines = [",".join(keys)]
-    for row in rows:
-        lines.append(",".join("" if row.get(k) is None else str(row.get(k)) for k in keys))
-    path.write_text("\n".join(lines) + "\n")
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
     return path
 
 
 def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = None,
-                  force_task: Scenario | None = None) -> dict[str, Any]:
+                  force_task: Scenario | None = None, progress: bool = False) -> dict[str, Any]:
     """Scenario 2: Quad and Quad-IO with identical conditions, then the force task (if given).
 
     Writes to ``out``: ``scenario2_<controller>.npz`` run files, ``scenario2_comparison.png``,
     ``force_task_<controller>.npz``, ``force_task.png``, ``scenario2.json`` and ``scenario2.csv``.
-    Returns the JSON content (run summaries, divergence times, force-task metrics).
+    Returns the JSON content: ``{"seed", "wall": [run rows], "force_task": [metrics], "files"}``.
     """
+    from tqdm import tqdm
+
     from ioext_pin.sim.simulate import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    both = scenario.replace(controller="both")
-    runs = [simulate(both, controller=c, seed=seed) for c in both.controllers]
+    seed = scenario.seed if seed is None else int(seed)
+    jobs = [("wall", scenario.replace(controller="both"), c) for c in ("quad", "quad-io")]
+    if force_task is not None:
+        jobs += [("force", force_task.replace(controller="both"), c) for c in ("quad", "quad-io")]
+    runs: dict[str, list[SimResult]] = {"wall": [], "force": []}
+    for task, setup, controller in tqdm(jobs, desc="scenario 2 runs", disable=not progress,
+                                        file=sys.stderr):
+        runs[task].append(simulate(setup, controller=controller, seed=seed))
+    files: list[Path] = []
     rows = []
-    for r in runs:
-        r.save(out / f"scenario2_{r.config['controller']}.npz")
+    for r in runs["wall"]:
+        files.append(r.save(out / f"scenario2_{r.config['controller']}.npz"))
         contact = r.in_contact
         rows.append({"task": "wall", "controller": r.config["controller"], "status": r.status,
                      "t_end": r.t_end,
@@ -305,22 +351,87 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                      "max_abs_roll_deg": float(np.degrees(np.abs(r.x[:, 6])).max()),
                      "max_abs_pitch_deg": float(np.degrees(np.abs(r.x[:, 7])).max()),
                      "max_abs_yaw_deg": float(np.degrees(np.abs(r.x[:, 8])).max())})
-    plot_comparison(runs, out / "scenario2_comparison.png",
-                    f"Scenario 2: wall at y = {scenario.wall.offset:g} m, "
-                    f"v_y = {scenario.reference.velocity[1]:g} m/s (seed {runs[0].config['seed']})")
-    summary: dict[str, Any] = {"wall": [r.summary() | row for r, row in zip(runs, rows)]}
+    files.append(plot_comparison(
+        runs["wall"], out / "scenario2_comparison.png",
+        f"Scenario 2: wall at y = {scenario.wall.offset:g} m, "
+        f"v_y = {scenario.reference.velocity[1]:g} m/s (seed {seed})"))
+    summary: dict[str, Any] = {"seed": seed,
+                               "wall": [r.summary() | row for r, row in zip(runs["wall"], rows)]}
     if force_task is not None:
-        task_runs = [simulate(force_task.replace(controller="both"), controller=c, seed=seed)
-                     for c in ("quad", "quad-io")]
         metrics = []
-        for r in task_runs:
-            r.save(out / f"force_task_{r.config['controller']}.npz")
+        for r in runs["force"]:
+            files.append(r.save(out / f"force_task_{r.config['controller']}.npz"))
             metrics.append(force_task_metrics(r, force_task.reference.force))
-        plot_comparison(task_runs, out / "force_task.png",
-                        f"Force task: hold {force_task.reference.force:g} N on the wall",
-                        force=force_task.reference.force)
+        files.append(plot_comparison(
+            runs["force"], out / "force_task.png",
+            f"Force task: hold {force_task.reference.force:g} N on the wall "
+            f"(noise {'on' if force_task.noise else 'off'}, seed {seed})",
+            force=force_task.reference.force))
         summary["force_task"] = metrics
-        rows += [{"task": "force"} | m for m in metrics]
+        rows += [{"task": "force"} | {k: v for k, v in m.items() if k != "hold_window_s"}
+                 for m in metrics]
+    files.append(_write_csv(rows, out / "scenario2.csv"))
+    files.append(out / "scenario2.json")
+    summary["files"] = [str(f) for f in files]
     (out / "scenario2.json").write_text(json.dumps(summary, indent=1))
-    _write_csv(rows, out / "scenario2.csv")
     return summary
+
+
+def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path, *,
+                      mass_bound: float = 0.1, inertia_bound: float = 0.3,
+                      executor: Executor | None = None,
+                      progress: bool = False) -> dict[str, Any]:
+    """:func:`robustness_study` plus its figures and data files in ``out``; returns
+    ``{"seed", "runs", "bounds", "table", "statuses", "files"}`` (the JSON file's content
+    without the per-run details)."""
+    study = robustness_study(scenario, runs, seed, mass_bound=mass_bound,
+                             inertia_bound=inertia_bound, executor=executor, progress=progress)
+    files = plot_robustness(study, out) + save_robustness(study, out)
+    return {"seed": study.seed, "runs": study.runs, "bounds": study.bounds,
+            "table": study.table(), "statuses": study.statuses(),
+            "files": [str(f) for f in files]}
+
+
+def robustness_lines(report: dict[str, Any]) -> list[str]:
+    """One-screen summary of :func:`robustness_report`."""
+    b = report["bounds"]
+    lines = [f"Scenario 1 robustness: {report['runs']} runs per case, seed {report['seed']}, "
+             f"|dm| <= {b['mass']:g}, ||dJ|| <= {b['inertia']:g} (Quad-IO, noise and "
+             f"perturbations as in the scenario)",
+             f"{'case':<20} " + " ".join(f"{n:>17}" for n in OUTPUT_NAMES)]
+    for case, rows in report["table"].items():
+        lines.append(f"{case:<20} " + " ".join(f"{r['mean']:8.4f}+-{r['std']:<7.4f}"
+                                               for r in rows.values()))
+    lines.append("(time average of the mean |e| +- its std over the runs; m/s and rad)")
+    lines.append("statuses: " + ", ".join(
+        f"{case}: {st['completed']}/{sum(st.values())} completed"
+        for case, st in report["statuses"].items()))
+    lines.append(f"wrote {len(report['files'])} files to {Path(report['files'][0]).parent}")
+    return lines
+
+
+def contact_lines(summary: dict[str, Any]) -> list[str]:
+    """One-screen summary of :func:`contact_study`."""
+    lines = [f"Scenario 2 (seed {summary['seed']}): straight line into the wall"]
+    for row in summary["wall"]:
+        lines.append(f"  {row['controller']:<8} first contact {row['t_first_contact']} s, peak "
+                     f"{row['peak_contact_force']:.1f} N, max |roll| "
+                     f"{row['max_abs_roll_deg']:.1f} deg, max |yaw| "
+                     f"{row['max_abs_yaw_deg']:.1f} deg: {row['status']}")
+    for m in summary.get("force_task", []):
+        if m["t_first_contact"] is None:
+            detail = "never touched the wall"
+        elif m["mean_force"] is None:
+            detail = (f"touched at {m['t_first_contact']:.2f} s, ended before the hold window "
+                      f"(3 s after contact)")
+        else:
+            w0, w1 = m["hold_window_s"]
+            detail = (f"F_n mean {m['mean_force']:.3f} N in [{m['min_force']:.3f}, "
+                      f"{m['max_force']:.3f}] over t = {w0:.1f}..{w1:.1f} s (worst "
+                      f"{100 * m['worst_relative_error']:.1f} %), settled "
+                      f"{m['settling_time']:.2f} s after contact")
+        lines.append(f"  force task {m['controller']:<8} held={m['held']}: {detail}; max |roll| "
+                     f"{m['max_roll_deg']:.2f}, |pitch| {m['max_pitch_deg']:.2f} deg; "
+                     f"{m['status']}")
+    lines.append(f"wrote {len(summary['files'])} files to {Path(summary['files'][0]).parent}")
+    return lines
