@@ -5,7 +5,8 @@ Actuation noise is the low-pass filtered Gaussian process ``dn/dt = -k n + mu``,
 (N, N, N, N m, N m, N m). It is ADDED to the actuation the plant receives, held over each
 integration step:
 
-- ``f1, f2``: added to the auxiliary-rotor thrust states before the auxiliary thrust limits;
+- ``f1, f2``: added to the auxiliary-rotor thrust states before the auxiliary thrust limits
+  (Quad-IO only: the plain Quad has no auxiliary rotors, so its f1, f2 channels are zero);
 - ``f3``: added to the collective-thrust state before mixing to the legacy rotors;
 - ``tau``: added to the internal controller's torque command before mixing.
 

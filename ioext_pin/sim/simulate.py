@@ -435,6 +435,10 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
     times = np.arange(steps) * dt
     noise = (scenario.noise_model.sample(rng, steps, dt) if scenario.noise
              else np.zeros((steps, 6)))
+    if controller == "quad":
+        # the commercial platform flies without auxiliary rotors: f1 = f2 = 0 exactly. The same
+        # draws are kept for the legacy channels, so Quad and Quad-IO share f3 / tau noise.
+        noise[:, :2] = 0.0
     delta = (scenario.perturbation.sample(rng, steps, law.n_slots) if scenario.ref_perturbation
              else np.zeros((steps, law.n_slots)))
     X0 = np.concatenate([scenario.initial.state(params.mass * params.gravity),
