@@ -27,9 +27,16 @@ def _command_modules() -> list:
     return [importlib.import_module(f"{commands.__name__}.{name}") for name in names]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``ioext: error: ...``), exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"ioext: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level parser with every available sub-command registered."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ioext",
         description="Input-output extension of underactuated robots (Theorem 1 tooling).",
     )
@@ -45,7 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ioext`` console script; returns the process exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already printed in one line)
+        return int(exc.code or 0)
     try:
         return int(args._run(args) or 0)
     except IOExtError as exc:

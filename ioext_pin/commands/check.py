@@ -10,31 +10,24 @@ from __future__ import annotations
 import argparse
 import json
 
+from ioext_pin.commands._args import add_aux_argument, add_platform_argument, positive_int, non_negative_int
+
 NAME = "check"
 HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over an envelope"
 
 EXIT_VIOLATED = 1
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("platform", nargs="?", default=None,
-                        help="platform file (TOML); default: the bundled Quad-IO")
+    add_platform_argument(parser)
     parser.add_argument("--envelope", default=None, metavar="FILE",
                         help="operating envelope TOML "
                              "(default: ioext_pin/data/quad_io_envelope.toml)")
-    parser.add_argument("--aux", default="double_integrator",
-                        choices=("double_integrator", "single_integrator", "static"),
-                        help="auxiliary actuation model (the last two are the paper's Remark)")
-    parser.add_argument("--samples", type=_positive_int, default=2000,
+    add_aux_argument(parser)
+    parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="sampling seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 

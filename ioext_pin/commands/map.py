@@ -21,34 +21,34 @@ import json
 import shlex
 from pathlib import Path
 
+from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, int_at_least,
+                                      positive_int, non_negative_int)
+
 NAME = "map"
 HELP = "singularity maps of Gamma and the internal A over two states (or --mount: rotor mounting)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("platform", nargs="?", default=None,
-                        help="platform file (default: the bundled Quad-IO)")
+    add_platform_argument(parser)
     parser.add_argument("--x", help="state to sweep along x (or ROTOR.PARAM with --mount)")
     parser.add_argument("--y", help="state to sweep along y (or ROTOR.PARAM with --mount)")
     parser.add_argument("--range-x", help="A:B (default: the envelope; angles -pi:pi)")
     parser.add_argument("--range-y", help="A:B (default: the envelope; angles -pi:pi)")
-    parser.add_argument("--res", type=int, default=None,
+    parser.add_argument("--res", type=int_at_least(2), default=None,
                         help="grid points per axis (default 400; 121 with --mount)")
     parser.add_argument("--metric", default="sigma_min", choices=("sigma_min", "cond", "det"),
                         help="metric of Gamma and A (default sigma_min)")
     parser.add_argument("--fix", nargs="+", default=[], metavar="NAME=VALUE",
                         help="values of non-swept states (SI; default hover)")
     parser.add_argument("--envelope", help="operating envelope TOML (default: the shipped one)")
-    parser.add_argument("--aux", default="double_integrator",
-                        choices=("double_integrator", "single_integrator", "static"),
-                        help="auxiliary actuation model (default double_integrator)")
+    add_aux_argument(parser)
     parser.add_argument("--no-worst-case", action="store_true",
                         help="skip the multi-start worst-case search over the envelope")
     parser.add_argument("--mount", action="store_true",
                         help="map Gamma's conditioning over the auxiliary rotors' mounting")
-    parser.add_argument("--samples", type=int, default=256,
+    parser.add_argument("--samples", type=positive_int, default=256,
                         help="--mount: envelope states per mounting (default 256)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random sample")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random sample")
     parser.add_argument("--out", default="maps", help="output folder (default: maps)")
 
 

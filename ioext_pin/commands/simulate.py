@@ -26,30 +26,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ioext_pin.commands._args import positive_int, non_negative_int
+
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
 OUTPUTS = ("vx", "vy", "vz", "psi", "phi", "theta")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,12 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
                              "repeatable")
-    parser.add_argument("--mc", type=_positive_int, default=None, metavar="N",
+    parser.add_argument("--mc", type=positive_int, default=None, metavar="N",
                         help="Monte-Carlo: N runs per controller with random mismatch within the "
                              "mass_mismatch / inertia_mismatch bounds")
-    parser.add_argument("--seed", type=_seed, default=None, metavar="S",
+    parser.add_argument("--seed", type=non_negative_int, default=None, metavar="S",
                         help="seed (default: the scenario's); run i of --mc uses S + i")
-    parser.add_argument("--workers", type=_positive_int, default=None, metavar="W",
+    parser.add_argument("--workers", type=positive_int, default=None, metavar="W",
                         help="local worker processes for --mc (default: all CPUs)")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address (tcp://host:port) for --mc")
