@@ -147,16 +147,65 @@ def test_contact_feedforward_matches_rigid_body_terms() -> None:
 
 
 def test_force_task_gains_are_hurwitz() -> None:
-    """The force task's tracking gains with integral action, and the thrust-integral loop
+    """The bundled force task's tracking gains with integral action, and the thrust-integral loop
     ``s^3 + L2 s^2 + L1 s + L1 k_T``, are Hurwitz (checked by the engine)."""
-    from ioext_pin.sim.controllers import FORCE_LAW
-    from ioext_pin.sim.studies import FORCE_TASK_GAINS
+    from ioext_pin.sim.studies import force_task_scenario
     from ioext_pin.tracking import TrackingGains, hurwitz_roots_check
 
+    task = force_task_scenario(load_scenario("scenario2"))
     names = ("vx", "vy", "vz", "psi", "phi", "theta")
-    rows = (FORCE_TASK_GAINS.velocity,) * 3 + (FORCE_TASK_GAINS.attitude,) * 3
+    rows = (task.gains.velocity,) * 3 + (task.gains.attitude,) * 3
     gains = TrackingGains(names, rows).with_integral(names)
     assert all(g > 0 for g in gains.integral)
-    L0, L1, L2 = FORCE_TASK_GAINS.velocity
-    roots = hurwitz_roots_check("thrust integral", (L1, L2), L1 * FORCE_LAW.thrust_factor * L2)
+    L0, L1, L2 = task.gains.velocity
+    roots = hurwitz_roots_check("thrust integral", (L1, L2),
+                                L1 * task.reference.thrust_factor * L2)
     assert np.max(roots.real) < -1.0
+
+
+def test_force_law_constants_come_from_the_scenario() -> None:
+    """``force_gain``, ``ramp_factor``, ``contact_damping`` and ``thrust_factor`` reach the law.
+    In contact the normal acceleration slot is ``(F_cmd + k_i zeta_F) / m + k_T zeta_T - D v_n /
+    m`` and the command jerk ``b^3 (F_des - F_cmd) - 3 b^2 F_cmd' - 3 b F_cmd''`` with ``b =
+    ramp_factor k_i`` (written out here); the Quad's internal references use ``k_T =
+    thrust_factor L2`` of the run's gains."""
+    import dataclasses
+
+    import casadi as ca
+
+    from ioext_pin.model import load_platform
+    from ioext_pin.sim.controllers import (_model_derivatives, control_law, nominal_problem,
+                                           reference_function)
+
+    problem = nominal_problem()
+    rho, mass = problem.relative_degree, load_platform().mass
+    run = load_scenario("scenario2", ["reference.kind=force", "controller=quad",
+                                      "reference.ramp_factor=3", "reference.contact_damping=7",
+                                      "reference.thrust_factor=0.5", "reference.force_gain=2",
+                                      "wall.offset=10.5"])
+    ref, wall, tip = run.reference, run.wall, load_platform(run.platform_path).tip
+    x = np.zeros(18)
+    x[1], x[4], x[12] = 10.0 - tip[1], 0.03, 22.0      # tip on the wall y = 10.5, v_n = 3 cm/s
+    fc = np.array([0.0, -4.0, 0.0])                     # pushing: F_n = 4 N
+    zeta = np.array([0.3, 4.5, 0.2, -0.1, 0.05])        # zeta_F, F_cmd, F_cmd', F_cmd'', zeta_T
+    xs = ca.SX.sym("x", 18)
+    no_model = ca.Function("no_model", [xs], [ca.SX.zeros(6)])
+    yd, zdot = reference_function(ref, wall, tip, rho, mass, no_model, 1.7)(0.0, x, fc, zeta)
+    yd, zdot = np.asarray(yd).ravel(), np.asarray(zdot).ravel()
+    acc_n = yd[(rho[0] + 1) + 1]                        # vy slot of order 1
+    assert acc_n == pytest.approx((zeta[1] + 2.0 * zeta[0]) / mass + 1.7 * zeta[4]
+                                  - 7.0 * 0.03 / mass, rel=1e-12)
+    b = 3.0 * 2.0
+    assert zdot[3] == pytest.approx(b ** 3 * (ref.force - zeta[1]) - 3 * b ** 2 * zeta[2]
+                                    - 3 * b * zeta[3], rel=1e-12)
+    internal = problem.internal_controller.function()
+    n1 = problem.system.n1
+    for factor in (0.5, 0.8):
+        setup = run.replace(reference=dataclasses.replace(ref, thrust_factor=factor))
+        law = control_law("quad", setup)
+        v1 = np.asarray(law.function(x, 0.0, zeta, np.zeros(law.n_slots), fc)[0]).ravel()
+        slots, _ = reference_function(setup.reference, wall, tip, rho, mass,
+                                      _model_derivatives(problem),
+                                      factor * setup.gains.velocity[-1])(0.0, x, fc, zeta)
+        expected = np.asarray(internal(x[:n1], slots[:law.n_slots])).ravel()
+        assert np.allclose(v1, expected, rtol=1e-12, atol=1e-12)

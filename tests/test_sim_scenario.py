@@ -53,6 +53,21 @@ def test_overrides_and_custom_file(tmp_path: Path) -> None:
     ("duration=0", "duration"),
     ("initial.rpy=[1, 2]", "list of 3 numbers"),
     ("reference.kind=spiral", "reference.kind"),
+    ("reference.engage_distance=0.02", "unknown key 'reference.engage_distance'"),
+    ("reference.ramp_factor=0", "reference.ramp_factor must be > 0"),
+    ("reference.ramp_factor=nan", "reference.ramp_factor must be finite"),
+    ("reference.thrust_factor=1.0", "reference.thrust_factor must be in (0, 1)"),
+    ("reference.thrust_factor=0", "reference.thrust_factor must be in (0, 1)"),
+    ("reference.contact_damping=-1", "reference.contact_damping must be >= 0"),
+    ("reference.contact_damping=inf", "reference.contact_damping must be finite"),
+    ("reference.force_gain=0", "reference.force_gain must be > 0"),
+    ("reference.approach_speed=0", "reference.approach_speed must be > 0"),
+    ("reference.contact_speed=2", "reference.contact_speed must be in [0, approach_speed"),
+    ("force_task.velocity=[1, 1]", "force_task.velocity must be a list of 3 numbers"),
+    ("force_task.velocity=[216, 108, -18]", "force_task.velocity: "),
+    ("force_task.attitude=[100, -2]", "force_task.attitude: 1 s^2 + -2 s + 100 is not Hurwitz"),
+    ("force_task.nope=1", "unknown key 'force_task.nope'"),
+    ("gains.attitude=[-1, 15]", "gains.attitude: "),
     ("nokey", "KEY=VALUE"),
 ])
 def test_bad_settings_raise_one_line(override: str, message: str) -> None:
@@ -70,3 +85,47 @@ def test_force_task_needs_a_wall_and_bad_files(tmp_path: Path) -> None:
     bad.write_text("duration = [")
     with pytest.raises(ConfigError, match="malformed TOML"):
         load_scenario(bad)
+
+
+def test_force_law_keys_round_trip(tmp_path: Path) -> None:
+    """The force law's constants and the ``[force_task]`` gains: bundled defaults, ``--set``
+    overrides, a file of their own, and the force task running with them."""
+    import dataclasses
+
+    from ioext_pin.sim.scenario import ForceTaskGains, Reference
+    from ioext_pin.sim.studies import force_task_scenario
+
+    s2 = load_scenario("scenario2")
+    r = s2.reference
+    assert (r.force_gain, r.ramp_factor, r.thrust_factor, r.contact_damping) == (1.0, 4.0, 0.25,
+                                                                                 20.0)
+    assert s2.force_task == ForceTaskGains() and s2.force_task.velocity == (216.0, 108.0, 18.0)
+    assert s2.gains.velocity == (30.0, 20.0, 7.5)              # the paper's comparison unchanged
+    assert "engage_distance" not in {f.name for f in dataclasses.fields(Reference)}
+    s = load_scenario("scenario2", ["reference.ramp_factor=2.5", "reference.thrust_factor=0.4",
+                                    "reference.contact_damping=0", "force_task.attitude=[64, 16]",
+                                    "force_task.velocity=[125, 75, 15]"])
+    assert (s.reference.ramp_factor, s.reference.thrust_factor,
+            s.reference.contact_damping) == (2.5, 0.4, 0.0)
+    task = force_task_scenario(s)
+    assert task.gains.velocity == (125.0, 75.0, 15.0) and task.gains.attitude == (64.0, 16.0)
+    assert task.reference.kind == "force" and task.reference.ramp_factor == 2.5
+    assert s.to_dict()["force_task"] == {"velocity": (125.0, 75.0, 15.0),
+                                         "attitude": (64.0, 16.0)}
+    path = tmp_path / "mine.toml"
+    path.write_text('[reference]\nkind = "line"\nthrust_factor = 0.1\n'
+                    '[force_task]\nvelocity = [27.0, 27.0, 9.0]\n')
+    mine = load_scenario(path)
+    assert mine.reference.thrust_factor == 0.1 and mine.reference.ramp_factor == 4.0
+    # a partial table keeps the force task's own defaults, not the paper's [gains]
+    assert mine.force_task.velocity == (27.0, 27.0, 9.0)
+    assert mine.force_task.attitude == ForceTaskGains().attitude
+
+
+def test_old_engage_distance_key_is_rejected(tmp_path: Path) -> None:
+    path = tmp_path / "old.toml"
+    path.write_text('[reference]\nkind = "line"\nengage_distance = 0.02\n')
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert "unknown key 'reference.engage_distance'" in str(info.value)
+    assert "\n" not in str(info.value)

@@ -33,8 +33,10 @@ nominal mass, c = [F_n > 0] the contact flag):
   the torque noise's effect on the model acceleration) and the damping ``D`` injected with its
   derivatives (jerk and snap slots from the measured acceleration ``a_n - F_n / m`` and the model
   jerk). The normal velocity slot is the measured one (no velocity feedback along ``n`` in
-  contact: through the thrust loop's lag it would anti-damp the contact mode). The design
-  constants beyond the ``[reference]`` keys are :data:`FORCE_LAW`;
+  contact: through the thrust loop's lag it would anti-damp the contact mode). ``D`` is
+  ``contact_damping`` (N s/m); every constant of the law is a ``[reference]`` key
+  (:class:`ioext_pin.sim.scenario.Reference`), ``L2`` the last velocity gain of the run's
+  ``[gains]`` (the force task's come from ``[force_task]``);
 - Quad-IO only: the measured contact wrench is fed forward (:func:`contact_feedforward`: its
   moment about the CoM through the known tip offset, and its effect on the model jerk), which
   removes the destabilising "push on a stick" moment ``~0.5 F_n`` N m/rad of the 0.5 m tool.
@@ -69,7 +71,7 @@ from ioext_pin.sim.scenario import Gains, Reference, Scenario
 from ioext_pin.tracking import TrackingGains, tracking_law_fn
 
 __all__ = ["ControlLaw", "control_law", "reference_function", "nominal_problem",
-           "contact_feedforward", "ForceLawDesign", "FORCE_LAW", "N_FORCE_STATES"]
+           "contact_feedforward", "N_FORCE_STATES"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,27 +121,6 @@ def _derivative_slots(expr: ca.SX, t: ca.SX, order: int) -> list[ca.SX]:
 N_FORCE_STATES = 5
 
 
-@dataclass(frozen=True)
-class ForceLawDesign:
-    """Design constants of the force law beyond the scenario's ``[reference]`` keys.
-
-    Attributes
-    ----------
-    ramp_factor : bandwidth of the third-order force-command filter in units of ``force_gain``
-        (filter poles at ``-ramp_factor * force_gain`` rad/s).
-    thrust_factor : gain of the thrust integral in units of the velocity gain ``L_2`` (the loop
-        ``s^3 + L2 s^2 + L1 s + L1 k_T`` is Hurwitz for ``k_T < L2``).
-    damping : contact damping ``D`` (N s/m) injected along the wall normal in contact.
-    """
-
-    ramp_factor: float = 4.0
-    thrust_factor: float = 0.25
-    damping: float = 20.0
-
-
-FORCE_LAW = ForceLawDesign()
-
-
 def _force_task_slots(reference: Reference, wall: Wall, tip: np.ndarray, x: ca.SX, fc: ca.SX,
                       zeta: ca.SX, relative_degree: tuple[int, ...], mass: float,
                       model_derivatives: ca.SX,
@@ -167,11 +148,11 @@ def _force_task_slots(reference: Reference, wall: Wall, tip: np.ndarray, x: ca.S
     # contact: third-order command filter, force integral, thrust integral, damping
     zeta_f, command, command_rate, command_acc, zeta_t = (zeta[i] for i in range(5))
     k_i = reference.force_gain
-    bw = FORCE_LAW.ramp_factor * k_i
+    bw = reference.ramp_factor * k_i
     command_jerk = (bw ** 3 * (contact * reference.force - command)
                     - 3.0 * bw ** 2 * command_rate - 3.0 * bw * command_acc)
     push = (command + k_i * zeta_f) / mass
-    d_m = FORCE_LAW.damping / mass
+    d_m = reference.contact_damping / mass
     normal_speed = ca.dot(n, x[3:6])
     model_acc, model_jerk = ca.dot(n, model_derivatives[0:3]), ca.dot(n, model_derivatives[3:6])
     true_acc = model_acc - pushing / mass
@@ -290,7 +271,7 @@ def _control_law(kind: str, reference: Reference, integral: bool, wall: Wall | N
     mass = problem.weight / nominal_gravity()
     yd_fn = reference_function(reference, wall, np.zeros(3) if tip is None else np.array(tip),
                                rho, mass, _model_derivatives(problem),
-                               FORCE_LAW.thrust_factor * settings.velocity[-1])
+                               reference.thrust_factor * settings.velocity[-1])
     n_slots = sum(rho1) + len(rho1)
     rows = [settings.velocity if r == 3 else settings.attitude for r in rho]
     gains = TrackingGains(problem.output_names, tuple(rows)).with_integral(

@@ -15,15 +15,18 @@ paper's set-up)::
     [initial]  position, velocity, rpy, omega    [reference]  kind = "lissajous"|"line"|"force", ...
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_condition
     [gains]  velocity = [L0, L1, L2], attitude = [L0, L1]       (Quad-IO outer loop)
+    [force_task]  velocity, attitude          (the force task's gains, used in place of [gains])
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
-literals, bare words are strings. Unknown keys and wrong types raise :class:`ConfigError`.
+literals, bare words are strings. Unknown keys, wrong types, out-of-range values and gains whose
+error polynomials are not Hurwitz raise :class:`ConfigError`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -38,8 +41,8 @@ from ioext_pin.model import BUNDLED_PLATFORMS, bundled_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 
-__all__ = ["Scenario", "InitialState", "Reference", "Limits", "Gains", "load_scenario",
-           "scenario_from_dict", "BUNDLED_SCENARIOS",
+__all__ = ["Scenario", "InitialState", "Reference", "Limits", "Gains", "ForceTaskGains",
+           "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLERS", "BACKENDS", "REFERENCE_KINDS"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2")
@@ -66,29 +69,38 @@ class InitialState:
         return x
 
 
+_FORCE_KEYS = ("force", "approach_speed", "approach_gain", "contact_speed", "force_gain",
+               "ramp_factor", "thrust_factor", "contact_damping")
+
+
 @dataclass(frozen=True)
 class Reference:
-    """Desired outputs ``yd = [v_d, psi_d, 0, 0]`` (roll and pitch always zero).
+    """Desired outputs ``yd = [v_d, psi_d, 0, 0]`` (roll and pitch set-points always zero).
 
     ``kind``:
 
     - ``"lissajous"``: ``v_d = [-A w sin(w t), A w cos(2 w t), 0]`` (``amplitude`` A m,
       ``frequency`` w rad/s);
     - ``"line"``: constant ``v_d = velocity`` (m/s);
-    - ``"force"``: the force task along the wall normal ``n`` (the tangential components of
-      ``velocity`` are kept). With ``d`` the tool tip's distance to the wall (m), ``F_n`` the
-      measured normal contact force (N), ``c = [F_n > 0]`` the contact flag and
-      ``s = clip(1 - d / engage_distance, 0, 1)`` the engagement ramp (0 far away, 1 at the wall):
+    - ``"force"``: the force task along the wall normal (needs ``[wall]``; the tangential
+      components of ``velocity`` are kept): approach, slow down before the wall, touch it and hold
+      ``force`` on it through the outer loop. The law is documented in
+      :mod:`ioext_pin.sim.controllers`; its keys (all ignored by the other kinds):
 
-      - velocity set-point ``v_n = (1 - s) min(approach_speed, approach_gain * max(d, 0) +
-        contact_speed)``: cruise, slow down exponentially (rate ``approach_gain``, 1/s) near the
-        wall, arrive at about ``contact_speed`` (m/s), stop at the wall;
-      - acceleration set-point along ``n``: ``s (force + force_gain * zeta_F) / m_n`` with
-        ``zeta_F' = c (force - F_n)``: at the wall the outer loop regulates its model
-        acceleration, i.e. the pushing force, to the command, and the force integral (gain
-        ``force_gain``, 1/s, frozen out of contact) removes what the model does not know (noise,
-        friction, tilt). The ramp is on the measured distance, not on the contact flag, so
-        bounces do not switch the command. The desired jerk and snap are zero.
+      - ``force``: F_des (N) pushed along the wall normal;
+      - ``approach_speed``: cruise speed v_max (m/s, > 0);
+      - ``approach_gain``: k_a (1/s, > 0) of the tanh approach profile (deceleration
+        <= k_a v_max);
+      - ``contact_speed``: touch-down speed v_touch (m/s, in [0, v_max));
+      - ``force_gain``: k_i (1/s, > 0), gain of the integral of the force error;
+      - ``ramp_factor``: the force command follows F_des through a third-order filter with poles
+        at ``-ramp_factor * k_i`` rad/s (> 0);
+      - ``thrust_factor``: thrust-integral gain ``k_T = thrust_factor * L_2`` (1/s; ``L_2`` the
+        last velocity gain of the run's ``[gains]``); its loop ``s^3 + L_2 s^2 + L_1 s + L_1
+        k_T`` is Hurwitz iff ``0 < thrust_factor < 1``;
+      - ``contact_damping``: damping D (N s/m, >= 0; 0 = none) injected along the normal in
+        contact.
+
     ``yaw`` is the constant desired yaw (rad).
     """
 
@@ -101,8 +113,27 @@ class Reference:
     approach_speed: float = 1.0
     approach_gain: float = 1.0
     contact_speed: float = 0.05
-    engage_distance: float = 0.02
     force_gain: float = 1.0
+    ramp_factor: float = 4.0
+    thrust_factor: float = 0.25
+    contact_damping: float = 20.0
+
+    def __post_init__(self) -> None:
+        for key in _FORCE_KEYS:
+            if not math.isfinite(getattr(self, key)):
+                raise ConfigError(f"reference.{key} must be finite, got {getattr(self, key)!r}")
+        checks = (("approach_speed", self.approach_speed > 0.0, "> 0 m/s"),
+                  ("approach_gain", self.approach_gain > 0.0, "> 0 1/s"),
+                  ("contact_speed", 0.0 <= self.contact_speed < self.approach_speed,
+                   f"in [0, approach_speed = {self.approach_speed:g}) m/s"),
+                  ("force_gain", self.force_gain > 0.0, "> 0 1/s"),
+                  ("ramp_factor", self.ramp_factor > 0.0, "> 0"),
+                  ("thrust_factor", 0.0 < self.thrust_factor < 1.0,
+                   "in (0, 1) (thrust-integral loop Hurwitz)"),
+                  ("contact_damping", self.contact_damping >= 0.0, ">= 0 N s/m"))
+        for key, ok, wanted in checks:
+            if not ok:
+                raise ConfigError(f"reference.{key} must be {wanted}, got {getattr(self, key)!r}")
 
 
 @dataclass(frozen=True)
@@ -114,6 +145,38 @@ class Gains:
 
     velocity: tuple[float, float, float] = (30.0, 20.0, 7.5)
     attitude: tuple[float, float] = (32.0, 15.0)
+
+
+@dataclass(frozen=True)
+class ForceTaskGains(Gains):
+    """The ``[force_task]`` table: the outer-loop gains the force task
+    (:func:`ioext_pin.sim.studies.force_task_scenario`) runs with, in place of ``[gains]``, with
+    integral action on all six outputs. Defaults: ``(s + 6)^3`` for the velocities (thrust loop
+    ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the pushing force ``~ m g tau /
+    (J L_1)`` is 5x smaller than with the paper's ``L_1 = 20``) and ``(s + 10)^2`` for the angles
+    (attitude stiffness ``J L_0 = 2.07`` N m/rad: tilt under the 0.028 N m torque noise
+    ~0.1 deg)."""
+
+    velocity: tuple[float, float, float] = (216.0, 108.0, 18.0)
+    attitude: tuple[float, float] = (100.0, 20.0)
+
+    def tracking(self) -> Gains:
+        """The same gains as a plain :class:`Gains` (the force-task run's ``gains``)."""
+        return Gains(velocity=self.velocity, attitude=self.attitude)
+
+
+def _check_gains(where: str, gains: Gains) -> None:
+    """:class:`ConfigError` unless both error polynomials of ``gains`` are Hurwitz (the default
+    integral gain of :func:`ioext_pin.tracking.default_integral_gain` keeps them Hurwitz; the
+    control law checks the augmented polynomials again)."""
+    from ioext_pin.errors import GainError
+    from ioext_pin.tracking import hurwitz_roots_check
+
+    for key, row in (("velocity", gains.velocity), ("attitude", gains.attitude)):
+        try:
+            hurwitz_roots_check(f"{where}.{key}", row)
+        except GainError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -153,6 +216,7 @@ class Scenario:
     reference: Reference = field(default_factory=Reference)
     limits: Limits = field(default_factory=Limits)
     gains: Gains = field(default_factory=Gains)
+    force_task: ForceTaskGains = field(default_factory=ForceTaskGains)
     wall: Wall | None = None
     base_dir: str = ""
 
@@ -179,6 +243,8 @@ class Scenario:
                               f"{self.inertia_mismatch}")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0, got {self.seed}")
+        _check_gains("gains", self.gains)
+        _check_gains("force_task", self.force_task)
 
     @property
     def controllers(self) -> tuple[str, ...]:
@@ -265,7 +331,7 @@ def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] 
 
 _TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
            "initial": InitialState, "reference": Reference, "limits": Limits, "gains": Gains,
-           "wall": Wall}
+           "force_task": ForceTaskGains, "wall": Wall}
 
 
 def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Scenario:

@@ -31,11 +31,11 @@ import numpy as np
 
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.sim.result import OUTPUT_NAMES, SimResult, shade_phase
-from ioext_pin.sim.scenario import Gains, Scenario
+from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["monte_carlo_specs", "aggregate", "robustness_study", "RobustnessStudy",
            "robustness_report", "robustness_lines", "save_robustness", "contact_study",
-           "contact_lines", "force_task_scenario", "force_task_metrics", "FORCE_TASK_GAINS",
+           "contact_lines", "force_task_scenario", "force_task_metrics",
            "plot_robustness", "plot_comparison"]
 
 
@@ -189,24 +189,17 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     return [npz, js]
 
 
-FORCE_TASK_GAINS = Gains(velocity=(216.0, 108.0, 18.0), attitude=(100.0, 20.0))
-"""Outer-loop gains of the force task: ``(s + 6)^3`` for the velocities (thrust loop ``s^2 + 18 s
-+ 108``, 10 rad/s, so the torque noise's effect on the pushing force ``~ m g tau / (J L_1)`` is
-5x smaller than with the paper's ``L_1 = 20``) and ``(s + 10)^2`` for the angles (attitude
-stiffness ``J L_0 = 2.07`` N m/rad, tilt under the 0.028 N m torque noise ~0.1 deg)."""
-
-
 def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
                         start_y: float | None = 18.0) -> Scenario:
     """Scenario 2 turned into the force task (reference kind ``"force"``, the mode documented in
     ``scenario2.toml`` and :mod:`ioext_pin.sim.controllers`).
 
-    Changes: ``reference.kind = "force"``, integral action on all outputs, the
-    :data:`FORCE_TASK_GAINS`, start at ``y = start_y`` m (``None`` keeps the scenario's start),
-    ``duration`` s (``None``: the scenario's; from the default start the tool touches the wall
-    after about 10 s). Everything else (noise, perturbations, wall, ``[reference]`` force keys,
-    seed) is the scenario's: with the bundled file the paper's actuation noise and perturbations
-    are on.
+    Changes: ``reference.kind = "force"``, integral action on all outputs, the scenario's
+    ``[force_task]`` gains (:class:`~ioext_pin.sim.scenario.ForceTaskGains`) as its ``gains``,
+    start at ``y = start_y`` m (``None`` keeps the scenario's start), ``duration`` s (``None``:
+    the scenario's; from the default start the tool touches the wall after about 10 s).
+    Everything else (noise, perturbations, wall, the force law's ``[reference]`` keys, seed) is
+    the scenario's: with the bundled file the paper's actuation noise and perturbations are on.
     """
     import dataclasses
 
@@ -217,7 +210,7 @@ def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
     initial = dataclasses.replace(scenario.initial, position=position)
     return dataclasses.replace(scenario, reference=reference, initial=initial,
                                duration=scenario.duration if duration is None else duration,
-                               integral=True, gains=FORCE_TASK_GAINS)
+                               integral=True, gains=scenario.force_task.tracking())
 
 
 def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
