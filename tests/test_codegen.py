@@ -239,3 +239,16 @@ def test_engine_gamma_compiled_matches_engine():
     X[:, 12] = np.linspace(5.0, 40.0, 16)
     np.testing.assert_allclose(kernel.evaluate(X), np.stack([problem.Gamma(x) for x in X]),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_batch_cache_key_covers_the_generator(monkeypatch):
+    """A change of the generated C (template or emitters) must give a new cache entry."""
+    fn, cc = matrix_function("Mgen"), "gcc"
+    before = codegen._cache_key(fn, "batch", cc, codegen._OPT_FLAGS, codegen._generator_id())
+    monkeypatch.setattr(codegen, "_KERNEL_TEMPLATE", codegen._KERNEL_TEMPLATE + "/* v2 */")
+    codegen._generator_id.cache_clear()
+    try:
+        after = codegen._cache_key(fn, "batch", cc, codegen._OPT_FLAGS, codegen._generator_id())
+    finally:
+        codegen._generator_id.cache_clear()
+    assert before != after
