@@ -285,6 +285,12 @@ class CompactSystem:
             auxiliary.phi(xi2) + ca.mtimes(auxiliary.G_a(xi2), u2s))
         self.open_loop_fn = ca.Function("open_loop", [x, v1s, u2s], [xdot],
                                         ["x", "v1", "u2"], ["xdot"])
+        # The same loop as x' = f_open(x) + G_open(x) [v1; u2]: the form the structured
+        # compensator of the theorem uses (no A^-1 in its Lie derivatives).
+        inputs = ca.vertcat(v1s, u2s)
+        self.f_open = ca.substitute(xdot, inputs, ca.DM.zeros(inputs.numel()))
+        self.G_open = ca.jacobian(xdot, inputs)
+        self.A, self.b1 = A, b1
         sol = ca.solve(A, ca.horzcat(b1, ca.SX.eye(self.p1)))
         Ainv_b, Ainv = sol[:, 0], sol[:, 1:]
         zeros2 = ca.SX.zeros(k2, self.p1)

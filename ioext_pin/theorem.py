@@ -103,7 +103,7 @@ class IOExtProblem:
         w = ca.SX.sym("w", self.p)
         self.Gamma_fn = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
         self.l_fn = ca.Function("l", [x], [l], ["x"], ["l"])
-        self.compensator_fn = ca.Function("compensator", [x, w], [ca.solve(Gamma, w - l)],
+        self.compensator_fn = ca.Function("compensator", [x, w], [self._compensator(w, Gamma, l)],
                                           ["x", "w"], ["u"])
         derivs = [self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)]
         self.output_derivatives_fn = ca.Function("output_derivatives", [x], [ca.vertcat(*derivs)],
@@ -164,6 +164,30 @@ class IOExtProblem:
         """Reference slots ``y1r^(i) = y1^(i)`` (internal model), ``y1r^(rho1) = u1``."""
         out = self.reference_assignment_fn(self._x(x), _as_vector(u1, self.p1, "u1"))
         return np.asarray(out, dtype=float).ravel()
+
+    def _compensator(self, w: ca.SX, Gamma: ca.SX, l: ca.SX) -> ca.SX:
+        """``u = Gamma^-1 (w - l)``, computed without the internal controller's ``A^-1``.
+
+        With ``v1 = A^-1 (u1 - b1)`` the compact loop is the open loop
+        ``x' = f_open + G_open [v1; u2]``, so ``Gamma = [M1 A^-1, M2]`` and ``l = l0 - M1 A^-1 b1``
+        where ``M = [M1, M2]`` and ``l0`` are the open loop's decoupling matrix and drift at the
+        same relative degree. Hence ``[v1; u2] = M^-1 (w - l0)`` and ``u1 = A v1 + b1``: the same
+        ``u`` with a much smaller expression. This holds when the open loop has the same
+        relative degree (Condition 1, checked structurally here); otherwise the direct solve
+        is used.
+        """
+        system = self.system
+        chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open)
+                  for i in range(self.p)]
+        rho = self.relative_degree
+        if not all(is_structural_zero(chains[i].inputs(k))
+                   for i, r in enumerate(rho) for k in range(r - 1)):
+            return ca.solve(Gamma, w - l)
+        M = ca.vertcat(*[chains[i].inputs(r - 1) for i, r in enumerate(rho)])
+        l0 = ca.vertcat(*[chains[i].drift(r) for i, r in enumerate(rho)])
+        s = ca.solve(M, w - l0)
+        p1 = self.p1
+        return ca.vertcat(ca.mtimes(system.A, s[:p1]) + system.b1, s[p1:])
 
     def compensator(self, x: Any, w: Any) -> np.ndarray:
         """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk).

@@ -236,3 +236,28 @@ def test_bad_internal_gains(problem):
         InternalController(problem.system, [[8, 12, 6], [30, 20, 1], [8, 12, 6], [4, 4]])
     with pytest.raises(GainError, match="entries per primary output"):
         InternalController(problem.system, [[8, 12, 6]])
+
+
+def test_structured_compensator_equals_gamma_solve(problem, states):
+    """compensator_fn avoids A^-1 (open-loop decoupling M, then u1 = A v1 + b1); it must equal
+    Gamma^-1 (w - l), and Gamma must equal [M1 A^-1, M2] built from the open loop."""
+    from ioext_pin.lie import LieChain
+
+    system = problem.system
+    chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open) for i in range(6)]
+    M = ca.vertcat(*[chains[i].inputs(r - 1) for i, r in enumerate(problem.relative_degree)])
+    M_fn = ca.Function("M", [system.x], [M])
+    rng = np.random.default_rng(7)
+    for x in states:
+        w = rng.normal(scale=5.0, size=6)
+        u = np.asarray(problem.compensator_fn(x, w)).ravel()
+        ref = np.linalg.solve(problem.Gamma(x), w - problem.l(x))
+        np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+        Mx = np.asarray(M_fn(x))
+        A = problem.internal_A(x)
+        np.testing.assert_allclose(np.hstack([Mx[:, :4] @ np.linalg.inv(A), Mx[:, 4:]]),
+                                   problem.Gamma(x), rtol=1e-9, atol=1e-12)
+    # the point of the structure: a smaller expression than the direct symbolic solve
+    x, w = system.x, ca.SX.sym("w", 6)
+    direct = ca.Function("d", [x, w], [ca.solve(problem.Gamma_fn(x), w - problem.l_fn(x))])
+    assert problem.compensator_fn.n_instructions() < direct.n_instructions()
