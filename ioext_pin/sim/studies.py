@@ -407,7 +407,9 @@ def contact_lines(summary: dict[str, Any]) -> list[str]:
     """One-screen summary of :func:`contact_study`."""
     lines = [f"Scenario 2 (seed {summary['seed']}): straight line into the wall"]
     for row in summary["wall"]:
-        lines.append(f"  {row['controller']:<8} first contact {row['t_first_contact']} s, peak "
+        touched = row["t_first_contact"]
+        contact = "no contact" if touched is None else f"first contact {touched:.3f} s"
+        lines.append(f"  {row['controller']:<8} {contact}, peak "
                      f"{row['peak_contact_force']:.1f} N, max |roll| "
                      f"{row['max_abs_roll_deg']:.1f} deg, max |yaw| "
                      f"{row['max_abs_yaw_deg']:.1f} deg: {row['status']}")
