@@ -133,3 +133,73 @@ def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
     assert len(reference.t) == 301 and reference.completed
     for name in ("x", "y", "yd", "u", "aux_thrust"):
         assert np.array_equal(getattr(reference, name), getattr(other, name)), name
+
+
+def test_background_inputs_change_nothing(monkeypatch) -> None:
+    """The noise filter and perturbation draws finished in a helper thread (the default in a
+    main process) or inline (pool workers): bit-identical runs, for Quad and Quad-IO."""
+    scenario = load_scenario("scenario1", ["duration=5", "mass_mismatch=0.1"])
+    for controller in ("quad", "quad-io"):
+        monkeypatch.setattr(sim, "_spare_core", lambda: True)
+        threaded = simulate(scenario, controller=controller, seed=2)
+        monkeypatch.setattr(sim, "_spare_core", lambda: False)
+        inline = simulate(scenario, controller=controller, seed=2)
+        for name in ("x", "y", "yd", "u", "aux_thrust"):
+            assert np.array_equal(getattr(threaded, name), getattr(inline, name)), name
+
+
+def test_inputs_are_the_documented_draws(monkeypatch) -> None:
+    """The kernel is fed exactly rng.normal(0, q) filtered by lfilter (f1 = f2 = 0 for the
+    Quad) and rng.uniform(-eps, eps), drawn after the inertia direction, whatever the scratch
+    buffers held before."""
+    from scipy.signal import lfilter
+
+    scenario = load_scenario("scenario1", ["duration=4.5", "inertia_mismatch=0.2"])
+    seen = {}
+
+    class Seen(Exception):
+        pass
+
+    def spy(law, params, wall, dt, substeps, X0, times, noise, delta, check, ready):
+        ready(len(times))
+        seen.update(noise=noise.copy(), delta=delta.copy())
+        raise Seen
+
+    monkeypatch.setattr(sim, "_run_compiled", spy)
+    for controller in ("quad-io", "quad"):
+        sim._scratch("noise", (4501, 6)).fill(np.nan)
+        with pytest.raises(Seen):
+            simulate(scenario, controller=controller, seed=9)
+        rng = np.random.default_rng(9)
+        sim.random_symmetric_direction(rng)
+        mu = rng.normal(0.0, scenario.noise_model.q, size=(4501, 6))
+        a, s = scenario.noise_model.coefficients(scenario.dt)
+        noise = np.zeros((4501, 6))
+        noise[1:] = lfilter([s], [1.0, -a], mu[:-1], axis=0)
+        if controller == "quad":
+            noise[:, :2] = 0.0
+        eps = scenario.perturbation.eps
+        delta = rng.uniform(-eps, eps, size=seen["delta"].shape)
+        assert np.array_equal(seen["noise"], noise)
+        assert np.array_equal(seen["delta"], delta)
+
+
+def test_result_finite_check_skipped_only_when_verified(tmp_path) -> None:
+    """SimResult rejects NaN unless the caller vouches (the simulator); a run file is always
+    checked on load."""
+    from ioext_pin.errors import SimulationError
+    from ioext_pin.sim.result import SimResult
+
+    n = 4
+    arrays = dict(t=np.arange(n) * 0.1, x=np.zeros((n, 18)), y=np.zeros((n, 6)),
+                  yd=np.zeros((n, 6)), u=np.zeros((n, 6)), contact_force=np.zeros((n, 3)),
+                  tip_position=np.zeros((n, 3)), aux_thrust=np.zeros((n, 2)))
+    arrays["y"][2, 4] = np.nan
+    with pytest.raises(SimulationError, match="y contains non-finite"):
+        SimResult(**arrays, status="completed")
+    trusted = SimResult(**arrays, status="completed", verified=True)
+    path = trusted.save(tmp_path / "bad.npz")
+    with pytest.raises(SimulationError, match="non-finite"):
+        SimResult.load(path)
+    with pytest.raises(SimulationError, match="rows"):
+        SimResult(**{**arrays, "u": np.zeros((n - 1, 6))}, status="completed", verified=True)

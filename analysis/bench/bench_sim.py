@@ -4,7 +4,7 @@ Targets (issue 5): compiled back-end <= 50 ms per run after the one-off (cached)
 pinocchio back-end <= 5 s per run, 100 Monte-Carlo runs <= 3 s on 2 cores.
 Wall-clock figures are only meaningful on an idle machine, so the load average is printed and
 every figure comes with the CPU time it used (this process, plus the workers for Monte-Carlo).
-Usage: python analysis/bench/bench_sim.py [--runs 100] [--workers 2] [--repeat 7] [--mc-repeat 3]
+Usage: python analysis/bench/bench_sim.py [--runs 100] [--workers 2] [--repeat 15] [--mc-repeat 3]
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--mc-repeat", type=int, default=3)
     args = parser.parse_args()
 

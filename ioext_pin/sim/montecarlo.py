@@ -16,6 +16,7 @@ Progress is a tqdm bar on stderr.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import sys
@@ -31,6 +32,8 @@ from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "run_digest", "run_study"]
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3          # glibc mallopt parameters
 
 
 @dataclass(frozen=True)
@@ -72,11 +75,12 @@ def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
 
     result = simulate(spec.scenario, controller=spec.controller, seed=spec.seed)
     steps = spec.scenario.steps + 1
-    t_full = np.arange(steps) * spec.scenario.dt
-    err = np.full((steps, 6), np.nan)
-    err[:len(result.t)] = np.abs(result.errors)
+    t = np.arange(steps)[::decimate] * spec.scenario.dt
+    kept = result.errors[::decimate]                # only the decimated samples are reduced
+    err = np.full((len(t), 6), np.nan)
+    np.abs(kept, out=err[:len(kept)])
     return RunDigest(label=spec.label, controller=spec.controller, seed=spec.seed,
-                     status=result.status, t=t_full[::decimate], abs_error=err[::decimate],
+                     status=result.status, t=t, abs_error=err,
                      summary=result.summary(),
                      mismatch={"mass_mismatch": spec.scenario.mass_mismatch,
                                "inertia_mismatch": spec.scenario.inertia_mismatch,
@@ -95,6 +99,18 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
 
     return tqdm(total=total, disable=not progress, desc=desc, file=sys.stderr, unit="run",
                 leave=False)
+
+
+def _keep_freed_memory() -> None:
+    """Worker set-up (glibc only): keep freed blocks of up to 32 MiB in the heap instead of
+    returning them to the system, so that each run reuses the previous run's pages instead of
+    faulting fresh ones in (several ms per 40 s run). The workers are ours and short-lived."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(_M_MMAP_THRESHOLD, 32 * 2**20)
+        libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30)
+    except (OSError, AttributeError):
+        pass
 
 
 class LocalExecutor:
@@ -116,7 +132,8 @@ class LocalExecutor:
                     bar.update()
                 return out
             method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method)) as pool:
+            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method),
+                                     initializer=_keep_freed_memory) as pool:
                 futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
                 for future in as_completed(futures):
                     out[futures[future]] = future.result()

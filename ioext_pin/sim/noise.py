@@ -29,6 +29,7 @@ independently for every internal reference slot at every control step.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,10 +37,12 @@ from scipy.signal import lfilter
 
 from ioext_pin.errors import ConfigError
 
-__all__ = ["ActuationNoise", "ReferencePerturbation", "NOISE_CHANNELS", "DISCRETISATIONS"]
+__all__ = ["ActuationNoise", "ReferencePerturbation", "NOISE_CHANNELS", "DISCRETISATIONS", "BLOCK"]
 
 NOISE_CHANNELS = ("f1", "f2", "f3", "tau_x", "tau_y", "tau_z")
 DISCRETISATIONS = ("paper", "euler-maruyama", "exact")
+#: Rows per block of the block-wise samplers (small temporaries, reused by the allocator).
+BLOCK = 2048
 
 
 @dataclass(frozen=True)
@@ -80,15 +83,44 @@ class ActuationNoise:
         a, s = self.coefficients(dt)
         return float(self.q * s / np.sqrt(1.0 - a * a))
 
-    def sample(self, rng: np.random.Generator, steps: int, dt: float) -> np.ndarray:
-        """Noise held over each step, ``(steps, 6)``, starting from ``n_0 = 0``."""
-        mu = rng.normal(0.0, self.q, size=(steps, 6))
-        a, s = self.coefficients(dt)
-        # n_0 = 0, n_{k+1} = a n_k + s mu_k  ->  n_k = sum_{j<k} a^(k-1-j) s mu_j
-        out = np.zeros((steps, 6))
-        if steps > 1:
-            out[1:] = lfilter([s], [1.0, -a], mu[:-1], axis=0)
+    def sample(self, rng: np.random.Generator, steps: int, dt: float,
+               out: np.ndarray | None = None) -> np.ndarray:
+        """Noise held over each step, ``(steps, 6)``, starting from ``n_0 = 0``.
+
+        Consumes the numbers of ``rng.normal(0, q, (steps, 6))`` (C order; the last row is not
+        used). ``out``: optional writable C-contiguous float64 ``(steps, 6)`` array to fill and
+        return (e.g. a buffer reused across runs).
+        """
+        out = self.draw(rng, steps, out)
+        for _ in self.filter_blocks(out, dt):
+            pass
         return out
+
+    def draw(self, rng: np.random.Generator, steps: int,
+             out: np.ndarray | None = None) -> np.ndarray:
+        """The random half of :meth:`sample`: ``[0; q mu_0; ...; q mu_{steps-2}]`` (steps, 6),
+        to be turned into the noise in place by :meth:`filter_blocks`."""
+        out = _output(out, (steps, 6))
+        if steps:
+            out[0] = 0.0
+            rng.standard_normal(out=out[1:])
+            rng.standard_normal(6)       # mu_{steps-1}: drawn, unused (keeps the stream's order)
+            out[1:] *= self.q            # normal(0, q) is 0 + q * standard_normal
+        return out
+
+    def filter_blocks(self, x: np.ndarray, dt: float, block: int = BLOCK) -> Iterator[int]:
+        """The deterministic half of :meth:`sample`: filters ``x`` from :meth:`draw` in place,
+        ``block`` rows at a time, yielding the number of rows done after each block.
+
+        ``x_0 = 0`` gives ``n_0 = s x_0 = 0`` and leaves the filter state at exactly 0, then
+        ``n_k = a n_{k-1} + s q mu_{k-1}`` as documented; the state carried between blocks
+        makes the numbers those of one ``lfilter`` over the whole sequence.
+        """
+        a, s = self.coefficients(dt)
+        zi = np.zeros((1, 6))
+        for i in range(0, len(x), block):
+            x[i:i + block], zi = lfilter([s], [1.0, -a], x[i:i + block], axis=0, zi=zi)
+            yield min(i + block, len(x))
 
 
 @dataclass(frozen=True)
@@ -101,6 +133,34 @@ class ReferencePerturbation:
         if not self.eps >= 0.0:
             raise ConfigError(f"ref_perturbation eps must be >= 0, got {self.eps}")
 
-    def sample(self, rng: np.random.Generator, steps: int, slots: int) -> np.ndarray:
-        """One perturbation per step and slot, ``(steps, slots)``."""
-        return rng.uniform(-self.eps, self.eps, size=(steps, slots))
+    def sample(self, rng: np.random.Generator, steps: int, slots: int,
+               out: np.ndarray | None = None) -> np.ndarray:
+        """One perturbation per step and slot, ``(steps, slots)``: the numbers of
+        ``rng.uniform(-eps, eps, (steps, slots))``, drawn in place (into ``out`` when given, a
+        writable C-contiguous float64 array of that shape)."""
+        out = _output(out, (steps, slots))
+        for _ in self.sample_blocks(rng, out):
+            pass
+        return out
+
+    def sample_blocks(self, rng: np.random.Generator, out: np.ndarray,
+                      block: int = BLOCK) -> Iterator[int]:
+        """:meth:`sample` into ``out`` ``block`` rows at a time (the same numbers: one draw per
+        value, in order), yielding the number of rows done after each block."""
+        out = _output(out, out.shape)
+        for i in range(0, len(out), block):
+            rows = out[i:i + block]
+            rng.random(out=rows)
+            rows *= 2.0 * self.eps       # uniform(lo, hi) is lo + (hi - lo) * random()
+            rows -= self.eps
+            yield min(i + block, len(out))
+
+
+def _output(out: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    if out is None:
+        return np.empty(shape)
+    if (out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous
+            or not out.flags.writeable):
+        raise ConfigError(f"out must be a writable C-contiguous float64 array of shape {shape}, "
+                          f"got {out.dtype} {out.shape}")
+    return out

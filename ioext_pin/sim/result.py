@@ -11,7 +11,7 @@ Arrays are truncated at the first bad step, so a saved run never contains NaN.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -49,6 +49,9 @@ class SimResult:
     aux_thrust : (N, 2) applied auxiliary thrusts (N), noise and limits included.
     status : ``"completed"``, ``"diverged at t = ... s: <reason>"`` or ``"singular at t = ... s"``.
     config : the full configuration of the run (platform file, controller, scenario, seed, ...).
+    verified : (constructor only) True when the caller has already proven every array finite,
+        as the simulator's per-block status checks do; skips the O(N) scan, never the shape
+        checks. :meth:`load` and other callers leave it False.
     """
 
     t: np.ndarray
@@ -64,14 +67,15 @@ class SimResult:
     state_names: tuple[str, ...] = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi",
                                     "wx", "wy", "wz", "f3", "df3", "f1", "f2", "df1", "df2")
     output_names: tuple[str, ...] = OUTPUT_NAMES
+    verified: InitVar[bool] = False
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, verified: bool) -> None:
         n = len(self.t)
         for name in _ARRAYS:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape[:1] != (n,):
                 raise SimulationError(f"SimResult.{name} has {value.shape[0]} rows, t has {n}")
-            if not np.all(np.isfinite(value)):
+            if not verified and not np.isfinite(value).all():
                 raise SimulationError(f"SimResult.{name} contains non-finite values")
             object.__setattr__(self, name, value)
 
@@ -96,7 +100,8 @@ class SimResult:
     @property
     def contact_normal_force(self) -> np.ndarray:
         """(N,) magnitude of the contact force (N)."""
-        return np.linalg.norm(self.contact_force, axis=1)
+        fx, fy, fz = self.contact_force.T      # np.linalg.norm(axis=1)'s values, 6x faster
+        return np.sqrt(fx * fx + fy * fy + fz * fz)
 
     @property
     def in_contact(self) -> np.ndarray:
@@ -112,16 +117,16 @@ class SimResult:
     def error_stats(self, last: float = 10.0) -> dict[str, dict[str, float]]:
         """Per output: mean and standard deviation of ``|e|`` over the run and the mean of ``|e|``
         over the last ``last`` seconds (units of the output)."""
-        e = np.abs(self.errors)
-        tail = self.t >= self.t_end - last
-        out = {}
-        for i, name in enumerate(self.output_names):
-            if len(e) == 0:
-                out[name] = dict.fromkeys(("mean", "std", "mean_last_10s"), float("nan"))
-                continue
-            out[name] = {"mean": float(e[:, i].mean()), "std": float(e[:, i].std()),
-                         "mean_last_10s": float(e[tail, i].mean())}
-        return out
+        if len(self.t) == 0:
+            return {name: dict.fromkeys(("mean", "std", "mean_last_10s"), float("nan"))
+                    for name in self.output_names}
+        # one contiguous row per output: the same reductions as on each column, in one call each
+        e = np.abs(self.errors.T, order="C")
+        tail = int(np.searchsorted(self.t, self.t_end - last))     # first t >= t_end - last
+        mean, std, mean_tail = e.mean(axis=1), e.std(axis=1), e[:, tail:].mean(axis=1)
+        return {name: {"mean": float(mean[i]), "std": float(std[i]),
+                       "mean_last_10s": float(mean_tail[i])}
+                for i, name in enumerate(self.output_names)}
 
     def summary(self) -> dict[str, Any]:
         """The JSON record of the run used by the CLI (``controller``, ``status``, ``t_end``,

@@ -11,7 +11,10 @@ One step from ``t_k`` (step ``dt``):
 
 Randomness comes from one ``numpy`` Generator seeded by the run's seed, drawn in this order:
 the inertia-mismatch direction (a symmetric 3x3 matrix of unit spectral norm), the actuation
-noise sequence, the reference perturbations. The same arrays feed both back-ends.
+noise sequence, the reference perturbations. The same arrays feed both back-ends. In a main
+process the noise filter and the perturbation draws run in a helper thread, block by block,
+while the first kernel blocks run (same numbers); the two input arrays are per-thread scratch
+buffers reused across runs.
 
 Back-ends: ``"compiled"`` (default) folds one CasADi step function over chunks of steps
 (``mapaccum``, compiled to C, evaluated through ``Function.buffer`` on NumPy memory);
@@ -19,15 +22,19 @@ Back-ends: ``"compiled"`` (default) folds one CasADi step function over chunks o
 
 Status: the run stops at the first bad sample and the arrays are truncated before it:
 non-finite values, ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart
-ends at 90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``, speed
-beyond ``limits.max_speed`` -> ``"diverged at t = ... s: <reason>"``; the condition
+ends at 90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``,
+speed beyond ``limits.max_speed`` -> ``"diverged at t = ... s: <reason>"``; the condition
 number of the decoupling matrix beyond ``limits.max_condition`` -> ``"singular at t = ... s"``.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
+import os
+import threading
 import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -39,6 +46,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.model import Platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, control_law
+from ioext_pin.sim.noise import BLOCK
 from ioext_pin.sim.plant import N_STATE, N_THETA, PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
@@ -54,6 +62,28 @@ COND_STRIDE = 10
 _REC = {"y": slice(0, 6), "yd": slice(6, 12), "u": slice(12, 18), "contact_force": slice(18, 21),
         "tip_position": slice(21, 24), "aux_thrust": slice(24, 26)}
 N_REC = 26
+
+
+_SCRATCH = threading.local()
+_SCRATCH_KEEP = 4                        # arrays kept per thread
+_SCRATCH_MAX = 64 * 2**20                # bytes: larger arrays are not kept
+
+
+def _scratch(name: str, shape: tuple[int, int]) -> np.ndarray:
+    """A per-thread array reused across runs, for the kernel's inputs only (never part of a
+    result): a fresh multi-megabyte array costs a page fault per page on first touch (several
+    ms of a 40 s run). Contents are undefined."""
+    store: dict = _SCRATCH.__dict__.setdefault("arrays", {})
+    key = (name, shape)
+    buf = store.pop(key, None)
+    if buf is None:
+        buf = np.empty(shape)
+        if buf.nbytes > _SCRATCH_MAX:
+            return buf
+        while len(store) >= _SCRATCH_KEEP:
+            store.pop(next(iter(store)))         # least recently used first
+    store[key] = buf
+    return buf
 
 
 def compile_function(fn: ca.Function) -> ca.Function:
@@ -207,10 +237,11 @@ class _Fold:
 
 def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
                   substeps: int, X0: np.ndarray, times: np.ndarray, noise: np.ndarray,
-                  delta: np.ndarray,
-                  check: _Checker) -> tuple[np.ndarray, np.ndarray]:
+                  delta: np.ndarray, check: _Checker,
+                  ready: Callable[[int], None]) -> tuple[np.ndarray, np.ndarray]:
     """Blocks of ``CHUNK`` steps (the remainder in blocks of ``TAIL``), the kernel reading and
-    writing the run's arrays in place; each block is checked before the next one starts."""
+    writing the run's arrays in place; each block is checked before the next one starts.
+    ``ready(n)`` returns once the first ``n`` rows of ``noise`` and ``delta`` are final."""
     steps = len(times)
     key = _ParamsKey(params)
     S = len(X0)
@@ -226,6 +257,7 @@ def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
             fn = _compiled_chunk(law, key, wall, dt, substeps, size)
             folds[size] = _Fold(fn, size, S, delta.shape[1])
         end = min(done + size, steps)
+        ready(end)
         folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
                         xs[done + 1:end + 1], recs[done:end])
         if check(xs[done:end], recs[done:end], done):
@@ -289,6 +321,87 @@ def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
     return xs, recs
 
 
+def _finish_inputs(scenario: Scenario, controller: str, rng: np.random.Generator,
+                   noise: np.ndarray, delta: np.ndarray) -> Iterator[int]:
+    """Complete ``noise`` (after :meth:`ActuationNoise.draw`) and ``delta`` block by block,
+    yielding the rows final after each block: the noise filter, the Quad's ``f1 = f2 = 0``,
+    then the perturbation draws (the last consumer of ``rng``)."""
+    steps = len(noise)
+    filtered = (scenario.noise_model.filter_blocks(noise, scenario.dt) if scenario.noise
+                else _zero_blocks(noise))
+    drawn = (scenario.perturbation.sample_blocks(rng, delta) if scenario.ref_perturbation
+             else _zero_blocks(delta))
+    start = 0
+    for end, _ in zip(filtered, drawn, strict=True):
+        if controller == "quad":
+            # the commercial platform flies without auxiliary rotors: f1 = f2 = 0 exactly. The
+            # same draws are kept for the legacy channels, so Quad and Quad-IO share f3 / tau.
+            noise[start:end, :2] = 0.0
+        start = end
+        yield end
+    assert start == steps
+
+
+def _zero_blocks(a: np.ndarray) -> Iterator[int]:
+    """Zero ``a`` in blocks of :data:`~ioext_pin.sim.noise.BLOCK` rows, yielding rows done."""
+    for i in range(0, len(a), BLOCK):
+        a[i:i + BLOCK] = 0.0
+        yield min(i + BLOCK, len(a))
+
+
+class _Inputs:
+    """Runs an iterator of "rows done" counts, in a thread when ``background``; :meth:`wait`
+    blocks until enough rows are done (re-raising the iterator's exception). The compiled
+    kernel releases the GIL, so in the background the noise filter and the perturbation draws
+    overlap the first kernel blocks (a few ms of a 40 s run, given a free core)."""
+
+    def __init__(self, blocks: Iterator[int], background: bool) -> None:
+        self._done = 0
+        self._error: BaseException | None = None
+        self._finished = False
+        self._cond = threading.Condition()
+        self._thread = None
+        if background:
+            self._thread = threading.Thread(target=self._work, args=(blocks,), daemon=True,
+                                            name="ioext-sim-inputs")
+            self._thread.start()
+        else:
+            self._work(blocks)
+
+    def _work(self, blocks: Iterator[int]) -> None:
+        try:
+            for done in blocks:
+                with self._cond:
+                    self._done = done
+                    self._cond.notify_all()
+        except BaseException as exc:      # handed to the waiting thread
+            self._error = exc
+        finally:
+            with self._cond:
+                self._finished = True
+                self._cond.notify_all()
+
+    def wait(self, rows: int) -> None:
+        """Return once ``rows`` rows are done."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._done >= rows or self._finished)
+        if self._error is not None:
+            raise self._error
+        if self._done < rows:
+            raise RuntimeError(f"simulation inputs stopped at row {self._done} of {rows}")
+
+    def join(self) -> None:
+        """Wait for the background thread (if any) to end."""
+        if self._thread is not None:
+            self._thread.join()
+
+
+def _spare_core() -> bool:
+    """Whether a helper thread can expect a free core: not inside a worker process of a pool
+    (Monte-Carlo workers already keep every core busy; measured slower there)."""
+    return (os.cpu_count() or 1) > 1 and mp.parent_process() is None
+
+
 @lru_cache(maxsize=4)
 def _decoupling_kernel(law: ControlLaw) -> Any:
     from ioext_pin.codegen import batch_kernel
@@ -326,11 +439,15 @@ class _Checker:
         t = self.times[min(index, len(self.times) - 1)]
         self.status = f"{kind} at t = {t:.3f} s: {reason}"
 
-    def _clean(self, x: np.ndarray, recs: np.ndarray, cond: np.ndarray) -> bool:
-        """Whole-block bounds (cheap): True guarantees that no sample breaks a limit."""
+    def _clean(self, xs: np.ndarray, recs: np.ndarray, cond: np.ndarray) -> bool:
+        """Whole-block bounds (cheap): True guarantees that no sample breaks a limit.
+
+        ``xs`` are whole rows ``[x, zeta, theta]``: one contiguous sum for finiteness (a
+        non-finite ``zeta`` or ``theta`` only sends the block to the exact per-sample tests)."""
         lim = self.limits
+        x = xs[:, :N_STATE]
         with np.errstate(invalid="ignore", over="ignore"):
-            if not (math.isfinite(float(x.sum()) + float(recs.sum()))
+            if not (math.isfinite(float(xs.sum()) + float(recs.sum()))
                     and np.abs(x[:, 6:8]).max() <= math.radians(min(lim.max_attitude_deg, 1e300))
                     and np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6]).max()
                     <= min(lim.max_speed, 1e150) ** 2
@@ -345,7 +462,7 @@ class _Checker:
         """Check a block of samples starting at ``offset``; True when a bad one was found."""
         x = xs[:, :N_STATE]
         cond = self._condition(x)
-        if self._clean(x, recs, cond):
+        if self._clean(xs, recs, cond):
             return False
         lim = self.limits
         max_att = math.radians(min(lim.max_attitude_deg, 1e300))
@@ -433,24 +550,24 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
     steps = scenario.steps + 1                      # samples t_0 .. t_N inclusive
     dt = scenario.dt
     times = np.arange(steps) * dt
-    noise = (scenario.noise_model.sample(rng, steps, dt) if scenario.noise
-             else np.zeros((steps, 6)))
-    if controller == "quad":
-        # the commercial platform flies without auxiliary rotors: f1 = f2 = 0 exactly. The same
-        # draws are kept for the legacy channels, so Quad and Quad-IO share f3 / tau noise.
-        noise[:, :2] = 0.0
-    delta = (scenario.perturbation.sample(rng, steps, law.n_slots) if scenario.ref_perturbation
-             else np.zeros((steps, law.n_slots)))
+    noise = _scratch("noise", (steps, 6))
+    delta = _scratch("delta", (steps, law.n_slots))
+    if scenario.noise:
+        scenario.noise_model.draw(rng, steps, out=noise)
     X0 = np.concatenate([scenario.initial.state(params.mass * params.gravity),
                          np.zeros(law.n_integral), params.theta])
     check = _Checker(scenario, times, law)
-    if backend == "compiled":
-        xs, recs = _run_compiled(law, params, scenario.wall, dt, scenario.substeps, X0, times,
-                                 noise, delta, check)
-    else:
-        xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt, scenario.substeps,
-                                  X0, times, noise, delta,
-                              check)
+    inputs = _Inputs(_finish_inputs(scenario, controller, rng, noise, delta), _spare_core())
+    try:
+        if backend == "compiled":
+            xs, recs = _run_compiled(law, params, scenario.wall, dt, scenario.substeps, X0,
+                                     times, noise, delta, check, inputs.wait)
+        else:
+            inputs.wait(steps)
+            xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt,
+                                      scenario.substeps, X0, times, noise, delta, check)
+    finally:
+        inputs.join()                   # the scratch arrays are free again for the next run
     m = steps if check.bad is None else check.bad
     xs, rec = xs[:m, :N_STATE], recs[:m]
     config = scenario.to_dict()
@@ -463,7 +580,8 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
                      yd=rec[:, _REC["yd"]], u=rec[:, _REC["u"]],
                      contact_force=rec[:, _REC["contact_force"]],
                      tip_position=rec[:, _REC["tip_position"]],
-                     aux_thrust=rec[:, _REC["aux_thrust"]], status=check.status, config=config)
+                     aux_thrust=rec[:, _REC["aux_thrust"]], status=check.status, config=config,
+                     verified=True)      # every returned sample passed the checker's finite test
 
 
 def run_scenario(scenario: Scenario, *, seed: int | None = None) -> list[SimResult]:
