@@ -7,6 +7,11 @@ controller's design relative degree, ``rho2`` = the structural relative degree o
 - ``Gamma_fn``: ``x -> Gamma`` with ``Gamma_ij = L_gj L_f^(r_i - 1) h_i`` (p x p),
 - ``l_fn``: ``x -> l`` with ``l_i = L_f^(r_i) h_i``, so ``y^(rho) = l + Gamma u``,
 - ``compensator_fn``: ``(x, w) -> u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk),
+
+``Gamma`` and the compensator evaluated through the open loop before the internal controller
+when Condition 1 holds structurally (``Gamma = [M1 A^-1, M2]``, see
+:meth:`IOExtProblem._open_loop_decoupling`): the same matrices with smaller expressions; the
+compact system's own Lie chains define Condition 1 and ``l``, and the tests compare both forms,
 - ``output_derivatives_fn``: ``x -> y_derivs`` = ``y_i^(k)`` for ``k < r_i`` (output-major),
 - ``lie_terms_fn``: ``x -> terms``: every ``L_G L_f^k h_i``, ``k < r_i``, as a flat vector
   (row-major over ``(i, k)`` blocks of ``p`` entries; the last block of each output is a row of
@@ -98,13 +103,22 @@ class IOExtProblem:
         self.rho1 = system.rho1
         self.relative_degree = tuple(self.rho1) + tuple(rho2)
         rho = self.relative_degree
-        Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
-        l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
         w = ca.SX.sym("w", self.p)
+        l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
+        open_loop = self._open_loop_decoupling()
+        if open_loop is None:  # the compact system's own chains (Condition 1 fails)
+            Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
+            u = ca.solve(Gamma, w - l)
+        else:
+            M, l0 = open_loop
+            p1 = self.p1
+            Gamma = ca.horzcat(ca.mtimes(M[:, :p1], ca.solve(system.A, ca.SX.eye(p1))),
+                               M[:, p1:])
+            v = ca.solve(M, w - l0)
+            u = ca.vertcat(ca.mtimes(system.A, v[:p1]) + system.b1, v[p1:])
         self.Gamma_fn = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
         self.l_fn = ca.Function("l", [x], [l], ["x"], ["l"])
-        self.compensator_fn = ca.Function("compensator", [x, w], [self._compensator(w, Gamma, l)],
-                                          ["x", "w"], ["u"])
+        self.compensator_fn = ca.Function("compensator", [x, w], [u], ["x", "w"], ["u"])
         derivs = [self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)]
         self.output_derivatives_fn = ca.Function("output_derivatives", [x], [ca.vertcat(*derivs)],
                                                  ["x"], ["y_derivs"])
@@ -165,16 +179,16 @@ class IOExtProblem:
         out = self.reference_assignment_fn(self._x(x), _as_vector(u1, self.p1, "u1"))
         return np.asarray(out, dtype=float).ravel()
 
-    def _compensator(self, w: ca.SX, Gamma: ca.SX, l: ca.SX) -> ca.SX:
-        """``u = Gamma^-1 (w - l)``, computed without the internal controller's ``A^-1``.
+    def _open_loop_decoupling(self) -> tuple[ca.SX, ca.SX] | None:
+        """``(M, l0)``: decoupling matrix and drift of the open loop at the relative degree.
 
         With ``v1 = A^-1 (u1 - b1)`` the compact loop is the open loop
-        ``x' = f_open + G_open [v1; u2]``, so ``Gamma = [M1 A^-1, M2]`` and ``l = l0 - M1 A^-1 b1``
-        where ``M = [M1, M2]`` and ``l0`` are the open loop's decoupling matrix and drift at the
-        same relative degree. Hence ``[v1; u2] = M^-1 (w - l0)`` and ``u1 = A v1 + b1``: the same
-        ``u`` with a much smaller expression. This holds when the open loop has the same
-        relative degree (Condition 1, checked structurally here); otherwise the direct solve
-        is used.
+        ``x' = f_open + G_open [v1; u2]``. When the open loop has the same relative degree
+        (Condition 1, checked structurally here) the compact system's Lie derivatives below that
+        order coincide, so ``Gamma = [M1 A^-1, M2]`` and ``l = l0 - M1 A^-1 b1`` with
+        ``M = [M1, M2]``; and ``u = Gamma^-1 (w - l)`` is ``[v1; u2] = M^-1 (w - l0)``,
+        ``u1 = A v1 + b1``, smaller expressions than the compact chains' (whose drift carries
+        ``A^-1`` through every derivative). ``None`` when the structure fails.
         """
         system = self.system
         chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open)
@@ -182,12 +196,10 @@ class IOExtProblem:
         rho = self.relative_degree
         if not all(is_structural_zero(chains[i].inputs(k))
                    for i, r in enumerate(rho) for k in range(r - 1)):
-            return ca.solve(Gamma, w - l)
+            return None
         M = ca.vertcat(*[chains[i].inputs(r - 1) for i, r in enumerate(rho)])
         l0 = ca.vertcat(*[chains[i].drift(r) for i, r in enumerate(rho)])
-        s = ca.solve(M, w - l0)
-        p1 = self.p1
-        return ca.vertcat(ca.mtimes(system.A, s[:p1]) + system.b1, s[p1:])
+        return M, l0
 
     def compensator(self, x: Any, w: Any) -> np.ndarray:
         """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk).

@@ -238,26 +238,25 @@ def test_bad_internal_gains(problem):
         InternalController(problem.system, [[8, 12, 6]])
 
 
-def test_structured_compensator_equals_gamma_solve(problem, states):
-    """compensator_fn avoids A^-1 (open-loop decoupling M, then u1 = A v1 + b1); it must equal
-    Gamma^-1 (w - l), and Gamma must equal [M1 A^-1, M2] built from the open loop."""
-    from ioext_pin.lie import LieChain
-
-    system = problem.system
-    chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open) for i in range(6)]
-    M = ca.vertcat(*[chains[i].inputs(r - 1) for i, r in enumerate(problem.relative_degree)])
-    M_fn = ca.Function("M", [system.x], [M])
+def test_open_loop_form_equals_the_compact_chains(problem, states):
+    """Gamma, l and the compensator are evaluated through the open loop (no A^-1 inside the Lie
+    derivatives); they must equal the compact system's own chains L_G L_f^(r-1) h, L_f^r h."""
+    rho = problem.relative_degree
+    x, w = problem.system.x, ca.SX.sym("w", 6)
+    Gamma = ca.vertcat(*[problem.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
+    l = ca.vertcat(*[problem.chains[i].drift(r) for i, r in enumerate(rho)])
+    compact = ca.Function("compact", [x], [Gamma, l])
     rng = np.random.default_rng(7)
-    for x in states:
-        w = rng.normal(scale=5.0, size=6)
-        u = np.asarray(problem.compensator_fn(x, w)).ravel()
-        ref = np.linalg.solve(problem.Gamma(x), w - problem.l(x))
-        np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
-        Mx = np.asarray(M_fn(x))
-        A = problem.internal_A(x)
-        np.testing.assert_allclose(np.hstack([Mx[:, :4] @ np.linalg.inv(A), Mx[:, 4:]]),
-                                   problem.Gamma(x), rtol=1e-9, atol=1e-12)
-    # the point of the structure: a smaller expression than the direct symbolic solve
-    x, w = system.x, ca.SX.sym("w", 6)
-    direct = ca.Function("d", [x, w], [ca.solve(problem.Gamma_fn(x), w - problem.l_fn(x))])
+    for xs in states:
+        G_ref, l_ref = (np.asarray(v) for v in compact(xs))
+        np.testing.assert_allclose(problem.Gamma(xs), G_ref, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(problem.l(xs), l_ref.ravel(), rtol=1e-10,
+                                   atol=1e-10 * np.abs(l_ref).max())
+        ws = rng.normal(scale=5.0, size=6)
+        u_ref = np.linalg.solve(G_ref, ws - l_ref.ravel())
+        np.testing.assert_allclose(np.asarray(problem.compensator_fn(xs, ws)).ravel(), u_ref,
+                                   rtol=1e-9, atol=1e-9 * np.abs(u_ref).max())
+    # the point of the open-loop form: smaller expressions than the compact chains
+    direct = ca.Function("direct", [x, w], [ca.solve(Gamma, w - l)])
     assert problem.compensator_fn.n_instructions() < direct.n_instructions()
+    assert problem.Gamma_fn.n_instructions() < ca.Function("G", [x], [Gamma]).n_instructions()

@@ -23,7 +23,8 @@ Two back-ends integrate the same ODE in the same chart:
 - :class:`PinocchioPlant` (the reference): ``pinocchio.aba`` on the platform's free-flyer model,
   rotor and contact wrenches given as the free-flyer's joint torque (body frame, about the origin).
 - :func:`casadi_plant`: the same equations in CasADi through
-  :func:`ioext_pin.rigid_body.newton_euler` with mass, CoM and inertia read from the Pinocchio model.
+  :func:`ioext_pin.rigid_body.newton_euler` with mass, CoM and inertia read from the Pinocchio
+  model.
 """
 
 from __future__ import annotations
