@@ -1,7 +1,7 @@
 """Regenerate the linear-verification figures and tables (issue 6).
 
 Runs :func:`ioext_pin.linear.verification.verify` on the bundled nominal Quad-IO and writes into
-``--out`` (default ``analysis/output/verify_linear``): the figures of
+``--out`` (default ``analysis/out/verify``): the figures of
 :data:`ioext_pin.linear.plots.FIGURES`, ``verify.json`` and three CSV tables:
 
 - ``poles.csv``: loop, point, designed / linearization eigenvalue (re, im);
@@ -53,7 +53,7 @@ def write_tables(report: dict, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="analysis/output/verify_linear")
+    parser.add_argument("--out", default="analysis/out/verify")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     out = Path(args.out)
