@@ -9,8 +9,7 @@ Public entry points (imported lazily so that the CLI starts fast):
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ioext_pin._lazy import lazy_getattr
 
 __version__ = "0.1.0"
 
@@ -27,7 +26,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ioext_pin' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)

@@ -18,8 +18,7 @@ Typical use::
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ioext_pin._lazy import lazy_getattr
 
 _LAZY = {
     "SimResult": "ioext_pin.sim.result",
@@ -36,7 +35,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ioext_pin.sim' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
