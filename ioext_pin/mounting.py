@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from tqdm import tqdm
 
 from ioext_pin.errors import ConfigError
 
@@ -374,16 +376,21 @@ def mount_study(platform: Any, x: str, y: str, *, x_range: tuple[float, float] |
     states = np.vstack([hover[None], adversarial, sampled])
     kernel = batch_kernel(mounted_gamma_function(platform, aux=aux, seed=seed))
 
-    def evaluate(values: Sequence[Mapping[MountParameter, float]]) -> dict[str, np.ndarray]:
+    def evaluate(values: Sequence[Mapping[MountParameter, float]],
+                 progress: bool = False) -> dict[str, np.ndarray]:
         wrenches = np.array([_wrench(platform, v) for v in values])          # (M, 12)
         smin = np.empty((states.shape[0], len(values)))
         smax = np.empty_like(smin)
+        bar = tqdm(total=len(values), desc="mounting study", unit="mount", file=sys.stderr,
+                   disable=None if progress else True, leave=False)  # None: only on a terminal
         for c in range(0, len(values), _CHUNK):                              # bounded memory
             W = wrenches[c:c + _CHUNK]
             XW = np.hstack([np.repeat(states, len(W), axis=0), np.tile(W, (states.shape[0], 1))])
             lo, hi = kernel.singular_values(XW)
             smin[:, c:c + len(W)] = lo.reshape(states.shape[0], -1)
             smax[:, c:c + len(W)] = hi.reshape(states.shape[0], -1)
+            bar.update(len(W))
+        bar.close()
         with np.errstate(divide="ignore", invalid="ignore"):
             cond = np.where(smin > 0, smax / smin, np.inf)
         singular = ~(smin > _SINGULAR_RTOL * smax)
@@ -394,7 +401,7 @@ def mount_study(platform: Any, x: str, y: str, *, x_range: tuple[float, float] |
                 "axis_det": np.cross(axes[:, 0], axes[:, 1])[:, 2], "fails": singular.any(axis=0)}
 
     grid_values = [{px: a, py: b} for b in ys for a in xs]
-    grid = {k: v.reshape(ys.size, xs.size) for k, v in evaluate(grid_values).items()}
+    grid = {k: v.reshape(ys.size, xs.size) for k, v in evaluate(grid_values, True).items()}
     nominal_params = {px: _current(platform, px), py: _current(platform, py)}
     score = np.where(grid["fails"], -np.inf, grid["worst_sigma_min"])
     j, i = np.unravel_index(int(np.argmax(score)), score.shape)
