@@ -141,3 +141,15 @@ def test_console_script_subprocess(tmp_path: Path) -> None:
     bad = subprocess.run([sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--set",
                           "dt=-1"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("ioext: error: dt must be")
+
+
+def test_run_that_does_not_complete_exits_1_with_one_line(capsys: pytest.CaptureFixture[str],
+                                                          tmp_path: Path) -> None:
+    # a user bound below the initial speed (1 m/s): the run stops at once, is saved, exit 1
+    code = main(["simulate", "scenario1", *SHORT, "--set", "limits.max_speed=0.5",
+                 "--out", str(tmp_path)])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ioext: run quad-io (seed 0) diverged at t = ")
+    saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
+    assert saved.status.startswith("diverged") and np.all(np.isfinite(saved.x))

@@ -6,8 +6,10 @@ unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in 
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
 ``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
-"std", "mean_last_10s"}}, "peak_contact_force", ...}]}``. Exit code 0 when the runs were made
-(their status is data), 2 for bad input.
+"std", "mean_last_10s"}}, "peak_contact_force", ...}]}``. Exit code 0 when every run completed,
+1 when a run diverged or met a singular decoupling matrix (one line per such run on stderr; the
+run is still saved, truncated before the first bad sample), 2 for bad input. ``--study`` exits 0
+once its files are written: failures of the baseline are among its findings.
 
 ``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
 analysis scripts call the same functions): without a wall (Scenario 1) the robustness
@@ -32,6 +34,7 @@ NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
 OUTPUTS = ("vx", "vy", "vz", "psi", "phi", "theta")
+EXIT_RUN_FAILED = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -172,4 +175,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(payload, indent=1))
     else:
         print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
-    return 0
+    failed = [r for r in runs if r["status"] != "completed"]
+    for r in failed[:3]:
+        print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)
+    if len(failed) > 3:
+        print(f"ioext: ... {len(failed) - 3} more runs did not complete", file=sys.stderr)
+    return EXIT_RUN_FAILED if failed else 0

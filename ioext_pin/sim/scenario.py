@@ -306,6 +306,8 @@ def _coerce(where: str, default: Any, value: Any) -> Any:
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where} must be finite, got {value!r}")
         return float(value)
     if isinstance(default, str):
         if not isinstance(value, str):
@@ -315,6 +317,8 @@ def _coerce(where: str, default: Any, value: Any) -> Any:
         if (not isinstance(value, list) or len(value) != len(default)
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
             raise ConfigError(f"{where} must be a list of {len(default)} numbers, got {value!r}")
+        if not all(math.isfinite(v) for v in value):
+            raise ConfigError(f"{where} must be finite, got {value!r}")
         return tuple(float(v) for v in value)
     raise ConfigError(f"{where}: unsupported setting")
 
