@@ -2,7 +2,7 @@
 
 The other states are fixed (at hover by default: ``f3 = m g``, everything else 0, or at given
 values). Both matrices are evaluated on an N x N grid by the compiled batch kernels of
-:mod:`ioext_pin.codegen` (the states are generated inside the kernel). A grid point is
+:mod:`ioext_pin.batch` (the states are generated inside the kernel). A grid point is
 
 - *undefined* where the matrix has a non-finite entry (Γ needs ``A^-1``; both need
   ``cos(theta) != 0``), and
@@ -314,7 +314,7 @@ def compute_map(problem: Any, x_name: str, y_name: str, *,
     platform : the :class:`ioext_pin.model.Platform` behind the problem: attaches the closed
         forms (:func:`ioext_pin.closed_form.summary`) and checks them on the grid.
     """
-    from ioext_pin import codegen
+    from ioext_pin.batch import batch_kernel
 
     names = tuple(problem.state_names)
     for what, name in (("--x", x_name), ("--y", y_name)):
@@ -341,8 +341,8 @@ def compute_map(problem: Any, x_name: str, y_name: str, *,
     xs, ys = np.linspace(*xr, int(res)), np.linspace(*yr, int(res))
     ix, iy = names.index(x_name), names.index(y_name)
 
-    gamma_k = codegen.batch_kernel(problem.Gamma_fn)
-    a_k = codegen.batch_kernel(problem.internal_A_fn)
+    gamma_k = batch_kernel(problem.Gamma_fn)
+    a_k = batch_kernel(problem.internal_A_fn)
     if a_k.n_in != len(names):
         raise ConfigError(f"internal_A_fn takes {a_k.n_in} states, expected {len(names)}")
     start = time.perf_counter()

@@ -344,7 +344,7 @@ def mount_study(platform: Any, x: str, y: str, *, x_range: tuple[float, float] |
     envelope : :class:`ioext_pin.envelope.Envelope` (default: the problem's).
     worst_case : also run the multi-start worst-case search for the best mounting.
     """
-    from ioext_pin.codegen import batch_kernel
+    from ioext_pin.batch import batch_kernel
     from ioext_pin.quadrotor import build_problem
     from ioext_pin.worst_case import find_worst_case
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ioext_pin import closed_form, codegen
+from ioext_pin import closed_form
+from ioext_pin.batch import batch_kernel
 from ioext_pin.model import load_platform
 from ioext_pin.quadrotor import build_problem
 
@@ -51,7 +52,7 @@ def test_second_derivation_matches_engine_gamma(form, problem):
 
 def test_closed_form_matches_numeric_map(form, problem):
     """det Γ and det A over a (phi, f3) and a (phi, theta) grid, compiled numerics vs formula."""
-    g, a = codegen.batch_kernel(problem.Gamma_fn), codegen.batch_kernel(problem.internal_A_fn)
+    g, a = batch_kernel(problem.Gamma_fn), batch_kernel(problem.internal_A_fn)
     x0 = np.zeros(18)
     x0[12] = problem.weight
     x0[[3, 9, 10, 14, 15]] = [1.0, 0.3, -0.2, 2.0, -3.0]
@@ -68,7 +69,7 @@ def test_closed_form_matches_numeric_map(form, problem):
 
 def test_undefined_set_is_where_the_numeric_gamma_is_undefined(problem):
     """f3 = 0 (A singular): the engine's Gamma is non-finite there and finite nearby."""
-    g = codegen.batch_kernel(problem.Gamma_fn)
+    g = batch_kernel(problem.Gamma_fn)
     x = np.zeros((2, 18))
     x[1, 12] = 1e-3
     smin, _ = g.singular_values(x)

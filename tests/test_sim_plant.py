@@ -11,6 +11,7 @@ from ioext_pin.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim import kernel
 from ioext_pin.sim import simulate as sim
 from ioext_pin.sim.simulate import simulate
 
@@ -127,8 +128,8 @@ def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
     to other block sizes (301 samples: 6 x 50 + 1 by default, 4 x 64 + 5 x 8 + 5 below)."""
     scenario = load_scenario("scenario1", ["duration=0.3", "mass_mismatch=0.1"])
     reference = simulate(scenario, seed=5)
-    monkeypatch.setattr(sim, "CHUNK", 64)
-    monkeypatch.setattr(sim, "TAIL", 8)
+    monkeypatch.setattr(kernel, "CHUNK", 64)
+    monkeypatch.setattr(kernel, "TAIL", 8)
     other = simulate(scenario, seed=5)
     assert len(reference.t) == 301 and reference.completed
     for name in ("x", "y", "yd", "u", "aux_thrust"):
@@ -165,7 +166,7 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
         seen.update(noise=noise.copy(), delta=delta.copy())
         raise Seen
 
-    monkeypatch.setattr(sim, "_run_compiled", spy)
+    monkeypatch.setattr(sim, "run_compiled", spy)
     for controller in ("quad-io", "quad"):
         sim._scratch("noise", (4501, 6)).fill(np.nan)
         with pytest.raises(Seen):

@@ -42,7 +42,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    from ioext_pin import codegen
+    from ioext_pin.batch import BatchKernel, batch_kernel
+    from ioext_pin.codegen import CodegenWarning
     from ioext_pin.quadrotor import load_problem
 
     problem = load_problem()
@@ -51,7 +52,7 @@ def main() -> None:
           f"{args.states} envelope states (seed {args.seed})")
 
     w0 = time.perf_counter()
-    kernel = codegen.batch_kernel(problem.Gamma_fn)
+    kernel = batch_kernel(problem.Gamma_fn)
     print(f"batch kernel ready in {time.perf_counter() - w0:.3f} s (compiled: {kernel.compiled}, "
           f"{kernel.library})")
 
@@ -70,8 +71,8 @@ def main() -> None:
 
     m = min(100_000, args.states)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", codegen.CodegenWarning)
-        vm = codegen.BatchKernel(kernel.function, None)
+        warnings.simplefilter("ignore", CodegenWarning)
+        vm = BatchKernel(kernel.function, None)
     wall_v, cpu_v, _ = best_of(1, lambda: vm.singular_values(X[:m]))
     print(f"CasADi VM (map + buffer) + numpy svd on {m} states: {cpu_v:.3f} s CPU "
           f"(~{cpu_v * args.states / m:.1f} s for {args.states})")

@@ -3,8 +3,9 @@ as a black box, the Quad-IO outer loop, contact, noise, scenarios, Monte-Carlo a
 
 Modules: :mod:`~ioext_pin.sim.plant` (true plant back-ends), :mod:`~ioext_pin.sim.contact` (wall),
 :mod:`~ioext_pin.sim.noise`, :mod:`~ioext_pin.sim.controllers` (Quad, Quad-IO),
-:mod:`~ioext_pin.sim.scenario` (TOML scenarios), :mod:`~ioext_pin.sim.simulate` (RK4 loop,
-status), :mod:`~ioext_pin.sim.result` (:class:`SimResult`, run files),
+:mod:`~ioext_pin.sim.scenario` (TOML scenarios), :mod:`~ioext_pin.sim.simulate` (the run),
+:mod:`~ioext_pin.sim.kernel` (compiled back-end), :mod:`~ioext_pin.sim.status` (divergence and
+singularity checks), :mod:`~ioext_pin.sim.result` (:class:`SimResult`, run files),
 :mod:`~ioext_pin.sim.montecarlo` (executors), :mod:`~ioext_pin.sim.studies` (the paper's studies).
 
 Typical use::

@@ -16,15 +16,10 @@ process the noise filter and the perturbation draws run in a helper thread, bloc
 while the first kernel blocks run (same numbers); the two input arrays are per-thread scratch
 buffers reused across runs.
 
-Back-ends: ``"compiled"`` (default) folds one CasADi step function over chunks of steps
-(``mapaccum``, compiled to C, evaluated through ``Function.buffer`` on NumPy memory);
-``"pinocchio"`` runs the same loop in Python with ``pinocchio.aba`` (the reference).
-
-Status: the run stops at the first bad sample and the arrays are truncated before it:
-non-finite values, ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart
-ends at 90 deg), an attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``,
-speed beyond ``limits.max_speed`` -> ``"diverged at t = ... s: <reason>"``; the condition
-number of the decoupling matrix beyond ``limits.max_condition`` -> ``"singular at t = ... s"``.
+Back-ends: ``"compiled"`` (default, :mod:`ioext_pin.sim.kernel`) folds one compiled CasADi step
+function over blocks of steps; ``"pinocchio"`` runs the same loop here in Python with
+``pinocchio.aba`` (the reference). Every block is checked by
+:class:`~ioext_pin.sim.status.StatusChecker` (divergence, singularity) before the next one.
 """
 
 from __future__ import annotations
@@ -33,35 +28,26 @@ import math
 import multiprocessing as mp
 import os
 import threading
-import warnings
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from functools import lru_cache
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from ioext_pin.codegen import compile_function
 from ioext_pin.errors import ConfigError
 from ioext_pin.model import Platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, control_law
+from ioext_pin.sim.kernel import CHUNK, N_REC, RECORD, prepare_folds, run_compiled
 from ioext_pin.sim.noise import BLOCK
-from ioext_pin.sim.plant import N_STATE, N_THETA, PinocchioPlant, PlantParameters, casadi_plant
+from ioext_pin.sim.plant import N_STATE, N_THETA, PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.status import StatusChecker, decoupling_kernel
 
-__all__ = ["simulate", "run_scenario", "prepare", "true_platform", "random_symmetric_direction",
-           "compile_function", "CHUNK"]
-
-#: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
-CHUNK = 2000
-TAIL = 50
-COND_STRIDE = 10
-# record layout of one step: y (6), yd (6), u (6), contact force (3), tip (3), aux thrust (2)
-_REC = {"y": slice(0, 6), "yd": slice(6, 12), "u": slice(12, 18), "contact_force": slice(18, 21),
-        "tip_position": slice(21, 24), "aux_thrust": slice(24, 26)}
-N_REC = 26
+__all__ = ["simulate", "run_scenario", "prepare", "true_platform", "random_symmetric_direction"]
 
 
 _SCRATCH = threading.local()
@@ -84,21 +70,6 @@ def _scratch(name: str, shape: tuple[int, int]) -> np.ndarray:
             store.pop(next(iter(store)))         # least recently used first
     store[key] = buf
     return buf
-
-
-def compile_function(fn: ca.Function) -> ca.Function:
-    """Compile a CasADi Function to C (cached on disk) via :mod:`ioext_pin.codegen`.
-
-    The one place the simulator compiles; without the code generator module the CasADi virtual
-    machine is used (same results, slower) and a warning says so.
-    """
-    try:
-        from ioext_pin.codegen import compile_function as _compile
-    except ImportError:
-        warnings.warn("ioext_pin.codegen not available: running CasADi functions in the virtual "
-                      "machine (slow)", RuntimeWarning, stacklevel=2)
-        return fn
-    return _compile(fn)
 
 
 def random_symmetric_direction(rng: np.random.Generator) -> np.ndarray:
@@ -128,148 +99,10 @@ def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platfor
     return platform, delta_J
 
 
-def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
-    """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``."""
-    x, v1, u2 = ca.SX.sym("x", N_STATE), ca.SX.sym("v1", 4), ca.SX.sym("u2", 2)
-    n, theta = ca.SX.sym("n", 6), ca.SX.sym("theta", N_THETA)
-
-    def f(xs: ca.SX) -> ca.SX:
-        return plant(xs, v1, u2, n, theta)[0]
-
-    k1 = f(x)
-    k2 = f(x + 0.5 * h * k1)
-    k3 = f(x + 0.5 * h * k2)
-    k4 = f(x + h * k3)
-    x_next = ca.cse(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    return ca.Function("rk4", [x, v1, u2, n, theta], [x_next], ["x", "v1", "u2", "n", "theta"],
-                       ["x_next"])
-
-
-def _step_function(law: ControlLaw, plant: ca.Function, dt: float, substeps: int) -> ca.Function:
-    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``: the controller
-    once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when > 1)."""
-    nz = law.n_integral
-    X = ca.SX.sym("X", N_STATE + nz + N_THETA)
-    x, z, theta = X[:N_STATE], X[N_STATE:N_STATE + nz], X[N_STATE + nz:]
-    t, n, delta = ca.SX.sym("t"), ca.SX.sym("n", 6), ca.SX.sym("delta", law.n_slots)
-    _, fc, tip, aux = plant(x, ca.SX.zeros(4), ca.SX.zeros(2), n, theta)
-    v1, u2, u, y, yd, zdot = law.function(x, t, z, delta, fc)
-    rk4 = _rk4_function(plant, dt / substeps)
-    if substeps == 1:
-        x_next = rk4(x, v1, u2, n, theta)
-    else:
-        sub = rk4.mapaccum("rk4_substeps", substeps)
-        assert sub.size_in(1) == (4, substeps)               # held inputs repeated per substep
-        held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
-        x_next = sub(x, *held)[:, -1]
-    X_next = ca.vertcat(x_next, z + dt * zdot, theta)
-    rec = ca.vertcat(y, yd, u, fc, tip, aux)
-    # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
-    # common subexpressions of controller and plant merged (halves the instruction count)
-    X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
-    return ca.Function("sim_step", [X, t, n, delta], [X_next, rec],
-                       ["X", "t", "n", "delta"], ["X_next", "rec"])
-
-
-@lru_cache(maxsize=16)
-def _compiled_chunk(law: ControlLaw, params_key: Any, wall: Wall | None, dt: float,
-                    substeps: int, chunk: int) -> ca.Function:
-    params = params_key.params
-    step = _step_function(law, casadi_plant(params, wall), dt, substeps)
-    folded = step.mapaccum("sim_chunk", chunk)
-    assert folded.size_in(0) == (step.size1_in(0), 1)      # only X is accumulated
-    assert folded.size_in(2) == (6, chunk)                  # noise mapped over the chunk
-    return compile_function(folded)
-
-
-@dataclass(frozen=True)
-class _ParamsKey:
-    """Hashable wrapper: everything of the plant but mass and inertia (those are inputs)."""
-
-    params: PlantParameters
-
-    def _key(self) -> tuple:
-        p = self.params
-        return (p.gravity, p.saturation, p.com.tobytes(), p.tip.tobytes(),
-                p.legacy_wrench.tobytes(),
-                p.auxiliary_wrench.tobytes(), p.mixer.tobytes(), p.legacy_limits.tobytes(),
-                p.auxiliary_limits.tobytes())
-
-    def __hash__(self) -> int:
-        return hash(self._key())
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, _ParamsKey) and self._key() == other._key()
-
-
-class _Fold:
-    """One compiled fold of ``size`` steps bound to NumPy memory through ``Function.buffer``."""
-
-    def __init__(self, fn: ca.Function, size: int, n_state: int, n_slots: int) -> None:
-        self.size = size
-        self.buffer, self.trigger = fn.buffer()
-        # a partial block is padded (held last time, zero noise/perturbation) and its extra
-        # steps discarded
-        self.pad_in = (np.empty(size), np.zeros((size, 6)), np.zeros((size, n_slots)))
-        self.pad_out = (np.empty((size, n_state)), np.empty((size, N_REC)))
-
-    def run(self, x0: np.ndarray, t: np.ndarray, n: np.ndarray, d: np.ndarray,
-            x_out: np.ndarray, r_out: np.ndarray) -> None:
-        """``len(t) <= size`` steps from ``x0``: states into ``x_out``, records into ``r_out``."""
-        m = len(t)
-        full = m == self.size
-        if not full:
-            for pad, arr in zip(self.pad_in, (t, n, d)):
-                pad[:m] = arr
-            self.pad_in[0][m:] = t[-1]
-            t, n, d = self.pad_in
-        xo, ro = (x_out, r_out) if full else self.pad_out
-        buf = self.buffer
-        for i, arr in enumerate((x0, t, n, d)):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(xo))
-        buf.set_res(1, memoryview(ro))
-        self.trigger()
-        if not full:
-            x_out[:] = xo[:m]
-            r_out[:] = ro[:m]
-
-
-def _run_compiled(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
-                  substeps: int, X0: np.ndarray, times: np.ndarray, noise: np.ndarray,
-                  delta: np.ndarray, check: _Checker,
-                  ready: Callable[[int], None]) -> tuple[np.ndarray, np.ndarray]:
-    """Blocks of ``CHUNK`` steps (the remainder in blocks of ``TAIL``), the kernel reading and
-    writing the run's arrays in place; each block is checked before the next one starts.
-    ``ready(n)`` returns once the first ``n`` rows of ``noise`` and ``delta`` are final."""
-    steps = len(times)
-    key = _ParamsKey(params)
-    S = len(X0)
-    xs = np.empty((steps + 1, S))
-    recs = np.empty((steps, N_REC))
-    xs[0] = X0
-    times, noise, delta = (np.ascontiguousarray(a, dtype=float) for a in (times, noise, delta))
-    folds: dict[int, _Fold] = {}
-    done = 0
-    while done < steps:
-        size = CHUNK if steps - done >= CHUNK else TAIL
-        if size not in folds:
-            fn = _compiled_chunk(law, key, wall, dt, substeps, size)
-            folds[size] = _Fold(fn, size, S, delta.shape[1])
-        end = min(done + size, steps)
-        ready(end)
-        folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
-                        xs[done + 1:end + 1], recs[done:end])
-        if check(xs[done:end], recs[done:end], done):
-            break
-        done = end
-    return xs, recs
-
-
 def _run_pinocchio(law: ControlLaw, platform: Platform, params: PlantParameters,
                    wall: Wall | None, dt: float, substeps: int, X0: np.ndarray, times: np.ndarray,
                    noise: np.ndarray, delta: np.ndarray,
-                   check: _Checker) -> tuple[np.ndarray, np.ndarray]:
+                   check: StatusChecker) -> tuple[np.ndarray, np.ndarray]:
     plant = PinocchioPlant(platform, params, wall)
     buf, trigger = _compiled_control(law).buffer()
     nz = law.n_integral
@@ -402,115 +235,15 @@ def _spare_core() -> bool:
     return (os.cpu_count() or 1) > 1 and mp.parent_process() is None
 
 
-@lru_cache(maxsize=4)
-def _decoupling_kernel(law: ControlLaw) -> Any:
-    from ioext_pin.codegen import batch_kernel
-
-    return batch_kernel(law.decoupling)
-
-
-class _Checker:
-    """Finds the first bad sample and records the status (see the module docstring)."""
-
-    def __init__(self, scenario: Scenario, times: np.ndarray, law: ControlLaw) -> None:
-        self.limits = scenario.limits
-        self.kernel = _decoupling_kernel(law)
-        self.matrix = "Gamma" if law.kind == "quad-io" else "internal A"
-        self.times = times
-        self.status = "completed"
-        self.bad: int | None = None
-
-    def _condition(self, x: np.ndarray) -> np.ndarray:
-        """Condition numbers on every ``COND_STRIDE``-th sample, refined to every sample in the
-        stretch before the first one beyond the threshold (+inf marks unchecked samples)."""
-        cond = np.zeros(len(x))
-        coarse = self.kernel.metric(x[::COND_STRIDE], "cond")
-        bad = np.flatnonzero(~(coarse <= self.limits.max_condition))
-        if bad.size:
-            stop = bad[0] * COND_STRIDE + 1
-            start = max(stop - COND_STRIDE, 0)
-            cond[start:stop] = self.kernel.metric(x[start:stop], "cond")
-            cond[stop:] = np.inf
-        return cond
-
-    def mark(self, index: int, kind: str, reason: str) -> None:
-        """Record that sample ``index`` is the first bad one."""
-        self.bad = index
-        t = self.times[min(index, len(self.times) - 1)]
-        self.status = f"{kind} at t = {t:.3f} s: {reason}"
-
-    def _clean(self, xs: np.ndarray, recs: np.ndarray, cond: np.ndarray) -> bool:
-        """Whole-block bounds (cheap): True guarantees that no sample breaks a limit.
-
-        ``xs`` are whole rows ``[x, zeta, theta]``: one contiguous sum for finiteness (a
-        non-finite ``zeta`` or ``theta`` only sends the block to the exact per-sample tests)."""
-        lim = self.limits
-        x = xs[:, :N_STATE]
-        with np.errstate(invalid="ignore", over="ignore"):
-            if not (math.isfinite(float(xs.sum()) + float(recs.sum()))
-                    and np.abs(x[:, 6:8]).max() <= math.radians(min(lim.max_attitude_deg, 1e300))
-                    and np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6]).max()
-                    <= min(lim.max_speed, 1e150) ** 2
-                    and cond.max() <= lim.max_condition):
-                return False
-            # the wrapped attitude error is at most the raw one
-            return (lim.max_attitude_error_deg >= 180.0
-                    or np.abs(recs[:, 3:6] - recs[:, 9:12]).max()
-                    <= math.radians(lim.max_attitude_error_deg))
-
-    def __call__(self, xs: np.ndarray, recs: np.ndarray, offset: int) -> bool:
-        """Check a block of samples starting at ``offset``; True when a bad one was found."""
-        x = xs[:, :N_STATE]
-        cond = self._condition(x)
-        if self._clean(xs, recs, cond):
-            return False
-        lim = self.limits
-        max_att = math.radians(min(lim.max_attitude_deg, 1e300))
-        max_speed2 = min(lim.max_speed, 1e150) ** 2
-        with np.errstate(invalid="ignore", over="ignore"):
-            finite = np.isfinite(x.sum(axis=1) + recs.sum(axis=1))
-            speed2 = np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6])
-            tests = [
-                (~finite, "diverged", lambda i: "non-finite state"),
-                (np.abs(x[:, 7]) > max_att, "diverged",
-                 lambda i: f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond the RPY chart "
-                           f"(limits.max_attitude_deg = {lim.max_attitude_deg:g})"),
-                (np.abs(x[:, 6]) > max_att, "diverged",
-                 lambda i: f"|phi| = {math.degrees(abs(x[i, 6])):.1f} deg > "
-                           f"limits.max_attitude_deg = {lim.max_attitude_deg:g}"),
-                (speed2 > max_speed2, "diverged",
-                 lambda i: f"speed {math.sqrt(speed2[i]):.1f} m/s > limits.max_speed = "
-                           f"{lim.max_speed:g}"),
-                (~(cond <= lim.max_condition), "singular",
-                 lambda i: f"cond({self.matrix}) = {cond[i]:.3g} > limits.max_condition = "
-                           f"{lim.max_condition:g}"),
-            ]
-            if lim.max_attitude_error_deg < 180.0:
-                err = np.remainder(recs[:, 3:6] - recs[:, 9:12] + math.pi, 2.0 * math.pi)
-                att_err = np.degrees(np.abs(err - math.pi).max(axis=1))   # wrapped to [-pi, pi)
-                tests.append((att_err > lim.max_attitude_error_deg, "diverged",
-                              lambda i: f"attitude error {att_err[i]:.1f} deg > "
-                                        f"limits.max_attitude_error_deg = "
-                                        f"{lim.max_attitude_error_deg:g}"))
-        hits = [(int(np.argmax(mask)), kind, reason) for mask, kind, reason in tests if mask.any()]
-        if not hits:
-            return False
-        i, kind, reason = min(hits, key=lambda item: item[0])
-        self.mark(offset + i, kind, reason(i))
-        return True
-
-
 def prepare(scenario: Scenario, controller: str) -> None:
     """Build (and compile, or load from the disk cache) what a run of ``scenario`` with
     ``controller`` needs, without running it: lets worker processes inherit ready kernels."""
     law = control_law(controller, scenario)
-    _decoupling_kernel(law)
+    decoupling_kernel(law)
     platform = _platform(scenario.platform_path)
     params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
     if scenario.backend == "compiled":
-        for size in (CHUNK, TAIL):
-            _compiled_chunk(law, _ParamsKey(params), scenario.wall, scenario.dt,
-                            scenario.substeps, size)
+        prepare_folds(law, params, scenario.wall, scenario.dt, scenario.substeps)
     else:
         _compiled_control(law)
 
@@ -556,12 +289,12 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
         scenario.noise_model.draw(rng, steps, out=noise)
     X0 = np.concatenate([scenario.initial.state(params.mass * params.gravity),
                          np.zeros(law.n_integral), params.theta])
-    check = _Checker(scenario, times, law)
+    check = StatusChecker(scenario, times, law)
     inputs = _Inputs(_finish_inputs(scenario, controller, rng, noise, delta), _spare_core())
     try:
         if backend == "compiled":
-            xs, recs = _run_compiled(law, params, scenario.wall, dt, scenario.substeps, X0,
-                                     times, noise, delta, check, inputs.wait)
+            xs, recs = run_compiled(law, params, scenario.wall, dt, scenario.substeps, X0,
+                                    times, noise, delta, check, inputs.wait)
         else:
             inputs.wait(steps)
             xs, recs = _run_pinocchio(law, platform, params, scenario.wall, dt,
@@ -576,11 +309,11 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
                   true_inertia=params.inertia.tolist(), controller_info=law.info)
     if scenario.wall is not None:
         config["wall"] = scenario.wall.to_dict()
-    return SimResult(t=times[:m], x=xs, y=rec[:, _REC["y"]],
-                     yd=rec[:, _REC["yd"]], u=rec[:, _REC["u"]],
-                     contact_force=rec[:, _REC["contact_force"]],
-                     tip_position=rec[:, _REC["tip_position"]],
-                     aux_thrust=rec[:, _REC["aux_thrust"]], status=check.status, config=config,
+    return SimResult(t=times[:m], x=xs, y=rec[:, RECORD["y"]],
+                     yd=rec[:, RECORD["yd"]], u=rec[:, RECORD["u"]],
+                     contact_force=rec[:, RECORD["contact_force"]],
+                     tip_position=rec[:, RECORD["tip_position"]],
+                     aux_thrust=rec[:, RECORD["aux_thrust"]], status=check.status, config=config,
                      verified=True)      # every returned sample passed the checker's finite test
 
 

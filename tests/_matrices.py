@@ -1,0 +1,39 @@
+"""Test matrix functions and states for the compiled-code tests (codegen and batch kernels)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    path = tmp_path_factory.mktemp("ioext-cache")
+    mp.setenv("IOEXT_CACHE", str(path))
+    yield path
+    mp.undo()
+
+
+def matrix_function(name: str = "M") -> ca.Function:
+    """A 6x6 matrix of 18 inputs using every kind of operation the engine's Gamma uses."""
+    x = ca.SX.sym("x", 18)
+    rng = np.random.default_rng(3)
+    B = ca.DM(rng.normal(size=(6, 6)))
+    c, s = ca.cos(x[6]), ca.sin(x[7])
+    rows = [ca.horzcat(c, s * x[0], x[1] / (1.5 + ca.sin(x[2])), ca.exp(0.1 * x[3]),
+                       ca.sqrt(1 + x[4] ** 2), ca.tan(0.5 * x[8]))]
+    for i in range(1, 6):
+        rows.append(ca.horzcat(*[x[(i + j) % 18] * B[i, j] + (c if j == i else 0) for j in range(6)]))
+    M = ca.vertcat(*rows)
+    M[5, 5] = 0                                   # a structural zero
+    return ca.Function(name, [x], [M], ["x"], ["M"])
+
+
+def states(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 18))
+
+
+def vm_matrices(fn: ca.Function, X: np.ndarray) -> np.ndarray:
+    return np.stack([np.array(ca.densify(fn(x))) for x in X])
