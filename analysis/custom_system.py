@@ -23,6 +23,7 @@ import argparse
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from ioext_pin.envelope import Envelope
 from ioext_pin.systems import Actuation, AuxiliaryOutput, Plant, compose
@@ -65,11 +66,11 @@ ENVELOPE = Envelope.from_ranges({
     "u": (-3.0, 3.0), "v": (-1.0, 1.0), "r": (-1.0, 1.0), "F_bow": (-40.0, 40.0)})
 
 
-def simulate(problem: IOExtProblem, T: float = 5.0, dt: float = 1e-3) -> np.ndarray:
+def simulate(problem: IOExtProblem, T: float = 5.0) -> np.ndarray:
     """Track u = 1 m/s, psi = 0.5 rad, v = 0.3 m/s from rest; returns the final output errors.
 
     The closed loop ``x' = f + G Gamma^-1 (w - l)`` with the tracking law ``w`` is folded into one
-    CasADi Function and integrated with fixed-step RK4.
+    CasADi Function and integrated with SciPy's adaptive RK45 over ``T`` seconds.
     """
     gains = TrackingGains.defaults(problem.output_names, problem.relative_degree)
     yd = np.zeros(sum(problem.relative_degree) + problem.p)  # slots (u, u'), (psi, ...), (v, ...)
@@ -80,13 +81,9 @@ def simulate(problem: IOExtProblem, T: float = 5.0, dt: float = 1e-3) -> np.ndar
     G1, G2 = problem.G_fn(x)
     rhs = ca.Function("closed_loop", [x], [problem.f_fn(x) + ca.mtimes(G1, u[:problem.p1])
                                            + ca.mtimes(G2, u[problem.p1:])])
-    s = np.zeros(problem.n)
-    for _ in range(int(round(T / dt))):
-        k1 = np.asarray(rhs(s)).ravel()
-        k2 = np.asarray(rhs(s + dt / 2 * k1)).ravel()
-        k3 = np.asarray(rhs(s + dt / 2 * k2)).ravel()
-        k4 = np.asarray(rhs(s + dt * k3)).ravel()
-        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    sol = solve_ivp(lambda _t, s: np.asarray(rhs(s)).ravel(), (0.0, T), np.zeros(problem.n),
+                    max_step=0.05, rtol=1e-9, atol=1e-12)
+    s = sol.y[:, -1]
     return yd[[0, 2, 5]] - np.asarray(problem.h_fn(s)).ravel()
 
 
