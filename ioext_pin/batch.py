@@ -626,6 +626,12 @@ def _verify(kernel: BatchKernel, seed: int = 12345) -> str | None:
 _KERNELS: dict[str, BatchKernel] = {}
 
 
+def _vm_kernel(fn: ca.Function, reason: str) -> BatchKernel:
+    """The CasADi-VM evaluator of ``fn``, with the warning saying why."""
+    warn_fallback(f"{reason}: batch evaluation runs in the CasADi virtual machine")
+    return BatchKernel(fn, None)
+
+
 def batch_kernel(fn: ca.Function) -> BatchKernel:
     """Compiled batch evaluator of ``fn`` (one dense vector input, one matrix output).
 
@@ -637,9 +643,7 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     try:
         sx = _as_sx(fn)
     except _Unsupported as exc:
-        warn_fallback(f"{fn.name()}: {exc}: batch evaluation runs in the CasADi virtual "
-                      "machine")
-        return BatchKernel(fn, None)
+        return _vm_kernel(fn, f"{fn.name()}: {exc}")
     if compiler is None:
         warn_fallback(f"no C compiler found (set CC): batch evaluation of {fn.name()} runs in "
                       "the CasADi virtual machine")
@@ -653,9 +657,7 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
         try:
             _build_kernel(sx, prefix, target, compiler)
         except _Unsupported as exc:
-            warn_fallback(f"{fn.name()}: {exc}: batch evaluation runs in the CasADi virtual "
-                          "machine")
-            return BatchKernel(sx, None)
+            return _vm_kernel(sx, f"{fn.name()}: {exc}")
         except RuntimeError as exc:
             warn_fallback(f"compiling the batch kernel of {fn.name()} failed ({exc}): using the "
                           "CasADi virtual machine")

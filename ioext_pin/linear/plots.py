@@ -69,23 +69,13 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
 
 
 def _mass(fig: Any, arrays: dict[str, Any]) -> None:
-    import matplotlib.pyplot as plt
-
     labels = ("quad-io", "quad-io+integral", "quad")
     axes = fig.subplots(2, len(labels))
     for col, label in enumerate(labels):
         data = arrays[label]
         dm, poles = data["dm"], data["mass_poles"]
-        ax = axes[0, col]
-        sc = None
-        for j in range(poles.shape[1]):
-            sc = ax.scatter(poles[:, j].real, poles[:, j].imag, c=dm, cmap="coolwarm", s=10)
-        ax.plot(data["designed"].real, data["designed"].imag, "kx")
-        ax.set_title(f"{label}: poles vs dm")
-        ax.set_xlabel("Re [1/s]")
-        ax.grid(True, alpha=0.3)
-        if sc is not None:
-            plt.colorbar(sc, ax=ax, label="dm")
+        _pole_migration(axes[0, col], poles, dm, data["designed"], f"{label}: poles vs dm",
+                        "dm", "coolwarm", 10)
         ax = axes[1, col]
         ax.plot(data["dm_extended"], data["max_re_extended"], color=_LOOP_COLORS[label])
         ax.axhline(0.0, color="k", lw=0.8)
@@ -95,25 +85,31 @@ def _mass(fig: Any, arrays: dict[str, Any]) -> None:
         ax.grid(True, alpha=0.3)
 
 
-def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
+def _pole_migration(ax: Any, poles: np.ndarray, values: np.ndarray, designed: np.ndarray,
+                    title: str, colorbar: str | None, cmap: str, size: float) -> None:
+    """Scatter ``poles`` (n_values, n_poles) coloured by ``values``; designed poles as crosses."""
     import matplotlib.pyplot as plt
 
+    sc = None
+    for j in range(poles.shape[1]):
+        sc = ax.scatter(poles[:, j].real, poles[:, j].imag, c=values, cmap=cmap, s=size)
+    ax.plot(designed.real, designed.imag, "kx")
+    ax.set_title(title)
+    ax.set_xlabel("Re [1/s]")
+    ax.grid(True, alpha=0.3)
+    if sc is not None and colorbar is not None:
+        plt.colorbar(sc, ax=ax, label=colorbar)
+
+
+def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
     labels = ("quad-io", "quad-io+integral", "quad")
     axes = fig.subplots(1, len(labels))
     for ax, label in zip(axes, labels):
         data = arrays[label]
         poles, norms = data["inertia_poles"], data["norms"]
-        sc = None
-        for d in range(poles.shape[0]):
-            for j in range(poles.shape[2]):
-                sc = ax.scatter(poles[d, :, j].real, poles[d, :, j].imag, c=norms,
-                                cmap="viridis", s=8)
-        ax.plot(data["designed"].real, data["designed"].imag, "kx")
-        ax.set_title(f"{label}: poles vs ||dJ||")
-        ax.set_xlabel("Re [1/s]")
-        ax.grid(True, alpha=0.3)
-        if sc is not None:
-            plt.colorbar(sc, ax=ax, label="||dJ||")
+        for d in range(poles.shape[0]):  # one seeded direction of dJ at a time
+            _pole_migration(ax, poles[d], norms, data["designed"], f"{label}: poles vs ||dJ||",
+                            "||dJ||" if d == poles.shape[0] - 1 else None, "viridis", 8)
 
 
 def _steady(fig: Any, arrays: dict[str, Any]) -> None:
