@@ -12,7 +12,7 @@ output. Steps a user follows:
 3. give the auxiliary output ``y2 = h2(z)``;
 4. :func:`compose` them (the certified internal controller is built at ``rho1``), wrap the result in
    :class:`IOExtProblem`, and run :func:`check` over an :class:`Envelope`;
-5. close the loop with ``problem.compensator_fn`` and a tracking law from :mod:`ioext_pin.tracking`.
+5. close the loop with ``problem.compensator_fn`` and a tracking law from :mod:`ioext_pin.engine.tracking`.
 
 Run: ``python analysis/custom_system.py [--samples N] [--seed S]``.
 """
@@ -25,10 +25,10 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ioext_pin.envelope import Envelope
-from ioext_pin.systems import Actuation, AuxiliaryOutput, Plant, compose
-from ioext_pin.theorem import CheckReport, IOExtProblem, check
-from ioext_pin.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.systems import Actuation, AuxiliaryOutput, Plant, compose
+from ioext_pin.engine.theorem import CheckReport, IOExtProblem, check
+from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 
 MASS, YAW_INERTIA, LAG = 20.0, 4.0, 0.2           # kg, kg m^2, s
 DAMPING = (2.0, 6.0, 1.5)                          # surge, sway, yaw linear damping (1/s)

@@ -14,13 +14,13 @@ from ioext_pin._lazy import lazy_getattr
 __version__ = "0.1.0"
 
 _LAZY = {
-    "Platform": "ioext_pin.model",
-    "Rotor": "ioext_pin.model",
-    "load_platform": "ioext_pin.model",
-    "bundled_platform": "ioext_pin.model",
-    "load_problem": "ioext_pin.quadrotor",
-    "check": "ioext_pin.theorem",
-    "Envelope": "ioext_pin.envelope",
+    "Platform": "ioext_pin.platforms.model",
+    "Rotor": "ioext_pin.platforms.model",
+    "load_platform": "ioext_pin.platforms.model",
+    "bundled_platform": "ioext_pin.platforms.model",
+    "load_problem": "ioext_pin.platforms.quadrotor",
+    "check": "ioext_pin.engine.theorem",
+    "Envelope": "ioext_pin.engine.envelope",
 }
 
 __all__ = sorted(_LAZY)

@@ -9,7 +9,7 @@ Concurrent processes share the cache safely: :func:`build_library` compiles in a
 directory and publishes with :func:`os.replace`.
 
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
-:class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.batch`.
+:class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.gamma.batch`.
 """
 
 from __future__ import annotations

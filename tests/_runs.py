@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import umsgpack
 
-from ioext_pin.model import bundled_platform
+from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["synthetic_result", "write_run", "page_commands", "page_clips", "WALL"]

@@ -1,4 +1,4 @@
-"""Batch kernels (ioext_pin.batch) against the CasADi virtual machine and numpy.linalg."""
+"""Batch kernels (ioext_pin.gamma.batch) against the CasADi virtual machine and numpy.linalg."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _matrices import cache, matrix_function, states, vm_matrices  # noqa: F401  (cache: autouse)
 
-from ioext_pin import batch
+from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
 
@@ -154,7 +154,7 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
 
 
 def test_engine_gamma_compiled_matches_engine():
-    quadrotor = pytest.importorskip("ioext_pin.quadrotor")
+    quadrotor = pytest.importorskip("ioext_pin.platforms.quadrotor")
     problem = quadrotor.load_problem()
     kernel = batch.batch_kernel(problem.Gamma_fn)
     X = states(16, seed=4)

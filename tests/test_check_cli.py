@@ -10,7 +10,7 @@ import tomllib
 import pytest
 
 from ioext_pin.cli import main
-from ioext_pin.envelope import DEFAULT_ENVELOPE
+from ioext_pin.engine.envelope import DEFAULT_ENVELOPE
 
 
 def _run(capsys, *args):

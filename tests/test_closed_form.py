@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ioext_pin import closed_form
-from ioext_pin.batch import batch_kernel
-from ioext_pin.model import load_platform
-from ioext_pin.quadrotor import build_problem
+from ioext_pin.gamma import closed_form
+from ioext_pin.gamma.batch import batch_kernel
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.platforms.quadrotor import build_problem
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ioext_pin.envelope import Envelope
+from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError
 
 PROB = SimpleNamespace(state_names=("a", "phi", "f"), ignored_state_names=("gone",), weight=20.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ioext_pin.lie import LieChain, is_structural_zero, lie_derivatives
+from ioext_pin.engine.lie import LieChain, is_structural_zero, lie_derivatives
 
 
 def _pendulum():

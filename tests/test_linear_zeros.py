@@ -10,8 +10,8 @@ import pytest
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.linear.zeros import tip_velocity_system, tip_zeros
-from ioext_pin.model import bundled_platform, load_platform
-from ioext_pin.quadrotor import build_problem
+from ioext_pin.platforms.model import bundled_platform, load_platform
+from ioext_pin.platforms.quadrotor import build_problem
 
 TOOL = load_platform(bundled_platform("quad_io_tool"))
 PROBLEM = build_problem(TOOL)

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from ioext_pin import maps
+from ioext_pin.gamma import maps
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import load_platform
-from ioext_pin.quadrotor import build_problem
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.platforms.quadrotor import build_problem
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ import pytest
 
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError, PlatformError
-from ioext_pin.model import URDF_DIR, bundled_platform, load_platform
+from ioext_pin.platforms.model import URDF_DIR, bundled_platform, load_platform
 
 
 def test_bundled_nominal_platform():

@@ -1,12 +1,12 @@
-"""The rigid-body equations of ioext_pin.rigid_body against pinocchio.aba on the loaded models."""
+"""The rigid-body equations of ioext_pin.platforms.rigid_body against pinocchio.aba on the loaded models."""
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from ioext_pin.model import bundled_platform, load_platform
-from ioext_pin.rigid_body import euler_rate_matrix, euler_rates, newton_euler, rotation_rpy
+from ioext_pin.platforms.model import bundled_platform, load_platform
+from ioext_pin.platforms.rigid_body import euler_rate_matrix, euler_rates, newton_euler, rotation_rpy
 
 
 def _casadi_dynamics(platform):

@@ -11,7 +11,7 @@ import pytest
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.simulate import run_scenario, simulate
-from ioext_pin.tracking import PAPER_GAINS
+from ioext_pin.engine.tracking import PAPER_GAINS
 
 QUIET = ["noise=false", "ref_perturbation=false"]
 
@@ -122,7 +122,7 @@ def test_contact_feedforward_matches_rigid_body_terms() -> None:
     import casadi as ca
     from scipy.spatial.transform import Rotation
 
-    from ioext_pin.model import load_platform
+    from ioext_pin.platforms.model import load_platform
     from ioext_pin.sim.controllers import contact_feedforward, nominal_problem
 
     problem = nominal_problem()
@@ -150,7 +150,7 @@ def test_force_task_gains_are_hurwitz() -> None:
     """The bundled force task's tracking gains with integral action, and the thrust-integral loop
     ``s^3 + L2 s^2 + L1 s + L1 k_T``, are Hurwitz (checked by the engine)."""
     from ioext_pin.sim.studies import force_task_scenario
-    from ioext_pin.tracking import TrackingGains, hurwitz_roots_check
+    from ioext_pin.engine.tracking import TrackingGains, hurwitz_roots_check
 
     task = force_task_scenario(load_scenario("scenario2"))
     names = ("vx", "vy", "vz", "psi", "phi", "theta")
@@ -173,7 +173,7 @@ def test_force_law_constants_come_from_the_scenario() -> None:
 
     import casadi as ca
 
-    from ioext_pin.model import load_platform
+    from ioext_pin.platforms.model import load_platform
     from ioext_pin.sim.controllers import (_model_derivatives, control_law, nominal_problem,
                                            reference_function)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import bundled_platform, load_platform
+from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario

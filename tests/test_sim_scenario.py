@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import bundled_platform
+from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.sim.scenario import load_scenario
 
 

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ioext_pin.errors import GainError
-from ioext_pin.tracking import (
+from ioext_pin.engine.tracking import (
     TrackingGains,
     characteristic_polynomial,
     default_gains,

@@ -12,7 +12,7 @@ import pytest
 
 from ioext_pin.cli import main
 from ioext_pin.linear.plots import FIGURES
-from ioext_pin.model import bundled_platform
+from ioext_pin.platforms.model import bundled_platform
 
 ROOT = Path(__file__).resolve().parents[1]
 

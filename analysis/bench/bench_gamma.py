@@ -42,9 +42,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    from ioext_pin.batch import BatchKernel, batch_kernel
+    from ioext_pin.gamma.batch import BatchKernel, batch_kernel
     from ioext_pin.codegen import CodegenWarning
-    from ioext_pin.quadrotor import load_problem
+    from ioext_pin.platforms.quadrotor import load_problem
 
     problem = load_problem()
     X = problem.default_envelope.sample(problem, args.states, args.seed)

@@ -32,9 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.envelope import Envelope
-    from ioext_pin.quadrotor import load_problem
-    from ioext_pin.theorem import check
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.platforms.quadrotor import load_problem
+    from ioext_pin.engine.theorem import check
 
     problem = load_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else None

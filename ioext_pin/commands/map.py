@@ -53,10 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.envelope import Envelope
+    from ioext_pin.engine.envelope import Envelope
     from ioext_pin.errors import ConfigError
-    from ioext_pin.maps import parse_range
-    from ioext_pin.model import load_platform
+    from ioext_pin.gamma.maps import parse_range
+    from ioext_pin.platforms.model import load_platform
 
     platform = load_platform(args.platform)
     envelope = Envelope.load(args.envelope) if args.envelope else None
@@ -73,9 +73,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
-    from ioext_pin.maps import compute_map, parse_fixed
-    from ioext_pin.quadrotor import build_problem
-    from ioext_pin.worst_case import problem_worst_case
+    from ioext_pin.gamma.maps import compute_map, parse_fixed
+    from ioext_pin.platforms.quadrotor import build_problem
+    from ioext_pin.gamma.worst_case import problem_worst_case
 
     problem = build_problem(platform, aux=args.aux)
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
@@ -104,7 +104,7 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
 
 
 def _mount(args, platform, envelope, xr, yr, out, command) -> int:
-    from ioext_pin.mounting import default_study_axes, mount_study
+    from ioext_pin.gamma.mounting import default_study_axes, mount_study
 
     dx, dy, drx, dry = default_study_axes(platform)
     study = mount_study(platform, args.x or dx, args.y or dy, x_range=xr or drx,

@@ -39,7 +39,7 @@ def format_summary(summary: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.model import load_platform
+    from ioext_pin.platforms.model import load_platform
 
     summary = load_platform(args.platform).summary()
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))

@@ -52,11 +52,11 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.linear.design import DesignedErrorDynamics, designed_error_dynamics
-from ioext_pin.model import Platform, load_platform
+from ioext_pin.platforms.model import Platform, load_platform
 from ioext_pin.sim.controllers import control_law, nominal_problem
 from ioext_pin.sim.plant import N_STATE, STATE_NAMES, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import Reference, Scenario
-from ioext_pin.tracking import TrackingGains
+from ioext_pin.engine.tracking import TrackingGains
 
 __all__ = ["ClosedLoop", "Linearization", "LOOP_KINDS", "hover_reference"]
 
@@ -208,7 +208,7 @@ class ClosedLoop:
     # -- parameters ---------------------------------------------------------------------------
     def theta(self, delta_m: float = 0.0, delta_J: np.ndarray | None = None) -> np.ndarray:
         """True-plant parameters with the mismatch ``m = (1 + dm) m``, ``J = (I + dJ) J`` applied
-        exactly as the simulator applies it (:meth:`ioext_pin.model.Platform.with_mismatch`)."""
+        exactly as the simulator applies it (:meth:`ioext_pin.platforms.model.Platform.with_mismatch`)."""
         if delta_m == 0.0 and delta_J is None:
             return self.params.theta
         return PlantParameters.from_platform(self.platform.with_mismatch(delta_m, delta_J)).theta

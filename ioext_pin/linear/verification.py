@@ -28,9 +28,9 @@ from ioext_pin.linear import modes as M
 from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.linear.zeros import tip_zeros
-from ioext_pin.model import bundled_platform, load_platform
+from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.scenario import Scenario, load_scenario
-from ioext_pin.tracking import characteristic_polynomial
+from ioext_pin.engine.tracking import characteristic_polynomial
 
 __all__ = ["verify", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL", "TRAJECTORY_TIMES", "crosscheck"]
 
@@ -187,7 +187,7 @@ def verify(platform_path: str | Path | None = None, *, quick: bool = False,
         and zeros are the same.
     progress : called with a short message before each stage.
     """
-    from ioext_pin.quadrotor import build_problem
+    from ioext_pin.platforms.quadrotor import build_problem
 
     scenario = load_scenario("scenario1")
     if platform_path is not None:

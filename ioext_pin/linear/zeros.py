@@ -10,7 +10,7 @@ attitude outputs the platform can still control:
 - ``"quad-io"``: inputs ``u = [u1, u2]``, the compact state ``x`` (18), outputs
   ``[v_tip, psi, phi, theta]`` (6 x 6).
 
-The model is the nominal compact system of the tool platform (:func:`ioext_pin.quadrotor.
+The model is the nominal compact system of the tool platform (:func:`ioext_pin.platforms.quadrotor.
 build_problem`), linearized at the trimmed hover (``f3`` = weight, everything else 0). The
 positions are dropped: no output or state derivative depends on them, so they are pure
 integrators the outputs never see (they would only add invariant zeros at 0). Static state
@@ -32,8 +32,8 @@ import control
 import numpy as np
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import Platform
-from ioext_pin.rigid_body import rotation_rpy
+from ioext_pin.platforms.model import Platform
+from ioext_pin.platforms.rigid_body import rotation_rpy
 
 __all__ = ["TipZeros", "tip_velocity_system", "tip_zeros", "POSITION_STATES"]
 

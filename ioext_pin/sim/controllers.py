@@ -1,18 +1,18 @@
 """The two closed loops the simulator compares, as one CasADi Function each.
 
-Both are built from the NOMINAL Quad-IO problem (:func:`ioext_pin.quadrotor.load_problem`:
+Both are built from the NOMINAL Quad-IO problem (:func:`ioext_pin.platforms.quadrotor.load_problem`:
 m = 2.25 kg, J = 0.0207 I, no tool, no contact model) and its certified internal controller
 (a black box fed only through its reference slots, default gains from
-:meth:`ioext_pin.systems.InternalController.default`, never read by the outer loop):
+:meth:`ioext_pin.engine.systems.InternalController.default`, never read by the outer loop):
 
 - ``"quad"``, the commercial platform alone: the internal controller tracks the desired
   velocity and yaw directly, ``y1r^(i) = yd^(i)`` for ``i = 0..rho1`` (+ perturbations), and the
   auxiliary rotors are commanded to zero (``u2 = 0``). Integral action is not available (the
   certified controller cannot be changed). Recorded ``u = [yd^(rho1), 0, 0]``.
 - ``"quad-io"``, the outer loop of Theorem 1: output derivatives from the nominal model,
-  tracking law ``w`` (:func:`ioext_pin.tracking.tracking_law_fn`, the scenario's ``[gains]``,
+  tracking law ``w`` (:func:`ioext_pin.engine.tracking.tracking_law_fn`, the scenario's ``[gains]``,
   default the paper's; optional integral action on all six outputs with the default integral
-  gains of :meth:`ioext_pin.tracking.TrackingGains.with_integral`), compensator
+  gains of :meth:`ioext_pin.engine.tracking.TrackingGains.with_integral`), compensator
   ``u = Gamma^-1 (w - l)``, reference assignment
   ``refs = assignment(x, u1)`` (+ perturbations) into the internal controller, ``u2`` to the
   auxiliary actuators.
@@ -68,7 +68,7 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.scenario import Gains, Reference, Scenario
-from ioext_pin.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 
 __all__ = ["ControlLaw", "control_law", "reference_function", "nominal_problem",
            "contact_feedforward", "N_FORCE_STATES"]
@@ -98,7 +98,7 @@ class ControlLaw:
 
 def nominal_gravity() -> float:
     """g (m/s^2) of the controllers' nominal platform."""
-    from ioext_pin.model import load_platform
+    from ioext_pin.platforms.model import load_platform
 
     return float(load_platform().gravity)
 
@@ -106,7 +106,7 @@ def nominal_gravity() -> float:
 @lru_cache(maxsize=1)
 def nominal_problem() -> Any:
     """The controllers' model: the bundled nominal Quad-IO problem (built once per process)."""
-    from ioext_pin.quadrotor import load_problem
+    from ioext_pin.platforms.quadrotor import load_problem
 
     return load_problem()
 
@@ -129,7 +129,7 @@ def _force_task_slots(reference: Reference, wall: Wall, tip: np.ndarray, x: ca.S
 
     ``model_derivatives`` (6,) is the nominal model's acceleration and jerk (world, no contact).
     """
-    from ioext_pin.rigid_body import rotation_rpy
+    from ioext_pin.platforms.rigid_body import rotation_rpy
 
     n = ca.DM(wall.normal)
     R = rotation_rpy(x[6:9])
@@ -229,8 +229,8 @@ def contact_feedforward(problem: Any, x: ca.SX, contact_force: ca.SX,
     it from ``w`` makes the outer loop's ``y^(rho) = w`` exact again in contact (up to the
     mismatch of the true plant).
     """
-    from ioext_pin.model import load_platform
-    from ioext_pin.rigid_body import newton_euler, rotation_rpy
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 
     nominal = load_platform()
     R = rotation_rpy(x[6:9])
@@ -248,7 +248,7 @@ def control_law(kind: str, scenario: Scenario) -> ControlLaw:
     on what it depends on: reference, integral action, wall and tool geometry)."""
     tip = None
     if scenario.reference.kind == "force":
-        from ioext_pin.model import load_platform
+        from ioext_pin.platforms.model import load_platform
 
         platform = load_platform(scenario.platform_path)
         if platform.tip is None:

@@ -23,7 +23,7 @@ Two back-ends integrate the same ODE in the same chart:
 - :class:`PinocchioPlant` (the reference): ``pinocchio.aba`` on the platform's free-flyer model,
   rotor and contact wrenches given as the free-flyer's joint torque (body frame, about the origin).
 - :func:`casadi_plant`: the same equations in CasADi through
-  :func:`ioext_pin.rigid_body.newton_euler` with mass, CoM and inertia read from the Pinocchio
+  :func:`ioext_pin.platforms.rigid_body.newton_euler` with mass, CoM and inertia read from the Pinocchio
   model.
 """
 
@@ -37,8 +37,8 @@ import numpy as np
 import pinocchio as pin
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import Platform
-from ioext_pin.rigid_body import euler_rates, newton_euler, rotation_rpy
+from ioext_pin.platforms.model import Platform
+from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
 
 __all__ = ["PlantParameters", "PinocchioPlant", "casadi_plant", "STATE_NAMES", "N_STATE", "N_THETA"]

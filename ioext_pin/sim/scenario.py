@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import BUNDLED_PLATFORMS, bundled_platform
+from ioext_pin.platforms.model import BUNDLED_PLATFORMS, bundled_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 
@@ -167,10 +167,10 @@ class ForceTaskGains(Gains):
 
 def _check_gains(where: str, gains: Gains) -> None:
     """:class:`ConfigError` unless both error polynomials of ``gains`` are Hurwitz (the default
-    integral gain of :func:`ioext_pin.tracking.default_integral_gain` keeps them Hurwitz; the
+    integral gain of :func:`ioext_pin.engine.tracking.default_integral_gain` keeps them Hurwitz; the
     control law checks the augmented polynomials again)."""
     from ioext_pin.errors import GainError
-    from ioext_pin.tracking import hurwitz_roots_check
+    from ioext_pin.engine.tracking import hurwitz_roots_check
 
     for key, row in (("velocity", gains.velocity), ("attitude", gains.attitude)):
         try:

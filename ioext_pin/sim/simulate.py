@@ -37,7 +37,7 @@ import numpy as np
 
 from ioext_pin.codegen import compile_function
 from ioext_pin.errors import ConfigError
-from ioext_pin.model import Platform, load_platform
+from ioext_pin.platforms.model import Platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, control_law
 from ioext_pin.sim.kernel import CHUNK, N_REC, RECORD, prepare_folds, run_compiled

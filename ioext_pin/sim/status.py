@@ -7,7 +7,7 @@ attitude tracking error (wrapped) beyond ``limits.max_attitude_error_deg``, spee
 decoupling matrix (Γ for Quad-IO, the internal A for the Quad) beyond ``limits.max_condition``
 -> ``"singular at t = ... s: <reason>"``. A block is first tested against whole-block bounds
 (cheap); only a block that may break a limit is tested sample by sample. The condition number
-comes from the compiled batch kernel (:mod:`ioext_pin.batch`) on every ``COND_STRIDE``-th
+comes from the compiled batch kernel (:mod:`ioext_pin.gamma.batch`) on every ``COND_STRIDE``-th
 sample, refined to every sample before the first one beyond the threshold.
 """
 
@@ -32,7 +32,7 @@ COND_STRIDE = 10
 def decoupling_kernel(law: ControlLaw) -> Any:
     """The batch kernel of the decoupling matrix the status check conditions (Γ or the internal
     A), built once per control law."""
-    from ioext_pin.batch import batch_kernel
+    from ioext_pin.gamma.batch import batch_kernel
 
     return batch_kernel(law.decoupling)
 

@@ -133,7 +133,7 @@ def write_playback_html(runs: Sequence[Any], path: str | Path, *,
     path : output file.
     options : drawing options (frame rate, speed, ghosting).
     platform_loader : maps a run's platform file (or ``None``) to a Platform; default
-        :func:`ioext_pin.model.load_platform` (``None`` = the bundled Quad-IO).
+        :func:`ioext_pin.platforms.model.load_platform` (``None`` = the bundled Quad-IO).
 
     Returns
     -------

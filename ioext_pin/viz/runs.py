@@ -129,10 +129,10 @@ def run_platforms(runs: Sequence[PlaybackRun],
     ----------
     runs : prepared runs.
     loader : maps a run's platform file (or ``None``) to a Platform; default
-        :func:`ioext_pin.model.load_platform` (``None`` = the bundled Quad-IO).
+        :func:`ioext_pin.platforms.model.load_platform` (``None`` = the bundled Quad-IO).
     """
     if loader is None:
-        from ioext_pin.model import load_platform as loader
+        from ioext_pin.platforms.model import load_platform as loader
     cache: dict[str | None, Any] = {}
     for run in runs:
         if run.platform_file not in cache:

@@ -358,7 +358,7 @@ def build_scene(vis: Any, runs: Sequence[PlaybackRun], platforms: Sequence[Any],
     ----------
     vis : a :class:`meshcat.Visualizer` (live, or recording for export).
     runs : runs from :func:`playback_run`.
-    platforms : the :class:`~ioext_pin.model.Platform` flown in each run (same order).
+    platforms : the :class:`~ioext_pin.platforms.model.Platform` flown in each run (same order).
     options : drawing options.
     """
     from meshcat.animation import Animation

@@ -2,7 +2,7 @@
 
 The other states are fixed (at hover by default: ``f3 = m g``, everything else 0, or at given
 values). Both matrices are evaluated on an N x N grid by the compiled batch kernels of
-:mod:`ioext_pin.batch` (the states are generated inside the kernel). A grid point is
+:mod:`ioext_pin.gamma.batch` (the states are generated inside the kernel). A grid point is
 
 - *undefined* where the matrix has a non-finite entry (Γ needs ``A^-1``; both need
   ``cos(theta) != 0``), and
@@ -83,7 +83,7 @@ class MapResult:
     gamma_singular, A_singular : boolean masks of numerically singular points.
     base_state : the fixed state (18,) the sweep starts from.
     envelope_box : ((x_lo, x_hi), (y_lo, y_hi)) of the operating envelope, or None.
-    closed_form : :func:`ioext_pin.closed_form.summary` plus the grid check, or None.
+    closed_form : :func:`ioext_pin.gamma.closed_form.summary` plus the grid check, or None.
     elapsed : seconds spent evaluating the grid.
     """
 
@@ -203,7 +203,7 @@ class MapResult:
         """Zero sets of the closed-form factors (only those depending on the two coordinates)."""
         if not self.closed_form:
             return
-        from ioext_pin import closed_form as cf
+        from ioext_pin.gamma import closed_form as cf
 
         key = "gamma_factors" if label == "Γ" else "A_factors"
         X, Y = np.meshgrid(self.xs, self.ys)
@@ -303,18 +303,18 @@ def compute_map(problem: Any, x_name: str, y_name: str, *,
 
     Parameters
     ----------
-    problem : an :class:`ioext_pin.theorem.IOExtProblem` (``Gamma_fn``, ``internal_A_fn``).
+    problem : an :class:`ioext_pin.engine.theorem.IOExtProblem` (``Gamma_fn``, ``internal_A_fn``).
     x_name, y_name : state names to sweep (``problem.state_names``; angles in rad).
     x_range, y_range : (lo, hi); default :func:`default_range`.
     res : grid points per axis (>= 2).
     metric : ``"sigma_min"``, ``"cond"`` or ``"det"``.
     fix : values of other states (SI); unspecified states stay at hover.
-    envelope : :class:`ioext_pin.envelope.Envelope` for default ranges and the dashed box
+    envelope : :class:`ioext_pin.engine.envelope.Envelope` for default ranges and the dashed box
         (default: ``problem.default_envelope``).
-    platform : the :class:`ioext_pin.model.Platform` behind the problem: attaches the closed
-        forms (:func:`ioext_pin.closed_form.summary`) and checks them on the grid.
+    platform : the :class:`ioext_pin.platforms.model.Platform` behind the problem: attaches the closed
+        forms (:func:`ioext_pin.gamma.closed_form.summary`) and checks them on the grid.
     """
-    from ioext_pin.batch import batch_kernel
+    from ioext_pin.gamma.batch import batch_kernel
 
     names = tuple(problem.state_names)
     for what, name in (("--x", x_name), ("--y", y_name)):
@@ -379,7 +379,7 @@ def _closed_form_check(platform: Any, result: MapResult) -> dict[str, Any]:
     """The closed forms plus their agreement with the numeric det Γ on this grid."""
     import sympy as sp
 
-    from ioext_pin import closed_form as cf
+    from ioext_pin.gamma import closed_form as cf
 
     data = dict(cf.summary(platform))
     X, Y = np.meshgrid(result.xs, result.ys)

@@ -7,7 +7,7 @@ Jacobian of a vector field is ever formed and the expression graph stays small.
 
 A term is *structurally zero* when CasADi's simplification reduces every entry to the constant 0
 (it folds ``0*a``, ``a-a`` and the structural zeros of sparse matrices); anything else is decided
-numerically by :mod:`ioext_pin.theorem` over envelope samples.
+numerically by :mod:`ioext_pin.engine.theorem` over envelope samples.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Subsystems (nominal model, CoM at the body origin, parameters from the platform 
   angles with ``R = Rz(psi) Ry(theta) Rx(phi)``, body angular velocity), ``c1 = [f3, tau]``
   (collective thrust along body z, body torque about the CoM), ``c2 = [f1, f2]`` auxiliary thrusts
   whose body wrench per unit thrust is ``platform.auxiliary_wrench`` (rotor geometry; ``f1 e1 +
-  f2 e2`` for the bundled platform); equations from :func:`ioext_pin.rigid_body.newton_euler`;
+  f2 e2`` for the bundled platform); equations from :func:`ioext_pin.platforms.rigid_body.newton_euler`;
 - primary actuation ``xi_a1 = [f3, df3]``, ``v1 = [d2f3, tau_x, tau_y, tau_z]``;
 - auxiliary actuation ``xi_a2 = [f1, f2, df1, df2]``, ``u2 = [d2f1, d2f2]`` (``aux =
   "double_integrator"``); the paper's Remark counterexamples ``"single_integrator"`` (``xi_a2 =
@@ -16,7 +16,7 @@ Subsystems (nominal model, CoM at the body origin, parameters from the platform 
 API summary (stable; other modules import these names)
 ------------------------------------------------------
 ``load_problem(path=None, *, aux="double_integrator") -> IOExtProblem`` and
-``build_problem(platform, *, aux=...)``. The problem (:class:`ioext_pin.theorem.IOExtProblem`) has
+``build_problem(platform, *, aux=...)``. The problem (:class:`ioext_pin.engine.theorem.IOExtProblem`) has
 
 - names: ``state_names`` (18 for Quad-IO, 16 / 14 for the counterexamples), ``output_names``
   ``(vx, vy, vz, psi, phi, theta)``, ``input_names`` ``(snap_x, snap_y, snap_z, yaw_acc, d2f1,
@@ -33,11 +33,11 @@ API summary (stable; other modules import these names)
   = 11 internal gains ``K``), ``reference_assignment_fn (x, u1) -> refs`` (``y1r^(i) = y1^(i)``
   from the controller's own model with ``c2 = 0``, ``y1r^(rho1) = u1``),
   ``internal_derivatives_fn (x1) -> y1_derivs``, ``open_loop_fn (x, v1, u2) -> xdot``;
-- ``internal_controller``: an :class:`ioext_pin.systems.InternalController` with default gains
+- ``internal_controller``: an :class:`ioext_pin.engine.systems.InternalController` with default gains
   (``controller(x1, refs) -> v1``; ``.function()`` gives ``(x1, refs) -> v1`` with the gains baked
   in; build another with ``InternalController(problem.system, gains)``);
-- ``check(problem, envelope, samples=, seed=)`` in :mod:`ioext_pin.theorem`;
-  tracking gains and the law ``w`` in :mod:`ioext_pin.tracking`.
+- ``check(problem, envelope, samples=, seed=)`` in :mod:`ioext_pin.engine.theorem`;
+  tracking gains and the law ``w`` in :mod:`ioext_pin.engine.tracking`.
 """
 
 from __future__ import annotations
@@ -47,11 +47,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ioext_pin.envelope import Envelope
+from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError, PlatformError
-from ioext_pin.rigid_body import euler_rates, newton_euler, rotation_rpy
-from ioext_pin.systems import Actuation, AuxiliaryOutput, CompactSystem, Plant, compose
-from ioext_pin.theorem import IOExtProblem
+from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
+from ioext_pin.engine.systems import Actuation, AuxiliaryOutput, CompactSystem, Plant, compose
+from ioext_pin.engine.theorem import IOExtProblem
 
 __all__ = ["load_problem", "build_problem", "build_system", "AUX_KINDS", "STATE_NAMES",
            "OUTPUT_NAMES", "INPUT_NAMES"]
@@ -66,7 +66,7 @@ INPUT_NAMES = REFERENCE_NAMES + ("d2f1", "d2f2")
 
 
 def build_system(platform, *, aux: str = "double_integrator") -> CompactSystem:
-    """The compact Quad-IO system of a :class:`ioext_pin.model.Platform`.
+    """The compact Quad-IO system of a :class:`ioext_pin.platforms.model.Platform`.
 
     Nominal model: the CoM is taken at the body origin (``platform.com`` is the true plant's
     business); mass, inertia about the CoM, gravity and the auxiliary wrench come from the platform.
@@ -110,11 +110,11 @@ def load_problem(path: str | Path | None = None, *,
 
     Parameters
     ----------
-    path : platform TOML file (see :func:`ioext_pin.model.load_platform`).
+    path : platform TOML file (see :func:`ioext_pin.platforms.model.load_platform`).
     aux : ``"double_integrator"`` (the paper's design), ``"single_integrator"`` or ``"static"``
         (the paper's Remark: both violate Condition 1).
     """
-    from ioext_pin.model import load_platform
+    from ioext_pin.platforms.model import load_platform
 
     if aux not in AUX_KINDS:
         raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")

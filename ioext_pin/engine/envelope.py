@@ -27,7 +27,7 @@ from ioext_pin.errors import ConfigError
 
 __all__ = ["Envelope", "StateRange", "DEFAULT_ENVELOPE", "UNITS"]
 
-DEFAULT_ENVELOPE = Path(__file__).resolve().parent / "data" / "quad_io_envelope.toml"
+DEFAULT_ENVELOPE = Path(__file__).resolve().parents[1] / "data" / "quad_io_envelope.toml"
 UNITS = ("si", "deg", "weight")
 
 

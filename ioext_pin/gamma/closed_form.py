@@ -250,7 +250,7 @@ def _parameters(platform: Any) -> tuple:
 
 
 def derive(platform: Any) -> ClosedForm:
-    """Closed forms for a :class:`ioext_pin.model.Platform` (nominal model, CoM at the origin).
+    """Closed forms for a :class:`ioext_pin.platforms.model.Platform` (nominal model, CoM at the origin).
 
     Uses the platform's mass (kg), inertia about the CoM (kg m^2, body axes), gravity (m/s^2)
     and auxiliary wrench per unit thrust (6x2, body frame, about the CoM). Takes about a second;

@@ -15,7 +15,7 @@ the CoM) and is affine in it (``W`` enters the plant linearly, through ``R W_for
 ``W``). :func:`mounted_gamma_function` builds ``Γ(x, vec W)`` from the engine's Γ of 13 platforms
 (the nominal one and one per entry of ``W``) and checks it against a direct build with a random
 ``W``, so a single compiled kernel evaluates every mounting. The closed form
-(:mod:`ioext_pin.closed_form`) says more: ``det Γ = e3 . (a1 x a2) / (f3^2 cos(phi))`` with
+(:mod:`ioext_pin.gamma.closed_form`) says more: ``det Γ = e3 . (a1 x a2) / (f3^2 cos(phi))`` with
 ``a_i`` the force directions, so the offsets and the torque part never matter and Condition 2
 fails exactly when the two thrust axes and body z are coplanar (e.g. both rotors along one axis).
 """
@@ -138,11 +138,11 @@ def mounted_gamma_function(platform: Any, *, aux: str = "double_integrator",
                            seed: int = 0) -> ca.Function:
     """``Gamma_mounted(xw)`` with ``xw = [x (18); vec(W) (12, column-major)]`` -> Γ (6x6).
 
-    Built from the engine (:func:`ioext_pin.quadrotor.build_problem`) by affine interpolation in
+    Built from the engine (:func:`ioext_pin.platforms.quadrotor.build_problem`) by affine interpolation in
     ``W`` and verified against a direct build for a random ``W`` at random states; raises
     :class:`ConfigError` if the engine's Γ is not affine in ``W`` (then this study does not apply).
     """
-    from ioext_pin.quadrotor import build_problem
+    from ioext_pin.platforms.quadrotor import build_problem
 
     W0 = np.asarray(platform.auxiliary_wrench, float)
     if W0.shape != (6, 2):
@@ -337,16 +337,16 @@ def mount_study(platform: Any, x: str, y: str, *, x_range: tuple[float, float] |
 
     Parameters
     ----------
-    platform : :class:`ioext_pin.model.Platform` (its auxiliary rotors are re-mounted).
+    platform : :class:`ioext_pin.platforms.model.Platform` (its auxiliary rotors are re-mounted).
     x, y : mount parameter names (``ROTOR.PARAM``).
     x_range, y_range : (lo, hi) in deg or m (defaults: the full sphere for angles, ±0.3 m).
     res : grid points per axis; samples : envelope states per mounting (seeded by ``seed``).
-    envelope : :class:`ioext_pin.envelope.Envelope` (default: the problem's).
+    envelope : :class:`ioext_pin.engine.envelope.Envelope` (default: the problem's).
     worst_case : also run the multi-start worst-case search for the best mounting.
     """
-    from ioext_pin.batch import batch_kernel
-    from ioext_pin.quadrotor import build_problem
-    from ioext_pin.worst_case import find_worst_case
+    from ioext_pin.gamma.batch import batch_kernel
+    from ioext_pin.platforms.quadrotor import build_problem
+    from ioext_pin.gamma.worst_case import find_worst_case
 
     px, py = parse_parameter(platform, x), parse_parameter(platform, y)
     if px == py:

@@ -36,7 +36,7 @@ __all__ = [
     "package_dirs",
 ]
 
-URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
 BUNDLED_PLATFORMS = {
     "quad_io": "quad_io.toml",
     "quad_io_tool": "quad_io_tool.toml",

@@ -128,7 +128,7 @@ def find_worst_case(fn: ca.Function, lo: np.ndarray, hi: np.ndarray, *,
     """
     from scipy.optimize import minimize
 
-    from ioext_pin.batch import batch_kernel
+    from ioext_pin.gamma.batch import batch_kernel
 
     if metric not in WORST_METRICS:
         raise ConfigError(f"unknown worst-case metric {metric!r} "

@@ -39,7 +39,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.errors import ConfigError, GainError
-from ioext_pin.lie import LieChain
+from ioext_pin.engine.lie import LieChain
 
 __all__ = [
     "Plant",
@@ -345,7 +345,7 @@ class InternalController:
     """
 
     def __init__(self, system: CompactSystem, gains: Sequence[Sequence[float]]) -> None:
-        from ioext_pin.tracking import hurwitz_roots_check
+        from ioext_pin.engine.tracking import hurwitz_roots_check
 
         gains = [tuple(float(g) for g in row) for row in gains]
         if [len(g) for g in gains] != list(system.rho1):

@@ -1,6 +1,6 @@
 """Theorem 1: relative degree, Conditions 1 and 2, Gamma(x), l(x), the compensator, ``check``.
 
-For the compact system ``x' = f + G1 u1 + G2 u2``, ``y = h`` of a :class:`~ioext_pin.systems.
+For the compact system ``x' = f + G1 u1 + G2 u2``, ``y = h`` of a :class:`~ioext_pin.engine.systems.
 CompactSystem`, :class:`IOExtProblem` builds, for ``rho = (rho1, rho2)`` (``rho1`` = the internal
 controller's design relative degree, ``rho2`` = the structural relative degree of ``h2``):
 
@@ -35,10 +35,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ioext_pin.envelope import Envelope
+from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError, SingularityError
-from ioext_pin.lie import LieChain, is_structural_zero
-from ioext_pin.systems import CompactSystem, InternalController
+from ioext_pin.engine.lie import LieChain, is_structural_zero
+from ioext_pin.engine.systems import CompactSystem, InternalController
 
 __all__ = [
     "IOExtProblem",
@@ -69,7 +69,7 @@ class IOExtProblem:
 
     Parameters
     ----------
-    system : the composed system (:func:`ioext_pin.systems.compose`).
+    system : the composed system (:func:`ioext_pin.engine.systems.compose`).
     weight : ``m g`` (N) for envelopes written in units of weight, or None.
     ignored_state_names : state names an envelope may list although this variant lacks them.
     default_envelope : envelope :func:`check` uses when none is given.
@@ -429,7 +429,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
 
     Parameters
     ----------
-    problem : the problem (e.g. :func:`ioext_pin.quadrotor.load_problem`).
+    problem : the problem (e.g. :func:`ioext_pin.platforms.quadrotor.load_problem`).
     envelope : operating envelope; default ``problem.default_envelope``.
     samples, seed : number of uniform samples and the seed of ``numpy.random.default_rng``.
     tol : relative tolerance for zero tests (module docstring).

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ioext_pin.envelope import Envelope
-from ioext_pin.systems import Actuation, AuxiliaryOutput, Plant, compose
-from ioext_pin.theorem import IOExtProblem
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.systems import Actuation, AuxiliaryOutput, Plant, compose
+from ioext_pin.engine.theorem import IOExtProblem
 
 __all__ = ["load_pvtol", "STATE_NAMES", "MASS", "INERTIA", "GRAVITY"]
 
