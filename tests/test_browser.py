@@ -138,7 +138,9 @@ def test_live_viewer_in_the_browser(browser, run_pair):
     finally:
         context.close()
     assert errors == [] and foreign == []
-    assert json.dumps(layout.to_dict())            # the layout is JSON-ready
+    restored = json.loads(json.dumps(layout.to_dict(), allow_nan=False))
+    assert restored["duration"] == pytest.approx(layout.duration)   # what the page animated
+    assert [run["airframe"] for run in restored["runs"]] == ["/meshcat/runs/r0/airframe"]
 
 
 def test_report_embeds_the_playback(browser, run_pair, tmp_path):

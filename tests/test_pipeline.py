@@ -1,0 +1,75 @@
+"""The main job as data: every stage is a valid ``ioext`` command line, ``ioext demo`` runs exactly
+those stages in order, and the report's "regenerate" lines are those command lines."""
+
+from __future__ import annotations
+
+import argparse
+import html
+import shlex
+
+import pytest
+
+from ioext_pin import pipeline, report
+from ioext_pin.cli import build_parser
+from ioext_pin.commands import demo
+
+
+@pytest.mark.parametrize("quick", [False, True])
+@pytest.mark.parametrize("stage", pipeline.STAGES, ids=lambda s: s.key)
+def test_every_stage_parses_as_a_command(stage, quick, tmp_path):
+    args = build_parser().parse_args(stage.arguments(tmp_path, quick))
+    assert args.command == stage.argv[0]
+    assert "{out}" not in " ".join(stage.arguments(tmp_path, quick))
+
+
+def test_command_lines_are_literal(tmp_path):
+    out = tmp_path / "o"
+    assert pipeline.stage("check").command(out) == f"ioext check --json > {out}/check.json"
+    assert pipeline.stage("mount").command(out, quick=True) == \
+        f"ioext map --mount --out {out}/mount --res 25"
+    assert shlex.split(pipeline.stage("scenario1").command(out, quick=True)) == [
+        "ioext", "simulate", "scenario1", "--study", "--mc", "20", "--out", f"{out}/scenario1",
+        "--mc", "2", "--set", "duration=6"]
+    with pytest.raises(KeyError):
+        pipeline.stage("nope")
+
+
+def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
+    calls: list[list[str]] = []
+
+    def fake_main(argv):
+        calls.append(list(argv))
+        print(f"ran {argv[0]}")                  # demo sends each stage's stdout to its file
+        return 1 if argv[0] == "check" else 0    # a verdict, not a failure
+
+    monkeypatch.setattr("ioext_pin.cli.main", fake_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True)) == 0
+    assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
+    assert (out / "check.json").read_text() == "ran check\n"
+    assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
+    printed = capsys.readouterr()
+    assert f"report: {(out / 'report.html').resolve()}" in printed.out
+    assert "check reported a violation" in printed.out
+
+
+def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
+    calls: list[str] = []
+
+    def fake_main(argv):
+        calls.append(argv[0])
+        return 2 if argv[0] == "map" else 0
+
+    monkeypatch.setattr("ioext_pin.cli.main", fake_main)
+    assert demo.run(argparse.Namespace(out=str(tmp_path), quick=False)) == 2
+    assert calls == ["platform", "check", "map"]
+    assert "demo stage 'maps' failed (exit 2)" in capsys.readouterr().err
+
+
+def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
+    page = report.build_report(tmp_path).read_text()
+    expected = (f"ioext map --x phi --y theta --out {tmp_path}/maps && ioext map --x phi --y f3 "
+                f"--metric cond --no-worst-case --out {tmp_path}/maps")
+    assert f"regenerate: <code>{html.escape(expected)}</code>" in page
+    check = html.escape(f"ioext check --json > {tmp_path}/check.json")
+    assert f"regenerate: <code>{check}</code>" in page
