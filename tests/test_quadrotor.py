@@ -227,8 +227,13 @@ def test_bad_inputs():
     with pytest.raises(ConfigError):
         load_problem(aux="triple")
     plat = load_platform()
-    with pytest.raises(PlatformError):
-        build_problem(plat.with_auxiliary_rotors(plat.auxiliary_rotors[:1]))
+    with pytest.raises(PlatformError, match="at least one auxiliary rotor"):
+        build_problem(plat.with_auxiliary_rotors(()))
+    # one rotor left for the two outputs (phi, theta): built, structurally defective
+    one = build_problem(plat.with_auxiliary_rotors(plat.auxiliary_rotors[:1]))
+    assert "phi, theta" in one.defect and "d2f1 (rotor aux_x)" in one.defect
+    with pytest.raises(ConfigError, match="compensator is undefined"):
+        one.compensator_fn
 
 
 def test_bad_internal_gains(problem):

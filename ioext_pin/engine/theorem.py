@@ -4,9 +4,13 @@ For the compact system ``x' = f + G1 u1 + G2 u2``, ``y = h`` of a :class:`~ioext
 CompactSystem`, :class:`IOExtProblem` builds, for ``rho = (rho1, rho2)`` (``rho1`` = the internal
 controller's design relative degree, ``rho2`` = the structural relative degree of ``h2``):
 
-- ``Gamma_fn``: ``x -> Gamma`` with ``Gamma_ij = L_gj L_f^(r_i - 1) h_i`` (p x p),
+- ``Gamma_fn``: ``x -> Gamma`` with ``Gamma_ij = L_gj L_f^(r_i - 1) h_i`` (p x m, m = p1 + p2),
 - ``l_fn``: ``x -> l`` with ``l_i = L_f^(r_i) h_i``, so ``y^(rho) = l + Gamma u``,
-- ``compensator_fn``: ``(x, w) -> u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk),
+- ``compensator_fn``: ``(x, w) -> u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk) when Gamma is square;
+  when it is wide (more inputs than outputs) the weighted right inverse
+  ``u = W Gamma^T (Gamma W Gamma^T)^-1 (w - l)``, ``W = diag(input_weights)`` (all ones: the
+  minimum-norm solution ``pinv(Gamma) (w - l)``), which still gives ``y^(rho) = w``; undefined
+  (``problem.defect``) when Gamma is tall or an auxiliary output has no relative degree,
 
 ``Gamma`` and the compensator evaluated through the open loop before the internal controller
 when Condition 1 holds structurally (``Gamma = [M1 A^-1, M2]``, see
@@ -19,8 +23,9 @@ compact system's own Lie chains define Condition 1 and ``l``, and the tests comp
 
 :func:`check` decides the conditions over envelope samples. A Lie term is zero when CasADi proves it
 (structural zero) or when its largest magnitude over the samples is at most
-``tol * max(1, max |Gamma|)`` (default ``tol = DEFAULT_TOL = 1e-9``). Condition 2 counts the rank
-of Gamma with singular values above ``rank_tol * sigma_max`` (default 1e-9); the internal matrix A
+``tol * max(1, max |Gamma|)`` (default ``tol = DEFAULT_TOL = 1e-9``). Condition 2 asks for full row
+rank ``p`` of the p x m Gamma, counting singular values above ``SINGULAR_RTOL * sigma_max``
+(:mod:`ioext_pin.engine.conditioning`, 1e-9); the internal matrix A
 of the certified controller must be nonsingular too (the theorem assumes it).
 """
 
@@ -35,6 +40,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
+from ioext_pin.engine.conditioning import rank as numerical_rank
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.engine.lie import LieChain, is_structural_zero
@@ -45,6 +52,7 @@ __all__ = [
     "CheckReport",
     "Condition1Term",
     "MatrixStats",
+    "StructuralFailure",
     "check",
     "DEFAULT_TOL",
     "DEFAULT_RANK_TOL",
@@ -52,9 +60,10 @@ __all__ = [
 ]
 
 DEFAULT_TOL = 1e-9
-DEFAULT_RANK_TOL = 1e-9
-#: :meth:`IOExtProblem.compensator` refuses Gamma with a condition number above this.
-SINGULAR_COND = 1e12
+#: Relative singular-value threshold of Condition 2 (:mod:`ioext_pin.engine.conditioning`).
+DEFAULT_RANK_TOL = SINGULAR_RTOL
+#: :meth:`IOExtProblem.compensator` refuses Gamma with a condition number at or above this.
+SINGULAR_COND = 1.0 / SINGULAR_RTOL
 
 
 def _as_vector(value: Any, size: int, what: str) -> np.ndarray:
@@ -78,7 +87,9 @@ class IOExtProblem:
 
     def __init__(self, system: CompactSystem, *, weight: float | None = None,
                  ignored_state_names: Sequence[str] = (),
-                 default_envelope: Envelope | None = None, description: str = "") -> None:
+                 default_envelope: Envelope | None = None, description: str = "",
+                 input_weights: Sequence[float] | None = None,
+                 auxiliary_input_labels: Sequence[str] | None = None) -> None:
         self.system = system
         self.description = description or system.name
         self.weight = weight
@@ -87,69 +98,106 @@ class IOExtProblem:
         self.state_names = system.state_names
         self.output_names = system.output_names
         self.input_names = system.input_names
-        self.p1, self.p, self.n = system.p1, len(system.output_names), system.n
-        if self.p != system.p1 + system.p2:
-            raise ConfigError(f"{self.description}: {self.p} outputs for {system.p1 + system.p2} "
-                              "inputs; Gamma must be square")
+        self.p1, self.p2, self.n = system.p1, system.p2, system.n
+        self.p, self.m = len(system.output_names), system.p1 + system.p2
+        self.auxiliary_input_labels = tuple(auxiliary_input_labels or
+                                            system.input_names[self.p1:])
+        weights = np.ones(self.m) if input_weights is None else np.asarray(input_weights, float)
+        if weights.shape != (self.m,) or not np.all(weights > 0):
+            raise ConfigError(f"{self.description}: input_weights needs {self.m} positive entries")
+        self.input_weights = tuple(float(v) for v in weights)
         x = system.x
         self.chains = [LieChain(system.h[i], x, system.f, system.G) for i in range(self.p)]
-        rho2 = []
-        for i in range(self.p1, self.p):
-            r = self.chains[i].structural_relative_degree(self.n)
-            if r is None:
-                raise ConfigError(f"{self.description}: auxiliary output {self.output_names[i]} "
-                                  "does not depend on any input")
-            rho2.append(r)
+        rho2 = [self.chains[i].structural_relative_degree(self.n) for i in range(self.p1, self.p)]
         self.rho1 = system.rho1
         self.relative_degree = tuple(self.rho1) + tuple(rho2)
+        self.defect = self._structural_defect()
+        self.internal_controller = InternalController.default(system)
+        for attr in ("f_fn", "G_fn", "h_fn", "internal_A_fn", "internal_b_fn",
+                     "internal_controller_fn", "internal_derivatives_fn",
+                     "reference_assignment_fn", "open_loop_fn"):
+            setattr(self, attr, getattr(system, attr))
+        self._functions: dict[str, ca.Function] = {}
+        if None in self.relative_degree:
+            return  # nothing below is defined; check() reports the defect
         rho = self.relative_degree
         w = ca.SX.sym("w", self.p)
         l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
         open_loop = self._open_loop_decoupling()
         if open_loop is None:  # the compact system's own chains (Condition 1 fails)
             Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
-            u = ca.solve(Gamma, w - l)
+            u = self._solve(Gamma, w - l)
         else:
             M, l0 = open_loop
             p1 = self.p1
             Gamma = ca.horzcat(ca.mtimes(M[:, :p1], ca.solve(system.A, ca.SX.eye(p1))),
                                M[:, p1:])
-            v = ca.solve(M, w - l0)
-            u = ca.vertcat(ca.mtimes(system.A, v[:p1]) + system.b1, v[p1:])
-        self.Gamma_fn = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
-        self.l_fn = ca.Function("l", [x], [l], ["x"], ["l"])
-        self.compensator_fn = ca.Function("compensator", [x, w], [u], ["x", "w"], ["u"])
+            if self.p == self.m:
+                v = ca.solve(M, w - l0)
+                u = ca.vertcat(ca.mtimes(system.A, v[:p1]) + system.b1, v[p1:])
+            else:  # l = l0 - M1 A^-1 b1 (the compact chains' drift, smaller expressions)
+                u = self._solve(Gamma, w - l0 + ca.mtimes(M[:, :p1], ca.solve(system.A, system.b1)))
+        self._functions["Gamma_fn"] = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
+        self._functions["l_fn"] = ca.Function("l", [x], [l], ["x"], ["l"])
+        if u is not None:
+            self._functions["compensator_fn"] = ca.Function("compensator", [x, w], [u],
+                                                            ["x", "w"], ["u"])
         derivs = [self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)]
-        self.output_derivatives_fn = ca.Function("output_derivatives", [x], [ca.vertcat(*derivs)],
-                                                 ["x"], ["y_derivs"])
+        self._functions["output_derivatives_fn"] = ca.Function(
+            "output_derivatives", [x], [ca.vertcat(*derivs)], ["x"], ["y_derivs"])
         self.term_index = [(i, k) for i, r in enumerate(rho) for k in range(r)]
         terms = [self.chains[i].inputs(k).T for i, k in self.term_index]
-        self.lie_terms_fn = ca.Function("lie_terms", [x], [ca.vertcat(*terms)], ["x"], ["terms"])
-        self.internal_controller = InternalController.default(system)
-        for attr in ("f_fn", "G_fn", "h_fn", "internal_A_fn", "internal_b_fn",
-                     "internal_controller_fn", "internal_derivatives_fn",
-                     "reference_assignment_fn", "open_loop_fn"):
-            setattr(self, attr, getattr(system, attr))
+        self._functions["lie_terms_fn"] = ca.Function("lie_terms", [x], [ca.vertcat(*terms)],
+                                                      ["x"], ["terms"])
+
+    def __getattr__(self, name: str) -> ca.Function:
+        """The Functions that need every relative degree (and, for the compensator, p <= m):
+        ``Gamma_fn``, ``l_fn``, ``compensator_fn``, ``output_derivatives_fn``, ``lie_terms_fn``;
+        :class:`ConfigError` naming the structural defect when they do not exist."""
+        functions = self.__dict__.get("_functions")
+        if name not in _DERIVED or functions is None:
+            raise AttributeError(name)
+        if name in functions:
+            return functions[name]
+        raise ConfigError(f"{self.description}: {name[:-3]} is undefined: {self.defect}")
+
+    def _structural_defect(self) -> str | None:
+        """One line saying why Theorem 1 cannot hold whatever the state, or None."""
+        aux_out = self.output_names[self.p1:]
+        undefined = [aux_out[i] for i, r in enumerate(self.relative_degree[self.p1:]) if r is None]
+        labels = ", ".join(self.auxiliary_input_labels)
+        if undefined:
+            many = len(undefined) > 1
+            return (f"auxiliary output{'s' if many else ''} {', '.join(undefined)} "
+                    f"{'have' if many else 'has'} no relative degree: no input reaches "
+                    f"{'them' if many else 'it'} within {self.n} derivatives (auxiliary inputs "
+                    f"{labels})")
+        if self.p > self.m:
+            return (f"{self.p - self.p1} auxiliary outputs ({', '.join(aux_out)}) for "
+                    f"{self.p2} auxiliary input{'s' if self.p2 > 1 else ''} ({labels}): Gamma is "
+                    f"{self.p}x{self.m} and cannot have rank {self.p}; declare at most {self.p2} "
+                    f"auxiliary output{'s' if self.p2 > 1 else ''} or add rotors")
+        return None
+
+    def _solve(self, Gamma: ca.SX, rhs: ca.SX) -> ca.SX | None:
+        """``Gamma^-1 rhs`` (square), the weighted right inverse ``W Gamma^T (Gamma W Gamma^T)^-1
+        rhs`` (wide: minimises ``sum u_j^2 / W_j`` among the solutions), None (tall)."""
+        if self.p == self.m:
+            return ca.solve(Gamma, rhs)
+        if self.p > self.m:
+            return None
+        WGt = ca.mtimes(ca.diag(ca.DM(self.input_weights)), Gamma.T)
+        return ca.mtimes(WGt, ca.solve(ca.mtimes(Gamma, WGt), rhs))
 
     def __repr__(self) -> str:
         return (f"IOExtProblem({self.description!r}, n={self.n}, outputs={self.output_names}, "
                 f"rho={self.relative_degree})")
 
-    @property
-    def primary_output_names(self) -> tuple[str, ...]:
-        """Names of ``y1``."""
-        return self.output_names[:self.p1]
-
-    @property
-    def auxiliary_output_names(self) -> tuple[str, ...]:
-        """Names of ``y2``."""
-        return self.output_names[self.p1:]
-
     def _x(self, x: Any) -> np.ndarray:
         return _as_vector(x, self.n, "state x")
 
     def Gamma(self, x: Any) -> np.ndarray:
-        """Decoupling matrix ``Gamma(x)`` (p x p) of the compact system."""
+        """Decoupling matrix ``Gamma(x)`` (p x m) of the compact system."""
         return np.asarray(self.Gamma_fn(self._x(x)), dtype=float)
 
     def l(self, x: Any) -> np.ndarray:
@@ -202,20 +250,26 @@ class IOExtProblem:
         return M, l0
 
     def compensator(self, x: Any, w: Any) -> np.ndarray:
-        """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk).
+        """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk); for a wide Gamma the weighted right inverse
+        ``u = W Gamma^T (Gamma W Gamma^T)^-1 (w - l)`` (``W = diag(input_weights)``).
 
-        Raises :class:`SingularityError` when Gamma is singular (condition number above
-        ``SINGULAR_COND``) or undefined at ``x``.
+        Raises :class:`SingularityError` when Gamma is singular or undefined at ``x``
+        (:mod:`ioext_pin.engine.conditioning`).
         """
         x = self._x(x)
         w = _as_vector(w, self.p, "w")
         Gam, l = self.Gamma(x), self.l(x)
         s = np.linalg.svd(Gam, compute_uv=False) if np.all(np.isfinite(Gam)) else None
-        if s is None or not np.all(np.isfinite(l)) or s[-1] <= s[0] / SINGULAR_COND:
-            cond = math.inf if s is None or s[-1] == 0 else s[0] / s[-1]
+        if s is None or not np.all(np.isfinite(l)) or singular_mask(s[-1], s[0]):
+            cond = math.inf if s is None else float(condition_number(s[-1], s[0]))
             raise SingularityError(f"Gamma is singular at x (condition number {cond:.3g}); "
                                    "the compensator is undefined there")
-        return np.linalg.solve(Gam, w - l)
+        if self.p == self.m:
+            return np.linalg.solve(Gam, w - l)
+        return np.asarray(self.compensator_fn(x, w), dtype=float).ravel()
+
+
+_DERIVED = ("Gamma_fn", "l_fn", "compensator_fn", "output_derivatives_fn", "lie_terms_fn")
 
 
 @dataclass(frozen=True)
@@ -240,7 +294,8 @@ class Condition1Term:
 
 @dataclass(frozen=True)
 class MatrixStats:
-    """Singular-value statistics of a matrix function over the samples."""
+    """Singular-value statistics of a matrix function (p x m) over the samples; ``size`` = p,
+    the rank Condition 2 needs (full row rank)."""
 
     holds: bool
     size: int
@@ -250,9 +305,15 @@ class MatrixStats:
     worst_index: int
     worst_state: dict[str, float]
     non_finite: int
+    columns: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.size, self.columns
 
     def to_dict(self) -> dict[str, Any]:
-        return {"holds": self.holds, "size": self.size, "rank_min": self.rank_min,
+        return {"holds": self.holds, "size": self.size, "shape": list(self.shape),
+                "rank_min": self.rank_min,
                 "sigma_min": _finite(self.sigma_min[0]), "cond_max": _finite(self.cond[2]),
                 "sigma_min_stats": dict(zip(_STATS, map(_finite, self.sigma_min))),
                 "cond_stats": dict(zip(_STATS, map(_finite, self.cond))),
@@ -266,26 +327,25 @@ def _finite(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str],
-                  rank_tol: float) -> MatrixStats:
-    n_s, m = mats.shape[0], mats.shape[1]
+def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str]) -> MatrixStats:
+    """Condition 2 statistics of (N, p, m) matrices: holds when every sample is defined and has
+    rank p (full row rank; :mod:`ioext_pin.engine.conditioning`)."""
+    n_s, rows, cols = mats.shape
     finite = np.all(np.isfinite(mats.reshape(n_s, -1)), axis=1)
-    sv = np.full((n_s, m), np.nan)
+    sv = np.full((n_s, min(rows, cols)), np.nan)
     if finite.any():
         sv[finite] = np.linalg.svd(mats[finite], compute_uv=False)
     smin = np.where(finite, sv[:, -1], np.nan)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(finite, sv[:, 0] / sv[:, -1], np.inf)
-    cond = np.where(np.isnan(cond), np.inf, cond)
-    rank = np.where(finite, np.sum(sv > rank_tol * sv[:, :1], axis=1), 0)
-    worst = int(np.argmax(np.where(finite, cond, np.inf)))
+    cond = np.where(finite, condition_number(sv[:, -1], sv[:, 0]), np.inf)
+    rank = np.where(finite, numerical_rank(np.where(finite[:, None], sv, 0.0)), 0)
+    worst = int(np.argmax(cond))
     fin_smin = smin[finite] if finite.any() else np.array([np.nan])
     return MatrixStats(
-        holds=bool(finite.all() and rank.min() == m), size=m, rank_min=int(rank.min()),
+        holds=bool(finite.all() and rank.min() == rows), size=rows, rank_min=int(rank.min()),
         sigma_min=(float(np.min(fin_smin)), float(np.median(fin_smin)), float(np.max(fin_smin))),
         cond=(float(np.min(cond)), float(np.median(cond)), float(np.max(cond))),
         worst_index=worst, worst_state={n: float(v) for n, v in zip(names, X[worst])},
-        non_finite=int((~finite).sum()))
+        non_finite=int((~finite).sum()), columns=cols)
 
 
 @dataclass(frozen=True)
@@ -356,8 +416,9 @@ class CheckReport:
             why.append(f"Condition 1 fails: {v.input} enters {v.output} at order {v.order}; "
                        f"{v.repair}")
         if not self.condition2.holds:
-            why.append(f"Condition 2 fails: Gamma rank {self.condition2.rank_min} < "
-                       f"{self.condition2.size}")
+            rows, cols = self.condition2.shape
+            why.append(f"Condition 2 fails: Gamma ({rows}x{cols}) rank "
+                       f"{self.condition2.rank_min} < {rows}")
         if not self.internal.holds:
             why.append("the internal controller's A is singular in the envelope")
         return "verdict: violated (" + "; ".join(why) + ")"
@@ -396,7 +457,10 @@ class CheckReport:
             lines.append(f"  violated: {v.input} enters {v.output} at order {v.order} "
                          f"(max |L_g L_f^k h| = {v.value:.3g}); {v.repair}")
         lines.append(f"  -> {'holds' if self.condition1_holds else 'VIOLATED'}")
-        for title, st in (("Condition 2 (Gamma nonsingular)", self.condition2),
+        rows, cols = self.condition2.shape
+        gamma_title = ("Condition 2 (Gamma nonsingular)" if rows == cols else
+                       f"Condition 2 (Gamma {rows}x{cols} of full row rank)")
+        for title, st in ((gamma_title, self.condition2),
                           ("Internal controller A (well-posedness)", self.internal)):
             lines.append(f"{title}: rank min {st.rank_min}/{st.size}, sigma_min min/median/max = "
                          f"{st.sigma_min[0]:.4g} / {st.sigma_min[1]:.4g} / {st.sigma_min[2]:.4g}, "
@@ -411,6 +475,39 @@ class CheckReport:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class StructuralFailure:
+    """Verdict of :func:`check` for a problem that fails whatever the state (``reason``)."""
+
+    problem: str
+    output_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    p1: int
+    rho: tuple[int | None, ...]
+    reason: str
+    envelope: dict[str, Any]
+    holds: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        p1 = self.p1
+        return {"verdict": "violated", "reason": self.reason, "problem": self.problem,
+                "outputs": {"primary": list(self.output_names[:p1]),
+                            "auxiliary": list(self.output_names[p1:])},
+                "inputs": list(self.input_names),
+                "relative_degree": {"primary": list(self.rho[:p1]),
+                                    "auxiliary": list(self.rho[p1:]), "theorem": list(self.rho)},
+                "condition1": None, "condition2": None, "envelope": self.envelope,
+                "samples": 0}
+
+    def verdict_line(self) -> str:
+        return f"verdict: violated ({self.reason})"
+
+    def summary(self) -> str:
+        names = ", ".join(f"{n}: {'none' if r is None else r}"
+                          for n, r in zip(self.output_names, self.rho))
+        return f"{self.problem}: relative degrees {names}\n{self.verdict_line()}"
+
+
 def _batch(fn: ca.Function, X: np.ndarray) -> np.ndarray:
     """Evaluate a one-input Function on the rows of ``X`` in one mapped call (N, rows, cols)."""
     out = np.asarray(fn.map(X.shape[0])(X.T), dtype=float)
@@ -423,8 +520,7 @@ def _first_nonzero(block: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: int = 2000,
-          seed: int = 0, tol: float = DEFAULT_TOL,
-          rank_tol: float = DEFAULT_RANK_TOL) -> CheckReport:
+          seed: int = 0, tol: float = DEFAULT_TOL) -> CheckReport | StructuralFailure:
     """Check Theorem 1's conditions for ``problem`` over ``samples`` states of ``envelope``.
 
     Parameters
@@ -432,12 +528,20 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
     problem : the problem (e.g. :func:`ioext_pin.platforms.quadrotor.load_problem`).
     envelope : operating envelope; default ``problem.default_envelope``.
     samples, seed : number of uniform samples and the seed of ``numpy.random.default_rng``.
-    tol : relative tolerance for zero tests (module docstring).
-    rank_tol : relative singular-value threshold for the rank of Gamma and A.
+    tol : relative tolerance for zero tests (module docstring); ranks use
+        :data:`ioext_pin.engine.conditioning.SINGULAR_RTOL`.
+
+    Returns a :class:`StructuralFailure` (verdict violated, no sampling) when the problem cannot
+    satisfy Theorem 1 at any state (``problem.defect``: an auxiliary output without relative
+    degree, or more outputs than inputs).
     """
     envelope = envelope if envelope is not None else problem.default_envelope
     if envelope is None:
         raise ConfigError(f"{problem.description}: no envelope given and no default envelope")
+    if problem.defect is not None:
+        return StructuralFailure(problem.description, problem.output_names, problem.input_names,
+                                 problem.p1, problem.relative_degree, problem.defect,
+                                 envelope.to_dict(problem))
     X = envelope.sample(problem, samples, seed)
     N, p, rho = X.shape[0], problem.p, problem.relative_degree
     terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), p)
@@ -488,8 +592,8 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
         input_names=problem.input_names, p1=problem.p1, rho=rho,
         envelope_relative_degree=tuple(env_rd), relative_degree_counts=tuple(counts),
         condition1=tuple(cond1),
-        condition2=_matrix_stats(Gam, X, problem.state_names, rank_tol),
-        internal=_matrix_stats(A, X, problem.state_names, rank_tol),
+        condition2=_matrix_stats(Gam, X, problem.state_names),
+        internal=_matrix_stats(A, X, problem.state_names),
         envelope=envelope.to_dict(problem), samples=N, seed=int(seed), tol=tol,
         zero_threshold=threshold)
     return report

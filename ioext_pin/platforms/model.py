@@ -1,9 +1,29 @@
 """Platforms: a platform file (TOML) plus its URDF, loaded into Pinocchio.
 
 A URDF has no notion of a rotor, so a small platform file next to it names the URDF, its root
-link, the legacy and auxiliary rotor frames (thrust along each frame's z axis unless ``axis`` is
-given in the rotor frame), rotor constants and limits, and the tool-tip frame. A platform file may
-``extends = "other.toml"`` to inherit every key it does not set (tables merge, lists replace).
+link, the legacy and auxiliary rotors, rotor constants and limits, the tool tip and the declared
+auxiliary outputs. A platform file may ``extends = "other.toml"`` to inherit every key it does not
+set (tables merge, lists replace).
+
+A rotor (``[[legacy_rotors]]``, ``[[auxiliary_rotors]]``) is declared either
+
+- by frame: ``frame = "FRAME"`` of the URDF; thrust along the frame's z axis, or ``axis = [x, y,
+  z]`` expressed in that frame; or
+- by placement, for vendor URDFs that have no rotor frames: ``parent = "LINK"``, ``xyz = [x, y,
+  z]`` (m, in the parent link's frame) and ``axis = [ax, ay, az]`` (in the parent link's frame,
+  default +z); the tool adds a frame named after the rotor (``name``, default
+  ``legacy_1``/``auxiliary_1``...) to the Pinocchio model, with its z axis along the thrust.
+
+The tool tip likewise: ``[tool] tip_frame = "FRAME"`` or ``[tool] parent = "LINK"``, ``xyz = [...]``
+(adds the frame ``tool_tip``).
+
+``[outputs] auxiliary = [...]`` declares the auxiliary outputs ``y2`` from
+:data:`AUXILIARY_OUTPUTS` (default ``["phi", "theta"]``, only with exactly two auxiliary rotors);
+``[outputs] allocation`` chooses the right inverse used when there are more auxiliary rotors than
+auxiliary outputs (:data:`ALLOCATIONS`).
+
+Only kinematics and inertias are read from the URDF (``pinocchio.buildModelFromUrdf``): visual and
+collision meshes are never loaded, so a mesh path that does not exist here never stops a command.
 
 Everything physical is derived from Pinocchio, not by re-reading the XML: total mass, CoM and
 inertia about the CoM of the (single) rigid body, the tool-tip placement, and every rotor's
@@ -13,11 +33,12 @@ position and axis in the body frame. Frames: the body frame is the root link's f
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -29,19 +50,44 @@ from ioext_pin.errors import ConfigError, PlatformError
 
 __all__ = [
     "Rotor",
+    "TrimThrust",
     "Platform",
     "load_platform",
     "bundled_platform",
+    "allocation_rank",
     "BUNDLED_PLATFORMS",
+    "AUXILIARY_OUTPUTS",
+    "TIP_OUTPUTS",
+    "ALLOCATIONS",
+    "URDF_DIR",
     "package_dirs",
 ]
 
-URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
+#: The bundled robot descriptions: the source tree's top-level ``urdf/`` folder, shipped in the
+#: wheel as the package ``ioext_pin.urdf`` (see ``setup.py``).
+URDF_DIR = Path(str(resources.files("ioext_pin.urdf")))
 BUNDLED_PLATFORMS = {
     "quad_io": "quad_io.toml",
     "quad_io_tool": "quad_io_tool.toml",
     "quad_io_tool_tip": "quad_io_tool_tip.toml",
+    "hexa_io": "hexa_io.toml",
+    "quad_io_single": "quad_io_single.toml",
 }
+#: Tool-tip outputs: world position (m) and velocity (m/s) of the tip; need a tool tip.
+TIP_OUTPUTS = ("tip_px", "tip_py", "tip_pz", "tip_vx", "tip_vy", "tip_vz")
+#: Auxiliary outputs a platform file may declare in ``[outputs] auxiliary`` (name -> meaning).
+AUXILIARY_OUTPUTS = {
+    "phi": "roll angle (rad)",
+    "theta": "pitch angle (rad)",
+    **{name: f"tool-tip world {'position' if name[4] == 'p' else 'velocity'} {name[5]} "
+             f"({'m' if name[4] == 'p' else 'm/s'})" for name in TIP_OUTPUTS},
+}
+#: ``[outputs] allocation``: the right inverse of a wide Γ (more auxiliary rotors than outputs).
+#: ``"min_norm"``: minimum Euclidean norm of u; ``"thrust_range"``: minimum norm with each
+#: auxiliary input scaled by its rotor's half thrust range relative to the mean half range
+#: (rotors with a wider range take a larger share; the same as min_norm for equal ranges).
+ALLOCATIONS = ("min_norm", "thrust_range")
+_DEFAULT_AUXILIARY_OUTPUTS = ("phi", "theta")
 _SPINS = {"ccw": 1, "cw": -1}
 
 
@@ -82,6 +128,37 @@ class Rotor:
 
 
 @dataclass(frozen=True)
+class TrimThrust:
+    """One rotor's thrust (N) at hover trim and its range ``[thrust_min, thrust_max]``."""
+
+    name: str
+    role: str
+    thrust: float
+    thrust_min: float
+    thrust_max: float
+
+    @property
+    def within_limits(self) -> bool:
+        return self.thrust_min <= self.thrust <= self.thrust_max
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "role": self.role, "thrust_N": self.thrust,
+                "limits_N": [self.thrust_min, self.thrust_max],
+                "within_limits": self.within_limits}
+
+
+def allocation_rank(rotors: tuple[Rotor, ...], about: np.ndarray) -> int:
+    """Rank of the ``[f_z, tau_x, tau_y, tau_z]`` allocation of ``rotors`` about ``about`` (<= 4).
+
+    Rank 4 means the rotors produce collective thrust and roll, pitch and yaw torques
+    independently (what the certified internal controller needs).
+    """
+    if not rotors:
+        return 0
+    return int(np.linalg.matrix_rank(_wrench_matrix(rotors, about)[2:6]))
+
+
+@dataclass(frozen=True)
 class Platform:
     """An immutable rigid multirotor platform loaded from a platform file through Pinocchio.
 
@@ -93,7 +170,10 @@ class Platform:
     gravity : magnitude g (m/s^2), acting along world ``-z``.
     legacy_rotors, auxiliary_rotors : rotors driven by the certified controller / by the outer loop.
     tip : tool-tip position in the body frame (m), or ``None`` when the platform has no tool.
-    model : the Pinocchio model with a free-flyer root (treat as read-only).
+    auxiliary_outputs : the declared auxiliary outputs ``y2`` (names of :data:`AUXILIARY_OUTPUTS`).
+    allocation : right inverse for more auxiliary rotors than outputs (:data:`ALLOCATIONS`).
+    model : the Pinocchio model with a free-flyer root, including the frames the platform file
+        adds for placement-declared rotors and tool tip (treat as read-only).
     settings : the merged platform file, for sections other modules read (e.g. ``mount_study``).
     """
 
@@ -110,7 +190,9 @@ class Platform:
     tip: np.ndarray | None
     tip_frame: str | None
     package_dirs: tuple[str, ...]
-    model: pin.Model = field(compare=False, repr=False)
+    auxiliary_outputs: tuple[str, ...] = _DEFAULT_AUXILIARY_OUTPUTS
+    allocation: str = "min_norm"
+    model: pin.Model = field(compare=False, repr=False, default=None)
     settings: Mapping[str, Any] = field(compare=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -129,6 +211,32 @@ class Platform:
     def auxiliary_wrench(self) -> np.ndarray:
         """(6, n_aux) body-frame wrench about the CoM per unit thrust of each auxiliary rotor."""
         return _wrench_matrix(self.auxiliary_rotors, self.com)
+
+    def legacy_allocation(self, about: np.ndarray | None = None) -> np.ndarray:
+        """(4, n_legacy) ``[f_z, tau_x, tau_y, tau_z]`` per unit thrust of each legacy rotor,
+        body frame, torques about ``about`` (default the CoM; the simulator uses the origin)."""
+        return _wrench_matrix(self.legacy_rotors, self.com if about is None else about)[2:6]
+
+    def hover_trim(self) -> tuple[TrimThrust, ...]:
+        """Every rotor's thrust at hover: weight along body z, no torque about the CoM.
+
+        Legacy thrusts are the minimum-norm solution of ``legacy_allocation() t = [m g, 0, 0, 0]``
+        (the pseudo-inverse mixer); auxiliary thrusts are zero (attitude level, no lateral force).
+        """
+        legacy = np.linalg.pinv(self.legacy_allocation()) @ np.array([self.weight, 0, 0, 0])
+        thrusts = list(legacy) + [0.0] * len(self.auxiliary_rotors)
+        return tuple(TrimThrust(r.name, r.role, float(t), r.thrust_min, r.thrust_max)
+                     for r, t in zip(self.legacy_rotors + self.auxiliary_rotors, thrusts))
+
+    def resolve_mesh(self, uri: str) -> Path | None:
+        """The file a URDF mesh URI names (``package://`` through :attr:`package_dirs`, relative
+        paths against the URDF's folder), or ``None`` when it does not exist here."""
+        if uri.startswith("package://"):
+            candidates = [Path(d) / uri[len("package://"):] for d in self.package_dirs]
+        else:
+            path = Path(uri[len("file://"):] if uri.startswith("file://") else uri)
+            candidates = [path if path.is_absolute() else self.urdf_path.parent / path]
+        return next((c for c in candidates if c.is_file()), None)
 
     @property
     def weight(self) -> float:
@@ -176,6 +284,9 @@ class Platform:
         return {
             "name": self.name,
             "platform_file": str(self.platform_file),
+            "auxiliary_outputs": list(self.auxiliary_outputs),
+            "allocation": self.allocation,
+            "legacy_allocation_rank": allocation_rank(self.legacy_rotors, self.com),
             "urdf": str(self.urdf_path),
             "mass_kg": self.mass,
             "com_m": self.com.tolist(),
@@ -202,7 +313,7 @@ def package_dirs() -> tuple[str, ...]:
 
 
 def bundled_platform(name: str = "quad_io") -> Path:
-    """Path of a bundled platform file: ``quad_io``, ``quad_io_tool`` or ``quad_io_tool_tip``."""
+    """Path of a bundled platform file (a key of :data:`BUNDLED_PLATFORMS`)."""
     try:
         return URDF_DIR / BUNDLED_PLATFORMS[name]
     except KeyError:
@@ -286,17 +397,98 @@ def _frame_placement(path: Path, model: pin.Model, data: pin.Data, name: str, wh
     return data.oMf[model.getFrameId(name)]
 
 
-def _rotors(path: Path, model: pin.Model, data: pin.Data, entries: Any, role: str) -> tuple[Rotor, ...]:
+def _vector(path: Path, entry: Mapping[str, Any], key: str, where: str,
+            default: list[float] | None = None) -> np.ndarray:
+    value = entry.get(key, default)
+    if value is None:
+        raise PlatformError(path, f"missing key '{key}'{where}")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise PlatformError(path, f"key '{key}'{where} must be three finite numbers")
+    return arr
+
+
+def _frame_with_z(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``axis``."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.eye(3)[int(np.argmin(np.abs(z)))]
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _add_frame(path: Path, model: pin.Model, name: str, parent: str, xyz: np.ndarray,
+               rotation: np.ndarray, where: str) -> None:
+    """Add the operational frame ``name`` at ``xyz`` (m) in the link ``parent``'s frame."""
+    if model.existFrame(name):
+        raise PlatformError(path, f"{where}: a frame named '{name}' already exists in the URDF "
+                                  "(give the rotor another name, or declare it by frame)")
+    if not model.existFrame(parent, pin.FrameType.BODY):
+        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        raise PlatformError(path, f"{where}: parent link '{parent}' is not in the URDF"
+                                  f"{_did_you_mean(parent, links)}")
+    parent_id = model.getFrameId(parent, pin.FrameType.BODY)
+    parent_frame = model.frames[parent_id]
+    placement = parent_frame.placement * pin.SE3(rotation, xyz)
+    model.addFrame(pin.Frame(name, parent_frame.parentJoint, parent_id, placement,
+                             pin.FrameType.OP_FRAME), False)
+
+
+def _did_you_mean(word: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(word, choices, n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _rotor_entries(path: Path, entries: Any, role: str) -> list[Mapping[str, Any]]:
     table = f"{role}_rotors"
-    if not isinstance(entries, list):
+    if not isinstance(entries, list) or not all(isinstance(e, Mapping) for e in entries):
         raise PlatformError(path, f"'{table}' must be an array of tables")
+    return entries
+
+
+def _rotor_frame(entry: Mapping[str, Any], role: str, index: int) -> str:
+    """The frame a rotor entry reads: its ``frame``, or the one added for its placement."""
+    return str(entry["frame"]) if "frame" in entry else str(entry.get("name", f"{role}_{index + 1}"))
+
+
+def _add_rotor_frames(path: Path, model: pin.Model, entries: list[Mapping[str, Any]],
+                      role: str) -> None:
+    """Add a frame for every placement-declared rotor (``parent``, ``xyz``, ``axis``)."""
+    for index, entry in enumerate(entries):
+        where = f"[[{role}_rotors]] #{index + 1}"
+        if "frame" in entry:
+            if "parent" in entry or "xyz" in entry:
+                raise PlatformError(path, f"{where}: declare a rotor by 'frame' or by 'parent' "
+                                          "and 'xyz', not both")
+            continue
+        if "parent" not in entry:
+            raise PlatformError(path, f"{where}: needs 'frame' (a URDF frame) or 'parent' and "
+                                      "'xyz' (a placement)")
+        parent = _require(path, entry, "parent", str, f" in {where}")
+        xyz = _vector(path, entry, "xyz", f" in {where}")
+        axis = _vector(path, entry, "axis", f" in {where}", [0.0, 0.0, 1.0])
+        if np.linalg.norm(axis) < 1e-9:
+            raise PlatformError(path, f"rotor '{_rotor_frame(entry, role, index)}' has an axis "
+                                      "of zero length")
+        _add_frame(path, model, _rotor_frame(entry, role, index), parent, xyz,
+                   _frame_with_z(axis), where)
+
+
+def _rotors(path: Path, model: pin.Model, data: pin.Data, entries: list[Mapping[str, Any]],
+            role: str) -> tuple[Rotor, ...]:
+    table = f"{role}_rotors"
     rotors = []
     for index, entry in enumerate(entries):
         where = f" in [[{table}]] #{index + 1}"
-        frame = _require(path, entry, "frame", str, where)
+        frame = _rotor_frame(entry, role, index)
         placement = _frame_placement(path, model, data, frame, f"[[{table}]]")
-        local_axis = np.asarray(entry.get("axis", [0.0, 0.0, 1.0]), dtype=float)
-        norm = np.linalg.norm(local_axis) if local_axis.shape == (3,) else 0.0
+        # by placement the added frame's z axis is the thrust axis already
+        local_axis = (_vector(path, entry, "axis", where, [0.0, 0.0, 1.0]) if "frame" in entry
+                      else np.array([0.0, 0.0, 1.0]))
+        norm = np.linalg.norm(local_axis)
         if not np.isfinite(norm) or norm < 1e-9:
             raise PlatformError(path, f"rotor '{frame}' has an axis of zero length")
         spin = _require(path, entry, "spin", str, where)
@@ -314,7 +506,61 @@ def _rotors(path: Path, model: pin.Model, data: pin.Data, entries: Any, role: st
             drag_torque_per_thrust=float(entry.get("drag_torque_per_thrust", 0.0)),
             thrust_min=lo, thrust_max=hi,
         ))
+    names = [r.name for r in rotors]
+    if len(set(names)) != len(names):
+        raise PlatformError(path, f"[[{table}]]: rotor names must be unique, got {names}")
     return tuple(rotors)
+
+
+def _tip_frame(path: Path, model: pin.Model, tool: Any) -> str | None:
+    """The tool-tip frame: ``[tool] tip_frame``, or the frame added for ``[tool] parent/xyz``."""
+    if not isinstance(tool, Mapping):
+        raise PlatformError(path, "[tool] must be a table")
+    if "tip_frame" in tool:
+        if "parent" in tool:
+            raise PlatformError(path, "[tool]: give 'tip_frame' or 'parent' and 'xyz', not both")
+        return str(tool["tip_frame"])
+    if "parent" not in tool:
+        return None
+    parent = _require(path, tool, "parent", str, " in [tool]")
+    _add_frame(path, model, "tool_tip", parent, _vector(path, tool, "xyz", " in [tool]"),
+               np.eye(3), "[tool]")
+    return "tool_tip"
+
+
+def _outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[str, ...], str]:
+    """Declared auxiliary outputs and the allocation of ``[outputs]`` (validated)."""
+    if not isinstance(table, Mapping):
+        raise PlatformError(path, "[outputs] must be a table")
+    unknown = sorted(set(table) - {"auxiliary", "allocation"})
+    if unknown:
+        raise PlatformError(path, f"[outputs]: unknown key(s) {', '.join(unknown)} "
+                                  "(expected 'auxiliary', 'allocation')")
+    allocation = table.get("allocation", "min_norm")
+    if allocation not in ALLOCATIONS:
+        raise PlatformError(path, f"[outputs] allocation must be one of {', '.join(ALLOCATIONS)}, "
+                                  f"got {allocation!r}{_did_you_mean(str(allocation), list(ALLOCATIONS))}")
+    if "auxiliary" not in table:
+        if n_aux not in (0, 2):
+            raise PlatformError(path, f"{n_aux} auxiliary rotor{'s' if n_aux != 1 else ''}: "
+                                      "declare the auxiliary outputs, e.g. [outputs] auxiliary = "
+                                      "[\"theta\"] (the default [\"phi\", \"theta\"] needs exactly 2)")
+        return (_DEFAULT_AUXILIARY_OUTPUTS if n_aux == 2 else ()), str(allocation)
+    names = table["auxiliary"]
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise PlatformError(path, "[outputs] auxiliary must be a non-empty list of output names")
+    vocabulary = [n for n in AUXILIARY_OUTPUTS if has_tip or n not in TIP_OUTPUTS]
+    for name in names:
+        if name in TIP_OUTPUTS and not has_tip:
+            raise PlatformError(path, f"[outputs] auxiliary: '{name}' needs a tool tip ([tool] "
+                                      "tip_frame, or parent and xyz)")
+        if name not in AUXILIARY_OUTPUTS:
+            raise PlatformError(path, f"[outputs] auxiliary: unknown output '{name}'"
+                                      f"{_did_you_mean(name, vocabulary)} (choose from "
+                                      f"{', '.join(vocabulary)})")
+    if len(set(names)) != len(names):
+        raise PlatformError(path, f"[outputs] auxiliary: duplicate names in {names}")
+    return tuple(names), str(allocation)
 
 
 def load_platform(path: str | Path | None = None) -> Platform:
@@ -323,8 +569,9 @@ def load_platform(path: str | Path | None = None) -> Platform:
     Raises
     ------
     PlatformError
-        Missing or malformed file, unknown frame, non-positive mass, inertia not positive
-        definite, zero-length rotor axis; the message names the file and the problem.
+        Missing or malformed file, unknown frame or link, non-positive mass, inertia not positive
+        definite, zero-length rotor axis, legacy rotors whose ``[f_z, tau]`` allocation has rank
+        < 4, undeclared or unknown auxiliary outputs; the message names the file and the problem.
     """
     path = bundled_platform() if path is None else Path(path)
     path = path.resolve()
@@ -336,28 +583,38 @@ def load_platform(path: str | Path | None = None) -> Platform:
     if not gravity > 0.0:
         raise PlatformError(path, f"gravity must be positive, got {gravity}")
     model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity]), np.zeros(3))
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, pin.neutral(model))
 
     base = _require(path, settings, "base_link", str)
     if not model.existFrame(base) or model.frames[model.getFrameId(base)].parentJoint != 1:
         raise PlatformError(path, f"base_link '{base}' is not the root link of the URDF")
+    legacy_entries = _rotor_entries(path, settings.get("legacy_rotors", []), "legacy")
+    aux_entries = _rotor_entries(path, settings.get("auxiliary_rotors", []), "auxiliary")
+    _add_rotor_frames(path, model, legacy_entries, "legacy")
+    _add_rotor_frames(path, model, aux_entries, "auxiliary")
+    tip_frame = _tip_frame(path, model, settings.get("tool", {}))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
     if not np.allclose(data.oMf[model.getFrameId(base)].homogeneous, np.eye(4)):
         raise PlatformError(path, f"base_link '{base}' must coincide with the root joint frame")
 
     body = model.inertias[1]
     inertia = np.array(body.inertia)
     _check_inertia(urdf, inertia, "total inertia about the CoM")
-    tool = settings.get("tool", {})
-    tip_frame = tool.get("tip_frame") if isinstance(tool, dict) else None
     tip = None
     if tip_frame is not None:
-        tip = _frame_placement(path, model, data, str(tip_frame), "[tool]").translation.copy()
+        tip = _frame_placement(path, model, data, tip_frame, "[tool]").translation.copy()
 
-    legacy = _rotors(path, model, data, settings.get("legacy_rotors", []), "legacy")
-    auxiliary = _rotors(path, model, data, settings.get("auxiliary_rotors", []), "auxiliary")
+    legacy = _rotors(path, model, data, legacy_entries, "legacy")
+    auxiliary = _rotors(path, model, data, aux_entries, "auxiliary")
     if not legacy:
         raise PlatformError(path, "no [[legacy_rotors]] given")
+    rank = allocation_rank(legacy, np.array(body.lever))
+    if rank < 4:
+        raise PlatformError(path, f"the {len(legacy)} legacy rotors' [f_z, tau_x, tau_y, tau_z] "
+                                  f"allocation has rank {rank} < 4: they cannot produce thrust "
+                                  "and roll, pitch and yaw torques independently")
+    outputs, allocation = _outputs(path, settings.get("outputs", {}), len(auxiliary),
+                                   tip is not None)
     return Platform(
         name=str(settings.get("name", path.stem)),
         platform_file=path,
@@ -370,8 +627,10 @@ def load_platform(path: str | Path | None = None) -> Platform:
         legacy_rotors=legacy,
         auxiliary_rotors=auxiliary,
         tip=tip,
-        tip_frame=None if tip_frame is None else str(tip_frame),
+        tip_frame=tip_frame,
         package_dirs=package_dirs(),
+        auxiliary_outputs=outputs,
+        allocation=allocation,
         model=model,
         settings=settings,
     )

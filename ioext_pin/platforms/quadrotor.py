@@ -1,28 +1,44 @@
-"""Quad-IO: the paper's quadrotor with two auxiliary rotors as an input-output extension problem.
+"""Quad-IO: a quadrotor-type platform with k >= 1 auxiliary rotors as an input-output extension.
 
 Subsystems (nominal model, CoM at the body origin, parameters from the platform file):
 
 - plant ``z = [p, v, phi, theta, psi, Omega]`` (world position/velocity of the body origin, RPY
   angles with ``R = Rz(psi) Ry(theta) Rx(phi)``, body angular velocity), ``c1 = [f3, tau]``
-  (collective thrust along body z, body torque about the CoM), ``c2 = [f1, f2]`` auxiliary thrusts
+  (collective thrust along body z, body torque about the CoM), ``c2`` = the k auxiliary thrusts,
   whose body wrench per unit thrust is ``platform.auxiliary_wrench`` (rotor geometry; ``f1 e1 +
   f2 e2`` for the bundled platform); equations from :func:`ioext_pin.platforms.rigid_body.newton_euler`;
+  any number of legacy rotors: the nominal model sees only ``[f3, tau]``;
 - primary actuation ``xi_a1 = [f3, df3]``, ``v1 = [d2f3, tau_x, tau_y, tau_z]``;
-- auxiliary actuation ``xi_a2 = [f1, f2, df1, df2]``, ``u2 = [d2f1, d2f2]`` (``aux =
-  "double_integrator"``); the paper's Remark counterexamples ``"single_integrator"`` (``xi_a2 =
-  [f1, f2]``, ``u2 = [df1, df2]``) and ``"static"`` (no state, ``u2 = [f1, f2]``);
-- outputs ``y1 = [vx, vy, vz, psi]`` (``rho1 = (3, 3, 3, 2)``), ``y2 = [phi, theta]``.
+- auxiliary actuation: one chain of integrators per auxiliary thrust. Channels are named
+  ``f1, f2, f4, f5, ...`` (:func:`aux_channel_names`; ``f3`` is the legacy collective thrust, as in
+  the paper). ``aux = "double_integrator"``: states grouped by derivative level ``f1, f2, [f4 ...],
+  df1, df2, [df4 ...]``, inputs ``d2f1, d2f2, ...``; the paper's Remark counterexamples
+  ``"single_integrator"`` (inputs ``df1, ...``) and ``"static"`` (no state, inputs ``f1, ...``);
+- outputs ``y1 = [vx, vy, vz, psi]`` (``rho1 = (3, 3, 3, 2)``) and the declared auxiliary outputs
+  ``y2`` (platform file ``[outputs] auxiliary``, default ``[phi, theta]``; vocabulary
+  :data:`ioext_pin.platforms.model.AUXILIARY_OUTPUTS`: ``phi``, ``theta``, and with a tool tip
+  ``tip_px, tip_py, tip_pz`` = ``p + R r_tip`` and ``tip_vx, tip_vy, tip_vz`` = ``v + R (Omega x
+  r_tip)``, ``r_tip`` the tip in the body frame).
+
+k rotors and k outputs: Γ is square (Theorem 1). More rotors than outputs: Γ is wide and the
+compensator is a right inverse (``[outputs] allocation``, see :func:`input_weights`). Fewer rotors
+than outputs: the problem is built and :func:`ioext_pin.engine.theorem.check` reports it violated.
 
 API summary (stable; other modules import these names)
 ------------------------------------------------------
-``load_problem(path=None, *, aux="double_integrator") -> IOExtProblem`` and
-``build_problem(platform, *, aux=...)``. The problem (:class:`ioext_pin.engine.theorem.IOExtProblem`) has
+``load_problem(path=None, *, aux="double_integrator") -> QuadrotorProblem`` and
+``build_problem(platform, *, aux=...)``; ``state_names(k, aux)``, ``aux_channel_names(k)``,
+``STATE_NAMES`` / ``OUTPUT_NAMES`` / ``INPUT_NAMES`` (the bundled two-rotor platform). The problem
+(:class:`QuadrotorProblem`, an :class:`ioext_pin.engine.theorem.IOExtProblem`) has
 
-- names: ``state_names`` (18 for Quad-IO, 16 / 14 for the counterexamples), ``output_names``
-  ``(vx, vy, vz, psi, phi, theta)``, ``input_names`` ``(snap_x, snap_y, snap_z, yaw_acc, d2f1,
-  d2f2)``, ``relative_degree`` ``(3, 3, 3, 2, 2, 2)``, ``rho1``, ``p1``, ``n``, ``weight`` (m g);
-- numpy: ``Gamma(x)`` (6x6), ``l(x)`` (6), ``internal_A(x1 or x)`` (4x4), ``internal_b(...)`` (4),
-  ``compensator(x, w)`` (raises :class:`~ioext_pin.errors.SingularityError`),
+- ``platform`` (the :class:`~ioext_pin.platforms.model.Platform` it was built from),
+  ``aux_channel_names`` (``f1, f2, ...``), ``auxiliary_rotor_names``, ``aux``;
+- names: ``state_names`` (18 for the bundled Quad-IO, 16 / 14 for the counterexamples),
+  ``output_names`` ``(vx, vy, vz, psi, phi, theta)``, ``input_names`` ``(snap_x, snap_y, snap_z,
+  yaw_acc, d2f1, d2f2)``, ``relative_degree`` ``(3, 3, 3, 2, 2, 2)``, ``rho1``, ``p1``, ``p2``,
+  ``n``, ``weight`` (m g);
+- numpy: ``Gamma(x)`` (p x m), ``l(x)`` (p), ``internal_A(x1 or x)`` (4x4), ``internal_b(...)``
+  (4), ``compensator(x, w)`` (raises :class:`~ioext_pin.errors.SingularityError`),
   ``output_derivatives(x)``;
 - CasADi Functions (SX, input ``"x"`` = compact state unless stated): ``Gamma_fn``, ``l_fn``,
   ``compensator_fn (x, w) -> u``, ``output_derivatives_fn -> y_derivs`` (``y_i^(k)``, ``k < r_i``,
@@ -42,43 +58,125 @@ API summary (stable; other modules import these names)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ioext_pin.engine.envelope import Envelope
-from ioext_pin.errors import ConfigError, PlatformError
-from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
-from ioext_pin.engine.systems import Actuation, AuxiliaryOutput, CompactSystem, Plant, compose
+from ioext_pin.engine.envelope import Envelope, StateRange
+from ioext_pin.engine.systems import (Actuation, AuxiliaryOutput, CompactSystem, Plant, compose,
+                                      derivative_name)
 from ioext_pin.engine.theorem import IOExtProblem
+from ioext_pin.errors import ConfigError, PlatformError
+from ioext_pin.platforms.model import AUXILIARY_OUTPUTS, Platform, load_platform
+from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 
-__all__ = ["load_problem", "build_problem", "build_system", "AUX_KINDS", "STATE_NAMES",
-           "OUTPUT_NAMES", "INPUT_NAMES"]
+__all__ = ["QuadrotorProblem", "load_problem", "build_problem", "build_system", "state_names",
+           "aux_channel_names", "input_weights", "default_envelope", "output_expression", "AUX_KINDS",
+           "PLANT_STATES", "PRIMARY_OUTPUTS", "REFERENCE_NAMES", "STATE_NAMES", "OUTPUT_NAMES",
+           "INPUT_NAMES"]
 
 #: Auxiliary actuation variants -> number of integrators on each auxiliary thrust.
 AUX_KINDS = {"double_integrator": 2, "single_integrator": 1, "static": 0}
 PLANT_STATES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz")
-STATE_NAMES = PLANT_STATES + ("f3", "df3", "f1", "f2", "df1", "df2")
-OUTPUT_NAMES = ("vx", "vy", "vz", "psi", "phi", "theta")
+PRIMARY_STATES = ("f3", "df3")
+PRIMARY_OUTPUTS = ("vx", "vy", "vz", "psi")
 REFERENCE_NAMES = ("snap_x", "snap_y", "snap_z", "yaw_acc")
+
+
+def aux_channel_names(k: int) -> tuple[str, ...]:
+    """Names of k auxiliary thrust channels: ``f1, f2, f4, f5, ...`` (``f3`` is the legacy
+    collective thrust)."""
+    if k < 0:
+        raise ConfigError(f"number of auxiliary rotors must be >= 0, got {k}")
+    return tuple(f"f{i}" for i in [1, 2, *range(4, k + 2)][:k])
+
+
+def _check_aux(aux: str) -> int:
+    if aux not in AUX_KINDS:
+        raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")
+    return AUX_KINDS[aux]
+
+
+def state_names(k: int = 2, aux: str = "double_integrator") -> tuple[str, ...]:
+    """Compact state names for k auxiliary rotors: ``z`` (12), ``f3, df3``, then the auxiliary
+    states grouped by derivative level (``f1, f2, [f4 ...], df1, df2, [df4 ...]``)."""
+    order = _check_aux(aux)
+    channels = aux_channel_names(k)
+    return (PLANT_STATES + PRIMARY_STATES
+            + tuple(derivative_name(c, lvl) for lvl in range(order) for c in channels))
+
+
+#: The bundled two-rotor Quad-IO (the paper's): 18 states, 6 outputs, 6 inputs.
+STATE_NAMES = state_names(2)
+OUTPUT_NAMES = PRIMARY_OUTPUTS + ("phi", "theta")
 INPUT_NAMES = REFERENCE_NAMES + ("d2f1", "d2f2")
 
 
-def build_system(platform, *, aux: str = "double_integrator") -> CompactSystem:
+def output_expression(name: str, z: ca.SX, tip: np.ndarray | None) -> ca.SX:
+    """The auxiliary output ``name`` (:data:`~ioext_pin.platforms.model.AUXILIARY_OUTPUTS`) as an
+    expression of the plant state ``z``; ``tip`` = tool tip in the body frame (m)."""
+    if name == "phi":
+        return z[6]
+    if name == "theta":
+        return z[7]
+    if name not in AUXILIARY_OUTPUTS or tip is None:
+        raise ConfigError(f"unknown auxiliary output {name!r} (or no tool tip for it)")
+    R, r = rotation_rpy(z[6:9]), ca.DM(np.asarray(tip, float))
+    axis = "xyz".index(name[5])
+    if name[4] == "p":
+        return (z[0:3] + ca.mtimes(R, r))[axis]
+    return (z[3:6] + ca.mtimes(R, ca.cross(z[9:12], r)))[axis]
+
+
+def input_weights(platform: Platform, aux: str = "double_integrator") -> tuple[float, ...]:
+    """Weights ``W`` of the right inverse ``u = W Γᵀ (Γ W Γᵀ)⁻¹ (w − l)`` (one per input).
+
+    ``"min_norm"``: all ones (minimum Euclidean norm of u, ``= pinv(Γ) (w − l)``).
+    ``"thrust_range"``: ones for ``u1``; for each auxiliary input the square of its rotor's half
+    thrust range divided by the mean half range, so ``u`` minimises ``sum u_j² / W_j``.
+    """
+    _check_aux(aux)
+    k = len(platform.auxiliary_rotors)
+    if platform.allocation == "min_norm":
+        return (1.0,) * (4 + k)
+    half = np.array([(r.thrust_max - r.thrust_min) / 2 for r in platform.auxiliary_rotors])
+    return (1.0,) * 4 + tuple(float(v) for v in (half / half.mean()) ** 2)
+
+
+def default_envelope(platform: Platform) -> Envelope:
+    """The shipped envelope for the plant and primary states; each auxiliary thrust ``f_i`` over
+    its rotor's range ``[thrust_min, thrust_max]`` and its derivatives over the shipped ``df1``
+    range (for the bundled platform: exactly the shipped file)."""
+    shipped = Envelope.default()
+    ranges = {n: shipped.ranges[n] for n in PLANT_STATES + PRIMARY_STATES}
+    for channel, rotor in zip(aux_channel_names(len(platform.auxiliary_rotors)),
+                              platform.auxiliary_rotors):
+        ranges[channel] = StateRange(rotor.thrust_min, rotor.thrust_max)
+        ranges[derivative_name(channel, 1)] = shipped.ranges["df1"]
+    return Envelope(ranges, shipped.source)
+
+
+def build_system(platform: Platform, *, aux: str = "double_integrator") -> CompactSystem:
     """The compact Quad-IO system of a :class:`ioext_pin.platforms.model.Platform`.
 
     Nominal model: the CoM is taken at the body origin (``platform.com`` is the true plant's
-    business); mass, inertia about the CoM, gravity and the auxiliary wrench come from the platform.
+    business); mass, inertia about the CoM, gravity, the auxiliary wrench and the declared
+    auxiliary outputs come from the platform.
     """
-    if aux not in AUX_KINDS:
-        raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")
+    order = _check_aux(aux)
     W = np.asarray(platform.auxiliary_wrench, float)
-    if W.shape != (6, 2):
-        raise PlatformError(platform.platform_file, "Quad-IO needs exactly 2 auxiliary rotors "
-                            f"(roll and pitch outputs), found {W.shape[1]}")
+    k = W.shape[1]
+    if k == 0:
+        raise PlatformError(platform.platform_file, "no [[auxiliary_rotors]]: an input-output "
+                            "extension needs at least one auxiliary rotor")
+    outputs = tuple(platform.auxiliary_outputs)
+    if not outputs:
+        raise PlatformError(platform.platform_file, "no auxiliary outputs: declare [outputs] "
+                            "auxiliary = [...]")
     z = ca.SX.sym("z", 12)
-    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", 2)
+    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", k)
     rpy, omega = z[6:9], z[9:12]
     force = ca.vertcat(0, 0, c1[0]) + ca.mtimes(ca.DM(W[:3]), c2)
     torque = c1[1:4] + ca.mtimes(ca.DM(W[3:]), c2)
@@ -87,25 +185,50 @@ def build_system(platform, *, aux: str = "double_integrator") -> CompactSystem:
                                   float(platform.gravity), rotation_rpy(rpy), omega, force, torque)
     zdot = ca.vertcat(z[3:6], acc, euler_rates(rpy, omega), omega_dot)
     plant = Plant.from_dynamics(z, c1, c2, zdot, ca.vertcat(z[3:6], z[8]), PLANT_STATES,
-                                OUTPUT_NAMES[:4])
+                                PRIMARY_OUTPUTS)
     primary = Actuation.integrator_chains(("f3", "tau_x", "tau_y", "tau_z"), (2, 0, 0, 0))
-    auxiliary = Actuation.integrator_chains(("f1", "f2"), (AUX_KINDS[aux],) * 2)
-    aux_output = AuxiliaryOutput.from_expression(z, z[6:8], OUTPUT_NAMES[4:])
+    auxiliary = Actuation.integrator_chains(aux_channel_names(k), (order,) * k)
+    h2 = ca.vertcat(*[output_expression(name, z, platform.tip) for name in outputs])
+    aux_output = AuxiliaryOutput.from_expression(z, h2, outputs)
     return compose(plant, primary, auxiliary, aux_output, rho1=(3, 3, 3, 2),
                    reference_names=REFERENCE_NAMES, name=f"{platform.name} (aux: {aux})")
 
 
-def build_problem(platform, *, aux: str = "double_integrator") -> IOExtProblem:
+class QuadrotorProblem(IOExtProblem):
+    """The :class:`~ioext_pin.engine.theorem.IOExtProblem` of a platform, with its provenance.
+
+    Attributes (beyond the engine's)
+    --------------------------------
+    platform : the :class:`~ioext_pin.platforms.model.Platform` it was built from.
+    aux : the auxiliary actuation variant (a key of :data:`AUX_KINDS`).
+    aux_channel_names : auxiliary thrust channels ``f1, f2, f4, ...`` (one per auxiliary rotor).
+    auxiliary_rotor_names : the platform file's names of those rotors, in the same order.
+    """
+
+    def __init__(self, platform: Platform, *, aux: str = "double_integrator") -> None:
+        system = build_system(platform, aux=aux)
+        k = len(platform.auxiliary_rotors)
+        self.platform = platform
+        self.aux = aux
+        self.aux_channel_names = aux_channel_names(k)
+        self.auxiliary_rotor_names = tuple(r.name for r in platform.auxiliary_rotors)
+        full = state_names(max(k, 2))
+        super().__init__(
+            system, weight=float(platform.weight),
+            ignored_state_names=tuple(n for n in full if n not in system.state_names),
+            default_envelope=default_envelope(platform), description=system.name,
+            input_weights=input_weights(platform, aux),
+            auxiliary_input_labels=tuple(f"{u} (rotor {r})" for u, r in
+                                         zip(system.input_names[4:], self.auxiliary_rotor_names)))
+
+
+def build_problem(platform: Platform, *, aux: str = "double_integrator") -> QuadrotorProblem:
     """Quad-IO problem of an already loaded platform (e.g. one ``with_mismatch`` applied)."""
-    system = build_system(platform, aux=aux)
-    return IOExtProblem(
-        system, weight=float(platform.weight),
-        ignored_state_names=tuple(n for n in STATE_NAMES if n not in system.state_names),
-        default_envelope=Envelope.default(), description=system.name)
+    return QuadrotorProblem(platform, aux=aux)
 
 
 def load_problem(path: str | Path | None = None, *,
-                 aux: str = "double_integrator") -> IOExtProblem:
+                 aux: str = "double_integrator") -> QuadrotorProblem:
     """Load a platform file (None = bundled Quad-IO) and build its Quad-IO problem.
 
     Parameters
@@ -114,8 +237,5 @@ def load_problem(path: str | Path | None = None, *,
     aux : ``"double_integrator"`` (the paper's design), ``"single_integrator"`` or ``"static"``
         (the paper's Remark: both violate Condition 1).
     """
-    from ioext_pin.platforms.model import load_platform
-
-    if aux not in AUX_KINDS:
-        raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")
+    _check_aux(aux)
     return build_problem(load_platform(path), aux=aux)
