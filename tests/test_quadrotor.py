@@ -231,7 +231,7 @@ def test_bad_inputs():
         build_problem(plat.with_auxiliary_rotors(()))
     # one rotor left for the two outputs (phi, theta): built, structurally defective
     one = build_problem(plat.with_auxiliary_rotors(plat.auxiliary_rotors[:1]))
-    assert "phi, theta" in one.defect and "d2f1 (rotor aux_x)" in one.defect
+    assert "phi, theta" in one.defect and "d2f1 of rotor aux_x" in one.defect
     with pytest.raises(ConfigError, match="compensator is undefined"):
         one.compensator_fn
 

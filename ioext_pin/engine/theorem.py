@@ -171,10 +171,10 @@ class IOExtProblem:
             return (f"auxiliary output{'s' if many else ''} {', '.join(undefined)} "
                     f"{'have' if many else 'has'} no relative degree: no input reaches "
                     f"{'them' if many else 'it'} within {self.n} derivatives (auxiliary inputs "
-                    f"{labels})")
+                    f"[{labels}])")
         if self.p > self.m:
             return (f"{self.p - self.p1} auxiliary outputs ({', '.join(aux_out)}) for "
-                    f"{self.p2} auxiliary input{'s' if self.p2 > 1 else ''} ({labels}): Gamma is "
+                    f"{self.p2} auxiliary input{'s' if self.p2 > 1 else ''} [{labels}]: Gamma is "
                     f"{self.p}x{self.m} and cannot have rank {self.p}; declare at most {self.p2} "
                     f"auxiliary output{'s' if self.p2 > 1 else ''} or add rotors")
         return None
@@ -543,8 +543,8 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                  problem.p1, problem.relative_degree, problem.defect,
                                  envelope.to_dict(problem))
     X = envelope.sample(problem, samples, seed)
-    N, p, rho = X.shape[0], problem.p, problem.relative_degree
-    terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), p)
+    N, m, rho = X.shape[0], problem.m, problem.relative_degree
+    terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), m)
     index = {ik: m for m, ik in enumerate(problem.term_index)}
     Gam = terms[:, [index[(i, r - 1)] for i, r in enumerate(rho)], :]
     finite = Gam[np.isfinite(Gam)]
@@ -561,7 +561,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
         while (rd == 0).any() and k < problem.n:
             pending = np.flatnonzero(rd == 0)
             fn = ca.Function("lie_term", [problem.system.x], [problem.chains[i].inputs(k)])
-            block = _batch(fn, X[pending]).reshape(pending.size, p)
+            block = _batch(fn, X[pending]).reshape(pending.size, m)
             rd[pending[_first_nonzero(block, threshold)]] = k + 1
             k += 1
         c = Counter(int(v) for v in rd)

@@ -218,7 +218,7 @@ class QuadrotorProblem(IOExtProblem):
             ignored_state_names=tuple(n for n in full if n not in system.state_names),
             default_envelope=default_envelope(platform), description=system.name,
             input_weights=input_weights(platform, aux),
-            auxiliary_input_labels=tuple(f"{u} (rotor {r})" for u, r in
+            auxiliary_input_labels=tuple(f"{u} of rotor {r}" for u, r in
                                          zip(system.input_names[4:], self.auxiliary_rotor_names)))
 
 
