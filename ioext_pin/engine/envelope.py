@@ -18,6 +18,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -27,7 +28,8 @@ from ioext_pin.errors import ConfigError
 
 __all__ = ["Envelope", "StateRange", "DEFAULT_ENVELOPE", "UNITS"]
 
-DEFAULT_ENVELOPE = Path(__file__).resolve().parents[1] / "data" / "quad_io_envelope.toml"
+#: The shipped envelope (package data of ``ioext_pin.data``).
+DEFAULT_ENVELOPE = Path(str(resources.files("ioext_pin.data") / "quad_io_envelope.toml"))
 UNITS = ("si", "deg", "weight")
 
 

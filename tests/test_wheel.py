@@ -1,0 +1,77 @@
+"""The wheel works on its own: built from the source tree, installed into a fresh venv (not
+editable), run from a temporary folder with no source tree on the path.
+
+To stay lean the fresh venv does not reinstall the dependencies (a full install from pip's warm
+cache takes about 45 s here): a ``.pth`` file lists this interpreter's ``site-packages``
+directories as plain paths. Plain path lines do not run the ``.pth`` files inside those
+directories, so the editable install's finder (which maps ``ioext_pin`` to the source tree) is
+never installed; the test asserts that ``ioext_pin`` and its bundled data come from the venv and
+that no ``sys.path`` entry lies in the source tree.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow
+
+
+def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def venv(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("wheel")
+    built = _run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q",
+                  "-w", str(tmp / "dist")], cwd=tmp)
+    assert built.returncode == 0, built.stderr
+    wheel = next((tmp / "dist").glob("ioext_pin-*.whl"))
+    venv = tmp / "venv"
+    assert _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp).returncode == 0
+    python = venv / "bin" / "python"
+    installed = _run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
+                      "--no-deps", "--no-index", str(wheel)], cwd=tmp)
+    assert installed.returncode == 0, installed.stderr
+    site = _run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                cwd=tmp).stdout.strip()
+    deps = [p for p in sys.path if p.endswith("site-packages")]
+    (Path(site) / "ioext_dependencies.pth").write_text("\n".join(deps) + "\n")
+    return venv
+
+
+def test_installed_package_is_the_wheel_not_the_source_tree(venv, tmp_path):
+    probe = ("import json, sys, ioext_pin, ioext_pin.urdf, ioext_pin.data; "
+             "print(json.dumps([ioext_pin.__file__, list(ioext_pin.urdf.__path__), sys.path]))")
+    out = _run([str(venv / "bin" / "python"), "-c", probe], cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    package, urdf, path = json.loads(out.stdout)
+    assert package.startswith(str(venv)) and urdf[0].startswith(str(venv))
+    assert not [p for p in path if p and Path(p).resolve().is_relative_to(REPO)
+                and not Path(p).resolve().is_relative_to(REPO / ".venv")]
+
+
+def test_check_and_a_short_simulation_run_from_the_wheel(venv, tmp_path):
+    ioext = str(venv / "bin" / "ioext")
+    check = _run([ioext, "check", "--json", "--samples", "200"], cwd=tmp_path)
+    assert check.returncode == 0, check.stderr
+    data = json.loads(check.stdout)
+    assert data["verdict"] == "satisfied"
+    assert data["envelope"]["source"].startswith(str(venv))
+    bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
+    single = _run([ioext, "check", "--json", "--samples", "100",
+                   str(bundled / "quad_io_single.toml")], cwd=tmp_path)
+    assert single.returncode == 0, single.stderr
+    sim = _run([ioext, "simulate", "scenario1", "--set", "duration=2", "--json",
+                "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    assert sim.returncode == 0, sim.stderr
+    json.loads(sim.stdout)
