@@ -26,6 +26,52 @@ def test_state_map_writes_outputs(tmp_path, capsys):
     assert "--fix f3=15" in (tmp_path / "gamma_phi_theta.html").read_text()
 
 
+def test_regenerate_line_reproduces_every_option(tmp_path):
+    """The HTML's command line parses back to the same options (it used to drop --aux,
+    --no-worst-case and --seed)."""
+    import html
+    import shlex
+
+    from ioext_pin.cli import build_parser
+
+    argv = ["map", "--x", "phi", "--y", "theta", "--res", "6", "--range-x=-1:1",
+            "--aux", "single_integrator", "--no-worst-case", "--seed", "7", "--fix", "f3=12",
+            "--out", str(tmp_path)]
+    assert main(argv) in (0, 1)  # the counterexample's Γ may be singular everywhere
+    page = (tmp_path / "gamma_phi_theta.html").read_text()
+    line = html.unescape(page.split("Regenerate: <code>")[1].split("</code>")[0])
+    assert line.startswith("ioext map ")
+    parser = build_parser()
+    again, original = parser.parse_args(shlex.split(line)[1:]), parser.parse_args(argv)
+    assert {k: v for k, v in vars(again).items() if k != "_run"} == \
+        {k: v for k, v in vars(original).items() if k != "_run"}
+
+
+def test_structurally_singular_platform_exits_1(tmp_path, capsys):
+    from ioext_pin.platforms.model import URDF_DIR
+
+    text = (URDF_DIR / "quad_io.toml").read_text().replace(
+        'urdf = "quad_io.urdf"', f'urdf = "{URDF_DIR / "quad_io.urdf"}"').replace(
+        'frame = "aux_y"', 'frame = "aux_y"\naxis = [1.0, 0.0, 0.0]')
+    # aux_y's frame x axis is body +x: both rotors along +x
+    (tmp_path / "p.toml").write_text(text)
+    code = main(["map", str(tmp_path / "p.toml"), "--x", "phi", "--y", "theta", "--res", "10",
+                 "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "Gamma is singular everywhere on the map" in out and "e3.(a1 x a2) = 0" in out
+    assert "e+2" not in out  # no 3e+283 relative differences
+
+
+def test_mount_offsets_report_no_effect(tmp_path, capsys):
+    assert main(["map", "--mount", "--x", "aux_y.dx", "--y", "aux_y.dz", "--res", "5",
+                 "--samples", "4", "--no-worst-case", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "no effect" in out and "best mounting {" not in out
+    data = json.loads((tmp_path / "mount.json").read_text())
+    assert data["range_x"] == [-0.25, 0.25] and data["best"] is None
+
+
 def test_worst_case_is_written_with_its_seed(tmp_path, capsys):
     assert main(["map", "--x", "psi", "--y", "f3", "--res", "8", "--seed", "5",
                  "--out", str(tmp_path)]) == 0

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ioext_pin.gamma import mounting
+from ioext_pin.gamma import mounting, pages
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.platforms.quadrotor import build_problem
@@ -63,15 +63,57 @@ def test_best_mounting_is_well_conditioned_and_verified(study):
     assert study.nominal["worst_case"]["improves_on_sampling"]
 
 
-def test_position_offsets_do_not_change_gamma(platform):
+def test_position_offsets_do_not_change_gamma_and_are_reported_as_no_effect(platform):
     result = mounting.mount_study(platform, "aux_y.dx", "aux_y.dz", res=5, samples=8, seed=0,
                                   worst_case=False)
     for grid in (result.hover_sigma_min, result.worst_sigma_min):
         np.testing.assert_allclose(grid, grid[0, 0], rtol=1e-9)
+    # metres scaled to the airframe: the farthest rotor (aux_x, aux_y) is 0.25 m from the CoM
+    assert (result.xs[0], result.xs[-1]) == (-0.25, 0.25)
+    assert (result.ys[0], result.ys[-1]) == (-0.25, 0.25)
+    assert result.flat and result.best is None
+    assert result.to_dict()["effect"].startswith("none")
+
+
+def test_platform_study_ranges_apply_only_to_their_own_parameters(platform):
+    """quad_io.toml's [mount_study] ranges are degrees for aux_y.azimuth/elevation: they must
+    not become metres for offsets."""
+    assert mounting.default_study_axes(platform) == ("aux_y.azimuth", "aux_y.elevation",
+                                                     (-180.0, 180.0), (-90.0, 90.0))
+    assert mounting.default_study_axes(platform, "aux_y.dx", "aux_y.dz") == (
+        "aux_y.dx", "aux_y.dz", None, None)
+
+
+def test_mounted_gamma_with_three_rotors(tmp_path):
+    """The wrench is a model parameter for any k: a direct build agrees with the mounted one."""
+    from ioext_pin.platforms.model import URDF_DIR
+
+    text = (URDF_DIR / "quad_io.toml").read_text().replace(
+        'urdf = "quad_io.urdf"', f'urdf = "{URDF_DIR / "quad_io.urdf"}"') + """
+[[auxiliary_rotors]]
+name = "extra"
+parent = "base_link"
+xyz = [0.0, 0.1, 0.05]
+axis = [1.0, 1.0, 1.0]
+spin = "ccw"
+thrust_min = -3.0
+thrust_max = 3.0
+
+[outputs]
+auxiliary = ["phi", "theta"]
+"""
+    (tmp_path / "p.toml").write_text(text)
+    plat = load_platform(tmp_path / "p.toml")
+    fn = mounting.mounted_gamma_function(plat)
+    direct = build_problem(plat)
+    x = direct.default_envelope.sample(direct, 3, seed=1)
+    for xs in x:
+        got = np.array(fn(np.concatenate([xs, plat.auxiliary_wrench.ravel(order="F")])))
+        np.testing.assert_allclose(got, direct.Gamma(xs), rtol=1e-10, atol=1e-12)
 
 
 def test_study_files(study, tmp_path):
-    files = study.save(tmp_path)
+    files = pages.save_mount(study, tmp_path)
     assert files["png"].read_bytes()[:4] == b"\x89PNG"
     data = json.loads(files["json"].read_text())
     assert data["seed"] == 2 and data["samples"] == 16 and "best" in data

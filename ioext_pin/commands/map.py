@@ -11,7 +11,9 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
     ioext map [PLATFORM] --mount [--x ROTOR.PARAM --y ROTOR.PARAM] [--range-x A:B] [--res N]
               [--samples N] [--seed S] [--out DIR]
 
-writes ``mount.png/.npz/.json/.html``. Angles of states are in rad, mount angles in deg.
+writes ``mount.png/.npz/.json/.html``. Angles of states are in rad, mount angles in deg, mount
+offsets in m. Exit code 1 when Γ is singular at every point of the state map (structurally
+singular, e.g. both auxiliary rotors along one axis), else 0; 2 for bad input.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, i
 
 NAME = "map"
 HELP = "singularity maps of Gamma and the internal A over two states (or --mount: rotor mounting)"
+EXIT_SINGULAR = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -73,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
-    from ioext_pin.gamma.maps import compute_map, parse_fixed
+    from ioext_pin.gamma.maps import compute_map, map_statistics, parse_fixed
+    from ioext_pin.gamma.pages import save_map
     from ioext_pin.platforms.quadrotor import build_problem
     from ioext_pin.gamma.worst_case import problem_worst_case
 
@@ -82,12 +86,17 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
                          platform=platform if args.aux == "double_integrator" else None,
                          command=command)
-    files = result.save(out)
+    files = save_map(result, out)
+    if result.everywhere_singular:
+        for kind, path in files.items():
+            print(f"{kind}: {path}")
+        print(f"Gamma is singular everywhere on the map: {result.singular_reason}")
+        return EXIT_SINGULAR
     if not args.no_worst_case:
         worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
         (out / "worst_case.json").write_text(json.dumps(worst.to_dict(), indent=1))
         print(f"worst case over the envelope: {worst.summary()}")
-    stats = result.stats()
+    stats = map_statistics(result)
     print(f"map {args.y} vs {args.x} ({res}x{res}, {args.metric}) in {result.elapsed:.3f} s: "
           f"Gamma {stats['Gamma'].get('min', float('nan')):.4g}..."
           f"{stats['Gamma'].get('max', float('nan')):.4g}, undefined "
@@ -95,9 +104,11 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
           f"{100 * stats['Gamma']['singular_fraction']:.2f}%")
     if result.closed_form:
         cf = result.closed_form
+        rel = cf["grid_max_rel_error"]
         print(f"closed form: det Gamma = {cf['det_gamma']}; det A = {cf['det_A']}; "
               f"singular set: {cf['singular_set']}; undefined where {cf['undefined_set']}; "
-              f"max rel. difference to the numeric map {cf['grid_max_rel_error']:.2e}")
+              "max rel. difference to the numeric map "
+              f"{'n/a' if rel is None else format(rel, '.2e')}")
     for kind, path in files.items():
         print(f"{kind}: {path}")
     return 0
@@ -105,38 +116,53 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
 
 def _mount(args, platform, envelope, xr, yr, out, command) -> int:
     from ioext_pin.gamma.mounting import default_study_axes, mount_study
+    from ioext_pin.gamma.pages import save_mount
 
-    dx, dy, drx, dry = default_study_axes(platform)
-    study = mount_study(platform, args.x or dx, args.y or dy, x_range=xr or drx,
-                        y_range=yr or dry, res=121 if args.res is None else args.res,
+    x, y, file_xr, file_yr = default_study_axes(platform, args.x, args.y)
+    study = mount_study(platform, x, y, x_range=xr or file_xr,
+                        y_range=yr or file_yr, res=121 if args.res is None else args.res,
                         samples=args.samples, seed=args.seed, envelope=envelope, aux=args.aux,
                         worst_case=not args.no_worst_case, command=command)
-    files = study.save(out)
+    files = save_mount(study, out)
+    from ioext_pin.gamma.mounting import FLAT_RTOL
+
     best, nominal = study.best, study.nominal
     print(f"mounting study {study.y.name} vs {study.x.name} ({study.xs.size}x{study.ys.size}, "
           f"{study.samples} envelope states, seed {study.seed}) in {study.elapsed:.2f} s: "
           f"Condition 2 fails on {100 * study.fails.mean():.2f}% of the grid")
     print(f"platform file mounting {nominal['params']}: worst sigma_min "
-          f"{nominal['worst_sigma_min']:.4g}")
-    print(f"best mounting {best['params']}: worst sigma_min {best['worst_sigma_min']:.4g}, "
-          f"axes {best['axes']}")
+          f"{_number(nominal['worst_sigma_min'])}")
+    if best is None:
+        print(f"no effect: worst sigma_min does not depend on {study.x.name} and {study.y.name} "
+              f"(flat to rounding, relative spread <= {FLAT_RTOL:g}); no best mounting")
+    else:
+        print(f"best mounting {best['params']}: worst sigma_min "
+              f"{_number(best['worst_sigma_min'])}, axes {best['axes']}")
     for label, entry in study.named.items():
         print(f"{label}: {'Condition 2 FAILS' if entry['fails'] else 'holds'} "
-              f"(worst sigma_min {entry['worst_sigma_min']:.3g})")
+              f"(worst sigma_min {_number(entry['worst_sigma_min'])})")
     for kind, path in files.items():
         print(f"{kind}: {path}")
     return 0
 
 
+def _number(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.4g}"
+
+
 def _argv(args: argparse.Namespace) -> list[str]:
-    """A command line equivalent to ``args`` (for the reports' regenerate line)."""
+    """The command line that reproduces ``args`` (the reports' "regenerate" line): every option
+    that changes a result, defaults included, so that it survives a change of defaults."""
     argv = [args.platform] if args.platform else []
-    for flag in ("x", "y", "range_x", "range_y", "res", "metric", "envelope", "out"):
+    for flag in ("x", "y", "range_x", "range_y", "res", "metric", "envelope", "aux", "seed",
+                 "out"):
         value = getattr(args, flag)
-        if value is not None:
-            argv += [f"--{flag.replace('_', '-')}", str(value)]
+        if value is not None:  # --flag=value: values such as -1:1 must not read as options
+            argv.append(f"--{flag.replace('_', '-')}={value}")
     if args.fix:
         argv += ["--fix", *args.fix]
+    if args.no_worst_case:
+        argv.append("--no-worst-case")
     if args.mount:
-        argv += ["--mount", "--samples", str(args.samples), "--seed", str(args.seed)]
+        argv += ["--mount", f"--samples={args.samples}"]
     return argv

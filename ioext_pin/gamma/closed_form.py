@@ -31,14 +31,14 @@ import numpy as np
 import sympy as sp
 
 from ioext_pin.errors import ConfigError, PlatformError
+from ioext_pin.platforms.model import Platform
+from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 
-__all__ = ["ClosedForm", "derive", "summary", "evaluate", "STATE_NAMES"]
+__all__ = ["ClosedForm", "derive", "summary", "evaluate", "applies", "axis_factor"]
 
-STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz",
-               "f3", "df3", "f1", "f2", "df1", "df2")
-_OUTPUTS = (("vx", 3), ("vy", 3), ("vz", 3), ("psi", 2), ("phi", 2), ("theta", 2))
+_OUTPUTS = tuple(zip(OUTPUT_NAMES, (3, 3, 3, 2, 2, 2)))
 _MAX_DENOMINATOR = 10**12
-_VERSION = 1  # bump when the derivation changes (invalidates the on-disk cache)
+_VERSION = 2  # bump when the derivation changes (invalidates the on-disk cache)
 
 
 def _exact(value: float) -> sp.Rational:
@@ -114,8 +114,16 @@ class ClosedForm:
         A = np.array(self._numeric["A"](x), float)
         return np.hstack([D[:, :4] @ np.linalg.inv(A), D[:, 4:]])
 
+    @property
+    def identically_singular(self) -> bool:
+        """det Γ ≡ 0: Γ is singular at every state (structurally singular)."""
+        return self.det_gamma == 0
+
     def singular_set(self) -> str:
-        """The set where Γ is singular, as a formula (``"empty"`` when there is none)."""
+        """The set where Γ is singular, as a formula (``"empty"`` when there is none,
+        ``"everywhere"`` when det Γ ≡ 0)."""
+        if self.identically_singular:
+            return "everywhere (det Gamma = 0 identically)"
         return _zero_set(self.singular_factors)
 
     def undefined_set(self) -> str:
@@ -132,6 +140,7 @@ class ClosedForm:
             "det_A_latex": sp.latex(self.det_A),
             "singular_set": self.singular_set(),
             "undefined_set": self.undefined_set(),
+            "identically_singular": self.identically_singular,
         }
 
 
@@ -240,16 +249,31 @@ def _derive_cached(name: str, params: tuple) -> ClosedForm:
         D=D.applyfunc(restore), A=A.applyfunc(restore))
 
 
-def _parameters(platform: Any) -> tuple:
+def applies(platform: Platform, state_names: tuple[str, ...] = STATE_NAMES) -> bool:
+    """The derivation covers two auxiliary rotors, outputs ``(phi, theta)`` and the 18 states."""
+    return (len(platform.auxiliary_rotors) == 2 and
+            tuple(platform.auxiliary_outputs) == OUTPUT_NAMES[4:] and
+            tuple(state_names) == STATE_NAMES)
+
+
+def axis_factor(platform: Platform) -> float:
+    """``e3 · (a1 × a2)`` of the two auxiliary rotors' force per unit thrust (body frame):
+    ``det Γ = e3 · (a1 × a2) / (f3² cos φ)`` (the mounting law)."""
+    W = np.asarray(platform.auxiliary_wrench, float)
+    return float(np.cross(W[:3, 0], W[:3, 1])[2])
+
+
+def _parameters(platform: Platform) -> tuple:
     wrench = np.asarray(platform.auxiliary_wrench, float)
-    if wrench.shape != (6, 2):
-        raise PlatformError(platform.platform_file, "Quad-IO closed forms need 2 auxiliary "
-                            f"rotors, found {wrench.shape[1]}")
+    if not applies(platform):
+        raise PlatformError(platform.platform_file, "the Quad-IO closed forms need 2 auxiliary "
+                            f"rotors and the outputs (phi, theta), found {wrench.shape[1]} rotors "
+                            f"and outputs {tuple(platform.auxiliary_outputs)}")
     return (float(platform.mass), tuple(np.asarray(platform.inertia, float).ravel()),
             float(platform.gravity), tuple(wrench.ravel()))
 
 
-def derive(platform: Any) -> ClosedForm:
+def derive(platform: Platform) -> ClosedForm:
     """Closed forms for a :class:`ioext_pin.platforms.model.Platform` (nominal model, CoM at the origin).
 
     Uses the platform's mass (kg), inertia about the CoM (kg m^2, body axes), gravity (m/s^2)
@@ -259,7 +283,7 @@ def derive(platform: Any) -> ClosedForm:
     return _derive_cached(str(platform.name), _parameters(platform))
 
 
-def summary(platform: Any) -> dict[str, str]:
+def summary(platform: Platform) -> dict[str, Any]:
     """:meth:`ClosedForm.to_dict` of ``derive(platform)``, cached on disk by parameter hash.
 
     The derivation takes seconds; the JSON is kept under :func:`ioext_pin.codegen.cache_directory`
@@ -277,6 +301,12 @@ def summary(platform: Any) -> dict[str, str]:
     except (OSError, ValueError):
         pass
     data = derive(platform).to_dict()
+    if data["identically_singular"]:
+        a1, a2 = ((np.round(platform.auxiliary_wrench[:3, i], 6) + 0.0).tolist() for i in (0, 1))
+        data["structural_reason"] = (
+            f"det Gamma = e3.(a1 x a2) / (f3^2 cos(phi)) and e3.(a1 x a2) = "
+            f"{axis_factor(platform) + 0.0:.3g} for the auxiliary thrust axes a1 = {a1}, a2 = {a2}: "
+            "they and body z are coplanar, so Gamma is singular at every state")
     tmp = path.with_name(f".{path.name}.{os.getpid()}")
     tmp.write_text(json.dumps(data, indent=1))
     os.replace(tmp, path)

@@ -6,39 +6,43 @@ values). Both matrices are evaluated on an N x N grid by the compiled batch kern
 
 - *undefined* where the matrix has a non-finite entry (Γ needs ``A^-1``; both need
   ``cos(theta) != 0``), and
-- *singular* where ``sigma_min <= SINGULAR_RTOL * sigma_max`` (numerically rank deficient).
+- *singular* where ``sigma_min <= SINGULAR_RTOL * sigma_max`` (numerically rank deficient;
+  the one definition of :mod:`ioext_pin.engine.conditioning`).
 
-Results: :class:`MapResult` with :meth:`~MapResult.save` writing a PNG heatmap (log colour scale
-when the values span more than a decade; undefined points grey, singular points red, the
-envelope box dashed, the closed-form singular/undefined sets drawn as lines), the raw grid (NPZ)
-and a short HTML report.
+A map on which every defined point is singular reports Γ as **singular everywhere**
+(:attr:`MapResult.everywhere_singular`), with the reason from the closed form when there is one
+(for two auxiliary rotors ``det Γ = e3·(a1 × a2) / (f3² cos φ)``, so both thrust axes and body z
+coplanar make Γ structurally singular); ``ioext map`` exits 1 then.
+
+Results: :class:`MapResult` (data) and :func:`map_statistics`; pictures and pages (PNG heatmap,
+NPZ, HTML) are written by :func:`ioext_pin.gamma.pages.save_map`.
 """
 
 from __future__ import annotations
 
-import html
-import json
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
+from ioext_pin.platforms.model import Platform
 
-__all__ = ["METRICS", "SINGULAR_RTOL", "MapResult", "hover_state", "compute_map", "parse_range",
-           "default_range", "parse_fixed"]
+__all__ = ["METRICS", "SINGULAR_RTOL", "ANGLES", "MapResult", "map_statistics", "hover_state",
+           "compute_map", "parse_range", "default_range", "parse_fixed"]
 
 #: metric name -> label for plots
 METRICS = {"sigma_min": "sigma_min", "cond": "condition number", "det": "|det|"}
-#: relative singular-value threshold below which a matrix counts as singular
-SINGULAR_RTOL = 1e-10
-_ANGLES = ("phi", "theta", "psi")
+#: state coordinates in rad (full circle by default)
+ANGLES = ("phi", "theta", "psi")
 
 
-def hover_state(problem: Any) -> np.ndarray:
+def hover_state(problem: IOExtProblem) -> np.ndarray:
     """Hover: every state 0 except the collective thrust ``f3 = m g`` (N)."""
     x = np.zeros(len(problem.state_names))
     if "f3" in problem.state_names and problem.weight is not None:
@@ -58,10 +62,10 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
     return lo, hi
 
 
-def default_range(problem: Any, name: str, envelope: Any) -> tuple[float, float]:
+def default_range(problem: IOExtProblem, name: str, envelope: Envelope) -> tuple[float, float]:
     """The envelope's range of ``name``; the full circle [-pi, pi] for attitude angles, so that
     their singular sets (``cos = 0``) are on the map."""
-    if name in _ANGLES:
+    if name in ANGLES:
         return -np.pi, np.pi
     lo, hi = envelope.bounds(problem)
     i = problem.state_names.index(name)
@@ -104,30 +108,25 @@ class MapResult:
     closed_form: dict[str, Any] | None = None
     elapsed: float = 0.0
     command: str = ""
-    files: dict[str, Path] = field(default_factory=dict)
 
     @property
     def stem(self) -> str:
         return f"gamma_{self.x_name}_{self.y_name}"
 
-    def stats(self) -> dict[str, Any]:
-        """Extremes of the maps, the worst grid point, and undefined/singular fractions."""
-        out: dict[str, Any] = {}
-        for label, values, singular in (("Gamma", self.gamma, self.gamma_singular),
-                                        ("A", self.internal_A, self.A_singular)):
-            finite = np.isfinite(values)
-            entry: dict[str, Any] = {
-                "undefined_fraction": float(1 - finite.mean()),
-                "singular_fraction": float(singular.mean()),
-            }
-            if finite.any():
-                worst = np.nanargmax(values) if self.metric == "cond" else np.nanargmin(values)
-                j, i = np.unravel_index(worst, values.shape)
-                entry.update(min=float(np.nanmin(values)), max=float(np.nanmax(values)),
-                             worst={self.x_name: float(self.xs[i]), self.y_name: float(self.ys[j]),
-                                    "value": float(values[j, i])})
-            out[label] = entry
-        return out
+    @property
+    def everywhere_singular(self) -> bool:
+        """Γ is singular at every defined grid point (and defined somewhere)."""
+        defined = np.isfinite(self.gamma_det) | self.gamma_singular
+        return bool(defined.any() and self.gamma_singular[defined].all())
+
+    @property
+    def singular_reason(self) -> str | None:
+        """Why Γ is singular everywhere (closed form's reason when known), or None."""
+        if not self.everywhere_singular:
+            return None
+        cf = self.closed_form or {}
+        return cf.get("structural_reason") or (
+            f"sigma_min(Gamma) <= {SINGULAR_RTOL:g} sigma_max at every defined point of the map")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no arrays)."""
@@ -137,168 +136,40 @@ class MapResult:
                 "range_x": [float(self.xs[0]), float(self.xs[-1])],
                 "range_y": [float(self.ys[0]), float(self.ys[-1])],
                 "resolution": [int(self.xs.size), int(self.ys.size)], "fixed": fixed,
-                "singular_rtol": SINGULAR_RTOL, "stats": self.stats(),
+                "singular_rtol": SINGULAR_RTOL, "stats": map_statistics(self),
+                "everywhere_singular": self.everywhere_singular,
+                "singular_reason": self.singular_reason,
                 "closed_form": self.closed_form, "elapsed_s": self.elapsed,
                 "description": self.description, "command": self.command}
 
-    def save(self, out_dir: str | Path) -> dict[str, Path]:
-        """Write ``<stem>.png``, ``<stem>.npz``, ``<stem>.html`` (and ``closed_form.json`` when
-        a closed form is attached) into ``out_dir``; returns the paths."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        files = {"png": out / f"{self.stem}.png", "npz": out / f"{self.stem}.npz",
-                 "html": out / f"{self.stem}.html"}
-        np.savez_compressed(
-            files["npz"], xs=self.xs, ys=self.ys, x_name=self.x_name, y_name=self.y_name,
-            metric=self.metric, gamma=self.gamma, internal_A=self.internal_A,
-            gamma_det=self.gamma_det, gamma_singular=self.gamma_singular,
-            A_singular=self.A_singular, base_state=self.base_state,
-            state_names=np.array(self.state_names), summary=json.dumps(self.to_dict()))
-        self.plot(files["png"])
-        if self.closed_form is not None:
-            files["closed_form"] = out / "closed_form.json"
-            files["closed_form"].write_text(json.dumps(self.closed_form, indent=1))
-        files["html"].write_text(self._html(files))
-        self.files = files
-        return files
 
-    # -- rendering ------------------------------------------------------------------------
-    def plot(self, path: str | Path) -> None:
-        """Two heatmaps side by side (Γ and the internal A) into a PNG."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        from matplotlib.patches import Patch, Rectangle
-
-        fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
-        extent = (self.xs[0], self.xs[-1], self.ys[0], self.ys[-1])
-        for ax, label, values, singular in (
-                (axes[0], "Γ", self.gamma, self.gamma_singular),
-                (axes[1], "internal A", self.internal_A, self.A_singular)):
-            image = ax.imshow(values, origin="lower", extent=extent, aspect="auto",
-                              norm=_norm(values), cmap=_cmap(self.metric), interpolation="nearest")
-            fig.colorbar(image, ax=ax, label=f"{METRICS[self.metric]} of {label}")
-            ax.imshow(np.where(singular, 1.0, np.nan), origin="lower", extent=extent,
-                      aspect="auto", cmap=_solid("red"), vmin=0, vmax=1, interpolation="nearest")
-            if self.envelope_box is not None:
-                (x0, x1), (y0, y1) = self.envelope_box
-                ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--",
-                                       lw=1.2, ec="white"))
-            self._closed_form_lines(ax, label)
-            ax.set_xlabel(_axis_label(self.x_name))
-            ax.set_ylabel(_axis_label(self.y_name))
-            ax.set_title(f"{METRICS[self.metric]} of {label}")
-            ax.set_facecolor("0.6")
-        handles = [Patch(color="0.6", label="undefined"), Patch(color="red", label="singular"),
-                   Patch(fill=False, ls="--", ec="k", label="envelope")]
-        fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False,
-                   bbox_to_anchor=(0.5, -0.06))
-        fig.suptitle(f"{self.description}: {self.y_name} vs {self.x_name}, "
-                     f"{self.xs.size}x{self.ys.size} grid")
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-
-    def _closed_form_lines(self, ax: Any, label: str) -> None:
-        """Zero sets of the closed-form factors (only those depending on the two coordinates)."""
-        if not self.closed_form:
-            return
-        from ioext_pin.gamma import closed_form as cf
-
-        key = "gamma_factors" if label == "Γ" else "A_factors"
-        X, Y = np.meshgrid(self.xs, self.ys)
-        states = np.repeat(self.base_state[None], X.size, axis=0)
-        states[:, self.state_names.index(self.x_name)] = X.ravel()
-        states[:, self.state_names.index(self.y_name)] = Y.ravel()
-        for factor in self.closed_form.get(key, []):
-            values = cf.evaluate(factor, states).reshape(X.shape)
-            if np.nanmin(values) < 0 < np.nanmax(values) or np.any(values == 0):
-                ax.contour(X, Y, values, levels=[0.0], colors="black", linewidths=1.0,
-                           linestyles=":")
-
-    def _html(self, files: Mapping[str, Path]) -> str:
-        d = self.to_dict()
-        rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
-                       for k, v in (("swept", f"{self.x_name} x {self.y_name}"),
-                                    ("range x", d["range_x"]), ("range y", d["range_y"]),
-                                    ("resolution", d["resolution"]), ("metric", self.metric),
-                                    ("fixed states", d["fixed"]),
-                                    ("evaluation time", f"{self.elapsed:.3f} s")))
-        stats = "".join(
-            f"<tr><td>{k}</td><td>{v.get('min', 'n/a')}</td><td>{v.get('max', 'n/a')}</td>"
-            f"<td>{html.escape(str(v.get('worst', 'n/a')))}</td>"
-            f"<td>{v['undefined_fraction']:.4f}</td><td>{v['singular_fraction']:.4f}</td></tr>"
-            for k, v in d["stats"].items())
-        closed = ""
-        if self.closed_form:
-            c = self.closed_form
-            closed = (
-                "<h2>Closed form (sympy, independent derivation)</h2><ul>"
-                f"<li>det Γ = <code>{html.escape(c['det_gamma'])}</code></li>"
-                f"<li>det A = <code>{html.escape(c['det_A'])}</code></li>"
-                f"<li>Γ singular where: <code>{html.escape(c['singular_set'])}</code></li>"
-                f"<li>Γ undefined where: <code>{html.escape(c['undefined_set'])}</code></li>"
-                f"<li>check on this grid: max relative difference between the closed-form det Γ"
-                f" and the compiled numeric det Γ = <b>{c.get('grid_max_rel_error', 'n/a')}</b>"
-                f" over {c.get('grid_points_compared', 0)} defined points</li></ul>")
-        return (
-            "<!doctype html><html><head><meta charset='utf-8'>"
-            f"<title>Singularity map {html.escape(self.stem)}</title>"
-            "<style>body{font-family:sans-serif;max-width:1100px;margin:1em auto}"
-            "td,th{border:1px solid #ccc;padding:2px 6px}table{border-collapse:collapse}</style>"
-            f"</head><body><h1>Singularity map: {html.escape(self.y_name)} vs "
-            f"{html.escape(self.x_name)}</h1><p>{html.escape(self.description)}</p>"
-            f"<p>Regenerate: <code>{html.escape(self.command)}</code></p>"
-            f"<img src='{files['png'].name}' style='max-width:100%'>"
-            f"<h2>Settings</h2><table>{rows}</table>"
-            "<h2>Results</h2><table><tr><th>matrix</th><th>min</th><th>max</th><th>worst point"
-            "</th><th>undefined</th><th>singular</th></tr>" + stats + "</table>" + closed +
-            f"<p>Raw grid: <a href='{files['npz'].name}'>{files['npz'].name}</a> (keys xs, ys, "
-            "gamma, internal_A, gamma_det, gamma_singular, A_singular, base_state).</p>"
-            "<p>Undefined: the matrix has a non-finite entry (Γ needs A<sup>-1</sup>). Singular: "
-            f"σ<sub>min</sub> ≤ {SINGULAR_RTOL:g} σ<sub>max</sub>.</p></body></html>")
+def map_statistics(result: MapResult) -> dict[str, Any]:
+    """Extremes of the maps, the worst grid point, and undefined/singular fractions."""
+    out: dict[str, Any] = {}
+    for label, values, singular in (("Gamma", result.gamma, result.gamma_singular),
+                                    ("A", result.internal_A, result.A_singular)):
+        finite = np.isfinite(values)
+        entry: dict[str, Any] = {
+            "undefined_fraction": float(1 - finite.mean()),
+            "singular_fraction": float(singular.mean()),
+        }
+        if finite.any():
+            pick = np.nanargmax if result.metric == "cond" else np.nanargmin
+            j, i = np.unravel_index(pick(np.where(finite, values, np.nan)), values.shape)
+            entry.update(min=float(values[finite].min()), max=float(values[finite].max()),
+                         worst={result.x_name: float(result.xs[i]),
+                                result.y_name: float(result.ys[j]),
+                                "value": float(values[j, i])})
+        out[label] = entry
+    return out
 
 
-def _axis_label(name: str) -> str:
-    return f"{name} [rad]" if name in _ANGLES else name
-
-
-def _cmap(metric: str) -> Any:
-    import matplotlib
-
-    name = "viridis" if metric != "cond" else "viridis_r"
-    return matplotlib.colormaps[name].with_extremes(bad="0.6")
-
-
-def _solid(color: str) -> Any:
-    from matplotlib.colors import ListedColormap
-
-    return ListedColormap([color]).with_extremes(bad=(0.0, 0.0, 0.0, 0.0))
-
-
-def _norm(values: np.ndarray) -> Any:
-    """Log scale when the positive finite values span more than a decade, else linear."""
-    from matplotlib.colors import LogNorm, Normalize
-
-    v = values[np.isfinite(values) & (values > 0)]
-    if v.size == 0:
-        return Normalize(0.0, 1.0)
-    lo, hi = float(v.min()), float(v.max())
-    if hi > 10 * lo:
-        return LogNorm(lo, hi)
-    return Normalize(lo, hi if hi > lo else lo + 1.0)
-
-
-def _singular_mask(smin: np.ndarray, smax: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(smin) & (smin <= SINGULAR_RTOL * smax)
-
-
-def compute_map(problem: Any, x_name: str, y_name: str, *,
+def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
                 x_range: tuple[float, float] | None = None,
                 y_range: tuple[float, float] | None = None, res: int = 400,
                 metric: str = "sigma_min", fix: Mapping[str, float] | None = None,
-                envelope: Any = None, platform: Any = None, command: str = "") -> MapResult:
+                envelope: Envelope | None = None, platform: Platform | None = None,
+                command: str = "") -> MapResult:
     """Evaluate the map.
 
     Parameters
@@ -356,8 +227,7 @@ def compute_map(problem: Any, x_name: str, y_name: str, *,
         if metric == "sigma_min":
             return smin
         if metric == "cond":
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return np.where(smin == 0, np.inf, smax / smin)
+            return condition_number(smin, smax)
         return np.abs(det)
 
     box = None
@@ -367,19 +237,27 @@ def compute_map(problem: Any, x_name: str, y_name: str, *,
     result = MapResult(
         x_name=x_name, y_name=y_name, xs=xs, ys=ys, metric=metric,
         gamma=pick(g_min, g_max, g_det), internal_A=pick(a_min, a_max, a_det), gamma_det=g_det,
-        gamma_singular=_singular_mask(g_min, g_max), A_singular=_singular_mask(a_min, a_max),
+        gamma_singular=singular_mask(g_min, g_max), A_singular=singular_mask(a_min, a_max),
         base_state=x0, state_names=names, description=getattr(problem, "description", ""),
         envelope_box=box, elapsed=elapsed, command=command)
-    if platform is not None and len(names) == 18:
+    from ioext_pin.gamma import closed_form as cf
+
+    if platform is not None and cf.applies(platform, names):
         result.closed_form = _closed_form_check(platform, result)
     return result
 
 
-def _closed_form_check(platform: Any, result: MapResult) -> dict[str, Any]:
-    """The closed forms plus their agreement with the numeric det Γ on this grid."""
+def _closed_form_check(platform: Platform, result: MapResult) -> dict[str, Any]:
+    """The closed forms plus their agreement with the numeric det Γ on this grid.
+
+    Relative difference where the closed form is nonzero; where it is exactly zero (a singular
+    set, or everywhere when Γ is structurally singular) the numeric ``|det Γ|`` relative to the
+    product of the singular-value bound ``sigma_max^p`` (rounding: ~1e-16), reported separately.
+    """
     import sympy as sp
 
     from ioext_pin.gamma import closed_form as cf
+    from ioext_pin.platforms.quadrotor import STATE_NAMES
 
     data = dict(cf.summary(platform))
     X, Y = np.meshgrid(result.xs, result.ys)
@@ -388,12 +266,18 @@ def _closed_form_check(platform: Any, result: MapResult) -> dict[str, Any]:
     states[:, result.state_names.index(result.y_name)] = Y.ravel()
     closed = cf.evaluate(data["det_gamma"], states).reshape(X.shape)
     ok = np.isfinite(closed) & np.isfinite(result.gamma_det)
-    rel = np.abs(result.gamma_det[ok] - closed[ok]) / np.maximum(np.abs(closed[ok]), 1e-300)
+    nonzero, zero = ok & (closed != 0.0), ok & (closed == 0.0)
+    rel = np.abs(result.gamma_det[nonzero] - closed[nonzero]) / np.abs(closed[nonzero])
     data["grid_max_rel_error"] = float(rel.max()) if rel.size else None
     data["grid_points_compared"] = int(ok.sum())
+    data["grid_points_where_zero"] = int(zero.sum())
+    if zero.any():
+        kernel_scale = np.abs(result.gamma_det[nonzero]).max() if nonzero.any() else None
+        data["grid_max_abs_det_where_zero"] = float(np.abs(result.gamma_det[zero]).max())
+        data["grid_det_scale"] = None if kernel_scale is None else float(kernel_scale)
 
     def factors(key: str) -> list[str]:
-        expr = sp.sympify(data[key], locals={n: sp.Symbol(n, real=True) for n in cf.STATE_NAMES})
+        expr = sp.sympify(data[key], locals={n: sp.Symbol(n, real=True) for n in STATE_NAMES})
         num, den = sp.fraction(sp.together(expr))
         return [sp.sstr(f) for part in (num, den) for f, _ in sp.factor_list(part)[1]
                 if f.free_symbols]

@@ -73,7 +73,7 @@ from ioext_pin.platforms.model import AUXILIARY_OUTPUTS, Platform, load_platform
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 
 __all__ = ["QuadrotorProblem", "load_problem", "build_problem", "build_system", "state_names",
-           "aux_channel_names", "input_weights", "default_envelope", "output_expression", "AUX_KINDS",
+           "aux_channel_names", "input_weights", "default_envelope", "wrench_state_names", "output_expression", "AUX_KINDS",
            "PLANT_STATES", "PRIMARY_OUTPUTS", "REFERENCE_NAMES", "STATE_NAMES", "OUTPUT_NAMES",
            "INPUT_NAMES"]
 
@@ -158,16 +158,27 @@ def default_envelope(platform: Platform) -> Envelope:
     return Envelope(ranges, shipped.source)
 
 
-def build_system(platform: Platform, *, aux: str = "double_integrator") -> CompactSystem:
+def wrench_state_names(k: int) -> tuple[str, ...]:
+    """Names of the auxiliary wrench entries as constant states (column-major, one column of
+    ``[force; torque]`` per rotor): ``Wfx_1, Wfy_1, Wfz_1, Wtx_1, Wty_1, Wtz_1, Wfx_2, ...``."""
+    return tuple(f"W{q}_{c + 1}" for c in range(k) for q in ("fx", "fy", "fz", "tx", "ty", "tz"))
+
+
+def build_system(platform: Platform, *, aux: str = "double_integrator",
+                 wrench_as_states: bool = False) -> CompactSystem:
     """The compact Quad-IO system of a :class:`ioext_pin.platforms.model.Platform`.
 
     Nominal model: the CoM is taken at the body origin (``platform.com`` is the true plant's
     business); mass, inertia about the CoM, gravity, the auxiliary wrench and the declared
     auxiliary outputs come from the platform.
+
+    ``wrench_as_states``: the auxiliary wrench per unit thrust ``W`` (6 x k) is a parameter of the
+    model instead of the platform's numbers: ``6 k`` constant states (zero derivative,
+    :func:`wrench_state_names`) placed right after the 12 plant states, so one build gives Γ of
+    every mounting (:mod:`ioext_pin.gamma.mounting`).
     """
     order = _check_aux(aux)
-    W = np.asarray(platform.auxiliary_wrench, float)
-    k = W.shape[1]
+    k = len(platform.auxiliary_rotors)
     if k == 0:
         raise PlatformError(platform.platform_file, "no [[auxiliary_rotors]]: an input-output "
                             "extension needs at least one auxiliary rotor")
@@ -175,21 +186,26 @@ def build_system(platform: Platform, *, aux: str = "double_integrator") -> Compa
     if not outputs:
         raise PlatformError(platform.platform_file, "no auxiliary outputs: declare [outputs] "
                             "auxiliary = [...]")
-    z = ca.SX.sym("z", 12)
+    n_w = 6 * k if wrench_as_states else 0
+    zw = ca.SX.sym("z", 12 + n_w)
+    z = zw[:12]
+    W = (ca.reshape(zw[12:], 6, k) if wrench_as_states
+         else ca.DM(np.asarray(platform.auxiliary_wrench, float)))
     c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", k)
     rpy, omega = z[6:9], z[9:12]
-    force = ca.vertcat(0, 0, c1[0]) + ca.mtimes(ca.DM(W[:3]), c2)
-    torque = c1[1:4] + ca.mtimes(ca.DM(W[3:]), c2)
+    force = ca.vertcat(0, 0, c1[0]) + ca.mtimes(W[:3, :], c2)
+    torque = c1[1:4] + ca.mtimes(W[3:, :], c2)
     acc, omega_dot = newton_euler(float(platform.mass), ca.DM.zeros(3),
                                   ca.DM(np.asarray(platform.inertia, float)),
                                   float(platform.gravity), rotation_rpy(rpy), omega, force, torque)
-    zdot = ca.vertcat(z[3:6], acc, euler_rates(rpy, omega), omega_dot)
-    plant = Plant.from_dynamics(z, c1, c2, zdot, ca.vertcat(z[3:6], z[8]), PLANT_STATES,
+    zdot = ca.vertcat(z[3:6], acc, euler_rates(rpy, omega), omega_dot, ca.SX.zeros(n_w))
+    plant = Plant.from_dynamics(zw, c1, c2, zdot, ca.vertcat(z[3:6], z[8]),
+                                PLANT_STATES + (wrench_state_names(k) if n_w else ()),
                                 PRIMARY_OUTPUTS)
     primary = Actuation.integrator_chains(("f3", "tau_x", "tau_y", "tau_z"), (2, 0, 0, 0))
     auxiliary = Actuation.integrator_chains(aux_channel_names(k), (order,) * k)
     h2 = ca.vertcat(*[output_expression(name, z, platform.tip) for name in outputs])
-    aux_output = AuxiliaryOutput.from_expression(z, h2, outputs)
+    aux_output = AuxiliaryOutput.from_expression(zw, h2, outputs)
     return compose(plant, primary, auxiliary, aux_output, rho1=(3, 3, 3, 2),
                    reference_names=REFERENCE_NAMES, name=f"{platform.name} (aux: {aux})")
 
@@ -205,8 +221,9 @@ class QuadrotorProblem(IOExtProblem):
     auxiliary_rotor_names : the platform file's names of those rotors, in the same order.
     """
 
-    def __init__(self, platform: Platform, *, aux: str = "double_integrator") -> None:
-        system = build_system(platform, aux=aux)
+    def __init__(self, platform: Platform, *, aux: str = "double_integrator",
+                 wrench_as_states: bool = False) -> None:
+        system = build_system(platform, aux=aux, wrench_as_states=wrench_as_states)
         k = len(platform.auxiliary_rotors)
         self.platform = platform
         self.aux = aux
@@ -222,9 +239,11 @@ class QuadrotorProblem(IOExtProblem):
                                          zip(system.input_names[4:], self.auxiliary_rotor_names)))
 
 
-def build_problem(platform: Platform, *, aux: str = "double_integrator") -> QuadrotorProblem:
-    """Quad-IO problem of an already loaded platform (e.g. one ``with_mismatch`` applied)."""
-    return QuadrotorProblem(platform, aux=aux)
+def build_problem(platform: Platform, *, aux: str = "double_integrator",
+                  wrench_as_states: bool = False) -> QuadrotorProblem:
+    """Quad-IO problem of an already loaded platform (e.g. one ``with_mismatch`` applied);
+    ``wrench_as_states`` as in :func:`build_system`."""
+    return QuadrotorProblem(platform, aux=aux, wrench_as_states=wrench_as_states)
 
 
 def load_problem(path: str | Path | None = None, *,

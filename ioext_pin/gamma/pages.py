@@ -1,0 +1,316 @@
+"""Pictures and pages of the Γ analyses: singularity maps and the mounting study.
+
+:func:`save_map` writes ``<stem>.png`` (Γ and the internal A side by side: log colour scale when
+the values span more than a decade, constant colour when they are flat to rounding, undefined
+points grey, singular points red, the envelope box dashed, the closed-form zero sets dotted),
+``<stem>.npz`` (the raw grid), ``<stem>.html`` and ``closed_form.json``. :func:`save_mount`
+writes ``mount.png/.npz/.json/.html``. The data come from :mod:`ioext_pin.gamma.maps` and
+:mod:`ioext_pin.gamma.mounting`; nothing here computes a result.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ioext_pin.engine.conditioning import SINGULAR_RTOL
+from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, map_statistics
+from ioext_pin.gamma.mounting import MountStudy, is_flat
+
+__all__ = ["save_map", "plot_map", "map_html", "save_mount", "plot_mount", "mount_html"]
+
+_STYLE = ("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto}"
+          "td,th{border:1px solid #ccc;padding:2px 6px}table{border-collapse:collapse}</style>")
+
+
+def _page(title: str, body: str) -> str:
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title>{_STYLE}</head><body>{body}</body></html>")
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _norm(values: np.ndarray) -> Any:
+    """Log scale when the positive finite values span more than a decade; a constant colour
+    (centred range) when they are flat to rounding; else linear."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return Normalize(0.0, 1.0)
+    if is_flat(v):
+        centre = float(np.median(v))
+        half = max(abs(centre), 1.0) * 0.5
+        return Normalize(centre - half, centre + half)
+    pos = v[v > 0]
+    if pos.size == v.size and pos.max() > 10 * pos.min():
+        return LogNorm(float(pos.min()), float(pos.max()))
+    return Normalize(float(v.min()), float(v.max()))
+
+
+def _flat_values(values: np.ndarray) -> np.ndarray:
+    """Values flat to rounding drawn as their median (no structure from noise)."""
+    v = values[np.isfinite(values)]
+    if v.size and is_flat(v):
+        return np.where(np.isfinite(values), float(np.median(v)), values)
+    return values
+
+
+def _solid(color: str) -> Any:
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap([color]).with_extremes(bad=(0.0, 0.0, 0.0, 0.0))
+
+
+def _viridis(reverse: bool = False) -> Any:
+    import matplotlib
+
+    return matplotlib.colormaps["viridis_r" if reverse else "viridis"].with_extremes(bad="0.6")
+
+
+def _axis_label(name: str) -> str:
+    return f"{name} [rad]" if name in ANGLES else name
+
+
+# -- singularity maps --------------------------------------------------------------------------
+def save_map(result: MapResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``<stem>.png``, ``<stem>.npz``, ``<stem>.html`` (and ``closed_form.json`` when a
+    closed form is attached) into ``out_dir``; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = result.stem
+    files = {"png": out / f"{stem}.png", "npz": out / f"{stem}.npz", "html": out / f"{stem}.html"}
+    np.savez_compressed(
+        files["npz"], xs=result.xs, ys=result.ys, x_name=result.x_name, y_name=result.y_name,
+        metric=result.metric, gamma=result.gamma, internal_A=result.internal_A,
+        gamma_det=result.gamma_det, gamma_singular=result.gamma_singular,
+        A_singular=result.A_singular, base_state=result.base_state,
+        state_names=np.array(result.state_names), summary=json.dumps(result.to_dict()))
+    plot_map(result, files["png"])
+    if result.closed_form is not None:
+        files["closed_form"] = out / "closed_form.json"
+        files["closed_form"].write_text(json.dumps(result.closed_form, indent=1))
+    files["html"].write_text(map_html(result, files))
+    return files
+
+
+def plot_map(result: MapResult, path: str | Path) -> None:
+    """Two heatmaps side by side (Γ and the internal A) into a PNG."""
+    plt = _pyplot()
+    from matplotlib.patches import Patch, Rectangle
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
+    extent = (result.xs[0], result.xs[-1], result.ys[0], result.ys[-1])
+    for ax, label, values, singular in (
+            (axes[0], "Γ", result.gamma, result.gamma_singular),
+            (axes[1], "internal A", result.internal_A, result.A_singular)):
+        image = ax.imshow(_flat_values(values), origin="lower", extent=extent, aspect="auto",
+                          norm=_norm(values), cmap=_viridis(result.metric == "cond"),
+                          interpolation="nearest")
+        fig.colorbar(image, ax=ax, label=f"{METRICS[result.metric]} of {label}")
+        ax.imshow(np.where(singular, 1.0, np.nan), origin="lower", extent=extent,
+                  aspect="auto", cmap=_solid("red"), vmin=0, vmax=1, interpolation="nearest")
+        if result.envelope_box is not None:
+            (x0, x1), (y0, y1) = result.envelope_box
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--",
+                                   lw=1.2, ec="white"))
+        _closed_form_lines(result, ax, "gamma_factors" if label == "Γ" else "A_factors")
+        ax.set_xlabel(_axis_label(result.x_name))
+        ax.set_ylabel(_axis_label(result.y_name))
+        title = f"{METRICS[result.metric]} of {label}"
+        if label == "Γ" and result.everywhere_singular:
+            title += ": singular everywhere"
+        ax.set_title(title)
+        ax.set_facecolor("0.6")
+    handles = [Patch(color="0.6", label="undefined"), Patch(color="red", label="singular"),
+               Patch(fill=False, ls="--", ec="k", label="envelope")]
+    fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False,
+               bbox_to_anchor=(0.5, -0.06))
+    fig.suptitle(f"{result.description}: {result.y_name} vs {result.x_name}, "
+                 f"{result.xs.size}x{result.ys.size} grid")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _closed_form_lines(result: MapResult, ax: Any, key: str) -> None:
+    """Zero sets of the closed-form factors (only those depending on the two coordinates)."""
+    if not result.closed_form:
+        return
+    from ioext_pin.gamma import closed_form as cf
+
+    X, Y = np.meshgrid(result.xs, result.ys)
+    states = np.repeat(result.base_state[None], X.size, axis=0)
+    states[:, result.state_names.index(result.x_name)] = X.ravel()
+    states[:, result.state_names.index(result.y_name)] = Y.ravel()
+    for factor in result.closed_form.get(key, []):
+        values = cf.evaluate(factor, states).reshape(X.shape)
+        if np.nanmin(values) < 0 < np.nanmax(values) or np.any(values == 0):
+            ax.contour(X, Y, values, levels=[0.0], colors="black", linewidths=1.0,
+                       linestyles=":")
+
+
+def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
+    """The map's HTML page (settings, statistics, closed form, links to the data)."""
+    d = result.to_dict()
+    rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
+                   for k, v in (("swept", f"{result.x_name} x {result.y_name}"),
+                                ("range x", d["range_x"]), ("range y", d["range_y"]),
+                                ("resolution", d["resolution"]), ("metric", result.metric),
+                                ("fixed states", d["fixed"]),
+                                ("evaluation time", f"{result.elapsed:.3f} s")))
+    stats = "".join(
+        f"<tr><td>{k}</td><td>{v.get('min', 'n/a')}</td><td>{v.get('max', 'n/a')}</td>"
+        f"<td>{html.escape(str(v.get('worst', 'n/a')))}</td>"
+        f"<td>{v['undefined_fraction']:.4f}</td><td>{v['singular_fraction']:.4f}</td></tr>"
+        for k, v in map_statistics(result).items())
+    verdict = ""
+    if result.everywhere_singular:
+        verdict = (f"<p><b>Γ is singular everywhere on this map</b>: "
+                   f"{html.escape(result.singular_reason or '')}</p>")
+    closed = ""
+    if result.closed_form:
+        c = result.closed_form
+        zero = ""
+        if c.get("grid_points_where_zero"):
+            zero = (f"; where the closed form is exactly 0 ({c['grid_points_where_zero']} points)"
+                    f" the numeric |det Γ| is at most {c['grid_max_abs_det_where_zero']:.3g}"
+                    f" (rounding; largest |det Γ| elsewhere: {c.get('grid_det_scale')})")
+        closed = (
+            "<h2>Closed form (sympy, independent derivation)</h2><ul>"
+            f"<li>det Γ = <code>{html.escape(c['det_gamma'])}</code></li>"
+            f"<li>det A = <code>{html.escape(c['det_A'])}</code></li>"
+            f"<li>Γ singular where: <code>{html.escape(c['singular_set'])}</code></li>"
+            f"<li>Γ undefined where: <code>{html.escape(c['undefined_set'])}</code></li>"
+            f"<li>check on this grid: max relative difference between the closed-form det Γ"
+            f" and the compiled numeric det Γ = <b>{c.get('grid_max_rel_error', 'n/a')}</b>"
+            f" where the closed form is nonzero{zero}; {c.get('grid_points_compared', 0)}"
+            " defined points</li></ul>")
+    body = (
+        f"<h1>Singularity map: {html.escape(result.y_name)} vs {html.escape(result.x_name)}</h1>"
+        f"<p>{html.escape(result.description)}</p>{verdict}"
+        f"<p>Regenerate: <code>{html.escape(result.command)}</code></p>"
+        f"<img src='{files['png'].name}' style='max-width:100%'>"
+        f"<h2>Settings</h2><table>{rows}</table>"
+        "<h2>Results</h2><table><tr><th>matrix</th><th>min</th><th>max</th><th>worst point"
+        "</th><th>undefined</th><th>singular</th></tr>" + stats + "</table>" + closed +
+        f"<p>Raw grid: <a href='{files['npz'].name}'>{files['npz'].name}</a> (keys xs, ys, "
+        "gamma, internal_A, gamma_det, gamma_singular, A_singular, base_state).</p>"
+        "<p>Undefined: the matrix has a non-finite entry (Γ needs A<sup>-1</sup>). Singular: "
+        f"σ<sub>min</sub> ≤ {SINGULAR_RTOL:g} σ<sub>max</sub>.</p>")
+    return _page(f"Singularity map {result.stem}", body)
+
+
+# -- mounting study ----------------------------------------------------------------------------
+def save_mount(study: MountStudy, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``mount.png``, ``mount.npz``, ``mount.json`` and ``mount.html``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {k: out / f"mount.{k}" for k in ("png", "npz", "json", "html")}
+    np.savez_compressed(files["npz"], xs=study.xs, ys=study.ys, x=study.x.name, y=study.y.name,
+                        hover_sigma_min=study.hover_sigma_min, hover_cond=study.hover_cond,
+                        worst_sigma_min=study.worst_sigma_min, worst_cond=study.worst_cond,
+                        axis_det=study.axis_det, fails=study.fails, undefined=study.undefined,
+                        summary=json.dumps(study.to_dict()))
+    files["json"].write_text(json.dumps(study.to_dict(), indent=1))
+    plot_mount(study, files["png"])
+    files["html"].write_text(mount_html(study, files))
+    return files
+
+
+def plot_mount(study: MountStudy, path: str | Path) -> None:
+    """Three panels: σ_min at hover, worst σ_min over the envelope, the closed form's factor."""
+    plt = _pyplot()
+    from matplotlib.patches import Patch
+
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5), constrained_layout=True)
+    extent = (study.xs[0], study.xs[-1], study.ys[0], study.ys[-1])
+    panels = ((study.hover_sigma_min, "σ_min(Γ) at hover"),
+              (study.worst_sigma_min, f"worst σ_min(Γ) over {study.samples} envelope states"),
+              (np.abs(study.axis_det), "|e3·(a1 × a2)| (closed-form factor of det Γ)"))
+    for ax, (values, title) in zip(axes, panels):
+        v = np.where(study.fails, np.nan, values)
+        flat = is_flat(v)
+        im = ax.imshow(_flat_values(v), origin="lower", extent=extent, aspect="auto",
+                       cmap=_viridis(), norm=_norm(v), interpolation="nearest")
+        fig.colorbar(im, ax=ax)
+        ax.imshow(np.where(study.fails, 1.0, np.nan), origin="lower", extent=extent,
+                  aspect="auto", cmap=_solid("red"), vmin=0, vmax=1, interpolation="nearest")
+        marks = [(study.nominal, "o", "platform file")]
+        if study.best is not None:
+            marks.append((study.best, "*", "best"))
+        for point, marker, label in marks:
+            px, py = point["params"][study.x.name], point["params"][study.y.name]
+            ax.plot(px, py, marker, ms=12, mfc="white", mec="black", label=label)
+        ax.set_xlabel(f"{study.x.name} [{study.x.unit}]")
+        ax.set_ylabel(f"{study.y.name} [{study.y.unit}]")
+        finite = v[np.isfinite(v)]
+        ax.set_title(title + (f"\nconstant {np.median(finite):.4g}: no effect" if flat and
+                              finite.size else ""))
+    axes[0].legend(handles=[*axes[0].get_legend_handles_labels()[0],
+                            Patch(color="red", label="Condition 2 fails")], loc="upper right",
+                   fontsize=8)
+    fig.suptitle("Auxiliary-rotor mounting study")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _number(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.4g}"
+
+
+def mount_html(study: MountStudy, files: Mapping[str, Path]) -> str:
+    """The mounting study's HTML page."""
+    def row(label: str, entry: Mapping[str, Any]) -> str:
+        return (f"<tr><td>{html.escape(label)}</td>"
+                f"<td>{html.escape(json.dumps(entry.get('params', {})))}</td>"
+                f"<td>{_number(entry['hover_sigma_min'])}</td>"
+                f"<td>{_number(entry['worst_sigma_min'])}</td>"
+                f"<td>{_number(entry['worst_cond'])}</td><td>{_number(entry['axis_det'])}</td>"
+                f"<td>{'fails' if entry['fails'] else 'holds'}</td></tr>")
+
+    rows = row("platform file", study.nominal)
+    if study.best is not None:
+        rows += row("best on grid", study.best)
+    rows += "".join(row(k, v) for k, v in study.named.items())
+    wc_html = ""
+    for label, entry in (("platform file", study.nominal), ("best", study.best)):
+        wc = (entry or {}).get("worst_case")
+        if wc:
+            state = json.dumps({k: round(v, 4) for k, v in wc["state"].items()})
+            wc_html += (f"<h2>Mounting '{label}': optimised worst case over the envelope</h2>"
+                        f"<p>{html.escape(wc['summary'])}</p><p>worst state: <code>"
+                        f"{html.escape(state)}</code></p>")
+    effect = ("<p><b>No effect</b>: the worst σ<sub>min</sub> is the same at every mounting of "
+              "the grid to rounding, so no mounting is better than another.</p>"
+              if study.flat else "")
+    body = (
+        "<h1>Where to mount the auxiliary rotors</h1>"
+        f"<p>Regenerate: <code>{html.escape(study.command)}</code></p>"
+        f"<img src='{files['png'].name}' style='max-width:100%'>{effect}"
+        f"<p>Swept {html.escape(study.x.name)} [{study.x.unit}] x {html.escape(study.y.name)} "
+        f"[{study.y.unit}] on a {study.xs.size}x{study.ys.size} grid; worst case over hover and "
+        f"{study.samples} envelope states (seed {study.seed}); Condition 2 fails on "
+        f"{100 * study.fails.mean():.2f}% of the grid (red). {study.elapsed:.2f} s.</p>"
+        "<p><b>Closed form</b> (two rotors): det Γ = e<sub>3</sub>·(a<sub>1</sub> × "
+        "a<sub>2</sub>) / (f<sub>3</sub><sup>2</sup> cos φ), with a<sub>i</sub> the auxiliary "
+        "thrust directions: Condition 2 fails exactly when the two thrust axes and body z are "
+        "coplanar (e.g. both rotors along the same axis, or one along z); position offsets and "
+        "torques do not enter Γ.</p>"
+        "<table><tr><th>mounting</th><th>parameters</th><th>σ_min hover</th><th>worst σ_min"
+        "</th><th>worst cond</th><th>e3·(a1×a2)</th><th>Condition 2</th></tr>"
+        f"{rows}</table>{wc_html}"
+        f"<p>Data: <a href='{files['npz'].name}'>{files['npz'].name}</a>, "
+        f"<a href='{files['json'].name}'>{files['json'].name}</a></p>")
+    return _page("Mounting study", body)
