@@ -29,7 +29,7 @@ def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.Complete
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def venv(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
     built = _run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q",
@@ -49,7 +49,9 @@ def venv(tmp_path_factory) -> Path:
     return venv
 
 
-def test_installed_package_is_the_wheel_not_the_source_tree(venv, tmp_path):
+def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_path):
+    """One test (one wheel build per test worker): the package is the wheel, not the source
+    tree; `ioext check --json` and a 2 s `ioext simulate scenario1 --json` exit 0."""
     probe = ("import json, sys, ioext_pin, ioext_pin.urdf, ioext_pin.data; "
              "print(json.dumps([ioext_pin.__file__, list(ioext_pin.urdf.__path__), sys.path]))")
     out = _run([str(venv / "bin" / "python"), "-c", probe], cwd=tmp_path)
@@ -58,9 +60,6 @@ def test_installed_package_is_the_wheel_not_the_source_tree(venv, tmp_path):
     assert package.startswith(str(venv)) and urdf[0].startswith(str(venv))
     assert not [p for p in path if p and Path(p).resolve().is_relative_to(REPO)
                 and not Path(p).resolve().is_relative_to(REPO / ".venv")]
-
-
-def test_check_and_a_short_simulation_run_from_the_wheel(venv, tmp_path):
     ioext = str(venv / "bin" / "ioext")
     check = _run([ioext, "check", "--json", "--samples", "200"], cwd=tmp_path)
     assert check.returncode == 0, check.stderr

@@ -27,6 +27,9 @@ def format_summary(summary: dict) -> str:
         *("          [{:9.6f} {:9.6f} {:9.6f}]".format(*row) for row in inertia),
         "tool tip  " + ("none" if summary["tool_tip_m"] is None
                         else "[{:.3f}, {:.3f}, {:.3f}] m (body frame)".format(*summary["tool_tip_m"])),
+        f"outputs   auxiliary {', '.join(summary['auxiliary_outputs']) or 'none'} "
+        f"(allocation {summary['allocation']}); legacy allocation rank "
+        f"{summary['legacy_allocation_rank']}",
         "",
         f"{'rotor':<18} {'role':<9} {'position (m)':<26} {'axis':<22} {'spin':<4} {'limits (N)':<14}",
     ]

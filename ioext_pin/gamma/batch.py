@@ -27,6 +27,7 @@ import numpy as np
 
 from ioext_pin.codegen import (build_library, cache_directory, cache_key, find_compiler,
                                warn_fallback)
+from ioext_pin.engine.conditioning import condition_number
 from ioext_pin.errors import ConfigError
 
 __all__ = ["BatchKernel", "batch_kernel", "LANES"]
@@ -34,8 +35,8 @@ __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 #: States processed together by one SIMD block of the batch kernel (8 doubles = one AVX-512 word).
 LANES = 8
 #: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
-#: no longer vectorises.
-#: -mprefer-vector-width=256: measured faster than 512-bit vectors on AMD Zen 4 (double-pumped).
+#: no longer vectorises. -mprefer-vector-width=256: 256-bit vectors even where AVX-512 exists
+#: (a throughput choice; analysis/bench/bench_gamma.py reports the kernel's speed).
 _OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
               "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
@@ -590,8 +591,7 @@ def _svals_metric(smin: np.ndarray, smax: np.ndarray, name: str) -> np.ndarray:
     if name == "sigma_max":
         return smax
     if name == "cond":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(smin == 0.0, np.inf, smax / smin)  # NaN stays NaN (undefined)
+        return condition_number(smin, smax)  # NaN stays NaN (undefined)
     raise ConfigError(f"unknown metric {name!r} (sigma_min, sigma_max, cond, det)")
 
 
