@@ -86,19 +86,10 @@ def test_platform_study_ranges_apply_only_to_their_own_parameters(platform):
 
 def test_mounted_gamma_with_three_rotors(tmp_path):
     """The wrench is a model parameter for any k: a direct build agrees with the mounted one."""
-    from ioext_pin.platforms.model import URDF_DIR
+    from _platform_files import bundled_text, rotor_table
 
-    text = (URDF_DIR / "quad_io.toml").read_text().replace(
-        'urdf = "quad_io.urdf"', f'urdf = "{URDF_DIR / "quad_io.urdf"}"') + """
-[[auxiliary_rotors]]
-name = "extra"
-parent = "base_link"
-xyz = [0.0, 0.1, 0.05]
-axis = [1.0, 1.0, 1.0]
-spin = "ccw"
-thrust_min = -3.0
-thrust_max = 3.0
-
+    text = bundled_text() + rotor_table("auxiliary", "extra", parent="base_link",
+                                        xyz=(0, 0.1, 0.05), axis=(1, 1, 1), limits=(-3, 3)) + """
 [outputs]
 auxiliary = ["phi", "theta"]
 """

@@ -21,40 +21,23 @@ from ioext_pin.errors import PlatformError
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, URDF_DIR, bundled_platform, load_platform
 from ioext_pin.platforms.quadrotor import build_problem, load_problem, state_names
 
-BASE = (URDF_DIR / "quad_io.toml").read_text().replace('urdf = "quad_io.urdf"',
-                                                      f'urdf = "{URDF_DIR / "quad_io.urdf"}"')
+from _platform_files import bundled_text, rotor_table  # tests/ is on the path (rootdir conftest)
+
+BASE = bundled_text()
 AUX_TABLES = BASE[BASE.index("[[auxiliary_rotors]]"):BASE.index("[mount_study]")]
 LEGACY_ONLY = BASE.replace(AUX_TABLES, "")
 
-OVER_ACTUATED = LEGACY_ONLY + '''
-[[auxiliary_rotors]]
-frame = "aux_x"
-spin = "ccw"
-thrust_min = -8.0
-thrust_max = 8.0
-
-[[auxiliary_rotors]]
-frame = "aux_y"
-spin = "ccw"
-thrust_min = -4.0
-thrust_max = 4.0
-
-[[auxiliary_rotors]]
-name = "aux_tilted"
-parent = "base_link"
-xyz = [0.05, -0.1, 0.1]
-axis = [1.0, 1.0, 0.3]
-spin = "ccw"
-thrust_min = -2.0
-thrust_max = 2.0
-
+OVER_ACTUATED = (LEGACY_ONLY + rotor_table("auxiliary", "aux_x", frame="aux_x", limits=(-8, 8))
+                 + rotor_table("auxiliary", "aux_y", frame="aux_y", limits=(-4, 4))
+                 + rotor_table("auxiliary", "aux_tilted", parent="base_link",
+                               xyz=(0.05, -0.1, 0.1), axis=(1, 1, 0.3), limits=(-2, 2))
+                 + '''
 [outputs]
 auxiliary = ["phi", "theta"]
 allocation = "ALLOCATION"
-'''
+''')
 
-TIP_OUTPUT = BASE.replace(f'urdf = "{URDF_DIR / "quad_io.urdf"}"',
-                          f'urdf = "{URDF_DIR / "quad_io_tool.urdf"}"') + '''
+TIP_OUTPUT = bundled_text(urdf="quad_io_tool.urdf") + '''
 [tool]
 tip_frame = "tool_tip"
 
@@ -202,9 +185,8 @@ def test_single_rotor_platform(problems):
 
 
 def test_fewer_rotors_than_outputs_is_one_verdict_line(tmp_path, capsys):
-    text = (URDF_DIR / "quad_io_single.toml").read_text().replace(
-        'urdf = "quad_single.urdf"', f'urdf = "{URDF_DIR / "quad_single.urdf"}"').replace(
-        'auxiliary = ["theta"]', 'auxiliary = ["phi", "theta"]')
+    text = bundled_text("quad_io_single").replace('auxiliary = ["theta"]',
+                                                  'auxiliary = ["phi", "theta"]')
     path = _write(tmp_path, text)
     report = check(load_problem(path), samples=10)
     assert isinstance(report, StructuralFailure) and not report.holds
@@ -234,26 +216,12 @@ def test_undeclared_outputs_and_unknown_names_are_one_line_errors(tmp_path):
         load_platform(_write(tmp_path, bad, "d.toml"))
 
 
-PLACEMENT = LEGACY_ONLY.replace('frame = "rotor_front_left"', 'name = "front_left"\n'
-                                'parent = "base_link"\nxyz = [0.162635, 0.162635, 0.02]') + '''
-[[auxiliary_rotors]]
-name = "placed_x"
-parent = "base_link"
-xyz = [-0.25, 0.0, 0.0]
-axis = [2.0, 0.0, 0.0]
-spin = "ccw"
-thrust_min = -8.0
-thrust_max = 8.0
-
-[[auxiliary_rotors]]
-name = "placed_y"
-parent = "aux_x"
-xyz = [0.0, -0.25, 0.25]
-axis = [0.0, 1.0, 0.0]
-spin = "ccw"
-thrust_min = -8.0
-thrust_max = 8.0
-'''
+PLACEMENT = (LEGACY_ONLY.replace('frame = "rotor_front_left"', 'name = "front_left"\n'
+                                 'parent = "base_link"\nxyz = [0.162635, 0.162635, 0.02]')
+             + rotor_table("auxiliary", "placed_x", parent="base_link", xyz=(-0.25, 0, 0),
+                           axis=(2, 0, 0), limits=(-8, 8))
+             + rotor_table("auxiliary", "placed_y", parent="aux_x", xyz=(0, -0.25, 0.25),
+                           axis=(0, 1, 0), limits=(-8, 8)))
 
 
 def test_placement_declared_rotors_equal_frame_declared(tmp_path):
@@ -321,18 +289,11 @@ drag_torque_per_thrust = 0.016
 thrust_min = 0.0
 thrust_max = 9.0
 ''' for i, (x, y) in enumerate(corners))
+    side = rotor_table("auxiliary", "side", parent="base_link", xyz=(0, 0, 0), axis=(1, 0, 0),
+                       limits=(-5, 5))
     text = f'''urdf = "vendor.urdf"
 base_link = "base_link"
-{legacy}
-[[auxiliary_rotors]]
-name = "side"
-parent = "base_link"
-xyz = [0.0, 0.0, 0.0]
-axis = [1.0, 0.0, 0.0]
-spin = "ccw"
-thrust_min = -5.0
-thrust_max = 5.0
-
+{legacy}{side}
 [outputs]
 auxiliary = ["theta"]
 '''

@@ -33,13 +33,16 @@ def _page(title: str, body: str) -> str:
             f"</title>{_STYLE}</head><body>{body}</body></html>")
 
 
-def _pyplot() -> Any:
+def _figure(panels: int, xs: np.ndarray, ys: np.ndarray) -> tuple[Any, Any, Any, tuple]:
+    """(pyplot, figure, axes, imshow extent) for ``panels`` heatmaps over the grid xs x ys."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels - 0.5 * (panels - 2), 5),
+                             constrained_layout=True)
+    return plt, fig, axes, (xs[0], xs[-1], ys[0], ys[-1])
 
 
 def _norm(values: np.ndarray) -> Any:
@@ -108,11 +111,9 @@ def save_map(result: MapResult, out_dir: str | Path) -> dict[str, Path]:
 
 def plot_map(result: MapResult, path: str | Path) -> None:
     """Two heatmaps side by side (Γ and the internal A) into a PNG."""
-    plt = _pyplot()
     from matplotlib.patches import Patch, Rectangle
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
-    extent = (result.xs[0], result.xs[-1], result.ys[0], result.ys[-1])
+    plt, fig, axes, extent = _figure(2, result.xs, result.ys)
     for ax, label, values, singular in (
             (axes[0], "Γ", result.gamma, result.gamma_singular),
             (axes[1], "internal A", result.internal_A, result.A_singular)):
@@ -231,11 +232,9 @@ def save_mount(study: MountStudy, out_dir: str | Path) -> dict[str, Path]:
 
 def plot_mount(study: MountStudy, path: str | Path) -> None:
     """Three panels: σ_min at hover, worst σ_min over the envelope, the closed form's factor."""
-    plt = _pyplot()
     from matplotlib.patches import Patch
 
-    fig, axes = plt.subplots(1, 3, figsize=(17, 5), constrained_layout=True)
-    extent = (study.xs[0], study.xs[-1], study.ys[0], study.ys[-1])
+    plt, fig, axes, extent = _figure(3, study.xs, study.ys)
     panels = ((study.hover_sigma_min, "σ_min(Γ) at hover"),
               (study.worst_sigma_min, f"worst σ_min(Γ) over {study.samples} envelope states"),
               (np.abs(study.axis_det), "|e3·(a1 × a2)| (closed-form factor of det Γ)"))
