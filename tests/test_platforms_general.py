@@ -301,6 +301,10 @@ auxiliary = ["theta"]
     assert platform.mass == pytest.approx(1.5)
     np.testing.assert_allclose(platform.legacy_rotors[1].position, [-0.15, 0.15, 0.03])
     assert platform.resolve_mesh("meshes/does_not_exist.dae") is None
+    meshes = platform.visual_meshes()
+    assert [(link, uri) for link, uri, _ in meshes][:2] == [
+        ("base_link", "meshes/does_not_exist.dae"), ("rotor_0", "meshes/prop.dae")]
+    assert all(path is None for _, _, path in meshes)
     assert [t.thrust for t in platform.hover_trim()][:4] == pytest.approx([1.5 * 9.81 / 4] * 4)
     assert main(["check", str(tmp_path / "platform.toml"), "--samples", "100"]) == 0
     assert "verdict: satisfied" in capsys.readouterr().out
@@ -317,6 +321,12 @@ def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     trim = json.loads(capsys.readouterr().out)["hover_trim"]
     assert trim["within_limits"] is False
     assert [r["thrust_N"] for r in trim["rotors"][:4]] == pytest.approx([2.25 * 9.81 / 4] * 4)
+
+
+def test_bundled_meshes_resolve():
+    ((link, uri, path),) = load_platform().visual_meshes()
+    assert link == "base_link" and uri.startswith("package://example-robot-data/")
+    assert path is not None and path.is_file()
 
 
 def test_problem_exposes_its_platform_and_names():

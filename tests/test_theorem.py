@@ -104,3 +104,19 @@ def test_custom_system_example_runs_and_holds(capsys):
     for xs in module["ENVELOPE"].sample(prob, 5, seed=2):
         ws = rng.normal(size=3)
         np.testing.assert_allclose(np.asarray(fn(xs, ws)).ravel(), ws, rtol=1e-8, atol=1e-10)
+
+
+def test_output_without_relative_degree_is_a_structural_failure():
+    """y2 = z3 with z3' = 0: no input ever reaches it. The problem builds; check() says which
+    output and why in one verdict line; the compensator is undefined."""
+    prob = _toy(lambda a: 0 * a, lambda a: 0 * a)
+    assert prob.relative_degree == (2, None)
+    assert "y2 has no relative degree" in prob.defect and "c2" in prob.defect
+    report = check(prob, samples=10)
+    assert not report.holds and report.verdict_line().count("\n") == 0
+    assert "y2 has no relative degree" in report.verdict_line()
+    data = report.to_dict()
+    assert data["verdict"] == "violated" and data["relative_degree"]["auxiliary"] == [None]
+    json.dumps(data, allow_nan=False)
+    with pytest.raises(ConfigError, match="Gamma is undefined: auxiliary output y2"):
+        prob.Gamma_fn

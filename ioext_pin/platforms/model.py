@@ -228,6 +228,22 @@ class Platform:
         return tuple(TrimThrust(r.name, r.role, float(t), r.thrust_min, r.thrust_max)
                      for r, t in zip(self.legacy_rotors + self.auxiliary_rotors, thrusts))
 
+    def visual_meshes(self) -> tuple[tuple[str, str, Path | None], ...]:
+        """Every ``<visual>`` mesh of the URDF as ``(link, uri, file or None when missing)``.
+
+        For viewers that draw a primitive where a mesh does not exist here (the models of this
+        package never load visuals). Reads only the ``<visual><geometry><mesh>`` elements.
+        """
+        import xml.etree.ElementTree as ET
+
+        try:
+            root = ET.parse(self.urdf_path).getroot()
+        except (ET.ParseError, OSError):
+            return ()
+        return tuple((link.get("name", ""), mesh.get("filename", ""),
+                      self.resolve_mesh(mesh.get("filename", "")))
+                     for link in root.iter("link") for mesh in link.findall("visual/geometry/mesh"))
+
     def resolve_mesh(self, uri: str) -> Path | None:
         """The file a URDF mesh URI names (``package://`` through :attr:`package_dirs`, relative
         paths against the URDF's folder), or ``None`` when it does not exist here."""
