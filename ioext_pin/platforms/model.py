@@ -55,6 +55,7 @@ __all__ = [
     "load_platform",
     "bundled_platform",
     "allocation_rank",
+    "wrench_matrix",
     "BUNDLED_PLATFORMS",
     "AUXILIARY_OUTPUTS",
     "TIP_OUTPUTS",
@@ -155,7 +156,7 @@ def allocation_rank(rotors: tuple[Rotor, ...], about: np.ndarray) -> int:
     """
     if not rotors:
         return 0
-    return int(np.linalg.matrix_rank(_wrench_matrix(rotors, about)[2:6]))
+    return int(np.linalg.matrix_rank(wrench_matrix(rotors, about)[2:6]))
 
 
 @dataclass(frozen=True)
@@ -205,25 +206,31 @@ class Platform:
     @cached_property
     def legacy_wrench(self) -> np.ndarray:
         """(6, n_legacy) body-frame wrench about the CoM per unit thrust of each legacy rotor."""
-        return _wrench_matrix(self.legacy_rotors, self.com)
+        return wrench_matrix(self.legacy_rotors, self.com)
 
     @cached_property
     def auxiliary_wrench(self) -> np.ndarray:
-        """(6, n_aux) body-frame wrench about the CoM per unit thrust of each auxiliary rotor."""
-        return _wrench_matrix(self.auxiliary_rotors, self.com)
+        """(6, n_aux) body-frame wrench about the CoM per unit thrust of each auxiliary rotor
+        (columns in the order of the channels ``f1, f2, f4, ...``)."""
+        return wrench_matrix(self.auxiliary_rotors, self.com)
 
     def legacy_allocation(self, about: np.ndarray | None = None) -> np.ndarray:
         """(4, n_legacy) ``[f_z, tau_x, tau_y, tau_z]`` per unit thrust of each legacy rotor,
         body frame, torques about ``about`` (default the CoM; the simulator uses the origin)."""
-        return _wrench_matrix(self.legacy_rotors, self.com if about is None else about)[2:6]
+        return wrench_matrix(self.legacy_rotors, self.com if about is None else about)[2:6]
+
+    def mixer(self, about: np.ndarray | None = None) -> np.ndarray:
+        """(n_legacy, 4) minimum-norm map from ``[f3, tau]`` (torque about ``about``, default
+        the CoM) to legacy rotor thrusts: the pseudo-inverse of :meth:`legacy_allocation`."""
+        return np.linalg.pinv(self.legacy_allocation(about))
 
     def hover_trim(self) -> tuple[TrimThrust, ...]:
         """Every rotor's thrust at hover: weight along body z, no torque about the CoM.
 
-        Legacy thrusts are the minimum-norm solution of ``legacy_allocation() t = [m g, 0, 0, 0]``
-        (the pseudo-inverse mixer); auxiliary thrusts are zero (attitude level, no lateral force).
+        Legacy thrusts are ``mixer() @ [m g, 0, 0, 0]`` (the minimum-norm solution);
+        auxiliary thrusts are zero (attitude level, no lateral force).
         """
-        legacy = np.linalg.pinv(self.legacy_allocation()) @ np.array([self.weight, 0, 0, 0])
+        legacy = self.mixer() @ np.array([self.weight, 0, 0, 0])
         thrusts = list(legacy) + [0.0] * len(self.auxiliary_rotors)
         return tuple(TrimThrust(r.name, r.role, float(t), r.thrust_min, r.thrust_max)
                      for r, t in zip(self.legacy_rotors + self.auxiliary_rotors, thrusts))
@@ -313,7 +320,8 @@ class Platform:
         }
 
 
-def _wrench_matrix(rotors: tuple[Rotor, ...], about: np.ndarray) -> np.ndarray:
+def wrench_matrix(rotors: tuple[Rotor, ...], about: np.ndarray) -> np.ndarray:
+    """(6, n) body-frame ``[force; torque about `about`]`` per unit thrust of each rotor."""
     if not rotors:
         return np.zeros((6, 0))
     return np.column_stack([r.wrench_per_thrust(about) for r in rotors])
