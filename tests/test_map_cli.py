@@ -109,3 +109,29 @@ def test_mount_mode_via_subprocess(tmp_path):
     assert "best mounting" in proc.stdout
     for name in ("mount.png", "mount.npz", "mount.json", "mount.html"):
         assert (tmp_path / name).is_file()
+
+
+def test_wide_and_tall_gamma_maps(tmp_path, capsys):
+    """Three rotors for (phi, theta): a wide Γ maps (sigma_min, no det). One rotor for
+    (phi, theta): a tall Γ is reported in one line, exit 1."""
+    from _platform_files import bundled_text, rotor_table
+
+    wide = bundled_text() + rotor_table("auxiliary", "extra", parent="base_link",
+                                        xyz=(0, 0, 0.1), axis=(1, 1, 1), limits=(-3, 3)) + \
+        '\n[outputs]\nauxiliary = ["phi", "theta"]\n'
+    (tmp_path / "wide.toml").write_text(wide)
+    assert main(["map", str(tmp_path / "wide.toml"), "--x", "phi", "--y", "theta", "--res", "8",
+                 "--no-worst-case", "--out", str(tmp_path / "w")]) == 0
+    with np.load(tmp_path / "w" / "gamma_phi_theta.npz") as data:
+        assert np.isfinite(data["gamma"]).all() and (data["gamma"] > 0).all()
+        assert np.isnan(data["gamma_det"]).all()
+    assert main(["map", str(tmp_path / "wide.toml"), "--x", "phi", "--y", "theta",
+                 "--metric", "det", "--out", str(tmp_path / "w")]) == 2
+    capsys.readouterr()
+    tall = bundled_text("quad_io_single").replace('auxiliary = ["theta"]',
+                                                  'auxiliary = ["phi", "theta"]')
+    (tmp_path / "tall.toml").write_text(tall)
+    assert main(["map", str(tmp_path / "tall.toml"), "--x", "phi", "--y", "theta",
+                 "--out", str(tmp_path / "t")]) == 1
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1 and "Gamma is 6x5" in out[0]

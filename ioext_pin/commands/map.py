@@ -13,7 +13,8 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
 
 writes ``mount.png/.npz/.json/.html``. Angles of states are in rad, mount angles in deg, mount
 offsets in m. Exit code 1 when Γ is singular at every point of the state map (structurally
-singular, e.g. both auxiliary rotors along one axis), else 0; 2 for bad input.
+singular, e.g. both auxiliary rotors along one axis, or tall: fewer auxiliary rotors than
+auxiliary outputs), else 0; 2 for bad input.
 """
 
 from __future__ import annotations
@@ -82,6 +83,9 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
     from ioext_pin.gamma.worst_case import problem_worst_case
 
     problem = build_problem(platform, aux=args.aux)
+    if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
+        print(f"Gamma cannot have full row rank anywhere: {problem.defect}")
+        return EXIT_SINGULAR
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
                          platform=platform if args.aux == "double_integrator" else None,

@@ -83,7 +83,8 @@ class MapResult:
     x_name, y_name : the swept state coordinates; xs, ys their grid values (SI, rad).
     metric : ``"sigma_min"``, ``"cond"`` or ``"det"`` (absolute determinant).
     gamma, internal_A : the metric of Γ and of the internal A on the grid (NaN = undefined).
-    gamma_det : det Γ on the grid (signed; used to check the closed form).
+    gamma_det : det Γ on the grid (signed; used to check the closed form; NaN when Γ is not
+        square).
     gamma_singular, A_singular : boolean masks of numerically singular points.
     base_state : the fixed state (18,) the sweep starts from.
     envelope_box : ((x_lo, x_hi), (y_lo, y_hi)) of the operating envelope, or None.
@@ -116,7 +117,7 @@ class MapResult:
     @property
     def everywhere_singular(self) -> bool:
         """Γ is singular at every defined grid point (and defined somewhere)."""
-        defined = np.isfinite(self.gamma_det) | self.gamma_singular
+        defined = np.isfinite(self.gamma) | self.gamma_singular
         return bool(defined.any() and self.gamma_singular[defined].all())
 
     @property
@@ -195,6 +196,11 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
         raise ConfigError(f"--x and --y must differ (both {x_name!r})")
     if metric not in METRICS:
         raise ConfigError(f"unknown metric {metric!r} (one of {', '.join(METRICS)})")
+    if problem.defect is not None:
+        raise ConfigError(f"{problem.description}: no map of Gamma: {problem.defect}")
+    if metric == "det" and problem.p != problem.m:
+        raise ConfigError(f"--metric det needs a square Gamma, this one is {problem.p}x"
+                          f"{problem.m} (use sigma_min or cond)")
     if int(res) < 2:
         raise ConfigError(f"--res must be >= 2, got {res}")
     x0 = hover_state(problem)
@@ -218,7 +224,9 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
         raise ConfigError(f"internal_A_fn takes {a_k.n_in} states, expected {len(names)}")
     start = time.perf_counter()
     g_min, g_max = gamma_k.grid_singular_values(x0, ix, xs, iy, ys)
-    g_det = gamma_k.grid_det(x0, ix, xs, iy, ys)
+    square = gamma_k.shape[0] == gamma_k.shape[1]
+    g_det = (gamma_k.grid_det(x0, ix, xs, iy, ys) if square
+             else np.full((ys.size, xs.size), np.nan))
     a_min, a_max = a_k.grid_singular_values(x0, ix, xs, iy, ys)
     a_det = a_k.grid_det(x0, ix, xs, iy, ys) if metric == "det" else None
     elapsed = time.perf_counter() - start

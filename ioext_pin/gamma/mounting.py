@@ -266,6 +266,8 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
             raise ConfigError(f"{name}: range must be finite with lo < hi, got {lo}:{hi}")
     xs, ys = np.linspace(*xr, int(res)), np.linspace(*yr, int(res))
     problem = build_problem(platform, aux=aux)
+    if problem.defect is not None:
+        raise ConfigError(f"{problem.description}: no mounting study: {problem.defect}")
     envelope = envelope if envelope is not None else problem.default_envelope
     hover = np.zeros(problem.n)
     hover[problem.state_names.index("f3")] = problem.weight
