@@ -25,7 +25,15 @@ SINGULAR_RTOL = 1e-9
 
 
 def condition_number(smin: np.ndarray, smax: np.ndarray) -> np.ndarray:
-    """``sigma_max / sigma_min``: ``inf`` where ``sigma_min = 0``, NaN where undefined."""
+    """``sigma_max / sigma_min``: ``inf`` where ``sigma_min = 0``, NaN where undefined.
+
+    Examples
+    --------
+    >>> condition_number([0.5, 0.0, float("nan")], [2.0, 1.0, 1.0]).tolist()
+    [4.0, inf, nan]
+    >>> singular_mask([1e-10, 1e-8, float("nan")], [1.0, 1.0, 1.0]).tolist()
+    [True, False, False]
+    """
     smin, smax = np.asarray(smin, float), np.asarray(smax, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(smin == 0.0, np.inf, smax / smin)

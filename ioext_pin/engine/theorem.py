@@ -39,6 +39,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.engine.conditioning import rank as numerical_rank
@@ -66,7 +67,7 @@ DEFAULT_RANK_TOL = SINGULAR_RTOL
 SINGULAR_COND = 1.0 / SINGULAR_RTOL
 
 
-def _as_vector(value: Any, size: int, what: str) -> np.ndarray:
+def _as_vector(value: ArrayLike, size: int, what: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float).ravel()
     if arr.size != size:
         raise ConfigError(f"{what}: expected {size} entries, got {arr.size}")
@@ -78,11 +79,30 @@ class IOExtProblem:
 
     Parameters
     ----------
-    system : the composed system (:func:`ioext_pin.engine.systems.compose`).
-    weight : ``m g`` (N) for envelopes written in units of weight, or None.
-    ignored_state_names : state names an envelope may list although this variant lacks them.
-    default_envelope : envelope :func:`check` uses when none is given.
-    description : label for reports (e.g. ``"Quad-IO (aux: double_integrator)"``).
+    system : CompactSystem
+        The composed system (:func:`ioext_pin.engine.systems.compose`).
+    weight : float or None
+        ``m g`` (N) for envelopes written in units of weight.
+    ignored_state_names : sequence of str
+        State names an envelope may list although this variant lacks them.
+    default_envelope : Envelope or None
+        Envelope :func:`check` uses when none is given.
+    description : str
+        Label for reports (e.g. ``"Quad-IO (aux: double_integrator)"``).
+    input_weights : sequence of float or None
+        ``W`` of the right inverse when Γ is wide (one positive weight per input; default ones:
+        the minimum-norm solution).
+    auxiliary_input_labels : sequence of str or None
+        How reports name the auxiliary inputs (e.g. ``"d2f1 of rotor aux_x"``).
+
+    Attributes
+    ----------
+    p, m : int
+        Number of outputs and of inputs (``m = p1 + p2``); Γ is p x m.
+    defect : str or None
+        Why Theorem 1 cannot hold at any state (an auxiliary output without relative degree, or
+        ``p > m``), else None; then ``Gamma_fn``, ``compensator_fn`` ... raise it as a
+        :class:`ConfigError` where they are undefined.
     """
 
     def __init__(self, system: CompactSystem, *, weight: float | None = None,
@@ -193,36 +213,36 @@ class IOExtProblem:
         return (f"IOExtProblem({self.description!r}, n={self.n}, outputs={self.output_names}, "
                 f"rho={self.relative_degree})")
 
-    def _x(self, x: Any) -> np.ndarray:
+    def _x(self, x: ArrayLike) -> np.ndarray:
         return _as_vector(x, self.n, "state x")
 
-    def Gamma(self, x: Any) -> np.ndarray:
+    def Gamma(self, x: ArrayLike) -> np.ndarray:
         """Decoupling matrix ``Gamma(x)`` (p x m) of the compact system."""
         return np.asarray(self.Gamma_fn(self._x(x)), dtype=float)
 
-    def l(self, x: Any) -> np.ndarray:
+    def l(self, x: ArrayLike) -> np.ndarray:
         """Drift ``l(x)`` (p) with ``y^(rho) = l + Gamma u``."""
         return np.asarray(self.l_fn(self._x(x)), dtype=float).ravel()
 
-    def _x_or_x1(self, x: Any) -> np.ndarray:
+    def _x_or_x1(self, x: ArrayLike) -> np.ndarray:
         arr = np.asarray(x, dtype=float).ravel()
         if arr.size == self.system.n1:
             arr = np.concatenate([arr, np.zeros(self.n - self.system.n1)])
         return self._x(arr)
 
-    def internal_A(self, x: Any) -> np.ndarray:
+    def internal_A(self, x: ArrayLike) -> np.ndarray:
         """Internal decoupling matrix ``A(x1)`` (p1 x p1); accepts ``x1`` or the full ``x``."""
         return np.asarray(self.internal_A_fn(self._x_or_x1(x)), dtype=float)
 
-    def internal_b(self, x: Any) -> np.ndarray:
+    def internal_b(self, x: ArrayLike) -> np.ndarray:
         """Internal drift ``b1(x1)`` (p1); accepts ``x1`` or the full ``x``."""
         return np.asarray(self.internal_b_fn(self._x_or_x1(x)), dtype=float).ravel()
 
-    def output_derivatives(self, x: Any) -> np.ndarray:
+    def output_derivatives(self, x: ArrayLike) -> np.ndarray:
         """``y_i^(k)`` for ``k < r_i`` (output-major slots)."""
         return np.asarray(self.output_derivatives_fn(self._x(x)), dtype=float).ravel()
 
-    def reference_assignment(self, x: Any, u1: Any) -> np.ndarray:
+    def reference_assignment(self, x: ArrayLike, u1: ArrayLike) -> np.ndarray:
         """Reference slots ``y1r^(i) = y1^(i)`` (internal model), ``y1r^(rho1) = u1``."""
         out = self.reference_assignment_fn(self._x(x), _as_vector(u1, self.p1, "u1"))
         return np.asarray(out, dtype=float).ravel()
@@ -249,7 +269,7 @@ class IOExtProblem:
         l0 = ca.vertcat(*[chains[i].drift(r) for i, r in enumerate(rho)])
         return M, l0
 
-    def compensator(self, x: Any, w: Any) -> np.ndarray:
+    def compensator(self, x: ArrayLike, w: ArrayLike) -> np.ndarray:
         """``u = Gamma^-1 (w - l)`` (eq. ctrl_w_unk); for a wide Gamma the weighted right inverse
         ``u = W Gamma^T (Gamma W Gamma^T)^-1 (w - l)`` (``W = diag(input_weights)``).
 
@@ -534,6 +554,15 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
     Returns a :class:`StructuralFailure` (verdict violated, no sampling) when the problem cannot
     satisfy Theorem 1 at any state (``problem.defect``: an auxiliary output without relative
     degree, or more outputs than inputs).
+
+    Examples
+    --------
+    >>> from ioext_pin.platforms.quadrotor import load_problem
+    >>> report = check(load_problem(), samples=200, seed=0)
+    >>> report.holds, report.condition2.shape, report.rho
+    (True, (6, 6), (3, 3, 3, 2, 2, 2))
+    >>> report.verdict_line()
+    'verdict: satisfied (Theorem 1 holds on every sample of the envelope)'
     """
     envelope = envelope if envelope is not None else problem.default_envelope
     if envelope is None:

@@ -19,6 +19,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 
 __all__ = ["WorstCase", "find_worst_case", "problem_worst_case", "WORST_METRICS"]
@@ -175,8 +177,8 @@ def find_worst_case(fn: ca.Function, lo: np.ndarray, hi: np.ndarray, *,
         seed=int(seed))
 
 
-def problem_worst_case(problem: Any, envelope: Any = None, *, matrix: str = "Gamma",
-                       **kwargs: Any) -> WorstCase:
+def problem_worst_case(problem: IOExtProblem, envelope: Envelope | None = None, *,
+                       matrix: str = "Gamma", **kwargs: Any) -> WorstCase:
     """:func:`find_worst_case` of ``problem.Gamma_fn`` (or ``"internal_A"``) over an envelope
     (default ``problem.default_envelope``)."""
     fns = {"Gamma": problem.Gamma_fn, "internal_A": problem.internal_A_fn}

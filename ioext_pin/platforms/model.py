@@ -596,6 +596,16 @@ def load_platform(path: str | Path | None = None) -> Platform:
         Missing or malformed file, unknown frame or link, non-positive mass, inertia not positive
         definite, zero-length rotor axis, legacy rotors whose ``[f_z, tau]`` allocation has rank
         < 4, undeclared or unknown auxiliary outputs; the message names the file and the problem.
+
+    Examples
+    --------
+    >>> hexa = load_platform(bundled_platform("hexa_io"))
+    >>> hexa.mass, len(hexa.legacy_rotors), [r.name for r in hexa.auxiliary_rotors]
+    (3.2, 6, ['aux_front', 'aux_left'])
+    >>> hexa.auxiliary_outputs, allocation_rank(hexa.legacy_rotors, hexa.com)
+    (('phi', 'theta'), 4)
+    >>> [round(t.thrust, 3) for t in hexa.hover_trim()][:2]  # m g / 6 per legacy rotor (N)
+    [5.232, 5.232]
     """
     path = bundled_platform() if path is None else Path(path)
     path = path.resolve()

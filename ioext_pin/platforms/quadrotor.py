@@ -255,6 +255,17 @@ def load_problem(path: str | Path | None = None, *,
     path : platform TOML file (see :func:`ioext_pin.platforms.model.load_platform`).
     aux : ``"double_integrator"`` (the paper's design), ``"single_integrator"`` or ``"static"``
         (the paper's Remark: both violate Condition 1).
+
+    Examples
+    --------
+    >>> from ioext_pin.platforms.model import bundled_platform
+    >>> single = load_problem(bundled_platform("quad_io_single"))
+    >>> single.output_names, single.relative_degree
+    (('vx', 'vy', 'vz', 'psi', 'theta'), (3, 3, 3, 2, 2))
+    >>> single.aux_channel_names, single.input_names[4:], single.state_names[12:]
+    (('f1',), ('d2f1',), ('f3', 'df3', 'f1', 'df1'))
+    >>> state_names(3)[14:]
+    ('f1', 'f2', 'f4', 'df1', 'df2', 'df4')
     """
     _check_aux(aux)
     return build_problem(load_platform(path), aux=aux)
