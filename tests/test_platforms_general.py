@@ -309,6 +309,8 @@ auxiliary = ["theta"]
     assert main(["check", str(tmp_path / "platform.toml"), "--samples", "100"]) == 0
     assert "verdict: satisfied" in capsys.readouterr().out
     assert main(["platform", str(tmp_path / "platform.toml")]) == 0
+    assert main(["map", str(tmp_path / "platform.toml"), "--x", "phi", "--y", "theta", "--res", "6",
+                 "--no-worst-case", "--out", str(tmp_path / "map")]) == 0
 
 
 def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):

@@ -191,10 +191,10 @@ class Platform:
     tip: np.ndarray | None
     tip_frame: str | None
     package_dirs: tuple[str, ...]
+    model: pin.Model = field(compare=False, repr=False)
+    settings: Mapping[str, Any] = field(compare=False, repr=False, default_factory=dict)
     auxiliary_outputs: tuple[str, ...] = _DEFAULT_AUXILIARY_OUTPUTS
     allocation: str = "min_norm"
-    model: pin.Model = field(compare=False, repr=False, default=None)
-    settings: Mapping[str, Any] = field(compare=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "com", _frozen(self.com, (3,)))
