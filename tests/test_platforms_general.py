@@ -337,3 +337,26 @@ def test_problem_exposes_its_platform_and_names():
     assert problem.p2 == 2 and problem.aux_channel_names == ("f1", "f2")
     assert problem.auxiliary_rotor_names == ("aux_front", "aux_left")
     assert problem.state_names == state_names(2)
+
+
+def test_a_vendor_urdf_as_it_is(tmp_path, capsys):
+    """example-robot-data's hector quadrotor (one link, no rotor frames, mesh by package URI):
+    every rotor declared by placement; the platform goes through check."""
+    from ioext_pin.platforms.model import package_dirs
+
+    urdf = Path(package_dirs()[0]) / "example-robot-data/robots/hector_description/robots/" \
+        "quadrotor_base.urdf"
+    corners = [(0.2, 0.0, "ccw"), (0.0, 0.2, "cw"), (-0.2, 0.0, "ccw"), (0.0, -0.2, "cw")]
+    legacy = "".join(rotor_table("legacy", f"prop_{i}", parent="base_link", xyz=(x, y, 0.05),
+                                 spin=spin, limits=(0, 8)) + "drag_torque_per_thrust = 0.016\n"
+                     for i, (x, y, spin) in enumerate(corners))
+    aux = (rotor_table("auxiliary", "lat_x", parent="base_link", xyz=(0, 0, -0.05), axis=(1, 0, 0),
+                       limits=(-4, 4))
+           + rotor_table("auxiliary", "lat_y", parent="base_link", xyz=(0, 0, -0.05),
+                         axis=(0, 1, 0), limits=(-4, 4)))
+    path = _write(tmp_path, f'urdf = "{urdf}"\nbase_link = "base_link"\n' + legacy + aux)
+    platform = load_platform(path)
+    assert platform.mass == pytest.approx(1.477) and platform.model.nframes > 2
+    assert platform.visual_meshes()[0][2] is not None
+    assert main(["check", str(path), "--samples", "200"]) == 0
+    assert "verdict: satisfied" in capsys.readouterr().out
