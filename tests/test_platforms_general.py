@@ -319,10 +319,17 @@ def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     assert main(["check", str(path), "--samples", "50"]) == 0  # a warning, not a verdict
     out = capsys.readouterr().out
     assert "warning: rotor rotor_front_left: hover trim 5.518 N outside its range [0, 5] N" in out
+    assert "warning: rotor rotor_front_left: the envelope needs 1.655..11.04 N" in out
     assert main(["check", str(path), "--samples", "50", "--json"]) == 0
-    trim = json.loads(capsys.readouterr().out)["hover_trim"]
+    data = json.loads(capsys.readouterr().out)
+    trim, demand = data["hover_trim"], data["envelope_thrust"]
     assert trim["within_limits"] is False
     assert [r["thrust_N"] for r in trim["rotors"][:4]] == pytest.approx([2.25 * 9.81 / 4] * 4)
+    # the shipped envelope's f3 = 0.3 .. 2.0 m g, shared by the four rotors at zero torque
+    assert demand["within_limits"] is False
+    assert demand["rotors"][0]["demand_N"] == pytest.approx([0.3 * 2.25 * 9.81 / 4,
+                                                             2.0 * 2.25 * 9.81 / 4])
+    assert demand["rotors"][4]["demand_N"] == [-8.0, 8.0]  # aux_x over its own range
 
 
 def test_bundled_meshes_resolve():

@@ -2,10 +2,13 @@
 
 Checks Theorem 1's conditions for the Quad-IO problem of a platform over an operating envelope:
 relative degrees, the Condition 1 table, Condition 2 statistics of Gamma, the hover trim of every
-rotor against its thrust range, one verdict line. Exit code 0 when both conditions hold, 1 when
+rotor and the thrust range each rotor must cover over the envelope (the collective thrust ``f3``
+through the legacy mixer at zero torque, the auxiliary thrusts directly) against its thrust range,
+one verdict line. Exit code 0 when both conditions hold, 1 when
 one fails (or the problem is structurally defective: too few rotors for the declared outputs, an
-output without relative degree), 2 for bad input. A hover trim outside a rotor's range is a
-warning line (and ``hover_trim.within_limits = false`` in the JSON), not a Theorem 1 verdict.
+output without relative degree), 2 for bad input. A hover trim or envelope demand outside a
+rotor's range is a warning line (``hover_trim`` / ``envelope_thrust`` ``within_limits = false``
+in the JSON), not a Theorem 1 verdict.
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ from typing import TYPE_CHECKING
 from ioext_pin.commands._args import add_aux_argument, add_platform_argument, positive_int, non_negative_int
 
 if TYPE_CHECKING:
-    from ioext_pin.platforms.model import TrimThrust
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.platforms.model import ThrustDemand, TrimThrust
+    from ioext_pin.platforms.quadrotor import QuadrotorProblem
 
 NAME = "check"
 HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over an envelope"
@@ -46,21 +51,49 @@ def run(args: argparse.Namespace) -> int:
     envelope = Envelope.load(args.envelope) if args.envelope else None
     report = check(problem, envelope, samples=args.samples, seed=args.seed)
     trim = problem.platform.hover_trim()
-    outside = [t for t in trim if not t.within_limits]
+    demand = envelope_thrust_demand(problem, envelope or problem.default_envelope)
     if args.json:
         data = report.to_dict()
         data["platform"] = args.platform or "bundled quad_io"
         data["aux"] = args.aux
-        data["hover_trim"] = {"within_limits": not outside, "rotors": [t.to_dict() for t in trim]}
+        data["hover_trim"] = {"within_limits": all(t.within_limits for t in trim),
+                              "rotors": [t.to_dict() for t in trim]}
+        data["envelope_thrust"] = {"within_limits": all(d.within_limits for d in demand),
+                                   "rotors": [d.to_dict() for d in demand]}
         print(json.dumps(data, indent=2, allow_nan=False))
     else:
         lines = report.summary().splitlines()
-        lines[-1:-1] = [format_trim(trim)]
+        lines[-1:-1] = [format_trim(trim), format_demand(demand)]
         print("\n".join(lines))
-        for t in outside:
-            print(f"warning: rotor {t.name}: hover trim {t.thrust:.4g} N outside its range "
-                  f"[{t.thrust_min:g}, {t.thrust_max:g}] N")
+        for t in trim:
+            if not t.within_limits:
+                print(f"warning: rotor {t.name}: hover trim {t.thrust:.4g} N outside its range "
+                      f"[{t.thrust_min:g}, {t.thrust_max:g}] N")
+        for d in demand:
+            if not d.within_limits:
+                print(f"warning: rotor {d.name}: the envelope needs {d.low:.4g}..{d.high:.4g} N, "
+                      f"outside its range [{d.thrust_min:g}, {d.thrust_max:g}] N")
     return 0 if report.holds else EXIT_VIOLATED
+
+
+def envelope_thrust_demand(problem: QuadrotorProblem,
+                           envelope: Envelope) -> tuple[ThrustDemand, ...]:
+    """Per rotor, the thrust range the envelope asks for (collective thrust ``f3`` through the
+    legacy mixer at zero torque; each auxiliary thrust state ``f1, f2, f4, ...`` directly)."""
+    lo, hi = envelope.bounds(problem)
+    names = problem.state_names
+    f3 = (float(lo[names.index("f3")]), float(hi[names.index("f3")]))
+    aux = tuple((float(lo[names.index(c)]), float(hi[names.index(c)])) if c in names else (0.0, 0.0)
+                for c in problem.aux_channel_names)
+    return problem.platform.thrust_demand(f3, aux)
+
+
+def format_demand(demand: tuple[ThrustDemand, ...]) -> str:
+    """One line: every rotor's thrust range over the envelope (N) against its own range."""
+    cells = ", ".join(f"{d.name} {d.low:.3g}..{d.high:.3g}{'' if d.within_limits else ' (OUTSIDE)'}"
+                      for d in demand)
+    ok = all(d.within_limits for d in demand)
+    return f"Envelope thrust (N): {cells} -> {'within' if ok else 'OUTSIDE'} the thrust ranges"
 
 
 def format_trim(trim: tuple[TrimThrust, ...]) -> str:

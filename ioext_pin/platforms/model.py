@@ -51,6 +51,7 @@ from ioext_pin.errors import ConfigError, PlatformError
 __all__ = [
     "Rotor",
     "TrimThrust",
+    "ThrustDemand",
     "Platform",
     "load_platform",
     "bundled_platform",
@@ -144,6 +145,27 @@ class TrimThrust:
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "role": self.role, "thrust_N": self.thrust,
+                "limits_N": [self.thrust_min, self.thrust_max],
+                "within_limits": self.within_limits}
+
+
+@dataclass(frozen=True)
+class ThrustDemand:
+    """The thrust range (N) a rotor must produce over an envelope, and its own range."""
+
+    name: str
+    role: str
+    low: float
+    high: float
+    thrust_min: float
+    thrust_max: float
+
+    @property
+    def within_limits(self) -> bool:
+        return self.thrust_min <= self.low and self.high <= self.thrust_max
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "role": self.role, "demand_N": [self.low, self.high],
                 "limits_N": [self.thrust_min, self.thrust_max],
                 "within_limits": self.within_limits}
 
@@ -250,6 +272,19 @@ class Platform:
         return tuple((link.get("name", ""), mesh.get("filename", ""),
                       self.resolve_mesh(mesh.get("filename", "")))
                      for link in root.iter("link") for mesh in link.findall("visual/geometry/mesh"))
+
+    def thrust_demand(self, f3_range: tuple[float, float],
+                      aux_ranges: tuple[tuple[float, float], ...]) -> tuple[ThrustDemand, ...]:
+        """Each rotor's thrust range over an envelope: legacy rotors for the collective thrust
+        ``f3`` in ``f3_range`` (N) at zero torque (``mixer() @ [f3, 0, 0, 0]``, linear in f3, so
+        the extremes are at the ends), auxiliary rotors over their own envelope ranges."""
+        ends = self.mixer() @ np.array([[f, 0.0, 0.0, 0.0] for f in f3_range]).T   # (n, 2)
+        legacy = [ThrustDemand(r.name, r.role, float(ends[i].min()), float(ends[i].max()),
+                               r.thrust_min, r.thrust_max)
+                  for i, r in enumerate(self.legacy_rotors)]
+        aux = [ThrustDemand(r.name, r.role, float(lo), float(hi), r.thrust_min, r.thrust_max)
+               for r, (lo, hi) in zip(self.auxiliary_rotors, aux_ranges)]
+        return tuple(legacy + aux)
 
     def resolve_mesh(self, uri: str) -> Path | None:
         """The file a URDF mesh URI names (``package://`` through :attr:`package_dirs`, relative
