@@ -23,9 +23,14 @@ import argparse
 import json
 import shlex
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, int_at_least,
                                       positive_int, non_negative_int)
+
+if TYPE_CHECKING:
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.platforms.model import Platform
 
 NAME = "map"
 HELP = "singularity maps of Gamma and the internal A over two states (or --mount: rotor mounting)"
@@ -76,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
     return _states(args, platform, envelope, xr, yr, res, out, command)
 
 
-def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
+Range = tuple[float, float] | None
+
+
+def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
+            yr: Range, res: int, out: Path, command: str) -> int:
     from ioext_pin.gamma.maps import compute_map, map_statistics, parse_fixed
     from ioext_pin.gamma.pages import save_map
     from ioext_pin.platforms.quadrotor import build_problem
@@ -118,7 +127,8 @@ def _states(args, platform, envelope, xr, yr, res, out, command) -> int:
     return 0
 
 
-def _mount(args, platform, envelope, xr, yr, out, command) -> int:
+def _mount(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
+           yr: Range, out: Path, command: str) -> int:
     from ioext_pin.gamma.mounting import default_study_axes, mount_study
     from ioext_pin.gamma.pages import save_mount
 
