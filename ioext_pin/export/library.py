@@ -1,0 +1,192 @@
+"""The generator of ``ioext export``: a standalone C99 library of the outer loop in a folder.
+
+:func:`write_library` writes, from an :class:`~ioext_pin.export.outer_loop.OuterLoop` and its
+:class:`~ioext_pin.export.vectors.ReferenceVectors`:
+
+- ``ioext_outer_loop.c/.h``: the law, by :class:`casadi.CodeGenerator` (``with_header``,
+  ``casadi_real = double``; an SX Function generates straight-line code with static constant
+  tables only: no CasADi runtime, no allocation, no mutable globals);
+- ``ioext.h`` / ``ioext.c``: the context struct (work arrays sized by the generated function's
+  ``sz_arg, sz_res, sz_iw, sz_w``, checked at compile time) and ``ioext_init`` / ``ioext_step``,
+  every layout spelt out by name (``IOEXT_X_*``, ``IOEXT_YD_*``, ``IOEXT_REF_*``, ``IOEXT_U2_*``,
+  ``IOEXT_ZETA_*``) with units and frames;
+- ``Makefile``, ``CMakeLists.txt``, ``ioext_test.c``, ``ioext_vectors.h``, ``vectors.bin``,
+  ``ioext_bench.c``, ``ioext_example.c``, ``layout.json``;
+- ``README.md`` (:func:`write_readme`, once the cost is measured).
+
+The static parts are files in ``templates/`` with ``@{name}`` placeholders.
+:func:`make` runs a target of the folder's Makefile.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+from importlib import metadata, resources
+from pathlib import Path
+
+import casadi as ca
+
+from ioext_pin.errors import ConfigError, SimulationError
+from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
+from ioext_pin.export.vectors import ReferenceVectors, write_vectors
+
+__all__ = ["write_library", "write_readme", "make", "render", "STATIC_FILES"]
+
+#: Template files copied with their placeholders filled (README.md is rendered separately).
+STATIC_FILES = ("ioext.h", "ioext.c", "ioext_vectors.h", "ioext_test.c", "ioext_bench.c",
+                "ioext_example.c", "Makefile", "CMakeLists.txt")
+
+
+def _version() -> str:
+    try:
+        return metadata.version("ioext-pin")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def render(template: str, values: dict[str, str]) -> str:
+    """Fill every ``@{name}`` of the template file ``template`` (a KeyError names a missing one)."""
+    text = resources.files("ioext_pin.export").joinpath("templates", template).read_text()
+    return re.sub(r"@\{(\w+)\}", lambda m: values[m.group(1)], text)
+
+
+def _defines(prefix: str, slots: list[Slot]) -> str:
+    if not slots:
+        return "/* (none) */\n"
+    width = max(len(prefix + s.macro) for s in slots) + 9
+    return "".join(f"{f'#define {prefix}{s.macro}':<{width}} {i:>3}  /* {s.name} [{s.unit}]: "
+                   f"{s.meaning} */\n" for i, s in enumerate(slots))
+
+
+def _table(slots: list[Slot], macro: str) -> str:
+    if not slots:
+        return "(none)"
+    rows = [f"| {i} | `{macro}{s.macro}` | {s.name} | {s.unit} | {s.meaning} |"
+            for i, s in enumerate(slots)]
+    return "\n".join(["| index | macro | name | unit | meaning |", "|---|---|---|---|---|", *rows])
+
+
+def _gains_text(law: OuterLoop) -> tuple[str, str]:
+    g = law.gains
+    tracking = "; ".join(f"{n} {list(row)}" for n, row in zip(g.output_names, g.gains))
+    integral = "; ".join(f"{g.output_names[i]} {g.integral[i]:.17g}"
+                         for i in g.integral_indices) or "none"
+    return tracking, integral
+
+
+def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[str, str]:
+    fn = law.function
+    tracking, integral = _gains_text(law)
+    sizes = law.sizes
+    first_ok = int(next(i for i, s in enumerate(vectors.status) if s == 0))
+    return {
+        "problem": law.problem.description, "platform": platform, "version": _version(),
+        "casadi": ca.__version__, "function": FUNCTION_NAME,
+        **{k: str(v) for k, v in sizes.items()},
+        "max_condition": repr(law.max_condition),
+        "sz_arg": str(fn.sz_arg()), "sz_res": str(fn.sz_res()), "sz_iw": str(fn.sz_iw()),
+        "sz_w": str(fn.sz_w()),
+        "integral_term": "+ L_I zeta" if sizes["n_zeta"] else "",
+        "gains": tracking, "integral_gains": integral,
+        "state_layout": _defines("IOEXT_X_", law.state_slots),
+        "desired_layout": _defines("IOEXT_YD_", law.desired_slots),
+        "reference_layout": _defines("IOEXT_REF_", law.reference_slots),
+        "auxiliary_layout": _defines("IOEXT_U2_", law.auxiliary_slots),
+        "integral_layout": _defines("IOEXT_ZETA_", law.integral_slots),
+        "example_state": ", ".join(f"{v:.17g}" for v in vectors.inputs.x[first_ok]),
+    }
+
+
+def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
+                  platform: str) -> list[str]:
+    """Write every file but README.md into ``directory`` (created); the file names.
+
+    Raises :class:`ConfigError` when ``directory`` cannot be created or written.
+    """
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        generator = ca.CodeGenerator(f"{FUNCTION_NAME}.c", {"with_header": True,
+                                                            "casadi_real": "double"})
+        generator.add(law.function)
+        generator.generate(str(directory) + "/")
+        values = _values(law, platform, vectors)
+        for name in STATIC_FILES:
+            (directory / name).write_text(render(name, values))
+        write_vectors(directory / "vectors.bin", vectors)
+        layout = {**law.to_dict(), "platform": platform, "function": FUNCTION_NAME,
+                  "records": len(vectors.status), "vectors_source": vectors.inputs.source}
+        (directory / "layout.json").write_text(json.dumps(layout, indent=2, allow_nan=False))
+    except OSError as exc:
+        raise ConfigError(f"--out {directory}: cannot write there "
+                          f"({exc.strerror or exc})") from None
+    return [f"{FUNCTION_NAME}.c", f"{FUNCTION_NAME}.h", *STATIC_FILES, "vectors.bin",
+            "layout.json", "README.md"]
+
+
+def _cost_text(cost: dict[str, object] | None) -> str:
+    if not cost:
+        return "Not measured (no C compiler at export time): run `make bench`."
+    ops = cost["operations"]
+    bench = cost["bench"]
+    bound = cost.get("flop_bound_ns")
+    lines = [
+        f"Measured by `ioext export` on the exporting machine ({cost['cpu']}), "
+        f"`make bench` over {bench['calls']} calls with a `clock_gettime` around each:",
+        "",
+        f"- time per `ioext_step`: median {bench['median_ns'] / 1000:.3f} us, 99th percentile "
+        f"{bench['p99_ns'] / 1000:.3f} us (timer read {bench['timer_ns']:.0f} ns included); "
+        f"{bench['batch_mean_ns'] / 1000:.3f} us per call in a loop without timers;",
+        f"- operations of the generated function: {ops['flops']} floating-point operations "
+        f"({ops['add']} add/sub, {ops['mul']} mul, {ops['div']} div, {ops['transcendental']} "
+        f"sin/cos/sqrt/...) and {ops['other']} others (fabs, min/max, comparisons) in "
+        f"{ops['instructions']} instructions;",
+    ]
+    if bound:
+        lines.append(f"- flop bound (2 scalar operations per cycle at {cost['clock_ghz']:.2f} "
+                     f"GHz): {bound:.0f} ns, i.e. the measured median is "
+                     f"{bench['median_ns'] / bound:.1f}x the bound.")
+    lines.append("")
+    lines.append("A 1 kHz loop has 1000 us per period.")
+    return "\n".join(lines)
+
+
+def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, platform: str,
+                 cost: dict[str, object] | None) -> None:
+    """Write ``directory/README.md`` with the measured ``cost`` (None: not measured)."""
+    values = _values(law, platform, vectors)
+    example = render("ioext_example.c", values).rstrip("\n")
+    integral = _table(law.integral_slots, "IOEXT_ZETA_")
+    values.update({
+        "integral_word": " (with integral action)" if law.sizes["n_zeta"] else "",
+        "instructions": str(law.function.n_instructions()),
+        "n_records": str(len(vectors.status)), "vectors_source": vectors.inputs.source,
+        "example_code": example,
+        "state_table": _table(law.state_slots, "IOEXT_X_"),
+        "desired_table": _table(law.desired_slots, "IOEXT_YD_"),
+        "reference_table": _table(law.reference_slots, "IOEXT_REF_"),
+        "aux_table": _table(law.auxiliary_slots, "IOEXT_U2_"),
+        "integral_table": "none (exported without integral action)" if integral == "(none)"
+        else "\n\n" + integral,
+        "cost": _cost_text(cost),
+    })
+    try:
+        (Path(directory) / "README.md").write_text(render("README.md", values))
+    except OSError as exc:
+        raise ConfigError(f"--out {directory}: cannot write README.md "
+                          f"({exc.strerror or exc})") from None
+
+
+def make(directory: Path, target: str, *args: str) -> str:
+    """Run ``make -C directory target`` and return its standard output.
+
+    Raises :class:`SimulationError` with the last line of the failure when it fails.
+    """
+    proc = subprocess.run(["make", "-s", "-C", str(directory), target, *args],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        text = (proc.stderr.strip() or proc.stdout.strip() or f"exit code {proc.returncode}")
+        raise SimulationError(f"make {target} in {directory} failed: {text.splitlines()[-1]}")
+    return proc.stdout
