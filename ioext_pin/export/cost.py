@@ -12,6 +12,7 @@ multiply port; no SIMD, no FMA -- the library is built with ``-ffp-contract=off`
 from __future__ import annotations
 
 import json
+import platform as _platform
 import re
 from collections import Counter
 from pathlib import Path
@@ -20,7 +21,7 @@ import casadi as ca
 
 from ioext_pin.errors import SimulationError
 
-__all__ = ["operation_counts", "clock_hz", "flop_bound_ns", "run_bench"]
+__all__ = ["operation_counts", "clock_hz", "cpu_model", "flop_bound_ns", "run_bench"]
 
 _KINDS = {
     "add": ("OP_ADD", "OP_SUB", "OP_NEG", "OP_TWICE"),
@@ -46,14 +47,24 @@ def operation_counts(fn: ca.Function) -> dict[str, int]:
     return out
 
 
-def clock_hz() -> float | None:
-    """The CPU clock from ``/proc/cpuinfo`` (Hz), or None when unknown."""
+def _cpuinfo(field: str) -> str | None:
     try:
         text = Path("/proc/cpuinfo").read_text()
     except OSError:
         return None
-    match = re.search(r"cpu MHz\s*:\s*([0-9.]+)", text)
-    return float(match.group(1)) * 1e6 if match else None
+    match = re.search(rf"^{field}\s*:\s*(.+)$", text, re.MULTILINE)
+    return match.group(1).strip() if match else None
+
+
+def clock_hz() -> float | None:
+    """The CPU clock from ``/proc/cpuinfo`` (Hz), or None when unknown."""
+    mhz = _cpuinfo("cpu MHz")
+    return float(mhz) * 1e6 if mhz else None
+
+
+def cpu_model() -> str:
+    """The CPU model from ``/proc/cpuinfo`` (else the machine type)."""
+    return _cpuinfo("model name") or _platform.machine() or "unknown CPU"
 
 
 def flop_bound_ns(flops: int, clock: float | None) -> float | None:

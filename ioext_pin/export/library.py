@@ -20,19 +20,29 @@ The static parts are files in ``templates/`` with ``@{name}`` placeholders.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
+import shutil
 import subprocess
 from importlib import metadata, resources
 from pathlib import Path
 
 import casadi as ca
 
+from ioext_pin.codegen import find_compiler
 from ioext_pin.errors import ConfigError, SimulationError
+from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation_counts,
+                                   run_bench)
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
-from ioext_pin.export.vectors import ReferenceVectors, write_vectors
+from ioext_pin.export.vectors import (ReferenceVectors, reference_vectors, scenario_replay,
+                                      write_vectors)
 
-__all__ = ["write_library", "write_readme", "make", "render", "STATIC_FILES"]
+__all__ = ["export_library", "write_library", "write_readme", "make", "render", "STATIC_FILES",
+           "function_digest", "DEFAULT_BENCH_CALLS"]
+
+#: Calls of the cost measurement :func:`export_library` writes into the README.
+DEFAULT_BENCH_CALLS = 100_000
 
 #: Template files copied with their placeholders filled (README.md is rendered separately).
 STATIC_FILES = ("ioext.h", "ioext.c", "ioext_vectors.h", "ioext_test.c", "ioext_bench.c",
@@ -99,6 +109,13 @@ def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[st
     }
 
 
+def function_digest(law: OuterLoop) -> str:
+    """SHA-256 (hex, 24 digits) of the outer loop's serialized Function and threshold: the
+    identity of an export (``layout.json``)."""
+    text = law.function.serialize() + repr(law.max_condition)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
 def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
                   platform: str) -> list[str]:
     """Write every file but README.md into ``directory`` (created); the file names.
@@ -117,6 +134,7 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
             (directory / name).write_text(render(name, values))
         write_vectors(directory / "vectors.bin", vectors)
         layout = {**law.to_dict(), "platform": platform, "function": FUNCTION_NAME,
+                  "function_digest": function_digest(law),
                   "records": len(vectors.status), "vectors_source": vectors.inputs.source}
         (directory / "layout.json").write_text(json.dumps(layout, indent=2, allow_nan=False))
     except OSError as exc:
@@ -190,3 +208,48 @@ def make(directory: Path, target: str, *args: str) -> str:
         text = (proc.stderr.strip() or proc.stdout.strip() or f"exit code {proc.returncode}")
         raise SimulationError(f"make {target} in {directory} failed: {text.splitlines()[-1]}")
     return proc.stdout
+
+
+def _writable(directory: Path) -> None:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        probe = directory / ".ioext-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {directory}: cannot write there "
+                          f"({exc.strerror or exc})") from None
+
+
+def export_library(law: OuterLoop, directory: Path, platform: str, *,
+                   scenario: str = "scenario1", duration: float | None = None,
+                   bench_calls: int = DEFAULT_BENCH_CALLS) -> dict[str, object]:
+    """Export ``law`` into ``directory``: vectors from ``scenario`` (``duration`` s, None = as
+    shipped), the sources, then -- with a C compiler and make -- ``make test`` and the cost
+    measurement (``bench_calls`` calls; 0 skips it) for the README. Returns a JSON-ready summary.
+
+    Raises :class:`ConfigError` (unwritable directory) and :class:`SimulationError` (the
+    library's own test fails).
+    """
+    directory = Path(directory)
+    _writable(directory)
+    vectors = reference_vectors(law, scenario_replay(law, scenario, duration))
+    files = write_library(law, directory, vectors, platform)
+    summary: dict[str, object] = {
+        "directory": str(directory), "files": files, "records": len(vectors.status),
+        "error_records": int((vectors.status != 0).sum()), "vectors_source": vectors.inputs.source,
+        "layout": law.to_dict(), "operations": operation_counts(law.function),
+        "test": None, "cost": None}
+    built = find_compiler() is not None and shutil.which("make") is not None
+    if built:
+        summary["test"] = make(directory, "test").strip()
+    cost = None
+    if built and bench_calls:
+        clock = clock_hz()
+        cost = {"bench": run_bench(directory, bench_calls), "operations": summary["operations"],
+                "cpu": cpu_model(),
+                "clock_ghz": clock / 1e9 if clock else None,
+                "flop_bound_ns": flop_bound_ns(summary["operations"]["flops"], clock)}
+        summary["cost"] = cost
+    write_readme(law, directory, vectors, platform, cost)
+    return summary

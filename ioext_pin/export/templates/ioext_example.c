@@ -1,6 +1,6 @@
 /* ioext_example.c -- the outer loop in a 1 kHz loop (the example of README.md).
  * Build and run: make example (or cc -std=c99 -O2 ioext_example.c libioext.a -lm). */
-#define _POSIX_C_SOURCE 199309L
+#define _POSIX_C_SOURCE 200112L
 #include <stdio.h>
 #include <time.h>
 

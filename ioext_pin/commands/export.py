@@ -1,0 +1,158 @@
+"""``ioext export [PLATFORM] [--aux KIND] [--out DIR] [--gains FILE] [--integral]
+[--max-condition C] [--duration S] [--bench-calls N] [--samples N] [--seed S] [--verify] [--json]``.
+
+Writes into ``DIR`` (default ``./export-output``) a standalone C99 library of the platform's
+complete outer loop (:mod:`ioext_pin.export.library`): sources, ``ioext.h``, ``Makefile``,
+``CMakeLists.txt``, the test program and its reference vectors (the in-process law over a
+Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an example, a
+README with the measured cost. With a C compiler it also runs ``make test`` (exit 1 if it fails).
+
+The platform is checked first (:func:`ioext_pin.engine.theorem.check`, ``--samples``,
+``--seed``): when Theorem 1 does not hold the export is refused with the check's verdict, exit 1.
+
+``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
+in-process law built from the same options over Scenario 1 and Scenario 2 replays
+(:mod:`ioext_pin.export.verify`) and reports the largest deviation; exit 1 when a status differs
+or a value deviates by more than 1e-12 relative, 2 when ``DIR`` was exported with other settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, non_negative_int,
+                                      positive_int)
+
+NAME = "export"
+HELP = "export the outer loop as a standalone C99 library (with its test, bench and README)"
+
+EXIT_REFUSED = 1
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_platform_argument(parser)
+    add_aux_argument(parser)
+    parser.add_argument("--out", default="export-output", metavar="DIR",
+                        help="folder of the library (default ./export-output)")
+    parser.add_argument("--gains", default=None, metavar="FILE",
+                        help="tracking gains TOML: [gains] OUTPUT = [L0, L1, ...], "
+                             "[integral] OUTPUT = LI (default: the paper's gains)")
+    parser.add_argument("--integral", action="store_true",
+                        help="integral action on every output (default integral gains)")
+    parser.add_argument("--max-condition", type=_positive_float, default=None, metavar="C",
+                        help="largest accepted 1-norm condition number of Gamma (default 1e8)")
+    parser.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                        help="length of the Scenario 1 run of the reference vectors (s; default "
+                             "the scenario's 40 s); also shortens --verify's replays")
+    parser.add_argument("--bench-calls", type=non_negative_int, default=None, metavar="N",
+                        help="calls of the cost measurement for the README (default 100000; "
+                             "0 skips it)")
+    parser.add_argument("--samples", type=positive_int, default=2000,
+                        help="envelope samples of the Theorem 1 check (default 2000)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the check's samples (default 0)")
+    parser.add_argument("--verify", action="store_true",
+                        help="compare the library in DIR with the in-process law over "
+                             "Scenario 1 and 2 (exports first if DIR has no library)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _matches(directory: Path, digest: str) -> bool:
+    """Whether ``directory`` holds an export of the law with this digest (ConfigError when it
+    holds another one)."""
+    from ioext_pin.errors import ConfigError
+
+    layout = directory / "layout.json"
+    if not layout.is_file():
+        return False
+    try:
+        found = json.loads(layout.read_text()).get("function_digest")
+    except ValueError:
+        found = None
+    if found != digest:
+        raise ConfigError(f"{directory} holds a library exported with other settings (platform, "
+                          "gains, integral action or threshold): re-export it without --verify "
+                          "or pass the same options")
+    return True
+
+
+def _summary_text(summary: dict[str, Any]) -> str:
+    lines = [f"exported {summary['layout']['problem']} to {summary['directory']}/ "
+             f"({len(summary['files'])} files, {summary['records']} reference records, "
+             f"{summary['error_records']} of them error probes)"]
+    ops = summary["operations"]
+    lines.append(f"generated function: {ops['instructions']} instructions, {ops['flops']} flops")
+    lines.append(summary["test"] or "make test: not run (no C compiler or make)")
+    cost = summary.get("cost")
+    if cost:
+        b = cost["bench"]
+        lines.append(f"cost per ioext_step: median {b['median_ns'] / 1000:.3f} us, p99 "
+                     f"{b['p99_ns'] / 1000:.3f} us over {b['calls']} calls")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.engine.theorem import check
+    from ioext_pin.errors import SimulationError
+    from ioext_pin.export.gains import export_gains
+    from ioext_pin.export.library import DEFAULT_BENCH_CALLS, export_library, function_digest
+    from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    problem = load_problem(args.platform, aux=args.aux)
+    report = check(problem, samples=args.samples, seed=args.seed)
+    if not report.holds:
+        if args.json:
+            print(json.dumps({"exported": False, "check": report.to_dict()}, allow_nan=False))
+        print(f"ioext: error: {problem.description}: refusing to export, Theorem 1 does not "
+              f"hold: {report.verdict_line()}", file=sys.stderr)
+        return EXIT_REFUSED
+    gains = export_gains(problem, args.gains, args.integral)
+    law = outer_loop(problem, gains, args.max_condition or DEFAULT_MAX_CONDITION)
+    out = Path(args.out)
+    label = args.platform or "the bundled urdf/quad_io.toml"
+    result: dict[str, Any] = {"exported": False, "directory": str(out)}
+    if not (args.verify and _matches(out, function_digest(law))):
+        try:
+            result = {"exported": True, **export_library(
+                law, out, label, duration=args.duration,
+                bench_calls=DEFAULT_BENCH_CALLS if args.bench_calls is None else args.bench_calls)}
+        except SimulationError as exc:       # the library's own test (or the run) failed
+            print(f"ioext: error: {exc}", file=sys.stderr)
+            return EXIT_REFUSED
+        if not args.json:
+            print(_summary_text(result))
+    passed = True
+    if args.verify:
+        from ioext_pin.export.verify import verify_library
+
+        deviations = verify_library(law, str(out), duration=args.duration)
+        result["verify"] = [d.to_dict() for d in deviations]
+        passed = all(d.passed for d in deviations)
+        if not args.json:
+            for d in deviations:
+                print(f"verify {d.scenario}: {d.steps} steps ({d.error_steps} error probes), "
+                      f"status mismatches {d.status_mismatches}, largest deviation "
+                      f"{d.max_abs:.3g} absolute / {d.max_rel:.3g} relative -> "
+                      f"{'ok' if d.passed else 'FAILED'}")
+    if args.json:
+        print(json.dumps(result, indent=2, allow_nan=False))
+    if not passed:
+        print("ioext: error: the exported library deviates from the in-process law",
+              file=sys.stderr)
+        return EXIT_REFUSED
+    return 0

@@ -1,0 +1,89 @@
+"""``ioext export --verify``: the exported library against the in-process law.
+
+For each scenario (default Scenario 1 and Scenario 2, Quad-IO) the recorded states and desired
+slots of a simulated run (:func:`~ioext_pin.export.vectors.scenario_replay`, probe steps where
+Gamma is undefined inserted) are replayed open loop through both controllers from a reset: the
+library through ctypes (:class:`~ioext_pin.export.sil.LibraryController`) and the outer-loop
+Function in CasADi (:class:`~ioext_pin.export.controller.InProcessController`). Compared at every
+step: the status, ``refs``, ``u2`` and the integral state after the step. A scenario passes when
+every status agrees and every value agrees to ``tol`` relative (``|c - p| <= tol |p|``; default
+1e-12, the tolerance of the library's own test).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ioext_pin.export.controller import InProcessController
+from ioext_pin.export.outer_loop import OuterLoop
+from ioext_pin.export.sil import LibraryController
+from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
+
+__all__ = ["Deviation", "compare_runs", "verify_library", "DEFAULT_SCENARIOS", "DEFAULT_TOL"]
+
+DEFAULT_SCENARIOS = ("scenario1", "scenario2")
+DEFAULT_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Library vs in-process over one replay.
+
+    Attributes
+    ----------
+    scenario : name and provenance of the replay.
+    steps : number of steps compared.
+    error_steps : steps the in-process law flagged (probes).
+    status_mismatches : steps whose status differs.
+    max_abs, max_rel : largest absolute and relative deviation over refs, u2 and zeta.
+    tol : relative tolerance of the verdict.
+    """
+
+    scenario: str
+    steps: int
+    error_steps: int
+    status_mismatches: int
+    max_abs: float
+    max_rel: float
+    tol: float
+
+    @property
+    def passed(self) -> bool:
+        return self.status_mismatches == 0 and self.max_rel <= self.tol
+
+    def to_dict(self) -> dict[str, object]:
+        return {"scenario": self.scenario, "steps": self.steps, "error_steps": self.error_steps,
+                "status_mismatches": self.status_mismatches, "max_abs_deviation": self.max_abs,
+                "max_rel_deviation": self.max_rel, "tolerance": self.tol, "passed": self.passed}
+
+
+def compare_runs(scenario: str, got: ReferenceVectors, want: ReferenceVectors,
+                 tol: float = DEFAULT_TOL) -> Deviation:
+    """Deviation of ``got`` from ``want`` (relative to ``|want|``; a zero expected value with a
+    non-zero result counts as relative deviation 1)."""
+    a = np.hstack([got.refs, got.u2, got.zeta])
+    b = np.hstack([want.refs, want.u2, want.zeta])
+    err = np.abs(a - b)
+    scale = np.abs(b)
+    rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
+    return Deviation(scenario, len(want.status), int(np.count_nonzero(want.status)),
+                     int(np.count_nonzero(got.status != want.status)),
+                     float(err.max(initial=0.0)), float(rel.max(initial=0.0)), tol)
+
+
+def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
+                   duration: float | None = None, tol: float = DEFAULT_TOL) -> list[Deviation]:
+    """Replay each scenario through the library of ``directory`` and the in-process ``law``.
+
+    ``duration`` (s) shortens every scenario (None: as shipped).
+    """
+    library = LibraryController(directory)
+    reference = InProcessController(law)
+    out = []
+    for name in scenarios:
+        inputs = with_probes(law, scenario_replay(law, name, duration))
+        out.append(compare_runs(inputs.source, run_controller(library, inputs),
+                                run_controller(reference, inputs), tol))
+    return out
