@@ -195,7 +195,7 @@ def read_vectors(path: Path) -> ReferenceVectors:
     header = np.frombuffer(raw, "<f8", 7, 8)
     n, n_x, n_yd, n_refs, n_u2, n_zeta = (int(v) for v in header[1:])
     width = 2 + n_x + n_yd + 1 + n_refs + n_u2 + n_zeta
-    data = np.frombuffer(raw, "<f8", n * width, 64).reshape(n, width)
+    data = np.frombuffer(raw, "<f8", n * width, 64).reshape(n, width).copy()
     cuts = np.cumsum([1, 1, n_x, n_yd, 1, n_refs, n_u2])
     t, dt, x, yd, status, refs, u2, zeta = np.split(data, cuts, axis=1)
     return ReferenceVectors(Replay(t.ravel(), dt.ravel(), x, yd, str(path)),
