@@ -1,0 +1,102 @@
+"""``ioext export``: a platform that is not ours end to end, --verify, --json, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ioext_pin.cli import main
+
+URDF_DIR = Path(__file__).resolve().parents[1] / "urdf"
+FAST = ["--samples", "200", "--duration", "1", "--bench-calls", "1000"]
+needs_cc = pytest.mark.skipif(shutil.which("make") is None or
+                              (shutil.which("gcc") is None and shutil.which("cc") is None),
+                              reason="no C compiler or make")
+
+
+@pytest.fixture(scope="module")
+def foreign_platform(tmp_path_factory) -> Path:
+    """Quad-IO re-built: 3.1 kg, first auxiliary rotor tilted, second offset and tilted."""
+    folder = tmp_path_factory.mktemp("foreign")
+    urdf = (URDF_DIR / "quad_io.urdf").read_text().replace('<mass value="2.25"/>',
+                                                          '<mass value="3.1"/>')
+    urdf = urdf.replace('<origin xyz="0 -0.25 0" rpy="-1.5707963267948966 0 0"/>',
+                        '<origin xyz="0.04 -0.3 0.05" rpy="-1.5707963267948966 0 0"/>')
+    assert "3.1" in urdf and "0.04 -0.3 0.05" in urdf
+    (folder / "robot.urdf").write_text(urdf)
+    toml = (URDF_DIR / "quad_io.toml").read_text().replace('urdf = "quad_io.urdf"',
+                                                           'urdf = "robot.urdf"')
+    toml = toml.replace('frame = "aux_x"', 'frame = "aux_x"\naxis = [0.3, 0.0, 1.0]')
+    toml = toml.replace('frame = "aux_y"', 'frame = "aux_y"\naxis = [0.0, 0.2, 1.0]')
+    path = folder / "robot.toml"
+    path.write_text(toml)
+    return path
+
+
+@needs_cc
+def test_foreign_platform_exports_builds_passes_and_verifies(foreign_platform, tmp_path,
+                                                            capsys):
+    out = tmp_path / "lib"
+    code = main(["export", str(foreign_platform), "--out", str(out), "--integral", *FAST])
+    text = capsys.readouterr().out
+    assert code == 0 and "0 mismatches" in text and "cost per ioext_step" in text
+    layout = json.loads((out / "layout.json").read_text())
+    assert layout["platform"] == str(foreign_platform) and layout["n_zeta"] == 6
+    proc = subprocess.run(["make", "-s", "-C", str(out), "test"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "0 mismatches" in proc.stdout
+    # the foreign law differs from the bundled one (mass and rotor geometry reach the C code)
+    bundled = tmp_path / "bundled"
+    assert main(["export", "--out", str(bundled), "--integral", *FAST]) == 0
+    capsys.readouterr()
+    assert (out / "ioext_outer_loop.c").read_text() != (bundled / "ioext_outer_loop.c").read_text()
+    # --verify on the existing folder: no re-export, both scenarios within 1e-12
+    code = main(["export", str(foreign_platform), "--out", str(out), "--integral", "--verify",
+                 "--json", *FAST])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and data["exported"] is False
+    assert [v["passed"] for v in data["verify"]] == [True, True]
+    assert all(v["max_rel_deviation"] <= 1e-12 for v in data["verify"])
+    # --verify with other settings than the folder's: one line, exit 2
+    code = main(["export", str(foreign_platform), "--out", str(out), "--verify", *FAST])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("ioext: error:") and "other settings" in err
+
+
+def test_failing_check_is_refused_with_its_verdict(tmp_path, capsys):
+    code = main(["export", "--aux", "static", "--out", str(tmp_path / "x"), *FAST])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and err.startswith("ioext: error:")
+    assert "refusing to export" in err and "Condition 1 fails" in err
+    assert not (tmp_path / "x").exists()
+
+
+def _one_line_error(args: list[str]) -> tuple[int, str]:
+    proc = subprocess.run([sys.executable, "-m", "ioext_pin", "export", *args],
+                          capture_output=True, text=True, env={**os.environ})
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith("ioext: error:")
+    return proc.returncode, proc.stderr
+
+
+def test_bad_input_one_line_exit_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, err = _one_line_error(["--out", str(blocker / "sub"), *FAST])
+    assert code == 2 and "cannot write" in err
+    gains = tmp_path / "g.toml"
+    gains.write_text("[gains]\nvx = [1.0, -2.0, 3.0]\n")
+    code, err = _one_line_error(["--gains", str(gains), "--out", str(tmp_path / "o"), *FAST])
+    assert code == 2 and "not Hurwitz" in err
+    gains.write_text("[gains]\nvq = [1.0]\n")
+    code, err = _one_line_error(["--gains", str(gains), "--out", str(tmp_path / "o"), *FAST])
+    assert code == 2 and "unknown outputs" in err
+    code, err = _one_line_error(["--max-condition", "-3", "--out", str(tmp_path / "o")])
+    assert code == 2 and re.search(r"must be a finite number > 0", err)
+    assert not (tmp_path / "o").exists()

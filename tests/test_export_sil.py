@@ -1,0 +1,74 @@
+"""Software in the loop: the exported library through ctypes against the in-process law."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.export.controller import InProcessController, Status
+from ioext_pin.export.gains import export_gains
+from ioext_pin.export.library import export_library
+from ioext_pin.export.outer_loop import outer_loop
+from ioext_pin.export.sil import LibraryController
+from ioext_pin.export.verify import compare_runs, verify_library
+from ioext_pin.export.vectors import run_controller, scenario_replay, with_probes
+from ioext_pin.platforms.quadrotor import load_problem
+
+pytestmark = pytest.mark.skipif(shutil.which("make") is None or
+                                (shutil.which("gcc") is None and shutil.which("cc") is None),
+                                reason="no C compiler or make")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    problem = load_problem()
+    law = outer_loop(problem, export_gains(problem, None, integral=True))
+    directory = tmp_path_factory.mktemp("sil")
+    export_library(law, directory, "bundled", duration=1.0, bench_calls=0)
+    return law, directory
+
+
+def test_sil_matches_in_process_over_a_run(exported):
+    """Scenario 1 (3 s) with probes: statuses equal, refs, u2 and the integral state to 1e-12."""
+    law, directory = exported
+    inputs = with_probes(law, scenario_replay(law, "scenario1", 3.0))
+    got = run_controller(LibraryController(directory), inputs)
+    want = run_controller(InProcessController(law), inputs)
+    assert np.array_equal(got.status, want.status) and (want.status != 0).sum() == 7
+    for a, b in ((got.refs, want.refs), (got.u2, want.u2), (got.zeta, want.zeta)):
+        assert np.all(np.abs(a - b) <= 1e-12 * np.abs(b))
+    assert np.abs(want.zeta[-1]).max() > 1e-4                  # the integral state did move
+    deviation = compare_runs("s1", got, want)
+    assert deviation.passed and deviation.max_rel <= 1e-12
+
+
+def test_compare_runs_detects_a_deviation(exported):
+    law, directory = exported
+    inputs = with_probes(law, scenario_replay(law, "scenario1", 0.5))
+    want = run_controller(InProcessController(law), inputs)
+    got = run_controller(LibraryController(directory), inputs)
+    got.u2[10, 0] *= 1.0 + 1e-9
+    got.status[3] = Status.OK if got.status[3] else Status.SINGULAR
+    d = compare_runs("s1", got, want)
+    assert not d.passed and d.status_mismatches == 1 and d.max_rel == pytest.approx(1e-9, rel=1e-3)
+
+
+def test_verify_both_scenarios(exported):
+    law, directory = exported
+    deviations = verify_library(law, str(directory), duration=0.5)
+    assert [d.passed for d in deviations] == [True, True]
+    assert all(d.error_steps == 7 and d.steps == 508 for d in deviations)
+
+
+def test_binding_errors(exported, tmp_path):
+    law, directory = exported
+    controller = LibraryController(directory)
+    with pytest.raises(ConfigError, match="expected 18 entries"):
+        controller.step(0.0, np.zeros(17), np.zeros(21), 0.001)
+    with pytest.raises(ConfigError, match="layout.json"):
+        LibraryController(tmp_path)
+    result = controller.step(0.0, np.full(18, np.nan), np.zeros(21), 0.001)
+    assert result.status == Status.SINGULAR and not result.refs.any()
