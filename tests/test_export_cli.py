@@ -61,8 +61,9 @@ def test_foreign_platform_exports_builds_passes_and_verifies(foreign_platform, t
                  "--json", *FAST])
     data = json.loads(capsys.readouterr().out)
     assert code == 0 and data["exported"] is False
-    assert [v["passed"] for v in data["verify"]] == [True, True]
-    assert all(v["max_rel_deviation"] <= 1e-12 for v in data["verify"])
+    assert [(v["kind"], v["passed"]) for v in data["verify"]] == [("open loop", True)] * 2 + [
+        ("closed loop", True)] * 2
+    assert all(v["max_rel_deviation"] <= v["tolerance"] for v in data["verify"])
     # --verify with other settings than the folder's: one line, exit 2
     code = main(["export", str(foreign_platform), "--out", str(out), "--verify", *FAST])
     err = capsys.readouterr().err

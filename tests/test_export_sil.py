@@ -13,7 +13,7 @@ from ioext_pin.export.gains import export_gains
 from ioext_pin.export.library import export_library
 from ioext_pin.export.outer_loop import outer_loop
 from ioext_pin.export.sil import LibraryController
-from ioext_pin.export.verify import compare_runs, verify_library
+from ioext_pin.export.verify import compare_runs, verify_closed_loop, verify_library
 from ioext_pin.export.vectors import run_controller, scenario_replay, with_probes
 from ioext_pin.platforms.quadrotor import load_problem
 
@@ -61,6 +61,15 @@ def test_verify_both_scenarios(exported):
     deviations = verify_library(law, str(directory), duration=0.5)
     assert [d.passed for d in deviations] == [True, True]
     assert all(d.error_steps == 7 and d.steps == 508 for d in deviations)
+
+
+def test_closed_loop_library_equals_in_process_and_tracks(exported):
+    """Both controllers fly the nominal model identically; the exported law tracks the
+    Scenario 1 reference (error over 3.6-4 s a fifth of its initial 0.25 m/s at most)."""
+    law, directory = exported
+    [deviation] = verify_closed_loop(law, str(directory), ("scenario1",), duration=4.0)
+    assert deviation.passed and deviation.status_mismatches == 0 and deviation.max_rel <= 1e-9
+    assert deviation.tracking_error < 0.05                      # 0.25 m/s at t = 0
 
 
 def test_binding_errors(exported, tmp_path):

@@ -11,9 +11,11 @@ The platform is checked first (:func:`ioext_pin.engine.theorem.check`, ``--sampl
 ``--seed``): when Theorem 1 does not hold the export is refused with the check's verdict, exit 1.
 
 ``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
-in-process law built from the same options over Scenario 1 and Scenario 2 replays
-(:mod:`ioext_pin.export.verify`) and reports the largest deviation; exit 1 when a status differs
-or a value deviates by more than 1e-12 relative, 2 when ``DIR`` was exported with other settings.
+in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
+Scenario 1 and Scenario 2 replays (outputs and integral state, tolerance 1e-12 relative) and in
+closed loop on the nominal model (states, 1e-9), and reports the largest deviations; exit 1 when
+a status differs or a deviation exceeds its tolerance, 2 when ``DIR`` was exported with other
+settings.
 """
 
 from __future__ import annotations
@@ -138,17 +140,21 @@ def run(args: argparse.Namespace) -> int:
             print(_summary_text(result))
     passed = True
     if args.verify:
-        from ioext_pin.export.verify import verify_library
+        from ioext_pin.export.verify import verify_closed_loop, verify_library
 
-        deviations = verify_library(law, str(out), duration=args.duration)
+        deviations = (verify_library(law, str(out), duration=args.duration)
+                      + verify_closed_loop(law, str(out), duration=args.duration))
         result["verify"] = [d.to_dict() for d in deviations]
         passed = all(d.passed for d in deviations)
         if not args.json:
             for d in deviations:
-                print(f"verify {d.scenario}: {d.steps} steps ({d.error_steps} error probes), "
-                      f"status mismatches {d.status_mismatches}, largest deviation "
-                      f"{d.max_abs:.3g} absolute / {d.max_rel:.3g} relative -> "
-                      f"{'ok' if d.passed else 'FAILED'}")
+                what = "outputs" if d.kind == "open loop" else "states"
+                extra = ("" if d.tracking_error is None
+                         else f"; tracking error over the last 10 % {d.tracking_error:.3g}")
+                print(f"verify {d.kind} {d.scenario}: {d.steps} steps ({d.error_steps} errors), "
+                      f"status mismatches {d.status_mismatches}, largest deviation of the "
+                      f"{what} {d.max_abs:.3g} absolute / {d.max_rel:.3g} relative (tolerance "
+                      f"{d.tol:g}){extra} -> {'ok' if d.passed else 'FAILED'}")
     if args.json:
         print(json.dumps(result, indent=2, allow_nan=False))
     if not passed:

@@ -1,6 +1,6 @@
 """``ioext export --verify``: the exported library against the in-process law.
 
-For each scenario (default Scenario 1 and Scenario 2, Quad-IO) the recorded states and desired
+Open loop (:func:`verify_library`): for each scenario (default Scenario 1 and Scenario 2, Quad-IO) the recorded states and desired
 slots of a simulated run (:func:`~ioext_pin.export.vectors.scenario_replay`, probe steps where
 Gamma is undefined inserted) are replayed open loop through both controllers from a reset: the
 library through ctypes (:class:`~ioext_pin.export.sil.LibraryController`) and the outer-loop
@@ -8,6 +8,11 @@ Function in CasADi (:class:`~ioext_pin.export.controller.InProcessController`). 
 step: the status, ``refs``, ``u2`` and the integral state after the step. A scenario passes when
 every status agrees and every value agrees to ``tol`` relative (``|c - p| <= tol |p|``; default
 1e-12, the tolerance of the library's own test).
+
+Closed loop (:func:`verify_closed_loop`): both controllers fly the nominal model
+(:mod:`ioext_pin.export.closed_loop`) from the scenario's initial state with its desired slots;
+the state trajectories must agree to ``tol`` relative (default 1e-9). The run's tracking error
+over its last 10 % is reported beside it (the exported law does control the loop).
 """
 
 from __future__ import annotations
@@ -16,15 +21,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ioext_pin.export.closed_loop import closed_loop, nominal_step_function
 from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
 from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
 
-__all__ = ["Deviation", "compare_runs", "verify_library", "DEFAULT_SCENARIOS", "DEFAULT_TOL"]
+__all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
+           "DEFAULT_SCENARIOS", "DEFAULT_TOL", "DEFAULT_CLOSED_LOOP_TOL"]
 
 DEFAULT_SCENARIOS = ("scenario1", "scenario2")
 DEFAULT_TOL = 1e-12
+DEFAULT_CLOSED_LOOP_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -39,6 +47,8 @@ class Deviation:
     status_mismatches : steps whose status differs.
     max_abs, max_rel : largest absolute and relative deviation over refs, u2 and zeta.
     tol : relative tolerance of the verdict.
+    kind : ``"open loop"`` (outputs compared) or ``"closed loop"`` (states compared).
+    tracking_error : closed loop only: max ``|yd - y|`` over the last 10 % of the run.
     """
 
     scenario: str
@@ -48,29 +58,38 @@ class Deviation:
     max_abs: float
     max_rel: float
     tol: float
+    kind: str = "open loop"
+    tracking_error: float | None = None
 
     @property
     def passed(self) -> bool:
         return self.status_mismatches == 0 and self.max_rel <= self.tol
 
     def to_dict(self) -> dict[str, object]:
-        return {"scenario": self.scenario, "steps": self.steps, "error_steps": self.error_steps,
-                "status_mismatches": self.status_mismatches, "max_abs_deviation": self.max_abs,
-                "max_rel_deviation": self.max_rel, "tolerance": self.tol, "passed": self.passed}
+        return {"scenario": self.scenario, "kind": self.kind, "steps": self.steps,
+                "error_steps": self.error_steps, "status_mismatches": self.status_mismatches,
+                "max_abs_deviation": self.max_abs, "max_rel_deviation": self.max_rel,
+                "tolerance": self.tol, "tracking_error": self.tracking_error,
+                "passed": self.passed}
+
+
+def _deviations(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Largest ``|a - b|`` and largest ``|a - b| / |b|`` (a zero ``b`` with a non-zero
+    difference counts as relative deviation 1)."""
+    err = np.abs(a - b)
+    scale = np.abs(b)
+    rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
+    return float(err.max(initial=0.0)), float(rel.max(initial=0.0))
 
 
 def compare_runs(scenario: str, got: ReferenceVectors, want: ReferenceVectors,
                  tol: float = DEFAULT_TOL) -> Deviation:
     """Deviation of ``got`` from ``want`` (relative to ``|want|``; a zero expected value with a
     non-zero result counts as relative deviation 1)."""
-    a = np.hstack([got.refs, got.u2, got.zeta])
-    b = np.hstack([want.refs, want.u2, want.zeta])
-    err = np.abs(a - b)
-    scale = np.abs(b)
-    rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
+    max_abs, max_rel = _deviations(np.hstack([got.refs, got.u2, got.zeta]),
+                                   np.hstack([want.refs, want.u2, want.zeta]))
     return Deviation(scenario, len(want.status), int(np.count_nonzero(want.status)),
-                     int(np.count_nonzero(got.status != want.status)),
-                     float(err.max(initial=0.0)), float(rel.max(initial=0.0)), tol)
+                     int(np.count_nonzero(got.status != want.status)), max_abs, max_rel, tol)
 
 
 def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
@@ -86,4 +105,25 @@ def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = 
         inputs = with_probes(law, scenario_replay(law, name, duration))
         out.append(compare_runs(inputs.source, run_controller(library, inputs),
                                 run_controller(reference, inputs), tol))
+    return out
+
+
+def verify_closed_loop(law: OuterLoop, directory: str,
+                       scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
+                       duration: float | None = None,
+                       tol: float = DEFAULT_CLOSED_LOOP_TOL) -> list[Deviation]:
+    """Fly the nominal model with the library and with the in-process law (module docstring)."""
+    library = LibraryController(directory)
+    reference = InProcessController(law)
+    out = []
+    for name in scenarios:
+        replay = scenario_replay(law, name, duration)
+        step = nominal_step_function(law.problem, float(replay.dt[0]))
+        got = closed_loop(library, law.problem, replay, step)
+        want = closed_loop(reference, law.problem, replay, step)
+        max_abs, max_rel = _deviations(got.x, want.x)
+        tail = got.tracking_error[int(0.9 * len(replay.t)):]
+        out.append(Deviation(replay.source, len(replay.t), int(np.count_nonzero(want.status)),
+                             int(np.count_nonzero(got.status != want.status)), max_abs, max_rel,
+                             tol, "closed loop", float(np.abs(tail).max(initial=0.0))))
     return out
