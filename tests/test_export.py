@@ -6,7 +6,6 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -17,7 +16,8 @@ from ioext_pin.errors import ConfigError, GainError
 from ioext_pin.export.controller import InProcessController, Status
 from ioext_pin.export.cost import operation_counts
 from ioext_pin.export.gains import export_gains
-from ioext_pin.export.library import export_library, make
+from ioext_pin.export.build import make
+from ioext_pin.export.library import export_library
 from ioext_pin.export.outer_loop import outer_loop
 from ioext_pin.export.vectors import (read_vectors, reference_vectors, scenario_replay,
                                       write_vectors)

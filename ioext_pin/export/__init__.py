@@ -5,6 +5,9 @@
 - :mod:`~ioext_pin.export.controller`: step semantics and the in-process reference controller;
 - :mod:`~ioext_pin.export.vectors`: reference vectors replayed from simulated scenarios;
 - :mod:`~ioext_pin.export.library`: the generator (C sources, header, build files, README);
+- :mod:`~ioext_pin.export.build`: the folder's Makefile run from Python;
+- :mod:`~ioext_pin.export.cost`: operation counts, flop bound, the C bench;
 - :mod:`~ioext_pin.export.sil`: the built library through ctypes (software in the loop);
-- :mod:`~ioext_pin.export.verify`: library vs in-process law over scenario replays.
+- :mod:`~ioext_pin.export.closed_loop`: any controller flying the nominal model (RK4);
+- :mod:`~ioext_pin.export.verify`: library vs in-process law, open and closed loop.
 """

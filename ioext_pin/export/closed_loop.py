@@ -29,7 +29,7 @@ def nominal_step_function(problem: IOExtProblem, dt: float) -> ca.Function:
     x = ca.SX.sym("x", problem.n)
     internal = problem.internal_controller.function()
     refs = ca.SX.sym("refs", internal.nnz_in(1))
-    u2 = ca.SX.sym("u2", problem.p - problem.p1)
+    u2 = ca.SX.sym("u2", problem.open_loop_fn.nnz_in(2))
     v1 = internal(x[:problem.system.n1], refs)
 
     def rhs(state: ca.SX) -> ca.SX:

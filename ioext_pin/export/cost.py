@@ -20,6 +20,7 @@ from pathlib import Path
 import casadi as ca
 
 from ioext_pin.errors import SimulationError
+from ioext_pin.export.build import make
 
 __all__ = ["operation_counts", "clock_hz", "cpu_model", "flop_bound_ns", "run_bench"]
 
@@ -74,8 +75,6 @@ def flop_bound_ns(flops: int, clock: float | None) -> float | None:
 
 def run_bench(directory: Path, calls: int) -> dict[str, float]:
     """Build and run the library's bench program over ``calls`` calls; its JSON figures (ns)."""
-    from ioext_pin.export.library import make
-
     lines = [line for line in make(directory, "bench", f"BENCH_CALLS={calls}").splitlines()
              if line.startswith("{")]
     if not lines:

@@ -15,7 +15,7 @@
 - ``README.md`` (:func:`write_readme`, once the cost is measured).
 
 The static parts are files in ``templates/`` with ``@{name}`` placeholders.
-:func:`make` runs a target of the folder's Makefile.
+:func:`export_library` does all of it and runs the library's own test.
 """
 
 from __future__ import annotations
@@ -24,21 +24,21 @@ import hashlib
 import json
 import re
 import shutil
-import subprocess
 from importlib import metadata, resources
 from pathlib import Path
 
 import casadi as ca
 
 from ioext_pin.codegen import find_compiler
-from ioext_pin.errors import ConfigError, SimulationError
+from ioext_pin.errors import ConfigError
+from ioext_pin.export.build import make
 from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation_counts,
                                    run_bench)
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
 from ioext_pin.export.vectors import (ReferenceVectors, reference_vectors, scenario_replay,
                                       write_vectors)
 
-__all__ = ["export_library", "write_library", "write_readme", "make", "render", "STATIC_FILES",
+__all__ = ["export_library", "write_library", "write_readme", "render", "STATIC_FILES",
            "function_digest", "DEFAULT_BENCH_CALLS"]
 
 #: Calls of the cost measurement :func:`export_library` writes into the README.
@@ -195,19 +195,6 @@ def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, pla
     except OSError as exc:
         raise ConfigError(f"--out {directory}: cannot write README.md "
                           f"({exc.strerror or exc})") from None
-
-
-def make(directory: Path, target: str, *args: str) -> str:
-    """Run ``make -C directory target`` and return its standard output.
-
-    Raises :class:`SimulationError` with the last line of the failure when it fails.
-    """
-    proc = subprocess.run(["make", "-s", "-C", str(directory), target, *args],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        text = (proc.stderr.strip() or proc.stdout.strip() or f"exit code {proc.returncode}")
-        raise SimulationError(f"make {target} in {directory} failed: {text.splitlines()[-1]}")
-    return proc.stdout
 
 
 def _writable(directory: Path) -> None:

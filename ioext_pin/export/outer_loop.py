@@ -11,11 +11,13 @@ the internal controller itself and the force task's contact feed-forward)::
     refs              = reference_assignment_fn(x, u[:p1])     # internal controller's slots
     u2                = u[p1:]                                 # auxiliary inputs
     cond              = ||Gamma(x)||_1 ||Gamma(x)^-1||_1       # 1-norm condition number
+                        (wide Gamma: sqrt(cond_1(Gamma Gamma^T)))
 
-Signature: ``outer_loop(x[n], yd[n_yd], zeta[n_zeta]) -> (refs[n_refs], u2[p - p1],
+Signature: ``outer_loop(x[n], yd[n_yd], zeta[n_zeta]) -> (refs[n_refs], u2[m - p1],
 zeta_dot[n_zeta], cond)``. Sizes follow the problem: ``n_yd = sum(r_i + 1)`` desired slots
 (output-major, orders ``0..r_i``), ``n_refs = sum(rho1_j + 1)`` reference slots (output-major,
-orders ``0..rho1_j``), one integral state per output with integral action.
+orders ``0..rho1_j``), ``m - p1`` auxiliary inputs (``m`` = inputs of the compensator), one
+integral state per output with integral action.
 
 The condition number is the safety test of every step (:mod:`ioext_pin.export.controller`): a
 step is valid when ``cond <= max_condition`` and every output is finite. The default threshold
@@ -200,11 +202,15 @@ class OuterLoop:
 
 
 def _condition_1(matrix: ca.SX) -> ca.SX:
-    """``||M||_1 ||M^-1||_1`` (largest absolute column sum of ``M`` and of its inverse)."""
+    """``||M||_1 ||M^-1||_1`` (largest absolute column sum of ``M`` and of its inverse); for a
+    wide ``M`` (over-actuated, right inverse) ``sqrt(cond_1(M M^T))``, an estimate of its
+    2-norm condition number within a factor ``sqrt(p)``."""
     def norm(m: ca.SX) -> ca.SX:
         return ca.mmax(ca.sum1(ca.fabs(m)))
 
-    return norm(matrix) * norm(ca.inv(matrix))
+    if matrix.size1() == matrix.size2():
+        return norm(matrix) * norm(ca.inv(matrix))
+    return ca.sqrt(_condition_1(ca.mtimes(matrix, matrix.T)))
 
 
 def outer_loop(problem: IOExtProblem, gains: TrackingGains,
@@ -217,6 +223,8 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     gains : tracking gains for ``problem.output_names`` (with integral gains where chosen).
     max_condition : largest accepted condition number (1-norm) of Gamma, > 1.
     """
+    if not np.isfinite(max_condition) or max_condition <= 1.0:
+        raise ConfigError(f"max_condition must be a finite number > 1, got {max_condition}")
     x = ca.SX.sym("x", problem.n)
     n_yd = int(sum(r + 1 for r in problem.relative_degree))
     yd = ca.SX.sym("yd", n_yd)
@@ -228,6 +236,4 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     outputs = ca.cse([ca.densify(e) for e in (refs, u[problem.p1:], zeta_dot, cond)])
     fn = ca.Function(FUNCTION_NAME, [x, yd, zeta], outputs, ["x", "yd", "zeta"],
                      ["refs", "u2", "zeta_dot", "cond"])
-    if not np.isfinite(max_condition) or max_condition <= 1.0:
-        raise ConfigError(f"max_condition must be a finite number > 1, got {max_condition}")
     return OuterLoop(problem, gains, fn, float(max_condition))

@@ -26,7 +26,7 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.export.controller import Status, StepResult
-from ioext_pin.export.library import make
+from ioext_pin.export.build import make
 
 __all__ = ["LibraryController", "build_shared"]
 
