@@ -170,6 +170,9 @@ def reference_vectors(law: OuterLoop, replay: Replay) -> ReferenceVectors:
     vectors = run_controller(InProcessController(law), with_probes(law, replay))
     if vectors.status[0] == Status.OK:
         raise SimulationError("the first probe state was expected to make Gamma undefined")
+    if not (vectors.status == Status.OK).any():
+        raise SimulationError(f"{replay.source}: Gamma is singular or undefined at every step "
+                              "of the replay; no reference vectors")
     return vectors
 
 
