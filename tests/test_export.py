@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -230,6 +231,16 @@ def test_readme_example_runs(library, tmp_path):
                     str(directory / "libioext.a"), "-lm", "-o", str(exe)], check=True)
     proc = subprocess.run([str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0 and "200 steps, 0 invalid" in proc.stdout
+
+
+@needs_cc
+def test_readme_python_example_runs(library):
+    directory, _ = library
+    code = re.search(r"```python\n(.*?)```", (directory / "README.md").read_text(), re.S).group(1)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=directory, capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("OK [")
 
 
 @needs_cc
