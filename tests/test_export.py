@@ -205,17 +205,19 @@ def test_library_passes_its_own_test(library):
 
 @needs_cc
 def test_library_test_fails_on_a_wrong_vector(library, tmp_path):
-    """The C test can fail: one expected output changed by 1e-10 relative -> exit 1."""
+    """The C test can fail: the largest expected reference of one record changed by 1e-10
+    relative -> exit 1 naming it."""
     directory, _ = library
     copy = tmp_path / "copy"
     shutil.copytree(directory, copy)
     vectors = read_vectors(copy / "vectors.bin")
     k = int(np.flatnonzero(vectors.status == 0)[5])
-    vectors.refs[k, 1] *= 1.0 + 1e-10
+    i = int(np.argmax(np.abs(vectors.refs[k])))
+    vectors.refs[k, i] *= 1.0 + 1e-10
     write_vectors(copy / "vectors.bin", vectors)
     proc = subprocess.run(["make", "-s", "-C", str(copy), "test"], capture_output=True,
                           text=True)
-    assert proc.returncode != 0 and "refs[1]" in proc.stderr
+    assert proc.returncode != 0 and f"refs[{i}]" in proc.stderr
 
 
 @needs_cc

@@ -101,3 +101,14 @@ def test_bad_input_one_line_exit_2(tmp_path):
     code, err = _one_line_error(["--max-condition", "-3", "--out", str(tmp_path / "o")])
     assert code == 2 and re.search(r"must be a finite number > 0", err)
     assert not (tmp_path / "o").exists()
+
+
+@needs_cc
+def test_export_without_integral_action(tmp_path, capsys):
+    out = tmp_path / "plain"
+    assert main(["export", "--out", str(out), "--json", *FAST]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["exported"] is True and data["layout"]["n_zeta"] == 0
+    assert "0 mismatches" in data["test"] and data["cost"]["bench"]["calls"] == 1000
+    assert "#define IOEXT_N_ZETA 0" in (out / "ioext.h").read_text()
+    assert "none (exported without integral action)" in (out / "README.md").read_text()

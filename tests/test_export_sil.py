@@ -39,7 +39,7 @@ def test_sil_matches_in_process_over_a_run(exported):
     want = run_controller(InProcessController(law), inputs)
     assert np.array_equal(got.status, want.status) and (want.status != 0).sum() == 7
     for a, b in ((got.refs, want.refs), (got.u2, want.u2), (got.zeta, want.zeta)):
-        assert np.all(np.abs(a - b) <= 1e-12 * np.abs(b))
+        assert np.all(np.abs(a - b) <= 1e-12 * np.abs(b))          # element-wise, even
     assert np.abs(want.zeta[-1]).max() > 1e-4                  # the integral state did move
     deviation = compare_runs("s1", got, want)
     assert deviation.passed and deviation.max_rel <= 1e-12
@@ -50,7 +50,8 @@ def test_compare_runs_detects_a_deviation(exported):
     inputs = with_probes(law, scenario_replay(law, "scenario1", 0.5))
     want = run_controller(InProcessController(law), inputs)
     got = run_controller(LibraryController(directory), inputs)
-    got.u2[10, 0] *= 1.0 + 1e-9
+    i = int(np.argmax(np.abs(want.u2[10])))
+    got.u2[10, i] *= 1.0 + 1e-9
     got.status[3] = Status.OK if got.status[3] else Status.SINGULAR
     d = compare_runs("s1", got, want)
     assert not d.passed and d.status_mismatches == 1 and d.max_rel == pytest.approx(1e-9, rel=1e-3)

@@ -6,12 +6,14 @@ Gamma is undefined inserted) are replayed open loop through both controllers fro
 library through ctypes (:class:`~ioext_pin.export.sil.LibraryController`) and the outer-loop
 Function in CasADi (:class:`~ioext_pin.export.controller.InProcessController`). Compared at every
 step: the status, ``refs``, ``u2`` and the integral state after the step. A scenario passes when
-every status agrees and every value agrees to ``tol`` relative (``|c - p| <= tol |p|``; default
-1e-12, the tolerance of the library's own test).
+every status agrees and every value agrees to ``tol`` relative to its vector
+(``|c_i - p_i| <= tol max_j |p_j|`` per step and vector; default 1e-12, the criterion of the
+library's own test: round-off noise around 0 is judged against the vector's size).
 
 Closed loop (:func:`verify_closed_loop`): both controllers fly the nominal model
 (:mod:`ioext_pin.export.closed_loop`) from the scenario's initial state with its desired slots;
-the state trajectories must agree to ``tol`` relative (default 1e-9). The run's tracking error
+the state trajectories must agree to ``tol`` relative to the state vector at each step
+(default 1e-9). The run's tracking error
 over its last 10 % is reported beside it (the exported law does control the loop).
 """
 
@@ -73,21 +75,25 @@ class Deviation:
                 "passed": self.passed}
 
 
-def _deviations(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Largest ``|a - b|`` and largest ``|a - b| / |b|`` (a zero ``b`` with a non-zero
-    difference counts as relative deviation 1)."""
-    err = np.abs(a - b)
-    scale = np.abs(b)
-    rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
-    return float(err.max(initial=0.0)), float(rel.max(initial=0.0))
+def _deviations(pairs: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
+    """Largest ``|a - b|`` and largest ``|a_i - b_i| / max_j |b_j|`` per row (``(N, k)`` pairs:
+    one vector per step; a zero row with a non-zero difference counts as relative deviation 1)."""
+    max_abs = max_rel = 0.0
+    for a, b in pairs:
+        err = np.abs(a - b)
+        scale = np.abs(b).max(axis=1, initial=0.0)[:, None]
+        rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
+        max_abs = max(max_abs, float(err.max(initial=0.0)))
+        max_rel = max(max_rel, float(rel.max(initial=0.0)))
+    return max_abs, max_rel
 
 
 def compare_runs(scenario: str, got: ReferenceVectors, want: ReferenceVectors,
                  tol: float = DEFAULT_TOL) -> Deviation:
-    """Deviation of ``got`` from ``want`` (relative to ``|want|``; a zero expected value with a
-    non-zero result counts as relative deviation 1)."""
-    max_abs, max_rel = _deviations(np.hstack([got.refs, got.u2, got.zeta]),
-                                   np.hstack([want.refs, want.u2, want.zeta]))
+    """Deviation of ``got`` from ``want`` (relative to each step's ``refs``, ``u2`` and ``zeta``
+    vectors, see the module docstring)."""
+    max_abs, max_rel = _deviations([(got.refs, want.refs), (got.u2, want.u2),
+                                    (got.zeta, want.zeta)])
     return Deviation(scenario, len(want.status), int(np.count_nonzero(want.status)),
                      int(np.count_nonzero(got.status != want.status)), max_abs, max_rel, tol)
 
@@ -121,7 +127,7 @@ def verify_closed_loop(law: OuterLoop, directory: str,
         step = nominal_step_function(law.problem, float(replay.dt[0]))
         got = closed_loop(library, law.problem, replay, step)
         want = closed_loop(reference, law.problem, replay, step)
-        max_abs, max_rel = _deviations(got.x, want.x)
+        max_abs, max_rel = _deviations([(got.x, want.x)])
         tail = got.tracking_error[int(0.9 * len(replay.t)):]
         out.append(Deviation(replay.source, len(replay.t), int(np.count_nonzero(want.status)),
                              int(np.count_nonzero(got.status != want.status)), max_abs, max_rel,

@@ -1,8 +1,11 @@
 /* ioext_test.c -- the exported library against the reference vectors written by `ioext export`
  * (the in-process Python/CasADi outer loop over a Scenario 1 run, with probe steps where Gamma
- * is undefined). Exit 0 only if every status matches and every output and integral state
- * matches to IOEXT_TEST_TOL relative (|c - p| <= tol |p|), and if the error paths keep the safe
- * command: the last valid one (hover = 0 before the first) and an unchanged integral state.
+ * is undefined). Exit 0 only if every status matches, every output and integral state matches
+ * to IOEXT_TEST_TOL relative to its vector (|c_i - p_i| <= tol max_j |p_j| over refs, u2 and
+ * zeta of the record: entries that are round-off noise around 0 are judged against the
+ * vector's size, not their own), and the error paths keep the safe command: the last valid
+ * one (hover = 0 before the first) and an unchanged integral state. Also printed: the largest
+ * element-wise relative deviation |c_i - p_i| / |p_i|.
  * Usage: ioext_test [vectors.bin] */
 #include <math.h>
 #include <stdio.h>
@@ -14,16 +17,21 @@
 #define IOEXT_TEST_TOL 1e-12
 #endif
 
-static double worst = 0.0;
+static double worst = 0.0, worst_normwise = 0.0;
 static long mismatches = 0;
 
 static void compare(const char *what, long k, const double *got, const double *want, int n) {
     int i;
+    double scale = 0.0;
+    for (i = 0; i < n; ++i)
+        if (fabs(want[i]) > scale) scale = fabs(want[i]);
     for (i = 0; i < n; ++i) {
         double err = fabs(got[i] - want[i]);
         double rel = err == 0.0 ? 0.0 : err / fabs(want[i]);
+        double normwise = err == 0.0 ? 0.0 : err / scale;
         if (rel > worst) worst = rel;
-        if (!(err <= IOEXT_TEST_TOL * fabs(want[i]))) {
+        if (normwise > worst_normwise) worst_normwise = normwise;
+        if (!(err <= IOEXT_TEST_TOL * scale)) {
             if (mismatches < 10)
                 fprintf(stderr, "record %ld: %s[%d] = %.17g, expected %.17g\n", k, what, i,
                         got[i], want[i]);
@@ -89,9 +97,9 @@ int main(int argc, char **argv) {
         fprintf(stderr, "the vectors exercise no error path\n");
         ++safe_failures;
     }
-    printf("ioext_test: %ld records (%ld error steps), worst relative deviation %.3g, "
-           "%ld mismatches (tolerance %g), %ld safe-command failures\n",
-           v.n, errors, worst, mismatches, IOEXT_TEST_TOL, safe_failures);
+    printf("ioext_test: %ld records (%ld error steps), worst relative deviation %.3g "
+           "(element-wise %.3g), %ld mismatches (tolerance %g), %ld safe-command failures\n",
+           v.n, errors, worst_normwise, worst, mismatches, IOEXT_TEST_TOL, safe_failures);
     free(v.data);
     return (mismatches == 0 && safe_failures == 0) ? 0 : 1;
 }
