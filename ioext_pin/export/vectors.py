@@ -74,7 +74,8 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
     sim_rho = load_problem().relative_degree
     yd_fn = reference_function(setup.reference, None, np.zeros(3), sim_rho, 1.0)
     n = len(run.t)
-    sim_yd = np.asarray(yd_fn.map(n)(run.t[None, :], ca.DM.zeros(18, n), ca.DM.zeros(3, n),
+    sim_yd = np.asarray(yd_fn.map(n)(run.t[None, :], ca.DM.zeros(yd_fn.nnz_in(1), n),
+                                     ca.DM.zeros(3, n),
                                      ca.DM.zeros(0, n))[0], float).T
     problem = law.problem
     x = np.zeros((n, problem.n))
