@@ -79,7 +79,8 @@ def main(calls: int = 1_000_000) -> None:
         bound = flop_bound_ns(ops["flops"], clock)
         print(f"Quad-IO outer loop{' with integral action' if integral else ''}:")
         print(f"  exported ioext_step (C)      median {c['median_ns'] / 1e3:6.3f} us, "
-              f"p99 {c['p99_ns'] / 1e3:6.3f} us, loop mean {c['batch_mean_ns'] / 1e3:6.3f} us "
+              f"p99 {c['p99_ns'] / 1e3:6.3f} us, loop mean (best of 5) "
+              f"{c['batch_mean_ns'] / 1e3:6.3f} us, context {c['ctx_bytes']} bytes "
               f"(timer {c['timer_ns']:.0f} ns)")
         print(f"  in-process compiled (buffer) median {np.median(py) / 1e3:6.3f} us, "
               f"p99 {np.percentile(py, 99) / 1e3:6.3f} us (Python call included)")

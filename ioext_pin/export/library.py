@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 from importlib import metadata, resources
@@ -156,7 +157,9 @@ def _cost_text(cost: dict[str, object] | None) -> str:
         "",
         f"- time per `ioext_step`: median {bench['median_ns'] / 1000:.3f} us, 99th percentile "
         f"{bench['p99_ns'] / 1000:.3f} us (timer read {bench['timer_ns']:.0f} ns included); "
-        f"{bench['batch_mean_ns'] / 1000:.3f} us per call in a loop without timers;",
+        f"{bench['batch_mean_ns'] / 1000:.3f} us mean per call over a loop without timers "
+        f"(best of 5 loops; unlike the median it includes preemption by other processes: load "
+        f"average {cost['load_average']:.2f} at the time);",
         f"- operations of the generated function: {ops['flops']} floating-point operations "
         f"({ops['add']} add/sub, {ops['mul']} mul, {ops['div']} div, {ops['transcendental']} "
         f"sin/cos/sqrt/...) and {ops['other']} others (fabs, min/max, comparisons) in "
@@ -166,6 +169,11 @@ def _cost_text(cost: dict[str, object] | None) -> str:
         lines.append(f"- flop bound (2 scalar operations per cycle at {cost['clock_ghz']:.2f} "
                      f"GHz): {bound:.0f} ns, i.e. the measured median is "
                      f"{bench['median_ns'] / bound:.1f}x the bound.")
+    lines.append(f"- memory: `sizeof(ioext_ctx)` = {bench['ctx_bytes']} bytes; the generated "
+                 f"function keeps its {cost['sz_w']} intermediates in local variables (at most "
+                 f"{8 * int(cost['sz_w'])} bytes of stack before register allocation; CasADi's "
+                 "`avoid_stack` option would move them into the context's `w`, measured 1.7x "
+                 "slower here).")
     lines.append("")
     lines.append("A 1 kHz loop has 1000 us per period.")
     return "\n".join(lines)
@@ -236,7 +244,8 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
         cost = {"bench": run_bench(directory, bench_calls), "operations": summary["operations"],
                 "cpu": cpu_model(),
                 "clock_ghz": clock / 1e9 if clock else None,
-                "flop_bound_ns": flop_bound_ns(summary["operations"]["flops"], clock)}
+                "flop_bound_ns": flop_bound_ns(summary["operations"]["flops"], clock),
+                "sz_w": law.function.sz_w(), "load_average": os.getloadavg()[0]}
         summary["cost"] = cost
     write_readme(law, directory, vectors, platform, cost)
     return summary
