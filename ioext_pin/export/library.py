@@ -110,6 +110,10 @@ def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[st
     }
 
 
+def _cannot_write(directory: Path, exc: OSError) -> ConfigError:
+    return ConfigError(f"--out {directory}: cannot write there ({exc.strerror or exc})")
+
+
 def function_digest(law: OuterLoop) -> str:
     """SHA-256 (hex, 24 digits) of the outer loop's serialized Function and threshold: the
     identity of an export (``layout.json``)."""
@@ -139,8 +143,7 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
                   "records": len(vectors.status), "vectors_source": vectors.inputs.source}
         (directory / "layout.json").write_text(json.dumps(layout, indent=2, allow_nan=False))
     except OSError as exc:
-        raise ConfigError(f"--out {directory}: cannot write there "
-                          f"({exc.strerror or exc})") from None
+        raise _cannot_write(directory, exc) from None
     return [f"{FUNCTION_NAME}.c", f"{FUNCTION_NAME}.h", *STATIC_FILES, "vectors.bin",
             "layout.json", "README.md"]
 
@@ -201,8 +204,7 @@ def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, pla
     try:
         (Path(directory) / "README.md").write_text(render("README.md", values))
     except OSError as exc:
-        raise ConfigError(f"--out {directory}: cannot write README.md "
-                          f"({exc.strerror or exc})") from None
+        raise _cannot_write(directory, exc) from None
 
 
 def _writable(directory: Path) -> None:
@@ -212,8 +214,7 @@ def _writable(directory: Path) -> None:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise ConfigError(f"--out {directory}: cannot write there "
-                          f"({exc.strerror or exc})") from None
+        raise _cannot_write(directory, exc) from None
 
 
 def export_library(law: OuterLoop, directory: Path, platform: str, *,
