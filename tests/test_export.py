@@ -148,14 +148,14 @@ def test_vectors_round_trip_and_probes(law, replay, tmp_path):
     vectors = reference_vectors(law, replay)
     assert vectors.status[0] == Status.SINGULAR                    # fresh context: hover
     assert not vectors.refs[0].any()
-    assert set(np.unique(vectors.status)) == {0, 1, 3}
+    assert set(np.unique(vectors.status)) == {0, 1, 2, 3}          # every code occurs
     path = tmp_path / "v.bin"
     write_vectors(path, vectors)
     back = read_vectors(path)
     for name in ("status", "refs", "u2", "zeta"):
         assert np.array_equal(getattr(back, name), getattr(vectors, name))
     assert np.array_equal(back.inputs.x, vectors.inputs.x)
-    assert np.array_equal(back.inputs.yd, vectors.inputs.yd)
+    assert np.array_equal(back.inputs.yd, vectors.inputs.yd, equal_nan=True)   # a NaN probe
 
 
 def test_gains_file(problem, tmp_path):

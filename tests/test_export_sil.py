@@ -37,7 +37,7 @@ def test_sil_matches_in_process_over_a_run(exported):
     inputs = with_probes(law, scenario_replay(law, "scenario1", 3.0))
     got = run_controller(LibraryController(directory), inputs)
     want = run_controller(InProcessController(law), inputs)
-    assert np.array_equal(got.status, want.status) and (want.status != 0).sum() == 7
+    assert np.array_equal(got.status, want.status) and (want.status != 0).sum() == 9
     for a, b in ((got.refs, want.refs), (got.u2, want.u2), (got.zeta, want.zeta)):
         assert np.all(np.abs(a - b) <= 1e-12 * np.abs(b))          # element-wise, even
     assert np.abs(want.zeta[-1]).max() > 1e-4                  # the integral state did move
@@ -61,7 +61,7 @@ def test_verify_both_scenarios(exported):
     law, directory = exported
     deviations = verify_library(law, str(directory), duration=0.5)
     assert [d.passed for d in deviations] == [True, True]
-    assert all(d.error_steps == 7 and d.steps == 508 for d in deviations)
+    assert all(d.error_steps == 9 and d.steps == 510 for d in deviations)
 
 
 def test_closed_loop_library_equals_in_process_and_tracks(exported):

@@ -5,9 +5,10 @@ controller) and returns its recorded states and desired output slots, mapped BY 
 exported problem's layout (states and outputs the simulator does not have are 0; desired orders
 above the simulator's are 0). :func:`reference_vectors` replays them open loop through the
 in-process controller (:class:`~ioext_pin.export.controller.InProcessController`), with *probe*
-steps inserted where Gamma is undefined (``f3 = 0``, ``phi = pi/2``; a negative ``dt``) when the
-problem has those states: the expected outputs are then the safe command and the integral state
-stays. The first record is such a probe on a fresh controller (hover command expected).
+steps inserted: Gamma undefined (``f3 = 0``, ``phi = pi/2``, when the problem has those
+states), a NaN desired slot, a negative ``dt``; the expected outputs are then the safe command
+and the integral state stays. The first record is such a probe on a fresh controller (hover
+command expected).
 
 File format (``vectors.bin``, read by the generated ``ioext_test.c`` and ``ioext_bench.c``):
 little-endian IEEE-754 binary64 throughout. 8 bytes magic ``IOEXTV01``, then 7 doubles
@@ -114,40 +115,39 @@ class ReferenceVectors:
     zeta: np.ndarray
 
 
-def _probes(law: OuterLoop, x: np.ndarray) -> list[tuple[np.ndarray, float]]:
-    """Probe states (Gamma undefined) derived from ``x`` plus a negative-dt probe."""
+def _probes(law: OuterLoop, x: np.ndarray,
+            yd: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Probe steps ``(x, yd, dt)`` from ``(x, yd)``: Gamma undefined (``f3 = 0``,
+    ``phi = pi/2`` when the problem has those states), a NaN desired slot, a negative ``dt``."""
     names = law.problem.state_names
     out = []
     for name, value in (("f3", 0.0), ("phi", math.pi / 2)):
         if name in names:
             probe = x.copy()
             probe[names.index(name)] = value
-            out.append((probe, 0.001))
-    out.append((x.copy(), -0.001))
+            out.append((probe, yd, 0.001))
+    bad_yd = yd.copy()
+    bad_yd[0] = math.nan
+    out.append((x, bad_yd, 0.001))
+    out.append((x, yd, -0.001))
     return out
 
 
 def with_probes(law: OuterLoop, replay: Replay) -> Replay:
-    """``replay`` with probe steps (module docstring): one first, three after steps N/3, 2N/3."""
+    """``replay`` with probe steps (module docstring): the first before step 0, all of them
+    after steps N/3 and 2N/3."""
     n = len(replay.t)
-    rows_t, rows_dt, rows_x, rows_yd = [], [], [], []
-
-    def add(t: float, dt: float, x: np.ndarray, yd: np.ndarray) -> None:
-        rows_t.append(t)
-        rows_dt.append(dt)
-        rows_x.append(x)
-        rows_yd.append(yd)
-
-    first_probe = _probes(law, replay.x[0])[0]
-    add(replay.t[0], first_probe[1], first_probe[0], replay.yd[0])
+    rows: list[tuple[float, float, np.ndarray, np.ndarray]] = []
+    x0, yd0, dt0 = _probes(law, replay.x[0], replay.yd[0])[0]
+    rows.append((replay.t[0], dt0, x0, yd0))
     where = {n // 3, (2 * n) // 3}
     for k in range(n):
-        add(replay.t[k], replay.dt[k], replay.x[k], replay.yd[k])
+        rows.append((replay.t[k], replay.dt[k], replay.x[k], replay.yd[k]))
         if k in where:
-            for probe, dt in _probes(law, replay.x[k]):
-                add(replay.t[k], dt, probe, replay.yd[k])
-    return Replay(np.array(rows_t), np.array(rows_dt), np.array(rows_x), np.array(rows_yd),
-                  replay.source + ", with probes")
+            rows.extend((replay.t[k], dt, x, yd)
+                        for x, yd, dt in _probes(law, replay.x[k], replay.yd[k]))
+    t, dt, x, yd = (np.array(column) for column in zip(*rows))
+    return Replay(t, dt, x, yd, replay.source + ", with probes")
 
 
 def run_controller(controller: Controller, inputs: Replay) -> ReferenceVectors:
