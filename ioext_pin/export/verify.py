@@ -1,0 +1,135 @@
+"""``ioext export --verify``: the exported library against the in-process law.
+
+Open loop (:func:`verify_library`): for each scenario (default Scenario 1 and Scenario 2, Quad-IO) the recorded states and desired
+slots of a simulated run (:func:`~ioext_pin.export.vectors.scenario_replay`, probe steps where
+Gamma is undefined inserted) are replayed open loop through both controllers from a reset: the
+library through ctypes (:class:`~ioext_pin.export.sil.LibraryController`) and the outer-loop
+Function in CasADi (:class:`~ioext_pin.export.controller.InProcessController`). Compared at every
+step: the status, ``refs``, ``u2`` and the integral state after the step. A scenario passes when
+every status agrees and every value agrees to ``tol`` relative to its vector
+(``|c_i - p_i| <= tol max_j |p_j|`` per step and vector; default 1e-12, the criterion of the
+library's own test: round-off noise around 0 is judged against the vector's size).
+
+Closed loop (:func:`verify_closed_loop`): both controllers fly the nominal model
+(:mod:`ioext_pin.export.closed_loop`) from the scenario's initial state with its desired slots;
+the state trajectories must agree to ``tol`` relative to the state vector at each step
+(default 1e-9). The run's tracking error
+over its last 10 % is reported beside it (the exported law does control the loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ioext_pin.export.closed_loop import closed_loop, nominal_step_function
+from ioext_pin.export.controller import InProcessController
+from ioext_pin.export.outer_loop import OuterLoop
+from ioext_pin.export.sil import LibraryController
+from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
+
+__all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
+           "DEFAULT_SCENARIOS", "DEFAULT_TOL", "DEFAULT_CLOSED_LOOP_TOL"]
+
+DEFAULT_SCENARIOS = ("scenario1", "scenario2")
+DEFAULT_TOL = 1e-12
+DEFAULT_CLOSED_LOOP_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Library vs in-process over one replay.
+
+    Attributes
+    ----------
+    scenario : name and provenance of the replay.
+    steps : number of steps compared.
+    error_steps : steps the in-process law flagged (probes).
+    status_mismatches : steps whose status differs.
+    max_abs, max_rel : largest absolute and relative deviation over refs, u2 and zeta.
+    tol : relative tolerance of the verdict.
+    kind : ``"open loop"`` (outputs compared) or ``"closed loop"`` (states compared).
+    tracking_error : closed loop only: max ``|yd - y|`` over the last 10 % of the run.
+    """
+
+    scenario: str
+    steps: int
+    error_steps: int
+    status_mismatches: int
+    max_abs: float
+    max_rel: float
+    tol: float
+    kind: str = "open loop"
+    tracking_error: float | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.status_mismatches == 0 and self.max_rel <= self.tol
+
+    def to_dict(self) -> dict[str, object]:
+        return {"scenario": self.scenario, "kind": self.kind, "steps": self.steps,
+                "error_steps": self.error_steps, "status_mismatches": self.status_mismatches,
+                "max_abs_deviation": self.max_abs, "max_rel_deviation": self.max_rel,
+                "tolerance": self.tol, "tracking_error": self.tracking_error,
+                "passed": self.passed}
+
+
+def _deviations(pairs: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
+    """Largest ``|a - b|`` and largest ``|a_i - b_i| / max_j |b_j|`` per row (``(N, k)`` pairs:
+    one vector per step; a zero row with a non-zero difference counts as relative deviation 1)."""
+    max_abs = max_rel = 0.0
+    for a, b in pairs:
+        err = np.abs(a - b)
+        scale = np.abs(b).max(axis=1, initial=0.0)[:, None]
+        rel = np.divide(err, scale, out=np.where(err > 0.0, 1.0, 0.0), where=scale > 0.0)
+        max_abs = max(max_abs, float(err.max(initial=0.0)))
+        max_rel = max(max_rel, float(rel.max(initial=0.0)))
+    return max_abs, max_rel
+
+
+def compare_runs(scenario: str, got: ReferenceVectors, want: ReferenceVectors,
+                 tol: float = DEFAULT_TOL) -> Deviation:
+    """Deviation of ``got`` from ``want`` (relative to each step's ``refs``, ``u2`` and ``zeta``
+    vectors, see the module docstring)."""
+    max_abs, max_rel = _deviations([(got.refs, want.refs), (got.u2, want.u2),
+                                    (got.zeta, want.zeta)])
+    return Deviation(scenario, len(want.status), int(np.count_nonzero(want.status)),
+                     int(np.count_nonzero(got.status != want.status)), max_abs, max_rel, tol)
+
+
+def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
+                   duration: float | None = None, tol: float = DEFAULT_TOL) -> list[Deviation]:
+    """Replay each scenario through the library of ``directory`` and the in-process ``law``.
+
+    ``duration`` (s) shortens every scenario (None: as shipped).
+    """
+    library = LibraryController(directory)
+    reference = InProcessController(law)
+    out = []
+    for name in scenarios:
+        inputs = with_probes(law, scenario_replay(law, name, duration))
+        out.append(compare_runs(inputs.source, run_controller(library, inputs),
+                                run_controller(reference, inputs), tol))
+    return out
+
+
+def verify_closed_loop(law: OuterLoop, directory: str,
+                       scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
+                       duration: float | None = None,
+                       tol: float = DEFAULT_CLOSED_LOOP_TOL) -> list[Deviation]:
+    """Fly the nominal model with the library and with the in-process law (module docstring)."""
+    library = LibraryController(directory)
+    reference = InProcessController(law)
+    out = []
+    for name in scenarios:
+        replay = scenario_replay(law, name, duration)
+        step = nominal_step_function(law.problem, float(replay.dt[0]))
+        got = closed_loop(library, law.problem, replay, step)
+        want = closed_loop(reference, law.problem, replay, step)
+        max_abs, max_rel = _deviations([(got.x, want.x)])
+        tail = got.tracking_error[int(0.9 * len(replay.t)):]
+        out.append(Deviation(replay.source, len(replay.t), int(np.count_nonzero(want.status)),
+                             int(np.count_nonzero(got.status != want.status)), max_abs, max_rel,
+                             tol, "closed loop", float(np.abs(tail).max(initial=0.0))))
+    return out
