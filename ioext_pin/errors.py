@@ -14,6 +14,7 @@ __all__ = [
     "GainError",
     "SingularityError",
     "SimulationError",
+    "FlightLogError",
 ]
 
 
@@ -44,3 +45,7 @@ class SingularityError(IOExtError):
 
 class SimulationError(IOExtError):
     """A simulation could not be set up or its result file cannot be read."""
+
+
+class FlightLogError(IOExtError):
+    """A flight log cannot be used: unreadable, missing topics, no airborne multirotor segment."""

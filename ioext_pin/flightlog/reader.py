@@ -1,0 +1,261 @@
+"""Reading PX4 ULog files (with pyulog) into the tool's frames: :func:`read_ulog` -> FlightLog.
+
+Topics used (PX4 names): ``vehicle_local_position`` (x, y, z, vx, vy, vz), ``vehicle_attitude``
+(q), ``vehicle_angular_velocity`` (xyz) and ``vehicle_thrust_setpoint`` (xyz) are required;
+``vehicle_torque_setpoint``, ``trajectory_setpoint``, ``actuator_motors``,
+``vehicle_land_detected``, ``vehicle_status`` and the tool's ``ioext_auxiliary_thrust`` /
+``ioext_internal_controller`` are used when present. The time base is the
+``vehicle_angular_velocity`` timestamps inside the airborne segment (no resampling of that
+topic); every other topic is interpolated onto it (linear; attitude by quaternion slerp; flags by
+zero-order hold). Normalised set-points are scaled by the log's ``IOX_THR_FS`` /
+``IOX_TRQ_FS_*`` parameters when present, else by the platform's legacy rotors
+(:func:`ioext_pin.flightlog.record.thrust_full_scales`).
+
+Vehicle type: ``MAV_TYPE`` must be a multirotor (2, 3, 13, 14, 15, 29) or a VTOL (19-25, whose
+rotary-wing phases are used); anything else is rejected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from ioext_pin.errors import FlightLogError
+from ioext_pin.flightlog import frames
+from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
+from ioext_pin.flightlog.segments import MIN_DURATION, Segment, airborne_segments
+from ioext_pin.flightlog.ulog_io import AUX_TOPIC, INTERNAL_TOPIC, SCALE_PARAMETERS
+
+__all__ = ["FlightLog", "read_ulog", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "MAV_TYPES"]
+
+REQUIRED_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
+                   "vehicle_thrust_setpoint")
+OPTIONAL_TOPICS = ("vehicle_torque_setpoint", "trajectory_setpoint", "actuator_motors",
+                   "vehicle_land_detected", "vehicle_status", AUX_TOPIC, INTERNAL_TOPIC)
+#: MAVLink MAV_TYPE values the reader accepts (multirotors, then VTOLs).
+MAV_TYPES = {2: "quadrotor", 3: "coaxial", 13: "hexarotor", 14: "octorotor", 15: "tricopter",
+             29: "dodecarotor", 19: "VTOL tailsitter duorotor", 20: "VTOL tailsitter quadrotor",
+             21: "VTOL tiltrotor", 22: "VTOL fixed-rotor", 23: "VTOL tailsitter",
+             24: "VTOL tiltwing", 25: "VTOL reserved"}
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """One airborne segment of a log as a :class:`FlightRecord`, with the log's summary.
+
+    Attributes
+    ----------
+    record : the segment (tool frames, SI), on the ``vehicle_angular_velocity`` time base.
+    segment : the segment used (s since boot).
+    segments : every airborne segment at least ``min_duration`` long.
+    summary : JSON-ready: ``file``, ``duration_s``, ``vehicle``, ``topics`` (name -> samples,
+        rate_hz), ``topics_used``, ``topics_missing``, ``segments``, ``segment_used``,
+        ``scales`` (source and values of the set-point normalisation).
+    """
+
+    record: FlightRecord
+    segment: Segment
+    segments: tuple[Segment, ...]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def _dataset(ulog, name: str) -> dict[str, np.ndarray] | None:
+    try:
+        return ulog.get_dataset(name).data
+    except (KeyError, IndexError, ValueError):
+        return None
+
+
+def _vector(data: dict[str, np.ndarray], name: str, size: int) -> np.ndarray:
+    return np.column_stack([data[f"{name}[{i}]"] for i in range(size)]).astype(float)
+
+
+def _columns(data: dict[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray:
+    return np.column_stack([data[n] for n in names]).astype(float)
+
+
+def _seconds(data: dict[str, np.ndarray]) -> np.ndarray:
+    return np.asarray(data["timestamp"], float) * 1e-6
+
+
+def _interp(t: np.ndarray, t_msg: np.ndarray, values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, float)
+    if values.ndim == 1:
+        return np.interp(t, t_msg, values)
+    return np.column_stack([np.interp(t, t_msg, values[:, i]) for i in range(values.shape[1])])
+
+
+def _topic_table(ulog) -> dict[str, dict[str, float]]:
+    table = {}
+    for d in ulog.data_list:
+        if d.multi_id:
+            continue
+        ts = np.asarray(d.data["timestamp"], float) * 1e-6
+        span = ts[-1] - ts[0] if len(ts) > 1 else 0.0
+        table[d.name] = {"samples": int(len(ts)),
+                         "rate_hz": round((len(ts) - 1) / span, 3) if span > 0 else None}
+    return table
+
+
+def _vehicle(ulog) -> tuple[int | None, str]:
+    mav_type = ulog.initial_parameters.get("MAV_TYPE")
+    if mav_type is None:
+        return None, "unknown (no MAV_TYPE parameter)"
+    mav_type = int(mav_type)
+    return mav_type, MAV_TYPES.get(mav_type, f"MAV_TYPE {mav_type}")
+
+
+def read_ulog(path: str | Path, platform, *, min_duration: float = MIN_DURATION,
+              segment: int | None = None) -> FlightLog:
+    """Read a PX4 log and convert its airborne multirotor segment to the tool's frames.
+
+    Parameters
+    ----------
+    path : the ``.ulg`` file.
+    platform : :class:`ioext_pin.platforms.model.Platform`: set-point scales when the log has
+        no ``IOX_*`` parameters.
+    min_duration : shortest airborne segment kept (s).
+    segment : index into the kept segments; default the longest.
+
+    Raises
+    ------
+    FlightLogError : one line naming everything that is missing (unreadable file, vehicle type,
+        required topics, airborne segment).
+    """
+    from pyulog import ULog
+
+    path = Path(path)
+    if not path.is_file():
+        raise FlightLogError(f"{path}: log file not found")
+    try:
+        ulog = ULog(str(path))
+    except Exception as exc:          # pyulog raises many kinds on a corrupt / foreign file
+        raise FlightLogError(f"{path}: not a readable ULog file ({type(exc).__name__}: {exc})") \
+            from None
+    topics = _topic_table(ulog)
+    mav_type, vehicle = _vehicle(ulog)
+    if mav_type is not None and mav_type not in MAV_TYPES:
+        raise FlightLogError(f"{path}: vehicle type {vehicle} is not a multirotor "
+                             f"(accepted MAV_TYPE: {sorted(MAV_TYPES)})")
+    missing = [n for n in REQUIRED_TOPICS if n not in topics]
+    rates_data = _dataset(ulog, "vehicle_angular_velocity")
+    problems = [f"missing topics {', '.join(missing)}"] if missing else []
+    kept: list[Segment] = []
+    found: list[Segment] = []
+    lpos = _dataset(ulog, "vehicle_local_position")
+    if rates_data is not None and lpos is not None:
+        t_all = _seconds(rates_data)
+        land = _dataset(ulog, "vehicle_land_detected")
+        status = _dataset(ulog, "vehicle_status")
+        kept, found = airborne_segments(
+            t_all, landed=None if land is None else (_seconds(land), land["landed"]),
+            rotary_wing=None if status is None else (_seconds(status),
+                                                     status["vehicle_type"] == 1),
+            height=-np.interp(t_all, _seconds(lpos), lpos["z"].astype(float)),
+            min_duration=min_duration)
+        if not kept:
+            longest = max((s.duration for s in found), default=0.0)
+            problems.append(f"no airborne multirotor segment of at least {min_duration:g} s "
+                            f"({len(found)} shorter, longest {longest:.2f} s; "
+                            f"vehicle {vehicle})")
+    if problems:
+        raise FlightLogError(f"{path}: " + "; ".join(problems))
+    if segment is not None and not 0 <= segment < len(kept):
+        raise FlightLogError(f"{path}: segment {segment} does not exist ({len(kept)} airborne "
+                             "segments)")
+    chosen = kept[segment] if segment is not None else max(kept, key=lambda s: s.duration)
+    record, used, scale_source = _convert(ulog, platform, chosen, str(path))
+    summary = {
+        "file": str(path), "vehicle": vehicle,
+        "duration_s": (ulog.last_timestamp - ulog.start_timestamp) * 1e-6,
+        "topics": topics, "topics_used": used,
+        "topics_missing": [n for n in OPTIONAL_TOPICS if n not in topics],
+        "segments": [s.to_dict() for s in kept], "segment_used": chosen.to_dict(),
+        "samples": int(len(record.t)),
+        "scales": {"source": scale_source, "thrust_N": record.thrust_full_scale,
+                   "torque_Nm": record.torque_full_scale.tolist()},
+    }
+    return FlightLog(record, chosen, tuple(kept), summary)
+
+
+def _convert(ulog, platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
+    data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS}
+    rates = data["vehicle_angular_velocity"]
+    t_all = _seconds(rates)
+    keep = (t_all >= seg.t0) & (t_all <= seg.t1)
+    t = t_all[keep]
+    used = list(REQUIRED_TOPICS)
+    params = ulog.initial_parameters
+    if all(p in params for p in SCALE_PARAMETERS):
+        thrust_fs = float(params[SCALE_PARAMETERS[0]])
+        torque_fs = np.array([float(params[p]) for p in SCALE_PARAMETERS[1:]])
+        scale_source = "log parameters IOX_THR_FS, IOX_TRQ_FS_X/Y/Z"
+    else:
+        thrust_fs, torque_fs = thrust_full_scales(platform)
+        scale_source = f"platform {platform.name} (legacy rotors' thrust_max)"
+
+    lpos = data["vehicle_local_position"]
+    tp = _seconds(lpos)
+    att = data["vehicle_attitude"]
+    q = _vector(att, "q", 4)
+    slerp = Slerp(_seconds(att), Rotation.from_quat(q[:, [1, 2, 3, 0]]))
+    q_t = slerp(np.clip(t, _seconds(att)[0], _seconds(att)[-1])).as_quat()[:, [3, 0, 1, 2]]
+    thr = data["vehicle_thrust_setpoint"]
+    thrust = -_interp(t, _seconds(thr), _vector(thr, "xyz", 3)[:, 2]) * thrust_fs
+    opt: dict[str, Any] = {}
+    if data["vehicle_torque_setpoint"] is not None:
+        d = data["vehicle_torque_setpoint"]
+        opt["torque"] = frames.body_from_frd(_interp(t, _seconds(d), _vector(d, "xyz", 3))
+                                             * torque_fs)
+        used.append("vehicle_torque_setpoint")
+    if data["trajectory_setpoint"] is not None:
+        d = data["trajectory_setpoint"]
+        vel, yaw = _vector(d, "velocity", 3), np.asarray(d["yaw"], float)
+        ok = np.isfinite(vel).all(axis=1) & np.isfinite(yaw)
+        if ok.sum() >= 2:
+            td = _seconds(d)[ok]
+            opt["velocity_setpoint"] = frames.world_from_ned(_interp(t, td, vel[ok]))
+            opt["yaw_setpoint"] = frames.yaw_from_ned(_interp(t, td, np.unwrap(yaw[ok])))
+            yawspeed = np.asarray(d["yawspeed"], float)[ok]
+            if np.isfinite(yawspeed).all():
+                opt["yawspeed_setpoint"] = -_interp(t, td, yawspeed)
+            used.append("trajectory_setpoint")
+    if data["actuator_motors"] is not None and platform is not None:
+        d = data["actuator_motors"]
+        k = len(platform.legacy_rotors)
+        tmax = np.array([r.thrust_max for r in platform.legacy_rotors], float)
+        control = _vector(d, "control", k)
+        if np.isfinite(control).all():
+            opt["motor_thrust"] = _interp(t, _seconds(d), control) * tmax
+            opt["motor_thrust_max"] = tmax
+            used.append("actuator_motors")
+    if data[AUX_TOPIC] is not None:
+        d = data[AUX_TOPIC]
+        opt["aux_thrust"] = _interp(t, _seconds(d), _vector(d, "thrust", 2))
+        used.append(AUX_TOPIC)
+    if data[INTERNAL_TOPIC] is not None:
+        d = data[INTERNAL_TOPIC]
+        ti = _seconds(d)
+        thrust = _interp(t, ti, d["thrust"])
+        opt["thrust_rate"] = _interp(t, ti, d["thrust_rate"])
+        opt["thrust_acceleration"] = _interp(t, ti, d["thrust_acceleration"])
+        ref = _vector(d, "reference", 15)
+        if np.isfinite(ref).all():
+            opt["internal_reference"] = frames.reference_slots_ned(_interp(t, ti, ref))
+        used.append(INTERNAL_TOPIC)
+    if data["vehicle_land_detected"] is not None:
+        used.append("vehicle_land_detected")
+    if data["vehicle_status"] is not None:
+        used.append("vehicle_status")
+    record = FlightRecord(
+        t=t, position=frames.world_from_ned(_interp(t, tp, _columns(lpos, ("x", "y", "z")))),
+        velocity=frames.world_from_ned(_interp(t, tp, _columns(lpos, ("vx", "vy", "vz")))),
+        rpy=frames.rpy_from_px4_quaternion(q_t),
+        body_rates=frames.body_from_frd(_vector(rates, "xyz", 3)[keep]),
+        thrust=thrust, thrust_full_scale=thrust_fs, torque_full_scale=torque_fs,
+        landed=np.zeros(len(t), bool), source=source, **opt)
+    return record, used, scale_source
