@@ -7,7 +7,7 @@ ParametricController`). Data per sample: the measured ``x1 = [p, v, RPY, Omega, 
 reference slots the controller received and its outputs ``v1``. Signals a log lacks are derived
 (and listed in ``derived``): ``df3``, ``d2f3`` by smoothing-spline derivatives of the thrust
 set-point; the reference slots from ``trajectory_setpoint`` (velocity, yaw and their spline
-derivatives).
+derivatives). The yaw reference is taken within pi of the measured yaw (wrapped error).
 
 Estimator: ``scipy.optimize.least_squares`` (trust-region reflective, exact CasADi Jacobian) on
 the residuals ``(v1_model - v1_logged) / s_c``, ``s_c`` the standard deviation of channel ``c``
@@ -32,6 +32,7 @@ from ioext_pin.errors import FlightLogError
 from ioext_pin.flightlog.derivatives import spline_derivatives
 from ioext_pin.flightlog.internal_model import RHO1, ParametricController, inertia_matrix
 from ioext_pin.flightlog.record import FlightRecord
+from ioext_pin.sim.result import wrap_angle
 
 __all__ = ["IdentificationData", "Estimate", "identification_data", "identify", "CHANNELS",
            "default_gains", "R2_THRESHOLD"]
@@ -82,6 +83,8 @@ def identification_data(record: FlightRecord, *, lam: float | None = None) -> Id
                              "(trajectory_setpoint or ioext_internal_controller)")
     x1 = np.column_stack([record.position, record.velocity, record.rpy, record.body_rates,
                           record.thrust, df3])
+    refs = refs.copy()                   # yaw error is an angle: reference within pi of yaw
+    refs[:, 12] = x1[:, 8] + wrap_angle(refs[:, 12] - x1[:, 8])
     return IdentificationData(t, x1, refs, np.column_stack([d2f3, record.torque]), tuple(derived))
 
 

@@ -1,0 +1,98 @@
+"""``ioext identify FILE.ulg [--json] [--out DIR] [--platform FILE] [--inertia diagonal|full]``.
+
+Estimates the certified internal controller's model ``(m_c, J_c, K)`` from a log of the
+commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). ``--out DIR``
+writes ``internal_controller.toml`` (the identified model, format in
+:mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
+vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
+2 for a log that cannot be used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ioext_pin.commands.log import add_log_arguments
+
+NAME = "identify"
+HELP = "identify the internal controller's mass, inertia and gains from a PX4 ULog log"
+EXIT_NO_FIT = 1
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_log_arguments(parser)
+    parser.add_argument("--inertia", choices=("diagonal", "full"), default="diagonal",
+                        help="inertia model of the internal controller (default diagonal)")
+    parser.add_argument("--r2-min", type=float, default=None, metavar="R2",
+                        help="smallest per-channel R^2 for the log to fit the class (default 0.8)")
+
+
+def _plot(path: Path, t, logged, model, channels) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 8), sharex=True)
+    for i, (ax, c) in enumerate(zip(axes, channels)):
+        ax.plot(t, logged[:, i], lw=0.8, label="logged")
+        ax.plot(t, model[:, i], "--", lw=0.8, label="identified model")
+        ax.set_ylabel(c)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t (s since boot)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify
+    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.flightlog.model_file import write_model
+    from ioext_pin.flightlog.reader import read_ulog
+    from ioext_pin.platforms.model import load_platform
+
+    platform = load_platform(args.platform)
+    flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
+    data = identification_data(flight.record)
+    estimate = identify(data, platform, inertia=args.inertia,
+                        r2_threshold=R2_THRESHOLD if args.r2_min is None else args.r2_min)
+    result = {**estimate.to_dict(),
+              "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
+                      "topics_used": flight.summary["topics_used"]}}
+    if args.out:
+        out = Path(args.out)
+        seg = flight.segment
+        write_model(out / "internal_controller.toml", estimate, log_file=str(args.file),
+                    segment=(seg.t0, seg.t1))
+        pc = ParametricController.build(platform, inertia=args.inertia)
+        n_model = len(pc.model_names)
+        model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
+                                                  estimate.values[n_model:],
+                                                  estimate.values[:n_model])).T
+        _plot(out / "fit.png", data.t, data.v1, model, CHANNELS)
+        np.savez_compressed(out / "fit.npz", t=data.t, logged=data.v1, model=model,
+                            channels=np.array(CHANNELS))
+        (out / "identify.json").write_text(json.dumps(result, indent=2, allow_nan=False))
+        result["out"] = str(out)
+    if args.json:
+        print(json.dumps(result, indent=2, allow_nan=False))
+    else:
+        seg = result["log"]["segment"]
+        lines = [f"log        {args.file}  segment {seg['t0']:.2f} .. {seg['t1']:.2f} s, "
+                 f"{estimate.samples} samples" + (f"; derived: {', '.join(estimate.derived)}"
+                                                  if estimate.derived else ""),
+                 f"{'parameter':<10} {'value':>12} {'std':>12}"]
+        lines += [f"{n:<10} {v:12.6g} {s:12.3g}"
+                  for n, v, s in zip(estimate.names, estimate.values, estimate.std)]
+        lines += [f"{'channel':<10} {'rms':>12} {'R^2':>12}"]
+        lines += [f"{c:<10} {q['rms']:12.4g} {q['r2']:12.4f}" for c, q in estimate.fit.items()]
+        lines.append(("fit        " if estimate.fits else "NO FIT     ") + estimate.message)
+        if args.out:
+            lines.append(f"wrote      {args.out}/internal_controller.toml, identify.json, "
+                         "fit.png, fit.npz")
+        print("\n".join(lines))
+    return 0 if estimate.fits else EXIT_NO_FIT

@@ -1,0 +1,120 @@
+"""``ioext log FILE.ulg [--json] [--out DIR] [--platform FILE] [--envelope E] ...``.
+
+Reads a PX4 log, finds its airborne multirotor segments, converts the longest (or
+``--segment I``) into the tool's state trajectory and evaluates Γ's conditioning and the envelope
+membership along the flight. ``--out DIR`` writes ``flight.png`` (velocity, attitude, σ_min(Γ),
+envelope membership), ``flight.csv`` (time, states, σ_min, cond, inside), ``summary.json`` and,
+when the log has ``trajectory_setpoint``, ``reference.npz`` (``t``, ``slots``: the logged
+velocity and yaw with spline derivatives, the simulator's ``reference.kind = "log"`` input).
+Exit 0; a log that cannot be used (missing topics, no airborne segment, another vehicle) is one
+line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+NAME = "log"
+HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, envelope"
+
+
+def add_log_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``log`` and ``identify``."""
+    parser.add_argument("file", metavar="FILE.ulg", help="PX4 ULog file")
+    parser.add_argument("--platform", default=None, metavar="FILE",
+                        help="platform file (TOML) of the vehicle; default the bundled Quad-IO")
+    parser.add_argument("--segment", type=int, default=None, metavar="I",
+                        help="airborne segment index (default: the longest)")
+    parser.add_argument("--min-duration", type=float, default=2.0, metavar="S",
+                        help="shortest airborne segment kept, s (default 2)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--out", default=None, metavar="DIR", help="write figure and data here")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_log_arguments(parser)
+    parser.add_argument("--envelope", default=None, metavar="FILE",
+                        help="operating envelope TOML (default: the shipped Quad-IO envelope)")
+
+
+def _plot(path: Path, t, X, names, cond) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    col = {n: i for i, n in enumerate(names)}
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    for n in ("vx", "vy", "vz"):
+        axes[0].plot(t, X[:, col[n]], label=n)
+    axes[0].set_ylabel("velocity ENU (m/s)")
+    for n in ("phi", "theta", "psi"):
+        axes[1].plot(t, np.degrees(X[:, col[n]]), label=n)
+    axes[1].set_ylabel("RPY (deg)")
+    axes[2].semilogy(t, cond.sigma_min, color="k")
+    axes[2].set_ylabel("σ_min(Γ)")
+    axes[3].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")
+    axes[3].set_ylabel("inside envelope")
+    axes[3].set_xlabel("t (s since boot)")
+    for a in axes[:2]:
+        a.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.flightlog.reader import read_ulog
+    from ioext_pin.flightlog.trajectory import flight_conditioning, log_reference, state_trajectory
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    platform = load_platform(args.platform)
+    problem = build_problem(platform)
+    envelope = Envelope.load(args.envelope) if args.envelope else Envelope.default()
+    flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
+    record = flight.record
+    X = state_trajectory(record, problem.state_names)
+    cond = flight_conditioning(problem, envelope, record.t, X)
+    data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        _plot(out / "flight.png", record.t, X, problem.state_names, cond)
+        header = ",".join(("t",) + problem.state_names + ("sigma_min", "cond", "inside"))
+        np.savetxt(out / "flight.csv", np.column_stack([record.t, X, cond.sigma_min, cond.cond,
+                                                        cond.inside]),
+                   delimiter=",", header=header, comments="")
+        if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
+            ref = log_reference(record)
+            np.savez_compressed(out / "reference.npz", t=ref.t, slots=ref.slots,
+                                source=np.array(str(args.file)))
+        (out / "summary.json").write_text(json.dumps(data, indent=2, allow_nan=False))
+        data["out"] = str(out)
+    if args.json:
+        print(json.dumps(data, indent=2, allow_nan=False))
+        return 0
+    seg = data["segment_used"]
+    g = data["gamma"]
+    lines = [f"log       {data['file']}  ({data['vehicle']}, {data['duration_s']:.1f} s)",
+             f"segment   {seg['t0']:.2f} .. {seg['t1']:.2f} s ({seg['duration']:.1f} s, "
+             f"{data['samples']} samples; {len(data['segments'])} airborne segment(s))",
+             "topics    " + ", ".join(f"{n} {data['topics'][n]['rate_hz']} Hz"
+                                      for n in data["topics_used"]),
+             "missing   " + (", ".join(data["topics_missing"]) or "none"),
+             f"scales    {data['scales']['source']}",
+             f"Gamma     sigma_min min {g['sigma_min']['min']:.4g} median "
+             f"{g['sigma_min']['median']:.4g}; cond median {g['cond']['median']:.4g} max "
+             f"{g['cond']['max']:.4g}; undefined at {g['undefined_samples']} samples",
+             f"envelope  {100 * g['inside_envelope_fraction']:.1f} % of the flight inside "
+             f"({envelope.source})" + ("" if not g["outside_states"] else "; outside: " + ", ".join(
+                 f"{n} {100 * f:.1f} %" for n, f in g["outside_states"].items()))]
+    if args.out:
+        lines.append(f"wrote     {args.out}/flight.png, flight.csv, summary.json")
+    print("\n".join(lines))
+    return 0
