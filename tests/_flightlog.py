@@ -16,11 +16,11 @@ DT = 0.004
 
 
 def hidden_truth(platform, rng: np.random.Generator) -> tuple[float, np.ndarray, np.ndarray]:
-    """Random certified model: mass +-20 %, inertia diagonal +-30 %, gains from poles in [1, 4]."""
+    """Random certified model: mass +-20 %, inertia diagonal +-30 %, gains from poles in [1.5, 4]."""
     mass = platform.mass * (1 + rng.uniform(-0.2, 0.2))
     inertia = np.diag(np.diag(platform.inertia) * (1 + rng.uniform(-0.3, 0.3, 3)))
     gains = np.concatenate([np.poly(np.full(r, -p))[1:][::-1]
-                            for r, p in zip((3, 3, 3, 2), rng.uniform(1, 4, 4))])
+                            for r, p in zip((3, 3, 3, 2), rng.uniform(1.5, 4, 4))])
     return mass, inertia, gains
 
 

@@ -216,7 +216,7 @@ def identify(data: IdentificationData, platform, *, inertia: str = "diagonal",
     typical = np.abs(x0) + (np.abs(x0) == 0) * 0.1 * np.mean(np.abs(x0[1:4]))
     x0 = np.maximum(x0, lower + 1e-9)
     sol = least_squares(fun, x0, jac=jac, bounds=(lower, np.inf), x_scale=typical,
-                        method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+                        method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=60)
     r = sol.fun.reshape(-1, 4)
     m = r.size
     s2 = 2.0 * sol.cost / max(m - p, 1)

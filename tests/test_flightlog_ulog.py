@@ -1,0 +1,155 @@
+"""ULog writer and reader: pyulog opens what we write (topics, fields, rates), values survive the
+round trip, real PX4 logs that cannot be used are one line, exit 2."""
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pyulog import ULog
+
+from ioext_pin.cli import main
+from ioext_pin.errors import FlightLogError
+from ioext_pin.flightlog.reader import read_ulog
+from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
+from ioext_pin.flightlog.ulog_io import PROFILES, write_ulog
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.sim.result import SimResult
+
+SAMPLE = Path(__file__).parent / "data" / "sample_log_small.ulg"
+
+
+@pytest.fixture(scope="module")
+def platform():
+    return load_platform()
+
+
+def _record(platform, seconds=12.0, dt=0.001, landed_until=1.0):
+    t = np.arange(0, seconds, dt)
+    rng = np.random.default_rng(0)
+
+    def wave(a, w, k=3):
+        return a * np.sin(w * t[:, None] * (1 + np.arange(k)) / k + rng.random(k) * 6)
+    F, T = thrust_full_scales(platform)
+    return FlightRecord(
+        t=t, position=wave(2, 0.5) + [0, 0, 10], velocity=wave(1, 0.5), rpy=wave(0.4, 0.7),
+        body_rates=wave(1, 1.1), thrust=22 + np.sin(t), thrust_rate=np.cos(t),
+        thrust_acceleration=-np.sin(t), torque=wave(0.1, 2), velocity_setpoint=wave(1, 0.3),
+        yaw_setpoint=2.5 * np.sin(0.4 * t), yawspeed_setpoint=np.cos(0.4 * t),
+        internal_reference=wave(1, 1, 15), aux_thrust=wave(1, 1, 2), landed=t < landed_until,
+        motor_thrust=6 + wave(3, 1, 4), motor_thrust_max=np.full(4, 12.0),
+        thrust_full_scale=F, torque_full_scale=T, source="test")
+
+
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+def test_pyulog_opens_topics_fields_rates(tmp_path, platform, profile):
+    path = write_ulog(_record(platform), tmp_path / "f.ulg", profile=profile)
+    assert path.read_bytes()[:7] == b"ULog\x01\x12\x35"
+    log = ULog(str(path))
+    data = {d.name: d.data for d in log.data_list}
+    expected = {"vehicle_local_position": ["x", "y", "z", "vx", "vy", "vz", "heading"],
+                "vehicle_attitude": [f"q[{i}]" for i in range(4)],
+                "vehicle_angular_velocity": ["xyz[0]", "xyz[1]", "xyz[2]"],
+                "trajectory_setpoint": ["velocity[0]", "acceleration[2]", "jerk[1]", "yaw",
+                                        "yawspeed"],
+                "vehicle_thrust_setpoint": ["xyz[2]"], "vehicle_torque_setpoint": ["xyz[0]"],
+                "actuator_motors": ["control[0]", "control[11]", "reversible_flags"],
+                "vehicle_land_detected": ["landed"], "vehicle_status": ["vehicle_type"],
+                "ioext_auxiliary_thrust": ["thrust[0]", "thrust[1]"],
+                "ioext_internal_controller": ["reference[14]", "thrust_acceleration"]}
+    for topic, fields in expected.items():
+        assert topic in data, topic
+        assert all(f in data[topic] for f in fields), (topic, fields)
+    for topic, rate in PROFILES[profile].items():
+        ts = data[topic]["timestamp"] * 1e-6
+        measured = (len(ts) - 1) / (ts[-1] - ts[0])
+        assert abs(measured - rate) < 0.05 * rate + 0.2, (topic, measured, rate)
+        assert np.all(np.diff(data[topic]["timestamp"].astype(np.int64)) > 0)
+    assert log.initial_parameters["MAV_TYPE"] == 2
+    assert log.msg_info_dict["sys_name"] == "ioext-pin"
+    # pyulog's own writer re-serialises our file into one it reads identically
+    buffer = io.BytesIO()
+    log.write_ulog(buffer)
+    again = ULog(io.BytesIO(buffer.getvalue()))
+    for d in again.data_list:
+        for k, v in d.data.items():
+            assert np.array_equal(v, data[d.name][k], equal_nan=True)
+
+
+def test_round_trip_through_the_reader(tmp_path, platform):
+    rec = _record(platform)
+    flight = read_ulog(write_ulog(rec, tmp_path / "f.ulg", profile="sysid"), platform)
+    r = flight.record
+    idx = np.round((r.t - 1.0) * 1000).astype(int)          # log time = record time + 1 s
+    assert flight.segment.t0 == pytest.approx(2.0, abs=1e-3)     # first not-landed message
+    for name in ("position", "velocity", "rpy", "body_rates", "thrust", "torque", "thrust_rate",
+                 "thrust_acceleration", "velocity_setpoint", "internal_reference", "aux_thrust",
+                 "motor_thrust"):
+        a, b = getattr(r, name), getattr(rec, name)[idx]
+        assert np.allclose(a, b, atol=2e-5 * max(1.0, np.abs(b).max())), name
+    assert np.allclose(np.cos(r.yaw_setpoint - rec.yaw_setpoint[idx]), 1.0)
+    assert flight.summary["scales"]["source"].startswith("log parameters")
+    assert flight.summary["topics_missing"] == []
+
+
+def test_default_profile_is_interpolated_onto_the_rate_time_base(tmp_path, platform):
+    rec = _record(platform)
+    r = read_ulog(write_ulog(rec, tmp_path / "f.ulg"), platform).record
+    assert np.median(np.diff(r.t)) == pytest.approx(0.02)          # 50 Hz angular velocity
+    idx = np.round((r.t - 1.0) * 1000).astype(int)
+    inner = r.t < r.t[-1] - 0.1                    # the last 10 Hz sample ends the interpolation
+    assert np.abs(r.velocity - rec.velocity[idx])[inner].max() < 0.01   # (0.1 s)^2 / 8 * |a|
+
+
+def test_airborne_rules():
+    from ioext_pin.flightlog.segments import airborne_segments
+
+    t = np.arange(0, 20, 0.01)
+    z = np.where((t > 3) & (t < 9), 5.0, 0.0) + 100.0          # height above an arbitrary datum
+    kept, found = airborne_segments(t, landed=None, rotary_wing=None, height=z)
+    assert len(kept) == 1 and kept[0].t0 == pytest.approx(3.01) and kept[0].t1 == pytest.approx(8.99)
+    landed = (np.array([0.0, 2.0, 10.0, 10.5, 11.0]), np.array([1, 0, 1, 0, 1]))
+    kept, found = airborne_segments(t, landed=landed, rotary_wing=None, height=z)
+    assert [round(s.t0, 2) for s in found] == [2.0, 10.5] and len(kept) == 1
+    fixed_wing_from_5 = (np.array([0.0, 5.0]), np.array([True, False]))
+    kept, _ = airborne_segments(t, landed=landed, rotary_wing=fixed_wing_from_5, height=z)
+    assert len(kept) == 1 and kept[0].t1 == pytest.approx(4.99)
+
+
+def test_real_sample_log_is_one_line_exit_2(capsys, platform):
+    with pytest.raises(FlightLogError) as info:
+        read_ulog(SAMPLE, platform)
+    message = str(info.value)
+    assert "missing topics vehicle_thrust_setpoint" in message
+    assert "no airborne multirotor segment" in message and "VTOL" in message
+    assert main(["log", str(SAMPLE)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ioext: error:")
+
+
+def test_bad_files_are_one_line(tmp_path, capsys):
+    junk = tmp_path / "junk.ulg"
+    junk.write_bytes(b"not a log at all" * 10)
+    assert main(["log", str(junk)]) == 2
+    assert main(["identify", str(tmp_path / "absent.ulg")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("ioext: error:") for e in err)
+
+
+def test_from_sim_result(platform):
+    n = 500
+    t = np.arange(n) * 0.001
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(n, 18))
+    yd = rng.normal(size=(n, 6))
+    result = SimResult(t=t, x=x, y=x[:, [3, 4, 5, 8, 6, 7]], yd=yd, u=np.zeros((n, 6)),
+                       contact_force=np.zeros((n, 3)), tip_position=np.zeros((n, 3)),
+                       aux_thrust=x[:, 14:16], status="completed", config={"scenario": "s"})
+    torque = rng.normal(size=(n, 3))
+    rec = FlightRecord.from_sim_result(result, platform, torque=torque)
+    assert np.array_equal(rec.velocity, x[:, 3:6]) and np.array_equal(rec.rpy, x[:, 6:9])
+    assert np.array_equal(rec.thrust, x[:, 12]) and np.array_equal(rec.thrust_rate, x[:, 13])
+    assert np.array_equal(rec.velocity_setpoint, yd[:, :3])
+    W = np.asarray(platform.legacy_wrench)[2:]
+    assert np.allclose(rec.motor_thrust @ W.T, np.column_stack([x[:, 12], torque]))
