@@ -4,7 +4,8 @@ import pytest
 
 from ioext_pin.cli import build_parser, main
 
-COMMANDS = {"check", "demo", "map", "platform", "play", "report", "simulate", "verify"}
+COMMANDS = {"check", "demo", "identify", "log", "map", "platform", "play", "report", "simulate",
+            "verify"}
 
 
 def test_every_command_is_registered(capsys):
