@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -128,8 +129,10 @@ def study(seeds: int, duration: float, out: Path, setpoint_noise: bool = False) 
         truth = np.concatenate([pc.model_vector(hidden[0], hidden[1]), hidden[2]])
         row = {"seed": seed}
         for reading, rec in (("full", record), ("px4", px4_only(record))):
-            path = write_ulog(rec, out / f"ident_{reading}_{seed}.ulg", profile="sysid")
-            est = identify(identification_data(read_ulog(path, platform).record), platform)
+            with tempfile.TemporaryDirectory() as tmp:           # logs are large: not kept
+                path = write_ulog(rec, Path(tmp) / f"ident_{reading}_{seed}.ulg", profile="sysid")
+                flight = read_ulog(path, platform)
+            est = identify(identification_data(flight.record), platform)
             rel = np.abs(est.values - truth) / np.abs(truth)
             row[reading] = {"model_rel_err_max": float(rel[:4].max()),
                             "gain_rel_err_max": float(rel[4:].max()),

@@ -105,3 +105,20 @@ def test_model_file_rejects_bad_content(tmp_path):
                    'vx = [1,1,1]\nvy = [1,1,1]\nvz = [1,1,1]\npsi = [1,1]\n')
     with pytest.raises(ConfigError, match="mass must be > 0"):
         read_model(bad)
+
+
+def test_identification_flight_short_version(tmp_path):
+    """analysis/identification_flight.py, one 12 s flight: the Quad alone flies the excitation
+    with a hidden internal model, logged as ULog, read back, identified."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "identification_flight", Path(__file__).parent.parent / "analysis" /
+        "identification_flight.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run = module.study(1, 12.0, tmp_path)["runs"][0]
+    assert run["full"]["model_rel_err_max"] < 1e-4 and run["full"]["gain_rel_err_max"] < 1e-4
+    assert run["px4"]["fits"]
+    assert run["px4"]["model_rel_err_max"] < 0.02 and run["px4"]["gain_rel_err_max"] < 0.10

@@ -33,7 +33,7 @@ def test_log_reference_matches_analytic_derivatives():
                        body_rates=np.zeros((len(t), 3)), thrust=np.full(len(t), 22.0),
                        thrust_full_scale=48.0, torque_full_scale=np.ones(3),
                        velocity_setpoint=v, yaw_setpoint=yaw)
-    ref = log_reference(rec, lam=1e-10)
+    ref = log_reference(rec, cutoff_hz=20.0)
     inner = slice(250, -250)
     assert np.allclose(ref.slots[inner, 1], w * np.cos(w * t[inner]), atol=1e-4)
     assert np.allclose(ref.slots[inner, 3], -w ** 3 * np.cos(w * t[inner]), atol=2e-3)

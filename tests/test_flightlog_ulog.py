@@ -153,3 +153,26 @@ def test_from_sim_result(platform):
     assert np.array_equal(rec.velocity_setpoint, yd[:, :3])
     W = np.asarray(platform.legacy_wrench)[2:]
     assert np.allclose(rec.motor_thrust @ W.T, np.column_stack([x[:, 12], torque]))
+
+
+def test_a_run_file_through_ulog_and_ioext_log(tmp_path, platform, capsys):
+    import dataclasses
+
+    from _runs import synthetic_result
+
+    result = synthetic_result(duration=12.0, rate=200.0)        # its f3 state is 0 throughout
+    x = result.x.copy()
+    x[:, 12] = platform.weight
+    for run, undefined in ((result, True), (dataclasses.replace(result, x=x), False)):
+        path = write_ulog(FlightRecord.from_sim_result(run, platform), tmp_path / "run.ulg")
+        assert main(["log", str(path), "--json", "--min-duration", "5"]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["segment_used"]["duration"] == pytest.approx(12.0, abs=0.05)
+        assert "ioext_auxiliary_thrust" in summary["topics_used"]
+        assert "vehicle_torque_setpoint" in summary["topics_missing"]   # not in a run file
+        gamma = summary["gamma"]
+        if undefined:            # Gamma is undefined at f3 = 0: counted, no statistics
+            assert gamma["undefined_samples"] == gamma["samples"]
+            assert gamma["sigma_min"]["min"] is None
+        else:
+            assert gamma["undefined_samples"] == 0 and gamma["sigma_min"]["min"] > 0

@@ -29,6 +29,9 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         help="airborne segment index (default: the longest)")
     parser.add_argument("--min-duration", type=float, default=2.0, metavar="S",
                         help="shortest airborne segment kept, s (default 2)")
+    parser.add_argument("--cutoff", type=float, default=5.0, metavar="HZ",
+                        help="half-power frequency of the smoothing splines that derive signals "
+                             "a log lacks (default 5 Hz)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--out", default=None, metavar="DIR", help="write figure and data here")
 
@@ -65,6 +68,10 @@ def _plot(path: Path, t, X, names, cond) -> None:
     plt.close(fig)
 
 
+def _num(value: float | None) -> str:
+    return "undefined" if value is None else f"{value:.4g}"
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -79,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     envelope = Envelope.load(args.envelope) if args.envelope else Envelope.default()
     flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
     record = flight.record
-    X = state_trajectory(record, problem.state_names)
+    X = state_trajectory(record, problem.state_names, cutoff_hz=args.cutoff)
     cond = flight_conditioning(problem, envelope, record.t, X)
     data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
     if args.out:
@@ -91,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
                                                         cond.inside]),
                    delimiter=",", header=header, comments="")
         if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
-            ref = log_reference(record)
+            ref = log_reference(record, cutoff_hz=args.cutoff)
             np.savez_compressed(out / "reference.npz", t=ref.t, slots=ref.slots,
                                 source=np.array(str(args.file)))
         (out / "summary.json").write_text(json.dumps(data, indent=2, allow_nan=False))
@@ -108,9 +115,10 @@ def run(args: argparse.Namespace) -> int:
                                       for n in data["topics_used"]),
              "missing   " + (", ".join(data["topics_missing"]) or "none"),
              f"scales    {data['scales']['source']}",
-             f"Gamma     sigma_min min {g['sigma_min']['min']:.4g} median "
-             f"{g['sigma_min']['median']:.4g}; cond median {g['cond']['median']:.4g} max "
-             f"{g['cond']['max']:.4g}; undefined at {g['undefined_samples']} samples",
+             f"Gamma     sigma_min min {_num(g['sigma_min']['min'])} median "
+             f"{_num(g['sigma_min']['median'])}; cond median {_num(g['cond']['median'])} max "
+             f"{_num(g['cond']['max'])}; undefined (f3 = 0, cos phi = 0 or cos theta = 0) at "
+             f"{g['undefined_samples']} of {g['samples']} samples",
              f"envelope  {100 * g['inside_envelope_fraction']:.1f} % of the flight inside "
              f"({envelope.source})" + ("" if not g["outside_states"] else "; outside: " + ", ".join(
                  f"{n} {100 * f:.1f} %" for n, f in g["outside_states"].items()))]

@@ -3,22 +3,29 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
+from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
-__all__ = ["spline_derivatives"]
+__all__ = ["spline_derivatives", "DEFAULT_CUTOFF_HZ"]
+
+#: Default half-power frequency of the smoothing (Hz).
+DEFAULT_CUTOFF_HZ = 5.0
 
 
 def spline_derivatives(t: np.ndarray, y: np.ndarray, orders: int,
-                       lam: float | None = None) -> np.ndarray:
+                       cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
     """``(N, orders + 1)`` values and derivatives ``y^(0..orders)`` of a sampled signal.
 
-    A cubic smoothing spline (``make_smoothing_spline``; ``lam`` None = generalised
-    cross-validation) fitted to ``y`` (N,) at ``t`` (s) and differentiated (orders above 3 are
-    zero for a cubic: a quintic interpolant of the smoothed values is used instead).
+    A cubic smoothing spline (``make_smoothing_spline``) with penalty
+    ``lam = 1 / (dt (2 pi cutoff_hz)^4)``: on samples ``dt`` apart it acts as the filter
+    ``1 / (1 + (f / cutoff_hz)^4)``, so ``cutoff_hz`` (Hz) is its half-power frequency. The
+    smoothed values are then interpolated by a quintic spline, differentiated ``orders`` times
+    (a cubic's third derivative would be piecewise constant).
     """
     t, y = np.asarray(t, float), np.asarray(y, float)
-    spline = make_smoothing_spline(t, y, lam=lam)
-    if orders > 2:
-        from scipy.interpolate import make_interp_spline
-        spline = make_interp_spline(t, spline(t), k=5)
+    if not cutoff_hz > 0:
+        from ioext_pin.errors import ConfigError
+        raise ConfigError(f"smoothing cutoff must be > 0 Hz, got {cutoff_hz}")
+    dt = float(np.median(np.diff(t)))
+    smooth = make_smoothing_spline(t, y, lam=1.0 / (dt * (2 * np.pi * cutoff_hz) ** 4))(t)
+    spline = make_interp_spline(t, smooth, k=5)
     return np.column_stack([spline(t, nu=k) for k in range(orders + 1)])

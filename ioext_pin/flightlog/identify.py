@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import FlightLogError
-from ioext_pin.flightlog.derivatives import spline_derivatives
+from ioext_pin.flightlog.derivatives import DEFAULT_CUTOFF_HZ, spline_derivatives
 from ioext_pin.flightlog.internal_model import RHO1, ParametricController, inertia_matrix
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.sim.result import wrap_angle
@@ -58,7 +58,8 @@ class IdentificationData:
     derived: tuple[str, ...] = ()
 
 
-def identification_data(record: FlightRecord, *, lam: float | None = None) -> IdentificationData:
+def identification_data(record: FlightRecord, *,
+                        cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> IdentificationData:
     """Assemble :class:`IdentificationData` from a record (see module docstring)."""
     derived = []
     if record.torque is None:
@@ -66,7 +67,7 @@ def identification_data(record: FlightRecord, *, lam: float | None = None) -> Id
                              "(vehicle_torque_setpoint)")
     t = record.t
     if record.thrust_rate is None or record.thrust_acceleration is None:
-        d = spline_derivatives(t, record.thrust, 2, lam)
+        d = spline_derivatives(t, record.thrust, 2, cutoff_hz)
         df3, d2f3 = d[:, 1], d[:, 2]
         derived += ["df3", "d2f3"]
     else:
@@ -75,8 +76,8 @@ def identification_data(record: FlightRecord, *, lam: float | None = None) -> Id
         refs = record.internal_reference
     elif record.velocity_setpoint is not None and record.yaw_setpoint is not None:
         refs = np.column_stack(
-            [spline_derivatives(t, record.velocity_setpoint[:, i], 3, lam) for i in range(3)]
-            + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, lam)])
+            [spline_derivatives(t, record.velocity_setpoint[:, i], 3, cutoff_hz) for i in range(3)]
+            + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, cutoff_hz)])
         derived.append("reference slots (trajectory_setpoint + spline derivatives)")
     else:
         raise FlightLogError(f"{record.source}: identification needs the references "

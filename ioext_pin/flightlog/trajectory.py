@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.flightlog.derivatives import spline_derivatives
+from ioext_pin.flightlog.derivatives import DEFAULT_CUTOFF_HZ, spline_derivatives
 from ioext_pin.flightlog.record import FlightRecord
 
 __all__ = ["state_trajectory", "FlightConditioning", "flight_conditioning", "LogReference",
@@ -21,13 +21,13 @@ __all__ = ["state_trajectory", "FlightConditioning", "flight_conditioning", "Log
 
 
 def state_trajectory(record: FlightRecord, state_names: tuple[str, ...],
-                     lam: float | None = None) -> np.ndarray:
+                     cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> np.ndarray:
     """(N, n) states in the order ``state_names`` (Quad-IO layout; unknown names are errors)."""
     t = record.t
     df3 = (record.thrust_rate if record.thrust_rate is not None
-           else spline_derivatives(t, record.thrust, 1, lam)[:, 1])
+           else spline_derivatives(t, record.thrust, 1, cutoff_hz)[:, 1])
     aux = record.aux_thrust if record.aux_thrust is not None else np.zeros((len(t), 2))
-    daux = (np.column_stack([spline_derivatives(t, aux[:, i], 1, lam)[:, 1] for i in range(2)])
+    daux = (np.column_stack([spline_derivatives(t, aux[:, i], 1, cutoff_hz)[:, 1] for i in range(2)])
             if record.aux_thrust is not None and np.ptp(aux) > 0 else np.zeros_like(aux))
     columns = {
         **{n: record.position[:, i] for i, n in enumerate(("px", "py", "pz"))},
@@ -112,9 +112,10 @@ class LogReference:
         return np.column_stack([np.interp(times, self.t, self.slots[:, j]) for j in range(15)])
 
 
-def log_reference(record: FlightRecord, lam: float | None = None) -> LogReference:
+def log_reference(record: FlightRecord,
+                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> LogReference:
     """The logged ``trajectory_setpoint`` velocity and yaw as a :class:`LogReference`:
-    derivatives by smoothing splines (``lam`` None = cross-validated), yaw unwrapped; time
+    derivatives by smoothing splines (half-power ``cutoff_hz``, Hz), yaw unwrapped; time
     starts at 0 at the segment's first sample.
 
     For ``simulate`` (``reference.kind = "log"``): the desired output ``yd = [v, psi, 0, 0]``
@@ -129,6 +130,6 @@ def log_reference(record: FlightRecord, lam: float | None = None) -> LogReferenc
                              "(trajectory_setpoint) to use as a reference")
     t = record.t
     slots = np.column_stack(
-        [spline_derivatives(t, record.velocity_setpoint[:, i], 3, lam) for i in range(3)]
-        + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, lam)])
+        [spline_derivatives(t, record.velocity_setpoint[:, i], 3, cutoff_hz) for i in range(3)]
+        + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, cutoff_hz)])
     return LogReference(t - t[0], slots)
