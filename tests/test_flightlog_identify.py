@@ -63,7 +63,7 @@ def test_other_platform_and_full_inertia():
 
 
 def test_another_controller_class_does_not_fit(platform):
-    data, _, _ = synthetic_data(platform, 3, samples=800, noise=False)
+    data, _, _ = synthetic_data(platform, 3, samples=400, noise=False)
     X = data.x1                  # a cascaded PD attitude law instead of feedback linearisation
     tau = -0.4 * X[:, 6:9] - 0.08 * X[:, 9:12]
     other = IdentificationData(data.t, X, data.refs, np.column_stack([data.v1[:, 0], tau]))
@@ -108,7 +108,7 @@ def test_model_file_rejects_bad_content(tmp_path):
 
 
 def test_identification_flight_short_version(tmp_path):
-    """analysis/identification_flight.py, one 12 s flight: the Quad alone flies the excitation
+    """analysis/identification_flight.py, one 20 s flight: the Quad alone flies the excitation
     with a hidden internal model, logged as ULog, read back, identified."""
     import importlib.util
     from pathlib import Path
@@ -118,7 +118,7 @@ def test_identification_flight_short_version(tmp_path):
         "identification_flight.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    run = module.study(1, 12.0, tmp_path)["runs"][0]
+    run = module.study(1, 20.0, tmp_path)["runs"][0]
     assert run["full"]["model_rel_err_max"] < 1e-4 and run["full"]["gain_rel_err_max"] < 1e-4
     assert run["px4"]["fits"]
     assert run["px4"]["model_rel_err_max"] < 0.02 and run["px4"]["gain_rel_err_max"] < 0.10
