@@ -176,3 +176,51 @@ def test_a_run_file_through_ulog_and_ioext_log(tmp_path, platform, capsys):
             assert gamma["sigma_min"]["min"] is None
         else:
             assert gamma["undefined_samples"] == 0 and gamma["sigma_min"]["min"] > 0
+
+
+def _write_raw(path, record, parameters):
+    """A log with our topics but chosen parameters (another vehicle, no IOX scales)."""
+    from ioext_pin.flightlog.ulog_format import Topic, write_ulog_file
+    from ioext_pin.flightlog.ulog_io import _topics
+
+    topics = [Topic(name, fields, values["timestamp"], values)
+              for name, (fields, values) in _topics(record).items()]
+    return write_ulog_file(path, topics, info={"sys_name": "PX4"}, parameters=parameters)
+
+
+def test_another_vehicle_type_is_one_line(tmp_path, platform, capsys):
+    path = _write_raw(tmp_path / "plane.ulg", _record(platform, seconds=4.0), {"MAV_TYPE": 1})
+    with pytest.raises(FlightLogError, match="MAV_TYPE 1 is not a multirotor"):
+        read_ulog(path, platform)
+    assert main(["identify", str(path)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_a_flight_that_never_takes_off(tmp_path, platform):
+    path = write_ulog(_record(platform, seconds=6.0, landed_until=99.0), tmp_path / "g.ulg")
+    with pytest.raises(FlightLogError, match="no airborne multirotor segment of at least 2 s"):
+        read_ulog(path, platform)
+
+
+def test_scales_from_a_users_platform_when_the_log_has_none(tmp_path, platform):
+    """A PX4 log has no IOX_* parameters: normalised set-points are scaled by the user's
+    platform file (here: legacy rotors limited to 9 N instead of 12 N)."""
+    urdf = Path(__file__).resolve().parent.parent / "urdf"
+    rotors = "".join(f'[[legacy_rotors]]\nframe = "{f}"\nspin = "{s}"\n'
+                     "drag_torque_per_thrust = 0.016\nthrust_min = 0.0\nthrust_max = 9.0\n"
+                     for f, s in (("rotor_front_left", "ccw"), ("rotor_rear_left", "cw"),
+                                  ("rotor_rear_right", "ccw"), ("rotor_front_right", "cw")))
+    (tmp_path / "mine.toml").write_text(f'extends = "{urdf / "quad_io.toml"}"\nname = "mine"\n'
+                                        f'urdf = "{urdf / "quad_io.urdf"}"\n' + rotors)
+    mine = load_platform(tmp_path / "mine.toml")
+    rec = _record(platform)
+    flight = read_ulog(_write_raw(tmp_path / "px4.ulg", rec, {"MAV_TYPE": 2}), mine)
+    assert flight.summary["scales"]["source"].startswith("platform mine")
+    assert flight.record.thrust_full_scale == pytest.approx(36.0)
+    idx = np.round((flight.record.t - 1.0) * 1000).astype(int)
+    # torque written normalised by the bundled platform's scale, read back with the user's
+    assert np.allclose(flight.record.torque, rec.torque[idx] *
+                       (thrust_full_scales(mine)[1] / rec.torque_full_scale), rtol=1e-5,
+                       atol=1e-7)
+    # the thrust comes from the tool's own topic, in newtons: no scale involved
+    assert np.allclose(flight.record.thrust, rec.thrust[idx], rtol=1e-6)
