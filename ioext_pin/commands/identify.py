@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
 
     platform = load_platform(args.platform)
     flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
-    data = identification_data(flight.record, cutoff_hz=args.cutoff)
+    data = identification_data(flight.record, cutoff_hz=args.cutoff,
+                               reference_cutoff_hz=args.reference_cutoff)
     estimate = identify(data, platform, inertia=args.inertia,
                         r2_threshold=R2_THRESHOLD if args.r2_min is None else args.r2_min)
     result = {**estimate.to_dict(),

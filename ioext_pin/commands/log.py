@@ -29,9 +29,12 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         help="airborne segment index (default: the longest)")
     parser.add_argument("--min-duration", type=float, default=2.0, metavar="S",
                         help="shortest airborne segment kept, s (default 2)")
-    parser.add_argument("--cutoff", type=float, default=5.0, metavar="HZ",
-                        help="half-power frequency of the smoothing splines that derive signals "
-                             "a log lacks (default 5 Hz)")
+    parser.add_argument("--cutoff", type=float, default=50.0, metavar="HZ",
+                        help="half-power frequency of the smoothing splines that derive the "
+                             "thrust's derivatives a log lacks (default 50 Hz)")
+    parser.add_argument("--reference-cutoff", type=float, default=5.0, metavar="HZ",
+                        help="the same for the velocity / yaw set-points' derivatives "
+                             "(default 5 Hz; about 1 Hz for 5 Hz logs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--out", default=None, metavar="DIR", help="write figure and data here")
 
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
                                                         cond.inside]),
                    delimiter=",", header=header, comments="")
         if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
-            ref = log_reference(record, cutoff_hz=args.cutoff)
+            ref = log_reference(record, cutoff_hz=args.reference_cutoff)
             np.savez_compressed(out / "reference.npz", t=ref.t, slots=ref.slots,
                                 source=np.array(str(args.file)))
         (out / "summary.json").write_text(json.dumps(data, indent=2, allow_nan=False))

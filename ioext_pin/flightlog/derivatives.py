@@ -5,10 +5,16 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
-__all__ = ["spline_derivatives", "DEFAULT_CUTOFF_HZ"]
+__all__ = ["spline_derivatives", "DEFAULT_CUTOFF_HZ", "REFERENCE_CUTOFF_HZ"]
 
-#: Default half-power frequency of the smoothing (Hz).
-DEFAULT_CUTOFF_HZ = 5.0
+#: Default half-power frequency (Hz) for signals the autopilot computes at its control rate (the
+#: thrust set-point's df3, d2f3): near the best on a simulated identification flight logged at
+#: 250 Hz (5, 10, 20, 40, 60, 100, 200 Hz compared on one seed); lower it for noisy real logs.
+DEFAULT_CUTOFF_HZ = 50.0
+#: Default for the velocity / yaw set-points' derivatives up to snap: leaves the identification
+#: excitation's band (<= 0.8 Hz) unbiased; for PX4 default-profile logs (``trajectory_setpoint``
+#: at 5 Hz, interpolated onto the rate time base) use about 1 Hz.
+REFERENCE_CUTOFF_HZ = 5.0
 
 
 def spline_derivatives(t: np.ndarray, y: np.ndarray, orders: int,

@@ -29,7 +29,8 @@ from scipy.optimize import least_squares
 
 from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import FlightLogError
-from ioext_pin.flightlog.derivatives import DEFAULT_CUTOFF_HZ, spline_derivatives
+from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
+                                             spline_derivatives)
 from ioext_pin.flightlog.internal_model import RHO1, ParametricController, inertia_matrix
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.sim.result import wrap_angle
@@ -58,9 +59,10 @@ class IdentificationData:
     derived: tuple[str, ...] = ()
 
 
-def identification_data(record: FlightRecord, *,
-                        cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> IdentificationData:
-    """Assemble :class:`IdentificationData` from a record (see module docstring)."""
+def identification_data(record: FlightRecord, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
+                        reference_cutoff_hz: float = REFERENCE_CUTOFF_HZ) -> IdentificationData:
+    """Assemble :class:`IdentificationData` from a record (see module docstring); ``cutoff_hz``
+    and ``reference_cutoff_hz`` (Hz) smooth the derived thrust and reference derivatives."""
     derived = []
     if record.torque is None:
         raise FlightLogError(f"{record.source}: identification needs the torque set-points "
@@ -76,8 +78,9 @@ def identification_data(record: FlightRecord, *,
         refs = record.internal_reference
     elif record.velocity_setpoint is not None and record.yaw_setpoint is not None:
         refs = np.column_stack(
-            [spline_derivatives(t, record.velocity_setpoint[:, i], 3, cutoff_hz) for i in range(3)]
-            + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, cutoff_hz)])
+            [spline_derivatives(t, record.velocity_setpoint[:, i], 3, reference_cutoff_hz)
+             for i in range(3)]
+            + [spline_derivatives(t, np.unwrap(record.yaw_setpoint), 2, reference_cutoff_hz)])
         derived.append("reference slots (trajectory_setpoint + spline derivatives)")
     else:
         raise FlightLogError(f"{record.source}: identification needs the references "

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.flightlog.derivatives import DEFAULT_CUTOFF_HZ, spline_derivatives
+from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
+                                             spline_derivatives)
 from ioext_pin.flightlog.record import FlightRecord
 
 __all__ = ["state_trajectory", "FlightConditioning", "flight_conditioning", "LogReference",
@@ -113,7 +114,7 @@ class LogReference:
 
 
 def log_reference(record: FlightRecord,
-                  cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> LogReference:
+                  cutoff_hz: float = REFERENCE_CUTOFF_HZ) -> LogReference:
     """The logged ``trajectory_setpoint`` velocity and yaw as a :class:`LogReference`:
     derivatives by smoothing splines (half-power ``cutoff_hz``, Hz), yaw unwrapped; time
     starts at 0 at the segment's first sample.
