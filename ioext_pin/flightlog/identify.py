@@ -21,7 +21,7 @@ paper's actuation noise alone leaves R^2 near 0.9 on weakly excited torque chann
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -34,6 +34,9 @@ from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF
 from ioext_pin.flightlog.internal_model import RHO1, ParametricController, inertia_matrix
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.sim.result import wrap_angle
+
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
 
 __all__ = ["IdentificationData", "Estimate", "identification_data", "identify", "CHANNELS",
            "default_gains", "R2_THRESHOLD"]
@@ -167,7 +170,7 @@ def _model_and_jacobian(pc: ParametricController, data: IdentificationData) -> c
     return ca.Function("identification_model", [th], [v, J])
 
 
-def identify(data: IdentificationData, platform, *, inertia: str = "diagonal",
+def identify(data: IdentificationData, platform: Platform, *, inertia: str = "diagonal",
              initial: np.ndarray | None = None,
              r2_threshold: float = R2_THRESHOLD) -> Estimate:
     """Estimate ``(m_c, J_c, K)`` by nonlinear least squares (module docstring).

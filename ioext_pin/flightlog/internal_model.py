@@ -16,6 +16,7 @@ structure of :func:`ioext_pin.platforms.quadrotor.build_system` (CoM at the body
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -25,6 +26,9 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, PLANT_STATES, REFERENCE_NAMES
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
+
 __all__ = ["ParametricController", "INERTIA_KINDS", "inertia_matrix"]
 
 INERTIA_KINDS = {"diagonal": ("Jxx", "Jyy", "Jzz"),
@@ -32,7 +36,7 @@ INERTIA_KINDS = {"diagonal": ("Jxx", "Jyy", "Jzz"),
 RHO1 = (3, 3, 3, 2)
 
 
-def inertia_matrix(values, kind: str):
+def inertia_matrix(values: ca.SX | np.ndarray, kind: str) -> ca.SX | np.ndarray:
     """3x3 inertia (same type as ``values``: SX or numpy) from the ``kind``'s parameters."""
     J = ca.SX.zeros(3, 3) if isinstance(values, ca.SX) else np.zeros((3, 3))
     J[0, 0], J[1, 1], J[2, 2] = values[0], values[1], values[2]
@@ -63,7 +67,7 @@ class ParametricController:
     gain_names: tuple[str, ...]
 
     @classmethod
-    def build(cls, platform, *, inertia: str = "diagonal") -> ParametricController:
+    def build(cls, platform: Platform, *, inertia: str = "diagonal") -> ParametricController:
         """The parametric controller of a platform's structure (gravity, auxiliary wrench)."""
         if inertia not in INERTIA_KINDS:
             raise ConfigError(f"inertia model must be one of {', '.join(INERTIA_KINDS)}, "

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -29,6 +29,9 @@ from ioext_pin.flightlog import frames
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
 from ioext_pin.flightlog.segments import MIN_DURATION, Segment, airborne_segments
 from ioext_pin.flightlog.ulog_io import AUX_TOPIC, INTERNAL_TOPIC, SCALE_PARAMETERS
+
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
 
 __all__ = ["FlightLog", "read_ulog", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "MAV_TYPES"]
 
@@ -109,7 +112,7 @@ def _vehicle(ulog) -> tuple[int | None, str]:
     return mav_type, MAV_TYPES.get(mav_type, f"MAV_TYPE {mav_type}")
 
 
-def read_ulog(path: str | Path, platform, *, min_duration: float = MIN_DURATION,
+def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN_DURATION,
               segment: int | None = None) -> FlightLog:
     """Read a PX4 log and convert its airborne multirotor segment to the tool's frames.
 
@@ -182,7 +185,7 @@ def read_ulog(path: str | Path, platform, *, min_duration: float = MIN_DURATION,
     return FlightLog(record, chosen, tuple(kept), summary)
 
 
-def _convert(ulog, platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
+def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
     data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS}
     rates = data["vehicle_angular_velocity"]
     t_all = _seconds(rates)
@@ -224,7 +227,7 @@ def _convert(ulog, platform, seg: Segment, source: str) -> tuple[FlightRecord, l
             if np.isfinite(yawspeed).all():
                 opt["yawspeed_setpoint"] = -_interp(t, td, yawspeed)
             used.append("trajectory_setpoint")
-    if data["actuator_motors"] is not None and platform is not None:
+    if data["actuator_motors"] is not None:
         d = data["actuator_motors"]
         k = len(platform.legacy_rotors)
         tmax = np.array([r.thrust_max for r in platform.legacy_rotors], float)

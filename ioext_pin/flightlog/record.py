@@ -10,12 +10,16 @@ vz^(0..3), psi^(0..2)]`` (15 entries): what the certified internal controller re
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
+    from ioext_pin.sim.result import SimResult
 
 __all__ = ["FlightRecord", "REFERENCE_SLOTS", "thrust_full_scales"]
 
@@ -106,15 +110,8 @@ class FlightRecord:
         """``t[-1] - t[0]`` (s)."""
         return float(self.t[-1] - self.t[0])
 
-    def window(self, t0: float, t1: float) -> FlightRecord:
-        """The samples with ``t0 <= t <= t1``."""
-        keep = (self.t >= t0) & (self.t <= t1)
-        arrays = {f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self)
-                  if f.name == "t" or (f.name in _WIDTH and getattr(self, f.name) is not None)}
-        return dataclasses.replace(self, **arrays)
-
     @classmethod
-    def from_sim_result(cls, result, platform, *, torque: np.ndarray | None = None,
+    def from_sim_result(cls, result: SimResult, platform: Platform, *, torque: np.ndarray | None = None,
                         thrust_acceleration: np.ndarray | None = None,
                         internal_reference: np.ndarray | None = None) -> FlightRecord:
         """A record of a simulated run (:class:`ioext_pin.sim.result.SimResult`).
@@ -156,7 +153,7 @@ class FlightRecord:
                    f"{result.config.get('controller', '?')})")
 
 
-def thrust_full_scales(platform) -> tuple[float, np.ndarray]:
+def thrust_full_scales(platform: Platform) -> tuple[float, np.ndarray]:
     """PX4 normalisation of a platform's legacy rotors: ``(F, tau)``.
 
     ``F`` = sum of the legacy rotors' ``thrust_max`` (N): the collective thrust of a normalised

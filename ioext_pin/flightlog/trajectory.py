@@ -9,13 +9,17 @@ derivative, auxiliary thrusts from ``ioext_auxiliary_thrust`` (their rates by sp
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
                                              spline_derivatives)
 from ioext_pin.flightlog.record import FlightRecord
+
+if TYPE_CHECKING:
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.engine.theorem import IOExtProblem
 
 __all__ = ["state_trajectory", "FlightConditioning", "flight_conditioning", "LogReference",
            "log_reference"]
@@ -77,7 +81,8 @@ class FlightConditioning:
                 "outside_states": self.outside_states}
 
 
-def flight_conditioning(problem, envelope, t: np.ndarray, X: np.ndarray) -> FlightConditioning:
+def flight_conditioning(problem: IOExtProblem, envelope: Envelope, t: np.ndarray,
+                        X: np.ndarray) -> FlightConditioning:
     """Γ's singular values at every state ``X`` (N, n) and the membership in ``envelope``
     (:class:`ioext_pin.engine.envelope.Envelope`) of ``problem``."""
     G = np.asarray(problem.Gamma_fn.map(len(X))(X.T)).T.reshape(len(X), problem.p, problem.p)
