@@ -3,6 +3,9 @@ hidden parameters, the paper's low-pass actuation noise on the set-points."""
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 
 from ioext_pin.engine.envelope import Envelope
@@ -15,13 +18,17 @@ from ioext_pin.sim.noise import ActuationNoise
 DT = 0.004
 
 
-def hidden_truth(platform, rng: np.random.Generator) -> tuple[float, np.ndarray, np.ndarray]:
-    """Random certified model: mass +-20 %, inertia diagonal +-30 %, gains from poles in [1.5, 4]."""
-    mass = platform.mass * (1 + rng.uniform(-0.2, 0.2))
-    inertia = np.diag(np.diag(platform.inertia) * (1 + rng.uniform(-0.3, 0.3, 3)))
-    gains = np.concatenate([np.poly(np.full(r, -p))[1:][::-1]
-                            for r, p in zip((3, 3, 3, 2), rng.uniform(1.5, 4, 4))])
-    return mass, inertia, gains
+def _study_module():
+    """``analysis/identification_flight.py`` as a module (its hidden-model draw is shared)."""
+    spec = importlib.util.spec_from_file_location(
+        "identification_flight", Path(__file__).resolve().parent.parent / "analysis" /
+        "identification_flight.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+STUDY = _study_module()
 
 
 def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True):
@@ -36,7 +43,7 @@ def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True)
         refs[:, k:k + r] = y1[:, j:j + r] + rng.normal(0, 1, (samples, r)) * [1, 2, 5][:r]
         refs[:, k + r] = rng.normal(0, 10, samples)
         k, j = k + r + 1, j + r
-    mass, inertia, gains = hidden_truth(platform, rng)
+    mass, inertia, gains = STUDY.hidden_model(platform, rng)
     pc = ParametricController.build(platform)
     model = pc.model_vector(mass, inertia)
     v1 = np.asarray(pc.fn.map(samples)(X.T, refs.T, gains, model)).T

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from _flightlog import record_of, synthetic_data
+from _flightlog import STUDY, record_of, synthetic_data
 from ioext_pin.cli import main
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.flightlog.identify import IdentificationData, identify
@@ -110,15 +110,7 @@ def test_model_file_rejects_bad_content(tmp_path):
 def test_identification_flight_short_version(tmp_path):
     """analysis/identification_flight.py, one 20 s flight: the Quad alone flies the excitation
     with a hidden internal model, logged as ULog, read back, identified."""
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(
-        "identification_flight", Path(__file__).parent.parent / "analysis" /
-        "identification_flight.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    run = module.study(1, 20.0, tmp_path)["runs"][0]
+    run = STUDY.study(1, 20.0, tmp_path)["runs"][0]
     assert run["full"]["model_rel_err_max"] < 1e-4 and run["full"]["gain_rel_err_max"] < 1e-4
     assert run["px4"]["fits"]
     assert run["px4"]["model_rel_err_max"] < 0.02 and run["px4"]["gain_rel_err_max"] < 0.10
