@@ -224,3 +224,11 @@ def test_scales_from_a_users_platform_when_the_log_has_none(tmp_path, platform):
                        atol=1e-7)
     # the thrust comes from the tool's own topic, in newtons: no scale involved
     assert np.allclose(flight.record.thrust, rec.thrust[idx], rtol=1e-6)
+
+
+@pytest.mark.parametrize("argv", [["log", "f.ulg", "--cutoff", "-3"],
+                                  ["identify", "f.ulg", "--min-duration", "nan"],
+                                  ["identify", "f.ulg", "--inertia", "tensor"]])
+def test_bad_options_are_one_line(argv, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err.count("\n") == 1

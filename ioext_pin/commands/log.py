@@ -20,6 +20,17 @@ NAME = "log"
 HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, envelope"
 
 
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (argparse reports the error, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments shared by ``log`` and ``identify``."""
     parser.add_argument("file", metavar="FILE.ulg", help="PX4 ULog file")
@@ -27,12 +38,12 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         help="platform file (TOML) of the vehicle; default the bundled Quad-IO")
     parser.add_argument("--segment", type=int, default=None, metavar="I",
                         help="airborne segment index (default: the longest)")
-    parser.add_argument("--min-duration", type=float, default=2.0, metavar="S",
+    parser.add_argument("--min-duration", type=positive_float, default=2.0, metavar="S",
                         help="shortest airborne segment kept, s (default 2)")
-    parser.add_argument("--cutoff", type=float, default=50.0, metavar="HZ",
+    parser.add_argument("--cutoff", type=positive_float, default=50.0, metavar="HZ",
                         help="half-power frequency of the smoothing splines that derive the "
                              "thrust's derivatives a log lacks (default 50 Hz)")
-    parser.add_argument("--reference-cutoff", type=float, default=5.0, metavar="HZ",
+    parser.add_argument("--reference-cutoff", type=positive_float, default=5.0, metavar="HZ",
                         help="the same for the velocity / yaw set-points' derivatives "
                              "(default 5 Hz; about 1 Hz for 5 Hz logs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
