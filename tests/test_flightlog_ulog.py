@@ -121,11 +121,23 @@ def test_real_sample_log_is_one_line_exit_2(capsys, platform):
     with pytest.raises(FlightLogError) as info:
         read_ulog(SAMPLE, platform)
     message = str(info.value)
-    assert "missing topics vehicle_thrust_setpoint" in message
-    assert "no airborne multirotor segment" in message and "VTOL" in message
+    assert "no airborne multirotor segment of at least 2 s" in message and "VTOL" in message
+    assert "longest 1.14 s" in message
     assert main(["log", str(SAMPLE)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("ioext: error:")
+
+
+def test_real_sample_log_hop_with_pre_1_14_controls(capsys, platform):
+    """Its 1.1 s hop, read with PX4 1.11's actuator_controls_0 as the set-points."""
+    flight = read_ulog(SAMPLE, platform, min_duration=1.0)
+    assert flight.segment.duration == pytest.approx(1.14, abs=0.01)
+    assert "actuator_controls_0" in flight.summary["topics_used"]
+    assert flight.record.thrust.max() > 0 and flight.record.torque is not None
+    assert np.abs(flight.record.rpy[:, :2]).max() < 0.3          # a level hop
+    assert main(["identify", str(SAMPLE), "--min-duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "needs the references (trajectory_setpoint" in err and err.count("\n") == 1
 
 
 def test_bad_files_are_one_line(tmp_path, capsys):

@@ -1,7 +1,9 @@
 """Reading PX4 ULog files (with pyulog) into the tool's frames: :func:`read_ulog` -> FlightLog.
 
 Topics used (PX4 names): ``vehicle_local_position`` (x, y, z, vx, vy, vz), ``vehicle_attitude``
-(q), ``vehicle_angular_velocity`` (xyz) and ``vehicle_thrust_setpoint`` (xyz) are required;
+(q), ``vehicle_angular_velocity`` (xyz) and ``vehicle_thrust_setpoint`` (xyz) are required (a
+PX4 <= 1.13 log's ``actuator_controls_0`` stands in for the thrust and torque set-points:
+``control[3]`` normalised thrust, ``control[0..2]`` normalised roll / pitch / yaw torque, FRD);
 ``vehicle_torque_setpoint``, ``trajectory_setpoint``, ``actuator_motors``,
 ``vehicle_land_detected``, ``vehicle_status`` and the tool's ``ioext_auxiliary_thrust`` /
 ``ioext_internal_controller`` are used when present. The time base is the
@@ -33,10 +35,13 @@ from ioext_pin.flightlog.ulog_io import AUX_TOPIC, INTERNAL_TOPIC, SCALE_PARAMET
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["FlightLog", "read_ulog", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "MAV_TYPES"]
+__all__ = ["FlightLog", "read_ulog", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
+           "MAV_TYPES"]
 
 REQUIRED_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
                    "vehicle_thrust_setpoint")
+#: PX4 <= 1.13: thrust and torque set-points in one topic (used when the two above are absent).
+LEGACY_CONTROLS = "actuator_controls_0"
 OPTIONAL_TOPICS = ("vehicle_torque_setpoint", "trajectory_setpoint", "actuator_motors",
                    "vehicle_land_detected", "vehicle_status", AUX_TOPIC, INTERNAL_TOPIC)
 #: MAVLink MAV_TYPE values the reader accepts (multirotors, then VTOLs).
@@ -144,7 +149,8 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
     if mav_type is not None and mav_type not in MAV_TYPES:
         raise FlightLogError(f"{path}: vehicle type {vehicle} is not a multirotor "
                              f"(accepted MAV_TYPE: {sorted(MAV_TYPES)})")
-    missing = [n for n in REQUIRED_TOPICS if n not in topics]
+    missing = [n for n in REQUIRED_TOPICS if n not in topics
+               and not (n == "vehicle_thrust_setpoint" and LEGACY_CONTROLS in topics)]
     rates_data = _dataset(ulog, "vehicle_angular_velocity")
     problems = [f"missing topics {', '.join(missing)}"] if missing else []
     kept: list[Segment] = []
@@ -186,12 +192,12 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
 
 
 def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
-    data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS}
+    data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS + (LEGACY_CONTROLS,)}
     rates = data["vehicle_angular_velocity"]
     t_all = _seconds(rates)
     keep = (t_all >= seg.t0) & (t_all <= seg.t1)
     t = t_all[keep]
-    used = list(REQUIRED_TOPICS)
+    used = list(REQUIRED_TOPICS[:3])
     params = ulog.initial_parameters
     if all(p in params for p in SCALE_PARAMETERS):
         thrust_fs = float(params[SCALE_PARAMETERS[0]])
@@ -207,9 +213,19 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
     q = _vector(att, "q", 4)
     slerp = Slerp(_seconds(att), Rotation.from_quat(q[:, [1, 2, 3, 0]]))
     q_t = slerp(np.clip(t, _seconds(att)[0], _seconds(att)[-1])).as_quat()[:, [3, 0, 1, 2]]
-    thr = data["vehicle_thrust_setpoint"]
-    thrust = -_interp(t, _seconds(thr), _vector(thr, "xyz", 3)[:, 2]) * thrust_fs
     opt: dict[str, Any] = {}
+    thr = data["vehicle_thrust_setpoint"]
+    if thr is not None:
+        thrust = -_interp(t, _seconds(thr), _vector(thr, "xyz", 3)[:, 2]) * thrust_fs
+        used.append("vehicle_thrust_setpoint")
+    else:                                            # PX4 <= 1.13
+        d = data[LEGACY_CONTROLS]
+        control = _vector(d, "control", 4)
+        thrust = _interp(t, _seconds(d), control[:, 3]) * thrust_fs
+        if data["vehicle_torque_setpoint"] is None:
+            opt["torque"] = frames.body_from_frd(_interp(t, _seconds(d), control[:, :3])
+                                                 * torque_fs)
+        used.append(LEGACY_CONTROLS)
     if data["vehicle_torque_setpoint"] is not None:
         d = data["vehicle_torque_setpoint"]
         opt["torque"] = frames.body_from_frd(_interp(t, _seconds(d), _vector(d, "xyz", 3))
