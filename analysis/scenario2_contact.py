@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     scenario = load_scenario("scenario2", [f"duration={args.duration}",
-                                           f"reference.force={args.force}"])
+                                           f"force_task.force={args.force}"])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task, progress=True)
     print("\n".join(contact_lines(summary)))

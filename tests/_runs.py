@@ -18,6 +18,7 @@ import numpy as np
 import umsgpack
 
 from ioext_pin.platforms.model import bundled_platform
+from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["synthetic_result", "write_run", "page_commands", "page_clips", "WALL"]
@@ -59,8 +60,14 @@ def synthetic_result(duration: float = 12.0, rate: float = 200.0, controller: st
     y_out = np.column_stack([x[:, 3:6], rpy[:, 2], rpy[:, 0], rpy[:, 1]])
     config = {"platform": str(bundled_platform("quad_io_tool_tip")), "controller": controller,
               "scenario": "scenario2", "seed": 0, "wall": WALL}
+    thrust = np.column_stack([np.full((n, 4), 5.6), aux])
     return SimResult(t=t, x=x, y=y_out, yd=yd, u=np.zeros((n, 6)), contact_force=force,
-                     tip_position=tip, aux_thrust=aux, status="completed", config=config)
+                     tip_position=tip, aux_thrust=aux, rotor_thrust=thrust, status="completed",
+                     state_names=STATE_NAMES, output_names=OUTPUT_NAMES,
+                     rotor_names=("front_left", "rear_left", "rear_right", "front_right",
+                                  "aux_x", "aux_y"),
+                     rotor_limits=np.array([[0.0, 12.0]] * 4 + [[-8.0, 8.0]] * 2),
+                     config=config)
 
 
 def write_run(path: str | Path, **kwargs) -> Path:

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from ioext_pin.cli import main
-from ioext_pin.sim.result import OUTPUT_NAMES, SimResult
+from ioext_pin.platforms.quadrotor import OUTPUT_NAMES
+from ioext_pin.sim.result import SimResult
 
 SHORT = ["--set", "duration=2"]
 

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ioext_pin.sim.result import SimResult
-from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.simulate import run_scenario, simulate
+from _platforms import heavy_platform, offset_com_platform, tilted_platform
+
 from ioext_pin.engine.tracking import PAPER_GAINS
+from ioext_pin.sim import run_scenario, simulate
+from ioext_pin.sim.result import SimResult, wrap_angle
+from ioext_pin.sim.scenario import load_scenario
 
 QUIET = ["noise=false", "ref_perturbation=false"]
 
@@ -42,12 +45,17 @@ def test_mass_mismatch_bias_and_integral_action() -> None:
 
 
 def test_inertia_mismatch_barely_matters() -> None:
-    base = QUIET + ["duration=10"]
-    exact = simulate(load_scenario("scenario1", base))
-    off = simulate(load_scenario("scenario1", base + ["inertia_mismatch=0.3"]))
+    """The paper's "negligible impact" of ||dJ|| = 0.3, measured with its noise on (noise-free,
+    Quad-IO keeps the attitude exactly level, so the inertia cannot matter): the runs differ
+    (the plant's inertia really changed) and the mean |e| of every output changes by < 1 %
+    (measured, seed 0: 0.03 % (vx) .. 0.75 % (psi))."""
+    exact = simulate(load_scenario("scenario1", ["duration=10"]))
+    off = simulate(load_scenario("scenario1", ["duration=10", "inertia_mismatch=0.3"]))
     assert np.linalg.norm(off.config["delta_J"], 2) == pytest.approx(0.3)
-    assert np.abs(off.errors[off.t > 6]).max() < 1e-3
-    assert np.abs(off.errors - exact.errors).max() < 0.01
+    change = np.abs(off.errors - exact.errors).max(axis=0)
+    assert np.all(change > 1e-5)                          # a missing mismatch gives exactly 0
+    mean_exact, mean_off = np.abs(exact.errors).mean(axis=0), np.abs(off.errors).mean(axis=0)
+    assert np.all(np.abs(mean_off - mean_exact) < 0.01 * mean_exact)
 
 
 def test_seed_reproducible_and_recorded() -> None:
@@ -61,7 +69,9 @@ def test_seed_reproducible_and_recorded() -> None:
     (["limits.max_speed=1.0"], "diverged", "speed"),
     (["limits.max_condition=5"], "singular", "cond(Gamma)"),
     (["initial.omega=[30, 0, 0]"], "diverged", "|phi|"),
+    (["mass_mismatch=-0.5"], "diverged", "velocity error"),
     (["limits.max_attitude_deg=1e300", "limits.max_speed=1e300", "limits.max_condition=1e300",
+      "limits.max_velocity_error=1e300",
       "initial.omega=[1, 1, 1]",
       "initial.rpy=[0, 1.5707963267948966, 0]"], "diverged", "non-finite state"),
 ])
@@ -73,8 +83,77 @@ def test_status_and_truncation(tmp_path: Path, overrides: list[str], kind: str, 
     t_bad = float(r.status.split("t = ")[1].split(" s")[0])
     assert len(r.t) == round(t_bad / 0.001) and (len(r.t) == 0 or r.t_end < t_bad)
     loaded = SimResult.load(r.save(tmp_path / "run.npz"))
-    for name in ("x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust"):
+    for name in ("x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust",
+                 "rotor_thrust"):
         assert np.all(np.isfinite(getattr(loaded, name)))
+
+
+def test_condition_limit_found_between_stride_samples() -> None:
+    """cond(Gamma) rises during the run; the run stops at the first sample beyond the limit,
+    found by refining the coarse stride (computed here independently with numpy's SVD of the
+    model's Gamma on every sample of an unlimited run)."""
+    from ioext_pin.sim.status import COND_STRIDE
+
+    setup = QUIET + ["duration=6", "controller=quad-io"]
+    free = simulate(load_scenario("scenario1", setup))
+    problem = load_scenario("scenario1").model_platform()
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    Gamma = build_problem(problem).Gamma
+    cond = np.array([np.linalg.cond(Gamma(x)) for x in free.x])
+    threshold = 0.5 * (cond[:50].max() + cond.max())
+    first = int(np.argmax(cond > threshold))
+    assert 50 < first and first % COND_STRIDE != 0
+    r = simulate(load_scenario("scenario1", setup + [f"limits.max_condition={float(threshold)!r}"]))
+    assert r.status.startswith("singular at t = ") and "cond(Gamma)" in r.status
+    assert len(r.t) == first
+
+
+def test_attitude_error_limit_stops_the_tilting_quad() -> None:
+    """The plain Quad tilts to accelerate (roll and pitch are not its outputs): with
+    limits.max_attitude_error_deg = 1 the run stops at the first sample whose wrapped attitude
+    error exceeds 1 deg (computed here from an unlimited run)."""
+    setup = QUIET + ["duration=6", "controller=quad"]
+    free = simulate(load_scenario("scenario1", setup))
+    angles = [free.output_names.index(n) for n in ("psi", "phi", "theta")]
+    err = np.degrees(np.abs(wrap_angle(free.y[:, angles] - free.yd[:, angles])).max(axis=1))
+    first = int(np.argmax(err > 1.0))
+    assert first > 100
+    r = simulate(load_scenario("scenario1", setup + ["limits.max_attitude_error_deg=1"]))
+    assert r.status.startswith("diverged at t = ") and "attitude error" in r.status
+    assert len(r.t) == first
+
+
+def test_wrap_angle_is_atan2_at_the_edges() -> None:
+    a = np.array([3 * np.pi, -3 * np.pi, np.pi, -np.pi, 7.0, -7.0, 1e-3, 2 * np.pi])
+    assert np.array_equal(wrap_angle(a), np.arctan2(np.sin(a), np.cos(a)))
+    assert abs(wrap_angle(np.array([3 * np.pi]))[0]) == pytest.approx(np.pi)
+
+
+@pytest.mark.parametrize("make", [tilted_platform, heavy_platform, offset_com_platform])
+def test_users_platform_is_the_controllers_model(tmp_path: Path, make) -> None:
+    """A platform that is not ours (tilted and offset auxiliary rotors; a 3.5 kg airframe with
+    another inertia; a CoM off the base-link origin) as model and plant: noise-free Scenario 1
+    tracks, every output's error below 1e-4 after 8 s. The tilted mounting's error is a sampling
+    effect (it halves with dt: 3.4e-4 at 1 kHz, 1.7e-4 at 2 kHz), so it flies at 4 kHz."""
+    path = make(tmp_path)
+    dt = 0.00025 if make is tilted_platform else 0.001
+    r = simulate(load_scenario("scenario1", QUIET + ["duration=10", f"dt={dt}",
+                                                     f'platform="{path}"']))
+    assert r.completed
+    assert np.abs(r.errors[r.t > 8.0]).max() < 1e-4
+    assert r.config["model_platform"]["file"] == str(path)
+    assert r.config["plant_platform"]["file"] == str(path)
+
+
+def test_heavy_plant_under_the_nominal_model_diverges(tmp_path: Path) -> None:
+    """The 3.5 kg airframe flown with the bundled 2.25 kg model sinks (vz error ~3.6 m/s): the
+    run is diverged with the reason, not "completed" while falling."""
+    path = heavy_platform(tmp_path)
+    r = simulate(load_scenario("scenario1", [f'plant="{path}"']))
+    assert r.status.startswith("diverged") and "velocity error" in r.status
+    assert r.config["plant_platform"]["file"] == str(path)
+    assert r.config["model_platform"]["file"].endswith("quad_io.toml")
 
 
 def test_run_file_round_trip(tmp_path: Path) -> None:
@@ -82,14 +161,25 @@ def test_run_file_round_trip(tmp_path: Path) -> None:
     path = r.save(tmp_path / "run.npz")
     raw = np.load(path)
     assert set(raw.files) >= {"t", "x", "state_names", "y", "yd", "u", "contact_force",
-                              "tip_position", "aux_thrust", "status", "config"}
+                              "tip_position", "aux_thrust", "rotor_thrust", "rotor_names",
+                              "rotor_limits", "output_names", "status", "config"}
     config = json.loads(str(raw["config"]))
     assert config["seed"] == 11 and config["controller"] == "quad-io"
-    assert config["scenario"] == "scenario2" and config["platform"].endswith("quad_io_tool.toml")
+    assert config["scenario"] == "scenario2" and config["platform"].endswith("quad_io.toml")
+    assert config["plant"].endswith("quad_io_tool.toml")
+    import hashlib
+
+    for key, name in (("model_platform", "quad_io"), ("plant_platform", "quad_io_tool")):
+        record = config[key]
+        assert record["file"].endswith(f"{name}.toml") and record["urdf"].endswith(f"{name}.urdf")
+        assert record["sha256"] == hashlib.sha256(Path(record["file"]).read_bytes()).hexdigest()
+        assert record["urdf_sha256"] == hashlib.sha256(
+            Path(record["urdf"]).read_bytes()).hexdigest()
     assert config["wall"]["normal"] == [0.0, 1.0, 0.0] and config["wall"]["offset"] == 24.6
     back = SimResult.load(path)
     assert back.status == r.status and back.state_names == r.state_names
-    for name in ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust"):
+    for name in ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust",
+                 "rotor_thrust", "rotor_limits"):
         assert np.array_equal(getattr(back, name), getattr(r, name))
     assert back.config == json.loads(json.dumps(r.config))
 
@@ -123,16 +213,17 @@ def test_contact_feedforward_matches_rigid_body_terms() -> None:
     from scipy.spatial.transform import Rotation
 
     from ioext_pin.platforms.model import load_platform
-    from ioext_pin.sim.controllers import contact_feedforward, nominal_problem
+    from ioext_pin.sim.controllers import contact_feedforward
+    from ioext_pin.sim.model import Model
 
-    problem = nominal_problem()
     nominal = load_platform()
+    model = Model.from_platform(nominal)
     rng = np.random.default_rng(3)
     x = rng.normal(scale=0.3, size=18)
     x[12], x[14:16] = 21.0, (1.5, -2.0)
     force, tip = rng.normal(size=3) * 4.0, np.array([0.0, 0.5, 0.0])
     xs, fs = ca.SX.sym("x", 18), ca.SX.sym("f", 3)
-    ff = ca.Function("ff", [xs, fs], [contact_feedforward(problem, xs, fs, tip)])
+    ff = ca.Function("ff", [xs, fs], [contact_feedforward(model, xs, fs, tip)])
     got = np.asarray(ff(x, force)).ravel()
     phi, theta, psi = x[6:9]
     R = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
@@ -169,43 +260,37 @@ def test_force_law_constants_come_from_the_scenario() -> None:
     m`` and the command jerk ``b^3 (F_des - F_cmd) - 3 b^2 F_cmd' - 3 b F_cmd''`` with ``b =
     ramp_factor k_i`` (written out here); the Quad's internal references use ``k_T =
     thrust_factor L2`` of the run's gains."""
-    import dataclasses
-
     import casadi as ca
 
-    from ioext_pin.platforms.model import load_platform
-    from ioext_pin.sim.controllers import (_model_derivatives, control_law, nominal_problem,
-                                           reference_function)
+    from ioext_pin.sim.reference import ReferenceContext
+    from ioext_pin.sim.simulation import build_controller
 
-    problem = nominal_problem()
-    rho, mass = problem.relative_degree, load_platform().mass
     run = load_scenario("scenario2", ["reference.kind=force", "controller=quad",
-                                      "reference.ramp_factor=3", "reference.contact_damping=7",
-                                      "reference.thrust_factor=0.5", "reference.force_gain=2",
+                                      "force_task.ramp_factor=3", "force_task.contact_damping=7",
+                                      "force_task.thrust_factor=0.5", "force_task.force_gain=2",
                                       "wall.offset=10.5"])
-    ref, wall, tip = run.reference, run.wall, load_platform(run.platform_path).tip
+    ref, wall, tip = run.reference, run.wall, run.plant_platform().tip
+    model = build_controller("quad", run).model
+    problem, mass = model.problem, model.mass
     x = np.zeros(18)
     x[1], x[4], x[12] = 10.0 - tip[1], 0.03, 22.0      # tip on the wall y = 10.5, v_n = 3 cm/s
     fc = np.array([0.0, -4.0, 0.0])                     # pushing: F_n = 4 N
     zeta = np.array([0.3, 4.5, 0.2, -0.1, 0.05])        # zeta_F, F_cmd, F_cmd', F_cmd'', zeta_T
-    xs = ca.SX.sym("x", 18)
-    no_model = ca.Function("no_model", [xs], [ca.SX.zeros(6)])
-    yd, zdot = reference_function(ref, wall, tip, rho, mass, no_model, 1.7)(0.0, x, fc, zeta)
-    yd, zdot = np.asarray(yd).ravel(), np.asarray(zdot).ravel()
-    acc_n = yd[(rho[0] + 1) + 1]                        # vy slot of order 1
-    assert acc_n == pytest.approx((zeta[1] + 2.0 * zeta[0]) / mass + 1.7 * zeta[4]
+    t, xs, fs, zs = ca.SX.sym("t"), ca.SX.sym("x", 18), ca.SX.sym("f", 3), ca.SX.sym("z", 5)
+    ctx = ReferenceContext(t=t, x=xs, contact_force=fs, states=zs, degrees=(3, 3, 3),
+                           index={n: i for i, n in enumerate(problem.state_names)}, mass=mass,
+                           tip=np.array(tip), wall=wall, model_derivatives=ca.SX.zeros(6),
+                           thrust_gain=1.7)
+    slots, zdot = ref.velocity_slots(ctx)
+    fn = ca.Function("f", [t, xs, fs, zs], [ca.vertcat(*slots[1]), zdot])
+    vy, zdot = (np.asarray(v).ravel() for v in fn(0.0, x, fc, zeta))
+    assert vy[1] == pytest.approx((zeta[1] + 2.0 * zeta[0]) / mass + 1.7 * zeta[4]
                                   - 7.0 * 0.03 / mass, rel=1e-12)
     b = 3.0 * 2.0
     assert zdot[3] == pytest.approx(b ** 3 * (ref.force - zeta[1]) - 3 * b ** 2 * zeta[2]
                                     - 3 * b * zeta[3], rel=1e-12)
-    internal = problem.internal_controller.function()
-    n1 = problem.system.n1
     for factor in (0.5, 0.8):
-        setup = run.replace(reference=dataclasses.replace(ref, thrust_factor=factor))
-        law = control_law("quad", setup)
-        v1 = np.asarray(law.function(x, 0.0, zeta, np.zeros(law.n_slots), fc)[0]).ravel()
-        slots, _ = reference_function(setup.reference, wall, tip, rho, mass,
-                                      _model_derivatives(problem),
-                                      factor * setup.gains.velocity[-1])(0.0, x, fc, zeta)
-        expected = np.asarray(internal(x[:n1], slots[:law.n_slots])).ravel()
-        assert np.allclose(v1, expected, rtol=1e-12, atol=1e-12)
+        setup = run.replace(force_task=dataclasses.replace(run.force_task, thrust_factor=factor))
+        setup = setup.replace(reference=dataclasses.replace(ref, thrust_factor=factor))
+        controller = build_controller("quad", setup)
+        assert controller.thrust_gain() == pytest.approx(factor * setup.gains.velocity[-1])

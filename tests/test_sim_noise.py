@@ -58,8 +58,8 @@ def test_bad_noise_settings(kwargs: dict) -> None:
 @pytest.mark.parametrize("steps", [0, 1, 2, 2049, 5000])
 @pytest.mark.parametrize("kind", ["paper", "exact"])
 def test_noise_is_filtered_normal_draws(steps: int, kind: str) -> None:
-    """sample() == lfilter over rng.normal(0, q, (steps, 6)) bit for bit, the generator left
-    where that draw leaves it; into ``out`` as well (blocks through the filter state)."""
+    """sample() == lfilter over rng.normal(0, q, (steps, channels)) bit for bit, the generator
+    left where that draw leaves it; into ``out`` as well."""
     from scipy.signal import lfilter
 
     noise, dt = ActuationNoise(q=0.7, k=0.3, discretisation=kind), 1e-3
@@ -73,10 +73,10 @@ def test_noise_is_filtered_normal_draws(steps: int, kind: str) -> None:
         expected[1:] = lfilter([s], [1.0, -a], mu[:-1], axis=0)
     assert np.array_equal(out, expected)
     assert rng.random() == ref.random()
-    blocks = noise.draw(np.random.default_rng(3), steps)
-    done = list(noise.filter_blocks(blocks, dt, block=7))
-    assert done[-1:] == ([steps] if steps else [])
-    assert np.array_equal(blocks, expected)
+    four = noise.sample(np.random.default_rng(3), steps, dt, channels=4)   # one auxiliary rotor
+    mu4 = np.random.default_rng(3).normal(0.0, 0.7, size=(steps, 4))
+    if steps > 1:
+        assert np.array_equal(four[1:], lfilter([s], [1.0, -a], mu4[:-1], axis=0))
 
 
 @pytest.mark.parametrize("steps", [0, 1, 3000])
@@ -85,11 +85,6 @@ def test_perturbation_is_uniform_draws(steps: int) -> None:
     out = ReferencePerturbation(eps=0.02).sample(rng, steps, 15, out=np.empty((steps, 15)))
     assert np.array_equal(out, ref.uniform(-0.02, 0.02, size=(steps, 15)))
     assert rng.random() == ref.random()
-    blocks = np.empty((steps, 15))
-    done = list(ReferencePerturbation(eps=0.02).sample_blocks(np.random.default_rng(4), blocks,
-                                                              block=1000))
-    assert done == list(range(1000, steps + 1, 1000)) + ([steps] if steps % 1000 else [])
-    assert np.array_equal(blocks, out)
 
 
 @pytest.mark.parametrize("out", [np.empty((10, 5)), np.empty((10, 6), dtype=np.float32),

@@ -11,9 +11,8 @@ from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim import kernel
-from ioext_pin.sim import simulate as sim
-from ioext_pin.sim.simulate import simulate
+from ioext_pin.sim import fold, simulate
+from ioext_pin.sim import simulation as sim
 
 
 @pytest.mark.parametrize("name", ["quad_io_tool", "quad_io_tool_tip"])
@@ -29,12 +28,15 @@ def test_plant_rhs_casadi_matches_pinocchio(name: str, saturation: bool) -> None
         x = rng.normal(size=18)
         x[12] = rng.uniform(5, 40)
         v1, u2, n = rng.normal(size=4), rng.normal(size=2), rng.normal(size=6)
-        xdot, force, tip, aux = (np.asarray(v).ravel() for v in fn(x, v1, u2, n, params.theta))
+        xdot, force, tip, aux, thrust = (np.asarray(v).ravel()
+                                         for v in fn(x, v1, u2, n, params.theta))
         expected = ref.rhs(x, v1, u2, n)
         assert np.allclose(xdot, expected, rtol=1e-12, atol=1e-10)
-        assert np.allclose(force, ref.contact_force, atol=1e-10)
-        assert np.allclose(tip, ref.tip_position, atol=1e-12)
-        assert np.allclose(aux, ref.aux_thrust, atol=1e-12)
+        assert np.allclose(force, ref.contact_force(x), atol=1e-10)
+        assert np.allclose(tip, ref.tip_motion(x)[0], atol=1e-12)
+        _, ref_aux, ref_thrust = ref.actuation(x, v1, n)
+        assert np.allclose(aux, ref_aux, atol=1e-12)
+        assert np.allclose(thrust, ref_thrust, atol=1e-12)
 
 
 def test_unsaturated_mixing_gives_commanded_wrench() -> None:
@@ -58,8 +60,9 @@ def test_saturation_clips_rotor_thrusts() -> None:
     fn = casadi_plant(params, None)
     x = np.zeros(18)
     x[12], x[14] = 1000.0, 50.0                        # far beyond 4 x 12 N and 8 N
-    xdot, _, _, aux = fn(x, np.zeros(4), np.zeros(2), np.zeros(6), params.theta)
+    xdot, _, _, aux, thrust = fn(x, np.zeros(4), np.zeros(2), np.zeros(6), params.theta)
     assert float(aux[0]) == pytest.approx(8.0)
+    assert np.allclose(np.asarray(thrust).ravel(), [250.0] * 4 + [50.0, 0.0])   # demanded
     acc_z = float(xdot[5]) + platform.gravity
     assert acc_z == pytest.approx(48.0 / platform.mass)
 
@@ -128,31 +131,17 @@ def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
     to other block sizes (301 samples: 6 x 50 + 1 by default, 4 x 64 + 5 x 8 + 5 below)."""
     scenario = load_scenario("scenario1", ["duration=0.3", "mass_mismatch=0.1"])
     reference = simulate(scenario, seed=5)
-    monkeypatch.setattr(kernel, "CHUNK", 64)
-    monkeypatch.setattr(kernel, "TAIL", 8)
+    monkeypatch.setattr(fold, "CHUNK", 64)
+    monkeypatch.setattr(fold, "TAIL", 8)
     other = simulate(scenario, seed=5)
     assert len(reference.t) == 301 and reference.completed
     for name in ("x", "y", "yd", "u", "aux_thrust"):
         assert np.array_equal(getattr(reference, name), getattr(other, name)), name
 
 
-def test_background_inputs_change_nothing(monkeypatch) -> None:
-    """The noise filter and perturbation draws finished in a helper thread (the default in a
-    main process) or inline (pool workers): bit-identical runs, for Quad and Quad-IO."""
-    scenario = load_scenario("scenario1", ["duration=5", "mass_mismatch=0.1"])
-    for controller in ("quad", "quad-io"):
-        monkeypatch.setattr(sim, "_spare_core", lambda: True)
-        threaded = simulate(scenario, controller=controller, seed=2)
-        monkeypatch.setattr(sim, "_spare_core", lambda: False)
-        inline = simulate(scenario, controller=controller, seed=2)
-        for name in ("x", "y", "yd", "u", "aux_thrust"):
-            assert np.array_equal(getattr(threaded, name), getattr(inline, name)), name
-
-
 def test_inputs_are_the_documented_draws(monkeypatch) -> None:
-    """The kernel is fed exactly rng.normal(0, q) filtered by lfilter (f1 = f2 = 0 for the
-    Quad) and rng.uniform(-eps, eps), drawn after the inertia direction, whatever the scratch
-    buffers held before."""
+    """The folds are fed exactly rng.normal(0, q) filtered by lfilter (f1 = f2 = 0 for the
+    Quad) and rng.uniform(-eps, eps), drawn after the inertia direction."""
     from scipy.signal import lfilter
 
     scenario = load_scenario("scenario1", ["duration=4.5", "inertia_mismatch=0.2"])
@@ -161,14 +150,13 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
     class Seen(Exception):
         pass
 
-    def spy(law, params, wall, dt, substeps, X0, times, noise, delta, check, ready):
-        ready(len(times))
-        seen.update(noise=noise.copy(), delta=delta.copy())
-        raise Seen
+    class Spy(fold.Folds):
+        def run(self, xs, recs, times, noise, delta, check):
+            seen.update(noise=noise.copy(), delta=delta.copy())
+            raise Seen
 
-    monkeypatch.setattr(sim, "run_compiled", spy)
+    monkeypatch.setattr(sim, "Folds", Spy)
     for controller in ("quad-io", "quad"):
-        sim._scratch("noise", (4501, 6)).fill(np.nan)
         with pytest.raises(Seen):
             simulate(scenario, controller=controller, seed=9)
         rng = np.random.default_rng(9)
@@ -185,22 +173,59 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
         assert np.array_equal(seen["delta"], delta)
 
 
-def test_result_finite_check_skipped_only_when_verified(tmp_path) -> None:
-    """SimResult rejects NaN unless the caller vouches (the simulator); a run file is always
-    checked on load."""
+def test_result_rejects_non_finite_values(tmp_path) -> None:
+    """SimResult rejects NaN and inf (also where a plain sum would overflow), and wrong row
+    counts; a run file is checked on load."""
     from ioext_pin.errors import SimulationError
     from ioext_pin.sim.result import SimResult
 
     n = 4
     arrays = dict(t=np.arange(n) * 0.1, x=np.zeros((n, 18)), y=np.zeros((n, 6)),
                   yd=np.zeros((n, 6)), u=np.zeros((n, 6)), contact_force=np.zeros((n, 3)),
-                  tip_position=np.zeros((n, 3)), aux_thrust=np.zeros((n, 2)))
-    arrays["y"][2, 4] = np.nan
-    with pytest.raises(SimulationError, match="y contains non-finite"):
-        SimResult(**arrays, status="completed")
-    trusted = SimResult(**arrays, status="completed", verified=True)
-    path = trusted.save(tmp_path / "bad.npz")
+                  tip_position=np.zeros((n, 3)), aux_thrust=np.zeros((n, 2)),
+                  rotor_thrust=np.zeros((n, 6)))
+    names = dict(state_names=tuple(f"s{i}" for i in range(18)),
+                 output_names=("vx", "vy", "vz", "psi", "phi", "theta"),
+                 rotor_names=tuple("abcdef"), rotor_limits=np.zeros((6, 2)))
+    good = SimResult(**arrays, status="completed", **names)
+    big = dict(arrays, u=np.full((n, 6), 1e308))          # finite, but the sum overflows
+    assert SimResult(**big, status="completed", **names).u.max() == 1e308
+    for value in (np.nan, np.inf):
+        bad = dict(arrays, y=arrays["y"].copy())
+        bad["y"][2, 4] = value
+        with pytest.raises(SimulationError, match="y contains non-finite"):
+            SimResult(**bad, status="completed", **names)
+    path = good.save(tmp_path / "run.npz")
+    with np.load(path) as data:
+        stored = dict(data)
+    stored["x"] = stored["x"].copy()
+    stored["x"][1, 3] = np.nan
+    np.savez(tmp_path / "bad.npz", **stored)
     with pytest.raises(SimulationError, match="non-finite"):
-        SimResult.load(path)
+        SimResult.load(tmp_path / "bad.npz")
     with pytest.raises(SimulationError, match="rows"):
-        SimResult(**{**arrays, "u": np.zeros((n - 1, 6))}, status="completed", verified=True)
+        SimResult(**{**arrays, "u": np.zeros((n - 1, 6))}, status="completed", **names)
+
+
+def test_inertia_mismatch_reaches_the_plant() -> None:
+    """The run's plant really flies ``J = (I + dJ) J_n``: its recorded inertia, and the angular
+    acceleration of the compiled plant under a torque, are those of the mismatched body (the
+    run's configuration alone cannot show it)."""
+    scenario = load_scenario("scenario1", ["duration=0.01", "inertia_mismatch=0.3",
+                                           "mass_mismatch=0.1"])
+    run = simulate(scenario, seed=4)
+    rng = np.random.default_rng(4)
+    platform, delta_J = sim.true_platform(scenario, rng)
+    J_n = scenario.plant_platform().inertia
+    assert np.linalg.norm(delta_J, 2) == pytest.approx(0.3)
+    expected = 0.5 * ((np.eye(3) + delta_J) @ J_n + ((np.eye(3) + delta_J) @ J_n).T)
+    assert np.allclose(run.config["true_inertia"], expected, rtol=1e-14)
+    assert run.config["true_mass"] == pytest.approx(1.1 * scenario.plant_platform().mass)
+    params = PlantParameters.from_platform(platform)
+    fn = casadi_plant(params, None)
+    x = np.zeros(18)
+    x[12] = 20.0
+    tau = np.array([0.02, -0.01, 0.03])
+    xdot = np.asarray(fn(x, np.r_[0.0, tau], np.zeros(2), np.zeros(6), params.theta)[0]).ravel()
+    assert np.allclose(xdot[9:12], np.linalg.solve(expected, tau), rtol=1e-12)
+    assert not np.allclose(xdot[9:12], np.linalg.solve(J_n, tau), rtol=1e-3)

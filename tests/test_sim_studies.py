@@ -70,7 +70,7 @@ def test_force_task_holds_with_noise_quad_fails() -> None:
     """Shortened force task with the paper's actuation noise and perturbations ON: Quad-IO
     touches at ~5 mm/s, settles into the 10 % band quickly and holds F_des through f2 while
     staying level; the plain Quad (same reference, seed and noise) does not hold the force."""
-    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim import simulate
     from ioext_pin.sim.studies import force_task_metrics
 
     task = force_task_scenario(load_scenario("scenario2"), duration=11.0, start_y=22.0)
@@ -102,7 +102,10 @@ def test_force_task_metrics_on_a_synthetic_run() -> None:
     fc[:, 1] = -force
     run = SimResult(t=t, x=np.zeros((n, 18)), y=np.zeros((n, 6)), yd=np.zeros((n, 6)),
                     u=np.zeros((n, 6)), contact_force=fc, tip_position=np.zeros((n, 3)),
-                    aux_thrust=np.zeros((n, 2)), status="completed",
+                    aux_thrust=np.zeros((n, 2)), rotor_thrust=np.zeros((n, 6)),
+                    status="completed", state_names=tuple(f"s{i}" for i in range(18)),
+                    output_names=("vx", "vy", "vz", "psi", "phi", "theta"),
+                    rotor_names=tuple("abcdef"), rotor_limits=np.zeros((6, 2)),
                     config={"controller": "quad-io", "wall": {"normal": [0.0, 1.0, 0.0]}})
     from ioext_pin.sim.studies import force_task_metrics
 
@@ -124,6 +127,23 @@ def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     saved = json.loads((tmp_path / "scenario2.json").read_text())
     assert [m["controller"] for m in saved["force_task"]] == ["quad", "quad-io"]
     assert saved["seed"] == 0
+    # the files hold the runs the study made: each saved run is the direct simulation of its
+    # set-up, and the JSON rows and metrics are those of the saved runs
+    from ioext_pin.sim import SimResult, simulate
+    from ioext_pin.sim.studies import force_task_metrics
+
+    setup = load_scenario("scenario2", ["duration=3"])
+    for row in saved["wall"]:
+        run = SimResult.load(tmp_path / f"scenario2_{row['controller']}.npz")
+        direct = simulate(setup, controller=row["controller"], seed=0)
+        assert np.array_equal(run.x, direct.x) and run.status == row["status"]
+        assert row["peak_contact_force"] == run.peak_contact_force
+        assert row["actuators"] == direct.summary()["actuators"]
+    for m in saved["force_task"]:
+        run = SimResult.load(tmp_path / f"force_task_{m['controller']}.npz")
+        assert run.config["controller"] == m["controller"]
+        again = force_task_metrics(run, run.config["reference"]["force"])
+        assert json.loads(json.dumps(again)) == m
 
 
 def test_local_executor_rejects_zero_workers() -> None:

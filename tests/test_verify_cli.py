@@ -42,20 +42,42 @@ def test_json_report_and_files(verified, capsys):
 
 
 def test_mismatched_true_plant_fails_the_pole_match(tmp_path, capsys):
-    # the lumped tool adds 50 g the controllers do not know about: poles move, exit 1
-    code = main(["verify", str(bundled_platform("quad_io_tool")), "--quick",
+    # the lumped tool adds 50 g the controllers (the bundled model) do not know about: poles
+    # move, exit 1, and the verdict says what failed
+    code = main(["verify", "--plant", str(bundled_platform("quad_io_tool")), "--quick",
                  "--out", str(tmp_path)])
     text = capsys.readouterr().out
     assert code == 1
-    assert "verdict: FAILED" in text and "match error" in text
-    assert json.loads((tmp_path / "verify.json").read_text())["match_error"] > 1e-6
+    verdict = text.strip().splitlines()[-2]
+    assert verdict.startswith("verdict: FAILED: loop quad-io: designed poles not matched (error ")
+    assert "<=" not in verdict
+    report = json.loads((tmp_path / "verify.json").read_text())
+    assert report["match_error"] > 1e-6 and report["reasons"]
+    assert report["plant"].endswith("quad_io_tool.toml")
+    assert report["platform"].endswith("quad_io.toml")
 
 
-def test_bad_platform_is_a_one_line_error():
-    proc = subprocess.run([sys.executable, "-m", "ioext_pin", "verify", "no/such/file.toml"],
-                          capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines()[-1].startswith("ioext: error: platform file not found")
+def test_bad_platform_is_a_one_line_error(tmp_path):
+    out = tmp_path / "never"
+    for args in (["no/such/file.toml"], ["--plant", "no/such/plant.toml"]):
+        proc = subprocess.run([sys.executable, "-m", "ioext_pin", "verify", *args,
+                               "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode == 2
+        assert proc.stderr.strip().splitlines()[-1].startswith("ioext: error: ")
+        assert "file not found" in proc.stderr
+        assert not out.exists()                       # no folder on bad input
+
+
+def test_users_platform_matches_the_designed_poles(tmp_path, capsys):
+    """A platform that is not ours (tilted, offset auxiliary rotors) as model and plant: the
+    linearizations come from its own model and match the designed poles."""
+    from _platforms import tilted_platform
+
+    path = tilted_platform(tmp_path)
+    code = main(["verify", str(path), "--quick", "--json", "--out", str(tmp_path / "v")])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["passed"] and report["reasons"] == []
+    assert report["match_error"] < 1e-6 and report["platform"] == str(path)
 
 
 def test_analysis_script_short_run(tmp_path):

@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 from ioext_pin.sim.montecarlo import LocalExecutor, run_study
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.simulate import prepare, simulate
+from ioext_pin.sim import Simulator, simulate
 from ioext_pin.sim.studies import monte_carlo_specs
 
 
@@ -58,13 +58,13 @@ def main() -> None:
     print("load average (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     scenario = load_scenario("scenario1")
     start = time.perf_counter()
-    prepare(scenario, "quad-io")
+    Simulator.for_scenario(scenario, "quad-io")
     print(f"build + compile (or load from cache): {time.perf_counter() - start:8.3f} s")
     simulate(scenario)                                           # first call: page-in, buffers
     wall, cpu = measure(lambda: simulate(scenario), args.repeat)
     print(line(f"compiled 40 s run ({args.repeat} runs)", wall, cpu, 1e3, "ms", "<= 50 ms"))
     slow = scenario.replace(backend="pinocchio")
-    prepare(slow, "quad-io")
+    Simulator.for_scenario(slow, "quad-io")
     wall, cpu = measure(lambda: simulate(slow), 1)
     print(line("pinocchio 40 s run", wall, cpu, 1.0, "s ", "<= 5 s"))
 

@@ -1,12 +1,17 @@
-"""``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--mc N] [--seed S]
-[--workers W] [--scheduler ADDR] [--out DIR] [--study] [--json]``.
+"""``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--plant FILE] [--mc N]
+[--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--json]``.
+
+The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the scenario key
+``plant``) flies another true plant, the mismatch keys applying on top of it.
 
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
 ``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
-"std", "mean_last_10s"}}, "peak_contact_force", ...}]}``. Exit code 0 when every run completed,
+"std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
+"min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
+demanded thrust left its range goes to stderr. Exit code 0 when every run completed,
 1 when a run diverged or met a singular decoupling matrix (one line per such run on stderr; the
 run is still saved, truncated before the first bad sample), 2 for bad input. ``--study`` exits 0
 once its files are written: failures of the baseline are among its findings.
@@ -33,7 +38,6 @@ from ioext_pin.commands._args import positive_int, non_negative_int
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
-OUTPUTS = ("vx", "vy", "vz", "psi", "phi", "theta")
 EXIT_RUN_FAILED = 1
 
 
@@ -43,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
                              "repeatable")
+    parser.add_argument("--plant", default=None, metavar="FILE",
+                        help="the true plant's platform file (default: the scenario's plant, "
+                             "else its platform, the controllers' model)")
     parser.add_argument("--mc", type=positive_int, default=None, metavar="N",
                         help="Monte-Carlo: N runs per controller with random mismatch within the "
                              "mass_mismatch / inertia_mismatch bounds")
@@ -60,19 +67,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _fmt_errors(errors: dict[str, dict[str, float]], key: str = "mean") -> str:
-    return " ".join(f"{errors[n][key]:8.4f}" for n in OUTPUTS)
+def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -> str:
+    return " ".join("       -" if e[key] is None else f"{e[key]:8.4f}" for e in errors.values())
 
 
 def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
                    files: list[Path]) -> list[str]:
-    head = (f"{scenario.name}: platform {Path(scenario.platform_path).name}, "
+    plant = ("" if scenario.plant_path == scenario.platform_path
+             else f", plant {Path(scenario.plant_path).name}")
+    head = (f"{scenario.name}: model {Path(scenario.platform_path).name}{plant}, "
             f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}, "
             f"noise {'on' if scenario.noise else 'off'}, perturbations "
             f"{'on' if scenario.ref_perturbation else 'off'}, integral "
             f"{'on' if scenario.integral else 'off'}")
     lines = [head, ""]
-    cols = " ".join(f"{n:>8}" for n in OUTPUTS)
+    names = list(runs[0]["errors"]) if runs else []
+    cols = " ".join(f"{n:>8}" for n in names)
     if mc is None:
         lines.append(f"{'controller':<10} {'t_end':>7} {'peak|F|':>8}  mean |e|: {cols}   status")
         for r in runs:
@@ -83,8 +93,7 @@ def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
         for c in dict.fromkeys(r["controller"] for r in runs):
             mine = [r for r in runs if r["controller"] == c]
             done = sum(r["status"] == "completed" for r in mine)
-            means = {n: {"mean": sum(r["errors"][n]["mean"] for r in mine) / len(mine)}
-                     for n in OUTPUTS}
+            means = {n: {"mean": _mean([r["errors"][n]["mean"] for r in mine])} for n in names}
             lines.append(f"{c:<10} {len(mine):5d} {done:5d}                    "
                          f"{_fmt_errors(means)}")
             bad = [r for r in mine if r["status"] != "completed"][:3]
@@ -92,6 +101,25 @@ def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
     if files:
         lines += ["", f"wrote {len(files)} files to {files[0].parent}"]
     return lines
+
+
+def _mean(values: list[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return sum(known) / len(known) if known else None
+
+
+def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
+    """One line per rotor (and controller) whose demanded thrust left its range."""
+    worst: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in runs:
+        for a in r.get("actuators", []):
+            key = (r["controller"], a["name"])
+            if a["fraction_outside"] > 0.0 and (key not in worst or a["fraction_outside"]
+                                                > worst[key]["fraction_outside"]):
+                worst[key] = a
+    return [f"ioext: warning: {c}: rotor {name} demanded {a['peak_thrust']:.2f} N, outside "
+            f"[{a['range'][0]:g}, {a['range'][1]:g}] N for {100 * a['fraction_outside']:.1f} % "
+            f"of the run" for (c, name), a in worst.items()]
 
 
 def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]:
@@ -132,6 +160,12 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
+    if args.plant is not None:
+        if not Path(args.plant).is_file():
+            from ioext_pin.errors import ConfigError
+
+            raise ConfigError(f"plant file not found: {args.plant}")
+        scenario = scenario.replace(plant=str(Path(args.plant).resolve()))
     seed = scenario.seed if args.seed is None else args.seed
     if args.study:
         _study(scenario, args, seed)
@@ -141,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
-        from ioext_pin.sim.simulate import simulate
+        from ioext_pin.sim.simulation import simulate
 
         runs = []
         for controller in scenario.controllers:
@@ -175,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(payload, indent=1))
     else:
         print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
+    for line in _actuator_warnings(runs):
+        print(line, file=sys.stderr)
     failed = [r for r in runs if r["status"] != "completed"]
     for r in failed[:3]:
         print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)

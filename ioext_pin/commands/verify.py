@@ -1,10 +1,11 @@
-"""``ioext verify [PLATFORM] [--json] [--out DIR] [--quick]``: linear verification (python-control).
+"""``ioext verify [PLATFORM] [--plant FILE] [--json] [--out DIR] [--quick]``: linear verification.
 
 Prints the designed error poles, the poles of the exact linearization of the simulator's closed
 loop (hover and Scenario-1 points), the match error, the finite-difference cross-check, the
 unobservable modes, the mass-mismatch stability boundary, the steady-state error predicted vs
-simulated, and the tip-velocity zeros of Quad and Quad-IO. ``PLATFORM`` is the true plant
-(default: the bundled nominal Quad-IO, the controllers' own model).
+simulated, and the tip-velocity zeros of Quad and Quad-IO. ``PLATFORM`` is the controllers'
+model (default: the bundled nominal Quad-IO); ``--plant FILE`` the true plant (default: the same
+platform, the exact-model check).
 
 Files written into ``DIR`` (default ``./verify-output``), names stable for the report:
 ``verify.json`` (the ``--json`` object), ``verify.npz`` (pole arrays: ``<loop>_dm``,
@@ -12,8 +13,9 @@ Files written into ``DIR`` (default ``./verify-output``), names stable for the r
 the figures of :data:`ioext_pin.linear.plots.FIGURES`: ``designed_responses.png``, ``poles.png``,
 ``mass_migration.png``, ``inertia_migration.png``, ``steady_state.png``, ``zeros.png``.
 
-Exit code 0 when every designed pole is matched and every loop is stable, 1 otherwise, 2 for
-bad input.
+Exit code 0 when every designed pole is matched and every loop is stable, 1 otherwise (the
+report is written and the verdict line names each failed test), 2 for bad input (then nothing is
+written, not even the folder).
 """
 
 from __future__ import annotations
@@ -32,7 +34,10 @@ EXIT_FAILED = 1
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("platform", nargs="?", default=None,
-                        help="true plant's platform file (TOML); default: the bundled Quad-IO")
+                        help="the controllers' model platform file (TOML); default: the bundled "
+                             "Quad-IO")
+    parser.add_argument("--plant", default=None, metavar="FILE",
+                        help="the true plant's platform file (default: the model's)")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     parser.add_argument("--out", default="verify-output", metavar="DIR",
                         help="folder for verify.json, verify.npz and the PNG figures "
@@ -47,26 +52,51 @@ def _fmt(pairs: list[list[float]]) -> str:
 
 def summary(report: dict[str, Any]) -> str:
     """Human-readable summary of a verification report."""
-    lines = [f"platform (true plant): {report['platform']}"]
+    lines = [f"model platform: {report['platform']}", f"true plant    : {report['plant']}"]
     for label, loop in report["loops"].items():
-        rob = loop["robustness"]
-        b, bx = rob["mass_mismatch_boundary"], rob["mass_mismatch_boundary_extended"]
-        lines += [
-            f"[{label}]",
-            f"  designed poles      : {_fmt(loop['designed_poles'])}",
-            f"  linearization (hover): {_fmt(loop['linearization_poles'])}",
-            f"  match error         : {loop['match_error']:.3g} over {len(loop['points'])} points "
-            f"(spread {max(p['match_spread'] for p in loop['points']):.3g}, structure "
-            f"{loop['structure_error']:.3g})",
-            f"  control.linearize   : relative error {loop['crosscheck_error']:.3g}",
-            "  unobservable modes  : " + (", ".join(
-                f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'])})"
-                for m in loop["unobservable_modes"]) or "none")
-            + f"  [PBH {loop['unobservable_dimension_pbh']}, "
-              f"obsv {loop['unobservable_dimension_obsv']}]",
-            "  other modes         : " + (", ".join(
-                f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'][:6])})"
-                for m in loop["remaining_modes"] if not m["unobservable"]) or "none"),
+        lines += _loop_lines(label, loop)
+    for kind, z in report["zeros"].items():
+        lines.append(f"[zeros {kind}, tip {report['zeros_tip']} from "
+                     f"{report['zeros_tip_source']}] "
+                     f"{_fmt(z['zeros']) or 'none'}; non-minimum phase: "
+                     f"{_fmt(z['nonminimum_phase']) or 'none'}")
+    for dz, entry in report["zeros_tip_height_sweep"].items():
+        lines.append(f"  tip height {dz} m: quad {_fmt(entry['quad']['zeros']) or 'none'}; "
+                     f"quad-io {_fmt(entry['quad-io']['zeros']) or 'none'}")
+    tol = report["tolerances"]
+    if report["passed"]:
+        lines.append(f"verdict: PASSED (match error {report['match_error']:.3g} within "
+                     f"{tol['match']:g}, cross-check {report['crosscheck_error']:.3g} within "
+                     f"{tol['crosscheck']:g}, every loop stable)")
+    else:
+        lines.append("verdict: FAILED: " + "; ".join(report["reasons"]))
+    return "\n".join(lines)
+
+
+def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
+    lines = [
+        f"[{label}]",
+        f"  designed poles      : {_fmt(loop['designed_poles'])}",
+        f"  linearization (hover): {_fmt(loop['linearization_poles'])}",
+        f"  match error         : {loop['match_error']:.3g} over {len(loop['points'])} points "
+        f"(spread {max(p['match_spread'] for p in loop['points']):.3g}, structure "
+        f"{loop['structure_error']:.3g})",
+        f"  control.linearize   : relative error {loop['crosscheck_error']:.3g}",
+        "  unobservable modes  : " + (", ".join(
+            f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'])})"
+            for m in loop["unobservable_modes"]) or "none")
+        + f"  [PBH {loop['unobservable_dimension_pbh']}, "
+          f"obsv {loop['unobservable_dimension_obsv']}]",
+        "  other modes         : " + (", ".join(
+            f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'][:6])})"
+            for m in loop["remaining_modes"] if not m["unobservable"]) or "none"),
+        f"  Scenario-1 run      : {loop['trajectory_status']}",
+    ]
+    rob = loop["robustness"]
+    if "skipped" in rob:
+        return lines + [f"  mismatch study      : skipped, {rob['skipped']}"]
+    b, bx = rob["mass_mismatch_boundary"], rob["mass_mismatch_boundary_extended"]
+    return lines + [
             f"  mass mismatch       : "
             + ("stable over dm in [-0.5, 0.5]" if b["stable_over_range"] else
                f"unstable at dm = {b['lower']} / {b['upper']}")
@@ -75,21 +105,10 @@ def summary(report: dict[str, Any]) -> str:
             f"  inertia mismatch    : max Re {rob['inertia_mismatch']['max_real_part']:.3g} "
             f"over ||dJ|| <= 0.5",
             "  vz steady state     : " + ", ".join(
-                f"dm {r['delta_m']:+g}: pred {r['predicted']:.4f} / sim {r['simulated']:.4f}"
+                f"dm {r['delta_m']:+g}: pred {r['predicted']:.4f} / sim "
+                + ("did not complete" if r["simulated"] is None else f"{r['simulated']:.4f}")
                 for r in rob["steady_state_vz"]),
-        ]
-    for kind, z in report["zeros"].items():
-        lines.append(f"[zeros {kind}, tip {report['zeros_tip']}] "
-                     f"{_fmt(z['zeros']) or 'none'}; non-minimum phase: "
-                     f"{_fmt(z['nonminimum_phase']) or 'none'}")
-    for dz, entry in report["zeros_tip_height_sweep"].items():
-        lines.append(f"  tip height {dz} m: quad {_fmt(entry['quad']['zeros']) or 'none'}; "
-                     f"quad-io {_fmt(entry['quad-io']['zeros']) or 'none'}")
-    lines.append(f"verdict: {'PASSED' if report['passed'] else 'FAILED'} (match error "
-                 f"{report['match_error']:.3g} <= {report['tolerances']['match']:g}, cross-check "
-                 f"{report['crosscheck_error']:.3g} <= {report['tolerances']['crosscheck']:g}, "
-                 f"stable: {report['stable']})")
-    return "\n".join(lines)
+    ]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,12 +118,13 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.linear.plots import write_figures
     from ioext_pin.linear.verification import verify
 
-    if args.platform is not None and not Path(args.platform).is_file():
-        raise ConfigError(f"platform file not found: {args.platform}")
+    for what, path in (("platform", args.platform), ("plant", args.plant)):
+        if path is not None and not Path(path).is_file():
+            raise ConfigError(f"{what} file not found: {path}")
+    report, arrays = verify(args.platform, args.plant, quick=args.quick,
+                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    report, arrays = verify(args.platform, quick=args.quick,
-                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}

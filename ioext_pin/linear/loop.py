@@ -1,15 +1,17 @@
 """The simulator's closed loop in CasADi and its exact linearization in error coordinates.
 
-The loop is assembled from the very pieces :func:`ioext_pin.sim.simulate.simulate` flies, with no
+The loop is assembled from the very pieces :func:`ioext_pin.sim.simulate` flies, with no
 second copy: the true plant :func:`ioext_pin.sim.plant.casadi_plant` (no wall, no noise) driven by
-:func:`ioext_pin.sim.controllers.control_law` (reference perturbations ``delta = 0``, contact
-force 0). Its state is ``X = [x (18, the Quad-IO chart), zeta (integral states)]`` and
+the scenario's controller (:func:`ioext_pin.sim.simulation.build_controller`, built from the
+scenario's MODEL platform; reference perturbations ``delta = 0``, contact force 0). Its state is
+``X = [x (n, the Quad-IO chart), zeta (integral states)]`` and
 
     X' = F(X, t, theta) = [plant(x, v1, u2, 0, theta).xdot ; zeta_dot],
     (v1, u2, ..., zeta_dot) = law(x, t, zeta, 0, 0),
 
-with ``theta = [m, com, J]`` the TRUE plant's rigid-body parameters
-(:attr:`~ioext_pin.sim.plant.PlantParameters.theta`): a mismatch is a different ``theta``.
+with ``theta = [m, vec J]`` (mass and the inertia about the CoM, column-major) the TRUE plant's
+rigid-body parameters (:attr:`~ioext_pin.sim.plant.PlantParameters.theta`): a mismatch is a
+different ``theta``; the plant's CoM, rotors and tip are fixed by its platform.
 
 Error coordinates (time-varying reference)
 ------------------------------------------
@@ -52,20 +54,21 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.linear.design import DesignedErrorDynamics, designed_error_dynamics
-from ioext_pin.platforms.model import Platform, load_platform
-from ioext_pin.sim.controllers import control_law, nominal_problem
-from ioext_pin.sim.plant import N_STATE, STATE_NAMES, PlantParameters, casadi_plant
-from ioext_pin.sim.scenario import Reference, Scenario
 from ioext_pin.engine.tracking import TrackingGains
+from ioext_pin.platforms.model import Platform
+from ioext_pin.sim.plant import PlantParameters, casadi_plant
+from ioext_pin.sim.reference import LineReference
+from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.simulation import build_controller
 
 __all__ = ["ClosedLoop", "Linearization", "LOOP_KINDS", "hover_reference"]
 
 LOOP_KINDS = ("quad", "quad-io")
 
 
-def hover_reference(yaw: float = 0.0) -> Reference:
+def hover_reference(yaw: float = 0.0) -> LineReference:
     """The hover reference: zero velocity, constant yaw (rad), zero roll and pitch."""
-    return Reference(kind="line", velocity=(0.0, 0.0, 0.0), yaw=float(yaw))
+    return LineReference(velocity=(0.0, 0.0, 0.0), yaw=float(yaw))
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,28 +120,34 @@ class ClosedLoop:
     ----------
     kind : ``"quad"`` (commercial platform, internal controller tracking velocity and yaw) or
         ``"quad-io"`` (Theorem 1 outer loop).
-    scenario : supplies the reference, integral action and the true plant's platform file.
-    platform : the true plant (default: the scenario's platform, no mismatch).
+    scenario : supplies the reference, integral action, the gains, the controllers' model
+        (``platform``) and the true plant's platform file (``plant``).
+    platform : the true plant (default: the scenario's plant, no mismatch).
     """
 
     def __init__(self, kind: str, scenario: Scenario, platform: Platform | None = None) -> None:
         if kind not in LOOP_KINDS:
             raise ConfigError(f"closed loop must be one of {', '.join(LOOP_KINDS)}, got {kind!r}")
-        if scenario.reference.kind == "force":
-            raise ConfigError("the force task (contact) is not linearized: use a velocity "
-                              "reference (lissajous or line)")
+        if not scenario.reference.depends_on_time_only:
+            raise ConfigError(f"the {scenario.reference.kind} reference (contact) is not "
+                              "linearized: use a velocity reference (lissajous or line)")
         self.kind = kind
         self.scenario = scenario
-        self.platform = platform if platform is not None else load_platform(scenario.platform_path)
+        self.platform = platform if platform is not None else scenario.plant_platform()
         self.params = PlantParameters.from_platform(self.platform)
-        self.law = control_law(kind, scenario)
-        problem = nominal_problem()
+        self.controller = build_controller(kind, scenario)
+        self.law = self.controller.law()
+        problem = self.controller.model.problem
         self.problem = problem
+        if self.params.state_names != problem.state_names:
+            raise ConfigError(f"the plant {self.platform.name} ({self.params.n_aux} auxiliary "
+                              f"rotors) does not match the model's states")
         self.gains = self._gains()
         self.designed: DesignedErrorDynamics = designed_error_dynamics(self.gains)
         nz = self.law.n_integral
-        self.n = N_STATE + nz
-        self.state_names = STATE_NAMES + tuple(
+        self.n_plant = problem.n
+        self.n = problem.n + nz
+        self.state_names = problem.state_names + tuple(
             f"zeta_{problem.output_names[i]}" for i in self.gains.integral_indices)
         self.output_names = self.gains.output_names
         self._build()
@@ -156,20 +165,21 @@ class ClosedLoop:
         X = ca.SX.sym("X", self.n)
         t = ca.SX.sym("t")
         theta = ca.SX.sym("theta", self.params.theta.size)
-        x, zeta = X[:N_STATE], X[N_STATE:]
+        x, zeta = X[:self.n_plant], X[self.n_plant:]
         plant = casadi_plant(self.params, None)
         v1, u2, _, y, yd, zdot = law.function(x, t, zeta, ca.DM.zeros(law.n_slots),
                                               ca.DM.zeros(3))
-        F = ca.vertcat(plant(x, v1, u2, ca.DM.zeros(6), theta)[0], zdot)
+        F = ca.vertcat(plant(x, v1, u2, ca.DM.zeros(self.params.n_noise), theta)[0], zdot)
         p = len(gains.output_names)
         y = y[:p]
         if ca.depends_on(yd, X):
             raise ConfigError("the reference depends on the state: only time references "
                               "(lissajous, line) are linearized")
         if self.kind == "quad-io":
-            measured = problem.output_derivatives_fn(x)
+            measured = problem.output_derivatives_fn(self.controller.model.sensed_state(x))
         else:
-            measured = problem.system.internal_derivatives_fn(x[:problem.system.n1])
+            sensed = self.controller.model.sensed_state(x)
+            measured = problem.system.internal_derivatives_fn(sensed[:problem.system.n1])
         om = np.concatenate([[0], np.cumsum(gains.relative_degree)]).astype(int)
         zslot = {i: s for s, i in enumerate(gains.integral_indices)}
         eps = []
@@ -283,7 +293,7 @@ class ClosedLoop:
         """Trimmed hover: at rest, level, ``f3`` = the true weight, zero integral states."""
         X = np.zeros(self.n)
         X[0:3] = position
-        X[12] = self._theta(theta)[0] * self.params.gravity
+        X[self.state_names.index("f3")] = self._theta(theta)[0] * self.params.gravity
         return X
 
     # -- python-control views (finite-difference cross-checks) --------------------------------

@@ -169,7 +169,7 @@ def simulated_steady_state_error(scenario: Scenario, controller: str, delta_m: f
                                  duration: float = 20.0, window: float = 5.0) -> np.ndarray:
     """Mean tracking error ``yd - y`` over the last ``window`` s of a noise-free simulation of
     ``scenario`` with mass mismatch ``delta_m`` (tracked outputs of ``controller``)."""
-    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim.simulation import simulate
 
     run = simulate(scenario.replace(mass_mismatch=float(delta_m), noise=False,
                                     ref_perturbation=False, duration=float(duration)),
@@ -178,5 +178,6 @@ def simulated_steady_state_error(scenario: Scenario, controller: str, delta_m: f
         raise SingularityError(f"steady-state run (dm = {delta_m:g}) did not complete: "
                                f"{run.status}")
     tail = run.t >= run.t[-1] - window
-    p = 6 if controller == "quad-io" else 4
+    p = run.y.shape[1] if controller == "quad-io" else len(run.config["controller_info"][
+        "internal_gains"])
     return (run.yd - run.y)[tail, :p].mean(axis=0)

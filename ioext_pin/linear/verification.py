@@ -4,14 +4,17 @@ Loops analysed (all built by :class:`~ioext_pin.linear.loop.ClosedLoop` from the
 ``"quad-io"`` (paper gains), ``"quad-io+integral"`` (integral action on every output) and
 ``"quad"`` (commercial platform alone, internal gains). For each: the designed error poles and
 damping, the exact linearization in error coordinates at hover and at points of the noise-free
-Scenario-1 trajectory (states from :func:`ioext_pin.sim.simulate.simulate`), the pole match,
+Scenario-1 trajectory (states from :func:`ioext_pin.sim.simulate`), the pole match,
 the finite-difference cross-check (``control.linearize`` of ``nlsys`` / ``error_nlsys``), the
 remaining modes with their observability, and the robustness study (mass and inertia mismatch,
 steady-state error predicted vs simulated). Then the tip-velocity zeros of both platforms.
 
-Verdict: ``passed`` when every loop matches its designed poles to ``MATCH_TOL`` at every point,
-the finite-difference cross-check agrees to ``CROSSCHECK_TOL`` and every loop is stable at the
-nominal parameters.
+The controllers (and every linearization's error coordinates) are built from the MODEL platform
+the user names; the TRUE plant defaults to the same platform (the exact-model check) and may be
+another one (a model mismatch). Verdict: ``passed`` when every loop matches its designed poles
+to ``MATCH_TOL`` at every point, the finite-difference cross-check agrees to ``CROSSCHECK_TOL``
+and every loop is stable at the nominal parameters; otherwise ``reasons`` says which loop failed
+which test. An unstable loop still gets its report (no mismatch study: it is already unstable).
 """
 
 from __future__ import annotations
@@ -75,13 +78,15 @@ def crosscheck(loop: ClosedLoop, X: np.ndarray, t: float, *,
             "b_xi": _relative_error(fde.B, lin.b), "C_xi": _relative_error(fde.C, lin.C)}
 
 
-def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    from ioext_pin.sim.simulate import simulate
+def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """States of the noise-free Scenario-1 run at :data:`TRAJECTORY_TIMES` (those reached) and
+    the run's status."""
+    from ioext_pin.sim.simulation import simulate
 
     run = simulate(scenario.replace(noise=False, ref_perturbation=False,
                                     duration=max(TRAJECTORY_TIMES)), controller=kind)
-    idx = [int(np.argmin(np.abs(run.t - t))) for t in TRAJECTORY_TIMES]
-    return run.t[idx], run.x[idx]
+    idx = [int(np.argmin(np.abs(run.t - t))) for t in TRAJECTORY_TIMES if t <= run.t_end]
+    return run.t[idx], run.x[idx], run.status
 
 
 def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Any,
@@ -94,7 +99,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     progress(f"{label}: linearizing")
     X0 = hover.hover_state()
     points = [hover.linearize(X0, 0.0, label="hover")]
-    times, states = _trajectory(base, kind)
+    times, states, trajectory_status = _trajectory(base, kind)
     nz = moving.law.n_integral
     for t, x in zip(times, states):
         X = np.concatenate([x, np.zeros(nz)])
@@ -112,29 +117,21 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     hover_match = M.match_poles(designed, np.linalg.eigvals(hover_lin.A))
     modes = M.remaining_modes(hover_lin, hover_match, hover.state_names)
     progress(f"{label}: finite-difference cross-check")
+    later = points[2] if len(points) > 2 else points[-1]
     checks = {"hover": crosscheck(hover, X0, 0.0),
-              "trajectory": crosscheck(moving, points[2].X, points[2].t)}
-    progress(f"{label}: robustness")
-    dms = np.linspace(-0.5, 0.5, 5 if quick else 21)
-    mass_poles = R.mass_migration(hover, dms)
-    f = lambda s: R.max_real_part(hover, s)  # noqa: E731
-    grid = 5 if quick else 21
-    boundary = R.stability_boundary(f, -0.5, 0.5, grid=grid)
-    extended = R.stability_boundary(f, -0.95, 0.95, grid=grid)
-    rng = np.random.default_rng(0)
-    from ioext_pin.sim.simulate import random_symmetric_direction
-
-    directions = np.array([random_symmetric_direction(rng) for _ in range(2 if quick else 6)])
-    norms = np.linspace(0.0, 0.5, 3 if quick else 11)
-    inertia_poles = R.inertia_migration(hover, norms, directions)
-    vz = hover.output_names.index("vz")
-    steady = []
-    for dm in STEADY_DM[1:3] if quick else STEADY_DM:
-        steady.append({"delta_m": dm,
-                       "predicted": float(R.predicted_steady_state_error(hover, dm)[vz]),
-                       "equilibrium": float(R.equilibrium_steady_state_error(hover, dm)[vz]),
-                       "simulated": float(R.simulated_steady_state_error(base, kind, dm)[vz])})
+              "trajectory": crosscheck(moving, later.X, later.t)}
     nominal_max_re = float(np.max(R.mismatch_poles(hover).real))
+    stable = nominal_max_re < 0.0
+    if stable:
+        progress(f"{label}: robustness")
+        robustness, migration = _robustness(hover, base, kind, quick)
+    else:
+        progress(f"{label}: unstable at the nominal parameters, no mismatch study")
+        robustness = {"skipped": f"the nominal loop is unstable (max Re {nominal_max_re:.3g} "
+                                 f">= 0)"}
+        migration = {"dm": np.zeros(0), "mass_poles": np.zeros((0, hover.n), complex),
+                     "norms": np.zeros(0), "inertia_poles": np.zeros((0, 0, hover.n), complex),
+                     "dm_extended": np.zeros(0), "max_re_extended": np.zeros(0), "steady": []}
     report = {
         "controller": kind, "integral": integral,
         "designed_poles": M.complex_pairs(designed),
@@ -153,53 +150,89 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
         "unobservable_dimension_pbh": sum(m.dimension for m in modes if m.unobservable),
         "unobservable_dimension_obsv": M.unobservable_dimension(hover_lin.A, hover_lin.C),
         "nominal_max_real_part": nominal_max_re,
-        "stable": nominal_max_re < 0.0,
-        "robustness": {
-            "mass_mismatch_boundary": boundary.to_dict(),
-            "mass_mismatch_boundary_extended": extended.to_dict(),
-            "inertia_mismatch": {"norms": norms.tolist(), "directions": directions.tolist(),
-                                 "seed": 0,
-                                 "max_real_part": float(np.max(inertia_poles.real)),
-                                 "stable": bool(np.max(inertia_poles.real) < 0.0)},
-            "steady_state_vz": steady,
-        },
+        "stable": stable,
+        "trajectory_status": trajectory_status,
+        "robustness": robustness,
     }
-    extended_dm = np.linspace(-0.95, 0.95, 9 if quick else 39)
     arrays = {"designed": designed, "points": [lin.poles for lin in points],
-              "point_labels": [lin.label for lin in points], "dm": dms, "mass_poles": mass_poles,
-              "norms": norms, "inertia_poles": inertia_poles,
-              "dm_extended": extended_dm,
-              "max_re_extended": np.array([f(float(s)) for s in extended_dm]),
-              "steady": steady, "responses": hover.designed}
+              "point_labels": [lin.label for lin in points], "responses": hover.designed,
+              **migration}
     return report, arrays
 
 
-def verify(platform_path: str | Path | None = None, *, quick: bool = False,
-           progress: Callable[[str], None] = lambda message: None
+def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
+                quick: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Mass and inertia mismatch of a loop stable at the nominal parameters: pole migration,
+    stability boundaries, steady-state vz error predicted / at equilibrium / simulated."""
+    from ioext_pin.errors import SingularityError
+    from ioext_pin.sim.simulation import random_symmetric_direction
+
+    dms = np.linspace(-0.5, 0.5, 5 if quick else 21)
+    mass_poles = R.mass_migration(hover, dms)
+    f = lambda s: R.max_real_part(hover, s)  # noqa: E731
+    grid = 5 if quick else 21
+    boundary = R.stability_boundary(f, -0.5, 0.5, grid=grid)
+    extended = R.stability_boundary(f, -0.95, 0.95, grid=grid)
+    rng = np.random.default_rng(0)
+    directions = np.array([random_symmetric_direction(rng) for _ in range(2 if quick else 6)])
+    norms = np.linspace(0.0, 0.5, 3 if quick else 11)
+    inertia_poles = R.inertia_migration(hover, norms, directions)
+    vz = hover.output_names.index("vz")
+    steady = []
+    for dm in STEADY_DM[1:3] if quick else STEADY_DM:
+        try:
+            simulated: float | None = float(R.simulated_steady_state_error(base, kind, dm)[vz])
+        except SingularityError:
+            simulated = None                 # the run did not complete (recorded as null)
+        steady.append({"delta_m": dm,
+                       "predicted": float(R.predicted_steady_state_error(hover, dm)[vz]),
+                       "equilibrium": float(R.equilibrium_steady_state_error(hover, dm)[vz]),
+                       "simulated": simulated})
+    extended_dm = np.linspace(-0.95, 0.95, 9 if quick else 39)
+    report = {
+        "mass_mismatch_boundary": boundary.to_dict(),
+        "mass_mismatch_boundary_extended": extended.to_dict(),
+        "inertia_mismatch": {"norms": norms.tolist(), "directions": directions.tolist(),
+                             "seed": 0, "max_real_part": float(np.max(inertia_poles.real)),
+                             "stable": bool(np.max(inertia_poles.real) < 0.0)},
+        "steady_state_vz": steady,
+    }
+    arrays = {"dm": dms, "mass_poles": mass_poles, "norms": norms,
+              "inertia_poles": inertia_poles, "dm_extended": extended_dm,
+              "max_re_extended": np.array([f(float(s)) for s in extended_dm]), "steady": steady}
+    return report, arrays
+
+
+def verify(platform_path: str | Path | None = None, plant_path: str | Path | None = None, *,
+           quick: bool = False, progress: Callable[[str], None] = lambda message: None
            ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the full verification; returns ``(report, arrays)`` (report JSON-ready).
 
     Parameters
     ----------
-    platform_path : the TRUE plant's platform file (default: the bundled nominal Quad-IO, i.e.
-        the controllers' own model: the exact-model check). Another platform is a model mismatch.
+    platform_path : the MODEL platform file the controllers are built from (default: the
+        bundled nominal Quad-IO).
+    plant_path : the TRUE plant's platform file (default: the model's own, the exact-model
+        check; another platform is a model mismatch).
     quick : coarse robustness grids (smoke runs and tests); the pole match, cross-check, modes
         and zeros are the same.
     progress : called with a short message before each stage.
     """
-    from ioext_pin.platforms.quadrotor import build_problem
+    from ioext_pin.sim.model import Model, platform_record
 
     scenario = load_scenario("scenario1")
     if platform_path is not None:
         scenario = scenario.replace(platform=str(Path(platform_path).resolve()))
-    platform = load_platform(scenario.platform_path)
+    if plant_path is not None:
+        scenario = scenario.replace(plant=str(Path(plant_path).resolve()))
+    model, plant = scenario.model_platform(), scenario.plant_platform()
     loops, arrays = {}, {}
     for label, (kind, integral) in LOOPS.items():
-        loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, platform,
+        loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, plant,
                                                    progress, quick)
     progress("zeros of the tip-velocity task")
-    tool = platform if platform.tip is not None else load_platform(bundled_platform("quad_io_tool"))
-    problem = build_problem(tool)
+    tool, tip_source = _tool_platform(model, plant)
+    problem = Model.from_platform(model).problem
     zeros = {kind: tip_zeros(problem, tool, kind) for kind in ("quad", "quad-io")}
     sweep = {}
     for dz in TIP_HEIGHTS:
@@ -209,8 +242,23 @@ def verify(platform_path: str | Path | None = None, *, quick: bool = False,
     match_error = max(r["match_error"] for r in loops.values())
     cross = max(r["crosscheck_error"] for r in loops.values())
     stable = all(r["stable"] for r in loops.values())
+    reasons = []
+    for label, r in loops.items():
+        if not r["stable"]:
+            reasons.append(f"loop {label} is unstable at the nominal parameters (max Re "
+                           f"{r['nominal_max_real_part']:.3g} >= 0)")
+        if r["match_error"] > MATCH_TOL:
+            worst = max(r["points"], key=lambda row: row["match_error"])
+            reasons.append(f"loop {label}: designed poles not matched (error "
+                           f"{r['match_error']:.3g} > {MATCH_TOL:g}, worst at {worst['label']})")
+        if r["crosscheck_error"] > CROSSCHECK_TOL:
+            reasons.append(f"loop {label}: finite differences disagree with AD (relative error "
+                           f"{r['crosscheck_error']:.3g} > {CROSSCHECK_TOL:g})")
     report = {
         "platform": str(scenario.platform_path),
+        "plant": str(scenario.plant_path),
+        "model_platform": platform_record(model),
+        "plant_platform": platform_record(plant),
         "designed_poles": main["designed_poles"],
         "linearization_poles": main["linearization_poles"],
         "match_error": match_error,
@@ -220,14 +268,27 @@ def verify(platform_path: str | Path | None = None, *, quick: bool = False,
         "zeros": {k: z.to_dict() for k, z in zeros.items()},
         "zeros_tip": tool.tip.tolist(),
         "zeros_platform": str(tool.platform_file),
+        "zeros_tip_source": tip_source,
         "zeros_tip_height_sweep": {dz: {k: z.to_dict() for k, z in entry.items()}
                                    for dz, entry in sweep.items()},
         "loops": loops,
         "tolerances": {"match": MATCH_TOL, "crosscheck": CROSSCHECK_TOL},
         "stable": stable,
         "quick": quick,
-        "passed": bool(match_error <= MATCH_TOL and cross <= CROSSCHECK_TOL and stable),
+        "passed": not reasons,
+        "reasons": reasons,
     }
     arrays["zeros"] = zeros
     arrays["zeros_sweep"] = sweep
     return report, arrays
+
+
+def _tool_platform(model: Any, plant: Any) -> tuple[Any, str]:
+    """The model platform with the tool tip of the tip-velocity task: the model's tool, else
+    the plant's, else the bundled tool's tip ([0, 0.5, 0] m) as an example task."""
+    if model.tip is not None:
+        return model, "model"
+    if plant.tip is not None:
+        return dataclasses.replace(model, tip=np.array(plant.tip)), "plant"
+    example = load_platform(bundled_platform("quad_io_tool"))
+    return dataclasses.replace(model, tip=np.array(example.tip)), "bundled quad_io_tool (example)"

@@ -1,17 +1,19 @@
 """Closed-loop simulation: the true plant (Pinocchio model), the certified internal controller
 as a black box, the Quad-IO outer loop, contact, noise, scenarios, Monte-Carlo and studies.
 
-Modules: :mod:`~ioext_pin.sim.plant` (true plant back-ends), :mod:`~ioext_pin.sim.contact` (wall),
-:mod:`~ioext_pin.sim.noise`, :mod:`~ioext_pin.sim.controllers` (Quad, Quad-IO),
-:mod:`~ioext_pin.sim.scenario` (TOML scenarios), :mod:`~ioext_pin.sim.simulate` (the run),
-:mod:`~ioext_pin.sim.kernel` (compiled back-end), :mod:`~ioext_pin.sim.status` (divergence and
-singularity checks), :mod:`~ioext_pin.sim.result` (:class:`SimResult`, run files),
-:mod:`~ioext_pin.sim.montecarlo` (executors), :mod:`~ioext_pin.sim.studies` (the paper's studies).
+Objects: :class:`Scenario` (TOML set-up, :func:`load_scenario`), the reference kinds
+(:mod:`~ioext_pin.sim.reference`: :class:`LissajousReference`, :class:`LineReference`,
+:class:`ForceReference`), the controllers' :class:`Model` (the platform the user names), the
+controllers (:class:`QuadController`, :class:`QuadIOController`), the plant back-ends
+(:class:`PinocchioPlant`, :func:`~ioext_pin.sim.plant.casadi_plant` compiled by
+:mod:`~ioext_pin.sim.fold`), the contact :class:`Wall`, the :class:`Simulator` with its
+:class:`Workspace`, and :class:`SimResult`. :mod:`~ioext_pin.sim.status` decides when a run
+stops, :mod:`~ioext_pin.sim.montecarlo` runs studies through executors,
+:mod:`~ioext_pin.sim.studies` holds the paper's studies.
 
 Typical use::
 
-    from ioext_pin.sim import load_scenario
-    from ioext_pin.sim.simulate import simulate    # (the module shares the function's name)
+    from ioext_pin.sim import load_scenario, simulate
 
     result = simulate(load_scenario("scenario1", ["mass_mismatch=0.1"]))
     result.save("run.npz"); result.plot("run.png")
@@ -25,7 +27,21 @@ _LAZY = {
     "SimResult": "ioext_pin.sim.result",
     "Scenario": "ioext_pin.sim.scenario",
     "load_scenario": "ioext_pin.sim.scenario",
-    "run_scenario": "ioext_pin.sim.simulate",
+    "simulate": "ioext_pin.sim.simulation",
+    "run_scenario": "ioext_pin.sim.simulation",
+    "Simulator": "ioext_pin.sim.simulation",
+    "Workspace": "ioext_pin.sim.simulation",
+    "build_controller": "ioext_pin.sim.simulation",
+    "Model": "ioext_pin.sim.model",
+    "Controller": "ioext_pin.sim.controllers",
+    "QuadController": "ioext_pin.sim.controllers",
+    "QuadIOController": "ioext_pin.sim.controllers",
+    "Reference": "ioext_pin.sim.reference",
+    "LissajousReference": "ioext_pin.sim.reference",
+    "LineReference": "ioext_pin.sim.reference",
+    "ForceReference": "ioext_pin.sim.reference",
+    "PinocchioPlant": "ioext_pin.sim.plant",
+    "PlantParameters": "ioext_pin.sim.plant",
     "Wall": "ioext_pin.sim.contact",
     "ActuationNoise": "ioext_pin.sim.noise",
     "ReferencePerturbation": "ioext_pin.sim.noise",
@@ -37,3 +53,7 @@ __all__ = sorted(_LAZY)
 
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -16,7 +16,6 @@ Progress is a tqdm bar on stderr.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import os
 import sys
@@ -32,9 +31,6 @@ from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "run_digest", "run_study"]
-
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3          # glibc mallopt parameters
-
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -53,8 +49,9 @@ class RunDigest:
     Attributes
     ----------
     label, controller, seed, status : identify the run and how it ended.
-    t : (M,) decimated sample times (s); ``abs_error`` (M, 6) ``|y - yd|`` at those times
-        (angles wrapped), NaN after a divergence so that every digest has the same length.
+    t : (M,) decimated sample times (s); ``abs_error`` (M, p) ``|y - yd|`` at those times
+        (angles wrapped), NaN after a divergence so that every digest has the same length
+        (in memory only: saved summaries use :func:`ioext_pin.sim.studies` statistics).
     summary : :meth:`SimResult.summary` of the full-rate run.
     mismatch : ``{"mass_mismatch", "inertia_mismatch", "delta_J"}`` used.
     """
@@ -67,24 +64,26 @@ class RunDigest:
     abs_error: np.ndarray
     summary: dict[str, Any] = field(default_factory=dict)
     mismatch: dict[str, Any] = field(default_factory=dict)
+    output_names: tuple[str, ...] = ()
 
 
 def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
     """Simulate ``spec`` and reduce it to a :class:`RunDigest` (every ``decimate``-th sample)."""
-    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim.simulation import simulate
 
     result = simulate(spec.scenario, controller=spec.controller, seed=spec.seed)
     steps = spec.scenario.steps + 1
     t = np.arange(steps)[::decimate] * spec.scenario.dt
     kept = result.errors[::decimate]                # only the decimated samples are reduced
-    err = np.full((len(t), 6), np.nan)
+    err = np.full((len(t), kept.shape[1]), np.nan)
     np.abs(kept, out=err[:len(kept)])
     return RunDigest(label=spec.label, controller=spec.controller, seed=spec.seed,
                      status=result.status, t=t, abs_error=err,
                      summary=result.summary(),
                      mismatch={"mass_mismatch": spec.scenario.mass_mismatch,
                                "inertia_mismatch": spec.scenario.inertia_mismatch,
-                               "delta_J": result.config["delta_J"]})
+                               "delta_J": result.config["delta_J"]},
+                     output_names=result.output_names)
 
 
 class Executor(Protocol):
@@ -99,18 +98,6 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
 
     return tqdm(total=total, disable=not progress, desc=desc, file=sys.stderr, unit="run",
                 leave=False)
-
-
-def _keep_freed_memory() -> None:
-    """Worker set-up (glibc only): keep freed blocks of up to 32 MiB in the heap instead of
-    returning them to the system, so that each run reuses the previous run's pages instead of
-    faulting fresh ones in (several ms per 40 s run). The workers are ours and short-lived."""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(_M_MMAP_THRESHOLD, 32 * 2**20)
-        libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30)
-    except (OSError, AttributeError):
-        pass
 
 
 class LocalExecutor:
@@ -132,8 +119,7 @@ class LocalExecutor:
                     bar.update()
                 return out
             method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method),
-                                     initializer=_keep_freed_memory) as pool:
+            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method)) as pool:
                 futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
                 for future in as_completed(futures):
                     out[futures[future]] = future.result()
@@ -185,16 +171,13 @@ def make_executor(workers: int | None = None,
 
 
 def _warm(specs: Iterable[RunSpec]) -> None:
-    """Build (and compile) each distinct simulation kernel once in this process."""
-    from ioext_pin.sim.simulate import prepare
+    """Build (and compile) each distinct simulator once in this process (forked workers inherit
+    them): :meth:`~ioext_pin.sim.simulation.Simulator.for_scenario` is keyed by value, so
+    runs that differ only by mismatch or seed share one."""
+    from ioext_pin.sim.simulation import Simulator
 
-    seen = set()
     for spec in specs:
-        key = (spec.scenario.replace(mass_mismatch=0.0, inertia_mismatch=0.0, seed=0),
-               spec.controller)
-        if key not in seen:
-            seen.add(key)
-            prepare(spec.scenario, spec.controller)
+        Simulator.for_scenario(spec.scenario, spec.controller)
 
 
 def run_study(specs: Sequence[RunSpec], executor: Executor | None = None, *,

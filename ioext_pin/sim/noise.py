@@ -1,12 +1,12 @@
 """Actuation noise and internal-reference perturbations (the paper's simulation set-up).
 
 Actuation noise is the low-pass filtered Gaussian process ``dn/dt = -k n + mu``,
-``mu ~ N(0, q^2 I6)``, on the six actuation channels ``[f1, f2, f3, tau_x, tau_y, tau_z]``
-(N, N, N, N m, N m, N m). It is ADDED to the actuation the plant receives, held over each
-integration step:
+``mu ~ N(0, q^2 I)``, on the actuation channels ``[f_aux (k), f3, tau_x, tau_y, tau_z]``
+(N, N, N m; ``k`` auxiliary rotors, six channels for the paper's ``[f1, f2, f3, tau]``). It is
+ADDED to the actuation the plant receives, held over each integration step:
 
-- ``f1, f2``: added to the auxiliary-rotor thrust states before the auxiliary thrust limits
-  (Quad-IO only: the plain Quad has no auxiliary rotors, so its f1, f2 channels are zero);
+- ``f_aux``: added to the auxiliary-rotor thrust states before the auxiliary thrust limits
+  (Quad-IO only: the plain Quad has no auxiliary rotors, so its auxiliary channels are zero);
 - ``f3``: added to the collective-thrust state before mixing to the legacy rotors;
 - ``tau``: added to the internal controller's torque command before mixing.
 
@@ -29,7 +29,6 @@ independently for every internal reference slot at every control step.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,12 +36,14 @@ from scipy.signal import lfilter
 
 from ioext_pin.errors import ConfigError
 
-__all__ = ["ActuationNoise", "ReferencePerturbation", "NOISE_CHANNELS", "DISCRETISATIONS", "BLOCK"]
+__all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS"]
 
-NOISE_CHANNELS = ("f1", "f2", "f3", "tau_x", "tau_y", "tau_z")
 DISCRETISATIONS = ("paper", "euler-maruyama", "exact")
-#: Rows per block of the block-wise samplers (small temporaries, reused by the allocator).
-BLOCK = 2048
+
+
+def noise_channels(auxiliary: tuple[str, ...]) -> tuple[str, ...]:
+    """Channel names for the auxiliary thrusts ``auxiliary`` (e.g. ``("f1", "f2")``)."""
+    return tuple(auxiliary) + ("f3", "tau_x", "tau_y", "tau_z")
 
 
 @dataclass(frozen=True)
@@ -83,44 +84,23 @@ class ActuationNoise:
         a, s = self.coefficients(dt)
         return float(self.q * s / np.sqrt(1.0 - a * a))
 
-    def sample(self, rng: np.random.Generator, steps: int, dt: float,
+    def sample(self, rng: np.random.Generator, steps: int, dt: float, channels: int = 6,
                out: np.ndarray | None = None) -> np.ndarray:
-        """Noise held over each step, ``(steps, 6)``, starting from ``n_0 = 0``.
+        """Noise held over each step, ``(steps, channels)``, starting from ``n_0 = 0``.
 
-        Consumes the numbers of ``rng.normal(0, q, (steps, 6))`` (C order; the last row is not
-        used). ``out``: optional writable C-contiguous float64 ``(steps, 6)`` array to fill and
-        return (e.g. a buffer reused across runs).
+        Consumes the numbers of ``rng.normal(0, q, (steps, channels))`` (C order; the last row
+        is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` by one ``lfilter``. ``out``:
+        optional writable C-contiguous float64 array of that shape to fill and return.
         """
-        out = self.draw(rng, steps, out)
-        for _ in self.filter_blocks(out, dt):
-            pass
-        return out
-
-    def draw(self, rng: np.random.Generator, steps: int,
-             out: np.ndarray | None = None) -> np.ndarray:
-        """The random half of :meth:`sample`: ``[0; q mu_0; ...; q mu_{steps-2}]`` (steps, 6),
-        to be turned into the noise in place by :meth:`filter_blocks`."""
-        out = _output(out, (steps, 6))
+        out = _output(out, (steps, channels))
         if steps:
             out[0] = 0.0
             rng.standard_normal(out=out[1:])
-            rng.standard_normal(6)       # mu_{steps-1}: drawn, unused (keeps the stream's order)
-            out[1:] *= self.q            # normal(0, q) is 0 + q * standard_normal
+            rng.standard_normal(channels)   # mu_{steps-1}: drawn, unused (keeps the stream)
+            out[1:] *= self.q                # normal(0, q) is 0 + q * standard_normal
+            a, s = self.coefficients(dt)
+            out[:] = lfilter([s], [1.0, -a], out, axis=0)
         return out
-
-    def filter_blocks(self, x: np.ndarray, dt: float, block: int = BLOCK) -> Iterator[int]:
-        """The deterministic half of :meth:`sample`: filters ``x`` from :meth:`draw` in place,
-        ``block`` rows at a time, yielding the number of rows done after each block.
-
-        ``x_0 = 0`` gives ``n_0 = s x_0 = 0`` and leaves the filter state at exactly 0, then
-        ``n_k = a n_{k-1} + s q mu_{k-1}`` as documented; the state carried between blocks
-        makes the numbers those of one ``lfilter`` over the whole sequence.
-        """
-        a, s = self.coefficients(dt)
-        zi = np.zeros((1, 6))
-        for i in range(0, len(x), block):
-            x[i:i + block], zi = lfilter([s], [1.0, -a], x[i:i + block], axis=0, zi=zi)
-            yield min(i + block, len(x))
 
 
 @dataclass(frozen=True)
@@ -139,21 +119,10 @@ class ReferencePerturbation:
         ``rng.uniform(-eps, eps, (steps, slots))``, drawn in place (into ``out`` when given, a
         writable C-contiguous float64 array of that shape)."""
         out = _output(out, (steps, slots))
-        for _ in self.sample_blocks(rng, out):
-            pass
+        rng.random(out=out)
+        out *= 2.0 * self.eps            # uniform(lo, hi) is lo + (hi - lo) * random()
+        out -= self.eps
         return out
-
-    def sample_blocks(self, rng: np.random.Generator, out: np.ndarray,
-                      block: int = BLOCK) -> Iterator[int]:
-        """:meth:`sample` into ``out`` ``block`` rows at a time (the same numbers: one draw per
-        value, in order), yielding the number of rows done after each block."""
-        out = _output(out, out.shape)
-        for i in range(0, len(out), block):
-            rows = out[i:i + block]
-            rng.random(out=rows)
-            rows *= 2.0 * self.eps       # uniform(lo, hi) is lo + (hi - lo) * random()
-            rows -= self.eps
-            yield min(i + block, len(out))
 
 
 def _output(out: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:

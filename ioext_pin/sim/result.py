@@ -1,17 +1,21 @@
 """Simulation results as data: arrays, status, configuration; NPZ save/load and a plot.
 
 The NPZ layout is the project's run-file contract (read by playback, report and verification):
-``t`` (N,) s; ``x`` (N, 18) true-plant state; ``state_names`` (18,); ``y``, ``yd`` (N, 6) outputs
-and desired outputs in the order ``vx, vy, vz, psi, phi, theta``; ``u`` (N, 6) outer-loop inputs;
-``contact_force`` (N, 3) world-frame force ON the robot at the tool tip; ``tip_position`` (N, 3)
-world; ``aux_thrust`` (N, 2) applied auxiliary thrusts (N); ``status`` (str); ``config`` (JSON str).
-Arrays are truncated at the first bad step, so a saved run never contains NaN.
+``t`` (N,) s; ``x`` (N, n) true-plant state; ``state_names`` (n,); ``y``, ``yd`` (N, p) outputs
+and desired outputs named by ``output_names`` (p,; ``vx, vy, vz, psi, phi, theta`` for the
+paper's platform); ``u`` (N, p) outer-loop inputs; ``contact_force`` (N, 3) world-frame force ON
+the robot at the tool tip; ``tip_position`` (N, 3) world; ``aux_thrust`` (N, k) applied auxiliary
+thrusts (N); ``rotor_thrust`` (N, r) demanded thrust of every rotor, legacy then auxiliary
+(before clipping, noise included; N), named by ``rotor_names`` (r,) with their ranges
+``rotor_limits`` (r, 2); ``status`` (str); ``config`` (JSON str: the scenario, the seed, the
+model and plant platform files with their SHA-256, the mismatch applied). Arrays are truncated
+at the first bad step, so a saved run never contains NaN.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import InitVar, dataclass, field
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -20,17 +24,72 @@ import numpy as np
 
 from ioext_pin.errors import SimulationError
 
-__all__ = ["SimResult", "OUTPUT_NAMES", "ANGLE_OUTPUTS", "wrap_angle", "shade_phase"]
+__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle", "shade_phase",
+           "actuator_usage"]
 
-OUTPUT_NAMES = ("vx", "vy", "vz", "psi", "phi", "theta")
-ANGLE_OUTPUTS = (3, 4, 5)
-_ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust")
+#: outputs that are angles (their errors are wrapped)
+ANGLE_OUTPUTS = ("psi", "phi", "theta")
+_ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust",
+           "rotor_thrust")
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry is finite: a finite sum proves it (NaN and inf propagate); a sum that
+    overflowed is decided entry by entry."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(a.sum()) or np.isfinite(a).all())
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Angles (rad) wrapped to [-pi, pi): ``atan2(sin a, cos a)`` computed as
-    ``a - 2 pi round(a / 2 pi)`` (same values, no trigonometry)."""
-    return angle - (2.0 * np.pi) * np.round(np.asarray(angle) / (2.0 * np.pi))
+    """Angles (rad) wrapped as the paper does, ``atan2(sin a, cos a)`` (in [-pi, pi])."""
+    angle = np.asarray(angle, dtype=float)
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+@dataclass(frozen=True)
+class RecordLayout:
+    """Columns of one step's record: ``y``, ``yd``, ``u`` (p each), ``contact_force``,
+    ``tip_position`` (3 each), ``aux_thrust`` (k), ``rotor_thrust`` (r)."""
+
+    p: int
+    k: int
+    r: int
+
+    @cached_property
+    def slices(self) -> dict[str, slice]:
+        """Column slice of each recorded quantity."""
+        out, start = {}, 0
+        for name, width in (("y", self.p), ("yd", self.p), ("u", self.p), ("contact_force", 3),
+                            ("tip_position", 3), ("aux_thrust", self.k),
+                            ("rotor_thrust", self.r)):
+            out[name] = slice(start, start + width)
+            start += width
+        return out
+
+    @property
+    def width(self) -> int:
+        """Number of columns."""
+        return 3 * self.p + 6 + self.k + self.r
+
+
+def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
+                   ) -> list[dict[str, Any]]:
+    """Per rotor: ``name``, range ``[thrust_min, thrust_max]`` (N), ``peak_thrust`` (largest
+    ``|f|`` demanded, signed, N), ``min_thrust``/``max_thrust`` (N) and ``fraction_outside``
+    (share of samples outside the range); empty runs give zeros."""
+    rows = []
+    for i, name in enumerate(names):
+        f = thrust[:, i]
+        lo, hi = float(limits[i, 0]), float(limits[i, 1])
+        if len(f):
+            peak = float(f[np.argmax(np.abs(f))])
+            outside = float(np.mean((f < lo) | (f > hi)))
+            fmin, fmax = float(f.min()), float(f.max())
+        else:
+            peak = outside = fmin = fmax = 0.0
+        rows.append({"name": name, "range": [lo, hi], "peak_thrust": peak, "min_thrust": fmin,
+                     "max_thrust": fmax, "fraction_outside": outside})
+    return rows
 
 
 @dataclass(frozen=True)
@@ -41,17 +100,16 @@ class SimResult:
     ----------
     t : (N,) sample times (s); sample ``k`` is the state at ``t[k]`` and the inputs held on
         ``[t[k], t[k] + dt)``.
-    x : (N, 18) true-plant state (layout of ``state_names``).
-    y, yd : (N, 6) outputs and desired outputs (``output_names``; m/s and rad).
-    u : (N, 6) outer-loop inputs (zeros for the plain Quad).
+    x : (N, n) true-plant state (layout of ``state_names``).
+    y, yd : (N, p) outputs and desired outputs (``output_names``; m/s and rad).
+    u : (N, p) outer-loop inputs (``[yd^(rho1), 0]`` for the plain Quad).
     contact_force : (N, 3) force on the robot at the tool tip, world frame (N).
     tip_position : (N, 3) tool-tip position, world frame (m).
-    aux_thrust : (N, 2) applied auxiliary thrusts (N), noise and limits included.
+    aux_thrust : (N, k) applied auxiliary thrusts (N), noise and limits included.
+    rotor_thrust : (N, r) demanded thrust of every rotor (N), ``rotor_names``, ranges
+        ``rotor_limits`` (r, 2).
     status : ``"completed"``, ``"diverged at t = ... s: <reason>"`` or ``"singular at t = ... s"``.
-    config : the full configuration of the run (platform file, controller, scenario, seed, ...).
-    verified : (constructor only) True when the caller has already proven every array finite,
-        as the simulator's per-block status checks do; skips the O(N) scan, never the shape
-        checks. :meth:`load` and other callers leave it False.
+    config : the full configuration of the run (platform files, controller, scenario, seed, ...).
     """
 
     t: np.ndarray
@@ -62,22 +120,29 @@ class SimResult:
     contact_force: np.ndarray
     tip_position: np.ndarray
     aux_thrust: np.ndarray
+    rotor_thrust: np.ndarray
     status: str
+    state_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    rotor_names: tuple[str, ...]
+    rotor_limits: np.ndarray
     config: dict[str, Any] = field(default_factory=dict)
-    state_names: tuple[str, ...] = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi",
-                                    "wx", "wy", "wz", "f3", "df3", "f1", "f2", "df1", "df2")
-    output_names: tuple[str, ...] = OUTPUT_NAMES
-    verified: InitVar[bool] = False
 
-    def __post_init__(self, verified: bool) -> None:
+    def __post_init__(self) -> None:
         n = len(self.t)
         for name in _ARRAYS:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape[:1] != (n,):
                 raise SimulationError(f"SimResult.{name} has {value.shape[0]} rows, t has {n}")
-            if not verified and not np.isfinite(value).all():
+            if not _all_finite(value):
                 raise SimulationError(f"SimResult.{name} contains non-finite values")
             object.__setattr__(self, name, value)
+        for name, width in (("x", len(self.state_names)), ("y", len(self.output_names)),
+                            ("rotor_thrust", len(self.rotor_names))):
+            if getattr(self, name).shape[1:] != (width,):
+                raise SimulationError(f"SimResult.{name} has {getattr(self, name).shape[1:]} "
+                                      f"columns for {width} names")
+        object.__setattr__(self, "rotor_limits", np.asarray(self.rotor_limits, dtype=float))
 
     @property
     def completed(self) -> bool:
@@ -91,9 +156,11 @@ class SimResult:
 
     @cached_property
     def errors(self) -> np.ndarray:
-        """(N, 6) tracking errors ``y - yd`` (read-only); angle differences wrapped to [-pi, pi)."""
+        """(N, p) tracking errors ``y - yd`` (read-only); angle outputs wrapped
+        (:func:`wrap_angle`)."""
         e = self.y - self.yd
-        e[:, ANGLE_OUTPUTS] = wrap_angle(e[:, ANGLE_OUTPUTS])
+        angles = [i for i, n in enumerate(self.output_names) if n in ANGLE_OUTPUTS]
+        e[:, angles] = wrap_angle(e[:, angles])
         e.setflags(write=False)
         return e
 
@@ -116,9 +183,9 @@ class SimResult:
 
     def error_stats(self, last: float = 10.0) -> dict[str, dict[str, float]]:
         """Per output: mean and standard deviation of ``|e|`` over the run and the mean of ``|e|``
-        over the last ``last`` seconds (units of the output)."""
+        over the last ``last`` seconds (units of the output; None for an empty run)."""
         if len(self.t) == 0:
-            return {name: dict.fromkeys(("mean", "std", "mean_last_10s"), float("nan"))
+            return {name: dict.fromkeys(("mean", "std", "mean_last_10s"))
                     for name in self.output_names}
         # one contiguous row per output: the same reductions as on each column, in one call each
         e = np.abs(self.errors.T, order="C")
@@ -128,12 +195,17 @@ class SimResult:
                        "mean_last_10s": float(mean_tail[i])}
                 for i, name in enumerate(self.output_names)}
 
+    def actuators(self) -> list[dict[str, Any]]:
+        """Per rotor (legacy then auxiliary): range, peak demanded thrust and the fraction of
+        samples outside the range (:func:`actuator_usage`)."""
+        return actuator_usage(self.rotor_thrust, self.rotor_limits, self.rotor_names)
+
     def summary(self) -> dict[str, Any]:
         """The JSON record of the run used by the CLI (``controller``, ``status``, ``t_end``,
-        ``errors``, ``peak_contact_force``)."""
+        ``errors``, ``peak_contact_force``, ``actuators``)."""
         return {"controller": self.config.get("controller"), "status": self.status,
                 "t_end": self.t_end, "errors": self.error_stats(),
-                "peak_contact_force": self.peak_contact_force}
+                "peak_contact_force": self.peak_contact_force, "actuators": self.actuators()}
 
     def save(self, path: str | Path) -> Path:
         """Write the run file (NPZ, compressed) and return its path."""
@@ -142,6 +214,8 @@ class SimResult:
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         np.savez_compressed(path, **arrays, state_names=np.array(self.state_names),
                             output_names=np.array(self.output_names),
+                            rotor_names=np.array(self.rotor_names),
+                            rotor_limits=self.rotor_limits,
                             status=np.array(self.status), config=np.array(json.dumps(self.config)))
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
@@ -155,7 +229,9 @@ class SimResult:
                 return cls(**fields, status=str(data["status"]),
                            config=json.loads(str(data["config"])),
                            state_names=tuple(str(s) for s in data["state_names"]),
-                           output_names=tuple(str(s) for s in data["output_names"]))
+                           output_names=tuple(str(s) for s in data["output_names"]),
+                           rotor_names=tuple(str(s) for s in data["rotor_names"]),
+                           rotor_limits=np.array(data["rotor_limits"]))
         except (OSError, KeyError, ValueError) as exc:
             raise SimulationError(f"{path}: not a run file ({exc})") from None
 
@@ -170,14 +246,17 @@ class SimResult:
         fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
         t = self.t
         ax = axes[0, 0]
-        for i, name in enumerate(self.output_names[:3]):
+        names = self.output_names
+        for name in ("vx", "vy", "vz"):
+            i = names.index(name)
             line, = ax.plot(t, self.y[:, i], label=name)
             ax.plot(t, self.yd[:, i], "--", color=line.get_color(), lw=0.8)
         ax.set_ylabel("velocity (m/s)")
         ax.legend(loc="best", fontsize=8)
         ax = axes[0, 1]
-        for i, name in ((4, "roll"), (5, "pitch"), (3, "yaw")):
-            ax.plot(t, np.degrees(self.y[:, i]), label=name)
+        ax.plot(t, np.degrees(self.x[:, 6]), label="roll")
+        ax.plot(t, np.degrees(self.x[:, 7]), label="pitch")
+        ax.plot(t, np.degrees(self.x[:, 8]), label="yaw")
         ax.set_ylabel("attitude (deg)")
         ax.legend(loc="best", fontsize=8)
         ax = axes[1, 0]
@@ -185,8 +264,9 @@ class SimResult:
         ax.set_ylabel("|contact force| (N)")
         ax.set_xlabel("t (s)")
         ax = axes[1, 1]
-        ax.plot(t, self.aux_thrust[:, 0], label="f1")
-        ax.plot(t, self.aux_thrust[:, 1], label="f2")
+        k = self.aux_thrust.shape[1]
+        for i, name in enumerate(self.state_names[14:14 + k]):
+            ax.plot(t, self.aux_thrust[:, i], label=name)
         ax.set_ylabel("auxiliary thrust (N)")
         ax.set_xlabel("t (s)")
         ax.legend(loc="best", fontsize=8)

@@ -4,23 +4,30 @@ A scenario file has top-level run settings and a few tables (every key optional,
 paper's set-up)::
 
     name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
-    platform = "quad_io"          # true plant: bundled name or platform file (relative to here)
+    platform = "quad_io"          # the controllers' model: bundled name or platform file
+    plant = ""                    # the true plant (default "": the same platform)
     duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
     substeps = 1                  # RK4 steps of dt / substeps per control step (stiff contact)
     noise = true  ref_perturbation = true  integral = false  saturation = false
-    mass_mismatch = 0.0           # Delta m
+    mass_mismatch = 0.0           # Delta m of the true plant
     inertia_mismatch = 0.0        # ||Delta J|| (spectral norm); direction drawn from the seed
     seed = 0
     [noise_model]  q, k, discretisation          [perturbation]  eps
-    [initial]  position, velocity, rpy, omega    [reference]  kind = "lissajous"|"line"|"force", ...
-    [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_condition
-    [gains]  velocity = [L0, L1, L2], attitude = [L0, L1]       (Quad-IO outer loop)
-    [force_task]  velocity, attitude          (the force task's gains, used in place of [gains])
+    [initial]  position, velocity, rpy, omega
+    [reference]  kind = "lissajous" (amplitude, frequency) | "line" (velocity) | "force", yaw
+    [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
+              max_condition
+    [gains]  velocity = [L0, L1, L2], attitude = [L0, L1], OUTPUT = [...]   (Quad-IO outer loop)
+    [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
+Platform files are resolved relative to the scenario file (bundled names: ``quad_io``,
+``quad_io_tool``, ``quad_io_tool_tip``). The mismatch keys apply on top of the true plant.
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
-literals, bare words are strings. Unknown keys, wrong types, out-of-range values and gains whose
-error polynomials are not Hurwitz raise :class:`ConfigError`.
+literals, bare words are strings; an override of ``reference.kind`` drops the file's
+``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind is one), wrong
+types, out-of-range values and gains whose error polynomials are not Hurwitz raise
+:class:`ConfigError`.
 """
 
 from __future__ import annotations
@@ -28,87 +35,130 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
-from ioext_pin.platforms.model import BUNDLED_PLATFORMS, bundled_platform
+from ioext_pin.platforms.model import BUNDLED_PLATFORMS, Platform, bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
+from ioext_pin.sim.reference import REFERENCE_KINDS, ForceReference, Reference
 
-__all__ = ["Scenario", "InitialState", "Reference", "Limits", "Gains", "ForceTaskGains",
-           "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
-           "CONTROLLERS", "BACKENDS", "REFERENCE_KINDS"]
+__all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
+           "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
+           "CONTROLLER_NAMES", "BACKENDS"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2")
-CONTROLLERS = ("quad", "quad-io")
+CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
-REFERENCE_KINDS = ("lissajous", "line", "force")
+
+
+@lru_cache(maxsize=16)
+def cached_platform(path: str) -> Platform:
+    """Platforms are immutable: parse each platform file once per process."""
+    return load_platform(path)
 
 
 @dataclass(frozen=True)
 class InitialState:
     """Initial body state: position (m, world), velocity (m/s, world), RPY (rad), body rates
-    (rad/s). Actuators start trimmed: ``f3 = m g`` of the true plant, ``f1 = f2 = 0``."""
+    (rad/s) of the body origin. Actuators start trimmed: ``f3 = m g`` of the true plant, the
+    auxiliary thrusts and every rate 0."""
 
     position: tuple[float, float, float] = (0.0, 0.0, 10.0)
     velocity: tuple[float, float, float] = (0.0, 1.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     omega: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def state(self, weight: float) -> np.ndarray:
-        """The 18-state initial condition with the collective thrust at ``weight`` (N)."""
-        x = np.zeros(18)
-        x[0:3], x[3:6], x[6:9], x[9:12] = self.position, self.velocity, self.rpy, self.omega
-        x[12] = weight
+    def state(self, weight: float, state_names: Sequence[str]) -> np.ndarray:
+        """The initial condition in the layout ``state_names`` with ``f3`` at ``weight`` (N)."""
+        x = np.zeros(len(state_names))
+        index = {n: i for i, n in enumerate(state_names)}
+        for names, values in ((("px", "py", "pz"), self.position),
+                              (("vx", "vy", "vz"), self.velocity),
+                              (("phi", "theta", "psi"), self.rpy),
+                              (("wx", "wy", "wz"), self.omega)):
+            for n, v in zip(names, values):
+                x[index[n]] = v
+        x[index["f3"]] = weight
         return x
 
 
-_FORCE_KEYS = ("force", "approach_speed", "approach_gain", "contact_speed", "force_gain",
-               "ramp_factor", "thrust_factor", "contact_damping")
+@dataclass(frozen=True)
+class Gains:
+    """Outer-loop (Quad-IO) tracking gains ``L_0..L_{r-1}`` (order-``k`` error first), matched
+    to the model's outputs BY NAME (:meth:`tracking`): ``velocity`` for ``vx, vy, vz``,
+    ``attitude`` for ``psi`` and the angle outputs ``phi, theta``; ``outputs`` gives one
+    output its own row (the ``[gains]`` key of that output's name, e.g. ``tip_px = [27, 27, 9]``;
+    it takes precedence over the groups). An output in no group and without its own row gets
+    :func:`ioext_pin.engine.tracking.default_gains` of its relative degree (the paper's gains
+    for degrees 2 and 3, else ``(s + 3)^r``). Defaults: the paper's ``30, 20, 7.5`` and
+    ``32, 15``. The internal controller's gains are fixed (certified) and not set here."""
+
+    velocity: tuple[float, float, float] = (30.0, 20.0, 7.5)
+    attitude: tuple[float, float] = (32.0, 15.0)
+    outputs: tuple[tuple[str, tuple[float, ...]], ...] = ()
+
+    #: output names each group applies to
+    GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {"velocity": ("vx", "vy", "vz"),
+                                                    "attitude": ("psi", "phi", "theta")}
+
+    def row(self, name: str, relative_degree: int, where: str = "gains") -> tuple[float, ...]:
+        """The gain row of output ``name`` (:class:`ConfigError` when its length is not the
+        output's relative degree)."""
+        from ioext_pin.engine.tracking import default_gains
+
+        own = dict(self.outputs)
+        if name in own:
+            row, key = own[name], f"{where}.{name}"
+        else:
+            group = next((g for g, members in self.GROUPS.items() if name in members), None)
+            if group is None:
+                return default_gains(relative_degree)
+            row, key = getattr(self, group), f"{where}.{group}"
+        if len(row) != relative_degree:
+            raise ConfigError(f"{key} has {len(row)} gains but output {name} has relative "
+                              f"degree {relative_degree}")
+        return tuple(row)
+
+    def tracking(self, output_names: Sequence[str], relative_degree: Sequence[int], *,
+                 integral: bool = False, where: str = "gains") -> TrackingGains:
+        """The engine's :class:`~ioext_pin.engine.tracking.TrackingGains` for these outputs
+        (integral action with the default integral gains on all of them when ``integral``)."""
+        from ioext_pin.errors import GainError
+
+        unknown = sorted(set(dict(self.outputs)) - set(output_names))
+        if unknown:
+            raise ConfigError(f"{where}.{unknown[0]}: the model has no output {unknown[0]} "
+                              f"(outputs: {', '.join(output_names)})")
+        rows = tuple(self.row(n, int(r), where) for n, r in zip(output_names, relative_degree))
+        try:
+            gains = TrackingGains(tuple(output_names), rows)
+            return gains.with_integral(output_names if integral else ())
+        except GainError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 @dataclass(frozen=True)
-class Reference:
-    """Desired outputs ``yd = [v_d, psi_d, 0, 0]`` (roll and pitch set-points always zero).
+class ForceTask(Gains):
+    """The ``[force_task]`` table: the force task's outer-loop gains (used in place of
+    ``[gains]`` by :func:`ioext_pin.sim.studies.force_task_scenario`, with integral action on
+    all outputs) and the force law's constants (:class:`~ioext_pin.sim.reference.ForceReference`,
+    also the defaults of a ``[reference]`` of kind ``"force"``). Default gains: ``(s + 6)^3`` for
+    the velocities (thrust loop ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the
+    pushing force ``~ m g tau / (J L_1)`` is 5x smaller than with the paper's ``L_1 = 20``) and
+    ``(s + 10)^2`` for the angles (attitude stiffness ``J L_0 = 2.07`` N m/rad: tilt under the
+    0.028 N m torque noise ~0.1 deg)."""
 
-    ``kind``:
-
-    - ``"lissajous"``: ``v_d = [-A w sin(w t), A w cos(2 w t), 0]`` (``amplitude`` A m,
-      ``frequency`` w rad/s);
-    - ``"line"``: constant ``v_d = velocity`` (m/s);
-    - ``"force"``: the force task along the wall normal (needs ``[wall]``; the tangential
-      components of ``velocity`` are kept): approach, slow down before the wall, touch it and hold
-      ``force`` on it through the outer loop. The law is documented in
-      :mod:`ioext_pin.sim.controllers`; its keys (all ignored by the other kinds):
-
-      - ``force``: F_des (N) pushed along the wall normal;
-      - ``approach_speed``: cruise speed v_max (m/s, > 0);
-      - ``approach_gain``: k_a (1/s, > 0) of the tanh approach profile (deceleration
-        <= k_a v_max);
-      - ``contact_speed``: touch-down speed v_touch (m/s, in [0, v_max));
-      - ``force_gain``: k_i (1/s, > 0), gain of the integral of the force error;
-      - ``ramp_factor``: the force command follows F_des through a third-order filter with poles
-        at ``-ramp_factor * k_i`` rad/s (> 0);
-      - ``thrust_factor``: thrust-integral gain ``k_T = thrust_factor * L_2`` (1/s; ``L_2`` the
-        last velocity gain of the run's ``[gains]``); its loop ``s^3 + L_2 s^2 + L_1 s + L_1
-        k_T`` is Hurwitz iff ``0 < thrust_factor < 1``;
-      - ``contact_damping``: damping D (N s/m, >= 0; 0 = none) injected along the normal in
-        contact.
-
-    ``yaw`` is the constant desired yaw (rad).
-    """
-
-    kind: str = "lissajous"
-    amplitude: float = 3.0
-    frequency: float = 0.25
-    velocity: tuple[float, float, float] = (0.0, 3.0, 0.0)
-    yaw: float = 0.0
+    velocity: tuple[float, float, float] = (216.0, 108.0, 18.0)
+    attitude: tuple[float, float] = (100.0, 20.0)
     force: float = 5.0
     approach_speed: float = 1.0
     approach_gain: float = 1.0
@@ -119,60 +169,31 @@ class Reference:
     contact_damping: float = 20.0
 
     def __post_init__(self) -> None:
-        for key in _FORCE_KEYS:
-            if not math.isfinite(getattr(self, key)):
-                raise ConfigError(f"reference.{key} must be finite, got {getattr(self, key)!r}")
-        checks = (("approach_speed", self.approach_speed > 0.0, "> 0 m/s"),
-                  ("approach_gain", self.approach_gain > 0.0, "> 0 1/s"),
-                  ("contact_speed", 0.0 <= self.contact_speed < self.approach_speed,
-                   f"in [0, approach_speed = {self.approach_speed:g}) m/s"),
-                  ("force_gain", self.force_gain > 0.0, "> 0 1/s"),
-                  ("ramp_factor", self.ramp_factor > 0.0, "> 0"),
-                  ("thrust_factor", 0.0 < self.thrust_factor < 1.0,
-                   "in (0, 1) (thrust-integral loop Hurwitz)"),
-                  ("contact_damping", self.contact_damping >= 0.0, ">= 0 N s/m"))
-        for key, ok, wanted in checks:
-            if not ok:
-                raise ConfigError(f"reference.{key} must be {wanted}, got {getattr(self, key)!r}")
+        self.reference()                 # validates the law's constants
 
+    def gains(self) -> Gains:
+        """The task's gains as a plain :class:`Gains` (the force-task run's ``gains``)."""
+        return Gains(velocity=self.velocity, attitude=self.attitude, outputs=self.outputs)
 
-@dataclass(frozen=True)
-class Gains:
-    """Outer-loop (Quad-IO) tracking gains ``L_0..L_{r-1}`` (order-``k`` error first): ``velocity``
-    for ``vx, vy, vz`` (relative degree 3), ``attitude`` for ``psi, phi, theta`` (degree 2).
-    Defaults: the paper's ``30, 20, 7.5`` and ``32, 15``. The internal controller's gains are
-    fixed (certified) and not set here."""
+    def law_values(self) -> dict[str, float]:
+        """The force law's constants by key."""
+        return {key: getattr(self, key) for key in ForceReference.LAW_KEYS}
 
-    velocity: tuple[float, float, float] = (30.0, 20.0, 7.5)
-    attitude: tuple[float, float] = (32.0, 15.0)
-
-
-@dataclass(frozen=True)
-class ForceTaskGains(Gains):
-    """The ``[force_task]`` table: the outer-loop gains the force task
-    (:func:`ioext_pin.sim.studies.force_task_scenario`) runs with, in place of ``[gains]``, with
-    integral action on all six outputs. Defaults: ``(s + 6)^3`` for the velocities (thrust loop
-    ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the pushing force ``~ m g tau /
-    (J L_1)`` is 5x smaller than with the paper's ``L_1 = 20``) and ``(s + 10)^2`` for the angles
-    (attitude stiffness ``J L_0 = 2.07`` N m/rad: tilt under the 0.028 N m torque noise
-    ~0.1 deg)."""
-
-    velocity: tuple[float, float, float] = (216.0, 108.0, 18.0)
-    attitude: tuple[float, float] = (100.0, 20.0)
-
-    def tracking(self) -> Gains:
-        """The same gains as a plain :class:`Gains` (the force-task run's ``gains``)."""
-        return Gains(velocity=self.velocity, attitude=self.attitude)
+    def reference(self, velocity: tuple[float, float, float] = (0.0, 3.0, 0.0),
+                  yaw: float = 0.0) -> ForceReference:
+        """The force reference with this task's law, tangential ``velocity`` and ``yaw``."""
+        return ForceReference(velocity=velocity, yaw=yaw, **self.law_values())
 
 
 def _check_gains(where: str, gains: Gains) -> None:
-    """:class:`ConfigError` unless both error polynomials of ``gains`` are Hurwitz (the default
-    integral gain of :func:`ioext_pin.engine.tracking.default_integral_gain` keeps them Hurwitz; the
-    control law checks the augmented polynomials again)."""
+    """:class:`ConfigError` unless the error polynomials of ``gains`` are Hurwitz (the default
+    integral gain of :func:`ioext_pin.engine.tracking.default_integral_gain` keeps them Hurwitz;
+    the control law checks the augmented polynomials again)."""
     from ioext_pin.errors import GainError
     from ioext_pin.engine.tracking import hurwitz_roots_check
 
-    for key, row in (("velocity", gains.velocity), ("attitude", gains.attitude)):
+    rows = [("velocity", gains.velocity), ("attitude", gains.attitude)] + list(gains.outputs)
+    for key, row in rows:
         try:
             hurwitz_roots_check(f"{where}.{key}", row)
         except GainError as exc:
@@ -181,13 +202,18 @@ def _check_gains(where: str, gains: Gains) -> None:
 
 @dataclass(frozen=True)
 class Limits:
-    """Divergence bounds: ``|phi|, |theta|`` (deg; the RPY chart ends at 90), the wrapped attitude
-    tracking error ``|yd - y|`` of yaw, roll and pitch (deg; 180 = off), speed (m/s), and the
-    condition number of the decoupling matrix beyond which the run is called singular."""
+    """When a run stops (:mod:`ioext_pin.sim.status`): ``|phi|, |theta|`` (deg; the RPY chart
+    ends at 90), the wrapped attitude tracking error of yaw, roll and pitch (deg; 180 = off),
+    speed (m/s), the velocity tracking error ``|v - v_d|`` (m/s, norm over ``vx, vy, vz``: a
+    model that is far from the plant, e.g. a 3.5 kg airframe flown with a 2.25 kg model, keeps a
+    3.6 m/s sink error and falls; the paper's robustness study, ``|dm| <= 0.1``, stays below
+    0.7 m/s), and the condition number of the decoupling matrix beyond which the run is called
+    singular."""
 
     max_attitude_deg: float = 85.0
     max_attitude_error_deg: float = 180.0
     max_speed: float = 50.0
+    max_velocity_error: float = 2.0
     max_condition: float = 1.0e8
 
 
@@ -198,7 +224,8 @@ class Scenario:
     name: str = "custom"
     description: str = ""
     controller: str = "quad-io"
-    platform: str = "quad_io_tool"
+    platform: str = "quad_io"
+    plant: str = ""
     duration: float = 40.0
     dt: float = 0.001
     substeps: int = 1
@@ -213,23 +240,20 @@ class Scenario:
     noise_model: ActuationNoise = field(default_factory=ActuationNoise)
     perturbation: ReferencePerturbation = field(default_factory=ReferencePerturbation)
     initial: InitialState = field(default_factory=InitialState)
-    reference: Reference = field(default_factory=Reference)
+    reference: Reference = field(default_factory=lambda: REFERENCE_KINDS["lissajous"]())
     limits: Limits = field(default_factory=Limits)
     gains: Gains = field(default_factory=Gains)
-    force_task: ForceTaskGains = field(default_factory=ForceTaskGains)
+    force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
     base_dir: str = ""
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS + ("both",):
+        if self.controller not in CONTROLLER_NAMES + ("both",):
             raise ConfigError(f"controller must be quad, quad-io or both, got {self.controller!r}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
-        if self.reference.kind not in REFERENCE_KINDS:
-            raise ConfigError(f"reference.kind must be one of {', '.join(REFERENCE_KINDS)}, "
-                              f"got {self.reference.kind!r}")
-        if self.reference.kind == "force" and self.wall is None:
-            raise ConfigError("reference.kind = 'force' needs a [wall] table")
+        if self.reference.needs_wall and self.wall is None:
+            raise ConfigError(f"reference.kind = '{self.reference.kind}' needs a [wall] table")
         if not 0.0 < self.dt <= 0.1:
             raise ConfigError(f"dt must be in (0, 0.1] s, got {self.dt}")
         if not 1 <= self.substeps <= 1000:
@@ -243,36 +267,59 @@ class Scenario:
                               f"{self.inertia_mismatch}")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0, got {self.seed}")
+        if not self.limits.max_velocity_error > 0.0:
+            raise ConfigError(f"limits.max_velocity_error must be > 0 m/s, got "
+                              f"{self.limits.max_velocity_error}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
 
     @property
     def controllers(self) -> tuple[str, ...]:
         """The controllers this scenario runs (``"both"`` = Quad then Quad-IO)."""
-        return CONTROLLERS if self.controller == "both" else (self.controller,)
+        return CONTROLLER_NAMES if self.controller == "both" else (self.controller,)
 
     @property
     def steps(self) -> int:
         """Number of integration steps."""
         return int(round(self.duration / self.dt))
 
+    def _resolve(self, name: str) -> Path:
+        if name in BUNDLED_PLATFORMS:
+            return bundled_platform(name)
+        path = Path(name)
+        return path if path.is_absolute() else (Path(self.base_dir or ".") / path).resolve()
+
     @property
     def platform_path(self) -> Path:
-        """The true plant's platform file."""
-        if self.platform in BUNDLED_PLATFORMS:
-            return bundled_platform(self.platform)
-        path = Path(self.platform)
-        return path if path.is_absolute() else (Path(self.base_dir or ".") / path).resolve()
+        """The controllers' model platform file."""
+        return self._resolve(self.platform)
+
+    @property
+    def plant_path(self) -> Path:
+        """The true plant's platform file (``plant``, default the model's)."""
+        return self._resolve(self.plant or self.platform)
+
+    def model_platform(self) -> Platform:
+        """The loaded model platform."""
+        return cached_platform(str(self.platform_path))
+
+    def plant_platform(self) -> Platform:
+        """The loaded true plant platform (no mismatch)."""
+        return cached_platform(str(self.plant_path))
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready configuration (platform as a resolved file path)."""
+        """JSON-ready configuration (platform files as resolved paths)."""
         out = dataclasses.asdict(self)
         out.pop("base_dir")
         out["platform"] = str(self.platform_path)
+        out["plant"] = str(self.plant_path)
+        out["reference"] = {"kind": self.reference.kind, **out["reference"]}
+        out["gains"]["outputs"] = {k: list(v) for k, v in self.gains.outputs}
+        out["force_task"]["outputs"] = {k: list(v) for k, v in self.force_task.outputs}
         out["scenario"] = out.pop("name")
         return out
 
@@ -323,32 +370,87 @@ def _coerce(where: str, default: Any, value: Any) -> Any:
     raise ConfigError(f"{where}: unsupported setting")
 
 
-def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] = ()) -> Any:
-    defaults = cls()
+def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] = (),
+           defaults: Any = None) -> Any:
+    defaults = cls() if defaults is None else defaults
     names = {f.name for f in dataclasses.fields(cls)} - set(skip)
     unknown = sorted(set(table) - names)
     if unknown:
         raise ConfigError(f"unknown key '{where}{unknown[0]}' (known: {', '.join(sorted(names))})")
     values = {k: _coerce(f"{where}{k}", getattr(defaults, k), v) for k, v in table.items()}
-    return cls(**values)
+    return dataclasses.replace(defaults, **values)
+
+
+def _build_gains(cls: type, table: Mapping[str, Any], where: str) -> Gains:
+    """``[gains]`` / ``[force_task]``: the group keys, the force law's keys, and one row per
+    other key (an output's own gains)."""
+    fields = {f.name for f in dataclasses.fields(cls)} - {"outputs"}
+    own = {}
+    for key, value in table.items():
+        if key in fields:
+            continue
+        if (not isinstance(value, list) or not value
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise ConfigError(f"unknown key '{where}{key}' (known: {', '.join(sorted(fields))}, "
+                              f"or an output name with a list of gains)")
+        if not all(math.isfinite(v) for v in value):
+            raise ConfigError(f"{where}{key} must be finite, got {value!r}")
+        own[key] = tuple(float(v) for v in value)
+    built = _build(cls, {k: v for k, v in table.items() if k in fields}, where)
+    return dataclasses.replace(built, outputs=tuple(sorted(own.items())))
+
+
+def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Reference:
+    """``[reference]``: the class of its ``kind``; a force reference's law defaults to the
+    ``[force_task]`` constants."""
+    table = dict(table)
+    kind = table.pop("kind", "lissajous")
+    if kind not in REFERENCE_KINDS:
+        raise ConfigError(f"reference.kind must be one of {', '.join(REFERENCE_KINDS)}, "
+                          f"got {kind!r}")
+    cls = REFERENCE_KINDS[kind]
+    defaults = force_task.reference() if cls is ForceReference else cls()
+    own = {f.name for f in dataclasses.fields(cls)}
+    for key in table:
+        if key not in own:
+            other = [k for k, c in REFERENCE_KINDS.items()
+                     if key in {f.name for f in dataclasses.fields(c)}]
+            if other:
+                raise ConfigError(f"reference.{key} is a key of kind {' / '.join(other)}, not "
+                                  f"of kind '{kind}'")
+    return _build(cls, table, "reference.", defaults=defaults)
 
 
 _TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
-           "initial": InitialState, "reference": Reference, "limits": Limits, "gains": Gains,
-           "force_task": ForceTaskGains, "wall": Wall}
+           "initial": InitialState, "limits": Limits, "wall": Wall}
+
+
+def _table(raw: dict[str, Any], key: str) -> dict[str, Any] | None:
+    if key not in raw:
+        return None
+    sub = raw.pop(key)
+    if not isinstance(sub, dict):
+        raise ConfigError(f"'{key}' must be a table")
+    return sub
 
 
 def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Scenario:
     """Validate a raw (TOML) mapping into a :class:`Scenario`."""
     raw = dict(raw)
-    tables = {}
+    tables: dict[str, Any] = {}
     for key, cls in _TABLES.items():
-        if key in raw:
-            sub = raw.pop(key)
-            if not isinstance(sub, dict):
-                raise ConfigError(f"'{key}' must be a table")
-            tables["wall" if key == "wall" else key] = _build(cls, sub, f"{key}.")
-    scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + ("base_dir",))
+        sub = _table(raw, key)
+        if sub is not None:
+            tables[key] = _build(cls, sub, f"{key}.")
+    for key, cls in (("gains", Gains), ("force_task", ForceTask)):
+        sub = _table(raw, key)
+        if sub is not None:
+            tables[key] = _build_gains(cls, sub, f"{key}.")
+    reference = _table(raw, "reference")
+    tables["reference"] = _build_reference(reference or {},
+                                           tables.get("force_task", ForceTask()))
+    scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
+        "gains", "force_task", "reference", "base_dir"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 
@@ -375,9 +477,18 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: malformed TOML: {exc}") from None
+    changed = set()
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
         _set(raw, key.strip(), _parse_value(value.strip()))
+        changed.add(key.strip())
+    if "reference.kind" in changed and isinstance(raw.get("reference"), dict):
+        # switching the kind from the command line drops the file's keys of the old kind
+        kind = REFERENCE_KINDS.get(raw["reference"]["kind"])
+        if kind is not None:
+            own = {f.name for f in dataclasses.fields(kind)} | {"kind"}
+            raw["reference"] = {k: v for k, v in raw["reference"].items()
+                                if k in own or f"reference.{k}" in changed}
     return scenario_from_dict(raw, base_dir)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
-from ioext_pin.sim.result import OUTPUT_NAMES, SimResult, shade_phase
+from ioext_pin.sim.result import SimResult, shade_phase
 from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["monte_carlo_specs", "aggregate", "robustness_study", "RobustnessStudy",
@@ -90,13 +90,19 @@ class RobustnessStudy:
         """Per case and output: time-average of the mean ``|e|``, of its std, and the mean over
         the last 10 s (units of the output)."""
         out = {}
+        names = self.output_names
         for case, agg in self.cases.items():
             tail = agg["t"] >= agg["t"][-1] - 10.0
             out[case] = {name: {"mean": float(np.nanmean(agg["mean"][:, i])),
                                 "std": float(np.nanmean(agg["std"][:, i])),
                                 "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))}
-                         for i, name in enumerate(OUTPUT_NAMES)}
+                         for i, name in enumerate(names)}
         return out
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """The outputs of the runs' model."""
+        return next(iter(self.digests.values()))[0].output_names
 
     def statuses(self) -> dict[str, dict[str, int]]:
         """Count of run statuses (``completed`` / ``diverged`` / ``singular``) per case."""
@@ -146,13 +152,13 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
         fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
         for integral, color, style in ((True, "tab:blue", "-"), (False, "k", "--")):
             agg = study.cases[f"{case}/{'integral' if integral else 'no integral'}"]
-            for i, name in enumerate(OUTPUT_NAMES):
+            for i, name in enumerate(study.output_names[:6]):
                 ax = axes[i % 3, i // 3]
                 m, s = agg["mean"][:, i], agg["std"][:, i]
                 ax.plot(agg["t"], m, style, color=color, lw=1.2,
                         label="with integral" if integral else "without integral")
                 ax.fill_between(agg["t"], m - s, m + s, color=color, alpha=0.2, lw=0)
-                ax.set_ylabel(_LABELS[name])
+                ax.set_ylabel(_LABELS.get(name, name))
         for ax in axes[-1]:
             ax.set_xlabel("t (s)")
         axes[0, 0].legend(loc="upper right", fontsize=8)
@@ -191,26 +197,27 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
 
 def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
                         start_y: float | None = 18.0) -> Scenario:
-    """Scenario 2 turned into the force task (reference kind ``"force"``, the mode documented in
-    ``scenario2.toml`` and :mod:`ioext_pin.sim.controllers`).
+    """Scenario 2 turned into the force task (the mode documented in ``scenario2.toml`` and
+    :class:`~ioext_pin.sim.reference.ForceReference`).
 
-    Changes: ``reference.kind = "force"``, integral action on all outputs, the scenario's
-    ``[force_task]`` gains (:class:`~ioext_pin.sim.scenario.ForceTaskGains`) as its ``gains``,
-    start at ``y = start_y`` m (``None`` keeps the scenario's start), ``duration`` s (``None``:
-    the scenario's; from the default start the tool touches the wall after about 10 s).
-    Everything else (noise, perturbations, wall, the force law's ``[reference]`` keys, seed) is
-    the scenario's: with the bundled file the paper's actuation noise and perturbations are on.
+    Changes: the reference becomes a force reference with the ``[force_task]`` law constants
+    (:class:`~ioext_pin.sim.scenario.ForceTask`) and the scenario's velocity and yaw, integral
+    action on all outputs, the ``[force_task]`` gains as its ``gains``, start at ``y = start_y``
+    m (``None`` keeps the scenario's start), ``duration`` s (``None``: the scenario's; from the
+    default start the tool touches the wall after about 10 s). Everything else (noise,
+    perturbations, wall, seed, platforms) is the scenario's.
     """
     import dataclasses
 
-    reference = dataclasses.replace(scenario.reference, kind="force")
+    velocity = getattr(scenario.reference, "velocity", (0.0, 3.0, 0.0))
+    reference = scenario.force_task.reference(velocity=velocity, yaw=scenario.reference.yaw)
     position = scenario.initial.position
     if start_y is not None:
         position = (position[0], float(start_y), position[2])
     initial = dataclasses.replace(scenario.initial, position=position)
     return dataclasses.replace(scenario, reference=reference, initial=initial,
                                duration=scenario.duration if duration is None else duration,
-                               integral=True, gains=scenario.force_task.tracking())
+                               integral=True, gains=scenario.force_task.gains())
 
 
 def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
@@ -273,17 +280,18 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
             ax[0].axhline(force, color="tab:red", lw=0.8)
             ax[0].axhspan(0.9 * force, 1.1 * force, color="tab:red", alpha=0.15)
         ax[0].set_ylabel("|contact force| (N)")
-        for i, name in enumerate(("vx", "vy", "vz")):
+        for name in ("vx", "vy", "vz"):
+            i = r.output_names.index(name)
             line, = ax[1].plot(r.t, r.y[:, i], lw=0.9, label=name)
             ax[1].plot(r.t, r.yd[:, i], "--", color=line.get_color(), lw=0.7)
         ax[1].set_ylabel("velocity (m/s)")
         ax[1].legend(fontsize=8, loc="best")
-        for i, name in ((4, "roll"), (5, "pitch"), (3, "yaw")):
-            ax[2].plot(r.t, np.degrees(r.y[:, i]), lw=0.9, label=name)
+        for i, name in ((6, "roll"), (7, "pitch"), (8, "yaw")):
+            ax[2].plot(r.t, np.degrees(r.x[:, i]), lw=0.9, label=name)
         ax[2].set_ylabel("attitude (deg)")
         ax[2].legend(fontsize=8, loc="best")
-        ax[3].plot(r.t, r.aux_thrust[:, 0], lw=0.9, label="f1")
-        ax[3].plot(r.t, r.aux_thrust[:, 1], lw=0.9, label="f2")
+        for j in range(r.aux_thrust.shape[1]):
+            ax[3].plot(r.t, r.aux_thrust[:, j], lw=0.9, label=r.state_names[14 + j])
         ax[3].set_ylabel("auxiliary thrust (N)")
         ax[3].set_xlabel("t (s)")
         ax[3].legend(fontsize=8, loc="best")
@@ -320,7 +328,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     """
     from tqdm import tqdm
 
-    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim.simulation import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -391,7 +399,7 @@ def robustness_lines(report: dict[str, Any]) -> list[str]:
     lines = [f"Scenario 1 robustness: {report['runs']} runs per case, seed {report['seed']}, "
              f"|dm| <= {b['mass']:g}, ||dJ|| <= {b['inertia']:g} (Quad-IO, noise and "
              f"perturbations as in the scenario)",
-             f"{'case':<20} " + " ".join(f"{n:>17}" for n in OUTPUT_NAMES)]
+             f"{'case':<20} " + " ".join(f"{n:>17}" for n in next(iter(report["table"].values())))]
     for case, rows in report["table"].items():
         lines.append(f"{case:<20} " + " ".join(f"{r['mean']:8.4f}+-{r['std']:<7.4f}"
                                                for r in rows.values()))

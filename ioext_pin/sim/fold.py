@@ -1,0 +1,156 @@
+"""The compiled simulation back-end: one CasADi step function folded over blocks of steps.
+
+``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]`` evaluates the
+controller once at ``t_k`` and integrates the plant over ``[t_k, t_k + dt]`` with classical RK4
+(``substeps`` steps of ``dt / substeps``), ``v1``, ``u2`` and the actuation noise held; the outer
+loop's integral state advances by ``dt * zeta_dot`` (forward Euler). ``mapaccum`` folds it over
+``CHUNK`` (or ``TAIL``) steps; the fold is compiled to C by
+:func:`ioext_pin.codegen.compile_function` and evaluated through ``Function.buffer`` on NumPy
+memory, block after block, writing the run's arrays in place (the compiled code releases the
+GIL).
+
+A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_pin.sim.controllers`),
+the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
+which are inputs), the wall, ``dt``, ``substeps`` and the block size, and is built once per
+distinct value (:func:`compiled_fold`). :class:`Folds` binds them to a workspace's buffers.
+The record of one step is laid out by :class:`~ioext_pin.sim.result.RecordLayout`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.codegen import compile_function
+from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.controllers import ControlLaw, Controller
+from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
+
+__all__ = ["compiled_fold", "step_function", "Folds", "CHUNK", "TAIL"]
+
+#: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
+CHUNK = 2000
+TAIL = 50
+
+
+def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
+    """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``."""
+    x, v1 = ca.SX.sym("x", plant.size1_in(0)), ca.SX.sym("v1", plant.size1_in(1))
+    u2, n = ca.SX.sym("u2", plant.size1_in(2)), ca.SX.sym("n", plant.size1_in(3))
+    theta = ca.SX.sym("theta", N_THETA)
+
+    def f(xs: ca.SX) -> ca.SX:
+        return plant(xs, v1, u2, n, theta)[0]
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    x_next = ca.cse(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+    return ca.Function("rk4", [x, v1, u2, n, theta], [x_next], ["x", "v1", "u2", "n", "theta"],
+                       ["x_next"])
+
+
+def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
+                  substeps: int) -> ca.Function:
+    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``: the controller
+    once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when > 1)."""
+    plant = casadi_plant(params, wall)
+    ns, nz = params.n_state, law.n_integral
+    X = ca.SX.sym("X", ns + nz + N_THETA)
+    x, z, theta = X[:ns], X[ns:ns + nz], X[ns + nz:]
+    t, n = ca.SX.sym("t"), ca.SX.sym("n", params.n_noise)
+    delta = ca.SX.sym("delta", law.n_slots)
+    _, fc, tip, aux, thrust = plant(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n, theta)
+    v1, u2, u, y, yd, zdot = law.function(x, t, z, delta, fc)
+    rk4 = _rk4_function(plant, dt / substeps)
+    if substeps == 1:
+        x_next = rk4(x, v1, u2, n, theta)
+    else:
+        sub = rk4.mapaccum("rk4_substeps", substeps)
+        held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
+        x_next = sub(x, *held)[:, -1]
+    X_next = ca.vertcat(x_next, z + dt * zdot, theta)
+    rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust)
+    # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
+    # common subexpressions of controller and plant merged (halves the instruction count)
+    X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
+    return ca.Function("sim_step", [X, t, n, delta], [X_next, rec],
+                       ["X", "t", "n", "delta"], ["X_next", "rec"])
+
+
+@lru_cache(maxsize=16)
+def compiled_fold(controller: Controller, plant: PlantKey, wall: Wall | None, dt: float,
+                  substeps: int, size: int) -> ca.Function:
+    """The compiled fold of ``size`` steps (built and compiled, or loaded from the disk cache,
+    once per distinct value of the arguments)."""
+    step = step_function(controller.law(), plant.params, wall, dt, substeps)
+    folded = step.mapaccum("sim_chunk", size)
+    assert folded.size_in(0) == (step.size1_in(0), 1)      # only X is accumulated
+    return compile_function(folded)
+
+
+class _Fold:
+    """One compiled fold bound to NumPy memory through ``Function.buffer``; a partial block is
+    padded (held last time, zero noise and perturbation) and its extra steps discarded."""
+
+    def __init__(self, fn: ca.Function, size: int, n_state: int, n_noise: int, n_slots: int,
+                 n_rec: int) -> None:
+        self.size = size
+        self.buffer, self.trigger = fn.buffer()
+        self.pad_in = (np.empty(size), np.zeros((size, n_noise)), np.zeros((size, n_slots)))
+        self.pad_out = (np.empty((size, n_state)), np.empty((size, n_rec)))
+
+    def run(self, x0: np.ndarray, t: np.ndarray, n: np.ndarray, d: np.ndarray,
+            x_out: np.ndarray, r_out: np.ndarray) -> None:
+        """``len(t) <= size`` steps from ``x0``: states into ``x_out``, records into ``r_out``."""
+        m = len(t)
+        full = m == self.size
+        if not full:
+            for pad, arr in zip(self.pad_in, (t, n, d)):
+                pad[:m] = arr
+            self.pad_in[0][m:] = t[-1]
+            t, n, d = self.pad_in
+        xo, ro = (x_out, r_out) if full else self.pad_out
+        buf = self.buffer
+        for i, arr in enumerate((x0, t, n, d)):
+            buf.set_arg(i, memoryview(arr))
+        buf.set_res(0, memoryview(xo))
+        buf.set_res(1, memoryview(ro))
+        self.trigger()
+        if not full:
+            x_out[:] = xo[:m]
+            r_out[:] = ro[:m]
+
+
+class Folds:
+    """The compiled folds of one simulator (:data:`CHUNK` and :data:`TAIL` steps), bound to
+    their own padding buffers; :meth:`run` advances a whole run block by block."""
+
+    def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
+                 dt: float, substeps: int, n_rec: int) -> None:
+        law = controller.law()
+        width = params.n_state + law.n_integral + N_THETA
+        self.folds = {size: _Fold(compiled_fold(controller, params.key, wall, dt, substeps, size),
+                                  size, width, params.n_noise, law.n_slots, n_rec)
+                      for size in (CHUNK, TAIL)}
+
+    def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
+            delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool]) -> None:
+        """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta, theta]``) and ``recs`` for ``len(times)``
+        steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
+        ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
+        by returning True."""
+        steps = len(times)
+        done = 0
+        while done < steps:
+            size = CHUNK if steps - done >= CHUNK else TAIL
+            end = min(done + size, steps)
+            self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
+                                 xs[done + 1:end + 1], recs[done:end])
+            if check(xs[done:end], recs[done:end], done):
+                break
+            done = end

@@ -1,0 +1,341 @@
+"""Fixed-step closed-loop simulation: RK4 on the true plant, the controller held over each step.
+
+One step from ``t_k`` (step ``dt``):
+
+1. the sensors read the state ``x_k`` and the contact force ``F_c(x_k)``;
+2. the controller (:class:`~ioext_pin.sim.controllers.Controller`, built from the scenario's
+   model platform) returns the internal controller's command ``v1`` and the auxiliary command
+   ``u2`` (plus records);
+3. the plant (the scenario's ``plant`` platform with the mismatch applied) is integrated over
+   ``[t_k, t_k + dt]`` with classical RK4, ``v1``, ``u2`` and the actuation noise ``n_k`` held
+   constant; the outer loop's integral state is advanced by ``dt * zeta_dot_k`` (forward
+   Euler, the discrete-time controller).
+
+Randomness comes from one ``numpy`` Generator seeded by the run's seed, drawn in this order:
+the inertia-mismatch direction (a symmetric 3x3 matrix of unit spectral norm), the actuation
+noise sequence, the reference perturbations. The same arrays feed both back-ends.
+
+The objects (Crocoddyl's model/data split): a :class:`Simulator` is what does not change from
+run to run of a study -- the controller, the plant's structure, the wall, ``dt`` and the
+back-end, hence the compiled folds (:mod:`ioext_pin.sim.fold`, built once per distinct value) --
+and :meth:`Simulator.run` flies one scenario (mismatch, noise, seed, initial state, limits,
+duration) in a fresh :class:`Workspace` (the buffers of one run). Back-ends: ``"compiled"``
+(default) and ``"pinocchio"`` (the same loop in Python with ``pinocchio.aba``, the reference).
+Every block is checked by :class:`~ioext_pin.sim.status.StatusChecker` before the next one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.codegen import compile_function
+from ioext_pin.errors import ConfigError
+from ioext_pin.platforms.model import Platform
+from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
+from ioext_pin.sim.fold import CHUNK, Folds
+from ioext_pin.sim.model import Model, platform_record
+from ioext_pin.sim.plant import N_THETA, PinocchioPlant, PlantParameters
+from ioext_pin.sim.result import RecordLayout, SimResult
+from ioext_pin.sim.scenario import BACKENDS, Scenario
+from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
+
+__all__ = ["simulate", "run_scenario", "Simulator", "Workspace", "build_controller",
+           "true_platform", "random_symmetric_direction"]
+
+
+def random_symmetric_direction(rng: np.random.Generator) -> np.ndarray:
+    """A random symmetric 3x3 matrix with spectral norm 1 (inertia-mismatch direction)."""
+    a = rng.normal(size=(3, 3))
+    a = 0.5 * (a + a.T)
+    return a / np.linalg.norm(a, 2)
+
+
+def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platform, np.ndarray]:
+    """The true plant's platform with the scenario's mismatch applied, and ``delta_J`` used.
+
+    Draws the inertia-mismatch direction from ``rng`` (always, so the later streams do not depend
+    on whether inertia mismatch is on).
+    """
+    direction = random_symmetric_direction(rng)
+    delta_J = scenario.inertia_mismatch * direction
+    platform = scenario.plant_platform()
+    if scenario.mass_mismatch or scenario.inertia_mismatch:
+        platform = platform.with_mismatch(scenario.mass_mismatch, delta_J)
+    return platform, delta_J
+
+
+def _tool_tip(scenario: Scenario, model: Model) -> tuple[tuple[float, float, float] | None, str]:
+    """The tool tip the force task's law uses, about the model's CoM, and where it comes from:
+    the model platform's tool when it has one, else the plant's (the tool is mounted on the
+    plant and its placement measured; the bundled Scenario 2 flies the tool-less ``quad_io``
+    model on the ``quad_io_tool`` plant)."""
+    if not scenario.reference.needs_wall:
+        return None, "none"
+    source, tip = "model", model.platform.tip
+    if tip is None:
+        source, tip = "plant", scenario.plant_platform().tip
+    if tip is None:
+        raise ConfigError(f"{model.platform.name}: the force task needs a platform with a tool "
+                          f"tip (model or plant)")
+    return tuple(float(v) for v in model.about_com(tip)), source
+
+
+def build_controller(name: str, scenario: Scenario) -> Controller:
+    """The controller ``name`` (``"quad"`` or ``"quad-io"``) of ``scenario``, built from its
+    model platform (:class:`~ioext_pin.sim.model.Model`)."""
+    if name not in CONTROLLERS:
+        raise ConfigError(f"controller must be quad or quad-io, got {name!r}")
+    model = Model.from_platform(scenario.model_platform())
+    problem = model.problem
+    tip, _ = _tool_tip(scenario, model)
+    wall = scenario.wall if scenario.reference.needs_wall else None
+    vz = problem.output_names.index("vz")
+    if CONTROLLERS[name] is QuadController:
+        L2 = scenario.gains.row("vz", problem.relative_degree[vz])[-1]
+        return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2)
+    gains = scenario.gains.tracking(problem.output_names, problem.relative_degree,
+                                    integral=scenario.integral)
+    return QuadIOController(model, scenario.reference, wall, tip, gains=gains)
+
+
+@dataclass(frozen=True)
+class _LoopKey:
+    """What a :class:`Simulator` is built from (values): controller, plant structure, wall,
+    ``dt``, substeps, back-end."""
+
+    controller: Controller
+    plant: object
+    wall: Wall | None
+    dt: float
+    substeps: int
+    backend: str
+
+
+class Workspace:
+    """The buffers of one run (inputs and outputs), owned by the run.
+
+    Attributes
+    ----------
+    noise : (steps, channels) actuation noise. delta : (steps, slots) reference perturbations.
+    xs : (steps + 1, n + n_integral + 10) rows ``[x, zeta, theta]``. recs : (steps, width) records.
+    """
+
+    def __init__(self, steps: int, n_noise: int, n_slots: int, n_row: int, n_rec: int) -> None:
+        self.noise = np.zeros((steps, n_noise))
+        self.delta = np.zeros((steps, n_slots))
+        self.xs = np.empty((steps + 1, n_row))
+        self.recs = np.empty((steps, n_rec))
+
+
+class Simulator:
+    """A closed loop ready to fly: controller, plant structure, wall, step and back-end (the
+    "model" of the model/data split; runs get their own :class:`Workspace`).
+
+    Parameters
+    ----------
+    controller : the controller (its model platform fixes the state layout).
+    plant : the true plant's parameters without mismatch (its structure is what compiles;
+        mass and inertia are run inputs).
+    wall : the contact wall or None. dt : control step (s). substeps : RK4 steps per control
+        step. backend : ``"compiled"`` or ``"pinocchio"``.
+    """
+
+    def __init__(self, controller: Controller, plant: PlantParameters, wall: Wall | None,
+                 dt: float, substeps: int, backend: str = "compiled") -> None:
+        if backend not in BACKENDS:
+            raise ConfigError(f"backend must be compiled or pinocchio, got {backend!r}")
+        problem = controller.model.problem
+        if plant.state_names != problem.state_names:
+            raise ConfigError(
+                f"the plant ({plant.n_aux} auxiliary rotors, states {', '.join(plant.state_names)}) "
+                f"does not match the model {controller.model.platform.name} (states "
+                f"{', '.join(problem.state_names)})")
+        self.controller, self.plant, self.wall = controller, plant, wall
+        self.dt, self.substeps, self.backend = float(dt), int(substeps), backend
+        self.law = controller.law()
+        self.layout = RecordLayout(p=problem.p, k=plant.n_aux, r=len(plant.rotor_names))
+        self.evaluator = decoupling_evaluator(controller)
+        if backend == "compiled":
+            Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width)  # compile
+        else:
+            self.compiled_law = _compiled_law(controller)
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, controller: str,
+                     backend: str | None = None) -> Simulator:
+        """The simulator of ``scenario`` for ``controller`` (built once per distinct value)."""
+        params = PlantParameters.from_platform(scenario.plant_platform(),
+                                               saturation=scenario.saturation)
+        key = _LoopKey(build_controller(controller, scenario), params.key, scenario.wall,
+                       scenario.dt, scenario.substeps, backend or scenario.backend)
+        return _simulator(key)
+
+    def run(self, scenario: Scenario, *, seed: int | None = None) -> SimResult:
+        """Fly ``scenario`` (its mismatch, noise, perturbations, initial state, limits and
+        duration; its dt, substeps, wall and structure must be this simulator's) once.
+
+        Returns
+        -------
+        SimResult with ``t`` the sample times ``0, dt, ..., T`` (s), truncated at the first bad
+        sample.
+        """
+        if (scenario.dt, scenario.substeps) != (self.dt, self.substeps):
+            raise ConfigError("the scenario's dt/substeps differ from the simulator's")
+        seed = scenario.seed if seed is None else int(seed)
+        rng = np.random.default_rng(seed)
+        platform, delta_J = true_platform(scenario, rng)
+        params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
+        if params.key != self.plant.key:
+            raise ConfigError("the scenario's plant differs from the simulator's")
+        law, names = self.law, self.controller.model.problem.state_names
+        steps = scenario.steps + 1                      # samples t_0 .. t_N inclusive
+        times = np.arange(steps) * self.dt
+        n = params.n_state
+        work = Workspace(steps, params.n_noise, law.n_slots, n + law.n_integral + N_THETA,
+                         self.layout.width)
+        if scenario.noise:
+            scenario.noise_model.sample(rng, steps, self.dt, params.n_noise, out=work.noise)
+            if isinstance(self.controller, QuadController):
+                # the commercial platform flies without auxiliary rotors: their noise is 0. The
+                # same draws are kept for the legacy channels, so Quad and Quad-IO share them.
+                work.noise[:, :params.n_aux] = 0.0
+        if scenario.ref_perturbation:
+            scenario.perturbation.sample(rng, steps, law.n_slots, out=work.delta)
+        work.xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
+                                     np.zeros(law.n_integral), params.theta])
+        check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
+                              self.layout, self.controller.model.problem.output_names, n)
+        if self.backend == "compiled":
+            folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
+                          self.layout.width)
+            folds.run(work.xs, work.recs, times, work.noise, work.delta, check)
+        else:
+            self._run_pinocchio(platform, params, work, times, check)
+        m = steps if check.bad is None else check.bad
+        rec = work.recs[:m]
+        sl = self.layout.slices
+        return SimResult(t=times[:m], x=work.xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
+                         u=rec[:, sl["u"]], contact_force=rec[:, sl["contact_force"]],
+                         tip_position=rec[:, sl["tip_position"]],
+                         aux_thrust=rec[:, sl["aux_thrust"]],
+                         rotor_thrust=rec[:, sl["rotor_thrust"]], status=check.status,
+                         state_names=params.state_names,
+                         output_names=self.controller.model.problem.output_names,
+                         rotor_names=params.rotor_names, rotor_limits=params.limits,
+                         config=self._config(scenario, seed, params, delta_J))
+
+    def _config(self, scenario: Scenario, seed: int, params: PlantParameters,
+                delta_J: np.ndarray) -> dict:
+        config = scenario.to_dict()
+        _, tip_source = _tool_tip(scenario, self.controller.model)
+        config.update(controller=self.controller.name, seed=seed, backend=self.backend,
+                      delta_J=delta_J.tolist(), true_mass=params.mass,
+                      true_inertia=params.inertia.tolist(), controller_info=self.law.info,
+                      model_platform=platform_record(self.controller.model.platform),
+                      plant_platform=platform_record(scenario.plant_platform()),
+                      tool_tip_source=tip_source)
+        if scenario.wall is not None:
+            config["wall"] = scenario.wall.to_dict()
+        return config
+
+    def _run_pinocchio(self, platform: Platform, params: PlantParameters, work: Workspace,
+                       times: np.ndarray, check: StatusChecker) -> None:
+        """The reference loop: the compiled controller, then RK4 on :class:`PinocchioPlant`."""
+        plant = PinocchioPlant(platform, params, self.wall)
+        law, sl = self.law, self.layout.slices
+        n, nz = params.n_state, law.n_integral
+        xs, recs = work.xs, work.recs
+        x = xs[0, :n].copy()
+        z = xs[0, n:n + nz].copy()
+        theta = xs[0, n + nz:]
+        h = self.dt / self.substeps
+        start = 0
+        # the compiled controller evaluated on NumPy memory: inputs are copied in, outputs read
+        buf, trigger = self.compiled_law.buffer()
+        x_in, t_in, z_in, fc_in = np.zeros(n), np.zeros(1), np.zeros(nz), np.zeros(3)
+        d_in = np.zeros(law.n_slots)
+        fn = self.compiled_law
+        outs = [np.zeros(fn.size1_out(i)) for i in range(fn.n_out())]
+        for i, arr in enumerate((x_in, t_in, z_in, d_in, fc_in)):
+            buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(outs):
+            buf.set_res(i, memoryview(arr))
+        v1, u2, u, y, yd, zdot = outs
+        for k in range(len(times)):
+            noise = work.noise[k]
+            fc = plant.contact_force(x)
+            x_in[:], t_in[0], z_in[:], d_in[:], fc_in[:] = x, times[k], z, work.delta[k], fc
+            trigger()
+            _, aux, thrust = plant.actuation(x, np.zeros(4), noise)
+            rec = recs[k]
+            rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = y, yd, u
+            rec[sl["contact_force"]], rec[sl["tip_position"]] = fc, plant.tip_motion(x)[0]
+            rec[sl["aux_thrust"]], rec[sl["rotor_thrust"]] = aux, thrust
+            for _ in range(self.substeps):
+                k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held: the buffer is not re-run)
+                k2 = plant.rhs(x + 0.5 * h * k1, v1, u2, noise)
+                k3 = plant.rhs(x + 0.5 * h * k2, v1, u2, noise)
+                k4 = plant.rhs(x + h * k3, v1, u2, noise)
+                x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            z = z + self.dt * zdot
+            xs[k + 1] = np.concatenate([x, z, theta])
+            finite = math.isfinite(x.sum())
+            if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
+                if check(xs[start:k + 1], recs[start:k + 1], start):
+                    break
+                if not finite:
+                    check.mark(k + 1, "diverged", "non-finite state")
+                    break
+                start = k + 1
+
+
+@lru_cache(maxsize=16)
+def _simulator(key: _LoopKey) -> Simulator:
+    return Simulator(key.controller, key.plant.params, key.wall, key.dt, key.substeps,
+                     key.backend)
+
+
+@lru_cache(maxsize=16)
+def _compiled_law(controller: Controller) -> ca.Function:
+    return compile_function(controller.law().function)
+
+
+def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | None = None,
+             backend: str | None = None) -> SimResult:
+    """Run one closed-loop simulation.
+
+    Parameters
+    ----------
+    scenario : the validated set-up (:func:`~ioext_pin.sim.scenario.load_scenario`).
+    controller : ``"quad"`` or ``"quad-io"``; default the scenario's (which must then not be
+        ``"both"``).
+    seed : overrides ``scenario.seed``; all randomness of the run derives from it.
+    backend : overrides ``scenario.backend`` (``"compiled"`` or ``"pinocchio"``).
+
+    Returns
+    -------
+    SimResult with ``t`` the sample times ``0, dt, ..., T`` (s), truncated at the first bad sample.
+
+    Examples
+    --------
+    >>> from ioext_pin.sim import load_scenario, simulate
+    >>> run = simulate(load_scenario("scenario1", ["duration=0.5", "noise=false"]))
+    >>> run.status, run.x.shape
+    ('completed', (501, 18))
+    """
+    controller = controller or scenario.controller
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"simulate() runs one controller (quad or quad-io), got {controller!r}")
+    return Simulator.for_scenario(scenario, controller, backend).run(scenario, seed=seed)
+
+
+def run_scenario(scenario: Scenario, *, seed: int | None = None) -> list[SimResult]:
+    """Run every controller of the scenario (``"both"``: Quad then Quad-IO) with identical
+    conditions (same seed, hence the same noise and perturbation sequences)."""
+    return [simulate(scenario, controller=c, seed=seed) for c in scenario.controllers]
