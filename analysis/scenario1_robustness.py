@@ -17,7 +17,8 @@ import argparse
 
 from ioext_pin.sim.montecarlo import make_executor
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.studies import robustness_lines, robustness_report
+from ioext_pin.sim.presentation import robustness_lines
+from ioext_pin.sim.studies import robustness_report
 
 
 def main(argv: list[str] | None = None) -> dict:

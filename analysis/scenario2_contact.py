@@ -16,7 +16,8 @@ from __future__ import annotations
 import argparse
 
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.studies import contact_lines, contact_study, force_task_scenario
+from ioext_pin.sim.presentation import contact_lines
+from ioext_pin.sim.studies import contact_study, force_task_scenario
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -154,3 +154,50 @@ def test_run_that_does_not_complete_exits_1_with_one_line(capsys: pytest.Capture
     assert len(err) == 1 and err[0].startswith("ioext: run quad-io (seed 0) diverged at t = ")
     saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
     assert saved.status.startswith("diverged") and np.all(np.isfinite(saved.x))
+
+
+KICK = ["--set", "duration=1", "--set", "initial.velocity=[6, 0, 0]",
+        "--set", "limits.max_velocity_error=20", "--set", "noise=false"]
+
+
+@pytest.mark.parametrize("saturation", [False, True])
+def test_actuator_limits_in_every_result(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                         saturation: bool) -> None:
+    """A 6 m/s initial velocity error makes aux_x demand more than its 8 N: the JSON reports
+    per rotor the peak and the fraction of samples outside the range (recomputed here from
+    the saved demanded thrusts), one warning line per rotor that left its range goes to
+    stderr, and ``saturation = true`` clips the applied thrust."""
+    code = main(["simulate", "scenario1", *KICK, "--set", f"saturation={str(saturation).lower()}",
+                 "--json", "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    run = json.loads(captured.out)["runs"][0]
+    assert code in (0, 1)
+    rows = {a["name"]: a for a in run["actuators"]}
+    assert set(rows) == {"rotor_front_left", "rotor_rear_left", "rotor_rear_right",
+                         "rotor_front_right", "aux_x", "aux_y"}
+    saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
+    for i, name in enumerate(saved.rotor_names):
+        f, (lo, hi) = saved.rotor_thrust[:, i], saved.rotor_limits[i]
+        assert rows[name]["range"] == [lo, hi]
+        assert rows[name]["fraction_outside"] == pytest.approx(np.mean((f < lo) | (f > hi)))
+        assert rows[name]["peak_thrust"] == f[np.argmax(np.abs(f))]
+    assert rows["aux_x"]["fraction_outside"] > 0.0 and abs(rows["aux_x"]["peak_thrust"]) > 8.0
+    warnings = [line for line in captured.err.splitlines() if "warning" in line]
+    outside = [n for n, a in rows.items() if a["fraction_outside"] > 0.0]
+    assert len(warnings) == len(outside) and all(any(n in w for w in warnings) for n in outside)
+    applied = np.abs(saved.aux_thrust[:, 0]).max()
+    assert (applied <= 8.0 + 1e-12) if saturation else (applied > 8.0)
+
+
+def test_plant_option_flies_another_plant(capsys: pytest.CaptureFixture[str],
+                                          tmp_path: Path) -> None:
+    """``--plant FILE``: the controllers keep the scenario's model, the plant is the file;
+    both are recorded; a missing file is a one-line error."""
+    from ioext_pin.platforms.model import bundled_platform
+
+    plant = bundled_platform("quad_io_tool")
+    assert main(["simulate", "scenario1", *SHORT, "--plant", str(plant), "--json"]) == 0
+    config = json.loads(capsys.readouterr().out)["config"]
+    assert config["plant"] == str(plant) and config["platform"].endswith("quad_io.toml")
+    assert main(["simulate", "scenario1", "--plant", str(tmp_path / "none.toml")]) == 2
+    assert "plant file not found" in capsys.readouterr().err

@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 from ioext_pin.sim.montecarlo import LocalExecutor, run_study
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim import Simulator, simulate
+from ioext_pin.sim import Simulator, Workspace, simulate
 from ioext_pin.sim.studies import monte_carlo_specs
 
 
@@ -63,6 +63,10 @@ def main() -> None:
     simulate(scenario)                                           # first call: page-in, buffers
     wall, cpu = measure(lambda: simulate(scenario), args.repeat)
     print(line(f"compiled 40 s run ({args.repeat} runs)", wall, cpu, 1e3, "ms", "<= 50 ms"))
+    simulator, workspace = Simulator.for_scenario(scenario, "quad-io"), Workspace()
+    simulator.run(scenario, workspace=workspace)
+    wall, cpu = measure(lambda: simulator.run(scenario, workspace=workspace), args.repeat)
+    print(line("  same, one Workspace kept", wall, cpu, 1e3, "ms", "<= 50 ms"))
     slow = scenario.replace(backend="pinocchio")
     Simulator.for_scenario(slow, "quad-io")
     wall, cpu = measure(lambda: simulate(slow), 1)

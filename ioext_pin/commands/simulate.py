@@ -123,7 +123,7 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
 
 
 def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]:
-    from ioext_pin.sim import studies
+    from ioext_pin.sim import presentation, studies
 
     out = Path(args.out) if args.out else Path(f"{scenario.name}_study")
     if scenario.wall is None:
@@ -140,7 +140,7 @@ def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
-        lines = studies.robustness_lines(report)
+        lines = presentation.robustness_lines(report)
     else:
         if args.mc is not None or args.workers or args.scheduler:
             print("ioext: note: --mc/--workers/--scheduler do not apply to the contact study",
@@ -148,7 +148,7 @@ def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]
         report = studies.contact_study(scenario, out, seed=seed,
                                        force_task=studies.force_task_scenario(scenario),
                                        progress=True)
-        lines = studies.contact_lines(report)
+        lines = presentation.contact_lines(report)
     if args.json:
         print(json.dumps(report, indent=1))
     else:

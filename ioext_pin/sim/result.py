@@ -24,7 +24,7 @@ import numpy as np
 
 from ioext_pin.errors import SimulationError
 
-__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle", "shade_phase",
+__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
            "actuator_usage"]
 
 #: outputs that are angles (their errors are wrapped)
@@ -243,6 +243,8 @@ class SimResult:
             matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        from ioext_pin.sim.presentation import shade_phase
+
         fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
         t = self.t
         ax = axes[0, 0]
@@ -280,10 +282,3 @@ class SimResult:
             fig.savefig(path, dpi=120)
             plt.close(fig)
         return fig
-
-
-def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblue") -> None:
-    """Shade the time intervals where ``mask`` is true on a matplotlib axis."""
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.4, lw=0)

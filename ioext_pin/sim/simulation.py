@@ -19,7 +19,7 @@ The objects (Crocoddyl's model/data split): a :class:`Simulator` is what does no
 run to run of a study -- the controller, the plant's structure, the wall, ``dt`` and the
 back-end, hence the compiled folds (:mod:`ioext_pin.sim.fold`, built once per distinct value) --
 and :meth:`Simulator.run` flies one scenario (mismatch, noise, seed, initial state, limits,
-duration) in a fresh :class:`Workspace` (the buffers of one run). Back-ends: ``"compiled"``
+duration) with the input buffers of a :class:`Workspace`. Back-ends: ``"compiled"``
 (default) and ``"pinocchio"`` (the same loop in Python with ``pinocchio.aba``, the reference).
 Every block is checked by :class:`~ioext_pin.sim.status.StatusChecker` before the next one.
 """
@@ -118,19 +118,26 @@ class _LoopKey:
 
 
 class Workspace:
-    """The buffers of one run (inputs and outputs), owned by the run.
+    """The input buffers of a run (the "data" of the model/data split): actuation noise and
+    reference perturbations, rewritten by every run. A caller flying many runs in sequence may
+    keep one and pass it to :meth:`Simulator.run` (a fresh multi-megabyte array costs a page
+    fault per page on first touch); results never share its memory.
 
     Attributes
     ----------
     noise : (steps, channels) actuation noise. delta : (steps, slots) reference perturbations.
-    xs : (steps + 1, n + n_integral + 10) rows ``[x, zeta, theta]``. recs : (steps, width) records.
     """
 
-    def __init__(self, steps: int, n_noise: int, n_slots: int, n_row: int, n_rec: int) -> None:
+    def __init__(self, steps: int = 0, n_noise: int = 6, n_slots: int = 15) -> None:
         self.noise = np.zeros((steps, n_noise))
         self.delta = np.zeros((steps, n_slots))
-        self.xs = np.empty((steps + 1, n_row))
-        self.recs = np.empty((steps, n_rec))
+
+    def reserve(self, steps: int, n_noise: int, n_slots: int) -> None:
+        """Make the buffers ``(steps, n_noise)`` and ``(steps, n_slots)`` (kept when they are)."""
+        if self.noise.shape != (steps, n_noise):
+            self.noise = np.zeros((steps, n_noise))
+        if self.delta.shape != (steps, n_slots):
+            self.delta = np.zeros((steps, n_slots))
 
 
 class Simulator:
@@ -176,9 +183,11 @@ class Simulator:
                        scenario.dt, scenario.substeps, backend or scenario.backend)
         return _simulator(key)
 
-    def run(self, scenario: Scenario, *, seed: int | None = None) -> SimResult:
+    def run(self, scenario: Scenario, *, seed: int | None = None,
+            workspace: Workspace | None = None) -> SimResult:
         """Fly ``scenario`` (its mismatch, noise, perturbations, initial state, limits and
-        duration; its dt, substeps, wall and structure must be this simulator's) once.
+        duration; its dt, substeps, wall and structure must be this simulator's) once, with the
+        input buffers of ``workspace`` (default: fresh ones).
 
         Returns
         -------
@@ -197,9 +206,13 @@ class Simulator:
         steps = scenario.steps + 1                      # samples t_0 .. t_N inclusive
         times = np.arange(steps) * self.dt
         n = params.n_state
-        work = Workspace(steps, params.n_noise, law.n_slots, n + law.n_integral + N_THETA,
-                         self.layout.width)
-        if scenario.noise:
+        work = Workspace() if workspace is None else workspace
+        work.reserve(steps, params.n_noise, law.n_slots)
+        xs = np.empty((steps + 1, n + law.n_integral + N_THETA))
+        recs = np.empty((steps, self.layout.width))
+        if not scenario.noise:
+            work.noise[:] = 0.0
+        else:
             scenario.noise_model.sample(rng, steps, self.dt, params.n_noise, out=work.noise)
             if isinstance(self.controller, QuadController):
                 # the commercial platform flies without auxiliary rotors: their noise is 0. The
@@ -207,20 +220,22 @@ class Simulator:
                 work.noise[:, :params.n_aux] = 0.0
         if scenario.ref_perturbation:
             scenario.perturbation.sample(rng, steps, law.n_slots, out=work.delta)
-        work.xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
+        else:
+            work.delta[:] = 0.0
+        xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
                                      np.zeros(law.n_integral), params.theta])
         check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
                               self.layout, self.controller.model.problem.output_names, n)
         if self.backend == "compiled":
             folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
                           self.layout.width)
-            folds.run(work.xs, work.recs, times, work.noise, work.delta, check)
+            folds.run(xs, recs, times, work.noise, work.delta, check)
         else:
-            self._run_pinocchio(platform, params, work, times, check)
+            self._run_pinocchio(platform, params, work, xs, recs, times, check)
         m = steps if check.bad is None else check.bad
-        rec = work.recs[:m]
+        rec = recs[:m]
         sl = self.layout.slices
-        return SimResult(t=times[:m], x=work.xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
+        return SimResult(t=times[:m], x=xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
                          u=rec[:, sl["u"]], contact_force=rec[:, sl["contact_force"]],
                          tip_position=rec[:, sl["tip_position"]],
                          aux_thrust=rec[:, sl["aux_thrust"]],
@@ -245,12 +260,12 @@ class Simulator:
         return config
 
     def _run_pinocchio(self, platform: Platform, params: PlantParameters, work: Workspace,
-                       times: np.ndarray, check: StatusChecker) -> None:
+                       xs: np.ndarray, recs: np.ndarray, times: np.ndarray,
+                       check: StatusChecker) -> None:
         """The reference loop: the compiled controller, then RK4 on :class:`PinocchioPlant`."""
         plant = PinocchioPlant(platform, params, self.wall)
         law, sl = self.law, self.layout.slices
         n, nz = params.n_state, law.n_integral
-        xs, recs = work.xs, work.recs
         x = xs[0, :n].copy()
         z = xs[0, n:n + nz].copy()
         theta = xs[0, n + nz:]

@@ -1,0 +1,161 @@
+"""Presentation of simulation studies: the paper's figures (PNG) and one-screen summaries.
+
+:func:`plot_robustness` (the Scenario 1 figure), :func:`plot_comparison` (runs side by side,
+contact phase shaded), :func:`shade_phase`, :func:`robustness_lines` and :func:`contact_lines`
+(text). Data and statistics live in :mod:`ioext_pin.sim.studies` and
+:mod:`ioext_pin.sim.statistics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ioext_pin.sim.result import SimResult
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.studies import RobustnessStudy
+
+__all__ = ["plot_robustness", "plot_comparison", "shade_phase", "robustness_lines",
+           "contact_lines"]
+
+
+_LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m/s)",
+           "psi": r"$e_\psi$ (rad)", "phi": r"$e_\phi$ (rad)", "theta": r"$e_\theta$ (rad)"}
+
+
+def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
+    """The paper's Scenario 1 figure, one PNG per uncertainty (mean +- one std over runs;
+    blue solid with integral action, black dashed without)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for case, title in (("mass", "Mass uncertainty"), ("inertia", "Inertia uncertainty")):
+        fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+        for integral, color, style in ((True, "tab:blue", "-"), (False, "k", "--")):
+            agg = study.cases[f"{case}/{'integral' if integral else 'no integral'}"]
+            for i, name in enumerate(study.output_names[:6]):
+                ax = axes[i % 3, i // 3]
+                m, s = agg["mean"][:, i], agg["std"][:, i]
+                ax.plot(agg["t"], m, style, color=color, lw=1.2,
+                        label="with integral" if integral else "without integral")
+                ax.fill_between(agg["t"], m - s, m + s, color=color, alpha=0.2, lw=0)
+                ax.set_ylabel(_LABELS.get(name, name))
+        for ax in axes[-1]:
+            ax.set_xlabel("t (s)")
+        axes[0, 0].legend(loc="upper right", fontsize=8)
+        bound = study.bounds[case]
+        fig.suptitle(f"Scenario 1, {title.lower()} "
+                     f"({'|dm|' if case == 'mass' else '||dJ||'} <= {bound:g}, "
+                     f"{study.runs} runs, seed {study.seed})")
+        fig.tight_layout()
+        path = out / f"scenario1_{case}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
+                    force: float | None = None) -> Path:
+    """Contact force, velocity, attitude and auxiliary forces of several runs over time, each
+    run's contact phase shaded; ``force`` draws the force set-point (and its +-10 % band)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, len(results), figsize=(6 * len(results), 10), sharex=True,
+                             squeeze=False)
+    for col, r in enumerate(results):
+        ax = axes[:, col]
+        ax[0].plot(r.t, r.contact_normal_force, "k", lw=0.8)
+        if force is not None:
+            ax[0].axhline(force, color="tab:red", lw=0.8)
+            ax[0].axhspan(0.9 * force, 1.1 * force, color="tab:red", alpha=0.15)
+        ax[0].set_ylabel("|contact force| (N)")
+        for name in ("vx", "vy", "vz"):
+            i = r.output_names.index(name)
+            line, = ax[1].plot(r.t, r.y[:, i], lw=0.9, label=name)
+            ax[1].plot(r.t, r.yd[:, i], "--", color=line.get_color(), lw=0.7)
+        ax[1].set_ylabel("velocity (m/s)")
+        ax[1].legend(fontsize=8, loc="best")
+        for i, name in ((6, "roll"), (7, "pitch"), (8, "yaw")):
+            ax[2].plot(r.t, np.degrees(r.x[:, i]), lw=0.9, label=name)
+        ax[2].set_ylabel("attitude (deg)")
+        ax[2].legend(fontsize=8, loc="best")
+        for j in range(r.aux_thrust.shape[1]):
+            ax[3].plot(r.t, r.aux_thrust[:, j], lw=0.9, label=r.state_names[14 + j])
+        ax[3].set_ylabel("auxiliary thrust (N)")
+        ax[3].set_xlabel("t (s)")
+        ax[3].legend(fontsize=8, loc="best")
+        ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
+        for a in ax:
+            shade_phase(a, r.t, r.in_contact)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblue") -> None:
+    """Shade the time intervals where ``mask`` is true on a matplotlib axis."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.4, lw=0)
+
+
+def robustness_lines(report: dict[str, Any]) -> list[str]:
+    """One-screen summary of :func:`robustness_report`."""
+    b = report["bounds"]
+    lines = [f"Scenario 1 robustness: {report['runs']} runs per case, seed {report['seed']}, "
+             f"|dm| <= {b['mass']:g}, ||dJ|| <= {b['inertia']:g} (Quad-IO, noise and "
+             f"perturbations as in the scenario)",
+             f"{'case':<20} " + " ".join(f"{n:>17}" for n in next(iter(report["table"].values())))]
+    for case, rows in report["table"].items():
+        lines.append(f"{case:<20} " + " ".join(f"{r['mean']:8.4f}+-{r['std']:<7.4f}"
+                                               for r in rows.values()))
+    lines.append("(time average of the mean |e| +- its std over the runs; m/s and rad)")
+    lines.append("statuses: " + ", ".join(
+        f"{case}: {st['completed']}/{sum(st.values())} completed"
+        for case, st in report["statuses"].items()))
+    lines.append(f"wrote {len(report['files'])} files to {Path(report['files'][0]).parent}")
+    return lines
+
+
+def contact_lines(summary: dict[str, Any]) -> list[str]:
+    """One-screen summary of :func:`contact_study`."""
+    lines = [f"Scenario 2 (seed {summary['seed']}): straight line into the wall"]
+    for row in summary["wall"]:
+        touched = row["t_first_contact"]
+        contact = "no contact" if touched is None else f"first contact {touched:.3f} s"
+        lines.append(f"  {row['controller']:<8} {contact}, peak "
+                     f"{row['peak_contact_force']:.1f} N, max |roll| "
+                     f"{row['max_abs_roll_deg']:.1f} deg, max |yaw| "
+                     f"{row['max_abs_yaw_deg']:.1f} deg: {row['status']}")
+    for m in summary.get("force_task", []):
+        if m["t_first_contact"] is None:
+            detail = "never touched the wall"
+        elif m["mean_force"] is None:
+            detail = (f"touched at {m['t_first_contact']:.2f} s, ended before the hold window "
+                      f"(3 s after contact)")
+        else:
+            w0, w1 = m["hold_window_s"]
+            detail = (f"F_n mean {m['mean_force']:.3f} N in [{m['min_force']:.3f}, "
+                      f"{m['max_force']:.3f}] over t = {w0:.1f}..{w1:.1f} s (worst "
+                      f"{100 * m['worst_relative_error']:.1f} %), settled "
+                      f"{m['settling_time']:.2f} s after contact")
+        lines.append(f"  force task {m['controller']:<8} held={m['held']}: {detail}; max |roll| "
+                     f"{m['max_roll_deg']:.2f}, |pitch| {m['max_pitch_deg']:.2f} deg; "
+                     f"{m['status']}")
+    lines.append(f"wrote {len(summary['files'])} files to {Path(summary['files'][0]).parent}")
+    return lines
