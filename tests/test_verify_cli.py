@@ -85,3 +85,21 @@ def test_analysis_script_short_run(tmp_path):
     assert script["main"](["--quick", "--out", str(tmp_path)]) == 0
     for name in ("poles.csv", "steady_state.csv", "zeros.csv", "verify.json", *FIGURES):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_unstable_loop_is_a_verdict_with_its_report(tmp_path, capsys):
+    """The bundled model on a plant with tilted, offset auxiliary rotors: the Quad-IO loops are
+    unstable; verify still writes every file, exits 1 and says which loop failed which test."""
+    from _platforms import tilted_platform
+
+    plant = tilted_platform(tmp_path)
+    out = tmp_path / "v"
+    code = main(["verify", "--plant", str(plant), "--quick", "--out", str(out)])
+    verdict = capsys.readouterr().out.strip().splitlines()[-2]
+    assert code == 1
+    assert verdict.startswith("verdict: FAILED: loop quad-io is unstable at the nominal")
+    report = json.loads((out / "verify.json").read_text())
+    assert not report["stable"] and not report["loops"]["quad-io"]["stable"]
+    assert "skipped" in report["loops"]["quad-io"]["robustness"]
+    for name in report["files"]:
+        assert (out / name).stat().st_size > 0
