@@ -30,7 +30,7 @@ from ioext_pin.platforms.rigid_body import rotation_rpy
 from ioext_pin.sim.contact import Wall
 
 __all__ = ["Reference", "ReferenceContext", "LissajousReference", "LineReference",
-           "ForceReference", "REFERENCE_KINDS", "VELOCITY_OUTPUTS"]
+           "ForceReference", "ForceLaw", "REFERENCE_KINDS", "VELOCITY_OUTPUTS"]
 
 #: The outputs a reference kind sets (world velocity components).
 VELOCITY_OUTPUTS = ("vx", "vy", "vz")
@@ -142,7 +142,54 @@ class LineReference(Reference):
 
 
 @dataclass(frozen=True)
-class ForceReference(LineReference):
+class ForceLaw:
+    """The force law's constants (:class:`ForceReference`; a ``[force_task]`` table sets them
+    too): ``force`` F_des (N), ``approach_speed`` v_max (m/s, > 0), ``approach_gain`` k_a (1/s,
+    > 0), ``contact_speed`` v_touch (m/s, in [0, v_max)), ``force_gain`` k_i (1/s, > 0),
+    ``ramp_factor`` (> 0), ``thrust_factor`` (in (0, 1): the loop ``s^3 + L2 s^2 + L1 s + L1
+    k_T`` is Hurwitz), ``contact_damping`` D (N s/m, >= 0)."""
+
+    #: the keys, and the table named in error messages
+    LAW_KEYS: ClassVar[tuple[str, ...]] = ("force", "approach_speed", "approach_gain",
+                                           "contact_speed", "force_gain", "ramp_factor",
+                                           "thrust_factor", "contact_damping")
+    TABLE: ClassVar[str] = "reference"
+
+    force: float = 5.0
+    approach_speed: float = 1.0
+    approach_gain: float = 1.0
+    contact_speed: float = 0.05
+    force_gain: float = 1.0
+    ramp_factor: float = 4.0
+    thrust_factor: float = 0.25
+    contact_damping: float = 20.0
+
+    def check_law(self) -> None:
+        """:class:`ConfigError` naming the first constant out of its range."""
+        where = self.TABLE
+        for key in self.LAW_KEYS:
+            if not math.isfinite(getattr(self, key)):
+                raise ConfigError(f"{where}.{key} must be finite, got {getattr(self, key)!r}")
+        checks = (("approach_speed", self.approach_speed > 0.0, "> 0 m/s"),
+                  ("approach_gain", self.approach_gain > 0.0, "> 0 1/s"),
+                  ("contact_speed", 0.0 <= self.contact_speed < self.approach_speed,
+                   f"in [0, approach_speed = {self.approach_speed:g}) m/s"),
+                  ("force_gain", self.force_gain > 0.0, "> 0 1/s"),
+                  ("ramp_factor", self.ramp_factor > 0.0, "> 0"),
+                  ("thrust_factor", 0.0 < self.thrust_factor < 1.0,
+                   "in (0, 1) (thrust-integral loop Hurwitz)"),
+                  ("contact_damping", self.contact_damping >= 0.0, ">= 0 N s/m"))
+        for key, ok, wanted in checks:
+            if not ok:
+                raise ConfigError(f"{where}.{key} must be {wanted}, got {getattr(self, key)!r}")
+
+    def law_values(self) -> dict[str, float]:
+        """The force law's constants by key."""
+        return {key: getattr(self, key) for key in self.LAW_KEYS}
+
+
+@dataclass(frozen=True)
+class ForceReference(LineReference, ForceLaw):
     """The force task along the wall normal ``n`` (needs a ``[wall]``; the tangential components
     of ``velocity`` are kept). With ``d`` the tool tip's distance to the wall, ``F_n = -n . F_c``
     the measured normal force, ``m`` the model mass and ``c = [F_n > 0]`` the contact flag:
@@ -157,48 +204,16 @@ class ForceReference(LineReference):
       (jerk and snap slots from the measured acceleration ``a_n - F_n / m`` and the model jerk);
       the normal velocity slot is the measured one.
 
-    States ``[zeta_F, F_cmd, F_cmd', F_cmd'', zeta_T]``. Keys: ``force`` F_des (N),
-    ``approach_speed`` v_max (m/s, > 0), ``approach_gain`` k_a (1/s, > 0), ``contact_speed``
-    v_touch (m/s, in [0, v_max)), ``force_gain`` k_i (1/s, > 0), ``ramp_factor`` (> 0),
-    ``thrust_factor`` (in (0, 1): the loop ``s^3 + L2 s^2 + L1 s + L1 k_T`` is Hurwitz),
-    ``contact_damping`` D (N s/m, >= 0).
+    States ``[zeta_F, F_cmd, F_cmd', F_cmd'', zeta_T]``; constants: :class:`ForceLaw`.
     """
 
     kind: ClassVar[str] = "force"
     n_states: ClassVar[int] = 5
     needs_wall: ClassVar[bool] = True
 
-    force: float = 5.0
-    approach_speed: float = 1.0
-    approach_gain: float = 1.0
-    contact_speed: float = 0.05
-    force_gain: float = 1.0
-    ramp_factor: float = 4.0
-    thrust_factor: float = 0.25
-    contact_damping: float = 20.0
-
-    #: the force law's constants (the keys a ``[force_task]`` table may set)
-    LAW_KEYS: ClassVar[tuple[str, ...]] = ("force", "approach_speed", "approach_gain",
-                                           "contact_speed", "force_gain", "ramp_factor",
-                                           "thrust_factor", "contact_damping")
-
     def __post_init__(self) -> None:
         super().__post_init__()
-        for key in self.LAW_KEYS:
-            if not math.isfinite(getattr(self, key)):
-                raise ConfigError(f"reference.{key} must be finite, got {getattr(self, key)!r}")
-        checks = (("approach_speed", self.approach_speed > 0.0, "> 0 m/s"),
-                  ("approach_gain", self.approach_gain > 0.0, "> 0 1/s"),
-                  ("contact_speed", 0.0 <= self.contact_speed < self.approach_speed,
-                   f"in [0, approach_speed = {self.approach_speed:g}) m/s"),
-                  ("force_gain", self.force_gain > 0.0, "> 0 1/s"),
-                  ("ramp_factor", self.ramp_factor > 0.0, "> 0"),
-                  ("thrust_factor", 0.0 < self.thrust_factor < 1.0,
-                   "in (0, 1) (thrust-integral loop Hurwitz)"),
-                  ("contact_damping", self.contact_damping >= 0.0, ">= 0 N s/m"))
-        for key, ok, wanted in checks:
-            if not ok:
-                raise ConfigError(f"reference.{key} must be {wanted}, got {getattr(self, key)!r}")
+        self.check_law()
 
     def velocity_slots(self, ctx: ReferenceContext) -> tuple[list[list[ca.SX]], ca.SX]:
         if ctx.wall is None:
@@ -244,7 +259,3 @@ class ForceReference(LineReference):
         states_dot = ca.vertcat(contact * (command - pushing), command_rate, command_acc,
                                 command_jerk, contact * (push - model_acc))
         return slots, states_dot
-
-    def law_values(self) -> dict[str, float]:
-        """The force law's constants by key."""
-        return {key: getattr(self, key) for key in self.LAW_KEYS}

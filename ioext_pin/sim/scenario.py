@@ -49,7 +49,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, Platform, bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
-from ioext_pin.sim.reference import REFERENCE_KINDS, ForceReference, Reference
+from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
@@ -147,37 +147,27 @@ class Gains:
 
 
 @dataclass(frozen=True)
-class ForceTask(Gains):
+class ForceTask(Gains, ForceLaw):
     """The ``[force_task]`` table: the force task's outer-loop gains (used in place of
     ``[gains]`` by :func:`ioext_pin.sim.studies.force_task_scenario`, with integral action on
-    all outputs) and the force law's constants (:class:`~ioext_pin.sim.reference.ForceReference`,
+    all outputs) and the force law's constants (:class:`~ioext_pin.sim.reference.ForceLaw`,
     also the defaults of a ``[reference]`` of kind ``"force"``). Default gains: ``(s + 6)^3`` for
     the velocities (thrust loop ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the
     pushing force ``~ m g tau / (J L_1)`` is 5x smaller than with the paper's ``L_1 = 20``) and
     ``(s + 10)^2`` for the angles (attitude stiffness ``J L_0 = 2.07`` N m/rad: tilt under the
     0.028 N m torque noise ~0.1 deg)."""
 
+    TABLE: ClassVar[str] = "force_task"
+
     velocity: tuple[float, float, float] = (216.0, 108.0, 18.0)
     attitude: tuple[float, float] = (100.0, 20.0)
-    force: float = 5.0
-    approach_speed: float = 1.0
-    approach_gain: float = 1.0
-    contact_speed: float = 0.05
-    force_gain: float = 1.0
-    ramp_factor: float = 4.0
-    thrust_factor: float = 0.25
-    contact_damping: float = 20.0
 
     def __post_init__(self) -> None:
-        self.reference()                 # validates the law's constants
+        self.check_law()
 
     def gains(self) -> Gains:
         """The task's gains as a plain :class:`Gains` (the force-task run's ``gains``)."""
         return Gains(velocity=self.velocity, attitude=self.attitude, outputs=self.outputs)
-
-    def law_values(self) -> dict[str, float]:
-        """The force law's constants by key."""
-        return {key: getattr(self, key) for key in ForceReference.LAW_KEYS}
 
     def reference(self, velocity: tuple[float, float, float] = (0.0, 3.0, 0.0),
                   yaw: float = 0.0) -> ForceReference:
