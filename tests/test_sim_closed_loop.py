@@ -294,3 +294,35 @@ def test_force_law_constants_come_from_the_scenario() -> None:
         setup = setup.replace(reference=dataclasses.replace(ref, thrust_factor=factor))
         controller = build_controller("quad", setup)
         assert controller.thrust_gain() == pytest.approx(factor * setup.gains.velocity[-1])
+
+
+def test_package_exports_simulate_and_its_example_runs() -> None:
+    """``from ioext_pin.sim import simulate`` is the function (no module shadows it), listed by
+    ``dir``; the docstring example of :func:`simulate` runs as a doctest."""
+    import doctest
+
+    import ioext_pin.sim
+    import ioext_pin.sim.simulation as simulation
+
+    assert ioext_pin.sim.simulate is simulation.simulate and callable(ioext_pin.sim.simulate)
+    assert {"simulate", "Simulator", "Workspace", "QuadIOController"} <= set(dir(ioext_pin.sim))
+    finder = doctest.DocTestFinder()
+    (test,) = [t for t in finder.find(simulation.simulate, "simulate") if t.examples]
+    result = doctest.DocTestRunner().run(test, out=lambda text: None)
+    assert result.failed == 0 and result.attempted == 3
+
+
+def test_equal_controllers_share_one_compiled_fold() -> None:
+    """Controllers are values: two builds from equal scenarios are equal, hash alike and get the
+    same compiled fold; a different reference is a different controller."""
+    from ioext_pin.sim.fold import compiled_fold
+    from ioext_pin.sim.plant import PlantParameters
+    from ioext_pin.sim.simulation import build_controller
+
+    a = build_controller("quad-io", load_scenario("scenario1", ["mass_mismatch=0.1"]))
+    b = build_controller("quad-io", load_scenario("scenario1", ["seed=7"]))
+    assert a == b and hash(a) == hash(b) and a is not b
+    key = PlantParameters.from_platform(load_scenario("scenario1").plant_platform()).key
+    assert compiled_fold(a, key, None, 0.001, 1, 50) is compiled_fold(b, key, None, 0.001, 1, 50)
+    c = build_controller("quad-io", load_scenario("scenario1", ["reference.amplitude=2"]))
+    assert c != a

@@ -31,9 +31,12 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import positive_int, non_negative_int
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.scenario import Scenario
 
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
@@ -71,7 +74,7 @@ def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -
     return " ".join("       -" if e[key] is None else f"{e[key]:8.4f}" for e in errors.values())
 
 
-def _summary_lines(scenario: Any, runs: list[dict[str, Any]], mc: int | None,
+def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | None,
                    files: list[Path]) -> list[str]:
     plant = ("" if scenario.plant_path == scenario.platform_path
              else f", plant {Path(scenario.plant_path).name}")
@@ -122,7 +125,7 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             f"of the run" for (c, name), a in worst.items()]
 
 
-def _study(scenario: Any, args: argparse.Namespace, seed: int) -> dict[str, Any]:
+def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str, Any]:
     from ioext_pin.sim import presentation, studies
 
     out = Path(args.out) if args.out else Path(f"{scenario.name}_study")

@@ -50,7 +50,7 @@ def _fmt(pairs: list[list[float]]) -> str:
     return ", ".join(f"{re:.4g}{im:+.4g}j" if abs(im) > 1e-12 else f"{re:.4g}" for re, im in pairs)
 
 
-def summary(report: dict[str, Any]) -> str:
+def summary_text(report: dict[str, Any]) -> str:
     """Human-readable summary of a verification report."""
     lines = [f"model platform: {report['platform']}", f"true plant    : {report['plant']}"]
     for label, loop in report["loops"].items():
@@ -137,6 +137,6 @@ def run(args: argparse.Namespace) -> int:
     np.savez(out / "verify.npz", **npz)
     text = json.dumps(report, indent=2, allow_nan=False)
     (out / "verify.json").write_text(text)
-    print(text if args.json else summary(report) + f"\nfiles in {out}/: "
+    print(text if args.json else summary_text(report) + f"\nfiles in {out}/: "
           + ", ".join(report["files"]))
     return 0 if report["passed"] else EXIT_FAILED

@@ -31,7 +31,7 @@ from ioext_pin.linear import modes as M
 from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.linear.zeros import tip_zeros
-from ioext_pin.platforms.model import bundled_platform, load_platform
+from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.sim.scenario import Scenario, load_scenario
 from ioext_pin.engine.tracking import characteristic_polynomial
 
@@ -89,7 +89,7 @@ def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray, 
     return run.t[idx], run.x[idx], run.status
 
 
-def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Any,
+def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Platform,
                  progress: Callable[[str], None], quick: bool
                  ) -> tuple[dict[str, Any], dict[str, Any]]:
     base = scenario.replace(integral=integral)
@@ -283,7 +283,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     return report, arrays
 
 
-def _tool_platform(model: Any, plant: Any) -> tuple[Any, str]:
+def _tool_platform(model: Platform, plant: Platform) -> tuple[Platform, str]:
     """The model platform with the tool tip of the tip-velocity task: the model's tool, else
     the plant's, else the bundled tool's tip ([0, 0.5, 0] m) as an example task."""
     if model.tip is not None:

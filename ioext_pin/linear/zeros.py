@@ -32,6 +32,7 @@ import control
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.rigid_body import rotation_rpy
 
@@ -40,13 +41,13 @@ __all__ = ["TipZeros", "tip_velocity_system", "tip_zeros", "POSITION_STATES"]
 POSITION_STATES = ("px", "py", "pz")
 
 
-def _hover(problem: Any, weight: float) -> np.ndarray:
+def _hover(problem: IOExtProblem, weight: float) -> np.ndarray:
     x = np.zeros(problem.n)
     x[problem.state_names.index("f3")] = weight
     return x
 
 
-def tip_velocity_system(problem: Any, platform: Platform, kind: str, *,
+def tip_velocity_system(problem: IOExtProblem, platform: Platform, kind: str, *,
                         raw_inputs: bool = False) -> control.StateSpace:
     """Hover linearization from the platform's inputs to ``[v_tip, attitude outputs]``.
 
@@ -134,7 +135,7 @@ class TipZeros:
                 "minimum_phase": bool(self.nonminimum_phase.size == 0)}
 
 
-def tip_zeros(problem: Any, platform: Platform, kind: str) -> TipZeros:
+def tip_zeros(problem: IOExtProblem, platform: Platform, kind: str) -> TipZeros:
     """Transmission zeros (``control.zeros``) of the tip-velocity task of ``kind``."""
     system = tip_velocity_system(problem, platform, kind)
     s0 = 0.37 + 1.3j                      # normal rank: a degenerate system has every s as zero

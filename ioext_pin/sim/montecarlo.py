@@ -5,7 +5,7 @@ worker to a :class:`RunDigest` (status, summary statistics and the decimated abs
 errors), so that only small arrays travel back. Executors:
 
 - :class:`LocalExecutor` (default): a pool of local worker processes (``fork`` where available,
-  so the compiled simulation kernels built by the parent are inherited, not rebuilt); ``workers=1``
+  so the compiled simulation folds built by the parent are inherited, not rebuilt); ``workers=1``
   runs in-process.
 - :class:`DaskExecutor`: a ``distributed.Client`` connected to a scheduler address
   (``tcp://host:port``) or given directly (e.g. a ``LocalCluster``'s client); needs the ``dask``
