@@ -26,6 +26,7 @@ Every block is checked by :class:`~ioext_pin.sim.status.StatusChecker` before th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -42,7 +43,7 @@ from ioext_pin.sim.fold import CHUNK, Folds
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import N_THETA, PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
-from ioext_pin.sim.scenario import BACKENDS, Scenario
+from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
 
 __all__ = ["simulate", "run_scenario", "Simulator", "Workspace", "build_controller",
@@ -86,12 +87,24 @@ def _tool_tip(scenario: Scenario, model: Model) -> tuple[tuple[float, float, flo
     return tuple(float(v) for v in model.about_com(tip)), source
 
 
+@lru_cache(maxsize=16)
+def _model(path: str) -> Model:
+    """The model of a platform file (platforms are immutable: one per file and process)."""
+    return Model.from_platform(cached_platform(path))
+
+
+@lru_cache(maxsize=16)
+def _plant(path: str, saturation: bool) -> PlantParameters:
+    """The parameters of a plant platform file without mismatch."""
+    return PlantParameters.from_platform(cached_platform(path), saturation=saturation)
+
+
 def build_controller(name: str, scenario: Scenario) -> Controller:
     """The controller ``name`` (``"quad"`` or ``"quad-io"``) of ``scenario``, built from its
     model platform (:class:`~ioext_pin.sim.model.Model`)."""
     if name not in CONTROLLERS:
         raise ConfigError(f"controller must be quad or quad-io, got {name!r}")
-    model = Model.from_platform(scenario.model_platform())
+    model = _model(str(scenario.platform_path))
     problem = model.problem
     tip, _ = _tool_tip(scenario, model)
     wall = scenario.wall if scenario.reference.needs_wall else None
@@ -177,8 +190,7 @@ class Simulator:
     def for_scenario(cls, scenario: Scenario, controller: str,
                      backend: str | None = None) -> Simulator:
         """The simulator of ``scenario`` for ``controller`` (built once per distinct value)."""
-        params = PlantParameters.from_platform(scenario.plant_platform(),
-                                               saturation=scenario.saturation)
+        params = _plant(str(scenario.plant_path), scenario.saturation)
         key = _LoopKey(build_controller(controller, scenario), params.key, scenario.wall,
                        scenario.dt, scenario.substeps, backend or scenario.backend)
         return _simulator(key)
@@ -199,9 +211,11 @@ class Simulator:
         seed = scenario.seed if seed is None else int(seed)
         rng = np.random.default_rng(seed)
         platform, delta_J = true_platform(scenario, rng)
-        params = PlantParameters.from_platform(platform, saturation=scenario.saturation)
-        if params.key != self.plant.key:
+        if _plant(str(scenario.plant_path), scenario.saturation).key != self.plant.key:
             raise ConfigError("the scenario's plant differs from the simulator's")
+        # the mismatch changes mass and inertia only (the compiled inputs)
+        params = dataclasses.replace(self.plant, mass=float(platform.mass),
+                                     inertia=np.array(platform.inertia))
         law, names = self.law, self.controller.model.problem.state_names
         steps = scenario.steps + 1                      # samples t_0 .. t_N inclusive
         times = np.arange(steps) * self.dt
