@@ -91,6 +91,10 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
         for r in runs:
             lines.append(f"{r['controller']:<10} {r['t_end']:7.2f} {r['peak_contact_force']:8.2f}"
                          f"            {_fmt_errors(r['errors'])}   {r['status']}")
+        for r in runs:
+            lines.append(f"{r['controller']:<10} peak thrust (N, % outside range): " + ", ".join(
+                f"{a['name']} {a['peak_thrust']:.2f} ({100 * a['fraction_outside']:.0f} %)"
+                for a in r["actuators"]))
     else:
         lines.append(f"{'controller':<10} {'runs':>5} {'done':>5}  mean of mean |e|: {cols}")
         for c in dict.fromkeys(r["controller"] for r in runs):

@@ -7,11 +7,12 @@ attitude outputs the platform can still control:
 - ``"quad"`` (commercial platform alone): inputs its exposed commands ``u1`` (snap and yaw
   acceleration references, i.e. the internal controller with the reference assignment),
   state ``x1 = [z, f3, df3]``, outputs ``[v_tip, psi]`` (4 x 4);
-- ``"quad-io"``: inputs ``u = [u1, u2]``, the compact state ``x`` (18), outputs
-  ``[v_tip, psi, phi, theta]`` (6 x 6).
+- ``"quad-io"``: inputs ``u = [u1, u2]``, the compact state ``x`` (n), outputs
+  ``[v_tip, psi, auxiliary outputs]`` (``[v_tip, psi, phi, theta]``, 6 x 6, for the paper's
+  platform).
 
-The model is the nominal compact system of the tool platform (:func:`ioext_pin.platforms.quadrotor.
-build_problem`), linearized at the trimmed hover (``f3`` = weight, everything else 0). The
+The model is the nominal compact system of the model platform (:func:`ioext_pin.platforms.quadrotor.
+build_problem`) with the task's tool tip, linearized at the trimmed hover (``f3`` = weight, everything else 0). The
 positions are dropped: no output or state derivative depends on them, so they are pure
 integrators the outputs never see (they would only add invariant zeros at 0). Static state
 feedback and invertible input maps leave zeros unchanged, so the internal controller's gains do
@@ -70,8 +71,10 @@ def tip_velocity_system(problem: IOExtProblem, platform: Platform, kind: str, *,
     v = x[[names.index(s) for s in ("vx", "vy", "vz")]]
     omega = x[[names.index(s) for s in ("wx", "wy", "wz")]]
     v_tip = v + ca.mtimes(rotation_rpy(rpy), ca.cross(omega, ca.DM(platform.tip)))
-    attitude = ("psi",) if kind == "quad" else ("psi", "phi", "theta")
-    y = ca.vertcat(v_tip, x[[names.index(s) for s in attitude]])
+    # the outputs the platform still controls: yaw, and for Quad-IO its auxiliary outputs
+    attitude = ("psi",) + (() if kind == "quad" else tuple(problem.output_names[problem.p1:]))
+    h = problem.h_fn(x)
+    y = ca.vertcat(v_tip, *[h[problem.output_names.index(s)] for s in attitude])
     if raw_inputs:
         v1, u2 = ca.SX.sym("v1", system.p1), ca.SX.sym("u2", system.p2)
         inputs = ca.vertcat(v1, u2) if kind == "quad-io" else v1

@@ -221,17 +221,23 @@ class SimResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
-        """Read a run file written by :meth:`save`."""
+        """Read a run file written by :meth:`save` (files without the rotor records, written
+        before they existed, load with zero rotor columns)."""
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:
-                fields = {name: np.array(data[name]) for name in _ARRAYS}
+                fields = {name: np.array(data[name]) for name in _ARRAYS if name in data}
+                if "rotor_thrust" not in data:        # run files written before rotor records
+                    fields["rotor_thrust"] = np.zeros((len(fields["t"]), 0))
+                rotors = ("rotor_names", "rotor_limits")
+                names, limits = ((data["rotor_names"], data["rotor_limits"])
+                                 if all(k in data for k in rotors) else ([], np.zeros((0, 2))))
                 return cls(**fields, status=str(data["status"]),
                            config=json.loads(str(data["config"])),
                            state_names=tuple(str(s) for s in data["state_names"]),
                            output_names=tuple(str(s) for s in data["output_names"]),
-                           rotor_names=tuple(str(s) for s in data["rotor_names"]),
-                           rotor_limits=np.array(data["rotor_limits"]))
+                           rotor_names=tuple(str(s) for s in names),
+                           rotor_limits=np.array(limits, dtype=float).reshape(-1, 2))
         except (OSError, KeyError, ValueError) as exc:
             raise SimulationError(f"{path}: not a run file ({exc})") from None
 

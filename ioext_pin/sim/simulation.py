@@ -296,32 +296,33 @@ class Simulator:
         for i, arr in enumerate(outs):
             buf.set_res(i, memoryview(arr))
         v1, u2, u, y, yd, zdot = outs
-        for k in range(len(times)):
-            noise = work.noise[k]
-            fc = plant.contact_force(x)
-            x_in[:], t_in[0], z_in[:], d_in[:], fc_in[:] = x, times[k], z, work.delta[k], fc
-            trigger()
-            _, aux, thrust = plant.actuation(x, np.zeros(4), noise)
-            rec = recs[k]
-            rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = y, yd, u
-            rec[sl["contact_force"]], rec[sl["tip_position"]] = fc, plant.tip_motion(x)[0]
-            rec[sl["aux_thrust"]], rec[sl["rotor_thrust"]] = aux, thrust
-            for _ in range(self.substeps):
-                k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held: the buffer is not re-run)
-                k2 = plant.rhs(x + 0.5 * h * k1, v1, u2, noise)
-                k3 = plant.rhs(x + 0.5 * h * k2, v1, u2, noise)
-                k4 = plant.rhs(x + h * k3, v1, u2, noise)
-                x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            z = z + self.dt * zdot
-            xs[k + 1] = np.concatenate([x, z, theta])
-            finite = math.isfinite(x.sum())
-            if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
-                if check(xs[start:k + 1], recs[start:k + 1], start):
-                    break
-                if not finite:
-                    check.mark(k + 1, "diverged", "non-finite state")
-                    break
-                start = k + 1
+        with np.errstate(over="ignore", invalid="ignore"):   # a diverging run is caught
+            for k in range(len(times)):
+                noise = work.noise[k]
+                fc = plant.contact_force(x)
+                x_in[:], t_in[0], z_in[:], d_in[:], fc_in[:] = x, times[k], z, work.delta[k], fc
+                trigger()
+                _, aux, thrust = plant.actuation(x, np.zeros(4), noise)
+                rec = recs[k]
+                rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = y, yd, u
+                rec[sl["contact_force"]], rec[sl["tip_position"]] = fc, plant.tip_motion(x)[0]
+                rec[sl["aux_thrust"]], rec[sl["rotor_thrust"]] = aux, thrust
+                for _ in range(self.substeps):
+                    k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held: the buffer is not re-run)
+                    k2 = plant.rhs(x + 0.5 * h * k1, v1, u2, noise)
+                    k3 = plant.rhs(x + 0.5 * h * k2, v1, u2, noise)
+                    k4 = plant.rhs(x + h * k3, v1, u2, noise)
+                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                z = z + self.dt * zdot
+                xs[k + 1] = np.concatenate([x, z, theta])
+                finite = math.isfinite(x.sum())
+                if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
+                    if check(xs[start:k + 1], recs[start:k + 1], start):
+                        break
+                    if not finite:
+                        check.mark(k + 1, "diverged", "non-finite state")
+                        break
+                    start = k + 1
 
 
 @lru_cache(maxsize=16)

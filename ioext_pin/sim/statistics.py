@@ -24,7 +24,7 @@ __all__ = ["aggregate", "robustness_table", "status_counts", "force_task_metrics
 def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
     """Mean and std over runs of ``|e(t)|`` (NaN-aware: diverged runs drop out after their end).
 
-    Returns ``{"t", "mean", "std", "count"}`` with ``mean``/``std`` of shape (M, 6).
+    Returns ``{"t", "mean", "std", "count"}`` with ``mean``/``std`` of shape (M, p).
     """
     stack = np.stack([d.abs_error for d in digests])
     count = np.sum(np.isfinite(stack[..., 0]), axis=0)
