@@ -254,6 +254,13 @@ class PinocchioPlant:
         self.params = params
         self.wall = wall
         self.k = params.n_aux
+        self.actuation_matrix = params.actuation_matrix
+        self.tip_moment = pin.skew(params.tip)       # r_tip x (.)
+
+    def _command(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """``[f3 + n_f3, tau + n_tau]``: the collective thrust and torque commanded."""
+        k = self.k
+        return np.concatenate([[x[12] + n[k]], v1[1:4] + n[k + 1:k + 4]])
 
     def actuation(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -261,14 +268,22 @@ class PinocchioPlant:
         (6), the applied auxiliary thrusts (k, N) and every rotor's demanded thrust (N)."""
         p, k = self.params, self.k
         demanded_aux = x[14:14 + k] + n[:k]
-        command = np.concatenate([[x[12] + n[k]], v1[1:4] + n[k + 1:k + 4]])
-        demanded_legacy = p.mixer @ command
+        demanded_legacy = p.mixer @ self._command(x, v1, n)
         aux, legacy = demanded_aux, demanded_legacy
         if p.saturation:
             aux = np.clip(aux, p.auxiliary_limits[:, 0], p.auxiliary_limits[:, 1])
             legacy = np.clip(legacy, p.legacy_limits[:, 0], p.legacy_limits[:, 1])
         wrench = p.legacy_wrench @ legacy + p.auxiliary_wrench @ aux
         return wrench, aux, np.concatenate([demanded_legacy, demanded_aux])
+
+    def wrench(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Body wrench of the rotors about the origin (6): :meth:`actuation`'s, through
+        :attr:`PlantParameters.actuation_matrix` when no limit applies (as the compiled plant)."""
+        if self.params.saturation:
+            return self.actuation(x, v1, n)[0]
+        k = self.k
+        return (self.actuation_matrix @ self._command(x, v1, n)
+                + self.params.auxiliary_wrench @ (x[14:14 + k] + n[:k]))
 
     def tip_motion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World position (m) and velocity (m/s) of the tool tip."""
@@ -288,10 +303,11 @@ class PinocchioPlant:
         k = self.k
         rpy, omega = x[6:9], x[9:12]
         R = pin.rpy.rpyToMatrix(rpy)
-        wrench, _, _ = self.actuation(x, v1, n)
-        force_body = R.T @ self.contact_force(x)
-        wrench[:3] += force_body
-        wrench[3:] += pin.skew(self.params.tip) @ force_body
+        wrench = self.wrench(x, v1, n)
+        if self.wall is not None:
+            force_body = R.T @ self.contact_force(x)
+            wrench[:3] += force_body
+            wrench[3:] += self.tip_moment @ force_body
         q = np.concatenate([x[0:3], pin.Quaternion(R).coeffs()])
         v_local = np.concatenate([R.T @ x[3:6], omega])      # free-flyer velocity, LOCAL
         ddq = pin.aba(self.model, self.data, q, v_local, wrench)

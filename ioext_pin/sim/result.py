@@ -77,19 +77,18 @@ def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...
     """Per rotor: ``name``, range ``[thrust_min, thrust_max]`` (N), ``peak_thrust`` (largest
     ``|f|`` demanded, signed, N), ``min_thrust``/``max_thrust`` (N) and ``fraction_outside``
     (share of samples outside the range); empty runs give zeros."""
-    rows = []
-    for i, name in enumerate(names):
-        f = thrust[:, i]
-        lo, hi = float(limits[i, 0]), float(limits[i, 1])
-        if len(f):
-            peak = float(f[np.argmax(np.abs(f))])
-            outside = float(np.mean((f < lo) | (f > hi)))
-            fmin, fmax = float(f.min()), float(f.max())
-        else:
-            peak = outside = fmin = fmax = 0.0
-        rows.append({"name": name, "range": [lo, hi], "peak_thrust": peak, "min_thrust": fmin,
-                     "max_thrust": fmax, "fraction_outside": outside})
-    return rows
+    n = len(names)
+    if len(thrust):
+        f = np.ascontiguousarray(thrust)
+        peak = f[np.argmax(np.abs(f), axis=0), np.arange(n)]
+        outside = np.mean((f < limits[:, 0]) | (f > limits[:, 1]), axis=0)
+        fmin, fmax = f.min(axis=0), f.max(axis=0)
+    else:
+        peak = outside = fmin = fmax = np.zeros(n)
+    return [{"name": name, "range": [float(limits[i, 0]), float(limits[i, 1])],
+             "peak_thrust": float(peak[i]), "min_thrust": float(fmin[i]),
+             "max_thrust": float(fmax[i]), "fraction_outside": float(outside[i])}
+            for i, name in enumerate(names)]
 
 
 @dataclass(frozen=True)
