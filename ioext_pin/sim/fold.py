@@ -1,6 +1,7 @@
 """The compiled simulation back-end: one CasADi step function folded over blocks of steps.
 
-``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]`` evaluates the
+``sim_step(X, theta, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta]`` and the plant's
+mass and inertia ``theta`` (held: the same column for every step of a run) evaluates the
 controller once at ``t_k`` and integrates the plant over ``[t_k, t_k + dt]`` with classical RK4
 (``substeps`` steps of ``dt / substeps``), ``v1``, ``u2`` and the actuation noise held; the outer
 loop's integral state advances by ``dt * zeta_dot`` (forward Euler). ``mapaccum`` folds it over
@@ -56,12 +57,14 @@ def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
 
 def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
                   substeps: int) -> ca.Function:
-    """``sim_step(X, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta, theta]``: the controller
-    once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when > 1)."""
+    """``sim_step(X, theta, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta]``: the
+    controller once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when
+    > 1)."""
     plant = casadi_plant(params, wall)
     ns, nz = params.n_state, law.n_integral
-    X = ca.SX.sym("X", ns + nz + N_THETA)
-    x, z, theta = X[:ns], X[ns:ns + nz], X[ns + nz:]
+    X = ca.SX.sym("X", ns + nz)
+    theta = ca.SX.sym("theta", N_THETA)
+    x, z = X[:ns], X[ns:]
     t, n = ca.SX.sym("t"), ca.SX.sym("n", params.n_noise)
     delta = ca.SX.sym("delta", law.n_slots)
     _, fc, tip, aux, thrust = plant(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n, theta)
@@ -73,13 +76,13 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
         sub = rk4.mapaccum("rk4_substeps", substeps)
         held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
         x_next = sub(x, *held)[:, -1]
-    X_next = ca.vertcat(x_next, z + dt * zdot, theta)
+    X_next = ca.vertcat(x_next, z + dt * zdot)
     rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust)
     # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
     # common subexpressions of controller and plant merged (halves the instruction count)
     X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
-    return ca.Function("sim_step", [X, t, n, delta], [X_next, rec],
-                       ["X", "t", "n", "delta"], ["X_next", "rec"])
+    return ca.Function("sim_step", [X, theta, t, n, delta], [X_next, rec],
+                       ["X", "theta", "t", "n", "delta"], ["X_next", "rec"])
 
 
 @lru_cache(maxsize=16)
@@ -98,9 +101,10 @@ class _Fold:
     padded (held last time, zero noise and perturbation) and its extra steps discarded."""
 
     def __init__(self, fn: ca.Function, size: int, n_state: int, n_noise: int, n_slots: int,
-                 n_rec: int) -> None:
+                 n_rec: int, theta: np.ndarray) -> None:
         self.size = size
         self.buffer, self.trigger = fn.buffer()
+        self.theta = np.ascontiguousarray(np.tile(theta, (size, 1)))     # held parameters
         self.pad_in = (np.empty(size), np.zeros((size, n_noise)), np.zeros((size, n_slots)))
         self.pad_out = (np.empty((size, n_state)), np.empty((size, n_rec)))
 
@@ -116,7 +120,7 @@ class _Fold:
             t, n, d = self.pad_in
         xo, ro = (x_out, r_out) if full else self.pad_out
         buf = self.buffer
-        for i, arr in enumerate((x0, t, n, d)):
+        for i, arr in enumerate((x0, self.theta, t, n, d)):
             buf.set_arg(i, memoryview(arr))
         buf.set_res(0, memoryview(xo))
         buf.set_res(1, memoryview(ro))
@@ -133,14 +137,14 @@ class Folds:
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
                  dt: float, substeps: int, n_rec: int) -> None:
         law = controller.law()
-        width = params.n_state + law.n_integral + N_THETA
+        width = params.n_state + law.n_integral
         self.folds = {size: _Fold(compiled_fold(controller, params.key, wall, dt, substeps, size),
-                                  size, width, params.n_noise, law.n_slots, n_rec)
+                                  size, width, params.n_noise, law.n_slots, n_rec, params.theta)
                       for size in (CHUNK, TAIL)}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
             delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool]) -> None:
-        """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta, theta]``) and ``recs`` for ``len(times)``
+        """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
         steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
         ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
         by returning True."""

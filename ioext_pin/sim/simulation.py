@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -41,7 +42,7 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
 from ioext_pin.sim.fold import CHUNK, Folds
 from ioext_pin.sim.model import Model, platform_record
-from ioext_pin.sim.plant import N_THETA, PinocchioPlant, PlantParameters
+from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
@@ -155,7 +156,9 @@ class Workspace:
 
 class Simulator:
     """A closed loop ready to fly: controller, plant structure, wall, step and back-end (the
-    "model" of the model/data split; runs get their own :class:`Workspace`).
+    "model" of the model/data split), with a :class:`Workspace` of its own (the "data") that a
+    run uses when no other run holds it (a lock: one simulator may serve several threads, a run
+    that finds the workspace busy gets fresh buffers). Results never share its memory.
 
     Parameters
     ----------
@@ -181,6 +184,8 @@ class Simulator:
         self.law = controller.law()
         self.layout = RecordLayout(p=problem.p, k=plant.n_aux, r=len(plant.rotor_names))
         self.evaluator = decoupling_evaluator(controller)
+        self.workspace = Workspace()
+        self._workspace_free = threading.Lock()
         if backend == "compiled":
             Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width)  # compile
         else:
@@ -199,13 +204,19 @@ class Simulator:
             workspace: Workspace | None = None) -> SimResult:
         """Fly ``scenario`` (its mismatch, noise, perturbations, initial state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
-        input buffers of ``workspace`` (default: fresh ones).
+        input buffers of ``workspace`` (default: the simulator's own when no other run holds
+        them, else fresh ones).
 
         Returns
         -------
         SimResult with ``t`` the sample times ``0, dt, ..., T`` (s), truncated at the first bad
         sample.
         """
+        if workspace is None and self._workspace_free.acquire(blocking=False):
+            try:                                 # the simulator's own buffers, when free
+                return self.run(scenario, seed=seed, workspace=self.workspace)
+            finally:
+                self._workspace_free.release()
         if (scenario.dt, scenario.substeps) != (self.dt, self.substeps):
             raise ConfigError("the scenario's dt/substeps differ from the simulator's")
         seed = scenario.seed if seed is None else int(seed)
@@ -222,7 +233,7 @@ class Simulator:
         n = params.n_state
         work = Workspace() if workspace is None else workspace
         work.reserve(steps, params.n_noise, law.n_slots)
-        xs = np.empty((steps + 1, n + law.n_integral + N_THETA))
+        xs = np.empty((steps + 1, n + law.n_integral))
         recs = np.empty((steps, self.layout.width))
         if not scenario.noise:
             work.noise[:] = 0.0
@@ -237,7 +248,7 @@ class Simulator:
         else:
             work.delta[:] = 0.0
         xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
-                                     np.zeros(law.n_integral), params.theta])
+                                     np.zeros(law.n_integral)])
         check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
                               self.layout, self.controller.model.problem.output_names, n)
         if self.backend == "compiled":
@@ -282,7 +293,6 @@ class Simulator:
         n, nz = params.n_state, law.n_integral
         x = xs[0, :n].copy()
         z = xs[0, n:n + nz].copy()
-        theta = xs[0, n + nz:]
         h = self.dt / self.substeps
         start = 0
         # the compiled controller evaluated on NumPy memory: inputs are copied in, outputs read
@@ -314,7 +324,7 @@ class Simulator:
                     k4 = plant.rhs(x + h * k3, v1, u2, noise)
                     x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 z = z + self.dt * zdot
-                xs[k + 1] = np.concatenate([x, z, theta])
+                xs[k + 1] = np.concatenate([x, z])
                 finite = math.isfinite(x.sum())
                 if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
                     if check(xs[start:k + 1], recs[start:k + 1], start):

@@ -104,7 +104,7 @@ class StatusChecker:
                velocity_error: np.ndarray) -> bool:
         """Whole-block bounds (cheap): True guarantees that no sample breaks a limit.
 
-        ``xs`` are whole rows ``[x, zeta, theta]``: one contiguous sum for finiteness (a
+        ``xs`` are whole rows ``[x, zeta]``: one contiguous sum for finiteness (a
         non-finite ``zeta`` or ``theta`` only sends the block to the exact per-sample tests)."""
         lim = self.limits
         x = xs[:, :self.n_state]
