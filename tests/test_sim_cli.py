@@ -34,7 +34,10 @@ def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
     saved = SimResult.load(tmp_path / "scenario2_quad-io.npz")
     assert saved.config["seed"] == 4 and saved.config["wall"]["offset"] == 2.5
     assert (tmp_path / "scenario2_quad.png").stat().st_size > 10_000
-    assert json.loads((tmp_path / "summary.json").read_text())["runs"] == data["runs"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["runs"] == data["runs"]
+    assert summary["model_platform"]["file"].endswith("quad_io.toml")
+    assert summary["plant_platform"]["file"].endswith("quad_io_tool.toml")
 
 
 def test_one_screen_summary(capsys: pytest.CaptureFixture[str]) -> None:

@@ -60,6 +60,8 @@ def test_scenario1_robustness_script_short(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000
     meta = json.loads((tmp_path / "scenario1_robustness.json").read_text())
     assert meta["seed"] == 0 and len(meta["runs_detail"]["mass/integral"]) == 2
+    assert meta["model_platform"]["file"].endswith("quad_io.toml")
+    assert len(meta["plant_platform"]["urdf_sha256"]) == 64
     # mass mismatch: integral action removes the steady vz error; inertia barely matters
     assert (table["mass/integral"]["vz"]["mean_last_10s"]
             < 0.5 * table["mass/no integral"]["vz"]["mean_last_10s"])

@@ -206,8 +206,11 @@ def run(args: argparse.Namespace) -> int:
             if close is not None:
                 close()
         runs = [d.summary | {"seed": d.seed, **d.mismatch} for d in digests]
+    from ioext_pin.sim.model import platform_record
+
     payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
-               "runs": runs}
+               "model_platform": platform_record(scenario.model_platform()),
+               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs}
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(payload, indent=1))

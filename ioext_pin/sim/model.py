@@ -66,7 +66,7 @@ class Model:
     @classmethod
     def from_platform(cls, platform: Platform) -> Model:
         """The model of a loaded platform."""
-        return cls(json.dumps(platform.summary(), sort_keys=True), platform)
+        return cls(json.dumps(platform.summary(), sort_keys=True, default=str), platform)
 
     @property
     def problem(self) -> IOExtProblem:

@@ -69,6 +69,7 @@ class RobustnessStudy:
     cases: dict[str, dict[str, np.ndarray]]
     digests: dict[str, list[RunDigest]]
     bounds: dict[str, float]
+    platforms: dict[str, dict[str, str]]
 
     @property
     def output_names(self) -> tuple[str, ...]:
@@ -104,7 +105,16 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
         by_case.setdefault(d.label, []).append(d)
     return RobustnessStudy(seed=seed, runs=runs,
                            cases={k: aggregate(v) for k, v in by_case.items()},
-                           digests=by_case, bounds={"mass": mass_bound, "inertia": inertia_bound})
+                           digests=by_case, bounds={"mass": mass_bound, "inertia": inertia_bound},
+                           platforms=_platforms(scenario))
+
+
+def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
+    """The model and plant platform records (path and SHA-256 of file and URDF)."""
+    from ioext_pin.sim.model import platform_record
+
+    return {"model": platform_record(scenario.model_platform()),
+            "plant": platform_record(scenario.plant_platform())}
 
 
 def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
@@ -120,6 +130,7 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     npz = out / "scenario1_robustness.npz"
     np.savez_compressed(npz, **arrays)
     meta = {"seed": study.seed, "runs": study.runs, "bounds": study.bounds,
+            "model_platform": study.platforms["model"], "plant_platform": study.platforms["plant"],
             "table": study.table(), "statuses": study.statuses(),
             "runs_detail": {case: [{"seed": d.seed, "status": d.status, **d.mismatch}
                                    for d in ds] for case, ds in study.digests.items()}}
@@ -202,7 +213,8 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
         runs["wall"], out / "scenario2_comparison.png",
         f"Scenario 2: wall at y = {scenario.wall.offset:g} m, "
         f"v_y = {scenario.reference.velocity[1]:g} m/s (seed {seed})"))
-    summary: dict[str, Any] = {"seed": seed,
+    summary: dict[str, Any] = {"seed": seed, **{f"{k}_platform": v for k, v in
+                                                _platforms(scenario).items()},
                                "wall": [r.summary() | row for r, row in zip(runs["wall"], rows)]}
     if force_task is not None:
         metrics = []
