@@ -79,10 +79,10 @@ def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...
     (share of samples outside the range); empty runs give zeros."""
     n = len(names)
     if len(thrust):
-        f = np.ascontiguousarray(thrust)
-        peak = f[np.argmax(np.abs(f), axis=0), np.arange(n)]
-        outside = np.mean((f < limits[:, 0]) | (f > limits[:, 1]), axis=0)
-        fmin, fmax = f.min(axis=0), f.max(axis=0)
+        fmin, fmax = thrust.min(axis=0), thrust.max(axis=0)
+        peak = np.where(np.abs(fmax) >= np.abs(fmin), fmax, fmin)     # the largest |f|
+        outside = np.count_nonzero((thrust < limits[:, 0]) | (thrust > limits[:, 1]),
+                                   axis=0) / len(thrust)
     else:
         peak = outside = fmin = fmax = np.zeros(n)
     return [{"name": name, "range": [float(limits[i, 0]), float(limits[i, 1])],
