@@ -151,7 +151,8 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
         pass
 
     class Spy(fold.Folds):
-        def run(self, xs, recs, times, noise, delta, check):
+        def run(self, xs, recs, times, noise, delta, check, ready):
+            ready(len(times))
             seen.update(noise=noise.copy(), delta=delta.copy())
             raise Seen
 
@@ -171,6 +172,18 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
         delta = rng.uniform(-eps, eps, size=seen["delta"].shape)
         assert np.array_equal(seen["noise"], noise)
         assert np.array_equal(seen["delta"], delta)
+
+
+def test_background_inputs_change_nothing() -> None:
+    """The inputs finished in a helper thread while the fold runs (the speed-up) or all before
+    the run (the plain reference): bit-identical runs, for Quad and Quad-IO."""
+    scenario = load_scenario("scenario1", ["duration=5", "mass_mismatch=0.1"])
+    for controller in ("quad", "quad-io"):
+        runner = sim.Simulator.for_scenario(scenario, controller)
+        threaded = runner.run(scenario, seed=2, background=True)
+        plain = runner.run(scenario, seed=2, background=False)
+        for name in ("x", "y", "yd", "u", "aux_thrust", "rotor_thrust"):
+            assert np.array_equal(getattr(threaded, name), getattr(plain, name)), name
 
 
 def test_result_rejects_non_finite_values(tmp_path) -> None:

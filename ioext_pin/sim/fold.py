@@ -15,11 +15,17 @@ the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but ma
 which are inputs), the wall, ``dt``, ``substeps`` and the block size, and is built once per
 distinct value (:func:`compiled_fold`). :class:`Folds` binds them to a workspace's buffers.
 The record of one step is laid out by :class:`~ioext_pin.sim.result.RecordLayout`.
+
+Speed-up (:class:`InputPipeline`): the deterministic rest of a run's inputs (noise filter,
+perturbation draws) may be produced block by block in a helper thread while the compiled fold,
+which releases the GIL, runs the blocks already produced; the plain reference produces them all
+first, and the tests compare both bit for bit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 
 import casadi as ca
@@ -30,7 +36,7 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
 from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
 
-__all__ = ["compiled_fold", "step_function", "Folds", "CHUNK", "TAIL"]
+__all__ = ["compiled_fold", "step_function", "Folds", "InputPipeline", "CHUNK", "TAIL"]
 
 #: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
 CHUNK = 2000
@@ -143,18 +149,69 @@ class Folds:
                       for size in (CHUNK, TAIL)}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
-            delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool]) -> None:
+            delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
+            ready: Callable[[int], None] = lambda rows: None) -> None:
         """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
         steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
         ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
-        by returning True."""
+        by returning True; ``ready(n)`` returns once the first ``n`` rows of ``noise`` and
+        ``delta`` are final (:meth:`InputPipeline.wait`)."""
         steps = len(times)
         done = 0
         while done < steps:
             size = CHUNK if steps - done >= CHUNK else TAIL
             end = min(done + size, steps)
+            ready(end)
             self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
                                  xs[done + 1:end + 1], recs[done:end])
             if check(xs[done:end], recs[done:end], done):
                 break
             done = end
+
+
+class InputPipeline:
+    """Runs ``blocks`` (an iterator yielding how many input rows are final after each block),
+    in a helper thread when ``background`` (the speed-up) or at once here (the plain
+    reference); :meth:`wait` returns once enough rows are final, re-raising the producer's
+    exception. A helper thread pays only with a free core: the caller decides (Monte-Carlo
+    workers already keep every core busy and pass ``background=False``)."""
+
+    def __init__(self, blocks: Iterator[int], background: bool) -> None:
+        self._done = 0
+        self._error: BaseException | None = None
+        self._finished = False
+        self._cond = threading.Condition()
+        self._thread = None
+        if background:
+            self._thread = threading.Thread(target=self._work, args=(blocks,), daemon=True,
+                                            name="ioext-sim-inputs")
+            self._thread.start()
+        else:
+            self._work(blocks)
+
+    def _work(self, blocks: Iterator[int]) -> None:
+        try:
+            for done in blocks:
+                with self._cond:
+                    self._done = done
+                    self._cond.notify_all()
+        except BaseException as exc:      # handed to the waiting thread
+            self._error = exc
+        finally:
+            with self._cond:
+                self._finished = True
+                self._cond.notify_all()
+
+    def wait(self, rows: int) -> None:
+        """Return once ``rows`` rows are final."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._done >= rows or self._finished)
+        if self._error is not None:
+            raise self._error
+        if self._done < rows:
+            raise RuntimeError(f"simulation inputs stopped at row {self._done} of {rows}")
+
+    def join(self) -> None:
+        """Wait for the helper thread (if any) to end."""
+        if self._thread is not None:
+            self._thread.join()

@@ -69,9 +69,11 @@ class RunDigest:
 
 def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
     """Simulate ``spec`` and reduce it to a :class:`RunDigest` (every ``decimate``-th sample)."""
-    from ioext_pin.sim.simulation import simulate
+    from ioext_pin.sim.simulation import Simulator
 
-    result = simulate(spec.scenario, controller=spec.controller, seed=spec.seed)
+    # workers keep every core busy: the inputs are finished in this thread (background=False)
+    result = Simulator.for_scenario(spec.scenario, spec.controller).run(
+        spec.scenario, seed=spec.seed, background=False)
     steps = spec.scenario.steps + 1
     t = np.arange(steps)[::decimate] * spec.scenario.dt
     kept = result.errors[::decimate]                # only the decimated samples are reduced

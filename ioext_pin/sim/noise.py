@@ -92,15 +92,29 @@ class ActuationNoise:
         is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` by one ``lfilter``. ``out``:
         optional writable C-contiguous float64 array of that shape to fill and return.
         """
+        out = self.draw(rng, steps, channels, out)
+        self.filter_rows(out, dt, 0, steps, np.zeros((1, channels)))
+        return out
+
+    def draw(self, rng: np.random.Generator, steps: int, channels: int = 6,
+             out: np.ndarray | None = None) -> np.ndarray:
+        """The random half of :meth:`sample`: ``[0; q mu_0; ...; q mu_{steps-2}]``, to be
+        filtered in place by :meth:`filter_rows`."""
         out = _output(out, (steps, channels))
         if steps:
             out[0] = 0.0
             rng.standard_normal(out=out[1:])
             rng.standard_normal(channels)   # mu_{steps-1}: drawn, unused (keeps the stream)
             out[1:] *= self.q                # normal(0, q) is 0 + q * standard_normal
-            a, s = self.coefficients(dt)
-            out[:] = lfilter([s], [1.0, -a], out, axis=0)
         return out
+
+    def filter_rows(self, x: np.ndarray, dt: float, start: int, stop: int,
+                    state: np.ndarray) -> None:
+        """The deterministic half of :meth:`sample`: filter rows ``[start, stop)`` of
+        :meth:`draw`'s output in place, ``state`` (1, channels) carrying the filter from the rows
+        before (zeros at the start): blocks in order give the numbers of one ``lfilter``."""
+        a, s = self.coefficients(dt)
+        x[start:stop], state[:] = lfilter([s], [1.0, -a], x[start:stop], axis=0, zi=state)
 
 
 @dataclass(frozen=True)
@@ -119,10 +133,16 @@ class ReferencePerturbation:
         ``rng.uniform(-eps, eps, (steps, slots))``, drawn in place (into ``out`` when given, a
         writable C-contiguous float64 array of that shape)."""
         out = _output(out, (steps, slots))
-        rng.random(out=out)
-        out *= 2.0 * self.eps            # uniform(lo, hi) is lo + (hi - lo) * random()
-        out -= self.eps
+        self.sample_rows(rng, out, 0, steps)
         return out
+
+    def sample_rows(self, rng: np.random.Generator, out: np.ndarray, start: int,
+                    stop: int) -> None:
+        """Rows ``[start, stop)`` of :meth:`sample` (blocks in order: the same numbers)."""
+        rows = out[start:stop]
+        rng.random(out=rows)
+        rows *= 2.0 * self.eps           # uniform(lo, hi) is lo + (hi - lo) * random()
+        rows -= self.eps
 
 
 def _output(out: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:

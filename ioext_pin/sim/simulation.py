@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -40,7 +41,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
-from ioext_pin.sim.fold import CHUNK, Folds
+from ioext_pin.sim.fold import CHUNK, Folds, InputPipeline
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
@@ -201,11 +202,12 @@ class Simulator:
         return _simulator(key)
 
     def run(self, scenario: Scenario, *, seed: int | None = None,
-            workspace: Workspace | None = None) -> SimResult:
+            workspace: Workspace | None = None, background: bool = True) -> SimResult:
         """Fly ``scenario`` (its mismatch, noise, perturbations, initial state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
         input buffers of ``workspace`` (default: the simulator's own when no other run holds
-        them, else fresh ones).
+        them, else fresh ones). ``background``: finish the inputs in a helper thread while the
+        compiled fold runs (:class:`~ioext_pin.sim.fold.InputPipeline`; the same numbers).
 
         Returns
         -------
@@ -214,7 +216,8 @@ class Simulator:
         """
         if workspace is None and self._workspace_free.acquire(blocking=False):
             try:                                 # the simulator's own buffers, when free
-                return self.run(scenario, seed=seed, workspace=self.workspace)
+                return self.run(scenario, seed=seed, workspace=self.workspace,
+                                background=background)
             finally:
                 self._workspace_free.release()
         if (scenario.dt, scenario.substeps) != (self.dt, self.substeps):
@@ -235,28 +238,23 @@ class Simulator:
         work.reserve(steps, params.n_noise, law.n_slots)
         xs = np.empty((steps + 1, n + law.n_integral))
         recs = np.empty((steps, self.layout.width))
-        if not scenario.noise:
-            work.noise[:] = 0.0
-        else:
-            scenario.noise_model.sample(rng, steps, self.dt, params.n_noise, out=work.noise)
-            if isinstance(self.controller, QuadController):
-                # the commercial platform flies without auxiliary rotors: their noise is 0. The
-                # same draws are kept for the legacy channels, so Quad and Quad-IO share them.
-                work.noise[:, :params.n_aux] = 0.0
-        if scenario.ref_perturbation:
-            scenario.perturbation.sample(rng, steps, law.n_slots, out=work.delta)
-        else:
-            work.delta[:] = 0.0
+        if scenario.noise:
+            scenario.noise_model.draw(rng, steps, params.n_noise, out=work.noise)
+        inputs = InputPipeline(self._finish_inputs(scenario, rng, work, params.n_aux),
+                               background and self.backend == "compiled")
         xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
                                      np.zeros(law.n_integral)])
         check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
                               self.layout, self.controller.model.problem.output_names, n)
-        if self.backend == "compiled":
-            folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
-                          self.layout.width)
-            folds.run(xs, recs, times, work.noise, work.delta, check)
-        else:
-            self._run_pinocchio(platform, params, work, xs, recs, times, check)
+        try:
+            if self.backend == "compiled":
+                folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
+                              self.layout.width)
+                folds.run(xs, recs, times, work.noise, work.delta, check, inputs.wait)
+            else:
+                self._run_pinocchio(platform, params, work, xs, recs, times, check)
+        finally:
+            inputs.join()                   # the workspace is free again for the next run
         m = steps if check.bad is None else check.bad
         rec = recs[:m]
         sl = self.layout.slices
@@ -269,6 +267,29 @@ class Simulator:
                          output_names=self.controller.model.problem.output_names,
                          rotor_names=params.rotor_names, rotor_limits=params.limits,
                          config=self._config(scenario, seed, params, delta_J))
+
+    def _finish_inputs(self, scenario: Scenario, rng: np.random.Generator, work: Workspace,
+                       n_aux: int) -> Iterator[int]:
+        """Complete the inputs after the noise draws, block by block, yielding the rows final
+        after each: the noise filter, the Quad's zero auxiliary channels, the perturbation
+        draws (the generator's last use)."""
+        steps = len(work.noise)
+        state = np.zeros((1, work.noise.shape[1]))
+        for start in range(0, steps, CHUNK):
+            stop = min(start + CHUNK, steps)
+            if scenario.noise:
+                scenario.noise_model.filter_rows(work.noise, self.dt, start, stop, state)
+                if isinstance(self.controller, QuadController):
+                    # the commercial platform flies without auxiliary rotors: their noise is 0;
+                    # the same draws are kept for the legacy channels (Quad and Quad-IO share)
+                    work.noise[start:stop, :n_aux] = 0.0
+            else:
+                work.noise[start:stop] = 0.0
+            if scenario.ref_perturbation:
+                scenario.perturbation.sample_rows(rng, work.delta, start, stop)
+            else:
+                work.delta[start:stop] = 0.0
+            yield stop
 
     def _config(self, scenario: Scenario, seed: int, params: PlantParameters,
                 delta_J: np.ndarray) -> dict:
