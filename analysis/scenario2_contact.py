@@ -16,7 +16,8 @@ from __future__ import annotations
 import argparse
 
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.studies import contact_lines, contact_study, force_task_scenario
+from ioext_pin.sim.presentation import contact_lines
+from ioext_pin.sim.studies import contact_study, force_task_scenario
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     scenario = load_scenario("scenario2", [f"duration={args.duration}",
-                                           f"reference.force={args.force}"])
+                                           f"force_task.force={args.force}"])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task, progress=True)
     print("\n".join(contact_lines(summary)))
