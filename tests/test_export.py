@@ -84,17 +84,16 @@ def test_outer_loop_equals_numpy_composition(problem, law):
 
 
 def test_outer_loop_matches_simulator_law(problem):
-    """The simulator's Quad-IO law (public control_law) gives the same v1, u2, zeta_dot."""
-    from ioext_pin.sim import load_scenario
-    from ioext_pin.sim.controllers import control_law, reference_function
+    """The simulator's Quad-IO law (its public controller) gives the same v1, u2, zeta_dot."""
+    from ioext_pin.sim import build_controller, load_scenario
 
     scenario = load_scenario("scenario1", ["integral=true"])
-    sim = control_law("quad-io", scenario)
+    controller = build_controller("quad-io", scenario)
+    sim = controller.law()
     law = outer_loop(problem, export_gains(problem, None, integral=True))
     internal = problem.internal_controller.function()
     n1 = problem.system.n1
-    slots_fn = reference_function(scenario.reference, None, np.zeros(3),
-                                  problem.relative_degree, 1.0)
+    slots_fn = controller.desired_slots_function()
     rng = np.random.default_rng(1)
     for x in _random_states(problem, 10, seed=5):
         t = float(rng.uniform(0, 40))

@@ -59,21 +59,19 @@ class Replay:
 def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None) -> Replay:
     """Simulate ``scenario`` (name or TOML file; Quad-IO controller) and map its states and
     desired slots onto ``law``'s layout (module docstring)."""
-    from ioext_pin.platforms.quadrotor import load_problem
-    from ioext_pin.sim import load_scenario
-    from ioext_pin.sim.controllers import reference_function
-    from ioext_pin.sim.simulate import simulate
+    from ioext_pin.sim import build_controller, load_scenario, simulate
 
     overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])
     setup = load_scenario(scenario, overrides)
-    if setup.reference.kind not in ("lissajous", "line"):
+    if not setup.reference.depends_on_time_only:
         raise ConfigError(f"{scenario}: reference vectors need a time-only reference "
                           f"(lissajous or line), got {setup.reference.kind!r}")
     run = simulate(setup)
     if len(run.t) < 2:
         raise SimulationError(f"{scenario}: the run stopped at once ({run.status})")
-    sim_rho = load_problem().relative_degree
-    yd_fn = reference_function(setup.reference, None, np.zeros(3), sim_rho, 1.0)
+    controller = build_controller("quad-io", setup)
+    sim_rho = controller.model.problem.relative_degree
+    yd_fn = controller.desired_slots_function()
     n = len(run.t)
     sim_yd = np.asarray(yd_fn.map(n)(run.t[None, :], ca.DM.zeros(yd_fn.nnz_in(1), n),
                                      ca.DM.zeros(3, n),

@@ -167,22 +167,16 @@ class Controller:
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         raise NotImplementedError
 
-    def _build(self) -> ControlLaw:
+    def _desired_slots(self, t: ca.SX, x: ca.SX, fc: ca.SX,
+                       states: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Desired slots ``yd_i^(0..r_i)`` (output-major) and the reference states' derivative
+        at the sensed state ``x``."""
         problem = self.model.problem
         rho = problem.relative_degree
         names = problem.output_names
-        n_own, n_ref = self.n_own_states, self.reference.n_states
-        nz = n_own + n_ref
-        x_plant = ca.SX.sym("x", problem.n)
-        t = ca.SX.sym("t")
-        zeta = ca.SX.sym("zeta", nz)
-        n_slots = sum(problem.rho1) + len(problem.rho1)
-        delta = ca.SX.sym("delta", n_slots)
-        fc = ca.SX.sym("contact_force", 3)
-        x = self.model.sensed_state(x_plant)
         degrees = tuple(rho[names.index(n)] for n in VELOCITY_OUTPUTS)
         ctx = ReferenceContext(
-            t=t, x=x, contact_force=fc, states=zeta[n_own:], degrees=degrees,
+            t=t, x=x, contact_force=fc, states=states, degrees=degrees,
             index={n: i for i, n in enumerate(problem.state_names)}, mass=self.model.mass,
             tip=None if self.tip is None else np.array(self.tip), wall=self.wall,
             model_derivatives=(model_derivatives(problem)(x) if self.reference.needs_wall
@@ -192,7 +186,33 @@ class Controller:
         rows = {n: row for n, row in zip(VELOCITY_OUTPUTS, velocity)}
         rows["psi"] = [ca.SX(self.reference.yaw)] + [ca.SX(0.0)] * rho[names.index("psi")]
         setpoints = [rows.get(n, [ca.SX(0.0)] + [ca.SX(0.0)] * r) for n, r in zip(names, rho)]
-        yd_slots = ca.vertcat(*[e for row in setpoints for e in row])
+        return ca.vertcat(*[e for row in setpoints for e in row]), ref_dot
+
+    def desired_slots_function(self) -> ca.Function:
+        """``(t, x, contact_force, zeta_ref) -> (yd, zeta_ref_dot)``: the desired slots
+        ``yd_i^(0..r_i)`` (output-major, ``problem.output_names``) the controller tracks, at the
+        plant state ``x`` (s, ``state_names`` layout, world-frame contact force in N)."""
+        problem = self.model.problem
+        t, fc = ca.SX.sym("t"), ca.SX.sym("contact_force", 3)
+        x_plant = ca.SX.sym("x", problem.n)
+        states = ca.SX.sym("zeta_ref", self.reference.n_states)
+        yd, ref_dot = self._desired_slots(t, self.model.sensed_state(x_plant), fc, states)
+        return ca.Function("reference", [t, x_plant, fc, states], [yd, ref_dot],
+                           ["t", "x", "contact_force", "zeta_ref"], ["yd", "zeta_ref_dot"])
+
+    def _build(self) -> ControlLaw:
+        problem = self.model.problem
+        rho = problem.relative_degree
+        n_own, n_ref = self.n_own_states, self.reference.n_states
+        nz = n_own + n_ref
+        x_plant = ca.SX.sym("x", problem.n)
+        t = ca.SX.sym("t")
+        zeta = ca.SX.sym("zeta", nz)
+        n_slots = sum(problem.rho1) + len(problem.rho1)
+        delta = ca.SX.sym("delta", n_slots)
+        fc = ca.SX.sym("contact_force", 3)
+        x = self.model.sensed_state(x_plant)
+        yd_slots, ref_dot = self._desired_slots(t, x, fc, zeta[n_own:])
         offsets = np.concatenate([[0], np.cumsum([r + 1 for r in rho])]).astype(int)
         yd = ca.vertcat(*[yd_slots[int(o)] for o in offsets[:-1]])
         y = problem.h_fn(x)
