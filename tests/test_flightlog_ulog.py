@@ -15,6 +15,7 @@ from ioext_pin.flightlog.reader import read_ulog
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
 from ioext_pin.flightlog.ulog_io import PROFILES, write_ulog
 from ioext_pin.platforms.model import load_platform
+from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 from ioext_pin.sim.result import SimResult
 
 SAMPLE = Path(__file__).parent / "data" / "sample_log_small.ulg"
@@ -157,7 +158,9 @@ def test_from_sim_result(platform):
     yd = rng.normal(size=(n, 6))
     result = SimResult(t=t, x=x, y=x[:, [3, 4, 5, 8, 6, 7]], yd=yd, u=np.zeros((n, 6)),
                        contact_force=np.zeros((n, 3)), tip_position=np.zeros((n, 3)),
-                       aux_thrust=x[:, 14:16], status="completed", config={"scenario": "s"})
+                       aux_thrust=x[:, 14:16], rotor_thrust=np.zeros((n, 0)),
+                       status="completed", state_names=STATE_NAMES, output_names=OUTPUT_NAMES,
+                       rotor_names=(), rotor_limits=np.zeros((0, 2)), config={"scenario": "s"})
     torque = rng.normal(size=(n, 3))
     rec = FlightRecord.from_sim_result(result, platform, torque=torque)
     assert np.array_equal(rec.velocity, x[:, 3:6]) and np.array_equal(rec.rpy, x[:, 6:9])
