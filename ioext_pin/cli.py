@@ -2,24 +2,61 @@
 
 Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``
 and imports its heavy dependencies inside ``run`` so that ``ioext --help`` stays fast.
-Errors the user can fix (:class:`~ioext_pin.errors.IOExtError`) print one line and exit 2.
+Exit codes (:data:`EXIT_CODES`, also in ``ioext --help``): 0 success, 1 negative verdict or failed
+run, 2 bad input (one line ``ioext: error: ...``: an :class:`~ioext_pin.errors.IOExtError`, a
+usage error, or an OS error on a path the user named), 3 a bug of the tool, 130 interrupted, 141
+standard output closed early (``ioext platform | head -1``: quiet, like a process killed by
+SIGPIPE).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Iterator, Sequence
+from importlib import metadata
+from pathlib import Path
 
-from ioext_pin import commands
-from ioext_pin.errors import IOExtError
+from ioext_pin import __version__, commands
+from ioext_pin.errors import ConfigError, IOExtError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXIT_CODES"]
 
+EXIT_OK = 0
+EXIT_NEGATIVE = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141          # 128 + SIGPIPE, what a shell reports for `yes | head -1`
+
+EXIT_CODES = {
+    EXIT_OK: "success (check/verify: the conditions hold)",
+    EXIT_NEGATIVE: "negative verdict or failed run (a condition is violated, a pole is not "
+                   "matched, a run diverged)",
+    EXIT_BAD_INPUT: "bad input you can fix (arguments, files, settings, output folder), "
+                    "reported in one line `ioext: error: ...`",
+    EXIT_INTERNAL: "internal error: a bug of ioext-pin (re-run with --debug and report it)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_BROKEN_PIPE: "standard output was closed early (e.g. `ioext platform | head -1`); "
+                      "nothing is printed",
+}
+
+
+def _epilog() -> str:
+    lines = (textwrap.fill(text, 88, initial_indent=f"  {code:<5}", subsequent_indent=" " * 7)
+             for code, text in EXIT_CODES.items())
+    return "exit codes:\n" + "\n".join(lines)
+
+
+def _version() -> str:
+    try:
+        return metadata.version("ioext-pin")
+    except metadata.PackageNotFoundError:        # run from a source tree, not installed
+        return __version__
 
 
 def _command_modules() -> list:
@@ -28,10 +65,53 @@ def _command_modules() -> list:
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line (``ioext: error: ...``), exit 2."""
+    """An argument parser whose usage errors are one line (``ioext: error: ...``), exit 2, and
+    whose single-value options accept values that start with ``-`` (``--range-x -0.3:0.3``).
+
+    argparse takes a token starting with ``-`` for an option unless it looks like a plain
+    negative number, so ``-0.3:0.3`` or ``-pi:pi`` after an option that needs a value failed with
+    "expected one argument". Before parsing, each parser (the sub-command parsers are of this
+    class too) rewrites ``--opt -VALUE`` into ``--opt=-VALUE`` when ``--opt`` is one of its own
+    options taking one value and ``-VALUE`` is not one of its option strings (``-h``).
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_BAD_INPUT, f"ioext: error: {message} (see {self.prog} --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        tokens = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(self.attach_dash_values(tokens), namespace)
+
+    def attach_dash_values(self, tokens: Sequence[str]) -> list[str]:
+        """``tokens`` with every ``--opt -VALUE`` of a single-value option as ``--opt=-VALUE``."""
+        out: list[str] = []
+        i = 0
+        while i < len(tokens):
+            token = tokens[i]
+            if token == "--":
+                out.extend(tokens[i:])
+                break
+            if (self._takes_one_value(token) and i + 1 < len(tokens)
+                    and self._dash_value(tokens[i + 1])):
+                out.append(f"{token}={tokens[i + 1]}")
+                i += 2
+            else:
+                out.append(token)
+                i += 1
+        return out
+
+    def _takes_one_value(self, token: str) -> bool:
+        if not token.startswith("-") or "=" in token:
+            return False
+        action = self._option_string_actions.get(token)
+        if action is None and token.startswith("--") and self.allow_abbrev:
+            matches = {a for s, a in self._option_string_actions.items() if s.startswith(token)}
+            action = matches.pop() if len(matches) == 1 else None
+        return action is not None and action.nargs in (None, 1)
+
+    def _dash_value(self, token: str) -> bool:
+        return (len(token) > 1 and token.startswith("-") and not token.startswith("--")
+                and token[:2] not in self._option_string_actions)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,7 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="ioext",
         description="Input-output extension of underactuated robots (Theorem 1 tooling).",
+        epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"ioext-pin {_version()}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in _command_modules():
@@ -49,15 +132,73 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ioext`` console script; returns the process exit code."""
+def _named_paths(args: argparse.Namespace) -> Iterator[Path]:
+    """Every string argument of the invocation, as an absolute path (most are not paths)."""
+    for name, value in vars(args).items():
+        if name.startswith("_"):
+            continue
+        for item in value if isinstance(value, list) else [value]:
+            if isinstance(item, str) and item:
+                yield Path(os.path.abspath(item))
+
+
+def _user_named(filename: str | bytes | os.PathLike | None, args: argparse.Namespace) -> bool:
+    """True when an OS error's ``filename`` is a path the user named on the command line, a
+    folder above it, something inside it, or a file beside a named file (a platform's URDF)."""
+    if filename is None:
+        return False
+    path = Path(os.path.abspath(os.fsdecode(filename)))
+    for named in _named_paths(args):
+        if path == named or named in path.parents or path in named.parents:
+            return True
+        if named.is_file() and named.parent in path.parents:
+            return True
+    return False
+
+
+def _os_error_line(exc: OSError) -> str:
+    reason = (exc.strerror or type(exc).__name__).lower()
+    target = f" -> {exc.filename2}" if exc.filename2 is not None else ""
+    return f"{os.fsdecode(exc.filename)}{target}: {reason}"
+
+
+def _undecodable_input(args: argparse.Namespace) -> ConfigError | None:
+    """The error of the first user-named file that is not UTF-8 text, or None."""
+    from ioext_pin.inputs import read_text_file
+
+    for path in _named_paths(args):
+        if path.is_file():
+            try:
+                read_text_file(path, "input file")
+            except ConfigError as exc:
+                return exc
+    return None
+
+
+def _quiet_broken_pipe() -> int:
+    """Standard output was closed by its reader: point it at /dev/null so that the interpreter's
+    final flush stays quiet, and exit like a process killed by SIGPIPE."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):   # stdout without a descriptor (tests)
+        pass
+    return EXIT_BROKEN_PIPE
+
+
+def _run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2, already printed in one line)
+    except SystemExit as exc:  # --help, --version (0) or a usage error (2, printed in one line)
         return int(exc.code or 0)
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        raise
     except IOExtError as exc:
         if args.debug:
             raise
@@ -65,13 +206,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("ioext: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # a bug, not bad input: still one line unless --debug
+        return EXIT_INTERRUPTED
+    except Exception as exc:
         if args.debug:
             raise
+        user_error: object = None
+        if isinstance(exc, OSError) and _user_named(exc.filename, args):
+            user_error = _os_error_line(exc)
+        elif isinstance(exc, UnicodeDecodeError):
+            user_error = _undecodable_input(args)
+        if user_error is not None:
+            print(f"ioext: error: {user_error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        # a bug, not bad input: still one line unless --debug
         print(f"ioext: internal error: {type(exc).__name__}: {exc} (re-run with --debug)",
               file=sys.stderr)
         return EXIT_INTERNAL
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ioext`` console script; returns the process exit code."""
+    try:
+        code = _run(argv)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
 
 
 if __name__ == "__main__":

@@ -38,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="grid points per axis (default 400; 121 with --mount)")
     parser.add_argument("--metric", default="sigma_min", choices=("sigma_min", "cond", "det"),
                         help="metric of Gamma and A (default sigma_min)")
-    parser.add_argument("--fix", nargs="+", default=[], metavar="NAME=VALUE",
-                        help="values of non-swept states (SI; default hover)")
+    parser.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                        help="value of a non-swept state (SI; default hover); repeat per state")
     parser.add_argument("--envelope", help="operating envelope TOML (default: the shipped one)")
     add_aux_argument(parser)
     parser.add_argument("--no-worst-case", action="store_true",

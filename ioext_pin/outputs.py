@@ -1,0 +1,259 @@
+"""Results that cannot be lost or wrong: strict JSON, atomic files, checked output folders.
+
+Every command that writes results goes through this module:
+
+- :func:`strict_json_dumps` -- JSON that parses with a strict parser: NaN/inf become ``null``
+  with a reason beside them (``"<key>_reason"``), numpy scalars and arrays become plain numbers
+  and lists; :func:`strict_json_loads` is the matching strict reader.
+- :func:`write_atomic` / :func:`atomic_target` -- a file appears complete or not at all (temporary
+  file in the same folder, then :func:`os.replace`).
+- :func:`prepare_output_dir` -- the output-folder policy, checked before any work: a folder that
+  holds results is never mixed with new ones or overwritten silently; ``--force`` replaces the
+  previous contents of a folder the tool wrote itself.
+- :func:`safe_name` -- a file-name component from untrusted text (a scenario's ``name``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import secrets
+import shutil
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+
+__all__ = [
+    "Missing",
+    "strict_json_dumps",
+    "strict_json_loads",
+    "write_atomic",
+    "write_json",
+    "atomic_target",
+    "OUTPUT_MARKER",
+    "prepare_output_dir",
+    "safe_name",
+]
+
+#: File that marks a folder as written by ioext (``--force`` only ever empties such folders).
+OUTPUT_MARKER = ".ioext-output"
+
+
+class Missing:
+    """A value that could not be computed: written as ``null`` with ``reason`` beside it."""
+
+    __slots__ = ("reason",)
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+    def __repr__(self) -> str:
+        return f"Missing({self.reason!r})"
+
+
+def _non_finite_reason(value: float) -> str:
+    return "not a number (NaN)" if math.isnan(value) else f"{'+' if value > 0 else '-'}infinity"
+
+
+def _plain(value: object, key: str | None, reasons: Mapping[str, str]) -> tuple[object, str | None]:
+    """``value`` as plain JSON data and the reason of the nulls it produced (None: no null)."""
+    if isinstance(value, Missing):
+        return None, value.reason
+    if value is None or isinstance(value, (str, bool)):
+        return value, None
+    if isinstance(value, np.bool_):
+        return bool(value), None
+    if isinstance(value, (int, np.integer)):
+        return int(value), None
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        if math.isfinite(number):
+            return number, None
+        return None, reasons.get(key or "") or _non_finite_reason(number)
+    if isinstance(value, Path):
+        return str(value), None
+    if isinstance(value, Mapping):
+        return _plain_mapping(value, reasons), None
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise TypeError(f"cannot write a numpy array of dtype {value.dtype} as JSON")
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        items = [_plain(item, key, reasons) for item in value]
+        nulls = [r for _, r in items if r is not None]
+        reason = None
+        if nulls:
+            reason = reasons.get(key or "") or (
+                f"{len(nulls)} of {len(items)} values are null: {', '.join(sorted(set(nulls)))}")
+        return [v for v, _ in items], reason
+    raise TypeError(f"cannot write a {type(value).__name__} as JSON (key {key!r})")
+
+
+def _plain_mapping(mapping: Mapping, reasons: Mapping[str, str]) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for raw_key, value in mapping.items():
+        key = str(raw_key)
+        out[key], reason = _plain(value, key, reasons)
+        if reason is not None and f"{key}_reason" not in mapping:
+            out[f"{key}_reason"] = reason
+    return out
+
+
+def strict_json_dumps(obj: object, *, indent: int | None = None,
+                      reasons: Mapping[str, str] | None = None) -> str:
+    """JSON text of ``obj`` that every strict parser accepts (no NaN/Infinity literals).
+
+    Parameters
+    ----------
+    obj : dicts, lists, tuples, str, bool, None, int/float, numpy scalars and numeric arrays,
+        :class:`pathlib.Path` (written as str) and :class:`Missing`.
+    indent : as in :func:`json.dumps`.
+    reasons : key -> why a non-finite value under that key (anywhere in ``obj``) is missing.
+
+    Returns
+    -------
+    str
+        The JSON text. A non-finite number or a :class:`Missing` under key ``K`` is written as
+        ``null`` and ``"K_reason"`` is added beside it: the caller's reason (``Missing.reason`` or
+        ``reasons[K]``), else ``"not a number (NaN)"`` / ``"+infinity"`` / ``"-infinity"`` (for a
+        list: how many of its values are null and why). An existing ``"K_reason"`` is kept.
+
+    Raises
+    ------
+    TypeError
+        For values that have no JSON form (a bug of the caller).
+    """
+    plain, _ = _plain(obj, None, reasons or {})
+    return json.dumps(plain, indent=indent, allow_nan=False)
+
+
+def _refuse_constant(name: str) -> None:
+    raise ValueError(f"invalid JSON: non-standard constant {name}")
+
+
+def strict_json_loads(text: str | bytes) -> object:
+    """Parse JSON strictly: ``NaN``, ``Infinity`` and ``-Infinity`` raise :class:`ValueError`."""
+    return json.loads(text, parse_constant=_refuse_constant)
+
+
+@contextmanager
+def atomic_target(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix, so ``np.savez``/``savefig`` keep the
+    format) that replaces ``path`` atomically when the block succeeds; removed when it fails."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_atomic(path: str | Path, data: str | bytes) -> Path:
+    """Write ``data`` (str as UTF-8) to ``path`` atomically: readers see the old file or the whole
+    new one, never a partial file. Returns ``path``."""
+    path = Path(path)
+    payload = data.encode() if isinstance(data, str) else data
+    with atomic_target(path) as tmp:
+        with open(tmp, "xb") as handle:
+            handle.write(payload)
+            handle.flush()
+            os.fsync(handle.fileno())
+    return path
+
+
+def write_json(path: str | Path, obj: object, *, reasons: Mapping[str, str] | None = None) -> Path:
+    """:func:`strict_json_dumps` (indent 1) of ``obj`` written to ``path`` with
+    :func:`write_atomic`. Returns ``path``."""
+    return write_atomic(path, strict_json_dumps(obj, indent=1, reasons=reasons) + "\n")
+
+
+def _first_existing(path: Path) -> Path:
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(path.anchor or ".")
+
+
+def _holds_results(folder: Path) -> bool:
+    return any(child.name != OUTPUT_MARKER for child in folder.iterdir())
+
+
+def prepare_output_dir(path: str | Path, *, force: bool = False, create: bool = True,
+                       what: str = "--out") -> Path:
+    """Check (and create) an output folder before any work: the one output policy of ioext.
+
+    A folder that already holds results is refused, so results are never mixed or overwritten
+    silently; with ``force=True`` its previous contents are deleted first, but only when the
+    folder carries the :data:`OUTPUT_MARKER` that this function writes into every folder it
+    prepares (``--force`` never deletes files of a folder the tool did not create).
+
+    Parameters
+    ----------
+    path : the output folder (created with its parents when missing).
+    force : replace the previous results of an ioext output folder.
+    create : False only checks (call it before long work), True also empties and creates.
+    what : how the user named the folder, for the messages (e.g. ``"--out"``).
+
+    Returns
+    -------
+    Path
+        ``path``, an empty (but for the marker) writable folder when ``create`` is True.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the path: it is a file, lies under a file, is not writable, or holds
+        results (without ``force``, or not written by ioext).
+    """
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise ConfigError(f"{what} {path}: exists and is not a folder")
+    existing = _first_existing(path)
+    if not existing.is_dir():
+        raise ConfigError(f"{what} {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what} {path}: {existing} is not writable (permission denied)")
+    if existing == path and _holds_results(path):
+        if not force:
+            raise ConfigError(f"{what} {path}: folder is not empty (results of an earlier run?): "
+                              "choose a new folder, or pass --force to replace its contents")
+        if not (path / OUTPUT_MARKER).is_file():
+            raise ConfigError(f"{what} {path}: not empty and not written by ioext (no "
+                              f"{OUTPUT_MARKER}): its files are not deleted, even with --force")
+    if not create:
+        return path
+    try:
+        if force and existing == path:
+            for child in path.iterdir():
+                if child.is_dir() and not child.is_symlink():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+        path.mkdir(parents=True, exist_ok=True)
+        (path / OUTPUT_MARKER).write_text("written by ioext-pin; `--force` may replace the "
+                                          "contents of this folder\n")
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot prepare it ({exc.strerror or exc})") from None
+    return path
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")
+
+
+def safe_name(text: str, *, default: str = "unnamed", max_length: int = 80) -> str:
+    """A file-name component made from untrusted ``text`` (e.g. a scenario's ``name``).
+
+    Runs of characters other than letters, digits, ``._+-`` (path separators included) become
+    ``_``; leading dots and underscores are dropped (no hidden names, no ``..``); the result is
+    at most ``max_length`` characters, and ``default`` when nothing is left. Joined to a folder,
+    it always names an entry directly inside that folder.
+    """
+    name = _UNSAFE.sub("_", str(text)).lstrip("._")[:max_length].rstrip("._")
+    return name or default
