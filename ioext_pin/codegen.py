@@ -6,7 +6,11 @@ same signature. Artefacts are cached on disk under :func:`cache_directory` (``$I
 ``~/.cache/ioext-pin``), keyed by :func:`cache_key`: a SHA-256 of the function's serialization,
 the compiler version, the flags and the CPU (``-march=native`` code only runs on that CPU model).
 Concurrent processes share the cache safely: :func:`build_library` compiles in a private temporary
-directory and publishes with :func:`os.replace`.
+directory and publishes with :func:`os.replace`, after a sidecar ``<name>.sha256`` holding the
+library's SHA-256 and size. :func:`cached_library` loads only entries that match their sidecar and
+rebuilds damaged ones (truncated, empty, garbage); when the cache cannot be written (read-only, or
+the path is a file) compiled code goes to a private temporary cache for the process, with a
+:class:`CodegenWarning`.
 
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
 :class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.gamma.batch`.
@@ -14,6 +18,7 @@ Without a compiler, or when compilation fails, the CasADi virtual machine is use
 
 from __future__ import annotations
 
+import atexit
 import functools
 import hashlib
 import os
@@ -22,7 +27,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -30,6 +35,8 @@ import casadi as ca
 __all__ = [
     "CodegenWarning",
     "cache_directory",
+    "configured_cache",
+    "cached_library",
     "find_compiler",
     "cache_key",
     "build_library",
@@ -49,12 +56,98 @@ class CodegenWarning(RuntimeWarning):
     """Compiled code is unavailable and the (much slower) CasADi virtual machine is used."""
 
 
-def cache_directory() -> Path:
-    """Directory of compiled artefacts: ``$IOEXT_CACHE`` or ``~/.cache/ioext-pin`` (created)."""
+def configured_cache() -> Path:
+    """The configured cache folder: ``$IOEXT_CACHE`` or ``~/.cache/ioext-pin`` (not created)."""
     root = os.environ.get("IOEXT_CACHE") or os.path.join(Path.home(), ".cache", "ioext-pin")
-    path = Path(root).expanduser()
-    path.mkdir(parents=True, exist_ok=True)
+    return Path(root).expanduser()
+
+
+_private_cache: Path | None = None
+
+
+def _private_cache_directory(unusable: Path, reason: str) -> Path:
+    """This process's private temporary cache (created once, removed at exit), with a warning."""
+    global _private_cache
+    if _private_cache is None:
+        _private_cache = Path(tempfile.mkdtemp(prefix="ioext-cache-"))
+        atexit.register(shutil.rmtree, _private_cache, True)
+        warnings.warn(f"compile cache {unusable} cannot be written ({reason}): compiled code goes "
+                      f"to the temporary cache {_private_cache} for this run (set IOEXT_CACHE to "
+                      "a writable folder to keep it)", CodegenWarning, stacklevel=3)
+    return _private_cache
+
+
+def cache_directory() -> Path:
+    """A writable directory for compiled artefacts: :func:`configured_cache` (created), or this
+    process's private temporary cache (with a :class:`CodegenWarning`) when that cannot be
+    created or written."""
+    path = configured_cache()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _private_cache_directory(path, (exc.strerror or str(exc)).lower())
+    if not os.access(path, os.W_OK | os.X_OK):
+        return _private_cache_directory(path, "not writable")
     return path
+
+
+def _sidecar(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _digest(path: Path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def _verified(library: Path) -> bool:
+    """True when ``library`` exists and matches the SHA-256 and size of its sidecar."""
+    try:
+        digest, size = _sidecar(library).read_text().split()
+        return library.stat().st_size == int(size) and _digest(library) == digest
+    except (OSError, ValueError):
+        return False
+
+
+def _discard(library: Path) -> None:
+    """Remove a damaged cache entry and its sidecar (when the cache can be written)."""
+    for path in (_sidecar(library), library):
+        try:
+            path.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def cached_library(name: str, build: Callable[[Path], None]) -> Path:
+    """Path of the verified shared library ``name`` of the cache, built when missing or damaged.
+
+    Parameters
+    ----------
+    name : file name of the library (its cache key included).
+    build : ``build(target)`` writes the library to ``target`` with :func:`build_library`
+        (which publishes it with its sidecar); it may raise RuntimeError (compilation failed).
+
+    Returns
+    -------
+    Path
+        An entry of :func:`configured_cache` (also a read-only one) or of the private temporary
+        cache whose content matches its sidecar. A damaged entry is removed and rebuilt; when
+        the cache cannot be written the library is built in the private temporary cache.
+    """
+    folders = [configured_cache()] + ([_private_cache] if _private_cache is not None else [])
+    for folder in folders:
+        if _verified(folder / name):
+            return folder / name
+    target = cache_directory() / name
+    _discard(target)
+    try:
+        build(target)
+    except OSError as exc:                # writable by its mode, yet not (read-only mount, quota)
+        target = _private_cache_directory(target.parent, (exc.strerror or str(exc)).lower()) / name
+        build(target)
+    if not _verified(target):
+        raise RuntimeError(f"{target} does not match its checksum right after the build")
+    return target
 
 
 def find_compiler() -> str | None:
@@ -107,7 +200,8 @@ def cache_key(fn: ca.Function, kind: str, compiler: str, flags: Sequence[str],
 
 def build_library(source: str, target: Path, compiler: str, flags: Sequence[str],
                   libs: Sequence[str]) -> None:
-    """Compile ``source`` into the shared library ``target`` atomically (temp dir + replace)."""
+    """Compile ``source`` into the shared library ``target`` atomically (temp dir + replace),
+    with the sidecar ``target.sha256`` (SHA-256 and size) that :func:`cached_library` checks."""
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
         c_file = Path(tmp) / (target.stem + ".c")
         c_file.write_text(source)
@@ -117,6 +211,9 @@ def build_library(source: str, target: Path, compiler: str, flags: Sequence[str]
         if proc.returncode != 0:
             raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip()
                                else f"{compiler} failed with exit code {proc.returncode}")
+        sidecar_tmp = Path(tmp) / _sidecar(target).name
+        sidecar_tmp.write_text(f"{_digest(so_tmp)} {so_tmp.stat().st_size}\n")
+        os.replace(sidecar_tmp, _sidecar(target))
         os.replace(so_tmp, target)
 
 
@@ -144,18 +241,29 @@ def compile_function(fn: ca.Function) -> ca.Function:
                       "machine")
         return fn
     key = cache_key(fn, "casadi-codegen", compiler, _FUNCTION_FLAGS)
-    target = cache_directory() / f"{fn.name()}_{key}.so"
-    if not target.exists():
+    name = f"{fn.name()}_{key}.so"
+
+    def build(target: Path) -> None:
         generator = ca.CodeGenerator(f"{fn.name()}_{key}.c", {"with_header": False})
         generator.add(fn)
         source = generator.dump()
         try:
-            try:
-                build_library(source, target, compiler, _FUNCTION_FLAGS, ("-lm",))
-            except RuntimeError:                 # e.g. a compiler without -march=native
-                build_library(source, target, compiler, _PORTABLE_FLAGS, ("-lm",))
+            build_library(source, target, compiler, _FUNCTION_FLAGS, ("-lm",))
+        except RuntimeError:                     # e.g. a compiler without -march=native
+            build_library(source, target, compiler, _PORTABLE_FLAGS, ("-lm",))
+
+    for _ in range(2):
+        try:
+            library = cached_library(name, build)
         except RuntimeError as exc:
             warn_fallback(f"compiling {fn.name()} failed ({exc}): using the CasADi virtual "
                           "machine")
             return fn
-    return ca.external(fn.name(), str(target))
+        try:
+            return ca.external(fn.name(), str(library))
+        except RuntimeError as exc:              # matches its checksum, yet does not load
+            _discard(library)
+            problem = str(exc).strip().splitlines()[0] if str(exc).strip() else "load failed"
+    warn_fallback(f"the compiled {fn.name()} does not load ({problem}): using the CasADi "
+                  "virtual machine")
+    return fn

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -63,3 +66,136 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
     fn = matrix_function("Mvm")
     with pytest.warns(codegen.CodegenWarning, match="virtual machine"):
         assert codegen.compile_function(fn) is fn
+
+
+# --- a self-healing cache ------------------------------------------------------------------
+
+
+def _entry(fn: ca.Function) -> str:
+    """The cache file name :func:`codegen.compile_function` uses for ``fn``."""
+    key = codegen.cache_key(fn, "casadi-codegen", codegen.find_compiler(), codegen._FUNCTION_FLAGS)
+    return f"{fn.name()}_{key}.so"
+
+
+def _good_library(fn: ca.Function, folder) -> bytes:
+    """The bytes of a correct build of ``fn`` (built in ``folder``, never loaded here)."""
+    generator = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+    generator.add(fn)
+    target = folder / "reference.so"
+    codegen.build_library(generator.dump(), target, codegen.find_compiler(),
+                          codegen._PORTABLE_FLAGS, ("-lm",))
+    return target.read_bytes()
+
+
+def _assert_compiled_and_correct(fn, compiled):
+    assert compiled.is_a("External")
+    for x in states(3, seed=11):
+        np.testing.assert_allclose(np.array(compiled(x)), np.array(fn(x)), rtol=1e-13, atol=1e-13)
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("IOEXT_CACHE", str(folder))
+    monkeypatch.setattr(codegen, "_private_cache", None)
+    return folder
+
+
+@pytest.mark.parametrize("form", ["truncated", "empty", "garbage", "garbage-no-sidecar"])
+def test_a_damaged_entry_is_rebuilt_before_it_is_loaded(form, fresh_cache, tmp_path):
+    """A previous process left a damaged library (loading a truncated one kills the process
+    with SIGBUS): compile_function verifies it against its sidecar and rebuilds it."""
+    fn = matrix_function(f"Mdamaged_{form.replace('-', '_')}")
+    good = _good_library(fn, tmp_path)
+    fresh_cache.mkdir()
+    entry = fresh_cache / _entry(fn)
+    entry.write_bytes({"truncated": good[: len(good) // 2], "empty": b"",
+                       "garbage": bytes(range(256)) * (len(good) // 256),
+                       "garbage-no-sidecar": b"\x7fELF" + b"\xff" * 1000}[form])
+    if form != "garbage-no-sidecar":   # the sidecar of the good build: the file does not match
+        (fresh_cache / (entry.name + ".sha256")).write_text(
+            f"{hashlib.sha256(good).hexdigest()} {len(good)}\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compiled = codegen.compile_function(fn)
+    _assert_compiled_and_correct(fn, compiled)
+    digest, size = (fresh_cache / (entry.name + ".sha256")).read_text().split()
+    assert hashlib.sha256(entry.read_bytes()).hexdigest() == digest
+    assert entry.stat().st_size == int(size) > 1000
+
+
+def test_an_entry_that_matches_its_sidecar_but_does_not_load_is_rebuilt(fresh_cache):
+    fn = matrix_function("Mforged")
+    fresh_cache.mkdir()
+    entry = fresh_cache / _entry(fn)
+    entry.write_bytes(b"not a shared library" * 50)
+    (fresh_cache / (entry.name + ".sha256")).write_text(
+        f"{hashlib.sha256(entry.read_bytes()).hexdigest()} {entry.stat().st_size}\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compiled = codegen.compile_function(fn)
+    _assert_compiled_and_correct(fn, compiled)
+    assert entry.read_bytes()[:4] == b"\x7fELF"
+
+
+def _make_read_only(folder, monkeypatch):
+    """chmod a-w, and (root ignores modes) make os.access report what a read-only mount says."""
+    folder.chmod(0o555)
+    real_access = os.access
+
+    def access(path, mode, **kwargs):
+        inside = Path(os.path.abspath(path)).is_relative_to(folder)
+        return False if inside and mode & os.W_OK else real_access(path, mode, **kwargs)
+    monkeypatch.setattr(codegen.os, "access", access)
+
+
+def test_a_read_only_cache_that_needs_a_build_uses_a_private_cache(fresh_cache, monkeypatch):
+    fresh_cache.mkdir()
+    _make_read_only(fresh_cache, monkeypatch)
+    fn = matrix_function("Mreadonly")
+    try:
+        with pytest.warns(codegen.CodegenWarning, match="cannot be written .*temporary cache"):
+            compiled = codegen.compile_function(fn)
+        _assert_compiled_and_correct(fn, compiled)
+        assert list(fresh_cache.iterdir()) == []
+        assert list(codegen._private_cache.glob("Mreadonly_*.so"))
+    finally:
+        fresh_cache.chmod(0o755)
+
+
+def test_a_read_only_cache_with_the_entry_is_used_without_a_build(fresh_cache, monkeypatch):
+    fn = matrix_function("Mreadonly_hit")
+    codegen.compile_function(fn)
+    _make_read_only(fresh_cache, monkeypatch)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            compiled = codegen.compile_function(fn)
+        _assert_compiled_and_correct(fn, compiled)
+        assert codegen._private_cache is None
+    finally:
+        fresh_cache.chmod(0o755)
+
+
+def test_a_cache_path_that_is_a_file_uses_a_private_cache(tmp_path, monkeypatch):
+    blocker = tmp_path / "cache-is-a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("IOEXT_CACHE", str(blocker / "sub"))
+    monkeypatch.setattr(codegen, "_private_cache", None)
+    fn = matrix_function("Mfilecache")
+    with pytest.warns(codegen.CodegenWarning, match="cache-is-a-file/sub cannot be written"):
+        compiled = codegen.compile_function(fn)
+    _assert_compiled_and_correct(fn, compiled)
+    assert blocker.read_text() == "not a folder"
+
+
+def test_cached_library_builds_once_and_reports_a_broken_build(fresh_cache):
+    calls = []
+
+    def build(target):
+        calls.append(target)
+        target.write_bytes(b"published without a sidecar")
+
+    with pytest.raises(RuntimeError, match="does not match its checksum"):
+        codegen.cached_library("broken.so", build)
+    assert len(calls) == 1
