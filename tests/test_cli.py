@@ -1,5 +1,9 @@
 """The ``ioext`` entry point: discovery of sub-commands, one-line usage errors, exit codes."""
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 from ioext_pin.cli import build_parser, main
@@ -27,3 +31,126 @@ def test_usage_errors_are_one_line_exit_2(argv, needle, capsys):
     err = capsys.readouterr().err
     assert err.startswith("ioext: error:") and needle in err
     assert err.count("\n") == 1 and "usage:" not in err
+
+
+def test_version(capsys):
+    from ioext_pin import __version__
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"ioext-pin {__version__}\n"
+
+
+def test_help_documents_every_exit_code(capsys):
+    assert main(["--help"]) == 0
+    epilog = capsys.readouterr().out.split("exit codes:")[1]
+    for code in ("0", "1", "2", "3", "130", "141"):
+        assert f"\n  {code} " in epilog
+
+
+# --- values that start with "-" ------------------------------------------------------------
+
+
+def _synthetic_parser():
+    from ioext_pin.cli import _Parser
+    parser = _Parser(prog="ioext synthetic")
+    parser.add_argument("file", nargs="?")
+    parser.add_argument("--span")
+    parser.add_argument("--gain", type=float)
+    parser.add_argument("--tag", action="append", default=[])
+    parser.add_argument("--flag", action="store_true")
+    return parser
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--span", "-0.3:0.3"], {"span": "-0.3:0.3"}),
+    (["--span=-0.3:0.3"], {"span": "-0.3:0.3"}),
+    (["--span", "-pi:pi", "f.toml"], {"span": "-pi:pi", "file": "f.toml"}),
+    (["--sp", "-1:-0.5"], {"span": "-1:-0.5"}),                  # an abbreviation
+    (["--gain", "-2.5e-3"], {"gain": -2.5e-3}),
+    (["--gain", "-inf"], {"gain": float("-inf")}),
+    (["--tag", "-a", "--tag", "-b", "--flag"], {"tag": ["-a", "-b"], "flag": True}),
+    (["--", "-file"], {"file": "-file"}),
+])
+def test_single_value_options_take_values_that_start_with_a_dash(argv, expected):
+    args = vars(_synthetic_parser().parse_args(argv))
+    assert {k: args[k] for k in expected} == expected
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--span"], "argument --span: expected one argument"),
+    (["--span", "--flag"], "argument --span: expected one argument"),
+    (["--span", "--gain", "-1"], "argument --span: expected one argument"),
+    (["--bogus", "-1"], "unrecognized arguments: --bogus"),
+])
+def test_missing_values_are_still_usage_errors(argv, needle, capsys):
+    with pytest.raises(SystemExit) as info:
+        _synthetic_parser().parse_args(argv)
+    assert info.value.code == 2 and needle in capsys.readouterr().err
+
+
+def test_map_takes_negative_ranges_and_repeated_fix_without_swallowing_the_platform():
+    args = build_parser().parse_args(["map", "--x", "phi", "--y", "theta", "--range-x",
+                                      "-0.3:0.3", "--range-y=-0.2:-0.1", "--fix", "f3=-1",
+                                      "--fix", "psi=0.5", "my.toml"])
+    assert (args.range_x, args.range_y) == ("-0.3:0.3", "-0.2:-0.1")
+    assert args.fix == ["f3=-1", "psi=0.5"] and args.platform == "my.toml"
+
+
+def test_a_negative_integer_reaches_its_own_check(capsys):
+    assert main(["map", "--res", "-3"]) == 2
+    assert "--res: must be >= 2, got -3" in capsys.readouterr().err
+
+
+# --- OS errors, broken pipes ----------------------------------------------------------------
+
+
+def _failing_platform_command(monkeypatch, exc):
+    from ioext_pin.commands import platform
+
+    def run(args):
+        raise exc
+    monkeypatch.setattr(platform, "run", run)
+
+
+@pytest.mark.parametrize("exc_type, errno_, text", [
+    (PermissionError, 13, "permission denied"),
+    (IsADirectoryError, 21, "is a directory"),
+    (NotADirectoryError, 20, "not a directory"),
+    (FileExistsError, 17, "file exists"),
+])
+def test_os_errors_on_a_path_the_user_named_are_bad_input(exc_type, errno_, text, tmp_path,
+                                                          monkeypatch, capsys):
+    user_file = tmp_path / "mine" / "p.toml"
+    beside = tmp_path / "mine" / "p.urdf"        # read through the user's file
+    _failing_platform_command(monkeypatch, exc_type(errno_, text.capitalize(), str(beside)))
+    user_file.parent.mkdir()
+    user_file.write_text("")
+    assert main(["platform", str(user_file)]) == 2
+    assert capsys.readouterr().err == f"ioext: error: {beside}: {text}\n"
+
+
+def test_os_errors_elsewhere_stay_internal_errors(monkeypatch, capsys):
+    _failing_platform_command(monkeypatch, PermissionError(13, "Permission denied",
+                                                           "/usr/lib/not-the-users"))
+    assert main(["platform", "p.toml"]) == 3
+    err = capsys.readouterr().err
+    assert err.startswith("ioext: internal error: PermissionError") and err.count("\n") == 1
+
+
+def test_a_file_that_is_not_utf8_is_named(tmp_path, monkeypatch, capsys):
+    garbage = tmp_path / "scenario.toml"
+    garbage.write_bytes(b"name = '\xff'\n")
+    from ioext_pin.commands import platform
+    monkeypatch.setattr(platform, "run", lambda args: garbage.read_text(encoding="utf-8"))
+    assert main(["platform", str(garbage)]) == 2
+    assert capsys.readouterr().err == (f"ioext: error: input file {garbage}: not UTF-8 text "
+                                       "(invalid byte 0xff at offset 8)\n")
+
+
+def test_a_closed_output_pipe_is_quiet():
+    """`ioext platform | head -1` where the reader has gone: no message, the SIGPIPE code."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    proc = subprocess.run([sys.executable, "-m", "ioext_pin", "platform"], stdout=write_end,
+                          stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(write_end)
+    assert (proc.returncode, proc.stderr) == (141, "")
