@@ -76,7 +76,8 @@ class _Parser(argparse.ArgumentParser):
     """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_BAD_INPUT, f"ioext: error: {message} (see {self.prog} --help)\n")
+        _print_error(f"ioext: error: {message} (see {self.prog} --help)")
+        self.exit(EXIT_BAD_INPUT)
 
     def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
         tokens = list(sys.argv[1:] if args is None else args)
@@ -175,6 +176,12 @@ def _undecodable_input(args: argparse.Namespace) -> ConfigError | None:
     return None
 
 
+def _print_error(line: str) -> None:
+    """Print one error line on stderr; undecodable bytes of file names (surrogate escapes) are
+    shown as ``\\udcff`` instead of failing the print."""
+    print(line.encode("utf-8", "backslashreplace").decode("utf-8"), file=sys.stderr)
+
+
 def _quiet_broken_pipe() -> int:
     """Standard output was closed by its reader: point it at /dev/null so that the interpreter's
     final flush stays quiet, and exit like a process killed by SIGPIPE."""
@@ -202,7 +209,7 @@ def _run(argv: Sequence[str] | None) -> int:
     except IOExtError as exc:
         if args.debug:
             raise
-        print(f"ioext: error: {exc}", file=sys.stderr)
+        _print_error(f"ioext: error: {exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("ioext: interrupted", file=sys.stderr)
@@ -216,11 +223,10 @@ def _run(argv: Sequence[str] | None) -> int:
         elif isinstance(exc, UnicodeDecodeError):
             user_error = _undecodable_input(args)
         if user_error is not None:
-            print(f"ioext: error: {user_error}", file=sys.stderr)
+            _print_error(f"ioext: error: {user_error}")
             return EXIT_BAD_INPUT
         # a bug, not bad input: still one line unless --debug
-        print(f"ioext: internal error: {type(exc).__name__}: {exc} (re-run with --debug)",
-              file=sys.stderr)
+        _print_error(f"ioext: internal error: {type(exc).__name__}: {exc} (re-run with --debug)")
         return EXIT_INTERNAL
 
 
