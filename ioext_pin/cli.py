@@ -4,7 +4,8 @@ Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``
 and imports its heavy dependencies inside ``run`` so that ``ioext --help`` stays fast.
 Exit codes (:data:`EXIT_CODES`, also in ``ioext --help``): 0 success, 1 negative verdict or failed
 run, 2 bad input (one line ``ioext: error: ...``: an :class:`~ioext_pin.errors.IOExtError`, a
-usage error, or an OS error on a path the user named), 3 a bug of the tool, 130 interrupted, 141
+usage error, an OS error on a path the user named, a file the user named that is not UTF-8, or
+a request that ran out of memory), 3 a bug of the tool, 130 interrupted, 141
 standard output closed early (``ioext platform | head -1``: quiet, like a process killed by
 SIGPIPE).
 """
@@ -214,6 +215,12 @@ def _run(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("ioext: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except MemoryError as exc:    # a request too large for this machine: the user can lower it
+        if args.debug:
+            raise
+        _print_error(f"ioext: error: out of memory ({exc or 'allocation failed'}): ask for less "
+                     "(--res, --samples, --mc) or use a larger machine")
+        return EXIT_BAD_INPUT
     except Exception as exc:
         if args.debug:
             raise

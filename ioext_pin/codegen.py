@@ -131,15 +131,15 @@ def cached_library(name: str, build: Callable[[Path], None]) -> Path:
     -------
     Path
         An entry of :func:`configured_cache` (also a read-only one) or of the private temporary
-        cache whose content matches its sidecar. A damaged entry is removed and rebuilt; when
-        the cache cannot be written the library is built in the private temporary cache.
+        cache whose content matches its sidecar. A damaged entry is replaced atomically by a
+        new build (sidecar first, then library); when the cache cannot be written the library
+        is built in the private temporary cache.
     """
     folders = [configured_cache()] + ([_private_cache] if _private_cache is not None else [])
     for folder in folders:
         if _verified(folder / name):
             return folder / name
-    target = cache_directory() / name
-    _discard(target)
+    target = cache_directory() / name   # not deleted first: another process may be publishing it
     try:
         build(target)
     except OSError as exc:                # writable by its mode, yet not (read-only mount, quota)

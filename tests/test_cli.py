@@ -154,3 +154,28 @@ def test_a_closed_output_pipe_is_quiet():
                           stderr=subprocess.PIPE, text=True, timeout=120)
     os.close(write_end)
     assert (proc.returncode, proc.stderr) == (141, "")
+
+
+def test_running_out_of_memory_is_bad_input_not_a_bug(monkeypatch, capsys):
+    """The safety net behind the up-front estimates (ioext_pin.limits)."""
+    _failing_platform_command(monkeypatch, MemoryError("Unable to allocate 74.5 GiB"))
+    assert main(["platform"]) == 2
+    assert capsys.readouterr().err == ("ioext: error: out of memory (Unable to allocate 74.5 GiB): "
+                                       "ask for less (--res, --samples, --mc) or use a larger "
+                                       "machine\n")
+
+
+def test_shared_argument_types_and_output_options(capsys):
+    from ioext_pin.cli import _Parser
+    from ioext_pin.commands._args import add_output_arguments, finite_float
+    parser = _Parser(prog="ioext synthetic")
+    parser.add_argument("--speed", type=finite_float)
+    add_output_arguments(parser, "results")
+    args = parser.parse_args(["--speed", "-1.5e-3"])
+    assert (args.speed, args.out, args.force) == (-1.5e-3, "results", False)
+    assert parser.parse_args(["--out", "-dash-folder", "--force"]).out == "-dash-folder"
+    for bad, needle in (("nan", "must be finite, got 'nan'"), ("-inf", "must be finite"),
+                        ("x", "expected a number, got 'x'")):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--speed", bad])
+        assert needle in capsys.readouterr().err

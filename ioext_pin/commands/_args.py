@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 
-__all__ = ["int_at_least", "positive_int", "non_negative_int", "add_platform_argument", "add_aux_argument"]
+__all__ = ["int_at_least", "positive_int", "non_negative_int", "finite_float",
+           "add_platform_argument", "add_aux_argument", "add_output_arguments"]
 
 AUX_CHOICES = ("double_integrator", "single_integrator", "static")
 
@@ -27,6 +29,17 @@ positive_int = int_at_least(1)
 non_negative_int = int_at_least(0)
 
 
+def finite_float(text: str) -> float:
+    """An argparse type: a finite real number (``nan``/``inf`` are refused, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
 def add_platform_argument(parser: argparse.ArgumentParser, what: str = "platform file") -> None:
     """The optional positional PLATFORM (default: the bundled nominal Quad-IO)."""
     parser.add_argument("platform", nargs="?", default=None,
@@ -38,3 +51,13 @@ def add_aux_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--aux", default="double_integrator", choices=AUX_CHOICES,
                         help="auxiliary actuation model (default double_integrator; the other two "
                              "are the paper's Remark counterexamples)")
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
+    """``--out DIR`` and ``--force``, for :func:`ioext_pin.outputs.prepare_output_dir`
+    (``prepare_output_dir(args.out, force=args.force)`` before any work)."""
+    shown = f" (default: {default})" if default else ""
+    parser.add_argument("--out", default=default, metavar="DIR",
+                        help=f"output folder{shown}; refused when it already holds results")
+    parser.add_argument("--force", action="store_true",
+                        help="replace the previous results in --out (only in a folder ioext wrote)")
