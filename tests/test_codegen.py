@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -93,6 +95,18 @@ def _assert_compiled_and_correct(fn, compiled):
         np.testing.assert_allclose(np.array(compiled(x)), np.array(fn(x)), rtol=1e-13, atol=1e-13)
 
 
+def _write_sidecar(entry, content: bytes) -> None:
+    """The sidecar build_library writes, for a library of ``content``."""
+    (entry.parent / (entry.name + ".sha256")).write_text(
+        f"{hashlib.sha256(content).hexdigest()} {len(content)}\n")
+
+
+def _compile_without_warnings(fn):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return codegen.compile_function(fn)
+
+
 @pytest.fixture
 def fresh_cache(tmp_path, monkeypatch):
     folder = tmp_path / "cache"
@@ -113,12 +127,8 @@ def test_a_damaged_entry_is_rebuilt_before_it_is_loaded(form, fresh_cache, tmp_p
                        "garbage": bytes(range(256)) * (len(good) // 256),
                        "garbage-no-sidecar": b"\x7fELF" + b"\xff" * 1000}[form])
     if form != "garbage-no-sidecar":   # the sidecar of the good build: the file does not match
-        (fresh_cache / (entry.name + ".sha256")).write_text(
-            f"{hashlib.sha256(good).hexdigest()} {len(good)}\n")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        compiled = codegen.compile_function(fn)
-    _assert_compiled_and_correct(fn, compiled)
+        _write_sidecar(entry, good)
+    _assert_compiled_and_correct(fn, _compile_without_warnings(fn))
     digest, size = (fresh_cache / (entry.name + ".sha256")).read_text().split()
     assert hashlib.sha256(entry.read_bytes()).hexdigest() == digest
     assert entry.stat().st_size == int(size) > 1000
@@ -129,12 +139,8 @@ def test_an_entry_that_matches_its_sidecar_but_does_not_load_is_rebuilt(fresh_ca
     fresh_cache.mkdir()
     entry = fresh_cache / _entry(fn)
     entry.write_bytes(b"not a shared library" * 50)
-    (fresh_cache / (entry.name + ".sha256")).write_text(
-        f"{hashlib.sha256(entry.read_bytes()).hexdigest()} {entry.stat().st_size}\n")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        compiled = codegen.compile_function(fn)
-    _assert_compiled_and_correct(fn, compiled)
+    _write_sidecar(entry, entry.read_bytes())
+    _assert_compiled_and_correct(fn, _compile_without_warnings(fn))
     assert entry.read_bytes()[:4] == b"\x7fELF"
 
 
@@ -168,10 +174,7 @@ def test_a_read_only_cache_with_the_entry_is_used_without_a_build(fresh_cache, m
     codegen.compile_function(fn)
     _make_read_only(fresh_cache, monkeypatch)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            compiled = codegen.compile_function(fn)
-        _assert_compiled_and_correct(fn, compiled)
+        _assert_compiled_and_correct(fn, _compile_without_warnings(fn))
         assert codegen._private_cache is None
     finally:
         fresh_cache.chmod(0o755)
@@ -199,3 +202,23 @@ def test_cached_library_builds_once_and_reports_a_broken_build(fresh_cache):
     with pytest.raises(RuntimeError, match="does not match its checksum"):
         codegen.cached_library("broken.so", build)
     assert len(calls) == 1
+
+
+def test_concurrent_processes_share_one_empty_cache(tmp_path):
+    """Three processes compile the same function into one empty cache at once: all load a
+    correct library, none falls back to the VM, and one verified entry remains."""
+    script = ("import warnings, numpy as np; warnings.simplefilter('error');"
+              "from _matrices import matrix_function, states; from ioext_pin import codegen;"
+              "fn = matrix_function('Mshared'); c = codegen.compile_function(fn);"
+              "x = states(1)[0]; assert c.is_a('External');"
+              "np.testing.assert_allclose(np.array(c(x)), np.array(fn(x)), rtol=1e-13);"
+              "print('ok')")
+    env = {**os.environ, "IOEXT_CACHE": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", script], cwd=Path(__file__).parent, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    results = [(p.wait(timeout=300), p.stdout.read(), p.stderr.read()) for p in procs]
+    assert [(code, out) for code, out, _ in results] == [(0, "ok\n")] * 3, results
+    entries = list(tmp_path.glob("Mshared_*.so"))
+    assert len(entries) == 1 and codegen._verified(entries[0])
+    assert not list(tmp_path.glob(".build-*"))
