@@ -218,7 +218,7 @@ def _run(argv: Sequence[str] | None) -> int:
     except MemoryError as exc:    # a request too large for this machine: the user can lower it
         if args.debug:
             raise
-        _print_error(f"ioext: error: out of memory ({exc or 'allocation failed'}): ask for less "
+        _print_error(f"ioext: error: out of memory ({str(exc) or 'allocation failed'}): ask for less "
                      "(--res, --samples, --mc) or use a larger machine")
         return EXIT_BAD_INPUT
     except Exception as exc:

@@ -179,3 +179,9 @@ def test_shared_argument_types_and_output_options(capsys):
         with pytest.raises(SystemExit):
             parser.parse_args(["--speed", bad])
         assert needle in capsys.readouterr().err
+
+
+def test_an_empty_memory_error_still_says_what_happened(monkeypatch, capsys):
+    _failing_platform_command(monkeypatch, MemoryError())
+    assert main(["platform"]) == 2
+    assert capsys.readouterr().err.startswith("ioext: error: out of memory (allocation failed)")
