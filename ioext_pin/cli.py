@@ -218,8 +218,9 @@ def _run(argv: Sequence[str] | None) -> int:
     except MemoryError as exc:    # a request too large for this machine: the user can lower it
         if args.debug:
             raise
-        _print_error(f"ioext: error: out of memory ({str(exc) or 'allocation failed'}): ask for less "
-                     "(--res, --samples, --mc) or use a larger machine")
+        what = str(exc) or "allocation failed"
+        _print_error(f"ioext: error: out of memory ({what}): ask for less (--res, --samples, "
+                     "--mc) or use a larger machine")
         return EXIT_BAD_INPUT
     except Exception as exc:
         if args.debug:
