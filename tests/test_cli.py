@@ -185,3 +185,13 @@ def test_an_empty_memory_error_still_says_what_happened(monkeypatch, capsys):
     _failing_platform_command(monkeypatch, MemoryError())
     assert main(["platform"]) == 2
     assert capsys.readouterr().err.startswith("ioext: error: out of memory (allocation failed)")
+
+
+def test_the_regenerate_line_of_map_parses_back_to_the_same_arguments():
+    from ioext_pin.commands.map import _argv
+    argv = ["map", "p.toml", "--x", "phi", "--y", "theta", "--range-x", "-0.3:0.3", "--fix",
+            "f3=20", "--fix", "psi=-0.1"]
+    args = build_parser().parse_args(argv)
+    again = build_parser().parse_args(["map", *_argv(args)])
+    assert (again.platform, again.range_x, again.fix) == ("p.toml", "-0.3:0.3",
+                                                           ["f3=20", "psi=-0.1"])

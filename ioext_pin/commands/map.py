@@ -136,7 +136,7 @@ def _argv(args: argparse.Namespace) -> list[str]:
         if value is not None:
             argv += [f"--{flag.replace('_', '-')}", str(value)]
     if args.fix:
-        argv += ["--fix", *args.fix]
+        argv += [token for item in args.fix for token in ("--fix", item)]
     if args.mount:
         argv += ["--mount", "--samples", str(args.samples), "--seed", str(args.seed)]
     return argv
