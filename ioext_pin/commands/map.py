@@ -47,8 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="grid points per axis (default 400; 121 with --mount)")
     parser.add_argument("--metric", default="sigma_min", choices=("sigma_min", "cond", "det"),
                         help="metric of Gamma and A (default sigma_min)")
-    parser.add_argument("--fix", nargs="+", default=[], metavar="NAME=VALUE",
-                        help="values of non-swept states (SI; default hover)")
+    parser.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                        help="value of a non-swept state (SI; default hover); repeat per state")
     parser.add_argument("--envelope", help="operating envelope TOML (default: the shipped one)")
     add_aux_argument(parser)
     parser.add_argument("--no-worst-case", action="store_true",
@@ -174,7 +174,7 @@ def _argv(args: argparse.Namespace) -> list[str]:
         if value is not None:  # --flag=value: values such as -1:1 must not read as options
             argv.append(f"--{flag.replace('_', '-')}={value}")
     if args.fix:
-        argv += ["--fix", *args.fix]
+        argv += [token for item in args.fix for token in ("--fix", item)]
     if args.no_worst_case:
         argv.append("--no-worst-case")
     if args.mount:
