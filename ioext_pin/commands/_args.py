@@ -43,7 +43,9 @@ def finite_float(text: str) -> float:
 def add_platform_argument(parser: argparse.ArgumentParser, what: str = "platform file") -> None:
     """The optional positional PLATFORM (default: the bundled nominal Quad-IO)."""
     parser.add_argument("platform", nargs="?", default=None,
-                        help=f"{what} (TOML); default: the bundled Quad-IO (urdf/quad_io.toml)")
+                        help=f"{what} (TOML) or a bundled platform's name (quad_io, "
+                             "quad_io_tool, quad_io_tool_tip, hexa_io, quad_io_single); default: "
+                             "the bundled Quad-IO (urdf/quad_io.toml)")
 
 
 def add_aux_argument(parser: argparse.ArgumentParser) -> None:

@@ -168,11 +168,14 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, args.overrides)
     if args.plant is not None:
-        if not Path(args.plant).is_file():
+        from ioext_pin.platforms.model import platform_path
+
+        plant = platform_path(args.plant)
+        if not plant.is_file():
             from ioext_pin.errors import ConfigError
 
             raise ConfigError(f"plant file not found: {args.plant}")
-        scenario = scenario.replace(plant=str(Path(args.plant).resolve()))
+        scenario = scenario.replace(plant=str(plant))
     seed = scenario.seed if args.seed is None else args.seed
     if args.study:
         _study(scenario, args, seed)

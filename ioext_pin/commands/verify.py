@@ -117,10 +117,11 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.linear.plots import write_figures
     from ioext_pin.linear.verification import verify
+    from ioext_pin.platforms.model import platform_path
 
-    for what, path in (("platform", args.platform), ("plant", args.plant)):
-        if path is not None and not Path(path).is_file():
-            raise ConfigError(f"{what} file not found: {path}")
+    for what, name in (("platform", args.platform), ("plant", args.plant)):
+        if name is not None and not platform_path(name).is_file():
+            raise ConfigError(f"{what} file not found: {name}")
     report, arrays = verify(args.platform, args.plant, quick=args.quick,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     out = Path(args.out)

@@ -32,6 +32,7 @@ from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
+from ioext_pin.platforms.model import platform_path as resolve_platform
 from ioext_pin.sim.scenario import Scenario, load_scenario
 from ioext_pin.engine.tracking import characteristic_polynomial
 
@@ -222,9 +223,9 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
 
     scenario = load_scenario("scenario1")
     if platform_path is not None:
-        scenario = scenario.replace(platform=str(Path(platform_path).resolve()))
+        scenario = scenario.replace(platform=str(resolve_platform(platform_path)))
     if plant_path is not None:
-        scenario = scenario.replace(plant=str(Path(plant_path).resolve()))
+        scenario = scenario.replace(plant=str(resolve_platform(plant_path)))
     model, plant = scenario.model_platform(), scenario.plant_platform()
     loops, arrays = {}, {}
     for label, (kind, integral) in LOOPS.items():

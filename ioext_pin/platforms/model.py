@@ -55,6 +55,7 @@ __all__ = [
     "Platform",
     "load_platform",
     "bundled_platform",
+    "platform_path",
     "allocation_rank",
     "wrench_matrix",
     "BUNDLED_PLATFORMS",
@@ -380,6 +381,26 @@ def bundled_platform(name: str = "quad_io") -> Path:
                           f"{', '.join(BUNDLED_PLATFORMS)}") from None
 
 
+def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Path:
+    """The platform file a user named: a bundled name (``hexa_io``, see
+    :data:`BUNDLED_PLATFORMS`) unless a file of that name exists, else a path (relative to
+    ``base``); ``None`` is the bundled nominal Quad-IO.
+
+    Examples
+    --------
+    >>> platform_path("hexa_io").name, platform_path(None).name
+    ('hexa_io.toml', 'quad_io.toml')
+    """
+    if name_or_path is None:
+        return bundled_platform()
+    path = Path(name_or_path)
+    if not path.is_absolute():
+        path = Path(base) / path
+    if str(name_or_path) in BUNDLED_PLATFORMS and not path.exists():
+        return bundled_platform(str(name_or_path))
+    return path.resolve()
+
+
 def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     if path in chain:
         raise PlatformError(path, "'extends' forms a cycle")
@@ -623,7 +644,8 @@ def _outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[s
 
 
 def load_platform(path: str | Path | None = None) -> Platform:
-    """Load a platform file (default: the bundled nominal Quad-IO, ``urdf/quad_io.toml``).
+    """Load a platform file or a bundled platform by name (:func:`platform_path`; default: the
+    bundled nominal Quad-IO, ``urdf/quad_io.toml``).
 
     Raises
     ------
@@ -642,8 +664,7 @@ def load_platform(path: str | Path | None = None) -> Platform:
     >>> [round(t.thrust, 3) for t in hexa.hover_trim()][:2]  # m g / 6 per legacy rotor (N)
     [5.232, 5.232]
     """
-    path = bundled_platform() if path is None else Path(path)
-    path = path.resolve()
+    path = platform_path(path)
     settings = _read_toml(path)
     urdf = (path.parent / _require(path, settings, "urdf", str)).resolve()
     model = _build_model(path, urdf)

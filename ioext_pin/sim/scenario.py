@@ -46,7 +46,7 @@ import numpy as np
 
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
-from ioext_pin.platforms.model import BUNDLED_PLATFORMS, Platform, bundled_platform, load_platform
+from ioext_pin.platforms.model import Platform, load_platform, platform_path
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
@@ -274,10 +274,7 @@ class Scenario:
         return int(round(self.duration / self.dt))
 
     def _resolve(self, name: str) -> Path:
-        if name in BUNDLED_PLATFORMS:
-            return bundled_platform(name)
-        path = Path(name)
-        return path if path.is_absolute() else (Path(self.base_dir or ".") / path).resolve()
+        return platform_path(name, self.base_dir or ".")
 
     @property
     def platform_path(self) -> Path:
