@@ -367,3 +367,40 @@ def test_a_vendor_urdf_as_it_is(tmp_path, capsys):
     assert platform.visual_meshes()[0][2] is not None
     assert main(["check", str(path), "--samples", "200"]) == 0
     assert "verdict: satisfied" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("allocation", ["min_norm", "thrust_range"])
+def test_over_actuated_platform_flies(tmp_path, allocation):
+    """Three auxiliary rotors for two auxiliary outputs: the simulator flies the wide Gamma's
+    right inverse and tracks (noise free, the platform as model and plant; 4 kHz because the
+    tilted third rotor makes the zero-order hold visible at 1 kHz, error ~1e-4 halving with dt)."""
+    from ioext_pin.sim import load_scenario, simulate
+
+    path = _write(tmp_path, OVER_ACTUATED.replace("ALLOCATION", allocation))
+    scenario = load_scenario("scenario1", [f"platform={path}", "noise=false",
+                                           "ref_perturbation=false", "duration=10",
+                                           "dt=0.00025"])
+    run = simulate(scenario)
+    assert run.completed, run.status
+    assert run.aux_thrust.shape[1] == 3 and run.u.shape[1] == 4 + 3
+    late = np.abs(run.errors[run.t >= 8.0]).max(axis=0)
+    assert late.max() < 1e-4, dict(zip(run.output_names, late))
+    assert np.abs(run.aux_thrust[:, 2]).max() > 1e-3        # the third rotor takes its share
+
+
+def test_tip_output_platform_flies(tmp_path):
+    """A declared tool-tip output (tip_pz, theta): the reference kinds give it the set-point 0,
+    so starting with the tip at 0 the loop holds it there while vx, vy, vz, psi track."""
+    from ioext_pin.sim import load_scenario, simulate
+
+    path = _write(tmp_path, TIP_OUTPUT)
+    scenario = load_scenario("scenario1", [f"platform={path}", "noise=false",
+                                           "ref_perturbation=false", "duration=10",
+                                           "initial.position=[0.0, 0.0, 0.0]"])
+    run = simulate(scenario)
+    assert run.completed, run.status
+    assert run.output_names[4:] == ("tip_pz", "theta")
+    late = np.abs(run.errors[run.t >= 8.0]).max(axis=0)
+    assert late.max() < 1e-4, dict(zip(run.output_names, late))
+    z_tip = run.tip_position[:, 2]
+    assert np.abs(z_tip - run.y[:, 4]).max() < 1e-9          # the output is the tool tip's z

@@ -48,10 +48,12 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RecordLayout:
-    """Columns of one step's record: ``y``, ``yd``, ``u`` (p each), ``contact_force``,
-    ``tip_position`` (3 each), ``aux_thrust`` (k), ``rotor_thrust`` (r)."""
+    """Columns of one step's record: ``y``, ``yd`` (p outputs each), ``u`` (m inputs: ``p1 +
+    k``, more than p on an over-actuated platform), ``contact_force``, ``tip_position`` (3 each),
+    ``aux_thrust`` (k), ``rotor_thrust`` (r)."""
 
     p: int
+    m: int
     k: int
     r: int
 
@@ -59,7 +61,7 @@ class RecordLayout:
     def slices(self) -> dict[str, slice]:
         """Column slice of each recorded quantity."""
         out, start = {}, 0
-        for name, width in (("y", self.p), ("yd", self.p), ("u", self.p), ("contact_force", 3),
+        for name, width in (("y", self.p), ("yd", self.p), ("u", self.m), ("contact_force", 3),
                             ("tip_position", 3), ("aux_thrust", self.k),
                             ("rotor_thrust", self.r)):
             out[name] = slice(start, start + width)
@@ -69,7 +71,7 @@ class RecordLayout:
     @property
     def width(self) -> int:
         """Number of columns."""
-        return 3 * self.p + 6 + self.k + self.r
+        return 2 * self.p + self.m + 6 + self.k + self.r
 
 
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
@@ -101,7 +103,7 @@ class SimResult:
         ``[t[k], t[k] + dt)``.
     x : (N, n) true-plant state (layout of ``state_names``).
     y, yd : (N, p) outputs and desired outputs (``output_names``; m/s and rad).
-    u : (N, p) outer-loop inputs (``[yd^(rho1), 0]`` for the plain Quad).
+    u : (N, m) outer-loop inputs (``[yd^(rho1), 0]`` for the plain Quad).
     contact_force : (N, 3) force on the robot at the tool tip, world frame (N).
     tip_position : (N, 3) tool-tip position, world frame (m).
     aux_thrust : (N, k) applied auxiliary thrusts (N), noise and limits included.

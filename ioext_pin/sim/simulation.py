@@ -183,7 +183,8 @@ class Simulator:
         self.controller, self.plant, self.wall = controller, plant, wall
         self.dt, self.substeps, self.backend = float(dt), int(substeps), backend
         self.law = controller.law()
-        self.layout = RecordLayout(p=problem.p, k=plant.n_aux, r=len(plant.rotor_names))
+        self.layout = RecordLayout(p=problem.p, m=len(problem.input_names), k=plant.n_aux,
+                                   r=len(plant.rotor_names))
         self.evaluator = decoupling_evaluator(controller)
         self.workspace = Workspace()
         self._workspace_free = threading.Lock()
