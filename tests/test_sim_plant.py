@@ -218,6 +218,15 @@ def test_result_rejects_non_finite_values(tmp_path) -> None:
         SimResult.load(tmp_path / "bad.npz")
     with pytest.raises(SimulationError, match="rows"):
         SimResult(**{**arrays, "u": np.zeros((n - 1, 6))}, status="completed", **names)
+    # column views of one record block (as the simulator passes them): a NaN past the rows the
+    # result keeps is not the result's business; one inside a view is
+    block = np.zeros((n + 2, 12))
+    block[n:] = np.nan                                     # rows after a truncated run
+    views = dict(arrays, y=block[:n, 0:6], yd=block[:n, 6:12])
+    assert SimResult(**views, status="completed", **names).y.shape == (n, 6)
+    block[1, 7] = np.inf
+    with pytest.raises(SimulationError, match="yd contains non-finite"):
+        SimResult(**views, status="completed", **names)
 
 
 def test_inertia_mismatch_reaches_the_plant() -> None:
