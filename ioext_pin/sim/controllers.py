@@ -46,6 +46,7 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
+from ioext_pin.engine.systems import InternalController
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
@@ -142,6 +143,10 @@ class Controller:
     reference : the desired outputs.
     wall : the wall the reference may need (force task), else None.
     tip : tool tip about the model's CoM (body frame, m), or None.
+    internal_gains : the certified internal controller's gains (rows per primary output), or
+        None for the model's default (:meth:`internal_controller`).
+    force_sensor : False: the controller measures no contact force (its ``contact_force``
+        input is ignored: no wrench feedforward, the force law sees ``F_n = 0``).
     """
 
     name: ClassVar[str] = ""
@@ -150,6 +155,15 @@ class Controller:
     reference: Reference
     wall: Wall | None = None
     tip: tuple[float, float, float] | None = None
+    internal_gains: tuple[tuple[float, ...], ...] | None = None
+    force_sensor: bool = True
+
+    def internal_controller(self) -> InternalController:
+        """The certified internal controller the platform flies: ``internal_gains`` (one row
+        ``K_0..K_{r_j-1}`` per primary output) when given, else the model's default."""
+        if self.internal_gains is None:
+            return self.model.problem.internal_controller
+        return InternalController(self.model.problem.system, self.internal_gains)
 
     @property
     def n_own_states(self) -> int:
@@ -196,7 +210,8 @@ class Controller:
         t, fc = ca.SX.sym("t"), ca.SX.sym("contact_force", 3)
         x_plant = ca.SX.sym("x", problem.n)
         states = ca.SX.sym("zeta_ref", self.reference.n_states)
-        yd, ref_dot = self._desired_slots(t, self.model.sensed_state(x_plant), fc, states)
+        sensed = fc if self.force_sensor else ca.SX.zeros(3)
+        yd, ref_dot = self._desired_slots(t, self.model.sensed_state(x_plant), sensed, states)
         return ca.Function("reference", [t, x_plant, fc, states], [yd, ref_dot],
                            ["t", "x", "contact_force", "zeta_ref"], ["yd", "zeta_ref_dot"])
 
@@ -210,7 +225,8 @@ class Controller:
         zeta = ca.SX.sym("zeta", nz)
         n_slots = sum(problem.rho1) + len(problem.rho1)
         delta = ca.SX.sym("delta", n_slots)
-        fc = ca.SX.sym("contact_force", 3)
+        fc_in = ca.SX.sym("contact_force", 3)
+        fc = fc_in if self.force_sensor else ca.SX.zeros(3)
         x = self.model.sensed_state(x_plant)
         yd_slots, ref_dot = self._desired_slots(t, x, fc, zeta[n_own:])
         offsets = np.concatenate([[0], np.cumsum([r + 1 for r in rho])]).astype(int)
@@ -218,9 +234,9 @@ class Controller:
         y = problem.h_fn(x)
         outer = self._outer(x, yd_slots, zeta[:n_own], fc)
         zdot = ca.vertcat(outer.zeta_dot, ref_dot) if n_ref else outer.zeta_dot
-        internal = problem.internal_controller.function()
+        internal = self.internal_controller().function()
         v1 = internal(x[:problem.system.n1], outer.refs + delta)
-        fn = ca.Function(f"control_{self.name.replace('-', '_')}", [x_plant, t, zeta, delta, fc],
+        fn = ca.Function(f"control_{self.name.replace('-', '_')}", [x_plant, t, zeta, delta, fc_in],
                          ca.cse([ca.densify(e) for e in (v1, outer.u2, outer.u, y, yd, zdot)]),
                          ["x", "t", "zeta", "delta", "contact_force"],
                          ["v1", "u2", "u", "y", "yd", "zeta_dot"])
@@ -230,7 +246,8 @@ class Controller:
                                      [decoupling(self.model.sensed_state(x_plant))], ["x"],
                                      [decoupling.name_out(0)])
         info = dict(outer.info, kind=self.name, model=str(self.model.platform.platform_file),
-                    reference=self.reference.kind)
+                    reference=self.reference.kind, force_sensor=self.force_sensor,
+                    internal_gains=[list(g) for g in self.internal_controller().gains])
         return ControlLaw(function=fn, n_integral=nz, n_slots=n_slots, decoupling=decoupling,
                           decoupling_name=outer.decoupling_name, info=info)
 
@@ -261,9 +278,7 @@ class QuadController(Controller):
         k = problem.p - len(rho1)
         return _Outer(refs=yd_slots[:n_slots], u=ca.vertcat(*top, ca.SX.zeros(k)),
                       u2=ca.SX.zeros(k), zeta_dot=ca.SX(0, 1), decoupling=problem.internal_A_fn,
-                      decoupling_name="internal A",
-                      info={"internal_gains": [list(g) for g in
-                                               problem.internal_controller.gains]})
+                      decoupling_name="internal A", info={})
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ paper's set-up)::
     duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
     substeps = 1                  # RK4 steps of dt / substeps per control step (stiff contact)
     noise = true  ref_perturbation = true  integral = false  saturation = false
+    integral_outputs = "all"      # with integral = true: "all" or names, e.g. "vz"
     mass_mismatch = 0.0           # Delta m of the true plant
     inertia_mismatch = 0.0        # ||Delta J|| (spectral norm); direction drawn from the seed
     seed = 0
@@ -18,6 +19,7 @@ paper's set-up)::
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
               max_condition
     [gains]  velocity = [L0, L1, L2], attitude = [L0, L1], OUTPUT = [...]   (Quad-IO outer loop)
+    [internal]  gains = "default" | "outer"   (the certified internal controller's gains)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
@@ -51,7 +53,7 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 
-__all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
+__all__ = ["Scenario", "InitialState", "InternalGains", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS"]
 
@@ -129,9 +131,10 @@ class Gains:
         return tuple(row)
 
     def tracking(self, output_names: Sequence[str], relative_degree: Sequence[int], *,
-                 integral: bool = False, where: str = "gains") -> TrackingGains:
+                 integral: bool | Sequence[str] = False, where: str = "gains") -> TrackingGains:
         """The engine's :class:`~ioext_pin.engine.tracking.TrackingGains` for these outputs
-        (integral action with the default integral gains on all of them when ``integral``)."""
+        (integral action with the default integral gains on all of them when ``integral`` is
+        True, on the named outputs when it is a sequence of names)."""
         from ioext_pin.errors import GainError
 
         unknown = sorted(set(dict(self.outputs)) - set(output_names))
@@ -141,7 +144,9 @@ class Gains:
         rows = tuple(self.row(n, int(r), where) for n, r in zip(output_names, relative_degree))
         try:
             gains = TrackingGains(tuple(output_names), rows)
-            return gains.with_integral(output_names if integral else ())
+            chosen = (output_names if integral is True else () if integral is False
+                      else tuple(integral))
+            return gains.with_integral(chosen)
         except GainError as exc:
             raise ConfigError(str(exc)) from None
 
@@ -155,12 +160,15 @@ class ForceTask(Gains, ForceLaw):
     the velocities (thrust loop ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the
     pushing force ``~ m g tau / (J L_1)`` is 5x smaller than with the paper's ``L_1 = 20``) and
     ``(s + 10)^2`` for the angles (attitude stiffness ``J L_0 = 2.07`` N m/rad: tilt under the
-    0.028 N m torque noise ~0.1 deg)."""
+    0.028 N m torque noise ~0.1 deg). ``force_sensor``: the controllers measure the contact
+    force (a force sensor the paper does not mention: the wrench feedforward and the force
+    law's ``F_n``); ``false`` flies the same law blind (``F_n = 0`` to the controller)."""
 
     TABLE: ClassVar[str] = "force_task"
 
     velocity: tuple[float, float, float] = (216.0, 108.0, 18.0)
     attitude: tuple[float, float] = (100.0, 20.0)
+    force_sensor: bool = True
 
     def __post_init__(self) -> None:
         self.check_law()
@@ -188,6 +196,36 @@ def _check_gains(where: str, gains: Gains) -> None:
             hurwitz_roots_check(f"{where}.{key}", row)
         except GainError as exc:
             raise ConfigError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class InternalGains:
+    """The ``[internal]`` table: the gains of the commercial platform's certified internal
+    controller (the same for Quad and Quad-IO; Quad-IO's outer loop never reads them, its
+    reference assignment cancels them). ``gains``:
+
+    - ``"default"``: every primary output's polynomial ``(s + 2)^r``
+      (:meth:`ioext_pin.engine.systems.InternalController.default`, the soft reading);
+    - ``"outer"``: the outer loop's characteristic polynomials (``[gains]`` rows of the primary
+      outputs ``vx, vy, vz, psi``: the paper's "identical parameters", Scenario 2's reading).
+    """
+
+    gains: str = "default"
+
+    READINGS: ClassVar[tuple[str, ...]] = ("default", "outer")
+
+    def __post_init__(self) -> None:
+        if self.gains not in self.READINGS:
+            raise ConfigError(f"internal.gains must be one of {', '.join(self.READINGS)}, got "
+                              f"{self.gains!r}")
+
+    def rows(self, gains: Gains, primary_names: Sequence[str], rho1: Sequence[int]
+             ) -> tuple[tuple[float, ...], ...] | None:
+        """The internal gain rows for the primary outputs, or None for the model's default."""
+        if self.gains == "default":
+            return None
+        return tuple(gains.row(n, int(r), "internal (outer reading)")
+                     for n, r in zip(primary_names, rho1))
 
 
 @dataclass(frozen=True)
@@ -225,8 +263,10 @@ class Scenario:
     mass_mismatch: float = 0.0
     inertia_mismatch: float = 0.0
     integral: bool = False
+    integral_outputs: str = "all"
     saturation: bool = False
     seed: int = 0
+    internal: InternalGains = field(default_factory=InternalGains)
     noise_model: ActuationNoise = field(default_factory=ActuationNoise)
     perturbation: ReferencePerturbation = field(default_factory=ReferencePerturbation)
     initial: InitialState = field(default_factory=InitialState)
@@ -262,6 +302,23 @@ class Scenario:
                               f"{self.limits.max_velocity_error}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
+        if not self.integral_outputs.strip():
+            raise ConfigError("integral_outputs must be \"all\" or output names separated by "
+                              "commas (e.g. \"vz\")")
+
+    def integral_names(self, output_names: Sequence[str]) -> tuple[str, ...]:
+        """The outputs that carry integral action (none unless ``integral``; ``integral_outputs``
+        ``"all"`` or comma-separated names); :class:`ConfigError` for a name the model lacks."""
+        if not self.integral:
+            return ()
+        if self.integral_outputs.strip() == "all":
+            return tuple(output_names)
+        names = tuple(n.strip() for n in self.integral_outputs.split(",") if n.strip())
+        unknown = [n for n in names if n not in output_names]
+        if unknown:
+            raise ConfigError(f"integral_outputs: the model has no output {unknown[0]} "
+                              f"(outputs: {', '.join(output_names)})")
+        return names
 
     @property
     def controllers(self) -> tuple[str, ...]:
@@ -412,7 +469,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Referen
 
 
 _TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
-           "initial": InitialState, "limits": Limits, "wall": Wall}
+           "initial": InitialState, "limits": Limits, "wall": Wall, "internal": InternalGains}
 
 
 def _table(raw: dict[str, Any], key: str) -> dict[str, Any] | None:

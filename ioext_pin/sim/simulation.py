@@ -111,12 +111,17 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
     tip, _ = _tool_tip(scenario, model)
     wall = scenario.wall if scenario.reference.needs_wall else None
     vz = problem.output_names.index("vz")
+    shared = {"internal_gains": scenario.internal.rows(scenario.gains,
+                                                       problem.output_names[:len(problem.rho1)],
+                                                       problem.rho1),
+              "force_sensor": scenario.force_task.force_sensor or not scenario.reference.needs_wall}
     if CONTROLLERS[name] is QuadController:
         L2 = scenario.gains.row("vz", problem.relative_degree[vz])[-1]
-        return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2)
+        return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2,
+                              **shared)
     gains = scenario.gains.tracking(problem.output_names, problem.relative_degree,
-                                    integral=scenario.integral)
-    return QuadIOController(model, scenario.reference, wall, tip, gains=gains)
+                                    integral=scenario.integral_names(problem.output_names))
+    return QuadIOController(model, scenario.reference, wall, tip, gains=gains, **shared)
 
 
 @dataclass(frozen=True)
