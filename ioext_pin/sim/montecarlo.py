@@ -34,12 +34,15 @@ __all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One run of a study: the scenario (mismatch already set), the controller and the seed."""
+    """One run of a study: the scenario (mismatch already set), the controller and the seed;
+    ``archive``: where the worker saves the run, decimated (:mod:`ioext_pin.sim.archive`;
+    empty: not saved)."""
 
     scenario: Scenario
     controller: str
     seed: int
     label: str = ""
+    archive: str = ""
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,10 @@ def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
     # workers keep every core busy: the inputs are finished in this thread (background=False)
     result = Simulator.for_scenario(spec.scenario, spec.controller).run(
         spec.scenario, seed=spec.seed, background=False)
+    if spec.archive:
+        from ioext_pin.sim.archive import save_decimated
+
+        save_decimated(result, spec.archive)
     steps = spec.scenario.steps + 1
     t = np.arange(steps)[::decimate] * spec.scenario.dt
     kept = result.errors[::decimate]                # only the decimated samples are reduced

@@ -39,22 +39,28 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     paths = []
     for case, title in (("mass", "Mass uncertainty"), ("inertia", "Inertia uncertainty")):
         fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
-        for integral, color, style in ((True, "tab:blue", "-"), (False, "k", "--")):
-            agg = study.cases[f"{case}/{'integral' if integral else 'no integral'}"]
+        integral_label = f"with integral ({', '.join(study.integral_outputs)})"
+        for key, color, style, label in (
+                (f"{case}/integral", "tab:blue", "-", integral_label),
+                (f"{case}/no integral", "k", "--", "without integral"),
+                ("nominal", "tab:gray", ":", "no mismatch, no integral")):
+            agg = study.cases[key]
             for i, name in enumerate(study.output_names[:6]):
                 ax = axes[i % 3, i // 3]
                 m, s = agg["mean"][:, i], agg["std"][:, i]
-                ax.plot(agg["t"], m, style, color=color, lw=1.2,
-                        label="with integral" if integral else "without integral")
-                ax.fill_between(agg["t"], m - s, m + s, color=color, alpha=0.2, lw=0)
+                ax.plot(agg["t"], m, style, color=color, lw=1.2, label=label)
+                if key != "nominal":
+                    ax.fill_between(agg["t"], m - s, m + s, color=color, alpha=0.2, lw=0)
                 ax.set_ylabel(_LABELS.get(name, name))
         for ax in axes[-1]:
             ax.set_xlabel("t (s)")
         axes[0, 0].legend(loc="upper right", fontsize=8)
         bound = study.bounds[case]
-        fig.suptitle(f"Scenario 1, {title.lower()} "
-                     f"({'|dm|' if case == 'mass' else '||dJ||'} <= {bound:g}, "
-                     f"{study.runs} runs, seed {study.seed})")
+        symbol = "dm" if case == "mass" else "||dJ||"
+        relation = "=" if study.draw == "fixed" else "<="
+        direction = ", random direction per run" if case == "inertia" else ""
+        fig.suptitle(f"Scenario 1, {title.lower()} ({symbol} {relation} {bound:g}{direction}, "
+                     f"{study.runs} runs, seed {study.seed}; mean +- std of |e|)")
         fig.tight_layout()
         path = out / f"scenario1_{case}.png"
         fig.savefig(path, dpi=120)
@@ -115,20 +121,35 @@ def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblu
 
 
 def robustness_lines(report: dict[str, Any]) -> list[str]:
-    """One-screen summary of :func:`robustness_report`."""
+    """One-screen summary of :func:`~ioext_pin.sim.studies.robustness_report`."""
     b = report["bounds"]
+    rel = "=" if report["draw"] == "fixed" else "<="
+    names = list(next(iter(report["table"].values())))
     lines = [f"Scenario 1 robustness: {report['runs']} runs per case, seed {report['seed']}, "
-             f"|dm| <= {b['mass']:g}, ||dJ|| <= {b['inertia']:g} (Quad-IO, noise and "
-             f"perturbations as in the scenario)",
-             f"{'case':<20} " + " ".join(f"{n:>17}" for n in next(iter(report["table"].values())))]
+             f"dm {rel} {b['mass']:g}, ||dJ|| {rel} {b['inertia']:g} ({report['draw']} draw; "
+             f"Quad-IO, noise and perturbations as in the scenario; integral action on "
+             f"{', '.join(report['integral_outputs'])})",
+             f"{'case':<20} " + " ".join(f"{n:>17}" for n in names)]
     for case, rows in report["table"].items():
         lines.append(f"{case:<20} " + " ".join(f"{r['mean']:8.4f}+-{r['std']:<7.4f}"
                                                for r in rows.values()))
     lines.append("(time average of the mean |e| +- its std over the runs; m/s and rad)")
+    lines.append(f"{'impact vs nominal':<20} " + " ".join(f"{n:>9}" for n in names))
+    for case, rows in report["impact"].items():
+        lines.append(f"{case:<20} " + " ".join(f"{v:+9.4f}" for v in rows.values()))
+    bias = report["vz_bias"]
+    if bias["simulated_mean_last_10s"] is not None:
+        pred = bias.get("linear_prediction")
+        lines.append(f"vz bias without integral (dm = {bias['mass_mismatch']:g}): "
+                     f"{bias['simulated_mean_last_10s']:.3f} m/s simulated (mean |e| over the "
+                     f"last 10 s)" + ("" if pred is None else
+                                      f", {pred:.3f} m/s linear final-value prediction"))
     lines.append("statuses: " + ", ".join(
         f"{case}: {st['completed']}/{sum(st.values())} completed"
         for case, st in report["statuses"].items()))
-    lines.append(f"wrote {len(report['files'])} files to {Path(report['files'][0]).parent}")
+    lines.append(f"wrote {len(report['files'])} files to {Path(report['files'][0]).parent} "
+                 f"(every run: `ioext play {Path(report['files'][0]).parent} --run N` or "
+                 f"`--worst`)")
     return lines
 
 

@@ -182,7 +182,8 @@ class SimResult:
 
     def error_stats(self, last: float = 10.0) -> dict[str, dict[str, float]]:
         """Per output: mean and standard deviation of ``|e|`` over the run and the mean of ``|e|``
-        over the last ``last`` seconds (units of the output; None for an empty run)."""
+        over the last ``last`` seconds (units of the output; None for an empty run and, for
+        ``mean_last_10s``, for a run shorter than ``last``)."""
         if len(self.t) == 0:
             return {name: dict.fromkeys(("mean", "std", "mean_last_10s"))
                     for name in self.output_names}
@@ -190,8 +191,9 @@ class SimResult:
         e = np.abs(self.errors.T, order="C")
         tail = int(np.searchsorted(self.t, self.t_end - last))     # first t >= t_end - last
         mean, std, mean_tail = e.mean(axis=1), e.std(axis=1), e[:, tail:].mean(axis=1)
+        covers = self.t_end - float(self.t[0]) >= last     # else the tail would be the run
         return {name: {"mean": float(mean[i]), "std": float(std[i]),
-                       "mean_last_10s": float(mean_tail[i])}
+                       "mean_last_10s": float(mean_tail[i]) if covers else None}
                 for i, name in enumerate(self.output_names)}
 
     def actuators(self) -> list[dict[str, Any]]:

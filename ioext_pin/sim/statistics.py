@@ -18,7 +18,8 @@ import numpy as np
 from ioext_pin.sim.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
 
-__all__ = ["aggregate", "robustness_table", "status_counts", "force_task_metrics"]
+__all__ = ["aggregate", "robustness_table", "mismatch_impact", "status_counts",
+           "force_task_metrics", "contact_row", "contact_table"]
 
 
 def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
@@ -37,15 +38,27 @@ def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
 def robustness_table(cases: dict[str, dict[str, np.ndarray]], output_names: Sequence[str]
                      ) -> dict[str, dict[str, dict[str, float]]]:
     """Per case and output: time-average of the mean ``|e|``, of its std, and the mean over
-    the last 10 s (units of the output)."""
+    the last 10 s (units of the output; None when the runs are shorter than 10 s)."""
     out = {}
     for case, agg in cases.items():
         tail = agg["t"] >= agg["t"][-1] - 10.0
+        covers = agg["t"][-1] - agg["t"][0] >= 10.0
         out[case] = {name: {"mean": float(np.nanmean(agg["mean"][:, i])),
                             "std": float(np.nanmean(agg["std"][:, i])),
-                            "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))}
+                            "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))
+                            if covers else None}
                      for i, name in enumerate(output_names)}
     return out
+
+
+def mismatch_impact(table: dict[str, dict[str, dict[str, float]]]
+                    ) -> dict[str, dict[str, float]]:
+    """Per mismatch case and output: its time-averaged mean ``|e|`` minus the ``"nominal"``
+    case's (same seeds, no mismatch, no integral action), units of the output. The paper's
+    "inertia mismatch has negligible impact" is ``impact["inertia/no integral"]`` near 0."""
+    base = table["nominal"]
+    return {case: {name: row["mean"] - base[name]["mean"] for name, row in rows.items()}
+            for case, rows in table.items() if case != "nominal"}
 
 
 def status_counts(digests: dict[str, list[RunDigest]]) -> dict[str, dict[str, int]]:

@@ -25,44 +25,71 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.errors import ConfigError
+from ioext_pin.sim.archive import run_file_name, write_index
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.sim.presentation import plot_comparison, plot_robustness
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
-from ioext_pin.sim.statistics import (aggregate, force_task_metrics, robustness_table,
-                                      status_counts)
+from ioext_pin.sim.simulation import build_controller
+from ioext_pin.sim.statistics import (aggregate, force_task_metrics, mismatch_impact,
+                                      robustness_table, status_counts)
 
 __all__ = ["monte_carlo_specs", "robustness_study", "RobustnessStudy", "robustness_report",
            "save_robustness", "contact_study", "force_task_scenario"]
 
 
+MISMATCH_DRAWS = ("fixed", "uniform")
+
+
 def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
                       controllers: Sequence[str] | None = None,
                       mass_bound: float | None = None, inertia_bound: float | None = None,
-                      label: str = "") -> list[RunSpec]:
-    """``runs`` random mismatch draws of ``scenario`` for each controller.
+                      label: str = "", draw: str = "uniform",
+                      archive: str | Path | None = None, first: int = 0) -> list[RunSpec]:
+    """``runs`` mismatch draws of ``scenario`` for each controller.
 
-    The bounds default to the scenario's ``mass_mismatch`` (``|Delta m|``) and
-    ``inertia_mismatch`` (``||Delta J||``); a bound of 0 disables that uncertainty. Draws come
-    from ``numpy.random.default_rng(seed)``; run ``i`` is simulated with seed ``seed + i``.
+    ``draw = "uniform"``: ``Delta m ~ U(-b_m, b_m)`` and ``||Delta J|| ~ U(0, b_J)``; ``"fixed"``
+    (the paper's study): ``Delta m = b_m`` and ``||Delta J|| = b_J`` in every run (the direction
+    of ``Delta J`` is still drawn from each run's seed). The bounds default to the scenario's
+    ``mass_mismatch`` (``|Delta m|``; ``"fixed"`` keeps its sign) and ``inertia_mismatch``; 0
+    disables that uncertainty. Draws come from ``numpy.random.default_rng(seed)``; run ``i`` is
+    simulated with seed ``seed + i``. ``archive``: a study folder where each run is saved
+    (:func:`ioext_pin.sim.archive.run_file_name`, numbered from ``first``).
     """
+    if draw not in MISMATCH_DRAWS:
+        raise ConfigError(f"mismatch draw must be one of {', '.join(MISMATCH_DRAWS)}, got "
+                          f"{draw!r}")
     controllers = tuple(controllers or scenario.controllers)
-    b_m = abs(scenario.mass_mismatch) if mass_bound is None else float(mass_bound)
+    b_m = scenario.mass_mismatch if mass_bound is None else float(mass_bound)
     b_J = scenario.inertia_mismatch if inertia_bound is None else float(inertia_bound)
     rng = np.random.default_rng(seed)
-    dm = rng.uniform(-b_m, b_m, runs)
-    dJ = rng.uniform(0.0, b_J, runs)
+    if draw == "uniform":
+        dm, dJ = rng.uniform(-abs(b_m), abs(b_m), runs), rng.uniform(0.0, b_J, runs)
+    else:
+        dm, dJ = np.full(runs, b_m), np.full(runs, b_J)
     specs = []
     for i in range(runs):
         run = scenario.replace(mass_mismatch=float(dm[i]), inertia_mismatch=float(dJ[i]))
-        specs += [RunSpec(run, c, seed + i, label) for c in controllers]
+        for c in controllers:
+            where = ("" if archive is None
+                     else str(Path(archive) / run_file_name(first + len(specs))))
+            specs.append(RunSpec(run, c, seed + i, label, where))
     return specs
+
+
+#: the Scenario 1 study's cases: (name, mass uncertainty on, inertia uncertainty on, integral)
+ROBUSTNESS_CASES = (("nominal", False, False, False),
+                    ("mass/integral", True, False, True), ("mass/no integral", True, False, False),
+                    ("inertia/integral", False, True, True),
+                    ("inertia/no integral", False, True, False))
 
 
 @dataclass(frozen=True)
 class RobustnessStudy:
-    """Result of :func:`robustness_study`: per case (``"mass"``/``"inertia"`` x integral on/off)
-    the aggregated errors, the digests and the seed."""
+    """Result of :func:`robustness_study`: per case (:data:`ROBUSTNESS_CASES`) the aggregated
+    errors, the digests, the seed, the mismatch (``bounds``, ``draw``) and the outputs with
+    integral action."""
 
     seed: int
     runs: int
@@ -70,6 +97,8 @@ class RobustnessStudy:
     digests: dict[str, list[RunDigest]]
     bounds: dict[str, float]
     platforms: dict[str, dict[str, str]]
+    draw: str = "fixed"
+    integral_outputs: tuple[str, ...] = ()
 
     @property
     def output_names(self) -> tuple[str, ...]:
@@ -86,27 +115,46 @@ class RobustnessStudy:
 
 
 def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: float = 0.1,
-                     inertia_bound: float = 0.3, executor: Executor | None = None,
-                     progress: bool = False, decimate: int = 10) -> RobustnessStudy:
-    """Scenario 1 Monte-Carlo (Quad-IO): mass uncertainty ``|Delta m| <= mass_bound`` and inertia
-    uncertainty ``||Delta J|| <= inertia_bound``, each with and without integral action; noise and
-    perturbations as in ``scenario``. The same draws and seeds serve both integral settings."""
+                     inertia_bound: float = 0.3, draw: str = "fixed",
+                     executor: Executor | None = None, progress: bool = False,
+                     decimate: int = 10, archive: str | Path | None = None) -> RobustnessStudy:
+    """Scenario 1 Monte-Carlo (Quad-IO) over noise and perturbations (``runs`` seeds per case):
+    the nominal plant, mass mismatch ``mass_bound`` and inertia mismatch ``inertia_bound``
+    (``draw``: :func:`monte_carlo_specs`), each with and without integral action (on the
+    scenario's ``integral_outputs``). The same seeds serve every case. ``archive``: a folder
+    where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.sim.archive`)."""
     specs: list[RunSpec] = []
-    for case, mb, jb in (("mass", mass_bound, 0.0), ("inertia", 0.0, inertia_bound)):
-        for integral in (True, False):
-            label = f"{case}/{'integral' if integral else 'no integral'}"
-            specs += monte_carlo_specs(scenario.replace(integral=integral), runs, seed,
-                                       controllers=("quad-io",), mass_bound=mb,
-                                       inertia_bound=jb, label=label)
+    for label, mass, inertia, integral in ROBUSTNESS_CASES:
+        specs += monte_carlo_specs(scenario.replace(integral=integral), runs, seed,
+                                   controllers=("quad-io",), mass_bound=mass_bound * mass,
+                                   inertia_bound=inertia_bound * inertia, label=label,
+                                   draw=draw, archive=archive, first=len(specs))
     digests = run_study(specs, executor, decimate=decimate, progress=progress,
                         desc="scenario 1 Monte-Carlo")
+    if archive is not None:
+        write_index(archive, [_index_entry(spec, d.status, d.summary)
+                              for spec, d in zip(specs, digests)])
     by_case: dict[str, list[RunDigest]] = {}
     for d in digests:
         by_case.setdefault(d.label, []).append(d)
+    problem = build_controller("quad-io", scenario).model.problem
     return RobustnessStudy(seed=seed, runs=runs,
                            cases={k: aggregate(v) for k, v in by_case.items()},
                            digests=by_case, bounds={"mass": mass_bound, "inertia": inertia_bound},
-                           platforms=_platforms(scenario))
+                           platforms=_platforms(scenario), draw=draw,
+                           integral_outputs=scenario.replace(integral=True).integral_names(
+                               problem.output_names))
+
+
+def _index_entry(spec: RunSpec, status: str, summary: dict[str, Any]) -> dict[str, Any]:
+    """A run's line in ``index.json``: score = sum over outputs of the mean ``|e|`` (completed
+    runs), 1e6 minus the run's length for a run that did not complete."""
+    errors = summary.get("errors", {})
+    score = (sum(e["mean"] for e in errors.values() if e["mean"] is not None)
+             if status == "completed" else 1.0e6 - float(summary.get("t_end", 0.0)))
+    return {"file": str(Path(spec.archive).relative_to(Path(spec.archive).parents[1])),
+            "controller": spec.controller, "seed": spec.seed, "label": spec.label,
+            "status": status, "score": float(score)}
 
 
 def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
@@ -117,9 +165,10 @@ def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
             "plant": platform_record(scenario.plant_platform())}
 
 
-def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
+def save_robustness(study: RobustnessStudy, out: str | Path,
+                    report: dict[str, Any]) -> list[Path]:
     """Data beside the figures: ``scenario1_robustness.npz`` (t, mean, std, count per case) and
-    ``scenario1_robustness.json`` (table, statuses, seeds, mismatch draws)."""
+    ``scenario1_robustness.json`` (``report``, statuses, seeds, mismatch draws)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     arrays = {}
@@ -129,13 +178,12 @@ def save_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
             arrays[f"{key}_{name}"] = value
     npz = out / "scenario1_robustness.npz"
     np.savez_compressed(npz, **arrays)
-    meta = {"seed": study.seed, "runs": study.runs, "bounds": study.bounds,
-            "model_platform": study.platforms["model"], "plant_platform": study.platforms["plant"],
-            "table": study.table(), "statuses": study.statuses(),
+    meta = {**report, "model_platform": study.platforms["model"],
+            "plant_platform": study.platforms["plant"],
             "runs_detail": {case: [{"seed": d.seed, "status": d.status, **d.mismatch}
                                    for d in ds] for case, ds in study.digests.items()}}
     js = out / "scenario1_robustness.json"
-    js.write_text(json.dumps(meta, indent=1))
+    js.write_text(json.dumps(meta, indent=1, allow_nan=False))
     return [npz, js]
 
 
@@ -237,15 +285,37 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
 
 
 def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path, *,
-                      mass_bound: float = 0.1, inertia_bound: float = 0.3,
+                      mass_bound: float = 0.1, inertia_bound: float = 0.3, draw: str = "fixed",
                       executor: Executor | None = None,
                       progress: bool = False) -> dict[str, Any]:
-    """:func:`robustness_study` plus its figures and data files in ``out``; returns
-    ``{"seed", "runs", "bounds", "table", "statuses", "files"}`` (the JSON file's content
-    without the per-run details)."""
+    """:func:`robustness_study` plus its figures, data files and every run (decimated, with
+    ``index.json``) in ``out``; returns ``{"seed", "runs", "draw", "bounds", "integral_outputs",
+    "table", "impact", "vz_bias", "statuses", "files"}`` (the JSON file's content without the
+    per-run details)."""
+    out = Path(out)
     study = robustness_study(scenario, runs, seed, mass_bound=mass_bound,
-                             inertia_bound=inertia_bound, executor=executor, progress=progress)
-    files = plot_robustness(study, out) + save_robustness(study, out)
-    return {"seed": study.seed, "runs": study.runs, "bounds": study.bounds,
-            "table": study.table(), "statuses": study.statuses(),
-            "files": [str(f) for f in files]}
+                             inertia_bound=inertia_bound, draw=draw, executor=executor,
+                             progress=progress, archive=out)
+    report = _report(study, scenario)
+    files = plot_robustness(study, out) + save_robustness(study, out, report)
+    return report | {"files": [str(f) for f in files] + [str(out / "index.json")]}
+
+
+def _report(study: RobustnessStudy, scenario: Scenario) -> dict[str, Any]:
+    """The numbers of the study: table, the impact of each mismatch on the nominal errors and
+    the vz bias without integral action against the linear prediction."""
+    table = study.table()
+    vz_bias: dict[str, Any] = {"simulated_mean_last_10s": table["mass/no integral"]["vz"][
+        "mean_last_10s"], "mass_mismatch": study.bounds["mass"]}
+    if study.draw == "fixed":
+        from ioext_pin.linear.loop import ClosedLoop, hover_reference
+        from ioext_pin.linear.robustness import predicted_steady_state_error
+
+        loop = ClosedLoop("quad-io", scenario.replace(integral=False,
+                                                      reference=hover_reference()))
+        pred = predicted_steady_state_error(loop, study.bounds["mass"])
+        vz_bias["linear_prediction"] = float(abs(pred[study.output_names.index("vz")]))
+    return {"seed": study.seed, "runs": study.runs, "draw": study.draw, "bounds": study.bounds,
+            "integral_outputs": list(study.integral_outputs), "table": table,
+            "impact": mismatch_impact(table), "vz_bias": vz_bias,
+            "statuses": study.statuses()}
