@@ -1,5 +1,7 @@
-"""Scenario 1 robustness (the paper's Figs. sim1a/sim1b): Monte-Carlo over mass and inertia
-uncertainty, each with and without integral action, actuation noise and reference perturbations on.
+"""Scenario 1 robustness (the paper's Figs. sim1a/sim1b): Monte-Carlo over noise and perturbations
+at a fixed 10 % mass mismatch and a fixed ||dJ|| (random direction per run; ``--draw uniform``:
+uniform draws within the bounds), each with and without integral action (on the scenario's
+``integral_outputs``, vz as shipped), plus the nominal case; every run saved with ``index.json``.
 
 Writes ``scenario1_mass.png``, ``scenario1_inertia.png`` (mean |e| +- one std over the runs; with
 integral action solid blue, without dashed black), ``scenario1_robustness.npz`` and
@@ -7,7 +9,7 @@ integral action solid blue, without dashed black), ``scenario1_robustness.npz`` 
 Same functions as ``ioext simulate scenario1 --study``
 (:func:`ioext_pin.sim.studies.robustness_report`).
 
-Usage: python analysis/scenario1_robustness.py [--runs 50] [--seed 0] [--mass-bound 0.1]
+Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0] [--mass-bound 0.1]
        [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--out DIR]
 """
 
@@ -23,11 +25,12 @@ from ioext_pin.sim.studies import robustness_report
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=50)
+    parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mass-bound", type=float, default=0.1)
     parser.add_argument("--inertia-bound", type=float, default=0.3)
     parser.add_argument("--duration", type=float, default=40.0)
+    parser.add_argument("--draw", choices=("fixed", "uniform"), default="fixed")
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--scheduler", default=None)
     parser.add_argument("--out", default="analysis/out/scenario1")
@@ -38,7 +41,7 @@ def main(argv: list[str] | None = None) -> dict:
     try:
         report = robustness_report(scenario, args.runs, args.seed, args.out,
                                    mass_bound=args.mass_bound, inertia_bound=args.inertia_bound,
-                                   executor=executor, progress=True)
+                                   draw=args.draw, executor=executor, progress=True)
     finally:
         close = getattr(executor, "close", None)
         if close is not None:

@@ -1,5 +1,6 @@
-"""Scenario 2 (the paper's Fig. sim2): wall contact, Quad vs Quad-IO with identical conditions,
-and the force task the paper only mentions (approach, slow down, hold F_des on the wall) with the
+"""Scenario 2 (the paper's Fig. sim2): wall contact, Quad vs Quad-IO with identical conditions
+(internal gains as in scenario2.toml: the outer loop's), the same with thrust saturation, over
+``--seeds`` seeds plus the noise-free run (every run saved with ``index.json``), and the force task the paper only mentions (approach, slow down, hold F_des on the wall) with the
 paper's actuation noise and reference perturbations on.
 
 Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contact force with the
@@ -8,13 +9,14 @@ Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contac
 (:func:`ioext_pin.sim.studies.contact_study`).
 
 Usage: python analysis/scenario2_contact.py [--seed 0] [--duration 20] [--force 5]
-       [--task-duration 30] [--out DIR]
+       [--task-duration 30] [--seeds 20] [--workers W] [--out DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 
+from ioext_pin.sim.montecarlo import LocalExecutor
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.presentation import contact_lines
 from ioext_pin.sim.studies import contact_study, force_task_scenario
@@ -26,13 +28,17 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--force", type=float, default=5.0)
     parser.add_argument("--task-duration", type=float, default=30.0)
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--out", default="analysis/out/scenario2")
     args = parser.parse_args(argv)
 
     scenario = load_scenario("scenario2", [f"duration={args.duration}",
                                            f"force_task.force={args.force}"])
     task = force_task_scenario(scenario, duration=args.task_duration)
-    summary = contact_study(scenario, args.out, seed=args.seed, force_task=task, progress=True)
+    summary = contact_study(scenario, args.out, seed=args.seed, force_task=task,
+                            seeds=args.seeds, executor=LocalExecutor(args.workers),
+                            progress=True)
     print("\n".join(contact_lines(summary)))
     return summary
 

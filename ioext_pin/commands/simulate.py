@@ -67,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--study", action="store_true",
                         help="run the scenario's study: robustness Monte-Carlo (no wall) or "
                              "Quad vs Quad-IO plus the force task (wall)")
+    parser.add_argument("--draw", choices=("fixed", "uniform"), default="fixed",
+                        help="Scenario 1 --study: the mismatch of every run is the bound "
+                             "(fixed, the paper's study) or drawn uniformly within it")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -140,21 +143,27 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str,
         try:
             report = studies.robustness_report(
                 scenario, args.mc or 20, seed, out,
-                mass_bound=abs(scenario.mass_mismatch) or 0.1,
-                inertia_bound=scenario.inertia_mismatch or 0.3, executor=executor,
-                progress=True)
+                mass_bound=scenario.mass_mismatch or 0.1,
+                inertia_bound=scenario.inertia_mismatch or 0.3, draw=args.draw,
+                executor=executor, progress=True)
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
         lines = presentation.robustness_lines(report)
     else:
-        if args.mc is not None or args.workers or args.scheduler:
-            print("ioext: note: --mc/--workers/--scheduler do not apply to the contact study",
-                  file=sys.stderr)
-        report = studies.contact_study(scenario, out, seed=seed,
-                                       force_task=studies.force_task_scenario(scenario),
-                                       progress=True)
+        from ioext_pin.sim.montecarlo import make_executor
+
+        executor = make_executor(args.workers, args.scheduler)
+        try:
+            report = studies.contact_study(scenario, out, seed=seed,
+                                           force_task=studies.force_task_scenario(scenario),
+                                           seeds=args.mc or 20, executor=executor,
+                                           progress=True)
+        finally:
+            close = getattr(executor, "close", None)
+            if close is not None:
+                close()
         lines = presentation.contact_lines(report)
     if args.json:
         print(json.dumps(report, indent=1))

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from ioext_pin.sim.studies import RobustnessStudy
 
 __all__ = ["plot_robustness", "plot_comparison", "shade_phase", "robustness_lines",
-           "contact_lines"]
+           "contact_lines", "seed_table_lines"]
 
 
 _LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m/s)",
@@ -96,9 +96,19 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
             ax[2].plot(r.t, np.degrees(r.x[:, i]), lw=0.9, label=name)
         ax[2].set_ylabel("attitude (deg)")
         ax[2].legend(fontsize=8, loc="best")
-        for j in range(r.aux_thrust.shape[1]):
-            ax[3].plot(r.t, r.aux_thrust[:, j], lw=0.9, label=r.state_names[14 + j])
-        ax[3].set_ylabel("auxiliary thrust (N)")
+        k = r.aux_thrust.shape[1]
+        for j in range(k):
+            line, = ax[3].plot(r.t, r.aux_thrust[:, j], lw=0.9,
+                               label=f"{r.rotor_names[-k + j]} applied" if r.rotor_names
+                               else r.state_names[14 + j])
+            if r.rotor_names:
+                ax[3].plot(r.t, r.rotor_thrust[:, len(r.rotor_names) - k + j], ":",
+                           color=line.get_color(), lw=0.8, label=f"{r.rotor_names[-k + j]} "
+                                                                  f"demanded")
+        for lo, hi in {tuple(row) for row in r.rotor_limits[len(r.rotor_limits) - k:]}:
+            for value in (lo, hi):
+                ax[3].axhline(value, color="tab:red", ls="--", lw=0.8)
+        ax[3].set_ylabel("auxiliary thrust (N; limits dashed red)")
         ax[3].set_xlabel("t (s)")
         ax[3].legend(fontsize=8, loc="best")
         ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
@@ -153,30 +163,74 @@ def robustness_lines(report: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _span(cell: dict[str, Any], fmt: str = ".2f") -> str:
+    if cell["mean"] is None:
+        return "-"
+    return (f"{cell['mean']:{fmt}} [{cell['min']:{fmt}}, {cell['max']:{fmt}}]"
+            + (f" ({cell['n']})" if "n" in cell else ""))
+
+
+def seed_table_lines(study: dict[str, Any]) -> list[str]:
+    """The multi-seed Scenario 2 table (:func:`~ioext_pin.sim.studies.contact_seed_study`):
+    per variant and controller, mean [min, max] (number of runs with the value) over the
+    seeds, then the noise-free run."""
+    lines = [f"Scenario 2 over {study['seeds']} seeds ({study['first_seed']}.."
+             f"{study['first_seed'] + study['seeds'] - 1}) + the noise-free run: mean [min, max] "
+             f"(runs with a value)"]
+    for variant, controllers in study["table"].items():
+        for c, cell in controllers.items():
+            t = cell["noise"]
+            causes = ", ".join(f"{k} x{v}" for k, v in t["causes"].items()) or "none"
+            rotors = ", ".join(f"{n} {r['peak_thrust']:.1f} N ({100 * r['mean_fraction_outside']:.0f} %)"
+                               for n, r in t["rotors"].items() if n.startswith("aux"))
+            lines += [f"  {variant:<9} {c:<8} completed {t['completed']}/{t['runs']}, touched "
+                      f"{t['touched']}, in contact at end {t['in_contact_at_end']}; failures: "
+                      f"{causes}",
+                      f"      first contact {_span(t['t_first_contact'])} s, diverged "
+                      f"{_span(t['t_diverged'])} s, peak force {_span(t['peak_contact_force'], '.0f')} N",
+                      f"      max |roll| {_span(t['max_abs_roll_deg'], '.1f')}, |pitch| "
+                      f"{_span(t['max_abs_pitch_deg'], '.1f')}, |yaw| "
+                      f"{_span(t['max_abs_yaw_deg'], '.1f')} deg; aux peak (time outside): "
+                      f"{rotors}"]
+            nf = cell["noise_free"]
+            touched = "-" if nf["t_first_contact"] is None else f"{nf['t_first_contact']:.2f}"
+            lines.append(f"      noise-free: contact {touched} s, peak {nf['peak_contact_force']:.0f} N, "
+                         f"max |roll| {nf['max_abs_roll_deg']:.1f} deg, {nf['status']}")
+    return lines
+
+
 def contact_lines(summary: dict[str, Any]) -> list[str]:
-    """One-screen summary of :func:`contact_study`."""
-    lines = [f"Scenario 2 (seed {summary['seed']}): straight line into the wall"]
-    for row in summary["wall"]:
-        touched = row["t_first_contact"]
-        contact = "no contact" if touched is None else f"first contact {touched:.3f} s"
-        lines.append(f"  {row['controller']:<8} {contact}, peak "
-                     f"{row['peak_contact_force']:.1f} N, max |roll| "
-                     f"{row['max_abs_roll_deg']:.1f} deg, max |yaw| "
-                     f"{row['max_abs_yaw_deg']:.1f} deg: {row['status']}")
-    for m in summary.get("force_task", []):
-        if m["t_first_contact"] is None:
-            detail = "never touched the wall"
-        elif m["mean_force"] is None:
-            detail = (f"touched at {m['t_first_contact']:.2f} s, ended before the hold window "
-                      f"(3 s after contact)")
-        else:
-            w0, w1 = m["hold_window_s"]
-            detail = (f"F_n mean {m['mean_force']:.3f} N in [{m['min_force']:.3f}, "
-                      f"{m['max_force']:.3f}] over t = {w0:.1f}..{w1:.1f} s (worst "
-                      f"{100 * m['worst_relative_error']:.1f} %), settled "
-                      f"{m['settling_time']:.2f} s after contact")
-        lines.append(f"  force task {m['controller']:<8} held={m['held']}: {detail}; max |roll| "
-                     f"{m['max_roll_deg']:.2f}, |pitch| {m['max_pitch_deg']:.2f} deg; "
-                     f"{m['status']}")
+    """One-screen summary of :func:`~ioext_pin.sim.studies.contact_study`."""
+    lines = [f"Scenario 2 (seed {summary['seed']}, internal gains "
+             f"'{summary['internal_gains']}'): straight line into the wall"]
+    for key, what in (("wall", ""), ("saturated", " (saturated)")):
+        for row in summary[key]:
+            touched = row["t_first_contact"]
+            contact = "no contact" if touched is None else f"first contact {touched:.3f} s"
+            aux = max((a for a in row["actuators"] if a["name"].startswith("aux")),
+                      key=lambda a: abs(a["peak_thrust"]), default=None)
+            thrust = ("" if aux is None else f", aux peak {aux['peak_thrust']:.1f} N "
+                      f"({100 * aux['fraction_outside']:.0f} % outside)")
+            lines.append(f"  {row['controller']:<8}{what} {contact}, peak "
+                         f"{row['peak_contact_force']:.1f} N, max |roll| "
+                         f"{row['max_abs_roll_deg']:.1f} deg{thrust}: {row['status']}")
+    for key, what in (("force_task", ""), ("force_task_no_sensor", " (no force sensor)")):
+        for m in summary.get(key, []):
+            if m["t_first_contact"] is None:
+                detail = "never touched the wall"
+            elif m["mean_force"] is None:
+                detail = (f"touched at {m['t_first_contact']:.2f} s, ended before the hold "
+                          f"window (3 s after contact)")
+            else:
+                w0, w1 = m["hold_window_s"]
+                detail = (f"F_n mean {m['mean_force']:.3f} N in [{m['min_force']:.3f}, "
+                          f"{m['max_force']:.3f}] over t = {w0:.1f}..{w1:.1f} s (worst "
+                          f"{100 * m['worst_relative_error']:.1f} %), settled "
+                          f"{m['settling_time']:.2f} s after contact")
+            lines.append(f"  force task{what} {m['controller']:<8} held={m['held']}: {detail}; "
+                         f"max |roll| {m['max_roll_deg']:.2f}, |pitch| "
+                         f"{m['max_pitch_deg']:.2f} deg; {m['status']}")
+    if "seed_study" in summary:
+        lines += seed_table_lines(summary["seed_study"])
     lines.append(f"wrote {len(summary['files'])} files to {Path(summary['files'][0]).parent}")
     return lines

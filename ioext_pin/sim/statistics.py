@@ -109,3 +109,83 @@ def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
     out["held"] = bool(result.completed and worst <= band and out["max_roll_deg"] < 2.0
                        and out["max_pitch_deg"] < 2.0)
     return out
+
+
+def divergence_cause(result: SimResult) -> str | None:
+    """The physical failure behind a run's end, or None when it completed: ``"flip"``
+    (``|phi|`` or ``|theta|`` beyond 90 deg), ``"loss of roll/pitch"`` (beyond the attitude
+    limit), ``"loss of contact direction (yaw)"`` (the yaw error is the attitude error that
+    broke the limit: the tool turns away from the wall), ``"runaway"`` (speed or velocity
+    error), ``"singular decoupling matrix"``, ``"non-finite state"``."""
+    status = result.status
+    if result.completed:
+        return None
+    if status.startswith("singular"):
+        return "singular decoupling matrix"
+    if "non-finite" in status:
+        return "non-finite state"
+    if "speed" in status or "velocity error" in status:
+        return "runaway"
+    tilt = float(np.degrees(np.abs(result.x[-1, 6:8])).max()) if len(result.t) else 0.0
+    if tilt > 90.0:
+        return "flip"
+    if "attitude error" in status:
+        names = result.output_names
+        err = np.degrees(np.abs(result.errors[-1]))
+        yaw = err[names.index("psi")]
+        tilts = [err[names.index(n)] for n in ("phi", "theta") if n in names]
+        if not tilts or yaw >= max(tilts):
+            return "loss of contact direction (yaw)"
+    return "loss of roll/pitch"
+
+
+def contact_row(result: SimResult) -> dict[str, Any]:
+    """One Scenario 2 run in numbers: first contact (s, None without), end (``t_diverged``,
+    None when completed) and :func:`divergence_cause`, peak contact force (N), max ``|roll|``,
+    ``|pitch|``, ``|yaw|`` (deg), whether it still touches the wall at its end, and per rotor
+    the peak demanded thrust (N) and the fraction of samples outside its range."""
+    contact = result.in_contact
+    deg = np.degrees(np.abs(result.x[:, 6:9])).max(axis=0) if len(result.t) else np.zeros(3)
+    return {"controller": result.config.get("controller"), "seed": result.config.get("seed"),
+            "noise": bool(result.config.get("noise")),
+            "saturation": bool(result.config.get("saturation")),
+            "status": result.status, "completed": result.completed, "t_end": result.t_end,
+            "t_first_contact": float(result.t[contact][0]) if contact.any() else None,
+            "t_diverged": None if result.completed else result.t_end,
+            "cause": divergence_cause(result),
+            "peak_contact_force": result.peak_contact_force,
+            "max_abs_roll_deg": float(deg[0]), "max_abs_pitch_deg": float(deg[1]),
+            "max_abs_yaw_deg": float(deg[2]),
+            "in_contact_at_end": bool(contact[-1]) if len(contact) else False,
+            "rotors": {a["name"]: {"peak_thrust": a["peak_thrust"],
+                                   "fraction_outside": a["fraction_outside"]}
+                       for a in result.actuators()}}
+
+
+_TABLE_KEYS = ("t_first_contact", "t_diverged", "peak_contact_force", "max_abs_roll_deg",
+               "max_abs_pitch_deg", "max_abs_yaw_deg")
+
+
+def contact_table(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean, min and max over runs (one controller) of :func:`contact_row`'s times, peak force
+    and attitude (None where no run has the value; ``n`` counts the runs that have it), the
+    completed count, the causes and, per rotor, the largest peak demanded thrust and the mean
+    fraction outside the range."""
+    out: dict[str, Any] = {"runs": len(rows), "completed": sum(r["completed"] for r in rows),
+                           "touched": sum(r["t_first_contact"] is not None for r in rows),
+                           "in_contact_at_end": sum(r["in_contact_at_end"] for r in rows),
+                           "causes": {}}
+    for r in rows:
+        if r["cause"] is not None:
+            out["causes"][r["cause"]] = out["causes"].get(r["cause"], 0) + 1
+    for key in _TABLE_KEYS:
+        values = [r[key] for r in rows if r[key] is not None]
+        out[key] = ({"mean": float(np.mean(values)), "min": float(np.min(values)),
+                     "max": float(np.max(values)), "n": len(values)} if values
+                    else {"mean": None, "min": None, "max": None, "n": 0})
+    names = list(rows[0]["rotors"]) if rows else []
+    out["rotors"] = {n: {"peak_thrust": max(r["rotors"][n]["peak_thrust"] for r in rows),
+                         "mean_fraction_outside": float(np.mean(
+                             [r["rotors"][n]["fraction_outside"] for r in rows]))}
+                     for n in names}
+    return out

@@ -16,8 +16,8 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,8 +32,9 @@ from ioext_pin.sim.presentation import plot_comparison, plot_robustness
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.sim.statistics import (aggregate, force_task_metrics, mismatch_impact,
-                                      robustness_table, status_counts)
+from ioext_pin.sim.statistics import (aggregate, contact_row, contact_table,
+                                      force_task_metrics, mismatch_impact, robustness_table,
+                                      status_counts)
 
 __all__ = ["monte_carlo_specs", "robustness_study", "RobustnessStudy", "robustness_report",
            "save_robustness", "contact_study", "force_task_scenario"]
@@ -132,8 +133,10 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
     digests = run_study(specs, executor, decimate=decimate, progress=progress,
                         desc="scenario 1 Monte-Carlo")
     if archive is not None:
-        write_index(archive, [_index_entry(spec, d.status, d.summary)
-                              for spec, d in zip(specs, digests)])
+        # completed runs: the sum over outputs of the mean |e|
+        write_index(archive, [_index_entry(spec, d.status, _failure_score(
+            d.status, d.summary["t_end"], sum(e["mean"] for e in d.summary["errors"].values())))
+            for spec, d in zip(specs, digests)])
     by_case: dict[str, list[RunDigest]] = {}
     for d in digests:
         by_case.setdefault(d.label, []).append(d)
@@ -146,15 +149,17 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
                                problem.output_names))
 
 
-def _index_entry(spec: RunSpec, status: str, summary: dict[str, Any]) -> dict[str, Any]:
-    """A run's line in ``index.json``: score = sum over outputs of the mean ``|e|`` (completed
-    runs), 1e6 minus the run's length for a run that did not complete."""
-    errors = summary.get("errors", {})
-    score = (sum(e["mean"] for e in errors.values() if e["mean"] is not None)
-             if status == "completed" else 1.0e6 - float(summary.get("t_end", 0.0)))
-    return {"file": str(Path(spec.archive).relative_to(Path(spec.archive).parents[1])),
-            "controller": spec.controller, "seed": spec.seed, "label": spec.label,
-            "status": status, "score": float(score)}
+def _failure_score(status: str, t_end: float, completed_score: float) -> float:
+    """A run's badness for ``index.json``: ``completed_score`` when it completed, else
+    ``1e6 - t_end`` (above every completed run; the earlier the failure, the worse)."""
+    return float(completed_score) if status == "completed" else 1.0e6 - float(t_end)
+
+
+def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
+    """A run's line in ``index.json`` (its file relative to the study folder)."""
+    file = Path(spec.archive)
+    return {"file": str(file.relative_to(file.parents[1])), "controller": spec.controller,
+            "seed": spec.seed, "label": spec.label, "status": status, "score": float(score)}
 
 
 def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
@@ -199,8 +204,6 @@ def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
     default start the tool touches the wall after about 10 s). Everything else (noise,
     perturbations, wall, seed, platforms) is the scenario's.
     """
-    import dataclasses
-
     velocity = getattr(scenario.reference, "velocity", (0.0, 3.0, 0.0))
     reference = scenario.force_task.reference(velocity=velocity, yaw=scenario.reference.yaw)
     position = scenario.initial.position
@@ -223,64 +226,145 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
     return path
 
 
-def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = None,
-                  force_task: Scenario | None = None, progress: bool = False) -> dict[str, Any]:
-    """Scenario 2: Quad and Quad-IO with identical conditions, then the force task (if given).
+#: the Scenario 2 variants of the multi-seed study: name -> scenario changes
+CONTACT_VARIANTS: dict[str, dict[str, Any]] = {"paper": {}, "saturated": {"saturation": True}}
 
-    Writes to ``out``: ``scenario2_<controller>.npz`` run files, ``scenario2_comparison.png``,
-    ``force_task_<controller>.npz``, ``force_task.png``, ``scenario2.json`` and ``scenario2.csv``.
-    Returns the JSON content: ``{"seed", "wall": [run rows], "force_task": [metrics], "files"}``.
-    """
-    from tqdm import tqdm
 
+def contact_specs(scenario: Scenario, seeds: int, seed: int,
+                  archive: str | Path | None = None) -> list[RunSpec]:
+    """Scenario 2's multi-seed runs: per variant (:data:`CONTACT_VARIANTS`) the noise-free run
+    (no actuation noise, no perturbations) and ``seeds`` runs with seeds ``seed .. seed +
+    seeds - 1``, Quad then Quad-IO each (identical conditions); labels ``variant/noise-free``
+    and ``variant/noise``; ``archive``: where each run is saved (decimated)."""
+    specs: list[RunSpec] = []
+    for variant, changes in CONTACT_VARIANTS.items():
+        base = scenario.replace(controller="both", **changes)
+        runs = [(base.replace(noise=False, ref_perturbation=False), seed, "noise-free")]
+        runs += [(base, seed + i, "noise") for i in range(seeds)]
+        for setup, s, kind in runs:
+            for c in ("quad", "quad-io"):
+                where = "" if archive is None else str(Path(archive) / run_file_name(len(specs)))
+                specs.append(RunSpec(setup, c, s, f"{variant}/{kind}", where))
+    return specs
+
+
+def contact_worker(spec: RunSpec) -> dict[str, Any]:
+    """Simulate one Scenario 2 spec (saving it when ``spec.archive``) and return its
+    :func:`~ioext_pin.sim.statistics.contact_row` with the spec's label."""
+    from ioext_pin.sim.archive import save_decimated
+    from ioext_pin.sim.simulation import Simulator
+
+    result = Simulator.for_scenario(spec.scenario, spec.controller).run(
+        spec.scenario, seed=spec.seed, background=False)
+    if spec.archive:
+        save_decimated(result, spec.archive)
+    return contact_row(result) | {"label": spec.label}
+
+
+def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
+                       executor: Executor | None = None, archive: str | Path | None = None,
+                       progress: bool = False) -> dict[str, Any]:
+    """:func:`contact_specs` run through ``executor`` (default local processes): returns
+    ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
+    "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
+    from ioext_pin.sim.montecarlo import LocalExecutor
+    from ioext_pin.sim.simulation import Simulator
+
+    specs = contact_specs(scenario, seeds, seed, archive)
+    executor = executor or LocalExecutor()
+    if isinstance(executor, LocalExecutor):
+        for spec in specs:                     # compiled once here, inherited by the workers
+            Simulator.for_scenario(spec.scenario, spec.controller)
+    rows = executor.map(contact_worker, specs, progress=progress, desc="scenario 2 seeds")
+    if archive is not None:
+        # completed runs: the largest |roll| or |pitch| (deg)
+        write_index(archive, [_index_entry(spec, r["status"], _failure_score(
+            r["status"], r["t_end"], max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])))
+            for spec, r in zip(specs, rows)])
+    table: dict[str, Any] = {}
+    for variant in CONTACT_VARIANTS:
+        table[variant] = {}
+        for c in ("quad", "quad-io"):
+            mine = [r for r in rows if r["controller"] == c]
+            table[variant][c] = {
+                "noise": contact_table([r for r in mine if r["label"] == f"{variant}/noise"]),
+                "noise_free": next(r for r in mine if r["label"] == f"{variant}/noise-free")}
+    return {"seeds": seeds, "first_seed": seed, "rows": rows, "table": table}
+
+
+def _contact_runs(setup: Scenario, seed: int) -> list[SimResult]:
     from ioext_pin.sim.simulation import simulate
 
+    return [simulate(setup.replace(controller="both"), controller=c, seed=seed)
+            for c in ("quad", "quad-io")]
+
+
+def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = None,
+                  force_task: Scenario | None = None, seeds: int = 0,
+                  executor: Executor | None = None, progress: bool = False) -> dict[str, Any]:
+    """Scenario 2: Quad and Quad-IO with identical conditions (seed ``seed``, full rate), the
+    same with ``saturation = true``, the force task with and without force measurement (if
+    ``force_task`` is given) and, with ``seeds > 0``, :func:`contact_seed_study` (its runs in
+    ``out/runs`` with ``index.json``).
+
+    Writes to ``out``: ``scenario2_<controller>.npz`` and ``scenario2_saturated_<controller>.npz``
+    run files, ``scenario2_comparison.png``, ``scenario2_saturated.png``,
+    ``force_task[_no_sensor]_<controller>.npz``, ``force_task.png``, ``force_task_no_sensor.png``,
+    ``scenario2.json`` and ``scenario2.csv``. Returns the JSON content: ``{"seed", "wall": [run
+    rows], "saturated": [run rows], "force_task": [metrics], "force_task_no_sensor": [metrics],
+    "seed_study": {...}, "files"}``.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seed = scenario.seed if seed is None else int(seed)
-    jobs = [("wall", scenario.replace(controller="both"), c) for c in ("quad", "quad-io")]
-    if force_task is not None:
-        jobs += [("force", force_task.replace(controller="both"), c) for c in ("quad", "quad-io")]
-    runs: dict[str, list[SimResult]] = {"wall": [], "force": []}
-    for task, setup, controller in tqdm(jobs, desc="scenario 2 runs", disable=not progress,
-                                        file=sys.stderr):
-        runs[task].append(simulate(setup, controller=controller, seed=seed))
     files: list[Path] = []
-    rows = []
-    for r in runs["wall"]:
-        files.append(r.save(out / f"scenario2_{r.config['controller']}.npz"))
-        contact = r.in_contact
-        rows.append({"task": "wall", "controller": r.config["controller"], "status": r.status,
-                     "t_end": r.t_end,
-                     "t_first_contact": float(r.t[contact][0]) if contact.any() else None,
-                     "peak_contact_force": r.peak_contact_force,
-                     "max_abs_roll_deg": float(np.degrees(np.abs(r.x[:, 6])).max()),
-                     "max_abs_pitch_deg": float(np.degrees(np.abs(r.x[:, 7])).max()),
-                     "max_abs_yaw_deg": float(np.degrees(np.abs(r.x[:, 8])).max())})
-    files.append(plot_comparison(
-        runs["wall"], out / "scenario2_comparison.png",
-        f"Scenario 2: wall at y = {scenario.wall.offset:g} m, "
-        f"v_y = {scenario.reference.velocity[1]:g} m/s (seed {seed})"))
+    rows: list[dict[str, Any]] = []
     summary: dict[str, Any] = {"seed": seed, **{f"{k}_platform": v for k, v in
                                                 _platforms(scenario).items()},
-                               "wall": [r.summary() | row for r, row in zip(runs["wall"], rows)]}
+                               "internal_gains": scenario.internal.gains}
+    title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {scenario.reference.velocity[1]:g} "
+             f"m/s, internal gains '{scenario.internal.gains}' (seed {seed})")
+    for key, stem, setup, what in (
+            ("wall", "scenario2", scenario, "Scenario 2"),
+            ("saturated", "scenario2_saturated", scenario.replace(saturation=True),
+             "Scenario 2, thrust saturated in the plant")):
+        runs = _contact_runs(setup, seed)
+        mine = []
+        for r in runs:
+            files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
+            mine.append(r.summary() | contact_row(r))
+        files.append(plot_comparison(runs, out / f"{stem if key != 'wall' else 'scenario2_comparison'}.png",
+                                     f"{what}: {title}"))
+        summary[key] = mine
+        rows += [{"task": key} | {k: v for k, v in row.items()
+                                  if k not in ("errors", "actuators", "rotors")} for row in mine]
     if force_task is not None:
-        metrics = []
-        for r in runs["force"]:
-            files.append(r.save(out / f"force_task_{r.config['controller']}.npz"))
-            metrics.append(force_task_metrics(r, force_task.reference.force))
-        files.append(plot_comparison(
-            runs["force"], out / "force_task.png",
-            f"Force task: hold {force_task.reference.force:g} N on the wall "
-            f"(noise {'on' if force_task.noise else 'off'}, seed {seed})",
-            force=force_task.reference.force))
-        summary["force_task"] = metrics
-        rows += [{"task": "force"} | {k: v for k, v in m.items() if k != "hold_window_s"}
-                 for m in metrics]
+        for key, stem, setup, what in (
+                ("force_task", "force_task", force_task, "with force measurement"),
+                ("force_task_no_sensor", "force_task_no_sensor",
+                 dataclasses.replace(force_task, force_task=dataclasses.replace(
+                     force_task.force_task, force_sensor=False)), "without force measurement")):
+            runs = _contact_runs(setup, seed)
+            metrics = []
+            for r in runs:
+                files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
+                metrics.append(force_task_metrics(r, force_task.reference.force))
+            files.append(plot_comparison(
+                runs, out / f"{stem}.png",
+                f"Force task {what}: hold {force_task.reference.force:g} N on the wall "
+                f"(noise {'on' if force_task.noise else 'off'}, seed {seed})",
+                force=force_task.reference.force))
+            summary[key] = metrics
+            rows += [{"task": key} | {k: v for k, v in m.items() if k != "hold_window_s"}
+                     for m in metrics]
+    if seeds > 0:
+        summary["seed_study"] = contact_seed_study(scenario, seeds, seed, executor=executor,
+                                                   archive=out, progress=progress)
+        files.append(out / "index.json")
     files.append(_write_csv(rows, out / "scenario2.csv"))
     files.append(out / "scenario2.json")
     summary["files"] = [str(f) for f in files]
-    (out / "scenario2.json").write_text(json.dumps(summary, indent=1))
+    (out / "scenario2.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     return summary
 
 
