@@ -10,7 +10,7 @@ Same functions as ``ioext simulate scenario1 --study``
 (:func:`ioext_pin.sim.studies.robustness_report`).
 
 Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0] [--mass-bound 0.1]
-       [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--out DIR]
+       [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--set KEY=VALUE ...] [--out DIR]
 """
 
 from __future__ import annotations
@@ -34,9 +34,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--scheduler", default=None)
     parser.add_argument("--out", default="analysis/out/scenario1")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("scenario1", [f"duration={args.duration}"])
+    scenario = load_scenario("scenario1", [f"duration={args.duration}", *args.overrides])
     executor = make_executor(args.workers, args.scheduler)
     try:
         report = robustness_report(scenario, args.runs, args.seed, args.out,

@@ -9,7 +9,7 @@ Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contac
 (:func:`ioext_pin.sim.studies.contact_study`).
 
 Usage: python analysis/scenario2_contact.py [--seed 0] [--duration 20] [--force 5]
-       [--task-duration 30] [--seeds 20] [--workers W] [--out DIR]
+       [--task-duration 30] [--seeds 20] [--workers W] [--set KEY=VALUE ...] [--out DIR]
 """
 
 from __future__ import annotations
@@ -31,10 +31,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--out", default="analysis/out/scenario2")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     args = parser.parse_args(argv)
 
     scenario = load_scenario("scenario2", [f"duration={args.duration}",
-                                           f"force_task.force={args.force}"])
+                                           f"force_task.force={args.force}", *args.overrides])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task,
                             seeds=args.seeds, executor=LocalExecutor(args.workers),

@@ -49,3 +49,13 @@ def browser():
                                               args=CHROMIUM_ARGS)
         yield chromium
         chromium.close()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _runs_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Runs saved without ``--out`` go to a temporary folder, not the working directory."""
+    import os
+
+    from ioext_pin.sim.archive import RUNS_DIR_ENV
+
+    os.environ[RUNS_DIR_ENV] = str(tmp_path_factory.mktemp("ioext-runs"))

@@ -94,18 +94,19 @@ def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
 
 
 def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--out",
-                 str(tmp_path)])
+    code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--mc", "1",
+                 "--workers", "1", "--out", str(tmp_path)])
     assert code == 0
     captured = capsys.readouterr()
     assert "force task quad-io" in captured.out and len(captured.out.splitlines()) < 25
-    assert "scenario 2 runs" in captured.err
+    assert "scenario 2 seeds" in captured.err
     for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv", "scenario2.json",
                  "scenario2_quad.npz", "scenario2_quad-io.npz", "force_task_quad.npz",
                  "force_task_quad-io.npz"):
         assert (tmp_path / name).is_file()
     rows = (tmp_path / "scenario2.csv").read_text().splitlines()
-    assert rows[0].startswith("task,controller") and len(rows) == 5
+    # wall, saturated, force task, force task without sensor: two controllers each
+    assert rows[0].startswith("task,controller") and len(rows) == 9
 
 
 def test_monte_carlo_on_a_local_dask_cluster() -> None:

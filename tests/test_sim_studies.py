@@ -122,14 +122,23 @@ def test_force_task_metrics_on_a_synthetic_run() -> None:
 
 def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     summary = _script("scenario2_contact").main(
-        ["--duration", "3", "--task-duration", "3", "--out", str(tmp_path)])
+        ["--duration", "3", "--task-duration", "3", "--seeds", "1", "--workers", "2", "--out",
+         str(tmp_path)])
     assert {r["controller"] for r in summary["wall"]} == {"quad", "quad-io"}
-    for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv",
-                 "scenario2_quad.npz", "force_task_quad-io.npz"):
+    for name in ("scenario2_comparison.png", "scenario2_saturated.png", "force_task.png",
+                 "force_task_no_sensor.png", "scenario2.csv", "scenario2_quad.npz",
+                 "force_task_quad-io.npz", "index.json"):
         assert (tmp_path / name).is_file()
     saved = json.loads((tmp_path / "scenario2.json").read_text())
     assert [m["controller"] for m in saved["force_task"]] == ["quad", "quad-io"]
+    assert [m["controller"] for m in saved["force_task_no_sensor"]] == ["quad", "quad-io"]
     assert saved["seed"] == 0
+    # one seed + the noise-free run, two variants, two controllers: 8 archived runs
+    study = saved["seed_study"]
+    assert len(study["rows"]) == 8 and study["table"]["saturated"]["quad"]["noise"]["runs"] == 1
+    assert all(r["saturation"] == (r["label"].startswith("saturated")) for r in study["rows"])
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert len(index["runs"]) == 8 and (tmp_path / index["runs"][7]["file"]).is_file()
     # the files hold the runs the study made: each saved run is the direct simulation of its
     # set-up, and the JSON rows and metrics are those of the saved runs
     from ioext_pin.sim import SimResult, simulate

@@ -1,4 +1,10 @@
-"""``ioext play RUN.npz [RUN2.npz ...] [--html FILE] [--speed X] [--fps N] [--ghost] [--open]``.
+"""``ioext play RUN.npz|STUDY_DIR [...] [--run N | --worst] [--html FILE] [--speed X] [--fps N]
+[--ghost] [--open]``.
+
+A study folder (or its ``index.json``, or a data file beside it such as
+``scenario1_robustness.npz``) written by ``ioext simulate --study`` / ``--mc`` plays its run
+``--run N`` or the ``--worst`` one (:func:`ioext_pin.sim.archive.select_runs`); without either,
+one line lists what to pass.
 
 Plays saved runs in meshcat: with ``--html`` it writes one self-contained HTML file (no network
 access needed to open it); without, it serves a live viewer reachable from this machine only
@@ -16,7 +22,13 @@ HELP = "play saved runs in meshcat: a self-contained HTML file (--html) or a loc
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", metavar="RUN.npz", help="run files written by the simulator")
+    parser.add_argument("runs", nargs="+", metavar="RUN.npz|STUDY_DIR",
+                        help="run files written by the simulator, or study folders")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--run", type=int, default=None, metavar="N",
+                       help="study folders: play run N of index.json")
+    which.add_argument("--worst", action="store_true",
+                       help="study folders: play the worst run of index.json")
     parser.add_argument("--html", metavar="FILE", default=None,
                         help="write one self-contained HTML playback to FILE instead of serving")
     parser.add_argument("--speed", type=float, default=1.0,
@@ -38,8 +50,11 @@ def _wait_for_interrupt() -> None:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
 
+    from ioext_pin.sim.archive import select_runs
+
     options = PlaybackOptions(fps=args.fps, speed=args.speed, ghost=args.ghost)
-    runs = [playback_run(path) for path in args.runs]
+    paths = [p for target in args.runs for p in select_runs(target, args.run, args.worst)]
+    runs = [playback_run(path) for path in paths]
     if args.html is not None:
         path, layout = write_playback_html(runs, args.html, options=options)
         size = path.stat().st_size / 1e6

@@ -7,7 +7,10 @@ The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the sce
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
-``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
+``S + i``). The run files (NPZ), plots (PNG) and ``summary.json`` go to ``--out DIR``, else to
+a fresh folder ``$IOEXT_RUNS_DIR/<scenario>-<UTC time>`` (default base ``./ioext-runs``), printed;
+``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
+``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
@@ -109,7 +112,9 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
             bad = [r for r in mine if r["status"] != "completed"][:3]
             lines += [f"    seed {r['seed']}: {r['status']}" for r in bad]
     if files:
-        lines += ["", f"wrote {len(files)} files to {files[0].parent}"]
+        lines += ["", f"wrote {len(files)} files to {files[0].parent}"
+                      + (f" (watch one: ioext play {files[0].parent} --run N, or --worst)"
+                         if mc is not None else "")]
     return lines
 
 
@@ -186,7 +191,9 @@ def run(args: argparse.Namespace) -> int:
     if args.study:
         _study(scenario, args, seed)
         return 0
-    out = Path(args.out) if args.out else None
+    from ioext_pin.sim.archive import fresh_run_folder
+
+    out = Path(args.out) if args.out else fresh_run_folder(scenario.name)
     files: list[Path] = []
     if args.mc is None:
         if args.scheduler or args.workers:
@@ -197,33 +204,32 @@ def run(args: argparse.Namespace) -> int:
         for controller in scenario.controllers:
             result = simulate(scenario, controller=controller, seed=seed)
             runs.append(result.summary() | {"seed": seed})
-            if out is not None:
-                stem = f"{scenario.name}_{controller}"
-                files.append(result.save(out / f"{stem}.npz"))
-                result.plot(out / f"{stem}.png")
-                files.append(out / f"{stem}.png")
+            stem = f"{scenario.name}_{controller}"
+            files.append(result.save(out / f"{stem}.npz"))
+            result.plot(out / f"{stem}.png")
+            files.append(out / f"{stem}.png")
     else:
         from ioext_pin.sim.montecarlo import make_executor, run_study
-        from ioext_pin.sim.studies import monte_carlo_specs
+        from ioext_pin.sim.studies import monte_carlo_specs, write_run_index
 
         executor = make_executor(args.workers, args.scheduler)
         try:
-            specs = monte_carlo_specs(scenario, args.mc, seed)
+            specs = monte_carlo_specs(scenario, args.mc, seed, archive=out)
             digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
         runs = [d.summary | {"seed": d.seed, **d.mismatch} for d in digests]
+        files.append(write_run_index(out, specs, digests))
     from ioext_pin.sim.model import platform_record
 
     payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
                "model_platform": platform_record(scenario.model_platform()),
                "plant_platform": platform_record(scenario.plant_platform()), "runs": runs}
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(payload, indent=1))
-        files.append(out / "summary.json")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(payload, indent=1))
+    files.append(out / "summary.json")
     if args.json:
         print(json.dumps(payload, indent=1))
     else:

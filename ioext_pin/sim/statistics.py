@@ -143,7 +143,9 @@ def contact_row(result: SimResult) -> dict[str, Any]:
     """One Scenario 2 run in numbers: first contact (s, None without), end (``t_diverged``,
     None when completed) and :func:`divergence_cause`, peak contact force (N), max ``|roll|``,
     ``|pitch|``, ``|yaw|`` (deg), whether it still touches the wall at its end, and per rotor
-    the peak demanded thrust (N) and the fraction of samples outside its range."""
+    the peak demanded thrust (N) and the fraction of samples outside its range;
+    ``contact_fraction``: the share of the samples from first contact to the end that touch
+    the wall (1 = the wall held throughout)."""
     contact = result.in_contact
     deg = np.degrees(np.abs(result.x[:, 6:9])).max(axis=0) if len(result.t) else np.zeros(3)
     return {"controller": result.config.get("controller"), "seed": result.config.get("seed"),
@@ -157,12 +159,15 @@ def contact_row(result: SimResult) -> dict[str, Any]:
             "max_abs_roll_deg": float(deg[0]), "max_abs_pitch_deg": float(deg[1]),
             "max_abs_yaw_deg": float(deg[2]),
             "in_contact_at_end": bool(contact[-1]) if len(contact) else False,
+            "contact_fraction": (float(contact[np.argmax(contact):].mean()) if contact.any()
+                                 else None),
             "rotors": {a["name"]: {"peak_thrust": a["peak_thrust"],
                                    "fraction_outside": a["fraction_outside"]}
                        for a in result.actuators()}}
 
 
-_TABLE_KEYS = ("t_first_contact", "t_diverged", "peak_contact_force", "max_abs_roll_deg",
+_TABLE_KEYS = ("t_first_contact", "t_diverged", "contact_fraction", "peak_contact_force",
+               "max_abs_roll_deg",
                "max_abs_pitch_deg", "max_abs_yaw_deg")
 
 

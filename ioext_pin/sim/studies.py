@@ -36,8 +36,10 @@ from ioext_pin.sim.statistics import (aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
                                       status_counts)
 
-__all__ = ["monte_carlo_specs", "robustness_study", "RobustnessStudy", "robustness_report",
-           "save_robustness", "contact_study", "force_task_scenario"]
+__all__ = ["write_run_index", "contact_specs", "contact_worker", "contact_seed_study",
+           "CONTACT_VARIANTS", "ROBUSTNESS_CASES", "MISMATCH_DRAWS", "monte_carlo_specs",
+           "robustness_study", "RobustnessStudy", "robustness_report", "save_robustness",
+           "contact_study", "force_task_scenario"]
 
 
 MISMATCH_DRAWS = ("fixed", "uniform")
@@ -133,10 +135,7 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
     digests = run_study(specs, executor, decimate=decimate, progress=progress,
                         desc="scenario 1 Monte-Carlo")
     if archive is not None:
-        # completed runs: the sum over outputs of the mean |e|
-        write_index(archive, [_index_entry(spec, d.status, _failure_score(
-            d.status, d.summary["t_end"], sum(e["mean"] for e in d.summary["errors"].values())))
-            for spec, d in zip(specs, digests)])
+        write_run_index(archive, specs, digests)
     by_case: dict[str, list[RunDigest]] = {}
     for d in digests:
         by_case.setdefault(d.label, []).append(d)
@@ -147,6 +146,15 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
                            platforms=_platforms(scenario), draw=draw,
                            integral_outputs=scenario.replace(integral=True).integral_names(
                                problem.output_names))
+
+
+def write_run_index(folder: str | Path, specs: Sequence[RunSpec],
+                    digests: Sequence[RunDigest]) -> Path:
+    """``index.json`` of archived Monte-Carlo runs; completed runs score the sum over outputs
+    of their mean ``|e|``."""
+    return write_index(folder, [_index_entry(spec, d.status, _failure_score(
+        d.status, d.summary["t_end"], sum(e["mean"] for e in d.summary["errors"].values())))
+        for spec, d in zip(specs, digests)])
 
 
 def _failure_score(status: str, t_end: float, completed_score: float) -> float:
