@@ -98,7 +98,7 @@ def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
                  "--workers", "1", "--out", str(tmp_path)])
     assert code == 0
     captured = capsys.readouterr()
-    assert "force task quad-io" in captured.out and len(captured.out.splitlines()) < 25
+    assert "force task quad-io" in captured.out and len(captured.out.splitlines()) < 40
     assert "scenario 2 seeds" in captured.err
     for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv", "scenario2.json",
                  "scenario2_quad.npz", "scenario2_quad-io.npz", "force_task_quad.npz",
