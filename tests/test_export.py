@@ -87,7 +87,7 @@ def test_outer_loop_matches_simulator_law(problem):
     """The simulator's Quad-IO law (its public controller) gives the same v1, u2, zeta_dot."""
     from ioext_pin.sim import build_controller, load_scenario
 
-    scenario = load_scenario("scenario1", ["integral=true"])
+    scenario = load_scenario("scenario1", ["integral=true", "integral_outputs=all"])
     controller = build_controller("quad-io", scenario)
     sim = controller.law()
     law = outer_loop(problem, export_gains(problem, None, integral=True))

@@ -81,8 +81,8 @@ def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     captured = capsys.readouterr()
     report = json.loads(captured.out)
     assert report["seed"] == 3 and report["runs"] == 1
-    assert set(report["table"]) == {"mass/integral", "mass/no integral", "inertia/integral",
-                                    "inertia/no integral"}
+    assert set(report["table"]) == {"nominal", "mass/integral", "mass/no integral",
+                                    "inertia/integral", "inertia/no integral"}
     for rows in report["table"].values():
         assert set(rows) == set(OUTPUT_NAMES)
         assert all(set(r) == {"mean", "std", "mean_last_10s"} for r in rows.values())

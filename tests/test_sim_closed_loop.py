@@ -40,8 +40,7 @@ def test_mass_mismatch_bias_and_integral_action() -> None:
     tail = plain.t > 12.0
     assert plain.errors[tail, 2].mean() == pytest.approx(-predicted, rel=1e-3)   # y - yd: sinks
     assert np.abs(with_i.errors[tail, 2]).max() < 0.02 * predicted
-    assert with_i.config["controller_info"]["integral_outputs"] == ["vx", "vy", "vz", "psi",
-                                                                    "phi", "theta"]
+    assert with_i.config["controller_info"]["integral_outputs"] == ["vz"]   # scenario1.toml
 
 
 def test_inertia_mismatch_barely_matters() -> None:

@@ -2,7 +2,7 @@
 
 A Monte-Carlo or study run is saved by its worker as a run file (the NPZ of
 :meth:`~ioext_pin.sim.result.SimResult.save`) decimated to :data:`ARCHIVE_RATE_HZ` samples per
-second (Scenario 1, 40 s: about 0.5 MB per run, so 100 runs stay near 50 MB; the full-rate
+second (Scenario 1, 40 s: about 0.35 MB per run, 100 runs 35 MB; the full-rate
 statistics are computed by the worker before decimation). The study folder holds
 ``index.json`` (:data:`INDEX_NAME`)::
 
@@ -31,7 +31,7 @@ from ioext_pin.sim.result import SimResult
 __all__ = ["ARCHIVE_RATE_HZ", "INDEX_NAME", "decimated", "save_decimated", "write_index",
            "select_runs", "run_file_name", "fresh_run_folder", "RUNS_DIR_ENV"]
 
-#: samples per second of archived study runs (playback interpolates nothing: 25 keyframes per second of run time)
+#: samples per second of archived study runs (each a playback keyframe)
 ARCHIVE_RATE_HZ = 25.0
 INDEX_NAME = "index.json"
 FORMAT = "ioext-study-index/1"

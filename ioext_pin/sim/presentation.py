@@ -181,8 +181,9 @@ def seed_table_lines(study: dict[str, Any]) -> list[str]:
         for c, cell in controllers.items():
             t = cell["noise"]
             causes = ", ".join(f"{k} x{v}" for k, v in t["causes"].items()) or "none"
-            rotors = ", ".join(f"{n} {r['peak_thrust']:.1f} N ({100 * r['mean_fraction_outside']:.0f} %)"
-                               for n, r in t["rotors"].items() if n.startswith("aux"))
+            rotors = ", ".join(
+                f"{n} {r['peak_thrust']:.1f} N ({100 * r['mean_fraction_outside']:.0f} %)"
+                for n, r in t["rotors"].items() if n.startswith("aux"))
             lines += [f"  {variant:<9} {c:<8} completed {t['completed']}/{t['runs']}, touched "
                       f"{t['touched']}, in contact at end {t['in_contact_at_end']}; failures: "
                       f"{causes}",
@@ -196,8 +197,8 @@ def seed_table_lines(study: dict[str, Any]) -> list[str]:
                       f"{rotors}"]
             nf = cell["noise_free"]
             touched = "-" if nf["t_first_contact"] is None else f"{nf['t_first_contact']:.2f}"
-            lines.append(f"      noise-free: contact {touched} s, peak {nf['peak_contact_force']:.0f} N, "
-                         f"max |roll| {nf['max_abs_roll_deg']:.1f} deg, {nf['status']}")
+            lines.append(f"      noise-free: contact {touched} s, peak "
+                         f"{nf['peak_contact_force']:.0f} N, max |roll| {nf['max_abs_roll_deg']:.1f} deg, {nf['status']}")
     return lines
 
 

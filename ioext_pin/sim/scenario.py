@@ -207,7 +207,9 @@ class InternalGains:
     - ``"default"``: every primary output's polynomial ``(s + 2)^r``
       (:meth:`ioext_pin.engine.systems.InternalController.default`, the soft reading);
     - ``"outer"``: the outer loop's characteristic polynomials (``[gains]`` rows of the primary
-      outputs ``vx, vy, vz, psi``: the paper's "identical parameters", Scenario 2's reading).
+      outputs ``vx, vy, vz, psi``: the paper's "identical parameters", Scenario 2's reading; the
+      run's gains: the force task, which flies the ``[force_task]`` gains, gives them to the
+      Quad's internal controller too).
     """
 
     gains: str = "default"

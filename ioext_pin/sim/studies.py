@@ -1,15 +1,20 @@
 """The paper's studies as data: Scenario 1 robustness Monte-Carlo and Scenario 2 contact runs.
 
-- :func:`monte_carlo_specs`: ``runs`` random draws of the parameter mismatch within bounds
-  (``Delta m ~ U(-b_m, b_m)``, ``Delta J = s D`` with ``s ~ U(0, b_J)`` and ``D`` a random symmetric
-  direction of unit spectral norm drawn by the simulator from the run seed); run ``i`` has seed
+- :func:`monte_carlo_specs`: ``runs`` mismatch draws (``"fixed"``: the bound in every run, the
+  paper's study; ``"uniform"``: ``Delta m ~ U(-b_m, b_m)``, ``||Delta J|| ~ U(0, b_J)``; the
+  direction of ``Delta J`` is drawn by the simulator from the run seed); run ``i`` has seed
   ``seed + i`` and every controller gets the same seeds (identical noise and perturbations).
-- :func:`robustness_study`: Scenario 1 under mass uncertainty and under inertia uncertainty, each
-  with and without integral action (:class:`RobustnessStudy`); :func:`robustness_report` writes
-  the figure (:mod:`ioext_pin.sim.presentation`) and the data beside it (:func:`save_robustness`).
+- :func:`robustness_study`: Scenario 1, the cases of :data:`ROBUSTNESS_CASES` (nominal, mass and
+  inertia mismatch, each with and without integral action on the scenario's
+  ``integral_outputs``); :func:`robustness_report` writes the figures
+  (:mod:`ioext_pin.sim.presentation`), the data beside them (:func:`save_robustness`: table,
+  impact of each mismatch against the nominal runs, vz bias against the linear prediction) and
+  every run (:mod:`ioext_pin.sim.archive`).
 - :func:`contact_study`: Scenario 2, Quad vs Quad-IO under identical conditions (the paper's
-  straight line at 3 m/s, unchanged), and the force task (:func:`force_task_scenario`, scored by
-  :func:`ioext_pin.sim.statistics.force_task_metrics`); run files, plots, CSV/JSON summaries.
+  straight line at 3 m/s), the same saturated, the force task with and without force
+  measurement (:func:`force_task_scenario`, scored by
+  :func:`ioext_pin.sim.statistics.force_task_metrics`) and :func:`contact_seed_study` (the
+  multi-seed table, :func:`ioext_pin.sim.statistics.contact_table`); run files, plots, CSV/JSON.
 
 ``ioext simulate scenario1|scenario2 --study`` and the ``analysis/`` scripts call these.
 """
@@ -332,17 +337,16 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                                "internal_gains": scenario.internal.gains}
     title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {scenario.reference.velocity[1]:g} "
              f"m/s, internal gains '{scenario.internal.gains}' (seed {seed})")
-    for key, stem, setup, what in (
-            ("wall", "scenario2", scenario, "Scenario 2"),
-            ("saturated", "scenario2_saturated", scenario.replace(saturation=True),
-             "Scenario 2, thrust saturated in the plant")):
+    for key, stem, figure, setup, what in (
+            ("wall", "scenario2", "scenario2_comparison", scenario, "Scenario 2"),
+            ("saturated", "scenario2_saturated", "scenario2_saturated",
+             scenario.replace(saturation=True), "Scenario 2, thrust saturated in the plant")):
         runs = _contact_runs(setup, seed)
         mine = []
         for r in runs:
             files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
             mine.append(r.summary() | contact_row(r))
-        files.append(plot_comparison(runs, out / f"{stem if key != 'wall' else 'scenario2_comparison'}.png",
-                                     f"{what}: {title}"))
+        files.append(plot_comparison(runs, out / f"{figure}.png", f"{what}: {title}"))
         summary[key] = mine
         rows += [{"task": key} | {k: v for k, v in row.items()
                                   if k not in ("errors", "actuators", "rotors")} for row in mine]
