@@ -62,6 +62,15 @@ def test_scenario1_robustness_script_short(tmp_path: Path) -> None:
     assert meta["seed"] == 0 and len(meta["runs_detail"]["mass/integral"]) == 2
     assert meta["model_platform"]["file"].endswith("quad_io.toml")
     assert len(meta["plant_platform"]["urdf_sha256"]) == 64
+    # the fixed 10 % mismatch's vz bias: the linear final-value prediction is the closed form
+    # L1 g dm / L0 of the z chain at rest, and the simulation (noise on) is within 10 % of it
+    L0, L1 = 30.0, 20.0
+    bias = meta["vz_bias"]
+    assert bias["linear_prediction"] == pytest.approx(L1 * 9.81 * 0.1 / L0, rel=1e-3)
+    assert bias["simulated_mean_last_10s"] == pytest.approx(bias["linear_prediction"], rel=0.1)
+    assert max(abs(v) for v in meta["impact"]["inertia/no integral"].values()) < 0.01
+    assert meta["impact"]["mass/no integral"]["vz"] > 0.4
+    assert len(json.loads((tmp_path / "index.json").read_text())["runs"]) == 10
     # mass mismatch: integral action removes the steady vz error; inertia barely matters
     assert (table["mass/integral"]["vz"]["mean_last_10s"]
             < 0.5 * table["mass/no integral"]["vz"]["mean_last_10s"])
