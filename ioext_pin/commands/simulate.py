@@ -226,7 +226,8 @@ def run(args: argparse.Namespace) -> int:
 
     payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
                "model_platform": platform_record(scenario.model_platform()),
-               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs}
+               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs,
+               "out": str(out)}
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(payload, indent=1))
     files.append(out / "summary.json")

@@ -2,7 +2,7 @@
 
 A Monte-Carlo or study run is saved by its worker as a run file (the NPZ of
 :meth:`~ioext_pin.sim.result.SimResult.save`) decimated to :data:`ARCHIVE_RATE_HZ` samples per
-second (Scenario 1, 40 s: about 0.35 MB per run, 100 runs 35 MB; the full-rate
+second (Scenario 1, 40 s: about 0.33 MB per run, 100 runs 33 MB; the full-rate
 statistics are computed by the worker before decimation). The study folder holds
 ``index.json`` (:data:`INDEX_NAME`)::
 
@@ -104,9 +104,9 @@ def select_runs(target: str | Path, run: int | None = None, worst: bool = False)
         return [target]
     index = _index_of(target)
     if index is None:
-        what = "a study's data file, not a run" if target.suffix == ".npz" else "not a run file"
-        raise ConfigError(f"{target}: {what}, and no {INDEX_NAME} beside it (pass a run file "
-                          f"or a study folder written by `ioext simulate --study/--mc`)")
+        raise ConfigError(f"{target}: not a run file (no t and state_names arrays) and no "
+                          f"{INDEX_NAME} beside it (pass a run file or a study folder written "
+                          f"by `ioext simulate --study/--mc`)")
     try:
         data = json.loads(index.read_text())
         runs = data["runs"]
