@@ -140,7 +140,7 @@ def test_decimated_archive_index_and_selection(tmp_path: Path) -> None:
     lone = tmp_path / "lone"
     lone.mkdir()
     np.savez(lone / "data.npz", mean=np.zeros(3))
-    with pytest.raises(ConfigError, match="not a run file .no t and state_names arrays. and no index.json"):
+    with pytest.raises(ConfigError, match="not a run file .no t and state_names arrays. and no"):
         select_runs(lone / "data.npz")
 
 

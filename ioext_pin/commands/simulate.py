@@ -20,12 +20,15 @@ run is still saved, truncated before the first bad sample), 2 for bad input. ``-
 once its files are written: failures of the baseline are among its findings.
 
 ``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
-analysis scripts call the same functions): without a wall (Scenario 1) the robustness
-Monte-Carlo, ``--mc N`` runs (default 20) per case, mass and inertia uncertainty (bounds
-``mass_mismatch`` / ``inertia_mismatch`` when set, else 0.1 and 0.3) each with and without
-integral action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO
-under identical conditions plus the force task, plots, run files, CSV and JSON. Files go to
-``--out`` (default ``<scenario>_study``); ``--json`` prints the study summary.
+analysis scripts call the same functions), every run saved with ``index.json``: without a wall
+(Scenario 1) the robustness Monte-Carlo, ``--mc N`` seeds (default 20) per case: nominal, mass
+mismatch ``mass_mismatch`` (default 0.1) and inertia mismatch ``inertia_mismatch`` (default 0.3),
+fixed in every run (``--draw uniform``: drawn within them), each with and without integral
+action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO under
+identical conditions, the same saturated, ``--mc N`` seeds (default 20) plus the noise-free run
+of both (the multi-seed table), and the force task with and without force measurement; plots,
+run files, CSV and JSON. Files go to ``--out`` (default ``<scenario>_study``); ``--json``
+prints the study summary.
 """
 
 from __future__ import annotations
