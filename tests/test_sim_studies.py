@@ -62,6 +62,15 @@ def test_scenario1_robustness_script_short(tmp_path: Path) -> None:
     assert meta["seed"] == 0 and len(meta["runs_detail"]["mass/integral"]) == 2
     assert meta["model_platform"]["file"].endswith("quad_io.toml")
     assert len(meta["plant_platform"]["urdf_sha256"]) == 64
+    # the fixed 10 % mismatch's vz bias: the linear final-value prediction is the closed form
+    # L1 g dm / L0 of the z chain at rest, and the simulation (noise on) is within 10 % of it
+    L0, L1 = 30.0, 20.0
+    bias = meta["vz_bias"]
+    assert bias["linear_prediction"] == pytest.approx(L1 * 9.81 * 0.1 / L0, rel=1e-3)
+    assert bias["simulated_mean_last_10s"] == pytest.approx(bias["linear_prediction"], rel=0.1)
+    assert max(abs(v) for v in meta["impact"]["inertia/no integral"].values()) < 0.01
+    assert meta["impact"]["mass/no integral"]["vz"] > 0.4
+    assert len(json.loads((tmp_path / "index.json").read_text())["runs"]) == 10
     # mass mismatch: integral action removes the steady vz error; inertia barely matters
     assert (table["mass/integral"]["vz"]["mean_last_10s"]
             < 0.5 * table["mass/no integral"]["vz"]["mean_last_10s"])
@@ -122,14 +131,23 @@ def test_force_task_metrics_on_a_synthetic_run() -> None:
 
 def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     summary = _script("scenario2_contact").main(
-        ["--duration", "3", "--task-duration", "3", "--out", str(tmp_path)])
+        ["--duration", "3", "--task-duration", "3", "--seeds", "1", "--workers", "2", "--out",
+         str(tmp_path)])
     assert {r["controller"] for r in summary["wall"]} == {"quad", "quad-io"}
-    for name in ("scenario2_comparison.png", "force_task.png", "scenario2.csv",
-                 "scenario2_quad.npz", "force_task_quad-io.npz"):
+    for name in ("scenario2_comparison.png", "scenario2_saturated.png", "force_task.png",
+                 "force_task_no_sensor.png", "scenario2.csv", "scenario2_quad.npz",
+                 "force_task_quad-io.npz", "index.json"):
         assert (tmp_path / name).is_file()
     saved = json.loads((tmp_path / "scenario2.json").read_text())
     assert [m["controller"] for m in saved["force_task"]] == ["quad", "quad-io"]
+    assert [m["controller"] for m in saved["force_task_no_sensor"]] == ["quad", "quad-io"]
     assert saved["seed"] == 0
+    # one seed + the noise-free run, two variants, two controllers: 8 archived runs
+    study = saved["seed_study"]
+    assert len(study["rows"]) == 8 and study["table"]["saturated"]["quad"]["noise"]["runs"] == 1
+    assert all(r["saturation"] == (r["label"].startswith("saturated")) for r in study["rows"])
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert len(index["runs"]) == 8 and (tmp_path / index["runs"][7]["file"]).is_file()
     # the files hold the runs the study made: each saved run is the direct simulation of its
     # set-up, and the JSON rows and metrics are those of the saved runs
     from ioext_pin.sim import SimResult, simulate

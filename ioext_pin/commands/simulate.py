@@ -7,7 +7,10 @@ The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the sce
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
-``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
+``S + i``). The run files (NPZ), plots (PNG) and ``summary.json`` go to ``--out DIR``, else to
+a fresh folder ``$IOEXT_RUNS_DIR/<scenario>-<UTC time>`` (default base ``./ioext-runs``), printed;
+``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
+``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
@@ -17,12 +20,15 @@ run is still saved, truncated before the first bad sample), 2 for bad input. ``-
 once its files are written: failures of the baseline are among its findings.
 
 ``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
-analysis scripts call the same functions): without a wall (Scenario 1) the robustness
-Monte-Carlo, ``--mc N`` runs (default 20) per case, mass and inertia uncertainty (bounds
-``mass_mismatch`` / ``inertia_mismatch`` when set, else 0.1 and 0.3) each with and without
-integral action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO
-under identical conditions plus the force task, plots, run files, CSV and JSON. Files go to
-``--out`` (default ``<scenario>_study``); ``--json`` prints the study summary.
+analysis scripts call the same functions), every run saved with ``index.json``: without a wall
+(Scenario 1) the robustness Monte-Carlo, ``--mc N`` seeds (default 20) per case: nominal, mass
+mismatch ``mass_mismatch`` (default 0.1) and inertia mismatch ``inertia_mismatch`` (default 0.3),
+fixed in every run (``--draw uniform``: drawn within them), each with and without integral
+action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO under
+identical conditions, the same saturated, ``--mc N`` seeds (default 20) plus the noise-free run
+of both (the multi-seed table), and the force task with and without force measurement; plots,
+run files, CSV and JSON. Files go to ``--out`` (default ``<scenario>_study``); ``--json``
+prints the study summary.
 """
 
 from __future__ import annotations
@@ -67,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--study", action="store_true",
                         help="run the scenario's study: robustness Monte-Carlo (no wall) or "
                              "Quad vs Quad-IO plus the force task (wall)")
+    parser.add_argument("--draw", choices=("fixed", "uniform"), default="fixed",
+                        help="Scenario 1 --study: the mismatch of every run is the bound "
+                             "(fixed, the paper's study) or drawn uniformly within it")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -106,7 +115,9 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
             bad = [r for r in mine if r["status"] != "completed"][:3]
             lines += [f"    seed {r['seed']}: {r['status']}" for r in bad]
     if files:
-        lines += ["", f"wrote {len(files)} files to {files[0].parent}"]
+        lines += ["", f"wrote {len(files)} files to {files[0].parent}"
+                      + (f" (watch one: ioext play {files[0].parent} --run N, or --worst)"
+                         if mc is not None else "")]
     return lines
 
 
@@ -140,21 +151,27 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str,
         try:
             report = studies.robustness_report(
                 scenario, args.mc or 20, seed, out,
-                mass_bound=abs(scenario.mass_mismatch) or 0.1,
-                inertia_bound=scenario.inertia_mismatch or 0.3, executor=executor,
-                progress=True)
+                mass_bound=scenario.mass_mismatch or 0.1,
+                inertia_bound=scenario.inertia_mismatch or 0.3, draw=args.draw,
+                executor=executor, progress=True)
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
         lines = presentation.robustness_lines(report)
     else:
-        if args.mc is not None or args.workers or args.scheduler:
-            print("ioext: note: --mc/--workers/--scheduler do not apply to the contact study",
-                  file=sys.stderr)
-        report = studies.contact_study(scenario, out, seed=seed,
-                                       force_task=studies.force_task_scenario(scenario),
-                                       progress=True)
+        from ioext_pin.sim.montecarlo import make_executor
+
+        executor = make_executor(args.workers, args.scheduler)
+        try:
+            report = studies.contact_study(scenario, out, seed=seed,
+                                           force_task=studies.force_task_scenario(scenario),
+                                           seeds=args.mc or 20, executor=executor,
+                                           progress=True)
+        finally:
+            close = getattr(executor, "close", None)
+            if close is not None:
+                close()
         lines = presentation.contact_lines(report)
     if args.json:
         print(json.dumps(report, indent=1))
@@ -180,7 +197,9 @@ def run(args: argparse.Namespace) -> int:
     if args.study:
         _study(scenario, args, seed)
         return 0
-    out = Path(args.out) if args.out else None
+    from ioext_pin.sim.archive import fresh_run_folder
+
+    out = Path(args.out) if args.out else fresh_run_folder(scenario.name)
     files: list[Path] = []
     if args.mc is None:
         if args.scheduler or args.workers:
@@ -191,33 +210,33 @@ def run(args: argparse.Namespace) -> int:
         for controller in scenario.controllers:
             result = simulate(scenario, controller=controller, seed=seed)
             runs.append(result.summary() | {"seed": seed})
-            if out is not None:
-                stem = f"{scenario.name}_{controller}"
-                files.append(result.save(out / f"{stem}.npz"))
-                result.plot(out / f"{stem}.png")
-                files.append(out / f"{stem}.png")
+            stem = f"{scenario.name}_{controller}"
+            files.append(result.save(out / f"{stem}.npz"))
+            result.plot(out / f"{stem}.png")
+            files.append(out / f"{stem}.png")
     else:
         from ioext_pin.sim.montecarlo import make_executor, run_study
-        from ioext_pin.sim.studies import monte_carlo_specs
+        from ioext_pin.sim.studies import monte_carlo_specs, write_run_index
 
         executor = make_executor(args.workers, args.scheduler)
         try:
-            specs = monte_carlo_specs(scenario, args.mc, seed)
+            specs = monte_carlo_specs(scenario, args.mc, seed, archive=out)
             digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
         runs = [d.summary | {"seed": d.seed, **d.mismatch} for d in digests]
+        files.append(write_run_index(out, specs, digests))
     from ioext_pin.sim.model import platform_record
 
     payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
                "model_platform": platform_record(scenario.model_platform()),
-               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs}
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(payload, indent=1))
-        files.append(out / "summary.json")
+               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs,
+               "out": str(out)}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(payload, indent=1))
+    files.append(out / "summary.json")
     if args.json:
         print(json.dumps(payload, indent=1))
     else:

@@ -18,7 +18,8 @@ import numpy as np
 from ioext_pin.sim.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
 
-__all__ = ["aggregate", "robustness_table", "status_counts", "force_task_metrics"]
+__all__ = ["aggregate", "robustness_table", "mismatch_impact", "status_counts",
+           "force_task_metrics", "contact_row", "contact_table"]
 
 
 def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
@@ -37,15 +38,27 @@ def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
 def robustness_table(cases: dict[str, dict[str, np.ndarray]], output_names: Sequence[str]
                      ) -> dict[str, dict[str, dict[str, float]]]:
     """Per case and output: time-average of the mean ``|e|``, of its std, and the mean over
-    the last 10 s (units of the output)."""
+    the last 10 s (units of the output; None when the runs are shorter than 10 s)."""
     out = {}
     for case, agg in cases.items():
         tail = agg["t"] >= agg["t"][-1] - 10.0
+        covers = agg["t"][-1] - agg["t"][0] >= 10.0
         out[case] = {name: {"mean": float(np.nanmean(agg["mean"][:, i])),
                             "std": float(np.nanmean(agg["std"][:, i])),
-                            "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))}
+                            "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))
+                            if covers else None}
                      for i, name in enumerate(output_names)}
     return out
+
+
+def mismatch_impact(table: dict[str, dict[str, dict[str, float]]]
+                    ) -> dict[str, dict[str, float]]:
+    """Per mismatch case and output: its time-averaged mean ``|e|`` minus the ``"nominal"``
+    case's (same seeds, no mismatch, no integral action), units of the output. The paper's
+    "inertia mismatch has negligible impact" is ``impact["inertia/no integral"]`` near 0."""
+    base = table["nominal"]
+    return {case: {name: row["mean"] - base[name]["mean"] for name, row in rows.items()}
+            for case, rows in table.items() if case != "nominal"}
 
 
 def status_counts(digests: dict[str, list[RunDigest]]) -> dict[str, dict[str, int]]:
@@ -95,4 +108,89 @@ def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
                max_force=float(fn[window].max()), worst_relative_error=worst)
     out["held"] = bool(result.completed and worst <= band and out["max_roll_deg"] < 2.0
                        and out["max_pitch_deg"] < 2.0)
+    return out
+
+
+def divergence_cause(result: SimResult) -> str | None:
+    """The physical failure behind a run's end, or None when it completed: ``"flip"``
+    (``|phi|`` or ``|theta|`` beyond 90 deg), ``"loss of roll/pitch"`` (beyond the attitude
+    limit), ``"loss of contact direction (yaw)"`` (the yaw error is the attitude error that
+    broke the limit: the tool turns away from the wall), ``"runaway"`` (speed or velocity
+    error), ``"singular decoupling matrix"``, ``"non-finite state"``."""
+    status = result.status
+    if result.completed:
+        return None
+    if status.startswith("singular"):
+        return "singular decoupling matrix"
+    if "non-finite" in status:
+        return "non-finite state"
+    if "speed" in status or "velocity error" in status:
+        return "runaway"
+    tilt = float(np.degrees(np.abs(result.x[-1, 6:8])).max()) if len(result.t) else 0.0
+    if tilt > 90.0:
+        return "flip"
+    if "attitude error" in status:
+        names = result.output_names
+        err = np.degrees(np.abs(result.errors[-1]))
+        yaw = err[names.index("psi")]
+        tilts = [err[names.index(n)] for n in ("phi", "theta") if n in names]
+        if not tilts or yaw >= max(tilts):
+            return "loss of contact direction (yaw)"
+    return "loss of roll/pitch"
+
+
+def contact_row(result: SimResult) -> dict[str, Any]:
+    """One Scenario 2 run in numbers: first contact (s, None without), end (``t_diverged``,
+    None when completed) and :func:`divergence_cause`, peak contact force (N), max ``|roll|``,
+    ``|pitch|``, ``|yaw|`` (deg), whether it still touches the wall at its end, and per rotor
+    the peak demanded thrust (N) and the fraction of samples outside its range;
+    ``contact_fraction``: the share of the samples from first contact to the end that touch
+    the wall (1 = the wall held throughout)."""
+    contact = result.in_contact
+    deg = np.degrees(np.abs(result.x[:, 6:9])).max(axis=0) if len(result.t) else np.zeros(3)
+    return {"controller": result.config.get("controller"), "seed": result.config.get("seed"),
+            "noise": bool(result.config.get("noise")),
+            "saturation": bool(result.config.get("saturation")),
+            "status": result.status, "completed": result.completed, "t_end": result.t_end,
+            "t_first_contact": float(result.t[contact][0]) if contact.any() else None,
+            "t_diverged": None if result.completed else result.t_end,
+            "cause": divergence_cause(result),
+            "peak_contact_force": result.peak_contact_force,
+            "max_abs_roll_deg": float(deg[0]), "max_abs_pitch_deg": float(deg[1]),
+            "max_abs_yaw_deg": float(deg[2]),
+            "in_contact_at_end": bool(contact[-1]) if len(contact) else False,
+            "contact_fraction": (float(contact[np.argmax(contact):].mean()) if contact.any()
+                                 else None),
+            "rotors": {a["name"]: {"peak_thrust": a["peak_thrust"],
+                                   "fraction_outside": a["fraction_outside"]}
+                       for a in result.actuators()}}
+
+
+_TABLE_KEYS = ("t_first_contact", "t_diverged", "contact_fraction", "peak_contact_force",
+               "max_abs_roll_deg",
+               "max_abs_pitch_deg", "max_abs_yaw_deg")
+
+
+def contact_table(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean, min and max over runs (one controller) of :func:`contact_row`'s times, peak force
+    and attitude (None where no run has the value; ``n`` counts the runs that have it), the
+    completed count, the causes and, per rotor, the largest peak demanded thrust and the mean
+    fraction outside the range."""
+    out: dict[str, Any] = {"runs": len(rows), "completed": sum(r["completed"] for r in rows),
+                           "touched": sum(r["t_first_contact"] is not None for r in rows),
+                           "in_contact_at_end": sum(r["in_contact_at_end"] for r in rows),
+                           "causes": {}}
+    for r in rows:
+        if r["cause"] is not None:
+            out["causes"][r["cause"]] = out["causes"].get(r["cause"], 0) + 1
+    for key in _TABLE_KEYS:
+        values = [r[key] for r in rows if r[key] is not None]
+        out[key] = ({"mean": float(np.mean(values)), "min": float(np.min(values)),
+                     "max": float(np.max(values)), "n": len(values)} if values
+                    else {"mean": None, "min": None, "max": None, "n": 0})
+    names = list(rows[0]["rotors"]) if rows else []
+    out["rotors"] = {n: {"peak_thrust": max(r["rotors"][n]["peak_thrust"] for r in rows),
+                         "mean_fraction_outside": float(np.mean(
+                             [r["rotors"][n]["fraction_outside"] for r in rows]))}
+                     for n in names}
     return out
