@@ -8,6 +8,6 @@
 - :mod:`~ioext_pin.export.build`: the folder's Makefile run from Python;
 - :mod:`~ioext_pin.export.cost`: operation counts, flop bound, the C bench;
 - :mod:`~ioext_pin.export.sil`: the built library through ctypes (software in the loop);
-- :mod:`~ioext_pin.export.closed_loop`: any controller flying the nominal model (RK4);
-- :mod:`~ioext_pin.export.verify`: library vs in-process law, open and closed loop.
+- :mod:`~ioext_pin.export.verify`: library vs in-process law, open loop and in the simulator's
+  closed loop (:mod:`ioext_pin.sim.sil`).
 """

@@ -10,20 +10,23 @@ every status agrees and every value agrees to ``tol`` relative to its vector
 (``|c_i - p_i| <= tol max_j |p_j|`` per step and vector; default 1e-12, the criterion of the
 library's own test: round-off noise around 0 is judged against the vector's size).
 
-Closed loop (:func:`verify_closed_loop`): both controllers fly the nominal model
-(:mod:`ioext_pin.export.closed_loop`) from the scenario's initial state with its desired slots;
-the state trajectories must agree to ``tol`` relative to the state vector at each step
-(default 1e-9). The run's tracking error
-over its last 10 % is reported beside it (the exported law does control the loop).
+Closed loop (:func:`verify_closed_loop`): the simulator flies each scenario twice on its
+step-by-step ``pinocchio`` back-end, same seed (noise, perturbations, mismatch as shipped):
+with the in-process Quad-IO law and with the library in its place (software in the loop,
+:mod:`ioext_pin.sim.sil`), both with the export's gains; the model and plant are the export's
+platform (the scenario's plant when the export is for the scenario's own platform: Scenario 2
+keeps its tool). The state trajectories must agree to ``tol`` relative to the state vector at
+each step (default 1e-9) and the runs end with the same status. The run's tracking error over
+its last 10 % is reported beside it (the exported law does control the loop).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from ioext_pin.export.closed_loop import closed_loop, nominal_step_function
 from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
@@ -114,22 +117,47 @@ def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = 
     return out
 
 
+def _sil_setup(law: OuterLoop, name: str, duration: float | None):
+    """The scenario ``name`` on the export's platform (pinocchio back-end, Quad-IO)."""
+    from ioext_pin.sim import load_scenario
+
+    setup = load_scenario(name, ["controller=quad-io", "backend=pinocchio"]
+                          + ([f"duration={duration}"] if duration else []))
+    platform = str(law.problem.platform.platform_file)
+    if Path(platform).resolve() != setup.platform_path.resolve():
+        setup = setup.replace(platform=platform, plant=platform)
+    return setup
+
+
 def verify_closed_loop(law: OuterLoop, directory: str,
                        scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
                        duration: float | None = None,
                        tol: float = DEFAULT_CLOSED_LOOP_TOL) -> list[Deviation]:
-    """Fly the nominal model with the library and with the in-process law (module docstring)."""
-    library = LibraryController(directory)
-    reference = InProcessController(law)
+    """Fly each scenario in the simulator with the library and with the in-process law
+    (module docstring); ``duration`` (s) shortens every scenario."""
+    from ioext_pin.sim import Simulator
+    from ioext_pin.sim.controllers import QuadIOController
+    from ioext_pin.sim.model import Model
+    from ioext_pin.sim.plant import PlantParameters
+    from ioext_pin.sim.sil import ExportedQuadIOController
+
     out = []
     for name in scenarios:
-        replay = scenario_replay(law, name, duration)
-        step = nominal_step_function(law.problem, float(replay.dt[0]))
-        got = closed_loop(library, law.problem, replay, step)
-        want = closed_loop(reference, law.problem, replay, step)
-        max_abs, max_rel = _deviations([(got.x, want.x)])
-        tail = got.tracking_error[int(0.9 * len(replay.t)):]
-        out.append(Deviation(replay.source, len(replay.t), int(np.count_nonzero(want.status)),
-                             int(np.count_nonzero(got.status != want.status)), max_abs, max_rel,
-                             tol, "closed loop", float(np.abs(tail).max(initial=0.0))))
+        setup = _sil_setup(law, name, duration)
+        model = Model.from_platform(setup.model_platform())
+        plant = PlantParameters.from_platform(setup.plant_platform(), saturation=setup.saturation)
+        runs = []
+        for controller in (QuadIOController(model, setup.reference, gains=law.gains),
+                           ExportedQuadIOController(model, setup.reference, gains=law.gains,
+                                                    library=str(Path(directory).resolve()))):
+            sim = Simulator(controller, plant, None, setup.dt, setup.substeps, "pinocchio")
+            runs.append(sim.run(setup))
+        want, got = runs
+        steps = min(len(want.t), len(got.t))
+        max_abs, max_rel = _deviations([(got.x[:steps], want.x[:steps])])
+        tail = got.errors[int(0.9 * len(got.t)):, :len(law.problem.output_names)]
+        out.append(Deviation(f"{setup.name}, {want.t_end:.3f} s, {want.status}", steps, 0,
+                             int(want.status != got.status or len(want.t) != len(got.t)),
+                             max_abs, max_rel, tol, "closed loop",
+                             float(np.abs(tail).max(initial=0.0))))
     return out

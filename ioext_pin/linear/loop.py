@@ -167,7 +167,7 @@ class ClosedLoop:
         theta = ca.SX.sym("theta", self.params.theta.size)
         x, zeta = X[:self.n_plant], X[self.n_plant:]
         plant = casadi_plant(self.params, None)
-        v1, u2, _, y, yd, zdot = law.function(x, t, zeta, ca.DM.zeros(law.n_slots),
+        v1, u2, _, y, yd, zdot, _ = law.function(x, t, zeta, ca.DM.zeros(law.n_slots),
                                               ca.DM.zeros(3))
         F = ca.vertcat(plant(x, v1, u2, ca.DM.zeros(self.params.n_noise), theta)[0], zdot)
         p = len(gains.output_names)

@@ -19,13 +19,19 @@ by the outer loop):
 
 The desired outputs come from the scenario's reference kind (:mod:`ioext_pin.sim.reference`).
 A controller is a frozen dataclass, equal by value (model, reference, gains, wall, tool tip):
-:meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. A future exported
-C controller is one more subclass whose :meth:`Controller._build` wraps the external function.
+:meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. The exported C
+library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.sim.sil`, step by step).
 
 Signature of :attr:`ControlLaw.function` (``n`` states, ``p`` outputs, ``k`` auxiliary inputs)::
 
     (x[n], t, zeta[n_integral], delta[n_slots], contact_force[3])
-        -> (v1[p1], u2[k], u[p], y[p], yd[p], zeta_dot[n_integral])
+        -> (v1[n_v1], u2[k], u[p], y[p], yd[p], zeta_dot[n_integral], refs[n_slots])
+
+``v1`` is the internal controller's output (``[d2f3, tau]`` for the quadrotor: thrust
+acceleration N/s^2, body torque N m), ``refs`` the reference slots it received (after the
+assignment and the perturbation ``delta``). The internal controller is the model's unless the
+controller's ``internal`` (:class:`~ioext_pin.sim.internal.InternalSpec`) says otherwise: the
+flying certified controller, unknown to the outer loop (which keeps the model's assignment).
 
 ``x`` is the plant's state (body origin; the controller converts it to the CoM chart,
 :meth:`~ioext_pin.sim.model.Model.sensed_state`). ``zeta`` holds the outer loop's integral
@@ -41,7 +47,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -51,8 +57,12 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.internal import InternalSpec, internal_controller_function
 from ioext_pin.sim.model import Model
 from ioext_pin.sim.reference import VELOCITY_OUTPUTS, Reference, ReferenceContext
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.stepping import ControlStep
 
 __all__ = ["ControlLaw", "Controller", "QuadController", "QuadIOController", "CONTROLLERS",
            "contact_feedforward", "model_derivatives"]
@@ -142,6 +152,7 @@ class Controller:
     reference : the desired outputs.
     wall : the wall the reference may need (force task), else None.
     tip : tool tip about the model's CoM (body frame, m), or None.
+    internal : the flying internal controller's numbers when they are not the model's.
     """
 
     name: ClassVar[str] = ""
@@ -150,6 +161,7 @@ class Controller:
     reference: Reference
     wall: Wall | None = None
     tip: tuple[float, float, float] | None = None
+    internal: InternalSpec | None = None
 
     @property
     def n_own_states(self) -> int:
@@ -163,6 +175,12 @@ class Controller:
     def law(self) -> ControlLaw:
         """The built law (once per distinct controller value)."""
         return _law(self)
+
+    def stepper(self, dt: float) -> ControlStep:
+        """One control step at a time for the step-by-step back-end (the compiled law)."""
+        from ioext_pin.sim.stepping import LawStep
+
+        return LawStep(self, dt)
 
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         raise NotImplementedError
@@ -200,6 +218,11 @@ class Controller:
         return ca.Function("reference", [t, x_plant, fc, states], [yd, ref_dot],
                            ["t", "x", "contact_force", "zeta_ref"], ["yd", "zeta_ref_dot"])
 
+    def internal_function(self) -> ca.Function:
+        """``(x1, refs) -> v1``: the internal controller that flies (the model's, or the one
+        :attr:`internal` describes)."""
+        return internal_controller_function(self.model, self.internal)
+
     def _build(self) -> ControlLaw:
         problem = self.model.problem
         rho = problem.relative_degree
@@ -218,19 +241,22 @@ class Controller:
         y = problem.h_fn(x)
         outer = self._outer(x, yd_slots, zeta[:n_own], fc)
         zdot = ca.vertcat(outer.zeta_dot, ref_dot) if n_ref else outer.zeta_dot
-        internal = problem.internal_controller.function()
-        v1 = internal(x[:problem.system.n1], outer.refs + delta)
+        internal = self.internal_function()
+        refs = outer.refs + delta
+        v1 = internal(x[:problem.system.n1], refs)
         fn = ca.Function(f"control_{self.name.replace('-', '_')}", [x_plant, t, zeta, delta, fc],
-                         ca.cse([ca.densify(e) for e in (v1, outer.u2, outer.u, y, yd, zdot)]),
+                         ca.cse([ca.densify(e) for e in (v1, outer.u2, outer.u, y, yd, zdot,
+                                                         refs)]),
                          ["x", "t", "zeta", "delta", "contact_force"],
-                         ["v1", "u2", "u", "y", "yd", "zeta_dot"])
+                         ["v1", "u2", "u", "y", "yd", "zeta_dot", "refs"])
         decoupling = outer.decoupling
         if self.model.com_offset:
             decoupling = ca.Function(decoupling.name(), [x_plant],
                                      [decoupling(self.model.sensed_state(x_plant))], ["x"],
                                      [decoupling.name_out(0)])
         info = dict(outer.info, kind=self.name, model=str(self.model.platform.platform_file),
-                    reference=self.reference.kind)
+                    reference=self.reference.kind,
+                    internal=None if self.internal is None else self.internal.to_dict())
         return ControlLaw(function=fn, n_integral=nz, n_slots=n_slots, decoupling=decoupling,
                           decoupling_name=outer.decoupling_name, info=info)
 

@@ -74,7 +74,7 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
     t, n = ca.SX.sym("t"), ca.SX.sym("n", params.n_noise)
     delta = ca.SX.sym("delta", law.n_slots)
     _, fc, tip, aux, thrust = plant(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n, theta)
-    v1, u2, u, y, yd, zdot = law.function(x, t, z, delta, fc)
+    v1, u2, u, y, yd, zdot, refs = law.function(x, t, z, delta, fc)
     rk4 = _rk4_function(plant, dt / substeps)
     if substeps == 1:
         x_next = rk4(x, v1, u2, n, theta)
@@ -83,7 +83,7 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
         held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
         x_next = sub(x, *held)[:, -1]
     X_next = ca.vertcat(x_next, z + dt * zdot)
-    rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust)
+    rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust, v1, refs)
     # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
     # common subexpressions of controller and plant merged (halves the instruction count)
     X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])

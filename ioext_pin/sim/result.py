@@ -7,7 +7,10 @@ paper's platform); ``u`` (N, p) outer-loop inputs; ``contact_force`` (N, 3) worl
 the robot at the tool tip; ``tip_position`` (N, 3) world; ``aux_thrust`` (N, k) applied auxiliary
 thrusts (N); ``rotor_thrust`` (N, r) demanded thrust of every rotor, legacy then auxiliary
 (before clipping, noise included; N), named by ``rotor_names`` (r,) with their ranges
-``rotor_limits`` (r, 2); ``status`` (str); ``config`` (JSON str: the scenario, the seed, the
+``rotor_limits`` (r, 2); ``v1`` (N, 4) the internal controller's output ``[d2f3 (N/s^2),
+tau (N m, body)]`` and ``internal_reference`` (N, s) the reference slots it received (after the
+assignment and the perturbation; output-major ``y1^(0..rho1)``), both absent from run files
+written before they were recorded (loaded as None); ``status`` (str); ``config`` (JSON str: the scenario, the seed, the
 model and plant platform files with their SHA-256, the mismatch applied). Arrays are truncated
 at the first bad step, so a saved run never contains NaN.
 """
@@ -31,6 +34,8 @@ __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
 ANGLE_OUTPUTS = ("psi", "phi", "theta")
 _ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrust",
            "rotor_thrust")
+#: recorded arrays that old run files lack (None when absent)
+_OPTIONAL_ARRAYS = ("v1", "internal_reference")
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -49,11 +54,14 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class RecordLayout:
     """Columns of one step's record: ``y``, ``yd``, ``u`` (p each), ``contact_force``,
-    ``tip_position`` (3 each), ``aux_thrust`` (k), ``rotor_thrust`` (r)."""
+    ``tip_position`` (3 each), ``aux_thrust`` (k), ``rotor_thrust`` (r), ``v1`` (v: the
+    internal controller's output), ``refs`` (s: the reference slots it received)."""
 
     p: int
     k: int
     r: int
+    v: int = 0
+    s: int = 0
 
     @cached_property
     def slices(self) -> dict[str, slice]:
@@ -61,7 +69,7 @@ class RecordLayout:
         out, start = {}, 0
         for name, width in (("y", self.p), ("yd", self.p), ("u", self.p), ("contact_force", 3),
                             ("tip_position", 3), ("aux_thrust", self.k),
-                            ("rotor_thrust", self.r)):
+                            ("rotor_thrust", self.r), ("v1", self.v), ("refs", self.s)):
             out[name] = slice(start, start + width)
             start += width
         return out
@@ -69,7 +77,7 @@ class RecordLayout:
     @property
     def width(self) -> int:
         """Number of columns."""
-        return 3 * self.p + 6 + self.k + self.r
+        return 3 * self.p + 6 + self.k + self.r + self.v + self.s
 
 
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
@@ -107,6 +115,9 @@ class SimResult:
     aux_thrust : (N, k) applied auxiliary thrusts (N), noise and limits included.
     rotor_thrust : (N, r) demanded thrust of every rotor (N), ``rotor_names``, ranges
         ``rotor_limits`` (r, 2).
+    v1 : (N, 4) or None: the internal controller's output (thrust acceleration ``d2f3``
+        N/s^2, body torque N m).
+    internal_reference : (N, s) or None: the reference slots the internal controller received.
     status : ``"completed"``, ``"diverged at t = ... s: <reason>"`` or ``"singular at t = ... s"``.
     config : the full configuration of the run (platform files, controller, scenario, seed, ...).
     """
@@ -126,10 +137,14 @@ class SimResult:
     rotor_names: tuple[str, ...]
     rotor_limits: np.ndarray
     config: dict[str, Any] = field(default_factory=dict)
+    v1: np.ndarray | None = None
+    internal_reference: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.t)
-        for name in _ARRAYS:
+        for name in _ARRAYS + _OPTIONAL_ARRAYS:
+            if getattr(self, name) is None:
+                continue
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape[:1] != (n,):
                 raise SimulationError(f"SimResult.{name} has {value.shape[0]} rows, t has {n}")
@@ -210,7 +225,8 @@ class SimResult:
         """Write the run file (NPZ, compressed) and return its path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
+                  if getattr(self, name) is not None}
         np.savez_compressed(path, **arrays, state_names=np.array(self.state_names),
                             output_names=np.array(self.output_names),
                             rotor_names=np.array(self.rotor_names),
@@ -225,7 +241,8 @@ class SimResult:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:
-                fields = {name: np.array(data[name]) for name in _ARRAYS if name in data}
+                fields = {name: np.array(data[name]) for name in _ARRAYS + _OPTIONAL_ARRAYS
+                          if name in data}
                 if "rotor_thrust" not in data:        # run files written before rotor records
                     fields["rotor_thrust"] = np.zeros((len(fields["t"]), 0))
                 rotors = ("rotor_names", "rotor_limits")

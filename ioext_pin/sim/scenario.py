@@ -48,6 +48,7 @@ from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, Platform, bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 
@@ -235,6 +236,10 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
+    #: folder of an exported library flying the Quad-IO loop (``ioext_pin.sim.sil``), or ""
+    controller_library: str = ""
+    #: the flying internal controller when it is not the model's (``ioext_pin.sim.internal``)
+    internal: InternalSpec | None = None
     base_dir: str = ""
 
     def __post_init__(self) -> None:
@@ -283,6 +288,12 @@ class Scenario:
     def platform_path(self) -> Path:
         """The controllers' model platform file."""
         return self._resolve(self.platform)
+
+    @property
+    def library_path(self) -> Path:
+        """The exported library's folder (``controller_library``, relative to the current
+        directory)."""
+        return Path(self.controller_library).resolve()
 
     @property
     def plant_path(self) -> Path:
@@ -439,8 +450,10 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
     reference = _table(raw, "reference")
     tables["reference"] = _build_reference(reference or {},
                                            tables.get("force_task", ForceTask()))
+    if "internal" in raw:
+        tables["internal"] = internal_spec_from(raw.pop("internal"), base_dir)
     scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
-        "gains", "force_task", "reference", "base_dir"))
+        "gains", "force_task", "reference", "base_dir", "internal"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 

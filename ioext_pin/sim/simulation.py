@@ -33,10 +33,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 
-import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import compile_function
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
@@ -47,6 +45,7 @@ from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
+from ioext_pin.sim.stepping import compiled_law
 
 __all__ = ["simulate", "run_scenario", "Simulator", "Workspace", "build_controller",
            "true_platform", "random_symmetric_direction"]
@@ -111,12 +110,19 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
     tip, _ = _tool_tip(scenario, model)
     wall = scenario.wall if scenario.reference.needs_wall else None
     vz = problem.output_names.index("vz")
+    internal = scenario.internal
     if CONTROLLERS[name] is QuadController:
         L2 = scenario.gains.row("vz", problem.relative_degree[vz])[-1]
-        return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2)
+        return QuadController(model, scenario.reference, wall, tip, internal,
+                              thrust_reference_gain=L2)
     gains = scenario.gains.tracking(problem.output_names, problem.relative_degree,
                                     integral=scenario.integral)
-    return QuadIOController(model, scenario.reference, wall, tip, gains=gains)
+    if scenario.controller_library:
+        from ioext_pin.sim.sil import ExportedQuadIOController
+
+        return ExportedQuadIOController(model, scenario.reference, wall, tip, internal,
+                                        gains=gains, library=str(scenario.library_path))
+    return QuadIOController(model, scenario.reference, wall, tip, internal, gains=gains)
 
 
 @dataclass(frozen=True)
@@ -174,6 +180,9 @@ class Simulator:
                  dt: float, substeps: int, backend: str = "compiled") -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"backend must be compiled or pinocchio, got {backend!r}")
+        if backend == "compiled" and type(controller).stepper is not Controller.stepper:
+            raise ConfigError(f"{type(controller).__name__} runs step by step: use the "
+                              f"pinocchio back-end")
         problem = controller.model.problem
         if plant.state_names != problem.state_names:
             raise ConfigError(
@@ -183,22 +192,26 @@ class Simulator:
         self.controller, self.plant, self.wall = controller, plant, wall
         self.dt, self.substeps, self.backend = float(dt), int(substeps), backend
         self.law = controller.law()
-        self.layout = RecordLayout(p=problem.p, k=plant.n_aux, r=len(plant.rotor_names))
+        self.layout = RecordLayout(p=problem.p, k=plant.n_aux, r=len(plant.rotor_names),
+                                   v=self.law.function.nnz_out(0), s=self.law.n_slots)
         self.evaluator = decoupling_evaluator(controller)
         self.workspace = Workspace()
         self._workspace_free = threading.Lock()
         if backend == "compiled":
             Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width)  # compile
         else:
-            self.compiled_law = _compiled_law(controller)
+            compiled_law(controller)                                            # compile
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, controller: str,
                      backend: str | None = None) -> Simulator:
         """The simulator of ``scenario`` for ``controller`` (built once per distinct value)."""
         params = _plant(str(scenario.plant_path), scenario.saturation)
-        key = _LoopKey(build_controller(controller, scenario), params.key, scenario.wall,
-                       scenario.dt, scenario.substeps, backend or scenario.backend)
+        built = build_controller(controller, scenario)
+        backend = backend or scenario.backend
+        if type(built).stepper is not Controller.stepper and backend == "compiled":
+            backend = "pinocchio"           # an external controller runs step by step
+        key = _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
         return _simulator(key)
 
     def run(self, scenario: Scenario, *, seed: int | None = None,
@@ -266,7 +279,8 @@ class Simulator:
                          state_names=params.state_names,
                          output_names=self.controller.model.problem.output_names,
                          rotor_names=params.rotor_names, rotor_limits=params.limits,
-                         config=self._config(scenario, seed, params, delta_J))
+                         config=self._config(scenario, seed, params, delta_J),
+                         v1=rec[:, sl["v1"]], internal_reference=rec[:, sl["refs"]])
 
     def _finish_inputs(self, scenario: Scenario, rng: np.random.Generator, work: Workspace,
                        n_aux: int) -> Iterator[int]:
@@ -308,43 +322,35 @@ class Simulator:
     def _run_pinocchio(self, platform: Platform, params: PlantParameters, work: Workspace,
                        xs: np.ndarray, recs: np.ndarray, times: np.ndarray,
                        check: StatusChecker) -> None:
-        """The reference loop: the compiled controller, then RK4 on :class:`PinocchioPlant`."""
+        """The reference loop: the controller's step (:meth:`Controller.stepper`: the compiled
+        law, or the exported library), then RK4 on :class:`PinocchioPlant`."""
         plant = PinocchioPlant(platform, params, self.wall)
-        law, sl = self.law, self.layout.slices
-        n, nz = params.n_state, law.n_integral
+        control = self.controller.stepper(self.dt)
+        sl = self.layout.slices
+        n, nz = params.n_state, self.law.n_integral
         x = xs[0, :n].copy()
         z = xs[0, n:n + nz].copy()
         h = self.dt / self.substeps
         start = 0
-        # the compiled controller evaluated on NumPy memory: inputs are copied in, outputs read
-        buf, trigger = self.compiled_law.buffer()
-        x_in, t_in, z_in, fc_in = np.zeros(n), np.zeros(1), np.zeros(nz), np.zeros(3)
-        d_in = np.zeros(law.n_slots)
-        fn = self.compiled_law
-        outs = [np.zeros(fn.size1_out(i)) for i in range(fn.n_out())]
-        for i, arr in enumerate((x_in, t_in, z_in, d_in, fc_in)):
-            buf.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(outs):
-            buf.set_res(i, memoryview(arr))
-        v1, u2, u, y, yd, zdot = outs
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging run is caught
             for k in range(len(times)):
                 noise = work.noise[k]
                 fc = plant.contact_force(x)
-                x_in[:], t_in[0], z_in[:], d_in[:], fc_in[:] = x, times[k], z, work.delta[k], fc
-                trigger()
+                out = control(times[k], x, z, work.delta[k], fc)
+                v1, u2 = out.v1, out.u2
                 _, aux, thrust = plant.actuation(x, np.zeros(4), noise)
                 rec = recs[k]
-                rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = y, yd, u
+                rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = out.y, out.yd, out.u
                 rec[sl["contact_force"]], rec[sl["tip_position"]] = fc, plant.tip_motion(x)[0]
                 rec[sl["aux_thrust"]], rec[sl["rotor_thrust"]] = aux, thrust
+                rec[sl["v1"]], rec[sl["refs"]] = v1, out.refs
                 for _ in range(self.substeps):
-                    k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held: the buffer is not re-run)
+                    k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held over the step)
                     k2 = plant.rhs(x + 0.5 * h * k1, v1, u2, noise)
                     k3 = plant.rhs(x + 0.5 * h * k2, v1, u2, noise)
                     k4 = plant.rhs(x + h * k3, v1, u2, noise)
                     x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                z = z + self.dt * zdot
+                z = out.z_next
                 xs[k + 1] = np.concatenate([x, z])
                 finite = math.isfinite(x.sum())
                 if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
@@ -360,11 +366,6 @@ class Simulator:
 def _simulator(key: _LoopKey) -> Simulator:
     return Simulator(key.controller, key.plant.params, key.wall, key.dt, key.substeps,
                      key.backend)
-
-
-@lru_cache(maxsize=16)
-def _compiled_law(controller: Controller) -> ca.Function:
-    return compile_function(controller.law().function)
 
 
 def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | None = None,

@@ -1,0 +1,142 @@
+"""The certified internal controller that actually flies, when it is not the model's.
+
+The outer loop (and the plain Quad) are built from the scenario's model platform, whose
+certified internal controller uses the platform's mass and inertia and the default gains
+(:meth:`ioext_pin.engine.systems.InternalController.default`). A vehicle's real internal
+controller may have been certified with another model ``m_c, J_c`` and other gains ``K``
+(hidden from the outer loop, which keeps assuming the model's): the scenario table::
+
+    [internal]                    # every key optional: default the model's
+    mass = 2.4                    # m_c (kg)
+    inertia = [0.02, 0.021, 0.03] # J_c (kg m^2): 3 diagonal entries or a 3x3 symmetric matrix
+    [internal.gains]              # K_i per primary output, orders 0 .. r_j - 1
+    vx = [8.0, 12.0, 6.0]
+    psi = [4.0, 4.0]
+
+or ``internal = "FILE.toml"`` (the ``ioext-internal-controller/1`` file written by
+``ioext identify``, :func:`ioext_pin.flightlog.model_file.read_model`; relative to the scenario
+file, or to the current directory for ``--set``). The controller then runs
+:class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
+with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.model import Model
+
+__all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function"]
+
+OUTPUTS = ("vx", "vy", "vz", "psi")
+
+
+@dataclass(frozen=True)
+class InternalSpec:
+    """The flying internal controller's numbers (None: the model's).
+
+    Attributes
+    ----------
+    mass : m_c (kg). inertia : J_c (3x3, kg m^2, body frame) as nested tuples.
+    gains : per primary output (``vx, vy, vz, psi``) the gains ``K_0 .. K_{r-1}``.
+    source : where the numbers come from (file or ``"[internal]"``).
+    """
+
+    mass: float | None = None
+    inertia: tuple[tuple[float, float, float], ...] | None = None
+    gains: tuple[tuple[float, ...], ...] | None = None
+    source: str = "[internal]"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {"mass": self.mass, "inertia": None if self.inertia is None else
+                [list(r) for r in self.inertia],
+                "gains": None if self.gains is None else dict(zip(OUTPUTS, map(list, self.gains))),
+                "source": self.source}
+
+
+def _numbers(where: str, value: Any) -> list[float]:
+    if (not isinstance(value, list) or not value
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
+            or not all(math.isfinite(v) for v in value)):
+        raise ConfigError(f"{where} must be a list of finite numbers, got {value!r}")
+    return [float(v) for v in value]
+
+
+def _from_file(path: Path) -> InternalSpec:
+    from ioext_pin.flightlog.model_file import read_model
+
+    model = read_model(path)
+    return InternalSpec(float(model.mass), tuple(tuple(map(float, r)) for r in model.inertia),
+                        tuple(tuple(r) for r in model.gain_rows()), str(path))
+
+
+def internal_spec_from(value: Any, base_dir: str | Path = "") -> InternalSpec:
+    """The spec of a scenario's ``internal`` value: a table (module docstring) or a file name."""
+    if isinstance(value, str):
+        path = Path(value)
+        return _from_file(path if path.is_absolute() else Path(base_dir or ".").resolve() / path)
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"internal must be a table or a model file name, got {value!r}")
+    unknown = sorted(set(value) - {"mass", "inertia", "gains"})
+    if unknown:
+        raise ConfigError(f"unknown key 'internal.{unknown[0]}' (known: gains, inertia, mass)")
+    mass = inertia = gains = None
+    if "mass" in value:
+        mass = _numbers("internal.mass", [value["mass"]])[0]
+        if mass <= 0.0:
+            raise ConfigError(f"internal.mass must be > 0 kg, got {mass}")
+    if "inertia" in value:
+        raw = value["inertia"]
+        J = (np.diag(_numbers("internal.inertia", raw)) if raw and not isinstance(raw[0], list)
+             else np.array([_numbers("internal.inertia", r) for r in raw]))
+        if J.shape != (3, 3) or not np.allclose(J, J.T) or np.linalg.eigvalsh(J).min() <= 0.0:
+            raise ConfigError("internal.inertia must be 3 positive diagonal entries or a 3x3 "
+                              "symmetric positive definite matrix (kg m^2)")
+        inertia = tuple(tuple(map(float, r)) for r in J)
+    if "gains" in value:
+        table = value["gains"]
+        if not isinstance(table, Mapping) or set(table) - set(OUTPUTS):
+            raise ConfigError(f"internal.gains must be a table with keys among "
+                              f"{', '.join(OUTPUTS)}")
+        gains = tuple(tuple(_numbers(f"internal.gains.{y}", table[y])) if y in table else ()
+                      for y in OUTPUTS)
+    return InternalSpec(mass, inertia, gains)
+
+
+@lru_cache(maxsize=16)
+def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.Function:
+    """``(x1, refs) -> v1``: the flying internal controller of ``model`` (the model's own when
+    ``spec`` is None or sets nothing)."""
+    from ioext_pin.engine.systems import InternalController
+
+    default = model.problem.internal_controller
+    if spec is None or spec == InternalSpec(source=spec.source):
+        return default.function()
+    from ioext_pin.flightlog.internal_model import ParametricController
+
+    platform = model.platform
+    if model.problem.system.n1 != 14 or tuple(model.problem.rho1) != (3, 3, 3, 2):
+        raise ConfigError(f"{platform.name}: [internal] needs the quadrotor structure "
+                          f"(rho1 = 3, 3, 3, 2)")
+    rows = [list(spec.gains[i]) if spec.gains and spec.gains[i] else list(default.gains[i])
+            for i in range(len(OUTPUTS))]
+    gains = InternalController(model.problem.system, rows).gains_vector   # Hurwitz-checked
+    J = np.asarray(spec.inertia if spec.inertia is not None else platform.inertia, float)
+    mass = spec.mass if spec.mass is not None else float(platform.mass)
+    par = ParametricController.build(platform, inertia="full")
+    x1 = ca.SX.sym("x1", 14)
+    refs = ca.SX.sym("refs", par.fn.size1_in(1))
+    v1 = par.fn(x1, refs, ca.DM(gains), ca.DM(par.model_vector(mass, J)))
+    return ca.Function("internal_controller_flying", [x1, refs], [v1], ["x1", "refs"], ["v1"])
