@@ -1,5 +1,6 @@
-"""``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--plant FILE] [--mc N]
-[--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--json]``.
+"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--plant FILE]
+[--mc N] [--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--ulog [PROFILE]]
+[--json]``.
 
 The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the scenario key
 ``plant``) flies another true plant, the mismatch keys applying on top of it.
@@ -8,6 +9,10 @@ Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with ident
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
 ``S + i``). ``--out DIR`` writes the run files (NPZ), plots (PNG) and ``summary.json``.
+``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg``
+(:mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
+``--set controller_library=DIR`` flies the Quad-IO loop with an exported C library
+(:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
@@ -45,7 +50,7 @@ EXIT_RUN_FAILED = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario1, scenario2 or a scenario TOML file")
+    parser.add_argument("scenario", help="scenario1, scenario2, ident or a scenario TOML file")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
@@ -67,6 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--study", action="store_true",
                         help="run the scenario's study: robustness Monte-Carlo (no wall) or "
                              "Quad vs Quad-IO plus the force task (wall)")
+    parser.add_argument("--ulog", nargs="?", const="default", default=None,
+                        choices=("default", "sysid"), metavar="PROFILE",
+                        help="also write each run as a PX4 ULog (.ulg) beside its NPZ (needs "
+                             "--out): PX4's default logging rates, or sysid (250 Hz)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -179,6 +188,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if args.out else None
     files: list[Path] = []
+    if args.ulog and (out is None or args.mc is not None):
+        from ioext_pin.errors import ConfigError
+
+        raise ConfigError("--ulog writes each run beside its NPZ: it needs --out DIR and no --mc")
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
@@ -193,6 +206,11 @@ def run(args: argparse.Namespace) -> int:
                 files.append(result.save(out / f"{stem}.npz"))
                 result.plot(out / f"{stem}.png")
                 files.append(out / f"{stem}.png")
+                if args.ulog:
+                    from ioext_pin.flightlog.simulated import write_run_ulog
+
+                    files.append(write_run_ulog(result, scenario.model_platform(),
+                                                out / f"{stem}.ulg", args.ulog))
     else:
         from ioext_pin.sim.montecarlo import make_executor, run_study
         from ioext_pin.sim.studies import monte_carlo_specs

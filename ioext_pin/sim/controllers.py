@@ -202,7 +202,7 @@ class Controller:
             thrust_gain=self.thrust_gain())
         velocity, ref_dot = self.reference.velocity_slots(ctx)
         rows = {n: row for n, row in zip(VELOCITY_OUTPUTS, velocity)}
-        rows["psi"] = [ca.SX(self.reference.yaw)] + [ca.SX(0.0)] * rho[names.index("psi")]
+        rows["psi"] = self.reference.yaw_slots(t, rho[names.index("psi")])
         setpoints = [rows.get(n, [ca.SX(0.0)] + [ca.SX(0.0)] * r) for n, r in zip(names, rho)]
         return ca.vertcat(*[e for row in setpoints for e in row]), ref_dot
 

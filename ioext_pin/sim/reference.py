@@ -10,7 +10,10 @@ Kinds (``[reference] kind = ...`` in a scenario file; each class lists its own k
 
 - :class:`LissajousReference` (``"lissajous"``): ``v_d = [-A w sin(w t), A w cos(2 w t), 0]``;
 - :class:`LineReference` (``"line"``): constant ``v_d``;
-- :class:`ForceReference` (``"force"``): approach a wall, touch it and hold a force on it.
+- :class:`ForceReference` (``"force"``): approach a wall, touch it and hold a force on it;
+- :class:`~ioext_pin.sim.flight_references.LogReference` (``"log"``): a PX4 log's velocity and
+  yaw set-points; :class:`~ioext_pin.sim.flight_references.IdentReference` (``"ident"``): the
+  identification flight's multisines (module :mod:`ioext_pin.sim.flight_references`).
 
 Adding a kind means adding one subclass of :class:`Reference` with a unique ``kind``: the
 scenario parser finds it in :data:`REFERENCE_KINDS`.
@@ -30,7 +33,8 @@ from ioext_pin.platforms.rigid_body import rotation_rpy
 from ioext_pin.sim.contact import Wall
 
 __all__ = ["Reference", "ReferenceContext", "LissajousReference", "LineReference",
-           "ForceReference", "ForceLaw", "REFERENCE_KINDS", "VELOCITY_OUTPUTS"]
+           "ForceReference", "ForceLaw", "REFERENCE_KINDS", "VELOCITY_OUTPUTS",
+           "derivative_slots"]
 
 #: The outputs a reference kind sets (world velocity components).
 VELOCITY_OUTPUTS = ("vx", "vy", "vz")
@@ -104,8 +108,14 @@ class Reference:
         the kind's own states."""
         raise NotImplementedError
 
+    def yaw_slots(self, t: ca.SX, order: int) -> list[ca.SX]:
+        """Desired yaw and its derivatives ``psi_d^(0..order)`` (rad, rad/s^k): the constant
+        ``yaw`` unless a kind says otherwise."""
+        return [ca.SX(self.yaw)] + [ca.SX(0.0)] * order
 
-def _derivative_slots(expr: ca.SX, t: ca.SX, order: int) -> list[ca.SX]:
+
+def derivative_slots(expr: ca.SX, t: ca.SX, order: int) -> list[ca.SX]:
+    """``[expr, d expr/dt, ..., d^order expr/dt^order]`` (CasADi AD in ``t``)."""
     out = [expr]
     for _ in range(order):
         out.append(ca.jacobian(out[-1], t))
@@ -125,7 +135,7 @@ class LissajousReference(Reference):
     def velocity_slots(self, ctx: ReferenceContext) -> tuple[list[list[ca.SX]], ca.SX]:
         a, w, t = self.amplitude, self.frequency, ctx.t
         vel = [-a * w * ca.sin(w * t), a * w * ca.cos(2 * w * t), 0 * t]
-        return [_derivative_slots(v, t, r) for v, r in zip(vel, ctx.degrees)], ca.SX(0, 1)
+        return [derivative_slots(v, t, r) for v, r in zip(vel, ctx.degrees)], ca.SX(0, 1)
 
 
 @dataclass(frozen=True)

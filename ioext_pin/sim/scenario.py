@@ -51,12 +51,13 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
+from ioext_pin.sim import flight_references  # noqa: F401  (registers the "log" and "ident" kinds)
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS"]
 
-BUNDLED_SCENARIOS = ("scenario1", "scenario2")
+BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
 CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
 
