@@ -1,12 +1,15 @@
-"""Identification flight (issue 17): the commercial Quad alone flies the excitation reference
-through its certified internal controller with hidden ``(m_c, J_c, K)``; the run is logged as a
-PX4 ULog (``sysid`` profile), read back and identified from the file, over seeds.
+"""Identification flight (issue 17): ``ioext simulate ident`` over seeds -- the commercial Quad
+alone flies the excitation reference through its certified internal controller with hidden
+``(m_c, J_c, K)``; the run is logged as a PX4 ULog (``sysid`` profile), read back and identified
+from the file.
 
-Stand-in for ``ioext simulate ident`` until the restructured simulator has it: the plant is the
-platform's nominal rigid body (CoM at the body origin, true mass and inertia), integrated by RK4 at
-1 kHz in one CasADi ``mapaccum`` with the controller held over each step and the paper's actuation
-noise (``q = 0.4``, ``k = 0.1``, "paper" discretisation) added to the applied thrust and torque.
-Hidden model: mass +-20 %, diagonal inertia +-30 %, internal poles in [1.5, 4] (seeded).
+The flight is the simulator's (:func:`ioext_pin.sim.simulate` on the bundled ``ident``
+scenario: the platform's rigid body on the compiled back-end, RK4 at 1 kHz, the paper's
+actuation noise on the applied thrust and torque), with the scenario's ``[internal]`` replaced by
+a seeded draw: mass +-20 %, diagonal inertia +-30 %, internal poles in [1.5, 4]; the excitation
+and the noise are seeded by the same seed. The ULog is written by
+:func:`ioext_pin.flightlog.simulated.write_run_ulog` (what ``ioext simulate ident --ulog sysid``
+writes).
 
 Two readings of the log per seed:
 
@@ -33,17 +36,17 @@ import json
 import tempfile
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
-from ioext_pin.flightlog.excitation import Excitation, identification_excitation
 from ioext_pin.flightlog.identify import identification_data, identify
 from ioext_pin.flightlog.internal_model import ParametricController
 from ioext_pin.flightlog.reader import read_ulog
-from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
+from ioext_pin.flightlog.record import FlightRecord
+from ioext_pin.flightlog.simulated import run_record
 from ioext_pin.flightlog.ulog_io import write_ulog
 from ioext_pin.platforms.model import load_platform
-from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
+from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.noise import ActuationNoise
 
 DT = 0.001
@@ -58,57 +61,32 @@ def hidden_model(platform, rng: np.random.Generator) -> tuple[float, np.ndarray,
     return mass, inertia, gains
 
 
-def closed_loop_run(platform, pc: ParametricController, gains: np.ndarray, model: np.ndarray,
-                    steps: int) -> ca.Function:
-    """``(x0 (14), refs (15, steps), noise (4, steps)) -> (x (14, steps), v1 (4, steps))``:
-    state after each step and the controller output held over it."""
-    x = ca.SX.sym("x", 14)
-    refs, noise = ca.SX.sym("refs", 15), ca.SX.sym("noise", 4)
-    v1 = pc.fn(x, refs, ca.DM(gains), ca.DM(model))
-
-    def f(s: ca.SX) -> ca.SX:
-        rpy, omega = s[6:9], s[9:12]
-        acc, omega_dot = newton_euler(platform.mass, ca.DM.zeros(3), ca.DM(platform.inertia),
-                                      platform.gravity, rotation_rpy(rpy), omega,
-                                      ca.vertcat(0, 0, s[12] + noise[0]), v1[1:] + noise[1:])
-        return ca.vertcat(s[3:6], acc, euler_rates(rpy, omega), omega_dot, s[13], v1[0])
-    k1 = f(x)
-    k2 = f(x + DT / 2 * k1)
-    k3 = f(x + DT / 2 * k2)
-    k4 = f(x + DT * k3)
-    step = ca.Function("step", [x, refs, noise],
-                       [x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4), v1])
-    return step.mapaccum("flight", steps)
-
-
-def fly(platform, excitation: Excitation, hidden: tuple[float, np.ndarray, np.ndarray],
-        seed: int, setpoint_noise: bool = False) -> FlightRecord:
-    """One identification flight as a record (1 kHz, world ENU; starts at hover at 10 m)."""
+def hidden_spec(hidden: tuple[float, np.ndarray, np.ndarray]) -> InternalSpec:
+    """The scenario's ``[internal]`` of a hidden model."""
     mass, inertia, gains = hidden
-    pc = ParametricController.build(platform)
-    steps = int(round(excitation.duration / DT))
-    t = np.arange(steps + 1) * DT
-    refs = excitation.slots(t)
-    rng = np.random.default_rng(seed + 1000)
-    noise = ActuationNoise(q=0.4, k=0.1).sample(rng, steps + 1, DT)[:, 2:]
-    x0 = np.zeros(14)
-    x0[2], x0[12] = 10.0, platform.weight
-    run = closed_loop_run(platform, pc, gains, pc.model_vector(mass, inertia), steps)
-    X, V = (np.asarray(a).T for a in run(x0, refs[:-1].T, noise[:-1].T))
-    X = np.vstack([x0, X[:-1]])                  # state at t[k] and the output held after it
-    t, refs = t[:-1], refs[:-1]
-    if not np.isfinite(X).all() or np.abs(X[:, 6:8]).max() > 1.2:
-        raise RuntimeError(f"seed {seed}: the identification flight diverged")
+    cuts = np.cumsum((0, 3, 3, 3, 2))
+    return InternalSpec(float(mass), tuple(tuple(map(float, r)) for r in inertia),
+                        tuple(tuple(map(float, gains[a:b])) for a, b in zip(cuts[:-1], cuts[1:])),
+                        "hidden draw")
+
+
+def fly(platform, duration: float, hidden: tuple[float, np.ndarray, np.ndarray],
+        seed: int, setpoint_noise: bool = False) -> FlightRecord:
+    """One identification flight of the simulator as a record (``ident`` scenario, seed
+    ``seed`` for the excitation and the noise)."""
+    scenario = load_scenario("ident", [f"duration={duration}", f"reference.duration={duration}",
+                                       f"reference.seed={seed}", f"seed={seed}",
+                                       "limits.max_velocity_error=10"])
+    result = simulate(scenario.replace(internal=hidden_spec(hidden)))
+    if not result.completed:
+        raise RuntimeError(f"seed {seed}: the identification flight {result.status}")
+    record = run_record(result, platform)
     if setpoint_noise:
-        V = V + ActuationNoise(q=0.4, k=0.1).sample(rng, len(t), DT)[:, 2:]
-    F, T = thrust_full_scales(platform)
-    return FlightRecord(
-        t=t, position=X[:, 0:3], velocity=X[:, 3:6], rpy=X[:, 6:9], body_rates=X[:, 9:12],
-        thrust=X[:, 12], thrust_rate=X[:, 13], thrust_acceleration=V[:, 0], torque=V[:, 1:],
-        velocity_setpoint=refs[:, [0, 4, 8]], yaw_setpoint=refs[:, 12],
-        yawspeed_setpoint=refs[:, 13], internal_reference=refs, aux_thrust=np.zeros((len(t), 2)),
-        landed=np.zeros(len(t), bool), thrust_full_scale=F, torque_full_scale=T,
-        source=f"identification flight seed {seed}")
+        rng = np.random.default_rng(seed + 1000)
+        V = ActuationNoise(q=0.4, k=0.1).sample(rng, len(record.t), DT)[:, 2:]
+        record = dataclasses.replace(record, thrust_acceleration=record.thrust_acceleration
+                                     + V[:, 0], torque=record.torque + V[:, 1:])
+    return record
 
 
 def px4_only(record: FlightRecord) -> FlightRecord:
@@ -123,8 +101,7 @@ def study(seeds: int, duration: float, out: Path, setpoint_noise: bool = False) 
     rows = []
     for seed in range(seeds):
         hidden = hidden_model(platform, np.random.default_rng(seed))
-        record = fly(platform, identification_excitation(duration, seed), hidden, seed,
-                     setpoint_noise)
+        record = fly(platform, duration, hidden, seed, setpoint_noise)
         pc = ParametricController.build(platform)
         truth = np.concatenate([pc.model_vector(hidden[0], hidden[1]), hidden[2]])
         row = {"seed": seed}

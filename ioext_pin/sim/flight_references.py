@@ -77,15 +77,16 @@ class LogReference(Reference):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.file:
-            raise ConfigError('reference.kind = "log" needs reference.file = "FILE.ulg"')
-        if not Path(self.file).is_file():
+        if self.file and not Path(self.file).is_file():
             raise ConfigError(f"reference.file not found: {self.file}")
         if not (math.isfinite(self.cutoff) and self.cutoff > 0.0):
             raise ConfigError(f"reference.cutoff must be > 0 Hz, got {self.cutoff}")
-        object.__setattr__(self, "file", str(Path(self.file).resolve()))
+        if self.file:
+            object.__setattr__(self, "file", str(Path(self.file).resolve()))
 
     def _slots(self, t: ca.SX) -> list[list[ca.SX]]:
+        if not self.file:
+            raise ConfigError('reference.kind = "log" needs reference.file = "FILE.ulg"')
         flat = log_slots_function(self.file, self.cutoff)(t)
         cuts = np.cumsum((0,) + tuple(r + 1 for r in _ORDERS))
         return [[flat[int(k)] for k in range(a, b)] for a, b in zip(cuts[:-1], cuts[1:])]
