@@ -1,5 +1,9 @@
 """``ioext verify [PLATFORM] [--plant FILE] [--json] [--out DIR] [--quick]``: linear verification.
 
+``ioext verify [PLATFORM] --internal-mismatch mass=DM,inertia=DJ,gains=DG [--duration S]
+[--json]`` instead evaluates one flying internal controller that differs from the model's
+(:mod:`ioext_pin.linear.internal_knowledge`); exit 1 when the loop is unstable or a run fails.
+
 Prints the designed error poles, the poles of the exact linearization of the simulator's closed
 loop (hover and Scenario-1 points), the match error, the finite-difference cross-check, the
 unobservable modes, the mass-mismatch stability boundary, the steady-state error predicted vs
@@ -44,6 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: ./verify-output)")
     parser.add_argument("--quick", action="store_true",
                         help="coarse robustness grids (smoke runs); same pole match and zeros")
+    parser.add_argument("--internal-mismatch", default=None, metavar="SPEC",
+                        help="instead: evaluate a flying internal controller that differs from "
+                             "the model's, e.g. mass=0.1,inertia=0.2,gains=0.5 (relative; "
+                             "linearized poles and steady-state error, Scenario 1 simulated "
+                             "noise off/on)")
+    parser.add_argument("--duration", type=float, default=20.0, metavar="S",
+                        help="length of the --internal-mismatch simulations (s, default 20)")
 
 
 def _fmt(pairs: list[list[float]]) -> str:
@@ -111,6 +122,39 @@ def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
     ]
 
 
+def _internal_mismatch(args: argparse.Namespace) -> int:
+    """``--internal-mismatch``: one combination (:mod:`ioext_pin.linear.internal_knowledge`)."""
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
+    from ioext_pin.sim.scenario import load_scenario
+
+    if not 0.0 < args.duration <= 1e4:
+        raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
+    overrides = [f"platform={Path(args.platform).resolve()}"] if args.platform else []
+    if args.plant:
+        overrides.append(f"plant={Path(args.plant).resolve()}")
+    report = evaluate(load_scenario("scenario1", overrides), parse_mismatch(args.internal_mismatch),
+                      duration=args.duration)
+    lin, sim = report["linearized"], report["simulated"]
+    stable = lin["max_real_part"] < 0.0
+    completed = all(r["status"] == "completed" for r in sim.values())
+    report["passed"] = stable and completed
+    if args.json:
+        print(json.dumps(report, indent=2, allow_nan=False))
+    else:
+        m = report["mismatch"]
+        print(f"internal controller mismatch: mass {m['mass']:+g}, inertia {m['inertia']:+g}, "
+              f"gains (poles) {m['gains']:+g}")
+        print(f"linearized (hover): max Re {lin['max_real_part']:.4g} 1/s "
+              f"({'stable' if stable else 'UNSTABLE'}); steady-state yd - y: " + ", ".join(
+                  f"{k} {v:+.4g}" for k, v in lin["steady_state_error"].items()))
+        for label, r in sim.items():
+            print(f"Scenario 1 ({args.duration:g} s, {label.replace('_', ' ')}): {r['status']}; "
+                  f"mean |e|: " + ", ".join(f"{k} {v:.4g}" for k, v in
+                                             r["mean_abs_error"].items() if v is not None))
+    return 0 if report["passed"] else EXIT_FAILED
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -121,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
     for what, path in (("platform", args.platform), ("plant", args.plant)):
         if path is not None and not Path(path).is_file():
             raise ConfigError(f"{what} file not found: {path}")
+    if args.internal_mismatch is not None:
+        return _internal_mismatch(args)
     report, arrays = verify(args.platform, args.plant, quick=args.quick,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     out = Path(args.out)

@@ -35,6 +35,7 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 
 if TYPE_CHECKING:
+    from ioext_pin.flightlog.internal_model import ParametricController
     from ioext_pin.sim.model import Model
 
 __all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function"]
@@ -115,7 +116,14 @@ def internal_spec_from(value: Any, base_dir: str | Path = "") -> InternalSpec:
     return InternalSpec(mass, inertia, gains)
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=8)
+def _parametric(model: Model) -> ParametricController:
+    from ioext_pin.flightlog.internal_model import ParametricController
+
+    return ParametricController.build(model.platform, inertia="full")
+
+
+@lru_cache(maxsize=64)
 def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.Function:
     """``(x1, refs) -> v1``: the flying internal controller of ``model`` (the model's own when
     ``spec`` is None or sets nothing)."""
@@ -124,8 +132,6 @@ def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.
     default = model.problem.internal_controller
     if spec is None or spec == InternalSpec(source=spec.source):
         return default.function()
-    from ioext_pin.flightlog.internal_model import ParametricController
-
     platform = model.platform
     if model.problem.system.n1 != 14 or tuple(model.problem.rho1) != (3, 3, 3, 2):
         raise ConfigError(f"{platform.name}: [internal] needs the quadrotor structure "
@@ -135,7 +141,7 @@ def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.
     gains = InternalController(model.problem.system, rows).gains_vector   # Hurwitz-checked
     J = np.asarray(spec.inertia if spec.inertia is not None else platform.inertia, float)
     mass = spec.mass if spec.mass is not None else float(platform.mass)
-    par = ParametricController.build(platform, inertia="full")
+    par = _parametric(model)
     x1 = ca.SX.sym("x1", 14)
     refs = ca.SX.sym("refs", par.fn.size1_in(1))
     v1 = par.fn(x1, refs, ca.DM(gains), ca.DM(par.model_vector(mass, J)))
