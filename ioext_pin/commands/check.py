@@ -39,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--internal", default=None, metavar="FILE",
+                        help="an identified internal-controller model (ioext identify's "
+                             "internal_controller.toml): compare it with the platform's model "
+                             "and evaluate the outer loop flying it at hover")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -52,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     report = check(problem, envelope, samples=args.samples, seed=args.seed)
     trim = problem.platform.hover_trim()
     demand = envelope_thrust_demand(problem, envelope or problem.default_envelope)
+    internal = internal_report(args.platform, args.internal) if args.internal else None
     if args.json:
         data = report.to_dict()
         data["platform"] = args.platform or "bundled quad_io"
@@ -60,10 +65,13 @@ def run(args: argparse.Namespace) -> int:
                               "rotors": [t.to_dict() for t in trim]}
         data["envelope_thrust"] = {"within_limits": all(d.within_limits for d in demand),
                                    "rotors": [d.to_dict() for d in demand]}
+        if internal is not None:
+            data["internal_controller"] = internal
         print(json.dumps(data, indent=2, allow_nan=False))
     else:
         lines = report.summary().splitlines()
-        lines[-1:-1] = [format_trim(trim), format_demand(demand)]
+        lines[-1:-1] = [format_trim(trim), format_demand(demand)] + (
+            [str(internal["line"])] if internal is not None else [])
         print("\n".join(lines))
         for t in trim:
             if not t.within_limits:
@@ -74,6 +82,33 @@ def run(args: argparse.Namespace) -> int:
                 print(f"warning: rotor {d.name}: the envelope needs {d.low:.4g}..{d.high:.4g} N, "
                       f"outside its range [{d.thrust_min:g}, {d.thrust_max:g}] N")
     return 0 if report.holds else EXIT_VIOLATED
+
+
+def internal_report(platform: str | None, path: str) -> dict[str, object]:
+    """``--internal FILE``: the identified internal controller against the platform's model and
+    its effect on the outer loop at hover (:mod:`ioext_pin.linear.internal_knowledge`); JSON
+    ``internal_controller`` with a ``line`` for the text output."""
+    import numpy as np
+
+    from ioext_pin.linear.internal_knowledge import linearized
+    from ioext_pin.sim.internal import internal_spec_from
+    from ioext_pin.sim.scenario import load_scenario
+
+    spec = internal_spec_from(path)
+    scenario = load_scenario("scenario1", [f"platform={platform}"] if platform else [])
+    model = scenario.model_platform()
+    dm = spec.mass / float(model.mass) - 1.0
+    dJ = np.linalg.norm(np.array(spec.inertia) - model.inertia, 2) / np.linalg.norm(
+        model.inertia, 2)
+    lin = linearized(scenario, spec)
+    line = (f"internal controller {path}: m_c {spec.mass:.4g} kg ({100 * dm:+.2f} % of the "
+            f"model's), J_c off by {100 * dJ:.2f} % (spectral norm); the outer loop flying it: "
+            f"max Re {lin['max_real_part']:.4g} 1/s at hover, steady-state vz error "
+            f"{lin['steady_state_error']['vz']:+.4g} m/s (the outer loop relies on m_c and J_c, "
+            f"not on the gains)")
+    return {"file": path, "mass": spec.mass, "inertia": [list(r) for r in spec.inertia],
+            "mass_relative_difference": dm, "inertia_relative_difference": float(dJ),
+            "hover": lin, "line": line}
 
 
 def envelope_thrust_demand(problem: QuadrotorProblem,

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default=None, metavar="FILE",
                         help="the true plant's platform file (default: the scenario's plant, "
                              "else its platform, the controllers' model)")
+    parser.add_argument("--internal", default=None, metavar="FILE",
+                        help="the internal controller that flies: an identified model file "
+                             "(ioext-internal-controller/1; same as --set internal=FILE)")
     parser.add_argument("--mc", type=positive_int, default=None, metavar="N",
                         help="Monte-Carlo: N runs per controller with random mismatch within the "
                              "mass_mismatch / inertia_mismatch bounds")
@@ -182,6 +185,10 @@ def run(args: argparse.Namespace) -> int:
 
             raise ConfigError(f"plant file not found: {args.plant}")
         scenario = scenario.replace(plant=str(Path(args.plant).resolve()))
+    if args.internal is not None:
+        from ioext_pin.sim.internal import internal_spec_from
+
+        scenario = scenario.replace(internal=internal_spec_from(args.internal))
     seed = scenario.seed if args.seed is None else args.seed
     if args.study:
         _study(scenario, args, seed)

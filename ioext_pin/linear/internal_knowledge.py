@@ -90,19 +90,15 @@ def internal_spec(scenario: Scenario, mismatch: InternalMismatch) -> InternalSpe
                         f"internal mismatch {mismatch.to_dict()}")
 
 
-def _loop(scenario: Scenario, mismatch: InternalMismatch):
+def linearized(scenario: Scenario, mismatch: InternalMismatch | InternalSpec) -> dict[str, Any]:
+    """Poles (1/s) at the relative equilibrium, largest real part, steady-state ``yd - y``
+    (``mismatch``: relative, or the flying controller's numbers, e.g. an identified model)."""
     from ioext_pin.linear.loop import ClosedLoop, hover_reference
-
-    hover = scenario.replace(reference=hover_reference(), integral=scenario.integral,
-                             internal=internal_spec(scenario, mismatch))
-    return ClosedLoop("quad-io", hover)
-
-
-def linearized(scenario: Scenario, mismatch: InternalMismatch) -> dict[str, Any]:
-    """Poles (1/s) at the relative equilibrium, largest real part, steady-state ``yd - y``."""
     from ioext_pin.linear.robustness import mismatch_poles, relative_equilibrium
 
-    loop = _loop(scenario, mismatch)
+    spec = (mismatch if isinstance(mismatch, InternalSpec)
+            else internal_spec(scenario, mismatch))
+    loop = ClosedLoop("quad-io", scenario.replace(reference=hover_reference(), internal=spec))
     X = relative_equilibrium(loop, loop.theta(0.0))
     y, _ = loop.outputs(X)
     y0, _ = loop.outputs(loop.hover_state())
