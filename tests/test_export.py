@@ -98,12 +98,13 @@ def test_outer_loop_matches_simulator_law(problem):
     for x in _random_states(problem, 10, seed=5):
         t = float(rng.uniform(0, 40))
         zeta = rng.normal(size=sim.n_integral)
-        v1, u2, _, _, yd, zdot = (v.full().ravel() for v in sim.function(
+        v1, u2, _, _, yd, zdot, refs_sim = (v.full().ravel() for v in sim.function(
             x, t, zeta, np.zeros(sim.n_slots), np.zeros(3)))
         slots = slots_fn(t, x, np.zeros(3), ca.DM.zeros(0, 1))[0].full().ravel()
         assert np.allclose(slots[[0, 4, 8, 12, 15, 18]], yd)
         refs, mine_u2, mine_zdot, _ = (v.full().ravel() for v in law.function(x, slots, zeta))
         assert np.allclose(internal(x[:n1], refs).full().ravel(), v1, rtol=1e-10, atol=1e-10)
+        assert np.allclose(refs, refs_sim, rtol=1e-10, atol=1e-10)     # the recorded slots
         assert np.allclose(mine_u2, u2, rtol=1e-10, atol=1e-10)
         assert np.allclose(mine_zdot, zdot, rtol=1e-12, atol=1e-12)
 

@@ -1,7 +1,9 @@
-"""Software in the loop: the exported library through ctypes against the in-process law."""
+"""Software in the loop: the exported library through ctypes against the in-process law, open
+loop and flying the simulator (``controller_library``)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -15,7 +17,9 @@ from ioext_pin.export.outer_loop import outer_loop
 from ioext_pin.export.sil import LibraryController
 from ioext_pin.export.verify import compare_runs, verify_closed_loop, verify_library
 from ioext_pin.export.vectors import run_controller, scenario_replay, with_probes
+from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.platforms.quadrotor import load_problem
+from ioext_pin.sim import load_scenario, simulate
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None or
                                 (shutil.which("gcc") is None and shutil.which("cc") is None),
@@ -83,3 +87,68 @@ def test_binding_errors(exported, tmp_path):
         LibraryController(tmp_path)
     result = controller.step(0.0, np.full(18, np.nan), np.zeros(21), 0.001)
     assert result.status == Status.SINGULAR and not result.refs.any()
+
+
+@pytest.mark.parametrize("name, duration", [("scenario1", 1.5), ("scenario2", 0.6)])
+def test_sil_trajectory_equals_in_process(exported, name, duration, monkeypatch):
+    """The simulator flying the library (integral action on) against the in-process law: same
+    back-end (pinocchio), same seed, states (integral states included), v1 and the received
+    slots to 1e-9; the default compiled back-end is switched to pinocchio for the library,
+    which is called once per step."""
+    library = exported[1]
+    from ioext_pin.export.sil import LibraryController
+
+    calls = []
+    step = LibraryController.step
+    monkeypatch.setattr(LibraryController, "step",
+                        lambda self, *a: calls.append(1) or step(self, *a))
+    base = load_scenario(name, [f"duration={duration}", "controller=quad-io", "integral=true"])
+    want = simulate(base, backend="pinocchio")
+    assert not calls
+    got = simulate(base.replace(controller_library=str(library)))
+    assert len(calls) == len(got.t)
+    assert got.config["backend"] == "pinocchio" and got.status == want.status == "completed"
+    assert len(got.t) == len(want.t)
+    scale = np.abs(want.x).max(axis=1, keepdims=True)
+    assert np.abs(got.x - want.x).max() <= 1e-9 * scale.max()
+    assert np.abs(got.v1 - want.v1).max() <= 1e-9 * np.abs(want.v1).max()
+    assert np.abs(got.internal_reference - want.internal_reference).max() <= 1e-9
+
+
+def test_library_for_another_platform_is_refused(exported, tmp_path):
+    library = exported[1]
+    single = bundled_platform("quad_io_single")
+    with pytest.raises(ConfigError, match="another platform or sizes"):
+        simulate(load_scenario("scenario1", ["duration=0.01", f"platform={single}",
+                                             "integral=true", f"controller_library={library}"]))
+    with pytest.raises(ConfigError, match="other integral gains"):
+        simulate(load_scenario("scenario1", ["duration=0.01", "integral=false",
+                                             f"controller_library={library}"]))
+    with pytest.raises(ConfigError, match="other tracking gains"):
+        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true",
+                                             "gains.velocity=[27, 27, 9]",
+                                             f"controller_library={library}"]))
+    with pytest.raises(ConfigError, match="not an exported library"):
+        simulate(load_scenario("scenario1", ["duration=0.01",
+                                             f"controller_library={tmp_path}"]))
+    layout = json.loads((library / "layout.json").read_text())
+    copy = tmp_path / "lib"
+    shutil.copytree(library, copy)
+    (copy / "layout.json").write_text(json.dumps(layout | {"function_digest": "0" * 24}))
+    with pytest.raises(ConfigError, match="digest"):
+        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true",
+                                             f"controller_library={copy}"]))
+
+
+def test_cli_simulate_with_library(exported, tmp_path, capsys):
+    from ioext_pin.cli import main
+
+    code = main(["simulate", "scenario1", "--set", "duration=0.3", "--set", "controller=quad-io",
+                 "--set", "integral=true", "--set", f"controller_library={exported[1]}",
+                 "--json"])
+    assert code == 0
+    run = json.loads(capsys.readouterr().out)["runs"][0]
+    assert run["status"] == "completed"
+    code = main(["simulate", "scenario1", "--set", "duration=0.3", "--set",
+                 f"controller_library={tmp_path}"])
+    assert code == 2 and "ioext: error: controller_library" in capsys.readouterr().err

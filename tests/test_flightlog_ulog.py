@@ -157,7 +157,10 @@ def test_from_sim_result(platform):
     yd = rng.normal(size=(n, 6))
     result = SimResult(t=t, x=x, y=x[:, [3, 4, 5, 8, 6, 7]], yd=yd, u=np.zeros((n, 6)),
                        contact_force=np.zeros((n, 3)), tip_position=np.zeros((n, 3)),
-                       aux_thrust=x[:, 14:16], status="completed", config={"scenario": "s"})
+                       aux_thrust=x[:, 14:16], rotor_thrust=np.zeros((n, 0)), status="completed",
+                       state_names=tuple(f"s{i}" for i in range(18)),
+                       output_names=("vx", "vy", "vz", "psi", "phi", "theta"), rotor_names=(),
+                       rotor_limits=np.zeros((0, 2)), config={"scenario": "s"})
     torque = rng.normal(size=(n, 3))
     rec = FlightRecord.from_sim_result(result, platform, torque=torque)
     assert np.array_equal(rec.velocity, x[:, 3:6]) and np.array_equal(rec.rpy, x[:, 6:9])
