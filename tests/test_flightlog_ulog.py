@@ -15,6 +15,7 @@ from ioext_pin.flightlog.reader import read_ulog
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
 from ioext_pin.flightlog.ulog_io import PROFILES, write_ulog
 from ioext_pin.platforms.model import load_platform
+from ioext_pin.platforms.quadrotor import state_names
 from ioext_pin.sim.result import SimResult
 
 SAMPLE = Path(__file__).parent / "data" / "sample_log_small.ulg"
@@ -158,7 +159,7 @@ def test_from_sim_result(platform):
     result = SimResult(t=t, x=x, y=x[:, [3, 4, 5, 8, 6, 7]], yd=yd, u=np.zeros((n, 6)),
                        contact_force=np.zeros((n, 3)), tip_position=np.zeros((n, 3)),
                        aux_thrust=x[:, 14:16], rotor_thrust=np.zeros((n, 0)), status="completed",
-                       state_names=tuple(f"s{i}" for i in range(18)),
+                       state_names=state_names(2),
                        output_names=("vx", "vy", "vz", "psi", "phi", "theta"), rotor_names=(),
                        rotor_limits=np.zeros((0, 2)), config={"scenario": "s"})
     torque = rng.normal(size=(n, 3))
