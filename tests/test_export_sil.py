@@ -152,3 +152,27 @@ def test_cli_simulate_with_library(exported, tmp_path, capsys):
     code = main(["simulate", "scenario1", "--set", "duration=0.3", "--set",
                  f"controller_library={tmp_path}"])
     assert code == 2 and "ioext: error: controller_library" in capsys.readouterr().err
+
+
+def test_export_for_an_identified_internal_controller(tmp_path, capsys):
+    """export --internal FILE: the library inverts the identified controller; the simulator
+    flying that controller with the library equals the in-process law built for it, and the
+    library refuses a scenario whose outer loop assumes the model's controller."""
+    from ioext_pin.cli import main
+
+    model = tmp_path / "ic.toml"
+    model.write_text('format = "ioext-internal-controller/1"\n[internal_controller]\nmass = 2.4\n'
+                     'inertia = [[0.02,0,0],[0,0.023,0],[0,0,0.03]]\n'
+                     '[internal_controller.gains]\nvx = [27,27,9]\nvy = [8,12,6]\n'
+                     'vz = [8,12,6]\npsi = [4,4]\n')
+    out = tmp_path / "lib"
+    assert main(["export", "--internal", str(model), "--out", str(out), "--duration", "0.2",
+                 "--bench-calls", "0", "--samples", "50"]) == 0
+    capsys.readouterr()
+    options = ["duration=0.5", "controller=quad-io", f"internal={model}",
+               f"internal_model={model}"]
+    want = simulate(load_scenario("scenario1", options), backend="pinocchio")
+    got = simulate(load_scenario("scenario1", options + [f"controller_library={out}"]))
+    assert np.abs(got.x - want.x).max() <= 1e-9 * np.abs(want.x).max()
+    with pytest.raises(ConfigError, match="digest"):
+        simulate(load_scenario("scenario1", options[:3] + [f"controller_library={out}"]))

@@ -67,3 +67,18 @@ def test_parse_and_cli(tmp_path, capsys):
     assert ic["mass_relative_difference"] == pytest.approx(0.1)
     assert ic["hover"]["steady_state_error"]["vz"] == pytest.approx(-0.3567, abs=1e-3)
     assert main(["check", "--internal", str(tmp_path / "none.toml")]) == 2
+
+
+def test_a_known_internal_model_makes_the_loop_nominal_again():
+    """An outer loop built for the flying controller (internal_model = its numbers) flies the
+    nominal trajectory (actuation noise on, no reference perturbation); unknown, it does not."""
+    options = ["duration=3", "ref_perturbation=false"]
+    nominal = simulate(load_scenario("scenario1", options))
+    flying = load_scenario("scenario1", options + [
+        "internal.mass=2.55", "internal.inertia=[0.0182,0.0236,0.0262]",
+        "internal.gains.vx=[27,27,9]"])
+    unknown = simulate(flying)
+    known = simulate(flying.replace(internal_model=flying.internal))
+    assert np.abs(unknown.x - nominal.x).max() > 0.5
+    assert np.abs(known.x - nominal.x).max() < 1e-9 * np.abs(nominal.x).max()
+    assert np.abs(known.v1 - nominal.v1).max() < 1e-9 * np.abs(nominal.v1).max()

@@ -10,6 +10,9 @@ README with the measured cost. With a C compiler it also runs ``make test`` (exi
 The platform is checked first (:func:`ioext_pin.engine.theorem.check`, ``--samples``,
 ``--seed``): when Theorem 1 does not hold the export is refused with the check's verdict, exit 1.
 
+``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
+assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
+
 ``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
 Scenario 1 and Scenario 2 replays (outputs and integral state, tolerance 1e-12 relative) and in
@@ -53,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gains", default=None, metavar="FILE",
                         help="tracking gains TOML: [gains] OUTPUT = [L0, L1, ...], "
                              "[integral] OUTPUT = LI (default: the paper's gains)")
+    parser.add_argument("--internal", default=None, metavar="FILE",
+                        help="the internal controller's identified model (ioext identify's "
+                             "internal_controller.toml): the reference assignment inverts it "
+                             "instead of the platform's certified controller")
     parser.add_argument("--integral", action="store_true",
                         help="integral action on every output (default integral gains)")
     parser.add_argument("--max-condition", type=_positive_float, default=None, metavar="C",
@@ -124,7 +131,17 @@ def run(args: argparse.Namespace) -> int:
               f"hold: {report.verdict_line()}", file=sys.stderr)
         return EXIT_REFUSED
     gains = export_gains(problem, args.gains, args.integral)
-    law = outer_loop(problem, gains, args.max_condition or DEFAULT_MAX_CONDITION)
+    internal = None
+    assignment = None
+    if args.internal is not None:
+        from ioext_pin.sim.internal import (assignment_for, internal_controller_function,
+                                            internal_spec_from)
+        from ioext_pin.sim.model import Model
+
+        internal = internal_spec_from(args.internal)
+        model = Model.from_platform(problem.platform)
+        assignment = assignment_for(model, internal_controller_function(model, internal))
+    law = outer_loop(problem, gains, args.max_condition or DEFAULT_MAX_CONDITION, assignment)
     out = Path(args.out)
     label = args.platform or "the bundled urdf/quad_io.toml"
     result: dict[str, Any] = {"exported": False, "directory": str(out)}
@@ -143,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.export.verify import verify_closed_loop, verify_library
 
         deviations = (verify_library(law, str(out), duration=args.duration)
-                      + verify_closed_loop(law, str(out), duration=args.duration))
+                      + verify_closed_loop(law, str(out), duration=args.duration,
+                                           internal=internal))
         result["verify"] = [d.to_dict() for d in deviations]
         passed = all(d.passed for d in deviations)
         if not args.json:

@@ -214,7 +214,8 @@ def _condition_1(matrix: ca.SX) -> ca.SX:
 
 
 def outer_loop(problem: IOExtProblem, gains: TrackingGains,
-               max_condition: float = DEFAULT_MAX_CONDITION) -> OuterLoop:
+               max_condition: float = DEFAULT_MAX_CONDITION,
+               assignment: ca.Function | None = None) -> OuterLoop:
     """Build the outer-loop Function of ``problem`` (module docstring).
 
     Parameters
@@ -222,6 +223,9 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     problem : any problem of the engine (square Gamma; the compensator may be a right inverse).
     gains : tracking gains for ``problem.output_names`` (with integral gains where chosen).
     max_condition : largest accepted condition number (1-norm) of Gamma, > 1.
+    assignment : ``(x, u1) -> refs`` (default ``problem.reference_assignment_fn``, for the
+        model's internal controller); :func:`ioext_pin.sim.internal.assignment_for` gives the
+        one for a known (identified) internal controller.
     """
     if not np.isfinite(max_condition) or max_condition <= 1.0:
         raise ConfigError(f"max_condition must be a finite number > 1, got {max_condition}")
@@ -231,7 +235,7 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     zeta = ca.SX.sym("zeta", len(gains.integral_indices))
     w, zeta_dot = tracking_law_fn(gains)(yd, problem.output_derivatives_fn(x), zeta)
     u = problem.compensator_fn(x, w)
-    refs = problem.reference_assignment_fn(x, u[:problem.p1])
+    refs = (assignment or problem.reference_assignment_fn)(x, u[:problem.p1])
     cond = _condition_1(problem.Gamma_fn(x))
     outputs = ca.cse([ca.densify(e) for e in (refs, u[problem.p1:], zeta_dot, cond)])
     fn = ca.Function(FUNCTION_NAME, [x, yd, zeta], outputs, ["x", "yd", "zeta"],

@@ -30,6 +30,7 @@ import numpy as np
 from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
+from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
 
 __all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
@@ -132,9 +133,11 @@ def _sil_setup(law: OuterLoop, name: str, duration: float | None):
 def verify_closed_loop(law: OuterLoop, directory: str,
                        scenarios: tuple[str, ...] = DEFAULT_SCENARIOS,
                        duration: float | None = None,
-                       tol: float = DEFAULT_CLOSED_LOOP_TOL) -> list[Deviation]:
+                       tol: float = DEFAULT_CLOSED_LOOP_TOL,
+                       internal: InternalSpec | None = None) -> list[Deviation]:
     """Fly each scenario in the simulator with the library and with the in-process law
-    (module docstring); ``duration`` (s) shortens every scenario."""
+    (module docstring); ``duration`` (s) shortens every scenario; ``internal``: the law was
+    exported for this internal controller, which then also flies."""
     from ioext_pin.sim import Simulator
     from ioext_pin.sim.controllers import QuadIOController
     from ioext_pin.sim.model import Model
@@ -143,12 +146,13 @@ def verify_closed_loop(law: OuterLoop, directory: str,
 
     out = []
     for name in scenarios:
-        setup = _sil_setup(law, name, duration)
+        setup = _sil_setup(law, name, duration).replace(internal=internal)
         model = Model.from_platform(setup.model_platform())
         plant = PlantParameters.from_platform(setup.plant_platform(), saturation=setup.saturation)
         runs = []
-        for controller in (QuadIOController(model, setup.reference, gains=law.gains),
-                           ExportedQuadIOController(model, setup.reference, gains=law.gains,
+        common = dict(internal=internal, gains=law.gains, internal_model=internal)
+        for controller in (QuadIOController(model, setup.reference, **common),
+                           ExportedQuadIOController(model, setup.reference, **common,
                                                     library=str(Path(directory).resolve()))):
             sim = Simulator(controller, plant, None, setup.dt, setup.substeps, "pinocchio")
             runs.append(sim.run(setup))

@@ -57,7 +57,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
-from ioext_pin.sim.internal import InternalSpec, internal_controller_function
+from ioext_pin.sim.internal import InternalSpec, assignment_for, internal_controller_function
 from ioext_pin.sim.model import Model
 from ioext_pin.sim.reference import VELOCITY_OUTPUTS, Reference, ReferenceContext
 
@@ -299,10 +299,20 @@ class QuadIOController(Controller):
     name: ClassVar[str] = "quad-io"
 
     gains: TrackingGains | None = None
+    #: the internal controller the outer loop is built for (None: the model's own)
+    internal_model: InternalSpec | None = None
 
     def __post_init__(self) -> None:
         if self.gains is None or self.gains.output_names != self.model.problem.output_names:
             raise ConfigError("QuadIOController needs tracking gains for the model's outputs")
+
+    def assignment_function(self) -> ca.Function:
+        """``(x, u1) -> refs``: the reference assignment, for the model's internal controller
+        or for :attr:`internal_model` (:func:`ioext_pin.sim.internal.assignment_for`)."""
+        if self.internal_model is None:
+            return self.model.problem.reference_assignment_fn
+        return assignment_for(self.model, internal_controller_function(self.model,
+                                                                       self.internal_model))
 
     @property
     def n_own_states(self) -> int:
@@ -320,11 +330,13 @@ class QuadIOController(Controller):
             w = w - contact_feedforward(self.model, x, fc, np.array(self.tip))
         u = problem.compensator_fn(x, w)
         g = self.gains
-        return _Outer(refs=problem.reference_assignment_fn(x, u[:p1]), u=u, u2=u[p1:],
+        return _Outer(refs=self.assignment_function()(x, u[:p1]), u=u, u2=u[p1:],
                       zeta_dot=zdot, decoupling=problem.Gamma_fn, decoupling_name="Gamma",
                       info={"tracking_gains": [list(r) for r in g.gains],
                             "integral_gains": list(g.integral),
-                            "integral_outputs": [g.output_names[i] for i in g.integral_indices]})
+                            "integral_outputs": [g.output_names[i] for i in g.integral_indices],
+                            "internal_model": None if self.internal_model is None
+                            else self.internal_model.to_dict()})
 
 
 #: controller name -> class

@@ -18,6 +18,11 @@ or ``internal = "FILE.toml"`` (the ``ioext-internal-controller/1`` file written 
 file, or to the current directory for ``--set``). The controller then runs
 :class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
 with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
+
+What the outer loop *assumes* is a separate choice (``internal_model = "FILE.toml"`` or a
+table of the same keys; ``ioext export --internal FILE``): :func:`assignment_for` builds the
+reference assignment for that controller instead of the model's, so that a known (identified)
+internal controller is inverted exactly.
 """
 
 from __future__ import annotations
@@ -38,7 +43,8 @@ if TYPE_CHECKING:
     from ioext_pin.flightlog.internal_model import ParametricController
     from ioext_pin.sim.model import Model
 
-__all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function"]
+__all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function",
+           "assignment_for"]
 
 OUTPUTS = ("vx", "vy", "vz", "psi")
 
@@ -83,35 +89,37 @@ def _from_file(path: Path) -> InternalSpec:
                         tuple(tuple(r) for r in model.gain_rows()), str(path))
 
 
-def internal_spec_from(value: Any, base_dir: str | Path = "") -> InternalSpec:
-    """The spec of a scenario's ``internal`` value: a table (module docstring) or a file name."""
+def internal_spec_from(value: Any, base_dir: str | Path = "",
+                       key: str = "internal") -> InternalSpec:
+    """The spec of a scenario's ``internal`` (or ``internal_model``: ``key``) value: a table
+    (module docstring) or a file name."""
     if isinstance(value, str):
         path = Path(value)
         return _from_file(path if path.is_absolute() else Path(base_dir or ".").resolve() / path)
     if not isinstance(value, Mapping):
-        raise ConfigError(f"internal must be a table or a model file name, got {value!r}")
+        raise ConfigError(f"{key} must be a table or a model file name, got {value!r}")
     unknown = sorted(set(value) - {"mass", "inertia", "gains"})
     if unknown:
-        raise ConfigError(f"unknown key 'internal.{unknown[0]}' (known: gains, inertia, mass)")
+        raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
     mass = inertia = gains = None
     if "mass" in value:
-        mass = _numbers("internal.mass", [value["mass"]])[0]
+        mass = _numbers(f"{key}.mass", [value["mass"]])[0]
         if mass <= 0.0:
-            raise ConfigError(f"internal.mass must be > 0 kg, got {mass}")
+            raise ConfigError(f"{key}.mass must be > 0 kg, got {mass}")
     if "inertia" in value:
         raw = value["inertia"]
-        J = (np.diag(_numbers("internal.inertia", raw)) if raw and not isinstance(raw[0], list)
-             else np.array([_numbers("internal.inertia", r) for r in raw]))
+        J = (np.diag(_numbers(f"{key}.inertia", raw)) if raw and not isinstance(raw[0], list)
+             else np.array([_numbers(f"{key}.inertia", r) for r in raw]))
         if J.shape != (3, 3) or not np.allclose(J, J.T) or np.linalg.eigvalsh(J).min() <= 0.0:
-            raise ConfigError("internal.inertia must be 3 positive diagonal entries or a 3x3 "
+            raise ConfigError(f"{key}.inertia must be 3 positive diagonal entries or a 3x3 "
                               "symmetric positive definite matrix (kg m^2)")
         inertia = tuple(tuple(map(float, r)) for r in J)
     if "gains" in value:
         table = value["gains"]
         if not isinstance(table, Mapping) or set(table) - set(OUTPUTS):
-            raise ConfigError(f"internal.gains must be a table with keys among "
+            raise ConfigError(f"{key}.gains must be a table with keys among "
                               f"{', '.join(OUTPUTS)}")
-        gains = tuple(tuple(_numbers(f"internal.gains.{y}", table[y])) if y in table else ()
+        gains = tuple(tuple(_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
                       for y in OUTPUTS)
     return InternalSpec(mass, inertia, gains)
 
@@ -146,3 +154,32 @@ def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.
     refs = ca.SX.sym("refs", par.fn.size1_in(1))
     v1 = par.fn(x1, refs, ca.DM(gains), ca.DM(par.model_vector(mass, J)))
     return ca.Function("internal_controller_flying", [x1, refs], [v1], ["x1", "refs"], ["v1"])
+
+
+def assignment_for(model: Model, flying: ca.Function) -> ca.Function:
+    """``(x, u1) -> refs``: the reference assignment that makes the internal controller
+    ``flying`` (``(x1, refs) -> v1``, e.g. an identified model) output exactly the ``v1`` the
+    model's own controller outputs under the model's assignment
+    (``problem.reference_assignment_fn``), so the loop is the model's compact system again.
+
+    The lower slots stay the model's (``y1^(i)``); the top slot of every primary output is
+    corrected through the controller's affine dependence on it: ``r_top = r0_top +
+    (d v1 / d r_top)^-1 (v1_model - flying(x1, r0))``, exact because ``v1`` is affine in the
+    top slots (``d v1 / d r_top = A_c^-1``). ``x`` is the controller's (CoM) state.
+    """
+    problem = model.problem
+    x, u1 = ca.SX.sym("x", problem.n), ca.SX.sym("u1", problem.p1)
+    x1 = x[:problem.system.n1]
+    r0 = problem.reference_assignment_fn(x, u1)
+    v1_model = problem.internal_controller.function()(x1, r0)
+    top = np.cumsum([r + 1 for r in problem.rho1]) - 1
+    r_top = ca.SX.sym("r_top", len(top))
+    refs = ca.vertcat(*[r_top[list(top).index(i)] if i in top else r0[i]
+                        for i in range(r0.numel())])
+    v1 = flying(x1, refs)
+    jac = ca.substitute(ca.jacobian(v1, r_top), r_top, r0[list(top)])
+    v1_r0 = ca.substitute(v1, r_top, r0[list(top)])
+    corrected = r0[list(top)] + ca.solve(jac, v1_model - v1_r0)
+    assigned = ca.substitute(refs, r_top, corrected)
+    return ca.Function("reference_assignment_for_internal", [x, u1], [assigned], ["x", "u1"],
+                       ["refs"])

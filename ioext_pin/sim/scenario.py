@@ -241,6 +241,8 @@ class Scenario:
     controller_library: str = ""
     #: the flying internal controller when it is not the model's (``ioext_pin.sim.internal``)
     internal: InternalSpec | None = None
+    #: the internal controller the Quad-IO outer loop is built for (default: the model's)
+    internal_model: InternalSpec | None = None
     base_dir: str = ""
 
     def __post_init__(self) -> None:
@@ -451,10 +453,11 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
     reference = _table(raw, "reference")
     tables["reference"] = _build_reference(reference or {},
                                            tables.get("force_task", ForceTask()))
-    if "internal" in raw:
-        tables["internal"] = internal_spec_from(raw.pop("internal"), base_dir)
+    for key in ("internal", "internal_model"):
+        if key in raw:
+            tables[key] = internal_spec_from(raw.pop(key), base_dir, key)
     scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
-        "gains", "force_task", "reference", "base_dir", "internal"))
+        "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 

@@ -83,7 +83,7 @@ def check_library(controller: ExportedQuadIOController) -> None:
     directory = Path(controller.library)
     found = _layout(directory)
     law = outer_loop(controller.model.problem, controller.gains,
-                     float(found.get("max_condition", 1e8)))
+                     float(found.get("max_condition", 1e8)), controller.assignment_function())
     want = law.to_dict()
     platform = controller.model.platform.name
     for key in ("state", "desired", "references", "auxiliary"):
@@ -99,7 +99,8 @@ def check_library(controller: ExportedQuadIOController) -> None:
                               f"({want[key]}): re-export with the scenario's gains")
     if found.get("function_digest") != function_digest(law):
         raise ConfigError(f"controller_library {directory}: its law differs from the model "
-                          f"{platform}'s outer loop (digest): re-export it for this platform")
+                          f"{platform}'s outer loop (digest): re-export it for this platform "
+                          f"(and the same --internal model as the scenario's internal_model)")
 
 
 class LibraryStep:

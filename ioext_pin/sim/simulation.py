@@ -121,8 +121,10 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
         from ioext_pin.sim.sil import ExportedQuadIOController
 
         return ExportedQuadIOController(model, scenario.reference, wall, tip, internal,
-                                        gains=gains, library=str(scenario.library_path))
-    return QuadIOController(model, scenario.reference, wall, tip, internal, gains=gains)
+                                        gains=gains, internal_model=scenario.internal_model,
+                                        library=str(scenario.library_path))
+    return QuadIOController(model, scenario.reference, wall, tip, internal, gains=gains,
+                            internal_model=scenario.internal_model)
 
 
 @dataclass(frozen=True)
