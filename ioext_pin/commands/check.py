@@ -1,4 +1,5 @@
-"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--samples N] [--seed S] [--json]``.
+"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--samples N] [--seed S] [--internal FILE]
+[--json]``.
 
 Checks Theorem 1's conditions for the Quad-IO problem of a platform over an operating envelope:
 relative degrees, the Condition 1 table, Condition 2 statistics of Gamma, the hover trim of every
@@ -8,7 +9,9 @@ one verdict line. Exit code 0 when both conditions hold, 1 when
 one fails (or the problem is structurally defective: too few rotors for the declared outputs, an
 output without relative degree), 2 for bad input. A hover trim or envelope demand outside a
 rotor's range is a warning line (``hover_trim`` / ``envelope_thrust`` ``within_limits = false``
-in the JSON), not a Theorem 1 verdict.
+in the JSON), not a Theorem 1 verdict. ``--internal FILE`` (an identified internal-controller
+model) adds its comparison with the platform's model and the outer loop's hover poles and
+steady-state error when it flies (``internal_controller`` in the JSON; not part of the verdict).
 """
 
 from __future__ import annotations
@@ -104,8 +107,9 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
     line = (f"internal controller {path}: m_c {spec.mass:.4g} kg ({100 * dm:+.2f} % of the "
             f"model's), J_c off by {100 * dJ:.2f} % (spectral norm); the outer loop flying it: "
             f"max Re {lin['max_real_part']:.4g} 1/s at hover, steady-state vz error "
-            f"{lin['steady_state_error']['vz']:+.4g} m/s (the outer loop relies on m_c and J_c, "
-            f"not on the gains)")
+            f"{lin['steady_state_error']['vz']:+.4g} m/s (the outer loop relies on m_c; J_c only "
+            f"changes the response to torque noise, the gains nothing: build it for this "
+            f"controller with ioext export --internal FILE)")
     return {"file": path, "mass": spec.mass, "inertia": [list(r) for r in spec.inertia],
             "mass_relative_difference": dm, "inertia_relative_difference": float(dJ),
             "hover": lin, "line": line}

@@ -3,8 +3,12 @@ as a black box, the Quad-IO outer loop, contact, noise, scenarios, Monte-Carlo a
 
 Objects: :class:`Scenario` (TOML set-up, :func:`load_scenario`), the reference kinds
 (:mod:`~ioext_pin.sim.reference`: :class:`LissajousReference`, :class:`LineReference`,
-:class:`ForceReference`), the controllers' :class:`Model` (the platform the user names), the
-controllers (:class:`QuadController`, :class:`QuadIOController`), the plant back-ends
+:class:`ForceReference`; :mod:`~ioext_pin.sim.flight_references`: :class:`LogReference`,
+:class:`IdentReference`), the controllers' :class:`Model` (the platform the user names), the
+controllers (:class:`QuadController`, :class:`QuadIOController`, and
+:class:`ExportedQuadIOController`, the exported C library in the loop, :mod:`~ioext_pin.sim.sil`),
+the flying internal controller when it is not the model's (:class:`InternalSpec`,
+:mod:`~ioext_pin.sim.internal`), the plant back-ends
 (:class:`PinocchioPlant`, :func:`~ioext_pin.sim.plant.casadi_plant` compiled by
 :mod:`~ioext_pin.sim.fold`), the contact :class:`Wall`, the :class:`Simulator` with its
 :class:`Workspace`, and :class:`SimResult`. :mod:`~ioext_pin.sim.status` decides when a run
@@ -40,6 +44,10 @@ _LAZY = {
     "LissajousReference": "ioext_pin.sim.reference",
     "LineReference": "ioext_pin.sim.reference",
     "ForceReference": "ioext_pin.sim.reference",
+    "LogReference": "ioext_pin.sim.flight_references",
+    "IdentReference": "ioext_pin.sim.flight_references",
+    "ExportedQuadIOController": "ioext_pin.sim.sil",
+    "InternalSpec": "ioext_pin.sim.internal",
     "PinocchioPlant": "ioext_pin.sim.plant",
     "PlantParameters": "ioext_pin.sim.plant",
     "Wall": "ioext_pin.sim.contact",
