@@ -1,5 +1,6 @@
-"""``ioext simulate scenario1|scenario2|FILE.toml [--set KEY=VALUE ...] [--plant FILE] [--mc N]
-[--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--json]``.
+"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--plant FILE]
+[--mc N] [--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--ulog [PROFILE]]
+[--json]``.
 
 The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the scenario key
 ``plant``) flies another true plant, the mismatch keys applying on top of it.
@@ -11,6 +12,10 @@ unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in 
 a fresh folder ``$IOEXT_RUNS_DIR/<scenario>-<UTC time>`` (default base ``./ioext-runs``), printed;
 ``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
 ``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
+``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg``
+(:mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
+``--set controller_library=DIR`` flies the Quad-IO loop with an exported C library
+(:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
@@ -51,7 +56,7 @@ EXIT_RUN_FAILED = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario1, scenario2 or a scenario TOML file")
+    parser.add_argument("scenario", help="scenario1, scenario2, ident or a scenario TOML file")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
@@ -59,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default=None, metavar="FILE",
                         help="the true plant's platform file (default: the scenario's plant, "
                              "else its platform, the controllers' model)")
+    parser.add_argument("--internal", default=None, metavar="FILE",
+                        help="the internal controller that flies: an identified model file "
+                             "(ioext-internal-controller/1; same as --set internal=FILE)")
     parser.add_argument("--mc", type=positive_int, default=None, metavar="N",
                         help="Monte-Carlo: N runs per controller with random mismatch within the "
                              "mass_mismatch / inertia_mismatch bounds")
@@ -76,6 +84,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--draw", choices=("fixed", "uniform"), default="fixed",
                         help="Scenario 1 --study: the mismatch of every run is the bound "
                              "(fixed, the paper's study) or drawn uniformly within it")
+    parser.add_argument("--ulog", nargs="?", const="default", default=None,
+                        choices=("default", "sysid"), metavar="PROFILE",
+                        help="also write each run as a PX4 ULog (.ulg) beside its NPZ: PX4's "
+                             "default logging rates, or sysid (250 Hz); not with --mc")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -193,6 +205,10 @@ def run(args: argparse.Namespace) -> int:
 
             raise ConfigError(f"plant file not found: {args.plant}")
         scenario = scenario.replace(plant=str(plant))
+    if args.internal is not None:
+        from ioext_pin.sim.internal import internal_spec_from
+
+        scenario = scenario.replace(internal=internal_spec_from(args.internal))
     seed = scenario.seed if args.seed is None else args.seed
     if args.study:
         _study(scenario, args, seed)
@@ -201,6 +217,10 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else fresh_run_folder(scenario.name)
     files: list[Path] = []
+    if args.ulog and args.mc is not None:
+        from ioext_pin.errors import ConfigError
+
+        raise ConfigError("--ulog writes each run beside its NPZ: not with --mc")
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
@@ -214,6 +234,11 @@ def run(args: argparse.Namespace) -> int:
             files.append(result.save(out / f"{stem}.npz"))
             result.plot(out / f"{stem}.png")
             files.append(out / f"{stem}.png")
+            if args.ulog:
+                from ioext_pin.flightlog.simulated import write_run_ulog
+
+                files.append(write_run_ulog(result, scenario.model_platform(),
+                                            out / f"{stem}.ulg", args.ulog))
     else:
         from ioext_pin.sim.montecarlo import make_executor, run_study
         from ioext_pin.sim.studies import monte_carlo_specs, write_run_index

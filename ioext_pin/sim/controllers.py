@@ -19,13 +19,19 @@ by the outer loop):
 
 The desired outputs come from the scenario's reference kind (:mod:`ioext_pin.sim.reference`).
 A controller is a frozen dataclass, equal by value (model, reference, gains, wall, tool tip):
-:meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. A future exported
-C controller is one more subclass whose :meth:`Controller._build` wraps the external function.
+:meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. The exported C
+library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.sim.sil`, step by step).
 
 Signature of :attr:`ControlLaw.function` (``n`` states, ``p`` outputs, ``k`` auxiliary inputs)::
 
     (x[n], t, zeta[n_integral], delta[n_slots], contact_force[3])
-        -> (v1[p1], u2[k], u[p], y[p], yd[p], zeta_dot[n_integral])
+        -> (v1[n_v1], u2[k], u[p], y[p], yd[p], zeta_dot[n_integral], refs[n_slots])
+
+``v1`` is the internal controller's output (``[d2f3, tau]`` for the quadrotor: thrust
+acceleration N/s^2, body torque N m), ``refs`` the reference slots it received (after the
+assignment and the perturbation ``delta``). The internal controller is the model's unless the
+controller's ``internal`` (:class:`~ioext_pin.sim.internal.InternalSpec`) says otherwise: the
+flying certified controller, unknown to the outer loop (which keeps the model's assignment).
 
 ``x`` is the plant's state (body origin; the controller converts it to the CoM chart,
 :meth:`~ioext_pin.sim.model.Model.sensed_state`). ``zeta`` holds the outer loop's integral
@@ -41,7 +47,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -52,8 +58,12 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.internal import InternalSpec, assignment_for, internal_controller_function
 from ioext_pin.sim.model import Model
 from ioext_pin.sim.reference import VELOCITY_OUTPUTS, Reference, ReferenceContext
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.stepping import ControlStep
 
 __all__ = ["ControlLaw", "Controller", "QuadController", "QuadIOController", "CONTROLLERS",
            "contact_feedforward", "model_derivatives"]
@@ -143,8 +153,8 @@ class Controller:
     reference : the desired outputs.
     wall : the wall the reference may need (force task), else None.
     tip : tool tip about the model's CoM (body frame, m), or None.
-    internal_gains : the certified internal controller's gains (rows per primary output), or
-        None for the model's default (:meth:`internal_controller`).
+    internal : the flying internal controller's numbers when they are not the model's
+        (:class:`~ioext_pin.sim.internal.InternalSpec`; its gains may be the outer loop's).
     force_sensor : False: the controller measures no contact force (its ``contact_force``
         input is ignored: no wrench feedforward, the force law sees ``F_n = 0``).
     """
@@ -155,15 +165,8 @@ class Controller:
     reference: Reference
     wall: Wall | None = None
     tip: tuple[float, float, float] | None = None
-    internal_gains: tuple[tuple[float, ...], ...] | None = None
+    internal: InternalSpec | None = None
     force_sensor: bool = True
-
-    def internal_controller(self) -> InternalController:
-        """The certified internal controller the platform flies: ``internal_gains`` (one row
-        ``K_0..K_{r_j-1}`` per primary output) when given, else the model's default."""
-        if self.internal_gains is None:
-            return self.model.problem.internal_controller
-        return InternalController(self.model.problem.system, self.internal_gains)
 
     @property
     def n_own_states(self) -> int:
@@ -177,6 +180,12 @@ class Controller:
     def law(self) -> ControlLaw:
         """The built law (once per distinct controller value)."""
         return _law(self)
+
+    def stepper(self, dt: float) -> ControlStep:
+        """One control step at a time for the step-by-step back-end (the compiled law)."""
+        from ioext_pin.sim.stepping import LawStep
+
+        return LawStep(self, dt)
 
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         raise NotImplementedError
@@ -198,7 +207,7 @@ class Controller:
             thrust_gain=self.thrust_gain())
         velocity, ref_dot = self.reference.velocity_slots(ctx)
         rows = {n: row for n, row in zip(VELOCITY_OUTPUTS, velocity)}
-        rows["psi"] = [ca.SX(self.reference.yaw)] + [ca.SX(0.0)] * rho[names.index("psi")]
+        rows["psi"] = self.reference.yaw_slots(t, rho[names.index("psi")])
         setpoints = [rows.get(n, [ca.SX(0.0)] + [ca.SX(0.0)] * r) for n, r in zip(names, rho)]
         return ca.vertcat(*[e for row in setpoints for e in row]), ref_dot
 
@@ -214,6 +223,19 @@ class Controller:
         yd, ref_dot = self._desired_slots(t, self.model.sensed_state(x_plant), sensed, states)
         return ca.Function("reference", [t, x_plant, fc, states], [yd, ref_dot],
                            ["t", "x", "contact_force", "zeta_ref"], ["yd", "zeta_ref_dot"])
+
+    def internal_gain_rows(self) -> tuple[tuple[float, ...], ...]:
+        """The flying internal controller's gains ``K_0..K_{r_j-1}`` per primary output (the
+        model's default where :attr:`internal` sets none)."""
+        default = self.model.problem.internal_controller.gains
+        own = self.internal.gains if self.internal is not None and self.internal.gains else None
+        return tuple(tuple(own[i]) if own and own[i] else tuple(default[i])
+                     for i in range(len(default)))
+
+    def internal_function(self) -> ca.Function:
+        """``(x1, refs) -> v1``: the internal controller that flies (the model's, or the one
+        :attr:`internal` describes)."""
+        return internal_controller_function(self.model, self.internal)
 
     def _build(self) -> ControlLaw:
         problem = self.model.problem
@@ -234,12 +256,14 @@ class Controller:
         y = problem.h_fn(x)
         outer = self._outer(x, yd_slots, zeta[:n_own], fc)
         zdot = ca.vertcat(outer.zeta_dot, ref_dot) if n_ref else outer.zeta_dot
-        internal = self.internal_controller().function()
-        v1 = internal(x[:problem.system.n1], outer.refs + delta)
+        internal = self.internal_function()
+        refs = outer.refs + delta
+        v1 = internal(x[:problem.system.n1], refs)
         fn = ca.Function(f"control_{self.name.replace('-', '_')}", [x_plant, t, zeta, delta, fc_in],
-                         ca.cse([ca.densify(e) for e in (v1, outer.u2, outer.u, y, yd, zdot)]),
+                         ca.cse([ca.densify(e) for e in (v1, outer.u2, outer.u, y, yd, zdot,
+                                                         refs)]),
                          ["x", "t", "zeta", "delta", "contact_force"],
-                         ["v1", "u2", "u", "y", "yd", "zeta_dot"])
+                         ["v1", "u2", "u", "y", "yd", "zeta_dot", "refs"])
         decoupling = outer.decoupling
         if self.model.com_offset:
             decoupling = ca.Function(decoupling.name(), [x_plant],
@@ -247,7 +271,8 @@ class Controller:
                                      [decoupling.name_out(0)])
         info = dict(outer.info, kind=self.name, model=str(self.model.platform.platform_file),
                     reference=self.reference.kind, force_sensor=self.force_sensor,
-                    internal_gains=[list(g) for g in self.internal_controller().gains])
+                    internal=None if self.internal is None else self.internal.to_dict(),
+                    internal_gains=[list(r) for r in self.internal_gain_rows()])
         return ControlLaw(function=fn, n_integral=nz, n_slots=n_slots, decoupling=decoupling,
                           decoupling_name=outer.decoupling_name, info=info)
 
@@ -288,10 +313,20 @@ class QuadIOController(Controller):
     name: ClassVar[str] = "quad-io"
 
     gains: TrackingGains | None = None
+    #: the internal controller the outer loop is built for (None: the model's own)
+    internal_model: InternalSpec | None = None
 
     def __post_init__(self) -> None:
         if self.gains is None or self.gains.output_names != self.model.problem.output_names:
             raise ConfigError("QuadIOController needs tracking gains for the model's outputs")
+
+    def assignment_function(self) -> ca.Function:
+        """``(x, u1) -> refs``: the reference assignment, for the model's internal controller
+        or for :attr:`internal_model` (:func:`ioext_pin.sim.internal.assignment_for`)."""
+        if self.internal_model is None:
+            return self.model.problem.reference_assignment_fn
+        return assignment_for(self.model, internal_controller_function(self.model,
+                                                                       self.internal_model))
 
     @property
     def n_own_states(self) -> int:
@@ -309,11 +344,13 @@ class QuadIOController(Controller):
             w = w - contact_feedforward(self.model, x, fc, np.array(self.tip))
         u = problem.compensator_fn(x, w)
         g = self.gains
-        return _Outer(refs=problem.reference_assignment_fn(x, u[:p1]), u=u, u2=u[p1:],
+        return _Outer(refs=self.assignment_function()(x, u[:p1]), u=u, u2=u[p1:],
                       zeta_dot=zdot, decoupling=problem.Gamma_fn, decoupling_name="Gamma",
                       info={"tracking_gains": [list(r) for r in g.gains],
                             "integral_gains": list(g.integral),
-                            "integral_outputs": [g.output_names[i] for i in g.integral_indices]})
+                            "integral_outputs": [g.output_names[i] for i in g.integral_indices],
+                            "internal_model": None if self.internal_model is None
+                            else self.internal_model.to_dict()})
 
 
 #: controller name -> class

@@ -19,7 +19,8 @@ paper's set-up)::
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
               max_condition
     [gains]  velocity = [L0, L1, L2], attitude = [L0, L1], OUTPUT = [...]   (Quad-IO outer loop)
-    [internal]  gains = "default" | "outer"   (the certified internal controller's gains)
+    [internal]  mass, inertia, gains = "default" | "outer" | [internal.gains] rows, or
+                internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
@@ -50,14 +51,16 @@ from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform, load_platform, platform_path
 from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
+from ioext_pin.sim import flight_references  # noqa: F401  (registers the "log" and "ident" kinds)
 
-__all__ = ["Scenario", "InitialState", "InternalGains", "Limits", "Gains", "ForceTask",
+__all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS"]
 
-BUNDLED_SCENARIOS = ("scenario1", "scenario2")
+BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
 CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
 
@@ -199,38 +202,6 @@ def _check_gains(where: str, gains: Gains) -> None:
 
 
 @dataclass(frozen=True)
-class InternalGains:
-    """The ``[internal]`` table: the gains of the commercial platform's certified internal
-    controller (the same for Quad and Quad-IO; Quad-IO's outer loop never reads them, its
-    reference assignment cancels them). ``gains``:
-
-    - ``"default"``: every primary output's polynomial ``(s + 2)^r``
-      (:meth:`ioext_pin.engine.systems.InternalController.default`, the soft reading);
-    - ``"outer"``: the outer loop's characteristic polynomials (``[gains]`` rows of the primary
-      outputs ``vx, vy, vz, psi``: the paper's "identical parameters", Scenario 2's reading; the
-      run's gains: the force task, which flies the ``[force_task]`` gains, gives them to the
-      Quad's internal controller too).
-    """
-
-    gains: str = "default"
-
-    READINGS: ClassVar[tuple[str, ...]] = ("default", "outer")
-
-    def __post_init__(self) -> None:
-        if self.gains not in self.READINGS:
-            raise ConfigError(f"internal.gains must be one of {', '.join(self.READINGS)}, got "
-                              f"{self.gains!r}")
-
-    def rows(self, gains: Gains, primary_names: Sequence[str], rho1: Sequence[int]
-             ) -> tuple[tuple[float, ...], ...] | None:
-        """The internal gain rows for the primary outputs, or None for the model's default."""
-        if self.gains == "default":
-            return None
-        return tuple(gains.row(n, int(r), "internal (outer reading)")
-                     for n, r in zip(primary_names, rho1))
-
-
-@dataclass(frozen=True)
 class Limits:
     """When a run stops (:mod:`ioext_pin.sim.status`): ``|phi|, |theta|`` (deg; the RPY chart
     ends at 90), the wrapped attitude tracking error of yaw, roll and pitch (deg; 180 = off),
@@ -268,7 +239,6 @@ class Scenario:
     integral_outputs: str = "all"
     saturation: bool = False
     seed: int = 0
-    internal: InternalGains = field(default_factory=InternalGains)
     noise_model: ActuationNoise = field(default_factory=ActuationNoise)
     perturbation: ReferencePerturbation = field(default_factory=ReferencePerturbation)
     initial: InitialState = field(default_factory=InitialState)
@@ -277,6 +247,12 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
+    #: folder of an exported library flying the Quad-IO loop (``ioext_pin.sim.sil``), or ""
+    controller_library: str = ""
+    #: the flying internal controller when it is not the model's (``ioext_pin.sim.internal``)
+    internal: InternalSpec | None = None
+    #: the internal controller the Quad-IO outer loop is built for (default: the model's)
+    internal_model: InternalSpec | None = None
     base_dir: str = ""
 
     def __post_init__(self) -> None:
@@ -339,6 +315,12 @@ class Scenario:
     def platform_path(self) -> Path:
         """The controllers' model platform file."""
         return self._resolve(self.platform)
+
+    @property
+    def library_path(self) -> Path:
+        """The exported library's folder (``controller_library``, relative to the current
+        directory)."""
+        return Path(self.controller_library).resolve()
 
     @property
     def plant_path(self) -> Path:
@@ -468,7 +450,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Referen
 
 
 _TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
-           "initial": InitialState, "limits": Limits, "wall": Wall, "internal": InternalGains}
+           "initial": InitialState, "limits": Limits, "wall": Wall}
 
 
 def _table(raw: dict[str, Any], key: str) -> dict[str, Any] | None:
@@ -495,8 +477,11 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
     reference = _table(raw, "reference")
     tables["reference"] = _build_reference(reference or {},
                                            tables.get("force_task", ForceTask()))
+    for key in ("internal", "internal_model"):
+        if key in raw:
+            tables[key] = internal_spec_from(raw.pop(key), base_dir, key)
     scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
-        "gains", "force_task", "reference", "base_dir"))
+        "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 

@@ -175,6 +175,15 @@ def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
             "seed": spec.seed, "label": spec.label, "status": status, "score": float(score)}
 
 
+def _internal_reading(scenario: Scenario) -> str:
+    """How the scenario's certified internal controller is set: its gains reading
+    (``"default"``, ``"outer"``), or where its numbers come from."""
+    spec = scenario.internal
+    if spec is None:
+        return "default"
+    return spec.reading if spec.mass is None and spec.inertia is None else spec.source
+
+
 def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
     """The model and plant platform records (path and SHA-256 of file and URDF)."""
     from ioext_pin.sim.model import platform_record
@@ -334,9 +343,9 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     rows: list[dict[str, Any]] = []
     summary: dict[str, Any] = {"seed": seed, **{f"{k}_platform": v for k, v in
                                                 _platforms(scenario).items()},
-                               "internal_gains": scenario.internal.gains}
+                               "internal_gains": _internal_reading(scenario)}
     title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {scenario.reference.velocity[1]:g} "
-             f"m/s, internal gains '{scenario.internal.gains}' (seed {seed})")
+             f"m/s, internal gains '{_internal_reading(scenario)}' (seed {seed})")
     for key, stem, figure, setup, what in (
             ("wall", "scenario2", "scenario2_comparison", scenario, "Scenario 2"),
             ("saturated", "scenario2_saturated", "scenario2_saturated",

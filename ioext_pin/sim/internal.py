@@ -1,0 +1,213 @@
+"""The certified internal controller that actually flies, when it is not the model's.
+
+The outer loop (and the plain Quad) are built from the scenario's model platform, whose
+certified internal controller uses the platform's mass and inertia and the default gains
+(:meth:`ioext_pin.engine.systems.InternalController.default`). A vehicle's real internal
+controller may have been certified with another model ``m_c, J_c`` and other gains ``K``
+(hidden from the outer loop, which keeps assuming the model's): the scenario table::
+
+    [internal]                    # every key optional: default the model's
+    mass = 2.4                    # m_c (kg)
+    inertia = [0.02, 0.021, 0.03] # J_c (kg m^2): 3 diagonal entries or a 3x3 symmetric matrix
+    [internal.gains]              # K_i per primary output, orders 0 .. r_j - 1
+    vx = [8.0, 12.0, 6.0]
+    psi = [4.0, 4.0]
+
+``gains`` may instead be a reading: ``gains = "default"`` (every internal polynomial ``(s +
+2)^r``, :meth:`ioext_pin.engine.systems.InternalController.default`, the soft reading) or
+``gains = "outer"`` (the outer loop's characteristic polynomials: the run's ``[gains]`` rows of
+``vx, vy, vz, psi``, the paper's "identical parameters", Scenario 2's reading; the force task,
+which flies the ``[force_task]`` gains, gives them to the internal controller too). Quad-IO's
+outer loop never reads the gains: its reference assignment cancels them.
+
+or ``internal = "FILE.toml"`` (the ``ioext-internal-controller/1`` file written by
+``ioext identify``, :func:`ioext_pin.flightlog.model_file.read_model`; relative to the scenario
+file, or to the current directory for ``--set``). The controller then runs
+:class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
+with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
+
+What the outer loop *assumes* is a separate choice (``internal_model = "FILE.toml"`` or a
+table of the same keys; ``ioext export --internal FILE``): :func:`assignment_for` builds the
+reference assignment for that controller instead of the model's, so that a known (identified)
+internal controller is inverted exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.sim.model import Model
+
+__all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function",
+           "assignment_for"]
+
+OUTPUTS = ("vx", "vy", "vz", "psi")
+
+
+@dataclass(frozen=True)
+class InternalSpec:
+    """The flying internal controller's numbers (None: the model's).
+
+    Attributes
+    ----------
+    mass : m_c (kg). inertia : J_c (3x3, kg m^2, body frame) as nested tuples.
+    gains : per primary output (``vx, vy, vz, psi``) the gains ``K_0 .. K_{r-1}``.
+    source : where the numbers come from (file or ``"[internal]"``).
+    """
+
+    mass: float | None = None
+    inertia: tuple[tuple[float, float, float], ...] | None = None
+    gains: tuple[tuple[float, ...], ...] | None = None
+    source: str = "[internal]"
+    #: ``"outer"``: :attr:`gains` are the run's outer-loop rows (:meth:`with_outer_gains`)
+    reading: str = "default"
+
+    READINGS: ClassVar[tuple[str, ...]] = ("default", "outer")
+
+    def with_outer_gains(self, rows: Sequence[Sequence[float]]) -> InternalSpec:
+        """The spec with the outer loop's rows as gains when its reading is ``"outer"``."""
+        if self.reading != "outer":
+            return self
+        return dataclasses.replace(self, gains=tuple(tuple(map(float, r)) for r in rows))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {"mass": self.mass, "inertia": None if self.inertia is None else
+                [list(r) for r in self.inertia],
+                "gains": None if self.gains is None else dict(zip(OUTPUTS, map(list, self.gains))),
+                "reading": self.reading, "source": self.source}
+
+
+def _numbers(where: str, value: Any) -> list[float]:
+    if (not isinstance(value, list) or not value
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
+            or not all(math.isfinite(v) for v in value)):
+        raise ConfigError(f"{where} must be a list of finite numbers, got {value!r}")
+    return [float(v) for v in value]
+
+
+def _from_file(path: Path) -> InternalSpec:
+    from ioext_pin.flightlog.model_file import read_model
+
+    model = read_model(path)
+    return InternalSpec(float(model.mass), tuple(tuple(map(float, r)) for r in model.inertia),
+                        tuple(tuple(r) for r in model.gain_rows()), str(path))
+
+
+def internal_spec_from(value: Any, base_dir: str | Path = "",
+                       key: str = "internal") -> InternalSpec:
+    """The spec of a scenario's ``internal`` (or ``internal_model``: ``key``) value: a table
+    (module docstring) or a file name."""
+    if isinstance(value, str):
+        path = Path(value)
+        return _from_file(path if path.is_absolute() else Path(base_dir or ".").resolve() / path)
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{key} must be a table or a model file name, got {value!r}")
+    unknown = sorted(set(value) - {"mass", "inertia", "gains"})
+    if unknown:
+        raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
+    mass = inertia = gains = None
+    if "mass" in value:
+        mass = _numbers(f"{key}.mass", [value["mass"]])[0]
+        if mass <= 0.0:
+            raise ConfigError(f"{key}.mass must be > 0 kg, got {mass}")
+    if "inertia" in value:
+        raw = value["inertia"]
+        J = (np.diag(_numbers(f"{key}.inertia", raw)) if raw and not isinstance(raw[0], list)
+             else np.array([_numbers(f"{key}.inertia", r) for r in raw]))
+        if J.shape != (3, 3) or not np.allclose(J, J.T) or np.linalg.eigvalsh(J).min() <= 0.0:
+            raise ConfigError(f"{key}.inertia must be 3 positive diagonal entries or a 3x3 "
+                              "symmetric positive definite matrix (kg m^2)")
+        inertia = tuple(tuple(map(float, r)) for r in J)
+    reading = "default"
+    if isinstance(value.get("gains"), str):
+        reading = value["gains"]
+        if reading not in InternalSpec.READINGS:
+            raise ConfigError(f"{key}.gains must be one of {', '.join(InternalSpec.READINGS)} "
+                              f"or a table of rows, got {reading!r}")
+    elif "gains" in value:
+        table = value["gains"]
+        if not isinstance(table, Mapping) or set(table) - set(OUTPUTS):
+            raise ConfigError(f"{key}.gains must be a table with keys among "
+                              f"{', '.join(OUTPUTS)}")
+        gains = tuple(tuple(_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
+                      for y in OUTPUTS)
+    return InternalSpec(mass, inertia, gains, reading=reading)
+
+
+@lru_cache(maxsize=8)
+def _parametric(model: Model) -> ParametricController:
+    from ioext_pin.flightlog.internal_model import ParametricController
+
+    return ParametricController.build(model.platform, inertia="full")
+
+
+@lru_cache(maxsize=64)
+def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.Function:
+    """``(x1, refs) -> v1``: the flying internal controller of ``model`` (the model's own when
+    ``spec`` is None or sets nothing)."""
+    from ioext_pin.engine.systems import InternalController
+
+    default = model.problem.internal_controller
+    if spec is None or (spec.mass is None and spec.inertia is None and not spec.gains):
+        return default.function()
+    if spec.mass is None and spec.inertia is None:        # other gains only: the engine's own
+        rows = [list(spec.gains[i]) if spec.gains[i] else list(default.gains[i])
+                for i in range(len(default.gains))]
+        return InternalController(model.problem.system, rows).function()
+    platform = model.platform
+    if model.problem.system.n1 != 14 or tuple(model.problem.rho1) != (3, 3, 3, 2):
+        raise ConfigError(f"{platform.name}: [internal] needs the quadrotor structure "
+                          f"(rho1 = 3, 3, 3, 2)")
+    rows = [list(spec.gains[i]) if spec.gains and spec.gains[i] else list(default.gains[i])
+            for i in range(len(OUTPUTS))]
+    gains = InternalController(model.problem.system, rows).gains_vector   # Hurwitz-checked
+    J = np.asarray(spec.inertia if spec.inertia is not None else platform.inertia, float)
+    mass = spec.mass if spec.mass is not None else float(platform.mass)
+    par = _parametric(model)
+    x1 = ca.SX.sym("x1", 14)
+    refs = ca.SX.sym("refs", par.fn.size1_in(1))
+    v1 = par.fn(x1, refs, ca.DM(gains), ca.DM(par.model_vector(mass, J)))
+    return ca.Function("internal_controller_flying", [x1, refs], [v1], ["x1", "refs"], ["v1"])
+
+
+def assignment_for(model: Model, flying: ca.Function) -> ca.Function:
+    """``(x, u1) -> refs``: the reference assignment that makes the internal controller
+    ``flying`` (``(x1, refs) -> v1``, e.g. an identified model) output exactly the ``v1`` the
+    model's own controller outputs under the model's assignment
+    (``problem.reference_assignment_fn``), so the loop is the model's compact system again.
+
+    The lower slots stay the model's (``y1^(i)``); the top slot of every primary output is
+    corrected through the controller's affine dependence on it: ``r_top = r0_top +
+    (d v1 / d r_top)^-1 (v1_model - flying(x1, r0))``, exact because ``v1`` is affine in the
+    top slots (``d v1 / d r_top = A_c^-1``). ``x`` is the controller's (CoM) state.
+    """
+    problem = model.problem
+    x, u1 = ca.SX.sym("x", problem.n), ca.SX.sym("u1", problem.p1)
+    x1 = x[:problem.system.n1]
+    r0 = problem.reference_assignment_fn(x, u1)
+    v1_model = problem.internal_controller.function()(x1, r0)
+    top = np.cumsum([r + 1 for r in problem.rho1]) - 1
+    r_top = ca.SX.sym("r_top", len(top))
+    refs = ca.vertcat(*[r_top[list(top).index(i)] if i in top else r0[i]
+                        for i in range(r0.numel())])
+    v1 = flying(x1, refs)
+    jac = ca.substitute(ca.jacobian(v1, r_top), r_top, r0[list(top)])
+    v1_r0 = ca.substitute(v1, r_top, r0[list(top)])
+    corrected = r0[list(top)] + ca.solve(jac, v1_model - v1_r0)
+    assigned = ca.substitute(refs, r_top, corrected)
+    return ca.Function("reference_assignment_for_internal", [x, u1], [assigned], ["x", "u1"],
+                       ["refs"])
