@@ -102,7 +102,8 @@ def test_sil_trajectory_equals_in_process(exported, name, duration, monkeypatch)
     step = LibraryController.step
     monkeypatch.setattr(LibraryController, "step",
                         lambda self, *a: calls.append(1) or step(self, *a))
-    base = load_scenario(name, [f"duration={duration}", "controller=quad-io", "integral=true"])
+    base = load_scenario(name, [f"duration={duration}", "controller=quad-io", "integral=true",
+                                       "integral_outputs=all"])
     want = simulate(base, backend="pinocchio")
     assert not calls
     got = simulate(base.replace(controller_library=str(library)))
@@ -120,13 +121,14 @@ def test_library_for_another_platform_is_refused(exported, tmp_path):
     single = bundled_platform("quad_io_single")
     with pytest.raises(ConfigError, match="another platform or sizes"):
         simulate(load_scenario("scenario1", ["duration=0.01", f"platform={single}",
-                                             "integral=true", f"controller_library={library}"]))
+                                             "integral=true", "integral_outputs=all",
+                                             f"controller_library={library}"]))
     with pytest.raises(ConfigError, match="other integral gains"):
         simulate(load_scenario("scenario1", ["duration=0.01", "integral=false",
                                              f"controller_library={library}"]))
     with pytest.raises(ConfigError, match="other tracking gains"):
         simulate(load_scenario("scenario1", ["duration=0.01", "integral=true",
-                                             "gains.velocity=[27, 27, 9]",
+                                             "integral_outputs=all", "gains.velocity=[27, 27, 9]",
                                              f"controller_library={library}"]))
     with pytest.raises(ConfigError, match="not an exported library"):
         simulate(load_scenario("scenario1", ["duration=0.01",
@@ -136,7 +138,7 @@ def test_library_for_another_platform_is_refused(exported, tmp_path):
     shutil.copytree(library, copy)
     (copy / "layout.json").write_text(json.dumps(layout | {"function_digest": "0" * 24}))
     with pytest.raises(ConfigError, match="digest"):
-        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true",
+        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true", "integral_outputs=all",
                                              f"controller_library={copy}"]))
 
 
@@ -144,7 +146,8 @@ def test_cli_simulate_with_library(exported, tmp_path, capsys):
     from ioext_pin.cli import main
 
     code = main(["simulate", "scenario1", "--set", "duration=0.3", "--set", "controller=quad-io",
-                 "--set", "integral=true", "--set", f"controller_library={exported[1]}",
+                 "--set", "integral=true", "--set", "integral_outputs=all",
+                 "--set", f"controller_library={exported[1]}",
                  "--json"])
     assert code == 0
     run = json.loads(capsys.readouterr().out)["runs"][0]

@@ -140,7 +140,7 @@ def test_ulog_of_a_run_and_the_log_reference_end_to_end(tmp_path, capsys):
 def test_ulog_and_log_reference_errors(tmp_path, capsys):
     from ioext_pin.cli import main
 
-    assert main(["simulate", "scenario1", "--set", "duration=0.1", "--ulog"]) == 2
+    assert main(["simulate", "scenario1", "--set", "duration=0.1", "--ulog", "--mc", "2"]) == 2
     assert "--ulog" in capsys.readouterr().err
     assert main(["simulate", "scenario1", "--set", "duration=0.1", "--set",
                  "reference.kind=log"]) == 2

@@ -26,13 +26,14 @@ NEAR_WALL = ["initial.position=[0, 20, 10]"]
 
 def test_outer_reading_gives_the_internal_controller_the_outer_polynomials() -> None:
     scenario = load_scenario("scenario2")
-    assert scenario.internal.gains == "outer"
-    quad = build_controller("quad", scenario).internal_controller()
-    assert quad.gains == ((30.0, 20.0, 7.5),) * 3 + ((32.0, 15.0),)
+    assert scenario.internal.reading == "outer"
+    quad = build_controller("quad", scenario)
+    assert quad.internal_gain_rows() == ((30.0, 20.0, 7.5),) * 3 + ((32.0, 15.0),)
+    assert quad.law().info["internal_gains"] == [[30.0, 20.0, 7.5]] * 3 + [[32.0, 15.0]]
     soft = build_controller("quad", scenario.replace(
-        internal=dataclasses.replace(scenario.internal, gains="default")))
+        internal=dataclasses.replace(scenario.internal, reading="default")))
     # the default: every pole at -2 (an independent computation of (s + 2)^r)
-    assert soft.internal_controller().gains[0] == tuple(np.poly([-2.0] * 3)[1:][::-1])
+    assert soft.internal_gain_rows()[0] == tuple(np.poly([-2.0] * 3)[1:][::-1])
     with pytest.raises(ConfigError, match="internal.gains must be one of"):
         load_scenario("scenario2", ["internal.gains=stiff"])
 
