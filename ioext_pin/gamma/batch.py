@@ -27,7 +27,7 @@ import numpy as np
 
 from ioext_pin.codegen import (build_library, cache_directory, cache_key, find_compiler,
                                warn_fallback)
-from ioext_pin.engine.conditioning import condition_number
+from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
 
 __all__ = ["BatchKernel", "batch_kernel", "LANES"]
@@ -157,17 +157,18 @@ static inline vd vblend(vl m, vd y, vd x) {   /* y where m, else x */
   return (vd)(((vl)y & m) | ((vl)x & ~m));
 }
 
-/* Householder QR with column pivoting of every lane's matrix, A P = Q R, replacing the columns
-   by those of R^T (same singular values). Jacobi on R^T converges in fewer sweeps (Drmac and
-   Veselic, 2008). Pivoting swaps, lane by lane, the largest remaining column into place. */
-static void qr_precondition(vd a[NK][NM]) {
+/* Householder QR (with column pivoting when `pivot`) of every lane's matrix, A P = Q R,
+   replacing the columns by those of R^T (same singular values): a[i][m] = R(i, m), m >= i.
+   Jacobi on R^T converges in fewer sweeps (Drmac and Veselic, 2008). Pivoting swaps, lane by
+   lane, the largest remaining column into place. */
+static void householder_qr(vd a[NK][NM], int pivot) {
   vd nr[NK], alpha[NK];
   for (int j = 0; j < NK; ++j) {
     nr[j] = a[j][0] * a[j][0];
     for (int m = 1; m < NM; ++m) nr[j] += a[j][m] * a[j][m];
   }
   for (int k = 0; k < NK; ++k) {
-    for (int j = k + 1; j < NK; ++j) {
+    for (int j = k + 1; j < NK && pivot; ++j) {
       vl sw = nr[j] > nr[k];
       for (int m = 0; m < NM; ++m) {
         vd x = a[k][m], y = a[j][m];
@@ -215,17 +216,22 @@ static void column_norms(vd a[NK][NM], vd nrm[NK]) {
 
 /* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
    a non-finite entry. */
-static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
-  vd a[NK][NM], nrm[NK];
-  double bad[L];
+/* bad[l] = 0, or NaN when lane l has an inf/NaN entry (whose matrix is then zeroed). */
+static void sanitize(double u[NK][NM][L], double bad[L]) {
   for (int l = 0; l < L; ++l) {
     double s = 0.0;
     for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) s += u[i][k][l] * 0.0;
-    bad[l] = s;                                    /* 0, or NaN for inf/NaN entries */
+    bad[l] = s;
     if (s != 0.0) for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) u[i][k][l] = 0.0;
   }
+}
+
+static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
+  vd a[NK][NM], nrm[NK];
+  double bad[L];
+  sanitize(u, bad);
   memcpy(a, u, sizeof a);
-  qr_precondition(a);
+  householder_qr(a, 1);
   column_norms(a, nrm);
   for (int sw = 0; sw < 60; ++sw) {
     if (!sweep(a, nrm)) break;
@@ -240,6 +246,154 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
     }
     smin[l] = sqrt(lo) + bad[l];
     smax[l] = sqrt(hi) + bad[l];
+  }
+}
+
+/* Smallest singular value only (see ioext_pin.gamma.batch's "sigma_min kernel"): QR, A = Q R,
+   then lambda_1 = 1 / sigma_min^2 is the largest eigenvalue of S = (R^T R)^-1 = R^-1 R^-T.
+   k trace-normalised squarings T <- T^2 / tr(T^2) (T_0 = S / tr S) give T = S^(2^NSQ) / c;
+   w = T v (v: the column of T with the largest diagonal) is a power iterate of degree
+   3 * 2^k. Certificate per lane: with rho = w'Sw / w'w and r = Sw - rho w, Temple's bound
+   lambda_1 - rho <= |r|^2 / (rho - beta) holds for any beta >= lambda_2, and
+   beta = C (1 - v'Tv / v'v)^(1/2^k) is one (lambda_i = C mu_i^(1/2^k), mu_i the eigenvalues
+   of T, summing to 1, C = c^(1/2^k)). A lane is accepted when that bound is <= CERT_TOL rho
+   (sigma_min to 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is
+   decided by the Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any other lane
+   (clustered smallest singular values, near or exactly singular, undefined) takes the Jacobi SVD
+   of block_svals: the result is always the Jacobi-accurate one, the fast path only skips work. */
+#define NSQ_MIN 3   /* first certificate after this many squarings, then every second */
+#define NSQ_MAX 11
+#define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
+#define CERT_TOL 1e-12
+#define R_GUARD 1e-7
+
+static void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
+  vd p[NK][NK];
+  for (int i = 0; i < NK; ++i)
+    for (int j = i; j < NK; ++j) {
+      vd acc = t[i][0] * t[0][j];
+      for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
+      p[i][j] = acc;
+    }
+  vd s = p[0][0];
+  for (int i = 1; i < NK; ++i) s += p[i][i];
+  vd inv = 1.0 / s;
+  for (int i = 0; i < NK; ++i)
+    for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
+  *tr = s;
+}
+
+static inline vd vsqrt(vd x) {
+  vd y;
+  for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
+  return y;
+}
+
+/* Certificate of lane-wise lambda_1(S) after k squarings (see above); sets rho = the accepted
+   estimate of lambda_1 where the returned mask is set. */
+static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd* rho_out) {
+  vd scale = tr[k];                                  /* C = tr0 sqrt(tr1 sqrt(tr2 ...)) */
+  for (int i = k - 1; i >= 1; --i) scale = tr[i] * vsqrt(scale);
+  scale = tr[0] * vsqrt(scale);
+  vd v[NK], w[NK], best = T[0][0];
+  for (int i = 0; i < NK; ++i) v[i] = T[i][0];
+  for (int j = 1; j < NK; ++j) {
+    vl take = T[j][j] > best;
+    best = vblend(take, T[j][j], best);
+    for (int i = 0; i < NK; ++i) v[i] = vblend(take, T[i][j], v[i]);
+  }
+  vd vv = v[0] * v[0], vtw = (vd){0}, ww = (vd){0}, wsw = (vd){0}, rr = (vd){0}, sw[NK];
+  for (int i = 1; i < NK; ++i) vv += v[i] * v[i];
+  for (int i = 0; i < NK; ++i) {
+    vd acc = T[i][0] * v[0];
+    for (int j = 1; j < NK; ++j) acc += T[i][j] * v[j];
+    w[i] = acc;
+    vtw += v[i] * acc;
+    ww += acc * acc;
+  }
+  for (int i = 0; i < NK; ++i) {
+    vd acc = S[i][0] * w[0];
+    for (int j = 1; j < NK; ++j) acc += S[i][j] * w[j];
+    sw[i] = acc;
+    wsw += w[i] * acc;
+  }
+  vd rho = wsw / ww;
+  for (int i = 0; i < NK; ++i) {
+    vd r = sw[i] - rho * w[i];
+    rr += r * r;
+  }
+  rr /= ww;
+  vd gap = 1.0 - vtw / vv;
+  gap = vblend(gap < 0.0, (vd){0}, gap);
+  for (int i = 0; i < k; ++i) gap = vsqrt(gap);
+  vd b = scale * gap;         /* every stage's bound holds: keep the smallest (the root of a
+                                 rounding-level 1 - v'Tv/v'v tends to 1 as k grows) */
+  *beta = vblend(b < *beta, b, *beta);
+  vd margin = rho - *beta;
+  *rho_out = rho;
+  return (margin > 0.0) & (rr <= CERT_TOL * rho * margin);
+}
+
+static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
+  vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], tr[NSQ_MAX + 1];
+  double bad[L];
+  sanitize(u, bad);
+  memcpy(a, u, sizeof a);
+  vd fro = (vd){0};                                  /* sigma_F^2 */
+  for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
+  householder_qr(a, 0);
+  vd dmin = a[0][0] * a[0][0], dmax = dmin, d[NK];
+  for (int i = 0; i < NK; ++i) {
+    vd q = a[i][i] * a[i][i];
+    dmin = vblend(q < dmin, q, dmin);
+    dmax = vblend(q > dmax, q, dmax);
+    d[i] = 1.0 / a[i][i];                            /* inf when 0: rejected below */
+  }
+  for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
+    for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
+    x[j][j] = d[j];
+    for (int i = j - 1; i >= 0; --i) {
+      vd acc = a[i][i + 1] * x[i + 1][j];
+      for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
+      x[i][j] = -acc * d[i];
+    }
+  }
+  for (int i = 0; i < NK; ++i)                       /* S = x x^T */
+    for (int j = i; j < NK; ++j) {
+      vd acc = x[i][j] * x[j][j];
+      for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
+      S[i][j] = S[j][i] = acc;
+    }
+  tr[0] = S[0][0];
+  for (int i = 1; i < NK; ++i) tr[0] += S[i][i];
+  vd inv0 = 1.0 / tr[0];
+  for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
+  /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
+  vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
+  for (int l = 0; l < L; ++l) usable[l] &= bad[l] == 0.0 ? -1L : 0L;
+  vd lam = (vd){0}, beta = (vd){0} + INFINITY;
+  for (int k = 1; k <= NSQ_MAX; ++k) {
+    sym_square(T, &tr[k]);
+    if (k < NSQ_MIN || (k - NSQ_MIN) % 2) continue;
+    vd rho;
+    vl ok = certify(S, T, tr, k, &beta, &rho) & usable & ~done;
+    lam = vblend(ok, rho, lam);
+    done |= ok;
+    if (!any_lane(usable & ~done)) break;
+  }
+  vd sig = vsqrt(1.0 / lam);
+  vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
+  done &= is_sing | (sig * sig > RTOL * RTOL * fro);
+  double js[L], jm[L];
+  if (any_lane(~done)) block_svals(u, js, jm);       /* Jacobi for the whole block */
+  for (int l = 0; l < L; ++l) {
+    if (done[l]) {
+      smin[l] = sig[l];
+      sing[l] = is_sing[l] ? 1.0 : 0.0;
+    } else {
+      smin[l] = js[l] + bad[l];
+      sing[l] = (js[l] <= RTOL * jm[l] ? 1.0 : 0.0) + bad[l];
+    }
   }
 }
 
@@ -299,8 +453,12 @@ static void emit(double u[NK][NM][L], long b, long n, int what, double* o1, doub
     double smin[L], smax[L];
     block_svals(u, smin, smax);
     for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = smax[l]; }
-  } else {                                  /* determinant */
+  } else if (what == 2) {                   /* determinant */
     for (int l = 0; l < m; ++l) o1[b + l] = lane_det(u, l);
+  } else {                                  /* smallest singular value, singular flag */
+    double smin[L], sing[L];
+    block_sigma_min(u, smin, sing);
+    for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
   }
 }
 
@@ -337,12 +495,13 @@ def _as_sx(fn: ca.Function) -> ca.Function:
     if not fn.sparsity_in(0).is_dense() or not fn.sparsity_in(0).is_column():
         raise ConfigError(f"batch evaluation needs a dense column-vector input; {fn.name()} "
                           f"takes {fn.size_in(0)}")
-    if fn.is_a("SXFunction"):
-        return fn
     try:
-        return fn.expand()
+        sx = fn if fn.is_a("SXFunction") else fn.expand()
     except RuntimeError as exc:
         raise _Unsupported(f"cannot expand to SX ({str(exc).splitlines()[0]})") from exc
+    # Common subexpressions merged (e.g. the many cos(phi) nodes of Γ become one)
+    x = ca.SX.sym("x", sx.nnz_in(0))
+    return ca.Function(sx.name(), [x], [ca.cse(sx(x))], sx.name_in(), sx.name_out())
 
 
 def _c_literal(value: float) -> str:
@@ -384,7 +543,7 @@ def _generator_id() -> str:
                                                                  _emit_source, _c_literal,
                                                                  _build_kernel)]
     return "\n".join(parts + [repr(sorted(_UNARY.items())), repr(sorted(_BINARY.items())),
-                              repr(_SIMD_MATH)])
+                              repr(_SIMD_MATH), repr(SINGULAR_RTOL), inspect.getsource(_as_sx)])
 
 
 def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
@@ -422,7 +581,7 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
         "@NK@": str(min(nr, nc)), "@NM@": str(max(nr, nc)),
         "@WORK@": ", ".join(f"w{i}" for i in range(n_work)), "@BODY@": "\n".join(body),
         "@SIMD_DECLS@": decls if simd_math else "",
-        "@ROUNDS@": _sweep_rounds(min(nr, nc)),
+        "@ROUNDS@": _sweep_rounds(min(nr, nc)), "@RTOL@": repr(SINGULAR_RTOL),
     }
     source = _KERNEL_TEMPLATE
     for key, value in replacements.items():
@@ -519,6 +678,18 @@ class BatchKernel:
             return _svals_numpy(self._vm_matrices(X))
         return self._run(X, 1)
 
+    def sigma_min(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest singular value of ``M`` at each state and whether ``M`` is singular there
+        (:mod:`ioext_pin.engine.conditioning`), each (N,); both NaN where ``M`` is undefined.
+
+        Cheaper than :meth:`singular_values` (the kernel's certified sigma_min path, with the
+        Jacobi SVD only where the certificate fails); the same values to ~1e-12 relative.
+        """
+        X = self._states_array(X)
+        if not self.compiled:
+            return _sigma_min_numpy(self._vm_matrices(X))
+        return self._run(X, 3)
+
     def det(self, X: np.ndarray) -> np.ndarray:
         """Determinant of ``M`` (square outputs) at each state, (N,); NaN where undefined."""
         self._require_square()
@@ -532,6 +703,8 @@ class BatchKernel:
         (absolute determinant) of ``M`` at each state (N,)."""
         if name == "det":
             return np.abs(self.det(X))
+        if name == "sigma_min":
+            return self.sigma_min(X)[0]
         return _svals_metric(*self.singular_values(X), name)
 
     def grid(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int, ys: np.ndarray,
@@ -543,12 +716,19 @@ class BatchKernel:
         """
         if name == "det":
             return np.abs(self.grid_det(x0, ix, xs, iy, ys))
+        if name == "sigma_min":
+            return self.grid_sigma_min(x0, ix, xs, iy, ys)[0]
         return _svals_metric(*self.grid_singular_values(x0, ix, xs, iy, ys), name)
 
     def grid_singular_values(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int,
                              ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smallest and largest singular values on the grid of :meth:`grid`, each (ny, nx)."""
         return self._grid_run(x0, ix, xs, iy, ys, 1)
+
+    def grid_sigma_min(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int,
+                       ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sigma_min` (values and singular flags) on the grid of :meth:`grid`, (ny, nx)."""
+        return self._grid_run(x0, ix, xs, iy, ys, 3)
 
     def grid_det(self, x0: np.ndarray, ix: int, xs: np.ndarray, iy: int,
                  ys: np.ndarray) -> np.ndarray:
@@ -571,6 +751,9 @@ class BatchKernel:
             X[:, iy] = np.repeat(ys, xs.size)
             if what == 2:
                 return self.det(X).reshape(shape), np.empty(0)
+            if what == 3:
+                smin, singular = self.sigma_min(X)
+                return smin.reshape(shape), singular.reshape(shape)
             smin, smax = self.singular_values(X)
             return smin.reshape(shape), smax.reshape(shape)
         n = xs.size * ys.size
@@ -600,6 +783,11 @@ def _svals_numpy(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     s = np.linalg.svd(np.where(bad[:, None, None], 0.0, M), compute_uv=False)
     s[bad] = np.nan
     return s[:, -1], s[:, 0]
+
+
+def _sigma_min_numpy(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    smin, smax = _svals_numpy(M)
+    return smin, np.where(np.isnan(smin), np.nan, singular_mask(smin, smax).astype(float))
 
 
 def _det_numpy(M: np.ndarray) -> np.ndarray:

@@ -1,0 +1,103 @@
+"""The batch kernel's sigma_min path (ioext_pin.gamma.batch, ``BatchKernel.sigma_min``) against
+the slow reference: numpy's SVD and the one definition of singular in engine.conditioning."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from _matrices import cache, matrix_function, states, vm_matrices  # noqa: F401  (cache: autouse)
+
+from ioext_pin.engine.conditioning import singular_mask
+from ioext_pin.gamma import batch
+
+URDF = Path(__file__).resolve().parents[1] / "urdf"
+
+
+def reference(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slow reference: (sigma_min, singular flag), NaN where M has a non-finite entry."""
+    bad = ~np.isfinite(M).all(axis=(1, 2))
+    s = np.linalg.svd(np.where(bad[:, None, None], 0.0, M), compute_uv=False)
+    smin = np.where(bad, np.nan, s[:, -1])
+    flag = np.where(bad, np.nan, singular_mask(s[:, -1], s[:, 0]).astype(float))
+    return smin, flag
+
+
+def check(kernel: batch.BatchKernel, X: np.ndarray, rtol: float = 1e-10) -> None:
+    smin, flag = kernel.sigma_min(X)
+    ref_min, ref_flag = reference(kernel.evaluate(X))
+    np.testing.assert_array_equal(np.isnan(smin), np.isnan(ref_min))
+    np.testing.assert_array_equal(flag, ref_flag)
+    ok = ~np.isnan(ref_min) & (ref_flag == 0)
+    np.testing.assert_allclose(smin[ok], ref_min[ok], rtol=rtol)
+    np.testing.assert_allclose(kernel.metric(X, "sigma_min"), smin)
+
+
+def test_random_matrices_match_numpy():
+    kernel = batch.batch_kernel(matrix_function())
+    check(kernel, states(1003, seed=2))            # tail block padded
+
+
+def _scaled(name: str, diag: list) -> ca.Function:
+    """U diag(...) V^T with fixed random orthogonal U, V and the diagonal's entries given as
+    expressions of x (2 inputs)."""
+    x = ca.SX.sym("x", 2)
+    rng = np.random.default_rng(11)
+    U, _ = np.linalg.qr(rng.normal(size=(len(diag), len(diag))))
+    V, _ = np.linalg.qr(rng.normal(size=(len(diag), len(diag))))
+    D = ca.diag(ca.vertcat(*[d(x) for d in diag]))
+    return ca.Function(name, [x], [ca.DM(U) @ D @ ca.DM(V.T)])
+
+
+def test_clustered_ill_conditioned_singular_and_undefined():
+    """Clustered smallest values (the certificate fails: exact fallback), cond up to 1e12,
+    exact rank loss, the 1e-9 threshold from both sides, and NaN/inf entries."""
+    fn = _scaled("cluster", [lambda x: 1.0, lambda x: 0.7, lambda x: 0.3,
+                             lambda x: x[0] * (1 + x[1]), lambda x: x[0] / (1 + x[1])])
+    kernel = batch.batch_kernel(fn)
+    X = np.array([[0.2, 0.0], [0.2, 1e-9], [0.2, 1e-3], [0.2, 0.5], [1e-6, 0.1], [1e-12, 0.1],
+                  [0.0, 0.3], [2e-9, 0.0], [5e-10, 0.0], [np.nan, 0.1], [np.inf, 0.2],
+                  [0.25, -1.0]] * 3)
+    check(kernel, X, rtol=1e-8)
+    smin, flag = kernel.sigma_min(X[:12])
+    assert flag.tolist()[:9] == [0, 0, 0, 0, 0, 1, 1, 0, 1]
+    assert np.isnan(flag[9:]).all() and np.isnan(smin[9:]).all()
+
+
+def test_wide_and_tall():
+    x = ca.SX.sym("x", 3)
+    rows = [ca.horzcat(x[0], 1, ca.sin(x[1]), 0.5), ca.horzcat(ca.cos(x[2]), x[1], 2, x[0] * x[2])]
+    M = ca.vertcat(*rows)
+    X = states(64, seed=3)[:, :3]
+    for m in (M, M.T):
+        check(batch.batch_kernel(ca.Function("wide", [x], [m])), X)
+
+
+@pytest.mark.parametrize("name", ["quad_io", "quad_io_tool", "quad_io_tool_tip", "hexa_io",
+                                  "quad_io_single"])
+def test_every_bundled_platform(name):
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    problem = build_problem(load_platform(URDF / f"{name}.toml"))
+    X = problem.default_envelope.sample(problem, 4000, 1)
+    kernel = batch.batch_kernel(problem.Gamma_fn)
+    check(kernel, X)
+    a = batch.batch_kernel(problem.internal_A_fn)
+    check(a, X)
+
+
+def test_vm_fallback_same_results(monkeypatch):
+    fn = matrix_function("Msmin_vm")
+    compiled = batch.batch_kernel(fn)
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.warns(batch.CodegenWarning if hasattr(batch, "CodegenWarning") else Warning):
+        vm = batch.batch_kernel(fn)
+    X = states(40, seed=5)
+    for a, b in zip(vm.sigma_min(X), compiled.sigma_min(X)):
+        np.testing.assert_allclose(a, b, rtol=1e-10)
+    ref = vm_matrices(fn, X)
+    np.testing.assert_allclose(vm.sigma_min(X)[0], np.linalg.svd(ref, compute_uv=False)[:, -1],
+                               rtol=1e-12)
