@@ -34,10 +34,11 @@ __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 
 #: States processed together by one SIMD block of the batch kernel (8 doubles = one AVX-512 word).
 LANES = 8
-#: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
+#: -O2: as fast as -O3 on these kernels (analysis/bench/bench_gamma.py) and half the compile time
+#: (a cold mounting study compiles one). -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
 #: no longer vectorises. -mprefer-vector-width=256: 256-bit vectors even where AVX-512 exists
 #: (a throughput choice; analysis/bench/bench_gamma.py reports the kernel's speed).
-_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
+_OPT_FLAGS = ("-O2", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
               "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
 
@@ -443,6 +444,17 @@ static const double* grid_states(const double* x0, int ix, const double* xs, lon
   return pad;
 }
 
+/* Pair states: x = [A[i] (NA entries); B[j] (NIN - NA entries)], state index q = i * nb + j. */
+static const double* pair_states(const double* A, int na, const double* B, long nb, long n,
+                                 long b, double* pad) {
+  for (int l = 0; l < L; ++l) {
+    long q = b + l < n ? b + l : n - 1;
+    memcpy(pad + (long)l * NIN, A + (q / nb) * na, sizeof(double) * na);
+    memcpy(pad + (long)l * NIN + na, B + (q % nb) * (NIN - na), sizeof(double) * (NIN - na));
+  }
+  return pad;
+}
+
 static void emit(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2) {
   int m = n - b < L ? (int)(n - b) : L;
   if (what == 0) {                          /* dense matrices, row-major (n, NR, NC) */
@@ -466,6 +478,17 @@ int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
   double u[NK][NM][L], pad[L * NIN];
   for (long b = 0; b < n; b += L) {
     block_eval(block_states(X, n, b, pad), u);
+    emit(u, b, n, what, o1, o2);
+  }
+  return 0;
+}
+
+int @PREFIX@_pairs(const double* A, long nrows, int na, const double* B, long nb, int what,
+                   double* o1, double* o2) {
+  double u[NK][NM][L], pad[L * NIN];
+  long n = nrows * nb;
+  for (long b = 0; b < n; b += L) {
+    block_eval(pair_states(A, na, B, nb, n, b, pad), u);
     emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -619,6 +642,9 @@ class BatchKernel:
             self._grid.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_long,
                                    ctypes.c_int, ctypes.c_void_p, ctypes.c_long, ctypes.c_int,
                                    ctypes.c_void_p, ctypes.c_void_p]
+            self._pairs = getattr(lib, f"{prefix}_pairs")
+            self._pairs.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_void_p,
+                                    ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
             self._lib = lib
 
     @property
@@ -761,6 +787,25 @@ class BatchKernel:
         self._grid(x0.ctypes.data, ix, xs.ctypes.data, xs.size, iy, ys.ctypes.data, ys.size,
                    what, o1.ctypes.data, o2.ctypes.data)
         return o1.reshape(shape), o2.reshape(shape)
+
+    def pair_singular_values(self, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest and largest singular values at every state ``[A[i]; B[j]]``, each
+        (len(A), len(B)): e.g. A = operating states, B = parameters appended to them (the
+        states are built inside the kernel, so no (len(A) len(B), n_in) array is allocated)."""
+        A = np.ascontiguousarray(np.atleast_2d(A), dtype=float)
+        B = np.ascontiguousarray(np.atleast_2d(B), dtype=float)
+        if A.ndim != 2 or B.ndim != 2 or A.shape[1] + B.shape[1] != self.n_in or not A.shape[1]:
+            raise ConfigError(f"{self.function.name()}: pairs need A (N, a) and B (M, b) with "
+                              f"0 < a, a + b = {self.n_in}; got {A.shape} and {B.shape}")
+        shape = (A.shape[0], B.shape[0])
+        if not self.compiled:
+            X = np.hstack([np.repeat(A, shape[1], axis=0), np.tile(B, (shape[0], 1))])
+            smin, smax = self.singular_values(X)
+            return smin.reshape(shape), smax.reshape(shape)
+        o1, o2 = np.empty(shape), np.empty(shape)
+        self._pairs(A.ctypes.data, shape[0], A.shape[1], B.ctypes.data, shape[1], 1,
+                    o1.ctypes.data, o2.ctypes.data)
+        return o1, o2
 
     def _require_square(self) -> None:
         if self.shape[0] != self.shape[1]:

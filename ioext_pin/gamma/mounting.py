@@ -26,7 +26,6 @@ Data and statistics live here; pictures and pages in :mod:`ioext_pin.gamma.pages
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -34,15 +33,15 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from tqdm import tqdm
 
 from ioext_pin.engine.conditioning import condition_number, singular_mask
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.worst_case import WorstCase, find_worst_case
 from ioext_pin.platforms.model import Platform, Rotor
 
 __all__ = ["MOUNT_PARAMS", "FLAT_RTOL", "MountParameter", "MountStudy", "parse_parameter",
-           "mounted_rotors", "mounted_gamma_function", "fixed_mounting", "mount_study",
+           "mounted_rotors", "mounted_gamma_function", "mount_study",
            "default_study_axes", "default_range", "is_flat"]
 
 MOUNT_PARAMS = {"azimuth": "deg", "elevation": "deg", "dx": "m", "dy": "m", "dz": "m"}
@@ -158,13 +157,6 @@ def mounted_gamma_function(platform: Platform, *, aux: str = "double_integrator"
     return ca.Function("Gamma_mounted", [xw], [gamma], ["xw"], ["Gamma"])
 
 
-def fixed_mounting(fn: ca.Function, wrench: np.ndarray) -> ca.Function:
-    """``x -> Γ`` of one mounting (wrench (6, k)) from :func:`mounted_gamma_function`."""
-    w = np.asarray(wrench, float).ravel(order="F")
-    x = ca.SX.sym("x", fn.nnz_in(0) - w.size)
-    return ca.Function("Gamma", [x], [fn(ca.vertcat(x, ca.DM(w)))], ["x"], ["Gamma"])
-
-
 def is_flat(values: np.ndarray) -> bool:
     """True when the finite ``values`` spread by at most ``FLAT_RTOL`` of their magnitude."""
     v = np.asarray(values, float)
@@ -251,7 +243,6 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
     worst_case : also run the multi-start worst-case search for the best mounting.
     """
     from ioext_pin.gamma.batch import batch_kernel
-    from ioext_pin.gamma.worst_case import find_worst_case
     from ioext_pin.platforms.quadrotor import build_problem
 
     px, py = parse_parameter(platform, x), parse_parameter(platform, y)
@@ -274,47 +265,40 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
     start = time.perf_counter()
     lo, hi = envelope.bounds(problem)
     mounted = mounted_gamma_function(platform, aux=aux)
+    kernel = batch_kernel(mounted)      # the one compiled kernel: every mounting, every search
+    names = tuple(problem.state_names)
     searches: dict[str, Any] = {}
     adversarial = np.empty((0, problem.n))
     if worst_case:   # the nominal mounting's worst state joins the states every mounting faces
-        searches["nominal"] = find_worst_case(problem.Gamma_fn, lo, hi,
-                                              names=tuple(problem.state_names), samples=4000,
-                                              starts=8, seed=seed)
+        searches["nominal"] = _mounted_worst_case(mounted, _wrench(platform, {}), lo, hi, names,
+                                                  seed)
         adversarial = np.array([list(searches["nominal"].state.values())])
     sampled = envelope.sample(problem, int(samples), seed) if samples else adversarial[:0]
     states = np.vstack([hover[None], adversarial, sampled])
-    kernel = batch_kernel(mounted)
     k = len(platform.auxiliary_rotors)
 
-    def evaluate(values: Sequence[Mapping[MountParameter, float]],
-                 progress: bool = False) -> dict[str, np.ndarray]:
-        wrenches = np.array([_wrench(platform, v) for v in values])          # (M, 6 k)
-        smin = np.empty((states.shape[0], len(values)))
+    def evaluate(wrenches: np.ndarray) -> dict[str, np.ndarray]:
+        """Metrics of the mountings with these wrenches (M, 6 k) over ``states``."""
+        smin = np.empty((states.shape[0], len(wrenches)))
         smax = np.empty_like(smin)
-        bar = tqdm(total=len(values), desc="mounting study", unit="mount", file=sys.stderr,
-                   disable=None if progress else True, leave=False)  # None: only on a terminal
-        for c in range(0, len(values), _CHUNK):                              # bounded memory
-            W = wrenches[c:c + _CHUNK]
-            XW = np.hstack([np.repeat(states, len(W), axis=0), np.tile(W, (states.shape[0], 1))])
-            s_lo, s_hi = kernel.singular_values(XW)
-            smin[:, c:c + len(W)] = s_lo.reshape(states.shape[0], -1)
-            smax[:, c:c + len(W)] = s_hi.reshape(states.shape[0], -1)
-            bar.update(len(W))
-        bar.close()
+        for c in range(0, len(wrenches), _CHUNK):                            # bounded memory
+            s_lo, s_hi = kernel.pair_singular_values(states, wrenches[c:c + _CHUNK])
+            smin[:, c:c + _CHUNK], smax[:, c:c + _CHUNK] = s_lo, s_hi
         cond = condition_number(smin, smax)
         undefined = ~np.isfinite(smin) | ~np.isfinite(smax)
         axes = wrenches.reshape(-1, k, 6)[:, :, :3]
         axes = axes / np.linalg.norm(axes, axis=2, keepdims=True)
         axis_det = (np.cross(axes[:, 0], axes[:, 1])[:, 2] if k == 2
-                    else np.full(len(values), np.nan))
+                    else np.full(len(wrenches), np.nan))
         return {"hover_sigma_min": smin[0], "hover_cond": cond[0],
                 "worst_sigma_min": np.nanmin(np.where(undefined, np.inf, smin), axis=0),
                 "worst_cond": np.nanmax(np.where(undefined, -np.inf, cond), axis=0),
                 "axis_det": axis_det, "fails": singular_mask(smin, smax).any(axis=0),
                 "undefined": undefined.sum(axis=0)}
 
-    grid_values = [{px: a, py: b} for b in ys for a in xs]
-    grid = {key: v.reshape(ys.size, xs.size) for key, v in evaluate(grid_values, True).items()}
+    gx, gy = np.meshgrid(xs, ys)
+    grid = {key: v.reshape(ys.size, xs.size)
+            for key, v in evaluate(_wrench(platform, {px: gx.ravel(), py: gy.ravel()})).items()}
     nominal_params = {px: _current(platform, px), py: _current(platform, py)}
     flat = is_flat(np.where(grid["fails"], 0.0, grid["worst_sigma_min"]))
     best_params = None
@@ -324,7 +308,7 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
         best_params = {px: float(xs[i]), py: float(ys[j])}
     named_params = _named_mountings(platform, px, py)
     points = [nominal_params, *([best_params] if best_params else []), *named_params.values()]
-    point_values = evaluate(points)
+    point_values = evaluate(np.vstack([_wrench(platform, p) for p in points]))
 
     def entry(index: int, params: Mapping[MountParameter, float]) -> dict[str, Any]:
         rotors = mounted_rotors(platform, params)
@@ -341,10 +325,8 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
     named = {label: entry(first_named + n, params)
              for n, (label, params) in enumerate(named_params.items())}
     if worst_case and best is not None and not best["fails"]:
-        wrench = _wrench(platform, best_params).reshape(k, 6).T
-        searches["best"] = find_worst_case(fixed_mounting(mounted, wrench), lo, hi,
-                                           names=tuple(problem.state_names), samples=4000,
-                                           starts=8, seed=seed)
+        searches["best"] = _mounted_worst_case(mounted, _wrench(platform, best_params), lo, hi,
+                                               names, seed)
     for key, target in (("nominal", nominal), ("best", best)):
         if key in searches and target is not None:
             target["worst_case"] = {**searches[key].to_dict(), "summary": searches[key].summary()}
@@ -357,10 +339,41 @@ def _finite(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
-def _wrench(platform: Platform, values: Mapping[MountParameter, float]) -> np.ndarray:
-    rotors = mounted_rotors(platform, values)
-    W = np.column_stack([r.wrench_per_thrust(platform.com) for r in rotors])
-    return W.ravel(order="F")
+def _mounted_worst_case(mounted: ca.Function, wrench: np.ndarray, lo: np.ndarray,
+                        hi: np.ndarray, names: tuple[str, ...], seed: int) -> WorstCase:
+    """:func:`find_worst_case` of one mounting: the mounted Γ with its wrench coordinates fixed
+    (equal bounds), so the study's one compiled kernel serves the search too."""
+    w = np.asarray(wrench, float).reshape(-1)
+    wnames = tuple(f"W{i}" for i in range(w.size))
+    found = find_worst_case(mounted, np.concatenate([lo, w]), np.concatenate([hi, w]),
+                            names=names + wnames, samples=4000, starts=8, seed=seed)
+    return dataclasses.replace(
+        found, state={n: found.state[n] for n in names},
+        sampled_state={n: found.sampled_state[n] for n in names})
+
+
+def _wrench(platform: Platform, values: Mapping[MountParameter, float | np.ndarray]
+            ) -> np.ndarray:
+    """Auxiliary wrench per unit thrust (about the CoM, ``vec`` column-major: 6 k entries) of the
+    mountings with these parameter values: (6 k,) for scalars, (M, 6 k) for arrays of M values
+    (the vectorised form of :func:`mounted_rotors` + :meth:`Rotor.wrench_per_thrust`)."""
+    arrays = {p: np.asarray(v, float) for p, v in values.items()}
+    shape = np.broadcast_shapes(*(a.shape for a in arrays.values())) if arrays else ()
+    columns = []
+    for index, rotor in enumerate(platform.auxiliary_rotors):
+        mine = {p.quantity: a for p, a in arrays.items() if p.rotor == index}
+        axis, position = np.broadcast_to(rotor.axis, (*shape, 3)), rotor.position
+        if "azimuth" in mine or "elevation" in mine:
+            az0, el0 = _angles(rotor.axis)
+            az = np.radians(np.broadcast_to(mine.get("azimuth", az0), shape))
+            el = np.radians(np.broadcast_to(mine.get("elevation", el0), shape))
+            axis = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1)
+        offset = np.stack([np.broadcast_to(mine.get(q, 0.0), shape) for q in ("dx", "dy", "dz")],
+                          -1)
+        torque = (np.cross(position + offset - platform.com, axis)
+                  - rotor.spin * rotor.drag_torque_per_thrust * axis)
+        columns.append(np.concatenate([axis, torque], axis=-1))
+    return np.concatenate(columns, axis=-1)
 
 
 def _current(platform: Platform, p: MountParameter) -> float:

@@ -4,7 +4,7 @@ Finds the state of smallest ``sigma_min`` (or largest condition number) of a mat
 ``M(x)`` (Γ by default) in a box. Seeded uniform samples are evaluated by the compiled batch
 kernel; the best ``starts`` of them start bounded quasi-Newton searches (scipy L-BFGS-B) on the
 exact gradient of the singular value, ``d sigma_k / dx_i = u_k^T (dM/dx_i) v_k``, with ``M`` and
-its Jacobian compiled by :func:`ioext_pin.codegen.compile_function`.
+its Jacobian in CasADi's virtual machine (a search makes a few hundred calls).
 
 The result records the sampling baseline with the *same* number of evaluations (the start pool
 plus as many extra samples as the searches used), so a report can show what sampling misses: the
@@ -80,13 +80,13 @@ class _Objective:
     """f(x) = sigma_min(M(x)) or -log cond(M(x)), with its exact gradient."""
 
     def __init__(self, fn: ca.Function, metric: str) -> None:
-        from ioext_pin.codegen import compile_function
-
         x = ca.SX.sym("x", fn.nnz_in(0))
         M = ca.densify(fn(x))
         jac = ca.jacobian(ca.vec(M), x)
         self.shape = M.shape
-        self.fn = compile_function(ca.Function(f"{fn.name()}_with_jacobian", [x], [M, jac]))
+        # CasADi's virtual machine: ~50 us a call for Quad-IO's Γ and its Jacobian, so the few
+        # hundred calls of a search cost less than compiling them (~1 s)
+        self.fn = ca.Function(f"{fn.name()}_with_jacobian", [x], [M, jac])
         self.metric = metric
         self.evaluations = 0
 
