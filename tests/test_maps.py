@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from ioext_pin.gamma import maps, pages
+from ioext_pin.gamma import maps, mounting, pages
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.platforms.quadrotor import build_problem
@@ -106,13 +106,58 @@ def test_save_writes_png_npz_html(problem, platform, tmp_path):
 
 
 def test_log_scale_only_when_values_span_decades_and_constant_when_flat():
-    from matplotlib.colors import LogNorm
+    from ioext_pin.gamma.raster import Scale
 
-    assert isinstance(pages._norm(np.array([1e-3, 1.0, np.nan])), LogNorm)
-    assert not isinstance(pages._norm(np.array([1.0, 2.0])), LogNorm)
-    noise = 0.3 + 6e-17 * np.arange(9.0)           # flat to rounding: drawn as one value
-    assert np.unique(pages._flat_values(noise)).size == 1
-    assert np.unique(pages._flat_values(np.array([0.3, 0.31]))).size == 2
+    assert Scale.for_values(np.array([1e-3, 1.0, np.nan]), flat=False).kind == "log"
+    assert Scale.for_values(np.array([1.0, 2.0]), flat=False).kind == "linear"
+    noise = 0.3 + 6e-17 * np.arange(9.0)           # flat to rounding: drawn as one colour
+    flat = Scale.for_values(noise, flat=mounting.is_flat(noise))
+    assert flat.kind == "flat" and np.unique(flat.fraction(noise)).size == 1
+    assert not mounting.is_flat(np.array([0.3, 0.31]))
+    ticks = Scale("log", 2e-3, 0.5).ticks()
+    assert [label for _, label in ticks][:3] == ["0.002", "0.005", "0.01"]
+
+
+def test_pixels_keep_the_worst_value_and_thin_sets():
+    """Reduction to pixels keeps minima, single singular/undefined points and zero sets."""
+    from ioext_pin.gamma.raster import nice_ticks, reduce_grid
+
+    values = np.ones((1000, 1000))
+    values[517, 3] = -2.0
+    values[10, 999] = np.nan
+    out = reduce_grid(values, 400, 400, "min")
+    assert out.shape == (400, 400) and np.nanmin(out) == -2.0
+    assert np.isnan(out).sum() == 1 and np.isnan(out[4, 399])
+    mask = np.zeros((1000, 1000), bool)
+    mask[:, 500] = True                            # a one-point-wide line
+    assert reduce_grid(mask, 400, 400, "any")[:, 200].all()
+    small = reduce_grid(np.arange(6.0).reshape(2, 3), 4, 6, "max")   # upsampling: nearest
+    np.testing.assert_array_equal(small[::2, ::2], np.arange(6.0).reshape(2, 3))
+    assert nice_ticks(-np.pi, np.pi) == [-2.0, 0.0, 2.0]
+    assert nice_ticks(0.0, 1.0) == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+
+
+def test_picture_colours_singular_red_and_undefined_grey(problem, tmp_path):
+    """The PNG itself: the collinear platform's Γ panel is red where defined, grey at cos θ = 0."""
+    from PIL import Image
+
+    from ioext_pin.gamma import raster
+
+    xs, ys = np.linspace(-1, 1, 50), np.linspace(-1, 1, 40)
+    values = np.full((40, 50), 0.5)
+    values[:, 10] = np.nan
+    singular = np.zeros((40, 50), bool)
+    singular[30:, :] = True
+    panel = raster.Panel(xs=xs, ys=ys, values=values, singular=singular, title="t",
+                         xlabel="x", ylabel="y", bar_label="b",
+                         scale=raster.Scale.for_values(values, False))
+    raster.render([panel], tmp_path / "p.png", "title", [("singular", "singular")])
+    image = np.asarray(Image.open(tmp_path / "p.png").convert("RGB"))
+    left, top = 10 + raster._LEFT, raster._TOP + 22
+    heat = image[top:top + raster.PIXELS, left:left + raster.PIXELS]
+    assert (heat[5, 200] == [255, 0, 0]).all()                     # top rows: y >= 0.5, singular
+    assert (heat[300, 10 * raster.PIXELS // 50 + 1] == [153, 153, 153]).all()   # undefined column
+    assert not (heat[300, 300] == [255, 0, 0]).all()
 
 
 def test_bad_map_arguments(problem):

@@ -3,7 +3,7 @@
 State maps::
 
     ioext map [PLATFORM] --x NAME --y NAME [--range-x A:B] [--range-y A:B] [--res N]
-              [--metric sigma_min|cond|det] [--fix NAME=VALUE ...] [--out DIR]
+              [--metric sigma_min|cond|det] [--fix NAME=VALUE ...] [--compress] [--out DIR]
 
 write ``gamma_<x>_<y>.png/.npz/.html`` and ``closed_form.json`` (plus ``worst_case.json``, the
 multi-start worst case over the envelope) into ``--out``. Mounting study::
@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_aux_argument(parser)
     parser.add_argument("--no-worst-case", action="store_true",
                         help="skip the multi-start worst-case search over the envelope")
+    parser.add_argument("--compress", action="store_true",
+                        help="zip-compress the NPZ grid (smaller, slower to write)")
     parser.add_argument("--mount", action="store_true",
                         help="map Gamma's conditioning over the auxiliary rotors' mounting")
     parser.add_argument("--samples", type=positive_int, default=256,
@@ -99,7 +101,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
                          platform=platform if args.aux == "double_integrator" else None,
                          command=command)
-    files = save_map(result, out)
+    files = save_map(result, out, compress=args.compress)
     if result.everywhere_singular:
         for kind, path in files.items():
             print(f"{kind}: {path}")
@@ -177,6 +179,8 @@ def _argv(args: argparse.Namespace) -> list[str]:
         argv += ["--fix", *args.fix]
     if args.no_worst_case:
         argv.append("--no-worst-case")
+    if args.compress:
+        argv.append("--compress")
     if args.mount:
         argv += ["--mount", f"--samples={args.samples}"]
     return argv

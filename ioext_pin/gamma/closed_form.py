@@ -20,9 +20,6 @@ controller is (``f3 = 0`` or ``cos(phi) = 0``) and at the Euler-angle singularit
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
-import os
 from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
@@ -30,15 +27,16 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from ioext_pin.errors import ConfigError, PlatformError
+from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.closed_form_summary import applies, axis_factor, parameters, summary
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 
-__all__ = ["ClosedForm", "derive", "summary", "evaluate", "applies", "axis_factor"]
+__all__ = ["ClosedForm", "derive", "summary", "summary_data", "evaluate", "applies",
+           "axis_factor"]
 
 _OUTPUTS = tuple(zip(OUTPUT_NAMES, (3, 3, 3, 2, 2, 2)))
 _MAX_DENOMINATOR = 10**12
-_VERSION = 2  # bump when the derivation changes (invalidates the on-disk cache)
 
 
 def _exact(value: float) -> sp.Rational:
@@ -249,30 +247,6 @@ def _derive_cached(name: str, params: tuple) -> ClosedForm:
         D=D.applyfunc(restore), A=A.applyfunc(restore))
 
 
-def applies(platform: Platform, state_names: tuple[str, ...] = STATE_NAMES) -> bool:
-    """The derivation covers two auxiliary rotors, outputs ``(phi, theta)`` and the 18 states."""
-    return (len(platform.auxiliary_rotors) == 2 and
-            tuple(platform.auxiliary_outputs) == OUTPUT_NAMES[4:] and
-            tuple(state_names) == STATE_NAMES)
-
-
-def axis_factor(platform: Platform) -> float:
-    """``e3 · (a1 × a2)`` of the two auxiliary rotors' force per unit thrust (body frame):
-    ``det Γ = e3 · (a1 × a2) / (f3² cos φ)`` (the mounting law)."""
-    W = np.asarray(platform.auxiliary_wrench, float)
-    return float(np.cross(W[:3, 0], W[:3, 1])[2])
-
-
-def _parameters(platform: Platform) -> tuple:
-    wrench = np.asarray(platform.auxiliary_wrench, float)
-    if not applies(platform):
-        raise PlatformError(platform.platform_file, "the Quad-IO closed forms need 2 auxiliary "
-                            f"rotors and the outputs (phi, theta), found {wrench.shape[1]} rotors "
-                            f"and outputs {tuple(platform.auxiliary_outputs)}")
-    return (float(platform.mass), tuple(np.asarray(platform.inertia, float).ravel()),
-            float(platform.gravity), tuple(wrench.ravel()))
-
-
 def derive(platform: Platform) -> ClosedForm:
     """Closed forms for a :class:`ioext_pin.platforms.model.Platform` (nominal model, CoM at the origin).
 
@@ -280,26 +254,18 @@ def derive(platform: Platform) -> ClosedForm:
     and auxiliary wrench per unit thrust (6x2, body frame, about the CoM). Takes about a second;
     results are memoised per parameter set.
     """
-    return _derive_cached(str(platform.name), _parameters(platform))
+    return _derive_cached(str(platform.name), parameters(platform))
 
 
-def summary(platform: Platform) -> dict[str, Any]:
-    """:meth:`ClosedForm.to_dict` of ``derive(platform)``, cached on disk by parameter hash.
+def summary_data(platform: Platform) -> dict[str, Any]:
+    """:meth:`ClosedForm.to_dict` of ``derive(platform)`` plus what a map needs without sympy:
+    the factors of det Γ and det A whose zero sets are drawn (``gamma_factors``,
+    ``A_factors``), every expression also as numpy code (``numpy``: expression -> code of the
+    state names, evaluated by :func:`ioext_pin.gamma.closed_form_summary.evaluate`) and, when
+    det Γ ≡ 0, the ``structural_reason``. Uncached: use
+    :func:`ioext_pin.gamma.closed_form_summary.summary`."""
+    from sympy.printing.numpy import NumPyPrinter
 
-    The derivation takes seconds; the JSON is kept under :func:`ioext_pin.codegen.cache_directory`
-    (written to a temporary name, then :func:`os.replace`), so maps start fast.
-    """
-    from ioext_pin.codegen import cache_directory
-
-    params = _parameters(platform)
-    key = hashlib.sha256(repr((_VERSION, params)).encode()).hexdigest()[:20]
-    path = cache_directory() / f"closed_form_{key}.json"
-    try:
-        data = json.loads(path.read_text())
-        if data.get("platform") == str(platform.name):
-            return data
-    except (OSError, ValueError):
-        pass
     data = derive(platform).to_dict()
     if data["identically_singular"]:
         a1, a2 = ((np.round(platform.auxiliary_wrench[:3, i], 6) + 0.0).tolist() for i in (0, 1))
@@ -307,9 +273,20 @@ def summary(platform: Platform) -> dict[str, Any]:
             f"det Gamma = e3.(a1 x a2) / (f3^2 cos(phi)) and e3.(a1 x a2) = "
             f"{axis_factor(platform) + 0.0:.3g} for the auxiliary thrust axes a1 = {a1}, a2 = {a2}: "
             "they and body z are coplanar, so Gamma is singular at every state")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    symbols = _state_symbols()
+
+    def factors(key: str) -> list[str]:
+        num, den = sp.fraction(sp.together(sp.sympify(data[key], locals=symbols)))
+        return [sp.sstr(f) for part in (num, den) for f, _ in sp.factor_list(part)[1]
+                if f.free_symbols]
+
+    data["gamma_factors"] = factors("det_gamma") + [
+        f for f in factors("det_A") if f not in factors("det_gamma")]
+    data["A_factors"] = factors("det_A")
+    printer = NumPyPrinter({"fully_qualified_modules": True})
+    data["numpy"] = {text: printer.doprint(sp.sympify(text, locals=symbols))
+                     for text in {data["det_gamma"], data["det_A"], *data["gamma_factors"],
+                                  *data["A_factors"]}}
     return data
 
 

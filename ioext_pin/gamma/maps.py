@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +35,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 
 __all__ = ["METRICS", "SINGULAR_RTOL", "ANGLES", "MapResult", "map_statistics", "hover_state",
-           "compute_map", "parse_range", "default_range", "parse_fixed"]
+           "compute_map", "grid_values", "parse_range", "default_range", "parse_fixed"]
 
 #: metric name -> label for plots
 METRICS = {"sigma_min": "sigma_min", "cond": "condition number", "det": "|det|"}
@@ -186,7 +187,7 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
     platform : the :class:`ioext_pin.platforms.model.Platform` behind the problem: attaches the closed
         forms (:func:`ioext_pin.gamma.closed_form.summary`) and checks them on the grid.
     """
-    from ioext_pin.gamma.batch import batch_kernel
+    from ioext_pin.gamma.batch import BatchKernel, batch_kernel
 
     names = tuple(problem.state_names)
     for what, name in (("--x", x_name), ("--y", y_name)):
@@ -223,20 +224,30 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
     if a_k.n_in != len(names):
         raise ConfigError(f"internal_A_fn takes {a_k.n_in} states, expected {len(names)}")
     start = time.perf_counter()
-    g_min, g_max = gamma_k.grid_singular_values(x0, ix, xs, iy, ys)
     square = gamma_k.shape[0] == gamma_k.shape[1]
-    g_det = (gamma_k.grid_det(x0, ix, xs, iy, ys) if square
-             else np.full((ys.size, xs.size), np.nan))
-    a_min, a_max = a_k.grid_singular_values(x0, ix, xs, iy, ys)
-    a_det = a_k.grid_det(x0, ix, xs, iy, ys) if metric == "det" else None
-    elapsed = time.perf_counter() - start
+    masks: dict[str, np.ndarray] = {}
 
-    def pick(smin: np.ndarray, smax: np.ndarray, det: np.ndarray | None) -> np.ndarray:
-        if metric == "sigma_min":
+    def metric_of(kernel: BatchKernel, label: str, det: Future | None) -> np.ndarray:
+        """The metric on the grid; the singular mask into ``masks[label]``."""
+        if metric == "sigma_min":     # the kernel's sigma_min path: no sigma_max needed
+            smin, singular = kernel.grid_sigma_min(x0, ix, xs, iy, ys)
+            masks[label] = singular == 1.0
             return smin
+        smin, smax = kernel.grid_singular_values(x0, ix, xs, iy, ys)
+        masks[label] = singular_mask(smin, smax)
         if metric == "cond":
             return condition_number(smin, smax)
-        return np.abs(det)
+        return np.abs(det.result() if det is not None else kernel.grid_det(x0, ix, xs, iy, ys))
+
+    # The kernels release the GIL: Γ's metric, det Γ and A's metric run on two threads.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        g_det_job = pool.submit(gamma_k.grid_det, x0, ix, xs, iy, ys) if square else None
+        a_job = pool.submit(metric_of, a_k, "A", None)
+        gamma = metric_of(gamma_k, "Gamma", g_det_job)
+        internal_A = a_job.result()
+        g_det = (g_det_job.result() if g_det_job is not None
+                 else np.full((ys.size, xs.size), np.nan))
+    elapsed = time.perf_counter() - start
 
     box = None
     if envelope is not None:
@@ -244,35 +255,38 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
         box = ((float(lo[ix]), float(hi[ix])), (float(lo[iy]), float(hi[iy])))
     result = MapResult(
         x_name=x_name, y_name=y_name, xs=xs, ys=ys, metric=metric,
-        gamma=pick(g_min, g_max, g_det), internal_A=pick(a_min, a_max, a_det), gamma_det=g_det,
-        gamma_singular=singular_mask(g_min, g_max), A_singular=singular_mask(a_min, a_max),
+        gamma=gamma, internal_A=internal_A, gamma_det=g_det,
+        gamma_singular=masks["Gamma"], A_singular=masks["A"],
         base_state=x0, state_names=names, description=getattr(problem, "description", ""),
         envelope_box=box, elapsed=elapsed, command=command)
-    from ioext_pin.gamma import closed_form as cf
+    from ioext_pin.gamma import closed_form_summary as cf
 
     if platform is not None and cf.applies(platform, names):
         result.closed_form = _closed_form_check(platform, result)
     return result
 
 
+def grid_values(result: MapResult) -> dict[str, np.ndarray]:
+    """State name -> value on the map's grid as broadcastable arrays: the x axis (1, nx), the
+    y axis (ny, 1), the fixed states as scalars (for :func:`closed_form_summary.evaluate`)."""
+    values = {n: np.asarray(v) for n, v in zip(result.state_names, result.base_state)}
+    values[result.x_name] = result.xs[None, :]
+    values[result.y_name] = result.ys[:, None]
+    return values
+
+
 def _closed_form_check(platform: Platform, result: MapResult) -> dict[str, Any]:
-    """The closed forms plus their agreement with the numeric det Γ on this grid.
+    """The closed forms (cached, :func:`ioext_pin.gamma.closed_form_summary.summary`) plus their
+    agreement with the numeric det Γ on this grid.
 
     Relative difference where the closed form is nonzero; where it is exactly zero (a singular
-    set, or everywhere when Γ is structurally singular) the numeric ``|det Γ|`` relative to the
-    product of the singular-value bound ``sigma_max^p`` (rounding: ~1e-16), reported separately.
+    set, or everywhere when Γ is structurally singular) the numeric ``|det Γ|`` and the largest
+    ``|det Γ|`` elsewhere (rounding: ~1e-16 of it), reported separately.
     """
-    import sympy as sp
-
-    from ioext_pin.gamma import closed_form as cf
-    from ioext_pin.platforms.quadrotor import STATE_NAMES
+    from ioext_pin.gamma import closed_form_summary as cf
 
     data = dict(cf.summary(platform))
-    X, Y = np.meshgrid(result.xs, result.ys)
-    states = np.repeat(result.base_state[None], X.size, axis=0)
-    states[:, result.state_names.index(result.x_name)] = X.ravel()
-    states[:, result.state_names.index(result.y_name)] = Y.ravel()
-    closed = cf.evaluate(data["det_gamma"], states).reshape(X.shape)
+    closed = cf.evaluate(data, data["det_gamma"], grid_values(result))
     ok = np.isfinite(closed) & np.isfinite(result.gamma_det)
     nonzero, zero = ok & (closed != 0.0), ok & (closed == 0.0)
     rel = np.abs(result.gamma_det[nonzero] - closed[nonzero]) / np.abs(closed[nonzero])
@@ -283,16 +297,6 @@ def _closed_form_check(platform: Platform, result: MapResult) -> dict[str, Any]:
         kernel_scale = np.abs(result.gamma_det[nonzero]).max() if nonzero.any() else None
         data["grid_max_abs_det_where_zero"] = float(np.abs(result.gamma_det[zero]).max())
         data["grid_det_scale"] = None if kernel_scale is None else float(kernel_scale)
-
-    def factors(key: str) -> list[str]:
-        expr = sp.sympify(data[key], locals={n: sp.Symbol(n, real=True) for n in STATE_NAMES})
-        num, den = sp.fraction(sp.together(expr))
-        return [sp.sstr(f) for part in (num, den) for f, _ in sp.factor_list(part)[1]
-                if f.free_symbols]
-
-    data["gamma_factors"] = factors("det_gamma") + [
-        s for s in factors("det_A") if s not in factors("det_gamma")]
-    data["A_factors"] = factors("det_A")
     return data
 
 

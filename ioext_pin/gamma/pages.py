@@ -1,8 +1,9 @@
 """Pictures and pages of the Γ analyses: singularity maps and the mounting study.
 
-:func:`save_map` writes ``<stem>.png`` (Γ and the internal A side by side: log colour scale when
-the values span more than a decade, constant colour when they are flat to rounding, undefined
-points grey, singular points red, the envelope box dashed, the closed-form zero sets dotted),
+:func:`save_map` writes ``<stem>.png`` (Γ and the internal A side by side, drawn by
+:mod:`ioext_pin.gamma.raster`: log colour scale when the values span more than a decade, constant
+colour when they are flat to rounding, undefined points grey, singular points red, the envelope
+box dashed, the closed-form zero sets dotted),
 ``<stem>.npz`` (the raw grid), ``<stem>.html`` and ``closed_form.json``. :func:`save_mount`
 writes ``mount.png/.npz/.json/.html``. The data come from :mod:`ioext_pin.gamma.maps` and
 :mod:`ioext_pin.gamma.mounting`; nothing here computes a result.
@@ -20,6 +21,7 @@ import numpy as np
 
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
 from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, map_statistics
+from ioext_pin.gamma import raster
 from ioext_pin.gamma.mounting import MountStudy, is_flat
 
 __all__ = ["save_map", "plot_map", "map_html", "save_mount", "plot_mount", "mount_html"]
@@ -33,69 +35,21 @@ def _page(title: str, body: str) -> str:
             f"</title>{_STYLE}</head><body>{body}</body></html>")
 
 
-def _figure(panels: int, xs: np.ndarray, ys: np.ndarray) -> tuple[Any, Any, Any, tuple]:
-    """(pyplot, figure, axes, imshow extent) for ``panels`` heatmaps over the grid xs x ys."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, panels, figsize=(6 * panels - 0.5 * (panels - 2), 5),
-                             constrained_layout=True)
-    return plt, fig, axes, (xs[0], xs[-1], ys[0], ys[-1])
-
-
-def _norm(values: np.ndarray) -> Any:
-    """Log scale when the positive finite values span more than a decade; a constant colour
-    (centred range) when they are flat to rounding; else linear."""
-    from matplotlib.colors import LogNorm, Normalize
-
-    v = values[np.isfinite(values)]
-    if v.size == 0:
-        return Normalize(0.0, 1.0)
-    if is_flat(v):
-        centre = float(np.median(v))
-        half = max(abs(centre), 1.0) * 0.5
-        return Normalize(centre - half, centre + half)
-    pos = v[v > 0]
-    if pos.size == v.size and pos.max() > 10 * pos.min():
-        return LogNorm(float(pos.min()), float(pos.max()))
-    return Normalize(float(v.min()), float(v.max()))
-
-
-def _flat_values(values: np.ndarray) -> np.ndarray:
-    """Values flat to rounding drawn as their median (no structure from noise)."""
-    v = values[np.isfinite(values)]
-    if v.size and is_flat(v):
-        return np.where(np.isfinite(values), float(np.median(v)), values)
-    return values
-
-
-def _solid(color: str) -> Any:
-    from matplotlib.colors import ListedColormap
-
-    return ListedColormap([color]).with_extremes(bad=(0.0, 0.0, 0.0, 0.0))
-
-
-def _viridis(reverse: bool = False) -> Any:
-    import matplotlib
-
-    return matplotlib.colormaps["viridis_r" if reverse else "viridis"].with_extremes(bad="0.6")
-
-
 def _axis_label(name: str) -> str:
     return f"{name} [rad]" if name in ANGLES else name
 
 
 # -- singularity maps --------------------------------------------------------------------------
-def save_map(result: MapResult, out_dir: str | Path) -> dict[str, Path]:
-    """Write ``<stem>.png``, ``<stem>.npz``, ``<stem>.html`` (and ``closed_form.json`` when a
-    closed form is attached) into ``out_dir``; returns the paths."""
+def save_map(result: MapResult, out_dir: str | Path, *, compress: bool = False
+             ) -> dict[str, Path]:
+    """Write ``<stem>.png``, ``<stem>.npz`` (zip-compressed when ``compress``: ~3x smaller,
+    ~0.5 s slower at 1000x1000), ``<stem>.html`` (and ``closed_form.json`` when a closed form is
+    attached) into ``out_dir``; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = result.stem
     files = {"png": out / f"{stem}.png", "npz": out / f"{stem}.npz", "html": out / f"{stem}.html"}
-    np.savez_compressed(
+    (np.savez_compressed if compress else np.savez)(
         files["npz"], xs=result.xs, ys=result.ys, x_name=result.x_name, y_name=result.y_name,
         metric=result.metric, gamma=result.gamma, internal_A=result.internal_A,
         gamma_det=result.gamma_det, gamma_singular=result.gamma_singular,
@@ -110,56 +64,36 @@ def save_map(result: MapResult, out_dir: str | Path) -> dict[str, Path]:
 
 
 def plot_map(result: MapResult, path: str | Path) -> None:
-    """Two heatmaps side by side (Γ and the internal A) into a PNG."""
-    from matplotlib.patches import Patch, Rectangle
+    """Two heatmaps side by side (Γ and the internal A) into a PNG (:mod:`ioext_pin.gamma.raster`:
+    each pixel shows the worst grid value it covers; singular red, undefined grey)."""
+    from ioext_pin.gamma import closed_form_summary as cf
+    from ioext_pin.gamma.maps import grid_values
 
-    plt, fig, axes, extent = _figure(2, result.xs, result.ys)
-    for ax, label, values, singular in (
-            (axes[0], "Γ", result.gamma, result.gamma_singular),
-            (axes[1], "internal A", result.internal_A, result.A_singular)):
-        image = ax.imshow(_flat_values(values), origin="lower", extent=extent, aspect="auto",
-                          norm=_norm(values), cmap=_viridis(result.metric == "cond"),
-                          interpolation="nearest")
-        fig.colorbar(image, ax=ax, label=f"{METRICS[result.metric]} of {label}")
-        ax.imshow(np.where(singular, 1.0, np.nan), origin="lower", extent=extent,
-                  aspect="auto", cmap=_solid("red"), vmin=0, vmax=1, interpolation="nearest")
-        if result.envelope_box is not None:
-            (x0, x1), (y0, y1) = result.envelope_box
-            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--",
-                                   lw=1.2, ec="white"))
-        _closed_form_lines(result, ax, "gamma_factors" if label == "Γ" else "A_factors")
-        ax.set_xlabel(_axis_label(result.x_name))
-        ax.set_ylabel(_axis_label(result.y_name))
+    values = grid_values(result) if result.closed_form else {}
+    panels = []
+    for label, grid, singular, key in (
+            ("Γ", result.gamma, result.gamma_singular, "gamma_factors"),
+            ("internal A", result.internal_A, result.A_singular, "A_factors")):
+        zero_sets = []
+        for factor in (result.closed_form or {}).get(key, []):
+            f = cf.evaluate(result.closed_form, factor, values)
+            if np.nanmin(f) < 0 < np.nanmax(f) or np.any(f == 0):
+                zero_sets.append(f)
         title = f"{METRICS[result.metric]} of {label}"
         if label == "Γ" and result.everywhere_singular:
             title += ": singular everywhere"
-        ax.set_title(title)
-        ax.set_facecolor("0.6")
-    handles = [Patch(color="0.6", label="undefined"), Patch(color="red", label="singular"),
-               Patch(fill=False, ls="--", ec="k", label="envelope")]
-    fig.legend(handles=handles, loc="lower center", ncol=3, frameon=False,
-               bbox_to_anchor=(0.5, -0.06))
-    fig.suptitle(f"{result.description}: {result.y_name} vs {result.x_name}, "
-                 f"{result.xs.size}x{result.ys.size} grid")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def _closed_form_lines(result: MapResult, ax: Any, key: str) -> None:
-    """Zero sets of the closed-form factors (only those depending on the two coordinates)."""
-    if not result.closed_form:
-        return
-    from ioext_pin.gamma import closed_form as cf
-
-    X, Y = np.meshgrid(result.xs, result.ys)
-    states = np.repeat(result.base_state[None], X.size, axis=0)
-    states[:, result.state_names.index(result.x_name)] = X.ravel()
-    states[:, result.state_names.index(result.y_name)] = Y.ravel()
-    for factor in result.closed_form.get(key, []):
-        values = cf.evaluate(factor, states).reshape(X.shape)
-        if np.nanmin(values) < 0 < np.nanmax(values) or np.any(values == 0):
-            ax.contour(X, Y, values, levels=[0.0], colors="black", linewidths=1.0,
-                       linestyles=":")
+        panels.append(raster.Panel(
+            xs=result.xs, ys=result.ys, values=grid, singular=singular, title=title,
+            xlabel=_axis_label(result.x_name), ylabel=_axis_label(result.y_name),
+            bar_label=f"{METRICS[result.metric]} of {label}",
+            scale=raster.Scale.for_values(grid, is_flat(grid)),
+            worst="max" if result.metric == "cond" else "min", reverse=result.metric == "cond",
+            box=result.envelope_box, zero_sets=zero_sets))
+    legend = [("undefined", "undefined"), ("singular", "singular"), ("box", "envelope")]
+    if any(p.zero_sets for p in panels):
+        legend.append(("zero", "closed-form zero set"))
+    raster.render(panels, path, f"{result.description}: {result.y_name} vs {result.x_name}, "
+                  f"{result.xs.size}x{result.ys.size} grid", legend)
 
 
 def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
@@ -232,37 +166,27 @@ def save_mount(study: MountStudy, out_dir: str | Path) -> dict[str, Path]:
 
 def plot_mount(study: MountStudy, path: str | Path) -> None:
     """Three panels: σ_min at hover, worst σ_min over the envelope, the closed form's factor."""
-    from matplotlib.patches import Patch
-
-    plt, fig, axes, extent = _figure(3, study.xs, study.ys)
-    panels = ((study.hover_sigma_min, "σ_min(Γ) at hover"),
-              (study.worst_sigma_min, f"worst σ_min(Γ) over {study.samples} envelope states"),
-              (np.abs(study.axis_det), "|e3·(a1 × a2)| (closed-form factor of det Γ)"))
-    for ax, (values, title) in zip(axes, panels):
+    markers = [raster.Marker(study.nominal["params"][study.x.name],
+                             study.nominal["params"][study.y.name], "o", "platform file")]
+    if study.best is not None:
+        markers.append(raster.Marker(study.best["params"][study.x.name],
+                                     study.best["params"][study.y.name], "*", "best"))
+    panels = []
+    for values, title in ((study.hover_sigma_min, "σ_min(Γ) at hover"),
+                          (study.worst_sigma_min, f"worst σ_min(Γ), {study.samples} states"),
+                          (np.abs(study.axis_det), "|e3·(a1 × a2)| (factor of det Γ)")):
         v = np.where(study.fails, np.nan, values)
         flat = is_flat(v)
-        im = ax.imshow(_flat_values(v), origin="lower", extent=extent, aspect="auto",
-                       cmap=_viridis(), norm=_norm(v), interpolation="nearest")
-        fig.colorbar(im, ax=ax)
-        ax.imshow(np.where(study.fails, 1.0, np.nan), origin="lower", extent=extent,
-                  aspect="auto", cmap=_solid("red"), vmin=0, vmax=1, interpolation="nearest")
-        marks = [(study.nominal, "o", "platform file")]
-        if study.best is not None:
-            marks.append((study.best, "*", "best"))
-        for point, marker, label in marks:
-            px, py = point["params"][study.x.name], point["params"][study.y.name]
-            ax.plot(px, py, marker, ms=12, mfc="white", mec="black", label=label)
-        ax.set_xlabel(f"{study.x.name} [{study.x.unit}]")
-        ax.set_ylabel(f"{study.y.name} [{study.y.unit}]")
         finite = v[np.isfinite(v)]
-        ax.set_title(title + (f"\nconstant {np.median(finite):.4g}: no effect" if flat and
-                              finite.size else ""))
-    axes[0].legend(handles=[*axes[0].get_legend_handles_labels()[0],
-                            Patch(color="red", label="Condition 2 fails")], loc="upper right",
-                   fontsize=8)
-    fig.suptitle("Auxiliary-rotor mounting study")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+        if flat and finite.size:
+            title += f": constant {np.median(finite):.4g}, no effect"
+        panels.append(raster.Panel(
+            xs=study.xs, ys=study.ys, values=v, singular=study.fails, title=title,
+            xlabel=f"{study.x.name} [{study.x.unit}]", ylabel=f"{study.y.name} [{study.y.unit}]",
+            bar_label=title.split(":")[0].split(",")[0], scale=raster.Scale.for_values(v, flat),
+            markers=markers))
+    legend = [("singular", "Condition 2 fails"), *((m.shape, m.label) for m in markers)]
+    raster.render(panels, path, "Auxiliary-rotor mounting study", legend)
 
 
 def _number(value: float | None) -> str:
