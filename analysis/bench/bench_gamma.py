@@ -1,99 +1,129 @@
-"""Benchmark: sigma_min of Quad-IO's Γ over 10^6 envelope states, compiled vs numpy vs the VM.
+"""Benchmark: sigma_min of Quad-IO's Γ over 10^6 envelope states, and a 1000x1000 ``ioext map``.
 
-Prints (one core; CPU time = process time, robust to other load on the machine):
-- the compiled batch kernel (generated SIMD C: Γ + one-sided Jacobi SVD) on 10^6 states,
-- the same Γ matrices through ``numpy.linalg.svd`` on a stacked (10^6, 6, 6) array,
+Prints, each beside its baseline from issue 15 and numpy's SVD measured in the same run (best and
+median over ``--repeats`` runs; CPU = process time, robust to other load on a shared machine;
+the load average is printed with every figure):
+- the compiled batch kernel's sigma_min path (Γ + certified sigma_min, Jacobi fallback) and its
+  sigma_min + sigma_max path (Γ + one-sided Jacobi SVD) on 10^6 states, and their accuracy
+  against ``numpy.linalg.svd``,
+- ``numpy.linalg.svd`` on the stacked (10^6, 6, 6) matrices,
 - the CasADi virtual machine (``Function.map`` + ``buffer``) on 10^5 states, scaled,
-- a 1000x1000 grid map in the kernel, and ``ioext map ... --res 1000`` wall time.
+- ``ioext map --x phi --y theta --res 1000`` wall time including start-up (and its CPU time).
 
-Run: ``.venv/bin/python analysis/bench/bench_gamma.py [--states N]``.
+Run: ``.venv/bin/python analysis/bench/bench_gamma.py [--states N] [--repeats R]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")           # numpy/LAPACK on one core as well
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+BASELINE_SIGMA_MIN = "0.33-0.37 s"                      # baseline (issue 15): full Jacobi SVD
+BASELINE_MAP = "3.4-3.7 s"                              # baseline (issue 15), warm cache
 
-def best_of(repeats: int, fn) -> tuple[float, float, object]:
-    """(best wall s, best CPU s, last result) over ``repeats`` runs."""
+
+def load() -> str:
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
+def timed(repeats: int, fn: Callable[[], object]) -> tuple[list[float], list[float], object]:
+    """(wall s, CPU s, last result) of ``repeats`` runs."""
     walls, cpus, out = [], [], None
     for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         walls.append(time.perf_counter() - w0)
         cpus.append(time.process_time() - c0)
-    return min(walls), min(cpus), out
+    return walls, cpus, out
+
+
+def figure(walls: list[float], cpus: list[float]) -> str:
+    return (f"wall best {min(walls):.3f} s, median {statistics.median(walls):.3f} s; CPU best "
+            f"{min(cpus):.3f} s, median {statistics.median(cpus):.3f} s ({len(walls)} runs; "
+            f"{load()})")
+
+
+def cli_runs(cmd: list[str], repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (user + sys of the child) seconds of ``repeats`` runs of ``cmd``."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        w0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        walls.append(time.perf_counter() - w0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return walls, cpus
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=1_000_000)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    from ioext_pin.gamma.batch import BatchKernel, batch_kernel
     from ioext_pin.codegen import CodegenWarning
+    from ioext_pin.gamma.batch import BatchKernel, batch_kernel
     from ioext_pin.platforms.quadrotor import load_problem
 
     problem = load_problem()
     X = problem.default_envelope.sample(problem, args.states, args.seed)
-    print(f"Quad-IO Gamma: {problem.Gamma_fn.n_instructions()} SX instructions; "
-          f"{args.states} envelope states (seed {args.seed})")
-
     w0 = time.perf_counter()
     kernel = batch_kernel(problem.Gamma_fn)
-    print(f"batch kernel ready in {time.perf_counter() - w0:.3f} s (compiled: {kernel.compiled}, "
-          f"{kernel.library})")
+    print(f"Quad-IO Gamma: {kernel.function.n_instructions()} SX instructions after CSE; "
+          f"{args.states} envelope states (seed {args.seed}); kernel ready in "
+          f"{time.perf_counter() - w0:.3f} s (compiled: {kernel.compiled})")
 
-    wall, cpu, (smin, smax) = best_of(3, lambda: kernel.singular_values(X))
-    print(f"compiled sigma_min (+ sigma_max) of Gamma: {wall:.3f} s wall, {cpu:.3f} s CPU "
-          f"({1e9 * cpu / args.states:.0f} ns/state)")
-    wall_e, cpu_e, G = best_of(1, lambda: kernel.evaluate(X))
-    print(f"compiled Gamma into a (N, 6, 6) buffer: {wall_e:.3f} s wall, {cpu_e:.3f} s CPU")
-    wall_n, cpu_n, s = best_of(1, lambda: np.linalg.svd(G, compute_uv=False))
-    print(f"numpy.linalg.svd on the stacked matrices: {wall_n:.3f} s wall, {cpu_n:.3f} s CPU "
-          f"(+ Gamma: {cpu_e + cpu_n:.3f} s CPU; compiled is {(cpu_e + cpu_n) / cpu:.1f}x faster)")
+    walls, cpus, (smin, singular) = timed(args.repeats, lambda: kernel.sigma_min(X))
+    print(f"sigma_min of Gamma (sigma_min path): {figure(walls, cpus)}; "
+          f"baseline (issue 15) {BASELINE_SIGMA_MIN}")
+    walls_j, cpus_j, (jmin, jmax) = timed(args.repeats, lambda: kernel.singular_values(X))
+    print(f"sigma_min + sigma_max of Gamma (Jacobi SVD path, also 'cond'): "
+          f"{figure(walls_j, cpus_j)}")
+    _, cpu_e, G = timed(1, lambda: kernel.evaluate(X))
+    walls_n, cpus_n, s = timed(args.repeats, lambda: np.linalg.svd(G, compute_uv=False))
+    print(f"numpy.linalg.svd on the stacked (N, 6, 6) matrices: {figure(walls_n, cpus_n)} "
+          f"(+ Gamma into the buffer {cpu_e[0]:.3f} s CPU)")
     rel = np.abs(smin - s[:, -1]) / s[:, -1]
-    print(f"agreement: max |sigma_min - numpy| / sigma_min = {rel.max():.2e}, sigma_max "
-          f"{(np.abs(smax - s[:, 0]) / s[:, 0]).max():.2e}")
+    print(f"accuracy vs numpy: sigma_min path max rel. {rel.max():.2e} (median "
+          f"{np.median(rel):.1e}), Jacobi path sigma_min {(np.abs(jmin - s[:, -1]) / s[:, -1]).max():.2e}"
+          f", sigma_max {(np.abs(jmax - s[:, 0]) / s[:, 0]).max():.2e}; singular states "
+          f"{int(np.nansum(singular))}")
+    numpy_svd = statistics.median(walls_n)
     del G, s
 
     m = min(100_000, args.states)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CodegenWarning)
         vm = BatchKernel(kernel.function, None)
-    wall_v, cpu_v, _ = best_of(1, lambda: vm.singular_values(X[:m]))
-    print(f"CasADi VM (map + buffer) + numpy svd on {m} states: {cpu_v:.3f} s CPU "
-          f"(~{cpu_v * args.states / m:.1f} s for {args.states})")
-
-    x0 = np.zeros(18)
-    x0[12] = problem.weight
-    xs, ys = np.linspace(-np.pi, np.pi, 1000), np.linspace(-np.pi, np.pi, 1000)
-    wall_g, cpu_g, _ = best_of(3, lambda: kernel.grid_singular_values(x0, 6, xs, 7, ys))
-    print(f"1000x1000 (phi, theta) grid at hover, sigma_min+max: {wall_g:.3f} s wall, "
-          f"{cpu_g:.3f} s CPU")
+    _, cpu_v, _ = timed(1, lambda: vm.singular_values(X[:m]))
+    print(f"CasADi VM (map + buffer) + numpy svd on {m} states: {cpu_v[0]:.3f} s CPU "
+          f"(~{cpu_v[0] * args.states / m:.1f} s for {args.states})")
 
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "ioext_pin", "map", "--x", "phi", "--y", "theta",
                "--res", "1000", "--no-worst-case", "--out", out]
-        w0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        print(f"`ioext map --x phi --y theta --res 1000 --no-worst-case`: "
-              f"{time.perf_counter() - w0:.2f} s wall including start-up")
-        w0 = time.perf_counter()
-        subprocess.run([a for a in cmd if a != "--no-worst-case"], check=True, capture_output=True)
-        print(f"same with the worst-case search: {time.perf_counter() - w0:.2f} s wall")
+        subprocess.run(cmd, check=True, capture_output=True)          # closed form cached
+        walls_m, cpus_m = cli_runs(cmd, args.repeats)
+        print(f"`ioext map --x phi --y theta --res 1000 --no-worst-case` including start-up: "
+              f"{figure(walls_m, cpus_m)}; {statistics.median(walls_m) / numpy_svd:.2f}x numpy's"
+              f" SVD on the same count (median); baseline (issue 15) {BASELINE_MAP}")
+        walls_w, cpus_w = cli_runs([a for a in cmd if a != "--no-worst-case"], args.repeats)
+        print(f"same with the worst-case search: {figure(walls_w, cpus_w)}")
 
 
 if __name__ == "__main__":

@@ -2,11 +2,21 @@
 
 :func:`batch_kernel` returns a :class:`BatchKernel` that evaluates a matrix-valued SX function of
 one vector input on many states at once, and its singular values / determinant, without any array
-passing through ``casadi.DM``. Its C source is emitted here from the function's SX instructions as
-one loop over :data:`LANES` states that GCC vectorises (``#pragma omp simd``, glibc ``libmvec`` for
-sin/cos/exp/log), followed by a vectorised column-pivoted Householder QR and a one-sided Jacobi
-SVD (Hestenes) of R^T that gives every singular value to high relative accuracy. It is loaded with
-:mod:`ctypes` and called on numpy buffers.
+passing through ``casadi.DM``. Its C source is emitted here from the function's SX instructions
+(common subexpressions merged, :func:`casadi.cse`) as one loop over :data:`LANES` states that GCC
+vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), followed by
+
+- for both extreme singular values (:meth:`BatchKernel.singular_values`, the ``"cond"`` metric):
+  a vectorised column-pivoted Householder QR and a one-sided Jacobi SVD (Hestenes) of R^T that
+  gives every singular value to high relative accuracy;
+- for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, a few
+  squarings of ``(R^T R)^-1``, a two-dimensional Rayleigh-Ritz step and a Kato-Temple
+  certificate per state, with the Jacobi SVD for any state the certificate does not settle
+  (the algorithm is described beside ``block_sigma_min`` in the C template).
+
+Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
+``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
+buffers; ``grid`` and ``pair`` entry points build the states inside the kernel.
 
 Libraries are built and cached by :mod:`ioext_pin.codegen` (key: the function, the toolchain and
 CPU, the flags and this generator's own text). Without a compiler, or for a function that cannot
@@ -34,11 +44,11 @@ __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 
 #: States processed together by one SIMD block of the batch kernel (8 doubles = one AVX-512 word).
 LANES = 8
-#: -O2: as fast as -O3 on these kernels (analysis/bench/bench_gamma.py) and half the compile time
-#: (a cold mounting study compiles one). -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
+#: -O3: the sigma_min path is ~1.5x slower at -O2 (a cold compile costs ~0.4 s more).
+#: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
 #: no longer vectorises. -mprefer-vector-width=256: 256-bit vectors even where AVX-512 exists
 #: (a throughput choice; analysis/bench/bench_gamma.py reports the kernel's speed).
-_OPT_FLAGS = ("-O2", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
+_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
               "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
 
@@ -250,19 +260,22 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
   }
 }
 
-/* Smallest singular value only (see ioext_pin.gamma.batch's "sigma_min kernel"): QR, A = Q R,
-   then lambda_1 = 1 / sigma_min^2 is the largest eigenvalue of S = (R^T R)^-1 = R^-1 R^-T.
-   k trace-normalised squarings T <- T^2 / tr(T^2) (T_0 = S / tr S) give T = S^(2^NSQ) / c;
-   w = T v (v: the column of T with the largest diagonal) is a power iterate of degree
-   3 * 2^k. Certificate per lane: with rho = w'Sw / w'w and r = Sw - rho w, Temple's bound
-   lambda_1 - rho <= |r|^2 / (rho - beta) holds for any beta >= lambda_2, and
-   beta = C (1 - v'Tv / v'v)^(1/2^k) is one (lambda_i = C mu_i^(1/2^k), mu_i the eigenvalues
-   of T, summing to 1, C = c^(1/2^k)). A lane is accepted when that bound is <= CERT_TOL rho
-   (sigma_min to 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is
-   decided by the Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any other lane
-   (clustered smallest singular values, near or exactly singular, undefined) takes the Jacobi SVD
-   of block_svals: the result is always the Jacobi-accurate one, the fast path only skips work. */
-#define NSQ_MIN 3   /* first certificate after this many squarings, then every second */
+/* Smallest singular value only: QR, A = Q R, then lambda_1 = 1 / sigma_min^2 is the largest
+   eigenvalue of S = (R^T R)^-1 = R^-1 R^-T. k trace-normalised squarings T <- T^2 / tr(T^2)
+   (T_0 = S / tr S) give T = S^(2^k) / c; the two columns of T with the largest diagonals span
+   the top two eigenvectors of S up to (lambda_3 / lambda_2)^(2^k), and the Rayleigh-Ritz pair
+   (rho, y) of S on that plane resolves lambda_1 even when lambda_2 is close to it (Quad-IO:
+   sigma_min / sigma_2 ~ 0.87, a plain power iteration would need ~10 squarings).
+   Certificate per lane (Kato-Temple): with r = S y - rho y, lambda_1 - rho <= |r|^2 / (rho - beta)
+   for any beta >= lambda_2 below rho, and beta = C (1 - y'Ty / y'y)^(1/2^k) is one (lambda_i =
+   C mu_i^(1/2^k), mu_i the eigenvalues of T, summing to 1, so mu_2 <= 1 - mu_1; C = c^(1/2^k)).
+   A lane is accepted when that bound is <= CERT_TOL rho (sigma_min to 5e-13 relative, beyond
+   the rounding of S: ~eps cond) and its singular verdict is decided by the Frobenius norm
+   (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Certificates after 2, 3, 4, 6, ... squarings;
+   any lane still open (equal smallest singular values, near or exactly singular, undefined)
+   takes the Jacobi SVD of block_svals: the result is always the accurate one, the fast path only
+   skips work. */
+#define NSQ_MIN 2   /* certificates after 2, 3, 4 squarings, then every second */
 #define NSQ_MAX 11
 #define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
 #define CERT_TOL 1e-12
@@ -291,44 +304,63 @@ static inline vd vsqrt(vd x) {
 }
 
 /* Certificate of lane-wise lambda_1(S) after k squarings (see above); sets rho = the accepted
-   estimate of lambda_1 where the returned mask is set. */
+   estimate of lambda_1 where the returned mask is set, and lowers *beta (>= lambda_2). */
 static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd* rho_out) {
   vd scale = tr[k];                                  /* C = tr0 sqrt(tr1 sqrt(tr2 ...)) */
   for (int i = k - 1; i >= 1; --i) scale = tr[i] * vsqrt(scale);
   scale = tr[0] * vsqrt(scale);
-  vd v[NK], w[NK], best = T[0][0];
-  for (int i = 0; i < NK; ++i) v[i] = T[i][0];
+  /* the two columns of T with the largest diagonals span ~ the top two eigenvectors of S */
+  vd v[NK], u[NK], b1 = T[0][0], b2 = (vd){0} - 1.0;
+  for (int i = 0; i < NK; ++i) { v[i] = T[i][0]; u[i] = T[i][0]; }
   for (int j = 1; j < NK; ++j) {
-    vl take = T[j][j] > best;
-    best = vblend(take, T[j][j], best);
-    for (int i = 0; i < NK; ++i) v[i] = vblend(take, T[i][j], v[i]);
+    vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
+    b2 = vblend(first, b1, vblend(second, T[j][j], b2));
+    b1 = vblend(first, T[j][j], b1);
+    for (int i = 0; i < NK; ++i) {
+      u[i] = vblend(first, v[i], vblend(second, T[i][j], u[i]));
+      v[i] = vblend(first, T[i][j], v[i]);
+    }
   }
-  vd vv = v[0] * v[0], vtw = (vd){0}, ww = (vd){0}, wsw = (vd){0}, rr = (vd){0}, sw[NK];
-  for (int i = 1; i < NK; ++i) vv += v[i] * v[i];
+  vd vv = (vd){0}, vu = (vd){0}, uu = (vd){0};       /* q1 = v / |v|, q2 = (u - q1 q1'u) / |.| */
+  for (int i = 0; i < NK; ++i) { vv += v[i] * v[i]; vu += v[i] * u[i]; uu += u[i] * u[i]; }
+  vd inv_v = vrsqrt(vv), c = vu / vv, nu = (vd){0};
+  for (int i = 0; i < NK; ++i) { u[i] -= c * v[i]; nu += u[i] * u[i]; }
+  vl two = nu > 1e-24 * uu;                          /* else one vector: q2 = 0 */
+  vd inv_u = vblend(two, vrsqrt(nu + 1e-300), (vd){0});
+  vd q1[NK], q2[NK], s1[NK], s2[NK];
+  for (int i = 0; i < NK; ++i) { q1[i] = v[i] * inv_v; q2[i] = u[i] * inv_u; }
+  vd h11 = (vd){0}, h12 = (vd){0}, h22 = (vd){0};    /* H = Q'SQ, 2 x 2 */
   for (int i = 0; i < NK; ++i) {
-    vd acc = T[i][0] * v[0];
-    for (int j = 1; j < NK; ++j) acc += T[i][j] * v[j];
-    w[i] = acc;
-    vtw += v[i] * acc;
-    ww += acc * acc;
+    vd a1 = S[i][0] * q1[0], a2 = S[i][0] * q2[0];
+    for (int j = 1; j < NK; ++j) { a1 += S[i][j] * q1[j]; a2 += S[i][j] * q2[j]; }
+    s1[i] = a1; s2[i] = a2;
+    h11 += q1[i] * a1; h12 += q1[i] * a2; h22 += q2[i] * a2;
   }
+  vd half = 0.5 * (h11 - h22);
+  vd theta = 0.5 * (h11 + h22) + vsqrt(half * half + h12 * h12);
+  vd za = h12, zb = theta - h11, zc = theta - h22;   /* eigenvector (za, zb) or (zc, za) */
+  vl other = zc * zc > zb * zb;
+  vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb);
+  vd y[NK], sy[NK], yy = (vd){0}, ysy = (vd){0}, yty = (vd){0}, rr = (vd){0};
   for (int i = 0; i < NK; ++i) {
-    vd acc = S[i][0] * w[0];
-    for (int j = 1; j < NK; ++j) acc += S[i][j] * w[j];
-    sw[i] = acc;
-    wsw += w[i] * acc;
+    y[i] = z1 * q1[i] + z2 * q2[i];
+    sy[i] = z1 * s1[i] + z2 * s2[i];
+    yy += y[i] * y[i];
+    ysy += y[i] * sy[i];
   }
-  vd rho = wsw / ww;
+  vd rho = ysy / yy;                                 /* Ritz value */
   for (int i = 0; i < NK; ++i) {
-    vd r = sw[i] - rho * w[i];
+    vd r = sy[i] - rho * y[i], ty = T[i][0] * y[0];
+    for (int j = 1; j < NK; ++j) ty += T[i][j] * y[j];
     rr += r * r;
+    yty += y[i] * ty;
   }
-  rr /= ww;
-  vd gap = 1.0 - vtw / vv;
+  rr /= yy;
+  vd gap = 1.0 - yty / yy;                           /* >= mu_2: lambda_2 <= C gap^(1/2^k) */
   gap = vblend(gap < 0.0, (vd){0}, gap);
   for (int i = 0; i < k; ++i) gap = vsqrt(gap);
   vd b = scale * gap;         /* every stage's bound holds: keep the smallest (the root of a
-                                 rounding-level 1 - v'Tv/v'v tends to 1 as k grows) */
+                                 rounding-level 1 - y'Ty/y'y tends to 1 as k grows) */
   *beta = vblend(b < *beta, b, *beta);
   vd margin = rho - *beta;
   *rho_out = rho;
@@ -375,7 +407,7 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   vd lam = (vd){0}, beta = (vd){0} + INFINITY;
   for (int k = 1; k <= NSQ_MAX; ++k) {
     sym_square(T, &tr[k]);
-    if (k < NSQ_MIN || (k - NSQ_MIN) % 2) continue;
+    if (k < NSQ_MIN || (k > NSQ_MIN + 2 && (k - NSQ_MIN) % 2)) continue;
     vd rho;
     vl ok = certify(S, T, tr, k, &beta, &rho) & usable & ~done;
     lam = vblend(ok, rho, lam);
