@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -279,11 +280,11 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
 
     def evaluate(wrenches: np.ndarray) -> dict[str, np.ndarray]:
         """Metrics of the mountings with these wrenches (M, 6 k) over ``states``."""
-        smin = np.empty((states.shape[0], len(wrenches)))
-        smax = np.empty_like(smin)
-        for c in range(0, len(wrenches), _CHUNK):                            # bounded memory
-            s_lo, s_hi = kernel.pair_singular_values(states, wrenches[c:c + _CHUNK])
-            smin[:, c:c + _CHUNK], smax[:, c:c + _CHUNK] = s_lo, s_hi
+        chunks = [wrenches[c:c + _CHUNK] for c in range(0, len(wrenches), _CHUNK)]
+        with ThreadPoolExecutor(max_workers=2) as pool:   # the kernel releases the GIL
+            parts = list(pool.map(lambda w: kernel.pair_singular_values(states, w), chunks))
+        smin = np.hstack([lo for lo, _ in parts])
+        smax = np.hstack([hi for _, hi in parts])
         cond = condition_number(smin, smax)
         undefined = ~np.isfinite(smin) | ~np.isfinite(smax)
         axes = wrenches.reshape(-1, k, 6)[:, :, :3]
