@@ -50,10 +50,11 @@ def timed(repeats: int, fn: Callable[[], object]) -> tuple[list[float], list[flo
     return walls, cpus, out
 
 
-def figure(walls: list[float], cpus: list[float]) -> str:
-    return (f"wall best {min(walls):.3f} s, median {statistics.median(walls):.3f} s; CPU best "
-            f"{min(cpus):.3f} s, median {statistics.median(cpus):.3f} s ({len(walls)} runs; "
-            f"{load()})")
+def figure(walls: list[float], cpus: list[float], digits: int = 3) -> str:
+    """Best and median wall and CPU seconds, the run count and the load average."""
+    return (f"wall best {min(walls):.{digits}f} s, median {statistics.median(walls):.{digits}f} s;"
+            f" CPU best {min(cpus):.{digits}f} s, median {statistics.median(cpus):.{digits}f} s "
+            f"({len(walls)} runs; {load()})")
 
 
 def cli_runs(cmd: list[str], repeats: int) -> tuple[list[float], list[float]]:

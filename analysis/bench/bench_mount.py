@@ -12,21 +12,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_gamma import cli_runs, load  # noqa: E402  (one timing helper for every bench)
+from bench_gamma import cli_runs, figure  # noqa: E402  (one set of timing helpers)
 
 BASELINE = "~33 s cold (issue 15); 5.5-7.2 s at --res 41 after the engine generalization"
-
-
-def figure(walls: list[float], cpus: list[float]) -> str:
-    return (f"wall best {min(walls):.2f} s, median {statistics.median(walls):.2f} s; CPU best "
-            f"{min(cpus):.2f} s, median {statistics.median(cpus):.2f} s ({len(walls)} runs; "
-            f"{load()})")
 
 
 def main() -> None:
@@ -42,9 +35,9 @@ def main() -> None:
             walls += w
             cpus += c
         print(f"`ioext map --mount` (default: 121x121 mountings x 256 envelope states + the "
-              f"worst-case searches) cold: {figure(walls, cpus)}; baseline {BASELINE}")
+              f"worst-case searches) cold: {figure(walls, cpus, 2)}; baseline {BASELINE}")
         walls, cpus = cli_runs(cmd, args.repeats)           # the last cold cache, now warm
-        print(f"same, warm cache: {figure(walls, cpus)}")
+        print(f"same, warm cache: {figure(walls, cpus, 2)}")
 
 
 if __name__ == "__main__":
