@@ -176,3 +176,23 @@ def test_batch_cache_key_covers_the_generator(monkeypatch, name, change):
     finally:
         batch._generator_id.cache_clear()
     assert before != after
+
+
+def test_pairs_match_explicit_states(monkeypatch):
+    """pair_singular_values([A[i]; B[j]]) equals singular_values of the stacked states, compiled
+    and in the VM."""
+    fn = matrix_function()
+    kernel = batch.batch_kernel(fn)
+    X = states(30, seed=6)
+    A, B = X[:5, :13], X[:, 13:]
+    stacked = np.hstack([np.repeat(A, len(B), axis=0), np.tile(B, (len(A), 1))])
+    ref = kernel.singular_values(stacked)
+    for got, want in zip(kernel.pair_singular_values(A, B), ref):
+        assert got.shape == (5, 30)
+        np.testing.assert_allclose(got.ravel(), want, rtol=1e-14)
+    with pytest.raises(ConfigError, match="pairs"):
+        kernel.pair_singular_values(A, B[:, 1:])
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.warns(CodegenWarning):
+        vm = batch.batch_kernel(matrix_function("Mpairs_vm"))
+    np.testing.assert_allclose(vm.pair_singular_values(A, B)[0].ravel(), ref[0], rtol=1e-9)

@@ -102,3 +102,27 @@ def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):
     assert closed_form.summary(platform) == first
     X = np.array([[0.0] * 6 + [0.5] + [0.0] * 5 + [2.0] + [0.0] * 5])
     assert closed_form.evaluate(first["det_gamma"], X)[0] == pytest.approx(1 / (4 * np.cos(0.5)))
+
+
+def test_cached_numpy_code_equals_the_sympy_expressions(platform, tmp_path, monkeypatch):
+    """Every expression of the cached summary, evaluated from its numpy code on broadcast grid
+    axes (no sympy), equals sympy's own lambdified expression on the stacked states."""
+    from ioext_pin.gamma import closed_form_summary
+    from ioext_pin.platforms.quadrotor import STATE_NAMES
+
+    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
+    data = closed_form_summary.summary(platform)
+    rng = np.random.default_rng(7)
+    base = rng.uniform(-1, 1, 18)
+    base[12] = 20.0
+    xs, ys = np.linspace(-3, 3, 11), np.linspace(-1.5, 1.5, 7)
+    values = {n: base[i] for i, n in enumerate(STATE_NAMES)}
+    values["theta"], values["phi"] = xs[None, :], ys[:, None]
+    X = np.repeat(base[None], xs.size * ys.size, axis=0)
+    X[:, STATE_NAMES.index("theta")] = np.tile(xs, ys.size)
+    X[:, STATE_NAMES.index("phi")] = np.repeat(ys, xs.size)
+    assert set(data["numpy"]) >= {data["det_gamma"], data["det_A"], *data["gamma_factors"]}
+    for expression in data["numpy"]:
+        got = closed_form_summary.evaluate(data, expression, values)
+        assert got.shape == (7, 11)
+        np.testing.assert_allclose(got.ravel(), closed_form.evaluate(expression, X), rtol=1e-13)

@@ -135,3 +135,19 @@ def test_wide_and_tall_gamma_maps(tmp_path, capsys):
                  "--out", str(tmp_path / "t")]) == 1
     out = capsys.readouterr().out.strip().splitlines()
     assert len(out) == 1 and "Gamma is 6x5" in out[0]
+
+
+def test_a_warm_map_imports_neither_sympy_nor_matplotlib(tmp_path):
+    """Imports on demand: with the closed form cached, a state map needs neither."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from ioext_pin.cli import main\n"
+            "try:\n    main(['map', '--x', 'phi', '--y', 'theta', '--res', '20', "
+            f"'--no-worst-case', '--out', {str(tmp_path)!r}])\n"
+            "except SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('sympy', 'matplotlib') if m in sys.modules))")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)   # warm up
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "gamma_phi_theta.png").stat().st_size > 10_000

@@ -120,3 +120,21 @@ def test_bad_mount_parameters(platform):
         mounting.parse_parameter(platform, "aux_y.roll")
     with pytest.raises(ConfigError, match="differ"):
         mounting.mount_study(platform, "aux_y.dx", "aux_y.dx")
+
+
+def test_vectorised_wrenches_equal_the_remounted_rotors(platform):
+    """The study's vectorised wrench (every mounting at once) against Rotor.wrench_per_thrust of
+    each re-mounted rotor (the slow reference), for angles and offsets of both rotors."""
+    names = ("aux_y.azimuth", "aux_y.elevation", "aux_x.dz", "aux_x.azimuth")
+    params = [mounting.parse_parameter(platform, n) for n in names]
+    rng = np.random.default_rng(4)
+    values = [rng.uniform(-170, 170, 7), rng.uniform(-80, 80, 7), rng.uniform(-0.2, 0.2, 7),
+              rng.uniform(-170, 170, 7)]
+    got = mounting._wrench(platform, dict(zip(params, values)))
+    assert got.shape == (7, 12)
+    for m in range(7):
+        rotors = mounting.mounted_rotors(platform, {p: v[m] for p, v in zip(params, values)})
+        ref = np.concatenate([r.wrench_per_thrust(platform.com) for r in rotors])
+        np.testing.assert_allclose(got[m], ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(mounting._wrench(platform, {}),
+                               platform.auxiliary_wrench.ravel(order="F"), atol=1e-14)
