@@ -67,9 +67,9 @@ def plot_map(result: MapResult, path: str | Path) -> None:
     """Two heatmaps side by side (Γ and the internal A) into a PNG (:mod:`ioext_pin.gamma.raster`:
     each pixel shows the worst grid value it covers; singular red, undefined grey)."""
     from ioext_pin.gamma import closed_form_summary as cf
-    from ioext_pin.gamma.maps import grid_values
 
-    values = grid_values(result) if result.closed_form else {}
+    values = {n: v for n, v in zip(result.state_names, result.base_state)}
+    values[result.x_name], values[result.y_name] = raster.pixel_axes(result.xs, result.ys)
     panels = []
     for label, grid, singular, key in (
             ("Γ", result.gamma, result.gamma_singular, "gamma_factors"),

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Scale", "Marker", "Panel", "render", "reduce_grid", "nice_ticks"]
+__all__ = ["Scale", "Marker", "Panel", "render", "reduce_grid", "pixel_axes", "nice_ticks"]
 
 PIXELS = 400                       # side of a panel's heatmap (px)
 _GREY, _RED, _WHITE, _BLACK = (153, 153, 153), (255, 0, 0), (255, 255, 255), (0, 0, 0)
@@ -73,7 +73,11 @@ class Scale:
                     if self.lo <= m * 10.0**e <= self.hi]
         else:
             vals = nice_ticks(self.lo, self.hi)
-        return [(float(self.fraction(np.array(v))), f"{v:.3g}") for v in vals]
+        ticks: list[tuple[float, str]] = []
+        for v in vals:                          # no repeated labels (a range at rounding level)
+            if not ticks or ticks[-1][1] != f"{v:.3g}":
+                ticks.append((float(self.fraction(np.array(v))), f"{v:.3g}"))
+        return ticks
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,7 @@ class Panel:
     worst : ``"min"`` or ``"max"``: which value a pixel shows of the points it covers.
     scale : colour scale; reverse : reversed colour map (small = yellow).
     box : ((x0, x1), (y0, y1)) drawn dashed white, or None.
-    zero_sets : arrays on the grid whose zero sets are drawn dotted black.
+    zero_sets : arrays on the pixels (:func:`pixel_axes`) whose zero sets are drawn dotted.
     """
 
     xs: np.ndarray
@@ -126,20 +130,42 @@ def nice_ticks(lo: float, hi: float, count: int = 6) -> list[float]:
     return [round(first + k * step, 12) for k in range(int((hi - first) / step + 1e-9) + 1)]
 
 
+def _pixel_index(n: int, pixels: int) -> tuple[np.ndarray, bool]:
+    """Grid indices of the pixels along one axis, the grid's n points spanning the pixels'
+    range: (first index of each pixel, True) when every pixel covers at least one point, else
+    (the nearest point to each pixel's centre, False)."""
+    if n - 1 >= pixels:
+        return -((-np.arange(pixels) * (n - 1)) // pixels), True
+    return np.rint((np.arange(pixels) + 0.5) * (n - 1) / pixels).astype(np.intp), False
+
+
 def reduce_grid(values: np.ndarray, rows: int, cols: int, worst: str) -> np.ndarray:
     """(rows, cols) pixels from the grid ``values`` (ny, nx): each pixel the worst (``"min"``,
-    ``"max"``, or ``"any"`` for booleans) of the points it covers; NaN where any is NaN."""
-    r_idx = (np.arange(rows) * values.shape[0]) // rows
-    c_idx = (np.arange(cols) * values.shape[1]) // cols
+    ``"max"``, or ``"any"`` for booleans) of the points it covers, the nearest point where it
+    covers none; NaN where any is NaN."""
     if worst == "any":
-        v = np.logical_or.reduceat(values.astype(bool), r_idx, axis=0)
-        return np.logical_or.reduceat(v, c_idx, axis=1)
-    op = np.fmin if worst == "min" else np.fmax
-    out = op.reduceat(op.reduceat(values, r_idx, axis=0), c_idx, axis=1)
+        op, values = np.logical_or, values.astype(bool)
+    else:
+        op = np.fmin if worst == "min" else np.fmax
+    out = values
+    for axis, pixels in ((0, rows), (1, cols)):
+        index, blocks = _pixel_index(out.shape[axis], pixels)
+        out = op.reduceat(out, index, axis=axis) if blocks else np.take(out, index, axis=axis)
+    if worst == "any":
+        return out
     finite = np.isfinite(values)
     if finite.all():
         return out
     return np.where(reduce_grid(~finite, rows, cols, "any"), np.nan, out)
+
+
+def pixel_axes(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates of the pixel centres of a panel over [xs[0], xs[-1]] x [ys[0], ys[-1]]
+    (x as (1, PIXELS), y as (PIXELS, 1), bottom row first): where to evaluate an analytic
+    zero set so that it is drawn exactly at any grid resolution."""
+    centres = (np.arange(PIXELS) + 0.5) / PIXELS
+    return ((xs[0] + centres * (xs[-1] - xs[0]))[None, :],
+            (ys[0] + centres * (ys[-1] - ys[0]))[:, None])
 
 
 def _viridis() -> np.ndarray:
@@ -197,7 +223,7 @@ def _colours(panel: Panel, table: np.ndarray) -> np.ndarray:
     rgb = table[index]
     rgb[~np.isfinite(values)] = _GREY
     for zeros in panel.zero_sets:
-        z = reduce_grid(zeros, PIXELS, PIXELS, "min")
+        z = np.broadcast_to(zeros, (PIXELS, PIXELS))
         s = np.sign(np.nan_to_num(z, nan=0.0))
         edge = (s == 0) & np.isfinite(z)
         edge[:, 1:] |= s[:, 1:] * s[:, :-1] < 0
