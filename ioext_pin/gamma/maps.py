@@ -219,8 +219,8 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
     xs, ys = np.linspace(*xr, int(res)), np.linspace(*yr, int(res))
     ix, iy = names.index(x_name), names.index(y_name)
 
-    gamma_k = batch_kernel(problem.Gamma_fn)
-    a_k = batch_kernel(problem.internal_A_fn)
+    with ThreadPoolExecutor(max_workers=2) as pool:   # a cold cache compiles both at once
+        gamma_k, a_k = pool.map(batch_kernel, (problem.Gamma_fn, problem.internal_A_fn))
     if a_k.n_in != len(names):
         raise ConfigError(f"internal_A_fn takes {a_k.n_in} states, expected {len(names)}")
     start = time.perf_counter()
