@@ -76,8 +76,8 @@ def _write_platform(tmp_path: Path, urdf_text: str | None = None, toml_text: str
 
 BASE_URDF = (URDF_DIR / "quad_io.urdf").read_text()
 BAD_CASES = {
-    "missing platform file": (None, None, "platform file not found"),
-    "malformed toml": (None, lambda t: t + "\n[[[broken", "malformed TOML"),
+    "missing platform file": (None, None, "no such file"),
+    "malformed toml": (None, lambda t: t + "\n[[[broken", "invalid TOML"),
     "missing urdf key": (None, lambda t: re.sub(r'(?m)^urdf = .*$', "", t), "missing key 'urdf'"),
     "missing urdf file": (None, lambda t: t.replace("robot.urdf", "absent.urdf"), "URDF file not found"),
     "malformed urdf": ("<robot name='x'><link name=", None, "malformed URDF"),

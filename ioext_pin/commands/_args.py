@@ -7,7 +7,8 @@ import math
 from collections.abc import Callable
 
 __all__ = ["int_at_least", "positive_int", "non_negative_int", "finite_float",
-           "add_platform_argument", "add_aux_argument", "add_output_arguments"]
+           "add_platform_argument", "add_aux_argument", "add_output_arguments",
+           "add_keys_argument", "print_keys"]
 
 AUX_CHOICES = ("double_integrator", "single_integrator", "static")
 
@@ -61,3 +62,22 @@ def add_output_arguments(parser: argparse.ArgumentParser, default: str | None) -
                         help=f"output folder{shown}; refused when it already holds results")
     parser.add_argument("--force", action="store_true",
                         help="replace the previous results in --out (only in a folder ioext wrote)")
+
+
+def add_keys_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--keys``: list every settable key of ``what`` (type, unit, default, doc) and exit."""
+    parser.add_argument("--keys", action="store_true",
+                        help=f"list every key of a {what} (type, unit, default, doc) and exit")
+
+
+def print_keys(rows: list[tuple[str, str, str, str, str]], as_json: bool) -> int:
+    """Print the ``--keys`` table (or, with ``as_json``, a strict JSON list); returns 0."""
+    from ioext_pin.outputs import strict_json_dumps
+    from ioext_pin.schema import format_rows
+
+    if as_json:
+        fields = ("key", "type", "unit", "default", "doc")
+        print(strict_json_dumps([dict(zip(fields, row)) for row in rows], indent=1))
+    else:
+        print(format_rows(rows))
+    return 0

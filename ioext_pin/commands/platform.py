@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
+
+from ioext_pin.commands._args import add_keys_argument, print_keys
 
 NAME = "platform"
 HELP = "print a platform's summary: mass, CoM, inertia, rotor table, tool tip"
@@ -13,6 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("platform", nargs="?", default=None,
                         help="platform file (TOML); default: the bundled Quad-IO")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_keys_argument(parser, "platform file")
 
 
 def format_summary(summary: dict) -> str:
@@ -42,8 +44,11 @@ def format_summary(summary: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.outputs import strict_json_dumps
+    from ioext_pin.platforms.model import PLATFORM_SCHEMA, load_platform
 
+    if args.keys:
+        return print_keys(PLATFORM_SCHEMA.rows(), args.json)
     summary = load_platform(args.platform).summary()
-    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    print(strict_json_dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0

@@ -28,12 +28,12 @@ under identical conditions plus the force task, plots, run files, CSV and JSON. 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ioext_pin.commands._args import positive_int, non_negative_int
+from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, non_negative_int,
+                                      positive_int, print_keys)
 
 if TYPE_CHECKING:
     from ioext_pin.sim.scenario import Scenario
@@ -42,10 +42,18 @@ NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
 EXIT_RUN_FAILED = 1
+EXIT_INTERRUPTED = 130
+#: Samples of one run kept in memory per step (states, inputs, outputs, references, records):
+#: an upper bound used for the up-front memory refusal.
+_VALUES_PER_STEP = 96
+#: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
+#: used for the up-front time refusal.
+_SECONDS_PER_STEP = 1.0e-6
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario1, scenario2 or a scenario TOML file")
+    parser.add_argument("scenario", nargs="?", default=None,
+                        help="scenario1, scenario2 or a scenario TOML file")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
@@ -62,12 +70,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="local worker processes for --mc (default: all CPUs)")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address (tcp://host:port) for --mc")
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="write run files, plots and summary.json here")
+    add_output_arguments(parser, None)
     parser.add_argument("--study", action="store_true",
                         help="run the scenario's study: robustness Monte-Carlo (no wall) or "
                              "Quad vs Quad-IO plus the force task (wall)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_keys_argument(parser, "scenario file (and --set)")
 
 
 def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -> str:
@@ -130,9 +138,10 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
 
 
 def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str, Any]:
+    from ioext_pin.outputs import prepare_output_dir, safe_name, strict_json_dumps
     from ioext_pin.sim import presentation, studies
 
-    out = Path(args.out) if args.out else Path(f"{scenario.name}_study")
+    out = prepare_output_dir(args.out or f"{safe_name(scenario.name)}_study", force=args.force)
     if scenario.wall is None:
         from ioext_pin.sim.montecarlo import make_executor
 
@@ -157,66 +166,119 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str,
                                        progress=True)
         lines = presentation.contact_lines(report)
     if args.json:
-        print(json.dumps(report, indent=1))
+        print(strict_json_dumps(report, indent=1))
     else:
         print("\n".join(lines))
     return report
 
 
-def run(args: argparse.Namespace) -> int:
-    from ioext_pin.sim.scenario import load_scenario
+def _refuse_too_large(scenario: Scenario, args: argparse.Namespace) -> None:
+    """Refuse up front, with the estimate, a request that cannot fit this machine."""
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large, worker_count
 
+    steps = scenario.steps + 1
+    runs = (args.mc or 1) * len(scenario.controllers)
+    if args.study and scenario.wall is None:
+        runs = (args.mc or 20) * 4 * 2
+    if args.mc is None and not args.study:
+        nbytes = estimate_memory((steps, _VALUES_PER_STEP))
+    else:   # every digest (decimated errors) is kept, plus one full-rate run per worker
+        nbytes = (estimate_memory((runs, steps // 10 + 1, 8))
+                  + worker_count(args.workers, runs) * estimate_memory((steps, _VALUES_PER_STEP)))
+    parallel = 1 if args.scheduler else worker_count(args.workers, runs)
+    seconds = runs * steps * _SECONDS_PER_STEP / parallel
+    what = "simulate" + (f" --mc {args.mc}" if args.mc else "") + f" ({runs} runs of {steps} steps)"
+    refuse_if_too_large(what, nbytes, None if args.scheduler else seconds,
+                        hint="lower --mc or duration, or use --scheduler")
+
+
+def _interrupted(scenario: Scenario, payload: dict[str, Any], out: Path | None,
+                 finished: int, total: int) -> int:
+    """Ctrl-C during a Monte-Carlo study: the finished runs go to ``out/summary.json`` marked
+    partial; exit 130."""
+    from ioext_pin.outputs import prepare_output_dir, write_json
+
+    payload |= {"partial": True, "interrupted": True, "runs_finished": finished,
+                "runs_requested": total}
+    if out is not None:
+        prepare_output_dir(out, force=True)
+        write_json(out / "summary.json", payload)
+    where = f"; {finished} finished runs in {out / 'summary.json'} (partial)" if out else ""
+    print(f"ioext: interrupted after {finished} of {total} runs{where}", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.outputs import (atomic_target, prepare_output_dir, safe_name,
+                                   strict_json_dumps, write_json)
+    from ioext_pin.sim.scenario import load_scenario, scenario_keys
+
+    if args.keys:
+        return print_keys(scenario_keys(), args.json)
+    if args.scenario is None:
+        raise ConfigError("simulate needs a scenario: scenario1, scenario2 or a scenario file "
+                          "(--keys lists the settable keys)")
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
     scenario = load_scenario(args.scenario, args.overrides)
     if args.plant is not None:
         if not Path(args.plant).is_file():
-            from ioext_pin.errors import ConfigError
-
             raise ConfigError(f"plant file not found: {args.plant}")
         scenario = scenario.replace(plant=str(Path(args.plant).resolve()))
     seed = scenario.seed if args.seed is None else args.seed
+    _refuse_too_large(scenario, args)
     if args.study:
         _study(scenario, args, seed)
         return 0
     out = Path(args.out) if args.out else None
     files: list[Path] = []
+    from ioext_pin.sim.model import platform_record
+
+    payload: dict[str, Any] = {
+        "scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
+        "model_platform": platform_record(scenario.model_platform()),
+        "plant_platform": platform_record(scenario.plant_platform())}
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
         from ioext_pin.sim.simulation import simulate
 
-        runs = []
-        for controller in scenario.controllers:
-            result = simulate(scenario, controller=controller, seed=seed)
-            runs.append(result.summary() | {"seed": seed})
-            if out is not None:
-                stem = f"{scenario.name}_{controller}"
-                files.append(result.save(out / f"{stem}.npz"))
-                result.plot(out / f"{stem}.png")
-                files.append(out / f"{stem}.png")
+        results = {c: simulate(scenario, controller=c, seed=seed) for c in scenario.controllers}
+        runs = [result.summary() | {"seed": seed} for result in results.values()]
+        if out is not None:
+            prepare_output_dir(out, force=args.force)
+            for controller, result in results.items():
+                stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
+                for suffix, write in ((".npz", result.save), (".png", result.plot)):
+                    with atomic_target(out / f"{stem}{suffix}") as tmp:
+                        write(tmp)
+                    files.append(out / f"{stem}{suffix}")
     else:
-        from ioext_pin.sim.montecarlo import make_executor, run_study
+        from ioext_pin.sim.montecarlo import StudyInterrupted, make_executor, run_study
         from ioext_pin.sim.studies import monte_carlo_specs
 
         executor = make_executor(args.workers, args.scheduler)
         try:
             specs = monte_carlo_specs(scenario, args.mc, seed)
             digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
+        except StudyInterrupted as stop:
+            done = [d for d in stop.finished if d is not None]
+            payload["runs"] = [d.summary | {"seed": d.seed, **d.mismatch} for d in done]
+            return _interrupted(scenario, payload, out, len(done), len(stop.finished))
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
                 close()
         runs = [d.summary | {"seed": d.seed, **d.mismatch} for d in digests]
-    from ioext_pin.sim.model import platform_record
-
-    payload = {"scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
-               "model_platform": platform_record(scenario.model_platform()),
-               "plant_platform": platform_record(scenario.plant_platform()), "runs": runs}
+    payload["runs"] = runs
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(payload, indent=1))
+        if not files:
+            prepare_output_dir(out, force=args.force)
+        write_json(out / "summary.json", payload)
         files.append(out / "summary.json")
     if args.json:
-        print(json.dumps(payload, indent=1))
+        print(strict_json_dumps(payload, indent=1))
     else:
         print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
     for line in _actuator_warnings(runs):

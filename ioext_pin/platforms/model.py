@@ -33,8 +33,6 @@ position and axis in the body frame. Frames: the body frame is the root link's f
 from __future__ import annotations
 
 import dataclasses
-import difflib
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -47,6 +45,8 @@ import numpy as np
 import pinocchio as pin
 
 from ioext_pin.errors import ConfigError, PlatformError
+from ioext_pin.inputs import read_toml_file
+from ioext_pin.schema import REQUIRED, Key, Schema, did_you_mean, non_negative, one_of, positive
 
 __all__ = [
     "Rotor",
@@ -63,6 +63,7 @@ __all__ = [
     "ALLOCATIONS",
     "URDF_DIR",
     "package_dirs",
+    "PLATFORM_SCHEMA",
 ]
 
 #: The bundled robot descriptions: the source tree's top-level ``urdf/`` folder, shipped in the
@@ -91,6 +92,50 @@ AUXILIARY_OUTPUTS = {
 ALLOCATIONS = ("min_norm", "thrust_range")
 _DEFAULT_AUXILIARY_OUTPUTS = ("phi", "theta")
 _SPINS = {"ccw": 1, "cw": -1}
+
+_ROTOR_SCHEMA = Schema("rotor", (
+    Key("frame", "string", doc="URDF frame of the rotor (declared by frame)"),
+    Key("name", "string", doc="rotor name (default: its frame; by placement: the added frame)"),
+    Key("parent", "string", doc="parent link (declared by placement, with xyz)"),
+    Key("xyz", "vector3", unit="m", doc="position in the parent link's frame (by placement)"),
+    Key("axis", "vector3", [0.0, 0.0, 1.0], doc="thrust axis: in the rotor frame (by frame) or "
+        "the parent link's frame (by placement)"),
+    Key("spin", "string", REQUIRED, check=one_of(*_SPINS), doc="'ccw' or 'cw' about the axis"),
+    Key("drag_torque_per_thrust", "number", 0.0, "m", check=non_negative,
+        doc="k: reaction torque -spin k thrust axis"),
+    Key("thrust_min", "number", REQUIRED, "N", doc="lowest thrust"),
+    Key("thrust_max", "number", REQUIRED, "N", doc="highest thrust (> thrust_min)"),
+))
+#: Every key of a platform file (types, units, defaults, docs): ``ioext platform --keys``.
+PLATFORM_SCHEMA = Schema("platform file", (
+    Key("name", "string", doc="display name (default: the file's stem)"),
+    Key("extends", "string", doc="platform file this one inherits from (tables merge, lists "
+        "replace)"),
+    Key("urdf", "string", REQUIRED, doc="the URDF, relative to this file"),
+    Key("base_link", "string", REQUIRED, doc="root link of the URDF: the body frame"),
+    Key("gravity", "number", 9.81, "m/s^2", check=positive, doc="along world -z"),
+    Key("legacy_rotors", "tables", REQUIRED, schema=_ROTOR_SCHEMA,
+        doc="rotors mixed by the certified controller"),
+    Key("auxiliary_rotors", "tables", [], schema=_ROTOR_SCHEMA, doc="the added rotors"),
+    Key("tool", "table", {}, doc="tool tip (absent: no tool)", schema=Schema("[tool]", (
+        Key("tip_frame", "string", doc="URDF frame of the tip"),
+        Key("parent", "string", doc="link of the tip (with xyz): adds frame tool_tip"),
+        Key("xyz", "vector3", unit="m", doc="tip in the parent link's frame"),
+    ))),
+    Key("outputs", "table", {}, doc="declared auxiliary outputs", schema=Schema("[outputs]", (
+        Key("auxiliary", "strings", doc="auxiliary outputs (default [\"phi\", \"theta\"] "
+            "with 2 auxiliary rotors)"),
+        Key("allocation", "string", "min_norm", check=one_of(*ALLOCATIONS),
+            doc="right inverse of a wide Gamma"),
+    ))),
+    Key("mount_study", "table", {}, doc="default study of `ioext map --mount`",
+        schema=Schema("[mount_study]", (
+            Key("x", "string", doc="swept parameter ROTOR.azimuth|elevation|dx|dy|dz"),
+            Key("y", "string", doc="second swept parameter"),
+            Key("range_x", "range", unit="deg or m", doc="range of x"),
+            Key("range_y", "range", unit="deg or m", doc="range of y"),
+        ))),
+))
 
 
 def _frozen(array: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -383,12 +428,10 @@ def bundled_platform(name: str = "quad_io") -> Path:
 def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     if path in chain:
         raise PlatformError(path, "'extends' forms a cycle")
-    if not path.is_file():
-        raise PlatformError(path, "platform file not found")
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise PlatformError(path, f"malformed TOML: {exc}") from None
+        data = read_toml_file(path, "platform file")
+    except ConfigError as exc:  # one line naming the file: keep PlatformError's "<path>: ..."
+        raise PlatformError(path, str(exc).removeprefix(f"platform file {path}: ")) from None
     parent = data.pop("extends", None)
     if parent is None:
         return data
@@ -488,17 +531,12 @@ def _add_frame(path: Path, model: pin.Model, name: str, parent: str, xyz: np.nda
     if not model.existFrame(parent, pin.FrameType.BODY):
         links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
         raise PlatformError(path, f"{where}: parent link '{parent}' is not in the URDF"
-                                  f"{_did_you_mean(parent, links)}")
+                                  f"{did_you_mean(parent, links)}")
     parent_id = model.getFrameId(parent, pin.FrameType.BODY)
     parent_frame = model.frames[parent_id]
     placement = parent_frame.placement * pin.SE3(rotation, xyz)
     model.addFrame(pin.Frame(name, parent_frame.parentJoint, parent_id, placement,
                              pin.FrameType.OP_FRAME), False)
-
-
-def _did_you_mean(word: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(word, choices, n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def _rotor_entries(path: Path, entries: Any, role: str) -> list[Mapping[str, Any]]:
@@ -562,7 +600,7 @@ def _rotors(path: Path, model: pin.Model, data: pin.Data, entries: list[Mapping[
             position=placement.translation.copy(),
             axis=placement.rotation @ (local_axis / norm),
             spin=_SPINS[spin],
-            drag_torque_per_thrust=float(entry.get("drag_torque_per_thrust", 0.0)),
+            drag_torque_per_thrust=float(entry["drag_torque_per_thrust"]),
             thrust_min=lo, thrust_max=hi,
         ))
     names = [r.name for r in rotors]
@@ -573,8 +611,6 @@ def _rotors(path: Path, model: pin.Model, data: pin.Data, entries: list[Mapping[
 
 def _tip_frame(path: Path, model: pin.Model, tool: Any) -> str | None:
     """The tool-tip frame: ``[tool] tip_frame``, or the frame added for ``[tool] parent/xyz``."""
-    if not isinstance(tool, Mapping):
-        raise PlatformError(path, "[tool] must be a table")
     if "tip_frame" in tool:
         if "parent" in tool:
             raise PlatformError(path, "[tool]: give 'tip_frame' or 'parent' and 'xyz', not both")
@@ -589,16 +625,7 @@ def _tip_frame(path: Path, model: pin.Model, tool: Any) -> str | None:
 
 def _outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[str, ...], str]:
     """Declared auxiliary outputs and the allocation of ``[outputs]`` (validated)."""
-    if not isinstance(table, Mapping):
-        raise PlatformError(path, "[outputs] must be a table")
-    unknown = sorted(set(table) - {"auxiliary", "allocation"})
-    if unknown:
-        raise PlatformError(path, f"[outputs]: unknown key(s) {', '.join(unknown)} "
-                                  "(expected 'auxiliary', 'allocation')")
-    allocation = table.get("allocation", "min_norm")
-    if allocation not in ALLOCATIONS:
-        raise PlatformError(path, f"[outputs] allocation must be one of {', '.join(ALLOCATIONS)}, "
-                                  f"got {allocation!r}{_did_you_mean(str(allocation), list(ALLOCATIONS))}")
+    allocation = table["allocation"]
     if "auxiliary" not in table:
         if n_aux not in (0, 2):
             raise PlatformError(path, f"{n_aux} auxiliary rotor{'s' if n_aux != 1 else ''}: "
@@ -615,7 +642,7 @@ def _outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[s
                                       "tip_frame, or parent and xyz)")
         if name not in AUXILIARY_OUTPUTS:
             raise PlatformError(path, f"[outputs] auxiliary: unknown output '{name}'"
-                                      f"{_did_you_mean(name, vocabulary)} (choose from "
+                                      f"{did_you_mean(name, vocabulary)} (choose from "
                                       f"{', '.join(vocabulary)})")
     if len(set(names)) != len(names):
         raise PlatformError(path, f"[outputs] auxiliary: duplicate names in {names}")
@@ -644,23 +671,24 @@ def load_platform(path: str | Path | None = None) -> Platform:
     """
     path = bundled_platform() if path is None else Path(path)
     path = path.resolve()
-    settings = _read_toml(path)
+    try:
+        settings = PLATFORM_SCHEMA.validate(_read_toml(path))
+    except ConfigError as exc:
+        raise PlatformError(path, str(exc)) from None
     urdf = (path.parent / _require(path, settings, "urdf", str)).resolve()
     model = _build_model(path, urdf)
     _check_bodies(urdf, model)
-    gravity = float(settings.get("gravity", 9.81))
-    if not gravity > 0.0:
-        raise PlatformError(path, f"gravity must be positive, got {gravity}")
+    gravity = float(settings["gravity"])
     model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity]), np.zeros(3))
 
     base = _require(path, settings, "base_link", str)
     if not model.existFrame(base) or model.frames[model.getFrameId(base)].parentJoint != 1:
         raise PlatformError(path, f"base_link '{base}' is not the root link of the URDF")
-    legacy_entries = _rotor_entries(path, settings.get("legacy_rotors", []), "legacy")
-    aux_entries = _rotor_entries(path, settings.get("auxiliary_rotors", []), "auxiliary")
+    legacy_entries = _rotor_entries(path, settings["legacy_rotors"], "legacy")
+    aux_entries = _rotor_entries(path, settings["auxiliary_rotors"], "auxiliary")
     _add_rotor_frames(path, model, legacy_entries, "legacy")
     _add_rotor_frames(path, model, aux_entries, "auxiliary")
-    tip_frame = _tip_frame(path, model, settings.get("tool", {}))
+    tip_frame = _tip_frame(path, model, settings["tool"])
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     if not np.allclose(data.oMf[model.getFrameId(base)].homogeneous, np.eye(4)):
@@ -682,7 +710,7 @@ def load_platform(path: str | Path | None = None) -> Platform:
         raise PlatformError(path, f"the {len(legacy)} legacy rotors' [f_z, tau_x, tau_y, tau_z] "
                                   f"allocation has rank {rank} < 4: they cannot produce thrust "
                                   "and roll, pitch and yaw torques independently")
-    outputs, allocation = _outputs(path, settings.get("outputs", {}), len(auxiliary),
+    outputs, allocation = _outputs(path, settings["outputs"], len(auxiliary),
                                    tip is not None)
     return Platform(
         name=str(settings.get("name", path.stem)),

@@ -17,7 +17,7 @@ Progress is a tqdm bar on stderr.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
+import signal
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,10 +27,25 @@ from typing import Any, Protocol
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.limits import worker_count
 from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
-           "run_digest", "run_study"]
+           "run_digest", "run_study", "StudyInterrupted"]
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :meth:`LocalExecutor.map`: queued work was cancelled and the workers
+    terminated; ``finished`` holds the results in item order, None where a run did not finish."""
+
+    def __init__(self, finished: list[Any]) -> None:
+        super().__init__("interrupted")
+        self.finished = finished
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (it terminates the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -103,30 +118,53 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
 
 
 class LocalExecutor:
-    """Local worker processes (``workers`` = None: all CPUs; 1: in this process)."""
+    """Local worker processes (``workers`` = None: all usable cores; 1: in this process), capped
+    at the number of items and of usable cores (:func:`ioext_pin.limits.worker_count`).
+    Ctrl-C cancels the queued items, terminates the workers and raises
+    :class:`StudyInterrupted` with the finished results."""
 
     def __init__(self, workers: int | None = None) -> None:
         if workers is not None and workers < 1:
             raise ConfigError(f"--workers must be >= 1, got {workers}")
-        self.workers = workers or os.cpu_count() or 1
+        self.workers = workers
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any], *,
             progress: bool = False, desc: str = "") -> list[Any]:
         items = list(items)
         out: list[Any] = [None] * len(items)
+        workers = worker_count(self.workers, len(items))
         with _bar(len(items), progress, desc) as bar:
-            if self.workers == 1 or len(items) <= 1:
-                for i, item in enumerate(items):
-                    out[i] = fn(item)
-                    bar.update()
+            if workers == 1:
+                try:
+                    for i, item in enumerate(items):
+                        out[i] = fn(item)
+                        bar.update()
+                except KeyboardInterrupt:
+                    raise StudyInterrupted(out) from None
                 return out
             method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context(method)) as pool:
+            pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
+                                       initializer=_ignore_sigint)
+            try:
                 futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
                 for future in as_completed(futures):
                     out[futures[future]] = future.result()
                     bar.update()
+            except KeyboardInterrupt:
+                _terminate(pool)
+                raise StudyInterrupted(out) from None
+            pool.shutdown()
         return out
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued work of ``pool`` and stop its workers now (not after their runs)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # no public API (3.11)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=1.0)
 
 
 class DaskExecutor:

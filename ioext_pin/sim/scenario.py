@@ -46,6 +46,8 @@ import numpy as np
 
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import read_text_file
+from ioext_pin.schema import did_you_mean
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, Platform, bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -53,7 +55,7 @@ from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, R
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
-           "CONTROLLER_NAMES", "BACKENDS"]
+           "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2")
 CONTROLLER_NAMES = ("quad", "quad-io")
@@ -257,9 +259,11 @@ class Scenario:
                               f"{self.inertia_mismatch}")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0, got {self.seed}")
-        if not self.limits.max_velocity_error > 0.0:
-            raise ConfigError(f"limits.max_velocity_error must be > 0 m/s, got "
-                              f"{self.limits.max_velocity_error}")
+        for limit in dataclasses.fields(Limits):
+            value = getattr(self.limits, limit.name)
+            if not value > 0.0:
+                raise ConfigError(f"limits.{limit.name} must be > 0 "
+                                  f"({_UNITS.get(f'limits.{limit.name}', '-')}), got {value}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
 
@@ -366,7 +370,9 @@ def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] 
     names = {f.name for f in dataclasses.fields(cls)} - set(skip)
     unknown = sorted(set(table) - names)
     if unknown:
-        raise ConfigError(f"unknown key '{where}{unknown[0]}' (known: {', '.join(sorted(names))})")
+        raise ConfigError(f"unknown key '{where}{unknown[0]}'"
+                          f"{did_you_mean(unknown[0], sorted(names))} "
+                          f"(known: {', '.join(sorted(names))})")
     values = {k: _coerce(f"{where}{k}", getattr(defaults, k), v) for k, v in table.items()}
     return dataclasses.replace(defaults, **values)
 
@@ -381,8 +387,9 @@ def _build_gains(cls: type, table: Mapping[str, Any], where: str) -> Gains:
             continue
         if (not isinstance(value, list) or not value
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise ConfigError(f"unknown key '{where}{key}' (known: {', '.join(sorted(fields))}, "
-                              f"or an output name with a list of gains)")
+            raise ConfigError(f"unknown key '{where}{key}'{did_you_mean(key, sorted(fields))} "
+                              f"(known: {', '.join(sorted(fields))}, or an output name with a "
+                              "list of gains)")
         if not all(math.isfinite(v) for v in value):
             raise ConfigError(f"{where}{key} must be finite, got {value!r}")
         own[key] = tuple(float(v) for v in value)
@@ -459,10 +466,11 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         where = f"{source}.toml"
     else:
         path = Path(source)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(f"scenario file not found: {path} (or use "
                               f"{' / '.join(BUNDLED_SCENARIOS)})")
-        text, base_dir, where = path.read_text(), path.resolve().parent, str(path)
+        text = read_text_file(path, "scenario file")
+        base_dir, where = path.resolve().parent, str(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -482,3 +490,58 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
             raw["reference"] = {k: v for k, v in raw["reference"].items()
                                 if k in own or f"reference.{k}" in changed}
     return scenario_from_dict(raw, base_dir)
+
+
+#: Units of the scenario keys that have one (``--keys``); the types and defaults come from the
+#: dataclasses above, which are the scenario's schema.
+_UNITS = {
+    "duration": "s", "dt": "s", "mass_mismatch": "fraction of m", "inertia_mismatch":
+    "fraction of ||J||", "limits.max_attitude_deg": "deg", "limits.max_attitude_error_deg": "deg",
+    "limits.max_speed": "m/s", "limits.max_velocity_error": "m/s", "limits.max_condition": "-",
+    "initial.position": "m", "initial.velocity": "m/s", "initial.rpy": "rad",
+    "initial.omega": "rad/s", "wall.offset": "m", "wall.stiffness": "N/m", "wall.damping":
+    "N s/m", "wall.friction_velocity": "m/s", "reference.yaw": "rad", "reference.amplitude": "m",
+    "reference.frequency": "rad/s", "reference.velocity": "m/s", "reference.force": "N",
+    "reference.approach_speed": "m/s", "reference.contact_speed": "m/s",
+    "reference.contact_damping": "N s/m", "force_task.force": "N", "force_task.approach_speed":
+    "m/s", "force_task.contact_speed": "m/s", "force_task.contact_damping": "N s/m",
+}
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, tuple):
+        return f"list of {len(value)} numbers"
+    return {int: "integer", float: "number", str: "string"}.get(type(value), type(value).__name__)
+
+
+def _field_rows(instance: Any, prefix: str, skip: Iterable[str] = ()) -> list[tuple[str, ...]]:
+    rows = []
+    for f in dataclasses.fields(instance):
+        value = getattr(instance, f.name)
+        if f.name in skip:
+            continue
+        key = f"{prefix}{f.name}"
+        rows.append((key, _type_name(value), _UNITS.get(key, "-"), repr(value), ""))
+    return rows
+
+
+def scenario_keys() -> list[tuple[str, str, str, str, str]]:
+    """``(key, type, unit, default, doc)`` of every settable scenario key (``--set`` / file):
+    the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``)."""
+    base = Scenario()
+    tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
+              "initial": base.initial, "limits": base.limits, "gains": base.gains,
+              "force_task": base.force_task, "wall": Wall()}
+    rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
+    for table, instance in tables.items():
+        doc = (type(instance).__doc__ or "").strip().splitlines()[0]
+        rows.append((f"[{table}]", "table", "-", "-", doc))
+        rows += _field_rows(instance, f"{table}.", skip=("outputs",))
+    for kind, cls in REFERENCE_KINDS.items():
+        instance = ForceTask().reference() if cls is ForceReference else cls()
+        rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "
+                     + (cls.__doc__ or "").strip().splitlines()[0]))
+        rows += _field_rows(instance, "reference.")
+    return [tuple(str(c) for c in r) for r in rows]
