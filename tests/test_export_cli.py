@@ -90,7 +90,7 @@ def test_bad_input_one_line_exit_2(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
     code, err = _one_line_error(["--out", str(blocker / "sub"), *FAST])
-    assert code == 2 and "cannot write" in err
+    assert code == 2 and "is a file, not a folder" in err
     gains = tmp_path / "g.toml"
     gains.write_text("[gains]\nvx = [1.0, -2.0, 3.0]\n")
     code, err = _one_line_error(["--gains", str(gains), "--out", str(tmp_path / "o"), *FAST])

@@ -14,7 +14,6 @@ in the JSON), not a Theorem 1 verdict.
 from __future__ import annotations
 
 import argparse
-import json
 from typing import TYPE_CHECKING
 
 from ioext_pin.commands._args import add_aux_argument, add_platform_argument, positive_int, non_negative_int
@@ -42,11 +41,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+#: Float64 values held per envelope sample (state, Γ, its singular values, Condition 1 terms).
+_VALUES_PER_SAMPLE = 128
+#: Cost of one sample (s; 2000 samples take ~0.1 s with margin).
+_SECONDS_PER_SAMPLE = 1.0e-4
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.quadrotor import load_problem
     from ioext_pin.engine.theorem import check
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large
 
+    refuse_if_too_large(f"check --samples {args.samples}",
+                        estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
+                        args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
     problem = load_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else None
     report = check(problem, envelope, samples=args.samples, seed=args.seed)
@@ -60,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
                               "rotors": [t.to_dict() for t in trim]}
         data["envelope_thrust"] = {"within_limits": all(d.within_limits for d in demand),
                                    "rotors": [d.to_dict() for d in demand]}
-        print(json.dumps(data, indent=2, allow_nan=False))
+        print(strict_json_dumps(data, indent=2))
     else:
         lines = report.summary().splitlines()
         lines[-1:-1] = [format_trim(trim), format_demand(demand)]

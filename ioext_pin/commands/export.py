@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, non_negative_int,
+from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, non_negative_int,
                                       positive_int)
 
 NAME = "export"
@@ -48,8 +48,7 @@ def _positive_float(text: str) -> float:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser)
     add_aux_argument(parser)
-    parser.add_argument("--out", default="export-output", metavar="DIR",
-                        help="folder of the library (default ./export-output)")
+    add_output_arguments(parser, "export-output")
     parser.add_argument("--gains", default=None, metavar="FILE",
                         help="tracking gains TOML: [gains] OUTPUT = [L0, L1, ...], "
                              "[integral] OUTPUT = LI (default: the paper's gains)")
@@ -115,11 +114,16 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
     from ioext_pin.platforms.quadrotor import load_problem
 
+    from ioext_pin.outputs import prepare_output_dir, strict_json_dumps
+
+    reuse = args.verify and (Path(args.out) / "layout.json").is_file()
+    if not reuse:   # --verify of an existing export re-uses it when its digest matches
+        prepare_output_dir(args.out, force=args.force, create=False)
     problem = load_problem(args.platform, aux=args.aux)
     report = check(problem, samples=args.samples, seed=args.seed)
     if not report.holds:
         if args.json:
-            print(json.dumps({"exported": False, "check": report.to_dict()}, allow_nan=False))
+            print(strict_json_dumps({"exported": False, "check": report.to_dict()}))
         print(f"ioext: error: {problem.description}: refusing to export, Theorem 1 does not "
               f"hold: {report.verdict_line()}", file=sys.stderr)
         return EXIT_REFUSED
@@ -129,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     label = args.platform or "the bundled urdf/quad_io.toml"
     result: dict[str, Any] = {"exported": False, "directory": str(out)}
     if not (args.verify and _matches(out, function_digest(law))):
+        prepare_output_dir(out, force=args.force or reuse)
         try:
             result = {"exported": True, **export_library(
                 law, out, label, duration=args.duration,
@@ -156,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
                       f"{what} {d.max_abs:.3g} absolute / {d.max_rel:.3g} relative (tolerance "
                       f"{d.tol:g}){extra} -> {'ok' if d.passed else 'FAILED'}")
     if args.json:
-        print(json.dumps(result, indent=2, allow_nan=False))
+        print(strict_json_dumps(result, indent=2))
     if not passed:
         print("ioext: error: the exported library deviates from the in-process law",
               file=sys.stderr)

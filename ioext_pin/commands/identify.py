@@ -11,10 +11,10 @@ vs model set-points per channel). Exit 0 when the log fits the model class, 1 wh
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from ioext_pin.commands.log import add_log_arguments
+
 
 NAME = "identify"
 HELP = "identify the internal controller's mass, inertia and gains from a PX4 ULog log"
@@ -55,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.platforms.model import load_platform
 
+    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+
+    if args.out:
+        prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
     data = identification_data(flight.record, cutoff_hz=args.cutoff,
@@ -65,22 +69,25 @@ def run(args: argparse.Namespace) -> int:
               "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
                       "topics_used": flight.summary["topics_used"]}}
     if args.out:
-        out = Path(args.out)
+        out = prepare_output_dir(args.out, force=args.force)
         seg = flight.segment
-        write_model(out / "internal_controller.toml", estimate, log_file=str(args.file),
+        with atomic_target(out / "internal_controller.toml") as tmp:
+            write_model(tmp, estimate, log_file=str(args.file),
                     segment=(seg.t0, seg.t1))
         pc = ParametricController.build(platform, inertia=args.inertia)
         n_model = len(pc.model_names)
         model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
                                                   estimate.values[n_model:],
                                                   estimate.values[:n_model])).T
-        _plot(out / "fit.png", data.t, data.v1, model, CHANNELS)
-        np.savez_compressed(out / "fit.npz", t=data.t, logged=data.v1, model=model,
-                            channels=np.array(CHANNELS))
-        (out / "identify.json").write_text(json.dumps(result, indent=2, allow_nan=False))
+        with atomic_target(out / "fit.png") as tmp:
+            _plot(tmp, data.t, data.v1, model, CHANNELS)
+        with atomic_target(out / "fit.npz") as tmp:
+            np.savez_compressed(tmp, t=data.t, logged=data.v1, model=model,
+                                channels=np.array(CHANNELS))
+        write_json(out / "identify.json", result)
         result["out"] = str(out)
     if args.json:
-        print(json.dumps(result, indent=2, allow_nan=False))
+        print(strict_json_dumps(result, indent=2))
     else:
         seg = result["log"]["segment"]
         lines = [f"log        {args.file}  segment {seg['t0']:.2f} .. {seg['t1']:.2f} s, "

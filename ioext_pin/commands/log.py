@@ -13,8 +13,9 @@ line and exit 2.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from ioext_pin.commands._args import add_output_arguments
 
 NAME = "log"
 HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, envelope"
@@ -47,7 +48,7 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the same for the velocity / yaw set-points' derivatives "
                              "(default 5 Hz; about 1 Hz for 5 Hz logs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--out", default=None, metavar="DIR", help="write figure and data here")
+    add_output_arguments(parser, None)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -95,6 +96,10 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
 
+    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+
+    if args.out:
+        prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     problem = build_problem(platform)
     envelope = Envelope.load(args.envelope) if args.envelope else Envelope.default()
@@ -104,21 +109,23 @@ def run(args: argparse.Namespace) -> int:
     cond = flight_conditioning(problem, envelope, record.t, X)
     data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        _plot(out / "flight.png", record.t, X, problem.state_names, cond)
+        out = prepare_output_dir(args.out, force=args.force)
+        with atomic_target(out / "flight.png") as tmp:
+            _plot(tmp, record.t, X, problem.state_names, cond)
         header = ",".join(("t",) + problem.state_names + ("sigma_min", "cond", "inside"))
-        np.savetxt(out / "flight.csv", np.column_stack([record.t, X, cond.sigma_min, cond.cond,
-                                                        cond.inside]),
-                   delimiter=",", header=header, comments="")
+        with atomic_target(out / "flight.csv") as tmp:
+            np.savetxt(tmp, np.column_stack([record.t, X, cond.sigma_min, cond.cond,
+                                                       cond.inside]),
+                       delimiter=",", header=header, comments="")
         if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
             ref = log_reference(record, cutoff_hz=args.reference_cutoff)
-            np.savez_compressed(out / "reference.npz", t=ref.t, slots=ref.slots,
-                                source=np.array(str(args.file)))
-        (out / "summary.json").write_text(json.dumps(data, indent=2, allow_nan=False))
+            with atomic_target(out / "reference.npz") as tmp:
+                np.savez_compressed(tmp, t=ref.t, slots=ref.slots,
+                                    source=np.array(str(args.file)))
+        write_json(out / "summary.json", data)
         data["out"] = str(out)
     if args.json:
-        print(json.dumps(data, indent=2, allow_nan=False))
+        print(strict_json_dumps(data, indent=2))
         return 0
     seg = data["segment_used"]
     g = data["gamma"]

@@ -25,7 +25,7 @@ import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, int_at_least,
+from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, int_at_least,
                                       positive_int, non_negative_int)
 
 if TYPE_CHECKING:
@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=positive_int, default=256,
                         help="--mount: envelope states per mounting (default 256)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random sample")
-    parser.add_argument("--out", default="maps", help="output folder (default: maps)")
+    add_output_arguments(parser, "maps")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,21 +67,40 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.gamma.maps import parse_range
     from ioext_pin.platforms.model import load_platform
 
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large
+    from ioext_pin.outputs import prepare_output_dir
+
+    res = args.res or (121 if args.mount else 400)
+    points = res * res * (args.samples if args.mount else 1)
+    refuse_if_too_large(f"map{' --mount' if args.mount else ''} --res {res}",
+                        estimate_memory((res * res, _VALUES_PER_POINT)),
+                        points * _SECONDS_PER_EVALUATION, hint="lower --res")
+    prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     envelope = Envelope.load(args.envelope) if args.envelope else None
     xr = parse_range(args.range_x, "--range-x") if args.range_x is not None else None
     yr = parse_range(args.range_y, "--range-y") if args.range_y is not None else None
-    out = Path(args.out)
+    for flag, rng in (("--range-x", xr), ("--range-y", yr)):
+        if rng is not None and not max(abs(rng[0]), abs(rng[1])) <= _LARGEST_BOUND:
+            raise ConfigError(f"{flag} {rng[0]:g}:{rng[1]:g}: bounds beyond +-{_LARGEST_BOUND:g} "
+                              "(the grid, its width and its axis ticks are not finite numbers)")
+    out = prepare_output_dir(args.out, force=args.force)
     command = f"ioext map {shlex.join(_argv(args))}"
     if args.mount:
         return _mount(args, platform, envelope, xr, yr, out, command)
     if not args.x or not args.y:
         raise ConfigError("--x and --y are required (state names, e.g. --x phi --y theta)")
-    res = 400 if args.res is None else args.res
     return _states(args, platform, envelope, xr, yr, res, out, command)
 
 
 Range = tuple[float, float] | None
+#: Float64 values held per map point (states, Γ and A metrics, grids): the memory estimate.
+_VALUES_PER_POINT = 32
+#: Compiled cost of one Γ evaluation (s, ~0.2 us measured by analysis/bench/bench_gamma.py,
+#: with margin): the time estimate.
+_SECONDS_PER_EVALUATION = 4.0e-7
+#: Largest |bound| of a swept range: beyond it the grid arithmetic overflows.
+_LARGEST_BOUND = 1.0e15
 
 
 def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
@@ -110,6 +129,10 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
         (out / "worst_case.json").write_text(json.dumps(worst.to_dict(), indent=1))
         print(f"worst case over the envelope: {worst.summary()}")
     stats = map_statistics(result)
+    if "min" not in stats["Gamma"]:
+        print(f"Gamma is undefined at every point of the map (e.g. f3 = 0: the internal "
+              f"controller is undefined there); files in {out}")
+        return 0
     print(f"map {args.y} vs {args.x} ({res}x{res}, {args.metric}) in {result.elapsed:.3f} s: "
           f"Gamma {stats['Gamma'].get('min', float('nan')):.4g}..."
           f"{stats['Gamma'].get('max', float('nan')):.4g}, undefined "

@@ -21,10 +21,11 @@ written, not even the folder).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from ioext_pin.commands._args import add_output_arguments
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
@@ -39,9 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default=None, metavar="FILE",
                         help="the true plant's platform file (default: the model's)")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    parser.add_argument("--out", default="verify-output", metavar="DIR",
-                        help="folder for verify.json, verify.npz and the PNG figures "
-                             "(default: ./verify-output)")
+    add_output_arguments(parser, "verify-output")
     parser.add_argument("--quick", action="store_true",
                         help="coarse robustness grids (smoke runs); same pole match and zeros")
 
@@ -118,13 +117,15 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.linear.plots import write_figures
     from ioext_pin.linear.verification import verify
 
+    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+
     for what, path in (("platform", args.platform), ("plant", args.plant)):
         if path is not None and not Path(path).is_file():
             raise ConfigError(f"{what} file not found: {path}")
+    prepare_output_dir(args.out, force=args.force, create=False)
     report, arrays = verify(args.platform, args.plant, quick=args.quick,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir(args.out, force=args.force)
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}
@@ -134,9 +135,10 @@ def run(args: argparse.Namespace) -> int:
         npz.update({f"{key}_dm": a["dm"], f"{key}_mass_poles": a["mass_poles"],
                     f"{key}_norms": a["norms"], f"{key}_inertia_poles": a["inertia_poles"],
                     f"{key}_designed": a["designed"]})
-    np.savez(out / "verify.npz", **npz)
-    text = json.dumps(report, indent=2, allow_nan=False)
-    (out / "verify.json").write_text(text)
+    with atomic_target(out / "verify.npz") as tmp:
+        np.savez(tmp, **npz)
+    text = strict_json_dumps(report, indent=2)
+    write_json(out / "verify.json", report)
     print(text if args.json else summary_text(report) + f"\nfiles in {out}/: "
           + ", ".join(report["files"]))
     return 0 if report["passed"] else EXIT_FAILED
