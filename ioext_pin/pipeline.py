@@ -1,6 +1,7 @@
 """The main job as data: the ``ioext`` command lines that produce every part of the report.
 
-``ioext demo`` runs these stages in order into one output folder and the report
+``ioext demo`` runs these stages in order into one output folder (each stage writing into its
+own subfolder or file, so that no stage refuses another's results) and the report
 (:mod:`ioext_pin.report`) shows each part with the command that regenerates it, both from this
 single list. ``{out}`` in an argument stands for the output folder.
 """
@@ -53,7 +54,7 @@ STAGES: tuple[Stage, ...] = (
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
           quick=("--res", "120")),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
-                          "--out", "{out}/maps"), quick=("--res", "120")),
+                          "--out", "{out}/maps_thrust"), quick=("--res", "120")),
     Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25")),
     Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",)),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",

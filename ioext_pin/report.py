@@ -194,6 +194,7 @@ def _maps(out: Path) -> str | None:
     folder = out / "maps"
     if not folder.is_dir() or not any(folder.glob("*.png")) and not any(folder.glob("*.json")):
         return None
+    more = [out / "maps_thrust"] if (out / "maps_thrust").is_dir() else []
     parts = []
     closed = folder / "closed_form.json"
     if closed.is_file():
@@ -201,9 +202,9 @@ def _maps(out: Path) -> str | None:
     else:
         parts.append(f'<p class="bad">closed forms missing ({_esc(closed.relative_to(out))})</p>')
     parts += [_json_block(p) for p in sorted(folder.glob("*.json")) if p != closed]
-    parts.append(_figures(folder, out))
+    parts += [_figures(f, out) for f in [folder, *more]]
     parts += [f'<p><a href="{_esc(p.relative_to(out))}">{_esc(p.relative_to(out))}</a></p>'
-              for p in sorted(folder.glob("*.html"))]
+              for f in [folder, *more] for p in sorted(f.glob("*.html"))]
     return "".join(parts)
 
 
@@ -250,7 +251,7 @@ def _playback(out: Path) -> str | None:
 SECTIONS: tuple[Section, ...] = (
     Section("check", "Condition check (Theorem 1)", ("check",), "check.json", _check),
     Section("maps", "Singularity maps and closed forms", ("maps", "maps_thrust"),
-            "maps/*.png, maps/closed_form.json", _maps),
+            "maps/*.png, maps/closed_form.json, maps_thrust/*.png", _maps),
     Section("mount", "Where to mount the auxiliary rotors", ("mount",),
             "mount/mount.json, mount/*.png", _folder("mount", "mount.json")),
     Section("verify", "Verification (linearization, poles, robustness, zeros)", ("verify",),

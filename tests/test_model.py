@@ -83,7 +83,7 @@ BAD_CASES = {
     "malformed urdf": ("<robot name='x'><link name=", None, "malformed URDF"),
     "unknown frame": (None, lambda t: t.replace('"aux_y"', '"aux_z"'), "frame 'aux_z'"),
     "non-positive mass": (BASE_URDF.replace('<mass value="2.25"/>', '<mass value="-1"/>'), None,
-                          "non-positive"),
+                          "link 'base_link' has mass -1.0"),
     "inertia not positive definite": (
         BASE_URDF.replace('ixx="0.0207"', 'ixx="-0.0207"'), None, "not positive definite"),
     "zero-length axis": (None, lambda t: t.replace('frame = "aux_x"', 'frame = "aux_x"\naxis = [0, 0, 0]'),

@@ -69,7 +69,7 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
 def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     page = report.build_report(tmp_path).read_text()
     expected = (f"ioext map --x phi --y theta --out {tmp_path}/maps && ioext map --x phi --y f3 "
-                f"--metric cond --no-worst-case --out {tmp_path}/maps")
+                f"--metric cond --no-worst-case --out {tmp_path}/maps_thrust")
     assert f"regenerate: <code>{html.escape(expected)}</code>" in page
     check = html.escape(f"ioext check --json > {tmp_path}/check.json")
     assert f"regenerate: <code>{check}</code>" in page

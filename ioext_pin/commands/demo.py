@@ -21,7 +21,9 @@ VERDICT_CODES = (0, 1)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
+    parser.add_argument("--out", default="demo-output",
+                        help="output folder (default: demo-output); an earlier demo's output "
+                             "there is replaced, any other non-empty folder is refused")
     parser.add_argument("--quick", action="store_true",
                         help="short Monte-Carlo and coarse maps (smoke runs)")
 
@@ -30,8 +32,11 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.cli import main
     from ioext_pin.pipeline import STAGES
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from ioext_pin.outputs import prepare_output_dir
+
+    # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses
+    # any other non-empty folder; each stage then writes into its own subfolder
+    out = prepare_output_dir(args.out, force=True)
     verdicts = {}
     for stage in STAGES:
         target = stage.output_file(out)

@@ -33,6 +33,8 @@ position and axis in the body frame. Frames: the body frame is the root link's f
 from __future__ import annotations
 
 import dataclasses
+import math
+from xml.etree import ElementTree
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -45,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 
 from ioext_pin.errors import ConfigError, PlatformError
-from ioext_pin.inputs import read_toml_file
+from ioext_pin.inputs import read_text_file, read_toml_file
 from ioext_pin.schema import REQUIRED, Key, Schema, did_you_mean, non_negative, one_of, positive
 
 __all__ = [
@@ -465,9 +467,51 @@ def _check_inertia(path: Path, inertia: np.ndarray, what: str) -> None:
                                   f"{np.array2string(eig, precision=4)})")
 
 
+def _check_urdf_structure(urdf: Path) -> None:
+    """What Pinocchio's URDF parser hides, checked on the XML (structure only; the physics is
+    read by Pinocchio): every joint names existing links, no link has two parent joints, every
+    ``<mass value>`` is a finite number >= 0."""
+    try:
+        text = read_text_file(urdf, "URDF")
+    except ConfigError as exc:
+        raise PlatformError(urdf, str(exc).removeprefix(f"URDF {urdf}: ")) from None
+    try:
+        robot = ElementTree.fromstring(text)
+    except ElementTree.ParseError as exc:
+        raise PlatformError(urdf, f"malformed URDF: {exc}") from None
+    links = [link.get("name", "") for link in robot.findall("link")]
+    parents: dict[str, str] = {}
+    for joint in robot.findall("joint"):
+        name = joint.get("name", "?")
+        for role in ("parent", "child"):
+            element = joint.find(role)
+            target = None if element is None else element.get("link")
+            if target not in links:
+                raise PlatformError(urdf, f"joint '{name}': {role} link {target!r} is not a link "
+                                          f"of the URDF{did_you_mean(str(target), links)}")
+        child = joint.find("child").get("link")
+        if child in parents:
+            raise PlatformError(urdf, f"link '{child}' has two parent joints ('{parents[child]}' "
+                                      f"and '{name}'): a URDF is a tree")
+        parents[child] = name
+    for link in robot.findall("link"):
+        mass = link.find("inertial/mass")
+        if mass is None:
+            continue
+        try:
+            value = float(mass.get("value", ""))
+        except ValueError:
+            raise PlatformError(urdf, f"link '{link.get('name')}': mass value "
+                                      f"{mass.get('value')!r} is not a number") from None
+        if not math.isfinite(value) or value < 0.0:
+            raise PlatformError(urdf, f"link '{link.get('name')}' has mass {value}: a mass must "
+                                      "be a finite number >= 0 kg")
+
+
 def _build_model(path: Path, urdf: Path) -> pin.Model:
     if not urdf.is_file():
         raise PlatformError(urdf, f"URDF file not found (named by {path})")
+    _check_urdf_structure(urdf)
     try:
         return pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     except Exception as exc:  # Pinocchio raises ValueError/RuntimeError with multi-line text

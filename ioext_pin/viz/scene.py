@@ -206,16 +206,48 @@ def _arrow_clips(path: Any, times: Sequence[float], vectors: np.ndarray,
     }
 
 
+#: Primitive drawn where a URDF mesh does not exist on this machine (m).
+_MISSING_MESH_BOX = "0.2 0.2 0.05"
+_WARNED_MISSING: set[str] = set()   # URDFs whose missing meshes were reported (once each)
+
+
+def _visual_urdf(platform: Any) -> str:
+    """The platform's URDF text with every mesh URI resolved to its file here, and a box
+    (:data:`_MISSING_MESH_BOX`) in place of each mesh that does not exist (one warning line)."""
+    import sys
+    from xml.etree import ElementTree
+
+    robot = ElementTree.parse(platform.urdf_path).getroot()
+    missing = []
+    for link in robot.findall("link"):
+        for geometry in link.findall("visual/geometry"):
+            for mesh in geometry.findall("mesh"):
+                uri = mesh.get("filename", "")
+                found = platform.resolve_mesh(uri)
+                if found is not None:
+                    mesh.set("filename", str(found))
+                    continue
+                missing.append(f"{link.get('name')}: {uri}")
+                geometry.remove(mesh)
+                ElementTree.SubElement(geometry, "box", size=_MISSING_MESH_BOX)
+    if missing and str(platform.urdf_path) not in _WARNED_MISSING:
+        _WARNED_MISSING.add(str(platform.urdf_path))
+        print(f"ioext: warning: {platform.urdf_path}: {len(missing)} mesh file(s) not found, "
+              f"drawn as boxes ({'; '.join(missing[:3])}{'; ...' if len(missing) > 3 else ''})",
+              file=sys.stderr)
+    return ElementTree.tostring(robot, encoding="unicode")
+
+
 def _load_airframe(vis: Any, platform: Any, node: str, colour: int, ghost: bool) -> None:
-    """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``."""
+    """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``
+    (missing meshes drawn as boxes, :func:`_visual_urdf`)."""
     import warnings
 
     import pinocchio as pin
     from pinocchio.visualize import MeshcatVisualizer
 
-    visual_model = pin.buildGeomFromUrdf(platform.model, str(platform.urdf_path),
-                                         pin.GeometryType.VISUAL,
-                                         package_dirs=[str(d) for d in platform.package_dirs])
+    visual_model = pin.buildGeomFromUrdfString(platform.model, _visual_urdf(platform),
+                                               pin.GeometryType.VISUAL)
     if ghost:
         for geom in visual_model.geometryObjects:
             # meshcat's viewer keeps a Collada file's own materials, so a translucent ghost
