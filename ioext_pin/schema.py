@@ -96,7 +96,7 @@ class Key:
     ----------
     name : the TOML key.
     type : one of ``number`` (finite), ``integer``, ``string``, ``boolean``, ``vector3`` (three
-        finite numbers), ``range`` ([lo, hi], finite, lo < hi), ``strings``, ``table`` (checked
+        finite numbers), ``range`` ([lo, hi], finite, lo <= hi), ``strings``, ``table`` (checked
         against ``schema`` when given), ``tables`` (array of tables, each against ``schema``).
     default : the value when absent; :data:`REQUIRED` when it must be given; None when its
         absence has a meaning of its own (documented in ``doc``).
@@ -123,8 +123,8 @@ class Key:
             raise ConfigError(f"{where} must be {phrase}, got {shown}")
         if not _finite(value):
             raise ConfigError(f"{where} must be finite, got {value!r}")
-        if self.type == "range" and not value[0] < value[1]:
-            raise ConfigError(f"{where} must be [lo, hi] with lo < hi, got {value!r}")
+        if self.type == "range" and not value[0] <= value[1]:
+            raise ConfigError(f"{where} must be [lo, hi] with lo <= hi, got {value!r}")
         if self.check is not None:
             problem = self.check(value)
             if problem:

@@ -25,6 +25,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import read_text_file
+from ioext_pin.schema import did_you_mean
 
 __all__ = ["Envelope", "StateRange", "DEFAULT_ENVELOPE", "UNITS"]
 
@@ -62,8 +64,12 @@ def _parse_range(source: str, name: str, spec: Any) -> StateRange:
     where = f"{source}: state.{name}"
     unit = "si"
     if isinstance(spec, Mapping):
-        extra = sorted(set(spec) - {"range", "unit"})
-        if extra or "range" not in spec:
+        for key in spec:
+            if key not in ("range", "unit"):
+                raise ConfigError(f"{where}: unknown key '{key}'"
+                                  f"{did_you_mean(key, ('range', 'unit'))} (expected "
+                                  "{ range = [lo, hi], unit = ... })")
+        if "range" not in spec:
             raise ConfigError(f"{where}: expected {{ range = [lo, hi], unit = ... }}, "
                               f"got keys {sorted(spec)}")
         unit = spec.get("unit", "si")
@@ -92,12 +98,10 @@ class Envelope:
     def load(cls, path: str | Path) -> Envelope:
         """Read an envelope TOML file (:class:`ConfigError` with one line on any problem)."""
         path = Path(path)
+        if not path.exists():
+            raise ConfigError(f"{path}: envelope file not found")
         try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: envelope file not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{path}: cannot read envelope file ({exc})") from None
+            data = tomllib.loads(read_text_file(path, "envelope file"))
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: malformed TOML ({exc})") from None
         return cls.from_mapping(data, str(path))
@@ -110,9 +114,12 @@ class Envelope:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "<code>") -> Envelope:
         """Envelope from parsed TOML (``{"state": {name: [lo, hi] | {range, unit}}}``)."""
-        extra = sorted(set(data) - {"state", "name", "description"})
+        known = ("state", "name", "description")
+        extra = sorted(set(data) - set(known))
         if extra:
-            raise ConfigError(f"{source}: unknown top-level keys {extra} (expected [state])")
+            raise ConfigError(f"{source}: unknown top-level key '{extra[0]}'"
+                              f"{did_you_mean(extra[0], known)} (expected [state], name, "
+                              "description)")
         states = data.get("state")
         if not isinstance(states, Mapping) or not states:
             raise ConfigError(f"{source}: missing [state] table with one range per state")
@@ -131,8 +138,8 @@ class Envelope:
             raise ConfigError(f"{self.source}: no range for state(s) {', '.join(missing)}")
         unknown = sorted(set(self.ranges) - set(names) - set(problem.ignored_state_names))
         if unknown:
-            raise ConfigError(f"{self.source}: unknown state name(s) {', '.join(unknown)} "
-                              f"(states: {', '.join(names)})")
+            raise ConfigError(f"{self.source}: unknown state name(s) {', '.join(unknown)}"
+                              f"{did_you_mean(unknown[0], names)} (states: {', '.join(names)})")
         pairs = [self.ranges[n].si(problem.weight, f"{self.source}: state.{n}") for n in names]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
