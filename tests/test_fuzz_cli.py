@@ -42,19 +42,26 @@ CASES: Counter[str] = Counter()
 EXITS: Counter[tuple[str, int]] = Counter()
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report_case_count(request):
-    yield
-    total = sum(CASES.values())
-    line = f"CLI fuzz: {total} generated cases; " + "; ".join(
+def report_counts(request, label: str, cache_key: str, cases: Counter[str]) -> None:
+    """Print ``label: N generated cases`` with the exits per kind and store the counts in
+    pytest's cache under ``cache_key``."""
+    total = sum(cases.values())
+    line = f"{label}: {total} generated cases; " + "; ".join(
         f"{name} {n} (exit " + ", ".join(f"{c}: {EXITS[name, c]}" for c in (0, 1, 2)) + ")"
-        for name, n in sorted(CASES.items()))
-    request.config.cache.set("ioext-pin/cli-fuzz", {"total": total, **CASES})
+        for name, n in sorted(cases.items()))
+    request.config.cache.set(cache_key, {"total": total, **cases})
     reporter = request.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
         reporter.write_line(line)
     else:                                     # an xdist worker: shown with -s or -rP
         print(line)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def report_case_count(request):
+    yield
+    report_counts(request, "CLI fuzz", "ioext-pin/cli-fuzz",
+                  Counter({k: n for k, n in CASES.items() if not k.startswith("file:")}))
 
 
 @pytest.fixture(scope="module")

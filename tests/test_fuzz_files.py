@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from test_fuzz_cli import EXITS, fuzz, run_cli
+from test_fuzz_cli import fuzz, report_counts, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 PLATFORM = REPO / "urdf" / "quad_io.toml"
@@ -66,16 +66,7 @@ def mutated_text(draw, text: str) -> bytes:
 @pytest.fixture(scope="module", autouse=True)
 def report_case_count(request):
     yield
-    total = sum(FILE_CASES.values())
-    line = f"file fuzz: {total} generated cases; " + "; ".join(
-        f"{name} {n} (exit " + ", ".join(f"{c}: {EXITS[name, c]}" for c in (0, 1, 2)) + ")"
-        for name, n in sorted(FILE_CASES.items()))
-    request.config.cache.set("ioext-pin/file-fuzz", {"total": total, **FILE_CASES})
-    reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    if reporter is not None:
-        reporter.write_line(line)
-    else:
-        print(line)
+    report_counts(request, "file fuzz", "ioext-pin/file-fuzz", FILE_CASES)
 
 
 def _case(tmp_path_factory, name: str, data: bytes, *companions: Path) -> Path:

@@ -37,43 +37,36 @@ def _one_line(capsys, argv: list[str], code: int = 2) -> str:
 
 
 FIRST_ROTOR = 'frame = "rotor_front_left"'
+DRAG = "drag_torque_per_thrust = 0.016"
+#: case -> (text of quad_io.toml, its replacement (first occurrence), expected in the message)
 PLATFORM_PROBES = {
-    "drag_torque_per_thrus": (lambda t: t.replace("drag_torque_per_thrust = 0.016",
-                                                  "drag_torque_per_thrus = 0.016", 1),
+    "drag_torque_per_thrus": (DRAG, "drag_torque_per_thrus = 0.016",
                               "unknown key 'drag_torque_per_thrus' (did you mean "
                               "'drag_torque_per_thrust'?)"),
-    "gravityy": (lambda t: t.replace("gravity =", "gravityy ="), "did you mean 'gravity'?"),
-    "thrust_maxx": (lambda t: t.replace("thrust_max = 12.0", "thrust_maxx = 12.0", 1),
-                    "did you mean 'thrust_max'?"),
-    "auxilliary_rotors": (lambda t: t.replace("[[auxiliary_rotors]]", "[[auxilliary_rotors]]"),
+    "gravityy": ("gravity =", "gravityy =", "did you mean 'gravity'?"),
+    "thrust_maxx": ("thrust_max = 12.0", "thrust_maxx = 12.0", "did you mean 'thrust_max'?"),
+    "auxilliary_rotors": ("[[auxiliary_rotors]]", "[[auxilliary_rotors]]",
                           "did you mean 'auxiliary_rotors'?"),
-    "tip_fram": (lambda t: t.replace("[mount_study]", '[tool]\ntip_fram = "aux_x"\n[mount_study]'),
+    "tip_fram": ("[mount_study]", '[tool]\ntip_fram = "aux_x"\n[mount_study]',
                  "[tool] unknown key 'tip_fram' (did you mean 'tip_frame'?)"),
-    "axes": (lambda t: t.replace(FIRST_ROTOR, FIRST_ROTOR + "\naxes = [0, 0, 1]"),
-             "did you mean 'axis'?"),
-    "axis string": (lambda t: t.replace(FIRST_ROTOR, FIRST_ROTOR + '\naxis = "z"'),
+    "axes": (FIRST_ROTOR, FIRST_ROTOR + "\naxes = [0, 0, 1]", "did you mean 'axis'?"),
+    "axis string": (FIRST_ROTOR, FIRST_ROTOR + '\naxis = "z"',
                     "'axis' must be a list of three numbers, got 'z'"),
-    "drag nan": (lambda t: t.replace("drag_torque_per_thrust = 0.016",
-                                     "drag_torque_per_thrust = nan", 1),
-                 "'drag_torque_per_thrust' must be finite"),
-    "gravity inf": (lambda t: t.replace("gravity = 9.81", "gravity = inf"),
-                    "'gravity' must be finite"),
-    "thrust_max inf": (lambda t: t.replace("thrust_max = 12.0", "thrust_max = inf", 1),
-                       "'thrust_max' must be finite"),
-    "gravity string": (lambda t: t.replace("gravity = 9.81", 'gravity = "9.81"'),
+    "drag nan": (DRAG, "drag_torque_per_thrust = nan", "'drag_torque_per_thrust' must be finite"),
+    "gravity inf": ("gravity = 9.81", "gravity = inf", "'gravity' must be finite"),
+    "thrust_max inf": ("thrust_max = 12.0", "thrust_max = inf", "'thrust_max' must be finite"),
+    "gravity string": ("gravity = 9.81", 'gravity = "9.81"',
                        "'gravity' must be a number, got '9.81'"),
-    "tool string": (lambda t: t.replace("gravity = 9.81", 'gravity = 9.81\ntool = "tip"'),
+    "tool string": ("gravity = 9.81", 'gravity = 9.81\ntool = "tip"',
                     "[tool] must be a table, got 'tip'"),
-    "negative drag": (lambda t: t.replace("drag_torque_per_thrust = 0.016",
-                                          "drag_torque_per_thrust = -0.016", 1),
-                      "must be >= 0"),
+    "negative drag": (DRAG, "drag_torque_per_thrust = -0.016", "must be >= 0"),
 }
 
 
 @pytest.mark.parametrize("case", sorted(PLATFORM_PROBES))
 def test_platform_file_probes(case, tmp_path, capsys):
-    edit, needle = PLATFORM_PROBES[case]
-    path = _platform(tmp_path, edit(QUAD_TOML))
+    old, new, needle = PLATFORM_PROBES[case]
+    path = _platform(tmp_path, QUAD_TOML.replace(old, new, 1))
     err = _one_line(capsys, ["platform", str(path)])
     assert needle in err and str(path) in err
 

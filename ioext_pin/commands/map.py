@@ -20,7 +20,6 @@ auxiliary outputs), else 0; 2 for bad input.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -109,6 +108,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
     from ioext_pin.gamma.pages import save_map
     from ioext_pin.platforms.quadrotor import build_problem
     from ioext_pin.gamma.worst_case import problem_worst_case
+    from ioext_pin.outputs import write_json
 
     problem = build_problem(platform, aux=args.aux)
     if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
@@ -126,7 +126,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
         return EXIT_SINGULAR
     if not args.no_worst_case:
         worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
-        (out / "worst_case.json").write_text(json.dumps(worst.to_dict(), indent=1))
+        write_json(out / "worst_case.json", worst.to_dict())
         print(f"worst case over the envelope: {worst.summary()}")
     stats = map_statistics(result)
     if "min" not in stats["Gamma"]:
