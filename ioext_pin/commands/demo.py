@@ -11,7 +11,6 @@ import argparse
 import sys
 import time
 from contextlib import redirect_stdout
-from pathlib import Path
 
 NAME = "demo"
 HELP = "run the main job on the bundled Quad-IO and write all reports into one folder"
