@@ -262,8 +262,9 @@ class Scenario:
         for limit in dataclasses.fields(Limits):
             value = getattr(self.limits, limit.name)
             if not value > 0.0:
-                raise ConfigError(f"limits.{limit.name} must be > 0 "
-                                  f"({_UNITS.get(f'limits.{limit.name}', '-')}), got {value}")
+                unit = _KEY_DOCS[f"limits.{limit.name}"][0]
+                raise ConfigError(f"limits.{limit.name} must be > 0"
+                                  f"{'' if unit == '-' else f' {unit}'}, got {value}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
 
@@ -492,19 +493,60 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
     return scenario_from_dict(raw, base_dir)
 
 
-#: Units of the scenario keys that have one (``--keys``); the types and defaults come from the
+#: Unit and one-line doc of the scenario keys (``--keys``); their types and defaults come from the
 #: dataclasses above, which are the scenario's schema.
-_UNITS = {
-    "duration": "s", "dt": "s", "mass_mismatch": "fraction of m", "inertia_mismatch":
-    "fraction of ||J||", "limits.max_attitude_deg": "deg", "limits.max_attitude_error_deg": "deg",
-    "limits.max_speed": "m/s", "limits.max_velocity_error": "m/s", "limits.max_condition": "-",
-    "initial.position": "m", "initial.velocity": "m/s", "initial.rpy": "rad",
-    "initial.omega": "rad/s", "wall.offset": "m", "wall.stiffness": "N/m", "wall.damping":
-    "N s/m", "wall.friction_velocity": "m/s", "reference.yaw": "rad", "reference.amplitude": "m",
-    "reference.frequency": "rad/s", "reference.velocity": "m/s", "reference.force": "N",
-    "reference.approach_speed": "m/s", "reference.contact_speed": "m/s",
-    "reference.contact_damping": "N s/m", "force_task.force": "N", "force_task.approach_speed":
-    "m/s", "force_task.contact_speed": "m/s", "force_task.contact_damping": "N s/m",
+_KEY_DOCS: dict[str, tuple[str, str]] = {
+    "name": ("-", "scenario name (file names: passed through outputs.safe_name)"),
+    "description": ("-", "free text"),
+    "controller": ("-", "quad, quad-io or both"),
+    "platform": ("-", "controllers' model: bundled name or platform file"),
+    "plant": ("-", "true plant's platform file (default: the model's)"),
+    "duration": ("s", "simulated time, in [dt, 1e5]"),
+    "dt": ("s", "control and RK4 step, in (0, 0.1]"),
+    "substeps": ("-", "RK4 steps per control step, in [1, 1000]"),
+    "backend": ("-", "compiled or pinocchio"),
+    "noise": ("-", "actuation noise on the applied thrust and torque"),
+    "ref_perturbation": ("-", "bounded perturbations on the internal reference slots"),
+    "mass_mismatch": ("fraction of m", "true plant m = (1 + dm) m, |dm| < 1 (--mc: bound)"),
+    "inertia_mismatch": ("fraction of ||J||", "||dJ|| in [0, 1) (--mc: bound)"),
+    "integral": ("-", "integral action in the outer loop"),
+    "saturation": ("-", "clip rotor thrusts to [thrust_min, thrust_max] in the plant"),
+    "seed": ("-", "seed of noise, perturbations and draws, >= 0"),
+    "noise_model.q": ("-", "std of the noise's white input mu"),
+    "noise_model.k": ("1/s", "low-pass pole of the noise filter"),
+    "noise_model.discretisation": ("-", "paper, euler-maruyama or exact"),
+    "perturbation.eps": ("-", "half width of the uniform reference perturbation"),
+    "initial.position": ("m", "body origin, world frame"),
+    "initial.velocity": ("m/s", "world frame"),
+    "initial.rpy": ("rad", "roll, pitch, yaw"),
+    "initial.omega": ("rad/s", "body rates"),
+    "limits.max_attitude_deg": ("deg", "|phi|, |theta| beyond which a run diverged, > 0"),
+    "limits.max_attitude_error_deg": ("deg", "wrapped attitude tracking error, > 0"),
+    "limits.max_speed": ("m/s", "speed beyond which a run diverged, > 0"),
+    "limits.max_velocity_error": ("m/s", "|v - v_d| beyond which a run diverged, > 0"),
+    "limits.max_condition": ("-", "condition number of Gamma beyond which a run is singular"),
+    "gains.velocity": ("-", "L0, L1, L2 of vx, vy, vz (order-0 error first)"),
+    "gains.attitude": ("-", "L0, L1 of psi, phi, theta"),
+    "wall.normal": ("-", "unit normal of the wall, world frame"),
+    "wall.offset": ("m", "wall plane: normal . p = offset"),
+    "wall.stiffness": ("N/m", "Hunt-Crossley k_c"),
+    "wall.damping": ("N s/m", "Hunt-Crossley b_c"),
+    "wall.friction": ("-", "Coulomb coefficient mu"),
+    "wall.friction_velocity": ("m/s", "friction regularisation v_reg"),
+    "reference.yaw": ("rad", "desired yaw"),
+    "reference.amplitude": ("m", "Lissajous amplitude A"),
+    "reference.frequency": ("rad/s", "Lissajous frequency w"),
+    "reference.velocity": ("m/s", "constant (line) or tangential (force) velocity"),
+    "reference.force": ("N", "pushing force on the wall"),
+    "reference.approach_speed": ("m/s", "speed towards the wall"),
+    "reference.contact_speed": ("m/s", "speed at contact"),
+    "reference.contact_damping": ("N s/m", "damping along the wall normal"),
+    "force_task.force": ("N", "pushing force on the wall"),
+    "force_task.approach_speed": ("m/s", "speed towards the wall"),
+    "force_task.contact_speed": ("m/s", "speed at contact"),
+    "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
+    "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
+    "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
 }
 
 
@@ -523,7 +565,8 @@ def _field_rows(instance: Any, prefix: str, skip: Iterable[str] = ()) -> list[tu
         if f.name in skip:
             continue
         key = f"{prefix}{f.name}"
-        rows.append((key, _type_name(value), _UNITS.get(key, "-"), repr(value), ""))
+        unit, doc = _KEY_DOCS.get(key, ("-", ""))
+        rows.append((key, _type_name(value), unit, repr(value), doc))
     return rows
 
 
