@@ -76,14 +76,14 @@ def _write_platform(tmp_path: Path, urdf_text: str | None = None, toml_text: str
 
 BASE_URDF = (URDF_DIR / "quad_io.urdf").read_text()
 BAD_CASES = {
-    "missing platform file": (None, None, "platform file not found"),
-    "malformed toml": (None, lambda t: t + "\n[[[broken", "malformed TOML"),
+    "missing platform file": (None, None, "no such file"),
+    "malformed toml": (None, lambda t: t + "\n[[[broken", "invalid TOML"),
     "missing urdf key": (None, lambda t: re.sub(r'(?m)^urdf = .*$', "", t), "missing key 'urdf'"),
     "missing urdf file": (None, lambda t: t.replace("robot.urdf", "absent.urdf"), "URDF file not found"),
     "malformed urdf": ("<robot name='x'><link name=", None, "malformed URDF"),
     "unknown frame": (None, lambda t: t.replace('"aux_y"', '"aux_z"'), "frame 'aux_z'"),
     "non-positive mass": (BASE_URDF.replace('<mass value="2.25"/>', '<mass value="-1"/>'), None,
-                          "non-positive"),
+                          "link 'base_link' has mass -1.0"),
     "inertia not positive definite": (
         BASE_URDF.replace('ixx="0.0207"', 'ixx="-0.0207"'), None, "not positive definite"),
     "zero-length axis": (None, lambda t: t.replace('frame = "aux_x"', 'frame = "aux_x"\naxis = [0, 0, 0]'),

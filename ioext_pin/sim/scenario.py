@@ -49,7 +49,9 @@ import numpy as np
 
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.model import Platform, load_platform, platform_path
+from ioext_pin.schema import did_you_mean
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -58,7 +60,7 @@ from ioext_pin.sim import flight_references  # noqa: F401  (registers the "log" 
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
-           "CONTROLLER_NAMES", "BACKENDS"]
+           "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
 CONTROLLER_NAMES = ("quad", "quad-io")
@@ -275,9 +277,12 @@ class Scenario:
                               f"{self.inertia_mismatch}")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0, got {self.seed}")
-        if not self.limits.max_velocity_error > 0.0:
-            raise ConfigError(f"limits.max_velocity_error must be > 0 m/s, got "
-                              f"{self.limits.max_velocity_error}")
+        for limit in dataclasses.fields(Limits):
+            value = getattr(self.limits, limit.name)
+            if not value > 0.0:
+                unit = _KEY_DOCS[f"limits.{limit.name}"][0]
+                raise ConfigError(f"limits.{limit.name} must be > 0"
+                                  f"{'' if unit == '-' else f' {unit}'}, got {value}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
         if not self.integral_outputs.strip():
@@ -404,7 +409,9 @@ def _build(cls: type, table: Mapping[str, Any], where: str, skip: Iterable[str] 
     names = {f.name for f in dataclasses.fields(cls)} - set(skip)
     unknown = sorted(set(table) - names)
     if unknown:
-        raise ConfigError(f"unknown key '{where}{unknown[0]}' (known: {', '.join(sorted(names))})")
+        raise ConfigError(f"unknown key '{where}{unknown[0]}'"
+                          f"{did_you_mean(unknown[0], sorted(names))} "
+                          f"(known: {', '.join(sorted(names))})")
     values = {k: _coerce(f"{where}{k}", getattr(defaults, k), v) for k, v in table.items()}
     return dataclasses.replace(defaults, **values)
 
@@ -419,8 +426,9 @@ def _build_gains(cls: type, table: Mapping[str, Any], where: str) -> Gains:
             continue
         if (not isinstance(value, list) or not value
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise ConfigError(f"unknown key '{where}{key}' (known: {', '.join(sorted(fields))}, "
-                              f"or an output name with a list of gains)")
+            raise ConfigError(f"unknown key '{where}{key}'{did_you_mean(key, sorted(fields))} "
+                              f"(known: {', '.join(sorted(fields))}, or an output name with a "
+                              "list of gains)")
         if not all(math.isfinite(v) for v in value):
             raise ConfigError(f"{where}{key} must be finite, got {value!r}")
         own[key] = tuple(float(v) for v in value)
@@ -500,10 +508,11 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         where = f"{source}.toml"
     else:
         path = Path(source)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(f"scenario file not found: {path} (or use "
                               f"{' / '.join(BUNDLED_SCENARIOS)})")
-        text, base_dir, where = path.read_text(), path.resolve().parent, str(path)
+        text = read_text_file(path, "scenario file")
+        base_dir, where = path.resolve().parent, str(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -523,3 +532,100 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
             raw["reference"] = {k: v for k, v in raw["reference"].items()
                                 if k in own or f"reference.{k}" in changed}
     return scenario_from_dict(raw, base_dir)
+
+
+#: Unit and one-line doc of the scenario keys (``--keys``); their types and defaults come from the
+#: dataclasses above, which are the scenario's schema.
+_KEY_DOCS: dict[str, tuple[str, str]] = {
+    "name": ("-", "scenario name (file names: passed through outputs.safe_name)"),
+    "description": ("-", "free text"),
+    "controller": ("-", "quad, quad-io or both"),
+    "platform": ("-", "controllers' model: bundled name or platform file"),
+    "plant": ("-", "true plant's platform file (default: the model's)"),
+    "duration": ("s", "simulated time, in [dt, 1e5]"),
+    "dt": ("s", "control and RK4 step, in (0, 0.1]"),
+    "substeps": ("-", "RK4 steps per control step, in [1, 1000]"),
+    "backend": ("-", "compiled or pinocchio"),
+    "noise": ("-", "actuation noise on the applied thrust and torque"),
+    "ref_perturbation": ("-", "bounded perturbations on the internal reference slots"),
+    "mass_mismatch": ("fraction of m", "true plant m = (1 + dm) m, |dm| < 1 (--mc: bound)"),
+    "inertia_mismatch": ("fraction of ||J||", "||dJ|| in [0, 1) (--mc: bound)"),
+    "integral": ("-", "integral action in the outer loop"),
+    "saturation": ("-", "clip rotor thrusts to [thrust_min, thrust_max] in the plant"),
+    "seed": ("-", "seed of noise, perturbations and draws, >= 0"),
+    "noise_model.q": ("-", "std of the noise's white input mu"),
+    "noise_model.k": ("1/s", "low-pass pole of the noise filter"),
+    "noise_model.discretisation": ("-", "paper, euler-maruyama or exact"),
+    "perturbation.eps": ("-", "half width of the uniform reference perturbation"),
+    "initial.position": ("m", "body origin, world frame"),
+    "initial.velocity": ("m/s", "world frame"),
+    "initial.rpy": ("rad", "roll, pitch, yaw"),
+    "initial.omega": ("rad/s", "body rates"),
+    "limits.max_attitude_deg": ("deg", "|phi|, |theta| beyond which a run diverged, > 0"),
+    "limits.max_attitude_error_deg": ("deg", "wrapped attitude tracking error, > 0"),
+    "limits.max_speed": ("m/s", "speed beyond which a run diverged, > 0"),
+    "limits.max_velocity_error": ("m/s", "|v - v_d| beyond which a run diverged, > 0"),
+    "limits.max_condition": ("-", "condition number of Gamma beyond which a run is singular"),
+    "gains.velocity": ("-", "L0, L1, L2 of vx, vy, vz (order-0 error first)"),
+    "gains.attitude": ("-", "L0, L1 of psi, phi, theta"),
+    "wall.normal": ("-", "unit normal of the wall, world frame"),
+    "wall.offset": ("m", "wall plane: normal . p = offset"),
+    "wall.stiffness": ("N/m", "Hunt-Crossley k_c"),
+    "wall.damping": ("N s/m", "Hunt-Crossley b_c"),
+    "wall.friction": ("-", "Coulomb coefficient mu"),
+    "wall.friction_velocity": ("m/s", "friction regularisation v_reg"),
+    "reference.yaw": ("rad", "desired yaw"),
+    "reference.amplitude": ("m", "Lissajous amplitude A"),
+    "reference.frequency": ("rad/s", "Lissajous frequency w"),
+    "reference.velocity": ("m/s", "constant (line) or tangential (force) velocity"),
+    "reference.force": ("N", "pushing force on the wall"),
+    "reference.approach_speed": ("m/s", "speed towards the wall"),
+    "reference.contact_speed": ("m/s", "speed at contact"),
+    "reference.contact_damping": ("N s/m", "damping along the wall normal"),
+    "force_task.force": ("N", "pushing force on the wall"),
+    "force_task.approach_speed": ("m/s", "speed towards the wall"),
+    "force_task.contact_speed": ("m/s", "speed at contact"),
+    "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
+    "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
+    "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
+}
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, tuple):
+        return f"list of {len(value)} numbers"
+    return {int: "integer", float: "number", str: "string"}.get(type(value), type(value).__name__)
+
+
+def _field_rows(instance: Any, prefix: str, skip: Iterable[str] = ()) -> list[tuple[str, ...]]:
+    rows = []
+    for f in dataclasses.fields(instance):
+        value = getattr(instance, f.name)
+        if f.name in skip:
+            continue
+        key = f"{prefix}{f.name}"
+        unit, doc = _KEY_DOCS.get(key, ("-", ""))
+        rows.append((key, _type_name(value), unit, repr(value), doc))
+    return rows
+
+
+def scenario_keys() -> list[tuple[str, str, str, str, str]]:
+    """``(key, type, unit, default, doc)`` of every settable scenario key (``--set`` / file):
+    the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``)."""
+    base = Scenario()
+    tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
+              "initial": base.initial, "limits": base.limits, "gains": base.gains,
+              "force_task": base.force_task, "wall": Wall()}
+    rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
+    for table, instance in tables.items():
+        doc = (type(instance).__doc__ or "").strip().splitlines()[0]
+        rows.append((f"[{table}]", "table", "-", "-", doc))
+        rows += _field_rows(instance, f"{table}.", skip=("outputs",))
+    for kind, cls in REFERENCE_KINDS.items():
+        instance = ForceTask().reference() if cls is ForceReference else cls()
+        rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "
+                     + (cls.__doc__ or "").strip().splitlines()[0]))
+        rows += _field_rows(instance, "reference.")
+    return [tuple(str(c) for c in r) for r in rows]
