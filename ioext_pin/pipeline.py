@@ -26,41 +26,52 @@ class Stage:
     quick : extra arguments for ``ioext demo --quick`` (shorter studies, coarser maps).
     stdout : file (relative to the output folder) that receives the command's standard output;
         ``None`` sends it to ``logs/<key>.txt``.
+    on_platform : the arguments that name a user's platform (``{platform}`` is replaced by it;
+        left out for the bundled model): the platform is the model of every stage.
     """
 
     key: str
     argv: tuple[str, ...]
     quick: tuple[str, ...] = ()
     stdout: str | None = None
+    on_platform: tuple[str, ...] = ()
 
-    def arguments(self, out: str | Path, quick: bool = False) -> list[str]:
-        """The argument vector for output folder ``out``."""
-        args = self.argv + (self.quick if quick else ())
-        return [a.replace("{out}", str(out)) for a in args]
+    def arguments(self, out: str | Path, quick: bool = False,
+                  platform: str | Path | None = None) -> list[str]:
+        """The argument vector for output folder ``out`` (and the user's ``platform``)."""
+        args = (self.argv + (self.on_platform if platform is not None else ())
+                + (self.quick if quick else ()))
+        return [a.replace("{out}", str(out)).replace("{platform}", str(platform)) for a in args]
 
     def output_file(self, out: str | Path) -> Path:
         """Where the stage's standard output goes."""
         return Path(out) / (self.stdout or f"logs/{self.key}.txt")
 
-    def command(self, out: str | Path = "{out}", quick: bool = False) -> str:
+    def command(self, out: str | Path = "{out}", quick: bool = False,
+                platform: str | Path | None = None) -> str:
         """The shell command line that regenerates this stage's part."""
-        line = "ioext " + shlex.join(self.arguments(out, quick))
+        line = "ioext " + shlex.join(self.arguments(out, quick, platform))
         return line + (f" > {Path(out) / self.stdout}" if self.stdout else "")
 
 
 STAGES: tuple[Stage, ...] = (
-    Stage("platform", ("platform", "--json"), stdout="platform.json"),
-    Stage("check", ("check", "--json"), stdout="check.json"),
+    Stage("platform", ("platform", "--json"), stdout="platform.json", on_platform=("{platform}",)),
+    Stage("check", ("check", "--json"), stdout="check.json", on_platform=("{platform}",)),
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
-          quick=("--res", "120")),
+          quick=("--res", "120"), on_platform=("{platform}",)),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
-                          "--out", "{out}/maps_thrust"), quick=("--res", "120")),
-    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25")),
-    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",)),
+                          "--out", "{out}/maps_thrust"), quick=("--res", "120"),
+          on_platform=("{platform}",)),
+    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25"),
+          on_platform=("{platform}",)),
+    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",),
+          on_platform=("{platform}",)),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",
-                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6")),
+                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6"),
+          on_platform=("--set", "platform={platform}")),
     Stage("scenario2", ("simulate", "scenario2", "--study", "--out", "{out}/scenario2"),
-          quick=("--set", "duration=12")),
+          quick=("--set", "duration=12"),
+          on_platform=("--set", "platform={platform}", "--plant", "{platform}")),
     Stage("playback", ("play", "{out}/scenario2/scenario2_quad.npz",
                        "{out}/scenario2/scenario2_quad-io.npz", "--html", "{out}/playback.html")),
     Stage("report", ("report", "--out", "{out}")),

@@ -44,7 +44,7 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True)) == 0
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 0
     assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
     assert (out / "check.json").read_text() == "ran check\n"
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
@@ -61,7 +61,7 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
         return 2 if argv[0] == "map" else 0
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
-    assert demo.run(argparse.Namespace(out=str(tmp_path), quick=False)) == 2
+    assert demo.run(argparse.Namespace(out=str(tmp_path), quick=False, platform=None)) == 2
     assert calls == ["platform", "check", "map"]
     assert "demo stage 'maps' failed (exit 2)" in capsys.readouterr().err
 
@@ -73,3 +73,21 @@ def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     assert f"regenerate: <code>{html.escape(expected)}</code>" in page
     check = html.escape(f"ioext check --json > {tmp_path}/check.json")
     assert f"regenerate: <code>{check}</code>" in page
+
+
+def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch):
+    """``ioext demo hexa_io``: the platform is the model of every stage (positional for the
+    analyses, ``--set platform=`` and ``--plant`` for the scenarios)."""
+    calls: list[list[str]] = []
+    monkeypatch.setattr("ioext_pin.cli.main", lambda argv: calls.append(list(argv)) or 0)
+    assert demo.run(argparse.Namespace(out=str(tmp_path / "d"), quick=True,
+                                       platform="hexa_io")) == 0
+    by_command = {argv[0] + (argv[1] if argv[0] == "simulate" else ""): argv for argv in calls}
+    for command in ("platform", "check", "verify"):
+        assert "hexa_io" in by_command[command]
+    assert all("hexa_io" in argv for argv in calls if argv[0] == "map")
+    assert "platform=hexa_io" in by_command["simulatescenario1"]
+    s2 = by_command["simulatescenario2"]
+    assert "platform=hexa_io" in s2 and s2[s2.index("--plant") + 1] == "hexa_io"
+    for argv in calls:                                 # every stage line still parses
+        build_parser().parse_args(argv)

@@ -18,7 +18,7 @@ import pytest
 from ioext_pin.cli import main
 from ioext_pin.engine.theorem import StructuralFailure, check
 from ioext_pin.errors import PlatformError
-from ioext_pin.platforms.model import BUNDLED_PLATFORMS, URDF_DIR, bundled_platform, load_platform
+from ioext_pin.platforms.model import BUNDLED_PLATFORMS, bundled_platform, load_platform
 from ioext_pin.platforms.quadrotor import build_problem, load_problem, state_names
 
 from _platform_files import bundled_text, rotor_table  # tests/ is on the path (rootdir conftest)

@@ -1,8 +1,11 @@
-"""``ioext demo [--out DIR] [--quick]``: the main job on the bundled model, writing every report.
+"""``ioext demo [PLATFORM] [--out DIR] [--quick]``: the main job on a platform (default the bundled
+Quad-IO), writing every report.
 
 Runs the stages of :mod:`ioext_pin.pipeline` in order -- the same sub-commands a user would, so
 each stage's command line is also the way to regenerate its part -- and ends with the one-page
-report, whose path it prints.
+report, whose path it prints. ``PLATFORM`` (a file or a bundled name) is the model of every
+stage and the true plant of both scenarios (Scenario 2 then flies it into the wall, tool tip from
+its ``[tool]`` when it has one).
 """
 
 from __future__ import annotations
@@ -12,14 +15,17 @@ import sys
 import time
 from contextlib import redirect_stdout
 
+from ioext_pin.commands._args import add_platform_argument
+
 NAME = "demo"
-HELP = "run the main job on the bundled Quad-IO and write all reports into one folder"
+HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
 
 #: exit codes that are verdicts (a condition or verification failed), not failures of the job
 VERDICT_CODES = (0, 1)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_platform_argument(parser, "the platform of every stage: platform file")
     parser.add_argument("--out", default="demo-output",
                         help="output folder (default: demo-output); an earlier demo's output "
                              "there is replaced, any other non-empty folder is refused")
@@ -40,10 +46,11 @@ def run(args: argparse.Namespace) -> int:
     for stage in STAGES:
         target = stage.output_file(out)
         target.parent.mkdir(parents=True, exist_ok=True)
-        print(f"[demo] $ {stage.command(out, args.quick)}", file=sys.stderr, flush=True)
+        print(f"[demo] $ {stage.command(out, args.quick, args.platform)}", file=sys.stderr,
+              flush=True)
         start = time.perf_counter()
         with open(target, "w") as fh, redirect_stdout(fh):
-            code = main(stage.arguments(out, args.quick))
+            code = main(stage.arguments(out, args.quick, args.platform))
         print(f"[demo]   exit {code} in {time.perf_counter() - start:.1f} s -> {target}",
               file=sys.stderr, flush=True)
         if code not in VERDICT_CODES:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from ioext_pin.commands._args import add_output_arguments
@@ -107,7 +106,7 @@ def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
         return lines + [f"  mismatch study      : skipped, {rob['skipped']}"]
     b, bx = rob["mass_mismatch_boundary"], rob["mass_mismatch_boundary_extended"]
     return lines + [
-            f"  mass mismatch       : "
+            "  mass mismatch       : "
             + ("stable over dm in [-0.5, 0.5]" if b["stable_over_range"] else
                f"unstable at dm = {b['lower']} / {b['upper']}")
             + f" (max Re {b['max_real_part']:.3g} at dm = {b['argmax']:g}); |dm| < 0.95: "
@@ -125,13 +124,15 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     """``--internal-mismatch``: one combination (:mod:`ioext_pin.linear.internal_knowledge`)."""
     from ioext_pin.errors import ConfigError
     from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
+    from ioext_pin.outputs import strict_json_dumps
+    from ioext_pin.platforms.model import platform_path
     from ioext_pin.sim.scenario import load_scenario
 
     if not 0.0 < args.duration <= 1e4:
         raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
-    overrides = [f"platform={Path(args.platform).resolve()}"] if args.platform else []
+    overrides = [f"platform={platform_path(args.platform)}"] if args.platform else []
     if args.plant:
-        overrides.append(f"plant={Path(args.plant).resolve()}")
+        overrides.append(f"plant={platform_path(args.plant)}")
     report = evaluate(load_scenario("scenario1", overrides), parse_mismatch(args.internal_mismatch),
                       duration=args.duration)
     lin, sim = report["linearized"], report["simulated"]
@@ -139,7 +140,7 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     completed = all(r["status"] == "completed" for r in sim.values())
     report["passed"] = stable and completed
     if args.json:
-        print(json.dumps(report, indent=2, allow_nan=False))
+        print(strict_json_dumps(report, indent=2))
     else:
         m = report["mismatch"]
         print(f"internal controller mismatch: mass {m['mass']:+g}, inertia {m['inertia']:+g}, "

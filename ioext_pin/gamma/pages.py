@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.outputs import strict_json_dumps, write_json
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
 from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, map_statistics
 from ioext_pin.gamma import raster
@@ -54,11 +55,11 @@ def save_map(result: MapResult, out_dir: str | Path, *, compress: bool = False
         metric=result.metric, gamma=result.gamma, internal_A=result.internal_A,
         gamma_det=result.gamma_det, gamma_singular=result.gamma_singular,
         A_singular=result.A_singular, base_state=result.base_state,
-        state_names=np.array(result.state_names), summary=json.dumps(result.to_dict()))
+        state_names=np.array(result.state_names), summary=strict_json_dumps(result.to_dict()))
     plot_map(result, files["png"])
     if result.closed_form is not None:
         files["closed_form"] = out / "closed_form.json"
-        files["closed_form"].write_text(json.dumps(result.closed_form, indent=1))
+        write_json(files["closed_form"], result.closed_form)
     files["html"].write_text(map_html(result, files))
     return files
 
@@ -157,8 +158,8 @@ def save_mount(study: MountStudy, out_dir: str | Path) -> dict[str, Path]:
                         hover_sigma_min=study.hover_sigma_min, hover_cond=study.hover_cond,
                         worst_sigma_min=study.worst_sigma_min, worst_cond=study.worst_cond,
                         axis_det=study.axis_det, fails=study.fails, undefined=study.undefined,
-                        summary=json.dumps(study.to_dict()))
-    files["json"].write_text(json.dumps(study.to_dict(), indent=1))
+                        summary=strict_json_dumps(study.to_dict()))
+    write_json(files["json"], study.to_dict())
     plot_mount(study, files["png"])
     files["html"].write_text(mount_html(study, files))
     return files

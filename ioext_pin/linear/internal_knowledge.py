@@ -32,7 +32,7 @@ import numpy as np
 
 from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import ConfigError
-from ioext_pin.sim.internal import OUTPUTS, InternalSpec
+from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["InternalMismatch", "parse_mismatch", "internal_spec", "evaluate", "boundary",

@@ -58,7 +58,6 @@ API summary (stable; other modules import these names)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.outputs import write_json
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.result import SimResult
 
@@ -72,9 +73,7 @@ def write_index(folder: str | Path, entries: Sequence[dict[str, Any]],
     runs = [{"run": i, **e} for i, e in enumerate(entries)]
     worst = max(range(len(runs)), key=lambda i: runs[i]["score"]) if runs else None
     path = folder / INDEX_NAME
-    path.write_text(json.dumps({"format": FORMAT, "rate_hz": rate_hz, "worst": worst,
-                                "runs": runs}, indent=1, allow_nan=False))
-    return path
+    return write_json(path, {"format": FORMAT, "rate_hz": rate_hz, "worst": worst, "runs": runs})
 
 
 def _index_of(target: Path) -> Path | None:

@@ -52,7 +52,6 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from ioext_pin.engine.systems import InternalController
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn

@@ -230,7 +230,7 @@ class ForceReference(LineReference, ForceLaw):
             raise ConfigError("the force task needs a wall")
         if ctx.tip is None:
             raise ConfigError("the force task needs a platform with a tool tip")
-        wall, tip, x, fc, mass = ctx.wall, ctx.tip, ctx.x, ctx.contact_force, ctx.mass
+        wall, tip, fc, mass = ctx.wall, ctx.tip, ctx.contact_force, ctx.mass
         n = ca.DM(wall.normal)
         R = rotation_rpy(ctx.block("phi", "theta", "psi"))
         position, velocity = ctx.block("px", "py", "pz"), ctx.block("vx", "vy", "vz")

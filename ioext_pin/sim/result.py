@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.outputs import strict_json_dumps
 from ioext_pin.errors import SimulationError
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
@@ -255,7 +256,7 @@ class SimResult:
                             output_names=np.array(self.output_names),
                             rotor_names=np.array(self.rotor_names),
                             rotor_limits=self.rotor_limits,
-                            status=np.array(self.status), config=np.array(json.dumps(self.config)))
+                            status=np.array(self.status), config=np.array(strict_json_dumps(self.config)))
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod

@@ -22,7 +22,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.outputs import write_json
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.archive import run_file_name, write_index
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
@@ -210,7 +210,7 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
             "runs_detail": {case: [{"seed": d.seed, "status": d.status, **d.mismatch}
                                    for d in ds] for case, ds in study.digests.items()}}
     js = out / "scenario1_robustness.json"
-    js.write_text(json.dumps(meta, indent=1, allow_nan=False))
+    write_json(js, meta)
     return [npz, js]
 
 
@@ -359,6 +359,11 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
         summary[key] = mine
         rows += [{"task": key} | {k: v for k, v in row.items()
                                   if k not in ("errors", "actuators", "rotors")} for row in mine]
+    if force_task is not None and all(p.tip is None for p in (force_task.model_platform(),
+                                                               force_task.plant_platform())):
+        summary["force_task_skipped"] = ("neither the model nor the plant has a tool tip "
+                                         "([tool] in the platform file): the force task needs one")
+        force_task = None
     if force_task is not None:
         for key, stem, setup, what in (
                 ("force_task", "force_task", force_task, "with force measurement"),
@@ -385,7 +390,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     files.append(_write_csv(rows, out / "scenario2.csv"))
     files.append(out / "scenario2.json")
     summary["files"] = [str(f) for f in files]
-    (out / "scenario2.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    write_json(out / "scenario2.json", summary)
     return summary
 
 
