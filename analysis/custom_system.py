@@ -91,7 +91,7 @@ def main(samples: int = 2000, seed: int = 0, simulate_seconds: float = 5.0) -> C
     """Build, check and (if the check holds) simulate; prints the report and the final errors."""
     problem = build_problem()
     report = check(problem, ENVELOPE, samples=samples, seed=seed)
-    print(report.summary())
+    print(report.summary_text())
     if report.holds and simulate_seconds > 0:
         err = simulate(problem, T=simulate_seconds)
         print(f"final tracking errors after {simulate_seconds:g} s (u, psi, v): "

@@ -60,7 +60,7 @@ def test_relative_degree_that_varies_over_the_envelope():
     assert set(counts) == {"1", "none"} and sum(counts.values()) == 400
     assert not report.condition2.holds and report.condition2.rank_min == 1
     assert report.condition2.worst_state["z1"] <= 0
-    assert "varies" in report.summary()
+    assert "varies" in report.summary_text()
     data = report.to_dict()
     json.dumps(data, allow_nan=False)
     assert data["condition2"]["cond_max"] is None  # infinite condition number -> null

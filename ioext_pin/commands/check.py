@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             data["internal_controller"] = internal
         print(strict_json_dumps(data, indent=2))
     else:
-        lines = report.summary().splitlines()
+        lines = report.summary_text().splitlines()
         lines[-1:-1] = [format_trim(trim), format_demand(demand)] + (
             [str(internal["line"])] if internal is not None else [])
         print("\n".join(lines))

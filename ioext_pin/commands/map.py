@@ -129,7 +129,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
     if not args.no_worst_case:
         worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
         write_json(out / "worst_case.json", worst.to_dict())
-        print(f"worst case over the envelope: {worst.summary()}")
+        print(f"worst case over the envelope: {worst.summary_text()}")
     stats = map_statistics(result)
     if "min" not in stats["Gamma"]:
         print(f"Gamma is undefined at every point of the map (e.g. f3 = 0: the internal "

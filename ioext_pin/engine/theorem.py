@@ -370,7 +370,7 @@ def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str]) -> Matr
 
 @dataclass(frozen=True)
 class CheckReport:
-    """Verdict of :func:`check`: ``holds``, ``to_dict()`` (JSON-ready), ``summary()`` (text)."""
+    """Verdict of :func:`check`: ``holds``, ``to_dict()`` (JSON-ready), ``summary_text()`` (text)."""
 
     problem: str
     output_names: tuple[str, ...]
@@ -443,7 +443,7 @@ class CheckReport:
             why.append("the internal controller's A is singular in the envelope")
         return "verdict: violated (" + "; ".join(why) + ")"
 
-    def summary(self) -> str:
+    def summary_text(self) -> str:
         p1, names = self.p1, self.output_names
         rd = self.envelope_relative_degree
 
@@ -522,7 +522,7 @@ class StructuralFailure:
     def verdict_line(self) -> str:
         return f"verdict: violated ({self.reason})"
 
-    def summary(self) -> str:
+    def summary_text(self) -> str:
         names = ", ".join(f"{n}: {'none' if r is None else r}"
                           for n, r in zip(self.output_names, self.rho))
         return f"{self.problem}: relative degrees {names}\n{self.verdict_line()}"

@@ -330,7 +330,7 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
                                                names, seed)
     for key, target in (("nominal", nominal), ("best", best)):
         if key in searches and target is not None:
-            target["worst_case"] = {**searches[key].to_dict(), "summary": searches[key].summary()}
+            target["worst_case"] = {**searches[key].to_dict(), "summary": searches[key].summary_text()}
     return MountStudy(x=px, y=py, xs=xs, ys=ys, samples=int(samples), seed=int(seed),
                       nominal=nominal, best=best, named=named,
                       elapsed=time.perf_counter() - start, command=command, **grid)

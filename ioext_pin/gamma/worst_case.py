@@ -69,7 +69,7 @@ class WorstCase:
                 "at_bounds": list(self.at_bounds), "seed": self.seed,
                 "improves_on_sampling": self.improves_on_sampling}
 
-    def summary(self) -> str:
+    def summary_text(self) -> str:
         word = "smallest sigma_min" if self.metric == "sigma_min" else "largest condition number"
         return (f"{word}: {self.value:.6g} by {self.starts} searches ({self.evaluations} "
                 f"evaluations) vs {self.sampled_value:.6g} from {self.sampled} samples "
