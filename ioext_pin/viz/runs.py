@@ -12,11 +12,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ioext_pin.errors import ConfigError, SimulationError
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.result import SimResult
 
 __all__ = ["PlaybackRun", "playback_run", "as_playback_runs", "run_platforms", "frame_indices"]
 
@@ -61,7 +64,7 @@ class PlaybackRun:
         return float(self.t[-1] - self.t[0])
 
 
-def playback_run(result: Any, label: str | None = None) -> PlaybackRun:
+def playback_run(result: SimResult | str | Path, label: str | None = None) -> PlaybackRun:
     """Prepare a run for playback.
 
     Parameters

@@ -32,13 +32,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.viz.runs import PlaybackRun, frame_indices
+
+if TYPE_CHECKING:
+    import meshcat
+
+    from ioext_pin.platforms.model import Platform
 
 __all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene"]
 
@@ -176,7 +181,7 @@ def _vec_values(a: np.ndarray) -> list[list[float]]:
     return np.asarray(a, dtype=float).tolist()
 
 
-def _draw_arrow(vis: Any, colour: int, shaft_radius: float, head_radius: float,
+def _draw_arrow(vis: meshcat.Visualizer, colour: int, shaft_radius: float, head_radius: float,
                 head_length: float, opacity: float = 1.0) -> None:
     """A unit arrow along local +y at ``vis``: ``shaft`` (scale y = length), ``head``."""
     import meshcat.geometry as mg
@@ -211,7 +216,7 @@ _MISSING_MESH_BOX = "0.2 0.2 0.05"
 _WARNED_MISSING: set[str] = set()   # URDFs whose missing meshes were reported (once each)
 
 
-def _visual_urdf(platform: Any) -> str:
+def _visual_urdf(platform: Platform) -> str:
     """The platform's URDF text with every mesh URI resolved to its file here, and a box
     (:data:`_MISSING_MESH_BOX`) in place of each mesh that does not exist (one warning line)."""
     import sys
@@ -238,7 +243,7 @@ def _visual_urdf(platform: Any) -> str:
     return ElementTree.tostring(robot, encoding="unicode")
 
 
-def _load_airframe(vis: Any, platform: Any, node: str, colour: int, ghost: bool) -> None:
+def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colour: int, ghost: bool) -> None:
     """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``
     (missing meshes drawn as boxes, :func:`_visual_urdf`)."""
     import warnings
@@ -280,7 +285,7 @@ def _side_direction(runs: Sequence[PlaybackRun]) -> np.ndarray:
     return np.array([1.0, 0.0, 0.0])
 
 
-def _draw_wall(vis: Any, normal: np.ndarray, offset: float, centre: np.ndarray,
+def _draw_wall(vis: meshcat.Visualizer, normal: np.ndarray, offset: float, centre: np.ndarray,
                half: np.ndarray) -> dict[str, Any]:
     import meshcat.geometry as mg
 
@@ -298,7 +303,7 @@ def _draw_wall(vis: Any, normal: np.ndarray, offset: float, centre: np.ndarray,
     return {"normal": normal.tolist(), "offset": offset}
 
 
-def _draw_run(vis: Any, run: PlaybackRun, platform: Any, index: int, anchor: np.ndarray,
+def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, index: int, anchor: np.ndarray,
               offset: np.ndarray, opts: PlaybackOptions, force_scale: float,
               thrust_scale: float, animation: Any) -> dict[str, Any]:
     import meshcat.geometry as mg
@@ -355,7 +360,7 @@ def _draw_run(vis: Any, run: PlaybackRun, platform: Any, index: int, anchor: np.
     }
 
 
-def _set_camera(vis: Any, eye_offset: np.ndarray) -> None:
+def _set_camera(vis: meshcat.Visualizer, eye_offset: np.ndarray) -> None:
     """Place the orbit camera at ``eye_offset`` (world axes, m) from the viewer origin.
 
     meshcat 0.3.2 lacks the ``set_cam_*`` methods Pinocchio's camera helpers call, and its orbit
@@ -368,7 +373,7 @@ def _set_camera(vis: Any, eye_offset: np.ndarray) -> None:
     camera.set_property("far", float(20.0 * np.linalg.norm(eye_offset) + 200.0))
 
 
-def _draw_ground(vis: Any, centre: np.ndarray, half: np.ndarray) -> None:
+def _draw_ground(vis: meshcat.Visualizer, centre: np.ndarray, half: np.ndarray) -> None:
     """A 1 m grid on the ground plane ``z = 0`` under the scene (world frame)."""
     import meshcat.geometry as mg
 
@@ -382,7 +387,7 @@ def _draw_ground(vis: Any, centre: np.ndarray, half: np.ndarray) -> None:
                                    mg.LineBasicMaterial(color=0x8899AA, linewidth=1)))
 
 
-def build_scene(vis: Any, runs: Sequence[PlaybackRun], platforms: Sequence[Any],
+def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms: Sequence[Platform],
                 options: PlaybackOptions | None = None) -> SceneLayout:
     """Draw ``runs`` into the meshcat visualizer ``vis`` and start their common animation.
 
