@@ -196,3 +196,37 @@ def test_pairs_match_explicit_states(monkeypatch):
     with pytest.warns(CodegenWarning):
         vm = batch.batch_kernel(matrix_function("Mpairs_vm"))
     np.testing.assert_allclose(vm.pair_singular_values(A, B)[0].ravel(), ref[0], rtol=1e-9)
+
+
+def test_a_damaged_kernel_in_the_cache_is_rebuilt(tmp_path):
+    """A truncated batch-kernel entry is detected by its checksum sidecar before it is loaded
+    (loading a truncated library would kill the process) and rebuilt (every damaged form of a
+    cache entry is tested on the shared cache in test_codegen.py)."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import numpy as np\n"
+              "from ioext_pin.gamma.batch import batch_kernel\n"
+              "from ioext_pin.platforms.quadrotor import load_problem\n"
+              "p = load_problem()\n"
+              "k = batch_kernel(p.Gamma_fn)\n"
+              "x = p.default_envelope.sample(p, 5, 0)\n"
+              "print(k.compiled, float(np.abs(k.metric(x, 'cond') - "
+              "np.linalg.cond(np.stack([p.Gamma(r) for r in x]))).max()))\n")
+    env = dict(os.environ, IOEXT_CACHE=str(tmp_path))
+
+    def run() -> str:
+        out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+
+    compiled, err = run()
+    assert compiled == "True" and float(err) < 1e-6
+    (entry,) = [p for p in tmp_path.glob("ioext_batch_*.so")]
+    size = entry.stat().st_size
+    entry.write_bytes(entry.read_bytes()[:100])
+    compiled, err = run()
+    assert compiled == "True" and float(err) < 1e-6
+    assert entry.stat().st_size == size                     # rebuilt in place

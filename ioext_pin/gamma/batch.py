@@ -35,7 +35,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import (build_library, cache_directory, cache_key, find_compiler,
+from ioext_pin.codegen import (build_library, cache_key, cached_library, find_compiler,
                                warn_fallback)
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
@@ -917,16 +917,15 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     if key in _KERNELS:
         return _KERNELS[key]
     prefix = f"ioext_batch_{key}"
-    target = cache_directory() / f"{prefix}.so"
-    if not target.exists():
-        try:
-            _build_kernel(sx, prefix, target, compiler)
-        except _Unsupported as exc:
-            return _vm_kernel(sx, f"{fn.name()}: {exc}")
-        except RuntimeError as exc:
-            warn_fallback(f"compiling the batch kernel of {fn.name()} failed ({exc}): using the "
-                          "CasADi virtual machine")
-            return BatchKernel(sx, None)
+    try:          # a verified cache entry (checksum sidecar), rebuilt when missing or damaged
+        target = cached_library(f"{prefix}.so",
+                                lambda path: _build_kernel(sx, prefix, path, compiler))
+    except _Unsupported as exc:
+        return _vm_kernel(sx, f"{fn.name()}: {exc}")
+    except RuntimeError as exc:
+        warn_fallback(f"compiling the batch kernel of {fn.name()} failed ({exc}): using the "
+                      "CasADi virtual machine")
+        return BatchKernel(sx, None)
     kernel = BatchKernel(sx, target)
     problem = _verify(kernel)
     if problem is not None:
