@@ -253,13 +253,13 @@ def test_demo_twice_into_one_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("ioext_pin.cli.main", lambda argv: 0)
     out = tmp_path / "demo"
     for _ in range(2):
-        assert demo.run(argparse.Namespace(out=str(out), quick=True)) == 0
+        assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 0
         (out / "maps").mkdir(exist_ok=True)
         (out / "maps" / "old.png").write_bytes(b"x")
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "x").write_text("x")
     with pytest.raises(Exception, match="not written by ioext"):
-        demo.run(argparse.Namespace(out=str(tmp_path / "other"), quick=True))
+        demo.run(argparse.Namespace(out=str(tmp_path / "other"), quick=True, platform=None))
 
 
 def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):
