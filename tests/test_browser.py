@@ -168,3 +168,43 @@ def test_report_embeds_the_playback(browser, run_pair, tmp_path):
     assert errors == []
     assert sorted(requests) == sorted([(tmp_path / "report.html").as_uri(),
                                        (tmp_path / "playback.html").as_uri()])
+
+
+def test_report_reads_as_a_report(browser, run_pair, tmp_path):
+    """A full report: no raw data before the first figure, images decode, relative paths only,
+    no network request."""
+    from test_report import build_artifacts
+
+    from ioext_pin.report import build_report
+
+    out = build_artifacts(tmp_path / "demo", run_pair)
+    context = browser.new_context(viewport={"width": 1200, "height": 900})
+    page = context.new_page()
+    requests = []
+    context.on("request", lambda request: requests.append(request.url))
+    context.route("http://**/*", lambda route: route.abort())
+    context.route("https://**/*", lambda route: route.abort())
+    try:
+        page.goto(build_report(out).as_uri())
+        page.wait_for_load_state("load")
+        images = page.evaluate("Array.from(document.images).map(i => [i.alt, i.naturalWidth])")
+        assert len(images) >= 5 and all(width > 0 for _, width in images), images
+        before = page.evaluate("""() => {
+            const first = document.querySelector('figure');
+            const range = document.createRange();
+            range.setStart(document.body, 0);
+            range.setEndBefore(first);
+            const div = document.createElement('div');
+            div.appendChild(range.cloneContents());
+            div.querySelectorAll('details').forEach(d => d.remove());
+            return div.innerText;
+        }""")
+        assert "{" not in before and "[[" not in before, before
+        text = page.evaluate("document.body.innerText")
+        links = page.evaluate("Array.from(document.querySelectorAll('a[href],iframe[src]'))"
+                              ".map(e => e.getAttribute('href') || e.getAttribute('src'))")
+    finally:
+        context.close()
+    assert str(out.resolve()) not in text and str(tmp_path) not in text
+    assert all(not link.startswith(("/", "file:", "http")) for link in links), links
+    assert all(url.startswith("file://") for url in requests), requests

@@ -4,6 +4,7 @@ those stages in order, and the report's "regenerate" lines are those command lin
 from __future__ import annotations
 
 import argparse
+import json
 import html
 import shlex
 
@@ -48,6 +49,10 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
     assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
     assert (out / "check.json").read_text() == "ran check\n"
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
+    log = json.loads((out / "logs" / "stages.json").read_text())      # what the report shows
+    assert log["quick"] is True
+    assert log["stages"]["scenario1"]["command"] == pipeline.stage("scenario1").command(".", True)
+    assert log["stages"]["check"]["exit"] == 1
     printed = capsys.readouterr()
     assert f"report: {(out / 'report.html').resolve()}" in printed.out
     assert "check reported a violation" in printed.out
@@ -68,8 +73,8 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
 
 def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     page = report.build_report(tmp_path).read_text()
-    expected = (f"ioext map --x phi --y theta --out {tmp_path}/maps && ioext map --x phi --y f3 "
-                f"--metric cond --no-worst-case --out {tmp_path}/maps")
-    assert f"regenerate: <code>{html.escape(expected)}</code>" in page
-    check = html.escape(f"ioext check --json > {tmp_path}/check.json")
-    assert f"regenerate: <code>{check}</code>" in page
+    expected = ("ioext map --x phi --y theta --out ./maps && ioext map --x phi --y f3 "
+                "--metric cond --no-worst-case --out ./maps")       # run from inside the folder
+    assert f"regenerate (from this folder): <code>{html.escape(expected)}</code>" in page
+    check = html.escape("ioext check --json > check.json")
+    assert f"regenerate (from this folder): <code>{check}</code>" in page

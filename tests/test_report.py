@@ -10,7 +10,7 @@ import matplotlib
 import pytest
 from _runs import synthetic_result
 
-from ioext_pin import report, viz
+from ioext_pin import pipeline, report, viz
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError
 
@@ -31,10 +31,15 @@ def _png(path, title):
 @pytest.fixture(scope="module")
 def artifacts(tmp_path_factory, run_pair):
     """A complete output folder: the real check output, stand-ins for the other producers."""
+    return build_artifacts(tmp_path_factory.mktemp("demo"), run_pair)
+
+
+def build_artifacts(out, run_pair):
+    """Write a complete output folder into ``out`` (see :func:`artifacts`)."""
     import contextlib
     import io
 
-    out = tmp_path_factory.mktemp("demo")
+    out.mkdir(parents=True, exist_ok=True)
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         main(["check", "--samples", "200", "--json"])
@@ -66,7 +71,7 @@ def test_empty_folder_lists_every_part_with_its_command(tmp_path, capsys):
     page = (tmp_path / "report.html").read_text()
     assert page.count('class="missing"') == len(report.SECTIONS)
     for section in report.SECTIONS:
-        assert html.escape(section.command(tmp_path)) in page
+        assert html.escape(section.command(".")) in page
     printed = capsys.readouterr().out
     assert str((tmp_path / "report.html").resolve()) in printed
     assert printed.count("missing:") == len(report.SECTIONS)
@@ -78,17 +83,69 @@ def test_complete_folder(artifacts):
     check = json.loads((artifacts / "check.json").read_text())
     assert f"verdict: {check['verdict']}" in page
     pngs = sorted(artifacts.rglob("*.png"))
-    assert page.count('src="data:image/png;base64,') == len(pngs) == 5
+    assert page.count("<figure>") == len(pngs) == 5
+    assert page.count('class="thumbs"') == 1
     closed = json.loads((artifacts / "maps" / "closed_form.json").read_text())
     assert html.escape(closed["det_gamma"]) in page                 # closed form shown
-    assert "-2+1.5j, -2-1.5j" in page                            # poles as complex numbers
+    assert 'class="math"' in page                                   # ... and its LaTeX rendered
+    assert closed["det_gamma_latex"] not in page.split('alt="')[0]
+    assert "-2 ± 1.5j" in page                                      # poles as a ± bj
     assert '<iframe class="playback" src="playback.html"' in page
-    assert "<td>vy</td><td>0.02</td>" in page                    # CSV table
-    row = re.search(r"<tr><td>quad-io</td><td>completed</td>.*?</tr>", page)
-    assert row is not None                                       # simulate --json runs table
+    assert "<td>vy</td><td>0.02</td>" in page                       # CSV table
+    assert "quad-io: completed" in page                             # simulate --json runs
     assert 'href="scenario2/quad_io.npz"' in page
-    for section in report.SECTIONS:                              # every part says how to redo it
-        assert f"regenerate: <code>{html.escape(section.command(artifacts))}</code>" in page
+    for section in report.SECTIONS:                                 # every part says how to redo it
+        assert f"<code>{html.escape(section.command('.'))}</code>" in page
+    assert str(artifacts.resolve()) not in page and str(artifacts) not in page
+    head = page[page.index("</style>"):page.index("<figure>")]       # before the first figure
+    head = re.sub(r"<details>.*?</details>", "", head, flags=re.S)  # collapsed data only
+    assert "{" not in head and "<table><tr>" not in head
+    sections = [page.index(f'id="{s.key}"') for s in report.SECTIONS]
+    assert sections == sorted(sections)
+
+
+def test_sections_lead_with_figures_in_a_meaningful_order(tmp_path):
+    for name in ("scenario1_inertia", "scenario1_mass"):
+        _png(tmp_path / "scenario1" / f"{name}.png", name)
+    (tmp_path / "scenario1" / "scenario1_robustness.json").write_text(json.dumps(
+        {"seed": 3, "runs": 2, "bounds": {"mass": 0.1, "inertia": 0.3},
+         "table": {"mass/integral": {"vz": {"mean": 0.123456}},
+                   "mass/no integral": {"vz": {"mean": 0.5}}}}))
+    page = report.build_report(tmp_path).read_text()
+    section = page[page.index('id="scenario1"'):page.index('id="scenario2"')]
+    assert section.index("scenario1_mass.png") < section.index("scenario1_inertia.png")
+    assert section.index("<figure>") < section.index('class="reading"') < section.index("<details>")
+    assert "seed 3" in section and "0.123 / 0.5 m/s" in page        # rounded, with units
+
+
+def test_regenerate_lines_show_the_arguments_the_demo_used(tmp_path):
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "stages.json").write_text(json.dumps({"quick": True, "stages": {}}))
+    page = report.build_report(tmp_path).read_text()
+    quick = pipeline.stage("scenario1").command(".", quick=True)
+    assert "--set duration=6" in quick and html.escape(quick) in page
+    (tmp_path / "logs" / "stages.json").write_text(json.dumps({"quick": False, "stages": {}}))
+    page = report.build_report(tmp_path).read_text()
+    assert "duration=6" not in page
+
+
+def test_numbers_are_rounded_and_complex_numbers_read_a_plus_minus_bj():
+    assert report.format_number(1.2722218725854067e-14) == "0"      # rounding noise
+    assert report.format_number(0.44444444444444403) == "0.444"
+    assert report.format_number(1.5987e-14, "match_error") == "1.6e-14"   # the result itself
+    assert report.format_complex([[-12.42, 0.0]]) == "-12.4"
+    assert report.format_complex([[-2.0, 1.5], [-2.0, -1.5], [-1.0, 0.0]]) == "-2 ± 1.5j, -1"
+    # a repeated pole split numerically is one pole of multiplicity 2, not a spread
+    assert report.format_complex([[-2.0000001, 3e-6], [-1.9999999, -3e-6]]) == "-2 (×2)"
+
+
+def test_paths_outside_the_folder_show_by_name(tmp_path):
+    (tmp_path / "check.json").write_text(json.dumps(
+        {"verdict": "satisfied", "platform": "/home/someone/robots/my.toml",
+         "out": f"{tmp_path.resolve()}/maps"}))
+    page = report.build_report(tmp_path).read_text()
+    assert "my.toml" in page and "/home/someone" not in page
+    assert str(tmp_path.resolve()) not in page
 
 
 def test_partial_and_malformed_artifacts(tmp_path):

@@ -8,6 +8,7 @@ report, whose path it prints.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from contextlib import redirect_stdout
@@ -29,10 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.cli import main
     from ioext_pin.pipeline import STAGES
+    from ioext_pin.report import STAGE_LOG
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     verdicts = {}
+    log = {"quick": bool(args.quick), "stages": {}}
     for stage in STAGES:
         target = stage.output_file(out)
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -47,6 +50,10 @@ def run(args: argparse.Namespace) -> int:
                   f"see the message above", file=sys.stderr)
             return code
         verdicts[stage.key] = code
+        log["stages"][stage.key] = {"command": stage.command(".", args.quick), "exit": code,
+                                    "seconds": round(time.perf_counter() - start, 1)}
+        (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
+        (out / STAGE_LOG).write_text(json.dumps(log, indent=2))   # before the report reads it
     failed = [key for key, code in verdicts.items() if code]
     print(f"report: {(out / 'report.html').resolve()}")
     if failed:
