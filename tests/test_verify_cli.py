@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ioext_pin.cli import main
@@ -17,10 +18,28 @@ from ioext_pin.platforms.model import bundled_platform
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _no_global_backend_switch(*args, **kwargs):
+    raise AssertionError("figures must not call matplotlib.use (the caller's backend)")
+
+
 @pytest.fixture(scope="module")
 def verified(tmp_path_factory):
+    import matplotlib
+
     out = tmp_path_factory.mktemp("verify")
-    return out, main(["verify", "--json", "--quick", "--out", str(out)])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(matplotlib, "use", _no_global_backend_switch)
+        return out, main(["verify", "--json", "--quick", "--out", str(out)])
+
+
+def test_root_plots_do_not_zoom_into_numerical_splitting():
+    from ioext_pin.linear.plots import imaginary_half_span
+
+    split = np.array([-2.0 + 1e-5j, -2.0 - 1e-5j, -12.4 + 0j])   # a repeated pole at -2
+    assert imaginary_half_span(split) == pytest.approx(1.24)       # 10 % of |Re|, not 1e-5
+    spread = np.array([-1.5 + 2.1j, -1.5 - 2.1j])
+    assert imaginary_half_span(spread) == pytest.approx(1.15 * 2.1)
+    assert imaginary_half_span(np.array([], dtype=complex)) == 1.0
 
 
 def test_json_report_and_files(verified, capsys):

@@ -1,6 +1,8 @@
 """Figures of the linear verification (matplotlib, Agg), written next to ``verify.json``.
 
-File names are stable (the one-page report reads them): see :data:`FIGURES`.
+File names are stable (the one-page report reads them): see :data:`FIGURES`. Figures are drawn
+on :class:`matplotlib.figure.Figure` objects with their own Agg canvas: the caller's pyplot
+backend and state are never touched.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FIGURES", "write_figures"]
+__all__ = ["FIGURES", "write_figures", "imaginary_half_span"]
 
 #: file name -> what it shows
 FIGURES = {
@@ -28,6 +30,27 @@ FIGURES = {
                  "tip and for tips moved vertically",
 }
 _LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
+_UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "theta": "rad"}
+#: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
+#: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
+_MIN_IMAG_SPAN = 0.1
+
+
+def imaginary_half_span(roots: np.ndarray) -> float:
+    """Half-height of the imaginary axis for ``roots`` (1/s): the largest |Im| with a margin,
+    but at least :data:`_MIN_IMAG_SPAN` of the largest |Re| (and at least 1)."""
+    roots = np.asarray(roots, dtype=complex).ravel()
+    roots = roots[np.isfinite(roots)]
+    if roots.size == 0:
+        return 1.0
+    return float(max(1.15 * np.abs(roots.imag).max(), _MIN_IMAG_SPAN * np.abs(roots.real).max(),
+                     1.0))
+
+
+def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
+    half = imaginary_half_span(np.concatenate([np.asarray(r, dtype=complex).ravel()
+                                               for r in roots]))
+    ax.set_ylim(-half, half)
 
 
 def _responses(fig: Any, arrays: dict[str, Any]) -> None:
@@ -43,8 +66,11 @@ def _responses(fig: Any, arrays: dict[str, Any]) -> None:
             style = dict(color=_LOOP_COLORS[label], label=label)
             axes[0, col].plot(t, np.asarray(init.outputs)[i], **style)
             axes[1, col].plot(t, np.asarray(step.outputs)[i, i], **style)
-            axes[0, col].set_title(f"e_{out}: initial error 1")
+            unit = _UNITS.get(out, "")
+            axes[0, col].set_title(f"e_{out}: initial error 1 {unit}")
             axes[1, col].set_title(f"e_{out}: unit step disturbance on {out}^(r)")
+            for row in (0, 1):
+                axes[row, col].set_ylabel(f"e_{out} [{unit}]")
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("t [s]")
@@ -61,6 +87,7 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
                     label=name if k < 2 else None)
         d = data["designed"]
         ax.plot(d.real, d.imag, "kx", ms=9, label="designed")
+        _imaginary_axis(ax, d, *data["points"])
         ax.set_title(label)
         ax.set_xlabel("Re [1/s]")
         ax.grid(True, alpha=0.3)
@@ -88,17 +115,17 @@ def _mass(fig: Any, arrays: dict[str, Any]) -> None:
 def _pole_migration(ax: Any, poles: np.ndarray, values: np.ndarray, designed: np.ndarray,
                     title: str, colorbar: str | None, cmap: str, size: float) -> None:
     """Scatter ``poles`` (n_values, n_poles) coloured by ``values``; designed poles as crosses."""
-    import matplotlib.pyplot as plt
-
     sc = None
     for j in range(poles.shape[1]):
         sc = ax.scatter(poles[:, j].real, poles[:, j].imag, c=values, cmap=cmap, s=size)
     ax.plot(designed.real, designed.imag, "kx")
+    _imaginary_axis(ax, designed, poles)
     ax.set_title(title)
     ax.set_xlabel("Re [1/s]")
+    ax.set_ylabel("Im [1/s]")
     ax.grid(True, alpha=0.3)
     if sc is not None and colorbar is not None:
-        plt.colorbar(sc, ax=ax, label=colorbar)
+        ax.figure.colorbar(sc, ax=ax, label=colorbar)
 
 
 def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
@@ -134,9 +161,16 @@ def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
         tip = ", ".join(f"{v:g}" for v in z.tip)
         ax.plot(z.zeros.real, z.zeros.imag, "ko", ms=10, mfc="none",
                 label=f"tip [{tip}]: {z.zeros.size} zeros")
+        found = [z.zeros]
         for k, (dz, entry) in enumerate(sweep.items()):
             zz = entry[kind].zeros
+            found.append(zz)
             ax.plot(zz.real, zz.imag, "os^v"[k % 4], label=f"tip z = {dz} m: {zz.size} zeros")
+        if not any(np.size(f) for f in found):
+            ax.text(0.5, 0.5, "no finite zeros\n(for every tip position)", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=12, color="0.3")
+            ax.set_xlim(-1.0, 1.0)
+        _imaginary_axis(ax, *found)
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_title(f"{kind}: tip-velocity transmission zeros at hover")
         ax.set_xlabel("Re [1/s]")
@@ -152,17 +186,15 @@ _WRITERS = {"designed_responses.png": (_responses, (10, 7)), "poles.png": (_pole
 
 def write_figures(arrays: dict[str, Any], out: Path) -> list[Path]:
     """Write every figure of :data:`FIGURES` into ``out``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     paths = []
     for name, (draw, size) in _WRITERS.items():
-        fig = plt.figure(figsize=size, layout="constrained")
+        fig = Figure(figsize=size, layout="constrained")
+        FigureCanvasAgg(fig)
         draw(fig, arrays)
         path = Path(out) / name
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths
