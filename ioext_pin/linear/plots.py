@@ -1,8 +1,7 @@
 """Figures of the linear verification (matplotlib, Agg), written next to ``verify.json``.
 
 File names are stable (the one-page report reads them): see :data:`FIGURES`. Figures are drawn
-on :class:`matplotlib.figure.Figure` objects with their own Agg canvas: the caller's pyplot
-backend and state are never touched.
+on :func:`ioext_pin.figures.agg_figure`: the caller's pyplot backend and state are never touched.
 """
 
 from __future__ import annotations
@@ -186,13 +185,11 @@ _WRITERS = {"designed_responses.png": (_responses, (10, 7)), "poles.png": (_pole
 
 def write_figures(arrays: dict[str, Any], out: Path) -> list[Path]:
     """Write every figure of :data:`FIGURES` into ``out``; returns the paths."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from ioext_pin.figures import agg_figure
 
     paths = []
     for name, (draw, size) in _WRITERS.items():
-        fig = Figure(figsize=size, layout="constrained")
-        FigureCanvasAgg(fig)
+        fig = agg_figure(figsize=size, layout="constrained")
         draw(fig, arrays)
         path = Path(out) / name
         fig.savefig(path, dpi=110)

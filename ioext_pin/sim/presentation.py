@@ -1,7 +1,8 @@
 """Presentation of simulation studies: the paper's figures (PNG) and one-screen summaries.
 
-:func:`plot_robustness` (the Scenario 1 figure), :func:`plot_comparison` (runs side by side,
-contact phase shaded), :func:`shade_phase`, :func:`robustness_lines` and :func:`contact_lines`
+:func:`plot_robustness` / :func:`robustness_figure` (the Scenario 1 figure),
+:func:`plot_comparison` / :func:`comparison_figure` (runs side by side, contact phase shaded;
+figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`, :func:`robustness_lines` and :func:`contact_lines`
 (text). Data and statistics live in :mod:`ioext_pin.sim.studies` and
 :mod:`ioext_pin.sim.statistics`.
 """
@@ -17,9 +18,11 @@ import numpy as np
 from ioext_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from ioext_pin.sim.studies import RobustnessStudy
 
-__all__ = ["plot_robustness", "plot_comparison", "shade_phase", "robustness_lines",
+__all__ = ["plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure", "shade_phase", "robustness_lines",
            "contact_lines", "seed_table_lines"]
 
 
@@ -28,99 +31,122 @@ _LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m
 
 
 def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
-    """The paper's Scenario 1 figure, one PNG per uncertainty (mean +- one std over runs;
-    blue solid with integral action, black dashed without)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """The paper's Scenario 1 figure, one PNG per uncertainty (:func:`robustness_figure`):
+    ``out/scenario1_mass.png``, ``out/scenario1_inertia.png``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for case, title in (("mass", "Mass uncertainty"), ("inertia", "Inertia uncertainty")):
-        fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
-        integral_label = f"with integral ({', '.join(study.integral_outputs)})"
-        for key, color, style, label in (
-                (f"{case}/integral", "tab:blue", "-", integral_label),
-                (f"{case}/no integral", "k", "--", "without integral"),
-                ("nominal", "tab:gray", ":", "no mismatch, no integral")):
-            agg = study.cases[key]
-            for i, name in enumerate(study.output_names[:6]):
-                ax = axes[i % 3, i // 3]
-                m, s = agg["mean"][:, i], agg["std"][:, i]
-                ax.plot(agg["t"], m, style, color=color, lw=1.2, label=label)
-                if key != "nominal":
-                    ax.fill_between(agg["t"], m - s, m + s, color=color, alpha=0.2, lw=0)
-                ax.set_ylabel(_LABELS.get(name, name))
-        for ax in axes[-1]:
-            ax.set_xlabel("t (s)")
-        axes[0, 0].legend(loc="upper right", fontsize=8)
-        bound = study.bounds[case]
-        symbol = "dm" if case == "mass" else "||dJ||"
-        relation = "=" if study.draw == "fixed" else "<="
-        direction = ", random direction per run" if case == "inertia" else ""
-        fig.suptitle(f"Scenario 1, {title.lower()} ({symbol} {relation} {bound:g}{direction}, "
-                     f"{study.runs} runs, seed {study.seed}; mean +- std of |e|)")
-        fig.tight_layout()
+    for case in ("mass", "inertia"):
         path = out / f"scenario1_{case}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        robustness_figure(study, case).savefig(path, dpi=120)
         paths.append(path)
     return paths
 
 
+def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
+    """|e| over time under the ``case`` ("mass" or "inertia") mismatch: mean +- one std over
+    the runs (blue solid with integral action, black dashed without, grey dotted nominal).
+    |e| >= 0, so the band is clipped at 0 (the title says so)."""
+    from ioext_pin.figures import agg_figure
+
+    title = {"mass": "Mass uncertainty", "inertia": "Inertia uncertainty"}[case]
+    fig = agg_figure(figsize=(10, 8))
+    axes = fig.subplots(3, 2, sharex=True)
+    integral_label = f"with integral ({', '.join(study.integral_outputs)})"
+    for key, color, style, label in (
+            (f"{case}/integral", "tab:blue", "-", integral_label),
+            (f"{case}/no integral", "k", "--", "without integral"),
+            ("nominal", "tab:gray", ":", "no mismatch, no integral")):
+        agg = study.cases[key]
+        for i, name in enumerate(study.output_names[:6]):
+            ax = axes[i % 3, i // 3]
+            m, s = agg["mean"][:, i], agg["std"][:, i]
+            ax.plot(agg["t"], m, style, color=color, lw=1.2, label=label)
+            if key != "nominal":
+                ax.fill_between(agg["t"], np.clip(m - s, 0.0, None), m + s, color=color,
+                                alpha=0.2, lw=0)
+            ax.set_ylabel(_LABELS.get(name, name))
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    bound = study.bounds[case]
+    symbol = "dm" if case == "mass" else "||dJ||"
+    relation = "=" if study.draw == "fixed" else "<="
+    direction = ", random direction per run" if case == "inertia" else ""
+    fig.suptitle(f"Scenario 1, {title.lower()} ({symbol} {relation} {bound:g}{direction}, "
+                 f"{study.runs} runs, seed {study.seed}; mean ± std of |e|, band clipped at 0)")
+    fig.tight_layout()
+    return fig
+
+
 def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
                     force: float | None = None) -> Path:
-    """Contact force, velocity, attitude and auxiliary forces of several runs over time, each
-    run's contact phase shaded; ``force`` draws the force set-point (and its +-10 % band)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Save :func:`comparison_figure` as a PNG at ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    comparison_figure(results, title, force).savefig(path, dpi=110)
+    return path
 
-    fig, axes = plt.subplots(4, len(results), figsize=(6 * len(results), 10), sharex=True,
-                             squeeze=False)
+
+def comparison_figure(results: Sequence[SimResult], title: str,
+                      force: float | None = None) -> Figure:
+    """Contact force, velocity, attitude, legacy and auxiliary rotor thrusts of several runs
+    over time (one column per run, rows share their y axis), each run's contact phase shaded,
+    thrust limits dashed red; ``force`` draws the force set-point (and its +-10 % band). A run
+    whose auxiliary rotors stay at zero (the Quad) says so instead of drawing flat lines."""
+    from ioext_pin.figures import agg_figure
+
+    fig = agg_figure(figsize=(6 * len(results), 12))
+    axes = fig.subplots(5, len(results), sharex=True, sharey="row", squeeze=False)
     for col, r in enumerate(results):
         ax = axes[:, col]
         ax[0].plot(r.t, r.contact_normal_force, "k", lw=0.8)
         if force is not None:
             ax[0].axhline(force, color="tab:red", lw=0.8)
             ax[0].axhspan(0.9 * force, 1.1 * force, color="tab:red", alpha=0.15)
-        ax[0].set_ylabel("|contact force| (N)")
         for name in ("vx", "vy", "vz"):
             i = r.output_names.index(name)
             line, = ax[1].plot(r.t, r.y[:, i], lw=0.9, label=name)
             ax[1].plot(r.t, r.yd[:, i], "--", color=line.get_color(), lw=0.7)
-        ax[1].set_ylabel("velocity (m/s)")
-        ax[1].legend(fontsize=8, loc="best")
         for i, name in ((6, "roll"), (7, "pitch"), (8, "yaw")):
             ax[2].plot(r.t, np.degrees(r.x[:, i]), lw=0.9, label=name)
-        ax[2].set_ylabel("attitude (deg)")
-        ax[2].legend(fontsize=8, loc="best")
         k = r.aux_thrust.shape[1]
-        for j in range(k):
-            line, = ax[3].plot(r.t, r.aux_thrust[:, j], lw=0.9,
-                               label=f"{r.rotor_names[-k + j]} applied" if r.rotor_names
-                               else r.state_names[14 + j])
-            if r.rotor_names:
-                ax[3].plot(r.t, r.rotor_thrust[:, len(r.rotor_names) - k + j], ":",
-                           color=line.get_color(), lw=0.8, label=f"{r.rotor_names[-k + j]} "
-                                                                  f"demanded")
-        for lo, hi in {tuple(row) for row in r.rotor_limits[len(r.rotor_limits) - k:]}:
-            for value in (lo, hi):
-                ax[3].axhline(value, color="tab:red", ls="--", lw=0.8)
-        ax[3].set_ylabel("auxiliary thrust (N; limits dashed red)")
-        ax[3].set_xlabel("t (s)")
-        ax[3].legend(fontsize=8, loc="best")
+        legacy = len(r.rotor_names) - k
+        for j in range(legacy):
+            ax[3].plot(r.t, r.rotor_thrust[:, j], lw=0.8, label=r.rotor_names[j])
+        _limit_lines(ax[3], r.rotor_limits[:legacy])
+        if not np.any(r.aux_thrust):
+            ax[4].text(0.5, 0.5, "auxiliary rotors idle\n(not used by this controller)",
+                       transform=ax[4].transAxes, ha="center", va="center", color="0.3")
+        else:
+            for j in range(k):
+                line, = ax[4].plot(r.t, r.aux_thrust[:, j], lw=0.9,
+                                   label=f"{r.rotor_names[-k + j]} applied" if r.rotor_names
+                                   else r.state_names[14 + j])
+                if r.rotor_names:
+                    ax[4].plot(r.t, r.rotor_thrust[:, legacy + j], ":", color=line.get_color(),
+                               lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
+        _limit_lines(ax[4], r.rotor_limits[legacy:])
+        ax[4].set_xlabel("t (s)")
         ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
         for a in ax:
+            a.grid(True, alpha=0.3)
+            if a.get_legend_handles_labels()[0]:
+                a.legend(fontsize=7, loc="best")
             shade_phase(a, r.t, r.in_contact)
-    fig.suptitle(title)
+    for a, label in zip(axes[:, 0], ("|contact force| (N)", "velocity (m/s; dashed: reference)",
+                                     "attitude (deg)", "legacy rotor thrust (N)",
+                                     "auxiliary thrust (N)")):
+        a.set_ylabel(label)
+    fig.suptitle(f"{title}\n(shaded: in contact; red dashed: thrust limits)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def _limit_lines(ax: Any, limits: np.ndarray) -> None:
+    """Dashed red lines at the distinct thrust limits (N) of some rotors."""
+    for value in np.unique(np.asarray(limits, dtype=float)):
+        ax.axhline(value, color="tab:red", ls="--", lw=0.8)
 
 
 def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblue") -> None:

@@ -265,49 +265,59 @@ class SimResult:
             raise SimulationError(f"{path}: not a run file ({exc})") from None
 
     def plot(self, path: str | Path | None = None, *, title: str | None = None) -> Any:
-        """Outputs vs desired, attitude (deg), contact force and auxiliary thrusts over time, the
-        contact phase shaded. Returns the matplotlib Figure; saves it when ``path`` is given."""
-        import matplotlib
-        if path is not None:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        """Tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the contact
+        force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
+        the contact phase shaded. Returns the matplotlib Figure; with ``path`` it is drawn on
+        its own Agg canvas and saved (pyplot and the caller's backend are not touched),
+        without it comes from pyplot (``plt.show()`` displays it)."""
         from ioext_pin.sim.presentation import shade_phase
 
-        fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
-        t = self.t
-        ax = axes[0, 0]
-        names = self.output_names
+        wall = bool(self.config.get("wall"))
+        size = (11, 9 if wall else 7)
+        if path is None:
+            import matplotlib.pyplot as plt
+            fig = plt.figure(figsize=size)
+        else:
+            from ioext_pin.figures import agg_figure
+            fig = agg_figure(figsize=size)
+        axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
+        t, names = self.t, self.output_names
         for name in ("vx", "vy", "vz"):
             i = names.index(name)
-            line, = ax.plot(t, self.y[:, i], label=name)
-            ax.plot(t, self.yd[:, i], "--", color=line.get_color(), lw=0.8)
-        ax.set_ylabel("velocity (m/s)")
-        ax.legend(loc="best", fontsize=8)
-        ax = axes[0, 1]
-        ax.plot(t, np.degrees(self.x[:, 6]), label="roll")
-        ax.plot(t, np.degrees(self.x[:, 7]), label="pitch")
-        ax.plot(t, np.degrees(self.x[:, 8]), label="yaw")
-        ax.set_ylabel("attitude (deg)")
-        ax.legend(loc="best", fontsize=8)
-        ax = axes[1, 0]
-        ax.plot(t, self.contact_normal_force, color="k")
-        ax.set_ylabel("|contact force| (N)")
-        ax.set_xlabel("t (s)")
-        ax = axes[1, 1]
+            line, = axes[0].plot(t, self.y[:, i], label=name)
+            axes[0].plot(t, self.yd[:, i], "--", color=line.get_color(), lw=0.8)
+        axes[0].set_ylabel("velocity (m/s)")
+        for name in ("phi", "theta", "psi"):
+            if name in names:                 # a tracked output: drawn with its reference
+                i = names.index(name)
+                line, = axes[1].plot(t, np.degrees(self.y[:, i]), label=name)
+                axes[1].plot(t, np.degrees(self.yd[:, i]), "--", color=line.get_color(), lw=0.8)
+            else:
+                axes[1].plot(t, np.degrees(self.x[:, self.state_names.index(name)]),
+                             label=f"{name} (not tracked)")
+        axes[1].set_ylabel("attitude (deg)")
+        if wall:
+            axes[2].plot(t, self.contact_normal_force, color="k")
+            axes[2].set_ylabel("|contact force| (N)")
+        ax = axes[-1]
         k = self.aux_thrust.shape[1]
-        for i, name in enumerate(self.state_names[14:14 + k]):
+        aux_names = self.rotor_names[-k:] if self.rotor_names else self.state_names[14:14 + k]
+        for i, name in enumerate(aux_names):
             ax.plot(t, self.aux_thrust[:, i], label=name)
+        for value in np.unique(self.rotor_limits[len(self.rotor_limits) - k:]):
+            ax.axhline(value, color="tab:red", ls="--", lw=0.8)
         ax.set_ylabel("auxiliary thrust (N)")
         ax.set_xlabel("t (s)")
-        ax.legend(loc="best", fontsize=8)
-        if self.in_contact.any():
-            for a in axes.ravel():
+        for a in axes:
+            a.grid(True, alpha=0.3)
+            if a is not axes[2] or not wall:
+                a.legend(loc="best", fontsize=8)
+            if self.in_contact.any():
                 shade_phase(a, t, self.in_contact)
+        axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
         fig.suptitle(title or f"{self.config.get('scenario', '')} / "
                               f"{self.config.get('controller', '')}: {self.status}")
         fig.tight_layout()
         if path is not None:
             fig.savefig(path, dpi=120)
-            plt.close(fig)
         return fig
