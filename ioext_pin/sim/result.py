@@ -321,3 +321,45 @@ class SimResult:
         if path is not None:
             fig.savefig(path, dpi=120)
         return fig
+
+    # ----------------------------------------------------------------- interop
+
+    @property
+    def q(self) -> np.ndarray:
+        """(N, 7) configurations in Pinocchio's free-flyer convention: ``[p (m, world),
+        quaternion x, y, z, w]`` of the body frame (``R = Rz(psi) Ry(theta) Rx(phi)``), so that
+        ``pinocchio.forwardKinematics(platform.model, data, q[k])`` and
+        ``MeshcatVisualizer.play(q, dt)`` work on the run directly."""
+        from scipy.spatial.transform import Rotation
+
+        rpy = self._states("phi", "theta", "psi")
+        quat = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_quat()      # scalar last: x y z w
+        return np.column_stack([self._states("px", "py", "pz"), quat])
+
+    @property
+    def v(self) -> np.ndarray:
+        """(N, 6) free-flyer velocities: body-frame (local) linear velocity of the body origin
+        (m/s, ``R^T v_world``) and body angular velocity (rad/s), Pinocchio's ``v`` layout."""
+        from scipy.spatial.transform import Rotation
+
+        rotation = Rotation.from_euler("ZYX", self._states("psi", "theta", "phi"))
+        local = rotation.inv().apply(self._states("vx", "vy", "vz"))
+        return np.column_stack([local, self._states("wx", "wy", "wz")])
+
+    def _states(self, *names: str) -> np.ndarray:
+        return self.x[:, [self.state_names.index(n) for n in names]]
+
+    def to_timeresp(self) -> Any:
+        """The run as a :class:`control.TimeResponseData`: outputs are the tracked outputs and
+        their references (``<name>_ref``; m/s, rad), inputs the outer-loop inputs ``u[i]``
+        (names from ``config["input_names"]`` when recorded), states ``state_names``; so
+        ``.plot()`` and ``.to_pandas()`` (pandas installed) work."""
+        import control
+
+        inputs = self.config.get("input_names") or [f"u[{i}]" for i in range(self.u.shape[1])]
+        return control.TimeResponseData(
+            self.t, np.vstack([self.y.T, self.yd.T]), states=self.x.T, inputs=self.u.T,
+            output_labels=list(self.output_names) + [f"{n}_ref" for n in self.output_names],
+            state_labels=list(self.state_names), input_labels=list(inputs),
+            title=f"{self.config.get('scenario', '')} / {self.config.get('controller', '')}",
+            sysname=str(self.config.get("controller", "run")))
