@@ -73,6 +73,24 @@ def summary_text(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _or_inf(value: float | None) -> str:
+    return "inf" if value is None else f"{value:.3g}"
+
+
+def _margin_lines(margins: dict[str, Any]) -> list[str]:
+    """Loop-at-a-time margins at the plant input and the sensitivity peaks (hover)."""
+    def cell(m: dict[str, Any]) -> str:
+        gm = _or_inf(m["gain_margin"])
+        pm = "inf" if m["phase_margin_deg"] is None else f"{m['phase_margin_deg']:.0f} deg"
+        return f"GM {gm}, PM {pm}"
+    return [f"  plant-input margins : " + "; ".join(
+                f"{name} {cell(m)}" for name, m in margins["channels"].items()),
+            f"  sensitivity peaks   : input S {_or_inf(margins['input_sensitivity_peak'])}, "
+            f"disturbance -> output {_or_inf(margins['disturbance_to_output_peak'])} (max singular "
+            f"value over {margins['frequencies_rad_s'][0]:g}..{margins['frequencies_rad_s'][1]:g}"
+            f" rad/s)"]
+
+
 def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
     lines = [
         f"[{label}]",
@@ -91,7 +109,7 @@ def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
             f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'][:6])})"
             for m in loop["remaining_modes"] if not m["unobservable"]) or "none"),
         f"  Scenario-1 run      : {loop['trajectory_status']}",
-    ]
+    ] + _margin_lines(loop["plant_input_margins"])
     rob = loop["robustness"]
     if "skipped" in rob:
         return lines + [f"  mismatch study      : skipped, {rob['skipped']}"]
