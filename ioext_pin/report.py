@@ -336,6 +336,16 @@ def _verify(out: Path) -> Part | None:
     if boundary is not None:
         part.facts.append(("model mass error at which the loop turns unstable",
                            f"{format_number(100 * boundary)} %"))
+    margins = _get(data, "loops", "quad-io", "plant_input_margins")
+    if isinstance(margins, dict):
+        phases = [m.get("phase_margin_deg") for m in (margins.get("channels") or {}).values()
+                  if isinstance(m, dict) and m.get("phase_margin_deg") is not None]
+        if phases:
+            part.facts.append(("Quad-IO smallest plant-input phase margin (hover)",
+                               f"{format_number(float(min(phases)))}°"))
+        peak = margins.get("input_sensitivity_peak")
+        if isinstance(peak, float):
+            part.facts.append(("Quad-IO input sensitivity peak (hover)", format_number(peak)))
     poles = data.get("designed_poles")
     part.reading = (
         f"Designed poles {_esc(format_complex(poles)) if _is_complex_list(poles) else '?'}; the "

@@ -53,7 +53,10 @@ def build_artifacts(out, run_pair):
     (out / "verify").mkdir()
     (out / "verify" / "verify.json").write_text(json.dumps(
         {"designed_poles": [[-2.0, 1.5], [-2.0, -1.5]], "linearization_poles": [[-2.0, 1.5]],
-         "match_error": 3e-12, "unobservable_modes": [], "robustness": {"mass_mismatch_boundary": 0.8}}))
+         "match_error": 3e-12, "unobservable_modes": [], "robustness": {"mass_mismatch_boundary": 0.8},
+         "loops": {"quad-io": {"plant_input_margins": {
+             "channels": {"v1_vx": {"phase_margin_deg": 68.934}, "u2_1": {"phase_margin_deg": 81.9}},
+             "input_sensitivity_peak": 508.8}}}}))
     _png(out / "verify" / "poles.png", "poles")
     _png(out / "scenario1" / "errors.png", "Lissajous errors")
     (out / "scenario1" / "mc.json").write_text(json.dumps({"seed": 7, "mc": 10}))
@@ -90,6 +93,7 @@ def test_complete_folder(artifacts):
     assert 'class="math"' in page                                   # ... and its LaTeX rendered
     assert closed["det_gamma_latex"] not in page.split('alt="')[0]
     assert "-2 ± 1.5j" in page                                      # poles as a ± bj
+    assert "<td>68.9°</td>" in page and "<td>509</td>" in page      # margins in the summary
     assert '<iframe class="playback" src="playback.html"' in page
     assert "<td>vy</td><td>0.02</td>" in page                       # CSV table
     assert "quad-io: completed" in page                             # simulate --json runs
