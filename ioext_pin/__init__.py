@@ -9,7 +9,7 @@ Public entry points (imported lazily so that the CLI starts fast):
 
 from __future__ import annotations
 
-from ioext_pin._lazy import lazy_getattr
+from ioext_pin._lazy import lazy_dir, lazy_getattr
 
 __version__ = "0.1.0"
 
@@ -27,3 +27,4 @@ __all__ = sorted(_LAZY)
 
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
+__dir__ = lazy_dir(globals(), _LAZY)

@@ -47,6 +47,16 @@ def _wait_for_interrupt() -> None:
         time.sleep(3600)
 
 
+def remote_hint(url: str) -> str:
+    """How to reach the loopback viewer at ``url`` from another machine (an SSH tunnel)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    return (f"from another machine: ssh -L {parts.port}:127.0.0.1:{parts.port} "
+            f"USER@{socket.gethostname()}, then open {url} there")
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
 
@@ -65,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         layout = live.show(runs, options=options)
         print(f"meshcat viewer: {live.web_url}")
         print("bound to 127.0.0.1 (loopback): reachable from this machine only")
+        print(remote_hint(live.web_url))
         for entry in layout.runs:
             print(f"  {entry['colour']}  {entry['label']}: {entry['status']}")
         print("press Ctrl-C to stop", flush=True)
