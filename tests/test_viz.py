@@ -212,3 +212,22 @@ def test_cli_subprocess(run_pair, tmp_path):
                            "--html", str(out)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert out.is_file() and "wrote" in proc.stdout
+
+
+def test_show_plays_in_a_given_visualizer_or_inline(run_pair):
+    """``viz.show``: into an existing meshcat.Visualizer (here one without a server), or an
+    inline player whose iframe holds the self-contained page."""
+    import meshcat
+
+    from ioext_pin.sim.result import SimResult
+    from ioext_pin.viz.export import _CommandRecorder
+
+    result = SimResult.load(run_pair[0])
+    recorder = _CommandRecorder()
+    layout = viz.show(result, meshcat.Visualizer(window=recorder))
+    assert [r["label"] for r in layout.runs] == ["Quad-IO"] and recorder.commands
+    inline = viz.show([result, run_pair[1]])
+    assert [r["label"] for r in inline.layout.runs] == ["Quad-IO", "Quad"]
+    cell = inline._repr_html_()
+    assert cell.startswith("<iframe srcdoc=") and "&lt;script" in cell
+    assert viz.external_references(inline.page) == []

@@ -3,13 +3,15 @@
 Modules: :mod:`~ioext_pin.viz.runs` (run files reduced to what is drawn, keyframe decimation),
 :mod:`~ioext_pin.viz.scene` (the meshcat scene and its animation),
 :mod:`~ioext_pin.viz.export` (the self-contained HTML page), :mod:`~ioext_pin.viz.live` (the
-loopback live viewer).
+loopback live viewer), :mod:`~ioext_pin.viz.show` (``show(runs, vis=None)`` for Python and
+Jupyter).
 """
 
 from ioext_pin.viz.export import external_references, playback_html, write_playback_html
 from ioext_pin.viz.live import LOOPBACK, LiveViewer
 from ioext_pin.viz.runs import PlaybackRun, frame_indices, playback_run
 from ioext_pin.viz.scene import PlaybackOptions, SceneLayout, build_scene, rpy_to_quaternion
+from ioext_pin.viz.show import InlinePlayback, show
 
 __all__ = [
     "PlaybackRun",
@@ -24,4 +26,6 @@ __all__ = [
     "playback_html",
     "write_playback_html",
     "external_references",
+    "show",
+    "InlinePlayback",
 ]
