@@ -25,41 +25,49 @@ class Stage:
     quick : extra arguments for ``ioext demo --quick`` (shorter studies, coarser maps).
     stdout : file (relative to the output folder) that receives the command's standard output;
         ``None`` sends it to ``logs/<key>.txt``.
+    seeded : the command samples at random and takes ``--seed`` (``ioext demo --seed S``).
     """
 
     key: str
     argv: tuple[str, ...]
     quick: tuple[str, ...] = ()
     stdout: str | None = None
+    seeded: bool = False
 
-    def arguments(self, out: str | Path, quick: bool = False) -> list[str]:
-        """The argument vector for output folder ``out``."""
+    def arguments(self, out: str | Path, quick: bool = False,
+                  seed: int | None = None) -> list[str]:
+        """The argument vector for output folder ``out`` (``seed``: the ``--seed`` of a
+        seeded stage; ``None`` keeps the command's default)."""
         args = self.argv + (self.quick if quick else ())
+        if seed is not None and self.seeded:
+            args += ("--seed", str(seed))
         return [a.replace("{out}", str(out)) for a in args]
 
     def output_file(self, out: str | Path) -> Path:
         """Where the stage's standard output goes."""
         return Path(out) / (self.stdout or f"logs/{self.key}.txt")
 
-    def command(self, out: str | Path = "{out}", quick: bool = False) -> str:
+    def command(self, out: str | Path = "{out}", quick: bool = False,
+                seed: int | None = None) -> str:
         """The shell command line that regenerates this stage's part."""
-        line = "ioext " + shlex.join(self.arguments(out, quick))
+        line = "ioext " + shlex.join(self.arguments(out, quick, seed))
         return line + (f" > {Path(out) / self.stdout}" if self.stdout else "")
 
 
 STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), stdout="platform.json"),
-    Stage("check", ("check", "--json"), stdout="check.json"),
+    Stage("check", ("check", "--json"), stdout="check.json", seeded=True),
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
-          quick=("--res", "120")),
+          quick=("--res", "120"), seeded=True),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
-                          "--out", "{out}/maps"), quick=("--res", "120")),
-    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25")),
-    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",)),
+                          "--out", "{out}/maps"), quick=("--res", "120"), seeded=True),
+    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25"),
+          seeded=True),
+    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",), seeded=True),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",
-                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6")),
+                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6"), seeded=True),
     Stage("scenario2", ("simulate", "scenario2", "--study", "--out", "{out}/scenario2"),
-          quick=("--set", "duration=12")),
+          quick=("--set", "duration=12"), seeded=True),
     Stage("playback", ("play", "{out}/scenario2/scenario2_quad.npz",
                        "{out}/scenario2/scenario2_quad-io.npz", "--html", "{out}/playback.html")),
     Stage("report", ("report", "--out", "{out}")),

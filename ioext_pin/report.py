@@ -475,14 +475,16 @@ SECTIONS: tuple[Section, ...] = (
 def stage_commands(out_dir: str | Path) -> dict[str, str]:
     """The command line of every stage, as ``ioext demo`` recorded it in ``logs/stages.json``.
 
-    Commands are relative to the output folder (run them from inside it). Without a log (the
-    parts were made by hand), the default arguments of :mod:`ioext_pin.pipeline`.
+    Commands are relative to the output folder (run them from inside it), with the demo's
+    ``--quick`` arguments and ``--seed`` when it used them. Without a log (the parts were made
+    by hand), the default arguments of :mod:`ioext_pin.pipeline`.
     """
     from ioext_pin.pipeline import STAGES
 
     log = _read_json(Path(out_dir) / STAGE_LOG)
-    quick = bool(log.get("quick")) if isinstance(log, dict) else False
-    return {s.key: s.command(".", quick) for s in STAGES}
+    log = log if isinstance(log, dict) else {}
+    seed = log.get("seed") if isinstance(log.get("seed"), int) else None
+    return {s.key: s.command(".", bool(log.get("quick")), seed) for s in STAGES}
 
 
 _STYLE = """

@@ -58,6 +58,25 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
     assert "check reported a violation" in printed.out
 
 
+def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
+    calls: list[list[str]] = []
+
+    def fake_main(argv):
+        calls.append(list(argv))
+        return 0
+
+    monkeypatch.setattr("ioext_pin.cli.main", fake_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, seed=11, json=True)) == 0
+    seeded = {s.key for s in pipeline.STAGES if s.seeded}
+    assert seeded >= {"check", "maps", "mount", "verify", "scenario1", "scenario2"}
+    for stage, argv in zip(pipeline.STAGES, calls):
+        assert (argv[-2:] == ["--seed", "11"]) == (stage.key in seeded), stage.key
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["seed"] == 11 and printed["quick"] is True
+    assert printed["stages"]["verify"]["command"].endswith("--quick --seed 11")
+
+
 def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
     calls: list[str] = []
 

@@ -167,3 +167,17 @@ def test_missing_folder_is_a_user_error(tmp_path, capsys):
         report.build_report(tmp_path / "nope")
     assert main(["report", "--out", str(tmp_path / "nope")]) == 2
     assert capsys.readouterr().err.startswith("ioext: error:")
+
+
+def test_report_json_and_seeded_regenerate_lines(tmp_path, capsys):
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "stages.json").write_text(json.dumps({"quick": False, "seed": 7}))
+    assert main(["report", "--out", str(tmp_path), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["report"] == str((tmp_path / "report.html").resolve())
+    assert [m["section"] for m in printed["missing"]] == [s.key for s in report.SECTIONS]
+    page = (tmp_path / "report.html").read_text()
+    assert html.escape(pipeline.stage("verify").command(".", seed=7)) in page
+    assert "ioext verify --out ./verify --seed 7" in page
+    assert "ioext play" in page and "play ./scenario2/scenario2_quad.npz" in page
+    assert "--seed 7" not in pipeline.stage("playback").command(".", seed=7)   # not seeded

@@ -26,6 +26,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ioext_pin.commands._args import non_negative_int
+
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
 
@@ -44,6 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: ./verify-output)")
     parser.add_argument("--quick", action="store_true",
                         help="coarse robustness grids (smoke runs); same pole match and zeros")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the random inertia-mismatch directions (default: 0)")
 
 
 def _fmt(pairs: list[list[float]]) -> str:
@@ -140,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     for what, name in (("platform", args.platform), ("plant", args.plant)):
         if name is not None and not platform_path(name).is_file():
             raise ConfigError(f"{what} file not found: {name}")
-    report, arrays = verify(args.platform, args.plant, quick=args.quick,
+    report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -92,7 +92,7 @@ def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray, 
 
 
 def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Platform,
-                 progress: Callable[[str], None], quick: bool
+                 progress: Callable[[str], None], quick: bool, seed: int = 0
                  ) -> tuple[dict[str, Any], dict[str, Any]]:
     base = scenario.replace(integral=integral)
     hover = ClosedLoop(kind, base.replace(reference=hover_reference()), platform)
@@ -127,7 +127,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     stable = nominal_max_re < 0.0
     if stable:
         progress(f"{label}: robustness")
-        robustness, migration = _robustness(hover, base, kind, quick)
+        robustness, migration = _robustness(hover, base, kind, quick, seed)
     else:
         progress(f"{label}: unstable at the nominal parameters, no mismatch study")
         robustness = {"skipped": f"the nominal loop is unstable (max Re {nominal_max_re:.3g} "
@@ -165,7 +165,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
 
 
 def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
-                quick: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+                quick: bool, seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
     """Mass and inertia mismatch of a loop stable at the nominal parameters: pole migration,
     stability boundaries, steady-state vz error predicted / at equilibrium / simulated."""
     from ioext_pin.errors import SingularityError
@@ -177,7 +177,7 @@ def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
     grid = 5 if quick else 21
     boundary = R.stability_boundary(f, -0.5, 0.5, grid=grid)
     extended = R.stability_boundary(f, -0.95, 0.95, grid=grid)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     directions = np.array([random_symmetric_direction(rng) for _ in range(2 if quick else 6)])
     norms = np.linspace(0.0, 0.5, 3 if quick else 11)
     inertia_poles = R.inertia_migration(hover, norms, directions)
@@ -197,7 +197,7 @@ def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
         "mass_mismatch_boundary": boundary.to_dict(),
         "mass_mismatch_boundary_extended": extended.to_dict(),
         "inertia_mismatch": {"norms": norms.tolist(), "directions": directions.tolist(),
-                             "seed": 0, "max_real_part": float(np.max(inertia_poles.real)),
+                             "seed": seed, "max_real_part": float(np.max(inertia_poles.real)),
                              "stable": bool(np.max(inertia_poles.real) < 0.0)},
         "steady_state_vz": steady,
     }
@@ -208,8 +208,8 @@ def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
 
 
 def verify(platform_path: str | Path | None = None, plant_path: str | Path | None = None, *,
-           quick: bool = False, progress: Callable[[str], None] = lambda message: None
-           ) -> tuple[dict[str, Any], dict[str, Any]]:
+           quick: bool = False, progress: Callable[[str], None] = lambda message: None,
+           seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the full verification; returns ``(report, arrays)`` (report JSON-ready).
 
     Parameters
@@ -221,6 +221,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     quick : coarse robustness grids (smoke runs and tests); the pole match, cross-check, modes
         and zeros are the same.
     progress : called with a short message before each stage.
+    seed : seed of the random inertia-mismatch directions (recorded in the report).
     """
     from ioext_pin.sim.model import Model, platform_record
 
@@ -233,7 +234,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     loops, arrays = {}, {}
     for label, (kind, integral) in LOOPS.items():
         loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, plant,
-                                                   progress, quick)
+                                                   progress, quick, seed)
     progress("zeros of the tip-velocity task")
     tool, tip_source = _tool_platform(model, plant)
     problem = Model.from_platform(model).problem
