@@ -338,11 +338,11 @@ def _verify(out: Path) -> Part | None:
                            f"{format_number(100 * boundary)} %"))
     margins = _get(data, "loops", "quad-io", "plant_input_margins")
     if isinstance(margins, dict):
-        phases = [m.get("phase_margin_deg") for m in (margins.get("channels") or {}).values()
-                  if isinstance(m, dict) and m.get("phase_margin_deg") is not None]
+        phases = [float(m["phase_margin_deg"]) for m in (margins.get("channels") or {}).values()
+                  if isinstance(m, dict) and isinstance(m.get("phase_margin_deg"), (int, float))]
         if phases:
             part.facts.append(("Quad-IO smallest plant-input phase margin (hover)",
-                               f"{format_number(float(min(phases)))}°"))
+                               f"{format_number(min(phases))}°"))
         peak = margins.get("input_sensitivity_peak")
         if isinstance(peak, float):
             part.facts.append(("Quad-IO input sensitivity peak (hover)", format_number(peak)))

@@ -43,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     verdicts = {}
     seed = getattr(args, "seed", None)
-    log = {"quick": bool(args.quick), "seed": seed, "stages": {}}
+    stages: dict[str, dict[str, object]] = {}
+    log = {"quick": bool(args.quick), "seed": seed, "stages": stages}
     for stage in STAGES:
         target = stage.output_file(out)
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
                   f"see the message above", file=sys.stderr)
             return code
         verdicts[stage.key] = code
-        log["stages"][stage.key] = {"command": stage.command(".", args.quick, seed), "exit": code,
+        stages[stage.key] = {"command": stage.command(".", args.quick, seed), "exit": code,
                                     "seconds": round(time.perf_counter() - start, 1)}
         (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
         (out / STAGE_LOG).write_text(json.dumps(log, indent=2))   # before the report reads it
