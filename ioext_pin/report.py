@@ -188,7 +188,7 @@ def _math_image(latex: str) -> str | None:
 
     buffer = io.BytesIO()
     try:
-        mathtext.math_to_image(f"${latex}$", buffer, dpi=110, format="png")
+        mathtext.math_to_image(f"${latex}$", buffer, dpi=150, format="png")
     except ValueError:
         return None
     return f'<img class="math" alt="{_esc(latex)}" src="{_png_uri(buffer.getvalue())}">'
@@ -379,8 +379,9 @@ def _scenario1(out: Path) -> Part | None:
         bounds = data.get("bounds") or {}
         part.reading = (
             f"{data.get('runs', '?')} Monte-Carlo runs per case (seed {data.get('seed', '?')}), "
-            f"mass within ±{format_number(100 * float(bounds.get('mass', math.nan)))} %, inertia "
-            f"within ±{format_number(100 * float(bounds.get('inertia', math.nan)))} %.<br>"
+            f"mass mismatch {format_number(100 * float(bounds.get('mass', math.nan)))} %, inertia "
+            f"mismatch {format_number(100 * float(bounds.get('inertia', math.nan)))} % "
+            f"({_esc(data.get('draw', 'fixed'))} draw).<br>"
             f"Mean |e| with mass mismatch, with integral action: "
             f"{_esc(_error_means(table, 'mass/integral'))}; without: "
             f"{_esc(_error_means(table, 'mass/no integral'))} (m/s, rad).")

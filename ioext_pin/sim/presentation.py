@@ -74,7 +74,8 @@ def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
     relation = "=" if study.draw == "fixed" else "<="
     direction = ", random direction per run" if case == "inertia" else ""
     fig.suptitle(f"Scenario 1, {title.lower()} ({symbol} {relation} {bound:g}{direction}, "
-                 f"{study.runs} runs, seed {study.seed}; mean ± std of |e|, band clipped at 0)")
+                 f"{study.runs} runs, seed {study.seed})\nmean ± std of |e| over the runs, "
+                 f"band clipped at 0")
     fig.tight_layout()
     return fig
 
