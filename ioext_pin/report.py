@@ -160,6 +160,14 @@ def _read_json(path: Path) -> Any:
         return None
 
 
+def _num(data: Any, key: str, scale: float = 1.0) -> str:
+    """``data[key]`` (times ``scale``) rounded by :func:`format_number`; ``?`` when absent."""
+    value = data.get(key) if isinstance(data, dict) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return "?"
+    return format_number(scale * float(value), key)
+
+
 def _get(data: Any, *keys: str) -> Any:
     for key in keys:
         if not isinstance(data, dict):
@@ -246,15 +254,15 @@ def _check(out: Path) -> Part | None:
     c1, c2, a = (_get(data, "condition1", "holds"), data.get("condition2") or {},
                  data.get("internal_A") or {})
     part.facts = [("verdict (Theorem 1)", verdict),
-                  ("min σ(Γ) over the envelope", format_number(c2.get("sigma_min", math.nan))),
-                  ("max cond(Γ)", format_number(c2.get("cond_max", math.nan)))]
+                  ("min σ(Γ) over the envelope", _num(c2, "sigma_min")),
+                  ("max cond(Γ)", _num(c2, "cond_max"))]
     part.reading = (
         f"Condition 1 {'holds' if c1 else 'fails'}, Condition 2 "
         f"{'holds' if c2.get('holds') else 'fails'} on {data.get('samples', '?')} states sampled "
         f"from the envelope (seed {data.get('seed', '?')}).<br>Smallest singular value of Γ "
-        f"{format_number(c2.get('sigma_min', math.nan))}, of the internal A "
-        f"{format_number(a.get('sigma_min', math.nan))}; worst conditioning of Γ "
-        f"{format_number(c2.get('cond_max', math.nan))}.")
+        f"{_num(c2, 'sigma_min')}, of the internal A "
+        f"{_num(a, 'sigma_min')}; worst conditioning of Γ "
+        f"{_num(c2, 'cond_max')}.")
     return part
 
 
@@ -278,16 +286,16 @@ def _maps(out: Path) -> Part | None:
         part.reading = (f"det Γ = {_esc(forms.get('det_gamma', '?'))}: singular set "
                         f"{_esc(forms.get('singular_set', '?'))}; undefined where "
                         f"{_esc(forms.get('undefined_set', '?'))}.<br>The closed form matches the "
-                        f"numerical grid to {format_number(forms.get('grid_max_rel_error', math.nan), 'error')} "
+                        f"numerical grid to {_num(forms, 'grid_max_rel_error')} "
                         f"(relative) on {forms.get('grid_points_compared', '?')} points.")
     worst = folder / "worst_case.json"
     if worst.is_file():
         found = _loaded(part, worst)
         if found is not None:
             part.facts.append((f"worst-case {found.get('metric', 'σ_min')} of Γ",
-                               format_number(found.get("value", math.nan))))
+                               _num(found, "value")))
             part.reading += (f"<br>Worst case over the envelope: {_esc(found.get('metric'))} = "
-                             f"{format_number(found.get('value', math.nan))} (seed "
+                             f"{_num(found, 'value')} (seed "
                              f"{found.get('seed', '?')}; at bounds: "
                              f"{_esc(', '.join(found.get('at_bounds') or []) or 'none')}).")
     part.data += sorted(p for p in folder.glob("*.json") if p not in part.data)
@@ -310,12 +318,12 @@ def _mount(out: Path) -> Part | None:
         return ", ".join(f"{k} = {format_number(float(v))}°"
                          for k, v in (entry.get("params") or {}).items())
     part.facts.append(("fraction of mounts failing Condition 2",
-                       f"{format_number(100 * float(data.get('fail_fraction', math.nan)))} %"))
+                       f"{_num(data, 'fail_fraction', 100)} %"))
     part.reading = (
-        f"{format_number(100 * float(data.get('fail_fraction', math.nan)))} % of the "
+        f"{_num(data, 'fail_fraction', 100)} % of the "
         f"{_esc(data.get('x'))} × {_esc(data.get('y'))} grid fails Condition 2. Nominal mount "
-        f"({_esc(where(nominal))}): worst σ_min {format_number(nominal.get('worst_sigma_min', math.nan))};"
-        f" best ({_esc(where(best))}): {format_number(best.get('worst_sigma_min', math.nan))}."
+        f"({_esc(where(nominal))}): worst σ_min {_num(nominal, 'worst_sigma_min')};"
+        f" best ({_esc(where(best))}): {_num(best, 'worst_sigma_min')}."
         f"<br>{_esc(_relative_text(str(data.get('closed_form', '')), out))}")
     return part
 
@@ -332,7 +340,7 @@ def _verify(out: Path) -> Part | None:
     robust = data.get("robustness") or {}
     boundary = _get(robust, "mass_mismatch_boundary_extended", "lower")
     part.facts.append(("max |pole error|, linearization vs design (1/s)",
-                       format_number(data.get("match_error", math.nan), "error")))
+                       _num(data, "match_error")))
     if boundary is not None:
         part.facts.append(("model mass error at which the loop turns unstable",
                            f"{format_number(100 * boundary)} %"))
@@ -349,8 +357,8 @@ def _verify(out: Path) -> Part | None:
     poles = data.get("designed_poles")
     part.reading = (
         f"Designed poles {_esc(format_complex(poles)) if _is_complex_list(poles) else '?'}; the "
-        f"linearized closed loop matches them to {format_number(data.get('match_error', math.nan), 'error')}"
-        f" (finite-difference cross-check {format_number(data.get('crosscheck_error', math.nan), 'error')}).<br>"
+        f"linearized closed loop matches them to {_num(data, 'match_error')}"
+        f" (finite-difference cross-check {_num(data, 'crosscheck_error')}).<br>"
         f"Mass mismatch: stable over the searched range "
         f"{'yes' if _get(robust, 'mass_mismatch_boundary', 'stable_over_range') else 'no'}"
         + (f", unstable below {format_number(100 * boundary)} %" if boundary is not None else "")
@@ -361,7 +369,7 @@ def _verify(out: Path) -> Part | None:
 
 def _error_means(table: dict[str, Any], case: str) -> str:
     row = table.get(case) or {}
-    return ", ".join(f"{k} {format_number(float(v.get('mean', math.nan)))}"
+    return ", ".join(f"{k} {_num(v, 'mean')}"
                      for k, v in row.items() if isinstance(v, dict))
 
 
@@ -379,8 +387,8 @@ def _scenario1(out: Path) -> Part | None:
         bounds = data.get("bounds") or {}
         part.reading = (
             f"{data.get('runs', '?')} Monte-Carlo runs per case (seed {data.get('seed', '?')}), "
-            f"mass mismatch {format_number(100 * float(bounds.get('mass', math.nan)))} %, inertia "
-            f"mismatch {format_number(100 * float(bounds.get('inertia', math.nan)))} % "
+            f"mass mismatch {_num(bounds, 'mass', 100)} %, inertia "
+            f"mismatch {_num(bounds, 'inertia', 100)} % "
             f"({_esc(data.get('draw', 'fixed'))} draw).<br>"
             f"Mean |e| with mass mismatch, with integral action: "
             f"{_esc(_error_means(table, 'mass/integral'))}; without: "
@@ -400,23 +408,23 @@ def _scenario2(out: Path) -> Part | None:
     part = Part(figures=_ordered(list(folder.glob("*.png")),
                                  ("comparison", "quad-io", "quad", "force")))
     lines = []
-    for path in sorted(folder.glob("*.json")):
-        data = _loaded(part, path)
-        runs = data.get("wall") or data.get("runs") if isinstance(data, dict) else None
-        for run in runs or []:
+    loaded = [_loaded(part, path) for path in sorted(folder.glob("*.json"))]
+    studies = [d for d in loaded if isinstance(d, dict)]
+    # the study summary's wall runs; else a plain ``simulate --json`` summary (not index.json)
+    key = "wall" if any("wall" in d for d in studies) else "runs"
+    for data in studies:
+        for run in data.get(key) or []:
             if not isinstance(run, dict):
                 continue
-            force = run.get("peak_contact_force")
             lines.append(f"{_esc(run.get('controller'))}: {_esc(run.get('status'))}, peak contact "
-                         f"{format_number(float(force)) if force is not None else '-'} N")
-            if run.get("controller") == "quad-io" and force is not None:
+                         f"{_num(run, 'peak_contact_force')} N")
+            if run.get("controller") == "quad-io" and _num(run, "peak_contact_force") != "?":
                 part.facts.append(("Scenario 2 Quad-IO peak contact force",
-                                   f"{format_number(float(force))} N"))
-        for run in (data.get("force_task") or []) if isinstance(data, dict) else []:
+                                   f"{_num(run, 'peak_contact_force')} N"))
+        for run in data.get("force_task") or []:
             if isinstance(run, dict) and run.get("controller") == "quad-io":
-                lines.append(f"force task ({format_number(float(run.get('force_setpoint', math.nan)))}"
-                             f" N): held {run.get('held')}, settling "
-                             f"{format_number(float(run['settling_time'])) + ' s' if run.get('settling_time') is not None else '-'}")
+                lines.append(f"force task ({_num(run, 'force_setpoint')} N): held "
+                             f"{run.get('held')}, settling {_num(run, 'settling_time')} s")
     part.reading = "Wall task: " + "; ".join(lines[:2]) + ("<br>" + "; ".join(lines[2:])
                                                            if lines[2:] else "") if lines else ""
     part.data += (sorted(folder.glob("*.csv")) + sorted(folder.glob("*.npz")))
