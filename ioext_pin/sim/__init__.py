@@ -21,7 +21,7 @@ Typical use::
 
 from __future__ import annotations
 
-from ioext_pin._lazy import lazy_dir, lazy_getattr
+from ioext_pin._lazy import lazy_getattr
 
 _LAZY = {
     "SimResult": "ioext_pin.sim.result",
@@ -53,7 +53,6 @@ __all__ = sorted(_LAZY)
 
 
 __getattr__ = lazy_getattr(__name__, _LAZY)
-__dir__ = lazy_dir(globals(), _LAZY)
 
 
 def __dir__() -> list[str]:
