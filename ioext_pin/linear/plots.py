@@ -15,7 +15,7 @@ __all__ = ["FIGURES", "write_figures", "imaginary_half_span"]
 
 #: file name -> what it shows
 FIGURES = {
-    "designed_responses.png": "designed error dynamics: initial-error and step-disturbance "
+    "designed_responses.png": "designed error dynamics of vx, vz (integral action) and psi: initial-error and step-disturbance "
                               "responses, with and without integral action",
     "poles.png": "designed poles vs eigenvalues of the exact linearization (hover and "
                  "Scenario-1 points), per loop",
@@ -54,13 +54,14 @@ def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
 
 def _responses(fig: Any, arrays: dict[str, Any]) -> None:
     t = np.linspace(0.0, 6.0, 601)
-    axes = fig.subplots(2, 2)
+    shown = ("vx", "vz", "psi")              # vz: where the scenario's integral action acts
+    axes = fig.subplots(2, len(shown))
     for label in ("quad-io", "quad-io+integral", "quad"):
         designed = arrays[label]["responses"]
         names = designed.gains.output_names
         init = designed.initial(t)
         step = designed.step(t)
-        for col, out in enumerate(("vx", "psi")):
+        for col, out in enumerate(shown):
             i = names.index(out)
             style = dict(color=_LOOP_COLORS[label], label=label)
             axes[0, col].plot(t, np.asarray(init.outputs)[i], **style)
@@ -178,7 +179,7 @@ def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
         ax.legend(fontsize=7)
 
 
-_WRITERS = {"designed_responses.png": (_responses, (10, 7)), "poles.png": (_poles, (14, 4.5)),
+_WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_poles, (14, 4.5)),
             "mass_migration.png": (_mass, (15, 8)), "inertia_migration.png": (_inertia, (15, 4.5)),
             "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
 
