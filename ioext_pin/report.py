@@ -403,7 +403,8 @@ def _scenario1(out: Path) -> Part | None:
 
 def _scenario2(out: Path) -> Part | None:
     folder = out / "scenario2"
-    if not folder.is_dir() or not any(p.suffix in (".png", ".json", ".csv") for p in folder.iterdir()):
+    if not folder.is_dir() or not any(p.suffix in (".png", ".json", ".csv")
+                                      for p in folder.iterdir()):
         return None
     part = Part(figures=_ordered(list(folder.glob("*.png")),
                                  ("comparison", "quad-io", "quad", "force")))
@@ -548,7 +549,9 @@ def _csv_table(path: Path, renderer: _Renderer) -> str:
 
     def cell(text: str, key: str) -> str:
         try:
-            return renderer.inline(float(text), key) if text not in ("", "True", "False") else _esc(text)
+            if text in ("", "True", "False"):
+                return _esc(text)
+            return renderer.inline(float(text), key)
         except ValueError:
             return renderer.inline(text)
     head = "".join(f"<th>{_esc(c)}</th>" for c in rows[0])

@@ -1,4 +1,4 @@
-"""``ioext report [--out DIR] [--json]``: the one-page HTML report built from the artifacts in DIR."""
+"""``ioext report [--out DIR] [--json]``: the one-page HTML report from the artifacts in DIR."""
 
 from __future__ import annotations
 

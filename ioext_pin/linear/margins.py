@@ -1,7 +1,7 @@
 """The closed loop at an operating point as a python-control ``StateSpace``, and its margins.
 
-:func:`closed_loop_system` linearizes the simulator's loop (:class:`~ioext_pin.linear.loop.ClosedLoop`:
-true plant + the scenario's control law) with three groups of named inputs
+:func:`closed_loop_system` linearizes the simulator's loop
+(:class:`~ioext_pin.linear.loop.ClosedLoop`: true plant + the scenario's control law) with three groups of named inputs
 
 - ``d_<v1 slot>``, ``d_<u2 slot>``: additive disturbances at the plant input, i.e. on the
   references the outer loop sends into the internal controller (``v1``, one per internal slot
@@ -84,8 +84,9 @@ def plant_input_margins(sys: control.StateSpace) -> dict[str, Any]:
     Returns ``{"channels": {name: {"gain_margin", "gain_margin_db", "phase_margin_deg",
     "gain_crossover_rad_s", "phase_crossover_rad_s"}}, "input_sensitivity_peak",
     "disturbance_to_output_peak", "frequencies_rad_s": [lo, hi]}``; a margin that does not
-    exist (no crossover) or a peak that is infinite (a pole on the imaginary axis) is ``None``. Channels the law does not close (the plain Quad's idle
-    auxiliary inputs) are skipped, in the margins and in the peaks.
+    exist (no crossover) or a peak that is infinite (a pole on the imaginary axis) is
+    ``None``. Channels the law does not close (the plain Quad's idle auxiliary inputs) are
+    skipped, in the margins and in the peaks.
     """
     d = [i for i, n in enumerate(sys.input_labels) if n.startswith("d_")]
     outs = [sys.output_labels.index(sys.input_labels[i][2:] + "_in") for i in d]

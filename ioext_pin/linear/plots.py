@@ -15,8 +15,9 @@ __all__ = ["FIGURES", "write_figures", "imaginary_half_span"]
 
 #: file name -> what it shows
 FIGURES = {
-    "designed_responses.png": "designed error dynamics of vx, vz (integral action) and psi: initial-error and step-disturbance "
-                              "responses, with and without integral action",
+    "designed_responses.png": "designed error dynamics of vx, vz (integral action) and psi: "
+                              "initial-error and step-disturbance responses, with and without "
+                              "integral action",
     "poles.png": "designed poles vs eigenvalues of the exact linearization (hover and "
                  "Scenario-1 points), per loop",
     "mass_migration.png": "pole migration under mass mismatch dm in [-0.5, 0.5] and the largest "

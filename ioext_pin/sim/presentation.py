@@ -2,7 +2,8 @@
 
 :func:`plot_robustness` / :func:`robustness_figure` (the Scenario 1 figure),
 :func:`plot_comparison` / :func:`comparison_figure` (runs side by side, contact phase shaded;
-figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`, :func:`robustness_lines` and :func:`contact_lines`
+figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`,
+:func:`robustness_lines` and :func:`contact_lines`
 (text). Data and statistics live in :mod:`ioext_pin.sim.studies` and
 :mod:`ioext_pin.sim.statistics`.
 """
@@ -22,7 +23,8 @@ if TYPE_CHECKING:
 
     from ioext_pin.sim.studies import RobustnessStudy
 
-__all__ = ["plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure", "shade_phase", "robustness_lines",
+__all__ = ["plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure",
+           "shade_phase", "robustness_lines",
            "contact_lines", "seed_table_lines"]
 
 
