@@ -4,6 +4,7 @@ those stages in order, and the report's "regenerate" lines are those command lin
 from __future__ import annotations
 
 import argparse
+import json
 import html
 import shlex
 
@@ -48,9 +49,33 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
     assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
     assert (out / "check.json").read_text() == "ran check\n"
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
+    log = json.loads((out / "logs" / "stages.json").read_text())      # what the report shows
+    assert log["quick"] is True
+    assert log["stages"]["scenario1"]["command"] == pipeline.stage("scenario1").command(".", True)
+    assert log["stages"]["check"]["exit"] == 1
     printed = capsys.readouterr()
     assert f"report: {(out / 'report.html').resolve()}" in printed.out
     assert "check reported a violation" in printed.out
+
+
+def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
+    calls: list[list[str]] = []
+
+    def fake_main(argv):
+        calls.append(list(argv))
+        return 0
+
+    monkeypatch.setattr("ioext_pin.cli.main", fake_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, seed=11, json=True,
+                                       platform=None)) == 0
+    seeded = {s.key for s in pipeline.STAGES if s.seeded}
+    assert seeded >= {"check", "maps", "mount", "verify", "scenario1", "scenario2"}
+    for stage, argv in zip(pipeline.STAGES, calls):
+        assert (argv[-2:] == ["--seed", "11"]) == (stage.key in seeded), stage.key
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["seed"] == 11 and printed["quick"] is True
+    assert printed["stages"]["verify"]["command"].endswith("--quick --seed 11")
 
 
 def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
@@ -68,11 +93,11 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
 
 def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     page = report.build_report(tmp_path).read_text()
-    expected = (f"ioext map --x phi --y theta --out {tmp_path}/maps && ioext map --x phi --y f3 "
-                f"--metric cond --no-worst-case --out {tmp_path}/maps_thrust")
-    assert f"regenerate: <code>{html.escape(expected)}</code>" in page
-    check = html.escape(f"ioext check --json > {tmp_path}/check.json")
-    assert f"regenerate: <code>{check}</code>" in page
+    expected = ("ioext map --x phi --y theta --out ./maps && ioext map --x phi --y f3 "
+                "--metric cond --no-worst-case --out ./maps_thrust")  # run from inside the folder
+    assert f"regenerate (from this folder): <code>{html.escape(expected)}</code>" in page
+    check = html.escape("ioext check --json > check.json")
+    assert f"regenerate (from this folder): <code>{check}</code>" in page
 
 
 def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch):
@@ -91,3 +116,6 @@ def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch)
     assert "platform=hexa_io" in s2 and s2[s2.index("--plant") + 1] == "hexa_io"
     for argv in calls:                                 # every stage line still parses
         build_parser().parse_args(argv)
+    log = json.loads((tmp_path / "d" / "logs" / "stages.json").read_text())
+    assert log["platform"] == "hexa_io" and "hexa_io" in log["stages"]["verify"]["command"]
+    assert "hexa_io" in report.stage_commands(tmp_path / "d")["check"]   # regenerate lines

@@ -28,7 +28,7 @@ import argparse
 import sys
 from typing import Any
 
-from ioext_pin.commands._args import add_output_arguments
+from ioext_pin.commands._args import add_output_arguments, non_negative_int
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "noise off/on)")
     parser.add_argument("--duration", type=float, default=20.0, metavar="S",
                         help="length of the --internal-mismatch simulations (s, default 20)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of the random inertia-mismatch directions (default: 0)")
 
 
 def _fmt(pairs: list[list[float]]) -> str:
@@ -82,6 +84,24 @@ def summary_text(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _or_inf(value: float | None) -> str:
+    return "inf" if value is None else f"{value:.3g}"
+
+
+def _margin_lines(margins: dict[str, Any]) -> list[str]:
+    """Loop-at-a-time margins at the plant input and the sensitivity peaks (hover)."""
+    def cell(m: dict[str, Any]) -> str:
+        gm = _or_inf(m["gain_margin"])
+        pm = "inf" if m["phase_margin_deg"] is None else f"{m['phase_margin_deg']:.0f} deg"
+        return f"GM {gm}, PM {pm}"
+    return [f"  plant-input margins : " + "; ".join(
+                f"{name} {cell(m)}" for name, m in margins["channels"].items()),
+            f"  sensitivity peaks   : input S {_or_inf(margins['input_sensitivity_peak'])}, "
+            f"disturbance -> output {_or_inf(margins['disturbance_to_output_peak'])} (max singular "
+            f"value over {margins['frequencies_rad_s'][0]:g}..{margins['frequencies_rad_s'][1]:g}"
+            f" rad/s)"]
+
+
 def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
     lines = [
         f"[{label}]",
@@ -100,7 +120,7 @@ def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
             f"{m['eigenvalue'][0]:.3g} x{m['dimension']} ({'/'.join(m['states'][:6])})"
             for m in loop["remaining_modes"] if not m["unobservable"]) or "none"),
         f"  Scenario-1 run      : {loop['trajectory_status']}",
-    ]
+    ] + _margin_lines(loop["plant_input_margins"])
     rob = loop["robustness"]
     if "skipped" in rob:
         return lines + [f"  mismatch study      : skipped, {rob['skipped']}"]
@@ -171,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
     if args.internal_mismatch is not None:
         return _internal_mismatch(args)
     prepare_output_dir(args.out, force=args.force, create=False)
-    report, arrays = verify(args.platform, args.plant, quick=args.quick,
+    report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
     out = prepare_output_dir(args.out, force=args.force)
     paths = write_figures(arrays, out)
