@@ -94,7 +94,7 @@ def _margin_lines(margins: dict[str, Any]) -> list[str]:
         gm = _or_inf(m["gain_margin"])
         pm = "inf" if m["phase_margin_deg"] is None else f"{m['phase_margin_deg']:.0f} deg"
         return f"GM {gm}, PM {pm}"
-    return [f"  plant-input margins : " + "; ".join(
+    return ["  plant-input margins : " + "; ".join(
                 f"{name} {cell(m)}" for name, m in margins["channels"].items()),
             f"  sensitivity peaks   : input S {_or_inf(margins['input_sensitivity_peak'])}, "
             f"disturbance -> output {_or_inf(margins['disturbance_to_output_peak'])} (max singular "

@@ -18,7 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import Polynomial
 
-__all__ = ["Excitation", "identification_excitation"]
+__all__ = ["Excitation", "identification_excitation", "WINDOW"]
+
+
+#: The degree-9 smoothstep of the fade window: ``W(0) = 0``, ``W(1) = 1``, its first four
+#: derivatives vanish at both ends (the reference's snap stays continuous).
+WINDOW = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
 
 
 @dataclass(frozen=True)
@@ -37,7 +42,7 @@ class Excitation:
         """``order``-th derivative of the fade window at ``t``: ``W(t / ramp)`` up,
         ``W((duration - t) / ramp)`` down, 1 between, with ``W`` the degree-9 smoothstep whose
         first four derivatives vanish at both ends (snap of the reference stays continuous)."""
-        W = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70]).deriv(order)
+        W = WINDOW.deriv(order)
         up, down = t / self.ramp, (self.duration - t) / self.ramp
         scale = self.ramp ** -order
         w = np.where(up < 1, W(np.clip(up, 0, 1)) * scale,

@@ -910,9 +910,7 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     except _Unsupported as exc:
         return _vm_kernel(fn, f"{fn.name()}: {exc}")
     if compiler is None:
-        warn_fallback(f"no C compiler found (set CC): batch evaluation of {fn.name()} runs in "
-                      "the CasADi virtual machine")
-        return BatchKernel(sx, None)
+        return _vm_kernel(sx, f"no C compiler found (set CC) for {fn.name()}")
     key = cache_key(sx, "batch", compiler, _OPT_FLAGS, _generator_id())
     if key in _KERNELS:
         return _KERNELS[key]
@@ -923,15 +921,11 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     except _Unsupported as exc:
         return _vm_kernel(sx, f"{fn.name()}: {exc}")
     except RuntimeError as exc:
-        warn_fallback(f"compiling the batch kernel of {fn.name()} failed ({exc}): using the "
-                      "CasADi virtual machine")
-        return BatchKernel(sx, None)
+        return _vm_kernel(sx, f"compiling the batch kernel of {fn.name()} failed ({exc})")
     kernel = BatchKernel(sx, target)
     problem = _verify(kernel)
     if problem is not None:
-        warn_fallback(f"compiled batch kernel of {fn.name()} {problem}: using the CasADi "
-                      "virtual machine")
-        return BatchKernel(sx, None)
+        return _vm_kernel(sx, f"compiled batch kernel of {fn.name()} {problem}")
     _KERNELS[key] = kernel
     return kernel
 

@@ -124,12 +124,13 @@ class IdentReference(Reference):
 
     def _output(self, j: int, t: ca.SX) -> ca.SX:
         """Output ``j`` (vx, vy, vz, psi) as an expression of ``t``: window x multisine."""
+        from ioext_pin.flightlog.excitation import WINDOW
+
         e = self.excitation()
-        W = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
 
         def smooth(u: ca.SX) -> ca.SX:
             u = ca.fmin(ca.fmax(u, 0.0), 1.0)
-            return sum(float(c) * u ** k for k, c in enumerate(W.coef) if c)
+            return sum(float(c) * u ** k for k, c in enumerate(WINDOW.coef) if c)
 
         up, down = t / e.ramp, (e.duration - t) / e.ramp
         window = ca.if_else(t < 0, 0, ca.if_else(t > e.duration, 0,
