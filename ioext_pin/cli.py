@@ -80,7 +80,9 @@ class _Parser(argparse.ArgumentParser):
         _print_error(f"ioext: error: {message} (see {self.prog} --help)")
         self.exit(EXIT_BAD_INPUT)
 
-    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+    def parse_known_args(  # type: ignore[override]
+            self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None,
+    ) -> tuple[argparse.Namespace, list[str]]:
         tokens = list(sys.argv[1:] if args is None else args)
         return super().parse_known_args(self.attach_dash_values(tokens), namespace)
 

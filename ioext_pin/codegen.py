@@ -168,7 +168,8 @@ def _toolchain_id(compiler: str) -> str:
                                  timeout=30).stdout.splitlines()[:1]
     except (OSError, subprocess.SubprocessError):
         version = []
-    return f"{compiler}|{''.join(version)}|{_cpu_fingerprint()}|casadi {ca.__version__}"
+    casadi_version = ca.__version__  # type: ignore[attr-defined]  # not in casadi's stubs
+    return f"{compiler}|{''.join(version)}|{_cpu_fingerprint()}|casadi {casadi_version}"
 
 
 def _cpu_fingerprint() -> str:

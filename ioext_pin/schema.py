@@ -13,6 +13,7 @@ import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TypeGuard
 
 from ioext_pin.errors import ConfigError
 
@@ -35,7 +36,7 @@ def did_you_mean(word: str, choices: list[str] | tuple[str, ...]) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def _number(value: object) -> bool:
+def _number(value: object) -> TypeGuard[int | float]:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
@@ -70,12 +71,12 @@ def _finite(value: object) -> bool:
 
 def positive(value: object) -> str | None:
     """A :attr:`Key.check`: the number must be > 0."""
-    return None if value > 0 else f"must be > 0, got {value}"
+    return None if _number(value) and value > 0 else f"must be > 0, got {value}"
 
 
 def non_negative(value: object) -> str | None:
     """A :attr:`Key.check`: the number must be >= 0."""
-    return None if value >= 0 else f"must be >= 0, got {value}"
+    return None if _number(value) and value >= 0 else f"must be >= 0, got {value}"
 
 
 def one_of(*choices: str) -> Callable[[object], str | None]:
@@ -123,15 +124,15 @@ class Key:
             raise ConfigError(f"{where} must be {phrase}, got {shown}")
         if not _finite(value):
             raise ConfigError(f"{where} must be finite, got {value!r}")
-        if self.type == "range" and not value[0] <= value[1]:
+        if self.type == "range" and isinstance(value, list) and not value[0] <= value[1]:
             raise ConfigError(f"{where} must be [lo, hi] with lo <= hi, got {value!r}")
         if self.check is not None:
             problem = self.check(value)
             if problem:
                 raise ConfigError(f"{where} {problem}")
-        if self.schema is not None and self.type == "table":
+        if self.schema is not None and self.type == "table" and isinstance(value, Mapping):
             return self.schema.validate(value, where)
-        if self.schema is not None and self.type == "tables":
+        if self.schema is not None and self.type == "tables" and isinstance(value, list):
             return [self.schema.validate(t, f"{where} #{i + 1}") for i, t in enumerate(value)]
         return value
 

@@ -65,10 +65,11 @@ def run(args: argparse.Namespace) -> int:
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
                         args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
     problem = load_problem(args.platform, aux=args.aux)
-    envelope = Envelope.load(args.envelope) if args.envelope else None
+    envelope = Envelope.load(args.envelope) if args.envelope else problem.default_envelope
     report = check(problem, envelope, samples=args.samples, seed=args.seed)
+    assert envelope is not None  # check() raised a ConfigError otherwise
     trim = problem.platform.hover_trim()
-    demand = envelope_thrust_demand(problem, envelope or problem.default_envelope)
+    demand = envelope_thrust_demand(problem, envelope)
     internal = internal_report(args.platform, args.internal) if args.internal else None
     if args.json:
         data = report.to_dict()
@@ -108,6 +109,7 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
     from ioext_pin.sim.scenario import load_scenario
 
     spec = internal_spec_from(path)
+    assert spec.mass is not None and spec.inertia is not None  # a model file gives both
     scenario = load_scenario("scenario1", [f"platform={platform}"] if platform else [])
     model = scenario.model_platform()
     dm = spec.mass / float(model.mass) - 1.0

@@ -240,7 +240,7 @@ class CompactSystem:
             if None in found:
                 bad = plant.output_names[found.index(None)]
                 raise ConfigError(f"primary output {bad} has no relative degree w.r.t. v1")
-            rho1 = found
+            rho1 = [int(r) for r in found if r is not None]
         self.rho1 = tuple(int(r) for r in rho1)
         if len(self.rho1) != self.p1 or min(self.rho1) < 1:
             raise ConfigError(f"rho1 must give one order >= 1 per primary output, got {rho1}")
@@ -344,7 +344,8 @@ class InternalController:
         order-``i`` error); each polynomial ``s^r + K_{r-1} s^{r-1} + ... + K_0`` must be Hurwitz.
     """
 
-    def __init__(self, system: CompactSystem, gains: Sequence[Sequence[float]]) -> None:
+    def __init__(self, system: CompactSystem,
+                 gains: Sequence[Sequence[float] | np.ndarray]) -> None:
         from ioext_pin.engine.tracking import hurwitz_roots_check
 
         gains = [tuple(float(g) for g in row) for row in gains]

@@ -140,7 +140,7 @@ class IOExtProblem:
         self._functions: dict[str, ca.Function] = {}
         if None in self.relative_degree:
             return  # nothing below is defined; check() reports the defect
-        rho = self.relative_degree
+        rho = self._defined_relative_degree()
         w = ca.SX.sym("w", self.p)
         l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
         open_loop = self._open_loop_decoupling()
@@ -180,6 +180,14 @@ class IOExtProblem:
         if name in functions:
             return functions[name]
         raise ConfigError(f"{self.description}: {name[:-3]} is undefined: {self.defect}")
+
+    def _defined_relative_degree(self) -> tuple[int, ...]:
+        """:attr:`relative_degree` when every output has one (ConfigError naming the defect
+        otherwise)."""
+        rho = tuple(r for r in self.relative_degree if r is not None)
+        if len(rho) != self.p:
+            raise ConfigError(f"{self.description}: relative degree undefined: {self.defect}")
+        return rho
 
     def _structural_defect(self) -> str | None:
         """One line saying why Theorem 1 cannot hold whatever the state, or None."""
@@ -261,7 +269,7 @@ class IOExtProblem:
         system = self.system
         chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open)
                   for i in range(self.p)]
-        rho = self.relative_degree
+        rho = self._defined_relative_degree()
         if not all(is_structural_zero(chains[i].inputs(k))
                    for i, r in enumerate(rho) for k in range(r - 1)):
             return None
@@ -477,9 +485,9 @@ class CheckReport:
             lines.append(f"  violated: {v.input} enters {v.output} at order {v.order} "
                          f"(max |L_g L_f^k h| = {v.value:.3g}); {v.repair}")
         lines.append(f"  -> {'holds' if self.condition1_holds else 'VIOLATED'}")
-        rows, cols = self.condition2.shape
-        gamma_title = ("Condition 2 (Gamma nonsingular)" if rows == cols else
-                       f"Condition 2 (Gamma {rows}x{cols} of full row rank)")
+        n_rows, n_cols = self.condition2.shape
+        gamma_title = ("Condition 2 (Gamma nonsingular)" if n_rows == n_cols else
+                       f"Condition 2 (Gamma {n_rows}x{n_cols} of full row rank)")
         for title, st in ((gamma_title, self.condition2),
                           ("Internal controller A (well-posedness)", self.internal)):
             lines.append(f"{title}: rank min {st.rank_min}/{st.size}, sigma_min min/median/max = "
@@ -572,7 +580,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                  problem.p1, problem.relative_degree, problem.defect,
                                  envelope.to_dict(problem))
     X = envelope.sample(problem, samples, seed)
-    N, m, rho = X.shape[0], problem.m, problem.relative_degree
+    N, m, rho = X.shape[0], problem.m, problem._defined_relative_degree()
     terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), m)
     index = {ik: m for m, ik in enumerate(problem.term_index)}
     Gam = terms[:, [index[(i, r - 1)] for i, r in enumerate(rho)], :]

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ioext_pin.errors import GainError
 
@@ -44,7 +45,7 @@ __all__ = [
 PAPER_GAINS: dict[int, tuple[float, ...]] = {3: (30.0, 20.0, 7.5), 2: (32.0, 15.0)}
 
 
-def characteristic_polynomial(gains: Sequence[float], integral: float = 0.0) -> np.ndarray:
+def characteristic_polynomial(gains: ArrayLike, integral: float = 0.0) -> np.ndarray:
     """Coefficients (highest power first) of the error polynomial of one output.
 
     ``gains[k]`` is ``L_k``; with ``integral != 0`` the polynomial is ``s p(s) + L_I``.
@@ -60,7 +61,7 @@ def _format_poly(poly: np.ndarray) -> str:
     return " + ".join(terms)
 
 
-def hurwitz_roots_check(what: str, gains: Sequence[float], integral: float = 0.0) -> np.ndarray:
+def hurwitz_roots_check(what: str, gains: ArrayLike, integral: float = 0.0) -> np.ndarray:
     """Roots of the error polynomial; raise :class:`GainError` unless all have ``Re < 0``."""
     values = np.asarray(gains, float)
     if not np.all(np.isfinite(values)) or not np.isfinite(integral):
@@ -129,7 +130,7 @@ class TrackingGains:
             raise GainError(f"integral action: unknown outputs {unknown} "
                             f"(outputs: {list(self.output_names)})")
         integral = [
-            (default_integral_gain(row) if chosen[name] is None else float(chosen[name]))
+            (default_integral_gain(row) if (given := chosen[name]) is None else float(given))
             if name in chosen else li
             for name, row, li in zip(self.output_names, self.gains, self.integral)]
         return TrackingGains(self.output_names, self.gains, tuple(integral))

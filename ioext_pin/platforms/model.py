@@ -504,13 +504,15 @@ def _check_urdf_structure(urdf: Path) -> None:
     parents: dict[str, str] = {}
     for joint in robot.findall("joint"):
         name = joint.get("name", "?")
+        ends: dict[str, str] = {}
         for role in ("parent", "child"):
             element = joint.find(role)
             target = None if element is None else element.get("link")
-            if target not in links:
+            if target is None or target not in links:
                 raise PlatformError(urdf, f"joint '{name}': {role} link {target!r} is not a link "
                                           f"of the URDF{did_you_mean(str(target), links)}")
-        child = joint.find("child").get("link")
+            ends[role] = target
+        child = ends["child"]
         if child in parents:
             raise PlatformError(urdf, f"link '{child}' has two parent joints ('{parents[child]}' "
                                       f"and '{name}'): a URDF is a tree")
@@ -743,7 +745,7 @@ def load_platform(path: str | Path | None = None) -> Platform:
     urdf = (path.parent / _require(path, settings, "urdf", str)).resolve()
     model = _build_model(path, urdf)
     _check_bodies(urdf, model)
-    gravity = float(settings["gravity"])
+    gravity = float(_require(path, settings, "gravity", (int, float)))
     model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity]), np.zeros(3))
 
     base = _require(path, settings, "base_link", str)

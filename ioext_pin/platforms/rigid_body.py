@@ -59,8 +59,8 @@ def euler_rates(rpy: ca.SX, omega: ca.SX) -> ca.SX:
 
 def newton_euler(
     mass: float | ca.SX,
-    com: ca.SX,
-    inertia_com: ca.SX,
+    com: ca.SX | ca.DM,
+    inertia_com: ca.SX | ca.DM,
     gravity: float | ca.SX,
     rotation: ca.SX,
     omega: ca.SX,
