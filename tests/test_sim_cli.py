@@ -109,6 +109,17 @@ def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     assert rows[0].startswith("task,controller") and len(rows) == 9
 
 
+def test_study_with_a_wall_and_a_curved_reference_is_bad_input(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    # a [wall] selects the contact study, which flies a straight line (it crashed with exit 3)
+    code = main(["simulate", "scenario2", "--study", "--set", "reference.kind=lissajous",
+                 "--set", "duration=1", "--mc", "1", "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ioext: error: the contact study") and "'lissajous'" in err
+    assert len(err.splitlines()) == 1
+
+
 def test_monte_carlo_on_a_local_dask_cluster() -> None:
     distributed = pytest.importorskip("distributed")
     from ioext_pin.sim.montecarlo import DaskExecutor, LocalExecutor, run_study

@@ -140,7 +140,7 @@ class IOExtProblem:
         self._functions: dict[str, ca.Function] = {}
         if None in self.relative_degree:
             return  # nothing below is defined; check() reports the defect
-        rho = self._defined_relative_degree()
+        rho = self.defined_relative_degree()
         w = ca.SX.sym("w", self.p)
         l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
         open_loop = self._open_loop_decoupling()
@@ -181,9 +181,9 @@ class IOExtProblem:
             return functions[name]
         raise ConfigError(f"{self.description}: {name[:-3]} is undefined: {self.defect}")
 
-    def _defined_relative_degree(self) -> tuple[int, ...]:
-        """:attr:`relative_degree` when every output has one (ConfigError naming the defect
-        otherwise)."""
+    def defined_relative_degree(self) -> tuple[int, ...]:
+        """:attr:`relative_degree` when every output has one (a :class:`ConfigError` naming the
+        defect otherwise): for code that needs Γ, l or the compensator."""
         rho = tuple(r for r in self.relative_degree if r is not None)
         if len(rho) != self.p:
             raise ConfigError(f"{self.description}: relative degree undefined: {self.defect}")
@@ -269,7 +269,7 @@ class IOExtProblem:
         system = self.system
         chains = [LieChain(system.h[i], system.x, system.f_open, system.G_open)
                   for i in range(self.p)]
-        rho = self._defined_relative_degree()
+        rho = self.defined_relative_degree()
         if not all(is_structural_zero(chains[i].inputs(k))
                    for i, r in enumerate(rho) for k in range(r - 1)):
             return None
@@ -580,7 +580,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                  problem.p1, problem.relative_degree, problem.defect,
                                  envelope.to_dict(problem))
     X = envelope.sample(problem, samples, seed)
-    N, m, rho = X.shape[0], problem.m, problem._defined_relative_degree()
+    N, m, rho = X.shape[0], problem.m, problem.defined_relative_degree()
     terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), m)
     index = {ik: m for m, ik in enumerate(problem.term_index)}
     Gam = terms[:, [index[(i, r - 1)] for i, r in enumerate(rho)], :]

@@ -182,7 +182,7 @@ class OuterLoop:
         return {"n_x": fn.nnz_in(0), "n_yd": fn.nnz_in(1), "n_zeta": fn.nnz_in(2),
                 "n_refs": fn.nnz_out(0), "n_u2": fn.nnz_out(1)}
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description: sizes, names, gains, threshold."""
         return {
             "problem": self.problem.description,

@@ -705,8 +705,8 @@ class BatchKernel:
             mapped = dense.map(block.shape[0])
             res = np.empty((block.shape[0], cols, rows))
             buf, run = mapped.buffer()
-            buf.set_arg(0, memoryview(block))
-            buf.set_res(0, memoryview(res))
+            buf.set_arg(0, block.data)  # type: ignore[call-arg]  # the binding takes the size
+            buf.set_res(0, res.data)  # type: ignore[call-arg]  # the binding takes the size
             run()
             out[start:start + block.shape[0]] = res.transpose(0, 2, 1)
         return out

@@ -95,7 +95,7 @@ def model_derivatives(problem: IOExtProblem) -> ca.Function:
     velocity outputs)."""
     x = ca.SX.sym("x", problem.n)
     slots = problem.output_derivatives_fn(x)
-    offsets = np.concatenate([[0], np.cumsum(problem.relative_degree)]).astype(int)
+    offsets = np.concatenate([[0], np.cumsum(problem.defined_relative_degree())]).astype(int)
     rows = [problem.output_names.index(n) for n in VELOCITY_OUTPUTS]
     acc = [slots[int(offsets[i]) + 1] for i in rows]
     jerk = [slots[int(offsets[i]) + 2] for i in rows]
@@ -120,12 +120,12 @@ def contact_feedforward(model: Model, x: ca.SX, contact_force: ca.SX, tip: np.nd
     platform = model.platform
     acc, alpha = newton_euler(platform.mass, ca.DM.zeros(3), ca.DM(platform.inertia), 0.0, R,
                               ca.SX.zeros(3), force_body, ca.cross(ca.DM(tip), force_body))
-    dx = [ca.SX(0.0)] * problem.n
+    entries = [ca.SX(0.0)] * problem.n
     for k in range(3):
-        dx[i_v + k], dx[i_w + k] = acc[k], alpha[k]
-    dx = ca.vertcat(*dx)
+        entries[i_v + k], entries[i_w + k] = acc[k], alpha[k]
+    dx = ca.vertcat(*entries)
     slots = problem.output_derivatives_fn(x)
-    top = np.cumsum(problem.relative_degree) - 1
+    top = np.cumsum(problem.defined_relative_degree()) - 1
     return ca.vertcat(*[ca.dot(ca.gradient(slots[int(i)], x), dx) for i in top])
 
 
@@ -194,9 +194,10 @@ class Controller:
         """Desired slots ``yd_i^(0..r_i)`` (output-major) and the reference states' derivative
         at the sensed state ``x``."""
         problem = self.model.problem
-        rho = problem.relative_degree
+        rho = problem.defined_relative_degree()
         names = problem.output_names
-        degrees = tuple(rho[names.index(n)] for n in VELOCITY_OUTPUTS)
+        vx, vy, vz = (rho[names.index(n)] for n in VELOCITY_OUTPUTS)
+        degrees = (vx, vy, vz)
         ctx = ReferenceContext(
             t=t, x=x, contact_force=fc, states=states, degrees=degrees,
             index={n: i for i, n in enumerate(problem.state_names)}, mass=self.model.mass,
@@ -238,7 +239,7 @@ class Controller:
 
     def _build(self) -> ControlLaw:
         problem = self.model.problem
-        rho = problem.relative_degree
+        rho = problem.defined_relative_degree()
         n_own, n_ref = self.n_own_states, self.reference.n_states
         nz = n_own + n_ref
         x_plant = ca.SX.sym("x", problem.n)
@@ -295,7 +296,7 @@ class QuadController(Controller):
 
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         problem = self.model.problem
-        rho, rho1 = problem.relative_degree, problem.rho1
+        rho, rho1 = problem.defined_relative_degree(), problem.rho1
         offsets = np.concatenate([[0], np.cumsum([r + 1 for r in rho])]).astype(int)
         n_slots = sum(rho1) + len(rho1)
         top = [yd_slots[int(offsets[j] + rho[j])] for j in range(len(rho1))]
@@ -311,12 +312,12 @@ class QuadIOController(Controller):
 
     name: ClassVar[str] = "quad-io"
 
-    gains: TrackingGains | None = None
+    gains: TrackingGains = field(kw_only=True)
     #: the internal controller the outer loop is built for (None: the model's own)
     internal_model: InternalSpec | None = None
 
     def __post_init__(self) -> None:
-        if self.gains is None or self.gains.output_names != self.model.problem.output_names:
+        if self.gains.output_names != self.model.problem.output_names:
             raise ConfigError("QuadIOController needs tracking gains for the model's outputs")
 
     def assignment_function(self) -> ca.Function:

@@ -130,7 +130,7 @@ class IdentReference(Reference):
 
         def smooth(u: ca.SX) -> ca.SX:
             u = ca.fmin(ca.fmax(u, 0.0), 1.0)
-            return sum(float(c) * u ** k for k, c in enumerate(WINDOW.coef) if c)
+            return sum((float(c) * u ** k for k, c in enumerate(WINDOW.coef) if c), ca.SX(0.0))
 
         up, down = t / e.ramp, (e.duration - t) / e.ramp
         window = ca.if_else(t < 0, 0, ca.if_else(t > e.duration, 0,

@@ -127,9 +127,9 @@ class _Fold:
         xo, ro = (x_out, r_out) if full else self.pad_out
         buf = self.buffer
         for i, arr in enumerate((x0, self.theta, t, n, d)):
-            buf.set_arg(i, memoryview(arr))
-        buf.set_res(0, memoryview(xo))
-        buf.set_res(1, memoryview(ro))
+            buf.set_arg(i, arr.data)  # type: ignore[call-arg]  # the binding takes the size
+        buf.set_res(0, xo.data)  # type: ignore[call-arg]  # the binding takes the size
+        buf.set_res(1, ro.data)  # type: ignore[call-arg]  # the binding takes the size
         self.trigger()
         if not full:
             x_out[:] = xo[:m]

@@ -69,7 +69,7 @@ class InternalSpec:
     """
 
     mass: float | None = None
-    inertia: tuple[tuple[float, float, float], ...] | None = None
+    inertia: tuple[tuple[float, ...], ...] | None = None
     gains: tuple[tuple[float, ...], ...] | None = None
     source: str = "[internal]"
     #: ``"outer"``: :attr:`gains` are the run's outer-loop rows (:meth:`with_outer_gains`)
@@ -164,7 +164,7 @@ def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.
     default = model.problem.internal_controller
     if spec is None or (spec.mass is None and spec.inertia is None and not spec.gains):
         return default.function()
-    if spec.mass is None and spec.inertia is None:        # other gains only: the engine's own
+    if spec.mass is None and spec.inertia is None and spec.gains:  # other gains: engine's own
         rows = [list(spec.gains[i]) if spec.gains[i] else list(default.gains[i])
                 for i in range(len(default.gains))]
         return InternalController(model.problem.system, rows).function()

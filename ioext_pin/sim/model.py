@@ -76,7 +76,9 @@ class Model:
     @property
     def mass(self) -> float:
         """Model mass (kg), as the controllers compute it: weight / g."""
-        return self.problem.weight / float(self.platform.gravity)
+        weight = self.problem.weight
+        assert weight is not None  # the Quad-IO problem carries the platform's weight
+        return weight / float(self.platform.gravity)
 
     @cached_property
     def com(self) -> np.ndarray:

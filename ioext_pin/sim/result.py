@@ -218,7 +218,7 @@ class SimResult:
         f = self.contact_normal_force
         return float(f.max()) if len(f) else 0.0
 
-    def error_stats(self, last: float = 10.0) -> dict[str, dict[str, float]]:
+    def error_stats(self, last: float = 10.0) -> dict[str, dict[str, float | None]]:
         """Per output: mean and standard deviation of ``|e|`` over the run and the mean of ``|e|``
         over the last ``last`` seconds (units of the output; None for an empty run and, for
         ``mean_last_10s``, for a run shorter than ``last``)."""

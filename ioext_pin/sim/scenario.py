@@ -599,7 +599,8 @@ def _type_name(value: Any) -> str:
     return {int: "integer", float: "number", str: "string"}.get(type(value), type(value).__name__)
 
 
-def _field_rows(instance: Any, prefix: str, skip: Iterable[str] = ()) -> list[tuple[str, ...]]:
+def _field_rows(instance: Any, prefix: str,
+                skip: Iterable[str] = ()) -> list[tuple[str, str, str, str, str]]:
     rows = []
     for f in dataclasses.fields(instance):
         value = getattr(instance, f.name)
@@ -628,4 +629,4 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
         rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "
                      + (cls.__doc__ or "").strip().splitlines()[0]))
         rows += _field_rows(instance, "reference.")
-    return [tuple(str(c) for c in r) for r in rows]
+    return rows

@@ -41,7 +41,7 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
 from ioext_pin.sim.fold import CHUNK, Folds, InputPipeline
 from ioext_pin.sim.model import Model, platform_record
-from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
+from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
@@ -85,7 +85,8 @@ def _tool_tip(scenario: Scenario, model: Model) -> tuple[tuple[float, float, flo
     if tip is None:
         raise ConfigError(f"{model.platform.name}: the force task needs a platform with a tool "
                           f"tip (model or plant)")
-    return tuple(float(v) for v in model.about_com(tip)), source
+    x, y, z = (float(v) for v in model.about_com(tip))
+    return (x, y, z), source
 
 
 @lru_cache(maxsize=16)
@@ -116,22 +117,24 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
         internal = internal.with_outer_gains(
             [scenario.gains.row(n, int(r), "internal (outer reading)")
              for n, r in zip(primary, problem.rho1)])
-    shared = {"internal": internal,
-              "force_sensor": scenario.force_task.force_sensor or not scenario.reference.needs_wall}
+    force_sensor = scenario.force_task.force_sensor or not scenario.reference.needs_wall
+    rho = problem.defined_relative_degree()
     if CONTROLLERS[name] is QuadController:
-        L2 = scenario.gains.row("vz", problem.relative_degree[vz])[-1]
+        L2 = scenario.gains.row("vz", rho[vz])[-1]
         return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2,
-                              **shared)
-    gains = scenario.gains.tracking(problem.output_names, problem.relative_degree,
+                              internal=internal, force_sensor=force_sensor)
+    gains = scenario.gains.tracking(problem.output_names, rho,
                                     integral=scenario.integral_names(problem.output_names))
     if scenario.controller_library:
         from ioext_pin.sim.sil import ExportedQuadIOController
 
         return ExportedQuadIOController(model, scenario.reference, wall, tip, gains=gains,
                                         internal_model=scenario.internal_model,
-                                        library=str(scenario.library_path), **shared)
+                                        library=str(scenario.library_path), internal=internal,
+                                        force_sensor=force_sensor)
     return QuadIOController(model, scenario.reference, wall, tip, gains=gains,
-                            internal_model=scenario.internal_model, **shared)
+                            internal_model=scenario.internal_model, internal=internal,
+                            force_sensor=force_sensor)
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,7 @@ class _LoopKey:
     ``dt``, substeps, back-end."""
 
     controller: Controller
-    plant: object
+    plant: PlantKey
     wall: Wall | None
     dt: float
     substeps: int

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from ioext_pin.sim.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
 
-__all__ = ["aggregate", "robustness_table", "mismatch_impact", "status_counts",
+__all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "status_counts",
            "force_task_metrics", "contact_row", "contact_table"]
 
 
@@ -35,11 +35,19 @@ def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
     return {"t": digests[0].t, "mean": mean, "std": std, "count": count}
 
 
+class ErrorSummary(TypedDict):
+    """One output of one case of :func:`robustness_table` (units of the output)."""
+
+    mean: float
+    std: float
+    mean_last_10s: float | None
+
+
 def robustness_table(cases: dict[str, dict[str, np.ndarray]], output_names: Sequence[str]
-                     ) -> dict[str, dict[str, dict[str, float]]]:
+                     ) -> dict[str, dict[str, ErrorSummary]]:
     """Per case and output: time-average of the mean ``|e|``, of its std, and the mean over
     the last 10 s (units of the output; None when the runs are shorter than 10 s)."""
-    out = {}
+    out: dict[str, dict[str, ErrorSummary]] = {}
     for case, agg in cases.items():
         tail = agg["t"] >= agg["t"][-1] - 10.0
         covers = agg["t"][-1] - agg["t"][0] >= 10.0
@@ -51,7 +59,7 @@ def robustness_table(cases: dict[str, dict[str, np.ndarray]], output_names: Sequ
     return out
 
 
-def mismatch_impact(table: dict[str, dict[str, dict[str, float]]]
+def mismatch_impact(table: dict[str, dict[str, ErrorSummary]]
                     ) -> dict[str, dict[str, float]]:
     """Per mismatch case and output: its time-averaged mean ``|e|`` minus the ``"nominal"``
     case's (same seeds, no mismatch, no integral action), units of the output. The paper's

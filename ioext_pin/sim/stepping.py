@@ -63,9 +63,9 @@ class LawStep:
                         np.zeros(law.n_slots), np.zeros(3))
         self._outputs = [np.zeros(fn.size1_out(i)) for i in range(fn.n_out())]
         for i, arr in enumerate(self._inputs):
-            self._buf.set_arg(i, memoryview(arr))
+            self._buf.set_arg(i, arr.data)  # type: ignore[call-arg]  # the binding takes the size
         for i, arr in enumerate(self._outputs):
-            self._buf.set_res(i, memoryview(arr))
+            self._buf.set_res(i, arr.data)  # type: ignore[call-arg]  # the binding takes the size
 
     def __call__(self, t: float, x: np.ndarray, z: np.ndarray, delta: np.ndarray,
                  contact_force: np.ndarray) -> ControlOutputs:

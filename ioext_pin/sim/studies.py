@@ -34,10 +34,11 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.sim.archive import run_file_name, write_index
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.sim.presentation import plot_comparison, plot_robustness
+from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.sim.statistics import (aggregate, contact_row, contact_table,
+from ioext_pin.sim.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
                                       status_counts)
 
@@ -76,7 +77,7 @@ def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
         dm, dJ = rng.uniform(-abs(b_m), abs(b_m), runs), rng.uniform(0.0, b_J, runs)
     else:
         dm, dJ = np.full(runs, b_m), np.full(runs, b_J)
-    specs = []
+    specs: list[RunSpec] = []
     for i in range(runs):
         run = scenario.replace(mass_mismatch=float(dm[i]), inertia_mismatch=float(dJ[i]))
         for c in controllers:
@@ -113,7 +114,7 @@ class RobustnessStudy:
         """The outputs of the runs' model."""
         return next(iter(self.digests.values()))[0].output_names
 
-    def table(self) -> dict[str, dict[str, dict[str, float]]]:
+    def table(self) -> dict[str, dict[str, ErrorSummary]]:
         """:func:`~ioext_pin.sim.statistics.robustness_table` of the cases."""
         return robustness_table(self.cases, self.output_names)
 
@@ -204,7 +205,7 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
         for name, value in agg.items():
             arrays[f"{key}_{name}"] = value
     npz = out / "scenario1_robustness.npz"
-    np.savez_compressed(npz, **arrays)
+    np.savez_compressed(npz, allow_pickle=False, **arrays)
     meta = {**report, "model_platform": study.platforms["model"],
             "plant_platform": study.platforms["plant"],
             "runs_detail": {case: [{"seed": d.seed, "status": d.status, **d.mismatch}
@@ -336,6 +337,11 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     rows], "saturated": [run rows], "force_task": [metrics], "force_task_no_sensor": [metrics],
     "seed_study": {...}, "files"}``.
     """
+    reference = scenario.reference
+    if scenario.wall is None or not isinstance(reference, LineReference):
+        raise ConfigError(f"the contact study flies a straight line into a wall: it needs a "
+                          f"[wall] table and reference.kind = 'line' or 'force', got "
+                          f"{'no [wall]' if scenario.wall is None else repr(reference.kind)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seed = scenario.seed if seed is None else int(seed)
@@ -344,7 +350,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     summary: dict[str, Any] = {"seed": seed, **{f"{k}_platform": v for k, v in
                                                 _platforms(scenario).items()},
                                "internal_gains": _internal_reading(scenario)}
-    title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {scenario.reference.velocity[1]:g} "
+    title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {reference.velocity[1]:g} "
              f"m/s, internal gains '{_internal_reading(scenario)}' (seed {seed})")
     for key, stem, figure, setup, what in (
             ("wall", "scenario2", "scenario2_comparison", scenario, "Scenario 2"),
@@ -365,6 +371,9 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                                          "([tool] in the platform file): the force task needs one")
         force_task = None
     if force_task is not None:
+        law = force_task.reference
+        if not isinstance(law, ForceLaw):
+            raise ConfigError(f"the force task needs reference.kind = 'force', got {law.kind!r}")
         for key, stem, setup, what in (
                 ("force_task", "force_task", force_task, "with force measurement"),
                 ("force_task_no_sensor", "force_task_no_sensor",
@@ -374,12 +383,12 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
             metrics = []
             for r in runs:
                 files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
-                metrics.append(force_task_metrics(r, force_task.reference.force))
+                metrics.append(force_task_metrics(r, law.force))
             files.append(plot_comparison(
                 runs, out / f"{stem}.png",
-                f"Force task {what}: hold {force_task.reference.force:g} N on the wall "
+                f"Force task {what}: hold {law.force:g} N on the wall "
                 f"(noise {'on' if force_task.noise else 'off'}, seed {seed})",
-                force=force_task.reference.force))
+                force=law.force))
             summary[key] = metrics
             rows += [{"task": key} | {k: v for k, v in m.items() if k != "hold_window_s"}
                      for m in metrics]
