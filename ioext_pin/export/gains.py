@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
+from typing import Any
 
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.engine.tracking import TrackingGains, default_integral_gain
@@ -31,10 +32,10 @@ def _numbers(where: str, value: object) -> list[float]:
     items = value if isinstance(value, list) else [value]
     if not items or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
         raise ConfigError(f"{where}: expected numbers, got {value!r}")
-    return [float(v) for v in items]
+    return [float(v) for v in items if isinstance(v, (int, float))]
 
 
-def _read(path: Path) -> dict[str, object]:
+def _read(path: Path) -> dict[str, Any]:
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
@@ -51,7 +52,7 @@ def export_gains(problem: IOExtProblem, path: str | Path | None = None,
     Raises :class:`ConfigError` for an unreadable file, unknown tables or outputs, or rows of
     the wrong length, and :class:`~ioext_pin.errors.GainError` for non-Hurwitz gains.
     """
-    names, rho = problem.output_names, problem.relative_degree
+    names, rho = problem.output_names, problem.defined_relative_degree()
     rows = {n: list(g) for n, g in zip(names, TrackingGains.defaults(names, rho).gains)}
     explicit: dict[str, float] = {}
     if path is not None:

@@ -27,6 +27,7 @@ import re
 import shutil
 from importlib import metadata, resources
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -94,7 +95,8 @@ def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[st
     first_ok = int(next(i for i, s in enumerate(vectors.status) if s == 0))
     return {
         "problem": law.problem.description, "platform": platform, "version": _version(),
-        "casadi": ca.__version__, "function": FUNCTION_NAME,
+        "casadi": ca.__version__,  # type: ignore[attr-defined]  # not in casadi's stubs
+        "function": FUNCTION_NAME,
         **{k: str(v) for k, v in sizes.items()},
         "max_condition": repr(law.max_condition),
         "sz_arg": str(fn.sz_arg()), "sz_res": str(fn.sz_res()), "sz_iw": str(fn.sz_iw()),
@@ -148,7 +150,7 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
             "layout.json", "README.md"]
 
 
-def _cost_text(cost: dict[str, object] | None) -> str:
+def _cost_text(cost: dict[str, Any] | None) -> str:
     if not cost:
         return "Not measured (no C compiler at export time): run `make bench`."
     ops = cost["operations"]
@@ -183,7 +185,7 @@ def _cost_text(cost: dict[str, object] | None) -> str:
 
 
 def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, platform: str,
-                 cost: dict[str, object] | None) -> None:
+                 cost: dict[str, Any] | None) -> None:
     """Write ``directory/README.md`` with the measured ``cost`` (None: not measured)."""
     values = _values(law, platform, vectors)
     example = render("ioext_example.c", values).rstrip("\n")
@@ -231,7 +233,7 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
     _writable(directory)
     vectors = reference_vectors(law, scenario_replay(law, scenario, duration))
     files = write_library(law, directory, vectors, platform)
-    summary: dict[str, object] = {
+    summary: dict[str, Any] = {
         "directory": str(directory), "files": files, "records": len(vectors.status),
         "error_records": int((vectors.status != 0).sum()), "vectors_source": vectors.inputs.source,
         "layout": law.to_dict(), "operations": operation_counts(law.function),

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -153,8 +154,8 @@ class OuterLoop:
     @property
     def desired_slots(self) -> list[Slot]:
         """Desired output derivatives ``yd`` (output-major, orders ``0..r_i``)."""
-        return _derivative_slots(self.problem.output_names, self.problem.relative_degree,
-                                 "desired")
+        problem = self.problem
+        return _derivative_slots(problem.output_names, problem.defined_relative_degree(), "desired")
 
     @property
     def reference_slots(self) -> list[Slot]:
@@ -230,7 +231,7 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     if not np.isfinite(max_condition) or max_condition <= 1.0:
         raise ConfigError(f"max_condition must be a finite number > 1, got {max_condition}")
     x = ca.SX.sym("x", problem.n)
-    n_yd = int(sum(r + 1 for r in problem.relative_degree))
+    n_yd = sum(r + 1 for r in problem.defined_relative_degree())
     yd = ca.SX.sym("yd", n_yd)
     zeta = ca.SX.sym("zeta", len(gains.integral_indices))
     w, zeta_dot = tracking_law_fn(gains)(yd, problem.output_derivatives_fn(x), zeta)

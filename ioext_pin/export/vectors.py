@@ -84,7 +84,7 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
     sim_offsets = np.concatenate([[0], np.cumsum([r + 1 for r in sim_rho])]).astype(int)
     yd = np.zeros((n, len(law.desired_slots)))
     column = 0
-    for name, r in zip(problem.output_names, problem.relative_degree):
+    for name, r in zip(problem.output_names, problem.defined_relative_degree()):
         if name in run.output_names:
             i = run.output_names.index(name)
             k = min(r, sim_rho[i]) + 1

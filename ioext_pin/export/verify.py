@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ioext_pin.errors import ConfigError
 from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
@@ -120,8 +121,12 @@ def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = 
 
 def _sil_setup(law: OuterLoop, name: str, duration: float | None):
     """The scenario ``name`` on the export's platform (pinocchio back-end, Quad-IO)."""
+    from ioext_pin.platforms.quadrotor import QuadrotorProblem
     from ioext_pin.sim import load_scenario
 
+    if not isinstance(law.problem, QuadrotorProblem):
+        raise ConfigError(f"{law.problem.description}: the closed-loop check flies quadrotor "
+                          "platforms only")
     setup = load_scenario(name, ["controller=quad-io", "backend=pinocchio"]
                           + ([f"duration={duration}"] if duration else []))
     platform = str(law.problem.platform.platform_file)
@@ -150,9 +155,10 @@ def verify_closed_loop(law: OuterLoop, directory: str,
         model = Model.from_platform(setup.model_platform())
         plant = PlantParameters.from_platform(setup.plant_platform(), saturation=setup.saturation)
         runs = []
-        common = dict(internal=internal, gains=law.gains, internal_model=internal)
-        for controller in (QuadIOController(model, setup.reference, **common),
-                           ExportedQuadIOController(model, setup.reference, **common,
+        for controller in (QuadIOController(model, setup.reference, internal=internal,
+                                            gains=law.gains, internal_model=internal),
+                           ExportedQuadIOController(model, setup.reference, internal=internal,
+                                                    gains=law.gains, internal_model=internal,
                                                     library=str(Path(directory).resolve()))):
             sim = Simulator(controller, plant, None, setup.dt, setup.substeps, "pinocchio")
             runs.append(sim.run(setup))
