@@ -16,7 +16,7 @@ structure of :func:`ioext_pin.platforms.quadrotor.build_system` (CoM at the body
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import casadi as ca
 import numpy as np
@@ -36,6 +36,10 @@ INERTIA_KINDS = {"diagonal": ("Jxx", "Jyy", "Jzz"),
 RHO1 = (3, 3, 3, 2)
 
 
+@overload
+def inertia_matrix(values: ca.SX, kind: str) -> ca.SX: ...
+@overload
+def inertia_matrix(values: np.ndarray, kind: str) -> np.ndarray: ...
 def inertia_matrix(values: ca.SX | np.ndarray, kind: str) -> ca.SX | np.ndarray:
     """3x3 inertia (same type as ``values``: SX or numpy) from the ``kind``'s parameters."""
     J = ca.SX.zeros(3, 3) if isinstance(values, ca.SX) else np.zeros((3, 3))

@@ -78,6 +78,15 @@ def _dataset(ulog, name: str) -> dict[str, np.ndarray] | None:
         return None
 
 
+def _present(data: dict[str, dict[str, np.ndarray] | None], name: str,
+             source: str) -> dict[str, np.ndarray]:
+    """``data[name]``, a topic :func:`read_ulog` has found (one-line error if it is not)."""
+    d = data[name]
+    if d is None:
+        raise FlightLogError(f"{source}: topic {name} has no readable data")
+    return d
+
+
 def _vector(data: dict[str, np.ndarray], name: str, size: int) -> np.ndarray:
     return np.column_stack([data[f"{name}[{i}]"] for i in range(size)]).astype(float)
 
@@ -97,8 +106,8 @@ def _interp(t: np.ndarray, t_msg: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t, t_msg, values[:, i]) for i in range(values.shape[1])])
 
 
-def _topic_table(ulog) -> dict[str, dict[str, float]]:
-    table = {}
+def _topic_table(ulog) -> dict[str, dict[str, float | None]]:
+    table: dict[str, dict[str, float | None]] = {}
     for d in ulog.data_list:
         if d.multi_id:
             continue
@@ -193,7 +202,7 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
 
 def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
     data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS + (LEGACY_CONTROLS,)}
-    rates = data["vehicle_angular_velocity"]
+    rates = _present(data, "vehicle_angular_velocity", source)
     t_all = _seconds(rates)
     keep = (t_all >= seg.t0) & (t_all <= seg.t1)
     t = t_all[keep]
@@ -207,9 +216,9 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
         thrust_fs, torque_fs = thrust_full_scales(platform)
         scale_source = f"platform {platform.name} (legacy rotors' thrust_max)"
 
-    lpos = data["vehicle_local_position"]
+    lpos = _present(data, "vehicle_local_position", source)
     tp = _seconds(lpos)
-    att = data["vehicle_attitude"]
+    att = _present(data, "vehicle_attitude", source)
     q = _vector(att, "q", 4)
     slerp = Slerp(_seconds(att), Rotation.from_quat(q[:, [1, 2, 3, 0]]))
     q_t = slerp(np.clip(t, _seconds(att)[0], _seconds(att)[-1])).as_quat()[:, [3, 0, 1, 2]]
@@ -219,20 +228,18 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
         thrust = -_interp(t, _seconds(thr), _vector(thr, "xyz", 3)[:, 2]) * thrust_fs
         used.append("vehicle_thrust_setpoint")
     else:                                            # PX4 <= 1.13
-        d = data[LEGACY_CONTROLS]
-        control = _vector(d, "control", 4)
-        thrust = _interp(t, _seconds(d), control[:, 3]) * thrust_fs
+        legacy = _present(data, LEGACY_CONTROLS, source)
+        control = _vector(legacy, "control", 4)
+        thrust = _interp(t, _seconds(legacy), control[:, 3]) * thrust_fs
         if data["vehicle_torque_setpoint"] is None:
-            opt["torque"] = frames.body_from_frd(_interp(t, _seconds(d), control[:, :3])
+            opt["torque"] = frames.body_from_frd(_interp(t, _seconds(legacy), control[:, :3])
                                                  * torque_fs)
         used.append(LEGACY_CONTROLS)
-    if data["vehicle_torque_setpoint"] is not None:
-        d = data["vehicle_torque_setpoint"]
+    if (d := data["vehicle_torque_setpoint"]) is not None:
         opt["torque"] = frames.body_from_frd(_interp(t, _seconds(d), _vector(d, "xyz", 3))
                                              * torque_fs)
         used.append("vehicle_torque_setpoint")
-    if data["trajectory_setpoint"] is not None:
-        d = data["trajectory_setpoint"]
+    if (d := data["trajectory_setpoint"]) is not None:
         vel, yaw = _vector(d, "velocity", 3), np.asarray(d["yaw"], float)
         ok = np.isfinite(vel).all(axis=1) & np.isfinite(yaw)
         if ok.sum() >= 2:
@@ -243,8 +250,7 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
             if np.isfinite(yawspeed).all():
                 opt["yawspeed_setpoint"] = -_interp(t, td, yawspeed)
             used.append("trajectory_setpoint")
-    if data["actuator_motors"] is not None:
-        d = data["actuator_motors"]
+    if (d := data["actuator_motors"]) is not None:
         k = len(platform.legacy_rotors)
         tmax = np.array([r.thrust_max for r in platform.legacy_rotors], float)
         control = _vector(d, "control", k)
@@ -252,12 +258,10 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
             opt["motor_thrust"] = _interp(t, _seconds(d), control) * tmax
             opt["motor_thrust_max"] = tmax
             used.append("actuator_motors")
-    if data[AUX_TOPIC] is not None:
-        d = data[AUX_TOPIC]
+    if (d := data[AUX_TOPIC]) is not None:
         opt["aux_thrust"] = _interp(t, _seconds(d), _vector(d, "thrust", 2))
         used.append(AUX_TOPIC)
-    if data[INTERNAL_TOPIC] is not None:
-        d = data[INTERNAL_TOPIC]
+    if (d := data[INTERNAL_TOPIC]) is not None:
         ti = _seconds(d)
         thrust = _interp(t, ti, d["thrust"])
         opt["thrust_rate"] = _interp(t, ti, d["thrust_rate"])

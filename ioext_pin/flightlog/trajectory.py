@@ -95,7 +95,7 @@ def flight_conditioning(problem: IOExtProblem, envelope: Envelope, t: np.ndarray
     cond[~finite] = np.nan
     lo, hi = envelope.bounds(problem)
     out = (X < lo) | (X > hi)
-    return FlightConditioning(t, sv[:, -1], cond, ~out.any(axis=1),
+    return FlightConditioning(t, sv[:, -1], cond, np.asarray(~out.any(axis=1)),
                               {n: float(out[:, i].mean()) for i, n in
                                enumerate(problem.state_names) if out[:, i].any()})
 

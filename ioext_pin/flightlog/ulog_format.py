@@ -60,7 +60,8 @@ class Topic:
 
     def data_messages(self, msg_id: int) -> np.ndarray:
         """(N, bytes) rows, each one complete ``'D'`` message."""
-        layout = [("size", "<u2"), ("type", "u1"), ("msg_id", "<u2"), ("timestamp", "<u8")]
+        layout: list[tuple[str, str] | tuple[str, str, tuple[int]]] = [
+            ("size", "<u2"), ("type", "u1"), ("msg_id", "<u2"), ("timestamp", "<u8")]
         layout += [(name, ULOG_TYPES[t], (n,)) if n else (name, ULOG_TYPES[t])
                    for t, name, n in self.fields]
         dtype = np.dtype(layout)
@@ -99,8 +100,8 @@ def write_ulog_file(path: str | Path, topics: Sequence[Topic], *, info: Mapping[
              _message("B", bytes(16) + struct.pack("<3Q", 0, 0, 0))]
     parts += [_message("F", topic.format_message()) for topic in topics]
     for key, text in info.items():
-        value = str(text).encode()
-        parts.append(_message("I", _key_value(f"char[{len(value)}] {key}", value)))
+        encoded = str(text).encode()
+        parts.append(_message("I", _key_value(f"char[{len(encoded)}] {key}", encoded)))
     for key, value in parameters.items():
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
             raise TypeError(f"parameter {key}: expected int or float, got {value!r}")
