@@ -663,7 +663,8 @@ class BatchKernel:
         self.n_in = int(function.nnz_in(0))
         self.shape = (int(function.size1_out(0)), int(function.size2_out(0)))
         self.library = library
-        self._states = self._grid = None
+        self._states: ctypes._NamedFuncPointer | None = None
+        self._grid: ctypes._NamedFuncPointer | None = None
         if library is not None:
             lib = ctypes.CDLL(str(library))
             prefix = library.stem.split(".")[0]
@@ -715,6 +716,7 @@ class BatchKernel:
         n = X.shape[0]
         o1 = np.empty((n, *self.shape)) if what == 0 else np.empty(n)
         o2 = np.empty(n)
+        assert self._states is not None  # the callers take the VM path when not compiled
         self._states(X.ctypes.data, n, what, o1.ctypes.data, o2.ctypes.data)
         return o1, o2
 
@@ -803,7 +805,7 @@ class BatchKernel:
             raise ConfigError(f"{self.function.name()}: bad grid (x0 size {x0.size}, "
                               f"coordinates {ix}, {iy})")
         shape = (ys.size, xs.size)
-        if not self.compiled:
+        if self._grid is None:  # not compiled
             X = np.repeat(x0[None, :], xs.size * ys.size, axis=0)
             X[:, ix] = np.tile(xs, ys.size)
             X[:, iy] = np.repeat(ys, xs.size)

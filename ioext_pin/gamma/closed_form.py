@@ -128,7 +128,7 @@ class ClosedForm:
         """The set where Γ is undefined (A singular or a pole of the equations), as a formula."""
         return _zero_set(self.A_singular_factors + self.pole_factors)
 
-    def to_dict(self) -> dict[str, str]:
+    def to_dict(self) -> dict[str, str | bool]:
         """Plain-text and LaTeX forms for reports (JSON-ready)."""
         return {
             "platform": self.platform,
@@ -229,7 +229,7 @@ def _derive_cached(name: str, params: tuple) -> ClosedForm:
     det_A = _reduce(A.det(method="domain-ge"), pairs)
     det_D = _reduce(D.det(method="domain-ge"), pairs)
     det_gamma = sp.factor(sp.cancel(det_D / det_A))
-    poles = set()
+    poles: set[sp.Expr] = set()
     for entry in list(D) + list(A):
         poles.update(_nonconstant_factors(sp.denom(sp.together(entry))))
     back = {trig[f"{f}_{a}"]: (sp.cos if f == "c" else sp.sin)(s[a])
@@ -266,7 +266,7 @@ def summary_data(platform: Platform) -> dict[str, Any]:
     :func:`ioext_pin.gamma.closed_form_summary.summary`."""
     from sympy.printing.numpy import NumPyPrinter
 
-    data = derive(platform).to_dict()
+    data: dict[str, Any] = dict(derive(platform).to_dict())
     if data["identically_singular"]:
         a1, a2 = ((np.round(platform.auxiliary_wrench[:3, i], 6) + 0.0).tolist() for i in (0, 1))
         data["structural_reason"] = (

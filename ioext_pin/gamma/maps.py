@@ -63,11 +63,15 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
     return lo, hi
 
 
-def default_range(problem: IOExtProblem, name: str, envelope: Envelope) -> tuple[float, float]:
+def default_range(problem: IOExtProblem, name: str,
+                  envelope: Envelope | None) -> tuple[float, float]:
     """The envelope's range of ``name``; the full circle [-pi, pi] for attitude angles, so that
     their singular sets (``cos = 0``) are on the map."""
     if name in ANGLES:
         return -np.pi, np.pi
+    if envelope is None:
+        raise ConfigError(f"{problem.description}: no envelope to take the range of {name} "
+                          "from: give its range")
     lo, hi = envelope.bounds(problem)
     i = problem.state_names.index(name)
     if lo[i] == hi[i]:

@@ -253,14 +253,16 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
         raise ConfigError("--res must be >= 2 and --samples >= 0")
     xr = x_range or default_range(platform, px)
     yr = y_range or default_range(platform, py)
-    for name, (lo, hi) in ((px.name, xr), (py.name, yr)):
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ConfigError(f"{name}: range must be finite with lo < hi, got {lo}:{hi}")
+    for name, (low, high) in ((px.name, xr), (py.name, yr)):
+        if not (np.isfinite(low) and np.isfinite(high) and low < high):
+            raise ConfigError(f"{name}: range must be finite with lo < hi, got {low}:{high}")
     xs, ys = np.linspace(*xr, int(res)), np.linspace(*yr, int(res))
     problem = build_problem(platform, aux=aux)
     if problem.defect is not None:
         raise ConfigError(f"{problem.description}: no mounting study: {problem.defect}")
     envelope = envelope if envelope is not None else problem.default_envelope
+    if envelope is None:
+        raise ConfigError(f"{problem.description}: no envelope given and no default envelope")
     hover = np.zeros(problem.n)
     hover[problem.state_names.index("f3")] = problem.weight
     start = time.perf_counter()
@@ -325,7 +327,7 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
     first_named = 2 if best_params else 1
     named = {label: entry(first_named + n, params)
              for n, (label, params) in enumerate(named_params.items())}
-    if worst_case and best is not None and not best["fails"]:
+    if worst_case and best_params and best is not None and not best["fails"]:
         searches["best"] = _mounted_worst_case(mounted, _wrench(platform, best_params), lo, hi,
                                                names, seed)
     for key, target in (("nominal", nominal), ("best", best)):

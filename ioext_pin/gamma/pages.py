@@ -76,8 +76,9 @@ def plot_map(result: MapResult, path: str | Path) -> None:
             ("Γ", result.gamma, result.gamma_singular, "gamma_factors"),
             ("internal A", result.internal_A, result.A_singular, "A_factors")):
         zero_sets = []
-        for factor in (result.closed_form or {}).get(key, []):
-            f = cf.evaluate(result.closed_form, factor, values)
+        closed_form = result.closed_form or {}
+        for factor in closed_form.get(key, []):
+            f = cf.evaluate(closed_form, factor, values)
             if np.nanmin(f) < 0 < np.nanmax(f) or np.any(f == 0):
                 zero_sets.append(f)
         title = f"{METRICS[result.metric]} of {label}"

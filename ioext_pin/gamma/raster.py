@@ -143,6 +143,7 @@ def reduce_grid(values: np.ndarray, rows: int, cols: int, worst: str) -> np.ndar
     """(rows, cols) pixels from the grid ``values`` (ny, nx): each pixel the worst (``"min"``,
     ``"max"``, or ``"any"`` for booleans) of the points it covers, the nearest point where it
     covers none; NaN where any is NaN."""
+    op: np.ufunc
     if worst == "any":
         op, values = np.logical_or, values.astype(bool)
     else:
