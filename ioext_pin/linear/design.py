@@ -59,9 +59,9 @@ class DesignedErrorDynamics:
     def damping(self) -> list[dict[str, float | list[float]]]:
         """``control.damp``: per pole its natural frequency ``wn`` (rad/s) and damping ``zeta``."""
         wn, zeta, poles = control.damp(self.system, doprint=False)
-        rows = [{"pole": [float(p.real), float(p.imag)], "wn": float(w), "zeta": float(z)}
-                for w, z, p in zip(wn, zeta, poles)]
-        return sorted(rows, key=lambda r: (r["pole"][0], r["pole"][1]))
+        order = sorted(zip(wn, zeta, poles), key=lambda r: (float(r[2].real), float(r[2].imag)))
+        return [{"pole": [float(p.real), float(p.imag)], "wn": float(w), "zeta": float(z)}
+                for w, z, p in order]
 
     def step(self, timepts: Sequence[float] | np.ndarray) -> control.TimeResponseData:
         """Error response ``e(t)`` to unit steps of the disturbance ``d`` (one per output)."""

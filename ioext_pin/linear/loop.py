@@ -182,15 +182,15 @@ class ClosedLoop:
             measured = problem.system.internal_derivatives_fn(sensed[:problem.system.n1])
         om = np.concatenate([[0], np.cumsum(gains.relative_degree)]).astype(int)
         zslot = {i: s for s, i in enumerate(gains.integral_indices)}
-        eps = []
+        entries = []
         for i, r in enumerate(gains.relative_degree):
             if i in zslot:
-                eps.append(zeta[zslot[i]])
+                entries.append(zeta[zslot[i]])
             yd_k = yd[i]                       # the law's own desired output, differentiated
             for k in range(r):
-                eps.append(yd_k - measured[int(om[i]) + k])
+                entries.append(yd_k - measured[int(om[i]) + k])
                 yd_k = ca.jacobian(yd_k, t)
-        eps = ca.vertcat(*eps)
+        eps = ca.vertcat(*entries)
         depends = [bool(ca.depends_on(eps, X[j])) for j in range(self.n)]
         self.complement = tuple(j for j in range(self.n) if not depends[j])
         Phi = ca.vertcat(eps, X[list(self.complement)]) if self.complement else eps

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ioext_pin.arrays import FloatArray
 from ioext_pin.errors import SingularityError
 from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.scenario import Scenario
@@ -127,18 +128,18 @@ def stability_boundary(f: Callable[[float], float], lo: float, hi: float, *, gri
                 edge = _bisect(f, float(a), float(b), tol)
                 break
         edges.append(edge)
-    worst = max(values, key=values.get)
+    worst = max(values, key=lambda s: values[s])
     return StabilityBoundary(lower=edges[0], upper=edges[1], searched=(float(lo), float(hi)),
                              max_real_part=float(values[worst]), argmax=worst)
 
 
-def mass_migration(loop: ClosedLoop, delta_m: Sequence[float]) -> np.ndarray:
+def mass_migration(loop: ClosedLoop, delta_m: Sequence[float] | FloatArray) -> np.ndarray:
     """Poles (rows) of the loop for each mass mismatch in ``delta_m``."""
     return np.array([mismatch_poles(loop, float(dm)) for dm in delta_m])
 
 
-def inertia_migration(loop: ClosedLoop, norms: Sequence[float], directions: np.ndarray
-                      ) -> np.ndarray:
+def inertia_migration(loop: ClosedLoop, norms: Sequence[float] | FloatArray,
+                      directions: np.ndarray) -> np.ndarray:
     """Poles ``[direction, norm, pole]`` for ``delta_J = norm * direction`` (unit-norm symmetric
     directions, shape ``(k, 3, 3)``)."""
     return np.array([[mismatch_poles(loop, 0.0, float(s) * D) for s in norms]

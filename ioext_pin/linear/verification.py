@@ -106,7 +106,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     for t, x in zip(times, states):
         X = np.concatenate([x, np.zeros(nz)])
         points.append(moving.linearize(X, float(t), label=f"scenario1 t = {t:g} s"))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for lin in points:
         match = M.match_poles(designed, np.linalg.eigvals(lin.A))
         ne = lin.n_error
@@ -237,11 +237,13 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
                                                    progress, quick, seed)
     progress("zeros of the tip-velocity task")
     tool, tip_source = _tool_platform(model, plant)
+    tip = tool.tip
+    assert tip is not None  # _tool_platform gives a platform with a tool tip
     problem = Model.from_platform(model).problem
     zeros = {kind: tip_zeros(problem, tool, kind) for kind in ("quad", "quad-io")}
     sweep = {}
     for dz in TIP_HEIGHTS:
-        moved = dataclasses.replace(tool, tip=np.array([tool.tip[0], tool.tip[1], dz]))
+        moved = dataclasses.replace(tool, tip=np.array([tip[0], tip[1], dz]))
         sweep[f"{dz:g}"] = {k: tip_zeros(problem, moved, k) for k in ("quad", "quad-io")}
     main = loops["quad-io"]
     match_error = max(r["match_error"] for r in loops.values())
@@ -271,7 +273,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
         "unobservable_modes": main["unobservable_modes"],
         "robustness": main["robustness"],
         "zeros": {k: z.to_dict() for k, z in zeros.items()},
-        "zeros_tip": tool.tip.tolist(),
+        "zeros_tip": tip.tolist(),
         "zeros_platform": str(tool.platform_file),
         "zeros_tip_source": tip_source,
         "zeros_tip_height_sweep": {dz: {k: z.to_dict() for k, z in entry.items()}

@@ -19,6 +19,7 @@ import numpy as np
 from ioext_pin.errors import ConfigError, SimulationError
 
 if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
     from ioext_pin.sim.result import SimResult
 
 __all__ = ["PlaybackRun", "playback_run", "as_playback_runs", "run_platforms", "frame_indices"]
@@ -106,7 +107,8 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
         wall = (normal / np.linalg.norm(normal), float(wall["offset"]))
     controller = config.get("controller")
     if label is None:
-        label = _CONTROLLER_LABELS.get(controller, controller) or (
+        label = (_CONTROLLER_LABELS.get(controller, controller)
+                 if isinstance(controller, str) else controller) or (
             source.stem if source is not None else "run")
     return PlaybackRun(
         label=str(label), t=t, position=position, rpy=rpy,
@@ -125,7 +127,7 @@ def as_playback_runs(runs: Sequence[Any]) -> list[PlaybackRun]:
 
 
 def run_platforms(runs: Sequence[PlaybackRun],
-                  loader: Callable[[str | None], Any] | None = None) -> list[Any]:
+                  loader: Callable[[str | None], Platform] | None = None) -> list[Platform]:
     """The Platform flown in each run (same order), each platform file loaded once.
 
     Parameters
@@ -135,8 +137,10 @@ def run_platforms(runs: Sequence[PlaybackRun],
         :func:`ioext_pin.platforms.model.load_platform` (``None`` = the bundled Quad-IO).
     """
     if loader is None:
-        from ioext_pin.platforms.model import load_platform as loader
-    cache: dict[str | None, Any] = {}
+        from ioext_pin.platforms.model import load_platform
+
+        loader = load_platform
+    cache: dict[str | None, Platform] = {}
     for run in runs:
         if run.platform_file not in cache:
             cache[run.platform_file] = loader(run.platform_file)

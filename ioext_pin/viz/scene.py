@@ -293,8 +293,8 @@ def _draw_wall(vis: meshcat.Visualizer, normal: np.ndarray, offset: float, centr
     up = up / np.linalg.norm(up) if np.linalg.norm(up) > 1e-6 else np.array([1.0, 0.0, 0.0])
     side = np.cross(normal, up)
     thickness = 0.05
-    size_side = 2.0 * max(3.0, abs(half @ side) + 2.0)
-    size_up = 2.0 * max(3.0, abs(half @ up) + 2.0)
+    size_side = 2.0 * max(3.0, abs(float(half @ side)) + 2.0)
+    size_up = 2.0 * max(3.0, abs(float(half @ up)) + 2.0)
     on_plane = centre - (normal @ centre - offset) * normal
     vis.set_object(mg.Box([size_side, thickness, size_up]),
                    mg.MeshPhongMaterial(color=0xB0A090, transparent=True, opacity=0.6))
@@ -419,7 +419,7 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms:
 
     vis.delete()
     animation = Animation(default_framerate=1)
-    walls = []
+    walls: list[dict[str, Any]] = []
     seen = set()
     for run in runs:
         if run.wall is not None and (key := (tuple(np.round(run.wall[0], 9)), run.wall[1])) not in seen:
