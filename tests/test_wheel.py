@@ -51,13 +51,15 @@ def venv(tmp_path_factory) -> Path:
 
 def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_path):
     """One test (one wheel build per test worker): the package is the wheel, not the source
-    tree; `ioext check --json` and a 2 s `ioext simulate scenario1 --json` exit 0."""
+    tree, and ships ``py.typed``; `ioext check --json` and a 2 s `ioext simulate scenario1
+    --json` exit 0."""
     probe = ("import json, sys, ioext_pin, ioext_pin.urdf, ioext_pin.data; "
              "print(json.dumps([ioext_pin.__file__, list(ioext_pin.urdf.__path__), sys.path]))")
     out = _run([str(venv / "bin" / "python"), "-c", probe], cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     package, urdf, path = json.loads(out.stdout)
     assert package.startswith(str(venv)) and urdf[0].startswith(str(venv))
+    assert (Path(package).parent / "py.typed").is_file()     # PEP 561: the wheel is typed
     assert not [p for p in path if p and Path(p).resolve().is_relative_to(REPO)
                 and not Path(p).resolve().is_relative_to(REPO / ".venv")]
     ioext = str(venv / "bin" / "ioext")
