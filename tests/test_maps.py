@@ -174,3 +174,11 @@ def test_bad_map_arguments(problem):
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         maps.parse_fixed(["f3"])
     assert maps.parse_fixed(["f3=3", "phi=-0.5"]) == {"f3": 3.0, "phi": -0.5}
+
+
+def test_default_range_without_an_envelope_is_one_clear_error(problem):
+    # a problem without a default envelope (e.g. a user's IOExtProblem) used to raise
+    # AttributeError on None; angles need no envelope
+    assert maps.default_range(problem, "phi", None) == (-np.pi, np.pi)
+    with pytest.raises(ConfigError, match="no envelope to take the range of f1 from"):
+        maps.default_range(problem, "f1", None)
