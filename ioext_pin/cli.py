@@ -21,6 +21,7 @@ import textwrap
 from collections.abc import Iterator, Sequence
 from importlib import metadata
 from pathlib import Path
+from typing import NoReturn
 
 from ioext_pin import __version__, commands
 from ioext_pin.errors import ConfigError, IOExtError
@@ -76,11 +77,11 @@ class _Parser(argparse.ArgumentParser):
     options taking one value and ``-VALUE`` is not one of its option strings (``-h``).
     """
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         _print_error(f"ioext: error: {message} (see {self.prog} --help)")
         self.exit(EXIT_BAD_INPUT)
 
-    def parse_known_args(  # type: ignore[override]
+    def parse_known_args(  # type: ignore[override]  # one signature for typeshed's overloads
             self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None,
     ) -> tuple[argparse.Namespace, list[str]]:
         tokens = list(sys.argv[1:] if args is None else args)
