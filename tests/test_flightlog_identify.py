@@ -72,7 +72,23 @@ def test_another_controller_class_does_not_fit(platform):
     assert json.loads(json.dumps(est.to_dict(), allow_nan=False))["fits"] is False
 
 
-def test_end_to_end_from_ulog_through_the_cli(tmp_path, platform, capsys):
+@pytest.fixture
+def foreign_backend():
+    """A caller's non-Agg backend ("template"), restored afterwards; yields its name."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    before = matplotlib.get_backend()
+    matplotlib.use("template")
+    figures = plt.get_fignums()
+    yield matplotlib.get_backend()
+    assert plt.get_fignums() == figures              # no figure left in pyplot's registry
+    matplotlib.use(before)
+
+
+def test_end_to_end_from_ulog_through_the_cli(tmp_path, platform, capsys, foreign_backend):
+    import matplotlib
+
     data, truth, (mass, inertia, gains) = synthetic_data(platform, 4)
     path = write_ulog(record_of(data, platform), tmp_path / "ident.ulg", profile="sysid")
     assert main(["identify", str(path), "--json", "--out", str(tmp_path / "out")]) == 0
@@ -94,6 +110,7 @@ def test_end_to_end_from_ulog_through_the_cli(tmp_path, platform, capsys):
     assert summary["gamma"]["inside_envelope_fraction"] == pytest.approx(1.0)
     assert summary["gamma"]["sigma_min"]["min"] > 0
     assert (tmp_path / "log" / "flight.png").stat().st_size > 0
+    assert matplotlib.get_backend() == foreign_backend == "template"   # the caller's, untouched
 
 
 def test_model_file_rejects_bad_content(tmp_path):

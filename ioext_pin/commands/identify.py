@@ -11,9 +11,14 @@ vs model set-points per channel). Exit 0 when the log fits the model class, 1 wh
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ioext_pin.commands.log import add_log_arguments
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 NAME = "identify"
@@ -29,12 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="smallest per-channel R^2 for the log to fit the class (default 0.8)")
 
 
-def _plot(path: Path, t, logged, model, channels) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
+          channels: Sequence[str]) -> None:
+    """``fit.png``: logged vs identified-model set-points, one panel per channel."""
+    from ioext_pin.figures import agg_figure
 
-    fig, axes = plt.subplots(len(channels), 1, figsize=(10, 8), sharex=True)
+    fig = agg_figure(figsize=(10, 8))
+    axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
     for i, (ax, c) in enumerate(zip(axes, channels)):
         ax.plot(t, logged[:, i], lw=0.8, label="logged")
         ax.plot(t, model[:, i], "--", lw=0.8, label="identified model")
@@ -43,7 +49,6 @@ def _plot(path: Path, t, logged, model, channels) -> None:
     axes[-1].set_xlabel("t (s since boot)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def run(args: argparse.Namespace) -> int:

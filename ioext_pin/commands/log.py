@@ -13,9 +13,16 @@ line and exit 2.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ioext_pin.commands._args import add_output_arguments
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ioext_pin.flightlog.trajectory import FlightConditioning
 
 NAME = "log"
 HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, envelope"
@@ -57,14 +64,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="operating envelope TOML (default: the shipped Quad-IO envelope)")
 
 
-def _plot(path: Path, t, X, names, cond) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
+          cond: "FlightConditioning") -> None:
+    """``flight.png``: velocity, attitude, σ_min(Γ) and envelope membership over time."""
     import numpy as np
 
+    from ioext_pin.figures import agg_figure
+
     col = {n: i for i, n in enumerate(names)}
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    fig = agg_figure(figsize=(10, 9))
+    axes = fig.subplots(4, 1, sharex=True)
     for n in ("vx", "vy", "vz"):
         axes[0].plot(t, X[:, col[n]], label=n)
     axes[0].set_ylabel("velocity ENU (m/s)")
@@ -80,7 +89,6 @@ def _plot(path: Path, t, X, names, cond) -> None:
         a.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _num(value: float | None) -> str:
