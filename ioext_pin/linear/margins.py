@@ -16,9 +16,18 @@ disturbance-to-output map the block from ``d`` to ``y``: each is one
 
 :func:`plant_input_margins` breaks the loop at the plant input one channel at a time (the
 others closed): ``L_i(s)`` is the return ratio of channel ``i`` in python-control's
-negative-feedback convention, and ``control.stability_margins(L_i)`` gives its gain margin
-(ratio), phase margin (deg) and crossovers (rad/s). The peaks are the largest singular value of
-``S_input(jw)`` and of the ``d -> y`` block over a logarithmic frequency grid.
+negative-feedback convention, and ``control.stability_margins(L_i, returnall=True)`` gives its
+gain margins (ratio), phase margin (deg) and crossovers (rad/s). The peaks are the largest
+singular value of ``S_input(jw)`` and of the ``d -> y`` block over :data:`FREQUENCIES`.
+
+Phase crossovers below :data:`MARGIN_FLOOR_RAD_S` are not margins. The loops have exact
+integrators (the positions, and a double integrator in ``v1_vy``/``v1_vz``: velocity
+reference -> attitude -> acceleration): a double pole at the origin splits in floating point
+into ``±j sqrt(eps |A|) ≈ ±2.6e-7j`` rad/s, so the computed phase jumps from 0 to -180° near
+4.5e-7 rad/s where ``|L| ≈ 2e14``, and python-control reports a gain margin ``1/|L| ≈ 4e-15``
+(in exact arithmetic the phase only tends to -180° as ω -> 0 and the loop is stable for every
+gain > 0). Such crossovers are listed in ``phase_crossovers_discarded_rad_s``; a channel left
+without a crossover has ``gain_margin = None`` with ``gain_margin_reason``.
 """
 
 from __future__ import annotations
@@ -33,10 +42,13 @@ import numpy as np
 from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.plant import casadi_plant
 
-__all__ = ["closed_loop_system", "plant_input_margins", "FREQUENCIES"]
+__all__ = ["closed_loop_system", "plant_input_margins", "channel_margins", "channel_loop", "FREQUENCIES", "MARGIN_FLOOR_RAD_S"]
 
 #: frequency grid of the peaks (rad/s)
 FREQUENCIES = np.logspace(-3, 3, 600)
+#: lowest frequency (rad/s) of a phase crossover taken as a gain margin: the grid's lowest,
+#: four decades above the rounding-split poles of exact integrators (module docstring)
+MARGIN_FLOOR_RAD_S = float(FREQUENCIES[0])
 
 
 def closed_loop_system(loop: ClosedLoop, X: np.ndarray, t: float = 0.0) -> control.StateSpace:
@@ -77,41 +89,79 @@ def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def plant_input_margins(sys: control.StateSpace) -> dict[str, Any]:
+def channel_margins(open_loop: control.StateSpace, *,
+                    floor_rad_s: float = MARGIN_FLOOR_RAD_S) -> dict[str, Any]:
+    """Gain margin (ratio; below 1 the gain REDUCTION that destabilizes), phase margin (deg) and
+    crossovers (rad/s) of one return ratio ``open_loop`` (negative feedback), by
+    ``control.stability_margins(..., returnall=True)``, phase crossovers below ``floor_rad_s``
+    discarded (module docstring). Of the kept crossovers the gain margin closest to 1 (in log),
+    python-control's own choice; none kept gives ``None`` and ``gain_margin_reason``."""
+    with np.errstate(invalid="ignore", divide="ignore"):   # python-control on NaN responses
+        gms, pms, _, w_phase, w_gain, _ = control.stability_margins(open_loop, returnall=True)
+    keep = np.asarray(w_phase) >= floor_rad_s
+    discarded = [float(w) for w in np.asarray(w_phase)[~keep]]
+    gms, w_phase = np.asarray(gms)[keep], np.asarray(w_phase)[keep]
+    entry: dict[str, Any] = {"gain_margin": None, "gain_margin_db": None,
+                             "phase_crossover_rad_s": None,
+                             "phase_crossovers_discarded_rad_s": discarded}
+    if gms.size and np.isfinite(gms).any():
+        with np.errstate(divide="ignore"):
+            i = int(np.argmin(np.abs(np.log(gms))))
+        gm = float(gms[i])
+        entry.update(gain_margin=gm, gain_margin_db=20 * math.log10(gm),
+                     phase_crossover_rad_s=float(w_phase[i]))
+    else:
+        entry["gain_margin_reason"] = (
+            f"no phase crossover at or above {floor_rad_s:g} rad/s: the loop is stable for "
+            "every gain" + (f" (numerical crossovers of its integrators discarded at "
+                            + ", ".join(f"{w:.2g}" for w in discarded) + " rad/s)"
+                            if discarded else ""))
+    pm = float(pms[np.argmin(np.abs(pms))]) if np.size(pms) else math.inf
+    entry["phase_margin_deg"] = _finite(pm)
+    entry["gain_crossover_rad_s"] = _finite(float(w_gain[np.argmin(np.abs(pms))])
+                                            if np.size(pms) else math.nan)
+    if entry["phase_margin_deg"] is None:
+        entry["phase_margin_deg_reason"] = "no gain crossover (|L| never equals 1)"
+    return entry
+
+
+def plant_input_margins(sys: control.StateSpace, *,
+                        floor_rad_s: float = MARGIN_FLOOR_RAD_S) -> dict[str, Any]:
     """Loop-at-a-time margins at the plant input and the sensitivity peaks of
     :func:`closed_loop_system` ``sys``.
 
-    Returns ``{"channels": {name: {"gain_margin", "gain_margin_db", "phase_margin_deg",
-    "gain_crossover_rad_s", "phase_crossover_rad_s"}}, "input_sensitivity_peak",
-    "disturbance_to_output_peak", "frequencies_rad_s": [lo, hi]}``; a margin that does not
-    exist (no crossover) or a peak that is infinite (a pole on the imaginary axis) is
-    ``None``. Channels the law does not close (the plain Quad's idle auxiliary inputs) are
-    skipped, in the margins and in the peaks.
+    Returns ``{"channels": {name: :func:`channel_margins`}, "input_sensitivity_peak",
+    "disturbance_to_output_peak", "frequencies_rad_s": [lo, hi], "margin_floor_rad_s"}``; a
+    peak that is infinite (a pole on the imaginary axis) is ``None``. Channels the law does not
+    close (the plain Quad's idle auxiliary inputs) are skipped, in the margins and in the peaks.
     """
     d = [i for i, n in enumerate(sys.input_labels) if n.startswith("d_")]
     outs = [sys.output_labels.index(sys.input_labels[i][2:] + "_in") for i in d]
-    A, B, C = sys.A, sys.B[:, d], sys.C[outs]
     channels, active = {}, []
     for k, i in enumerate(d):
-        b, c = B[:, [k]], C[[k]]      # the command depends on X only
+        b, c = channel_loop(sys, sys.input_labels[i][2:])
         if not np.any(b) or not np.any(c):
             continue
         active.append(k)
         # channel k open: remove its own feedback b c from the closed loop
-        open_loop = control.ss(A - b @ c, b, -c, 0.0)
-        with np.errstate(invalid="ignore"):       # python-control compares NaN responses
-            gm, pm, _, w_phase, w_gain, _ = control.stability_margins(open_loop)
-        channels[sys.input_labels[i][2:]] = {
-            "gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm))
-            if gm and math.isfinite(gm) and gm > 0 else None,
-            "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(w_phase),
-            "gain_crossover_rad_s": _finite(w_gain)}
+        open_loop = control.ss(sys.A - b @ c, b, -c, 0.0)
+        channels[sys.input_labels[i][2:]] = channel_margins(open_loop, floor_rad_s=floor_rad_s)
     y = [sys.output_labels.index(n) for n in sys.output_labels if not n.endswith("_in")]
     fed = [d[k] for k in active]                      # channels the law closes
     return {"channels": channels,
             "input_sensitivity_peak": _finite(_peak(sys, [outs[k] for k in active], fed)),
             "disturbance_to_output_peak": _finite(_peak(sys, y, fed)),
-            "frequencies_rad_s": [float(FREQUENCIES[0]), float(FREQUENCIES[-1])]}
+            "frequencies_rad_s": [float(FREQUENCIES[0]), float(FREQUENCIES[-1])],
+            "margin_floor_rad_s": floor_rad_s}
+
+
+def channel_loop(sys: control.StateSpace, channel: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(b, c)`` of plant-input ``channel`` (e.g. ``"v1_vx"``) of :func:`closed_loop_system`
+    ``sys``: its disturbance column and the row of the command it feeds back, so that the loop
+    with that channel's gain scaled by ``k`` is ``A - b c + k b c``."""
+    k = sys.input_labels.index(f"d_{channel}")
+    j = sys.output_labels.index(f"{channel}_in")
+    return sys.B[:, [k]], sys.C[[j]]      # the command depends on X only
 
 
 def _peak(sys: control.StateSpace, outputs: list[int], inputs: list[int]) -> float:
