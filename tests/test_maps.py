@@ -174,3 +174,49 @@ def test_bad_map_arguments(problem):
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         maps.parse_fixed(["f3"])
     assert maps.parse_fixed(["f3=3", "phi=-0.5"]) == {"f3": 3.0, "phi": -0.5}
+
+
+@pytest.mark.parametrize("kind", ["rounding", "exact", "nearly"])
+def test_a_constant_map_is_drawn_constant_and_says_so(problem, tmp_path, kind):
+    """The internal A's σ_min at hover thrust is 4/9 to rounding (spread ~4e-16): one colour and
+    "constant: ..." in the title, on the panel, in the statistics and on the page; the same
+    field exactly constant likewise; a field with a relative spread of 1e-6 is NOT called
+    constant and gets a colour bar whose labels tell its ends apart."""
+    from PIL import Image
+
+    from ioext_pin.gamma import raster
+
+    result = maps.compute_map(problem, "phi", "theta", x_range=(-1, 1), y_range=(-1, 1), res=30)
+    a = result.internal_A
+    assert a.max() - a.min() < 1e-14 and a.max() == pytest.approx(4 / 9, rel=1e-12)
+    if kind == "exact":
+        result = dataclasses.replace(result, internal_A=np.full_like(a, 4 / 9))
+    elif kind == "nearly":
+        ramp = np.linspace(0.0, 1.0, a.size).reshape(a.shape)
+        result = dataclasses.replace(result, internal_A=a * (1 + 1e-6 * ramp))
+    stats = maps.map_statistics(result)["A"]
+    gamma_panel, a_panel = pages.map_panels(result)
+    assert gamma_panel.note == "" and not maps.map_statistics(result)["Gamma"]["constant"]
+    files = pages.save_map(result, tmp_path)
+    image = np.asarray(Image.open(files["png"]).convert("RGB"))
+    left = 10 + raster._LEFT + (raster._LEFT + raster.PIXELS + raster._RIGHT)
+    top = raster._TOP + 22
+    heat = image[top + 60:top + raster.PIXELS, left:left + raster.PIXELS]   # below the note
+    colours = np.unique(heat.reshape(-1, 3), axis=0)
+    summary = json.loads(str(np.load(files["npz"])["summary"]))["stats"]["A"]
+    if kind == "nearly":
+        assert not stats["constant"] and stats["constant_reading"] is None
+        assert a_panel.scale.kind == "linear" and "constant" not in a_panel.title
+        assert len(colours) > 20                                       # a ramp, drawn as one
+        labels = [label for _, label in a_panel.scale.ticks()]
+        assert len(labels) >= 3 and len(set(labels)) == len(labels)
+        assert stats["relative_spread"] == pytest.approx(1e-6, rel=1e-3)
+        return
+    spread = "0" if kind == "exact" else f"{a.max() - a.min():.1g}"
+    reading = f"constant: sigma_min = 0.444 over the whole map (spread {spread})"
+    assert stats["constant"] and stats["constant_reading"] == reading
+    assert summary["constant_reading"] == reading
+    assert a_panel.scale.kind == "flat" and a_panel.title.endswith(": constant")
+    assert a_panel.note == reading.replace("sigma_min", "σ_min")
+    assert len(colours) == 1                                           # one colour
+    assert reading in files["html"].read_text()

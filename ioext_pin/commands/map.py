@@ -140,6 +140,9 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
           f"{stats['Gamma'].get('max', float('nan')):.4g}, undefined "
           f"{100 * stats['Gamma']['undefined_fraction']:.2f}%, singular "
           f"{100 * stats['Gamma']['singular_fraction']:.2f}%")
+    for key, label in (("Gamma", "Gamma"), ("A", "internal A")):
+        if stats[key]["constant_reading"]:
+            print(f"{label}: {stats[key]['constant_reading']}")
     if result.closed_form:
         cf = result.closed_form
         rel = cf["grid_max_rel_error"]
@@ -163,7 +166,7 @@ def _mount(args: argparse.Namespace, platform: Platform, envelope: Envelope | No
                         samples=args.samples, seed=args.seed, envelope=envelope, aux=args.aux,
                         worst_case=not args.no_worst_case, command=command)
     files = save_mount(study, out)
-    from ioext_pin.gamma.mounting import FLAT_RTOL
+    from ioext_pin.gamma.maps import FLAT_RTOL
 
     best, nominal = study.best, study.nominal
     print(f"mounting study {study.y.name} vs {study.x.name} ({study.xs.size}x{study.ys.size}, "

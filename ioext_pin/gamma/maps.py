@@ -14,6 +14,12 @@ A map on which every defined point is singular reports Γ as **singular everywhe
 (for two auxiliary rotors ``det Γ = e3·(a1 × a2) / (f3² cos φ)``, so both thrust axes and body z
 coplanar make Γ structurally singular); ``ioext map`` exits 1 then.
 
+A metric whose finite values spread by at most :data:`FLAT_RTOL` of their magnitude is
+*constant to rounding* (:func:`is_flat`; the internal A's σ_min at hover-thrust, 0.4444...
+to ±4e-16, is one): it is drawn as one colour and said in words, :func:`constant_reading`
+("constant: sigma_min = 0.444 over the whole map (spread 4e-16)"), in the figure, the page, the
+CLI line and the statistics.
+
 Results: :class:`MapResult` (data) and :func:`map_statistics`; pictures and pages (PNG heatmap,
 NPZ, HTML) are written by :func:`ioext_pin.gamma.pages.save_map`.
 """
@@ -34,13 +40,37 @@ from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 
-__all__ = ["METRICS", "SINGULAR_RTOL", "ANGLES", "MapResult", "map_statistics", "hover_state",
+__all__ = ["METRICS", "SINGULAR_RTOL", "ANGLES", "FLAT_RTOL", "MapResult", "map_statistics",
+           "is_flat", "constant_reading", "hover_state",
            "compute_map", "grid_values", "parse_range", "default_range", "parse_fixed"]
 
 #: metric name -> label for plots
 METRICS = {"sigma_min": "sigma_min", "cond": "condition number", "det": "|det|"}
 #: state coordinates in rad (full circle by default)
 ANGLES = ("phi", "theta", "psi")
+#: A metric whose spread over the grid is at most this times its magnitude is "flat to rounding".
+FLAT_RTOL = 1e-9
+
+
+def is_flat(values: np.ndarray) -> bool:
+    """True when the finite ``values`` spread by at most ``FLAT_RTOL`` of their magnitude."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return True
+    return bool(v.max() - v.min() <= FLAT_RTOL * max(np.abs(v).max(), np.finfo(float).tiny))
+
+
+def constant_reading(label: str, values: np.ndarray) -> str | None:
+    """``"constant: <label> = 0.444 over the whole map (spread 4e-16)"`` when the finite
+    ``values`` are flat to rounding (:func:`is_flat`; spread = max - min, in the metric's unit),
+    else None (also when no value is finite)."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0 or not is_flat(v):
+        return None
+    return (f"constant: {label} = {np.median(v):.3g} over the whole map "
+            f"(spread {v.max() - v.min():.1g})")
 
 
 def hover_state(problem: IOExtProblem) -> np.ndarray:
@@ -146,7 +176,10 @@ class MapResult:
 
 
 def map_statistics(result: MapResult) -> dict[str, Any]:
-    """Extremes of the maps, the worst grid point, and undefined/singular fractions."""
+    """Per matrix (``"Gamma"``, ``"A"``): min / median / max of the defined values, their
+    spread (max - min) and relative spread, where the minimum is (``min_at``) and the worst
+    point (``worst``: the minimum, the maximum for ``cond``), undefined and singular fractions,
+    and ``constant`` with ``constant_reading`` (:func:`constant_reading`, else None)."""
     out: dict[str, Any] = {}
     for label, values, singular in (("Gamma", result.gamma, result.gamma_singular),
                                     ("A", result.internal_A, result.A_singular)):
@@ -156,12 +189,21 @@ def map_statistics(result: MapResult) -> dict[str, Any]:
             "singular_fraction": float(singular.mean()),
         }
         if finite.any():
+            masked = np.where(finite, values, np.nan)
             pick = np.nanargmax if result.metric == "cond" else np.nanargmin
-            j, i = np.unravel_index(pick(np.where(finite, values, np.nan)), values.shape)
-            entry.update(min=float(values[finite].min()), max=float(values[finite].max()),
+            j, i = np.unravel_index(pick(masked), values.shape)
+            jm, im = np.unravel_index(np.nanargmin(masked), values.shape)
+            lo, hi = float(values[finite].min()), float(values[finite].max())
+            entry.update(min=lo, median=float(np.median(values[finite])), max=hi,
+                         spread=hi - lo, relative_spread=(hi - lo) / max(abs(lo), abs(hi))
+                         if hi > lo else 0.0,
+                         min_at={result.x_name: float(result.xs[im]),
+                                 result.y_name: float(result.ys[jm])},
                          worst={result.x_name: float(result.xs[i]),
                                 result.y_name: float(result.ys[j]),
                                 "value": float(values[j, i])})
+        reading = constant_reading(METRICS[result.metric], values)
+        entry.update(constant=reading is not None, constant_reading=reading)
         out[label] = entry
     return out
 

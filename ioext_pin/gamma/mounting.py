@@ -38,6 +38,7 @@ import numpy as np
 from ioext_pin.engine.conditioning import condition_number, singular_mask
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.maps import FLAT_RTOL, is_flat
 from ioext_pin.gamma.worst_case import WorstCase, find_worst_case
 from ioext_pin.platforms.model import Platform, Rotor
 
@@ -47,8 +48,6 @@ __all__ = ["MOUNT_PARAMS", "FLAT_RTOL", "MountParameter", "MountStudy", "parse_p
 
 MOUNT_PARAMS = {"azimuth": "deg", "elevation": "deg", "dx": "m", "dy": "m", "dz": "m"}
 _ANGLE_RANGES = {"azimuth": (-180.0, 180.0), "elevation": (-90.0, 90.0)}
-#: A metric whose spread over the grid is at most this times its magnitude is "flat to rounding".
-FLAT_RTOL = 1e-9
 _CHUNK = 2048
 
 
@@ -156,15 +155,6 @@ def mounted_gamma_function(platform: Platform, *, aux: str = "double_integrator"
     x, w = xw[:problem.n - n_w], xw[problem.n - n_w:]
     gamma = problem.Gamma_fn(ca.vertcat(x[:12], w, x[12:]))
     return ca.Function("Gamma_mounted", [xw], [gamma], ["xw"], ["Gamma"])
-
-
-def is_flat(values: np.ndarray) -> bool:
-    """True when the finite ``values`` spread by at most ``FLAT_RTOL`` of their magnitude."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return True
-    return bool(v.max() - v.min() <= FLAT_RTOL * max(np.abs(v).max(), np.finfo(float).tiny))
 
 
 @dataclass

@@ -21,11 +21,11 @@ import numpy as np
 
 from ioext_pin.outputs import strict_json_dumps, write_json
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
-from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, map_statistics
+from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, constant_reading, map_statistics
 from ioext_pin.gamma import raster
-from ioext_pin.gamma.mounting import MountStudy, is_flat
+from ioext_pin.gamma.mounting import MountStudy
 
-__all__ = ["save_map", "plot_map", "map_html", "save_mount", "plot_mount", "mount_html"]
+__all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot_mount", "mount_html"]
 
 _STYLE = ("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto}"
           "td,th{border:1px solid #ccc;padding:2px 6px}table{border-collapse:collapse}</style>")
@@ -34,6 +34,10 @@ _STYLE = ("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto}"
 def _page(title: str, body: str) -> str:
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
             f"</title>{_STYLE}</head><body>{body}</body></html>")
+
+
+#: the metrics as written on figures
+_SYMBOLS = {"sigma_min": "σ_min", "cond": "cond", "det": "|det|"}
 
 
 def _axis_label(name: str) -> str:
@@ -67,6 +71,17 @@ def save_map(result: MapResult, out_dir: str | Path, *, compress: bool = False
 def plot_map(result: MapResult, path: str | Path) -> None:
     """Two heatmaps side by side (Γ and the internal A) into a PNG (:mod:`ioext_pin.gamma.raster`:
     each pixel shows the worst grid value it covers; singular red, undefined grey)."""
+    panels = map_panels(result)
+    legend = [("undefined", "undefined"), ("singular", "singular"), ("box", "envelope")]
+    if any(p.zero_sets for p in panels):
+        legend.append(("zero", "closed-form zero set"))
+    raster.render(panels, path, f"{result.description}: {result.y_name} vs {result.x_name}, "
+                  f"{result.xs.size}x{result.ys.size} grid", legend)
+
+
+def map_panels(result: MapResult) -> list[raster.Panel]:
+    """The panels of :func:`plot_map`: a metric constant to rounding gets the flat colour scale,
+    ``constant`` in its title and :func:`~ioext_pin.gamma.maps.constant_reading` written on it."""
     from ioext_pin.gamma import closed_form_summary as cf
 
     values = {n: v for n, v in zip(result.state_names, result.base_state)}
@@ -83,18 +98,17 @@ def plot_map(result: MapResult, path: str | Path) -> None:
         title = f"{METRICS[result.metric]} of {label}"
         if label == "Γ" and result.everywhere_singular:
             title += ": singular everywhere"
+        note = constant_reading(_SYMBOLS[result.metric], grid) or ""
+        if note:
+            title += ": constant"
         panels.append(raster.Panel(
             xs=result.xs, ys=result.ys, values=grid, singular=singular, title=title,
             xlabel=_axis_label(result.x_name), ylabel=_axis_label(result.y_name),
             bar_label=f"{METRICS[result.metric]} of {label}",
-            scale=raster.Scale.for_values(grid, is_flat(grid)),
+            scale=raster.Scale.for_values(grid, bool(note)),
             worst="max" if result.metric == "cond" else "min", reverse=result.metric == "cond",
-            box=result.envelope_box, zero_sets=zero_sets))
-    legend = [("undefined", "undefined"), ("singular", "singular"), ("box", "envelope")]
-    if any(p.zero_sets for p in panels):
-        legend.append(("zero", "closed-form zero set"))
-    raster.render(panels, path, f"{result.description}: {result.y_name} vs {result.x_name}, "
-                  f"{result.xs.size}x{result.ys.size} grid", legend)
+            box=result.envelope_box, zero_sets=zero_sets, note=note))
+    return panels
 
 
 def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
@@ -111,9 +125,11 @@ def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
         f"<td>{html.escape(str(v.get('worst', 'n/a')))}</td>"
         f"<td>{v['undefined_fraction']:.4f}</td><td>{v['singular_fraction']:.4f}</td></tr>"
         for k, v in map_statistics(result).items())
-    verdict = ""
+    verdict = "".join(f"<p><b>{'Γ' if k == 'Gamma' else 'internal A'}</b>: "
+                      f"{html.escape(v['constant_reading'])}</p>"
+                      for k, v in map_statistics(result).items() if v["constant_reading"])
     if result.everywhere_singular:
-        verdict = (f"<p><b>Γ is singular everywhere on this map</b>: "
+        verdict += (f"<p><b>Γ is singular everywhere on this map</b>: "
                    f"{html.escape(result.singular_reason or '')}</p>")
     closed = ""
     if result.closed_form:
@@ -173,19 +189,18 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
         markers.append(raster.Marker(study.best["params"][study.x.name],
                                      study.best["params"][study.y.name], "*", "best"))
     panels = []
-    for values, title in ((study.hover_sigma_min, "σ_min(Γ) at hover"),
-                          (study.worst_sigma_min, f"worst σ_min(Γ), {study.samples} states"),
-                          (np.abs(study.axis_det), "|e3·(a1 × a2)| (factor of det Γ)")):
+    for values, title, symbol in (
+            (study.hover_sigma_min, "σ_min(Γ) at hover", "σ_min"),
+            (study.worst_sigma_min, f"worst σ_min(Γ), {study.samples} states", "worst σ_min"),
+            (np.abs(study.axis_det), "|e3·(a1 × a2)| (factor of det Γ)", "|e3·(a1 × a2)|")):
         v = np.where(study.fails, np.nan, values)
-        flat = is_flat(v)
-        finite = v[np.isfinite(v)]
-        if flat and finite.size:
-            title += f": constant {np.median(finite):.4g}, no effect"
+        note = constant_reading(symbol, v) or ""
         panels.append(raster.Panel(
-            xs=study.xs, ys=study.ys, values=v, singular=study.fails, title=title,
+            xs=study.xs, ys=study.ys, values=v, singular=study.fails,
+            title=title + (": constant, no effect" if note else ""),
             xlabel=f"{study.x.name} [{study.x.unit}]", ylabel=f"{study.y.name} [{study.y.unit}]",
-            bar_label=title.split(":")[0].split(",")[0], scale=raster.Scale.for_values(v, flat),
-            markers=markers))
+            bar_label=title.split(",")[0], scale=raster.Scale.for_values(v, bool(note)),
+            markers=markers, note=note))
     legend = [("singular", "Condition 2 fails"), *((m.shape, m.label) for m in markers)]
     raster.render(panels, path, "Auxiliary-rotor mounting study", legend)
 

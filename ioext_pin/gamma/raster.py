@@ -73,10 +73,13 @@ class Scale:
                     if self.lo <= m * 10.0**e <= self.hi]
         else:
             vals = nice_ticks(self.lo, self.hi)
+        digits = 3                              # enough digits to tell the ticks of a narrow range
+        while digits < 15 and len({f"{v:.{digits}g}" for v in vals}) < len(vals):
+            digits += 1
         ticks: list[tuple[float, str]] = []
         for v in vals:                          # no repeated labels (a range at rounding level)
-            if not ticks or ticks[-1][1] != f"{v:.3g}":
-                ticks.append((float(self.fraction(np.array(v))), f"{v:.3g}"))
+            if not ticks or ticks[-1][1] != f"{v:.{digits}g}":
+                ticks.append((float(self.fraction(np.array(v))), f"{v:.{digits}g}"))
         return ticks
 
 
@@ -101,6 +104,7 @@ class Panel:
     scale : colour scale; reverse : reversed colour map (small = yellow).
     box : ((x0, x1), (y0, y1)) drawn dashed white, or None.
     zero_sets : arrays on the pixels (:func:`pixel_axes`) whose zero sets are drawn dotted.
+    note : a sentence written across the panel's top on white (e.g. "constant: ..."), or "".
     """
 
     xs: np.ndarray
@@ -117,6 +121,7 @@ class Panel:
     box: tuple[tuple[float, float], tuple[float, float]] | None = None
     zero_sets: Sequence[np.ndarray] = field(default_factory=list)
     markers: Sequence[Marker] = field(default_factory=list)
+    note: str = ""
 
 
 def nice_ticks(lo: float, hi: float, count: int = 6) -> list[float]:
@@ -280,6 +285,11 @@ def _panel(image, draw, panel: Panel, left: int, top: int, table: np.ndarray, fo
     _text(draw, (left + PIXELS / 2, top + PIXELS + 24), panel.xlabel, normal, "mt")
     _vertical_text(image, (left - 48, top + PIXELS // 2), panel.ylabel, normal)
     _text(draw, (left + PIXELS / 2, top - 8), panel.title, normal, "md")
+    if panel.note:                                         # near the top, clear of markers
+        at = (left + PIXELS / 2, top + 24)
+        x0n, y0n, x1n, y1n = draw.textbbox(at, panel.note, font=small, anchor="mm")
+        draw.rectangle((x0n - 6, y0n - 4, x1n + 6, y1n + 4), fill=_WHITE, outline=_BLACK)
+        _text(draw, at, panel.note, small, "mm")
     bar = left + PIXELS + 12                               # colour bar
     ramp = np.linspace(1.0, 0.0, PIXELS)
     ramp = 1.0 - ramp if panel.reverse else ramp
