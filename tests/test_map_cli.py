@@ -151,3 +151,59 @@ def test_a_warm_map_imports_neither_sympy_nor_matplotlib(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
     assert (tmp_path / "gamma_phi_theta.png").stat().st_size > 10_000
+
+
+def _strict(text: str):
+    def refuse(name):
+        raise ValueError(f"non-strict JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_json_is_one_strict_object_that_matches_the_npz(tmp_path, capsys):
+    import hashlib
+
+    from _platforms import tilted_platform
+
+    platform = tilted_platform(tmp_path)                # a platform that is not ours
+    out = tmp_path / "out"
+    assert main(["map", str(platform), "--x", "phi", "--y", "f3", "--res", "12", "--json",
+                 "--seed", "3", "--out", str(out)]) == 0
+    data = _strict(capsys.readouterr().out)             # stdout is the object and nothing else
+    assert data["kind"] == "state_map" and data["resolution"] == [12, 12]
+    assert data["platform"]["file"] == str(platform)
+    assert data["platform"]["sha256"] == hashlib.sha256(platform.read_bytes()).hexdigest()
+    assert set(data["files"]) == {"png", "npz", "html", "closed_form", "worst_case"}
+    assert all((out / name).is_file() for name in data["files"].values())
+    assert data["worst_case"]["seed"] == 3
+    assert data["closed_form"]["grid_max_rel_error"] < 1e-9
+    with np.load(out / data["files"]["npz"]) as npz:
+        summary = _strict(str(npz["summary"]))
+        for key in ("x", "y", "metric", "range_x", "range_y", "resolution", "fixed", "stats"):
+            assert data[key] == summary[key], key
+        for label, key in (("Gamma", "gamma"), ("A", "internal_A")):
+            grid = npz[key][np.isfinite(npz[key])]
+            stats = data["stats"][label]
+            assert stats["min"] == grid.min() and stats["max"] == grid.max()
+            assert stats["median"] == np.median(grid)
+            j, i = np.unravel_index(np.nanargmin(npz[key]), npz[key].shape)
+            assert stats["min_at"] == {"phi": npz["xs"][i], "f3": npz["ys"][j]}
+        assert data["stats"]["Gamma"]["singular_fraction"] == npz["gamma_singular"].mean()
+
+
+def test_mount_json_and_a_singular_map_json(tmp_path, capsys):
+    assert main(["map", "--mount", "--x", "aux_y.dx", "--y", "aux_y.dz", "--res", "5",
+                 "--samples", "4", "--no-worst-case", "--json", "--out", str(tmp_path / "m")]) == 0
+    data = _strict(capsys.readouterr().out)
+    assert data["kind"] == "mount_study" and data["best"] is None
+    assert data["files"]["json"] == "mount.json"
+    assert _strict((tmp_path / "m" / "mount.json").read_text())["resolution"] == data["resolution"]
+    from ioext_pin.platforms.model import URDF_DIR
+
+    text = (URDF_DIR / "quad_io.toml").read_text().replace(
+        'urdf = "quad_io.urdf"', f'urdf = "{URDF_DIR / "quad_io.urdf"}"').replace(
+        'frame = "aux_y"', 'frame = "aux_y"\naxis = [1.0, 0.0, 0.0]')
+    (tmp_path / "p.toml").write_text(text)
+    assert main(["map", str(tmp_path / "p.toml"), "--x", "phi", "--y", "theta", "--res", "6",
+                 "--json", "--out", str(tmp_path / "s")]) == 1
+    data = _strict(capsys.readouterr().out)
+    assert data["everywhere_singular"] and "e3.(a1 x a2) = 0" in data["singular_reason"]

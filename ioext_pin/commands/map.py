@@ -11,7 +11,10 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
     ioext map [PLATFORM] --mount [--x ROTOR.PARAM --y ROTOR.PARAM] [--range-x A:B] [--res N]
               [--samples N] [--seed S] [--out DIR]
 
-writes ``mount.png/.npz/.json/.html``. Angles of states are in rad, mount angles in deg, mount
+writes ``mount.png/.npz/.json/.html``. ``--json`` prints one strict JSON object instead of the
+text: ``kind`` (``state_map`` / ``mount_study``), ``platform`` (file, URDF and their SHA-256),
+the map's settings and statistics (:meth:`MapResult.to_dict`, :meth:`MountStudy.to_dict`), the
+closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are in rad, mount angles in deg, mount
 offsets in m. Exit code 1 when Γ is singular at every point of the state map (structurally
 singular, e.g. both auxiliary rotors along one axis, or tall: fewer auxiliary rotors than
 auxiliary outputs), else 0; 2 for bad input.
@@ -22,7 +25,7 @@ from __future__ import annotations
 import argparse
 import shlex
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, int_at_least,
                                       positive_int, non_negative_int)
@@ -59,6 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=positive_int, default=256,
                         help="--mount: envelope states per mounting (default 256)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random sample")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object (what was computed, the files written) and "
+                             "nothing else on stdout")
     add_output_arguments(parser, "maps")
 
 
@@ -113,50 +119,55 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
     from ioext_pin.outputs import write_json
 
     problem = build_problem(platform, aux=args.aux)
+    data = _header(args, platform, out, command, "state_map")
     if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
-        print(f"Gamma cannot have full row rank anywhere: {problem.defect}")
-        return EXIT_SINGULAR
+        data.update(everywhere_singular=True, singular_reason=problem.defect, files={})
+        return _finish(args, data, f"Gamma cannot have full row rank anywhere: "
+                       f"{problem.defect}", EXIT_SINGULAR)
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
                          platform=platform if args.aux == "double_integrator" else None,
                          command=command)
     files = save_map(result, out, compress=args.compress)
+    data.update(result.to_dict(), worst_case=None)
+    lines = []
     if result.everywhere_singular:
-        for kind, path in files.items():
-            print(f"{kind}: {path}")
-        print(f"Gamma is singular everywhere on the map: {result.singular_reason}")
-        return EXIT_SINGULAR
+        data["files"] = _relative(files, out)
+        lines.append(f"Gamma is singular everywhere on the map: {result.singular_reason}")
+        return _finish(args, data, _file_lines(files) + lines, EXIT_SINGULAR)
     if not args.no_worst_case:
         worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
-        write_json(out / "worst_case.json", worst.to_dict())
-        print(f"worst case over the envelope: {worst.summary_text()}")
+        files["worst_case"] = out / "worst_case.json"
+        write_json(files["worst_case"], worst.to_dict())
+        data["worst_case"] = worst.to_dict()
+        lines.append(f"worst case over the envelope: {worst.summary_text()}")
+    data["files"] = _relative(files, out)
     stats = map_statistics(result)
     if "min" not in stats["Gamma"]:
-        print(f"Gamma is undefined at every point of the map (e.g. f3 = 0: the internal "
-              f"controller is undefined there); files in {out}")
-        return 0
-    print(f"map {args.y} vs {args.x} ({res}x{res}, {args.metric}) in {result.elapsed:.3f} s: "
-          f"Gamma {stats['Gamma'].get('min', float('nan')):.4g}..."
-          f"{stats['Gamma'].get('max', float('nan')):.4g}, undefined "
-          f"{100 * stats['Gamma']['undefined_fraction']:.2f}%, singular "
-          f"{100 * stats['Gamma']['singular_fraction']:.2f}%")
-    for key, label in (("Gamma", "Gamma"), ("A", "internal A")):
-        if stats[key]["constant_reading"]:
-            print(f"{label}: {stats[key]['constant_reading']}")
+        lines.append(f"Gamma is undefined at every point of the map (e.g. f3 = 0: the internal "
+                     f"controller is undefined there); files in {out}")
+        return _finish(args, data, lines, 0)
+    lines.append(f"map {args.y} vs {args.x} ({res}x{res}, {args.metric}) in "
+                 f"{result.elapsed:.3f} s: Gamma {stats['Gamma']['min']:.4g}..."
+                 f"{stats['Gamma']['max']:.4g}, undefined "
+                 f"{100 * stats['Gamma']['undefined_fraction']:.2f}%, singular "
+                 f"{100 * stats['Gamma']['singular_fraction']:.2f}%")
+    lines += [f"{label}: {stats[key]['constant_reading']}"
+              for key, label in (("Gamma", "Gamma"), ("A", "internal A"))
+              if stats[key]["constant_reading"]]
     if result.closed_form:
         cf = result.closed_form
         rel = cf["grid_max_rel_error"]
-        print(f"closed form: det Gamma = {cf['det_gamma']}; det A = {cf['det_A']}; "
-              f"singular set: {cf['singular_set']}; undefined where {cf['undefined_set']}; "
-              "max rel. difference to the numeric map "
-              f"{'n/a' if rel is None else format(rel, '.2e')}")
-    for kind, path in files.items():
-        print(f"{kind}: {path}")
-    return 0
+        lines.append(f"closed form: det Gamma = {cf['det_gamma']}; det A = {cf['det_A']}; "
+                     f"singular set: {cf['singular_set']}; undefined where "
+                     f"{cf['undefined_set']}; max rel. difference to the numeric map "
+                     f"{'n/a' if rel is None else format(rel, '.2e')}")
+    return _finish(args, data, lines + _file_lines(files), 0)
 
 
 def _mount(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
            yr: Range, out: Path, command: str) -> int:
+    from ioext_pin.gamma.maps import FLAT_RTOL
     from ioext_pin.gamma.mounting import default_study_axes, mount_study
     from ioext_pin.gamma.pages import save_mount
 
@@ -166,26 +177,56 @@ def _mount(args: argparse.Namespace, platform: Platform, envelope: Envelope | No
                         samples=args.samples, seed=args.seed, envelope=envelope, aux=args.aux,
                         worst_case=not args.no_worst_case, command=command)
     files = save_mount(study, out)
-    from ioext_pin.gamma.maps import FLAT_RTOL
-
+    data = {**_header(args, platform, out, command, "mount_study"), **study.to_dict(),
+            "files": _relative(files, out)}
     best, nominal = study.best, study.nominal
-    print(f"mounting study {study.y.name} vs {study.x.name} ({study.xs.size}x{study.ys.size}, "
-          f"{study.samples} envelope states, seed {study.seed}) in {study.elapsed:.2f} s: "
-          f"Condition 2 fails on {100 * study.fails.mean():.2f}% of the grid")
-    print(f"platform file mounting {nominal['params']}: worst sigma_min "
-          f"{_number(nominal['worst_sigma_min'])}")
+    lines = [f"mounting study {study.y.name} vs {study.x.name} ({study.xs.size}x{study.ys.size},"
+             f" {study.samples} envelope states, seed {study.seed}) in {study.elapsed:.2f} s: "
+             f"Condition 2 fails on {100 * study.fails.mean():.2f}% of the grid",
+             f"platform file mounting {nominal['params']}: worst sigma_min "
+             f"{_number(nominal['worst_sigma_min'])}"]
     if best is None:
-        print(f"no effect: worst sigma_min does not depend on {study.x.name} and {study.y.name} "
-              f"(flat to rounding, relative spread <= {FLAT_RTOL:g}); no best mounting")
+        lines.append(f"no effect: worst sigma_min does not depend on {study.x.name} and "
+                     f"{study.y.name} (flat to rounding, relative spread <= {FLAT_RTOL:g}); "
+                     "no best mounting")
     else:
-        print(f"best mounting {best['params']}: worst sigma_min "
-              f"{_number(best['worst_sigma_min'])}, axes {best['axes']}")
-    for label, entry in study.named.items():
-        print(f"{label}: {'Condition 2 FAILS' if entry['fails'] else 'holds'} "
-              f"(worst sigma_min {_number(entry['worst_sigma_min'])})")
-    for kind, path in files.items():
-        print(f"{kind}: {path}")
-    return 0
+        lines.append(f"best mounting {best['params']}: worst sigma_min "
+                     f"{_number(best['worst_sigma_min'])}, axes {best['axes']}")
+    lines += [f"{label}: {'Condition 2 FAILS' if entry['fails'] else 'holds'} "
+              f"(worst sigma_min {_number(entry['worst_sigma_min'])})"
+              for label, entry in study.named.items()]
+    return _finish(args, data, lines + _file_lines(files), 0)
+
+
+def _header(args: argparse.Namespace, platform: Platform, out: Path, command: str,
+            kind: str) -> dict[str, Any]:
+    """The head of ``--json``: what was mapped, of which platform (path and SHA-256 as runs
+    record it), where the files went."""
+    from ioext_pin.sim.model import platform_record
+
+    return {"kind": kind, "platform": platform_record(platform), "aux": args.aux,
+            "out": str(out), "command": command}
+
+
+def _relative(files: dict[str, Path], out: Path) -> dict[str, str]:
+    return {kind: path.relative_to(out).as_posix() for kind, path in files.items()}
+
+
+def _file_lines(files: dict[str, Path]) -> list[str]:
+    return [f"{kind}: {path}" for kind, path in files.items()]
+
+
+def _finish(args: argparse.Namespace, data: dict[str, Any], lines: list[str] | str,
+            code: int) -> int:
+    """Print ``data`` as one strict JSON object (``--json``) or the text ``lines``; return
+    ``code``."""
+    from ioext_pin.outputs import strict_json_dumps
+
+    if args.json:
+        print(strict_json_dumps(data, indent=2))
+    else:
+        print("\n".join([lines] if isinstance(lines, str) else lines))
+    return code
 
 
 def _number(value: float | None) -> str:
