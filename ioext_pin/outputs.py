@@ -10,6 +10,9 @@ Every command that writes results goes through this module:
 - :func:`prepare_output_dir` -- the output-folder policy, checked before any work: a folder that
   holds results is never mixed with new ones or overwritten silently; ``--force`` replaces the
   previous contents of a folder the tool wrote itself.
+- :func:`output_dir` -- the one default scheme: ``--out DIR`` (prepared as above) or, without
+  one, :func:`fresh_output_dir` ``$IOEXT_RUNS_DIR/<command>-<subject>-<UTC time>`` (base
+  default ``./ioext-runs``), announced on stderr.
 - :func:`safe_name` -- a file-name component from untrusted text (a scenario's ``name``).
 """
 
@@ -21,6 +24,7 @@ import os
 import re
 import secrets
 import shutil
+import sys
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -38,6 +42,10 @@ __all__ = [
     "atomic_target",
     "OUTPUT_MARKER",
     "prepare_output_dir",
+    "RUNS_DIR_ENV",
+    "DEFAULT_RUNS_DIR",
+    "fresh_output_dir",
+    "output_dir",
     "safe_name",
 ]
 
@@ -242,6 +250,48 @@ def prepare_output_dir(path: str | Path, *, force: bool = False, create: bool = 
     except OSError as exc:
         raise ConfigError(f"{what} {path}: cannot prepare it ({exc.strerror or exc})") from None
     return path
+
+
+#: environment variable naming the base of the fresh output folders (commands without ``--out``)
+RUNS_DIR_ENV = "IOEXT_RUNS_DIR"
+#: their base when :data:`RUNS_DIR_ENV` is unset or empty (relative to the working directory)
+DEFAULT_RUNS_DIR = "ioext-runs"
+
+
+def fresh_output_dir(command: str, subject: str) -> Path:
+    """A new output folder ``<base>/<command>-<subject>-<UTC date-time>[-k]`` (created, with the
+    :data:`OUTPUT_MARKER`), ``<base>`` = ``$IOEXT_RUNS_DIR`` or :data:`DEFAULT_RUNS_DIR`; the
+    name passes through :func:`safe_name`. Two invocations never share one (``-k`` suffix)."""
+    from datetime import datetime, timezone
+
+    base = Path(os.environ.get(RUNS_DIR_ENV) or DEFAULT_RUNS_DIR)
+    what = f"output folder (no --out given; base ${RUNS_DIR_ENV} or ./{DEFAULT_RUNS_DIR})"
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    name = safe_name(f"{command}-{subject}")
+    for k in range(1000):
+        folder = base / (f"{name}-{stamp}" + (f"-{k}" if k else ""))
+        prepare_output_dir(folder, create=False, what=what)   # the base: a file, unwritable
+        try:
+            folder.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ConfigError(f"{what} {folder}: cannot create it ({exc.strerror or exc})"
+                              ) from None
+        return prepare_output_dir(folder, what=what)
+    raise ConfigError(f"{what} {base}: cannot create a fresh folder for {name}")
+
+
+def output_dir(out: str | Path | None, command: str, subject: str, *,
+               force: bool = False) -> Path:
+    """The output folder of ``ioext <command>``: ``out`` (``--out DIR``) through
+    :func:`prepare_output_dir`, or without it a :func:`fresh_output_dir` for ``subject`` (the
+    scenario's or platform's name), whose path is printed on stderr (stdout may be JSON)."""
+    if out is not None:
+        return prepare_output_dir(out, force=force)
+    folder = fresh_output_dir(command, subject)
+    print(f"ioext {command}: writing into {folder} (no --out given)", file=sys.stderr)
+    return folder
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")

@@ -3,7 +3,9 @@
 ``ioext demo`` runs these stages in order into one output folder (each stage writing into its
 own subfolder or file, so that no stage refuses another's results) and the report
 (:mod:`ioext_pin.report`) shows each part with the command that regenerates it, both from this
-single list. ``{out}`` in an argument stands for the output folder.
+single list. ``{out}`` in an argument stands for the output folder. Every stage that writes a
+folder passes ``--force``, so that its line, run again from inside the demo's folder, replaces
+its part (``--force`` only empties a folder ioext wrote; a fresh one stays as it is).
 """
 
 from __future__ import annotations
@@ -64,24 +66,25 @@ STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), stdout="platform.json", on_platform=("{platform}",)),
     Stage("check", ("check", "--json"), stdout="check.json", seeded=True,
           on_platform=("{platform}",)),
-    Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps"),
+    Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps", "--force"),
           quick=("--res", "120"), seeded=True, on_platform=("{platform}",)),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
-                          "--out", "{out}/maps_thrust"), quick=("--res", "120"), seeded=True,
+                          "--out", "{out}/maps_thrust", "--force"), quick=("--res", "120"), seeded=True,
           on_platform=("{platform}",)),
-    Stage("mount", ("map", "--mount", "--out", "{out}/mount"), quick=("--res", "25"),
+    Stage("mount", ("map", "--mount", "--out", "{out}/mount", "--force"), quick=("--res", "25"),
           seeded=True, on_platform=("{platform}",)),
-    Stage("verify", ("verify", "--out", "{out}/verify"), quick=("--quick",), seeded=True,
+    Stage("verify", ("verify", "--out", "{out}/verify", "--force"), quick=("--quick",), seeded=True,
           on_platform=("{platform}",)),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", "20", "--out",
-                        "{out}/scenario1"), quick=("--mc", "2", "--set", "duration=6"),
+                        "{out}/scenario1", "--force"), quick=("--mc", "2", "--set", "duration=6"),
           seeded=True, on_platform=("--set", "platform={platform}")),
-    Stage("scenario2", ("simulate", "scenario2", "--study", "--out", "{out}/scenario2"),
+    Stage("scenario2", ("simulate", "scenario2", "--study", "--out", "{out}/scenario2",
+                        "--force"),
           quick=("--set", "duration=12"), seeded=True,
           on_platform=("--set", "platform={platform}", "--plant", "{platform}")),
     Stage("playback", ("play", "{out}/scenario2/scenario2_quad.npz",
                        "{out}/scenario2/scenario2_quad-io.npz", "--html", "{out}/playback.html")),
-    Stage("report", ("report", "--out", "{out}")),
+    Stage("report", ("report", "{out}")),
 )
 
 

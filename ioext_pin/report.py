@@ -5,19 +5,20 @@ report together with the command that produces it; the commands are the stages o
 :mod:`ioext_pin.pipeline`, which ``ioext demo`` runs)::
 
     check.json                        ioext check --json > DIR/check.json
-    maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps
-    mount/mount.json, mount/*.png     ioext map --mount --out DIR/mount
-    verify/verify.json, verify/*.png  ioext verify --out DIR/verify
-    scenario1/*.{png,json,csv}        ioext simulate scenario1 --study --out DIR/scenario1
-    scenario2/*.{png,json,csv,npz}    ioext simulate scenario2 --study --out DIR/scenario2
+    maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps --force
+    mount/mount.json, mount/*.png     ioext map --mount --out DIR/mount --force
+    verify/verify.json, verify/*.png  ioext verify --out DIR/verify --force
+    scenario1/*.{png,json,csv}        ioext simulate scenario1 --study --out DIR/scenario1 --force
+    scenario2/*.{png,json,csv,npz}    ioext simulate scenario2 --study --out DIR/scenario2 --force
     playback.html                     ioext play DIR/scenario2/*.npz --html DIR/playback.html
     logs/stages.json                  written by ``ioext demo``: which arguments each stage used
 
 The page opens with a summary (verdict, the numbers that matter, a thumbnail per section); each
 section leads with its figures and a short reading computed from the data; the data files are
 collapsed behind ``<details>`` and linked. Figures are embedded (data URIs); the playback is an
-iframe loading ``playback.html`` from the same folder. Paths are shown relative to the folder
-(files outside it by their name only) and the regenerate lines are meant to be run from inside it.
+iframe loading ``playback.html``. Paths are shown relative to the folder (files outside it by
+their name only) and the regenerate lines are meant to be run from inside it; a report written
+elsewhere (``ioext report DIR --out OTHER``) links to the artifacts relative to its own folder.
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ import html
 import io
 import json
 import math
+import os
 import re
+import shlex
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -214,7 +217,8 @@ class Part:
     reading : two-line reading of the figures and numbers (HTML).
     facts : ``(label, value with unit)`` pairs for the opening summary.
     data : the data files behind the part (collapsed tables and links).
-    extra : further HTML shown after the figures (closed forms, tables, the playback).
+    extra : further HTML shown after the figures (closed forms, tables).
+    pages : HTML pages shown in an iframe, with a link (the playback).
     problems : files that were present but could not be read.
     """
 
@@ -223,6 +227,7 @@ class Part:
     facts: list[tuple[str, str]] = field(default_factory=list)
     data: list[Path] = field(default_factory=list)
     extra: str = ""
+    pages: list[Path] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
 
@@ -438,10 +443,7 @@ def _playback(out: Path) -> Part | None:
     if not (out / "playback.html").is_file():
         return None
     return Part(reading="Both controllers of Scenario 2 side by side (drag to orbit, use the "
-                        "timeline to scrub).",
-                extra=('<iframe class="playback" src="playback.html" title="playback"></iframe>'
-                       '<p><a href="playback.html">open the playback on its own page</a> '
-                       "(self-contained: works offline)</p>"))
+                        "timeline to scrub).", pages=[out / "playback.html"])
 
 
 @dataclass(frozen=True)
@@ -523,12 +525,27 @@ iframe.playback { width: 100%; height: 560px; border: 1px solid #ccc; }
 """
 
 
-def _data_block(paths: list[Path], out: Path) -> str:
-    """The data files, linked, with the JSON/CSV ones as tables behind a ``<details>``."""
+def _href(path: Path, base: Path) -> str:
+    """The link to ``path`` from a page in folder ``base``: relative, URL-quoted."""
+    from urllib.parse import quote
+
+    return _esc(quote(Path(os.path.relpath(path.resolve(), base.resolve())).as_posix()))
+
+
+def _page_frame(path: Path, base: Path) -> str:
+    href = _href(path, base)
+    return (f'<iframe class="playback" src="{href}" title="{_esc(path.stem)}"></iframe>'
+            f'<p><a href="{href}">open the {_esc(path.stem)} on its own page</a> '
+            "(self-contained: works offline)</p>")
+
+
+def _data_block(paths: list[Path], out: Path, base: Path) -> str:
+    """The data files, linked from a page in ``base``, with the JSON/CSV ones as tables behind
+    a ``<details>``."""
     renderer, blocks = _Renderer(out), []
     for path in paths:
         name = _esc(path.relative_to(out))
-        link = f'<a href="{name}">{name}</a>'
+        link = f'<a href="{_href(path, base)}">{name}</a>'
         if path.suffix == ".json":
             data = _read_json(path)
             body = renderer.table(data) if data is not None else "<p>not readable</p>"
@@ -565,9 +582,10 @@ def _csv_table(path: Path, renderer: _Renderer) -> str:
     return f"<table><tr>{head}</tr>{body}</table>{more}"
 
 
-def _figure(path: Path, out: Path) -> str:
+def _figure(path: Path, out: Path, base: Path) -> str:
     name = _esc(path.relative_to(out))
-    return (f'<figure><a href="{name}"><img alt="{name}" src="{_png_uri(path.read_bytes())}">'
+    return (f'<figure><a href="{_href(path, base)}"><img alt="{name}" '
+            f'src="{_png_uri(path.read_bytes())}">'
             f"</a><figcaption>{name}</figcaption></figure>")
 
 
@@ -582,7 +600,8 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     Parameters
     ----------
     out_dir : folder holding the artifacts (see the module docstring).
-    path : report file; default ``out_dir/report.html``.
+    path : report file; default ``out_dir/report.html``. Elsewhere, its links stay relative
+        (from the report's folder to the artifacts).
 
     Returns
     -------
@@ -597,13 +616,20 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     if not out.is_dir():
         raise ConfigError(f"{out}: no such output folder (run `ioext demo --out {out}` first)")
     path = out / REPORT_NAME if path is None else Path(path)
+    base = path.parent
     commands = stage_commands(out)
+    where = "this folder"
+    if base.resolve() != out.resolve():     # the report elsewhere: its own line says where
+        commands["report"] += " --out " + shlex.quote(os.path.relpath(base.resolve(),
+                                                                      out.resolve()))
+        where = f"the artifacts folder {os.path.relpath(out.resolve(), base.resolve())}"
     body, missing, facts, thumbs = [], [], [], []
     verdict = "not checked"
     for section in SECTIONS:
         command = " && ".join(commands[key] for key in section.stages)
         part = section.render(out)
-        regen = f'<p class="regen">regenerate (from this folder): <code>{_esc(command)}</code></p>'
+        regen = (f'<p class="regen">regenerate (from {_esc(where)}): '
+                 f"<code>{_esc(command)}</code></p>")
         if part is None:
             missing.append(section.title)
             content = (f'<p class="missing">missing: {_esc(section.needs)}; produce it with '
@@ -615,10 +641,11 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
                 thumbs.append(f'<a href="#{section.key}"><img alt="{_esc(section.key)}" '
                               f'src="{_png_uri(_thumbnail(part.figures[0]))}">'
                               f"{_esc(section.title)}</a>")
-            content = ("".join(_figure(p, out) for p in part.figures)
+            content = ("".join(_figure(p, out, base) for p in part.figures)
                        + (f'<p class="reading">{part.reading}</p>' if part.reading else "")
                        + "".join(f'<p class="bad">{_esc(p)}</p>' for p in part.problems)
-                       + part.extra + _data_block(part.data, out))
+                       + part.extra + "".join(_page_frame(p, base) for p in part.pages)
+                       + _data_block(part.data, out, base))
         body.append(f'<section id="{section.key}"><h2>{_esc(section.title)}</h2>'
                     f"{content}{regen}</section>")
     css = "good" if verdict == "satisfied" else "bad"
@@ -632,7 +659,7 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     page = (f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>ioext-pin report</title>'
             f"<style>{_STYLE}</style></head><body><h1>ioext-pin report</h1>"
             f"<p>folder {_esc(out.resolve().name)}, {stamp}</p>{summary}" + "".join(body)
-            + '<p class="regen">regenerate this page (from this folder): '
+            + f'<p class="regen">regenerate this page (from {_esc(where)}): '
               f"<code>{_esc(commands['report'])}</code></p></body></html>")
     path.write_text(page, encoding="utf-8")
     return path

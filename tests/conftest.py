@@ -53,9 +53,9 @@ def browser():
 
 @pytest.fixture(autouse=True, scope="session")
 def _runs_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
-    """Runs saved without ``--out`` go to a temporary folder, not the working directory."""
+    """Commands run without ``--out`` write into a temporary folder, not the working directory."""
     import os
 
-    from ioext_pin.sim.archive import RUNS_DIR_ENV
+    from ioext_pin.outputs import RUNS_DIR_ENV
 
     os.environ[RUNS_DIR_ENV] = str(tmp_path_factory.mktemp("ioext-runs"))

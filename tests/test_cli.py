@@ -171,9 +171,9 @@ def test_shared_argument_types_and_output_options(capsys):
     from ioext_pin.commands._args import add_output_arguments, finite_float
     parser = _Parser(prog="ioext synthetic")
     parser.add_argument("--speed", type=finite_float)
-    add_output_arguments(parser, "results")
+    add_output_arguments(parser)
     args = parser.parse_args(["--speed", "-1.5e-3"])
-    assert (args.speed, args.out, args.force) == (-1.5e-3, "results", False)
+    assert (args.speed, args.out, args.force) == (-1.5e-3, None, False)   # a fresh folder
     assert parser.parse_args(["--out", "-dash-folder", "--force"]).out == "-dash-folder"
     for bad, needle in (("nan", "must be finite, got 'nan'"), ("-inf", "must be finite"),
                         ("x", "expected a number, got 'x'")):
@@ -196,3 +196,27 @@ def test_the_regenerate_line_of_map_parses_back_to_the_same_arguments():
     again = build_parser().parse_args(["map", *_argv(args)])
     assert (again.platform, again.range_x, again.fix) == ("p.toml", "-0.3:0.3",
                                                            ["f3=20", "psi=-0.1"])
+
+
+@pytest.mark.parametrize("argv", [
+    ["map", "--x", "phi", "--y", "theta", "--res", "4", "--no-worst-case", "--json"],
+    ["map", "hexa_io", "--mount", "--res", "3", "--samples", "2", "--no-worst-case"],
+    ["simulate", "scenario1", "--set", "duration=0.1", "--set", "backend=pinocchio", "--json"],
+], ids=["map", "mount", "simulate"])
+def test_without_out_a_command_writes_into_a_fresh_folder(argv, tmp_path, monkeypatch, capsys):
+    """One default scheme: ``$IOEXT_RUNS_DIR/<command>-<subject>-<UTC time>``, said on stderr;
+    with --json, stdout is only the JSON object, naming the folder."""
+    from ioext_pin.outputs import strict_json_loads
+
+    monkeypatch.setenv("IOEXT_RUNS_DIR", str(tmp_path / "base"))
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    (folder,) = (tmp_path / "base").iterdir()
+    subject = {"map": "hexa_io" if "hexa_io" in argv else "quad_io", "simulate": "scenario1"}
+    assert folder.name.startswith(f"{argv[0]}-{subject[argv[0]]}-2")
+    assert f"writing into {folder}" in captured.err
+    assert len([p for p in folder.iterdir() if p.name != ".ioext-output"]) >= 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["base"]   # nothing in the cwd
+    if "--json" in argv:
+        assert strict_json_loads(captured.out)["out"] == str(folder)

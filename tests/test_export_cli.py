@@ -104,10 +104,12 @@ def test_bad_input_one_line_exit_2(tmp_path):
 
 
 @needs_cc
-def test_export_without_integral_action(tmp_path, capsys):
-    out = tmp_path / "plain"
-    assert main(["export", "--out", str(out), "--json", *FAST]) == 0
+def test_export_without_integral_action(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("IOEXT_RUNS_DIR", str(tmp_path / "runs"))   # without --out: fresh folder
+    assert main(["export", "--json", *FAST]) == 0
     data = json.loads(capsys.readouterr().out)
+    (out,) = (tmp_path / "runs").iterdir()
+    assert out.name.startswith("export-quad_io-") and data["directory"] == str(out)
     assert data["exported"] is True and data["layout"]["n_zeta"] == 0
     assert "0 mismatches" in data["test"] and data["cost"]["bench"]["calls"] == 1000
     assert "#define IOEXT_N_ZETA 0" in (out / "ioext.h").read_text()

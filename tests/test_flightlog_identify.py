@@ -105,11 +105,15 @@ def test_end_to_end_from_ulog_through_the_cli(tmp_path, platform, capsys, foreig
     for name in ("fit.png", "fit.npz", "identify.json"):
         assert (tmp_path / "out" / name).stat().st_size > 0
     # the same file through `ioext log`
-    assert main(["log", str(path), "--json", "--out", str(tmp_path / "log")]) == 0
+    with pytest.MonkeyPatch.context() as patch:             # without --out: a fresh folder
+        patch.setenv("IOEXT_RUNS_DIR", str(tmp_path / "runs"))
+        assert main(["log", str(path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["gamma"]["inside_envelope_fraction"] == pytest.approx(1.0)
     assert summary["gamma"]["sigma_min"]["min"] > 0
-    assert (tmp_path / "log" / "flight.png").stat().st_size > 0
+    (log,) = (tmp_path / "runs").iterdir()
+    assert log.name.startswith("log-ident-") and summary["out"] == str(log)
+    assert (log / "flight.png").stat().st_size > 0
     assert matplotlib.get_backend() == foreign_backend == "template"   # the caller's, untouched
 
 

@@ -195,10 +195,12 @@ def test_names_from_files_stay_inside_out(tmp_path, capsys):
 
 def test_verify_creates_no_folder_on_failure(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("IOEXT_RUNS_DIR", str(tmp_path / "runs"))
     _one_line(capsys, ["verify", str(tmp_path / "absent.toml")])
     broken = _platform(tmp_path, QUAD_TOML.replace("gravity =", "gravityy ="))
+    _one_line(capsys, ["verify", str(broken)])
     _one_line(capsys, ["verify", str(broken), "--out", str(tmp_path / "v")])
-    assert not (tmp_path / "verify-output").exists() and not (tmp_path / "v").exists()
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "v").exists()
 
 
 LIMIT_PROBES = {

@@ -196,3 +196,24 @@ def test_a_safe_name_always_stays_inside_the_folder(tmp_path, text):
     name = safe_name(text)
     path = (tmp_path / name).resolve()
     assert path.parent == tmp_path.resolve() and 0 < len(name) <= 80
+
+
+def test_fresh_output_folders_are_named_marked_and_never_shared(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv(outputs.RUNS_DIR_ENV, str(tmp_path / "base"))
+    first = outputs.output_dir(None, "map", "quad_io")
+    second = outputs.output_dir(None, "map", "quad_io")           # the same second
+    assert first != second and first.parent == second.parent == tmp_path / "base"
+    assert first.name.startswith("map-quad_io-") and (first / OUTPUT_MARKER).is_file()
+    assert list(first.iterdir()) == [first / OUTPUT_MARKER]
+    err = capsys.readouterr().err
+    assert f"ioext map: writing into {first} (no --out given)" in err
+    assert outputs.fresh_output_dir("simulate", "../../x y").parent == tmp_path / "base"
+    given = outputs.output_dir(tmp_path / "given", "map", "quad_io")
+    assert given == tmp_path / "given" and capsys.readouterr().err == ""
+    monkeypatch.setenv(outputs.RUNS_DIR_ENV, "")                  # unset: ./ioext-runs
+    monkeypatch.chdir(tmp_path)
+    assert outputs.fresh_output_dir("verify", "hexa_io").parent == Path(outputs.DEFAULT_RUNS_DIR)
+    (tmp_path / "file").write_text("x")
+    monkeypatch.setenv(outputs.RUNS_DIR_ENV, str(tmp_path / "file"))
+    with pytest.raises(ConfigError, match="no --out given"):
+        outputs.fresh_output_dir("map", "quad_io")

@@ -27,10 +27,11 @@ def test_command_lines_are_literal(tmp_path):
     out = tmp_path / "o"
     assert pipeline.stage("check").command(out) == f"ioext check --json > {out}/check.json"
     assert pipeline.stage("mount").command(out, quick=True) == \
-        f"ioext map --mount --out {out}/mount --res 25"
+        f"ioext map --mount --out {out}/mount --force --res 25"
     assert shlex.split(pipeline.stage("scenario1").command(out, quick=True)) == [
         "ioext", "simulate", "scenario1", "--study", "--mc", "20", "--out", f"{out}/scenario1",
-        "--mc", "2", "--set", "duration=6"]
+        "--force", "--mc", "2", "--set", "duration=6"]
+    assert pipeline.stage("report").command(out) == f"ioext report {out}"
     with pytest.raises(KeyError):
         pipeline.stage("nope")
 
@@ -93,8 +94,8 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
 
 def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     page = report.build_report(tmp_path).read_text()
-    expected = ("ioext map --x phi --y theta --out ./maps && ioext map --x phi --y f3 "
-                "--metric cond --no-worst-case --out ./maps_thrust")  # run from inside the folder
+    expected = ("ioext map --x phi --y theta --out ./maps --force && ioext map --x phi --y f3 "
+                "--metric cond --no-worst-case --out ./maps_thrust --force")  # from the folder
     assert f"regenerate (from this folder): <code>{html.escape(expected)}</code>" in page
     check = html.escape("ioext check --json > check.json")
     assert f"regenerate (from this folder): <code>{check}</code>" in page

@@ -70,7 +70,7 @@ def build_artifacts(out, run_pair):
 
 
 def test_empty_folder_lists_every_part_with_its_command(tmp_path, capsys):
-    assert main(["report", "--out", str(tmp_path)]) == 0
+    assert main(["report", str(tmp_path)]) == 0
     page = (tmp_path / "report.html").read_text()
     assert page.count('class="missing"') == len(report.SECTIONS)
     for section in report.SECTIONS:
@@ -165,19 +165,43 @@ def test_partial_and_malformed_artifacts(tmp_path):
 def test_missing_folder_is_a_user_error(tmp_path, capsys):
     with pytest.raises(ConfigError):
         report.build_report(tmp_path / "nope")
-    assert main(["report", "--out", str(tmp_path / "nope")]) == 2
+    assert main(["report", str(tmp_path / "nope")]) == 2
     assert capsys.readouterr().err.startswith("ioext: error:")
 
 
 def test_report_json_and_seeded_regenerate_lines(tmp_path, capsys):
     (tmp_path / "logs").mkdir()
     (tmp_path / "logs" / "stages.json").write_text(json.dumps({"quick": False, "seed": 7}))
-    assert main(["report", "--out", str(tmp_path), "--json"]) == 0
+    assert main(["report", str(tmp_path), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["report"] == str((tmp_path / "report.html").resolve())
     assert [m["section"] for m in printed["missing"]] == [s.key for s in report.SECTIONS]
     page = (tmp_path / "report.html").read_text()
     assert html.escape(pipeline.stage("verify").command(".", seed=7)) in page
-    assert "ioext verify --out ./verify --seed 7" in page
+    assert "ioext verify --out ./verify --force --seed 7" in page
     assert "ioext play" in page and "play ./scenario2/scenario2_quad.npz" in page
     assert "--seed 7" not in pipeline.stage("playback").command(".", seed=7)   # not seeded
+
+
+def test_report_of_the_current_folder_and_written_elsewhere(artifacts, tmp_path, monkeypatch,
+                                                            capsys):
+    """``ioext report`` reads the current folder by default; ``--out OTHER`` puts report.html
+    there, every link still reaching its file (relative, from OTHER), and its own regenerate line
+    says where."""
+    from urllib.parse import unquote
+
+    monkeypatch.chdir(artifacts)
+    assert main(["report"]) == 0
+    assert (artifacts / "report.html").is_file()
+    other = tmp_path / "reports" / "today"
+    assert main(["report", str(artifacts), "--out", str(other)]) == 0
+    page = (other / "report.html").read_text()
+    links = re.findall(r'(?:href|src)="([^"#][^"]*)"', page)
+    files = [unquote(html.unescape(link)) for link in links if not link.startswith("data:")]
+    assert files and "playback.html" not in files                  # not from the same folder
+    for link in files:
+        assert not link.startswith("/") and (other / link).resolve().is_file(), link
+    assert "regenerate this page (from the artifacts folder" in page
+    assert main(["report", str(artifacts), "--out", str(other)]) == 2   # the output policy
+    assert "--force" in capsys.readouterr().err
+    assert main(["report", str(artifacts), "--out", str(other), "--force"]) == 0

@@ -152,6 +152,7 @@ def test_cli_saves_runs_without_out_and_plays_a_monte_carlo_folder(
     assert main(["simulate", "scenario1", "--set", "duration=0.5"]) == 0
     out = capsys.readouterr().out
     folder = next((tmp_path / "base").iterdir())
+    assert folder.name.startswith("simulate-scenario1-")
     assert f"to {folder}" in out and (folder / "scenario1_quad-io.npz").is_file()
     assert main(["simulate", "scenario1", "--set", "duration=0.5", "--mc", "2", "--workers",
                  "1", "--out", str(tmp_path / "mc")]) == 0

@@ -26,10 +26,14 @@ def _no_global_backend_switch(*args, **kwargs):
 def verified(tmp_path_factory):
     import matplotlib
 
-    out = tmp_path_factory.mktemp("verify")
-    with pytest.MonkeyPatch.context() as patch:
+    base = tmp_path_factory.mktemp("runs")
+    with pytest.MonkeyPatch.context() as patch:              # without --out: a fresh folder
         patch.setattr(matplotlib, "use", _no_global_backend_switch)
-        return out, main(["verify", "--json", "--quick", "--out", str(out)])
+        patch.setenv("IOEXT_RUNS_DIR", str(base))
+        code = main(["verify", "--json", "--quick"])
+    (out,) = base.iterdir()
+    assert out.name.startswith("verify-quad_io-")
+    return out, code
 
 
 def test_root_plots_do_not_zoom_into_numerical_splitting():

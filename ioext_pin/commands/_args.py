@@ -56,12 +56,14 @@ def add_aux_argument(parser: argparse.ArgumentParser) -> None:
                              "are the paper's Remark counterexamples)")
 
 
-def add_output_arguments(parser: argparse.ArgumentParser, default: str | None) -> None:
-    """``--out DIR`` and ``--force``, for :func:`ioext_pin.outputs.prepare_output_dir`
-    (``prepare_output_dir(args.out, force=args.force)`` before any work)."""
-    shown = f" (default: {default})" if default else ""
-    parser.add_argument("--out", default=default, metavar="DIR",
-                        help=f"output folder{shown}; refused when it already holds results")
+def add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--out DIR`` and ``--force``, for :func:`ioext_pin.outputs.output_dir` (an explicit
+    folder is checked by ``prepare_output_dir(args.out, force=args.force, create=False)``
+    before any work); without ``--out`` a fresh folder under ``$IOEXT_RUNS_DIR``."""
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="output folder (default: a fresh folder "
+                             "$IOEXT_RUNS_DIR/<command>-<subject>-<UTC time>, base ./ioext-runs);"
+                             " refused when it already holds results")
     parser.add_argument("--force", action="store_true",
                         help="replace the previous results in --out (only in a folder ioext wrote)")
 

@@ -1,5 +1,6 @@
 """``ioext demo [PLATFORM] [--out DIR] [--quick]``: the main job on a platform (default the bundled
-Quad-IO), writing every report.
+Quad-IO), writing every report into ``DIR`` (default: a fresh folder
+``$IOEXT_RUNS_DIR/demo-<platform>-<UTC time>``, :func:`ioext_pin.outputs.output_dir`).
 
 Runs the stages of :mod:`ioext_pin.pipeline` in order -- the same sub-commands a user would, so
 each stage's command line is also the way to regenerate its part -- and ends with the one-page
@@ -28,8 +29,10 @@ VERDICT_CODES = (0, 1)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser, "the platform of every stage: platform file")
-    parser.add_argument("--out", default="demo-output",
-                        help="output folder (default: demo-output); an earlier demo's output "
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="output folder (default: a fresh folder "
+                             "$IOEXT_RUNS_DIR/demo-<platform>-<UTC time>, base ./ioext-runs; "
+                             "`make demo` passes --out demo-output); an earlier demo's output "
                              "there is replaced, any other non-empty folder is refused")
     parser.add_argument("--quick", action="store_true",
                         help="short Monte-Carlo and coarse maps (smoke runs)")
@@ -45,11 +48,12 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.pipeline import STAGES
     from ioext_pin.report import STAGE_LOG
 
-    from ioext_pin.outputs import prepare_output_dir, write_json
+    from ioext_pin.outputs import output_dir, write_json
+    from ioext_pin.platforms.model import platform_path
 
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses
     # any other non-empty folder; each stage then writes into its own subfolder
-    out = prepare_output_dir(args.out, force=True)
+    out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=True)
     verdicts = {}
     seed = getattr(args, "seed", None)
     stages: dict[str, dict[str, object]] = {}

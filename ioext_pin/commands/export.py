@@ -1,7 +1,8 @@
 """``ioext export [PLATFORM] [--aux KIND] [--out DIR] [--gains FILE] [--integral]
 [--max-condition C] [--duration S] [--bench-calls N] [--samples N] [--seed S] [--verify] [--json]``.
 
-Writes into ``DIR`` (default ``./export-output``) a standalone C99 library of the platform's
+Writes into ``DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/export-<platform>-<UTC time>``,
+:func:`ioext_pin.outputs.output_dir`) a standalone C99 library of the platform's
 complete outer loop (:mod:`ioext_pin.export.library`): sources, ``ioext.h``, ``Makefile``,
 ``CMakeLists.txt``, the test program and its reference vectors (the in-process law over a
 Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an example, a
@@ -51,7 +52,7 @@ def _positive_float(text: str) -> float:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser)
     add_aux_argument(parser)
-    add_output_arguments(parser, "export-output")
+    add_output_arguments(parser)
     parser.add_argument("--gains", default=None, metavar="FILE",
                         help="tracking gains TOML: [gains] OUTPUT = [L0, L1, ...], "
                              "[integral] OUTPUT = LI (default: the paper's gains)")
@@ -121,11 +122,11 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
     from ioext_pin.platforms.quadrotor import load_problem
 
-    from ioext_pin.outputs import prepare_output_dir, strict_json_dumps
+    from ioext_pin.outputs import output_dir, prepare_output_dir, strict_json_dumps
 
-    reuse = args.verify and (Path(args.out) / "layout.json").is_file()
-    if not reuse:   # --verify of an existing export re-uses it when its digest matches
-        prepare_output_dir(args.out, force=args.force, create=False)
+    reuse = args.verify and args.out is not None and (Path(args.out) / "layout.json").is_file()
+    if args.out is not None and not reuse:   # --verify of an existing export re-uses it when
+        prepare_output_dir(args.out, force=args.force, create=False)   # its digest matches
     problem = load_problem(args.platform, aux=args.aux)
     report = check(problem, samples=args.samples, seed=args.seed)
     if not report.holds:
@@ -146,11 +147,13 @@ def run(args: argparse.Namespace) -> int:
         model = Model.from_platform(problem.platform)
         assignment = assignment_for(model, internal_controller_function(model, internal))
     law = outer_loop(problem, gains, args.max_condition or DEFAULT_MAX_CONDITION, assignment)
-    out = Path(args.out)
     label = args.platform or "the bundled urdf/quad_io.toml"
+    if reuse and _matches(Path(args.out), function_digest(law)):
+        out = Path(args.out)                  # --verify of this very export: re-used as it is
+    else:
+        out = output_dir(args.out, NAME, problem.platform.platform_file.stem, force=args.force)
     result: dict[str, Any] = {"exported": False, "directory": str(out)}
-    if not (args.verify and _matches(out, function_digest(law))):
-        prepare_output_dir(out, force=args.force or reuse)
+    if not reuse:
         try:
             result = {"exported": True, **export_library(
                 law, out, label, duration=args.duration,

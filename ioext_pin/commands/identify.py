@@ -1,9 +1,10 @@
 """``ioext identify FILE.ulg [--json] [--out DIR] [--platform FILE] [--inertia diagonal|full]``.
 
 Estimates the certified internal controller's model ``(m_c, J_c, K)`` from a log of the
-commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). ``--out DIR``
-writes ``internal_controller.toml`` (the identified model, format in
-:mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
+commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It writes into
+``--out DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/identify-<log file>-<UTC time>``,
+:func:`ioext_pin.outputs.output_dir`) ``internal_controller.toml`` (the identified model,
+format in :mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
 vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
 2 for a log that cannot be used.
 """
@@ -60,9 +61,10 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.platforms.model import load_platform
 
-    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
 
-    if args.out:
+    if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
@@ -73,24 +75,22 @@ def run(args: argparse.Namespace) -> int:
     result = {**estimate.to_dict(),
               "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
                       "topics_used": flight.summary["topics_used"]}}
-    if args.out:
-        out = prepare_output_dir(args.out, force=args.force)
-        seg = flight.segment
-        with atomic_target(out / "internal_controller.toml") as tmp:
-            write_model(tmp, estimate, log_file=str(args.file),
-                    segment=(seg.t0, seg.t1))
-        pc = ParametricController.build(platform, inertia=args.inertia)
-        n_model = len(pc.model_names)
-        model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
-                                                  estimate.values[n_model:],
-                                                  estimate.values[:n_model])).T
-        with atomic_target(out / "fit.png") as tmp:
-            _plot(tmp, data.t, data.v1, model, CHANNELS)
-        with atomic_target(out / "fit.npz") as tmp:
-            np.savez_compressed(tmp, t=data.t, logged=data.v1, model=model,
-                                channels=np.array(CHANNELS))
-        write_json(out / "identify.json", result)
-        result["out"] = str(out)
+    out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
+    seg = flight.segment
+    with atomic_target(out / "internal_controller.toml") as tmp:
+        write_model(tmp, estimate, log_file=str(args.file), segment=(seg.t0, seg.t1))
+    pc = ParametricController.build(platform, inertia=args.inertia)
+    n_model = len(pc.model_names)
+    model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
+                                              estimate.values[n_model:],
+                                              estimate.values[:n_model])).T
+    with atomic_target(out / "fit.png") as tmp:
+        _plot(tmp, data.t, data.v1, model, CHANNELS)
+    with atomic_target(out / "fit.npz") as tmp:
+        np.savez_compressed(tmp, t=data.t, logged=data.v1, model=model,
+                            channels=np.array(CHANNELS))
+    write_json(out / "identify.json", result)
+    result["out"] = str(out)
     if args.json:
         print(strict_json_dumps(result, indent=2))
     else:
@@ -104,8 +104,7 @@ def run(args: argparse.Namespace) -> int:
         lines += [f"{'channel':<10} {'rms':>12} {'R^2':>12}"]
         lines += [f"{c:<10} {q['rms']:12.4g} {q['r2']:12.4f}" for c, q in estimate.fit.items()]
         lines.append(("fit        " if estimate.fits else "NO FIT     ") + estimate.message)
-        if args.out:
-            lines.append(f"wrote      {args.out}/internal_controller.toml, identify.json, "
-                         "fit.png, fit.npz")
+        lines.append(f"wrote      {out}/internal_controller.toml, identify.json, "
+                     "fit.png, fit.npz")
         print("\n".join(lines))
     return 0 if estimate.fits else EXIT_NO_FIT

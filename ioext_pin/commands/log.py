@@ -2,8 +2,9 @@
 
 Reads a PX4 log, finds its airborne multirotor segments, converts the longest (or
 ``--segment I``) into the tool's state trajectory and evaluates Γ's conditioning and the envelope
-membership along the flight. ``--out DIR`` writes ``flight.png`` (velocity, attitude, σ_min(Γ),
-envelope membership), ``flight.csv`` (time, states, σ_min, cond, inside), ``summary.json`` and,
+membership along the flight. It writes into ``--out DIR`` (default: a fresh folder
+``$IOEXT_RUNS_DIR/log-<log file>-<UTC time>``, :func:`ioext_pin.outputs.output_dir`)
+``flight.png`` (velocity, attitude, σ_min(Γ), envelope membership), ``flight.csv`` (time, states, σ_min, cond, inside), ``summary.json`` and,
 when the log has ``trajectory_setpoint``, ``reference.npz`` (``t``, ``slots``: the logged
 velocity and yaw with spline derivatives, the simulator's ``reference.kind = "log"`` input).
 Exit 0; a log that cannot be used (missing topics, no airborne segment, another vehicle) is one
@@ -55,7 +56,7 @@ def add_log_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the same for the velocity / yaw set-points' derivatives "
                              "(default 5 Hz; about 1 Hz for 5 Hz logs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_output_arguments(parser, None)
+    add_output_arguments(parser)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,9 +105,10 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
 
-    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
 
-    if args.out:
+    if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     problem = build_problem(platform)
@@ -116,22 +118,20 @@ def run(args: argparse.Namespace) -> int:
     X = state_trajectory(record, problem.state_names, cutoff_hz=args.cutoff)
     cond = flight_conditioning(problem, envelope, record.t, X)
     data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
-    if args.out:
-        out = prepare_output_dir(args.out, force=args.force)
-        with atomic_target(out / "flight.png") as tmp:
-            _plot(tmp, record.t, X, problem.state_names, cond)
-        header = ",".join(("t",) + problem.state_names + ("sigma_min", "cond", "inside"))
-        with atomic_target(out / "flight.csv") as tmp:
-            np.savetxt(tmp, np.column_stack([record.t, X, cond.sigma_min, cond.cond,
-                                                       cond.inside]),
-                       delimiter=",", header=header, comments="")
-        if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
-            ref = log_reference(record, cutoff_hz=args.reference_cutoff)
-            with atomic_target(out / "reference.npz") as tmp:
-                np.savez_compressed(tmp, t=ref.t, slots=ref.slots,
-                                    source=np.array(str(args.file)))
-        write_json(out / "summary.json", data)
-        data["out"] = str(out)
+    out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
+    with atomic_target(out / "flight.png") as tmp:
+        _plot(tmp, record.t, X, problem.state_names, cond)
+    header = ",".join(("t",) + problem.state_names + ("sigma_min", "cond", "inside"))
+    with atomic_target(out / "flight.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([record.t, X, cond.sigma_min, cond.cond, cond.inside]),
+                   delimiter=",", header=header, comments="")
+    if record.velocity_setpoint is not None and record.yaw_setpoint is not None:
+        ref = log_reference(record, cutoff_hz=args.reference_cutoff)
+        with atomic_target(out / "reference.npz") as tmp:
+            np.savez_compressed(tmp, t=ref.t, slots=ref.slots,
+                                source=np.array(str(args.file)))
+    write_json(out / "summary.json", data)
+    data["out"] = str(out)
     if args.json:
         print(strict_json_dumps(data, indent=2))
         return 0
@@ -151,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
              f"envelope  {100 * g['inside_envelope_fraction']:.1f} % of the flight inside "
              f"({envelope.source})" + ("" if not g["outside_states"] else "; outside: " + ", ".join(
                  f"{n} {100 * f:.1f} %" for n, f in g["outside_states"].items()))]
-    if args.out:
-        lines.append(f"wrote     {args.out}/flight.png, flight.csv, summary.json")
+    lines.append(f"wrote     {out}/flight.png, flight.csv, summary.json")
     print("\n".join(lines))
     return 0

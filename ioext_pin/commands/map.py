@@ -11,7 +11,8 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
     ioext map [PLATFORM] --mount [--x ROTOR.PARAM --y ROTOR.PARAM] [--range-x A:B] [--res N]
               [--samples N] [--seed S] [--out DIR]
 
-writes ``mount.png/.npz/.json/.html``. ``--json`` prints one strict JSON object instead of the
+writes ``mount.png/.npz/.json/.html``. Without ``--out`` the files go to a fresh folder
+``$IOEXT_RUNS_DIR/map-<platform>-<UTC time>`` (:func:`ioext_pin.outputs.output_dir`). ``--json`` prints one strict JSON object instead of the
 text: ``kind`` (``state_map`` / ``mount_study``), ``platform`` (file, URDF and their SHA-256),
 the map's settings and statistics (:meth:`MapResult.to_dict`, :meth:`MountStudy.to_dict`), the
 closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are in rad, mount angles in deg, mount
@@ -65,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object (what was computed, the files written) and "
                              "nothing else on stdout")
-    add_output_arguments(parser, "maps")
+    add_output_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,14 +76,15 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import load_platform
 
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
-    from ioext_pin.outputs import prepare_output_dir
+    from ioext_pin.outputs import output_dir, prepare_output_dir
 
     res = args.res or (121 if args.mount else 400)
     points = res * res * (args.samples if args.mount else 1)
     refuse_if_too_large(f"map{' --mount' if args.mount else ''} --res {res}",
                         estimate_memory((res * res, _VALUES_PER_POINT)),
                         points * _SECONDS_PER_EVALUATION, hint="lower --res")
-    prepare_output_dir(args.out, force=args.force, create=False)
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)
     envelope = Envelope.load(args.envelope) if args.envelope else None
     xr = parse_range(args.range_x, "--range-x") if args.range_x is not None else None
@@ -91,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         if rng is not None and not max(abs(rng[0]), abs(rng[1])) <= _LARGEST_BOUND:
             raise ConfigError(f"{flag} {rng[0]:g}:{rng[1]:g}: bounds beyond +-{_LARGEST_BOUND:g} "
                               "(the grid, its width and its axis ticks are not finite numbers)")
-    out = prepare_output_dir(args.out, force=args.force)
+    out = output_dir(args.out, NAME, platform.platform_file.stem, force=args.force)
     command = f"ioext map {shlex.join(_argv(args))}"
     if args.mount:
         return _mount(args, platform, envelope, xr, yr, out, command)

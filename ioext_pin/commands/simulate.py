@@ -9,7 +9,8 @@ Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with ident
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
 ``mass_mismatch`` and ``inertia_mismatch`` are the bounds of uniform draws (run ``i`` has seed
 ``S + i``). The run files (NPZ), plots (PNG) and ``summary.json`` go to ``--out DIR``, else to
-a fresh folder ``$IOEXT_RUNS_DIR/<scenario>-<UTC time>`` (default base ``./ioext-runs``), printed;
+a fresh folder ``$IOEXT_RUNS_DIR/simulate-<scenario>-<UTC time>`` (default base ``./ioext-runs``,
+:func:`ioext_pin.outputs.output_dir`), printed;
 ``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
 ``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
 ``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg``
@@ -32,7 +33,7 @@ fixed in every run (``--draw uniform``: drawn within them), each with and withou
 action, figures, NPZ and JSON with the seeds; with a wall (Scenario 2) Quad vs Quad-IO under
 identical conditions, the same saturated, ``--mc N`` seeds (default 20) plus the noise-free run
 of both (the multi-seed table), and the force task with and without force measurement; plots,
-run files, CSV and JSON. Files go to ``--out`` (default ``<scenario>_study``); ``--json``
+run files, CSV and JSON. Files go to ``--out`` (default: a fresh folder as above); ``--json``
 prints the study summary.
 """
 
@@ -84,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="local worker processes for --mc (default: all CPUs)")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address (tcp://host:port) for --mc")
-    add_output_arguments(parser, None)
+    add_output_arguments(parser)
     parser.add_argument("--study", action="store_true",
                         help="run the scenario's study: robustness Monte-Carlo (no wall) or "
                              "Quad vs Quad-IO plus the force task (wall)")
@@ -160,11 +161,11 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             f"of the run" for (c, name), a in worst.items()]
 
 
-def _study(scenario: Scenario, args: argparse.Namespace, seed: int) -> dict[str, Any]:
-    from ioext_pin.outputs import prepare_output_dir, safe_name, strict_json_dumps
+def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
+           ) -> dict[str, Any]:
+    from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.sim import presentation, studies
 
-    out = prepare_output_dir(args.out or f"{safe_name(scenario.name)}_study", force=args.force)
     if scenario.wall is None:
         from ioext_pin.sim.montecarlo import make_executor
 
@@ -238,7 +239,7 @@ def _interrupted(scenario: Scenario, payload: dict[str, Any], out: Path | None,
 
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
-    from ioext_pin.outputs import (atomic_target, prepare_output_dir, safe_name,
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
                                    strict_json_dumps, write_json)
     from ioext_pin.sim.scenario import load_scenario, scenario_keys
 
@@ -263,16 +264,14 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
     seed = scenario.seed if args.seed is None else args.seed
     _refuse_too_large(scenario, args)
-    if args.study:
-        _study(scenario, args, seed)
-        return 0
-    from ioext_pin.sim.archive import fresh_run_folder
-
-    out = Path(args.out) if args.out else fresh_run_folder(scenario.name)
-    files: list[Path] = []
-    if args.ulog and args.mc is not None:
+    if args.ulog and args.mc is not None and not args.study:
         raise ConfigError("--ulog writes each run beside its NPZ: not with --mc")
-    prepare_output_dir(out, force=args.force)          # before the runs: --mc archives into it
+    # before the runs: --mc archives into it
+    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    if args.study:
+        _study(scenario, args, seed, out)
+        return 0
+    files: list[Path] = []
     from ioext_pin.sim.model import platform_record
 
     payload: dict[str, Any] = {

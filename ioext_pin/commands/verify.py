@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant", default=None, metavar="FILE",
                         help="the true plant's platform file (default: the model's)")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    add_output_arguments(parser, "verify-output")
+    add_output_arguments(parser)
     parser.add_argument("--quick", action="store_true",
                         help="coarse robustness grids (smoke runs); same pole match and zeros")
     parser.add_argument("--internal-mismatch", default=None, metavar="SPEC",
@@ -183,17 +183,19 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.linear.verification import verify
     from ioext_pin.platforms.model import platform_path
 
-    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
 
     for what, name in (("platform", args.platform), ("plant", args.plant)):
         if name is not None and not platform_path(name).is_file():
             raise ConfigError(f"{what} file not found: {name}")
     if args.internal_mismatch is not None:
         return _internal_mismatch(args)
-    prepare_output_dir(args.out, force=args.force, create=False)
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
     report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
                             progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
-    out = prepare_output_dir(args.out, force=args.force)
+    out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}

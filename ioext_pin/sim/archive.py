@@ -30,7 +30,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["ARCHIVE_RATE_HZ", "INDEX_NAME", "decimated", "save_decimated", "write_index",
-           "select_runs", "run_file_name", "fresh_run_folder", "RUNS_DIR_ENV"]
+           "select_runs", "run_file_name"]
 
 #: samples per second of archived study runs (each a playback keyframe)
 ARCHIVE_RATE_HZ = 25.0
@@ -126,26 +126,3 @@ def _is_run_file(path: Path) -> bool:
             return "t" in data and "state_names" in data
     except (OSError, ValueError):
         return False
-
-
-#: environment variable naming where runs go when no ``--out`` is given
-RUNS_DIR_ENV = "IOEXT_RUNS_DIR"
-
-
-def fresh_run_folder(name: str) -> Path:
-    """A new folder ``<base>/<name>-<UTC date-time>[-k]`` for runs saved without ``--out``;
-    ``<base>`` is ``$IOEXT_RUNS_DIR``, default ``./ioext-runs``. (A local stand-in for the
-    project's output-folder policy, :mod:`ioext_pin.outputs` once it exists.)"""
-    import os
-    from datetime import datetime, timezone
-
-    base = Path(os.environ.get(RUNS_DIR_ENV) or "ioext-runs")
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    for k in range(1000):
-        folder = base / (f"{name}-{stamp}" + (f"-{k}" if k else ""))
-        try:
-            folder.mkdir(parents=True)
-            return folder
-        except FileExistsError:
-            continue
-    raise ConfigError(f"{base}: cannot create a fresh run folder for {name}")
