@@ -270,6 +270,8 @@ def fresh_output_dir(command: str, subject: str) -> Path:
     name = safe_name(f"{command}-{subject}")
     for k in range(1000):
         folder = base / (f"{name}-{stamp}" + (f"-{k}" if k else ""))
+        if os.path.lexists(folder):                           # another invocation's
+            continue
         prepare_output_dir(folder, create=False, what=what)   # the base: a file, unwritable
         try:
             folder.mkdir(parents=True)

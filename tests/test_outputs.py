@@ -201,10 +201,11 @@ def test_a_safe_name_always_stays_inside_the_folder(tmp_path, text):
 def test_fresh_output_folders_are_named_marked_and_never_shared(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv(outputs.RUNS_DIR_ENV, str(tmp_path / "base"))
     first = outputs.output_dir(None, "map", "quad_io")
+    (first / "result.txt").write_text("x")
     second = outputs.output_dir(None, "map", "quad_io")           # the same second
     assert first != second and first.parent == second.parent == tmp_path / "base"
     assert first.name.startswith("map-quad_io-") and (first / OUTPUT_MARKER).is_file()
-    assert list(first.iterdir()) == [first / OUTPUT_MARKER]
+    assert list(second.iterdir()) == [second / OUTPUT_MARKER]
     err = capsys.readouterr().err
     assert f"ioext map: writing into {first} (no --out given)" in err
     assert outputs.fresh_output_dir("simulate", "../../x y").parent == tmp_path / "base"
