@@ -48,7 +48,7 @@ LANES = 8
 #: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
 #: no longer vectorises. -mprefer-vector-width=256: 256-bit vectors even where AVX-512 exists
 #: (a throughput choice; analysis/bench/bench_gamma.py reports the kernel's speed).
-_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-fno-math-errno",
+_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno",
               "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
 
@@ -171,7 +171,16 @@ static inline vd vblend(vl m, vd y, vd x) {   /* y where m, else x */
 /* Householder QR (with column pivoting when `pivot`) of every lane's matrix, A P = Q R,
    replacing the columns by those of R^T (same singular values): a[i][m] = R(i, m), m >= i.
    Jacobi on R^T converges in fewer sweeps (Drmac and Veselic, 2008). Pivoting swaps, lane by
-   lane, the largest remaining column into place. */
+   lane, the largest remaining column into place.
+   Without pivoting, reflector k only spans rows k .. EXTENT[k] - 1: the matrix arrives in the
+   row and column order of PERM_ROW / PERM_COL (block_sigma_min), in which every entry of
+   column k at rows >= EXTENT[k] is a structural zero of the function, before and after the
+   reflectors 0 .. k-1 (their rows lie below EXTENT[k - 1] <= EXTENT[k]): the rows skipped are
+   exact zeros, so the factorisation is the dense one, with fewer operations. */
+static const int EXTENT[NK] = {@EXTENT@};
+static const int PERM_COL[NK] = {@PERM_COL@};
+static const int PERM_ROW[NM] = {@PERM_ROW@};
+
 static void householder_qr(vd a[NK][NM], int pivot) {
   vd nr[NK], alpha[NK];
   for (int j = 0; j < NK; ++j) {
@@ -190,17 +199,18 @@ static void householder_qr(vd a[NK][NM], int pivot) {
       nr[k] = vblend(sw, y, x);
       nr[j] = vblend(sw, x, y);
     }
+    const int hk = pivot ? NM : EXTENT[k];
     vd sig = a[k][k] * a[k][k];
-    for (int m = k + 1; m < NM; ++m) sig += a[k][m] * a[k][m];
+    for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
     vd root = sig * vrsqrt(sig + 1e-300);
     alpha[k] = (vd)((vl)root ^ ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT);   /* -sign(a_kk) |.| */
     vd beta = 1.0 / (sig - a[k][k] * alpha[k] + 1e-300);                  /* 2 / v'v */
     a[k][k] -= alpha[k];                                                  /* v = a[k][k:] */
     for (int j = k + 1; j < NK; ++j) {
       vd t = a[k][k] * a[j][k];
-      for (int m = k + 1; m < NM; ++m) t += a[k][m] * a[j][m];
+      for (int m = k + 1; m < hk; ++m) t += a[k][m] * a[j][m];
       t *= beta;
-      for (int m = k; m < NM; ++m) a[j][m] -= t * a[k][m];
+      for (int m = k; m < hk; ++m) a[j][m] -= t * a[k][m];
       nr[j] -= a[j][k] * a[j][k];
     }
   }
@@ -371,7 +381,8 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], tr[NSQ_MAX + 1];
   double bad[L];
   sanitize(u, bad);
-  memcpy(a, u, sizeof a);
+  for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
+    for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
   vd fro = (vd){0};                                  /* sigma_F^2 */
   for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
   householder_qr(a, 0);
@@ -554,9 +565,11 @@ def _as_sx(fn: ca.Function) -> ca.Function:
         sx = fn if fn.is_a("SXFunction") else fn.expand()
     except RuntimeError as exc:
         raise _Unsupported(f"cannot expand to SX ({str(exc).splitlines()[0]})") from exc
-    # Common subexpressions merged (e.g. the many cos(phi) nodes of Γ become one)
+    # Common subexpressions merged (e.g. the many cos(phi) nodes of Γ become one); entries that
+    # are the constant 0 leave the sparsity (the structural zeros householder_qr skips)
     x = ca.SX.sym("x", sx.nnz_in(0))
-    return ca.Function(sx.name(), [x], [ca.cse(sx(x))], sx.name_in(), sx.name_out())
+    return ca.Function(sx.name(), [x], [ca.cse(ca.sparsify(sx(x)))], sx.name_in(),
+                       sx.name_out())
 
 
 def _c_literal(value: float) -> str:
@@ -596,9 +609,56 @@ def _generator_id() -> str:
     declarations and the build's link choices): part of the cache key."""
     parts = [_KERNEL_TEMPLATE] + [inspect.getsource(f) for f in (_round_robin, _sweep_rounds,
                                                                  _emit_source, _c_literal,
+                                                                 _shared_denominators, _qr_profile,
                                                                  _build_kernel)]
     return "\n".join(parts + [repr(sorted(_UNARY.items())), repr(sorted(_BINARY.items())),
                               repr(_SIMD_MATH), repr(SINGULAR_RTOL), inspect.getsource(_as_sx)])
+
+
+def _qr_profile(nonzero: np.ndarray) -> tuple[list[int], list[int], list[int]]:
+    """Row order, column order and row extents of an unpivoted Householder QR that skips
+    structural zeros (``householder_qr`` in the C template).
+
+    ``nonzero`` (rows, cols), rows >= cols, marks the entries that can be nonzero. Columns are
+    taken sparsest first, rows in the order those columns first use them; reflector ``k`` then
+    spans rows ``k .. extent[k] - 1``, ``extent[k]`` the running maximum of the permuted
+    columns' last structural nonzero (a dense matrix: every extent is ``rows``). Quad-IO's Γ
+    (rows 3-5 of columns 4-5 zero): extents 3, 3, 6, 6, 6, 6 instead of 6 throughout.
+    """
+    n_rows, n_cols = nonzero.shape
+    cols = sorted(range(n_cols), key=lambda c: (int(nonzero[:, c].sum()), c))
+    rows: list[int] = []
+    for c in cols:
+        rows += [r for r in range(n_rows) if nonzero[r, c] and r not in rows]
+    rows += [r for r in range(n_rows) if r not in rows]
+    position = {r: i for i, r in enumerate(rows)}
+    extent, reach = [], 0
+    for k, c in enumerate(cols):
+        last = max((position[r] + 1 for r in range(n_rows) if nonzero[r, c]), default=0)
+        reach = max(reach, last, k + 1)
+        extent.append(reach)
+    return rows, cols, extent
+
+
+def _shared_denominators(fn: ca.Function) -> dict[int, tuple[int, bool]]:
+    """Divisions of ``fn`` whose denominator value divides again later: instruction index ->
+    (reciprocal number, whether this division computes it). ``a / d`` becomes ``a * (1 / d)``
+    with one division per such value (within 1.5 ulp; Quad-IO's Γ: 32 divisions by 5 values,
+    and a vector division costs ~16 cycles where a multiplication costs ~0.5)."""
+    version: dict[int, int] = {}             # work slot -> index of the instruction writing it
+    uses: dict[tuple[int, int], list[int]] = {}
+    for k in range(fn.n_instructions()):
+        ins, outs = fn.instruction_input(k), fn.instruction_output(k)
+        if fn.instruction_id(k) == ca.OP_DIV:
+            uses.setdefault((ins[1], version.get(ins[1], -1)), []).append(k)
+        if fn.instruction_id(k) != ca.OP_OUTPUT:
+            version[outs[0]] = k
+    shared: dict[int, tuple[int, bool]] = {}
+    for ks in uses.values():
+        if len(ks) > 1:
+            number = len({r for r, _ in shared.values()})
+            shared.update({k: (number, k == ks[0]) for k in ks})
+    return shared
 
 
 def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
@@ -608,11 +668,20 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
     rows, cols = fn.sparsity_out(0).get_triplet()
     dest = [f"u[{r}][{c}][l]" if transpose else f"u[{c}][{r}][l]" for r, c in zip(rows, cols)]
     filled = set(zip(rows, cols))
+    # structural nonzeros in the layout of the Jacobi matrix u[k][m] (k < NK, m < NM)
+    nonzero = np.zeros((max(nr, nc), min(nr, nc)), dtype=bool)
+    for r, c in filled:
+        nonzero[(c, r) if transpose else (r, c)] = True
     body = [f"    {'u[%d][%d][l]' % ((r, c) if transpose else (c, r))} = 0.0;"
             for c in range(nc) for r in range(nr) if (r, c) not in filled]
+    shared = _shared_denominators(fn)
     for k in range(fn.n_instructions()):
         op, ins, outs = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
-        if op == ca.OP_INPUT:
+        if k in shared:                          # one reciprocal per repeated denominator
+            if shared[k][1]:
+                body.append(f"    r{shared[k][0]} = 1.0 / w{ins[1]};")
+            body.append(f"    w{outs[0]} = (w{ins[0]} * r{shared[k][0]});")
+        elif op == ca.OP_INPUT:
             body.append(f"    w{outs[0]} = xt[{ins[1]}][l];")
         elif op == ca.OP_OUTPUT:
             body.append(f"    {dest[outs[1]]} = w{ins[0]};")
@@ -634,9 +703,13 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
         "@NAME@": fn.name(), "@PREFIX@": prefix, "@LANES@": str(LANES),
         "@NIN@": str(fn.nnz_in(0)), "@NR@": str(nr), "@NC@": str(nc),
         "@NK@": str(min(nr, nc)), "@NM@": str(max(nr, nc)),
-        "@WORK@": ", ".join(f"w{i}" for i in range(n_work)), "@BODY@": "\n".join(body),
+        "@WORK@": ", ".join([f"w{i}" for i in range(n_work)]
+                            + [f"r{i}" for i in range(len({r for r, _ in shared.values()}))]),
+        "@BODY@": "\n".join(body),
         "@SIMD_DECLS@": decls if simd_math else "",
         "@ROUNDS@": _sweep_rounds(min(nr, nc)), "@RTOL@": repr(SINGULAR_RTOL),
+        **{f"@{key}@": ", ".join(map(str, values))
+           for key, values in zip(("PERM_ROW", "PERM_COL", "EXTENT"), _qr_profile(nonzero))},
     }
     source = _KERNEL_TEMPLATE
     for key, value in replacements.items():
