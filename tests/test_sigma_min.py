@@ -89,6 +89,17 @@ def test_every_bundled_platform(name):
     check(a, X)
 
 
+def test_a_platform_that_is_not_ours(tmp_path):
+    """Tilted, offset auxiliary rotors: the certified path still agrees with numpy."""
+    from _platforms import tilted_platform
+
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    problem = build_problem(load_platform(tilted_platform(tmp_path)))
+    check(batch.batch_kernel(problem.Gamma_fn), problem.default_envelope.sample(problem, 4000, 2))
+
+
 def test_vm_fallback_same_results(monkeypatch):
     fn = matrix_function("Msmin_vm")
     compiled = batch.batch_kernel(fn)
@@ -101,3 +112,84 @@ def test_vm_fallback_same_results(monkeypatch):
     ref = vm_matrices(fn, X)
     np.testing.assert_allclose(vm.sigma_min(X)[0], np.linalg.svd(ref, compute_uv=False)[:, -1],
                                rtol=1e-12)
+
+
+def _pattern_fill_ok(nonzero: np.ndarray, rows: list, cols: list, extent: list) -> bool:
+    """Slow reference of householder_qr's claim: in the permuted order, reflector k's support
+    (column k's possible nonzeros at rows >= k after reflectors 0..k-1) lies below extent[k]."""
+    P = nonzero[np.ix_(rows, cols)].copy()
+    for k in range(P.shape[1]):
+        support = np.flatnonzero(P[k:, k]) + k
+        if support.size and support.max() >= extent[k]:
+            return False
+        if support.size:                      # the reflector mixes these rows in later columns
+            touched = P[support, k + 1:].any(axis=0)
+            P[np.ix_(support, np.arange(k + 1, P.shape[1])[touched])] = True
+    return True
+
+
+def test_qr_profile_skips_only_structural_zeros():
+    quad = np.ones((6, 6), dtype=bool)
+    quad[3:, 4:] = False                             # Quad-IO's Γ
+    assert batch._qr_profile(quad) == ([0, 1, 2, 3, 4, 5], [4, 5, 0, 1, 2, 3],
+                                       [3, 3, 6, 6, 6, 6])
+    assert batch._qr_profile(np.ones((7, 4), dtype=bool))[2] == [7, 7, 7, 7]
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        shape = (int(rng.integers(2, 8)),) * 2 if rng.random() < 0.5 else (7, 4)
+        nonzero = rng.random(shape) < rng.uniform(0.2, 0.9)
+        rows, cols, extent = batch._qr_profile(nonzero)
+        assert sorted(rows) == list(range(shape[0])) and sorted(cols) == list(range(shape[1]))
+        assert _pattern_fill_ok(nonzero, rows, cols, extent)
+
+
+def _patterned(name: str, zeros: list[tuple[int, int]], shape: tuple[int, int]) -> ca.Function:
+    """A matrix of 3 inputs with fixed random weights, trigonometric entries and the given
+    structural zeros."""
+    x = ca.SX.sym("x", 3)
+    rng = np.random.default_rng(sum(map(sum, zeros)) + shape[0])
+    W = rng.normal(size=shape)
+    M = ca.SX(*shape)
+    for r in range(shape[0]):
+        for c in range(shape[1]):
+            if (r, c) not in zeros:
+                M[r, c] = W[r, c] * ca.cos(x[(r + c) % 3]) + 0.3 * ca.sin(x[r % 3]) * (r == c)
+    return ca.Function(name, [x], [M])
+
+
+@pytest.mark.parametrize("zeros, shape", [
+    ([(r, c) for r in range(3, 6) for c in range(4, 6)], (6, 6)),          # Quad-IO's block
+    ([(r, c) for r in range(0, 2) for c in range(0, 3)], (6, 6)),          # another block
+    ([(0, 5), (2, 1), (3, 3), (4, 0), (5, 2), (1, 4)], (6, 6)),            # scattered
+    ([(r, 2) for r in range(6)], (6, 6)),                                  # a zero column
+    ([(0, 0), (1, 0), (2, 1), (5, 3), (6, 3)], (7, 4)),                    # tall
+    ([(0, 0), (0, 1), (3, 5)], (4, 6)),                                    # wide
+], ids=["quad_io", "block", "scattered", "zero_column", "tall", "wide"])
+def test_structural_zero_patterns_match_numpy(zeros, shape):
+    """The QR specialised to each function's own zeros gives numpy's sigma_min (a zero column:
+    singular everywhere); no pattern is assumed that the function does not have."""
+    kernel = batch.batch_kernel(_patterned("pattern", zeros, shape))
+    assert kernel.compiled
+    X = states(203, seed=7)[:, :3]
+    check(kernel, X)
+    if all(c == 2 for _, c in zeros):
+        assert (kernel.sigma_min(X)[1] == 1).all()
+
+
+def test_shared_denominators_one_reciprocal_each():
+    """Divisions by a repeated value become one reciprocal and multiplications (4 by d, 2 by e;
+    1 / e is CasADi's own inverse, x[0] / (3 + x[2]) stays a division); results agree with the
+    CasADi VM."""
+    x = ca.SX.sym("x", 3)
+    d = 1.5 + ca.sin(x[0])
+    e = 2.0 + x[1] * x[1]
+    M = ca.vertcat(ca.horzcat(x[0] / d, x[1] / d, 1 / e),
+                   ca.horzcat(x[2] / e, ca.cos(x[2]) / d, x[0] / (3 + x[2])),
+                   ca.horzcat(x[1] / e, 1.0, x[2] / d))
+    sx = batch._as_sx(ca.Function("shared", [x], [M]))
+    shared = batch._shared_denominators(sx)
+    assert len({number for number, _ in shared.values()}) == 2
+    assert sum(first for _, first in shared.values()) == 2 and len(shared) == 6
+    kernel = batch.batch_kernel(sx)
+    X = states(40, seed=8)[:, :3]
+    np.testing.assert_allclose(kernel.evaluate(X), vm_matrices(sx, X), rtol=1e-14, atol=1e-15)

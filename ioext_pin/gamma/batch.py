@@ -46,8 +46,10 @@ __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 LANES = 8
 #: -O3: the sigma_min path is ~1.5x slower at -O2 (a cold compile costs ~0.4 s more).
 #: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
-#: no longer vectorises. -mprefer-vector-width=256: 256-bit vectors even where AVX-512 exists
-#: (a throughput choice; analysis/bench/bench_gamma.py reports the kernel's speed).
+#: no longer vectorises. -mprefer-vector-width=512: the 8-lane blocks in one AVX-512 register
+#: where the CPU has it (sigma_min path ~10% faster than 256-bit halves on the 2-core Xeon of
+#: analysis/bench/bench_gamma.py; the CPU model is in the cache key). Reassociation
+#: (-fassociative-math) was ~4% faster but moves the singular verdict at the 1e-9 threshold.
 _OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno",
               "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
