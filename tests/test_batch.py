@@ -96,6 +96,9 @@ def test_bad_inputs():
     kernel = batch.batch_kernel(matrix_function())
     with pytest.raises(ConfigError, match=r"\(N, 18\)"):
         kernel.evaluate(np.zeros((4, 17)))
+    with pytest.raises(ConfigError, match=r"\(N, 18\)"):
+        kernel.evaluate_discard(np.zeros((4, 17)))
+    assert kernel.evaluate_discard(states(9)) is None
     with pytest.raises(ConfigError, match="unknown metric"):
         kernel.metric(states(2), "trace")
     x, y = ca.SX.sym("x", 2), ca.SX.sym("y", 1)

@@ -3,7 +3,8 @@
 Prints, each beside its baseline from issue 15 and numpy's SVD measured in the same run (best and
 median over ``--repeats`` runs; CPU = process time, robust to other load on a shared machine;
 the load average is printed with every figure):
-- the compiled batch kernel's sigma_min path (Γ + certified sigma_min, Jacobi fallback) and its
+- the compiled batch kernel's sigma_min path (Γ + certified sigma_min, Jacobi fallback), the
+  evaluation of Γ alone inside the same kernel (so the sigma_min part by difference), and its
   sigma_min + sigma_max path (Γ + one-sided Jacobi SVD) on 10^6 states, and their accuracy
   against ``numpy.linalg.svd``,
 - ``numpy.linalg.svd`` on the stacked (10^6, 6, 6) matrices,
@@ -91,7 +92,11 @@ def main() -> None:
 
     walls, cpus, (smin, singular) = timed(args.repeats, lambda: kernel.sigma_min(X))
     print(f"sigma_min of Gamma (sigma_min path): {figure(walls, cpus)}; "
-          f"baseline (issue 15) {BASELINE_SIGMA_MIN}")
+          f"baseline (issue 15) {BASELINE_SIGMA_MIN}; goal 0.1 s")
+    walls_g, cpus_g, _ = timed(args.repeats, lambda: kernel.evaluate_discard(X))
+    print(f"  of which Gamma alone (the kernel's evaluation, nothing written): "
+          f"{figure(walls_g, cpus_g)}; the sigma_min part by difference (CPU medians): "
+          f"{statistics.median(cpus) - statistics.median(cpus_g):.3f} s")
     walls_j, cpus_j, (jmin, jmax) = timed(args.repeats, lambda: kernel.singular_values(X))
     print(f"sigma_min + sigma_max of Gamma (Jacobi SVD path, also 'cond'): "
           f"{figure(walls_j, cpus_j)}")

@@ -14,6 +14,14 @@ vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), follow
   certificate per state, with the Jacobi SVD for any state the certificate does not settle
   (the algorithm is described beside ``block_sigma_min`` in the C template).
 
+Two specialisations come from the function itself at build time, so every function keeps the
+dense results: a denominator value used by several divisions gets one reciprocal
+(:func:`_shared_denominators`; a vector division costs ~30 multiplications), and the unpivoted QR
+of the sigma_min path skips the output's structural zeros (its entries that are the constant 0)
+in a row and column order that keeps them out of every reflector (:func:`_qr_profile`; Quad-IO's
+Γ = [M1 A^-1, M2] has rows 3-5 of its last two columns zero). Quad-IO, 10^6 states, one core:
+Γ alone ~0.04 s, the sigma_min part ~0.085 s (``analysis/bench/bench_gamma.py``).
+
 Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
 buffers; ``grid`` and ``pair`` entry points build the states inside the kernel.
@@ -512,11 +520,11 @@ static void emit(double u[NK][NM][L], long b, long n, int what, double* o1, doub
     for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = smax[l]; }
   } else if (what == 2) {                   /* determinant */
     for (int l = 0; l < m; ++l) o1[b + l] = lane_det(u, l);
-  } else {                                  /* smallest singular value, singular flag */
+  } else if (what == 3) {                   /* smallest singular value, singular flag */
     double smin[L], sing[L];
     block_sigma_min(u, smin, sing);
     for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
-  }
+  }                                         /* what == 4: the evaluation alone, nothing kept */
 }
 
 int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
@@ -800,6 +808,15 @@ class BatchKernel:
         if not self.compiled:
             return self._vm_matrices(X)
         return self._run(X, 0)[0]
+
+    def evaluate_discard(self, X: np.ndarray) -> None:
+        """Evaluate ``M`` at each state and keep nothing: the function's own cost inside the
+        kernel, without writing (N, rows, cols) to memory (benchmarks)."""
+        X = self._states_array(X)
+        if not self.compiled:
+            self._vm_matrices(X)
+            return
+        self._states(X.ctypes.data, X.shape[0], 4, None, None)
 
     def singular_values(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Smallest and largest singular value of ``M`` at each state, each (N,).
