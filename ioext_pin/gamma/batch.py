@@ -191,7 +191,7 @@ static const int EXTENT[NK] = {@EXTENT@};
 static const int PERM_COL[NK] = {@PERM_COL@};
 static const int PERM_ROW[NM] = {@PERM_ROW@};
 
-static void householder_qr(vd a[NK][NM], int pivot) {
+static void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / R(k, k) */
   vd nr[NK], alpha[NK];
   for (int j = 0; j < NK; ++j) {
     nr[j] = a[j][0] * a[j][0];
@@ -212,8 +212,10 @@ static void householder_qr(vd a[NK][NM], int pivot) {
     const int hk = pivot ? NM : EXTENT[k];
     vd sig = a[k][k] * a[k][k];
     for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
-    vd root = sig * vrsqrt(sig + 1e-300);
-    alpha[k] = (vd)((vl)root ^ ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT);   /* -sign(a_kk) |.| */
+    vd inv_root = vrsqrt(sig + 1e-300), root = sig * inv_root;
+    vl sign = ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT;
+    alpha[k] = (vd)((vl)root ^ sign);                                     /* -sign(a_kk) |.| */
+    inv_diag[k] = (vd)((vl)inv_root ^ sign);              /* 1e150 when R(k, k) = 0 */
     vd beta = 1.0 / (sig - a[k][k] * alpha[k] + 1e-300);                  /* 2 / v'v */
     a[k][k] -= alpha[k];                                                  /* v = a[k][k:] */
     for (int j = k + 1; j < NK; ++j) {
@@ -262,7 +264,7 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
   double bad[L];
   sanitize(u, bad);
   memcpy(a, u, sizeof a);
-  householder_qr(a, 1);
+  householder_qr(a, 1, nrm);                        /* (nrm: scratch for 1 / R(k, k)) */
   column_norms(a, nrm);
   for (int sw = 0; sw < 60; ++sw) {
     if (!sweep(a, nrm)) break;
@@ -343,7 +345,7 @@ static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd*
   }
   vd vv = (vd){0}, vu = (vd){0}, uu = (vd){0};       /* q1 = v / |v|, q2 = (u - q1 q1'u) / |.| */
   for (int i = 0; i < NK; ++i) { vv += v[i] * v[i]; vu += v[i] * u[i]; uu += u[i] * u[i]; }
-  vd inv_v = vrsqrt(vv), c = vu / vv, nu = (vd){0};
+  vd inv_v = vrsqrt(vv), c = vu * inv_v * inv_v, nu = (vd){0};
   for (int i = 0; i < NK; ++i) { u[i] -= c * v[i]; nu += u[i] * u[i]; }
   vl two = nu > 1e-24 * uu;                          /* else one vector: q2 = 0 */
   vd inv_u = vblend(two, vrsqrt(nu + 1e-300), (vd){0});
@@ -368,15 +370,15 @@ static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd*
     yy += y[i] * y[i];
     ysy += y[i] * sy[i];
   }
-  vd rho = ysy / yy;                                 /* Ritz value */
+  vd inv_yy = 1.0 / yy, rho = ysy * inv_yy;         /* Ritz value */
   for (int i = 0; i < NK; ++i) {
     vd r = sy[i] - rho * y[i], ty = T[i][0] * y[0];
     for (int j = 1; j < NK; ++j) ty += T[i][j] * y[j];
     rr += r * r;
     yty += y[i] * ty;
   }
-  rr /= yy;
-  vd gap = 1.0 - yty / yy;                           /* >= mu_2: lambda_2 <= C gap^(1/2^k) */
+  rr *= inv_yy;
+  vd gap = 1.0 - yty * inv_yy;                          /* >= mu_2: lambda_2 <= C gap^(1/2^k) */
   gap = vblend(gap < 0.0, (vd){0}, gap);
   for (int i = 0; i < k; ++i) gap = vsqrt(gap);
   vd b = scale * gap;         /* every stage's bound holds: keep the smallest (the root of a
@@ -395,13 +397,13 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
     for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
   vd fro = (vd){0};                                  /* sigma_F^2 */
   for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
-  householder_qr(a, 0);
-  vd dmin = a[0][0] * a[0][0], dmax = dmin, d[NK];
+  vd d[NK];                                          /* 1 / R(i, i) */
+  householder_qr(a, 0, d);
+  vd dmin = a[0][0] * a[0][0], dmax = dmin;
   for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
     dmin = vblend(q < dmin, q, dmin);
     dmax = vblend(q > dmax, q, dmax);
-    d[i] = 1.0 / a[i][i];                            /* inf when 0: rejected below */
   }
   for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
     for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
