@@ -815,7 +815,7 @@ class BatchKernel:
         """Evaluate ``M`` at each state and keep nothing: the function's own cost inside the
         kernel, without writing (N, rows, cols) to memory (benchmarks)."""
         X = self._states_array(X)
-        if not self.compiled:
+        if self._states is None:
             self._vm_matrices(X)
             return
         self._states(X.ctypes.data, X.shape[0], 4, None, None)
