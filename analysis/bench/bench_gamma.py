@@ -122,7 +122,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "ioext_pin", "map", "--x", "phi", "--y", "theta",
-               "--res", "1000", "--no-worst-case", "--out", out]
+               "--res", "1000", "--no-worst-case", "--force", "--out", out]
         subprocess.run(cmd, check=True, capture_output=True)          # closed form cached
         walls_m, cpus_m = cli_runs(cmd, args.repeats)
         print(f"`ioext map --x phi --y theta --res 1000 --no-worst-case` including start-up: "
