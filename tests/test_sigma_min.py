@@ -158,16 +158,15 @@ def _patterned(name: str, zeros: list[tuple[int, int]], shape: tuple[int, int]) 
 
 
 @pytest.mark.parametrize("zeros, shape", [
-    ([(r, c) for r in range(3, 6) for c in range(4, 6)], (6, 6)),          # Quad-IO's block
-    ([(r, c) for r in range(0, 2) for c in range(0, 3)], (6, 6)),          # another block
     ([(0, 5), (2, 1), (3, 3), (4, 0), (5, 2), (1, 4)], (6, 6)),            # scattered
     ([(r, 2) for r in range(6)], (6, 6)),                                  # a zero column
     ([(0, 0), (1, 0), (2, 1), (5, 3), (6, 3)], (7, 4)),                    # tall
     ([(0, 0), (0, 1), (3, 5)], (4, 6)),                                    # wide
-], ids=["quad_io", "block", "scattered", "zero_column", "tall", "wide"])
+], ids=["scattered", "zero_column", "tall", "wide"])
 def test_structural_zero_patterns_match_numpy(zeros, shape):
     """The QR specialised to each function's own zeros gives numpy's sigma_min (a zero column:
-    singular everywhere); no pattern is assumed that the function does not have."""
+    singular everywhere); no pattern is assumed that the function does not have (Quad-IO's own
+    block of zeros: test_every_bundled_platform)."""
     kernel = batch.batch_kernel(_patterned("pattern", zeros, shape))
     assert kernel.compiled
     X = states(203, seed=7)[:, :3]
