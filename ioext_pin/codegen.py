@@ -12,6 +12,24 @@ rebuilds damaged ones (truncated, empty, garbage); when the cache cannot be writ
 the path is a file) compiled code goes to a private temporary cache for the process, with a
 :class:`CodegenWarning`.
 
+Concurrent builds of one entry compile it once: :func:`cached_library` holds an exclusive
+``flock`` on ``.lock-<name>`` of the cache while it checks and builds, so a second process (or
+thread) waits for the first build and loads it.
+
+The optimisation level is a per-kernel choice (``opt_level``, gcc's ``-O0`` .. ``-O3``, part of
+the cache key). It never changes a result: without ``-ffast-math`` and with
+``-ffp-contract=off`` every level computes the same IEEE operations, bit for bit (tested); only
+the compile time and the speed differ. :data:`DEFAULT_OPT_LEVEL` (3) is for code evaluated
+millions of times (the batch kernels of Γ); the simulation folds use ``-O1``
+(:data:`ioext_pin.sim.fold.FOLD_OPT_LEVEL`: measured 2-3x faster to compile than ``-O3`` and
+within about 15 % of its speed, ``analysis/bench/bench_demo.py``).
+
+:func:`compile_libraries` compiles several :class:`Library` requests at once: the C sources
+are generated in the calling thread (CasADi), the missing libraries are compiled by up to
+``jobs`` concurrent ``gcc`` processes (default: the usable cores), then loaded. A
+:class:`Library` may hold several functions (one ``gcc`` run; shared dependencies are emitted
+once), e.g. a simulation fold of 2000 and of 50 steps around the same step function.
+
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
 :class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.gamma.batch`.
 """
@@ -19,6 +37,7 @@ Without a compiler, or when compilation fails, the CasADi virtual machine is use
 from __future__ import annotations
 
 import atexit
+import contextlib
 import functools
 import hashlib
 import os
@@ -27,7 +46,9 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -41,15 +62,30 @@ __all__ = [
     "cache_key",
     "build_library",
     "warn_fallback",
+    "DEFAULT_OPT_LEVEL",
+    "function_flags",
+    "Library",
+    "compile_libraries",
     "compile_function",
 ]
 
-#: Flags of :func:`compile_function`. ``-march=native`` code only runs on this CPU model, hence
-#: the CPU fingerprint in every cache key; ``-ffp-contract=off`` forbids fused multiply-adds, so
-#: the results stay bit-identical to a portable ``-O2`` build (the fallback when these fail).
-_FUNCTION_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC",
-                   "-shared")
-_PORTABLE_FLAGS = ("-O2", "-fPIC", "-shared")
+#: Optimisation level of :func:`compile_function` unless the kernel chooses another.
+DEFAULT_OPT_LEVEL = 3
+
+#: Flags of :func:`compile_function` after ``-O<level>``. ``-march=native`` code only runs on this
+#: CPU model, hence the CPU fingerprint in every cache key; ``-ffp-contract=off`` forbids fused
+#: multiply-adds, so the results stay bit-identical to a portable build (:data:`_PORTABLE_FLAGS`,
+#: the fallback when these fail) and across optimisation levels.
+_NATIVE_FLAGS = ("-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
+_PORTABLE_FLAGS = ("-fPIC", "-shared")
+
+
+def function_flags(opt_level: int = DEFAULT_OPT_LEVEL, portable: bool = False) -> tuple[str, ...]:
+    """gcc flags of a compiled CasADi function at ``opt_level`` (0..3): ``-march=native``
+    without fused multiply-adds, or the ``portable`` fallback."""
+    if opt_level not in (0, 1, 2, 3):
+        raise ValueError(f"opt_level must be 0, 1, 2 or 3, got {opt_level!r}")
+    return (f"-O{opt_level}",) + (_PORTABLE_FLAGS if portable else _NATIVE_FLAGS)
 
 
 class CodegenWarning(RuntimeWarning):
@@ -118,6 +154,21 @@ def _discard(library: Path) -> None:
             pass
 
 
+@contextlib.contextmanager
+def _build_lock(target: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``.lock-<name>`` beside ``target`` (no lock where none
+    can be taken: a read-only cache, a platform without ``fcntl``)."""
+    try:
+        import fcntl
+        handle = open(target.with_name(f".lock-{target.name}"), "a")
+    except (ImportError, OSError):
+        yield
+        return
+    with handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)     # released when the handle closes
+        yield
+
+
 def cached_library(name: str, build: Callable[[Path], None]) -> Path:
     """Path of the verified shared library ``name`` of the cache, built when missing or damaged.
 
@@ -133,18 +184,24 @@ def cached_library(name: str, build: Callable[[Path], None]) -> Path:
         An entry of :func:`configured_cache` (also a read-only one) or of the private temporary
         cache whose content matches its sidecar. A damaged entry is replaced atomically by a
         new build (sidecar first, then library); when the cache cannot be written the library
-        is built in the private temporary cache.
+        is built in the private temporary cache. The check and the build hold the entry's
+        lock (:func:`_build_lock`): of concurrent callers one builds, the others load its
+        build.
     """
     folders = [configured_cache()] + ([_private_cache] if _private_cache is not None else [])
     for folder in folders:
         if _verified(folder / name):
             return folder / name
     target = cache_directory() / name   # not deleted first: another process may be publishing it
-    try:
-        build(target)
-    except OSError as exc:                # writable by its mode, yet not (read-only mount, quota)
-        target = _private_cache_directory(target.parent, (exc.strerror or str(exc)).lower()) / name
-        build(target)
+    with _build_lock(target):
+        if _verified(target):             # built by another process while this one waited
+            return target
+        try:
+            build(target)
+        except OSError as exc:            # writable by its mode, yet not (read-only mount, quota)
+            target = _private_cache_directory(target.parent,
+                                              (exc.strerror or str(exc)).lower()) / name
+            build(target)
     if not _verified(target):
         raise RuntimeError(f"{target} does not match its checksum right after the build")
     return target
@@ -185,14 +242,16 @@ def _cpu_fingerprint() -> str:
     return f"{model}|{hashlib.sha256(flags.encode()).hexdigest()[:16]}"
 
 
-def cache_key(fn: ca.Function, kind: str, compiler: str, flags: Sequence[str],
-              extra: str = "") -> str:
-    """Cache key of an artefact of ``fn``: 24 hex digits of a SHA-256 of the function's
-    serialization, the artefact ``kind``, the toolchain and CPU, the ``flags`` and ``extra``
-    (e.g. the text of the code generator)."""
+def cache_key(fn: ca.Function | Sequence[ca.Function], kind: str, compiler: str,
+              flags: Sequence[str], extra: str = "") -> str:
+    """Cache key of an artefact of ``fn`` (one function or the functions of one library): 24
+    hex digits of a SHA-256 of the functions' serializations, the artefact ``kind``, the
+    toolchain and CPU, the ``flags`` and ``extra`` (e.g. the text of the code generator)."""
+    fns = [fn] if isinstance(fn, ca.Function) else list(fn)
     digest = hashlib.sha256()
-    for part in (fn.serialize().encode(), kind.encode(), _toolchain_id(compiler).encode(),
-                 " ".join(flags).encode(), extra.encode()):
+    for part in ([f.serialize().encode() for f in fns] + [
+            kind.encode(), _toolchain_id(compiler).encode(), " ".join(flags).encode(),
+            extra.encode()]):
         digest.update(part)
         digest.update(b"\0")
     return digest.hexdigest()[:24]
@@ -222,12 +281,157 @@ def warn_fallback(message: str) -> None:
     warnings.warn(message, CodegenWarning, stacklevel=3)
 
 
-def compile_function(fn: ca.Function) -> ca.Function:
+@dataclass(frozen=True)
+class Library:
+    """CasADi functions compiled into one shared library at one optimisation level.
+
+    Attributes
+    ----------
+    functions : the functions (distinct names; dependencies they share are emitted once).
+    opt_level : gcc's ``-O`` level, 0..3 (:func:`function_flags`): 3 for code evaluated
+        millions of times, 1 where the compile time dominates (same results either way).
+    """
+
+    functions: tuple[ca.Function, ...]
+    opt_level: int = DEFAULT_OPT_LEVEL
+
+    @property
+    def label(self) -> str:
+        """The functions' names, for messages."""
+        return "+".join(f.name() for f in self.functions)
+
+
+@dataclass
+class _Request:
+    """A :class:`Library` on its way through :func:`compile_libraries`."""
+
+    library: Library
+    name: str                                  # cache file name
+    source: str = ""                           # C source, generated when it must be built
+    path: Path | None = None                   # the verified library, once built or found
+    functions: tuple[ca.Function, ...] | None = None     # loaded from ``path``
+    problem: str = ""                          # why the CasADi VM is used instead
+
+
+def _generate(library: Library, stem: str) -> str:
+    """The C source of ``library`` (CasADi's code generator; calling thread only)."""
+    generator = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
+    for fn in library.functions:
+        generator.add(fn)
+    return generator.dump()
+
+
+def _cached(name: str) -> Path | None:
+    """The verified entry ``name`` of the configured or the private cache, if any."""
+    for folder in [configured_cache()] + ([_private_cache] if _private_cache else []):
+        if _verified(folder / name):
+            return folder / name
+    return None
+
+
+def _build(request: _Request, compiler: str) -> None:
+    """Find or build ``request``'s library in the cache (safe in a worker thread: no CasADi
+    calls, only files and the compiler)."""
+    level = request.library.opt_level
+
+    def build(target: Path) -> None:
+        try:
+            build_library(request.source, target, compiler, function_flags(level), ("-lm",))
+        except RuntimeError:                     # e.g. a compiler without -march=native
+            build_library(request.source, target, compiler, function_flags(level, True),
+                          ("-lm",))
+    try:
+        request.path = cached_library(request.name, build)
+    except RuntimeError as exc:
+        request.problem = f"compiling {request.library.label} failed ({exc})"
+
+
+def _build_all(requests: Sequence[_Request], compiler: str, jobs: int | None) -> None:
+    """Find or build every request: the sources of the missing ones generated here, then up
+    to ``jobs`` compilers at once (default: the usable cores)."""
+    todo = []
+    for request in requests:
+        request.path = _cached(request.name)
+        if request.path is None:
+            request.source = request.source or _generate(request.library,
+                                                         Path(request.name).stem)
+            todo.append(request)
+    if len(todo) <= 1 or jobs == 1:
+        for request in todo:
+            _build(request, compiler)
+        return
+    from ioext_pin.limits import worker_count
+
+    with ThreadPoolExecutor(worker_count(jobs, len(todo))) as pool:
+        list(pool.map(lambda request: _build(request, compiler), todo))
+
+
+def _load(request: _Request) -> None:
+    """Load the functions of a built request with :func:`casadi.external`; an entry that
+    matches its checksum yet does not load is discarded (``path`` reset)."""
+    assert request.path is not None
+    try:
+        request.functions = tuple(ca.external(fn.name(), str(request.path))
+                                  for fn in request.library.functions)
+    except RuntimeError as exc:
+        _discard(request.path)
+        request.path = None
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "load failed"
+        request.problem = f"the compiled {request.library.label} does not load ({first})"
+
+
+def compile_libraries(libraries: Sequence[Library],
+                      jobs: int | None = None) -> list[tuple[ca.Function, ...]]:
+    """Compile each :class:`Library` to C and load its functions back: the same signatures,
+    evaluated by native code.
+
+    Parameters
+    ----------
+    libraries : what to compile; each is one cache entry (keyed by its functions, the
+        toolchain, the CPU and its flags) and one ``gcc`` run when missing.
+    jobs : compilers run at once for the missing entries (default: the usable cores,
+        :func:`ioext_pin.limits.worker_count`); 1 builds them one after the other.
+
+    Returns
+    -------
+    list of tuple of casadi.Function
+        Per library, its functions as externals backed by the cached shared library, or the
+        functions themselves (with a :class:`CodegenWarning`) when no C compiler is available or
+        compilation fails.
+    """
+    compiler = find_compiler()
+    if compiler is None:
+        for library in libraries:
+            warn_fallback(f"no C compiler found (set CC): {library.label} runs in the CasADi "
+                          "virtual machine")
+        return [library.functions for library in libraries]
+    requests = [_Request(library, f"{library.functions[0].name()}_" + cache_key(
+        library.functions, "casadi-codegen", compiler, function_flags(library.opt_level))
+        + ".so") for library in libraries]
+    _build_all(requests, compiler, jobs)
+    for request in requests:
+        if request.path is not None:
+            _load(request)
+    retry = [r for r in requests if r.functions is None and r.problem.startswith("the compiled")]
+    _build_all(retry, compiler, jobs)            # once more for entries that did not load
+    for request in retry:
+        if request.path is not None:
+            _load(request)
+    results = []
+    for request in requests:
+        if request.functions is None:
+            warn_fallback(f"{request.problem}: using the CasADi virtual machine")
+        results.append(request.functions or request.library.functions)
+    return results
+
+
+def compile_function(fn: ca.Function, opt_level: int = DEFAULT_OPT_LEVEL) -> ca.Function:
     """Compile ``fn`` to C and load it back: the same signature, evaluated by native code.
 
     Parameters
     ----------
     fn : any CasADi Function that supports code generation.
+    opt_level : gcc's ``-O`` level (module docstring: a per-kernel choice, same results).
 
     Returns
     -------
@@ -235,35 +439,4 @@ def compile_function(fn: ca.Function) -> ca.Function:
         An external Function backed by a cached shared library, or ``fn`` itself (with a
         :class:`CodegenWarning`) when no C compiler is available or compilation fails.
     """
-    compiler = find_compiler()
-    if compiler is None:
-        warn_fallback(f"no C compiler found (set CC): {fn.name()} runs in the CasADi virtual "
-                      "machine")
-        return fn
-    key = cache_key(fn, "casadi-codegen", compiler, _FUNCTION_FLAGS)
-    name = f"{fn.name()}_{key}.so"
-
-    def build(target: Path) -> None:
-        generator = ca.CodeGenerator(f"{fn.name()}_{key}.c", {"with_header": False})
-        generator.add(fn)
-        source = generator.dump()
-        try:
-            build_library(source, target, compiler, _FUNCTION_FLAGS, ("-lm",))
-        except RuntimeError:                     # e.g. a compiler without -march=native
-            build_library(source, target, compiler, _PORTABLE_FLAGS, ("-lm",))
-
-    for _ in range(2):
-        try:
-            library = cached_library(name, build)
-        except RuntimeError as exc:
-            warn_fallback(f"compiling {fn.name()} failed ({exc}): using the CasADi virtual "
-                          "machine")
-            return fn
-        try:
-            return ca.external(fn.name(), str(library))
-        except RuntimeError as exc:              # matches its checksum, yet does not load
-            _discard(library)
-            problem = str(exc).strip().splitlines()[0] if str(exc).strip() else "load failed"
-    warn_fallback(f"the compiled {fn.name()} does not load ({problem}): using the CasADi "
-                  "virtual machine")
-    return fn
+    return compile_libraries([Library((fn,), opt_level)])[0][0]

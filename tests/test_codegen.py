@@ -27,33 +27,40 @@ def test_compile_function_matches_vm(cache):
     assert list(cache.glob("Mext_*.so"))
 
 
-def test_native_flags_are_bit_identical_to_a_portable_build(tmp_path):
-    """-march=native with -ffp-contract=off (no fused multiply-adds): same bits as plain -O2."""
+def test_native_flags_are_bit_identical_to_a_portable_build_at_every_level(tmp_path):
+    """-march=native with -ffp-contract=off (no fused multiply-adds): same bits as plain -O2,
+    and the optimisation level (a per-kernel choice) changes no bit either."""
     fn = matrix_function("Mbits")
     generator = ca.CodeGenerator("Mbits.c", {"with_header": False})
     generator.add(fn)
     compiler = codegen.find_compiler()
     outputs = []
-    for tag, flags in (("native", codegen._FUNCTION_FLAGS), ("portable", codegen._PORTABLE_FLAGS)):
+    builds = [("portable", codegen.function_flags(2, portable=True))] + [
+        (f"native{level}", codegen.function_flags(level)) for level in (0, 1, 3)]
+    for tag, flags in builds:
         target = tmp_path / f"Mbits_{tag}.so"
         codegen.build_library(generator.dump(), target, compiler, flags, ("-lm",))
         lib = ca.external("Mbits", str(target))
         outputs.append(np.stack([np.array(lib(x)) for x in states(64, seed=7)]))
-    assert np.array_equal(outputs[0], outputs[1])
+    for tag_output in outputs[1:]:
+        assert np.array_equal(outputs[0], tag_output)
+    with pytest.raises(ValueError, match="opt_level"):
+        codegen.function_flags(4)
 
 
 def test_cache_key_covers_flags_and_cpu():
     fn, cc = matrix_function("Mkey"), "gcc"
     keys = {codegen.cache_key(fn, "casadi-codegen", cc, flags)
-            for flags in (codegen._FUNCTION_FLAGS, codegen._PORTABLE_FLAGS)}
-    assert len(keys) == 2
+            for flags in (codegen.function_flags(3), codegen.function_flags(1),
+                          codegen.function_flags(3, portable=True))}
+    assert len(keys) == 3
     model, isa = codegen._cpu_fingerprint().rsplit("|", 1)
     assert model and len(isa) == 16
     assert codegen._cpu_fingerprint() in codegen._toolchain_id(cc)
 
 
 def test_unsupported_native_flags_fall_back_to_a_portable_build(cache, monkeypatch):
-    monkeypatch.setattr(codegen, "_FUNCTION_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
+    monkeypatch.setattr(codegen, "_NATIVE_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
     fn = matrix_function("Mportable")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -75,7 +82,8 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
 
 def _entry(fn: ca.Function) -> str:
     """The cache file name :func:`codegen.compile_function` uses for ``fn``."""
-    key = codegen.cache_key(fn, "casadi-codegen", codegen.find_compiler(), codegen._FUNCTION_FLAGS)
+    key = codegen.cache_key(fn, "casadi-codegen", codegen.find_compiler(),
+                            codegen.function_flags(codegen.DEFAULT_OPT_LEVEL))
     return f"{fn.name()}_{key}.so"
 
 
@@ -85,7 +93,7 @@ def _good_library(fn: ca.Function, folder) -> bytes:
     generator.add(fn)
     target = folder / "reference.so"
     codegen.build_library(generator.dump(), target, codegen.find_compiler(),
-                          codegen._PORTABLE_FLAGS, ("-lm",))
+                          codegen.function_flags(2, portable=True), ("-lm",))
     return target.read_bytes()
 
 

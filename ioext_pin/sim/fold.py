@@ -5,15 +5,17 @@ mass and inertia ``theta`` (held: the same column for every step of a run) evalu
 controller once at ``t_k`` and integrates the plant over ``[t_k, t_k + dt]`` with classical RK4
 (``substeps`` steps of ``dt / substeps``), ``v1``, ``u2`` and the actuation noise held; the outer
 loop's integral state advances by ``dt * zeta_dot`` (forward Euler). ``mapaccum`` folds it over
-``CHUNK`` (or ``TAIL``) steps; the fold is compiled to C by
-:func:`ioext_pin.codegen.compile_function` and evaluated through ``Function.buffer`` on NumPy
+``CHUNK`` (or ``TAIL``) steps; both folds are compiled to C into one library (one ``gcc`` run,
+the step function emitted once) at ``-O`` :data:`FOLD_OPT_LEVEL` by
+:func:`ioext_pin.codegen.compile_libraries` and evaluated through ``Function.buffer`` on NumPy
 memory, block after block, writing the run's arrays in place (the compiled code releases the
 GIL).
 
 A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_pin.sim.controllers`),
 the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
 which are inputs), the wall, ``dt``, ``substeps`` and the block size, and is built once per
-distinct value (:func:`compiled_fold`). :class:`Folds` binds them to a workspace's buffers.
+distinct value and process (:func:`compiled_folds`, which compiles the missing libraries of many
+values concurrently). :class:`Folds` binds them to a workspace's buffers.
 The record of one step is laid out by :class:`~ioext_pin.sim.result.RecordLayout`.
 
 Speed-up (:class:`InputPipeline`): the deterministic rest of a run's inputs (noise filter,
@@ -25,22 +27,29 @@ first, and the tests compare both bit for bit.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Iterator
-from functools import lru_cache
+from collections.abc import Callable, Iterator, Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import compile_function
+from ioext_pin.codegen import Library, compile_libraries
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
 from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
 
-__all__ = ["compiled_fold", "step_function", "Folds", "InputPipeline", "CHUNK", "TAIL"]
+__all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
+           "InputPipeline", "CHUNK", "TAIL", "FOLD_OPT_LEVEL"]
 
 #: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
 CHUNK = 2000
 TAIL = 50
+
+#: gcc ``-O`` level of the folds (:mod:`ioext_pin.codegen`: the same results at every level).
+#: Measured on the Scenario 2 fold (10 RK4 substeps, contact): ``-O1`` compiles in about half
+#: the time of ``-O3`` and runs within about 15 % of it; ``-O0`` compiles faster still but runs
+#: twice as slow, which a study of 10^6 steps pays back many times.
+FOLD_OPT_LEVEL = 1
 
 
 def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
@@ -91,15 +100,48 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
                        ["X", "theta", "t", "n", "delta"], ["X_next", "rec"])
 
 
-@lru_cache(maxsize=16)
+class FoldKey(NamedTuple):
+    """What a compiled fold depends on: the controller, the plant's structure, the wall, the
+    control step ``dt`` (s) and the RK4 ``substeps`` per step."""
+
+    controller: Controller
+    plant: PlantKey
+    wall: Wall | None
+    dt: float
+    substeps: int
+
+
+_FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CHUNK, TAIL)
+_FOLDS_KEPT = 32          # values memoised per process (the oldest is forgotten first)
+
+
+def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dict[int, ca.Function]]:
+    """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of each key: taken from this process's
+    memo, else built and compiled (or loaded from the disk cache), the libraries missing from
+    the cache compiled by up to ``jobs`` concurrent compilers
+    (:func:`ioext_pin.codegen.compile_libraries`)."""
+    sizes = (CHUNK, TAIL)
+    missing = list(dict.fromkeys(k for k in keys if (k, *sizes) not in _FOLDS))
+    libraries = []
+    for key in missing:
+        step = step_function(key.controller.law(), key.plant.params, key.wall, key.dt,
+                             key.substeps)
+        folds = tuple(step.mapaccum(f"sim_fold{size}", size) for size in sizes)
+        assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
+        libraries.append(Library(folds, FOLD_OPT_LEVEL))
+    for key, folds in zip(missing, compile_libraries(libraries, jobs)):
+        _FOLDS[(key, *sizes)] = dict(zip(sizes, folds))
+    found = [_FOLDS[(k, *sizes)] for k in keys]
+    while len(_FOLDS) > max(_FOLDS_KEPT, len(keys)):
+        del _FOLDS[next(iter(_FOLDS))]
+    return found
+
+
 def compiled_fold(controller: Controller, plant: PlantKey, wall: Wall | None, dt: float,
                   substeps: int, size: int) -> ca.Function:
-    """The compiled fold of ``size`` steps (built and compiled, or loaded from the disk cache,
-    once per distinct value of the arguments)."""
-    step = step_function(controller.law(), plant.params, wall, dt, substeps)
-    folded = step.mapaccum("sim_chunk", size)
-    assert folded.size_in(0) == (step.size1_in(0), 1)      # only X is accumulated
-    return compile_function(folded)
+    """The compiled fold of ``size`` steps (:data:`CHUNK` or :data:`TAIL`) of one value
+    (:func:`compiled_folds`)."""
+    return compiled_folds([FoldKey(controller, plant, wall, dt, substeps)])[0][size]
 
 
 class _Fold:
@@ -144,9 +186,9 @@ class Folds:
                  dt: float, substeps: int, n_rec: int) -> None:
         law = controller.law()
         width = params.n_state + law.n_integral
-        self.folds = {size: _Fold(compiled_fold(controller, params.key, wall, dt, substeps, size),
-                                  size, width, params.n_noise, law.n_slots, n_rec, params.theta)
-                      for size in (CHUNK, TAIL)}
+        (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps)])
+        self.folds = {size: _Fold(fn, size, width, params.n_noise, law.n_slots, n_rec,
+                                  params.theta) for size, fn in compiled.items()}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
             delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],

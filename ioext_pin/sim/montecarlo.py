@@ -218,13 +218,12 @@ def make_executor(workers: int | None = None,
 
 
 def _warm(specs: Iterable[RunSpec]) -> None:
-    """Build (and compile) each distinct simulator once in this process (forked workers inherit
-    them): :meth:`~ioext_pin.sim.simulation.Simulator.for_scenario` is keyed by value, so
-    runs that differ only by mismatch or seed share one."""
-    from ioext_pin.sim.simulation import Simulator
+    """Build (and compile, concurrently) each distinct simulator once in this process (forked
+    workers inherit them): :func:`~ioext_pin.sim.simulation.prepare_simulators` is keyed by
+    value, so runs that differ only by mismatch or seed share one."""
+    from ioext_pin.sim.simulation import prepare_simulators
 
-    for spec in specs:
-        Simulator.for_scenario(spec.scenario, spec.controller)
+    prepare_simulators((spec.scenario, spec.controller) for spec in specs)
 
 
 def run_study(specs: Sequence[RunSpec], executor: Executor | None = None, *,

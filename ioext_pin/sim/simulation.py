@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -39,7 +39,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
-from ioext_pin.sim.fold import CHUNK, Folds, InputPipeline
+from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_folds
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
@@ -47,7 +47,8 @@ from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
 from ioext_pin.sim.stepping import compiled_law
 
-__all__ = ["simulate", "run_scenario", "Simulator", "Workspace", "build_controller",
+__all__ = ["simulate", "run_scenario", "Simulator", "prepare_simulators", "Workspace",
+           "build_controller",
            "true_platform", "random_symmetric_direction"]
 
 
@@ -216,13 +217,7 @@ class Simulator:
     def for_scenario(cls, scenario: Scenario, controller: str,
                      backend: str | None = None) -> Simulator:
         """The simulator of ``scenario`` for ``controller`` (built once per distinct value)."""
-        params = _plant(str(scenario.plant_path), scenario.saturation)
-        built = build_controller(controller, scenario)
-        backend = backend or scenario.backend
-        if type(built).stepper is not Controller.stepper and backend == "compiled":
-            backend = "pinocchio"           # an external controller runs step by step
-        key = _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
-        return _simulator(key)
+        return _simulator(_loop_key(scenario, controller, backend))
 
     def run(self, scenario: Scenario, *, seed: int | None = None,
             workspace: Workspace | None = None, background: bool = True) -> SimResult:
@@ -372,6 +367,28 @@ class Simulator:
                     start = k + 1
 
 
+def _loop_key(scenario: Scenario, controller: str, backend: str | None = None) -> _LoopKey:
+    """The value the simulator of ``scenario`` for ``controller`` is built from."""
+    params = _plant(str(scenario.plant_path), scenario.saturation)
+    built = build_controller(controller, scenario)
+    backend = backend or scenario.backend
+    if type(built).stepper is not Controller.stepper and backend == "compiled":
+        backend = "pinocchio"           # an external controller runs step by step
+    return _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
+
+
+def prepare_simulators(runs: Iterable[tuple[Scenario, str]]) -> None:
+    """Build the simulators of the ``(scenario, controller)`` pairs ``runs`` (once per distinct
+    value, as :meth:`Simulator.for_scenario`), first compiling the folds missing from the
+    compile cache concurrently (:func:`~ioext_pin.sim.fold.compiled_folds`): a study calls it
+    before its first run, so its kernels build in parallel and forked workers inherit them."""
+    keys = list(dict.fromkeys(_loop_key(scenario, controller) for scenario, controller in runs))
+    compiled_folds([FoldKey(k.controller, k.plant, k.wall, k.dt, k.substeps) for k in keys
+                    if k.backend == "compiled"])
+    for key in keys:
+        _simulator(key)
+
+
 @lru_cache(maxsize=16)
 def _simulator(key: _LoopKey) -> Simulator:
     return Simulator(key.controller, key.plant.params, key.wall, key.dt, key.substeps,
@@ -410,4 +427,5 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
 def run_scenario(scenario: Scenario, *, seed: int | None = None) -> list[SimResult]:
     """Run every controller of the scenario (``"both"``: Quad then Quad-IO) with identical
     conditions (same seed, hence the same noise and perturbation sequences)."""
+    prepare_simulators((scenario, c) for c in scenario.controllers)    # compiled concurrently
     return [simulate(scenario, controller=c, seed=seed) for c in scenario.controllers]

@@ -290,13 +290,12 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
     "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
     from ioext_pin.sim.montecarlo import LocalExecutor
-    from ioext_pin.sim.simulation import Simulator
+    from ioext_pin.sim.simulation import prepare_simulators
 
     specs = contact_specs(scenario, seeds, seed, archive)
     executor = executor or LocalExecutor()
-    if isinstance(executor, LocalExecutor):
-        for spec in specs:                     # compiled once here, inherited by the workers
-            Simulator.for_scenario(spec.scenario, spec.controller)
+    if isinstance(executor, LocalExecutor):    # compiled once here, inherited by the workers
+        prepare_simulators((spec.scenario, spec.controller) for spec in specs)
     rows = executor.map(contact_worker, specs, progress=progress, desc="scenario 2 seeds")
     if archive is not None:
         # completed runs: the largest |roll| or |pitch| (deg)
@@ -312,6 +311,15 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
                 "noise": contact_table([r for r in mine if r["label"] == f"{variant}/noise"]),
                 "noise_free": next(r for r in mine if r["label"] == f"{variant}/noise-free")}
     return {"seeds": seeds, "first_seed": seed, "rows": rows, "table": table}
+
+
+def _prepare_contact_runs(setups: Sequence[Scenario]) -> None:
+    """Build the simulators of :func:`_contact_runs` for every setup at once (their folds
+    compiled concurrently)."""
+    from ioext_pin.sim.simulation import prepare_simulators
+
+    prepare_simulators((setup.replace(controller="both"), c) for setup in setups
+                       for c in ("quad", "quad-io"))
 
 
 def _contact_runs(setup: Scenario, seed: int) -> list[SimResult]:
@@ -346,6 +354,18 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                                "internal_gains": _internal_reading(scenario)}
     title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {scenario.reference.velocity[1]:g} "
              f"m/s, internal gains '{_internal_reading(scenario)}' (seed {seed})")
+    if force_task is not None and all(p.tip is None for p in (force_task.model_platform(),
+                                                               force_task.plant_platform())):
+        summary["force_task_skipped"] = ("neither the model nor the plant has a tool tip "
+                                         "([tool] in the platform file): the force task needs one")
+        force_task = None
+    force_setups = [] if force_task is None else [
+        ("force_task", "force_task", force_task, "with force measurement"),
+        ("force_task_no_sensor", "force_task_no_sensor",
+         dataclasses.replace(force_task, force_task=dataclasses.replace(
+             force_task.force_task, force_sensor=False)), "without force measurement")]
+    _prepare_contact_runs([scenario, scenario.replace(saturation=True)]
+                          + [setup for _, _, setup, _ in force_setups])
     for key, stem, figure, setup, what in (
             ("wall", "scenario2", "scenario2_comparison", scenario, "Scenario 2"),
             ("saturated", "scenario2_saturated", "scenario2_saturated",
@@ -359,30 +379,20 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
         summary[key] = mine
         rows += [{"task": key} | {k: v for k, v in row.items()
                                   if k not in ("errors", "actuators", "rotors")} for row in mine]
-    if force_task is not None and all(p.tip is None for p in (force_task.model_platform(),
-                                                               force_task.plant_platform())):
-        summary["force_task_skipped"] = ("neither the model nor the plant has a tool tip "
-                                         "([tool] in the platform file): the force task needs one")
-        force_task = None
-    if force_task is not None:
-        for key, stem, setup, what in (
-                ("force_task", "force_task", force_task, "with force measurement"),
-                ("force_task_no_sensor", "force_task_no_sensor",
-                 dataclasses.replace(force_task, force_task=dataclasses.replace(
-                     force_task.force_task, force_sensor=False)), "without force measurement")):
-            runs = _contact_runs(setup, seed)
-            metrics = []
-            for r in runs:
-                files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
-                metrics.append(force_task_metrics(r, force_task.reference.force))
-            files.append(plot_comparison(
-                runs, out / f"{stem}.png",
-                f"Force task {what}: hold {force_task.reference.force:g} N on the wall "
-                f"(noise {'on' if force_task.noise else 'off'}, seed {seed})",
-                force=force_task.reference.force))
-            summary[key] = metrics
-            rows += [{"task": key} | {k: v for k, v in m.items() if k != "hold_window_s"}
-                     for m in metrics]
+    for key, stem, setup, what in force_setups:
+        runs = _contact_runs(setup, seed)
+        metrics = []
+        for r in runs:
+            files.append(r.save(out / f"{stem}_{r.config['controller']}.npz"))
+            metrics.append(force_task_metrics(r, setup.reference.force))
+        files.append(plot_comparison(
+            runs, out / f"{stem}.png",
+            f"Force task {what}: hold {setup.reference.force:g} N on the wall "
+            f"(noise {'on' if setup.noise else 'off'}, seed {seed})",
+            force=setup.reference.force))
+        summary[key] = metrics
+        rows += [{"task": key} | {k: v for k, v in m.items() if k != "hold_window_s"}
+                 for m in metrics]
     if seeds > 0:
         summary["seed_study"] = contact_seed_study(scenario, seeds, seed, executor=executor,
                                                    archive=out, progress=progress)
