@@ -29,7 +29,7 @@ def test_command_lines_are_literal(tmp_path):
     assert pipeline.stage("mount").command(out, quick=True) == \
         f"ioext map --mount --out {out}/mount --res 25"
     assert shlex.split(pipeline.stage("scenario1").command(out, quick=True)) == [
-        "ioext", "simulate", "scenario1", "--study", "--mc", "20", "--out", f"{out}/scenario1",
+        "ioext", "simulate", "scenario1", "--study", "--mc", "8", "--out", f"{out}/scenario1",
         "--mc", "2", "--set", "duration=6"]
     with pytest.raises(KeyError):
         pipeline.stage("nope")

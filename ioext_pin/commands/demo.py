@@ -1,23 +1,36 @@
-"""``ioext demo [PLATFORM] [--out DIR] [--quick]``: the main job on a platform (default the bundled
-Quad-IO), writing every report.
+"""``ioext demo [PLATFORM] [--out DIR] [--quick] [--jobs N]``: the main job on a platform (default
+the bundled Quad-IO), writing every report.
 
-Runs the stages of :mod:`ioext_pin.pipeline` in order -- the same sub-commands a user would, so
-each stage's command line is also the way to regenerate its part -- and ends with the one-page
+Runs the stages of :mod:`ioext_pin.pipeline` -- the same sub-commands a user would, so each
+stage's command line is also the way to regenerate its part -- and ends with the one-page
 report, whose path it prints. ``PLATFORM`` (a file or a bundled name) is the model of every
 stage and the true plant of both scenarios (Scenario 2 then flies it into the wall, tool tip from
 its ``[tool]`` when it has one).
+
+``--jobs N`` (default: the usable cores) runs up to N independent stages at once, each in a
+forked process that inherits this one's imports (:func:`ioext_pin.pipeline.schedule`: the
+heaviest ready stage first; playback waits for Scenario 2, the report for every stage). Each
+stage's standard output goes to its file as in a sequential run; its standard error (progress,
+warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails. ``--jobs 1``
+(and a platform without ``fork``) runs the stages one after the other in this process, in
+:data:`~ioext_pin.pipeline.STAGES` order, with their standard error on the terminal.
+``logs/stages.json`` records each stage's command line, exit code, wall time, CPU time (its
+process and the workers it waited for) and start time.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import os
 import sys
 import time
-from contextlib import redirect_stdout
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from pathlib import Path
 
-from ioext_pin.commands._args import add_platform_argument
-
-from ioext_pin.commands._args import non_negative_int
+from ioext_pin.commands._args import add_platform_argument, int_at_least, non_negative_int
 
 NAME = "demo"
 HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
@@ -36,51 +49,170 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=None,
                         help="seed passed to every stage that samples (default: each "
                              "command's own default)")
+    parser.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
+                        help="independent stages run at once, each in its own process "
+                             "(default: the usable cores; 1: one after the other)")
     parser.add_argument("--json", action="store_true",
                         help="print the report path and the stages run as one JSON object")
 
 
-def run(args: argparse.Namespace) -> int:
-    from ioext_pin.cli import main
-    from ioext_pin.pipeline import STAGES
-    from ioext_pin.report import STAGE_LOG
+@dataclass
+class _Outcome:
+    """How a stage ended: exit code, wall and CPU seconds, start (s after the demo's start)."""
 
+    code: int
+    seconds: float
+    cpu_seconds: float
+    started: float
+
+
+def _cpu_seconds(before: os.times_result) -> float:
+    """CPU seconds of this process and of its waited-for children since ``before``."""
+    now = os.times()
+    return (now.user + now.system + now.children_user + now.children_system
+            - before.user - before.system - before.children_user - before.children_system)
+
+
+def _run_here(argv: list[str], target: Path) -> tuple[int, float]:
+    """Run one stage in this process, its standard output into ``target``: (exit, CPU s)."""
+    from ioext_pin.cli import main
+
+    before = os.times()
+    with open(target, "w") as fh, redirect_stdout(fh):
+        code = main(argv)
+    return code, _cpu_seconds(before)
+
+
+def _child(argv: list[str], target: Path, errors: Path, result: Connection) -> None:
+    """Body of a forked stage process: standard output into ``target``, standard error (also
+    the C level's) into ``errors``; sends (exit, CPU s) back."""
+    with open(errors, "w") as err:
+        os.dup2(err.fileno(), 2)
+        with redirect_stderr(err):
+            outcome = _run_here(argv, target)
+    result.send(outcome)
+    result.close()
+
+
+class _Started:
+    """A stage running in a forked process."""
+
+    def __init__(self, key: str, argv: list[str], target: Path, errors: Path,
+                 started: float) -> None:
+        self.key, self.errors, self.started = key, errors, started
+        self.clock = time.perf_counter()
+        receive, send = mp.Pipe(duplex=False)
+        self.result = receive
+        self.process = mp.get_context("fork").Process(
+            target=_child, args=(argv, target, errors, send), name=f"ioext-demo-{key}")
+        self.process.start()
+        send.close()
+
+    def finish(self) -> _Outcome:
+        """Wait for the process and return its outcome (exit 3 when it died without one)."""
+        try:
+            code, cpu = self.result.recv()
+        except EOFError:                               # killed, or crashed in C code
+            code, cpu = 3, 0.0
+        self.process.join()
+        if code == 3 and self.process.exitcode:
+            print(f"ioext: internal error: demo stage '{self.key}' ended with exit status "
+                  f"{self.process.exitcode}", file=sys.stderr)
+        return _Outcome(code, time.perf_counter() - self.clock, cpu, self.started)
+
+
+def _can_fork() -> bool:
+    return "fork" in mp.get_all_start_methods()
+
+
+def _preload() -> None:
+    """Import what most stages use before forking, so that each stage process inherits it."""
+    import ioext_pin.cli  # noqa: F401
+    import ioext_pin.commands.map  # noqa: F401
+    import ioext_pin.commands.simulate  # noqa: F401
+    import ioext_pin.commands.verify  # noqa: F401
+
+
+def run(args: argparse.Namespace) -> int:
+    from ioext_pin.limits import worker_count
     from ioext_pin.outputs import prepare_output_dir, write_json
+    from ioext_pin.pipeline import STAGES, Stage, schedule, stage as stage_named
+    from ioext_pin.report import STAGE_LOG
 
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses
     # any other non-empty folder; each stage then writes into its own subfolder
     out = prepare_output_dir(args.out, force=True)
-    verdicts = {}
     seed = getattr(args, "seed", None)
+    jobs = worker_count(getattr(args, "jobs", 1), len(STAGES)) if _can_fork() else 1
     stages: dict[str, dict[str, object]] = {}
-    log = {"quick": bool(args.quick), "seed": seed, "platform": args.platform, "stages": stages}
-    for stage in STAGES:
-        target = stage.output_file(out)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        print(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}",
-              file=sys.stderr, flush=True)
-        start = time.perf_counter()
-        with open(target, "w") as fh, redirect_stdout(fh):
-            code = main(stage.arguments(out, args.quick, seed, args.platform))
-        print(f"[demo]   exit {code} in {time.perf_counter() - start:.1f} s -> {target}",
-              file=sys.stderr, flush=True)
-        if code not in VERDICT_CODES:
-            print(f"ioext: error: demo stage '{stage.key}' failed (exit {code}); "
-                  f"see the message above", file=sys.stderr)
-            return code
-        verdicts[stage.key] = code
-        stages[stage.key] = {"command": stage.command(".", args.quick, seed, args.platform),
-                             "exit": code, "seconds": round(time.perf_counter() - start, 1)}
-        (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
+    log = {"quick": bool(args.quick), "seed": seed, "platform": args.platform, "jobs": jobs,
+           "seconds": 0.0, "stages": stages}
+    (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
+    finished: set[str] = set()
+    running: dict[str, _Started] = {}
+    failed: list[tuple[str, int]] = []
+    clock = time.perf_counter()
+
+    def record(stage: Stage, outcome: _Outcome) -> None:
+        finished.add(stage.key)
+        print(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
+              f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}", file=sys.stderr,
+              flush=True)
+        entry = {"command": stage.command(".", args.quick, seed, args.platform),
+                 "exit": outcome.code, "seconds": round(outcome.seconds, 1),
+                 "cpu_seconds": round(outcome.cpu_seconds, 1),
+                 "started": round(outcome.started, 1)}
+        stages[stage.key] = entry                                # in the order they finished
+        log["seconds"] = round(time.perf_counter() - clock, 1)
         write_json(out / STAGE_LOG, log)                         # before the report reads it
-    failed = [key for key, code in verdicts.items() if code]
+        if outcome.code not in VERDICT_CODES:
+            failed.append((stage.key, outcome.code))
+
+    if jobs > 1:
+        _preload()
+    try:
+        while True:
+            ready = [] if failed else schedule(finished, finished | set(running))
+            if ready and len(running) < jobs:
+                stage = ready[0] if jobs == 1 else max(ready, key=lambda s: s.weight)
+                target = stage.output_file(out)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                argv = stage.arguments(out, args.quick, seed, args.platform)
+                print(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}",
+                      file=sys.stderr, flush=True)
+                began = time.perf_counter()
+                if jobs == 1:
+                    code, cpu = _run_here(argv, target)
+                    record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
+                else:
+                    running[stage.key] = _Started(stage.key, argv, target, out / "logs" /
+                                                  f"{stage.key}.stderr.txt", began - clock)
+                continue
+            if not running:
+                break
+            done = wait([r.result for r in running.values()])
+            for key in [k for k, r in running.items() if r.result in done]:
+                record(stage_named(key), running.pop(key).finish())
+    except KeyboardInterrupt:
+        for started in running.values():       # interrupted too (the same process group)
+            started.process.join()
+        raise
+    if failed:
+        key, code = failed[0]
+        errors = out / "logs" / f"{key}.stderr.txt"
+        if jobs > 1 and errors.is_file():
+            sys.stderr.write(errors.read_text(errors="replace")[-4000:])
+        print(f"ioext: error: demo stage '{key}' failed (exit {code}); "
+              f"see the message above", file=sys.stderr)
+        return code
+    verdicts = [key for key, entry in stages.items() if entry["exit"]]
     if getattr(args, "json", False):
         from ioext_pin.outputs import strict_json_dumps
 
         print(strict_json_dumps({"report": str((out / "report.html").resolve()),
-                                 "verdicts_to_read": failed, **log}, indent=2))
+                                 "verdicts_to_read": verdicts, **log}, indent=2))
         return 0
     print(f"report: {(out / 'report.html').resolve()}")
-    if failed:
-        print(f"note: verdicts to read in the report: {', '.join(failed)} reported a violation")
+    if verdicts:
+        print(f"note: verdicts to read in the report: {', '.join(verdicts)} reported a violation")
     return 0
