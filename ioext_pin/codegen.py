@@ -13,7 +13,7 @@ the path is a file) compiled code goes to a private temporary cache for the proc
 :class:`CodegenWarning`.
 
 Concurrent builds of one entry compile it once: :func:`cached_library` holds an exclusive
-``flock`` on ``.lock-<name>`` of the cache while it checks and builds, so a second process (or
+``flock`` on ``.<name>.lock`` in the cache while it checks and builds, so a second process (or
 thread) waits for the first build and loads it.
 
 The optimisation level is a per-kernel choice (``opt_level``, gcc's ``-O0`` .. ``-O3``, part of
@@ -21,8 +21,7 @@ the cache key). It never changes a result: without ``-ffast-math`` and with
 ``-ffp-contract=off`` every level computes the same IEEE operations, bit for bit (tested); only
 the compile time and the speed differ. :data:`DEFAULT_OPT_LEVEL` (3) is for code evaluated
 millions of times (the batch kernels of Γ); the simulation folds use ``-O1``
-(:data:`ioext_pin.sim.fold.FOLD_OPT_LEVEL`: measured 2-3x faster to compile than ``-O3`` and
-within about 15 % of its speed, ``analysis/bench/bench_demo.py``).
+(:data:`ioext_pin.sim.fold.FOLD_OPT_LEVEL`, measured by ``analysis/bench/bench_demo.py``).
 
 :func:`compile_libraries` compiles several :class:`Library` requests at once: the C sources
 are generated in the calling thread (CasADi), the missing libraries are compiled by up to
@@ -156,11 +155,11 @@ def _discard(library: Path) -> None:
 
 @contextlib.contextmanager
 def _build_lock(target: Path) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on ``.lock-<name>`` beside ``target`` (no lock where none
+    """Hold an exclusive ``flock`` on ``.<name>.lock`` beside ``target`` (no lock where none
     can be taken: a read-only cache, a platform without ``fcntl``)."""
     try:
         import fcntl
-        handle = open(target.with_name(f".lock-{target.name}"), "a")
+        handle = open(target.with_name(f".{target.name}.lock"), "a")
     except (ImportError, OSError):
         yield
         return

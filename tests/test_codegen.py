@@ -214,9 +214,12 @@ def test_cached_library_builds_once_and_reports_a_broken_build(fresh_cache):
 
 def test_concurrent_processes_share_one_empty_cache(tmp_path):
     """Three processes compile the same function into one empty cache at once: all load a
-    correct library, none falls back to the VM, and one verified entry remains."""
+    correct library, none falls back to the VM, one verified entry remains and the compiler ran
+    once (the entry's lock)."""
     script = ("import warnings, numpy as np; warnings.simplefilter('error');"
               "from _matrices import matrix_function, states; from ioext_pin import codegen;"
+              "real = codegen.build_library;"
+              "codegen.build_library = lambda *a: (print('built'), real(*a))[1];"
               "fn = matrix_function('Mshared'); c = codegen.compile_function(fn);"
               "x = states(1)[0]; assert c.is_a('External');"
               "np.testing.assert_allclose(np.array(c(x)), np.array(fn(x)), rtol=1e-13);"
@@ -226,7 +229,52 @@ def test_concurrent_processes_share_one_empty_cache(tmp_path):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(3)]
     results = [(p.wait(timeout=300), p.stdout.read(), p.stderr.read()) for p in procs]
-    assert [(code, out) for code, out, _ in results] == [(0, "ok\n")] * 3, results
+    assert [(code, out.replace("built\n", "")) for code, out, _ in results] == [(0, "ok\n")] * 3, \
+        results
+    assert sum(out.count("built") for _, out, _ in results) == 1
     entries = list(tmp_path.glob("Mshared_*.so"))
     assert len(entries) == 1 and codegen._verified(entries[0])
     assert not list(tmp_path.glob(".build-*"))
+
+
+# --- libraries of several functions, concurrent builds, one build per entry -----------------
+
+
+def _counting_builds(monkeypatch) -> list[str]:
+    """Record the target name of every build_library call (the compiler runs)."""
+    built: list[str] = []
+    real = codegen.build_library
+
+    def counting(source, target, compiler, flags, libs):
+        built.append(target.name)
+        return real(source, target, compiler, flags, libs)
+    monkeypatch.setattr(codegen, "build_library", counting)
+    return built
+
+
+def test_a_library_of_two_functions_is_one_build_at_its_level(fresh_cache, monkeypatch):
+    built = _counting_builds(monkeypatch)
+    first, second = matrix_function("Mlib_a"), matrix_function("Mlib_b")
+    (a, b), = codegen.compile_libraries([codegen.Library((first, second), opt_level=1)])
+    _assert_compiled_and_correct(first, a)
+    _assert_compiled_and_correct(second, b)
+    assert a.name() == "Mlib_a" and b.name() == "Mlib_b"
+    assert len(built) == 1 and built[0].startswith("Mlib_a_")
+    assert [p.name for p in fresh_cache.glob("*.so")] == built
+    # the level is part of the key: -O3 is another entry, the same -O1 library is a cache hit
+    codegen.compile_libraries([codegen.Library((first, second), opt_level=1)])
+    codegen.compile_libraries([codegen.Library((first, second), opt_level=3)])
+    assert len(built) == 2 and len(set(built)) == 2
+
+
+def test_concurrent_builds_compile_each_entry_once(fresh_cache, monkeypatch):
+    """Three requests, the first two the same library, built by two threads at once: two
+    compiler runs (the lock makes the second request of the same entry wait and load it)."""
+    built = _counting_builds(monkeypatch)
+    same, other = matrix_function("Mpar_same"), matrix_function("Mpar_other")
+    libraries = [codegen.Library((same,)), codegen.Library((same,)), codegen.Library((other,))]
+    results = codegen.compile_libraries(libraries, jobs=2)
+    assert sorted(n.split("_")[1] for n in built) == ["other", "same"]
+    for (compiled,), fn in zip(results, (same, same, other)):
+        _assert_compiled_and_correct(fn, compiled)
+    assert len(list(fresh_cache.glob(".*.lock"))) == 2 and not list(fresh_cache.glob(".build-*"))

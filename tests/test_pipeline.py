@@ -119,3 +119,67 @@ def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch)
     log = json.loads((tmp_path / "d" / "logs" / "stages.json").read_text())
     assert log["platform"] == "hexa_io" and "hexa_io" in log["stages"]["verify"]["command"]
     assert "hexa_io" in report.stage_commands(tmp_path / "d")["check"]   # regenerate lines
+
+
+def test_schedule_waits_for_the_stages_a_stage_reads():
+    keys = [s.key for s in pipeline.STAGES]
+    assert pipeline.prerequisites("playback") == ("scenario2",)
+    assert pipeline.prerequisites("report") == tuple(keys[:-1])
+    assert pipeline.prerequisites("maps") == ()
+    first = [s.key for s in pipeline.schedule(set(), set())]
+    assert first == [k for k in keys if k not in ("playback", "report")]
+    started = set(keys) - {"playback", "report"}
+    assert [s.key for s in pipeline.schedule(started - {"scenario2"}, started)] == []
+    assert [s.key for s in pipeline.schedule(started, started)] == ["playback"]
+    assert [s.key for s in pipeline.schedule(started | {"playback"},
+                                             started | {"playback"})] == ["report"]
+
+
+def _sleepy_main(argv):
+    """A stand-in for ``ioext``: the simulations take a second, everything else is instant."""
+    import sys
+    import time
+
+    print(f"ran {argv[0]}")
+    print(f"progress of {argv[0]}", file=sys.stderr)
+    if argv[0] == "simulate":
+        time.sleep(1.0)
+    return 1 if argv[0] == "check" else 0
+
+
+def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys):
+    """--jobs 2: each stage in a forked process (stdout to its file, stderr to its log), the
+    two studies at once (the heaviest first), playback after Scenario 2, the report last."""
+    monkeypatch.setattr("ioext_pin.cli.main", _sleepy_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 0
+    log = json.loads((out / "logs" / "stages.json").read_text())
+    assert log["jobs"] == 2 and set(log["stages"]) == {s.key for s in pipeline.STAGES}
+    entries = log["stages"]
+    assert entries["check"]["exit"] == 1 and (out / "check.json").read_text() == "ran check\n"
+    assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
+    assert (out / "logs" / "maps.stderr.txt").read_text() == "progress of map\n"
+    s1, s2 = entries["scenario1"], entries["scenario2"]
+    assert abs(s1["started"] - s2["started"]) < 0.5                # started together, first
+    assert all(e["started"] >= s2["started"] for e in entries.values())
+    assert s1["seconds"] >= 1.0 and s2["seconds"] >= 1.0
+    assert entries["playback"]["started"] >= s2["started"] + 1.0
+    assert all(entries["report"]["started"] >= e["started"] for e in entries.values())
+    assert all(e["cpu_seconds"] >= 0.0 for e in entries.values())
+    assert "check reported a violation" in capsys.readouterr().out
+
+
+def test_a_failed_concurrent_stage_stops_the_demo_with_its_message(tmp_path, monkeypatch, capsys):
+    def failing_main(argv):
+        import sys
+
+        print("ioext: error: the map is broken", file=sys.stderr)
+        return 2 if argv[0] == "map" else 0
+
+    monkeypatch.setattr("ioext_pin.cli.main", failing_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 2
+    err = capsys.readouterr().err
+    assert "ioext: error: the map is broken" in err and "failed (exit 2)" in err
+    stages = json.loads((out / "logs" / "stages.json").read_text())["stages"]
+    assert "report" not in stages and "playback" not in stages

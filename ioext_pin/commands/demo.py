@@ -125,12 +125,19 @@ def _can_fork() -> bool:
     return "fork" in mp.get_all_start_methods()
 
 
+#: imported before the stage processes fork, so that each inherits them instead of importing
+#: them again (python-control, scipy.signal and matplotlib alone take about 1.5 s CPU)
+PRELOADED = ("ioext_pin.cli", "ioext_pin.linear.verification", "ioext_pin.sim.studies",
+             "ioext_pin.gamma.maps", "ioext_pin.gamma.mounting", "ioext_pin.report",
+             "matplotlib.backends.backend_agg")
+
+
 def _preload() -> None:
-    """Import what most stages use before forking, so that each stage process inherits it."""
-    import ioext_pin.cli  # noqa: F401
-    import ioext_pin.commands.map  # noqa: F401
-    import ioext_pin.commands.simulate  # noqa: F401
-    import ioext_pin.commands.verify  # noqa: F401
+    """Import :data:`PRELOADED`."""
+    import importlib
+
+    for name in PRELOADED:
+        importlib.import_module(name)
 
 
 def run(args: argparse.Namespace) -> int:

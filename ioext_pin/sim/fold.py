@@ -46,9 +46,11 @@ CHUNK = 2000
 TAIL = 50
 
 #: gcc ``-O`` level of the folds (:mod:`ioext_pin.codegen`: the same results at every level).
-#: Measured on the Scenario 2 fold (10 RK4 substeps, contact): ``-O1`` compiles in about half
-#: the time of ``-O3`` and runs within about 15 % of it; ``-O0`` compiles faster still but runs
-#: twice as slow, which a study of 10^6 steps pays back many times.
+#: Measured on the Scenario 2 Quad-IO fold library (10 RK4 substeps, contact;
+#: ``analysis/bench/bench_demo.py``): gcc CPU 0.4 / 1.5 / 1.8 / 1.8 s at -O0 / -O1 / -O2 /
+#: -O3, run time 8.3 / 4.1 / 3.8 / 3.8 us per control step. ``-O1`` saves 0.3 s per library
+#: and costs 0.3 us per step: it pays while a study runs fewer than about 10^6 steps per fold
+#: (the demo: about 6 x 10^5 in Scenario 2); -O0 halves the speed.
 FOLD_OPT_LEVEL = 1
 
 
