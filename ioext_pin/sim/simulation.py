@@ -41,7 +41,7 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
 from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_folds
 from ioext_pin.sim.model import Model, platform_record
-from ioext_pin.sim.plant import PinocchioPlant, PlantParameters
+from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
@@ -141,7 +141,7 @@ class _LoopKey:
     ``dt``, substeps, back-end."""
 
     controller: Controller
-    plant: object
+    plant: PlantKey
     wall: Wall | None
     dt: float
     substeps: int
