@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_gamma import cli_runs, figure, load  # noqa: E402  (one set of timing helpers)
+from bench_gamma import cli_runs, cold_cli_runs, figure, load  # noqa: E402  (one set of timing helpers)
 
 BASELINE_COLD = "~120 s (mount study 33 s, verify 26 s, Scenario 2 25 s)"   # issue 15
 BASELINE_WARM = "~59 s"                                                     # issue 15
@@ -103,12 +103,7 @@ def main() -> None:
         out = Path(root) / "demo-output"
         cmd = [sys.executable, "-m", "ioext_pin", "demo", "--out", str(out)]
         cmd += [] if args.jobs is None else ["--jobs", str(args.jobs)]
-        walls, cpus = [], []
-        for k in range(args.repeats):
-            os.environ["IOEXT_CACHE"] = f"{root}/cold{k}"
-            w, c = cli_runs(cmd, 1)
-            walls += w
-            cpus += c
+        walls, cpus = cold_cli_runs(cmd, args.repeats, root)
         print(f"`ioext demo` cold (empty compile cache): {figure(walls, cpus, 1)}; "
               f"baseline {BASELINE_COLD}; goal {GOAL_COLD}")
         cold_stages = stage_table(out)

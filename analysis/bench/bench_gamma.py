@@ -70,6 +70,18 @@ def cli_runs(cmd: list[str], repeats: int) -> tuple[list[float], list[float]]:
     return walls, cpus
 
 
+def cold_cli_runs(cmd: list[str], repeats: int, root: str) -> tuple[list[float], list[float]]:
+    """:func:`cli_runs` of ``cmd``, each run with a fresh, empty ``IOEXT_CACHE`` under ``root``
+    (the last one stays set: warm runs may follow)."""
+    walls, cpus = [], []
+    for k in range(repeats):
+        os.environ["IOEXT_CACHE"] = f"{root}/cold{k}"
+        w, c = cli_runs(cmd, 1)
+        walls += w
+        cpus += c
+    return walls, cpus
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=1_000_000)

@@ -11,13 +11,12 @@ Run: ``.venv/bin/python analysis/bench/bench_mount.py [--repeats R]``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_gamma import cli_runs, figure  # noqa: E402  (one set of timing helpers)
+from bench_gamma import cli_runs, cold_cli_runs, figure  # noqa: E402  (one set of timing helpers)
 
 BASELINE = "~33 s cold (issue 15); 5.5-7.2 s at --res 41 after the engine generalization"
 
@@ -27,13 +26,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as root:
-        cmd = [sys.executable, "-m", "ioext_pin", "map", "--mount", "--out", f"{root}/out"]
-        walls, cpus = [], []
-        for k in range(args.repeats):
-            os.environ["IOEXT_CACHE"] = f"{root}/cold{k}"
-            w, c = cli_runs(cmd, 1)
-            walls += w
-            cpus += c
+        cmd = [sys.executable, "-m", "ioext_pin", "map", "--mount", "--out", f"{root}/out",
+               "--force"]                      # every run replaces the previous output
+        walls, cpus = cold_cli_runs(cmd, args.repeats, root)
         print(f"`ioext map --mount` (default: 121x121 mountings x 256 envelope states + the "
               f"worst-case searches) cold: {figure(walls, cpus, 2)}; baseline {BASELINE}")
         walls, cpus = cli_runs(cmd, args.repeats)           # the last cold cache, now warm
