@@ -27,33 +27,40 @@ def test_compile_function_matches_vm(cache):
     assert list(cache.glob("Mext_*.so"))
 
 
-def test_native_flags_are_bit_identical_to_a_portable_build(tmp_path):
-    """-march=native with -ffp-contract=off (no fused multiply-adds): same bits as plain -O2."""
+def test_native_flags_are_bit_identical_to_a_portable_build_at_every_level(tmp_path):
+    """-march=native with -ffp-contract=off (no fused multiply-adds): same bits as plain -O2,
+    and the optimisation level (a per-kernel choice) changes no bit either."""
     fn = matrix_function("Mbits")
     generator = ca.CodeGenerator("Mbits.c", {"with_header": False})
     generator.add(fn)
     compiler = codegen.find_compiler()
     outputs = []
-    for tag, flags in (("native", codegen._FUNCTION_FLAGS), ("portable", codegen._PORTABLE_FLAGS)):
+    builds = [("portable", codegen.function_flags(2, portable=True))] + [
+        (f"native{level}", codegen.function_flags(level)) for level in (0, 1, 3)]
+    for tag, flags in builds:
         target = tmp_path / f"Mbits_{tag}.so"
         codegen.build_library(generator.dump(), target, compiler, flags, ("-lm",))
         lib = ca.external("Mbits", str(target))
         outputs.append(np.stack([np.array(lib(x)) for x in states(64, seed=7)]))
-    assert np.array_equal(outputs[0], outputs[1])
+    for tag_output in outputs[1:]:
+        assert np.array_equal(outputs[0], tag_output)
+    with pytest.raises(ValueError, match="opt_level"):
+        codegen.function_flags(4)
 
 
 def test_cache_key_covers_flags_and_cpu():
     fn, cc = matrix_function("Mkey"), "gcc"
     keys = {codegen.cache_key(fn, "casadi-codegen", cc, flags)
-            for flags in (codegen._FUNCTION_FLAGS, codegen._PORTABLE_FLAGS)}
-    assert len(keys) == 2
+            for flags in (codegen.function_flags(3), codegen.function_flags(1),
+                          codegen.function_flags(3, portable=True))}
+    assert len(keys) == 3
     model, isa = codegen._cpu_fingerprint().rsplit("|", 1)
     assert model and len(isa) == 16
     assert codegen._cpu_fingerprint() in codegen._toolchain_id(cc)
 
 
 def test_unsupported_native_flags_fall_back_to_a_portable_build(cache, monkeypatch):
-    monkeypatch.setattr(codegen, "_FUNCTION_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
+    monkeypatch.setattr(codegen, "_NATIVE_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
     fn = matrix_function("Mportable")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -75,7 +82,8 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
 
 def _entry(fn: ca.Function) -> str:
     """The cache file name :func:`codegen.compile_function` uses for ``fn``."""
-    key = codegen.cache_key(fn, "casadi-codegen", codegen.find_compiler(), codegen._FUNCTION_FLAGS)
+    key = codegen.cache_key(fn, "casadi-codegen", codegen.find_compiler(),
+                            codegen.function_flags(codegen.DEFAULT_OPT_LEVEL))
     return f"{fn.name()}_{key}.so"
 
 
@@ -85,7 +93,7 @@ def _good_library(fn: ca.Function, folder) -> bytes:
     generator.add(fn)
     target = folder / "reference.so"
     codegen.build_library(generator.dump(), target, codegen.find_compiler(),
-                          codegen._PORTABLE_FLAGS, ("-lm",))
+                          codegen.function_flags(2, portable=True), ("-lm",))
     return target.read_bytes()
 
 
@@ -206,9 +214,12 @@ def test_cached_library_builds_once_and_reports_a_broken_build(fresh_cache):
 
 def test_concurrent_processes_share_one_empty_cache(tmp_path):
     """Three processes compile the same function into one empty cache at once: all load a
-    correct library, none falls back to the VM, and one verified entry remains."""
+    correct library, none falls back to the VM, one verified entry remains and the compiler ran
+    once (the entry's lock)."""
     script = ("import warnings, numpy as np; warnings.simplefilter('error');"
               "from _matrices import matrix_function, states; from ioext_pin import codegen;"
+              "real = codegen.build_library;"
+              "codegen.build_library = lambda *a: (print('built'), real(*a))[1];"
               "fn = matrix_function('Mshared'); c = codegen.compile_function(fn);"
               "x = states(1)[0]; assert c.is_a('External');"
               "np.testing.assert_allclose(np.array(c(x)), np.array(fn(x)), rtol=1e-13);"
@@ -218,7 +229,52 @@ def test_concurrent_processes_share_one_empty_cache(tmp_path):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(3)]
     results = [(p.wait(timeout=300), p.stdout.read(), p.stderr.read()) for p in procs]
-    assert [(code, out) for code, out, _ in results] == [(0, "ok\n")] * 3, results
+    assert [(code, out.replace("built\n", "")) for code, out, _ in results] == [(0, "ok\n")] * 3, \
+        results
+    assert sum(out.count("built") for _, out, _ in results) == 1
     entries = list(tmp_path.glob("Mshared_*.so"))
     assert len(entries) == 1 and codegen._verified(entries[0])
     assert not list(tmp_path.glob(".build-*"))
+
+
+# --- libraries of several functions, concurrent builds, one build per entry -----------------
+
+
+def _counting_builds(monkeypatch) -> list[str]:
+    """Record the target name of every build_library call (the compiler runs)."""
+    built: list[str] = []
+    real = codegen.build_library
+
+    def counting(source, target, compiler, flags, libs):
+        built.append(target.name)
+        return real(source, target, compiler, flags, libs)
+    monkeypatch.setattr(codegen, "build_library", counting)
+    return built
+
+
+def test_a_library_of_two_functions_is_one_build_at_its_level(fresh_cache, monkeypatch):
+    built = _counting_builds(monkeypatch)
+    first, second = matrix_function("Mlib_a"), matrix_function("Mlib_b")
+    (a, b), = codegen.compile_libraries([codegen.Library((first, second), opt_level=1)])
+    _assert_compiled_and_correct(first, a)
+    _assert_compiled_and_correct(second, b)
+    assert a.name() == "Mlib_a" and b.name() == "Mlib_b"
+    assert len(built) == 1 and built[0].startswith("Mlib_a_")
+    assert [p.name for p in fresh_cache.glob("*.so")] == built
+    # the level is part of the key: -O3 is another entry, the same -O1 library is a cache hit
+    codegen.compile_libraries([codegen.Library((first, second), opt_level=1)])
+    codegen.compile_libraries([codegen.Library((first, second), opt_level=3)])
+    assert len(built) == 2 and len(set(built)) == 2
+
+
+def test_concurrent_builds_compile_each_entry_once(fresh_cache, monkeypatch):
+    """Three requests, the first two the same library, built by two threads at once: two
+    compiler runs (the lock makes the second request of the same entry wait and load it)."""
+    built = _counting_builds(monkeypatch)
+    same, other = matrix_function("Mpar_same"), matrix_function("Mpar_other")
+    libraries = [codegen.Library((same,)), codegen.Library((same,)), codegen.Library((other,))]
+    results = codegen.compile_libraries(libraries, jobs=2)
+    assert sorted(n.split("_")[1] for n in built) == ["other", "same"]
+    for (compiled,), fn in zip(results, (same, same, other)):
+        _assert_compiled_and_correct(fn, compiled)
+    assert len(list(fresh_cache.glob(".*.lock"))) == 2 and not list(fresh_cache.glob(".build-*"))

@@ -113,7 +113,7 @@ def channel_margins(open_loop: control.StateSpace, *,
     else:
         entry["gain_margin_reason"] = (
             f"no phase crossover at or above {floor_rad_s:g} rad/s: the loop is stable for "
-            "every gain" + (f" (numerical crossovers of its integrators discarded at "
+            "every gain" + (" (numerical crossovers of its integrators discarded at "
                             + ", ".join(f"{w:.2g}" for w in discarded) + " rad/s)"
                             if discarded else ""))
     pm = float(pms[np.argmin(np.abs(pms))]) if np.size(pms) else math.inf
