@@ -134,9 +134,12 @@ def comparison_figure(results: Sequence[SimResult], title: str,
         ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
         for a in ax:
             a.grid(True, alpha=0.3)
-            if a.get_legend_handles_labels()[0]:
-                a.legend(fontsize=7, loc="best")
             shade_phase(a, r.t, r.in_contact)
+    for row in axes:     # one legend per row, right of the last column (a fixed place:
+        labelled = [a for a in row if a.get_legend_handles_labels()[0]]   # "best" costs ~0.5 s)
+        if labelled:
+            row[-1].legend(*labelled[-1].get_legend_handles_labels(), fontsize=7,
+                           loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for a, label in zip(axes[:, 0], ("|contact force| (N)", "velocity (m/s; dashed: reference)",
                                      "attitude (deg)", "legacy rotor thrust (N)",
                                      "auxiliary thrust (N)")):
