@@ -44,12 +44,15 @@ EXITS: Counter[tuple[str, int]] = Counter()
 
 def report_counts(request, label: str, cache_key: str, cases: Counter[str]) -> None:
     """Print ``label: N generated cases`` with the exits per kind and store the counts in
-    pytest's cache under ``cache_key``."""
+    pytest's cache under ``cache_key`` (when the cache plugin is on: not with
+    ``-p no:cacheprovider``)."""
     total = sum(cases.values())
     line = f"{label}: {total} generated cases; " + "; ".join(
         f"{name} {n} (exit " + ", ".join(f"{c}: {EXITS[name, c]}" for c in (0, 1, 2)) + ")"
         for name, n in sorted(cases.items()))
-    request.config.cache.set(cache_key, {"total": total, **cases})
+    cache = getattr(request.config, "cache", None)
+    if cache is not None:
+        cache.set(cache_key, {"total": total, **cases})
     reporter = request.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
         reporter.write_line(line)

@@ -5,10 +5,11 @@ mass and inertia ``theta`` (held: the same column for every step of a run) evalu
 controller once at ``t_k`` and integrates the plant over ``[t_k, t_k + dt]`` with classical RK4
 (``substeps`` steps of ``dt / substeps``), ``v1``, ``u2`` and the actuation noise held; the outer
 loop's integral state advances by ``dt * zeta_dot`` (forward Euler). ``mapaccum`` folds it over
-``CHUNK`` (or ``TAIL``) steps; the fold is compiled to C by
-:func:`ioext_pin.codegen.compile_function` and evaluated through ``Function.buffer`` on NumPy
-memory, block after block, writing the run's arrays in place (the compiled code releases the
-GIL).
+``FOLD`` steps; the fold is compiled to C by :func:`ioext_pin.codegen.compile_function` (one size
+only: each compiled size costs a C build of the whole step) and evaluated through
+``Function.buffer`` on NumPy memory, call after call, writing the run's arrays in place (the
+compiled code releases the GIL). A run is advanced in checked blocks of ``CHUNK`` steps, each
+``CHUNK / FOLD`` calls of the fold.
 
 A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_pin.sim.controllers`),
 the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
@@ -36,11 +37,15 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
 from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
 
-__all__ = ["compiled_fold", "step_function", "Folds", "InputPipeline", "CHUNK", "TAIL"]
+__all__ = ["compiled_fold", "step_function", "Folds", "InputPipeline", "CHUNK", "FOLD"]
 
-#: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
+#: Steps per checked block (:class:`~ioext_pin.sim.status.StatusChecker` sees each block before
+#: the next one starts).
 CHUNK = 2000
-TAIL = 50
+#: Steps per call of the compiled fold, the only size compiled (a block is ``CHUNK / FOLD`` calls;
+#: a 10 s Scenario 2 run takes 0.04 s CPU in calls of 50 as in one call of 2000 steps, while each
+#: further compiled size is one more C build of the whole step).
+FOLD = 50
 
 
 def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
@@ -137,33 +142,33 @@ class _Fold:
 
 
 class Folds:
-    """The compiled folds of one simulator (:data:`CHUNK` and :data:`TAIL` steps), bound to
-    their own padding buffers; :meth:`run` advances a whole run block by block."""
+    """The compiled fold of one simulator (:data:`FOLD` steps), bound to its own padding
+    buffers; :meth:`run` advances a whole run block by block."""
 
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
                  dt: float, substeps: int, n_rec: int) -> None:
         law = controller.law()
         width = params.n_state + law.n_integral
-        self.folds = {size: _Fold(compiled_fold(controller, params.key, wall, dt, substeps, size),
-                                  size, width, params.n_noise, law.n_slots, n_rec, params.theta)
-                      for size in (CHUNK, TAIL)}
+        self.fold = _Fold(compiled_fold(controller, params.key, wall, dt, substeps, FOLD),
+                          FOLD, width, params.n_noise, law.n_slots, n_rec, params.theta)
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
             delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
             ready: Callable[[int], None] = lambda rows: None) -> None:
         """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
-        steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
+        steps: blocks of ``CHUNK`` steps (the last one shorter), each in calls of ``FOLD``.
         ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
         by returning True; ``ready(n)`` returns once the first ``n`` rows of ``noise`` and
         ``delta`` are final (:meth:`InputPipeline.wait`)."""
         steps = len(times)
         done = 0
         while done < steps:
-            size = CHUNK if steps - done >= CHUNK else TAIL
-            end = min(done + size, steps)
+            end = min(done + CHUNK, steps)
             ready(end)
-            self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
-                                 xs[done + 1:end + 1], recs[done:end])
+            for start in range(done, end, self.fold.size):
+                stop = min(start + self.fold.size, end)
+                self.fold.run(xs[start], times[start:stop], noise[start:stop],
+                              delta[start:stop], xs[start + 1:stop + 1], recs[start:stop])
             if check(xs[done:end], recs[done:end], done):
                 break
             done = end
