@@ -107,14 +107,19 @@ def test_wall_rejects_bad_parameters(bad: dict) -> None:
         Wall(**bad)
 
 
-def test_backends_agree_over_ten_seconds_with_contact() -> None:
-    """Closed loop (Quad-IO, noise, perturbations, tool-tip contact from t ~ 5 s): the compiled
-    plant and pinocchio.aba stay within 1e-8 over 10 s."""
-    scenario = load_scenario("scenario2", ["duration=10", "wall.offset=14", "controller=quad-io"])
+def test_backends_agree_through_repeated_contact() -> None:
+    """Closed loop (Quad-IO, noise, perturbations, tool-tip contact): the compiled plant and
+    pinocchio.aba stay within 1e-8 through impacts, releases and new impacts. The wall 2.5 m
+    away (as in test_sim_cli's JSON test: the same compiled fold) gives three impacts and
+    releases in 4 s (from t = 1.17, 2.46, 3.59 s), the sequence the former 10 s run with the
+    wall 14 m away showed from t = 5.1 s, at 40 % of its cost (the pinocchio back-end is a
+    Python loop)."""
+    scenario = load_scenario("scenario2", ["duration=4", "wall.offset=2.5", "controller=quad-io"])
     fast = simulate(scenario, backend="compiled", seed=3)
     slow = simulate(scenario, backend="pinocchio", seed=3)
     assert fast.completed and slow.completed
-    assert fast.in_contact.any()
+    changes = np.diff(fast.in_contact.astype(int))
+    assert np.count_nonzero(changes == 1) >= 3 and np.count_nonzero(changes == -1) >= 3
     assert np.max(np.abs(fast.x - slow.x)) < 1e-8
     assert np.max(np.abs(fast.contact_force - slow.contact_force)) < 1e-6
 

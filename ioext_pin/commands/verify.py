@@ -176,18 +176,19 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from ioext_pin.errors import ConfigError
-    from ioext_pin.linear.plots import write_figures
-    from ioext_pin.linear.verification import verify
     from ioext_pin.platforms.model import platform_path
-
-    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
 
     for what, name in (("platform", args.platform), ("plant", args.plant)):
         if name is not None and not platform_path(name).is_file():
             raise ConfigError(f"{what} file not found: {name}")
+
+    import numpy as np                         # after the checks: a typo fails in milliseconds
+
+    from ioext_pin.linear.plots import write_figures
+    from ioext_pin.linear.verification import verify
+    from ioext_pin.outputs import atomic_target, prepare_output_dir, strict_json_dumps, write_json
+
     if args.internal_mismatch is not None:
         return _internal_mismatch(args)
     prepare_output_dir(args.out, force=args.force, create=False)
