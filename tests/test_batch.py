@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing
+from pathlib import Path
 import warnings
 
 import casadi as ca
@@ -207,18 +208,18 @@ def test_a_damaged_kernel_in_the_cache_is_rebuilt(tmp_path):
     import sys
 
     script = ("import numpy as np\n"
+              "from _matrices import matrix_function, states, vm_matrices\n"
               "from ioext_pin.gamma.batch import batch_kernel\n"
-              "from ioext_pin.platforms.quadrotor import load_problem\n"
-              "p = load_problem()\n"
-              "k = batch_kernel(p.Gamma_fn)\n"
-              "x = p.default_envelope.sample(p, 5, 0)\n"
+              "fn = matrix_function('Mdamaged_kernel')\n"
+              "k = batch_kernel(fn)\n"
+              "x = states(5)\n"
               "print(k.compiled, float(np.abs(k.metric(x, 'cond') - "
-              "np.linalg.cond(np.stack([p.Gamma(r) for r in x]))).max()))\n")
+              "np.linalg.cond(vm_matrices(fn, x))).max()))\n")
     env = dict(os.environ, IOEXT_CACHE=str(tmp_path))
 
     def run() -> str:
         out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                             text=True, timeout=300)
+                             text=True, timeout=300, cwd=Path(__file__).parent)
         assert out.returncode == 0, out.stderr
         return out.stdout.split()
 

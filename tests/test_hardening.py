@@ -268,13 +268,17 @@ def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):
         [sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--mc", "20", "--set",
          "duration=2000", "--workers", "2", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
+    started = ""                  # the progress bar: the runs are submitted to the two workers
+    while "runs:" not in started and proc.poll() is None:
+        started += proc.stderr.read(1)
+    time.sleep(1.5)               # the workers are busy (starting, compiling, flying)
     sent = time.perf_counter()
     proc.send_signal(signal.SIGINT)
     try:
         _, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
+    err = started + err
     stopped = time.perf_counter() - sent
     assert proc.returncode == 130, err
     assert stopped < 5.0, stopped

@@ -32,7 +32,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ioext_pin.errors import ConfigError
 
@@ -113,6 +112,8 @@ class ActuationNoise:
         """The deterministic half of :meth:`sample`: filter rows ``[start, stop)`` of
         :meth:`draw`'s output in place, ``state`` (1, channels) carrying the filter from the rows
         before (zeros at the start): blocks in order give the numbers of one ``lfilter``."""
+        from scipy.signal import lfilter   # here: scipy.signal costs 0.5 s of every start-up
+
         a, s = self.coefficients(dt)
         x[start:stop], state[:] = lfilter([s], [1.0, -a], x[start:stop], axis=0, zi=state)
 
