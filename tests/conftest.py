@@ -27,6 +27,19 @@ def run_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
             write_run(folder / "quad.npz", controller="quad", phase=1.0))
 
 
+@pytest.hookimpl(tryfirst=True)          # before xdist reads the xdist_group marks
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Modules holding a long test (marked ``slow``) run first, in their own order, so that the
+    two workers of ``make test`` (``-n 2 --dist loadgroup``) end together instead of one
+    finishing a long test alone; the tests of the headless Chromium share one worker (one
+    browser launch)."""
+    for item in items:
+        if item.get_closest_marker("browser"):
+            item.add_marker(pytest.mark.xdist_group("chromium"))
+    long_modules = {item.module for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.module not in long_modules)        # a stable sort
+
+
 def chromium_path() -> str | None:
     """Debian's chromium (installed by ``make browser``), or ``None``."""
     for name in ("chromium", "chromium-browser"):

@@ -120,6 +120,7 @@ def _build_in_child(queue) -> None:
     queue.put((kernel.compiled, float(kernel.singular_values(states(8))[0].sum())))
 
 
+@pytest.mark.slow
 def test_concurrent_builds_do_not_corrupt_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
     ctx = multiprocessing.get_context("spawn")

@@ -170,6 +170,7 @@ def test_report_embeds_the_playback(browser, run_pair, tmp_path):
                                        (tmp_path / "playback.html").as_uri()])
 
 
+@pytest.mark.slow
 def test_report_reads_as_a_report(browser, run_pair, tmp_path):
     """A full report: no raw data before the first figure, images decode, relative paths only,
     no network request."""

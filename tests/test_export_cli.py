@@ -40,6 +40,7 @@ def foreign_platform(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 @needs_cc
 def test_foreign_platform_exports_builds_passes_and_verifies(foreign_platform, tmp_path,
                                                             capsys):

@@ -107,6 +107,7 @@ def test_model_file_rejects_bad_content(tmp_path):
         read_model(bad)
 
 
+@pytest.mark.slow
 def test_identification_flight_short_version(tmp_path):
     """analysis/identification_flight.py, one 20 s flight: the Quad alone flies the excitation
     with a hidden internal model, logged as ULog, read back, identified."""

@@ -10,6 +10,7 @@ from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.flightlog.trajectory import log_reference
 
 
+@pytest.mark.slow
 def test_excitation_derivatives_and_bounds():
     e = identification_excitation(duration=30.0, seed=3)
     t = np.linspace(0, 30, 300001)

@@ -229,6 +229,7 @@ def test_fuzz_platform(data, inputs, capsys, tmp_path_factory):
     run_cli(argv, capsys, tmp_path_factory, "platform")
 
 
+@pytest.mark.slow
 @fuzz(80)
 @given(data=st.data())
 def test_fuzz_check(data, inputs, capsys, tmp_path_factory):
@@ -264,6 +265,7 @@ def _map_argv(data, inputs, faults: st.SearchStrategy[int]) -> list[str]:
     ], faults))
 
 
+@pytest.mark.slow
 @fuzz(10)
 @given(data=st.data())
 def test_fuzz_map(data, inputs, capsys, tmp_path_factory):

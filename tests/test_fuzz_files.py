@@ -90,6 +90,7 @@ def test_fuzz_platform_file(data, capsys, tmp_path_factory):
     _run("file:platform", ["platform", str(path), "--json"], capsys, tmp_path_factory)
 
 
+@pytest.mark.slow
 @fuzz(80)
 @given(data=mutated_text(ENVELOPE.read_text()))
 def test_fuzz_envelope_file(data, capsys, tmp_path_factory):
@@ -98,6 +99,7 @@ def test_fuzz_envelope_file(data, capsys, tmp_path_factory):
          capsys, tmp_path_factory)
 
 
+@pytest.mark.slow
 @fuzz(60)
 @given(data=mutated_text(SCENARIO.read_text()))
 def test_fuzz_scenario_file(data, capsys, tmp_path_factory):

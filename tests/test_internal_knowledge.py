@@ -28,6 +28,7 @@ def test_mass_mismatch_steady_state_matches_a_long_hover_simulation():
     assert predicted == pytest.approx(simulated, rel=1e-3) and predicted < -0.3
 
 
+@pytest.mark.slow
 def test_internal_gains_are_cancelled_exactly():
     """With the right model the flying controller's gains do not change the trajectory (actuation
     noise on); the reference perturbations (errors in the slots) go through them; with a wrong

@@ -17,6 +17,7 @@ from ioext_pin.sim.result import SimResult
 SHORT = ["--set", "duration=2"]
 
 
+@pytest.mark.slow
 def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
                                          tmp_path: Path) -> None:
     code = main(["simulate", "scenario2", *SHORT, "--set", "wall.offset=2.5", "--seed", "4",
@@ -93,6 +94,7 @@ def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     assert "Monte-Carlo" in captured.err                     # progress bar on stderr
 
 
+@pytest.mark.slow
 def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--mc", "1",
                  "--workers", "1", "--out", str(tmp_path)])

@@ -190,6 +190,7 @@ def test_plain_quad_commands_no_auxiliary_thrust() -> None:
     assert np.abs(r.errors[r.t > 2.5, :4]).max() < 0.05        # the platform does fly
 
 
+@pytest.mark.slow
 def test_wall_contact_quad_io_stays_level_quad_tilts() -> None:
     """Short Scenario 2 (wall moved to y = 12 m): both hit the wall at 3 m/s; Quad-IO pushes
     with its auxiliary rotor and stays level, the plain Quad has to roll to push."""

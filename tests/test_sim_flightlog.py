@@ -101,6 +101,7 @@ def test_ident_reference_is_the_excitation():
     assert np.abs(want).max() > 1.0 and not yd[:, 15:].any()
 
 
+@pytest.mark.slow
 def test_ulog_of_a_run_and_the_log_reference_end_to_end(tmp_path, capsys):
     """simulate ident --ulog writes a .ulg pyulog opens with PX4's topics; identify recovers the
     hidden controller from it; a Quad-IO run flies the log's set-points (reference.kind=log)."""

@@ -38,6 +38,7 @@ def test_outer_reading_gives_the_internal_controller_the_outer_polynomials() -> 
         load_scenario("scenario2", ["internal.gains=stiff"])
 
 
+@pytest.mark.slow
 def test_quad_io_trajectory_does_not_depend_on_the_internal_gains() -> None:
     """Theorem 1's reference assignment cancels the internal controller: with the actuation
     noise on (the perturbations of the internal slots off: they pass through its gains),

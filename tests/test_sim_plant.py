@@ -107,6 +107,7 @@ def test_wall_rejects_bad_parameters(bad: dict) -> None:
         Wall(**bad)
 
 
+@pytest.mark.slow
 def test_backends_agree_through_repeated_contact() -> None:
     """Closed loop (Quad-IO, noise, perturbations, tool-tip contact): the compiled plant and
     pinocchio.aba stay within 1e-8 through impacts, releases and new impacts. The wall 2.5 m

@@ -129,6 +129,7 @@ def test_force_task_metrics_on_a_synthetic_run() -> None:
     assert m["held"]
 
 
+@pytest.mark.slow
 def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     summary = _script("scenario2_contact").main(
         ["--duration", "3", "--task-duration", "3", "--seeds", "1", "--workers", "2", "--out",

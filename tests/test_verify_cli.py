@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import runpy
 import subprocess
@@ -23,13 +24,32 @@ def _no_global_backend_switch(*args, **kwargs):
 
 
 @pytest.fixture(scope="module")
-def verified(tmp_path_factory):
+def quick_run(tmp_path_factory):
+    """``ioext verify --json --quick`` on the bundled Quad-IO: its folder, its exit code and what
+    :func:`~ioext_pin.linear.verification.verify` was called with and returned (copied before
+    the command adds to it; the analysis script's test re-uses it)."""
     import matplotlib
+
+    from ioext_pin.linear import verification
+
+    original, calls = verification.verify, []
+
+    def recorded(*args, **kwargs):
+        result = original(*args, **kwargs)
+        calls.append((args, {k: v for k, v in kwargs.items() if k != "progress"},
+                      copy.deepcopy(result)))
+        return result
 
     out = tmp_path_factory.mktemp("verify")
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(matplotlib, "use", _no_global_backend_switch)
-        return out, main(["verify", "--json", "--quick", "--out", str(out)])
+        patch.setattr(verification, "verify", recorded)
+        return out, main(["verify", "--json", "--quick", "--out", str(out)]), calls
+
+
+@pytest.fixture(scope="module")
+def verified(quick_run):
+    return quick_run[:2]
 
 
 def test_root_plots_do_not_zoom_into_numerical_splitting():
@@ -42,6 +62,7 @@ def test_root_plots_do_not_zoom_into_numerical_splitting():
     assert imaginary_half_span(np.array([], dtype=complex)) == 1.0
 
 
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
 def test_json_report_and_files(verified, capsys):
     out, code = verified
     assert code == 0
@@ -60,6 +81,7 @@ def test_json_report_and_files(verified, capsys):
     assert set(report["files"]) == set(FIGURES) | {"verify.json", "verify.npz"}
 
 
+@pytest.mark.slow
 def test_mismatched_true_plant_fails_the_pole_match(tmp_path, capsys):
     # the lumped tool adds 50 g the controllers (the bundled model) do not know about: poles
     # move, exit 1, and the verdict says what failed
@@ -87,6 +109,7 @@ def test_bad_platform_is_a_one_line_error(tmp_path):
         assert not out.exists()                       # no folder on bad input
 
 
+@pytest.mark.slow
 def test_users_platform_matches_the_designed_poles(tmp_path, capsys):
     """A platform that is not ours (tilted, offset auxiliary rotors) as model and plant: the
     linearizations come from its own model and match the designed poles."""
@@ -99,9 +122,25 @@ def test_users_platform_matches_the_designed_poles(tmp_path, capsys):
     assert report["match_error"] < 1e-6 and report["platform"] == str(path)
 
 
-def test_analysis_script_short_run(tmp_path):
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
+def test_analysis_script_short_run(tmp_path, quick_run, monkeypatch):
+    """The script's tables, figures and JSON from ``verify(quick=True)`` on the bundled Quad-IO.
+    That verification is the one ``ioext verify --quick`` ran (checked by
+    test_json_report_and_files): its result is handed to the script instead of computed twice."""
+    from ioext_pin.linear import verification
+
+    ((args, kwargs, result),) = quick_run[2]
+    assert args == (None, None) and kwargs == {"quick": True, "seed": 0}
+    asked = []
+
+    def computed(platform_path=None, plant_path=None, *, quick=False, progress=None, seed=0):
+        asked.append((platform_path, plant_path, quick, seed))
+        return copy.deepcopy(result)
+
+    monkeypatch.setattr(verification, "verify", computed)
     script = runpy.run_path(str(ROOT / "analysis" / "verify_linear.py"))
     assert script["main"](["--quick", "--out", str(tmp_path)]) == 0
+    assert asked == [(None, None, True, 0)]
     for name in ("poles.csv", "steady_state.csv", "zeros.csv", "verify.json", *FIGURES):
         assert (tmp_path / name).stat().st_size > 0
 
