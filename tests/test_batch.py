@@ -15,6 +15,9 @@ from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
 
+# one worker: the module's private compile cache (_matrices.cache) builds each kernel once
+pytestmark = pytest.mark.xdist_group("batch-kernels")
+
 
 def test_batch_kernel_evaluate_and_metrics_match_numpy():
     fn = matrix_function()

@@ -15,6 +15,9 @@ from ioext_pin.gamma import batch
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 
+# one worker: the module's private compile cache (_matrices.cache) builds each kernel once
+pytestmark = pytest.mark.xdist_group("sigma-min-kernels")
+
 
 def reference(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Slow reference: (sigma_min, singular flag), NaN where M has a non-finite entry."""
