@@ -190,6 +190,7 @@ def test_plain_quad_commands_no_auxiliary_thrust() -> None:
     assert np.abs(r.errors[r.t > 2.5, :4]).max() < 0.05        # the platform does fly
 
 
+@pytest.mark.slow
 def test_wall_contact_quad_io_stays_level_quad_tilts() -> None:
     """Short Scenario 2 (wall moved to y = 12 m): both hit the wall at 3 m/s; Quad-IO pushes
     with its auxiliary rotor and stays level, the plain Quad has to roll to push."""
@@ -322,6 +323,6 @@ def test_equal_controllers_share_one_compiled_fold() -> None:
     b = build_controller("quad-io", load_scenario("scenario1", ["seed=7"]))
     assert a == b and hash(a) == hash(b) and a is not b
     key = PlantParameters.from_platform(load_scenario("scenario1").plant_platform()).key
-    assert compiled_fold(a, key, None, 0.001, 1, 50) is compiled_fold(b, key, None, 0.001, 1, 50)
+    assert compiled_fold(a, key, None, 0.001, 1) is compiled_fold(b, key, None, 0.001, 1)
     c = build_controller("quad-io", load_scenario("scenario1", ["reference.amplitude=2"]))
     assert c != a
