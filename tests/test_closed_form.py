@@ -126,3 +126,14 @@ def test_cached_numpy_code_equals_the_sympy_expressions(platform, tmp_path, monk
         got = closed_form_summary.evaluate(data, expression, values)
         assert got.shape == (7, 11)
         np.testing.assert_allclose(got.ravel(), closed_form.evaluate(expression, X), rtol=1e-13)
+
+
+def test_report_latex_shows_decimals_not_long_rationals():
+    """The LaTeX for reading rounds non-integer rational constants to 4 digits (the exact binary
+    value 64000000000000/6466042647 reads as 9898.0); the plain-text form stays exact."""
+    f3, phi = sp.symbols("f3 phi")
+    exact = sp.Rational(64000000000000, 6466042647) * f3**2 * sp.cos(phi) + sp.Rational(1, 2)
+    readable = closed_form._readable(exact)
+    assert "64000000000000" not in sp.latex(readable) and "9898.0" in sp.latex(readable)
+    assert float((readable - exact).subs({f3: 3.0, phi: 0.2})) == pytest.approx(0, abs=1e-2)
+    assert closed_form._readable(1 / (f3**2 * sp.cos(phi))) == 1 / (f3**2 * sp.cos(phi))

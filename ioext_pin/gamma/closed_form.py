@@ -134,12 +134,19 @@ class ClosedForm:
             "platform": self.platform,
             "det_gamma": sp.sstr(self.det_gamma),
             "det_A": sp.sstr(self.det_A),
-            "det_gamma_latex": sp.latex(self.det_gamma),
-            "det_A_latex": sp.latex(self.det_A),
+            "det_gamma_latex": sp.latex(_readable(self.det_gamma)),
+            "det_A_latex": sp.latex(_readable(self.det_A)),
             "singular_set": self.singular_set(),
             "undefined_set": self.undefined_set(),
             "identically_singular": self.identically_singular,
         }
+
+
+def _readable(expr: sp.Expr, digits: int = 4) -> sp.Expr:
+    """``expr`` with its non-integer rational constants (exact binary values of the platform's
+    numbers, e.g. 64000000000000/6466042647) shown as ``digits``-digit decimals: for reading
+    only (the plain-text form stays exact)."""
+    return expr.xreplace({r: sp.Float(r, digits) for r in expr.atoms(sp.Rational) if r.q != 1})
 
 
 def _zero_set(factors: tuple[sp.Expr, ...]) -> str:
