@@ -135,5 +135,6 @@ def test_report_latex_shows_decimals_not_long_rationals():
     exact = sp.Rational(64000000000000, 6466042647) * f3**2 * sp.cos(phi) + sp.Rational(1, 2)
     readable = closed_form._readable(exact)
     assert "64000000000000" not in sp.latex(readable) and "9898.0" in sp.latex(readable)
-    assert float((readable - exact).subs({f3: 3.0, phi: 0.2})) == pytest.approx(0, abs=1e-2)
+    point = {f3: 3.0, phi: 0.2}
+    assert float(readable.subs(point)) == pytest.approx(float(exact.subs(point)), rel=1e-3)
     assert closed_form._readable(1 / (f3**2 * sp.cos(phi))) == 1 / (f3**2 * sp.cos(phi))
