@@ -335,6 +335,23 @@ def _mount(out: Path) -> Part | None:
     return part
 
 
+
+def _robustness_reading(robust: object, boundary: float | None) -> str:
+    """One sentence on the linear robustness: the searched mass range, where the loop turns
+    unstable (from the extended search), and the inertia study."""
+    searched = _get(robust, "mass_mismatch_boundary", "searched")
+    span = (f" dm in [{format_number(100 * searched[0])}, {format_number(100 * searched[1])}] %"
+            if isinstance(searched, list) and len(searched) == 2 else "")
+    stable = _get(robust, "mass_mismatch_boundary", "stable_over_range")
+    text = f"Mass mismatch: {'stable' if stable else 'NOT stable'} over{span or ' the searched range'}"
+    text += (f"; the loop turns unstable at dm = {format_number(100 * boundary)} %"
+             if boundary is not None else "")
+    inertia = _get(robust, "inertia_mismatch", "stable")
+    norms = _get(robust, "inertia_mismatch", "norms")
+    top = f" up to ||dJ|| = {format_number(max(norms))}" if isinstance(norms, list) and norms else ""
+    return text + (f". Inertia mismatch: {'stable' if inertia else 'NOT stable'}{top} "
+                   "(sampled directions)." if inertia is not None else ".")
+
 def _verify(out: Path) -> Part | None:
     path = out / "verify" / "verify.json"
     if not path.is_file():
@@ -366,10 +383,7 @@ def _verify(out: Path) -> Part | None:
         f"Designed poles {_esc(format_complex(poles)) if _is_complex_list(poles) else '?'}; the "
         f"linearized closed loop matches them to {_num(data, 'match_error')}"
         f" (finite-difference cross-check {_num(data, 'crosscheck_error')}).<br>"
-        f"Mass mismatch: stable over the searched range "
-        f"{'yes' if _get(robust, 'mass_mismatch_boundary', 'stable_over_range') else 'no'}"
-        + (f", unstable below {format_number(100 * boundary)} %" if boundary is not None else "")
-        + f"; inertia mismatch stable: {_get(robust, 'inertia_mismatch', 'stable')}.")
+        + _robustness_reading(robust, boundary))
     part.data += sorted(path.parent.glob("*.npz"))
     return part
 
