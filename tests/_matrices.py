@@ -2,18 +2,35 @@
 
 from __future__ import annotations
 
+import os
+
 import casadi as ca
 import numpy as np
 import pytest
 
+#: the suite's compile cache, before a module's private one replaces it
+SHARED_CACHE = os.environ.get("IOEXT_CACHE")
+
 
 @pytest.fixture(scope="module", autouse=True)
 def cache(tmp_path_factory):
+    """A private compile cache for the module's test matrices (each built once, cache tests
+    isolated from the suite's cache)."""
     mp = pytest.MonkeyPatch()
     path = tmp_path_factory.mktemp("ioext-cache")
     mp.setenv("IOEXT_CACHE", str(path))
     yield path
     mp.undo()
+
+
+@pytest.fixture
+def shared_cache(monkeypatch):
+    """The suite's own compile cache again, for the kernels of the bundled platforms: the same
+    kernels the command tests build, so built once per suite (and not again when warm)."""
+    if SHARED_CACHE is None:
+        monkeypatch.delenv("IOEXT_CACHE")
+    else:
+        monkeypatch.setenv("IOEXT_CACHE", SHARED_CACHE)
 
 
 def matrix_function(name: str = "M") -> ca.Function:

@@ -9,7 +9,7 @@ import warnings
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import cache, matrix_function, states, vm_matrices  # noqa: F401  (cache: autouse)
+from _matrices import cache, matrix_function, shared_cache, states, vm_matrices  # noqa: F401
 
 from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
@@ -161,7 +161,7 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
     np.testing.assert_allclose(kernel.grid(X[0], 0, [0.1, 0.2], 1, [0.3], "cond").shape, (1, 2))
 
 
-def test_engine_gamma_compiled_matches_engine():
+def test_engine_gamma_compiled_matches_engine(shared_cache):
     quadrotor = pytest.importorskip("ioext_pin.platforms.quadrotor")
     problem = quadrotor.load_problem()
     kernel = batch.batch_kernel(problem.Gamma_fn)

@@ -8,7 +8,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import cache, matrix_function, states, vm_matrices  # noqa: F401  (cache: autouse)
+from _matrices import cache, matrix_function, shared_cache, states, vm_matrices  # noqa: F401
 
 from ioext_pin.engine.conditioning import singular_mask
 from ioext_pin.gamma import batch
@@ -80,7 +80,7 @@ def test_wide_and_tall():
 
 @pytest.mark.parametrize("name", ["quad_io", "quad_io_tool", "quad_io_tool_tip", "hexa_io",
                                   "quad_io_single"])
-def test_every_bundled_platform(name):
+def test_every_bundled_platform(name, shared_cache):
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
 
