@@ -8,15 +8,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import cache, matrix_function, shared_cache, states, vm_matrices  # noqa: F401
+from _matrices import matrix_function, states, vm_matrices
 
 from ioext_pin.engine.conditioning import singular_mask
 from ioext_pin.gamma import batch
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 
-# one worker: the module's private compile cache (_matrices.cache) builds each kernel once
-pytestmark = pytest.mark.xdist_group("sigma-min-kernels")
+# the kernels go to the suite's compile cache (no cache behaviour is tested here: see
+# test_batch.py and test_codegen.py), so a second `make test` does not build them again
 
 
 def reference(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,7 +80,7 @@ def test_wide_and_tall():
 
 @pytest.mark.parametrize("name", ["quad_io", "quad_io_tool", "quad_io_tool_tip", "hexa_io",
                                   "quad_io_single"])
-def test_every_bundled_platform(name, shared_cache):
+def test_every_bundled_platform(name):
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
 
