@@ -2,6 +2,8 @@
 
 File names are stable (the one-page report reads them): see :data:`FIGURES`. Figures are drawn
 on :func:`ioext_pin.figures.agg_figure`: the caller's pyplot backend and state are never touched.
+Axes sit on a grid with fixed margins in inches (:func:`_axes_grid`), not matplotlib's constrained
+layout, which measured every tick label of every axes on each save (~40 % of the figures' CPU).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FIGURES", "write_figures", "imaginary_half_span"]
+__all__ = ["FIGURES", "write_figure", "write_figures", "imaginary_half_span"]
 
 #: file name -> what it shows
 FIGURES = {
@@ -31,6 +33,10 @@ FIGURES = {
 }
 _LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
 _UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "theta": "rad"}
+#: PNG: dpi of the report's full-width figures; zlib level 3 (level 6, Pillow's default, costs
+#: ~2x the encoding time for ~10 % smaller files)
+_DPI = 110
+_PNG_OPTIONS = {"compress_level": 3}
 #: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
 #: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
 _MIN_IMAG_SPAN = 0.1
@@ -47,6 +53,19 @@ def imaginary_half_span(roots: np.ndarray) -> float:
                      1.0))
 
 
+def _axes_grid(fig: Any, nrows: int, ncols: int, *, left: float = 0.85, right: float = 0.2,
+               bottom: float = 0.55, top: float = 0.35, wgap: float = 1.0,
+               hgap: float = 0.75) -> np.ndarray:
+    """``(nrows, ncols)`` axes on ``fig`` with fixed margins and gaps between axes in inches
+    (room for tick labels, axis labels, titles and, in ``wgap``, colorbars)."""
+    width, height = fig.get_size_inches()
+    axes_width = (width - left - right - (ncols - 1) * wgap) / ncols
+    axes_height = (height - bottom - top - (nrows - 1) * hgap) / nrows
+    return fig.subplots(nrows, ncols, squeeze=False, gridspec_kw=dict(
+        left=left / width, right=1.0 - right / width, bottom=bottom / height,
+        top=1.0 - top / height, wspace=wgap / axes_width, hspace=hgap / axes_height))
+
+
 def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
     half = imaginary_half_span(np.concatenate([np.asarray(r, dtype=complex).ravel()
                                                for r in roots]))
@@ -56,7 +75,7 @@ def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
 def _responses(fig: Any, arrays: dict[str, Any]) -> None:
     t = np.linspace(0.0, 6.0, 601)
     shown = ("vx", "vz", "psi")              # vz: where the scenario's integral action acts
-    axes = fig.subplots(2, len(shown))
+    axes = _axes_grid(fig, 2, len(shown))
     for label in ("quad-io", "quad-io+integral", "quad"):
         designed = arrays[label]["responses"]
         names = designed.gains.output_names
@@ -75,12 +94,12 @@ def _responses(fig: Any, arrays: dict[str, Any]) -> None:
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("t [s]")
-    axes[0, 0].legend()
+    axes[0, 0].legend(loc="upper right")          # initial-error responses decay from 1 there
 
 
 def _poles(fig: Any, arrays: dict[str, Any]) -> None:
     labels = ("quad-io", "quad-io+integral", "quad")
-    axes = fig.subplots(1, len(labels))
+    axes = _axes_grid(fig, 1, len(labels), wgap=0.7)[0]   # one Im label, left
     for ax, label in zip(axes, labels):
         data = arrays[label]
         for k, (poles, name) in enumerate(zip(data["points"], data["point_labels"])):
@@ -90,6 +109,7 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
         ax.plot(d.real, d.imag, "kx", ms=9, label="designed")
         _imaginary_axis(ax, d, *data["points"])
         ax.set_title(label)
+        ax.locator_params(axis="x", nbins=6)        # tick labels of narrow spans stay apart
         ax.set_xlabel("Re [1/s]")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("Im [1/s]")
@@ -98,7 +118,7 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
 
 def _mass(fig: Any, arrays: dict[str, Any]) -> None:
     labels = ("quad-io", "quad-io+integral", "quad")
-    axes = fig.subplots(2, len(labels))
+    axes = _axes_grid(fig, 2, len(labels), right=1.05, wgap=1.6)
     for col, label in enumerate(labels):
         data = arrays[label]
         dm, poles = data["dm"], data["mass_poles"]
@@ -115,33 +135,31 @@ def _mass(fig: Any, arrays: dict[str, Any]) -> None:
 
 def _pole_migration(ax: Any, poles: np.ndarray, values: np.ndarray, designed: np.ndarray,
                     title: str, colorbar: str | None, cmap: str, size: float) -> None:
-    """Scatter ``poles`` (n_values, n_poles) coloured by ``values``; designed poles as crosses."""
-    sc = None
-    for j in range(poles.shape[1]):
-        sc = ax.scatter(poles[:, j].real, poles[:, j].imag, c=values, cmap=cmap, s=size)
+    """Scatter ``poles`` (..., n_values, n_poles) coloured by ``values``; designed poles as
+    crosses; a colorbar labelled ``colorbar`` right of ``ax`` (none if ``None``)."""
+    colors = np.broadcast_to(np.asarray(values)[:, None], poles.shape)
+    sc = ax.scatter(poles.real.ravel(), poles.imag.ravel(), c=colors.ravel(), cmap=cmap, s=size)
     ax.plot(designed.real, designed.imag, "kx")
     _imaginary_axis(ax, designed, poles)
     ax.set_title(title)
     ax.set_xlabel("Re [1/s]")
     ax.set_ylabel("Im [1/s]")
     ax.grid(True, alpha=0.3)
-    if sc is not None and colorbar is not None:
-        ax.figure.colorbar(sc, ax=ax, label=colorbar)
+    if colorbar is not None:
+        ax.figure.colorbar(sc, cax=ax.inset_axes((1.03, 0.0, 0.04, 1.0)), label=colorbar)
 
 
 def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
     labels = ("quad-io", "quad-io+integral", "quad")
-    axes = fig.subplots(1, len(labels))
+    axes = _axes_grid(fig, 1, len(labels), right=1.05, wgap=1.6)[0]
     for ax, label in zip(axes, labels):
-        data = arrays[label]
-        poles, norms = data["inertia_poles"], data["norms"]
-        for d in range(poles.shape[0]):  # one seeded direction of dJ at a time
-            _pole_migration(ax, poles[d], norms, data["designed"], f"{label}: poles vs ||dJ||",
-                            "||dJ||" if d == poles.shape[0] - 1 else None, "viridis", 8)
+        data = arrays[label]   # inertia_poles: (seeded direction of dJ, ||dJ||, pole)
+        _pole_migration(ax, data["inertia_poles"], data["norms"], data["designed"],
+                        f"{label}: poles vs ||dJ||", "||dJ||", "viridis", 8)
 
 
 def _steady(fig: Any, arrays: dict[str, Any]) -> None:
-    ax = fig.subplots(1, 1)
+    ax = _axes_grid(fig, 1, 1)[0, 0]
     for label in ("quad-io", "quad-io+integral", "quad"):
         rows = arrays[label]["steady"]
         dm = [r["delta_m"] for r in rows]
@@ -157,7 +175,7 @@ def _steady(fig: Any, arrays: dict[str, Any]) -> None:
 
 def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
     zeros, sweep = arrays["zeros"], arrays["zeros_sweep"]
-    axes = fig.subplots(1, len(zeros))
+    axes = _axes_grid(fig, 1, len(zeros))[0]
     for ax, (kind, z) in zip(axes, zeros.items()):
         tip = ", ".join(f"{v:g}" for v in z.tip)
         ax.plot(z.zeros.real, z.zeros.imag, "ko", ms=10, mfc="none",
@@ -185,15 +203,18 @@ _WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_pole
             "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
 
 
-def write_figures(arrays: dict[str, Any], out: Path) -> list[Path]:
-    """Write every figure of :data:`FIGURES` into ``out``; returns the paths."""
+def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
+    """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
     from ioext_pin.figures import agg_figure
 
-    paths = []
-    for name, (draw, size) in _WRITERS.items():
-        fig = agg_figure(figsize=size, layout="constrained")
-        draw(fig, arrays)
-        path = Path(out) / name
-        fig.savefig(path, dpi=110)
-        paths.append(path)
-    return paths
+    draw, size = _WRITERS[name]
+    fig = agg_figure(figsize=size)
+    draw(fig, arrays)
+    path = Path(out) / name
+    fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG_OPTIONS)
+    return path
+
+
+def write_figures(arrays: dict[str, Any], out: Path) -> list[Path]:
+    """Write every figure of :data:`FIGURES` into ``out``; returns the paths."""
+    return [write_figure(name, arrays, out) for name in FIGURES]
