@@ -165,3 +165,27 @@ def test_unstable_loop_is_a_verdict_with_its_report(tmp_path, capsys):
     assert "skipped" in report["loops"]["quad-io"]["robustness"]
     for name in report["files"]:
         assert (out / name).stat().st_size > 0
+
+
+def test_figures_are_labelled_and_fit_their_canvas(quick_run):
+    """Every figure of ``verify`` (fixed margins, no layout engine): each plotting axes has axis
+    labels with a unit; no axes' labels, ticks or title
+    leave the canvas or run into another axes'."""
+    from ioext_pin.linear.plots import draw_figure
+
+    (_, _, (_, arrays)), = quick_run[2]
+    for name in FIGURES:
+        fig = draw_figure(name, arrays)
+        renderer = fig.canvas.get_renderer()
+        plotting = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+        boxes = [ax.get_tightbbox(renderer) for ax in plotting]
+        for ax, box in zip(plotting, boxes):
+            assert "[" in ax.get_xlabel(), (name, ax.get_xlabel())
+            assert not ax.get_ylabel() or "[" in ax.get_ylabel(), (name, ax.get_ylabel())
+            assert (box.x0 >= -1 and box.y0 >= -1 and box.x1 <= fig.bbox.x1 + 1
+                    and box.y1 <= fig.bbox.y1 + 1), (name, ax.get_title(), box)
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1:]:
+                assert a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0, name
+        rows = {round(ax.get_position().y0, 3): ax for ax in reversed(plotting)}
+        assert all(ax.get_ylabel() for ax in rows.values()), name    # first axes of each row

@@ -9,11 +9,14 @@ layout, which measured every tick label of every axes on each save (~40 % of the
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-__all__ = ["FIGURES", "write_figure", "write_figures", "imaginary_half_span"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["FIGURES", "draw_figure", "write_figure", "write_figures", "imaginary_half_span"]
 
 #: file name -> what it shows
 FIGURES = {
@@ -31,12 +34,19 @@ FIGURES = {
     "zeros.png": "tip-velocity task: transmission zeros at hover, Quad vs Quad-IO, for the tool "
                  "tip and for tips moved vertically",
 }
+#: the mass mismatch is relative: the true mass is (1 + dm) times the model's
+_DM_LABEL = "dm = m/m0 - 1 [-]"
+#: the loops compared in every figure, one panel or line each
+_LOOPS = ("quad-io", "quad-io+integral", "quad")
 _LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
 _UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "theta": "rad"}
 #: PNG: dpi of the report's full-width figures; zlib level 3 (level 6, Pillow's default, costs
 #: ~2x the encoding time for ~10 % smaller files)
 _DPI = 110
 _PNG_OPTIONS = {"compress_level": 3}
+#: titles at a fixed height above the axes (no top tick labels here): matplotlib otherwise measures
+#: every axes' tick labels on each draw to lift the title clear of them (read when axes are made)
+_RC = {"axes.titley": 1.0}
 #: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
 #: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
 _MIN_IMAG_SPAN = 0.1
@@ -76,7 +86,7 @@ def _responses(fig: Any, arrays: dict[str, Any]) -> None:
     t = np.linspace(0.0, 6.0, 601)
     shown = ("vx", "vz", "psi")              # vz: where the scenario's integral action acts
     axes = _axes_grid(fig, 2, len(shown))
-    for label in ("quad-io", "quad-io+integral", "quad"):
+    for label in _LOOPS:
         designed = arrays[label]["responses"]
         names = designed.gains.output_names
         init = designed.initial(t)
@@ -98,9 +108,8 @@ def _responses(fig: Any, arrays: dict[str, Any]) -> None:
 
 
 def _poles(fig: Any, arrays: dict[str, Any]) -> None:
-    labels = ("quad-io", "quad-io+integral", "quad")
-    axes = _axes_grid(fig, 1, len(labels), wgap=0.7)[0]   # one Im label, left
-    for ax, label in zip(axes, labels):
+    axes = _axes_grid(fig, 1, len(_LOOPS), wgap=0.7)[0]   # one Im label, left
+    for ax, label in zip(axes, _LOOPS):
         data = arrays[label]
         for k, (poles, name) in enumerate(zip(data["points"], data["point_labels"])):
             ax.plot(poles.real, poles.imag, "o", ms=9 - k, mfc="none", alpha=0.7,
@@ -117,57 +126,59 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
 
 
 def _mass(fig: Any, arrays: dict[str, Any]) -> None:
-    labels = ("quad-io", "quad-io+integral", "quad")
-    axes = _axes_grid(fig, 2, len(labels), right=1.05, wgap=1.6)
-    for col, label in enumerate(labels):
+    axes = _axes_grid(fig, 2, len(_LOOPS), right=1.05)
+    _pole_migrations(axes[0], arrays, "mass_poles", "dm", "dm", "coolwarm", 10)
+    for ax, label in zip(axes[1], _LOOPS):
         data = arrays[label]
-        dm, poles = data["dm"], data["mass_poles"]
-        _pole_migration(axes[0, col], poles, dm, data["designed"], f"{label}: poles vs dm",
-                        "dm", "coolwarm", 10)
-        ax = axes[1, col]
         ax.plot(data["dm_extended"], data["max_re_extended"], color=_LOOP_COLORS[label])
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axvspan(-0.5, 0.5, color="0.9")
-        ax.set_xlabel("dm")
+        ax.set_xlabel(_DM_LABEL)
         ax.set_ylabel("max Re [1/s]")
         ax.grid(True, alpha=0.3)
 
 
-def _pole_migration(ax: Any, poles: np.ndarray, values: np.ndarray, designed: np.ndarray,
-                    title: str, colorbar: str | None, cmap: str, size: float) -> None:
-    """Scatter ``poles`` (..., n_values, n_poles) coloured by ``values``; designed poles as
-    crosses; a colorbar labelled ``colorbar`` right of ``ax`` (none if ``None``)."""
-    colors = np.broadcast_to(np.asarray(values)[:, None], poles.shape)
-    sc = ax.scatter(poles.real.ravel(), poles.imag.ravel(), c=colors.ravel(), cmap=cmap, s=size)
-    ax.plot(designed.real, designed.imag, "kx")
-    _imaginary_axis(ax, designed, poles)
-    ax.set_title(title)
-    ax.set_xlabel("Re [1/s]")
-    ax.set_ylabel("Im [1/s]")
-    ax.grid(True, alpha=0.3)
-    if colorbar is not None:
-        ax.figure.colorbar(sc, cax=ax.inset_axes((1.03, 0.0, 0.04, 1.0)), label=colorbar)
+def _pole_migrations(axes: np.ndarray, arrays: dict[str, Any], poles_key: str, values_key: str,
+                     name: str, cmap: str, size: float) -> None:
+    """One loop of :data:`_LOOPS` per axes: ``arrays[loop][poles_key]`` (..., n_values, n_poles)
+    scattered coloured by ``arrays[loop][values_key]`` on one colour scale (one colorbar, named
+    ``name``, right of the last axes); the designed poles as crosses."""
+    from matplotlib.colors import Normalize
+
+    values = [np.asarray(arrays[label][values_key], dtype=float) for label in _LOOPS]
+    every = np.concatenate(values)               # empty where robustness was skipped (unstable)
+    norm = Normalize(every.min(), every.max()) if every.size else Normalize()
+    for ax, label, v in zip(axes, _LOOPS, values):
+        poles, designed = arrays[label][poles_key], arrays[label]["designed"]
+        colors = np.broadcast_to(v[:, None], poles.shape)
+        sc = ax.scatter(poles.real.ravel(), poles.imag.ravel(), c=colors.ravel(), cmap=cmap,
+                        norm=norm, s=size)
+        ax.plot(designed.real, designed.imag, "kx")
+        _imaginary_axis(ax, designed, poles)
+        ax.set_title(f"{label}: poles vs {name}")
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [1/s]")
+        ax.grid(True, alpha=0.3)
+    if every.size:
+        axes[-1].figure.colorbar(sc, cax=axes[-1].inset_axes((1.03, 0.0, 0.04, 1.0)), label=name)
 
 
 def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
-    labels = ("quad-io", "quad-io+integral", "quad")
-    axes = _axes_grid(fig, 1, len(labels), right=1.05, wgap=1.6)[0]
-    for ax, label in zip(axes, labels):
-        data = arrays[label]   # inertia_poles: (seeded direction of dJ, ||dJ||, pole)
-        _pole_migration(ax, data["inertia_poles"], data["norms"], data["designed"],
-                        f"{label}: poles vs ||dJ||", "||dJ||", "viridis", 8)
+    # inertia_poles: (seeded direction of dJ, ||dJ||, pole)
+    _pole_migrations(_axes_grid(fig, 1, len(_LOOPS), right=1.05)[0], arrays, "inertia_poles",
+                     "norms", "||dJ||", "viridis", 8)
 
 
 def _steady(fig: Any, arrays: dict[str, Any]) -> None:
     ax = _axes_grid(fig, 1, 1)[0, 0]
-    for label in ("quad-io", "quad-io+integral", "quad"):
+    for label in _LOOPS:
         rows = arrays[label]["steady"]
         dm = [r["delta_m"] for r in rows]
         c = _LOOP_COLORS[label]
         ax.plot(dm, [r["predicted"] for r in rows], "-", color=c, label=f"{label} predicted")
         ax.plot(dm, [r["simulated"] for r in rows], "o", color=c, mfc="none",
                 label=f"{label} simulated")
-    ax.set_xlabel("mass mismatch dm")
+    ax.set_xlabel(f"mass mismatch {_DM_LABEL}")
     ax.set_ylabel("steady-state e_vz [m/s]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
@@ -203,15 +214,24 @@ _WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_pole
             "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
 
 
-def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
-    """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
+def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
+    """The figure ``name`` (a key of :data:`FIGURES`) of ``arrays`` (from
+    :func:`~ioext_pin.linear.verification.verify`), drawn but not saved."""
+    from matplotlib import rc_context
+
     from ioext_pin.figures import agg_figure
 
     draw, size = _WRITERS[name]
-    fig = agg_figure(figsize=size)
-    draw(fig, arrays)
+    with rc_context(_RC):
+        fig = agg_figure(figsize=size)
+        draw(fig, arrays)
+    return fig
+
+
+def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
+    """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
     path = Path(out) / name
-    fig.savefig(path, dpi=_DPI, pil_kwargs=_PNG_OPTIONS)
+    draw_figure(name, arrays).savefig(path, dpi=_DPI, pil_kwargs=_PNG_OPTIONS)
     return path
 
 
