@@ -37,10 +37,10 @@ def main() -> None:
         out = Path(tmp)
         walls, cpus, _ = timed(1, lambda: plots.write_figures(arrays, out))
         print(f"write_figures, first call (imports matplotlib, fonts): {figure(walls, cpus)}")
-        walls, cpus, paths = timed(args.repeats, lambda: plots.write_figures(arrays, out))
+        walls, cpus, _ = timed(args.repeats, lambda: plots.write_figures(arrays, out))
         print(f"write_figures (6 PNGs): {figure(walls, cpus)}")
-        for path in paths:
-            print(f"  {path.name:<24} {path.stat().st_size / 1024:6.0f} KB")
+        for name in plots.FIGURES:
+            print(f"  {name:<24} {(out / name).stat().st_size / 1024:6.0f} KB")
         for name in plots.FIGURES:
             walls, cpus, _ = timed(args.repeats,
                                    lambda: plots.write_figure(name, arrays, out))

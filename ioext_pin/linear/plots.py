@@ -44,9 +44,6 @@ _UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "th
 #: ~2x the encoding time for ~10 % smaller files)
 _DPI = 110
 _PNG_OPTIONS = {"compress_level": 3}
-#: titles at a fixed height above the axes (no top tick labels here): matplotlib otherwise measures
-#: every axes' tick labels on each draw to lift the title clear of them (read when axes are made)
-_RC = {"axes.titley": 1.0}
 #: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
 #: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
 _MIN_IMAG_SPAN = 0.1
@@ -222,7 +219,9 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
     from ioext_pin.figures import agg_figure
 
     draw, size = _WRITERS[name]
-    with rc_context(_RC):
+    # titles at a fixed height above the axes (no top tick labels here; read when axes are
+    # made): matplotlib otherwise measures every axes' tick labels on each draw to lift them
+    with rc_context({"axes.titley": 1.0}):
         fig = agg_figure(figsize=size)
         draw(fig, arrays)
     return fig
