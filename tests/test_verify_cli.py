@@ -167,6 +167,7 @@ def test_unstable_loop_is_a_verdict_with_its_report(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
 
 
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
 def test_figures_are_labelled_and_fit_their_canvas(quick_run):
     """Every figure of ``verify`` (fixed margins, no layout engine): each plotting axes has axis
     labels with a unit; no axes' labels, ticks or title
