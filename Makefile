@@ -36,8 +36,13 @@ test: $(STAMP) browser
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
+# Each benchmark prints its figures and saves them in analysis/out/bench/<name>.txt.
 bench: $(STAMP)
-	for f in analysis/bench/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	@mkdir -p analysis/out/bench
+	@for f in analysis/bench/bench_*.py; do echo "== $$f"; \
+	  $(PY) $$f > analysis/out/bench/$$(basename $$f .py).txt.tmp || exit 1; \
+	  mv analysis/out/bench/$$(basename $$f .py).txt.tmp analysis/out/bench/$$(basename $$f .py).txt; \
+	  cat analysis/out/bench/$$(basename $$f .py).txt; done
 
 clean:
 	rm -rf $(VENV) $(DEMO) .pytest_cache .mypy_cache
