@@ -20,8 +20,9 @@ The optimisation level is a per-kernel choice (``opt_level``, gcc's ``-O0`` .. `
 the cache key). It never changes a result: without ``-ffast-math`` and with
 ``-ffp-contract=off`` every level computes the same IEEE operations, bit for bit (tested); only
 the compile time and the speed differ. :data:`DEFAULT_OPT_LEVEL` (3) is for code evaluated
-millions of times (the batch kernels of Γ); the simulation folds use ``-O1``
-(:data:`ioext_pin.sim.fold.FOLD_OPT_LEVEL`, measured by ``analysis/bench/bench_demo.py``).
+millions of times (the batch kernels of Γ, the simulation folds:
+:data:`ioext_pin.sim.fold.FOLD_OPT_LEVEL`, measured by ``analysis/bench/bench_demo.py``); a
+kernel used once may take a lower level (a shorter build).
 
 :func:`compile_libraries` compiles several :class:`Library` requests at once: the C sources
 are generated in the calling thread (CasADi), the missing libraries are compiled by up to

@@ -323,6 +323,6 @@ def test_equal_controllers_share_one_compiled_fold() -> None:
     b = build_controller("quad-io", load_scenario("scenario1", ["seed=7"]))
     assert a == b and hash(a) == hash(b) and a is not b
     key = PlantParameters.from_platform(load_scenario("scenario1").plant_platform()).key
-    assert compiled_fold(a, key, None, 0.001, 1) is compiled_fold(b, key, None, 0.001, 1)
+    assert compiled_fold(a, key, None, 0.001, 1, 50) is compiled_fold(b, key, None, 0.001, 1, 50)
     c = build_controller("quad-io", load_scenario("scenario1", ["reference.amplitude=2"]))
     assert c != a

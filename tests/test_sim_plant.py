@@ -133,13 +133,12 @@ def test_backends_agree_for_plain_quad() -> None:
 
 
 def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
-    """Checked blocks of CHUNK steps in fold calls of FOLD steps and a padded last call:
-    bit-identical to other sizes (301 samples: one block, 6 x 50 + 1 by default; blocks of 64 in
-    calls of 8 below: 4 x 64 + 45, the last call padded)."""
+    """Blocks of CHUNK steps, a remainder in TAIL blocks and a padded last block: bit-identical
+    to other block sizes (301 samples: 6 x 50 + 1 by default, 4 x 64 + 5 x 8 + 5 below)."""
     scenario = load_scenario("scenario1", ["duration=0.3", "mass_mismatch=0.1"])
     reference = simulate(scenario, seed=5)
     monkeypatch.setattr(fold, "CHUNK", 64)
-    monkeypatch.setattr(fold, "FOLD", 8)
+    monkeypatch.setattr(fold, "TAIL", 8)
     other = simulate(scenario, seed=5)
     assert len(reference.t) == 301 and reference.completed
     for name in ("x", "y", "yd", "u", "aux_thrust"):

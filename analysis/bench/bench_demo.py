@@ -118,7 +118,7 @@ def main() -> None:
         print("compiled libraries of the last cold run:")
         print("\n".join(libraries))
     if not args.no_levels:
-        print(f"Scenario 2 Quad-IO simulation fold (one FOLD-step fold per library) per gcc "
+        print(f"Scenario 2 Quad-IO simulation fold (CHUNK + TAIL in one library) per gcc "
               f"optimisation level ({load()}):")
         print("\n".join(fold_levels()))
 

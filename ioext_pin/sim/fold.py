@@ -5,12 +5,11 @@ mass and inertia ``theta`` (held: the same column for every step of a run) evalu
 controller once at ``t_k`` and integrates the plant over ``[t_k, t_k + dt]`` with classical RK4
 (``substeps`` steps of ``dt / substeps``), ``v1``, ``u2`` and the actuation noise held; the outer
 loop's integral state advances by ``dt * zeta_dot`` (forward Euler). ``mapaccum`` folds it over
-``FOLD`` steps; the fold is compiled to C at ``-O`` :data:`FOLD_OPT_LEVEL` by
-:func:`ioext_pin.codegen.compile_libraries` (one size only: each compiled size costs a C build
-of the whole step; a study's folds are compiled concurrently) and evaluated through
-``Function.buffer`` on NumPy memory, call after call, writing the run's arrays in place (the
-compiled code releases the GIL). A run is advanced in checked blocks of ``CHUNK`` steps, each
-``CHUNK / FOLD`` calls of the fold.
+``CHUNK`` (or ``TAIL``) steps; both folds are compiled to C into one library (one ``gcc`` run,
+the step function emitted once) at ``-O`` :data:`FOLD_OPT_LEVEL` by
+:func:`ioext_pin.codegen.compile_libraries` and evaluated through ``Function.buffer`` on NumPy
+memory, block after block, writing the run's arrays in place (the compiled code releases the
+GIL).
 
 A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_pin.sim.controllers`),
 the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
@@ -40,23 +39,19 @@ from ioext_pin.sim.controllers import ControlLaw, Controller
 from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
-           "InputPipeline", "CHUNK", "FOLD", "FOLD_OPT_LEVEL"]
+           "InputPipeline", "CHUNK", "TAIL", "FOLD_OPT_LEVEL"]
 
-#: Steps per checked block (:class:`~ioext_pin.sim.status.StatusChecker` sees each block before
-#: the next one starts).
+#: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
 CHUNK = 2000
-#: Steps per call of the compiled fold, the only size compiled (a block is ``CHUNK / FOLD`` calls;
-#: a 10 s Scenario 2 run takes 0.04 s CPU in calls of 50 as in one call of 2000 steps, while each
-#: further compiled size is one more C build of the whole step).
-FOLD = 50
+TAIL = 50
 
 #: gcc ``-O`` level of the folds (:mod:`ioext_pin.codegen`: the same results at every level).
-#: Measured on the Scenario 2 Quad-IO fold library (10 RK4 substeps, contact;
-#: ``analysis/bench/bench_demo.py``): gcc CPU 0.4 / 1.5 / 1.8 / 1.8 s at -O0 / -O1 / -O2 /
-#: -O3, run time 8.3 / 4.1 / 3.8 / 3.8 us per control step. ``-O1`` saves 0.3 s per library
-#: and costs 0.3 us per step: it pays while a study runs fewer than about 10^6 steps per fold
-#: (the demo: about 6 x 10^5 in Scenario 2); -O0 halves the speed.
-FOLD_OPT_LEVEL = 1
+#: Measured (``analysis/bench/bench_demo.py``, ``bench_sim.py``): the Scenario 2 Quad-IO fold
+#: library (10 RK4 substeps, contact) takes 0.4 / 1.5 / 1.8 / 1.8 s of gcc CPU at -O0 / -O1 /
+#: -O2 / -O3 and runs at 8.3 / 4.1 / 3.8 / 3.8 us per control step; a 40 s Scenario 1 run costs
+#: 48 ms CPU at -O1 and 42-44 ms at -O3 (the Monte-Carlo studies' figure), for 0.2 s more gcc
+#: CPU per library. -O3: simulations are what Monte-Carlo users wait for.
+FOLD_OPT_LEVEL = 3
 
 
 def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
@@ -118,34 +113,37 @@ class FoldKey(NamedTuple):
     substeps: int
 
 
-_FOLDS: dict[tuple[FoldKey, int], ca.Function] = {}                  # (key, FOLD)
+_FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CHUNK, TAIL)
 _FOLDS_KEPT = 32          # values memoised per process (the oldest is forgotten first)
 
 
-def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[ca.Function]:
-    """The compiled fold (:data:`FOLD` steps) of each key: taken from this process's memo, else
-    built and compiled (or loaded from the disk cache), the libraries missing from the cache
-    compiled by up to ``jobs`` concurrent compilers (:func:`ioext_pin.codegen.compile_libraries`)."""
-    missing = list(dict.fromkeys(k for k in keys if (k, FOLD) not in _FOLDS))
+def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dict[int, ca.Function]]:
+    """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of each key: taken from this process's
+    memo, else built and compiled (or loaded from the disk cache), the libraries missing from
+    the cache compiled by up to ``jobs`` concurrent compilers
+    (:func:`ioext_pin.codegen.compile_libraries`)."""
+    sizes = (CHUNK, TAIL)
+    missing = list(dict.fromkeys(k for k in keys if (k, *sizes) not in _FOLDS))
     libraries = []
     for key in missing:
         step = step_function(key.controller.law(), key.plant.params, key.wall, key.dt,
                              key.substeps)
-        fold = step.mapaccum(f"sim_fold{FOLD}", FOLD)
-        assert fold.size_in(0) == (step.size1_in(0), 1)          # only X accumulates
-        libraries.append(Library((fold,), FOLD_OPT_LEVEL))
-    for key, (fold,) in zip(missing, compile_libraries(libraries, jobs)):
-        _FOLDS[(key, FOLD)] = fold
-    found = [_FOLDS[(k, FOLD)] for k in keys]
+        folds = tuple(step.mapaccum(f"sim_fold{size}", size) for size in sizes)
+        assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
+        libraries.append(Library(folds, FOLD_OPT_LEVEL))
+    for key, folds in zip(missing, compile_libraries(libraries, jobs)):
+        _FOLDS[(key, *sizes)] = dict(zip(sizes, folds))
+    found = [_FOLDS[(k, *sizes)] for k in keys]
     while len(_FOLDS) > max(_FOLDS_KEPT, len(keys)):
         del _FOLDS[next(iter(_FOLDS))]
     return found
 
 
 def compiled_fold(controller: Controller, plant: PlantKey, wall: Wall | None, dt: float,
-                  substeps: int) -> ca.Function:
-    """The compiled fold of one value (:func:`compiled_folds`)."""
-    return compiled_folds([FoldKey(controller, plant, wall, dt, substeps)])[0]
+                  substeps: int, size: int) -> ca.Function:
+    """The compiled fold of ``size`` steps (:data:`CHUNK` or :data:`TAIL`) of one value
+    (:func:`compiled_folds`)."""
+    return compiled_folds([FoldKey(controller, plant, wall, dt, substeps)])[0][size]
 
 
 class _Fold:
@@ -183,33 +181,33 @@ class _Fold:
 
 
 class Folds:
-    """The compiled fold of one simulator (:data:`FOLD` steps), bound to its own padding
-    buffers; :meth:`run` advances a whole run block by block."""
+    """The compiled folds of one simulator (:data:`CHUNK` and :data:`TAIL` steps), bound to
+    their own padding buffers; :meth:`run` advances a whole run block by block."""
 
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
                  dt: float, substeps: int, n_rec: int) -> None:
         law = controller.law()
         width = params.n_state + law.n_integral
-        self.fold = _Fold(compiled_fold(controller, params.key, wall, dt, substeps), FOLD,
-                          width, params.n_noise, law.n_slots, n_rec, params.theta)
+        (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps)])
+        self.folds = {size: _Fold(fn, size, width, params.n_noise, law.n_slots, n_rec,
+                                  params.theta) for size, fn in compiled.items()}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
             delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
             ready: Callable[[int], None] = lambda rows: None) -> None:
         """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
-        steps: blocks of ``CHUNK`` steps (the last one shorter), each in calls of ``FOLD``.
+        steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
         ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
         by returning True; ``ready(n)`` returns once the first ``n`` rows of ``noise`` and
         ``delta`` are final (:meth:`InputPipeline.wait`)."""
         steps = len(times)
         done = 0
         while done < steps:
-            end = min(done + CHUNK, steps)
+            size = CHUNK if steps - done >= CHUNK else TAIL
+            end = min(done + size, steps)
             ready(end)
-            for start in range(done, end, self.fold.size):
-                stop = min(start + self.fold.size, end)
-                self.fold.run(xs[start], times[start:stop], noise[start:stop],
-                              delta[start:stop], xs[start + 1:stop + 1], recs[start:stop])
+            self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
+                                 xs[done + 1:end + 1], recs[done:end])
             if check(xs[done:end], recs[done:end], done):
                 break
             done = end
