@@ -199,6 +199,15 @@ def _quiet_broken_pipe() -> int:
 
 
 def _run(argv: Sequence[str] | None) -> int:
+    from ioext_pin.outputs import discard_unused_fresh_folders
+
+    try:
+        return _run_command(argv)
+    finally:
+        discard_unused_fresh_folders()
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

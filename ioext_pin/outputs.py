@@ -258,6 +258,11 @@ RUNS_DIR_ENV = "IOEXT_RUNS_DIR"
 DEFAULT_RUNS_DIR = "ioext-runs"
 
 
+#: fresh folders made by :func:`fresh_output_dir` in this invocation (see
+#: :func:`discard_unused_fresh_folders`)
+_FRESH: list[Path] = []
+
+
 def fresh_output_dir(command: str, subject: str) -> Path:
     """A new output folder ``<base>/<command>-<subject>-<UTC date-time>[-k]`` (created, with the
     :data:`OUTPUT_MARKER`), ``<base>`` = ``$IOEXT_RUNS_DIR`` or :data:`DEFAULT_RUNS_DIR`; the
@@ -280,8 +285,22 @@ def fresh_output_dir(command: str, subject: str) -> Path:
         except OSError as exc:
             raise ConfigError(f"{what} {folder}: cannot create it ({exc.strerror or exc})"
                               ) from None
+        _FRESH.append(folder)
         return prepare_output_dir(folder, what=what)
     raise ConfigError(f"{what} {base}: cannot create a fresh folder for {name}")
+
+
+def discard_unused_fresh_folders() -> None:
+    """Remove the fresh folders of this invocation that hold no results (the command failed
+    before writing any): bad input leaves no empty folder behind."""
+    while _FRESH:
+        folder = _FRESH.pop()
+        try:
+            if folder.is_dir() and not _holds_results(folder):
+                (folder / OUTPUT_MARKER).unlink(missing_ok=True)
+                folder.rmdir()
+        except OSError:
+            pass                                   # not ours to force: leave it
 
 
 def output_dir(out: str | Path | None, command: str, subject: str, *,

@@ -218,3 +218,29 @@ def test_fresh_output_folders_are_named_marked_and_never_shared(tmp_path, monkey
     monkeypatch.setenv(outputs.RUNS_DIR_ENV, str(tmp_path / "file"))
     with pytest.raises(ConfigError, match="no --out given"):
         outputs.fresh_output_dir("map", "quad_io")
+
+
+@pytest.mark.parametrize("argv", [
+    ["map", "hexa_io", "--res", "20"],                              # --x/--y missing
+    ["map", "--x", "phi", "--y", "nope", "--res", "20"],            # unknown state name
+])
+def test_bad_input_without_out_leaves_no_fresh_folder(argv, tmp_path, monkeypatch, capsys):
+    """Without --out a command makes a fresh folder; when it then fails on bad input (exit 2),
+    the folder, which holds nothing, is removed again."""
+    from ioext_pin.cli import main
+    from ioext_pin.outputs import RUNS_DIR_ENV
+
+    monkeypatch.setenv(RUNS_DIR_ENV, str(tmp_path / "runs"))
+    assert main(argv) == 2
+    assert "ioext: error:" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_a_successful_command_keeps_its_fresh_folder(tmp_path, monkeypatch, capsys):
+    from ioext_pin.cli import main
+    from ioext_pin.outputs import RUNS_DIR_ENV
+
+    monkeypatch.setenv(RUNS_DIR_ENV, str(tmp_path / "runs"))
+    assert main(["map", "--x", "phi", "--y", "theta", "--res", "20", "--no-worst-case"]) == 0
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("map-quad_io-") and (folder / "gamma_phi_theta.png").is_file()

@@ -93,12 +93,12 @@ def run(args: argparse.Namespace) -> int:
         if rng is not None and not max(abs(rng[0]), abs(rng[1])) <= _LARGEST_BOUND:
             raise ConfigError(f"{flag} {rng[0]:g}:{rng[1]:g}: bounds beyond +-{_LARGEST_BOUND:g} "
                               "(the grid, its width and its axis ticks are not finite numbers)")
+    if not args.mount and (not args.x or not args.y):
+        raise ConfigError("--x and --y are required (state names, e.g. --x phi --y theta)")
     out = output_dir(args.out, NAME, platform.platform_file.stem, force=args.force)
     command = f"ioext map {shlex.join(_argv(args))}"
     if args.mount:
         return _mount(args, platform, envelope, xr, yr, out, command)
-    if not args.x or not args.y:
-        raise ConfigError("--x and --y are required (state names, e.g. --x phi --y theta)")
     return _states(args, platform, envelope, xr, yr, res, out, command)
 
 
