@@ -169,6 +169,15 @@ def _build_lock(target: Path) -> Iterator[None]:
         yield
 
 
+def _cached(name: str) -> Path | None:
+    """The verified entry ``name`` of the configured or the private cache, if any."""
+    private = [_private_cache] if _private_cache is not None else []
+    for folder in [configured_cache(), *private]:
+        if _verified(folder / name):
+            return folder / name
+    return None
+
+
 def cached_library(name: str, build: Callable[[Path], None]) -> Path:
     """Path of the verified shared library ``name`` of the cache, built when missing or damaged.
 
@@ -188,10 +197,9 @@ def cached_library(name: str, build: Callable[[Path], None]) -> Path:
         lock (:func:`_build_lock`): of concurrent callers one builds, the others load its
         build.
     """
-    folders = [configured_cache()] + ([_private_cache] if _private_cache is not None else [])
-    for folder in folders:
-        if _verified(folder / name):
-            return folder / name
+    found = _cached(name)
+    if found is not None:
+        return found
     target = cache_directory() / name   # not deleted first: another process may be publishing it
     with _build_lock(target):
         if _verified(target):             # built by another process while this one waited
@@ -320,14 +328,6 @@ def _generate(library: Library, stem: str) -> str:
     for fn in library.functions:
         generator.add(fn)
     return generator.dump()
-
-
-def _cached(name: str) -> Path | None:
-    """The verified entry ``name`` of the configured or the private cache, if any."""
-    for folder in [configured_cache()] + ([_private_cache] if _private_cache else []):
-        if _verified(folder / name):
-            return folder / name
-    return None
 
 
 def _build(request: _Request, compiler: str) -> None:

@@ -159,13 +159,11 @@ def run(args: argparse.Namespace) -> int:
     log = {"quick": bool(args.quick), "seed": seed, "platform": args.platform, "jobs": jobs,
            "seconds": 0.0, "stages": stages}
     (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
-    finished: set[str] = set()
     running: dict[str, _Started] = {}
     failed: list[tuple[str, int]] = []
     clock = time.perf_counter()
 
     def record(stage: Stage, outcome: _Outcome) -> None:
-        finished.add(stage.key)
         print(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
               f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}", file=sys.stderr,
               flush=True)
@@ -183,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         _preload()
     try:
         while True:
-            ready = [] if failed else schedule(finished, finished | set(running))
+            ready = [] if failed else schedule(set(stages), set(stages) | set(running))
             if ready and len(running) < jobs:
                 stage = ready[0] if jobs == 1 else max(ready, key=lambda s: s.weight)
                 target = stage.output_file(out)

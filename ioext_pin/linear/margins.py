@@ -42,7 +42,8 @@ import numpy as np
 from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.plant import casadi_plant
 
-__all__ = ["closed_loop_system", "plant_input_margins", "channel_margins", "channel_loop", "FREQUENCIES", "MARGIN_FLOOR_RAD_S"]
+__all__ = ["closed_loop_system", "plant_input_margins", "channel_margins", "channel_loop",
+           "FREQUENCIES", "MARGIN_FLOOR_RAD_S"]
 
 #: frequency grid of the peaks (rad/s)
 FREQUENCIES = np.logspace(-3, 3, 600)
@@ -116,10 +117,9 @@ def channel_margins(open_loop: control.StateSpace, *,
             "every gain" + (" (numerical crossovers of its integrators discarded at "
                             + ", ".join(f"{w:.2g}" for w in discarded) + " rad/s)"
                             if discarded else ""))
-    pm = float(pms[np.argmin(np.abs(pms))]) if np.size(pms) else math.inf
-    entry["phase_margin_deg"] = _finite(pm)
-    entry["gain_crossover_rad_s"] = _finite(float(w_gain[np.argmin(np.abs(pms))])
-                                            if np.size(pms) else math.nan)
+    j = int(np.argmin(np.abs(pms))) if np.size(pms) else None     # the smallest phase margin
+    entry["phase_margin_deg"] = _finite(math.inf if j is None else float(pms[j]))
+    entry["gain_crossover_rad_s"] = _finite(math.nan if j is None else float(w_gain[j]))
     if entry["phase_margin_deg"] is None:
         entry["phase_margin_deg_reason"] = "no gain crossover (|L| never equals 1)"
     return entry
