@@ -121,6 +121,40 @@ def test_cache_is_reused(cache):
     assert not list(cache.glob(".build-*"))
 
 
+def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(cache, monkeypatch):
+    """The linear algebra is compiled once per output shape and zero pattern: a second function
+    of the same pattern links the first one's object, another pattern gets its own; each
+    kernel still matches numpy."""
+    built: list[str] = []
+    real = batch.build_library
+
+    def counting(source, target, *args):
+        built.append(target.suffix)
+        real(source, target, *args)
+    monkeypatch.setattr(batch, "build_library", counting)
+    x = ca.SX.sym("x", 18)
+    M = matrix_function("Mshape_a")(x)
+    M[4, 1] = 0                                  # a zero pattern no other test of the module has
+    rows, cols = 6, 6
+    first = ca.Function("Mshape_a", [x], [M * ca.sin(x[16])])
+    same = ca.Function("Mshape_b", [x], [M * ca.cos(x[17]) + 2.0 * ca.sparsify(M != 0)])
+    other = ca.Function("Mshape_c", [x], [ca.vertcat(M[:rows - 1, :], ca.DM.zeros(1, cols))])
+    kernels = [batch.batch_kernel(first)]
+    assert built == [".o", ".so"]                              # a new pattern: its object
+    kernels.append(batch.batch_kernel(same))
+    assert built == [".o", ".so", ".so"]                       # the same pattern: linked
+    kernels.append(batch.batch_kernel(other))
+    assert built == [".o", ".so", ".so", ".o", ".so"]
+    X = states(40, seed=11)
+    for kernel in kernels:
+        assert kernel.compiled
+        want = np.linalg.svd(vm_matrices(kernel.function, X), compute_uv=False)
+        smin, smax = kernel.singular_values(X)
+        np.testing.assert_allclose(smax, want[:, 0], rtol=1e-12)
+        np.testing.assert_allclose(smin, want[:, -1], rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(kernel.sigma_min(X)[0], want[:, -1], rtol=1e-10, atol=1e-14)
+
+
 def _build_in_child(queue) -> None:
     kernel = batch.batch_kernel(matrix_function("Mrace"))
     queue.put((kernel.compiled, float(kernel.singular_values(states(8))[0].sum())))
@@ -171,7 +205,9 @@ def test_engine_gamma_compiled_matches_engine(shared_cache):
                                rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("name, change", [("_KERNEL_TEMPLATE", lambda v: v + "/* v2 */"),
+@pytest.mark.parametrize("name, change", [("_HEADER_TEMPLATE", lambda v: v + "/* v2 */"),
+                                          ("_FUNCTION_TEMPLATE", lambda v: v + "/* v2 */"),
+                                          ("_ALGEBRA_TEMPLATE", lambda v: v + "/* v2 */"),
                                           ("_SIMD_MATH", lambda v: v[:-1])])
 def test_batch_cache_key_covers_the_generator(monkeypatch, name, change):
     """A change of the generated C (template or emitters) must give a new cache entry."""

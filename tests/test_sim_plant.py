@@ -132,6 +132,35 @@ def test_backends_agree_for_plain_quad() -> None:
     assert np.max(np.abs(fast.x - slow.x)) < 1e-8
 
 
+def test_rk4_substeps_are_a_loop_bit_identical_to_unrolled_steps() -> None:
+    """With substeps > 1 the step function calls one RK4 function in a loop: its code does not
+    grow with the substeps, and it gives the same bits as the substeps unrolled (the slow
+    reference: the plant's RK4 inlined ten times into one SX graph)."""
+    key = sim._loop_key(load_scenario("scenario2"), "quad-io")
+    law, params = key.controller.law(), key.plant.params
+    looped = fold.step_function(law, params, key.wall, key.dt, 10)
+    single = fold.step_function(law, params, key.wall, key.dt, 1)
+    assert key.substeps == 10 and looped.n_instructions() < single.n_instructions() + 100
+    rk4 = fold._rk4_function(casadi_plant(params, key.wall), key.dt / 10)
+    X, theta = ca.SX.sym("X", looped.size1_in(0)), ca.SX.sym("theta", looped.size1_in(1))
+    t, n, d = (ca.SX.sym(name, looped.size1_in(i)) for i, name in ((2, "t"), (3, "n"), (4, "d")))
+    ns = params.n_state
+    x = X[:ns]
+    contact = casadi_plant(params, key.wall)(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n,
+                                             theta)[1]
+    v1, u2 = law.function(x, t, X[ns:], d, contact)[:2]
+    for _ in range(10):
+        x = rk4(x, v1, u2, n, theta)
+    unrolled = ca.Function("unrolled", [X, theta, t, n, d], [x])
+    rng = np.random.default_rng(2)
+    x0 = np.concatenate([rng.normal(0.0, 0.3, ns), np.zeros(looped.size1_in(0) - ns)])
+    args = [x0, params.theta, 0.7, rng.normal(0.0, 0.1, looped.size1_in(3)),
+            rng.normal(0.0, 0.01, looped.size1_in(4))]
+    got = np.array(looped(*args)[0]).ravel()[:ns]
+    want = np.array(unrolled(*args)).ravel()
+    assert np.all(np.isfinite(want)) and np.array_equal(got, want)
+
+
 def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
     """Blocks of CHUNK steps, a remainder in TAIL blocks and a padded last block: bit-identical
     to other block sizes (301 samples: 6 x 50 + 1 by default, 4 x 64 + 5 x 8 + 5 below)."""

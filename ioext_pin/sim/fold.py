@@ -46,11 +46,13 @@ CHUNK = 2000
 TAIL = 50
 
 #: gcc ``-O`` level of the folds (:mod:`ioext_pin.codegen`: the same results at every level).
-#: Measured (``analysis/bench/bench_demo.py``, ``bench_sim.py``): the Scenario 2 Quad-IO fold
-#: library (10 RK4 substeps, contact) takes 0.4 / 1.5 / 1.8 / 1.8 s of gcc CPU at -O0 / -O1 /
-#: -O2 / -O3 and runs at 8.3 / 4.1 / 3.8 / 3.8 us per control step; a 40 s Scenario 1 run costs
+#: Measured (``analysis/bench/bench_demo.py``, ``bench_sim.py``): a 40 s Scenario 1 run costs
 #: 48 ms CPU at -O1 and 42-44 ms at -O3 (the Monte-Carlo studies' figure), for 0.2 s more gcc
 #: CPU per library. -O3: simulations are what Monte-Carlo users wait for.
+#: The RK4 substeps are one C loop over one RK4 function (``never_inline``), not unrolled: the
+#: Scenario 2 Quad-IO library (10 substeps, contact) went from 10065 to 1693 SX instructions and
+#: from 1.6-1.9 to 0.53-0.57 s of gcc CPU at -O3, with bit-identical runs at 3.8 -> 4.0 us per
+#: control step (the unrolled code shared the held inputs' arithmetic between substeps).
 FOLD_OPT_LEVEL = 3
 
 
@@ -75,8 +77,9 @@ def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
 def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
                   substeps: int) -> ca.Function:
     """``sim_step(X, theta, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta]``: the
-    controller once, then ``substeps`` RK4 steps of ``dt / substeps`` (folded, not unrolled, when
-    > 1)."""
+    controller once, then ``substeps`` RK4 steps of ``dt / substeps`` (when > 1, a loop over one
+    RK4 function that the SX graph calls instead of inlining it: the code, and its compile time,
+    do not grow with ``substeps``)."""
     plant = casadi_plant(params, wall)
     ns, nz = params.n_state, law.n_integral
     X = ca.SX.sym("X", ns + nz)
@@ -90,7 +93,7 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
     if substeps == 1:
         x_next = rk4(x, v1, u2, n, theta)
     else:
-        sub = rk4.mapaccum("rk4_substeps", substeps)
+        sub = rk4.mapaccum("rk4_substeps", substeps, {"never_inline": True})
         held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
         x_next = sub(x, *held)[:, -1]
     X_next = ca.vertcat(x_next, z + dt * zdot)
