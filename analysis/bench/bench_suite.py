@@ -4,8 +4,11 @@ Each cold run gets a fresh, empty ``IOEXT_CACHE`` (every compiled kernel of the 
 as on a fresh machine); the warm runs reuse the last cold run's cache (a second ``make test`` on
 the same machine). Prints, beside the goal of issue 15 (<= 90 s on 2 cores) and the baseline
 measured at the start of that work, the best and median wall and CPU time (user + sys of pytest
-and its workers) over ``--repeats`` runs, the number of tests and the load average. Run from the
-repository root (the suite is the source tree's ``tests/``); a failing suite is an error.
+and its workers) over ``--repeats`` runs, the number of tests and the load average, and for the
+cold runs the CPU time spent in the C compiler (``CC`` is a small shell wrapper that records the
+user + sys time of each compiler run; the cache keys then name the wrapper, so the warm runs use
+it too). Run from the repository root (the suite is the source tree's ``tests/``); a failing
+suite is an error.
 
 Run: ``.venv/bin/python analysis/bench/bench_suite.py [--repeats R]`` (default 2 runs of each:
 one run takes about two minutes, so ``make bench`` stays under half an hour).
@@ -14,7 +17,10 @@ one run takes about two minutes, so ``make bench`` stays under half an hour).
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -36,6 +42,28 @@ def test_count() -> int:
     return int(found.group(1)) if found else -1
 
 
+#: ``CC`` for the suite: the real compiler, then the shell's ``times`` (its own, then its
+#: children's user and sys time: the compiler's) appended to the log
+WRAPPER = """#!/bin/sh
+"{real}" "$@"
+status=$?
+times >> "{log}"
+exit $status
+"""
+
+
+def compiler_seconds(log: Path) -> tuple[float, int]:
+    """Total user + sys seconds and count of the compiler runs recorded in ``log``."""
+    total, runs = 0.0, 0
+    lines = log.read_text().splitlines() if log.exists() else []
+    for line in lines[1::2]:               # "0m1.234s 0m0.056s": the children's user, sys
+        for field in line.split():
+            minutes, _, seconds = field.rstrip("s").partition("m")
+            total += 60.0 * float(minutes) + float(seconds)
+        runs += 1
+    return total, runs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2)
@@ -44,8 +72,23 @@ def main() -> None:
            str(ROOT / "tests")]
     print(f"test suite: {test_count()} tests; goal {GOAL}; baseline {BASELINE}")
     with tempfile.TemporaryDirectory() as root:
-        walls, cpus = cold_cli_runs(cmd, args.repeats, root)
+        real = shutil.which(os.environ.get("CC", "gcc")) or "gcc"
+        log = Path(root) / "compiler-times.txt"
+        wrapper = Path(root) / "cc"
+        wrapper.write_text(WRAPPER.format(real=real, log=log))
+        wrapper.chmod(0o755)
+        os.environ["CC"] = str(wrapper)
+        walls, cpus, compiles = [], [], []
+        for k in range(args.repeats):
+            log.unlink(missing_ok=True)
+            wall, cpu = cold_cli_runs(cmd, 1, f"{root}/run{k}")
+            walls += wall
+            cpus += cpu
+            compiles.append(compiler_seconds(log))
         print(f"`make test` suite, empty compile cache: {figure(walls, cpus, 1)}")
+        seconds = [c for c, _ in compiles]
+        print(f"  of which the C compiler ({real}): best {min(seconds):.1f} s, median "
+              f"{statistics.median(seconds):.1f} s CPU in {compiles[-1][1]} runs")
         walls, cpus = cli_runs(cmd, args.repeats)
         print(f"`make test` suite, warm compile cache: {figure(walls, cpus, 1)}")
 
