@@ -247,22 +247,28 @@ static void column_norms(vd a[NK][NM], vd nrm[NK]) {
   }
 }
 
-/* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
-   a non-finite entry. */
-/* bad[l] = 0, or NaN when lane l has an inf/NaN entry (whose matrix is then zeroed). */
-static void sanitize(double u[NK][NM][L], double bad[L]) {
-  for (int l = 0; l < L; ++l) {
-    double s = 0.0;
-    for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) s += u[i][k][l] * 0.0;
-    bad[l] = s;
-    if (s != 0.0) for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) u[i][k][l] = 0.0;
+/* bad = 0, or NaN in the lanes with an inf/NaN entry (whose matrix is then zeroed). */
+static vd sanitize(double u[NK][NM][L]) {
+  vd bad = (vd){0}, e;
+  for (int i = 0; i < NK; ++i)
+    for (int k = 0; k < NM; ++k) { memcpy(&e, u[i][k], sizeof e); bad += e * 0.0; }
+  if (any_lane((vl)bad)) {
+    vl keep = bad == 0.0;
+    for (int i = 0; i < NK; ++i)
+      for (int k = 0; k < NM; ++k) {
+        memcpy(&e, u[i][k], sizeof e);
+        e = vblend(keep, e, (vd){0});
+        memcpy(u[i][k], &e, sizeof e);
+      }
   }
+  return bad;
 }
 
+/* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
+   a non-finite entry. */
 static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
   vd a[NK][NM], nrm[NK];
-  double bad[L];
-  sanitize(u, bad);
+  vd bad = sanitize(u);
   memcpy(a, u, sizeof a);
   householder_qr(a, 1, nrm);                        /* (nrm: scratch for 1 / R(k, k)) */
   column_norms(a, nrm);
@@ -283,24 +289,31 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
 }
 
 /* Smallest singular value only: QR, A = Q R, then lambda_1 = 1 / sigma_min^2 is the largest
-   eigenvalue of S = (R^T R)^-1 = R^-1 R^-T. k trace-normalised squarings T <- T^2 / tr(T^2)
-   (T_0 = S / tr S) give T = S^(2^k) / c; the two columns of T with the largest diagonals span
-   the top two eigenvectors of S up to (lambda_3 / lambda_2)^(2^k), and the Rayleigh-Ritz pair
-   (rho, y) of S on that plane resolves lambda_1 even when lambda_2 is close to it (Quad-IO:
-   sigma_min / sigma_2 ~ 0.87, a plain power iteration would need ~10 squarings).
-   Certificate per lane (Kato-Temple): with r = S y - rho y, lambda_1 - rho <= |r|^2 / (rho - beta)
-   for any beta >= lambda_2 below rho, and beta = C (1 - y'Ty / y'y)^(1/2^k) is one (lambda_i =
-   C mu_i^(1/2^k), mu_i the eigenvalues of T, summing to 1, so mu_2 <= 1 - mu_1; C = c^(1/2^k)).
-   A lane is accepted when that bound is <= CERT_TOL rho (sigma_min to 5e-13 relative, beyond
-   the rounding of S: ~eps cond) and its singular verdict is decided by the Frobenius norm
-   (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Certificates after 2, 3, 4, 6, ... squarings;
-   any lane still open (equal smallest singular values, near or exactly singular, undefined)
-   takes the Jacobi SVD of block_svals: the result is always the accurate one, the fast path only
-   skips work. */
-#define NSQ_MIN 2   /* certificates after 2, 3, 4 squarings, then every second */
-#define NSQ_MAX 11
+   eigenvalue of S = (R^T R)^-1 = R^-1 R^-T, and mu_1 = (lambda_1 / tr S)^2 / c that of
+   T = (S / tr S)^2 / c, c = tr((S / tr S)^2) (one squaring; tr T = 1). A subspace iteration
+   of T on a plane (start: T's two columns with the largest diagonals; a step: W = T Q, then Q
+   <- an orthonormal basis of W) converges to T's top two eigenvectors as (mu_3 / mu_2)^j, with
+   no need of a gap between mu_1 and mu_2 (Quad-IO: sigma_min / sigma_2 ~ 0.8, up to 0.99999;
+   mu_3 / mu_2 ~ 1e-4). After each step the top Ritz value of the plane is certified lane by
+   lane by one of two bounds (the residual R = T Q - Q H, H = Q'TQ, 2 x 2, Ritz values
+   theta_1 >= theta_2, Ritz vector y = Q z):
+   - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): if theta_2 > beta_3
+     >= mu_3, |mu_1 - theta_1| <= |R|^2 / (theta_2 - beta_3); beta_3 = tr T - tr H, the trace
+     of T compressed to the complement of the plane (positive semidefinite, so its trace bounds
+     its largest eigenvalue). Settles equal or clustered mu_1, mu_2.
+   - Kato-Temple for y: with rho = y'Ty / y'y and r = T y - rho y, if rho > beta_2 >= mu_2,
+     0 <= mu_1 - rho <= |r|^2 / (y'y (rho - beta_2)); beta_2 = tr T - rho. Settles the lanes
+     whose plane has no second direction left after rounding (mu_2 << mu_1).
+   A lane is accepted when a bound is <= CERT_TOL times the estimate (mu_1 to 2e-12, so sigma_min
+   to 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided
+   by the Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any lane still open after
+   NIT_MAX steps (near or exactly singular, undefined) takes the Jacobi SVD of block_svals: the
+   result is always the accurate one, the fast path only skips work. Quad-IO: 98% of the lanes
+   are settled after the second step, the rest after the third. */
+#define NIT_MAX 8
 #define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
-#define CERT_TOL 1e-12
+#define CERT_TOL 2e-12
+#define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
 #define R_GUARD 1e-7
 
 static void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
@@ -325,74 +338,58 @@ static inline vd vsqrt(vd x) {
   return y;
 }
 
-/* Certificate of lane-wise lambda_1(S) after k squarings (see above); sets rho = the accepted
-   estimate of lambda_1 where the returned mask is set, and lowers *beta (>= lambda_2). */
-static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd* rho_out) {
-  vd scale = tr[k];                                  /* C = tr0 sqrt(tr1 sqrt(tr2 ...)) */
-  for (int i = k - 1; i >= 1; --i) scale = tr[i] * vsqrt(scale);
-  scale = tr[0] * vsqrt(scale);
-  /* the two columns of T with the largest diagonals span ~ the top two eigenvectors of S */
-  vd v[NK], u[NK], b1 = T[0][0], b2 = (vd){0} - 1.0;
-  for (int i = 0; i < NK; ++i) { v[i] = T[i][0]; u[i] = T[i][0]; }
-  for (int j = 1; j < NK; ++j) {
-    vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
-    b2 = vblend(first, b1, vblend(second, T[j][j], b2));
-    b1 = vblend(first, T[j][j], b1);
-    for (int i = 0; i < NK; ++i) {
-      u[i] = vblend(first, v[i], vblend(second, T[i][j], u[i]));
-      v[i] = vblend(first, T[i][j], v[i]);
-    }
+static inline vd dot(const vd a[NK], const vd b[NK]) {
+  vd s = a[0] * b[0];
+  for (int i = 1; i < NK; ++i) s += a[i] * b[i];
+  return s;
+}
+
+/* q[0], q[1] <- an orthonormal basis of span(w[0], w[1]) (Gram-Schmidt, twice against q[0]);
+   q[1] = 0 where w[1] is exactly parallel to w[0]. */
+static void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
+  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300);
+  for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i]; }
+  for (int pass = 0; pass < 2; ++pass) {
+    vd c = dot(q[0], q[1]);
+    for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
   }
-  vd vv = (vd){0}, vu = (vd){0}, uu = (vd){0};       /* q1 = v / |v|, q2 = (u - q1 q1'u) / |.| */
-  for (int i = 0; i < NK; ++i) { vv += v[i] * v[i]; vu += v[i] * u[i]; uu += u[i] * u[i]; }
-  vd inv_v = vrsqrt(vv), c = vu * inv_v * inv_v, nu = (vd){0};
-  for (int i = 0; i < NK; ++i) { u[i] -= c * v[i]; nu += u[i] * u[i]; }
-  vl two = nu > 1e-24 * uu;                          /* else one vector: q2 = 0 */
-  vd inv_u = vblend(two, vrsqrt(nu + 1e-300), (vd){0});
-  vd q1[NK], q2[NK], s1[NK], s2[NK];
-  for (int i = 0; i < NK; ++i) { q1[i] = v[i] * inv_v; q2[i] = u[i] * inv_u; }
-  vd h11 = (vd){0}, h12 = (vd){0}, h22 = (vd){0};    /* H = Q'SQ, 2 x 2 */
-  for (int i = 0; i < NK; ++i) {
-    vd a1 = S[i][0] * q1[0], a2 = S[i][0] * q2[0];
-    for (int j = 1; j < NK; ++j) { a1 += S[i][j] * q1[j]; a2 += S[i][j] * q2[j]; }
-    s1[i] = a1; s2[i] = a2;
-    h11 += q1[i] * a1; h12 += q1[i] * a2; h22 += q2[i] * a2;
-  }
-  vd half = 0.5 * (h11 - h22);
-  vd theta = 0.5 * (h11 + h22) + vsqrt(half * half + h12 * h12);
-  vd za = h12, zb = theta - h11, zc = theta - h22;   /* eigenvector (za, zb) or (zc, za) */
+  inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
+  for (int i = 0; i < NK; ++i) q[1][i] *= inv;
+}
+
+static void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
+  for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
+}
+
+/* Lanes whose mu_1 the plane q (w = T q) certifies (see above); *mu = their estimate. */
+static vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) {
+  vd h11 = dot(q[0], w[0]), h12 = dot(q[0], w[1]), h22 = dot(q[1], w[1]);
+  vd half = 0.5 * (h11 - h22), mid = 0.5 * (h11 + h22), disc = vsqrt(half * half + h12 * h12);
+  vd theta1 = mid + disc, theta2 = mid - disc;
+  vd za = h12, zb = theta1 - h11, zc = theta1 - h22;   /* eigenvector (za, zb) or (zc, za) */
   vl other = zc * zc > zb * zb;
   vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb);
-  vd y[NK], sy[NK], yy = (vd){0}, ysy = (vd){0}, yty = (vd){0}, rr = (vd){0};
+  vd y[NK], ty[NK], yy = (vd){0}, yty = (vd){0}, res = (vd){0};
   for (int i = 0; i < NK; ++i) {
-    y[i] = z1 * q1[i] + z2 * q2[i];
-    sy[i] = z1 * s1[i] + z2 * s2[i];
+    y[i] = z1 * q[0][i] + z2 * q[1][i];
+    ty[i] = z1 * w[0][i] + z2 * w[1][i];
     yy += y[i] * y[i];
-    ysy += y[i] * sy[i];
+    yty += y[i] * ty[i];
+    vd r1 = w[0][i] - h11 * q[0][i] - h12 * q[1][i], r2 = w[1][i] - h12 * q[0][i] - h22 * q[1][i];
+    res += r1 * r1 + r2 * r2;                                          /* |R|_F^2 >= |R|^2 */
   }
-  vd inv_yy = 1.0 / yy, rho = ysy * inv_yy;         /* Ritz value */
-  for (int i = 0; i < NK; ++i) {
-    vd r = sy[i] - rho * y[i], ty = T[i][0] * y[0];
-    for (int j = 1; j < NK; ++j) ty += T[i][j] * y[j];
-    rr += r * r;
-    yty += y[i] * ty;
-  }
-  rr *= inv_yy;
-  vd gap = 1.0 - yty * inv_yy;                          /* >= mu_2: lambda_2 <= C gap^(1/2^k) */
-  gap = vblend(gap < 0.0, (vd){0}, gap);
-  for (int i = 0; i < k; ++i) gap = vsqrt(gap);
-  vd b = scale * gap;         /* every stage's bound holds: keep the smallest (the root of a
-                                 rounding-level 1 - y'Ty/y'y tends to 1 as k grows) */
-  *beta = vblend(b < *beta, b, *beta);
-  vd margin = rho - *beta;
-  *rho_out = rho;
-  return (margin > 0.0) & (rr <= CERT_TOL * rho * margin);
+  vd rho = yty / yy, rr = (vd){0};
+  for (int i = 0; i < NK; ++i) { vd r = ty[i] - rho * y[i]; rr += r * r; }
+  vd beta2 = tr_t - rho + RND, beta3 = tr_t - h11 - h22 + RND;
+  vl plane = (theta2 > beta3) & (res <= CERT_TOL * theta1 * (theta2 - beta3));
+  vl vector = (rho > beta2) & (rr <= CERT_TOL * rho * (rho - beta2) * yy);
+  *mu = vblend(vector, rho, theta1);
+  return plane | vector;
 }
 
 static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
-  vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], tr[NSQ_MAX + 1];
-  double bad[L];
-  sanitize(u, bad);
+  vd a[NK][NM], x[NK][NK], S[NK][NK], q[2][NK], w[2][NK];
+  vd bad = sanitize(u);
   for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
     for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
   vd fro = (vd){0};                                  /* sigma_F^2 */
@@ -420,24 +417,41 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
       for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
       S[i][j] = S[j][i] = acc;
     }
-  tr[0] = S[0][0];
-  for (int i = 1; i < NK; ++i) tr[0] += S[i][i];
-  vd inv0 = 1.0 / tr[0];
-  for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
+  vd tr0 = S[0][0], tr1;
+  for (int i = 1; i < NK; ++i) tr0 += S[i][i];
+  vd inv0 = 1.0 / tr0;
+  for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) S[i][j] *= inv0;
+  sym_square(S, &tr1);                               /* S <- T */
+  vd tr_t = S[0][0];
+  for (int i = 1; i < NK; ++i) tr_t += S[i][i];
+  /* the start: the two columns of T with the largest diagonals */
+  vd b1 = S[0][0], b2 = (vd){0} - 1.0;
+  for (int i = 0; i < NK; ++i) { w[0][i] = S[i][0]; w[1][i] = S[i][0]; }
+  for (int j = 1; j < NK; ++j) {
+    vl first = S[j][j] > b1, second = ~first & (S[j][j] > b2);
+    b2 = vblend(first, b1, vblend(second, S[j][j], b2));
+    b1 = vblend(first, S[j][j], b1);
+    for (int i = 0; i < NK; ++i) {
+      w[1][i] = vblend(first, w[0][i], vblend(second, S[i][j], w[1][i]));
+      w[0][i] = vblend(first, S[i][j], w[0][i]);
+    }
+  }
+  orthonormal_pair(w, q);
+  times_plane(S, q, w);
   /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
   vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
-  for (int l = 0; l < L; ++l) usable[l] &= bad[l] == 0.0 ? -1L : 0L;
-  vd lam = (vd){0}, beta = (vd){0} + INFINITY;
-  for (int k = 1; k <= NSQ_MAX; ++k) {
-    sym_square(T, &tr[k]);
-    if (k < NSQ_MIN || (k > NSQ_MIN + 2 && (k - NSQ_MIN) % 2)) continue;
-    vd rho;
-    vl ok = certify(S, T, tr, k, &beta, &rho) & usable & ~done;
-    lam = vblend(ok, rho, lam);
+  usable &= bad == 0.0;
+  vd mu = (vd){0};
+  for (int it = 1; it <= NIT_MAX; ++it) {
+    orthonormal_pair(w, q);
+    times_plane(S, q, w);
+    vd m;
+    vl ok = certify(q, w, tr_t, &m) & usable & ~done;
+    mu = vblend(ok, m, mu);
     done |= ok;
     if (!any_lane(usable & ~done)) break;
   }
-  vd sig = vsqrt(1.0 / lam);
+  vd sig = vsqrt(1.0 / (tr0 * vsqrt(mu * tr1)));     /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   done &= is_sing | (sig * sig > RTOL * RTOL * fro);
   double js[L], jm[L];
