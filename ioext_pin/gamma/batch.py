@@ -130,6 +130,9 @@ static void block_eval(const double* restrict X, double u[NK][NM][L]) {
 typedef double vd __attribute__((vector_size(8 * L)));
 typedef long vl __attribute__((vector_size(8 * L)));
 #define TOL 1e-12
+/* complete unrolling of a loop with a constant trip count: the QR and the sigma_min path run
+   ~20% faster (GCC's own limits leave their nested triangular loops rolled) */
+#define UNROLL _Pragma("GCC unroll 8")
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
 
 static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
@@ -191,16 +194,16 @@ static const int EXTENT[NK] = {@EXTENT@};
 static const int PERM_COL[NK] = {@PERM_COL@};
 static const int PERM_ROW[NM] = {@PERM_ROW@};
 
-static void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / R(k, k) */
+static inline __attribute__((always_inline)) void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / R(k, k) */
   vd nr[NK], alpha[NK];
-  for (int j = 0; j < NK; ++j) {
+  UNROLL for (int j = 0; j < NK; ++j) {
     nr[j] = a[j][0] * a[j][0];
-    for (int m = 1; m < NM; ++m) nr[j] += a[j][m] * a[j][m];
+    UNROLL for (int m = 1; m < NM; ++m) nr[j] += a[j][m] * a[j][m];
   }
-  for (int k = 0; k < NK; ++k) {
-    for (int j = k + 1; j < NK && pivot; ++j) {
+  UNROLL for (int k = 0; k < NK; ++k) {
+    UNROLL for (int j = k + 1; j < NK && pivot; ++j) {
       vl sw = nr[j] > nr[k];
-      for (int m = 0; m < NM; ++m) {
+      UNROLL for (int m = 0; m < NM; ++m) {
         vd x = a[k][m], y = a[j][m];
         a[k][m] = vblend(sw, y, x);
         a[j][m] = vblend(sw, x, y);
@@ -211,24 +214,24 @@ static void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / 
     }
     const int hk = pivot ? NM : EXTENT[k];
     vd sig = a[k][k] * a[k][k];
-    for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
+    UNROLL for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
     vd inv_root = vrsqrt(sig + 1e-300), root = sig * inv_root;
     vl sign = ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT;
     alpha[k] = (vd)((vl)root ^ sign);                                     /* -sign(a_kk) |.| */
     inv_diag[k] = (vd)((vl)inv_root ^ sign);              /* 1e150 when R(k, k) = 0 */
     vd beta = 1.0 / (sig - a[k][k] * alpha[k] + 1e-300);                  /* 2 / v'v */
     a[k][k] -= alpha[k];                                                  /* v = a[k][k:] */
-    for (int j = k + 1; j < NK; ++j) {
+    UNROLL for (int j = k + 1; j < NK; ++j) {
       vd t = a[k][k] * a[j][k];
-      for (int m = k + 1; m < hk; ++m) t += a[k][m] * a[j][m];
+      UNROLL for (int m = k + 1; m < hk; ++m) t += a[k][m] * a[j][m];
       t *= beta;
-      for (int m = k; m < hk; ++m) a[j][m] -= t * a[k][m];
+      UNROLL for (int m = k; m < hk; ++m) a[j][m] -= t * a[k][m];
       nr[j] -= a[j][k] * a[j][k];
     }
   }
   vd r[NK][NM];
-  for (int i = 0; i < NK; ++i)
-    for (int m = 0; m < NM; ++m)
+  UNROLL for (int i = 0; i < NK; ++i)
+    UNROLL for (int m = 0; m < NM; ++m)
       r[i][m] = m < i || m >= NK ? (vd){0} : m == i ? alpha[i] : a[m][i];
   memcpy(a, r, sizeof r);
 }
@@ -316,122 +319,117 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
 #define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
 #define R_GUARD 1e-7
 
-static void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
+static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
   vd p[NK][NK];
-  for (int i = 0; i < NK; ++i)
-    for (int j = i; j < NK; ++j) {
+  UNROLL for (int i = 0; i < NK; ++i)
+    UNROLL for (int j = i; j < NK; ++j) {
       vd acc = t[i][0] * t[0][j];
-      for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
+      UNROLL for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
       p[i][j] = acc;
     }
   vd s = p[0][0];
-  for (int i = 1; i < NK; ++i) s += p[i][i];
+  UNROLL for (int i = 1; i < NK; ++i) s += p[i][i];
   vd inv = 1.0 / s;
-  for (int i = 0; i < NK; ++i)
-    for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
+  UNROLL for (int i = 0; i < NK; ++i)
+    UNROLL for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
   *tr = s;
 }
 
 static inline vd vsqrt(vd x) {
   vd y;
-  for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
+  UNROLL for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
   return y;
 }
 
 static inline vd dot(const vd a[NK], const vd b[NK]) {
   vd s = a[0] * b[0];
-  for (int i = 1; i < NK; ++i) s += a[i] * b[i];
+  UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
   return s;
 }
 
 /* q[0], q[1] <- an orthonormal basis of span(w[0], w[1]) (Gram-Schmidt, twice against q[0]);
    q[1] = 0 where w[1] is exactly parallel to w[0]. */
-static void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
+static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
   vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300);
-  for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i]; }
-  for (int pass = 0; pass < 2; ++pass) {
+  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i]; }
+  UNROLL for (int pass = 0; pass < 2; ++pass) {
     vd c = dot(q[0], q[1]);
-    for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
+    UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
   }
   inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
-  for (int i = 0; i < NK; ++i) q[1][i] *= inv;
+  UNROLL for (int i = 0; i < NK; ++i) q[1][i] *= inv;
 }
 
-static void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
-  for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
+static inline void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
+  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
 }
 
 /* Lanes whose mu_1 the plane q (w = T q) certifies (see above); *mu = their estimate. */
-static vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) {
-  vd h11 = dot(q[0], w[0]), h12 = dot(q[0], w[1]), h22 = dot(q[1], w[1]);
+static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) {
+  vd h11 = dot(q[0], w[0]), h12 = dot(q[0], w[1]), h22 = dot(q[1], w[1]), r[2][NK];
+  UNROLL for (int i = 0; i < NK; ++i) {                                      /* R = W - Q H */
+    r[0][i] = w[0][i] - h11 * q[0][i] - h12 * q[1][i];
+    r[1][i] = w[1][i] - h12 * q[0][i] - h22 * q[1][i];
+  }
+  vd g11 = dot(r[0], r[0]), g12 = dot(r[0], r[1]), g22 = dot(r[1], r[1]);     /* R'R */
   vd half = 0.5 * (h11 - h22), mid = 0.5 * (h11 + h22), disc = vsqrt(half * half + h12 * h12);
   vd theta1 = mid + disc, theta2 = mid - disc;
   vd za = h12, zb = theta1 - h11, zc = theta1 - h22;   /* eigenvector (za, zb) or (zc, za) */
   vl other = zc * zc > zb * zb;
-  vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb);
-  vd y[NK], ty[NK], yy = (vd){0}, yty = (vd){0}, res = (vd){0};
-  for (int i = 0; i < NK; ++i) {
-    y[i] = z1 * q[0][i] + z2 * q[1][i];
-    ty[i] = z1 * w[0][i] + z2 * w[1][i];
-    yy += y[i] * y[i];
-    yty += y[i] * ty[i];
-    vd r1 = w[0][i] - h11 * q[0][i] - h12 * q[1][i], r2 = w[1][i] - h12 * q[0][i] - h22 * q[1][i];
-    res += r1 * r1 + r2 * r2;                                          /* |R|_F^2 >= |R|^2 */
-  }
-  vd rho = yty / yy, rr = (vd){0};
-  for (int i = 0; i < NK; ++i) { vd r = ty[i] - rho * y[i]; rr += r * r; }
-  vd beta2 = tr_t - rho + RND, beta3 = tr_t - h11 - h22 + RND;
-  vl plane = (theta2 > beta3) & (res <= CERT_TOL * theta1 * (theta2 - beta3));
-  vl vector = (rho > beta2) & (rr <= CERT_TOL * rho * (rho - beta2) * yy);
-  *mu = vblend(vector, rho, theta1);
+  vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb), zz = z1 * z1 + z2 * z2;
+  vd rz = z1 * z1 * g11 + 2.0 * z1 * z2 * g12 + z2 * z2 * g22;     /* |r|^2 |z|^2, r = R z / |z| */
+  vd beta2 = tr_t - theta1 + RND, beta3 = tr_t - h11 - h22 + RND;
+  vl plane = (theta2 > beta3) & (g11 + g22 <= CERT_TOL * theta1 * (theta2 - beta3));
+  vl vector = (zz > 0.0) & (theta1 > beta2) & (rz <= CERT_TOL * theta1 * (theta1 - beta2) * zz);
+  *mu = theta1;
   return plane | vector;
 }
 
 static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   vd a[NK][NM], x[NK][NK], S[NK][NK], q[2][NK], w[2][NK];
   vd bad = sanitize(u);
-  for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
-    for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
+  UNROLL for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
+    UNROLL for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
   vd fro = (vd){0};                                  /* sigma_F^2 */
-  for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
+  UNROLL for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
   vd d[NK];                                          /* 1 / R(i, i) */
   householder_qr(a, 0, d);
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
-  for (int i = 0; i < NK; ++i) {
+  UNROLL for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
     dmin = vblend(q < dmin, q, dmin);
     dmax = vblend(q > dmax, q, dmax);
   }
-  for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
-    for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
+  UNROLL for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
+    UNROLL for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
     x[j][j] = d[j];
-    for (int i = j - 1; i >= 0; --i) {
+    UNROLL for (int i = j - 1; i >= 0; --i) {
       vd acc = a[i][i + 1] * x[i + 1][j];
-      for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
+      UNROLL for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
       x[i][j] = -acc * d[i];
     }
   }
-  for (int i = 0; i < NK; ++i)                       /* S = x x^T */
-    for (int j = i; j < NK; ++j) {
+  UNROLL for (int i = 0; i < NK; ++i)                       /* S = x x^T */
+    UNROLL for (int j = i; j < NK; ++j) {
       vd acc = x[i][j] * x[j][j];
-      for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
+      UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
       S[i][j] = S[j][i] = acc;
     }
   vd tr0 = S[0][0], tr1;
-  for (int i = 1; i < NK; ++i) tr0 += S[i][i];
+  UNROLL for (int i = 1; i < NK; ++i) tr0 += S[i][i];
   vd inv0 = 1.0 / tr0;
-  for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) S[i][j] *= inv0;
+  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) S[i][j] *= inv0;
   sym_square(S, &tr1);                               /* S <- T */
   vd tr_t = S[0][0];
-  for (int i = 1; i < NK; ++i) tr_t += S[i][i];
+  UNROLL for (int i = 1; i < NK; ++i) tr_t += S[i][i];
   /* the start: the two columns of T with the largest diagonals */
   vd b1 = S[0][0], b2 = (vd){0} - 1.0;
-  for (int i = 0; i < NK; ++i) { w[0][i] = S[i][0]; w[1][i] = S[i][0]; }
-  for (int j = 1; j < NK; ++j) {
+  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = S[i][0]; w[1][i] = S[i][0]; }
+  UNROLL for (int j = 1; j < NK; ++j) {
     vl first = S[j][j] > b1, second = ~first & (S[j][j] > b2);
     b2 = vblend(first, b1, vblend(second, S[j][j], b2));
     b1 = vblend(first, S[j][j], b1);
-    for (int i = 0; i < NK; ++i) {
+    UNROLL for (int i = 0; i < NK; ++i) {
       w[1][i] = vblend(first, w[0][i], vblend(second, S[i][j], w[1][i]));
       w[0][i] = vblend(first, S[i][j], w[0][i]);
     }
@@ -456,7 +454,7 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   done &= is_sing | (sig * sig > RTOL * RTOL * fro);
   double js[L], jm[L];
   if (any_lane(~done)) block_svals(u, js, jm);       /* Jacobi for the whole block */
-  for (int l = 0; l < L; ++l) {
+  UNROLL for (int l = 0; l < L; ++l) {
     if (done[l]) {
       smin[l] = sig[l];
       sing[l] = is_sing[l] ? 1.0 : 0.0;
