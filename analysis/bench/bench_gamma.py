@@ -11,7 +11,8 @@ the load average is printed with every figure):
 - the CasADi virtual machine (``Function.map`` + ``buffer``) on 10^5 states, scaled,
 - ``ioext map --x phi --y theta --res 1000`` wall time including start-up (and its CPU time).
 
-Run: ``.venv/bin/python analysis/bench/bench_gamma.py [--states N] [--repeats R]``.
+Run: ``.venv/bin/python analysis/bench/bench_gamma.py [--states N] [--repeats R]
+[--sigma-min-only]`` (the last: the kernel figures and their accuracy alone).
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sigma-min-only", action="store_true",
+                        help="only the kernel figures and their accuracy (no VM, no ioext map)")
     args = parser.parse_args()
 
     from ioext_pin.codegen import CodegenWarning
@@ -123,6 +126,8 @@ def main() -> None:
           f"{int(np.nansum(singular))}")
     numpy_svd = statistics.median(walls_n)
     del G, s
+    if args.sigma_min_only:
+        return
 
     m = min(100_000, args.states)
     with warnings.catch_warnings():

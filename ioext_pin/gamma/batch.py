@@ -387,11 +387,13 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
 
 static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   vd a[NK][NM], x[NK][NK], S[NK][NK], q[2][NK], w[2][NK];
-  vd bad = sanitize(u);
-  UNROLL for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
-    UNROLL for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
-  vd fro = (vd){0};                                  /* sigma_F^2 */
-  UNROLL for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
+  vd fro = (vd){0}, bad = (vd){0};   /* sigma_F^2; NaN in the lanes with an inf/NaN entry */
+  UNROLL for (int k = 0; k < NK; ++k)                /* the order of householder_qr's EXTENT */
+    UNROLL for (int m = 0; m < NM; ++m) {
+      memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
+      fro += a[k][m] * a[k][m];
+      bad += a[k][m] * 0.0;                 /* such a lane stays NaN and takes block_svals */
+    }
   vd d[NK];                                          /* 1 / R(i, i) */
   householder_qr(a, 0, d);
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
@@ -449,20 +451,18 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
     done |= ok;
     if (!any_lane(usable & ~done)) break;
   }
-  vd sig = vsqrt(1.0 / (tr0 * vsqrt(mu * tr1)));     /* 1 / sqrt(lambda_1) */
+  vd sig = vrsqrt(tr0 * vsqrt(mu * tr1));            /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   done &= is_sing | (sig * sig > RTOL * RTOL * fro);
-  double js[L], jm[L];
-  if (any_lane(~done)) block_svals(u, js, jm);       /* Jacobi for the whole block */
-  UNROLL for (int l = 0; l < L; ++l) {
-    if (done[l]) {
-      smin[l] = sig[l];
-      sing[l] = is_sing[l] ? 1.0 : 0.0;
-    } else {
-      smin[l] = js[l] + bad[l];
-      sing[l] = (js[l] <= RTOL * jm[l] ? 1.0 : 0.0) + bad[l];
-    }
+  vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
+  if (any_lane(~done)) {                             /* Jacobi for the whole block */
+    vd js, jm;                                       /* NaN where undefined */
+    block_svals(u, (double*)&js, (double*)&jm);
+    sig = vblend(done, sig, js);
+    flag = vblend(done, flag, vblend(js <= RTOL * jm, one, (vd){0}) + js * 0.0);
   }
+  memcpy(smin, &sig, sizeof sig);
+  memcpy(sing, &flag, sizeof flag);
 }
 
 /* Determinant by LU with partial pivoting (square outputs only); NaN for non-finite entries. */
