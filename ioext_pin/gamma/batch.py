@@ -386,7 +386,7 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
 }
 
 static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
-  vd a[NK][NM], x[NK][NK], S[NK][NK], q[2][NK], w[2][NK];
+  vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], q[2][NK], w[2][NK];
   vd fro = (vd){0}, bad = (vd){0};   /* sigma_F^2; NaN in the lanes with an inf/NaN entry */
   UNROLL for (int k = 0; k < NK; ++k)                /* the order of householder_qr's EXTENT */
     UNROLL for (int m = 0; m < NM; ++m) {
@@ -420,31 +420,31 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   vd tr0 = S[0][0], tr1;
   UNROLL for (int i = 1; i < NK; ++i) tr0 += S[i][i];
   vd inv0 = 1.0 / tr0;
-  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) S[i][j] *= inv0;
-  sym_square(S, &tr1);                               /* S <- T */
-  vd tr_t = S[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) tr_t += S[i][i];
+  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
+  sym_square(T, &tr1);
+  vd tr_t = T[0][0];
+  UNROLL for (int i = 1; i < NK; ++i) tr_t += T[i][i];
   /* the start: the two columns of T with the largest diagonals */
-  vd b1 = S[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = S[i][0]; w[1][i] = S[i][0]; }
+  vd b1 = T[0][0], b2 = (vd){0} - 1.0;
+  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = T[i][0]; w[1][i] = T[i][0]; }
   UNROLL for (int j = 1; j < NK; ++j) {
-    vl first = S[j][j] > b1, second = ~first & (S[j][j] > b2);
-    b2 = vblend(first, b1, vblend(second, S[j][j], b2));
-    b1 = vblend(first, S[j][j], b1);
+    vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
+    b2 = vblend(first, b1, vblend(second, T[j][j], b2));
+    b1 = vblend(first, T[j][j], b1);
     UNROLL for (int i = 0; i < NK; ++i) {
-      w[1][i] = vblend(first, w[0][i], vblend(second, S[i][j], w[1][i]));
-      w[0][i] = vblend(first, S[i][j], w[0][i]);
+      w[1][i] = vblend(first, w[0][i], vblend(second, T[i][j], w[1][i]));
+      w[0][i] = vblend(first, T[i][j], w[0][i]);
     }
   }
   orthonormal_pair(w, q);
-  times_plane(S, q, w);
+  times_plane(T, q, w);
   /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
   vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
   usable &= bad == 0.0;
   vd mu = (vd){0};
   for (int it = 1; it <= NIT_MAX; ++it) {
     orthonormal_pair(w, q);
-    times_plane(S, q, w);
+    times_plane(T, q, w);
     vd m;
     vl ok = certify(q, w, tr_t, &m) & usable & ~done;
     mu = vblend(ok, m, mu);
