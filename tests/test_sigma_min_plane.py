@@ -14,7 +14,7 @@ from ioext_pin.gamma import batch
 
 CERT_TOL = 2e-12          # the kernel's CERT_TOL on mu_1
 RND = 1e-14               # the kernel's rounding allowance of beta_2, beta_3 (tr T = 1)
-NIT_MAX = 8
+NIT_MAX = 12
 
 
 def plane_bound(T: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -60,22 +60,29 @@ def reference_sigma_min(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     X = np.linalg.inv(R)
     S = X @ np.swapaxes(X, 1, 2)
     tr0 = np.trace(S, axis1=1, axis2=2)
-    T = S / tr0[:, None, None]
-    T = T @ T
-    tr1 = np.trace(T, axis1=1, axis2=2)
-    T /= tr1[:, None, None]
+    T, traces = S / tr0[:, None, None], []
+
+    def square(T: np.ndarray) -> np.ndarray:
+        T = T @ T
+        traces.append(np.trace(T, axis1=1, axis2=2))
+        return T / traces[-1][:, None, None]
+
+    T = square(T)
     top2 = np.argsort(-np.diagonal(T, axis1=1, axis2=2), axis=1, kind="stable")[:, :2]
-    W = T @ orthonormal_planes(np.take_along_axis(T, top2[:, None, :], axis=2))
-    mu, done, steps = np.zeros(len(M)), np.zeros(len(M), bool), np.zeros(len(M), int)
+    W = T @ np.take_along_axis(T, top2[:, None, :], axis=2)
+    lam, done, steps = np.zeros(len(M)), np.zeros(len(M), bool), np.zeros(len(M), int)
     for step in range(1, NIT_MAX + 1):
+        if step > 2 and step % 2:
+            T = square(T)
         Q = orthonormal_planes(W)
         W = T @ Q
         theta1, bound = plane_bound(T, Q)
         new = ~done & (bound <= CERT_TOL * theta1)
-        mu[new], steps[new] = theta1[new], step
+        for tr in traces[::-1]:                              # mu_1 of T -> lambda_1 / tr S
+            theta1 = np.sqrt(theta1 * tr)
+        lam[new], steps[new] = theta1[new], step
         done |= new
-    lambda1 = tr0 * np.sqrt(mu * tr1)
-    return np.where(done, 1.0 / np.sqrt(np.where(done, lambda1, 1.0)), np.nan), done, steps
+    return np.where(done, 1.0 / np.sqrt(tr0 * np.where(done, lam, 1.0)), np.nan), done, steps
 
 
 def _spd(spectrum: list[float], rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -132,15 +139,17 @@ ADVERSARIAL = {                                   # singular values, largest fir
     "three_equal_smallest": [3.0, 1.2, 0.9, 0.03, 0.03, 0.03],
     "one_tiny": [3.0, 1.2, 0.9, 0.5, 0.4, 1e-5],
     "cond_1e5_pair": [1.0, 1.0, 1.0, 1.0, 1e-5, 1e-5],
+    "spread_out": [1.5, 1.4, 1.3, 1.2, 1.1, 1.0],
 }
 
 
 @pytest.mark.parametrize("name", ADVERSARIAL)
 def test_reference_algorithm_settles_what_the_kernel_claims(name):
     """The reference algorithm on constant matrices with adversarial singular values: every
-    certified value is numpy's to 5e-13 beyond the rounding of the input (~eps cond); the pair cases and one tiny value are settled within
-    three steps (the plane bound and Kato-Temple), three equal smallest values only by the
-    Jacobi fallback (not certified)."""
+    certified value is numpy's to 5e-13 beyond the rounding of the input (~eps cond); the pair
+    cases and one tiny value are settled within three steps (the plane bound and Kato-Temple), a
+    spread-out spectrum after further squarings; three equal smallest values are settled only
+    where the rounding of the input has split them (else the kernel takes the Jacobi SVD)."""
     rng = np.random.default_rng(len(name))
     M = np.stack([_scaled(ADVERSARIAL[name], rng) for _ in range(64)])
     smin, done, steps = reference_sigma_min(M)
@@ -148,7 +157,9 @@ def test_reference_algorithm_settles_what_the_kernel_claims(name):
     rtol = 5e-13 + 10 * np.finfo(float).eps * (s[:, 0] / s[:, -1]).max()
     np.testing.assert_allclose(smin[done], s[done, -1], rtol=rtol)
     if name == "three_equal_smallest":
-        assert not done.any()
+        assert not done.all()
+    elif name == "spread_out":
+        assert done.all() and steps.min() > 2
     else:
         assert done.all() and steps.max() <= 3
 

@@ -293,27 +293,29 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
 
 /* Smallest singular value only: QR, A = Q R, then lambda_1 = 1 / sigma_min^2 is the largest
    eigenvalue of S = (R^T R)^-1 = R^-1 R^-T, and mu_1 = (lambda_1 / tr S)^2 / c that of
-   T = (S / tr S)^2 / c, c = tr((S / tr S)^2) (one squaring; tr T = 1). A subspace iteration
-   of T on a plane (start: T's two columns with the largest diagonals; a step: W = T Q, then Q
-   <- an orthonormal basis of W) converges to T's top two eigenvectors as (mu_3 / mu_2)^j, with
-   no need of a gap between mu_1 and mu_2 (Quad-IO: sigma_min / sigma_2 ~ 0.8, up to 0.99999;
-   mu_3 / mu_2 ~ 1e-4). After each step the top Ritz value of the plane is certified lane by
-   lane by one of two bounds (the residual R = T Q - Q H, H = Q'TQ, 2 x 2, Ritz values
-   theta_1 >= theta_2, Ritz vector y = Q z):
-   - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): if theta_2 > beta_3
-     >= mu_3, |mu_1 - theta_1| <= |R|^2 / (theta_2 - beta_3); beta_3 = tr T - tr H, the trace
-     of T compressed to the complement of the plane (positive semidefinite, so its trace bounds
-     its largest eigenvalue). Settles equal or clustered mu_1, mu_2.
-   - Kato-Temple for y: with rho = y'Ty / y'y and r = T y - rho y, if rho > beta_2 >= mu_2,
-     0 <= mu_1 - rho <= |r|^2 / (y'y (rho - beta_2)); beta_2 = tr T - rho. Settles the lanes
-     whose plane has no second direction left after rounding (mu_2 << mu_1).
-   A lane is accepted when a bound is <= CERT_TOL times the estimate (mu_1 to 2e-12, so sigma_min
-   to 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided
-   by the Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any lane still open after
-   NIT_MAX steps (near or exactly singular, undefined) takes the Jacobi SVD of block_svals: the
-   result is always the accurate one, the fast path only skips work. Quad-IO: 98% of the lanes
-   are settled after the second step, the rest after the third. */
-#define NIT_MAX 8
+   T = (S / tr S)^2 / c, c = tr((S / tr S)^2) (tr T = 1; T is squared again, T <- T^2 / tr T^2,
+   for lanes still open after two steps, which sharpens both bounds). A subspace iteration of
+   T on a plane converges to T's top two eigenvectors as (mu_3 / mu_2)^j and needs no gap
+   between mu_1 and mu_2 (Quad-IO: sigma_min / sigma_2 ~ 0.8, up to 0.99999; mu_3 / mu_2 ~ 1e-4):
+   W = T V, V = T's two columns with the largest diagonals, then steps Q <- an orthonormal basis
+   of W, W = T Q. After each step the top Ritz value theta_1 of the plane (H = Q'TQ, 2 x 2,
+   Ritz values theta_1 >= theta_2, unit eigenvector z) is certified lane by lane by either bound
+   on |mu_1 - theta_1|, both from the residual R = W - Q H (its 2 x 2 Gram matrix R'R):
+   - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): |R|^2 / (theta_2 -
+     beta_3) if theta_2 > beta_3 >= mu_3; beta_3 = tr T - tr H is the trace of T compressed to
+     the plane's complement (positive semidefinite: its trace bounds its largest eigenvalue).
+     It settles equal or clustered mu_1, mu_2.
+   - Kato-Temple for the Ritz vector y = Q z (residual T y - theta_1 y = R z): |R z|^2 /
+     (theta_1 - beta_2) if theta_1 > beta_2 >= mu_2; beta_2 = tr T - theta_1. It settles the
+     lanes whose plane has no second direction left after rounding (mu_2 << mu_1).
+   A lane is accepted when a bound is <= CERT_TOL theta_1 (mu_1 to 2e-12, so sigma_min to 5e-13
+   relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided by the
+   Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any lane still open after
+   NIT_MAX steps (three or more equal smallest singular values, near or exactly singular,
+   undefined) takes the Jacobi SVD of block_svals: the result is always the accurate one, the
+   fast path only skips work. Quad-IO, 10^6 envelope states: 98% of the lanes are settled by the
+   first step, the rest by the second (tests/test_sigma_min_plane.py holds a numpy reference). */
+#define NIT_MAX 12   /* plane steps; T is squared again before steps 3, 5, 7, ... */
 #define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
 #define CERT_TOL 2e-12
 #define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
@@ -341,21 +343,26 @@ static inline vd vsqrt(vd x) {
   return y;
 }
 
+static inline vd trace(const vd t[NK][NK]) {
+  vd s = t[0][0];
+  UNROLL for (int i = 1; i < NK; ++i) s += t[i][i];
+  return s;
+}
+
 static inline vd dot(const vd a[NK], const vd b[NK]) {
   vd s = a[0] * b[0];
   UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
   return s;
 }
 
-/* q[0], q[1] <- an orthonormal basis of span(w[0], w[1]) (Gram-Schmidt, twice against q[0]);
-   q[1] = 0 where w[1] is exactly parallel to w[0]. */
+/* q[0], q[1] <- an orthonormal basis of span(w[0], w[1]) (Gram-Schmidt, twice against q[0]; the
+   first projection from w[0] . w[1]); where w[1] is parallel to w[0] to rounding, q[1] is any
+   unit vector orthogonal to q[0], or 0. */
 static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
-  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300);
-  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i]; }
-  UNROLL for (int pass = 0; pass < 2; ++pass) {
-    vd c = dot(q[0], q[1]);
-    UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
-  }
+  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300), c = dot(w[0], w[1]) * inv;
+  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i] - c * q[0][i]; }
+  c = dot(q[0], q[1]);
+  UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
   inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
   UNROLL for (int i = 0; i < NK; ++i) q[1][i] *= inv;
 }
@@ -417,41 +424,44 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
       UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
       S[i][j] = S[j][i] = acc;
     }
-  vd tr0 = S[0][0], tr1;
-  UNROLL for (int i = 1; i < NK; ++i) tr0 += S[i][i];
+  vd tr0 = trace(S), tr[NIT_MAX + 1];               /* tr[k]: trace of the k-th square */
   vd inv0 = 1.0 / tr0;
   UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
-  sym_square(T, &tr1);
-  vd tr_t = T[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) tr_t += T[i][i];
+  int squares = 1;
+  sym_square(T, &tr[1]);
+  vd tr_t = trace(T);
   /* the start: the two columns of T with the largest diagonals */
   vd b1 = T[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = T[i][0]; w[1][i] = T[i][0]; }
+  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = T[i][0]; q[1][i] = T[i][0]; }
   UNROLL for (int j = 1; j < NK; ++j) {
     vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
     b2 = vblend(first, b1, vblend(second, T[j][j], b2));
     b1 = vblend(first, T[j][j], b1);
     UNROLL for (int i = 0; i < NK; ++i) {
-      w[1][i] = vblend(first, w[0][i], vblend(second, T[i][j], w[1][i]));
-      w[0][i] = vblend(first, T[i][j], w[0][i]);
+      q[1][i] = vblend(first, q[0][i], vblend(second, T[i][j], q[1][i]));
+      q[0][i] = vblend(first, T[i][j], q[0][i]);
     }
   }
-  orthonormal_pair(w, q);
-  times_plane(T, q, w);
+  times_plane(T, q, w);                   /* (the span of w is T's image of the start's span) */
   /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
   vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
   usable &= bad == 0.0;
-  vd mu = (vd){0};
+  vd lam = (vd){0};                                  /* lambda_1 / tr S */
   for (int it = 1; it <= NIT_MAX; ++it) {
+    if (it > 2 && it % 2) {                          /* a spread-out spectrum: sharpen T */
+      sym_square(T, &tr[++squares]);
+      tr_t = trace(T);
+    }
     orthonormal_pair(w, q);
     times_plane(T, q, w);
     vd m;
     vl ok = certify(q, w, tr_t, &m) & usable & ~done;
-    mu = vblend(ok, m, mu);
+    for (int k = squares; k >= 1; --k) m = vsqrt(m * tr[k]);   /* mu_1 of T -> lambda_1 / tr S */
+    lam = vblend(ok, m, lam);
     done |= ok;
     if (!any_lane(usable & ~done)) break;
   }
-  vd sig = vrsqrt(tr0 * vsqrt(mu * tr1));            /* 1 / sqrt(lambda_1) */
+  vd sig = vrsqrt(tr0 * lam);                        /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   done &= is_sing | (sig * sig > RTOL * RTOL * fro);
   vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
