@@ -9,10 +9,11 @@ vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), follow
 - for both extreme singular values (:meth:`BatchKernel.singular_values`, the ``"cond"`` metric):
   a vectorised column-pivoted Householder QR and a one-sided Jacobi SVD (Hestenes) of R^T that
   gives every singular value to high relative accuracy;
-- for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, a few
-  squarings of ``(R^T R)^-1``, a two-dimensional Rayleigh-Ritz step and a Kato-Temple
-  certificate per state, with the Jacobi SVD for any state the certificate does not settle
-  (the algorithm is described beside ``block_sigma_min`` in the C template).
+- for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, one
+  squaring ``T`` of ``(R^T R)^-1``, a subspace iteration of ``T`` on a plane and a certificate
+  per state (the plane's quadratic residual bound or Kato-Temple for its Ritz vector), with the
+  Jacobi SVD for any state the certificate does not settle (the algorithm is described beside
+  ``block_sigma_min`` in the C template; a slow numpy reference of it is in the tests).
 
 Two specialisations come from the function itself at build time, so every function keeps the
 dense results: a denominator value used by several divisions gets one reciprocal
@@ -130,8 +131,8 @@ static void block_eval(const double* restrict X, double u[NK][NM][L]) {
 typedef double vd __attribute__((vector_size(8 * L)));
 typedef long vl __attribute__((vector_size(8 * L)));
 #define TOL 1e-12
-/* complete unrolling of a loop with a constant trip count: the QR and the sigma_min path run
-   ~20% faster (GCC's own limits leave their nested triangular loops rolled) */
+/* complete unrolling of a loop with a constant trip count: the sigma_min path runs ~15% faster
+   (GCC's own limits leave the nested triangular loops of the QR, R^-1 and the products rolled) */
 #define UNROLL _Pragma("GCC unroll 8")
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
 
