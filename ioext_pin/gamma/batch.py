@@ -134,6 +134,8 @@ typedef long vl __attribute__((vector_size(8 * L)));
 /* complete unrolling of a loop with a constant trip count: the sigma_min path runs ~15% faster
    (GCC's own limits leave the nested triangular loops of the QR, R^-1 and the products rolled) */
 #define UNROLL _Pragma("GCC unroll 8")
+#define P 2                           /* blocks of L states in one call of block_sigma_min */
+#define EACH(p, nb) UNROLL for (int p = 0; p < (nb); ++p)
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
 
 static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
@@ -190,51 +192,64 @@ static inline vd vblend(vl m, vd y, vd x) {   /* y where m, else x */
    row and column order of PERM_ROW / PERM_COL (block_sigma_min), in which every entry of
    column k at rows >= EXTENT[k] is a structural zero of the function, before and after the
    reflectors 0 .. k-1 (their rows lie below EXTENT[k - 1] <= EXTENT[k]): the rows skipped are
-   exact zeros, so the factorisation is the dense one, with fewer operations. */
+   exact zeros, so the factorisation is the dense one, with fewer operations.
+   The nb blocks (1, or P in the sigma_min path) are factorised together, statement by statement
+   (EACH): the dependency chain of one (per column a square root, a division and dot products)
+   overlaps with the other's (sigma_min path ~10% faster). */
 static const int EXTENT[NK] = {@EXTENT@};
 static const int PERM_COL[NK] = {@PERM_COL@};
 static const int PERM_ROW[NM] = {@PERM_ROW@};
 
-static inline __attribute__((always_inline)) void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / R(k, k) */
-  vd nr[NK], alpha[NK];
-  UNROLL for (int j = 0; j < NK; ++j) {
-    nr[j] = a[j][0] * a[j][0];
-    UNROLL for (int m = 1; m < NM; ++m) nr[j] += a[j][m] * a[j][m];
+static inline __attribute__((always_inline)) void householder_qr(
+    int nb, vd a[][NK][NM], int pivot, vd inv_diag[][NK]) {        /* inv_diag: 1 / R(k, k) */
+  vd nr[P][NK], alpha[P][NK];
+  EACH(p, nb) UNROLL for (int j = 0; j < NK; ++j) {
+    nr[p][j] = a[p][j][0] * a[p][j][0];
+    UNROLL for (int m = 1; m < NM; ++m) nr[p][j] += a[p][j][m] * a[p][j][m];
   }
   UNROLL for (int k = 0; k < NK; ++k) {
-    UNROLL for (int j = k + 1; j < NK && pivot; ++j) {
-      vl sw = nr[j] > nr[k];
+    UNROLL for (int j = k + 1; j < NK && pivot; ++j) EACH(p, nb) {
+      vl sw = nr[p][j] > nr[p][k];
       UNROLL for (int m = 0; m < NM; ++m) {
-        vd x = a[k][m], y = a[j][m];
-        a[k][m] = vblend(sw, y, x);
-        a[j][m] = vblend(sw, x, y);
+        vd x = a[p][k][m], y = a[p][j][m];
+        a[p][k][m] = vblend(sw, y, x);
+        a[p][j][m] = vblend(sw, x, y);
       }
-      vd x = nr[k], y = nr[j];
-      nr[k] = vblend(sw, y, x);
-      nr[j] = vblend(sw, x, y);
+      vd x = nr[p][k], y = nr[p][j];
+      nr[p][k] = vblend(sw, y, x);
+      nr[p][j] = vblend(sw, x, y);
     }
     const int hk = pivot ? NM : EXTENT[k];
-    vd sig = a[k][k] * a[k][k];
-    UNROLL for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
-    vd inv_root = vrsqrt(sig + 1e-300), root = sig * inv_root;
-    vl sign = ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT;
-    alpha[k] = (vd)((vl)root ^ sign);                                     /* -sign(a_kk) |.| */
-    inv_diag[k] = (vd)((vl)inv_root ^ sign);              /* 1e150 when R(k, k) = 0 */
-    vd beta = 1.0 / (sig - a[k][k] * alpha[k] + 1e-300);                  /* 2 / v'v */
-    a[k][k] -= alpha[k];                                                  /* v = a[k][k:] */
-    UNROLL for (int j = k + 1; j < NK; ++j) {
-      vd t = a[k][k] * a[j][k];
-      UNROLL for (int m = k + 1; m < hk; ++m) t += a[k][m] * a[j][m];
-      t *= beta;
-      UNROLL for (int m = k; m < hk; ++m) a[j][m] -= t * a[k][m];
-      nr[j] -= a[j][k] * a[j][k];
+    vd sig[P], beta[P];
+    EACH(p, nb) {
+      sig[p] = a[p][k][k] * a[p][k][k];
+      UNROLL for (int m = k + 1; m < hk; ++m) sig[p] += a[p][k][m] * a[p][k][m];
+    }
+    EACH(p, nb) {
+      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
+      vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
+      alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
+      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);                     /* 1e150 when R(k, k) = 0 */
+    }
+    EACH(p, nb) {
+      beta[p] = 1.0 / (sig[p] - a[p][k][k] * alpha[p][k] + 1e-300);             /* 2 / v'v */
+      a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
+    }
+    UNROLL for (int j = k + 1; j < NK; ++j) EACH(p, nb) {
+      vd t = a[p][k][k] * a[p][j][k];
+      UNROLL for (int m = k + 1; m < hk; ++m) t += a[p][k][m] * a[p][j][m];
+      t *= beta[p];
+      UNROLL for (int m = k; m < hk; ++m) a[p][j][m] -= t * a[p][k][m];
+      nr[p][j] -= a[p][j][k] * a[p][j][k];
     }
   }
-  vd r[NK][NM];
-  UNROLL for (int i = 0; i < NK; ++i)
-    UNROLL for (int m = 0; m < NM; ++m)
-      r[i][m] = m < i || m >= NK ? (vd){0} : m == i ? alpha[i] : a[m][i];
-  memcpy(a, r, sizeof r);
+  EACH(p, nb) {
+    vd r[NK][NM];
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int m = 0; m < NM; ++m)
+        r[i][m] = m < i || m >= NK ? (vd){0} : m == i ? alpha[p][i] : a[p][m][i];
+    memcpy(a[p], r, sizeof r);
+  }
 }
 
 static int sweep(vd a[NK][NM], vd nrm[NK]) {
@@ -271,21 +286,21 @@ static vd sanitize(double u[NK][NM][L]) {
 /* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
    a non-finite entry. */
 static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
-  vd a[NK][NM], nrm[NK];
+  vd qr[1][NK][NM], nrm[1][NK], (*a)[NM] = qr[0];
   vd bad = sanitize(u);
-  memcpy(a, u, sizeof a);
-  householder_qr(a, 1, nrm);                        /* (nrm: scratch for 1 / R(k, k)) */
-  column_norms(a, nrm);
+  memcpy(a, u, sizeof qr);
+  householder_qr(1, qr, 1, nrm);                    /* (nrm: scratch for 1 / R(k, k)) */
+  column_norms(a, nrm[0]);
   for (int sw = 0; sw < 60; ++sw) {
-    if (!sweep(a, nrm)) break;
-    if (sw % 4 == 3) column_norms(a, nrm);         /* refresh the updated norms */
+    if (!sweep(a, nrm[0])) break;
+    if (sw % 4 == 3) column_norms(a, nrm[0]);      /* refresh the updated norms */
   }
-  column_norms(a, nrm);
+  column_norms(a, nrm[0]);
   for (int l = 0; l < L; ++l) {
-    double lo = nrm[0][l], hi = nrm[0][l];
+    double lo = nrm[0][0][l], hi = nrm[0][0][l];
     for (int i = 1; i < NK; ++i) {
-      lo = nrm[i][l] < lo ? nrm[i][l] : lo;
-      hi = nrm[i][l] > hi ? nrm[i][l] : hi;
+      lo = nrm[0][i][l] < lo ? nrm[0][i][l] : lo;
+      hi = nrm[0][i][l] > hi ? nrm[0][i][l] : hi;
     }
     smin[l] = sqrt(lo) + bad[l];
     smax[l] = sqrt(hi) + bad[l];
@@ -393,17 +408,11 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
   return plane | vector;
 }
 
-static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
-  vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], q[2][NK], w[2][NK];
-  vd fro = (vd){0}, bad = (vd){0};   /* sigma_F^2; NaN in the lanes with an inf/NaN entry */
-  UNROLL for (int k = 0; k < NK; ++k)                /* the order of householder_qr's EXTENT */
-    UNROLL for (int m = 0; m < NM; ++m) {
-      memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
-      fro += a[k][m] * a[k][m];
-      bad += a[k][m] * 0.0;                 /* such a lane stays NaN and takes block_svals */
-    }
-  vd d[NK];                                          /* 1 / R(i, i) */
-  householder_qr(a, 0, d);
+/* sigma_min of one block from its R (a) and 1 / R(i, i) (d); fro = sigma_F^2, bad = NaN in the
+   lanes with an inf/NaN entry (which take block_svals). */
+static inline __attribute__((always_inline)) void sigma_min_from_r(
+    double u[NK][NM][L], vd a[NK][NM], vd d[NK], vd fro, vd bad, double* smin, double* sing) {
+  vd x[NK][NK], S[NK][NK], T[NK][NK], q[2][NK], w[2][NK];
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
   UNROLL for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
@@ -476,6 +485,23 @@ static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
   memcpy(sing, &flag, sizeof flag);
 }
 
+/* sigma_min and the singular flag of P blocks (P L states): one QR for all, then block by block */
+static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) {
+  vd a[P][NK][NM], d[P][NK], fro[P], bad[P];
+  EACH(p, P) {
+    fro[p] = bad[p] = (vd){0};
+    UNROLL for (int k = 0; k < NK; ++k)              /* the order of householder_qr's EXTENT */
+      UNROLL for (int m = 0; m < NM; ++m) {
+        memcpy(&a[p][k][m], u[p][PERM_COL[k]][PERM_ROW[m]], sizeof a[p][k][m]);
+        fro[p] += a[p][k][m] * a[p][k][m];
+        bad[p] += a[p][k][m] * 0.0;         /* such a lane stays NaN and takes block_svals */
+      }
+  }
+  householder_qr(P, a, 0, d);
+  for (int p = 0; p < P; ++p)
+    sigma_min_from_r(u[p], a[p], d[p], fro[p], bad[p], smin + p * L, sing + p * L);
+}
+
 /* Determinant by LU with partial pivoting (square outputs only); NaN for non-finite entries. */
 static double lane_det(double u[NK][NM][L], int l) {
   double a[NM][NM], det = 1.0;
@@ -533,7 +559,7 @@ static const double* pair_states(const double* A, int na, const double* B, long 
   return pad;
 }
 
-static void emit(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2) {
+static void emit_block(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2) {
   int m = n - b < L ? (int)(n - b) : L;
   if (what == 0) {                          /* dense matrices, row-major (n, NR, NC) */
     for (int l = 0; l < m; ++l)
@@ -545,17 +571,24 @@ static void emit(double u[NK][NM][L], long b, long n, int what, double* o1, doub
     for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = smax[l]; }
   } else if (what == 2) {                   /* determinant */
     for (int l = 0; l < m; ++l) o1[b + l] = lane_det(u, l);
-  } else if (what == 3) {                   /* smallest singular value, singular flag */
-    double smin[L], sing[L];
-    block_sigma_min(u, smin, sing);
-    for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
   }                                         /* what == 4: the evaluation alone, nothing kept */
 }
 
+/* Results of the P blocks from state b on (blocks past n: padding, nothing written). */
+static void emit(double u[P][NK][NM][L], long b, long n, int what, double* o1, double* o2) {
+  if (what == 3) {                          /* smallest singular value, singular flag */
+    double smin[P * L], sing[P * L];
+    block_sigma_min(u, smin, sing);
+    for (long l = 0; l < P * L && b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+  } else {
+    for (int p = 0; p < P; ++p) emit_block(u[p], b + p * L, n, what, o1, o2);
+  }
+}
+
 int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
-  for (long b = 0; b < n; b += L) {
-    block_eval(block_states(X, n, b, pad), u);
+  double u[P][NK][NM][L], pad[L * NIN];
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p) block_eval(block_states(X, n, b + p * L, pad), u[p]);
     emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -563,10 +596,10 @@ int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
 
 int @PREFIX@_pairs(const double* A, long nrows, int na, const double* B, long nb, int what,
                    double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
+  double u[P][NK][NM][L], pad[L * NIN];
   long n = nrows * nb;
-  for (long b = 0; b < n; b += L) {
-    block_eval(pair_states(A, na, B, nb, n, b, pad), u);
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p) block_eval(pair_states(A, na, B, nb, n, b + p * L, pad), u[p]);
     emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -574,10 +607,11 @@ int @PREFIX@_pairs(const double* A, long nrows, int na, const double* B, long nb
 
 int @PREFIX@_grid(const double* x0, int ix, const double* xs, long nx, int iy,
                   const double* ys, long ny, int what, double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
+  double u[P][NK][NM][L], pad[L * NIN];
   long n = nx * ny;
-  for (long b = 0; b < n; b += L) {
-    block_eval(grid_states(x0, ix, xs, nx, iy, ys, n, b, pad), u);
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p)
+      block_eval(grid_states(x0, ix, xs, nx, iy, ys, n, b + p * L, pad), u[p]);
     emit(u, b, n, what, o1, o2);
   }
   return 0;
