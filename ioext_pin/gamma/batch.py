@@ -408,11 +408,20 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
   return plane | vector;
 }
 
-/* sigma_min of one block from its R (a) and 1 / R(i, i) (d); fro = sigma_F^2, bad = NaN in the
-   lanes with an inf/NaN entry (which take block_svals). */
-static inline __attribute__((always_inline)) void sigma_min_from_r(
-    double u[NK][NM][L], vd a[NK][NM], vd d[NK], vd fro, vd bad, double* smin, double* sing) {
-  vd x[NK][NK], S[NK][NK], T[NK][NK], q[2][NK], w[2][NK];
+/* The plane iteration of one block (see above). */
+struct plane {
+  vd T[NK][NK], q[2][NK], w[2][NK];
+  vd tr[NIT_MAX + 1];           /* tr[0] = tr S, tr[k] = tr of the k-th square before scaling */
+  vd tr_t, lam;                 /* tr T; lambda_1 / tr S where certified */
+  vl usable, done;              /* defined lanes with R not near rank loss; certified lanes */
+  int squares;
+};
+
+/* S, T and the start plane of one block from its R (a) and 1 / R(i, i) (d); bad = NaN in the
+   lanes with an inf/NaN entry. */
+static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d[NK], vd bad,
+                                                              struct plane* s) {
+  vd x[NK][NK], S[NK][NK];
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
   UNROLL for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
@@ -434,48 +443,56 @@ static inline __attribute__((always_inline)) void sigma_min_from_r(
       UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
       S[i][j] = S[j][i] = acc;
     }
-  vd tr0 = trace(S), tr[NIT_MAX + 1];               /* tr[k]: trace of the k-th square */
-  vd inv0 = 1.0 / tr0;
-  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
-  int squares = 1;
-  sym_square(T, &tr[1]);
-  vd tr_t = trace(T);
+  s->tr[0] = trace(S);
+  vd inv0 = 1.0 / s->tr[0];
+  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) s->T[i][j] = S[i][j] * inv0;
+  s->squares = 1;
+  sym_square(s->T, &s->tr[1]);
+  s->tr_t = trace(s->T);
   /* the start: the two columns of T with the largest diagonals */
-  vd b1 = T[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = T[i][0]; q[1][i] = T[i][0]; }
+  vd b1 = s->T[0][0], b2 = (vd){0} - 1.0;
+  UNROLL for (int i = 0; i < NK; ++i) { s->q[0][i] = s->T[i][0]; s->q[1][i] = s->T[i][0]; }
   UNROLL for (int j = 1; j < NK; ++j) {
-    vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
-    b2 = vblend(first, b1, vblend(second, T[j][j], b2));
-    b1 = vblend(first, T[j][j], b1);
+    vd tjj = s->T[j][j];
+    vl first = tjj > b1, second = ~first & (tjj > b2);
+    b2 = vblend(first, b1, vblend(second, tjj, b2));
+    b1 = vblend(first, tjj, b1);
     UNROLL for (int i = 0; i < NK; ++i) {
-      q[1][i] = vblend(first, q[0][i], vblend(second, T[i][j], q[1][i]));
-      q[0][i] = vblend(first, T[i][j], q[0][i]);
+      s->q[1][i] = vblend(first, s->q[0][i], vblend(second, s->T[i][j], s->q[1][i]));
+      s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
     }
   }
-  times_plane(T, q, w);                   /* (the span of w is T's image of the start's span) */
-  /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
-  vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
-  usable &= bad == 0.0;
-  vd lam = (vd){0};                                  /* lambda_1 / tr S */
-  for (int it = 1; it <= NIT_MAX; ++it) {
-    if (it > 2 && it % 2) {                          /* a spread-out spectrum: sharpen T */
-      sym_square(T, &tr[++squares]);
-      tr_t = trace(T);
-    }
-    orthonormal_pair(w, q);
-    times_plane(T, q, w);
-    vd m;
-    vl ok = certify(q, w, tr_t, &m) & usable & ~done;
-    for (int k = squares; k >= 1; --k) m = vsqrt(m * tr[k]);   /* mu_1 of T -> lambda_1 / tr S */
-    lam = vblend(ok, m, lam);
-    done |= ok;
-    if (!any_lane(usable & ~done)) break;
+  times_plane(s->T, s->q, s->w);        /* (the span of w is T's image of the start's span) */
+  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0);
+  s->done = (vl){0};
+  s->lam = (vd){0};
+}
+
+/* Step `it` of the plane iteration and its certificate; whether usable lanes are still open. */
+static inline __attribute__((always_inline)) int plane_step(struct plane* s, int it) {
+  if (it > 2 && it % 2) {                            /* a spread-out spectrum: sharpen T */
+    sym_square(s->T, &s->tr[++s->squares]);
+    s->tr_t = trace(s->T);
   }
-  vd sig = vrsqrt(tr0 * lam);                        /* 1 / sqrt(lambda_1) */
+  orthonormal_pair(s->w, s->q);
+  times_plane(s->T, s->q, s->w);
+  vd m;
+  vl ok = certify(s->q, s->w, s->tr_t, &m) & s->usable & ~s->done;
+  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* mu_1 -> lambda_1 / tr S */
+  s->lam = vblend(ok, m, s->lam);
+  s->done |= ok;
+  return any_lane(s->usable & ~s->done);
+}
+
+/* sigma_min and the singular flag of one block from its plane iteration; the Jacobi SVD of
+   block_svals for the whole block when a lane is left open (fro = sigma_F^2). */
+static inline __attribute__((always_inline)) void plane_result(struct plane* s, vd fro,
+    double u[NK][NM][L], double* smin, double* sing) {
+  vd sig = vrsqrt(s->tr[0] * s->lam);                /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
-  done &= is_sing | (sig * sig > RTOL * RTOL * fro);
+  vl done = s->done & (is_sing | (sig * sig > RTOL * RTOL * fro));
   vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
-  if (any_lane(~done)) {                             /* Jacobi for the whole block */
+  if (any_lane(~done)) {
     vd js, jm;                                       /* NaN where undefined */
     block_svals(u, (double*)&js, (double*)&jm);
     sig = vblend(done, sig, js);
@@ -485,9 +502,10 @@ static inline __attribute__((always_inline)) void sigma_min_from_r(
   memcpy(sing, &flag, sizeof flag);
 }
 
-/* sigma_min and the singular flag of P blocks (P L states): one QR for all, then block by block */
+/* sigma_min and the singular flag of P blocks (P L states), every phase for all P blocks */
 static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) {
   vd a[P][NK][NM], d[P][NK], fro[P], bad[P];
+  struct plane s[P];
   EACH(p, P) {
     fro[p] = bad[p] = (vd){0};
     UNROLL for (int k = 0; k < NK; ++k)              /* the order of householder_qr's EXTENT */
@@ -498,8 +516,15 @@ static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) 
       }
   }
   householder_qr(P, a, 0, d);
-  for (int p = 0; p < P; ++p)
-    sigma_min_from_r(u[p], a[p], d[p], fro[p], bad[p], smin + p * L, sing + p * L);
+  EACH(p, P) plane_start(a[p], d[p], bad[p], &s[p]);
+  int open[P];
+  EACH(p, P) open[p] = 1;
+  for (int it = 1; it <= NIT_MAX; ++it) {
+    int any = 0;
+    EACH(p, P) if (open[p]) any |= open[p] = plane_step(&s[p], it);
+    if (!any) break;
+  }
+  EACH(p, P) plane_result(&s[p], fro[p], u[p], smin + p * L, sing + p * L);
 }
 
 /* Determinant by LU with partial pivoting (square outputs only); NaN for non-finite entries. */
