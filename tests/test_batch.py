@@ -172,6 +172,7 @@ def test_engine_gamma_compiled_matches_engine(shared_cache):
 
 
 @pytest.mark.parametrize("name, change", [("_KERNEL_TEMPLATE", lambda v: v + "/* v2 */"),
+                                          ("SIGMA_MIN_SOURCE", lambda v: v + "/* v2 */"),
                                           ("_SIMD_MATH", lambda v: v[:-1])])
 def test_batch_cache_key_covers_the_generator(monkeypatch, name, change):
     """A change of the generated C (template or emitters) must give a new cache entry."""

@@ -12,8 +12,8 @@ vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), follow
 - for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, one
   squaring ``T`` of ``(R^T R)^-1``, a subspace iteration of ``T`` on a plane and a certificate
   per state (the plane's quadratic residual bound or Kato-Temple for its Ritz vector), with the
-  Jacobi SVD for any state the certificate does not settle (the algorithm is described beside
-  ``block_sigma_min`` in the C template; a slow numpy reference of it is in the tests).
+  Jacobi SVD for any state the certificate does not settle (its C source and the algorithm:
+  :mod:`ioext_pin.gamma.sigma_min_kernel`; a slow numpy reference of it is in the tests).
 
 Two specialisations come from the function itself at build time, so every function keeps the
 dense results: a denominator value used by several divisions gets one reciprocal
@@ -21,7 +21,7 @@ dense results: a denominator value used by several divisions gets one reciprocal
 of the sigma_min path skips the output's structural zeros (its entries that are the constant 0)
 in a row and column order that keeps them out of every reflector (:func:`_qr_profile`; Quad-IO's
 Γ = [M1 A^-1, M2] has rows 3-5 of its last two columns zero). Quad-IO, 10^6 states, one core:
-sigma_min 0.125 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
+sigma_min 0.080 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
 
 Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
@@ -48,6 +48,7 @@ from ioext_pin.codegen import (build_library, cache_key, cached_library, find_co
                                warn_fallback)
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.sigma_min_kernel import SIGMA_MIN_SOURCE
 
 __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 
@@ -307,226 +308,7 @@ static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
   }
 }
 
-/* Smallest singular value only: QR, A = Q R, then lambda_1 = 1 / sigma_min^2 is the largest
-   eigenvalue of S = (R^T R)^-1 = R^-1 R^-T, and mu_1 = (lambda_1 / tr S)^2 / c that of
-   T = (S / tr S)^2 / c, c = tr((S / tr S)^2) (tr T = 1; T is squared again, T <- T^2 / tr T^2,
-   for lanes still open after two steps, which sharpens both bounds). A subspace iteration of
-   T on a plane converges to T's top two eigenvectors as (mu_3 / mu_2)^j and needs no gap
-   between mu_1 and mu_2 (Quad-IO: sigma_min / sigma_2 ~ 0.8, up to 0.99999; mu_3 / mu_2 ~ 1e-4):
-   W = T V, V = T's two columns with the largest diagonals, then steps Q <- an orthonormal basis
-   of W, W = T Q. After each step the top Ritz value theta_1 of the plane (H = Q'TQ, 2 x 2,
-   Ritz values theta_1 >= theta_2, unit eigenvector z) is certified lane by lane by either bound
-   on |mu_1 - theta_1|, both from the residual R = W - Q H (its 2 x 2 Gram matrix R'R):
-   - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): |R|^2 / (theta_2 -
-     beta_3) if theta_2 > beta_3 >= mu_3; beta_3 = tr T - tr H is the trace of T compressed to
-     the plane's complement (positive semidefinite: its trace bounds its largest eigenvalue).
-     It settles equal or clustered mu_1, mu_2.
-   - Kato-Temple for the Ritz vector y = Q z (residual T y - theta_1 y = R z): |R z|^2 /
-     (theta_1 - beta_2) if theta_1 > beta_2 >= mu_2; beta_2 = tr T - theta_1. It settles the
-     lanes whose plane has no second direction left after rounding (mu_2 << mu_1).
-   A lane is accepted when a bound is <= CERT_TOL theta_1 (mu_1 to 2e-12, so sigma_min to 5e-13
-   relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided by the
-   Frobenius norm (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Any lane still open after
-   NIT_MAX steps (three or more equal smallest singular values, near or exactly singular,
-   undefined) takes the Jacobi SVD of block_svals: the result is always the accurate one, the
-   fast path only skips work. Quad-IO, 10^6 envelope states: 98% of the lanes are settled by the
-   first step, the rest by the second (tests/test_sigma_min_plane.py holds a numpy reference). */
-#define NIT_MAX 12   /* plane steps; T is squared again before steps 3, 5, 7, ... */
-#define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
-#define CERT_TOL 2e-12
-#define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
-#define R_GUARD 1e-7
-
-static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
-  vd p[NK][NK];
-  UNROLL for (int i = 0; i < NK; ++i)
-    UNROLL for (int j = i; j < NK; ++j) {
-      vd acc = t[i][0] * t[0][j];
-      UNROLL for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
-      p[i][j] = acc;
-    }
-  vd s = p[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += p[i][i];
-  vd inv = 1.0 / s;
-  UNROLL for (int i = 0; i < NK; ++i)
-    UNROLL for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
-  *tr = s;
-}
-
-static inline vd vsqrt(vd x) {
-  vd y;
-  UNROLL for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
-  return y;
-}
-
-static inline vd trace(const vd t[NK][NK]) {
-  vd s = t[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += t[i][i];
-  return s;
-}
-
-static inline vd dot(const vd a[NK], const vd b[NK]) {
-  vd s = a[0] * b[0];
-  UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
-  return s;
-}
-
-/* q[0], q[1] <- an orthonormal basis of span(w[0], w[1]) (Gram-Schmidt, twice against q[0]; the
-   first projection from w[0] . w[1]); where w[1] is parallel to w[0] to rounding, q[1] is any
-   unit vector orthogonal to q[0], or 0. */
-static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
-  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300), c = dot(w[0], w[1]) * inv;
-  UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i] - c * q[0][i]; }
-  c = dot(q[0], q[1]);
-  UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
-  inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
-  UNROLL for (int i = 0; i < NK; ++i) q[1][i] *= inv;
-}
-
-static inline void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
-  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
-}
-
-/* Lanes whose mu_1 the plane q (w = T q) certifies (see above); *mu = their estimate. */
-static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) {
-  vd h11 = dot(q[0], w[0]), h12 = dot(q[0], w[1]), h22 = dot(q[1], w[1]), r[2][NK];
-  UNROLL for (int i = 0; i < NK; ++i) {                                      /* R = W - Q H */
-    r[0][i] = w[0][i] - h11 * q[0][i] - h12 * q[1][i];
-    r[1][i] = w[1][i] - h12 * q[0][i] - h22 * q[1][i];
-  }
-  vd g11 = dot(r[0], r[0]), g12 = dot(r[0], r[1]), g22 = dot(r[1], r[1]);     /* R'R */
-  vd half = 0.5 * (h11 - h22), mid = 0.5 * (h11 + h22), disc = vsqrt(half * half + h12 * h12);
-  vd theta1 = mid + disc, theta2 = mid - disc;
-  vd za = h12, zb = theta1 - h11, zc = theta1 - h22;   /* eigenvector (za, zb) or (zc, za) */
-  vl other = zc * zc > zb * zb;
-  vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb), zz = z1 * z1 + z2 * z2;
-  vd rz = z1 * z1 * g11 + 2.0 * z1 * z2 * g12 + z2 * z2 * g22;     /* |r|^2 |z|^2, r = R z / |z| */
-  vd beta2 = tr_t - theta1 + RND, beta3 = tr_t - h11 - h22 + RND;
-  vl plane = (theta2 > beta3) & (g11 + g22 <= CERT_TOL * theta1 * (theta2 - beta3));
-  vl vector = (zz > 0.0) & (theta1 > beta2) & (rz <= CERT_TOL * theta1 * (theta1 - beta2) * zz);
-  *mu = theta1;
-  return plane | vector;
-}
-
-/* The plane iteration of one block (see above). */
-struct plane {
-  vd T[NK][NK], q[2][NK], w[2][NK];
-  vd tr[NIT_MAX + 1];           /* tr[0] = tr S, tr[k] = tr of the k-th square before scaling */
-  vd tr_t, lam;                 /* tr T; lambda_1 / tr S where certified */
-  vl usable, done;              /* defined lanes with R not near rank loss; certified lanes */
-  int squares;
-};
-
-/* S, T and the start plane of one block from its R (a) and 1 / R(i, i) (d); bad = NaN in the
-   lanes with an inf/NaN entry. */
-static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d[NK], vd bad,
-                                                              struct plane* s) {
-  vd x[NK][NK], S[NK][NK];
-  vd dmin = a[0][0] * a[0][0], dmax = dmin;
-  UNROLL for (int i = 0; i < NK; ++i) {
-    vd q = a[i][i] * a[i][i];
-    dmin = vblend(q < dmin, q, dmin);
-    dmax = vblend(q > dmax, q, dmax);
-  }
-  UNROLL for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
-    UNROLL for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
-    x[j][j] = d[j];
-    UNROLL for (int i = j - 1; i >= 0; --i) {
-      vd acc = a[i][i + 1] * x[i + 1][j];
-      UNROLL for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
-      x[i][j] = -acc * d[i];
-    }
-  }
-  UNROLL for (int i = 0; i < NK; ++i)                       /* S = x x^T */
-    UNROLL for (int j = i; j < NK; ++j) {
-      vd acc = x[i][j] * x[j][j];
-      UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
-      S[i][j] = S[j][i] = acc;
-    }
-  s->tr[0] = trace(S);
-  vd inv0 = 1.0 / s->tr[0];
-  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) s->T[i][j] = S[i][j] * inv0;
-  s->squares = 1;
-  sym_square(s->T, &s->tr[1]);
-  s->tr_t = trace(s->T);
-  /* the start: the two columns of T with the largest diagonals */
-  vd b1 = s->T[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { s->q[0][i] = s->T[i][0]; s->q[1][i] = s->T[i][0]; }
-  UNROLL for (int j = 1; j < NK; ++j) {
-    vd tjj = s->T[j][j];
-    vl first = tjj > b1, second = ~first & (tjj > b2);
-    b2 = vblend(first, b1, vblend(second, tjj, b2));
-    b1 = vblend(first, tjj, b1);
-    UNROLL for (int i = 0; i < NK; ++i) {
-      s->q[1][i] = vblend(first, s->q[0][i], vblend(second, s->T[i][j], s->q[1][i]));
-      s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
-    }
-  }
-  times_plane(s->T, s->q, s->w);        /* (the span of w is T's image of the start's span) */
-  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0);
-  s->done = (vl){0};
-  s->lam = (vd){0};
-}
-
-/* Step `it` of the plane iteration and its certificate; whether usable lanes are still open. */
-static inline __attribute__((always_inline)) int plane_step(struct plane* s, int it) {
-  if (it > 2 && it % 2) {                            /* a spread-out spectrum: sharpen T */
-    sym_square(s->T, &s->tr[++s->squares]);
-    s->tr_t = trace(s->T);
-  }
-  orthonormal_pair(s->w, s->q);
-  times_plane(s->T, s->q, s->w);
-  vd m;
-  vl ok = certify(s->q, s->w, s->tr_t, &m) & s->usable & ~s->done;
-  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* mu_1 -> lambda_1 / tr S */
-  s->lam = vblend(ok, m, s->lam);
-  s->done |= ok;
-  return any_lane(s->usable & ~s->done);
-}
-
-/* sigma_min and the singular flag of one block from its plane iteration; the Jacobi SVD of
-   block_svals for the whole block when a lane is left open (fro = sigma_F^2). */
-static inline __attribute__((always_inline)) void plane_result(struct plane* s, vd fro,
-    double u[NK][NM][L], double* smin, double* sing) {
-  vd sig = vrsqrt(s->tr[0] * s->lam);                /* 1 / sqrt(lambda_1) */
-  vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
-  vl done = s->done & (is_sing | (sig * sig > RTOL * RTOL * fro));
-  vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
-  if (any_lane(~done)) {
-    vd js, jm;                                       /* NaN where undefined */
-    block_svals(u, (double*)&js, (double*)&jm);
-    sig = vblend(done, sig, js);
-    flag = vblend(done, flag, vblend(js <= RTOL * jm, one, (vd){0}) + js * 0.0);
-  }
-  memcpy(smin, &sig, sizeof sig);
-  memcpy(sing, &flag, sizeof flag);
-}
-
-/* sigma_min and the singular flag of P blocks (P L states), every phase for all P blocks */
-static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) {
-  vd a[P][NK][NM], d[P][NK], fro[P], bad[P];
-  struct plane s[P];
-  EACH(p, P) {
-    fro[p] = bad[p] = (vd){0};
-    UNROLL for (int k = 0; k < NK; ++k)              /* the order of householder_qr's EXTENT */
-      UNROLL for (int m = 0; m < NM; ++m) {
-        memcpy(&a[p][k][m], u[p][PERM_COL[k]][PERM_ROW[m]], sizeof a[p][k][m]);
-        fro[p] += a[p][k][m] * a[p][k][m];
-        bad[p] += a[p][k][m] * 0.0;         /* such a lane stays NaN and takes block_svals */
-      }
-  }
-  householder_qr(P, a, 0, d);
-  EACH(p, P) plane_start(a[p], d[p], bad[p], &s[p]);
-  int open[P];
-  EACH(p, P) open[p] = 1;
-  for (int it = 1; it <= NIT_MAX; ++it) {
-    int any = 0;
-    EACH(p, P) if (open[p]) any |= open[p] = plane_step(&s[p], it);
-    if (!any) break;
-  }
-  EACH(p, P) plane_result(&s[p], fro[p], u[p], smin + p * L, sing + p * L);
-}
-
+@SIGMA_MIN_PATH@
 /* Determinant by LU with partial pivoting (square outputs only); NaN for non-finite entries. */
 static double lane_det(double u[NK][NM][L], int l) {
   double a[NM][NM], det = 1.0;
@@ -701,10 +483,9 @@ def _sweep_rounds(n: int) -> str:
 def _generator_id() -> str:
     """The kernel generator's own text (C template, emitters, operation tables, the SIMD math
     declarations and the build's link choices): part of the cache key."""
-    parts = [_KERNEL_TEMPLATE] + [inspect.getsource(f) for f in (_round_robin, _sweep_rounds,
-                                                                 _emit_source, _c_literal,
-                                                                 _shared_denominators, _qr_profile,
-                                                                 _build_kernel)]
+    parts = [_KERNEL_TEMPLATE, SIGMA_MIN_SOURCE] + [
+        inspect.getsource(f) for f in (_round_robin, _sweep_rounds, _emit_source, _c_literal,
+                                       _shared_denominators, _qr_profile, _build_kernel)]
     return "\n".join(parts + [repr(sorted(_UNARY.items())), repr(sorted(_BINARY.items())),
                               repr(_SIMD_MATH), repr(SINGULAR_RTOL), inspect.getsource(_as_sx)])
 
@@ -793,7 +574,8 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> str:
     decls += "".join(f'\n__attribute__((__simd__("notinbranch"))) double {f}(double, double);'
                      for f in ("pow", "atan2", "hypot"))
     n_work = max(fn.sz_w(), 1)
-    replacements = {
+    replacements = {                         # the sigma_min path first: it holds @RTOL@
+        "@SIGMA_MIN_PATH@": SIGMA_MIN_SOURCE,
         "@NAME@": fn.name(), "@PREFIX@": prefix, "@LANES@": str(LANES),
         "@NIN@": str(fn.nnz_in(0)), "@NR@": str(nr), "@NC@": str(nc),
         "@NK@": str(min(nr, nc)), "@NM@": str(max(nr, nc)),
