@@ -214,3 +214,18 @@ def test_quad_io_lanes_are_settled_by_the_plane_within_three_steps():
     assert done.all() and steps.max() <= 3 and (steps == 1).mean() > 0.9
     np.testing.assert_allclose(smin, np.linalg.svd(G, compute_uv=False)[:, -1], rtol=5e-13)
     np.testing.assert_allclose(kernel.sigma_min(X)[0], smin, rtol=1e-12)
+
+
+@pytest.mark.parametrize("columns", [1, 2])
+def test_one_and_two_columns(columns):
+    """A plane in a space of one or two dimensions (NK = 1: no second direction; NK = 2: the plane
+    is the whole space): numpy's values and verdicts, the zero matrix singular."""
+    x = ca.SX.sym("x", 2)
+    first = ca.vertcat(x[0], ca.sin(x[1]), 2.0 * x[0] * x[1])
+    M = first if columns == 1 else ca.horzcat(first, ca.vertcat(1.0, x[1], ca.cos(x[0])))
+    kernel = batch.batch_kernel(ca.Function(f"columns_{columns}", [x], [M]))
+    X = np.random.default_rng(columns).uniform(-1.0, 1.0, (37, 2))
+    X[3] = 0.0
+    check(kernel, X)
+    if columns == 1:
+        assert kernel.sigma_min(X)[1][3] == 1
