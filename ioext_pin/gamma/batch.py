@@ -9,10 +9,11 @@ vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), follow
 - for both extreme singular values (:meth:`BatchKernel.singular_values`, the ``"cond"`` metric):
   a vectorised column-pivoted Householder QR and a one-sided Jacobi SVD (Hestenes) of R^T that
   gives every singular value to high relative accuracy;
-- for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, a few
-  squarings of ``(R^T R)^-1``, a two-dimensional Rayleigh-Ritz step and a Kato-Temple
-  certificate per state, with the Jacobi SVD for any state the certificate does not settle
-  (the algorithm is described beside ``block_sigma_min`` in the C template).
+- for the smallest alone (:meth:`BatchKernel.sigma_min`, the ``"sigma_min"`` metric): QR, one
+  squaring ``T`` of ``(R^T R)^-1``, a subspace iteration of ``T`` on a plane and a certificate
+  per state (the plane's quadratic residual bound or Kato-Temple for its Ritz vector), with the
+  Jacobi SVD for any state the certificate does not settle (its C source and the algorithm:
+  :mod:`ioext_pin.gamma.sigma_min_kernel`; a slow numpy reference of it is in the tests).
 
 Two specialisations come from the function itself at build time, so every function keeps the
 dense results: a denominator value used by several divisions gets one reciprocal
@@ -20,14 +21,18 @@ dense results: a denominator value used by several divisions gets one reciprocal
 of the sigma_min path skips the output's structural zeros (its entries that are the constant 0)
 in a row and column order that keeps them out of every reflector (:func:`_qr_profile`; Quad-IO's
 Γ = [M1 A^-1, M2] has rows 3-5 of its last two columns zero). Quad-IO, 10^6 states, one core:
-sigma_min 0.125 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
+sigma_min 0.080 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
 
 Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
 buffers; ``grid`` and ``pair`` entry points build the states inside the kernel.
 
 Libraries are built and cached by :mod:`ioext_pin.codegen` (key: the function, the toolchain and
-CPU, the flags and this generator's own text). Without a compiler, or for a function that cannot
+CPU, the flags and this generator's own text), from two sources (:class:`KernelSources`): the
+linear algebra, which depends only on the output's shape and zero pattern, is compiled once into
+an object that every function of that pattern links (Quad-IO's Γ: ~1.0 s of gcc CPU, once), and
+the function's own part, its evaluation and the entry points, then takes ~0.1 s; same machine
+code, same results and speed as one unit. Without a compiler, or for a function that cannot
 be expanded to SX, the kernel falls back to the CasADi virtual machine with a
 :class:`~ioext_pin.codegen.CodegenWarning`: ``Function.map(...).buffer()`` on numpy memory and
 ``numpy.linalg``.
@@ -48,6 +53,7 @@ from ioext_pin.codegen import (build_library, cache_key, cached_library, find_co
                                warn_fallback)
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.sigma_min_kernel import SIGMA_MIN_SOURCE
 
 __all__ = ["BatchKernel", "batch_kernel", "LANES"]
 
@@ -97,10 +103,11 @@ _HEADER_TEMPLATE = r"""
 #define NC @NC@
 #define NK @NK@   /* columns of the Jacobi matrix: the smaller dimension */
 #define NM @NM@   /* rows of the Jacobi matrix: the larger dimension */
+#define P 2                           /* blocks of L states in one call of block_sigma_min */
 """
 
 #: The part of a kernel that depends on the function: its evaluation and the entry points, which
-#: hand every block to ``ioext_block_emit`` of the algebra object.
+#: hand the evaluated blocks to ``ioext_block_emit`` of the algebra object.
 _FUNCTION_TEMPLATE = r"""
 @SIMD_DECLS@
 #define NIN @NIN@
@@ -151,13 +158,13 @@ static const double* pair_states(const double* A, int na, const double* B, long 
   return pad;
 }
 
-/* The algebra object's handling of one evaluated block (_ALGEBRA_TEMPLATE). */
-void ioext_block_emit(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2);
+/* The algebra object's handling of evaluated blocks (_ALGEBRA_TEMPLATE). */
+void ioext_block_emit(double u[P][NK][NM][L], long b, long n, int what, double* o1, double* o2);
 
 int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
-  for (long b = 0; b < n; b += L) {
-    block_eval(block_states(X, n, b, pad), u);
+  double u[P][NK][NM][L], pad[L * NIN];
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p) block_eval(block_states(X, n, b + p * L, pad), u[p]);
     ioext_block_emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -165,10 +172,10 @@ int @PREFIX@_states(const double* X, long n, int what, double* o1, double* o2) {
 
 int @PREFIX@_pairs(const double* A, long nrows, int na, const double* B, long nb, int what,
                    double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
+  double u[P][NK][NM][L], pad[L * NIN];
   long n = nrows * nb;
-  for (long b = 0; b < n; b += L) {
-    block_eval(pair_states(A, na, B, nb, n, b, pad), u);
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p) block_eval(pair_states(A, na, B, nb, n, b + p * L, pad), u[p]);
     ioext_block_emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -176,10 +183,11 @@ int @PREFIX@_pairs(const double* A, long nrows, int na, const double* B, long nb
 
 int @PREFIX@_grid(const double* x0, int ix, const double* xs, long nx, int iy,
                   const double* ys, long ny, int what, double* o1, double* o2) {
-  double u[NK][NM][L], pad[L * NIN];
+  double u[P][NK][NM][L], pad[L * NIN];
   long n = nx * ny;
-  for (long b = 0; b < n; b += L) {
-    block_eval(grid_states(x0, ix, xs, nx, iy, ys, n, b, pad), u);
+  for (long b = 0; b < n; b += P * L) {
+    for (int p = 0; p < P; ++p)
+      block_eval(grid_states(x0, ix, xs, nx, iy, ys, n, b + p * L, pad), u[p]);
     ioext_block_emit(u, b, n, what, o1, o2);
   }
   return 0;
@@ -187,8 +195,8 @@ int @PREFIX@_grid(const double* x0, int ix, const double* xs, long nx, int iy,
 """
 
 #: The part of a kernel that depends only on the output's shape and zero pattern (and this
-#: generator): the linear algebra of a block, compiled once into an object that every function of
-#: that shape links (the function's own part then compiles in ~0.2 s instead of ~0.9 s).
+#: generator): the linear algebra of the blocks, compiled once into an object that every function
+#: of that shape and pattern links (:func:`_algebra_object`).
 _ALGEBRA_TEMPLATE = r"""
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -210,6 +218,10 @@ _ALGEBRA_TEMPLATE = r"""
 typedef double vd __attribute__((vector_size(8 * L)));
 typedef long vl __attribute__((vector_size(8 * L)));
 #define TOL 1e-12
+/* complete unrolling of a loop with a constant trip count: the sigma_min path runs ~15% faster
+   (GCC's own limits leave the nested triangular loops of the QR, R^-1 and the products rolled) */
+#define UNROLL _Pragma("GCC unroll 8")
+#define EACH(p, nb) UNROLL for (int p = 0; p < (nb); ++p)
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
 
 static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
@@ -266,51 +278,64 @@ static inline vd vblend(vl m, vd y, vd x) {   /* y where m, else x */
    row and column order of PERM_ROW / PERM_COL (block_sigma_min), in which every entry of
    column k at rows >= EXTENT[k] is a structural zero of the function, before and after the
    reflectors 0 .. k-1 (their rows lie below EXTENT[k - 1] <= EXTENT[k]): the rows skipped are
-   exact zeros, so the factorisation is the dense one, with fewer operations. */
+   exact zeros, so the factorisation is the dense one, with fewer operations.
+   The nb blocks (1, or P in the sigma_min path) are factorised together, statement by statement
+   (EACH): the dependency chain of one (per column a square root, a division and dot products)
+   overlaps with the other's (sigma_min path ~10% faster). */
 static const int EXTENT[NK] = {@EXTENT@};
 static const int PERM_COL[NK] = {@PERM_COL@};
 static const int PERM_ROW[NM] = {@PERM_ROW@};
 
-static void householder_qr(vd a[NK][NM], int pivot, vd inv_diag[NK]) {   /* 1 / R(k, k) */
-  vd nr[NK], alpha[NK];
-  for (int j = 0; j < NK; ++j) {
-    nr[j] = a[j][0] * a[j][0];
-    for (int m = 1; m < NM; ++m) nr[j] += a[j][m] * a[j][m];
+static inline __attribute__((always_inline)) void householder_qr(
+    int nb, vd a[][NK][NM], int pivot, vd inv_diag[][NK]) {        /* inv_diag: 1 / R(k, k) */
+  vd nr[P][NK], alpha[P][NK];
+  EACH(p, nb) UNROLL for (int j = 0; j < NK; ++j) {
+    nr[p][j] = a[p][j][0] * a[p][j][0];
+    UNROLL for (int m = 1; m < NM; ++m) nr[p][j] += a[p][j][m] * a[p][j][m];
   }
-  for (int k = 0; k < NK; ++k) {
-    for (int j = k + 1; j < NK && pivot; ++j) {
-      vl sw = nr[j] > nr[k];
-      for (int m = 0; m < NM; ++m) {
-        vd x = a[k][m], y = a[j][m];
-        a[k][m] = vblend(sw, y, x);
-        a[j][m] = vblend(sw, x, y);
+  UNROLL for (int k = 0; k < NK; ++k) {
+    UNROLL for (int j = k + 1; j < NK && pivot; ++j) EACH(p, nb) {
+      vl sw = nr[p][j] > nr[p][k];
+      UNROLL for (int m = 0; m < NM; ++m) {
+        vd x = a[p][k][m], y = a[p][j][m];
+        a[p][k][m] = vblend(sw, y, x);
+        a[p][j][m] = vblend(sw, x, y);
       }
-      vd x = nr[k], y = nr[j];
-      nr[k] = vblend(sw, y, x);
-      nr[j] = vblend(sw, x, y);
+      vd x = nr[p][k], y = nr[p][j];
+      nr[p][k] = vblend(sw, y, x);
+      nr[p][j] = vblend(sw, x, y);
     }
     const int hk = pivot ? NM : EXTENT[k];
-    vd sig = a[k][k] * a[k][k];
-    for (int m = k + 1; m < hk; ++m) sig += a[k][m] * a[k][m];
-    vd inv_root = vrsqrt(sig + 1e-300), root = sig * inv_root;
-    vl sign = ((vl)a[k][k] & SIGN_BIT) ^ SIGN_BIT;
-    alpha[k] = (vd)((vl)root ^ sign);                                     /* -sign(a_kk) |.| */
-    inv_diag[k] = (vd)((vl)inv_root ^ sign);              /* 1e150 when R(k, k) = 0 */
-    vd beta = 1.0 / (sig - a[k][k] * alpha[k] + 1e-300);                  /* 2 / v'v */
-    a[k][k] -= alpha[k];                                                  /* v = a[k][k:] */
-    for (int j = k + 1; j < NK; ++j) {
-      vd t = a[k][k] * a[j][k];
-      for (int m = k + 1; m < hk; ++m) t += a[k][m] * a[j][m];
-      t *= beta;
-      for (int m = k; m < hk; ++m) a[j][m] -= t * a[k][m];
-      nr[j] -= a[j][k] * a[j][k];
+    vd sig[P], beta[P];
+    EACH(p, nb) {
+      sig[p] = a[p][k][k] * a[p][k][k];
+      UNROLL for (int m = k + 1; m < hk; ++m) sig[p] += a[p][k][m] * a[p][k][m];
+    }
+    EACH(p, nb) {
+      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
+      vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
+      alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
+      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);                     /* 1e150 when R(k, k) = 0 */
+    }
+    EACH(p, nb) {
+      beta[p] = 1.0 / (sig[p] - a[p][k][k] * alpha[p][k] + 1e-300);             /* 2 / v'v */
+      a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
+    }
+    UNROLL for (int j = k + 1; j < NK; ++j) EACH(p, nb) {
+      vd t = a[p][k][k] * a[p][j][k];
+      UNROLL for (int m = k + 1; m < hk; ++m) t += a[p][k][m] * a[p][j][m];
+      t *= beta[p];
+      UNROLL for (int m = k; m < hk; ++m) a[p][j][m] -= t * a[p][k][m];
+      nr[p][j] -= a[p][j][k] * a[p][j][k];
     }
   }
-  vd r[NK][NM];
-  for (int i = 0; i < NK; ++i)
-    for (int m = 0; m < NM; ++m)
-      r[i][m] = m < i || m >= NK ? (vd){0} : m == i ? alpha[i] : a[m][i];
-  memcpy(a, r, sizeof r);
+  EACH(p, nb) {
+    vd r[NK][NM];
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int m = 0; m < NM; ++m)
+        r[i][m] = m < i || m >= NK ? (vd){0} : m == i ? alpha[p][i] : a[p][m][i];
+    memcpy(a[p], r, sizeof r);
+  }
 }
 
 static int sweep(vd a[NK][NM], vd nrm[NK]) {
@@ -327,212 +352,48 @@ static void column_norms(vd a[NK][NM], vd nrm[NK]) {
   }
 }
 
-/* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
-   a non-finite entry. */
-/* bad[l] = 0, or NaN when lane l has an inf/NaN entry (whose matrix is then zeroed). */
-static void sanitize(double u[NK][NM][L], double bad[L]) {
-  for (int l = 0; l < L; ++l) {
-    double s = 0.0;
-    for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) s += u[i][k][l] * 0.0;
-    bad[l] = s;
-    if (s != 0.0) for (int i = 0; i < NK; ++i) for (int k = 0; k < NM; ++k) u[i][k][l] = 0.0;
+/* bad = 0, or NaN in the lanes with an inf/NaN entry (whose matrix is then zeroed). */
+static vd sanitize(double u[NK][NM][L]) {
+  vd bad = (vd){0}, e;
+  for (int i = 0; i < NK; ++i)
+    for (int k = 0; k < NM; ++k) { memcpy(&e, u[i][k], sizeof e); bad += e * 0.0; }
+  if (any_lane((vl)bad)) {
+    vl keep = bad == 0.0;
+    for (int i = 0; i < NK; ++i)
+      for (int k = 0; k < NM; ++k) {
+        memcpy(&e, u[i][k], sizeof e);
+        e = vblend(keep, e, (vd){0});
+        memcpy(u[i][k], &e, sizeof e);
+      }
   }
+  return bad;
 }
 
+/* Extreme singular values of each lane's matrix (the final column norms); NaN if the matrix has
+   a non-finite entry. */
 static void block_svals(double u[NK][NM][L], double* smin, double* smax) {
-  vd a[NK][NM], nrm[NK];
-  double bad[L];
-  sanitize(u, bad);
-  memcpy(a, u, sizeof a);
-  householder_qr(a, 1, nrm);                        /* (nrm: scratch for 1 / R(k, k)) */
-  column_norms(a, nrm);
+  vd qr[1][NK][NM], nrm[1][NK], (*a)[NM] = qr[0];
+  vd bad = sanitize(u);
+  memcpy(a, u, sizeof qr);
+  householder_qr(1, qr, 1, nrm);                    /* (nrm: scratch for 1 / R(k, k)) */
+  column_norms(a, nrm[0]);
   for (int sw = 0; sw < 60; ++sw) {
-    if (!sweep(a, nrm)) break;
-    if (sw % 4 == 3) column_norms(a, nrm);         /* refresh the updated norms */
+    if (!sweep(a, nrm[0])) break;
+    if (sw % 4 == 3) column_norms(a, nrm[0]);      /* refresh the updated norms */
   }
-  column_norms(a, nrm);
+  column_norms(a, nrm[0]);
   for (int l = 0; l < L; ++l) {
-    double lo = nrm[0][l], hi = nrm[0][l];
+    double lo = nrm[0][0][l], hi = nrm[0][0][l];
     for (int i = 1; i < NK; ++i) {
-      lo = nrm[i][l] < lo ? nrm[i][l] : lo;
-      hi = nrm[i][l] > hi ? nrm[i][l] : hi;
+      lo = nrm[0][i][l] < lo ? nrm[0][i][l] : lo;
+      hi = nrm[0][i][l] > hi ? nrm[0][i][l] : hi;
     }
     smin[l] = sqrt(lo) + bad[l];
     smax[l] = sqrt(hi) + bad[l];
   }
 }
 
-/* Smallest singular value only: QR, A = Q R, then lambda_1 = 1 / sigma_min^2 is the largest
-   eigenvalue of S = (R^T R)^-1 = R^-1 R^-T. k trace-normalised squarings T <- T^2 / tr(T^2)
-   (T_0 = S / tr S) give T = S^(2^k) / c; the two columns of T with the largest diagonals span
-   the top two eigenvectors of S up to (lambda_3 / lambda_2)^(2^k), and the Rayleigh-Ritz pair
-   (rho, y) of S on that plane resolves lambda_1 even when lambda_2 is close to it (Quad-IO:
-   sigma_min / sigma_2 ~ 0.87, a plain power iteration would need ~10 squarings).
-   Certificate per lane (Kato-Temple): with r = S y - rho y, lambda_1 - rho <= |r|^2 / (rho - beta)
-   for any beta >= lambda_2 below rho, and beta = C (1 - y'Ty / y'y)^(1/2^k) is one (lambda_i =
-   C mu_i^(1/2^k), mu_i the eigenvalues of T, summing to 1, so mu_2 <= 1 - mu_1; C = c^(1/2^k)).
-   A lane is accepted when that bound is <= CERT_TOL rho (sigma_min to 5e-13 relative, beyond
-   the rounding of S: ~eps cond) and its singular verdict is decided by the Frobenius norm
-   (sigma_F / sqrt(NK) <= sigma_max <= sigma_F). Certificates after 2, 3, 4, 6, ... squarings;
-   any lane still open (equal smallest singular values, near or exactly singular, undefined)
-   takes the Jacobi SVD of block_svals: the result is always the accurate one, the fast path only
-   skips work. */
-#define NSQ_MIN 2   /* certificates after 2, 3, 4 squarings, then every second */
-#define NSQ_MAX 11
-#define RTOL @RTOL@   /* SINGULAR_RTOL of ioext_pin.engine.conditioning */
-#define CERT_TOL 1e-12
-#define R_GUARD 1e-7
-
-static void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
-  vd p[NK][NK];
-  for (int i = 0; i < NK; ++i)
-    for (int j = i; j < NK; ++j) {
-      vd acc = t[i][0] * t[0][j];
-      for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
-      p[i][j] = acc;
-    }
-  vd s = p[0][0];
-  for (int i = 1; i < NK; ++i) s += p[i][i];
-  vd inv = 1.0 / s;
-  for (int i = 0; i < NK; ++i)
-    for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
-  *tr = s;
-}
-
-static inline vd vsqrt(vd x) {
-  vd y;
-  for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
-  return y;
-}
-
-/* Certificate of lane-wise lambda_1(S) after k squarings (see above); sets rho = the accepted
-   estimate of lambda_1 where the returned mask is set, and lowers *beta (>= lambda_2). */
-static vl certify(vd S[NK][NK], vd T[NK][NK], const vd* tr, int k, vd* beta, vd* rho_out) {
-  vd scale = tr[k];                                  /* C = tr0 sqrt(tr1 sqrt(tr2 ...)) */
-  for (int i = k - 1; i >= 1; --i) scale = tr[i] * vsqrt(scale);
-  scale = tr[0] * vsqrt(scale);
-  /* the two columns of T with the largest diagonals span ~ the top two eigenvectors of S */
-  vd v[NK], u[NK], b1 = T[0][0], b2 = (vd){0} - 1.0;
-  for (int i = 0; i < NK; ++i) { v[i] = T[i][0]; u[i] = T[i][0]; }
-  for (int j = 1; j < NK; ++j) {
-    vl first = T[j][j] > b1, second = ~first & (T[j][j] > b2);
-    b2 = vblend(first, b1, vblend(second, T[j][j], b2));
-    b1 = vblend(first, T[j][j], b1);
-    for (int i = 0; i < NK; ++i) {
-      u[i] = vblend(first, v[i], vblend(second, T[i][j], u[i]));
-      v[i] = vblend(first, T[i][j], v[i]);
-    }
-  }
-  vd vv = (vd){0}, vu = (vd){0}, uu = (vd){0};       /* q1 = v / |v|, q2 = (u - q1 q1'u) / |.| */
-  for (int i = 0; i < NK; ++i) { vv += v[i] * v[i]; vu += v[i] * u[i]; uu += u[i] * u[i]; }
-  vd inv_v = vrsqrt(vv), c = vu * inv_v * inv_v, nu = (vd){0};
-  for (int i = 0; i < NK; ++i) { u[i] -= c * v[i]; nu += u[i] * u[i]; }
-  vl two = nu > 1e-24 * uu;                          /* else one vector: q2 = 0 */
-  vd inv_u = vblend(two, vrsqrt(nu + 1e-300), (vd){0});
-  vd q1[NK], q2[NK], s1[NK], s2[NK];
-  for (int i = 0; i < NK; ++i) { q1[i] = v[i] * inv_v; q2[i] = u[i] * inv_u; }
-  vd h11 = (vd){0}, h12 = (vd){0}, h22 = (vd){0};    /* H = Q'SQ, 2 x 2 */
-  for (int i = 0; i < NK; ++i) {
-    vd a1 = S[i][0] * q1[0], a2 = S[i][0] * q2[0];
-    for (int j = 1; j < NK; ++j) { a1 += S[i][j] * q1[j]; a2 += S[i][j] * q2[j]; }
-    s1[i] = a1; s2[i] = a2;
-    h11 += q1[i] * a1; h12 += q1[i] * a2; h22 += q2[i] * a2;
-  }
-  vd half = 0.5 * (h11 - h22);
-  vd theta = 0.5 * (h11 + h22) + vsqrt(half * half + h12 * h12);
-  vd za = h12, zb = theta - h11, zc = theta - h22;   /* eigenvector (za, zb) or (zc, za) */
-  vl other = zc * zc > zb * zb;
-  vd z1 = vblend(other, zc, za), z2 = vblend(other, za, zb);
-  vd y[NK], sy[NK], yy = (vd){0}, ysy = (vd){0}, yty = (vd){0}, rr = (vd){0};
-  for (int i = 0; i < NK; ++i) {
-    y[i] = z1 * q1[i] + z2 * q2[i];
-    sy[i] = z1 * s1[i] + z2 * s2[i];
-    yy += y[i] * y[i];
-    ysy += y[i] * sy[i];
-  }
-  vd inv_yy = 1.0 / yy, rho = ysy * inv_yy;         /* Ritz value */
-  for (int i = 0; i < NK; ++i) {
-    vd r = sy[i] - rho * y[i], ty = T[i][0] * y[0];
-    for (int j = 1; j < NK; ++j) ty += T[i][j] * y[j];
-    rr += r * r;
-    yty += y[i] * ty;
-  }
-  rr *= inv_yy;
-  vd gap = 1.0 - yty * inv_yy;                          /* >= mu_2: lambda_2 <= C gap^(1/2^k) */
-  gap = vblend(gap < 0.0, (vd){0}, gap);
-  for (int i = 0; i < k; ++i) gap = vsqrt(gap);
-  vd b = scale * gap;         /* every stage's bound holds: keep the smallest (the root of a
-                                 rounding-level 1 - y'Ty/y'y tends to 1 as k grows) */
-  *beta = vblend(b < *beta, b, *beta);
-  vd margin = rho - *beta;
-  *rho_out = rho;
-  return (margin > 0.0) & (rr <= CERT_TOL * rho * margin);
-}
-
-static void block_sigma_min(double u[NK][NM][L], double* smin, double* sing) {
-  vd a[NK][NM], x[NK][NK], S[NK][NK], T[NK][NK], tr[NSQ_MAX + 1];
-  double bad[L];
-  sanitize(u, bad);
-  for (int k = 0; k < NK; ++k)                       /* the order of householder_qr's EXTENT */
-    for (int m = 0; m < NM; ++m) memcpy(&a[k][m], u[PERM_COL[k]][PERM_ROW[m]], sizeof a[k][m]);
-  vd fro = (vd){0};                                  /* sigma_F^2 */
-  for (int i = 0; i < NK; ++i) for (int m = 0; m < NM; ++m) fro += a[i][m] * a[i][m];
-  vd d[NK];                                          /* 1 / R(i, i) */
-  householder_qr(a, 0, d);
-  vd dmin = a[0][0] * a[0][0], dmax = dmin;
-  for (int i = 0; i < NK; ++i) {
-    vd q = a[i][i] * a[i][i];
-    dmin = vblend(q < dmin, q, dmin);
-    dmax = vblend(q > dmax, q, dmax);
-  }
-  for (int j = 0; j < NK; ++j) {                     /* x = R^-1 (upper triangular) */
-    for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
-    x[j][j] = d[j];
-    for (int i = j - 1; i >= 0; --i) {
-      vd acc = a[i][i + 1] * x[i + 1][j];
-      for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
-      x[i][j] = -acc * d[i];
-    }
-  }
-  for (int i = 0; i < NK; ++i)                       /* S = x x^T */
-    for (int j = i; j < NK; ++j) {
-      vd acc = x[i][j] * x[j][j];
-      for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
-      S[i][j] = S[j][i] = acc;
-    }
-  tr[0] = S[0][0];
-  for (int i = 1; i < NK; ++i) tr[0] += S[i][i];
-  vd inv0 = 1.0 / tr[0];
-  for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) T[i][j] = S[i][j] * inv0;
-  /* usable lanes: defined, R not near rank loss; singular verdict decided by sigma_F */
-  vl usable = (dmin > R_GUARD * R_GUARD * dmax), done = {0};
-  for (int l = 0; l < L; ++l) usable[l] &= bad[l] == 0.0 ? -1L : 0L;
-  vd lam = (vd){0}, beta = (vd){0} + INFINITY;
-  for (int k = 1; k <= NSQ_MAX; ++k) {
-    sym_square(T, &tr[k]);
-    if (k < NSQ_MIN || (k > NSQ_MIN + 2 && (k - NSQ_MIN) % 2)) continue;
-    vd rho;
-    vl ok = certify(S, T, tr, k, &beta, &rho) & usable & ~done;
-    lam = vblend(ok, rho, lam);
-    done |= ok;
-    if (!any_lane(usable & ~done)) break;
-  }
-  vd sig = vsqrt(1.0 / lam);
-  vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
-  done &= is_sing | (sig * sig > RTOL * RTOL * fro);
-  double js[L], jm[L];
-  if (any_lane(~done)) block_svals(u, js, jm);       /* Jacobi for the whole block */
-  for (int l = 0; l < L; ++l) {
-    if (done[l]) {
-      smin[l] = sig[l];
-      sing[l] = is_sing[l] ? 1.0 : 0.0;
-    } else {
-      smin[l] = js[l] + bad[l];
-      sing[l] = (js[l] <= RTOL * jm[l] ? 1.0 : 0.0) + bad[l];
-    }
-  }
-}
-
+@SIGMA_MIN_PATH@
 /* Determinant by LU with partial pivoting (square outputs only); NaN for non-finite entries. */
 static double lane_det(double u[NK][NM][L], int l) {
   double a[NM][NM], det = 1.0;
@@ -556,8 +417,7 @@ static double lane_det(double u[NK][NM][L], int l) {
   return det;
 }
 
-__attribute__((visibility("hidden")))
-void ioext_block_emit(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2) {
+static void emit_block(double u[NK][NM][L], long b, long n, int what, double* o1, double* o2) {
   int m = n - b < L ? (int)(n - b) : L;
   if (what == 0) {                          /* dense matrices, row-major (n, NR, NC) */
     for (int l = 0; l < m; ++l)
@@ -569,11 +429,19 @@ void ioext_block_emit(double u[NK][NM][L], long b, long n, int what, double* o1,
     for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = smax[l]; }
   } else if (what == 2) {                   /* determinant */
     for (int l = 0; l < m; ++l) o1[b + l] = lane_det(u, l);
-  } else if (what == 3) {                   /* smallest singular value, singular flag */
-    double smin[L], sing[L];
-    block_sigma_min(u, smin, sing);
-    for (int l = 0; l < m; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
   }                                         /* what == 4: the evaluation alone, nothing kept */
+}
+
+/* Results of the P blocks from state b on (blocks past n: padding, nothing written). */
+__attribute__((visibility("hidden")))
+void ioext_block_emit(double u[P][NK][NM][L], long b, long n, int what, double* o1, double* o2) {
+  if (what == 3) {                          /* smallest singular value, singular flag */
+    double smin[P * L], sing[P * L];
+    block_sigma_min(u, smin, sing);
+    for (long l = 0; l < P * L && b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+  } else {
+    for (int p = 0; p < P; ++p) emit_block(u[p], b + p * L, n, what, o1, o2);
+  }
 }
 """
 
@@ -635,7 +503,7 @@ def _sweep_rounds(n: int) -> str:
 def _generator_id() -> str:
     """The kernel generator's own text (C template, emitters, operation tables, the SIMD math
     declarations and the build's link choices): part of the cache key."""
-    parts = [_HEADER_TEMPLATE, _FUNCTION_TEMPLATE, _ALGEBRA_TEMPLATE] + [
+    parts = [_HEADER_TEMPLATE, _FUNCTION_TEMPLATE, _ALGEBRA_TEMPLATE, SIGMA_MIN_SOURCE] + [
         inspect.getsource(f) for f in (_round_robin, _sweep_rounds, _emit_source, _fill,
                                        _c_literal, _shared_denominators, _qr_profile,
                                        _algebra_object, _build_kernel)]
@@ -737,7 +605,8 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> KernelSources
     decls += "".join(f'\n__attribute__((__simd__("notinbranch"))) double {f}(double, double);'
                      for f in ("pow", "atan2", "hypot"))
     n_work = max(fn.sz_w(), 1)
-    replacements = {
+    replacements = {                         # the sigma_min path first: it holds @RTOL@
+        "@SIGMA_MIN_PATH@": SIGMA_MIN_SOURCE,
         "@NAME@": fn.name(), "@PREFIX@": prefix, "@LANES@": str(LANES),
         "@NIN@": str(fn.nnz_in(0)), "@NR@": str(nr), "@NC@": str(nc),
         "@NK@": str(min(nr, nc)), "@NM@": str(max(nr, nc)),
