@@ -48,6 +48,16 @@ def matrix_function(name: str = "M") -> ca.Function:
     return ca.Function(name, [x], [M], ["x"], ["M"])
 
 
+def small_function(name: str) -> ca.Function:
+    """A 3x3 matrix of the same 18 inputs with one structural zero: the cheap kernel (its linear
+    algebra compiles in a third of the 6x6 one's time) of the tests of cache behaviour."""
+    x = ca.SX.sym("x", 18)
+    M = ca.vertcat(ca.horzcat(2.0 + ca.sin(x[0]), x[1], x[2] * x[3]),
+                   ca.horzcat(x[4], 2.0 + ca.cos(x[5]), 0),
+                   ca.horzcat(ca.exp(0.1 * x[6]), x[7] / (1.5 + ca.sin(x[8])), 2.0 + x[9] ** 2))
+    return ca.Function(name, [x], [M], ["x"], ["M"])
+
+
 def states(n: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 18))
 

@@ -9,14 +9,21 @@ import warnings
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import cache, matrix_function, shared_cache, states, vm_matrices  # noqa: F401
+from _matrices import matrix_function, small_function, states, vm_matrices
 
 from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
 
-# one worker: the module's private compile cache (_matrices.cache) builds each kernel once
-pytestmark = pytest.mark.xdist_group("batch-kernels")
+# The kernels go to the suite's compile cache (a second `make test` builds none of them); the
+# tests of cache behaviour take a private one.
+
+
+@pytest.fixture
+def private_cache(tmp_path, monkeypatch) -> Path:
+    """An empty compile cache of the test's own."""
+    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
+    return tmp_path
 
 
 def test_batch_kernel_evaluate_and_metrics_match_numpy():
@@ -110,18 +117,20 @@ def test_bad_inputs():
         batch.batch_kernel(ca.Function("two", [x, y], [x * y]))
 
 
-def test_cache_is_reused(cache):
-    fn = matrix_function("Mcache")
+def test_cache_is_reused(private_cache):
+    fn = small_function("Mcache")
     batch.batch_kernel(fn)
-    libs = {p: p.stat().st_mtime_ns for p in cache.glob("ioext_batch_*.so")}
+    libs = {p: p.stat().st_mtime_ns for p in private_cache.glob("ioext_batch_*.so")}
+    assert len(libs) == 1                          # built into the empty cache
     batch._KERNELS.clear()                         # as in a fresh process
     kernel = batch.batch_kernel(fn)
     assert kernel.library in libs
-    assert {p: p.stat().st_mtime_ns for p in cache.glob("ioext_batch_*.so")} == libs
-    assert not list(cache.glob(".build-*"))
+    assert {p: p.stat().st_mtime_ns for p in private_cache.glob("ioext_batch_*.so")} == libs
+    assert not list(private_cache.glob(".build-*"))
 
 
-def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(cache, monkeypatch):
+def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(private_cache,
+                                                                           monkeypatch):
     """The linear algebra is compiled once per output shape and zero pattern: a second function
     of the same pattern links the first one's object (another pattern has another algebra
     source, hence its own object); each kernel still matches numpy."""
@@ -133,11 +142,11 @@ def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(cache,
         real(source, target, *args)
     monkeypatch.setattr(batch, "build_library", counting)
     x = ca.SX.sym("x", 18)
-    M = matrix_function("Mshape_a")(x)
-    M[4, 1] = 0                                  # a zero pattern no other test of the module has
+    M = small_function("Mshape_a")(x)
+    M[2, 0] = 0                                  # a zero pattern no other test has
     first = ca.Function("Mshape_a", [x], [M * ca.sin(x[16])])
     same = ca.Function("Mshape_b", [x], [M * ca.cos(x[17]) + 2.0 * ca.sparsify(M != 0)])
-    other = ca.Function("Mshape_c", [x], [ca.vertcat(M[:5, :], ca.DM.zeros(1, 6))])
+    other = ca.Function("Mshape_c", [x], [ca.vertcat(M[:2, :], ca.DM.zeros(1, 3))])
     kernels = [batch.batch_kernel(first)]
     assert built == [".o", ".so"]                              # a new pattern: its object
     kernels.append(batch.batch_kernel(same))
@@ -156,7 +165,7 @@ def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(cache,
 
 
 def _build_in_child(queue) -> None:
-    kernel = batch.batch_kernel(matrix_function("Mrace"))
+    kernel = batch.batch_kernel(small_function("Mrace"))
     queue.put((kernel.compiled, float(kernel.singular_values(states(8))[0].sum())))
 
 
@@ -195,7 +204,7 @@ def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):
     np.testing.assert_allclose(kernel.grid(X[0], 0, [0.1, 0.2], 1, [0.3], "cond").shape, (1, 2))
 
 
-def test_engine_gamma_compiled_matches_engine(shared_cache):
+def test_engine_gamma_compiled_matches_engine():
     quadrotor = pytest.importorskip("ioext_pin.platforms.quadrotor")
     problem = quadrotor.load_problem()
     kernel = batch.batch_kernel(problem.Gamma_fn)
@@ -252,9 +261,9 @@ def test_a_damaged_kernel_in_the_cache_is_rebuilt(tmp_path):
     import sys
 
     script = ("import numpy as np\n"
-              "from _matrices import matrix_function, states, vm_matrices\n"
+              "from _matrices import small_function, states, vm_matrices\n"
               "from ioext_pin.gamma.batch import batch_kernel\n"
-              "fn = matrix_function('Mdamaged_kernel')\n"
+              "fn = small_function('Mdamaged_kernel')\n"
               "k = batch_kernel(fn)\n"
               "x = states(5)\n"
               "print(k.compiled, float(np.abs(k.metric(x, 'cond') - "

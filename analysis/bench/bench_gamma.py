@@ -65,7 +65,10 @@ def cli_runs(cmd: list[str], repeats: int) -> tuple[list[float], list[float]]:
     for _ in range(repeats):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         w0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:                 # the failure itself, not only its exit code
+            tail = (done.stdout + done.stderr).strip().splitlines()[-15:]
+            sys.exit(f"{' '.join(cmd)} exited {done.returncode}:\n" + "\n".join(tail))
         walls.append(time.perf_counter() - w0)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
