@@ -266,10 +266,13 @@ def test_demo_twice_into_one_folder(tmp_path, monkeypatch, capsys):
 
 def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):
     out = tmp_path / "D"
+    # Ctrl-C's default action for the child even when this suite runs with SIGINT ignored (a
+    # background job of a non-interactive shell inherits SIG_IGN, and Python then keeps it)
     proc = subprocess.Popen(
         [sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--mc", "20", "--set",
          "duration=2000", "--workers", "2", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     started = ""                  # the progress bar: the runs are submitted to the two workers
     while "runs:" not in started and proc.poll() is None:
         started += proc.stderr.read(1)
