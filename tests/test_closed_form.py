@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -102,6 +104,24 @@ def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):
     assert closed_form.summary(platform) == first
     X = np.array([[0.0] * 6 + [0.5] + [0.0] * 5 + [2.0] + [0.0] * 5])
     assert closed_form.evaluate(first["det_gamma"], X)[0] == pytest.approx(1 / (4 * np.cos(0.5)))
+
+
+def test_a_changed_derivation_does_not_reuse_old_summaries(platform, tmp_path, monkeypatch):
+    """The on-disk key holds a digest of the derivation's source: another source (here: a
+    stale summary written under another digest) is never read back."""
+    from ioext_pin.gamma import closed_form_summary
+
+    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
+    assert len(closed_form_summary.derivation_id()) == 16
+    monkeypatch.setattr(closed_form_summary, "derivation_id", lambda: "an older derivation")
+    stale = closed_form_summary.summary(platform)
+    (path,) = tmp_path.glob("closed_form_*.json")
+    path.write_text(json.dumps(dict(stale, det_A_latex="stale")))
+    assert closed_form_summary.summary(platform)["det_A_latex"] == "stale"    # same digest
+    monkeypatch.undo()
+    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
+    fresh = closed_form_summary.summary(platform)
+    assert fresh["det_A_latex"] != "stale" and len(list(tmp_path.glob("closed_form_*.json"))) == 2
 
 
 def test_cached_numpy_code_equals_the_sympy_expressions(platform, tmp_path, monkeypatch):

@@ -14,6 +14,8 @@ import hashlib
 import json
 import os
 from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,8 +26,17 @@ from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 
 __all__ = ["applies", "axis_factor", "parameters", "summary", "evaluate"]
 
-#: bump when the derivation or the summary's content changes (invalidates the on-disk cache)
-VERSION = 3
+
+
+@cache
+def derivation_id() -> str:
+    """Digest of the derivation's own source (``closed_form.py``, read as text: no sympy import)
+    and of this module's: part of the on-disk cache key, so that a change of either (of the
+    derivation or of the summary's content) invalidates the cached summaries."""
+    digest = hashlib.sha256()
+    for name in ("closed_form.py", "closed_form_summary.py"):
+        digest.update(Path(__file__).with_name(name).read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def applies(platform: Platform, state_names: tuple[str, ...] = STATE_NAMES) -> bool:
@@ -59,7 +70,7 @@ def summary(platform: Platform) -> dict[str, Any]:
     (written to a temporary name, then :func:`os.replace`)."""
     from ioext_pin.codegen import cache_directory
 
-    key = hashlib.sha256(repr((VERSION, parameters(platform))).encode()).hexdigest()[:20]
+    key = hashlib.sha256(repr((derivation_id(), parameters(platform))).encode()).hexdigest()[:20]
     path = cache_directory() / f"closed_form_{key}.json"
     try:
         data = json.loads(path.read_text())
