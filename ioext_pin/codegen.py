@@ -179,12 +179,13 @@ def _cached(name: str) -> Path | None:
 
 
 def cached_library(name: str, build: Callable[[Path], None]) -> Path:
-    """Path of the verified shared library ``name`` of the cache, built when missing or damaged.
+    """Path of the verified cache entry ``name`` (a shared library, or an object file that
+    libraries link), built when missing or damaged.
 
     Parameters
     ----------
-    name : file name of the library (its cache key included).
-    build : ``build(target)`` writes the library to ``target`` with :func:`build_library`
+    name : file name of the entry (its cache key included).
+    build : ``build(target)`` writes the entry to ``target`` with :func:`build_library`
         (which publishes it with its sidecar); it may raise RuntimeError (compilation failed).
 
     Returns

@@ -33,6 +33,17 @@ def shared_cache(monkeypatch):
         monkeypatch.setenv("IOEXT_CACHE", SHARED_CACHE)
 
 
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    """An empty compile cache of the test's own (and no private fallback cache left over)."""
+    from ioext_pin import codegen
+
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("IOEXT_CACHE", str(folder))
+    monkeypatch.setattr(codegen, "_private_cache", None)
+    return folder
+
+
 def matrix_function(name: str = "M") -> ca.Function:
     """A 6x6 matrix of 18 inputs using every kind of operation the engine's Gamma uses."""
     x = ca.SX.sym("x", 18)

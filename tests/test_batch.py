@@ -9,21 +9,15 @@ import warnings
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import matrix_function, small_function, states, vm_matrices
+from _matrices import (fresh_cache, matrix_function, small_function, states,  # noqa: F401
+                       vm_matrices)
 
 from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
 
 # The kernels go to the suite's compile cache (a second `make test` builds none of them); the
-# tests of cache behaviour take a private one.
-
-
-@pytest.fixture
-def private_cache(tmp_path, monkeypatch) -> Path:
-    """An empty compile cache of the test's own."""
-    monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
-    return tmp_path
+# tests of cache behaviour take a fresh one (_matrices.fresh_cache).
 
 
 def test_batch_kernel_evaluate_and_metrics_match_numpy():
@@ -117,19 +111,19 @@ def test_bad_inputs():
         batch.batch_kernel(ca.Function("two", [x, y], [x * y]))
 
 
-def test_cache_is_reused(private_cache):
+def test_cache_is_reused(fresh_cache):
     fn = small_function("Mcache")
     batch.batch_kernel(fn)
-    libs = {p: p.stat().st_mtime_ns for p in private_cache.glob("ioext_batch_*.so")}
+    libs = {p: p.stat().st_mtime_ns for p in fresh_cache.glob("ioext_batch_*.so")}
     assert len(libs) == 1                          # built into the empty cache
     batch._KERNELS.clear()                         # as in a fresh process
     kernel = batch.batch_kernel(fn)
     assert kernel.library in libs
-    assert {p: p.stat().st_mtime_ns for p in private_cache.glob("ioext_batch_*.so")} == libs
-    assert not list(private_cache.glob(".build-*"))
+    assert {p: p.stat().st_mtime_ns for p in fresh_cache.glob("ioext_batch_*.so")} == libs
+    assert not list(fresh_cache.glob(".build-*"))
 
 
-def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(private_cache,
+def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(fresh_cache,
                                                                            monkeypatch):
     """The linear algebra is compiled once per output shape and zero pattern: a second function
     of the same pattern links the first one's object (another pattern has another algebra

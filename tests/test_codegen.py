@@ -12,7 +12,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import cache, matrix_function, states  # noqa: F401  (cache: autouse fixture)
+from _matrices import cache, fresh_cache, matrix_function, states  # noqa: F401  (fixtures)
 
 from ioext_pin import codegen
 
@@ -113,14 +113,6 @@ def _compile_without_warnings(fn):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         return codegen.compile_function(fn)
-
-
-@pytest.fixture
-def fresh_cache(tmp_path, monkeypatch):
-    folder = tmp_path / "cache"
-    monkeypatch.setenv("IOEXT_CACHE", str(folder))
-    monkeypatch.setattr(codegen, "_private_cache", None)
-    return folder
 
 
 @pytest.mark.parametrize("form", ["truncated", "empty", "garbage", "garbage-no-sidecar"])
