@@ -13,7 +13,7 @@ import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TypeGuard
+from typing import TypeGuard, cast
 
 from ioext_pin.errors import ConfigError
 
@@ -45,9 +45,11 @@ def _numbers(value: object, n: int | None) -> bool:
             and all(_number(v) for v in value))
 
 
+#: a test of a TOML value
+_Test = Callable[[object], bool]
 #: type name -> (test of a TOML value, phrase for the message)
-_TYPES: dict[str, tuple[Callable[[object], bool], str]] = {
-    "number": (_number, "a number"),
+_TYPES: dict[str, tuple[_Test, str]] = {
+    "number": (cast(_Test, _number), "a number"),
     "integer": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "string": (lambda v: isinstance(v, str), "a string"),
     "boolean": (lambda v: isinstance(v, bool), "true or false"),

@@ -59,8 +59,8 @@ class Excitation:
         """``order``-th time derivative of output ``j`` (Leibniz rule on window x multisine)."""
         from math import comb
         t = np.asarray(t, float)
-        return sum(comb(order, k) * self._window(t, k) * self._output(j, t, order - k)
-                   for k in range(order + 1))
+        return sum((comb(order, k) * self._window(t, k) * self._output(j, t, order - k)
+                    for k in range(order + 1)), start=np.zeros_like(t))
 
     def slots(self, t: np.ndarray) -> np.ndarray:
         """(N, 15) ``[vx^(0..3), vy^(0..3), vz^(0..3), psi^(0..2)]`` at times ``t`` (s)."""
