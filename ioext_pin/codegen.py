@@ -4,7 +4,10 @@
 builds it with ``gcc`` and loads it back with :func:`casadi.external`: a drop-in Function with the
 same signature. Artefacts are cached on disk under :func:`cache_directory` (``$IOEXT_CACHE`` or
 ``~/.cache/ioext-pin``), keyed by :func:`cache_key`: a SHA-256 of the function's serialization,
-the compiler version, the flags and the CPU (``-march=native`` code only runs on that CPU model).
+the compiler version and the flags, whose target part comes from the instruction set
+(:func:`ioext_pin.instruction_set.instruction_set`: ``-march=x86-64-v3`` code runs on every AVX2
+CPU, so one folder holds one entry per instruction set; ``IOEXT_ISA=native`` code only on this
+CPU model, whose fingerprint then enters the key).
 Concurrent processes share the cache safely: :func:`build_library` compiles in a private temporary
 directory and publishes with :func:`os.replace`, after a sidecar ``<name>.sha256`` holding the
 library's SHA-256 and size. :func:`cached_library` loads only entries that match their sidecar and
@@ -53,6 +56,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from ioext_pin.instruction_set import instruction_set
+
 __all__ = [
     "CodegenWarning",
     "cache_directory",
@@ -72,20 +77,22 @@ __all__ = [
 #: Optimisation level of :func:`compile_function` unless the kernel chooses another.
 DEFAULT_OPT_LEVEL = 3
 
-#: Flags of :func:`compile_function` after ``-O<level>``. ``-march=native`` code only runs on this
-#: CPU model, hence the CPU fingerprint in every cache key; ``-ffp-contract=off`` forbids fused
+#: Flags of :func:`compile_function` after ``-O<level>`` and the instruction set's target flags
+#: (:func:`ioext_pin.instruction_set.instruction_set`). ``-ffp-contract=off`` forbids fused
 #: multiply-adds, so the results stay bit-identical to a portable build (:data:`_PORTABLE_FLAGS`,
-#: the fallback when these fail) and across optimisation levels.
-_NATIVE_FLAGS = ("-march=native", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
-_PORTABLE_FLAGS = ("-fPIC", "-shared")
+#: the fallback when these fail), across optimisation levels and across instruction sets.
+_TARGETED_FLAGS = ("-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
+_PORTABLE_FLAGS = ("-ffp-contract=off", "-fPIC", "-shared")
 
 
 def function_flags(opt_level: int = DEFAULT_OPT_LEVEL, portable: bool = False) -> tuple[str, ...]:
-    """gcc flags of a compiled CasADi function at ``opt_level`` (0..3): ``-march=native``
-    without fused multiply-adds, or the ``portable`` fallback."""
+    """gcc flags of a compiled CasADi function at ``opt_level`` (0..3): the instruction set's
+    target without fused multiply-adds, or the ``portable`` fallback (no target flags)."""
     if opt_level not in (0, 1, 2, 3):
         raise ValueError(f"opt_level must be 0, 1, 2 or 3, got {opt_level!r}")
-    return (f"-O{opt_level}",) + (_PORTABLE_FLAGS if portable else _NATIVE_FLAGS)
+    if portable:
+        return (f"-O{opt_level}",) + _PORTABLE_FLAGS
+    return (f"-O{opt_level}", *instruction_set().flags) + _TARGETED_FLAGS
 
 
 class CodegenWarning(RuntimeWarning):
@@ -228,14 +235,14 @@ def find_compiler() -> str | None:
 
 @functools.cache
 def _toolchain_id(compiler: str) -> str:
-    """Compiler version and CPU model: part of every cache key (``-march=native`` code)."""
+    """Compiler and CasADi versions: part of every cache key."""
     try:
         version = subprocess.run([compiler, "--version"], capture_output=True, text=True,
                                  timeout=30).stdout.splitlines()[:1]
     except (OSError, subprocess.SubprocessError):
         version = []
     casadi_version = ca.__version__  # type: ignore[attr-defined]  # not in casadi's stubs
-    return f"{compiler}|{''.join(version)}|{_cpu_fingerprint()}|casadi {casadi_version}"
+    return f"{compiler}|{''.join(version)}|casadi {casadi_version}"
 
 
 def _cpu_fingerprint() -> str:
@@ -256,12 +263,14 @@ def cache_key(fn: ca.Function | Sequence[ca.Function], kind: str, compiler: str,
               flags: Sequence[str], extra: str = "") -> str:
     """Cache key of an artefact of ``fn`` (one function or the functions of one library): 24
     hex digits of a SHA-256 of the functions' serializations, the artefact ``kind``, the
-    toolchain and CPU, the ``flags`` and ``extra`` (e.g. the text of the code generator)."""
+    toolchain, the ``flags`` (the instruction set's target among them), the CPU model when a
+    flag targets it (``-march=native``) and ``extra`` (e.g. the text of the code generator)."""
     fns = [fn] if isinstance(fn, ca.Function) else list(fn)
+    cpu = _cpu_fingerprint() if any(f.endswith("=native") for f in flags) else "any CPU"
     digest = hashlib.sha256()
     for part in ([f.serialize().encode() for f in fns] + [
             kind.encode(), _toolchain_id(compiler).encode(), " ".join(flags).encode(),
-            extra.encode()]):
+            cpu.encode(), extra.encode()]):
         digest.update(part)
         digest.update(b"\0")
     return digest.hexdigest()[:24]
@@ -339,7 +348,7 @@ def _build(request: _Request, compiler: str) -> None:
     def build(target: Path) -> None:
         try:
             build_library(request.source, target, compiler, function_flags(level), ("-lm",))
-        except RuntimeError:                     # e.g. a compiler without -march=native
+        except RuntimeError:                     # e.g. a compiler without -march=x86-64-v3
             build_library(request.source, target, compiler, function_flags(level, True),
                           ("-lm",))
     try:

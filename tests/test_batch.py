@@ -16,6 +16,8 @@ from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
 
+EPS = np.finfo(float).eps
+
 # The kernels go to the suite's compile cache (a second `make test` builds none of them); the
 # tests of cache behaviour take a fresh one (_matrices.fresh_cache).
 
@@ -145,7 +147,7 @@ def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(fresh_
     assert built == [".o", ".so"]                              # a new pattern: its object
     kernels.append(batch.batch_kernel(same))
     assert built == [".o", ".so", ".so"]                       # the same pattern: linked
-    algebra = [batch._emit_source(batch._as_sx(f), "p", True).algebra
+    algebra = [batch._emit_source(batch._as_sx(f), "p", True, 4).algebra
                for f in (first, same, other)]
     assert algebra[0] == algebra[1] != algebra[2]
     X = states(40, seed=11)
@@ -154,8 +156,11 @@ def test_functions_of_one_shape_and_zero_pattern_share_the_algebra_object(fresh_
         want = np.linalg.svd(vm_matrices(kernel.function, X), compute_uv=False)
         smin, smax = kernel.singular_values(X)
         np.testing.assert_allclose(smax, want[:, 0], rtol=1e-12)
-        np.testing.assert_allclose(smin, want[:, -1], rtol=1e-10, atol=1e-14)
-        np.testing.assert_allclose(kernel.sigma_min(X)[0], want[:, -1], rtol=1e-10, atol=1e-14)
+        # the smallest to the Jacobi SVD's 1e-10 relative, or 64 ulps of sigma_max (its
+        # absolute rounding, for a matrix near rank loss)
+        for got in (smin, kernel.sigma_min(X)[0]):
+            error = np.abs(got - want[:, -1])
+            assert np.all(error <= 1e-10 * want[:, -1] + 64 * EPS * want[:, 0])
 
 
 def _build_in_child(queue) -> None:

@@ -27,16 +27,18 @@ def test_compile_function_matches_vm(cache):
     assert list(cache.glob("Mext_*.so"))
 
 
-def test_native_flags_are_bit_identical_to_a_portable_build_at_every_level(tmp_path):
-    """-march=native with -ffp-contract=off (no fused multiply-adds): same bits as plain -O2,
-    and the optimisation level (a per-kernel choice) changes no bit either."""
+def test_target_flags_are_bit_identical_to_a_portable_build_at_every_level(tmp_path):
+    """The instruction set's target (-march=x86-64-v3, ...) with -ffp-contract=off (no fused
+    multiply-adds): the same IEEE operations as plain -O2, so the same bits (one C source, one
+    libm: not two floating-point paths), and the optimisation level (a per-kernel choice)
+    changes no bit either."""
     fn = matrix_function("Mbits")
     generator = ca.CodeGenerator("Mbits.c", {"with_header": False})
     generator.add(fn)
     compiler = codegen.find_compiler()
     outputs = []
     builds = [("portable", codegen.function_flags(2, portable=True))] + [
-        (f"native{level}", codegen.function_flags(level)) for level in (0, 1, 3)]
+        (f"targeted{level}", codegen.function_flags(level)) for level in (0, 1, 3)]
     for tag, flags in builds:
         target = tmp_path / f"Mbits_{tag}.so"
         codegen.build_library(generator.dump(), target, compiler, flags, ("-lm",))
@@ -48,19 +50,27 @@ def test_native_flags_are_bit_identical_to_a_portable_build_at_every_level(tmp_p
         codegen.function_flags(4)
 
 
-def test_cache_key_covers_flags_and_cpu():
+def test_cache_key_covers_flags_and_cpu(monkeypatch):
+    """The flags (level, instruction set) are in the key; the CPU model only for -march=native
+    code (IOEXT_ISA=native), which runs on that model alone."""
     fn, cc = matrix_function("Mkey"), "gcc"
+    monkeypatch.setenv("IOEXT_ISA", "sse2")
     keys = {codegen.cache_key(fn, "casadi-codegen", cc, flags)
             for flags in (codegen.function_flags(3), codegen.function_flags(1),
                           codegen.function_flags(3, portable=True))}
-    assert len(keys) == 3
+    monkeypatch.setenv("IOEXT_ISA", "native")
+    native = codegen.cache_key(fn, "casadi-codegen", cc, codegen.function_flags(3))
+    assert len(keys | {native}) == 4
     model, isa = codegen._cpu_fingerprint().rsplit("|", 1)
     assert model and len(isa) == 16
-    assert codegen._cpu_fingerprint() in codegen._toolchain_id(cc)
+    monkeypatch.setattr(codegen, "_cpu_fingerprint", lambda: "another CPU|0")
+    assert codegen.cache_key(fn, "casadi-codegen", cc, codegen.function_flags(3)) != native
+    monkeypatch.setenv("IOEXT_ISA", "sse2")
+    assert codegen.cache_key(fn, "casadi-codegen", cc, codegen.function_flags(3)) in keys
 
 
 def test_unsupported_native_flags_fall_back_to_a_portable_build(cache, monkeypatch):
-    monkeypatch.setattr(codegen, "_NATIVE_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
+    monkeypatch.setattr(codegen, "_TARGETED_FLAGS", ("-fno-such-flag-ioext", "-fPIC", "-shared"))
     fn = matrix_function("Mportable")
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -15,6 +15,7 @@ from ioext_pin.gamma import batch
 CERT_TOL = 2e-12          # the kernel's CERT_TOL on mu_1
 RND = 1e-14               # the kernel's rounding allowance of beta_2, beta_3 (tr T = 1)
 NIT_MAX = 12
+ROUNDING_ULPS = 4         # per dimension n: the rounding allowance of a computed bound, ulps of mu_1
 
 
 def plane_bound(T: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +119,11 @@ def test_the_bounds_hold_on_adversarial_spectra(name, angle):
     theta1, bound = plane_bound(T, Q)
     mu1 = np.linalg.eigvalsh(T)[:, -1]
     finite = np.isfinite(bound)
-    assert np.all(np.abs(mu1 - theta1)[finite] <= bound[finite] * (1 + 1e-6) + 1e-15)
+    # the bounds are exact-arithmetic ones: mu1 (LAPACK's eigvalsh, backward stable), theta1
+    # and the residual in the bound each carry ~n ulps of |T|_2 = mu1 of rounding, which
+    # differs between BLAS/LAPACK builds and instruction sets (seen: up to 6.4 ulps)
+    rounding = ROUNDING_ULPS * T.shape[1] * np.finfo(float).eps * mu1
+    assert np.all(np.abs(mu1 - theta1)[finite] <= bound[finite] * (1 + 1e-6) + rounding[finite])
     if angle == 0.0 and name not in ("all_equal", "flat_tail", "second_and_third_equal"):
         assert np.all(bound <= CERT_TOL * theta1)
 

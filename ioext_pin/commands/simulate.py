@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -96,6 +97,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=("default", "sysid"), metavar="PROFILE",
                         help="also write each run as a PX4 ULog (.ulg) beside its NPZ: PX4's "
                              "default logging rates, or sysid (250 Hz); not with --mc")
+    parser.add_argument("--compress", action="store_true",
+                        help="deflate the run files (NPZ; ~3x smaller, ~10x slower to write: "
+                             "for archives)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_keys_argument(parser, "scenario file (and --set)")
 
@@ -287,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
         runs = [result.summary() | {"seed": seed} for result in results.values()]
         for controller, result in results.items():
             stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
-            for suffix, write in ((".npz", result.save), (".png", result.plot)):
+            for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
+                                  (".png", result.plot)):
                 with atomic_target(out / f"{stem}{suffix}") as tmp:
                     write(tmp)
                 files.append(out / f"{stem}{suffix}")

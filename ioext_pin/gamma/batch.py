@@ -3,8 +3,9 @@
 :func:`batch_kernel` returns a :class:`BatchKernel` that evaluates a matrix-valued SX function of
 one vector input on many states at once, and its singular values / determinant, without any array
 passing through ``casadi.DM``. Its C source is emitted here from the function's SX instructions
-(common subexpressions merged, :func:`casadi.cse`) as one loop over :data:`LANES` states that GCC
-vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), followed by
+(common subexpressions merged, :func:`casadi.cse`) as one loop over ``lanes`` states (one SIMD register of
+doubles of the instruction set, :func:`ioext_pin.instruction_set.instruction_set`: 8 for
+AVX-512, 4 for AVX2, 2 for SSE2 and NEON) that GCC vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), followed by
 
 - for both extreme singular values (:meth:`BatchKernel.singular_values`, the ``"cond"`` metric):
   a vectorised column-pivoted Householder QR and a one-sided Jacobi SVD (Hestenes) of R^T that
@@ -27,8 +28,9 @@ Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singul
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
 buffers; ``grid`` and ``pair`` entry points build the states inside the kernel.
 
-Libraries are built and cached by :mod:`ioext_pin.codegen` (key: the function, the toolchain and
-CPU, the flags and this generator's own text), from two sources (:class:`KernelSources`): the
+Libraries are built and cached by :mod:`ioext_pin.codegen` (key: the function, the toolchain,
+the flags with the instruction set's target, the lanes and this generator's own text: one cache
+folder holds a kernel per instruction set), from two sources (:class:`KernelSources`): the
 linear algebra, which depends only on the output's shape and zero pattern, is compiled once into
 an object that every function of that pattern links (Quad-IO's Γ: ~1.0 s of gcc CPU, once), and
 the function's own part, its evaluation and the entry points, then takes ~0.1 s; same machine
@@ -54,20 +56,22 @@ from ioext_pin.codegen import (build_library, cache_key, cached_library, find_co
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
 from ioext_pin.gamma.sigma_min_kernel import SIGMA_MIN_SOURCE
+from ioext_pin.instruction_set import InstructionSet, instruction_set
 
-__all__ = ["BatchKernel", "batch_kernel", "LANES"]
+__all__ = ["BatchKernel", "batch_kernel"]
 
-#: States processed together by one SIMD block of the batch kernel (8 doubles = one AVX-512 word).
-LANES = 8
 #: -O3: the sigma_min path is ~1.5x slower at -O2 (a cold compile costs ~0.4 s more).
 #: -fno-builtin-sin/cos: otherwise GCC fuses sin(a), cos(a) into a scalar sincos and the loop
-#: no longer vectorises. -mprefer-vector-width=512: the 8-lane blocks in one AVX-512 register
-#: where the CPU has it (sigma_min path ~10% faster than 256-bit halves on the 2-core Xeon of
-#: analysis/bench/bench_gamma.py; the CPU model is in the cache key). Reassociation
-#: (-fassociative-math) was ~4% faster but moves the singular verdict at the 1e-9 threshold.
-_OPT_FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno",
-              "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd", "-fPIC", "-shared")
+#: no longer vectorises. Reassociation (-fassociative-math) was ~4% faster but moves the
+#: singular verdict at the 1e-9 threshold. The target flags come first (:func:`_opt_flags`).
+_OPT_FLAGS = ("-O3", "-fno-math-errno", "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd",
+              "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
+
+
+def _opt_flags(isa: InstructionSet) -> tuple[str, ...]:
+    """gcc flags of the batch kernels for ``isa``: its target flags, then :data:`_OPT_FLAGS`."""
+    return (*isa.flags, *_OPT_FLAGS)
 
 _BINARY = {
     ca.OP_ADD: "({a}+{b})", ca.OP_SUB: "({a}-{b})", ca.OP_MUL: "({a}*{b})",
@@ -566,9 +570,9 @@ class KernelSources(NamedTuple):
     function: str
 
 
-def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> KernelSources:
-    """C sources of the batch kernel of the SX function ``fn`` (:data:`_FUNCTION_TEMPLATE`,
-    :data:`_ALGEBRA_TEMPLATE`)."""
+def _emit_source(fn: ca.Function, prefix: str, simd_math: bool, lanes: int) -> KernelSources:
+    """C sources of the batch kernel of the SX function ``fn`` with blocks of ``lanes`` states
+    (:data:`_FUNCTION_TEMPLATE`, :data:`_ALGEBRA_TEMPLATE`)."""
     nr, nc = fn.size1_out(0), fn.size2_out(0)
     transpose = nr < nc
     rows, cols = fn.sparsity_out(0).get_triplet()
@@ -607,7 +611,7 @@ def _emit_source(fn: ca.Function, prefix: str, simd_math: bool) -> KernelSources
     n_work = max(fn.sz_w(), 1)
     replacements = {                         # the sigma_min path first: it holds @RTOL@
         "@SIGMA_MIN_PATH@": SIGMA_MIN_SOURCE,
-        "@NAME@": fn.name(), "@PREFIX@": prefix, "@LANES@": str(LANES),
+        "@NAME@": fn.name(), "@PREFIX@": prefix, "@LANES@": str(lanes),
         "@NIN@": str(fn.nnz_in(0)), "@NR@": str(nr), "@NC@": str(nc),
         "@NK@": str(min(nr, nc)), "@NM@": str(max(nr, nc)),
         "@WORK@": ", ".join([f"w{i}" for i in range(n_work)]
@@ -636,6 +640,8 @@ class BatchKernel:
 
     Built by :func:`batch_kernel`. ``compiled`` says whether native code is used (else the CasADi
     virtual machine through ``Function.buffer`` and ``numpy.linalg``; same results, slower).
+    Kernels of two instruction sets agree to rounding (fused multiply-adds where the set has
+    them), not bit for bit.
 
     Attributes
     ----------
@@ -643,10 +649,13 @@ class BatchKernel:
     shape : (rows, cols) of its output.
     compiled : True when the generated C kernel is loaded.
     library : path of the shared library, or None.
+    isa : the instruction set the library was built for (None: not compiled).
     """
 
-    def __init__(self, function: ca.Function, library: Path | None) -> None:
+    def __init__(self, function: ca.Function, library: Path | None,
+                 isa: InstructionSet | None = None) -> None:
         self.function = function
+        self.isa = isa if library is not None else None
         self.n_in = int(function.nnz_in(0))
         self.shape = (int(function.size1_out(0)), int(function.size2_out(0)))
         self.library = library
@@ -875,7 +884,8 @@ def _det_numpy(M: np.ndarray) -> np.ndarray:
 def _verify(kernel: BatchKernel, seed: int = 12345) -> str | None:
     """Compare the compiled kernel with the CasADi VM on random states; None when they agree."""
     rng = np.random.default_rng(seed)
-    X = rng.uniform(-1.0, 1.0, (3 * LANES + 3, kernel.n_in))
+    lanes = kernel.isa.lanes if kernel.isa is not None else 1
+    X = rng.uniform(-1.0, 1.0, (6 * lanes + 3, kernel.n_in))
     got = kernel.evaluate(X)
     ref = np.stack([np.array(ca.densify(kernel.function(x))) for x in X])
     finite = np.isfinite(ref)
@@ -898,8 +908,10 @@ def _vm_kernel(fn: ca.Function, reason: str) -> BatchKernel:
 def batch_kernel(fn: ca.Function) -> BatchKernel:
     """Compiled batch evaluator of ``fn`` (one dense vector input, one matrix output).
 
-    The kernel is generated, compiled and checked against the CasADi VM once per function and
-    machine, then loaded from the cache (and memoised in the process). Falls back to the VM with a
+    The kernel is generated for the instruction set of
+    :func:`~ioext_pin.instruction_set.instruction_set` (``$IOEXT_ISA`` or the CPU's), compiled and
+    checked against the CasADi VM once per function and instruction set, then loaded from the
+    cache (and memoised in the process). Falls back to the VM with a
     :class:`CodegenWarning` when no compiler exists or the function is not expandable to SX.
     """
     compiler = find_compiler()
@@ -909,18 +921,19 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
         return _vm_kernel(fn, f"{fn.name()}: {exc}")
     if compiler is None:
         return _vm_kernel(sx, f"no C compiler found (set CC) for {fn.name()}")
-    key = cache_key(sx, "batch", compiler, _OPT_FLAGS, _generator_id())
+    isa = instruction_set()
+    key = cache_key(sx, "batch", compiler, _opt_flags(isa), _kernel_id(isa))
     if key in _KERNELS:
         return _KERNELS[key]
     prefix = f"ioext_batch_{key}"
     try:          # a verified cache entry (checksum sidecar), rebuilt when missing or damaged
         target = cached_library(f"{prefix}.so",
-                                lambda path: _build_kernel(sx, prefix, path, compiler))
+                                lambda path: _build_kernel(sx, prefix, path, compiler, isa))
     except _Unsupported as exc:
         return _vm_kernel(sx, f"{fn.name()}: {exc}")
     except RuntimeError as exc:
         return _vm_kernel(sx, f"compiling the batch kernel of {fn.name()} failed ({exc})")
-    kernel = BatchKernel(sx, target)
+    kernel = BatchKernel(sx, target, isa)
     problem = _verify(kernel)
     if problem is not None:
         return _vm_kernel(sx, f"compiled batch kernel of {fn.name()} {problem}")
@@ -928,22 +941,30 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     return kernel
 
 
-def _algebra_object(source: str, compiler: str) -> Path:
+def _kernel_id(isa: InstructionSet) -> str:
+    """The generator's text and the block size: the ``extra`` of a kernel's cache key."""
+    return f"{isa.name} lanes={isa.lanes}\n{_generator_id()}"
+
+
+def _algebra_object(source: str, compiler: str, isa: InstructionSet) -> Path:
     """The cached object file of an algebra source (:class:`KernelSources`), built when missing."""
-    flags = tuple(f for f in _OPT_FLAGS if f != "-shared") + ("-c",)
+    flags = tuple(f for f in _opt_flags(isa) if f != "-shared") + ("-c",)
     key = cache_key([], "batch-algebra", compiler, flags, source)
     return cached_library(f"ioext_batch_algebra_{key}.o",
                           lambda path: build_library(source, path, compiler, flags, ()))
 
 
-def _build_kernel(fn: ca.Function, prefix: str, target: Path, compiler: str) -> None:
-    """Build with libmvec SIMD math when the toolchain has it, else with scalar libm calls; the
-    output shape's algebra object (built once per shape and zero pattern) is linked in."""
+def _build_kernel(fn: ca.Function, prefix: str, target: Path, compiler: str,
+                  isa: InstructionSet) -> None:
+    """Build for ``isa`` with libmvec SIMD math when the toolchain has it, else with scalar libm
+    calls; the output shape's algebra object (built once per shape, zero pattern and instruction
+    set) is linked in."""
     for simd_math, libs in ((True, ("-lmvec", "-lm")), (False, ("-lm",))):
-        sources = _emit_source(fn, prefix, simd_math)
+        sources = _emit_source(fn, prefix, simd_math, isa.lanes)
         try:
-            algebra = _algebra_object(sources.algebra, compiler)
-            build_library(sources.function, target, compiler, _OPT_FLAGS, (str(algebra), *libs))
+            algebra = _algebra_object(sources.algebra, compiler, isa)
+            build_library(sources.function, target, compiler, _opt_flags(isa),
+                          (str(algebra), *libs))
             return
         except RuntimeError:
             if not simd_math:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import strict_json_dumps
+from ioext_pin.outputs import atomic_target, strict_json_dumps
 from ioext_pin.errors import SimulationError
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
@@ -37,6 +37,8 @@ _ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrus
            "rotor_thrust")
 #: recorded arrays that old run files lack (None when absent)
 _OPTIONAL_ARRAYS = ("v1", "internal_reference")
+#: resolution of the saved run figure (:meth:`SimResult.plot`)
+_PLOT_DPI = 120
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -246,18 +248,21 @@ class SimResult:
                 "t_end": self.t_end, "errors": self.error_stats(),
                 "peak_contact_force": self.peak_contact_force, "actuators": self.actuators()}
 
-    def save(self, path: str | Path) -> Path:
-        """Write the run file (NPZ, compressed) and return its path."""
+    def save(self, path: str | Path, compress: bool = False) -> Path:
+        """Write the run file (NPZ; ``compress``: deflated, ~3x smaller and ~10x slower to
+        write, for archives) atomically and return its path (``.npz`` appended if missing)."""
         path = Path(path)
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
                   if getattr(self, name) is not None}
-        np.savez_compressed(path, **arrays, state_names=np.array(self.state_names),
-                            output_names=np.array(self.output_names),
-                            rotor_names=np.array(self.rotor_names),
-                            rotor_limits=self.rotor_limits,
-                            status=np.array(self.status), config=np.array(strict_json_dumps(self.config)))
-        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        write = np.savez_compressed if compress else np.savez
+        with atomic_target(path) as tmp:
+            write(tmp, **arrays, state_names=np.array(self.state_names),
+                  output_names=np.array(self.output_names),
+                  rotor_names=np.array(self.rotor_names), rotor_limits=self.rotor_limits,
+                  status=np.array(self.status), config=np.array(strict_json_dumps(self.config)))
+        return path
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
@@ -286,8 +291,11 @@ class SimResult:
         """Tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the contact
         force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
         the contact phase shaded. Returns the matplotlib Figure; with ``path`` it is drawn on
-        its own Agg canvas and saved (pyplot and the caller's backend are not touched),
-        without it comes from pyplot (``plt.show()`` displays it)."""
+        its own Agg canvas and saved (pyplot and the caller's backend are not touched), each
+        line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
+        every peak kept, a cost independent of the duration); without it comes from pyplot
+        with every sample (``plt.show()`` displays it, zoomable)."""
+        from ioext_pin.figures import column_extrema
         from ioext_pin.sim.presentation import shade_phase
 
         wall = bool(self.config.get("wall"))
@@ -300,28 +308,34 @@ class SimResult:
             fig = agg_figure(figsize=size)
         axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
         t, names = self.t, self.output_names
+        columns = int(size[0] * _PLOT_DPI)
+
+        def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
+            keep = column_extrema(t, y, columns) if path is not None else slice(None)
+            return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
+
         for name in ("vx", "vy", "vz"):
             i = names.index(name)
-            line, = axes[0].plot(t, self.y[:, i], label=name)
-            axes[0].plot(t, self.yd[:, i], "--", color=line.get_color(), lw=0.8)
+            drawn = line(axes[0], self.y[:, i], label=name)
+            line(axes[0], self.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
         axes[0].set_ylabel("velocity (m/s)")
         for name in ("phi", "theta", "psi"):
             if name in names:                 # a tracked output: drawn with its reference
                 i = names.index(name)
-                line, = axes[1].plot(t, np.degrees(self.y[:, i]), label=name)
-                axes[1].plot(t, np.degrees(self.yd[:, i]), "--", color=line.get_color(), lw=0.8)
+                drawn = line(axes[1], np.degrees(self.y[:, i]), label=name)
+                line(axes[1], np.degrees(self.yd[:, i]), "--", color=drawn.get_color(), lw=0.8)
             else:
-                axes[1].plot(t, np.degrees(self.x[:, self.state_names.index(name)]),
-                             label=f"{name} (not tracked)")
+                line(axes[1], np.degrees(self.x[:, self.state_names.index(name)]),
+                     label=f"{name} (not tracked)")
         axes[1].set_ylabel("attitude (deg)")
         if wall:
-            axes[2].plot(t, self.contact_normal_force, color="k")
+            line(axes[2], self.contact_normal_force, color="k")
             axes[2].set_ylabel("|contact force| (N)")
         ax = axes[-1]
         k = self.aux_thrust.shape[1]
         aux_names = self.rotor_names[-k:] if self.rotor_names else self.state_names[14:14 + k]
         for i, name in enumerate(aux_names):
-            ax.plot(t, self.aux_thrust[:, i], label=name)
+            line(ax, self.aux_thrust[:, i], label=name)
         for value in np.unique(self.rotor_limits[len(self.rotor_limits) - k:]):
             ax.axhline(value, color="tab:red", ls="--", lw=0.8)
         ax.set_ylabel("auxiliary thrust (N)")
@@ -329,7 +343,7 @@ class SimResult:
         for a in axes:
             a.grid(True, alpha=0.3)
             if a is not axes[2] or not wall:
-                a.legend(loc="best", fontsize=8)
+                a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
             if self.in_contact.any():
                 shade_phase(a, t, self.in_contact)
         axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
@@ -337,7 +351,7 @@ class SimResult:
                               f"{self.config.get('controller', '')}: {self.status}")
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=120)
+            fig.savefig(path, dpi=_PLOT_DPI)
         return fig
 
     # ----------------------------------------------------------------- interop
