@@ -77,7 +77,11 @@ def test_unsupported_native_flags_fall_back_to_a_portable_build(cache, monkeypat
         compiled = codegen.compile_function(fn)
     assert compiled.is_a("External")
     x = states(1)[0]
-    np.testing.assert_array_equal(np.array(compiled(x)), np.array(fn(x)))
+    # gcc's code against the CasADi VM: two floating-point paths (the same operations, but not
+    # promised bit for bit): 4 ulps relative, the matrix's largest entry the scale near zero
+    want = np.array(fn(x))
+    np.testing.assert_allclose(np.array(compiled(x)), want, rtol=4 * np.finfo(float).eps,
+                               atol=4 * np.finfo(float).eps * np.abs(want).max())
 
 
 def test_no_compiler_falls_back_to_vm_with_warning(monkeypatch):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from _runs import synthetic_result
 
+from ioext_pin.figures import column_extrema
 from ioext_pin.sim.presentation import (comparison_figure, plot_comparison, plot_robustness,
                                         robustness_figure)
 from ioext_pin.sim.studies import RobustnessStudy
@@ -46,6 +47,53 @@ def test_run_plot_draws_references_and_units(tmp_path, pristine_pyplot):
     assert np.allclose(dashed[0].get_ydata(), np.degrees(phi_ref))
     limits = {line.get_ydata()[0] for line in thrust.get_lines() if line.get_linestyle() == "--"}
     assert limits == {-8.0, 8.0}
+
+
+def _local_extrema(y: np.ndarray) -> np.ndarray:
+    """Indices of the strict local minima and maxima of ``y`` (plateaus: their first sample)."""
+    d = np.sign(np.diff(y))
+    return np.flatnonzero(d[:-1] * d[1:] < 0) + 1
+
+
+def test_column_extrema_keep_every_local_extremum_and_each_column_envelope():
+    """A 100 s signal at 2 kHz (two tones, a one-sample spike, a NaN) on 1320 pixel columns:
+    at most 4 samples per column, every local extremum of the signal kept (the tones' peaks
+    are more than a column apart; the spike's column also holds the dip beside it and the
+    tone's peak, which a column of pixels cannot show apart), and each column's minimum and
+    maximum those of the full signal."""
+    t = np.linspace(0.0, 100.0, 200_001)
+    y = np.sin(2 * np.pi * 0.37 * t) + 0.5 * np.sin(2 * np.pi * 1.3 * t + 0.4)
+    column = np.minimum((t / 100.0 * 1320).astype(int), 1319)
+    alone = _local_extrema(y)
+    assert len(alone) > 200 and len(set(column[alone])) == len(alone)
+    y[123_457] += 3.0                                   # a spike of one sample
+    y[5000] = np.nan
+    keep = column_extrema(t, y, 1320)
+    assert len(keep) <= 4 * 1320 and np.all(np.diff(keep) > 0)
+    spiked = np.isin(column[alone], column[[123_457, 5000]])
+    assert np.isin(alone[~spiked], keep).all() and spiked.sum() <= 2
+    assert 123_457 in keep and keep[0] == 0 and keep[-1] == len(t) - 1
+    for c in np.random.default_rng(0).choice(1320, 50, replace=False):
+        full, kept = y[column == c], y[keep][column[keep] == c]
+        assert np.nanmax(full) == np.nanmax(kept) and np.nanmin(full) == np.nanmin(kept)
+    short = np.arange(100.0)
+    assert np.array_equal(column_extrema(short, short, 1320), np.arange(100))
+
+
+def test_a_long_run_is_drawn_at_pixel_width_with_a_fixed_legend(tmp_path, pristine_pyplot):
+    """A 400 s run at 1 kHz: every line of the saved figure holds at most 4 samples per pixel
+    column and keeps the run's peak; the legends sit upper right (no "best" search)."""
+    run = synthetic_result(duration=400.0, rate=1000.0)
+    fig = run.plot(tmp_path / "long.png")
+    columns = int(fig.get_figwidth() * 120)
+    for ax in fig.axes:
+        for line in _lines(ax):
+            assert len(line.get_xdata()) <= 4 * columns
+        legend = ax.get_legend()
+        assert legend is None or legend._loc == 1                   # "upper right"
+    phi = np.degrees(run.y[:, run.output_names.index("phi")])
+    drawn = _lines(fig.axes[1])[0].get_ydata()
+    assert drawn.max() == phi.max() and drawn.min() == phi.min()
 
 
 def test_run_without_wall_has_no_contact_panel(tmp_path, pristine_pyplot):

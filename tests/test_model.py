@@ -26,7 +26,9 @@ def test_bundled_nominal_platform():
     assert len(quadrants) == 4
     assert sum(r.spin for r in p.legacy_rotors) == 0
     # auxiliary wrench is exactly the paper's f1 e1 + f2 e2 (force, no torque about the CoM)
-    assert np.allclose(p.auxiliary_wrench, np.vstack([np.eye(3)[:, :2], np.zeros((3, 2))]), atol=1e-15)
+    # (to 8 ulps of the unit force: the columns come through the mounting's rotations)
+    assert np.allclose(p.auxiliary_wrench, np.vstack([np.eye(3)[:, :2], np.zeros((3, 2))]),
+                       rtol=0, atol=8 * np.finfo(float).eps)
     # yaw torques of the legacy rotors come from the drag coefficient with alternating signs
     assert np.allclose(np.abs(p.legacy_wrench[5]), 0.016)
 

@@ -194,4 +194,7 @@ def test_shared_denominators_one_reciprocal_each():
     assert sum(first for _, first in shared.values()) == 2 and len(shared) == 6
     kernel = batch.batch_kernel(sx)
     X = states(40, seed=8)[:, :3]
-    np.testing.assert_allclose(kernel.evaluate(X), vm_matrices(sx, X), rtol=1e-14, atol=1e-15)
+    # quotients and products only (no cancellation): relative to 8 ulps entry by entry (one
+    # reciprocal per shared denominator: 1.5 ulps; fused multiply-adds where the CPU has them)
+    np.testing.assert_allclose(kernel.evaluate(X), vm_matrices(sx, X),
+                               rtol=8 * np.finfo(float).eps, atol=0)
