@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test typecheck install browser bench clean
+.PHONY: demo test test-avx2 typecheck install browser bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ demo: $(STAMP)
 
 test: $(STAMP) browser
 	$(PY) -m pytest -n 2 -q
+
+# The suite with every kernel built for AVX2 (CI runs it beside `make test` on AVX-512 machines:
+# both instruction sets must pass; IOEXT_ISA is refused where the CPU cannot run it)
+test-avx2: $(STAMP) browser
+	IOEXT_ISA=avx2 $(PY) -m pytest -n 2 -q
 
 # mypy on the package (configuration: [tool.mypy] in pyproject.toml)
 typecheck: $(STAMP)

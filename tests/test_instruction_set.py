@@ -166,3 +166,20 @@ def test_sigma_min_of_each_level_within_ulps_of_numpy_and_of_the_native_build(mo
     _within_ulps(lo, s[:, -1], cond, JACOBI)
     _within_ulps(hi, s[:, 0], cond, JACOBI)
     _within_ulps(smin, reference.sigma_min(X)[0], cond)
+
+
+def test_a_bad_override_is_one_line_and_exit_code_2(tmp_path):
+    """The command as the user runs it: IOEXT_ISA=avx3 (no such level) stops `ioext map` with one
+    line naming the variable, exit code 2, no traceback and no output folder filled."""
+    import os
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "ioext_pin", "map", "--x", "phi", "--y", "theta",
+                           "--res", "4", "--no-worst-case", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, cwd=tmp_path,
+                          env=os.environ | {"IOEXT_ISA": "avx3"}, timeout=600)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "ioext: error: IOEXT_ISA='avx3' is not an instruction set (use avx512, avx2, sse2, neon, "
+        "native)"]
+    assert not list((tmp_path / "out").glob("*.npz"))

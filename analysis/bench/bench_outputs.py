@@ -1,0 +1,66 @@
+"""Benchmark: what a long run costs beyond its simulation (figure, run file), warm cache.
+
+Prints the wall and CPU seconds (the child's user + sys) of ``ioext simulate scenario1 --set
+duration=D`` for a short and a long duration, their ratio (issue 28's goal: <= 2 for 400 s vs
+40 s; baseline ~9x when the figure searched a legend place over every sample and the NPZ was
+deflated), the same with ``--compress``, and the load average (wall figures only mean something
+on an idle machine).
+
+Run: ``.venv/bin/python analysis/bench/bench_outputs.py [--short 40] [--long 400] [--repeats 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+BASELINE_RATIO = "~9x (issue 28: 100 s run 36.7 s wall, of which plot 20.9 s, NPZ 10.3 s)"
+
+
+def run(duration: float, extra: list[str], out: str) -> tuple[float, float]:
+    """Wall and CPU seconds of one ``ioext simulate`` run of ``duration`` s."""
+    cmd = [sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--set",
+           f"duration={duration:g}", "--force", "--out", out, *extra]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - w0
+    if done.returncode != 0:
+        tail = (done.stdout + done.stderr).strip().splitlines()[-15:]
+        sys.exit(f"{' '.join(cmd)} exited {done.returncode}:\n" + "\n".join(tail))
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--short", type=float, default=40.0)
+    parser.add_argument("--long", type=float, default=400.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as out:
+        run(args.short, [], out)                                 # the kernels compiled once
+        medians = {}
+        for label, duration, extra in (("short", args.short, []), ("long", args.long, []),
+                                       ("long --compress", args.long, ["--compress"])):
+            runs = [run(duration, extra, out) for _ in range(args.repeats)]
+            walls, cpus = zip(*runs)
+            medians[label] = statistics.median(walls), statistics.median(cpus)
+            load = "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+            print(f"ioext simulate scenario1 --set duration={duration:g} {' '.join(extra)}: "
+                  f"wall best {min(walls):.2f} s, median {medians[label][0]:.2f} s; CPU best "
+                  f"{min(cpus):.2f} s, median {medians[label][1]:.2f} s ({len(runs)} runs; "
+                  f"{load})")
+    (ws, cs), (wl, cl) = medians["short"], medians["long"]
+    print(f"{args.long:g} s vs {args.short:g} s (medians): wall {wl / ws:.2f}x, CPU "
+          f"{cl / cs:.2f}x; goal <= 2x; baseline {BASELINE_RATIO}")
+
+
+if __name__ == "__main__":
+    main()
