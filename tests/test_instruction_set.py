@@ -18,7 +18,10 @@ from ioext_pin.gamma import batch
 
 EPS = np.finfo(float).eps
 CERTIFIED = 5e-13         # the sigma_min path's certified relative accuracy (sigma_min_kernel)
-JACOBI = 1e-10            # the one-sided Jacobi SVD's (singular_values; batch's template)
+#: the one-sided Jacobi SVD's (singular_values; "~1e-10" in batch's template: its sweeps stop
+#: once every lane of a block has its pairs orthogonal to 1e-6; max 1.5e-10 measured over 10^6
+#: Quad-IO states with 4 lanes, bench_gamma.py)
+JACOBI = 2e-10
 #: /proc/cpuinfo flags of real CPUs (abridged to what the levels test)
 ZEN1 = "fpu sse sse2 ssse3 fma sse4_1 sse4_2 movbe avx f16c abm bmi1 avx2 bmi2 xsave"
 SKYLAKE_X = ZEN1 + " avx512f avx512dq avx512cd avx512bw avx512vl"
