@@ -81,11 +81,13 @@ def test_column_extrema_keep_every_local_extremum_and_each_column_envelope():
 
 
 def test_a_long_run_is_drawn_at_pixel_width_with_a_fixed_legend(tmp_path, pristine_pyplot):
-    """A 400 s run at 1 kHz: every line of the saved figure holds at most 4 samples per pixel
-    column and keeps the run's peak; the legends sit upper right (no "best" search)."""
-    run = synthetic_result(duration=400.0, rate=1000.0)
+    """A 100 s run at 200 Hz (15 samples per pixel column): every line of the saved figure
+    holds at most 4 samples per column and keeps the run's peaks; the legends sit upper right
+    (no "best" search over the samples)."""
+    run = synthetic_result(duration=100.0, rate=200.0)
     fig = run.plot(tmp_path / "long.png")
     columns = int(fig.get_figwidth() * 120)
+    assert len(run.t) > 10 * columns
     for ax in fig.axes:
         for line in _lines(ax):
             assert len(line.get_xdata()) <= 4 * columns
