@@ -17,16 +17,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_keys_argument(parser, "platform file")
 
 
+def _mass_lines(values: dict, title: str) -> list[str]:
+    """Mass, CoM and inertia about the CoM of one ``{mass_kg, com_m, inertia_kgm2}``."""
+    return [*([title] if title else []),
+            f"mass      {values['mass_kg']:.4f} kg",
+            "com       [{:.4f}, {:.4f}, {:.4f}] m (body frame)".format(*values["com_m"]),
+            "inertia   about the CoM, body axes (kg m^2):",
+            *("          [{:9.6f} {:9.6f} {:9.6f}]".format(*row)
+              for row in values["inertia_kgm2"])]
+
+
 def format_summary(summary: dict) -> str:
     """Human-readable multi-line rendering of :meth:`Platform.summary`."""
-    inertia = summary["inertia_kgm2"]
     lines = [
         f"platform  {summary['name']}  ({summary['platform_file']})",
         f"urdf      {summary['urdf']}",
-        f"mass      {summary['mass_kg']:.4f} kg    g = {summary['gravity_mps2']} m/s^2",
-        "com       [{:.4f}, {:.4f}, {:.4f}] m (body frame)".format(*summary["com_m"]),
-        "inertia   about the CoM, body axes (kg m^2):",
-        *("          [{:9.6f} {:9.6f} {:9.6f}]".format(*row) for row in inertia),
+    ]
+    locked = summary.get("locked_joints") or {}
+    if locked:
+        lines.append("locked    " + ", ".join(f"{name} = {value:g}" for name, value in
+                                              locked.items()))
+    bare = summary.get("without_added_parts")
+    if bare:
+        lines += _mass_lines(bare, f"without the added parts (URDF only, "
+                                   f"{len(summary['added_parts'])} parts by placement):")
+        lines += [f"          + {p['name']}: {p['mass_kg']:g} kg at "
+                  + "[{:.3f}, {:.3f}, {:.3f}] m".format(*p["position_m"])
+                  for p in summary["added_parts"]]
+        lines.append("with the added parts:")
+    lines += _mass_lines(summary, "")
+    lines += [
+        f"gravity   {summary['gravity_mps2']} m/s^2",
         "tool tip  " + ("none" if summary["tool_tip_m"] is None
                         else "[{:.3f}, {:.3f}, {:.3f}] m (body frame)".format(*summary["tool_tip_m"])),
         f"outputs   auxiliary {', '.join(summary['auxiliary_outputs']) or 'none'} "

@@ -16,31 +16,24 @@ about the origin is ``r - c`` about the CoM.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.theorem import IOExtProblem
-from ioext_pin.platforms.model import Platform
+from ioext_pin.platforms.model import Platform, file_sha256
 from ioext_pin.platforms.rigid_body import rotation_rpy
 
 __all__ = ["Model", "platform_record", "file_sha256"]
 
 
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def platform_record(platform: Platform) -> dict[str, str]:
-    """``{"file", "sha256", "urdf", "urdf_sha256"}`` of a platform (recorded with every run)."""
-    return {"file": str(platform.platform_file), "sha256": file_sha256(platform.platform_file),
-            "urdf": str(platform.urdf_path), "urdf_sha256": file_sha256(platform.urdf_path)}
+def platform_record(platform: Platform) -> dict[str, object]:
+    """``{"file", "sha256", "urdf", "urdf_sha256"}`` of a platform (recorded with every run; a
+    xacro adds its arguments and the expanded URDF's digest: :meth:`Platform.record`)."""
+    return platform.record()
 
 
 @lru_cache(maxsize=8)
