@@ -38,7 +38,7 @@ __all__ = ["XACRO_SUFFIXES", "is_xacro", "expand_xacro", "check_expression", "XA
 
 XACRO_SUFFIXES = (".xacro",)
 #: Wall-clock bound of one expansion (s); the child's CPU time is bounded by the same figure.
-XACRO_TIMEOUT_S = 60
+XACRO_TIMEOUT_S = 20
 _MEMORY_BYTES = 2 * 2**30
 _OUTPUT_BYTES = 64 * 2**20
 _NAMESPACES = {
