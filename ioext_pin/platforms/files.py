@@ -21,7 +21,7 @@ from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positi
 __all__ = [
     "URDF_DIR", "BUNDLED_PLATFORMS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS", "ALLOCATIONS",
     "SPINS", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
-    "package_dirs", "resolve_uri", "read_platform_file",
+    "package_dirs", "resolve_uri", "resolved", "read_platform_file",
 ]
 
 #: The bundled robot descriptions: the source tree's top-level ``urdf/`` folder, shipped in the
@@ -147,7 +147,7 @@ def bundled_platform(name: str = "quad_io") -> Path:
                           f"{', '.join(BUNDLED_PLATFORMS)}") from None
 
 
-def _resolved(path: Path) -> Path:
+def resolved(path: Path) -> Path:
     """``path`` made absolute with its links resolved; a link loop is one line."""
     try:
         return path.resolve()
@@ -172,15 +172,15 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
         path = Path(base) / path
     if str(name_or_path) in BUNDLED_PLATFORMS and not path.exists():
         return bundled_platform(str(name_or_path))
-    return _resolved(path)
+    return resolved(path)
 
 
 def _parent_file(path: Path, parent: str) -> Path:
     """The file ``extends = parent`` in ``path`` names: a bundled name, else a path relative to
     ``path``'s folder."""
     if parent in BUNDLED_PLATFORMS:
-        return _resolved(bundled_platform(parent))
-    return _resolved(path.parent / parent)
+        return resolved(bundled_platform(parent))
+    return resolved(path.parent / parent)
 
 
 def read_platform_file(path: Path) -> dict[str, Any]:
@@ -194,7 +194,7 @@ def read_platform_file(path: Path) -> dict[str, Any]:
         a missing file, forms a cycle, or chains more than :data:`MAX_EXTENDS_DEPTH` files.
     """
     chain: list[tuple[Path, dict[str, Any]]] = []
-    current: Path | None = _resolved(path)
+    current: Path | None = resolved(path)
     while current is not None:
         if any(current == seen for seen, _ in chain):
             names = " -> ".join(p.name for p, _ in chain) + f" -> {current.name}"

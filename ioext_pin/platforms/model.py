@@ -36,7 +36,7 @@ from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.files import (
     ALLOCATIONS, AUXILIARY_OUTPUTS, BUNDLED_PLATFORMS, PLATFORM_SCHEMA, TIP_OUTPUTS, URDF_DIR,
-    bundled_platform, package_dirs, platform_path, read_platform_file, resolve_uri)
+    bundled_platform, package_dirs, platform_path, read_platform_file, resolve_uri, resolved)
 from ioext_pin.platforms.parts import (
     DEFAULT_AUXILIARY_OUTPUTS, AddedPart, add_part_masses, add_rotor_frames, check_inertia,
     frame_placement, outputs, require, rotor_entries, rotors, tip_frame)
@@ -298,7 +298,7 @@ class Platform:
 
 def _urdf_source(path: Path, settings: Mapping[str, Any]) -> UrdfText:
     """The URDF the platform file ``path`` names: read, or expanded from a xacro."""
-    urdf = resolve_uri(str(require(path, settings, "urdf", str)), path.parent).resolve()
+    urdf = resolved(resolve_uri(str(require(path, settings, "urdf", str)), path.parent))
     args = settings.get("xacro_args") or {}
     if not is_xacro(urdf):
         if args:

@@ -129,8 +129,10 @@ def _check_depth(urdf: Path, parent_of: dict[str, str]) -> None:
         for offset, seen in enumerate(reversed(path), start=1):
             depth[seen] = base + offset
         if depth.get(start, 0) > MAX_URDF_DEPTH:
-            raise _error(urdf, f"a chain of {depth[start]} joints (to link '{start}'): deeper "
-                               f"than the {MAX_URDF_DEPTH} a URDF may have here")
+            deepest = next(seen for seen in reversed(path) if depth[seen] > MAX_URDF_DEPTH)
+            raise _error(urdf, f"a chain of joints deeper than {MAX_URDF_DEPTH} (at link "
+                               f"'{deepest}'): more than a URDF may have here (Pinocchio's "
+                               "parser would crash)")
 
 
 def build_model(source: UrdfText) -> pin.Model:
