@@ -49,7 +49,8 @@ _NAMESPACES = {
     "xacro": {"arg"},
 }
 _FORBIDDEN_NAMES = {"vars", "type", "load_yaml", "abs_filename", "dotify", "isinstance",
-                    "issubclass", "hash", "complex"}
+                    "issubclass", "hash", "complex", "getattr", "setattr", "delattr", "eval",
+                    "exec", "compile", "open", "globals", "locals", "dir", "breakpoint", "input"}
 _NODES = (ast.Expression, ast.Constant, ast.Name, ast.Load, ast.BinOp, ast.UnaryOp, ast.BoolOp,
           ast.Compare, ast.IfExp, ast.Call, ast.Attribute, ast.Subscript, ast.Slice, ast.Tuple,
           ast.List, ast.keyword, ast.operator, ast.unaryop, ast.boolop, ast.cmpop)
