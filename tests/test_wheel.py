@@ -76,3 +76,16 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
                 "--out", str(tmp_path / "runs")], cwd=tmp_path)
     assert sim.returncode == 0, sim.stderr
     json.loads(sim.stdout)
+    # public descriptions as they are: the Iris of example-robot-data (bundled iris_io) and a
+    # xacro package with arguments, from the installed wheel
+    assert (bundled / "iris_io.toml").is_file()
+    iris = _run([ioext, "check", "--json", "--samples", "100", "iris_io"], cwd=tmp_path)
+    assert iris.returncode == 0, iris.stderr
+    assert json.loads(iris.stdout)["verdict"] == "satisfied"
+    from test_xacro import _package, _platform_text
+
+    _package(tmp_path)
+    (tmp_path / "hexa.toml").write_text(_platform_text("{ arm_length = 0.4 }"))
+    hexa = _run([ioext, "platform", "--json", "hexa.toml"], cwd=tmp_path)
+    assert hexa.returncode == 0, hexa.stderr
+    assert len(json.loads(hexa.stdout)["locked_joints"]) == 6
