@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -370,12 +370,12 @@ def load_platform(path: str | Path | None = None) -> Platform:
     urdf = source.path
     full = build_model(source)
     link_axes = _link_axes(full)
-    locked = tuple(str(n) for n in settings["lock_joints"])
+    locked = tuple(str(n) for n in cast(list, settings["lock_joints"]))
     if len(set(locked)) != len(locked):
         raise PlatformError(path, f"lock_joints names a joint twice: {list(locked)}")
-    model, q_lock = lock_joints(urdf, path, full, locked, settings["lock_configuration"])
-    lock_values = tuple((name, float(settings["lock_configuration"].get(name, 0.0)))
-                        for name in locked)
+    positions = cast(Mapping[str, Any], settings["lock_configuration"])
+    model, _ = lock_joints(urdf, path, full, locked, positions)
+    lock_values = tuple((name, float(positions.get(name, 0.0))) for name in locked)
     check_bodies(urdf, model)
     gravity = float(require(path, settings, "gravity", (int, float)))
     model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity]), np.zeros(3))

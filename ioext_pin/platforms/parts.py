@@ -111,10 +111,12 @@ def _frame_with_z(axis: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _link_frame(path: Path, model: pin.Model, link: str, where: str) -> int:
+def _link_frame(path: Path, model: pin.Model, link: str, where: str,
+                what: str = "link") -> int:
+    """The BODY frame of the URDF link ``link`` (``what`` names its role in the message)."""
     if not model.existFrame(link, pin.FrameType.BODY):
         links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
-        raise PlatformError(path, f"{where}: link '{link}' is not in the URDF"
+        raise PlatformError(path, f"{where}: {what} '{link}' is not in the URDF"
                                   f"{did_you_mean(link, links)}")
     return int(model.getFrameId(link, pin.FrameType.BODY))
 
@@ -125,7 +127,7 @@ def _add_frame(path: Path, model: pin.Model, name: str, parent: str, xyz: np.nda
     if model.existFrame(name):
         raise PlatformError(path, f"{where}: a frame named '{name}' already exists in the URDF "
                                   "(give the rotor another name, or declare it by frame)")
-    parent_id = _link_frame(path, model, parent, f"{where}: parent")
+    parent_id = _link_frame(path, model, parent, where, "parent link")
     parent_frame = model.frames[parent_id]
     placement = parent_frame.placement * pin.SE3(rotation, xyz)
     model.addFrame(pin.Frame(name, parent_frame.parentJoint, parent_id, placement,
@@ -269,7 +271,7 @@ def add_part_masses(path: Path, model: pin.Model, parts: list[tuple[str, str, Ma
         inertia = _part_inertia(path, entry, where)
         if inertia is None:
             continue
-        parent_id = _link_frame(path, model, str(entry["parent"]), f"{where}: parent")
+        parent_id = _link_frame(path, model, str(entry["parent"]), where, "parent link")
         parent_frame = model.frames[parent_id]
         local = pin.SE3(np.eye(3), _vector(path, entry, "xyz", f" in {where}"))
         model.appendBodyToJoint(parent_frame.parentJoint, inertia,

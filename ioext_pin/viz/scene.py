@@ -222,7 +222,8 @@ def _visual_urdf(platform: Platform) -> str:
     import sys
     from xml.etree import ElementTree
 
-    robot = ElementTree.parse(platform.urdf_path).getroot()
+    robot = (ElementTree.fromstring(platform.urdf_text) if platform.urdf_text  # xacro: expanded
+             else ElementTree.parse(platform.urdf_path).getroot())
     missing = []
     for link in robot.findall("link"):
         for geometry in link.findall("visual/geometry"):
