@@ -77,7 +77,7 @@ def hexacopter_toml(urdf: str, *, lock: bool = True, gimbal: bool = False,
 def _write(tmp_path: Path, gimbal: bool = False, **kwargs: object) -> Path:
     (tmp_path / "hexa_public.urdf").write_text(hexacopter_urdf(gimbal))
     path = tmp_path / "hexa_public.toml"
-    path.write_text(hexacopter_toml("hexa_public.urdf", gimbal=gimbal, **kwargs))  # type: ignore[arg-type]
+    path.write_text(hexacopter_toml("hexa_public.urdf", gimbal=gimbal, **kwargs))
     return path
 
 

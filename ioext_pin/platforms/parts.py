@@ -289,8 +289,9 @@ def outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[st
     if "auxiliary" not in table:
         if n_aux not in (0, 2):
             raise PlatformError(path, f"{n_aux} auxiliary rotor{'s' if n_aux != 1 else ''}: "
-                                      "declare the auxiliary outputs, e.g. [outputs] auxiliary = "
-                                      "[\"theta\"] (the default [\"phi\", \"theta\"] needs exactly 2)")
+                                      "declare the auxiliary outputs, e.g. [outputs] auxiliary "
+                                      "= [\"theta\"] (the default [\"phi\", \"theta\"] needs "
+                                      "exactly 2)")
         return (DEFAULT_AUXILIARY_OUTPUTS if n_aux == 2 else ()), str(allocation)
     names = table["auxiliary"]
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):

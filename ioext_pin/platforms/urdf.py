@@ -1,10 +1,11 @@
 """URDFs into Pinocchio: bounded, checked, with rotor and gimbal joints locked.
 
-The URDF text (a ``.urdf``, or a ``.urdf.xacro`` expanded by :mod:`~ioext_pin.platforms.xacro_files`)
-is read and checked on the XML before Pinocchio parses it: at most :data:`MAX_URDF_LINKS` links and
-a kinematic tree at most :data:`MAX_URDF_DEPTH` joints deep (deeper chains crash the URDF parser),
-no entity declarations, every joint naming existing links, no link with two parent joints, every
-``<mass value>`` a finite number >= 0. These checks are linear in the size of the file.
+The URDF text (a ``.urdf``, or a ``.urdf.xacro`` expanded by
+:mod:`~ioext_pin.platforms.xacro_files`) is read and checked on the XML before Pinocchio parses it:
+at most :data:`MAX_URDF_LINKS` links and a kinematic tree at most :data:`MAX_URDF_DEPTH` joints deep
+(deeper chains crash the URDF parser), no entity declarations, every joint naming existing links, no
+link with two parent joints, every ``<mass value>`` a finite number >= 0. These checks are linear in
+the size of the file.
 
 A platform is one rigid body. Movable joints (rotors spinning on ``continuous`` joints, a gimbal,
 a landing gear) are locked with Pinocchio's ``buildReducedModel`` at a declared configuration
@@ -37,6 +38,11 @@ MAX_URDF_LINKS = 100_000
 MAX_URDF_DEPTH = 512
 
 
+def _error(urdf: Path, problem: str) -> PlatformError:
+    """The one-line error about ``urdf`` (the file the message names first)."""
+    return PlatformError(urdf, problem)
+
+
 @dataclass(frozen=True)
 class UrdfText:
     """A URDF's XML and where it came from.
@@ -48,10 +54,6 @@ class UrdfText:
     path: Path
     text: str
     xacro_args: Mapping[str, str] | None = None
-
-
-def _error(urdf: Path, problem: str) -> PlatformError:
-    return PlatformError(urdf, problem)
 
 
 def check_urdf_structure(urdf: Path, text: str) -> None:
@@ -222,14 +224,16 @@ def lock_joints(urdf: Path, platform_file: Path, model: pin.Model, names: Sequen
             raise _error(platform_file, f"lock_joints: '{name}' is not a movable joint of "
                                         f"{urdf.name}{did_you_mean(name, movable)} (movable: "
                                         f"{', '.join(choices)})")
+    positions: dict[str, float] = {}
     for name, value in configuration.items():
         if name not in names:
-            raise _error(platform_file, f"[lock_configuration] names '{name}', which is not in "
-                                        "lock_joints")
+            raise _error(platform_file, f"[lock_configuration] names '{name}', which is not "
+                                        "in lock_joints")
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value):
             raise _error(platform_file, f"[lock_configuration] {name} must be a finite number "
                                         "(rad or m)")
+        positions[name] = float(value)
     free = [name for name in movable if name not in names]
     if free:
         rotors = [n for n in free if _rotor_like(model, model.getJointId(n))]
@@ -239,8 +243,8 @@ def lock_joints(urdf: Path, platform_file: Path, model: pin.Model, names: Sequen
                            f"one rigid body: lock them with lock_joints = [{proposal}] in "
                            f"{platform_file.name} (free joints are not supported yet)")
     q_lock = pin.neutral(model)
-    for name, value in configuration.items():
-        _lock_position(platform_file, model, model.getJointId(name), float(value), q_lock)  # type: ignore[arg-type]
+    for name, value in positions.items():
+        _lock_position(platform_file, model, model.getJointId(name), value, q_lock)
     if not names:
         return model, q_lock
     ids = [model.getJointId(name) for name in names]
