@@ -73,3 +73,6 @@ def read_toml_file(path: str | Path, what: str) -> dict[str, object]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{what} {path}: invalid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per nesting level
+        raise ConfigError(f"{what} {path}: invalid TOML: arrays or tables nested too deeply") \
+            from None

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import ast
 import json
-import os
 import resource
 import subprocess
 import sys
