@@ -80,8 +80,8 @@ def _check_against_parse(text: str) -> tuple[float, float]:
 
 def test_structure_check_of_30k_links_is_linear():
     """30k links: was 25 s (a list membership test per joint), quadratic; now a few XML parses
-    (0.3 s on an idle Zen 1 core; figures: analysis/bench/bench_urdf.py). Measured against the
-    parse of the same text so that a loaded machine does not fail it."""
+    (figures: analysis/bench/bench_urdf.py). Measured against the parse of the same text so that
+    a loaded machine does not fail it."""
     check, parse = _check_against_parse(star_urdf(30_000))
     assert check < 6.0 * parse + 0.05, (check, parse)
 
