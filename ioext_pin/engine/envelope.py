@@ -8,6 +8,13 @@ File format (every state of the problem needs a range; values are SI unless a un
     f3  = { range = [0.3, 2.0], unit = "weight" }   # multiples of the platform weight m g (N)
 
 ``unit`` is one of ``"si"`` (default), ``"deg"`` and ``"weight"``. ``lo == hi`` fixes a state.
+
+Optional named operating points, checked exactly by ``ioext check`` besides the hover trim (a
+state not listed keeps its hover value; every value must lie inside the envelope)::
+
+    [operating_points.fast_forward]
+    vx = 4.0                                        # m/s
+    theta = { value = -20, unit = "deg" }
 A state a problem variant does not have (listed in its ``ignored_state_names``, e.g. ``df1`` for
 the single-integrator counterexample) is ignored; any other unknown name is an error.
 """
@@ -87,12 +94,49 @@ def _parse_range(source: str, name: str, spec: Any) -> StateRange:
     return StateRange(lo, hi, unit)
 
 
+def _parse_value(source: str, where: str, spec: Any) -> tuple[float, str]:
+    unit = "si"
+    if isinstance(spec, Mapping):
+        for key in spec:
+            if key not in ("value", "unit"):
+                raise ConfigError(f"{where}: unknown key '{key}'"
+                                  f"{did_you_mean(key, ('value', 'unit'))} (expected "
+                                  "{ value = v, unit = ... })")
+        if "value" not in spec:
+            raise ConfigError(f"{where}: expected {{ value = v, unit = ... }}")
+        unit = spec.get("unit", "si")
+        if unit not in UNITS:
+            raise ConfigError(f"{where}: unknown unit {unit!r} (one of {', '.join(UNITS)})")
+        spec = spec["value"]
+    if not isinstance(spec, (int, float)) or isinstance(spec, bool) or not math.isfinite(spec):
+        raise ConfigError(f"{where}: expected a finite number, got {spec!r}")
+    return float(spec), unit
+
+
+def _parse_points(source: str, data: Any) -> dict[str, dict[str, StateRange]]:
+    """``[operating_points.NAME]`` tables: name -> state -> a point range (lo == hi)."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: operating_points must be a table of named points")
+    points: dict[str, dict[str, StateRange]] = {}
+    for label, table in data.items():
+        where = f"{source}: operating_points.{label}"
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}: expected a table of state = value")
+        values = {}
+        for state, spec in table.items():
+            value, unit = _parse_value(source, f"{where}.{state}", spec)
+            values[str(state)] = StateRange(value, value, unit)
+        points[str(label)] = values
+    return points
+
+
 @dataclass(frozen=True)
 class Envelope:
     """A box of states, one :class:`StateRange` per state name."""
 
     ranges: Mapping[str, StateRange]
     source: str = field(default="<code>")
+    points: Mapping[str, Mapping[str, StateRange]] = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str | Path) -> Envelope:
@@ -114,16 +158,18 @@ class Envelope:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "<code>") -> Envelope:
         """Envelope from parsed TOML (``{"state": {name: [lo, hi] | {range, unit}}}``)."""
-        known = ("state", "name", "description")
+        known = ("state", "name", "description", "operating_points")
         extra = sorted(set(data) - set(known))
         if extra:
             raise ConfigError(f"{source}: unknown top-level key '{extra[0]}'"
                               f"{did_you_mean(extra[0], known)} (expected [state], name, "
-                              "description)")
+                              "description, [operating_points.NAME])")
         states = data.get("state")
         if not isinstance(states, Mapping) or not states:
             raise ConfigError(f"{source}: missing [state] table with one range per state")
-        return cls({str(k): _parse_range(source, str(k), v) for k, v in states.items()}, source)
+        points = _parse_points(source, data.get("operating_points", {}))
+        return cls({str(k): _parse_range(source, str(k), v) for k, v in states.items()}, source,
+                   points)
 
     @classmethod
     def from_ranges(cls, ranges: Mapping[str, tuple[float, float]]) -> Envelope:
@@ -142,6 +188,31 @@ class Envelope:
                               f"{did_you_mean(unknown[0], names)} (states: {', '.join(names)})")
         pairs = [self.ranges[n].si(problem.weight, f"{self.source}: state.{n}") for n in names]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+    def operating_points(self, problem: _HasStates,
+                         base: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """The named operating points as states (SI, ``problem.state_names`` order): ``base``
+        (the hover trim) with the listed states replaced; :class:`ConfigError` for an unknown
+        state or a value outside the envelope."""
+        lo, hi = self.bounds(problem)
+        names = problem.state_names
+        out = []
+        for label, values in self.points.items():
+            x = np.array(base, float)
+            for state, point in values.items():
+                where = f"{self.source}: operating_points.{label}.{state}"
+                if state not in names:
+                    if state in problem.ignored_state_names:
+                        continue
+                    raise ConfigError(f"{where}: unknown state{did_you_mean(state, names)} "
+                                      f"(states: {', '.join(names)})")
+                x[names.index(state)] = point.si(problem.weight, where)[0]
+            outside = [n for n, v, a, b in zip(names, x, lo, hi) if not a <= v <= b]
+            if outside:
+                raise ConfigError(f"{self.source}: operating point {label!r} is outside the "
+                                  f"envelope in {', '.join(outside)}")
+            out.append((label, x))
+        return out
 
     def sample(self, problem: _HasStates, samples: int, seed: int) -> np.ndarray:
         """``(samples, n)`` uniform states from the box (``numpy.random.default_rng(seed)``)."""

@@ -21,12 +21,15 @@ compact system's own Lie chains define Condition 1 and ``l``, and the tests comp
   (row-major over ``(i, k)`` blocks of ``p`` entries; the last block of each output is a row of
   Gamma).
 
-:func:`check` decides the conditions over envelope samples. A Lie term is zero when CasADi proves it
-(structural zero) or when its largest magnitude over the samples is at most
-``tol * max(1, max |Gamma|)`` (default ``tol = DEFAULT_TOL = 1e-9``). Condition 2 asks for full row
-rank ``p`` of the p x m Gamma, counting singular values above ``SINGULAR_RTOL * sigma_max``
-(:mod:`ioext_pin.engine.conditioning`, 1e-9); the internal matrix A
-of the certified controller must be nonsingular too (the theorem assumes it).
+:func:`check` decides the conditions. Condition 1 is exact: a Lie term counts as zero only when
+CasADi reduces it to the constant 0 (:func:`~ioext_pin.engine.lie.is_structural_zero`); a term
+that is not symbolically zero is a violation when it is nonzero on an envelope sample and
+"unproven" (verdict undecided) when it is tiny on every sample (largest magnitude at most
+``tol * max(1, max |Gamma|)``, ``tol = DEFAULT_TOL = 1e-9``). Condition 2 and the internal
+matrix A: exact evaluation at the hover trim and the envelope's operating points, then (with
+``prove=True``) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`); the samples
+add statistics (full row rank ``p`` counted with ``SINGULAR_RTOL``,
+:mod:`ioext_pin.engine.conditioning`).
 """
 
 from __future__ import annotations
@@ -43,7 +46,10 @@ from numpy.typing import ArrayLike
 
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.engine.conditioning import rank as numerical_rank
+from ioext_pin.engine.certify import Certificate, certify, describe
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.operating import hover_state
+from ioext_pin.engine.proof import ProofBudget
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.engine.lie import LieChain, is_structural_zero
 from ioext_pin.engine.systems import CompactSystem, InternalController
@@ -312,9 +318,16 @@ class Condition1Term:
     violated: bool
     repair: str = ""
 
+    @property
+    def status(self) -> str:
+        """``"zero"`` (symbolically), ``"nonzero"`` (violates Condition 1) or ``"unproven"``
+        (not reduced to 0 by CasADi although tiny on every sample: not shown to vanish)."""
+        return "zero" if self.structural else ("nonzero" if self.violated else "unproven")
+
     def to_dict(self) -> dict[str, Any]:
         out = {"output": self.output, "input": self.input, "order": self.order,
-               "structural_zero": self.structural, "value": _finite(self.value)}
+               "structural_zero": self.structural, "status": self.status,
+               "value": _finite(self.value)}
         if self.violated:
             out["repair"] = self.repair
         return out
@@ -395,15 +408,36 @@ class CheckReport:
     seed: int
     tol: float
     zero_threshold: float
+    certificate: Certificate
+    defined_at_hover: tuple[bool, ...]
+
+    @property
+    def proved(self) -> bool:
+        """Whether Condition 2 was proven over the envelope (not only sampled)."""
+        return self.certificate.status != "unproven"
 
     @property
     def condition1_holds(self) -> bool:
-        return not any(t.violated for t in self.condition1)
+        """Condition 1 holds exactly: every required term is symbolically zero."""
+        return all(t.structural for t in self.condition1)
+
+    @property
+    def status(self) -> str:
+        """``proven`` / ``violated`` / ``undecided``, or ``satisfied`` for a sampled check that
+        found no failure (not a proof)."""
+        cert = self.certificate.status
+        sampled_fail = not (self.condition2.holds and self.internal.holds)
+        if any(t.violated for t in self.condition1) or cert == "violated" or sampled_fail:
+            return "violated"
+        if not self.condition1_holds or cert == "undecided":
+            return "undecided"
+        return "proven" if cert == "proven" else "satisfied"
 
     @property
     def holds(self) -> bool:
-        """Both conditions (and the internal controller's well-posedness) hold on every sample."""
-        return self.condition1_holds and self.condition2.holds and self.internal.holds
+        """Theorem 1's conditions are shown: proven, or (sampled check) no failure found on the
+        samples and at the operating points."""
+        return self.status in ("proven", "satisfied")
 
     @property
     def violations(self) -> tuple[Condition1Term, ...]:
@@ -411,8 +445,21 @@ class CheckReport:
 
     def to_dict(self) -> dict[str, Any]:
         p1 = self.p1
+        cert = self.certificate.to_dict()
+        gamma, internal = cert["gamma"], cert["internal_A"]
+        c2 = self.condition2.to_dict() | {
+            "holds": self.condition2.holds and gamma["status"] in ("proven", "unproven"),
+            "status": gamma["status"], "bound": gamma["bound"], "bound_raw": gamma["bound_raw"],
+            "proof": gamma["proof"], "operating_points": gamma["operating_points"],
+            "equilibration": gamma["equilibration"]}
+        ia = self.internal.to_dict() | {
+            "holds": self.internal.holds and internal["status"] in ("proven", "unproven"),
+            "status": internal["status"], "bound": internal["bound"],
+            "bound_raw": internal["bound_raw"], "proof": internal["proof"],
+            "operating_points": internal["operating_points"]}
         return {
-            "verdict": "satisfied" if self.holds else "violated",
+            "verdict": self.status,
+            "method": "proof" if self.proved else "samples",
             "problem": self.problem,
             "outputs": {"primary": list(self.output_names[:p1]),
                         "auxiliary": list(self.output_names[p1:])},
@@ -423,12 +470,16 @@ class CheckReport:
                 "design_primary": list(self.rho[:p1]),
                 "theorem": list(self.rho),
                 "counts": {n: c for n, c in zip(self.output_names, self.relative_degree_counts)},
+                "defined_at_hover": dict(zip(self.output_names, self.defined_at_hover)),
             },
             "condition1": {"holds": self.condition1_holds,
+                           "exact": True,
                            "violations": [t.to_dict() for t in self.violations],
+                           "unproven": [t.to_dict() for t in self.condition1
+                                        if t.status == "unproven"],
                            "terms": [t.to_dict() for t in self.condition1]},
-            "condition2": self.condition2.to_dict(),
-            "internal_A": self.internal.to_dict(),
+            "condition2": c2,
+            "internal_A": ia,
             "envelope": self.envelope,
             "samples": self.samples,
             "seed": self.seed,
@@ -436,20 +487,34 @@ class CheckReport:
         }
 
     def verdict_line(self) -> str:
-        if self.holds:
-            return "verdict: satisfied (Theorem 1 holds on every sample of the envelope)"
+        status = self.status
+        gamma, internal = self.certificate.gamma, self.certificate.internal
+        if status == "proven":
+            assert gamma.proof is not None and internal.proof is not None
+            return (f"verdict: proven (Theorem 1 holds on the whole envelope: Condition 1 exactly, "
+                    f"Gamma sigma_min >= {gamma.proof.bound:.3g} and internal A sigma_min >= "
+                    f"{internal.proof.bound:.3g}, equilibrated)")
+        if status == "satisfied":
+            return (f"verdict: satisfied on {self.samples} samples and at the operating points "
+                    "(a sample, not a proof: run without --samples to prove it)")
         why = []
-        if not self.condition1_holds:
-            v = self.violations[0]
+        for v in self.violations[:1]:
             why.append(f"Condition 1 fails: {v.input} enters {v.output} at order {v.order}; "
                        f"{v.repair}")
-        if not self.condition2.holds:
-            rows, cols = self.condition2.shape
-            why.append(f"Condition 2 fails: Gamma ({rows}x{cols}) rank "
-                       f"{self.condition2.rank_min} < {rows}")
-        if not self.internal.holds:
-            why.append("the internal controller's A is singular in the envelope")
-        return "verdict: violated (" + "; ".join(why) + ")"
+        unproven = [t for t in self.condition1 if t.status == "unproven"]
+        if unproven:
+            t = unproven[0]
+            why.append(f"Condition 1 unproven: L_{t.input} L_f^{t.order} {t.output} is not "
+                       "symbolically zero")
+        for cert, stats in ((gamma, self.condition2), (internal, self.internal)):
+            if cert.status in ("violated", "undecided"):
+                why.append(describe(cert))
+            elif not stats.holds:
+                worst = ", ".join(f"{k}={v:.4g}" for k, v in stats.worst_state.items()
+                                  if v != 0.0)
+                why.append(f"{cert.matrix} singular or undefined on a sample (rank "
+                           f"{stats.rank_min} < {stats.size}; worst at {worst})")
+        return f"verdict: {status} (" + "; ".join(why) + ")"
 
     def summary_text(self) -> str:
         p1, names = self.p1, self.output_names
@@ -479,12 +544,14 @@ class CheckReport:
             lines.append("  " + f"{out:<8}{k:>2}  " + "".join(f"{c:>{width + 1}}" for c in cells))
         if not rows:
             lines.append("  (no terms: every primary output has relative degree 1)")
-        lines.append(f"  0 = structurally zero; numbers = max |.| over samples; ! = above "
-                     f"{self.zero_threshold:.1e}")
+        lines.append(f"  0 = symbolically zero; numbers = max |.| over samples (not zero: "
+                     f"Condition 1 needs symbolic zeros); ! = above {self.zero_threshold:.1e}")
         for v in self.violations:
             lines.append(f"  violated: {v.input} enters {v.output} at order {v.order} "
                          f"(max |L_g L_f^k h| = {v.value:.3g}); {v.repair}")
-        lines.append(f"  -> {'holds' if self.condition1_holds else 'VIOLATED'}")
+        c1 = ("holds (exactly)" if self.condition1_holds else
+              "VIOLATED" if self.violations else "UNPROVEN (a term is not symbolically zero)")
+        lines.append(f"  -> {c1}")
         n_rows, n_cols = self.condition2.shape
         gamma_title = ("Condition 2 (Gamma nonsingular)" if n_rows == n_cols else
                        f"Condition 2 (Gamma {n_rows}x{n_cols} of full row rank)")
@@ -498,7 +565,18 @@ class CheckReport:
                 lines.append(f"  undefined (non-finite) at {st.non_finite} samples")
             worst = ", ".join(f"{k}={v:.4g}" for k, v in st.worst_state.items())
             lines.append(f"  worst state: {worst}")
-            lines.append(f"  -> {'holds' if st.holds else 'VIOLATED'}")
+            lines.append(f"  -> {'no failure on the samples' if st.holds else 'VIOLATED'}")
+        lines.append("Operating points (exact; equilibrated sigma_min <= 1e-6 is singular):")
+        for cert in (self.certificate.gamma, self.certificate.internal):
+            lines += [pt.line() for pt in cert.points]
+        undefined = [n for n, ok in zip(names, self.defined_at_hover) if not ok]
+        if undefined:
+            lines.append(f"  relative degree not defined at the hover trim for "
+                         f"{', '.join(undefined)} (its row of Gamma vanishes there)")
+        if self.proved:
+            lines.append("Proof over the envelope (interval branch and bound):")
+            lines += ["  " + describe(c) for c in (self.certificate.gamma,
+                                                   self.certificate.internal)]
         lines.append(self.verdict_line())
         return "\n".join(lines)
 
@@ -548,8 +626,12 @@ def _first_nonzero(block: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: int = 2000,
-          seed: int = 0, tol: float = DEFAULT_TOL) -> CheckReport | StructuralFailure:
-    """Check Theorem 1's conditions for ``problem`` over ``samples`` states of ``envelope``.
+          seed: int = 0, tol: float = DEFAULT_TOL, prove: bool = False,
+          budget: ProofBudget | None = None) -> CheckReport | StructuralFailure:
+    """Check Theorem 1's conditions for ``problem``: Condition 1 exactly (symbolic zeros), Γ and
+    the internal A exactly at the hover trim and the envelope's operating points
+    (:mod:`ioext_pin.engine.certify`), with ``prove`` a proof of Condition 2 over the whole
+    envelope (``budget`` per matrix), and statistics over ``samples`` states of ``envelope``.
 
     Parameters
     ----------
@@ -567,10 +649,8 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
     --------
     >>> from ioext_pin.platforms.quadrotor import load_problem
     >>> report = check(load_problem(), samples=200, seed=0)
-    >>> report.holds, report.condition2.shape, report.rho
-    (True, (6, 6), (3, 3, 3, 2, 2, 2))
-    >>> report.verdict_line()
-    'verdict: satisfied (Theorem 1 holds on every sample of the envelope)'
+    >>> report.holds, report.status, report.condition2.shape, report.rho
+    (True, 'satisfied', (6, 6), (3, 3, 3, 2, 2, 2))
     """
     envelope = envelope if envelope is not None else problem.default_envelope
     if envelope is None:
@@ -624,6 +704,9 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                             value, violated, repair))
 
     A = _batch(problem.internal_A_fn, X)
+    hover = hover_state(problem)
+    at_hover = np.asarray(problem.Gamma_fn(hover), float)
+    defined_at_hover = tuple(bool(np.any(at_hover[i] != 0.0)) for i in range(problem.p))
     report = CheckReport(
         problem=problem.description, output_names=problem.output_names,
         input_names=problem.input_names, p1=problem.p1, rho=rho,
@@ -632,5 +715,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
         condition2=_matrix_stats(Gam, X, problem.state_names),
         internal=_matrix_stats(A, X, problem.state_names),
         envelope=envelope.to_dict(problem), samples=N, seed=int(seed), tol=tol,
-        zero_threshold=threshold)
+        zero_threshold=threshold,
+        certificate=certify(problem, envelope, prove=prove, budget=budget),
+        defined_at_hover=defined_at_hover)
     return report

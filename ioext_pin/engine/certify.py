@@ -1,0 +1,152 @@
+"""Condition 2 as a certificate: the operating points exactly, then a proof over the envelope.
+
+:func:`certify` evaluates Γ and the internal controller's A exactly at the hover trim and at
+every operating point the envelope declares (:meth:`~ioext_pin.engine.envelope.Envelope.
+operating_points`), then, with ``prove=True``, runs :func:`~ioext_pin.engine.proof.
+prove_full_rank` on both over the envelope box. Both matrices are equilibrated first
+(:mod:`ioext_pin.engine.operating`: unit-free, singular at ``sigma_min <= SINGULAR_SIGMA``).
+The raw bound quoted beside the equilibrated one follows from ``Γ = S_r^-1 Γ~ S_c^-1``:
+``sigma_min(Γ) >= sigma_min(Γ~) / (max S_r * max S_c)`` (exact: the scales are powers of two).
+
+``status``: ``"violated"`` when an operating point is singular or undefined or a proof found a
+singular state; ``"proven"`` when both proofs hold (``prove=True``); ``"undecided"`` when a
+proof ran out of budget; ``"unproven"`` when no proof was asked for (sampled check).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.operating import (SCALE_SAMPLES, SINGULAR_SIGMA, PointCheck, check_point,
+                                        equilibration, hover_state)
+from ioext_pin.engine.proof import ProofBudget, ProofResult, point_values, prove_full_rank
+
+__all__ = ["Certificate", "MatrixCertificate", "certify", "describe"]
+
+
+class _Problem(Protocol):
+    state_names: tuple[str, ...]
+    ignored_state_names: tuple[str, ...]
+    weight: float | None
+    f_fn: ca.Function
+    Gamma_fn: ca.Function
+    internal_A_fn: ca.Function
+
+
+@dataclass(frozen=True)
+class MatrixCertificate:
+    """One matrix (Γ or A): its checks at the operating points, its scales and its proof."""
+
+    matrix: str
+    points: tuple[PointCheck, ...]
+    row_scale: tuple[float, ...]
+    col_scale: tuple[float, ...]
+    proof: ProofResult | None
+
+    @property
+    def status(self) -> str:
+        if not all(pt.holds for pt in self.points):
+            return "violated"
+        if self.proof is None:
+            return "unproven"
+        return self.proof.status
+
+    @property
+    def raw_bound(self) -> float | None:
+        """Lower bound of ``sigma_min`` of the matrix itself (its own units) when proven."""
+        if self.proof is None or self.proof.status != "proven" or self.proof.bound is None:
+            return None
+        return float(self.proof.bound / (max(self.row_scale) * max(self.col_scale)))
+
+    def failing_point(self) -> PointCheck | None:
+        return next((pt for pt in self.points if not pt.holds), None)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"status": self.status, "matrix": self.matrix,
+                "operating_points": [pt.to_dict() for pt in self.points],
+                "equilibration": {"row_scale": list(self.row_scale),
+                                  "col_scale": list(self.col_scale),
+                                  "singular_sigma": SINGULAR_SIGMA},
+                "bound": None if self.proof is None else self.proof.to_dict()["bound"],
+                "bound_raw": self.raw_bound,
+                "proof": None if self.proof is None else self.proof.to_dict()}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Γ's and A's :class:`MatrixCertificate`; ``status`` combines them (module docstring)."""
+
+    gamma: MatrixCertificate
+    internal: MatrixCertificate
+
+    @property
+    def status(self) -> str:
+        states = (self.gamma.status, self.internal.status)
+        for word in ("violated", "undecided", "unproven"):
+            if word in states:
+                return word
+        return "proven"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"status": self.status, "gamma": self.gamma.to_dict(),
+                "internal_A": self.internal.to_dict()}
+
+
+def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
+                    points: list[tuple[str, np.ndarray]], lo: np.ndarray, hi: np.ndarray,
+                    prove: bool, budget: ProofBudget | None) -> MatrixCertificate:
+    rng = np.random.default_rng(0)
+    X = np.vstack([np.array([x for _, x in points]),
+                   lo + (hi - lo) * rng.random((SCALE_SAMPLES, lo.size))])
+    r, c = equilibration(point_values(fn, X))
+    checks = tuple(check_point(fn, label, matrix, x, problem.state_names, r, c)
+                   for label, x in points)
+    proof = None
+    if prove and all(pt.holds for pt in checks):
+        proof = prove_full_rank(fn, problem.state_names, lo, hi, threshold=SINGULAR_SIGMA,
+                                row_scale=r, col_scale=c, budget=budget)
+    return MatrixCertificate(matrix, checks, tuple(map(float, r)), tuple(map(float, c)), proof)
+
+
+def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
+            budget: ProofBudget | None = None) -> Certificate:
+    """Operating points (hover trim first) and, with ``prove``, the proof over the envelope
+    for Γ and the internal A. ``budget`` is per matrix."""
+    lo, hi = envelope.bounds(problem)
+    hover = hover_state(problem)
+    points = [("hover trim", hover)] + envelope.operating_points(problem, hover)
+    gamma = _certify_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi, prove, budget)
+    internal = _certify_matrix(problem.internal_A_fn, "internal A", problem, points, lo, hi,
+                               prove, budget)
+    return Certificate(gamma, internal)
+
+
+def describe(cert: MatrixCertificate) -> str:
+    """One line for the text output: the status with its bound or its failing state."""
+    bad = cert.failing_point()
+    if bad is not None:
+        return f"{cert.matrix} {bad.status} at the {bad.name}:{bad.line().split(':', 1)[1]}"
+    proof = cert.proof
+    if proof is None:
+        return f"{cert.matrix}: not proven (sampled check only)"
+    dims = ", ".join(proof.depends_on)
+    cost = f"{proof.boxes} boxes, depth {proof.depth}, {proof.seconds:.2f} s, over ({dims})"
+    if proof.status == "proven":
+        assert proof.bound is not None
+        return (f"{cert.matrix} proven: sigma_min >= {proof.bound:.3g} (equilibrated; "
+                f">= {cert.raw_bound:.3g} in its own units) on the whole envelope ({cost})")
+    if proof.status == "violated":
+        assert proof.counterexample is not None
+        state = ", ".join(f"{k}={v:.6g}" for k, v in proof.counterexample.state.items()
+                          if k in proof.depends_on)
+        return (f"{cert.matrix} VIOLATED: singular at {state} (equilibrated sigma_min "
+                f"{proof.counterexample.sigma_min:.3g}) ({cost})")
+    low = "none" if proof.bound is None or not math.isfinite(proof.bound) else f"{proof.bound:.3g}"
+    return (f"{cert.matrix} UNDECIDED: {proof.message}; open volume "
+            f"{100 * proof.open_fraction:.3g} %, smallest bound {low} ({cost})")

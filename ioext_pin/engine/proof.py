@@ -1,0 +1,365 @@
+"""Branch and bound: a rigorous lower bound of sigma_min of a matrix function over a box of states.
+
+For a matrix function ``F(x)`` (a CasADi SX ``Function``, p x m with p <= m: ``sigma_min`` is the
+p-th singular value, positive iff ``F`` has full row rank) and the box ``lo <= x <= hi``,
+:func:`prove_full_rank` answers
+
+- ``"proven"``: ``sigma_min(S_r F(x) S_c) >= bound > threshold`` for every ``x`` in the box;
+- ``"violated"``: a state ``x`` in the box with ``sigma_min(S_r F(x) S_c) <= threshold`` (found at
+  a box centre, then polished by local minimisation with ``scipy.optimize.minimize``);
+- ``"undecided"``: neither within the budget (boxes, depth, seconds); the volume fraction left
+  open and the smallest bound found are reported, never rounded up to proven.
+
+``S_r``, ``S_c`` are fixed positive diagonal scalings (the caller's equilibration, see
+:mod:`ioext_pin.engine.operating`; ones by default). The search runs only over the states ``F``
+depends on (read from the expression graph with ``casadi.which_depends``); the others cannot
+change ``F``. Per box, :class:`~ioext_pin.engine.interval.IntervalProgram` gives entrywise bounds
+``[L, U]`` of ``S_r F S_c`` (outward-rounded); with the midpoint ``M = (L + U) / 2`` and radius
+``R = max(U - M, M - L)`` (rounded up), every ``F(x)`` in the box is ``M + E`` with
+``|E_ij| <= R_ij``, and Weyl's inequality for singular values gives
+
+    sigma_min(M + E) >= sigma_min(M) - ||E||_2 >= sigma_min(M) - ||R||_F.
+
+``sigma_min(M)`` comes from ``numpy.linalg.svd`` (LAPACK, backward stable: the computed values
+are the exact ones of ``M + dM`` with ``||dM||_2`` a small multiple of ``eps ||M||_2``), so the
+bound subtracts the allowance :data:`SVD_ALLOWANCE` ``* max(p, m)^2 * eps * ||M||_F`` and is
+rounded down. A box whose bound is at most ``threshold`` is bisected along its widest side
+(relative to the whole box). Once every box is above the threshold, the boxes whose bound is
+the current minimum are refined until their bound is at least ``tightness * sigma_min(M)``:
+the reported bound is then within a factor ``(2 - tightness) / tightness`` (3 for the default
+0.5) of the true minimum of ``sigma_min`` over the box.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.engine.interval import IntervalProgram, UnsupportedOperation
+
+__all__ = ["ProofBudget", "ProofResult", "Counterexample", "prove_full_rank", "depends_on",
+           "point_values", "box_bounds",
+           "SVD_ALLOWANCE", "DEFAULT_TIGHTNESS", "STATUSES"]
+
+SVD_ALLOWANCE = 16.0
+DEFAULT_TIGHTNESS = 0.5
+STATUSES = ("proven", "violated", "undecided")
+_EPS = float(np.finfo(float).eps)
+
+
+@dataclass(frozen=True)
+class ProofBudget:
+    """Limits of the search: boxes evaluated, bisections per box, wall-clock seconds, and the
+    number of boxes evaluated per vectorised batch."""
+
+    max_boxes: int = 400_000
+    max_depth: int = 60
+    seconds: float = 30.0
+    batch: int = 2048
+
+
+@dataclass(frozen=True)
+class Counterexample:
+    """A state (SI, every state name) where the scaled ``sigma_min`` is at most the threshold."""
+
+    state: dict[str, float]
+    sigma_min: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"state": self.state, "sigma_min": self.sigma_min}
+
+
+@dataclass(frozen=True)
+class ProofResult:
+    """Outcome of :func:`prove_full_rank` (see the module docstring)."""
+
+    status: str
+    bound: float | None          # proven: sigma_min >= bound everywhere; else smallest bound
+    threshold: float
+    boxes: int                   # boxes evaluated
+    depth: int                   # deepest bisection level reached
+    seconds: float
+    open_fraction: float         # volume share (of the searched sub-box) left undecided
+    depends_on: tuple[str, ...]
+    counterexample: Counterexample | None = None
+    message: str = ""
+    smallest_seen: float | None = field(default=None)  # smallest point value of sigma_min
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"status": self.status, "bound": _finite(self.bound),
+                "threshold": self.threshold, "boxes": self.boxes, "depth": self.depth,
+                "seconds": round(self.seconds, 4), "open_fraction": self.open_fraction,
+                "depends_on": list(self.depends_on),
+                "smallest_sigma_min_seen": _finite(self.smallest_seen),
+                "counterexample": None if self.counterexample is None
+                else self.counterexample.to_dict(),
+                "message": self.message}
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def depends_on(fn: ca.Function) -> np.ndarray:
+    """Indices of the entries of ``fn``'s (only) input its output depends on (expression
+    graph, ``casadi.which_depends``)."""
+    x = fn.sx_in(0)
+    expr = fn.call([x])[0]
+    if expr.nnz() == 0:
+        return np.zeros(0, int)
+    flags = ca.which_depends(ca.vec(expr), x, 1, False)  # per entry of x
+    assert len(flags) == x.nnz()
+    return np.flatnonzero(np.asarray(flags, bool))
+
+
+def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
+                   cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``diag(rows) [Lo, Hi] diag(cols)`` (positive scales), rounded outwards."""
+    if np.all(rows == 1.0) and np.all(cols == 1.0):
+        return Lo, Hi
+    s = rows[:, None] * cols[None, :]
+    s_hi = np.nextafter(s, np.inf)
+    lo = np.where(Lo >= 0, Lo * s, Lo * s_hi)
+    hi = np.where(Hi >= 0, Hi * s_hi, Hi * s)
+    return np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+
+
+def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per box: a rigorous lower bound of ``sigma_min`` over the entrywise bounds ``[Lo, Hi]``
+    (N, p, m), and ``sigma_min`` of their midpoint ``M``.
+
+    The bound is the larger of Weyl's ``sigma_min(M) - ||R||_F`` and the preconditioned
+    ``sigma_min(M) (1 - || |R| |Y| ||_F)`` with ``Y = pinv(M)`` (``F = (I + E Y) M`` for every
+    ``F = M + E`` in the box, so ``sigma_p(F) >= (1 - ||E Y||_2) sigma_p(M)``): the second is far
+    tighter when the entries that vary most meet small entries of ``Y``. ``Y`` is any matrix
+    for the inequality; rounding in ``M Y = I`` is covered by bounding ``|I - M Y|`` too.
+    """
+    n, p, m = Lo.shape
+    finite = np.isfinite(Lo).all(axis=(1, 2)) & np.isfinite(Hi).all(axis=(1, 2))
+    Lo = np.where(finite[:, None, None], Lo, 0.0)
+    Hi = np.where(finite[:, None, None], Hi, 0.0)
+    M = 0.5 * Lo + 0.5 * Hi
+    R = np.maximum(np.nextafter(np.maximum(Hi - M, M - Lo), np.inf), 0.0)
+    up = 1.0 + 4.0 * (p * m + 2) * _EPS  # covers the rounding of sums of <= p m products
+    U, sv, Vt = np.linalg.svd(M, full_matrices=False)
+    smin = sv[:, -1]
+    frob_m = np.sqrt(np.sum(M * M, axis=(1, 2))) * up
+    allowance = SVD_ALLOWANCE * max(p, m) ** 2 * _EPS * frob_m
+    frob_r = np.sqrt(np.sum(R * R, axis=(1, 2))) * up
+    weyl = smin - allowance - frob_r
+    # Preconditioned: Y = V diag(1/s) U^T; a rank-deficient M gives no information.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv_s = np.where(sv > 0, 1.0 / sv, np.inf)
+        Y = np.einsum("nij,nj,nkj->nik", Vt.transpose(0, 2, 1), inv_s, U)
+        residual = np.abs(np.eye(p)[None] - M @ Y)  # M Y = I up to rounding
+        ER = np.abs(R) @ np.abs(Y) * up + residual * up
+        eta = np.sqrt(np.sum(ER * ER, axis=(1, 2))) * up
+        pre = (smin - allowance) * (1.0 - eta)
+    pre = np.where(np.isfinite(pre), pre, -np.inf)
+    bound = np.maximum(weyl, pre) * (1.0 - 4.0 * _EPS)
+    bound = np.nextafter(bound, -np.inf)
+    bound = np.where(finite & np.isfinite(bound), bound, -np.inf)
+    return bound, np.where(finite, smin, np.nan)
+
+
+def point_values(fn: ca.Function, X: np.ndarray) -> np.ndarray:
+    """``fn`` at the rows of X: (N, p, m)."""
+    out = np.asarray(fn.map(X.shape[0])(X.T), dtype=float)
+    rows, cols = fn.size1_out(0), fn.size2_out(0)
+    return out.reshape(rows, X.shape[0], cols).transpose(1, 0, 2)
+
+
+def _sigma_min(mats: np.ndarray) -> np.ndarray:
+    finite = np.isfinite(mats).all(axis=(1, 2))
+    out = np.full(mats.shape[0], 0.0)  # undefined (non-finite) counts as singular
+    if finite.any():
+        out[finite] = np.linalg.svd(mats[finite], compute_uv=False)[:, -1]
+    return out
+
+
+def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
+                    hi: np.ndarray, *, threshold: float,
+                    row_scale: np.ndarray | None = None, col_scale: np.ndarray | None = None,
+                    budget: ProofBudget | None = None,
+                    tightness: float = DEFAULT_TIGHTNESS) -> ProofResult:
+    """Prove ``sigma_min(S_r fn(x) S_c) > threshold`` on the box ``[lo, hi]`` (SI, in the order
+    of ``state_names``), or find a state where it fails (module docstring).
+
+    ``threshold`` >= 0 in the units of the scaled matrix; ``budget`` bounds the search (an
+    exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring.
+    """
+    start = time.perf_counter()
+    budget = budget or ProofBudget()
+    lo, hi = np.asarray(lo, float).copy(), np.asarray(hi, float).copy()
+    rows_n, cols_n = fn.size1_out(0), fn.size2_out(0)
+    r_s = np.ones(rows_n) if row_scale is None else np.asarray(row_scale, float)
+    c_s = np.ones(cols_n) if col_scale is None else np.asarray(col_scale, float)
+    if rows_n > cols_n:
+        raise ValueError("prove_full_rank needs p <= m (full row rank)")
+    dep = depends_on(fn)
+    names = tuple(state_names[i] for i in dep)
+    center = 0.5 * (lo + hi)
+
+    def elapsed() -> float:
+        return time.perf_counter() - start
+
+    def result(status: str, bound: float | None, boxes: int, depth: int, open_frac: float,
+               cex: Counterexample | None = None, message: str = "",
+               seen: float | None = None) -> ProofResult:
+        return ProofResult(status, bound, threshold, boxes, depth, elapsed(), open_frac, names,
+                           cex, message, seen)
+
+    try:
+        program = IntervalProgram(fn)
+    except UnsupportedOperation as exc:
+        return result("undecided", None, 0, 0, 1.0, message=str(exc))
+
+    def full_states(sub: np.ndarray) -> np.ndarray:
+        X = np.repeat(center[None, :], sub.shape[0], axis=0)
+        X[:, dep] = sub
+        return X
+
+    def scaled_sigma(sub: np.ndarray) -> np.ndarray:
+        mats = point_values(fn, full_states(sub)) * r_s[None, :, None] * c_s[None, None, :]
+        return _sigma_min(mats)
+
+    d_lo, d_hi = lo[dep], hi[dep]
+    width = d_hi - d_lo
+    norm = np.where(width > 0, width, 1.0)
+    total_volume = 1.0  # volumes are normalised by the searched box
+
+    def counterexample_from(points: np.ndarray) -> Counterexample | None:
+        x, value = _polish(scaled_sigma, points, d_lo, d_hi)
+        if value <= threshold:
+            return Counterexample(dict(zip(state_names, map(float, full_states(x[None])[0]))),
+                                  float(value))
+        return None
+
+    # Queue of boxes: lower, upper (sub-coordinates), depth, inherited (parent's) bound.
+    q_lo, q_hi = d_lo[None, :].copy(), d_hi[None, :].copy()
+    q_depth = np.zeros(1, int)
+    q_inh = np.full(1, -np.inf)
+    closed_min = math.inf          # smallest bound among tight (closed) boxes
+    boxes, max_depth = 0, 0
+    seen = math.inf
+    stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
+    stuck_bound = math.inf
+    while q_lo.shape[0]:
+        need = q_inh <= threshold
+        if need.any():
+            order = np.flatnonzero(need)
+        else:
+            order = np.flatnonzero(q_inh <= closed_min)  # boxes that may hold the minimum
+            if order.size == 0:
+                break
+            order = order[np.argsort(q_inh[order])]
+        exhausted = (boxes >= budget.max_boxes or elapsed() >= budget.seconds)
+        if exhausted:
+            break
+        take = order[:budget.batch]
+        keep = np.ones(q_lo.shape[0], bool)
+        keep[take] = False
+        b_lo, b_hi, b_depth = q_lo[take], q_hi[take], q_depth[take]
+        b_inh = q_inh[take]
+        rest = (q_lo[keep], q_hi[keep], q_depth[keep], q_inh[keep])
+        boxes += take.size
+        max_depth = max(max_depth, int(b_depth.max()))
+        Lo, Hi = program.evaluate(full_states(b_lo), full_states(b_hi))
+        Lo, Hi = _scaled_bounds(Lo, Hi, r_s, c_s)
+        bound, smid = box_bounds(Lo, Hi)
+        bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
+        mid = 0.5 * (b_lo + b_hi)
+        sc = scaled_sigma(mid)
+        seen = min(seen, float(sc.min()))
+        if np.any(sc <= threshold):
+            bad = mid[sc <= threshold]
+            cex = counterexample_from(bad[:4])
+            if cex is not None:
+                return result("violated", None, boxes, max_depth, math.nan, cex,
+                              "a state in the envelope where the matrix is singular", seen)
+        tight = (bound > threshold) & (bound >= tightness * smid)
+        above = bound > threshold
+        at_limit = b_depth >= budget.max_depth
+        if np.any(tight | (above & at_limit)):
+            closed_min = min(closed_min, float(bound[tight | (above & at_limit)].min()))
+        stuck = ~above & at_limit
+        if stuck.any():
+            stuck_volume += float(np.sum(np.prod((b_hi[stuck] - b_lo[stuck]) / norm, axis=1)))
+            stuck_bound = min(stuck_bound, float(bound[stuck].min()))
+        split = ~tight & ~at_limit
+        # A loose box keeps its own bound for its children; a failing one passes -inf.
+        inherit = np.where(above, bound, -np.inf)[split]
+        c_lo, c_hi, c_depth = _bisect(b_lo[split], b_hi[split], b_depth[split], norm)
+        q_lo = np.concatenate([rest[0], c_lo])
+        q_hi = np.concatenate([rest[1], c_hi])
+        q_depth = np.concatenate([rest[2], c_depth])
+        q_inh = np.concatenate([rest[3], np.repeat(inherit, 2)])
+    # Budget spent or refinement finished: what is left is proven by its inherited bound or open.
+    open_mask = q_inh <= threshold
+    open_volume = stuck_volume + float(np.sum(np.prod((q_hi[open_mask] - q_lo[open_mask]) / norm,
+                                                      axis=1))) if q_lo.shape[0] else stuck_volume
+    proven_bounds = [closed_min] + ([float(q_inh[~open_mask].min())] if (~open_mask).any() else [])
+    smallest = min(proven_bounds)
+    if open_volume > 0.0 or stuck_volume > 0.0:
+        # Try the open boxes' centres and the smallest point values once more before giving up.
+        candidates = 0.5 * (q_lo[open_mask] + q_hi[open_mask])[:8]
+        if candidates.shape[0]:
+            cex = counterexample_from(candidates)
+            if cex is not None:
+                return result("violated", None, boxes, max_depth, math.nan, cex,
+                              "a state in the envelope where the matrix is singular", seen)
+        low = min([smallest, stuck_bound] + ([float(q_inh[open_mask].min())]
+                                             if open_mask.any() else []))
+        why = ("depth limit" if stuck_volume > 0 and open_volume <= stuck_volume
+               else "budget exhausted")
+        return result("undecided", low, boxes, max_depth, open_volume / total_volume,
+                      message=f"{why}: {open_volume / total_volume:.3g} of the searched volume "
+                              "is open", seen=seen)
+    if not math.isfinite(smallest):
+        return result("undecided", None, boxes, max_depth, 1.0, message="no box evaluated",
+                      seen=seen)
+    return result("proven", smallest, boxes, max_depth, 0.0, seen=seen)
+
+
+def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray,
+            norm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Both halves of every box, cut at the midpoint of its widest (normalised) side."""
+    if lo.shape[0] == 0:
+        return lo, hi, depth
+    axis = np.argmax((hi - lo) / norm, axis=1)
+    rows = np.arange(lo.shape[0])
+    mid = 0.5 * (lo[rows, axis] + hi[rows, axis])
+    left_hi = hi.copy()
+    left_hi[rows, axis] = mid
+    right_lo = lo.copy()
+    right_lo[rows, axis] = mid
+    return (np.concatenate([lo, right_lo]), np.concatenate([left_hi, hi]),
+            np.concatenate([depth + 1, depth + 1]))
+
+
+def _polish(sigma: Any, starts: np.ndarray, lo: np.ndarray,
+            hi: np.ndarray) -> tuple[np.ndarray, float]:
+    """Local minimisation of ``sigma(x)`` (one state per row) from each start, inside
+    ``[lo, hi]`` (L-BFGS-B, finite-difference gradient); the best point and its value."""
+    from scipy.optimize import minimize
+
+    best_x, best = starts[0], float(sigma(starts[:1])[0])
+    for x0 in starts:
+        v0 = float(sigma(x0[None])[0])
+        if v0 < best:
+            best_x, best = x0, v0
+        if best == 0.0:
+            break
+        res = minimize(lambda v: float(sigma(np.asarray(v)[None])[0]), x0, method="L-BFGS-B",
+                       bounds=list(zip(lo, hi)), options={"maxiter": 200})
+        x = np.clip(np.asarray(res.x, float), lo, hi)
+        value = float(sigma(x[None])[0])
+        if value < best:
+            best_x, best = x, value
+    return np.asarray(best_x, float), best
