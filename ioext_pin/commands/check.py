@@ -1,17 +1,24 @@
-"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--samples N] [--seed S] [--internal FILE]
-[--json]``.
+"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--prove] [--budget S] [--samples N]
+[--seed S] [--internal FILE] [--json]``.
 
 Checks Theorem 1's conditions for the Quad-IO problem of a platform over an operating envelope:
-relative degrees, the Condition 1 table, Condition 2 statistics of Gamma, the hover trim of every
+relative degrees, the Condition 1 table (exact: symbolic zeros), Γ and the internal A evaluated
+exactly at the hover trim and at the envelope's ``operating_points``, Condition 2 statistics over
+``--samples`` states and, with ``--prove``, a proof over the whole envelope (interval branch and
+bound, :mod:`ioext_pin.engine.certify`; ``--budget`` seconds per matrix): proven / violated (with
+the state) / undecided (open volume, smallest bound). Then feasibility: the hover trim of every
 rotor and the thrust range each rotor must cover over the envelope (the collective thrust ``f3``
-through the legacy mixer at zero torque, the auxiliary thrusts directly) against its thrust range,
-one verdict line. Exit code 0 when both conditions hold, 1 when
-one fails (or the problem is structurally defective: too few rotors for the declared outputs, an
-output without relative degree), 2 for bad input. A hover trim or envelope demand outside a
-rotor's range is a warning line (``hover_trim`` / ``envelope_thrust`` ``within_limits = false``
-in the JSON), not a Theorem 1 verdict. ``--internal FILE`` (an identified internal-controller
-model) adds its comparison with the platform's model and the outer loop's hover poles and
-steady-state error when it flies (``internal_controller`` in the JSON; not part of the verdict).
+through the legacy mixer at zero torque, the auxiliary thrusts directly) against its range
+``[thrust_min, thrust_max]`` (both limits).
+
+Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1's (``proven``,
+``satisfied`` for a sampled check without failure, ``violated``, ``undecided``),
+``feasibility.status`` is ``feasible`` / ``infeasible``. Exit code 0 when Theorem 1 is shown
+(proven, or satisfied on the samples) and the platform is feasible; 1 when Theorem 1 is violated
+or undecided, or a rotor's range cannot hold the demand (or the problem is structurally
+defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller model) adds
+its comparison with the platform's model and the outer loop's hover poles and steady-state error
+when it flies (``internal_controller`` in the JSON; not part of the verdict).
 """
 
 from __future__ import annotations
@@ -19,7 +26,8 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import add_aux_argument, add_platform_argument, positive_int, non_negative_int
+from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, finite_float,
+                                      non_negative_int, positive_int)
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
@@ -32,12 +40,28 @@ HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over a
 EXIT_VIOLATED = 1
 
 
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    import argparse as _argparse
+
+    value = finite_float(text)
+    if value <= 0:
+        raise _argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser)
     parser.add_argument("--envelope", default=None, metavar="FILE",
                         help="operating envelope TOML "
                              "(default: ioext_pin/data/quad_io_envelope.toml)")
     add_aux_argument(parser)
+    parser.add_argument("--prove", action="store_true",
+                        help="prove Condition 2 over the whole envelope (interval branch and "
+                             "bound): proven / violated with the state / undecided")
+    parser.add_argument("--budget", type=positive_float, default=30.0, metavar="SECONDS",
+                        help="time budget of the proof per matrix (default 30 s); when it runs "
+                             "out the verdict is undecided")
     parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="sampling seed (default 0)")
@@ -58,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.quadrotor import load_problem
+    from ioext_pin.engine.proof import ProofBudget
     from ioext_pin.engine.theorem import check
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
 
@@ -66,11 +91,17 @@ def run(args: argparse.Namespace) -> int:
                         args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
     problem = load_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else problem.default_envelope
-    report = check(problem, envelope, samples=args.samples, seed=args.seed)
+    budget = ProofBudget(seconds=args.budget)
+    report = check(problem, envelope, samples=args.samples, seed=args.seed, prove=args.prove,
+                   budget=budget)
     assert envelope is not None  # check() raised a ConfigError otherwise
     trim = problem.platform.hover_trim()
     demand = envelope_thrust_demand(problem, envelope)
+    problems = feasibility_problems(trim, demand)
     internal = internal_report(args.platform, args.internal) if args.internal else None
+    feasible_line = ("feasibility: feasible (hover trim and envelope demand inside every "
+                     "rotor's range)" if not problems else
+                     "feasibility: infeasible (" + "; ".join(problems) + ")")
     if args.json:
         data = report.to_dict()
         data["platform"] = args.platform or "bundled quad_io"
@@ -79,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
                               "rotors": [t.to_dict() for t in trim]}
         data["envelope_thrust"] = {"within_limits": all(d.within_limits for d in demand),
                                    "rotors": [d.to_dict() for d in demand]}
+        data["feasibility"] = {"status": "infeasible" if problems else "feasible",
+                               "problems": problems}
         if internal is not None:
             data["internal_controller"] = internal
         print(strict_json_dumps(data, indent=2))
@@ -86,16 +119,31 @@ def run(args: argparse.Namespace) -> int:
         lines = report.summary_text().splitlines()
         lines[-1:-1] = [format_trim(trim), format_demand(demand)] + (
             [str(internal["line"])] if internal is not None else [])
+        lines.append(feasible_line)
         print("\n".join(lines))
-        for t in trim:
-            if not t.within_limits:
-                print(f"warning: rotor {t.name}: hover trim {t.thrust:.4g} N outside its range "
-                      f"[{t.thrust_min:g}, {t.thrust_max:g}] N")
-        for d in demand:
-            if not d.within_limits:
-                print(f"warning: rotor {d.name}: the envelope needs {d.low:.4g}..{d.high:.4g} N, "
-                      f"outside its range [{d.thrust_min:g}, {d.thrust_max:g}] N")
-    return 0 if report.holds else EXIT_VIOLATED
+    return 0 if report.holds and not problems else EXIT_VIOLATED
+
+
+def feasibility_problems(trim: tuple[TrimThrust, ...],
+                         demand: tuple[ThrustDemand, ...]) -> list[str]:
+    """One phrase per rotor whose hover trim or envelope demand leaves its thrust range (N),
+    below ``thrust_min`` or above ``thrust_max``."""
+    out = []
+    for t in trim:
+        if t.thrust < t.thrust_min:
+            out.append(f"rotor {t.name}: hover trim {t.thrust:.4g} N below its minimum "
+                       f"{t.thrust_min:g} N")
+        elif t.thrust > t.thrust_max:
+            out.append(f"rotor {t.name}: hover trim {t.thrust:.4g} N above its maximum "
+                       f"{t.thrust_max:g} N")
+    for d in demand:
+        if d.low < d.thrust_min:
+            out.append(f"rotor {d.name}: the envelope needs {d.low:.4g} N, below its minimum "
+                       f"{d.thrust_min:g} N")
+        if d.high > d.thrust_max:
+            out.append(f"rotor {d.name}: the envelope needs {d.high:.4g} N, above its maximum "
+                       f"{d.thrust_max:g} N")
+    return out
 
 
 def internal_report(platform: str | None, path: str) -> dict[str, object]:

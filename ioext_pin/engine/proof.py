@@ -123,7 +123,7 @@ def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
     """Bounds of ``diag(rows) [Lo, Hi] diag(cols)`` (positive scales), rounded outwards."""
     if np.all(rows == 1.0) and np.all(cols == 1.0):
         return Lo, Hi
-    s = rows[:, None] * cols[None, :]
+    s = rows[:, None] * cols[None, :] if rows.ndim == 1 else rows * cols
     s_hi = np.nextafter(s, np.inf)
     lo = np.where(Lo >= 0, Lo * s, Lo * s_hi)
     hi = np.where(Hi >= 0, Hi * s_hi, Hi * s)
@@ -132,13 +132,20 @@ def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
 
 def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per box: a rigorous lower bound of ``sigma_min`` over the entrywise bounds ``[Lo, Hi]``
-    (N, p, m), and ``sigma_min`` of their midpoint ``M``.
+    (N, p, m), and (an estimate of) ``sigma_min`` of their midpoint ``M``.
 
-    The bound is the larger of Weyl's ``sigma_min(M) - ||R||_F`` and the preconditioned
-    ``sigma_min(M) (1 - || |R| |Y| ||_F)`` with ``Y = pinv(M)`` (``F = (I + E Y) M`` for every
-    ``F = M + E`` in the box, so ``sigma_p(F) >= (1 - ||E Y||_2) sigma_p(M)``): the second is far
-    tighter when the entries that vary most meet small entries of ``Y``. ``Y`` is any matrix
-    for the inequality; rounding in ``M Y = I`` is covered by bounding ``|I - M Y|`` too.
+    The bound is the larger of
+
+    - Weyl's ``sigma_min(M) - ||R||_F``, with ``sigma_min(M)^2 = lambda_min(M M^T)`` from
+      ``numpy.linalg.eigvalsh`` minus the allowance :data:`SVD_ALLOWANCE` ``* max(p, m)^2 * eps
+      * ||M||_F^2`` (forming ``M M^T`` and the symmetric eigensolver are backward stable with
+      errors a small multiple of ``eps ||M||^2``);
+    - the preconditioned ``(1 - || |I - M Y| + R |Y| ||_F) / ||Y||_2`` for ``Y = M^T (M M^T)^-1``
+      (any ``Y`` works: ``F Y = I + (M Y - I) + E Y`` for ``F = M + E``, and ``sigma_p(F) ||Y||_2
+      >= sigma_min(F Y)``), with ``||Y||_2 <= min(||Y||_F, sqrt(||Y||_1 ||Y||_inf))``; far
+      tighter than Weyl when the entries that vary most meet small entries of ``Y``.
+
+    Every norm is rounded up by a relative ``4 (p m + 2) eps`` and the result one ulp down.
     """
     n, p, m = Lo.shape
     finite = np.isfinite(Lo).all(axis=(1, 2)) & np.isfinite(Hi).all(axis=(1, 2))
@@ -146,26 +153,76 @@ def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Hi = np.where(finite[:, None, None], Hi, 0.0)
     M = 0.5 * Lo + 0.5 * Hi
     R = np.maximum(np.nextafter(np.maximum(Hi - M, M - Lo), np.inf), 0.0)
-    up = 1.0 + 4.0 * (p * m + 2) * _EPS  # covers the rounding of sums of <= p m products
-    U, sv, Vt = np.linalg.svd(M, full_matrices=False)
-    smin = sv[:, -1]
-    frob_m = np.sqrt(np.sum(M * M, axis=(1, 2))) * up
-    allowance = SVD_ALLOWANCE * max(p, m) ** 2 * _EPS * frob_m
+    up = 1.0 + 4.0 * (p * m + 2) * _EPS
+    G = M @ M.transpose(0, 2, 1)
+    lam = np.linalg.eigvalsh(G)[:, 0]
+    frob_m2 = np.sum(M * M, axis=(1, 2)) * up
+    allowance = SVD_ALLOWANCE * max(p, m) ** 2 * _EPS * frob_m2
+    smin_lo = np.sqrt(np.maximum(lam - allowance, 0.0)) * (1.0 - 4.0 * _EPS)
     frob_r = np.sqrt(np.sum(R * R, axis=(1, 2))) * up
-    weyl = smin - allowance - frob_r
-    # Preconditioned: Y = V diag(1/s) U^T; a rank-deficient M gives no information.
+    weyl = smin_lo - frob_r
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        inv_s = np.where(sv > 0, 1.0 / sv, np.inf)
-        Y = np.einsum("nij,nj,nkj->nik", Vt.transpose(0, 2, 1), inv_s, U)
-        residual = np.abs(np.eye(p)[None] - M @ Y)  # M Y = I up to rounding
-        ER = np.abs(R) @ np.abs(Y) * up + residual * up
+        ok = lam > allowance
+        Gs = np.where(ok[:, None, None], G, np.eye(p)[None])
+        Y = M.transpose(0, 2, 1) @ np.linalg.inv(Gs)
+        absY = np.abs(Y)
+        ER = (np.abs(np.eye(p)[None] - M @ Y) + R @ absY) * up * up
         eta = np.sqrt(np.sum(ER * ER, axis=(1, 2))) * up
-        pre = (smin - allowance) * (1.0 - eta)
+        norm1 = absY.sum(axis=1).max(axis=1) * up
+        norm_inf = absY.sum(axis=2).max(axis=1) * up
+        y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
+        pre = np.where(ok & (eta < 1.0), (1.0 - eta) / (y2 * up * up), -np.inf)
     pre = np.where(np.isfinite(pre), pre, -np.inf)
-    bound = np.maximum(weyl, pre) * (1.0 - 4.0 * _EPS)
-    bound = np.nextafter(bound, -np.inf)
+    bound = np.nextafter(np.maximum(weyl, pre) * (1.0 - 4.0 * _EPS), -np.inf)
     bound = np.where(finite & np.isfinite(bound), bound, -np.inf)
-    return bound, np.where(finite, smin, np.nan)
+    return bound, np.where(finite, np.sqrt(np.maximum(lam, 0.0)), np.nan)
+
+
+def centered_bounds(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarray,
+                    h: np.ndarray) -> np.ndarray:
+    """Per box: a rigorous lower bound of ``sigma_min`` from the mean-value form.
+
+    ``[Lc, Hc]`` (N, p, m) encloses ``F(c)`` at the box centre, ``[JL, JH]`` (N, p, m, d) the
+    partial derivatives over the box, ``h`` (N, d) the half widths (``|x - c| <= h``). With
+    ``M = mid [Lc, Hc]``, ``Rc`` its radius, ``J_k = Jm_k +- Jr_k`` and ``Y = M^T (M M^T)^-1``,
+    every ``F(x)`` in the box satisfies ``F(x) Y = M Y + (F(c) - M) Y + sum_k D_k Y (x_k - c_k)``
+    with ``|D_k - Jm_k| <= Jr_k`` entrywise (mean value theorem per entry), so
+
+        || F(x) Y - I ||_2 <= eta = || |M Y - I| + Rc |Y| + sum_k (|Jm_k Y| + Jr_k |Y|) h_k ||_F
+
+    and ``sigma_p(F(x)) >= (1 - eta) / ||Y||_2``. The products ``Jm_k Y`` keep their
+    cancellations (a rotation's derivative times its inverse), which makes this far tighter
+    than the entrywise bounds of :func:`box_bounds` on ill-conditioned matrices.
+    """
+    n, p, m = Lc.shape
+    finite = (np.isfinite(Lc).all(axis=(1, 2)) & np.isfinite(Hc).all(axis=(1, 2))
+              & np.isfinite(JL).all(axis=(1, 2, 3)) & np.isfinite(JH).all(axis=(1, 2, 3)))
+    z3, z4 = finite[:, None, None], finite[:, None, None, None]
+    Lc, Hc = np.where(z3, Lc, 0.0), np.where(z3, Hc, 0.0)
+    JL, JH = np.where(z4, JL, 0.0), np.where(z4, JH, 0.0)
+    up = 1.0 + 4.0 * (p * m + 2) * _EPS
+    M = 0.5 * Lc + 0.5 * Hc
+    Rc = np.maximum(np.nextafter(np.maximum(Hc - M, M - Lc), np.inf), 0.0)
+    Jm = 0.5 * JL + 0.5 * JH
+    Jr = np.maximum(np.nextafter(np.maximum(JH - Jm, Jm - JL), np.inf), 0.0)
+    G = M @ M.transpose(0, 2, 1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        lam = np.linalg.eigvalsh(G)[:, 0]
+        ok = finite & (lam > SVD_ALLOWANCE * max(p, m) ** 2 * _EPS * np.sum(M * M, axis=(1, 2)))
+        Y = M.transpose(0, 2, 1) @ np.linalg.inv(np.where(ok[:, None, None], G, np.eye(p)[None]))
+        absY = np.abs(Y)
+        err = np.abs(np.eye(p)[None] - M @ Y) + Rc @ absY
+        Jt = np.moveaxis(Jm, 3, 1)                      # (N, d, p, m)
+        JY = np.abs(Jt @ Y[:, None]) + 2.0 * m * _EPS * (np.abs(Jt) @ absY[:, None])
+        JrY = np.moveaxis(Jr, 3, 1) @ absY[:, None]     # (N, d, p, p)
+        err = err + np.einsum("ndij,nd->nij", (JY + JrY) * up, h)
+        eta = np.sqrt(np.sum(err * err, axis=(1, 2))) * up * up
+        norm1 = absY.sum(axis=1).max(axis=1) * up
+        norm_inf = absY.sum(axis=2).max(axis=1) * up
+        y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
+        bound = np.where(ok & (eta < 1.0), (1.0 - eta) / (y2 * up * up), -np.inf)
+    bound = np.where(np.isfinite(bound), bound, -np.inf)
+    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf)
 
 
 def point_values(fn: ca.Function, X: np.ndarray) -> np.ndarray:
@@ -176,6 +233,7 @@ def point_values(fn: ca.Function, X: np.ndarray) -> np.ndarray:
 
 
 def _sigma_min(mats: np.ndarray) -> np.ndarray:
+    """Smallest singular value (p-th) of each (p x m, p <= m) matrix; 0 where undefined."""
     finite = np.isfinite(mats).all(axis=(1, 2))
     out = np.full(mats.shape[0], 0.0)  # undefined (non-finite) counts as singular
     if finite.any():
@@ -187,12 +245,13 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                     hi: np.ndarray, *, threshold: float,
                     row_scale: np.ndarray | None = None, col_scale: np.ndarray | None = None,
                     budget: ProofBudget | None = None,
-                    tightness: float = DEFAULT_TIGHTNESS) -> ProofResult:
+                    tightness: float = DEFAULT_TIGHTNESS, centered: bool = True) -> ProofResult:
     """Prove ``sigma_min(S_r fn(x) S_c) > threshold`` on the box ``[lo, hi]`` (SI, in the order
     of ``state_names``), or find a state where it fails (module docstring).
 
     ``threshold`` >= 0 in the units of the scaled matrix; ``budget`` bounds the search (an
-    exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring.
+    exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring;
+    ``centered`` adds the mean-value bound (:func:`centered_bounds`) to the entrywise one.
     """
     start = time.perf_counter()
     budget = budget or ProofBudget()
@@ -217,6 +276,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
 
     try:
         program = IntervalProgram(fn)
+        jacobian = IntervalProgram(_jacobian_function(fn, dep)) if centered else None
     except UnsupportedOperation as exc:
         return result("undecided", None, 0, 0, 1.0, message=str(exc))
 
@@ -273,6 +333,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         Lo, Hi = program.evaluate(full_states(b_lo), full_states(b_hi))
         Lo, Hi = _scaled_bounds(Lo, Hi, r_s, c_s)
         bound, smid = box_bounds(Lo, Hi)
+        if jacobian is not None:
+            bound = np.maximum(bound, _centered(program, jacobian, full_states, b_lo, b_hi,
+                                                r_s, c_s, rows_n, cols_n))
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
@@ -325,6 +388,30 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         return result("undecided", None, boxes, max_depth, 1.0, message="no box evaluated",
                       seen=seen)
     return result("proven", smallest, boxes, max_depth, 0.0, seen=seen)
+
+
+def _jacobian_function(fn: ca.Function, dep: np.ndarray) -> ca.Function:
+    """``x -> d vec(F) / d x[dep]`` ((p m) x d, column-major ``vec``)."""
+    x = fn.sx_in(0)
+    expr = ca.vec(fn.call([x])[0])
+    return ca.Function("jacobian", [x], [ca.densify(ca.jacobian(expr, x[[int(i) for i in dep]]))])
+
+
+def _centered(program: IntervalProgram, jacobian: IntervalProgram, full_states: Any,
+              lo: np.ndarray, hi: np.ndarray, r_s: np.ndarray, c_s: np.ndarray, p: int,
+              m: int) -> np.ndarray:
+    """:func:`centered_bounds` for sub-boxes ``[lo, hi]`` of the scaled matrix."""
+    c = 0.5 * lo + 0.5 * hi
+    h = np.nextafter(np.maximum(hi - c, c - lo), np.inf)
+    Xc = full_states(c)
+    Lc, Hc = _scaled_bounds(*program.evaluate(Xc, Xc), r_s, c_s)
+    JL, JH = jacobian.evaluate(full_states(lo), full_states(hi))   # (N, p m, d)
+    d = JL.shape[2]
+    JL = JL.reshape(-1, m, p, d).transpose(0, 2, 1, 3)                 # vec is column-major
+    JH = JH.reshape(-1, m, p, d).transpose(0, 2, 1, 3)
+    scale = (r_s[:, None] * c_s[None, :])[None, :, :, None]
+    JL, JH = _scaled_bounds(JL, JH, scale, np.ones(1))
+    return centered_bounds(Lc, Hc, JL, JH, h)
 
 
 def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray,

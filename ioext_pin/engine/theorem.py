@@ -496,7 +496,7 @@ class CheckReport:
                     f"{internal.proof.bound:.3g}, equilibrated)")
         if status == "satisfied":
             return (f"verdict: satisfied on {self.samples} samples and at the operating points "
-                    "(a sample, not a proof: run without --samples to prove it)")
+                    "(a sample, not a proof: --prove proves it over the envelope)")
         why = []
         for v in self.violations[:1]:
             why.append(f"Condition 1 fails: {v.input} enters {v.output} at order {v.order}; "
