@@ -307,6 +307,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     q_inh = np.full(1, -np.inf)
     closed_min = math.inf          # smallest bound among tight (closed) boxes
     boxes, max_depth = 0, 0
+    batch = min(budget.batch, 256)  # grows once the cost of a box is known
     seen = math.inf
     stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
     stuck_bound = math.inf
@@ -322,7 +323,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         exhausted = (boxes >= budget.max_boxes or elapsed() >= budget.seconds)
         if exhausted:
             break
-        take = order[:budget.batch]
+        take = order[:batch]
         keep = np.ones(q_lo.shape[0], bool)
         keep[take] = False
         b_lo, b_hi, b_depth = q_lo[take], q_hi[take], q_depth[take]
@@ -339,13 +340,17 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
-        seen = min(seen, float(sc.min()))
-        if np.any(sc <= threshold):
-            bad = mid[sc <= threshold]
-            cex = counterexample_from(bad[:4])
+        if np.any(sc <= threshold) or float(sc.min()) < seen:
+            # a new smallest value: polish it (a thin singular set is found from nearby)
+            seen = min(seen, float(sc.min()))
+            bad = mid[np.argsort(sc)[:2]]
+            cex = counterexample_from(bad)
             if cex is not None:
                 return result("violated", None, boxes, max_depth, math.nan, cex,
                               "a state in the envelope where the matrix is singular", seen)
+        spent = elapsed()
+        per_box = max(spent, 1e-6) / boxes
+        batch = int(max(16, min(budget.batch, (budget.seconds - spent) / (4.0 * per_box))))
         tight = (bound > threshold) & (bound >= tightness * smid)
         above = bound > threshold
         at_limit = b_depth >= budget.max_depth
@@ -362,7 +367,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         q_lo = np.concatenate([rest[0], c_lo])
         q_hi = np.concatenate([rest[1], c_hi])
         q_depth = np.concatenate([rest[2], c_depth])
-        q_inh = np.concatenate([rest[3], np.repeat(inherit, 2)])
+        q_inh = np.concatenate([rest[3], np.tile(inherit, 2)])  # _bisect: all left, all right
     # Budget spent or refinement finished: what is left is proven by its inherited bound or open.
     open_mask = q_inh <= threshold
     open_volume = stuck_volume + float(np.sum(np.prod((q_hi[open_mask] - q_lo[open_mask]) / norm,
@@ -433,7 +438,8 @@ def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray,
 def _polish(sigma: Any, starts: np.ndarray, lo: np.ndarray,
             hi: np.ndarray) -> tuple[np.ndarray, float]:
     """Local minimisation of ``sigma(x)`` (one state per row) from each start, inside
-    ``[lo, hi]`` (L-BFGS-B, finite-difference gradient); the best point and its value."""
+    ``[lo, hi]`` (L-BFGS-B on ``sigma^2``, smooth near a simple singular point, with a
+    finite-difference gradient); the best point and its value."""
     from scipy.optimize import minimize
 
     best_x, best = starts[0], float(sigma(starts[:1])[0])
@@ -443,8 +449,9 @@ def _polish(sigma: Any, starts: np.ndarray, lo: np.ndarray,
             best_x, best = x0, v0
         if best == 0.0:
             break
-        res = minimize(lambda v: float(sigma(np.asarray(v)[None])[0]), x0, method="L-BFGS-B",
-                       bounds=list(zip(lo, hi)), options={"maxiter": 200})
+        res = minimize(lambda v: float(sigma(np.asarray(v)[None])[0]) ** 2, x0,
+                       method="L-BFGS-B", bounds=list(zip(lo, hi)),
+                       options={"maxiter": 100, "ftol": 0.0, "gtol": 0.0})
         x = np.clip(np.asarray(res.x, float), lo, hi)
         value = float(sigma(x[None])[0])
         if value < best:
