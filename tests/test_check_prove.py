@@ -1,0 +1,163 @@
+"""``ioext check`` on platforms with known answers (issue 22): operating points checked exactly,
+the proof's three answers, feasibility as a verdict, and the sampled statistics against numpy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from _platform_files import bundled_text, rotor_table
+from ioext_pin.cli import main
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.theorem import check
+from ioext_pin.platforms.quadrotor import load_problem
+
+
+def _run(capsys, *args):
+    code = main(["check", *args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _without_aux(text: str) -> str:
+    return text[:text.index("[[auxiliary_rotors]]")]
+
+
+@pytest.fixture
+def phi_x_only(tmp_path):
+    """The paper's quadrotor with only the x-axis auxiliary rotor and outputs [v, psi, phi]:
+    Γ is exactly singular at hover (the aux force along body x cannot roll the body)."""
+    text = bundled_text("quad_io")
+    aux_y = text.index('[[auxiliary_rotors]]\nframe = "aux_y"')
+    path = tmp_path / "phi_x.toml"
+    path.write_text(text[:aux_y] + '\n[outputs]\nauxiliary = ["phi"]\n')
+    return path
+
+
+@pytest.fixture
+def both_along_x(tmp_path):
+    """Two auxiliary rotors both along body +x (offset along y): det Γ = e3 . (a1 x a2) / ... = 0
+    at every state (the closed form's structural singularity)."""
+    text = _without_aux(bundled_text("quad_io"))
+    for name, y in (("aux_a", 0.1), ("aux_b", -0.1)):
+        text += rotor_table("auxiliary", name, limits=(-8.0, 8.0), parent="base_link",
+                            xyz=(0.0, y, 0.0), axis=(1.0, 0.0, 0.0))
+    path = tmp_path / "both_x.toml"
+    path.write_text(text)
+    return path
+
+
+def test_singular_at_hover_is_violated_with_the_state(capsys, phi_x_only):
+    code, out, _ = _run(capsys, str(phi_x_only), "--samples", "200")
+    assert code == 1
+    assert "hover trim: Gamma singular" in out
+    last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
+    assert last.startswith("verdict: violated") and "hover trim" in last and "f3=22.07" in last
+    code, out, _ = _run(capsys, str(phi_x_only), "--samples", "200", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["verdict"] == "violated"
+    hover = data["condition2"]["operating_points"][0]
+    assert hover["name"] == "hover trim" and hover["status"] == "singular"
+    # independent: numpy's SVD of Γ at the printed state
+    problem = load_problem(phi_x_only)
+    x = np.array([hover["state"][n] for n in problem.state_names])
+    assert np.linalg.svd(problem.Gamma(x), compute_uv=False)[-1] <= 1e-9
+
+
+def test_both_rotors_along_x_violated_everywhere(capsys, both_along_x):
+    problem = load_problem(both_along_x)
+    report = check(problem, samples=500, seed=3)
+    assert report.status == "violated" and report.condition2.rank_min < 6
+    X = problem.default_envelope.sample(problem, 500, 3)
+    mats = np.stack([problem.Gamma(x) for x in X])
+    s = np.linalg.svd(mats, compute_uv=False)
+    assert np.all(s[:, -1] <= 1e-9 * s[:, 0])   # singular at every sample
+    code, out, _ = _run(capsys, str(both_along_x), "--samples", "200", "--prove",
+                        "--budget", "2")
+    assert code == 1 and "Gamma singular" in out and "verdict: violated" in out
+
+
+def test_proof_of_pvtol_style_answer_in_json(capsys, phi_x_only):
+    """--prove on a violated platform still reports the operating point first; the JSON carries
+    status, bound and proof fields."""
+    code, out, _ = _run(capsys, str(phi_x_only), "--samples", "100", "--prove", "--budget",
+                        "1", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["method"] == "proof"
+    c2 = data["condition2"]
+    assert c2["status"] == "violated" and c2["bound"] is None
+    assert {"status", "bound", "bound_raw", "proof", "operating_points"} <= set(c2)
+
+
+def test_sampled_statistics_are_numpys_smallest_singular_values():
+    problem = load_problem()
+    report = check(problem, samples=300, seed=11)
+    X = problem.default_envelope.sample(problem, 300, 11)
+    s = np.linalg.svd(np.stack([problem.Gamma(x) for x in X]), compute_uv=False)[:, -1]
+    got = report.condition2.sigma_min
+    for value, ref in zip(got, (s.min(), np.median(s), s.max())):
+        assert abs(value - ref) <= 1e-12 * ref
+    a = np.linalg.svd(np.stack([problem.internal_A(x) for x in X]), compute_uv=False)[:, -1]
+    assert abs(report.internal.sigma_min[0] - a.min()) <= 1e-12 * a.min()
+
+
+def test_zero_thrust_envelope_is_violated_not_condition1_alone(capsys, tmp_path):
+    """f3 = 0 everywhere: Condition 1 holds, Γ is undefined: violated, exit 1."""
+    text = open(str(Envelope.default().source)).read()
+    env = tmp_path / "f3_zero.toml"
+    env.write_text(text.replace('f3 = { range = [0.3, 2.0], unit = "weight" }', "f3 = [0.0, 0.0]"))
+    code, out, _ = _run(capsys, "--envelope", str(env), "--samples", "100")
+    assert code == 1 and "verdict: violated" in out
+    assert "Condition 1" in out and "-> holds (exactly)" in out
+
+
+def _feasibility_platform(tmp_path, legacy_limits: tuple[float, float]):
+    text = bundled_text("quad_io").replace("thrust_min = 0.0\nthrust_max = 12.0",
+                                           f"thrust_min = {legacy_limits[0]}\n"
+                                           f"thrust_max = {legacy_limits[1]}")
+    path = tmp_path / "limits.toml"
+    path.write_text(text)
+    return path
+
+
+def test_legacy_lower_limit_makes_check_infeasible(capsys, tmp_path):
+    """Hover trim 5.52 N per legacy rotor against a minimum of 6 N: infeasible, exit 1, the
+    rotor and the numbers named; Theorem 1's verdict still readable on its own."""
+    path = _feasibility_platform(tmp_path, (6.0, 12.0))
+    code, out, _ = _run(capsys, str(path), "--samples", "100")
+    assert code == 1
+    line = [ln for ln in out.splitlines() if ln.startswith("feasibility:")][0]
+    assert "infeasible" in line and "rotor_front_left: hover trim 5.518 N below its minimum 6 N" \
+        in line
+    assert any(ln.startswith("verdict: satisfied") for ln in out.splitlines())
+    code, out, _ = _run(capsys, str(path), "--samples", "100", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["verdict"] == "satisfied"
+    assert data["feasibility"]["status"] == "infeasible"
+
+
+def test_upper_limit_and_feasible_platform(capsys, tmp_path):
+    path = _feasibility_platform(tmp_path, (0.0, 5.0))
+    code, out, _ = _run(capsys, str(path), "--samples", "100")
+    assert code == 1 and "above its maximum 5 N" in out
+    code, out, _ = _run(capsys, "--samples", "100")
+    assert code == 0 and "feasibility: feasible" in out
+
+
+def test_operating_points_in_an_envelope_file(capsys, tmp_path):
+    text = open(str(Envelope.default().source)).read()
+    good = tmp_path / "points.toml"
+    good.write_text(text + '\n[operating_points.cruise]\nvx = 4.0\n'
+                           'theta = { value = -10, unit = "deg" }\n')
+    code, out, _ = _run(capsys, "--envelope", str(good), "--samples", "100")
+    assert code == 0 and "cruise: Gamma nonsingular" in out and "theta=-0.1745" in out
+    bad = tmp_path / "outside.toml"
+    bad.write_text(text + "\n[operating_points.far]\nvx = 40.0\n")
+    code, _, err = _run(capsys, "--envelope", str(bad))
+    assert code == 2 and "outside the envelope" in err
+    typo = tmp_path / "typo.toml"
+    typo.write_text(text + "\n[operating_points.p]\nvx = { valu = 1.0 }\n")
+    code, _, err = _run(capsys, "--envelope", str(typo))
+    assert code == 2 and "unknown key 'valu'" in err
