@@ -25,7 +25,8 @@ def test_nominal_human_output(capsys):
     assert "relative degree  primary (vx, vy, vz, psi) = (3, 3, 3, 2)" in out
     assert "auxiliary (phi, theta) = (2, 2)" in out
     assert "Condition 1" in out and "Condition 2" in out
-    assert out.strip().splitlines()[-1].startswith("verdict: satisfied")
+    assert out.strip().splitlines()[-2].startswith("verdict: satisfied")
+    assert out.strip().splitlines()[-1].startswith("feasibility: feasible")
 
 
 def test_json_keys(capsys):

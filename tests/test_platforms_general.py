@@ -316,12 +316,15 @@ auxiliary = ["theta"]
 def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     weak = BASE.replace("thrust_max = 12.0", "thrust_max = 5.0")
     path = _write(tmp_path, weak)
-    assert main(["check", str(path), "--samples", "50"]) == 0  # a warning, not a verdict
+    # issue 22: feasibility is a verdict beside Theorem 1's (exit 1), not a warning
+    assert main(["check", str(path), "--samples", "50"]) == 1
     out = capsys.readouterr().out
-    assert "warning: rotor rotor_front_left: hover trim 5.518 N outside its range [0, 5] N" in out
-    assert "warning: rotor rotor_front_left: the envelope needs 1.655..11.04 N" in out
-    assert main(["check", str(path), "--samples", "50", "--json"]) == 0
+    assert "verdict: satisfied" in out
+    assert "rotor rotor_front_left: hover trim 5.518 N above its maximum 5 N" in out
+    assert "rotor rotor_front_left: the envelope needs 11.04 N, above its maximum 5 N" in out
+    assert main(["check", str(path), "--samples", "50", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
+    assert data["verdict"] == "satisfied" and data["feasibility"]["status"] == "infeasible"
     trim, demand = data["hover_trim"], data["envelope_thrust"]
     assert trim["within_limits"] is False
     assert [r["thrust_N"] for r in trim["rotors"][:4]] == pytest.approx([2.25 * 9.81 / 4] * 4)

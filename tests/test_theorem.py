@@ -37,7 +37,9 @@ def test_numerical_zero_that_casadi_cannot_prove():
     report = check(prob, samples=300, seed=0)
     term = next(t for t in report.condition1 if t.input == "c2")
     assert not term.structural and 0 < term.value <= report.zero_threshold and not term.violated
-    assert report.holds
+    # issue 22: "identically zero" only when symbolically zero; tiny on samples is not a proof
+    assert term.status == "unproven" and report.status == "undecided" and not report.holds
+    assert "Condition 1 unproven" in report.verdict_line()
 
 
 def test_small_leak_is_a_violation_with_repair():

@@ -1,0 +1,77 @@
+"""Benchmark: ``check --prove`` (interval branch and bound) beside a 10^5-sample check.
+
+For each platform (bundled quad_io, hexa_io, quad_io_single and the PVTOL example): the wall and
+CPU time of the sampled check (:func:`ioext_pin.engine.theorem.check` with 10^5 samples, the
+operating points included, no proof) and of the proof of Γ and of the internal A over the
+default envelope (:func:`ioext_pin.engine.certify.certify`), with its status, bound, boxes and
+depth. The proof's budget per matrix is 20x the sampled check's time (issue 22's ceiling) unless
+``--budget`` is given. Problems are built and every CasADi Function used once first, so no
+build or cold compile is timed. Goals (issue 22): Quad-IO proven in <= 2 s on one core, hexa_io
+and quad_io_single in <= 5 s, never slower than 20x the sampled check.
+
+Run: ``.venv/bin/python analysis/bench/bench_prove.py [--budget S] [--platforms a,b]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T")
+
+GOALS = {"quad_io": 2.0, "hexa_io": 5.0, "quad_io_single": 5.0}
+
+
+def _timed(fn: Callable[[], T]) -> tuple[T, float, float]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=None,
+                        help="proof budget per matrix in s (default 20x the sampled check)")
+    parser.add_argument("--platforms", default="quad_io,hexa_io,quad_io_single,pvtol")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    from ioext_pin.engine.certify import certify
+    from ioext_pin.engine.proof import ProofBudget
+    from ioext_pin.engine.theorem import check
+    from ioext_pin.platforms.model import bundled_platform
+    from ioext_pin.platforms.pvtol import load_pvtol
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    print(f"load average {os.getloadavg()[0]:.2f} (shared machine: wall times inflate, CPU "
+          "times much less)")
+    print(f"{'platform':<15} {'sampled 1e5 s':>14} {'proof wall s':>13} {'CPU s':>7} "
+          f"{'x sampled':>9}  status (Gamma / A), bound, boxes, depth   goal")
+    for name in args.platforms.split(","):
+        problem = load_pvtol() if name == "pvtol" else load_problem(bundled_platform(name))
+        check(problem, samples=100, seed=0)          # warm: every Function built and used once
+        _, sampled, _ = _timed(lambda: check(problem, samples=100_000, seed=0))
+        envelope = problem.default_envelope
+        assert envelope is not None
+        budget = ProofBudget(seconds=args.budget if args.budget is not None else 20 * sampled)
+        cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget))
+        parts = []
+        for mc in (cert.gamma, cert.internal):
+            pr = mc.proof
+            if pr is None:
+                parts.append(f"{mc.status} (operating point)")
+            else:
+                bound = "-" if pr.bound is None else f"{pr.bound:.3g}"
+                parts.append(f"{pr.status} {bound} {pr.boxes} boxes d{pr.depth}")
+        goal = GOALS.get(name)
+        goal_text = "-" if goal is None else (
+            f"<= {goal:g} s: {'met' if cert.status == 'proven' and wall <= goal else 'NOT met'}")
+        print(f"{name:<15} {sampled:>14.2f} {wall:>13.2f} {cpu:>7.2f} {wall / sampled:>9.1f}  "
+              f"{' / '.join(parts)}   {goal_text}")
+
+
+if __name__ == "__main__":
+    main()
