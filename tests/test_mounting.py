@@ -57,8 +57,12 @@ def test_collinear_and_vertical_mountings_violate_condition_2(study):
 def test_best_mounting_is_well_conditioned_and_verified(study):
     best = study.best
     assert not best["fails"] and abs(best["axis_det"]) > 0.9
-    assert best["worst_sigma_min"] == pytest.approx(np.nanmax(
-        np.where(study.fails, np.nan, study.worst_sigma_min)))
+    grid_best = np.nanmax(np.where(study.fails, np.nan, study.worst_sigma_min))
+    if study.best_note:   # issue 22: never a mounting the worst-case search rates below nominal
+        assert best["params"] == study.nominal["params"]
+    else:                 # the optimiser starts from the grid's best cell and keeps improvements
+        assert best["worst_sigma_min"] >= grid_best * (1 - 1e-12)
+        assert best["worst_case"]["value"] >= study.nominal["worst_case"]["value"]
     assert best["worst_case"]["value"] <= best["worst_sigma_min"]
     assert study.nominal["worst_case"]["improves_on_sampling"]
 

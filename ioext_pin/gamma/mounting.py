@@ -44,7 +44,7 @@ from ioext_pin.platforms.model import Platform, Rotor
 
 __all__ = ["MOUNT_PARAMS", "FLAT_RTOL", "MountParameter", "MountStudy", "parse_parameter",
            "mounted_rotors", "mounted_gamma_function", "mount_study",
-           "default_study_axes", "default_range", "is_flat"]
+           "default_study_axes", "default_range", "is_flat", "coplanar_distance"]
 
 MOUNT_PARAMS = {"azimuth": "deg", "elevation": "deg", "dx": "m", "dy": "m", "dz": "m"}
 _ANGLE_RANGES = {"azimuth": (-180.0, 180.0), "elevation": (-90.0, 90.0)}
@@ -177,6 +177,13 @@ class MountStudy:
         each with parameters, rotor axes/positions and metrics (best also with its optimised
         worst case over the envelope).
     named : a few telling mountings (e.g. both rotors along one axis) with their metrics.
+    failing_set, nominal_distance_deg : where Condition 2 fails, in words from the closed form
+        (two rotors, outputs phi and theta: iff a1, a2 and e3 are coplanar), and the smallest
+        rotation (deg) of one nominal thrust axis that reaches that set (:func:`coplanar_distance`;
+        None when the closed form does not apply). ``fail_fraction`` (the share of grid
+        cells) measures the grid, not the set (which has measure zero).
+    best_note : set when ``best`` is the nominal mounting because the optimised one (the grid's
+        best cell polished by Nelder-Mead) is rated below it by the worst-case search.
     """
 
     x: MountParameter
@@ -197,6 +204,9 @@ class MountStudy:
     named: dict[str, dict[str, Any]]
     elapsed: float
     command: str = ""
+    failing_set: str = ""
+    nominal_distance_deg: float | None = None
+    best_note: str = ""
 
     @property
     def flat(self) -> bool:
@@ -214,6 +224,9 @@ class MountStudy:
                 "flat_rtol": FLAT_RTOL, "nominal": self.nominal,
                 "best": self.best, "named": self.named, "elapsed_s": self.elapsed,
                 "command": self.command,
+                "failing_set": self.failing_set,
+                "nominal_distance_deg": self.nominal_distance_deg,
+                "best_note": self.best_note,
                 "closed_form": "det Γ = e3·(a1 × a2) / (f3² cos φ): Condition 2 fails iff the "
                                "thrust axes a1, a2 and body z are coplanar; offsets do not matter"}
 
@@ -314,6 +327,13 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
 
     nominal = entry(0, nominal_params)
     best = entry(1, best_params) if best_params else None
+    if best_params is not None:   # polish the grid's best cell with the optimiser
+        polished = _optimise_mounting(lambda p: float(evaluate(_wrench(platform, p))[
+            "worst_sigma_min"][0]), best_params, px, py, xr, yr)
+        points[1] = polished
+        point_values = evaluate(np.vstack([_wrench(platform, p) for p in points]))
+        best_params = polished
+        best = entry(1, best_params)
     first_named = 2 if best_params else 1
     named = {label: entry(first_named + n, params)
              for n, (label, params) in enumerate(named_params.items())}
@@ -323,9 +343,70 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
     for key, target in (("nominal", nominal), ("best", best)):
         if key in searches and target is not None:
             target["worst_case"] = {**searches[key].to_dict(), "summary": searches[key].summary_text()}
+    note = ""
+    if best is not None and (best["fails"] or (
+            "best" in searches and "nominal" in searches
+            and searches["best"].value < searches["nominal"].value)):
+        note = ("the nominal mounting: the worst-case search rates no optimised mounting above "
+                "it" if not best["fails"] else "the nominal mounting: the optimised one fails "
+                "Condition 2")
+        best = dict(nominal)
+    failing, distance = _failing_set(platform)
     return MountStudy(x=px, y=py, xs=xs, ys=ys, samples=int(samples), seed=int(seed),
                       nominal=nominal, best=best, named=named,
-                      elapsed=time.perf_counter() - start, command=command, **grid)
+                      elapsed=time.perf_counter() - start, command=command,
+                      failing_set=failing, nominal_distance_deg=distance, best_note=note, **grid)
+
+
+def coplanar_distance(a1: np.ndarray, a2: np.ndarray) -> float:
+    """Smallest rotation (deg) of one of the two thrust directions that makes ``a1``, ``a2``
+    and ``e3`` coplanar: ``asin(|e3 . (a1 x a2)| / max(|a1 x e3|, |a2 x e3|))`` for unit axes
+    (the angle of ``a2`` from the plane of ``a1`` and ``e3``, or of ``a1`` from that of ``a2``;
+    0 when an axis is along ``e3``)."""
+    a1, a2 = (np.asarray(a, float) / np.linalg.norm(a) for a in (a1, a2))
+    e3 = np.array([0.0, 0.0, 1.0])
+    t = abs(float(np.dot(e3, np.cross(a1, a2))))
+    lever = max(np.linalg.norm(np.cross(a1, e3)), np.linalg.norm(np.cross(a2, e3)))
+    if lever == 0.0:
+        return 0.0
+    return float(np.degrees(np.arcsin(min(1.0, t / lever))))
+
+
+def _failing_set(platform: Platform) -> tuple[str, float | None]:
+    """The failing set in words and the nominal mounting's distance from it (deg)."""
+    from ioext_pin.gamma.closed_form_summary import applies
+
+    if not applies(platform):
+        return ("no closed form for this platform (it covers two auxiliary rotors with outputs "
+                "phi, theta): see the grid and the worst-case search", None)
+    W = np.asarray(platform.auxiliary_wrench, float)
+    distance = coplanar_distance(W[:3, 0], W[:3, 1])
+    return ("Condition 2 fails iff the thrust axes a1, a2 and body z (e3) are coplanar "
+            "(det Γ = e3·(a1 × a2) / (f3² cos φ)); rotor offsets and torques never matter",
+            distance)
+
+
+def _optimise_mounting(worst_sigma: Any, start: Mapping[MountParameter, float],
+                       px: MountParameter, py: MountParameter, xr: tuple[float, float],
+                       yr: tuple[float, float]) -> dict[MountParameter, float]:
+    """Maximise the worst sigma_min over the two parameters from ``start`` (Nelder-Mead inside
+    the ranges); the start when the optimiser finds nothing better."""
+    from scipy.optimize import minimize
+
+    lo, hi = np.array([xr[0], yr[0]]), np.array([xr[1], yr[1]])
+
+    def params(v: np.ndarray) -> dict[MountParameter, float]:
+        v = np.clip(v, lo, hi)
+        return {px: float(v[0]), py: float(v[1])}
+
+    def cost(v: np.ndarray) -> float:
+        value = worst_sigma(params(v))
+        return -value if np.isfinite(value) else 0.0
+
+    x0 = np.array([start[px], start[py]], float)
+    res = minimize(cost, x0, method="Nelder-Mead",
+                   options={"maxiter": 120, "xatol": 1e-3 * float(np.max(hi - lo))})
+    return params(res.x) if cost(res.x) < cost(x0) else dict(start)
 
 
 def _finite(value: float) -> float | None:
