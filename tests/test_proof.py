@@ -94,8 +94,9 @@ def test_exhausted_budget_is_undecided_never_proven() -> None:
     timed = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
                             budget=ProofBudget(seconds=0.0))
     assert timed.status == "undecided"
-    full = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA)
-    assert full.status == "proven"
+    full = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
+                           budget=ProofBudget(seconds=600.0))
+    assert full.status == "proven" and full.tight
     true_min = _sampled_minimum(fn, LO2, HI2, np.ones(2), np.ones(2), 100_000, 5, seed=2)
     assert 0 < full.bound <= true_min
     assert true_min <= 3.0 * full.bound   # the stated tightness factor (2 - t) / t, t = 0.5
@@ -161,7 +162,7 @@ def test_pvtol_gamma_and_A_proven_and_sound() -> None:
     """PVTOL: both matrices proven over the default envelope; each bound is below the minimum
     of sigma_min (equilibrated) over 10^5 random and locally minimised states."""
     problem = load_pvtol()
-    cert = certify(problem, problem.default_envelope)
+    cert = certify(problem, problem.default_envelope, budget=ProofBudget(seconds=600.0))
     assert cert.status == "proven"
     lo, hi = problem.default_envelope.bounds(problem)
     for mc, fn in ((cert.gamma, problem.Gamma_fn), (cert.internal, problem.internal_A_fn)):
@@ -169,6 +170,7 @@ def test_pvtol_gamma_and_A_proven_and_sound() -> None:
         r, c = np.array(mc.row_scale), np.array(mc.col_scale)
         true_min = _sampled_minimum(fn, lo, hi, r, c, 100_000, 10, seed=5)
         assert SINGULAR_SIGMA < mc.proof.bound <= true_min
+        assert mc.proof.tight and mc.proof.factor == 3.0
         assert true_min <= 3.0 * mc.proof.bound
         raw = _sigma_min(point_values(fn, lo + (hi - lo) * np.random.default_rng(6).random(
             (20_000, lo.size)))).min()
@@ -192,8 +194,8 @@ def test_quad_io_near_hover_proven_below_the_closed_form() -> None:
         i = problem.state_names.index(name)
         lo[i], hi[i] = x0[i] - h, x0[i] + h
     res = prove_full_rank(problem.Gamma_fn, problem.state_names, lo, hi,
-                          threshold=SINGULAR_SIGMA)
-    assert res.status == "proven"
+                          threshold=SINGULAR_SIGMA, budget=ProofBudget(seconds=600.0))
+    assert res.status == "proven" and res.tight
     closed = derive(problem.platform)
     rng = np.random.default_rng(7)
     X = lo + (hi - lo) * rng.random((300, lo.size))

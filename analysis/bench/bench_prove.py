@@ -48,12 +48,12 @@ def main() -> None:
 
     print(f"load average {os.getloadavg()[0]:.2f} (shared machine: wall times inflate, CPU "
           "times much less)")
-    print(f"{'platform':<15} {'sampled 1e5 s':>14} {'proof wall s':>13} {'CPU s':>7} "
+    print(f"{'platform':<15} {'sampled 1e5 wall/CPU s':>22} {'proof wall s':>13} {'CPU s':>7} "
           f"{'x sampled':>9}  status (Gamma / A), bound, boxes, depth   goal")
     for name in args.platforms.split(","):
         problem = load_pvtol() if name == "pvtol" else load_problem(bundled_platform(name))
         check(problem, samples=100, seed=0)          # warm: every Function built and used once
-        _, sampled, _ = _timed(lambda: check(problem, samples=100_000, seed=0))
+        _, sampled, sampled_cpu = _timed(lambda: check(problem, samples=100_000, seed=0))
         envelope = problem.default_envelope
         assert envelope is not None
         budget = ProofBudget(seconds=args.budget if args.budget is not None else 20 * sampled)
@@ -69,7 +69,7 @@ def main() -> None:
         goal = GOALS.get(name)
         goal_text = "-" if goal is None else (
             f"<= {goal:g} s: {'met' if cert.status == 'proven' and wall <= goal else 'NOT met'}")
-        print(f"{name:<15} {sampled:>14.2f} {wall:>13.2f} {cpu:>7.2f} {wall / sampled:>9.1f}  "
+        print(f"{name:<15} {sampled:>11.2f} / {sampled_cpu:>8.2f} {wall:>13.2f} {cpu:>7.2f} {wall / sampled:>9.1f}  "
               f"{' / '.join(parts)}   {goal_text}")
 
 

@@ -139,8 +139,11 @@ def describe(cert: MatrixCertificate) -> str:
     cost = f"{proof.boxes} boxes, depth {proof.depth}, {proof.seconds:.2f} s, over ({dims})"
     if proof.status == "proven":
         assert proof.bound is not None
+        tight = (f", within a factor {proof.factor:g} of the true minimum" if proof.tight
+                 else ", not refined to the stated factor within the budget")
         return (f"{cert.matrix} proven: sigma_min >= {proof.bound:.3g} (equilibrated; "
-                f">= {cert.raw_bound:.3g} in its own units) on the whole envelope ({cost})")
+                f">= {cert.raw_bound:.3g} in its own units) on the whole envelope{tight} "
+                f"({cost})")
     if proof.status == "violated":
         assert proof.counterexample is not None
         state = ", ".join(f"{k}={v:.6g}" for k, v in proof.counterexample.state.items()

@@ -82,7 +82,7 @@ def _sub(a: Pair, b: Pair) -> Pair:
 
 
 def _mul(a: Pair, b: Pair) -> Pair:
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", over="ignore"):
         p = np.stack([a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]])
     # 0 * inf is NaN: the product of a zero bound with an unbounded one is unbounded.
     bad = np.isnan(p).any(axis=0)
@@ -93,7 +93,7 @@ def _mul(a: Pair, b: Pair) -> Pair:
 
 def _div(a: Pair, b: Pair) -> Pair:
     zero = (b[0] <= 0.0) & (b[1] >= 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         q = np.stack([a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]])
     bad = zero | np.isnan(q).any(axis=0)
     q = np.where(np.isnan(q), 0.0, q)

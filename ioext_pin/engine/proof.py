@@ -90,6 +90,12 @@ class ProofResult:
     counterexample: Counterexample | None = None
     message: str = ""
     smallest_seen: float | None = field(default=None)  # smallest point value of sigma_min
+    tight: bool = False          # proven and refined until within the stated factor
+
+    @property
+    def factor(self) -> float | None:
+        """When ``tight``: the true minimum of sigma_min is at most ``factor * bound``."""
+        return (2.0 - DEFAULT_TIGHTNESS) / DEFAULT_TIGHTNESS if self.tight else None
 
     def to_dict(self) -> dict[str, Any]:
         return {"status": self.status, "bound": _finite(self.bound),
@@ -97,6 +103,7 @@ class ProofResult:
                 "seconds": round(self.seconds, 4), "open_fraction": self.open_fraction,
                 "depends_on": list(self.depends_on),
                 "smallest_sigma_min_seen": _finite(self.smallest_seen),
+                "tight": self.tight, "factor": self.factor,
                 "counterexample": None if self.counterexample is None
                 else self.counterexample.to_dict(),
                 "message": self.message}
@@ -270,9 +277,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
 
     def result(status: str, bound: float | None, boxes: int, depth: int, open_frac: float,
                cex: Counterexample | None = None, message: str = "",
-               seen: float | None = None) -> ProofResult:
+               seen: float | None = None, tight: bool = False) -> ProofResult:
         return ProofResult(status, bound, threshold, boxes, depth, elapsed(), open_frac, names,
-                           cex, message, seen)
+                           cex, message, seen, tight and tightness == DEFAULT_TIGHTNESS)
 
     try:
         program = IntervalProgram(fn)
@@ -311,6 +318,8 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     seen = math.inf
     stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
     stuck_bound = math.inf
+    refined = False                # the tightness phase ran to its end
+    loose_at_limit = False         # a box closed by the depth limit without being tight
     while q_lo.shape[0]:
         need = q_inh <= threshold
         if need.any():
@@ -318,6 +327,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         else:
             order = np.flatnonzero(q_inh <= closed_min)  # boxes that may hold the minimum
             if order.size == 0:
+                refined = True
                 break
             order = order[np.argsort(q_inh[order])]
         exhausted = (boxes >= budget.max_boxes or elapsed() >= budget.seconds)
@@ -354,6 +364,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         tight = (bound > threshold) & (bound >= tightness * smid)
         above = bound > threshold
         at_limit = b_depth >= budget.max_depth
+        loose_at_limit = loose_at_limit or bool(np.any(above & at_limit & ~tight))
         if np.any(tight | (above & at_limit)):
             closed_min = min(closed_min, float(bound[tight | (above & at_limit)].min()))
         stuck = ~above & at_limit
@@ -392,7 +403,8 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     if not math.isfinite(smallest):
         return result("undecided", None, boxes, max_depth, 1.0, message="no box evaluated",
                       seen=seen)
-    return result("proven", smallest, boxes, max_depth, 0.0, seen=seen)
+    refined = (refined or q_lo.shape[0] == 0) and not loose_at_limit
+    return result("proven", smallest, boxes, max_depth, 0.0, seen=seen, tight=refined)
 
 
 def _jacobian_function(fn: ca.Function, dep: np.ndarray) -> ca.Function:
