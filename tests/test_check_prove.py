@@ -161,3 +161,19 @@ def test_operating_points_in_an_envelope_file(capsys, tmp_path):
     typo.write_text(text + "\n[operating_points.p]\nvx = { valu = 1.0 }\n")
     code, _, err = _run(capsys, "--envelope", str(typo))
     assert code == 2 and "unknown key 'valu'" in err
+
+
+def test_violated_proof_is_strict_json(capsys, tmp_path):
+    """A proof that finds a counterexample (envelope f3 reaching 0: the internal A is singular
+    there) writes strict JSON with the counterexample's state."""
+    text = open(str(Envelope.default().source)).read()
+    env = tmp_path / "f3_to_zero.toml"
+    env.write_text(text.replace('f3 = { range = [0.3, 2.0], unit = "weight" }',
+                                "f3 = [-1.0, 40.0]"))
+    code, out, _ = _run(capsys, "--envelope", str(env), "--samples", "50", "--prove",
+                        "--budget", "20", "--json")
+    data = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))
+    assert code == 1 and data["verdict"] == "violated"
+    proofs = [data[k]["proof"] for k in ("condition2", "internal_A") if data[k]["proof"]]
+    cex = [p["counterexample"] for p in proofs if p["status"] == "violated"]
+    assert cex and abs(cex[0]["state"]["f3"]) < 1.0

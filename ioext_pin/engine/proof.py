@@ -100,7 +100,7 @@ class ProofResult:
     def to_dict(self) -> dict[str, Any]:
         return {"status": self.status, "bound": _finite(self.bound),
                 "threshold": self.threshold, "boxes": self.boxes, "depth": self.depth,
-                "seconds": round(self.seconds, 4), "open_fraction": self.open_fraction,
+                "seconds": round(self.seconds, 4), "open_fraction": _finite(self.open_fraction),
                 "depends_on": list(self.depends_on),
                 "smallest_sigma_min_seen": _finite(self.smallest_seen),
                 "tight": self.tight, "factor": self.factor,
