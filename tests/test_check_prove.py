@@ -171,7 +171,7 @@ def test_violated_proof_is_strict_json(capsys, tmp_path):
     env.write_text(text.replace('f3 = { range = [0.3, 2.0], unit = "weight" }',
                                 "f3 = [-1.0, 40.0]"))
     code, out, _ = _run(capsys, "--envelope", str(env), "--samples", "50", "--prove",
-                        "--budget", "20", "--json")
+                        "--budget", "3", "--json")
     data = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))
     assert code == 1 and data["verdict"] == "violated"
     proofs = [data[k]["proof"] for k in ("condition2", "internal_A") if data[k]["proof"]]

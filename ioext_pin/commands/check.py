@@ -60,8 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="prove Condition 2 over the whole envelope (interval branch and "
                              "bound): proven / violated with the state / undecided")
     parser.add_argument("--budget", type=positive_float, default=30.0, metavar="SECONDS",
-                        help="time budget of the proof per matrix (default 30 s); when it runs "
-                             "out the verdict is undecided")
+                        help="CPU-time budget of the proof per matrix (default 30 s); when it "
+                             "runs out the verdict is undecided")
     parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="sampling seed (default 0)")

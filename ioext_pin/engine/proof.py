@@ -55,8 +55,9 @@ _EPS = float(np.finfo(float).eps)
 
 @dataclass(frozen=True)
 class ProofBudget:
-    """Limits of the search: boxes evaluated, bisections per box, wall-clock seconds, and the
-    number of boxes evaluated per vectorised batch."""
+    """Limits of the search: boxes evaluated, bisections per box, ``seconds`` of CPU time of
+    this process (stable on a shared machine, unlike wall-clock time), and the number of boxes
+    evaluated per vectorised batch."""
 
     max_boxes: int = 400_000
     max_depth: int = 60
@@ -260,7 +261,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring;
     ``centered`` adds the mean-value bound (:func:`centered_bounds`) to the entrywise one.
     """
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     budget = budget or ProofBudget()
     lo, hi = np.asarray(lo, float).copy(), np.asarray(hi, float).copy()
     rows_n, cols_n = fn.size1_out(0), fn.size2_out(0)
@@ -274,6 +275,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
 
     def elapsed() -> float:
         return time.perf_counter() - start
+
+    def cpu() -> float:
+        return time.process_time() - cpu_start
 
     def result(status: str, bound: float | None, boxes: int, depth: int, open_frac: float,
                cex: Counterexample | None = None, message: str = "",
@@ -330,7 +334,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                 refined = True
                 break
             order = order[np.argsort(q_inh[order])]
-        exhausted = (boxes >= budget.max_boxes or elapsed() >= budget.seconds)
+        exhausted = (boxes >= budget.max_boxes or cpu() >= budget.seconds)
         if exhausted:
             break
         take = order[:batch]
@@ -358,7 +362,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
             if cex is not None:
                 return result("violated", None, boxes, max_depth, math.nan, cex,
                               "a state in the envelope where the matrix is singular", seen)
-        spent = elapsed()
+        spent = cpu()
         per_box = max(spent, 1e-6) / boxes
         batch = int(max(16, min(budget.batch, (budget.seconds - spent) / (4.0 * per_box))))
         tight = (bound > threshold) & (bound >= tightness * smid)
