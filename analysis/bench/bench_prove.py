@@ -4,8 +4,8 @@ For each platform (bundled quad_io, hexa_io, quad_io_single and the PVTOL exampl
 CPU time of the sampled check (:func:`ioext_pin.engine.theorem.check` with 10^5 samples, the
 operating points included, no proof) and of the proof of Γ and of the internal A over the
 default envelope (:func:`ioext_pin.engine.certify.certify`), with its status, bound, boxes and
-depth. The proof's budget per matrix is 20x the sampled check's time (issue 22's ceiling) unless
-``--budget`` is given. Problems are built and every CasADi Function used once first, so no
+depth. The proof's budget per matrix (CPU seconds) is 20x the sampled check's CPU time (issue
+22's ceiling) unless ``--budget`` is given; goals and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used once first, so no
 build or cold compile is timed. Goals (issue 22): Quad-IO proven in <= 2 s on one core, hexa_io
 and quad_io_single in <= 5 s, never slower than 20x the sampled check.
 
@@ -49,14 +49,15 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.2f} (shared machine: wall times inflate, CPU "
           "times much less)")
     print(f"{'platform':<15} {'sampled 1e5 wall/CPU s':>22} {'proof wall s':>13} {'CPU s':>7} "
-          f"{'x sampled':>9}  status (Gamma / A), bound, boxes, depth   goal")
+          f"{'x CPU':>9}  status (Gamma / A), bound, boxes, depth   goal")
     for name in args.platforms.split(","):
         problem = load_pvtol() if name == "pvtol" else load_problem(bundled_platform(name))
         check(problem, samples=100, seed=0)          # warm: every Function built and used once
         _, sampled, sampled_cpu = _timed(lambda: check(problem, samples=100_000, seed=0))
         envelope = problem.default_envelope
         assert envelope is not None
-        budget = ProofBudget(seconds=args.budget if args.budget is not None else 20 * sampled)
+        budget = ProofBudget(seconds=args.budget if args.budget is not None
+                             else 20 * sampled_cpu)
         cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget))
         parts = []
         for mc in (cert.gamma, cert.internal):
@@ -67,10 +68,10 @@ def main() -> None:
                 bound = "-" if pr.bound is None else f"{pr.bound:.3g}"
                 parts.append(f"{pr.status} {bound} {pr.boxes} boxes d{pr.depth}")
         goal = GOALS.get(name)
-        goal_text = "-" if goal is None else (
-            f"<= {goal:g} s: {'met' if cert.status == 'proven' and wall <= goal else 'NOT met'}")
-        print(f"{name:<15} {sampled:>11.2f} / {sampled_cpu:>8.2f} {wall:>13.2f} {cpu:>7.2f} {wall / sampled:>9.1f}  "
-              f"{' / '.join(parts)}   {goal_text}")
+        met = cert.status == "proven" and cpu <= (goal or 0.0)
+        goal_text = "-" if goal is None else f"<= {goal:g} CPU s: {'met' if met else 'NOT met'}"
+        print(f"{name:<15} {sampled:>11.2f} / {sampled_cpu:>8.2f} {wall:>13.2f} {cpu:>7.2f} "
+              f"{cpu / sampled_cpu:>9.1f}  {' / '.join(parts)}   {goal_text}")
 
 
 if __name__ == "__main__":
