@@ -3,7 +3,9 @@
 Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``
 and imports its heavy dependencies inside ``run`` so that ``ioext --help`` stays fast.
 Exit codes (:data:`EXIT_CODES`, also in ``ioext --help``): 0 success, 1 negative verdict or failed
-run, 2 bad input (one line ``ioext: error: ...``: an :class:`~ioext_pin.errors.IOExtError`, a
+run (a :class:`~ioext_pin.errors.SingularityError` too: a singular design is a verdict, printed
+``ioext: singular: ...``), 2 bad input (one line ``ioext: error: ...``: an
+:class:`~ioext_pin.errors.IOExtError`, a
 usage error, an OS error on a path the user named, a file the user named that is not UTF-8, or
 a request that ran out of memory), 3 a bug of the tool, 130 interrupted, 141
 standard output closed early (``ioext platform | head -1``: quiet, like a process killed by
@@ -24,7 +26,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from ioext_pin import __version__, commands
-from ioext_pin.errors import ConfigError, IOExtError
+from ioext_pin.errors import ConfigError, IOExtError, SingularityError
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -38,7 +40,9 @@ EXIT_BROKEN_PIPE = 141          # 128 + SIGPIPE, what a shell reports for `yes |
 EXIT_CODES = {
     EXIT_OK: "success (check/verify: the conditions hold)",
     EXIT_NEGATIVE: "negative verdict or failed run (a condition is violated, a pole is not "
-                   "matched, a run diverged)",
+                   "matched, a margin is below its minimum, a run diverged, was stopped by a "
+                   "limit, is infeasible or met a singular matrix: the word is the same on "
+                   "every command)",
     EXIT_BAD_INPUT: "bad input you can fix (arguments, files, settings, output folder), "
                     "reported in one line `ioext: error: ...`",
     EXIT_INTERNAL: "internal error: a bug of ioext-pin (re-run with --debug and report it)",
@@ -219,6 +223,12 @@ def _run_command(argv: Sequence[str] | None) -> int:
         return code
     except BrokenPipeError:
         raise
+    except SingularityError as exc:     # a verdict on the design, not bad input
+        if args.debug:
+            raise
+        text = str(exc)
+        _print_error(f"ioext: {text if text.startswith('singular') else f'singular: {text}'}")
+        return EXIT_NEGATIVE
     except IOExtError as exc:
         if args.debug:
             raise

@@ -1,6 +1,8 @@
 """Exception types: every user-facing failure is one line that names the problem.
 
-The CLI turns an :class:`IOExtError` into ``ioext: error: <message>`` on stderr and exit code 2.
+The CLI turns an :class:`IOExtError` into ``ioext: error: <message>`` on stderr and exit code 2,
+except a :class:`SingularityError`: a singular design is a verdict (``ioext: singular: ...``,
+exit 1), the same on every command.
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ class GainError(IOExtError):
 
 
 class SingularityError(IOExtError):
-    """A decoupling matrix (Γ or the internal A) is singular where it must be inverted."""
+    """A decoupling matrix (Γ or the internal A) is singular where it must be inverted: a verdict
+    on the design (exit 1), not bad input."""
 
 
 class SimulationError(IOExtError):

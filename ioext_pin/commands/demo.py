@@ -16,7 +16,12 @@ warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails.
 (and a platform without ``fork``) runs the stages one after the other in this process, in
 :data:`~ioext_pin.pipeline.STAGES` order, with their standard error on the terminal.
 ``logs/stages.json`` records each stage's command line, exit code, wall time, CPU time (its
-process and the workers it waited for) and start time.
+process and the workers it waited for), start time and verdict
+(:func:`ioext_pin.stage_verdicts.stage_verdict`: ``status`` passed / failed / error,
+``reasons``, and for the studies ``runs``, the run statuses counted by controller), and at the
+top ``failed`` and ``failures`` (every stage that did not pass, with its reasons). Exit code 0
+when every stage passed, 1 when a stage's verdict is negative (the report is still written, the
+failures are printed), the failing stage's code when a stage could not run.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
+from typing import TextIO
 
 from ioext_pin.commands._args import add_platform_argument, int_at_least, non_negative_int
 
@@ -76,14 +82,50 @@ def _cpu_seconds(before: os.times_result) -> float:
             - before.user - before.system - before.children_user - before.children_system)
 
 
-def _run_here(argv: list[str], target: Path) -> tuple[int, float]:
-    """Run one stage in this process, its standard output into ``target``: (exit, CPU s)."""
+class _Tee:
+    """A text stream writing to two streams (the terminal and the stage's stderr file)."""
+
+    def __init__(self, *streams: TextIO) -> None:
+        self.streams = streams
+
+    def write(self, text: str) -> int:
+        for stream in self.streams:
+            stream.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        for stream in self.streams:
+            stream.flush()
+
+
+def _run_here(argv: list[str], target: Path, errors: Path | None = None) -> tuple[int, float]:
+    """Run one stage in this process, its standard output into ``target`` (and a copy of its
+    standard error into ``errors``): (exit, CPU s)."""
     from ioext_pin.cli import main
 
     before = os.times()
     with open(target, "w") as fh, redirect_stdout(fh):
-        code = main(argv)
+        if errors is None:
+            code = main(argv)
+        else:
+            with open(errors, "w") as err:
+                with redirect_stderr(_Tee(sys.stderr, err)):  # type: ignore[type-var]
+                    code = main(argv)
     return code, _cpu_seconds(before)
+
+
+def _messages(errors: Path, target: Path, code: int) -> list[str]:
+    """The ``ioext: ...`` lines a stage printed on standard error (its verdict's reasons); for a
+    negative verdict without one, the last line of its standard output."""
+    lines = []
+    if errors.is_file():
+        lines = [line.strip() for line in errors.read_text(errors="replace").splitlines()
+                 if line.startswith("ioext:") and "warning:" not in line]
+    if not lines and code == 1 and target.is_file():
+        tail = [line.strip() for line in target.read_text(errors="replace").splitlines()
+                if line.strip()]
+        lines = tail[-1:]
+    return lines
 
 
 def _child(argv: list[str], target: Path, errors: Path, result: Connection) -> None:
@@ -149,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import platform_path
     from ioext_pin.pipeline import STAGES, Stage, schedule, stage as stage_named
     from ioext_pin.report import STAGE_LOG
+    from ioext_pin.stage_verdicts import stage_verdict
 
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses
     # any other non-empty folder; each stage then writes into its own subfolder
@@ -156,8 +199,9 @@ def run(args: argparse.Namespace) -> int:
     seed = getattr(args, "seed", None)
     jobs = worker_count(getattr(args, "jobs", 1), len(STAGES)) if _can_fork() else 1
     stages: dict[str, dict[str, object]] = {}
-    log = {"quick": bool(args.quick), "seed": seed, "platform": args.platform, "jobs": jobs,
-           "seconds": 0.0, "stages": stages}
+    log: dict[str, object] = {"quick": bool(args.quick), "seed": seed, "platform": args.platform,
+                              "jobs": jobs, "seconds": 0.0, "failed": False, "failures": [],
+                              "stages": stages}
     (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
     running: dict[str, _Started] = {}
     failed: list[tuple[str, int]] = []
@@ -171,7 +215,12 @@ def run(args: argparse.Namespace) -> int:
                  "exit": outcome.code, "seconds": round(outcome.seconds, 1),
                  "cpu_seconds": round(outcome.cpu_seconds, 1),
                  "started": round(outcome.started, 1)}
+        entry |= stage_verdict(stage.key, outcome.code, out, _messages(
+            out / "logs" / f"{stage.key}.stderr.txt", stage.output_file(out), outcome.code))
         stages[stage.key] = entry                                # in the order they finished
+        failures = [{"stage": k, "status": e["status"], "reasons": e["reasons"]}
+                    for k, e in stages.items() if e["status"] != "passed"]
+        log.update(failed=bool(failures), failures=failures)
         log["seconds"] = round(time.perf_counter() - clock, 1)
         write_json(out / STAGE_LOG, log)                         # before the report reads it
         if outcome.code not in VERDICT_CODES:
@@ -191,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr, flush=True)
                 began = time.perf_counter()
                 if jobs == 1:
-                    code, cpu = _run_here(argv, target)
+                    code, cpu = _run_here(argv, target, out / "logs" / f"{stage.key}.stderr.txt")
                     record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
                 else:
                     running[stage.key] = _Started(stage.key, argv, target, out / "logs" /
@@ -214,14 +263,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"ioext: error: demo stage '{key}' failed (exit {code}); "
               f"see the message above", file=sys.stderr)
         return code
-    verdicts = [key for key, entry in stages.items() if entry["exit"]]
+    verdicts = [key for key, entry in stages.items() if entry["status"] != "passed"]
     if getattr(args, "json", False):
         from ioext_pin.outputs import strict_json_dumps
 
         print(strict_json_dumps({"report": str((out / "report.html").resolve()),
                                  "verdicts_to_read": verdicts, **log}, indent=2))
-        return 0
-    print(f"report: {(out / 'report.html').resolve()}")
-    if verdicts:
-        print(f"note: verdicts to read in the report: {', '.join(verdicts)} reported a violation")
-    return 0
+    else:
+        print(f"report: {(out / 'report.html').resolve()}")
+    for key in verdicts:
+        entry = stages[key]
+        reasons = entry["reasons"]
+        assert isinstance(reasons, list)
+        print(f"ioext: demo: stage {key} {entry['status']}: "
+              + ("; ".join(str(r) for r in reasons[:2]) or f"exit {entry['exit']}"),
+              file=sys.stderr)
+    return 1 if verdicts else 0

@@ -8,8 +8,10 @@ complete outer loop (:mod:`ioext_pin.export.library`): sources, ``ioext.h``, ``M
 Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an example, a
 README with the measured cost. With a C compiler it also runs ``make test`` (exit 1 if it fails).
 
-The platform is checked first (:func:`ioext_pin.engine.theorem.check`, ``--samples``,
-``--seed``): when Theorem 1 does not hold the export is refused with the check's verdict, exit 1.
+The platform is checked first (:func:`theorem_refusal`: Γ and the internal A at the hover trim,
+exactly, then :func:`ioext_pin.engine.theorem.check` with ``--samples``, ``--seed``): when
+Theorem 1 does not hold the export is refused with the verdict (``singular at hover`` with the
+state), exit 1.
 
 ``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
 assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
@@ -18,8 +20,9 @@ assignment for that internal controller (:func:`ioext_pin.sim.internal.assignmen
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
 Scenario 1 and Scenario 2 replays (outputs and integral state, tolerance 1e-12 relative) and in
 closed loop on the nominal model (states, 1e-9), and reports the largest deviations; exit 1 when
-a status differs or a deviation exceeds its tolerance, 2 when ``DIR`` was exported with other
-settings.
+a status differs, a deviation exceeds its tolerance or a closed-loop run did not complete
+(diverged, stopped by a limit, infeasible, singular: the status is printed), 2 when ``DIR`` was
+exported with other settings.
 """
 
 from __future__ import annotations
@@ -114,8 +117,29 @@ def _summary_text(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run(args: argparse.Namespace) -> int:
+def theorem_refusal(problem: Any, *, samples: int, seed: int
+                    ) -> tuple[str, dict[str, Any]] | None:
+    """Why Theorem 1 does not hold for ``problem`` -- ``(verdict line, JSON fields)`` -- or None
+    when the export may go ahead. The one place the export asks: Γ and the internal A at the
+    hover trim, evaluated exactly (:func:`ioext_pin.engine.hover_trim.hover_singularity`), then
+    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope."""
+    from ioext_pin.engine.hover_trim import hover_decoupling, hover_singularity
     from ioext_pin.engine.theorem import check
+
+    singular = hover_singularity(problem)
+    if singular is not None:
+        x, matrices = hover_decoupling(problem)
+        return (f"verdict: violated ({singular})",
+                {"check": {"verdict": "violated", "hover": {
+                    "state": dict(zip(problem.state_names, x.tolist())),
+                    "matrices": [m.to_dict() for m in matrices], "status": singular}}})
+    report = check(problem, samples=samples, seed=seed)
+    if report.holds:
+        return None
+    return report.verdict_line(), {"check": report.to_dict()}
+
+
+def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import SimulationError
     from ioext_pin.export.gains import export_gains
     from ioext_pin.export.library import DEFAULT_BENCH_CALLS, export_library, function_digest
@@ -128,12 +152,12 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None and not reuse:   # --verify of an existing export re-uses it when
         prepare_output_dir(args.out, force=args.force, create=False)   # its digest matches
     problem = load_problem(args.platform, aux=args.aux)
-    report = check(problem, samples=args.samples, seed=args.seed)
-    if not report.holds:
+    refusal = theorem_refusal(problem, samples=args.samples, seed=args.seed)
+    if refusal is not None:
         if args.json:
-            print(strict_json_dumps({"exported": False, "check": report.to_dict()}))
+            print(strict_json_dumps({"exported": False, **refusal[1]}))
         print(f"ioext: error: {problem.description}: refusing to export, Theorem 1 does not "
-              f"hold: {report.verdict_line()}", file=sys.stderr)
+              f"hold: {refusal[0]}", file=sys.stderr)
         return EXIT_REFUSED
     gains = export_gains(problem, args.gains, args.integral)
     internal = None
@@ -180,11 +204,17 @@ def run(args: argparse.Namespace) -> int:
                 print(f"verify {d.kind} {d.scenario}: {d.steps} steps ({d.error_steps} errors), "
                       f"status mismatches {d.status_mismatches}, largest deviation of the "
                       f"{what} {d.max_abs:.3g} absolute / {d.max_rel:.3g} relative (tolerance "
-                      f"{d.tol:g}){extra} -> {'ok' if d.passed else 'FAILED'}")
+                      f"{d.tol:g}){extra} -> {d.verdict}")
+        result["verify_passed"] = passed
     if args.json:
         print(strict_json_dumps(result, indent=2))
     if not passed:
-        print("ioext: error: the exported library deviates from the in-process law",
-              file=sys.stderr)
+        flights = [d for d in deviations if d.run_status not in (None, "completed")]
+        for d in flights:
+            print(f"ioext: verify: closed loop {d.scenario.split(',')[0]} {d.run_status}",
+                  file=sys.stderr)
+        if len(flights) < len([d for d in deviations if not d.passed]):
+            print("ioext: error: the exported library deviates from the in-process law",
+                  file=sys.stderr)
         return EXIT_REFUSED
     return 0

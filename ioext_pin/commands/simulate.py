@@ -19,10 +19,16 @@ a fresh folder ``$IOEXT_RUNS_DIR/simulate-<scenario>-<UTC time>`` (default base 
 (:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
-"min_thrust", "max_thrust", "fraction_outside"}], ...}]}``; one warning line per rotor whose
-demanded thrust left its range goes to stderr. Exit code 0 when every run completed,
-1 when a run diverged or met a singular decoupling matrix (one line per such run on stderr; the
-run is still saved, truncated before the first bad sample), 2 for bad input. ``--study`` exits 0
+"min_thrust", "max_thrust", "fraction_outside", "excess"}], ...}]}`` (``fraction_outside``: share
+of the run a rotor's demanded thrust spent outside its range, below ``thrust_min`` or above
+``thrust_max``; ``excess``: how far beyond it, N); one warning line per rotor whose demanded
+thrust left its range goes to stderr. Each run's ``status`` is in the vocabulary of
+:mod:`ioext_pin.sim.status`. Exit code 0 when every run completed, 1 when a run diverged, was
+stopped by a limit, met a singular decoupling matrix (one line per such run on stderr; the run
+is still saved, truncated before the first bad sample) or is infeasible: a rotor's demanded
+thrust outside its range on more than ``limits.max_thrust_outside_fraction`` of the run
+(default 0.02) or beyond it by more than ``limits.max_thrust_excess`` of its width (default
+0.1), whatever ``saturation`` says; 2 for bad input. ``--study`` exits 0
 once its files are written: failures of the baseline are among its findings.
 
 ``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
@@ -122,9 +128,11 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
             lines.append(f"{r['controller']:<10} {r['t_end']:7.2f} {r['peak_contact_force']:8.2f}"
                          f"            {_fmt_errors(r['errors'])}   {r['status']}")
         for r in runs:
-            lines.append(f"{r['controller']:<10} peak thrust (N, % outside range): " + ", ".join(
-                f"{a['name']} {a['peak_thrust']:.2f} ({100 * a['fraction_outside']:.0f} %)"
-                for a in r["actuators"]))
+            lines.append(f"{r['controller']:<10} peak thrust (N, % of the run outside the "
+                         f"range, excess N): " + ", ".join(
+                             f"{a['name']} {a['peak_thrust']:.2f} ("
+                             f"{100 * a['fraction_outside']:.0f} %, {a['excess']:.2f})"
+                             for a in r["actuators"]))
     else:
         lines.append(f"{'controller':<10} {'runs':>5} {'done':>5}  mean of mean |e|: {cols}")
         for c in dict.fromkeys(r["controller"] for r in runs):

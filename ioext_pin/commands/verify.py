@@ -17,9 +17,12 @@ Files written into ``DIR`` (default ``./verify-output``), names stable for the r
 the figures of :data:`ioext_pin.linear.plots.FIGURES`: ``designed_responses.png``, ``poles.png``,
 ``mass_migration.png``, ``inertia_migration.png``, ``steady_state.png``, ``zeros.png``.
 
-Exit code 0 when every designed pole is matched and every loop is stable, 1 otherwise (the
-report is written and the verdict line names each failed test), 2 for bad input (then nothing is
-written, not even the folder).
+Exit code 0 when every designed pole is matched, every loop is stable and its plant-input
+margins at hover meet ``--min-gain-margin DB`` (default 6, both ways) and ``--min-phase-margin
+DEG`` (default 30; a negative margin always fails), 1 otherwise (the report is written and the
+verdict line names each failed test; a design singular at the hover trim is FAILED with
+``singular at hover: ...`` and only ``verify.json`` is written), 2 for bad input (then nothing
+is written, not even the folder).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import argparse
 import sys
 from typing import Any
 
-from ioext_pin.commands._args import add_output_arguments, non_negative_int
+from ioext_pin.commands._args import add_output_arguments, finite_float, non_negative_int
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
@@ -55,6 +58,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="length of the --internal-mismatch simulations (s, default 20)")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seed of the random inertia-mismatch directions (default: 0)")
+    parser.add_argument("--min-gain-margin", type=_non_negative_float, default=None,
+                        metavar="DB",
+                        help="minimum plant-input gain margin of every loop at hover, both "
+                             "ways (dB, default 6: a channel's gain doubled or halved stays "
+                             "stable)")
+    parser.add_argument("--min-phase-margin", type=_non_negative_float, default=None,
+                        metavar="DEG",
+                        help="minimum plant-input phase margin of every loop at hover (deg, "
+                             "default 30; a negative margin always fails)")
+
+
+def _non_negative_float(text: str) -> float:
+    value = finite_float(text)
+    if value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
 
 
 def _fmt(pairs: list[list[float]]) -> str:
@@ -64,6 +83,8 @@ def _fmt(pairs: list[list[float]]) -> str:
 def summary_text(report: dict[str, Any]) -> str:
     """Human-readable summary of a verification report."""
     lines = [f"model platform: {report['platform']}", f"true plant    : {report['plant']}"]
+    if "status" in report:                       # singular at hover: no loop was built
+        return "\n".join(lines + ["verdict: FAILED: " + "; ".join(report["reasons"])])
     for label, loop in report["loops"].items():
         lines += _loop_lines(label, loop)
     for kind, z in report["zeros"].items():
@@ -78,7 +99,8 @@ def summary_text(report: dict[str, Any]) -> str:
     if report["passed"]:
         lines.append(f"verdict: PASSED (match error {report['match_error']:.3g} within "
                      f"{tol['match']:g}, cross-check {report['crosscheck_error']:.3g} within "
-                     f"{tol['crosscheck']:g}, every loop stable)")
+                     f"{tol['crosscheck']:g}, every loop stable, plant-input margins at least "
+                     f"{tol['min_gain_margin_db']:g} dB / {tol['min_phase_margin_deg']:g} deg)")
     else:
         lines.append("verdict: FAILED: " + "; ".join(report["reasons"]))
     return "\n".join(lines)
@@ -194,9 +216,20 @@ def run(args: argparse.Namespace) -> int:
         return _internal_mismatch(args)
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
+    minimums = {k: v for k, v in (("min_gain_margin_db", args.min_gain_margin),
+                                  ("min_phase_margin_deg", args.min_phase_margin))
+                if v is not None}
     report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
-                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
+                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr),
+                            **minimums)
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
+    if "status" in report:                         # singular at hover: the verdict alone
+        report["files"] = ["verify.json"]
+        write_json(out / "verify.json", report)
+        print(strict_json_dumps(report, indent=2) if args.json else summary_text(report)
+              + f"\nfiles in {out}/: verify.json")
+        print(f"ioext: verify: {report['status']}", file=sys.stderr)
+        return EXIT_FAILED
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}

@@ -16,8 +16,10 @@ with the in-process Quad-IO law and with the library in its place (software in t
 :mod:`ioext_pin.sim.sil`), both with the export's gains; the model and plant are the export's
 platform (the scenario's plant when the export is for the scenario's own platform: Scenario 2
 keeps its tool). The state trajectories must agree to ``tol`` relative to the state vector at
-each step (default 1e-9) and the runs end with the same status. The run's tracking error over
-its last 10 % is reported beside it (the exported law does control the loop).
+each step (default 1e-9) and the runs end with the same status, which must be ``completed``: a
+closed loop that diverged, was stopped by a limit, is infeasible or met a singular Γ fails the
+check (the library agrees with a law that cannot fly). The run's tracking error over its last
+10 % is reported beside it (the exported law does control the loop).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
 from ioext_pin.sim.internal import InternalSpec
+from ioext_pin.sim.status import COMPLETED
 from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
 
 __all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
@@ -56,6 +59,9 @@ class Deviation:
     tol : relative tolerance of the verdict.
     kind : ``"open loop"`` (outputs compared) or ``"closed loop"`` (states compared).
     tracking_error : closed loop only: max ``|yd - y|`` over the last 10 % of the run.
+    run_status : closed loop only: the status of the in-process run (the vocabulary of
+        :mod:`ioext_pin.sim.status`); anything but ``completed`` fails the check: a library that
+        agrees with a law that cannot fly the scenario is not verified.
     """
 
     scenario: str
@@ -67,17 +73,29 @@ class Deviation:
     tol: float
     kind: str = "open loop"
     tracking_error: float | None = None
+    run_status: str | None = None
 
     @property
     def passed(self) -> bool:
-        return self.status_mismatches == 0 and self.max_rel <= self.tol
+        return (self.status_mismatches == 0 and self.max_rel <= self.tol
+                and (self.run_status is None or self.run_status == COMPLETED))
+
+    @property
+    def verdict(self) -> str:
+        """``ok``, or why not: the closed-loop run's status when it did not complete, else
+        ``FAILED`` (a deviation or a status mismatch)."""
+        if self.passed:
+            return "ok"
+        if self.run_status is not None and self.run_status != COMPLETED:
+            return f"FAILED: the closed loop is {self.run_status}"
+        return "FAILED"
 
     def to_dict(self) -> dict[str, object]:
         return {"scenario": self.scenario, "kind": self.kind, "steps": self.steps,
                 "error_steps": self.error_steps, "status_mismatches": self.status_mismatches,
                 "max_abs_deviation": self.max_abs, "max_rel_deviation": self.max_rel,
                 "tolerance": self.tol, "tracking_error": self.tracking_error,
-                "passed": self.passed}
+                "run_status": self.run_status, "passed": self.passed}
 
 
 def _deviations(pairs: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
@@ -169,5 +187,5 @@ def verify_closed_loop(law: OuterLoop, directory: str,
         out.append(Deviation(f"{setup.name}, {want.t_end:.3f} s, {want.status}", steps, 0,
                              int(want.status != got.status or len(want.t) != len(got.t)),
                              max_abs, max_rel, tol, "closed loop",
-                             float(np.abs(tail).max(initial=0.0))))
+                             float(np.abs(tail).max(initial=0.0)), want.status))
     return out

@@ -20,6 +20,10 @@ negative-feedback convention, and ``control.stability_margins(L_i, returnall=Tru
 gain margins (ratio), phase margin (deg) and crossovers (rad/s). The peaks are the largest
 singular value of ``S_input(jw)`` and of the ``d -> y`` block over :data:`FREQUENCIES`.
 
+:func:`margin_failures` checks them against minimums (defaults :data:`MIN_GAIN_MARGIN_DB` = 6
+dB both ways and :data:`MIN_PHASE_MARGIN_DEG` = 30 deg; ``ioext verify --min-gain-margin``,
+``--min-phase-margin``): below either, the verification is FAILED.
+
 Phase crossovers below :data:`MARGIN_FLOOR_RAD_S` are not margins. The loops have exact
 integrators (the positions, and a double integrator in ``v1_vy``/``v1_vz``: velocity
 reference -> attitude -> acceleration): a double pole at the origin splits in floating point
@@ -43,13 +47,44 @@ from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.plant import casadi_plant
 
 __all__ = ["closed_loop_system", "plant_input_margins", "channel_margins", "channel_loop",
-           "FREQUENCIES", "MARGIN_FLOOR_RAD_S"]
+           "margin_failures", "FREQUENCIES", "MARGIN_FLOOR_RAD_S", "MIN_GAIN_MARGIN_DB",
+           "MIN_PHASE_MARGIN_DEG"]
 
 #: frequency grid of the peaks (rad/s)
 FREQUENCIES = np.logspace(-3, 3, 600)
 #: lowest frequency (rad/s) of a phase crossover taken as a gain margin: the grid's lowest,
 #: four decades above the rounding-split poles of exact integrators (module docstring)
 MARGIN_FLOOR_RAD_S = float(FREQUENCIES[0])
+#: default minimum gain margin at the plant input (dB, both directions: the loop must stay
+#: stable when one channel's gain is doubled or halved)
+MIN_GAIN_MARGIN_DB = 6.0
+#: default minimum phase margin at the plant input (deg)
+MIN_PHASE_MARGIN_DEG = 30.0
+
+
+def margin_failures(margins: dict[str, Any], *, min_gain_margin_db: float = MIN_GAIN_MARGIN_DB,
+                    min_phase_margin_deg: float = MIN_PHASE_MARGIN_DEG) -> list[str]:
+    """The channels of :func:`plant_input_margins` ``margins`` whose margins are below the
+    minimums, one line each (empty: every channel meets them).
+
+    A channel fails when a kept phase crossover has ``|gain margin| < min_gain_margin_db`` (dB:
+    a gain change up OR down by less than that destabilizes; a gain margin of -1.1 dB means a
+    12 % gain drop does), or its phase margin (signed, python-control's reading) is below
+    ``min_phase_margin_deg`` (a negative phase margin always fails). A channel without phase
+    crossover (gain margin infinite) or gain crossover (phase margin infinite) meets that
+    minimum."""
+    out = []
+    for name, m in margins["channels"].items():
+        low = [g for g in m.get("gain_margins_db", []) if not abs(g) >= min_gain_margin_db]
+        if low:
+            worst = min(low, key=abs)
+            out.append(f"{name}: gain margin {worst:+.2f} dB ({10 ** (worst / 20):.3g}x gain "
+                       f"destabilizes) below the minimum {min_gain_margin_db:g} dB")
+        pm = m["phase_margin_deg"]
+        if pm is not None and not pm >= min_phase_margin_deg:
+            out.append(f"{name}: phase margin {pm:.1f} deg below the minimum "
+                       f"{min_phase_margin_deg:g} deg")
+    return out
 
 
 def closed_loop_system(loop: ClosedLoop, X: np.ndarray, t: float = 0.0) -> control.StateSpace:
@@ -96,7 +131,11 @@ def channel_margins(open_loop: control.StateSpace, *,
     crossovers (rad/s) of one return ratio ``open_loop`` (negative feedback), by
     ``control.stability_margins(..., returnall=True)``, phase crossovers below ``floor_rad_s``
     discarded (module docstring). Of the kept crossovers the gain margin closest to 1 (in log),
-    python-control's own choice; none kept gives ``None`` and ``gain_margin_reason``."""
+    python-control's own choice; none kept gives ``None`` and ``gain_margin_reason``;
+    ``gain_margins_db`` lists every kept one (dB; negative: a gain drop destabilizes). The phase
+    margin is the one of the gain crossover whose phase is closest to -180 deg, signed as
+    python-control reports it (negative: the phase at that crossover is already beyond
+    -180 deg)."""
     with np.errstate(invalid="ignore", divide="ignore"):   # python-control on NaN responses
         gms, pms, _, w_phase, w_gain, _ = control.stability_margins(open_loop, returnall=True)
     keep = np.asarray(w_phase) >= floor_rad_s
@@ -117,6 +156,8 @@ def channel_margins(open_loop: control.StateSpace, *,
             "every gain" + (" (numerical crossovers of its integrators discarded at "
                             + ", ".join(f"{w:.2g}" for w in discarded) + " rad/s)"
                             if discarded else ""))
+    entry["gain_margins_db"] = [20 * math.log10(g) if g > 0 else -math.inf for g in gms
+                                if math.isfinite(g)]
     j = int(np.argmin(np.abs(pms))) if np.size(pms) else None     # the smallest phase margin
     entry["phase_margin_deg"] = _finite(math.inf if j is None else float(pms[j]))
     entry["gain_crossover_rad_s"] = _finite(math.nan if j is None else float(w_gain[j]))

@@ -12,9 +12,12 @@ steady-state error predicted vs simulated). Then the tip-velocity zeros of both 
 The controllers (and every linearization's error coordinates) are built from the MODEL platform
 the user names; the TRUE plant defaults to the same platform (the exact-model check) and may be
 another one (a model mismatch). Verdict: ``passed`` when every loop matches its designed poles
-to ``MATCH_TOL`` at every point, the finite-difference cross-check agrees to ``CROSSCHECK_TOL``
-and every loop is stable at the nominal parameters; otherwise ``reasons`` says which loop failed
-which test. An unstable loop still gets its report (no mismatch study: it is already unstable).
+to ``MATCH_TOL`` at every point, the finite-difference cross-check agrees to ``CROSSCHECK_TOL``,
+every loop is stable at the nominal parameters and its plant-input gain and phase margins at
+hover meet the minimums (:func:`~ioext_pin.linear.margins.margin_failures`, defaults 6 dB and 30
+deg); otherwise ``reasons`` says which loop failed which test. A design singular at the hover
+trim is FAILED before any loop is built (``status``: ``singular at hover: ...``). An unstable
+loop still gets its report (no mismatch study: it is already unstable).
 """
 
 from __future__ import annotations
@@ -30,14 +33,16 @@ import numpy as np
 from ioext_pin.linear import modes as M
 from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
-from ioext_pin.linear.margins import closed_loop_system, plant_input_margins
+from ioext_pin.linear.margins import (MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
+                                      closed_loop_system, margin_failures, plant_input_margins)
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.platforms.model import platform_path as resolve_platform
 from ioext_pin.sim.scenario import Scenario, load_scenario
 from ioext_pin.engine.tracking import characteristic_polynomial
 
-__all__ = ["verify", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL", "TRAJECTORY_TIMES", "crosscheck"]
+__all__ = ["verify", "loop_verdict", "is_stable", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL",
+           "TRAJECTORY_TIMES", "crosscheck"]
 
 #: loop label -> (controller kind, integral action)
 LOOPS: dict[str, tuple[str, bool]] = {"quad-io": ("quad-io", False),
@@ -124,7 +129,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     checks = {"hover": crosscheck(hover, X0, 0.0),
               "trajectory": crosscheck(moving, later.X, later.t)}
     nominal_max_re = float(np.max(R.mismatch_poles(hover).real))
-    stable = nominal_max_re < 0.0
+    stable = is_stable(nominal_max_re)
     if stable:
         progress(f"{label}: robustness")
         robustness, migration = _robustness(hover, base, kind, quick, seed)
@@ -207,9 +212,57 @@ def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
     return report, arrays
 
 
+def is_stable(max_real_part: float) -> bool:
+    """A loop is stable at its nominal parameters when its poles' largest real part (1/s) is
+    strictly negative (a NaN is not)."""
+    return bool(max_real_part < 0.0)
+
+
+def loop_verdict(loops: dict[str, dict[str, Any]],
+                 tolerances: dict[str, float]) -> dict[str, Any]:
+    """``{"stable", "passed", "reasons"}`` of the loop reports ``loops`` (each with
+    ``nominal_max_real_part``, ``match_error``, ``points``, ``crosscheck_error`` and
+    ``plant_input_margins``; its ``margin_failures`` is filled in): ``passed`` when no loop is
+    unstable (:func:`is_stable`), unmatched beyond ``tolerances["match"]``, cross-checked
+    beyond ``tolerances["crosscheck"]`` or below the margin minimums."""
+    reasons = []
+    for label, r in loops.items():
+        if not is_stable(r["nominal_max_real_part"]):
+            reasons.append(f"loop {label} is unstable at the nominal parameters (max Re "
+                           f"{r['nominal_max_real_part']:.3g} >= 0)")
+        if not r["match_error"] <= tolerances["match"]:
+            worst = max(r["points"], key=lambda row: row["match_error"])
+            reasons.append(f"loop {label}: designed poles not matched (error "
+                           f"{r['match_error']:.3g} > {tolerances['match']:g}, worst at "
+                           f"{worst['label']})")
+        if not r["crosscheck_error"] <= tolerances["crosscheck"]:
+            reasons.append(f"loop {label}: finite differences disagree with AD (relative error "
+                           f"{r['crosscheck_error']:.3g} > {tolerances['crosscheck']:g})")
+        r["margin_failures"] = margin_failures(
+            r["plant_input_margins"], min_gain_margin_db=tolerances["min_gain_margin_db"],
+            min_phase_margin_deg=tolerances["min_phase_margin_deg"])
+        reasons += [f"loop {label}: plant-input {line}" for line in r["margin_failures"]]
+    return {"stable": all(is_stable(r["nominal_max_real_part"]) for r in loops.values()),
+            "passed": not reasons, "reasons": reasons}
+
+
+def _singular_report(scenario: Scenario, model: Platform, plant: Platform, reason: str,
+                     quick: bool, tolerances: dict[str, float]) -> dict[str, Any]:
+    """The report of a design whose decoupling matrix is singular at the hover trim: no loop
+    can be built there (the compensator is undefined), the verdict is FAILED, ``singular``."""
+    from ioext_pin.sim.model import platform_record
+
+    return {"platform": str(scenario.platform_path), "plant": str(scenario.plant_path),
+            "model_platform": platform_record(model), "plant_platform": platform_record(plant),
+            "status": reason, "loops": {}, "tolerances": tolerances, "stable": False,
+            "quick": quick, "passed": False, "reasons": [f"the design is {reason}"]}
+
+
 def verify(platform_path: str | Path | None = None, plant_path: str | Path | None = None, *,
            quick: bool = False, progress: Callable[[str], None] = lambda message: None,
-           seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
+           seed: int = 0, min_gain_margin_db: float = MIN_GAIN_MARGIN_DB,
+           min_phase_margin_deg: float = MIN_PHASE_MARGIN_DEG
+           ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the full verification; returns ``(report, arrays)`` (report JSON-ready).
 
     Parameters
@@ -222,7 +275,14 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
         and zeros are the same.
     progress : called with a short message before each stage.
     seed : seed of the random inertia-mismatch directions (recorded in the report).
+    min_gain_margin_db, min_phase_margin_deg : minimum plant-input margins of every loop at
+        hover (:func:`~ioext_pin.linear.margins.margin_failures`; dB both ways, deg).
+
+    A design whose Γ or internal A is singular at the hover trim
+    (:func:`~ioext_pin.engine.hover_trim.hover_singularity`) gets a report with ``passed``
+    False, ``status`` ``"singular at hover: ..."`` and no loops (nothing can be linearized).
     """
+    from ioext_pin.engine.hover_trim import hover_singularity
     from ioext_pin.sim.model import Model, platform_record
 
     scenario = load_scenario("scenario1")
@@ -231,6 +291,13 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     if plant_path is not None:
         scenario = scenario.replace(plant=str(resolve_platform(plant_path)))
     model, plant = scenario.model_platform(), scenario.plant_platform()
+    tolerances = {"match": MATCH_TOL, "crosscheck": CROSSCHECK_TOL,
+                  "min_gain_margin_db": float(min_gain_margin_db),
+                  "min_phase_margin_deg": float(min_phase_margin_deg)}
+    singular = hover_singularity(Model.from_platform(model).problem)
+    if singular is not None:
+        progress(f"the design is {singular}")
+        return _singular_report(scenario, model, plant, singular, quick, tolerances), {}
     loops, arrays = {}, {}
     for label, (kind, integral) in LOOPS.items():
         loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, plant,
@@ -248,19 +315,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     main = loops["quad-io"]
     match_error = max(r["match_error"] for r in loops.values())
     cross = max(r["crosscheck_error"] for r in loops.values())
-    stable = all(r["stable"] for r in loops.values())
-    reasons = []
-    for label, r in loops.items():
-        if not r["stable"]:
-            reasons.append(f"loop {label} is unstable at the nominal parameters (max Re "
-                           f"{r['nominal_max_real_part']:.3g} >= 0)")
-        if r["match_error"] > MATCH_TOL:
-            worst = max(r["points"], key=lambda row: row["match_error"])
-            reasons.append(f"loop {label}: designed poles not matched (error "
-                           f"{r['match_error']:.3g} > {MATCH_TOL:g}, worst at {worst['label']})")
-        if r["crosscheck_error"] > CROSSCHECK_TOL:
-            reasons.append(f"loop {label}: finite differences disagree with AD (relative error "
-                           f"{r['crosscheck_error']:.3g} > {CROSSCHECK_TOL:g})")
+    verdict = loop_verdict(loops, tolerances)
     report = {
         "platform": str(scenario.platform_path),
         "plant": str(scenario.plant_path),
@@ -279,11 +334,9 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
         "zeros_tip_height_sweep": {dz: {k: z.to_dict() for k, z in entry.items()}
                                    for dz, entry in sweep.items()},
         "loops": loops,
-        "tolerances": {"match": MATCH_TOL, "crosscheck": CROSSCHECK_TOL},
-        "stable": stable,
+        "tolerances": tolerances,
         "quick": quick,
-        "passed": not reasons,
-        "reasons": reasons,
+        **verdict,
     }
     arrays["zeros"] = zeros
     arrays["zeros_sweep"] = sweep

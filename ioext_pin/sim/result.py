@@ -105,19 +105,22 @@ class RecordLayout:
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
                    ) -> list[dict[str, Any]]:
     """Per rotor: ``name``, range ``[thrust_min, thrust_max]`` (N), ``peak_thrust`` (largest
-    ``|f|`` demanded, signed, N), ``min_thrust``/``max_thrust`` (N) and ``fraction_outside``
-    (share of samples outside the range); empty runs give zeros."""
+    ``|f|`` demanded, signed, N), ``min_thrust``/``max_thrust`` (N), ``fraction_outside``
+    (share of samples outside the range, below ``thrust_min`` or above ``thrust_max``) and
+    ``excess`` (N, the largest distance of a demand beyond the range); empty runs give zeros."""
     n = len(names)
     if len(thrust):
         fmin, fmax = thrust.min(axis=0), thrust.max(axis=0)
         peak = np.where(np.abs(fmax) >= np.abs(fmin), fmax, fmin)     # the largest |f|
         outside = np.count_nonzero((thrust < limits[:, 0]) | (thrust > limits[:, 1]),
                                    axis=0) / len(thrust)
+        excess = np.maximum(np.maximum(limits[:, 0] - fmin, fmax - limits[:, 1]), 0.0)
     else:
-        peak = outside = fmin = fmax = np.zeros(n)
+        peak = outside = fmin = fmax = excess = np.zeros(n)
     return [{"name": name, "range": [float(limits[i, 0]), float(limits[i, 1])],
              "peak_thrust": float(peak[i]), "min_thrust": float(fmin[i]),
-             "max_thrust": float(fmax[i]), "fraction_outside": float(outside[i])}
+             "max_thrust": float(fmax[i]), "fraction_outside": float(outside[i]),
+             "excess": float(excess[i])}
             for i, name in enumerate(names)]
 
 
@@ -140,7 +143,8 @@ class SimResult:
     v1 : (N, 4) or None: the internal controller's output (thrust acceleration ``d2f3``
         N/s^2, body torque N m).
     internal_reference : (N, s) or None: the reference slots the internal controller received.
-    status : ``"completed"``, ``"diverged at t = ... s: <reason>"`` or ``"singular at t = ... s"``.
+    status : the run's status in the vocabulary of :mod:`ioext_pin.sim.status` (``completed``,
+        ``diverged ...``, ``stopped by limits.X ...``, ``infeasible: ...``, ``singular ...``).
     config : the full configuration of the run (platform files, controller, scenario, seed, ...).
     """
 

@@ -17,7 +17,7 @@ paper's set-up)::
     [initial]  position, velocity, rpy, omega
     [reference]  kind = "lissajous" (amplitude, frequency) | "line" (velocity) | "force", yaw
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
-              max_condition
+              max_condition, max_thrust_outside_fraction, max_thrust_excess
     [gains]  velocity = [L0, L1, L2], attitude = [L0, L1], OUTPUT = [...]   (Quad-IO outer loop)
     [internal]  mass, inertia, gains = "default" | "outer" | [internal.gains] rows, or
                 internal = "FILE.toml" (the certified internal controller that flies)
@@ -211,13 +211,17 @@ class Limits:
     model that is far from the plant, e.g. a 3.5 kg airframe flown with a 2.25 kg model, keeps a
     3.6 m/s sink error and falls; the paper's robustness study, ``|dm| <= 0.1``, stays below
     0.7 m/s), and the condition number of the decoupling matrix beyond which the run is called
-    singular."""
+    singular; then the thrust feasibility of a completed run: the share of samples a rotor's
+    demanded thrust may spend outside its range, and how far beyond it (share of the range's
+    width), before the run is infeasible."""
 
     max_attitude_deg: float = 85.0
     max_attitude_error_deg: float = 180.0
     max_speed: float = 50.0
     max_velocity_error: float = 2.0
     max_condition: float = 1.0e8
+    max_thrust_outside_fraction: float = 0.02
+    max_thrust_excess: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -566,6 +570,10 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "limits.max_speed": ("m/s", "speed beyond which a run diverged, > 0"),
     "limits.max_velocity_error": ("m/s", "|v - v_d| beyond which a run diverged, > 0"),
     "limits.max_condition": ("-", "condition number of Gamma beyond which a run is singular"),
+    "limits.max_thrust_outside_fraction": ("-", "share of a run a rotor's demanded thrust may "
+                                                "spend outside its range, > 0 (default 0.02)"),
+    "limits.max_thrust_excess": ("-", "how far a rotor's demanded thrust may go beyond its "
+                                      "range, share of the range's width, > 0 (default 0.1)"),
     "gains.velocity": ("-", "L0, L1, L2 of vx, vy, vz (order-0 error first)"),
     "gains.attitude": ("-", "L0, L1 of psi, phi, theta"),
     "wall.normal": ("-", "unit normal of the wall, world frame"),

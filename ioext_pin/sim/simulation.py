@@ -21,7 +21,9 @@ back-end, hence the compiled folds (:mod:`ioext_pin.sim.fold`, built once per di
 and :meth:`Simulator.run` flies one scenario (mismatch, noise, seed, initial state, limits,
 duration) with the input buffers of a :class:`Workspace`. Back-ends: ``"compiled"``
 (default) and ``"pinocchio"`` (the same loop in Python with ``pinocchio.aba``, the reference).
-Every block is checked by :class:`~ioext_pin.sim.status.StatusChecker` before the next one.
+Every block is checked by :class:`~ioext_pin.sim.status.StatusChecker` before the next one;
+a completed run is then judged for thrust feasibility
+(:func:`~ioext_pin.sim.status.feasibility_status`).
 """
 
 from __future__ import annotations
@@ -42,9 +44,9 @@ from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, Q
 from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_folds
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
-from ioext_pin.sim.result import RecordLayout, SimResult
+from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
-from ioext_pin.sim.status import StatusChecker, decoupling_evaluator
+from ioext_pin.sim.status import StatusChecker, decoupling_evaluator, feasibility_status
 from ioext_pin.sim.stepping import compiled_law
 
 __all__ = ["simulate", "run_scenario", "Simulator", "prepare_simulators", "Workspace",
@@ -266,7 +268,8 @@ class Simulator:
         xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
                                      np.zeros(law.n_integral)])
         check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
-                              self.layout, self.controller.model.problem.output_names, n)
+                              self.layout, self.controller.model.problem.output_names,
+                              params.state_names)
         try:
             if self.backend == "compiled":
                 folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
@@ -279,11 +282,16 @@ class Simulator:
         m = steps if check.bad is None else check.bad
         rec = recs[:m]
         sl = self.layout.slices
+        status = check.status
+        if check.bad is None:         # a completed run: is its thrust demand within reach?
+            status = feasibility_status(actuator_usage(rec[:, sl["rotor_thrust"]], params.limits,
+                                                       params.rotor_names),
+                                        scenario.limits) or status
         return SimResult(t=times[:m], x=xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
                          u=rec[:, sl["u"]], contact_force=rec[:, sl["contact_force"]],
                          tip_position=rec[:, sl["tip_position"]],
                          aux_thrust=rec[:, sl["aux_thrust"]],
-                         rotor_thrust=rec[:, sl["rotor_thrust"]], status=check.status,
+                         rotor_thrust=rec[:, sl["rotor_thrust"]], status=status,
                          state_names=params.state_names,
                          output_names=self.controller.model.problem.output_names,
                          rotor_names=params.rotor_names, rotor_limits=params.limits,
@@ -365,7 +373,7 @@ class Simulator:
                     if check(xs[start:k + 1], recs[start:k + 1], start):
                         break
                     if not finite:
-                        check.mark(k + 1, "diverged", "non-finite state")
+                        check.mark_diverged(k + 1, "non-finite state")
                         break
                     start = k + 1
 

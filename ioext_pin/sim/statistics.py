@@ -17,6 +17,7 @@ import numpy as np
 
 from ioext_pin.sim.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
+from ioext_pin.sim.status import STATUS_KINDS, status_kind
 
 __all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "status_counts",
            "force_task_metrics", "contact_row", "contact_table"]
@@ -70,9 +71,10 @@ def mismatch_impact(table: dict[str, dict[str, ErrorSummary]]
 
 
 def status_counts(digests: dict[str, list[RunDigest]]) -> dict[str, dict[str, int]]:
-    """Count of run statuses (``completed`` / ``diverged`` / ``singular``) per case."""
-    return {case: {kind: sum(d.status.startswith(kind) for d in ds)
-                   for kind in ("completed", "diverged", "singular")}
+    """Count of run statuses per case, one count per word of the status vocabulary
+    (:data:`~ioext_pin.sim.status.STATUS_KINDS`: completed, diverged, stopped, ...)."""
+    return {case: {kind: sum(status_kind(d.status) == kind for d in ds)
+                   for kind in STATUS_KINDS}
             for case, ds in digests.items()}
 
 

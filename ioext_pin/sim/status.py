@@ -1,33 +1,122 @@
-"""Run status: the first bad sample of a simulation, and why.
+"""Run status: the one status vocabulary of every command, and the first bad sample of a run.
 
-The run stops at the first bad sample and the arrays are truncated before it: non-finite values,
-``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart ends at 90 deg), an
-attitude tracking error (wrapped, :func:`~ioext_pin.sim.result.wrap_angle`) beyond
-``limits.max_attitude_error_deg``, speed beyond ``limits.max_speed``, the velocity tracking
-error ``|v - v_d|`` (norm over ``vx, vy, vz``) beyond ``limits.max_velocity_error`` ->
-``"diverged at t = ... s: <reason>"``; the condition number of the decoupling matrix (Γ for
-Quad-IO, the internal A for the Quad) beyond ``limits.max_condition`` ->
-``"singular at t = ... s: <reason>"``. A block is first tested against whole-block bounds
-(cheap); only a block that may break a limit is tested sample by sample. The condition number
-comes from the compiled batch kernel (:mod:`ioext_pin.gamma.batch`) on every ``COND_STRIDE``-th
-sample, refined to every sample of the stride before the first one beyond the threshold.
+The vocabulary (:data:`STATUS_KINDS`): every status of a run, a closed-loop check or a stage
+starts with one of these words, and every command reports the same fact with the same word and
+exit code (:func:`exit_code`: 0 for ``completed``, 1 for every other kind; a singular design is
+never bad input)::
+
+    completed                                              the run reached its horizon
+    diverged at t = T s: <cause>                           the state left the finite numbers
+    stopped by limits.<KEY> at t = T s: <reason>           a scenario limit stopped the run
+    infeasible: <rotor> demanded ... for .. % of the run   thrust beyond a rotor's range
+    singular at t = T s: cond(<M>) = ... > ... at x = (...)  the decoupling matrix cannot be
+                                                           inverted at that state
+    undefined: <why>                                       the quantity has no value there
+
+A run stops at the first bad sample and the arrays are truncated before it: non-finite values
+-> ``diverged``; ``|phi|`` or ``|theta|`` beyond ``limits.max_attitude_deg`` (the RPY chart ends
+at 90 deg), an attitude tracking error (wrapped, :func:`~ioext_pin.sim.result.wrap_angle`)
+beyond ``limits.max_attitude_error_deg``, speed beyond ``limits.max_speed``, the velocity
+tracking error ``|v - v_d|`` (norm over ``vx, vy, vz``) beyond ``limits.max_velocity_error`` ->
+``stopped by limits.<KEY>``; the condition number of the decoupling matrix (Γ for Quad-IO, the
+internal A for the Quad) beyond ``limits.max_condition`` -> ``singular``, with the state (a
+singular matrix makes the next state non-finite: at the same sample ``singular`` is the cause
+and wins). A block is first tested against whole-block bounds (cheap); only a block that may
+break a limit is tested sample by sample. The condition number comes from the compiled batch
+kernel (:mod:`ioext_pin.gamma.batch`) on every ``COND_STRIDE``-th sample, refined to every
+sample of the stride before the first one beyond the threshold.
+
+A run that completed is then judged for feasibility (:func:`feasibility_status`): a rotor whose
+demanded thrust (legacy rotors through the mixer, both limits; auxiliary rotors) is outside its
+range on more than ``limits.max_thrust_outside_fraction`` of the samples, or beyond it by more
+than ``limits.max_thrust_excess`` of the range's width, makes the run ``infeasible`` whatever
+``saturation`` says (with saturation the plant clips what a rotor cannot give; the demand that
+the controller needed is still out of reach).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
+from ioext_pin.engine.hover_trim import state_text
 from ioext_pin.gamma.batch import BatchKernel
 from ioext_pin.sim.controllers import Controller
 from ioext_pin.sim.result import ANGLE_OUTPUTS, RecordLayout, wrap_angle
 from ioext_pin.sim.scenario import Limits
 
-__all__ = ["StatusChecker", "decoupling_evaluator", "COND_STRIDE"]
+__all__ = ["StatusChecker", "decoupling_evaluator", "COND_STRIDE", "STATUS_KINDS", "COMPLETED",
+           "DIVERGED", "STOPPED", "INFEASIBLE", "SINGULAR", "UNDEFINED", "status_kind",
+           "exit_code", "failed", "feasibility_status", "stopped_by", "singular_at"]
 
 COND_STRIDE = 10
+
+COMPLETED = "completed"
+DIVERGED = "diverged"
+STOPPED = "stopped"
+INFEASIBLE = "infeasible"
+SINGULAR = "singular"
+UNDEFINED = "undefined"
+#: the first word of every status, in the order a summary lists them
+STATUS_KINDS = (COMPLETED, DIVERGED, STOPPED, INFEASIBLE, SINGULAR, UNDEFINED)
+
+
+def status_kind(status: str) -> str:
+    """The vocabulary word (:data:`STATUS_KINDS`) a status starts with; ``ValueError`` for a
+    status outside the vocabulary (a bug: every status is built by this module's helpers)."""
+    word = status.split(None, 1)[0].rstrip(":") if status.strip() else ""
+    if word not in STATUS_KINDS:
+        raise ValueError(f"status outside the vocabulary {STATUS_KINDS}: {status!r}")
+    return word
+
+
+def failed(status: str) -> bool:
+    """True for every status but ``completed``."""
+    return status_kind(status) != COMPLETED
+
+
+def exit_code(statuses: Iterable[str]) -> int:
+    """The command's exit code for these statuses: 0 when all completed, else 1 (a failed run or
+    a negative verdict; a singular design is never exit 2 or 3)."""
+    return 1 if any(failed(s) for s in statuses) else 0
+
+
+def stopped_by(key: str, t: float, reason: str) -> str:
+    """``stopped by limits.<key> at t = ... s: <reason>``."""
+    return f"{STOPPED} by limits.{key} at t = {t:.3f} s: {reason}"
+
+
+def singular_at(matrix: str, cond: float, threshold: float, x: np.ndarray,
+                names: Sequence[str], t: float | None = None) -> str:
+    """``singular [at t = ... s]: cond(<matrix>) = ... > ... at x = (...)``."""
+    when = "" if t is None else f" at t = {t:.3f} s"
+    return (f"{SINGULAR}{when}: cond({matrix}) = {cond:.3g} > limits.max_condition = "
+            f"{threshold:g} at x = {state_text(x, names)}")
+
+
+def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits) -> str | None:
+    """``infeasible: ...`` naming every rotor whose demanded thrust left its range beyond the
+    tolerance (module docstring), or None when each stays within it. ``actuators``: the rows of
+    :func:`~ioext_pin.sim.result.actuator_usage` (``excess`` and ``fraction_outside``)."""
+    bad = []
+    for a in actuators:
+        lo, hi = a["range"]
+        relative = a["excess"] / max(hi - lo, 1e-300)
+        if (a["fraction_outside"] > limits.max_thrust_outside_fraction
+                or relative > limits.max_thrust_excess):
+            bad.append(f"rotor {a['name']} demanded {a['min_thrust']:.3g}..{a['max_thrust']:.3g}"
+                       f" N against [{lo:g}, {hi:g}] N, outside for "
+                       f"{100 * a['fraction_outside']:.1f} % of the run, by up to "
+                       f"{a['excess']:.3g} N ({100 * relative:.0f} % of the range)")
+    if not bad:
+        return None
+    return (f"{INFEASIBLE}: " + "; ".join(bad) + f" (tolerance: limits.max_thrust_outside_"
+            f"fraction = {limits.max_thrust_outside_fraction:g} of the run, limits.max_thrust_"
+            f"excess = {limits.max_thrust_excess:g} of the range)")
 
 
 @lru_cache(maxsize=16)
@@ -56,24 +145,26 @@ class StatusChecker:
     ----------
     limits : the scenario's limits. times : sample times (s), uniform step.
     evaluator : batch evaluator of the decoupling matrix; ``matrix`` names it.
-    layout : the record layout; ``output_names`` the recorded outputs; ``n_state`` the plant's
-        state size (columns of ``xs`` beyond it are controller states and parameters).
+    layout : the record layout; ``output_names`` the recorded outputs; ``state_names`` the
+        plant's states (columns of ``xs`` beyond them are controller states and parameters).
     """
 
     def __init__(self, limits: Limits, times: np.ndarray, evaluator: BatchKernel, matrix: str,
-                 layout: RecordLayout, output_names: tuple[str, ...], n_state: int) -> None:
+                 layout: RecordLayout, output_names: tuple[str, ...],
+                 state_names: tuple[str, ...]) -> None:
         self.limits = limits
         self.evaluator = evaluator
         self.matrix = matrix
         self.times = times
         self.dt = float(times[1] - times[0]) if len(times) > 1 else 0.0
-        self.n_state = n_state
+        self.state_names = state_names
+        self.n_state = len(state_names)
         y, yd = layout.slices["y"].start, layout.slices["yd"].start
         angles = [i for i, n in enumerate(output_names) if n in ANGLE_OUTPUTS]
         velocity = [output_names.index(n) for n in ("vx", "vy", "vz")]
         self.angle_y, self.angle_yd = _columns(y, angles), _columns(yd, angles)
         self.velocity_y, self.velocity_yd = _columns(y, velocity), _columns(yd, velocity)
-        self.status = "completed"
+        self.status = COMPLETED
         self.bad: int | None = None
 
     def _condition(self, x: np.ndarray) -> np.ndarray:
@@ -94,11 +185,18 @@ class StatusChecker:
         e = recs[:, self.velocity_y] - recs[:, self.velocity_yd]
         return np.sqrt(np.einsum("ij,ij->i", e, e))
 
-    def mark(self, index: int, kind: str, reason: str) -> None:
-        """Record that sample ``index`` is the first bad one."""
+    def time(self, index: int) -> float:
+        """The time (s) of sample ``index`` (the last sample time beyond the end)."""
+        return float(self.times[min(index, len(self.times) - 1)])
+
+    def mark(self, index: int, status: str) -> None:
+        """Record that sample ``index`` is the first bad one, with its ``status``."""
         self.bad = index
-        t = self.times[min(index, len(self.times) - 1)]
-        self.status = f"{kind} at t = {t:.3f} s: {reason}"
+        self.status = status
+
+    def mark_diverged(self, index: int, cause: str) -> None:
+        """Record ``diverged at t = ... s: <cause>`` at sample ``index``."""
+        self.mark(index, f"{DIVERGED} at t = {self.time(index):.3f} s: {cause}")
 
     def _clean(self, xs: np.ndarray, recs: np.ndarray, cond: np.ndarray,
                velocity_error: np.ndarray) -> bool:
@@ -132,37 +230,45 @@ class StatusChecker:
         lim = self.limits
         max_att = math.radians(min(lim.max_attitude_deg, 1e300))
         max_speed2 = min(lim.max_speed, 1e150) ** 2
+        at = lambda i: self.time(offset + i)  # noqa: E731
         with np.errstate(invalid="ignore", over="ignore"):
             finite = np.isfinite(x.sum(axis=1) + recs.sum(axis=1))
             speed2 = np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6])
-            tests = [
-                (~finite, "diverged", lambda i: "non-finite state"),
-                (np.abs(x[:, 7]) > max_att, "diverged",
-                 lambda i: f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond the RPY chart "
-                           f"(limits.max_attitude_deg = {lim.max_attitude_deg:g})"),
-                (np.abs(x[:, 6]) > max_att, "diverged",
-                 lambda i: f"|phi| = {math.degrees(abs(x[i, 6])):.1f} deg > "
-                           f"limits.max_attitude_deg = {lim.max_attitude_deg:g}"),
-                (speed2 > max_speed2, "diverged",
-                 lambda i: f"speed {math.sqrt(speed2[i]):.1f} m/s > limits.max_speed = "
-                           f"{lim.max_speed:g}"),
-                (velocity_error > lim.max_velocity_error, "diverged",
-                 lambda i: f"velocity error {velocity_error[i]:.2f} m/s > "
-                           f"limits.max_velocity_error = {lim.max_velocity_error:g}"),
-                (~(cond <= lim.max_condition), "singular",
-                 lambda i: f"cond({self.matrix}) = {cond[i]:.3g} > limits.max_condition = "
-                           f"{lim.max_condition:g}"),
+            # at one sample, the first test that fires names the cause: a matrix beyond the
+            # threshold is why the next state is not finite, and the chart's end why Γ is
+            tests: list[tuple[np.ndarray, Callable[[int], str]]] = [
+                (np.abs(x[:, 7]) > max_att,
+                 lambda i: stopped_by("max_attitude_deg", at(i),
+                                      f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond "
+                                      f"the RPY chart (limits.max_attitude_deg = "
+                                      f"{lim.max_attitude_deg:g})")),
+                (~(cond <= lim.max_condition),
+                 lambda i: singular_at(self.matrix, cond[i], lim.max_condition, x[i],
+                                       self.state_names, at(i))),
+                (~finite, lambda i: f"{DIVERGED} at t = {at(i):.3f} s: non-finite state"),
+                (np.abs(x[:, 6]) > max_att,
+                 lambda i: stopped_by("max_attitude_deg", at(i),
+                                      f"|phi| = {math.degrees(abs(x[i, 6])):.1f} deg > "
+                                      f"{lim.max_attitude_deg:g}")),
+                (speed2 > max_speed2,
+                 lambda i: stopped_by("max_speed", at(i),
+                                      f"speed {math.sqrt(speed2[i]):.1f} m/s > "
+                                      f"{lim.max_speed:g}")),
+                (velocity_error > lim.max_velocity_error,
+                 lambda i: stopped_by("max_velocity_error", at(i),
+                                      f"velocity error {velocity_error[i]:.2f} m/s > "
+                                      f"{lim.max_velocity_error:g}")),
             ]
             if lim.max_attitude_error_deg < 180.0:
                 err = wrap_angle(recs[:, self.angle_y] - recs[:, self.angle_yd])
                 att_err = np.degrees(np.abs(err).max(axis=1))
-                tests.append((att_err > lim.max_attitude_error_deg, "diverged",
-                              lambda i: f"attitude error {att_err[i]:.1f} deg > "
-                                        f"limits.max_attitude_error_deg = "
-                                        f"{lim.max_attitude_error_deg:g}"))
-        hits = [(int(np.argmax(mask)), kind, reason) for mask, kind, reason in tests if mask.any()]
+                tests.append((att_err > lim.max_attitude_error_deg,
+                              lambda i: stopped_by("max_attitude_error_deg", at(i),
+                                                   f"attitude error {att_err[i]:.1f} deg > "
+                                                   f"{lim.max_attitude_error_deg:g}")))
+        hits = [(int(np.argmax(mask)), status) for mask, status in tests if mask.any()]
         if not hits:
             return False
-        i, kind, reason = min(hits, key=lambda item: item[0])
-        self.mark(offset + i, kind, reason(i))
+        i, status = min(hits, key=lambda item: item[0])
+        self.mark(offset + i, status(i))
         return True

@@ -22,7 +22,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -159,14 +159,16 @@ def write_run_index(folder: str | Path, specs: Sequence[RunSpec],
     """``index.json`` of archived Monte-Carlo runs; completed runs score the sum over outputs
     of their mean ``|e|``."""
     return write_index(folder, [_index_entry(spec, d.status, _failure_score(
-        d.status, d.summary["t_end"], sum(e["mean"] for e in d.summary["errors"].values())))
+        d.status, d.summary["t_end"],
+        lambda d=d: sum(e["mean"] for e in d.summary["errors"].values())))
         for spec, d in zip(specs, digests)])
 
 
-def _failure_score(status: str, t_end: float, completed_score: float) -> float:
-    """A run's badness for ``index.json``: ``completed_score`` when it completed, else
-    ``1e6 - t_end`` (above every completed run; the earlier the failure, the worse)."""
-    return float(completed_score) if status == "completed" else 1.0e6 - float(t_end)
+def _failure_score(status: str, t_end: float, completed_score: Callable[[], float]) -> float:
+    """A run's badness for ``index.json``: ``completed_score()`` when it completed, else
+    ``1e6 - t_end`` (above every completed run; the earlier the failure, the worse; a run
+    that stopped at its first sample has no errors to score)."""
+    return float(completed_score()) if status == "completed" else 1.0e6 - float(t_end)
 
 
 def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
@@ -301,7 +303,8 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     if archive is not None:
         # completed runs: the largest |roll| or |pitch| (deg)
         write_index(archive, [_index_entry(spec, r["status"], _failure_score(
-            r["status"], r["t_end"], max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])))
+            r["status"], r["t_end"],
+            lambda r=r: max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])))
             for spec, r in zip(specs, rows)])
     table: dict[str, Any] = {}
     for variant in CONTACT_VARIANTS:
