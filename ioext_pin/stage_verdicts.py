@@ -51,8 +51,8 @@ def _first_failures(rows: Iterable[dict[str, Any]], controller: str, limit: int 
     from ioext_pin.sim.status import failed
 
     bad = [r for r in rows if r.get("controller") == controller and failed(str(r["status"]))]
-    return [f"{controller} run{'' if 'seed' not in r else f' (seed {r['seed']})'}: "
-            f"{r['status']}" for r in bad[:limit]]
+    seed = lambda r: "" if "seed" not in r else f" (seed {r['seed']})"  # noqa: E731
+    return [f"{controller} run{seed(r)}: {r['status']}" for r in bad[:limit]]
 
 
 def _study_rows(key: str, folder: Path) -> list[dict[str, Any]] | None:

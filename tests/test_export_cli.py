@@ -64,6 +64,9 @@ def test_foreign_platform_exports_builds_passes_and_verifies(foreign_platform, t
     assert code == 0 and data["exported"] is False
     assert [(v["kind"], v["passed"]) for v in data["verify"]] == [("open loop", True)] * 2 + [
         ("closed loop", True)] * 2
+    # Scenario 2's wall push asks aux_y for more than its range: noted, not a failure
+    assert [v["run_status"].split()[0].rstrip(":") for v in data["verify"][2:]] == [
+        "completed", "infeasible"]
     assert all(v["max_rel_deviation"] <= v["tolerance"] for v in data["verify"])
     # --verify with other settings than the folder's: one line, exit 2
     code = main(["export", str(foreign_platform), "--out", str(out), "--verify", *FAST])

@@ -46,7 +46,8 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 0
+    # every stage runs, the report too; a negative verdict makes the demo exit 1
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 1
     assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
     assert (out / "check.json").read_text() == "ran check\n"
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
@@ -54,9 +55,15 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
     assert log["quick"] is True
     assert log["stages"]["scenario1"]["command"] == pipeline.stage("scenario1").command(".", True)
     assert log["stages"]["check"]["exit"] == 1
+    assert log["stages"]["check"]["status"] == "failed"
+    assert log["stages"]["check"]["reasons"] == ["ran check"]     # its last line, no message
+    assert log["stages"]["maps"] == log["stages"]["maps"] | {"status": "passed", "reasons": []}
+    # the fake studies wrote no study JSON: what they found is unknown, an error
+    assert log["failed"] is True and [(f["stage"], f["status"]) for f in log["failures"]] == [
+        ("check", "failed"), ("scenario1", "error"), ("scenario2", "error")]
     printed = capsys.readouterr()
     assert f"report: {(out / 'report.html').resolve()}" in printed.out
-    assert "check reported a violation" in printed.out
+    assert "ioext: demo: stage check failed: ran check" in printed.err
 
 
 def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
@@ -69,7 +76,7 @@ def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     out = tmp_path / "demo"
     assert demo.run(argparse.Namespace(out=str(out), quick=True, seed=11, json=True,
-                                       platform=None)) == 0
+                                       platform=None)) == 1       # no study JSON: error
     seeded = {s.key for s in pipeline.STAGES if s.seeded}
     assert seeded >= {"check", "maps", "mount", "verify", "scenario1", "scenario2"}
     for stage, argv in zip(pipeline.STAGES, calls):
@@ -77,6 +84,7 @@ def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert printed["seed"] == 11 and printed["quick"] is True
     assert printed["stages"]["verify"]["command"].endswith("--quick --seed 11")
+    assert sorted(printed["verdicts_to_read"]) == ["scenario1", "scenario2"]
 
 
 def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
@@ -107,7 +115,7 @@ def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch)
     calls: list[list[str]] = []
     monkeypatch.setattr("ioext_pin.cli.main", lambda argv: calls.append(list(argv)) or 0)
     assert demo.run(argparse.Namespace(out=str(tmp_path / "d"), quick=True,
-                                       platform="hexa_io")) == 0
+                                       platform="hexa_io")) == 1   # no study JSON: error
     by_command = {argv[0] + (argv[1] if argv[0] == "simulate" else ""): argv for argv in calls}
     for command in ("platform", "check", "verify"):
         assert "hexa_io" in by_command[command]
@@ -153,7 +161,7 @@ def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys
     two studies at once (the heaviest first), playback after Scenario 2, the report last."""
     monkeypatch.setattr("ioext_pin.cli.main", _sleepy_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 0
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 1
     log = json.loads((out / "logs" / "stages.json").read_text())
     assert log["jobs"] == 2 and set(log["stages"]) == {s.key for s in pipeline.STAGES}
     entries = log["stages"]
@@ -167,7 +175,8 @@ def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys
     assert entries["playback"]["started"] >= s2["started"] + 1.0
     assert all(entries["report"]["started"] >= e["started"] for e in entries.values())
     assert all(e["cpu_seconds"] >= 0.0 for e in entries.values())
-    assert "check reported a violation" in capsys.readouterr().out
+    assert entries["check"]["status"] == "failed" and entries["maps"]["status"] == "passed"
+    assert "ioext: demo: stage check failed" in capsys.readouterr().err
 
 
 def test_a_failed_concurrent_stage_stops_the_demo_with_its_message(tmp_path, monkeypatch, capsys):

@@ -22,11 +22,18 @@ def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
                                          tmp_path: Path) -> None:
     code = main(["simulate", "scenario2", *SHORT, "--set", "wall.offset=2.5", "--seed", "4",
                  "--json", "--out", str(tmp_path)])
-    assert code == 0
+    # pushing on the wall at 3 m/s, Quad-IO asks aux_y for up to 12.4 N (range +-8 N) for a
+    # fifth of the run: infeasible, exit 1, whatever saturation says
+    assert code == 1
     data = json.loads(capsys.readouterr().out)
     assert [r["controller"] for r in data["runs"]] == ["quad", "quad-io"]
+    quad_io = data["runs"][1]
+    assert quad_io["status"].startswith("infeasible: rotor aux_y demanded")
+    aux_y = next(a for a in quad_io["actuators"] if a["name"] == "aux_y")
+    assert aux_y["fraction_outside"] > 0.02 and aux_y["excess"] == pytest.approx(
+        aux_y["max_thrust"] - 8.0, rel=1e-12)
     for run in data["runs"]:
-        assert run["status"].startswith(("completed", "diverged"))
+        assert run["status"].startswith(("completed", "infeasible"))
         assert run["t_end"] == pytest.approx(2.0)
         assert set(run["errors"]) == set(OUTPUT_NAMES)
         for stats in run["errors"].values():
@@ -168,9 +175,10 @@ def test_run_that_does_not_complete_exits_1_with_one_line(capsys: pytest.Capture
                  "--out", str(tmp_path)])
     assert code == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("ioext: run quad-io (seed 0) diverged at t = ")
+    assert len(err) == 1 and err[0].startswith(
+        "ioext: run quad-io (seed 0) stopped by limits.max_speed at t = ")
     saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
-    assert saved.status.startswith("diverged") and np.all(np.isfinite(saved.x))
+    assert saved.status.startswith("stopped by limits.max_speed") and np.all(np.isfinite(saved.x))
 
 
 KICK = ["--set", "duration=1", "--set", "initial.velocity=[6, 0, 0]",

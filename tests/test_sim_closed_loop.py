@@ -65,10 +65,10 @@ def test_seed_reproducible_and_recorded() -> None:
 
 
 @pytest.mark.parametrize("overrides, kind, reason", [
-    (["limits.max_speed=1.0"], "diverged", "speed"),
+    (["limits.max_speed=1.0"], "stopped by limits.max_speed", "speed"),
     (["limits.max_condition=5"], "singular", "cond(Gamma)"),
-    (["initial.omega=[30, 0, 0]"], "diverged", "|phi|"),
-    (["mass_mismatch=-0.5"], "diverged", "velocity error"),
+    (["initial.omega=[30, 0, 0]"], "stopped by limits.max_attitude_deg", "|phi|"),
+    (["mass_mismatch=-0.5"], "stopped by limits.max_velocity_error", "velocity error"),
     (["limits.max_attitude_deg=1e300", "limits.max_speed=1e300", "limits.max_condition=1e300",
       "limits.max_velocity_error=1e300",
       "initial.omega=[1, 1, 1]",
@@ -119,8 +119,8 @@ def test_attitude_error_limit_stops_the_tilting_quad() -> None:
     first = int(np.argmax(err > 1.0))
     assert first > 100
     r = simulate(load_scenario("scenario1", setup + ["limits.max_attitude_error_deg=1"]))
-    assert r.status.startswith("diverged at t = ") and "attitude error" in r.status
-    assert len(r.t) == first
+    assert r.status.startswith("stopped by limits.max_attitude_error_deg at t = ")
+    assert "attitude error" in r.status and len(r.t) == first
 
 
 def test_wrap_angle_is_atan2_at_the_edges() -> None:
@@ -147,10 +147,11 @@ def test_users_platform_is_the_controllers_model(tmp_path: Path, make) -> None:
 
 def test_heavy_plant_under_the_nominal_model_diverges(tmp_path: Path) -> None:
     """The 3.5 kg airframe flown with the bundled 2.25 kg model sinks (vz error ~3.6 m/s): the
-    run is diverged with the reason, not "completed" while falling."""
+    run is stopped by the velocity-error limit with the reason, not "completed" while falling."""
     path = heavy_platform(tmp_path)
     r = simulate(load_scenario("scenario1", [f'plant="{path}"']))
-    assert r.status.startswith("diverged") and "velocity error" in r.status
+    assert r.status.startswith("stopped by limits.max_velocity_error")
+    assert "velocity error" in r.status
     assert r.config["plant_platform"]["file"] == str(path)
     assert r.config["model_platform"]["file"].endswith("quad_io.toml")
 

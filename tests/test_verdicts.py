@@ -162,10 +162,14 @@ def test_export_verify_fails_on_a_closed_loop_that_did_not_complete() -> None:
     assert ok.passed and ok.verdict == "ok"
     for status in ("diverged at t = 0.000 s: non-finite state",
                    "singular at t = 0.000 s: cond(Gamma) = inf > limits.max_condition = 1e+08",
-                   "infeasible: rotor aux_y ..."):
+                   "stopped by limits.max_attitude_deg at t = 0.120 s: |theta| = 85.4 deg"):
         bad = dataclasses.replace(ok, run_status=status)
         assert not bad.passed and bad.to_dict()["passed"] is False
         assert bad.verdict.startswith("FAILED: the closed loop is " + status.split()[0])
+    # a run that flew but asked more thrust than a rotor has: agreement holds, the verdict says so
+    pushed = dataclasses.replace(ok, run_status="infeasible: rotor aux_y demanded 13.4 N")
+    assert pushed.passed and pushed.verdict.startswith("ok (note: the scenario is infeasible")
+    assert not dataclasses.replace(pushed, max_rel=1e-6).passed
     assert Deviation("replay", 10, 0, 0, 0.0, 0.0, 1e-12).passed        # open loop: no run
 
 

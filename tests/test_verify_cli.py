@@ -116,14 +116,35 @@ def test_bad_platform_is_a_one_line_error(tmp_path):
 @pytest.mark.slow
 def test_users_platform_matches_the_designed_poles(tmp_path, capsys):
     """A platform that is not ours (tilted, offset auxiliary rotors) as model and plant: the
-    linearizations come from its own model and match the designed poles."""
+    linearizations come from its own model and match the designed poles, but its thrust channel
+    has a negative gain margin at the plant input (a 10 % gain drop destabilizes, confirmed by
+    the eigenvalues of the loop with that channel's gain scaled): FAILED, exit 1."""
     from _platforms import tilted_platform
+
+    from ioext_pin.linear.loop import ClosedLoop, hover_reference
+    from ioext_pin.linear.margins import channel_loop, closed_loop_system
+    from ioext_pin.sim.scenario import load_scenario
 
     path = tilted_platform(tmp_path)
     code = main(["verify", str(path), "--quick", "--json", "--out", str(tmp_path / "v")])
     report = json.loads(capsys.readouterr().out)
-    assert code == 0 and report["passed"] and report["reasons"] == []
+    assert code == 1 and not report["passed"] and report["stable"]
     assert report["match_error"] < 1e-6 and report["platform"] == str(path)
+    assert report["reasons"] and all("plant-input v1_vz" in r for r in report["reasons"])
+    vz = report["loops"]["quad-io"]["plant_input_margins"]["channels"]["v1_vz"]
+    assert -3.0 < vz["gain_margin_db"] < 0.0 and vz["phase_margin_deg"] < 0.0
+    # independent reading of the sign: scale the channel's gain by k and look at the poles
+    scenario = load_scenario("scenario1", [f"platform={path}"])
+    loop = ClosedLoop("quad-io", scenario.replace(reference=hover_reference()))
+    sys_ = closed_loop_system(loop, loop.hover_state())
+    b, c = channel_loop(sys_, "v1_vz")
+    def max_re(k: float) -> float:        # the exact integrators (positions) left out
+        poles = np.linalg.eigvals(sys_.A - b @ c + k * b @ c)
+        return float(np.max(poles[np.abs(poles) > 1e-6].real))
+
+    assert max_re(1.0) < 0.0
+    k_margin = 10 ** (vz["gain_margin_db"] / 20)
+    assert max_re(0.98 * k_margin) > 0.0 and max_re(1.02 * k_margin) < 0.0
 
 
 @pytest.mark.xdist_group("verify-quick")   # one quick_run fixture

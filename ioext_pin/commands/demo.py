@@ -109,7 +109,7 @@ def _run_here(argv: list[str], target: Path, errors: Path | None = None) -> tupl
             code = main(argv)
         else:
             with open(errors, "w") as err:
-                with redirect_stderr(_Tee(sys.stderr, err)):  # type: ignore[type-var]
+                with redirect_stderr(_Tee(sys.stderr, err)):
                     code = main(argv)
     return code, _cpu_seconds(before)
 

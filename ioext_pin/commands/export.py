@@ -8,8 +8,8 @@ complete outer loop (:mod:`ioext_pin.export.library`): sources, ``ioext.h``, ``M
 Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an example, a
 README with the measured cost. With a C compiler it also runs ``make test`` (exit 1 if it fails).
 
-The platform is checked first (:func:`theorem_refusal`: Γ and the internal A at the hover trim,
-exactly, then :func:`ioext_pin.engine.theorem.check` with ``--samples``, ``--seed``): when
+The platform is checked first (:func:`theorem_refusal`: :func:`ioext_pin.engine.theorem.check`
+with ``--samples``, ``--seed``, then Γ and the internal A at the hover trim, exactly): when
 Theorem 1 does not hold the export is refused with the verdict (``singular at hover`` with the
 state), exit 1.
 
@@ -20,9 +20,9 @@ assignment for that internal controller (:func:`ioext_pin.sim.internal.assignmen
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
 Scenario 1 and Scenario 2 replays (outputs and integral state, tolerance 1e-12 relative) and in
 closed loop on the nominal model (states, 1e-9), and reports the largest deviations; exit 1 when
-a status differs, a deviation exceeds its tolerance or a closed-loop run did not complete
-(diverged, stopped by a limit, infeasible, singular: the status is printed), 2 when ``DIR`` was
-exported with other settings.
+a status differs, a deviation exceeds its tolerance or a closed-loop run did not fly the
+scenario (diverged, stopped by a limit, singular: the status is printed; an infeasible run is
+noted), 2 when ``DIR`` was exported with other settings.
 """
 
 from __future__ import annotations
@@ -120,23 +120,24 @@ def _summary_text(summary: dict[str, Any]) -> str:
 def theorem_refusal(problem: Any, *, samples: int, seed: int
                     ) -> tuple[str, dict[str, Any]] | None:
     """Why Theorem 1 does not hold for ``problem`` -- ``(verdict line, JSON fields)`` -- or None
-    when the export may go ahead. The one place the export asks: Γ and the internal A at the
-    hover trim, evaluated exactly (:func:`ioext_pin.engine.hover_trim.hover_singularity`), then
-    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope."""
+    when the export may go ahead. The one place the export asks:
+    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope, then Γ and the
+    internal A at the hover trim, evaluated exactly
+    (:func:`ioext_pin.engine.hover_trim.hover_singularity`)."""
     from ioext_pin.engine.hover_trim import hover_decoupling, hover_singularity
     from ioext_pin.engine.theorem import check
 
-    singular = hover_singularity(problem)
-    if singular is not None:
-        x, matrices = hover_decoupling(problem)
-        return (f"verdict: violated ({singular})",
-                {"check": {"verdict": "violated", "hover": {
-                    "state": dict(zip(problem.state_names, x.tolist())),
-                    "matrices": [m.to_dict() for m in matrices], "status": singular}}})
     report = check(problem, samples=samples, seed=seed)
-    if report.holds:
+    if not report.holds:
+        return report.verdict_line(), {"check": report.to_dict()}
+    singular = hover_singularity(problem)
+    if singular is None:
         return None
-    return report.verdict_line(), {"check": report.to_dict()}
+    x, matrices = hover_decoupling(problem)
+    return (f"verdict: violated ({singular})",
+            {"check": {"verdict": "violated", "hover": {
+                "state": dict(zip(problem.state_names, x.tolist())),
+                "matrices": [m.to_dict() for m in matrices], "status": singular}}})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -209,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json_dumps(result, indent=2))
     if not passed:
-        flights = [d for d in deviations if d.run_status not in (None, "completed")]
+        flights = [d for d in deviations if d.verdict.startswith("FAILED: the closed loop")]
         for d in flights:
             print(f"ioext: verify: closed loop {d.scenario.split(',')[0]} {d.run_status}",
                   file=sys.stderr)

@@ -58,13 +58,14 @@ def state_text(x: np.ndarray, names: Sequence[str]) -> str:
 def hover_state(problem: IOExtProblem) -> np.ndarray:
     """The hover trim of ``problem``'s nominal model (module docstring), in its state layout."""
     names = problem.state_names
-    platform = problem.platform  # type: ignore[attr-defined]
     x = np.zeros(len(names))
     for axis, value in zip(("px", "py", "pz"), (0.0, 0.0, 10.0)):
         if axis in names:
             x[names.index(axis)] = value
     if "f3" in names:
-        x[names.index("f3")] = float(platform.mass) * float(platform.gravity)
+        if problem.weight is None:
+            raise ValueError(f"{problem.description}: no weight, no hover trim")
+        x[names.index("f3")] = float(problem.weight)
     return x
 
 
@@ -75,10 +76,11 @@ def _matrix(name: str, M: np.ndarray) -> HoverMatrix:
         smin, smax = float(s[-1]), float(s[0])
     else:
         smin = smax = math.nan
-    cond = float(condition_number(smin, smax))
-    if bool(undefined_mask(smin, smax)):
+    lo, hi = np.array(smin), np.array(smax)
+    cond = float(condition_number(lo, hi))
+    if bool(undefined_mask(lo, hi)):
         verdict = "undefined"
-    elif bool(singular_mask(smin, smax)) or not cond <= MAX_CONDITION:
+    elif bool(singular_mask(lo, hi)) or not cond <= MAX_CONDITION:
         verdict = "singular"
     else:
         verdict = "nonsingular"

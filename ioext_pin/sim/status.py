@@ -92,8 +92,13 @@ def stopped_by(key: str, t: float, reason: str) -> str:
 
 def singular_at(matrix: str, cond: float, threshold: float, x: np.ndarray,
                 names: Sequence[str], t: float | None = None) -> str:
-    """``singular [at t = ... s]: cond(<matrix>) = ... > ... at x = (...)``."""
+    """``singular [at t = ... s]: cond(<matrix>) = ... > ... at x = (...)``; ``undefined
+    [at t = ... s]: ...`` when the condition number is NaN (a non-finite entry at a finite
+    state)."""
     when = "" if t is None else f" at t = {t:.3f} s"
+    if math.isnan(cond):
+        return (f"{UNDEFINED}{when}: {matrix} has non-finite entries at x = "
+                f"{state_text(x, names)}")
     return (f"{SINGULAR}{when}: cond({matrix}) = {cond:.3g} > limits.max_condition = "
             f"{threshold:g} at x = {state_text(x, names)}")
 
@@ -232,17 +237,19 @@ class StatusChecker:
         max_speed2 = min(lim.max_speed, 1e150) ** 2
         at = lambda i: self.time(offset + i)  # noqa: E731
         with np.errstate(invalid="ignore", over="ignore"):
-            finite = np.isfinite(x.sum(axis=1) + recs.sum(axis=1))
+            finite_state = np.isfinite(x.sum(axis=1))
+            finite = finite_state & np.isfinite(recs.sum(axis=1))
             speed2 = np.einsum("ij,ij->i", x[:, 3:6], x[:, 3:6])
-            # at one sample, the first test that fires names the cause: a matrix beyond the
-            # threshold is why the next state is not finite, and the chart's end why Γ is
+            # at one sample, the first test that fires names the cause: the chart's end is why
+            # Γ is singular there, a matrix beyond the threshold at a finite state why the
+            # commands (and the next state) are not finite
             tests: list[tuple[np.ndarray, Callable[[int], str]]] = [
                 (np.abs(x[:, 7]) > max_att,
                  lambda i: stopped_by("max_attitude_deg", at(i),
                                       f"|theta| = {math.degrees(abs(x[i, 7])):.1f} deg beyond "
                                       f"the RPY chart (limits.max_attitude_deg = "
                                       f"{lim.max_attitude_deg:g})")),
-                (~(cond <= lim.max_condition),
+                (~(cond <= lim.max_condition) & finite_state,
                  lambda i: singular_at(self.matrix, cond[i], lim.max_condition, x[i],
                                        self.state_names, at(i))),
                 (~finite, lambda i: f"{DIVERGED} at t = {at(i):.3f} s: non-finite state"),

@@ -158,10 +158,11 @@ def write_run_index(folder: str | Path, specs: Sequence[RunSpec],
                     digests: Sequence[RunDigest]) -> Path:
     """``index.json`` of archived Monte-Carlo runs; completed runs score the sum over outputs
     of their mean ``|e|``."""
+    def errors(d: RunDigest) -> Callable[[], float]:
+        return lambda: sum(e["mean"] for e in d.summary["errors"].values())
+
     return write_index(folder, [_index_entry(spec, d.status, _failure_score(
-        d.status, d.summary["t_end"],
-        lambda d=d: sum(e["mean"] for e in d.summary["errors"].values())))
-        for spec, d in zip(specs, digests)])
+        d.status, d.summary["t_end"], errors(d))) for spec, d in zip(specs, digests)])
 
 
 def _failure_score(status: str, t_end: float, completed_score: Callable[[], float]) -> float:
@@ -302,10 +303,11 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     rows = executor.map(contact_worker, specs, progress=progress, desc="scenario 2 seeds")
     if archive is not None:
         # completed runs: the largest |roll| or |pitch| (deg)
+        def tilt(r: dict[str, Any]) -> Callable[[], float]:
+            return lambda: max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])
+
         write_index(archive, [_index_entry(spec, r["status"], _failure_score(
-            r["status"], r["t_end"],
-            lambda r=r: max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])))
-            for spec, r in zip(specs, rows)])
+            r["status"], r["t_end"], tilt(r))) for spec, r in zip(specs, rows)])
     table: dict[str, Any] = {}
     for variant in CONTACT_VARIANTS:
         table[variant] = {}
