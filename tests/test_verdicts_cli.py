@@ -115,11 +115,15 @@ def test_singular_design_check_says_violated_singular_exit_1(folder, capsys) -> 
 
 # -- slow: the flights, export --verify and the demo -------------------------------------------
 def _short_demo(monkeypatch: pytest.MonkeyPatch, keys: tuple[str, ...]) -> None:
-    """The demo with only the stages ``keys`` (and its report): the same command, fewer parts."""
+    """The demo with only the stages ``keys`` (and its report): the same command, fewer parts
+    (the others are scheduled as if done; the report lists them as missing)."""
     from ioext_pin import pipeline
 
-    monkeypatch.setattr(pipeline, "STAGES",
-                        tuple(s for s in pipeline.STAGES if s.key in keys + ("report",)))
+    keep = set(keys) | {"report"}
+    skipped = {s.key for s in pipeline.STAGES} - keep
+    schedule = pipeline.schedule
+    monkeypatch.setattr(pipeline, "schedule", lambda done, started: [
+        s for s in schedule(done | skipped, started | skipped) if s.key in keep])
 
 
 @pytest.mark.slow
