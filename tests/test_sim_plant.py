@@ -11,6 +11,7 @@ from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.status import status_kind
 from ioext_pin.sim import fold, simulate
 from ioext_pin.sim import simulation as sim
 
@@ -118,7 +119,9 @@ def test_backends_agree_through_repeated_contact() -> None:
     scenario = load_scenario("scenario2", ["duration=4", "wall.offset=2.5", "controller=quad-io"])
     fast = simulate(scenario, backend="compiled", seed=3)
     slow = simulate(scenario, backend="pinocchio", seed=3)
-    assert fast.completed and slow.completed
+    # both fly the whole run; pushing on the wall, Quad-IO asks aux_y for more than +-8 N
+    assert len(fast.t) == len(slow.t) == 4001
+    assert {status_kind(r.status) for r in (fast, slow)} <= {"completed", "infeasible"}
     changes = np.diff(fast.in_contact.astype(int))
     assert np.count_nonzero(changes == 1) >= 3 and np.count_nonzero(changes == -1) >= 3
     assert np.max(np.abs(fast.x - slow.x)) < 1e-8
