@@ -22,7 +22,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -158,15 +158,18 @@ def write_run_index(folder: str | Path, specs: Sequence[RunSpec],
                     digests: Sequence[RunDigest]) -> Path:
     """``index.json`` of archived Monte-Carlo runs; completed runs score the sum over outputs
     of their mean ``|e|``."""
+    def errors(d: RunDigest) -> Callable[[], float]:
+        return lambda: sum(e["mean"] for e in d.summary["errors"].values())
+
     return write_index(folder, [_index_entry(spec, d.status, _failure_score(
-        d.status, d.summary["t_end"], sum(e["mean"] for e in d.summary["errors"].values())))
-        for spec, d in zip(specs, digests)])
+        d.status, d.summary["t_end"], errors(d))) for spec, d in zip(specs, digests)])
 
 
-def _failure_score(status: str, t_end: float, completed_score: float) -> float:
-    """A run's badness for ``index.json``: ``completed_score`` when it completed, else
-    ``1e6 - t_end`` (above every completed run; the earlier the failure, the worse)."""
-    return float(completed_score) if status == "completed" else 1.0e6 - float(t_end)
+def _failure_score(status: str, t_end: float, completed_score: Callable[[], float]) -> float:
+    """A run's badness for ``index.json``: ``completed_score()`` when it completed, else
+    ``1e6 - t_end`` (above every completed run; the earlier the failure, the worse; a run
+    that stopped at its first sample has no errors to score)."""
+    return float(completed_score()) if status == "completed" else 1.0e6 - float(t_end)
 
 
 def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
@@ -300,9 +303,11 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     rows = executor.map(contact_worker, specs, progress=progress, desc="scenario 2 seeds")
     if archive is not None:
         # completed runs: the largest |roll| or |pitch| (deg)
+        def tilt(r: dict[str, Any]) -> Callable[[], float]:
+            return lambda: max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])
+
         write_index(archive, [_index_entry(spec, r["status"], _failure_score(
-            r["status"], r["t_end"], max(r["max_abs_roll_deg"], r["max_abs_pitch_deg"])))
-            for spec, r in zip(specs, rows)])
+            r["status"], r["t_end"], tilt(r))) for spec, r in zip(specs, rows)])
     table: dict[str, Any] = {}
     for variant in CONTACT_VARIANTS:
         table[variant] = {}
