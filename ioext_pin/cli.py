@@ -181,9 +181,12 @@ def _undecodable_input(args: argparse.Namespace) -> ConfigError | None:
 
 
 def _print_error(line: str) -> None:
-    """Print one error line on stderr; undecodable bytes of file names (surrogate escapes) are
-    shown as ``\\udcff`` instead of failing the print."""
-    print(line.encode("utf-8", "backslashreplace").decode("utf-8"), file=sys.stderr)
+    """Print one error line on stderr with its control characters (ANSI escapes, newlines of a
+    file's strings) and undecodable bytes of file names (surrogate escapes, ``\\udcff``)
+    escaped: :func:`ioext_pin.escape.printable`."""
+    from ioext_pin.escape import printable
+
+    print(printable(line), file=sys.stderr)
 
 
 def _quiet_broken_pipe() -> int:

@@ -32,6 +32,28 @@ once), e.g. a simulation fold of 2000 and of 50 steps around the same step funct
 
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
 :class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.gamma.batch`.
+
+Threat model of the cache (issue 23). Loading a cached library runs its code (``dlopen`` runs
+its constructors before any symbol can be checked), so whoever can write the cache folder or an
+entry can run code as the user. No digest stored in the cache defends against that writer: a
+sidecar, a key or an embedded identifier can all be rewritten by the same hand (the key is a
+hash of the in-memory function, which an attacker with the same tool can compute). The defence
+is therefore who may write, checked before anything is read (:func:`untrusted_reason`):
+
+- the cache folder (symbolic links resolved) is a directory owned by this user and not
+  writable by group or others, and every folder above it is owned by this user or root and
+  not writable by group or others unless sticky (``/tmp``); a new cache folder is created 0700;
+- an entry and its sidecar are opened with ``O_NOFOLLOW`` (a link is refused) and must be
+  regular files owned by this user, not writable by group or others (published 0700/0600).
+
+A configured cache that fails these checks is ignored with one :class:`CodegenWarning`: the
+process compiles into a private temporary cache (0700, removed at exit). Against a writer who
+passes them (this user) nothing can be done; the sidecar's SHA-256 and size then only guard
+against damage: truncated, garbage or stale entries. An entry that matches its sidecar and still
+does not load is discarded and rebuilt once (:func:`compile_libraries`, :func:`cached_load`).
+
+Ctrl-C during a cold compile: the compilers run in their own process groups, which are killed
+at once (also those of the worker threads), so the interrupt ends the process within a second.
 """
 
 from __future__ import annotations
@@ -43,13 +65,17 @@ import hashlib
 import os
 import platform as _platform
 import shutil
+import signal
+import stat
 import subprocess
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import casadi as ca
 
@@ -58,6 +84,10 @@ __all__ = [
     "cache_directory",
     "configured_cache",
     "cached_library",
+    "cached_load",
+    "untrusted_reason",
+    "read_cache_file",
+    "write_cache_file",
     "find_compiler",
     "cache_key",
     "build_library",
@@ -102,29 +132,119 @@ _private_cache: Path | None = None
 
 
 def _private_cache_directory(unusable: Path, reason: str) -> Path:
-    """This process's private temporary cache (created once, removed at exit), with a warning."""
+    """This process's private temporary cache (created once, 0700, removed at exit), with a
+    warning."""
     global _private_cache
     if _private_cache is None:
+        from ioext_pin.escape import printable
+
         _private_cache = Path(tempfile.mkdtemp(prefix="ioext-cache-"))
         atexit.register(shutil.rmtree, _private_cache, True)
-        warnings.warn(f"compile cache {unusable} cannot be written ({reason}): compiled code goes "
-                      f"to the temporary cache {_private_cache} for this run (set IOEXT_CACHE to "
-                      "a writable folder to keep it)", CodegenWarning, stacklevel=3)
+        warnings.warn(f"compile cache {printable(unusable)} cannot be written ({reason}): "
+                      f"compiled code goes to the temporary cache {_private_cache} for this run "
+                      "(set IOEXT_CACHE to a writable folder to keep it)", CodegenWarning,
+                      stacklevel=3)
     return _private_cache
 
 
+def _unsafe_mode(info: os.stat_result) -> bool:
+    """Writable by group or others."""
+    return bool(info.st_mode & (stat.S_IWGRP | stat.S_IWOTH))
+
+
+def untrusted_reason(folder: Path) -> str | None:
+    """Why the existing cache ``folder`` must not be used (module docstring: owned by another
+    user, writable by others, or below a folder others may change), or None when it may."""
+    real = Path(os.path.realpath(folder))
+    me = os.geteuid()
+    try:
+        info = os.lstat(real)
+    except OSError as exc:
+        return (exc.strerror or str(exc)).lower()
+    if not stat.S_ISDIR(info.st_mode):
+        return "not a folder"
+    if info.st_uid != me:
+        return f"owned by uid {info.st_uid}, not by this user (uid {me})"
+    if _unsafe_mode(info):
+        return f"writable by other users (mode {stat.S_IMODE(info.st_mode):04o})"
+    for parent in real.parents:
+        try:
+            above = os.lstat(parent)
+        except OSError as exc:
+            return f"{parent}: {(exc.strerror or str(exc)).lower()}"
+        if above.st_uid not in (0, me):
+            return f"inside {parent}, owned by uid {above.st_uid}"
+        if _unsafe_mode(above) and not above.st_mode & stat.S_ISVTX:
+            return f"inside {parent}, writable by other users"
+    return None
+
+
+def _usable_cache() -> Path | None:
+    """:func:`configured_cache` when it exists and passes :func:`untrusted_reason`."""
+    path = configured_cache()
+    return path if path.is_dir() and untrusted_reason(path) is None else None
+
+
 def cache_directory() -> Path:
-    """A writable directory for compiled artefacts: :func:`configured_cache` (created), or this
-    process's private temporary cache (with a :class:`CodegenWarning`) when that cannot be
-    created or written."""
+    """A writable directory for compiled artefacts: :func:`configured_cache` (created 0700), or
+    this process's private temporary cache (with a :class:`CodegenWarning`) when that cannot be
+    created or written, or is not safe (:func:`untrusted_reason`)."""
     path = configured_cache()
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError as exc:
         return _private_cache_directory(path, (exc.strerror or str(exc)).lower())
+    reason = untrusted_reason(path)
+    if reason is not None:
+        return _private_cache_directory(path, f"not safe: {reason}")
     if not os.access(path, os.W_OK | os.X_OK):
         return _private_cache_directory(path, "not writable")
     return path
+
+
+def _open_entry(path: Path) -> int:
+    """A read descriptor of the cache file ``path``: not a link (``O_NOFOLLOW``), a regular
+    file owned by this user and not writable by others; OSError otherwise."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0))
+    info = os.fstat(fd)
+    if (not stat.S_ISREG(info.st_mode) or info.st_uid != os.geteuid()
+            or _unsafe_mode(info)):
+        os.close(fd)
+        raise PermissionError(f"{path}: not a private regular file of this user")
+    return fd
+
+
+def read_cache_file(name: str) -> bytes | None:
+    """The bytes of the cache file ``name`` (a data file: JSON, NPY), or None when it is
+    missing or not safe (:func:`untrusted_reason`, :func:`_open_entry`)."""
+    private = [_private_cache] if _private_cache is not None else []
+    for folder in [_usable_cache(), *private]:
+        if folder is None:
+            continue
+        try:
+            with os.fdopen(_open_entry(folder / name), "rb") as handle:
+                return handle.read()
+        except OSError:
+            continue
+    return None
+
+
+def write_cache_file(name: str, data: bytes) -> None:
+    """Write the data file ``name`` into :func:`cache_directory` atomically (a private
+    temporary name, then :func:`os.replace`), mode 0600; a failure to write is ignored (the
+    cache is an optimisation)."""
+    folder = cache_directory()
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, folder / name)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 def _sidecar(library: Path) -> Path:
@@ -137,10 +257,15 @@ def _digest(path: Path) -> str:
 
 
 def _verified(library: Path) -> bool:
-    """True when ``library`` exists and matches the SHA-256 and size of its sidecar."""
+    """True when ``library`` and its sidecar are private files of this user
+    (:func:`_open_entry`: no links) and the library matches the SHA-256 and size of the
+    sidecar."""
     try:
-        digest, size = _sidecar(library).read_text().split()
-        return library.stat().st_size == int(size) and _digest(library) == digest
+        with os.fdopen(_open_entry(_sidecar(library)), "r") as handle:
+            digest, size = handle.read(200).split()
+        with os.fdopen(_open_entry(library), "rb") as handle:
+            return (os.fstat(handle.fileno()).st_size == int(size)
+                    and hashlib.file_digest(handle, "sha256").hexdigest() == digest)
     except (OSError, ValueError):
         return False
 
@@ -170,10 +295,11 @@ def _build_lock(target: Path) -> Iterator[None]:
 
 
 def _cached(name: str) -> Path | None:
-    """The verified entry ``name`` of the configured or the private cache, if any."""
+    """The verified entry ``name`` of the configured cache (when it is safe:
+    :func:`untrusted_reason`) or of the private cache, if any."""
     private = [_private_cache] if _private_cache is not None else []
-    for folder in [configured_cache(), *private]:
-        if _verified(folder / name):
+    for folder in [_usable_cache(), *private]:
+        if folder is not None and _verified(folder / name):
             return folder / name
     return None
 
@@ -214,6 +340,23 @@ def cached_library(name: str, build: Callable[[Path], None]) -> Path:
     if not _verified(target):
         raise RuntimeError(f"{target} does not match its checksum right after the build")
     return target
+
+
+_Loaded = TypeVar("_Loaded")
+
+
+def cached_load(name: str, build: Callable[[Path], None],
+                load: Callable[[Path], _Loaded]) -> _Loaded:
+    """``load(cached_library(name, build))``; an entry that matches its sidecar yet does not
+    load (``load`` raises OSError, AttributeError or RuntimeError: not a library, a missing
+    symbol) is discarded and rebuilt once, so the cache heals instead of failing every run.
+    The second failure propagates."""
+    path = cached_library(name, build)
+    try:
+        return load(path)
+    except (OSError, AttributeError, RuntimeError):
+        _discard(path)
+    return load(cached_library(name, build))
 
 
 def find_compiler() -> str | None:
@@ -275,15 +418,56 @@ def build_library(source: str, target: Path, compiler: str, flags: Sequence[str]
         c_file = Path(tmp) / (target.stem + ".c")
         c_file.write_text(source)
         so_tmp = Path(tmp) / target.name
-        proc = subprocess.run([compiler, *flags, str(c_file), "-o", str(so_tmp), *libs],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip()
-                               else f"{compiler} failed with exit code {proc.returncode}")
+        returncode, stderr = _run_compiler([compiler, *flags, str(c_file), "-o", str(so_tmp),
+                                            *libs])
+        if returncode != 0:
+            raise RuntimeError(stderr.strip().splitlines()[-1] if stderr.strip()
+                               else f"{compiler} failed with exit code {returncode}")
+        os.chmod(so_tmp, 0o700)               # private: no group or other write (nor read)
         sidecar_tmp = Path(tmp) / _sidecar(target).name
         sidecar_tmp.write_text(f"{_digest(so_tmp)} {so_tmp.stat().st_size}\n")
+        os.chmod(sidecar_tmp, 0o600)
         os.replace(sidecar_tmp, _sidecar(target))
         os.replace(so_tmp, target)
+
+
+#: Running compilers (their process groups are killed on an interrupt) and whether new ones
+#: may start.
+_compilers: set[subprocess.Popen[str]] = set()
+_compilers_lock = threading.Lock()
+_interrupted = threading.Event()
+
+
+def _run_compiler(argv: list[str]) -> tuple[int, str]:
+    """Run a compiler in its own process group: ``(exit code, standard error)``. Any exception
+    while it runs (Ctrl-C) kills every running compiler's group (:func:`_kill_compilers`)."""
+    with _compilers_lock:
+        if _interrupted.is_set():
+            raise RuntimeError("interrupted")
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True)
+        _compilers.add(proc)
+    try:
+        _, stderr = proc.communicate()
+    except BaseException:
+        _kill_compilers()
+        raise
+    finally:
+        with _compilers_lock:
+            _compilers.discard(proc)
+    return proc.returncode, stderr
+
+
+def _kill_compilers() -> None:
+    """SIGKILL the process group of every running compiler and reap them."""
+    with _compilers_lock:
+        running = list(_compilers)
+    for proc in running:
+        with contextlib.suppress(OSError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    for proc in running:
+        with contextlib.suppress(OSError, subprocess.SubprocessError):
+            proc.wait(timeout=5)
 
 
 def warn_fallback(message: str) -> None:
@@ -364,8 +548,16 @@ def _build_all(requests: Sequence[_Request], compiler: str, jobs: int | None) ->
         return
     from ioext_pin.limits import worker_count
 
-    with ThreadPoolExecutor(worker_count(jobs, len(todo))) as pool:
+    pool = ThreadPoolExecutor(worker_count(jobs, len(todo)))
+    try:
         list(pool.map(lambda request: _build(request, compiler), todo))
+    except BaseException:                 # Ctrl-C: stop the workers' compilers, start no more
+        _interrupted.set()
+        _kill_compilers()
+        pool.shutdown(wait=True, cancel_futures=True)
+        _interrupted.clear()
+        raise
+    pool.shutdown()
 
 
 def _load(request: _Request) -> None:

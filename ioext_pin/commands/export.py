@@ -100,7 +100,11 @@ def _matches(directory: Path, digest: str) -> bool:
 
 
 def _summary_text(summary: dict[str, Any]) -> str:
-    lines = [f"exported {summary['layout']['problem']} to {summary['directory']}/ "
+    """The terminal summary (strings of the platform file escaped: :func:`printable`)."""
+    from ioext_pin.escape import printable
+
+    lines = [f"exported {printable(summary['layout']['problem'])} to "
+             f"{printable(summary['directory'])}/ "
              f"({len(summary['files'])} files, {summary['records']} reference records, "
              f"{summary['error_records']} of them error probes)"]
     ops = summary["operations"]
@@ -117,6 +121,7 @@ def _summary_text(summary: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.theorem import check
     from ioext_pin.errors import SimulationError
+    from ioext_pin.escape import printable
     from ioext_pin.export.gains import export_gains
     from ioext_pin.export.library import DEFAULT_BENCH_CALLS, export_library, function_digest
     from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
@@ -132,8 +137,8 @@ def run(args: argparse.Namespace) -> int:
     if not report.holds:
         if args.json:
             print(strict_json_dumps({"exported": False, "check": report.to_dict()}))
-        print(f"ioext: error: {problem.description}: refusing to export, Theorem 1 does not "
-              f"hold: {report.verdict_line()}", file=sys.stderr)
+        print(f"ioext: error: {printable(problem.description)}: refusing to export, Theorem 1 "
+              f"does not hold: {printable(report.verdict_line())}", file=sys.stderr)
         return EXIT_REFUSED
     gains = export_gains(problem, args.gains, args.integral)
     internal = None
@@ -159,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
                 law, out, label, duration=args.duration,
                 bench_calls=DEFAULT_BENCH_CALLS if args.bench_calls is None else args.bench_calls)}
         except SimulationError as exc:       # the library's own test (or the run) failed
-            print(f"ioext: error: {exc}", file=sys.stderr)
+            print(f"ioext: error: {printable(exc)}", file=sys.stderr)
             return EXIT_REFUSED
         if not args.json:
             print(_summary_text(result))

@@ -33,7 +33,8 @@ import casadi as ca
 
 from ioext_pin.codegen import find_compiler
 from ioext_pin.errors import ConfigError
-from ioext_pin.export.build import make
+from ioext_pin.escape import c_comment, c_identifier, c_string, markdown_code, markdown_text
+from ioext_pin.export.build import build_shared, make
 from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation_counts,
                                    run_bench)
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
@@ -65,17 +66,22 @@ def render(template: str, values: dict[str, str]) -> str:
 
 
 def _defines(prefix: str, slots: list[Slot]) -> str:
+    """``#define`` lines of a layout: macro names checked as C identifiers, the rest as
+    comments (:mod:`ioext_pin.escape`)."""
     if not slots:
         return "/* (none) */\n"
-    width = max(len(prefix + s.macro) for s in slots) + 9
-    return "".join(f"{f'#define {prefix}{s.macro}':<{width}} {i:>3}  /* {s.name} [{s.unit}]: "
-                   f"{s.meaning} */\n" for i, s in enumerate(slots))
+    macros = [c_identifier(prefix + s.macro, f"macro of the slot {s.name}") for s in slots]
+    width = max(len(m) for m in macros) + 8
+    return "".join(f"{f'#define {m}':<{width}} {i:>3}  /* {c_comment(s.name)} "
+                   f"[{c_comment(s.unit)}]: {c_comment(s.meaning)} */\n"
+                   for i, (m, s) in enumerate(zip(macros, slots)))
 
 
 def _table(slots: list[Slot], macro: str) -> str:
     if not slots:
         return "(none)"
-    rows = [f"| {i} | `{macro}{s.macro}` | {s.name} | {s.unit} | {s.meaning} |"
+    rows = [f"| {i} | {markdown_code(macro + s.macro)} | {markdown_text(s.name)} | "
+            f"{markdown_text(s.unit)} | {markdown_text(s.meaning)} |"
             for i, s in enumerate(slots)]
     return "\n".join(["| index | macro | name | unit | meaning |", "|---|---|---|---|---|", *rows])
 
@@ -89,20 +95,24 @@ def _gains_text(law: OuterLoop) -> tuple[str, str]:
 
 
 def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[str, str]:
+    """The placeholders of the C sources and build files: every string from a user file (the
+    platform's name and path, slot names) escaped for a C comment, identifiers checked."""
     fn = law.function
     tracking, integral = _gains_text(law)
     sizes = law.sizes
     first_ok = int(next(i for i, s in enumerate(vectors.status) if s == 0))
     return {
-        "problem": law.problem.description, "platform": platform, "version": _version(),
-        "casadi": ca.__version__,  # type: ignore[attr-defined]  # not in casadi's stubs
-        "function": FUNCTION_NAME,
-        **{k: str(v) for k, v in sizes.items()},
-        "max_condition": repr(law.max_condition),
+        "problem": c_comment(law.problem.description), "platform": c_comment(platform),
+        "version": c_comment(_version()),
+        "casadi": c_comment(ca.__version__),  # type: ignore[attr-defined]  # not in the stubs
+        "function": c_identifier(FUNCTION_NAME, "the generated function"),
+        "law_digest": c_string(function_digest(law)),
+        **{k: str(int(v)) for k, v in sizes.items()},
+        "max_condition": repr(float(law.max_condition)),
         "sz_arg": str(fn.sz_arg()), "sz_res": str(fn.sz_res()), "sz_iw": str(fn.sz_iw()),
         "sz_w": str(fn.sz_w()),
         "integral_term": "+ L_I zeta" if sizes["n_zeta"] else "",
-        "gains": tracking, "integral_gains": integral,
+        "gains": c_comment(tracking), "integral_gains": c_comment(integral),
         "state_layout": _defines("IOEXT_X_", law.state_slots),
         "desired_layout": _defines("IOEXT_YD_", law.desired_slots),
         "reference_layout": _defines("IOEXT_REF_", law.reference_slots),
@@ -157,7 +167,7 @@ def _cost_text(cost: dict[str, Any] | None) -> str:
     bench = cost["bench"]
     bound = cost.get("flop_bound_ns")
     lines = [
-        f"Measured by `ioext export` on the exporting machine ({cost['cpu']}), "
+        f"Measured by `ioext export` on the exporting machine ({markdown_text(cost['cpu'])}), "
         f"`make bench` over {bench['calls']} calls with a `clock_gettime` around each:",
         "",
         f"- time per `ioext_step`: median {bench['median_ns'] / 1000:.3f} us, 99th percentile "
@@ -190,10 +200,13 @@ def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, pla
     values = _values(law, platform, vectors)
     example = render("ioext_example.c", values).rstrip("\n")
     integral = _table(law.integral_slots, "IOEXT_ZETA_")
-    values.update({
+    values.update({            # the README is Markdown: its user strings escaped for it
+        "problem": markdown_text(law.problem.description), "platform": markdown_code(platform),
+        "version": markdown_text(_version()),
         "integral_word": " (with integral action)" if law.sizes["n_zeta"] else "",
         "instructions": str(law.function.n_instructions()),
-        "n_records": str(len(vectors.status)), "vectors_source": vectors.inputs.source,
+        "n_records": str(len(vectors.status)),
+        "vectors_source": markdown_text(vectors.inputs.source),
         "example_code": example,
         "state_table": _table(law.state_slots, "IOEXT_X_"),
         "desired_table": _table(law.desired_slots, "IOEXT_YD_"),
@@ -239,8 +252,10 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
         "layout": law.to_dict(), "operations": operation_counts(law.function),
         "test": None, "cost": None}
     built = find_compiler() is not None and shutil.which("make") is not None
-    if built:
+    if built:               # the Makefile just written; no build product left from before
+        make(directory, "clean")
         summary["test"] = make(directory, "test").strip()
+        build_shared(directory)          # the library the ctypes binding loads (never builds)
     cost = None
     if built and bench_calls:
         clock = clock_hz()

@@ -109,7 +109,9 @@ def verify_library(law: OuterLoop, directory: str, scenarios: tuple[str, ...] = 
 
     ``duration`` (s) shortens every scenario (None: as shipped).
     """
-    library = LibraryController(directory)
+    from ioext_pin.export.library import function_digest
+
+    library = LibraryController(directory, function_digest(law))
     reference = InProcessController(law)
     out = []
     for name in scenarios:

@@ -49,8 +49,8 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import (build_library, cache_key, cached_library, find_compiler,
-                               warn_fallback)
+from ioext_pin.codegen import (build_library, cache_key, cached_library, cached_load,
+                               find_compiler, warn_fallback)
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
 from ioext_pin.gamma.sigma_min_kernel import SIGMA_MIN_SOURCE
@@ -913,14 +913,14 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     if key in _KERNELS:
         return _KERNELS[key]
     prefix = f"ioext_batch_{key}"
-    try:          # a verified cache entry (checksum sidecar), rebuilt when missing or damaged
-        target = cached_library(f"{prefix}.so",
-                                lambda path: _build_kernel(sx, prefix, path, compiler))
+    try:          # a verified cache entry (checksum sidecar), rebuilt when missing, damaged
+        kernel = cached_load(                  # or not loadable
+            f"{prefix}.so", lambda path: _build_kernel(sx, prefix, path, compiler),
+            lambda path: BatchKernel(sx, path))
     except _Unsupported as exc:
         return _vm_kernel(sx, f"{fn.name()}: {exc}")
-    except RuntimeError as exc:
+    except (RuntimeError, OSError, AttributeError) as exc:
         return _vm_kernel(sx, f"compiling the batch kernel of {fn.name()} failed ({exc})")
-    kernel = BatchKernel(sx, target)
     problem = _verify(kernel)
     if problem is not None:
         return _vm_kernel(sx, f"compiled batch kernel of {fn.name()} {problem}")

@@ -264,44 +264,61 @@ def derive(platform: Platform) -> ClosedForm:
     return _derive_cached(str(platform.name), parameters(platform))
 
 
+def expression_tree(expr: sp.Expr) -> list[Any]:
+    """``expr`` as the data of :func:`ioext_pin.gamma.closed_form_summary.evaluate_tree`:
+    nested lists ``[operation, *operands]`` of state names and exact numbers (no code: a cached
+    tree is validated and interpreted, never evaluated as Python). ValueError for an operation
+    outside :data:`~ioext_pin.gamma.closed_form_summary.TREE_OPERATIONS`."""
+    if expr.is_Symbol:
+        return ["sym", expr.name]
+    if expr.is_Integer:
+        return ["int", int(expr)]
+    if expr.is_Rational:
+        return ["rat", int(expr.p), int(expr.q)]
+    if expr.is_Float:
+        return ["float", float(expr)]
+    for kind, op in ((sp.Add, "add"), (sp.Mul, "mul"), (sp.Pow, "pow"), (sp.cos, "cos"),
+                     (sp.sin, "sin"), (sp.tan, "tan"), (sp.Abs, "abs")):
+        if isinstance(expr, kind):
+            return [op, *(expression_tree(a) for a in expr.args)]
+    raise ValueError(f"no tree operation for {type(expr).__name__} in {expr}")
+
+
 def summary_data(platform: Platform) -> dict[str, Any]:
     """:meth:`ClosedForm.to_dict` of ``derive(platform)`` plus what a map needs without sympy:
     the factors of det Γ and det A whose zero sets are drawn (``gamma_factors``,
-    ``A_factors``), every expression also as numpy code (``numpy``: expression -> code of the
-    state names, evaluated by :func:`ioext_pin.gamma.closed_form_summary.evaluate`) and, when
-    det Γ ≡ 0, the ``structural_reason``. Uncached: use
+    ``A_factors``), every expression also as a tree (``trees``: expression text -> tree of
+    :func:`expression_tree`, evaluated by :func:`ioext_pin.gamma.closed_form_summary.evaluate`)
+    and, when det Γ ≡ 0, the ``structural_reason``. The expression texts are for display and
+    lookup only: nothing here parses them. Uncached: use
     :func:`ioext_pin.gamma.closed_form_summary.summary`."""
-    from sympy.printing.numpy import NumPyPrinter
-
-    data: dict[str, Any] = dict(derive(platform).to_dict())
+    form = derive(platform)
+    data: dict[str, Any] = dict(form.to_dict())
     if data["identically_singular"]:
         a1, a2 = ((np.round(platform.auxiliary_wrench[:3, i], 6) + 0.0).tolist() for i in (0, 1))
         data["structural_reason"] = (
             f"det Gamma = e3.(a1 x a2) / (f3^2 cos(phi)) and e3.(a1 x a2) = "
             f"{axis_factor(platform) + 0.0:.3g} for the auxiliary thrust axes a1 = {a1}, a2 = {a2}: "
             "they and body z are coplanar, so Gamma is singular at every state")
-    symbols = _state_symbols()
 
-    def factors(key: str) -> list[str]:
-        num, den = sp.fraction(sp.together(sp.sympify(data[key], locals=symbols)))
-        return [sp.sstr(f) for part in (num, den) for f, _ in sp.factor_list(part)[1]
-                if f.free_symbols]
+    def factors(expr: sp.Expr) -> list[sp.Expr]:
+        num, den = sp.fraction(sp.together(expr))
+        return [f for part in (num, den) for f, _ in sp.factor_list(part)[1] if f.free_symbols]
 
-    data["gamma_factors"] = factors("det_gamma") + [
-        f for f in factors("det_A") if f not in factors("det_gamma")]
-    data["A_factors"] = factors("det_A")
-    printer = NumPyPrinter({"fully_qualified_modules": True})
-    data["numpy"] = {text: printer.doprint(sp.sympify(text, locals=symbols))
-                     for text in {data["det_gamma"], data["det_A"], *data["gamma_factors"],
-                                  *data["A_factors"]}}
+    gamma_factors = factors(form.det_gamma)
+    gamma_factors += [f for f in factors(form.det_A) if f not in gamma_factors]
+    expressions = {sp.sstr(e): e for e in (form.det_gamma, form.det_A, *gamma_factors,
+                                           *factors(form.det_A))}
+    data["gamma_factors"] = [sp.sstr(f) for f in gamma_factors]
+    data["A_factors"] = [sp.sstr(f) for f in factors(form.det_A)]
+    data["trees"] = {text: expression_tree(e) for text, e in expressions.items()}
     return data
 
 
-def evaluate(expression: str, X: np.ndarray) -> np.ndarray:
-    """Evaluate a closed-form expression of the state names (e.g. ``summary(...)["det_gamma"]``)
-    at states X (N, 18); (N,), inf/NaN where the expression has a pole."""
+def evaluate(expr: sp.Expr, X: np.ndarray) -> np.ndarray:
+    """Evaluate a closed-form expression of the state symbols (e.g. ``derive(p).det_gamma``)
+    at states X (N, 18) with sympy's ``lambdify``; (N,), inf/NaN where it has a pole."""
     symbols = _state_symbols()
-    expr = sp.sympify(expression, locals=symbols)
     fn = sp.lambdify([[symbols[n] for n in STATE_NAMES]], expr, "numpy")
     X = np.atleast_2d(np.asarray(X, float))
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -323,9 +323,9 @@ class Scenario:
 
     @property
     def library_path(self) -> Path:
-        """The exported library's folder (``controller_library``, relative to the current
-        directory)."""
-        return Path(self.controller_library).resolve()
+        """The exported library's folder (``controller_library``, relative to the scenario
+        file's folder like the platform; for a bundled scenario the current directory)."""
+        return (Path(self.base_dir or ".") / self.controller_library).resolve()
 
     @property
     def plant_path(self) -> Path:

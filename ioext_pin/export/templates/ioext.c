@@ -77,3 +77,5 @@ void ioext_sizes(int sizes[5]) {
 }
 
 const double *ioext_integral_state(const ioext_ctx *c) { return c->zeta; }
+
+const char *ioext_law_digest(void) { return IOEXT_LAW_DIGEST; }

@@ -36,6 +36,8 @@ extern "C" {
 #define IOEXT_N_U2   @{n_u2}   /* auxiliary inputs */
 #define IOEXT_N_ZETA @{n_zeta}   /* integral states */
 #define IOEXT_MAX_CONDITION @{max_condition}
+/* identity of the exported law (layout.json's function_digest): ioext_law_digest() */
+#define IOEXT_LAW_DIGEST @{law_digest}
 /* work sizes of the generated function (CasADi's sz_arg, sz_res, sz_iw, sz_w) */
 #define IOEXT_SZ_ARG @{sz_arg}
 #define IOEXT_SZ_RES @{sz_res}
@@ -94,11 +96,12 @@ void ioext_init(ioext_ctx *c);
 int ioext_step(ioext_ctx *c, double t, const double x[IOEXT_N_X], const double yd[IOEXT_N_YD],
                double dt, double refs[IOEXT_N_REFS], double u2[IOEXT_N_U2]);
 
-/* For bindings (ctypes): sizeof(ioext_ctx), the sizes [n_x, n_yd, n_refs, n_u2, n_zeta], and
- * the context's integral state. */
+/* For bindings (ctypes): sizeof(ioext_ctx), the sizes [n_x, n_yd, n_refs, n_u2, n_zeta], the
+ * context's integral state and the law's digest (IOEXT_LAW_DIGEST). */
 unsigned long ioext_ctx_size(void);
 void ioext_sizes(int sizes[5]);
 const double *ioext_integral_state(const ioext_ctx *c);
+const char *ioext_law_digest(void);
 
 #ifdef __cplusplus
 }
