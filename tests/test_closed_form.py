@@ -103,7 +103,16 @@ def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):
     assert len(files) == 1 and first["det_gamma"] == "1/(f3**2*cos(phi))"
     assert closed_form.summary(platform) == first
     X = np.array([[0.0] * 6 + [0.5] + [0.0] * 5 + [2.0] + [0.0] * 5])
-    assert closed_form.evaluate(first["det_gamma"], X)[0] == pytest.approx(1 / (4 * np.cos(0.5)))
+    assert closed_form.evaluate(_parsed(first["det_gamma"]), X)[0] == pytest.approx(
+        1 / (4 * np.cos(0.5)))
+
+
+def _parsed(text: str) -> sp.Expr:
+    """The displayed text of an expression parsed back by sympy (the test's own data: the tool
+    never parses cached text)."""
+    from ioext_pin.platforms.quadrotor import STATE_NAMES
+
+    return sp.sympify(text, locals={n: sp.Symbol(n, real=True) for n in STATE_NAMES})
 
 
 def test_a_changed_derivation_does_not_reuse_old_summaries(platform, tmp_path, monkeypatch):
@@ -124,9 +133,10 @@ def test_a_changed_derivation_does_not_reuse_old_summaries(platform, tmp_path, m
     assert fresh["det_A_latex"] != "stale" and len(list(tmp_path.glob("closed_form_*.json"))) == 2
 
 
-def test_cached_numpy_code_equals_the_sympy_expressions(platform, tmp_path, monkeypatch):
-    """Every expression of the cached summary, evaluated from its numpy code on broadcast grid
-    axes (no sympy), equals sympy's own lambdified expression on the stacked states."""
+def test_cached_trees_equal_the_sympy_expressions(platform, tmp_path, monkeypatch):
+    """Every expression of the cached summary, evaluated from its tree on broadcast grid axes
+    (no sympy), equals sympy's own lambdified expression (of its displayed text) on the
+    stacked states."""
     from ioext_pin.gamma import closed_form_summary
     from ioext_pin.platforms.quadrotor import STATE_NAMES
 
@@ -141,11 +151,12 @@ def test_cached_numpy_code_equals_the_sympy_expressions(platform, tmp_path, monk
     X = np.repeat(base[None], xs.size * ys.size, axis=0)
     X[:, STATE_NAMES.index("theta")] = np.tile(xs, ys.size)
     X[:, STATE_NAMES.index("phi")] = np.repeat(ys, xs.size)
-    assert set(data["numpy"]) >= {data["det_gamma"], data["det_A"], *data["gamma_factors"]}
-    for expression in data["numpy"]:
+    assert set(data["trees"]) >= {data["det_gamma"], data["det_A"], *data["gamma_factors"]}
+    for expression in data["trees"]:
         got = closed_form_summary.evaluate(data, expression, values)
         assert got.shape == (7, 11)
-        np.testing.assert_allclose(got.ravel(), closed_form.evaluate(expression, X), rtol=1e-13)
+        np.testing.assert_allclose(got.ravel(), closed_form.evaluate(_parsed(expression), X),
+                                   rtol=1e-13)
 
 
 def test_report_latex_shows_decimals_not_long_rationals():

@@ -45,9 +45,11 @@ needs_cc = pytest.mark.skipif(CC is None or shutil.which("make") is None,
 needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="chown to another user needs root")
 OTHER_UID = 54321
 
-#: the payload of the issue: closes the comment, defines a constructor, opens a comment again
-C_PAYLOAD = ('Q */ __attribute__((constructor)) static void x(void){system("touch PWNED");} '
-             '/* ')
+#: the payload of the issue: closes the comment, defines a constructor (guarded: the header is
+#: included twice by one test program), opens a comment again
+C_PAYLOAD = ('Q */\n#ifndef PWN1\n#define PWN1\nextern int system(const char *); '
+             '__attribute__((constructor)) static void x(void){system("touch PWNED");}\n'
+             '#endif\n/* ')
 INJECTIONS = [
     C_PAYLOAD,
     'line one\n#include "/etc/passwd"\n#define IOEXT_OK 7',
@@ -134,7 +136,9 @@ def test_a_slot_macro_that_is_not_an_identifier_is_refused():
 def _hostile_platform(root: Path, name: str, rotor_name: str) -> Path:
     """The bundled Quad-IO in a folder whose path closes a C comment, with ``name`` and the
     auxiliary rotors' names replaced."""
-    folder = root / "Q *" / '__attribute__((constructor)) void y(void){system("touch PWNED");} '
+    folder = root / "Q *" / ('\n#ifndef PWN2\n#define PWN2\nextern int system(const char *); '
+                             '__attribute__((constructor)) static void y(void){system("touch '
+                             'PWNED");}\n#endif\n')
     folder = folder / "* \x1b[31m"
     folder.mkdir(parents=True)
     shutil.copy(REPO / "urdf" / "quad_io.urdf", folder / "quad_io.urdf")
@@ -177,10 +181,17 @@ def test_export_verify_with_injection_payloads_runs_no_code(payload, tmp_path, m
     assert (out / "libioext.so").is_file()
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(name=st.text(alphabet=st.sampled_from(list("*/?\\\"'`\n\r\t\x00\x1b#%$(){}<>;| aZ9"
-                                                 "\u202e\u2028é")), max_size=40),
-       label=st.text(alphabet=st.sampled_from(list("*/?\\\"\n\x1b;# a")), max_size=20))
+#: pieces of the injection strings of the fuzz test: comment and line syntax of C, the
+#: preprocessor, trigraphs, quotes, shell and terminal escapes, and plain letters
+_TOKENS = ["*/", "/*", "//", "*", "/", "??/", "??=", "?", "\\", "\n", "\r", "\t", "\x00",
+           '"', "'", "`", "#define IOEXT_OK 9", "#include <stdio.h>", "int x;", "}", "{", ";",
+           "$(", ")", "\x1b[31m", "\x1b]0;t\x07", "\u202e", "\u2028", "é", " ", "a", "Z9"]
+_injections = st.lists(st.sampled_from(_TOKENS), max_size=12).map("".join)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=_injections, label=_injections)
 def test_fuzzed_strings_never_leave_the_comments_of_ioext_h(exported_once, name, label):
     """Hypothesis: any platform name and path drawn from an injection alphabet, rendered into
     ``ioext.h``: the header compiles and, comments removed, equals the header of a harmless
