@@ -175,21 +175,27 @@ def pixel_axes(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _viridis() -> np.ndarray:
-    """(256, 3) uint8 viridis table (from matplotlib once, then from the cache)."""
-    from ioext_pin.codegen import cache_directory
+    """(256, 3) uint8 viridis table (from matplotlib once, then from the cache: a private file
+    of this user, :func:`ioext_pin.codegen.read_cache_file`; no pickles)."""
+    import io
 
-    path = cache_directory() / "viridis_256.npy"
-    try:
-        return np.load(path)
-    except (OSError, ValueError):
-        pass
+    from ioext_pin.codegen import read_cache_file, write_cache_file
+
+    cached = read_cache_file("viridis_256.npy")
+    if cached is not None:
+        try:
+            table = np.load(io.BytesIO(cached), allow_pickle=False)
+            if table.shape == (256, 3) and table.dtype == np.uint8:
+                return table
+        except (OSError, ValueError):
+            pass
     import matplotlib
 
     table = (matplotlib.colormaps["viridis"](np.linspace(0, 1, 256))[:, :3] * 255).round()
     table = table.astype(np.uint8)
-    tmp = path.with_name(f".{path.name}.{id(table)}.npy")
-    np.save(tmp, table)
-    tmp.replace(path)
+    buffer = io.BytesIO()
+    np.save(buffer, table)
+    write_cache_file("viridis_256.npy", buffer.getvalue())
     return table
 
 

@@ -19,7 +19,12 @@ run is the same scenario with ``backend = "pinocchio"`` and no library.
 
 The library must have been exported for the scenario's model and gains (``ioext export
 PLATFORM [--gains FILE] [--integral]``): its ``layout.json`` is compared with the in-process
-outer loop (states, slots, gains, then the law's digest) and a mismatch is one line. Only
+outer loop (states, slots, gains, then the law's digest) and a mismatch is one line. Reading a
+scenario builds nothing: ``DIR/libioext.so`` is loaded only when it exists, is newer than its
+sources and passes the ownership checks of :func:`ioext_pin.export.sil.library_file`; its path
+is named on stderr and its embedded digest compared after loading
+(:class:`~ioext_pin.export.sil.LibraryController`). ``controller_library`` is relative to the
+scenario file's folder (:attr:`~ioext_pin.sim.scenario.Scenario.library_path`). Only
 references that depend on time alone run through it (the force task's contact feed-forward is
 not part of the exported law).
 """
