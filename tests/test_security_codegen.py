@@ -150,15 +150,15 @@ def _hostile_platform(root: Path, name: str, rotor_name: str) -> Path:
 
 
 @needs_cc
-@pytest.mark.parametrize("payload", [INJECTIONS[0], INJECTIONS[1] + INJECTIONS[2]])
-def test_export_verify_with_injection_payloads_runs_no_code(payload, tmp_path, monkeypatch,
-                                                            capsys):
-    """``ioext export --verify`` of a platform whose name, rotor name and path carry a C
-    payload: exit 0 (the sources compile and pass their test), no PWNED anywhere, the payload
-    shows only inside comments, no raw escape reaches the terminal."""
+def test_export_verify_with_injection_payloads_runs_no_code(tmp_path, monkeypatch, capsys):
+    """``ioext export --verify`` of a platform whose name, rotor name and path carry C
+    payloads (and newlines, directives, terminal escapes): exit 0 (the sources compile and pass
+    their test), no PWNED anywhere, the payloads show only inside comments, no raw escape
+    reaches the terminal. (One export: the fuzz test below varies the strings.)"""
     from ioext_pin.cli import main
 
-    platform = _hostile_platform(tmp_path, payload, payload.replace("\n", " ")[:60])
+    payload = "".join(INJECTIONS)
+    platform = _hostile_platform(tmp_path, payload, INJECTIONS[2] + INJECTIONS[4])
     out = tmp_path / "out"
     monkeypatch.chdir(tmp_path)
     code = main(["export", str(platform), "--out", str(out), "--duration", "0.2",
