@@ -131,20 +131,24 @@ def configured_cache() -> Path:
 _private_cache: Path | None = None
 
 
-def _private_cache_directory(unusable: Path, reason: str) -> Path:
-    """This process's private temporary cache (created once, 0700, removed at exit), with a
-    warning."""
-    global _private_cache
-    if _private_cache is None:
-        from ioext_pin.escape import printable
+_private_lock = threading.Lock()
 
-        _private_cache = Path(tempfile.mkdtemp(prefix="ioext-cache-"))
-        atexit.register(shutil.rmtree, _private_cache, True)
-        warnings.warn(f"compile cache {printable(unusable)} cannot be written ({reason}): "
-                      f"compiled code goes to the temporary cache {_private_cache} for this run "
-                      "(set IOEXT_CACHE to a writable folder to keep it)", CodegenWarning,
-                      stacklevel=3)
-    return _private_cache
+
+def _private_cache_directory(unusable: Path, reason: str) -> Path:
+    """This process's private temporary cache (created once, also by concurrent builder
+    threads; 0700, removed at exit), with one warning saying ``reason``."""
+    global _private_cache
+    with _private_lock:
+        if _private_cache is None:
+            from ioext_pin.escape import printable
+
+            _private_cache = Path(tempfile.mkdtemp(prefix="ioext-cache-"))
+            atexit.register(shutil.rmtree, _private_cache, True)
+            warnings.warn(f"compile cache {printable(unusable)} {reason}: compiled code goes "
+                          f"to the temporary cache {_private_cache} for this run (set "
+                          "IOEXT_CACHE to a folder of yours to keep it)", CodegenWarning,
+                          stacklevel=3)
+        return _private_cache
 
 
 def _unsafe_mode(info: os.stat_result) -> bool:
@@ -193,12 +197,13 @@ def cache_directory() -> Path:
     try:
         path.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError as exc:
-        return _private_cache_directory(path, (exc.strerror or str(exc)).lower())
+        return _private_cache_directory(path, "cannot be written ("
+                                        f"{(exc.strerror or str(exc)).lower()})")
     reason = untrusted_reason(path)
-    if reason is not None:
-        return _private_cache_directory(path, f"not safe: {reason}")
+    if reason is not None:            # loading from it could run another user's code
+        return _private_cache_directory(path, f"is ignored: {reason}")
     if not os.access(path, os.W_OK | os.X_OK):
-        return _private_cache_directory(path, "not writable")
+        return _private_cache_directory(path, "cannot be written (not writable)")
     return path
 
 
@@ -334,8 +339,8 @@ def cached_library(name: str, build: Callable[[Path], None]) -> Path:
         try:
             build(target)
         except OSError as exc:            # writable by its mode, yet not (read-only mount, quota)
-            target = _private_cache_directory(target.parent,
-                                              (exc.strerror or str(exc)).lower()) / name
+            target = _private_cache_directory(
+                target.parent, f"cannot be written ({(exc.strerror or str(exc)).lower()})") / name
             build(target)
     if not _verified(target):
         raise RuntimeError(f"{target} does not match its checksum right after the build")
