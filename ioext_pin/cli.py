@@ -5,17 +5,21 @@ and imports its heavy dependencies inside ``run`` so that ``ioext --help`` stays
 Exit codes (:data:`EXIT_CODES`, also in ``ioext --help``): 0 success, 1 negative verdict or failed
 run, 2 bad input (one line ``ioext: error: ...``: an :class:`~ioext_pin.errors.IOExtError`, a
 usage error, an OS error on a path the user named, a file the user named that is not UTF-8, or
-a request that ran out of memory), 3 a bug of the tool, 130 interrupted, 141
-standard output closed early (``ioext platform | head -1``: quiet, like a process killed by
-SIGPIPE).
+a request that ran out of memory, a full disk or the file-size limit), 3 a bug of the tool, 130
+interrupted, 143/129 terminated by SIGTERM/SIGHUP (the same clean shutdown as Ctrl-C: workers
+stopped, partial results summarised), 141 standard output closed early (``ioext platform | head
+-1``: quiet, like a process killed by SIGPIPE). SIGXFSZ is ignored, so that a write beyond
+``ulimit -f`` fails with EFBIG (exit 2, one line) instead of killing the process.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import pkgutil
+import signal
 import sys
 import textwrap
 from collections.abc import Iterator, Sequence
@@ -33,6 +37,8 @@ EXIT_NEGATIVE = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
 EXIT_INTERRUPTED = 130
+EXIT_HANGUP = 128 + signal.SIGHUP          # 129
+EXIT_TERMINATED = 128 + signal.SIGTERM     # 143
 EXIT_BROKEN_PIPE = 141          # 128 + SIGPIPE, what a shell reports for `yes | head -1`
 
 EXIT_CODES = {
@@ -43,6 +49,8 @@ EXIT_CODES = {
                     "reported in one line `ioext: error: ...`",
     EXIT_INTERNAL: "internal error: a bug of ioext-pin (re-run with --debug and report it)",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C)",
+    EXIT_HANGUP: "hung up (SIGHUP): stopped as after Ctrl-C",
+    EXIT_TERMINATED: "terminated (SIGTERM): stopped as after Ctrl-C",
     EXIT_BROKEN_PIPE: "standard output was closed early (e.g. `ioext platform | head -1`); "
                       "nothing is printed",
 }
@@ -198,13 +206,49 @@ def _quiet_broken_pipe() -> int:
     return EXIT_BROKEN_PIPE
 
 
-def _run(argv: Sequence[str] | None) -> int:
-    from ioext_pin.outputs import discard_unused_fresh_folders
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP: raised like Ctrl-C's KeyboardInterrupt, so that every command stops
+    the way Ctrl-C stops it (workers terminated, partial results summarised)."""
 
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+#: the termination signal received during this invocation (0: none)
+_received = 0
+
+
+def _terminate(signum: int, frame: object) -> None:
+    global _received
+    _received = signum
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> None:
+    """SIGTERM/SIGHUP as :class:`Terminated`; SIGXFSZ ignored (a write beyond ``ulimit -f``
+    then fails with EFBIG, reported in one line). Main thread only (signal's rule)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(signum) is not signal.SIG_IGN:       # nohup keeps SIGHUP ignored
+            signal.signal(signum, _terminate)
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    from ioext_pin.outputs import (discard_unused_fresh_folders, held_output_locks,
+                                   release_output_locks)
+
+    locks = held_output_locks()
     try:
-        return _run_command(argv)
+        code = _run_command(argv)
+        return 128 + _received if _received else code
     finally:
         discard_unused_fresh_folders()
+        release_output_locks(locks)
 
 
 def _run_command(argv: Sequence[str] | None) -> int:
@@ -225,6 +269,9 @@ def _run_command(argv: Sequence[str] | None) -> int:
         _print_error(f"ioext: error: {exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        if _received:                                   # SIGTERM/SIGHUP (see _terminate)
+            print(f"ioext: {signal.Signals(_received).name}: stopped", file=sys.stderr)
+            return 128 + _received
         print("ioext: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except MemoryError as exc:    # a request too large for this machine: the user can lower it
@@ -238,7 +285,11 @@ def _run_command(argv: Sequence[str] | None) -> int:
         if args.debug:
             raise
         user_error: object = None
-        if isinstance(exc, OSError) and _user_named(exc.filename, args):
+        if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            from ioext_pin.outputs import no_space_error
+
+            user_error = no_space_error(exc, os.fsdecode(exc.filename or "the output device"))
+        elif isinstance(exc, OSError) and _user_named(exc.filename, args):
             user_error = _os_error_line(exc)
         elif isinstance(exc, UnicodeDecodeError):
             user_error = _undecodable_input(args)
@@ -252,6 +303,7 @@ def _run_command(argv: Sequence[str] | None) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ioext`` console script; returns the process exit code."""
+    _install_signal_handlers()
     try:
         code = _run(argv)
         sys.stdout.flush()

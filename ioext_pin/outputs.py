@@ -5,11 +5,14 @@ Every command that writes results goes through this module:
 - :func:`strict_json_dumps` -- JSON that parses with a strict parser: NaN/inf become ``null``
   with a reason beside them (``"<key>_reason"``), numpy scalars and arrays become plain numbers
   and lists; :func:`strict_json_loads` is the matching strict reader.
-- :func:`write_atomic` / :func:`atomic_target` -- a file appears complete or not at all (temporary
-  file in the same folder, then :func:`os.replace`).
+- :func:`write_atomic` / :func:`write_with` / :func:`atomic_target` -- a file appears complete or not at all (temporary
+  file in the same folder, then :func:`os.replace`; a link at the final name is replaced, never
+  written through); a full disk or the file-size limit (``ulimit -f``) is a one-line
+  :class:`~ioext_pin.errors.ConfigError` (:func:`no_space_error`), the partial file removed.
 - :func:`prepare_output_dir` -- the output-folder policy, checked before any work: a folder that
   holds results is never mixed with new ones or overwritten silently; ``--force`` replaces the
-  previous contents of a folder the tool wrote itself.
+  previous contents of a folder the tool wrote itself. The folder is locked for the rest of the
+  command (``flock`` on the folder): a second command writing into it is refused in one line.
 - :func:`output_dir` -- the one default scheme: ``--out DIR`` (prepared as above) or, without
   one, :func:`fresh_output_dir` ``$IOEXT_RUNS_DIR/<command>-<subject>-<UTC time>`` (base
   default ``./ioext-runs``), announced on stderr.
@@ -18,14 +21,17 @@ Every command that writes results goes through this module:
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import math
 import os
+import stat
 import re
 import secrets
 import shutil
 import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -39,7 +45,11 @@ __all__ = [
     "strict_json_loads",
     "write_atomic",
     "write_json",
+    "write_with",
     "atomic_target",
+    "no_space_error",
+    "held_output_locks",
+    "release_output_locks",
     "OUTPUT_MARKER",
     "prepare_output_dir",
     "RUNS_DIR_ENV",
@@ -150,15 +160,42 @@ def strict_json_loads(text: str | bytes) -> object:
     return json.loads(text, parse_constant=_refuse_constant)
 
 
+#: errors of a write that ran out of room: full disk, quota, file-size limit (``ulimit -f``)
+_NO_SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def no_space_error(exc: OSError, path: str | Path, needed: int | None = None
+                   ) -> ConfigError | None:
+    """The one-line error of a write to ``path`` that failed with ``exc`` for want of room
+    (``needed`` bytes, when known), or None when ``exc`` is another error."""
+    if exc.errno not in _NO_SPACE:
+        return None
+    size = f" ({needed} bytes needed)" if needed is not None else ""
+    if exc.errno == errno.EFBIG:
+        return ConfigError(f"no space left on {path}{size}: the file-size limit (ulimit -f) "
+                           "was reached")
+    return ConfigError(f"no space left on {path}{size}: {(exc.strerror or 'disk full').lower()}"
+                       "; free some space or choose another --out")
+
+
 @contextmanager
-def atomic_target(path: str | Path) -> Iterator[Path]:
+def atomic_target(path: str | Path, needed: int | None = None) -> Iterator[Path]:
     """A temporary path beside ``path`` (same suffix, so ``np.savez``/``savefig`` keep the
-    format) that replaces ``path`` atomically when the block succeeds; removed when it fails."""
+    format) that replaces ``path`` atomically when the block succeeds; removed when it fails.
+
+    A full disk or the file-size limit while the block writes is a :class:`ConfigError`
+    (:func:`no_space_error`, naming ``needed`` bytes when the caller knows the size); ``path``
+    then keeps its previous contents (or stays absent)."""
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:
+        error = no_space_error(exc, path, needed)
+        if error is None:
+            raise
+        raise error from None
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -168,11 +205,21 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
     new one, never a partial file. Returns ``path``."""
     path = Path(path)
     payload = data.encode() if isinstance(data, str) else data
-    with atomic_target(path) as tmp:
+    with atomic_target(path, len(payload)) as tmp:
         with open(tmp, "xb") as handle:
             handle.write(payload)
             handle.flush()
             os.fsync(handle.fileno())
+    return path
+
+
+def write_with(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Write ``path`` atomically through ``write(tmp)`` (e.g. ``fig.savefig``, ``np.savez``,
+    called with a temporary path of the same suffix, see :func:`atomic_target`). Returns
+    ``path``."""
+    path = Path(path)
+    with atomic_target(path) as tmp:
+        write(tmp)
     return path
 
 
@@ -193,14 +240,66 @@ def _holds_results(folder: Path) -> bool:
     return any(child.name != OUTPUT_MARKER for child in folder.iterdir())
 
 
+def _has_marker(folder: Path) -> bool:
+    """True when ``folder`` holds the :data:`OUTPUT_MARKER` as a regular file (not a link)."""
+    try:
+        return stat.S_ISREG(os.lstat(folder / OUTPUT_MARKER).st_mode)
+    except OSError:
+        return False
+
+
+#: the output folders this process holds locked, (st_dev, st_ino) -> descriptor, in the order
+#: they were locked (:func:`release_output_locks`)
+_LOCKS: dict[tuple[int, int], int] = {}
+
+
+def _lock(path: Path, what: str) -> None:
+    """Lock the folder ``path`` for the rest of this command: an exclusive ``flock`` on the
+    folder itself, held until :func:`release_output_locks` (or the process ends; forked
+    workers share it). A folder this process already holds is not locked twice."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot open it ({exc.strerror or exc})") from None
+    info = os.fstat(fd)
+    key = (info.st_dev, info.st_ino)
+    if key in _LOCKS:
+        os.close(fd)
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            raise ConfigError(f"{what} {path}: another ioext command is writing into this "
+                              "folder now: wait for it to finish or choose another folder"
+                              ) from None
+        raise ConfigError(f"{what} {path}: cannot lock it ({exc.strerror or exc})") from None
+    _LOCKS[key] = fd
+
+
+def held_output_locks() -> int:
+    """How many output folders this process holds locked (see :func:`release_output_locks`)."""
+    return len(_LOCKS)
+
+
+def release_output_locks(keep: int = 0) -> None:
+    """Unlock the output folders locked after the first ``keep`` (the end of a command: the
+    CLI passes :func:`held_output_locks` as it was when the command started)."""
+    for key in list(_LOCKS)[keep:]:
+        os.close(_LOCKS.pop(key))
+
+
 def prepare_output_dir(path: str | Path, *, force: bool = False, create: bool = True,
                        what: str = "--out") -> Path:
     """Check (and create) an output folder before any work: the one output policy of ioext.
 
     A folder that already holds results is refused, so results are never mixed or overwritten
     silently; with ``force=True`` its previous contents are deleted first, but only when the
-    folder carries the :data:`OUTPUT_MARKER` that this function writes into every folder it
-    prepares (``--force`` never deletes files of a folder the tool did not create).
+    folder carries the :data:`OUTPUT_MARKER` (a regular file, not a link) that this function
+    writes into every folder it prepares (``--force`` never deletes files of a folder the tool
+    did not create). An existing folder is locked for the rest of the command (:func:`_lock`):
+    a second command preparing it meanwhile is refused.
 
     Parameters
     ----------
@@ -217,8 +316,8 @@ def prepare_output_dir(path: str | Path, *, force: bool = False, create: bool = 
     Raises
     ------
     ConfigError
-        One line naming the path: it is a file, lies under a file, is not writable, or holds
-        results (without ``force``, or not written by ioext).
+        One line naming the path: it is a file, lies under a file, is not writable, holds
+        results (without ``force``, or not written by ioext) or another command writes into it.
     """
     path = Path(path)
     if os.path.lexists(path) and not path.is_dir():
@@ -228,28 +327,39 @@ def prepare_output_dir(path: str | Path, *, force: bool = False, create: bool = 
         raise ConfigError(f"{what} {path}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise ConfigError(f"{what} {path}: {existing} is not writable (permission denied)")
-    if existing == path and _holds_results(path):
-        if not force:
-            raise ConfigError(f"{what} {path}: folder is not empty (results of an earlier run?): "
-                              "choose a new folder, or pass --force to replace its contents")
-        if not (path / OUTPUT_MARKER).is_file():
-            raise ConfigError(f"{what} {path}: not empty and not written by ioext (no "
-                              f"{OUTPUT_MARKER}): its files are not deleted, even with --force")
+    if existing == path:
+        _lock(path, what)
+        _check_contents(path, force, what)
     if not create:
         return path
     try:
-        if force and existing == path:
+        if existing != path:
+            path.mkdir(parents=True, exist_ok=True)
+            _lock(path, what)
+            _check_contents(path, False, what)      # another command may have made it since
+        elif force:
             for child in path.iterdir():
                 if child.is_dir() and not child.is_symlink():
                     shutil.rmtree(child)
                 else:
                     child.unlink()
-        path.mkdir(parents=True, exist_ok=True)
-        (path / OUTPUT_MARKER).write_text("written by ioext-pin; `--force` may replace the "
-                                          "contents of this folder\n")
+        write_atomic(path / OUTPUT_MARKER, "written by ioext-pin; `--force` may replace the "
+                                           "contents of this folder\n")
     except OSError as exc:
         raise ConfigError(f"{what} {path}: cannot prepare it ({exc.strerror or exc})") from None
     return path
+
+
+def _check_contents(path: Path, force: bool, what: str) -> None:
+    """Refuse the folder ``path`` when it holds results that may not be replaced."""
+    if not _holds_results(path):
+        return
+    if not force:
+        raise ConfigError(f"{what} {path}: folder is not empty (results of an earlier run?): "
+                          "choose a new folder, or pass --force to replace its contents")
+    if not _has_marker(path):
+        raise ConfigError(f"{what} {path}: not empty and not written by ioext (no "
+                          f"{OUTPUT_MARKER}): its files are not deleted, even with --force")
 
 
 #: environment variable naming the base of the fresh output folders (commands without ``--out``)

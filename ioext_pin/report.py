@@ -19,6 +19,13 @@ collapsed behind ``<details>`` and linked. Figures are embedded (data URIs); the
 iframe loading ``playback.html``. Paths are shown relative to the folder (files outside it by
 their name only) and the regenerate lines are meant to be run from inside it; a report written
 elsewhere (``ioext report DIR --out OTHER``) links to the artifacts relative to its own folder.
+
+The folder may come from someone else: only regular files inside it are read, never through a
+symbolic link (:mod:`ioext_pin.folder_files`; a link is named in the report and skipped), and
+the page is rendered by one Jinja2 template with autoescape (``templates/report.html.j2``) from
+plain data: each section's reader returns a :class:`Part` of strings, numbers and paths, and
+:func:`report_data` turns the parts into the dict the template shows. No value read from a file
+is markup.
 """
 
 from __future__ import annotations
@@ -26,7 +33,6 @@ from __future__ import annotations
 import base64
 import csv
 import datetime
-import html
 import io
 import json
 import math
@@ -40,10 +46,11 @@ from pathlib import Path
 from typing import Any
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.folder_files import read_regular, regular_file, regular_folder
 from ioext_pin.pipeline import stage
 
 __all__ = ["Section", "Part", "SECTIONS", "build_report", "missing_sections", "stage_commands",
-           "format_number", "format_complex", "REPORT_NAME", "STAGE_LOG"]
+           "format_number", "format_complex", "report_data", "REPORT_NAME", "STAGE_LOG"]
 
 REPORT_NAME = "report.html"
 #: file (relative to the output folder) in which ``ioext demo`` records the stages it ran
@@ -52,6 +59,9 @@ _MAX_CSV_ROWS = 40
 _THUMB_WIDTH = 260          # px, summary thumbnails
 _NOISE = 1e-9               # |x| below this prints as 0 (angles, forces, gains: rounding noise)
 _SPLIT = 1e-4              # |Im| below this (relative) is a numerically split real root
+_MAX_DEPTH = 8              # JSON nested deeper is shown as its JSON text
+_MAX_TEXT = 4000            # characters of one value shown (longer: cut, with "...")
+_MAX_LATEX = 2000           # longer LaTeX is not rendered (shown as text only)
 
 
 # --------------------------------------------------------------------------- formatting
@@ -100,75 +110,94 @@ def _relative_text(text: str, out: Path) -> str:
     return _ABSOLUTE.sub(replace, text)
 
 
-def _esc(value: Any) -> str:
-    return html.escape(str(value))
+def _cut(text: str) -> str:
+    return text if len(text) <= _MAX_TEXT else text[:_MAX_TEXT] + "..."
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _is_complex_list(value: Any) -> bool:
     return (isinstance(value, list) and bool(value) and all(
-        isinstance(v, list) and len(v) == 2 and all(isinstance(c, (int, float)) for c in v)
-        for v in value))
+        isinstance(v, list) and len(v) == 2 and all(_is_number(c) for c in v) for v in value))
 
 
-@dataclass
-class _Renderer:
-    """Renders JSON values of one output folder (relative paths, rounded numbers)."""
-
-    out: Path
-
-    def inline(self, value: Any, key: str = "") -> str:
-        if isinstance(value, bool) or value is None:
-            return _esc(json.dumps(value))
-        if isinstance(value, float):
-            return _esc(format_number(value, key))
-        if isinstance(value, int):
-            return _esc(value)
-        if isinstance(value, str):
-            return _esc(_relative_text(value, self.out))
-        if key.endswith(("poles", "zeros", "nonminimum_phase", "marginal", "eigenvalue")) \
-                and _is_complex_list(value):
-            return _esc(format_complex(value))
-        if isinstance(value, list) and len(value) <= 12 and all(
-                not isinstance(v, dict) for v in value):
-            return "[" + ", ".join(self.inline(v, key) for v in value) + "]"
-        if isinstance(value, list) and not value:
-            return "[]"
-        if isinstance(value, dict) and len(value) <= 24 and all(
-                not isinstance(v, (dict, list)) for v in value.values()):
-            return ", ".join(f"{_esc(k)} = {self.inline(v, k)}" for k, v in value.items())
-        return self.table(value)
-
-    def table(self, data: Any) -> str:
-        """A key/value table of a JSON value (nested objects as nested tables)."""
-        if isinstance(data, dict):
-            rows = "".join(f"<tr><th>{_esc(k)}</th><td>{self.inline(v, k)}</td></tr>"
-                           for k, v in data.items())
-            return f'<table class="kv">{rows}</table>'
-        if isinstance(data, list) and data and all(isinstance(row, dict) for row in data):
-            keys = list(dict.fromkeys(k for row in data for k in row))
-            head = "".join(f"<th>{_esc(k)}</th>" for k in keys)
-            body = "".join("<tr>" + "".join(f"<td>{self.inline(row.get(k, ''), k)}</td>"
-                                            for k in keys) + "</tr>" for row in data)
-            return f"<table><tr>{head}</tr>{body}</table>"
-        if isinstance(data, list):
-            return "<ul>" + "".join(f"<li>{self.inline(v)}</li>" for v in data) + "</ul>"
-        return self.inline(data)
-
-
-def _read_json(path: Path) -> Any:
-    """The parsed file, or ``None`` when it cannot be read (the report says so)."""
+def _json_text(value: Any) -> str:
     try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return _cut(json.dumps(value))
+    except (TypeError, ValueError, RecursionError):
+        return "?"
+
+
+def _text(value: Any, out: Path, key: str = "", default: str = "?") -> str:
+    """A scalar read from an artifact as plain text (rounded numbers, relative paths); other
+    JSON values as their JSON text; ``default`` for null/absent."""
+    if value is None:
+        return default
+    if isinstance(value, bool):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return format_number(value, key)
+    if isinstance(value, int):
+        return _json_text(value)
+    if isinstance(value, str):
+        return _cut(_relative_text(value, out))
+    return _json_text(value)
+
+
+def _view(value: Any, out: Path, key: str = "", depth: int = 0) -> dict[str, Any]:
+    """A JSON value as the plain data the template's ``show`` macro draws (see the template):
+    short scalars lists and flat objects inline, the rest as (nested) tables."""
+    if depth > _MAX_DEPTH or not isinstance(value, (list, dict)):
+        return {"text": _text(value, out, key, default="null") if depth <= _MAX_DEPTH
+                else _json_text(value)}
+    if key.endswith(("poles", "zeros", "nonminimum_phase", "marginal", "eigenvalue")) \
+            and _is_complex_list(value):
+        return {"text": format_complex(value)}
+    if isinstance(value, list) and len(value) <= 12 and all(
+            not isinstance(v, dict) for v in value):
+        return {"inline": [_view(v, out, key, depth + 1) for v in value]}
+    if isinstance(value, dict) and len(value) <= 24 and all(
+            not isinstance(v, (dict, list)) for v in value.values()):
+        return {"pairs": [(str(k), _view(v, out, str(k), depth + 1)) for k, v in value.items()]}
+    return _table_view(value, out, depth)
+
+
+def _table_view(data: Any, out: Path, depth: int = 0) -> dict[str, Any]:
+    """A key/value table of a JSON value (nested objects as nested tables)."""
+    if isinstance(data, dict):
+        return {"table": [(str(k), _view(v, out, str(k), depth + 1)) for k, v in data.items()]}
+    if isinstance(data, list) and data and all(isinstance(row, dict) for row in data):
+        keys = list(dict.fromkeys(str(k) for row in data for k in row))
+        return {"rows": {"keys": keys, "rows": [[_view(row.get(k, ""), out, k, depth + 1)
+                                                 for k in keys] for row in data]}}
+    if isinstance(data, list):
+        return {"items": [_view(v, out, "", depth + 1) for v in data]}
+    return _view(data, out, "", depth)
+
+
+def _read_json(path: Path, out: Path) -> Any:
+    """The parsed file (a regular file inside ``out``, reached through no link), or ``None``
+    when it cannot be read (the report says so)."""
+    data = read_regular(path, out)
+    if data is None:
+        return None
+    try:
+        return json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
         return None
 
 
 def _num(data: Any, key: str, scale: float = 1.0) -> str:
     """``data[key]`` (times ``scale``) rounded by :func:`format_number`; ``?`` when absent."""
     value = data.get(key) if isinstance(data, dict) else None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not _is_number(value):
         return "?"
-    return format_number(scale * float(value), key)
+    try:
+        return format_number(scale * float(value), key)
+    except OverflowError:                        # an integer beyond float
+        return "?"
 
 
 def _get(data: Any, *keys: str) -> Any:
@@ -179,54 +208,69 @@ def _get(data: Any, *keys: str) -> Any:
     return data
 
 
+def _dict(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
+def _list(value: Any) -> list[Any]:
+    return value if isinstance(value, list) else []
+
+
 def _png_uri(data: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(data).decode("ascii")
 
 
-def _thumbnail(path: Path) -> bytes:
+def _thumbnail(data: bytes) -> bytes | None:
+    """A PNG thumbnail of the image ``data``; None when it is not an image PIL can read."""
     from PIL import Image
 
-    with Image.open(path) as image:
-        image.thumbnail((_THUMB_WIDTH, 4 * _THUMB_WIDTH))
-        buffer = io.BytesIO()
-        image.save(buffer, format="PNG", optimize=True)
+    try:
+        with Image.open(io.BytesIO(data)) as image:
+            image.thumbnail((_THUMB_WIDTH, 4 * _THUMB_WIDTH))
+            buffer = io.BytesIO()
+            image.save(buffer, format="PNG", optimize=True)
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError):
+        return None
     return buffer.getvalue()
 
 
 def _math_image(latex: str) -> str | None:
-    """A LaTeX expression rendered by matplotlib's mathtext (``None`` if it cannot parse it)."""
+    """A LaTeX expression rendered by matplotlib's mathtext as a PNG data URI (``None`` if it
+    cannot parse it)."""
     import matplotlib.mathtext as mathtext
 
+    if len(latex) > _MAX_LATEX:
+        return None
     buffer = io.BytesIO()
     try:
         mathtext.math_to_image(f"${latex}$", buffer, dpi=150, format="png")
-    except ValueError:
+    except (ValueError, RuntimeError, OverflowError, RecursionError):
         return None
-    return f'<img class="math" alt="{_esc(latex)}" src="{_png_uri(buffer.getvalue())}">'
+    return _png_uri(buffer.getvalue())
 
 
 # --------------------------------------------------------------------------- parts
 
 @dataclass
 class Part:
-    """What a section shows, built from the files of one output folder.
+    """What a section shows, built from the files of one output folder (plain data, no markup).
 
     Attributes
     ----------
     figures : PNG files in reading order.
-    reading : two-line reading of the figures and numbers (HTML).
+    reading : the reading of the figures and numbers, one plain-text line per entry.
     facts : ``(label, value with unit)`` pairs for the opening summary.
     data : the data files behind the part (collapsed tables and links).
-    extra : further HTML shown after the figures (closed forms, tables).
+    forms : closed forms: ``{"label", "latex", "image" (PNG data URI or ""), "text"}``.
     pages : HTML pages shown in an iframe, with a link (the playback).
-    problems : files that were present but could not be read.
+    problems : files that were present but could not be read (or were skipped: links).
     """
 
     figures: list[Path] = field(default_factory=list)
-    reading: str = ""
+    reading: list[str] = field(default_factory=list)
     facts: list[tuple[str, str]] = field(default_factory=list)
     data: list[Path] = field(default_factory=list)
-    extra: str = ""
+    forms: list[dict[str, str]] = field(default_factory=list)
     pages: list[Path] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
@@ -239,130 +283,171 @@ def _ordered(paths: list[Path], order: tuple[str, ...]) -> list[Path]:
     return sorted(paths, key=rank)
 
 
-def _loaded(part: Part, path: Path) -> Any:
-    data = _read_json(path)
+def _files(folder: Path, pattern: str, out: Path, part: Part | None = None) -> list[Path]:
+    """The regular files of ``folder`` (inside ``out``) matching ``pattern``, sorted; links and
+    other entries are skipped (named in ``part.problems``)."""
+    if not regular_folder(folder, out):
+        return []
+    found = []
+    for path in sorted(folder.glob(pattern)):
+        if regular_file(path, out):
+            found.append(path)
+        elif part is not None:
+            part.problems.append(f"skipped {path.relative_to(out)}: a link or not a regular "
+                                 "file (only files inside the folder are read)")
+    return found
+
+
+def _loaded(part: Part, path: Path, out: Path) -> Any:
+    data = _read_json(path, out)
     part.data.append(path)
     if data is None:
         part.problems.append(f"could not read {path.name}")
     return data
 
 
+def _loaded_object(part: Part, path: Path, out: Path) -> dict[str, Any] | None:
+    """:func:`_loaded`, when the file holds a JSON object (else a problem and None)."""
+    data = _loaded(part, path, out)
+    if data is not None and not isinstance(data, dict):
+        part.problems.append(f"{path.name}: expected a JSON object, found a "
+                             f"{type(data).__name__}")
+        return None
+    return data
+
+
 def _check(out: Path) -> Part | None:
     path = out / "check.json"
-    if not path.is_file():
+    if not regular_file(path, out):
         return None
     part = Part()
-    data = _loaded(part, path)
+    data = _loaded_object(part, path, out)
     if data is None:
         return part
-    verdict = str(data.get("verdict", "unknown"))
-    c1, c2, a = (_get(data, "condition1", "holds"), data.get("condition2") or {},
-                 data.get("internal_A") or {})
+    verdict = _text(data.get("verdict"), out, default="unknown")
+    c1 = _get(data, "condition1", "holds")
+    c2, a = _dict(data.get("condition2")), _dict(data.get("internal_A"))
     part.facts = [("verdict (Theorem 1)", verdict),
                   ("min σ(Γ) over the envelope", _num(c2, "sigma_min")),
                   ("max cond(Γ)", _num(c2, "cond_max"))]
-    part.reading = (
-        f"Condition 1 {'holds' if c1 else 'fails'}, Condition 2 "
-        f"{'holds' if c2.get('holds') else 'fails'} on {data.get('samples', '?')} states sampled "
-        f"from the envelope (seed {data.get('seed', '?')}).<br>Smallest singular value of Γ "
-        f"{_num(c2, 'sigma_min')}, of the internal A "
-        f"{_num(a, 'sigma_min')}; worst conditioning of Γ "
-        f"{_num(c2, 'cond_max')}.")
+    part.reading = [
+        f"Condition 1 {'holds' if c1 is True else 'fails'}, Condition 2 "
+        f"{'holds' if c2.get('holds') is True else 'fails'} on "
+        f"{_text(data.get('samples'), out)} states sampled from the envelope (seed "
+        f"{_text(data.get('seed'), out)}).",
+        f"Smallest singular value of Γ {_num(c2, 'sigma_min')}, of the internal A "
+        f"{_num(a, 'sigma_min')}; worst conditioning of Γ {_num(c2, 'cond_max')}."]
     return part
 
 
 def _maps(out: Path) -> Part | None:
     folder = out / "maps"
-    if not folder.is_dir() or not any(folder.glob("*.png")) and not any(folder.glob("*.json")):
+    part = Part()
+    pictures = _files(folder, "*.png", out, part)
+    tables = _files(folder, "*.json", out, part)
+    if not pictures and not tables:
         return None
-    thrust = out / "maps_thrust"                  # the thrust map has its own folder
-    pictures = list(folder.glob("*.png")) + (list(thrust.glob("*.png")) if thrust.is_dir() else [])
-    part = Part(figures=_ordered(pictures, ("phi_theta", "phi_f3")))
+    pictures += _files(out / "maps_thrust", "*.png", out, part)   # the thrust map's folder
+    part.figures = _ordered(pictures, ("phi_theta", "phi_f3"))
     closed = folder / "closed_form.json"
-    forms = _loaded(part, closed) if closed.is_file() else None
+    forms = _loaded_object(part, closed, out) if regular_file(closed, out) else None
     if forms is None:
         part.problems.append(f"closed forms missing ({closed.relative_to(out)})")
     else:
-        rows = ""
         for name, label in (("det_gamma", "det Γ"), ("det_A", "det A")):
             if name in forms:
-                image = _math_image(str(forms.get(name + "_latex", ""))) or ""
-                rows += (f"<tr><th>{label}</th><td>{image}</td>"
-                         f"<td><code>{_esc(forms[name])}</code></td></tr>")
-        part.extra = f'<table class="forms">{rows}</table>'
-        part.reading = (f"det Γ = {_esc(forms.get('det_gamma', '?'))}: singular set "
-                        f"{_esc(forms.get('singular_set', '?'))}; undefined where "
-                        f"{_esc(forms.get('undefined_set', '?'))}.<br>The closed form matches the "
-                        f"numerical grid to {_num(forms, 'grid_max_rel_error')} "
-                        f"(relative) on {forms.get('grid_points_compared', '?')} points.")
+                latex = _text(forms.get(name + "_latex"), out, default="")
+                part.forms.append({"label": label, "latex": latex,
+                                   "image": _math_image(latex) or "",
+                                   "text": _text(forms[name], out)})
+        part.reading = [
+            f"det Γ = {_text(forms.get('det_gamma'), out)}: singular set "
+            f"{_text(forms.get('singular_set'), out)}; undefined where "
+            f"{_text(forms.get('undefined_set'), out)}.",
+            f"The closed form matches the numerical grid to "
+            f"{_num(forms, 'grid_max_rel_error')} (relative) on "
+            f"{_text(forms.get('grid_points_compared'), out)} points."]
     worst = folder / "worst_case.json"
-    if worst.is_file():
-        found = _loaded(part, worst)
+    if regular_file(worst, out):
+        found = _loaded_object(part, worst, out)
         if found is not None:
-            part.facts.append((f"worst-case {found.get('metric', 'σ_min')} of Γ",
-                               _num(found, "value")))
-            part.reading += (f"<br>Worst case over the envelope: {_esc(found.get('metric'))} = "
-                             f"{_num(found, 'value')} (seed "
-                             f"{found.get('seed', '?')}; at bounds: "
-                             f"{_esc(', '.join(found.get('at_bounds') or []) or 'none')}).")
-    part.data += sorted(p for p in folder.glob("*.json") if p not in part.data)
-    part.data += sorted(folder.glob("*.html"))
+            metric = _text(found.get("metric"), out, default="σ_min")
+            part.facts.append((f"worst-case {metric} of Γ", _num(found, "value")))
+            bounds = ", ".join(_text(b, out) for b in _list(found.get("at_bounds")))
+            part.reading.append(
+                f"Worst case over the envelope: {_text(found.get('metric'), out, default='None')}"
+                f" = {_num(found, 'value')} (seed {_text(found.get('seed'), out)}; at bounds: "
+                f"{bounds or 'none'}).")
+    part.data += [p for p in tables if p not in part.data]
+    part.data += _files(folder, "*.html", out, part)
     return part
+
+
+def _where(entry: dict[str, Any], out: Path) -> str:
+    """A mount's parameters: ``name = value°`` pairs."""
+    return ", ".join(f"{k} = {_text(v, out)}°" for k, v in _dict(entry.get("params")).items())
 
 
 def _mount(out: Path) -> Part | None:
     path = out / "mount" / "mount.json"
-    if not path.is_file():
+    if not regular_file(path, out):
         return None
-    part = Part(figures=sorted(path.parent.glob("*.png")))
-    data = _loaded(part, path)
-    part.data += sorted(path.parent.glob("*.html"))
+    part = Part()
+    part.figures = _files(path.parent, "*.png", out, part)
+    data = _loaded_object(part, path, out)
+    part.data += _files(path.parent, "*.html", out, part)
     if data is None:
         return part
-    nominal, best = data.get("nominal") or {}, data.get("best") or {}
-
-    def where(entry: dict[str, Any]) -> str:
-        return ", ".join(f"{k} = {format_number(float(v))}°"
-                         for k, v in (entry.get("params") or {}).items())
+    nominal, best = _dict(data.get("nominal")), _dict(data.get("best"))
     part.facts.append(("fraction of mounts failing Condition 2",
                        f"{_num(data, 'fail_fraction', 100)} %"))
-    part.reading = (
-        f"{_num(data, 'fail_fraction', 100)} % of the "
-        f"{_esc(data.get('x'))} × {_esc(data.get('y'))} grid fails Condition 2. Nominal mount "
-        f"({_esc(where(nominal))}): worst σ_min {_num(nominal, 'worst_sigma_min')};"
-        f" best ({_esc(where(best))}): {_num(best, 'worst_sigma_min')}."
-        f"<br>{_esc(_relative_text(str(data.get('closed_form', '')), out))}")
+    part.reading = [
+        f"{_num(data, 'fail_fraction', 100)} % of the {_text(data.get('x'), out, default='None')}"
+        f" × {_text(data.get('y'), out, default='None')} grid fails Condition 2. Nominal mount "
+        f"({_where(nominal, out)}): worst σ_min {_num(nominal, 'worst_sigma_min')}; best "
+        f"({_where(best, out)}): {_num(best, 'worst_sigma_min')}.",
+        _text(data.get("closed_form"), out, default="")]
     return part
 
+
+def _numbers(value: Any) -> list[float] | None:
+    """``value`` as a list of numbers; None when it is not one."""
+    if isinstance(value, list) and all(_is_number(v) for v in value):
+        return [float(v) for v in value]
+    return None
 
 
 def _robustness_reading(robust: object, boundary: float | None) -> str:
     """One sentence on the linear robustness: the searched mass range, where the loop turns
     unstable (from the extended search), and the inertia study."""
-    searched = _get(robust, "mass_mismatch_boundary", "searched")
+    searched = _numbers(_get(robust, "mass_mismatch_boundary", "searched"))
     span = (f" dm in [{format_number(100 * searched[0])}, {format_number(100 * searched[1])}] %"
-            if isinstance(searched, list) and len(searched) == 2 else "")
+            if searched is not None and len(searched) == 2 else "")
     stable = _get(robust, "mass_mismatch_boundary", "stable_over_range")
-    text = f"Mass mismatch: {'stable' if stable else 'NOT stable'} over{span or ' the searched range'}"
+    text = (f"Mass mismatch: {'stable' if stable is True else 'NOT stable'} over"
+            f"{span or ' the searched range'}")
     text += (f"; the loop turns unstable at dm = {format_number(100 * boundary)} %"
              if boundary is not None else "")
     inertia = _get(robust, "inertia_mismatch", "stable")
-    norms = _get(robust, "inertia_mismatch", "norms")
-    top = f" up to ||dJ|| = {format_number(max(norms))}" if isinstance(norms, list) and norms else ""
-    return text + (f". Inertia mismatch: {'stable' if inertia else 'NOT stable'}{top} "
+    norms = _numbers(_get(robust, "inertia_mismatch", "norms"))
+    top = f" up to ||dJ|| = {format_number(max(norms))}" if norms else ""
+    return text + (f". Inertia mismatch: {'stable' if inertia is True else 'NOT stable'}{top} "
                    "(sampled directions)." if inertia is not None else ".")
+
 
 def _verify(out: Path) -> Part | None:
     path = out / "verify" / "verify.json"
-    if not path.is_file():
+    if not regular_file(path, out):
         return None
-    part = Part(figures=_ordered(list(path.parent.glob("*.png")),
-                                 ("poles", "designed", "zeros", "mass", "inertia", "steady")))
-    data = _loaded(part, path)
+    part = Part()
+    part.figures = _ordered(_files(path.parent, "*.png", out, part),
+                            ("poles", "designed", "zeros", "mass", "inertia", "steady"))
+    data = _loaded_object(part, path, out)
     if data is None:
         return part
-    robust = data.get("robustness") or {}
-    boundary = _get(robust, "mass_mismatch_boundary_extended", "lower")
+    robust = _dict(data.get("robustness"))
+    lower = _get(robust, "mass_mismatch_boundary_extended", "lower")
+    boundary = float(lower) if _is_number(lower) and math.isfinite(float(lower)) else None
     part.facts.append(("max |pole error|, linearization vs design (1/s)",
                        _num(data, "match_error")))
     if boundary is not None:
@@ -370,8 +455,8 @@ def _verify(out: Path) -> Part | None:
                            f"{format_number(100 * boundary)} %"))
     margins = _get(data, "loops", "quad-io", "plant_input_margins")
     if isinstance(margins, dict):
-        phases = [float(m["phase_margin_deg"]) for m in (margins.get("channels") or {}).values()
-                  if isinstance(m, dict) and isinstance(m.get("phase_margin_deg"), (int, float))]
+        phases = [float(m["phase_margin_deg"]) for m in _dict(margins.get("channels")).values()
+                  if isinstance(m, dict) and _is_number(m.get("phase_margin_deg"))]
         if phases:
             part.facts.append(("Quad-IO smallest plant-input phase margin (hover)",
                                f"{format_number(min(phases))}°"))
@@ -379,85 +464,91 @@ def _verify(out: Path) -> Part | None:
         if isinstance(peak, float):
             part.facts.append(("Quad-IO input sensitivity peak (hover)", format_number(peak)))
     poles = data.get("designed_poles")
-    part.reading = (
-        f"Designed poles {_esc(format_complex(poles)) if _is_complex_list(poles) else '?'}; the "
+    part.reading = [
+        f"Designed poles {format_complex(poles) if _is_complex_list(poles) else '?'}; the "
         f"linearized closed loop matches them to {_num(data, 'match_error')}"
-        f" (finite-difference cross-check {_num(data, 'crosscheck_error')}).<br>"
-        + _robustness_reading(robust, boundary))
-    part.data += sorted(path.parent.glob("*.npz"))
+        f" (finite-difference cross-check {_num(data, 'crosscheck_error')}).",
+        _robustness_reading(robust, boundary)]
+    part.data += _files(path.parent, "*.npz", out, part)
     return part
 
 
 def _error_means(table: dict[str, Any], case: str) -> str:
-    row = table.get(case) or {}
     return ", ".join(f"{k} {_num(v, 'mean')}"
-                     for k, v in row.items() if isinstance(v, dict))
+                     for k, v in _dict(table.get(case)).items() if isinstance(v, dict))
 
 
 def _scenario1(out: Path) -> Part | None:
     folder = out / "scenario1"
-    files = sorted(folder.glob("*.png")) + sorted(folder.glob("*.json")) if folder.is_dir() else []
-    if not files:
+    part = Part()
+    tables = _files(folder, "*.json", out, part)
+    pictures = _files(folder, "*.png", out, part)
+    if not pictures and not tables:
         return None
-    part = Part(figures=_ordered(list(folder.glob("*.png")), ("mass", "inertia")))
-    for path in sorted(folder.glob("*.json")):
-        data = _loaded(part, path)
+    part.figures = _ordered(pictures, ("mass", "inertia"))
+    for path in tables:
+        data = _loaded(part, path, out)
         table = _get(data, "table")
         if not isinstance(table, dict):
             continue
-        bounds = data.get("bounds") or {}
-        part.reading = (
-            f"{data.get('runs', '?')} Monte-Carlo runs per case (seed {data.get('seed', '?')}), "
-            f"mass mismatch {_num(bounds, 'mass', 100)} %, inertia "
-            f"mismatch {_num(bounds, 'inertia', 100)} % "
-            f"({_esc(data.get('draw', 'fixed'))} draw).<br>"
+        bounds = _dict(data.get("bounds"))
+        part.reading = [
+            f"{_text(data.get('runs'), out)} Monte-Carlo runs per case (seed "
+            f"{_text(data.get('seed'), out)}), mass mismatch {_num(bounds, 'mass', 100)} %, "
+            f"inertia mismatch {_num(bounds, 'inertia', 100)} % "
+            f"({_text(data.get('draw'), out, default='fixed')} draw).",
             f"Mean |e| with mass mismatch, with integral action: "
-            f"{_esc(_error_means(table, 'mass/integral'))}; without: "
-            f"{_esc(_error_means(table, 'mass/no integral'))} (m/s, rad).")
+            f"{_error_means(table, 'mass/integral')}; without: "
+            f"{_error_means(table, 'mass/no integral')} (m/s, rad)."]
         vz = [_get(table, case, "vz", "mean") for case in ("mass/integral", "mass/no integral")]
         if all(isinstance(v, float) for v in vz):
             part.facts.append(("Scenario 1 mean |e_vz| (mass mismatch), integral / none",
                                f"{format_number(vz[0])} / {format_number(vz[1])} m/s"))
-    part.data += sorted(folder.glob("*.csv")) + sorted(folder.glob("*.npz"))
+    part.data += _files(folder, "*.csv", out, part) + _files(folder, "*.npz", out, part)
     return part
 
 
 def _scenario2(out: Path) -> Part | None:
     folder = out / "scenario2"
-    if not folder.is_dir() or not any(p.suffix in (".png", ".json", ".csv")
-                                      for p in folder.iterdir()):
+    part = Part()
+    tables = _files(folder, "*.json", out, part)
+    pictures = _files(folder, "*.png", out, part)
+    csvs = _files(folder, "*.csv", out, part)
+    if not (tables or pictures or csvs):
         return None
-    part = Part(figures=_ordered(list(folder.glob("*.png")),
-                                 ("comparison", "quad-io", "quad", "force")))
+    part.figures = _ordered(pictures, ("comparison", "quad-io", "quad", "force"))
     lines = []
-    loaded = [_loaded(part, path) for path in sorted(folder.glob("*.json"))]
-    studies = [d for d in loaded if isinstance(d, dict)]
+    studies = [d for d in (_loaded(part, path, out) for path in tables) if isinstance(d, dict)]
     # the study summary's wall runs; else a plain ``simulate --json`` summary (not index.json)
     key = "wall" if any("wall" in d for d in studies) else "runs"
     for data in studies:
-        for run in data.get(key) or []:
+        for run in _list(data.get(key)):
             if not isinstance(run, dict):
                 continue
-            lines.append(f"{_esc(run.get('controller'))}: {_esc(run.get('status'))}, peak contact "
+            lines.append(f"{_text(run.get('controller'), out, default='None')}: "
+                         f"{_text(run.get('status'), out, default='None')}, peak contact "
                          f"{_num(run, 'peak_contact_force')} N")
             if run.get("controller") == "quad-io" and _num(run, "peak_contact_force") != "?":
                 part.facts.append(("Scenario 2 Quad-IO peak contact force",
                                    f"{_num(run, 'peak_contact_force')} N"))
-        for run in data.get("force_task") or []:
+        for run in _list(data.get("force_task")):
             if isinstance(run, dict) and run.get("controller") == "quad-io":
                 lines.append(f"force task ({_num(run, 'force_setpoint')} N): held "
-                             f"{run.get('held')}, settling {_num(run, 'settling_time')} s")
-    part.reading = "Wall task: " + "; ".join(lines[:2]) + ("<br>" + "; ".join(lines[2:])
-                                                           if lines[2:] else "") if lines else ""
-    part.data += (sorted(folder.glob("*.csv")) + sorted(folder.glob("*.npz")))
+                             f"{_text(run.get('held'), out, default='None')}, settling "
+                             f"{_num(run, 'settling_time')} s")
+    if lines:
+        part.reading = ["Wall task: " + "; ".join(lines[:2])] + (
+            ["; ".join(lines[2:])] if lines[2:] else [])
+    part.data += csvs + _files(folder, "*.npz", out, part)
     return part
 
 
 def _playback(out: Path) -> Part | None:
-    if not (out / "playback.html").is_file():
+    page = out / "playback.html"
+    if not regular_file(page, out):
         return None
-    return Part(reading="Both controllers of Scenario 2 side by side (drag to orbit, use the "
-                        "timeline to scrub).", pages=[out / "playback.html"])
+    return Part(reading=["Both controllers of Scenario 2 side by side (drag to orbit, use the "
+                         "timeline to scrub)."], pages=[page])
 
 
 @dataclass(frozen=True)
@@ -509,11 +600,10 @@ def stage_commands(out_dir: str | Path) -> dict[str, str]:
     """
     from ioext_pin.pipeline import STAGES
 
-    log = _read_json(Path(out_dir) / STAGE_LOG)
-    log = log if isinstance(log, dict) else {}
+    log = _dict(_read_json(Path(out_dir) / STAGE_LOG, Path(out_dir)))
     seed = log.get("seed") if isinstance(log.get("seed"), int) else None
     platform = log.get("platform") if isinstance(log.get("platform"), str) else None
-    return {s.key: s.command(".", bool(log.get("quick")), seed, platform) for s in STAGES}
+    return {s.key: s.command(".", log.get("quick") is True, seed, platform) for s in STAGES}
 
 
 _STYLE = """
@@ -543,69 +633,115 @@ def _href(path: Path, base: Path) -> str:
     """The link to ``path`` from a page in folder ``base``: relative, URL-quoted."""
     from urllib.parse import quote
 
-    return _esc(quote(Path(os.path.relpath(path.resolve(), base.resolve())).as_posix()))
+    return quote(Path(os.path.relpath(path.resolve(), base.resolve())).as_posix())
 
 
-def _page_frame(path: Path, base: Path) -> str:
-    href = _href(path, base)
-    return (f'<iframe class="playback" src="{href}" title="{_esc(path.stem)}"></iframe>'
-            f'<p><a href="{href}">open the {_esc(path.stem)} on its own page</a> '
-            "(self-contained: works offline)</p>")
+def _data_entry(path: Path, out: Path, base: Path) -> dict[str, Any]:
+    """A data file for the template: ``name``, ``href`` and, for JSON/CSV, the ``body`` (a
+    view, or a plain-text note) with ``more`` rows left out."""
+    entry: dict[str, Any] = {"name": str(path.relative_to(out)), "href": _href(path, base),
+                             "body": None, "more": 0}
+    if path.suffix == ".json":
+        data = _read_json(path, out)
+        entry["body"] = _table_view(data, out) if data is not None else "not readable"
+    elif path.suffix == ".csv":
+        entry["body"], entry["more"] = _csv_view(path, out)
+    return entry
 
 
-def _data_block(paths: list[Path], out: Path, base: Path) -> str:
-    """The data files, linked from a page in ``base``, with the JSON/CSV ones as tables behind
-    a ``<details>``."""
-    renderer, blocks = _Renderer(out), []
-    for path in paths:
-        name = _esc(path.relative_to(out))
-        link = f'<a href="{_href(path, base)}">{name}</a>'
-        if path.suffix == ".json":
-            data = _read_json(path)
-            body = renderer.table(data) if data is not None else "<p>not readable</p>"
-        elif path.suffix == ".csv":
-            body = _csv_table(path, renderer)
-        else:
-            blocks.append(f"<li>{link}</li>")
-            continue
-        blocks.append(f"<li><details><summary>{link}</summary>{body}</details></li>")
-    return f'<h4>Data</h4><ul class="data">{"".join(blocks)}</ul>' if blocks else ""
-
-
-def _csv_table(path: Path, renderer: _Renderer) -> str:
+def _csv_view(path: Path, out: Path) -> tuple[dict[str, Any] | str, int]:
+    """The first rows of a CSV file as a table view (and how many rows are left out), or a
+    plain-text note when it cannot be read."""
+    data = read_regular(path, out)
     try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError, csv.Error):
-        return "<p>not readable</p>"
+        rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline=""))) if data else None
+    except (UnicodeDecodeError, csv.Error):
+        rows = None
+    if rows is None:
+        return "not readable", 0
     if not rows:
-        return "<p>empty</p>"
+        return "empty", 0
 
-    def cell(text: str, key: str) -> str:
+    def cell(text: str, key: str) -> dict[str, Any]:
+        if text in ("", "True", "False"):
+            return {"text": _cut(text)}
         try:
-            if text in ("", "True", "False"):
-                return _esc(text)
-            return renderer.inline(float(text), key)
+            return _view(float(text), out, key)
         except ValueError:
-            return renderer.inline(text)
-    head = "".join(f"<th>{_esc(c)}</th>" for c in rows[0])
-    body = "".join("<tr>" + "".join(f"<td>{cell(c, k)}</td>" for c, k in zip(row, rows[0]))
-                   + "</tr>" for row in rows[1:_MAX_CSV_ROWS + 1])
-    more = (f"<p>... {len(rows) - 1 - _MAX_CSV_ROWS} more rows</p>"
-            if len(rows) - 1 > _MAX_CSV_ROWS else "")
-    return f"<table><tr>{head}</tr>{body}</table>{more}"
-
-
-def _figure(path: Path, out: Path, base: Path) -> str:
-    name = _esc(path.relative_to(out))
-    return (f'<figure><a href="{_href(path, base)}"><img alt="{name}" '
-            f'src="{_png_uri(path.read_bytes())}">'
-            f"</a><figcaption>{name}</figcaption></figure>")
+            return _view(text, out)
+    head = rows[0]
+    body = [[cell(c, k) for c, k in zip(row, head)] for row in rows[1:_MAX_CSV_ROWS + 1]]
+    return {"rows": {"keys": [_cut(k) for k in head], "rows": body}}, max(
+        0, len(rows) - 1 - _MAX_CSV_ROWS)
 
 
 def missing_sections(out_dir: str | Path) -> list[Section]:
     """The sections whose artifacts are not in ``out_dir``."""
     return [s for s in SECTIONS if s.render(Path(out_dir)) is None]
+
+
+def report_data(out_dir: str | Path, base: str | Path) -> dict[str, Any]:
+    """Everything the report shows, as plain data for ``templates/report.html.j2``.
+
+    Parameters
+    ----------
+    out_dir : folder holding the artifacts.
+    base : folder the report is written to (its links are relative to it).
+
+    Returns
+    -------
+    dict
+        ``folder``, ``stamp``, ``where``, ``report_command``, ``summary`` (``verdict``,
+        ``facts`` (label, value) pairs, ``thumbs``, ``missing`` titles) and ``sections``: per
+        section ``key``, ``title``, ``needs``, ``command``, ``missing`` and, when present, its
+        ``figures`` (``name``, ``href``, ``uri``), ``reading`` lines, ``problems``, ``forms``,
+        ``pages`` and ``data`` entries. Every string is plain text (the template escapes it).
+    """
+    out, base = Path(out_dir), Path(base)
+    commands = stage_commands(out)
+    where = "this folder"
+    if base.resolve() != out.resolve():     # the report elsewhere: its own line says where
+        commands["report"] += " --out " + shlex.quote(os.path.relpath(base.resolve(),
+                                                                      out.resolve()))
+        where = f"the artifacts folder {os.path.relpath(out.resolve(), base.resolve())}"
+    sections: list[dict[str, Any]] = []
+    facts: list[tuple[str, str]] = []
+    thumbs: list[dict[str, str]] = []
+    missing: list[str] = []
+    verdict = "not checked"
+    for section in SECTIONS:
+        entry: dict[str, Any] = {
+            "key": section.key, "title": section.title, "needs": section.needs,
+            "command": " && ".join(commands[key] for key in section.stages)}
+        sections.append(entry)
+        part = section.render(out)
+        entry["missing"] = part is None
+        if part is None:
+            missing.append(section.title)
+            continue
+        facts += part.facts
+        verdict = dict(part.facts).get("verdict (Theorem 1)", verdict)
+        pictures = [(path, read_regular(path, out)) for path in part.figures]
+        part.problems += [f"could not read {path.relative_to(out)}"
+                          for path, data in pictures if data is None]
+        figures = [{"name": str(path.relative_to(out)), "href": _href(path, base),
+                    "uri": _png_uri(data)} for path, data in pictures if data is not None]
+        first = next((data for _, data in pictures if data is not None), None)
+        small = _thumbnail(first) if first is not None else None
+        if small is not None:
+            thumbs.append({"key": section.key, "title": section.title, "uri": _png_uri(small)})
+        elif first is not None:
+            part.problems.append(f"{figures[0]['name']}: not an image")
+        entry |= {"figures": figures, "reading": [line for line in part.reading if line],
+                  "problems": part.problems, "forms": part.forms,
+                  "pages": [{"name": p.stem, "href": _href(p, base)} for p in part.pages],
+                  "data": [_data_entry(p, out, base) for p in part.data]}
+    return {"folder": out.resolve().name,
+            "stamp": datetime.datetime.now().isoformat(timespec="seconds"),
+            "where": where, "report_command": commands["report"], "style": _STYLE,
+            "summary": {"verdict": verdict, "facts": facts, "thumbs": thumbs,
+                        "missing": missing},
+            "sections": sections}
 
 
 def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
@@ -615,7 +751,8 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     ----------
     out_dir : folder holding the artifacts (see the module docstring).
     path : report file; default ``out_dir/report.html``. Elsewhere, its links stay relative
-        (from the report's folder to the artifacts).
+        (from the report's folder to the artifacts). Written atomically: a link at ``path`` is
+        replaced, never written through.
 
     Returns
     -------
@@ -626,54 +763,11 @@ def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:
     ConfigError
         ``out_dir`` is not a folder.
     """
+    from ioext_pin.html_pages import render_page
+    from ioext_pin.outputs import write_atomic
+
     out = Path(out_dir)
     if not out.is_dir():
         raise ConfigError(f"{out}: no such output folder (run `ioext demo --out {out}` first)")
     path = out / REPORT_NAME if path is None else Path(path)
-    base = path.parent
-    commands = stage_commands(out)
-    where = "this folder"
-    if base.resolve() != out.resolve():     # the report elsewhere: its own line says where
-        commands["report"] += " --out " + shlex.quote(os.path.relpath(base.resolve(),
-                                                                      out.resolve()))
-        where = f"the artifacts folder {os.path.relpath(out.resolve(), base.resolve())}"
-    body, missing, facts, thumbs = [], [], [], []
-    verdict = "not checked"
-    for section in SECTIONS:
-        command = " && ".join(commands[key] for key in section.stages)
-        part = section.render(out)
-        regen = (f'<p class="regen">regenerate (from {_esc(where)}): '
-                 f"<code>{_esc(command)}</code></p>")
-        if part is None:
-            missing.append(section.title)
-            content = (f'<p class="missing">missing: {_esc(section.needs)}; produce it with '
-                       f"<code>{_esc(command)}</code></p>")
-        else:
-            facts += part.facts
-            verdict = dict(part.facts).get("verdict (Theorem 1)", verdict)
-            if part.figures:
-                thumbs.append(f'<a href="#{section.key}"><img alt="{_esc(section.key)}" '
-                              f'src="{_png_uri(_thumbnail(part.figures[0]))}">'
-                              f"{_esc(section.title)}</a>")
-            content = ("".join(_figure(p, out, base) for p in part.figures)
-                       + (f'<p class="reading">{part.reading}</p>' if part.reading else "")
-                       + "".join(f'<p class="bad">{_esc(p)}</p>' for p in part.problems)
-                       + part.extra + "".join(_page_frame(p, base) for p in part.pages)
-                       + _data_block(part.data, out, base))
-        body.append(f'<section id="{section.key}"><h2>{_esc(section.title)}</h2>'
-                    f"{content}{regen}</section>")
-    css = "good" if verdict == "satisfied" else "bad"
-    status = ("all parts present" if not missing
-              else "missing: " + ", ".join(_esc(m) for m in missing))
-    rows = "".join(f"<tr><th>{_esc(k)}</th><td>{_esc(v)}</td></tr>" for k, v in facts)
-    summary = (f'<section id="summary"><p class="verdict {css}">verdict: {_esc(verdict)}</p>'
-               f'<table class="kv">{rows}</table><div class="thumbs">{"".join(thumbs)}</div>'
-               f"<p>{status}.</p></section>")
-    stamp = datetime.datetime.now().isoformat(timespec="seconds")
-    page = (f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>ioext-pin report</title>'
-            f"<style>{_STYLE}</style></head><body><h1>ioext-pin report</h1>"
-            f"<p>folder {_esc(out.resolve().name)}, {stamp}</p>{summary}" + "".join(body)
-            + f'<p class="regen">regenerate this page (from {_esc(where)}): '
-              f"<code>{_esc(commands['report'])}</code></p></body></html>")
-    path.write_text(page, encoding="utf-8")
-    return path
+    return write_atomic(path, render_page("report.html.j2", report_data(out, path.parent)))

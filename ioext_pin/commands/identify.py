@@ -39,6 +39,7 @@ def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray"
           channels: Sequence[str]) -> None:
     """``fit.png``: logged vs identified-model set-points, one panel per channel."""
     from ioext_pin.figures import agg_figure
+    from ioext_pin.outputs import write_with
 
     fig = agg_figure(figsize=(10, 8))
     axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
@@ -49,7 +50,7 @@ def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray"
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t (s since boot)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
 def run(args: argparse.Namespace) -> int:

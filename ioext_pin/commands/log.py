@@ -71,6 +71,7 @@ def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
     import numpy as np
 
     from ioext_pin.figures import agg_figure
+    from ioext_pin.outputs import write_with
 
     col = {n: i for i, n in enumerate(names)}
     fig = agg_figure(figsize=(10, 9))
@@ -89,7 +90,7 @@ def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
     for a in axes[:2]:
         a.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
 def _num(value: float | None) -> str:

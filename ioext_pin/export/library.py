@@ -39,6 +39,7 @@ from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
 from ioext_pin.export.vectors import (ReferenceVectors, reference_vectors, scenario_replay,
                                       write_vectors)
+from ioext_pin.outputs import write_atomic
 
 __all__ = ["export_library", "write_library", "write_readme", "render", "STATIC_FILES",
            "function_digest", "DEFAULT_BENCH_CALLS"]
@@ -138,12 +139,12 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
         generator.generate(str(directory) + "/")
         values = _values(law, platform, vectors)
         for name in STATIC_FILES:
-            (directory / name).write_text(render(name, values))
+            write_atomic(directory / name, render(name, values))
         write_vectors(directory / "vectors.bin", vectors)
         layout = {**law.to_dict(), "platform": platform, "function": FUNCTION_NAME,
                   "function_digest": function_digest(law),
                   "records": len(vectors.status), "vectors_source": vectors.inputs.source}
-        (directory / "layout.json").write_text(json.dumps(layout, indent=2, allow_nan=False))
+        write_atomic(directory / "layout.json", json.dumps(layout, indent=2, allow_nan=False))
     except OSError as exc:
         raise _cannot_write(directory, exc) from None
     return [f"{FUNCTION_NAME}.c", f"{FUNCTION_NAME}.h", *STATIC_FILES, "vectors.bin",
@@ -204,7 +205,7 @@ def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, pla
         "cost": _cost_text(cost),
     })
     try:
-        (Path(directory) / "README.md").write_text(render("README.md", values))
+        write_atomic(Path(directory) / "README.md", render("README.md", values))
     except OSError as exc:
         raise _cannot_write(directory, exc) from None
 

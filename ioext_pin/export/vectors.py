@@ -29,6 +29,7 @@ import numpy as np
 from ioext_pin.errors import ConfigError, SimulationError
 from ioext_pin.export.controller import Controller, InProcessController, Status
 from ioext_pin.export.outer_loop import OuterLoop
+from ioext_pin.outputs import atomic_target
 
 __all__ = ["Replay", "scenario_replay", "with_probes", "ReferenceVectors", "run_controller",
            "reference_vectors", "write_vectors", "read_vectors", "MAGIC"]
@@ -183,7 +184,7 @@ def write_vectors(path: Path, vectors: ReferenceVectors) -> None:
                                vectors.refs, vectors.u2, vectors.zeta])
     header = np.array([1.0, n, inp.x.shape[1], inp.yd.shape[1], vectors.refs.shape[1],
                        vectors.u2.shape[1], vectors.zeta.shape[1]])
-    with open(path, "wb") as fh:
+    with atomic_target(path) as tmp, open(tmp, "wb") as fh:
         fh.write(MAGIC)
         fh.write(header.astype("<f8").tobytes())
         fh.write(np.ascontiguousarray(records, dtype="<f8").tobytes())

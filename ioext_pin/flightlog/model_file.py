@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.outputs import write_atomic
 from ioext_pin.flightlog.identify import Estimate
 from ioext_pin.flightlog.internal_model import RHO1
 
@@ -107,7 +108,7 @@ def write_model(path: str | Path, estimate: Estimate, *, log_file: str,
     lines += ["", "[log]", f"file = {_toml_value(log_file)}",
               f"segment = {_toml_value(list(segment))}",
               f"derived = {_toml_value(list(estimate.derived))}", ""]
-    path.write_text("\n".join(lines))
+    write_atomic(path, "\n".join(lines))
     return path
 
 

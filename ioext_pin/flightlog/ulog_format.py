@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ioext_pin.outputs import write_atomic
+
 __all__ = ["Topic", "write_ulog_file", "ULOG_TYPES"]
 
 MAGIC = b"ULog\x01\x12\x35"
@@ -116,5 +118,5 @@ def write_ulog_file(path: str | Path, topics: Sequence[Topic], *, info: Mapping[
     index = np.concatenate([np.arange(len(t.timestamp)) for t in topics])
     order = np.lexsort((which, stamps))          # time order, ties by topic (stable)
     parts += [rows[which[k]][index[k]].tobytes() for k in order]
-    path.write_bytes(b"".join(parts))
+    write_atomic(path, b"".join(parts))
     return path

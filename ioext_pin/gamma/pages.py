@@ -11,7 +11,6 @@ writes ``mount.png/.npz/.json/.html``. The data come from :mod:`ioext_pin.gamma.
 
 from __future__ import annotations
 
-import html
 import json
 from collections.abc import Mapping
 from pathlib import Path
@@ -19,22 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import strict_json_dumps, write_json
+from ioext_pin.html_pages import render_page
+from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
 from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, constant_reading, map_statistics
 from ioext_pin.gamma import raster
 from ioext_pin.gamma.mounting import MountStudy
 
 __all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot_mount", "mount_html"]
-
-_STYLE = ("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto}"
-          "td,th{border:1px solid #ccc;padding:2px 6px}table{border-collapse:collapse}</style>")
-
-
-def _page(title: str, body: str) -> str:
-    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-            f"</title>{_STYLE}</head><body>{body}</body></html>")
-
 
 #: the metrics as written on figures
 _SYMBOLS = {"sigma_min": "σ_min", "cond": "cond", "det": "|det|"}
@@ -54,17 +45,17 @@ def save_map(result: MapResult, out_dir: str | Path, *, compress: bool = False
     out.mkdir(parents=True, exist_ok=True)
     stem = result.stem
     files = {"png": out / f"{stem}.png", "npz": out / f"{stem}.npz", "html": out / f"{stem}.html"}
-    (np.savez_compressed if compress else np.savez)(
-        files["npz"], xs=result.xs, ys=result.ys, x_name=result.x_name, y_name=result.y_name,
+    write_with(files["npz"], lambda tmp: (np.savez_compressed if compress else np.savez)(
+        tmp, xs=result.xs, ys=result.ys, x_name=result.x_name, y_name=result.y_name,
         metric=result.metric, gamma=result.gamma, internal_A=result.internal_A,
         gamma_det=result.gamma_det, gamma_singular=result.gamma_singular,
         A_singular=result.A_singular, base_state=result.base_state,
-        state_names=np.array(result.state_names), summary=strict_json_dumps(result.to_dict()))
+        state_names=np.array(result.state_names), summary=strict_json_dumps(result.to_dict())))
     plot_map(result, files["png"])
     if result.closed_form is not None:
         files["closed_form"] = out / "closed_form.json"
         write_json(files["closed_form"], result.closed_form)
-    files["html"].write_text(map_html(result, files))
+    write_atomic(files["html"], map_html(result, files))
     return files
 
 
@@ -112,57 +103,46 @@ def map_panels(result: MapResult) -> list[raster.Panel]:
     return panels
 
 
+def _text(value: Any) -> str:
+    """A value of a page as plain text; ``n/a`` when absent."""
+    return "n/a" if value is None else str(value)
+
+
 def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
-    """The map's HTML page (settings, statistics, closed form, links to the data)."""
+    """The map's HTML page (settings, statistics, closed form, links to the data), rendered
+    from ``templates/map.html.j2`` (autoescaped: a closed form read from the cache is text)."""
     d = result.to_dict()
-    rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
-                   for k, v in (("swept", f"{result.x_name} x {result.y_name}"),
-                                ("range x", d["range_x"]), ("range y", d["range_y"]),
-                                ("resolution", d["resolution"]), ("metric", result.metric),
-                                ("fixed states", d["fixed"]),
-                                ("evaluation time", f"{result.elapsed:.3f} s")))
-    stats = "".join(
-        f"<tr><td>{k}</td><td>{v.get('min', 'n/a')}</td><td>{v.get('max', 'n/a')}</td>"
-        f"<td>{html.escape(str(v.get('worst', 'n/a')))}</td>"
-        f"<td>{v['undefined_fraction']:.4f}</td><td>{v['singular_fraction']:.4f}</td></tr>"
-        for k, v in map_statistics(result).items())
-    verdict = "".join(f"<p><b>{'Γ' if k == 'Gamma' else 'internal A'}</b>: "
-                      f"{html.escape(v['constant_reading'])}</p>"
-                      for k, v in map_statistics(result).items() if v["constant_reading"])
-    if result.everywhere_singular:
-        verdict += (f"<p><b>Γ is singular everywhere on this map</b>: "
-                   f"{html.escape(result.singular_reason or '')}</p>")
-    closed = ""
+    statistics = map_statistics(result)
+    settings = [("swept", f"{result.x_name} x {result.y_name}"), ("range x", d["range_x"]),
+                ("range y", d["range_y"]), ("resolution", d["resolution"]),
+                ("metric", result.metric), ("fixed states", d["fixed"]),
+                ("evaluation time", f"{result.elapsed:.3f} s")]
+    closed = None
     if result.closed_form:
         c = result.closed_form
-        zero = ""
-        if c.get("grid_points_where_zero"):
-            zero = (f"; where the closed form is exactly 0 ({c['grid_points_where_zero']} points)"
-                    f" the numeric |det Γ| is at most {c['grid_max_abs_det_where_zero']:.3g}"
-                    f" (rounding; largest |det Γ| elsewhere: {c.get('grid_det_scale')})")
-        closed = (
-            "<h2>Closed form (sympy, independent derivation)</h2><ul>"
-            f"<li>det Γ = <code>{html.escape(c['det_gamma'])}</code></li>"
-            f"<li>det A = <code>{html.escape(c['det_A'])}</code></li>"
-            f"<li>Γ singular where: <code>{html.escape(c['singular_set'])}</code></li>"
-            f"<li>Γ undefined where: <code>{html.escape(c['undefined_set'])}</code></li>"
-            f"<li>check on this grid: max relative difference between the closed-form det Γ"
-            f" and the compiled numeric det Γ = <b>{c.get('grid_max_rel_error', 'n/a')}</b>"
-            f" where the closed form is nonzero{zero}; {c.get('grid_points_compared', 0)}"
-            " defined points</li></ul>")
-    body = (
-        f"<h1>Singularity map: {html.escape(result.y_name)} vs {html.escape(result.x_name)}</h1>"
-        f"<p>{html.escape(result.description)}</p>{verdict}"
-        f"<p>Regenerate: <code>{html.escape(result.command)}</code></p>"
-        f"<img src='{files['png'].name}' style='max-width:100%'>"
-        f"<h2>Settings</h2><table>{rows}</table>"
-        "<h2>Results</h2><table><tr><th>matrix</th><th>min</th><th>max</th><th>worst point"
-        "</th><th>undefined</th><th>singular</th></tr>" + stats + "</table>" + closed +
-        f"<p>Raw grid: <a href='{files['npz'].name}'>{files['npz'].name}</a> (keys xs, ys, "
-        "gamma, internal_A, gamma_det, gamma_singular, A_singular, base_state).</p>"
-        "<p>Undefined: the matrix has a non-finite entry (Γ needs A<sup>-1</sup>). Singular: "
-        f"σ<sub>min</sub> ≤ {SINGULAR_RTOL:g} σ<sub>max</sub>.</p>")
-    return _page(f"Singularity map {result.stem}", body)
+        zero_scale = c.get("grid_max_abs_det_where_zero")
+        closed = {"det_gamma": _text(c.get("det_gamma")), "det_A": _text(c.get("det_A")),
+                  "singular_set": _text(c.get("singular_set")),
+                  "undefined_set": _text(c.get("undefined_set")),
+                  "max_rel_error": _text(c.get("grid_max_rel_error")),
+                  "zero_points": c.get("grid_points_where_zero") or 0,
+                  "max_abs_det_where_zero": (f"{zero_scale:.3g}" if isinstance(zero_scale, float)
+                                             else _text(zero_scale)),
+                  "det_scale": _text(c.get("grid_det_scale")),
+                  "points_compared": _text(c.get("grid_points_compared", 0))}
+    return render_page("map.html.j2", {
+        "title": f"Singularity map {result.stem}", "x_name": result.x_name,
+        "y_name": result.y_name, "description": result.description, "command": result.command,
+        "constant_readings": [("Γ" if k == "Gamma" else "internal A", v["constant_reading"])
+                              for k, v in statistics.items() if v["constant_reading"]],
+        "everywhere_singular": result.everywhere_singular,
+        "singular_reason": result.singular_reason or "",
+        "png": files["png"].name, "npz": files["npz"].name,
+        "settings": [(k, str(v)) for k, v in settings],
+        "statistics": [[k, _text(v.get("min")), _text(v.get("max")), _text(v.get("worst")),
+                        f"{v['undefined_fraction']:.4f}", f"{v['singular_fraction']:.4f}"]
+                       for k, v in statistics.items()],
+        "closed": closed, "singular_rtol": f"{SINGULAR_RTOL:g}"})
 
 
 # -- mounting study ----------------------------------------------------------------------------
@@ -171,14 +151,15 @@ def save_mount(study: MountStudy, out_dir: str | Path) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = {k: out / f"mount.{k}" for k in ("png", "npz", "json", "html")}
-    np.savez_compressed(files["npz"], xs=study.xs, ys=study.ys, x=study.x.name, y=study.y.name,
-                        hover_sigma_min=study.hover_sigma_min, hover_cond=study.hover_cond,
-                        worst_sigma_min=study.worst_sigma_min, worst_cond=study.worst_cond,
-                        axis_det=study.axis_det, fails=study.fails, undefined=study.undefined,
-                        summary=strict_json_dumps(study.to_dict()))
+    write_with(files["npz"], lambda tmp: np.savez_compressed(
+        tmp, xs=study.xs, ys=study.ys, x=study.x.name, y=study.y.name,
+        hover_sigma_min=study.hover_sigma_min, hover_cond=study.hover_cond,
+        worst_sigma_min=study.worst_sigma_min, worst_cond=study.worst_cond,
+        axis_det=study.axis_det, fails=study.fails, undefined=study.undefined,
+        summary=strict_json_dumps(study.to_dict())))
     write_json(files["json"], study.to_dict())
     plot_mount(study, files["png"])
-    files["html"].write_text(mount_html(study, files))
+    write_atomic(files["html"], mount_html(study, files))
     return files
 
 
@@ -211,46 +192,27 @@ def _number(value: float | None) -> str:
 
 
 def mount_html(study: MountStudy, files: Mapping[str, Path]) -> str:
-    """The mounting study's HTML page."""
-    def row(label: str, entry: Mapping[str, Any]) -> str:
-        return (f"<tr><td>{html.escape(label)}</td>"
-                f"<td>{html.escape(json.dumps(entry.get('params', {})))}</td>"
-                f"<td>{_number(entry['hover_sigma_min'])}</td>"
-                f"<td>{_number(entry['worst_sigma_min'])}</td>"
-                f"<td>{_number(entry['worst_cond'])}</td><td>{_number(entry['axis_det'])}</td>"
-                f"<td>{'fails' if entry['fails'] else 'holds'}</td></tr>")
+    """The mounting study's HTML page, rendered from ``templates/mount.html.j2``."""
+    def row(label: str, entry: Mapping[str, Any]) -> list[str]:
+        return [label, json.dumps(entry.get("params", {})), _number(entry["hover_sigma_min"]),
+                _number(entry["worst_sigma_min"]), _number(entry["worst_cond"]),
+                _number(entry["axis_det"]), "fails" if entry["fails"] else "holds"]
 
-    rows = row("platform file", study.nominal)
+    rows = [row("platform file", study.nominal)]
     if study.best is not None:
-        rows += row("best on grid", study.best)
-    rows += "".join(row(k, v) for k, v in study.named.items())
-    wc_html = ""
+        rows.append(row("best on grid", study.best))
+    rows += [row(k, v) for k, v in study.named.items()]
+    worst_cases = []
     for label, entry in (("platform file", study.nominal), ("best", study.best)):
         wc = (entry or {}).get("worst_case")
         if wc:
-            state = json.dumps({k: round(v, 4) for k, v in wc["state"].items()})
-            wc_html += (f"<h2>Mounting '{label}': optimised worst case over the envelope</h2>"
-                        f"<p>{html.escape(wc['summary'])}</p><p>worst state: <code>"
-                        f"{html.escape(state)}</code></p>")
-    effect = ("<p><b>No effect</b>: the worst σ<sub>min</sub> is the same at every mounting of "
-              "the grid to rounding, so no mounting is better than another.</p>"
-              if study.flat else "")
-    body = (
-        "<h1>Where to mount the auxiliary rotors</h1>"
-        f"<p>Regenerate: <code>{html.escape(study.command)}</code></p>"
-        f"<img src='{files['png'].name}' style='max-width:100%'>{effect}"
-        f"<p>Swept {html.escape(study.x.name)} [{study.x.unit}] x {html.escape(study.y.name)} "
-        f"[{study.y.unit}] on a {study.xs.size}x{study.ys.size} grid; worst case over hover and "
-        f"{study.samples} envelope states (seed {study.seed}); Condition 2 fails on "
-        f"{100 * study.fails.mean():.2f}% of the grid (red). {study.elapsed:.2f} s.</p>"
-        "<p><b>Closed form</b> (two rotors): det Γ = e<sub>3</sub>·(a<sub>1</sub> × "
-        "a<sub>2</sub>) / (f<sub>3</sub><sup>2</sup> cos φ), with a<sub>i</sub> the auxiliary "
-        "thrust directions: Condition 2 fails exactly when the two thrust axes and body z are "
-        "coplanar (e.g. both rotors along the same axis, or one along z); position offsets and "
-        "torques do not enter Γ.</p>"
-        "<table><tr><th>mounting</th><th>parameters</th><th>σ_min hover</th><th>worst σ_min"
-        "</th><th>worst cond</th><th>e3·(a1×a2)</th><th>Condition 2</th></tr>"
-        f"{rows}</table>{wc_html}"
-        f"<p>Data: <a href='{files['npz'].name}'>{files['npz'].name}</a>, "
-        f"<a href='{files['json'].name}'>{files['json'].name}</a></p>")
-    return _page("Mounting study", body)
+            worst_cases.append({"label": label, "summary": str(wc["summary"]), "state": json.dumps(
+                {k: round(v, 4) for k, v in wc["state"].items()})})
+    return render_page("mount.html.j2", {
+        "title": "Mounting study", "command": study.command, "png": files["png"].name,
+        "npz": files["npz"].name, "json": files["json"].name, "flat": study.flat,
+        "x": {"name": study.x.name, "unit": study.x.unit, "size": study.xs.size},
+        "y": {"name": study.y.name, "unit": study.y.unit, "size": study.ys.size},
+        "samples": study.samples, "seed": study.seed,
+        "fail_percent": f"{100 * study.fails.mean():.2f}", "seconds": f"{study.elapsed:.2f}",
+        "rows": rows, "worst_cases": worst_cases})

@@ -22,7 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Scale", "Marker", "Panel", "render", "reduce_grid", "pixel_axes", "nice_ticks"]
+from ioext_pin.outputs import write_with
+
+__all__ = ["Scale", "Marker", "Panel", "render", "reduce_grid", "pixel_axes", "nice_ticks",
+           "box_edges"]
 
 PIXELS = 400                       # side of a panel's heatmap (px)
 _GREY, _RED, _WHITE, _BLACK = (153, 153, 153), (255, 0, 0), (255, 255, 255), (0, 0, 0)
@@ -188,8 +191,11 @@ def _viridis() -> np.ndarray:
     table = (matplotlib.colormaps["viridis"](np.linspace(0, 1, 256))[:, :3] * 255).round()
     table = table.astype(np.uint8)
     tmp = path.with_name(f".{path.name}.{id(table)}.npy")
-    np.save(tmp, table)
-    tmp.replace(path)
+    try:
+        np.save(tmp, table)
+        tmp.replace(path)
+    except OSError:                 # a cache only: a full disk does not stop the picture
+        tmp.unlink(missing_ok=True)
     return table
 
 
@@ -252,6 +258,27 @@ def _marker(draw, shape: str, x: float, y: float) -> None:
         draw.ellipse((x - 7, y - 7, x + 7, y + 7), fill=_WHITE, outline=_BLACK, width=1)
 
 
+def box_edges(box: tuple[tuple[float, float], tuple[float, float]],
+              xs: tuple[float, float], ys: tuple[float, float]
+              ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The edges of the envelope ``box`` ((x0, x1), (y0, y1)) that lie on the panel spanning
+    ``xs`` by ``ys``, clipped to it (data coordinates): an edge off the panel is not drawn, so
+    a panel much smaller than the box draws at most its few visible pieces."""
+    (bx0, bx1), (by0, by1) = box
+    xlo, xhi = sorted(xs)
+    ylo, yhi = sorted(ys)
+    edges = []
+    for y in (by0, by1):                                       # horizontal edges
+        lo, hi = max(min(bx0, bx1), xlo), min(max(bx0, bx1), xhi)
+        if ylo <= y <= yhi and lo < hi:
+            edges.append(((lo, y), (hi, y)))
+    for x in (bx0, bx1):                                       # vertical edges
+        lo, hi = max(min(by0, by1), ylo), min(max(by0, by1), yhi)
+        if xlo <= x <= xhi and lo < hi:
+            edges.append(((x, lo), (x, hi)))
+    return edges
+
+
 def _panel(image, draw, panel: Panel, left: int, top: int, table: np.ndarray, fonts) -> None:
     from PIL import Image
 
@@ -265,15 +292,14 @@ def _panel(image, draw, panel: Panel, left: int, top: int, table: np.ndarray, fo
     def py(y: float) -> float:
         return top + PIXELS - (y - y0) / (y1 - y0) * PIXELS
 
-    if panel.box is not None:
-        (bx0, bx1), (by0, by1) = panel.box
-        corners = [(px(bx0), py(by0)), (px(bx1), py(by0)), (px(bx1), py(by1)), (px(bx0), py(by1))]
-        for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):
-            n = max(int(math.hypot(bx - ax, by - ay) / 6), 1)
-            for k in range(0, n, 2):
-                draw.line([(ax + (bx - ax) * k / n, ay + (by - ay) * k / n),
-                           (ax + (bx - ax) * (k + 1) / n, ay + (by - ay) * (k + 1) / n)],
-                          fill=_WHITE, width=2)
+    edges = box_edges(panel.box, (x0, x1), (y0, y1)) if panel.box is not None else []
+    for (ex0, ey0), (ex1, ey1) in edges:                   # dashed, 6 px a dash
+        (ax, ay), (bx, by) = (px(ex0), py(ey0)), (px(ex1), py(ey1))
+        n = max(int(math.hypot(bx - ax, by - ay) / 6), 1)
+        for k in range(0, n, 2):
+            draw.line([(ax + (bx - ax) * k / n, ay + (by - ay) * k / n),
+                       (ax + (bx - ax) * (k + 1) / n, ay + (by - ay) * (k + 1) / n)],
+                      fill=_WHITE, width=2)
     for m in panel.markers:
         _marker(draw, m.shape, px(m.x), py(m.y))
     draw.rectangle((left - 1, top - 1, left + PIXELS, top + PIXELS), outline=_BLACK)
@@ -336,4 +362,4 @@ def render(panels: Sequence[Panel], path: str | Path, title: str,
             _marker(draw, kind, x + 11, y)
         _text(draw, (x + 28, y), label, fonts[0], "lm")
         x += step
-    image.save(path, optimize=False, compress_level=3)
+    write_with(path, lambda tmp: image.save(tmp, optimize=False, compress_level=3))

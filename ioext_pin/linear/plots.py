@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ioext_pin.outputs import write_with
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -230,7 +232,8 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
 def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
     """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
     path = Path(out) / name
-    draw_figure(name, arrays).savefig(path, dpi=_DPI, pil_kwargs=_PNG_OPTIONS)
+    write_with(path, lambda tmp: draw_figure(name, arrays).savefig(tmp, dpi=_DPI,
+                                                                 pil_kwargs=_PNG_OPTIONS))
     return path
 
 

@@ -43,9 +43,13 @@ class StudyInterrupted(KeyboardInterrupt):
         self.finished = finished
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (it terminates the workers)."""
+def _worker_signals() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (it terminates the workers), and
+    SIGTERM/SIGHUP end a worker at once (the default action: a forked worker inherits the
+    parent's handler, whose exception the pool would catch and carry on with the next run)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_DFL)
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -127,8 +131,9 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
 class LocalExecutor:
     """Local worker processes (``workers`` = None: all usable cores; 1: in this process), capped
     at the number of items and of usable cores (:func:`ioext_pin.limits.worker_count`).
-    Ctrl-C cancels the queued items, terminates the workers and raises
-    :class:`StudyInterrupted` with the finished results."""
+    Ctrl-C (and SIGTERM/SIGHUP, raised as KeyboardInterrupt by :mod:`ioext_pin.cli`) cancels
+    the queued items, terminates the workers and raises :class:`StudyInterrupted` with the
+    finished results."""
 
     def __init__(self, workers: int | None = None) -> None:
         if workers is not None and workers < 1:
@@ -151,7 +156,7 @@ class LocalExecutor:
                 return out
             method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
             pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
-                                       initializer=_ignore_sigint)
+                                       initializer=_worker_signals)
             try:
                 futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
                 for future in as_completed(futures):

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ioext_pin.outputs import write_with
 from ioext_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
@@ -40,7 +41,8 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     paths = []
     for case in ("mass", "inertia"):
         path = out / f"scenario1_{case}.png"
-        robustness_figure(study, case).savefig(path, dpi=120)
+        figure = robustness_figure(study, case)
+        write_with(path, lambda tmp: figure.savefig(tmp, dpi=120))
         paths.append(path)
     return paths
 
@@ -87,7 +89,7 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
     """Save :func:`comparison_figure` as a PNG at ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    comparison_figure(results, title, force).savefig(path, dpi=110)
+    write_with(path, lambda tmp: comparison_figure(results, title, force).savefig(tmp, dpi=110))
     return path
 
 

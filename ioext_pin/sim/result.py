@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import strict_json_dumps
+from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.errors import SimulationError
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
@@ -247,17 +247,17 @@ class SimResult:
                 "peak_contact_force": self.peak_contact_force, "actuators": self.actuators()}
 
     def save(self, path: str | Path) -> Path:
-        """Write the run file (NPZ, compressed) and return its path."""
+        """Write the run file (NPZ, compressed; atomically) and return its path."""
         path = Path(path)
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
                   if getattr(self, name) is not None}
-        np.savez_compressed(path, **arrays, state_names=np.array(self.state_names),
-                            output_names=np.array(self.output_names),
-                            rotor_names=np.array(self.rotor_names),
-                            rotor_limits=self.rotor_limits,
-                            status=np.array(self.status), config=np.array(strict_json_dumps(self.config)))
-        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        return write_with(path, lambda tmp: np.savez_compressed(
+            tmp, **arrays, state_names=np.array(self.state_names),
+            output_names=np.array(self.output_names), rotor_names=np.array(self.rotor_names),
+            rotor_limits=self.rotor_limits, status=np.array(self.status),
+            config=np.array(strict_json_dumps(self.config))))
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
@@ -337,7 +337,7 @@ class SimResult:
                               f"{self.config.get('controller', '')}: {self.status}")
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=120)
+            write_with(path, lambda tmp: fig.savefig(tmp, dpi=120))
         return fig
 
     # ----------------------------------------------------------------- interop

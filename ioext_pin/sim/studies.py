@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_json
+from ioext_pin.outputs import atomic_target, write_json, write_with
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.archive import run_file_name, write_index
 from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
@@ -205,7 +205,7 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
         for name, value in agg.items():
             arrays[f"{key}_{name}"] = value
     npz = out / "scenario1_robustness.npz"
-    np.savez_compressed(npz, allow_pickle=False, **arrays)
+    write_with(npz, lambda tmp: np.savez_compressed(tmp, allow_pickle=False, **arrays))
     meta = {**report, "model_platform": study.platforms["model"],
             "plant_platform": study.platforms["plant"],
             "runs_detail": {case: [{"seed": d.seed, "status": d.status, **d.mismatch}
@@ -242,7 +242,7 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
     import csv
 
     keys = list(dict.fromkeys(k for row in rows for k in row))
-    with path.open("w", newline="") as handle:
+    with atomic_target(path) as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=keys)
         writer.writeheader()
         writer.writerows(rows)

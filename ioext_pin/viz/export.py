@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ioext_pin.errors import SimulationError
+from ioext_pin.outputs import write_atomic
 from ioext_pin.viz.runs import PlaybackRun, as_playback_runs, run_platforms
 from ioext_pin.viz.scene import PlaybackOptions, SceneLayout, build_scene
 
@@ -100,6 +101,14 @@ def _legend(layout: SceneLayout) -> str:
     return "\n".join(rows)
 
 
+def _script_json(data: Any) -> str:
+    """JSON text safe inside a ``<script>`` element: no ``<``, ``>`` or ``&`` (escaped as
+    ``\\u003c`` etc., which JSON parsers read back unchanged), so no string in it can close
+    the element or open a comment."""
+    return (json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e")
+            .replace("&", "\\u0026"))
+
+
 def playback_html(runs: Sequence[PlaybackRun], platforms: Sequence[Any],
                   options: PlaybackOptions | None = None,
                   title: str = "ioext play") -> tuple[str, SceneLayout]:
@@ -115,7 +124,7 @@ def playback_html(runs: Sequence[PlaybackRun], platforms: Sequence[Any],
     commands = json.dumps([base64.b64encode(c).decode("ascii") for c in recorder.commands])
     page = _PAGE.format(
         title=html.escape(title), legend=_legend(layout),
-        layout=json.dumps(layout.to_dict()).replace("</", "<\\/"),
+        layout=_script_json(layout.to_dict()),
         bundle=_viewer_bundle(), commands=commands, speed=repr(float(layout.speed)))
     return page, layout
 
@@ -148,7 +157,7 @@ def write_playback_html(runs: Sequence[Any], path: str | Path, *,
         raise SimulationError(f"playback page would load external resources: {leaks[:3]}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(page, encoding="utf-8")
+    write_atomic(path, page)
     return path, layout
 
 

@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene"]
+__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene", "mesh_folders"]
 
 PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
 _FORCE_ARROW_M = 1.5      # the largest contact force of all runs is drawn this long (m)
@@ -216,9 +216,49 @@ _MISSING_MESH_BOX = "0.2 0.2 0.05"
 _WARNED_MISSING: set[str] = set()   # URDFs whose missing meshes were reported (once each)
 
 
+def mesh_folders(platform: Platform) -> tuple[Path, ...]:
+    """The folders meshes may be read from: the URDF's own folder tree and the platform's
+    package folders (example-robot-data's), links resolved."""
+    return tuple(Path(p).resolve() for p in (platform.urdf_path.parent, *platform.package_dirs))
+
+
+_COLLADA_IMAGES = "{http://www.collada.org/2005/11/COLLADASchema}library_images"
+
+
+def _textures_inside(dae: Path, folders: tuple[Path, ...]) -> bool:
+    """True when every texture a Collada file names (``library_images/init_from``, which
+    Pinocchio's viewer embeds) is a file inside ``folders``; False too when it cannot parse."""
+    from xml.etree import ElementTree
+
+    from ioext_pin.folder_files import inside
+
+    try:
+        images = ElementTree.parse(dae).find(_COLLADA_IMAGES)
+    except (ElementTree.ParseError, OSError):
+        return False
+    names = [e.text or "" for e in images.iter() if "init_from" in e.tag] if images else []
+    return all(inside(dae.parent / name, folders) for name in names)
+
+
+def _mesh_file(platform: Platform, uri: str) -> Path | None:
+    """The mesh file ``uri`` names when it is a regular file inside :func:`mesh_folders`
+    (after resolving every link), and so are a Collada file's textures; None when missing or
+    elsewhere (``/etc/...``, ``file:///...``, ``../..``): its bytes would be copied into the
+    page."""
+    from ioext_pin.folder_files import inside
+
+    found, folders = platform.resolve_mesh(uri), mesh_folders(platform)
+    if found is None or not inside(found, folders):
+        return None
+    if found.suffix.lower() == ".dae" and not _textures_inside(found, folders):
+        return None
+    return found
+
+
 def _visual_urdf(platform: Platform) -> str:
     """The platform's URDF text with every mesh URI resolved to its file here, and a box
-    (:data:`_MISSING_MESH_BOX`) in place of each mesh that does not exist (one warning line)."""
+    (:data:`_MISSING_MESH_BOX`) in place of each mesh that does not exist or lies outside the
+    platform's folders (:func:`_mesh_file`; one warning line)."""
     import sys
     from xml.etree import ElementTree
 
@@ -228,7 +268,7 @@ def _visual_urdf(platform: Platform) -> str:
         for geometry in link.findall("visual/geometry"):
             for mesh in geometry.findall("mesh"):
                 uri = mesh.get("filename", "")
-                found = platform.resolve_mesh(uri)
+                found = _mesh_file(platform, uri)
                 if found is not None:
                     mesh.set("filename", str(found))
                     continue
@@ -237,8 +277,8 @@ def _visual_urdf(platform: Platform) -> str:
                 ElementTree.SubElement(geometry, "box", size=_MISSING_MESH_BOX)
     if missing and str(platform.urdf_path) not in _WARNED_MISSING:
         _WARNED_MISSING.add(str(platform.urdf_path))
-        print(f"ioext: warning: {platform.urdf_path}: {len(missing)} mesh file(s) not found, "
-              f"drawn as boxes ({'; '.join(missing[:3])}{'; ...' if len(missing) > 3 else ''})",
+        print(f"ioext: warning: {platform.urdf_path}: {len(missing)} mesh file(s) not found "
+              f"(or outside the platform's folders), drawn as boxes ({'; '.join(missing[:3])}{'; ...' if len(missing) > 3 else ''})",
               file=sys.stderr)
     return ElementTree.tostring(robot, encoding="unicode")
 
@@ -251,6 +291,8 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
     import pinocchio as pin
     from pinocchio.visualize import MeshcatVisualizer
 
+    from ioext_pin.folder_files import inside
+
     visual_model = pin.buildGeomFromUrdfString(platform.model, _visual_urdf(platform),
                                                pin.GeometryType.VISUAL)
     if ghost:
@@ -258,7 +300,8 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
             # meshcat's viewer keeps a Collada file's own materials, so a translucent ghost
             # draws the mesh's STL sibling (same geometry, no materials) when there is one.
             stl = Path(geom.meshPath).with_suffix(".stl")
-            if geom.meshPath.lower().endswith(".dae") and stl.is_file():
+            if geom.meshPath.lower().endswith(".dae") and stl.is_file() and inside(
+                    stl, mesh_folders(platform)):
                 geom.meshPath = str(stl)
     viewer = MeshcatVisualizer(platform.model, None, visual_model)
     with warnings.catch_warnings():
