@@ -204,30 +204,31 @@ def test_artefacts_of_the_wrong_types_are_rendered_not_a_crash(tmp_path):
 
 
 @pytest.mark.browser
-def test_no_payload_fires_in_a_browser(browser, tmp_path, run_pair):
+def test_no_payload_fires_in_a_browser(browser, tmp_path):
     """Chromium opens the report of a folder with both payloads in every string field (and
-    a playback whose run labels are payloads): no dialog opens."""
+    a playback whose run labels are payloads, in the report's iframe): no dialog opens."""
+    payload = ATTRIBUTE + SCRIPT + "'><svg onload=alert(3)>"
+    out = hostile_artifacts(tmp_path / "run", payload)
+    result = synthetic_result(duration=2.0, rate=50.0)
+    result.config["controller"] = result.config["scenario"] = payload
+    run = result.save(out / "scenario2" / "hostile.npz")
+    viz.write_playback_html([run], out / "playback.html")
+    assert main(["report", str(out)]) == 0
     dialogs: list[str] = []
-    for k, payload in enumerate((SCRIPT, ATTRIBUTE, "'><svg onload=alert(3)>")):
-        out = hostile_artifacts(tmp_path / f"run{k}", payload)
-        result = synthetic_result()
-        result.config["controller"] = payload
-        result.config["scenario"] = payload
-        run = result.save(out / "scenario2" / "hostile.npz")
-        viz.write_playback_html([run], out / "playback.html")
-        assert main(["report", str(out)]) == 0
-        context = browser.new_context()
-        page = context.new_page()
-        page.on("dialog", lambda dialog: (dialogs.append(dialog.message), dialog.dismiss()))
-        context.route("http://**/*", lambda route: route.abort())
-        context.route("https://**/*", lambda route: route.abort())
-        for html_file in (out / "report.html", out / "playback.html",
-                          *sorted(out.rglob("*.html"))):
-            page.goto(html_file.as_uri())
-            page.wait_for_timeout(300)
-        # the page is what the template meant: its reading names the payload as text
-        page.goto((out / "report.html").as_uri())
-        assert payload in page.inner_text("#check")
+    context = browser.new_context()
+    page = context.new_page()
+    page.on("dialog", lambda dialog: (dialogs.append(dialog.message), dialog.dismiss()))
+    context.route("http://**/*", lambda route: route.abort())
+    context.route("https://**/*", lambda route: route.abort())
+    try:
+        page.goto((out / "report.html").as_uri(), wait_until="domcontentloaded")
+        page.wait_for_timeout(1500)                  # images decoded, the iframe started
+        # the reading shows the payload as text (up to its "/script", shown as a path's name)
+        assert payload.split("</")[0] in page.inner_text("#check")
+        for html_file in sorted(out.rglob("*.html")):
+            page.goto(html_file.as_uri(), wait_until="domcontentloaded")
+            page.wait_for_timeout(500)
+    finally:
         context.close()
     assert dialogs == []
 
@@ -511,9 +512,10 @@ def test_the_lock_is_released_after_each_in_process_command(tmp_path):
     from ioext_pin import outputs
 
     out = tmp_path / "D"
+    held = outputs.held_output_locks()           # other tests' direct prepare_output_dir calls
     assert main(["map", "--x", "phi", "--y", "theta", "--res", "6", "--no-worst-case",
                  "--out", str(out)]) == 0
-    assert outputs.held_output_locks() == 0
+    assert outputs.held_output_locks() == held
     proc = _ioext("map", "--x", "phi", "--y", "theta", "--res", "6", "--no-worst-case",
                   "--out", str(out), "--force", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
