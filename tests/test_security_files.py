@@ -402,7 +402,9 @@ def test_playback_embeds_no_collada_texture_from_outside(tmp_path, run_pair):
                                                 images + "<library_geometries>", 1))
     platform = load_platform(_platform_with_mesh(robot, "body.dae"))
     page, _ = viz.playback_html([viz.playback_run(run_pair[0])], [platform])
-    assert base64.b64encode(secret_png.read_bytes()).decode() not in page
+    meshes = _page_meshes(page)
+    assert base64.b64encode(secret_png.read_bytes()).decode() not in meshes
+    assert "COLLADA" not in meshes                       # the mesh itself is refused (a box)
 
 
 # ------------------------------------------------------------------ 3. results under faults

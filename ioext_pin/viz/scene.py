@@ -236,7 +236,8 @@ def _textures_inside(dae: Path, folders: tuple[Path, ...]) -> bool:
         images = ElementTree.parse(dae).find(_COLLADA_IMAGES)
     except (ElementTree.ParseError, OSError):
         return False
-    names = [e.text or "" for e in images.iter() if "init_from" in e.tag] if images else []
+    names = ([e.text or "" for e in images.iter() if "init_from" in e.tag]
+             if images is not None else [])
     return all(inside(dae.parent / name, folders) for name in names)
 
 
