@@ -43,7 +43,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.folder_files import read_regular, regular_file, regular_folder
@@ -114,11 +114,11 @@ def _cut(text: str) -> str:
     return text if len(text) <= _MAX_TEXT else text[:_MAX_TEXT] + "..."
 
 
-def _is_number(value: Any) -> bool:
+def _is_number(value: Any) -> TypeGuard[int | float]:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _is_complex_list(value: Any) -> bool:
+def _is_complex_list(value: Any) -> TypeGuard[list[list[float]]]:
     return (isinstance(value, list) and bool(value) and all(
         isinstance(v, list) and len(v) == 2 and all(_is_number(c) for c in v) for v in value))
 

@@ -219,7 +219,8 @@ _WARNED_MISSING: set[str] = set()   # URDFs whose missing meshes were reported (
 def mesh_folders(platform: Platform) -> tuple[Path, ...]:
     """The folders meshes may be read from: the URDF's own folder tree and the platform's
     package folders (example-robot-data's), links resolved."""
-    return tuple(Path(p).resolve() for p in (platform.urdf_path.parent, *platform.package_dirs))
+    folders = [platform.urdf_path.parent, *map(Path, platform.package_dirs)]
+    return tuple(folder.resolve() for folder in folders)
 
 
 _COLLADA_IMAGES = "{http://www.collada.org/2005/11/COLLADASchema}library_images"
