@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import atomic_target, strict_json_dumps
+from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.errors import SimulationError
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
@@ -261,12 +261,11 @@ class SimResult:
         arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
                   if getattr(self, name) is not None}
         write = np.savez_compressed if compress else np.savez
-        with atomic_target(path) as tmp:
-            write(tmp, **arrays, state_names=np.array(self.state_names),
-                  output_names=np.array(self.output_names),
-                  rotor_names=np.array(self.rotor_names), rotor_limits=self.rotor_limits,
-                  status=np.array(self.status), config=np.array(strict_json_dumps(self.config)))
-        return path
+        return write_with(path, lambda tmp: write(
+            tmp, **arrays, state_names=np.array(self.state_names),
+            output_names=np.array(self.output_names), rotor_names=np.array(self.rotor_names),
+            rotor_limits=self.rotor_limits, status=np.array(self.status),
+            config=np.array(strict_json_dumps(self.config))))
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
@@ -355,7 +354,7 @@ class SimResult:
                               f"{self.config.get('controller', '')}: {self.status}")
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=_PLOT_DPI)
+            write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
         return fig
 
     # ----------------------------------------------------------------- interop
