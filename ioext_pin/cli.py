@@ -207,8 +207,39 @@ def _run(argv: Sequence[str] | None) -> int:
         discard_unused_fresh_folders()
 
 
+def _undecodable_argument(argv: Sequence[str]) -> str | None:
+    """The error line of the first argument that is not valid UTF-8 (a file name's raw bytes,
+    decoded by Python as surrogate escapes), or None: arguments are written into JSON, HTML,
+    reports and generated code, which hold UTF-8 text only."""
+    for position, arg in enumerate(argv, 1):
+        try:
+            arg.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            byte = ord(arg[exc.start]) - 0xDC00 if "\udc80" <= arg[exc.start] <= "\udcff" \
+                else ord(arg[exc.start])
+            return (f"ioext: error: argument {position} ({arg!r}) is not valid UTF-8 (byte "
+                    f"0x{byte:02x} at character {exc.start}): ioext writes its arguments into "
+                    "UTF-8 results; rename the file or folder")
+    return None
+
+
+def _symlink_loop(exc: RuntimeError) -> str | None:
+    """The error line of pathlib's ``RuntimeError("Symlink loop from '<path>'")`` (Python <
+    3.13 raises it from ``Path.resolve()`` on a link cycle), or None for any other error."""
+    text = str(exc)
+    prefix = "Symlink loop from "
+    if not text.startswith(prefix):
+        return None
+    return f"ioext: error: {text[len(prefix):].strip(chr(39))}: symbolic-link loop (too many " \
+           "levels of symbolic links)"
+
+
 def _run_command(argv: Sequence[str] | None) -> int:
     parser = build_parser()
+    undecodable = _undecodable_argument(sys.argv[1:] if argv is None else argv)
+    if undecodable is not None:
+        _print_error(undecodable)
+        return EXIT_BAD_INPUT
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a usage error (2, printed in one line)
@@ -242,6 +273,9 @@ def _run_command(argv: Sequence[str] | None) -> int:
             user_error = _os_error_line(exc)
         elif isinstance(exc, UnicodeDecodeError):
             user_error = _undecodable_input(args)
+        elif isinstance(exc, RuntimeError) and (loop := _symlink_loop(exc)) is not None:
+            _print_error(loop)
+            return EXIT_BAD_INPUT
         if user_error is not None:
             _print_error(f"ioext: error: {user_error}")
             return EXIT_BAD_INPUT

@@ -13,12 +13,15 @@ import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TypeGuard
+from typing import TYPE_CHECKING, TypeGuard
 
 from ioext_pin.errors import ConfigError
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["REQUIRED", "Key", "Schema", "did_you_mean", "positive", "non_negative", "one_of",
-           "format_rows"]
+           "format_rows", "MASS_RANGE", "INERTIA_RANGE", "rigid_body_problem"]
 
 
 class _Required:
@@ -77,6 +80,32 @@ def positive(value: object) -> str | None:
 def non_negative(value: object) -> str | None:
     """A :attr:`Key.check`: the number must be >= 0."""
     return None if _number(value) and value >= 0 else f"must be >= 0, got {value}"
+
+
+#: Masses (kg) and principal moments of inertia (kg m^2) accepted for a vehicle model: beyond
+#: them the model is not a robot's and ``1/m``, ``J^-1`` or the gains built on them overflow.
+MASS_RANGE = (1.0e-6, 1.0e6)
+INERTIA_RANGE = (1.0e-12, 1.0e9)
+
+
+def rigid_body_problem(mass: float, inertia: ArrayLike) -> str | None:
+    """What is wrong with a rigid body's ``mass`` (kg) and 3x3 ``inertia`` (kg m^2, any frame),
+    or None: finite, mass in :data:`MASS_RANGE`, inertia symmetric with principal moments in
+    :data:`INERTIA_RANGE`."""
+    import numpy as np
+
+    lo, hi = MASS_RANGE
+    if not lo <= mass <= hi:
+        return f"mass must be > 0 kg and within [{lo:g}, {hi:g}] kg, got {mass:g}"
+    J = np.asarray(inertia, dtype=float)
+    if J.shape != (3, 3) or not np.isfinite(J).all() or not np.allclose(J, J.T):
+        return "inertia must be a symmetric 3x3 matrix of finite numbers (kg m^2)"
+    lo, hi = INERTIA_RANGE
+    moments = np.linalg.eigvalsh(J)
+    if not (lo <= moments.min() and moments.max() <= hi):
+        return (f"inertia's principal moments must be in [{lo:g}, {hi:g}] kg m^2, got "
+                f"{', '.join(f'{m:.3g}' for m in moments)}")
+    return None
 
 
 def one_of(*choices: str) -> Callable[[object], str | None]:

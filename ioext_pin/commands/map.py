@@ -93,6 +93,11 @@ def run(args: argparse.Namespace) -> int:
         if rng is not None and not max(abs(rng[0]), abs(rng[1])) <= _LARGEST_BOUND:
             raise ConfigError(f"{flag} {rng[0]:g}:{rng[1]:g}: bounds beyond +-{_LARGEST_BOUND:g} "
                               "(the grid, its width and its axis ticks are not finite numbers)")
+        if rng is not None and not rng[1] - rng[0] >= _SMALLEST_SPAN * max(
+                1.0, abs(rng[0]), abs(rng[1])):
+            raise ConfigError(f"{flag} {rng[0]:g}:{rng[1]:g}: a span below {_SMALLEST_SPAN:g} "
+                              "(relative to max(1, |A|, |B|)): the grid's points and its axis "
+                              "ticks would not be distinct numbers; widen the range")
     if not args.mount and (not args.x or not args.y):
         raise ConfigError("--x and --y are required (state names, e.g. --x phi --y theta)")
     out = output_dir(args.out, NAME, platform.platform_file.stem, force=args.force)
@@ -110,6 +115,9 @@ _VALUES_PER_POINT = 32
 _SECONDS_PER_EVALUATION = 4.0e-7
 #: Largest |bound| of a swept range: beyond it the grid arithmetic overflows.
 _LARGEST_BOUND = 1.0e15
+#: Smallest span of a swept range, relative to max(1, |bounds|): a res-point grid over it keeps
+#: distinct points (about 1e4 ulps apart at res 4000) and readable ticks.
+_SMALLEST_SPAN = 1.0e-9
 
 
 def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,

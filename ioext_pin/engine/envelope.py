@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.inputs import read_text_file
+from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
 from ioext_pin.schema import did_you_mean
 
 __all__ = ["Envelope", "StateRange", "DEFAULT_ENVELOPE", "UNITS"]
@@ -99,9 +99,10 @@ class Envelope:
         """Read an envelope TOML file (:class:`ConfigError` with one line on any problem)."""
         path = Path(path)
         if not path.exists():
-            raise ConfigError(f"{path}: envelope file not found")
+            problem = missing_path_problem(path) if path.is_symlink() else "not found"
+            raise ConfigError(f"{path}: envelope file {problem}")
         try:
-            data = tomllib.loads(read_text_file(path, "envelope file"))
+            data = parse_toml(read_text_file(path, "envelope file"), f"envelope file {path}")
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: malformed TOML ({exc})") from None
         return cls.from_mapping(data, str(path))

@@ -24,6 +24,7 @@ from typing import Any
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.engine.tracking import TrackingGains, default_integral_gain
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import parse_toml, read_text_file
 
 __all__ = ["export_gains"]
 
@@ -37,10 +38,7 @@ def _numbers(where: str, value: object) -> list[float]:
 
 def _read(path: Path) -> dict[str, Any]:
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(f"gains file {path}: cannot read it ({exc.strerror or exc})") from None
+        return parse_toml(read_text_file(path, "gains file"), f"gains file {path}")
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"gains file {path}: not valid TOML ({exc})") from None
 

@@ -49,6 +49,8 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import parse_toml, read_text_file
+from ioext_pin.schema import rigid_body_problem
 from ioext_pin.flightlog.identify import Estimate
 from ioext_pin.flightlog.internal_model import RHO1
 
@@ -114,11 +116,12 @@ def write_model(path: str | Path, estimate: Estimate, *, log_file: str,
 def read_model(path: str | Path) -> InternalModel:
     """Read a model file (:class:`ConfigError` with one line on any problem)."""
     path = Path(path)
+    what = "internal-controller model file"
+    if not path.exists() and not path.is_symlink():
+        raise ConfigError(f"{path}: {what} not found")
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: internal-controller model file not found") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        data = parse_toml(read_text_file(path, what), f"{what} {path}")
+    except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: cannot read internal-controller model ({exc})") from None
     if data.get("format") != FORMAT:
         raise ConfigError(f"{path}: format must be {FORMAT!r}, got {data.get('format')!r}")
@@ -130,8 +133,10 @@ def read_model(path: str | Path) -> InternalModel:
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: [internal_controller] needs mass, inertia (3x3) and gains "
                           f"{', '.join(OUTPUTS)} ({exc})") from None
-    if not (mass > 0 and J.shape == (3, 3) and np.allclose(J, J.T)
-            and np.all(np.linalg.eigvalsh(J) > 0) and gains.shape == (sum(RHO1),)):
-        raise ConfigError(f"{path}: mass must be > 0, inertia 3x3 symmetric positive definite, "
-                          f"gains {list(RHO1)} entries per output")
+    if gains.shape != (sum(RHO1),) or not np.isfinite(gains).all():
+        raise ConfigError(f"{path}: gains must be {list(RHO1)} finite numbers per output "
+                          f"({', '.join(OUTPUTS)})")
+    problem = rigid_body_problem(mass, J)
+    if problem is not None:
+        raise ConfigError(f"{path}: [internal_controller] {problem}")
     return InternalModel(mass, J, gains)

@@ -19,9 +19,12 @@ rotary-wing phases are used); anything else is rejected.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -31,6 +34,7 @@ from ioext_pin.flightlog import frames
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
 from ioext_pin.flightlog.segments import MIN_DURATION, Segment, airborne_segments
 from ioext_pin.flightlog.ulog_io import AUX_TOPIC, INTERNAL_TOPIC, SCALE_PARAMETERS
+from ioext_pin.inputs import missing_path_problem
 
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
@@ -62,7 +66,9 @@ class FlightLog:
     segments : every airborne segment at least ``min_duration`` long.
     summary : JSON-ready: ``file``, ``duration_s``, ``vehicle``, ``topics`` (name -> samples,
         rate_hz), ``topics_used``, ``topics_missing``, ``segments``, ``segment_used``,
-        ``scales`` (source and values of the set-point normalisation).
+        ``scales`` (source and values of the set-point normalisation), ``reader_messages``
+        (what pyulog printed or warned while parsing, e.g. a corruption it skipped; at most
+        20 lines).
     """
 
     record: FlightRecord
@@ -72,10 +78,84 @@ class FlightLog:
 
 
 def _dataset(ulog, name: str) -> dict[str, np.ndarray] | None:
+    """Topic ``name`` (multi id 0) with its samples in increasing ``timestamp`` order, repeated
+    timestamps dropped (a corrupt log's clock may step back or repeat); None when absent."""
     try:
-        return ulog.get_dataset(name).data
+        data = ulog.get_dataset(name).data
     except (KeyError, IndexError, ValueError):
         return None
+    stamps = np.asarray(data["timestamp"])
+    if len(stamps) > 1 and not np.all(stamps[1:] > stamps[:-1]):
+        _, first = np.unique(stamps, return_index=True)         # sorted, first of each time
+        data = {key: np.asarray(values)[first] for key, values in data.items()}
+    return data
+
+
+#: Trailing zero bytes from which :func:`_open_ulog` stops reading (a log whose writer died
+#: with preallocated space): pyulog resynchronises byte by byte through them, ~3 s per MB.
+ZERO_TAIL_BYTES = 4096
+_CHUNK = 1 << 20
+
+
+def _data_end(handle: BinaryIO) -> int:
+    """Offset just past the last non-zero byte of the open file (its size when it does not end
+    in zeros); reads backwards from the end in chunks."""
+    end = handle.seek(0, 2)
+    while end > 0:
+        start = max(0, end - _CHUNK)
+        handle.seek(start)
+        chunk = handle.read(end - start).rstrip(b"\0")
+        if chunk:
+            return start + len(chunk)
+        end = start
+    return 0
+
+
+class _Prefix(io.RawIOBase):
+    """The first ``size`` bytes of a binary file as a read-only seekable file."""
+
+    def __init__(self, handle: BinaryIO, size: int) -> None:
+        super().__init__()
+        self._handle, self._size = handle, size
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def tell(self) -> int:
+        return self._handle.tell()
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        base = (0, self._handle.tell(), self._size)[whence]
+        return self._handle.seek(min(max(base + offset, 0), self._size))
+
+    def read(self, size: int | None = -1) -> bytes:
+        left = max(0, self._size - self._handle.tell())
+        return self._handle.read(left if size is None or size < 0 else min(size, left))
+
+
+def _open_ulog(path: Path) -> tuple[Any, list[str]]:
+    """The parsed log and pyulog's messages (its prints and warnings, kept off stdout so that
+    ``--json`` prints one document); a zero-filled tail of :data:`ZERO_TAIL_BYTES` or more is
+    not parsed (linear time instead of pyulog's byte-by-byte resynchronisation)."""
+    from pyulog import ULog
+
+    notes = io.StringIO()
+    with open(path, "rb") as handle:
+        size = handle.seek(0, 2)
+        end = _data_end(handle)
+        handle.seek(0)
+        source: Any = handle if size - end < ZERO_TAIL_BYTES else _Prefix(handle, end)
+        with contextlib.redirect_stdout(notes), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ulog = ULog(source)
+    messages = [line.strip() for line in notes.getvalue().splitlines() if line.strip()]
+    messages += [str(w.message) for w in caught]
+    if size - end >= ZERO_TAIL_BYTES:
+        messages.append(f"the last {size - end} bytes are zeros (not read)")
+    return ulog, messages
 
 
 def _present(data: dict[str, dict[str, np.ndarray] | None], name: str,
@@ -143,13 +223,15 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
     FlightLogError : one line naming everything that is missing (unreadable file, vehicle type,
         required topics, airborne segment).
     """
-    from pyulog import ULog
-
     path = Path(path)
     if not path.is_file():
-        raise FlightLogError(f"{path}: log file not found")
+        problem = "not found" if path.exists() or not path.is_symlink() else \
+            missing_path_problem(path)
+        raise FlightLogError(f"{path}: log file {problem}")
     try:
-        ulog = ULog(str(path))
+        ulog, notes = _open_ulog(path)
+    except OSError as exc:
+        raise FlightLogError(f"{path}: cannot read the log ({exc.strerror or exc})") from None
     except Exception as exc:          # pyulog raises many kinds on a corrupt / foreign file
         raise FlightLogError(f"{path}: not a readable ULog file ({type(exc).__name__}: {exc})") \
             from None
@@ -196,6 +278,7 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
         "samples": int(len(record.t)),
         "scales": {"source": scale_source, "thrust_N": record.thrust_full_scale,
                    "torque_Nm": record.torque_full_scale.tolist()},
+        "reader_messages": notes[:20],
     }
     return FlightLog(record, chosen, tuple(kept), summary)
 
@@ -220,8 +303,14 @@ def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[Fligh
     tp = _seconds(lpos)
     att = _present(data, "vehicle_attitude", source)
     q = _vector(att, "q", 4)
-    slerp = Slerp(_seconds(att), Rotation.from_quat(q[:, [1, 2, 3, 0]]))
-    q_t = slerp(np.clip(t, _seconds(att)[0], _seconds(att)[-1])).as_quat()[:, [3, 0, 1, 2]]
+    with np.errstate(invalid="ignore", over="ignore"):
+        valid = np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 1e-3)
+    if valid.sum() < 2:
+        raise FlightLogError(f"{source}: vehicle_attitude has {int(valid.sum())} valid "
+                             f"quaternions of {len(q)} (finite, non-zero norm); two are needed")
+    t_att = _seconds(att)[valid]
+    slerp = Slerp(t_att, Rotation.from_quat(q[valid][:, [1, 2, 3, 0]]))
+    q_t = slerp(np.clip(t, t_att[0], t_att[-1])).as_quat()[:, [3, 0, 1, 2]]
     opt: dict[str, Any] = {}
     thr = data["vehicle_thrust_setpoint"]
     if thr is not None:

@@ -18,7 +18,8 @@ scores above every completed one); ``worst`` is the index of the largest. ``ioex
 from __future__ import annotations
 
 import dataclasses
-import json
+import os
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ import numpy as np
 
 from ioext_pin.outputs import write_json
 from ioext_pin.errors import ConfigError
+from ioext_pin.inputs import missing_path_problem, parse_json, read_text_file
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["ARCHIVE_RATE_HZ", "INDEX_NAME", "decimated", "save_decimated", "write_index",
@@ -85,6 +87,38 @@ def _index_of(target: Path) -> Path | None:
     return sibling if sibling.is_file() else None
 
 
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _read_index(index: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """A study index and its ``runs`` (one line naming the file on any problem: unreadable,
+    not strict JSON, too deeply nested, not ``{"runs": [{...}, ...]}``)."""
+    data = parse_json(read_text_file(index, "study index"), f"study index {index}")
+    runs = data.get("runs") if isinstance(data, dict) else None
+    if not isinstance(runs, list) or not all(isinstance(r, dict) for r in runs):
+        raise ConfigError(f"{index}: not a study index (expected an object with a list 'runs' "
+                          "of objects)")
+    return data, runs
+
+
+def _run_path(index: Path, runs: list[dict[str, Any]], chosen: object) -> Path:
+    """The file of run ``chosen`` of ``index``: a relative name inside the study folder (links
+    resolved) or a one-line error."""
+    if isinstance(chosen, bool) or not isinstance(chosen, int) or not 0 <= chosen < len(runs):
+        raise ConfigError(f"{index}: no run {_shown(chosen)} (runs 0..{len(runs) - 1})")
+    name = runs[chosen].get("file")
+    if not isinstance(name, str) or not name or "\0" in name:
+        raise ConfigError(f"{index}: run {chosen} has no file name (got {_shown(name)})")
+    folder = os.path.realpath(index.parent)
+    resolved = os.path.realpath(index.parent / name)
+    if os.path.isabs(name) or os.path.commonpath([folder, resolved]) != folder:
+        raise ConfigError(f"{index}: run {chosen}'s file {_shown(name)} is outside the study "
+                          f"folder {index.parent}")
+    return index.parent / name
+
+
 def select_runs(target: str | Path, run: int | None = None, worst: bool = False) -> list[Path]:
     """The run files to play for ``target``: a run file (as is), a study folder or its
     ``index.json`` with ``run`` (index) or ``worst``.
@@ -93,36 +127,36 @@ def select_runs(target: str | Path, run: int | None = None, worst: bool = False)
     ------
     ConfigError
         A study folder without ``--run``/``--worst``, an unknown run index, a folder without
-        an index, a study data file (e.g. ``scenario1_robustness.npz``) passed as a run.
+        an index, a study data file (e.g. ``scenario1_robustness.npz``) passed as a run, an
+        index that is not a study index or names a file outside its folder.
     """
     target = Path(target)
     if not target.exists():
-        raise ConfigError(f"{target}: no such file or folder")
+        problem = missing_path_problem(target).replace("no such file", "no such file or folder")
+        raise ConfigError(f"{target}: {problem}")
     is_run = target.suffix == ".npz" and _is_run_file(target)
     if is_run and run is None and not worst:
         return [target]
     index = _index_of(target)
     if index is None:
+        if target.suffix == ".npz" and target.is_file() and not zipfile.is_zipfile(target):
+            return [target]          # the run-file reader names what is wrong with it
         raise ConfigError(f"{target}: not a run file (no t and state_names arrays) and no "
                           f"{INDEX_NAME} beside it (pass a run file or a study folder written "
                           f"by `ioext simulate --study/--mc`)")
-    try:
-        data = json.loads(index.read_text())
-        runs = data["runs"]
-    except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(f"{index}: not a study index ({exc})") from None
+    data, runs = _read_index(index)
     if run is None and not worst:
         raise ConfigError(f"{target} is a study ({len(runs)} runs): pass --run N (0.."
-                          f"{len(runs) - 1}) or --worst (run {data.get('worst')})")
-    chosen = data.get("worst") if worst else run
-    if chosen is None or not 0 <= chosen < len(runs):
-        raise ConfigError(f"{index}: no run {chosen} (runs 0..{len(runs) - 1})")
-    return [index.parent / runs[chosen]["file"]]
+                          f"{len(runs) - 1}) or --worst (run {_shown(data.get('worst'))})")
+    return [_run_path(index, runs, data.get("worst") if worst else run)]
 
 
 def _is_run_file(path: Path) -> bool:
+    """Whether ``path`` is a zip archive with the ``t`` and ``state_names`` members of a run
+    file (its table of contents only; :meth:`SimResult.load` checks the rest)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return "t" in data and "state_names" in data
-    except (OSError, ValueError):
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
         return False
+    return {"t.npy", "state_names.npy"} <= names

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.schema import INERTIA_RANGE, rigid_body_problem
 
 if TYPE_CHECKING:
     from ioext_pin.flightlog.internal_model import ParametricController
@@ -122,15 +123,17 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
     mass = inertia = gains = None
     if "mass" in value:
         mass = _numbers(f"{key}.mass", [value["mass"]])[0]
-        if mass <= 0.0:
-            raise ConfigError(f"{key}.mass must be > 0 kg, got {mass}")
+        problem = rigid_body_problem(mass, np.eye(3))
+        if problem is not None:
+            raise ConfigError(f"{key}.{problem}")
     if "inertia" in value:
         raw = value["inertia"]
         J = (np.diag(_numbers(f"{key}.inertia", raw)) if raw and not isinstance(raw[0], list)
              else np.array([_numbers(f"{key}.inertia", r) for r in raw]))
-        if J.shape != (3, 3) or not np.allclose(J, J.T) or np.linalg.eigvalsh(J).min() <= 0.0:
+        if J.shape != (3, 3) or rigid_body_problem(1.0, J) is not None:
             raise ConfigError(f"{key}.inertia must be 3 positive diagonal entries or a 3x3 "
-                              "symmetric positive definite matrix (kg m^2)")
+                              "symmetric positive definite matrix (kg m^2; principal moments "
+                              f"in [{INERTIA_RANGE[0]:g}, {INERTIA_RANGE[1]:g}])")
         inertia = tuple(tuple(map(float, r)) for r in J)
     reading = "default"
     if isinstance(value.get("gains"), str):

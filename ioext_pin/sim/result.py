@@ -121,6 +121,42 @@ def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...
             for i, name in enumerate(names)]
 
 
+def _array(data: dict[str, np.ndarray], name: str) -> np.ndarray:
+    if name not in data:
+        raise ValueError(f"no array '{name}'")
+    return data[name]
+
+
+def _numeric(data: dict[str, np.ndarray], name: str) -> np.ndarray:
+    """Array ``name`` of a run file as floats: integer or real data of any shape (the shapes
+    are checked by :class:`SimResult`)."""
+    value = _array(data, name)
+    if value.dtype.kind not in "fiu":
+        raise ValueError(f"array '{name}' holds {value.dtype} data, expected real numbers")
+    return value.astype(float)
+
+
+def _strings(data: dict[str, np.ndarray], name: str) -> tuple[str, ...]:
+    value = _array(data, name)
+    if value.dtype.kind != "U" or value.ndim != 1:
+        raise ValueError(f"array '{name}' must be a list of names, got {value.ndim}-d "
+                         f"{value.dtype} data")
+    return tuple(str(s) for s in value)
+
+
+def _text(data: dict[str, np.ndarray], name: str) -> str:
+    value = _array(data, name)
+    if value.dtype.kind != "U" or value.ndim != 0:
+        raise ValueError(f"array '{name}' must be one text, got {value.ndim}-d {value.dtype} "
+                         "data")
+    return str(value)
+
+
+#: per-sample arrays -> number of columns they must have (None: any, but two-dimensional)
+_WIDTHS: dict[str, int | None] = {"u": None, "contact_force": 3, "tip_position": 3,
+                                  "aux_thrust": None, "v1": None, "internal_reference": None}
+
+
 @dataclass(frozen=True)
 class SimResult:
     """One closed-loop run.
@@ -163,22 +199,34 @@ class SimResult:
     internal_reference: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        n = len(self.t)
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1:
+            raise SimulationError(f"SimResult.t must be one-dimensional, has shape {t.shape}")
+        n = len(t)
         finite = _FiniteViews()
         for name in _ARRAYS + _OPTIONAL_ARRAYS:
             if getattr(self, name) is None:
                 continue
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape[:1] != (n,):
-                raise SimulationError(f"SimResult.{name} has {value.shape[0]} rows, t has {n}")
+                rows = value.shape[0] if value.ndim else "no"
+                raise SimulationError(f"SimResult.{name} has {rows} rows, t has {n}")
             if not finite(value):
                 raise SimulationError(f"SimResult.{name} contains non-finite values")
             object.__setattr__(self, name, value)
-        for name, width in (("x", len(self.state_names)), ("y", len(self.output_names)),
-                            ("rotor_thrust", len(self.rotor_names))):
-            if getattr(self, name).shape[1:] != (width,):
-                raise SimulationError(f"SimResult.{name} has {getattr(self, name).shape[1:]} "
-                                      f"columns for {width} names")
+        widths = {"x": len(self.state_names), "y": len(self.output_names),
+                  "yd": len(self.output_names), "rotor_thrust": len(self.rotor_names)}
+        for name, width in list(widths.items()) + list(_WIDTHS.items()):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if value.ndim != 2:
+                raise SimulationError(f"SimResult.{name} must be two-dimensional (one row per "
+                                      f"sample), has shape {value.shape}")
+            if width is not None and value.shape[1] != width:
+                what = "names" if name in widths else "expected"
+                raise SimulationError(f"SimResult.{name} has {value.shape[1]} columns, "
+                                      f"{width} {what}")
         object.__setattr__(self, "rotor_limits", np.asarray(self.rotor_limits, dtype=float))
 
     @property
@@ -262,25 +310,45 @@ class SimResult:
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
         """Read a run file written by :meth:`save` (files without the rotor records, written
-        before they existed, load with zero rotor columns)."""
+        before they existed, load with zero rotor columns).
+
+        Raises
+        ------
+        SimulationError
+            ``<path>: not a run file (<problem>)``: not an NPZ archive (or a corrupt, truncated,
+            oversized one: :func:`ioext_pin.inputs.read_npz_file`), a missing array, an array
+            of the wrong type or shape, non-finite samples, a ``config`` that is not a JSON
+            object.
+        """
+        from ioext_pin.errors import ConfigError
+        from ioext_pin.inputs import parse_json, read_npz_file
+
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                fields = {name: np.array(data[name]) for name in _ARRAYS + _OPTIONAL_ARRAYS
-                          if name in data}
-                if "rotor_thrust" not in data:        # run files written before rotor records
-                    fields["rotor_thrust"] = np.zeros((len(fields["t"]), 0))
-                rotors = ("rotor_names", "rotor_limits")
-                names, limits = ((data["rotor_names"], data["rotor_limits"])
-                                 if all(k in data for k in rotors) else ([], np.zeros((0, 2))))
-                return cls(**fields, status=str(data["status"]),
-                           config=json.loads(str(data["config"])),
-                           state_names=tuple(str(s) for s in data["state_names"]),
-                           output_names=tuple(str(s) for s in data["output_names"]),
-                           rotor_names=tuple(str(s) for s in names),
-                           rotor_limits=np.array(limits, dtype=float).reshape(-1, 2))
-        except (OSError, KeyError, ValueError) as exc:
-            raise SimulationError(f"{path}: not a run file ({exc})") from None
+            data = read_npz_file(path, "run file")
+        except ConfigError as exc:
+            raise SimulationError(str(exc)) from None
+        try:
+            fields = {name: _numeric(data, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
+                      if name in data or name in _ARRAYS[:-1]}
+            if "rotor_thrust" not in data:        # run files written before rotor records
+                fields["rotor_thrust"] = np.zeros((len(fields["t"]), 0))
+            names, limits = ((_strings(data, "rotor_names"), _numeric(data, "rotor_limits"))
+                             if "rotor_names" in data or "rotor_limits" in data
+                             else ((), np.zeros((0, 2))))
+            if limits.shape != (len(names), 2) or not np.isfinite(limits).all():
+                raise ValueError(f"rotor_limits must be one finite [min, max] row per rotor "
+                                 f"({len(names)} rotor_names), has shape {limits.shape}")
+            config = parse_json(_text(data, "config"), "array 'config'")
+            if not isinstance(config, dict):
+                raise ValueError("array 'config' is not a JSON object")
+            return cls(**fields, status=_text(data, "status"), config=config,
+                       state_names=_strings(data, "state_names"),
+                       output_names=_strings(data, "output_names"),
+                       rotor_names=names, rotor_limits=limits)
+        except (ValueError, ConfigError, SimulationError) as exc:
+            problem = str(exc).removeprefix("SimResult.")
+            raise SimulationError(f"{path}: not a run file ({problem})") from None
 
     def plot(self, path: str | Path | None = None, *, title: str | None = None) -> Any:
         """Tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the contact

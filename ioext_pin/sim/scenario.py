@@ -49,7 +49,7 @@ import numpy as np
 
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
-from ioext_pin.inputs import read_text_file
+from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
 from ioext_pin.platforms.model import Platform, load_platform, platform_path
 from ioext_pin.schema import did_you_mean
 from ioext_pin.sim.contact import Wall
@@ -359,7 +359,7 @@ class Scenario:
 
 def _parse_value(text: str) -> Any:
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return parse_toml(f"v = {text}", "--set value")["v"]
     except tomllib.TOMLDecodeError:
         return text
 
@@ -508,13 +508,15 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         where = f"{source}.toml"
     else:
         path = Path(source)
+        if not path.exists() and path.is_symlink():
+            raise ConfigError(f"scenario file {path}: {missing_path_problem(path)}")
         if not path.exists():
             raise ConfigError(f"scenario file not found: {path} (or use "
                               f"{' / '.join(BUNDLED_SCENARIOS)})")
         text = read_text_file(path, "scenario file")
         base_dir, where = path.resolve().parent, str(path)
     try:
-        raw = tomllib.loads(text)
+        raw = parse_toml(text, where)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: malformed TOML: {exc}") from None
     changed = set()

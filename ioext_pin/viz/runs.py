@@ -101,10 +101,11 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
     steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
     reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
     config = dict(result.config)
-    wall = config.get("wall")
-    if wall is not None:
-        normal = np.asarray(wall["normal"], dtype=float)
-        wall = (normal / np.linalg.norm(normal), float(wall["offset"]))
+    wall = _wall(config.get("wall"), where)
+    platform_file = config.get("platform")
+    if platform_file is not None and not isinstance(platform_file, str):
+        raise SimulationError(f"{where}config 'platform' must be a file name, got "
+                              f"{type(platform_file).__name__}")
     controller = config.get("controller")
     if label is None:
         label = (_CONTROLLER_LABELS.get(controller, controller)
@@ -116,8 +117,25 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
         contact_force=np.asarray(result.contact_force, dtype=float),
         aux_thrust=np.asarray(result.aux_thrust, dtype=float).reshape(len(t), -1),
         reference=reference, wall=wall,
-        platform_file=config.get("platform"), status=str(result.status),
+        platform_file=platform_file, status=str(result.status),
     )
+
+
+def _wall(wall: Any, where: str) -> tuple[np.ndarray, float] | None:
+    """A run configuration's ``wall`` (``{"normal": [3 numbers], "offset": number}``) as a unit
+    normal and an offset (m), or None; a one-line error for anything else."""
+    if wall is None:
+        return None
+    try:
+        normal = np.asarray(wall["normal"], dtype=float)
+        offset = float(wall["offset"])
+    except (TypeError, KeyError, ValueError, IndexError):
+        normal, offset = np.zeros(0), 0.0
+    length = float(np.linalg.norm(normal)) if normal.shape == (3,) else 0.0
+    if not (np.isfinite(normal).all() and np.isfinite(offset) and 0.0 < length < np.inf):
+        raise SimulationError(f"{where}config 'wall' must be {{\"normal\": three finite "
+                              "numbers, not all 0, \"offset\": a finite number}")
+    return normal / length, offset
 
 
 def as_playback_runs(runs: Sequence[Any]) -> list[PlaybackRun]:
@@ -156,6 +174,14 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     if not fps > 0:
         raise ConfigError(f"frame rate must be positive, got {fps}")
     t = np.asarray(t, dtype=float)
-    grid = t[0] + np.arange(0.0, t[-1] - t[0], 1.0 / fps)
+    span = t[-1] - t[0]
+    if len(t) < 2 or 1.0 / fps <= np.diff(t).min():     # a frame time in every sample step
+        return np.arange(len(t))
+    if not span * fps <= 4 * len(t):
+        # more frames than samples: sample k is a keyframe when a frame time falls in
+        # (t[k-1], t[k]] (frame counts per sample, no grid of span * fps times)
+        frames = np.floor((t - t[0]) * fps)
+        return np.unique(np.r_[0, np.flatnonzero(np.diff(frames) > 0) + 1, len(t) - 1])
+    grid = t[0] + np.arange(0.0, span, 1.0 / fps)
     idx = np.searchsorted(t, grid, side="left")
     return np.unique(np.r_[idx[idx < len(t)], len(t) - 1])

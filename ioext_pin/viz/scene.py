@@ -54,6 +54,12 @@ _TRAIL_PIECES = 150       # the tool-tip trail grows in at most this many steps
 _GHOST_OPACITY = 0.35
 
 
+#: Most keyframes per second of run time (a simulator step is 1 ms: every sample at 1000).
+MAX_FPS = 1000.0
+#: Fastest playback speed factor (and 1 / slowest): the page's clock stays a finite number.
+MAX_SPEED = 1.0e4
+
+
 @dataclass(frozen=True)
 class PlaybackOptions:
     """How runs are drawn.
@@ -73,10 +79,12 @@ class PlaybackOptions:
     spacing: float = 2.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise ConfigError(f"--fps must be a positive number, got {self.fps}")
-        if not (np.isfinite(self.speed) and self.speed > 0):
-            raise ConfigError(f"--speed must be a positive number, got {self.speed}")
+        if not 0 < self.fps <= MAX_FPS:
+            raise ConfigError(f"--fps must be a number in (0, {MAX_FPS:g}] keyframes per second "
+                              f"of run time, got {self.fps:g}")
+        if not 1.0 / MAX_SPEED <= self.speed <= MAX_SPEED:
+            raise ConfigError(f"--speed must be a factor in [{1 / MAX_SPEED:g}, {MAX_SPEED:g}], "
+                              f"got {self.speed:g}")
         if not (np.isfinite(self.spacing) and self.spacing >= 0):
             raise ConfigError(f"spacing must be non-negative, got {self.spacing}")
 
