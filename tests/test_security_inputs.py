@@ -445,6 +445,43 @@ def test_truncated_ulog_keeps_stdout_one_json_document(command, cut, flight_topi
               (0, 2) if command == "log" else (0, 1, 2))
 
 
+class _MisroutedTopic(_StampedTopic):
+    """A topic every tenth of whose data messages carries an unknown message id."""
+
+    def __init__(self, topic):
+        super().__init__(topic, topic.timestamp)
+
+    def data_messages(self, msg_id):
+        rows = self._topic.data_messages(msg_id).copy()
+        rows[::10, 3:5] = np.frombuffer(struct.pack("<H", 999), np.uint8)
+        return rows
+
+
+def _newer_version(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[7] = 2                                    # ULog file version 2: pyulog warns
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("command", ["log", "identify"])
+@pytest.mark.parametrize("case", ["unknown message ids", "newer file version"])
+def test_pyulog_messages_stay_off_stdout(case, command, flight_topics, tmp_path, capsys):
+    """pyulog prints its warnings ("no subscription found for message id ...", "unknown file
+    version") with print(): ``--json`` must still print one JSON document."""
+    topics = dict(flight_topics)
+    if case == "unknown message ids":
+        topics["vehicle_attitude"] = _MisroutedTopic(topics["vehicle_attitude"])
+    path = _write_log(tmp_path / "f.ulg", topics)
+    if case == "newer file version":
+        _newer_version(path)
+    codes = (0,) if command == "log" else (0, 1, 2)
+    code, data, _ = _run_json(capsys, [command, str(path), "--json", "--out",
+                                       str(tmp_path / "o")], codes)
+    if command == "log":
+        assert any("message id 999" in m or "file version" in m
+                   for m in data["reader_messages"]), data["reader_messages"]
+
+
 # --------------------------------------------------------------------------- nested TOML
 
 DEEP = {"array": "a = " + "[" * 5000 + "]" * 5000 + "\n",
@@ -566,4 +603,4 @@ def test_symlink_loop_is_one_line(kind, tmp_path, capsys):
 def test_symlink_loop_is_named(kind, tmp_path, capsys):
     loop = tmp_path / "loop.toml"
     loop.symlink_to(loop)
-    refused(capsys, LOOP_COMMANDS[kind](str(loop), str(tmp_path)), "loop")
+    refused(capsys, LOOP_COMMANDS[kind](str(loop), str(tmp_path)), "symbolic-link loop")

@@ -95,6 +95,8 @@ def _dataset(ulog, name: str) -> dict[str, np.ndarray] | None:
 #: with preallocated space): pyulog resynchronises byte by byte through them, ~3 s per MB.
 ZERO_TAIL_BYTES = 4096
 _CHUNK = 1 << 20
+#: Largest log prefix read into memory (bytes) when a zero tail is cut off; beyond, a view.
+_IN_MEMORY = 256 << 20
 
 
 def _data_end(handle: BinaryIO) -> int:
@@ -104,9 +106,10 @@ def _data_end(handle: BinaryIO) -> int:
     while end > 0:
         start = max(0, end - _CHUNK)
         handle.seek(start)
-        chunk = handle.read(end - start).rstrip(b"\0")
-        if chunk:
-            return start + len(chunk)
+        chunk = np.frombuffer(handle.read(end - start), np.uint8)
+        nonzero = np.flatnonzero(chunk)
+        if len(nonzero):
+            return start + int(nonzero[-1]) + 1
         end = start
     return 0
 
@@ -147,7 +150,9 @@ def _open_ulog(path: Path) -> tuple[Any, list[str]]:
         size = handle.seek(0, 2)
         end = _data_end(handle)
         handle.seek(0)
-        source: Any = handle if size - end < ZERO_TAIL_BYTES else _Prefix(handle, end)
+        source: Any = handle
+        if size - end >= ZERO_TAIL_BYTES:       # in memory when small: pyulog reads it faster
+            source = io.BytesIO(handle.read(end)) if end <= _IN_MEMORY else _Prefix(handle, end)
         with contextlib.redirect_stdout(notes), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             ulog = ULog(source)
