@@ -105,7 +105,7 @@ class RobustnessStudy:
     cases: dict[str, dict[str, np.ndarray]]
     digests: dict[str, list[RunDigest]]
     bounds: dict[str, float]
-    platforms: dict[str, dict[str, str]]
+    platforms: dict[str, dict[str, object]]
     draw: str = "fixed"
     integral_outputs: tuple[str, ...] = ()
 
@@ -188,7 +188,7 @@ def _internal_reading(scenario: Scenario) -> str:
     return spec.reading if spec.mass is None and spec.inertia is None else spec.source
 
 
-def _platforms(scenario: Scenario) -> dict[str, dict[str, str]]:
+def _platforms(scenario: Scenario) -> dict[str, dict[str, object]]:
     """The model and plant platform records (path and SHA-256 of file and URDF)."""
     from ioext_pin.sim.model import platform_record
 
