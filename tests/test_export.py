@@ -175,7 +175,7 @@ def test_gains_file(problem, tmp_path):
         path.write_text(text)
         with pytest.raises(error):
             export_gains(problem, path)
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match="absent.toml: no such file"):
         export_gains(problem, tmp_path / "absent.toml")
 
 

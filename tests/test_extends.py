@@ -106,4 +106,4 @@ def test_symlink_loops_are_one_line(tmp_path, capsys, where):
 def test_deeply_nested_toml_is_one_line(tmp_path, capsys):
     (tmp_path / "deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
     err = _one_line(capsys, ["platform", str(tmp_path / "deep.toml")])
-    assert "arrays or tables nested too deeply" in err
+    assert "nested deeper than 32 levels" in err

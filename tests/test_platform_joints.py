@@ -289,3 +289,21 @@ def test_iris_check_is_satisfied(capsys):
     assert main(["check", "iris_io"]) == 0
     out = capsys.readouterr().out
     assert "verdict: satisfied" in out
+
+
+def test_default_envelope_asks_the_iris_for_no_more_than_its_rotors_give():
+    """The Iris (7.07 N per rotor, thrust-to-weight 1.74) cannot give the shipped 2 weights: the
+    default envelope's f3 stops where its most loaded rotor reaches its maximum (the mixer's own
+    shares at zero torque), and Quad-IO's stays the shipped file's."""
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.platforms.model import bundled_platform, load_platform
+    from ioext_pin.platforms.quadrotor import default_envelope
+
+    iris = load_platform(bundled_platform("iris_io"))
+    f3 = default_envelope(iris).ranges["f3"]
+    top = iris.mixer() @ np.array([f3.hi * iris.weight, 0.0, 0.0, 0.0])
+    assert f3.unit == "weight" and f3.lo == Envelope.default().ranges["f3"].lo
+    assert max(top / 7.07) <= 1.0 and max(top / 7.07) > 1.0 - 1e-9
+    assert 1.5 < f3.hi < 1.6
+    assert default_envelope(load_platform(bundled_platform("quad_io"))).ranges["f3"] == \
+        Envelope.default().ranges["f3"]

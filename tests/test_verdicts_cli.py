@@ -86,11 +86,13 @@ def test_singular_design_verify_and_export_say_singular_exit_1(folder, capsys) -
     assert report["passed"] is False and report["status"].startswith("singular at hover")
     assert "phi 0" in report["status"] and "f3 17.66" in report["status"]
     code, out, err = _run(capsys, "export", platform, "--json", "--out", str(folder / "e"))
-    assert code == 1 and "singular at hover" in err
+    assert code == 1 and "singular at the hover trim" in err
     payload = json.loads(out)
     assert payload["exported"] is False and payload["check"]["verdict"] == "violated"
-    assert {m["matrix"]: m["verdict"] for m in payload["check"]["hover"]["matrices"]} == {
-        "Gamma": "singular", "internal A": "nonsingular"}
+    hover = [p for p in payload["check"]["condition2"]["operating_points"]
+             if p["name"] == "hover trim"]
+    assert {p["matrix"]: p["status"] for p in hover} == {"Gamma": "singular"}
+    assert hover[0]["state"]["f3"] == pytest.approx(17.658, rel=1e-12)
     code, out, err = _run(capsys, "map", platform, "--x", "phi", "--y", "theta", "--res", "16",
                           "--no-worst-case", "--out", str(folder / "m"))
     assert code == 1 and "singular" in out + err
@@ -131,7 +133,7 @@ def test_singular_design_export_verify_and_demo_say_singular(folder, capsys, mon
     platform = str(singular_platform(folder))
     code, out, err = _run(capsys, "export", platform, "--verify", "--duration", "1",
                           "--bench-calls", "0", "--out", str(folder / "ev"))
-    assert code == 1 and "singular at hover" in err
+    assert code == 1 and "singular at the hover trim" in err
     _short_demo(monkeypatch, ("check", "verify", "scenario1"))
     code, out, err = _run(capsys, "demo", platform, "--quick", "--jobs", "1", "--out",
                           str(folder / "d"))

@@ -152,7 +152,8 @@ def resolved(path: Path) -> Path:
     try:
         return path.resolve()
     except (RuntimeError, OSError) as exc:  # RuntimeError: "Symlink loop" before Python 3.13
-        raise PlatformError(path, f"cannot resolve the path: symbolic link loop ({exc})") from None
+        raise PlatformError(path, "cannot resolve the path: symbolic-link loop (too many levels "
+                            "of symbolic links)") from None
 
 
 def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Path:

@@ -145,16 +145,38 @@ def input_weights(platform: Platform, aux: str = "double_integrator") -> tuple[f
 
 
 def default_envelope(platform: Platform) -> Envelope:
-    """The shipped envelope for the plant and primary states; each auxiliary thrust ``f_i`` over
-    its rotor's range ``[thrust_min, thrust_max]`` and its derivatives over the shipped ``df1``
-    range (for the bundled platform: exactly the shipped file)."""
+    """The shipped envelope for the plant and primary states, its collective thrust ``f3``
+    (0.3..2 weights) narrowed to what the legacy rotors can give at zero torque
+    (:func:`_collective_range`); each auxiliary thrust ``f_i`` over its rotor's range
+    ``[thrust_min, thrust_max]`` and its derivatives over the shipped ``df1`` range (for the
+    bundled platform: exactly the shipped file)."""
     shipped = Envelope.default()
     ranges = {n: shipped.ranges[n] for n in PLANT_STATES + PRIMARY_STATES}
+    ranges["f3"] = _collective_range(platform, shipped.ranges["f3"])
     for channel, rotor in zip(aux_channel_names(len(platform.auxiliary_rotors)),
                               platform.auxiliary_rotors):
         ranges[channel] = StateRange(rotor.thrust_min, rotor.thrust_max)
         ranges[derivative_name(channel, 1)] = shipped.ranges["df1"]
     return Envelope(ranges, shipped.source)
+
+
+def _collective_range(platform: Platform, shipped: StateRange) -> StateRange:
+    """``shipped`` (in weights) narrowed to the collective thrusts (N) at which every legacy
+    rotor stays inside ``[thrust_min, thrust_max]`` at zero torque (``mixer() @ [f3, 0, 0, 0]``,
+    linear in f3); unchanged when the two do not overlap (the check then reports the rotors
+    that cannot give the shipped range: infeasible)."""
+    weight = platform.weight
+    lo, hi = shipped.si(weight, "default envelope: f3")
+    share = platform.mixer() @ np.array([1.0, 0.0, 0.0, 0.0])
+    top = min((r.thrust_max / s for s, r in zip(share, platform.legacy_rotors) if s > 0),
+              default=hi)
+    bottom = max((r.thrust_min / s for s, r in zip(share, platform.legacy_rotors) if s > 0),
+                 default=lo)
+    if top >= hi and bottom <= lo or max(lo, bottom) > min(hi, top):
+        return shipped                  # nothing to narrow, or nothing left: the check says so
+    inside = 1.0 - 1e-12                # the mixer's rounding stays inside the rotors' range
+    return StateRange(max(lo, bottom / inside) / weight, min(hi, top * inside) / weight,
+                      "weight")
 
 
 def wrench_state_names(k: int) -> tuple[str, ...]:
