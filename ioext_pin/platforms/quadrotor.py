@@ -163,8 +163,8 @@ def default_envelope(platform: Platform) -> Envelope:
 def _collective_range(platform: Platform, shipped: StateRange) -> StateRange:
     """``shipped`` (in weights) narrowed to the collective thrusts (N) at which every legacy
     rotor stays inside ``[thrust_min, thrust_max]`` at zero torque (``mixer() @ [f3, 0, 0, 0]``,
-    linear in f3); unchanged when the two do not overlap (the check then reports the rotors
-    that cannot give the shipped range: infeasible)."""
+    linear in f3); unchanged when the rotors cannot hold the hover trim (the check then reports
+    the rotors that cannot: infeasible)."""
     weight = platform.weight
     lo, hi = shipped.si(weight, "default envelope: f3")
     share = platform.mixer() @ np.array([1.0, 0.0, 0.0, 0.0])
@@ -172,8 +172,8 @@ def _collective_range(platform: Platform, shipped: StateRange) -> StateRange:
               default=hi)
     bottom = max((r.thrust_min / s for s, r in zip(share, platform.legacy_rotors) if s > 0),
                  default=lo)
-    if top >= hi and bottom <= lo or max(lo, bottom) > min(hi, top):
-        return shipped                  # nothing to narrow, or nothing left: the check says so
+    if top >= hi and bottom <= lo or not bottom <= weight <= top:
+        return shipped          # nothing to narrow, or the rotors cannot hover: the check says so
     inside = 1.0 - 1e-12                # the mixer's rounding stays inside the rotors' range
     return StateRange(max(lo, bottom / inside) / weight, min(hi, top * inside) / weight,
                       "weight")
