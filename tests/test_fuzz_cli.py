@@ -13,6 +13,7 @@ samples, ``map`` with a tiny grid, ``--help``/``--version``).
 from __future__ import annotations
 
 import os
+import unicodedata
 from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -110,6 +111,8 @@ def run_cli(argv: list[str], capsys, tmp_path_factory, kind: str) -> tuple[int, 
     EXITS[kind, code] += 1
     assert err.count("ioext: error:") <= 1, shown
     assert "Traceback" not in err and "internal error" not in err, shown
+    controls = [c for c in err + out if unicodedata.category(c) in ("Cc", "Cf") and c != "\n"]
+    assert controls == [], f"{shown}\ncontrol characters printed raw: {controls}"
     if code == 2:
         assert err.startswith("ioext: error:") and err.endswith("\n"), shown
     if out.lstrip().startswith(("{", "[")):

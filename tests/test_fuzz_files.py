@@ -1,7 +1,8 @@
 """A fuzz suite of file contents: mutated bundled platform, scenario and envelope files.
 
 Each case takes a bundled file, applies one to three line mutations drawn by hypothesis (a line
-deleted, a key misspelt, a value replaced by a wrong type, NaN/inf, a huge number or a string,
+deleted, a key misspelt, a value replaced by a wrong type, NaN/inf, a huge number, a string or
+an injection payload (C, shell, HTML, terminal escapes: ``test_security_codegen.INJECTIONS``),
 garbage bytes inserted) and runs the CLI in-process on it with the checks of
 :func:`test_fuzz_cli.run_cli` (exit code in {0, 1, 2}, at most one error line, no traceback,
 strict JSON on stdout, nothing written outside ``--out``). Same fixed derandomized profile; the
@@ -11,6 +12,7 @@ number of cases run is printed at the end and stored in pytest's cache under
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from collections import Counter
@@ -20,6 +22,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from test_fuzz_cli import fuzz, report_counts, run_cli
+from test_security_codegen import INJECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
 PLATFORM = REPO / "urdf" / "quad_io.toml"
@@ -32,7 +35,7 @@ _KEY_LINE = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*)(\s*=\s*)(.*)$")
 values = st.sampled_from([
     "nan", "inf", "-inf", "1e308", "-1e308", "0", "-1", "1e-320", "\"9.81\"", "\"z\"", "true",
     "[]", "[1, 2]", "[nan, 0, 1]", "{ a = 1 }", "\"../../escaped\"", "\"/tmp/abs\"", "12345678901",
-    "[[1]]", "\"\"", "\"tip\""])
+    "[[1]]", "\"\"", "\"tip\""] + [json.dumps(text) for text in INJECTIONS])
 garbage = st.binary(min_size=1, max_size=8)
 
 
