@@ -36,9 +36,12 @@ import numpy as np
 from ioext_pin.codegen import Library, compile_libraries
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
-from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
+from ioext_pin.sim.plant import (N_THETA, PlantKey, PlantParameters, actuator_command,
+                                 casadi_plant, plant_size)
+from ioext_pin.sim.realism import ESTIMATED_STATES, PlantDynamics
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
+           "extra_states", "measurement_channels",
            "InputPipeline", "CHUNK", "TAIL", "FOLD_OPT_LEVEL"]
 
 #: Steps per compiled fold; the remainder of a run goes in folds of ``TAIL`` steps.
@@ -56,30 +59,39 @@ TAIL = 50
 FOLD_OPT_LEVEL = 3
 
 
-def _rk4_function(plant: ca.Function, h: float) -> ca.Function:
-    """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``."""
+def _rk4_function(plant: ca.Function, h: float, n_held: int | None = None) -> ca.Function:
+    """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``
+    (and the delayed command ``held`` last when ``n_held`` is given: the truer plant's)."""
     x, v1 = ca.SX.sym("x", plant.size1_in(0)), ca.SX.sym("v1", plant.size1_in(1))
     u2, n = ca.SX.sym("u2", plant.size1_in(2)), ca.SX.sym("n", plant.size1_in(3))
     theta = ca.SX.sym("theta", N_THETA)
+    extra = [] if n_held is None else [ca.SX.sym("held", n_held)]
 
     def f(xs: ca.SX) -> ca.SX:
-        return plant(xs, v1, u2, n, theta)[0]
+        return plant(xs, v1, u2, n, theta, *extra)[0]
 
     k1 = f(x)
     k2 = f(x + 0.5 * h * k1)
     k3 = f(x + 0.5 * h * k2)
     k4 = f(x + h * k3)
     x_next = ca.cse(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    return ca.Function("rk4", [x, v1, u2, n, theta], [x_next], ["x", "v1", "u2", "n", "theta"],
-                       ["x_next"])
+    return ca.Function("rk4", [x, v1, u2, n, theta, *extra], [x_next],
+                       ["x", "v1", "u2", "n", "theta"] + ["held"] * len(extra), ["x_next"])
 
 
 def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
-                  substeps: int) -> ca.Function:
+                  substeps: int, dynamics: PlantDynamics | None = None) -> ca.Function:
     """``sim_step(X, theta, t, n, delta) -> (X_next, rec)`` with ``X = [x, zeta]``: the
     controller once, then ``substeps`` RK4 steps of ``dt / substeps`` (when > 1, a loop over one
     RK4 function that the SX graph calls instead of inlining it: the code, and its compile time,
-    do not grow with ``substeps``)."""
+    do not grow with ``substeps``).
+
+    With an active ``dynamics`` (:mod:`ioext_pin.sim.realism`) ``X = [x, zeta, motors, buffer,
+    xh]`` (:func:`extra_states`): the rotor thrusts (motor lag), the ``d`` delayed commands
+    ``c_{k-d}, ..., c_{k-1}`` and the estimate ``xh_{k-1}`` of the body states; ``n`` carries
+    the measurement noise (12) after the actuation noise when the estimator is noisy."""
+    if dynamics is not None and dynamics.active:
+        return _realism_step_function(law, params, wall, dt, substeps, dynamics)
     plant = casadi_plant(params, wall)
     ns, nz = params.n_state, law.n_integral
     X = ca.SX.sym("X", ns + nz)
@@ -90,19 +102,80 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
     _, fc, tip, aux, thrust = plant(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n, theta)
     v1, u2, u, y, yd, zdot, refs = law.function(x, t, z, delta, fc)
     rk4 = _rk4_function(plant, dt / substeps)
-    if substeps == 1:
-        x_next = rk4(x, v1, u2, n, theta)
-    else:
-        sub = rk4.mapaccum("rk4_substeps", substeps, {"never_inline": True})
-        held = [ca.repmat(v, 1, substeps) for v in (v1, u2, n, theta)]
-        x_next = sub(x, *held)[:, -1]
+    x_next = _substeps(rk4, substeps, x, (v1, u2, n, theta))
     X_next = ca.vertcat(x_next, z + dt * zdot)
     rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust, v1, refs)
+    return _sim_step(X, theta, t, n, delta, X_next, rec)
+
+
+def _substeps(rk4: ca.Function, substeps: int, x: ca.SX, held: tuple[ca.SX, ...]) -> ca.SX:
+    """``substeps`` calls of ``rk4`` from ``x`` with the inputs ``held``."""
+    if substeps == 1:
+        return rk4(x, *held)
+    sub = rk4.mapaccum("rk4_substeps", substeps, {"never_inline": True})
+    return sub(x, *[ca.repmat(v, 1, substeps) for v in held])[:, -1]
+
+
+def _sim_step(X: ca.SX, theta: ca.SX, t: ca.SX, n: ca.SX, delta: ca.SX, X_next: ca.SX,
+              rec: ca.SX) -> ca.Function:
     # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
     # common subexpressions of controller and plant merged (halves the instruction count)
     X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
     return ca.Function("sim_step", [X, theta, t, n, delta], [X_next, rec],
                        ["X", "theta", "t", "n", "delta"], ["X_next", "rec"])
+
+
+def extra_states(params: PlantParameters, dynamics: PlantDynamics | None, dt: float) -> int:
+    """States after ``[x, zeta]`` in the step function's ``X``: rotor thrusts (motor lag), the
+    delay line and the estimate (:func:`step_function`)."""
+    if dynamics is None or not dynamics.active:
+        return 0
+    motors = plant_size(params, dynamics) - params.n_state
+    line = dynamics.delay_steps(dt) * (4 + params.n_aux)
+    return motors + line + (ESTIMATED_STATES if dynamics.estimator else 0)
+
+
+def measurement_channels(dynamics: PlantDynamics | None) -> int:
+    """Measurement-noise channels after the actuation noise in ``n`` (12 with a noisy
+    estimator, else 0)."""
+    return ESTIMATED_STATES if dynamics is not None and any(dynamics.estimator_noise) else 0
+
+
+def _realism_step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None,
+                           dt: float, substeps: int, dynamics: PlantDynamics) -> ca.Function:
+    plant = casadi_plant(params, wall, dynamics)
+    ns, nz, k = params.n_state, law.n_integral, params.n_aux
+    na = plant_size(params, dynamics)
+    d, nc = dynamics.delay_steps(dt), 4 + k
+    ne = ESTIMATED_STATES if dynamics.estimator else 0
+    X = ca.SX.sym("X", ns + nz + extra_states(params, dynamics, dt))
+    theta = ca.SX.sym("theta", N_THETA)
+    x, z = X[:ns], X[ns:ns + nz]
+    xa = ca.vertcat(x, X[ns + nz:ns + nz + na - ns])
+    line = X[ns + nz + na - ns:ns + nz + na - ns + d * nc]
+    xh_prev = X[X.numel() - ne:]
+    nm = measurement_channels(dynamics)
+    t, n = ca.SX.sym("t"), ca.SX.sym("n", params.n_noise + nm)
+    na_noise = n[:params.n_noise]
+    delta = ca.SX.sym("delta", law.n_slots)
+    held = line[:nc] if d else ca.SX.zeros(0)
+    _, fc, tip, aux, thrust = plant(xa, ca.SX.zeros(4), ca.SX.zeros(k), na_noise, theta, held)
+    sensed, xh = x, ca.SX.zeros(0)
+    if ne:
+        alpha = dynamics.estimator_gain(dt)
+        xh = xh_prev + alpha * (x[:ne] - xh_prev)
+        noisy = xh + n[params.n_noise:] if nm else xh
+        sensed = ca.vertcat(noisy, x[ne:])
+    v1, u2, u, y, yd, zdot, refs = law.function(sensed, t, z, delta, fc)
+    if d:       # the command of this step reaches the rotors d steps later
+        line_next = ca.vertcat(line[nc:], actuator_command(x, v1, k))
+    else:
+        line_next = ca.SX.zeros(0)
+    rk4 = _rk4_function(plant, dt / substeps, held.numel())
+    xa_next = _substeps(rk4, substeps, xa, (v1, u2, na_noise, theta, held))
+    X_next = ca.vertcat(xa_next[:ns], z + dt * zdot, xa_next[ns:], line_next, xh)
+    rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust, v1, refs)
+    return _sim_step(X, theta, t, n, delta, X_next, rec)
 
 
 class FoldKey(NamedTuple):
@@ -114,6 +187,7 @@ class FoldKey(NamedTuple):
     wall: Wall | None
     dt: float
     substeps: int
+    dynamics: PlantDynamics | None = None
 
 
 _FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CHUNK, TAIL)
@@ -130,7 +204,7 @@ def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dic
     libraries = []
     for key in missing:
         step = step_function(key.controller.law(), key.plant.params, key.wall, key.dt,
-                             key.substeps)
+                             key.substeps, key.dynamics)
         folds = tuple(step.mapaccum(f"sim_fold{size}", size) for size in sizes)
         assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
         libraries.append(Library(folds, FOLD_OPT_LEVEL))
@@ -143,10 +217,11 @@ def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dic
 
 
 def compiled_fold(controller: Controller, plant: PlantKey, wall: Wall | None, dt: float,
-                  substeps: int, size: int) -> ca.Function:
+                  substeps: int, size: int, dynamics: PlantDynamics | None = None
+                  ) -> ca.Function:
     """The compiled fold of ``size`` steps (:data:`CHUNK` or :data:`TAIL`) of one value
     (:func:`compiled_folds`)."""
-    return compiled_folds([FoldKey(controller, plant, wall, dt, substeps)])[0][size]
+    return compiled_folds([FoldKey(controller, plant, wall, dt, substeps, dynamics)])[0][size]
 
 
 class _Fold:
@@ -188,11 +263,14 @@ class Folds:
     their own padding buffers; :meth:`run` advances a whole run block by block."""
 
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
-                 dt: float, substeps: int, n_rec: int) -> None:
+                 dt: float, substeps: int, n_rec: int,
+                 dynamics: PlantDynamics | None = None) -> None:
         law = controller.law()
-        width = params.n_state + law.n_integral
-        (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps)])
-        self.folds = {size: _Fold(fn, size, width, params.n_noise, law.n_slots, n_rec,
+        width = params.n_state + law.n_integral + extra_states(params, dynamics, dt)
+        (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps,
+                                              dynamics)])
+        channels = params.n_noise + measurement_channels(dynamics)
+        self.folds = {size: _Fold(fn, size, width, channels, law.n_slots, n_rec,
                                   params.theta) for size, fn in compiled.items()}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,

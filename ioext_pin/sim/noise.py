@@ -12,6 +12,17 @@ ADDED to the actuation the plant receives, held over each integration step:
 
 The controllers never see the noise (they measure the actuator states, not the applied forces).
 
+Sizing (:meth:`ActuationNoise.channel_q`): ``q`` is every channel's default; ``channels`` gives a
+channel its own value (by name: ``f3``, ``tau_x``, ``tau_y``, ``tau_z``, an auxiliary thrust
+``f1``, ``f2``, ... or the groups ``torque`` and ``auxiliary``). With ``units = "absolute"`` (the
+paper's reading: the same ``q = 0.4`` on newtons and newton-metres) the values are in channel
+units; with ``units = "relative"`` they are shares of the vehicle: the force channels (``f3`` and
+the auxiliary thrusts) of its hover thrust ``m g``, each torque axis of the largest torque its
+legacy rotors can produce about that axis within their thrust limits
+(:attr:`~ioext_pin.sim.plant.PlantParameters.max_torque`). In both readings a value is the ``q``
+of the recursion below; its stationary standard deviation is :meth:`ActuationNoise.stationary_std`
+times it.
+
 Discretisations of one step of length ``dt`` (``n_{k+1} = a n_k + s mu_k``):
 
 - ``"paper"`` (default, reproduces the paper's set-up): forward Euler with the white sample used
@@ -34,10 +45,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.schema import did_you_mean
 
-__all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS"]
+__all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS",
+           "NOISE_UNITS", "CHANNEL_GROUPS"]
 
 DISCRETISATIONS = ("paper", "euler-maruyama", "exact")
+NOISE_UNITS = ("absolute", "relative")
+#: channel groups a ``[noise_model.channels]`` key may name (besides one channel)
+CHANNEL_GROUPS = ("torque", "auxiliary")
 
 
 def noise_channels(auxiliary: tuple[str, ...]) -> tuple[str, ...]:
@@ -51,14 +67,20 @@ class ActuationNoise:
 
     Attributes
     ----------
-    q : standard deviation of ``mu`` (channel units per second for ``"paper"``).
+    q : standard deviation of ``mu`` (channel units per second for ``"paper"``), every
+        channel's default.
     k : filter pole (1/s), > 0.
     discretisation : ``"paper"``, ``"euler-maruyama"`` or ``"exact"`` (see module docstring).
+    units : ``"absolute"`` (channel units, the paper's) or ``"relative"`` (shares of the vehicle's
+        hover thrust and maximum torques; module docstring).
+    channels : ``(name, q)`` pairs overriding ``q`` for one channel or a group (sorted by name).
     """
 
     q: float = 0.4
     k: float = 0.1
     discretisation: str = "paper"
+    units: str = "absolute"
+    channels: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         if not self.q >= 0.0:
@@ -68,6 +90,36 @@ class ActuationNoise:
         if self.discretisation not in DISCRETISATIONS:
             raise ConfigError(f"noise discretisation must be one of {', '.join(DISCRETISATIONS)}, "
                               f"got {self.discretisation!r}")
+        if self.units not in NOISE_UNITS:
+            raise ConfigError(f"noise_model.units must be absolute or relative, got "
+                              f"{self.units!r}")
+        for name, value in self.channels:
+            if not value >= 0.0:
+                raise ConfigError(f"noise_model.channels.{name} must be >= 0, got {value}")
+
+    def channel_q(self, names: tuple[str, ...], hover_thrust: float,
+                  max_torque: np.ndarray) -> np.ndarray:
+        """The ``q`` of every channel ``names`` (:func:`noise_channels`) in channel units (N,
+        N m): ``q`` or the channel's own value (one channel's key before its group's), times
+        the vehicle's scale when ``units = "relative"`` (``hover_thrust`` in N for the forces,
+        ``max_torque`` (3, N m) per torque axis). :class:`ConfigError` names a key that is no
+        channel of this vehicle."""
+        own = dict(self.channels)
+        known = tuple(names) + CHANNEL_GROUPS
+        unknown = sorted(set(own) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown noise channel 'noise_model.channels.{unknown[0]}'"
+                              f"{did_you_mean(unknown[0], sorted(known))} (this vehicle's "
+                              f"channels: {', '.join(known)})")
+        torques = {"tau_x": 0, "tau_y": 1, "tau_z": 2}
+        out = np.empty(len(names))
+        for i, name in enumerate(names):
+            group = "torque" if name in torques else None if name == "f3" else "auxiliary"
+            value = own.get(name, own.get(group, self.q) if group else self.q)
+            if self.units == "relative":
+                value *= float(max_torque[torques[name]]) if name in torques else hover_thrust
+            out[i] = value
+        return out
 
     def coefficients(self, dt: float) -> tuple[float, float]:
         """``(a, s)`` of the one-step recursion ``n_{k+1} = a n_k + s mu_k`` for step ``dt`` (s)."""
@@ -78,33 +130,35 @@ class ActuationNoise:
         a = float(np.exp(-self.k * dt))
         return a, float(np.sqrt((1.0 - a * a) / (2.0 * self.k)))
 
-    def stationary_std(self, dt: float) -> float:
-        """Stationary standard deviation of each channel for step ``dt`` (channel units)."""
+    def stationary_std(self, dt: float, q: float | None = None) -> float:
+        """Stationary standard deviation of a channel of input std ``q`` (default the model's
+        ``q``) for step ``dt`` (channel units)."""
         a, s = self.coefficients(dt)
-        return float(self.q * s / np.sqrt(1.0 - a * a))
+        return float((self.q if q is None else q) * s / np.sqrt(1.0 - a * a))
 
     def sample(self, rng: np.random.Generator, steps: int, dt: float, channels: int = 6,
-               out: np.ndarray | None = None) -> np.ndarray:
+               out: np.ndarray | None = None, q: np.ndarray | None = None) -> np.ndarray:
         """Noise held over each step, ``(steps, channels)``, starting from ``n_0 = 0``.
 
         Consumes the numbers of ``rng.normal(0, q, (steps, channels))`` (C order; the last row
         is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` by one ``lfilter``. ``out``:
-        optional writable C-contiguous float64 array of that shape to fill and return.
+        optional writable C-contiguous float64 array of that shape to fill and return; ``q``:
+        optional per-channel input std (:meth:`channel_q`; default ``q`` on every channel).
         """
-        out = self.draw(rng, steps, channels, out)
+        out = self.draw(rng, steps, channels, out, q)
         self.filter_rows(out, dt, 0, steps, np.zeros((1, channels)))
         return out
 
     def draw(self, rng: np.random.Generator, steps: int, channels: int = 6,
-             out: np.ndarray | None = None) -> np.ndarray:
+             out: np.ndarray | None = None, q: np.ndarray | None = None) -> np.ndarray:
         """The random half of :meth:`sample`: ``[0; q mu_0; ...; q mu_{steps-2}]``, to be
-        filtered in place by :meth:`filter_rows`."""
+        filtered in place by :meth:`filter_rows` (``q`` per channel when given)."""
         out = _output(out, (steps, channels))
         if steps:
             out[0] = 0.0
             rng.standard_normal(out=out[1:])
             rng.standard_normal(channels)   # mu_{steps-1}: drawn, unused (keeps the stream)
-            out[1:] *= self.q                # normal(0, q) is 0 + q * standard_normal
+            out[1:] *= self.q if q is None else q   # normal(0, q) is 0 + q * standard_normal
         return out
 
     def filter_rows(self, x: np.ndarray, dt: float, start: int, stop: int,

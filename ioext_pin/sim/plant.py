@@ -33,7 +33,7 @@ Two back-ends integrate the same ODE in the same chart:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -43,9 +43,11 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
+from ioext_pin.sim.realism import PlantDynamics
 
 __all__ = ["PlantParameters", "PlantKey", "PinocchioPlant", "casadi_plant", "state_names",
-           "auxiliary_names", "N_THETA", "BODY_STATES"]
+           "auxiliary_names", "N_THETA", "BODY_STATES", "drag_wrench", "plant_size",
+           "actuator_command", "trim_thrusts"]
 
 BODY_STATES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz")
 N_THETA = 10
@@ -80,6 +82,8 @@ class PlantParameters:
     legacy_limits, auxiliary_limits : (n, 2) thrust limits [min, max] (N).
     rotor_names : legacy then auxiliary rotor names.
     saturation : whether thrust limits are applied.
+    rotor_positions, rotor_axes : (n_legacy + k, 3) hub positions (m) and unit thrust axes,
+        body frame, legacy first (the rotor drag of :mod:`ioext_pin.sim.realism`).
     """
 
     mass: float
@@ -94,6 +98,8 @@ class PlantParameters:
     auxiliary_limits: np.ndarray
     rotor_names: tuple[str, ...]
     saturation: bool
+    rotor_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    rotor_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def n_aux(self) -> int:
@@ -114,6 +120,27 @@ class PlantParameters:
     def state_names(self) -> tuple[str, ...]:
         """The state layout (:func:`state_names`)."""
         return state_names(self.n_aux)
+
+    @property
+    def n_rotors(self) -> int:
+        """Number of rotors, legacy and auxiliary."""
+        return len(self.rotor_names)
+
+    @property
+    def allocation(self) -> np.ndarray:
+        """(4, n_legacy) ``[f_z, tau about the CoM]`` per unit thrust of each legacy rotor."""
+        W = self.legacy_wrench
+        return np.vstack([W[2:3], W[3:6] - np.cross(self.com, W[0:3].T).T])
+
+    @property
+    def max_torque(self) -> np.ndarray:
+        """(3,) the largest torque (N m) the legacy rotors produce about each body axis through
+        the CoM within their thrust limits (either sign, the others' torques free)."""
+        lo, hi = self.legacy_limits[:, 0], self.legacy_limits[:, 1]
+        rows = self.allocation[1:4]
+        most = np.maximum(rows * lo, rows * hi).sum(axis=1)
+        least = np.minimum(rows * lo, rows * hi).sum(axis=1)
+        return np.maximum(most, -least)
 
     @property
     def limits(self) -> np.ndarray:
@@ -165,6 +192,8 @@ class PlantParameters:
             auxiliary_limits=np.array([[r.thrust_min, r.thrust_max]
                                        for r in platform.auxiliary_rotors]),
             rotor_names=tuple(r.name for r in rotors), saturation=saturation,
+            rotor_positions=np.array([r.position for r in rotors], dtype=float),
+            rotor_axes=np.array([r.axis for r in rotors], dtype=float),
         )
 
 
@@ -178,7 +207,8 @@ class PlantKey:
         self._key = (p.gravity, p.saturation, p.com.tobytes(), p.tip.tobytes(),
                      p.legacy_wrench.shape, p.legacy_wrench.tobytes(),
                      p.auxiliary_wrench.shape, p.auxiliary_wrench.tobytes(), p.mixer.tobytes(),
-                     p.legacy_limits.tobytes(), p.auxiliary_limits.tobytes())
+                     p.legacy_limits.tobytes(), p.auxiliary_limits.tobytes(),
+                     p.rotor_positions.tobytes(), p.rotor_axes.tobytes())
 
     def __hash__(self) -> int:
         return hash(self._key)
@@ -187,7 +217,39 @@ class PlantKey:
         return isinstance(other, PlantKey) and self._key == other._key
 
 
-def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
+def _cross(a, b):  # type: ignore[no-untyped-def]  # numbers of NumPy or CasADi alike
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def drag_wrench(params: PlantParameters, dynamics: PlantDynamics, velocity_body, omega,
+                thrust, fabs):  # type: ignore[no-untyped-def]  # NumPy or CasADi alike
+    """Body and rotor drag (:mod:`ioext_pin.sim.realism`) as ``(force, torque)``: 3-lists of the
+    body-frame force (N) and its torque about the body ORIGIN (N m), for the origin's velocity
+    ``velocity_body`` (m/s, body frame), body rates ``omega`` (rad/s) and the rotors' applied
+    thrusts ``thrust`` (N, legacy then auxiliary); ``fabs`` is ``numpy.abs`` or
+    ``casadi.fabs``."""
+    com = params.com
+    spin = _cross(omega, com)
+    v = [velocity_body[j] + spin[j] for j in range(3)]          # CoM velocity, body frame
+    d1, d2 = dynamics.drag_linear, dynamics.drag_quadratic
+    force = [-(d1[j] * v[j] + d2[j] * fabs(v[j]) * v[j]) for j in range(3)]
+    torque = _cross(com, force)
+    if dynamics.rotor_drag > 0.0:
+        for i in range(params.n_rotors):
+            r, a = params.rotor_positions[i], params.rotor_axes[i]
+            spin = _cross(omega, r)
+            vi = [velocity_body[j] + spin[j] for j in range(3)]
+            along = sum(a[j] * vi[j] for j in range(3))
+            fi = [-dynamics.rotor_drag * fabs(thrust[i]) * (vi[j] - along * a[j])
+                  for j in range(3)]
+            ti = _cross(r, fi)
+            force = [force[j] + fi[j] for j in range(3)]
+            torque = [torque[j] + ti[j] for j in range(3)]
+    return force, torque
+
+
+def casadi_plant(params: PlantParameters, wall: Wall | None,
+                 dynamics: PlantDynamics | None = None) -> ca.Function:
     """The plant as a CasADi Function.
 
     ``plant(x, v1, u2, n, theta) -> (xdot, contact_force, tip_position, aux_thrust,
@@ -198,23 +260,44 @@ def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
     so one compiled function serves every mass/inertia mismatch; CoM, rotor geometry, limits,
     tool tip and wall are constants. Without saturation the mixing and the wrench map are
     folded into :attr:`PlantParameters.actuation_matrix`.
+
+    With ``dynamics`` (:class:`~ioext_pin.sim.realism.PlantDynamics`) the function takes a sixth
+    input ``held``, the delayed command ``[f3, tau, f_aux]`` (4 + k; size 0 without delay), and
+    ``x`` carries the rotor thrusts after the chart's states when there is motor lag
+    (:func:`plant_size`); drag adds to the rotors' wrench.
     """
     k = params.n_aux
-    x = ca.SX.sym("x", params.n_state)
+    motors = dynamics is not None and dynamics.motors
+    delayed = dynamics is not None and dynamics.delay > 0.0
+    ns = params.n_state
+    x = ca.SX.sym("x", plant_size(params, dynamics))
     v1 = ca.SX.sym("v1", 4)
     u2 = ca.SX.sym("u2", k)
     n = ca.SX.sym("n", params.n_noise)
     theta = ca.SX.sym("theta", N_THETA)
+    held = ca.SX.sym("held", 4 + k if delayed else 0)
     rpy, omega = x[6:9], x[9:12]
     rot = rotation_rpy(rpy)
-    demanded_aux = x[14:14 + k] + n[0:k]
+    f3, tau, f_aux = (held[0], held[1:4], held[4:]) if delayed else (x[12], v1[1:4],
+                                                                       x[14:14 + k])
+    demanded_aux = f_aux + n[0:k]
     aux = demanded_aux
-    command = ca.vertcat(x[12] + n[k], v1[1:4] + n[k + 1:k + 4])
+    command = ca.vertcat(f3 + n[k], tau + n[k + 1:k + 4])
     demanded_legacy = ca.mtimes(ca.DM(params.mixer), command)
-    if params.saturation:
-        aux = ca.fmin(ca.fmax(aux, params.auxiliary_limits[:, 0]), params.auxiliary_limits[:, 1])
-        thrust = ca.fmin(ca.fmax(demanded_legacy, params.legacy_limits[:, 0]),
-                         params.legacy_limits[:, 1])
+    thrust = demanded_legacy
+    motor_rates = ca.SX.zeros(0)
+    if params.saturation or motors:
+        if params.saturation:
+            aux = ca.fmin(ca.fmax(aux, params.auxiliary_limits[:, 0]),
+                          params.auxiliary_limits[:, 1])
+            thrust = ca.fmin(ca.fmax(demanded_legacy, params.legacy_limits[:, 0]),
+                             params.legacy_limits[:, 1])
+        if motors:
+            assert dynamics is not None
+            setpoint = ca.vertcat(thrust, aux)
+            applied = x[ns:]
+            motor_rates = (setpoint - applied) / dynamics.motor_time_constant
+            thrust, aux = applied[:len(params.legacy_limits)], applied[len(params.legacy_limits):]
         legacy = ca.mtimes(ca.DM(params.legacy_wrench), thrust)
     else:
         legacy = ca.mtimes(ca.sparsify(ca.DM(params.actuation_matrix)), command)
@@ -230,25 +313,62 @@ def casadi_plant(params: PlantParameters, wall: Wall | None) -> ca.Function:
         contact_body = ca.mtimes(rot.T, force_world)
         force_body = wrench[0:3] + contact_body
         torque_body = wrench[3:6] + ca.cross(tip, contact_body)
+    if dynamics is not None and dynamics.drag:
+        drag_force, drag_torque = drag_wrench(params, dynamics, ca.mtimes(rot.T, x[3:6]), omega,
+                                              ca.vertcat(thrust, aux), ca.fabs)
+        force_body = force_body + ca.vertcat(*drag_force)
+        torque_body = torque_body + ca.vertcat(*drag_torque)
     acc, omega_dot = newton_euler(theta[0], ca.DM(params.com), ca.reshape(theta[1:10], 3, 3),
                                   params.gravity, rot, omega, force_body, torque_body)
     xdot = ca.vertcat(x[3:6], acc, euler_rates(rpy, omega), omega_dot,
-                      x[13], v1[0], x[14 + k:14 + 2 * k], u2)
+                      x[13], v1[0], x[14 + k:14 + 2 * k], u2, motor_rates)
     rotor_thrust = ca.vertcat(demanded_legacy, demanded_aux)
-    return ca.Function("plant", [x, v1, u2, n, theta],
-                       [xdot, force_world, tip_position, aux, rotor_thrust],
-                       ["x", "v1", "u2", "n", "theta"],
+    inputs, names = [x, v1, u2, n, theta], ["x", "v1", "u2", "n", "theta"]
+    if dynamics is not None:
+        inputs, names = inputs + [held], names + ["held"]
+    return ca.Function("plant", inputs,
+                       [xdot, force_world, tip_position, aux, rotor_thrust], names,
                        ["xdot", "contact_force", "tip_position", "aux_thrust", "rotor_thrust"])
+
+
+def plant_size(params: PlantParameters, dynamics: PlantDynamics | None) -> int:
+    """The plant's state size: the chart's ``14 + 2 k``, plus every rotor's thrust with motor
+    lag."""
+    return params.n_state + (params.n_rotors if dynamics is not None and dynamics.motors else 0)
+
+
+def actuator_command(x: np.ndarray, v1: np.ndarray, k: int) -> np.ndarray:
+    """The command ``c = [f3, tau, f_aux]`` (4 + k) the rotors receive (delayed with
+    ``realism.delay``), from the state ``x`` and the internal controller's ``v1`` (NumPy or
+    CasADi)."""
+    if isinstance(x, np.ndarray):
+        return np.concatenate([x[12:13], v1[1:4], x[14:14 + k]])
+    return ca.vertcat(x[12], v1[1:4], x[14:14 + k])
+
+
+def trim_thrusts(params: PlantParameters, x: np.ndarray) -> np.ndarray:
+    """The rotor thrust setpoints (N, legacy then auxiliary) of state ``x`` without noise and
+    torque: the motors' initial state."""
+    k = params.n_aux
+    thrust = params.mixer @ np.concatenate([[x[12]], np.zeros(3)])
+    aux = x[14:14 + k]
+    if params.saturation:
+        thrust = np.clip(thrust, params.legacy_limits[:, 0], params.legacy_limits[:, 1])
+        aux = np.clip(aux, params.auxiliary_limits[:, 0], params.auxiliary_limits[:, 1])
+    return np.concatenate([thrust, aux])
 
 
 class PinocchioPlant:
     """The reference plant: ``pinocchio.aba`` on the free-flyer model, in the Quad-IO chart.
 
     Written for clarity, not speed (the compiled back-end is the fast one). The model stays
-    untouched; ``data`` is this plant's Pinocchio workspace.
+    untouched; ``data`` is this plant's Pinocchio workspace. ``dynamics``: the truer plant of
+    :mod:`ioext_pin.sim.realism` (``x`` then carries the rotor thrusts with motor lag, and
+    ``held`` is the delayed command), as :func:`casadi_plant`.
     """
 
-    def __init__(self, platform: Platform, params: PlantParameters, wall: Wall | None) -> None:
+    def __init__(self, platform: Platform, params: PlantParameters, wall: Wall | None,
+                 dynamics: PlantDynamics | None = None) -> None:
         self.model = platform.model
         self.data = self.model.createData()
         self.params = params
@@ -256,34 +376,54 @@ class PinocchioPlant:
         self.k = params.n_aux
         self.actuation_matrix = params.actuation_matrix
         self.tip_moment = pin.skew(params.tip)       # r_tip x (.)
+        self.dynamics = dynamics if dynamics is not None and dynamics.active else None
 
-    def _command(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """``[f3 + n_f3, tau + n_tau]``: the collective thrust and torque commanded."""
+    def _command(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
+                 held: np.ndarray | None = None) -> np.ndarray:
+        """``[f3 + n_f3, tau + n_tau]``: the collective thrust and torque commanded (from the
+        delayed command ``held`` when given)."""
         k = self.k
+        if held is not None:
+            return held[0:4] + n[k:k + 4]
         return np.concatenate([[x[12] + n[k]], v1[1:4] + n[k + 1:k + 4]])
 
-    def actuation(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(wrench, aux_thrust, rotor_thrust)``: body wrench about the origin of the rotors
-        (6), the applied auxiliary thrusts (k, N) and every rotor's demanded thrust (N)."""
+    def setpoints(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
+                  held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(setpoint, demanded)``: every rotor's thrust setpoint (clipped with saturation)
+        and demanded thrust (N, legacy then auxiliary)."""
         p, k = self.params, self.k
-        demanded_aux = x[14:14 + k] + n[:k]
-        demanded_legacy = p.mixer @ self._command(x, v1, n)
+        demanded_aux = (x[14:14 + k] if held is None else held[4:]) + n[:k]
+        demanded_legacy = p.mixer @ self._command(x, v1, n, held)
         aux, legacy = demanded_aux, demanded_legacy
         if p.saturation:
             aux = np.clip(aux, p.auxiliary_limits[:, 0], p.auxiliary_limits[:, 1])
             legacy = np.clip(legacy, p.legacy_limits[:, 0], p.legacy_limits[:, 1])
-        wrench = p.legacy_wrench @ legacy + p.auxiliary_wrench @ aux
-        return wrench, aux, np.concatenate([demanded_legacy, demanded_aux])
+        return np.concatenate([legacy, aux]), np.concatenate([demanded_legacy, demanded_aux])
 
-    def wrench(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray) -> np.ndarray:
+    def actuation(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
+                  held: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(wrench, aux_thrust, rotor_thrust)``: body wrench about the origin of the rotors
+        (6), the applied auxiliary thrusts (k, N) and every rotor's demanded thrust (N)."""
+        p = self.params
+        nl = len(p.legacy_limits)
+        setpoint, demanded = self.setpoints(x, v1, n, held)
+        if self.dynamics is not None and self.dynamics.motors:
+            setpoint = x[p.n_state:]                      # the motors' thrusts
+        legacy, aux = setpoint[:nl], setpoint[nl:]
+        wrench = p.legacy_wrench @ legacy + p.auxiliary_wrench @ aux
+        return wrench, aux, demanded
+
+    def wrench(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
+               held: np.ndarray | None = None) -> np.ndarray:
         """Body wrench of the rotors about the origin (6): :meth:`actuation`'s, through
-        :attr:`PlantParameters.actuation_matrix` when no limit applies (as the compiled plant)."""
-        if self.params.saturation:
-            return self.actuation(x, v1, n)[0]
+        :attr:`PlantParameters.actuation_matrix` when no limit or motor applies (as the compiled
+        plant)."""
+        if self.params.saturation or (self.dynamics is not None and self.dynamics.motors):
+            return self.actuation(x, v1, n, held)[0]
         k = self.k
-        return (self.actuation_matrix @ self._command(x, v1, n)
-                + self.params.auxiliary_wrench @ (x[14:14 + k] + n[:k]))
+        aux = (x[14:14 + k] if held is None else held[4:]) + n[:k]
+        return self.actuation_matrix @ self._command(x, v1, n, held) + self.params.auxiliary_wrench @ aux
 
     def tip_motion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World position (m) and velocity (m/s) of the tool tip."""
@@ -298,16 +438,28 @@ class PinocchioPlant:
         position, velocity = self.tip_motion(x)
         return np.array(self.wall.force(position, velocity, np), dtype=float)
 
-    def rhs(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """State derivative at ``x`` under held inputs ``v1``, ``u2`` and noise ``n``."""
+    def rhs(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, n: np.ndarray,
+            held: np.ndarray | None = None) -> np.ndarray:
+        """State derivative at ``x`` under held inputs ``v1``, ``u2`` and noise ``n`` (and the
+        delayed command ``held``)."""
         k = self.k
         rpy, omega = x[6:9], x[9:12]
         R = pin.rpy.rpyToMatrix(rpy)
-        wrench = self.wrench(x, v1, n)
+        wrench = self.wrench(x, v1, n, held)
         if self.wall is not None:
             force_body = R.T @ self.contact_force(x)
             wrench[:3] += force_body
             wrench[3:] += self.tip_moment @ force_body
+        dyn = self.dynamics
+        motor_rates = np.zeros(0)
+        if dyn is not None:
+            setpoint = self.setpoints(x, v1, n, held)[0]
+            applied = x[self.params.n_state:] if dyn.motors else setpoint
+            if dyn.motors:
+                motor_rates = (setpoint - applied) / dyn.motor_time_constant
+            if dyn.drag:
+                force, torque = drag_wrench(self.params, dyn, R.T @ x[3:6], omega, applied, np.abs)
+                wrench = wrench + np.concatenate([force, torque])
         q = np.concatenate([x[0:3], pin.Quaternion(R).coeffs()])
         v_local = np.concatenate([R.T @ x[3:6], omega])      # free-flyer velocity, LOCAL
         ddq = pin.aba(self.model, self.data, q, v_local, wrench)
@@ -315,4 +467,4 @@ class PinocchioPlant:
         acc = R @ (ddq[:3] + pin.skew(omega) @ v_local[:3])
         rpy_rate = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL) @ omega
         return np.concatenate([x[3:6], acc, rpy_rate, ddq[3:6], [x[13], v1[0]],
-                               x[14 + k:14 + 2 * k], u2])
+                               x[14 + k:14 + 2 * k], u2, motor_rates])

@@ -13,7 +13,11 @@ paper's set-up)::
     mass_mismatch = 0.0           # Delta m of the true plant
     inertia_mismatch = 0.0        # ||Delta J|| (spectral norm); direction drawn from the seed
     seed = 0
-    [noise_model]  q, k, discretisation          [perturbation]  eps
+    [noise_model]  q, k, discretisation, units = "absolute" | "relative",
+                   [noise_model.channels] f3, tau_x, ..., f1, torque, auxiliary (per channel)
+    [perturbation]  eps
+    [realism]  motor_time_constant, delay, drag_linear, drag_quadratic, rotor_drag,
+               estimator_time_constant, estimator_noise   (the truer plant, all off)
     [initial]  position, velocity, rpy, omega
     [reference]  kind = "lissajous" (amplitude, frequency) | "line" (velocity) | "force", yaw
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
@@ -55,6 +59,7 @@ from ioext_pin.schema import did_you_mean
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
+from ioext_pin.sim.realism import PlantDynamics
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 from ioext_pin.sim import flight_references  # noqa: F401  (registers the "log" and "ident" kinds)
 
@@ -247,6 +252,7 @@ class Scenario:
     seed: int = 0
     noise_model: ActuationNoise = field(default_factory=ActuationNoise)
     perturbation: ReferencePerturbation = field(default_factory=ReferencePerturbation)
+    realism: PlantDynamics = field(default_factory=PlantDynamics)
     initial: InitialState = field(default_factory=InitialState)
     reference: Reference = field(default_factory=lambda: REFERENCE_KINDS["lissajous"]())
     limits: Limits = field(default_factory=Limits)
@@ -289,6 +295,7 @@ class Scenario:
                                   f"{'' if unit == '-' else f' {unit}'}, got {value}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
+        self.realism.delay_steps(self.dt)          # a whole number of control steps
         if not self.integral_outputs.strip():
             raise ConfigError("integral_outputs must be \"all\" or output names separated by "
                               "commas (e.g. \"vz\")")
@@ -357,6 +364,7 @@ class Scenario:
         out["reference"] = {"kind": self.reference.kind, **out["reference"]}
         out["gains"]["outputs"] = {k: list(v) for k, v in self.gains.outputs}
         out["force_task"]["outputs"] = {k: list(v) for k, v in self.force_task.outputs}
+        out["noise_model"]["channels"] = dict(self.noise_model.channels)
         out["scenario"] = out.pop("name")
         return out
 
@@ -461,8 +469,26 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Referen
     return _build(cls, table, "reference.", defaults=defaults)
 
 
-_TABLES = {"noise_model": ActuationNoise, "perturbation": ReferencePerturbation,
+_TABLES = {"perturbation": ReferencePerturbation, "realism": PlantDynamics,
            "initial": InitialState, "limits": Limits, "wall": Wall}
+
+
+def _build_noise(table: Mapping[str, Any]) -> ActuationNoise:
+    """``[noise_model]``: its keys and the ``[noise_model.channels]`` table of per-channel
+    values (names checked against the vehicle's channels when a run starts)."""
+    table = dict(table)
+    channels = table.pop("channels", {})
+    if not isinstance(channels, dict):
+        raise ConfigError("'noise_model.channels' must be a table (channel = value)")
+    own = []
+    for key, value in channels.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+                value):
+            raise ConfigError(f"noise_model.channels.{key} must be a finite number, got "
+                              f"{value!r}")
+        own.append((key, float(value)))
+    built = _build(ActuationNoise, table, "noise_model.", skip=("channels",))
+    return dataclasses.replace(built, channels=tuple(sorted(own)))
 
 
 def _table(raw: dict[str, Any], key: str) -> dict[str, Any] | None:
@@ -482,6 +508,9 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
         sub = _table(raw, key)
         if sub is not None:
             tables[key] = _build(cls, sub, f"{key}.")
+    noise = _table(raw, "noise_model")
+    if noise is not None:
+        tables["noise_model"] = _build_noise(noise)
     for key, cls in (("gains", Gains), ("force_task", ForceTask)):
         sub = _table(raw, key)
         if sub is not None:
@@ -493,7 +522,7 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
         if key in raw:
             tables[key] = internal_spec_from(raw.pop(key), base_dir, key)
     scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
-        "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
+        "noise_model", "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 
@@ -562,6 +591,19 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "noise_model.q": ("-", "std of the noise's white input mu"),
     "noise_model.k": ("1/s", "low-pass pole of the noise filter"),
     "noise_model.discretisation": ("-", "paper, euler-maruyama or exact"),
+    "noise_model.units": ("-", "absolute (channel units, the paper's) or relative (shares of "
+                               "the hover thrust m g and of each axis' maximum rotor torque)"),
+    "[noise_model.channels]": ("-", "per-channel q: f3, tau_x, tau_y, tau_z, an auxiliary "
+                                    "thrust (f1, f2, ...), or the groups torque, auxiliary"),
+    "realism.motor_time_constant": ("s", "first-order lag of every rotor's thrust, >= 0"),
+    "realism.delay": ("s", "transport delay of the rotor commands, whole control steps"),
+    "realism.drag_linear": ("N s/m", "body drag at the CoM per body axis, -D1 v"),
+    "realism.drag_quadratic": ("N s^2/m^2", "body drag per body axis, -D2 |v| v"),
+    "realism.rotor_drag": ("s/m", "rotor drag -c |T| v_perp at every hub"),
+    "realism.estimator_time_constant": ("s", "first-order lag of the body states the outer "
+                                             "loop receives"),
+    "realism.estimator_noise": ("m, m/s, rad, rad/s", "std of white noise on position, "
+                                                      "velocity, attitude, body rates"),
     "perturbation.eps": ("-", "half width of the uniform reference perturbation"),
     "initial.position": ("m", "body origin, world frame"),
     "initial.velocity": ("m/s", "world frame"),
@@ -627,13 +669,16 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``)."""
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
-              "initial": base.initial, "limits": base.limits, "gains": base.gains,
+              "realism": base.realism, "initial": base.initial, "limits": base.limits, "gains": base.gains,
               "force_task": base.force_task, "wall": Wall()}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
         doc = (type(instance).__doc__ or "").strip().splitlines()[0]
         rows.append((f"[{table}]", "table", "-", "-", doc))
-        rows += _field_rows(instance, f"{table}.", skip=("outputs",))
+        rows += _field_rows(instance, f"{table}.", skip=("outputs", "channels"))
+        if table == "noise_model":
+            rows.append(("[noise_model.channels]", "table", "-", "-",
+                         _KEY_DOCS["[noise_model.channels]"][1]))
     for kind, cls in REFERENCE_KINDS.items():
         instance = ForceTask().reference() if cls is ForceReference else cls()
         rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "

@@ -41,9 +41,13 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
-from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_folds
+from ioext_pin.sim.fold import (CHUNK, FoldKey, Folds, InputPipeline, compiled_folds,
+                                extra_states, measurement_channels)
 from ioext_pin.sim.model import Model, platform_record
-from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
+from ioext_pin.sim.noise import noise_channels
+from ioext_pin.sim.plant import (PinocchioPlant, PlantKey, PlantParameters, actuator_command,
+                                 auxiliary_names, trim_thrusts)
+from ioext_pin.sim.realism import ESTIMATED_STATES, MEASUREMENT_SEED_TAG, PlantDynamics
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator, feasibility_status
@@ -151,6 +155,12 @@ class _LoopKey:
     dt: float
     substeps: int
     backend: str
+    dynamics: PlantDynamics | None = None
+
+
+def _dynamics(scenario: Scenario) -> PlantDynamics | None:
+    """The scenario's truer plant, or None when every addition is off (the paper's plant)."""
+    return scenario.realism if scenario.realism.active else None
 
 
 class Workspace:
@@ -188,11 +198,13 @@ class Simulator:
     plant : the true plant's parameters without mismatch (its structure is what compiles;
         mass and inertia are run inputs).
     wall : the contact wall or None. dt : control step (s). substeps : RK4 steps per control
-        step. backend : ``"compiled"`` or ``"pinocchio"``.
+        step. backend : ``"compiled"`` or ``"pinocchio"``. dynamics : the truer plant
+        (:mod:`ioext_pin.sim.realism`) or None.
     """
 
     def __init__(self, controller: Controller, plant: PlantParameters, wall: Wall | None,
-                 dt: float, substeps: int, backend: str = "compiled") -> None:
+                 dt: float, substeps: int, backend: str = "compiled",
+                 dynamics: PlantDynamics | None = None) -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"backend must be compiled or pinocchio, got {backend!r}")
         if backend == "compiled" and type(controller).stepper is not Controller.stepper:
@@ -206,6 +218,8 @@ class Simulator:
                 f"{', '.join(problem.state_names)})")
         self.controller, self.plant, self.wall = controller, plant, wall
         self.dt, self.substeps, self.backend = float(dt), int(substeps), backend
+        self.dynamics = dynamics if dynamics is not None and dynamics.active else None
+        self.n_extra = extra_states(plant, self.dynamics, self.dt)
         self.law = controller.law()
         self.layout = RecordLayout(p=problem.p, m=len(problem.input_names), k=plant.n_aux,
                                    r=len(plant.rotor_names), v=self.law.function.nnz_out(0),
@@ -214,7 +228,8 @@ class Simulator:
         self.workspace = Workspace()
         self._workspace_free = threading.Lock()
         if backend == "compiled":
-            Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width)  # compile
+            Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width,
+                  self.dynamics)                                                # compile
         else:
             compiled_law(controller)                                            # compile
 
@@ -250,6 +265,8 @@ class Simulator:
         platform, delta_J = true_platform(scenario, rng)
         if _plant(str(scenario.plant_path), scenario.saturation).key != self.plant.key:
             raise ConfigError("the scenario's plant differs from the simulator's")
+        if _dynamics(scenario) != self.dynamics:
+            raise ConfigError("the scenario's [realism] differs from the simulator's")
         # the mismatch changes mass and inertia only (the compiled inputs)
         params = dataclasses.replace(self.plant, mass=float(platform.mass),
                                      inertia=np.array(platform.inertia))
@@ -259,24 +276,33 @@ class Simulator:
         n = params.n_state
         work = Workspace() if workspace is None else workspace
         work.reserve(steps, params.n_noise, law.n_slots)
-        xs = np.empty((steps + 1, n + law.n_integral))
+        xs = np.empty((steps + 1, n + law.n_integral + self.n_extra))
         recs = np.empty((steps, self.layout.width))
+        channel_q = self.channel_q(scenario)
         if scenario.noise:
-            scenario.noise_model.draw(rng, steps, params.n_noise, out=work.noise)
+            scenario.noise_model.draw(rng, steps, params.n_noise, out=work.noise, q=channel_q)
+        measured = measurement_channels(self.dynamics)
         inputs = InputPipeline(self._finish_inputs(scenario, rng, work, params.n_aux),
-                               background and self.backend == "compiled")
-        xs[0] = np.concatenate([scenario.initial.state(params.mass * params.gravity, names),
-                                     np.zeros(law.n_integral)])
+                               background and self.backend == "compiled" and not measured)
+        x0 = scenario.initial.state(params.mass * params.gravity, names)
+        xs[0] = np.concatenate([x0, np.zeros(law.n_integral), self._extra_initial(params, x0)])
         check = StatusChecker(scenario.limits, times, self.evaluator, self.law.decoupling_name,
                               self.layout, self.controller.model.problem.output_names,
                               params.state_names)
+        noise = work.noise
         try:
+            if measured:        # the measurement noise follows the actuation noise in n
+                inputs.wait(steps)
+                assert self.dynamics is not None
+                meas = np.random.default_rng([seed, MEASUREMENT_SEED_TAG]).standard_normal(
+                    (steps, measured)) * np.repeat(self.dynamics.estimator_noise, 3)
+                noise = np.ascontiguousarray(np.hstack([work.noise, meas]))
             if self.backend == "compiled":
                 folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
-                              self.layout.width)
-                folds.run(xs, recs, times, work.noise, work.delta, check, inputs.wait)
+                              self.layout.width, self.dynamics)
+                folds.run(xs, recs, times, noise, work.delta, check, inputs.wait)
             else:
-                self._run_pinocchio(platform, params, work, xs, recs, times, check)
+                self._run_pinocchio(platform, params, noise, work.delta, xs, recs, times, check)
         finally:
             inputs.join()                   # the workspace is free again for the next run
         m = steps if check.bad is None else check.bad
@@ -295,8 +321,31 @@ class Simulator:
                          state_names=params.state_names,
                          output_names=self.controller.model.problem.output_names,
                          rotor_names=params.rotor_names, rotor_limits=params.limits,
-                         config=self._config(scenario, seed, params, delta_J),
+                         config=self._config(scenario, seed, params, delta_J, channel_q),
                          v1=rec[:, sl["v1"]], internal_reference=rec[:, sl["refs"]])
+
+    def channel_q(self, scenario: Scenario) -> np.ndarray:
+        """The actuation noise's per-channel ``q`` in channel units (N, N m) for this vehicle
+        (:meth:`~ioext_pin.sim.noise.ActuationNoise.channel_q`: the plant without mismatch
+        sizes the relative readings)."""
+        p = self.plant
+        return scenario.noise_model.channel_q(noise_channels(auxiliary_names(p.n_aux)),
+                                              p.mass * p.gravity, p.max_torque)
+
+    def _extra_initial(self, params: PlantParameters, x0: np.ndarray) -> np.ndarray:
+        """The initial states after ``[x, zeta]``: motors at the trim setpoints, the delay line
+        full of the initial command, the estimate at the true body state."""
+        dyn = self.dynamics
+        if dyn is None:
+            return np.zeros(0)
+        parts = []
+        if dyn.motors:
+            parts.append(trim_thrusts(params, x0))
+        parts.append(np.tile(actuator_command(x0, np.zeros(4), params.n_aux),
+                             dyn.delay_steps(self.dt)))
+        if dyn.estimator:
+            parts.append(x0[:ESTIMATED_STATES])
+        return np.concatenate(parts)
 
     def _finish_inputs(self, scenario: Scenario, rng: np.random.Generator, work: Workspace,
                        n_aux: int) -> Iterator[int]:
@@ -322,8 +371,10 @@ class Simulator:
             yield stop
 
     def _config(self, scenario: Scenario, seed: int, params: PlantParameters,
-                delta_J: np.ndarray) -> dict:
+                delta_J: np.ndarray, channel_q: np.ndarray) -> dict:
         config = scenario.to_dict()
+        config["noise_channel_q"] = dict(zip(noise_channels(auxiliary_names(params.n_aux)),
+                                             channel_q.tolist()))
         _, tip_source = _tool_tip(scenario, self.controller.model)
         config.update(controller=self.controller.name, seed=seed, backend=self.backend,
                       delta_J=delta_J.tolist(), true_mass=params.mass,
@@ -335,47 +386,64 @@ class Simulator:
             config["wall"] = scenario.wall.to_dict()
         return config
 
-    def _run_pinocchio(self, platform: Platform, params: PlantParameters, work: Workspace,
-                       xs: np.ndarray, recs: np.ndarray, times: np.ndarray,
+    def _run_pinocchio(self, platform: Platform, params: PlantParameters, noises: np.ndarray,
+                       deltas: np.ndarray, xs: np.ndarray, recs: np.ndarray, times: np.ndarray,
                        check: StatusChecker) -> None:
         """The reference loop: the controller's step (:meth:`Controller.stepper`: the compiled
-        law, or the exported library), then RK4 on :class:`PinocchioPlant`."""
-        plant = PinocchioPlant(platform, params, self.wall)
+        law, or the exported library), then RK4 on :class:`PinocchioPlant` (with the truer
+        plant's motors, delay line and estimator of :mod:`ioext_pin.sim.realism`)."""
+        plant = PinocchioPlant(platform, params, self.wall, self.dynamics)
         control = self.controller.stepper(self.dt)
         sl = self.layout.slices
         n, nz = params.n_state, self.law.n_integral
-        x = xs[0, :n].copy()
+        dyn, k, nn = self.dynamics, params.n_aux, params.n_noise
+        na = n + (params.n_rotors if dyn is not None and dyn.motors else 0)
+        d = 0 if dyn is None else dyn.delay_steps(self.dt)
+        ne = ESTIMATED_STATES if dyn is not None and dyn.estimator else 0
+        alpha = 1.0 if dyn is None else dyn.estimator_gain(self.dt)
+        x = np.concatenate([xs[0, :n], xs[0, n + nz:n + nz + na - n]])
         z = xs[0, n:n + nz].copy()
+        line = [c for c in xs[0, n + nz + na - n:n + nz + na - n + d * (4 + k)].reshape(d, 4 + k)]
+        xh = xs[0, xs.shape[1] - ne:].copy()
         h = self.dt / self.substeps
         start = 0
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging run is caught
-            for k in range(len(times)):
-                noise = work.noise[k]
+            for step in range(len(times)):
+                noise = noises[step, :nn]
+                held = line[0] if d else None
+                sensed = x[:n]
+                if ne:
+                    xh = xh + alpha * (x[:ne] - xh)
+                    sensed = np.concatenate([xh + noises[step, nn:] if noises.shape[1] > nn
+                                             else xh, x[ne:n]])
                 fc = plant.contact_force(x)
-                out = control(times[k], x, z, work.delta[k], fc)
+                out = control(times[step], sensed, z, deltas[step], fc)
                 v1, u2 = out.v1, out.u2
-                _, aux, thrust = plant.actuation(x, np.zeros(4), noise)
-                rec = recs[k]
+                _, aux, thrust = plant.actuation(x, np.zeros(4), noise, held)
+                rec = recs[step]
                 rec[sl["y"]], rec[sl["yd"]], rec[sl["u"]] = out.y, out.yd, out.u
                 rec[sl["contact_force"]], rec[sl["tip_position"]] = fc, plant.tip_motion(x)[0]
                 rec[sl["aux_thrust"]], rec[sl["rotor_thrust"]] = aux, thrust
                 rec[sl["v1"]], rec[sl["refs"]] = v1, out.refs
+                if d:
+                    line = line[1:] + [actuator_command(x, v1, k)]
+                args = (v1, u2, noise) if dyn is None else (v1, u2, noise, held)
                 for _ in range(self.substeps):
-                    k1 = plant.rhs(x, v1, u2, noise)  # (v1, u2 held over the step)
-                    k2 = plant.rhs(x + 0.5 * h * k1, v1, u2, noise)
-                    k3 = plant.rhs(x + 0.5 * h * k2, v1, u2, noise)
-                    k4 = plant.rhs(x + h * k3, v1, u2, noise)
+                    k1 = plant.rhs(x, *args)  # (v1, u2 held over the step)
+                    k2 = plant.rhs(x + 0.5 * h * k1, *args)
+                    k3 = plant.rhs(x + 0.5 * h * k2, *args)
+                    k4 = plant.rhs(x + h * k3, *args)
                     x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 z = out.z_next
-                xs[k + 1] = np.concatenate([x, z])
+                xs[step + 1] = np.concatenate([x[:n], z, x[n:], *line, xh])
                 finite = math.isfinite(x.sum())
-                if k + 1 - start == CHUNK or k + 1 == len(times) or not finite:
-                    if check(xs[start:k + 1], recs[start:k + 1], start):
+                if step + 1 - start == CHUNK or step + 1 == len(times) or not finite:
+                    if check(xs[start:step + 1], recs[start:step + 1], start):
                         break
                     if not finite:
-                        check.mark_diverged(k + 1, "non-finite state")
+                        check.mark_diverged(step + 1, "non-finite state")
                         break
-                    start = k + 1
+                    start = step + 1
 
 
 def _loop_key(scenario: Scenario, controller: str, backend: str | None = None) -> _LoopKey:
@@ -385,7 +453,8 @@ def _loop_key(scenario: Scenario, controller: str, backend: str | None = None) -
     backend = backend or scenario.backend
     if type(built).stepper is not Controller.stepper and backend == "compiled":
         backend = "pinocchio"           # an external controller runs step by step
-    return _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
+    return _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend,
+                    _dynamics(scenario))
 
 
 def prepare_simulators(runs: Iterable[tuple[Scenario, str]]) -> None:
@@ -394,8 +463,8 @@ def prepare_simulators(runs: Iterable[tuple[Scenario, str]]) -> None:
     compile cache concurrently (:func:`~ioext_pin.sim.fold.compiled_folds`): a study calls it
     before its first run, so its kernels build in parallel and forked workers inherit them."""
     keys = list(dict.fromkeys(_loop_key(scenario, controller) for scenario, controller in runs))
-    compiled_folds([FoldKey(k.controller, k.plant, k.wall, k.dt, k.substeps) for k in keys
-                    if k.backend == "compiled"])
+    compiled_folds([FoldKey(k.controller, k.plant, k.wall, k.dt, k.substeps, k.dynamics)
+                    for k in keys if k.backend == "compiled"])
     for key in keys:
         _simulator(key)
 
@@ -403,7 +472,7 @@ def prepare_simulators(runs: Iterable[tuple[Scenario, str]]) -> None:
 @lru_cache(maxsize=16)
 def _simulator(key: _LoopKey) -> Simulator:
     return Simulator(key.controller, key.plant.params, key.wall, key.dt, key.substeps,
-                     key.backend)
+                     key.backend, key.dynamics)
 
 
 def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | None = None,
