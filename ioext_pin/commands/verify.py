@@ -1,5 +1,11 @@
 """``ioext verify [PLATFORM] [--plant FILE] [--json] [--out DIR] [--quick]``: linear verification.
 
+``ioext verify [PLATFORM] [--plant FILE] --tolerance [--duration S] [--json] [--out DIR]``
+instead finds how much motor lag and command delay the I/O-extended loop tolerates at hover
+(:mod:`ioext_pin.linear.tolerance`: bisection on the linearized loop, each boundary flown on
+both sides); writes ``tolerance.json``, ``tolerance.npz`` and ``tolerance.png``; exit 1 when a
+boundary is not confirmed by simulation.
+
 ``ioext verify [PLATFORM] --internal-mismatch mass=DM,inertia=DJ,gains=DG [--duration S]
 [--json]`` instead evaluates one flying internal controller that differs from the model's
 (:mod:`ioext_pin.linear.internal_knowledge`); exit 1 when the loop is unstable or a run fails.
@@ -54,8 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the model's, e.g. mass=0.1,inertia=0.2,gains=0.5 (relative; "
                              "linearized poles and steady-state error, Scenario 1 simulated "
                              "noise off/on)")
+    parser.add_argument("--tolerance", action="store_true",
+                        help="instead: the motor lag and command delay the Quad-IO loop "
+                             "tolerates at hover (bisection on the linearized loop, both sides "
+                             "simulated)")
     parser.add_argument("--duration", type=float, default=20.0, metavar="S",
-                        help="length of the --internal-mismatch simulations (s, default 20)")
+                        help="length of the --internal-mismatch and --tolerance simulations "
+                             "(s, default 20)")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seed of the random inertia-mismatch directions (default: 0)")
     parser.add_argument("--min-gain-margin", type=_non_negative_float, default=None,
@@ -167,15 +178,8 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
     from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.platforms.model import platform_path
-    from ioext_pin.sim.scenario import load_scenario
 
-    if not 0.0 < args.duration <= 1e4:
-        raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
-    overrides = [f"platform={platform_path(args.platform)}"] if args.platform else []
-    if args.plant:
-        overrides.append(f"plant={platform_path(args.plant)}")
-    report = evaluate(load_scenario("scenario1", overrides), parse_mismatch(args.internal_mismatch),
+    report = evaluate(_scenario(args), parse_mismatch(args.internal_mismatch),
                       duration=args.duration)
     lin, sim = report["linearized"], report["simulated"]
     stable = lin["max_real_part"] < 0.0
@@ -197,6 +201,74 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     return 0 if report["passed"] else EXIT_FAILED
 
 
+def _scenario(args: argparse.Namespace) -> Any:
+    """Scenario 1 on the model ``PLATFORM`` and plant ``--plant`` (the defaults: bundled)."""
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.platforms.model import platform_path
+    from ioext_pin.sim.scenario import load_scenario
+
+    if not 0.0 < args.duration <= 1e4:
+        raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
+    overrides = [f"platform={platform_path(args.platform)}"] if args.platform else []
+    if args.plant:
+        overrides.append(f"plant={platform_path(args.plant)}")
+    return load_scenario("scenario1", overrides)
+
+
+def tolerance_text(report: dict[str, Any]) -> str:
+    """Human-readable summary of a :func:`~ioext_pin.linear.tolerance.tolerance_report`."""
+    lines = [f"model platform: {report['platform']}", f"true plant    : {report['plant']}"]
+    for what, title in (("motor_time_constant", "motor lag"), ("delay", "command delay")):
+        entry = report[what]
+        if entry["boundary"] is None:
+            lines.append(f"{title:13s}: stable over the whole scan (to {entry['beyond']:g} s)")
+            continue
+        line = (f"{title:13s}: stable below {entry['boundary'] * 1e3:.4g} ms (bisection, "
+                f"[{entry['stable_below'] * 1e3:.5g}, {entry['unstable_at'] * 1e3:.5g}] ms)")
+        if what == "delay" and entry.get("boundary_pade_double_order"):
+            line += (f"; Padé order {2 * report['pade_order']}: "
+                     f"{entry['boundary_pade_double_order'] * 1e3:.4g} ms")
+        if what == "delay" and entry.get("exact_delay_margin"):
+            line += f"; exact delay margin {entry['exact_delay_margin'] * 1e3:.4g} ms"
+        lines.append(line)
+        sim = entry.get("simulation")
+        if sim is not None:
+            lines.append("  simulated    : " + "; ".join(
+                f"{sim[s]['value_s'] * 1e3:.4g} ms {sim[s]['verdict']} (|y - yd| "
+                f"{sim[s]['output_error_start']:.3g} -> {sim[s]['output_error_end']:.3g})"
+                for s in ("below", "above")))
+    lines.append("verdict: " + ("PASSED (both boundaries confirmed by simulation on both sides)"
+                                if report["passed"] else "FAILED: " + "; ".join(report["reasons"])))
+    return "\n".join(lines)
+
+
+def _tolerance(args: argparse.Namespace) -> int:
+    """``--tolerance``: motor-lag and delay boundaries (:mod:`ioext_pin.linear.tolerance`)."""
+    import numpy as np
+
+    from ioext_pin.linear.tolerance import tolerance_figure, tolerance_report
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
+    from ioext_pin.platforms.model import platform_path
+
+    scenario = _scenario(args)
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
+    report, curves = tolerance_report(
+        scenario, duration=args.duration,
+        progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
+    out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
+    report["files"] = ["tolerance.json", "tolerance.npz", "tolerance.png"]
+    write_json(out / "tolerance.json", report)
+    with atomic_target(out / "tolerance.npz") as tmp:
+        np.savez(tmp, **curves)
+    with atomic_target(out / "tolerance.png") as tmp:
+        tolerance_figure(report, curves).savefig(tmp, format="png", dpi=110)
+    print(strict_json_dumps(report, indent=2) if args.json else tolerance_text(report)
+          + f"\nfiles in {out}/: " + ", ".join(report["files"]))
+    return 0 if report["passed"] else EXIT_FAILED
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.platforms.model import platform_path
@@ -212,8 +284,13 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
                                    strict_json_dumps, write_json)
 
+    if args.internal_mismatch is not None and args.tolerance:
+        raise ConfigError("--tolerance and --internal-mismatch are two different studies: "
+                          "give one")
     if args.internal_mismatch is not None:
         return _internal_mismatch(args)
+    if args.tolerance:
+        return _tolerance(args)
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
     minimums = {k: v for k, v in (("min_gain_margin_db", args.min_gain_margin),

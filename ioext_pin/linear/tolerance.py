@@ -45,12 +45,14 @@ import casadi as ca
 import control
 import numpy as np
 
+from ioext_pin.errors import ConfigError
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.sim.plant import actuator_command, casadi_plant, trim_thrusts
 from ioext_pin.sim.realism import PlantDynamics
 from ioext_pin.sim.scenario import InitialState, Scenario
 
-__all__ = ["HoverRealismLoop", "tolerance_boundary", "simulation_check", "tolerance_report",
+__all__ = ["HoverRealismLoop", "tolerance_boundary", "exact_delay_margin", "simulation_check", "tolerance_report",
+           "tolerance_curves", "tolerance_figure",
            "PADE_ORDER", "SCAN_RANGE", "BISECTION_RTOL", "SIDE", "DECAYED", "DISTURBED"]
 
 #: Padé order per delayed channel
@@ -63,6 +65,8 @@ BISECTION_RTOL = 1e-4
 SIDE = 0.3
 #: the stable side's output error at the end, as a share of its start
 DECAYED = 0.1
+#: largest state derivative at the hover trim of an equilibrium (SI units per second)
+EQUILIBRIUM_TOL = 1e-9
 #: the simulated start: velocity (m/s), RPY (rad) and body rates (rad/s) off hover
 DISTURBED = InitialState(velocity=(0.5, 1.0, -0.5), rpy=(0.05, -0.05, 0.2),
                          omega=(0.1, -0.1, 0.1))
@@ -101,12 +105,20 @@ class HoverRealismLoop:
         F = ca.vertcat(xdot[:ns], zdot, xdot[ns:])
         c = actuator_command(x, v1, self.k)
         jac = ca.Function("hover_jacobians", [X, held],
-                          [ca.jacobian(F, X), ca.jacobian(F, held), ca.jacobian(c, X)])
+                          [ca.jacobian(F, X), ca.jacobian(F, held), ca.jacobian(c, X), F])
         X0 = loop.hover_state()
         if nm:
             X0 = np.concatenate([X0, trim_thrusts(params, X0[:ns])])
         c0 = actuator_command(X0[:ns], np.zeros(4), self.k)
-        A, B, C = (np.asarray(m, float) for m in jac(X0, c0))
+        A, B, C, F0 = (np.asarray(m, float) for m in jac(X0, c0))
+        if not np.abs(F0).max() <= EQUILIBRIUM_TOL:
+            worst = int(np.argmax(np.abs(F0)))
+            names = loop.state_names + params.rotor_names
+            raise ConfigError(
+                f"hover is no equilibrium of this loop (d{names[worst]}/dt = "
+                f"{F0.ravel()[worst]:.3g} at the trim): the plant differs from the model and the "
+                f"loop settles at a steady error; the lag and delay boundaries are found at a "
+                f"hover equilibrium: give the plant's platform as the model")
         dropped = sorted(set(range(n + nm)) - set(keep))
         assert not np.any(A[:, dropped]) and not np.any(C[:, dropped]), "positions feed back"
         return A[np.ix_(keep, keep)], B[keep], C[:, keep]
@@ -139,6 +151,38 @@ class HoverRealismLoop:
                       order: int = PADE_ORDER) -> float:
         """Largest real part (1/s) of the closed loop's eigenvalues."""
         return float(np.linalg.eigvals(self.closed(motor_time_constant, delay, order)).real.max())
+
+
+def exact_delay_margin(loop: HoverRealismLoop, motor_time_constant: float = 0.0,
+                       frequencies: np.ndarray | None = None) -> float | None:
+    """The exact delay margin (s) of the uniform delay on every command channel, without Padé:
+    the closed loop's characteristic equation ``det(I - e^{-sT} L(s)) = 0`` with ``L(s) = C (sI -
+    A)^-1 B`` has a root ``s = j w`` iff an eigenvalue ``lambda`` of ``L(j w)`` has
+    ``|lambda| = 1`` and ``w T = arg(lambda) mod 2 pi``; the margin is the smallest such ``T``
+    over the frequencies (rad/s, default 1e-3..1e4, 4000 log points) where a sorted eigenvalue
+    magnitude crosses 1, each crossing refined by Brent's method. None without a crossing."""
+    from scipy.optimize import brentq
+
+    A, B, C = loop.matrices(motor_time_constant)
+    eye = np.eye(A.shape[0])
+    w = np.geomspace(1e-3, 1e4, 4000) if frequencies is None else frequencies
+
+    def eig(omega: float) -> np.ndarray:
+        return np.linalg.eigvals(C @ np.linalg.solve(1j * omega * eye - A, B))
+
+    def magnitude(omega: float, j: int) -> float:
+        return float(np.sort(np.abs(eig(omega)))[j] - 1.0)
+
+    mags = np.array([np.sort(np.abs(eig(float(o)))) for o in w]) - 1.0
+    best = None
+    for j in range(mags.shape[1]):
+        for i in np.nonzero(np.sign(mags[:-1, j]) * np.sign(mags[1:, j]) < 0)[0]:
+            omega = brentq(magnitude, w[i], w[i + 1], args=(j,), xtol=1e-14, rtol=1e-13)
+            lam = eig(omega)
+            at = lam[np.argmin(np.abs(np.abs(lam) - 1.0))]
+            T = float(np.mod(np.angle(at), 2 * math.pi) / omega)
+            best = T if best is None else min(best, T)
+    return best
 
 
 def tolerance_boundary(max_real_part: Callable[[float], float],
@@ -204,12 +248,23 @@ def simulation_check(scenario: Scenario, what: str, boundary: float) -> dict[str
             "confirmed": low["verdict"] == "stable" and high["verdict"] == "unstable"}
 
 
+def tolerance_curves(loop: HoverRealismLoop, points: int = 120) -> dict[str, np.ndarray]:
+    """The largest real part (1/s) over the scan: ``{"values", "lag", "delay"}`` (s, 1/s)."""
+    values = np.geomspace(SCAN_RANGE[0], SCAN_RANGE[1], points)
+    return {"values": values,
+            "lag": np.array([loop.max_real_part(motor_time_constant=float(v)) for v in values]),
+            "delay": np.array([loop.max_real_part(delay=float(v)) for v in values])}
+
+
 def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool = True,
-                     progress: Callable[[str], None] = lambda message: None) -> dict[str, Any]:
+                     progress: Callable[[str], None] = lambda message: None
+                     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The motor-lag and delay boundaries of the I/O-extended loop at hover on the scenario's
-    platform (model and plant), each cross-checked by a Padé order twice as high and, with
+    platform (model and plant), the delay cross-checked by a Padé order twice as high and the
+    exact delay margin (:func:`exact_delay_margin`), and, with
     ``check``, in simulation on both sides (``duration`` s each). ``passed``: every boundary
-    found within the scan was confirmed by simulation."""
+    found within the scan was confirmed by simulation. Returns ``(report, curves)``
+    (:func:`tolerance_curves`)."""
     scenario = scenario.replace(duration=float(duration))
     loop = HoverRealismLoop(scenario)
     report: dict[str, Any] = {"platform": str(scenario.platform_path),
@@ -221,6 +276,7 @@ def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool 
     delay = tolerance_boundary(lambda T: loop.max_real_part(delay=T))
     high = tolerance_boundary(lambda T: loop.max_real_part(delay=T, order=2 * PADE_ORDER))
     delay["boundary_pade_double_order"] = high["boundary"]
+    delay["exact_delay_margin"] = exact_delay_margin(loop)
     reasons = []
     for what, entry in (("motor_time_constant", lag), ("delay", delay)):
         if check and entry["boundary"]:
@@ -234,4 +290,32 @@ def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool 
         if entry["boundary"] == 0.0:
             reasons.append(f"the loop is unstable without {what}")
     report.update(motor_time_constant=lag, delay=delay, passed=not reasons, reasons=reasons)
-    return report
+    return report, tolerance_curves(loop)
+
+
+def tolerance_figure(report: dict[str, Any], curves: dict[str, np.ndarray]) -> Any:
+    """The largest real part against motor lag and against delay, the boundaries and the
+    simulated sides marked (a :func:`~ioext_pin.figures.agg_figure`)."""
+    from ioext_pin.figures import agg_figure
+
+    fig = agg_figure(figsize=(9.0, 3.6), layout="constrained")
+    for ax, key, what, title in ((fig.add_subplot(1, 2, 1), "lag", "motor_time_constant",
+                                  "motor time constant"),
+                                 (fig.add_subplot(1, 2, 2), "delay", "delay", "command delay")):
+        ax.semilogx(curves["values"] * 1e3, curves[key], color="C0")
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        entry = report[what]
+        if entry.get("boundary"):
+            ax.axvline(entry["boundary"] * 1e3, color="C3", ls="--",
+                       label=f"boundary {entry['boundary'] * 1e3:.4g} ms")
+            for side in ("below", "above"):
+                sim = entry.get("simulation", {}).get(side)
+                if sim is not None:
+                    ax.plot(sim["value_s"] * 1e3, 0.0, "o" if sim["verdict"] == "stable" else "x",
+                            color="C2" if sim["verdict"] == "stable" else "C3",
+                            label=f"simulated {sim['value_s'] * 1e3:.4g} ms: {sim['verdict']}")
+            ax.legend(fontsize=7)
+        ax.set_xlabel(f"{title} (ms)")
+        ax.set_ylabel("largest real part (1/s)")
+        ax.set_title(f"hover loop vs {title}", fontsize=9)
+    return fig
