@@ -260,8 +260,9 @@ def _tolerance(args: argparse.Namespace) -> int:
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     report["files"] = ["tolerance.json", "tolerance.npz", "tolerance.png"]
     write_json(out / "tolerance.json", report)
+    arrays: dict[str, Any] = dict(curves)
     with atomic_target(out / "tolerance.npz") as tmp:
-        np.savez(tmp, **curves)
+        np.savez(tmp, **arrays)
     with atomic_target(out / "tolerance.png") as tmp:
         tolerance_figure(report, curves).savefig(tmp, format="png", dpi=110)
     print(strict_json_dumps(report, indent=2) if args.json else tolerance_text(report)

@@ -220,9 +220,10 @@ def _side(scenario: Scenario, what: str, value: float) -> dict[str, Any]:
     from ioext_pin.sim.simulation import simulate
 
     initial = dataclasses.replace(DISTURBED, position=scenario.initial.position)
+    change: dict[str, Any] = {what: value}
     run = simulate(dataclasses.replace(
         scenario, reference=hover_reference(), noise=False, ref_perturbation=False,
-        initial=initial, realism=dataclasses.replace(scenario.realism, **{what: value})),
+        initial=initial, realism=dataclasses.replace(scenario.realism, **change)),
         controller="quad-io")
     error = np.linalg.norm(run.y - run.yd, axis=1)
     start, end = float(error[0]), float(error[-1])

@@ -34,6 +34,7 @@ Two back-ends integrate the same ODE in the same chart:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -217,12 +218,13 @@ class PlantKey:
         return isinstance(other, PlantKey) and self._key == other._key
 
 
-def _cross(a, b):  # type: ignore[no-untyped-def]  # numbers of NumPy or CasADi alike
+def _cross(a: Any, b: Any) -> list[Any]:
+    """``a x b`` as a 3-list (NumPy or CasADi entries alike)."""
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
-def drag_wrench(params: PlantParameters, dynamics: PlantDynamics, velocity_body, omega,
-                thrust, fabs):  # type: ignore[no-untyped-def]  # NumPy or CasADi alike
+def drag_wrench(params: PlantParameters, dynamics: PlantDynamics, velocity_body: Any,
+                omega: Any, thrust: Any, fabs: Any) -> tuple[list[Any], list[Any]]:
     """Body and rotor drag (:mod:`ioext_pin.sim.realism`) as ``(force, torque)``: 3-lists of the
     body-frame force (N) and its torque about the body ORIGIN (N m), for the origin's velocity
     ``velocity_body`` (m/s, body frame), body rates ``omega`` (rad/s) and the rotors' applied
@@ -337,7 +339,7 @@ def plant_size(params: PlantParameters, dynamics: PlantDynamics | None) -> int:
     return params.n_state + (params.n_rotors if dynamics is not None and dynamics.motors else 0)
 
 
-def actuator_command(x: np.ndarray, v1: np.ndarray, k: int) -> np.ndarray:
+def actuator_command(x: Any, v1: Any, k: int) -> Any:
     """The command ``c = [f3, tau, f_aux]`` (4 + k) the rotors receive (delayed with
     ``realism.delay``), from the state ``x`` and the internal controller's ``v1`` (NumPy or
     CasADi)."""
