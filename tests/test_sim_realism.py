@@ -56,6 +56,27 @@ def test_motor_lag_step_response_is_the_exponential() -> None:
     np.testing.assert_allclose(xs[:, PARAMS.n_state:], expected, rtol=1e-7, atol=1e-9)
 
 
+def test_per_rotor_time_constants() -> None:
+    names = PARAMS.rotor_names
+    taus = np.linspace(0.01, 0.06, len(names))
+    dyn = PlantDynamics(motor_time_constant=0.5,
+                        motor_time_constants=tuple(zip(names[1:], taus[1:].tolist())))
+    assert dyn.time_constants(names).tolist() == [0.5] + taus[1:].tolist()
+    weight = PARAMS.mass * PARAMS.gravity
+    x0 = np.concatenate([hover_state(PARAMS, weight), np.zeros(PARAMS.n_rotors)])
+    t, xs = integrate(dyn, x0, 0.1)
+    setpoint = np.concatenate([PARAMS.mixer @ [weight, 0, 0, 0], np.zeros(PARAMS.n_aux)])
+    tau = dyn.time_constants(names)
+    np.testing.assert_allclose(xs[:, PARAMS.n_state:], setpoint * -np.expm1(-t[:, None] / tau),
+                               rtol=1e-7, atol=1e-9)
+    scenario = load_scenario("scenario1", [
+        "duration=0.01", f"realism.motor_time_constants.{names[0]}x=0.02"])
+    with pytest.raises(ConfigError, match=f"did you mean '{names[0]}'"):
+        simulate(scenario)
+    with pytest.raises(ConfigError, match="has no motor time constant"):
+        PlantDynamics(motor_time_constants=((names[0], 0.02),)).time_constants(names)
+
+
 def test_body_drag_reaches_the_closed_form_terminal_velocity() -> None:
     d1, d2 = (0.1, 0.2, 0.4), (0.02, 0.03, 0.05)
     dyn = PlantDynamics(drag_linear=d1, drag_quadratic=d2)

@@ -298,7 +298,8 @@ def casadi_plant(params: PlantParameters, wall: Wall | None,
             assert dynamics is not None
             setpoint = ca.vertcat(thrust, aux)
             applied = x[ns:]
-            motor_rates = (setpoint - applied) / dynamics.motor_time_constant
+            motor_rates = (setpoint - applied) / ca.DM(
+                dynamics.time_constants(params.rotor_names))
             thrust, aux = applied[:len(params.legacy_limits)], applied[len(params.legacy_limits):]
         legacy = ca.mtimes(ca.DM(params.legacy_wrench), thrust)
     else:
@@ -379,6 +380,8 @@ class PinocchioPlant:
         self.actuation_matrix = params.actuation_matrix
         self.tip_moment = pin.skew(params.tip)       # r_tip x (.)
         self.dynamics = dynamics if dynamics is not None and dynamics.active else None
+        if self.dynamics is not None and self.dynamics.motors:
+            self.time_constants = self.dynamics.time_constants(params.rotor_names)
 
     def _command(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
                  held: np.ndarray | None = None) -> np.ndarray:
@@ -458,7 +461,7 @@ class PinocchioPlant:
             setpoint = self.setpoints(x, v1, n, held)[0]
             applied = x[self.params.n_state:] if dyn.motors else setpoint
             if dyn.motors:
-                motor_rates = (setpoint - applied) / dyn.motor_time_constant
+                motor_rates = (setpoint - applied) / self.time_constants
             if dyn.drag:
                 force, torque = drag_wrench(self.params, dyn, R.T @ x[3:6], omega, applied, np.abs)
                 wrench = wrench + np.concatenate([force, torque])

@@ -2,7 +2,9 @@
 
 - ``motor_time_constant`` (s): every rotor's thrust follows its setpoint (the demanded thrust,
   clipped with ``saturation``) through ``T' = (T_set - T) / tau_m``; the rotor thrusts become plant
-  states (after the Quad-IO chart's), starting at the trim setpoints.
+  states (after the Quad-IO chart's), starting at the trim setpoints. ``[realism.
+  motor_time_constants]`` gives a rotor its own (by rotor name; once one rotor lags, every rotor
+  needs a time constant > 0).
 - ``delay`` (s, a whole number of control steps ``d``): the actuator commands ``c = [f3, tau,
   f_aux]`` (the collective thrust state, the internal controller's torque, the auxiliary thrust
   states) reach the rotors ``d`` steps late, sampled at the control steps and held over a step
@@ -30,7 +32,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ioext_pin.errors import ConfigError
+from ioext_pin.schema import did_you_mean
 
 __all__ = ["PlantDynamics", "ESTIMATED_STATES", "MEASUREMENT_SEED_TAG"]
 
@@ -52,8 +57,13 @@ class PlantDynamics:
     rotor_drag: float = 0.0
     estimator_time_constant: float = 0.0
     estimator_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    motor_time_constants: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        for name, value in self.motor_time_constants:
+            if not value >= 0.0:
+                raise ConfigError(f"realism.motor_time_constants.{name} must be >= 0, got "
+                                  f"{value}")
         for name in ("motor_time_constant", "delay", "rotor_drag", "estimator_time_constant"):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"realism.{name} must be >= 0, got {getattr(self, name)}")
@@ -71,7 +81,26 @@ class PlantDynamics:
     @property
     def motors(self) -> bool:
         """Whether the rotor thrusts are states (a motor time constant > 0)."""
-        return self.motor_time_constant > 0.0
+        return self.motor_time_constant > 0.0 or any(v > 0.0 for _, v in
+                                                     self.motor_time_constants)
+
+    def time_constants(self, rotor_names: tuple[str, ...]) -> np.ndarray:
+        """Every rotor's motor time constant (s), ``rotor_names`` order: its own or
+        ``motor_time_constant``. :class:`ConfigError` names an unknown rotor, or a rotor left
+        without lag while another lags."""
+        own = dict(self.motor_time_constants)
+        unknown = sorted(set(own) - set(rotor_names))
+        if unknown:
+            raise ConfigError(f"unknown rotor 'realism.motor_time_constants.{unknown[0]}'"
+                              f"{did_you_mean(unknown[0], list(rotor_names))} (rotors: "
+                              f"{', '.join(rotor_names)})")
+        values = np.array([own.get(n, self.motor_time_constant) for n in rotor_names])
+        if self.motors and not np.all(values > 0.0):
+            idle = rotor_names[int(np.argmin(values))]
+            raise ConfigError(f"realism: rotor {idle} has no motor time constant while others "
+                              f"lag: give every rotor one > 0 (realism.motor_time_constant "
+                              f"for all)")
+        return values
 
     @property
     def drag(self) -> bool:
@@ -105,4 +134,5 @@ class PlantDynamics:
                 "drag_linear": list(self.drag_linear),
                 "drag_quadratic": list(self.drag_quadratic), "rotor_drag": self.rotor_drag,
                 "estimator_time_constant": self.estimator_time_constant,
-                "estimator_noise": list(self.estimator_noise)}
+                "estimator_noise": list(self.estimator_noise),
+                "motor_time_constants": dict(self.motor_time_constants)}

@@ -17,7 +17,8 @@ paper's set-up)::
                    [noise_model.channels] f3, tau_x, ..., f1, torque, auxiliary (per channel)
     [perturbation]  eps
     [realism]  motor_time_constant, delay, drag_linear, drag_quadratic, rotor_drag,
-               estimator_time_constant, estimator_noise   (the truer plant, all off)
+               estimator_time_constant, estimator_noise   (the truer plant, all off),
+               [realism.motor_time_constants] ROTOR = s   (per rotor)
     [initial]  position, velocity, rpy, omega
     [reference]  kind = "lissajous" (amplitude, frequency) | "line" (velocity) | "force", yaw
     [limits]  max_attitude_deg, max_attitude_error_deg, max_speed, max_velocity_error,
@@ -365,6 +366,7 @@ class Scenario:
         out["gains"]["outputs"] = {k: list(v) for k, v in self.gains.outputs}
         out["force_task"]["outputs"] = {k: list(v) for k, v in self.force_task.outputs}
         out["noise_model"]["channels"] = dict(self.noise_model.channels)
+        out["realism"]["motor_time_constants"] = dict(self.realism.motor_time_constants)
         out["scenario"] = out.pop("name")
         return out
 
@@ -469,26 +471,30 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Referen
     return _build(cls, table, "reference.", defaults=defaults)
 
 
-_TABLES = {"perturbation": ReferencePerturbation, "realism": PlantDynamics,
-           "initial": InitialState, "limits": Limits, "wall": Wall}
+_TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits, "wall": Wall}
 
 
-def _build_noise(table: Mapping[str, Any]) -> ActuationNoise:
-    """``[noise_model]``: its keys and the ``[noise_model.channels]`` table of per-channel
-    values (names checked against the vehicle's channels when a run starts)."""
+#: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
+#: ``[realism.motor_time_constants]``: rotors), checked against the vehicle when a run starts
+_NAMED = {"noise_model": (ActuationNoise, "channels", "channel"),
+          "realism": (PlantDynamics, "motor_time_constants", "rotor")}
+
+
+def _build_named(key: str, table: Mapping[str, Any]) -> Any:
+    """A table of :data:`_NAMED`: its keys and its sub-table of ``name = number``."""
+    cls, sub, what = _NAMED[key]
     table = dict(table)
-    channels = table.pop("channels", {})
-    if not isinstance(channels, dict):
-        raise ConfigError("'noise_model.channels' must be a table (channel = value)")
+    named = table.pop(sub, {})
+    if not isinstance(named, dict):
+        raise ConfigError(f"'{key}.{sub}' must be a table ({what} = value)")
     own = []
-    for key, value in channels.items():
+    for name, value in named.items():
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
                 value):
-            raise ConfigError(f"noise_model.channels.{key} must be a finite number, got "
-                              f"{value!r}")
-        own.append((key, float(value)))
-    built = _build(ActuationNoise, table, "noise_model.", skip=("channels",))
-    return dataclasses.replace(built, channels=tuple(sorted(own)))
+            raise ConfigError(f"{key}.{sub}.{name} must be a finite number, got {value!r}")
+        own.append((name, float(value)))
+    built = _build(cls, table, f"{key}.", skip=(sub,))
+    return dataclasses.replace(built, **{sub: tuple(sorted(own))})
 
 
 def _table(raw: dict[str, Any], key: str) -> dict[str, Any] | None:
@@ -508,9 +514,10 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
         sub = _table(raw, key)
         if sub is not None:
             tables[key] = _build(cls, sub, f"{key}.")
-    noise = _table(raw, "noise_model")
-    if noise is not None:
-        tables["noise_model"] = _build_noise(noise)
+    for key in _NAMED:
+        sub = _table(raw, key)
+        if sub is not None:
+            tables[key] = _build_named(key, sub)
     for key, cls in (("gains", Gains), ("force_task", ForceTask)):
         sub = _table(raw, key)
         if sub is not None:
@@ -521,8 +528,8 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
     for key in ("internal", "internal_model"):
         if key in raw:
             tables[key] = internal_spec_from(raw.pop(key), base_dir, key)
-    scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + (
-        "noise_model", "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
+    scenario = _build(Scenario, raw, "", skip=tuple(_TABLES) + tuple(_NAMED) + (
+        "gains", "force_task", "reference", "base_dir", "internal", "internal_model"))
     return dataclasses.replace(scenario, **tables, base_dir=str(base_dir))
 
 
@@ -596,6 +603,8 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "[noise_model.channels]": ("-", "per-channel q: f3, tau_x, tau_y, tau_z, an auxiliary "
                                     "thrust (f1, f2, ...), or the groups torque, auxiliary"),
     "realism.motor_time_constant": ("s", "first-order lag of every rotor's thrust, >= 0"),
+    "[realism.motor_time_constants]": ("s", "a rotor's own motor time constant, by rotor "
+                                            "name"),
     "realism.delay": ("s", "transport delay of the rotor commands, whole control steps"),
     "realism.drag_linear": ("N s/m", "body drag at the CoM per body axis, -D1 v"),
     "realism.drag_quadratic": ("N s^2/m^2", "body drag per body axis, -D2 |v| v"),
@@ -669,16 +678,17 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``)."""
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
-              "realism": base.realism, "initial": base.initial, "limits": base.limits, "gains": base.gains,
-              "force_task": base.force_task, "wall": Wall()}
+              "realism": base.realism, "initial": base.initial, "limits": base.limits,
+              "gains": base.gains, "force_task": base.force_task, "wall": Wall()}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
         doc = (type(instance).__doc__ or "").strip().splitlines()[0]
         rows.append((f"[{table}]", "table", "-", "-", doc))
-        rows += _field_rows(instance, f"{table}.", skip=("outputs", "channels"))
-        if table == "noise_model":
-            rows.append(("[noise_model.channels]", "table", "-", "-",
-                         _KEY_DOCS["[noise_model.channels]"][1]))
+        rows += _field_rows(instance, f"{table}.",
+                            skip=("outputs", "channels", "motor_time_constants"))
+        if table in _NAMED:
+            sub = f"[{table}.{_NAMED[table][1]}]"
+            rows.append((sub, "table", _KEY_DOCS[sub][0], "-", _KEY_DOCS[sub][1]))
     for kind, cls in REFERENCE_KINDS.items():
         instance = ForceTask().reference() if cls is ForceReference else cls()
         rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "
