@@ -118,3 +118,19 @@ def test_unknown_channel_did_you_mean() -> None:
         load_scenario("scenario1", ["noise_model.units=percent"])
     with pytest.raises(ConfigError, match=r"channels.f3 must be >= 0"):
         load_scenario("scenario1", ["noise_model.channels.f3=-1"])
+
+
+def test_every_option_at_its_default_gives_the_same_run() -> None:
+    """The paper's set-up spelled out (each channel's q given, [realism] all zero) flies the
+    run of the bundled scenario bit for bit (the same arithmetic, not a tolerance)."""
+    base = ["duration=2"]
+    spelled = base + [f"noise_model.channels.{c}=0.4" for c in
+                      ("f1", "f2", "f3", "tau_x", "tau_y", "tau_z")] + [
+        "noise_model.units=absolute", "realism.motor_time_constant=0", "realism.delay=0",
+        "realism.drag_linear=[0, 0, 0]", "realism.rotor_drag=0",
+        "realism.estimator_noise=[0, 0, 0, 0]"]
+    for controller in ("quad-io", "quad"):
+        a = simulate(load_scenario("scenario1", base), controller=controller)
+        b = simulate(load_scenario("scenario1", spelled), controller=controller)
+        for name in ("x", "y", "u", "rotor_thrust", "aux_thrust", "v1", "internal_reference"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (controller, name)

@@ -21,6 +21,11 @@ contact force at the tool tip (world frame) adds its force and its moment ``tip 
 body origin. The demanded rotor thrusts (before clipping, noise included) are an output: every
 run reports them against the rotors' ranges.
 
+The truer plant of :mod:`ioext_pin.sim.realism` (opt in; off, the equations above, the same
+arithmetic): rotor thrusts as first-order states after the chart's (:func:`plant_size`), the
+delayed command ``held = [f3, tau, f_aux]`` in place of the current one, and body and rotor drag
+(:func:`drag_wrench`) added to the rotors' wrench.
+
 Two back-ends integrate the same ODE in the same chart:
 
 - :class:`PinocchioPlant` (the reference, written for clarity): ``pinocchio.aba`` on the

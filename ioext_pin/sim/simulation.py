@@ -13,7 +13,12 @@ One step from ``t_k`` (step ``dt``):
 
 Randomness comes from one ``numpy`` Generator seeded by the run's seed, drawn in this order:
 the inertia-mismatch direction (a symmetric 3x3 matrix of unit spectral norm), the actuation
-noise sequence, the reference perturbations. The same arrays feed both back-ends.
+noise sequence (per channel ``q`` of :meth:`~ioext_pin.sim.noise.ActuationNoise.channel_q`),
+the reference perturbations; the estimator's measurement noise of ``[realism]`` comes from its
+own generator (``default_rng([seed, 1])``). The same arrays feed both back-ends. With an active
+``[realism]`` (:mod:`ioext_pin.sim.realism`) a run's state rows carry the motors, the delay line
+and the estimate after ``[x, zeta]`` (:func:`~ioext_pin.sim.fold.extra_states`; the result's
+``x`` is the chart's states alone).
 
 The objects (Crocoddyl's model/data split): a :class:`Simulator` is what does not change from
 run to run of a study -- the controller, the plant's structure, the wall, ``dt`` and the
