@@ -106,6 +106,7 @@ def summary_text(report: dict[str, Any]) -> str:
     for dz, entry in report["zeros_tip_height_sweep"].items():
         lines.append(f"  tip height {dz} m: quad {_fmt(entry['quad']['zeros']) or 'none'}; "
                      f"quad-io {_fmt(entry['quad-io']['zeros']) or 'none'}")
+    lines.append(_tolerated_line(report["lag_and_delay_tolerated"]))
     tol = report["tolerances"]
     if report["passed"]:
         lines.append(f"verdict: PASSED (match error {report['match_error']:.3g} within "
@@ -115,6 +116,18 @@ def summary_text(report: dict[str, Any]) -> str:
     else:
         lines.append("verdict: FAILED: " + "; ".join(report["reasons"]))
     return "\n".join(lines)
+
+
+def _tolerated_line(entry: dict[str, Any]) -> str:
+    """The linear lag and delay boundaries of :func:`~ioext_pin.linear.tolerance.tolerance_summary`."""
+    if "skipped" in entry:
+        return f"[lag and delay tolerated] skipped: {entry['skipped']}"
+
+    def ms(value: float | None) -> str:
+        return "beyond the scan" if value is None else f"{value * 1e3:.4g} ms"
+    return (f"[lag and delay tolerated at hover, Quad-IO, linearized] motor lag "
+            f"{ms(entry['motor_time_constant_s'])}, command delay {ms(entry['delay_s'])} (exact "
+            f"delay margin {ms(entry['exact_delay_margin_s'])}); `--tolerance` flies both sides")
 
 
 def _or_inf(value: float | None) -> str:

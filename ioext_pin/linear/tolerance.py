@@ -51,7 +51,8 @@ from ioext_pin.sim.plant import actuator_command, casadi_plant, trim_thrusts
 from ioext_pin.sim.realism import PlantDynamics
 from ioext_pin.sim.scenario import InitialState, Scenario
 
-__all__ = ["HoverRealismLoop", "tolerance_boundary", "exact_delay_margin", "simulation_check", "tolerance_report",
+__all__ = ["HoverRealismLoop", "tolerance_boundary", "exact_delay_margin", "linear_boundaries",
+           "tolerance_summary", "simulation_check", "tolerance_report",
            "tolerance_curves", "tolerance_figure",
            "PADE_ORDER", "SCAN_RANGE", "BISECTION_RTOL", "SIDE", "DECAYED", "DISTURBED"]
 
@@ -257,20 +258,11 @@ def tolerance_curves(loop: HoverRealismLoop, points: int = 120) -> dict[str, np.
             "delay": np.array([loop.max_real_part(delay=float(v)) for v in values])}
 
 
-def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool = True,
-                     progress: Callable[[str], None] = lambda message: None
-                     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The motor-lag and delay boundaries of the I/O-extended loop at hover on the scenario's
-    platform (model and plant), the delay cross-checked by a Padé order twice as high and the
-    exact delay margin (:func:`exact_delay_margin`), and, with
-    ``check``, in simulation on both sides (``duration`` s each). ``passed``: every boundary
-    found within the scan was confirmed by simulation. Returns ``(report, curves)``
-    (:func:`tolerance_curves`)."""
-    scenario = scenario.replace(duration=float(duration))
-    loop = HoverRealismLoop(scenario)
-    report: dict[str, Any] = {"platform": str(scenario.platform_path),
-                              "plant": str(scenario.plant_path), "pade_order": PADE_ORDER,
-                              "side": SIDE, "duration_s": float(duration)}
+def linear_boundaries(loop: HoverRealismLoop,
+                      progress: Callable[[str], None] = lambda message: None
+                      ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(lag, delay)``: the :func:`tolerance_boundary` of each on the linearized loop, the
+    delay's with the boundary at twice the Padé order and the exact delay margin."""
     progress("motor lag boundary (bisection on the linearized hover loop)")
     lag = tolerance_boundary(lambda tau: loop.max_real_part(motor_time_constant=tau))
     progress("delay boundary (Padé, bisection)")
@@ -278,6 +270,36 @@ def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool 
     high = tolerance_boundary(lambda T: loop.max_real_part(delay=T, order=2 * PADE_ORDER))
     delay["boundary_pade_double_order"] = high["boundary"]
     delay["exact_delay_margin"] = exact_delay_margin(loop)
+    return lag, delay
+
+
+def tolerance_summary(scenario: Scenario) -> dict[str, Any]:
+    """The linear boundaries alone, for ``ioext verify``'s report: ``{"motor_time_constant_s",
+    "delay_s", "exact_delay_margin_s"}`` (None: stable over the scan), or ``{"skipped":
+    reason}`` when hover is no equilibrium of the loop."""
+    try:
+        loop = HoverRealismLoop(scenario)
+    except ConfigError as exc:
+        return {"skipped": str(exc)}
+    lag, delay = linear_boundaries(loop)
+    return {"motor_time_constant_s": lag["boundary"], "delay_s": delay["boundary"],
+            "exact_delay_margin_s": delay["exact_delay_margin"], "pade_order": PADE_ORDER,
+            "simulated": False}
+
+
+def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool = True,
+                     progress: Callable[[str], None] = lambda message: None
+                     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The motor-lag and delay boundaries of the I/O-extended loop at hover on the scenario's
+    platform (model and plant) by :func:`linear_boundaries` and, with ``check``, flown on both
+    sides (``duration`` s each). ``passed``: every boundary found within the scan was confirmed
+    by simulation. Returns ``(report, curves)`` (:func:`tolerance_curves`)."""
+    scenario = scenario.replace(duration=float(duration))
+    loop = HoverRealismLoop(scenario)
+    report: dict[str, Any] = {"platform": str(scenario.platform_path),
+                              "plant": str(scenario.plant_path), "pade_order": PADE_ORDER,
+                              "side": SIDE, "duration_s": float(duration)}
+    lag, delay = linear_boundaries(loop, progress)
     reasons = []
     for what, entry in (("motor_time_constant", lag), ("delay", delay)):
         if check and entry["boundary"]:

@@ -35,6 +35,7 @@ from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.linear.margins import (MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
                                       closed_loop_system, margin_failures, plant_input_margins)
+from ioext_pin.linear.tolerance import tolerance_summary
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.platforms.model import platform_path as resolve_platform
@@ -302,6 +303,8 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     for label, (kind, integral) in LOOPS.items():
         loops[label], arrays[label] = _loop_report(label, kind, integral, scenario, plant,
                                                    progress, quick, seed)
+    progress("motor lag and command delay tolerated at hover (linearized)")
+    tolerance = tolerance_summary(scenario)
     progress("zeros of the tip-velocity task")
     tool, tip_source = _tool_platform(model, plant)
     tip = tool.tip
@@ -334,6 +337,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
         "zeros_tip_height_sweep": {dz: {k: z.to_dict() for k, z in entry.items()}
                                    for dz, entry in sweep.items()},
         "loops": loops,
+        "lag_and_delay_tolerated": tolerance,
         "tolerances": tolerances,
         "quick": quick,
         **verdict,
