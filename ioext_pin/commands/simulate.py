@@ -123,7 +123,7 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
             f"noise {'on' if scenario.noise else 'off'}, perturbations "
             f"{'on' if scenario.ref_perturbation else 'off'}, integral "
             f"{'on' if scenario.integral else 'off'}")
-    lines = [head, ""]
+    lines = [head] + _sizing_lines(scenario) + [""]
     names = list(runs[0]["errors"]) if runs else []
     cols = " ".join(f"{n:>8}" for n in names)
     if mc is None:
@@ -151,6 +151,21 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
         lines += ["", f"wrote {len(files)} files to {files[0].parent}"
                       + (f" (watch one: ioext play {files[0].parent} --run N, or --worst)"
                          if mc is not None else "")]
+    return lines
+
+
+def _sizing_lines(scenario: Scenario) -> list[str]:
+    """The noise's reading when it is not the paper's, and the ``[realism]`` additions on."""
+    lines = []
+    noise = scenario.noise_model
+    if scenario.noise and (noise.units != "absolute" or noise.channels):
+        lines.append(f"noise {noise.units}: q {noise.q:g}" + "".join(
+            f", {name} {value:g}" for name, value in noise.channels))
+    real = scenario.realism
+    if real.active:
+        parts = [f"{key} {value}" for key, value in real.to_dict().items()
+                 if value not in (0.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], {})]
+        lines.append("realism: " + ", ".join(parts))
     return lines
 
 
