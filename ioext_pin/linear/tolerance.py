@@ -28,10 +28,11 @@ output error ``|y - y_d|`` decayed below :data:`DECAYED` of its start, the secon
 end while demanding thrusts out of range (``infeasible``) is judged by its error: the question
 is stability, not feasibility.
 
-The boundaries do not depend on the vehicle when model and plant agree: the I/O-extended law
-cancels the rigid body exactly, so the hover loop from the rotors' command back to it is the
-same chain of integrators and designed gains for every platform; a model mismatch (``--plant``)
-changes them.
+The boundaries depend on the outputs and gains, not on the airframe, when model and plant
+agree: the I/O-extended law cancels the rigid body exactly, so the hover loop from the rotors'
+command back to it is the same chain of integrators and designed gains for every platform with
+the same outputs (the bundled two-auxiliary-rotor vehicles share one pair of numbers, the
+one-rotor ``quad_io_single`` has its own).
 """
 
 from __future__ import annotations
