@@ -93,14 +93,15 @@ def test_a_mismatched_plant_without_hover_equilibrium_is_refused(tmp_path: Path)
 def test_cli_verify_tolerance(tmp_path: Path) -> None:
     out = tmp_path / "tol"
     run = subprocess.run([sys.executable, "-m", "ioext_pin", "verify", "--tolerance", "--json",
-                          "--out", str(out)], capture_output=True, text=True, timeout=600)
+                          "--out", str(out)], capture_output=True, text=True, timeout=600,
+                         check=False)
     assert run.returncode == 0, run.stderr
     report = json.loads(run.stdout)
     assert report["passed"] and report["files"] == ["tolerance.json", "tolerance.npz",
                                                     "tolerance.png"]
     assert all((out / f).is_file() for f in report["files"])
     bad = subprocess.run([sys.executable, "-m", "ioext_pin", "verify", "--tolerance",
-                          "--internal-mismatch", "mass=0.1"], capture_output=True, text=True,
+                          "--internal-mismatch", "mass=0.1"], capture_output=True, text=True, check=False,
                          timeout=600)
     assert bad.returncode == 2 and "two different studies" in bad.stderr
     assert "Traceback" not in bad.stderr

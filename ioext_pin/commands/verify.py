@@ -188,7 +188,6 @@ def _loop_lines(label: str, loop: dict[str, Any]) -> list[str]:
 
 def _internal_mismatch(args: argparse.Namespace) -> int:
     """``--internal-mismatch``: one combination (:mod:`ioext_pin.linear.internal_knowledge`)."""
-    from ioext_pin.errors import ConfigError
     from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
     from ioext_pin.outputs import strict_json_dumps
 

@@ -116,7 +116,7 @@ class PlantDynamics:
         """``delay`` in control steps of ``dt`` (s); :class:`ConfigError` unless it is a whole
         number of steps (to 1e-9 of a step)."""
         steps = self.delay / dt
-        d = int(round(steps))
+        d = round(steps)
         if abs(steps - d) > 1e-9 * max(1.0, steps):
             raise ConfigError(f"realism.delay = {self.delay} s is not a whole number of control "
                               f"steps (dt = {dt} s)")
