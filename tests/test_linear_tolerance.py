@@ -101,7 +101,7 @@ def test_cli_verify_tolerance(tmp_path: Path) -> None:
                                                     "tolerance.png"]
     assert all((out / f).is_file() for f in report["files"])
     bad = subprocess.run([sys.executable, "-m", "ioext_pin", "verify", "--tolerance",
-                          "--internal-mismatch", "mass=0.1"], capture_output=True, text=True, check=False,
-                         timeout=600)
+                          "--internal-mismatch", "mass=0.1"], capture_output=True, text=True,
+                         check=False, timeout=600)
     assert bad.returncode == 2 and "two different studies" in bad.stderr
     assert "Traceback" not in bad.stderr
