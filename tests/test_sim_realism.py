@@ -161,7 +161,8 @@ def test_backends_agree_on_a_realistic_run() -> None:
     scenario = load_scenario("scenario1", [
         "duration=0.4", "realism.motor_time_constant=0.02", "realism.delay=0.003",
         "realism.drag_linear=[0.1, 0.2, 0.3]", "realism.rotor_drag=0.01",
-        "realism.estimator_time_constant=0.005", "realism.estimator_noise=[1e-3, 1e-3, 5e-4, 1e-3]"])
+        "realism.estimator_time_constant=0.005",
+        "realism.estimator_noise=[1e-3, 1e-3, 5e-4, 1e-3]"])
     a, b = simulate(scenario), simulate(scenario, backend="pinocchio")
     assert a.status == b.status == "completed"
     for name in ("x", "u", "rotor_thrust", "aux_thrust", "v1"):

@@ -119,7 +119,8 @@ def summary_text(report: dict[str, Any]) -> str:
 
 
 def _tolerated_line(entry: dict[str, Any]) -> str:
-    """The linear lag and delay boundaries of :func:`~ioext_pin.linear.tolerance.tolerance_summary`."""
+    """The linear lag and delay boundaries
+    (:func:`~ioext_pin.linear.tolerance.tolerance_summary`)."""
     if "skipped" in entry:
         return f"[lag and delay tolerated] skipped: {entry['skipped']}"
 

@@ -433,7 +433,8 @@ class PinocchioPlant:
             return self.actuation(x, v1, n, held)[0]
         k = self.k
         aux = (x[14:14 + k] if held is None else held[4:]) + n[:k]
-        return self.actuation_matrix @ self._command(x, v1, n, held) + self.params.auxiliary_wrench @ aux
+        return (self.actuation_matrix @ self._command(x, v1, n, held)
+                + self.params.auxiliary_wrench @ aux)
 
     def tip_motion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World position (m) and velocity (m/s) of the tool tip."""

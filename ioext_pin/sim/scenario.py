@@ -471,7 +471,8 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Referen
     return _build(cls, table, "reference.", defaults=defaults)
 
 
-_TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits, "wall": Wall}
+_TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits,
+           "wall": Wall}
 
 
 #: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
