@@ -32,6 +32,7 @@ from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, f
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
     from ioext_pin.platforms.model import ThrustDemand, TrimThrust
+    from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
     from ioext_pin.platforms.quadrotor import QuadrotorProblem
 
 NAME = "check"
@@ -81,7 +82,7 @@ _SECONDS_PER_SAMPLE = 1.0e-4
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
     from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.platforms.quadrotor import load_problem
+    from ioext_pin.platforms.manipulator_problem import load_any_problem
     from ioext_pin.engine.proof import ProofBudget
     from ioext_pin.engine.theorem import check
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
@@ -89,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     refuse_if_too_large(f"check --samples {args.samples}",
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
                         args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
-    problem = load_problem(args.platform, aux=args.aux)
+    problem = load_any_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else problem.default_envelope
     budget = ProofBudget(seconds=args.budget)
     report = check(problem, envelope, samples=args.samples, seed=args.seed, prove=args.prove,
@@ -175,7 +176,7 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
             "hover": lin, "line": line}
 
 
-def envelope_thrust_demand(problem: QuadrotorProblem,
+def envelope_thrust_demand(problem: QuadrotorProblem | ManipulatorProblem,
                            envelope: Envelope) -> tuple[ThrustDemand, ...]:
     """Per rotor, the thrust range the envelope asks for (collective thrust ``f3`` through the
     legacy mixer at zero torque; each auxiliary thrust state ``f1, f2, f4, ...`` directly)."""

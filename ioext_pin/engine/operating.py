@@ -44,7 +44,12 @@ class _Problem(Protocol):
 def hover_state(problem: _Problem) -> np.ndarray:
     """The hover trim (SI): every state 0 except the primary thrust state, which holds the weight
     ``m g`` (N). That state is found as the one for which the drift ``f(x)`` (all inputs 0)
-    vanishes; without a weight, or when no state makes ``f`` vanish, all zeros."""
+    vanishes; without a weight, or when no state makes ``f`` vanish, all zeros. A problem whose
+    hover needs more than that (an aerial manipulator: the arm's joint states and the torques
+    that hold its weight) gives it as ``problem.hover_trim_state()``."""
+    own = getattr(problem, "hover_trim_state", None)
+    if callable(own):
+        return np.asarray(own(), dtype=float)
     n = len(problem.state_names)
     x = np.zeros(n)
     if problem.weight is None:

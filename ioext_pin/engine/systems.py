@@ -8,7 +8,8 @@ Subsystems (paper equations):
   integrators (order 0 is a static actuator ``c = v``).
 - :class:`AuxiliaryOutput`: ``y2 = h2(z)``.
 - the certified internal controller (Sigma_c) is not given by the user: :func:`compose` builds it
-  from the plant and the primary actuation with ``c2 = 0`` at the relative degree ``rho1``:
+  from the plant (or the controller's own :class:`InternalModel`) and the primary actuation
+  with ``c2 = 0`` at the relative degree ``rho1``:
   ``v1 = A(x1)^-1 (u~ - b1(x1))``, ``u~ = y1r^(rho1) + sum_{i=0}^{rho1-1} K_i (y1r^(i) - y1^(i))``,
   where ``y1^(i) = L_F1^i h1`` are the derivatives as the controller's own model computes them.
 
@@ -47,6 +48,7 @@ __all__ = [
     "AuxiliaryOutput",
     "CompactSystem",
     "InternalController",
+    "InternalModel",
     "compose",
     "derivative_name",
     "DEFAULT_INTERNAL_POLE",
@@ -177,6 +179,20 @@ class Actuation:
 
 
 @dataclass(frozen=True)
+class InternalModel:
+    """The model the certified internal controller was designed with, when it is not the plant
+    (an aerial manipulator's flight controller is the paper's single body ``m_c, J_c``): its own
+    :class:`Plant` (state ``z_c``, the plant's primary output names; its ``G_t`` is unused) and
+    ``measure``, the Function ``"z" -> "z_c"`` by which the controller reads its state from the
+    plant's. :func:`compose` then builds ``A``, ``b1`` and the internal derivatives ``y1^(i)``
+    from this model at ``[measure(z), xi_a1]``; the plant's own ``h1`` must equal the model's
+    ``h1`` at ``measure(z)``."""
+
+    plant: Plant
+    measure: ca.Function
+
+
+@dataclass(frozen=True)
 class AuxiliaryOutput:
     """``y2 = h2(z)`` (Function with input ``"z"``)."""
 
@@ -207,7 +223,8 @@ class CompactSystem:
 
     def __init__(self, *, name: str, plant: Plant, primary: Actuation, auxiliary: Actuation,
                  aux_output: AuxiliaryOutput, rho1: Sequence[int] | None,
-                 reference_names: Sequence[str] | None) -> None:
+                 reference_names: Sequence[str] | None,
+                 internal_model: InternalModel | None = None) -> None:
         if primary.n_out != plant.G_s.size2_out(0):
             raise ConfigError("primary actuation: c1 must match the plant's G_s columns")
         if auxiliary.n_out != plant.G_t.size2_out(0):
@@ -230,11 +247,26 @@ class CompactSystem:
         Gs, Gt = plant.G_s(z), plant.G_t(z)
         alpha1, beta1 = primary.alpha(xi1), primary.beta(xi1)
         alpha2, beta2 = auxiliary.alpha(xi2), auxiliary.beta(xi2)
-        # Internal model (c2 = 0): x1' = F1(x1) + Gv(x1) v1.
-        F1 = ca.vertcat(plant.d(z) + ca.mtimes(Gs, alpha1), primary.phi(xi1))
-        Gv = ca.vertcat(ca.mtimes(Gs, beta1), primary.G_a(xi1))
         h1 = plant.h1(z)
-        chains = [LieChain(h1[j], x1, F1, Gv) for j in range(self.p1)]
+        # Internal model (c2 = 0): xm' = F1(xm) + Gv(xm) v1, xm = x1 unless the controller has
+        # a model of its own (then xm = [z_c, xi_a1], z_c = measure(z)).
+        if internal_model is None:
+            xm = x1
+            F1 = ca.vertcat(plant.d(z) + ca.mtimes(Gs, alpha1), primary.phi(xi1))
+            Gv = ca.vertcat(ca.mtimes(Gs, beta1), primary.G_a(xi1))
+            h1m = h1
+        else:
+            model = internal_model.plant
+            if model.output_names != plant.output_names:
+                raise ConfigError("internal model: its primary outputs must be the plant's")
+            sm = len(model.state_names)
+            xm = ca.SX.sym("xm", sm + k1)
+            zm, xim = xm[:sm], xm[sm:]
+            F1 = ca.vertcat(model.d(zm) + ca.mtimes(model.G_s(zm), primary.alpha(xim)),
+                            primary.phi(xim))
+            Gv = ca.vertcat(ca.mtimes(model.G_s(zm), primary.beta(xim)), primary.G_a(xim))
+            h1m = model.h1(zm)
+        chains = [LieChain(h1m[j], xm, F1, Gv) for j in range(self.p1)]
         if rho1 is None:
             found = [c.structural_relative_degree(self.n1) for c in chains]
             if None in found:
@@ -247,6 +279,10 @@ class CompactSystem:
         A = ca.vertcat(*[chains[j].inputs(r - 1) for j, r in enumerate(self.rho1)])
         b1 = ca.vertcat(*[chains[j].drift(r) for j, r in enumerate(self.rho1)])
         y1_int = [[chains[j].drift(i) for i in range(r)] for j, r in enumerate(self.rho1)]
+        if internal_model is not None:  # the controller's model, at the state it measures
+            measured = ca.vertcat(internal_model.measure(z), xi1)
+            A, b1 = ca.substitute(A, xm, measured), ca.substitute(b1, xm, measured)
+            y1_int = [[ca.substitute(e, xm, measured) for e in row] for row in y1_int]
         self.reference_names = _names(
             reference_names if reference_names is not None
             else [f"{y}^({r})" for y, r in zip(plant.output_names, self.rho1)],
@@ -316,7 +352,7 @@ class CompactSystem:
 
 def compose(plant: Plant, primary: Actuation, auxiliary: Actuation, aux_output: AuxiliaryOutput,
             *, rho1: Sequence[int] | None = None, reference_names: Sequence[str] | None = None,
-            name: str = "system") -> CompactSystem:
+            name: str = "system", internal_model: InternalModel | None = None) -> CompactSystem:
     """Compose the four subsystems into the compact system (eq. Sigma_ioext / compact_system).
 
     Parameters
@@ -326,9 +362,12 @@ def compose(plant: Plant, primary: Actuation, auxiliary: Actuation, aux_output: 
         relative degree of ``h1`` for the plant + primary actuation with ``c2 = 0``.
     reference_names : names of the exposed inputs ``u1 = y1r^(rho1)`` (default ``"vx^(3)"`` style).
     name : label used in reports.
+    internal_model : the model the internal controller was designed with, when it is not the
+        plant (default: the plant itself with ``c2 = 0``).
     """
     return CompactSystem(name=name, plant=plant, primary=primary, auxiliary=auxiliary,
-                         aux_output=aux_output, rho1=rho1, reference_names=reference_names)
+                         aux_output=aux_output, rho1=rho1, reference_names=reference_names,
+                         internal_model=internal_model)
 
 
 class InternalController:

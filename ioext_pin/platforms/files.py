@@ -20,7 +20,7 @@ from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positi
 
 __all__ = [
     "URDF_DIR", "BUNDLED_PLATFORMS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS", "ALLOCATIONS",
-    "SPINS", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
+    "SPINS", "JOINT_ACTUATORS", "INTERNAL_VELOCITIES", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
     "package_dirs", "resolve_uri", "resolved", "read_platform_file",
 ]
 
@@ -76,6 +76,32 @@ _ROTOR_SCHEMA = Schema("rotor", (
     Key("thrust_max", "number", REQUIRED, "N", doc="highest thrust (> thrust_min)"),
     *_MASS_KEYS,
 ))
+#: ``[[joints]] actuator``: ``"torque"`` (the outer loop commands the joint torque) or
+#: ``"servo"`` (a position loop of stated bandwidth: the outer loop commands its reference).
+JOINT_ACTUATORS = ("torque", "servo")
+#: ``[manipulator] internal_velocity``: the velocity the certified flight controller regulates
+#: (``"base"``: its own frame's origin, where its IMU is; ``"com"``: the whole robot's CoM).
+INTERNAL_VELOCITIES = ("base", "com")
+_JOINT_SCHEMA = Schema("joint", (
+    Key("name", "string", REQUIRED, doc="URDF joint (revolute or prismatic) that stays free"),
+    Key("alias", "string", doc="short name in states and outputs (q_ALIAS; default: name)"),
+    Key("actuator", "string", REQUIRED, check=one_of(*JOINT_ACTUATORS),
+        doc="'torque' (the joint torque is commanded) or 'servo' (a position loop)"),
+    Key("bandwidth", "number", unit="rad/s", check=positive,
+        doc="servo: natural frequency of the position loop (required for a servo)"),
+    Key("damping_ratio", "number", 1.0, check=positive, doc="servo: damping ratio of the loop"),
+    Key("integrators", "integer", 0, check=lambda v: None if v in (0, 1, 2) else
+        f"must be 0, 1 or 2, got {v}", doc="integrators on the joint's command (0: the "
+        "torque or servo reference is the input; 2: its second derivative)"),
+    Key("limits", "range", unit="rad or m",
+        doc="position range (default and bound: the URDF's limits)"),
+    Key("effort", "number", unit="N m or N", check=positive,
+        doc="torque limit (default and bound: the URDF's effort)"),
+    Key("max_velocity", "number", 3.0, "rad/s or m/s", check=positive,
+        doc="joint speed of the operating envelope (bounded by the URDF's velocity limit)"),
+    Key("home", "number", unit="rad or m",
+        doc="home position (default: the SRDF's 'home' group state, else 0)"),
+))
 #: Every key of a platform file (types, units, defaults, docs): ``ioext platform --keys``.
 PLATFORM_SCHEMA = Schema("platform file", (
     Key("name", "string", doc="display name (default: the file's stem)"),
@@ -99,6 +125,15 @@ PLATFORM_SCHEMA = Schema("platform file", (
         Key("xyz", "vector3", unit="m", doc="tip in the parent link's frame"),
         *_MASS_KEYS,
     ))),
+    Key("joints", "tables", [], schema=_JOINT_SCHEMA,
+        doc="actuated joints of an aerial manipulator's arm (they stay free in the model)"),
+    Key("manipulator", "table", {}, doc="aerial manipulator settings",
+        schema=Schema("[manipulator]", (
+            Key("end_effector", "string", doc="frame of the ee_* outputs (default: the SRDF's "
+                "end effector)"),
+            Key("internal_velocity", "string", "base", check=one_of(*INTERNAL_VELOCITIES),
+                doc="velocity the flight controller regulates: 'base' (its frame) or 'com'"),
+        ))),
     Key("outputs", "table", {}, doc="declared auxiliary outputs", schema=Schema("[outputs]", (
         Key("auxiliary", "strings", doc="auxiliary outputs (default [\"phi\", \"theta\"] "
             "with 2 auxiliary rotors)"),

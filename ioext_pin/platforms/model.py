@@ -53,6 +53,8 @@ __all__ = [
     "MassProperties",
     "AddedPart",
     "load_platform",
+    "read_settings",
+    "platform_from_settings",
     "bundled_platform",
     "platform_path",
     "allocation_rank",
@@ -361,10 +363,27 @@ def load_platform(path: str | Path | None = None) -> Platform:
     [5.232, 5.232]
     """
     path = platform_path(path)
+    settings = read_settings(path)
+    if settings["joints"]:
+        raise PlatformError(path, "declares [[joints]]: an aerial manipulator, not one rigid "
+                                  "body (ioext_pin.platforms.manipulator.load_manipulator)")
+    return platform_from_settings(path, settings)
+
+
+def read_settings(path: Path) -> dict[str, Any]:
+    """The platform file ``path`` (and what it ``extends``) validated against
+    :data:`PLATFORM_SCHEMA`, defaults filled in (one-line :class:`PlatformError`)."""
     try:
-        settings = PLATFORM_SCHEMA.validate(read_platform_file(path))
+        return PLATFORM_SCHEMA.validate(read_platform_file(path))
     except ConfigError as exc:
         raise PlatformError(path, str(exc)) from None
+
+
+def platform_from_settings(path: Path, settings: Mapping[str, Any], *,
+                           declared_outputs: bool = True) -> Platform:
+    """The rigid :class:`Platform` of validated ``settings`` read from ``path`` (see
+    :func:`load_platform`); ``declared_outputs=False`` leaves ``[outputs] auxiliary`` to the
+    caller (an aerial manipulator's outputs have a vocabulary of their own)."""
     source = _urdf_source(path, settings)
     urdf = source.path
     full = build_model(source)
@@ -410,8 +429,11 @@ def load_platform(path: str | Path | None = None) -> Platform:
         raise PlatformError(path, f"the {len(legacy)} legacy rotors' [f_z, tau_x, tau_y, tau_z] "
                                   f"allocation has rank {rank} < 4: they cannot produce thrust "
                                   "and roll, pitch and yaw torques independently")
-    auxiliary_outputs, allocation = outputs(path, settings["outputs"], len(auxiliary),
-                                            tip is not None)
+    if declared_outputs:
+        auxiliary_outputs, allocation = outputs(path, settings["outputs"], len(auxiliary),
+                                                tip is not None)
+    else:
+        auxiliary_outputs, allocation = (), str(settings["outputs"]["allocation"])
     return Platform(
         name=str(settings.get("name", path.stem)),
         platform_file=path,

@@ -210,12 +210,14 @@ def _rotor_like(model: pin.Model, joint_id: int) -> bool:
 
 
 def lock_joints(urdf: Path, platform_file: Path, model: pin.Model, names: Sequence[str],
-                configuration: Mapping[str, object]) -> tuple[pin.Model, np.ndarray]:
+                configuration: Mapping[str, object], keep_free: Sequence[str] = ()
+                ) -> tuple[pin.Model, np.ndarray]:
     """The rigid model with the joints ``names`` locked at ``configuration`` (rad or m; 0 or
     the neutral configuration when absent), and the full model's lock configuration ``q_lock``.
 
-    Every movable joint must be locked: one that stays free is refused in one line naming it
-    and proposing the ``lock_joints`` line (spinning rotor joints marked as such).
+    Every movable joint must be locked, except those of ``keep_free`` (an aerial manipulator's
+    actuated joints): one that stays free is refused in one line naming it and proposing the
+    ``lock_joints`` line (spinning rotor joints marked as such).
     """
     movable = movable_joints(model)
     for name in names:
@@ -234,7 +236,7 @@ def lock_joints(urdf: Path, platform_file: Path, model: pin.Model, names: Sequen
             raise _error(platform_file, f"[lock_configuration] {name} must be a finite number "
                                         "(rad or m)")
         positions[name] = float(value)
-    free = [name for name in movable if name not in names]
+    free = [name for name in movable if name not in names and name not in keep_free]
     if free:
         rotors = [n for n in free if _rotor_like(model, model.getJointId(n))]
         kind = f" ({len(rotors)} spin freely: rotor joints)" if rotors else ""
