@@ -34,6 +34,10 @@ BUNDLED_PLATFORMS = {
     "hexa_io": "hexa_io.toml",
     "quad_io_single": "quad_io_single.toml",
     "iris_io": "iris_io.toml",
+    "borinot_fa2": "borinot_fa2.toml",
+    "borinot_fa2_com": "borinot_fa2_com.toml",
+    "hextilt_fa5": "hextilt_fa5.toml",
+    "hextilt_fa5_com": "hextilt_fa5_com.toml",
 }
 #: Longest ``extends`` chain (files): deeper chains are refused in one line.
 MAX_EXTENDS_DEPTH = 32
