@@ -1,0 +1,304 @@
+"""Issue 26: aerial manipulators from example-robot-data's URDFs as they are installed.
+
+- platform files with [[joints]]: the vehicle at home (the flight controller's m_c, J_c) against
+  Pinocchio's composite inertia of the free model at home; limits from the URDF; one-line errors
+  with did-you-mean;
+- the composite problem: relative degrees, Conditions 1 and 2 as ``ioext check`` reports them
+  (the base-velocity reading violates Condition 1, the CoM reading satisfies it exactly; an output
+  set that makes Gamma singular is reported violated);
+- ``y^(rho) = w``: at 20 random states per robot the compensator's ``u`` is applied to the *true*
+  dynamics written with Pinocchio alone (``crba``/``nonLinearEffects``, ``centerOfMass``, frame
+  placements; the certified controller as the black box it is, with gains of its own) and each
+  output's derivatives along that flow (central differences, Richardson-extrapolated) are
+  compared with the engine's ``y^(k)`` and with ``w``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ioext_pin.cli import main
+from ioext_pin.engine.systems import InternalController
+from ioext_pin.errors import PlatformError
+from ioext_pin.platforms.manipulator import load_manipulator
+from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
+from ioext_pin.platforms.model import load_platform
+
+URDF = Path(__file__).resolve().parents[1] / "urdf"
+
+
+def _file(name: str) -> Path:
+    return URDF / f"{name}.toml"
+
+
+@pytest.fixture(scope="module")
+def problems() -> dict[str, ManipulatorProblem]:
+    return {name: ManipulatorProblem(load_manipulator(_file(name)))
+            for name in ("borinot_fa2", "borinot_fa2_com", "hextilt_fa5_com")}
+
+
+# --- platform files ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["borinot_fa2", "hextilt_fa5"])
+def test_vehicle_at_home_is_pinocchios_composite_body(name):
+    """m_c, J_c (the vehicle with the arm locked at home) = the composite rigid-body inertia of
+    the free multibody model at its home configuration (pin.crba's base block)."""
+    manip = load_manipulator(_file(name))
+    model = manip.model
+    M = pin.crba(model, model.createData(), manip.home_configuration())
+    mass = M[0, 0]
+    cross = -M[0:3, 3:6] / mass                        # [c]x, c the CoM in the base frame
+    com = np.array([cross[2, 1], cross[0, 2], cross[1, 0]])
+    inertia_com = M[3:6, 3:6] + mass * cross @ cross
+    vehicle = manip.vehicle
+    assert vehicle.mass == pytest.approx(mass, rel=1e-12)
+    assert np.allclose(vehicle.com, com, rtol=0, atol=1e-12 * np.linalg.norm(com) + 1e-15)
+    assert np.max(np.abs(vehicle.inertia - inertia_com)) < 1e-12 * np.max(np.abs(inertia_com))
+
+
+def test_joints_take_the_urdf_limits_and_the_srdf_end_effector():
+    manip = load_manipulator(_file("borinot_fa2"))
+    assert [j.alias for j in manip.joints] == ["j1", "j2"]
+    assert manip.end_effector == "flying_arm_2__ee"
+    j1 = manip.joints[0]
+    assert (j1.lower, j1.upper, j1.effort) == pytest.approx((-1.6707963267948966,
+                                                             1.6707963267948966, 2.5))
+    assert manip.joints[1].home == 0.8 and j1.home == 0.0
+    assert manip.model.nv == 6 + 2
+    hextilt = load_manipulator(_file("hextilt_fa5"))
+    assert hextilt.end_effector == "flying_arm_5__gripper"
+    assert [j.actuator for j in hextilt.joints] == ["servo"] * 5
+    assert [j.effort for j in hextilt.joints] == [1.0, 1.0, 0.3, 0.3, 0.3]
+    assert hextilt.joints[1].lower == 0.3
+
+
+def _variant(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "arm.toml"
+    path.write_text(f'extends = "{_file("borinot_fa2")}"\n{body}')
+    return path
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuatr = "torque"\n',
+     "unknown key 'actuatr' (did you mean 'actuator'?)"),
+    ('[[joints]]\nname = "flying_arm_2__j_bl_lnk1"\nactuator = "torque"\n',
+     "did you mean 'flying_arm_2__j_bl_link1'?"),
+    ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "servo"\n',
+     "a servo needs 'bandwidth'"),
+    ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "torque"\nlimits = [-2.0, 1.0]\n',
+     "inside the URDF's"),
+    ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "torque"\neffort = 3.0\n',
+     "at most the URDF's 2.5"),
+    ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "magic"\n', "must be one of"),
+    ('[outputs]\nauxiliary = ["ee_pzz"]\n', "did you mean 'ee_pz'?"),
+    ('[manipulator]\nend_effector = "flying_arm_2__e"\n', "did you mean 'flying_arm_2__ee'?"),
+])
+def test_bad_joint_entries_are_one_line(tmp_path, body, message):
+    path = _variant(tmp_path, body)
+    with pytest.raises(PlatformError) as exc:
+        load_manipulator(path)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_arm_joint_left_free_without_joints_is_refused(tmp_path):
+    """Only the declared joint stays free: the other arm joint, neither locked nor declared, is
+    refused (the rigid-platform rule), and the rigid loader refuses a manipulator's file."""
+    path = _variant(tmp_path, "")
+    text = path.read_text().replace("[[joints]]", "")
+    path.write_text(text + '[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "torque"\n'
+                           '[outputs]\nauxiliary = ["q_flying_arm_2__j_bl_link1"]\n')
+    with pytest.raises(PlatformError, match="movable joints stay free: flying_arm_2__j_link1"):
+        load_manipulator(path)
+    with pytest.raises(PlatformError, match=r"declares \[\[joints\]\]"):
+        load_platform(_file("borinot_fa2"))
+
+
+def test_cli_bad_manipulator_file_exit_2(tmp_path, capsys):
+    path = _variant(tmp_path, '[outputs]\nauxiliary = ["ee_pzz"]\n')
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "ee_pzz" in err
+
+
+# --- Theorem 1 on the two robots ----------------------------------------------------------------
+
+def test_relative_degrees(problems):
+    assert problems["borinot_fa2_com"].relative_degree == (3, 3, 3, 2, 2, 2)
+    assert problems["hextilt_fa5_com"].relative_degree == (3, 3, 3, 2, 2, 2, 2, 2, 2)
+
+
+@pytest.mark.parametrize("name, exit_code, verdict, condition1, primary", [
+    ("borinot_fa2", 1, "violated", "violated", [1, 1, 1, 2]),
+    ("borinot_fa2_com", 0, "satisfied", "holds", [3, 3, 3, 2]),
+    ("hextilt_fa5_com", 0, "satisfied", "holds", [3, 3, 3, 2]),
+])
+def test_check_verdicts(name, exit_code, verdict, condition1, primary, capsys):
+    """The base's velocity is reached by the controller's own torques at once (the arm puts
+    the CoM off the base origin): relative degree 1, not the design's 3, Condition 1 fails on
+    ``L_snap_x vx``; the CoM's velocity keeps the design's relative degree, exactly."""
+    assert main(["check", str(_file(name)), "--samples", "300", "--json"]) == exit_code
+    data = json.loads(capsys.readouterr().out)
+    assert data["verdict"] == verdict
+    assert data["relative_degree"]["primary"] == primary
+    c1 = data["condition1"]
+    assert (c1["holds"] if condition1 == "holds" else not c1["holds"])
+    if condition1 == "violated":
+        failing = [t for t in c1["terms"] if t["status"] == "nonzero"]
+        assert {"output": "vx", "input": "snap_x", "order": 0} in [
+            {k: t[k] for k in ("output", "input", "order")} for t in failing]
+    else:
+        assert all(t["structural_zero"] for t in c1["terms"])
+
+
+def test_singular_output_set_is_reported_violated(capsys, tmp_path):
+    """Hextilt's joints 1-3 turn about parallel axes: the gripper's position with q_j4 and q_j5
+    leaves one direction to nothing, Gamma has rank 8 of 9 everywhere."""
+    path = tmp_path / "hextilt_bad.toml"
+    path.write_text(f'extends = "{_file("hextilt_fa5_com")}"\n'
+                    '[outputs]\nauxiliary = ["ee_px", "ee_py", "ee_pz", "q_j4", "q_j5"]\n')
+    assert main(["check", str(path), "--samples", "100", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["verdict"] == "violated"
+    assert data["condition2"]["rank_min"] == 8
+
+
+# --- y^(rho) = w on the true dynamics --------------------------------------------------------
+
+def _rpy_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    phi, theta = rpy[0], rpy[1]
+    T = np.array([[1.0, 0.0, -np.sin(theta)],
+                  [0.0, np.cos(phi), np.cos(theta) * np.sin(phi)],
+                  [0.0, -np.sin(phi), np.cos(theta) * np.cos(phi)]])
+    return np.linalg.solve(T, omega)
+
+
+class TruePlant:
+    """The closed loop's state derivative written with Pinocchio only (static joint commands)."""
+
+    def __init__(self, problem: ManipulatorProblem, controller: InternalController) -> None:
+        self.problem, self.controller = problem, controller
+        self.manip = problem.manipulator
+        self.model = self.manip.model
+        self.data = self.model.createData()
+        self.nj = len(self.manip.joints)
+        assert all(j.integrators == 0 for j in self.manip.joints)
+        self.names = problem.state_names
+
+    def configuration(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio ``(q, v)`` of the compact state ``x``."""
+        nj, model, data = self.nj, self.model, self.data
+        p, v, rpy, omega = x[0:3], x[3:6], x[6:9], x[9:12]
+        q, dq = x[12:12 + nj], x[12 + nj:12 + 2 * nj]
+        R = pin.rpy.rpyToMatrix(rpy)
+        if self.manip.internal_velocity == "com":
+            q0 = np.r_[np.zeros(6), 1.0, q]
+            c = pin.centerOfMass(model, data, q0, np.r_[np.zeros(6), dq])
+            p_base = p - R @ c
+            v_base = v - R @ (np.cross(omega, c) + data.vcom[0])
+        else:
+            p_base, v_base = p, v
+        quat = pin.Quaternion(R).coeffs()
+        return np.r_[p_base, quat, q], np.r_[R.T @ v_base, omega, dq]
+
+    def outputs(self, x: np.ndarray) -> np.ndarray:
+        """Every output from Pinocchio's kinematics (the compact state's own entries for v, psi,
+        joint angles)."""
+        qp, vp = self.configuration(x)
+        pin.forwardKinematics(self.model, self.data, qp, vp)
+        pin.updateFramePlacements(self.model, self.data)
+        fid = self.model.getFrameId(self.manip.end_effector)
+        out = []
+        for name in self.problem.output_names:
+            if name in ("vx", "vy", "vz"):
+                out.append(x[3 + "xyz".index(name[1])])
+            elif name == "psi":
+                out.append(x[8])
+            elif name.startswith("ee_p"):
+                out.append(self.data.oMf[fid].translation["xyz".index(name[-1])])
+            elif name.startswith("ee_v"):
+                vel = pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+                out.append(vel.linear["xyz".index(name[-1])])
+            elif name.startswith("q_"):
+                out.append(x[self.names.index(name)])
+            else:
+                raise AssertionError(name)
+        return np.array(out)
+
+    def derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``x'`` of the compact state under the outer loop's ``u = [u1, u2]``."""
+        problem, nj, model, data = self.problem, self.nj, self.model, self.data
+        n1 = problem.system.n1
+        refs = problem.reference_assignment(x, u[:4])
+        v1 = self.controller(x[:n1], refs)
+        f3, df3 = x[self.names.index("f3")], x[self.names.index("df3")]
+        qp, vp = self.configuration(x)
+        c2 = u[4:4 + nj]
+        tau = np.r_[0.0, 0.0, f3, v1[1:4], np.zeros(nj)]
+        acc = np.zeros(model.nv)
+        known = np.zeros(model.nv, bool)
+        for k, joint in enumerate(self.manip.joints):
+            if joint.actuator == "torque":
+                tau[6 + k] = c2[k]
+            else:
+                wn, zeta = joint.bandwidth, joint.damping_ratio
+                acc[6 + k] = wn ** 2 * (c2[k] - x[12 + k]) - 2 * zeta * wn * x[12 + nj + k]
+                known[6 + k] = True
+        M = pin.crba(model, data, qp)
+        M = np.triu(M) + np.triu(M, 1).T
+        nle = pin.nonLinearEffects(model, data, qp, vp)
+        U = ~known
+        acc[U] = np.linalg.solve(M[np.ix_(U, U)], (tau - nle - M @ acc)[U])
+        R = pin.rpy.rpyToMatrix(x[6:9])
+        if self.manip.internal_velocity == "com":
+            pin.centerOfMass(model, data, qp, vp, acc)
+            v_dot = data.acom[0]
+        else:
+            v_dot = R @ (acc[:3] + np.cross(vp[3:6], vp[:3]))
+        xdot = np.r_[x[3:6], v_dot, _rpy_rates(x[6:9], x[9:12]), acc[3:6], x[12 + nj:12 + 2 * nj],
+                     acc[6:], df3, v1[0]]
+        assert xdot.size == problem.n
+        return xdot
+
+
+def _flow_derivative(g, x: np.ndarray, F: np.ndarray, h: float) -> np.ndarray:
+    """d/dt g(x(t)) at t = 0 for x' = F: central differences, Richardson-extrapolated."""
+    def central(step: float) -> np.ndarray:
+        return (g(x + step * F) - g(x - step * F)) / (2 * step)
+    return (4 * central(h / 2) - central(h)) / 3
+
+
+@pytest.mark.parametrize("name", ["borinot_fa2_com", "hextilt_fa5_com"])
+def test_output_derivatives_are_w_on_the_true_dynamics(problems, name):
+    problem = problems[name]
+    rng = np.random.default_rng(2026)
+    gains = [np.poly(-rng.uniform(1.0, 4.0, size=r))[1:][::-1] for r in problem.rho1]
+    plant = TruePlant(problem, InternalController(problem.system, gains))
+    rho = problem.relative_degree
+    offsets = np.r_[0, np.cumsum(rho)]
+    lo, hi = problem.default_envelope.bounds(problem)
+    worst = 0.0
+    for _ in range(20):
+        x = lo + (hi - lo) * rng.uniform(0.2, 0.8, size=problem.n)
+        w = rng.normal(size=problem.p)
+        u = problem.compensator(x, w)
+        F = plant.derivative(x, u)
+        derivs = problem.output_derivatives(x)
+        y0 = plant.outputs(x)
+        for i, r in enumerate(rho):
+            assert abs(derivs[offsets[i]] - y0[i]) <= 1e-12 * max(1.0, abs(y0[i]))
+        h = 1e-3 / max(1.0, float(np.max(np.abs(F))))
+        dd = _flow_derivative(problem.output_derivatives, x, F, h)
+        for i, r in enumerate(rho):
+            chain = derivs[offsets[i]:offsets[i] + r]
+            expected = np.r_[chain[1:], w[i]]
+            got = dd[offsets[i]:offsets[i] + r]
+            scale = max(1.0, float(np.max(np.abs(expected))))
+            worst = max(worst, float(np.max(np.abs(got - expected))) / scale)
+    print(f"{name}: worst relative error of y^(k+1) and w along the true flow {worst:.3g}")
+    assert worst < 1e-9, worst
