@@ -292,7 +292,7 @@ def test_output_derivatives_are_w_on_the_true_dynamics(problems, name):
         y0 = plant.outputs(x)
         for i, r in enumerate(rho):
             assert abs(derivs[offsets[i]] - y0[i]) <= 1e-12 * max(1.0, abs(y0[i]))
-        h = 1e-3 / max(1.0, float(np.max(np.abs(F))))
+        h = 3e-2 / max(1.0, float(np.max(np.abs(F))))   # O(h^4) error ~1e-11, round-off below
         dd = _flow_derivative(problem.output_derivatives, x, F, h)
         for i, r in enumerate(rho):
             chain = derivs[offsets[i]:offsets[i] + r]
