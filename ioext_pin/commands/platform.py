@@ -68,8 +68,31 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.model import PLATFORM_SCHEMA, load_platform
 
+    from ioext_pin.platforms.manipulator import is_manipulator, load_manipulator
+
     if args.keys:
         return print_keys(PLATFORM_SCHEMA.rows(), args.json)
-    summary = load_platform(args.platform).summary()
-    print(strict_json_dumps(summary, indent=2) if args.json else format_summary(summary))
+    if is_manipulator(args.platform):
+        summary = load_manipulator(args.platform).summary()
+        text = format_summary(summary) + "\n" + format_joints(summary)
+    else:
+        summary = load_platform(args.platform).summary()
+        text = format_summary(summary)
+    print(strict_json_dumps(summary, indent=2) if args.json else text)
     return 0
+
+
+def format_joints(summary: dict) -> str:
+    """The arm of an aerial manipulator: one row per actuated joint, the link masses."""
+    lines = [f"arm: end effector {summary['end_effector']}, flight controller regulates the "
+             f"{summary['internal_velocity']} velocity (m_c, J_c above: the arm locked at home)",
+             f"{'joint':<34} {'alias':<8} {'actuator':<8} {'limits':<18} {'effort':<7} "
+             f"{'home':<7} bandwidth"]
+    for j in summary["joints"]:
+        lim = "[{:.4g}, {:.4g}]".format(*j["limits"])
+        bw = "-" if j["bandwidth_radps"] is None else f"{j['bandwidth_radps']:g} rad/s"
+        lines.append(f"{j['name']:<34} {j['alias']:<8} {j['actuator']:<8} {lim:<18} "
+                     f"{j['effort']:<7g} {j['home']:<7g} {bw}")
+    lines.append("body masses by joint (kg): " + ", ".join(f"{k} {v:.4g}" for k, v in
+                                                         summary["link_masses_kg"].items()))
+    return "\n".join(lines)

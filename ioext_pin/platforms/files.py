@@ -19,7 +19,8 @@ from ioext_pin.inputs import read_toml_file
 from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positive
 
 __all__ = [
-    "URDF_DIR", "BUNDLED_PLATFORMS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS", "ALLOCATIONS",
+    "URDF_DIR", "BUNDLED_PLATFORMS", "BUNDLED_MANIPULATORS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS",
+    "ALLOCATIONS",
     "SPINS", "JOINT_ACTUATORS", "INTERNAL_VELOCITIES", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
     "package_dirs", "resolve_uri", "resolved", "read_platform_file",
 ]
@@ -34,11 +35,15 @@ BUNDLED_PLATFORMS = {
     "hexa_io": "hexa_io.toml",
     "quad_io_single": "quad_io_single.toml",
     "iris_io": "iris_io.toml",
+}
+#: The bundled aerial manipulators (platform files with ``[[joints]]``), by name as above.
+BUNDLED_MANIPULATORS = {
     "borinot_fa2": "borinot_fa2.toml",
     "borinot_fa2_com": "borinot_fa2_com.toml",
     "hextilt_fa5": "hextilt_fa5.toml",
     "hextilt_fa5_com": "hextilt_fa5_com.toml",
 }
+_BUNDLED = {**BUNDLED_PLATFORMS, **BUNDLED_MANIPULATORS}
 #: Longest ``extends`` chain (files): deeper chains are refused in one line.
 MAX_EXTENDS_DEPTH = 32
 #: Tool-tip outputs: world position (m) and velocity (m/s) of the tip; need a tool tip.
@@ -178,12 +183,13 @@ def resolve_uri(uri: str, folder: Path) -> Path:
 
 
 def bundled_platform(name: str = "quad_io") -> Path:
-    """Path of a bundled platform file (a key of :data:`BUNDLED_PLATFORMS`)."""
+    """Path of a bundled platform file (a key of :data:`BUNDLED_PLATFORMS` or
+    :data:`BUNDLED_MANIPULATORS`)."""
     try:
-        return URDF_DIR / BUNDLED_PLATFORMS[name]
+        return URDF_DIR / _BUNDLED[name]
     except KeyError:
         raise ConfigError(f"unknown bundled platform {name!r}; choose one of "
-                          f"{', '.join(BUNDLED_PLATFORMS)}") from None
+                          f"{', '.join(_BUNDLED)}") from None
 
 
 def resolved(path: Path) -> Path:
@@ -210,7 +216,7 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
     path = Path(name_or_path)
     if not path.is_absolute():
         path = Path(base) / path
-    if str(name_or_path) in BUNDLED_PLATFORMS and not path.exists():
+    if str(name_or_path) in _BUNDLED and not path.exists():
         return bundled_platform(str(name_or_path))
     return resolved(path)
 
@@ -218,7 +224,7 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
 def _parent_file(path: Path, parent: str) -> Path:
     """The file ``extends = parent`` in ``path`` names: a bundled name, else a path relative to
     ``path``'s folder."""
-    if parent in BUNDLED_PLATFORMS:
+    if parent in _BUNDLED:
         return resolved(bundled_platform(parent))
     return resolved(path.parent / parent)
 
