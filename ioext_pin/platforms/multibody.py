@@ -160,7 +160,7 @@ class Multibody:
 
     def _local_placement(self, joint: _Joint, q: ca.SX) -> tuple[ca.SX, ca.SX]:
         """``(R, p)`` of the joint's frame in its parent's frame at position ``q``."""
-        Rf, pf = ca.DM(joint.rotation), ca.DM(joint.translation)
+        Rf, pf = ca.SX(ca.DM(joint.rotation)), ca.SX(ca.DM(joint.translation))
         if joint.revolute:
             return ca.mtimes(Rf, rodrigues(joint.subspace[3:], q)), pf
         return Rf, pf + ca.mtimes(Rf, ca.DM(joint.subspace[:3])) * q
