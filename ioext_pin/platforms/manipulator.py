@@ -45,7 +45,8 @@ from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.files import platform_path
 from ioext_pin.platforms.model import (  # the rigid loader's own steps, shared
     Platform, _placed_parts, _urdf_source, platform_from_settings, read_settings)
-from ioext_pin.platforms.parts import add_part_masses, add_rotor_frames, rotor_entries
+from ioext_pin.platforms.parts import (add_part_masses, add_rotor_frames, check_output_names,
+                                       rotor_entries)
 from ioext_pin.platforms.urdf import build_model, lock_joints, movable_joints
 from ioext_pin.schema import did_you_mean
 
@@ -330,11 +331,4 @@ def _outputs(path: Path, table: Any, joints: tuple[Joint, ...]) -> tuple[str, ..
     if not isinstance(names, list) or not names:
         raise PlatformError(path, "[outputs] auxiliary: an aerial manipulator declares its "
                                   f"auxiliary outputs (choose from {', '.join(vocabulary)})")
-    for name in names:
-        if name not in vocabulary:
-            raise PlatformError(path, f"[outputs] auxiliary: unknown output '{name}'"
-                                      f"{did_you_mean(name, vocabulary)} (choose from "
-                                      f"{', '.join(vocabulary)})")
-    if len(set(names)) != len(names):
-        raise PlatformError(path, f"[outputs] auxiliary: duplicate names in {names}")
-    return tuple(str(n) for n in names)
+    return check_output_names(path, names, vocabulary)

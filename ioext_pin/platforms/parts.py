@@ -20,7 +20,7 @@ axes); Pinocchio adds them to the parent link's body (``Model.appendBodyToJoint`
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +35,7 @@ from ioext_pin.schema import did_you_mean
 
 __all__ = ["AddedPart", "DEFAULT_AUXILIARY_OUTPUTS", "require", "rotor_entries",
            "add_rotor_frames", "rotors", "tip_frame", "add_part_masses", "outputs",
-           "frame_placement", "check_inertia"]
+           "check_output_names", "frame_placement", "check_inertia"]
 
 DEFAULT_AUXILIARY_OUTPUTS = ("phi", "theta")
 
@@ -301,10 +301,18 @@ def outputs(path: Path, table: Any, n_aux: int, has_tip: bool) -> tuple[tuple[st
         if name in TIP_OUTPUTS and not has_tip:
             raise PlatformError(path, f"[outputs] auxiliary: '{name}' needs a tool tip ([tool] "
                                       "tip_frame, or parent and xyz)")
-        if name not in AUXILIARY_OUTPUTS:
+    return check_output_names(path, names, vocabulary), str(allocation)
+
+
+def check_output_names(path: Path, names: list[str], vocabulary: Sequence[str]
+                       ) -> tuple[str, ...]:
+    """``[outputs] auxiliary`` names, each of ``vocabulary`` (one line with "did you mean"
+    otherwise) and none twice."""
+    for name in names:
+        if name not in vocabulary:
             raise PlatformError(path, f"[outputs] auxiliary: unknown output '{name}'"
-                                      f"{did_you_mean(name, vocabulary)} (choose from "
+                                      f"{did_you_mean(name, list(vocabulary))} (choose from "
                                       f"{', '.join(vocabulary)})")
     if len(set(names)) != len(names):
         raise PlatformError(path, f"[outputs] auxiliary: duplicate names in {names}")
-    return tuple(names), str(allocation)
+    return tuple(str(n) for n in names)
