@@ -43,8 +43,8 @@ import pinocchio as pin
 from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.files import platform_path
-from ioext_pin.platforms.model import (  # the rigid loader's own steps, shared
-    Platform, _placed_parts, _urdf_source, platform_from_settings, read_settings)
+from ioext_pin.platforms.model import (Platform, placed_parts, platform_from_settings,
+                                       read_settings, urdf_source)
 from ioext_pin.platforms.parts import (add_part_masses, add_rotor_frames, check_output_names,
                                        rotor_entries)
 from ioext_pin.platforms.urdf import build_model, lock_joints, movable_joints
@@ -272,7 +272,7 @@ def load_manipulator(path: str | Path | None) -> Manipulator:
     if both:
         raise PlatformError(path, f"{', '.join(both)} both locked and in [[joints]]")
 
-    source = _urdf_source(path, settings)
+    source = urdf_source(path, settings)
     urdf_path = source.path
     ee_srdf, home = _srdf(path, urdf_path)
     full = build_model(source)
@@ -301,7 +301,7 @@ def load_manipulator(path: str | Path | None) -> Manipulator:
             raise PlatformError(path, f"rotor '{rotor.name}' is not on the base link "
                                       f"{vehicle.base_frame} (rotors on the arm are not "
                                       "supported)")
-    add_part_masses(path, model, _placed_parts(settings, legacy_entries, aux_entries))
+    add_part_masses(path, model, placed_parts(settings, legacy_entries, aux_entries))
     total = sum(model.inertias[i].mass for i in range(1, model.njoints))
     if not math.isclose(total, vehicle.mass, rel_tol=1e-12):
         raise PlatformError(path, f"internal: multibody mass {total} != vehicle mass "

@@ -55,6 +55,8 @@ __all__ = [
     "load_platform",
     "read_settings",
     "platform_from_settings",
+    "urdf_source",
+    "placed_parts",
     "bundled_platform",
     "platform_path",
     "allocation_rank",
@@ -297,7 +299,7 @@ class Platform:
 
 
 
-def _urdf_source(path: Path, settings: Mapping[str, Any]) -> UrdfText:
+def urdf_source(path: Path, settings: Mapping[str, Any]) -> UrdfText:
     """The URDF the platform file ``path`` names: read, or expanded from a xacro."""
     urdf = resolved(resolve_uri(str(require(path, settings, "urdf", str)), path.parent))
     args = settings.get("xacro_args") or {}
@@ -326,7 +328,7 @@ def _link_axes(model: pin.Model) -> dict[str, np.ndarray]:
     return axes
 
 
-def _placed_parts(settings: Mapping[str, Any], legacy: list[Mapping[str, Any]],
+def placed_parts(settings: Mapping[str, Any], legacy: list[Mapping[str, Any]],
                   aux: list[Mapping[str, Any]]) -> list[tuple[str, str, Mapping[str, Any]]]:
     """``(name, where, entry)`` of every placement-declared rotor and tool."""
     parts = []
@@ -366,7 +368,8 @@ def load_platform(path: str | Path | None = None) -> Platform:
     settings = read_settings(path)
     if settings["joints"]:
         raise PlatformError(path, "declares [[joints]]: an aerial manipulator, not one rigid "
-                                  "body (ioext_pin.platforms.manipulator.load_manipulator)")
+                                  "body; `ioext platform` and `ioext check` take it, this "
+                                  "command takes rigid platforms only so far")
     return platform_from_settings(path, settings)
 
 
@@ -384,7 +387,7 @@ def platform_from_settings(path: Path, settings: Mapping[str, Any], *,
     """The rigid :class:`Platform` of validated ``settings`` read from ``path`` (see
     :func:`load_platform`); ``declared_outputs=False`` leaves ``[outputs] auxiliary`` to the
     caller (an aerial manipulator's outputs have a vocabulary of their own)."""
-    source = _urdf_source(path, settings)
+    source = urdf_source(path, settings)
     urdf = source.path
     full = build_model(source)
     link_axes = _link_axes(full)
@@ -411,7 +414,7 @@ def platform_from_settings(path: Path, settings: Mapping[str, Any], *,
     if not np.allclose(data.oMf[model.getFrameId(base)].homogeneous, np.eye(4)):
         raise PlatformError(path, f"base_link '{base}' must coincide with the root joint frame")
     airframe = MassProperties.of(model.inertias[1])
-    added = add_part_masses(path, model, _placed_parts(settings, legacy_entries, aux_entries))
+    added = add_part_masses(path, model, placed_parts(settings, legacy_entries, aux_entries))
 
     body = model.inertias[1]
     inertia = np.array(body.inertia)
