@@ -27,6 +27,7 @@ from ioext_pin.cli import main
 from ioext_pin.engine.systems import InternalController
 from ioext_pin.errors import PlatformError
 from ioext_pin.platforms.manipulator import load_manipulator
+from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
 from ioext_pin.platforms.model import load_platform
 
@@ -170,100 +171,18 @@ def test_singular_output_set_is_reported_violated(capsys, tmp_path):
 
 # --- y^(rho) = w on the true dynamics --------------------------------------------------------
 
-def _rpy_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    phi, theta = rpy[0], rpy[1]
-    T = np.array([[1.0, 0.0, -np.sin(theta)],
-                  [0.0, np.cos(phi), np.cos(theta) * np.sin(phi)],
-                  [0.0, -np.sin(phi), np.cos(theta) * np.cos(phi)]])
-    return np.linalg.solve(T, omega)
-
-
-class TruePlant:
-    """The closed loop's state derivative written with Pinocchio only (static joint commands)."""
-
-    def __init__(self, problem: ManipulatorProblem, controller: InternalController) -> None:
-        self.problem, self.controller = problem, controller
-        self.manip = problem.manipulator
-        self.model = self.manip.model
-        self.data = self.model.createData()
-        self.nj = len(self.manip.joints)
-        assert all(j.integrators == 0 for j in self.manip.joints)
-        self.names = problem.state_names
-
-    def configuration(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pinocchio ``(q, v)`` of the compact state ``x``."""
-        nj, model, data = self.nj, self.model, self.data
-        p, v, rpy, omega = x[0:3], x[3:6], x[6:9], x[9:12]
-        q, dq = x[12:12 + nj], x[12 + nj:12 + 2 * nj]
-        R = pin.rpy.rpyToMatrix(rpy)
-        if self.manip.internal_velocity == "com":
-            q0 = np.r_[np.zeros(6), 1.0, q]
-            c = pin.centerOfMass(model, data, q0, np.r_[np.zeros(6), dq])
-            p_base = p - R @ c
-            v_base = v - R @ (np.cross(omega, c) + data.vcom[0])
-        else:
-            p_base, v_base = p, v
-        quat = pin.Quaternion(R).coeffs()
-        return np.r_[p_base, quat, q], np.r_[R.T @ v_base, omega, dq]
-
-    def outputs(self, x: np.ndarray) -> np.ndarray:
-        """Every output from Pinocchio's kinematics (the compact state's own entries for v, psi,
-        joint angles)."""
-        qp, vp = self.configuration(x)
-        pin.forwardKinematics(self.model, self.data, qp, vp)
-        pin.updateFramePlacements(self.model, self.data)
-        fid = self.model.getFrameId(self.manip.end_effector)
-        out = []
-        for name in self.problem.output_names:
-            if name in ("vx", "vy", "vz"):
-                out.append(x[3 + "xyz".index(name[1])])
-            elif name == "psi":
-                out.append(x[8])
-            elif name.startswith("ee_p"):
-                out.append(self.data.oMf[fid].translation["xyz".index(name[-1])])
-            elif name.startswith("ee_v"):
-                vel = pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-                out.append(vel.linear["xyz".index(name[-1])])
-            elif name.startswith("q_"):
-                out.append(x[self.names.index(name)])
-            else:
-                raise AssertionError(name)
-        return np.array(out)
-
-    def derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``x'`` of the compact state under the outer loop's ``u = [u1, u2]``."""
-        problem, nj, model, data = self.problem, self.nj, self.model, self.data
-        n1 = problem.system.n1
-        refs = problem.reference_assignment(x, u[:4])
-        v1 = self.controller(x[:n1], refs)
-        f3, df3 = x[self.names.index("f3")], x[self.names.index("df3")]
-        qp, vp = self.configuration(x)
-        c2 = u[4:4 + nj]
-        tau = np.r_[0.0, 0.0, f3, v1[1:4], np.zeros(nj)]
-        acc = np.zeros(model.nv)
-        known = np.zeros(model.nv, bool)
-        for k, joint in enumerate(self.manip.joints):
-            if joint.actuator == "torque":
-                tau[6 + k] = c2[k]
-            else:
-                wn, zeta = joint.bandwidth, joint.damping_ratio
-                acc[6 + k] = wn ** 2 * (c2[k] - x[12 + k]) - 2 * zeta * wn * x[12 + nj + k]
-                known[6 + k] = True
-        M = pin.crba(model, data, qp)
-        M = np.triu(M) + np.triu(M, 1).T
-        nle = pin.nonLinearEffects(model, data, qp, vp)
-        U = ~known
-        acc[U] = np.linalg.solve(M[np.ix_(U, U)], (tau - nle - M @ acc)[U])
-        R = pin.rpy.rpyToMatrix(x[6:9])
-        if self.manip.internal_velocity == "com":
-            pin.centerOfMass(model, data, qp, vp, acc)
-            v_dot = data.acom[0]
-        else:
-            v_dot = R @ (acc[:3] + np.cross(vp[3:6], vp[:3]))
-        xdot = np.r_[x[3:6], v_dot, _rpy_rates(x[6:9], x[9:12]), acc[3:6], x[12 + nj:12 + 2 * nj],
-                     acc[6:], df3, v1[0]]
-        assert xdot.size == problem.n
-        return xdot
+def _closed_loop(problem: ManipulatorProblem, plant: ManipulatorPlant,
+                 controller: InternalController, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``x'`` of the compact state under the outer loop's ``u = [u1, u2]`` (static joint
+    commands): the certified controller as a black box, the plant Pinocchio's."""
+    assert all(j.integrators == 0 for j in problem.manipulator.joints)
+    names, n1 = problem.state_names, problem.system.n1
+    v1 = controller(x[:n1], problem.reference_assignment(x, u[:4]))
+    f3, df3 = x[names.index("f3")], x[names.index("df3")]
+    zdot = plant.derivative(x[:n1 - 2], np.r_[f3, v1[1:4]], u[4:])
+    xdot = np.r_[zdot, df3, v1[0]]
+    assert xdot.size == problem.n
+    return xdot
 
 
 def _flow_derivative(g, x: np.ndarray, F: np.ndarray, h: float) -> np.ndarray:
@@ -278,7 +197,8 @@ def test_output_derivatives_are_w_on_the_true_dynamics(problems, name):
     problem = problems[name]
     rng = np.random.default_rng(2026)
     gains = [np.poly(-rng.uniform(1.0, 4.0, size=r))[1:][::-1] for r in problem.rho1]
-    plant = TruePlant(problem, InternalController(problem.system, gains))
+    controller = InternalController(problem.system, gains)
+    plant = ManipulatorPlant(problem.manipulator)
     rho = problem.relative_degree
     offsets = np.r_[0, np.cumsum(rho)]
     lo, hi = problem.default_envelope.bounds(problem)
@@ -287,9 +207,9 @@ def test_output_derivatives_are_w_on_the_true_dynamics(problems, name):
         x = lo + (hi - lo) * rng.uniform(0.2, 0.8, size=problem.n)
         w = rng.normal(size=problem.p)
         u = problem.compensator(x, w)
-        F = plant.derivative(x, u)
+        F = _closed_loop(problem, plant, controller, x, u)
         derivs = problem.output_derivatives(x)
-        y0 = plant.outputs(x)
+        y0 = plant.outputs(x[:problem.system.n1 - 2], problem.output_names)
         for i, r in enumerate(rho):
             assert abs(derivs[offsets[i]] - y0[i]) <= 1e-12 * max(1.0, abs(y0[i]))
         h = 3e-2 / max(1.0, float(np.max(np.abs(F))))   # O(h^4) error ~1e-11, round-off below

@@ -1,0 +1,112 @@
+"""The true plant of an aerial manipulator: Pinocchio's own dynamics, numerically.
+
+The symbolic model (:mod:`.manipulator_problem`, over :mod:`.multibody`) is what the controllers
+are built from; this is what they are checked against: the same Pinocchio model
+(``Manipulator.model``) integrated with ``pin.crba`` and ``pin.nonLinearEffects`` (hybrid:
+servo joints have their acceleration prescribed, the base and the torque-driven joints solve
+``M a = tau - nle``), the CoM's acceleration from ``pin.centerOfMass``, frames from
+``pin.updateFramePlacements``. State layout: the problem's plant state ``z`` (``p, v`` of the
+point the flight controller regulates, ``phi, theta, psi``, ``Omega``, ``q``, ``dq``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ioext_pin.platforms.manipulator import Manipulator
+from ioext_pin.platforms.rotors import wrench_matrix
+
+__all__ = ["ManipulatorPlant", "rpy_rates"]
+
+
+def rpy_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """``dPhi/dt`` from the body angular velocity: ``T(Phi)^-1 Omega`` (the paper's ``T``)."""
+    phi, theta = rpy[0], rpy[1]
+    T = np.array([[1.0, 0.0, -np.sin(theta)],
+                  [0.0, np.cos(phi), np.cos(theta) * np.sin(phi)],
+                  [0.0, -np.sin(phi), np.cos(theta) * np.cos(phi)]])
+    return np.linalg.solve(T, omega)
+
+
+class ManipulatorPlant:
+    """``z' = F(z, c1, c2)`` of an aerial manipulator with Pinocchio (module docstring).
+
+    ``c1 = [f3, tau]`` (N, N m: thrust along the base's z axis, torque about the base origin,
+    base frame); ``c2`` = per joint its torque (N m) or servo reference (rad), then the auxiliary
+    rotors' thrusts (N).
+    """
+
+    def __init__(self, manip: Manipulator) -> None:
+        self.manip = manip
+        self.model = manip.model
+        self.data = self.model.createData()
+        self.nj = len(manip.joints)
+        self.aux_wrench = wrench_matrix(manip.vehicle.auxiliary_rotors, np.zeros(3))
+
+    def configuration(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio ``(q, v)`` (free-flyer configuration, local base velocity) of ``z``."""
+        nj, model, data = self.nj, self.model, self.data
+        p, v, rpy, omega = z[0:3], z[3:6], z[6:9], z[9:12]
+        q, dq = z[12:12 + nj], z[12 + nj:12 + 2 * nj]
+        R = pin.rpy.rpyToMatrix(rpy)
+        if self.manip.internal_velocity == "com":
+            c = pin.centerOfMass(model, data, np.r_[np.zeros(6), 1.0, q], np.r_[np.zeros(6), dq])
+            p_base = p - R @ c
+            v_base = v - R @ (np.cross(omega, c) + data.vcom[0])
+        else:
+            p_base, v_base = p, v
+        return np.r_[p_base, pin.Quaternion(R).coeffs(), q], np.r_[R.T @ v_base, omega, dq]
+
+    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``."""
+        nj, model, data = self.nj, self.model, self.data
+        qp, vp = self.configuration(z)
+        wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
+        tau = np.r_[wrench, np.zeros(nj)]
+        acc = np.zeros(model.nv)
+        known = np.zeros(model.nv, bool)
+        for k, joint in enumerate(self.manip.joints):
+            if joint.actuator == "torque":
+                tau[6 + k] = c2[k]
+            else:
+                assert joint.bandwidth is not None
+                wn, zeta = joint.bandwidth, joint.damping_ratio
+                acc[6 + k] = wn ** 2 * (c2[k] - z[12 + k]) - 2 * zeta * wn * z[12 + nj + k]
+                known[6 + k] = True
+        M = pin.crba(model, data, qp)
+        M = np.triu(M) + np.triu(M, 1).T
+        nle = pin.nonLinearEffects(model, data, qp, vp)
+        free = ~known
+        acc[free] = np.linalg.solve(M[np.ix_(free, free)], (tau - nle - M @ acc)[free])
+        if self.manip.internal_velocity == "com":
+            pin.centerOfMass(model, data, qp, vp, acc)
+            v_dot = np.array(data.acom[0])
+        else:
+            R = pin.rpy.rpyToMatrix(z[6:9])
+            v_dot = R @ (acc[:3] + np.cross(vp[3:6], vp[:3]))
+        return np.r_[z[3:6], v_dot, rpy_rates(z[6:9], z[9:12]), acc[3:6],
+                     z[12 + nj:12 + 2 * nj], acc[6:]]
+
+    def outputs(self, z: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """The outputs ``names`` at ``z`` from Pinocchio's kinematics (``vx .. psi``, ``phi``,
+        ``theta`` and ``q_ALIAS`` are entries of ``z``)."""
+        qp, vp = self.configuration(z)
+        pin.forwardKinematics(self.model, self.data, qp, vp)
+        pin.updateFramePlacements(self.model, self.data)
+        fid = self.model.getFrameId(self.manip.end_effector)
+        plain = {"vx": 3, "vy": 4, "vz": 5, "phi": 6, "theta": 7, "psi": 8}
+        plain.update({f"q_{j.alias}": 12 + k for k, j in enumerate(self.manip.joints)})
+        out = []
+        for name in names:
+            if name in plain:
+                out.append(z[plain[name]])
+            elif name.startswith("ee_p"):
+                out.append(self.data.oMf[fid].translation["xyz".index(name[-1])])
+            elif name.startswith("ee_v"):
+                vel = pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+                out.append(vel.linear["xyz".index(name[-1])])
+            else:  # ee_phi, ee_theta, ee_psi
+                rpy = pin.rpy.matrixToRpy(self.data.oMf[fid].rotation)
+                out.append(rpy[("ee_phi", "ee_theta", "ee_psi").index(name)])
+        return np.array(out, dtype=float)
