@@ -222,3 +222,58 @@ def test_output_derivatives_are_w_on_the_true_dynamics(problems, name):
             worst = max(worst, float(np.max(np.abs(got - expected))) / scale)
     print(f"{name}: worst relative error of y^(k+1) and w along the true flow {worst:.3g}")
     assert worst < 1e-9, worst
+
+
+def _reference(problem: ManipulatorProblem, y0: np.ndarray):
+    """Desired output slots (orders 0..r_i): sinusoids about the hover values, small enough for
+    the arms' reach (a velocity integrates to a 5 mm displacement), offset from hover so that
+    every output starts with an error."""
+    rho = problem.relative_degree
+    omega = np.linspace(0.5, 1.0, problem.p)
+    kinds = ["v" if n in ("vx", "vy", "vz") else "p" if n.startswith("ee_p") else "angle"
+             for n in problem.output_names]
+    amp = np.array([{"v": 0.005 * w, "angle": 0.05, "p": 0.005}[k] for k, w in zip(kinds, omega)])
+    offset = np.array([{"v": 0.0, "angle": 0.02, "p": 0.003}[k] for k in kinds])
+    phase = np.array([np.pi / 2 if k == "v" else 0.0 for k in kinds])
+
+    def yd(t: float) -> np.ndarray:
+        return np.array([(y0[i] + offset[i] if k == 0 else 0.0)
+                         + amp[i] * omega[i] ** k * np.sin(omega[i] * t + phase[i] + k * np.pi / 2)
+                         for i, r in enumerate(rho) for k in range(r + 1)])
+    return yd
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["borinot_fa2_com", "hextilt_fa5_com"])
+def test_noise_free_tracking_on_the_true_dynamics(problems, name):
+    """The outer loop (tracking law with the default gains, the compensator, the reference
+    assignment into the certified controller with gains of its own) flies Pinocchio's dynamics
+    from the hover trim for 10 s: every declared output tracks to below 1e-4 after 8 s."""
+    from scipy.integrate import solve_ivp
+
+    from ioext_pin.engine.tracking import TrackingGains, tracking_law
+
+    problem = problems[name]
+    rng = np.random.default_rng(8)
+    controller = InternalController(problem.system, [np.poly(-rng.uniform(1.0, 4.0, size=r))
+                                                     [1:][::-1] for r in problem.rho1])
+    plant = ManipulatorPlant(problem.manipulator)
+    rho = problem.relative_degree
+    first = np.r_[0, np.cumsum(rho)][:-1]
+    first_d = np.r_[0, np.cumsum(np.array(rho) + 1)][:-1]
+    gains = TrackingGains.defaults(problem.output_names, rho)
+    x0 = problem.hover_trim_state()
+    yd = _reference(problem, problem.output_derivatives(x0)[first])
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        w = tracking_law(gains, yd(t), problem.output_derivatives(x))
+        return _closed_loop(problem, plant, controller, x, problem.compensator(x, w))
+
+    sol = solve_ivp(rhs, (0.0, 10.0), x0, rtol=1e-9, atol=1e-10,
+                    t_eval=np.linspace(8.0, 10.0, 41))
+    assert sol.status == 0, sol.message
+    errors = np.array([yd(t)[first_d] - plant.outputs(x[:problem.system.n1 - 2],
+                                                      problem.output_names)
+                       for t, x in zip(sol.t, sol.y.T)])
+    late = np.abs(errors).max(axis=0)
+    assert late.max() < 1e-4, dict(zip(problem.output_names, late))
