@@ -95,7 +95,7 @@ def _variant(tmp_path: Path, body: str) -> Path:
     ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "torque"\nlimits = [-2.0, 1.0]\n',
      "inside the URDF's"),
     ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "torque"\neffort = 3.0\n',
-     "at most the URDF's 2.5"),
+     "must be at most the URDF's 2.5"),
     ('[[joints]]\nname = "flying_arm_2__j_bl_link1"\nactuator = "magic"\n', "must be one of"),
     ('[outputs]\nauxiliary = ["ee_pzz"]\n', "did you mean 'ee_pz'?"),
     ('[manipulator]\nend_effector = "flying_arm_2__e"\n', "did you mean 'flying_arm_2__ee'?"),

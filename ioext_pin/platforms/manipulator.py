@@ -225,10 +225,12 @@ def _joint(path: Path, full: pin.Model, entry: Mapping[str, Any], index: int,
         raise PlatformError(path, f"{where}: limits [{lo:g}, {hi:g}] must be finite and inside "
                                   f"the URDF's [{lo_urdf:g}, {hi_urdf:g}]")
     effort_urdf = float(full.effortLimit[jm.idx_v])
+    if effort_urdf <= 0.0 and "effort" not in entry:
+        raise PlatformError(path, f"{where}: the URDF gives '{name}' no effort: give 'effort'")
     effort = float(entry.get("effort", effort_urdf))
-    if not 0.0 < effort <= effort_urdf:
-        raise PlatformError(path, f"{where}: effort {effort:g} must be > 0 and at most the "
-                                  f"URDF's {effort_urdf:g}")
+    if effort_urdf > 0.0 and effort > effort_urdf:
+        raise PlatformError(path, f"{where}: effort {effort:g} must be at most the URDF's "
+                                  f"{effort_urdf:g}")
     velocity = min(float(entry["max_velocity"]), float(full.velocityLimit[jm.idx_v]))
     actuator = str(entry["actuator"])
     bandwidth = entry.get("bandwidth")
