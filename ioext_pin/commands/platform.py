@@ -83,16 +83,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def format_joints(summary: dict) -> str:
-    """The arm of an aerial manipulator: one row per actuated joint, the link masses."""
-    lines = [f"arm: end effector {summary['end_effector']}, flight controller regulates the "
+    """The arm of an aerial manipulator: one row per actuated joint, the body masses (names
+    from the URDF escaped: :func:`~ioext_pin.escape.printable`)."""
+    from ioext_pin.escape import printable
+
+    lines = [f"arm: end effector {printable(summary['end_effector'])}, flight controller "
+             f"regulates the "
              f"{summary['internal_velocity']} velocity (m_c, J_c above: the arm locked at home)",
              f"{'joint':<34} {'alias':<8} {'actuator':<8} {'limits':<18} {'effort':<7} "
              f"{'home':<7} bandwidth"]
     for j in summary["joints"]:
         lim = "[{:.4g}, {:.4g}]".format(*j["limits"])
         bw = "-" if j["bandwidth_radps"] is None else f"{j['bandwidth_radps']:g} rad/s"
-        lines.append(f"{j['name']:<34} {j['alias']:<8} {j['actuator']:<8} {lim:<18} "
+        lines.append(f"{printable(j['name']):<34} {j['alias']:<8} {j['actuator']:<8} {lim:<18} "
                      f"{j['effort']:<7g} {j['home']:<7g} {bw}")
-    lines.append("body masses by joint (kg): " + ", ".join(f"{k} {v:.4g}" for k, v in
+    lines.append("body masses by joint (kg): " + ", ".join(f"{printable(k)} {v:.4g}" for k, v in
                                                          summary["link_masses_kg"].items()))
     return "\n".join(lines)
