@@ -32,6 +32,8 @@ from ioext_pin.platforms.multibody import Multibody
 from ioext_pin.platforms.quadrotor import load_problem
 
 URDF = Path(__file__).resolve().parents[2] / "urdf"
+#: forward-dynamics calls timed per repeat
+CALLS = 2000
 
 
 def best(fn: Callable[[], object], repeats: int) -> float:
@@ -62,7 +64,7 @@ def main() -> None:
         X = lo[:, None] + (hi - lo)[:, None] * np.random.default_rng(0).uniform(
             size=(problem.n, args.states))
         mapped = problem.Gamma_fn.map(args.states)
-        t_gamma = best(lambda: mapped(X), args.repeats) / args.states
+        t_gamma = best(lambda f=mapped, X=X: f(X), args.repeats) / args.states
         line = (f"{name:<24} n={problem.n:<3} p={problem.p}  build {t_build:.2f} s   "
                 f"Gamma {1e6 * t_gamma:.1f} us/state")
         if hasattr(problem, "manipulator"):
@@ -75,11 +77,11 @@ def main() -> None:
             fd = ca.Function("fd", [R, nu, q, dq, u, w], [acc.base, acc.joints])
             data = model.createData()
             qq, vv = pin.neutral(model), np.full(model.nv, 0.1)
-            calls = 2000
-            t_fd = best(lambda: [fd(np.eye(3), vv[:6], qq[7:], vv[6:], vv[6:], vv[:6])
-                                 for _ in range(calls)], args.repeats) / calls
-            t_pin = best(lambda: [pin.aba(model, data, qq, vv, vv) for _ in range(calls)],
-                         args.repeats) / calls
+            t_fd = best(lambda f=fd, q0=qq, v0=vv: [
+                f(np.eye(3), v0[:6], q0[7:], v0[6:], v0[6:], v0[:6]) for _ in range(CALLS)],
+                args.repeats) / CALLS
+            t_pin = best(lambda m=model, d=data, q0=qq, v0=vv: [
+                pin.aba(m, d, q0, v0, v0) for _ in range(CALLS)], args.repeats) / CALLS
             line += (f"   ABA: symbolic {1e6 * t_fd:.1f} us ({fd.n_instructions()} SX "
                      f"instructions), pin.aba {1e6 * t_pin:.1f} us")
         print(line)

@@ -87,11 +87,11 @@ def format_joints(summary: dict) -> str:
     from the URDF escaped: :func:`~ioext_pin.escape.printable`)."""
     from ioext_pin.escape import printable
 
-    lines = [f"arm: end effector {printable(summary['end_effector'])}, flight controller "
-             f"regulates the "
-             f"{summary['internal_velocity']} velocity (m_c, J_c above: the arm locked at home)",
-             f"{'joint':<34} {'alias':<8} {'actuator':<8} {'limits':<18} {'effort':<7} "
-             f"{'home':<7} bandwidth"]
+    lines = [(f"arm: end effector {printable(summary['end_effector'])}, flight controller "
+              f"regulates the {summary['internal_velocity']} velocity (m_c, J_c above: the arm "
+              "locked at home)"),
+             (f"{'joint':<34} {'alias':<8} {'actuator':<8} {'limits':<18} {'effort':<7} "
+              f"{'home':<7} bandwidth")]
     for j in summary["joints"]:
         lim = "[{:.4g}, {:.4g}]".format(*j["limits"])
         bw = "-" if j["bandwidth_radps"] is None else f"{j['bandwidth_radps']:g} rad/s"

@@ -20,8 +20,8 @@ from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positi
 
 __all__ = [
     "URDF_DIR", "BUNDLED_PLATFORMS", "BUNDLED_MANIPULATORS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS",
-    "ALLOCATIONS",
-    "SPINS", "JOINT_ACTUATORS", "INTERNAL_VELOCITIES", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
+    "ALLOCATIONS", "SPINS", "JOINT_ACTUATORS", "INTERNAL_VELOCITIES", "PLATFORM_SCHEMA",
+    "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
     "package_dirs", "resolve_uri", "resolved", "read_platform_file",
 ]
 

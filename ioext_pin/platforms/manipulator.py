@@ -40,7 +40,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pinocchio as pin
 
-from ioext_pin.errors import ConfigError, PlatformError
+from ioext_pin.errors import PlatformError
 from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.files import platform_path
 from ioext_pin.platforms.model import (Platform, placed_parts, platform_from_settings,

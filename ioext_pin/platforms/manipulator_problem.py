@@ -238,7 +238,8 @@ def load_manipulator_problem(path: str | Path | None, *,
 def load_any_problem(path: str | Path | None, *,
                      aux: str = "double_integrator") -> QuadrotorProblem | ManipulatorProblem:
     """The problem of any platform file: an aerial manipulator's when it declares
-    ``[[joints]]``, else the rigid platform's (:func:`ioext_pin.platforms.quadrotor.load_problem`)."""
+    ``[[joints]]``, else the rigid platform's
+    (:func:`ioext_pin.platforms.quadrotor.load_problem`)."""
     if is_manipulator(path):
         return load_manipulator_problem(path, aux=aux)
     return load_problem(path, aux=aux)
