@@ -19,8 +19,9 @@ from ioext_pin.inputs import read_toml_file
 from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positive
 
 __all__ = [
-    "URDF_DIR", "BUNDLED_PLATFORMS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS", "ALLOCATIONS",
-    "SPINS", "PLATFORM_SCHEMA", "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
+    "URDF_DIR", "BUNDLED_PLATFORMS", "BUNDLED_MANIPULATORS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS",
+    "ALLOCATIONS", "SPINS", "JOINT_ACTUATORS", "INTERNAL_VELOCITIES", "PLATFORM_SCHEMA",
+    "MAX_EXTENDS_DEPTH", "bundled_platform", "platform_path",
     "package_dirs", "resolve_uri", "resolved", "read_platform_file",
 ]
 
@@ -35,6 +36,14 @@ BUNDLED_PLATFORMS = {
     "quad_io_single": "quad_io_single.toml",
     "iris_io": "iris_io.toml",
 }
+#: The bundled aerial manipulators (platform files with ``[[joints]]``), by name as above.
+BUNDLED_MANIPULATORS = {
+    "borinot_fa2": "borinot_fa2.toml",
+    "borinot_fa2_com": "borinot_fa2_com.toml",
+    "hextilt_fa5": "hextilt_fa5.toml",
+    "hextilt_fa5_com": "hextilt_fa5_com.toml",
+}
+_BUNDLED = {**BUNDLED_PLATFORMS, **BUNDLED_MANIPULATORS}
 #: Longest ``extends`` chain (files): deeper chains are refused in one line.
 MAX_EXTENDS_DEPTH = 32
 #: Tool-tip outputs: world position (m) and velocity (m/s) of the tip; need a tool tip.
@@ -76,6 +85,32 @@ _ROTOR_SCHEMA = Schema("rotor", (
     Key("thrust_max", "number", REQUIRED, "N", doc="highest thrust (> thrust_min)"),
     *_MASS_KEYS,
 ))
+#: ``[[joints]] actuator``: ``"torque"`` (the outer loop commands the joint torque) or
+#: ``"servo"`` (a position loop of stated bandwidth: the outer loop commands its reference).
+JOINT_ACTUATORS = ("torque", "servo")
+#: ``[manipulator] internal_velocity``: the velocity the certified flight controller regulates
+#: (``"base"``: its own frame's origin, where its IMU is; ``"com"``: the whole robot's CoM).
+INTERNAL_VELOCITIES = ("base", "com")
+_JOINT_SCHEMA = Schema("joint", (
+    Key("name", "string", REQUIRED, doc="URDF joint (revolute or prismatic) that stays free"),
+    Key("alias", "string", doc="short name in states and outputs (q_ALIAS; default: name)"),
+    Key("actuator", "string", REQUIRED, check=one_of(*JOINT_ACTUATORS),
+        doc="'torque' (the joint torque is commanded) or 'servo' (a position loop)"),
+    Key("bandwidth", "number", unit="rad/s", check=positive,
+        doc="servo: natural frequency of the position loop (required for a servo)"),
+    Key("damping_ratio", "number", 1.0, check=positive, doc="servo: damping ratio of the loop"),
+    Key("integrators", "integer", 0, check=lambda v: None if v in (0, 1, 2) else
+        f"must be 0, 1 or 2, got {v}", doc="integrators on the joint's command (0: the "
+        "torque or servo reference is the input; 2: its second derivative)"),
+    Key("limits", "range", unit="rad or m",
+        doc="position range (default and bound: the URDF's limits)"),
+    Key("effort", "number", unit="N m or N", check=positive,
+        doc="torque limit (default and bound: the URDF's effort)"),
+    Key("max_velocity", "number", 3.0, "rad/s or m/s", check=positive,
+        doc="joint speed of the operating envelope (bounded by the URDF's velocity limit)"),
+    Key("home", "number", unit="rad or m",
+        doc="home position (default: the SRDF's 'home' group state, else 0)"),
+))
 #: Every key of a platform file (types, units, defaults, docs): ``ioext platform --keys``.
 PLATFORM_SCHEMA = Schema("platform file", (
     Key("name", "string", doc="display name (default: the file's stem)"),
@@ -99,6 +134,15 @@ PLATFORM_SCHEMA = Schema("platform file", (
         Key("xyz", "vector3", unit="m", doc="tip in the parent link's frame"),
         *_MASS_KEYS,
     ))),
+    Key("joints", "tables", [], schema=_JOINT_SCHEMA,
+        doc="actuated joints of an aerial manipulator's arm (they stay free in the model)"),
+    Key("manipulator", "table", {}, doc="aerial manipulator settings",
+        schema=Schema("[manipulator]", (
+            Key("end_effector", "string", doc="frame of the ee_* outputs (default: the SRDF's "
+                "end effector)"),
+            Key("internal_velocity", "string", "base", check=one_of(*INTERNAL_VELOCITIES),
+                doc="velocity the flight controller regulates: 'base' (its frame) or 'com'"),
+        ))),
     Key("outputs", "table", {}, doc="declared auxiliary outputs", schema=Schema("[outputs]", (
         Key("auxiliary", "strings", doc="auxiliary outputs (default [\"phi\", \"theta\"] "
             "with 2 auxiliary rotors)"),
@@ -139,12 +183,13 @@ def resolve_uri(uri: str, folder: Path) -> Path:
 
 
 def bundled_platform(name: str = "quad_io") -> Path:
-    """Path of a bundled platform file (a key of :data:`BUNDLED_PLATFORMS`)."""
+    """Path of a bundled platform file (a key of :data:`BUNDLED_PLATFORMS` or
+    :data:`BUNDLED_MANIPULATORS`)."""
     try:
-        return URDF_DIR / BUNDLED_PLATFORMS[name]
+        return URDF_DIR / _BUNDLED[name]
     except KeyError:
         raise ConfigError(f"unknown bundled platform {name!r}; choose one of "
-                          f"{', '.join(BUNDLED_PLATFORMS)}") from None
+                          f"{', '.join(_BUNDLED)}") from None
 
 
 def resolved(path: Path) -> Path:
@@ -171,7 +216,7 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
     path = Path(name_or_path)
     if not path.is_absolute():
         path = Path(base) / path
-    if str(name_or_path) in BUNDLED_PLATFORMS and not path.exists():
+    if str(name_or_path) in _BUNDLED and not path.exists():
         return bundled_platform(str(name_or_path))
     return resolved(path)
 
@@ -179,7 +224,7 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
 def _parent_file(path: Path, parent: str) -> Path:
     """The file ``extends = parent`` in ``path`` names: a bundled name, else a path relative to
     ``path``'s folder."""
-    if parent in BUNDLED_PLATFORMS:
+    if parent in _BUNDLED:
         return resolved(bundled_platform(parent))
     return resolved(path.parent / parent)
 

@@ -53,6 +53,10 @@ __all__ = [
     "MassProperties",
     "AddedPart",
     "load_platform",
+    "read_settings",
+    "platform_from_settings",
+    "urdf_source",
+    "placed_parts",
     "bundled_platform",
     "platform_path",
     "allocation_rank",
@@ -295,7 +299,7 @@ class Platform:
 
 
 
-def _urdf_source(path: Path, settings: Mapping[str, Any]) -> UrdfText:
+def urdf_source(path: Path, settings: Mapping[str, Any]) -> UrdfText:
     """The URDF the platform file ``path`` names: read, or expanded from a xacro."""
     urdf = resolved(resolve_uri(str(require(path, settings, "urdf", str)), path.parent))
     args = settings.get("xacro_args") or {}
@@ -324,7 +328,7 @@ def _link_axes(model: pin.Model) -> dict[str, np.ndarray]:
     return axes
 
 
-def _placed_parts(settings: Mapping[str, Any], legacy: list[Mapping[str, Any]],
+def placed_parts(settings: Mapping[str, Any], legacy: list[Mapping[str, Any]],
                   aux: list[Mapping[str, Any]]) -> list[tuple[str, str, Mapping[str, Any]]]:
     """``(name, where, entry)`` of every placement-declared rotor and tool."""
     parts = []
@@ -361,11 +365,29 @@ def load_platform(path: str | Path | None = None) -> Platform:
     [5.232, 5.232]
     """
     path = platform_path(path)
+    settings = read_settings(path)
+    if settings["joints"]:
+        raise PlatformError(path, "declares [[joints]]: an aerial manipulator, not one rigid "
+                                  "body; `ioext platform` and `ioext check` take it, this "
+                                  "command takes rigid platforms only so far")
+    return platform_from_settings(path, settings)
+
+
+def read_settings(path: Path) -> dict[str, Any]:
+    """The platform file ``path`` (and what it ``extends``) validated against
+    :data:`PLATFORM_SCHEMA`, defaults filled in (one-line :class:`PlatformError`)."""
     try:
-        settings = PLATFORM_SCHEMA.validate(read_platform_file(path))
+        return PLATFORM_SCHEMA.validate(read_platform_file(path))
     except ConfigError as exc:
         raise PlatformError(path, str(exc)) from None
-    source = _urdf_source(path, settings)
+
+
+def platform_from_settings(path: Path, settings: Mapping[str, Any], *,
+                           declared_outputs: bool = True) -> Platform:
+    """The rigid :class:`Platform` of validated ``settings`` read from ``path`` (see
+    :func:`load_platform`); ``declared_outputs=False`` leaves ``[outputs] auxiliary`` to the
+    caller (an aerial manipulator's outputs have a vocabulary of their own)."""
+    source = urdf_source(path, settings)
     urdf = source.path
     full = build_model(source)
     link_axes = _link_axes(full)
@@ -392,7 +414,7 @@ def load_platform(path: str | Path | None = None) -> Platform:
     if not np.allclose(data.oMf[model.getFrameId(base)].homogeneous, np.eye(4)):
         raise PlatformError(path, f"base_link '{base}' must coincide with the root joint frame")
     airframe = MassProperties.of(model.inertias[1])
-    added = add_part_masses(path, model, _placed_parts(settings, legacy_entries, aux_entries))
+    added = add_part_masses(path, model, placed_parts(settings, legacy_entries, aux_entries))
 
     body = model.inertias[1]
     inertia = np.array(body.inertia)
@@ -410,8 +432,11 @@ def load_platform(path: str | Path | None = None) -> Platform:
         raise PlatformError(path, f"the {len(legacy)} legacy rotors' [f_z, tau_x, tau_y, tau_z] "
                                   f"allocation has rank {rank} < 4: they cannot produce thrust "
                                   "and roll, pitch and yaw torques independently")
-    auxiliary_outputs, allocation = outputs(path, settings["outputs"], len(auxiliary),
-                                            tip is not None)
+    if declared_outputs:
+        auxiliary_outputs, allocation = outputs(path, settings["outputs"], len(auxiliary),
+                                                tip is not None)
+    else:
+        auxiliary_outputs, allocation = (), str(settings["outputs"]["allocation"])
     return Platform(
         name=str(settings.get("name", path.stem)),
         platform_file=path,
