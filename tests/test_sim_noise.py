@@ -58,8 +58,10 @@ def test_bad_noise_settings(kwargs: dict) -> None:
 @pytest.mark.parametrize("steps", [0, 1, 2, 2049, 5000])
 @pytest.mark.parametrize("kind", ["paper", "exact"])
 def test_noise_is_filtered_normal_draws(steps: int, kind: str) -> None:
-    """sample() == lfilter over rng.normal(0, q, (steps, channels)) bit for bit, the generator
-    left where that draw leaves it; into ``out`` as well."""
+    """sample() == lfilter over rng.normal(0, q, (steps, channels)), the generator left where
+    that draw leaves it; into ``out`` as well. Within one rounding per step carried by the
+    filter (``1 / (1 - a)`` ulps of the largest value): scipy may be built with fused
+    multiply-adds; without them (this CPU's wheels) the numbers are the same."""
     from scipy.signal import lfilter
 
     noise, dt = ActuationNoise(q=0.7, k=0.3, discretisation=kind), 1e-3
@@ -71,12 +73,21 @@ def test_noise_is_filtered_normal_draws(steps: int, kind: str) -> None:
     expected = np.zeros((steps, 6))
     if steps > 1:
         expected[1:] = lfilter([s], [1.0, -a], mu[:-1], axis=0)
-    assert np.array_equal(out, expected)
+    assert_filtered(out, expected, a)
     assert rng.random() == ref.random()
     four = noise.sample(np.random.default_rng(3), steps, dt, channels=4)   # one auxiliary rotor
     mu4 = np.random.default_rng(3).normal(0.0, 0.7, size=(steps, 4))
     if steps > 1:
-        assert np.array_equal(four[1:], lfilter([s], [1.0, -a], mu4[:-1], axis=0))
+        assert_filtered(four[1:], lfilter([s], [1.0, -a], mu4[:-1], axis=0), a)
+
+
+def assert_filtered(got: np.ndarray, expected: np.ndarray, a: float) -> None:
+    """``got`` is ``expected`` (a first-order filter's output, pole ``a``) within one ulp per
+    step carried by the filter: ``2 eps max|y| / (1 - a)``."""
+    assert got.shape == expected.shape
+    scale = float(np.abs(expected).max(initial=0.0))
+    bound = 2.0 * np.finfo(float).eps * scale / (1.0 - a)
+    assert float(np.abs(got - expected).max(initial=0.0)) <= bound
 
 
 @pytest.mark.parametrize("steps", [0, 1, 3000])
@@ -92,3 +103,17 @@ def test_perturbation_is_uniform_draws(steps: int) -> None:
 def test_bad_output_arrays(out: np.ndarray) -> None:
     with pytest.raises(ConfigError, match="out must be"):
         ActuationNoise().sample(np.random.default_rng(0), 10, 1e-3, out=out)
+
+
+def test_noise_filtered_in_blocks_is_one_filter() -> None:
+    """filter_rows over uneven blocks, the state carried, gives sample()'s numbers bit for bit
+    (one code path: the same operations in the same order), so a run's noise does not depend
+    on the simulator's block size."""
+    noise, dt = ActuationNoise(q=0.4, k=0.2, discretisation="exact"), 1e-3
+    whole = noise.sample(np.random.default_rng(5), 3001, dt)
+    blocks = noise.draw(np.random.default_rng(5), 3001)
+    state = np.zeros((1, 6))
+    for start, stop in ((0, 1), (1, 1), (1, 1000), (1000, 2999), (2999, 3001)):
+        noise.filter_rows(blocks, dt, start, stop, state)
+    assert np.array_equal(blocks, whole)
+    assert np.array_equal(state[0], noise.coefficients(dt)[0] * whole[-1])

@@ -178,8 +178,8 @@ def test_results_do_not_depend_on_the_fold_sizes(monkeypatch) -> None:
 
 
 def test_inputs_are_the_documented_draws(monkeypatch) -> None:
-    """The folds are fed exactly rng.normal(0, q) filtered by lfilter (f1 = f2 = 0 for the
-    Quad) and rng.uniform(-eps, eps), drawn after the inertia direction."""
+    """The folds are fed rng.normal(0, q) filtered as lfilter does (f1 = f2 = 0 for the Quad)
+    and exactly rng.uniform(-eps, eps), drawn after the inertia direction."""
     from scipy.signal import lfilter
 
     scenario = load_scenario("scenario1", ["duration=4.5", "inertia_mismatch=0.2"])
@@ -208,7 +208,9 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
             noise[:, :2] = 0.0
         eps = scenario.perturbation.eps
         delta = rng.uniform(-eps, eps, size=seen["delta"].shape)
-        assert np.array_equal(seen["noise"], noise)
+        bound = 2.0 * np.finfo(float).eps * np.abs(noise).max() / (1.0 - a)  # an ulp a step
+        assert np.abs(seen["noise"] - noise).max() <= bound       # (scipy may fuse mul-adds)
+        assert np.array_equal(seen["noise"] == 0.0, noise == 0.0)
         assert np.array_equal(seen["delta"], delta)
 
 

@@ -22,17 +22,18 @@ def imported(args: list[str], cwd) -> set[str]:
     assert len(lines) > 100                      # the report of every import was read
     return {line.rsplit("|", 1)[1].strip() for line in lines[1:]}
 
-def test_check_imports_neither_matplotlib_nor_scipy_signal(tmp_path):
+def test_check_imports_neither_matplotlib_nor_scipy(tmp_path):
     modules = imported(["check", "--samples", "20"], tmp_path)
     assert "ioext_pin.engine.theorem" in modules and "casadi" in modules
-    for heavy in ("matplotlib", "scipy.signal", *NEVER):
+    for heavy in ("matplotlib", "scipy", *NEVER):
         assert heavy not in modules, heavy
 
 def test_simulate_imports_only_what_a_run_needs(tmp_path):
-    """A run and its figure: matplotlib (the PNG) and scipy.signal (the actuation noise's
-    lfilter, ioext_pin.sim.noise) are used; python-control, pandas and Meshcat are not."""
+    """A run and its figure: matplotlib (the PNG) is used; scipy (the actuation noise
+    is filtered without it, ioext_pin.sim.noise), python-control, pandas and Meshcat are
+    not."""
     modules = imported(["simulate", "scenario1", "--set", "duration=0.2", "--out",
                         str(tmp_path / "out")], tmp_path)
-    assert "matplotlib" in modules
-    for heavy in NEVER:
+    assert "matplotlib" in modules and "ioext_pin.sim.noise" in modules
+    for heavy in ("scipy", "scipy.signal", *NEVER):
         assert heavy not in modules, heavy
