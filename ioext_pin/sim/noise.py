@@ -23,9 +23,9 @@ Discretisations of one step of length ``dt`` (``n_{k+1} = a n_k + s mu_k``):
   ``s = sqrt((1 - a^2) / (2k))``.
 
 The process is linear, so the whole sequence is generated before the run (one first-order
-filter, :func:`first_order_filter`) and passed to either plant back-end as data. Reference
-perturbations ``Delta ~ U(-eps, eps)`` are drawn independently for every internal reference slot
-at every control step.
+filter, compiled: :mod:`ioext_pin.sim.noise_filter`) and passed to either plant back-end as data.
+Reference perturbations ``Delta ~ U(-eps, eps)`` are drawn independently for every internal
+reference slot at every control step.
 """
 
 from __future__ import annotations
@@ -35,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.sim.noise_filter import first_order_filter
 
-__all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS",
-           "first_order_filter"]
+__all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS"]
 
 DISCRETISATIONS = ("paper", "euler-maruyama", "exact")
 
@@ -90,7 +90,7 @@ class ActuationNoise:
         """Noise held over each step, ``(steps, channels)``, starting from ``n_0 = 0``.
 
         Consumes the numbers of ``rng.normal(0, q, (steps, channels))`` (C order; the last row
-        is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` (:func:`first_order_filter`). ``out``:
+        is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` (:mod:`ioext_pin.sim.noise_filter`). ``out``:
         optional writable C-contiguous float64 array of that shape to fill and return.
         """
         out = self.draw(rng, steps, channels, out)
@@ -120,21 +120,6 @@ class ActuationNoise:
             return
         rows[:] = first_order_filter(rows * s, a, state[0])
         state[0] = a * rows[-1]
-
-
-def first_order_filter(v: np.ndarray, a: float, z: np.ndarray) -> np.ndarray:
-    """``y_k = z_k + v_k`` with ``z_0 = z``, ``z_{k+1} = a y_k`` down the rows of ``v`` (N, C),
-    each operation rounded once in double precision, the order of ``scipy.signal.lfilter([s],
-    [1, -a], x, zi=z)`` on ``v = s x``: the same numbers without importing ``scipy.signal``
-    (0.5 s of every start-up). A plain loop over Python floats (IEEE doubles, no fused
-    multiply-add): ~60 ns per value."""
-    columns = v.T.tolist()
-    for column, y in zip(columns, z.tolist()):
-        for k, value in enumerate(column):
-            y += value
-            column[k] = y
-            y *= a
-    return np.array(columns).T
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,83 @@
+"""Monte-Carlo overhead: a 100-run Scenario 2 study through the local worker pool against the
+same runs simulated one after another in this process.
+
+Target (issue 28): the study costs at most 2 s CPU beyond the simulations' own time (the serial
+runs' CPU), per-run overhead a few ms; the pool's digests are the serial ones, array for array
+(the same code on the same machine: equal, not close). The 100 runs are ``ioext simulate
+scenario2 --mc 50``'s: 50 seeds, Quad and Quad-IO each. CPU is this process plus its reaped
+workers (``getrusage``), so the figures hold on a loaded machine; the load average is printed.
+Usage: python analysis/bench/bench_montecarlo.py [--runs 100] [--workers 2] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import time
+
+import numpy as np
+
+from ioext_pin.sim.montecarlo import LocalExecutor, RunDigest, run_digest, run_study
+from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.simulation import prepare_simulators
+from ioext_pin.sim.studies import monte_carlo_specs
+
+#: issue 28's figures on a 2-core EPYC (Zen 3): 100 runs 10.4 s CPU, 85-89 ms per run beyond
+#: the simulation, ~1 s to start each worker; the goal: <= 2 s CPU beyond the simulations
+BASELINE_S, TARGET_S = 10.4, 2.0
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its reaped children (user + system)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def same(a: list[RunDigest], b: list[RunDigest]) -> bool:
+    """Two studies' digests hold the same statuses, seeds and error arrays."""
+    return len(a) == len(b) and all(
+        (x.seed, x.controller, x.status, x.summary) == (y.seed, y.controller, y.status, y.summary)
+        and np.array_equal(x.abs_error, y.abs_error, equal_nan=True)
+        and np.array_equal(x.t, y.t) for x, y in zip(a, b))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=100, help="runs in all (even)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+
+    print("load average (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    scenario = load_scenario("scenario2")
+    specs = monte_carlo_specs(scenario, args.runs // 2, seed=0)
+    prepare_simulators((s.scenario, s.controller) for s in specs)      # compiled or cached
+    run_digest(specs[0]), run_digest(specs[1])                          # page-in, buffers
+    serial_cpu, serial = [], []
+    for _ in range(args.repeat):
+        c0 = _cpu()
+        serial = [run_digest(s) for s in specs]
+        serial_cpu.append(_cpu() - c0)
+    sims = statistics.median(serial_cpu)
+    print(f"{len(specs)} runs in this process, one after another: {sims:7.2f} s CPU "
+          f"({1e3 * sims / len(specs):.1f} ms per run: the simulations' own time)")
+    pool_cpu, pool_wall, pooled = [], [], []
+    for _ in range(args.repeat):
+        c0, w0 = _cpu(), time.perf_counter()
+        pooled = run_study(specs, LocalExecutor(args.workers))
+        pool_wall.append(time.perf_counter() - w0)
+        pool_cpu.append(_cpu() - c0)
+    study = statistics.median(pool_cpu)
+    beyond = study - sims
+    print(f"{len(specs)} runs, {args.workers} workers: {study:7.2f} s CPU, "
+          f"{statistics.median(pool_wall):6.2f} s wall (medians of {args.repeat})")
+    print(f"  beyond the simulations: {beyond:6.2f} s CPU, {1e3 * beyond / len(specs):6.1f} ms "
+          f"per run   (target <= {TARGET_S:g} s; baseline {BASELINE_S:g} s CPU in all)")
+    print(f"  digests identical to the serial runs: {same(serial, pooled)}")
+
+
+if __name__ == "__main__":
+    main()
