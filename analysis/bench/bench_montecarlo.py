@@ -6,6 +6,8 @@ runs' CPU), per-run overhead a few ms; the pool's digests are the serial ones, a
 (the same code on the same machine: equal, not close). The 100 runs are ``ioext simulate
 scenario2 --mc 50``'s: 50 seeds, Quad and Quad-IO each. CPU is this process plus its reaped
 workers (``getrusage``), so the figures hold on a loaded machine; the load average is printed.
+The last figure is the command itself (start-up, the runs archived, ``index.json``) beyond the
+same simulations.
 Usage: python analysis/bench/bench_montecarlo.py [--runs 100] [--workers 2] [--repeat 3]
 """
 
@@ -15,6 +17,9 @@ import argparse
 import os
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -77,6 +82,17 @@ def main() -> None:
     print(f"  beyond the simulations: {beyond:6.2f} s CPU, {1e3 * beyond / len(specs):6.1f} ms "
           f"per run   (target <= {TARGET_S:g} s; baseline {BASELINE_S:g} s CPU in all)")
     print(f"  digests identical to the serial runs: {same(serial, pooled)}")
+    command_cpu = []
+    for _ in range(args.repeat):
+        with tempfile.TemporaryDirectory() as out:
+            c0 = _cpu()
+            subprocess.run([sys.executable, "-m", "ioext_pin", "simulate", "scenario2", "--mc",
+                            str(args.runs // 2), "--seed", "0", "--workers", str(args.workers),
+                            "--out", out, "--force"], capture_output=True, check=False)
+            command_cpu.append(_cpu() - c0)
+    command = statistics.median(command_cpu)
+    print(f"ioext simulate scenario2 --mc {args.runs // 2}: {command:7.2f} s CPU, "
+          f"{command - sims:6.2f} s beyond the simulations   (target <= {TARGET_S:g} s)")
 
 
 if __name__ == "__main__":

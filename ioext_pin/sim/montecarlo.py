@@ -12,6 +12,12 @@ errors), so that only small arrays travel back. Executors:
   extra (``pip install ioext-pin[dask]``).
 
 Progress is a tqdm bar on stderr.
+
+Cost (``analysis/bench/bench_montecarlo.py``, 100 Scenario 2 runs on 2 workers): the workers
+are forked once per study from a parent that built the compiled folds, so nothing is imported,
+built or compiled per worker or per run; a run costs ~3 ms CPU beyond its simulation (spec and
+digest pickling, the pool's queues), the whole command ~1 s beyond the simulations (start-up and
+archive included).
 """
 
 from __future__ import annotations
