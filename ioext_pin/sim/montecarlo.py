@@ -151,27 +151,29 @@ class LocalExecutor:
         items = list(items)
         out: list[Any] = [None] * len(items)
         workers = worker_count(self.workers, len(items))
-        with _bar(len(items), progress, desc) as bar:
-            if workers == 1:
+        if workers == 1:
+            with _bar(len(items), progress, desc) as bar:
                 try:
                     for i, item in enumerate(items):
                         out[i] = fn(item)
                         bar.update()
                 except KeyboardInterrupt:
                     raise StudyInterrupted(out) from None
-                return out
-            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
-                                       initializer=_worker_signals)
-            try:
-                futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            return out
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
+                                   initializer=_worker_signals)
+        try:
+            # the first submit forks every worker: before the bar starts its monitor thread
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            with _bar(len(items), progress, desc) as bar:
                 for future in as_completed(futures):
                     out[futures[future]] = future.result()
                     bar.update()
-            except KeyboardInterrupt:
-                _terminate(pool)
-                raise StudyInterrupted(out) from None
-            pool.shutdown()
+        except KeyboardInterrupt:
+            _terminate(pool)
+            raise StudyInterrupted(out) from None
+        pool.shutdown()
         return out
 
 
