@@ -65,3 +65,16 @@ def test_filter_in_pieces_is_one_filter() -> None:
         parts.append(first_order_filter(v[start:stop], a, state))
         state = a * parts[-1][-1]
     assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_folds_bring_their_noise_filter() -> None:
+    """Building a simulator's folds loads its plant's noise filter too (compiled alongside them:
+    a Monte-Carlo parent has it before its workers fork)."""
+    from ioext_pin.sim import noise_filter
+    from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.sim.simulation import prepare_simulators
+
+    noise_filter._COMPILED.clear()
+    assert noise_filter.missing_filters([6]) == [6]
+    prepare_simulators([(load_scenario("scenario1", ["duration=0.1"]), "quad-io")])
+    assert noise_filter.missing_filters([6, 6]) == []

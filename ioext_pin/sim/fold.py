@@ -15,7 +15,8 @@ A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_p
 the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
 which are inputs), the wall, ``dt``, ``substeps`` and the block size, and is built once per
 distinct value and process (:func:`compiled_folds`, which compiles the missing libraries of many
-values concurrently). :class:`Folds` binds them to a workspace's buffers.
+values concurrently, with the actuation noise's filter of each plant,
+:mod:`ioext_pin.sim.noise_filter`). :class:`Folds` binds them to a workspace's buffers.
 The record of one step is laid out by :class:`~ioext_pin.sim.result.RecordLayout`.
 
 Speed-up (:class:`InputPipeline`): the deterministic rest of a run's inputs (noise filter,
@@ -36,6 +37,7 @@ import numpy as np
 from ioext_pin.codegen import Library, compile_libraries
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
+from ioext_pin.sim.noise_filter import filter_library, keep_filter, missing_filters
 from ioext_pin.sim.plant import N_THETA, PlantKey, PlantParameters, casadi_plant
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
@@ -134,8 +136,12 @@ def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dic
         folds = tuple(step.mapaccum(f"sim_fold{size}", size) for size in sizes)
         assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
         libraries.append(Library(folds, FOLD_OPT_LEVEL))
-    for key, folds in zip(missing, compile_libraries(libraries, jobs)):
+    filters = missing_filters(key.plant.params.n_noise for key in keys)   # the noise's, alongside
+    compiled = compile_libraries(libraries + [filter_library(c) for c in filters], jobs)
+    for key, folds in zip(missing, compiled):
         _FOLDS[(key, *sizes)] = dict(zip(sizes, folds))
+    for channels, (fn,) in zip(filters, compiled[len(missing):]):
+        keep_filter(channels, fn)
     found = [_FOLDS[(k, *sizes)] for k in keys]
     while len(_FOLDS) > max(_FOLDS_KEPT, len(keys)):
         del _FOLDS[next(iter(_FOLDS))]

@@ -11,19 +11,23 @@ CasADi virtual machine without a compiler, the same numbers slower), evaluated t
 ``Function.buffer`` on NumPy memory (the GIL released): ~1 ns per value against ~60 ns for a
 loop over Python floats, which the tests keep as the reference. A longer block is filtered in
 pieces of :data:`FILTER_ROWS` rows, a shorter one padded with zeros (the filter is causal: the
-padding changes no row before it).
+padding changes no row before it). The filter of a plant's channel count is compiled with the
+simulation's folds (:func:`ioext_pin.sim.fold.compiled_folds`: concurrently, ~0.1 s of gcc once
+per cache folder, loaded before a Monte-Carlo study forks its workers), else on first use.
 """
 
 from __future__ import annotations
 
-import functools
+import threading
+from collections.abc import Iterable
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.codegen import Library, compile_libraries
 
-__all__ = ["first_order_filter", "FILTER_ROWS", "FILTER_OPT_LEVEL"]
+__all__ = ["first_order_filter", "filter_library", "missing_filters", "keep_filter",
+           "FILTER_ROWS", "FILTER_OPT_LEVEL"]
 
 #: Rows of one compiled filter call (the simulation's input blocks, ioext_pin.sim.fold.CHUNK).
 FILTER_ROWS = 2000
@@ -31,14 +35,38 @@ FILTER_ROWS = 2000
 FILTER_OPT_LEVEL = 1
 
 
-@functools.lru_cache(maxsize=None)
-def _compiled(channels: int) -> ca.Function:
-    """``(z (C,), v (C, N), a (1, N)) -> (z_next (C, N), y (C, N))``, ``N = FILTER_ROWS``."""
+_COMPILED: dict[int, ca.Function] = {}       # channels -> the compiled filter, per process
+_LOCK = threading.Lock()
+
+
+def filter_library(channels: int) -> Library:
+    """The compile request of the filter of ``channels`` channels: ``(z (C,), v (C, N), a (1, N))
+    -> (z_next (C, N), y (C, N))``, ``N = FILTER_ROWS``."""
     z, v, a = ca.SX.sym("z", channels), ca.SX.sym("v", channels), ca.SX.sym("a")
     y = z + v
     step = ca.Function("noise_filter_step", [z, v, a], [a * y, y])
-    fold = step.mapaccum("noise_filter", FILTER_ROWS)     # z accumulates
-    return compile_libraries([Library((fold,), FILTER_OPT_LEVEL)])[0][0]
+    return Library((step.mapaccum("noise_filter", FILTER_ROWS),), FILTER_OPT_LEVEL)  # z accumulates
+
+
+def missing_filters(channels: Iterable[int]) -> list[int]:
+    """The channel counts among ``channels`` whose filter this process has not loaded."""
+    return [c for c in dict.fromkeys(channels) if c not in _COMPILED]
+
+
+def keep_filter(channels: int, fn: ca.Function) -> None:
+    """Remember the compiled filter ``fn`` (of :func:`filter_library`) for ``channels``: the
+    simulation folds compile the filters of their plants with them, concurrently
+    (:func:`ioext_pin.sim.fold.compiled_folds`), so forked workers inherit them."""
+    with _LOCK:
+        _COMPILED.setdefault(channels, fn)
+
+
+def _compiled(channels: int) -> ca.Function:
+    fn = _COMPILED.get(channels)
+    if fn is None:
+        keep_filter(channels, compile_libraries([filter_library(channels)])[0][0])
+        fn = _COMPILED[channels]
+    return fn
 
 
 def first_order_filter(v: np.ndarray, a: float, z: np.ndarray) -> np.ndarray:
