@@ -23,8 +23,8 @@ def reference(v: np.ndarray, a: float, z: np.ndarray) -> np.ndarray:
 def close(got: np.ndarray, expected: np.ndarray, a: float) -> bool:
     """Within one rounding per step carried by the filter: ``2 eps max|y| / (1 - a)``."""
     scale = float(np.abs(expected).max(initial=0.0))
-    return got.shape == expected.shape and float(np.abs(got - expected).max(initial=0.0)) <= (
-        2.0 * np.finfo(float).eps * scale / (1.0 - a))
+    bound = 2.0 * float(np.finfo(float).eps) * scale / (1.0 - a)
+    return got.shape == expected.shape and float(np.abs(got - expected).max(initial=0.0)) <= bound
 
 
 @pytest.mark.parametrize("rows", [0, 1, FILTER_ROWS - 1, FILTER_ROWS, FILTER_ROWS + 1,
