@@ -12,6 +12,12 @@ errors), so that only small arrays travel back. Executors:
   extra (``pip install ioext-pin[dask]``).
 
 Progress is a tqdm bar on stderr.
+
+Cost (``analysis/bench/bench_montecarlo.py``, 100 Scenario 2 runs on 2 workers): the workers
+are forked once per study from a parent that built the compiled folds, so nothing is imported,
+built or compiled per worker or per run; a run costs ~3 ms CPU beyond its simulation (spec and
+digest pickling, the pool's queues), the whole command ~1 s beyond the simulations (start-up and
+archive included).
 """
 
 from __future__ import annotations
@@ -145,27 +151,29 @@ class LocalExecutor:
         items = list(items)
         out: list[Any] = [None] * len(items)
         workers = worker_count(self.workers, len(items))
-        with _bar(len(items), progress, desc) as bar:
-            if workers == 1:
+        if workers == 1:
+            with _bar(len(items), progress, desc) as bar:
                 try:
                     for i, item in enumerate(items):
                         out[i] = fn(item)
                         bar.update()
                 except KeyboardInterrupt:
                     raise StudyInterrupted(out) from None
-                return out
-            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
-                                       initializer=_worker_signals)
-            try:
-                futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            return out
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
+                                   initializer=_worker_signals)
+        try:
+            # the first submit forks every worker: before the bar starts its monitor thread
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+            with _bar(len(items), progress, desc) as bar:
                 for future in as_completed(futures):
                     out[futures[future]] = future.result()
                     bar.update()
-            except KeyboardInterrupt:
-                _terminate(pool)
-                raise StudyInterrupted(out) from None
-            pool.shutdown()
+        except KeyboardInterrupt:
+            _terminate(pool)
+            raise StudyInterrupted(out) from None
+        pool.shutdown()
         return out
 
 

@@ -33,9 +33,10 @@ Discretisations of one step of length ``dt`` (``n_{k+1} = a n_k + s mu_k``):
 - ``"exact"``: the exact Ornstein-Uhlenbeck transition, ``a = exp(-k dt)``,
   ``s = sqrt((1 - a^2) / (2k))``.
 
-The process is linear, so the whole sequence is generated before the run (one ``lfilter``) and
-passed to either plant back-end as data. Reference perturbations ``Delta ~ U(-eps, eps)`` are drawn
-independently for every internal reference slot at every control step.
+The process is linear, so the whole sequence is generated before the run (one first-order
+filter, compiled: :mod:`ioext_pin.sim.noise_filter`) and passed to either plant back-end as data.
+Reference perturbations ``Delta ~ U(-eps, eps)`` are drawn independently for every internal
+reference slot at every control step.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.schema import did_you_mean
+from ioext_pin.sim.noise_filter import first_order_filter
 
 __all__ = ["ActuationNoise", "ReferencePerturbation", "noise_channels", "DISCRETISATIONS",
            "NOISE_UNITS", "CHANNEL_GROUPS"]
@@ -141,9 +143,10 @@ class ActuationNoise:
         """Noise held over each step, ``(steps, channels)``, starting from ``n_0 = 0``.
 
         Consumes the numbers of ``rng.normal(0, q, (steps, channels))`` (C order; the last row
-        is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}`` by one ``lfilter``. ``out``:
-        optional writable C-contiguous float64 array of that shape to fill and return; ``q``:
-        optional per-channel input std (:meth:`channel_q`; default ``q`` on every channel).
+        is drawn, not used): ``n_k = a n_{k-1} + s q mu_{k-1}``
+        (:mod:`ioext_pin.sim.noise_filter`). ``out``: optional writable C-contiguous float64
+        array of that shape to fill and return; ``q``: optional per-channel input std
+        (:meth:`channel_q`; default ``q`` on every channel).
         """
         out = self.draw(rng, steps, channels, out, q)
         self.filter_rows(out, dt, 0, steps, np.zeros((1, channels)))
@@ -165,11 +168,13 @@ class ActuationNoise:
                     state: np.ndarray) -> None:
         """The deterministic half of :meth:`sample`: filter rows ``[start, stop)`` of
         :meth:`draw`'s output in place, ``state`` (1, channels) carrying the filter from the rows
-        before (zeros at the start): blocks in order give the numbers of one ``lfilter``."""
-        from scipy.signal import lfilter   # here: scipy.signal costs 0.5 s of every start-up
-
+        before (zeros at the start): blocks in order give the numbers of one call."""
         a, s = self.coefficients(dt)
-        x[start:stop], state[:] = lfilter([s], [1.0, -a], x[start:stop], axis=0, zi=state)
+        rows = x[start:stop]
+        if not len(rows):
+            return
+        rows[:] = first_order_filter(rows * s, a, state[0])
+        state[0] = a * rows[-1]
 
 
 @dataclass(frozen=True)
