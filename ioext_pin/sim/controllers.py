@@ -180,10 +180,29 @@ class Controller:
         """The built law (once per distinct controller value)."""
         return _law(self)
 
+    @property
+    def px4_inside(self) -> bool:
+        """PX4's controller flies as the internal controller (``[internal] kind = "px4"``)."""
+        return self.internal is not None and self.internal.px4 is not None
+
+    @property
+    def step_by_step(self) -> bool:
+        """The controller runs outside the compiled fold (its own stepper, or PX4 inside)."""
+        return type(self).stepper is not Controller.stepper or self.px4_inside
+
+    def undefined_reason(self) -> str | None:
+        """Why a completed run of this controller is not a valid flight of its law, or None."""
+        return None
+
     def stepper(self, dt: float) -> ControlStep:
-        """One control step at a time for the step-by-step back-end (the compiled law)."""
+        """One control step at a time for the step-by-step back-end (the compiled law; with
+        PX4 inside, the law's reference slots into :class:`~ioext_pin.sim.px4_step.Px4Step`)."""
         from ioext_pin.sim.stepping import LawStep
 
+        if self.px4_inside:
+            from ioext_pin.sim.px4_step import Px4Step
+
+            return Px4Step(self, LawStep(self, dt))
         return LawStep(self, dt)
 
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
@@ -272,7 +291,8 @@ class Controller:
         info = dict(outer.info, kind=self.name, model=str(self.model.platform.platform_file),
                     reference=self.reference.kind, force_sensor=self.force_sensor,
                     internal=None if self.internal is None else self.internal.to_dict(),
-                    internal_gains=[list(r) for r in self.internal_gain_rows()])
+                    internal_gains=None if self.px4_inside
+                    else [list(r) for r in self.internal_gain_rows()])
         return ControlLaw(function=fn, n_integral=nz, n_slots=n_slots, decoupling=decoupling,
                           decoupling_name=outer.decoupling_name, info=info)
 
@@ -331,6 +351,14 @@ class QuadIOController(Controller):
     @property
     def n_own_states(self) -> int:
         return len(self.gains.integral_indices)
+
+    def undefined_reason(self) -> str | None:
+        if self.px4_inside:
+            return ("the Theorem 1 outer loop is not valid with PX4's controller inside (its "
+                    "reference assignment writes the jerk/snap slots PX4 does not read; the "
+                    "composite's analysis is issue 29 item 3): the run flew, tracking is not "
+                    "claimed")
+        return None
 
     def thrust_gain(self) -> float:
         vz = self.gains.gains[self.gains.output_names.index("vz")]

@@ -26,6 +26,21 @@ file, or to the current directory for ``--set``). The controller then runs
 :class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
 with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
 
+or PX4's multicopter controller (:mod:`ioext_pin.px4`, PX4 v1.15.2)::
+
+    [internal]
+    kind = "px4"
+    motor_time_constant = 0.02    # s, the legacy rotors' thrust response (default 0.02)
+    [internal.parameters]         # PX4's names; every other parameter keeps v1.15.2's default
+    MPC_THR_HOVER = 0.46
+    MC_ROLLRATE_P = 0.12
+
+It runs step by step outside the compiled law (:class:`ioext_pin.sim.px4_step.Px4Step`; the
+pinocchio back-end), at PX4's loop rates, reading the velocity, acceleration, yaw and yaw-rate
+reference slots. The Theorem 1 outer loop is not valid on top of it (its reference assignment
+writes the top slots, which PX4 does not read): a Quad-IO run with it is reported
+``undefined`` (the analysis of that composite is issue 29's item 3).
+
 What the outer loop *assumes* is a separate choice (``internal_model = "FILE.toml"`` or a
 table of the same keys; ``ioext export --internal FILE``): :func:`assignment_for` builds the
 reference assignment for that controller instead of the model's, so that a known (identified)
@@ -46,6 +61,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.schema import INERTIA_RANGE, rigid_body_problem
 
 if TYPE_CHECKING:
@@ -76,6 +92,11 @@ class InternalSpec:
     #: ``"outer"``: :attr:`gains` are the run's outer-loop rows (:meth:`with_outer_gains`)
     reading: str = "default"
 
+    #: PX4's controller flies instead of the certified class (``kind = "px4"``)
+    px4: Px4Parameters | None = None
+    #: the legacy rotors' second-order thrust response (s), px4 kind only
+    motor_time_constant: float = 0.02
+
     READINGS: ClassVar[tuple[str, ...]] = ("default", "outer")
 
     def with_outer_gains(self, rows: Sequence[Sequence[float]]) -> InternalSpec:
@@ -86,6 +107,8 @@ class InternalSpec:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
+        if self.px4 is not None:
+            return dict(self.px4.to_dict(), motor_time_constant=self.motor_time_constant)
         return {"mass": self.mass, "inertia": None if self.inertia is None else
                 [list(r) for r in self.inertia],
                 "gains": None if self.gains is None else dict(zip(OUTPUTS, map(list, self.gains))),
@@ -117,6 +140,12 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
         return _from_file(path if path.is_absolute() else Path(base_dir or ".").resolve() / path)
     if not isinstance(value, Mapping):
         raise ConfigError(f"{key} must be a table or a model file name, got {value!r}")
+    if "kind" in value:
+        if key != "internal":
+            raise ConfigError(f"{key}.kind: the outer loop cannot assume PX4's controller "
+                              "(its reference assignment for PX4 is issue 29's item 3); "
+                              "fly it with [internal] kind = \"px4\"")
+        return _px4_spec(value, key)
     unknown = sorted(set(value) - {"mass", "inertia", "gains"})
     if unknown:
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
@@ -151,6 +180,26 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
     return InternalSpec(mass, inertia, gains, reading=reading)
 
 
+def _px4_spec(value: Mapping[str, Any], key: str) -> InternalSpec:
+    """The spec of an ``[internal]`` table with ``kind`` (module docstring)."""
+    if value["kind"] != "px4":
+        raise ConfigError(f"{key}.kind must be \"px4\" (or absent: the certified class), got "
+                          f"{value['kind']!r}")
+    unknown = sorted(set(value) - {"kind", "parameters", "motor_time_constant"})
+    if unknown:
+        raise ConfigError(f"unknown key '{key}.{unknown[0]}' for kind = \"px4\" (known: "
+                          "kind, motor_time_constant, parameters)")
+    table = value.get("parameters", {})
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{key}.parameters must be a table of PX4 parameters")
+    tau = _numbers(f"{key}.motor_time_constant", [value.get("motor_time_constant", 0.02)])[0]
+    if not 1e-3 <= tau <= 1.0:
+        raise ConfigError(f"{key}.motor_time_constant must be in [0.001, 1] s, got {tau:g}")
+    params = Px4Parameters.from_mapping(table, "[internal.parameters]" if table else "defaults",
+                                        f"{key}.parameters")
+    return InternalSpec(px4=params, motor_time_constant=tau)
+
+
 @lru_cache(maxsize=8)
 def _parametric(model: Model) -> ParametricController:
     from ioext_pin.flightlog.internal_model import ParametricController
@@ -165,6 +214,14 @@ def internal_controller_function(model: Model, spec: InternalSpec | None) -> ca.
     from ioext_pin.engine.systems import InternalController
 
     default = model.problem.internal_controller
+    if spec is not None and spec.px4 is not None:
+        # PX4 has memory and its own rates: Px4Step computes v1 outside the law (these zeros
+        # are replaced at every step; the compiled back-end refuses such a controller)
+        x1 = ca.SX.sym("x1", model.problem.system.n1)
+        refs = ca.SX.sym("refs", default.function().size1_in(1))
+        return ca.Function("internal_controller_px4_outside", [x1, refs],
+                           [ca.SX.zeros(default.function().size1_out(0))], ["x1", "refs"],
+                           ["v1"])
     if spec is None or (spec.mass is None and spec.inertia is None and not spec.gains):
         return default.function()
     if spec.mass is None and spec.inertia is None and spec.gains:  # other gains: engine's own

@@ -195,7 +195,7 @@ class Simulator:
                  dt: float, substeps: int, backend: str = "compiled") -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"backend must be compiled or pinocchio, got {backend!r}")
-        if backend == "compiled" and type(controller).stepper is not Controller.stepper:
+        if backend == "compiled" and controller.step_by_step:
             raise ConfigError(f"{type(controller).__name__} runs step by step: use the "
                               f"pinocchio back-end")
         problem = controller.model.problem
@@ -287,6 +287,9 @@ class Simulator:
             status = feasibility_status(actuator_usage(rec[:, sl["rotor_thrust"]], params.limits,
                                                        params.rotor_names),
                                         scenario.limits) or status
+            reason = self.controller.undefined_reason()
+            if reason is not None and status == "completed":
+                status = f"undefined: {reason}"
         return SimResult(t=times[:m], x=xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
                          u=rec[:, sl["u"]], contact_force=rec[:, sl["contact_force"]],
                          tip_position=rec[:, sl["tip_position"]],
@@ -383,7 +386,7 @@ def _loop_key(scenario: Scenario, controller: str, backend: str | None = None) -
     params = _plant(str(scenario.plant_path), scenario.saturation)
     built = build_controller(controller, scenario)
     backend = backend or scenario.backend
-    if type(built).stepper is not Controller.stepper and backend == "compiled":
+    if built.step_by_step and backend == "compiled":
         backend = "pinocchio"           # an external controller runs step by step
     return _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
 
