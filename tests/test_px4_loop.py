@@ -1,0 +1,146 @@
+"""PX4's cascade on the plant: frames, loop rates, trim, and flights with ``kind = "px4"``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.px4.loop import Airframe, Px4Loop, ned_attitude
+from ioext_pin.px4.parameters import Px4Parameters
+from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.sim.px4_step import slot_offsets
+from ioext_pin.sim.scenario import cached_platform
+
+SLOTS = (0, 4, 8, 12)            # vx, vy, vz (orders 0..3), psi (orders 0..2)
+PX4 = ['internal.kind="px4"']
+
+
+@pytest.fixture(scope="module")
+def airframe() -> tuple[Airframe, float]:
+    """The bundled quad_io's legacy rotors and its weight (N)."""
+    scenario = load_scenario("scenario1", [])
+    platform = cached_platform(str(scenario.platform_path))
+    return Airframe.from_platform(platform), float(platform.mass * platform.gravity)
+
+
+def _loop(airframe: Airframe, weight: float, **params: float) -> Px4Loop:
+    hover = weight / airframe.thrust_max.sum()
+    return Px4Loop(Px4Parameters.from_mapping({"MPC_THR_HOVER": hover, **params}, "test"),
+                   airframe, SLOTS, 0.02)
+
+
+def _hover_state(weight: float, psi: float = 0.0) -> np.ndarray:
+    x = np.zeros(18)
+    x[2], x[8], x[12] = 10.0, psi, weight
+    return x
+
+
+def test_slot_offsets_of_the_quadrotor() -> None:
+    assert slot_offsets(("vx", "vy", "vz", "psi", "phi", "theta"), (3, 3, 3, 2)) == SLOTS
+    with pytest.raises(ConfigError, match="primary outputs"):
+        slot_offsets(("vx", "vy", "psi", "vz"), (3, 3, 2, 3))
+
+
+def test_ned_attitude_of_enu_heading() -> None:
+    """ENU yaw 0 (nose east) is NED yaw 90 deg: ``q = (cos 45, 0, 0, sin 45)``."""
+    q = ned_attitude([0.0, 0.0, 0.0])
+    assert q * np.sign(q[0]) == pytest.approx([math.cos(math.pi / 4), 0, 0,
+                                               math.sin(math.pi / 4)])
+
+
+def test_trim_at_hover_east_heading(airframe: tuple[Airframe, float]) -> None:
+    """MPC_THR_HOVER at the true hover thrust, level, at rest, yaw reference = heading: every
+    motor at hover, ``f3_c = m g`` (no thrust acceleration) and no torque, for two headings
+    (a wrong ENU/NED yaw conversion would command a yaw torque)."""
+    frame, weight = airframe
+    for psi in (0.0, 1.0):
+        loop = _loop(frame, weight)
+        refs = np.zeros(15)
+        refs[12] = psi
+        v1 = loop.step(0.0, _hover_state(weight, psi), refs)
+        assert np.abs(v1) == pytest.approx(np.zeros(4), abs=1e-9 * weight)
+
+
+def test_torque_opposes_body_rates(airframe: tuple[Airframe, float]) -> None:
+    """A body rate (FLU) about each axis with a zero rate setpoint gives a torque (FLU) of the
+    opposite sign on that axis: the FLU<->FRD conversion and the allocation agree."""
+    frame, weight = airframe
+    for axis in range(3):
+        loop = _loop(frame, weight)
+        x = _hover_state(weight)
+        x[9 + axis] = 0.5
+        v1 = loop.step(0.0, x, np.zeros(15))
+        assert v1[1 + axis] < 0.0
+        assert np.abs(np.delete(v1[1:], axis)).max() < 0.05 * abs(v1[1 + axis])
+
+
+def test_loops_run_at_px4_rates(airframe: tuple[Airframe, float]) -> None:
+    """Over 1 s at a 1 ms simulator step: 100 velocity, 200 attitude, 400 rate-loop runs
+    (EKF2_PREDICT_US, IMU_INTEG_RATE, IMU_GYRO_RATEMAX defaults)."""
+    frame, weight = airframe
+    loop = _loop(frame, weight)
+    counts = [0, 0, 0]
+    for k in range(1000):
+        t = k * 1e-3
+        counts = [c + (t + 1e-9 >= loop.next[i]) for i, c in enumerate(counts)]
+        loop.step(t, _hover_state(weight), np.zeros(15))
+    assert counts == [100, 200, 400]
+
+
+def test_thrust_command_is_hover_plus_vertical_p(airframe: tuple[Airframe, float]) -> None:
+    """0.5 m/s up commanded at rest: ``a_z = 4 * 0.5`` up, collective ``h (1 + 2 / g)``, so
+    ``f3_c = m g (1 + 2 / g)``; the motor model gives ``d2f3 = (f3_c - m g) / tau^2``."""
+    frame, weight = airframe
+    loop = _loop(frame, weight)
+    refs = np.zeros(15)
+    refs[8] = 0.5
+    v1 = loop.step(0.0, _hover_state(weight), refs)
+    f3_c = weight * (1.0 + 4.0 * 0.5 / 9.80665)
+    assert v1[0] == pytest.approx((f3_c - weight) / 0.02 ** 2, rel=1e-9)
+
+
+def test_scenario_rejects_unknown_px4_keys() -> None:
+    with pytest.raises(ConfigError, match="unknown PX4 parameter"):
+        load_scenario("scenario1", PX4 + ["internal.parameters.MPC_FOO=1"])
+    with pytest.raises(ConfigError, match="for kind"):
+        load_scenario("scenario1", PX4 + ["internal.mass=2.0"])
+    with pytest.raises(ConfigError, match="internal_model.kind"):
+        load_scenario("scenario1", ['internal_model.kind="px4"'])
+
+
+def test_px4_alone_tracks_scenario1_velocity() -> None:
+    """The commercial platform with PX4 inside flies Scenario 1's Lissajous velocity (PX4's
+    velocity setpoint and acceleration feed-forward from the reference) within 0.1 m/s after
+    the start, on the step-by-step back-end."""
+    scenario = load_scenario("scenario1", PX4 + [
+        "controller=quad", "duration=6", "noise=false", "ref_perturbation=false",
+        "internal.parameters.MPC_THR_HOVER=0.46"])
+    run = simulate(scenario)
+    assert run.status == "completed" and run.config["backend"] == "pinocchio"
+    assert run.config["controller_info"]["internal"]["release"] == "v1.15.2"
+    error = np.linalg.norm((run.y - run.yd)[run.t > 2.0, :3], axis=1)
+    assert error.max() < 0.1
+
+
+def test_quad_io_over_px4_is_not_claimed() -> None:
+    """The Theorem 1 outer loop on top of PX4 is not valid: the run does not end ``completed``
+    (it is stopped by a limit or reported ``undefined``)."""
+    scenario = load_scenario("scenario1", PX4 + ["duration=1", "noise=false",
+                                                 "ref_perturbation=false"])
+    status = simulate(scenario).status
+    assert status.startswith(("undefined", "stopped", "diverged"))
+
+
+def test_compiled_backend_is_refused_for_px4() -> None:
+    from ioext_pin.sim.simulation import Simulator, build_controller
+    from ioext_pin.sim.plant import PlantParameters
+
+    scenario = load_scenario("scenario1", PX4 + ["controller=quad"])
+    controller = build_controller("quad", scenario)
+    assert controller.step_by_step
+    params = PlantParameters.from_platform(cached_platform(str(scenario.plant_path)))
+    with pytest.raises(ConfigError, match="step by step"):
+        Simulator(controller, params, None, 0.001, 1, "compiled")
