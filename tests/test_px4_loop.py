@@ -144,3 +144,45 @@ def test_compiled_backend_is_refused_for_px4() -> None:
     params = PlantParameters.from_platform(cached_platform(str(scenario.plant_path)))
     with pytest.raises(ConfigError, match="step by step"):
         Simulator(controller, params, None, 0.001, 1, "compiled")
+
+
+SAMPLE = "/work/shared/data/px4/sample_log_small.ulg"
+
+
+def test_parameters_from_the_sample_ulog() -> None:
+    """The public pyulog sample (a VTOL's multicopter parameters): the values it stored (read
+    here as PX4 prints them: float32 shortest text) where they differ from v1.15.2's defaults,
+    and the names its older firmware lacks keep the release's defaults."""
+    from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+
+    logged = px4_parameters_from_ulog(SAMPLE)
+    changed = logged.parameters.changed()
+    assert changed["MPC_TILTMAX_AIR"] == 25.0 and changed["MPC_THR_HOVER"] == 0.45
+    assert changed["MC_YAWRATE_P"] == 0.3 and changed["IMU_DGYRO_CUTOFF"] == 15.0
+    assert "MPC_XY_VEL_P_ACC" not in changed            # 1.8 (float32) is the default
+    assert set(logged.missing) == {"MPC_ACC_DECOUPLE", "MPC_THR_XY_MARG", "EKF2_PREDICT_US"}
+    assert logged.parameters.get("EKF2_PREDICT_US") == 10000.0
+
+
+def test_scenario_flies_the_logged_controller(tmp_path) -> None:
+    """``parameters = "FILE.ulg"`` builds PX4's controller from the log; its tilt limit of 25
+    deg (vs the default 45) bounds the attitude of a fast start."""
+    from ioext_pin.errors import FlightLogError
+
+    overrides = ["controller=quad", "duration=3", "noise=false", "ref_perturbation=false",
+                 "reference.kind=line", "reference.velocity=[6,0,0]",
+                 "initial.velocity=[0,0,0]", "limits.max_velocity_error=10"]
+    logged = load_scenario("scenario1", PX4 + overrides + [
+        f'internal.parameters="{SAMPLE}"'])
+    assert logged.internal is not None and logged.internal.px4 is not None
+    assert logged.internal.px4.get("MPC_TILTMAX_AIR") == 25.0
+    tilt = {}
+    default = load_scenario("scenario1", PX4 + overrides)
+    for name, scenario in (("log", logged), ("default", default)):
+        run = simulate(scenario)
+        assert run.status == "completed"
+        rpy = run.x[:, 6:8]
+        tilt[name] = float(np.degrees(np.arccos(np.cos(rpy[:, 0]) * np.cos(rpy[:, 1]))).max())
+    assert tilt["log"] < 25.5 < tilt["default"]
+    with pytest.raises(FlightLogError, match="not found"):
+        load_scenario("scenario1", PX4 + [f'internal.parameters="{tmp_path}/none.ulg"'])

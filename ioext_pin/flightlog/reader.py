@@ -39,7 +39,7 @@ from ioext_pin.inputs import missing_path_problem
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["FlightLog", "read_ulog", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
+__all__ = ["FlightLog", "read_ulog", "ulog_parameters", "ulog_firmware", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
            "MAV_TYPES"]
 
 REQUIRED_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
@@ -211,6 +211,46 @@ def _vehicle(ulog) -> tuple[int | None, str]:
     return mav_type, MAV_TYPES.get(mav_type, f"MAV_TYPE {mav_type}")
 
 
+def _open_checked(path: Path) -> tuple[Any, list[str]]:
+    """:func:`_open_ulog` with every failure as a one-line :class:`FlightLogError`."""
+    if not path.is_file():
+        problem = "not found" if path.exists() or not path.is_symlink() else \
+            missing_path_problem(path)
+        raise FlightLogError(f"{path}: log file {problem}")
+    try:
+        return _open_ulog(path)
+    except OSError as exc:
+        raise FlightLogError(f"{path}: cannot read the log ({exc.strerror or exc})") from None
+    except Exception as exc:          # pyulog raises many kinds on a corrupt / foreign file
+        raise FlightLogError(f"{path}: not a readable ULog file ({type(exc).__name__}: {exc})") \
+            from None
+
+
+def ulog_parameters(path: str | Path) -> dict[str, float]:
+    """The parameters a ULog stored at boot (``ULog.initial_parameters``: every PX4 parameter
+    by name, integers as floats). Raises FlightLogError (one line) for a missing or unreadable
+    file or a log without parameters."""
+    path = Path(path)
+    ulog, _ = _open_checked(path)
+    # PX4 stores FLOAT parameters as float32: their shortest float32 text (1.8, not
+    # 1.7999999523) is the value the user set
+    params = {str(k): float(str(np.float32(v))) if isinstance(v, float) else float(v)
+              for k, v in ulog.initial_parameters.items()
+              if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    if not params:
+        raise FlightLogError(f"{path}: the log stores no parameters")
+    return params
+
+
+def ulog_firmware(path: str | Path) -> str:
+    """The firmware the log names (``ver_sw`` and ``ver_sw_release`` of its info messages),
+    or ``"unknown"``."""
+    ulog, _ = _open_checked(Path(path))
+    info = ulog.msg_info_dict
+    parts = [str(info[k]) for k in ("ver_sw_release", "ver_sw") if k in info]
+    return " ".join(parts) if parts else "unknown"
+
+
 def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN_DURATION,
               segment: int | None = None) -> FlightLog:
     """Read a PX4 log and convert its airborne multirotor segment to the tool's frames.
@@ -229,17 +269,7 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
         required topics, airborne segment).
     """
     path = Path(path)
-    if not path.is_file():
-        problem = "not found" if path.exists() or not path.is_symlink() else \
-            missing_path_problem(path)
-        raise FlightLogError(f"{path}: log file {problem}")
-    try:
-        ulog, notes = _open_ulog(path)
-    except OSError as exc:
-        raise FlightLogError(f"{path}: cannot read the log ({exc.strerror or exc})") from None
-    except Exception as exc:          # pyulog raises many kinds on a corrupt / foreign file
-        raise FlightLogError(f"{path}: not a readable ULog file ({type(exc).__name__}: {exc})") \
-            from None
+    ulog, notes = _open_checked(path)
     topics = _topic_table(ulog)
     mav_type, vehicle = _vehicle(ulog)
     if mav_type is not None and mav_type not in MAV_TYPES:

@@ -60,9 +60,10 @@ def rpy_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
                      [-st, ct * sf, ct * cf]])
 
 
-def ned_attitude(rpy: Sequence[float]) -> np.ndarray:
+def ned_attitude(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """PX4's attitude quaternion (FRD body to NED world) of the plant's ENU/FLU RPY angles."""
-    return quat_from_dcm(ENU_TO_NED @ rpy_matrix(*rpy) @ FLU_TO_FRD)
+    phi, theta, psi = (float(a) for a in rpy)
+    return quat_from_dcm(ENU_TO_NED @ rpy_matrix(phi, theta, psi) @ FLU_TO_FRD)
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,8 @@ class Px4Loop:
         if dt is not None:
             self._rate_loop(dt, gyro)
         thrusts = self.actuators * self.airframe.thrust_max
-        f3_c, tau_c = float(self.airframe.wrench_rows[0] @ thrusts), self.airframe.wrench_rows[1:] @ thrusts
+        f3_c = float(self.airframe.wrench_rows[0] @ thrusts)
+        tau_c = self.airframe.wrench_rows[1:] @ thrusts
         w = self.omega_m
         d2f3 = w * w * (f3_c - x[12]) - 2.0 * w * x[13]
         return np.concatenate([[d2f3], tau_c])

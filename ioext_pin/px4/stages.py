@@ -377,9 +377,9 @@ def mix_matrix(effectiveness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     scale[2] = float(mix[:, 2].max())
     scale[5] = 1.0
     for axis in (2, 1, 0):
-        col = np.abs(mix[:, 3 + axis])
-        nz = int(np.sum(col > 1.1920929e-07))
-        scale[3 + axis] = col.sum() / nz if nz else scale[5]
+        entries = np.abs(mix[:, 3 + axis])
+        nz = int(np.sum(entries > 1.1920929e-07))
+        scale[3 + axis] = entries.sum() / nz if nz else scale[5]
     out = mix.copy()
     if scale[0] > 1.1920929e-07:
         out[:, 0] /= scale[0]

@@ -35,6 +35,9 @@ or PX4's multicopter controller (:mod:`ioext_pin.px4`, PX4 v1.15.2)::
     MPC_THR_HOVER = 0.46
     MC_ROLLRATE_P = 0.12
 
+or ``parameters = "FLIGHT.ulg"``: the PX4 parameters a ULog stored at boot
+(:func:`ioext_pin.flightlog.px4_log.px4_parameters_from_ulog`; relative to the scenario file).
+
 It runs step by step outside the compiled law (:class:`ioext_pin.sim.px4_step.Px4Step`; the
 pinocchio back-end), at PX4's loop rates, reading the velocity, acceleration, yaw and yaw-rate
 reference slots. The Theorem 1 outer loop is not valid on top of it (its reference assignment
@@ -145,7 +148,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
             raise ConfigError(f"{key}.kind: the outer loop cannot assume PX4's controller "
                               "(its reference assignment for PX4 is issue 29's item 3); "
                               "fly it with [internal] kind = \"px4\"")
-        return _px4_spec(value, key)
+        return _px4_spec(value, key, base_dir)
     unknown = sorted(set(value) - {"mass", "inertia", "gains"})
     if unknown:
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
@@ -180,7 +183,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
     return InternalSpec(mass, inertia, gains, reading=reading)
 
 
-def _px4_spec(value: Mapping[str, Any], key: str) -> InternalSpec:
+def _px4_spec(value: Mapping[str, Any], key: str, base_dir: str | Path) -> InternalSpec:
     """The spec of an ``[internal]`` table with ``kind`` (module docstring)."""
     if value["kind"] != "px4":
         raise ConfigError(f"{key}.kind must be \"px4\" (or absent: the certified class), got "
@@ -190,11 +193,18 @@ def _px4_spec(value: Mapping[str, Any], key: str) -> InternalSpec:
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' for kind = \"px4\" (known: "
                           "kind, motor_time_constant, parameters)")
     table = value.get("parameters", {})
-    if not isinstance(table, Mapping):
-        raise ConfigError(f"{key}.parameters must be a table of PX4 parameters")
     tau = _numbers(f"{key}.motor_time_constant", [value.get("motor_time_constant", 0.02)])[0]
     if not 1e-3 <= tau <= 1.0:
         raise ConfigError(f"{key}.motor_time_constant must be in [0.001, 1] s, got {tau:g}")
+    if isinstance(table, str):                 # a ULog: the parameters it stored at boot
+        from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+
+        path = Path(table)
+        path = path if path.is_absolute() else Path(base_dir or ".").resolve() / path
+        return InternalSpec(px4=px4_parameters_from_ulog(path).parameters,
+                            motor_time_constant=tau, source=str(path))
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{key}.parameters must be a table of PX4 parameters or a ULog file")
     params = Px4Parameters.from_mapping(table, "[internal.parameters]" if table else "defaults",
                                         f"{key}.parameters")
     return InternalSpec(px4=params, motor_time_constant=tau)
