@@ -248,3 +248,27 @@ def test_scales_from_a_users_platform_when_the_log_has_none(tmp_path, platform):
 def test_bad_options_are_one_line(argv, capsys):
     assert main(argv) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_ioext_log_builds_px4s_controller_from_the_logs_parameters(tmp_path, platform, capsys):
+    """A log the tool wrote with PX4 parameters changed from v1.15.2's defaults: ``ioext log``
+    reports the controller they build (the changed values, the names the log lacks)."""
+    from _runs import synthetic_result
+
+    result = synthetic_result(duration=12.0, rate=200.0)
+    result.x[:, 12] = platform.weight
+    params = {"MAV_TYPE": 2, "MPC_THR_HOVER": 0.41, "MC_ROLLRATE_P": 0.12,
+              "MPC_XY_VEL_P_ACC": 1.8}
+    path = _write_raw(tmp_path / "px4.ulg", FlightRecord.from_sim_result(result, platform),
+                      params)
+    assert main(["log", str(path), "--json", "--min-duration", "5",
+                 "--out", str(tmp_path / "out")]) == 0
+    px4 = json.loads(capsys.readouterr().out)["px4_controller"]
+    assert px4["release"] == "v1.15.2"
+    assert px4["changed"] == {"MPC_THR_HOVER": 0.41, "MC_ROLLRATE_P": 0.12}
+    assert "MC_ROLL_P" in px4["missing_from_log"] and "MPC_XY_VEL_P_ACC" not in \
+        px4["missing_from_log"]
+    bad = _write_raw(tmp_path / "bad.ulg", FlightRecord.from_sim_result(result, platform),
+                     {"MAV_TYPE": 2, "MPC_THR_HOVER": 1.5})
+    assert main(["log", str(bad), "--min-duration", "5", "--out", str(tmp_path / "o2")]) == 0
+    assert "cannot build PX4's controller: " in capsys.readouterr().out

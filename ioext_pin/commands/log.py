@@ -97,6 +97,18 @@ def _num(value: float | None) -> str:
     return "undefined" if value is None else f"{value:.4g}"
 
 
+def _px4_controller(path: str) -> dict[str, object]:
+    """PX4's controller as the log's parameters build it (``[internal] kind = "px4"``,
+    ``parameters = FILE``), or ``{"problem": why not}``."""
+    from ioext_pin.errors import FlightLogError
+    from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+
+    try:
+        return px4_parameters_from_ulog(path).to_dict()
+    except FlightLogError as exc:
+        return {"problem": str(exc)}
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -118,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
     record = flight.record
     X = state_trajectory(record, problem.state_names, cutoff_hz=args.cutoff)
     cond = flight_conditioning(problem, envelope, record.t, X)
-    data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
+    data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source,
+            "px4_controller": _px4_controller(args.file)}
     out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
     with atomic_target(out / "flight.png") as tmp:
         _plot(tmp, record.t, X, problem.state_names, cond)
@@ -152,6 +165,15 @@ def run(args: argparse.Namespace) -> int:
              f"envelope  {100 * g['inside_envelope_fraction']:.1f} % of the flight inside "
              f"({envelope.source})" + ("" if not g["outside_states"] else "; outside: " + ", ".join(
                  f"{n} {100 * f:.1f} %" for n, f in g["outside_states"].items()))]
+    px4 = data["px4_controller"]
+    lines.append("px4       " + (f"cannot build PX4's controller: {px4['problem']}"
+                                 if "problem" in px4 else
+                                 f"PX4 {px4['release']} controller from the log's parameters: "
+                                 f"{len(px4['changed'])} differ from the defaults"
+                                 + (f" ({', '.join(f'{k} {v:g}' for k, v in px4['changed'].items())})"
+                                    if px4["changed"] else "")
+                                 + (f"; not in the log (defaults): {', '.join(px4['missing_from_log'])}"
+                                    if px4["missing_from_log"] else "")))
     lines.append(f"wrote     {out}/flight.png, flight.csv, summary.json")
     print("\n".join(lines))
     return 0

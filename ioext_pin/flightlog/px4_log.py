@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ioext_pin.errors import ConfigError, FlightLogError
-from ioext_pin.flightlog.reader import ulog_firmware, ulog_parameters
+from ioext_pin.flightlog.reader import ulog_parameters
 from ioext_pin.px4.parameters import DEFAULTS, Px4Parameters
 
 __all__ = ["LoggedPx4", "px4_parameters_from_ulog"]
@@ -43,10 +43,10 @@ def px4_parameters_from_ulog(path: str | Path) -> LoggedPx4:
     """The PX4 controller parameters of the ULog ``path``; FlightLogError (one line) when the
     file cannot be read or its values cannot fly (a hover thrust outside the thrust range, ...).
     """
-    logged = ulog_parameters(path)
+    logged, firmware = ulog_parameters(path)
     found = {k: v for k, v in logged.items() if k in DEFAULTS}
     try:
         params = Px4Parameters.from_mapping(found, str(path), f"{path}", strict=False)
     except ConfigError as exc:
         raise FlightLogError(str(exc)) from None
-    return LoggedPx4(params, tuple(k for k in DEFAULTS if k not in logged), ulog_firmware(path))
+    return LoggedPx4(params, tuple(k for k in DEFAULTS if k not in logged), firmware)

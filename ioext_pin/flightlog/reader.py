@@ -39,7 +39,7 @@ from ioext_pin.inputs import missing_path_problem
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["FlightLog", "read_ulog", "ulog_parameters", "ulog_firmware", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
+__all__ = ["FlightLog", "read_ulog", "ulog_parameters", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
            "MAV_TYPES"]
 
 REQUIRED_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
@@ -226,10 +226,11 @@ def _open_checked(path: Path) -> tuple[Any, list[str]]:
             from None
 
 
-def ulog_parameters(path: str | Path) -> dict[str, float]:
+def ulog_parameters(path: str | Path) -> tuple[dict[str, float], str]:
     """The parameters a ULog stored at boot (``ULog.initial_parameters``: every PX4 parameter
-    by name, integers as floats). Raises FlightLogError (one line) for a missing or unreadable
-    file or a log without parameters."""
+    by name, integers as floats) and the firmware it names (``ver_sw_release ver_sw`` of its
+    info messages, or ``"unknown"``). Raises FlightLogError (one line) for a missing or
+    unreadable file or a log without parameters."""
     path = Path(path)
     ulog, _ = _open_checked(path)
     # PX4 stores FLOAT parameters as float32: their shortest float32 text (1.8, not
@@ -239,16 +240,9 @@ def ulog_parameters(path: str | Path) -> dict[str, float]:
               if isinstance(v, (int, float)) and not isinstance(v, bool)}
     if not params:
         raise FlightLogError(f"{path}: the log stores no parameters")
-    return params
-
-
-def ulog_firmware(path: str | Path) -> str:
-    """The firmware the log names (``ver_sw`` and ``ver_sw_release`` of its info messages),
-    or ``"unknown"``."""
-    ulog, _ = _open_checked(Path(path))
     info = ulog.msg_info_dict
     parts = [str(info[k]) for k in ("ver_sw_release", "ver_sw") if k in info]
-    return " ".join(parts) if parts else "unknown"
+    return params, " ".join(parts) if parts else "unknown"
 
 
 def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN_DURATION,
