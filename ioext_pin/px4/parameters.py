@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.schema import did_you_mean
 
 __all__ = ["DEFAULTS", "SOURCES", "Px4Parameters"]
 
@@ -98,8 +99,9 @@ class Px4Parameters:
         for name, value in overrides.items():
             if name not in DEFAULTS:
                 if strict:
-                    raise ConfigError(f"unknown PX4 parameter '{where}.{name}' (known: "
-                                      f"{', '.join(sorted(DEFAULTS))})")
+                    raise ConfigError(f"unknown PX4 parameter '{where}.{name}'"
+                                      f"{did_you_mean(name, tuple(DEFAULTS))} (the names of "
+                                      "ioext_pin.px4.parameters.DEFAULTS)")
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
