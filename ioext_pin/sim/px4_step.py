@@ -1,7 +1,9 @@
 """The step of a controller with PX4's multicopter controller inside (``[internal] kind =
 "px4"``): the controller's law gives the reference slots (and the records, the auxiliary
 command), :class:`~ioext_pin.px4.loop.Px4Loop` turns the slots and the plant's state into the
-plant's ``v1`` in place of the law's (whose ``v1`` output is a placeholder for this kind)."""
+plant's ``v1`` in place of the law's (whose ``v1`` output is a placeholder for this kind).
+PX4's allocator is configured for the model platform's legacy rotors (the airframe the user
+names; the true plant may differ in mass and inertia, which PX4 does not use)."""
 
 from __future__ import annotations
 
