@@ -186,3 +186,70 @@ def test_scenario_flies_the_logged_controller(tmp_path) -> None:
     assert tilt["log"] < 25.5 < tilt["default"]
     with pytest.raises(FlightLogError, match="not found"):
         load_scenario("scenario1", PX4 + [f'internal.parameters="{tmp_path}/none.ulg"'])
+
+
+@pytest.fixture(scope="module")
+def px4_flight_log(tmp_path_factory) -> tuple[str, object]:
+    """A simulated PX4 flight (Scenario 1, 14 s, noise and perturbations on, three PX4 defaults
+    changed) written as a ULog with its PX4 parameters, as ``ioext simulate --ulog sysid``
+    writes it."""
+    from ioext_pin.flightlog.simulated import write_run_ulog
+
+    scenario = load_scenario("scenario1", PX4 + [
+        "controller=quad", "duration=14", "internal.parameters.MC_ROLLRATE_P=0.12",
+        "internal.parameters.MPC_XY_VEL_P_ACC=2.2", "internal.parameters.MPC_THR_HOVER=0.47"])
+    run = simulate(scenario)
+    assert run.status == "completed"
+    path = tmp_path_factory.mktemp("px4log") / "px4.ulg"
+    assert scenario.internal is not None and scenario.internal.px4 is not None
+    write_run_ulog(run, scenario.model_platform(), path, "sysid",
+                   dict(scenario.internal.px4.values))
+    return str(path), scenario
+
+
+def test_identify_px4_recovers_mass_and_hover_and_explains_the_setpoints(px4_flight_log,
+                                                                          capsys, tmp_path):
+    """``ioext identify --internal px4`` on that log: the changed parameters come back, the
+    replayed thrust and torque explain the logged ones (R^2 > 0.9: the logged thrust lags the
+    command by the motor model; scales within 5 % of 1),
+    the mass is the platform's 2.25 kg to 0.5 % and the hover thrust ``m g / F`` its 0.4598
+    (not the logged MPC_THR_HOVER 0.47). The inertia is only within a factor 2 of the
+    platform's 0.0207: the closed loop correlates the unlogged actuation noise with the logged
+    torque (the documented bias of :mod:`ioext_pin.flightlog.px4_identify`)."""
+    import json
+
+    from ioext_pin.cli import main
+
+    path, _ = px4_flight_log
+    assert main(["identify", path, "--internal", "px4", "--min-duration", "5", "--json",
+                 "--out", str(tmp_path / "id")]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["internal"]["changed"] == {"MC_ROLLRATE_P": 0.12, "MPC_XY_VEL_P_ACC": 2.2,
+                                             "MPC_THR_HOVER": 0.47}
+    for channel, q in result["fit"].items():
+        assert q["r2"] > 0.9 and abs(q["scale"] - 1.0) < 0.05, channel
+    assert result["mass"]["value"] == pytest.approx(2.25, rel=5e-3)
+    assert result["hover_thrust"]["value"] == pytest.approx(2.25 * 9.81 / 48.0, rel=5e-3)
+    for name in ("Jxx", "Jyy", "Jzz"):
+        J = result["inertia"][name]
+        assert 0.5 * 0.0207 < J["value"] < 2.0 * 0.0207, name
+    assert (tmp_path / "id" / "fit.png").is_file()
+
+
+def test_identify_px4_says_when_the_parameters_do_not_explain_the_log(px4_flight_log,
+                                                                      tmp_path, capsys):
+    """The same flight logged with other attitude and velocity gains than it flew: the replay
+    no longer explains the torque set-points: exit 1 and a NO FIT line naming the channels."""
+    from ioext_pin.cli import main
+    from ioext_pin.flightlog.reader import read_ulog
+    from ioext_pin.flightlog.ulog_io import write_ulog
+
+    path, scenario = px4_flight_log
+    record = read_ulog(path, scenario.model_platform(), min_duration=5).record
+    wrong = dict(scenario.internal.px4.values, MC_ROLL_P=2.0, MC_PITCH_P=2.0,
+                 MPC_XY_VEL_P_ACC=0.6)
+    other = write_ulog(record, tmp_path / "wrong.ulg", profile="sysid", parameters=wrong)
+    assert main(["identify", str(other), "--internal", "px4", "--min-duration", "5",
+                 "--out", str(tmp_path / "id")]) == 1
+    out = capsys.readouterr().out
+    assert "NO FIT" in out and "tau_" in out

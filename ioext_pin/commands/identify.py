@@ -7,6 +7,13 @@ commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It 
 format in :mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
 vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
 2 for a log that cannot be used.
+
+``--internal px4``: PX4's controller (PX4 v1.15.2's cascade, :mod:`ioext_pin.px4`) built from
+the parameters the log stored; the flight fits what they leave open (mass, hover thrust,
+diagonal inertia) and the replay says how well they explain the logged thrust and torque
+set-points (:mod:`ioext_pin.flightlog.px4_identify`). It writes ``identify.json``, ``fit.png``
+and ``fit.npz`` (logged vs replayed); exit 0 when every channel's R^2 reaches ``--r2-min``, 1
+when not, 2 for a log that cannot be used.
 """
 
 from __future__ import annotations
@@ -33,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="inertia model of the internal controller (default diagonal)")
     parser.add_argument("--r2-min", type=float, default=None, metavar="R2",
                         help="smallest per-channel R^2 for the log to fit the class (default 0.8)")
+    parser.add_argument("--internal", choices=("certified", "px4"), default="certified",
+                        help="the internal controller's kind: the paper's certified class "
+                        "(default) or PX4's controller built from the log's parameters")
 
 
 def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
@@ -53,7 +63,68 @@ def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray"
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
+def _run_px4(args: argparse.Namespace) -> int:
+    """``--internal px4`` (:mod:`ioext_pin.flightlog.px4_identify`)."""
+    import numpy as np
+
+    from ioext_pin.flightlog.identify import R2_THRESHOLD, identification_data
+    from ioext_pin.flightlog.px4_identify import CHANNELS, px4_identify
+    from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+    from ioext_pin.flightlog.reader import read_ulog
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
+    from ioext_pin.platforms.model import load_platform
+
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
+    platform = load_platform(args.platform)
+    flight = read_ulog(args.file, platform, min_duration=args.min_duration, segment=args.segment)
+    logged = px4_parameters_from_ulog(args.file)
+    data = identification_data(flight.record, cutoff_hz=args.cutoff,
+                               reference_cutoff_hz=args.reference_cutoff)
+    ident, replay = px4_identify(data, logged, platform,
+                                 thrust_full_scale=flight.record.thrust_full_scale,
+                                 cutoff_hz=args.cutoff,
+                                 r2_threshold=R2_THRESHOLD if args.r2_min is None else args.r2_min)
+    result = {**ident.to_dict(),
+              "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
+                      "topics_used": flight.summary["topics_used"]}}
+    out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
+    measured = np.column_stack([data.x1[:, 12], data.v1[:, 1:]])
+    with atomic_target(out / "fit.png") as tmp:
+        _plot(tmp, data.t, measured, replay, CHANNELS)
+    with atomic_target(out / "fit.npz") as tmp:
+        np.savez_compressed(tmp, t=data.t, logged=measured, model=replay,
+                            channels=np.array(CHANNELS))
+    write_json(out / "identify.json", result)
+    result["out"] = str(out)
+    if args.json:
+        print(strict_json_dumps(result, indent=2))
+    else:
+        changed = logged.parameters.changed()
+        lines = [f"log        {args.file}  ({ident.samples} samples scored)",
+                 f"px4        {logged.parameters.to_dict()['release']} controller, "
+                 f"{len(changed)} parameters changed from the defaults"
+                 + (f"; not in the log (defaults): {', '.join(logged.missing)}"
+                    if logged.missing else ""),
+                 f"mass       {ident.mass:.4g} kg (std {ident.mass_std:.2g}); hover thrust "
+                 f"{ident.hover_thrust:.4f} (MPC_THR_HOVER "
+                 f"{logged.parameters.get('MPC_THR_HOVER'):g})",
+                 "inertia    " + ", ".join(f"{n} {v:.4g} (std {e:.2g})" for n, v, e in
+                                          zip(("Jxx", "Jyy", "Jzz"), ident.inertia,
+                                              ident.inertia_std)) + " kg m^2",
+                 f"{'channel':<10} {'scale':>10} {'rms':>12} {'R^2':>10}"]
+        lines += [f"{c:<10} {q['scale']:10.4f} {q['rms']:12.4g} {q['r2']:10.4f}"
+                  for c, q in ident.fit.items()]
+        lines.append(("explains   " if ident.explains else "NO FIT     ") + ident.message)
+        lines.append(f"wrote      {out}/identify.json, fit.png, fit.npz")
+        print("\n".join(lines))
+    return 0 if ident.explains else EXIT_NO_FIT
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.internal == "px4":
+        return _run_px4(args)
     import numpy as np
 
     from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify

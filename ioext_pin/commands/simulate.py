@@ -13,8 +13,9 @@ a fresh folder ``$IOEXT_RUNS_DIR/simulate-<scenario>-<UTC time>`` (default base 
 :func:`ioext_pin.outputs.output_dir`), printed;
 ``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
 ``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
-``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg``
-(:mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
+``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg`` (with
+``[internal] kind = "px4"`` it stores the flying PX4 controller's parameters too;
+:mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
 ``--set controller_library=DIR`` flies the Quad-IO loop with an exported C library
 (:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
@@ -307,8 +308,10 @@ def run(args: argparse.Namespace) -> int:
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog
 
+                px4 = scenario.internal.px4 if scenario.internal is not None else None
                 files.append(write_run_ulog(result, scenario.model_platform(),
-                                            out / f"{stem}.ulg", args.ulog))
+                                            out / f"{stem}.ulg", args.ulog,
+                                            None if px4 is None else dict(px4.values)))
     else:
         from ioext_pin.sim.montecarlo import StudyInterrupted, make_executor, run_study
         from ioext_pin.sim.studies import monte_carlo_specs, write_run_index

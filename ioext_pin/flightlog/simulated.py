@@ -10,6 +10,7 @@ the assignment and the perturbation) as the ``ioext_internal_controller`` topic;
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -40,6 +41,9 @@ def run_record(result: SimResult, platform: Platform) -> FlightRecord:
 
 
 def write_run_ulog(result: SimResult, platform: Platform, path: str | Path,
-                   profile: str = "default") -> Path:
-    """Write the run as a ``.ulg`` (``profile``: ``"default"`` PX4 rates or ``"sysid"``)."""
-    return write_ulog(run_record(result, platform), path, profile=profile)
+                   profile: str = "default",
+                   parameters: Mapping[str, float] | None = None) -> Path:
+    """Write the run as a ``.ulg`` (``profile``: ``"default"`` PX4 rates or ``"sysid"``;
+    ``parameters``: PX4 parameters to store, e.g. the flying PX4 controller's)."""
+    return write_ulog(run_record(result, platform), path, profile=profile,
+                      parameters=parameters)

@@ -151,7 +151,8 @@ def _topics(r: FlightRecord) -> dict[str, tuple[tuple[tuple[str, str, int], ...]
     return {name: (fields, {"timestamp": stamp, **values}) for name, (fields, values) in out.items()}
 
 
-def write_ulog(record: FlightRecord, path: str | Path, *, profile: str = "default") -> Path:
+def write_ulog(record: FlightRecord, path: str | Path, *, profile: str = "default",
+               parameters: Mapping[str, float] | None = None) -> Path:
     """Write a flight record as a PX4 ULog file (topics and rates in the module docstring).
 
     Parameters
@@ -159,6 +160,8 @@ def write_ulog(record: FlightRecord, path: str | Path, *, profile: str = "defaul
     record : the flight (tool frames; converted to NED / FRD here).
     path : output ``.ulg`` file.
     profile : ``"default"`` (PX4's default logging rates) or ``"sysid"`` (250 Hz).
+    parameters : more PX4 parameters to store (e.g. the flying PX4 controller's, written as
+        ``float``; the tool's scales and ``MAV_TYPE`` win on a clash).
     """
     from ioext_pin.errors import ConfigError
 
@@ -177,7 +180,8 @@ def write_ulog(record: FlightRecord, path: str | Path, *, profile: str = "defaul
     return write_ulog_file(
         path, topics, info={"sys_name": "ioext-pin", "ver_hw": "SIMULATION",
                             "ioext_source": record.source},
-        parameters={"MAV_TYPE": 2, SCALE_PARAMETERS[0]: float(record.thrust_full_scale),
+        parameters={**(parameters or {}), "MAV_TYPE": 2,
+                    SCALE_PARAMETERS[0]: float(record.thrust_full_scale),
                     SCALE_PARAMETERS[1]: float(tau[0]), SCALE_PARAMETERS[2]: float(tau[1]),
                     SCALE_PARAMETERS[3]: float(tau[2])},
         start_us=BOOT_US)

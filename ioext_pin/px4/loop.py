@@ -182,12 +182,16 @@ class Px4Loop:
         dt = self._due(2, t)
         if dt is not None:
             self._rate_loop(dt, gyro)
-        thrusts = self.actuators * self.airframe.thrust_max
-        f3_c = float(self.airframe.wrench_rows[0] @ thrusts)
-        tau_c = self.airframe.wrench_rows[1:] @ thrusts
+        f3_c, tau_c = self.command()
         w = self.omega_m
         d2f3 = w * w * (f3_c - x[12]) - 2.0 * w * x[13]
         return np.concatenate([[d2f3], tau_c])
+
+    def command(self) -> tuple[float, np.ndarray]:
+        """The held rotor commands as the collective thrust (N) and torque (3, N m, FLU, about
+        the CoM) they produce."""
+        thrusts = self.actuators * self.airframe.thrust_max
+        return float(self.airframe.wrench_rows[0] @ thrusts), self.airframe.wrench_rows[1:] @ thrusts
 
     def _velocity_loop(self, dt: float, vel: np.ndarray, psi_enu: float,
                        refs: np.ndarray) -> None:
