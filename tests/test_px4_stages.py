@@ -236,3 +236,38 @@ def test_allocation_desaturates_by_reducing_thrust() -> None:
     assert np.sort(u) == pytest.approx([1.0 - 0.8 / math.sqrt(2)] * 2 + [1.0] * 2)
     roll = _x_quad()[0] @ u
     assert roll == pytest.approx(_x_quad()[0] @ (mix[:, 0] * 0.4))
+
+
+def test_yaw_weight_one_is_the_full_quaternion_error() -> None:
+    """With MC_YAW_WEIGHT = 1 the reduced/mixed construction gives back ``q_d`` itself: the
+    rate setpoint is ``2 sign(w) imag(q^-1 q_d) K`` (the plain quaternion P law), for a
+    combined roll-pitch-yaw error."""
+    q = quat_multiply(_axis_quat(2, 0.3), _axis_quat(0, 0.2))
+    q_d = quat_multiply(_axis_quat(2, -0.4), quat_multiply(_axis_quat(1, 0.25),
+                                                           _axis_quat(0, -0.1)))
+    gains = np.array([6.5, 6.5, 2.8])
+    qe = quat_multiply(np.array([q[0], -q[1], -q[2], -q[3]]), q_d)
+    expected = 2.0 * np.sign(qe[0]) * qe[1:] * gains
+    rates = attitude_control(q, q_d, 0.0, gains, 1.0, np.full(3, 100.0))
+    assert rates == pytest.approx(expected, abs=1e-12)
+
+
+def test_airframe_effectiveness_is_pxs_rotor_formula() -> None:
+    """The quad_io's legacy rotors as PX4's ``ActuatorEffectivenessRotors`` builds them from
+    CA_ROTORn_P* (FRD position about the CoM), axis (0, 0, -1), CT = thrust_max and KM =
+    spin * drag ratio (positive counter-clockwise): ``moment = CT p x a - CT KM a``, ``thrust =
+    CT a``."""
+    from ioext_pin.px4.loop import Airframe
+    from ioext_pin.sim import load_scenario
+    from ioext_pin.sim.scenario import cached_platform
+
+    platform = cached_platform(str(load_scenario("scenario1", []).platform_path))
+    com = np.array(platform.model.inertias[1].lever)
+    E = np.zeros((6, len(platform.legacy_rotors)))
+    for i, r in enumerate(platform.legacy_rotors):
+        p = (np.asarray(r.position) - com) * [1.0, -1.0, -1.0]
+        a = np.asarray(r.axis) * [1.0, -1.0, -1.0]
+        ct, km = r.thrust_max, r.spin * r.drag_torque_per_thrust
+        E[:3, i] = ct * np.cross(p, a) - ct * km * a
+        E[3:, i] = ct * a
+    assert Airframe.from_platform(platform).effectiveness == pytest.approx(E, abs=1e-12)

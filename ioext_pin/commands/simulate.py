@@ -120,7 +120,10 @@ def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | Non
     plant = ("" if scenario.plant_path == scenario.platform_path
              else f", plant {Path(scenario.plant_path).name}")
     head = (f"{scenario.name}: model {Path(scenario.platform_path).name}{plant}, "
-            f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}, "
+            f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}"
+            + (" (pinocchio: PX4's controller inside runs step by step)"
+               if scenario.internal is not None and scenario.internal.px4 is not None
+               and scenario.backend == "compiled" else "") + ", "
             f"noise {'on' if scenario.noise else 'off'}, perturbations "
             f"{'on' if scenario.ref_perturbation else 'off'}, integral "
             f"{'on' if scenario.integral else 'off'}")
