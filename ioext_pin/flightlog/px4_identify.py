@@ -21,7 +21,7 @@ flight fits what they leave open (``ioext identify FILE --internal px4``).
    ``sqrt(diag(s^2 (A^T A)^-1))`` (white-residual assumption: optimistic with coloured noise).
    The inertia is biased in closed loop: a torque disturbance the log does not carry
    (actuation noise, wind) drives ``dw`` while the logged command opposes it, so ``J`` comes out
-   low (Scenario 1 with the paper's noise: 0.016-0.020 against 0.0207 kg m^2, Jzz worst); and
+   low (Scenario 1 with the paper's noise: 0.011-0.020 against 0.0207 kg m^2, Jzz worst); and
    the log samples the rate loop's held torques below their rate (250 Hz vs 400 Hz), which
    also distorts ``dw`` on a quiet flight. Treat it as an order of magnitude; the mass and the
    hover thrust (a slow, well-excited balance) come out to 0.1 %.
