@@ -160,7 +160,9 @@ def test_parameters_from_the_sample_ulog() -> None:
     assert changed["MPC_TILTMAX_AIR"] == 25.0 and changed["MPC_THR_HOVER"] == 0.45
     assert changed["MC_YAWRATE_P"] == 0.3 and changed["IMU_DGYRO_CUTOFF"] == 15.0
     assert "MPC_XY_VEL_P_ACC" not in changed            # 1.8 (float32) is the default
-    assert set(logged.missing) == {"MPC_ACC_DECOUPLE", "MPC_THR_XY_MARG", "EKF2_PREDICT_US"}
+    assert changed["HTE_HT_NOISE"] == 0.0005
+    assert set(logged.missing) == {"MPC_ACC_DECOUPLE", "MPC_THR_XY_MARG", "EKF2_PREDICT_US",
+                                   "HTE_VXY_THR", "HTE_VZ_THR", "HTE_THR_RANGE"}
     assert logged.parameters.get("EKF2_PREDICT_US") == 10000.0
 
 
@@ -253,3 +255,30 @@ def test_identify_px4_says_when_the_parameters_do_not_explain_the_log(px4_flight
                  "--out", str(tmp_path / "id")]) == 1
     out = capsys.readouterr().out
     assert "NO FIT" in out and "tau_" in out
+
+
+def test_hover_thrust_estimator_takes_over_the_integrator(monkeypatch) -> None:
+    """Scenario 1 with PX4's defaults (MPC_THR_HOVER 0.5, MPC_USE_HTE 1) on the quad_io (true
+    hover thrust m g / F = 2.25 * 9.81 / 48 = 0.4598): after 20 s the position controller uses
+    the estimator's valid 0.46 and the vertical integrator is back near 0; without the estimator
+    the integrator holds the difference: level hover needs ``a_z h / g - h = -h_true``, so
+    ``i_z = g (1 - 0.4598 / 0.5)`` = 0.79 m/s^2 (NED)."""
+    from ioext_pin.sim.px4_step import Px4Step
+
+    loops = []
+    init = Px4Step.__init__
+
+    def keep(self, controller, law):
+        init(self, controller, law)
+        loops.append(self.loop)
+
+    monkeypatch.setattr(Px4Step, "__init__", keep)
+    for hte in (1, 0):
+        run = simulate(load_scenario("scenario1", PX4 + [
+            "controller=quad", "duration=20", f"internal.parameters.MPC_USE_HTE={hte}"]))
+        assert run.status == "completed"
+    with_hte, without = loops[-2], loops[-1]
+    assert with_hte.hte.valid and with_hte.limits.hover == pytest.approx(0.4598, abs=2e-3)
+    assert abs(with_hte.vel_int[2]) < 0.1
+    assert without.limits.hover == 0.5
+    assert without.vel_int[2] == pytest.approx(9.80665 * (1.0 - 0.4598 / 0.5), rel=0.05)

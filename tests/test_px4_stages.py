@@ -271,3 +271,48 @@ def test_airframe_effectiveness_is_pxs_rotor_formula() -> None:
         E[:3, i] = ct * np.cross(p, a) - ct * km * a
         E[3:, i] = ct * a
     assert Airframe.from_platform(platform).effectiveness == pytest.approx(E, abs=1e-12)
+
+
+def test_hover_thrust_update_keeps_the_thrust() -> None:
+    """``updateHoverThrust`` (PositionControl.cpp): 0.5 -> 0.4 at a zero acceleration set-point
+    moves the integral by ``-g 0.5 / 0.4 + g = -g / 4``, and the collective ``a_z h / g - h``
+    with the corrected integral is the same -0.5."""
+    from ioext_pin.px4.hover_thrust import hover_thrust_update
+
+    h, integral = hover_thrust_update(0.0, 0.0, 0.5, 0.4)
+    assert h == 0.4 and integral == pytest.approx(-ONE_G / 4.0)
+    assert integral * h / ONE_G - h == pytest.approx(0.0 * 0.5 / ONE_G - 0.5)
+    assert hover_thrust_update(0.0, 0.0, 0.5, 0.95)[0] == 0.9
+
+
+def test_hover_thrust_ekf_one_step_by_hand() -> None:
+    """One ``fuseAccZ`` at h = 0.5, P = 0.1^2 (+ predict), R = 5, T = 0.5, a = 0.1 m/s^2:
+    ``H = -g T / h^2``, ``S = H P H + R``, ``K = P H / S``, ``h + K (a - (g T / h - g))``."""
+    from ioext_pin.px4.hover_thrust import HoverThrustEstimator
+
+    est = HoverThrustEstimator(Px4Parameters.defaults())
+    est.update(0.0, 0.01, 0.1, 0.5, (0.0, 0.0, 0.0))
+    P = 0.01 + 0.0036 ** 2 * 0.01 ** 2
+    H = -ONE_G * 0.5 / 0.25
+    K = P * H / (H * P * H + 5.0)
+    assert est.h == pytest.approx(0.5 + K * 0.1, rel=1e-12)
+    assert est.var == pytest.approx((1 - K * H) * P, rel=1e-12)
+
+
+def test_hover_thrust_ekf_converges_and_becomes_valid() -> None:
+    """Accelerations of a vehicle hovering at 0.46 under a thrust that varies around it: the
+    estimate (starting at MPC_THR_HOVER = 0.5) reaches 0.46 and is valid only 2 s after its
+    variance fell below 1e-3."""
+    from ioext_pin.px4.hover_thrust import HoverThrustEstimator
+
+    est = HoverThrustEstimator(Px4Parameters.defaults())
+    first_ok = None
+    for k in range(3000):
+        t = 0.01 * k
+        thrust = 0.46 + 0.03 * math.sin(0.7 * t)
+        est.update(t, 0.01, ONE_G * thrust / 0.46 - ONE_G, thrust, (0.0, 0.0, 0.0))
+        if first_ok is None and est.var < 1e-3:
+            first_ok = t
+        if est.valid:
+            assert first_ok is not None and t - first_ok >= 2.0 - 1e-9
+    assert est.valid and est.h == pytest.approx(0.46, abs=1e-3)

@@ -7,7 +7,10 @@ period has elapsed (the first simulator step at or after each tick; ``dt`` the t
 last run, as PX4 computes it from sample timestamps): the velocity loop every
 ``EKF2_PREDICT_US``, the attitude loop at ``IMU_INTEG_RATE``, the rate loop, the gyro filters
 and the control allocation at ``IMU_GYRO_RATEMAX`` (:mod:`ioext_pin.px4.parameters`). Between
-runs the outputs are held (zero-order hold).
+runs the outputs are held (zero-order hold). With MPC_USE_HTE the hover-thrust estimator
+(:mod:`ioext_pin.px4.hover_thrust`) runs after each velocity-loop run on the upward
+acceleration measured as the velocity difference over that period and the thrust set-point held
+during it (EKF2's ``az`` in PX4); its valid estimate replaces the hover thrust at the next run.
 
 What PX4 reads (:class:`Airframe`, frames converted from the plant's ENU world / FLU body):
 velocity, heading and attitude are the plant's true values (no estimator); the gyro is the true
@@ -31,6 +34,7 @@ tool, not PX4's); the torque reaches the plant at once (the chart's torque input
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -38,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.px4.hover_thrust import HoverThrustEstimator, hover_thrust_update
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.px4.stages import (AlphaFilter, Derivative, LowPass2p, VelocityLimits,
                                   allocate, attitude_control, constrain_velocity_setpoint,
@@ -134,12 +139,19 @@ class Px4Loop:
                                    + [[g(a + "FF") for a in axes]])
         self.int_limit = np.array([g("MC_RR_INT_LIM"), g("MC_PR_INT_LIM"), g("MC_YR_INT_LIM")])
         self.mix, self.scale = mix_matrix(airframe.effectiveness)
+        self.hover0 = self.limits.hover
         self.reset()
 
     def reset(self) -> None:
         """Forget everything (a fresh boot): integrators 0, filters empty, no setpoint yet."""
         g = self.params.get
         rate_hz = g("IMU_GYRO_RATEMAX")
+        self.limits = dataclasses.replace(self.limits, hover=self.hover0)
+        self.hte = (HoverThrustEstimator(self.params) if self.params.get("MPC_USE_HTE")
+                    else None)
+        self.acc_sp = np.zeros(3)
+        self.vel_prev: np.ndarray | None = None
+        self.thrust_up_prev = self.hover0
         self.vel_int = np.zeros(3)
         self.rate_int = np.zeros(3)
         self.vel_deriv = Derivative(g("MPC_VELD_LP"))
@@ -175,7 +187,7 @@ class Px4Loop:
         gyro = FLU_TO_FRD @ x[9:12]
         dt = self._due(0, t)
         if dt is not None:
-            self._velocity_loop(dt, vel, x[8], refs)
+            self._velocity_loop(t, dt, vel, refs)
         if self._due(1, t) is not None:
             self.rates_sp = attitude_control(q, self.q_d, self.yawspeed, self.att_gains,
                                              self.params.get("MC_YAW_WEIGHT"), self.rate_limit)
@@ -193,17 +205,26 @@ class Px4Loop:
         thrusts = self.actuators * self.airframe.thrust_max
         return float(self.airframe.wrench_rows[0] @ thrusts), self.airframe.wrench_rows[1:] @ thrusts
 
-    def _velocity_loop(self, dt: float, vel: np.ndarray, psi_enu: float,
-                       refs: np.ndarray) -> None:
+    def _velocity_loop(self, t: float, dt: float, vel: np.ndarray, refs: np.ndarray) -> None:
         vx, vy, vz, yaw = self.slots
+        if self.hte is not None and self.hte.valid:     # mc_pos_control takes a valid estimate
+            hover, self.vel_int[2] = hover_thrust_update(self.vel_int[2], self.acc_sp[2],
+                                                         self.limits.hover, self.hte.h)
+            self.limits = dataclasses.replace(self.limits, hover=hover)
         vel_sp = ENU_TO_NED @ refs[[vx, vy, vz]]
         acc_ff = ENU_TO_NED @ refs[[vx + 1, vy + 1, vz + 1]]
         vel_dot = self.vel_deriv.update(vel, dt)
         vel_sp = constrain_velocity_setpoint(vel_sp, self.limits)
-        thr, _, self.vel_int = velocity_control(vel_sp, acc_ff, vel, vel_dot, self.vel_int, dt,
-                                                self.vel_gains, self.limits)
+        thr, self.acc_sp, self.vel_int = velocity_control(vel_sp, acc_ff, vel, vel_dot,
+                                                          self.vel_int, dt, self.vel_gains,
+                                                          self.limits)
         self.q_d, self.thrust = thrust_to_attitude(thr, math.pi / 2.0 - refs[yaw])
         self.yawspeed = -float(refs[yaw + 1])
+        if self.hte is not None and self.vel_prev is not None:
+            # the measured upward acceleration over the last period, under the thrust held then
+            self.hte.update(t, dt, -(vel[2] - self.vel_prev[2]) / dt, self.thrust_up_prev,
+                            (float(vel[0]), float(vel[1]), float(vel[2])))
+        self.vel_prev, self.thrust_up_prev = vel.copy(), float(-thr[2])
 
     def _rate_loop(self, dt: float, gyro: np.ndarray) -> None:
         if self.gyro_prev is None:

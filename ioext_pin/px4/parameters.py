@@ -6,6 +6,9 @@ velocity loop in (m/s^2)/(m/s) and 1/s, attitude gains 1/s, rate gains in normal
 rad/s, angles in degrees, thrust normalized to ``[0, 1]`` of the legacy rotors' maximum, rates
 in Hz (``IMU_GYRO_RATEMAX``, ``IMU_INTEG_RATE``) or microseconds (``EKF2_PREDICT_US``).
 
+``MPC_USE_HTE`` (1) runs PX4's hover-thrust estimator (:mod:`ioext_pin.px4.hover_thrust`,
+HTE_* parameters), which replaces MPC_THR_HOVER in flight once its estimate is valid.
+
 The loop rates follow from three of them (PX4 runs each loop on its input topic):
 the rate loop on ``vehicle_angular_velocity`` at ``IMU_GYRO_RATEMAX`` (400 Hz), the attitude
 loop on ``vehicle_attitude`` at ``IMU_INTEG_RATE`` (200 Hz), the velocity loop on
@@ -33,6 +36,7 @@ _RATE = "src/modules/mc_rate_control/mc_rate_control_params.c"
 _GYRO = "src/modules/sensors/vehicle_angular_velocity/imu_gyro_parameters.c"
 _IMU = "src/modules/sensors/vehicle_imu/imu_parameters.c"
 _EKF = "src/modules/ekf2/module.yaml"
+_HTE = "src/modules/mc_hover_thrust_estimator/hover_thrust_estimator_params.c"
 
 #: name -> (default, source file)
 _TABLE: dict[str, tuple[float, str]] = {
@@ -43,6 +47,9 @@ _TABLE: dict[str, tuple[float, str]] = {
     "MPC_Z_VEL_MAX_DN": (1.5, _LIM), "MPC_TILTMAX_AIR": (45.0, _LIM),
     "MPC_THR_MIN": (0.12, _LIM), "MPC_THR_MAX": (1.0, _LIM), "MPC_ACC_DECOUPLE": (1.0, _LIM),
     "MPC_THR_HOVER": (0.5, _MPC), "MPC_THR_XY_MARG": (0.3, _MPC), "MPC_VELD_LP": (5.0, _MPC),
+    "MPC_USE_HTE": (1.0, _MPC), "HTE_HT_NOISE": (0.0036, _HTE), "HTE_ACC_GATE": (3.0, _HTE),
+    "HTE_HT_ERR_INIT": (0.1, _HTE), "HTE_VXY_THR": (10.0, _HTE), "HTE_VZ_THR": (2.0, _HTE),
+    "HTE_THR_RANGE": (0.2, _HTE),
     "MC_ROLL_P": (6.5, _ATT), "MC_PITCH_P": (6.5, _ATT), "MC_YAW_P": (2.8, _ATT),
     "MC_YAW_WEIGHT": (0.4, _ATT), "MC_ROLLRATE_MAX": (220.0, _ATT),
     "MC_PITCHRATE_MAX": (220.0, _ATT), "MC_YAWRATE_MAX": (200.0, _ATT),
