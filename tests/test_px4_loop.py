@@ -282,3 +282,11 @@ def test_hover_thrust_estimator_takes_over_the_integrator(monkeypatch) -> None:
     assert abs(with_hte.vel_int[2]) < 0.1
     assert without.limits.hover == 0.5
     assert without.vel_int[2] == pytest.approx(9.80665 * (1.0 - 0.4598 / 0.5), rel=0.05)
+
+
+def test_exported_library_over_px4_is_refused(tmp_path) -> None:
+    from ioext_pin.sim.simulation import build_controller
+
+    scenario = load_scenario("scenario1", PX4 + [f'controller_library="{tmp_path}"'])
+    with pytest.raises(ConfigError, match="controller_library"):
+        build_controller("quad-io", scenario)

@@ -131,6 +131,11 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
     if scenario.controller_library:
         from ioext_pin.sim.sil import ExportedQuadIOController
 
+        if internal is not None and internal.px4 is not None:
+            raise ConfigError("controller_library flies the exported outer loop over the "
+                              "certified class; with [internal] kind = \"px4\" it is not "
+                              "supported (PX4's offboard export is issue 29 item 5)")
+
         return ExportedQuadIOController(model, scenario.reference, wall, tip, gains=gains,
                                         internal_model=scenario.internal_model,
                                         library=str(scenario.library_path), internal=internal,
