@@ -290,3 +290,9 @@ def test_exported_library_over_px4_is_refused(tmp_path) -> None:
     scenario = load_scenario("scenario1", PX4 + [f'controller_library="{tmp_path}"'])
     with pytest.raises(ConfigError, match="controller_library"):
         build_controller("quad-io", scenario)
+
+
+def test_loops_faster_than_the_simulator_step_are_refused() -> None:
+    scenario = load_scenario("scenario1", PX4 + ["controller=quad", "dt=0.004", "duration=0.1"])
+    with pytest.raises(ConfigError, match="faster than the simulator step"):
+        simulate(scenario)

@@ -8,6 +8,7 @@ source file in its docstring:
 - :mod:`~ioext_pin.px4.stages`: velocity PID with acceleration feed-forward, thrust vector to
   attitude with tilt and thrust limits, quaternion attitude P with yaw weight, rate PID with
   feed-forward, the gyro and derivative filters, the control allocation onto the legacy rotors;
+- :mod:`~ioext_pin.px4.hover_thrust`: the hover-thrust estimator (MPC_USE_HTE);
 - :mod:`~ioext_pin.px4.loop`: the three loops at PX4's rates on the plant's state (frames
   ENU/FLU to NED/FRD), producing the plant's ``v1 = [d2f3, tau]``.
 """

@@ -43,6 +43,12 @@ class Px4Step:
         assert spec is not None and spec.px4 is not None
         problem = controller.model.problem
         self.law = law
+        fastest = min(1.0 / spec.px4.get("IMU_GYRO_RATEMAX"), 1.0 / spec.px4.get("IMU_INTEG_RATE"),
+                      spec.px4.get("EKF2_PREDICT_US") * 1e-6)
+        if fastest < law.dt * (1.0 - 1e-9):
+            raise ConfigError(f"PX4's fastest loop runs every {fastest * 1e3:g} ms, faster than "
+                              f"the simulator step dt = {law.dt * 1e3:g} ms: lower dt (or "
+                              "IMU_GYRO_RATEMAX)")
         self.loop = Px4Loop(spec.px4, Airframe.from_platform(controller.model.platform),
                             slot_offsets(problem.output_names, tuple(problem.rho1)),
                             spec.motor_time_constant)
