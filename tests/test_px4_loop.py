@@ -135,8 +135,8 @@ def test_quad_io_over_px4_is_not_claimed() -> None:
 
 
 def test_compiled_backend_is_refused_for_px4() -> None:
-    from ioext_pin.sim.simulation import Simulator, build_controller
     from ioext_pin.sim.plant import PlantParameters
+    from ioext_pin.sim.simulation import Simulator, build_controller
 
     scenario = load_scenario("scenario1", PX4 + ["controller=quad"])
     controller = build_controller("quad", scenario)

@@ -17,11 +17,24 @@ import pytest
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.px4.parameters import DEFAULTS, SOURCES, Px4Parameters
-from ioext_pin.px4.stages import (ONE_G, AlphaFilter, Derivative, LowPass2p, VelocityLimits,
-                                  acceleration_control, allocate, attitude_control,
-                                  constrain_velocity_setpoint, limit_tilt, mix_matrix,
-                                  quat_dcm, quat_multiply, rate_control, thrust_to_attitude,
-                                  velocity_control)
+from ioext_pin.px4.stages import (
+    ONE_G,
+    AlphaFilter,
+    Derivative,
+    LowPass2p,
+    VelocityLimits,
+    acceleration_control,
+    allocate,
+    attitude_control,
+    constrain_velocity_setpoint,
+    limit_tilt,
+    mix_matrix,
+    quat_dcm,
+    quat_multiply,
+    rate_control,
+    thrust_to_attitude,
+    velocity_control,
+)
 
 LIM = VelocityLimits(xy=12.0, up=3.0, down=1.5, tilt=math.radians(45.0), thr_min=0.12,
                      thr_max=1.0, xy_margin=0.3, hover=0.5)

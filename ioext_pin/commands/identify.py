@@ -63,6 +63,22 @@ def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray"
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
+def _write_fit(out: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
+               channels: Sequence[str], result: dict[str, object]) -> None:
+    """``fit.png``, ``fit.npz`` (logged vs model per channel) and ``identify.json`` into
+    ``out``; ``result["out"]`` set after the JSON file is written."""
+    import numpy as np
+
+    from ioext_pin.outputs import atomic_target, write_json
+
+    with atomic_target(out / "fit.png") as tmp:
+        _plot(tmp, t, logged, model, channels)
+    with atomic_target(out / "fit.npz") as tmp:
+        np.savez_compressed(tmp, t=t, logged=logged, model=model, channels=np.array(channels))
+    write_json(out / "identify.json", result)
+    result["out"] = str(out)
+
+
 def _run_px4(args: argparse.Namespace) -> int:
     """``--internal px4`` (:mod:`ioext_pin.flightlog.px4_identify`)."""
     import numpy as np
@@ -71,8 +87,7 @@ def _run_px4(args: argparse.Namespace) -> int:
     from ioext_pin.flightlog.px4_identify import CHANNELS, px4_identify
     from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
     from ioext_pin.flightlog.reader import read_ulog
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import output_dir, prepare_output_dir, strict_json_dumps
     from ioext_pin.platforms.model import load_platform
 
     if args.out is not None:
@@ -90,14 +105,8 @@ def _run_px4(args: argparse.Namespace) -> int:
               "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
                       "topics_used": flight.summary["topics_used"]}}
     out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
-    measured = np.column_stack([data.x1[:, 12], data.v1[:, 1:]])
-    with atomic_target(out / "fit.png") as tmp:
-        _plot(tmp, data.t, measured, replay, CHANNELS)
-    with atomic_target(out / "fit.npz") as tmp:
-        np.savez_compressed(tmp, t=data.t, logged=measured, model=replay,
-                            channels=np.array(CHANNELS))
-    write_json(out / "identify.json", result)
-    result["out"] = str(out)
+    _write_fit(out, data.t, np.column_stack([data.x1[:, 12], data.v1[:, 1:]]), replay,
+               CHANNELS, result)
     if args.json:
         print(strict_json_dumps(result, indent=2))
     else:
@@ -107,9 +116,9 @@ def _run_px4(args: argparse.Namespace) -> int:
                  f"{len(changed)} parameters changed from the defaults"
                  + (f"; not in the log (defaults): {', '.join(logged.missing)}"
                     if logged.missing else ""),
-                 f"mass       {ident.mass:.4g} kg (std {ident.mass_std:.2g}); hover thrust "
-                 f"{ident.hover_thrust:.4f} (MPC_THR_HOVER "
-                 f"{logged.parameters.get('MPC_THR_HOVER'):g})",
+                 (f"mass       {ident.mass:.4g} kg (std {ident.mass_std:.2g}); hover thrust "
+                  f"{ident.hover_thrust:.4f} (MPC_THR_HOVER "
+                  f"{logged.parameters.get('MPC_THR_HOVER'):g})"),
                  "inertia    " + ", ".join(f"{n} {v:.4g} (std {e:.2g})" for n, v, e in
                                           zip(("Jxx", "Jyy", "Jzz"), ident.inertia,
                                               ident.inertia_std)) + " kg m^2",
@@ -133,8 +142,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.platforms.model import load_platform
 
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import atomic_target, output_dir, prepare_output_dir, strict_json_dumps
 
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
@@ -156,13 +164,7 @@ def run(args: argparse.Namespace) -> int:
     model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
                                               estimate.values[n_model:],
                                               estimate.values[:n_model])).T
-    with atomic_target(out / "fit.png") as tmp:
-        _plot(tmp, data.t, data.v1, model, CHANNELS)
-    with atomic_target(out / "fit.npz") as tmp:
-        np.savez_compressed(tmp, t=data.t, logged=data.v1, model=model,
-                            channels=np.array(CHANNELS))
-    write_json(out / "identify.json", result)
-    result["out"] = str(out)
+    _write_fit(out, data.t, data.v1, model, CHANNELS, result)
     if args.json:
         print(strict_json_dumps(result, indent=2))
     else:

@@ -44,7 +44,7 @@ from ioext_pin.px4.loop import Airframe, Px4Loop, rpy_matrix
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["Px4Identification", "px4_replay", "px4_identify", "CHANNELS", "WARMUP_S"]
+__all__ = ["CHANNELS", "WARMUP_S", "Px4Identification", "px4_identify", "px4_replay"]
 
 CHANNELS = ("thrust", "tau_x", "tau_y", "tau_z")
 WARMUP_S = 2.0

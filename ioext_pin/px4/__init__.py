@@ -13,7 +13,7 @@ source file in its docstring:
   ENU/FLU to NED/FRD), producing the plant's ``v1 = [d2f3, tau]``.
 """
 
-__all__ = ["PX4_RELEASE", "PX4_COMMIT"]
+__all__ = ["PX4_COMMIT", "PX4_RELEASE"]
 
 PX4_RELEASE = "v1.15.2"
 PX4_COMMIT = "4817c0618a1286846116e90c6eb8919efaa013cf"

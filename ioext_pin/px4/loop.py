@@ -44,12 +44,22 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 from ioext_pin.px4.hover_thrust import HoverThrustEstimator, hover_thrust_update
 from ioext_pin.px4.parameters import Px4Parameters
-from ioext_pin.px4.stages import (AlphaFilter, Derivative, LowPass2p, VelocityLimits,
-                                  allocate, attitude_control, constrain_velocity_setpoint,
-                                  mix_matrix, quat_from_dcm, rate_control, thrust_to_attitude,
-                                  velocity_control)
+from ioext_pin.px4.stages import (
+    AlphaFilter,
+    Derivative,
+    LowPass2p,
+    VelocityLimits,
+    allocate,
+    attitude_control,
+    constrain_velocity_setpoint,
+    mix_matrix,
+    quat_from_dcm,
+    rate_control,
+    thrust_to_attitude,
+    velocity_control,
+)
 
-__all__ = ["Airframe", "Px4Loop", "ENU_TO_NED", "FLU_TO_FRD", "ned_attitude", "rpy_matrix"]
+__all__ = ["ENU_TO_NED", "FLU_TO_FRD", "Airframe", "Px4Loop", "ned_attitude", "rpy_matrix"]
 
 #: world ENU -> NED and body FLU -> FRD (both their own inverse)
 ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])

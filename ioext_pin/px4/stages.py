@@ -14,11 +14,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ONE_G", "constrain_velocity_setpoint", "velocity_control", "acceleration_control",
-           "limit_tilt", "body_z_to_attitude", "thrust_to_attitude", "attitude_control",
-           "rate_control", "LowPass2p", "AlphaFilter", "Derivative", "quat_multiply",
-           "quat_conjugate", "quat_from_dcm", "quat_dcm", "quat_between", "mix_matrix",
-           "allocate", "VelocityLimits"]
+__all__ = [
+    "ONE_G",
+    "AlphaFilter",
+    "Derivative",
+    "LowPass2p",
+    "VelocityLimits",
+    "acceleration_control",
+    "allocate",
+    "attitude_control",
+    "body_z_to_attitude",
+    "constrain_velocity_setpoint",
+    "limit_tilt",
+    "mix_matrix",
+    "quat_between",
+    "quat_conjugate",
+    "quat_dcm",
+    "quat_from_dcm",
+    "quat_multiply",
+    "rate_control",
+    "thrust_to_attitude",
+    "velocity_control",
+]
 
 #: CONSTANTS_ONE_G of PX4 (src/lib/geo/geo.h), m/s^2
 ONE_G = 9.80665
