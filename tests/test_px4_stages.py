@@ -329,3 +329,102 @@ def test_hover_thrust_ekf_converges_and_becomes_valid() -> None:
         if est.valid:
             assert first_ok is not None and t - first_ok >= 2.0 - 1e-9
     assert est.valid and est.h == pytest.approx(0.46, abs=1e-3)
+
+
+# ---- cases of PX4's own unit tests (v1.15.2), the expected values recomputed by hand here ----
+
+BASIC = VelocityLimits(xy=1.0, up=1.0, down=1.0, tilt=1.0, thr_min=0.1, thr_max=0.9,
+                       xy_margin=0.3, hover=0.5)          # PositionControlBasicTest's set-up
+BASIC_GAINS = np.full((3, 3), 20.0)
+
+
+def _basic(vel_sp: np.ndarray, acc_ff: np.ndarray = np.full(3, np.nan)) -> np.ndarray:
+    """One ``update(0.1)`` of PositionControlBasicTest with position gains 1 at the origin,
+    at rest (velocity mode: the position error times 1 is the velocity set-point)."""
+    vel_sp = constrain_velocity_setpoint(vel_sp, BASIC)
+    thr, _, _ = velocity_control(vel_sp, acc_ff, np.zeros(3), np.zeros(3), np.zeros(3), 0.1,
+                                 BASIC_GAINS, BASIC)
+    return thr
+
+
+def test_px4_case_max_thrust_limit() -> None:
+    """PositionControlTest ``PositionControlMaxThrustLimit``: (10, 10, -10) saturates both
+    ways; ``|T| = 0.9``, ``T_xy = 0.3 / sqrt 2`` each (the margin), ``T_z = -sqrt(0.9^2 - 0.3^2)``,
+    roll ``asin((0.3 / sqrt 2) / 0.9)``."""
+    thr = _basic(np.array([10.0, 10.0, -10.0]))
+    assert np.linalg.norm(thr) == pytest.approx(0.9)
+    assert thr == pytest.approx([0.3 / math.sqrt(2), 0.3 / math.sqrt(2),
+                                 -math.sqrt(0.81 - 0.09)])
+    q, norm = thrust_to_attitude(thr, 0.0)
+    R = quat_dcm(q)
+    roll = math.atan2(R[2, 1], R[2, 2])
+    assert norm == pytest.approx(0.9) and roll == pytest.approx(math.asin(0.3 / math.sqrt(2) / 0.9))
+
+
+def test_px4_case_min_thrust_limit() -> None:
+    """``PositionControlMinThrustLimit``: (10, 0, 10) (down): ``|T| = MPC_THR_MIN = 0.1`` and
+    pitch -1 rad (the tilt limit)."""
+    thr = _basic(np.array([10.0, 0.0, 10.0]))
+    assert np.linalg.norm(thr) == pytest.approx(0.1)
+    q, _ = thrust_to_attitude(thr, 0.0)
+    R = quat_dcm(q)
+    assert math.asin(-R[2, 0]) == pytest.approx(-1.0)
+
+
+def test_px4_case_idle_thrust_input() -> None:
+    """``IdleThrustInput``: only an acceleration set-point (0, 0, 100): thrust (0, 0, -0.1)."""
+    thr = _basic(np.full(3, np.nan), np.array([0.0, 0.0, 100.0]))
+    assert thr == pytest.approx([0.0, 0.0, -0.1])
+
+
+def _axis_angle_quat(v: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[math.cos(angle / 2)], v / angle * math.sin(angle / 2)])
+
+
+def test_px4_case_attitude_convergence() -> None:
+    """AttitudeControlTest ``AttitudeControlConvergence``: gains (0.5, 0.6, 0.3), yaw weight
+    0.4; the state rotated each iteration by the rate set-point (as an axis-angle), negated to
+    alternate antipodal quaternions, reaches the goal with a shrinking output within 100
+    iterations, for all 64 pairs of PX4's eight attitudes."""
+    from ioext_pin.px4.stages import _canonical
+
+    attitudes = [np.array(q, float) for q in (
+        (1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 1),
+        (0.698, 0.024, -0.681, -0.220), (-0.820, -0.313, 0.225, -0.423),
+        (0.599, -0.172, 0.755, -0.204), (0.216, -0.662, 0.290, -0.656))]
+    attitudes = [q / np.linalg.norm(q) for q in attitudes]
+    gains, limit = np.array([0.5, 0.6, 0.3]), np.full(3, 100.0)
+    for start in attitudes:
+        for goal in attitudes:
+            q, previous, left = start.copy(), math.inf, 100
+            while left > 0:
+                rates = attitude_control(q, goal, 0.0, gains, 0.4, limit)
+                q = -quat_multiply(q, _axis_angle_quat(rates))
+                if np.linalg.norm(rates) >= previous:
+                    break
+                previous = float(np.linalg.norm(rates))
+                left -= 1
+            assert left > 0
+            assert _canonical(q) == pytest.approx(_canonical(goal), abs=1e-4)
+
+
+@pytest.mark.parametrize("hover_true", [0.5, 0.72])
+def test_px4_case_hover_thrust_ekf_static(hover_true: float) -> None:
+    """zero_order_hover_thrust_ekf_test ``testStaticCase`` / ``testStaticConvergence``: the
+    filter's own defaults (h = 0.5, P = 0.01, process 12.5e-6, bounds 0.1 .. 0.9: here
+    MPC_THR_HOVER 0.5 with HTE_THR_RANGE 0.4 and HTE_HT_NOISE sqrt(12.5e-6)), 2 s of noiseless
+    hover data at 50 Hz: the estimate within 1e-2 (1e-4 when it starts right) of the truth,
+    its variance below 1e-3, the learned noise variance within 1 of its floor 1."""
+    from ioext_pin.px4.hover_thrust import HoverThrustEstimator
+
+    params = Px4Parameters.from_mapping({"HTE_THR_RANGE": 0.4,
+                                         "HTE_HT_NOISE": math.sqrt(12.5e-6)}, "test")
+    est = HoverThrustEstimator(params)
+    for k in range(101):
+        est.update(0.02 * k, 0.02, ONE_G * hover_true / hover_true - ONE_G, hover_true,
+                   (0.0, 0.0, 0.0))
+    assert est.h == pytest.approx(hover_true, abs=1e-4 if hover_true == 0.5 else 1e-2)
+    assert est.var < 1e-3 and abs(est.acc_var - 1.0) <= 1.0

@@ -265,9 +265,9 @@ def velocity_control(vel_sp: np.ndarray, acc_ff: np.ndarray, vel: np.ndarray,
     with the acceleration feed-forward, thrust saturation with vertical priority and horizontal
     margin, vertical anti-windup, horizontal tracking anti-windup (gain ``2 / P_xy``).
 
-    Parameters: NED velocity setpoint, acceleration feed-forward (NaN: none), velocity and its
-    filtered derivative (m/s, m/s^2), the integral (m/s^2), ``dt`` (s), ``gains`` (3, 3) rows
-    P, I, D per axis ``x, y, z`` (MPC_XY/Z_VEL_P/I/D_ACC).
+    Parameters: NED velocity setpoint and acceleration feed-forward (NaN: none, per axis),
+    velocity and its filtered derivative (m/s, m/s^2), the integral (m/s^2), ``dt`` (s),
+    ``gains`` (3, 3) rows P, I, D per axis ``x, y, z`` (MPC_XY/Z_VEL_P/I/D_ACC).
 
     Returns ``(thrust_sp, acc_sp, integral_next)``: normalized NED thrust vector, the
     acceleration setpoint that produced it, the next integral.
@@ -277,7 +277,9 @@ def velocity_control(vel_sp: np.ndarray, acc_ff: np.ndarray, vel: np.ndarray,
     integral[2] = min(max(integral[2], -ONE_G), ONE_G)
     error = vel_sp - vel
     acc_pid = error * P + integral - vel_dot * D
-    acc_sp = np.where(np.isfinite(acc_ff), acc_ff + acc_pid, acc_pid)
+    # ControlMath::addIfNotNanVector3f: a NaN setpoint or addition does not contribute
+    acc_sp = np.where(np.isfinite(acc_ff),
+                      np.where(np.isfinite(acc_pid), acc_ff + acc_pid, acc_ff), acc_pid)
     thr = acceleration_control(acc_sp, lim)
     thr_min = max(lim.thr_min, 10e-4)
     if (thr[2] >= -thr_min and error[2] >= 0.0) or (thr[2] <= -lim.thr_max and error[2] <= 0.0):
