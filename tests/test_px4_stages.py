@@ -428,3 +428,55 @@ def test_px4_case_hover_thrust_ekf_static(hover_true: float) -> None:
                    (0.0, 0.0, 0.0))
     assert est.h == pytest.approx(hover_true, abs=1e-4 if hover_true == 0.5 else 1e-2)
     assert est.var < 1e-3 and abs(est.acc_var - 1.0) <= 1.0
+
+
+def test_px4_case_limit_tilt() -> None:
+    """ControlMathTest ``LimitTilt*``: unchanged below the limit; the opposite vector (the
+    corner case) and an almost opposite one end at the limit with unit length; horizontal x and
+    y at 45 deg; 10 deg keeps the horizontal direction (x = y, and 2 x = y)."""
+    z = np.array([0.0, 0.0, 1.0])
+    small = np.array([0.0, 0.1, 1.0]) / np.linalg.norm([0.0, 0.1, 1.0])
+    assert limit_tilt(small, z, math.radians(45)) == pytest.approx(small)
+    for body in (np.array([0.0, 0.0, -1.0]),
+                 np.array([0.001, 0.0, -1.0]) / np.linalg.norm([0.001, 0.0, -1.0])):
+        out = limit_tilt(body, z, math.radians(45))
+        assert math.degrees(math.acos(out @ z)) == pytest.approx(45.0, abs=1e-4)
+        assert np.linalg.norm(out) == pytest.approx(1.0)
+    assert limit_tilt(np.array([1.0, 0, 0]), z, math.radians(45)) == pytest.approx(
+        [math.sqrt(0.5), 0, math.sqrt(0.5)])
+    assert limit_tilt(np.array([0, 1.0, 0]), z, math.radians(45)) == pytest.approx(
+        [0, math.sqrt(0.5), math.sqrt(0.5)])
+    for body, ratio in ((np.array([1.0, 1.0, 0.1]), 1.0), (np.array([1.0, 2.0, 0.2]), 2.0)):
+        out = limit_tilt(body / np.linalg.norm(body), z, math.radians(10))
+        assert math.degrees(math.acos(out @ z)) == pytest.approx(10.0, abs=1e-4)
+        assert out[1] == pytest.approx(ratio * out[0])
+
+
+def test_px4_case_throttle_attitude_mapping() -> None:
+    """ControlMathTest ``ThrottleAttitudeMapping``: thrust up -> level (yaw 0 and 90 deg);
+    thrust down with yaw 90 deg -> roll 180 deg (nose kept to the front), yaw 90 deg."""
+    for yaw in (0.0, math.pi / 2):
+        q, norm = thrust_to_attitude(np.array([0.0, 0.0, -1.0]), yaw)
+        R = quat_dcm(q)
+        assert norm == 1.0 and R[:, 2] == pytest.approx([0, 0, 1.0])
+        assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(yaw)
+    q, _ = thrust_to_attitude(np.array([0.0, 0.0, 1.0]), math.pi / 2)
+    R = quat_dcm(q)
+    assert abs(math.atan2(R[2, 1], R[2, 2])) == pytest.approx(math.pi)
+    assert math.asin(-R[2, 0]) == pytest.approx(0.0, abs=1e-12)
+    assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(math.pi / 2)
+
+
+def test_px4_case_constrain_xy() -> None:
+    """ControlMathTest ``ConstrainXYPriorities``: v0 at the max wins over a perpendicular v1;
+    with v0 = 0 the result is v1 at the max; a sum below the max passes; perpendicular v0, v1
+    beyond the max keep v0 and fill the rest along v1."""
+    from ioext_pin.px4.stages import _constrain_xy
+
+    m = 5.0
+    assert _constrain_xy(np.array([m, 0.0]), np.array([0.0, -m]), m) == pytest.approx([m, 0])
+    assert _constrain_xy(np.zeros(2), np.array([0.0, -m]), m) == pytest.approx([0, -m])
+    v0, v1 = np.array([0.5, 0.5]), np.array([0.5, -0.5])
+    assert _constrain_xy(v0, v1, m) == pytest.approx(v0 + v1)
+    out = _constrain_xy(np.array([4.0, 0.0]), np.array([0.0, -4.0]), m)
+    assert out == pytest.approx([4.0, -math.sqrt(m * m - 16.0)])
