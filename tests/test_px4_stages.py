@@ -338,7 +338,10 @@ BASIC = VelocityLimits(xy=1.0, up=1.0, down=1.0, tilt=1.0, thr_min=0.1, thr_max=
 BASIC_GAINS = np.full((3, 3), 20.0)
 
 
-def _basic(vel_sp: np.ndarray, acc_ff: np.ndarray = np.full(3, np.nan)) -> np.ndarray:
+NO_FF = np.full(3, np.nan)
+
+
+def _basic(vel_sp: np.ndarray, acc_ff: np.ndarray = NO_FF) -> np.ndarray:
     """One ``update(0.1)`` of PositionControlBasicTest with position gains 1 at the origin,
     at rest (velocity mode: the position error times 1 is the velocity set-point)."""
     vel_sp = constrain_velocity_setpoint(vel_sp, BASIC)
