@@ -141,6 +141,7 @@ class Px4Loop:
         self.vel_gains = np.array([[g(xy + k), g(xy + k), g(z + k)]
                                    for k in ("P_ACC", "I_ACC", "D_ACC")])
         self.att_gains = np.array([g("MC_ROLL_P"), g("MC_PITCH_P"), g("MC_YAW_P")])
+        self.yaw_weight = g("MC_YAW_WEIGHT")
         self.rate_limit = np.radians([g("MC_ROLLRATE_MAX"), g("MC_PITCHRATE_MAX"),
                                       g("MC_YAWRATE_MAX")])
         axes = ("MC_ROLLRATE_", "MC_PITCHRATE_", "MC_YAWRATE_")
@@ -192,18 +193,15 @@ class Px4Loop:
         """The plant's ``v1 = [d2f3 (N/s^2), tau (3, N m, FLU)]`` at time ``t`` (s), plant
         state ``x`` (the plant's layout: ``p, v, phi, theta, psi, Omega, f3, df3, ...``) and
         reference slots ``refs`` (ENU; module docstring)."""
-        vel = ENU_TO_NED @ x[3:6]
-        q = ned_attitude(x[6:9])
-        gyro = FLU_TO_FRD @ x[9:12]
         dt = self._due(0, t)
         if dt is not None:
-            self._velocity_loop(t, dt, vel, refs)
+            self._velocity_loop(t, dt, ENU_TO_NED @ x[3:6], refs)
         if self._due(1, t) is not None:
-            self.rates_sp = attitude_control(q, self.q_d, self.yawspeed, self.att_gains,
-                                             self.params.get("MC_YAW_WEIGHT"), self.rate_limit)
+            self.rates_sp = attitude_control(ned_attitude(x[6:9]), self.q_d, self.yawspeed,
+                                             self.att_gains, self.yaw_weight, self.rate_limit)
         dt = self._due(2, t)
         if dt is not None:
-            self._rate_loop(dt, gyro)
+            self._rate_loop(dt, FLU_TO_FRD @ x[9:12])
         f3_c, tau_c = self.command()
         w = self.omega_m
         d2f3 = w * w * (f3_c - x[12]) - 2.0 * w * x[13]

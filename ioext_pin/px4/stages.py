@@ -43,6 +43,12 @@ ONE_G = 9.80665
 
 # ---------------------------------------------------------------- quaternions (matrix::Quatf)
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of 3-vectors (numpy.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def quat_multiply(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Hamilton product ``q * p`` (``[w, x, y, z]``)."""
     w1, x1, y1, z1 = q
@@ -96,7 +102,7 @@ def quat_from_dcm(R: np.ndarray) -> np.ndarray:
 def quat_between(src: np.ndarray, dst: np.ndarray, eps: float = 1e-5) -> np.ndarray:
     """``Quaternion(src, dst)``: the shortest rotation taking ``src`` to ``dst``
     (src/lib/matrix/matrix/Quaternion.hpp, with its 180-degree corner case)."""
-    cr = np.cross(src, dst)
+    cr = _cross(src, dst)
     dot = float(np.dot(src, dst))
     if np.linalg.norm(cr) < eps and dot < 0:
         a = np.abs(src)
@@ -104,7 +110,7 @@ def quat_between(src: np.ndarray, dst: np.ndarray, eps: float = 1e-5) -> np.ndar
             axis = np.array([1.0, 0, 0]) if a[0] < a[2] else np.array([0, 0, 1.0])
         else:
             axis = np.array([0, 1.0, 0]) if a[1] < a[2] else np.array([0, 0, 1.0])
-        q = np.concatenate([[0.0], np.cross(src, axis)])
+        q = np.concatenate([[0.0], _cross(src, axis)])
     else:
         q = np.concatenate([[dot + math.sqrt(np.dot(src, src) * np.dot(dst, dst))], cr])
     return q / np.linalg.norm(q)
@@ -307,13 +313,13 @@ def body_z_to_attitude(body_z: np.ndarray, yaw: float) -> np.ndarray:
         body_z[2] = 1.0
     body_z = body_z / np.linalg.norm(body_z)
     y_c = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    body_x = np.cross(y_c, body_z)
+    body_x = _cross(y_c, body_z)
     if body_z[2] < 0.0:
         body_x = -body_x
     if abs(body_z[2]) < 0.000001:
         body_x = np.array([0.0, 0.0, 1.0])
     body_x = body_x / np.linalg.norm(body_x)
-    body_y = np.cross(body_z, body_x)
+    body_y = _cross(body_z, body_x)
     return quat_from_dcm(np.column_stack([body_x, body_y, body_z]))
 
 
@@ -413,12 +419,14 @@ def mix_matrix(effectiveness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _desaturation_gain(vector: np.ndarray, u: np.ndarray, lo: np.ndarray,
                        hi: np.ndarray) -> float:
+    """``computeDesaturationGain``: ``k_min + k_max`` over the saturated actuators whose
+    entry of ``vector`` is at least 0.2 (both start at 0)."""
     k_min = k_max = 0.0
-    for i in range(len(u)):
-        if abs(vector[i]) < 0.2:
+    for v, x, a, b in zip(vector.tolist(), u.tolist(), lo.tolist(), hi.tolist()):
+        if abs(v) < 0.2:
             continue
-        for bound in ((lo[i],) if u[i] < lo[i] else ()) + ((hi[i],) if u[i] > hi[i] else ()):
-            k = (bound - u[i]) / vector[i]
+        for bound in ((a,) if x < a else ()) + ((b,) if x > b else ()):
+            k = (bound - x) / v
             k_min, k_max = min(k_min, k), max(k_max, k)
     return k_min + k_max
 
