@@ -296,3 +296,13 @@ def test_loops_faster_than_the_simulator_step_are_refused() -> None:
     scenario = load_scenario("scenario1", PX4 + ["controller=quad", "dt=0.004", "duration=0.1"])
     with pytest.raises(ConfigError, match="faster than the simulator step"):
         simulate(scenario)
+
+
+def test_identify_px4_on_the_public_sample_is_one_line_exit_2(capsys) -> None:
+    """The pyulog sample has no airborne multirotor segment: ``identify --internal px4`` says
+    so in one line, exit 2 (its parameters alone are read by ``ioext log`` / the scenario)."""
+    from ioext_pin.cli import main
+
+    assert main(["identify", SAMPLE, "--internal", "px4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ioext: error:")
