@@ -164,6 +164,7 @@ def test_parameters_from_the_sample_ulog() -> None:
     assert set(logged.missing) == {"MPC_ACC_DECOUPLE", "MPC_THR_XY_MARG", "EKF2_PREDICT_US",
                                    "HTE_VXY_THR", "HTE_VZ_THR", "HTE_THR_RANGE"}
     assert logged.parameters.get("EKF2_PREDICT_US") == 10000.0
+    assert logged.firmware == "v1.11.2-dev git 8583f1da30b6"
 
 
 def test_scenario_flies_the_logged_controller(tmp_path) -> None:

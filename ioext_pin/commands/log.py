@@ -168,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
     px4 = data["px4_controller"]
     lines.append("px4       " + (f"cannot build PX4's controller: {px4['problem']}"
                                  if "problem" in px4 else
-                                 f"PX4 {px4['release']} controller from the log's parameters: "
+                                 f"PX4 {px4['release']} controller from the parameters of "
+                                 f"the log ({px4['log_firmware']}): "
                                  f"{len(px4['changed'])} differ from the defaults"
                                  + (f" ({', '.join(f'{k} {v:g}' for k, v in px4['changed'].items())})"
                                     if px4["changed"] else "")

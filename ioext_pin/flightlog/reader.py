@@ -228,8 +228,8 @@ def _open_checked(path: Path) -> tuple[Any, list[str]]:
 
 def ulog_parameters(path: str | Path) -> tuple[dict[str, float], str]:
     """The parameters a ULog stored at boot (``ULog.initial_parameters``: every PX4 parameter
-    by name, integers as floats) and the firmware it names (``ver_sw_release ver_sw`` of its
-    info messages, or ``"unknown"``). Raises FlightLogError (one line) for a missing or
+    by name, integers as floats) and the firmware it names (``vM.m.p[-dev|alpha|beta|rc] git
+    HASH`` from ``ver_sw_release`` and ``ver_sw``, or ``"unknown"``). Raises FlightLogError (one line) for a missing or
     unreadable file or a log without parameters."""
     path = Path(path)
     ulog, _ = _open_checked(path)
@@ -241,7 +241,14 @@ def ulog_parameters(path: str | Path) -> tuple[dict[str, float], str]:
     if not params:
         raise FlightLogError(f"{path}: the log stores no parameters")
     info = ulog.msg_info_dict
-    parts = [str(info[k]) for k in ("ver_sw_release", "ver_sw") if k in info]
+    parts = []
+    release = info.get("ver_sw_release")
+    if isinstance(release, int) and release > 0:     # 0xMMmmppTT, TT: 0 dev .. 255 release
+        kind = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: ""}.get(release & 255, "")
+        parts.append(f"v{release >> 24}.{(release >> 16) & 255}.{(release >> 8) & 255}"
+                     + (f"-{kind}" if kind else ""))
+    if "ver_sw" in info:
+        parts.append(f"git {str(info['ver_sw'])[:12]}")
     return params, " ".join(parts) if parts else "unknown"
 
 
