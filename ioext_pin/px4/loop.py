@@ -38,6 +38,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -58,6 +59,9 @@ from ioext_pin.px4.stages import (
     thrust_to_attitude,
     velocity_control,
 )
+
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
 
 __all__ = ["ENU_TO_NED", "FLU_TO_FRD", "Airframe", "Px4Loop", "ned_attitude", "rpy_matrix"]
 
@@ -97,10 +101,10 @@ class Airframe:
     thrust_max: np.ndarray
 
     @classmethod
-    def from_platform(cls, platform: object) -> Airframe:
+    def from_platform(cls, platform: Platform) -> Airframe:
         """The legacy rotors of a :class:`~ioext_pin.platforms.model.Platform` about its CoM."""
-        rotors = platform.legacy_rotors                      # type: ignore[attr-defined]
-        com = np.array(platform.model.inertias[1].lever)      # type: ignore[attr-defined]
+        rotors = platform.legacy_rotors
+        com = np.array(platform.model.inertias[1].lever)
         if not rotors:
             raise ConfigError("the px4 internal controller needs legacy rotors")
         fmax = np.array([float(r.thrust_max) for r in rotors])
