@@ -108,11 +108,16 @@ def test_singular_design_simulate_says_singular_at_t0_exit_1(folder, capsys) -> 
     assert "non-finite" not in run["status"] and "singular at t = 0.000 s" in err
 
 
-@pytest.mark.xfail(reason="check evaluates the hover trim on the prove branch (issue 22 item 1)",
-                   strict=False)
-def test_singular_design_check_says_violated_singular_exit_1(folder, capsys) -> None:
+def test_singular_design_check_says_violated_singular_at_the_hover_trim_exit_1(folder, capsys):
+    code, out, err = _run(capsys, "check", str(singular_platform(folder)), "--json")
+    assert code == 1
+    data = json.loads(out)
+    assert data["verdict"] == "violated" and data["condition2"]["status"] == "violated"
+    hover = data["condition2"]["operating_points"][0]
+    assert hover["name"] == "hover trim" and hover["status"] == "singular"
+    assert hover["state"]["f3"] == pytest.approx(17.658, rel=1e-12)
     code, out, err = _run(capsys, "check", str(singular_platform(folder)))
-    assert code == 1 and "singular" in out + err
+    assert code == 1 and "Gamma singular at the hover trim" in out
 
 
 # -- slow: the flights, export --verify and the demo -------------------------------------------

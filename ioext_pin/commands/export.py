@@ -9,9 +9,9 @@ Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an
 README with the measured cost. With a C compiler it also runs ``make test`` (exit 1 if it fails).
 
 The platform is checked first (:func:`theorem_refusal`: :func:`ioext_pin.engine.theorem.check`
-with ``--samples``, ``--seed``, then Γ and the internal A at the hover trim, exactly): when
-Theorem 1 does not hold the export is refused with the verdict (``singular at hover`` with the
-state), exit 1.
+with ``--samples``, ``--seed``, Γ and the internal A at the hover trim exactly first): when
+Theorem 1 does not hold the export is refused with the verdict (``singular at the hover trim``
+with the state), exit 1.
 
 ``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
 assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
@@ -66,7 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--integral", action="store_true",
                         help="integral action on every output (default integral gains)")
     parser.add_argument("--max-condition", type=_positive_float, default=None, metavar="C",
-                        help="largest accepted 1-norm condition number of Gamma (default 1e8)")
+                        help="largest accepted 1-norm condition number of Gamma in one step of the "
+                             "library (a runtime guard; default 1e8)")
     parser.add_argument("--duration", type=_positive_float, default=None, metavar="S",
                         help="length of the Scenario 1 run of the reference vectors (s; default "
                              "the scenario's 40 s); also shortens --verify's replays")
@@ -125,23 +126,15 @@ def theorem_refusal(problem: Any, *, samples: int, seed: int
                     ) -> tuple[str, dict[str, Any]] | None:
     """Why Theorem 1 does not hold for ``problem`` -- ``(verdict line, JSON fields)`` -- or None
     when the export may go ahead. The one place the export asks:
-    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope, then Γ and the
-    internal A at the hover trim, evaluated exactly
-    (:func:`ioext_pin.engine.hover_trim.hover_singularity`)."""
-    from ioext_pin.engine.hover_trim import hover_decoupling, hover_singularity
+    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope, which
+    evaluates Γ and the internal A exactly at the hover trim first (the criterion of
+    :mod:`ioext_pin.engine.hover_trim`, shared with ``verify``)."""
     from ioext_pin.engine.theorem import check
 
     report = check(problem, samples=samples, seed=seed)
     if not report.holds:
         return report.verdict_line(), {"check": report.to_dict()}
-    singular = hover_singularity(problem)
-    if singular is None:
-        return None
-    x, matrices = hover_decoupling(problem)
-    return (f"verdict: violated ({singular})",
-            {"check": {"verdict": "violated", "hover": {
-                "state": dict(zip(problem.state_names, x.tolist())),
-                "matrices": [m.to_dict() for m in matrices], "status": singular}}})
+    return None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,52 +1,32 @@
-"""The hover trim, evaluated exactly: the state every controller is designed at.
+"""The design verdict at the hover trim: one state, one criterion, for every command.
 
-:func:`hover_state` is the trimmed hover of a problem's nominal model (at rest, level, yaw 0,
-``f3`` the weight ``m g``, every other thrust and derivative 0; position ``(0, 0, 10)`` m, which
-Γ does not depend on). :func:`hover_decoupling` evaluates the two matrices the controllers invert
-there, Γ (the compensator) and the internal controller's ``A`` (the reference assignment), and
-calls a matrix ``singular`` when it is rank deficient (:mod:`ioext_pin.engine.conditioning`) or
-its condition number ``sigma_max / sigma_min`` exceeds :data:`MAX_CONDITION` -- the simulator's
-``limits.max_condition`` and the exported library's default threshold, so that the commands that
-evaluate the design (``verify``, ``export``, ``simulate``, ``demo``) agree: a design singular at
-hover is ``singular`` everywhere (exit 1).
+The hover trim is :func:`ioext_pin.engine.operating.hover_state` (every state 0 but the thrust
+state holding the weight ``m g``), the state every controller is designed at. A matrix the
+controllers invert there -- Γ (the compensator) and the internal controller's ``A`` (the
+reference assignment) -- is ``singular`` when its equilibrated ``sigma_min`` is at most
+:data:`~ioext_pin.engine.operating.SINGULAR_SIGMA` and ``undefined`` when an entry is not
+finite: the exact operating-point check of ``ioext check``
+(:func:`ioext_pin.engine.certify.certify`, the same scales over the same envelope), so that
+``check``, ``verify``, ``export`` and ``demo`` give the same fact with the same word (exit 1).
+
+The simulator's ``limits.max_condition`` (a condition number of the raw Γ along a run,
+:mod:`ioext_pin.sim.status`) and the exported library's ``--max-condition`` are runtime guards
+of a single step, not design verdicts.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
-from ioext_pin.engine.conditioning import condition_number, singular_mask, undefined_mask
+from ioext_pin.engine.certify import certify
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.operating import SINGULAR_SIGMA, PointCheck
 from ioext_pin.engine.theorem import IOExtProblem
+from ioext_pin.errors import ConfigError
 
-__all__ = ["MAX_CONDITION", "HoverMatrix", "hover_state", "hover_decoupling",
-           "hover_singularity", "state_text"]
-
-#: condition number beyond which a matrix at hover is called singular (the simulator's
-#: ``limits.max_condition``, the export's ``--max-condition`` default)
-MAX_CONDITION = 1.0e8
-
-
-@dataclass(frozen=True)
-class HoverMatrix:
-    """One matrix at the hover trim: ``name`` (``"Gamma"``, ``"internal A"``), its extreme
-    singular values and condition number (NaN when undefined), and the verdict word
-    (``"nonsingular"``, ``"singular"`` or ``"undefined"``)."""
-
-    name: str
-    sigma_min: float
-    sigma_max: float
-    cond: float
-    verdict: str
-
-    def to_dict(self) -> dict[str, object]:
-        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731
-        return {"matrix": self.name, "sigma_min": finite(self.sigma_min),
-                "sigma_max": finite(self.sigma_max), "cond": finite(self.cond),
-                "verdict": self.verdict}
+__all__ = ["hover_checks", "hover_singularity", "state_text"]
 
 
 def state_text(x: np.ndarray, names: Sequence[str]) -> str:
@@ -55,52 +35,29 @@ def state_text(x: np.ndarray, names: Sequence[str]) -> str:
                            if n not in ("px", "py", "pz")) + ")"
 
 
-def hover_state(problem: IOExtProblem) -> np.ndarray:
-    """The hover trim of ``problem``'s nominal model (module docstring), in its state layout."""
-    names = problem.state_names
-    x = np.zeros(len(names))
-    for axis, value in zip(("px", "py", "pz"), (0.0, 0.0, 10.0)):
-        if axis in names:
-            x[names.index(axis)] = value
-    if "f3" in names:
-        if problem.weight is None:
-            raise ValueError(f"{problem.description}: no weight, no hover trim")
-        x[names.index("f3")] = float(problem.weight)
-    return x
+def hover_checks(problem: IOExtProblem,
+                 envelope: Envelope | None = None) -> tuple[PointCheck, PointCheck]:
+    """Γ and the internal A evaluated exactly at the hover trim, equilibrated over ``envelope``
+    (default ``problem.default_envelope``) as by ``ioext check``."""
+    envelope = envelope if envelope is not None else problem.default_envelope
+    if envelope is None:
+        raise ConfigError(f"{problem.description}: no default envelope to scale Gamma over")
+    cert = certify(problem, envelope, prove=False)
+    return cert.gamma.points[0], cert.internal.points[0]
 
 
-def _matrix(name: str, M: np.ndarray) -> HoverMatrix:
-    M = np.asarray(M, float)
-    if np.all(np.isfinite(M)):
-        s = np.linalg.svd(M, compute_uv=False)
-        smin, smax = float(s[-1]), float(s[0])
-    else:
-        smin = smax = math.nan
-    lo, hi = np.array(smin), np.array(smax)
-    cond = float(condition_number(lo, hi))
-    if bool(undefined_mask(lo, hi)):
-        verdict = "undefined"
-    elif bool(singular_mask(lo, hi)) or not cond <= MAX_CONDITION:
-        verdict = "singular"
-    else:
-        verdict = "nonsingular"
-    return HoverMatrix(name, smin, smax, cond, verdict)
-
-
-def hover_decoupling(problem: IOExtProblem) -> tuple[np.ndarray, tuple[HoverMatrix, ...]]:
-    """The hover state and Γ and the internal ``A`` evaluated there."""
-    x = hover_state(problem)
-    return x, (_matrix("Gamma", problem.Gamma(x)), _matrix("internal A", problem.internal_A(x)))
-
-
-def hover_singularity(problem: IOExtProblem) -> str | None:
-    """``"singular at hover: cond(Gamma) = ... > 1e+08 at x = (...)"`` (or ``undefined at
-    hover: ...``) when a matrix the controllers invert is singular or undefined at the hover
-    trim, else None."""
-    x, matrices = hover_decoupling(problem)
-    for m in matrices:
-        if m.verdict != "nonsingular":
-            return (f"{m.verdict} at hover: cond({m.name}) = {m.cond:.3g} > {MAX_CONDITION:g} "
-                    f"(sigma_min {m.sigma_min:.3g}, sigma_max {m.sigma_max:.3g}) at x = "
-                    f"{state_text(x, problem.state_names)}")
+def hover_singularity(problem: IOExtProblem, envelope: Envelope | None = None) -> str | None:
+    """``"singular at hover: Gamma equilibrated sigma_min 0 <= 1e-06 (...) at x = (...)"`` (or
+    ``undefined at hover: ...``) when a matrix the controllers invert fails the check at the
+    hover trim (module docstring), else None."""
+    for pt in hover_checks(problem, envelope):
+        if pt.holds:
+            continue
+        x = np.array([pt.state[n] for n in problem.state_names])
+        where = f"at x = {state_text(x, problem.state_names)}"
+        if pt.status == "undefined":
+            return f"undefined at hover: {pt.matrix} has non-finite entries {where}"
+        return (f"{pt.status} at hover: {pt.matrix} equilibrated sigma_min "
+                f"{pt.sigma_min_scaled:.3g} <= {SINGULAR_SIGMA:g} (cond {pt.cond_scaled:.3g}, "
+                f"sigma_min {pt.sigma_min:.3g} in its own units) {where}")
     return None

@@ -36,12 +36,13 @@ import numpy as np
 
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.operating import hover_state
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 
 __all__ = ["METRICS", "SINGULAR_RTOL", "ANGLES", "FLAT_RTOL", "MapResult", "map_statistics",
-           "is_flat", "constant_reading", "hover_state",
+           "is_flat", "constant_reading",
            "compute_map", "grid_values", "parse_range", "default_range", "parse_fixed"]
 
 #: metric name -> label for plots
@@ -71,14 +72,6 @@ def constant_reading(label: str, values: np.ndarray) -> str | None:
         return None
     return (f"constant: {label} = {np.median(v):.3g} over the whole map "
             f"(spread {v.max() - v.min():.1g})")
-
-
-def hover_state(problem: IOExtProblem) -> np.ndarray:
-    """Hover: every state 0 except the collective thrust ``f3 = m g`` (N)."""
-    x = np.zeros(len(problem.state_names))
-    if "f3" in problem.state_names and problem.weight is not None:
-        x[problem.state_names.index("f3")] = float(problem.weight)
-    return x
 
 
 def parse_range(text: str, what: str) -> tuple[float, float]:
