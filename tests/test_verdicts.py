@@ -108,13 +108,14 @@ def _independent_margins(k: float) -> tuple[float, float]:
     return 20 * math.log10(6.0 / k), 180.0 + phase
 
 
-@pytest.mark.parametrize("k", [0.5, 1.0, 4.0, 10.0])
+@pytest.mark.parametrize("k", [0.5, 1.0, 4.0, 10.0, 100.0])
 def test_margins_match_the_closed_form_with_their_sign(k: float) -> None:
     gm_db, pm = _independent_margins(k)
     m = channel_margins(_third_order(k))
     assert m["gain_margin_db"] == pytest.approx(gm_db, rel=1e-6, abs=1e-9)
     assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-5, abs=1e-6)
     assert (pm < 0) == (k > 6.0)                 # k = 10: the loop is unstable, PM < 0
+    assert (pm < -30.0) == (k == 100.0)          # |PM| above the minimum, PM itself below
     failures = margin_failures({"channels": {"v1_vx": m}})
     assert bool(failures) == (abs(gm_db) < 6.0 or pm < 30.0)
     if pm < 0:
