@@ -71,6 +71,34 @@ def _study_rows(key: str, folder: Path) -> list[dict[str, Any]] | None:
     return rows
 
 
+def _check_reasons(data: dict[str, Any]) -> list[str]:
+    """The negative verdicts of ``ioext check --json``'s output, in the check's words: Theorem
+    1's (with the first operating point that failed, or the proof's answer) and feasibility's."""
+    out = []
+    verdict = data.get("verdict")
+    if verdict not in ("proven", "satisfied"):
+        why = ""
+        for part in ("condition2", "internal_A"):
+            block = data.get(part)
+            points = block.get("operating_points", []) if isinstance(block, dict) else []
+            bad = [p for p in points if isinstance(p, dict) and p.get("status") != "nonsingular"]
+            if bad:
+                state = bad[0].get("state") or {}
+                nonzero = ", ".join(f"{k}={v:.4g}" for k, v in state.items()
+                                    if isinstance(v, (int, float)) and v != 0) or "0"
+                why = (f": {bad[0].get('matrix')} {bad[0].get('status')} at the "
+                       f"{bad[0].get('name')} ({nonzero})")
+                break
+            if isinstance(block, dict) and block.get("status") in ("violated", "undecided"):
+                why = f": {block.get('matrix', part)} {block.get('status')} by the proof"
+                break
+        out.append(f"Theorem 1 {verdict}{why}")
+    feasibility = data.get("feasibility")
+    if isinstance(feasibility, dict) and feasibility.get("status") == "infeasible":
+        out.append("infeasible: " + "; ".join(map(str, feasibility.get("problems", []))))
+    return out
+
+
 def stage_verdict(key: str, code: int, out: Path, messages: Iterable[str] = ()) -> dict[str, Any]:
     """The verdict of stage ``key`` that exited with ``code``, its files under the demo folder
     ``out``; ``messages``: the ``ioext: ...`` lines it printed on standard error (reasons)."""
@@ -97,5 +125,5 @@ def stage_verdict(key: str, code: int, out: Path, messages: Iterable[str] = ()) 
     if key == "check":
         data = _read(out / "check.json")
         if isinstance(data, dict) and code:
-            return {"status": FAILED, "reasons": reasons or [f"Theorem 1: {data.get('verdict')}"]}
+            return {"status": FAILED, "reasons": _check_reasons(data) or reasons}
     return {"status": FAILED if code else PASSED, "reasons": reasons if code else []}

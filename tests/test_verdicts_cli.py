@@ -120,6 +120,27 @@ def test_singular_design_check_says_violated_singular_at_the_hover_trim_exit_1(f
     assert code == 1 and "Gamma singular at the hover trim" in out
 
 
+def test_demo_check_stage_quotes_the_checks_verdicts(folder, capsys) -> None:
+    """The demo's check stage reads ``check.json`` (its standard output, JSON: no last line to
+    quote): Theorem 1's failing operating point and feasibility's rotor, in the check's words."""
+    from ioext_pin.stage_verdicts import stage_verdict
+
+    code, out, _ = _run(capsys, "check", str(singular_platform(folder)), "--json")
+    (folder / "check.json").write_text(out)
+    verdict = stage_verdict("check", code, folder, ["}"])
+    assert verdict["status"] == "failed"
+    assert len(verdict["reasons"]) == 1 and verdict["reasons"][0].startswith(
+        "Theorem 1 violated: Gamma singular at the hover trim (f3=17.66")
+    heavy = bundled_text("quad_io").replace("thrust_min = 0.0\nthrust_max = 12.0",
+                                            "thrust_min = 6.0\nthrust_max = 12.0")
+    (folder / "heavy.toml").write_text(heavy)
+    code, out, _ = _run(capsys, "check", str(folder / "heavy.toml"), "--json")
+    (folder / "check.json").write_text(out)
+    reasons = stage_verdict("check", code, folder, ["}"])["reasons"]
+    assert code == 1 and len(reasons) == 1 and reasons[0].startswith("infeasible: rotor ")
+    assert "below its minimum 6 N" in reasons[0]
+
+
 # -- slow: the flights, export --verify and the demo -------------------------------------------
 def _short_demo(monkeypatch: pytest.MonkeyPatch, keys: tuple[str, ...]) -> None:
     """The demo with only the stages ``keys`` (and its report): the same command, fewer parts
@@ -146,6 +167,9 @@ def test_singular_design_export_verify_and_demo_say_singular(folder, capsys, mon
     log = json.loads((folder / "d" / "logs" / "stages.json").read_text())
     assert log["failed"] is True and (folder / "d" / "report.html").is_file()
     stages = log["stages"]
+    assert stages["check"]["status"] == "failed" and stages["check"]["exit"] == 1
+    assert stages["check"]["reasons"][0].startswith(
+        "Theorem 1 violated: Gamma singular at the hover trim (f3=17.66")
     assert stages["verify"]["status"] == "failed" and stages["verify"]["exit"] == 1
     assert "singular at hover" in stages["verify"]["reasons"][0]
     s1 = stages["scenario1"]
