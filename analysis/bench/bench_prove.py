@@ -4,8 +4,8 @@ For each platform (bundled quad_io, hexa_io, quad_io_single and the PVTOL exampl
 CPU time of the sampled check (:func:`ioext_pin.engine.theorem.check` with 10^5 samples, the
 operating points included, no proof) and of the proof of Γ and of the internal A over the
 default envelope (:func:`ioext_pin.engine.certify.certify`), with its status, bound, boxes and
-depth. The proof's budget per matrix (CPU seconds) is 20x the sampled check's CPU time (issue
-22's ceiling) unless ``--budget`` is given; goals and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used once first, so no
+depth. The proof's budget per matrix (CPU seconds) is 10x the sampled check's CPU time, so that
+the two proofs together stay within issue 22's ceiling of 20x, unless ``--budget`` is given; goals and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used once first, so no
 build or cold compile is timed. Goals (issue 22): Quad-IO proven in <= 2 s on one core, hexa_io
 and quad_io_single in <= 5 s, never slower than 20x the sampled check.
 
@@ -35,7 +35,7 @@ def _timed(fn: Callable[[], T]) -> tuple[T, float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=None,
-                        help="proof budget per matrix in s (default 20x the sampled check)")
+                        help="proof budget per matrix in s (default 10x the sampled check: 20x for both)")
     parser.add_argument("--platforms", default="quad_io,hexa_io,quad_io_single,pvtol")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -57,7 +57,7 @@ def main() -> None:
         envelope = problem.default_envelope
         assert envelope is not None
         budget = ProofBudget(seconds=args.budget if args.budget is not None
-                             else 20 * sampled_cpu)
+                             else 10 * sampled_cpu)
         cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget))
         parts = []
         for mc in (cert.gamma, cert.internal):
