@@ -177,3 +177,17 @@ def test_violated_proof_is_strict_json(capsys, tmp_path):
     proofs = [data[k]["proof"] for k in ("condition2", "internal_A") if data[k]["proof"]]
     cex = [p["counterexample"] for p in proofs if p["status"] == "violated"]
     assert cex and abs(cex[0]["state"]["f3"]) < 1.0
+
+
+def test_exhausted_budget_is_undecided_on_the_cli(capsys):
+    """Quad-IO's Γ over the default envelope is not proven in 0.2 CPU s: the verdict is
+    undecided (exit 1) with the open volume, never proven nor satisfied."""
+    code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["verdict"] == "undecided"
+    c2 = data["condition2"]
+    assert c2["status"] == "undecided"
+    assert c2["proof"]["status"] == "undecided" and c2["proof"]["open_fraction"] > 0
+    code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100")
+    last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
+    assert code == 1 and last.startswith("verdict: undecided") and "Gamma UNDECIDED" in out

@@ -120,6 +120,31 @@ def test_singular_design_check_says_violated_singular_at_the_hover_trim_exit_1(f
     assert code == 1 and "Gamma singular at the hover trim" in out
 
 
+def test_hover_verdict_is_the_checks_for_both_matrices(folder) -> None:
+    """verify's and export's hover verdict (:func:`hover_checks`) is the check's first operating
+    point, for Γ and for the internal A, with numpy's smallest singular values there."""
+    import numpy as np
+
+    from ioext_pin.engine.hover_trim import hover_checks, hover_singularity
+    from ioext_pin.engine.theorem import check
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    problem = load_problem(singular_platform(folder))
+    gamma, internal = hover_checks(problem)
+    cert = check(problem, samples=50, seed=0).certificate
+    for pt, ref in ((gamma, cert.gamma.points[0]), (internal, cert.internal.points[0])):
+        assert (pt.name, pt.matrix, pt.status, pt.state) == (ref.name, ref.matrix, ref.status,
+                                                             ref.state)
+    assert (gamma.matrix, gamma.status) == ("Gamma", "singular")
+    assert (internal.matrix, internal.status) == ("internal A", "nonsingular")
+    x = np.array([internal.state[n] for n in problem.state_names])
+    s = np.linalg.svd(problem.internal_A(x), compute_uv=False)[-1]
+    assert abs(internal.sigma_min - s) <= 1e-12 * s
+    assert np.linalg.svd(problem.Gamma(x), compute_uv=False)[-1] <= 1e-12
+    assert hover_singularity(problem).startswith("singular at hover: Gamma equilibrated")
+    assert hover_singularity(load_problem()) is None
+
+
 def test_demo_check_stage_quotes_the_checks_verdicts(folder, capsys) -> None:
     """The demo's check stage reads ``check.json`` (its standard output, JSON: no last line to
     quote): Theorem 1's failing operating point and feasibility's rotor, in the check's words."""
