@@ -191,3 +191,28 @@ def test_exhausted_budget_is_undecided_on_the_cli(capsys):
     code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100")
     last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
     assert code == 1 and last.startswith("verdict: undecided") and "Gamma UNDECIDED" in out
+
+
+def test_a_sample_is_singular_by_the_operating_points_criterion():
+    """A sampled matrix of condition number 1e7 has full rank by the relative 1e-9 rank test
+    but equilibrated sigma_min 1e-7 <= 1e-6: the sampled statistics do not hold (the same
+    matrix at an operating point is singular); 1e5 holds. Values against numpy's SVD."""
+    from ioext_pin.engine.operating import SINGULAR_SIGMA, check_point
+    from ioext_pin.engine.theorem import _matrix_stats
+
+    import casadi as ca
+
+    X = np.zeros((3, 2))
+    for small, holds in ((1e-7, False), (1e-5, True)):
+        mats = np.stack([np.diag([1.0, small]), np.diag([0.5, 1.0]), np.eye(2)])
+        stats = _matrix_stats(mats, X, ("a", "b"), (1.0, 1.0), (1.0, 1.0))
+        assert stats.rank_min == 2 and stats.holds is holds
+        ref = np.linalg.svd(mats, compute_uv=False)[:, -1].min()
+        assert abs(stats.sigma_min_equilibrated - ref) <= 1e-12 * ref
+        x = ca.SX.sym("x", 2)
+        point = check_point(ca.Function("F", [x], [ca.DM(np.diag([1.0, small]))]), "p", "F",
+                            np.zeros(2), ("a", "b"), np.ones(2), np.ones(2))
+        assert point.holds is holds and (small > SINGULAR_SIGMA) is holds
+    scaled = _matrix_stats(np.stack([np.diag([1.0, 1e-5])]), X[:1], ("a", "b"), (1.0, 1.0),
+                           (1.0, 2.0 ** -5))
+    assert not scaled.holds       # the scales are applied: 1e-5 / 32 <= 1e-6

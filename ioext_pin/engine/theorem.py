@@ -29,7 +29,9 @@ that is not symbolically zero is a violation when it is nonzero on an envelope s
 matrix A: exact evaluation at the hover trim and the envelope's operating points, then (with
 ``prove=True``) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`); the samples
 add statistics (full row rank ``p`` counted with ``SINGULAR_RTOL``,
-:mod:`ioext_pin.engine.conditioning`).
+:mod:`ioext_pin.engine.conditioning`) and a sample is a violation by the operating points'
+criterion (equilibrated ``sigma_min <= SINGULAR_SIGMA`` with the certificate's scales), so that
+a sampled check and an exact one call the same matrix singular.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singu
 from ioext_pin.engine.conditioning import rank as numerical_rank
 from ioext_pin.engine.certify import Certificate, certify, describe
 from ioext_pin.engine.envelope import Envelope
-from ioext_pin.engine.operating import hover_state
+from ioext_pin.engine.operating import SINGULAR_SIGMA, hover_state
 from ioext_pin.engine.proof import ProofBudget
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.engine.lie import LieChain, is_structural_zero
@@ -347,6 +349,7 @@ class MatrixStats:
     worst_state: dict[str, float]
     non_finite: int
     columns: int
+    sigma_min_equilibrated: float = math.nan   # smallest over the samples (S_r M S_c)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -358,6 +361,7 @@ class MatrixStats:
                 "sigma_min": _finite(self.sigma_min[0]), "cond_max": _finite(self.cond[2]),
                 "sigma_min_stats": dict(zip(_STATS, map(_finite, self.sigma_min))),
                 "cond_stats": dict(zip(_STATS, map(_finite, self.cond))),
+                "sigma_min_equilibrated": _finite(self.sigma_min_equilibrated),
                 "non_finite_samples": self.non_finite, "worst_state": self.worst_state}
 
 
@@ -368,9 +372,12 @@ def _finite(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str]) -> MatrixStats:
-    """Condition 2 statistics of (N, p, m) matrices: holds when every sample is defined and has
-    rank p (full row rank; :mod:`ioext_pin.engine.conditioning`)."""
+def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str],
+                  row_scale: Sequence[float], col_scale: Sequence[float]) -> MatrixStats:
+    """Condition 2 statistics of (N, p, m) matrices: holds when every sample is defined, has
+    rank p (full row rank; :mod:`ioext_pin.engine.conditioning`) and is nonsingular by the
+    operating points' criterion (equilibrated ``sigma_min > SINGULAR_SIGMA`` with the
+    certificate's scales, :mod:`ioext_pin.engine.operating`)."""
     n_s, rows, cols = mats.shape
     finite = np.all(np.isfinite(mats.reshape(n_s, -1)), axis=1)
     sv = np.full((n_s, min(rows, cols)), np.nan)
@@ -381,8 +388,14 @@ def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str]) -> Matr
     rank = np.where(finite, numerical_rank(np.where(finite[:, None], sv, 0.0)), 0)
     worst = int(np.argmax(cond))
     fin_smin = smin[finite] if finite.any() else np.array([np.nan])
+    eq_min = math.nan
+    if finite.any():
+        scaled = (np.asarray(row_scale)[None, :, None] * mats[finite]
+                  * np.asarray(col_scale)[None, None, :])
+        eq_min = float(np.linalg.svd(scaled, compute_uv=False)[:, -1].min())
     return MatrixStats(
-        holds=bool(finite.all() and rank.min() == rows), size=rows, rank_min=int(rank.min()),
+        holds=bool(finite.all() and rank.min() == rows and eq_min > SINGULAR_SIGMA),
+        size=rows, rank_min=int(rank.min()), sigma_min_equilibrated=eq_min,
         sigma_min=(float(np.min(fin_smin)), float(np.median(fin_smin)), float(np.max(fin_smin))),
         cond=(float(np.min(cond)), float(np.median(cond)), float(np.max(cond))),
         worst_index=worst, worst_state={n: float(v) for n, v in zip(names, X[worst])},
@@ -512,8 +525,10 @@ class CheckReport:
             elif not stats.holds:
                 worst = ", ".join(f"{k}={v:.4g}" for k, v in stats.worst_state.items()
                                   if v != 0.0)
-                why.append(f"{cert.matrix} singular or undefined on a sample (rank "
-                           f"{stats.rank_min} < {stats.size}; worst at {worst})")
+                why.append(f"{cert.matrix} singular or undefined on a sample (rank min "
+                           f"{stats.rank_min}/{stats.size}, equilibrated sigma_min "
+                           f"{stats.sigma_min_equilibrated:.3g} <= {SINGULAR_SIGMA:g} or "
+                           f"undefined; worst at {worst})")
         return f"verdict: {status} (" + "; ".join(why) + ")"
 
     def summary_text(self) -> str:
@@ -704,6 +719,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                             value, violated, repair))
 
     A = _batch(problem.internal_A_fn, X)
+    cert = certify(problem, envelope, prove=prove, budget=budget)
     hover = hover_state(problem)
     at_hover = np.asarray(problem.Gamma_fn(hover), float)
     defined_at_hover = tuple(bool(np.any(at_hover[i] != 0.0)) for i in range(problem.p))
@@ -712,10 +728,12 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
         input_names=problem.input_names, p1=problem.p1, rho=rho,
         envelope_relative_degree=tuple(env_rd), relative_degree_counts=tuple(counts),
         condition1=tuple(cond1),
-        condition2=_matrix_stats(Gam, X, problem.state_names),
-        internal=_matrix_stats(A, X, problem.state_names),
+        condition2=_matrix_stats(Gam, X, problem.state_names, cert.gamma.row_scale,
+                                 cert.gamma.col_scale),
+        internal=_matrix_stats(A, X, problem.state_names, cert.internal.row_scale,
+                               cert.internal.col_scale),
         envelope=envelope.to_dict(problem), samples=N, seed=int(seed), tol=tol,
         zero_threshold=threshold,
-        certificate=certify(problem, envelope, prove=prove, budget=budget),
+        certificate=cert,
         defined_at_hover=defined_at_hover)
     return report
