@@ -216,3 +216,17 @@ def test_a_sample_is_singular_by_the_operating_points_criterion():
     scaled = _matrix_stats(np.stack([np.diag([1.0, 1e-5])]), X[:1], ("a", "b"), (1.0, 1.0),
                            (1.0, 2.0 ** -5))
     assert not scaled.holds       # the scales are applied: 1e-5 / 32 <= 1e-6
+
+
+def test_envelope_demand_below_a_legacy_minimum_is_infeasible(capsys, tmp_path):
+    """Legacy rotors 2..12 N: the hover trim (5.52 N each) is inside, but the shipped envelope
+    file's f3 = 0.3 m g (not narrowed: a user envelope) needs 0.3 * 22.07 / 4 = 1.655 N of each:
+    infeasible on the lower limit, the rotor and both numbers named."""
+    path = _feasibility_platform(tmp_path, (2.0, 12.0))
+    envelope = str(Envelope.default().source)
+    code, out, _ = _run(capsys, str(path), "--envelope", envelope, "--samples", "100")
+    line = [ln for ln in out.splitlines() if ln.startswith("feasibility:")][0]
+    weight = load_problem(path).weight
+    assert code == 1 and "hover trim" not in line
+    assert (f"rotor_front_left: the envelope needs {0.3 * weight / 4:.4g} N, below its minimum "
+            "2 N") in line
