@@ -177,3 +177,56 @@ def test_violated_proof_is_strict_json(capsys, tmp_path):
     proofs = [data[k]["proof"] for k in ("condition2", "internal_A") if data[k]["proof"]]
     cex = [p["counterexample"] for p in proofs if p["status"] == "violated"]
     assert cex and abs(cex[0]["state"]["f3"]) < 1.0
+
+
+def test_exhausted_budget_is_undecided_on_the_cli(capsys):
+    """Quad-IO's Γ over the default envelope is not proven in 0.2 CPU s: the verdict is
+    undecided (exit 1) with the open volume, never proven nor satisfied."""
+    code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["verdict"] == "undecided"
+    c2 = data["condition2"]
+    assert c2["status"] == "undecided"
+    assert c2["proof"]["status"] == "undecided" and c2["proof"]["open_fraction"] > 0
+    code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100")
+    last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
+    assert code == 1 and last.startswith("verdict: undecided") and "Gamma UNDECIDED" in out
+
+
+def test_a_sample_is_singular_by_the_operating_points_criterion():
+    """A sampled matrix of condition number 1e7 has full rank by the relative 1e-9 rank test
+    but equilibrated sigma_min 1e-7 <= 1e-6: the sampled statistics do not hold (the same
+    matrix at an operating point is singular); 1e5 holds. Values against numpy's SVD."""
+    from ioext_pin.engine.operating import SINGULAR_SIGMA, check_point
+    from ioext_pin.engine.theorem import _matrix_stats
+
+    import casadi as ca
+
+    X = np.zeros((3, 2))
+    for small, holds in ((1e-7, False), (1e-5, True)):
+        mats = np.stack([np.diag([1.0, small]), np.diag([0.5, 1.0]), np.eye(2)])
+        stats = _matrix_stats(mats, X, ("a", "b"), (1.0, 1.0), (1.0, 1.0))
+        assert stats.rank_min == 2 and stats.holds is holds
+        ref = np.linalg.svd(mats, compute_uv=False)[:, -1].min()
+        assert abs(stats.sigma_min_equilibrated - ref) <= 1e-12 * ref
+        x = ca.SX.sym("x", 2)
+        point = check_point(ca.Function("F", [x], [ca.DM(np.diag([1.0, small]))]), "p", "F",
+                            np.zeros(2), ("a", "b"), np.ones(2), np.ones(2))
+        assert point.holds is holds and (small > SINGULAR_SIGMA) is holds
+    scaled = _matrix_stats(np.stack([np.diag([1.0, 1e-5])]), X[:1], ("a", "b"), (1.0, 1.0),
+                           (1.0, 2.0 ** -5))
+    assert not scaled.holds       # the scales are applied: 1e-5 / 32 <= 1e-6
+
+
+def test_envelope_demand_below_a_legacy_minimum_is_infeasible(capsys, tmp_path):
+    """Legacy rotors 2..12 N: the hover trim (5.52 N each) is inside, but the shipped envelope
+    file's f3 = 0.3 m g (not narrowed: a user envelope) needs 0.3 * 22.07 / 4 = 1.655 N of each:
+    infeasible on the lower limit, the rotor and both numbers named."""
+    path = _feasibility_platform(tmp_path, (2.0, 12.0))
+    envelope = str(Envelope.default().source)
+    code, out, _ = _run(capsys, str(path), "--envelope", envelope, "--samples", "100")
+    line = [ln for ln in out.splitlines() if ln.startswith("feasibility:")][0]
+    weight = load_problem(path).weight
+    assert code == 1 and "hover trim" not in line
+    assert (f"rotor_front_left: the envelope needs {0.3 * weight / 4:.4g} N, below its minimum "
+            "2 N") in line

@@ -108,11 +108,62 @@ def test_singular_design_simulate_says_singular_at_t0_exit_1(folder, capsys) -> 
     assert "non-finite" not in run["status"] and "singular at t = 0.000 s" in err
 
 
-@pytest.mark.xfail(reason="check evaluates the hover trim on the prove branch (issue 22 item 1)",
-                   strict=False)
-def test_singular_design_check_says_violated_singular_exit_1(folder, capsys) -> None:
+def test_singular_design_check_says_violated_singular_at_the_hover_trim_exit_1(folder, capsys):
+    code, out, err = _run(capsys, "check", str(singular_platform(folder)), "--json")
+    assert code == 1
+    data = json.loads(out)
+    assert data["verdict"] == "violated" and data["condition2"]["status"] == "violated"
+    hover = data["condition2"]["operating_points"][0]
+    assert hover["name"] == "hover trim" and hover["status"] == "singular"
+    assert hover["state"]["f3"] == pytest.approx(17.658, rel=1e-12)
     code, out, err = _run(capsys, "check", str(singular_platform(folder)))
-    assert code == 1 and "singular" in out + err
+    assert code == 1 and "Gamma singular at the hover trim" in out
+
+
+def test_hover_verdict_is_the_checks_for_both_matrices(folder) -> None:
+    """verify's and export's hover verdict (:func:`hover_checks`) is the check's first operating
+    point, for Γ and for the internal A, with numpy's smallest singular values there."""
+    import numpy as np
+
+    from ioext_pin.engine.hover_trim import hover_checks, hover_singularity
+    from ioext_pin.engine.theorem import check
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    problem = load_problem(singular_platform(folder))
+    gamma, internal = hover_checks(problem)
+    cert = check(problem, samples=50, seed=0).certificate
+    for pt, ref in ((gamma, cert.gamma.points[0]), (internal, cert.internal.points[0])):
+        assert (pt.name, pt.matrix, pt.status, pt.state) == (ref.name, ref.matrix, ref.status,
+                                                             ref.state)
+    assert (gamma.matrix, gamma.status) == ("Gamma", "singular")
+    assert (internal.matrix, internal.status) == ("internal A", "nonsingular")
+    x = np.array([internal.state[n] for n in problem.state_names])
+    s = np.linalg.svd(problem.internal_A(x), compute_uv=False)[-1]
+    assert abs(internal.sigma_min - s) <= 1e-12 * s
+    assert np.linalg.svd(problem.Gamma(x), compute_uv=False)[-1] <= 1e-12
+    assert hover_singularity(problem).startswith("singular at hover: Gamma equilibrated")
+    assert hover_singularity(load_problem()) is None
+
+
+def test_demo_check_stage_quotes_the_checks_verdicts(folder, capsys) -> None:
+    """The demo's check stage reads ``check.json`` (its standard output, JSON: no last line to
+    quote): Theorem 1's failing operating point and feasibility's rotor, in the check's words."""
+    from ioext_pin.stage_verdicts import stage_verdict
+
+    code, out, _ = _run(capsys, "check", str(singular_platform(folder)), "--json")
+    (folder / "check.json").write_text(out)
+    verdict = stage_verdict("check", code, folder, ["}"])
+    assert verdict["status"] == "failed"
+    assert len(verdict["reasons"]) == 1 and verdict["reasons"][0].startswith(
+        "Theorem 1 violated: Gamma singular at the hover trim (f3=17.66")
+    heavy = bundled_text("quad_io").replace("thrust_min = 0.0\nthrust_max = 12.0",
+                                            "thrust_min = 6.0\nthrust_max = 12.0")
+    (folder / "heavy.toml").write_text(heavy)
+    code, out, _ = _run(capsys, "check", str(folder / "heavy.toml"), "--json")
+    (folder / "check.json").write_text(out)
+    reasons = stage_verdict("check", code, folder, ["}"])["reasons"]
+    assert code == 1 and len(reasons) == 1 and reasons[0].startswith("infeasible: rotor ")
+    assert "below its minimum 6 N" in reasons[0]
 
 
 # -- slow: the flights, export --verify and the demo -------------------------------------------
@@ -141,6 +192,9 @@ def test_singular_design_export_verify_and_demo_say_singular(folder, capsys, mon
     log = json.loads((folder / "d" / "logs" / "stages.json").read_text())
     assert log["failed"] is True and (folder / "d" / "report.html").is_file()
     stages = log["stages"]
+    assert stages["check"]["status"] == "failed" and stages["check"]["exit"] == 1
+    assert stages["check"]["reasons"][0].startswith(
+        "Theorem 1 violated: Gamma singular at the hover trim (f3=17.66")
     assert stages["verify"]["status"] == "failed" and stages["verify"]["exit"] == 1
     assert "singular at hover" in stages["verify"]["reasons"][0]
     s1 = stages["scenario1"]
