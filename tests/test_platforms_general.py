@@ -321,20 +321,18 @@ def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "verdict: satisfied" in out
     assert "rotor rotor_front_left: hover trim 5.518 N above its maximum 5 N" in out
-    # the default envelope's f3 is narrowed to what the legacy rotors give (4 x 5 N): its
-    # demand stays inside their range, the hover trim (m g = 22.07 N) does not
-    assert "rotor rotor_front_left: the envelope needs" not in out
+    # rotors that cannot hold the hover trim (4 x 5 N < m g = 22.07 N) keep the shipped f3 range
+    # (0.3 .. 2.0 m g): its demand is reported too
+    assert "rotor rotor_front_left: the envelope needs 11.04 N, above its maximum 5 N" in out
     assert main(["check", str(path), "--samples", "50", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["verdict"] == "satisfied" and data["feasibility"]["status"] == "infeasible"
     trim, demand = data["hover_trim"], data["envelope_thrust"]
     assert trim["within_limits"] is False
     assert [r["thrust_N"] for r in trim["rotors"][:4]] == pytest.approx([2.25 * 9.81 / 4] * 4)
-    # the shipped envelope's f3 = 0.3 .. 2.0 m g narrowed to 0.3 m g .. 20 N, shared by the
-    # four rotors at zero torque
-    assert demand["within_limits"] is True
-    assert demand["rotors"][0]["demand_N"] == pytest.approx([0.3 * 2.25 * 9.81 / 4, 5.0],
-                                                            rel=1e-9)
+    assert demand["within_limits"] is False
+    assert demand["rotors"][0]["demand_N"] == pytest.approx([0.3 * 2.25 * 9.81 / 4,
+                                                             2.0 * 2.25 * 9.81 / 4], rel=1e-12)
     assert demand["rotors"][4]["demand_N"] == [-8.0, 8.0]  # aux_x over its own range
 
 
