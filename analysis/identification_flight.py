@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ioext_pin.flightlog.identify import identification_data, identify
-from ioext_pin.flightlog.internal_model import ParametricController
+from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.flightlog.reader import read_ulog
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.flightlog.simulated import run_record

@@ -7,7 +7,7 @@ Writes ``scenario1_mass.png``, ``scenario1_inertia.png`` (mean |e| +- one std ov
 integral action solid blue, without dashed black), ``scenario1_robustness.npz`` and
 ``scenario1_robustness.json`` (table, statuses, seeds and mismatch draws) to ``--out``.
 Same functions as ``ioext simulate scenario1 --study``
-(:func:`ioext_pin.sim.studies.robustness_report`).
+(:func:`ioext_pin.studies.paper.robustness_report`).
 
 Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0] [--mass-bound 0.1]
        [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--set KEY=VALUE ...] [--out DIR]
@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.sim.montecarlo import make_executor
+from ioext_pin.studies.montecarlo import make_executor
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.presentation import robustness_lines
-from ioext_pin.sim.studies import robustness_report
+from ioext_pin.studies.figures import robustness_lines
+from ioext_pin.studies.paper import robustness_report
 
 
 def main(argv: list[str] | None = None) -> dict:

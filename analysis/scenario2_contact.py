@@ -6,7 +6,7 @@ paper's actuation noise and reference perturbations on.
 Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contact force with the
 +-10 % band, velocity, attitude, auxiliary forces; contact phase shaded), ``scenario2.json`` and
 ``scenario2.csv`` to ``--out``. Same functions as ``ioext simulate scenario2 --study``
-(:func:`ioext_pin.sim.studies.contact_study`).
+(:func:`ioext_pin.studies.paper.contact_study`).
 
 Usage: python analysis/scenario2_contact.py [--seed 0] [--duration 20] [--force 5]
        [--task-duration 30] [--seeds 20] [--workers W] [--set KEY=VALUE ...] [--out DIR]
@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.sim.montecarlo import LocalExecutor
+from ioext_pin.studies.montecarlo import LocalExecutor
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.presentation import contact_lines
-from ioext_pin.sim.studies import contact_study, force_task_scenario
+from ioext_pin.studies.figures import contact_lines
+from ioext_pin.studies.paper import contact_study, force_task_scenario
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ioext_pin.gamma import closed_form
+from ioext_pin.gamma import closed_form, closed_form_summary
 from ioext_pin.gamma.batch import batch_kernel
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.platforms.quadrotor import build_problem
@@ -98,10 +98,10 @@ def test_remounted_platform_closed_form(platform):
 
 def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):
     monkeypatch.setenv("IOEXT_CACHE", str(tmp_path))
-    first = closed_form.summary(platform)
+    first = closed_form_summary.summary(platform)
     files = list(tmp_path.glob("closed_form_*.json"))
     assert len(files) == 1 and first["det_gamma"] == "1/(f3**2*cos(phi))"
-    assert closed_form.summary(platform) == first
+    assert closed_form_summary.summary(platform) == first
     X = np.array([[0.0] * 6 + [0.5] + [0.0] * 5 + [2.0] + [0.0] * 5])
     assert closed_form.evaluate(_parsed(first["det_gamma"]), X)[0] == pytest.approx(
         1 / (4 * np.cos(0.5)))

@@ -11,9 +11,9 @@ import pytest
 from _runs import synthetic_result
 
 from ioext_pin.figures import column_extrema
-from ioext_pin.sim.presentation import (comparison_figure, plot_comparison, plot_robustness,
-                                        robustness_figure)
-from ioext_pin.sim.studies import RobustnessStudy
+from ioext_pin.studies.figures import (comparison_figure, plot_comparison, plot_robustness,
+                                        plot_run, robustness_figure)
+from ioext_pin.studies.paper import RobustnessStudy
 
 
 @pytest.fixture
@@ -36,7 +36,7 @@ def _lines(ax):
 
 def test_run_plot_draws_references_and_units(tmp_path, pristine_pyplot):
     run = synthetic_result(duration=4.0, rate=50.0)
-    fig = run.plot(tmp_path / "run.png")
+    fig = plot_run(run, tmp_path / "run.png")
     assert (tmp_path / "run.png").stat().st_size > 0
     velocity, attitude, contact, thrust = fig.axes
     assert [ax.get_ylabel() for ax in fig.axes] == [
@@ -85,7 +85,7 @@ def test_a_long_run_is_drawn_at_pixel_width_with_a_fixed_legend(tmp_path, pristi
     holds at most 4 samples per column and keeps the run's peaks; the legends sit upper right
     (no "best" search over the samples)."""
     run = synthetic_result(duration=100.0, rate=200.0)
-    fig = run.plot(tmp_path / "long.png")
+    fig = plot_run(run, tmp_path / "long.png")
     columns = int(fig.get_figwidth() * 120)
     assert len(run.t) > 10 * columns
     for ax in fig.axes:
@@ -101,7 +101,7 @@ def test_a_long_run_is_drawn_at_pixel_width_with_a_fixed_legend(tmp_path, pristi
 def test_run_without_wall_has_no_contact_panel(tmp_path, pristine_pyplot):
     run = synthetic_result(duration=4.0, rate=50.0)
     free = dataclasses.replace(run, config={k: v for k, v in run.config.items() if k != "wall"})
-    fig = free.plot(tmp_path / "free.png")
+    fig = plot_run(free, tmp_path / "free.png")
     assert [ax.get_ylabel() for ax in fig.axes] == [
         "velocity (m/s)", "attitude (deg)", "auxiliary thrust (N)"]
 

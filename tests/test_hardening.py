@@ -21,6 +21,11 @@ QUAD_TOML = (URDF_DIR / "quad_io.toml").read_text()
 QUAD_URDF = (URDF_DIR / "quad_io.urdf").read_text()
 
 
+def _demo_args(**values: object) -> argparse.Namespace:
+    """The demo's arguments as the CLI gives them (with ``main``, which runs its stages)."""
+    return argparse.Namespace(_main=main, **values)
+
+
 def _platform(tmp_path: Path, toml: str = QUAD_TOML, urdf: str = QUAD_URDF) -> Path:
     (tmp_path / "quad_io.urdf").write_text(urdf)
     path = tmp_path / "quad_io.toml"
@@ -233,7 +238,7 @@ def test_map_where_every_point_is_undefined(tmp_path, capsys):
 
 def test_workers_capped_at_runs_and_cores(monkeypatch):
     from ioext_pin.limits import usable_cores
-    from ioext_pin.sim import montecarlo
+    from ioext_pin.studies import montecarlo
 
     seen = []
 
@@ -255,13 +260,13 @@ def test_demo_twice_into_one_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("ioext_pin.cli.main", lambda argv: 0)
     out = tmp_path / "demo"
     for _ in range(2):       # exit 1: the fake studies write no study JSON (stage "error")
-        assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 1
+        assert demo.run(_demo_args(out=str(out), quick=True, platform=None)) == 1
         (out / "maps").mkdir(exist_ok=True)
         (out / "maps" / "old.png").write_bytes(b"x")
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "x").write_text("x")
     with pytest.raises(Exception, match="not written by ioext"):
-        demo.run(argparse.Namespace(out=str(tmp_path / "other"), quick=True, platform=None))
+        demo.run(_demo_args(out=str(tmp_path / "other"), quick=True, platform=None))
 
 
 def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):

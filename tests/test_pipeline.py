@@ -11,8 +11,13 @@ import shlex
 import pytest
 
 from ioext_pin import pipeline, report
-from ioext_pin.cli import build_parser
+from ioext_pin.cli import build_parser, main
 from ioext_pin.commands import demo
+
+
+def _demo_args(**values: object) -> argparse.Namespace:
+    """The demo's arguments as the CLI gives them (with ``main``, which runs its stages)."""
+    return argparse.Namespace(_main=main, **values)
 
 
 @pytest.mark.parametrize("quick", [False, True])
@@ -47,7 +52,7 @@ def test_demo_runs_every_stage_in_order(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     out = tmp_path / "demo"
     # every stage runs, the report too; a negative verdict makes the demo exit 1
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None)) == 1
+    assert demo.run(_demo_args(out=str(out), quick=True, platform=None)) == 1
     assert calls == [s.arguments(out, quick=True) for s in pipeline.STAGES]
     assert (out / "check.json").read_text() == "ran check\n"
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
@@ -75,7 +80,7 @@ def test_demo_seed_reaches_every_sampling_stage(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, seed=11, json=True,
+    assert demo.run(_demo_args(out=str(out), quick=True, seed=11, json=True,
                                        platform=None)) == 1       # no study JSON: error
     seeded = {s.key for s in pipeline.STAGES if s.seeded}
     assert seeded >= {"check", "maps", "mount", "verify", "scenario1", "scenario2"}
@@ -95,7 +100,7 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
         return 2 if argv[0] == "map" else 0
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
-    assert demo.run(argparse.Namespace(out=str(tmp_path), quick=False, platform=None)) == 2
+    assert demo.run(_demo_args(out=str(tmp_path), quick=False, platform=None)) == 2
     assert calls == ["platform", "check", "map"]
     assert "demo stage 'maps' failed (exit 2)" in capsys.readouterr().err
 
@@ -114,7 +119,7 @@ def test_demo_on_a_users_platform_names_it_in_every_stage(tmp_path, monkeypatch)
     analyses, ``--set platform=`` and ``--plant`` for the scenarios)."""
     calls: list[list[str]] = []
     monkeypatch.setattr("ioext_pin.cli.main", lambda argv: calls.append(list(argv)) or 0)
-    assert demo.run(argparse.Namespace(out=str(tmp_path / "d"), quick=True,
+    assert demo.run(_demo_args(out=str(tmp_path / "d"), quick=True,
                                        platform="hexa_io")) == 1   # no study JSON: error
     by_command = {argv[0] + (argv[1] if argv[0] == "simulate" else ""): argv for argv in calls}
     for command in ("platform", "check", "verify"):
@@ -161,7 +166,7 @@ def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys
     two studies at once (the heaviest first), playback after Scenario 2, the report last."""
     monkeypatch.setattr("ioext_pin.cli.main", _sleepy_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 1
+    assert demo.run(_demo_args(out=str(out), quick=True, platform=None, jobs=2)) == 1
     log = json.loads((out / "logs" / "stages.json").read_text())
     assert log["jobs"] == 2 and set(log["stages"]) == {s.key for s in pipeline.STAGES}
     entries = log["stages"]
@@ -188,7 +193,7 @@ def test_a_failed_concurrent_stage_stops_the_demo_with_its_message(tmp_path, mon
 
     monkeypatch.setattr("ioext_pin.cli.main", failing_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=2)) == 2
+    assert demo.run(_demo_args(out=str(out), quick=True, platform=None, jobs=2)) == 2
     err = capsys.readouterr().err
     assert "ioext: error: the map is broken" in err and "failed (exit 2)" in err
     stages = json.loads((out / "logs" / "stages.json").read_text())["stages"]

@@ -13,6 +13,7 @@ from _runs import synthetic_result
 from ioext_pin import pipeline, report, viz
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError
+from ioext_pin.studies.figures import plot_run
 
 matplotlib.use("Agg")
 
@@ -62,7 +63,7 @@ def build_artifacts(out, run_pair):
     (out / "scenario1" / "mc.json").write_text(json.dumps({"seed": 7, "mc": 10}))
     result = synthetic_result()
     result.save(out / "scenario2" / "quad_io.npz")
-    result.plot(out / "scenario2" / "quad_io.png")
+    plot_run(result, out / "scenario2" / "quad_io.png")
     (out / "scenario2" / "summary.json").write_text(json.dumps({"runs": [result.summary()]}))
     (out / "scenario2" / "errors.csv").write_text("output,mean\nvx,0.01\nvy,0.02\n")
     viz.write_playback_html(run_pair, out / "playback.html")

@@ -131,9 +131,9 @@ def test_study_with_a_wall_and_a_curved_reference_is_bad_input(
 
 def test_monte_carlo_on_a_local_dask_cluster() -> None:
     distributed = pytest.importorskip("distributed")
-    from ioext_pin.sim.montecarlo import DaskExecutor, LocalExecutor, run_study
+    from ioext_pin.studies.montecarlo import DaskExecutor, LocalExecutor, run_study
     from ioext_pin.sim.scenario import load_scenario
-    from ioext_pin.sim.studies import monte_carlo_specs
+    from ioext_pin.studies.paper import monte_carlo_specs
 
     specs = monte_carlo_specs(load_scenario("scenario1", ["duration=0.5", "mass_mismatch=0.1"]),
                               3, seed=2)
@@ -151,7 +151,7 @@ def test_monte_carlo_on_a_local_dask_cluster() -> None:
 def test_unreachable_scheduler_is_a_config_error() -> None:
     pytest.importorskip("distributed")
     from ioext_pin.errors import ConfigError
-    from ioext_pin.sim.montecarlo import DaskExecutor
+    from ioext_pin.studies.montecarlo import DaskExecutor
 
     with pytest.raises(ConfigError, match="cannot reach Dask scheduler tcp://127.0.0.1:9"):
         DaskExecutor("tcp://127.0.0.1:9", timeout=1.0)

@@ -13,7 +13,8 @@ from _platforms import heavy_platform, offset_com_platform, tilted_platform
 
 from ioext_pin.engine.tracking import PAPER_GAINS
 from ioext_pin.sim import run_scenario, simulate
-from ioext_pin.sim.result import SimResult, wrap_angle
+from ioext_pin.engine.angles import wrap_angle
+from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import load_scenario
 
 QUIET = ["noise=false", "ref_perturbation=false"]
@@ -241,7 +242,7 @@ def test_contact_feedforward_matches_rigid_body_terms() -> None:
 def test_force_task_gains_are_hurwitz() -> None:
     """The bundled force task's tracking gains with integral action, and the thrust-integral loop
     ``s^3 + L2 s^2 + L1 s + L1 k_T``, are Hurwitz (checked by the engine)."""
-    from ioext_pin.sim.studies import force_task_scenario
+    from ioext_pin.studies.paper import force_task_scenario
     from ioext_pin.engine.tracking import TrackingGains, hurwitz_roots_check
 
     task = force_task_scenario(load_scenario("scenario2"))

@@ -106,7 +106,7 @@ def test_force_law_keys_round_trip(tmp_path: Path) -> None:
 
     from ioext_pin.sim.reference import ForceReference, LineReference
     from ioext_pin.sim.scenario import ForceTask
-    from ioext_pin.sim.studies import force_task_scenario
+    from ioext_pin.studies.paper import force_task_scenario
 
     s2 = load_scenario("scenario2")
     t = s2.force_task

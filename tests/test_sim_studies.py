@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ioext_pin.sim.montecarlo import LocalExecutor, RunDigest
-from ioext_pin.sim.result import wrap_angle
+from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest
+from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.statistics import aggregate
-from ioext_pin.sim.studies import force_task_scenario, monte_carlo_specs
+from ioext_pin.studies.statistics import aggregate
+from ioext_pin.studies.paper import force_task_scenario, monte_carlo_specs
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -83,7 +83,7 @@ def test_force_task_holds_with_noise_quad_fails() -> None:
     touches at ~5 mm/s, settles into the 10 % band quickly and holds F_des through f2 while
     staying level; the plain Quad (same reference, seed and noise) does not hold the force."""
     from ioext_pin.sim import simulate
-    from ioext_pin.sim.statistics import force_task_metrics
+    from ioext_pin.studies.statistics import force_task_metrics
 
     task = force_task_scenario(load_scenario("scenario2"), duration=11.0, start_y=22.0)
     assert task.noise and task.ref_perturbation and task.integral
@@ -119,7 +119,7 @@ def test_force_task_metrics_on_a_synthetic_run() -> None:
                     output_names=("vx", "vy", "vz", "psi", "phi", "theta"),
                     rotor_names=tuple("abcdef"), rotor_limits=np.zeros((6, 2)),
                     config={"controller": "quad-io", "wall": {"normal": [0.0, 1.0, 0.0]}})
-    from ioext_pin.sim.statistics import force_task_metrics
+    from ioext_pin.studies.statistics import force_task_metrics
 
     m = force_task_metrics(run, 5.0, hold_delay=3.0)
     assert m["t_first_contact"] == pytest.approx(2.0)
@@ -152,7 +152,7 @@ def test_scenario2_script_writes_everything(tmp_path: Path) -> None:
     # the files hold the runs the study made: each saved run is the direct simulation of its
     # set-up, and the JSON rows and metrics are those of the saved runs
     from ioext_pin.sim import SimResult, simulate
-    from ioext_pin.sim.statistics import force_task_metrics
+    from ioext_pin.studies.statistics import force_task_metrics
 
     setup = load_scenario("scenario2", ["duration=3"])
     for row in saved["wall"]:

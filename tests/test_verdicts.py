@@ -177,7 +177,7 @@ def test_export_verify_fails_on_a_closed_loop_that_did_not_complete() -> None:
 def test_force_task_thrust_gain_is_thrust_factor_times_the_vz_s2_coefficient() -> None:
     from ioext_pin.sim.scenario import load_scenario
     from ioext_pin.sim.simulation import build_controller
-    from ioext_pin.sim.studies import force_task_scenario
+    from ioext_pin.studies.paper import force_task_scenario
 
     scenario = force_task_scenario(load_scenario("scenario2"))
     controller = build_controller("quad-io", scenario)

@@ -16,10 +16,10 @@ import statistics
 import time
 from collections.abc import Callable
 
-from ioext_pin.sim.montecarlo import LocalExecutor, run_study
+from ioext_pin.studies.montecarlo import LocalExecutor, run_study
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim import Simulator, Workspace, simulate
-from ioext_pin.sim.studies import monte_carlo_specs
+from ioext_pin.studies.paper import monte_carlo_specs
 
 
 def _cpu() -> float:

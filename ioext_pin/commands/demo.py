@@ -31,6 +31,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
+from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -98,11 +99,11 @@ class _Tee:
             stream.flush()
 
 
-def _run_here(argv: list[str], target: Path, errors: Path | None = None) -> tuple[int, float]:
-    """Run one stage in this process, its standard output into ``target`` (and a copy of its
+def _run_here(main: Callable[[list[str]], int], argv: list[str], target: Path,
+              errors: Path | None = None) -> tuple[int, float]:
+    """Run one stage in this process through the command line's ``main`` (the CLI passes it:
+    commands do not import the CLI), its standard output into ``target`` (and a copy of its
     standard error into ``errors``): (exit, CPU s)."""
-    from ioext_pin.cli import main
-
     before = os.times()
     with open(target, "w") as fh, redirect_stdout(fh):
         if errors is None:
@@ -128,13 +129,14 @@ def _messages(errors: Path, target: Path, code: int) -> list[str]:
     return lines
 
 
-def _child(argv: list[str], target: Path, errors: Path, result: Connection) -> None:
+def _child(main: Callable[[list[str]], int], argv: list[str], target: Path, errors: Path,
+           result: Connection) -> None:
     """Body of a forked stage process: standard output into ``target``, standard error (also
     the C level's) into ``errors``; sends (exit, CPU s) back."""
     with open(errors, "w") as err:
         os.dup2(err.fileno(), 2)
         with redirect_stderr(err):
-            outcome = _run_here(argv, target)
+            outcome = _run_here(main, argv, target)
     result.send(outcome)
     result.close()
 
@@ -142,14 +144,14 @@ def _child(argv: list[str], target: Path, errors: Path, result: Connection) -> N
 class _Started:
     """A stage running in a forked process."""
 
-    def __init__(self, key: str, argv: list[str], target: Path, errors: Path,
-                 started: float) -> None:
+    def __init__(self, main: Callable[[list[str]], int], key: str, argv: list[str],
+                 target: Path, errors: Path, started: float) -> None:
         self.key, self.errors, self.started = key, errors, started
         self.clock = time.perf_counter()
         receive, send = mp.Pipe(duplex=False)
         self.result = receive
         self.process = mp.get_context("fork").Process(
-            target=_child, args=(argv, target, errors, send), name=f"ioext-demo-{key}")
+            target=_child, args=(main, argv, target, errors, send), name=f"ioext-demo-{key}")
         self.process.start()
         send.close()
 
@@ -172,7 +174,7 @@ def _can_fork() -> bool:
 
 #: imported before the stage processes fork, so that each inherits them instead of importing
 #: them again (python-control, scipy.signal and matplotlib alone take about 1.5 s CPU)
-PRELOADED = ("ioext_pin.cli", "ioext_pin.linear.verification", "ioext_pin.sim.studies",
+PRELOADED = ("ioext_pin.cli", "ioext_pin.linear.verification", "ioext_pin.studies.paper",
              "ioext_pin.gamma.maps", "ioext_pin.gamma.mounting", "ioext_pin.report",
              "matplotlib.backends.backend_agg")
 
@@ -240,11 +242,12 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr, flush=True)
                 began = time.perf_counter()
                 if jobs == 1:
-                    code, cpu = _run_here(argv, target, out / "logs" / f"{stage.key}.stderr.txt")
+                    code, cpu = _run_here(args._main, argv, target, out / "logs" / f"{stage.key}.stderr.txt")
                     record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
                 else:
-                    running[stage.key] = _Started(stage.key, argv, target, out / "logs" /
-                                                  f"{stage.key}.stderr.txt", began - clock)
+                    running[stage.key] = _Started(args._main, stage.key, argv, target,
+                                                  out / "logs" / f"{stage.key}.stderr.txt",
+                                                  began - clock)
                 continue
             if not running:
                 break

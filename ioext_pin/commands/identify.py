@@ -4,7 +4,7 @@ Estimates the certified internal controller's model ``(m_c, J_c, K)`` from a log
 commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It writes into
 ``--out DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/identify-<log file>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) ``internal_controller.toml`` (the identified model,
-format in :mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
+format in :mod:`ioext_pin.platforms.internal_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
 vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
 2 for a log that cannot be used.
 """
@@ -57,8 +57,8 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify
-    from ioext_pin.flightlog.internal_model import ParametricController
-    from ioext_pin.flightlog.model_file import write_model
+    from ioext_pin.platforms.internal_model import ParametricController
+    from ioext_pin.platforms.internal_file import write_model
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.platforms.model import load_platform
 

@@ -3,7 +3,7 @@
 
 A study folder (or its ``index.json``, or a data file beside it such as
 ``scenario1_robustness.npz``) written by ``ioext simulate --study`` / ``--mc`` plays its run
-``--run N`` or the ``--worst`` one (:func:`ioext_pin.sim.archive.select_runs`); without either,
+``--run N`` or the ``--worst`` one (:func:`ioext_pin.studies.archive.select_runs`); without either,
 one line lists what to pass.
 
 Plays saved runs in meshcat: with ``--html`` it writes one self-contained HTML file (no network
@@ -60,7 +60,7 @@ def remote_hint(url: str) -> str:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
 
-    from ioext_pin.sim.archive import select_runs
+    from ioext_pin.studies.archive import select_runs
 
     options = PlaybackOptions(fps=args.fps, speed=args.speed, ghost=args.ghost)
     paths = [p for target in args.runs for p in select_runs(target, args.run, args.worst)]

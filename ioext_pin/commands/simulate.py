@@ -12,11 +12,11 @@ unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in 
 a fresh folder ``$IOEXT_RUNS_DIR/simulate-<scenario>-<UTC time>`` (default base ``./ioext-runs``,
 :func:`ioext_pin.outputs.output_dir`), printed;
 ``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
-``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
+``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.studies.archive`).
 ``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg``
 (:mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
 ``--set controller_library=DIR`` flies the Quad-IO loop with an exported C library
-(:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
+(:mod:`ioext_pin.export.sim_controller`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside", "excess"}], ...}]}`` (``fraction_outside``: share
@@ -31,7 +31,7 @@ thrust outside its range on more than ``limits.max_thrust_outside_fraction`` of 
 0.1), whatever ``saturation`` says; 2 for bad input. ``--study`` exits 0
 once its files are written: failures of the baseline are among its findings.
 
-``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
+``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.studies.paper`; the
 analysis scripts call the same functions), every run saved with ``index.json``: without a wall
 (Scenario 1) the robustness Monte-Carlo, ``--mc N`` seeds (default 20) per case: nominal, mass
 mismatch ``mass_mismatch`` (default 0.1) and inertia mismatch ``inertia_mismatch`` (default 0.3),
@@ -176,10 +176,11 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
 def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
            ) -> dict[str, Any]:
     from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.sim import presentation, studies
+    from ioext_pin.studies import figures as presentation
+    from ioext_pin.studies import paper as studies
 
     if scenario.wall is None:
-        from ioext_pin.sim.montecarlo import make_executor
+        from ioext_pin.studies.montecarlo import make_executor
 
         executor = make_executor(args.workers, args.scheduler)
         try:
@@ -194,7 +195,7 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
                 close()
         lines = presentation.robustness_lines(report)
     else:
-        from ioext_pin.sim.montecarlo import make_executor
+        from ioext_pin.studies.montecarlo import make_executor
 
         executor = make_executor(args.workers, args.scheduler)
         try:
@@ -294,13 +295,14 @@ def run(args: argparse.Namespace) -> int:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
         from ioext_pin.sim.simulation import simulate
+        from ioext_pin.studies.figures import plot_run
 
         results = {c: simulate(scenario, controller=c, seed=seed) for c in scenario.controllers}
         runs = [result.summary() | {"seed": seed} for result in results.values()]
         for controller, result in results.items():
             stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
             for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
-                                  (".png", result.plot)):
+                                  (".png", partial(plot_run, result))):
                 with atomic_target(out / f"{stem}{suffix}") as tmp:
                     write(tmp)
                 files.append(out / f"{stem}{suffix}")
@@ -310,8 +312,8 @@ def run(args: argparse.Namespace) -> int:
                 files.append(write_run_ulog(result, scenario.model_platform(),
                                             out / f"{stem}.ulg", args.ulog))
     else:
-        from ioext_pin.sim.montecarlo import StudyInterrupted, make_executor, run_study
-        from ioext_pin.sim.studies import monte_carlo_specs, write_run_index
+        from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
+        from ioext_pin.studies.paper import monte_carlo_specs, write_run_index
 
         executor = make_executor(args.workers, args.scheduler)
         try:

@@ -9,5 +9,5 @@
 - :mod:`~ioext_pin.export.cost`: operation counts, flop bound, the C bench;
 - :mod:`~ioext_pin.export.sil`: the built library through ctypes (software in the loop);
 - :mod:`~ioext_pin.export.verify`: library vs in-process law, open loop and in the simulator's
-  closed loop (:mod:`ioext_pin.sim.sil`).
+  closed loop (:mod:`ioext_pin.export.sim_controller`).
 """

@@ -42,7 +42,7 @@ import numpy as np
 
 from ioext_pin.codegen import compile_function
 from ioext_pin.errors import ConfigError
-from ioext_pin.sim.controllers import QuadIOController
+from ioext_pin.sim.controllers import LIBRARY_CONTROLLERS, QuadIOController
 from ioext_pin.sim.stepping import ControlOutputs, LawStep
 
 __all__ = ["ExportedQuadIOController", "LibraryStep", "check_library"]
@@ -66,6 +66,9 @@ class ExportedQuadIOController(QuadIOController):
 
     def stepper(self, dt: float) -> LibraryStep:
         return LibraryStep(self, dt)
+
+
+LIBRARY_CONTROLLERS[ExportedQuadIOController.name] = ExportedQuadIOController
 
 
 def _layout(directory: Path) -> dict:

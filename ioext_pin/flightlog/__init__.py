@@ -8,6 +8,6 @@ certified internal controller from them (issue 17, parts 2 and 3).
 - :mod:`~ioext_pin.flightlog.segments`, :mod:`~ioext_pin.flightlog.reader`: :func:`read_ulog`;
 - :mod:`~ioext_pin.flightlog.trajectory`: states, Γ's conditioning, envelope, log references;
 - :mod:`~ioext_pin.flightlog.excitation`: the identification flight's reference;
-- :mod:`~ioext_pin.flightlog.identify`, :mod:`~ioext_pin.flightlog.model_file`: estimation of
+- :mod:`~ioext_pin.flightlog.identify`, :mod:`~ioext_pin.platforms.internal_file`: estimation of
   ``(m_c, J_c, K)`` and the identified-model TOML file.
 """

@@ -2,7 +2,7 @@
 
 Model class (the paper's Sigma_c for the quadrotor): ``v1 = A(x1; m_c, J_c)^-1 (u~ -
 b1(x1; m_c, J_c))``, ``u~ = y1r^(rho1) + sum_i K_i (y1r^(i) - y1^(i)(x1; m_c))`` with
-``v1 = [d2f3, tau_x, tau_y, tau_z]`` (:class:`~ioext_pin.flightlog.internal_model.
+``v1 = [d2f3, tau_x, tau_y, tau_z]`` (:class:`~ioext_pin.platforms.internal_model.
 ParametricController`). Data per sample: the measured ``x1 = [p, v, RPY, Omega, f3, df3]``, the
 reference slots the controller received and its outputs ``v1``. Signals a log lacks are derived
 (and listed in ``derived``): ``df3``, ``d2f3`` by smoothing-spline derivatives of the thrust
@@ -31,9 +31,9 @@ from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import FlightLogError
 from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
                                              spline_derivatives)
-from ioext_pin.flightlog.internal_model import RHO1, ParametricController, inertia_matrix
+from ioext_pin.platforms.internal_model import RHO1, ParametricController, inertia_matrix
 from ioext_pin.flightlog.record import FlightRecord
-from ioext_pin.sim.result import wrap_angle
+from ioext_pin.engine.angles import wrap_angle
 
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform

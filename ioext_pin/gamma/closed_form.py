@@ -28,12 +28,11 @@ import numpy as np
 import sympy as sp
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.gamma.closed_form_summary import applies, axis_factor, parameters, summary
+from ioext_pin.gamma.closed_form_parameters import axis_factor, parameters
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 
-__all__ = ["ClosedForm", "derive", "summary", "summary_data", "evaluate", "applies",
-           "axis_factor"]
+__all__ = ["ClosedForm", "derive", "summary_data", "evaluate"]
 
 _OUTPUTS = tuple(zip(OUTPUT_NAMES, (3, 3, 3, 2, 2, 2)))
 _MAX_DENOMINATOR = 10**12

@@ -28,12 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.errors import PlatformError
+from ioext_pin.gamma.closed_form_parameters import parameters
 from ioext_pin.platforms.model import Platform
-from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
+from ioext_pin.platforms.quadrotor import STATE_NAMES
 
-__all__ = ["applies", "axis_factor", "parameters", "summary", "evaluate", "evaluate_tree",
-           "TREE_OPERATIONS"]
+__all__ = ["summary", "evaluate", "evaluate_tree", "TREE_OPERATIONS"]
 
 #: Operations of an expression tree (``[name, *operands]``) and their numpy functions; the
 #: leaves are ``["sym", state name]``, ``["int", n]``, ``["rat", p, q]`` and ``["float", x]``.
@@ -52,35 +51,9 @@ def derivation_id() -> str:
     and of this module's: part of the on-disk cache key, so that a change of either (of the
     derivation or of the summary's content) invalidates the cached summaries."""
     digest = hashlib.sha256()
-    for name in ("closed_form.py", "closed_form_summary.py"):
+    for name in ("closed_form.py", "closed_form_parameters.py", "closed_form_summary.py"):
         digest.update(Path(__file__).with_name(name).read_bytes())
     return digest.hexdigest()[:16]
-
-
-def applies(platform: Platform, state_names: tuple[str, ...] = STATE_NAMES) -> bool:
-    """The derivation covers two auxiliary rotors, outputs ``(phi, theta)`` and the 18 states."""
-    return (len(platform.auxiliary_rotors) == 2 and
-            tuple(platform.auxiliary_outputs) == OUTPUT_NAMES[4:] and
-            tuple(state_names) == STATE_NAMES)
-
-
-def axis_factor(platform: Platform) -> float:
-    """``e3 · (a1 × a2)`` of the two auxiliary rotors' force per unit thrust (body frame):
-    ``det Γ = e3 · (a1 × a2) / (f3² cos φ)`` (the mounting law)."""
-    W = np.asarray(platform.auxiliary_wrench, float)
-    return float(np.cross(W[:3, 0], W[:3, 1])[2])
-
-
-def parameters(platform: Platform) -> tuple:
-    """(mass kg, inertia about the CoM (9,), gravity m/s², auxiliary wrench (12,)): everything
-    the closed forms depend on; :class:`PlatformError` when they do not apply."""
-    wrench = np.asarray(platform.auxiliary_wrench, float)
-    if not applies(platform):
-        raise PlatformError(platform.platform_file, "the Quad-IO closed forms need 2 auxiliary "
-                            f"rotors and the outputs (phi, theta), found {wrench.shape[1]} rotors "
-                            f"and outputs {tuple(platform.auxiliary_outputs)}")
-    return (float(platform.mass), tuple(np.asarray(platform.inertia, float).ravel()),
-            float(platform.gravity), tuple(wrench.ravel()))
 
 
 def _number(node: list[Any]) -> float:

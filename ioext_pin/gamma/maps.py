@@ -305,9 +305,9 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
         gamma_singular=masks["Gamma"], A_singular=masks["A"],
         base_state=x0, state_names=names, description=getattr(problem, "description", ""),
         envelope_box=box, elapsed=elapsed, command=command)
-    from ioext_pin.gamma import closed_form_summary as cf
+    from ioext_pin.gamma.closed_form_parameters import applies
 
-    if platform is not None and cf.applies(platform, names):
+    if platform is not None and applies(platform, names):
         result.closed_form = _closed_form_check(platform, result)
     return result
 

@@ -374,7 +374,7 @@ def coplanar_distance(a1: np.ndarray, a2: np.ndarray) -> float:
 
 def _failing_set(platform: Platform) -> tuple[str, float | None]:
     """The failing set in words and the nominal mounting's distance from it (deg)."""
-    from ioext_pin.gamma.closed_form_summary import applies
+    from ioext_pin.gamma.closed_form_parameters import applies
 
     if not applies(platform):
         return ("no closed form for this platform (it covers two auxiliary rotors with outputs "

@@ -44,7 +44,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,8 +52,10 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.outputs import write_atomic
 from ioext_pin.inputs import parse_toml, read_text_file
 from ioext_pin.schema import rigid_body_problem
-from ioext_pin.flightlog.identify import Estimate
-from ioext_pin.flightlog.internal_model import RHO1
+from ioext_pin.platforms.internal_model import RHO1
+
+if TYPE_CHECKING:
+    from ioext_pin.flightlog.identify import Estimate
 
 __all__ = ["InternalModel", "write_model", "read_model", "FORMAT"]
 

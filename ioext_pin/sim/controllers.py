@@ -20,7 +20,7 @@ by the outer loop):
 The desired outputs come from the scenario's reference kind (:mod:`ioext_pin.sim.reference`).
 A controller is a frozen dataclass, equal by value (model, reference, gains, wall, tool tip):
 :meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. The exported C
-library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.sim.sil`, step by step).
+library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.export.sim_controller`, step by step).
 
 Signature of :attr:`ControlLaw.function` (``n`` states, ``p`` outputs, ``k`` auxiliary inputs)::
 
@@ -47,6 +47,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
@@ -65,6 +66,7 @@ if TYPE_CHECKING:
     from ioext_pin.sim.stepping import ControlStep
 
 __all__ = ["ControlLaw", "Controller", "QuadController", "QuadIOController", "CONTROLLERS",
+           "LIBRARY_CONTROLLERS",
            "contact_feedforward", "model_derivatives"]
 
 
@@ -356,3 +358,7 @@ class QuadIOController(Controller):
 #: controller name -> class
 CONTROLLERS: dict[str, type[Controller]] = {c.name: c for c in (QuadController,
                                                                   QuadIOController)}
+
+#: controller name -> the class flying an exported library in its place (``controller_library``);
+#: filled by :mod:`ioext_pin.export.sim_controller` on import (the export layer owns the library)
+LIBRARY_CONTROLLERS: dict[str, Callable[..., QuadIOController]] = {}

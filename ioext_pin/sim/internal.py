@@ -21,9 +21,9 @@ which flies the ``[force_task]`` gains, gives them to the internal controller to
 outer loop never reads the gains: its reference assignment cancels them.
 
 or ``internal = "FILE.toml"`` (the ``ioext-internal-controller/1`` file written by
-``ioext identify``, :func:`ioext_pin.flightlog.model_file.read_model`; relative to the scenario
+``ioext identify``, :func:`ioext_pin.platforms.internal_file.read_model`; relative to the scenario
 file, or to the current directory for ``--set``). The controller then runs
-:class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
+:class:`~ioext_pin.platforms.internal_model.ParametricController` (the engine's own composition
 with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
 
 What the outer loop *assumes* is a separate choice (``internal_model = "FILE.toml"`` or a
@@ -49,7 +49,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.schema import INERTIA_RANGE, rigid_body_problem
 
 if TYPE_CHECKING:
-    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.platforms.internal_model import ParametricController
     from ioext_pin.sim.model import Model
 
 __all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function",
@@ -101,7 +101,7 @@ def _numbers(where: str, value: Any) -> list[float]:
 
 
 def _from_file(path: Path) -> InternalSpec:
-    from ioext_pin.flightlog.model_file import read_model
+    from ioext_pin.platforms.internal_file import read_model
 
     model = read_model(path)
     return InternalSpec(float(model.mass), tuple(tuple(map(float, r)) for r in model.inertia),
@@ -153,7 +153,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
 
 @lru_cache(maxsize=8)
 def _parametric(model: Model) -> ParametricController:
-    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.platforms.internal_model import ParametricController
 
     return ParametricController.build(model.platform, inertia="full")
 

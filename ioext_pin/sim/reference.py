@@ -11,9 +11,9 @@ Kinds (``[reference] kind = ...`` in a scenario file; each class lists its own k
 - :class:`LissajousReference` (``"lissajous"``): ``v_d = [-A w sin(w t), A w cos(2 w t), 0]``;
 - :class:`LineReference` (``"line"``): constant ``v_d``;
 - :class:`ForceReference` (``"force"``): approach a wall, touch it and hold a force on it;
-- :class:`~ioext_pin.sim.flight_references.LogReference` (``"log"``): a PX4 log's velocity and
-  yaw set-points; :class:`~ioext_pin.sim.flight_references.IdentReference` (``"ident"``): the
-  identification flight's multisines (module :mod:`ioext_pin.sim.flight_references`).
+- :class:`~ioext_pin.flightlog.references.LogReference` (``"log"``): a PX4 log's velocity and
+  yaw set-points; :class:`~ioext_pin.flightlog.references.IdentReference` (``"ident"``): the
+  identification flight's multisines (module :mod:`ioext_pin.flightlog.references`).
 
 Adding a kind means adding one subclass of :class:`Reference` with a unique ``kind``: the
 scenario parser finds it in :data:`REFERENCE_KINDS`.

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.outputs import strict_json_dumps, write_with
+from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.errors import SimulationError
 
-__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "wrap_angle",
-           "actuator_usage"]
+__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "actuator_usage"]
 
 #: outputs that are angles (their errors are wrapped)
 ANGLE_OUTPUTS = ("psi", "phi", "theta")
@@ -37,8 +37,6 @@ _ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrus
            "rotor_thrust")
 #: recorded arrays that old run files lack (None when absent)
 _OPTIONAL_ARRAYS = ("v1", "internal_reference")
-#: resolution of the saved run figure (:meth:`SimResult.plot`)
-_PLOT_DPI = 120
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -65,12 +63,6 @@ class _FiniteViews:
             if self._bases[id(base)]:
                 return True
         return _all_finite(a)
-
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Angles (rad) wrapped as the paper does, ``atan2(sin a, cos a)`` (in [-pi, pi])."""
-    angle = np.asarray(angle, dtype=float)
-    return np.arctan2(np.sin(angle), np.cos(angle))
 
 
 @dataclass(frozen=True)
@@ -357,73 +349,6 @@ class SimResult:
         except (ValueError, ConfigError, SimulationError) as exc:
             problem = str(exc).removeprefix("SimResult.")
             raise SimulationError(f"{path}: not a run file ({problem})") from None
-
-    def plot(self, path: str | Path | None = None, *, title: str | None = None) -> Any:
-        """Tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the contact
-        force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
-        the contact phase shaded. Returns the matplotlib Figure; with ``path`` it is drawn on
-        its own Agg canvas and saved (pyplot and the caller's backend are not touched), each
-        line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
-        every peak kept, a cost independent of the duration); without it comes from pyplot
-        with every sample (``plt.show()`` displays it, zoomable)."""
-        from ioext_pin.figures import column_extrema
-        from ioext_pin.sim.presentation import shade_phase
-
-        wall = bool(self.config.get("wall"))
-        size = (11, 9 if wall else 7)
-        if path is None:
-            import matplotlib.pyplot as plt
-            fig = plt.figure(figsize=size)
-        else:
-            from ioext_pin.figures import agg_figure
-            fig = agg_figure(figsize=size)
-        axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
-        t, names = self.t, self.output_names
-        columns = int(size[0] * _PLOT_DPI)
-
-        def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-            keep = column_extrema(t, y, columns) if path is not None else slice(None)
-            return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
-
-        for name in ("vx", "vy", "vz"):
-            i = names.index(name)
-            drawn = line(axes[0], self.y[:, i], label=name)
-            line(axes[0], self.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
-        axes[0].set_ylabel("velocity (m/s)")
-        for name in ("phi", "theta", "psi"):
-            if name in names:                 # a tracked output: drawn with its reference
-                i = names.index(name)
-                drawn = line(axes[1], np.degrees(self.y[:, i]), label=name)
-                line(axes[1], np.degrees(self.yd[:, i]), "--", color=drawn.get_color(), lw=0.8)
-            else:
-                line(axes[1], np.degrees(self.x[:, self.state_names.index(name)]),
-                     label=f"{name} (not tracked)")
-        axes[1].set_ylabel("attitude (deg)")
-        if wall:
-            line(axes[2], self.contact_normal_force, color="k")
-            axes[2].set_ylabel("|contact force| (N)")
-        ax = axes[-1]
-        k = self.aux_thrust.shape[1]
-        aux_names = self.rotor_names[-k:] if self.rotor_names else self.state_names[14:14 + k]
-        for i, name in enumerate(aux_names):
-            line(ax, self.aux_thrust[:, i], label=name)
-        for value in np.unique(self.rotor_limits[len(self.rotor_limits) - k:]):
-            ax.axhline(value, color="tab:red", ls="--", lw=0.8)
-        ax.set_ylabel("auxiliary thrust (N)")
-        ax.set_xlabel("t (s)")
-        for a in axes:
-            a.grid(True, alpha=0.3)
-            if a is not axes[2] or not wall:
-                a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
-            if self.in_contact.any():
-                shade_phase(a, t, self.in_contact)
-        axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
-        fig.suptitle(title or f"{self.config.get('scenario', '')} / "
-                              f"{self.config.get('controller', '')}: {self.status}")
-        fig.tight_layout()
-        if path is not None:
-            write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
-        return fig
 
     # ----------------------------------------------------------------- interop
 

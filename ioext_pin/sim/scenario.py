@@ -56,7 +56,6 @@ from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
-from ioext_pin.sim import flight_references  # noqa: F401  (registers the "log" and "ident" kinds)
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
@@ -159,7 +158,7 @@ class Gains:
 @dataclass(frozen=True)
 class ForceTask(Gains, ForceLaw):
     """The ``[force_task]`` table: the force task's outer-loop gains (used in place of
-    ``[gains]`` by :func:`ioext_pin.sim.studies.force_task_scenario`, with integral action on
+    ``[gains]`` by :func:`ioext_pin.studies.paper.force_task_scenario`, with integral action on
     all outputs) and the force law's constants (:class:`~ioext_pin.sim.reference.ForceLaw`,
     also the defaults of a ``[reference]`` of kind ``"force"``). Default gains: ``(s + 6)^3`` for
     the velocities (thrust loop ``s^2 + 18 s + 108``, 10 rad/s: the torque noise's effect on the
@@ -253,7 +252,7 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
-    #: folder of an exported library flying the Quad-IO loop (``ioext_pin.sim.sil``), or ""
+    #: folder of an exported library flying the Quad-IO loop (``ioext_pin.export.sim_controller``), or ""
     controller_library: str = ""
     #: the flying internal controller when it is not the model's (``ioext_pin.sim.internal``)
     internal: InternalSpec | None = None

@@ -40,7 +40,8 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
-from ioext_pin.sim.controllers import CONTROLLERS, Controller, QuadController, QuadIOController
+from ioext_pin.sim.controllers import (CONTROLLERS, LIBRARY_CONTROLLERS, Controller, QuadController,
+                                      QuadIOController)
 from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_folds
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
@@ -129,9 +130,10 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
     gains = scenario.gains.tracking(problem.output_names, rho,
                                     integral=scenario.integral_names(problem.output_names))
     if scenario.controller_library:
-        from ioext_pin.sim.sil import ExportedQuadIOController
-
-        return ExportedQuadIOController(model, scenario.reference, wall, tip, gains=gains,
+        if name not in LIBRARY_CONTROLLERS:
+            raise ConfigError("controller_library: the exported-library controller is not "
+                              "loaded (load the scenario with ioext_pin.studies.setup)")
+        return LIBRARY_CONTROLLERS[name](model, scenario.reference, wall, tip, gains=gains,
                                         internal_model=scenario.internal_model,
                                         library=str(scenario.library_path), internal=internal,
                                         force_sensor=force_sensor)

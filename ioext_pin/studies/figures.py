@@ -1,11 +1,12 @@
 """Presentation of simulation studies: the paper's figures (PNG) and one-screen summaries.
 
-:func:`plot_robustness` / :func:`robustness_figure` (the Scenario 1 figure),
+:func:`plot_run` (one run: outputs, references, thrusts), :func:`plot_robustness` /
+:func:`robustness_figure` (the Scenario 1 figure),
 :func:`plot_comparison` / :func:`comparison_figure` (runs side by side, contact phase shaded;
 figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`,
 :func:`robustness_lines` and :func:`contact_lines`
-(text). Data and statistics live in :mod:`ioext_pin.sim.studies` and
-:mod:`ioext_pin.sim.statistics`.
+(text). Data and statistics live in :mod:`ioext_pin.studies.paper` and
+:mod:`ioext_pin.studies.statistics`.
 """
 
 from __future__ import annotations
@@ -22,12 +23,15 @@ from ioext_pin.sim.result import SimResult
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ioext_pin.sim.studies import RobustnessStudy
+    from ioext_pin.studies.paper import RobustnessStudy
 
-__all__ = ["plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure",
+__all__ = ["plot_run", "plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure",
            "shade_phase", "robustness_lines",
            "contact_lines", "seed_table_lines"]
 
+
+#: resolution of the saved run figure (:func:`plot_run`)
+_PLOT_DPI = 120
 
 _LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m/s)",
            "psi": r"$e_\psi$ (rad)", "phi": r"$e_\phi$ (rad)", "theta": r"$e_\theta$ (rad)"}
@@ -165,7 +169,7 @@ def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblu
 
 
 def robustness_lines(report: dict[str, Any]) -> list[str]:
-    """One-screen summary of :func:`~ioext_pin.sim.studies.robustness_report`."""
+    """One-screen summary of :func:`~ioext_pin.studies.paper.robustness_report`."""
     b = report["bounds"]
     rel = "=" if report["draw"] == "fixed" else "<="
     names = list(next(iter(report["table"].values())))
@@ -205,7 +209,7 @@ def _span(cell: dict[str, Any], fmt: str = ".2f") -> str:
 
 
 def seed_table_lines(study: dict[str, Any]) -> list[str]:
-    """The multi-seed Scenario 2 table (:func:`~ioext_pin.sim.studies.contact_seed_study`):
+    """The multi-seed Scenario 2 table (:func:`~ioext_pin.studies.paper.contact_seed_study`):
     per variant and controller, mean [min, max] (number of runs with the value) over the
     seeds, then the noise-free run."""
     lines = [f"Scenario 2 over {study['seeds']} seeds ({study['first_seed']}.."
@@ -237,7 +241,7 @@ def seed_table_lines(study: dict[str, Any]) -> list[str]:
 
 
 def contact_lines(summary: dict[str, Any]) -> list[str]:
-    """One-screen summary of :func:`~ioext_pin.sim.studies.contact_study`."""
+    """One-screen summary of :func:`~ioext_pin.studies.paper.contact_study`."""
     lines = [f"Scenario 2 (seed {summary['seed']}, internal gains "
              f"'{summary['internal_gains']}'): straight line into the wall"]
     for key, what in (("wall", ""), ("saturated", " (saturated)")):
@@ -271,3 +275,71 @@ def contact_lines(summary: dict[str, Any]) -> list[str]:
         lines += seed_table_lines(summary["seed_study"])
     lines.append(f"wrote {len(summary['files'])} files to {Path(summary['files'][0]).parent}")
     return lines
+
+
+def plot_run(result: SimResult, path: str | Path | None = None, *,
+             title: str | None = None) -> Any:
+    """A run's tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the
+    contact force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
+    the contact phase shaded. Returns the matplotlib Figure; with ``path`` it is drawn on
+    its own Agg canvas and saved (pyplot and the caller's backend are not touched), each
+    line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
+    every peak kept, a cost independent of the duration); without it comes from pyplot
+    with every sample (``plt.show()`` displays it, zoomable)."""
+    from ioext_pin.figures import column_extrema
+
+    wall = bool(result.config.get("wall"))
+    size = (11, 9 if wall else 7)
+    if path is None:
+        import matplotlib.pyplot as plt
+        fig = plt.figure(figsize=size)
+    else:
+        from ioext_pin.figures import agg_figure
+        fig = agg_figure(figsize=size)
+    axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
+    t, names = result.t, result.output_names
+    columns = int(size[0] * _PLOT_DPI)
+
+    def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
+        keep = column_extrema(t, y, columns) if path is not None else slice(None)
+        return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
+
+    for name in ("vx", "vy", "vz"):
+        i = names.index(name)
+        drawn = line(axes[0], result.y[:, i], label=name)
+        line(axes[0], result.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
+    axes[0].set_ylabel("velocity (m/s)")
+    for name in ("phi", "theta", "psi"):
+        if name in names:                 # a tracked output: drawn with its reference
+            i = names.index(name)
+            drawn = line(axes[1], np.degrees(result.y[:, i]), label=name)
+            line(axes[1], np.degrees(result.yd[:, i]), "--", color=drawn.get_color(), lw=0.8)
+        else:
+            line(axes[1], np.degrees(result.x[:, result.state_names.index(name)]),
+                 label=f"{name} (not tracked)")
+    axes[1].set_ylabel("attitude (deg)")
+    if wall:
+        line(axes[2], result.contact_normal_force, color="k")
+        axes[2].set_ylabel("|contact force| (N)")
+    ax = axes[-1]
+    k = result.aux_thrust.shape[1]
+    aux_names = result.rotor_names[-k:] if result.rotor_names else result.state_names[14:14 + k]
+    for i, name in enumerate(aux_names):
+        line(ax, result.aux_thrust[:, i], label=name)
+    for value in np.unique(result.rotor_limits[len(result.rotor_limits) - k:]):
+        ax.axhline(value, color="tab:red", ls="--", lw=0.8)
+    ax.set_ylabel("auxiliary thrust (N)")
+    ax.set_xlabel("t (s)")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        if a is not axes[2] or not wall:
+            a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
+        if result.in_contact.any():
+            shade_phase(a, t, result.in_contact)
+    axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
+    fig.suptitle(title or f"{result.config.get('scenario', '')} / "
+                          f"{result.config.get('controller', '')}: {result.status}")
+    fig.tight_layout()
+    if path is not None:
+        write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
+    return fig

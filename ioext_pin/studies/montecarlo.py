@@ -54,7 +54,7 @@ def _worker_signals() -> None:
 @dataclass(frozen=True)
 class RunSpec:
     """One run of a study: the scenario (mismatch already set), the controller and the seed;
-    ``archive``: where the worker saves the run, decimated (:mod:`ioext_pin.sim.archive`;
+    ``archive``: where the worker saves the run, decimated (:mod:`ioext_pin.studies.archive`;
     empty: not saved)."""
 
     scenario: Scenario
@@ -73,7 +73,7 @@ class RunDigest:
     label, controller, seed, status : identify the run and how it ended.
     t : (M,) decimated sample times (s); ``abs_error`` (M, p) ``|y - yd|`` at those times
         (angles wrapped), NaN after a divergence so that every digest has the same length
-        (in memory only: saved summaries use :func:`ioext_pin.sim.studies` statistics).
+        (in memory only: saved summaries use :func:`ioext_pin.studies.paper` statistics).
     summary : :meth:`SimResult.summary` of the full-rate run.
     mismatch : ``{"mass_mismatch", "inertia_mismatch", "delta_J"}`` used.
     """
@@ -97,7 +97,7 @@ def run_digest(spec: RunSpec, decimate: int = 10) -> RunDigest:
     result = Simulator.for_scenario(spec.scenario, spec.controller).run(
         spec.scenario, seed=spec.seed, background=False)
     if spec.archive:
-        from ioext_pin.sim.archive import save_decimated
+        from ioext_pin.studies.archive import save_decimated
 
         save_decimated(result, spec.archive)
     steps = spec.scenario.steps + 1

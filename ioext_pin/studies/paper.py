@@ -7,14 +7,14 @@
 - :func:`robustness_study`: Scenario 1, the cases of :data:`ROBUSTNESS_CASES` (nominal, mass and
   inertia mismatch, each with and without integral action on the scenario's
   ``integral_outputs``); :func:`robustness_report` writes the figures
-  (:mod:`ioext_pin.sim.presentation`), the data beside them (:func:`save_robustness`: table,
+  (:mod:`ioext_pin.studies.figures`), the data beside them (:func:`save_robustness`: table,
   impact of each mismatch against the nominal runs, vz bias against the linear prediction) and
-  every run (:mod:`ioext_pin.sim.archive`).
+  every run (:mod:`ioext_pin.studies.archive`).
 - :func:`contact_study`: Scenario 2, Quad vs Quad-IO under identical conditions (the paper's
   straight line at 3 m/s), the same saturated, the force task with and without force
   measurement (:func:`force_task_scenario`, scored by
-  :func:`ioext_pin.sim.statistics.force_task_metrics`) and :func:`contact_seed_study` (the
-  multi-seed table, :func:`ioext_pin.sim.statistics.contact_table`); run files, plots, CSV/JSON.
+  :func:`ioext_pin.studies.statistics.force_task_metrics`) and :func:`contact_seed_study` (the
+  multi-seed table, :func:`ioext_pin.studies.statistics.contact_table`); run files, plots, CSV/JSON.
 
 ``ioext simulate scenario1|scenario2 --study`` and the ``analysis/`` scripts call these.
 """
@@ -31,14 +31,14 @@ import numpy as np
 
 from ioext_pin.outputs import atomic_target, write_json, write_with
 from ioext_pin.errors import ConfigError
-from ioext_pin.sim.archive import run_file_name, write_index
-from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
-from ioext_pin.sim.presentation import plot_comparison, plot_robustness
+from ioext_pin.studies.archive import run_file_name, write_index
+from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
+from ioext_pin.studies.figures import plot_comparison, plot_robustness
 from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.sim.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
+from ioext_pin.studies.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
                                       status_counts)
 
@@ -64,7 +64,7 @@ def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
     ``mass_mismatch`` (``|Delta m|``; ``"fixed"`` keeps its sign) and ``inertia_mismatch``; 0
     disables that uncertainty. Draws come from ``numpy.random.default_rng(seed)``; run ``i`` is
     simulated with seed ``seed + i``. ``archive``: a study folder where each run is saved
-    (:func:`ioext_pin.sim.archive.run_file_name`, numbered from ``first``).
+    (:func:`ioext_pin.studies.archive.run_file_name`, numbered from ``first``).
     """
     if draw not in MISMATCH_DRAWS:
         raise ConfigError(f"mismatch draw must be one of {', '.join(MISMATCH_DRAWS)}, got "
@@ -115,11 +115,11 @@ class RobustnessStudy:
         return next(iter(self.digests.values()))[0].output_names
 
     def table(self) -> dict[str, dict[str, ErrorSummary]]:
-        """:func:`~ioext_pin.sim.statistics.robustness_table` of the cases."""
+        """:func:`~ioext_pin.studies.statistics.robustness_table` of the cases."""
         return robustness_table(self.cases, self.output_names)
 
     def statuses(self) -> dict[str, dict[str, int]]:
-        """:func:`~ioext_pin.sim.statistics.status_counts` of the cases."""
+        """:func:`~ioext_pin.studies.statistics.status_counts` of the cases."""
         return status_counts(self.digests)
 
 
@@ -131,7 +131,7 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
     the nominal plant, mass mismatch ``mass_bound`` and inertia mismatch ``inertia_bound``
     (``draw``: :func:`monte_carlo_specs`), each with and without integral action (on the
     scenario's ``integral_outputs``). The same seeds serve every case. ``archive``: a folder
-    where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.sim.archive`)."""
+    where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.studies.archive`)."""
     specs: list[RunSpec] = []
     for label, mass, inertia, integral in ROBUSTNESS_CASES:
         specs += monte_carlo_specs(scenario.replace(integral=integral), runs, seed,
@@ -276,8 +276,8 @@ def contact_specs(scenario: Scenario, seeds: int, seed: int,
 
 def contact_worker(spec: RunSpec) -> dict[str, Any]:
     """Simulate one Scenario 2 spec (saving it when ``spec.archive``) and return its
-    :func:`~ioext_pin.sim.statistics.contact_row` with the spec's label."""
-    from ioext_pin.sim.archive import save_decimated
+    :func:`~ioext_pin.studies.statistics.contact_row` with the spec's label."""
+    from ioext_pin.studies.archive import save_decimated
     from ioext_pin.sim.simulation import Simulator
 
     result = Simulator.for_scenario(spec.scenario, spec.controller).run(
@@ -293,7 +293,7 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     """:func:`contact_specs` run through ``executor`` (default local processes): returns
     ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
     "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
-    from ioext_pin.sim.montecarlo import LocalExecutor
+    from ioext_pin.studies.montecarlo import LocalExecutor
     from ioext_pin.sim.simulation import prepare_simulators
 
     specs = contact_specs(scenario, seeds, seed, archive)

@@ -15,7 +15,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from ioext_pin.sim.montecarlo import RunDigest
+from ioext_pin.studies.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.status import STATUS_KINDS, status_kind
 

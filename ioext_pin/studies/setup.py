@@ -1,0 +1,23 @@
+"""Scenarios with every kind the package has: loading through this module registers the kinds
+that live above the simulator (the flight-log references ``log`` and ``ident``,
+:mod:`ioext_pin.flightlog.references`, and the exported-library controller,
+:mod:`ioext_pin.export.sim_controller`), then reads the scenario (:mod:`ioext_pin.sim.scenario`).
+The simulator itself knows only its own kinds: the layers import downward."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from ioext_pin.export import sim_controller  # noqa: F401  (registers the library controller)
+from ioext_pin.flightlog import references  # noqa: F401  (registers "log" and "ident")
+from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.scenario import load_scenario as _load
+
+__all__ = ["load_scenario"]
+
+
+def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+    """:func:`ioext_pin.sim.scenario.load_scenario` with every reference kind and controller of
+    the package registered."""
+    return _load(source, overrides)
