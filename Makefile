@@ -29,7 +29,9 @@ browser:
 demo: $(STAMP)
 	$(VENV)/bin/ioext demo --out $(DEMO)
 
+# the layer contract ([tool.importlinter] in pyproject.toml) first: an upward import fails at once
 test: $(STAMP) browser
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest -n 2 -q
 
 # The suite with every kernel built for AVX2 (CI runs it beside `make test` on AVX-512 machines:
