@@ -45,9 +45,10 @@ from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.flightlog.simulated import run_record
 from ioext_pin.flightlog.ulog_io import write_ulog
 from ioext_pin.platforms.model import load_platform
-from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.sim import simulate
 from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.noise import ActuationNoise
+from ioext_pin.studies.setup import load_scenario
 
 DT = 0.001
 

@@ -30,18 +30,11 @@ from pathlib import Path
 from typing import NoReturn
 
 from ioext_pin import __version__, commands
-from ioext_pin.errors import ConfigError, IOExtError, SingularityError
+from ioext_pin.errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_HANGUP, EXIT_INTERNAL,
+                              EXIT_INTERRUPTED, EXIT_NEGATIVE, EXIT_OK, EXIT_TERMINATED,
+                              ConfigError, IOExtError, SingularityError)
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
-
-EXIT_OK = 0
-EXIT_NEGATIVE = 1
-EXIT_BAD_INPUT = 2
-EXIT_INTERNAL = 3
-EXIT_INTERRUPTED = 130
-EXIT_HANGUP = 128 + signal.SIGHUP          # 129
-EXIT_TERMINATED = 128 + signal.SIGTERM     # 143
-EXIT_BROKEN_PIPE = 141          # 128 + SIGPIPE, what a shell reports for `yes | head -1`
 
 EXIT_CODES = {
     EXIT_OK: "success (check/verify: the conditions hold)",

@@ -7,6 +7,7 @@ exit 1), the same on every command.
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 __all__ = [
@@ -17,7 +18,20 @@ __all__ = [
     "SingularityError",
     "SimulationError",
     "FlightLogError",
+    "EXIT_OK", "EXIT_NEGATIVE", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED",
+    "EXIT_HANGUP", "EXIT_TERMINATED", "EXIT_BROKEN_PIPE",
 ]
+
+#: Exit codes of every command (meanings: :data:`ioext_pin.cli.EXIT_CODES`): the same fact
+#: has the same code everywhere (1: a verdict failed, 2: bad input, 3: a bug of the tool).
+EXIT_OK = 0
+EXIT_NEGATIVE = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+EXIT_HANGUP = 128 + signal.SIGHUP          # 129
+EXIT_TERMINATED = 128 + signal.SIGTERM     # 143
+EXIT_BROKEN_PIPE = 141          # 128 + SIGPIPE, what a shell reports for `yes | head -1`
 
 
 class IOExtError(Exception):

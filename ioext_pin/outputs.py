@@ -41,6 +41,7 @@ from ioext_pin.errors import ConfigError
 
 __all__ = [
     "Missing",
+    "finite_or_none",
     "strict_json_dumps",
     "strict_json_loads",
     "write_atomic",
@@ -73,6 +74,11 @@ class Missing:
 
     def __repr__(self) -> str:
         return f"Missing({self.reason!r})"
+
+
+def finite_or_none(value: float | None) -> float | None:
+    """``value`` as a float, or None (JSON ``null``) when it is None, NaN or infinite."""
+    return None if value is None or not math.isfinite(value) else float(value)
 
 
 def _non_finite_reason(value: float) -> str:

@@ -20,7 +20,8 @@ from ioext_pin.errors import ConfigError
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["REQUIRED", "Key", "Schema", "did_you_mean", "positive", "non_negative", "one_of",
+__all__ = ["REQUIRED", "Key", "Schema", "did_you_mean", "finite_numbers", "positive",
+           "non_negative", "one_of",
            "format_rows", "MASS_RANGE", "INERTIA_RANGE", "rigid_body_problem"]
 
 
@@ -64,6 +65,18 @@ _TYPES: dict[str, tuple[_Test, str]] = {
     "tables": (lambda v: isinstance(v, list) and all(isinstance(t, Mapping) for t in v),
                "an array of tables ([[...]])"),
 }
+
+
+def finite_numbers(where: str, value: object, n: int | None = None) -> tuple[float, ...]:
+    """``value`` (a TOML value) as floats: a non-empty list of ``n`` numbers (any count when
+    ``n`` is None), all finite; else a one-line :class:`ConfigError` naming ``where``."""
+    if not _numbers(value, n) or not value:
+        count = "" if n is None else f"{n} "
+        raise ConfigError(f"{where} must be a list of {count}numbers, got {value!r}")
+    numbers = cast(list, value)
+    if not _finite(numbers):
+        raise ConfigError(f"{where} must be finite, got {value!r}")
+    return tuple(float(v) for v in numbers)
 
 
 def _finite(value: object) -> bool:

@@ -19,7 +19,8 @@ from ioext_pin.export.verify import compare_runs, verify_closed_loop, verify_lib
 from ioext_pin.export.vectors import run_controller, scenario_replay, with_probes
 from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.platforms.quadrotor import load_problem
-from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.sim import simulate
+from ioext_pin.studies.setup import load_scenario
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None or
                                 (shutil.which("gcc") is None and shutil.which("cc") is None),

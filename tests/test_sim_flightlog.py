@@ -11,9 +11,10 @@ import pytest
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.flightlog.excitation import identification_excitation
-from ioext_pin.sim import build_controller, load_scenario, simulate
+from ioext_pin.sim import build_controller, simulate
 from ioext_pin.sim.internal import InternalSpec, internal_controller_function
 from ioext_pin.sim.result import SimResult
+from ioext_pin.studies.setup import load_scenario
 
 
 def test_records_v1_and_slots_on_both_backends():

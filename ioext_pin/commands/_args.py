@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["int_at_least", "positive_int", "non_negative_int", "finite_float",
+__all__ = ["int_at_least", "positive_int", "non_negative_int", "finite_float", "positive_float",
            "add_platform_argument", "add_aux_argument", "add_output_arguments",
            "add_keys_argument", "print_keys"]
 
@@ -38,6 +38,14 @@ def finite_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (exit 2 otherwise)."""
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
     return value
 
 

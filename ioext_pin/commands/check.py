@@ -26,8 +26,9 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import (add_aux_argument, add_platform_argument, finite_float,
-                                      non_negative_int, positive_int)
+from ioext_pin.commands._args import (add_aux_argument, add_platform_argument,
+                                      non_negative_int, positive_float, positive_int)
+from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
@@ -37,17 +38,6 @@ if TYPE_CHECKING:
 NAME = "check"
 HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over an envelope"
 
-EXIT_VIOLATED = 1
-
-
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    import argparse as _argparse
-
-    value = finite_float(text)
-    if value <= 0:
-        raise _argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -121,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             [str(internal["line"])] if internal is not None else [])
         lines.append(feasible_line)
         print("\n".join(lines))
-    return 0 if report.holds and not problems else EXIT_VIOLATED
+    return 0 if report.holds and not problems else EXIT_NEGATIVE
 
 
 def feasibility_problems(trim: tuple[TrimThrust, ...],
@@ -154,7 +144,7 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
 
     from ioext_pin.linear.internal_knowledge import linearized
     from ioext_pin.sim.internal import internal_spec_from
-    from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.studies.setup import load_scenario
 
     spec = internal_spec_from(path)
     assert spec.mass is not None and spec.inertia is not None  # a model file gives both

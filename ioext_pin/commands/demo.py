@@ -242,7 +242,8 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr, flush=True)
                 began = time.perf_counter()
                 if jobs == 1:
-                    code, cpu = _run_here(args._main, argv, target, out / "logs" / f"{stage.key}.stderr.txt")
+                    code, cpu = _run_here(args._main, argv, target,
+                                          out / "logs" / f"{stage.key}.stderr.txt")
                     record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
                 else:
                     running[stage.key] = _Started(args._main, stage.key, argv, target,

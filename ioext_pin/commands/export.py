@@ -34,22 +34,12 @@ from pathlib import Path
 from typing import Any
 
 from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, non_negative_int,
-                                      positive_int)
+                                      positive_float, positive_int)
+from ioext_pin.errors import EXIT_NEGATIVE
 
 NAME = "export"
 HELP = "export the outer loop as a standalone C99 library (with its test, bench and README)"
 
-EXIT_REFUSED = 1
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,9 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "instead of the platform's certified controller")
     parser.add_argument("--integral", action="store_true",
                         help="integral action on every output (default integral gains)")
-    parser.add_argument("--max-condition", type=_positive_float, default=None, metavar="C",
+    parser.add_argument("--max-condition", type=positive_float, default=None, metavar="C",
                         help="largest accepted 1-norm condition number of Gamma (default 1e8)")
-    parser.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="S",
                         help="length of the Scenario 1 run of the reference vectors (s; default "
                              "the scenario's 40 s); also shortens --verify's replays")
     parser.add_argument("--bench-calls", type=non_negative_int, default=None, metavar="N",
@@ -164,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
             print(strict_json_dumps({"exported": False, **refusal[1]}))
         print(f"ioext: error: {printable(problem.description)}: refusing to export, Theorem 1 "
               f"does not hold: {printable(refusal[0])}", file=sys.stderr)
-        return EXIT_REFUSED
+        return EXIT_NEGATIVE
     gains = export_gains(problem, args.gains, args.integral)
     internal = None
     assignment = None
@@ -190,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
                 bench_calls=DEFAULT_BENCH_CALLS if args.bench_calls is None else args.bench_calls)}
         except SimulationError as exc:       # the library's own test (or the run) failed
             print(f"ioext: error: {printable(exc)}", file=sys.stderr)
-            return EXIT_REFUSED
+            return EXIT_NEGATIVE
         if not args.json:
             print(_summary_text(result))
     passed = True
@@ -222,5 +212,5 @@ def run(args: argparse.Namespace) -> int:
         if len(flights) < len([d for d in deviations if not d.passed]):
             print("ioext: error: the exported library deviates from the in-process law",
                   file=sys.stderr)
-        return EXIT_REFUSED
+        return EXIT_NEGATIVE
     return 0

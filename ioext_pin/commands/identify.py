@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ioext_pin.commands.log import add_log_arguments
+from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     import numpy as np
@@ -24,7 +25,6 @@ if TYPE_CHECKING:
 
 NAME = "identify"
 HELP = "identify the internal controller's mass, inertia and gains from a PX4 ULog log"
-EXIT_NO_FIT = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -108,4 +108,4 @@ def run(args: argparse.Namespace) -> int:
         lines.append(f"wrote      {out}/internal_controller.toml, identify.json, "
                      "fit.png, fit.npz")
         print("\n".join(lines))
-    return 0 if estimate.fits else EXIT_NO_FIT
+    return 0 if estimate.fits else EXIT_NEGATIVE

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import add_output_arguments
+from ioext_pin.commands._args import add_output_arguments, positive_float
 
 if TYPE_CHECKING:
     import numpy as np
@@ -27,17 +27,6 @@ if TYPE_CHECKING:
 
 NAME = "log"
 HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, envelope"
-
-
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0 (argparse reports the error, exit 2)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
 
 
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, int_at_least,
                                       positive_int, non_negative_int)
+from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
@@ -37,7 +38,6 @@ if TYPE_CHECKING:
 
 NAME = "map"
 HELP = "singularity maps of Gamma and the internal A over two states (or --mount: rotor mounting)"
-EXIT_SINGULAR = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -133,7 +133,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
     if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
         data.update(everywhere_singular=True, singular_reason=problem.defect, files={})
         return _finish(args, data, f"Gamma cannot have full row rank anywhere: "
-                       f"{problem.defect}", EXIT_SINGULAR)
+                       f"{problem.defect}", EXIT_NEGATIVE)
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
                          platform=platform if args.aux == "double_integrator" else None,
@@ -144,7 +144,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
     if result.everywhere_singular:
         data["files"] = _relative(files, out)
         lines.append(f"Gamma is singular everywhere on the map: {result.singular_reason}")
-        return _finish(args, data, _file_lines(files) + lines, EXIT_SINGULAR)
+        return _finish(args, data, _file_lines(files) + lines, EXIT_NEGATIVE)
     if not args.no_worst_case:
         worst = problem_worst_case(problem, envelope, metric="sigma_min", seed=args.seed)
         files["worst_case"] = out / "worst_case.json"

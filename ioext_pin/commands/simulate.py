@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, non_negative_int,
                                       positive_int, print_keys)
+from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.sim.scenario import Scenario
@@ -60,8 +61,6 @@ if TYPE_CHECKING:
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
-EXIT_RUN_FAILED = 1
-EXIT_INTERRUPTED = 130
 #: Samples of one run kept in memory per step (states, inputs, outputs, references, records):
 #: an upper bound used for the up-front memory refusal.
 _VALUES_PER_STEP = 96
@@ -254,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
                                    strict_json_dumps, write_json)
-    from ioext_pin.sim.scenario import load_scenario, scenario_keys
+    from ioext_pin.sim.scenario import scenario_keys
+    from ioext_pin.studies.setup import load_scenario
 
     if args.keys:
         return print_keys(scenario_keys(), args.json)
@@ -343,4 +343,4 @@ def run(args: argparse.Namespace) -> int:
         print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)
     if len(failed) > 3:
         print(f"ioext: ... {len(failed) - 3} more runs did not complete", file=sys.stderr)
-    return EXIT_RUN_FAILED if failed else 0
+    return EXIT_NEGATIVE if failed else 0

@@ -32,11 +32,11 @@ import sys
 from typing import Any
 
 from ioext_pin.commands._args import add_output_arguments, finite_float, non_negative_int
+from ioext_pin.errors import EXIT_NEGATIVE
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
 
-EXIT_FAILED = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -168,7 +168,7 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.studies.setup import load_scenario
 
     if not 0.0 < args.duration <= 1e4:
         raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
@@ -194,7 +194,7 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
             print(f"Scenario 1 ({args.duration:g} s, {label.replace('_', ' ')}): {r['status']}; "
                   f"mean |e|: " + ", ".join(f"{k} {v:.4g}" for k, v in
                                              r["mean_abs_error"].items() if v is not None))
-    return 0 if report["passed"] else EXIT_FAILED
+    return 0 if report["passed"] else EXIT_NEGATIVE
 
 
 def run(args: argparse.Namespace) -> int:
@@ -229,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
         print(strict_json_dumps(report, indent=2) if args.json else summary_text(report)
               + f"\nfiles in {out}/: verify.json")
         print(f"ioext: verify: {report['status']}", file=sys.stderr)
-        return EXIT_FAILED
+        return EXIT_NEGATIVE
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}
@@ -245,4 +245,4 @@ def run(args: argparse.Namespace) -> int:
     write_json(out / "verify.json", report)
     print(text if args.json else summary_text(report) + f"\nfiles in {out}/: "
           + ", ".join(report["files"]))
-    return 0 if report["passed"] else EXIT_FAILED
+    return 0 if report["passed"] else EXIT_NEGATIVE

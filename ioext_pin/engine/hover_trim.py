@@ -21,6 +21,7 @@ import numpy as np
 
 from ioext_pin.engine.conditioning import condition_number, singular_mask, undefined_mask
 from ioext_pin.engine.theorem import IOExtProblem
+from ioext_pin.outputs import finite_or_none
 
 __all__ = ["MAX_CONDITION", "HoverMatrix", "hover_state", "hover_decoupling",
            "hover_singularity", "state_text"]
@@ -43,9 +44,9 @@ class HoverMatrix:
     verdict: str
 
     def to_dict(self) -> dict[str, object]:
-        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731
-        return {"matrix": self.name, "sigma_min": finite(self.sigma_min),
-                "sigma_max": finite(self.sigma_max), "cond": finite(self.cond),
+        return {"matrix": self.name, "sigma_min": finite_or_none(self.sigma_min),
+                "sigma_max": finite_or_none(self.sigma_max),
+                "cond": finite_or_none(self.cond),
                 "verdict": self.verdict}
 
 

@@ -42,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.interval import IntervalProgram, UnsupportedOperation
+from ioext_pin.outputs import finite_or_none
 
 __all__ = ["ProofBudget", "ProofResult", "Counterexample", "prove_full_rank", "depends_on",
            "point_values", "box_bounds",
@@ -99,19 +100,16 @@ class ProofResult:
         return (2.0 - DEFAULT_TIGHTNESS) / DEFAULT_TIGHTNESS if self.tight else None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"status": self.status, "bound": _finite(self.bound),
+        return {"status": self.status, "bound": finite_or_none(self.bound),
                 "threshold": self.threshold, "boxes": self.boxes, "depth": self.depth,
-                "seconds": round(self.seconds, 4), "open_fraction": _finite(self.open_fraction),
+                "seconds": round(self.seconds, 4),
+                "open_fraction": finite_or_none(self.open_fraction),
                 "depends_on": list(self.depends_on),
-                "smallest_sigma_min_seen": _finite(self.smallest_seen),
+                "smallest_sigma_min_seen": finite_or_none(self.smallest_seen),
                 "tight": self.tight, "factor": self.factor,
                 "counterexample": None if self.counterexample is None
                 else self.counterexample.to_dict(),
                 "message": self.message}
-
-
-def _finite(v: float | None) -> float | None:
-    return None if v is None or not math.isfinite(v) else float(v)
 
 
 def depends_on(fn: ca.Function) -> np.ndarray:

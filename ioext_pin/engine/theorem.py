@@ -53,6 +53,7 @@ from ioext_pin.engine.proof import ProofBudget
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.engine.lie import LieChain, is_structural_zero
 from ioext_pin.engine.systems import CompactSystem, InternalController
+from ioext_pin.outputs import finite_or_none
 
 __all__ = [
     "IOExtProblem",
@@ -327,7 +328,7 @@ class Condition1Term:
     def to_dict(self) -> dict[str, Any]:
         out = {"output": self.output, "input": self.input, "order": self.order,
                "structural_zero": self.structural, "status": self.status,
-               "value": _finite(self.value)}
+               "value": finite_or_none(self.value)}
         if self.violated:
             out["repair"] = self.repair
         return out
@@ -355,17 +356,14 @@ class MatrixStats:
     def to_dict(self) -> dict[str, Any]:
         return {"holds": self.holds, "size": self.size, "shape": list(self.shape),
                 "rank_min": self.rank_min,
-                "sigma_min": _finite(self.sigma_min[0]), "cond_max": _finite(self.cond[2]),
-                "sigma_min_stats": dict(zip(_STATS, map(_finite, self.sigma_min))),
-                "cond_stats": dict(zip(_STATS, map(_finite, self.cond))),
+                "sigma_min": finite_or_none(self.sigma_min[0]),
+                "cond_max": finite_or_none(self.cond[2]),
+                "sigma_min_stats": dict(zip(_STATS, map(finite_or_none, self.sigma_min))),
+                "cond_stats": dict(zip(_STATS, map(finite_or_none, self.cond))),
                 "non_finite_samples": self.non_finite, "worst_state": self.worst_state}
 
 
 _STATS = ("min", "median", "max")
-
-
-def _finite(v: float) -> float | None:
-    return float(v) if math.isfinite(v) else None
 
 
 def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str]) -> MatrixStats:

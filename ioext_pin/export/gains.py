@@ -25,15 +25,9 @@ from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.engine.tracking import TrackingGains, default_integral_gain
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import parse_toml, read_text_file
+from ioext_pin.schema import finite_numbers
 
 __all__ = ["export_gains"]
-
-
-def _numbers(where: str, value: object) -> list[float]:
-    items = value if isinstance(value, list) else [value]
-    if not items or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
-        raise ConfigError(f"{where}: expected numbers, got {value!r}")
-    return [float(v) for v in items if isinstance(v, (int, float))]
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -69,14 +63,16 @@ def export_gains(problem: IOExtProblem, path: str | Path | None = None,
                 raise ConfigError(f"gains file {path}: [{table}] names unknown outputs {bad} "
                                   f"(outputs: {list(names)})")
         for name, value in data.get("gains", {}).items():
-            row = _numbers(f"gains file {path}: gains.{name}", value)
+            row = list(finite_numbers(f"gains file {path}: gains.{name}",
+                                      value if isinstance(value, list) else [value]))
             r = rho[names.index(name)]
             if len(row) != r:
                 raise ConfigError(f"gains file {path}: gains.{name} needs {r} gains (orders "
                                   f"0..{r - 1}), got {len(row)}")
             rows[name] = row
         for name, value in data.get("integral", {}).items():
-            gain = _numbers(f"gains file {path}: integral.{name}", value)
+            gain = finite_numbers(f"gains file {path}: integral.{name}",
+                                  value if isinstance(value, list) else [value])
             if len(gain) != 1:
                 raise ConfigError(f"gains file {path}: integral.{name} must be one number")
             explicit[name] = gain[0]

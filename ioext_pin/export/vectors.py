@@ -60,6 +60,7 @@ class Replay:
 def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None) -> Replay:
     """Simulate ``scenario`` (name or TOML file; Quad-IO controller) and map its states and
     desired slots onto ``law``'s layout (module docstring)."""
+    from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
     from ioext_pin.sim import build_controller, load_scenario, simulate
 
     overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])

@@ -35,7 +35,6 @@ internal controller is inverted exactly.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -46,7 +45,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.schema import INERTIA_RANGE, rigid_body_problem
+from ioext_pin.schema import INERTIA_RANGE, finite_numbers, rigid_body_problem
 
 if TYPE_CHECKING:
     from ioext_pin.platforms.internal_model import ParametricController
@@ -92,14 +91,6 @@ class InternalSpec:
                 "reading": self.reading, "source": self.source}
 
 
-def _numbers(where: str, value: Any) -> list[float]:
-    if (not isinstance(value, list) or not value
-            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
-            or not all(math.isfinite(v) for v in value)):
-        raise ConfigError(f"{where} must be a list of finite numbers, got {value!r}")
-    return [float(v) for v in value]
-
-
 def _from_file(path: Path) -> InternalSpec:
     from ioext_pin.platforms.internal_file import read_model
 
@@ -122,14 +113,15 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
     mass = inertia = gains = None
     if "mass" in value:
-        mass = _numbers(f"{key}.mass", [value["mass"]])[0]
+        mass = finite_numbers(f"{key}.mass", [value["mass"]])[0]
         problem = rigid_body_problem(mass, np.eye(3))
         if problem is not None:
             raise ConfigError(f"{key}.{problem}")
     if "inertia" in value:
         raw = value["inertia"]
-        J = (np.diag(_numbers(f"{key}.inertia", raw)) if raw and not isinstance(raw[0], list)
-             else np.array([_numbers(f"{key}.inertia", r) for r in raw]))
+        J = (np.diag(finite_numbers(f"{key}.inertia", raw))
+             if raw and not isinstance(raw[0], list)
+             else np.array([finite_numbers(f"{key}.inertia", r) for r in raw]))
         if J.shape != (3, 3) or rigid_body_problem(1.0, J) is not None:
             raise ConfigError(f"{key}.inertia must be 3 positive diagonal entries or a 3x3 "
                               "symmetric positive definite matrix (kg m^2; principal moments "
@@ -146,7 +138,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
         if not isinstance(table, Mapping) or set(table) - set(OUTPUTS):
             raise ConfigError(f"{key}.gains must be a table with keys among "
                               f"{', '.join(OUTPUTS)}")
-        gains = tuple(tuple(_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
+        gains = tuple(tuple(finite_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
                       for y in OUTPUTS)
     return InternalSpec(mass, inertia, gains, reading=reading)
 

@@ -51,7 +51,7 @@ from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
 from ioext_pin.platforms.model import Platform, load_platform, platform_path
-from ioext_pin.schema import did_you_mean
+from ioext_pin.schema import did_you_mean, finite_numbers
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -397,12 +397,7 @@ def _coerce(where: str, default: Any, value: Any) -> Any:
             raise ConfigError(f"{where} must be a string, got {value!r}")
         return value
     if isinstance(default, tuple):
-        if (not isinstance(value, list) or len(value) != len(default)
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise ConfigError(f"{where} must be a list of {len(default)} numbers, got {value!r}")
-        if not all(math.isfinite(v) for v in value):
-            raise ConfigError(f"{where} must be finite, got {value!r}")
-        return tuple(float(v) for v in value)
+        return finite_numbers(where, value, len(default))
     raise ConfigError(f"{where}: unsupported setting")
 
 
@@ -432,9 +427,7 @@ def _build_gains(cls: type, table: Mapping[str, Any], where: str) -> Gains:
             raise ConfigError(f"unknown key '{where}{key}'{did_you_mean(key, sorted(fields))} "
                               f"(known: {', '.join(sorted(fields))}, or an output name with a "
                               "list of gains)")
-        if not all(math.isfinite(v) for v in value):
-            raise ConfigError(f"{where}{key} must be finite, got {value!r}")
-        own[key] = tuple(float(v) for v in value)
+        own[key] = finite_numbers(f"{where}{key}", value)
     built = _build(cls, {k: v for k, v in table.items() if k in fields}, where)
     return dataclasses.replace(built, outputs=tuple(sorted(own.items())))
 
