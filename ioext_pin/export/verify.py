@@ -13,7 +13,8 @@ library's own test: round-off noise around 0 is judged against the vector's size
 Closed loop (:func:`verify_closed_loop`): the simulator flies each scenario twice on its
 step-by-step ``pinocchio`` back-end, same seed (noise, perturbations, mismatch as shipped):
 with the in-process Quad-IO law and with the library in its place (software in the loop,
-:mod:`ioext_pin.export.sim_controller`), both with the export's gains; the model and plant are the export's
+:mod:`ioext_pin.export.sim_controller`), both with the export's gains; the model and plant are
+the export's
 platform (the scenario's plant when the export is for the scenario's own platform: Scenario 2
 keeps its tool). The state trajectories must agree to ``tol`` relative to the state vector at
 each step (default 1e-9) and the runs end with the same status, which must be ``completed``

@@ -6,7 +6,8 @@ Objects: :class:`Scenario` (TOML set-up, :func:`load_scenario`), the reference k
 :class:`ForceReference`; the flight-log kinds are registered by
 :mod:`ioext_pin.flightlog.references`), the controllers' :class:`Model` (the platform the user
 names), the controllers (:class:`QuadController`, :class:`QuadIOController`; the exported C
-library in the loop is :mod:`ioext_pin.export.sim_controller`), the flying internal controller when it is not the model's (:class:`InternalSpec`,
+library in the loop is :mod:`ioext_pin.export.sim_controller`), the flying internal
+controller when it is not the model's (:class:`InternalSpec`,
 :mod:`~ioext_pin.sim.internal`), the plant back-ends
 (:class:`PinocchioPlant`, :func:`~ioext_pin.sim.plant.casadi_plant` compiled by
 :mod:`~ioext_pin.sim.fold`), the contact :class:`Wall`, the :class:`Simulator` with its

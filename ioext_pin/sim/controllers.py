@@ -20,7 +20,8 @@ by the outer loop):
 The desired outputs come from the scenario's reference kind (:mod:`ioext_pin.sim.reference`).
 A controller is a frozen dataclass, equal by value (model, reference, gains, wall, tool tip):
 :meth:`Controller.law` builds its :class:`ControlLaw` once per distinct value. The exported C
-library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.export.sim_controller`, step by step).
+library runs as :class:`ExportedQuadIOController` (:mod:`ioext_pin.export.sim_controller`,
+step by step).
 
 Signature of :attr:`ControlLaw.function` (``n`` states, ``p`` outputs, ``k`` auxiliary inputs)::
 

@@ -252,7 +252,8 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
-    #: folder of an exported library flying the Quad-IO loop (``ioext_pin.export.sim_controller``), or ""
+    #: folder of an exported library flying the Quad-IO loop
+    #: (``ioext_pin.export.sim_controller``), or ""
     controller_library: str = ""
     #: the flying internal controller when it is not the model's (``ioext_pin.sim.internal``)
     internal: InternalSpec | None = None

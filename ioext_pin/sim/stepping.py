@@ -1,7 +1,8 @@
 """One control step of the step-by-step (pinocchio) back-end, on NumPy memory.
 
 :class:`LawStep` evaluates a controller's compiled :class:`~ioext_pin.sim.controllers.ControlLaw`
-(the in-process law); :class:`ioext_pin.export.sim_controller.LibraryStep` the exported C library in its place.
+(the in-process law); :class:`ioext_pin.export.sim_controller.LibraryStep` the exported C
+library in its place.
 Both return :class:`ControlOutputs`; the integral state advances by forward Euler,
 ``z_next = z + dt zeta_dot``.
 """

@@ -25,8 +25,8 @@ if TYPE_CHECKING:
 
     from ioext_pin.studies.paper import RobustnessStudy
 
-__all__ = ["plot_run", "plot_robustness", "robustness_figure", "plot_comparison", "comparison_figure",
-           "shade_phase", "robustness_lines",
+__all__ = ["plot_run", "plot_robustness", "robustness_figure", "plot_comparison",
+           "comparison_figure", "shade_phase", "robustness_lines",
            "contact_lines", "seed_table_lines"]
 
 
