@@ -5,7 +5,8 @@ commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It 
 ``--out DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/identify-<log file>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) ``internal_controller.toml`` (the identified model,
 format in :mod:`ioext_pin.platforms.internal_file`), ``identify.json`` and ``fit.png`` /
-``fit.npz`` (logged vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
+``fit.npz`` (logged vs model set-points per channel). Exit 0 when the log fits the model class,
+1 when it does not,
 2 for a log that cannot be used.
 """
 
