@@ -16,6 +16,7 @@ from ioext_pin.sim import run_scenario, simulate
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.setup import resolve
 
 QUIET = ["noise=false", "ref_perturbation=false"]
 
@@ -96,7 +97,7 @@ def test_condition_limit_found_between_stride_samples() -> None:
 
     setup = QUIET + ["duration=6", "controller=quad-io"]
     free = simulate(load_scenario("scenario1", setup))
-    problem = load_scenario("scenario1").model_platform()
+    problem = resolve(load_scenario("scenario1")).platform
     from ioext_pin.platforms.quadrotor import build_problem
 
     Gamma = build_problem(problem).Gamma
@@ -267,11 +268,12 @@ def test_force_law_constants_come_from_the_scenario() -> None:
     from ioext_pin.sim.reference import ReferenceContext
     from ioext_pin.sim.simulation import build_controller
 
-    run = load_scenario("scenario2", ["reference.kind=force", "controller=quad",
-                                      "force_task.ramp_factor=3", "force_task.contact_damping=7",
-                                      "force_task.thrust_factor=0.5", "force_task.force_gain=2",
-                                      "wall.offset=10.5"])
-    ref, wall, tip = run.reference, run.wall, run.plant_platform().tip
+    run = resolve(load_scenario("scenario2", ["reference.kind=force", "controller=quad",
+                                              "force_task.ramp_factor=3",
+                                              "force_task.contact_damping=7",
+                                              "force_task.thrust_factor=0.5",
+                                              "force_task.force_gain=2", "wall.offset=10.5"]))
+    ref, wall, tip = run.reference, run.wall, run.plant.tip
     model = build_controller("quad", run).model
     problem, mass = model.problem, model.mass
     x = np.zeros(18)
@@ -324,7 +326,7 @@ def test_equal_controllers_share_one_compiled_fold() -> None:
     a = build_controller("quad-io", load_scenario("scenario1", ["mass_mismatch=0.1"]))
     b = build_controller("quad-io", load_scenario("scenario1", ["seed=7"]))
     assert a == b and hash(a) == hash(b) and a is not b
-    key = PlantParameters.from_platform(load_scenario("scenario1").plant_platform()).key
+    key = resolve(load_scenario("scenario1")).plant_parameters.key
     assert compiled_fold(a, key, None, 0.001, 1, 50) is compiled_fold(b, key, None, 0.001, 1, 50)
     c = build_controller("quad-io", load_scenario("scenario1", ["reference.amplitude=2"]))
     assert c != a

@@ -11,6 +11,7 @@ from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.setup import resolve
 from ioext_pin.sim.status import status_kind
 from ioext_pin.sim import fold, simulate
 from ioext_pin.sim import simulation as sim
@@ -271,16 +272,16 @@ def test_inertia_mismatch_reaches_the_plant() -> None:
     """The run's plant really flies ``J = (I + dJ) J_n``: its recorded inertia, and the angular
     acceleration of the compiled plant under a torque, are those of the mismatched body (the
     run's configuration alone cannot show it)."""
-    scenario = load_scenario("scenario1", ["duration=0.01", "inertia_mismatch=0.3",
-                                           "mass_mismatch=0.1"])
+    scenario = resolve(load_scenario("scenario1", ["duration=0.01", "inertia_mismatch=0.3",
+                                                   "mass_mismatch=0.1"]))
     run = simulate(scenario, seed=4)
     rng = np.random.default_rng(4)
     platform, delta_J = sim.true_platform(scenario, rng)
-    J_n = scenario.plant_platform().inertia
+    J_n = scenario.plant.inertia
     assert np.linalg.norm(delta_J, 2) == pytest.approx(0.3)
     expected = 0.5 * ((np.eye(3) + delta_J) @ J_n + ((np.eye(3) + delta_J) @ J_n).T)
     assert np.allclose(run.config["true_inertia"], expected, rtol=1e-14)
-    assert run.config["true_mass"] == pytest.approx(1.1 * scenario.plant_platform().mass)
+    assert run.config["true_mass"] == pytest.approx(1.1 * scenario.plant.mass)
     params = PlantParameters.from_platform(platform)
     fn = casadi_plant(params, None)
     x = np.zeros(18)

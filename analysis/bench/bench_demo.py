@@ -55,12 +55,11 @@ def fold_levels(scenario: str = "scenario2", runs: int = 3) -> list[str]:
     """Compile time (gcc CPU) and run time (CPU, best of ``runs``) of the Quad-IO fold library
     of ``scenario`` at -O0..-O3, each in an empty cache."""
     from ioext_pin.sim import fold
-    from ioext_pin.sim.scenario import load_scenario
-    from ioext_pin.sim.simulation import Simulator, build_controller, _plant
+    from ioext_pin.sim.simulation import Simulator, build_controller
+    from ioext_pin.studies.setup import load_setup
 
-    setup = load_scenario(scenario)
-    key = fold.FoldKey(build_controller("quad-io", setup),
-                       _plant(str(setup.plant_path), setup.saturation).key,
+    setup = load_setup(scenario)
+    key = fold.FoldKey(build_controller("quad-io", setup), setup.plant_parameters.key,
                        setup.wall, setup.dt, setup.substeps)
     lines = []
     for level in (0, 1, 2, 3):

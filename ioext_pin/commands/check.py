@@ -144,12 +144,12 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
 
     from ioext_pin.linear.internal_knowledge import linearized
     from ioext_pin.sim.internal import internal_spec_from
-    from ioext_pin.studies.setup import load_scenario
+    from ioext_pin.studies.setup import load_setup
 
     spec = internal_spec_from(path)
     assert spec.mass is not None and spec.inertia is not None  # a model file gives both
-    scenario = load_scenario("scenario1", [f"platform={platform}"] if platform else [])
-    model = scenario.model_platform()
+    scenario = load_setup("scenario1", [f"platform={platform}"] if platform else [])
+    model = scenario.platform
     dm = spec.mass / float(model.mass) - 1.0
     dJ = np.linalg.norm(np.array(spec.inertia) - model.inertia, 2) / np.linalg.norm(
         model.inertia, 2)

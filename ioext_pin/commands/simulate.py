@@ -56,7 +56,7 @@ from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, n
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
-    from ioext_pin.sim.scenario import Scenario
+    from ioext_pin.sim.setup import Setup
 
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
@@ -113,11 +113,11 @@ def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -
     return " ".join("       -" if e[key] is None else f"{e[key]:8.4f}" for e in errors.values())
 
 
-def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | None,
+def _summary_lines(scenario: Setup, runs: list[dict[str, Any]], mc: int | None,
                    files: list[Path]) -> list[str]:
-    plant = ("" if scenario.plant_path == scenario.platform_path
-             else f", plant {Path(scenario.plant_path).name}")
-    head = (f"{scenario.name}: model {Path(scenario.platform_path).name}{plant}, "
+    paths = scenario.paths
+    plant = "" if paths["plant"] == paths["platform"] else f", plant {paths['plant'].name}"
+    head = (f"{scenario.name}: model {paths['platform'].name}{plant}, "
             f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}, "
             f"noise {'on' if scenario.noise else 'off'}, perturbations "
             f"{'on' if scenario.ref_perturbation else 'off'}, integral "
@@ -172,7 +172,7 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             f"of the run" for (c, name), a in worst.items()]
 
 
-def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
+def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
            ) -> dict[str, Any]:
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.studies import figures as presentation
@@ -214,7 +214,7 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
     return report
 
 
-def _refuse_too_large(scenario: Scenario, args: argparse.Namespace) -> None:
+def _refuse_too_large(scenario: Setup, args: argparse.Namespace) -> None:
     """Refuse up front, with the estimate, a request that cannot fit this machine."""
     from ioext_pin.limits import estimate_memory, refuse_if_too_large, worker_count
 
@@ -234,7 +234,7 @@ def _refuse_too_large(scenario: Scenario, args: argparse.Namespace) -> None:
                         hint="lower --mc or duration, or use --scheduler")
 
 
-def _interrupted(scenario: Scenario, payload: dict[str, Any], out: Path | None,
+def _interrupted(scenario: Setup, payload: dict[str, Any], out: Path | None,
                  finished: int, total: int) -> int:
     """Ctrl-C during a Monte-Carlo study: the finished runs (archived in ``out/runs``) are
     listed in ``out/summary.json`` marked partial; exit 130."""
@@ -254,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
                                    strict_json_dumps, write_json)
     from ioext_pin.sim.scenario import scenario_keys
-    from ioext_pin.studies.setup import load_scenario
+    from ioext_pin.studies.setup import load_scenario, resolve
 
     if args.keys:
         return print_keys(scenario_keys(), args.json)
@@ -275,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
+    scenario = resolve(scenario)                      # every file read once, from here on
     seed = scenario.seed if args.seed is None else args.seed
     _refuse_too_large(scenario, args)
     if args.ulog and args.mc is not None and not args.study:
@@ -289,8 +290,8 @@ def run(args: argparse.Namespace) -> int:
 
     payload: dict[str, Any] = {
         "scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
-        "model_platform": platform_record(scenario.model_platform()),
-        "plant_platform": platform_record(scenario.plant_platform()), "out": str(out)}
+        "model_platform": platform_record(scenario.platform),
+        "plant_platform": platform_record(scenario.plant), "out": str(out)}
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
@@ -309,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog
 
-                files.append(write_run_ulog(result, scenario.model_platform(),
+                files.append(write_run_ulog(result, scenario.platform,
                                             out / f"{stem}.ulg", args.ulog))
     else:
         from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study

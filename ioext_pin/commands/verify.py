@@ -168,14 +168,14 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
     from ioext_pin.linear.internal_knowledge import evaluate, parse_mismatch
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.studies.setup import load_scenario
+    from ioext_pin.studies.setup import load_setup
 
     if not 0.0 < args.duration <= 1e4:
         raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
     overrides = [f"platform={platform_path(args.platform)}"] if args.platform else []
     if args.plant:
         overrides.append(f"plant={platform_path(args.plant)}")
-    report = evaluate(load_scenario("scenario1", overrides), parse_mismatch(args.internal_mismatch),
+    report = evaluate(load_setup("scenario1", overrides), parse_mismatch(args.internal_mismatch),
                       duration=args.duration)
     lin, sim = report["linearized"], report["simulated"]
     stable = lin["max_real_part"] < 0.0

@@ -62,9 +62,10 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
     desired slots onto ``law``'s layout (module docstring)."""
     from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
     from ioext_pin.sim import build_controller, load_scenario, simulate
+    from ioext_pin.sim.setup import resolve
 
     overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])
-    setup = load_scenario(scenario, overrides)
+    setup = resolve(load_scenario(scenario, overrides))
     if not setup.reference.depends_on_time_only:
         raise ConfigError(f"{scenario}: reference vectors need a time-only reference "
                           f"(lissajous or line), got {setup.reference.kind!r}")

@@ -157,6 +157,7 @@ def _sil_setup(law: OuterLoop, name: str, duration: float | None):
     """The scenario ``name`` on the export's platform (pinocchio back-end, Quad-IO)."""
     from ioext_pin.platforms.quadrotor import QuadrotorProblem
     from ioext_pin.sim import load_scenario
+    from ioext_pin.sim.setup import resolve
 
     if not isinstance(law.problem, QuadrotorProblem):
         raise ConfigError(f"{law.problem.description}: the closed-loop check flies quadrotor "
@@ -166,7 +167,7 @@ def _sil_setup(law: OuterLoop, name: str, duration: float | None):
     platform = str(law.problem.platform.platform_file)
     if Path(platform).resolve() != setup.platform_path.resolve():
         setup = setup.replace(platform=platform, plant=platform)
-    return setup
+    return resolve(setup)
 
 
 def verify_closed_loop(law: OuterLoop, directory: str,
@@ -179,15 +180,12 @@ def verify_closed_loop(law: OuterLoop, directory: str,
     exported for this internal controller, which then also flies."""
     from ioext_pin.sim import Simulator
     from ioext_pin.sim.controllers import QuadIOController
-    from ioext_pin.sim.model import Model
-    from ioext_pin.sim.plant import PlantParameters
     from ioext_pin.export.sim_controller import ExportedQuadIOController
 
     out = []
     for name in scenarios:
         setup = _sil_setup(law, name, duration).replace(internal=internal)
-        model = Model.from_platform(setup.model_platform())
-        plant = PlantParameters.from_platform(setup.plant_platform(), saturation=setup.saturation)
+        model, plant = setup.model, setup.plant_parameters
         runs = []
         for controller in (QuadIOController(model, setup.reference, internal=internal,
                                             gains=law.gains, internal_model=internal),

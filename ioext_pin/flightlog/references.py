@@ -9,7 +9,8 @@
   expression of ``t``) of its sampled values: every slot is continuous (C0) and piecewise linear
   in ``t``; slot ``k + 1`` is the sampled derivative of slot ``k``, not the exact derivative of
   its interpolant (they agree at the log's samples). Before 0 and after the segment the slots are
-  held at their end values. ``file`` is resolved against the current directory.
+  held at their end values. ``file`` is relative to the scenario file's folder (to the current
+  folder when given with ``--set``).
 - :class:`IdentReference` (``reference.kind = "ident"``): the multisine excitation of
   :func:`ioext_pin.flightlog.excitation.identification_excitation` (``duration`` s, ``seed``),
   written in CasADi with exact derivatives (AD of the same window x multisine).
@@ -71,6 +72,7 @@ class LogReference(Reference):
     ``cutoff`` (Hz, > 0) of the derivatives' smoothing splines."""
 
     kind: ClassVar[str] = "log"
+    PATH_KEYS: ClassVar[tuple[str, ...]] = ("file",)
 
     file: str = ""
     cutoff: float = 5.0

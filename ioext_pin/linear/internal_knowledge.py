@@ -34,6 +34,7 @@ from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup, as_setup
 
 __all__ = ["InternalMismatch", "parse_mismatch", "internal_spec", "evaluate", "boundary",
            "linearized", "simulated", "max_real_part",
@@ -78,9 +79,10 @@ def parse_mismatch(text: str) -> InternalMismatch:
     return InternalMismatch(**values)
 
 
-def internal_spec(scenario: Scenario, mismatch: InternalMismatch) -> InternalSpec:
+def internal_spec(scenario: Setup | Scenario, mismatch: InternalMismatch) -> InternalSpec:
     """The flying internal controller of ``scenario``'s model under ``mismatch``."""
-    platform = scenario.model_platform()
+    scenario = as_setup(scenario)
+    platform = scenario.platform
     J = (1.0 + mismatch.inertia) * np.asarray(platform.inertia, float)
     pole = (1.0 + mismatch.gains) * DEFAULT_INTERNAL_POLE
     gains = tuple(tuple(float(g) for g in np.poly(np.full(r, -pole))[1:][::-1])
@@ -90,9 +92,11 @@ def internal_spec(scenario: Scenario, mismatch: InternalMismatch) -> InternalSpe
                         f"internal mismatch {mismatch.to_dict()}")
 
 
-def linearized(scenario: Scenario, mismatch: InternalMismatch | InternalSpec) -> dict[str, Any]:
+def linearized(scenario: Setup | Scenario,
+               mismatch: InternalMismatch | InternalSpec) -> dict[str, Any]:
     """Poles (1/s) at the relative equilibrium, largest real part, steady-state ``yd - y``
     (``mismatch``: relative, or the flying controller's numbers, e.g. an identified model)."""
+    scenario = as_setup(scenario)
     from ioext_pin.linear.loop import ClosedLoop, hover_reference
     from ioext_pin.linear.robustness import mismatch_poles, relative_equilibrium
 
@@ -108,7 +112,7 @@ def linearized(scenario: Scenario, mismatch: InternalMismatch | InternalSpec) ->
             "steady_state_error": dict(zip(loop.output_names, (y0 - y).tolist()))}
 
 
-def max_real_part(scenario: Scenario, mismatch: InternalMismatch) -> float:
+def max_real_part(scenario: Setup | Scenario, mismatch: InternalMismatch) -> float:
     """Largest real part (1/s) of the loop's poles; +inf when no equilibrium exists."""
     from ioext_pin.errors import SingularityError
 
@@ -118,8 +122,10 @@ def max_real_part(scenario: Scenario, mismatch: InternalMismatch) -> float:
         return float("inf")
 
 
-def simulated(scenario: Scenario, mismatch: InternalMismatch, duration: float) -> dict[str, Any]:
+def simulated(scenario: Setup | Scenario, mismatch: InternalMismatch,
+              duration: float) -> dict[str, Any]:
     """The scenario's Quad-IO run with the mismatch, noise off and on: status, mean ``|e|``."""
+    scenario = as_setup(scenario)
     from ioext_pin.sim.simulation import simulate
 
     out = {}
@@ -131,17 +137,19 @@ def simulated(scenario: Scenario, mismatch: InternalMismatch, duration: float) -
     return out
 
 
-def evaluate(scenario: Scenario, mismatch: InternalMismatch, *,
+def evaluate(scenario: Setup | Scenario, mismatch: InternalMismatch, *,
              duration: float = 20.0) -> dict[str, Any]:
     """Linearized and simulated effect of ``mismatch`` (module docstring)."""
+    scenario = as_setup(scenario)
     return {"mismatch": mismatch.to_dict(), "linearized": linearized(scenario, mismatch),
             "simulated": simulated(scenario, mismatch, duration)}
 
 
-def boundary(scenario: Scenario, parameter: str, lo: float, hi: float, *, grid: int = 11,
+def boundary(scenario: Setup | Scenario, parameter: str, lo: float, hi: float, *, grid: int = 11,
              tol: float = 1e-3) -> dict[str, object]:
     """Stability boundary along ``parameter`` (``mass``, ``inertia`` or ``gains``) in
     ``[lo, hi]`` (bisection)."""
+    scenario = as_setup(scenario)
     from ioext_pin.linear.robustness import stability_boundary
 
     if parameter not in PARAMETERS:

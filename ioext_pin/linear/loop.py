@@ -59,6 +59,7 @@ from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.plant import PlantParameters, casadi_plant
 from ioext_pin.sim.reference import LineReference
 from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.simulation import build_controller
 
 __all__ = ["ClosedLoop", "Linearization", "LOOP_KINDS", "hover_reference"]
@@ -125,15 +126,16 @@ class ClosedLoop:
     platform : the true plant (default: the scenario's plant, no mismatch).
     """
 
-    def __init__(self, kind: str, scenario: Scenario, platform: Platform | None = None) -> None:
+    def __init__(self, kind: str, scenario: Setup | Scenario,
+                 platform: Platform | None = None) -> None:
         if kind not in LOOP_KINDS:
             raise ConfigError(f"closed loop must be one of {', '.join(LOOP_KINDS)}, got {kind!r}")
         if not scenario.reference.depends_on_time_only:
             raise ConfigError(f"the {scenario.reference.kind} reference (contact) is not "
                               "linearized: use a velocity reference (lissajous or line)")
         self.kind = kind
-        self.scenario = scenario
-        self.platform = platform if platform is not None else scenario.plant_platform()
+        self.scenario = scenario = as_setup(scenario)
+        self.platform = platform if platform is not None else scenario.plant
         self.params = PlantParameters.from_platform(self.platform)
         self.controller = build_controller(kind, scenario)
         self.law = self.controller.law()

@@ -26,6 +26,7 @@ from ioext_pin.arrays import FloatArray
 from ioext_pin.errors import SingularityError
 from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup
 
 __all__ = ["relative_equilibrium", "mismatch_poles", "max_real_part", "StabilityBoundary",
            "stability_boundary", "mass_migration", "inertia_migration",
@@ -166,7 +167,8 @@ def equilibrium_steady_state_error(loop: ClosedLoop, delta_m: float) -> np.ndarr
     return y0 - y
 
 
-def simulated_steady_state_error(scenario: Scenario, controller: str, delta_m: float, *,
+def simulated_steady_state_error(scenario: Setup | Scenario, controller: str,
+                                 delta_m: float, *,
                                  duration: float = 20.0, window: float = 5.0) -> np.ndarray:
     """Mean tracking error ``yd - y`` over the last ``window`` s of a noise-free simulation of
     ``scenario`` with mass mismatch ``delta_m`` (tracked outputs of ``controller``)."""

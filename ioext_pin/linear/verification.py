@@ -38,7 +38,8 @@ from ioext_pin.linear.margins import (MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.platforms.model import platform_path as resolve_platform
-from ioext_pin.sim.scenario import Scenario, load_scenario
+from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.sim.setup import Setup, resolve
 from ioext_pin.engine.tracking import characteristic_polynomial
 
 __all__ = ["verify", "loop_verdict", "is_stable", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL",
@@ -85,7 +86,7 @@ def crosscheck(loop: ClosedLoop, X: np.ndarray, t: float, *,
             "b_xi": _relative_error(fde.B, lin.b), "C_xi": _relative_error(fde.C, lin.C)}
 
 
-def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray, str]:
+def _trajectory(scenario: Setup, kind: str) -> tuple[np.ndarray, np.ndarray, str]:
     """States of the noise-free Scenario-1 run at :data:`TRAJECTORY_TIMES` (those reached) and
     the run's status."""
     from ioext_pin.sim.simulation import simulate
@@ -96,7 +97,7 @@ def _trajectory(scenario: Scenario, kind: str) -> tuple[np.ndarray, np.ndarray, 
     return run.t[idx], run.x[idx], run.status
 
 
-def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, platform: Platform,
+def _loop_report(label: str, kind: str, integral: bool, scenario: Setup, platform: Platform,
                  progress: Callable[[str], None], quick: bool, seed: int = 0
                  ) -> tuple[dict[str, Any], dict[str, Any]]:
     base = scenario.replace(integral=integral)
@@ -169,7 +170,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     return report, arrays
 
 
-def _robustness(hover: ClosedLoop, base: Scenario, kind: str,
+def _robustness(hover: ClosedLoop, base: Setup, kind: str,
                 quick: bool, seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:
     """Mass and inertia mismatch of a loop stable at the nominal parameters: pole migration,
     stability boundaries, steady-state vz error predicted / at equilibrium / simulated."""
@@ -246,13 +247,13 @@ def loop_verdict(loops: dict[str, dict[str, Any]],
             "passed": not reasons, "reasons": reasons}
 
 
-def _singular_report(scenario: Scenario, model: Platform, plant: Platform, reason: str,
+def _singular_report(scenario: Setup, model: Platform, plant: Platform, reason: str,
                      quick: bool, tolerances: dict[str, float]) -> dict[str, Any]:
     """The report of a design whose decoupling matrix is singular at the hover trim: no loop
     can be built there (the compensator is undefined), the verdict is FAILED, ``singular``."""
     from ioext_pin.sim.model import platform_record
 
-    return {"platform": str(scenario.platform_path), "plant": str(scenario.plant_path),
+    return {"platform": str(scenario.paths["platform"]), "plant": str(scenario.paths["plant"]),
             "model_platform": platform_record(model), "plant_platform": platform_record(plant),
             "status": reason, "loops": {}, "tolerances": tolerances, "stable": False,
             "quick": quick, "passed": False, "reasons": [f"the design is {reason}"]}
@@ -283,18 +284,19 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     False, ``status`` ``"singular at hover: ..."`` and no loops (nothing can be linearized).
     """
     from ioext_pin.engine.hover_trim import hover_singularity
-    from ioext_pin.sim.model import Model, platform_record
+    from ioext_pin.sim.model import platform_record
 
-    scenario = load_scenario("scenario1")
+    written = load_scenario("scenario1")
     if platform_path is not None:
-        scenario = scenario.replace(platform=str(resolve_platform(platform_path)))
+        written = written.replace(platform=str(resolve_platform(platform_path)))
     if plant_path is not None:
-        scenario = scenario.replace(plant=str(resolve_platform(plant_path)))
-    model, plant = scenario.model_platform(), scenario.plant_platform()
+        written = written.replace(plant=str(resolve_platform(plant_path)))
+    scenario = resolve(written)
+    model, plant = scenario.platform, scenario.plant
     tolerances = {"match": MATCH_TOL, "crosscheck": CROSSCHECK_TOL,
                   "min_gain_margin_db": float(min_gain_margin_db),
                   "min_phase_margin_deg": float(min_phase_margin_deg)}
-    singular = hover_singularity(Model.from_platform(model).problem)
+    singular = hover_singularity(scenario.model.problem)
     if singular is not None:
         progress(f"the design is {singular}")
         return _singular_report(scenario, model, plant, singular, quick, tolerances), {}
@@ -306,7 +308,7 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     tool, tip_source = _tool_platform(model, plant)
     tip = tool.tip
     assert tip is not None  # _tool_platform gives a platform with a tool tip
-    problem = Model.from_platform(model).problem
+    problem = scenario.model.problem
     zeros = {kind: tip_zeros(problem, tool, kind) for kind in ("quad", "quad-io")}
     sweep = {}
     for dz in TIP_HEIGHTS:
@@ -317,8 +319,8 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     cross = max(r["crosscheck_error"] for r in loops.values())
     verdict = loop_verdict(loops, tolerances)
     report = {
-        "platform": str(scenario.platform_path),
-        "plant": str(scenario.plant_path),
+        "platform": str(scenario.paths["platform"]),
+        "plant": str(scenario.paths["plant"]),
         "model_platform": platform_record(model),
         "plant_platform": platform_record(plant),
         "designed_poles": main["designed_poles"],

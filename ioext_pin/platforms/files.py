@@ -158,8 +158,10 @@ def resolved(path: Path) -> Path:
 
 def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Path:
     """The platform file a user named: a bundled name (``hexa_io``, see
-    :data:`BUNDLED_PLATFORMS`) unless a file of that name exists, else a path (relative to
-    ``base``); ``None`` is the bundled nominal Quad-IO.
+    :data:`BUNDLED_PLATFORMS`, given as a string) is the bundled platform whatever the current
+    folder holds (a file or folder of that name there does not replace it: write a path,
+    ``./hexa_io.toml``, for a file of your own), else a path (relative to ``base``); ``None`` is
+    the bundled nominal Quad-IO.
 
     Examples
     --------
@@ -168,11 +170,11 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
     """
     if name_or_path is None:
         return bundled_platform()
+    if isinstance(name_or_path, str) and name_or_path in BUNDLED_PLATFORMS:
+        return bundled_platform(name_or_path)
     path = Path(name_or_path)
     if not path.is_absolute():
         path = Path(base) / path
-    if str(name_or_path) in BUNDLED_PLATFORMS and not path.exists():
-        return bundled_platform(str(name_or_path))
     return resolved(path)
 
 

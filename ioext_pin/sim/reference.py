@@ -86,6 +86,8 @@ class Reference:
     n_states: ClassVar[int] = 0
     #: whether the kind needs a ``[wall]``
     needs_wall: ClassVar[bool] = False
+    #: the kind's keys that name files (relative to the scenario file's folder)
+    PATH_KEYS: ClassVar[tuple[str, ...]] = ()
 
     yaw: float = 0.0
 

@@ -24,8 +24,11 @@ paper's set-up)::
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
 
-Platform files are resolved relative to the scenario file (bundled names: ``quad_io``,
-``quad_io_tool``, ``quad_io_tool_tip``). The mismatch keys apply on top of the true plant.
+Every relative path in a scenario file (``platform``, ``plant``, ``controller_library``,
+``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
+with ``--set``, to the current folder. A bundled platform name (``quad_io``, ``quad_io_tool``,
+``quad_io_tool_tip``, ...) is the bundled platform unless written as a path (``./quad_io.toml``).
+The files are loaded by :func:`ioext_pin.sim.setup.resolve`, once. The mismatch keys apply on top of the true plant.
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
 literals, bare words are strings; an override of ``reference.kind`` drops the file's
 ``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind is one), wrong
@@ -40,7 +43,6 @@ import math
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar
@@ -50,7 +52,7 @@ import numpy as np
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
-from ioext_pin.platforms.model import Platform, load_platform, platform_path
+from ioext_pin.platforms.model import BUNDLED_PLATFORMS, platform_path
 from ioext_pin.schema import did_you_mean, finite_numbers
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
@@ -58,18 +60,12 @@ from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 
 __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
-           "load_scenario", "scenario_from_dict", "cached_platform", "BUNDLED_SCENARIOS",
+           "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
 CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
-
-
-@lru_cache(maxsize=16)
-def cached_platform(path: str) -> Platform:
-    """Platforms are immutable: parse each platform file once per process."""
-    return load_platform(path)
 
 
 @dataclass(frozen=True)
@@ -328,7 +324,7 @@ class Scenario:
     @property
     def library_path(self) -> Path:
         """The exported library's folder (``controller_library``, relative to the scenario
-        file's folder like the platform; for a bundled scenario the current directory)."""
+        file's folder like the platform; given with ``--set``, to the current folder)."""
         return (Path(self.base_dir or ".") / self.controller_library).resolve()
 
     @property
@@ -336,29 +332,41 @@ class Scenario:
         """The true plant's platform file (``plant``, default the model's)."""
         return self._resolve(self.plant or self.platform)
 
-    def model_platform(self) -> Platform:
-        """The loaded model platform."""
-        return cached_platform(str(self.platform_path))
-
-    def plant_platform(self) -> Platform:
-        """The loaded true plant platform (no mismatch)."""
-        return cached_platform(str(self.plant_path))
-
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready configuration (platform files as resolved paths)."""
+        """JSON-ready configuration (platform files as written; resolved:
+        :meth:`ioext_pin.sim.setup.Setup.to_dict`)."""
         out = dataclasses.asdict(self)
         out.pop("base_dir")
-        out["platform"] = str(self.platform_path)
-        out["plant"] = str(self.plant_path)
         out["reference"] = {"kind": self.reference.kind, **out["reference"]}
         out["gains"]["outputs"] = {k: list(v) for k, v in self.gains.outputs}
         out["force_task"]["outputs"] = {k: list(v) for k, v in self.force_task.outputs}
         out["scenario"] = out.pop("name")
         return out
+
+
+def _relative_to(base_dir: str | Path, value: str) -> str:
+    """``value`` (a path) against ``base_dir`` when it is relative."""
+    return value if Path(value).is_absolute() else str(Path(base_dir or ".") / value)
+
+
+def _path_keys() -> set[str]:
+    """The keys whose values name files or folders (the bundled platform names aside)."""
+    return {"platform", "plant", "controller_library", "internal", "internal_model"} | {
+        f"reference.{k}" for cls in REFERENCE_KINDS.values() for k in cls.PATH_KEYS}
+
+
+def _override_path(key: str, value: Any) -> Any:
+    """A ``--set`` value of a path key made absolute against the current folder (a path in a
+    file is relative to the file's folder; one on the command line to where it was typed);
+    a bundled platform name stays a name."""
+    if (not isinstance(value, str) or not value or key not in _path_keys()
+            or (key in ("platform", "plant") and value in BUNDLED_PLATFORMS)):
+        return value
+    return _relative_to(Path.cwd(), value)
 
 
 def _parse_value(text: str) -> Any:
@@ -433,15 +441,19 @@ def _build_gains(cls: type, table: Mapping[str, Any], where: str) -> Gains:
     return dataclasses.replace(built, outputs=tuple(sorted(own.items())))
 
 
-def _build_reference(table: Mapping[str, Any], force_task: ForceTask) -> Reference:
+def _build_reference(table: Mapping[str, Any], force_task: ForceTask,
+                     base_dir: str | Path = "") -> Reference:
     """``[reference]``: the class of its ``kind``; a force reference's law defaults to the
-    ``[force_task]`` constants."""
+    ``[force_task]`` constants; its file keys (``PATH_KEYS``) relative to ``base_dir``."""
     table = dict(table)
     kind = table.pop("kind", "lissajous")
     if kind not in REFERENCE_KINDS:
         raise ConfigError(f"reference.kind must be one of {', '.join(REFERENCE_KINDS)}, "
                           f"got {kind!r}")
     cls = REFERENCE_KINDS[kind]
+    for key in cls.PATH_KEYS:
+        if isinstance(table.get(key), str) and table[key]:
+            table[key] = _relative_to(base_dir, table[key])
     defaults = force_task.reference() if cls is ForceReference else cls()
     own = {f.name for f in dataclasses.fields(cls)}
     for key in table:
@@ -481,7 +493,7 @@ def scenario_from_dict(raw: Mapping[str, Any], base_dir: str | Path = "") -> Sce
             tables[key] = _build_gains(cls, sub, f"{key}.")
     reference = _table(raw, "reference")
     tables["reference"] = _build_reference(reference or {},
-                                           tables.get("force_task", ForceTask()))
+                                           tables.get("force_task", ForceTask()), base_dir)
     for key in ("internal", "internal_model"):
         if key in raw:
             tables[key] = internal_spec_from(raw.pop(key), base_dir, key)
@@ -521,7 +533,7 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
-        _set(raw, key.strip(), _parse_value(value.strip()))
+        _set(raw, key.strip(), _override_path(key.strip(), _parse_value(value.strip())))
         changed.add(key.strip())
     if "reference.kind" in changed and isinstance(raw.get("reference"), dict):
         # switching the kind from the command line drops the file's keys of the old kind

@@ -46,7 +46,8 @@ from ioext_pin.sim.fold import CHUNK, FoldKey, Folds, InputPipeline, compiled_fo
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.plant import PinocchioPlant, PlantKey, PlantParameters
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
-from ioext_pin.sim.scenario import BACKENDS, Scenario, cached_platform
+from ioext_pin.sim.scenario import BACKENDS, Scenario
+from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator, feasibility_status
 from ioext_pin.sim.stepping import compiled_law
 
@@ -62,30 +63,31 @@ def random_symmetric_direction(rng: np.random.Generator) -> np.ndarray:
     return a / np.linalg.norm(a, 2)
 
 
-def true_platform(scenario: Scenario, rng: np.random.Generator) -> tuple[Platform, np.ndarray]:
+def true_platform(setup: Setup, rng: np.random.Generator) -> tuple[Platform, np.ndarray]:
     """The true plant's platform with the scenario's mismatch applied, and ``delta_J`` used.
 
     Draws the inertia-mismatch direction from ``rng`` (always, so the later streams do not depend
     on whether inertia mismatch is on).
     """
+    scenario = setup.scenario
     direction = random_symmetric_direction(rng)
     delta_J = scenario.inertia_mismatch * direction
-    platform = scenario.plant_platform()
+    platform = setup.plant
     if scenario.mass_mismatch or scenario.inertia_mismatch:
         platform = platform.with_mismatch(scenario.mass_mismatch, delta_J)
     return platform, delta_J
 
 
-def _tool_tip(scenario: Scenario, model: Model) -> tuple[tuple[float, float, float] | None, str]:
+def _tool_tip(setup: Setup, model: Model) -> tuple[tuple[float, float, float] | None, str]:
     """The tool tip the force task's law uses, about the model's CoM, and where it comes from:
     the model platform's tool when it has one, else the plant's (the tool is mounted on the
     plant and its placement measured; the bundled Scenario 2 flies the tool-less ``quad_io``
     model on the ``quad_io_tool`` plant)."""
-    if not scenario.reference.needs_wall:
+    if not setup.reference.needs_wall:
         return None, "none"
     source, tip = "model", model.platform.tip
     if tip is None:
-        source, tip = "plant", scenario.plant_platform().tip
+        source, tip = "plant", setup.plant.tip
     if tip is None:
         raise ConfigError(f"{model.platform.name}: the force task needs a platform with a tool "
                           f"tip (model or plant)")
@@ -93,26 +95,15 @@ def _tool_tip(scenario: Scenario, model: Model) -> tuple[tuple[float, float, flo
     return (x, y, z), source
 
 
-@lru_cache(maxsize=16)
-def _model(path: str) -> Model:
-    """The model of a platform file (platforms are immutable: one per file and process)."""
-    return Model.from_platform(cached_platform(path))
-
-
-@lru_cache(maxsize=16)
-def _plant(path: str, saturation: bool) -> PlantParameters:
-    """The parameters of a plant platform file without mismatch."""
-    return PlantParameters.from_platform(cached_platform(path), saturation=saturation)
-
-
-def build_controller(name: str, scenario: Scenario) -> Controller:
-    """The controller ``name`` (``"quad"`` or ``"quad-io"``) of ``scenario``, built from its
-    model platform (:class:`~ioext_pin.sim.model.Model`)."""
+def build_controller(name: str, setup: Setup | Scenario) -> Controller:
+    """The controller ``name`` (``"quad"`` or ``"quad-io"``) of ``setup``, built from its
+    model (:class:`~ioext_pin.sim.model.Model`; a scenario is resolved first)."""
     if name not in CONTROLLERS:
         raise ConfigError(f"controller must be quad or quad-io, got {name!r}")
-    model = _model(str(scenario.platform_path))
+    setup = as_setup(setup)
+    scenario, model = setup.scenario, setup.model
     problem = model.problem
-    tip, _ = _tool_tip(scenario, model)
+    tip, _ = _tool_tip(setup, model)
     wall = scenario.wall if scenario.reference.needs_wall else None
     vz = problem.output_names.index("vz")
     primary = problem.output_names[:len(problem.rho1)]
@@ -135,7 +126,7 @@ def build_controller(name: str, scenario: Scenario) -> Controller:
                               "loaded (load the scenario with ioext_pin.studies.setup)")
         return LIBRARY_CONTROLLERS[name](model, scenario.reference, wall, tip, gains=gains,
                                         internal_model=scenario.internal_model,
-                                        library=str(scenario.library_path), internal=internal,
+                                        library=str(setup.library), internal=internal,
                                         force_sensor=force_sensor)
     return QuadIOController(model, scenario.reference, wall, tip, gains=gains,
                             internal_model=scenario.internal_model, internal=internal,
@@ -221,14 +212,14 @@ class Simulator:
             compiled_law(controller)                                            # compile
 
     @classmethod
-    def for_scenario(cls, scenario: Scenario, controller: str,
+    def for_scenario(cls, setup: Setup | Scenario, controller: str,
                      backend: str | None = None) -> Simulator:
-        """The simulator of ``scenario`` for ``controller`` (built once per distinct value)."""
-        return _simulator(_loop_key(scenario, controller, backend))
+        """The simulator of ``setup`` for ``controller`` (built once per distinct value)."""
+        return _simulator(_loop_key(as_setup(setup), controller, backend))
 
-    def run(self, scenario: Scenario, *, seed: int | None = None,
+    def run(self, setup: Setup | Scenario, *, seed: int | None = None,
             workspace: Workspace | None = None, background: bool = True) -> SimResult:
-        """Fly ``scenario`` (its mismatch, noise, perturbations, initial state, limits and
+        """Fly ``setup`` (a scenario is resolved first; its mismatch, noise, perturbations, initial state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
         input buffers of ``workspace`` (default: the simulator's own when no other run holds
         them, else fresh ones). ``background``: finish the inputs in a helper thread while the
@@ -239,18 +230,20 @@ class Simulator:
         SimResult with ``t`` the sample times ``0, dt, ..., T`` (s), truncated at the first bad
         sample.
         """
+        setup = as_setup(setup)
         if workspace is None and self._workspace_free.acquire(blocking=False):
             try:                                 # the simulator's own buffers, when free
-                return self.run(scenario, seed=seed, workspace=self.workspace,
+                return self.run(setup, seed=seed, workspace=self.workspace,
                                 background=background)
             finally:
                 self._workspace_free.release()
+        scenario = setup.scenario
         if (scenario.dt, scenario.substeps) != (self.dt, self.substeps):
             raise ConfigError("the scenario's dt/substeps differ from the simulator's")
         seed = scenario.seed if seed is None else int(seed)
         rng = np.random.default_rng(seed)
-        platform, delta_J = true_platform(scenario, rng)
-        if _plant(str(scenario.plant_path), scenario.saturation).key != self.plant.key:
+        platform, delta_J = true_platform(setup, rng)
+        if setup.plant_parameters.key != self.plant.key:
             raise ConfigError("the scenario's plant differs from the simulator's")
         # the mismatch changes mass and inertia only (the compiled inputs)
         params = dataclasses.replace(self.plant, mass=float(platform.mass),
@@ -297,7 +290,7 @@ class Simulator:
                          state_names=params.state_names,
                          output_names=self.controller.model.problem.output_names,
                          rotor_names=params.rotor_names, rotor_limits=params.limits,
-                         config=self._config(scenario, seed, params, delta_J),
+                         config=self._config(setup, seed, params, delta_J),
                          v1=rec[:, sl["v1"]], internal_reference=rec[:, sl["refs"]])
 
     def _finish_inputs(self, scenario: Scenario, rng: np.random.Generator, work: Workspace,
@@ -323,15 +316,16 @@ class Simulator:
                 work.delta[start:stop] = 0.0
             yield stop
 
-    def _config(self, scenario: Scenario, seed: int, params: PlantParameters,
+    def _config(self, setup: Setup, seed: int, params: PlantParameters,
                 delta_J: np.ndarray) -> dict:
-        config = scenario.to_dict()
-        _, tip_source = _tool_tip(scenario, self.controller.model)
+        scenario = setup.scenario
+        config = setup.to_dict()
+        _, tip_source = _tool_tip(setup, self.controller.model)
         config.update(controller=self.controller.name, seed=seed, backend=self.backend,
                       delta_J=delta_J.tolist(), true_mass=params.mass,
                       true_inertia=params.inertia.tolist(), controller_info=self.law.info,
                       model_platform=platform_record(self.controller.model.platform),
-                      plant_platform=platform_record(scenario.plant_platform()),
+                      plant_platform=platform_record(setup.plant),
                       tool_tip_source=tip_source)
         if scenario.wall is not None:
             config["wall"] = scenario.wall.to_dict()
@@ -380,22 +374,22 @@ class Simulator:
                     start = k + 1
 
 
-def _loop_key(scenario: Scenario, controller: str, backend: str | None = None) -> _LoopKey:
-    """The value the simulator of ``scenario`` for ``controller`` is built from."""
-    params = _plant(str(scenario.plant_path), scenario.saturation)
-    built = build_controller(controller, scenario)
+def _loop_key(setup: Setup, controller: str, backend: str | None = None) -> _LoopKey:
+    """The value the simulator of ``setup`` for ``controller`` is built from."""
+    scenario, params = setup.scenario, setup.plant_parameters
+    built = build_controller(controller, setup)
     backend = backend or scenario.backend
     if type(built).stepper is not Controller.stepper and backend == "compiled":
         backend = "pinocchio"           # an external controller runs step by step
     return _LoopKey(built, params.key, scenario.wall, scenario.dt, scenario.substeps, backend)
 
 
-def prepare_simulators(runs: Iterable[tuple[Scenario, str]]) -> None:
-    """Build the simulators of the ``(scenario, controller)`` pairs ``runs`` (once per distinct
+def prepare_simulators(runs: Iterable[tuple[Setup | Scenario, str]]) -> None:
+    """Build the simulators of the ``(setup, controller)`` pairs ``runs`` (once per distinct
     value, as :meth:`Simulator.for_scenario`), first compiling the folds missing from the
     compile cache concurrently (:func:`~ioext_pin.sim.fold.compiled_folds`): a study calls it
     before its first run, so its kernels build in parallel and forked workers inherit them."""
-    keys = list(dict.fromkeys(_loop_key(scenario, controller) for scenario, controller in runs))
+    keys = list(dict.fromkeys(_loop_key(as_setup(setup), controller) for setup, controller in runs))
     compiled_folds([FoldKey(k.controller, k.plant, k.wall, k.dt, k.substeps) for k in keys
                     if k.backend == "compiled"])
     for key in keys:
@@ -408,13 +402,14 @@ def _simulator(key: _LoopKey) -> Simulator:
                      key.backend)
 
 
-def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | None = None,
-             backend: str | None = None) -> SimResult:
+def simulate(setup: Setup | Scenario, *, controller: str | None = None,
+             seed: int | None = None, backend: str | None = None) -> SimResult:
     """Run one closed-loop simulation.
 
     Parameters
     ----------
-    scenario : the validated set-up (:func:`~ioext_pin.sim.scenario.load_scenario`).
+    setup : the resolved set-up (:func:`~ioext_pin.sim.setup.resolve`), or a validated
+        scenario (:func:`~ioext_pin.sim.scenario.load_scenario`), resolved here.
     controller : ``"quad"`` or ``"quad-io"``; default the scenario's (which must then not be
         ``"both"``).
     seed : overrides ``scenario.seed``; all randomness of the run derives from it.
@@ -431,14 +426,17 @@ def simulate(scenario: Scenario, *, controller: str | None = None, seed: int | N
     >>> run.status, run.x.shape
     ('completed', (501, 18))
     """
-    controller = controller or scenario.controller
+    setup = as_setup(setup)
+    controller = controller or setup.scenario.controller
     if controller not in CONTROLLERS:
         raise ConfigError(f"simulate() runs one controller (quad or quad-io), got {controller!r}")
-    return Simulator.for_scenario(scenario, controller, backend).run(scenario, seed=seed)
+    return Simulator.for_scenario(setup, controller, backend).run(setup, seed=seed)
 
 
-def run_scenario(scenario: Scenario, *, seed: int | None = None) -> list[SimResult]:
+def run_scenario(setup: Setup | Scenario, *, seed: int | None = None) -> list[SimResult]:
     """Run every controller of the scenario (``"both"``: Quad then Quad-IO) with identical
     conditions (same seed, hence the same noise and perturbation sequences)."""
-    prepare_simulators((scenario, c) for c in scenario.controllers)    # compiled concurrently
-    return [simulate(scenario, controller=c, seed=seed) for c in scenario.controllers]
+    setup = as_setup(setup)
+    controllers = setup.scenario.controllers
+    prepare_simulators((setup, c) for c in controllers)    # compiled concurrently
+    return [simulate(setup, controller=c, seed=seed) for c in controllers]

@@ -28,7 +28,7 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.limits import worker_count
-from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup
 
 __all__ = ["RunSpec", "RunDigest", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "run_digest", "run_study", "StudyInterrupted"]
@@ -57,7 +57,7 @@ class RunSpec:
     ``archive``: where the worker saves the run, decimated (:mod:`ioext_pin.studies.archive`;
     empty: not saved)."""
 
-    scenario: Scenario
+    scenario: Setup
     controller: str
     seed: int
     label: str = ""

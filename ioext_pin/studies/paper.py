@@ -36,7 +36,7 @@ from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.studies.figures import plot_comparison, plot_robustness
 from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
-from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup
 from ioext_pin.sim.simulation import build_controller
 from ioext_pin.studies.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
@@ -51,7 +51,7 @@ __all__ = ["write_run_index", "contact_specs", "contact_worker", "contact_seed_s
 MISMATCH_DRAWS = ("fixed", "uniform")
 
 
-def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
+def monte_carlo_specs(scenario: Setup, runs: int, seed: int, *,
                       controllers: Sequence[str] | None = None,
                       mass_bound: float | None = None, inertia_bound: float | None = None,
                       label: str = "", draw: str = "uniform",
@@ -123,7 +123,7 @@ class RobustnessStudy:
         return status_counts(self.digests)
 
 
-def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: float = 0.1,
+def robustness_study(scenario: Setup, runs: int, seed: int, *, mass_bound: float = 0.1,
                      inertia_bound: float = 0.3, draw: str = "fixed",
                      executor: Executor | None = None, progress: bool = False,
                      decimate: int = 10, archive: str | Path | None = None) -> RobustnessStudy:
@@ -179,7 +179,7 @@ def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
             "seed": spec.seed, "label": spec.label, "status": status, "score": float(score)}
 
 
-def _internal_reading(scenario: Scenario) -> str:
+def _internal_reading(scenario: Setup) -> str:
     """How the scenario's certified internal controller is set: its gains reading
     (``"default"``, ``"outer"``), or where its numbers come from."""
     spec = scenario.internal
@@ -188,12 +188,12 @@ def _internal_reading(scenario: Scenario) -> str:
     return spec.reading if spec.mass is None and spec.inertia is None else spec.source
 
 
-def _platforms(scenario: Scenario) -> dict[str, dict[str, object]]:
+def _platforms(scenario: Setup) -> dict[str, dict[str, object]]:
     """The model and plant platform records (path and SHA-256 of file and URDF)."""
     from ioext_pin.sim.model import platform_record
 
-    return {"model": platform_record(scenario.model_platform()),
-            "plant": platform_record(scenario.plant_platform())}
+    return {"model": platform_record(scenario.platform),
+            "plant": platform_record(scenario.plant)}
 
 
 def save_robustness(study: RobustnessStudy, out: str | Path,
@@ -218,8 +218,8 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
     return [npz, js]
 
 
-def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
-                        start_y: float | None = 18.0) -> Scenario:
+def force_task_scenario(scenario: Setup, *, duration: float | None = None,
+                        start_y: float | None = 18.0) -> Setup:
     """Scenario 2 turned into the force task (the mode documented in ``scenario2.toml`` and
     :class:`~ioext_pin.sim.reference.ForceReference`).
 
@@ -236,9 +236,9 @@ def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
     if start_y is not None:
         position = (position[0], float(start_y), position[2])
     initial = dataclasses.replace(scenario.initial, position=position)
-    return dataclasses.replace(scenario, reference=reference, initial=initial,
-                               duration=scenario.duration if duration is None else duration,
-                               integral=True, gains=scenario.force_task.gains())
+    return scenario.replace(reference=reference, initial=initial,
+                            duration=scenario.duration if duration is None else duration,
+                            integral=True, gains=scenario.force_task.gains())
 
 
 def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
@@ -256,7 +256,7 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
 CONTACT_VARIANTS: dict[str, dict[str, Any]] = {"paper": {}, "saturated": {"saturation": True}}
 
 
-def contact_specs(scenario: Scenario, seeds: int, seed: int,
+def contact_specs(scenario: Setup, seeds: int, seed: int,
                   archive: str | Path | None = None) -> list[RunSpec]:
     """Scenario 2's multi-seed runs: per variant (:data:`CONTACT_VARIANTS`) the noise-free run
     (no actuation noise, no perturbations) and ``seeds`` runs with seeds ``seed .. seed +
@@ -287,7 +287,7 @@ def contact_worker(spec: RunSpec) -> dict[str, Any]:
     return contact_row(result) | {"label": spec.label}
 
 
-def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
+def contact_seed_study(scenario: Setup, seeds: int, seed: int, *,
                        executor: Executor | None = None, archive: str | Path | None = None,
                        progress: bool = False) -> dict[str, Any]:
     """:func:`contact_specs` run through ``executor`` (default local processes): returns
@@ -319,7 +319,7 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     return {"seeds": seeds, "first_seed": seed, "rows": rows, "table": table}
 
 
-def _prepare_contact_runs(setups: Sequence[Scenario]) -> None:
+def _prepare_contact_runs(setups: Sequence[Setup]) -> None:
     """Build the simulators of :func:`_contact_runs` for every setup at once (their folds
     compiled concurrently)."""
     from ioext_pin.sim.simulation import prepare_simulators
@@ -328,15 +328,15 @@ def _prepare_contact_runs(setups: Sequence[Scenario]) -> None:
                        for c in ("quad", "quad-io"))
 
 
-def _contact_runs(setup: Scenario, seed: int) -> list[SimResult]:
+def _contact_runs(setup: Setup, seed: int) -> list[SimResult]:
     from ioext_pin.sim.simulation import simulate
 
     return [simulate(setup.replace(controller="both"), controller=c, seed=seed)
             for c in ("quad", "quad-io")]
 
 
-def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = None,
-                  force_task: Scenario | None = None, seeds: int = 0,
+def contact_study(scenario: Setup, out: str | Path, *, seed: int | None = None,
+                  force_task: Setup | None = None, seeds: int = 0,
                   executor: Executor | None = None, progress: bool = False) -> dict[str, Any]:
     """Scenario 2: Quad and Quad-IO with identical conditions (seed ``seed``, full rate), the
     same with ``saturation = true``, the force task with and without force measurement (if
@@ -365,8 +365,8 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                                "internal_gains": _internal_reading(scenario)}
     title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {reference.velocity[1]:g} "
              f"m/s, internal gains '{_internal_reading(scenario)}' (seed {seed})")
-    if force_task is not None and all(p.tip is None for p in (force_task.model_platform(),
-                                                               force_task.plant_platform())):
+    if force_task is not None and all(p.tip is None for p in (force_task.platform,
+                                                               force_task.plant)):
         summary["force_task_skipped"] = ("neither the model nor the plant has a tool tip "
                                          "([tool] in the platform file): the force task needs one")
         force_task = None
@@ -376,7 +376,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     force_setups = [] if force_task is None else [
         ("force_task", "force_task", force_task, "with force measurement"),
         ("force_task_no_sensor", "force_task_no_sensor",
-         dataclasses.replace(force_task, force_task=dataclasses.replace(
+         force_task.replace(force_task=dataclasses.replace(
              force_task.force_task, force_sensor=False)), "without force measurement")]
     _prepare_contact_runs([scenario, scenario.replace(saturation=True)]
                           + [setup for _, _, setup, _ in force_setups])
@@ -420,7 +420,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     return summary
 
 
-def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path, *,
+def robustness_report(scenario: Setup, runs: int, seed: int, out: str | Path, *,
                       mass_bound: float = 0.1, inertia_bound: float = 0.3, draw: str = "fixed",
                       executor: Executor | None = None,
                       progress: bool = False) -> dict[str, Any]:
@@ -437,7 +437,7 @@ def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path,
     return report | {"files": [str(f) for f in files] + [str(out / "index.json")]}
 
 
-def _report(study: RobustnessStudy, scenario: Scenario) -> dict[str, Any]:
+def _report(study: RobustnessStudy, scenario: Setup) -> dict[str, Any]:
     """The numbers of the study: table, the impact of each mismatch on the nominal errors and
     the vz bias without integral action against the linear prediction."""
     table = study.table()
