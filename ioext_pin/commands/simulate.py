@@ -275,33 +275,33 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
-    scenario = resolve(scenario)                      # every file read once, from here on
-    seed = scenario.seed if args.seed is None else args.seed
-    _refuse_too_large(scenario, args)
+    setup = resolve(scenario)                      # every file read once, from here on
+    seed = setup.seed if args.seed is None else args.seed
+    _refuse_too_large(setup, args)
     if args.ulog and args.mc is not None and not args.study:
         raise ConfigError("--ulog writes each run beside its NPZ: not with --mc")
     # before the runs: --mc archives into it
-    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    out = output_dir(args.out, NAME, setup.name, force=args.force)
     if args.study:
-        _study(scenario, args, seed, out)
+        _study(setup, args, seed, out)
         return 0
     files: list[Path] = []
     from ioext_pin.sim.model import platform_record
 
     payload: dict[str, Any] = {
-        "scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
-        "model_platform": platform_record(scenario.platform),
-        "plant_platform": platform_record(scenario.plant), "out": str(out)}
+        "scenario": setup.name, "seed": seed, "config": setup.to_dict(),
+        "model_platform": platform_record(setup.platform),
+        "plant_platform": platform_record(setup.plant), "out": str(out)}
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 
-        results = {c: simulate(scenario, controller=c, seed=seed) for c in scenario.controllers}
+        results = {c: simulate(setup, controller=c, seed=seed) for c in setup.controllers}
         runs = [result.summary() | {"seed": seed} for result in results.values()]
         for controller, result in results.items():
-            stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
+            stem = f"{safe_name(setup.name)}_{safe_name(controller)}"
             for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
                                   (".png", partial(plot_run, result))):
                 with atomic_target(out / f"{stem}{suffix}") as tmp:
@@ -310,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog
 
-                files.append(write_run_ulog(result, scenario.platform,
+                files.append(write_run_ulog(result, setup.platform,
                                             out / f"{stem}.ulg", args.ulog))
     else:
         from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
@@ -318,12 +318,12 @@ def run(args: argparse.Namespace) -> int:
 
         executor = make_executor(args.workers, args.scheduler)
         try:
-            specs = monte_carlo_specs(scenario, args.mc, seed, archive=out)
-            digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
+            specs = monte_carlo_specs(setup, args.mc, seed, archive=out)
+            digests = run_study(specs, executor, progress=True, desc=f"{setup.name} runs")
         except StudyInterrupted as stop:
             done = [d for d in stop.finished if d is not None]
             payload["runs"] = [d.summary | {"seed": d.seed, **d.mismatch} for d in done]
-            return _interrupted(scenario, payload, out, len(done), len(stop.finished))
+            return _interrupted(setup, payload, out, len(done), len(stop.finished))
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
@@ -336,7 +336,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json_dumps(payload, indent=1))
     else:
-        print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
+        print("\n".join(_summary_lines(setup, runs, args.mc, files)))
     for line in _actuator_warnings(runs):
         print(line, file=sys.stderr)
     failed = [r for r in runs if r["status"] != "completed"]
