@@ -48,7 +48,7 @@ from ioext_pin.platforms.model import load_platform
 from ioext_pin.sim import simulate
 from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.noise import ActuationNoise
-from ioext_pin.studies.setup import load_scenario
+from ioext_pin.studies.setup import load_setup
 
 DT = 0.001
 
@@ -75,9 +75,9 @@ def fly(platform, duration: float, hidden: tuple[float, np.ndarray, np.ndarray],
         seed: int, setpoint_noise: bool = False) -> FlightRecord:
     """One identification flight of the simulator as a record (``ident`` scenario, seed
     ``seed`` for the excitation and the noise)."""
-    scenario = load_scenario("ident", [f"duration={duration}", f"reference.duration={duration}",
-                                       f"reference.seed={seed}", f"seed={seed}",
-                                       "limits.max_velocity_error=10"])
+    scenario = load_setup("ident", [f"duration={duration}", f"reference.duration={duration}",
+                                    f"reference.seed={seed}", f"seed={seed}",
+                                    "limits.max_velocity_error=10"])
     result = simulate(scenario.replace(internal=hidden_spec(hidden)))
     if not result.completed:
         raise RuntimeError(f"seed {seed}: the identification flight {result.status}")

@@ -27,7 +27,7 @@ import numpy as np
 
 from ioext_pin.linear.internal_knowledge import (InternalMismatch, boundary, linearized,
                                                  simulated)
-from ioext_pin.sim import load_scenario
+from ioext_pin.studies.setup import load_setup
 
 GRIDS = {"mass": np.linspace(-0.3, 0.3, 13), "inertia": np.linspace(-0.5, 0.5, 11),
          "gains": np.linspace(-0.5, 1.0, 11)}
@@ -39,7 +39,7 @@ SIMULATED = [{}, {"mass": 0.1}, {"mass": -0.1}, {"inertia": 0.3}, {"inertia": -0
 
 
 def study(duration: float) -> dict:
-    scenario = load_scenario("scenario1", [])
+    scenario = load_setup("scenario1", [])
     grid = []
     for name, values in list(GRIDS.items()) + [(COMBINED[0], GRIDS["gains"])]:
         base = COMBINED[1] if name == COMBINED[0] else {}

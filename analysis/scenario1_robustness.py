@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 
 from ioext_pin.studies.montecarlo import make_executor
-from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.studies.setup import load_setup
 from ioext_pin.studies.figures import robustness_lines
 from ioext_pin.studies.paper import robustness_report
 
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> dict:
                         metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("scenario1", [f"duration={args.duration}", *args.overrides])
+    scenario = load_setup("scenario1", [f"duration={args.duration}", *args.overrides])
     executor = make_executor(args.workers, args.scheduler)
     try:
         report = robustness_report(scenario, args.runs, args.seed, args.out,

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 
 from ioext_pin.studies.montecarlo import LocalExecutor
-from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.studies.setup import load_setup
 from ioext_pin.studies.figures import contact_lines
 from ioext_pin.studies.paper import contact_study, force_task_scenario
 
@@ -35,8 +35,8 @@ def main(argv: list[str] | None = None) -> dict:
                         metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("scenario2", [f"duration={args.duration}",
-                                           f"force_task.force={args.force}", *args.overrides])
+    scenario = load_setup("scenario2", [f"duration={args.duration}",
+                                        f"force_task.force={args.force}", *args.overrides])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task,
                             seeds=args.seeds, executor=LocalExecutor(args.workers),

@@ -22,8 +22,11 @@ QUAD_URDF = (URDF_DIR / "quad_io.urdf").read_text()
 
 
 def _demo_args(**values: object) -> argparse.Namespace:
-    """The demo's arguments as the CLI gives them (with ``main``, which runs its stages)."""
-    return argparse.Namespace(_main=main, **values)
+    """The demo's arguments as the CLI gives them: with ``ioext_pin.cli.main`` (which runs its
+    stages; looked up now, so that a test's monkeypatch of it applies)."""
+    from ioext_pin import cli
+
+    return argparse.Namespace(_main=lambda argv: cli.main(argv), **values)
 
 
 def _platform(tmp_path: Path, toml: str = QUAD_TOML, urdf: str = QUAD_URDF) -> Path:

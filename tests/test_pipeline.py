@@ -11,13 +11,16 @@ import shlex
 import pytest
 
 from ioext_pin import pipeline, report
-from ioext_pin.cli import build_parser, main
+from ioext_pin.cli import build_parser
 from ioext_pin.commands import demo
 
 
 def _demo_args(**values: object) -> argparse.Namespace:
-    """The demo's arguments as the CLI gives them (with ``main``, which runs its stages)."""
-    return argparse.Namespace(_main=main, **values)
+    """The demo's arguments as the CLI gives them: with ``ioext_pin.cli.main`` (which runs its
+    stages; looked up now, so that a test's monkeypatch of it applies)."""
+    from ioext_pin import cli
+
+    return argparse.Namespace(_main=lambda argv: cli.main(argv), **values)
 
 
 @pytest.mark.parametrize("quick", [False, True])

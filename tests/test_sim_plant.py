@@ -140,7 +140,7 @@ def test_rk4_substeps_are_a_loop_bit_identical_to_unrolled_steps() -> None:
     """With substeps > 1 the step function calls one RK4 function in a loop: its code does not
     grow with the substeps, and it gives the same bits as the substeps unrolled (the slow
     reference: the plant's RK4 inlined ten times into one SX graph)."""
-    key = sim._loop_key(load_scenario("scenario2"), "quad-io")
+    key = sim._loop_key(resolve(load_scenario("scenario2")), "quad-io")
     law, params = key.controller.law(), key.plant.params
     looped = fold.step_function(law, params, key.wall, key.dt, 10)
     single = fold.step_function(law, params, key.wall, key.dt, 1)

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 
 from ioext_pin.studies.montecarlo import LocalExecutor, run_study
-from ioext_pin.sim.scenario import load_scenario
+from ioext_pin.studies.setup import load_setup
 from ioext_pin.sim import Simulator, Workspace, simulate
 from ioext_pin.studies.paper import monte_carlo_specs
 
@@ -56,7 +56,7 @@ def main() -> None:
     args = parser.parse_args()
 
     print("load average (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
-    scenario = load_scenario("scenario1")
+    scenario = load_setup("scenario1")
     start = time.perf_counter()
     Simulator.for_scenario(scenario, "quad-io")
     print(f"build + compile (or load from cache): {time.perf_counter() - start:8.3f} s")

@@ -45,7 +45,7 @@ def positive_float(text: str) -> float:
     """An argparse type: a finite number > 0 (exit 2 otherwise)."""
     value = finite_float(text)
     if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
 

@@ -101,6 +101,16 @@ class Setup:
         out["plant"] = str(self.paths["plant"])
         return out
 
+    def __eq__(self, other: object) -> bool:
+        """Equal setups: the same settings resolved to equal models and plants (by value)."""
+        if not isinstance(other, Setup):
+            return NotImplemented
+        return (self.scenario, self.model, self.plant_parameters.key, self.library) == (
+            other.scenario, other.model, other.plant_parameters.key, other.library)
+
+    def __hash__(self) -> int:
+        return hash((self.scenario, self.model))
+
     def __reduce__(self) -> tuple[Any, tuple[Scenario]]:
         return resolve, (self.scenario,)
 

@@ -36,7 +36,8 @@ from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
 from ioext_pin.studies.figures import plot_comparison, plot_robustness
 from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
-from ioext_pin.sim.setup import Setup
+from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.simulation import build_controller
 from ioext_pin.studies.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
@@ -51,7 +52,7 @@ __all__ = ["write_run_index", "contact_specs", "contact_worker", "contact_seed_s
 MISMATCH_DRAWS = ("fixed", "uniform")
 
 
-def monte_carlo_specs(scenario: Setup, runs: int, seed: int, *,
+def monte_carlo_specs(scenario: Setup | Scenario, runs: int, seed: int, *,
                       controllers: Sequence[str] | None = None,
                       mass_bound: float | None = None, inertia_bound: float | None = None,
                       label: str = "", draw: str = "uniform",
@@ -66,6 +67,7 @@ def monte_carlo_specs(scenario: Setup, runs: int, seed: int, *,
     simulated with seed ``seed + i``. ``archive``: a study folder where each run is saved
     (:func:`ioext_pin.studies.archive.run_file_name`, numbered from ``first``).
     """
+    scenario = as_setup(scenario)
     if draw not in MISMATCH_DRAWS:
         raise ConfigError(f"mismatch draw must be one of {', '.join(MISMATCH_DRAWS)}, got "
                           f"{draw!r}")
@@ -123,7 +125,8 @@ class RobustnessStudy:
         return status_counts(self.digests)
 
 
-def robustness_study(scenario: Setup, runs: int, seed: int, *, mass_bound: float = 0.1,
+def robustness_study(scenario: Setup | Scenario, runs: int, seed: int, *,
+                     mass_bound: float = 0.1,
                      inertia_bound: float = 0.3, draw: str = "fixed",
                      executor: Executor | None = None, progress: bool = False,
                      decimate: int = 10, archive: str | Path | None = None) -> RobustnessStudy:
@@ -132,6 +135,7 @@ def robustness_study(scenario: Setup, runs: int, seed: int, *, mass_bound: float
     (``draw``: :func:`monte_carlo_specs`), each with and without integral action (on the
     scenario's ``integral_outputs``). The same seeds serve every case. ``archive``: a folder
     where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.studies.archive`)."""
+    scenario = as_setup(scenario)
     specs: list[RunSpec] = []
     for label, mass, inertia, integral in ROBUSTNESS_CASES:
         specs += monte_carlo_specs(scenario.replace(integral=integral), runs, seed,
@@ -218,7 +222,7 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
     return [npz, js]
 
 
-def force_task_scenario(scenario: Setup, *, duration: float | None = None,
+def force_task_scenario(scenario: Setup | Scenario, *, duration: float | None = None,
                         start_y: float | None = 18.0) -> Setup:
     """Scenario 2 turned into the force task (the mode documented in ``scenario2.toml`` and
     :class:`~ioext_pin.sim.reference.ForceReference`).
@@ -230,6 +234,7 @@ def force_task_scenario(scenario: Setup, *, duration: float | None = None,
     default start the tool touches the wall after about 10 s). Everything else (noise,
     perturbations, wall, seed, platforms) is the scenario's.
     """
+    scenario = as_setup(scenario)
     velocity = getattr(scenario.reference, "velocity", (0.0, 3.0, 0.0))
     reference = scenario.force_task.reference(velocity=velocity, yaw=scenario.reference.yaw)
     position = scenario.initial.position
@@ -256,12 +261,13 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
 CONTACT_VARIANTS: dict[str, dict[str, Any]] = {"paper": {}, "saturated": {"saturation": True}}
 
 
-def contact_specs(scenario: Setup, seeds: int, seed: int,
+def contact_specs(scenario: Setup | Scenario, seeds: int, seed: int,
                   archive: str | Path | None = None) -> list[RunSpec]:
     """Scenario 2's multi-seed runs: per variant (:data:`CONTACT_VARIANTS`) the noise-free run
     (no actuation noise, no perturbations) and ``seeds`` runs with seeds ``seed .. seed +
     seeds - 1``, Quad then Quad-IO each (identical conditions); labels ``variant/noise-free``
     and ``variant/noise``; ``archive``: where each run is saved (decimated)."""
+    scenario = as_setup(scenario)
     specs: list[RunSpec] = []
     for variant, changes in CONTACT_VARIANTS.items():
         base = scenario.replace(controller="both", **changes)
@@ -287,12 +293,13 @@ def contact_worker(spec: RunSpec) -> dict[str, Any]:
     return contact_row(result) | {"label": spec.label}
 
 
-def contact_seed_study(scenario: Setup, seeds: int, seed: int, *,
+def contact_seed_study(scenario: Setup | Scenario, seeds: int, seed: int, *,
                        executor: Executor | None = None, archive: str | Path | None = None,
                        progress: bool = False) -> dict[str, Any]:
     """:func:`contact_specs` run through ``executor`` (default local processes): returns
     ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
     "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
+    scenario = as_setup(scenario)
     from ioext_pin.studies.montecarlo import LocalExecutor
     from ioext_pin.sim.simulation import prepare_simulators
 
@@ -335,8 +342,8 @@ def _contact_runs(setup: Setup, seed: int) -> list[SimResult]:
             for c in ("quad", "quad-io")]
 
 
-def contact_study(scenario: Setup, out: str | Path, *, seed: int | None = None,
-                  force_task: Setup | None = None, seeds: int = 0,
+def contact_study(scenario: Setup | Scenario, out: str | Path, *, seed: int | None = None,
+                  force_task: Setup | Scenario | None = None, seeds: int = 0,
                   executor: Executor | None = None, progress: bool = False) -> dict[str, Any]:
     """Scenario 2: Quad and Quad-IO with identical conditions (seed ``seed``, full rate), the
     same with ``saturation = true``, the force task with and without force measurement (if
@@ -350,6 +357,8 @@ def contact_study(scenario: Setup, out: str | Path, *, seed: int | None = None,
     rows], "saturated": [run rows], "force_task": [metrics], "force_task_no_sensor": [metrics],
     "seed_study": {...}, "files"}``.
     """
+    scenario = as_setup(scenario)
+    force_task = None if force_task is None else as_setup(force_task)
     reference = scenario.reference
     if scenario.wall is None or not isinstance(reference, LineReference):
         raise ConfigError(f"the contact study flies a straight line into a wall: it needs a "
@@ -420,7 +429,7 @@ def contact_study(scenario: Setup, out: str | Path, *, seed: int | None = None,
     return summary
 
 
-def robustness_report(scenario: Setup, runs: int, seed: int, out: str | Path, *,
+def robustness_report(scenario: Setup | Scenario, runs: int, seed: int, out: str | Path, *,
                       mass_bound: float = 0.1, inertia_bound: float = 0.3, draw: str = "fixed",
                       executor: Executor | None = None,
                       progress: bool = False) -> dict[str, Any]:
@@ -428,6 +437,7 @@ def robustness_report(scenario: Setup, runs: int, seed: int, out: str | Path, *,
     ``index.json``) in ``out``; returns ``{"seed", "runs", "draw", "bounds", "integral_outputs",
     "table", "impact", "vz_bias", "statuses", "files"}`` (the JSON file's content without the
     per-run details)."""
+    scenario = as_setup(scenario)
     out = Path(out)
     study = robustness_study(scenario, runs, seed, mass_bound=mass_bound,
                              inertia_bound=inertia_bound, draw=draw, executor=executor,

@@ -1,8 +1,9 @@
 """Scenarios with every kind the package has: loading through this module registers the kinds
 that live above the simulator (the flight-log references ``log`` and ``ident``,
 :mod:`ioext_pin.flightlog.references`, and the exported-library controller,
-:mod:`ioext_pin.export.sim_controller`), then reads the scenario (:mod:`ioext_pin.sim.scenario`) and resolves it once
-(:func:`load_setup`: :class:`~ioext_pin.sim.setup.Setup`, what commands and studies take).
+:mod:`ioext_pin.export.sim_controller`), then reads the scenario (:mod:`ioext_pin.sim.scenario`)
+and resolves it once (:func:`load_setup`: :class:`~ioext_pin.sim.setup.Setup`, what commands
+and studies take).
 The simulator itself knows only its own kinds: the layers import downward."""
 
 from __future__ import annotations
