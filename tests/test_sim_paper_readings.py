@@ -106,8 +106,7 @@ def test_integral_outputs_is_a_key() -> None:
 
 def test_force_task_without_force_measurement_ignores_the_contact_force() -> None:
     task = force_task_scenario(load_scenario("scenario2"))
-    blind = dataclasses.replace(task, force_task=dataclasses.replace(task.force_task,
-                                                                     force_sensor=False))
+    blind = task.replace(force_task=dataclasses.replace(task.force_task, force_sensor=False))
     rng = np.random.default_rng(0)
     for setup, same in ((task, False), (blind, True)):
         law = build_controller("quad-io", setup).law()
