@@ -39,15 +39,16 @@ from pathlib import Path
 import numpy as np
 
 from ioext_pin.flightlog.identify import identification_data, identify
-from ioext_pin.flightlog.internal_model import ParametricController
+from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.flightlog.reader import read_ulog
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.flightlog.simulated import run_record
 from ioext_pin.flightlog.ulog_io import write_ulog
 from ioext_pin.platforms.model import load_platform
-from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.sim import simulate
 from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.noise import ActuationNoise
+from ioext_pin.studies.setup import load_setup
 
 DT = 0.001
 
@@ -74,9 +75,9 @@ def fly(platform, duration: float, hidden: tuple[float, np.ndarray, np.ndarray],
         seed: int, setpoint_noise: bool = False) -> FlightRecord:
     """One identification flight of the simulator as a record (``ident`` scenario, seed
     ``seed`` for the excitation and the noise)."""
-    scenario = load_scenario("ident", [f"duration={duration}", f"reference.duration={duration}",
-                                       f"reference.seed={seed}", f"seed={seed}",
-                                       "limits.max_velocity_error=10"])
+    scenario = load_setup("ident", [f"duration={duration}", f"reference.duration={duration}",
+                                    f"reference.seed={seed}", f"seed={seed}",
+                                    "limits.max_velocity_error=10"])
     result = simulate(scenario.replace(internal=hidden_spec(hidden)))
     if not result.completed:
         raise RuntimeError(f"seed {seed}: the identification flight {result.status}")

@@ -6,7 +6,7 @@ paper's actuation noise and reference perturbations on.
 Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contact force with the
 +-10 % band, velocity, attitude, auxiliary forces; contact phase shaded), ``scenario2.json`` and
 ``scenario2.csv`` to ``--out``. Same functions as ``ioext simulate scenario2 --study``
-(:func:`ioext_pin.sim.studies.contact_study`).
+(:func:`ioext_pin.studies.paper.contact_study`).
 
 Usage: python analysis/scenario2_contact.py [--seed 0] [--duration 20] [--force 5]
        [--task-duration 30] [--seeds 20] [--workers W] [--set KEY=VALUE ...] [--out DIR]
@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.sim.montecarlo import LocalExecutor
-from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.sim.presentation import contact_lines
-from ioext_pin.sim.studies import contact_study, force_task_scenario
+from ioext_pin.studies.montecarlo import LocalExecutor
+from ioext_pin.studies.setup import load_setup
+from ioext_pin.studies.figures import contact_lines
+from ioext_pin.studies.paper import contact_study, force_task_scenario
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -35,8 +35,8 @@ def main(argv: list[str] | None = None) -> dict:
                         metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     args = parser.parse_args(argv)
 
-    scenario = load_scenario("scenario2", [f"duration={args.duration}",
-                                           f"force_task.force={args.force}", *args.overrides])
+    scenario = load_setup("scenario2", [f"duration={args.duration}",
+                                        f"force_task.force={args.force}", *args.overrides])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task,
                             seeds=args.seeds, executor=LocalExecutor(args.workers),

@@ -14,11 +14,11 @@ import pytest
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim import simulate
-from ioext_pin.sim.archive import decimated, select_runs, write_index
+from ioext_pin.studies.archive import decimated, select_runs, write_index
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.sim.statistics import contact_row, contact_table, divergence_cause
-from ioext_pin.sim.studies import force_task_scenario, monte_carlo_specs
+from ioext_pin.studies.statistics import contact_row, contact_table, divergence_cause
+from ioext_pin.studies.paper import force_task_scenario, monte_carlo_specs
 
 # the wall 4.6 m ahead: first contact after about 2.5 s
 NEAR_WALL = ["initial.position=[0, 20, 10]"]
@@ -106,8 +106,7 @@ def test_integral_outputs_is_a_key() -> None:
 
 def test_force_task_without_force_measurement_ignores_the_contact_force() -> None:
     task = force_task_scenario(load_scenario("scenario2"))
-    blind = dataclasses.replace(task, force_task=dataclasses.replace(task.force_task,
-                                                                     force_sensor=False))
+    blind = task.replace(force_task=dataclasses.replace(task.force_task, force_sensor=False))
     rng = np.random.default_rng(0)
     for setup, same in ((task, False), (blind, True)):
         law = build_controller("quad-io", setup).law()

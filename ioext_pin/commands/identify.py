@@ -4,8 +4,9 @@ Estimates the certified internal controller's model ``(m_c, J_c, K)`` from a log
 commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It writes into
 ``--out DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/identify-<log file>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) ``internal_controller.toml`` (the identified model,
-format in :mod:`ioext_pin.flightlog.model_file`), ``identify.json`` and ``fit.png`` / ``fit.npz`` (logged
-vs model set-points per channel). Exit 0 when the log fits the model class, 1 when it does not,
+format in :mod:`ioext_pin.platforms.internal_file`), ``identify.json`` and ``fit.png`` /
+``fit.npz`` (logged vs model set-points per channel). Exit 0 when the log fits the model class,
+1 when it does not,
 2 for a log that cannot be used.
 
 ``--internal px4``: PX4's controller (PX4 v1.15.2's cascade, :mod:`ioext_pin.px4`) built from
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ioext_pin.commands.log import add_log_arguments
+from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     import numpy as np
@@ -31,7 +33,6 @@ if TYPE_CHECKING:
 
 NAME = "identify"
 HELP = "identify the internal controller's mass, inertia and gains from a PX4 ULog log"
-EXIT_NO_FIT = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -137,8 +138,8 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify
-    from ioext_pin.flightlog.internal_model import ParametricController
-    from ioext_pin.flightlog.model_file import write_model
+    from ioext_pin.platforms.internal_model import ParametricController
+    from ioext_pin.platforms.internal_file import write_model
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.platforms.model import load_platform
 
@@ -181,4 +182,4 @@ def run(args: argparse.Namespace) -> int:
         lines.append(f"wrote      {out}/internal_controller.toml, identify.json, "
                      "fit.png, fit.npz")
         print("\n".join(lines))
-    return 0 if estimate.fits else EXIT_NO_FIT
+    return 0 if estimate.fits else EXIT_NEGATIVE

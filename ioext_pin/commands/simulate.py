@@ -12,12 +12,12 @@ unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in 
 a fresh folder ``$IOEXT_RUNS_DIR/simulate-<scenario>-<UTC time>`` (default base ``./ioext-runs``,
 :func:`ioext_pin.outputs.output_dir`), printed;
 ``--mc`` saves every run decimated to 25 Hz (``runs/run_NNN.npz``) with ``index.json``, which
-``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.sim.archive`).
+``ioext play DIR --run N`` / ``--worst`` reads (:mod:`ioext_pin.studies.archive`).
 ``--ulog [PROFILE]`` also writes each run as a PX4 ULog ``<scenario>_<controller>.ulg`` (with
 ``[internal] kind = "px4"`` it stores the flying PX4 controller's parameters too;
 :mod:`ioext_pin.flightlog.simulated`; PX4's ``default`` logging rates or ``sysid``, 250 Hz).
 ``--set controller_library=DIR`` flies the Quad-IO loop with an exported C library
-(:mod:`ioext_pin.sim.sil`, on the pinocchio back-end).
+(:mod:`ioext_pin.export.sim_controller`, on the pinocchio back-end).
 ``--json`` prints ``{"runs": [{"controller", "status", "t_end", "errors": {OUTPUT: {"mean",
 "std", "mean_last_10s"}}, "peak_contact_force", "actuators": [{"name", "range", "peak_thrust",
 "min_thrust", "max_thrust", "fraction_outside", "excess"}], ...}]}`` (``fraction_outside``: share
@@ -32,7 +32,7 @@ thrust outside its range on more than ``limits.max_thrust_outside_fraction`` of 
 0.1), whatever ``saturation`` says; 2 for bad input. ``--study`` exits 0
 once its files are written: failures of the baseline are among its findings.
 
-``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.sim.studies`; the
+``--study`` runs the paper's study of the scenario instead (:mod:`ioext_pin.studies.paper`; the
 analysis scripts call the same functions), every run saved with ``index.json``: without a wall
 (Scenario 1) the robustness Monte-Carlo, ``--mc N`` seeds (default 20) per case: nominal, mass
 mismatch ``mass_mismatch`` (default 0.1) and inertia mismatch ``inertia_mismatch`` (default 0.3),
@@ -54,15 +54,14 @@ from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, non_negative_int,
                                       positive_int, print_keys)
+from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
-    from ioext_pin.sim.scenario import Scenario
+    from ioext_pin.sim.setup import Setup
 
 NAME = "simulate"
 HELP = "simulate a scenario (Quad / Quad-IO closed loop), optionally as a Monte-Carlo study"
 
-EXIT_RUN_FAILED = 1
-EXIT_INTERRUPTED = 130
 #: Samples of one run kept in memory per step (states, inputs, outputs, references, records):
 #: an upper bound used for the up-front memory refusal.
 _VALUES_PER_STEP = 96
@@ -115,11 +114,11 @@ def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -
     return " ".join("       -" if e[key] is None else f"{e[key]:8.4f}" for e in errors.values())
 
 
-def _summary_lines(scenario: Scenario, runs: list[dict[str, Any]], mc: int | None,
+def _summary_lines(scenario: Setup, runs: list[dict[str, Any]], mc: int | None,
                    files: list[Path]) -> list[str]:
-    plant = ("" if scenario.plant_path == scenario.platform_path
-             else f", plant {Path(scenario.plant_path).name}")
-    head = (f"{scenario.name}: model {Path(scenario.platform_path).name}{plant}, "
+    paths = scenario.paths
+    plant = "" if paths["plant"] == paths["platform"] else f", plant {paths['plant'].name}"
+    head = (f"{scenario.name}: model {paths['platform'].name}{plant}, "
             f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend {scenario.backend}"
             + (" (pinocchio: PX4's controller inside runs step by step)"
                if scenario.internal is not None and scenario.internal.px4 is not None
@@ -192,13 +191,14 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             f"of the run" for (c, name), a in worst.items()]
 
 
-def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
+def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
            ) -> dict[str, Any]:
     from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.sim import presentation, studies
+    from ioext_pin.studies import figures as presentation
+    from ioext_pin.studies import paper as studies
 
     if scenario.wall is None:
-        from ioext_pin.sim.montecarlo import make_executor
+        from ioext_pin.studies.montecarlo import make_executor
 
         executor = make_executor(args.workers, args.scheduler)
         try:
@@ -213,7 +213,7 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
                 close()
         lines = presentation.robustness_lines(report)
     else:
-        from ioext_pin.sim.montecarlo import make_executor
+        from ioext_pin.studies.montecarlo import make_executor
 
         executor = make_executor(args.workers, args.scheduler)
         try:
@@ -233,7 +233,7 @@ def _study(scenario: Scenario, args: argparse.Namespace, seed: int, out: Path
     return report
 
 
-def _refuse_too_large(scenario: Scenario, args: argparse.Namespace) -> None:
+def _refuse_too_large(scenario: Setup, args: argparse.Namespace) -> None:
     """Refuse up front, with the estimate, a request that cannot fit this machine."""
     from ioext_pin.limits import estimate_memory, refuse_if_too_large, worker_count
 
@@ -253,7 +253,7 @@ def _refuse_too_large(scenario: Scenario, args: argparse.Namespace) -> None:
                         hint="lower --mc or duration, or use --scheduler")
 
 
-def _interrupted(scenario: Scenario, payload: dict[str, Any], out: Path | None,
+def _interrupted(scenario: Setup, payload: dict[str, Any], out: Path | None,
                  finished: int, total: int) -> int:
     """Ctrl-C during a Monte-Carlo study: the finished runs (archived in ``out/runs``) are
     listed in ``out/summary.json`` marked partial; exit 130."""
@@ -272,7 +272,8 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
                                    strict_json_dumps, write_json)
-    from ioext_pin.sim.scenario import load_scenario, scenario_keys
+    from ioext_pin.sim.scenario import scenario_keys
+    from ioext_pin.studies.setup import load_scenario, resolve
 
     if args.keys:
         return print_keys(scenario_keys(), args.json)
@@ -293,55 +294,57 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
-    seed = scenario.seed if args.seed is None else args.seed
-    _refuse_too_large(scenario, args)
+    setup = resolve(scenario)                      # every file read once, from here on
+    seed = setup.seed if args.seed is None else args.seed
+    _refuse_too_large(setup, args)
     if args.ulog and args.mc is not None and not args.study:
         raise ConfigError("--ulog writes each run beside its NPZ: not with --mc")
     # before the runs: --mc archives into it
-    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    out = output_dir(args.out, NAME, setup.name, force=args.force)
     if args.study:
-        _study(scenario, args, seed, out)
+        _study(setup, args, seed, out)
         return 0
     files: list[Path] = []
     from ioext_pin.sim.model import platform_record
 
     payload: dict[str, Any] = {
-        "scenario": scenario.name, "seed": seed, "config": scenario.to_dict(),
-        "model_platform": platform_record(scenario.model_platform()),
-        "plant_platform": platform_record(scenario.plant_platform()), "out": str(out)}
+        "scenario": setup.name, "seed": seed, "config": setup.to_dict(),
+        "model_platform": platform_record(setup.platform),
+        "plant_platform": platform_record(setup.plant), "out": str(out)}
     if args.mc is None:
         if args.scheduler or args.workers:
             print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
         from ioext_pin.sim.simulation import simulate
+        from ioext_pin.studies.figures import plot_run
 
-        results = {c: simulate(scenario, controller=c, seed=seed) for c in scenario.controllers}
+        results = {c: simulate(setup, controller=c, seed=seed) for c in setup.controllers}
         runs = [result.summary() | {"seed": seed} for result in results.values()]
         for controller, result in results.items():
-            stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
+            stem = f"{safe_name(setup.name)}_{safe_name(controller)}"
             for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
-                                  (".png", result.plot)):
+                                  (".png", partial(plot_run, result))):
                 with atomic_target(out / f"{stem}{suffix}") as tmp:
                     write(tmp)
                 files.append(out / f"{stem}{suffix}")
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog
 
-                px4 = scenario.internal.px4 if scenario.internal is not None else None
-                files.append(write_run_ulog(result, scenario.model_platform(),
+                px4 = setup.internal.px4 if setup.internal is not None else None
+                files.append(write_run_ulog(result, setup.platform,
                                             out / f"{stem}.ulg", args.ulog,
                                             None if px4 is None else dict(px4.values)))
     else:
-        from ioext_pin.sim.montecarlo import StudyInterrupted, make_executor, run_study
-        from ioext_pin.sim.studies import monte_carlo_specs, write_run_index
+        from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
+        from ioext_pin.studies.paper import monte_carlo_specs, write_run_index
 
         executor = make_executor(args.workers, args.scheduler)
         try:
-            specs = monte_carlo_specs(scenario, args.mc, seed, archive=out)
-            digests = run_study(specs, executor, progress=True, desc=f"{scenario.name} runs")
+            specs = monte_carlo_specs(setup, args.mc, seed, archive=out)
+            digests = run_study(specs, executor, progress=True, desc=f"{setup.name} runs")
         except StudyInterrupted as stop:
             done = [d for d in stop.finished if d is not None]
             payload["runs"] = [d.summary | {"seed": d.seed, **d.mismatch} for d in done]
-            return _interrupted(scenario, payload, out, len(done), len(stop.finished))
+            return _interrupted(setup, payload, out, len(done), len(stop.finished))
         finally:
             close = getattr(executor, "close", None)
             if close is not None:
@@ -354,7 +357,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json_dumps(payload, indent=1))
     else:
-        print("\n".join(_summary_lines(scenario, runs, args.mc, files)))
+        print("\n".join(_summary_lines(setup, runs, args.mc, files)))
     for line in _actuator_warnings(runs):
         print(line, file=sys.stderr)
     failed = [r for r in runs if r["status"] != "completed"]
@@ -362,4 +365,4 @@ def run(args: argparse.Namespace) -> int:
         print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)
     if len(failed) > 3:
         print(f"ioext: ... {len(failed) - 3} more runs did not complete", file=sys.stderr)
-    return EXIT_RUN_FAILED if failed else 0
+    return EXIT_NEGATIVE if failed else 0

@@ -38,11 +38,11 @@ import sys
 from typing import Any
 
 from ioext_pin.commands._args import add_output_arguments, finite_float, non_negative_int
+from ioext_pin.errors import EXIT_NEGATIVE
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
 
-EXIT_FAILED = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -211,21 +211,22 @@ def _internal_mismatch(args: argparse.Namespace) -> int:
             print(f"Scenario 1 ({args.duration:g} s, {label.replace('_', ' ')}): {r['status']}; "
                   f"mean |e|: " + ", ".join(f"{k} {v:.4g}" for k, v in
                                              r["mean_abs_error"].items() if v is not None))
-    return 0 if report["passed"] else EXIT_FAILED
+    return 0 if report["passed"] else EXIT_NEGATIVE
 
 
 def _scenario(args: argparse.Namespace) -> Any:
-    """Scenario 1 on the model ``PLATFORM`` and plant ``--plant`` (the defaults: bundled)."""
+    """Scenario 1 on the model ``PLATFORM`` and plant ``--plant`` (the defaults: bundled),
+    resolved (:class:`ioext_pin.sim.setup.Setup`)."""
     from ioext_pin.errors import ConfigError
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.studies.setup import load_setup
 
     if not 0.0 < args.duration <= 1e4:
         raise ConfigError(f"--duration must be in (0, 1e4] s, got {args.duration}")
     overrides = [f"platform={platform_path(args.platform)}"] if args.platform else []
     if args.plant:
         overrides.append(f"plant={platform_path(args.plant)}")
-    return load_scenario("scenario1", overrides)
+    return load_setup("scenario1", overrides)
 
 
 def tolerance_text(report: dict[str, Any]) -> str:
@@ -280,7 +281,7 @@ def _tolerance(args: argparse.Namespace) -> int:
         tolerance_figure(report, curves).savefig(tmp, format="png", dpi=110)
     print(strict_json_dumps(report, indent=2) if args.json else tolerance_text(report)
           + f"\nfiles in {out}/: " + ", ".join(report["files"]))
-    return 0 if report["passed"] else EXIT_FAILED
+    return 0 if report["passed"] else EXIT_NEGATIVE
 
 
 def run(args: argparse.Namespace) -> int:
@@ -320,7 +321,7 @@ def run(args: argparse.Namespace) -> int:
         print(strict_json_dumps(report, indent=2) if args.json else summary_text(report)
               + f"\nfiles in {out}/: verify.json")
         print(f"ioext: verify: {report['status']}", file=sys.stderr)
-        return EXIT_FAILED
+        return EXIT_NEGATIVE
     paths = write_figures(arrays, out)
     report["files"] = ["verify.json", "verify.npz"] + [p.name for p in paths]
     npz = {}
@@ -336,4 +337,4 @@ def run(args: argparse.Namespace) -> int:
     write_json(out / "verify.json", report)
     print(text if args.json else summary_text(report) + f"\nfiles in {out}/: "
           + ", ".join(report["files"]))
-    return 0 if report["passed"] else EXIT_FAILED
+    return 0 if report["passed"] else EXIT_NEGATIVE

@@ -21,9 +21,9 @@ which flies the ``[force_task]`` gains, gives them to the internal controller to
 outer loop never reads the gains: its reference assignment cancels them.
 
 or ``internal = "FILE.toml"`` (the ``ioext-internal-controller/1`` file written by
-``ioext identify``, :func:`ioext_pin.flightlog.model_file.read_model`; relative to the scenario
+``ioext identify``, :func:`ioext_pin.platforms.internal_file.read_model`; relative to the scenario
 file, or to the current directory for ``--set``). The controller then runs
-:class:`~ioext_pin.flightlog.internal_model.ParametricController` (the engine's own composition
+:class:`~ioext_pin.platforms.internal_model.ParametricController` (the engine's own composition
 with ``m_c, J_c`` as constant states) at these numbers instead of the model's controller.
 
 or PX4's multicopter controller (:mod:`ioext_pin.px4`, PX4 v1.15.2)::
@@ -53,7 +53,6 @@ internal controller is inverted exactly.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -65,10 +64,10 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.px4.parameters import Px4Parameters
-from ioext_pin.schema import INERTIA_RANGE, rigid_body_problem
+from ioext_pin.schema import INERTIA_RANGE, finite_numbers, rigid_body_problem
 
 if TYPE_CHECKING:
-    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.platforms.internal_model import ParametricController
     from ioext_pin.sim.model import Model
 
 __all__ = ["InternalSpec", "internal_spec_from", "internal_controller_function",
@@ -118,16 +117,8 @@ class InternalSpec:
                 "reading": self.reading, "source": self.source}
 
 
-def _numbers(where: str, value: Any) -> list[float]:
-    if (not isinstance(value, list) or not value
-            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
-            or not all(math.isfinite(v) for v in value)):
-        raise ConfigError(f"{where} must be a list of finite numbers, got {value!r}")
-    return [float(v) for v in value]
-
-
 def _from_file(path: Path) -> InternalSpec:
-    from ioext_pin.flightlog.model_file import read_model
+    from ioext_pin.platforms.internal_file import read_model
 
     model = read_model(path)
     return InternalSpec(float(model.mass), tuple(tuple(map(float, r)) for r in model.inertia),
@@ -154,14 +145,15 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' (known: gains, inertia, mass)")
     mass = inertia = gains = None
     if "mass" in value:
-        mass = _numbers(f"{key}.mass", [value["mass"]])[0]
+        mass = finite_numbers(f"{key}.mass", [value["mass"]])[0]
         problem = rigid_body_problem(mass, np.eye(3))
         if problem is not None:
             raise ConfigError(f"{key}.{problem}")
     if "inertia" in value:
         raw = value["inertia"]
-        J = (np.diag(_numbers(f"{key}.inertia", raw)) if raw and not isinstance(raw[0], list)
-             else np.array([_numbers(f"{key}.inertia", r) for r in raw]))
+        J = (np.diag(finite_numbers(f"{key}.inertia", raw))
+             if raw and not isinstance(raw[0], list)
+             else np.array([finite_numbers(f"{key}.inertia", r) for r in raw]))
         if J.shape != (3, 3) or rigid_body_problem(1.0, J) is not None:
             raise ConfigError(f"{key}.inertia must be 3 positive diagonal entries or a 3x3 "
                               "symmetric positive definite matrix (kg m^2; principal moments "
@@ -178,7 +170,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
         if not isinstance(table, Mapping) or set(table) - set(OUTPUTS):
             raise ConfigError(f"{key}.gains must be a table with keys among "
                               f"{', '.join(OUTPUTS)}")
-        gains = tuple(tuple(_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
+        gains = tuple(tuple(finite_numbers(f"{key}.gains.{y}", table[y])) if y in table else ()
                       for y in OUTPUTS)
     return InternalSpec(mass, inertia, gains, reading=reading)
 
@@ -193,7 +185,7 @@ def _px4_spec(value: Mapping[str, Any], key: str, base_dir: str | Path) -> Inter
         raise ConfigError(f"unknown key '{key}.{unknown[0]}' for kind = \"px4\" (known: "
                           "kind, motor_time_constant, parameters)")
     table = value.get("parameters", {})
-    tau = _numbers(f"{key}.motor_time_constant", [value.get("motor_time_constant", 0.02)])[0]
+    tau = finite_numbers(f"{key}.motor_time_constant", [value.get("motor_time_constant", 0.02)])[0]
     if not 1e-3 <= tau <= 1.0:
         raise ConfigError(f"{key}.motor_time_constant must be in [0.001, 1] s, got {tau:g}")
     if isinstance(table, str):                 # a ULog: the parameters it stored at boot
@@ -212,7 +204,7 @@ def _px4_spec(value: Mapping[str, Any], key: str, base_dir: str | Path) -> Inter
 
 @lru_cache(maxsize=8)
 def _parametric(model: Model) -> ParametricController:
-    from ioext_pin.flightlog.internal_model import ParametricController
+    from ioext_pin.platforms.internal_model import ParametricController
 
     return ParametricController.build(model.platform, inertia="full")
 

@@ -7,14 +7,14 @@
 - :func:`robustness_study`: Scenario 1, the cases of :data:`ROBUSTNESS_CASES` (nominal, mass and
   inertia mismatch, each with and without integral action on the scenario's
   ``integral_outputs``); :func:`robustness_report` writes the figures
-  (:mod:`ioext_pin.sim.presentation`), the data beside them (:func:`save_robustness`: table,
+  (:mod:`ioext_pin.studies.figures`), the data beside them (:func:`save_robustness`: table,
   impact of each mismatch against the nominal runs, vz bias against the linear prediction) and
-  every run (:mod:`ioext_pin.sim.archive`).
+  every run (:mod:`ioext_pin.studies.archive`).
 - :func:`contact_study`: Scenario 2, Quad vs Quad-IO under identical conditions (the paper's
   straight line at 3 m/s), the same saturated, the force task with and without force
   measurement (:func:`force_task_scenario`, scored by
-  :func:`ioext_pin.sim.statistics.force_task_metrics`) and :func:`contact_seed_study` (the
-  multi-seed table, :func:`ioext_pin.sim.statistics.contact_table`); run files, plots, CSV/JSON.
+  :func:`ioext_pin.studies.statistics.force_task_metrics`) and :func:`contact_seed_study` (the
+  multi-seed table, :func:`ioext_pin.studies.statistics.contact_table`); run files, plots, CSV/JSON.
 
 ``ioext simulate scenario1|scenario2 --study`` and the ``analysis/`` scripts call these.
 """
@@ -31,14 +31,15 @@ import numpy as np
 
 from ioext_pin.outputs import atomic_target, write_json, write_with
 from ioext_pin.errors import ConfigError
-from ioext_pin.sim.archive import run_file_name, write_index
-from ioext_pin.sim.montecarlo import Executor, RunDigest, RunSpec, run_study
-from ioext_pin.sim.presentation import plot_comparison, plot_robustness
+from ioext_pin.studies.archive import run_file_name, write_index
+from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
+from ioext_pin.studies.figures import plot_comparison, plot_robustness
 from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.sim.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
+from ioext_pin.studies.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
                                       force_task_metrics, mismatch_impact, robustness_table,
                                       status_counts)
 
@@ -51,7 +52,7 @@ __all__ = ["write_run_index", "contact_specs", "contact_worker", "contact_seed_s
 MISMATCH_DRAWS = ("fixed", "uniform")
 
 
-def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
+def monte_carlo_specs(scenario: Setup | Scenario, runs: int, seed: int, *,
                       controllers: Sequence[str] | None = None,
                       mass_bound: float | None = None, inertia_bound: float | None = None,
                       label: str = "", draw: str = "uniform",
@@ -64,8 +65,9 @@ def monte_carlo_specs(scenario: Scenario, runs: int, seed: int, *,
     ``mass_mismatch`` (``|Delta m|``; ``"fixed"`` keeps its sign) and ``inertia_mismatch``; 0
     disables that uncertainty. Draws come from ``numpy.random.default_rng(seed)``; run ``i`` is
     simulated with seed ``seed + i``. ``archive``: a study folder where each run is saved
-    (:func:`ioext_pin.sim.archive.run_file_name`, numbered from ``first``).
+    (:func:`ioext_pin.studies.archive.run_file_name`, numbered from ``first``).
     """
+    scenario = as_setup(scenario)
     if draw not in MISMATCH_DRAWS:
         raise ConfigError(f"mismatch draw must be one of {', '.join(MISMATCH_DRAWS)}, got "
                           f"{draw!r}")
@@ -115,15 +117,16 @@ class RobustnessStudy:
         return next(iter(self.digests.values()))[0].output_names
 
     def table(self) -> dict[str, dict[str, ErrorSummary]]:
-        """:func:`~ioext_pin.sim.statistics.robustness_table` of the cases."""
+        """:func:`~ioext_pin.studies.statistics.robustness_table` of the cases."""
         return robustness_table(self.cases, self.output_names)
 
     def statuses(self) -> dict[str, dict[str, int]]:
-        """:func:`~ioext_pin.sim.statistics.status_counts` of the cases."""
+        """:func:`~ioext_pin.studies.statistics.status_counts` of the cases."""
         return status_counts(self.digests)
 
 
-def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: float = 0.1,
+def robustness_study(scenario: Setup | Scenario, runs: int, seed: int, *,
+                     mass_bound: float = 0.1,
                      inertia_bound: float = 0.3, draw: str = "fixed",
                      executor: Executor | None = None, progress: bool = False,
                      decimate: int = 10, archive: str | Path | None = None) -> RobustnessStudy:
@@ -131,7 +134,8 @@ def robustness_study(scenario: Scenario, runs: int, seed: int, *, mass_bound: fl
     the nominal plant, mass mismatch ``mass_bound`` and inertia mismatch ``inertia_bound``
     (``draw``: :func:`monte_carlo_specs`), each with and without integral action (on the
     scenario's ``integral_outputs``). The same seeds serve every case. ``archive``: a folder
-    where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.sim.archive`)."""
+    where every run is saved decimated, with ``index.json`` (:mod:`ioext_pin.studies.archive`)."""
+    scenario = as_setup(scenario)
     specs: list[RunSpec] = []
     for label, mass, inertia, integral in ROBUSTNESS_CASES:
         specs += monte_carlo_specs(scenario.replace(integral=integral), runs, seed,
@@ -179,7 +183,7 @@ def _index_entry(spec: RunSpec, status: str, score: float) -> dict[str, Any]:
             "seed": spec.seed, "label": spec.label, "status": status, "score": float(score)}
 
 
-def _internal_reading(scenario: Scenario) -> str:
+def _internal_reading(scenario: Setup) -> str:
     """How the scenario's certified internal controller is set: its gains reading
     (``"default"``, ``"outer"``), or where its numbers come from."""
     spec = scenario.internal
@@ -188,12 +192,12 @@ def _internal_reading(scenario: Scenario) -> str:
     return spec.reading if spec.mass is None and spec.inertia is None else spec.source
 
 
-def _platforms(scenario: Scenario) -> dict[str, dict[str, object]]:
+def _platforms(scenario: Setup) -> dict[str, dict[str, object]]:
     """The model and plant platform records (path and SHA-256 of file and URDF)."""
     from ioext_pin.sim.model import platform_record
 
-    return {"model": platform_record(scenario.model_platform()),
-            "plant": platform_record(scenario.plant_platform())}
+    return {"model": platform_record(scenario.platform),
+            "plant": platform_record(scenario.plant)}
 
 
 def save_robustness(study: RobustnessStudy, out: str | Path,
@@ -218,8 +222,8 @@ def save_robustness(study: RobustnessStudy, out: str | Path,
     return [npz, js]
 
 
-def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
-                        start_y: float | None = 18.0) -> Scenario:
+def force_task_scenario(scenario: Setup | Scenario, *, duration: float | None = None,
+                        start_y: float | None = 18.0) -> Setup:
     """Scenario 2 turned into the force task (the mode documented in ``scenario2.toml`` and
     :class:`~ioext_pin.sim.reference.ForceReference`).
 
@@ -230,15 +234,16 @@ def force_task_scenario(scenario: Scenario, *, duration: float | None = None,
     default start the tool touches the wall after about 10 s). Everything else (noise,
     perturbations, wall, seed, platforms) is the scenario's.
     """
+    scenario = as_setup(scenario)
     velocity = getattr(scenario.reference, "velocity", (0.0, 3.0, 0.0))
     reference = scenario.force_task.reference(velocity=velocity, yaw=scenario.reference.yaw)
     position = scenario.initial.position
     if start_y is not None:
         position = (position[0], float(start_y), position[2])
     initial = dataclasses.replace(scenario.initial, position=position)
-    return dataclasses.replace(scenario, reference=reference, initial=initial,
-                               duration=scenario.duration if duration is None else duration,
-                               integral=True, gains=scenario.force_task.gains())
+    return scenario.replace(reference=reference, initial=initial,
+                            duration=scenario.duration if duration is None else duration,
+                            integral=True, gains=scenario.force_task.gains())
 
 
 def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
@@ -256,12 +261,13 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
 CONTACT_VARIANTS: dict[str, dict[str, Any]] = {"paper": {}, "saturated": {"saturation": True}}
 
 
-def contact_specs(scenario: Scenario, seeds: int, seed: int,
+def contact_specs(scenario: Setup | Scenario, seeds: int, seed: int,
                   archive: str | Path | None = None) -> list[RunSpec]:
     """Scenario 2's multi-seed runs: per variant (:data:`CONTACT_VARIANTS`) the noise-free run
     (no actuation noise, no perturbations) and ``seeds`` runs with seeds ``seed .. seed +
     seeds - 1``, Quad then Quad-IO each (identical conditions); labels ``variant/noise-free``
     and ``variant/noise``; ``archive``: where each run is saved (decimated)."""
+    scenario = as_setup(scenario)
     specs: list[RunSpec] = []
     for variant, changes in CONTACT_VARIANTS.items():
         base = scenario.replace(controller="both", **changes)
@@ -276,8 +282,8 @@ def contact_specs(scenario: Scenario, seeds: int, seed: int,
 
 def contact_worker(spec: RunSpec) -> dict[str, Any]:
     """Simulate one Scenario 2 spec (saving it when ``spec.archive``) and return its
-    :func:`~ioext_pin.sim.statistics.contact_row` with the spec's label."""
-    from ioext_pin.sim.archive import save_decimated
+    :func:`~ioext_pin.studies.statistics.contact_row` with the spec's label."""
+    from ioext_pin.studies.archive import save_decimated
     from ioext_pin.sim.simulation import Simulator
 
     result = Simulator.for_scenario(spec.scenario, spec.controller).run(
@@ -287,13 +293,14 @@ def contact_worker(spec: RunSpec) -> dict[str, Any]:
     return contact_row(result) | {"label": spec.label}
 
 
-def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
+def contact_seed_study(scenario: Setup | Scenario, seeds: int, seed: int, *,
                        executor: Executor | None = None, archive: str | Path | None = None,
                        progress: bool = False) -> dict[str, Any]:
     """:func:`contact_specs` run through ``executor`` (default local processes): returns
     ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
     "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
-    from ioext_pin.sim.montecarlo import LocalExecutor
+    scenario = as_setup(scenario)
+    from ioext_pin.studies.montecarlo import LocalExecutor
     from ioext_pin.sim.simulation import prepare_simulators
 
     specs = contact_specs(scenario, seeds, seed, archive)
@@ -319,7 +326,7 @@ def contact_seed_study(scenario: Scenario, seeds: int, seed: int, *,
     return {"seeds": seeds, "first_seed": seed, "rows": rows, "table": table}
 
 
-def _prepare_contact_runs(setups: Sequence[Scenario]) -> None:
+def _prepare_contact_runs(setups: Sequence[Setup]) -> None:
     """Build the simulators of :func:`_contact_runs` for every setup at once (their folds
     compiled concurrently)."""
     from ioext_pin.sim.simulation import prepare_simulators
@@ -328,15 +335,15 @@ def _prepare_contact_runs(setups: Sequence[Scenario]) -> None:
                        for c in ("quad", "quad-io"))
 
 
-def _contact_runs(setup: Scenario, seed: int) -> list[SimResult]:
+def _contact_runs(setup: Setup, seed: int) -> list[SimResult]:
     from ioext_pin.sim.simulation import simulate
 
     return [simulate(setup.replace(controller="both"), controller=c, seed=seed)
             for c in ("quad", "quad-io")]
 
 
-def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = None,
-                  force_task: Scenario | None = None, seeds: int = 0,
+def contact_study(scenario: Setup | Scenario, out: str | Path, *, seed: int | None = None,
+                  force_task: Setup | Scenario | None = None, seeds: int = 0,
                   executor: Executor | None = None, progress: bool = False) -> dict[str, Any]:
     """Scenario 2: Quad and Quad-IO with identical conditions (seed ``seed``, full rate), the
     same with ``saturation = true``, the force task with and without force measurement (if
@@ -350,6 +357,8 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     rows], "saturated": [run rows], "force_task": [metrics], "force_task_no_sensor": [metrics],
     "seed_study": {...}, "files"}``.
     """
+    scenario = as_setup(scenario)
+    force_task = None if force_task is None else as_setup(force_task)
     reference = scenario.reference
     if scenario.wall is None or not isinstance(reference, LineReference):
         raise ConfigError(f"the contact study flies a straight line into a wall: it needs a "
@@ -365,8 +374,8 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
                                "internal_gains": _internal_reading(scenario)}
     title = (f"wall at y = {scenario.wall.offset:g} m, v_y = {reference.velocity[1]:g} "
              f"m/s, internal gains '{_internal_reading(scenario)}' (seed {seed})")
-    if force_task is not None and all(p.tip is None for p in (force_task.model_platform(),
-                                                               force_task.plant_platform())):
+    if force_task is not None and all(p.tip is None for p in (force_task.platform,
+                                                               force_task.plant)):
         summary["force_task_skipped"] = ("neither the model nor the plant has a tool tip "
                                          "([tool] in the platform file): the force task needs one")
         force_task = None
@@ -376,7 +385,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     force_setups = [] if force_task is None else [
         ("force_task", "force_task", force_task, "with force measurement"),
         ("force_task_no_sensor", "force_task_no_sensor",
-         dataclasses.replace(force_task, force_task=dataclasses.replace(
+         force_task.replace(force_task=dataclasses.replace(
              force_task.force_task, force_sensor=False)), "without force measurement")]
     _prepare_contact_runs([scenario, scenario.replace(saturation=True)]
                           + [setup for _, _, setup, _ in force_setups])
@@ -420,7 +429,7 @@ def contact_study(scenario: Scenario, out: str | Path, *, seed: int | None = Non
     return summary
 
 
-def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path, *,
+def robustness_report(scenario: Setup | Scenario, runs: int, seed: int, out: str | Path, *,
                       mass_bound: float = 0.1, inertia_bound: float = 0.3, draw: str = "fixed",
                       executor: Executor | None = None,
                       progress: bool = False) -> dict[str, Any]:
@@ -428,6 +437,7 @@ def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path,
     ``index.json``) in ``out``; returns ``{"seed", "runs", "draw", "bounds", "integral_outputs",
     "table", "impact", "vz_bias", "statuses", "files"}`` (the JSON file's content without the
     per-run details)."""
+    scenario = as_setup(scenario)
     out = Path(out)
     study = robustness_study(scenario, runs, seed, mass_bound=mass_bound,
                              inertia_bound=inertia_bound, draw=draw, executor=executor,
@@ -437,7 +447,7 @@ def robustness_report(scenario: Scenario, runs: int, seed: int, out: str | Path,
     return report | {"files": [str(f) for f in files] + [str(out / "index.json")]}
 
 
-def _report(study: RobustnessStudy, scenario: Scenario) -> dict[str, Any]:
+def _report(study: RobustnessStudy, scenario: Setup) -> dict[str, Any]:
     """The numbers of the study: table, the impact of each mismatch on the nominal errors and
     the vz bias without integral action against the linear prediction."""
     table = study.table()
