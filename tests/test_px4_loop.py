@@ -10,9 +10,10 @@ import pytest
 from ioext_pin.errors import ConfigError
 from ioext_pin.px4.loop import Airframe, Px4Loop, ned_attitude
 from ioext_pin.px4.parameters import Px4Parameters
-from ioext_pin.sim import load_scenario, simulate
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.sim import simulate
 from ioext_pin.sim.px4_step import slot_offsets
-from ioext_pin.sim.scenario import cached_platform
+from ioext_pin.studies.setup import load_scenario
 
 SLOTS = (0, 4, 8, 12)            # vx, vy, vz (orders 0..3), psi (orders 0..2)
 PX4 = ['internal.kind="px4"']
@@ -22,7 +23,7 @@ PX4 = ['internal.kind="px4"']
 def airframe() -> tuple[Airframe, float]:
     """The bundled quad_io's legacy rotors and its weight (N)."""
     scenario = load_scenario("scenario1", [])
-    platform = cached_platform(str(scenario.platform_path))
+    platform = load_platform(scenario.platform_path)
     return Airframe.from_platform(platform), float(platform.mass * platform.gravity)
 
 
@@ -141,7 +142,7 @@ def test_compiled_backend_is_refused_for_px4() -> None:
     scenario = load_scenario("scenario1", PX4 + ["controller=quad"])
     controller = build_controller("quad", scenario)
     assert controller.step_by_step
-    params = PlantParameters.from_platform(cached_platform(str(scenario.plant_path)))
+    params = PlantParameters.from_platform(load_platform(scenario.plant_path))
     with pytest.raises(ConfigError, match="step by step"):
         Simulator(controller, params, None, 0.001, 1, "compiled")
 
@@ -205,7 +206,7 @@ def px4_flight_log(tmp_path_factory) -> tuple[str, object]:
     assert run.status == "completed"
     path = tmp_path_factory.mktemp("px4log") / "px4.ulg"
     assert scenario.internal is not None and scenario.internal.px4 is not None
-    write_run_ulog(run, scenario.model_platform(), path, "sysid",
+    write_run_ulog(run, load_platform(scenario.platform_path), path, "sysid",
                    dict(scenario.internal.px4.values))
     return str(path), scenario
 
@@ -248,7 +249,7 @@ def test_identify_px4_says_when_the_parameters_do_not_explain_the_log(px4_flight
     from ioext_pin.flightlog.ulog_io import write_ulog
 
     path, scenario = px4_flight_log
-    record = read_ulog(path, scenario.model_platform(), min_duration=5).record
+    record = read_ulog(path, load_platform(scenario.platform_path), min_duration=5).record
     wrong = dict(scenario.internal.px4.values, MC_ROLL_P=2.0, MC_PITCH_P=2.0,
                  MPC_XY_VEL_P_ACC=0.6)
     other = write_ulog(record, tmp_path / "wrong.ulg", profile="sysid", parameters=wrong)

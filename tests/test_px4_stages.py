@@ -271,10 +271,10 @@ def test_airframe_effectiveness_is_pxs_rotor_formula() -> None:
     spin * drag ratio (positive counter-clockwise): ``moment = CT p x a - CT KM a``, ``thrust =
     CT a``."""
     from ioext_pin.px4.loop import Airframe
+    from ioext_pin.platforms.model import load_platform
     from ioext_pin.sim import load_scenario
-    from ioext_pin.sim.scenario import cached_platform
 
-    platform = cached_platform(str(load_scenario("scenario1", []).platform_path))
+    platform = load_platform(load_scenario("scenario1", []).platform_path)
     com = np.array(platform.model.inertias[1].lever)
     E = np.zeros((6, len(platform.legacy_rotors)))
     for i, r in enumerate(platform.legacy_rotors):

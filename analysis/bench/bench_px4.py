@@ -18,7 +18,7 @@ import numpy as np
 from ioext_pin.px4.loop import Airframe, Px4Loop
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.sim import load_scenario, simulate
-from ioext_pin.sim.scenario import cached_platform
+from ioext_pin.platforms.model import load_platform
 
 BASELINE_STEP = "157 us per step (first version, AMD EPYC Zen 1, shared)"
 BASELINE_FLIGHT = "40 s of Scenario 1 in 20-25 s wall (first version, shared 2 cores)"
@@ -26,7 +26,7 @@ BASELINE_FLIGHT = "40 s of Scenario 1 in 20-25 s wall (first version, shared 2 c
 
 def step_time(steps: int = 20000) -> float:
     """Seconds per :meth:`Px4Loop.step` at 1 ms, hovering with a 1 m/s north set-point."""
-    platform = cached_platform(str(load_scenario("scenario1", []).platform_path))
+    platform = load_platform(load_scenario("scenario1", []).platform_path)
     loop = Px4Loop(Px4Parameters.defaults(), Airframe.from_platform(platform), (0, 4, 8, 12),
                    0.02)
     x = np.zeros(18)

@@ -129,7 +129,7 @@ def _run_px4(args: argparse.Namespace) -> int:
         lines.append(("explains   " if ident.explains else "NO FIT     ") + ident.message)
         lines.append(f"wrote      {out}/identify.json, fit.png, fit.npz")
         print("\n".join(lines))
-    return 0 if ident.explains else EXIT_NO_FIT
+    return 0 if ident.explains else EXIT_NEGATIVE
 
 
 def run(args: argparse.Namespace) -> int:

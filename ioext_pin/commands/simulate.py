@@ -157,7 +157,7 @@ def _summary_lines(scenario: Setup, runs: list[dict[str, Any]], mc: int | None,
     return lines
 
 
-def _sizing_lines(scenario: Scenario) -> list[str]:
+def _sizing_lines(scenario: Setup) -> list[str]:
     """The noise's reading when it is not the paper's, and the ``[realism]`` additions on."""
     lines = []
     noise = scenario.noise_model

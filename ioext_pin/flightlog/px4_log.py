@@ -4,7 +4,9 @@
 (:func:`~ioext_pin.flightlog.reader.ulog_parameters`) and keeps the names of
 :data:`ioext_pin.px4.parameters.DEFAULTS`; a name the log does not carry (older firmware)
 keeps PX4 v1.15.2's default and is listed. The result builds ``[internal] kind = "px4"`` with
-``parameters = "FILE.ulg"``.
+``parameters = "FILE.ulg"``: importing this module registers the reader with
+:data:`ioext_pin.sim.internal.ULOG_PARAMETERS` (the simulator does not import the flight-log
+layer).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 from ioext_pin.errors import ConfigError, FlightLogError
 from ioext_pin.flightlog.reader import ulog_parameters
 from ioext_pin.px4.parameters import DEFAULTS, Px4Parameters
+from ioext_pin.sim import internal
 
 __all__ = ["LoggedPx4", "px4_parameters_from_ulog"]
 
@@ -50,3 +53,7 @@ def px4_parameters_from_ulog(path: str | Path) -> LoggedPx4:
     except ConfigError as exc:
         raise FlightLogError(str(exc)) from None
     return LoggedPx4(params, tuple(k for k in DEFAULTS if k not in logged), firmware)
+
+
+# ``[internal] kind = "px4"`` with ``parameters = "FILE.ulg"`` reads the log through this module
+internal.ULOG_PARAMETERS = lambda path: px4_parameters_from_ulog(path).parameters

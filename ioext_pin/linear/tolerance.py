@@ -51,6 +51,7 @@ from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.sim.plant import actuator_command, casadi_plant, trim_thrusts
 from ioext_pin.sim.realism import PlantDynamics
 from ioext_pin.sim.scenario import InitialState, Scenario
+from ioext_pin.sim.setup import Setup
 
 __all__ = ["HoverRealismLoop", "tolerance_boundary", "exact_delay_margin", "linear_boundaries",
            "tolerance_summary", "simulation_check", "tolerance_report",
@@ -78,8 +79,8 @@ class HoverRealismLoop:
     """The hover loop of ``kind`` (``"quad-io"``: the I/O-extended loop) with motor lag and
     command delay as parameters (module docstring)."""
 
-    def __init__(self, scenario: Scenario, kind: str = "quad-io") -> None:
-        scenario = dataclasses.replace(scenario, reference=hover_reference(),
+    def __init__(self, scenario: Setup | Scenario, kind: str = "quad-io") -> None:
+        scenario = scenario.replace(reference=hover_reference(),
                                        realism=PlantDynamics())
         self.loop = loop = ClosedLoop(kind, scenario)
         self.params = params = loop.params
@@ -216,17 +217,16 @@ def tolerance_boundary(max_real_part: Callable[[float], float],
     return {**out, "boundary": 0.5 * (lo + hi), "stable_below": lo, "unstable_at": hi}
 
 
-def _side(scenario: Scenario, what: str, value: float) -> dict[str, Any]:
+def _side(scenario: Setup | Scenario, what: str, value: float) -> dict[str, Any]:
     """One simulated side: the hover run with ``what`` (``motor_time_constant`` or ``delay``)
     set to ``value``; its verdict ``stable`` / ``unstable`` / ``undecided``."""
     from ioext_pin.sim.simulation import simulate
 
     initial = dataclasses.replace(DISTURBED, position=scenario.initial.position)
     change: dict[str, Any] = {what: value}
-    run = simulate(dataclasses.replace(
-        scenario, reference=hover_reference(), noise=False, ref_perturbation=False,
-        initial=initial, realism=dataclasses.replace(scenario.realism, **change)),
-        controller="quad-io")
+    run = simulate(scenario.replace(
+        reference=hover_reference(), noise=False, ref_perturbation=False, initial=initial,
+        realism=dataclasses.replace(scenario.realism, **change)), controller="quad-io")
     error = np.linalg.norm(run.y - run.yd, axis=1)
     start, end = float(error[0]), float(error[-1])
     flown = len(run.t) == scenario.steps + 1      # not stopped by a limit (feasibility aside)
@@ -240,7 +240,7 @@ def _side(scenario: Scenario, what: str, value: float) -> dict[str, Any]:
             "output_error_end": end, "verdict": verdict}
 
 
-def simulation_check(scenario: Scenario, what: str, boundary: float) -> dict[str, Any]:
+def simulation_check(scenario: Setup | Scenario, what: str, boundary: float) -> dict[str, Any]:
     """The boundary's two sides flown (module docstring): ``{"below", "above", "confirmed"}``."""
     below, above = (1.0 - SIDE) * boundary, (1.0 + SIDE) * boundary
     if what == "delay":        # whole control steps, away from the boundary
@@ -274,7 +274,7 @@ def linear_boundaries(loop: HoverRealismLoop,
     return lag, delay
 
 
-def tolerance_summary(scenario: Scenario) -> dict[str, Any]:
+def tolerance_summary(scenario: Setup | Scenario) -> dict[str, Any]:
     """The linear boundaries alone, for ``ioext verify``'s report: ``{"motor_time_constant_s",
     "delay_s", "exact_delay_margin_s"}`` (None: stable over the scan), or ``{"skipped":
     reason}`` when hover is no equilibrium of the loop."""
@@ -288,7 +288,7 @@ def tolerance_summary(scenario: Scenario) -> dict[str, Any]:
             "simulated": False}
 
 
-def tolerance_report(scenario: Scenario, *, duration: float = 20.0, check: bool = True,
+def tolerance_report(scenario: Setup | Scenario, *, duration: float = 20.0, check: bool = True,
                      progress: Callable[[str], None] = lambda message: None
                      ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The motor-lag and delay boundaries of the I/O-extended loop at hover on the scenario's

@@ -53,7 +53,7 @@ internal controller is inverted exactly.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -189,17 +189,24 @@ def _px4_spec(value: Mapping[str, Any], key: str, base_dir: str | Path) -> Inter
     if not 1e-3 <= tau <= 1.0:
         raise ConfigError(f"{key}.motor_time_constant must be in [0.001, 1] s, got {tau:g}")
     if isinstance(table, str):                 # a ULog: the parameters it stored at boot
-        from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
-
+        if ULOG_PARAMETERS is None:
+            raise ConfigError(f"{key}.parameters = {table!r}: reading PX4 parameters from a "
+                              "ULog needs the flight-log reader (load the scenario with "
+                              "ioext_pin.studies.setup)")
         path = Path(table)
         path = path if path.is_absolute() else Path(base_dir or ".").resolve() / path
-        return InternalSpec(px4=px4_parameters_from_ulog(path).parameters,
-                            motor_time_constant=tau, source=str(path))
+        return InternalSpec(px4=ULOG_PARAMETERS(path), motor_time_constant=tau,
+                            source=str(path))
     if not isinstance(table, Mapping):
         raise ConfigError(f"{key}.parameters must be a table of PX4 parameters or a ULog file")
     params = Px4Parameters.from_mapping(table, "[internal.parameters]" if table else "defaults",
                                         f"{key}.parameters")
     return InternalSpec(px4=params, motor_time_constant=tau)
+
+
+#: The reader of the PX4 parameters a ULog stored at boot (``[internal] parameters =
+#: "FILE.ulg"``), registered by :mod:`ioext_pin.flightlog.px4_log` (a layer above this one).
+ULOG_PARAMETERS: Callable[[Path], Px4Parameters] | None = None
 
 
 @lru_cache(maxsize=8)

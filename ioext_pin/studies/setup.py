@@ -1,6 +1,7 @@
 """Scenarios with every kind the package has: loading through this module registers the kinds
 that live above the simulator (the flight-log references ``log`` and ``ident``,
-:mod:`ioext_pin.flightlog.references`, and the exported-library controller,
+:mod:`ioext_pin.flightlog.references`, PX4 parameters read from a ULog,
+:mod:`ioext_pin.flightlog.px4_log`, and the exported-library controller,
 :mod:`ioext_pin.export.sim_controller`), then reads the scenario (:mod:`ioext_pin.sim.scenario`)
 and resolves it once (:func:`load_setup`: :class:`~ioext_pin.sim.setup.Setup`, what commands
 and studies take).
@@ -12,6 +13,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from ioext_pin.export import sim_controller  # noqa: F401  (registers the library controller)
+from ioext_pin.flightlog import px4_log  # noqa: F401  (registers the ULog parameter reader)
 from ioext_pin.flightlog import references  # noqa: F401  (registers "log" and "ident")
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.scenario import load_scenario as _load
