@@ -81,8 +81,8 @@ DEMO_RUNS = {"scenario1": 8, "scenario2": 5}
 
 STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), stdout="platform.json", on_platform=("{platform}",)),
-    Stage("check", ("check", "--json"), stdout="check.json", seeded=True,
-          on_platform=("{platform}",)),
+    Stage("check", ("check", "--prove", "--json"), quick=("--budget", "10"),
+          stdout="check.json", seeded=True, on_platform=("{platform}",)),
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps", "--force"),
           quick=("--res", "120"), seeded=True, on_platform=("{platform}",), weight=2.0),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",

@@ -4,7 +4,7 @@ Expected layout of the output folder (each part is optional; a missing part is n
 report together with the command that produces it; the commands are the stages of
 :mod:`ioext_pin.pipeline`, which ``ioext demo`` runs)::
 
-    check.json                        ioext check --json > DIR/check.json
+    check.json                        ioext check --prove --json > DIR/check.json
     maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps --force
     mount/mount.json, mount/*.png     ioext map --mount --out DIR/mount --force
     verify/verify.json, verify/*.png  ioext verify --out DIR/verify --force
@@ -47,7 +47,9 @@ from typing import Any, TypeGuard
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.folder_files import read_regular, regular_file, regular_folder
+from ioext_pin.formatting import format_complex, format_decibel, format_number, format_value
 from ioext_pin.pipeline import stage
+from ioext_pin.report_summary import logged_option, proof_reading
 
 __all__ = ["Section", "Part", "SECTIONS", "build_report", "missing_sections", "stage_commands",
            "format_number", "format_complex", "report_data", "REPORT_NAME", "STAGE_LOG"]
@@ -57,8 +59,6 @@ REPORT_NAME = "report.html"
 STAGE_LOG = "logs/stages.json"
 _MAX_CSV_ROWS = 40
 _THUMB_WIDTH = 260          # px, summary thumbnails
-_NOISE = 1e-9               # |x| below this prints as 0 (angles, forces, gains: rounding noise)
-_SPLIT = 1e-4              # |Im| below this (relative) is a numerically split real root
 _MAX_DEPTH = 8              # JSON nested deeper is shown as its JSON text
 _MAX_TEXT = 4000            # characters of one value shown (longer: cut, with "...")
 _MAX_LATEX = 2000           # longer LaTeX is not rendered (shown as text only)
@@ -66,39 +66,25 @@ _MAX_LATEX = 2000           # longer LaTeX is not rendered (shown as text only)
 
 # --------------------------------------------------------------------------- formatting
 
-def format_number(value: float, key: str = "") -> str:
-    """A float rounded to meaningful digits: 3 significant digits, rounding noise shown as 0.
-
-    Values whose ``key`` names an error, residual or tolerance keep their magnitude
-    (``1.6e-14``): there the smallness is the result.
-    """
-    if not math.isfinite(value):
-        return str(value)
-    if any(word in key.lower() for word in ("error", "residual", "tol", "threshold")):
-        return f"{value:.2g}"
-    if abs(value) < _NOISE:
-        return "0"
-    return f"{value:.3g}"
+#: an absolute path inside a message: starts the text or follows a space, quote, ``=``, ``(``
+#: or ``:``, and has at least two components (``a)/b`` in a formula is not one)
+_ABSOLUTE = re.compile(r"""(?:(?<=[\s'"=(:])|^)/[\w.+-]+(?:/[\w.+-]+)+""")
+#: JSON fields that hold a file or folder path (or a command line naming some): the only values
+#: whose absolute paths are rewritten; every other string is shown as it is
+_PATH_KEYS = frozenset({"file", "files", "urdf", "source", "path", "paths", "folder", "out",
+                        "platform",
+                        "command", "report", "npz", "json", "html", "png", "csv"})
 
 
-def format_complex(pairs: list[list[float]]) -> str:
-    """``[re, im]`` pairs as ``a ± bj`` (conjugates merged, repeats counted: ``-2 (×2)``)."""
-    terms: Counter[str] = Counter()
-    for re_, im in pairs:
-        if im < -_SPLIT * max(1.0, abs(re_)):
-            continue                                   # printed with its conjugate
-        if abs(im) <= _SPLIT * max(1.0, abs(re_)):
-            terms[format_number(re_)] += 1
-        else:
-            terms[f"{format_number(re_)} ± {format_number(im)}j"] += 1
-    return ", ".join(t if n == 1 else f"{t} (×{n})" for t, n in terms.items())
-
-
-_ABSOLUTE = re.compile(r"(?<![\w.~])/(?:[\w.+-]+/)*[\w.+-]+")
+def _is_path_key(key: str) -> bool:
+    """Whether JSON field ``key`` holds paths (:data:`_PATH_KEYS`, or ``*_file``, ``*_path``,
+    ``*_source``, ``*_dir``)."""
+    return key in _PATH_KEYS or key.endswith(("_file", "_path", "_source", "_dir", "_folder"))
 
 
 def _relative_text(text: str, out: Path) -> str:
-    """``text`` with absolute paths made relative to ``out`` (outside it: the file name only)."""
+    """``text`` with absolute paths made relative to ``out`` (outside it: the file name only).
+    Only for path fields and messages (:data:`_ABSOLUTE`), never formulas."""
     root = out.resolve()
 
     def replace(match: re.Match[str]) -> str:
@@ -142,7 +128,7 @@ def _text(value: Any, out: Path, key: str = "", default: str = "?") -> str:
     if isinstance(value, int):
         return _json_text(value)
     if isinstance(value, str):
-        return _cut(_relative_text(value, out))
+        return _cut(_relative_text(value, out) if _is_path_key(key) else value)
     return _json_text(value)
 
 
@@ -161,11 +147,12 @@ def _view(value: Any, out: Path, key: str = "", depth: int = 0) -> dict[str, Any
     if isinstance(value, dict) and len(value) <= 24 and all(
             not isinstance(v, (dict, list)) for v in value.values()):
         return {"pairs": [(str(k), _view(v, out, str(k), depth + 1)) for k, v in value.items()]}
-    return _table_view(value, out, depth)
+    return _table_view(value, out, depth, key)
 
 
-def _table_view(data: Any, out: Path, depth: int = 0) -> dict[str, Any]:
-    """A key/value table of a JSON value (nested objects as nested tables)."""
+def _table_view(data: Any, out: Path, depth: int = 0, key: str = "") -> dict[str, Any]:
+    """A key/value table of a JSON value (nested objects as nested tables); ``key``: the field
+    holding it (its list items keep it: paths stay recognisable)."""
     if isinstance(data, dict):
         return {"table": [(str(k), _view(v, out, str(k), depth + 1)) for k, v in data.items()]}
     if isinstance(data, list) and data and all(isinstance(row, dict) for row in data):
@@ -173,8 +160,8 @@ def _table_view(data: Any, out: Path, depth: int = 0) -> dict[str, Any]:
         return {"rows": {"keys": keys, "rows": [[_view(row.get(k, ""), out, k, depth + 1)
                                                  for k in keys] for row in data]}}
     if isinstance(data, list):
-        return {"items": [_view(v, out, "", depth + 1) for v in data]}
-    return _view(data, out, "", depth)
+        return {"items": [_view(v, out, key, depth + 1) for v in data]}
+    return _view(data, out, key, depth)
 
 
 def _read_json(path: Path, out: Path) -> Any:
@@ -327,16 +314,22 @@ def _check(out: Path) -> Part | None:
     verdict = _text(data.get("verdict"), out, default="unknown")
     c1 = _get(data, "condition1", "holds")
     c2, a = _dict(data.get("condition2")), _dict(data.get("internal_A"))
+    feasible = _get(data, "feasibility", "status")
     part.facts = [("verdict (Theorem 1)", verdict),
-                  ("min σ(Γ) over the envelope", _num(c2, "sigma_min")),
-                  ("max cond(Γ)", _num(c2, "cond_max"))]
+                  ("Condition 2 over the envelope (Γ)", proof_reading("Γ", c2)),
+                  ("internal A over the envelope", proof_reading("A", a))]
+    if isinstance(feasible, str):
+        part.facts.append(("feasibility (rotor ranges)", feasible))
+    hover = [p for p in _list(c2.get("operating_points")) if isinstance(p, dict)]
     part.reading = [
-        f"Condition 1 {'holds' if c1 is True else 'fails'}, Condition 2 "
-        f"{'holds' if c2.get('holds') is True else 'fails'} on "
-        f"{_text(data.get('samples'), out)} states sampled from the envelope (seed "
-        f"{_text(data.get('seed'), out)}).",
-        f"Smallest singular value of Γ {_num(c2, 'sigma_min')}, of the internal A "
-        f"{_num(a, 'sigma_min')}; worst conditioning of Γ {_num(c2, 'cond_max')}."]
+        f"Condition 1 {'holds' if c1 is True else 'fails'}. Condition 2: "
+        + proof_reading("Γ", c2) + "; internal A: " + proof_reading("A", a) + ".",
+        *(f"At the {_text(p.get('name'), out)}: {_text(p.get('matrix'), out)} "
+          f"{_text(p.get('status'), out)}, σ_min {_num(p, 'sigma_min')}." for p in hover),
+        f"Sampled check ({_text(data.get('samples'), out)} states, seed "
+        f"{_text(data.get('seed'), out)}; samples, not a bound): smallest σ_min of Γ "
+        f"{_num(c2, 'sigma_min')}, of the internal A {_num(a, 'sigma_min')}; worst "
+        f"conditioning of Γ {_num(c2, 'cond_max')}."]
     return part
 
 
@@ -371,13 +364,15 @@ def _maps(out: Path) -> Part | None:
     if regular_file(worst, out):
         found = _loaded_object(part, worst, out)
         if found is not None:
-            metric = _text(found.get("metric"), out, default="σ_min")
-            part.facts.append((f"worst-case {metric} of Γ", _num(found, "value")))
             bounds = ", ".join(_text(b, out) for b in _list(found.get("at_bounds")))
             part.reading.append(
-                f"Worst case over the envelope: {_text(found.get('metric'), out, default='None')}"
-                f" = {_num(found, 'value')} (seed {_text(found.get('seed'), out)}; at bounds: "
-                f"{bounds or 'none'}).")
+                f"Worst case found by local search over the envelope (a sample, not a bound): "
+                f"{_text(found.get('metric'), out, default='?')} = {_num(found, 'value')} (seed "
+                f"{_text(found.get('seed'), out)}; at bounds: {bounds or 'none'}).")
+    check = _read_json(out / "check.json", out) if regular_file(out / "check.json", out) else None
+    if isinstance(check, dict):
+        part.reading.append("Over the whole envelope (ioext check): "
+                            + proof_reading("Γ", _dict(check.get("condition2"))) + ".")
     part.data += [p for p in tables if p not in part.data]
     part.data += _files(folder, "*.html", out, part)
     return part
@@ -399,14 +394,24 @@ def _mount(out: Path) -> Part | None:
     if data is None:
         return part
     nominal, best = _dict(data.get("nominal")), _dict(data.get("best"))
-    part.facts.append(("fraction of mounts failing Condition 2",
-                       f"{_num(data, 'fail_fraction', 100)} %"))
+    failing = _text(data.get("failing_set") or data.get("closed_form"), out, default="")
+    distance = _num(data, "nominal_distance_deg")
+    if failing:
+        part.facts.append(("mountings failing Condition 2", failing))
+    if distance != "?":
+        part.facts.append(("nominal mount's distance from the failing set", f"{distance}°"))
+    best_note = _text(data.get("best_note"), out, default="")
+    part.facts.append(("best mounting (optimiser)", f"{_where(best, out) or '?'}"
+                       + (f" ({best_note})" if best_note else "")))
     part.reading = [
-        f"{_num(data, 'fail_fraction', 100)} % of the {_text(data.get('x'), out, default='None')}"
-        f" × {_text(data.get('y'), out, default='None')} grid fails Condition 2. Nominal mount "
-        f"({_where(nominal, out)}): worst σ_min {_num(nominal, 'worst_sigma_min')}; best "
-        f"({_where(best, out)}): {_num(best, 'worst_sigma_min')}.",
-        _text(data.get("closed_form"), out, default="")]
+        failing + (f"; the nominal mount is {distance}° from it." if distance != "?" else "."),
+        f"Nominal mount ({_where(nominal, out)}): worst σ_min over the envelope "
+        f"{_num(nominal, 'worst_sigma_min')} (local search); best mounting found by the "
+        f"optimiser ({_where(best, out)}): {_num(best, 'worst_sigma_min')}"
+        + (f" — {best_note}" if best_note else "") + ".",
+        f"The map's red cells ({_text(data.get('x'), out)} × {_text(data.get('y'), out)} grid) "
+        "mark where the failing set crosses a cell: a set of measure zero, not a share of "
+        "mountings."]
     return part
 
 
@@ -435,6 +440,29 @@ def _robustness_reading(robust: object, boundary: float | None) -> str:
                    "(sampled directions)." if inertia is not None else ".")
 
 
+#: the internal inputs ``v1`` of the multirotor internal model (``d²f3`` and the body torques),
+#: in the order of the ``v1_*`` slots of :func:`ioext_pin.linear.margins.closed_loop_system`
+#: (which names each slot after the output it is designed for)
+V1_INPUTS = ("d²f3", "τx", "τy", "τz")
+
+
+def channel_names(channels: list[str], inputs: list[Any]) -> dict[str, str]:
+    """Reader names of the plant-input margin channels: ``v1_*`` slots as the internal inputs
+    (:data:`V1_INPUTS`, when there are four), ``u2_i`` as the i-th auxiliary input of
+    ``inputs`` (check.json's input names, auxiliary last), the slot name in brackets."""
+    v1 = [c for c in channels if c.startswith("v1_")]
+    u2 = [c for c in channels if c.startswith("u2_")]
+    aux = [str(n) for n in inputs[len(inputs) - len(u2):]] if len(inputs) >= len(u2) else []
+    names = {}
+    for i, c in enumerate(v1):
+        if len(v1) == len(V1_INPUTS):
+            names[c] = f"{V1_INPUTS[i]} ({c})"
+    for i, c in enumerate(u2):
+        if len(aux) == len(u2):
+            names[c] = f"{aux[i]} ({c})"
+    return names
+
+
 def _verify(out: Path) -> Part | None:
     path = out / "verify" / "verify.json"
     if not regular_file(path, out):
@@ -453,22 +481,43 @@ def _verify(out: Path) -> Part | None:
     if boundary is not None:
         part.facts.append(("model mass error at which the loop turns unstable",
                            f"{format_number(100 * boundary)} %"))
-    margins = _get(data, "loops", "quad-io", "plant_input_margins")
-    if isinstance(margins, dict):
-        phases = [float(m["phase_margin_deg"]) for m in _dict(margins.get("channels")).values()
-                  if isinstance(m, dict) and _is_number(m.get("phase_margin_deg"))]
-        if phases:
-            part.facts.append(("Quad-IO smallest plant-input phase margin (hover)",
-                               f"{format_number(min(phases))}°"))
-        peak = margins.get("input_sensitivity_peak")
-        if isinstance(peak, float):
-            part.facts.append(("Quad-IO input sensitivity peak (hover)", format_number(peak)))
+    margins = _dict(_get(data, "loops", "quad-io", "plant_input_margins"))
+    check = _read_json(out / "check.json", out) if regular_file(out / "check.json", out) else None
+    names = channel_names(list(_dict(margins.get("channels"))), _list(_get(check, "inputs")))
+    lines = []
+    for channel, m in _dict(margins.get("channels")).items():
+        if not isinstance(m, dict):
+            continue
+        gm, pm = m.get("gain_margin_db"), m.get("phase_margin_deg")
+        lines.append(f"{names.get(channel, channel)}: gain margin "
+                     + (f"{format_number(float(gm))} dB" if _is_number(gm) else "none (stable "
+                        "for every gain)")
+                     + ", phase margin "
+                     + (f"{format_number(float(pm))}°" if _is_number(pm) else "none"))
+    phases = [(float(m["phase_margin_deg"]), c) for c, m in _dict(margins.get("channels")).items()
+              if isinstance(m, dict) and _is_number(m.get("phase_margin_deg"))]
+    if phases:
+        pm, channel = min(phases)
+        part.facts.append(("Quad-IO smallest plant-input phase margin (hover, loop at a time)",
+                           f"{format_number(pm)}° at {names.get(channel, channel)}"))
+    peak = margins.get("input_sensitivity_peak")
+    sensitivity = ""
+    if _is_number(peak):
+        sensitivity = (f"Peak of the input sensitivity {format_decibel(float(peak))} (max "
+                       "singular value over frequency, unscaled inputs: d²f3 in N/s², torques "
+                       "in N m, so its size mixes units and is not a robustness margin; the "
+                       "loop-at-a-time margins above are unit-free).")
     poles = data.get("designed_poles")
     part.reading = [
         f"Designed poles {format_complex(poles) if _is_complex_list(poles) else '?'}; the "
         f"linearized closed loop matches them to {_num(data, 'match_error')}"
         f" (finite-difference cross-check {_num(data, 'crosscheck_error')}).",
         _robustness_reading(robust, boundary)]
+    if lines:
+        part.reading.append("Plant-input margins at hover (one channel opened at a time): "
+                            + "; ".join(lines) + ".")
+    if sensitivity:
+        part.reading.append(sensitivity)
     part.data += _files(path.parent, "*.npz", out, part)
     return part
 
@@ -476,6 +525,20 @@ def _verify(out: Path) -> Part | None:
 def _error_means(table: dict[str, Any], case: str) -> str:
     return ", ".join(f"{k} {_num(v, 'mean')}"
                      for k, v in _dict(table.get(case)).items() if isinstance(v, dict))
+
+
+def _quick_label(out: Path, key: str) -> str:
+    """`` (quick: N runs × T s)`` when ``ioext demo --quick`` made stage ``key``, else ``""``."""
+    from ioext_pin.report_summary import quick_note
+
+    log = _dict(_read_json(out / STAGE_LOG, out)) if regular_file(out / STAGE_LOG, out) else {}
+    if quick_note(log) is None:
+        return ""
+    command = str(_get(log, "stages", key, "command") or "")
+    runs = logged_option(command, "--mc")
+    seconds = logged_option(command, "--set", "duration=")
+    unit = "seeds per variant" if key == "scenario2" else "runs per case"
+    return f" (QUICK run: {runs or 'default'} {unit} × {seconds or 'default'} s)"
 
 
 def _scenario1(out: Path) -> Part | None:
@@ -486,29 +549,43 @@ def _scenario1(out: Path) -> Part | None:
     if not pictures and not tables:
         return None
     part.figures = _ordered(pictures, ("mass", "inertia"))
+    quick = _quick_label(out, "scenario1")
     for path in tables:
         data = _loaded(part, path, out)
         table = _get(data, "table")
         if not isinstance(table, dict):
             continue
         bounds = _dict(data.get("bounds"))
+        statuses = _dict(data.get("statuses"))
+        cases = ("mass/integral", "mass/no integral")
+        done = [_dict(statuses.get(c)).get("completed") for c in cases]
+        total = [sum(v for v in _dict(statuses.get(c)).values() if _is_number(v)) for c in cases]
+        complete = bool(statuses) and all(d == t for d, t in zip(done, total))
+        runs = ("every run completed" if complete else
+                f"from {done[0]} of {total[0]} / {done[1]} of {total[1]} completed runs, the "
+                "others did not complete (their means cover the time they flew)"
+                if statuses else "run statuses not recorded")
         part.reading = [
-            f"{_text(data.get('runs'), out)} Monte-Carlo runs per case (seed "
+            f"{_text(data.get('runs'), out)} Monte-Carlo runs per case{quick} (seed "
             f"{_text(data.get('seed'), out)}), mass mismatch {_num(bounds, 'mass', 100)} %, "
             f"inertia mismatch {_num(bounds, 'inertia', 100)} % "
-            f"({_text(data.get('draw'), out, default='fixed')} draw).",
+            f"({_text(data.get('draw'), out, default='fixed')} draw); {runs}.",
             f"Mean |e| with mass mismatch, with integral action: "
             f"{_error_means(table, 'mass/integral')}; without: "
             f"{_error_means(table, 'mass/no integral')} (m/s, rad)."]
-        vz = [_get(table, case, "vz", "mean") for case in ("mass/integral", "mass/no integral")]
+        vz = [_get(table, case, "vz", "mean") for case in cases]
         if all(isinstance(v, float) for v in vz):
-            part.facts.append(("Scenario 1 mean |e_vz| (mass mismatch), integral / none",
-                               f"{format_number(vz[0])} / {format_number(vz[1])} m/s"))
+            part.facts.append((f"Scenario 1 mean |e_vz| (mass mismatch), integral / none{quick}",
+                               f"{format_number(vz[0])} / {format_number(vz[1])} m/s"
+                               + ("" if complete else f" ({runs})")))
     part.data += _files(folder, "*.csv", out, part) + _files(folder, "*.npz", out, part)
     return part
 
 
 def _scenario2(out: Path) -> Part | None:
+    from ioext_pin.report_summary import paper_headline
+    from ioext_pin.sim.status import status_kind
+
     folder = out / "scenario2"
     part = Part()
     tables = _files(folder, "*.json", out, part)
@@ -517,27 +594,36 @@ def _scenario2(out: Path) -> Part | None:
     if not (tables or pictures or csvs):
         return None
     part.figures = _ordered(pictures, ("comparison", "quad-io", "quad", "force"))
+    quick = _quick_label(out, "scenario2")
     lines = []
     studies = [d for d in (_loaded(part, path, out) for path in tables) if isinstance(d, dict)]
     # the study summary's wall runs; else a plain ``simulate --json`` summary (not index.json)
     key = "wall" if any("wall" in d for d in studies) else "runs"
     for data in studies:
+        headline = paper_headline(_dict(data.get("seed_study")))
+        if headline is not None:
+            part.facts.append(("the paper's result" + quick, headline[0]))
+            part.reading.append(headline[0])
         for run in _list(data.get(key)):
             if not isinstance(run, dict):
                 continue
-            lines.append(f"{_text(run.get('controller'), out, default='None')}: "
-                         f"{_text(run.get('status'), out, default='None')}, peak contact "
-                         f"{_num(run, 'peak_contact_force')} N")
+            status = _text(run.get("status"), out, default="no status")
+            completed = status == "completed"
+            lines.append(f"{_text(run.get('controller'), out, default='?')}: {status}, peak "
+                         f"contact {_num(run, 'peak_contact_force')} N"
+                         + ("" if completed else " (before the run ended)"))
             if run.get("controller") == "quad-io" and _num(run, "peak_contact_force") != "?":
-                part.facts.append(("Scenario 2 Quad-IO peak contact force",
-                                   f"{_num(run, 'peak_contact_force')} N"))
+                part.facts.append(("Scenario 2 Quad-IO peak contact force" + quick,
+                                   f"{_num(run, 'peak_contact_force')} N" + (
+                                       "" if completed else " (from a run that did not "
+                                       f"complete: {status_kind(status)})")))
         for run in _list(data.get("force_task")):
             if isinstance(run, dict) and run.get("controller") == "quad-io":
                 lines.append(f"force task ({_num(run, 'force_setpoint')} N): held "
-                             f"{_text(run.get('held'), out, default='None')}, settling "
+                             f"{format_value(run.get('held'))}, settling "
                              f"{_num(run, 'settling_time')} s")
     if lines:
-        part.reading = ["Wall task: " + "; ".join(lines[:2])] + (
+        part.reading += ["Wall task: " + "; ".join(lines[:2])] + (
             ["; ".join(lines[2:])] if lines[2:] else [])
     part.data += csvs + _files(folder, "*.npz", out, part)
     return part
@@ -618,7 +704,15 @@ figure img { max-width: 100%; height: auto; }
 figcaption { font-size: 0.8em; color: #666; }
 .reading { background: #f3f7fb; border-left: 4px solid #4a7bb7; padding: 0.4em 0.8em; }
 .verdict { font-size: 1.3em; font-weight: bold; }
-.good { color: #1a7f37; } .bad { color: #b42318; }
+.good { color: #1a7f37; } .bad { color: #b42318; } .warn { color: #9a6700; }
+.alarm { background: #fde8e6; border-left: 6px solid #b42318; color: #b42318;
+         padding: 0.3em 0.8em; margin: 0.5em 0; }
+.alarm ul { margin: 0.2em 0; }
+.quick { background: #fff6e5; border-left: 6px solid #f0a020; padding: 0.4em 0.8em;
+         font-weight: bold; }
+.headline { font-size: 1.1em; font-weight: bold; }
+table.stages tr.bad td { color: #b42318; } table.stages tr.good td { color: #1a7f37; }
+.alone { font-size: 0.85em; color: #555; }
 .missing { background: #fff6e5; border-left: 4px solid #f0a020; padding: 0.4em 0.8em; }
 .regen { font-size: 0.85em; color: #555; }
 .thumbs { display: flex; flex-wrap: wrap; gap: 0.8em; }
@@ -739,9 +833,58 @@ def report_data(out_dir: str | Path, base: str | Path) -> dict[str, Any]:
     return {"folder": out.resolve().name,
             "stamp": datetime.datetime.now().isoformat(timespec="seconds"),
             "where": where, "report_command": commands["report"], "style": _STYLE,
-            "summary": {"verdict": verdict, "facts": facts, "thumbs": thumbs,
-                        "missing": missing},
+            "summary": _summary(out, facts) | {"verdict": verdict, "thumbs": thumbs,
+                                                "missing": missing},
+            "alone": _alone_note(out),
             "sections": sections}
+
+
+def _summary(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
+    """The first screen: ``alarm`` lines (red), ``theorem`` line and ``theorem_cls``,
+    ``headline`` (the paper's result) and ``headline_cls``, ``quick`` note, ``stages`` rows,
+    ``facts`` and ``cls`` of the whole (good only when nothing failed and Theorem 1 is proven).
+    """
+    from ioext_pin.pipeline import STAGES
+    from ioext_pin.report_summary import (BAD, GOOD, WARN, alarm, quick_note, stage_rows,
+                                          theorem_line)
+
+    log = _dict(_read_json(out / STAGE_LOG, out)) if regular_file(out / STAGE_LOG, out) else {}
+    check = _read_json(out / "check.json", out) if regular_file(out / "check.json", out) else None
+    check = check if isinstance(check, dict) else None
+    theorem, theorem_cls = theorem_line(check)
+    lines = alarm(log, check)
+    headline = next((value for label, value in facts if label.startswith("the paper's result")),
+                    None)
+    headline_cls = "" if headline is None else (GOOD if "reproduced" in headline else BAD)
+    cls = BAD if lines or theorem_cls == BAD else GOOD if theorem_cls == GOOD else WARN
+    return {"alarm": lines, "theorem": theorem, "theorem_cls": theorem_cls,
+            "headline": headline, "headline_cls": headline_cls, "quick": quick_note(log),
+            "stages": stage_rows(log, [s.key for s in STAGES]) if log else [],
+            "facts": [(label, value) for label, value in facts
+                      if not label.startswith("the paper's result")], "cls": cls}
+
+
+def _folder_size(out: Path) -> int:
+    """Bytes of the regular files under ``out`` (links not followed)."""
+    total = 0
+    for root, dirs, files in os.walk(out, followlinks=False):
+        for name in files:
+            path = Path(root) / name
+            if not path.is_symlink():
+                try:
+                    total += path.stat().st_size
+                except OSError:
+                    continue
+    return total
+
+
+def _alone_note(out: Path) -> str:
+    """What to send: the page embeds its figures, but the playback and data links need the
+    folder."""
+    size = _folder_size(out) / 1e6
+    return (f"The figures are embedded in this page; the playback and the data links open files "
+            f"of the folder {out.resolve().name} ({format_number(size)} MB): to share the "
+            "report, send the whole folder, not report.html alone.")
 
 
 def build_report(out_dir: str | Path, path: str | Path | None = None) -> Path:

@@ -71,6 +71,20 @@ def _study_rows(key: str, folder: Path) -> list[dict[str, Any]] | None:
     return rows
 
 
+def _check_reasons(data: dict[str, Any]) -> list[str]:
+    """What ``check.json`` says failed: Theorem 1's verdict with Condition 2's proof status
+    (and the failing operating point), the feasibility status when not feasible."""
+    c2 = data.get("condition2") if isinstance(data.get("condition2"), dict) else {}
+    line = f"Theorem 1 {data.get('verdict')}: Condition 2 {c2.get('status', 'unknown')}"
+    bad = [p for p in c2.get("operating_points", []) if isinstance(p, dict)
+           and p.get("status") not in (None, "nonsingular")]
+    if bad:
+        line += f" ({bad[0].get('matrix')} {bad[0].get('status')} at the {bad[0].get('name')})"
+    feasibility = data.get("feasibility") if isinstance(data.get("feasibility"), dict) else {}
+    status = feasibility.get("status")
+    return [line] + ([f"feasibility: {status}"] if status not in (None, "feasible") else [])
+
+
 def stage_verdict(key: str, code: int, out: Path, messages: Iterable[str] = ()) -> dict[str, Any]:
     """The verdict of stage ``key`` that exited with ``code``, its files under the demo folder
     ``out``; ``messages``: the ``ioext: ...`` lines it printed on standard error (reasons)."""
@@ -97,5 +111,6 @@ def stage_verdict(key: str, code: int, out: Path, messages: Iterable[str] = ()) 
     if key == "check":
         data = _read(out / "check.json")
         if isinstance(data, dict) and code:
-            return {"status": FAILED, "reasons": reasons or [f"Theorem 1: {data.get('verdict')}"]}
+            return {"status": FAILED, "reasons": _check_reasons(data) + [
+                r for r in reasons if r.startswith(("Gamma", "Theorem", "feasib", "hover"))]}
     return {"status": FAILED if code else PASSED, "reasons": reasons if code else []}

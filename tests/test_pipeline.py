@@ -25,7 +25,7 @@ def test_every_stage_parses_as_a_command(stage, quick, tmp_path):
 
 def test_command_lines_are_literal(tmp_path):
     out = tmp_path / "o"
-    assert pipeline.stage("check").command(out) == f"ioext check --json > {out}/check.json"
+    assert pipeline.stage("check").command(out) == f"ioext check --prove --json > {out}/check.json"
     assert pipeline.stage("mount").command(out, quick=True) == \
         f"ioext map --mount --out {out}/mount --force --res 25"
     assert shlex.split(pipeline.stage("scenario1").command(out, quick=True)) == [
@@ -96,7 +96,7 @@ def test_demo_stops_at_a_failed_stage(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr("ioext_pin.cli.main", fake_main)
     assert demo.run(argparse.Namespace(out=str(tmp_path), quick=False, platform=None)) == 2
-    assert calls == ["platform", "check", "map"]
+    assert calls == ["platform", "check", "map", "report"]     # the report lists the failure
     assert "demo stage 'maps' failed (exit 2)" in capsys.readouterr().err
 
 
@@ -105,7 +105,7 @@ def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     expected = ("ioext map --x phi --y theta --out ./maps --force && ioext map --x phi --y f3 "
                 "--metric cond --no-worst-case --out ./maps_thrust --force")  # from the folder
     assert f"regenerate (from this folder): <code>{html.escape(expected)}</code>" in page
-    check = html.escape("ioext check --json > check.json")
+    check = html.escape("ioext check --prove --json > check.json")
     assert f"regenerate (from this folder): <code>{check}</code>" in page
 
 
@@ -192,4 +192,4 @@ def test_a_failed_concurrent_stage_stops_the_demo_with_its_message(tmp_path, mon
     err = capsys.readouterr().err
     assert "ioext: error: the map is broken" in err and "failed (exit 2)" in err
     stages = json.loads((out / "logs" / "stages.json").read_text())["stages"]
-    assert "report" not in stages and "playback" not in stages
+    assert "report" in stages and "playback" not in stages     # the report still written

@@ -84,7 +84,7 @@ def test_complete_folder(artifacts):
     page = report.build_report(artifacts).read_text()
     assert 'class="missing"' not in page and "all parts present" in page
     check = json.loads((artifacts / "check.json").read_text())
-    assert f"verdict: {check['verdict']}" in page
+    assert f"Theorem 1: {check['verdict']}" in page
     pngs = sorted(artifacts.rglob("*.png"))
     assert page.count("<figure>") == len(pngs) == 5
     assert page.count('class="thumbs"') == 1
@@ -93,7 +93,8 @@ def test_complete_folder(artifacts):
     assert 'class="math"' in page                                   # ... and its LaTeX rendered
     assert closed["det_gamma_latex"] not in page.split('alt="')[0]
     assert "-2 ± 1.5j" in page                                      # poles as a ± bj
-    assert "<td>68.9°</td>" in page and "<td>509</td>" in page      # margins in the summary
+    assert "<td>68.9° at v1_vx</td>" in page                         # margins in the summary
+    assert "Peak of the input sensitivity 54.1 dB" in page           # in dB, with its reading
     assert '<iframe class="playback" src="playback.html"' in page
     assert "<td>vy</td><td>0.02</td>" in page                       # CSV table
     assert "quad-io: completed" in page                             # simulate --json runs

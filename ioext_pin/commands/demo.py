@@ -21,7 +21,11 @@ process and the workers it waited for), start time and verdict
 ``reasons``, and for the studies ``runs``, the run statuses counted by controller), and at the
 top ``failed`` and ``failures`` (every stage that did not pass, with its reasons). Exit code 0
 when every stage passed, 1 when a stage's verdict is negative (the report is still written, the
-failures are printed), the failing stage's code when a stage could not run.
+failures are printed), the failing stage's code when a stage could not run (the demo then
+starts no further stage but still writes the report, which lists every stage's status). A stage
+that could not run because an earlier stage's verdict was negative (no Quad-IO run to play back
+from a singular design) is recorded as an error "after stage X failed"; the demo's answer stays
+that verdict (exit 1).
 """
 
 from __future__ import annotations
@@ -189,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.limits import worker_count
     from ioext_pin.outputs import output_dir, write_json
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.pipeline import STAGES, Stage, schedule, stage as stage_named
+    from ioext_pin.pipeline import STAGES, Stage, prerequisites, schedule, stage as stage_named
     from ioext_pin.report import STAGE_LOG
     from ioext_pin.stage_verdicts import stage_verdict
 
@@ -217,14 +221,21 @@ def run(args: argparse.Namespace) -> int:
                  "started": round(outcome.started, 1)}
         entry |= stage_verdict(stage.key, outcome.code, out, _messages(
             out / "logs" / f"{stage.key}.stderr.txt", stage.output_file(out), outcome.code))
+        upstream = [k for k in prerequisites(stage.key)
+                    if k in stages and stages[k]["status"] != "passed"]
+        if outcome.code not in VERDICT_CODES and upstream and stage.key != "report":
+            # a consequence of an earlier negative verdict (no run to play back): recorded,
+            # but the demo's answer stays that verdict
+            entry["reasons"] = [*entry["reasons"], f"after stage {upstream[0]} "
+                                f"{stages[upstream[0]]['status']}"]
+        elif outcome.code not in VERDICT_CODES:
+            failed.append((stage.key, outcome.code))
         stages[stage.key] = entry                                # in the order they finished
         failures = [{"stage": k, "status": e["status"], "reasons": e["reasons"]}
                     for k, e in stages.items() if e["status"] != "passed"]
         log.update(failed=bool(failures), failures=failures)
         log["seconds"] = round(time.perf_counter() - clock, 1)
         write_json(out / STAGE_LOG, log)                         # before the report reads it
-        if outcome.code not in VERDICT_CODES:
-            failed.append((stage.key, outcome.code))
 
     if jobs > 1:
         _preload()
@@ -255,13 +266,20 @@ def run(args: argparse.Namespace) -> int:
         for started in running.values():       # interrupted too (the same process group)
             started.process.join()
         raise
+    if failed and "report" not in stages:        # the report still shows what went wrong
+        report = stage_named("report")
+        began = time.perf_counter()
+        code, cpu = _run_here(report.arguments(out), report.output_file(out),
+                              out / "logs" / "report.stderr.txt")
+        record(report, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
     if failed:
         key, code = failed[0]
         errors = out / "logs" / f"{key}.stderr.txt"
         if jobs > 1 and errors.is_file():
             sys.stderr.write(errors.read_text(errors="replace")[-4000:])
         print(f"ioext: error: demo stage '{key}' failed (exit {code}); "
-              f"see the message above", file=sys.stderr)
+              f"see the message above; the report {out / 'report.html'} lists every stage",
+              file=sys.stderr)
         return code
     verdicts = [key for key, entry in stages.items() if entry["status"] != "passed"]
     if getattr(args, "json", False):

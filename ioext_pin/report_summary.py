@@ -1,0 +1,208 @@
+"""The report's first screen, from parsed artifacts: what failed (in red, first), every stage's
+status, Theorem 1's proof status, the paper's headline result and how quick the run was.
+
+Plain data in, plain strings out (the template escapes them); nothing here reads a file:
+:mod:`ioext_pin.report` parses ``logs/stages.json``, ``check.json`` and the studies' JSON and
+passes them in. The words are the commands' own (``passed`` / ``failed`` / ``error`` of
+:mod:`ioext_pin.stage_verdicts`, ``proven`` / ``violated`` / ``undecided`` of ``check
+--prove``, the run statuses of :mod:`ioext_pin.sim.status`).
+"""
+
+from __future__ import annotations
+
+import shlex
+from collections.abc import Iterable
+from typing import Any
+
+from ioext_pin.formatting import format_number
+
+__all__ = ["stage_rows", "alarm", "logged_option", "theorem_line", "proof_reading", "quick_note",
+           "paper_headline", "run_length", "study_counts", "GOOD", "BAD", "WARN"]
+
+GOOD, BAD, WARN = "good", "bad", "warn"
+_MAX_REASON = 300          # characters of a stage's reason on the first screen
+
+
+def _dict(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
+def _short(text: object) -> str:
+    line = str(text)
+    return line if len(line) <= _MAX_REASON else line[:_MAX_REASON] + "..."
+
+
+def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]:
+    """One row per pipeline stage ``keys`` (in that order): ``key``, ``status`` (``passed`` /
+    ``failed`` / ``error``, or ``not run`` when the log has no entry), ``exit``, ``seconds``,
+    ``reason`` (the first reason, cut) and ``cls`` (the colour)."""
+    stages = _dict(log.get("stages"))
+    rows = []
+    for key in keys:
+        entry = _dict(stages.get(key))
+        status = str(entry.get("status", "not run"))
+        reasons = entry.get("reasons") if isinstance(entry.get("reasons"), list) else []
+        more = f" (+{len(reasons) - 1} more)" if len(reasons) > 1 else ""
+        rows.append({"key": key, "status": status,
+                     "exit": str(entry.get("exit", "")),
+                     "seconds": str(entry.get("seconds", "")),
+                     "reason": _short(reasons[0]) + more if reasons else "",
+                     "cls": GOOD if status == "passed" else WARN if status == "not run" else BAD})
+    return rows
+
+
+def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
+    """The lines of the red banner: every stage the demo recorded as not passed, with its first
+    reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
+    lines = []
+    for failure in log.get("failures", []) if isinstance(log.get("failures"), list) else []:
+        failure = _dict(failure)
+        reasons = failure.get("reasons") if isinstance(failure.get("reasons"), list) else []
+        lines.append(f"stage {failure.get('stage')} {failure.get('status')}"
+                     + (f": {_short(reasons[0])}" if reasons else ""))
+    verdict = _dict(check).get("verdict")
+    if verdict == "violated" and not any(line.startswith("stage check") for line in lines):
+        lines.append("Theorem 1 violated (check.json)")
+    return lines
+
+
+def _state(state: Any) -> str:
+    """A state dict by its nonzero coordinates: ``f3 = 17.7 (every other state 0)``."""
+    values = {k: format_number(float(v)) for k, v in _dict(state).items()
+              if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    items = [f"{k} = {v}" for k, v in values.items() if v != "0"]
+    zeros = len(values) - len(items)
+    return (", ".join(items) or "every state 0") + (
+        " (every other state 0)" if items and zeros else "")
+
+
+def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
+    """One sentence on the proof of ``matrix`` (``Γ``, ``A``) from a ``check.json`` condition
+    entry (``status``, ``bound``, ``proof``): the proven bound, the failing state, or what is
+    left open; without a proof, that the sampled minimum is not a bound."""
+    proof = _dict(entry.get("proof"))
+    status = str(entry.get("status") or proof.get("status") or "unproven")
+    bound = entry.get("bound", proof.get("bound"))
+    if status == "proven" and isinstance(bound, (int, float)):
+        return (f"σ_min({matrix}) ≥ {format_number(float(bound))} for every state of the "
+                f"envelope: proven (interval branch and bound, {proof.get('boxes', '?')} boxes)")
+    if status == "violated":
+        found = _dict(proof.get("counterexample"))
+        return (f"{matrix} singular inside the envelope: violated at {_state(found.get('state'))}"
+                f" (σ_min {format_number(float(found.get('sigma_min', float('nan'))))})")
+    if status == "undecided":
+        seen = proof.get("smallest_sigma_min_seen")
+        open_share = proof.get("open_fraction")
+        return (f"σ_min({matrix}) undecided: "
+                + (f"{format_number(100 * float(open_share))} % of the envelope left open"
+                   if isinstance(open_share, (int, float)) else "part of the envelope left open")
+                + f" ({proof.get('message') or 'budget exhausted'}); smallest value seen "
+                + (format_number(float(seen)) if isinstance(seen, (int, float)) else "?")
+                + " is a sample, not a bound")
+    sampled = entry.get("sigma_min")
+    return (f"σ_min({matrix}) not proven: smallest of the sampled states "
+            + (format_number(float(sampled)) if isinstance(sampled, (int, float)) else "?")
+            + " (a sample, not a bound; `ioext check --prove` proves it)")
+
+
+def theorem_line(check: dict[str, Any] | None) -> tuple[str, str]:
+    """Theorem 1's verdict line and its colour: green only when proven over the envelope."""
+    if not check:
+        return "Theorem 1: not checked", WARN
+    verdict = str(check.get("verdict", "unknown"))
+    c2 = _dict(check.get("condition2"))
+    text = f"Theorem 1: {verdict} — " + proof_reading("Γ", c2)
+    if verdict == "proven":
+        return text, GOOD
+    return text, BAD if verdict in ("violated", "undecided", "unknown") else WARN
+
+
+def logged_option(command: str, flag: str, prefix: str = "") -> str | None:
+    """The last value of ``flag`` (``--set`` with ``prefix``: its ``key=`` value) on a logged
+    command line."""
+    try:
+        words = shlex.split(command)
+    except ValueError:
+        return None
+    found = None
+    for i, word in enumerate(words[:-1]):
+        if word == flag and words[i + 1].startswith(prefix):
+            found = words[i + 1][len(prefix):]
+    return found
+
+
+def quick_note(log: dict[str, Any]) -> str | None:
+    """For a ``--quick`` demo, what was shortened (runs x seconds, map resolutions), from the
+    logged command lines; ``None`` for a full run."""
+    if log.get("quick") is not True:
+        return None
+    stages = _dict(log.get("stages"))
+    parts = []
+    for key, label, unit in (("scenario1", "Scenario 1", "runs per case"),
+                             ("scenario2", "Scenario 2", "seeds per variant")):
+        command = str(_dict(stages.get(key)).get("command", ""))
+        runs = logged_option(command, "--mc")
+        seconds = logged_option(command, "--set", "duration=")
+        if runs or seconds:
+            parts.append(f"{label} {runs or '?'} {unit} × {seconds or 'default'} s")
+    for key, label in (("maps", "maps"), ("mount", "mount study")):
+        res = logged_option(str(_dict(stages.get(key)).get("command", "")), "--res")
+        if res:
+            parts.append(f"{label} at {res} points per axis")
+    return ("QUICK RUN (ioext demo --quick), numbers are smoke-test sized, not the paper's: "
+            + "; ".join(parts) + ". Run `ioext demo` without --quick for the full studies.")
+
+
+def study_counts(rows: Iterable[Any]) -> dict[str, dict[str, int]]:
+    """Run statuses of ``rows`` (dicts with ``controller`` and ``status``) counted by
+    controller and vocabulary word (completed / diverged / stopped / infeasible / ...)."""
+    from ioext_pin.sim.status import status_kind
+
+    counts: dict[str, dict[str, int]] = {}
+    for row in rows:
+        row = _dict(row)
+        if "controller" in row and "status" in row:
+            kinds = counts.setdefault(str(row["controller"]), {})
+            kind = status_kind(str(row["status"]))
+            kinds[kind] = kinds.get(kind, 0) + 1
+    return counts
+
+
+def run_length(rows: Iterable[Any]) -> float | None:
+    """The longest ``t_end`` (s) of ``rows``: the length of the runs that completed."""
+    ends = [float(r["t_end"]) for r in rows
+            if isinstance(r, dict) and isinstance(r.get("t_end"), (int, float))]
+    return max(ends) if ends else None
+
+
+def _share(counts: dict[str, int], word: str) -> str:
+    return f"{counts.get(word, 0)} of {sum(counts.values())}"
+
+
+def paper_headline(seed_study: dict[str, Any]) -> tuple[str, str] | None:
+    """The paper's Scenario 2 result from the seed study (``rows`` of runs): how many seeds the
+    Quad lost (diverged or stopped by a limit) and how many the Quad-IO completed, with the run
+    length; green only when every Quad-IO run completed. ``None`` without rows."""
+    rows = seed_study.get("rows") if isinstance(seed_study.get("rows"), list) else []
+    counts = study_counts(rows)
+    quad, quad_io = counts.get("quad", {}), counts.get("quad-io", {})
+    if not quad and not quad_io:
+        return None
+    length = run_length(rows)
+    lost = sum(n for word, n in quad.items() if word != "completed")
+    seeds = seed_study.get("seeds")
+    text = (f"Scenario 2 (wall contact, {sum(quad_io.values()) or sum(quad.values())} runs per "
+            f"controller" + (f", {seeds} seeds per variant" if isinstance(seeds, int) else "")
+            + f", {format_number(length) if length is not None else '?'} s each): Quad lost "
+            f"the wall (diverged or stopped) in {lost} of {sum(quad.values())} runs; Quad-IO "
+            f"completed {_share(quad_io, 'completed')}")
+    others = {w: n for w, n in quad_io.items() if w != "completed"}
+    if others:
+        text += " (" + ", ".join(f"{n} {w}" for w, n in sorted(others.items())) + ")"
+    if quad.get("completed"):
+        text += (f"; the {quad['completed']} Quad run(s) that completed had not diverged when "
+                 "they stopped")
+    paper = lost == sum(quad.values()) and not others and bool(quad_io)
+    return text + (". The paper's result reproduced." if paper else
+                   ". NOT the paper's result (Quad diverges in every seed, Quad-IO completes)."), \
+        GOOD if paper else BAD
