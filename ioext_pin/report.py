@@ -857,9 +857,12 @@ def _summary(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
                     None)
     headline_cls = "" if headline is None else (GOOD if "reproduced" in headline else BAD)
     cls = BAD if lines or theorem_cls == BAD else GOOD if theorem_cls == GOOD else WARN
-    return {"alarm": lines, "theorem": theorem, "theorem_cls": theorem_cls,
-            "headline": headline, "headline_cls": headline_cls, "quick": quick_note(log),
-            "stages": stage_rows(log, [s.key for s in STAGES]) if log else [],
+    rows = stage_rows(log, [s.key for s in STAGES]) if log else []
+    for row in rows:                                   # messages name files by relative path
+        row["reason"] = _relative_text(row["reason"], out)
+    return {"alarm": [_relative_text(line, out) for line in lines], "theorem": theorem,
+            "theorem_cls": theorem_cls, "headline": headline, "headline_cls": headline_cls,
+            "quick": quick_note(log), "stages": rows,
             "facts": [(label, value) for label, value in facts
                       if not label.startswith("the paper's result")], "cls": cls}
 

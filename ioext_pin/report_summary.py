@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from ioext_pin.formatting import format_number
+from ioext_pin.pipeline import STAGES
 
 __all__ = ["stage_rows", "alarm", "logged_option", "theorem_line", "proof_reading", "quick_note",
            "paper_headline", "run_length", "study_counts", "GOOD", "BAD", "WARN"]
@@ -52,11 +53,13 @@ def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]
 
 
 def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
-    """The lines of the red banner: every stage the demo recorded as not passed, with its first
-    reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
+    """The lines of the red banner: every stage the demo recorded as not passed (in pipeline
+    order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
     lines = []
-    for failure in log.get("failures", []) if isinstance(log.get("failures"), list) else []:
-        failure = _dict(failure)
+    failures = [_dict(f) for f in log.get("failures", [])] \
+        if isinstance(log.get("failures"), list) else []
+    order = {s.key: i for i, s in enumerate(STAGES)}
+    for failure in sorted(failures, key=lambda f: order.get(str(f.get("stage")), len(order))):
         reasons = failure.get("reasons") if isinstance(failure.get("reasons"), list) else []
         lines.append(f"stage {failure.get('stage')} {failure.get('status')}"
                      + (f": {_short(reasons[0])}" if reasons else ""))
@@ -86,10 +89,19 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
     if status == "proven" and isinstance(bound, (int, float)):
         return (f"σ_min({matrix}) ≥ {format_number(float(bound))} for every state of the "
                 f"envelope: proven (interval branch and bound, {proof.get('boxes', '?')} boxes)")
+    failing = [p for p in entry.get("operating_points", []) if isinstance(p, dict)
+               and p.get("status") not in (None, "nonsingular")] \
+        if isinstance(entry.get("operating_points"), list) else []
+    if failing:                   # the operating point is evaluated exactly, before any proof
+        point = failing[0]
+        return (f"{matrix} {point.get('status')} at the {point.get('name')} "
+                f"({_state(point.get('state'))})")
     if status == "violated":
         found = _dict(proof.get("counterexample"))
+        sigma = found.get("sigma_min")
         return (f"{matrix} singular inside the envelope: violated at {_state(found.get('state'))}"
-                f" (σ_min {format_number(float(found.get('sigma_min', float('nan'))))})")
+                + (f" (σ_min {format_number(float(sigma))})"
+                   if isinstance(sigma, (int, float)) else ""))
     if status == "undecided":
         seen = proof.get("smallest_sigma_min_seen")
         open_share = proof.get("open_fraction")

@@ -44,8 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser)
     parser.add_argument("--x", help="state to sweep along x (or ROTOR.PARAM with --mount)")
     parser.add_argument("--y", help="state to sweep along y (or ROTOR.PARAM with --mount)")
-    parser.add_argument("--range-x", help="A:B (default: the envelope; angles -pi:pi)")
-    parser.add_argument("--range-y", help="A:B (default: the envelope; angles -pi:pi)")
+    parser.add_argument("--range-x", help="A:B (default: the envelope's range)")
+    parser.add_argument("--range-y", help="A:B (default: the envelope's range)")
     parser.add_argument("--res", type=int_at_least(2), default=None,
                         help="grid points per axis (default 400; 121 with --mount)")
     parser.add_argument("--metric", default="sigma_min", choices=("sigma_min", "cond", "det"),

@@ -95,9 +95,10 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
 
 def default_range(problem: IOExtProblem, name: str,
                   envelope: Envelope | None) -> tuple[float, float]:
-    """The envelope's range of ``name``; the full circle [-pi, pi] for attitude angles, so that
-    their singular sets (``cos = 0``) are on the map."""
-    if name in ANGLES:
+    """The envelope's range of ``name`` (the map shows the states the vehicle flies: the
+    verdicts are about the envelope); without an envelope, the full circle [-pi, pi] for attitude
+    angles. ``--range-x -3.1416:3.1416`` shows the Euler singularities (``cos = 0``) beyond it."""
+    if envelope is None and name in ANGLES:
         return -np.pi, np.pi
     if envelope is None:
         raise ConfigError(f"{problem.description}: no envelope to take the range of {name} "

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.formatting import format_number
 from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
@@ -65,9 +66,23 @@ def plot_map(result: MapResult, path: str | Path) -> None:
     panels = map_panels(result)
     legend = [("undefined", "undefined"), ("singular", "singular"), ("box", "envelope")]
     if any(p.zero_sets for p in panels):
-        legend.append(("zero", "closed-form zero set"))
+        legend.append(("zero", _zero_set_label(result.closed_form or {})))
     raster.render(panels, path, f"{result.description}: {result.y_name} vs {result.x_name}, "
                   f"{result.xs.size}x{result.ys.size} grid", legend)
+
+
+def _zero_set_label(closed_form: Mapping[str, Any]) -> str:
+    """What the dotted closed-form lines mark: the factors of a determinant's numerator vanish
+    where the matrix is singular, those of a denominator where it is undefined (det Γ =
+    1/(f3² cos φ) has no zeros: its lines mark cos φ = 0, where Γ is undefined)."""
+    undefined = str(closed_form.get("undefined_set", ""))
+    drawn = [str(f) for key in ("gamma_factors", "A_factors") for f in closed_form.get(key, [])]
+    kinds = {"undefined" if f"{f} = 0" in undefined else "singular" for f in drawn}
+    if kinds == {"undefined"}:
+        return "closed form: undefined (a denominator is 0)"
+    if kinds == {"singular"}:
+        return "closed form: singular (det = 0)"
+    return "closed form: singular (det = 0) or undefined"
 
 
 def map_panels(result: MapResult) -> list[raster.Panel]:
@@ -214,5 +229,10 @@ def mount_html(study: MountStudy, files: Mapping[str, Path]) -> str:
         "x": {"name": study.x.name, "unit": study.x.unit, "size": study.xs.size},
         "y": {"name": study.y.name, "unit": study.y.unit, "size": study.ys.size},
         "samples": study.samples, "seed": study.seed,
-        "fail_percent": f"{100 * study.fails.mean():.2f}", "seconds": f"{study.elapsed:.2f}",
+        "failing_set": study.failing_set,
+        "distance": "" if study.nominal_distance_deg is None
+        else format_number(study.nominal_distance_deg),
+        "best": ", ".join(f"{k} = {format_number(float(v))} {unit}" for (k, v), unit in zip(
+            (study.best or study.nominal)["params"].items(), (study.x.unit, study.y.unit))),
+        "best_note": study.best_note, "seconds": f"{study.elapsed:.2f}",
         "rows": rows, "worst_cases": worst_cases})
