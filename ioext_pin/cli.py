@@ -31,6 +31,7 @@ from typing import NoReturn
 
 from ioext_pin import __version__, commands
 from ioext_pin.errors import ConfigError, IOExtError, SingularityError
+from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -131,6 +132,10 @@ class _Parser(argparse.ArgumentParser):
                 and token[:2] not in self._option_string_actions)
 
 
+#: the commands that write figures (and take ``--format svg|pdf``)
+FIGURE_COMMANDS = ("map", "verify", "simulate", "log", "identify", "demo")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level parser with every available sub-command registered."""
     parser = _Parser(
@@ -145,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _command_modules():
         cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(cmd)
+        if module.NAME in FIGURE_COMMANDS:
+            cmd.add_argument("--format", action="append", default=[], dest="figure_formats",
+                             choices=FORMATS, metavar="svg|pdf",
+                             help="also write every figure as SVG or PDF beside its PNG "
+                                  "(repeatable)")
         cmd.set_defaults(_run=module.run)
     return parser
 
@@ -296,7 +306,10 @@ def _run_command(argv: Sequence[str] | None) -> int:
     except SystemExit as exc:  # --help, --version (0) or a usage error (2, printed in one line)
         return int(exc.code or 0)
     try:
-        code = int(args._run(args) or 0)
+        # a stage run by ``ioext demo --format svg`` keeps the demo's formats
+        formats = dict.fromkeys([*requested_formats(), *getattr(args, "figure_formats", [])])
+        with extra_formats(list(formats)):
+            code = int(args._run(args) or 0)
         sys.stdout.flush()
         return code
     except BrokenPipeError:

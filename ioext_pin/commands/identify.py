@@ -35,22 +35,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="smallest per-channel R^2 for the log to fit the class (default 0.8)")
 
 
+#: units of the identified internal inputs ``v1`` (:data:`ioext_pin.flightlog.identify.CHANNELS`)
+_CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m"}
+
+
 def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
           channels: Sequence[str]) -> None:
     """``fit.png``: logged vs identified-model set-points, one panel per channel."""
     from ioext_pin.figures import agg_figure
-    from ioext_pin.outputs import write_with
+    from ioext_pin.figure_style import axis_label, save_figure
 
     fig = agg_figure(figsize=(10, 8))
     axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
     for i, (ax, c) in enumerate(zip(axes, channels)):
         ax.plot(t, logged[:, i], lw=0.8, label="logged")
         ax.plot(t, model[:, i], "--", lw=0.8, label="identified model")
-        ax.set_ylabel(c)
+        ax.set_ylabel(axis_label(c, _CHANNEL_UNITS.get(c, "SI")))
     axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t (s since boot)")
+    axes[-1].set_xlabel("t [s] (since boot)")
     fig.tight_layout()
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    save_figure(fig, path)
 
 
 def run(args: argparse.Namespace) -> int:

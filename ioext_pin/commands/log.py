@@ -71,7 +71,7 @@ def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
     import numpy as np
 
     from ioext_pin.figures import agg_figure
-    from ioext_pin.outputs import write_with
+    from ioext_pin.figure_style import save_figure
 
     col = {n: i for i, n in enumerate(names)}
     fig = agg_figure(figsize=(10, 9))
@@ -83,14 +83,14 @@ def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
         axes[1].plot(t, np.degrees(X[:, col[n]]), label=n)
     axes[1].set_ylabel("RPY (deg)")
     axes[2].semilogy(t, cond.sigma_min, color="k")
-    axes[2].set_ylabel("σ_min(Γ)")
+    axes[2].set_ylabel("σ_min(Γ) [SI]")
     axes[3].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")
-    axes[3].set_ylabel("inside envelope")
-    axes[3].set_xlabel("t (s since boot)")
+    axes[3].set_ylabel("inside envelope [-]")
+    axes[3].set_xlabel("t [s] (since boot)")
     for a in axes[:2]:
         a.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    save_figure(fig, path)
 
 
 def _num(value: float | None) -> str:

@@ -33,6 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ioext_pin.units import state_unit
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
@@ -44,39 +45,6 @@ __all__ = ["OuterLoop", "outer_loop", "DEFAULT_MAX_CONDITION", "FUNCTION_NAME", 
 DEFAULT_MAX_CONDITION = 1e8
 #: Name of the generated C function (and prefix of its symbols).
 FUNCTION_NAME = "ioext_outer_loop"
-
-_STATE_UNITS = {
-    "px": ("m", "position of the body origin, world frame (z up)"),
-    "py": ("m", "position of the body origin, world frame (z up)"),
-    "pz": ("m", "position of the body origin, world frame (z up)"),
-    "vx": ("m/s", "velocity of the body origin, world frame"),
-    "vy": ("m/s", "velocity of the body origin, world frame"),
-    "vz": ("m/s", "velocity of the body origin, world frame"),
-    "phi": ("rad", "roll, R = Rz(psi) Ry(theta) Rx(phi)"),
-    "theta": ("rad", "pitch, R = Rz(psi) Ry(theta) Rx(phi)"),
-    "psi": ("rad", "yaw, R = Rz(psi) Ry(theta) Rx(phi)"),
-    "wx": ("rad/s", "angular velocity, body frame"),
-    "wy": ("rad/s", "angular velocity, body frame"),
-    "wz": ("rad/s", "angular velocity, body frame"),
-    "f3": ("N", "collective thrust of the legacy rotors along body z"),
-    "df3": ("N/s", "rate of the collective thrust"),
-}
-_RATE = {"": "", "d": "/s", "d2": "/s^2"}
-
-
-def state_unit(name: str) -> tuple[str, str]:
-    """``(unit, meaning)`` of a state or input called ``name`` (auxiliary thrusts ``f<k>``,
-    ``df<k>``, ``d2f<k>`` in N, N/s, N/s^2); unknown names get the platform model's SI unit."""
-    if name in _STATE_UNITS:
-        return _STATE_UNITS[name]
-    match = re.fullmatch(r"(d2|d|)f(\d+)", name)
-    if match:
-        return (f"N{_RATE[match.group(1)]}",
-                f"thrust of auxiliary rotor {match.group(2)}"
-                + ("" if not match.group(1) else f" ({'first' if match.group(1) == 'd' else 'second'}"
-                   " time derivative)"))
-    return ("SI", "state of the platform model")
-
 
 def output_unit(name: str, order: int) -> str:
     """Unit of the ``order``-th time derivative of output ``name``."""

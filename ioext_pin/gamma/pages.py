@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.figure_style import axis_label, state_label
 from ioext_pin.formatting import format_number
 from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
-from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, constant_reading, map_statistics
+from ioext_pin.gamma.maps import METRICS, MapResult, constant_reading, map_statistics
 from ioext_pin.gamma import raster
 from ioext_pin.gamma.mounting import MountStudy
 
@@ -30,10 +31,9 @@ __all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot
 
 #: the metrics as written on figures
 _SYMBOLS = {"sigma_min": "σ_min", "cond": "cond", "det": "|det|"}
-
-
-def _axis_label(name: str) -> str:
-    return f"{name} [rad]" if name in ANGLES else name
+#: units of the metrics: Γ's entries mix the outputs' and inputs' units (SI), its condition
+#: number is a ratio
+_METRIC_UNITS = {"sigma_min": "SI", "cond": "-", "det": "SI"}
 
 
 # -- singularity maps --------------------------------------------------------------------------
@@ -110,8 +110,9 @@ def map_panels(result: MapResult) -> list[raster.Panel]:
             title += ": constant"
         panels.append(raster.Panel(
             xs=result.xs, ys=result.ys, values=grid, singular=singular, title=title,
-            xlabel=_axis_label(result.x_name), ylabel=_axis_label(result.y_name),
-            bar_label=f"{METRICS[result.metric]} of {label}",
+            xlabel=state_label(result.x_name), ylabel=state_label(result.y_name),
+            bar_label=axis_label(f"{METRICS[result.metric]} of {label}",
+                                 _METRIC_UNITS[result.metric]),
             scale=raster.Scale.for_values(grid, bool(note)),
             worst="max" if result.metric == "cond" else "min", reverse=result.metric == "cond",
             box=result.envelope_box, zero_sets=zero_sets, note=note))
@@ -195,8 +196,9 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
         panels.append(raster.Panel(
             xs=study.xs, ys=study.ys, values=v, singular=study.fails,
             title=title + (": constant, no effect" if note else ""),
-            xlabel=f"{study.x.name} [{study.x.unit}]", ylabel=f"{study.y.name} [{study.y.unit}]",
-            bar_label=title.split(",")[0], scale=raster.Scale.for_values(v, bool(note)),
+            xlabel=axis_label(study.x.name, study.x.unit),
+            ylabel=axis_label(study.y.name, study.y.unit),
+            bar_label=axis_label(title.split(",")[0], "-" if "e3" in symbol else "SI"), scale=raster.Scale.for_values(v, bool(note)),
             markers=markers, note=note))
     legend = [("singular", "Condition 2 fails"), *((m.shape, m.label) for m in markers)]
     raster.render(panels, path, "Auxiliary-rotor mounting study", legend)

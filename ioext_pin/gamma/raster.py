@@ -19,10 +19,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ioext_pin.outputs import write_with
+
+if TYPE_CHECKING:
+    from PIL import Image
 
 __all__ = ["Scale", "Marker", "Panel", "render", "reduce_grid", "pixel_axes", "nice_ticks",
            "box_edges"]
@@ -366,3 +370,28 @@ def render(panels: Sequence[Panel], path: str | Path, title: str,
         _text(draw, (x + 28, y), label, fonts[0], "lm")
         x += step
     write_with(path, lambda tmp: image.save(tmp, optimize=False, compress_level=3))
+    _other_formats(image, Path(path))
+
+
+def _other_formats(image: "Image.Image", path: Path) -> None:
+    """The copies :func:`ioext_pin.figure_style.requested_formats` asks for: PDF (Pillow, at
+    the figures' dpi) and SVG (the PNG embedded in an ``<image>`` of its size: a raster map
+    stays a raster)."""
+    import base64
+    import io
+
+    from ioext_pin.figure_style import DPI, requested_formats
+
+    for fmt in requested_formats():
+        other = path.with_suffix(f".{fmt}")
+        if fmt == "pdf":
+            write_with(other, lambda tmp: image.convert("RGB").save(tmp, format="PDF",
+                                                                    resolution=float(DPI)))
+            continue
+        buffer = io.BytesIO()
+        image.save(buffer, format="PNG", compress_level=3)
+        uri = "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+        w, h = image.size
+        text = (f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" '
+                f'viewBox="0 0 {w} {h}"><image width="{w}" height="{h}" href="{uri}"/></svg>\n')
+        write_with(other, lambda tmp: Path(tmp).write_text(text))

@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_with
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -42,10 +41,6 @@ _DM_LABEL = "dm = m/m0 - 1 [-]"
 _LOOPS = ("quad-io", "quad-io+integral", "quad")
 _LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
 _UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "theta": "rad"}
-#: PNG: dpi of the report's full-width figures; zlib level 3 (level 6, Pillow's default, costs
-#: ~2x the encoding time for ~10 % smaller files)
-_DPI = 110
-_PNG_OPTIONS = {"compress_level": 3}
 #: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
 #: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
 _MIN_IMAG_SPAN = 0.1
@@ -218,12 +213,13 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
     :func:`~ioext_pin.linear.verification.verify`), drawn but not saved."""
     from matplotlib import rc_context
 
+    from ioext_pin.figure_style import STYLE
     from ioext_pin.figures import agg_figure
 
     draw, size = _WRITERS[name]
     # titles at a fixed height above the axes (no top tick labels here; read when axes are
     # made): matplotlib otherwise measures every axes' tick labels on each draw to lift them
-    with rc_context({"axes.titley": 1.0}):
+    with rc_context({**STYLE, "axes.titley": 1.0}):
         fig = agg_figure(figsize=size)
         draw(fig, arrays)
     return fig
@@ -231,9 +227,10 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
 
 def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
     """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
+    from ioext_pin.figure_style import save_figure
+
     path = Path(out) / name
-    write_with(path, lambda tmp: draw_figure(name, arrays).savefig(tmp, dpi=_DPI,
-                                                                 pil_kwargs=_PNG_OPTIONS))
+    save_figure(draw_figure(name, arrays), path)
     return path
 
 

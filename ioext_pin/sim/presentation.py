@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_with
+from ioext_pin.figure_style import save_figure
 from ioext_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
@@ -29,8 +29,8 @@ __all__ = ["plot_robustness", "robustness_figure", "plot_comparison", "compariso
            "contact_lines", "seed_table_lines"]
 
 
-_LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m/s)",
-           "psi": r"$e_\psi$ (rad)", "phi": r"$e_\phi$ (rad)", "theta": r"$e_\theta$ (rad)"}
+_LABELS = {"vx": "$e_{v_x}$ [m/s]", "vy": "$e_{v_y}$ [m/s]", "vz": "$e_{v_z}$ [m/s]",
+           "psi": r"$e_\psi$ [rad]", "phi": r"$e_\phi$ [rad]", "theta": r"$e_\theta$ [rad]"}
 
 
 def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
@@ -42,7 +42,7 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     for case in ("mass", "inertia"):
         path = out / f"scenario1_{case}.png"
         figure = robustness_figure(study, case)
-        write_with(path, lambda tmp: figure.savefig(tmp, dpi=120))
+        save_figure(figure, path)
         paths.append(path)
     return paths
 
@@ -89,7 +89,7 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
     """Save :func:`comparison_figure` as a PNG at ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_with(path, lambda tmp: comparison_figure(results, title, force).savefig(tmp, dpi=110))
+    save_figure(comparison_figure(results, title, force), path)
     return path
 
 
@@ -142,9 +142,9 @@ def comparison_figure(results: Sequence[SimResult], title: str,
         if labelled:
             row[-1].legend(*labelled[-1].get_legend_handles_labels(), fontsize=7,
                            loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    for a, label in zip(axes[:, 0], ("|contact force| (N)", "velocity (m/s; dashed: reference)",
-                                     "attitude (deg)", "legacy rotor thrust (N)",
-                                     "auxiliary thrust (N)")):
+    for a, label in zip(axes[:, 0], ("|contact force| [N]", "velocity [m/s] (dashed: reference)",
+                                     "attitude [deg]", "legacy rotor thrust [N]",
+                                     "auxiliary thrust [N]")):
         a.set_ylabel(label)
     fig.suptitle(f"{title}\n(shaded: in contact; red dashed: thrust limits)")
     fig.tight_layout()

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.figure_style import DPI
 from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.errors import SimulationError
 
@@ -38,7 +39,7 @@ _ARRAYS = ("t", "x", "y", "yd", "u", "contact_force", "tip_position", "aux_thrus
 #: recorded arrays that old run files lack (None when absent)
 _OPTIONAL_ARRAYS = ("v1", "internal_reference")
 #: resolution of the saved run figure (:meth:`SimResult.plot`)
-_PLOT_DPI = 120
+_PLOT_DPI = DPI
 
 
 def _all_finite(a: np.ndarray) -> bool:
@@ -422,7 +423,9 @@ class SimResult:
                               f"{self.config.get('controller', '')}: {self.status}")
         fig.tight_layout()
         if path is not None:
-            write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
+            from ioext_pin.figure_style import save_figure
+
+            save_figure(fig, path, dpi=_PLOT_DPI)
         return fig
 
     # ----------------------------------------------------------------- interop
