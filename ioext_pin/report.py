@@ -701,7 +701,7 @@ th, td { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: left; vertica
 table.kv th { background: #fafafa; }
 figure { display: block; margin: 0.8em 0; }
 figure img { max-width: 100%; height: auto; }
-figcaption { font-size: 0.8em; color: #666; }
+figcaption { font-size: 0.9em; color: #333; max-width: 60em; } figcaption .file { color: #888; }
 .reading { background: #f3f7fb; border-left: 4px solid #4a7bb7; padding: 0.4em 0.8em; }
 .verdict { font-size: 1.3em; font-weight: bold; }
 .good { color: #1a7f37; } .bad { color: #b42318; } .warn { color: #9a6700; }
@@ -721,6 +721,43 @@ table.stages tr.bad td { color: #b42318; } table.stages tr.good td { color: #1a7
 img.math { vertical-align: middle; }
 iframe.playback { width: 100%; height: 560px; border: 1px solid #ccc; }
 """
+
+
+#: what each figure of the demo shows, by file stem (the verification's: its own FIGURES)
+_CAPTIONS = {
+    "mount": "Mounting study: σ_min(Γ) at hover, the worst σ_min over the envelope and the "
+             "closed form's factor |e3·(a1 × a2)| over the rotor's mounting angles; red: "
+             "Condition 2 fails, circle: the platform file's mounting, star: the optimiser's best.",
+    "scenario1_mass": "Scenario 1 (Lissajous path): mean ± std over the Monte-Carlo runs of each "
+                      "output's tracking error with a mass mismatch, with and without integral "
+                      "action.",
+    "scenario1_inertia": "Scenario 1 (Lissajous path): mean ± std over the Monte-Carlo runs of "
+                         "each output's tracking error with an inertia mismatch.",
+    "scenario2_comparison": "Scenario 2: the Quad and the Quad-IO flown into the wall: contact "
+                            "force, velocity, attitude and rotor thrusts over time.",
+    "scenario2_saturated": "Scenario 2 with the rotors' thrust saturated at their ranges.",
+    "force_task": "Force task: the Quad-IO holding the set-point contact force (force sensor).",
+    "force_task_no_sensor": "Force task without a force sensor (force estimated from the "
+                            "model).",
+}
+
+
+def figure_caption(path: Path) -> str:
+    """The caption of a figure of the demo (what it shows), by its file name; a singularity
+    map's from its swept states (``gamma_<x>_<y>.png``); "" for an unknown figure."""
+    from ioext_pin.linear.plots import FIGURES
+
+    if path.name in FIGURES and path.parent.name == "verify":
+        text = FIGURES[path.name]
+        return text[0].upper() + text[1:] + "."
+    if path.stem in _CAPTIONS:
+        return _CAPTIONS[path.stem]
+    swept = re.fullmatch(r"gamma_([a-z0-9]+)_([a-z0-9]+)", path.stem)
+    if swept:
+        return (f"Singularity map over {swept.group(1)} and {swept.group(2)} (the other states "
+                "at hover): Γ left, the internal A right; red: singular, grey: undefined, "
+                "dashed: the envelope.")
+    return ""
 
 
 def _href(path: Path, base: Path) -> str:
@@ -819,7 +856,8 @@ def report_data(out_dir: str | Path, base: str | Path) -> dict[str, Any]:
         part.problems += [f"could not read {path.relative_to(out)}"
                           for path, data in pictures if data is None]
         figures = [{"name": str(path.relative_to(out)), "href": _href(path, base),
-                    "uri": _png_uri(data)} for path, data in pictures if data is not None]
+                    "uri": _png_uri(data), "caption": figure_caption(path)}
+                   for path, data in pictures if data is not None]
         first = next((data for _, data in pictures if data is not None), None)
         small = _thumbnail(first) if first is not None else None
         if small is not None:

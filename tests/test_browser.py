@@ -209,3 +209,31 @@ def test_report_reads_as_a_report(browser, run_pair, tmp_path):
     assert str(out.resolve()) not in text and str(tmp_path) not in text
     assert all(not link.startswith(("/", "file:", "http")) for link in links), links
     assert all(url.startswith("file://") for url in requests), requests
+
+
+def test_a_failing_report_opens_with_its_failure_in_red(browser, tmp_path):
+    """The first screen of a failing demo's report, as Chromium draws it: the red banner is the
+    first thing under the title, every stage's row is on the screen, Theorem 1's line is red."""
+    from test_report_first_screen import _failing_folder
+
+    from ioext_pin import pipeline
+    from ioext_pin.report import build_report
+
+    context = browser.new_context(viewport={"width": 1280, "height": 1000})
+    page = context.new_page()
+    try:
+        page.goto(build_report(_failing_folder(tmp_path)).as_uri())
+        page.wait_for_load_state("load")
+        banner = page.locator("#failures").bounding_box()
+        assert banner is not None and banner["y"] < 200               # right under the title
+        colour = page.evaluate("getComputedStyle(document.querySelector('#failures')).color")
+        assert colour == "rgb(180, 35, 24)"
+        theorem = page.evaluate("getComputedStyle(document.querySelector('#theorem')).color")
+        assert theorem == "rgb(180, 35, 24)"
+        rows = page.locator("#stages tr")
+        assert rows.count() == len(pipeline.STAGES) + 1
+        last = rows.nth(len(pipeline.STAGES)).bounding_box()
+        assert last is not None and last["y"] + last["height"] <= 1000    # on the first screen
+        page.screenshot(path=str(tmp_path / "first_screen.png"))
+    finally:
+        context.close()

@@ -40,7 +40,7 @@ def test_run_plot_draws_references_and_units(tmp_path, pristine_pyplot):
     assert (tmp_path / "run.png").stat().st_size > 0
     velocity, attitude, contact, thrust = fig.axes
     assert [ax.get_ylabel() for ax in fig.axes] == [
-        "velocity (m/s)", "attitude (deg)", "|contact force| (N)", "auxiliary thrust (N)"]
+        "velocity [m/s]", "attitude [deg]", "|contact force| [N]", "auxiliary thrust [N]"]
     dashed = [line for line in _lines(attitude) if line.get_linestyle() == "--"]
     assert len(dashed) == 3                          # phi, theta, psi references (tracked)
     phi_ref = run.yd[:, run.output_names.index("phi")]
@@ -103,7 +103,7 @@ def test_run_without_wall_has_no_contact_panel(tmp_path, pristine_pyplot):
     free = dataclasses.replace(run, config={k: v for k, v in run.config.items() if k != "wall"})
     fig = free.plot(tmp_path / "free.png")
     assert [ax.get_ylabel() for ax in fig.axes] == [
-        "velocity (m/s)", "attitude (deg)", "auxiliary thrust (N)"]
+        "velocity [m/s]", "attitude [deg]", "auxiliary thrust [N]"]
 
 
 def test_comparison_shares_rows_and_says_when_aux_rotors_are_idle(tmp_path, pristine_pyplot):

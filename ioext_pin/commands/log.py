@@ -78,10 +78,10 @@ def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
     axes = fig.subplots(4, 1, sharex=True)
     for n in ("vx", "vy", "vz"):
         axes[0].plot(t, X[:, col[n]], label=n)
-    axes[0].set_ylabel("velocity ENU (m/s)")
+    axes[0].set_ylabel("velocity ENU [m/s]")
     for n in ("phi", "theta", "psi"):
         axes[1].plot(t, np.degrees(X[:, col[n]]), label=n)
-    axes[1].set_ylabel("RPY (deg)")
+    axes[1].set_ylabel("RPY [deg]")
     axes[2].semilogy(t, cond.sigma_min, color="k")
     axes[2].set_ylabel("σ_min(Γ) [SI]")
     axes[3].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")

@@ -71,7 +71,7 @@ def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
                                 alpha=0.2, lw=0)
             ax.set_ylabel(_LABELS.get(name, name))
     for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
+        ax.set_xlabel("t [s]")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     bound = study.bounds[case]
     symbol = "dm" if case == "mass" else "||dJ||"
@@ -132,7 +132,7 @@ def comparison_figure(results: Sequence[SimResult], title: str,
                     ax[4].plot(r.t, r.rotor_thrust[:, legacy + j], ":", color=line.get_color(),
                                lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
         _limit_lines(ax[4], r.rotor_limits[legacy:])
-        ax[4].set_xlabel("t (s)")
+        ax[4].set_xlabel("t [s]")
         ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
         for a in ax:
             a.grid(True, alpha=0.3)

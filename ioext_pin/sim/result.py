@@ -390,7 +390,7 @@ class SimResult:
             i = names.index(name)
             drawn = line(axes[0], self.y[:, i], label=name)
             line(axes[0], self.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
-        axes[0].set_ylabel("velocity (m/s)")
+        axes[0].set_ylabel("velocity [m/s]")
         for name in ("phi", "theta", "psi"):
             if name in names:                 # a tracked output: drawn with its reference
                 i = names.index(name)
@@ -399,10 +399,10 @@ class SimResult:
             else:
                 line(axes[1], np.degrees(self.x[:, self.state_names.index(name)]),
                      label=f"{name} (not tracked)")
-        axes[1].set_ylabel("attitude (deg)")
+        axes[1].set_ylabel("attitude [deg]")
         if wall:
             line(axes[2], self.contact_normal_force, color="k")
-            axes[2].set_ylabel("|contact force| (N)")
+            axes[2].set_ylabel("|contact force| [N]")
         ax = axes[-1]
         k = self.aux_thrust.shape[1]
         aux_names = self.rotor_names[-k:] if self.rotor_names else self.state_names[14:14 + k]
@@ -410,8 +410,8 @@ class SimResult:
             line(ax, self.aux_thrust[:, i], label=name)
         for value in np.unique(self.rotor_limits[len(self.rotor_limits) - k:]):
             ax.axhline(value, color="tab:red", ls="--", lw=0.8)
-        ax.set_ylabel("auxiliary thrust (N)")
-        ax.set_xlabel("t (s)")
+        ax.set_ylabel("auxiliary thrust [N]")
+        ax.set_xlabel("t [s]")
         for a in axes:
             a.grid(True, alpha=0.3)
             if a is not axes[2] or not wall:
