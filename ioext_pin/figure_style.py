@@ -12,16 +12,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import functools
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["STYLE", "DPI", "FORMATS", "axis_label", "state_label", "styled", "save_figure",
+__all__ = ["STYLE", "DPI", "FORMATS", "axis_label", "state_label", "styled", "drawn_in_style",
+           "save_figure",
            "extra_formats", "requested_formats"]
 
 #: dots per inch of every PNG (the report shows them at full width)
@@ -35,6 +37,8 @@ STYLE: dict[str, Any] = {
     "svg.fonttype": "none", "pdf.fonttype": 42,
 }
 _PNG_OPTIONS = {"compress_level": 3}
+P = ParamSpec("P")
+R = TypeVar("R")
 _requested: ContextVar[tuple[str, ...]] = ContextVar("ioext_figure_formats", default=())
 
 
@@ -48,6 +52,15 @@ def state_label(name: str) -> str:
     from ioext_pin.units import state_unit
 
     return axis_label(name, state_unit(name)[0])
+
+
+def drawn_in_style(draw: Callable[P, R]) -> Callable[P, R]:
+    """Decorator: ``draw`` (a function that makes a figure) runs inside :func:`styled`."""
+    @functools.wraps(draw)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        with styled():
+            return draw(*args, **kwargs)
+    return wrapper
 
 
 @contextmanager

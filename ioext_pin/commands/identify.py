@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ioext_pin.commands.log import add_log_arguments
+from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
     import numpy as np
@@ -39,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 _CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m"}
 
 
+@drawn_in_style
 def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
           channels: Sequence[str]) -> None:
     """``fit.png``: logged vs identified-model set-points, one panel per channel."""

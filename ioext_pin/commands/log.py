@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ioext_pin.commands._args import add_output_arguments
+from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
     import numpy as np
@@ -65,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="operating envelope TOML (default: the shipped Quad-IO envelope)")
 
 
+@drawn_in_style
 def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
           cond: "FlightConditioning") -> None:
     """``flight.png``: velocity, attitude, σ_min(Γ) and envelope membership over time."""

@@ -11,7 +11,6 @@ writes ``mount.png/.npz/.json/.html``. The data come from :mod:`ioext_pin.gamma.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -205,26 +204,31 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
 
 
 def _number(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.4g}"
+    return "n/a" if value is None else format_number(float(value))
+
+
+def _pairs(values: Mapping[str, Any], unit: str = "") -> str:
+    """``name = value unit`` pairs of a dict of numbers (no Python or JSON reprs on a page)."""
+    return ", ".join(f"{k} = {format_number(float(v))}{unit}" for k, v in values.items())
 
 
 def mount_html(study: MountStudy, files: Mapping[str, Path]) -> str:
     """The mounting study's HTML page, rendered from ``templates/mount.html.j2``."""
     def row(label: str, entry: Mapping[str, Any]) -> list[str]:
-        return [label, json.dumps(entry.get("params", {})), _number(entry["hover_sigma_min"]),
+        return [label, _pairs(entry.get("params", {}), "°"), _number(entry["hover_sigma_min"]),
                 _number(entry["worst_sigma_min"]), _number(entry["worst_cond"]),
                 _number(entry["axis_det"]), "fails" if entry["fails"] else "holds"]
 
     rows = [row("platform file", study.nominal)]
     if study.best is not None:
-        rows.append(row("best on grid", study.best))
+        rows.append(row("best (optimiser)", study.best))
     rows += [row(k, v) for k, v in study.named.items()]
     worst_cases = []
     for label, entry in (("platform file", study.nominal), ("best", study.best)):
         wc = (entry or {}).get("worst_case")
         if wc:
-            worst_cases.append({"label": label, "summary": str(wc["summary"]), "state": json.dumps(
-                {k: round(v, 4) for k, v in wc["state"].items()})})
+            worst_cases.append({"label": label, "summary": str(wc["summary"]),
+                                "state": _pairs(wc["state"])})
     return render_page("mount.html.j2", {
         "title": "Mounting study", "command": study.command, "png": files["png"].name,
         "npz": files["npz"].name, "json": files["json"].name, "flat": study.flat,

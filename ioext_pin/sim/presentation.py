@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.figure_style import save_figure
+from ioext_pin.figure_style import drawn_in_style, save_figure
 from ioext_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
@@ -47,6 +47,7 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     return paths
 
 
+@drawn_in_style
 def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
     """|e| over time under the ``case`` ("mass" or "inertia") mismatch: mean +- one std over
     the runs (blue solid with integral action, black dashed without, grey dotted nominal).
@@ -93,6 +94,7 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
     return path
 
 
+@drawn_in_style
 def comparison_figure(results: Sequence[SimResult], title: str,
                       force: float | None = None) -> Figure:
     """Contact force, velocity, attitude, legacy and auxiliary rotor thrusts of several runs

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.figure_style import DPI
+from ioext_pin.figure_style import DPI, drawn_in_style
 from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.errors import SimulationError
 
@@ -359,6 +359,7 @@ class SimResult:
             problem = str(exc).removeprefix("SimResult.")
             raise SimulationError(f"{path}: not a run file ({problem})") from None
 
+    @drawn_in_style
     def plot(self, path: str | Path | None = None, *, title: str | None = None) -> Any:
         """Tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the contact
         force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
