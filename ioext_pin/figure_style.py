@@ -69,7 +69,8 @@ def styled() -> Iterator[None]:
     afterwards)."""
     from matplotlib import rc_context
 
-    with rc_context(STYLE):
+    settings: Any = STYLE            # matplotlib types its keys as a closed set of literals
+    with rc_context(settings):
         yield
 
 
@@ -103,8 +104,9 @@ def save_figure(fig: Figure, path: str | Path, formats: Sequence[str] | None = N
     options = {"dpi": DPI, **savefig}
     write_with(path, lambda tmp: fig.savefig(tmp, pil_kwargs=_PNG_OPTIONS, **options))
     written.append(path)
-    for fmt in requested_formats() if formats is None else formats:
+    def write(fmt: str) -> Path:
         other = path.with_suffix(f".{fmt}")
         write_with(other, lambda tmp: fig.savefig(tmp, format=fmt, **options))
-        written.append(other)
+        return other
+    written += [write(fmt) for fmt in (requested_formats() if formats is None else formats)]
     return written

@@ -39,7 +39,6 @@ import math
 import os
 import re
 import shlex
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -883,8 +882,15 @@ def _summary(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
     ``facts`` and ``cls`` of the whole (good only when nothing failed and Theorem 1 is proven).
     """
     from ioext_pin.pipeline import STAGES
-    from ioext_pin.report_summary import (BAD, GOOD, WARN, alarm, quick_note, stage_rows,
-                                          theorem_line)
+    from ioext_pin.report_summary import (
+        BAD,
+        GOOD,
+        WARN,
+        alarm,
+        quick_note,
+        stage_rows,
+        theorem_line,
+    )
 
     log = _dict(_read_json(out / STAGE_LOG, out)) if regular_file(out / STAGE_LOG, out) else {}
     check = _read_json(out / "check.json", out) if regular_file(out / "check.json", out) else None

@@ -28,6 +28,10 @@ def _dict(value: Any) -> dict[str, Any]:
     return value if isinstance(value, dict) else {}
 
 
+def _list(value: Any) -> list[Any]:
+    return value if isinstance(value, list) else []
+
+
 def _short(text: object) -> str:
     line = str(text)
     return line if len(line) <= _MAX_REASON else line[:_MAX_REASON] + "..."
@@ -42,7 +46,7 @@ def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]
     for key in keys:
         entry = _dict(stages.get(key))
         status = str(entry.get("status", "not run"))
-        reasons = entry.get("reasons") if isinstance(entry.get("reasons"), list) else []
+        reasons = _list(entry.get("reasons"))
         more = f" (+{len(reasons) - 1} more)" if len(reasons) > 1 else ""
         rows.append({"key": key, "status": status,
                      "exit": str(entry.get("exit", "")),
@@ -56,11 +60,10 @@ def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
     """The lines of the red banner: every stage the demo recorded as not passed (in pipeline
     order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
     lines = []
-    failures = [_dict(f) for f in log.get("failures", [])] \
-        if isinstance(log.get("failures"), list) else []
+    failures = [_dict(f) for f in _list(log.get("failures"))]
     order = {s.key: i for i, s in enumerate(STAGES)}
     for failure in sorted(failures, key=lambda f: order.get(str(f.get("stage")), len(order))):
-        reasons = failure.get("reasons") if isinstance(failure.get("reasons"), list) else []
+        reasons = _list(failure.get("reasons"))
         lines.append(f"stage {failure.get('stage')} {failure.get('status')}"
                      + (f": {_short(reasons[0])}" if reasons else ""))
     verdict = _dict(check).get("verdict")
@@ -195,7 +198,7 @@ def paper_headline(seed_study: dict[str, Any]) -> tuple[str, str] | None:
     """The paper's Scenario 2 result from the seed study (``rows`` of runs): how many seeds the
     Quad lost (diverged or stopped by a limit) and how many the Quad-IO completed, with the run
     length; green only when every Quad-IO run completed. ``None`` without rows."""
-    rows = seed_study.get("rows") if isinstance(seed_study.get("rows"), list) else []
+    rows = _list(seed_study.get("rows"))
     counts = study_counts(rows)
     quad, quad_io = counts.get("quad", {}), counts.get("quad-io", {})
     if not quad and not quad_io:

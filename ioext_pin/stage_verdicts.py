@@ -74,13 +74,14 @@ def _study_rows(key: str, folder: Path) -> list[dict[str, Any]] | None:
 def _check_reasons(data: dict[str, Any]) -> list[str]:
     """What ``check.json`` says failed: Theorem 1's verdict with Condition 2's proof status
     (and the failing operating point), the feasibility status when not feasible."""
-    c2 = data.get("condition2") if isinstance(data.get("condition2"), dict) else {}
+    c2: dict[str, Any] = data["condition2"] if isinstance(data.get("condition2"), dict) else {}
     line = f"Theorem 1 {data.get('verdict')}: Condition 2 {c2.get('status', 'unknown')}"
     bad = [p for p in c2.get("operating_points", []) if isinstance(p, dict)
            and p.get("status") not in (None, "nonsingular")]
     if bad:
         line += f" ({bad[0].get('matrix')} {bad[0].get('status')} at the {bad[0].get('name')})"
-    feasibility = data.get("feasibility") if isinstance(data.get("feasibility"), dict) else {}
+    feasibility: dict[str, Any] = (data["feasibility"] if isinstance(data.get("feasibility"), dict)
+                                   else {})
     status = feasibility.get("status")
     return [line] + ([f"feasibility: {status}"] if status not in (None, "feasible") else [])
 

@@ -73,9 +73,8 @@ def test_save_figure_writes_the_png_at_one_dpi_and_svg_pdf_on_request(tmp_path):
     svg = ET.parse(tmp_path / "b.svg").getroot()                  # well-formed XML
     assert svg.tag.endswith("svg") and "t [s]" in (tmp_path / "b.svg").read_text()
     assert (tmp_path / "b.pdf").read_bytes().startswith(b"%PDF")
-    with pytest.raises(ValueError, match="unknown figure format"):
-        with extra_formats(["bmp"]):
-            pass
+    with pytest.raises(ValueError, match="unknown figure format"), extra_formats(["bmp"]):
+        pass
 
 
 def test_map_command_format_svg_and_pdf(tmp_path, capsys):

@@ -231,5 +231,5 @@ def test_a_report_sent_alone_says_which_folder_to_send(tmp_path):
     (tmp_path / "blob.bin").write_bytes(b"x" * 2_500_000)
     page = _parse(report.build_report(tmp_path))
     alone = str(page.ids["alone"]["text"])
-    assert f"send the whole folder, not report.html alone" in alone
+    assert "send the whole folder, not report.html alone" in alone
     assert tmp_path.name in alone and "2.5 MB" in alone

@@ -226,8 +226,10 @@ def run(args: argparse.Namespace) -> int:
         if outcome.code not in VERDICT_CODES and upstream and stage.key != "report":
             # a consequence of an earlier negative verdict (no run to play back): recorded,
             # but the demo's answer stays that verdict
-            entry["reasons"] = [*entry["reasons"], f"after stage {upstream[0]} "
-                                f"{stages[upstream[0]]['status']}"]
+            reasons = entry["reasons"]
+            assert isinstance(reasons, list)
+            entry["reasons"] = [*reasons, (f"after stage {upstream[0]} "
+                                           f"{stages[upstream[0]]['status']}")]
         elif outcome.code not in VERDICT_CODES:
             failed.append((stage.key, outcome.code))
         stages[stage.key] = entry                                # in the order they finished

@@ -41,11 +41,11 @@ _CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m
 
 
 @drawn_in_style
-def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
+def _plot(path: Path, t: np.ndarray, logged: np.ndarray, model: np.ndarray,
           channels: Sequence[str]) -> None:
     """``fit.png``: logged vs identified-model set-points, one panel per channel."""
-    from ioext_pin.figures import agg_figure
     from ioext_pin.figure_style import axis_label, save_figure
+    from ioext_pin.figures import agg_figure
 
     fig = agg_figure(figsize=(10, 8))
     axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
@@ -66,10 +66,14 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.flightlog.internal_model import ParametricController
     from ioext_pin.flightlog.model_file import write_model
     from ioext_pin.flightlog.reader import read_ulog
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.platforms.model import load_platform
-
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
 
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)

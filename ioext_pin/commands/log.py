@@ -67,13 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 @drawn_in_style
-def _plot(path: Path, t: "np.ndarray", X: "np.ndarray", names: Sequence[str],
-          cond: "FlightConditioning") -> None:
+def _plot(path: Path, t: np.ndarray, X: np.ndarray, names: Sequence[str],
+          cond: FlightConditioning) -> None:
     """``flight.png``: velocity, attitude, σ_min(Γ) and envelope membership over time."""
     import numpy as np
 
-    from ioext_pin.figures import agg_figure
     from ioext_pin.figure_style import save_figure
+    from ioext_pin.figures import agg_figure
 
     col = {n: i for i, n in enumerate(names)}
     fig = agg_figure(figsize=(10, 9))
@@ -105,11 +105,15 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.flightlog.trajectory import flight_conditioning, log_reference, state_trajectory
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
-
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
 
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)

@@ -33,10 +33,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ioext_pin.units import state_unit
 from ioext_pin.engine.theorem import IOExtProblem
-from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.errors import ConfigError
+from ioext_pin.units import state_unit
 
 __all__ = ["OuterLoop", "outer_loop", "DEFAULT_MAX_CONDITION", "FUNCTION_NAME", "Slot",
            "state_unit", "output_unit"]

@@ -45,7 +45,7 @@ class Scale:
     hi: float
 
     @staticmethod
-    def for_values(values: np.ndarray, flat: bool) -> "Scale":
+    def for_values(values: np.ndarray, flat: bool) -> Scale:
         """Log when the positive finite values span more than a decade, constant when
         ``flat``, else linear."""
         v = values[np.isfinite(values)]
@@ -373,7 +373,11 @@ def render(panels: Sequence[Panel], path: str | Path, title: str,
     _other_formats(image, Path(path))
 
 
-def _other_formats(image: "Image.Image", path: Path) -> None:
+def _write_text(path: Path, text: str) -> None:
+    write_with(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def _other_formats(image: Image.Image, path: Path) -> None:
     """The copies :func:`ioext_pin.figure_style.requested_formats` asks for: PDF (Pillow, at
     the figures' dpi) and SVG (the PNG embedded in an ``<image>`` of its size: a raster map
     stays a raster)."""
@@ -394,4 +398,4 @@ def _other_formats(image: "Image.Image", path: Path) -> None:
         w, h = image.size
         text = (f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" '
                 f'viewBox="0 0 {w} {h}"><image width="{w}" height="{h}" href="{uri}"/></svg>\n')
-        write_with(other, lambda tmp: Path(tmp).write_text(text))
+        _write_text(other, text)

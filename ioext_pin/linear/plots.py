@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -219,7 +218,8 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
     draw, size = _WRITERS[name]
     # titles at a fixed height above the axes (no top tick labels here; read when axes are
     # made): matplotlib otherwise measures every axes' tick labels on each draw to lift them
-    with rc_context({**STYLE, "axes.titley": 1.0}):
+    settings: Any = {**STYLE, "axes.titley": 1.0}
+    with rc_context(settings):
         fig = agg_figure(figsize=size)
         draw(fig, arrays)
     return fig
