@@ -49,6 +49,29 @@ def test_every_axis_of_the_run_and_scenario_figures_carries_a_unit(tmp_path):
         assert bottom and all(x == "t [s]" for x in bottom)
 
 
+def test_identify_fit_figure_has_residual_panels_with_r2_and_units(tmp_path):
+    from ioext_pin.commands.identify import _plot
+
+    t = np.linspace(0.0, 10.0, 200)
+    logged = np.stack([np.sin(t * (k + 1)) for k in range(4)], axis=1)
+    model = logged + 0.01 * np.cos(t)[:, None]
+    channels = ("d2f3", "tau_x", "tau_y", "tau_z")
+    r2 = {c: 1.0 - 1e-4 * k for k, c in enumerate(channels)}
+    fig = _plot(tmp_path / "fit.png", t, logged, model, channels, r2)
+    assert (tmp_path / "fit.png").stat().st_size > 0
+    assert len(fig.axes) == 8
+    for ax, xlabel, ylabel in _labelled_axes(fig):
+        assert _UNIT.search(ylabel), ylabel
+    residuals = fig.axes[1::2]
+    assert [ax.get_ylabel() for ax in residuals] == [
+        "residual d2f3 [N/s^2]", "residual tau_x [N m]", "residual tau_y [N m]",
+        "residual tau_z [N m]"]
+    assert [ax.get_title() for ax in residuals] == [
+        "R² = 1.0000", "R² = 0.9999", "R² = 0.9998", "R² = 0.9997"]
+    (line,) = [li for li in residuals[0].get_lines() if len(li.get_xdata()) > 2]
+    assert np.allclose(line.get_ydata(), logged[:, 0] - model[:, 0])
+
+
 def test_every_map_axis_carries_a_unit():
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem

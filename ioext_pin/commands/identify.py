@@ -21,6 +21,7 @@ from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
     import numpy as np
+    from matplotlib.figure import Figure
 
 
 NAME = "identify"
@@ -42,21 +43,31 @@ _CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m
 
 @drawn_in_style
 def _plot(path: Path, t: np.ndarray, logged: np.ndarray, model: np.ndarray,
-          channels: Sequence[str]) -> None:
-    """``fit.png``: logged vs identified-model set-points, one panel per channel."""
+          channels: Sequence[str], r2: dict[str, float]) -> Figure:
+    """``fit.png``: per channel (rows) the logged and identified-model set-points (left) and
+    their residual, logged minus model, with the channel's R^2 (right)."""
     from ioext_pin.figure_style import axis_label, save_figure
     from ioext_pin.figures import agg_figure
 
-    fig = agg_figure(figsize=(10, 8))
-    axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
-    for i, (ax, c) in enumerate(zip(axes, channels)):
-        ax.plot(t, logged[:, i], lw=0.8, label="logged")
-        ax.plot(t, model[:, i], "--", lw=0.8, label="identified model")
-        ax.set_ylabel(axis_label(c, _CHANNEL_UNITS.get(c, "SI")))
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t [s] (since boot)")
+    fig = agg_figure(figsize=(12, 8))
+    axes = fig.subplots(len(channels), 2, sharex=True, squeeze=False,
+                        gridspec_kw={"width_ratios": (3, 2)})
+    for i, c in enumerate(channels):
+        unit = _CHANNEL_UNITS.get(c, "SI")
+        fit, resid = axes[i]
+        fit.plot(t, logged[:, i], lw=0.8, label="logged")
+        fit.plot(t, model[:, i], "--", lw=0.8, label="identified model")
+        fit.set_ylabel(axis_label(c, unit))
+        resid.plot(t, logged[:, i] - model[:, i], lw=0.6, color="tab:red")
+        resid.axhline(0.0, color="k", lw=0.6)
+        resid.set_ylabel(axis_label(f"residual {c}", unit))
+        resid.set_title(f"R² = {r2[c]:.4f}" if c in r2 else "", fontsize=8)   # as printed
+    axes[0, 0].legend(loc="best", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s] (since boot)")
     fig.tight_layout()
     save_figure(fig, path)
+    return fig
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
                                               estimate.values[n_model:],
                                               estimate.values[:n_model])).T
     with atomic_target(out / "fit.png") as tmp:
-        _plot(tmp, data.t, data.v1, model, CHANNELS)
+        _plot(tmp, data.t, data.v1, model, CHANNELS,
+              {c: float(v["r2"]) for c, v in estimate.fit.items()})
     with atomic_target(out / "fit.npz") as tmp:
         np.savez_compressed(tmp, t=data.t, logged=data.v1, model=model,
                             channels=np.array(CHANNELS))
