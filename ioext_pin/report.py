@@ -50,7 +50,8 @@ from ioext_pin.formatting import format_complex, format_decibel, format_number, 
 from ioext_pin.pipeline import stage
 from ioext_pin.report_summary import logged_option, proof_reading
 
-__all__ = ["Section", "Part", "SECTIONS", "build_report", "missing_sections", "stage_commands",
+__all__ = ["Section", "Part", "SECTIONS", "build_report", "missing_sections", "has_results",
+           "stage_commands",
            "format_number", "format_complex", "report_data", "REPORT_NAME", "STAGE_LOG"]
 
 REPORT_NAME = "report.html"
@@ -803,6 +804,12 @@ def _csv_view(path: Path, out: Path) -> tuple[dict[str, Any] | str, int]:
     body = [[cell(c, k) for c, k in zip(row, head)] for row in rows[1:_MAX_CSV_ROWS + 1]]
     return {"rows": {"keys": [_cut(k) for k in head], "rows": body}}, max(
         0, len(rows) - 1 - _MAX_CSV_ROWS)
+
+
+def has_results(out_dir: str | Path) -> bool:
+    """Whether ``out_dir`` holds any part of the report or a demo's stage log."""
+    out = Path(out_dir)
+    return regular_file(out / STAGE_LOG, out) or len(missing_sections(out)) < len(SECTIONS)
 
 
 def missing_sections(out_dir: str | Path) -> list[Section]:

@@ -38,12 +38,12 @@ def _short(text: object) -> str:
 
 
 def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]:
-    """One row per pipeline stage ``keys`` (in that order): ``key``, ``status`` (``passed`` /
-    ``failed`` / ``error``, or ``not run`` when the log has no entry), ``exit``, ``seconds``,
-    ``reason`` (the first reason, cut) and ``cls`` (the colour)."""
+    """One row per pipeline stage ``keys`` (in that order; the report itself, being written, is
+    left out): ``key``, ``status`` (``passed`` / ``failed`` / ``error``, or ``not run`` when the
+    log has no entry), ``exit``, ``seconds``, ``reason`` (the first reason, cut) and ``cls``."""
     stages = _dict(log.get("stages"))
     rows = []
-    for key in keys:
+    for key in (k for k in keys if k != "report"):
         entry = _dict(stages.get(key))
         status = str(entry.get("status", "not run"))
         reasons = _list(entry.get("reasons"))
@@ -109,9 +109,10 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
         seen = proof.get("smallest_sigma_min_seen")
         open_share = proof.get("open_fraction")
         return (f"σ_min({matrix}) undecided: "
-                + (f"{format_number(100 * float(open_share))} % of the envelope left open"
-                   if isinstance(open_share, (int, float)) else "part of the envelope left open")
-                + f" ({proof.get('message') or 'budget exhausted'}); smallest value seen "
+                + (f"{format_number(100 * float(open_share))} % of the envelope left open "
+                   "when the proof's budget ran out" if isinstance(open_share, (int, float))
+                   else f"part of the envelope left open ({proof.get('message') or 'budget'})")
+                + "; smallest value seen "
                 + (format_number(float(seen)) if isinstance(seen, (int, float)) else "?")
                 + " is a sample, not a bound")
     sampled = entry.get("sigma_min")

@@ -231,8 +231,8 @@ def test_a_failing_report_opens_with_its_failure_in_red(browser, tmp_path):
         theorem = page.evaluate("getComputedStyle(document.querySelector('#theorem')).color")
         assert theorem == "rgb(180, 35, 24)"
         rows = page.locator("#stages tr")
-        assert rows.count() == len(pipeline.STAGES) + 1
-        last = rows.nth(len(pipeline.STAGES)).bounding_box()
+        assert rows.count() == len(pipeline.STAGES)       # a header, every stage but the report
+        last = rows.nth(len(pipeline.STAGES) - 1).bounding_box()
         assert last is not None and last["y"] + last["height"] <= 1000    # on the first screen
         page.screenshot(path=str(tmp_path / "first_screen.png"))
     finally:

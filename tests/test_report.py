@@ -69,8 +69,14 @@ def build_artifacts(out, run_pair):
     return out
 
 
-def test_empty_folder_lists_every_part_with_its_command(tmp_path, capsys):
-    assert main(["report", str(tmp_path)]) == 0
+def test_empty_folder_is_refused_and_a_demo_folder_lists_every_part(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2                    # a typo or the wrong folder
+    err = capsys.readouterr().err
+    assert err.startswith("ioext: error:") and "no ioext results here" in err
+    assert not (tmp_path / "report.html").exists()
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "stages.json").write_text(json.dumps({"quick": False, "stages": {}}))
+    assert main(["report", str(tmp_path)]) == 0                    # a demo ran here
     page = (tmp_path / "report.html").read_text()
     assert page.count('class="missing"') == len(report.SECTIONS)
     for section in report.SECTIONS:

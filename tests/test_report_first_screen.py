@@ -97,9 +97,9 @@ def test_a_failing_demo_says_so_first_in_red_with_every_stage(tmp_path):
     theorem = page.ids["theorem"]
     assert "bad" in theorem["cls"] and "violated at f3 = 17.7 (every other state 0)" in str(theorem["text"])
     rows = str(page.ids["stages"]["text"])
-    for stage in pipeline.STAGES:                      # every stage's status is visible
+    for stage in pipeline.STAGES[:-1]:                 # every stage's status is visible
         assert stage.key in rows
-    assert rows.count("passed") == len(pipeline.STAGES) - 3 and "error" in rows
+    assert rows.count("passed") == len(pipeline.STAGES) - 4 and "error" in rows
 
 
 def test_theorem_is_green_only_when_proven_and_quotes_the_bound(tmp_path):
@@ -125,7 +125,7 @@ def test_theorem_is_green_only_when_proven_and_quotes_the_bound(tmp_path):
 
 
 @pytest.mark.parametrize("status, words", [
-    ("undecided", "50 % of the envelope left open"),
+    ("undecided", "50 % of the envelope left open when the proof's budget ran out"),
     ("violated", "violated at theta = 1"),
 ])
 def test_proof_reading_names_what_is_open_or_where_it_fails(status, words):

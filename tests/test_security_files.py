@@ -303,6 +303,7 @@ def test_report_reads_no_file_through_a_link(tmp_path, secret):
 def test_report_replaces_a_linked_report_html_instead_of_writing_through(tmp_path, secret):
     out = tmp_path / "run"
     out.mkdir()
+    (out / "check.json").write_text('{"verdict": "satisfied"}')       # a folder with results
     before = secret.read_text()
     (out / "report.html").symlink_to(secret)
     assert main(["report", str(out)]) == 0

@@ -3,7 +3,9 @@
 ``DIR`` is the folder holding the artifacts (default ``.``, the current folder, as after
 ``cd demo-output``); the report goes to ``OUT/report.html`` (default ``DIR/report.html``). A
 separate ``OUT`` follows the output-folder policy (:func:`ioext_pin.outputs.prepare_output_dir`,
-``--force``) and the report's links stay relative, from ``OUT`` to the artifacts.
+``--force``) and the report's links stay relative, from ``OUT`` to the artifacts. A folder
+without any result (no part of the report, no demo log: a typo, or the wrong folder) is bad
+input (exit 2, nothing written).
 """
 
 from __future__ import annotations
@@ -29,9 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import prepare_output_dir
-    from ioext_pin.report import REPORT_NAME, build_report, missing_sections
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.report import REPORT_NAME, build_report, has_results, missing_sections
 
     folder = Path(args.folder)
+    if folder.is_dir() and not has_results(folder):
+        raise ConfigError(f"{folder}: no ioext results here (none of check.json, maps/, mount/, "
+                          "verify/, scenario1/, scenario2/, playback.html, logs/stages.json); "
+                          f"`ioext demo --out {folder}` writes them all")
     target = None
     if args.out is not None and Path(args.out).resolve() != folder.resolve():
         if not folder.is_dir():                       # the one-line error, before --out exists
