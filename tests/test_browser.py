@@ -237,3 +237,37 @@ def test_a_failing_report_opens_with_its_failure_in_red(browser, tmp_path):
         page.screenshot(path=str(tmp_path / "first_screen.png"))
     finally:
         context.close()
+
+
+def test_map_and_mount_pages_read_in_the_browser(browser, tmp_path, capsys):
+    """The pages ``ioext map`` writes: the figure decodes, the map says its numbers are samples
+    (the bound is ``check --prove``'s), the mount page names the failing set and the best
+    mounting, and no Python or JSON repr reaches the text."""
+    from ioext_pin.cli import main
+
+    assert main(["map", "--x", "phi", "--y", "theta", "--res", "16", "--no-worst-case",
+                 "--out", str(tmp_path / "m")]) == 0
+    assert main(["map", "--mount", "--res", "7", "--samples", "16",
+                 "--out", str(tmp_path / "mount")]) == 0
+    capsys.readouterr()
+    context = browser.new_context(viewport={"width": 1200, "height": 900})
+    page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    try:
+        texts = {}
+        for name, path in (("map", tmp_path / "m" / "gamma_phi_theta.html"),
+                           ("mount", tmp_path / "mount" / "mount.html")):
+            page.goto(path.as_uri())
+            page.wait_for_load_state("load")
+            widths = page.evaluate("Array.from(document.images).map(i => i.naturalWidth)")
+            assert widths and all(w > 0 for w in widths), (name, widths)
+            texts[name] = page.evaluate("document.body.innerText")
+    finally:
+        context.close()
+    assert errors == []
+    assert "samples, not a bound" in texts["map"] and "ioext check --prove" in texts["map"]
+    assert "Where Condition 2 fails" in texts["mount"] and "coplanar" in texts["mount"]
+    assert "Best mounting" in texts["mount"]
+    for text in texts.values():
+        assert "{" not in text and "True" not in text and "False" not in text

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from ioext_pin.figure_style import axis_label, state_label
-from ioext_pin.formatting import format_number
+from ioext_pin.formatting import format_number, format_value
+from ioext_pin.units import state_unit
 from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
@@ -119,8 +120,16 @@ def map_panels(result: MapResult) -> list[raster.Panel]:
 
 
 def _text(value: Any) -> str:
-    """A value of a page as plain text; ``n/a`` when absent."""
-    return "n/a" if value is None else str(value)
+    """A value of a page as plain text (:func:`ioext_pin.formatting.format_value`; a pair or
+    list as ``a .. b`` / ``a, b``, a dict as ``name = value`` pairs); ``n/a`` when absent."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, Mapping):
+        return _pairs(value) if all(isinstance(v, (int, float)) for v in value.values()) \
+            else ", ".join(f"{k} = {_text(v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return (" .. " if len(value) == 2 else ", ").join(_text(v) for v in value)
+    return format_value(value)
 
 
 def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
@@ -128,9 +137,11 @@ def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
     from ``templates/map.html.j2`` (autoescaped: a closed form read from the cache is text)."""
     d = result.to_dict()
     statistics = map_statistics(result)
-    settings = [("swept", f"{result.x_name} x {result.y_name}"), ("range x", d["range_x"]),
-                ("range y", d["range_y"]), ("resolution", d["resolution"]),
-                ("metric", result.metric), ("fixed states", d["fixed"]),
+    settings = [("swept", f"{result.x_name} x {result.y_name}"),
+                ("range x", f"{_text(d['range_x'])} {state_unit(result.x_name)[0]}"),
+                ("range y", f"{_text(d['range_y'])} {state_unit(result.y_name)[0]}"),
+                ("resolution", _text(d["resolution"])),
+                ("metric", result.metric), ("fixed states (SI)", _text(d["fixed"])),
                 ("evaluation time", f"{result.elapsed:.3f} s")]
     closed = None
     if result.closed_form:
@@ -153,7 +164,7 @@ def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
         "everywhere_singular": result.everywhere_singular,
         "singular_reason": result.singular_reason or "",
         "png": files["png"].name, "npz": files["npz"].name,
-        "settings": [(k, str(v)) for k, v in settings],
+        "settings": settings,
         "statistics": [[k, _text(v.get("min")), _text(v.get("max")), _text(v.get("worst")),
                         f"{v['undefined_fraction']:.4f}", f"{v['singular_fraction']:.4f}"]
                        for k, v in statistics.items()],
