@@ -150,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _command_modules():
         cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(cmd)
+        # ``ioext map ... --debug`` as well as ``ioext --debug map ...``
+        cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help="show full tracebacks on errors")
         if module.NAME in FIGURE_COMMANDS:
             cmd.add_argument("--format", action="append", default=[], dest="figure_formats",
                              choices=FORMATS, metavar="svg|pdf",

@@ -220,3 +220,12 @@ def test_without_out_a_command_writes_into_a_fresh_folder(argv, tmp_path, monkey
     assert sorted(p.name for p in tmp_path.iterdir()) == ["base"]   # nothing in the cwd
     if "--json" in argv:
         assert strict_json_loads(captured.out)["out"] == str(folder)
+
+
+def test_debug_is_accepted_before_and_after_the_command():
+    from ioext_pin.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["--debug", "platform"]).debug is True
+    assert parser.parse_args(["platform", "--debug"]).debug is True
+    assert parser.parse_args(["platform"]).debug is False

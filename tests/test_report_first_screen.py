@@ -233,3 +233,39 @@ def test_a_report_sent_alone_says_which_folder_to_send(tmp_path):
     alone = str(page.ids["alone"]["text"])
     assert "send the whole folder, not report.html alone" in alone
     assert tmp_path.name in alone and "2.5 MB" in alone
+
+
+def _strict(text: str) -> object:
+    """JSON as a strict parser reads it: NaN / Infinity refused."""
+    def refuse(name: str) -> object:
+        raise ValueError(f"non-standard JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_stage_that_cannot_run_still_leaves_a_report_with_every_stage(tmp_path, monkeypatch,
+                                                                         capsys):
+    """An internal error (exit 3) in one stage: the demo starts no further stage, writes the
+    report anyway (its banner names the stage), and its JSON parses strictly."""
+    import argparse
+
+    from ioext_pin.commands import demo
+
+    def broken_main(argv):
+        if argv[0] == "report":
+            from ioext_pin.cli import _run_command
+
+            return _run_command(argv)
+        print("ioext: internal error: boom", file=__import__("sys").stderr)
+        return 3 if argv[0] == "check" else 0
+
+    monkeypatch.setattr("ioext_pin.cli.main", broken_main)
+    out = tmp_path / "demo"
+    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=1)) == 3
+    log = _strict((out / report.STAGE_LOG).read_text())
+    assert isinstance(log, dict) and set(log["stages"]) == {"platform", "check", "report"}
+    page = _parse(out / "report.html")
+    banner = str(page.ids["failures"]["text"])
+    assert "stage check error: internal error: boom" in banner
+    rows = str(page.ids["stages"]["text"])
+    assert "not run" in rows and "maps" in rows               # the stages it never started
+    assert "demo stage 'check' failed (exit 3)" in capsys.readouterr().err
