@@ -469,7 +469,8 @@ def _verify(out: Path) -> Part | None:
         return None
     part = Part()
     part.figures = _ordered(_files(path.parent, "*.png", out, part),
-                            ("poles", "designed", "zeros", "mass", "inertia", "steady"))
+                            ("poles", "designed", "sensitivity", "zeros", "mass", "inertia",
+                             "steady"))
     data = _loaded_object(part, path, out)
     if data is None:
         return part
@@ -501,8 +502,18 @@ def _verify(out: Path) -> Part | None:
         part.facts.append(("Quad-IO smallest plant-input phase margin (hover, loop at a time)",
                            f"{format_number(pm)}° at {names.get(channel, channel)}"))
     peak = margins.get("input_sensitivity_peak")
+    scaled = margins.get("input_sensitivity_peak_scaled")
     sensitivity = ""
-    if _is_number(peak):
+    if _is_number(scaled):
+        part.facts.append(("Quad-IO input sensitivity peak (hover, inputs scaled)",
+                           format_decibel(float(scaled))))
+        sensitivity = (f"Peak of the input sensitivity with the plant inputs in commensurate "
+                       f"units (one diagonal scaling): {format_decibel(float(scaled))} "
+                       f"({format_number(float(scaled))}; 0 dB: an input disturbance is not "
+                       "amplified at any frequency)"
+                       + (f"; unscaled {format_decibel(float(peak))}, a units artefact (d²f3 in "
+                          "N/s², torques in N m)" if _is_number(peak) else "") + ".")
+    elif _is_number(peak):
         sensitivity = (f"Peak of the input sensitivity {format_decibel(float(peak))} (max "
                        "singular value over frequency, unscaled inputs: d²f3 in N/s², torques "
                        "in N m, so its size mixes units and is not a robustness margin; the "

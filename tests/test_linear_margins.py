@@ -135,3 +135,25 @@ def test_gain_margins_on_a_platform_that_is_not_ours(tmp_path):
         sys = closed_loop_system(loop, loop.hover_state())
         margins = plant_input_margins(sys)
     assert len(_check_margins_against_the_scan(sys, margins)) == 6
+
+
+def test_scaled_input_sensitivity_peak_is_the_scaled_loops_own(hover):
+    """The scaled peak is what python-control's frequency response of ``D S D^-1`` gives at the
+    reported scaling (an independent evaluation), never above the unscaled peak (D = I is a
+    candidate), and close to 1 or above (S tends to I at high frequency)."""
+    _, _, sys, margins = hover
+    scaling = margins["input_scaling"]
+    names = list(scaling)
+    d = np.array([scaling[n] for n in names])
+    assert d.max() == 1.0 and np.all(d > 0)
+    inputs = [sys.input_labels.index(f"d_{n}") for n in names]
+    outputs = [sys.output_labels.index(f"{n}_in") for n in names]
+    scaled = control.ss(sys.A, sys.B[:, inputs] / d, d[:, None] * sys.C[outputs],
+                        d[:, None] * sys.D[np.ix_(outputs, inputs)] / d)
+    w = np.logspace(-3, 3, 600)
+    response = scaled(1j * w)
+    peak = max(np.linalg.svd(response[:, :, k], compute_uv=False)[0] for k in range(len(w)))
+    assert margins["input_sensitivity_peak_scaled"] == pytest.approx(peak, rel=1e-9)
+    assert margins["input_sensitivity_peak_scaled"] <= margins["input_sensitivity_peak"] * (
+        1 + 1e-9)
+    assert margins["input_sensitivity_peak_scaled"] >= 0.99     # S(jw) -> I as w grows

@@ -18,7 +18,9 @@ disturbance-to-output map the block from ``d`` to ``y``: each is one
 others closed): ``L_i(s)`` is the return ratio of channel ``i`` in python-control's
 negative-feedback convention, and ``control.stability_margins(L_i, returnall=True)`` gives its
 gain margins (ratio), phase margin (deg) and crossovers (rad/s). The peaks are the largest
-singular value of ``S_input(jw)`` and of the ``d -> y`` block over :data:`FREQUENCIES`.
+singular value of ``S_input(jw)`` and of the ``d -> y`` block over :data:`FREQUENCIES`;
+``input_sensitivity_peak_scaled`` is that of ``D S_input D^-1`` with one constant diagonal
+input scaling ``D`` (``input_scaling``, chosen to minimise it): the unscaled peak mixes units.
 
 :func:`margin_failures` checks them against minimums (defaults :data:`MIN_GAIN_MARGIN_DB` = 6
 dB both ways and :data:`MIN_PHASE_MARGIN_DEG` = 30 deg; ``ioext verify --min-gain-margin``,
@@ -47,6 +49,7 @@ from ioext_pin.linear.loop import ClosedLoop
 from ioext_pin.sim.plant import casadi_plant
 
 __all__ = ["closed_loop_system", "plant_input_margins", "channel_margins", "channel_loop",
+           "sensitivity_curves",
            "margin_failures", "FREQUENCIES", "MARGIN_FLOOR_RAD_S", "MIN_GAIN_MARGIN_DB",
            "MIN_PHASE_MARGIN_DEG"]
 
@@ -189,8 +192,11 @@ def plant_input_margins(sys: control.StateSpace, *,
         channels[sys.input_labels[i][2:]] = channel_margins(open_loop, floor_rad_s=floor_rad_s)
     y = [sys.output_labels.index(n) for n in sys.output_labels if not n.endswith("_in")]
     fed = [d[k] for k in active]                      # channels the law closes
+    scaled, scales = _scaled_peak(sys, [outs[k] for k in active], fed)
     return {"channels": channels,
             "input_sensitivity_peak": _finite(_peak(sys, [outs[k] for k in active], fed)),
+            "input_sensitivity_peak_scaled": _finite(scaled),
+            "input_scaling": {sys.input_labels[i][2:]: float(d) for i, d in zip(fed, scales)},
             "disturbance_to_output_peak": _finite(_peak(sys, y, fed)),
             "frequencies_rad_s": [float(FREQUENCIES[0]), float(FREQUENCIES[-1])],
             "margin_floor_rad_s": floor_rad_s}
@@ -203,6 +209,61 @@ def channel_loop(sys: control.StateSpace, channel: str) -> tuple[np.ndarray, np.
     k = sys.input_labels.index(f"d_{channel}")
     j = sys.output_labels.index(f"{channel}_in")
     return sys.B[:, [k]], sys.C[[j]]      # the command depends on X only
+
+
+#: frequencies (rad/s) over which the input scaling of :func:`_scaled_peak` is chosen
+_SCALING_FREQUENCIES = np.logspace(-3, 3, 120)
+
+
+def _scaled_peak(sys: control.StateSpace, outputs: list[int],
+                 inputs: list[int]) -> tuple[float, np.ndarray]:
+    """The input-sensitivity peak with the plant inputs in commensurate units: one constant
+    positive diagonal ``D`` (a unit per input, largest entry 1) chosen by Nelder-Mead to
+    minimise ``max_w sigma_max(D S(jw) D^-1)`` over :data:`_SCALING_FREQUENCIES`, the peak then
+    taken over :data:`FREQUENCIES`. Unscaled, ``S`` mixes N/s^2 and N m and its peak is a units
+    artefact; the scaled peak is the loop's (1 = no amplification of an input disturbance).
+    Returns ``(peak, D)``; ``(inf, ones)`` when a response is not finite."""
+    from scipy.optimize import minimize
+
+    n = len(inputs)
+    if n == 0:
+        return math.nan, np.ones(0)
+    block = control.ss(sys.A, sys.B[:, inputs], sys.C[outputs], sys.D[np.ix_(outputs, inputs)])
+    coarse = np.moveaxis(block(1j * _SCALING_FREQUENCIES), -1, 0)      # (n_freq, p, m)
+    if not np.all(np.isfinite(coarse)):
+        return math.inf, np.ones(n)
+
+    def peak(log_d: np.ndarray, response: np.ndarray) -> float:
+        d = np.exp(np.r_[0.0, log_d])
+        scaled = d[None, :, None] * response / d[None, None, :]
+        return float(np.linalg.norm(scaled, ord=2, axis=(1, 2)).max())
+    found = minimize(peak, np.zeros(n - 1), args=(coarse,), method="Nelder-Mead",
+                     options={"maxiter": 200 * n, "xatol": 1e-3, "fatol": 1e-6})
+    d = np.exp(np.r_[0.0, found.x])
+    d /= d.max()
+    fine = np.moveaxis(block(1j * FREQUENCIES), -1, 0)
+    return peak(np.log(d[1:] / d[0]), fine), d
+
+
+def sensitivity_curves(sys: control.StateSpace, margins: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The input sensitivity of :func:`closed_loop_system` ``sys`` over :data:`FREQUENCIES`
+    for a singular-value plot: ``w`` (rad/s), ``unscaled`` (its largest singular value) and
+    ``scaled_max`` / ``scaled_min`` (largest / smallest of ``D S D^-1``, ``D`` the
+    ``input_scaling`` of :func:`plant_input_margins` ``margins``)."""
+    names = list(margins.get("input_scaling", {}))
+    if not names:
+        return {"w": FREQUENCIES, "unscaled": np.full(FREQUENCIES.size, np.nan),
+                "scaled_max": np.full(FREQUENCIES.size, np.nan),
+                "scaled_min": np.full(FREQUENCIES.size, np.nan)}
+    d = np.array([margins["input_scaling"][n] for n in names])
+    inputs = [sys.input_labels.index(f"d_{n}") for n in names]
+    outputs = [sys.output_labels.index(f"{n}_in") for n in names]
+    block = control.ss(sys.A, sys.B[:, inputs], sys.C[outputs], sys.D[np.ix_(outputs, inputs)])
+    response = np.moveaxis(block(1j * FREQUENCIES), -1, 0)
+    plain = np.linalg.svd(response, compute_uv=False)
+    scaled = np.linalg.svd(d[None, :, None] * response / d[None, None, :], compute_uv=False)
+    return {"w": FREQUENCIES, "unscaled": plain[:, 0], "scaled_max": scaled[:, 0],
+            "scaled_min": scaled[:, -1]}
 
 
 def _peak(sys: control.StateSpace, outputs: list[int], inputs: list[int]) -> float:

@@ -33,6 +33,9 @@ FIGURES = {
                         "vs simulated",
     "zeros.png": "tip-velocity task: transmission zeros at hover, Quad vs Quad-IO, for the tool "
                  "tip and for tips moved vertically",
+    "sensitivity.png": "input sensitivity at hover, per loop: singular values of D S(jw) D^-1 "
+                       "(plant inputs scaled to commensurate units) and, dotted, the largest "
+                       "one unscaled (its size mixes N/s^2 and N m)",
 }
 #: the mass mismatch is relative: the true mass is (1 + dm) times the model's
 _DM_LABEL = "dm = m/m0 - 1 [-]"
@@ -202,9 +205,32 @@ def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
         ax.legend(fontsize=7)
 
 
+def _sensitivity(fig: Any, arrays: dict[str, Any]) -> None:
+    from ioext_pin.formatting import format_number
+
+    axes = _axes_grid(fig, 1, len(_LOOPS))[0]
+    for ax, label in zip(axes, _LOOPS):
+        curves = arrays[label]["sensitivity"]
+        c = _LOOP_COLORS[label]
+        with np.errstate(divide="ignore"):
+            db = {k: 20 * np.log10(np.asarray(curves[k], float)) for k in
+                  ("unscaled", "scaled_max", "scaled_min")}
+        ax.semilogx(curves["w"], db["scaled_max"], "-", color=c, label="σ_max, inputs scaled")
+        ax.semilogx(curves["w"], db["scaled_min"], "--", color=c, label="σ_min, inputs scaled")
+        ax.semilogx(curves["w"], db["unscaled"], ":", color="0.4", label="σ_max, unscaled")
+        ax.axhline(0.0, color="k", lw=0.8)
+        peak = round(float(np.nanmax(db["scaled_max"])), 2)          # 0.01 dB is plenty
+        ax.set_title(f"{label}: peak {format_number(peak)} dB scaled")
+        ax.set_xlabel("w [rad/s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("singular value of S_input [dB]")
+
+
 _WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_poles, (14, 4.5)),
             "mass_migration.png": (_mass, (15, 8)), "inertia_migration.png": (_inertia, (15, 4.5)),
-            "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
+            "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5)),
+            "sensitivity.png": (_sensitivity, (15, 4.5))}
 
 
 def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:

@@ -34,7 +34,8 @@ from ioext_pin.linear import modes as M
 from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
 from ioext_pin.linear.margins import (MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
-                                      closed_loop_system, margin_failures, plant_input_margins)
+                                      closed_loop_system, margin_failures, plant_input_margins,
+                                      sensitivity_curves)
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.platforms.model import platform_path as resolve_platform
@@ -121,7 +122,8 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
                                                             - hover.designed.system.A))),
                      "poles": M.complex_pairs(lin.poles)})
     hover_lin = points[0]
-    margins = plant_input_margins(closed_loop_system(hover, X0))
+    hover_system = closed_loop_system(hover, X0)
+    margins = plant_input_margins(hover_system)
     hover_match = M.match_poles(designed, np.linalg.eigvals(hover_lin.A))
     modes = M.remaining_modes(hover_lin, hover_match, hover.state_names)
     progress(f"{label}: finite-difference cross-check")
@@ -165,7 +167,7 @@ def _loop_report(label: str, kind: str, integral: bool, scenario: Scenario, plat
     }
     arrays = {"designed": designed, "points": [lin.poles for lin in points],
               "point_labels": [lin.label for lin in points], "responses": hover.designed,
-              **migration}
+              "sensitivity": sensitivity_curves(hover_system, margins), **migration}
     return report, arrays
 
 
