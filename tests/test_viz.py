@@ -130,6 +130,10 @@ def test_contact_arrow_scaled_by_magnitude(run_pair, tmp_path):
     assert np.allclose(origin, run.tip[keys], atol=1e-9)
     thrust = np.array([k["value"][1] for k in clips[base + "/airframe/aux/a0/shaft"][".scale"]])
     assert np.allclose(thrust, np.abs(run.aux_thrust[keys, 0]) * layout.thrust_scale, atol=1e-12)
+    # no arrowhead without a force: the head is a point where the shaft has no length
+    head = np.array([k["value"] for k in clips[base + "/contact/head"][".scale"]])
+    assert np.all((head[:, 0] == 1.0) == (length > scene._MIN_ARROW_M))
+    assert (length <= scene._MIN_ARROW_M).any() and np.all(head[length <= 1e-4] < 1e-5)
 
 
 def test_ghost_overlays_translucent_runs(run_pair, tmp_path):

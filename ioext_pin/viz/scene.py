@@ -210,13 +210,22 @@ def _arrow_clips(path: Any, times: Sequence[float], vectors: np.ndarray,
     if origins is not None:
         tracks.append(_track("position", "vector3", times, _vec_values(origins)))
     ones = np.ones_like(length)
+    # no arrowhead where there is no force: the head shrinks to a point (three.js needs a
+    # nonzero scale) wherever the arrow is shorter than :data:`_MIN_ARROW_M`
+    head = np.where(length > _MIN_ARROW_M, 1.0, 1e-6)
     return {
         path: _clip(*tracks),
         path.append("shaft"): _clip(_track("scale", "vector3", times,
                                            _vec_values(np.column_stack([ones, length, ones])))),
-        path.append("head"): _clip(_track("position", "vector3", times,
-                                          _vec_values(np.column_stack([0 * ones, length, 0 * ones])))),
+        path.append("head"): _clip(
+            _track("position", "vector3", times,
+                   _vec_values(np.column_stack([0 * ones, length, 0 * ones]))),
+            _track("scale", "vector3", times, _vec_values(np.column_stack([head] * 3)))),
     }
+
+
+#: arrows shorter than this (m) are drawn without a head: no force, no arrowhead
+_MIN_ARROW_M = 1e-4
 
 
 #: Primitive drawn where a URDF mesh does not exist on this machine (m).
