@@ -147,3 +147,24 @@ def test_the_report_captions_every_figure_with_what_it_shows(tmp_path, capsys):
     assert parser.captions[1].startswith("Designed poles vs eigenvalues of the exact "
                                          "linearization")
     assert all(c.rstrip().endswith(".png)") for c in parser.captions)   # and the file name
+
+
+def test_flight_envelope_share_counts_only_the_states_gamma_depends_on():
+    """A flight 50 m away from the envelope's position box, attitude and thrust inside: Γ does
+    not depend on position, so the flight is inside for Condition 2 (the position excursion is
+    still listed); a roll beyond the envelope is outside."""
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.flightlog.trajectory import flight_conditioning
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    problem = build_problem(load_platform())
+    envelope = Envelope.default()
+    names = problem.state_names
+    X = np.zeros((4, len(names)))
+    X[:, names.index("f3")] = 22.0725                          # the hover thrust (N)
+    X[:, names.index("px")] = 50.0                              # far outside the position box
+    X[3, names.index("phi")] = 1.4                              # beyond the +-1.05 rad of roll
+    cond = flight_conditioning(problem, envelope, np.arange(4.0), X)
+    assert cond.inside.tolist() == [True, True, True, False]
+    assert cond.outside_states["px"] == 1.0 and cond.outside_states["phi"] == 0.25

@@ -56,8 +56,9 @@ class FlightConditioning:
     Attributes
     ----------
     t : (N,) s. sigma_min, cond : (N,) smallest singular value and condition number of Γ (NaN
-    where Γ is undefined: f3 = 0, cos(phi) = 0, cos(theta) = 0). inside : (N,) every state within
-    the envelope. outside_states : state name -> fraction of samples outside its range.
+    where Γ is undefined: f3 = 0, cos(phi) = 0, cos(theta) = 0). inside : (N,) every state Γ
+    depends on (attitude, thrusts: not position or velocity) within the envelope.
+    outside_states : state name -> fraction of samples outside its range (every state).
     """
 
     t: np.ndarray
@@ -95,7 +96,12 @@ def flight_conditioning(problem: IOExtProblem, envelope: Envelope, t: np.ndarray
     cond[~finite] = np.nan
     lo, hi = envelope.bounds(problem)
     out = (X < lo) | (X > hi)
-    return FlightConditioning(t, sv[:, -1], cond, np.asarray(~out.any(axis=1)),
+    # the envelope is where Condition 2 is claimed: a position or velocity outside its box
+    # cannot change Γ, so only the states Γ depends on (its expression graph) count
+    from ioext_pin.engine.proof import depends_on
+
+    used = depends_on(problem.Gamma_fn)
+    return FlightConditioning(t, sv[:, -1], cond, np.asarray(~out[:, used].any(axis=1)),
                               {n: float(out[:, i].mean()) for i, n in
                                enumerate(problem.state_names) if out[:, i].any()})
 
