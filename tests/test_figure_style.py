@@ -168,3 +168,30 @@ def test_flight_envelope_share_counts_only_the_states_gamma_depends_on():
     cond = flight_conditioning(problem, envelope, np.arange(4.0), X)
     assert cond.inside.tolist() == [True, True, True, False]
     assert cond.outside_states["px"] == 1.0 and cond.outside_states["phi"] == 0.25
+
+
+def test_flight_figure_draws_set_points_over_estimates_and_a_thrust_panel(tmp_path):
+    from _flightlog import record_of, synthetic_data
+
+    from ioext_pin.commands.log import _plot
+    from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.flightlog.trajectory import flight_conditioning, state_trajectory
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.platforms.quadrotor import build_problem
+
+    platform = load_platform()
+    data, _, _ = synthetic_data(platform, 1, samples=400)
+    record = record_of(data, platform)
+    problem = build_problem(platform)
+    X = state_trajectory(record, problem.state_names)
+    cond = flight_conditioning(problem, Envelope.default(), record.t, X)
+    fig = _plot(tmp_path / "flight.png", record, X, problem.state_names, cond)
+    assert (tmp_path / "flight.png").stat().st_size > 0
+    velocity, attitude, thrust, sigma, inside = fig.axes
+    for ax, xlabel, ylabel in _labelled_axes(fig):
+        assert _UNIT.search(ylabel), ylabel
+    dashed = [li for li in velocity.get_lines() if li.get_linestyle() == "--"]
+    assert len(dashed) == 3                                   # vx, vy, vz set-points
+    assert np.allclose(dashed[1].get_ydata(), record.velocity_setpoint[:, 1])
+    assert thrust.get_ylabel() == "thrust [N]"
+    assert np.allclose(thrust.get_lines()[0].get_ydata(), record.thrust)

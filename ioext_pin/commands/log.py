@@ -23,7 +23,9 @@ from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
     import numpy as np
+    from matplotlib.figure import Figure
 
+    from ioext_pin.flightlog.record import FlightRecord
     from ioext_pin.flightlog.trajectory import FlightConditioning
 
 NAME = "log"
@@ -67,32 +69,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 @drawn_in_style
-def _plot(path: Path, t: np.ndarray, X: np.ndarray, names: Sequence[str],
-          cond: FlightConditioning) -> None:
-    """``flight.png``: velocity, attitude, σ_min(Γ) and envelope membership over time."""
+def _plot(path: Path, record: FlightRecord, X: np.ndarray, names: Sequence[str],
+          cond: FlightConditioning) -> Figure:
+    """``flight.png``: estimated velocity with the logged set-points dashed, attitude (yaw
+    set-point dashed), the collective thrust and the rotors' thrusts, σ_min(Γ) and the envelope
+    membership (over the states Γ depends on) over time."""
     import numpy as np
 
     from ioext_pin.figure_style import save_figure
     from ioext_pin.figures import agg_figure
 
+    t = record.t
     col = {n: i for i, n in enumerate(names)}
-    fig = agg_figure(figsize=(10, 9))
-    axes = fig.subplots(4, 1, sharex=True)
-    for n in ("vx", "vy", "vz"):
-        axes[0].plot(t, X[:, col[n]], label=n)
+    fig = agg_figure(figsize=(10, 11))
+    axes = fig.subplots(5, 1, sharex=True)
+    for i, n in enumerate(("vx", "vy", "vz")):
+        line, = axes[0].plot(t, X[:, col[n]], label=n)
+        if record.velocity_setpoint is not None:
+            axes[0].plot(t, record.velocity_setpoint[:, i], "--", lw=0.8, color=line.get_color())
     axes[0].set_ylabel("velocity ENU [m/s]")
+    axes[0].set_title("dashed: logged set-points", fontsize=8)
     for n in ("phi", "theta", "psi"):
-        axes[1].plot(t, np.degrees(X[:, col[n]]), label=n)
+        angle = np.unwrap(X[:, col[n]]) if n == "psi" else X[:, col[n]]   # as the set-point
+        line, = axes[1].plot(t, np.degrees(angle), label=n)
+        if n == "psi" and record.yaw_setpoint is not None:
+            axes[1].plot(t, np.degrees(np.unwrap(record.yaw_setpoint)), "--", lw=0.8,
+                         color=line.get_color())
     axes[1].set_ylabel("RPY [deg]")
-    axes[2].semilogy(t, cond.sigma_min, color="k")
-    axes[2].set_ylabel("σ_min(Γ) [SI]")
-    axes[3].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")
-    axes[3].set_ylabel("inside envelope [-]")
-    axes[3].set_xlabel("t [s] (since boot)")
-    for a in axes[:2]:
-        a.legend(loc="best", fontsize=8)
+    axes[2].plot(t, record.thrust, color="k", label="f3 (collective)")
+    if record.motor_thrust is not None:
+        for k in range(record.motor_thrust.shape[1]):
+            axes[2].plot(t, record.motor_thrust[:, k], lw=0.6, label=f"rotor {k + 1}")
+    if record.aux_thrust is not None and np.any(record.aux_thrust):
+        for k in range(record.aux_thrust.shape[1]):
+            axes[2].plot(t, record.aux_thrust[:, k], "--", lw=0.8, label=f"aux {k + 1}")
+    axes[2].set_ylabel("thrust [N]")
+    axes[3].semilogy(t, cond.sigma_min, color="k")
+    axes[3].set_ylabel("σ_min(Γ) [SI]")
+    axes[4].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")
+    axes[4].set_ylabel("inside envelope [-]")
+    axes[4].set_xlabel("t [s] (since boot)")
+    for a in axes[:3]:
+        a.legend(loc="upper right", fontsize=7, ncol=3)
     fig.tight_layout()
     save_figure(fig, path)
+    return fig
 
 
 def _num(value: float | None) -> str:
@@ -127,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     data = {**flight.summary, "gamma": cond.to_dict(), "envelope": envelope.source}
     out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
     with atomic_target(out / "flight.png") as tmp:
-        _plot(tmp, record.t, X, problem.state_names, cond)
+        _plot(tmp, record, X, problem.state_names, cond)
     header = ",".join(("t",) + problem.state_names + ("sigma_min", "cond", "inside"))
     with atomic_target(out / "flight.csv") as tmp:
         np.savetxt(tmp, np.column_stack([record.t, X, cond.sigma_min, cond.cond, cond.inside]),
