@@ -275,3 +275,16 @@ def test_a_stage_that_cannot_run_still_leaves_a_report_with_every_stage(tmp_path
     rows = str(page.ids["stages"]["text"])
     assert "not run" in rows and "maps" in rows               # the stages it never started
     assert "demo stage 'check' failed (exit 3)" in capsys.readouterr().err
+
+
+def test_hostile_stage_reasons_and_statuses_are_text(tmp_path):
+    """A demo log from someone else: its reasons reach the first screen as text, never markup."""
+    hostile = '<script>alert(1)</script><img src=x onerror=alert(2)>'
+    _write(tmp_path / report.STAGE_LOG, {
+        "quick": False, "failures": [{"stage": hostile, "status": "failed", "reasons": [hostile]}],
+        "stages": {"check": {"status": hostile, "exit": 1, "reasons": [hostile]}}})
+    page = report.build_report(tmp_path).read_text()
+    assert "<script>" not in page and "<img src=x" not in page
+    parsed = _parse(tmp_path / "report.html")
+    assert hostile in str(parsed.ids["failures"]["text"])
+    assert hostile in str(parsed.ids["stages"]["text"])
