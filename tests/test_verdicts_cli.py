@@ -147,6 +147,10 @@ def test_singular_design_export_verify_and_demo_say_singular(folder, capsys, mon
     assert s1["status"] == "failed" and s1["runs"]["quad-io"] == {"singular": 10}
     assert any("singular at t = 0.000 s" in r for r in s1["reasons"])
     assert {f["stage"] for f in log["failures"]} >= {"verify", "scenario1"}
+    page = (folder / "d" / "report.html").read_text()         # the failure opens the report
+    banner = page[page.index('id="failures"'):page.index('id="theorem"')]
+    assert "stage verify failed: the design is singular at hover" in banner
+    assert 'class="verdict bad" id="theorem"' in page and "singular at the hover trim" in page
 
 
 @pytest.mark.slow
