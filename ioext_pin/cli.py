@@ -32,6 +32,7 @@ from typing import NoReturn
 from ioext_pin import __version__, commands
 from ioext_pin.errors import ConfigError, IOExtError, SingularityError
 from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
+from ioext_pin.terminal import no_progress
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -153,6 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
         # ``ioext map ... --debug`` as well as ``ioext --debug map ...``
         cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                          help="show full tracebacks on errors")
+        cmd.add_argument("--no-progress", action="store_true", dest="no_progress",
+                         help="no progress bars (they are drawn only on a terminal anyway)")
         if module.NAME in FIGURE_COMMANDS:
             cmd.add_argument("--format", action="append", default=[], dest="figure_formats",
                              choices=FORMATS, metavar="svg|pdf",
@@ -311,7 +314,7 @@ def _run_command(argv: Sequence[str] | None) -> int:
     try:
         # a stage run by ``ioext demo --format svg`` keeps the demo's formats
         formats = dict.fromkeys([*requested_formats(), *getattr(args, "figure_formats", [])])
-        with extra_formats(list(formats)):
+        with extra_formats(list(formats)), no_progress(getattr(args, "no_progress", False)):
             code = int(args._run(args) or 0)
         sys.stdout.flush()
         return code

@@ -229,3 +229,26 @@ def test_debug_is_accepted_before_and_after_the_command():
     assert parser.parse_args(["--debug", "platform"]).debug is True
     assert parser.parse_args(["platform", "--debug"]).debug is True
     assert parser.parse_args(["platform"]).debug is False
+
+
+def test_progress_bars_only_on_a_terminal(monkeypatch):
+    import io
+
+    from ioext_pin.cli import build_parser
+    from ioext_pin.terminal import no_progress, progress_enabled
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    assert progress_enabled() is False                      # a pipe or a log file
+    monkeypatch.setattr("sys.stderr", Tty())
+    assert progress_enabled() is True
+    with no_progress():
+        assert progress_enabled() is False                  # --no-progress
+    monkeypatch.setenv("NO_COLOR", "1")
+    assert progress_enabled() is False
+    assert build_parser().parse_args(["map", "--no-progress"]).no_progress is True

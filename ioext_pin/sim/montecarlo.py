@@ -124,8 +124,10 @@ class Executor(Protocol):
 def _bar(total: int, progress: bool, desc: str) -> Any:
     from tqdm import tqdm
 
-    return tqdm(total=total, disable=not progress, desc=desc, file=sys.stderr, unit="run",
-                leave=False)
+    from ioext_pin.terminal import progress_enabled
+
+    return tqdm(total=total, disable=not (progress and progress_enabled()), desc=desc,
+                file=sys.stderr, unit="run", leave=False)
 
 
 class LocalExecutor:
