@@ -401,8 +401,9 @@ def fresh_output_dir(command: str, subject: str) -> Path:
 
 
 def discard_unused_fresh_folders() -> None:
-    """Remove the fresh folders of this invocation that hold no results (the command failed
-    before writing any): bad input leaves no empty folder behind."""
+    """Remove the fresh folders of this invocation (and the ``--out`` folders it created) that
+    hold no results (the command failed before writing any): bad input leaves no empty folder
+    behind."""
     while _FRESH:
         folder = _FRESH.pop()
         try:
@@ -419,7 +420,11 @@ def output_dir(out: str | Path | None, command: str, subject: str, *,
     :func:`prepare_output_dir`, or without it a :func:`fresh_output_dir` for ``subject`` (the
     scenario's or platform's name), whose path is printed on stderr (stdout may be JSON)."""
     if out is not None:
-        return prepare_output_dir(out, force=force)
+        created = not os.path.lexists(out)
+        folder = prepare_output_dir(out, force=force)
+        if created:                       # made for this command: a typo leaves no folder
+            _FRESH.append(folder)
+        return folder
     folder = fresh_output_dir(command, subject)
     print(f"ioext {command}: writing into {folder} (no --out given)", file=sys.stderr)
     return folder

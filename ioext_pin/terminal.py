@@ -1,6 +1,7 @@
 """Whether long work draws progress bars: only on an interactive terminal, never with
 ``--no-progress`` (any command) or with ``NO_COLOR`` / ``IOEXT_NO_PROGRESS`` set in the
-environment. A bar on a pipe or in a log file is a screenful of carriage returns."""
+environment; ``IOEXT_PROGRESS=1`` draws them on a pipe too (watching a long run through
+``| tee``). A bar in a log file is otherwise a screenful of carriage returns."""
 
 from __future__ import annotations
 
@@ -19,6 +20,8 @@ def progress_enabled() -> bool:
     """True when a progress bar may be drawn on standard error (see the module docstring)."""
     if _disabled.get() or os.environ.get("NO_COLOR") or os.environ.get("IOEXT_NO_PROGRESS"):
         return False
+    if os.environ.get("IOEXT_PROGRESS") == "1":
+        return True
     try:
         return sys.stderr.isatty()
     except (AttributeError, ValueError):                 # a closed or replaced stream

@@ -252,3 +252,29 @@ def test_progress_bars_only_on_a_terminal(monkeypatch):
     monkeypatch.setenv("NO_COLOR", "1")
     assert progress_enabled() is False
     assert build_parser().parse_args(["map", "--no-progress"]).no_progress is True
+
+
+def test_a_typo_leaves_no_output_folder(tmp_path, capsys):
+    from ioext_pin.cli import main
+
+    out = tmp_path / "maps"
+    assert main(["map", "--x", "phi", "--y", "thetaa", "--out", str(out)]) == 2
+    assert "unknown state 'thetaa'" in capsys.readouterr().err
+    assert not out.exists()                                  # created for it, then removed
+    out.mkdir()                                              # the user's own empty folder stays
+    assert main(["map", "--x", "phi", "--y", "thetaa", "--out", str(out)]) == 2
+    assert out.is_dir()
+
+
+def test_progress_can_be_asked_for_on_a_pipe(monkeypatch):
+    import io
+
+    from ioext_pin.terminal import no_progress, progress_enabled
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")
+    assert progress_enabled() is True
+    with no_progress():
+        assert progress_enabled() is False

@@ -4,6 +4,7 @@ limits refused up front, Ctrl-C during a Monte-Carlo study."""
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import signal
 import subprocess
@@ -272,6 +273,7 @@ def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):
         [sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--mc", "20", "--set",
          "duration=2000", "--workers", "2", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "IOEXT_PROGRESS": "1"},      # the bar on a pipe: the runs started
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     started = ""                  # the progress bar: the runs are submitted to the two workers
     while "runs:" not in started and proc.poll() is None:

@@ -552,7 +552,8 @@ def test_termination_stops_the_workers_and_writes_nothing_after(tmp_path, signum
     proc = subprocess.Popen(
         [sys.executable, "-m", "ioext_pin", "simulate", "scenario1", "--mc", "20", "--set",
          "duration=2000", "--workers", "2", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        env={**os.environ, "IOEXT_PROGRESS": "1"})      # the bar on a pipe: the runs started
     try:
         started = ""
         while "runs:" not in started and proc.poll() is None:
