@@ -195,3 +195,20 @@ def test_flight_figure_draws_set_points_over_estimates_and_a_thrust_panel(tmp_pa
     assert np.allclose(dashed[1].get_ydata(), record.velocity_setpoint[:, 1])
     assert thrust.get_ylabel() == "thrust [N]"
     assert np.allclose(thrust.get_lines()[0].get_ydata(), record.thrust)
+
+
+def test_comparison_column_titles_are_wrapped_not_overlapping():
+    import dataclasses
+
+    run = synthetic_result(duration=2.0, rate=50.0)
+    long = dataclasses.replace(run, status="infeasible: rotor aux_y demanded -1.29..13.4 N "
+                               "against [-8, 8] N, outside for 14.6 % of the run, by up to "
+                               "5.37 N (34 % of the range) (tolerance: limits.x = 0.02)")
+    fig = comparison_figure([long, long], "two", None)
+    titles = [fig.axes[i].get_title() for i in (0, 1)]          # the first row, row-major
+    for title in titles:
+        lines = title.splitlines()
+        assert 1 <= len(lines) <= 2 and all(len(line) <= 64 for line in lines), title
+    renderer = fig.canvas.get_renderer()
+    a, b = (fig.axes[i].title.get_window_extent(renderer) for i in (0, 1))
+    assert a.x1 <= b.x0                                       # side by side, not overlapping

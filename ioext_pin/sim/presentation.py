@@ -94,6 +94,15 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
     return path
 
 
+def _column_title(run: SimResult, width: int = 60) -> str:
+    """A run's column title: the controller and its status, wrapped to ``width`` characters
+    and cut to two lines (the full status is in the run's JSON), so columns never overlap."""
+    import textwrap
+
+    lines = textwrap.wrap(f"{run.config.get('controller')}: {run.status}", width)
+    return "\n".join(lines[:2]) + (" ..." if len(lines) > 2 else "")
+
+
 @drawn_in_style
 def comparison_figure(results: Sequence[SimResult], title: str,
                       force: float | None = None) -> Figure:
@@ -135,7 +144,7 @@ def comparison_figure(results: Sequence[SimResult], title: str,
                                lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
         _limit_lines(ax[4], r.rotor_limits[legacy:])
         ax[4].set_xlabel("t [s]")
-        ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
+        ax[0].set_title(_column_title(r), fontsize=9)
         for a in ax:
             a.grid(True, alpha=0.3)
             shade_phase(a, r.t, r.in_contact)
