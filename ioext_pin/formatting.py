@@ -58,7 +58,8 @@ def format_value(value: object, key: str = "") -> str:
 
 
 def format_decibel(ratio: float) -> str:
-    """An amplitude ratio in dB (``20 log10``), e.g. ``508.8`` -> ``"54.1 dB"``."""
+    """An amplitude ratio in dB (``20 log10``, to 0.01 dB), e.g. ``508.8`` -> ``"54.1 dB"``,
+    ``0.99999`` -> ``"0 dB"``."""
     if not math.isfinite(ratio) or ratio <= 0:
         return "-inf dB" if ratio == 0 else "undefined"
-    return f"{format_number(20 * math.log10(ratio))} dB"
+    return f"{format_number(round(20 * math.log10(ratio), 2))} dB"     # 0.01 dB is plenty

@@ -225,6 +225,7 @@ def test_margin_channels_are_named_and_the_sensitivity_peak_is_in_db(tmp_path):
     assert "54.1 dB" in text and "mixes units" in text   # 20 log10(508.8), with its reading
     assert "input sensitivity peak (hover)" not in text   # the bare number is gone
     assert format_decibel(1.0) == "0 dB" and format_value(False) == "no"
+    assert format_decibel(0.9999919) == "0 dB" and format_decibel(0.0) == "-inf dB"
     _write(tmp_path / "verify" / "verify.json", {"loops": {"quad-io": {"plant_input_margins": {
         "channels": channels, "input_sensitivity_peak": 508.8,
         "input_sensitivity_peak_scaled": 1.0}}}})
