@@ -195,7 +195,7 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
                              study.nominal["params"][study.y.name], "o", "platform file")]
     if study.best is not None:
         markers.append(raster.Marker(study.best["params"][study.x.name],
-                                     study.best["params"][study.y.name], "*", "best"))
+                                     study.best["params"][study.y.name], "*", "best (optimiser)"))
     panels = []
     for values, title, symbol in (
             (study.hover_sigma_min, "σ_min(Γ) at hover", "σ_min"),
