@@ -82,7 +82,9 @@ def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None
     assert "runs" in captured.err                   # the progress bar went to stderr
 
 
-def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario1", "--study", "--mc", "1", "--seed", "3", "--workers", "1",
                  "--set", "duration=1", "--out", str(tmp_path), "--json"])
     assert code == 0
@@ -99,10 +101,16 @@ def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     meta = json.loads((tmp_path / "scenario1_robustness.json").read_text())
     assert [d["seed"] for d in meta["runs_detail"]["mass/integral"]] == [3]
     assert "Monte-Carlo" in captured.err                     # progress bar on stderr
+    monkeypatch.delenv("IOEXT_PROGRESS")                     # by default: none off a terminal
+    assert main(["simulate", "scenario1", "--study", "--mc", "1", "--workers", "1", "--set",
+                 "duration=0.5", "--out", str(tmp_path / "b"), "--json"]) == 0
+    assert "Monte-Carlo" not in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--mc", "1",
                  "--workers", "1", "--out", str(tmp_path)])
     assert code == 0
