@@ -68,7 +68,9 @@ def test_bad_input_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str],
     assert err.startswith("ioext: error:") and message in err and "\n" not in err
 
 
-def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None:
+def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str],
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario1", "--set", "duration=1", "--set", "mass_mismatch=0.2",
                  "--set", "inertia_mismatch=0.2", "--mc", "4", "--workers", "2", "--seed", "7",
                  "--json"])
@@ -79,7 +81,7 @@ def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None
     dm = np.array([r["mass_mismatch"] for r in runs])
     assert np.all(np.abs(dm) <= 0.2) and len(set(dm)) == 4
     assert all(np.linalg.norm(r["delta_J"], 2) <= 0.2 + 1e-12 for r in runs)
-    assert "runs" in captured.err                   # the progress bar went to stderr
+    assert "scenario1 runs:" in captured.err        # the progress bar went to stderr
 
 
 def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path,
