@@ -187,7 +187,7 @@ def test_flight_figure_draws_set_points_over_estimates_and_a_thrust_panel(tmp_pa
     cond = flight_conditioning(problem, Envelope.default(), record.t, X)
     fig = _plot(tmp_path / "flight.png", record, X, problem.state_names, cond)
     assert (tmp_path / "flight.png").stat().st_size > 0
-    velocity, attitude, thrust, sigma, inside = fig.axes
+    velocity, _, thrust, _, _ = fig.axes
     for ax, xlabel, ylabel in _labelled_axes(fig):
         assert _UNIT.search(ylabel), ylabel
     dashed = [li for li in velocity.get_lines() if li.get_linestyle() == "--"]

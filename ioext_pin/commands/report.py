@@ -30,8 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.outputs import prepare_output_dir
     from ioext_pin.errors import ConfigError
+    from ioext_pin.outputs import prepare_output_dir
     from ioext_pin.report import REPORT_NAME, build_report, has_results, missing_sections
 
     folder = Path(args.folder)
