@@ -33,6 +33,8 @@ from ioext_pin import __version__, commands
 from ioext_pin.errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_HANGUP, EXIT_INTERNAL,
                               EXIT_INTERRUPTED, EXIT_NEGATIVE, EXIT_OK, EXIT_TERMINATED,
                               ConfigError, IOExtError, SingularityError)
+from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
+from ioext_pin.terminal import no_progress
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -124,6 +126,10 @@ class _Parser(argparse.ArgumentParser):
                 and token[:2] not in self._option_string_actions)
 
 
+#: the commands that write figures (and take ``--format svg|pdf``)
+FIGURE_COMMANDS = ("map", "verify", "simulate", "log", "identify", "demo")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level parser with every available sub-command registered."""
     parser = _Parser(
@@ -138,6 +144,16 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _command_modules():
         cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(cmd)
+        # ``ioext map ... --debug`` as well as ``ioext --debug map ...``
+        cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help="show full tracebacks on errors")
+        cmd.add_argument("--no-progress", action="store_true", dest="no_progress",
+                         help="no progress bars (they are drawn only on a terminal anyway)")
+        if module.NAME in FIGURE_COMMANDS:
+            cmd.add_argument("--format", action="append", default=[], dest="figure_formats",
+                             choices=FORMATS, metavar="svg|pdf",
+                             help="also write every figure as SVG or PDF beside its PNG "
+                                  "(repeatable)")
         cmd.set_defaults(_run=module.run, _main=main)   # the demo runs stages through main
     return parser
 
@@ -289,7 +305,10 @@ def _run_command(argv: Sequence[str] | None) -> int:
     except SystemExit as exc:  # --help, --version (0) or a usage error (2, printed in one line)
         return int(exc.code or 0)
     try:
-        code = int(args._run(args) or 0)
+        # a stage run by ``ioext demo --format svg`` keeps the demo's formats
+        formats = dict.fromkeys([*requested_formats(), *getattr(args, "figure_formats", [])])
+        with extra_formats(list(formats)), no_progress(getattr(args, "no_progress", False)):
+            code = int(args._run(args) or 0)
         sys.stdout.flush()
         return code
     except BrokenPipeError:

@@ -220,3 +220,61 @@ def test_without_out_a_command_writes_into_a_fresh_folder(argv, tmp_path, monkey
     assert sorted(p.name for p in tmp_path.iterdir()) == ["base"]   # nothing in the cwd
     if "--json" in argv:
         assert strict_json_loads(captured.out)["out"] == str(folder)
+
+
+def test_debug_is_accepted_before_and_after_the_command():
+    from ioext_pin.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["--debug", "platform"]).debug is True
+    assert parser.parse_args(["platform", "--debug"]).debug is True
+    assert parser.parse_args(["platform"]).debug is False
+
+
+def test_progress_bars_only_on_a_terminal(monkeypatch):
+    import io
+
+    from ioext_pin.cli import build_parser
+    from ioext_pin.terminal import no_progress, progress_enabled
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    assert progress_enabled() is False                      # a pipe or a log file
+    monkeypatch.setattr("sys.stderr", Tty())
+    assert progress_enabled() is True
+    with no_progress():
+        assert progress_enabled() is False                  # --no-progress
+    monkeypatch.setenv("NO_COLOR", "1")
+    assert progress_enabled() is False
+    assert build_parser().parse_args(["map", "--no-progress"]).no_progress is True
+
+
+def test_a_typo_leaves_no_output_folder(tmp_path, capsys):
+    from ioext_pin.cli import main
+
+    out = tmp_path / "maps"
+    assert main(["map", "--x", "phi", "--y", "thetaa", "--out", str(out)]) == 2
+    assert "unknown state 'thetaa'" in capsys.readouterr().err
+    assert not out.exists()                                  # created for it, then removed
+    out.mkdir()                                              # the user's own empty folder stays
+    assert main(["map", "--x", "phi", "--y", "thetaa", "--out", str(out)]) == 2
+    assert out.is_dir()
+
+
+def test_progress_can_be_asked_for_on_a_pipe(monkeypatch):
+    import io
+
+    from ioext_pin.terminal import no_progress, progress_enabled
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.setattr("sys.stderr", io.StringIO())
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")
+    assert progress_enabled() is True
+    with no_progress():
+        assert progress_enabled() is False

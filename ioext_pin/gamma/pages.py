@@ -11,17 +11,19 @@ writes ``mount.png/.npz/.json/.html``. The data come from :mod:`ioext_pin.gamma.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ioext_pin.figure_style import axis_label, state_label
+from ioext_pin.formatting import format_number, format_value
+from ioext_pin.units import state_unit
 from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.engine.conditioning import SINGULAR_RTOL
-from ioext_pin.gamma.maps import ANGLES, METRICS, MapResult, constant_reading, map_statistics
+from ioext_pin.gamma.maps import METRICS, MapResult, constant_reading, map_statistics
 from ioext_pin.gamma import raster
 from ioext_pin.gamma.mounting import MountStudy
 
@@ -29,10 +31,9 @@ __all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot
 
 #: the metrics as written on figures
 _SYMBOLS = {"sigma_min": "σ_min", "cond": "cond", "det": "|det|"}
-
-
-def _axis_label(name: str) -> str:
-    return f"{name} [rad]" if name in ANGLES else name
+#: units of the metrics: Γ's entries mix the outputs' and inputs' units (SI), its condition
+#: number is a ratio
+_METRIC_UNITS = {"sigma_min": "SI", "cond": "-", "det": "SI"}
 
 
 # -- singularity maps --------------------------------------------------------------------------
@@ -65,9 +66,23 @@ def plot_map(result: MapResult, path: str | Path) -> None:
     panels = map_panels(result)
     legend = [("undefined", "undefined"), ("singular", "singular"), ("box", "envelope")]
     if any(p.zero_sets for p in panels):
-        legend.append(("zero", "closed-form zero set"))
+        legend.append(("zero", _zero_set_label(result.closed_form or {})))
     raster.render(panels, path, f"{result.description}: {result.y_name} vs {result.x_name}, "
                   f"{result.xs.size}x{result.ys.size} grid", legend)
+
+
+def _zero_set_label(closed_form: Mapping[str, Any]) -> str:
+    """What the dotted closed-form lines mark: the factors of a determinant's numerator vanish
+    where the matrix is singular, those of a denominator where it is undefined (det Γ =
+    1/(f3² cos φ) has no zeros: its lines mark cos φ = 0, where Γ is undefined)."""
+    undefined = str(closed_form.get("undefined_set", ""))
+    drawn = [str(f) for key in ("gamma_factors", "A_factors") for f in closed_form.get(key, [])]
+    kinds = {"undefined" if f"{f} = 0" in undefined else "singular" for f in drawn}
+    if kinds == {"undefined"}:
+        return "closed form: undefined (a denominator is 0)"
+    if kinds == {"singular"}:
+        return "closed form: singular (det = 0)"
+    return "closed form: singular (det = 0) or undefined"
 
 
 def map_panels(result: MapResult) -> list[raster.Panel]:
@@ -95,8 +110,9 @@ def map_panels(result: MapResult) -> list[raster.Panel]:
             title += ": constant"
         panels.append(raster.Panel(
             xs=result.xs, ys=result.ys, values=grid, singular=singular, title=title,
-            xlabel=_axis_label(result.x_name), ylabel=_axis_label(result.y_name),
-            bar_label=f"{METRICS[result.metric]} of {label}",
+            xlabel=state_label(result.x_name), ylabel=state_label(result.y_name),
+            bar_label=axis_label(f"{METRICS[result.metric]} of {label}",
+                                 _METRIC_UNITS[result.metric]),
             scale=raster.Scale.for_values(grid, bool(note)),
             worst="max" if result.metric == "cond" else "min", reverse=result.metric == "cond",
             box=result.envelope_box, zero_sets=zero_sets, note=note))
@@ -104,8 +120,16 @@ def map_panels(result: MapResult) -> list[raster.Panel]:
 
 
 def _text(value: Any) -> str:
-    """A value of a page as plain text; ``n/a`` when absent."""
-    return "n/a" if value is None else str(value)
+    """A value of a page as plain text (:func:`ioext_pin.formatting.format_value`; a pair or
+    list as ``a .. b`` / ``a, b``, a dict as ``name = value`` pairs); ``n/a`` when absent."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, Mapping):
+        return _pairs(value) if all(isinstance(v, (int, float)) for v in value.values()) \
+            else ", ".join(f"{k} = {_text(v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return (" .. " if len(value) == 2 else ", ").join(_text(v) for v in value)
+    return format_value(value)
 
 
 def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
@@ -113,9 +137,11 @@ def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
     from ``templates/map.html.j2`` (autoescaped: a closed form read from the cache is text)."""
     d = result.to_dict()
     statistics = map_statistics(result)
-    settings = [("swept", f"{result.x_name} x {result.y_name}"), ("range x", d["range_x"]),
-                ("range y", d["range_y"]), ("resolution", d["resolution"]),
-                ("metric", result.metric), ("fixed states", d["fixed"]),
+    settings = [("swept", f"{result.x_name} x {result.y_name}"),
+                ("range x", f"{_text(d['range_x'])} {state_unit(result.x_name)[0]}"),
+                ("range y", f"{_text(d['range_y'])} {state_unit(result.y_name)[0]}"),
+                ("resolution", _text(d["resolution"])),
+                ("metric", result.metric), ("fixed states (SI)", _text(d["fixed"])),
                 ("evaluation time", f"{result.elapsed:.3f} s")]
     closed = None
     if result.closed_form:
@@ -138,7 +164,7 @@ def map_html(result: MapResult, files: Mapping[str, Path]) -> str:
         "everywhere_singular": result.everywhere_singular,
         "singular_reason": result.singular_reason or "",
         "png": files["png"].name, "npz": files["npz"].name,
-        "settings": [(k, str(v)) for k, v in settings],
+        "settings": settings,
         "statistics": [[k, _text(v.get("min")), _text(v.get("max")), _text(v.get("worst")),
                         f"{v['undefined_fraction']:.4f}", f"{v['singular_fraction']:.4f}"]
                        for k, v in statistics.items()],
@@ -169,7 +195,7 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
                              study.nominal["params"][study.y.name], "o", "platform file")]
     if study.best is not None:
         markers.append(raster.Marker(study.best["params"][study.x.name],
-                                     study.best["params"][study.y.name], "*", "best"))
+                                     study.best["params"][study.y.name], "*", "best (optimiser)"))
     panels = []
     for values, title, symbol in (
             (study.hover_sigma_min, "σ_min(Γ) at hover", "σ_min"),
@@ -180,39 +206,50 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
         panels.append(raster.Panel(
             xs=study.xs, ys=study.ys, values=v, singular=study.fails,
             title=title + (": constant, no effect" if note else ""),
-            xlabel=f"{study.x.name} [{study.x.unit}]", ylabel=f"{study.y.name} [{study.y.unit}]",
-            bar_label=title.split(",")[0], scale=raster.Scale.for_values(v, bool(note)),
+            xlabel=axis_label(study.x.name, study.x.unit),
+            ylabel=axis_label(study.y.name, study.y.unit),
+            bar_label=axis_label(title.split(",")[0], "-" if "e3" in symbol else "SI"), scale=raster.Scale.for_values(v, bool(note)),
             markers=markers, note=note))
     legend = [("singular", "Condition 2 fails"), *((m.shape, m.label) for m in markers)]
     raster.render(panels, path, "Auxiliary-rotor mounting study", legend)
 
 
 def _number(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.4g}"
+    return "n/a" if value is None else format_number(float(value))
+
+
+def _pairs(values: Mapping[str, Any], unit: str = "") -> str:
+    """``name = value unit`` pairs of a dict of numbers (no Python or JSON reprs on a page)."""
+    return ", ".join(f"{k} = {format_number(float(v))}{unit}" for k, v in values.items())
 
 
 def mount_html(study: MountStudy, files: Mapping[str, Path]) -> str:
     """The mounting study's HTML page, rendered from ``templates/mount.html.j2``."""
     def row(label: str, entry: Mapping[str, Any]) -> list[str]:
-        return [label, json.dumps(entry.get("params", {})), _number(entry["hover_sigma_min"]),
+        return [label, _pairs(entry.get("params", {}), "°"), _number(entry["hover_sigma_min"]),
                 _number(entry["worst_sigma_min"]), _number(entry["worst_cond"]),
                 _number(entry["axis_det"]), "fails" if entry["fails"] else "holds"]
 
     rows = [row("platform file", study.nominal)]
     if study.best is not None:
-        rows.append(row("best on grid", study.best))
+        rows.append(row("best (optimiser)", study.best))
     rows += [row(k, v) for k, v in study.named.items()]
     worst_cases = []
     for label, entry in (("platform file", study.nominal), ("best", study.best)):
         wc = (entry or {}).get("worst_case")
         if wc:
-            worst_cases.append({"label": label, "summary": str(wc["summary"]), "state": json.dumps(
-                {k: round(v, 4) for k, v in wc["state"].items()})})
+            worst_cases.append({"label": label, "summary": str(wc["summary"]),
+                                "state": _pairs(wc["state"])})
     return render_page("mount.html.j2", {
         "title": "Mounting study", "command": study.command, "png": files["png"].name,
         "npz": files["npz"].name, "json": files["json"].name, "flat": study.flat,
         "x": {"name": study.x.name, "unit": study.x.unit, "size": study.xs.size},
         "y": {"name": study.y.name, "unit": study.y.unit, "size": study.ys.size},
         "samples": study.samples, "seed": study.seed,
-        "fail_percent": f"{100 * study.fails.mean():.2f}", "seconds": f"{study.elapsed:.2f}",
+        "failing_set": study.failing_set,
+        "distance": "" if study.nominal_distance_deg is None
+        else format_number(study.nominal_distance_deg),
+        "best": ", ".join(f"{k} = {format_number(float(v))} {unit}" for (k, v), unit in zip(
+            (study.best or study.nominal)["params"].items(), (study.x.unit, study.y.unit))),
+        "best_note": study.best_note, "seconds": f"{study.elapsed:.2f}",
         "rows": rows, "worst_cases": worst_cases})
