@@ -19,7 +19,7 @@ from ioext_pin.figure_style import DPI, axis_label, extra_formats, save_figure, 
 from ioext_pin.figures import agg_figure
 from ioext_pin.gamma import pages
 from ioext_pin.gamma.maps import compute_map
-from ioext_pin.sim.presentation import comparison_figure
+from ioext_pin.studies.figures import comparison_figure, plot_run
 
 _UNIT = re.compile(r"\[[^\]]+\]")
 
@@ -38,7 +38,7 @@ def test_the_unit_convention():
 
 def test_every_axis_of_the_run_and_scenario_figures_carries_a_unit(tmp_path):
     run = synthetic_result(duration=4.0, rate=50.0)
-    figures = [run.plot(tmp_path / "run.png"), comparison_figure([run, run], "two", None)]
+    figures = [plot_run(run, tmp_path / "run.png"), comparison_figure([run, run], "two", None)]
     for fig in figures:
         labelled = _labelled_axes(fig)
         assert labelled

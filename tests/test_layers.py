@@ -59,3 +59,18 @@ def test_a_function_level_upward_import_breaks_the_contract(tmp_path):
     assert "BROKEN" in done.stdout and "toy.low -> toy.high" in done.stdout
     (package / "low.py").write_text("def late():\n    return None\n")
     assert _lint(config, tmp_path, tmp_path).returncode == 0
+
+
+def test_every_module_of_the_package_has_a_layer():
+    """A module the contract does not name is not checked at all: every top-level module and
+    subpackage of ioext_pin must sit in one layer."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    layers = config["tool"]["importlinter"]["contracts"][0]["layers"]
+    named = {name.strip() for layer in layers for name in layer.split("|")}
+    package = ROOT / "ioext_pin"
+    present = {p.stem for p in package.glob("*.py") if p.stem != "__init__"}
+    present |= {p.name for p in package.iterdir() if (p / "__init__.py").is_file()
+                and any(m.stem != "__init__" for m in p.glob("*.py"))}   # not data folders
+    assert present - named == set(), "modules without a layer in pyproject.toml"

@@ -267,7 +267,10 @@ def test_a_stage_that_cannot_run_still_leaves_a_report_with_every_stage(tmp_path
 
     monkeypatch.setattr("ioext_pin.cli.main", broken_main)
     out = tmp_path / "demo"
-    assert demo.run(argparse.Namespace(out=str(out), quick=True, platform=None, jobs=1)) == 3
+    from ioext_pin import cli
+
+    assert demo.run(argparse.Namespace(_main=lambda argv: cli.main(argv), out=str(out), quick=True,
+                                   platform=None, jobs=1)) == 3
     log = _strict((out / report.STAGE_LOG).read_text())
     assert isinstance(log, dict) and set(log["stages"]) == {"platform", "check", "report"}
     page = _parse(out / "report.html")

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ioext_pin.errors import ConfigError, FlightLogError
-from ioext_pin.flightlog.reader import ulog_parameters
 from ioext_pin.px4.parameters import DEFAULTS, Px4Parameters
 from ioext_pin.sim import internal
 
@@ -46,6 +45,8 @@ def px4_parameters_from_ulog(path: str | Path) -> LoggedPx4:
     """The PX4 controller parameters of the ULog ``path``; FlightLogError (one line) when the
     file cannot be read or its values cannot fly (a hover thrust outside the thrust range, ...).
     """
+    from ioext_pin.flightlog.reader import ulog_parameters   # scipy: only when a log is read
+
     logged, firmware = ulog_parameters(path)
     found = {k: v for k, v in logged.items() if k in DEFAULTS}
     try:
