@@ -72,3 +72,34 @@ def _runs_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
     from ioext_pin.outputs import RUNS_DIR_ENV
 
     os.environ[RUNS_DIR_ENV] = str(tmp_path_factory.mktemp("ioext-runs"))
+
+
+_AUX_ROTORS = """
+[[auxiliary_rotors]]
+frame = "aux_x"
+spin = "ccw"
+drag_torque_per_thrust = 0.0
+thrust_min = -{limit}
+thrust_max = {limit}
+
+[[auxiliary_rotors]]
+frame = "aux_y"
+spin = "ccw"
+drag_torque_per_thrust = 0.0
+thrust_min = -{limit}
+thrust_max = {limit}
+"""
+
+
+@pytest.fixture()
+def aux8(tmp_path: Path) -> list[str]:
+    """``--set`` overrides flying the bundled Quad-IO (model) and Quad-IO with its tool (plant)
+    with +-8 N auxiliary rotors instead of the bundled +-16 N: the limits Scenario 2's wall push
+    (up to 13.4 N on aux_y) and a hard kick exceed."""
+    files = []
+    for parent in ("quad_io", "quad_io_tool"):
+        path = tmp_path / f"{parent}_aux8.toml"
+        path.write_text(f'extends = "{parent}"\nname = "{parent}, +-8 N auxiliary rotors"\n'
+                        + _AUX_ROTORS.format(limit=8.0))
+        files.append(path)
+    return ["--set", f"platform={files[0]}", "--set", f"plant={files[1]}"]

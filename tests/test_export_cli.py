@@ -23,7 +23,8 @@ needs_cc = pytest.mark.skipif(shutil.which("make") is None or
 
 @pytest.fixture(scope="module")
 def foreign_platform(tmp_path_factory) -> Path:
-    """Quad-IO re-built: 3.1 kg, first auxiliary rotor tilted, second offset and tilted."""
+    """Quad-IO re-built: 3.1 kg, first auxiliary rotor tilted, second offset and tilted, both
+    +-8 N."""
     folder = tmp_path_factory.mktemp("foreign")
     urdf = (URDF_DIR / "quad_io.urdf").read_text().replace('<mass value="2.25"/>',
                                                           '<mass value="3.1"/>')
@@ -35,6 +36,9 @@ def foreign_platform(tmp_path_factory) -> Path:
                                                            'urdf = "robot.urdf"')
     toml = toml.replace('frame = "aux_x"', 'frame = "aux_x"\naxis = [0.3, 0.0, 1.0]')
     toml = toml.replace('frame = "aux_y"', 'frame = "aux_y"\naxis = [0.0, 0.2, 1.0]')
+    toml = toml.replace("thrust_min = -16.0\nthrust_max = 16.0",
+                        "thrust_min = -8.0\nthrust_max = 8.0")
+    assert toml.count("thrust_max = 8.0") == 2
     path = folder / "robot.toml"
     path.write_text(toml)
     return path

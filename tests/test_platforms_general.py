@@ -333,7 +333,7 @@ def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     assert demand["within_limits"] is False
     assert demand["rotors"][0]["demand_N"] == pytest.approx([0.3 * 2.25 * 9.81 / 4,
                                                              2.0 * 2.25 * 9.81 / 4], rel=1e-12)
-    assert demand["rotors"][4]["demand_N"] == [-8.0, 8.0]  # aux_x over its own range
+    assert demand["rotors"][4]["demand_N"] == [-16.0, 16.0]  # aux_x over its own range
 
 
 def test_bundled_meshes_resolve():

@@ -19,10 +19,10 @@ SHORT = ["--set", "duration=2"]
 
 @pytest.mark.slow
 def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
-                                         tmp_path: Path) -> None:
-    code = main(["simulate", "scenario2", *SHORT, "--set", "wall.offset=2.5", "--seed", "4",
-                 "--json", "--out", str(tmp_path)])
-    # pushing on the wall at 3 m/s, Quad-IO asks aux_y for up to 12.4 N (range +-8 N) for a
+                                         tmp_path: Path, aux8: list[str]) -> None:
+    code = main(["simulate", "scenario2", *SHORT, *aux8, "--set", "wall.offset=2.5", "--seed",
+                 "4", "--json", "--out", str(tmp_path / "out")])
+    # pushing on the wall at 3 m/s, Quad-IO asks aux_y for up to 12.4 N (here +-8 N) for a
     # fifth of the run: infeasible, exit 1, whatever saturation says
     assert code == 1
     data = json.loads(capsys.readouterr().out)
@@ -39,13 +39,13 @@ def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
         for stats in run["errors"].values():
             assert set(stats) == {"mean", "std", "mean_last_10s"}
         assert run["peak_contact_force"] > 0.0 and run["seed"] == 4
-    saved = SimResult.load(tmp_path / "scenario2_quad-io.npz")
+    saved = SimResult.load(tmp_path / "out" / "scenario2_quad-io.npz")
     assert saved.config["seed"] == 4 and saved.config["wall"]["offset"] == 2.5
-    assert (tmp_path / "scenario2_quad.png").stat().st_size > 10_000
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "out" / "scenario2_quad.png").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"] == data["runs"]
-    assert summary["model_platform"]["file"].endswith("quad_io.toml")
-    assert summary["plant_platform"]["file"].endswith("quad_io_tool.toml")
+    assert summary["model_platform"]["file"].endswith("quad_io_aux8.toml")
+    assert summary["plant_platform"]["file"].endswith("quad_io_tool_aux8.toml")
 
 
 def test_one_screen_summary(capsys: pytest.CaptureFixture[str]) -> None:
@@ -197,20 +197,20 @@ KICK = ["--set", "duration=1", "--set", "initial.velocity=[6, 0, 0]",
 
 @pytest.mark.parametrize("saturation", [False, True])
 def test_actuator_limits_in_every_result(capsys: pytest.CaptureFixture[str], tmp_path: Path,
-                                         saturation: bool) -> None:
-    """A 6 m/s initial velocity error makes aux_x demand more than its 8 N: the JSON reports
+                                         saturation: bool, aux8: list[str]) -> None:
+    """A 6 m/s initial velocity error makes aux_x demand more than 8 N: the JSON reports
     per rotor the peak and the fraction of samples outside the range (recomputed here from
     the saved demanded thrusts), one warning line per rotor that left its range goes to
     stderr, and ``saturation = true`` clips the applied thrust."""
-    code = main(["simulate", "scenario1", *KICK, "--set", f"saturation={str(saturation).lower()}",
-                 "--json", "--out", str(tmp_path)])
+    code = main(["simulate", "scenario1", *KICK, *aux8, "--set",
+                 f"saturation={str(saturation).lower()}", "--json", "--out", str(tmp_path / "out")])
     captured = capsys.readouterr()
     run = json.loads(captured.out)["runs"][0]
     assert code in (0, 1)
     rows = {a["name"]: a for a in run["actuators"]}
     assert set(rows) == {"rotor_front_left", "rotor_rear_left", "rotor_rear_right",
                          "rotor_front_right", "aux_x", "aux_y"}
-    saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
+    saved = SimResult.load(tmp_path / "out" / "scenario1_quad-io.npz")
     for i, name in enumerate(saved.rotor_names):
         f, (lo, hi) = saved.rotor_thrust[:, i], saved.rotor_limits[i]
         assert rows[name]["range"] == [lo, hi]

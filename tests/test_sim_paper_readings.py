@@ -63,10 +63,10 @@ def test_quad_fails_through_the_contact_by_losing_roll() -> None:
     assert row["cause"] == "loss of roll/pitch" and row["t_diverged"] > row["t_first_contact"]
     assert quad.status.startswith("stopped by limits.max_attitude_deg") and "> 45" in quad.status
     good = contact_row(quad_io)
-    # Quad-IO flies the whole run level, pushing on the wall with more than its +-8 N aux_y:
-    # the run is infeasible (the thrust it needs is out of reach), not a loss of attitude
-    assert quad_io.t_end == pytest.approx(8.0) and quad_io.status.startswith(
-        "infeasible: rotor aux_y") and good["max_abs_roll_deg"] < 10.0
+    # Quad-IO flies the whole run level, pushing on the wall within its +-16 N aux_y (the
+    # paper's result; with +-8 N the push is infeasible: test_sim_cli)
+    assert quad_io.completed and quad_io.t_end == pytest.approx(8.0)
+    assert good["max_abs_roll_deg"] < 10.0
     table = contact_table([row, row])
     assert table["causes"] == {"loss of roll/pitch": 2} and table["completed"] == 0
     assert table["t_diverged"]["min"] == table["t_diverged"]["max"] == row["t_diverged"]

@@ -61,9 +61,9 @@ def test_saturation_clips_rotor_thrusts() -> None:
     params = PlantParameters.from_platform(platform, saturation=True)
     fn = casadi_plant(params, None)
     x = np.zeros(18)
-    x[12], x[14] = 1000.0, 50.0                        # far beyond 4 x 12 N and 8 N
+    x[12], x[14] = 1000.0, 50.0                        # far beyond 4 x 12 N and 16 N
     xdot, _, _, aux, thrust = fn(x, np.zeros(4), np.zeros(2), np.zeros(6), params.theta)
-    assert float(aux[0]) == pytest.approx(8.0)
+    assert float(aux[0]) == pytest.approx(16.0)
     assert np.allclose(np.asarray(thrust).ravel(), [250.0] * 4 + [50.0, 0.0])   # demanded
     acc_z = float(xdot[5]) + platform.gravity
     assert acc_z == pytest.approx(48.0 / platform.mass)
