@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test test-avx2 typecheck install browser bench clean
+.PHONY: demo test test-avx2 typecheck docs install browser bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,10 @@ test-avx2: $(STAMP) browser
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
+# The documentation site from docs/ into site/ (tests/test_docs.py builds it the same way)
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict
+
 # Each benchmark prints its figures and saves them in analysis/out/bench/<name>.txt.
 bench: $(STAMP)
 	@mkdir -p analysis/out/bench
@@ -52,4 +56,4 @@ bench: $(STAMP)
 	  cat analysis/out/bench/$$(basename $$f .py).txt; done
 
 clean:
-	rm -rf $(VENV) $(DEMO) .pytest_cache .mypy_cache
+	rm -rf $(VENV) $(DEMO) site .pytest_cache .mypy_cache

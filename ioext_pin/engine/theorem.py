@@ -654,6 +654,8 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
     tol : relative tolerance for zero tests (module docstring); ranks use
         :data:`ioext_pin.engine.conditioning.SINGULAR_RTOL`.
 
+    Notes
+    -----
     Returns a :class:`StructuralFailure` (verdict violated, no sampling) when the problem cannot
     satisfy Theorem 1 at any state (``problem.defect``: an auxiliary output without relative
     degree, or more outputs than inputs).

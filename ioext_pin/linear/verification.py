@@ -280,6 +280,8 @@ def verify(platform_path: str | Path | None = None, plant_path: str | Path | Non
     min_gain_margin_db, min_phase_margin_deg : minimum plant-input margins of every loop at
         hover (:func:`~ioext_pin.linear.margins.margin_failures`; dB both ways, deg).
 
+    Notes
+    -----
     A design whose Γ or internal A is singular at the hover trim
     (:func:`~ioext_pin.engine.hover_trim.hover_singularity`) gets a report with ``passed``
     False, ``status`` ``"singular at hover: ..."`` and no loops (nothing can be linearized).

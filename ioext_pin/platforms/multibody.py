@@ -205,6 +205,8 @@ class Multibody:
         base_wrench : ``[force; torque]`` on the base, base frame, about the base origin.
         body_wrenches : Pinocchio joint id -> wrench on that body in its joint frame.
 
+        Notes
+        -----
         Gravity is added as the uniform acceleration it is: ``[R0^T g; 0]`` on the base's
         acceleration, no change to the joint accelerations.
         """
