@@ -2,6 +2,8 @@
 site_name: ioext-pin
 site_description: Input-output extension of underactuated robots (Mizzoni, Afifi, Franchi)
 docs_dir: docs
+exclude_docs: |
+  _ext/
 strict: true
 theme:
   name: material
@@ -31,6 +33,8 @@ plugins:
             show_submodules: false
             show_if_no_docstring: false
             filters: ["!^_"]
+            extensions:
+              - docs/_ext/rest_roles.py:RestRoles
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -31,9 +31,9 @@ def test_docs_build_strict(tmp_path: Path) -> None:
         pytest.skip(f"{', '.join(missing)} not installed (the [test] extra of pyproject.toml "
                     "installs them): the documentation site cannot be built")
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
-    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet",
-                           "--config-file", str(ROOT / "mkdocs.yml"), "--site-dir",
-                           str(tmp_path / "site")], cwd=ROOT, env=env, capture_output=True,
+    command = [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet", "--config-file",
+               str(ROOT / "mkdocs.yml"), "--site-dir", str(tmp_path / "site")]
+    done = subprocess.run(command, check=False, cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
     assert (tmp_path / "site" / "api" / "engine" / "index.html").is_file()
@@ -56,7 +56,7 @@ def _modules() -> list[str]:
 def test_api_reference_lists_every_module() -> None:
     listed = set()
     for page in (DOCS / "api").glob("*.md"):
-        listed.update(re.findall(r"^::: (\S+)$", page.read_text(), re.M))
+        listed.update(re.findall(r"^::: (\S+)$", page.read_text(), re.MULTILINE))
     modules = _modules()
     assert len(modules) > 100
     assert sorted(set(modules) - listed) == []
@@ -76,7 +76,7 @@ def test_readme_own_vehicle_steps(tmp_path: Path, capsys: pytest.CaptureFixture[
                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """Steps 1-3 of the README on its own platform file (a public URDF from example-robot-data)."""
     text = README.read_text()
-    block = re.search(r"```toml\n(.*?)```", text, re.S)
+    block = re.search(r"```toml\n(.*?)```", text, re.DOTALL)
     assert block is not None
     monkeypatch.chdir(tmp_path)
     file = tmp_path / "my_iris.toml"
