@@ -39,11 +39,11 @@ from pathlib import Path
 import numpy as np
 
 from ioext_pin.flightlog.identify import identification_data, identify
-from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.flightlog.reader import read_ulog
 from ioext_pin.flightlog.record import FlightRecord
 from ioext_pin.flightlog.simulated import run_record
 from ioext_pin.flightlog.ulog_io import write_ulog
+from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.sim import simulate
 from ioext_pin.sim.internal import InternalSpec

@@ -25,8 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ioext_pin.linear.internal_knowledge import (InternalMismatch, boundary, linearized,
-                                                 simulated)
+from ioext_pin.linear.internal_knowledge import InternalMismatch, boundary, linearized, simulated
 from ioext_pin.studies.setup import load_setup
 
 GRIDS = {"mass": np.linspace(-0.3, 0.3, 13), "inertia": np.linspace(-0.5, 0.5, 11),

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.studies.montecarlo import make_executor
-from ioext_pin.studies.setup import load_setup
 from ioext_pin.studies.figures import robustness_lines
+from ioext_pin.studies.montecarlo import make_executor
 from ioext_pin.studies.paper import robustness_report
+from ioext_pin.studies.setup import load_setup
 
 
 def main(argv: list[str] | None = None) -> dict:

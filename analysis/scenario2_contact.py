@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.studies.montecarlo import LocalExecutor
-from ioext_pin.studies.setup import load_setup
 from ioext_pin.studies.figures import contact_lines
+from ioext_pin.studies.montecarlo import LocalExecutor
 from ioext_pin.studies.paper import contact_study, force_task_scenario
+from ioext_pin.studies.setup import load_setup
 
 
 def main(argv: list[str] | None = None) -> dict:

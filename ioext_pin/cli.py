@@ -30,9 +30,19 @@ from pathlib import Path
 from typing import NoReturn
 
 from ioext_pin import __version__, commands
-from ioext_pin.errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_HANGUP, EXIT_INTERNAL,
-                              EXIT_INTERRUPTED, EXIT_NEGATIVE, EXIT_OK, EXIT_TERMINATED,
-                              ConfigError, IOExtError, SingularityError)
+from ioext_pin.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
+    EXIT_HANGUP,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_NEGATIVE,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    ConfigError,
+    IOExtError,
+    SingularityError,
+)
 from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
 from ioext_pin.terminal import no_progress
 
@@ -255,8 +265,11 @@ def _install_signal_handlers() -> None:
 
 
 def _run(argv: Sequence[str] | None) -> int:
-    from ioext_pin.outputs import (discard_unused_fresh_folders, held_output_locks,
-                                   release_output_locks)
+    from ioext_pin.outputs import (
+        discard_unused_fresh_folders,
+        held_output_locks,
+        release_output_locks,
+    )
 
     locks = held_output_locks()
     try:

@@ -26,10 +26,10 @@ import fcntl
 import json
 import math
 import os
-import stat
 import re
 import secrets
 import shutil
+import stat
 import sys
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager

@@ -10,8 +10,8 @@ import numpy as np
 
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.flightlog.identify import IdentificationData
-from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
+from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.platforms.quadrotor import build_problem
 from ioext_pin.sim.noise import ActuationNoise
 

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import multiprocessing
-from pathlib import Path
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
-from _matrices import (fresh_cache, matrix_function, small_function, states,  # noqa: F401
-                       vm_matrices)
+from _matrices import fresh_cache, matrix_function, small_function, states, vm_matrices  # noqa: F401
 
-from ioext_pin.gamma import batch
 from ioext_pin.codegen import CodegenWarning, cache_key
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma import batch
 
 EPS = np.finfo(float).eps
 

@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from _runs import page_clips
 
 from ioext_pin import viz

@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 import pytest
-
 from _platform_files import bundled_text, rotor_table
+
 from ioext_pin.cli import main
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.engine.theorem import check
@@ -197,10 +197,10 @@ def test_a_sample_is_singular_by_the_operating_points_criterion():
     """A sampled matrix of condition number 1e7 has full rank by the relative 1e-9 rank test
     but equilibrated sigma_min 1e-7 <= 1e-6: the sampled statistics do not hold (the same
     matrix at an operating point is singular); 1e5 holds. Values against numpy's SVD."""
+    import casadi as ca
+
     from ioext_pin.engine.operating import SINGULAR_SIGMA, check_point
     from ioext_pin.engine.theorem import _matrix_stats
-
-    import casadi as ca
 
     X = np.zeros((3, 2))
     for small, holds in ((1e-7, False), (1e-5, True)):

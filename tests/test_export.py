@@ -14,14 +14,13 @@ import pytest
 
 from ioext_pin.engine.tracking import TrackingGains, tracking_law
 from ioext_pin.errors import ConfigError, GainError
+from ioext_pin.export.build import make
 from ioext_pin.export.controller import InProcessController, Status
 from ioext_pin.export.cost import operation_counts
 from ioext_pin.export.gains import export_gains
-from ioext_pin.export.build import make
 from ioext_pin.export.library import export_library
 from ioext_pin.export.outer_loop import outer_loop
-from ioext_pin.export.vectors import (read_vectors, reference_vectors, scenario_replay,
-                                      write_vectors)
+from ioext_pin.export.vectors import read_vectors, reference_vectors, scenario_replay, write_vectors
 from ioext_pin.platforms.quadrotor import load_problem
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None

@@ -15,8 +15,8 @@ from ioext_pin.export.gains import export_gains
 from ioext_pin.export.library import export_library
 from ioext_pin.export.outer_loop import outer_loop
 from ioext_pin.export.sil import LibraryController
-from ioext_pin.export.verify import compare_runs, verify_closed_loop, verify_library
 from ioext_pin.export.vectors import run_controller, scenario_replay, with_probes
+from ioext_pin.export.verify import compare_runs, verify_closed_loop, verify_library
 from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.platforms.quadrotor import load_problem
 from ioext_pin.sim import simulate

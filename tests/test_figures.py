@@ -11,8 +11,13 @@ import pytest
 from _runs import synthetic_result
 
 from ioext_pin.figures import column_extrema
-from ioext_pin.studies.figures import (comparison_figure, plot_comparison, plot_robustness,
-                                        plot_run, robustness_figure)
+from ioext_pin.studies.figures import (
+    comparison_figure,
+    plot_comparison,
+    plot_robustness,
+    plot_run,
+    robustness_figure,
+)
 from ioext_pin.studies.paper import RobustnessStudy
 
 

@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
-
 from _flightlog import STUDY, record_of, synthetic_data
+
 from ioext_pin.cli import main
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.flightlog.identify import IdentificationData, identify
-from ioext_pin.platforms.internal_model import ParametricController
-from ioext_pin.platforms.internal_file import read_model
 from ioext_pin.flightlog.ulog_io import write_ulog
+from ioext_pin.platforms.internal_file import read_model
+from ioext_pin.platforms.internal_model import ParametricController
 from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.platforms.quadrotor import build_problem
 

@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.linear.internal_knowledge import (InternalMismatch, internal_spec, linearized,
-                                                 parse_mismatch)
+from ioext_pin.linear.internal_knowledge import (
+    InternalMismatch,
+    internal_spec,
+    linearized,
+    parse_mismatch,
+)
 from ioext_pin.sim import load_scenario, simulate
 
 

@@ -9,8 +9,13 @@ import pytest
 
 from ioext_pin import limits
 from ioext_pin.errors import ConfigError
-from ioext_pin.limits import (estimate_memory, format_bytes, machine_memory, refuse_if_too_large,
-                              worker_count)
+from ioext_pin.limits import (
+    estimate_memory,
+    format_bytes,
+    machine_memory,
+    refuse_if_too_large,
+    worker_count,
+)
 
 
 def test_estimate_memory_matches_numpy_and_does_not_overflow():

@@ -6,9 +6,9 @@ import control
 import numpy as np
 import pytest
 
+from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import GainError
 from ioext_pin.linear.design import designed_error_dynamics, error_state_names
-from ioext_pin.engine.tracking import TrackingGains
 
 NAMES = ("vx", "vy", "vz", "psi", "phi", "theta")
 RHO = (3, 3, 3, 2, 2, 2)

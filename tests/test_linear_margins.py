@@ -9,11 +9,15 @@ import warnings
 import control
 import numpy as np
 import pytest
+from _platforms import tilted_platform
 
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
-from _platforms import tilted_platform
-from ioext_pin.linear.margins import (MARGIN_FLOOR_RAD_S, channel_loop, closed_loop_system,
-                                      plant_input_margins)
+from ioext_pin.linear.margins import (
+    MARGIN_FLOOR_RAD_S,
+    channel_loop,
+    closed_loop_system,
+    plant_input_margins,
+)
 from ioext_pin.linear.modes import match_poles
 from ioext_pin.sim.scenario import load_scenario
 

@@ -12,11 +12,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _platforms import heavy_platform
+
 from ioext_pin.errors import ConfigError
-from ioext_pin.linear.tolerance import (HoverRealismLoop, exact_delay_margin,
-                                        simulation_check, tolerance_boundary, tolerance_report)
+from ioext_pin.linear.tolerance import (
+    HoverRealismLoop,
+    exact_delay_margin,
+    simulation_check,
+    tolerance_boundary,
+    tolerance_report,
+)
 from ioext_pin.sim import load_scenario
 from ioext_pin.sim.realism import PlantDynamics
 

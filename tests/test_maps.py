@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from ioext_pin.gamma import maps, mounting, pages
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma import maps, mounting, pages
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.platforms.quadrotor import build_problem
 

@@ -12,10 +12,17 @@ import pytest
 
 from ioext_pin import outputs
 from ioext_pin.errors import ConfigError
-from ioext_pin.outputs import (OUTPUT_MARKER, Missing, atomic_target, prepare_output_dir,
-                               safe_name, strict_json_dumps, strict_json_loads, write_atomic,
-                               write_json)
-
+from ioext_pin.outputs import (
+    OUTPUT_MARKER,
+    Missing,
+    atomic_target,
+    prepare_output_dir,
+    safe_name,
+    strict_json_dumps,
+    strict_json_loads,
+    write_atomic,
+    write_json,
+)
 
 # --- strict JSON ---------------------------------------------------------------------------
 

@@ -4,8 +4,8 @@ those stages in order, and the report's "regenerate" lines are those command lin
 from __future__ import annotations
 
 import argparse
-import json
 import html
+import json
 import shlex
 
 import pytest

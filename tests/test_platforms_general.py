@@ -14,14 +14,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from _platform_files import bundled_text, rotor_table  # tests/ is on the path (rootdir conftest)
 
 from ioext_pin.cli import main
 from ioext_pin.engine.theorem import StructuralFailure, check
 from ioext_pin.errors import PlatformError
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, bundled_platform, load_platform
 from ioext_pin.platforms.quadrotor import build_problem, load_problem, state_names
-
-from _platform_files import bundled_text, rotor_table  # tests/ is on the path (rootdir conftest)
 
 BASE = bundled_text()
 AUX_TABLES = BASE[BASE.index("[[auxiliary_rotors]]"):BASE.index("[mount_study]")]

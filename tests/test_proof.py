@@ -15,8 +15,13 @@ from scipy.optimize import minimize
 from ioext_pin.engine.certify import certify
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.engine.operating import SINGULAR_SIGMA, equilibration, hover_state
-from ioext_pin.engine.proof import (ProofBudget, box_bounds, centered_bounds, point_values,
-                                    prove_full_rank)
+from ioext_pin.engine.proof import (
+    ProofBudget,
+    box_bounds,
+    centered_bounds,
+    point_values,
+    prove_full_rank,
+)
 from ioext_pin.platforms.pvtol import load_pvtol
 
 
@@ -183,7 +188,6 @@ def test_quad_io_near_hover_proven_below_the_closed_form() -> None:
     (Over the whole default envelope the proof is undecided within its budget: the natural
     inclusions of this Γ's expression graph are too wide on 6-D boxes.)"""
     from ioext_pin.gamma.closed_form import derive
-
     from ioext_pin.platforms.quadrotor import load_problem
 
     problem = load_problem()

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _platform_files import bundled_text, rotor_table
 from scipy.optimize import minimize
 
-from _platform_files import bundled_text, rotor_table
 from ioext_pin.cli import main
 from ioext_pin.engine.certify import certify
 from ioext_pin.engine.envelope import Envelope

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ioext_pin.platforms.pvtol import GRAVITY, INERTIA, MASS, STATE_NAMES, load_pvtol
 from ioext_pin.engine.theorem import check
+from ioext_pin.platforms.pvtol import GRAVITY, INERTIA, MASS, STATE_NAMES, load_pvtol
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ioext_pin.errors import ConfigError
+from ioext_pin.platforms.model import load_platform
 from ioext_pin.px4.loop import Airframe, Px4Loop, ned_attitude
 from ioext_pin.px4.parameters import Px4Parameters
-from ioext_pin.platforms.model import load_platform
 from ioext_pin.sim import simulate
 from ioext_pin.sim.px4_step import slot_offsets
 from ioext_pin.studies.setup import load_scenario

@@ -270,8 +270,8 @@ def test_airframe_effectiveness_is_pxs_rotor_formula() -> None:
     CA_ROTORn_P* (FRD position about the CoM), axis (0, 0, -1), CT = thrust_max and KM =
     spin * drag ratio (positive counter-clockwise): ``moment = CT p x a - CT KM a``, ``thrust =
     CT a``."""
-    from ioext_pin.px4.loop import Airframe
     from ioext_pin.platforms.model import load_platform
+    from ioext_pin.px4.loop import Airframe
     from ioext_pin.sim import load_scenario
 
     platform = load_platform(load_scenario("scenario1", []).platform_path)

@@ -10,12 +10,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ioext_pin.errors import ConfigError, GainError, PlatformError, SingularityError
-from ioext_pin.platforms.model import load_platform
-from ioext_pin.platforms.quadrotor import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, build_problem, load_problem
 from ioext_pin.engine.systems import InternalController
 from ioext_pin.engine.theorem import check
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.errors import ConfigError, GainError, PlatformError, SingularityError
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.platforms.quadrotor import (
+    INPUT_NAMES,
+    OUTPUT_NAMES,
+    STATE_NAMES,
+    build_problem,
+    load_problem,
+)
 
 # Output indices in the state, written out here (not taken from the problem's h).
 OUTPUT_STATE = [3, 4, 5, 8, 6, 7]

@@ -6,7 +6,12 @@ import pinocchio as pin
 import pytest
 
 from ioext_pin.platforms.model import bundled_platform, load_platform
-from ioext_pin.platforms.rigid_body import euler_rate_matrix, euler_rates, newton_euler, rotation_rpy
+from ioext_pin.platforms.rigid_body import (
+    euler_rate_matrix,
+    euler_rates,
+    newton_euler,
+    rotation_rpy,
+)
 
 
 def _casadi_dynamics(platform):

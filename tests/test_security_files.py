@@ -26,7 +26,7 @@ import pytest
 from _platform_files import bundled_text
 from _runs import page_commands, synthetic_result
 
-from ioext_pin import report, viz
+from ioext_pin import viz
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError
 from ioext_pin.outputs import OUTPUT_MARKER, prepare_output_dir, write_atomic

@@ -141,8 +141,8 @@ def test_study_with_a_wall_and_a_curved_reference_is_bad_input(
 
 def test_monte_carlo_on_a_local_dask_cluster() -> None:
     distributed = pytest.importorskip("distributed")
-    from ioext_pin.studies.montecarlo import DaskExecutor, LocalExecutor, run_study
     from ioext_pin.sim.scenario import load_scenario
+    from ioext_pin.studies.montecarlo import DaskExecutor, LocalExecutor, run_study
     from ioext_pin.studies.paper import monte_carlo_specs
 
     specs = monte_carlo_specs(load_scenario("scenario1", ["duration=0.5", "mass_mismatch=0.1"]),

@@ -8,12 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _platforms import heavy_platform, offset_com_platform, tilted_platform
 
+from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.engine.tracking import PAPER_GAINS
 from ioext_pin.sim import run_scenario, simulate
-from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.setup import resolve
@@ -243,8 +242,8 @@ def test_contact_feedforward_matches_rigid_body_terms() -> None:
 def test_force_task_gains_are_hurwitz() -> None:
     """The bundled force task's tracking gains with integral action, and the thrust-integral loop
     ``s^3 + L2 s^2 + L1 s + L1 k_T``, are Hurwitz (checked by the engine)."""
-    from ioext_pin.studies.paper import force_task_scenario
     from ioext_pin.engine.tracking import TrackingGains, hurwitz_roots_check
+    from ioext_pin.studies.paper import force_task_scenario
 
     task = force_task_scenario(load_scenario("scenario2"))
     names = ("vx", "vy", "vz", "psi", "phi", "theta")
@@ -320,7 +319,6 @@ def test_equal_controllers_share_one_compiled_fold() -> None:
     """Controllers are values: two builds from equal scenarios are equal, hash alike and get the
     same compiled fold; a different reference is a different controller."""
     from ioext_pin.sim.fold import compiled_fold
-    from ioext_pin.sim.plant import PlantParameters
     from ioext_pin.sim.simulation import build_controller
 
     a = build_controller("quad-io", load_scenario("scenario1", ["mass_mismatch=0.1"]))

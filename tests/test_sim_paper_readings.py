@@ -14,11 +14,11 @@ import pytest
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim import simulate
-from ioext_pin.studies.archive import decimated, select_runs, write_index
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.studies.statistics import contact_row, contact_table, divergence_cause
+from ioext_pin.studies.archive import decimated, select_runs, write_index
 from ioext_pin.studies.paper import force_task_scenario, monte_carlo_specs
+from ioext_pin.studies.statistics import contact_row, contact_table, divergence_cause
 
 # the wall 4.6 m ahead: first contact after about 2.5 s
 NEAR_WALL = ["initial.position=[0, 20, 10]"]

@@ -8,13 +8,13 @@ import pytest
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import bundled_platform, load_platform
+from ioext_pin.sim import fold, simulate
+from ioext_pin.sim import simulation as sim
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.plant import PinocchioPlant, PlantParameters, casadi_plant
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.setup import resolve
 from ioext_pin.sim.status import status_kind
-from ioext_pin.sim import fold, simulate
-from ioext_pin.sim import simulation as sim
 
 
 @pytest.mark.parametrize("name", ["quad_io_tool", "quad_io_tool_tip"])

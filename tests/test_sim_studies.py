@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.sim.scenario import load_scenario
-from ioext_pin.studies.statistics import aggregate
+from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest
 from ioext_pin.studies.paper import force_task_scenario, monte_carlo_specs
+from ioext_pin.studies.statistics import aggregate
 
 ROOT = Path(__file__).resolve().parent.parent
 

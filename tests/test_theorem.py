@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from ioext_pin.engine.envelope import Envelope
-from ioext_pin.errors import ConfigError
 from ioext_pin.engine.systems import Actuation, AuxiliaryOutput, Plant, compose
 from ioext_pin.engine.theorem import IOExtProblem, check
+from ioext_pin.errors import ConfigError
 
 ENV = Envelope.from_ranges({"z1": (-1.0, 1.0), "z2": (-1.0, 1.0), "z3": (-1.0, 1.0)})
 CUSTOM = Path(__file__).resolve().parent.parent / "analysis" / "custom_system.py"

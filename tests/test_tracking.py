@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from ioext_pin.errors import GainError
 from ioext_pin.engine.tracking import (
     TrackingGains,
     characteristic_polynomial,
@@ -15,6 +14,7 @@ from ioext_pin.engine.tracking import (
     tracking_law,
     tracking_law_fn,
 )
+from ioext_pin.errors import GainError
 
 NAMES = ("vx", "vy", "vz", "psi", "phi", "theta")
 RHO = (3, 3, 3, 2, 2, 2)

@@ -22,8 +22,15 @@ from ioext_pin.linear.verification import is_stable, loop_verdict
 from ioext_pin.platforms.model import bundled_platform, load_platform
 from ioext_pin.sim.result import actuator_usage
 from ioext_pin.sim.scenario import Limits
-from ioext_pin.sim.status import (STATUS_KINDS, exit_code, failed, feasibility_status,
-                                  singular_at, status_kind, stopped_by)
+from ioext_pin.sim.status import (
+    STATUS_KINDS,
+    exit_code,
+    failed,
+    feasibility_status,
+    singular_at,
+    status_kind,
+    stopped_by,
+)
 
 
 # -- the vocabulary ---------------------------------------------------------------------------

@@ -16,8 +16,8 @@ import json
 from pathlib import Path
 
 import pytest
-
 from _platform_files import bundled_text
+
 from ioext_pin.cli import main
 
 CRAZYFLIE_URDF = """<?xml version="1.0"?>

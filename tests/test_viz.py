@@ -12,9 +12,9 @@ import pytest
 from _runs import page_clips, page_commands, synthetic_result, write_run
 
 from ioext_pin import viz
-from ioext_pin.viz import scene
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError, SimulationError
+from ioext_pin.viz import scene
 
 
 def test_rpy_quaternion_matches_pinocchio():

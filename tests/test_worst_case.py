@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.platforms.quadrotor import load_problem
 from ioext_pin.gamma.worst_case import find_worst_case, problem_worst_case
+from ioext_pin.platforms.quadrotor import load_problem
 
 
 def bowl(center: np.ndarray, floor: float) -> ca.Function:

@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
+from ioext_pin.engine.theorem import check
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.platforms.quadrotor import build_problem
-from ioext_pin.engine.theorem import check
 
 
 def _median_time(fn, repeat: int) -> float:

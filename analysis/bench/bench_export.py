@@ -27,8 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ioext_pin.codegen import compile_function
-from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation_counts,
-                                   run_bench)
+from ioext_pin.export.cost import clock_hz, cpu_model, flop_bound_ns, operation_counts, run_bench
 from ioext_pin.export.gains import export_gains
 from ioext_pin.export.library import export_library
 from ioext_pin.export.outer_loop import OuterLoop, outer_loop

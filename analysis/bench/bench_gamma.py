@@ -119,7 +119,7 @@ def main() -> None:
     print(f"sigma_min + sigma_max of Gamma (Jacobi SVD path, also 'cond'): "
           f"{figure(walls_j, cpus_j)}")
     _, cpu_e, G = timed(1, lambda: kernel.evaluate(X))
-    walls_n, cpus_n, s = timed(args.repeats, lambda: np.linalg.svd(G, compute_uv=False))
+    walls_n, cpus_n, s = timed(args.repeats, lambda: np.linalg.svd(G, compute_uv=False))  # noqa: F821
     print(f"numpy.linalg.svd on the stacked (N, 6, 6) matrices: {figure(walls_n, cpus_n)} "
           f"(+ Gamma into the buffer {cpu_e[0]:.3f} s CPU)")
     rel = np.abs(smin - s[:, -1]) / s[:, -1]

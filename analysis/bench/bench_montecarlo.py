@@ -24,9 +24,9 @@ import time
 
 import numpy as np
 
-from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest, run_digest, run_study
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.simulation import prepare_simulators
+from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest, run_digest, run_study
 from ioext_pin.studies.paper import monte_carlo_specs
 
 #: issue 28's figures on a 2-core EPYC (Zen 3): 100 runs 10.4 s CPU, 85-89 ms per run beyond

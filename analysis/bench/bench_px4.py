@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
+from ioext_pin.platforms.model import load_platform
 from ioext_pin.px4.loop import Airframe, Px4Loop
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.sim import load_scenario, simulate
-from ioext_pin.platforms.model import load_platform
 
 BASELINE_STEP = "157 us per step (first version, AMD EPYC Zen 1, shared)"
 BASELINE_FLIGHT = "40 s of Scenario 1 in 20-25 s wall (first version, shared 2 cores)"

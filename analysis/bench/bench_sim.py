@@ -16,10 +16,10 @@ import statistics
 import time
 from collections.abc import Callable
 
-from ioext_pin.studies.montecarlo import LocalExecutor, run_study
-from ioext_pin.studies.setup import load_setup
 from ioext_pin.sim import Simulator, Workspace, simulate
+from ioext_pin.studies.montecarlo import LocalExecutor, run_study
 from ioext_pin.studies.paper import monte_carlo_specs
+from ioext_pin.studies.setup import load_setup
 
 
 def _cpu() -> float:

@@ -26,14 +26,19 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import (add_aux_argument, add_platform_argument,
-                                      non_negative_int, positive_float, positive_int)
+from ioext_pin.commands._args import (
+    add_aux_argument,
+    add_platform_argument,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
-    from ioext_pin.platforms.model import ThrustDemand, TrimThrust
     from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
+    from ioext_pin.platforms.model import ThrustDemand, TrimThrust
     from ioext_pin.platforms.quadrotor import QuadrotorProblem
 
 NAME = "check"
@@ -71,11 +76,11 @@ _SECONDS_PER_SAMPLE = 1.0e-4
 
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
-    from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.platforms.manipulator_problem import load_any_problem
     from ioext_pin.engine.proof import ProofBudget
     from ioext_pin.engine.theorem import check
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
+    from ioext_pin.outputs import strict_json_dumps
+    from ioext_pin.platforms.manipulator_problem import load_any_problem
 
     refuse_if_too_large(f"check --samples {args.samples}",
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),

@@ -33,8 +33,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, non_negative_int,
-                                      positive_float, positive_int)
+from ioext_pin.commands._args import (
+    add_aux_argument,
+    add_output_arguments,
+    add_platform_argument,
+    non_negative_int,
+    positive_float,
+    positive_int,
+)
 from ioext_pin.errors import EXIT_NEGATIVE
 
 NAME = "export"
@@ -133,9 +139,8 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.export.gains import export_gains
     from ioext_pin.export.library import DEFAULT_BENCH_CALLS, export_library, function_digest
     from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
-    from ioext_pin.platforms.quadrotor import load_problem
-
     from ioext_pin.outputs import output_dir, prepare_output_dir, strict_json_dumps
+    from ioext_pin.platforms.quadrotor import load_problem
 
     reuse = args.verify and args.out is not None and (Path(args.out) / "layout.json").is_file()
     if args.out is not None and not reuse:   # --verify of an existing export re-uses it when
@@ -152,8 +157,11 @@ def run(args: argparse.Namespace) -> int:
     internal = None
     assignment = None
     if args.internal is not None:
-        from ioext_pin.sim.internal import (assignment_for, internal_controller_function,
-                                            internal_spec_from)
+        from ioext_pin.sim.internal import (
+            assignment_for,
+            internal_controller_function,
+            internal_spec_from,
+        )
         from ioext_pin.sim.model import Model
 
         internal = internal_spec_from(args.internal)

@@ -155,10 +155,10 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify
-    from ioext_pin.platforms.internal_model import ParametricController
-    from ioext_pin.platforms.internal_file import write_model
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.outputs import atomic_target, output_dir, prepare_output_dir, strict_json_dumps
+    from ioext_pin.platforms.internal_file import write_model
+    from ioext_pin.platforms.internal_model import ParametricController
     from ioext_pin.platforms.model import load_platform
 
     if args.out is not None:

@@ -28,8 +28,14 @@ import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ioext_pin.commands._args import (add_output_arguments, add_aux_argument, add_platform_argument, int_at_least,
-                                      positive_int, non_negative_int)
+from ioext_pin.commands._args import (
+    add_aux_argument,
+    add_output_arguments,
+    add_platform_argument,
+    int_at_least,
+    non_negative_int,
+    positive_int,
+)
 from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
@@ -73,10 +79,9 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.envelope import Envelope
     from ioext_pin.errors import ConfigError
     from ioext_pin.gamma.maps import parse_range
-    from ioext_pin.platforms.model import load_platform
-
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
     from ioext_pin.outputs import output_dir, prepare_output_dir
+    from ioext_pin.platforms.model import load_platform
 
     res = args.res or (121 if args.mount else 400)
     points = res * res * (args.samples if args.mount else 1)
@@ -124,9 +129,9 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
             yr: Range, res: int, out: Path, command: str) -> int:
     from ioext_pin.gamma.maps import compute_map, map_statistics, parse_fixed
     from ioext_pin.gamma.pages import save_map
-    from ioext_pin.platforms.quadrotor import build_problem
     from ioext_pin.gamma.worst_case import problem_worst_case
     from ioext_pin.outputs import write_json
+    from ioext_pin.platforms.quadrotor import build_problem
 
     problem = build_problem(platform, aux=args.aux)
     data = _header(args, platform, out, command, "state_map")

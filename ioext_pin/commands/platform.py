@@ -66,9 +66,8 @@ def format_summary(summary: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import strict_json_dumps
-    from ioext_pin.platforms.model import PLATFORM_SCHEMA, load_platform
-
     from ioext_pin.platforms.manipulator import is_manipulator, load_manipulator
+    from ioext_pin.platforms.model import PLATFORM_SCHEMA, load_platform
 
     if args.keys:
         return print_keys(PLATFORM_SCHEMA.rows(), args.json)

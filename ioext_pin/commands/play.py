@@ -58,9 +58,8 @@ def remote_hint(url: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
-
     from ioext_pin.studies.archive import select_runs
+    from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
 
     options = PlaybackOptions(fps=args.fps, speed=args.speed, ghost=args.ghost)
     paths = [p for target in args.runs for p in select_runs(target, args.run, args.worst)]

@@ -52,8 +52,13 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, non_negative_int,
-                                      positive_int, print_keys)
+from ioext_pin.commands._args import (
+    add_keys_argument,
+    add_output_arguments,
+    non_negative_int,
+    positive_int,
+    print_keys,
+)
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
@@ -270,8 +275,14 @@ def _interrupted(scenario: Setup, payload: dict[str, Any], out: Path | None,
 
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        safe_name,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.sim.scenario import scenario_keys
     from ioext_pin.studies.setup import load_scenario, resolve
 

@@ -261,8 +261,13 @@ def _tolerance(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ioext_pin.linear.tolerance import tolerance_figure, tolerance_report
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.platforms.model import platform_path
 
     scenario = _scenario(args)
@@ -292,12 +297,17 @@ def run(args: argparse.Namespace) -> int:
         if name is not None and not platform_path(name).is_file():
             raise ConfigError(f"{what} file not found: {name}")
 
-    import numpy as np                         # after the checks: a typo fails in milliseconds
+    import numpy as np  # after the checks: a typo fails in milliseconds
 
     from ioext_pin.linear.plots import write_figures
     from ioext_pin.linear.verification import verify
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        strict_json_dumps,
+        write_json,
+    )
 
     if args.internal_mismatch is not None and args.tolerance:
         raise ConfigError("--tolerance and --internal-mismatch are two different studies: "

@@ -23,8 +23,14 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.envelope import Envelope
-from ioext_pin.engine.operating import (SCALE_SAMPLES, SINGULAR_SIGMA, PointCheck, check_point,
-                                        equilibration, hover_state)
+from ioext_pin.engine.operating import (
+    SCALE_SAMPLES,
+    SINGULAR_SIGMA,
+    PointCheck,
+    check_point,
+    equilibration,
+    hover_state,
+)
 from ioext_pin.engine.proof import ProofBudget, ProofResult, point_values, prove_full_rank
 
 __all__ = ["Certificate", "MatrixCertificate", "certify", "describe"]

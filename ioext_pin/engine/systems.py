@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ioext_pin.errors import ConfigError, GainError
 from ioext_pin.engine.lie import LieChain
+from ioext_pin.errors import ConfigError, GainError
 
 __all__ = [
     "Plant",

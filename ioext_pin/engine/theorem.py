@@ -46,15 +46,15 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ioext_pin.engine.certify import Certificate, certify, describe
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.engine.conditioning import rank as numerical_rank
-from ioext_pin.engine.certify import Certificate, certify, describe
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.lie import LieChain, is_structural_zero
 from ioext_pin.engine.operating import SINGULAR_SIGMA, hover_state
 from ioext_pin.engine.proof import ProofBudget
-from ioext_pin.errors import ConfigError, SingularityError
-from ioext_pin.engine.lie import LieChain, is_structural_zero
 from ioext_pin.engine.systems import CompactSystem, InternalController
+from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.outputs import finite_or_none
 
 __all__ = [

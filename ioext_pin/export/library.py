@@ -35,11 +35,14 @@ from ioext_pin.codegen import find_compiler
 from ioext_pin.errors import ConfigError
 from ioext_pin.escape import c_comment, c_identifier, c_string, markdown_code, markdown_text
 from ioext_pin.export.build import build_shared, make
-from ioext_pin.export.cost import (clock_hz, cpu_model, flop_bound_ns, operation_counts,
-                                   run_bench)
+from ioext_pin.export.cost import clock_hz, cpu_model, flop_bound_ns, operation_counts, run_bench
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
-from ioext_pin.export.vectors import (ReferenceVectors, reference_vectors, scenario_replay,
-                                      write_vectors)
+from ioext_pin.export.vectors import (
+    ReferenceVectors,
+    reference_vectors,
+    scenario_replay,
+    write_vectors,
+)
 from ioext_pin.outputs import write_atomic
 
 __all__ = ["export_library", "write_library", "write_readme", "render", "STATIC_FILES",

@@ -40,8 +40,8 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 from ioext_pin.escape import printable
-from ioext_pin.export.controller import Status, StepResult
 from ioext_pin.export.build import export_sources
+from ioext_pin.export.controller import Status, StepResult
 
 __all__ = ["LibraryController", "library_file"]
 

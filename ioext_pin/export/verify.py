@@ -35,13 +35,13 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.export.controller import InProcessController
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.export.sil import LibraryController
+from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
 from ioext_pin.sim.internal import InternalSpec
 from ioext_pin.sim.status import COMPLETED, INFEASIBLE, status_kind
 
 #: closed-loop statuses of a run that flew the scenario to its end (an infeasible run did: its
 #: demanded thrust left a rotor's range, which the verdict line notes)
 FLOWN = (COMPLETED, INFEASIBLE)
-from ioext_pin.export.vectors import ReferenceVectors, run_controller, scenario_replay, with_probes
 
 __all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
            "DEFAULT_SCENARIOS", "DEFAULT_TOL", "DEFAULT_CLOSED_LOOP_TOL"]
@@ -178,9 +178,9 @@ def verify_closed_loop(law: OuterLoop, directory: str,
     """Fly each scenario in the simulator with the library and with the in-process law
     (module docstring); ``duration`` (s) shortens every scenario; ``internal``: the law was
     exported for this internal controller, which then also flies."""
+    from ioext_pin.export.sim_controller import ExportedQuadIOController
     from ioext_pin.sim import Simulator
     from ioext_pin.sim.controllers import QuadIOController
-    from ioext_pin.export.sim_controller import ExportedQuadIOController
 
     out = []
     for name in scenarios:

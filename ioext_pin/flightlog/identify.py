@@ -27,13 +27,16 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import least_squares
 
+from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.engine.systems import DEFAULT_INTERNAL_POLE
 from ioext_pin.errors import FlightLogError
-from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
-                                             spline_derivatives)
-from ioext_pin.platforms.internal_model import RHO1, ParametricController, inertia_matrix
+from ioext_pin.flightlog.derivatives import (
+    DEFAULT_CUTOFF_HZ,
+    REFERENCE_CUTOFF_HZ,
+    spline_derivatives,
+)
 from ioext_pin.flightlog.record import FlightRecord
-from ioext_pin.engine.angles import wrap_angle
+from ioext_pin.platforms.internal_model import RHO1, ParametricController, inertia_matrix
 
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform

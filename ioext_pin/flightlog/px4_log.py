@@ -45,7 +45,7 @@ def px4_parameters_from_ulog(path: str | Path) -> LoggedPx4:
     """The PX4 controller parameters of the ULog ``path``; FlightLogError (one line) when the
     file cannot be read or its values cannot fly (a hover thrust outside the thrust range, ...).
     """
-    from ioext_pin.flightlog.reader import ulog_parameters   # scipy: only when a log is read
+    from ioext_pin.flightlog.reader import ulog_parameters  # scipy: only when a log is read
 
     logged, firmware = ulog_parameters(path)
     found = {k: v for k, v in logged.items() if k in DEFAULTS}

@@ -13,8 +13,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.flightlog.derivatives import (DEFAULT_CUTOFF_HZ, REFERENCE_CUTOFF_HZ,
-                                             spline_derivatives)
+from ioext_pin.flightlog.derivatives import (
+    DEFAULT_CUTOFF_HZ,
+    REFERENCE_CUTOFF_HZ,
+    spline_derivatives,
+)
 from ioext_pin.flightlog.record import FlightRecord
 
 if TYPE_CHECKING:

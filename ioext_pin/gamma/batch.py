@@ -51,8 +51,14 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import (build_library, cache_key, cached_library, cached_load,
-                               find_compiler, warn_fallback)
+from ioext_pin.codegen import (
+    build_library,
+    cache_key,
+    cached_library,
+    cached_load,
+    find_compiler,
+    warn_fallback,
+)
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.errors import ConfigError
 from ioext_pin.gamma.sigma_min_kernel import SIGMA_MIN_SOURCE

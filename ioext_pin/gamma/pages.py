@@ -17,15 +17,15 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.engine.conditioning import SINGULAR_RTOL
 from ioext_pin.figure_style import axis_label, state_label
 from ioext_pin.formatting import format_number, format_value
-from ioext_pin.units import state_unit
+from ioext_pin.gamma import raster
+from ioext_pin.gamma.maps import METRICS, MapResult, constant_reading, map_statistics
+from ioext_pin.gamma.mounting import MountStudy
 from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
-from ioext_pin.engine.conditioning import SINGULAR_RTOL
-from ioext_pin.gamma.maps import METRICS, MapResult, constant_reading, map_statistics
-from ioext_pin.gamma import raster
-from ioext_pin.gamma.mounting import MountStudy
+from ioext_pin.units import state_unit
 
 __all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot_mount", "mount_html"]
 

@@ -52,9 +52,9 @@ import casadi as ca
 import control
 import numpy as np
 
+from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.linear.design import DesignedErrorDynamics, designed_error_dynamics
-from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.plant import PlantParameters, casadi_plant
 from ioext_pin.sim.reference import LineReference

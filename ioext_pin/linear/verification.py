@@ -30,19 +30,24 @@ from typing import Any
 import control
 import numpy as np
 
+from ioext_pin.engine.tracking import characteristic_polynomial
 from ioext_pin.linear import modes as M
 from ioext_pin.linear import robustness as R
 from ioext_pin.linear.loop import ClosedLoop, hover_reference
-from ioext_pin.linear.margins import (MIN_GAIN_MARGIN_DB, MIN_PHASE_MARGIN_DEG,
-                                      closed_loop_system, margin_failures, plant_input_margins,
-                                      sensitivity_curves)
+from ioext_pin.linear.margins import (
+    MIN_GAIN_MARGIN_DB,
+    MIN_PHASE_MARGIN_DEG,
+    closed_loop_system,
+    margin_failures,
+    plant_input_margins,
+    sensitivity_curves,
+)
 from ioext_pin.linear.tolerance import tolerance_summary
 from ioext_pin.linear.zeros import tip_zeros
 from ioext_pin.platforms.model import Platform, bundled_platform, load_platform
 from ioext_pin.platforms.model import platform_path as resolve_platform
 from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.setup import Setup, resolve
-from ioext_pin.engine.tracking import characteristic_polynomial
 
 __all__ = ["verify", "loop_verdict", "is_stable", "LOOPS", "MATCH_TOL", "CROSSCHECK_TOL",
            "TRAJECTORY_TIMES", "crosscheck"]

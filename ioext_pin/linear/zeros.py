@@ -32,8 +32,8 @@ import casadi as ca
 import control
 import numpy as np
 
-from ioext_pin.errors import ConfigError
 from ioext_pin.engine.theorem import IOExtProblem
+from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.rigid_body import rotation_rpy
 

@@ -196,7 +196,7 @@ def resolved(path: Path) -> Path:
     """``path`` made absolute with its links resolved; a link loop is one line."""
     try:
         return path.resolve()
-    except (RuntimeError, OSError) as exc:  # RuntimeError: "Symlink loop" before Python 3.13
+    except (RuntimeError, OSError):  # RuntimeError: "Symlink loop" before Python 3.13
         raise PlatformError(path, "cannot resolve the path: symbolic-link loop (too many levels "
                             "of symbolic links)") from None
 

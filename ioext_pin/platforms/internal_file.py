@@ -49,10 +49,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ioext_pin.errors import ConfigError
-from ioext_pin.outputs import write_atomic
 from ioext_pin.inputs import parse_toml, read_text_file
-from ioext_pin.schema import rigid_body_problem
+from ioext_pin.outputs import write_atomic
 from ioext_pin.platforms.internal_model import RHO1
+from ioext_pin.schema import rigid_body_problem
 
 if TYPE_CHECKING:
     from ioext_pin.flightlog.identify import Estimate

@@ -43,10 +43,19 @@ import pinocchio as pin
 from ioext_pin.errors import PlatformError
 from ioext_pin.inputs import read_text_file
 from ioext_pin.platforms.files import platform_path
-from ioext_pin.platforms.model import (Platform, placed_parts, platform_from_settings,
-                                       read_settings, urdf_source)
-from ioext_pin.platforms.parts import (add_part_masses, add_rotor_frames, check_output_names,
-                                       rotor_entries)
+from ioext_pin.platforms.model import (
+    Platform,
+    placed_parts,
+    platform_from_settings,
+    read_settings,
+    urdf_source,
+)
+from ioext_pin.platforms.parts import (
+    add_part_masses,
+    add_rotor_frames,
+    check_output_names,
+    rotor_entries,
+)
 from ioext_pin.platforms.urdf import build_model, lock_joints, movable_joints
 from ioext_pin.schema import did_you_mean
 

@@ -37,15 +37,29 @@ import numpy as np
 import pinocchio as pin
 
 from ioext_pin.engine.envelope import Envelope, StateRange
-from ioext_pin.engine.systems import (Actuation, AuxiliaryOutput, CompactSystem, InternalModel,
-                                      Plant, compose, derivative_name)
+from ioext_pin.engine.systems import (
+    Actuation,
+    AuxiliaryOutput,
+    CompactSystem,
+    InternalModel,
+    Plant,
+    compose,
+    derivative_name,
+)
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.manipulator import Manipulator, is_manipulator, load_manipulator
 from ioext_pin.platforms.multibody import Kinematics, Multibody
-from ioext_pin.platforms.quadrotor import (AUX_KINDS, PLANT_STATES, PRIMARY_OUTPUTS,
-                                           REFERENCE_NAMES, QuadrotorProblem, aux_channel_names,
-                                           default_envelope, load_problem)
+from ioext_pin.platforms.quadrotor import (
+    AUX_KINDS,
+    PLANT_STATES,
+    PRIMARY_OUTPUTS,
+    REFERENCE_NAMES,
+    QuadrotorProblem,
+    aux_channel_names,
+    default_envelope,
+    load_problem,
+)
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 from ioext_pin.platforms.rotors import wrench_matrix
 

@@ -34,15 +34,48 @@ import pinocchio as pin
 
 from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.platforms.files import (
-    ALLOCATIONS, AUXILIARY_OUTPUTS, BUNDLED_PLATFORMS, PLATFORM_SCHEMA, TIP_OUTPUTS, URDF_DIR,
-    bundled_platform, package_dirs, platform_path, read_platform_file, resolve_uri, resolved)
+    ALLOCATIONS,
+    AUXILIARY_OUTPUTS,
+    BUNDLED_PLATFORMS,
+    PLATFORM_SCHEMA,
+    TIP_OUTPUTS,
+    URDF_DIR,
+    bundled_platform,
+    package_dirs,
+    platform_path,
+    read_platform_file,
+    resolve_uri,
+    resolved,
+)
 from ioext_pin.platforms.parts import (
-    DEFAULT_AUXILIARY_OUTPUTS, AddedPart, add_part_masses, add_rotor_frames, check_inertia,
-    frame_placement, outputs, require, rotor_entries, rotors, tip_frame)
+    DEFAULT_AUXILIARY_OUTPUTS,
+    AddedPart,
+    add_part_masses,
+    add_rotor_frames,
+    check_inertia,
+    frame_placement,
+    outputs,
+    require,
+    rotor_entries,
+    rotors,
+    tip_frame,
+)
 from ioext_pin.platforms.rotors import (
-    Rotor, ThrustDemand, TrimThrust, allocation_rank, frozen, wrench_matrix)
+    Rotor,
+    ThrustDemand,
+    TrimThrust,
+    allocation_rank,
+    frozen,
+    wrench_matrix,
+)
 from ioext_pin.platforms.urdf import (
-    UrdfText, build_model, check_bodies, joint_axis, lock_joints, read_urdf)
+    UrdfText,
+    build_model,
+    check_bodies,
+    joint_axis,
+    lock_joints,
+    read_urdf,
+)
 from ioext_pin.platforms.xacro_files import expand_xacro, is_xacro
 
 __all__ = [

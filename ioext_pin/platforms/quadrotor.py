@@ -64,8 +64,14 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.envelope import Envelope, StateRange
-from ioext_pin.engine.systems import (Actuation, AuxiliaryOutput, CompactSystem, Plant, compose,
-                                      derivative_name)
+from ioext_pin.engine.systems import (
+    Actuation,
+    AuxiliaryOutput,
+    CompactSystem,
+    Plant,
+    compose,
+    derivative_name,
+)
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.platforms.model import AUXILIARY_OUTPUTS, Platform, load_platform

@@ -46,17 +46,17 @@ exceeds a threshold.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.theorem import IOExtProblem
-from ioext_pin.errors import ConfigError
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, assignment_for, internal_controller_function

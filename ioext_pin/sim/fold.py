@@ -38,8 +38,14 @@ from ioext_pin.codegen import Library, compile_libraries
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import ControlLaw, Controller
 from ioext_pin.sim.noise_filter import filter_library, keep_filter, missing_filters
-from ioext_pin.sim.plant import (N_THETA, PlantKey, PlantParameters, actuator_command,
-                                 casadi_plant, plant_size)
+from ioext_pin.sim.plant import (
+    N_THETA,
+    PlantKey,
+    PlantParameters,
+    actuator_command,
+    casadi_plant,
+    plant_size,
+)
 from ioext_pin.sim.realism import ESTIMATED_STATES, PlantDynamics
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",

@@ -17,7 +17,6 @@ at the first bad step, so a saved run never contains NaN.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -25,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.errors import SimulationError
+from ioext_pin.outputs import strict_json_dumps, write_with
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "actuator_usage"]
 

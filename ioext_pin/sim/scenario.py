@@ -193,8 +193,8 @@ def _check_gains(where: str, gains: Gains) -> None:
     """:class:`ConfigError` unless the error polynomials of ``gains`` are Hurwitz (the default
     integral gain of :func:`ioext_pin.engine.tracking.default_integral_gain` keeps them Hurwitz;
     the control law checks the augmented polynomials again)."""
-    from ioext_pin.errors import GainError
     from ioext_pin.engine.tracking import hurwitz_roots_check
+    from ioext_pin.errors import GainError
 
     rows = [("velocity", gains.velocity), ("attitude", gains.attitude)] + list(gains.outputs)
     for key, row in rows:

@@ -45,14 +45,32 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
-from ioext_pin.sim.controllers import (CONTROLLERS, LIBRARY_CONTROLLERS, Controller, QuadController,
-                                       QuadIOController)
-from ioext_pin.sim.fold import (CHUNK, FoldKey, Folds, InputPipeline, compiled_folds,
-                                extra_states, measurement_channels)
+from ioext_pin.sim.controllers import (
+    CONTROLLERS,
+    LIBRARY_CONTROLLERS,
+    Controller,
+    QuadController,
+    QuadIOController,
+)
+from ioext_pin.sim.fold import (
+    CHUNK,
+    FoldKey,
+    Folds,
+    InputPipeline,
+    compiled_folds,
+    extra_states,
+    measurement_channels,
+)
 from ioext_pin.sim.model import Model, platform_record
 from ioext_pin.sim.noise import noise_channels
-from ioext_pin.sim.plant import (PinocchioPlant, PlantKey, PlantParameters, actuator_command,
-                                 auxiliary_names, trim_thrusts)
+from ioext_pin.sim.plant import (
+    PinocchioPlant,
+    PlantKey,
+    PlantParameters,
+    actuator_command,
+    auxiliary_names,
+    trim_thrusts,
+)
 from ioext_pin.sim.realism import ESTIMATED_STATES, MEASUREMENT_SEED_TAG, PlantDynamics
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import BACKENDS, Scenario

@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.engine.hover_trim import state_text
 from ioext_pin.gamma.batch import BatchKernel
 from ioext_pin.sim.controllers import Controller
-from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.sim.result import ANGLE_OUTPUTS, RecordLayout
 from ioext_pin.sim.scenario import Limits
 

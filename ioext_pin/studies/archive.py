@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_json
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_json, read_text_file
+from ioext_pin.outputs import write_json
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["ARCHIVE_RATE_HZ", "INDEX_NAME", "decimated", "save_decimated", "write_index",

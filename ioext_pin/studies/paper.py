@@ -29,19 +29,26 @@ from typing import Any
 
 import numpy as np
 
-from ioext_pin.outputs import atomic_target, write_json, write_with
 from ioext_pin.errors import ConfigError
-from ioext_pin.studies.archive import run_file_name, write_index
-from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
-from ioext_pin.studies.figures import plot_comparison, plot_robustness
+from ioext_pin.outputs import atomic_target, write_json, write_with
 from ioext_pin.sim.reference import ForceLaw, LineReference
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.simulation import build_controller
-from ioext_pin.studies.statistics import (ErrorSummary, aggregate, contact_row, contact_table,
-                                      force_task_metrics, mismatch_impact, robustness_table,
-                                      status_counts)
+from ioext_pin.studies.archive import run_file_name, write_index
+from ioext_pin.studies.figures import plot_comparison, plot_robustness
+from ioext_pin.studies.montecarlo import Executor, RunDigest, RunSpec, run_study
+from ioext_pin.studies.statistics import (
+    ErrorSummary,
+    aggregate,
+    contact_row,
+    contact_table,
+    force_task_metrics,
+    mismatch_impact,
+    robustness_table,
+    status_counts,
+)
 
 __all__ = ["write_run_index", "contact_specs", "contact_worker", "contact_seed_study",
            "CONTACT_VARIANTS", "ROBUSTNESS_CASES", "MISMATCH_DRAWS", "monte_carlo_specs",
@@ -283,8 +290,8 @@ def contact_specs(scenario: Setup | Scenario, seeds: int, seed: int,
 def contact_worker(spec: RunSpec) -> dict[str, Any]:
     """Simulate one Scenario 2 spec (saving it when ``spec.archive``) and return its
     :func:`~ioext_pin.studies.statistics.contact_row` with the spec's label."""
-    from ioext_pin.studies.archive import save_decimated
     from ioext_pin.sim.simulation import Simulator
+    from ioext_pin.studies.archive import save_decimated
 
     result = Simulator.for_scenario(spec.scenario, spec.controller).run(
         spec.scenario, seed=spec.seed, background=False)
@@ -300,8 +307,8 @@ def contact_seed_study(scenario: Setup | Scenario, seeds: int, seed: int, *,
     ``{"rows": [...], "table": {variant: {controller: {"noise": contact_table,
     "noise_free": contact_row}}}}``; with ``archive`` the runs and ``index.json`` are saved."""
     scenario = as_setup(scenario)
-    from ioext_pin.studies.montecarlo import LocalExecutor
     from ioext_pin.sim.simulation import prepare_simulators
+    from ioext_pin.studies.montecarlo import LocalExecutor
 
     specs = contact_specs(scenario, seeds, seed, archive)
     executor = executor or LocalExecutor()

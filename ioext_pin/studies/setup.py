@@ -13,8 +13,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from ioext_pin.export import sim_controller  # noqa: F401  (registers the library controller)
-from ioext_pin.flightlog import px4_log  # noqa: F401  (registers the ULog parameter reader)
-from ioext_pin.flightlog import references  # noqa: F401  (registers "log" and "ident")
+from ioext_pin.flightlog import (
+    px4_log,  # noqa: F401  (registers the ULog parameter reader)
+    references,  # noqa: F401  (registers "log" and "ident")
+)
 from ioext_pin.sim.scenario import Scenario
 from ioext_pin.sim.scenario import load_scenario as _load
 from ioext_pin.sim.setup import Setup, resolve

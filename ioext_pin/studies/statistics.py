@@ -15,9 +15,9 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from ioext_pin.studies.montecarlo import RunDigest
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.status import STATUS_KINDS, status_kind
+from ioext_pin.studies.montecarlo import RunDigest
 
 __all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "status_counts",
            "force_task_metrics", "contact_row", "contact_table"]
