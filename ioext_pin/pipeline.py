@@ -3,7 +3,11 @@
 ``ioext demo`` runs these stages into one output folder (each stage writing into its own
 subfolder or file, so that no stage refuses another's results) and the report
 (:mod:`ioext_pin.report`) shows each part with the command that regenerates it, both from this
-single list. ``{out}`` in an argument stands for the output folder. Every stage that writes a
+single list. Each stage declares the folder it writes into and the files it writes there
+(:attr:`Stage.folder`, :attr:`Stage.files`): the report reads them from there
+(:meth:`Stage.path`, :meth:`Stage.where`) and spells no folder or file name of its own.
+``{out}`` in an argument stands for the output folder, ``{folder}`` for the stage's folder in
+it and ``{file}`` for its main file. Every stage that writes a
 folder passes ``--force``, so that its line, run again from inside the demo's folder, replaces
 its part (``--force`` only empties a folder ioext wrote; a fresh one stays as it is). Stages are
 independent unless ``after`` names the stages whose output they read (playback reads Scenario
@@ -13,11 +17,15 @@ independent unless ``after`` names the stages whose output they read (playback r
 
 from __future__ import annotations
 
+import fnmatch
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Stage", "STAGES", "DEMO_RUNS", "stage", "prerequisites", "schedule"]
+__all__ = ["Stage", "STAGES", "DEMO_RUNS", "STAGE_LOG", "stage", "prerequisites", "schedule"]
+
+#: file (relative to the output folder) in which ``ioext demo`` records the stages it ran
+STAGE_LOG = "logs/stages.json"
 
 
 @dataclass(frozen=True)
@@ -27,10 +35,15 @@ class Stage:
     Attributes
     ----------
     key : name of the stage (and of the report section it feeds).
-    argv : arguments after ``ioext``; ``{out}`` is replaced by the output folder.
+    argv : arguments after ``ioext``; ``{out}`` is replaced by the output folder, ``{folder}``
+        by the stage's folder in it, ``{file}`` by its main file.
+    folder : the folder, relative to the output folder, that the stage writes into (``""``:
+        the output folder itself).
+    files : the files it writes there, names or glob patterns (``*.png``); the first is the
+        stage's main file. The report reads only these.
     quick : extra arguments for ``ioext demo --quick`` (shorter studies, coarser maps).
-    stdout : file (relative to the output folder) that receives the command's standard output;
-        ``None`` sends it to ``logs/<key>.txt``.
+    stdout : the command's standard output is its main file (``files[0]``); ``False`` sends it
+        to ``logs/<key>.txt``.
     seeded : the command samples at random and takes ``--seed`` (``ioext demo --seed S``).
     on_platform : the arguments that name a user's platform (``{platform}`` is replaced by it;
         left out for the bundled model): the platform is the model of every stage.
@@ -42,8 +55,10 @@ class Stage:
 
     key: str
     argv: tuple[str, ...]
+    folder: str = ""
+    files: tuple[str, ...] = ()
     quick: tuple[str, ...] = ()
-    stdout: str | None = None
+    stdout: bool = False
     seeded: bool = False
     on_platform: tuple[str, ...] = ()
     after: tuple[str, ...] = ()
@@ -58,17 +73,46 @@ class Stage:
                 + (self.quick if quick else ()))
         if seed is not None and self.seeded:
             args += ("--seed", str(seed))
-        return [a.replace("{out}", str(out)).replace("{platform}", str(platform)) for a in args]
+        return [a.replace("{folder}", f"{out}/{self.folder}")
+                .replace("{file}", f"{out}/{self.shown()}").replace("{out}", str(out))
+                .replace("{platform}", str(platform)) for a in args]
+
+    def where(self, out: str | Path) -> Path:
+        """The stage's folder in output folder ``out``."""
+        return Path(out) / self.folder
+
+    def declares(self, name: str) -> bool:
+        """Whether ``name`` (a file name or one of the patterns) is a file the stage writes."""
+        return name in self.files or any(fnmatch.fnmatchcase(name, p) for p in self.files)
+
+    def path(self, out: str | Path, name: str | None = None) -> Path:
+        """Where the stage writes file ``name`` (default: its main file, ``files[0]``) in
+        output folder ``out``.
+
+        Raises
+        ------
+        KeyError
+            The stage does not declare ``name``.
+        """
+        name = self.files[0] if name is None else name
+        if not self.declares(name):
+            raise KeyError(f"stage {self.key} writes no file {name!r}")
+        return self.where(out) / name
+
+    def shown(self, name: str | None = None) -> str:
+        """File ``name`` (default: the main file) as the report names it: relative to the
+        output folder."""
+        return self.path(".", name).as_posix()
 
     def output_file(self, out: str | Path) -> Path:
         """Where the stage's standard output goes."""
-        return Path(out) / (self.stdout or f"logs/{self.key}.txt")
+        return self.path(out) if self.stdout else Path(out) / f"logs/{self.key}.txt"
 
     def command(self, out: str | Path = "{out}", quick: bool = False,
                 seed: int | None = None, platform: str | Path | None = None) -> str:
         """The shell command line that regenerates this stage's part."""
         line = "ioext " + shlex.join(self.arguments(out, quick, seed, platform))
-        return line + (f" > {Path(out) / self.stdout}" if self.stdout else "")
+        return line + (f" > {self.path(out)}" if self.stdout else "")
 
 
 #: Monte-Carlo runs of the demo's studies (``--mc``): Scenario 1 runs per case, Scenario 2 seeds
@@ -79,30 +123,43 @@ class Stage:
 #: studies: ``ioext simulate scenario1 --study`` and ``ioext simulate scenario2 --study``.
 DEMO_RUNS = {"scenario1": 8, "scenario2": 5}
 
+#: the runs of Scenario 2 that the playback shows (files of the scenario2 stage)
+PLAYED = ("scenario2_quad.npz", "scenario2_quad-io.npz")
+
+_SCENARIO2 = Stage("scenario2", ("simulate", "scenario2", "--study", "--mc", str(DEMO_RUNS["scenario2"]),
+                        "--out", "{folder}", "--force"), folder="scenario2",
+          files=("*.json", "*.png", "*.csv", *PLAYED, "*.npz"),
+          quick=("--set", "duration=12"), seeded=True,
+          on_platform=("--set", "platform={platform}", "--plant", "{platform}"), weight=10.0)
+
 STAGES: tuple[Stage, ...] = (
-    Stage("platform", ("platform", "--json"), stdout="platform.json", on_platform=("{platform}",)),
-    Stage("check", ("check", "--prove", "--json"), quick=("--budget", "10"),
-          stdout="check.json", seeded=True, on_platform=("{platform}",)),
-    Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{out}/maps", "--force"),
+    Stage("platform", ("platform", "--json"), files=("platform.json",), stdout=True,
+          on_platform=("{platform}",)),
+    Stage("check", ("check", "--prove", "--json"), files=("check.json",), stdout=True,
+          quick=("--budget", "10"), seeded=True, on_platform=("{platform}",)),
+    Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{folder}", "--force"),
+          folder="maps", files=("*.png", "closed_form.json", "worst_case.json", "*.json",
+                                "*.html", "*.npz"),
           quick=("--res", "120"), seeded=True, on_platform=("{platform}",), weight=2.0),
     Stage("maps_thrust", ("map", "--x", "phi", "--y", "f3", "--metric", "cond", "--no-worst-case",
-                          "--out", "{out}/maps_thrust", "--force"), quick=("--res", "120"), seeded=True,
-          on_platform=("{platform}",)),
-    Stage("mount", ("map", "--mount", "--out", "{out}/mount", "--force"), quick=("--res", "25"),
+                          "--out", "{folder}", "--force"),
+          folder="maps_thrust", files=("*.png", "closed_form.json", "*.html", "*.npz"),
+          quick=("--res", "120"), seeded=True, on_platform=("{platform}",)),
+    Stage("mount", ("map", "--mount", "--out", "{folder}", "--force"), folder="mount",
+          files=("mount.json", "*.png", "*.html", "*.npz"), quick=("--res", "25"),
           seeded=True, on_platform=("{platform}",), weight=4.0),
-    Stage("verify", ("verify", "--out", "{out}/verify", "--force"), quick=("--quick",), seeded=True,
+    Stage("verify", ("verify", "--out", "{folder}", "--force"), folder="verify",
+          files=("verify.json", "*.png", "*.npz"), quick=("--quick",), seeded=True,
           on_platform=("{platform}",), weight=6.0),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", str(DEMO_RUNS["scenario1"]),
-                        "--out", "{out}/scenario1", "--force"), quick=("--mc", "2", "--set", "duration=6"),
+                        "--out", "{folder}", "--force"), folder="scenario1",
+          files=("*.json", "*.png", "*.csv", "*.npz"), quick=("--mc", "2", "--set", "duration=6"),
           seeded=True, on_platform=("--set", "platform={platform}"), weight=8.0),
-    Stage("scenario2", ("simulate", "scenario2", "--study", "--mc", str(DEMO_RUNS["scenario2"]),
-                        "--out", "{out}/scenario2", "--force"),
-          quick=("--set", "duration=12"), seeded=True,
-          on_platform=("--set", "platform={platform}", "--plant", "{platform}"), weight=10.0),
-    Stage("playback", ("play", "{out}/scenario2/scenario2_quad.npz",
-                       "{out}/scenario2/scenario2_quad-io.npz", "--html", "{out}/playback.html"),
+    _SCENARIO2,
+    Stage("playback", ("play", *("{out}/" + _SCENARIO2.shown(name) for name in PLAYED),
+                       "--html", "{file}"), files=("playback.html",),
           after=("scenario2",)),
-    Stage("report", ("report", "{out}"), after=("*",)),
+    Stage("report", ("report", "{out}"), files=("report.html",), after=("*",)),
 )
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from ioext_pin import pipeline, report
 from ioext_pin.formatting import format_decibel, format_value
-from ioext_pin.report_summary import paper_headline, proof_reading, quick_note
+from ioext_pin.report.summary import paper_headline, proof_reading, quick_note
 
 
 class _Page(HTMLParser):

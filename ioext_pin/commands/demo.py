@@ -197,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.pipeline import STAGES, Stage, prerequisites, schedule
     from ioext_pin.pipeline import stage as stage_named
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.report import STAGE_LOG
+    from ioext_pin.pipeline import STAGE_LOG
     from ioext_pin.stage_verdicts import stage_verdict
 
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses

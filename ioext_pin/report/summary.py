@@ -1,9 +1,9 @@
 """The report's first screen, from parsed artifacts: what failed (in red, first), every stage's
 status, Theorem 1's proof status, the paper's headline result and how quick the run was.
 
-Plain data in, plain strings out (the template escapes them); nothing here reads a file:
-:mod:`ioext_pin.report` parses ``logs/stages.json``, ``check.json`` and the studies' JSON and
-passes them in. The words are the commands' own (``passed`` / ``failed`` / ``error`` of
+Plain data in, plain strings out (the template escapes them); nothing here reads a file: the
+section readers (:mod:`ioext_pin.report.stages`, :mod:`ioext_pin.report.scenario2`, ...) parse
+``logs/stages.json``, ``check.json`` and the studies' JSON and pass them in. The words are the commands' own (``passed`` / ``failed`` / ``error`` of
 :mod:`ioext_pin.stage_verdicts`, ``proven`` / ``violated`` / ``undecided`` of ``check
 --prove``, the run statuses of :mod:`ioext_pin.sim.status`).
 """
@@ -16,20 +16,13 @@ from typing import Any
 
 from ioext_pin.formatting import format_number
 from ioext_pin.pipeline import STAGES
+from ioext_pin.report.text import as_dict, as_list
 
 __all__ = ["stage_rows", "alarm", "logged_option", "theorem_line", "proof_reading", "quick_note",
            "paper_headline", "run_length", "study_counts", "GOOD", "BAD", "WARN"]
 
 GOOD, BAD, WARN = "good", "bad", "warn"
 _MAX_REASON = 300          # characters of a stage's reason on the first screen
-
-
-def _dict(value: Any) -> dict[str, Any]:
-    return value if isinstance(value, dict) else {}
-
-
-def _list(value: Any) -> list[Any]:
-    return value if isinstance(value, list) else []
 
 
 def _short(text: object) -> str:
@@ -41,12 +34,12 @@ def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]
     """One row per pipeline stage ``keys`` (in that order; the report itself, being written, is
     left out): ``key``, ``status`` (``passed`` / ``failed`` / ``error``, or ``not run`` when the
     log has no entry), ``exit``, ``seconds``, ``reason`` (the first reason, cut) and ``cls``."""
-    stages = _dict(log.get("stages"))
+    stages = as_dict(log.get("stages"))
     rows = []
     for key in (k for k in keys if k != "report"):
-        entry = _dict(stages.get(key))
+        entry = as_dict(stages.get(key))
         status = str(entry.get("status", "not run"))
-        reasons = _list(entry.get("reasons"))
+        reasons = as_list(entry.get("reasons"))
         more = f" (+{len(reasons) - 1} more)" if len(reasons) > 1 else ""
         rows.append({"key": key, "status": status,
                      "exit": str(entry.get("exit", "")),
@@ -60,13 +53,13 @@ def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
     """The lines of the red banner: every stage the demo recorded as not passed (in pipeline
     order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
     lines = []
-    failures = [_dict(f) for f in _list(log.get("failures"))]
+    failures = [as_dict(f) for f in as_list(log.get("failures"))]
     order = {s.key: i for i, s in enumerate(STAGES)}
     for failure in sorted(failures, key=lambda f: order.get(str(f.get("stage")), len(order))):
-        reasons = _list(failure.get("reasons"))
+        reasons = as_list(failure.get("reasons"))
         lines.append(f"stage {failure.get('stage')} {failure.get('status')}"
                      + (f": {_short(reasons[0])}" if reasons else ""))
-    verdict = _dict(check).get("verdict")
+    verdict = as_dict(check).get("verdict")
     if verdict == "violated" and not any(line.startswith("stage check") for line in lines):
         lines.append("Theorem 1 violated (check.json)")
     return lines
@@ -74,7 +67,7 @@ def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
 
 def _state(state: Any) -> str:
     """A state dict by its nonzero coordinates: ``f3 = 17.7 (every other state 0)``."""
-    values = {k: format_number(float(v)) for k, v in _dict(state).items()
+    values = {k: format_number(float(v)) for k, v in as_dict(state).items()
               if isinstance(v, (int, float)) and not isinstance(v, bool)}
     items = [f"{k} = {v}" for k, v in values.items() if v != "0"]
     zeros = len(values) - len(items)
@@ -86,7 +79,7 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
     """One sentence on the proof of ``matrix`` (``Γ``, ``A``) from a ``check.json`` condition
     entry (``status``, ``bound``, ``proof``): the proven bound, the failing state, or what is
     left open; without a proof, that the sampled minimum is not a bound."""
-    proof = _dict(entry.get("proof"))
+    proof = as_dict(entry.get("proof"))
     status = str(entry.get("status") or proof.get("status") or "unproven")
     bound = entry.get("bound", proof.get("bound"))
     if status == "proven" and isinstance(bound, (int, float)):
@@ -100,7 +93,7 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
         return (f"{matrix} {point.get('status')} at the {point.get('name')} "
                 f"({_state(point.get('state'))})")
     if status == "violated":
-        found = _dict(proof.get("counterexample"))
+        found = as_dict(proof.get("counterexample"))
         sigma = found.get("sigma_min")
         return (f"{matrix} singular inside the envelope: violated at {_state(found.get('state'))}"
                 + (f" (σ_min {format_number(float(sigma))})"
@@ -126,7 +119,7 @@ def theorem_line(check: dict[str, Any] | None) -> tuple[str, str]:
     if not check:
         return "Theorem 1: not checked", WARN
     verdict = str(check.get("verdict", "unknown"))
-    c2 = _dict(check.get("condition2"))
+    c2 = as_dict(check.get("condition2"))
     text = f"Theorem 1: {verdict} — " + proof_reading("Γ", c2)
     if verdict == "proven":
         return text, GOOD
@@ -152,17 +145,17 @@ def quick_note(log: dict[str, Any]) -> str | None:
     logged command lines; ``None`` for a full run."""
     if log.get("quick") is not True:
         return None
-    stages = _dict(log.get("stages"))
+    stages = as_dict(log.get("stages"))
     parts = []
     for key, label, unit in (("scenario1", "Scenario 1", "runs per case"),
                              ("scenario2", "Scenario 2", "seeds per variant")):
-        command = str(_dict(stages.get(key)).get("command", ""))
+        command = str(as_dict(stages.get(key)).get("command", ""))
         runs = logged_option(command, "--mc")
         seconds = logged_option(command, "--set", "duration=")
         if runs or seconds:
             parts.append(f"{label} {runs or '?'} {unit} × {seconds or 'default'} s")
     for key, label in (("maps", "maps"), ("mount", "mount study")):
-        res = logged_option(str(_dict(stages.get(key)).get("command", "")), "--res")
+        res = logged_option(str(as_dict(stages.get(key)).get("command", "")), "--res")
         if res:
             parts.append(f"{label} at {res} points per axis")
     return ("QUICK RUN (ioext demo --quick), numbers are smoke-test sized, not the paper's: "
@@ -176,7 +169,7 @@ def study_counts(rows: Iterable[Any]) -> dict[str, dict[str, int]]:
 
     counts: dict[str, dict[str, int]] = {}
     for row in rows:
-        row = _dict(row)
+        row = as_dict(row)
         if "controller" in row and "status" in row:
             kinds = counts.setdefault(str(row["controller"]), {})
             kind = status_kind(str(row["status"]))
@@ -199,7 +192,7 @@ def paper_headline(seed_study: dict[str, Any]) -> tuple[str, str] | None:
     """The paper's Scenario 2 result from the seed study (``rows`` of runs): how many seeds the
     Quad lost (diverged or stopped by a limit) and how many the Quad-IO completed, with the run
     length; green only when every Quad-IO run completed. ``None`` without rows."""
-    rows = _list(seed_study.get("rows"))
+    rows = as_list(seed_study.get("rows"))
     counts = study_counts(rows)
     quad, quad_io = counts.get("quad", {}), counts.get("quad-io", {})
     if not quad and not quad_io:
