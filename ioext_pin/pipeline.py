@@ -126,11 +126,12 @@ DEMO_RUNS = {"scenario1": 8, "scenario2": 5}
 #: the runs of Scenario 2 that the playback shows (files of the scenario2 stage)
 PLAYED = ("scenario2_quad.npz", "scenario2_quad-io.npz")
 
-_SCENARIO2 = Stage("scenario2", ("simulate", "scenario2", "--study", "--mc", str(DEMO_RUNS["scenario2"]),
-                        "--out", "{folder}", "--force"), folder="scenario2",
-          files=("*.json", "*.png", "*.csv", *PLAYED, "*.npz"),
-          quick=("--set", "duration=12"), seeded=True,
-          on_platform=("--set", "platform={platform}", "--plant", "{platform}"), weight=10.0)
+_SCENARIO2 = Stage(
+    "scenario2", ("simulate", "scenario2", "--study", "--mc", str(DEMO_RUNS["scenario2"]),
+                  "--out", "{folder}", "--force"), folder="scenario2",
+    files=("*.json", "*.png", "*.csv", *PLAYED, "*.npz"), quick=("--set", "duration=12"),
+    seeded=True, on_platform=("--set", "platform={platform}", "--plant", "{platform}"),
+    weight=10.0)
 
 STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), files=("platform.json",), stdout=True,

@@ -201,3 +201,27 @@ def test_a_failed_concurrent_stage_stops_the_demo_with_its_message(tmp_path, mon
     assert "ioext: error: the map is broken" in err and "failed (exit 2)" in err
     stages = json.loads((out / "logs" / "stages.json").read_text())["stages"]
     assert "report" in stages and "playback" not in stages     # the report still written
+
+
+def test_each_stage_declares_the_folder_and_files_it_writes(tmp_path):
+    """A stage's ``--out`` is its declared folder, its ``--html`` or standard output its main
+    file; playback reads the runs Scenario 2 declares; the report's sections need only files
+    their stage declares, and a name a stage does not declare is refused."""
+    for s in pipeline.STAGES:
+        args = s.arguments(tmp_path)
+        if "--out" in args and s.key != "report":
+            assert args[args.index("--out") + 1] == f"{tmp_path}/{s.folder}" and s.folder
+        if "--html" in args:
+            assert args[args.index("--html") + 1] == str(s.path(tmp_path))
+        if s.stdout:
+            assert s.output_file(tmp_path) == tmp_path / s.files[0] and not s.folder
+    played = pipeline.stage("playback").arguments(tmp_path)[1:3]
+    assert played == [str(pipeline.stage("scenario2").path(tmp_path, n)) for n in pipeline.PLAYED]
+    assert pipeline.stage("mount").path(tmp_path) == tmp_path / "mount" / "mount.json"
+    assert pipeline.stage("scenario1").declares("runs/run_000.npz")
+    with pytest.raises(KeyError, match="writes no file 'verify.json'"):
+        pipeline.stage("mount").path(tmp_path, "verify.json")
+    for section in report.SECTIONS:
+        assert section.files and all(pipeline.stage(section.stages[0]).declares(name)
+                                     for name in section.files)
+    assert report.REPORT_NAME == pipeline.stage("report").files[0] == "report.html"

@@ -194,10 +194,9 @@ def _preload() -> None:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.limits import worker_count
     from ioext_pin.outputs import output_dir, write_json
-    from ioext_pin.pipeline import STAGES, Stage, prerequisites, schedule
+    from ioext_pin.pipeline import STAGE_LOG, STAGES, Stage, prerequisites, schedule
     from ioext_pin.pipeline import stage as stage_named
     from ioext_pin.platforms.model import platform_path
-    from ioext_pin.pipeline import STAGE_LOG
     from ioext_pin.stage_verdicts import stage_verdict
 
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses

@@ -9,14 +9,7 @@ from pathlib import Path
 
 from ioext_pin.report.check import check_data
 from ioext_pin.report.images import math_image
-from ioext_pin.report.part import (
-    Part,
-    declared,
-    loaded_object,
-    ordered,
-    present,
-    stage_files,
-)
+from ioext_pin.report.part import Part, declared, loaded_object, ordered, present, stage_files
 from ioext_pin.report.summary import proof_reading
 from ioext_pin.report.text import as_dict, as_list, num, text
 

@@ -3,9 +3,10 @@ status, Theorem 1's proof status, the paper's headline result and how quick the 
 
 Plain data in, plain strings out (the template escapes them); nothing here reads a file: the
 section readers (:mod:`ioext_pin.report.stages`, :mod:`ioext_pin.report.scenario2`, ...) parse
-``logs/stages.json``, ``check.json`` and the studies' JSON and pass them in. The words are the commands' own (``passed`` / ``failed`` / ``error`` of
-:mod:`ioext_pin.stage_verdicts`, ``proven`` / ``violated`` / ``undecided`` of ``check
---prove``, the run statuses of :mod:`ioext_pin.sim.status`).
+``logs/stages.json``, ``check.json`` and the studies' JSON and pass them in. The words are
+the commands' own (``passed`` / ``failed`` / ``error`` of :mod:`ioext_pin.stage_verdicts`,
+``proven`` / ``violated`` / ``undecided`` of ``check --prove``, the run statuses of
+:mod:`ioext_pin.sim.status`).
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]
 
 def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
     """The lines of the red banner: every stage the demo recorded as not passed (in pipeline
-    order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
+    order), with its first reason, and Theorem 1 when ``check.json`` says violated (also
+    without a demo log)."""
     lines = []
     failures = [as_dict(f) for f in as_list(log.get("failures"))]
     order = {s.key: i for i, s in enumerate(STAGES)}

@@ -11,14 +11,7 @@ from typing import Any
 
 from ioext_pin.formatting import format_complex, format_decibel, format_number
 from ioext_pin.report.check import check_data
-from ioext_pin.report.part import (
-    Part,
-    declared,
-    loaded_object,
-    ordered,
-    present,
-    stage_files,
-)
+from ioext_pin.report.part import Part, declared, loaded_object, ordered, present, stage_files
 from ioext_pin.report.text import as_dict, as_list, get, is_complex_list, is_number, num, numbers
 
 __all__ = ["read", "channel_names", "V1_INPUTS"]
