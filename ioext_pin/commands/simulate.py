@@ -57,6 +57,7 @@ from ioext_pin.commands._args import (add_keys_argument, add_output_arguments, n
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
+    from ioext_pin.sim.scenario import Scenario
     from ioext_pin.sim.setup import Setup
 
 NAME = "simulate"
@@ -268,6 +269,60 @@ def _interrupted(scenario: Setup, payload: dict[str, Any], out: Path | None,
     return EXIT_INTERRUPTED
 
 
+def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
+    """An aerial manipulator's run (:mod:`ioext_pin.sim.manipulator`): NPZ, the run figure and
+    the arm's figure (``<stem>_arm.png``), ``summary.json``."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
+    from ioext_pin.sim.manipulator import simulate_manipulator
+    from ioext_pin.studies.figures import plot_arm_run, plot_run
+
+    for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
+        if given:
+            raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
+    seed = scenario.seed if args.seed is None else args.seed
+    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
+              disable=args.json, bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
+        result = simulate_manipulator(scenario, seed=seed,
+                                      progress=lambda t: bar.update(t - bar.n))
+    stem = f"{safe_name(scenario.name)}_{safe_name('quad-io')}"
+    files = []
+    for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
+                          (".png", partial(plot_run, result)),
+                          ("_arm.png", partial(plot_arm_run, result))):
+        with atomic_target(out / f"{stem}{suffix}") as tmp:
+            write(tmp)
+        files.append(out / f"{stem}{suffix}")
+    run_record = result.summary() | {"seed": seed}
+    payload = {"scenario": scenario.name, "seed": seed, "config": result.config,
+               "runs": [run_record], "out": str(out)}
+    write_json(out / "summary.json", payload)
+    files.append(out / "summary.json")
+    if args.json:
+        print(strict_json_dumps(payload, indent=1))
+    else:
+        names = list(run_record["errors"])
+        print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
+              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
+              f"step), noise off\n")
+        print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
+        tail = result.t >= result.t_end - 2.0
+        for i, n in enumerate(names):
+            late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
+            print(f"{n:<8} {run_record['errors'][n]['mean']:10.3g} {late:17.3g}")
+        print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
+    for line in _actuator_warnings([run_record]):
+        print(line, file=sys.stderr)
+    if result.status != "completed":
+        print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
+        return EXIT_NEGATIVE
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir, safe_name,
@@ -294,6 +349,10 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
+    from ioext_pin.platforms.manipulator import is_manipulator
+
+    if is_manipulator(scenario.platform_path):
+        return _run_manipulator(scenario, args)
     setup = resolve(scenario)                      # every file read once, from here on
     seed = setup.seed if args.seed is None else args.seed
     _refuse_too_large(setup, args)

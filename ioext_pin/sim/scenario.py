@@ -28,6 +28,7 @@ paper's set-up)::
                 internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
+    [arm]  line, line_start, line_duration, follow_base   (aerial manipulators: the arm's motion)
 
 Every relative path in a scenario file (``platform``, ``plant``, ``controller_library``,
 ``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
@@ -57,8 +58,10 @@ import numpy as np
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
+from ioext_pin.platforms.files import BUNDLED_MANIPULATORS
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, platform_path
 from ioext_pin.schema import did_you_mean, finite_numbers
+from ioext_pin.sim.arm_reference import ArmMotion
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -255,6 +258,8 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
+    #: the arm's motion (aerial manipulators, ``ioext_pin.sim.arm_reference``)
+    arm: ArmMotion = field(default_factory=ArmMotion)
     #: folder of an exported library flying the Quad-IO loop
     #: (``ioext_pin.export.sim_controller``), or ""
     controller_library: str = ""
@@ -374,7 +379,8 @@ def _override_path(key: str, value: Any) -> Any:
     file is relative to the file's folder; one on the command line to where it was typed);
     a bundled platform name stays a name."""
     if (not isinstance(value, str) or not value or key not in _path_keys()
-            or (key in ("platform", "plant") and value in BUNDLED_PLATFORMS)):
+            or (key in ("platform", "plant")
+                and (value in BUNDLED_PLATFORMS or value in BUNDLED_MANIPULATORS))):
         return value
     return _relative_to(Path.cwd(), value)
 
@@ -477,7 +483,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask,
 
 
 _TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits,
-           "wall": Wall}
+           "wall": Wall, "arm": ArmMotion}
 
 
 #: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
@@ -655,6 +661,10 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
     "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
     "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
+    "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
+    "arm.line_start": ("s", "when the move starts"),
+    "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
+    "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
 }
 
 
@@ -685,7 +695,8 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
               "realism": base.realism, "initial": base.initial, "limits": base.limits,
-              "gains": base.gains, "force_task": base.force_task, "wall": Wall()}
+              "gains": base.gains, "force_task": base.force_task, "wall": Wall(),
+              "arm": base.arm}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
         doc = (type(instance).__doc__ or "").strip().splitlines()[0]

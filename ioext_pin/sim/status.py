@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from functools import lru_cache
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -52,9 +52,16 @@ from ioext_pin.sim.scenario import Limits
 
 __all__ = ["StatusChecker", "decoupling_evaluator", "COND_STRIDE", "STATUS_KINDS", "COMPLETED",
            "DIVERGED", "STOPPED", "INFEASIBLE", "SINGULAR", "UNDEFINED", "status_kind",
-           "exit_code", "failed", "feasibility_status", "stopped_by", "singular_at"]
+           "exit_code", "failed", "MatrixMetric", "feasibility_status", "stopped_by", "singular_at"]
 
 COND_STRIDE = 10
+
+
+class MatrixMetric(Protocol):
+    """What :class:`StatusChecker` reads the decoupling matrix through: ``metric(X, "cond")``
+    (N,) at the states ``X`` (N, n); :class:`~ioext_pin.gamma.batch.BatchKernel` is one."""
+
+    def metric(self, X: np.ndarray, name: str) -> np.ndarray: ...
 
 COMPLETED = "completed"
 DIVERGED = "diverged"
@@ -155,7 +162,7 @@ class StatusChecker:
         plant's states (columns of ``xs`` beyond them are controller states and parameters).
     """
 
-    def __init__(self, limits: Limits, times: np.ndarray, evaluator: BatchKernel, matrix: str,
+    def __init__(self, limits: Limits, times: np.ndarray, evaluator: MatrixMetric, matrix: str,
                  layout: RecordLayout, output_names: tuple[str, ...],
                  state_names: tuple[str, ...]) -> None:
         self.limits = limits

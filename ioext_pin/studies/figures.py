@@ -1,6 +1,7 @@
 """Presentation of simulation studies: the paper's figures (PNG) and one-screen summaries.
 
-:func:`plot_run` (one run: outputs, references, thrusts), :func:`plot_robustness` /
+:func:`plot_run` (one run: outputs, references, thrusts), :func:`plot_arm_run` (an aerial
+manipulator's run: errors, joints, end effector), :func:`plot_robustness` /
 :func:`robustness_figure` (the Scenario 1 figure),
 :func:`plot_comparison` / :func:`comparison_figure` (runs side by side, contact phase shaded;
 figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`,
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 
     from ioext_pin.studies.paper import RobustnessStudy
 
-__all__ = ["plot_run", "plot_robustness", "robustness_figure", "plot_comparison",
+__all__ = ["plot_run", "plot_arm_run", "plot_robustness", "robustness_figure", "plot_comparison",
            "comparison_figure", "shade_phase", "robustness_lines",
            "contact_lines", "seed_table_lines"]
 
@@ -323,7 +324,8 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         axes[2].set_ylabel("|contact force| (N)")
     ax = axes[-1]
     k = result.aux_thrust.shape[1]
-    aux_names = result.rotor_names[-k:] if result.rotor_names else result.state_names[14:14 + k]
+    aux_names = (result.rotor_names[len(result.rotor_names) - k:] if result.rotor_names
+                 else result.state_names[14:14 + k])
     for i, name in enumerate(aux_names):
         line(ax, result.aux_thrust[:, i], label=name)
     for value in np.unique(result.rotor_limits[len(result.rotor_limits) - k:]):
@@ -342,4 +344,44 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     fig.tight_layout()
     if path is not None:
         write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
+    return fig
+
+
+def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
+    """An aerial manipulator's run (:mod:`ioext_pin.sim.manipulator`): ``|y - yd|`` of every
+    output on a log scale (m/s, rad, m), the joint angles ``q_ALIAS`` (rad) and the
+    end-effector's world position (m, references dashed where they are outputs). Saved to
+    ``path`` from its own Agg canvas; returns the Figure."""
+    from ioext_pin.figures import agg_figure, column_extrema
+
+    fig = agg_figure(figsize=(11, 8))
+    axes = list(fig.subplots(3, 1, sharex=True))
+    t, names, columns = result.t, result.output_names, 11 * _PLOT_DPI
+
+    def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
+        keep = column_extrema(t, y, columns)
+        return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
+
+    floor = np.finfo(float).tiny
+    for i, name in enumerate(names):
+        line(axes[0], np.maximum(np.abs(result.errors[:, i]), floor), label=name)
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("|y - yd|")
+    for i, name in enumerate(result.state_names):
+        if name.startswith("q_"):
+            line(axes[1], result.x[:, i], label=name)
+    axes[1].set_ylabel("joint angle (rad)")
+    for a, axis in enumerate("xyz"):
+        drawn = line(axes[2], result.tip_position[:, a], label=f"ee_p{axis}")
+        if f"ee_p{axis}" in names:
+            line(axes[2], result.yd[:, names.index(f"ee_p{axis}")], "--",
+                 color=drawn.get_color(), lw=0.8)
+    axes[2].set_ylabel("end effector (m, world)")
+    axes[2].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    fig.suptitle(f"{result.config.get('scenario', '')} / arm: {result.status}")
+    fig.tight_layout()
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
     return fig

@@ -1,0 +1,131 @@
+"""What an aerial manipulator is asked to do: the scenario's base velocity plus the arm's motion.
+
+The primary outputs ``vx, vy, vz, psi`` take the scenario's ``[reference]`` (a kind that depends
+on time alone: ``lissajous``, ``line``) exactly as for a rigid platform. The auxiliary outputs
+(:func:`ioext_pin.platforms.manipulator.output_vocabulary`) start at their values in the initial
+state and then:
+
+- ``ee_px, ee_py, ee_pz``: ``p_d(t) = p_0 + F(t) + line s(t)`` with ``F(t) = int_0^t v_d``
+  the base's desired displacement when ``[arm] follow_base`` (the arm carried along by the base;
+  off: the end effector holds its world position while the base flies, issue 26 scenario (a),
+  within the arm's reach), and ``s`` the minimum-snap profile ``35 tau^4 - 84 tau^5 + 70 tau^6 -
+  20 tau^7`` of ``tau = (t - line_start) / line_duration`` clipped to [0, 1] (rest to rest,
+  three continuous derivatives): the end effector moves by ``line`` (m, world) along a
+  straight segment;
+- ``ee_vx, ee_vy, ee_vz``: the derivative of the same path;
+- the angles (``phi``, ``theta``, ``ee_phi`` ...) and joint angles ``q_ALIAS``: held.
+
+``F`` is integrated with Simpson's rule at each control step (exact for the Lissajous'
+sinusoids to ``O(dt^4)``); the derivatives of ``v_d`` are the reference kind's own (CasADi AD).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.errors import ConfigError
+from ioext_pin.sim.reference import Reference, ReferenceContext
+
+__all__ = ["ArmMotion", "ArmReference", "snap_profile"]
+
+#: Minimum-snap rest-to-rest profile ``s(tau)``, coefficients of tau^0..tau^7.
+_SNAP = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+
+
+@dataclass(frozen=True)
+class ArmMotion:
+    """The arm's motion for an aerial manipulator: ``line`` (m, world) the end effector's
+    straight move, from ``line_start`` (s) over ``line_duration`` (s, > 0); ``follow_base``:
+    the end effector's reference moves with the base's desired path (else it holds its world
+    position)."""
+
+    line: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    line_start: float = 2.0
+    line_duration: float = 4.0
+    follow_base: bool = True
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (*self.line, self.line_start)):
+            raise ConfigError(f"arm.line and arm.line_start must be finite, got {self.line}, "
+                              f"{self.line_start}")
+        if not (math.isfinite(self.line_duration) and self.line_duration > 0.0):
+            raise ConfigError(f"arm.line_duration must be a finite number > 0 s, got "
+                              f"{self.line_duration}")
+
+
+def snap_profile(t: float, start: float, duration: float, order: int) -> np.ndarray:
+    """``[s, s', ..., s^(order)]`` (1/s^k) of the minimum-snap profile at time ``t`` (s)."""
+    tau = (t - start) / duration
+    if tau <= 0.0:
+        return np.zeros(order + 1)
+    if tau >= 1.0:
+        return np.r_[1.0, np.zeros(order)]
+    return np.array([_SNAP.deriv(k)(tau) / duration ** k if k else _SNAP(tau)
+                     for k in range(order + 1)])
+
+
+class ArmReference:
+    """Desired output slots ``yd_i^(0..r_i)`` (output-major) of an aerial manipulator (module
+    docstring). ``outputs``, ``rho``: the problem's output names and relative degrees;
+    ``y0``: the outputs at ``t = 0`` (the auxiliary ones are the start of their references)."""
+
+    def __init__(self, reference: Reference, arm: ArmMotion, outputs: tuple[str, ...],
+                 rho: tuple[int, ...], y0: np.ndarray) -> None:
+        if not reference.depends_on_time_only:
+            raise ConfigError(f"reference.kind = '{reference.kind}': an aerial manipulator "
+                              "flies a reference of time alone (lissajous, line)")
+        self.outputs, self.rho, self.arm = outputs, rho, arm
+        self.y0 = np.asarray(y0, float)
+        self.order = max(rho) + 1
+        t = ca.SX.sym("t")
+        degrees = (self.order,) * 3
+        ctx = ReferenceContext(t=t, x=ca.SX(0, 1), contact_force=ca.SX.zeros(3),
+                               states=ca.SX(0, 1), degrees=degrees, index={}, mass=0.0,
+                               tip=None, wall=None, model_derivatives=ca.SX.zeros(6),
+                               thrust_gain=0.0)
+        slots, _ = reference.velocity_slots(ctx)
+        yaw = reference.yaw_slots(t, self.order)
+        self._velocity = ca.Function("v_d", [t], [ca.horzcat(*[ca.vertcat(*s) for s in slots])])
+        self._yaw = ca.Function("psi_d", [t], [ca.vertcat(*yaw)])
+        self.displacement = np.zeros(3)
+        self.t = 0.0
+
+    def velocity(self, t: float) -> np.ndarray:
+        """(order + 1, 3) ``v_d^(k)`` of the base (m/s^(k+1), world)."""
+        return np.asarray(self._velocity(t), float)
+
+    def advance(self, dt: float) -> None:
+        """Integrate the base's desired displacement ``F`` over ``[t, t + dt]`` (Simpson)."""
+        t = self.t
+        v = [self.velocity(s)[0] for s in (t, t + dt / 2, t + dt)]
+        self.displacement = self.displacement + dt / 6 * (v[0] + 4 * v[1] + v[2])
+        self.t = t + dt
+
+    def slots(self) -> np.ndarray:
+        """The desired slots at the current time :attr:`t`."""
+        t, arm = self.t, self.arm
+        vel = self.velocity(t)
+        yaw = np.asarray(self._yaw(t), float).ravel()
+        follow = 1.0 if arm.follow_base else 0.0
+        s = snap_profile(t, arm.line_start, arm.line_duration, self.order)
+        out: list[float] = []
+        for name, r, y0 in zip(self.outputs, self.rho, self.y0):
+            if name in ("vx", "vy", "vz"):
+                row = vel[:r + 1, "xyz".index(name[-1])]
+            elif name == "psi":
+                row = yaw[:r + 1]
+            elif name.startswith(("ee_p", "ee_v")) and name[-1] in "xyz":
+                a = "xyz".index(name[-1])
+                # the position path and its derivatives, orders 0..r+1
+                path = (np.r_[self.displacement[a], vel[:r + 1, a]] * follow
+                        + arm.line[a] * s[:r + 2])
+                row = (path[:r + 1] + np.r_[y0, np.zeros(r)] if name.startswith("ee_p")
+                       else path[1:r + 2])
+            else:
+                row = np.r_[y0, np.zeros(r)]
+            out.extend(row)
+        return np.array(out, float)

@@ -1,0 +1,233 @@
+"""Closed-loop simulation of an aerial manipulator: Pinocchio's multibody plant, the certified
+flight controller as a black box, the engine's compensator for the composite problem.
+
+One step from ``t_k`` (step ``dt``), as for a rigid platform (:mod:`ioext_pin.sim.simulation`):
+
+1. the outer loop reads the state ``x_k = [z, f3, df3]`` (``z``: the plant state of
+   :mod:`ioext_pin.platforms.manipulator_problem`, joints included) and the desired slots of
+   :class:`~ioext_pin.sim.arm_reference.ArmReference`: ``w`` from the tracking law
+   (:func:`ioext_pin.engine.tracking.tracking_law`, the scenario's ``[gains]`` by output name),
+   ``u = Gamma^-1 (w - l)`` (:meth:`~ioext_pin.engine.theorem.IOExtProblem.compensator`);
+2. the reference assignment turns ``u1`` into the certified controller's reference slots and the
+   controller (its own gains, unknown to the outer loop) returns ``v1 = [d2f3, tau]``;
+3. the true plant (:class:`~ioext_pin.platforms.manipulator_plant.ManipulatorPlant`: ``pin.crba``
+   and ``pin.nonLinearEffects`` on the platform's multibody model, servo joints prescribed) is
+   integrated over ``[t_k, t_k + dt]`` with classical RK4 (``substeps`` steps), ``v1`` and the
+   joint commands ``u2`` held; ``f3`` integrates ``d2f3`` twice.
+
+Back-end: this loop in Python, step by step (the scenario's ``backend`` is not used). Not
+modelled here (refused with one line): noise, reference perturbations, mismatch, a wall,
+``[realism]``, integral action, another flying internal controller or plant, an exported
+library, the plain Quad (``controller = "quad"``), joint integrators and auxiliary rotors.
+The run is judged by :class:`~ioext_pin.sim.status.StatusChecker` (the one status vocabulary;
+``Gamma``'s condition number at every sample) and, when it completed, for the rotors' thrust
+feasibility (legacy rotors through the vehicle's mixer about the base origin).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ioext_pin.engine.tracking import tracking_law
+from ioext_pin.errors import ConfigError, SingularityError
+from ioext_pin.platforms.manipulator import Manipulator, load_manipulator
+from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
+from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
+from ioext_pin.sim.arm_reference import ArmReference
+from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
+from ioext_pin.sim.scenario import Scenario
+from ioext_pin.sim.status import SINGULAR, StatusChecker, feasibility_status
+
+__all__ = ["ArmSimulation", "simulate_manipulator", "GammaCondition", "unsupported_settings"]
+
+#: samples checked together by the status checker
+_BLOCK = 250
+
+
+class GammaCondition:
+    """``metric(X, "cond")``: the condition number of the problem's Γ at each state (NumPy
+    SVD; +inf where Γ is not finite), what :class:`StatusChecker` reads."""
+
+    def __init__(self, problem: ManipulatorProblem) -> None:
+        self.problem = problem
+
+    def metric(self, X: np.ndarray, name: str) -> np.ndarray:
+        if name != "cond":
+            raise ValueError(f"GammaCondition gives 'cond', not {name!r}")
+        out = np.full(len(X), np.inf)
+        for i, x in enumerate(X):
+            if np.all(np.isfinite(x)):
+                G = self.problem.Gamma(x)
+                if np.all(np.isfinite(G)):
+                    s = np.linalg.svd(G, compute_uv=False)
+                    out[i] = s[0] / s[-1] if s[-1] > 0 else np.inf
+        return out
+
+
+def unsupported_settings(scenario: Scenario, manip: Manipulator) -> list[str]:
+    """The scenario's settings this simulation does not model (module docstring), as
+    ``key = value`` texts; empty when the run can go."""
+    bad = [f"{k} = {getattr(scenario, k)!r}" for k in
+           ("noise", "ref_perturbation", "integral", "saturation") if getattr(scenario, k)]
+    bad += [f"{k} = {getattr(scenario, k):g}" for k in ("mass_mismatch", "inertia_mismatch")
+            if getattr(scenario, k)]
+    if scenario.controller != "quad-io":
+        bad.append(f"controller = {scenario.controller!r} (only quad-io)")
+    if scenario.wall is not None:
+        bad.append("[wall]")
+    if scenario.realism.active:
+        bad.append("[realism]")
+    if scenario.internal is not None or scenario.internal_model is not None:
+        bad.append("internal / internal_model")
+    if scenario.controller_library:
+        bad.append("controller_library")
+    if scenario.plant and scenario.plant_path != scenario.platform_path:
+        bad.append("plant (the plant is the platform's multibody model)")
+    if any(j.integrators for j in manip.joints):
+        bad.append("[[joints]] integrators")
+    if manip.vehicle.auxiliary_rotors:
+        bad.append("auxiliary rotors")
+    return bad
+
+
+class ArmSimulation:
+    """One aerial manipulator's closed loop (module docstring); :meth:`run` flies it."""
+
+    def __init__(self, scenario: Scenario, problem: ManipulatorProblem | None = None) -> None:
+        manip = problem.manipulator if problem is not None else load_manipulator(
+            scenario.platform_path)
+        bad = unsupported_settings(scenario, manip)
+        if bad:
+            raise ConfigError(f"{manip.name}: an aerial manipulator's simulation does not model "
+                              f"{', '.join(bad)} (set them off)")
+        self.scenario = scenario
+        self.problem = problem if problem is not None else ManipulatorProblem(manip)
+        self.manip = manip
+        self.plant = ManipulatorPlant(manip)
+        self.rho = self.problem.defined_relative_degree()
+        self.gains = scenario.gains.tracking(self.problem.output_names, self.rho)
+        self.controller = self.problem.internal_controller
+        self.mixer = manip.vehicle.mixer(np.zeros(3))
+        self.nz = self.problem.system.n1 - 2
+
+    def initial_state(self) -> np.ndarray:
+        """``[z, f3, df3]`` at ``t = 0``: the scenario's ``[initial]`` position, velocity,
+        attitude and rates of the point the flight controller regulates, the arm at home at
+        rest, ``f3`` at the weight."""
+        problem = self.problem
+        x = self.scenario.initial.state(float(self.manip.vehicle.weight), problem.state_names)
+        for j in self.manip.joints:
+            x[problem.state_names.index(f"q_{j.alias}")] = j.home
+        return x
+
+    def derivative(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+        """``x'`` with the certified controller's ``v1`` and the joint commands ``u2`` held."""
+        nz = self.nz
+        zdot = self.plant.derivative(x[:nz], np.r_[x[nz], v1[1:4]], u2)
+        return np.r_[zdot, x[nz + 1], v1[0]]
+
+    def _step(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, dt: float,
+              substeps: int) -> np.ndarray:
+        """``x(t + dt)``: classical RK4, ``substeps`` steps, the commands held."""
+        h = dt / substeps
+        for _ in range(substeps):
+            k1 = self.derivative(x, v1, u2)
+            k2 = self.derivative(x + h / 2 * k1, v1, u2)
+            k3 = self.derivative(x + h / 2 * k2, v1, u2)
+            k4 = self.derivative(x + h * k3, v1, u2)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+    def run(self, seed: int | None = None,
+            progress: Callable[[float], None] | None = None) -> SimResult:
+        """Fly the scenario; ``progress(t)`` is called every block of samples."""
+        scenario, problem, nz = self.scenario, self.problem, self.nz
+        dt, steps, sub = scenario.dt, scenario.steps, scenario.substeps
+        p, m = problem.p, problem.m
+        x = self.initial_state()
+        y0 = self.plant.outputs(x[:nz], problem.output_names)
+        ref = ArmReference(scenario.reference, scenario.arm, problem.output_names, self.rho, y0)
+        n_refs = problem.system.internal_controller_fn.size1_in(1)
+        layout = RecordLayout(p=p, m=m, k=0, r=len(self.mixer), v=4, s=n_refs)
+        sl = layout.slices
+        times = np.arange(steps + 1) * dt
+        xs = np.full((steps + 1, problem.n), np.nan)
+        recs = np.full((steps + 1, layout.width), np.nan)
+        checker = StatusChecker(scenario.limits, times, GammaCondition(problem), "Gamma",
+                                layout, problem.output_names, problem.state_names)
+        fid = self.manip.model.getFrameId(self.manip.end_effector)
+        first = np.r_[0, np.cumsum(np.array(self.rho) + 1)][:-1]     # order-0 slots of yd
+        singular: tuple[int, str] | None = None
+        start, end = 0, steps + 1
+        for k in range(steps + 1):
+            xs[k] = x
+            if not np.all(np.isfinite(x)):
+                end = k + 1                      # the checker names it: diverged
+                break
+            try:
+                yd = ref.slots()
+                w = tracking_law(self.gains, yd, problem.output_derivatives(x))
+                u = problem.compensator(x, w)
+                refs = problem.reference_assignment(x, u[:problem.p1])
+                v1 = self.controller(x[:problem.system.n1], refs)
+            except SingularityError as exc:
+                singular, end = (k, str(exc)), k
+                break
+            row = recs[k]
+            row[sl["y"]] = self.plant.outputs(x[:nz], problem.output_names)
+            row[sl["yd"]] = yd[first]
+            row[sl["u"]] = u
+            row[sl["contact_force"]] = 0.0
+            row[sl["tip_position"]] = self.plant.data.oMf[fid].translation
+            row[sl["rotor_thrust"]] = self.mixer @ np.r_[x[nz], v1[1:4]]
+            row[sl["v1"]] = v1
+            row[sl["refs"]] = refs
+            if k == steps:
+                break
+            x = self._step(x, v1, u[problem.p1:], dt, sub)
+            ref.advance(dt)
+            if (k + 1) % _BLOCK == 0:
+                if checker(xs[start:k + 1], recs[start:k + 1], start):
+                    break
+                start = k + 1
+                if progress is not None:
+                    progress(float(times[k + 1]))
+        if checker.bad is None and end > start:
+            checker(xs[start:end], recs[start:end], start)
+        if checker.bad is None and singular is not None:
+            checker.mark(singular[0], f"{SINGULAR} at t = {times[singular[0]]:.3f} s: "
+                                      f"{singular[1]}")
+        n = checker.bad if checker.bad is not None else end
+        status = checker.status
+        limits = self.manip.vehicle.legacy_rotors
+        rotor_limits = np.array([[r.thrust_min, r.thrust_max] for r in limits])
+        rotor_names = tuple(r.name for r in limits)
+        if status == "completed":
+            usage = actuator_usage(recs[:n, sl["rotor_thrust"]], rotor_limits, rotor_names)
+            status = feasibility_status(usage, scenario.limits) or status
+        config = {"scenario": scenario.name, "controller": "quad-io", "seed": seed,
+                  "platform": str(scenario.platform_path), "backend": "pinocchio",
+                  "dt": dt, "substeps": sub, "duration": scenario.duration,
+                  "input_names": list(problem.input_names), "manipulator": True,
+                  "end_effector": self.manip.end_effector,
+                  "relative_degree": list(self.rho), "arm": {
+                      "line": list(scenario.arm.line), "line_start": scenario.arm.line_start,
+                      "line_duration": scenario.arm.line_duration,
+                      "follow_base": scenario.arm.follow_base}}
+        return SimResult(t=times[:n], x=xs[:n], y=recs[:n, sl["y"]], yd=recs[:n, sl["yd"]],
+                         u=recs[:n, sl["u"]], contact_force=recs[:n, sl["contact_force"]],
+                         tip_position=recs[:n, sl["tip_position"]],
+                         aux_thrust=np.zeros((n, 0)),
+                         rotor_thrust=recs[:n, sl["rotor_thrust"]], status=status,
+                         state_names=problem.state_names, output_names=problem.output_names,
+                         rotor_names=rotor_names, rotor_limits=rotor_limits, config=config,
+                         v1=recs[:n, sl["v1"]], internal_reference=recs[:n, sl["refs"]])
+
+
+def simulate_manipulator(scenario: Scenario, *, seed: int | None = None,
+                         progress: Callable[[float], None] | None = None) -> SimResult:
+    """Fly ``scenario`` on its aerial manipulator (:class:`ArmSimulation`)."""
+    return ArmSimulation(scenario).run(seed=scenario.seed if seed is None else seed,
+                                       progress=progress)
