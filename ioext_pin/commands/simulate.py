@@ -297,7 +297,8 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         with atomic_target(out / f"{stem}{suffix}") as tmp:
             write(tmp)
         files.append(out / f"{stem}{suffix}")
-    run_record = result.summary() | {"seed": seed}
+    run_record: dict[str, Any] = result.summary() | {"seed": seed}
+    errors = result.error_stats()
     payload = {"scenario": scenario.name, "seed": seed, "config": result.config,
                "runs": [run_record], "out": str(out)}
     write_json(out / "summary.json", payload)
@@ -305,15 +306,14 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json_dumps(payload, indent=1))
     else:
-        names = list(run_record["errors"])
         print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
               f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
               f"step), noise off\n")
         print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
         tail = result.t >= result.t_end - 2.0
-        for i, n in enumerate(names):
+        for i, n in enumerate(result.output_names):
             late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
-            print(f"{n:<8} {run_record['errors'][n]['mean']:10.3g} {late:17.3g}")
+            print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
         print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
     for line in _actuator_warnings([run_record]):
         print(line, file=sys.stderr)

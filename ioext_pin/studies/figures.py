@@ -350,7 +350,8 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
 def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
     """An aerial manipulator's run (:mod:`ioext_pin.sim.manipulator`): ``|y - yd|`` of every
     output on a log scale (m/s, rad, m), the joint angles ``q_ALIAS`` (rad) and the
-    end-effector's world position (m, references dashed where they are outputs). Saved to
+    end-effector's world displacement from its start (m, references dashed where they are
+    outputs). Saved to
     ``path`` from its own Agg canvas; returns the Figure."""
     from ioext_pin.figures import agg_figure, column_extrema
 
@@ -362,7 +363,7 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
         keep = column_extrema(t, y, columns)
         return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
 
-    floor = np.finfo(float).tiny
+    floor = 1e-12                       # exact zeros (the start) drawn at the floor
     for i, name in enumerate(names):
         line(axes[0], np.maximum(np.abs(result.errors[:, i]), floor), label=name)
     axes[0].set_yscale("log")
@@ -371,12 +372,13 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
         if name.startswith("q_"):
             line(axes[1], result.x[:, i], label=name)
     axes[1].set_ylabel("joint angle (rad)")
+    start = result.tip_position[0] if len(t) else np.zeros(3)
     for a, axis in enumerate("xyz"):
-        drawn = line(axes[2], result.tip_position[:, a], label=f"ee_p{axis}")
+        drawn = line(axes[2], result.tip_position[:, a] - start[a], label=f"ee_p{axis}")
         if f"ee_p{axis}" in names:
-            line(axes[2], result.yd[:, names.index(f"ee_p{axis}")], "--",
+            line(axes[2], result.yd[:, names.index(f"ee_p{axis}")] - start[a], "--",
                  color=drawn.get_color(), lw=0.8)
-    axes[2].set_ylabel("end effector (m, world)")
+    axes[2].set_ylabel("end effector - start (m, world)")
     axes[2].set_xlabel("t (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
