@@ -284,13 +284,76 @@ def _tolerance(args: argparse.Namespace) -> int:
     return 0 if report["passed"] else EXIT_NEGATIVE
 
 
+def _verify_manipulator(args: argparse.Namespace) -> int:
+    """An aerial manipulator (:mod:`ioext_pin.linear.arm`): the hover linearization with the
+    arm at home, its poles against the designed ones, the zero dynamics; ``verify.json``,
+    ``verify.npz`` (``A``, ``A_symbolic``, ``designed``, ``matched``, ``zero_dynamics``,
+    ``poles``), ``poles.png``. Exit 1 when the verdict failed."""
+    import numpy as np
+
+    from ioext_pin.errors import ConfigError, SimulationError
+    from ioext_pin.linear.arm import linearize_arm
+    from ioext_pin.linear.plots import write_arm_poles
+    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
+                                   strict_json_dumps, write_json)
+    from ioext_pin.platforms.model import platform_path
+    from ioext_pin.sim.scenario import load_scenario
+
+    for flag, given in (("--plant", args.plant), ("--tolerance", args.tolerance),
+                        ("--internal-mismatch", args.internal_mismatch)):
+        if given:
+            raise ConfigError(f"{flag}: not for an aerial manipulator (its verify is the hover "
+                              "linearization with the arm at home)")
+    if args.out is not None:
+        prepare_output_dir(args.out, force=args.force, create=False)
+    path = platform_path(args.platform)
+    scenario = load_scenario("scenario1", [f"platform={path}", "noise=false",
+                                           "ref_perturbation=false"])
+    out = output_dir(args.out, NAME, path.stem, force=args.force)
+    try:
+        lin = linearize_arm(scenario)
+    except SimulationError as exc:             # no hover equilibrium: nothing to linearize
+        failed = {"platform": str(path), "status": f"undefined: {exc}",
+                  "verdict": f"FAILED: undefined: {exc}", "files": ["verify.json"]}
+        write_json(out / "verify.json", failed)
+        print(strict_json_dumps(failed, indent=2) if args.json else
+              f"verdict: {failed['verdict']}\nfiles in {out}/: verify.json")
+        print(f"ioext: verify: {failed['status']}", file=sys.stderr)
+        return EXIT_NEGATIVE
+    report = lin.to_dict()
+    report["files"] = ["verify.json", "verify.npz", "poles.png"]
+    with atomic_target(out / "verify.npz") as tmp:
+        np.savez(tmp, A=lin.A, A_symbolic=lin.A_symbolic, designed=lin.designed,
+                 matched=lin.matched, zero_dynamics=lin.zero_dynamics, poles=lin.poles,
+                 state_names=np.array(lin.problem.state_names))
+    write_arm_poles(lin.designed, lin.poles, lin.zero_dynamics, out / "poles.png",
+                    f"{report['platform']}: hover, arm at home - {lin.verdict}")
+    write_json(out / "verify.json", report)
+    if args.json:
+        print(strict_json_dumps(report, indent=2))
+    else:
+        worst = float(lin.pole_errors.max())
+        zeros = ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" for p in lin.zero_dynamics)
+        print(f"{report['platform']}: hover linearization, arm at home ({len(lin.A)} states)\n"
+              f"designed poles matched: {len(lin.designed)}, worst relative error {worst:.3g} "
+              f"(tolerance {report['pole_tolerance']:g})\n"
+              f"zero dynamics ({len(lin.zero_dynamics)}): {zeros}\n"
+              f"Jacobian: Pinocchio (central differences) vs symbolic model (CasADi): "
+              f"{lin.crosscheck:.3g} relative\n"
+              f"verdict: {lin.verdict}\nfiles in {out}/: " + ", ".join(report["files"]))
+    return 0 if lin.verdict == "verified" else EXIT_NEGATIVE
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
+    from ioext_pin.platforms.manipulator import is_manipulator
     from ioext_pin.platforms.model import platform_path
 
     for what, name in (("platform", args.platform), ("plant", args.plant)):
         if name is not None and not platform_path(name).is_file():
             raise ConfigError(f"{what} file not found: {name}")
+    if args.platform is not None and is_manipulator(args.platform):
+        return _verify_manipulator(args)
 
     import numpy as np                         # after the checks: a typo fails in milliseconds
 
