@@ -34,6 +34,7 @@ from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.engine.theorem import IOExtProblem
     from ioext_pin.platforms.model import Platform
 
 NAME = "map"
@@ -85,7 +86,18 @@ def run(args: argparse.Namespace) -> int:
                         points * _SECONDS_PER_EVALUATION, hint="lower --res")
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
-    platform = load_platform(args.platform)
+    from ioext_pin.platforms.manipulator import is_manipulator
+
+    problem = None
+    if is_manipulator(args.platform):   # an aerial manipulator: its problem, its vehicle
+        from ioext_pin.platforms.manipulator_problem import load_manipulator_problem
+
+        if args.mount:
+            raise ConfigError("--mount: an aerial manipulator has no auxiliary rotors to mount")
+        problem = load_manipulator_problem(args.platform, aux=args.aux)
+        platform = problem.platform
+    else:
+        platform = load_platform(args.platform)
     envelope = Envelope.load(args.envelope) if args.envelope else None
     xr = parse_range(args.range_x, "--range-x") if args.range_x is not None else None
     yr = parse_range(args.range_y, "--range-y") if args.range_y is not None else None
@@ -104,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     command = f"ioext map {shlex.join(_argv(args))}"
     if args.mount:
         return _mount(args, platform, envelope, xr, yr, out, command)
-    return _states(args, platform, envelope, xr, yr, res, out, command)
+    return _states(args, platform, envelope, xr, yr, res, out, command, problem)
 
 
 Range = tuple[float, float] | None
@@ -121,14 +133,18 @@ _SMALLEST_SPAN = 1.0e-9
 
 
 def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
-            yr: Range, res: int, out: Path, command: str) -> int:
+            yr: Range, res: int, out: Path, command: str,
+            problem: IOExtProblem | None = None) -> int:
+    """The state map of ``platform``'s problem, or of ``problem`` when given (an aerial
+    manipulator's: its joints are states to sweep, no closed forms)."""
     from ioext_pin.gamma.maps import compute_map, map_statistics, parse_fixed
     from ioext_pin.gamma.pages import save_map
     from ioext_pin.platforms.quadrotor import build_problem
     from ioext_pin.gamma.worst_case import problem_worst_case
     from ioext_pin.outputs import write_json
 
-    problem = build_problem(platform, aux=args.aux)
+    closed_form = problem is None and args.aux == "double_integrator"
+    problem = problem if problem is not None else build_problem(platform, aux=args.aux)
     data = _header(args, platform, out, command, "state_map")
     if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
         data.update(everywhere_singular=True, singular_reason=problem.defect, files={})
@@ -136,7 +152,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
                        f"{problem.defect}", EXIT_NEGATIVE)
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
-                         platform=platform if args.aux == "double_integrator" else None,
+                         platform=platform if closed_form else None,
                          command=command)
     files = save_map(result, out, compress=args.compress)
     data.update(result.to_dict(), worst_case=None)
