@@ -277,18 +277,18 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
 
     from ioext_pin.errors import ConfigError
     from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
-    from ioext_pin.sim.manipulator import simulate_manipulator
+    from ioext_pin.sim.manipulator import ArmSimulation
     from ioext_pin.studies.figures import plot_arm_run, plot_run
 
     for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
         if given:
             raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
     seed = scenario.seed if args.seed is None else args.seed
+    simulation = ArmSimulation(scenario)           # bad settings refused before any file
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
               disable=args.json, bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
-        result = simulate_manipulator(scenario, seed=seed,
-                                      progress=lambda t: bar.update(t - bar.n))
+        result = simulation.run(seed=seed, progress=lambda t: bar.update(t - bar.n))
     stem = f"{safe_name(scenario.name)}_{safe_name('quad-io')}"
     files = []
     for suffix, write in ((".npz", partial(result.save, compress=args.compress)),

@@ -334,7 +334,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     ax.set_xlabel("t (s)")
     for a in axes:
         a.grid(True, alpha=0.3)
-        if a is not axes[2] or not wall:
+        if (a is not axes[2] or not wall) and a.get_legend_handles_labels()[0]:
             a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
         if result.in_contact.any():
             shade_phase(a, t, result.in_contact)
