@@ -134,6 +134,20 @@ def test_closed_loop_tracks_the_nominal_plant(borinot):
     assert 1.6 < worst[0.002] / worst[0.001] < 2.5, worst
 
 
+def test_arm_out_of_reach_stops_at_the_joint_limits(borinot):
+    """The end effector asked 20 cm forward while the base hovers: the elbow stretches until it
+    leaves its limits (0.3 rad, off the stretched singularity): ``stopped by the joint
+    limits``, the arrays truncated before that sample, the last joint value inside."""
+    scenario = _scenario("borinot_fa2_com", "duration=2", "reference={kind='line', "
+                         "velocity=[0, 0, 0]}", "initial.velocity=[0, 0, 0]",
+                         "arm.line=[0.2, 0, 0]", "arm.line_start=0.1", "arm.line_duration=1")
+    result = ArmSimulation(scenario, borinot).run()
+    assert result.status.startswith("stopped by the joint limits at t = ")
+    assert "q_j2 = " in result.status and "outside [0.3, 1.671]" in result.status
+    q2 = result.x[:, result.state_names.index("q_j2")]
+    assert q2.min() >= 0.3 and q2[-1] < 0.31 and result.t_end < 2.0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name, sets", [
     # Scenario 1's Lissajous from its 0.25 m/s initial error, the end effector moving 3 cm

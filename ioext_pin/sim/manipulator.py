@@ -20,8 +20,11 @@ modelled here (refused with one line): noise, reference perturbations, mismatch,
 ``[realism]``, integral action, another flying internal controller or plant, an exported
 library, the plain Quad (``controller = "quad"``), joint integrators and auxiliary rotors.
 The run is judged by :class:`~ioext_pin.sim.status.StatusChecker` (the one status vocabulary;
-``Gamma``'s condition number at every sample) and, when it completed, for the rotors' thrust
-feasibility (legacy rotors through the vehicle's mixer about the base origin).
+``Gamma``'s condition number at every sample), stopped when a joint leaves its position limits
+(``stopped by the joint limits at t = ... s: q_ALIAS = ... outside [lo, hi]``: the arm cannot
+go there, and the bundled limits keep the elbows off their stretched singularity), and, when it
+completed, judged for the rotors' thrust feasibility (legacy rotors through the vehicle's mixer
+about the base origin).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
 from ioext_pin.sim.arm_reference import ArmReference
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import Scenario
-from ioext_pin.sim.status import SINGULAR, StatusChecker, feasibility_status
+from ioext_pin.sim.status import SINGULAR, STOPPED, StatusChecker, feasibility_status
 
 __all__ = ["ArmSimulation", "simulate_manipulator", "GammaCondition", "unsupported_settings"]
 
@@ -128,6 +131,16 @@ class ArmSimulation:
         zdot = self.plant.derivative(x[:nz], np.r_[x[nz], v1[1:4]], u2)
         return np.r_[zdot, x[nz + 1], v1[0]]
 
+    def _joint_outside(self, x: np.ndarray) -> str:
+        """``q_ALIAS = v outside [lower, upper]`` for the first joint beyond its position
+        limits (the platform file's, within the URDF's), else ``""``."""
+        names = self.problem.state_names
+        for j in self.manip.joints:
+            q = x[names.index(f"q_{j.alias}")]
+            if not j.lower <= q <= j.upper:
+                return f"q_{j.alias} = {q:.4g} outside [{j.lower:.4g}, {j.upper:.4g}]"
+        return ""
+
     def _step(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, dt: float,
               substeps: int) -> np.ndarray:
         """``x(t + dt)``: classical RK4, ``substeps`` steps, the commands held."""
@@ -159,12 +172,17 @@ class ArmSimulation:
                                 layout, problem.output_names, problem.state_names)
         fid = self.manip.model.getFrameId(self.manip.end_effector)
         first = np.r_[0, np.cumsum(np.array(self.rho) + 1)][:-1]     # order-0 slots of yd
-        singular: tuple[int, str] | None = None
+        stop: tuple[int, str] | None = None      # a bad sample the checker does not see
         start, end = 0, steps + 1
         for k in range(steps + 1):
             xs[k] = x
             if not np.all(np.isfinite(x)):
                 end = k + 1                      # the checker names it: diverged
+                break
+            outside = self._joint_outside(x)
+            if outside:
+                stop, end = (k, f"{STOPPED} by the joint limits at t = {times[k]:.3f} s: "
+                                f"{outside} (platform file)"), k
                 break
             try:
                 yd = ref.slots()
@@ -173,7 +191,7 @@ class ArmSimulation:
                 refs = problem.reference_assignment(x, u[:problem.p1])
                 v1 = self.controller(x[:problem.system.n1], refs)
             except SingularityError as exc:
-                singular, end = (k, str(exc)), k
+                stop, end = (k, f"{SINGULAR} at t = {times[k]:.3f} s: {exc}"), k
                 break
             row = recs[k]
             row[sl["y"]] = self.plant.outputs(x[:nz], problem.output_names)
@@ -196,9 +214,8 @@ class ArmSimulation:
                     progress(float(times[k + 1]))
         if checker.bad is None and end > start:
             checker(xs[start:end], recs[start:end], start)
-        if checker.bad is None and singular is not None:
-            checker.mark(singular[0], f"{SINGULAR} at t = {times[singular[0]]:.3f} s: "
-                                      f"{singular[1]}")
+        if checker.bad is None and stop is not None:
+            checker.mark(*stop)
         n = checker.bad if checker.bad is not None else end
         status = checker.status
         limits = self.manip.vehicle.legacy_rotors
