@@ -349,11 +349,16 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
-    from ioext_pin.platforms.manipulator import is_manipulator
+    from ioext_pin.errors import PlatformError
 
-    if is_manipulator(scenario.platform_path):
+    try:
+        setup = resolve(scenario)                  # every file read once, from here on
+    except PlatformError:                          # an aerial manipulator is not a Platform
+        from ioext_pin.platforms.manipulator import is_manipulator
+
+        if not is_manipulator(scenario.platform_path):
+            raise
         return _run_manipulator(scenario, args)
-    setup = resolve(scenario)                      # every file read once, from here on
     seed = setup.seed if args.seed is None else args.seed
     _refuse_too_large(setup, args)
     if args.ulog and args.mc is not None and not args.study:
