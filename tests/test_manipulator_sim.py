@@ -193,7 +193,8 @@ def test_cli_manipulator_singular_is_exit_1(tmp_path, capsys):
 
 @pytest.mark.parametrize("setting, word", [("noise=true", "noise = True"),
                                            ("mass_mismatch=0.1", "mass_mismatch = 0.1"),
-                                           ("controller=both", "controller = 'both'")])
+                                           ("controller=both", "controller = 'both'"),
+                                           ("duration=100000", "steps of an aerial manipulator")])
 def test_cli_manipulator_refuses_unmodelled_settings(tmp_path, capsys, setting, word):
     args = ["simulate", "scenario1", "--set", "platform=borinot_fa2_com",
             *sum((["--set", s] for s in QUIET), []), "--set", setting,

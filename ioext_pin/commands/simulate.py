@@ -69,6 +69,9 @@ _VALUES_PER_STEP = 96
 #: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
 #: used for the up-front time refusal.
 _SECONDS_PER_STEP = 1.0e-6
+#: An aerial manipulator's step (Python, Pinocchio; measured ~1.5 ms for Borinot, with margin):
+#: the up-front time refusal of its runs.
+_ARM_SECONDS_PER_STEP = 2.0e-3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -276,6 +279,7 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ioext_pin.errors import ConfigError
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large
     from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
     from ioext_pin.sim.manipulator import ArmSimulation
     from ioext_pin.studies.figures import plot_arm_run, plot_run
@@ -285,6 +289,11 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
             raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
     seed = scenario.seed if args.seed is None else args.seed
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
+    steps = scenario.steps + 1
+    refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
+                        estimate_memory((steps, _VALUES_PER_STEP)),
+                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP,
+                        hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
               disable=args.json, bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
