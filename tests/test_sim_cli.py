@@ -19,10 +19,10 @@ SHORT = ["--set", "duration=2"]
 
 @pytest.mark.slow
 def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
-                                         tmp_path: Path) -> None:
-    code = main(["simulate", "scenario2", *SHORT, "--set", "wall.offset=2.5", "--seed", "4",
-                 "--json", "--out", str(tmp_path)])
-    # pushing on the wall at 3 m/s, Quad-IO asks aux_y for up to 12.4 N (range +-8 N) for a
+                                         tmp_path: Path, aux8: list[str]) -> None:
+    code = main(["simulate", "scenario2", *SHORT, *aux8, "--set", "wall.offset=2.5", "--seed",
+                 "4", "--json", "--out", str(tmp_path / "out")])
+    # pushing on the wall at 3 m/s, Quad-IO asks aux_y for up to 12.4 N (here +-8 N) for a
     # fifth of the run: infeasible, exit 1, whatever saturation says
     assert code == 1
     data = json.loads(capsys.readouterr().out)
@@ -39,13 +39,13 @@ def test_json_shape_for_both_controllers(capsys: pytest.CaptureFixture[str],
         for stats in run["errors"].values():
             assert set(stats) == {"mean", "std", "mean_last_10s"}
         assert run["peak_contact_force"] > 0.0 and run["seed"] == 4
-    saved = SimResult.load(tmp_path / "scenario2_quad-io.npz")
+    saved = SimResult.load(tmp_path / "out" / "scenario2_quad-io.npz")
     assert saved.config["seed"] == 4 and saved.config["wall"]["offset"] == 2.5
-    assert (tmp_path / "scenario2_quad.png").stat().st_size > 10_000
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "out" / "scenario2_quad.png").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"] == data["runs"]
-    assert summary["model_platform"]["file"].endswith("quad_io.toml")
-    assert summary["plant_platform"]["file"].endswith("quad_io_tool.toml")
+    assert summary["model_platform"]["file"].endswith("quad_io_aux8.toml")
+    assert summary["plant_platform"]["file"].endswith("quad_io_tool_aux8.toml")
 
 
 def test_one_screen_summary(capsys: pytest.CaptureFixture[str]) -> None:
@@ -68,7 +68,9 @@ def test_bad_input_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str],
     assert err.startswith("ioext: error:") and message in err and "\n" not in err
 
 
-def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None:
+def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str],
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario1", "--set", "duration=1", "--set", "mass_mismatch=0.2",
                  "--set", "inertia_mismatch=0.2", "--mc", "4", "--workers", "2", "--seed", "7",
                  "--json"])
@@ -79,10 +81,12 @@ def test_monte_carlo_local_processes(capsys: pytest.CaptureFixture[str]) -> None
     dm = np.array([r["mass_mismatch"] for r in runs])
     assert np.all(np.abs(dm) <= 0.2) and len(set(dm)) == 4
     assert all(np.linalg.norm(r["delta_J"], 2) <= 0.2 + 1e-12 for r in runs)
-    assert "runs" in captured.err                   # the progress bar went to stderr
+    assert "scenario1 runs:" in captured.err        # the progress bar went to stderr
 
 
-def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario1", "--study", "--mc", "1", "--seed", "3", "--workers", "1",
                  "--set", "duration=1", "--out", str(tmp_path), "--json"])
     assert code == 0
@@ -99,10 +103,16 @@ def test_study_scenario1_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     meta = json.loads((tmp_path / "scenario1_robustness.json").read_text())
     assert [d["seed"] for d in meta["runs_detail"]["mass/integral"]] == [3]
     assert "Monte-Carlo" in captured.err                     # progress bar on stderr
+    monkeypatch.delenv("IOEXT_PROGRESS")                     # by default: none off a terminal
+    assert main(["simulate", "scenario1", "--study", "--mc", "1", "--workers", "1", "--set",
+                 "duration=0.5", "--out", str(tmp_path / "b"), "--json"]) == 0
+    assert "Monte-Carlo" not in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_study_scenario2_smoke(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")               # the bar, though stderr is no tty
     code = main(["simulate", "scenario2", "--study", "--set", "duration=1", "--mc", "1",
                  "--workers", "1", "--out", str(tmp_path)])
     assert code == 0
@@ -187,20 +197,20 @@ KICK = ["--set", "duration=1", "--set", "initial.velocity=[6, 0, 0]",
 
 @pytest.mark.parametrize("saturation", [False, True])
 def test_actuator_limits_in_every_result(capsys: pytest.CaptureFixture[str], tmp_path: Path,
-                                         saturation: bool) -> None:
-    """A 6 m/s initial velocity error makes aux_x demand more than its 8 N: the JSON reports
+                                         saturation: bool, aux8: list[str]) -> None:
+    """A 6 m/s initial velocity error makes aux_x demand more than 8 N: the JSON reports
     per rotor the peak and the fraction of samples outside the range (recomputed here from
     the saved demanded thrusts), one warning line per rotor that left its range goes to
     stderr, and ``saturation = true`` clips the applied thrust."""
-    code = main(["simulate", "scenario1", *KICK, "--set", f"saturation={str(saturation).lower()}",
-                 "--json", "--out", str(tmp_path)])
+    code = main(["simulate", "scenario1", *KICK, *aux8, "--set",
+                 f"saturation={str(saturation).lower()}", "--json", "--out", str(tmp_path / "out")])
     captured = capsys.readouterr()
     run = json.loads(captured.out)["runs"][0]
     assert code in (0, 1)
     rows = {a["name"]: a for a in run["actuators"]}
     assert set(rows) == {"rotor_front_left", "rotor_rear_left", "rotor_rear_right",
                          "rotor_front_right", "aux_x", "aux_y"}
-    saved = SimResult.load(tmp_path / "scenario1_quad-io.npz")
+    saved = SimResult.load(tmp_path / "out" / "scenario1_quad-io.npz")
     for i, name in enumerate(saved.rotor_names):
         f, (lo, hi) = saved.rotor_thrust[:, i], saved.rotor_limits[i]
         assert rows[name]["range"] == [lo, hi]

@@ -26,9 +26,11 @@ from typing import TYPE_CHECKING
 
 from ioext_pin.commands.log import add_log_arguments
 from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
     import numpy as np
+    from matplotlib.figure import Figure
 
 
 NAME = "identify"
@@ -46,34 +48,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(default) or PX4's controller built from the log's parameters")
 
 
-def _plot(path: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
-          channels: Sequence[str]) -> None:
-    """``fit.png``: logged vs identified-model set-points, one panel per channel."""
+#: units of the identified internal inputs ``v1`` (:data:`ioext_pin.flightlog.identify.CHANNELS`)
+_CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m"}
+
+
+@drawn_in_style
+def _plot(path: Path, t: np.ndarray, logged: np.ndarray, model: np.ndarray,
+          channels: Sequence[str], r2: dict[str, float]) -> Figure:
+    """``fit.png``: per channel (rows) the logged and identified-model set-points (left) and
+    their residual, logged minus model, with the channel's R^2 (right)."""
+    from ioext_pin.figure_style import axis_label, save_figure
     from ioext_pin.figures import agg_figure
-    from ioext_pin.outputs import write_with
 
-    fig = agg_figure(figsize=(10, 8))
-    axes = fig.subplots(len(channels), 1, sharex=True, squeeze=False)[:, 0]
-    for i, (ax, c) in enumerate(zip(axes, channels)):
-        ax.plot(t, logged[:, i], lw=0.8, label="logged")
-        ax.plot(t, model[:, i], "--", lw=0.8, label="identified model")
-        ax.set_ylabel(c)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("t (s since boot)")
+    fig = agg_figure(figsize=(12, 8))
+    axes = fig.subplots(len(channels), 2, sharex=True, squeeze=False,
+                        gridspec_kw={"width_ratios": (3, 2)})
+    for i, c in enumerate(channels):
+        unit = _CHANNEL_UNITS.get(c, "SI")
+        fit, resid = axes[i]
+        fit.plot(t, logged[:, i], lw=0.8, label="logged")
+        fit.plot(t, model[:, i], "--", lw=0.8, label="identified model")
+        fit.set_ylabel(axis_label(c, unit))
+        resid.plot(t, logged[:, i] - model[:, i], lw=0.6, color="tab:red")
+        resid.axhline(0.0, color="k", lw=0.6)
+        resid.set_ylabel(axis_label(f"residual {c}", unit))
+        resid.set_title(f"R² = {r2[c]:.4f}" if c in r2 else "", fontsize=8)   # as printed
+    axes[0, 0].legend(loc="best", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s] (since boot)")
     fig.tight_layout()
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
+    save_figure(fig, path)
+    return fig
 
 
-def _write_fit(out: Path, t: "np.ndarray", logged: "np.ndarray", model: "np.ndarray",
-               channels: Sequence[str], result: dict[str, object]) -> None:
-    """``fit.png``, ``fit.npz`` (logged vs model per channel) and ``identify.json`` into
-    ``out``; ``result["out"]`` set after the JSON file is written."""
+def _write_fit(out: Path, t: np.ndarray, logged: np.ndarray, model: np.ndarray,
+               channels: Sequence[str], result: dict[str, object], r2: dict[str, float]) -> None:
+    """``fit.png`` (with each channel's ``r2``), ``fit.npz`` (logged vs model per channel) and
+    ``identify.json`` into ``out``; ``result["out"]`` set after the JSON file is written."""
     import numpy as np
 
     from ioext_pin.outputs import atomic_target, write_json
 
     with atomic_target(out / "fit.png") as tmp:
-        _plot(tmp, t, logged, model, channels)
+        _plot(tmp, t, logged, model, channels, r2)
     with atomic_target(out / "fit.npz") as tmp:
         np.savez_compressed(tmp, t=t, logged=logged, model=model, channels=np.array(channels))
     write_json(out / "identify.json", result)
@@ -107,7 +124,7 @@ def _run_px4(args: argparse.Namespace) -> int:
                       "topics_used": flight.summary["topics_used"]}}
     out = output_dir(args.out, NAME, Path(args.file).stem, force=args.force)
     _write_fit(out, data.t, np.column_stack([data.x1[:, 12], data.v1[:, 1:]]), replay,
-               CHANNELS, result)
+               CHANNELS, result, {c: float(q["r2"]) for c, q in ident.fit.items()})
     if args.json:
         print(strict_json_dumps(result, indent=2))
     else:
@@ -141,9 +158,8 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.internal_model import ParametricController
     from ioext_pin.platforms.internal_file import write_model
     from ioext_pin.flightlog.reader import read_ulog
-    from ioext_pin.platforms.model import load_platform
-
     from ioext_pin.outputs import atomic_target, output_dir, prepare_output_dir, strict_json_dumps
+    from ioext_pin.platforms.model import load_platform
 
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
@@ -165,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
     model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T,
                                               estimate.values[n_model:],
                                               estimate.values[:n_model])).T
-    _write_fit(out, data.t, data.v1, model, CHANNELS, result)
+    _write_fit(out, data.t, data.v1, model, CHANNELS, result,
+               {c: float(v["r2"]) for c, v in estimate.fit.items()})
     if args.json:
         print(strict_json_dumps(result, indent=2))
     else:

@@ -13,8 +13,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_with
-
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -36,6 +34,9 @@ FIGURES = {
                         "vs simulated",
     "zeros.png": "tip-velocity task: transmission zeros at hover, Quad vs Quad-IO, for the tool "
                  "tip and for tips moved vertically",
+    "sensitivity.png": "input sensitivity at hover, per loop: singular values of D S(jw) D^-1 "
+                       "(plant inputs scaled to commensurate units) and, dotted, the largest "
+                       "one unscaled (its size mixes N/s^2 and N m)",
 }
 #: the mass mismatch is relative: the true mass is (1 + dm) times the model's
 _DM_LABEL = "dm = m/m0 - 1 [-]"
@@ -43,10 +44,6 @@ _DM_LABEL = "dm = m/m0 - 1 [-]"
 _LOOPS = ("quad-io", "quad-io+integral", "quad")
 _LOOP_COLORS = {"quad-io": "tab:blue", "quad-io+integral": "tab:green", "quad": "tab:red"}
 _UNITS = {"vx": "m/s", "vy": "m/s", "vz": "m/s", "psi": "rad", "phi": "rad", "theta": "rad"}
-#: PNG: dpi of the report's full-width figures; zlib level 3 (level 6, Pillow's default, costs
-#: ~2x the encoding time for ~10 % smaller files)
-_DPI = 110
-_PNG_OPTIONS = {"compress_level": 3}
 #: imaginary axis of a root plot spans at least this fraction of the largest |Re|, so that a
 #: repeated real root split numerically (|Im| ~ 1e-5) reads as one root, not as a spread
 _MIN_IMAG_SPAN = 0.1
@@ -209,9 +206,32 @@ def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
         ax.legend(fontsize=7)
 
 
+def _sensitivity(fig: Any, arrays: dict[str, Any]) -> None:
+    from ioext_pin.formatting import format_number
+
+    axes = _axes_grid(fig, 1, len(_LOOPS))[0]
+    for ax, label in zip(axes, _LOOPS):
+        curves = arrays[label]["sensitivity"]
+        c = _LOOP_COLORS[label]
+        with np.errstate(divide="ignore"):
+            db = {k: 20 * np.log10(np.asarray(curves[k], float)) for k in
+                  ("unscaled", "scaled_max", "scaled_min")}
+        ax.semilogx(curves["w"], db["scaled_max"], "-", color=c, label="σ_max, inputs scaled")
+        ax.semilogx(curves["w"], db["scaled_min"], "--", color=c, label="σ_min, inputs scaled")
+        ax.semilogx(curves["w"], db["unscaled"], ":", color="0.4", label="σ_max, unscaled")
+        ax.axhline(0.0, color="k", lw=0.8)
+        peak = round(float(np.nanmax(db["scaled_max"])), 2)          # 0.01 dB is plenty
+        ax.set_title(f"{label}: peak {format_number(peak)} dB scaled")
+        ax.set_xlabel("w [rad/s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("singular value of S_input [dB]")
+
+
 _WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_poles, (14, 4.5)),
             "mass_migration.png": (_mass, (15, 8)), "inertia_migration.png": (_inertia, (15, 4.5)),
-            "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5))}
+            "steady_state.png": (_steady, (7, 4.5)), "zeros.png": (_zeros, (10, 4.5)),
+            "sensitivity.png": (_sensitivity, (15, 4.5))}
 
 
 def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
@@ -219,12 +239,14 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
     :func:`~ioext_pin.linear.verification.verify`), drawn but not saved."""
     from matplotlib import rc_context
 
+    from ioext_pin.figure_style import STYLE
     from ioext_pin.figures import agg_figure
 
     draw, size = _WRITERS[name]
     # titles at a fixed height above the axes (no top tick labels here; read when axes are
     # made): matplotlib otherwise measures every axes' tick labels on each draw to lift them
-    with rc_context({"axes.titley": 1.0}):
+    settings: Any = {**STYLE, "axes.titley": 1.0}
+    with rc_context(settings):
         fig = agg_figure(figsize=size)
         draw(fig, arrays)
     return fig
@@ -232,9 +254,10 @@ def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
 
 def write_figure(name: str, arrays: dict[str, Any], out: Path) -> Path:
     """Write the figure ``name`` (a key of :data:`FIGURES`) into ``out``; returns its path."""
+    from ioext_pin.figure_style import save_figure
+
     path = Path(out) / name
-    write_with(path, lambda tmp: draw_figure(name, arrays).savefig(tmp, dpi=_DPI,
-                                                                 pil_kwargs=_PNG_OPTIONS))
+    save_figure(draw_figure(name, arrays), path)
     return path
 
 

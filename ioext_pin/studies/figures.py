@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ioext_pin.outputs import write_with
+from ioext_pin.figure_style import DPI, drawn_in_style, save_figure
 from ioext_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
@@ -32,10 +32,10 @@ __all__ = ["plot_run", "plot_arm_run", "plot_robustness", "robustness_figure", "
 
 
 #: resolution of the saved run figure (:func:`plot_run`)
-_PLOT_DPI = 120
+_PLOT_DPI = DPI
 
-_LABELS = {"vx": "$e_{v_x}$ (m/s)", "vy": "$e_{v_y}$ (m/s)", "vz": "$e_{v_z}$ (m/s)",
-           "psi": r"$e_\psi$ (rad)", "phi": r"$e_\phi$ (rad)", "theta": r"$e_\theta$ (rad)"}
+_LABELS = {"vx": "$e_{v_x}$ [m/s]", "vy": "$e_{v_y}$ [m/s]", "vz": "$e_{v_z}$ [m/s]",
+           "psi": r"$e_\psi$ [rad]", "phi": r"$e_\phi$ [rad]", "theta": r"$e_\theta$ [rad]"}
 
 
 def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
@@ -47,11 +47,12 @@ def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
     for case in ("mass", "inertia"):
         path = out / f"scenario1_{case}.png"
         figure = robustness_figure(study, case)
-        write_with(path, lambda tmp: figure.savefig(tmp, dpi=120))
+        save_figure(figure, path)
         paths.append(path)
     return paths
 
 
+@drawn_in_style
 def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
     """|e| over time under the ``case`` ("mass" or "inertia") mismatch: mean +- one std over
     the runs (blue solid with integral action, black dashed without, grey dotted nominal).
@@ -76,7 +77,7 @@ def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
                                 alpha=0.2, lw=0)
             ax.set_ylabel(_LABELS.get(name, name))
     for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
+        ax.set_xlabel("t [s]")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     bound = study.bounds[case]
     symbol = "dm" if case == "mass" else "||dJ||"
@@ -94,10 +95,20 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
     """Save :func:`comparison_figure` as a PNG at ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_with(path, lambda tmp: comparison_figure(results, title, force).savefig(tmp, dpi=110))
+    save_figure(comparison_figure(results, title, force), path)
     return path
 
 
+def _column_title(run: SimResult, width: int = 60) -> str:
+    """A run's column title: the controller and its status, wrapped to ``width`` characters
+    and cut to two lines (the full status is in the run's JSON), so columns never overlap."""
+    import textwrap
+
+    lines = textwrap.wrap(f"{run.config.get('controller')}: {run.status}", width)
+    return "\n".join(lines[:2]) + (" ..." if len(lines) > 2 else "")
+
+
+@drawn_in_style
 def comparison_figure(results: Sequence[SimResult], title: str,
                       force: float | None = None) -> Figure:
     """Contact force, velocity, attitude, legacy and auxiliary rotor thrusts of several runs
@@ -137,8 +148,8 @@ def comparison_figure(results: Sequence[SimResult], title: str,
                     ax[4].plot(r.t, r.rotor_thrust[:, legacy + j], ":", color=line.get_color(),
                                lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
         _limit_lines(ax[4], r.rotor_limits[legacy:])
-        ax[4].set_xlabel("t (s)")
-        ax[0].set_title(f"{r.config.get('controller')}: {r.status}", fontsize=9)
+        ax[4].set_xlabel("t [s]")
+        ax[0].set_title(_column_title(r), fontsize=9)
         for a in ax:
             a.grid(True, alpha=0.3)
             shade_phase(a, r.t, r.in_contact)
@@ -147,9 +158,9 @@ def comparison_figure(results: Sequence[SimResult], title: str,
         if labelled:
             row[-1].legend(*labelled[-1].get_legend_handles_labels(), fontsize=7,
                            loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    for a, label in zip(axes[:, 0], ("|contact force| (N)", "velocity (m/s; dashed: reference)",
-                                     "attitude (deg)", "legacy rotor thrust (N)",
-                                     "auxiliary thrust (N)")):
+    for a, label in zip(axes[:, 0], ("|contact force| [N]", "velocity [m/s] (dashed: reference)",
+                                     "attitude [deg]", "legacy rotor thrust [N]",
+                                     "auxiliary thrust [N]")):
         a.set_ylabel(label)
     fig.suptitle(f"{title}\n(shaded: in contact; red dashed: thrust limits)")
     fig.tight_layout()
@@ -278,6 +289,7 @@ def contact_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+@drawn_in_style
 def plot_run(result: SimResult, path: str | Path | None = None, *,
              title: str | None = None) -> Any:
     """A run's tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the
@@ -309,7 +321,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         i = names.index(name)
         drawn = line(axes[0], result.y[:, i], label=name)
         line(axes[0], result.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
-    axes[0].set_ylabel("velocity (m/s)")
+    axes[0].set_ylabel("velocity [m/s]")
     for name in ("phi", "theta", "psi"):
         if name in names:                 # a tracked output: drawn with its reference
             i = names.index(name)
@@ -318,10 +330,10 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         else:
             line(axes[1], np.degrees(result.x[:, result.state_names.index(name)]),
                  label=f"{name} (not tracked)")
-    axes[1].set_ylabel("attitude (deg)")
+    axes[1].set_ylabel("attitude [deg]")
     if wall:
         line(axes[2], result.contact_normal_force, color="k")
-        axes[2].set_ylabel("|contact force| (N)")
+        axes[2].set_ylabel("|contact force| [N]")
     ax = axes[-1]
     k = result.aux_thrust.shape[1]
     aux_names = (result.rotor_names[len(result.rotor_names) - k:] if result.rotor_names
@@ -330,8 +342,8 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         line(ax, result.aux_thrust[:, i], label=name)
     for value in np.unique(result.rotor_limits[len(result.rotor_limits) - k:]):
         ax.axhline(value, color="tab:red", ls="--", lw=0.8)
-    ax.set_ylabel("auxiliary thrust (N)")
-    ax.set_xlabel("t (s)")
+    ax.set_ylabel("auxiliary thrust [N]")
+    ax.set_xlabel("t [s]")
     for a in axes:
         a.grid(True, alpha=0.3)
         if (a is not axes[2] or not wall) and a.get_legend_handles_labels()[0]:
@@ -343,7 +355,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
                           f"{result.config.get('controller', '')}: {result.status}")
     fig.tight_layout()
     if path is not None:
-        write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
+        save_figure(fig, path, dpi=_PLOT_DPI)
     return fig
 
 
