@@ -271,20 +271,25 @@ def write_arm_poles(designed: np.ndarray, poles: np.ndarray, zero_dynamics: np.n
     """An aerial manipulator's hover poles (:mod:`ioext_pin.linear.arm`; 1/s): the designed
     error poles (crosses), every closed-loop eigenvalue (circles), the zero dynamics
     (squares), written to ``path`` (PNG)."""
+    from matplotlib import rc_context
+
+    from ioext_pin.figure_style import STYLE, save_figure
     from ioext_pin.figures import agg_figure
 
-    fig = agg_figure(figsize=(7, 5))
-    ax = _axes_grid(fig, 1, 1)[0, 0]
-    ax.plot(poles.real, poles.imag, "o", mfc="none", ms=9, label="closed loop (Pinocchio)")
-    ax.plot(designed.real, designed.imag, "x", color="k", ms=7, label="designed")
-    ax.plot(zero_dynamics.real, zero_dynamics.imag, "s", mfc="none", color="tab:red", ms=11,
-            label="zero dynamics")
-    ax.axvline(0.0, color="grey", lw=0.8)
-    _imaginary_axis(ax, poles, designed)
-    ax.set_xlabel("Re (1/s)")
-    ax.set_ylabel("Im (1/s)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(title, fontsize=9)
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=_DPI))
+    settings: Any = dict(STYLE)
+    with rc_context(settings):
+        fig = agg_figure(figsize=(7, 5))
+        ax = _axes_grid(fig, 1, 1)[0, 0]
+        ax.plot(poles.real, poles.imag, "o", mfc="none", ms=9, label="closed loop (Pinocchio)")
+        ax.plot(designed.real, designed.imag, "x", color="k", ms=7, label="designed")
+        ax.plot(zero_dynamics.real, zero_dynamics.imag, "s", mfc="none", color="tab:red", ms=11,
+                label="zero dynamics")
+        ax.axvline(0.0, color="grey", lw=0.8)
+        _imaginary_axis(ax, poles, designed)
+        ax.set_xlabel("Re (1/s)")
+        ax.set_ylabel("Im (1/s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", fontsize=8)
+        ax.set_title(title, fontsize=9)
+    save_figure(fig, path)
     return path

@@ -359,6 +359,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     return fig
 
 
+@drawn_in_style
 def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
     """An aerial manipulator's run (:mod:`ioext_pin.sim.manipulator`): ``|y - yd|`` of every
     output on a log scale (m/s, rad, m), the joint angles ``q_ALIAS`` (rad) and the
@@ -397,5 +398,5 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
         ax.legend(loc="upper right", fontsize=8, ncol=3)
     fig.suptitle(f"{result.config.get('scenario', '')} / arm: {result.status}")
     fig.tight_layout()
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=_PLOT_DPI))
+    save_figure(fig, path, dpi=_PLOT_DPI)
     return fig
