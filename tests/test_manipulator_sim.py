@@ -107,9 +107,13 @@ def test_arm_reference_slots_are_derivatives():
         assert np.max(np.abs(derivative - block[1:-1, 1:])) < 1e-4 * scale, outputs[i]
     first = offsets[:-1]
     assert slots[0, first[4]] == 1.5 and slots[0, first[6]] == 0.7
-    # after the move: 2 s path integral plus the line
-    moved = slots[-1, first[4]] - 1.5
-    assert moved != 0.0
+    # ee_px in closed form: the Lissajous' x displacement A (cos(w t) - 1) plus the line's
+    # 0.1 s(tau), s = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7
+    t = 899 * dt
+    tau = (t - 0.2) / 1.0
+    s_tau = 35 * tau ** 4 - 84 * tau ** 5 + 70 * tau ** 6 - 20 * tau ** 7
+    expected = 1.5 + 2.0 * (np.cos(0.4 * t) - 1.0) + 0.1 * s_tau
+    assert slots[-1, first[4]] == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 def test_closed_loop_tracks_the_nominal_plant(borinot):
