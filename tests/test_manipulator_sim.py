@@ -45,7 +45,7 @@ def test_plant_integration_against_pinocchio_aba(name):
     own free-flyer chart, lands (base position, attitude, joints)."""
     problem = load_manipulator_problem(name)
     sim = ArmSimulation(_scenario(name), problem)
-    manip, model = problem.manipulator, problem.manipulator.model
+    model = problem.manipulator.model
     data = model.createData()
     x = sim.initial_state()
     names = problem.state_names

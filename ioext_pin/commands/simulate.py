@@ -285,7 +285,13 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
 
     from ioext_pin.errors import ConfigError
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
-    from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        safe_name,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.sim.manipulator import ArmSimulation
     from ioext_pin.studies.figures import plot_arm_run, plot_run
 

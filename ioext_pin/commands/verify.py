@@ -299,8 +299,13 @@ def _verify_manipulator(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError, SimulationError
     from ioext_pin.linear.arm import linearize_arm
     from ioext_pin.linear.plots import write_arm_poles
-    from ioext_pin.outputs import (atomic_target, output_dir, prepare_output_dir,
-                                   strict_json_dumps, write_json)
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        prepare_output_dir,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.platforms.model import platform_path
     from ioext_pin.sim.scenario import load_scenario
 

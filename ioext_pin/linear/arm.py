@@ -33,12 +33,12 @@ import casadi as ca
 import control
 import numpy as np
 
-from ioext_pin.errors import ConfigError, SimulationError
 from ioext_pin.engine.tracking import tracking_law, tracking_law_fn
+from ioext_pin.errors import ConfigError, SimulationError
 from ioext_pin.linear.design import designed_error_dynamics
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
-from ioext_pin.sim.manipulator import ArmSimulation
 from ioext_pin.schema import did_you_mean
+from ioext_pin.sim.manipulator import ArmSimulation
 from ioext_pin.sim.scenario import Scenario
 
 __all__ = ["ArmLinearization", "linearize_arm", "POLE_TOL", "ZERO_DYNAMICS_TOL"]
