@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from typing import Any, TypedDict
@@ -52,12 +53,18 @@ def robustness_table(cases: dict[str, dict[str, np.ndarray]], output_names: Sequ
     for case, agg in cases.items():
         tail = agg["t"] >= agg["t"][-1] - 10.0
         covers = agg["t"][-1] - agg["t"][0] >= 10.0
-        out[case] = {name: {"mean": float(np.nanmean(agg["mean"][:, i])),
-                            "std": float(np.nanmean(agg["std"][:, i])),
-                            "mean_last_10s": float(np.nanmean(agg["mean"][tail, i]))
+        out[case] = {name: {"mean": _finite_mean(agg["mean"][:, i]),
+                            "std": _finite_mean(agg["std"][:, i]),
+                            "mean_last_10s": _finite_mean(agg["mean"][tail, i])
                             if covers else None}
                      for i, name in enumerate(output_names)}
     return out
+
+
+def _finite_mean(values: np.ndarray) -> float:
+    """The mean of the finite ``values``; NaN when there is none (every run stopped before)."""
+    finite = values[np.isfinite(values)]
+    return float(finite.mean()) if finite.size else math.nan
 
 
 def mismatch_impact(table: dict[str, dict[str, ErrorSummary]]
