@@ -236,3 +236,24 @@ def test_plant_option_flies_another_plant(capsys: pytest.CaptureFixture[str],
     assert config["plant"] == str(plant) and config["platform"].endswith("quad_io.toml")
     assert main(["simulate", "scenario1", "--plant", str(tmp_path / "none.toml")]) == 2
     assert "plant file not found" in capsys.readouterr().err
+
+
+def test_the_baseline_that_loses_the_wall_is_reported_not_counted(capsys, tmp_path) -> None:
+    """Scenario 2's plain Quad is the paper's comparison (``baseline = "quad"``): its stop by the
+    attitude limit is printed with the note, the command exits 0 while Quad-IO completes;
+    ``--strict`` counts it (exit 1); a baseline that is not a controller is one line, exit 2."""
+    argv = ["simulate", "scenario2", "--set", "duration=12", "--set", "noise=false",
+            "--set", "ref_perturbation=false"]
+    assert main([*argv, "--json", "--out", str(tmp_path / "a")]) == 0
+    captured = capsys.readouterr()
+    runs = {r["controller"]: r["status"] for r in json.loads(captured.out)["runs"]}
+    assert runs["quad-io"] == "completed"
+    assert runs["quad"].startswith("stopped by limits.max_attitude_deg")
+    assert "the scenario's baseline: expected" in captured.err
+    assert main([*argv, "--strict", "--out", str(tmp_path / "b")]) == 1
+    assert "baseline: expected" not in capsys.readouterr().err
+    assert main([*argv, "--set", "baseline=quad-io", "--out", str(tmp_path / "c")]) == 1
+    capsys.readouterr()
+    assert main([*argv, "--set", "baseline=plain", "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "baseline must be" in err

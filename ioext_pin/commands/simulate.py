@@ -115,6 +115,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compress", action="store_true",
                         help="deflate the run files (NPZ; ~3x smaller, ~10x slower to write: "
                              "for archives)")
+    parser.add_argument("--strict", action="store_true",
+                        help="a run of the scenario's baseline (Scenario 2's Quad, expected to "
+                             "lose the wall) that does not complete fails the command too")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_keys_argument(parser, "scenario file (and --set)")
 
@@ -452,7 +455,11 @@ def run(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr)
     failed = [r for r in runs if r["status"] != "completed"]
     for r in failed[:3]:
-        print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)
+        expected = (" (the scenario's baseline: expected, not counted without --strict)"
+                    if r["controller"] == setup.baseline and not args.strict else "")
+        print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}{expected}",
+              file=sys.stderr)
     if len(failed) > 3:
         print(f"ioext: ... {len(failed) - 3} more runs did not complete", file=sys.stderr)
-    return EXIT_NEGATIVE if failed else 0
+    counted = [r for r in failed if args.strict or r["controller"] != setup.baseline]
+    return EXIT_NEGATIVE if counted else 0

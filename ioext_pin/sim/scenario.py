@@ -4,6 +4,7 @@ A scenario file has top-level run settings and a few tables (every key optional,
 paper's set-up)::
 
     name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
+    baseline = ""                 # a controller expected to fail (Scenario 2: "quad")
     platform = "quad_io"          # the controllers' model: bundled name or platform file
     plant = ""                    # the true plant (default "": the same platform)
     duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
@@ -235,6 +236,9 @@ class Scenario:
     name: str = "custom"
     description: str = ""
     controller: str = "quad-io"
+    #: the controller whose runs are the comparison the scenario expects to fail (Scenario 2's
+    #: plain Quad): reported, not counted in ``simulate``'s exit code (``--strict`` counts them)
+    baseline: str = ""
     platform: str = "quad_io"
     plant: str = ""
     duration: float = 40.0
@@ -272,6 +276,8 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_NAMES + ("both",):
             raise ConfigError(f"controller must be quad, quad-io or both, got {self.controller!r}")
+        if self.baseline not in CONTROLLER_NAMES + ("",):
+            raise ConfigError(f"baseline must be \"\", quad or quad-io, got {self.baseline!r}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.reference.needs_wall and self.wall is None:
@@ -594,6 +600,7 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "name": ("-", "scenario name (file names: passed through outputs.safe_name)"),
     "description": ("-", "free text"),
     "controller": ("-", "quad, quad-io or both"),
+    "baseline": ("-", "a controller expected to fail (reported, not in the exit code), or \"\""),
     "platform": ("-", "controllers' model: bundled name or platform file"),
     "plant": ("-", "true plant's platform file (default: the model's)"),
     "duration": ("s", "simulated time, in [dt, 1e5]"),
