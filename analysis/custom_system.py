@@ -12,7 +12,8 @@ output. Steps a user follows:
 3. give the auxiliary output ``y2 = h2(z)``;
 4. :func:`compose` them (the certified internal controller is built at ``rho1``), wrap the result in
    :class:`IOExtProblem`, and run :func:`check` over an :class:`Envelope`;
-5. close the loop with ``problem.compensator_fn`` and a tracking law from :mod:`ioext_pin.engine.tracking`.
+5. close the loop with ``problem.compensator_fn`` and a tracking law from
+   :mod:`ioext_pin.engine.tracking`.
 
 Run: ``python analysis/custom_system.py [--samples N] [--seed S]``.
 """

@@ -9,8 +9,9 @@ integral action solid blue, without dashed black), ``scenario1_robustness.npz`` 
 Same functions as ``ioext simulate scenario1 --study``
 (:func:`ioext_pin.studies.paper.robustness_report`).
 
-Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0] [--mass-bound 0.1]
-       [--inertia-bound 0.3] [--duration 40] [--workers W] [--scheduler ADDR] [--set KEY=VALUE ...] [--out DIR]
+Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0]
+       [--mass-bound 0.1] [--inertia-bound 0.3] [--duration 40] [--workers W]
+       [--scheduler ADDR] [--set KEY=VALUE ...] [--out DIR]
 """
 
 from __future__ import annotations

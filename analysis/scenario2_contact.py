@@ -1,6 +1,7 @@
 """Scenario 2 (the paper's Fig. sim2): wall contact, Quad vs Quad-IO with identical conditions
 (internal gains as in scenario2.toml: the outer loop's), the same with thrust saturation, over
-``--seeds`` seeds plus the noise-free run (every run saved with ``index.json``), and the force task the paper only mentions (approach, slow down, hold F_des on the wall) with the
+``--seeds`` seeds plus the noise-free run (every run saved with ``index.json``), and the force task
+the paper only mentions (approach, slow down, hold F_des on the wall) with the
 paper's actuation noise and reference perturbations on.
 
 Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contact force with the

@@ -34,7 +34,8 @@ are generated in the calling thread (CasADi), the missing libraries are compiled
 once), e.g. a simulation fold of 2000 and of 50 steps around the same step function.
 
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
-:class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of :mod:`ioext_pin.gamma.batch`.
+:class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of
+:mod:`ioext_pin.gamma.batch`.
 
 Threat model of the cache (issue 23). Loading a cached library runs its code (``dlopen`` runs
 its constructors before any symbol can be checked), so whoever can write the cache folder or an

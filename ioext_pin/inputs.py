@@ -28,8 +28,9 @@ import numpy as np
 
 from ioext_pin.errors import ConfigError
 
-__all__ = ["MAX_TEXT_BYTES", "MAX_NESTING", "MAX_NPZ_BYTES", "missing_path_problem", "read_text_file", "check_nesting",
-           "parse_toml", "read_toml_file", "parse_json", "read_npz_file"]
+__all__ = ["MAX_TEXT_BYTES", "MAX_NESTING", "MAX_NPZ_BYTES", "missing_path_problem",
+           "read_text_file", "check_nesting", "parse_toml", "read_toml_file", "parse_json",
+           "read_npz_file"]
 
 #: Largest text input accepted (bytes): configuration files are a few kB; this refuses
 #: ``/dev/zero`` or a mistyped data file before reading it whole.

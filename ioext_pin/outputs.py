@@ -5,7 +5,8 @@ Every command that writes results goes through this module:
 - :func:`strict_json_dumps` -- JSON that parses with a strict parser: NaN/inf become ``null``
   with a reason beside them (``"<key>_reason"``), numpy scalars and arrays become plain numbers
   and lists; :func:`strict_json_loads` is the matching strict reader.
-- :func:`write_atomic` / :func:`write_with` / :func:`atomic_target` -- a file appears complete or not at all (temporary
+- :func:`write_atomic` / :func:`write_with` / :func:`atomic_target` -- a file appears complete or
+  not at all (temporary
   file in the same folder, then :func:`os.replace`; a link at the final name is replaced, never
   written through); a full disk or the file-size limit (``ulimit -f``) is a one-line
   :class:`~ioext_pin.errors.ConfigError` (:func:`no_space_error`), the partial file removed.

@@ -58,7 +58,8 @@ def stage_rows(log: dict[str, Any], keys: Iterable[str]) -> list[dict[str, str]]
 
 def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
     """The lines of the red banner: every stage the demo recorded as not passed (in pipeline
-    order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a demo log)."""
+    order), with its first reason, and Theorem 1 when ``check.json`` says violated (also without a
+    demo log)."""
     lines = []
     failures = [_dict(f) for f in _list(log.get("failures"))]
     order = {s.key: i for i, s in enumerate(STAGES)}

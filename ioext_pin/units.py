@@ -40,6 +40,7 @@ def state_unit(name: str) -> tuple[str, str]:
     if match:
         return (f"N{_RATE[match.group(1)]}",
                 f"thrust of auxiliary rotor {match.group(2)}"
-                + ("" if not match.group(1) else f" ({'first' if match.group(1) == 'd' else 'second'}"
+                + ("" if not match.group(1)
+                   else f" ({'first' if match.group(1) == 'd' else 'second'}"
                    " time derivative)"))
     return ("SI", "state of the platform model")

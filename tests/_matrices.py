@@ -53,7 +53,8 @@ def matrix_function(name: str = "M") -> ca.Function:
     rows = [ca.horzcat(c, s * x[0], x[1] / (1.5 + ca.sin(x[2])), ca.exp(0.1 * x[3]),
                        ca.sqrt(1 + x[4] ** 2), ca.tan(0.5 * x[8]))]
     for i in range(1, 6):
-        rows.append(ca.horzcat(*[x[(i + j) % 18] * B[i, j] + (c if j == i else 0) for j in range(6)]))
+        rows.append(ca.horzcat(*[x[(i + j) % 18] * B[i, j] + (c if j == i else 0)
+                                 for j in range(6)]))
     M = ca.vertcat(*rows)
     M[5, 5] = 0                                   # a structural zero
     return ca.Function(name, [x], [M], ["x"], ["M"])

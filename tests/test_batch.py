@@ -56,7 +56,8 @@ def test_singular_values_ill_conditioned_and_singular():
 
 def test_rectangular_outputs():
     x = ca.SX.sym("x", 3)
-    tall = ca.vertcat(ca.horzcat(x[0], 1), ca.horzcat(ca.sin(x[1]), x[2]), ca.horzcat(2, x[0] * x[1]))
+    tall = ca.vertcat(ca.horzcat(x[0], 1), ca.horzcat(ca.sin(x[1]), x[2]),
+                      ca.horzcat(2, x[0] * x[1]))
     rng_X = states(11)[:, :3]
     for M in (tall, tall.T):
         kernel = batch.batch_kernel(ca.Function("rect", [x], [M]))

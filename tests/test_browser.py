@@ -86,7 +86,8 @@ def test_contact_arrow_points_along_the_force(page, exported):
     k = int(np.argmax(np.linalg.norm(run.contact_force[keys], axis=1)))
     base = entry["airframe"].removesuffix("/airframe")
     root, arrow, head = page.evaluate(_MATRICES, [float(np.float32(entry["key_times"][k])),
-                                                  ["/meshcat", base + "/contact", base + "/contact/head"]])
+                                                  ["/meshcat", base + "/contact",
+                                                   base + "/contact/head"]])
     tail = np.linalg.inv(_pose(root)) @ _pose(arrow)
     tip = np.linalg.inv(_pose(root)) @ _pose(head)
     force = run.contact_force[keys[k]]
@@ -132,7 +133,8 @@ def test_live_viewer_in_the_browser(browser, run_pair):
             page.wait_for_function(_READY, timeout=30_000)
             assert page.evaluate("viewer.animator.duration") == pytest.approx(layout.duration,
                                                                               abs=1e-5)
-            names = page.evaluate("Object.keys(viewer.scene_tree.find(['meshcat', 'runs']).children)")
+            names = page.evaluate("Object.keys(viewer.scene_tree.find(['meshcat', 'runs'])"
+                                  ".children)")
             assert names == ["r0"]
     finally:
         context.close()

@@ -93,7 +93,8 @@ def test_remounted_platform_closed_form(platform):
     problem = build_problem(tilted)
     x = np.zeros(18)
     x[[6, 7, 12, 14]] = [0.3, -0.4, 10.0, 1.5]
-    assert np.linalg.det(problem.Gamma(x)) == pytest.approx(factor / (100.0 * np.cos(0.3)), rel=1e-9)
+    assert np.linalg.det(problem.Gamma(x)) == pytest.approx(factor / (100.0 * np.cos(0.3)),
+                                                            rel=1e-9)
 
 
 def test_summary_is_cached_on_disk(platform, tmp_path, monkeypatch):

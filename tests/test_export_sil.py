@@ -139,7 +139,8 @@ def test_library_for_another_platform_is_refused(exported, tmp_path):
     shutil.copytree(library, copy)
     (copy / "layout.json").write_text(json.dumps(layout | {"function_digest": "0" * 24}))
     with pytest.raises(ConfigError, match="digest"):
-        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true", "integral_outputs=all",
+        simulate(load_scenario("scenario1", ["duration=0.01", "integral=true",
+                                             "integral_outputs=all",
                                              f"controller_library={copy}"]))
 
 

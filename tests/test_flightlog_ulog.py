@@ -109,7 +109,8 @@ def test_airborne_rules():
     t = np.arange(0, 20, 0.01)
     z = np.where((t > 3) & (t < 9), 5.0, 0.0) + 100.0          # height above an arbitrary datum
     kept, found = airborne_segments(t, landed=None, rotary_wing=None, height=z)
-    assert len(kept) == 1 and kept[0].t0 == pytest.approx(3.01) and kept[0].t1 == pytest.approx(8.99)
+    assert (len(kept) == 1 and kept[0].t0 == pytest.approx(3.01)
+            and kept[0].t1 == pytest.approx(8.99))
     landed = (np.array([0.0, 2.0, 10.0, 10.5, 11.0]), np.array([1, 0, 1, 0, 1]))
     kept, found = airborne_segments(t, landed=landed, rotary_wing=None, height=z)
     assert [round(s.t0, 2) for s in found] == [2.0, 10.5] and len(kept) == 1

@@ -184,7 +184,8 @@ def _tokens(draw, opt: Opt, value: str | None) -> list[str]:
 def mutated(draw, head: list[str], opts: list[Opt],
             faults: st.SearchStrategy[int] = st.sampled_from([0, 0, 0, 1, 1, 2])) -> list[str]:
     """A valid invocation (``head`` + required and some optional arguments, in a drawn order),
-    with a drawn number of ``faults`` (by default none half of the time, else 1 or 2): an invalid value, a missing value, a value given to a flag, or an
+    with a drawn number of ``faults`` (by default none half of the time, else 1 or 2): an invalid
+    value, a missing value, a value given to a flag, or an
     unknown option."""
     n_faults = draw(faults)
     faulty = draw(st.sets(st.integers(0, len(opts)), min_size=n_faults, max_size=n_faults))

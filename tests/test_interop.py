@@ -62,7 +62,8 @@ def test_meshcat_visualizer_plays_a_run(run, platform):
     from pinocchio.visualize import MeshcatVisualizer
 
     visual = pin.buildGeomFromUrdf(platform.model, str(platform.urdf_path),
-                                   pin.GeometryType.VISUAL, package_dirs=list(platform.package_dirs))
+                                   pin.GeometryType.VISUAL,
+                                   package_dirs=list(platform.package_dirs))
     vis = MeshcatVisualizer(platform.model, pin.GeometryModel(), visual)
     nodes: dict[str, mock.MagicMock] = {}
     viewer = mock.MagicMock()                    # no zmq server: record what would be sent

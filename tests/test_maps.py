@@ -55,7 +55,8 @@ def test_undefined_points_are_exactly_the_closed_form_set(problem):
 
 def test_collinear_mounting_is_marked_singular(platform):
     first, second = platform.auxiliary_rotors
-    collinear = platform.with_auxiliary_rotors((first, dataclasses.replace(second, axis=first.axis)))
+    collinear = platform.with_auxiliary_rotors(
+        (first, dataclasses.replace(second, axis=first.axis)))
     result = maps.compute_map(build_problem(collinear), "phi", "theta", res=16,
                               x_range=(-1, 1), y_range=(-1, 1))
     assert result.gamma_singular.all() and not result.A_singular.any()
@@ -66,7 +67,8 @@ def test_structurally_singular_platform_is_reported_with_the_mounting_law(platfo
     """Both auxiliary rotors along +x: det Γ ≡ 0. The closed form says 'everywhere' (not
     'empty'), the reason names e3.(a1 x a2) = 0, and the grid check does not divide by zero."""
     first, second = platform.auxiliary_rotors
-    collinear = platform.with_auxiliary_rotors((first, dataclasses.replace(second, axis=first.axis)))
+    collinear = platform.with_auxiliary_rotors(
+        (first, dataclasses.replace(second, axis=first.axis)))
     result = maps.compute_map(build_problem(collinear), "phi", "theta", res=12,
                               x_range=(-1, 1), y_range=(-1, 1), platform=collinear)
     cf = result.closed_form

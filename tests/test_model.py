@@ -33,7 +33,8 @@ def test_bundled_nominal_platform():
     assert np.allclose(np.abs(p.legacy_wrench[5]), 0.016)
 
 
-@pytest.mark.parametrize("variant,com_y", [("quad_io_tool", 0.0), ("quad_io_tool_tip", 0.025 / 2.3)])
+@pytest.mark.parametrize("variant,com_y",
+                         [("quad_io_tool", 0.0), ("quad_io_tool_tip", 0.025 / 2.3)])
 def test_tool_variants(variant, com_y):
     p = load_platform(bundled_platform(variant))
     assert p.mass == pytest.approx(2.30)
@@ -62,15 +63,18 @@ def test_mismatch_is_validated_and_applied():
     assert np.allclose(np.diag(q.inertia), 0.0207 * np.array([1.2, 0.9, 1.0]))
     assert q.model.inertias[1].mass == pytest.approx(2.475)
     assert p.mass == pytest.approx(2.25)  # immutable original
-    for bad in [(1.0, None), (0.1, np.array([[0, 1.0, 0], [0, 0, 0], [0, 0, 0]])), (0.0, 1.5 * np.eye(3))]:
+    for bad in [(1.0, None), (0.1, np.array([[0, 1.0, 0], [0, 0, 0], [0, 0, 0]])),
+                (0.0, 1.5 * np.eye(3))]:
         with pytest.raises(ConfigError):
             p.with_mismatch(*bad)
 
 
-def _write_platform(tmp_path: Path, urdf_text: str | None = None, toml_text: str | None = None) -> Path:
+def _write_platform(tmp_path: Path, urdf_text: str | None = None,
+                    toml_text: str | None = None) -> Path:
     urdf = tmp_path / "robot.urdf"
     urdf.write_text(urdf_text if urdf_text is not None else (URDF_DIR / "quad_io.urdf").read_text())
-    toml = (URDF_DIR / "quad_io.toml").read_text().replace('urdf = "quad_io.urdf"', 'urdf = "robot.urdf"')
+    toml = (URDF_DIR / "quad_io.toml").read_text().replace('urdf = "quad_io.urdf"',
+                                                            'urdf = "robot.urdf"')
     path = tmp_path / "robot.toml"
     path.write_text(toml if toml_text is None else toml_text(toml))
     return path
@@ -81,14 +85,16 @@ BAD_CASES = {
     "missing platform file": (None, None, "no such file"),
     "malformed toml": (None, lambda t: t + "\n[[[broken", "invalid TOML"),
     "missing urdf key": (None, lambda t: re.sub(r'(?m)^urdf = .*$', "", t), "missing key 'urdf'"),
-    "missing urdf file": (None, lambda t: t.replace("robot.urdf", "absent.urdf"), "URDF file not found"),
+    "missing urdf file": (None, lambda t: t.replace("robot.urdf", "absent.urdf"),
+                          "URDF file not found"),
     "malformed urdf": ("<robot name='x'><link name=", None, "malformed URDF"),
     "unknown frame": (None, lambda t: t.replace('"aux_y"', '"aux_z"'), "frame 'aux_z'"),
     "non-positive mass": (BASE_URDF.replace('<mass value="2.25"/>', '<mass value="-1"/>'), None,
                           "link 'base_link' has mass -1.0"),
     "inertia not positive definite": (
         BASE_URDF.replace('ixx="0.0207"', 'ixx="-0.0207"'), None, "not positive definite"),
-    "zero-length axis": (None, lambda t: t.replace('frame = "aux_x"', 'frame = "aux_x"\naxis = [0, 0, 0]'),
+    "zero-length axis": (None, lambda t: t.replace('frame = "aux_x"',
+                                                   'frame = "aux_x"\naxis = [0, 0, 0]'),
                          "axis of zero length"),
 }
 

@@ -141,7 +141,8 @@ def test_output_derivatives_equal_w_and_gamma_by_finite_differences(problems, ca
         assert G.shape == (problem.p, problem.m)
         np.testing.assert_allclose(fd, G, rtol=1e-6, atol=1e-7 * np.abs(G).max())
         np.testing.assert_allclose(np.asarray(by_u(xs, np.zeros(problem.m))).ravel(),
-                                   problem.l(xs), rtol=1e-8, atol=1e-8 * np.abs(problem.l(xs)).max())
+                                   problem.l(xs), rtol=1e-8,
+                                   atol=1e-8 * np.abs(problem.l(xs)).max())
 
 
 @pytest.mark.parametrize("allocation", ["min_norm", "thrust_range"])
@@ -193,7 +194,8 @@ def test_fewer_rotors_than_outputs_is_one_verdict_line(tmp_path, capsys):
     out = capsys.readouterr().out.strip().splitlines()
     verdict = [line for line in out if line.startswith("verdict:")]
     assert len(verdict) == 1
-    assert all(s in verdict[0] for s in ("phi, theta", "aux_x", "6x5", "rank 6", "d2f1 of rotor aux_x"))
+    assert all(s in verdict[0]
+               for s in ("phi, theta", "aux_x", "6x5", "rank 6", "d2f1 of rotor aux_x"))
     assert main(["check", str(path), "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["verdict"] == "violated" and "aux_x" in data["reason"]

@@ -1,4 +1,5 @@
-"""The one-page report: built from an artifact folder, degrading gracefully when parts are missing."""
+"""The one-page report: built from an artifact folder, degrading gracefully when parts are
+missing."""
 
 from __future__ import annotations
 
@@ -54,9 +55,11 @@ def build_artifacts(out, run_pair):
     (out / "verify").mkdir()
     (out / "verify" / "verify.json").write_text(json.dumps(
         {"designed_poles": [[-2.0, 1.5], [-2.0, -1.5]], "linearization_poles": [[-2.0, 1.5]],
-         "match_error": 3e-12, "unobservable_modes": [], "robustness": {"mass_mismatch_boundary": 0.8},
+         "match_error": 3e-12, "unobservable_modes": [],
+         "robustness": {"mass_mismatch_boundary": 0.8},
          "loops": {"quad-io": {"plant_input_margins": {
-             "channels": {"v1_vx": {"phase_margin_deg": 68.934}, "u2_1": {"phase_margin_deg": 81.9}},
+             "channels": {"v1_vx": {"phase_margin_deg": 68.934},
+                          "u2_1": {"phase_margin_deg": 81.9}},
              "input_sensitivity_peak": 508.8}}}}))
     _png(out / "verify" / "poles.png", "poles")
     _png(out / "scenario1" / "errors.png", "Lissajous errors")

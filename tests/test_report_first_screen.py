@@ -95,7 +95,8 @@ def test_a_failing_demo_says_so_first_in_red_with_every_stage(tmp_path):
                           ("playback", "a run needs two samples")):
         assert f"stage {stage}" in str(failures["text"]) and reason in str(failures["text"])
     theorem = page.ids["theorem"]
-    assert "bad" in theorem["cls"] and "violated at f3 = 17.7 (every other state 0)" in str(theorem["text"])
+    assert ("bad" in theorem["cls"]
+            and "violated at f3 = 17.7 (every other state 0)" in str(theorem["text"]))
     rows = str(page.ids["stages"]["text"])
     for stage in pipeline.STAGES[:-1]:                 # every stage's status is visible
         assert stage.key in rows

@@ -1,4 +1,5 @@
-"""The rigid-body equations of ioext_pin.platforms.rigid_body against pinocchio.aba on the loaded models."""
+"""The rigid-body equations of ioext_pin.platforms.rigid_body against pinocchio.aba on the loaded
+models."""
 
 import casadi as ca
 import numpy as np
@@ -63,6 +64,7 @@ def test_rotation_and_rate_matrix_conventions():
         assert np.allclose(T @ rates.ravel(), omega, atol=1e-12)
         # independent check of T: R^T dR/dt = skew(Omega) with dR/dt by central differences
         h = 1e-6
-        dR = (pin.rpy.rpyToMatrix(rpy + h * rates.ravel()) - pin.rpy.rpyToMatrix(rpy - h * rates.ravel())) / (2 * h)
+        dR = (pin.rpy.rpyToMatrix(rpy + h * rates.ravel())
+              - pin.rpy.rpyToMatrix(rpy - h * rates.ravel())) / (2 * h)
         W = R.T @ dR
         assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], omega, atol=1e-7)

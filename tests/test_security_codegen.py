@@ -256,7 +256,8 @@ _COMPILE = textwrap.dedent("""\
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         compiled = codegen.compile_function(fn, opt_level=0)
-    ok = compiled.is_a("External") and float(ca.norm_inf(compiled([1, 2, 3]) - fn([1, 2, 3]))) < 1e-12
+    ok = (compiled.is_a("External")
+          and float(ca.norm_inf(compiled([1, 2, 3]) - fn([1, 2, 3]))) < 1e-12)
     print("ok" if ok else "wrong", len(caught))
     for w in caught:
         print("warning:", w.message, file=sys.stderr)
@@ -326,7 +327,8 @@ def test_a_cache_inside_a_folder_others_may_change_is_not_used(tmp_path):
     assert codegen.untrusted_reason(shared / "cache") is None
 
 
-@pytest.mark.parametrize("how", ["group-writable", "link", pytest.param("foreign", marks=needs_root)])
+@pytest.mark.parametrize("how", ["group-writable", "link",
+                                 pytest.param("foreign", marks=needs_root)])
 def test_a_planted_entry_that_is_not_a_private_file_is_rebuilt_not_loaded(planted_cache, how):
     cache, entry, marker = planted_cache
     if how == "group-writable":

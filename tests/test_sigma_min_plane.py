@@ -15,7 +15,8 @@ from ioext_pin.gamma import batch
 CERT_TOL = 2e-12          # the kernel's CERT_TOL on mu_1
 RND = 1e-14               # the kernel's rounding allowance of beta_2, beta_3 (tr T = 1)
 NIT_MAX = 12
-ROUNDING_ULPS = 4         # per dimension n: the rounding allowance of a computed bound, ulps of mu_1
+ROUNDING_ULPS = 4         # per dimension n: the rounding allowance of a computed bound,
+                          # ulps of mu_1
 
 
 def plane_bound(T: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

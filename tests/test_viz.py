@@ -1,4 +1,5 @@
-"""Playback scene and export (no browser): poses, arrows, decimation, size, inlining, live server."""
+"""Playback scene and export (no browser): poses, arrows, decimation, size, inlining, live
+server."""
 
 from __future__ import annotations
 
@@ -185,7 +186,8 @@ def test_live_viewer_is_loopback_only(run_pair):
 
 def test_cli_html(run_pair, tmp_path, capsys):
     out = tmp_path / "play.html"
-    assert main(["play", str(run_pair[0]), str(run_pair[1]), "--html", str(out), "--fps", "20"]) == 0
+    assert main(["play", str(run_pair[0]), str(run_pair[1]), "--html", str(out),
+                 "--fps", "20"]) == 0
     text = capsys.readouterr().out
     assert str(out) in text and "Quad-IO, Quad" in text and "self-contained" in text
     assert out.stat().st_size > 1e6

@@ -1,4 +1,5 @@
-"""Benchmark: ``ioext demo`` (``make demo`` after the install) with an empty and a warm compile cache.
+"""Benchmark: ``ioext demo`` (``make demo`` after the install) with an empty and a warm compile
+cache.
 
 Each cold run gets a fresh, empty ``IOEXT_CACHE`` in a temporary folder (every kernel is
 compiled); the warm runs reuse the last cold run's cache. Prints, beside the baselines and the

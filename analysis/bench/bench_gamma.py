@@ -124,7 +124,8 @@ def main() -> None:
           f"(+ Gamma into the buffer {cpu_e[0]:.3f} s CPU)")
     rel = np.abs(smin - s[:, -1]) / s[:, -1]
     print(f"accuracy vs numpy: sigma_min path max rel. {rel.max():.2e} (median "
-          f"{np.median(rel):.1e}), Jacobi path sigma_min {(np.abs(jmin - s[:, -1]) / s[:, -1]).max():.2e}"
+          f"{np.median(rel):.1e}), Jacobi path sigma_min "
+          f"{(np.abs(jmin - s[:, -1]) / s[:, -1]).max():.2e}"
           f", sigma_max {(np.abs(jmax - s[:, 0]) / s[:, 0]).max():.2e}; singular states "
           f"{int(np.nansum(singular))}")
     numpy_svd = statistics.median(walls_n)

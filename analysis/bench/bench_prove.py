@@ -5,7 +5,9 @@ CPU time of the sampled check (:func:`ioext_pin.engine.theorem.check` with 10^5 
 operating points included, no proof) and of the proof of Γ and of the internal A over the
 default envelope (:func:`ioext_pin.engine.certify.certify`), with its status, bound, boxes and
 depth. The proof's budget per matrix (CPU seconds) is 10x the sampled check's CPU time, so that
-the two proofs together stay within issue 22's ceiling of 20x, unless ``--budget`` is given; goals and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used once first, so no
+the two proofs together stay within issue 22's ceiling of 20x, unless ``--budget`` is given; goals
+and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used
+once first, so no
 build or cold compile is timed. Goals (issue 22): Quad-IO proven in <= 2 s on one core, hexa_io
 and quad_io_single in <= 5 s, never slower than 20x the sampled check.
 
@@ -35,7 +37,8 @@ def _timed(fn: Callable[[], T]) -> tuple[T, float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=None,
-                        help="proof budget per matrix in s (default 10x the sampled check: 20x for both)")
+                        help="proof budget per matrix in s (default 10x the sampled check: "
+                             "20x for both)")
     parser.add_argument("--platforms", default="quad_io,hexa_io,quad_io_single,pvtol")
     args = parser.parse_args()
     warnings.simplefilter("ignore")

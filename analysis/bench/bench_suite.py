@@ -1,4 +1,5 @@
-"""Benchmark: the test suite as ``make test`` runs it (``pytest -n 2 -q``), empty and warm compile cache.
+"""Benchmark: the test suite as ``make test`` runs it (``pytest -n 2 -q``), empty and warm compile
+cache.
 
 Each cold run gets a fresh, empty ``IOEXT_CACHE`` (every compiled kernel of the suite is built,
 as on a fresh machine); the warm runs reuse the last cold run's cache (a second ``make test`` on

@@ -1,4 +1,5 @@
-"""Benchmark: the figures of ``ioext verify --quick`` (:func:`ioext_pin.linear.plots.write_figures`).
+"""Benchmark: the figures of ``ioext verify --quick``
+(:func:`ioext_pin.linear.plots.write_figures`).
 
 Runs the quick verification once in-process, then times ``write_figures`` (all six PNGs): its
 first call (what ``ioext verify`` pays: matplotlib's import and font set-up included), then it and

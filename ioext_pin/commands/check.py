@@ -60,7 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "runs out the verdict is undecided")
     parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="sampling seed (default 0)")
     parser.add_argument("--internal", default=None, metavar="FILE",
                         help="an identified internal-controller model (ioext identify's "
                              "internal_controller.toml): compare it with the platform's model "

@@ -4,7 +4,8 @@ Reads a PX4 log, finds its airborne multirotor segments, converts the longest (o
 ``--segment I``) into the tool's state trajectory and evaluates Γ's conditioning and the envelope
 membership along the flight. It writes into ``--out DIR`` (default: a fresh folder
 ``$IOEXT_RUNS_DIR/log-<log file>-<UTC time>``, :func:`ioext_pin.outputs.output_dir`)
-``flight.png`` (velocity, attitude, σ_min(Γ), envelope membership), ``flight.csv`` (time, states, σ_min, cond, inside), ``summary.json`` and,
+``flight.png`` (velocity, attitude, σ_min(Γ), envelope membership), ``flight.csv`` (time, states,
+σ_min, cond, inside), ``summary.json`` and,
 when the log has ``trajectory_setpoint``, ``reference.npz`` (``t``, ``slots``: the logged
 velocity and yaw with spline derivatives, the simulator's ``reference.kind = "log"`` input).
 Exit 0; a log that cannot be used (missing topics, no airborne segment, another vehicle) is one
@@ -187,9 +188,11 @@ def run(args: argparse.Namespace) -> int:
                                  f"PX4 {px4['release']} controller from the parameters of "
                                  f"the log ({px4['log_firmware']}): "
                                  f"{len(px4['changed'])} differ from the defaults"
-                                 + (f" ({', '.join(f'{k} {v:g}' for k, v in px4['changed'].items())})"
+                                 + (" ("
+                                    f"{', '.join(f'{k} {v:g}' for k, v in px4['changed'].items())})"
                                     if px4["changed"] else "")
-                                 + (f"; not in the log (defaults): {', '.join(px4['missing_from_log'])}"
+                                 + ("; not in the log (defaults): "
+                                    f"{', '.join(px4['missing_from_log'])}"
                                     if px4["missing_from_log"] else "")))
     lines.append(f"wrote     {out}/flight.png, flight.csv, summary.json")
     print("\n".join(lines))

@@ -12,10 +12,12 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
               [--samples N] [--seed S] [--out DIR]
 
 writes ``mount.png/.npz/.json/.html``. Without ``--out`` the files go to a fresh folder
-``$IOEXT_RUNS_DIR/map-<platform>-<UTC time>`` (:func:`ioext_pin.outputs.output_dir`). ``--json`` prints one strict JSON object instead of the
+``$IOEXT_RUNS_DIR/map-<platform>-<UTC time>`` (:func:`ioext_pin.outputs.output_dir`). ``--json``
+prints one strict JSON object instead of the
 text: ``kind`` (``state_map`` / ``mount_study``), ``platform`` (file, URDF and their SHA-256),
 the map's settings and statistics (:meth:`MapResult.to_dict`, :meth:`MountStudy.to_dict`), the
-closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are in rad, mount angles in deg, mount
+closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are
+in rad, mount angles in deg, mount
 offsets in m. Exit code 1 when Γ is singular at every point of the state map (structurally
 singular, e.g. both auxiliary rotors along one axis, or tall: fewer auxiliary rotors than
 auxiliary outputs), else 0; 2 for bad input.
@@ -68,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="map Gamma's conditioning over the auxiliary rotors' mounting")
     parser.add_argument("--samples", type=positive_int, default=256,
                         help="--mount: envelope states per mounting (default 256)")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random sample")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of every random sample")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object (what was computed, the files written) and "
                              "nothing else on stdout")

@@ -49,18 +49,21 @@ def format_summary(summary: dict) -> str:
     lines += [
         f"gravity   {summary['gravity_mps2']} m/s^2",
         "tool tip  " + ("none" if summary["tool_tip_m"] is None
-                        else "[{:.3f}, {:.3f}, {:.3f}] m (body frame)".format(*summary["tool_tip_m"])),
+                        else "[{:.3f}, {:.3f}, {:.3f}] m (body frame)".format(
+                            *summary["tool_tip_m"])),
         f"outputs   auxiliary {', '.join(summary['auxiliary_outputs']) or 'none'} "
         f"(allocation {summary['allocation']}); legacy allocation rank "
         f"{summary['legacy_allocation_rank']}",
         "",
-        f"{'rotor':<18} {'role':<9} {'position (m)':<26} {'axis':<22} {'spin':<4} {'limits (N)':<14}",
+        f"{'rotor':<18} {'role':<9} {'position (m)':<26} "
+        f"{'axis':<22} {'spin':<4} {'limits (N)':<14}",
     ]
     for r in summary["rotors"]:
         pos = "[{:6.3f} {:6.3f} {:6.3f}]".format(*r["position_m"])
         axis = "[{:5.2f} {:5.2f} {:5.2f}]".format(*r["axis"])
         lim = "[{:g}, {:g}]".format(*r["thrust_limits_N"])
-        lines.append(f"{r['name']:<18} {r['role']:<9} {pos:<26} {axis:<22} {r['spin']:<4} {lim:<14}")
+        lines.append(f"{r['name']:<18} {r['role']:<9} {pos:<26} "
+                     f"{axis:<22} {r['spin']:<4} {lim:<14}")
     return "\n".join(lines)
 
 

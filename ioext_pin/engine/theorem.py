@@ -402,7 +402,8 @@ def _matrix_stats(mats: np.ndarray, X: np.ndarray, names: Sequence[str],
 
 @dataclass(frozen=True)
 class CheckReport:
-    """Verdict of :func:`check`: ``holds``, ``to_dict()`` (JSON-ready), ``summary_text()`` (text)."""
+    """Verdict of :func:`check`: ``holds``, ``to_dict()`` (JSON-ready), ``summary_text()``
+    (text)."""
 
     problem: str
     output_names: tuple[str, ...]

@@ -15,7 +15,8 @@ coefficients of ``(s + 3)^r``. The default integral gain places the extra pole a
 slowest tracking pole: ``L_I = L_0 * lambda_min / 2`` with ``lambda_min`` the smallest ``|Re|``
 of the roots, then the augmented polynomial is checked Hurwitz like every other gain.
 
-Slot layouts (shared with :mod:`ioext_pin.engine.systems`): desired derivatives ``yd`` output-major with
+Slot layouts (shared with :mod:`ioext_pin.engine.systems`): desired derivatives ``yd`` output-major
+with
 orders ``0..r_i`` (``sum(r) + p`` entries); measured derivatives ``y`` with orders ``0..r_i - 1``.
 """
 

@@ -135,7 +135,8 @@ class OuterLoop:
     @property
     def auxiliary_slots(self) -> list[Slot]:
         """The auxiliary inputs ``u2`` (``problem.input_names[p1:]``)."""
-        return [Slot(n, _macro(n), *state_unit(n)) for n in self.problem.input_names[self.problem.p1:]]
+        return [Slot(n, _macro(n), *state_unit(n))
+                for n in self.problem.input_names[self.problem.p1:]]
 
     @property
     def integral_slots(self) -> list[Slot]:

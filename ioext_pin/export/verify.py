@@ -1,6 +1,7 @@
 """``ioext export --verify``: the exported library against the in-process law.
 
-Open loop (:func:`verify_library`): for each scenario (default Scenario 1 and Scenario 2, Quad-IO) the recorded states and desired
+Open loop (:func:`verify_library`): for each scenario (default Scenario 1 and Scenario 2, Quad-IO)
+the recorded states and desired
 slots of a simulated run (:func:`~ioext_pin.export.vectors.scenario_replay`, probe steps where
 Gamma is undefined inserted) are replayed open loop through both controllers from a reset: the
 library through ctypes (:class:`~ioext_pin.export.sil.LibraryController`) and the outer-loop

@@ -49,7 +49,8 @@ R2_THRESHOLD = 0.8
 
 
 def default_gains() -> np.ndarray:
-    """The engine's default internal gains (all poles at ``-DEFAULT_INTERNAL_POLE``), slot layout."""
+    """The engine's default internal gains (all poles at ``-DEFAULT_INTERNAL_POLE``), slot
+    layout."""
     return np.concatenate([np.poly(np.full(r, -DEFAULT_INTERNAL_POLE))[1:][::-1] for r in RHO1])
 
 

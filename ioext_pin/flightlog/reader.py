@@ -39,8 +39,8 @@ from ioext_pin.inputs import missing_path_problem
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["FlightLog", "read_ulog", "ulog_parameters", "REQUIRED_TOPICS", "OPTIONAL_TOPICS", "LEGACY_CONTROLS",
-           "MAV_TYPES"]
+__all__ = ["FlightLog", "read_ulog", "ulog_parameters", "REQUIRED_TOPICS", "OPTIONAL_TOPICS",
+           "LEGACY_CONTROLS", "MAV_TYPES"]
 
 REQUIRED_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_angular_velocity",
                    "vehicle_thrust_setpoint")
@@ -229,7 +229,8 @@ def _open_checked(path: Path) -> tuple[Any, list[str]]:
 def ulog_parameters(path: str | Path) -> tuple[dict[str, float], str]:
     """The parameters a ULog stored at boot (``ULog.initial_parameters``: every PX4 parameter
     by name, integers as floats) and the firmware it names (``vM.m.p[-dev|alpha|beta|rc] git
-    HASH`` from ``ver_sw_release`` and ``ver_sw``, or ``"unknown"``). Raises FlightLogError (one line) for a missing or
+    HASH`` from ``ver_sw_release`` and ``ver_sw``, or ``"unknown"``). Raises FlightLogError (one
+    line) for a missing or
     unreadable file or a log without parameters."""
     path = Path(path)
     ulog, _ = _open_checked(path)
@@ -319,7 +320,8 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
     return FlightLog(record, chosen, tuple(kept), summary)
 
 
-def _convert(ulog, platform: Platform, seg: Segment, source: str) -> tuple[FlightRecord, list[str], str]:
+def _convert(ulog, platform: Platform, seg: Segment,
+             source: str) -> tuple[FlightRecord, list[str], str]:
     data = {n: _dataset(ulog, n) for n in REQUIRED_TOPICS + OPTIONAL_TOPICS + (LEGACY_CONTROLS,)}
     rates = _present(data, "vehicle_angular_velocity", source)
     t_all = _seconds(rates)

@@ -111,7 +111,8 @@ class FlightRecord:
         return float(self.t[-1] - self.t[0])
 
     @classmethod
-    def from_sim_result(cls, result: SimResult, platform: Platform, *, torque: np.ndarray | None = None,
+    def from_sim_result(cls, result: SimResult, platform: Platform, *,
+                        torque: np.ndarray | None = None,
                         thrust_acceleration: np.ndarray | None = None,
                         internal_reference: np.ndarray | None = None) -> FlightRecord:
         """A record of a simulated run (:class:`ioext_pin.sim.result.SimResult`).

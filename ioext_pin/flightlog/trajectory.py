@@ -35,7 +35,8 @@ def state_trajectory(record: FlightRecord, state_names: tuple[str, ...],
     df3 = (record.thrust_rate if record.thrust_rate is not None
            else spline_derivatives(t, record.thrust, 1, cutoff_hz)[:, 1])
     aux = record.aux_thrust if record.aux_thrust is not None else np.zeros((len(t), 2))
-    daux = (np.column_stack([spline_derivatives(t, aux[:, i], 1, cutoff_hz)[:, 1] for i in range(2)])
+    daux = (np.column_stack([spline_derivatives(t, aux[:, i], 1, cutoff_hz)[:, 1]
+                             for i in range(2)])
             if record.aux_thrust is not None and np.ptp(aux) > 0 else np.zeros_like(aux))
     columns = {
         **{n: record.position[:, i] for i, n in enumerate(("px", "py", "pz"))},

@@ -148,7 +148,8 @@ def _topics(r: FlightRecord) -> dict[str, tuple[tuple[tuple[str, str, int], ...]
              (F, "thrust_acceleration", 0)),
             {"reference": ref, "thrust": r.thrust, "thrust_rate": r.thrust_rate,
              "thrust_acceleration": r.thrust_acceleration})
-    return {name: (fields, {"timestamp": stamp, **values}) for name, (fields, values) in out.items()}
+    return {name: (fields, {"timestamp": stamp, **values})
+            for name, (fields, values) in out.items()}
 
 
 def write_ulog(record: FlightRecord, path: str | Path, *, profile: str = "default",

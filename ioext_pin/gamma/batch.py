@@ -3,9 +3,11 @@
 :func:`batch_kernel` returns a :class:`BatchKernel` that evaluates a matrix-valued SX function of
 one vector input on many states at once, and its singular values / determinant, without any array
 passing through ``casadi.DM``. Its C source is emitted here from the function's SX instructions
-(common subexpressions merged, :func:`casadi.cse`) as one loop over ``lanes`` states (one SIMD register of
+(common subexpressions merged, :func:`casadi.cse`) as one loop over ``lanes`` states (one SIMD
+register of
 doubles of the instruction set, :func:`ioext_pin.instruction_set.instruction_set`: 8 for
-AVX-512, 4 for AVX2, 2 for SSE2 and NEON) that GCC vectorises (``#pragma omp simd``, glibc ``libmvec`` for sin/cos/exp/log), followed by
+AVX-512, 4 for AVX2, 2 for SSE2 and NEON) that GCC vectorises (``#pragma omp simd``, glibc
+``libmvec`` for sin/cos/exp/log), followed by
 
 - for both extreme singular values (:meth:`BatchKernel.singular_values`, the ``"cond"`` metric):
   a vectorised column-pivoted Householder QR and a one-sided Jacobi SVD (Hestenes) of R^T that

@@ -254,7 +254,8 @@ def _derive_cached(name: str, params: tuple) -> ClosedForm:
 
 
 def derive(platform: Platform) -> ClosedForm:
-    """Closed forms for a :class:`ioext_pin.platforms.model.Platform` (nominal model, CoM at the origin).
+    """Closed forms for a :class:`ioext_pin.platforms.model.Platform` (nominal model, CoM at the
+    origin).
 
     Uses the platform's mass (kg), inertia about the CoM (kg m^2, body axes), gravity (m/s^2)
     and auxiliary wrench per unit thrust (6x2, body frame, about the CoM). Takes about a second;
@@ -297,7 +298,8 @@ def summary_data(platform: Platform) -> dict[str, Any]:
         a1, a2 = ((np.round(platform.auxiliary_wrench[:3, i], 6) + 0.0).tolist() for i in (0, 1))
         data["structural_reason"] = (
             f"det Gamma = e3.(a1 x a2) / (f3^2 cos(phi)) and e3.(a1 x a2) = "
-            f"{axis_factor(platform) + 0.0:.3g} for the auxiliary thrust axes a1 = {a1}, a2 = {a2}: "
+            f"{axis_factor(platform) + 0.0:.3g} for the auxiliary thrust axes "
+            f"a1 = {a1}, a2 = {a2}: "
             "they and body z are coplanar, so Gamma is singular at every state")
 
     def factors(expr: sp.Expr) -> list[sp.Expr]:

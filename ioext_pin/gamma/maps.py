@@ -224,7 +224,8 @@ def compute_map(problem: IOExtProblem, x_name: str, y_name: str, *,
     fix : values of other states (SI); unspecified states stay at hover.
     envelope : :class:`ioext_pin.engine.envelope.Envelope` for default ranges and the dashed box
         (default: ``problem.default_envelope``).
-    platform : the :class:`ioext_pin.platforms.model.Platform` behind the problem: attaches the closed
+    platform : the :class:`ioext_pin.platforms.model.Platform` behind the problem: attaches the
+        closed
         forms (:func:`ioext_pin.gamma.closed_form.summary`) and checks them on the grid.
     """
     from ioext_pin.gamma.batch import BatchKernel, batch_kernel

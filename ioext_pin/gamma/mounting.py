@@ -9,7 +9,8 @@ Mount parameters (``ROTOR.PARAM``, ROTOR an auxiliary rotor name of the platform
 The rest of each rotor stays as in the platform file. A platform file may name the default study
 in a ``[mount_study]`` table (``x``, ``y``: parameter names; ``range_x``, ``range_y``: [lo, hi],
 used only for those two parameters). Default ranges: the whole sphere of directions for angles;
-for offsets ``±`` the airframe's size (the largest rotor distance from the CoM, :func:`default_range`).
+for offsets ``±`` the airframe's size (the largest rotor distance from the CoM,
+:func:`default_range`).
 
 Γ depends on the mounting only through the auxiliary wrench ``W`` (6 x k, per unit thrust, about
 the CoM), which :func:`mounted_gamma_function` makes a parameter of the model: one engine build,
@@ -342,7 +343,8 @@ def mount_study(platform: Platform, x: str, y: str, *, x_range: tuple[float, flo
                                                names, seed)
     for key, target in (("nominal", nominal), ("best", best)):
         if key in searches and target is not None:
-            target["worst_case"] = {**searches[key].to_dict(), "summary": searches[key].summary_text()}
+            target["worst_case"] = {**searches[key].to_dict(),
+                                    "summary": searches[key].summary_text()}
     note = ""
     if best is not None and (best["fails"] or (
             "best" in searches and "nominal" in searches

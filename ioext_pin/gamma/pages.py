@@ -27,7 +27,8 @@ from ioext_pin.html_pages import render_page
 from ioext_pin.outputs import strict_json_dumps, write_atomic, write_json, write_with
 from ioext_pin.units import state_unit
 
-__all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot_mount", "mount_html"]
+__all__ = ["save_map", "plot_map", "map_panels", "map_html", "save_mount", "plot_mount",
+           "mount_html"]
 
 #: the metrics as written on figures
 _SYMBOLS = {"sigma_min": "σ_min", "cond": "cond", "det": "|det|"}
@@ -208,7 +209,8 @@ def plot_mount(study: MountStudy, path: str | Path) -> None:
             title=title + (": constant, no effect" if note else ""),
             xlabel=axis_label(study.x.name, study.x.unit),
             ylabel=axis_label(study.y.name, study.y.unit),
-            bar_label=axis_label(title.split(",")[0], "-" if "e3" in symbol else "SI"), scale=raster.Scale.for_values(v, bool(note)),
+            bar_label=axis_label(title.split(",")[0], "-" if "e3" in symbol else "SI"),
+            scale=raster.Scale.for_values(v, bool(note)),
             markers=markers, note=note))
     legend = [("singular", "Condition 2 fails"), *((m.shape, m.label) for m in markers)]
     raster.render(panels, path, "Auxiliary-rotor mounting study", legend)

@@ -1,4 +1,5 @@
-"""Heatmap figures drawn as pixels with Pillow: panels of 2-D grids with axes, ticks and a colour bar.
+"""Heatmap figures drawn as pixels with Pillow: panels of 2-D grids with axes, ticks and a colour
+bar.
 
 matplotlib's import (~0.6 s) and its per-pixel image pipeline dominated a 1000x1000 map; here a
 grid is reduced to the panel's pixels first and coloured with numpy, and only the frame, ticks
@@ -291,7 +292,8 @@ def _panel(image, draw, panel: Panel, left: int, top: int, table: np.ndarray, fo
 
     small, normal = fonts
     image.paste(Image.fromarray(_colours(panel, table)), (left, top))
-    x0, x1, y0, y1 = float(panel.xs[0]), float(panel.xs[-1]), float(panel.ys[0]), float(panel.ys[-1])
+    x0, x1, y0, y1 = (float(panel.xs[0]), float(panel.xs[-1]),
+                      float(panel.ys[0]), float(panel.ys[-1]))
 
     def px(x: float) -> float:
         return left + (x - x0) / (x1 - x0) * PIXELS

@@ -2,7 +2,8 @@
 :mod:`ioext_pin.gamma.batch` (``BatchKernel.sigma_min``, the ``"sigma_min"`` metric and maps).
 
 Per block of ``L`` states (the instruction set's lanes; a GCC vector ``vd`` holds one matrix
-entry of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which skips the function's
+entry of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which
+skips the function's
 structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 / sigma_min^2`` is the
 largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = (lambda_1 / tr S)^2 / c`` that
 of ``T = (S / tr S)^2 / c``, ``c = tr((S / tr S)^2)`` (one squaring, ``tr T = 1``; T is squared

@@ -1,8 +1,10 @@
 """Designed error dynamics: the linear system the tracking gains promise (paper eq. control2).
 
-With ``y^(rho) = w`` (Theorem 1) and the tracking law of :mod:`ioext_pin.engine.tracking`, every output
+With ``y^(rho) = w`` (Theorem 1) and the tracking law of :mod:`ioext_pin.engine.tracking`, every
+output
 error ``e_i = yd_i - y_i`` obeys ``e^(r) + L_{r-1} e^(r-1) + ... + L_0 e (+ L_I zeta) = 0``.
-:func:`designed_error_dynamics` turns :func:`ioext_pin.engine.tracking.error_dynamics_matrices` into a
+:func:`designed_error_dynamics` turns :func:`ioext_pin.engine.tracking.error_dynamics_matrices` into
+a
 ``control.StateSpace`` whose state per output is ``[zeta_i (integral outputs only), e_i, ...,
 e_i^(r_i - 1)]``, whose input ``d`` (one per output) is an additive disturbance on ``y^(rho)``
 (``y^(rho) = w + d``) and whose outputs are the errors ``e_i``. Non-Hurwitz gains never get this

@@ -220,7 +220,8 @@ class ClosedLoop:
     # -- parameters ---------------------------------------------------------------------------
     def theta(self, delta_m: float = 0.0, delta_J: np.ndarray | None = None) -> np.ndarray:
         """True-plant parameters with the mismatch ``m = (1 + dm) m``, ``J = (I + dJ) J`` applied
-        exactly as the simulator applies it (:meth:`ioext_pin.platforms.model.Platform.with_mismatch`)."""
+        exactly as the simulator applies it
+        (:meth:`ioext_pin.platforms.model.Platform.with_mismatch`)."""
         if delta_m == 0.0 and delta_J is None:
             return self.params.theta
         return PlantParameters.from_platform(self.platform.with_mismatch(delta_m, delta_J)).theta

@@ -1,7 +1,8 @@
 """The closed loop at an operating point as a python-control ``StateSpace``, and its margins.
 
 :func:`closed_loop_system` linearizes the simulator's loop
-(:class:`~ioext_pin.linear.loop.ClosedLoop`: true plant + the scenario's control law) with three groups of named inputs
+(:class:`~ioext_pin.linear.loop.ClosedLoop`: true plant + the scenario's control law) with three
+groups of named inputs
 
 - ``d_<v1 slot>``, ``d_<u2 slot>``: additive disturbances at the plant input, i.e. on the
   references the outer loop sends into the internal controller (``v1``, one per internal slot

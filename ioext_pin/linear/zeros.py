@@ -12,7 +12,8 @@ attitude outputs the platform can still control:
   platform).
 
 The model is the nominal compact system of the model platform (:func:`ioext_pin.platforms.quadrotor.
-build_problem`) with the task's tool tip, linearized at the trimmed hover (``f3`` = weight, everything else 0). The
+build_problem`) with the task's tool tip, linearized at the trimmed hover (``f3`` = weight,
+everything else 0). The
 positions are dropped: no output or state derivative depends on them, so they are pure
 integrators the outputs never see (they would only add invariant zeros at 0). Static state
 feedback and invertible input maps leave zeros unchanged, so the internal controller's gains do

@@ -6,7 +6,8 @@ Subsystems (nominal model, CoM at the body origin, parameters from the platform 
   angles with ``R = Rz(psi) Ry(theta) Rx(phi)``, body angular velocity), ``c1 = [f3, tau]``
   (collective thrust along body z, body torque about the CoM), ``c2`` = the k auxiliary thrusts,
   whose body wrench per unit thrust is ``platform.auxiliary_wrench`` (rotor geometry; ``f1 e1 +
-  f2 e2`` for the bundled platform); equations from :func:`ioext_pin.platforms.rigid_body.newton_euler`;
+  f2 e2`` for the bundled platform); equations from
+  :func:`ioext_pin.platforms.rigid_body.newton_euler`;
   any number of legacy rotors: the nominal model sees only ``[f3, tau]``;
 - primary actuation ``xi_a1 = [f3, df3]``, ``v1 = [d2f3, tau_x, tau_y, tau_z]``;
 - auxiliary actuation: one chain of integrators per auxiliary thrust. Channels are named
@@ -49,7 +50,8 @@ API summary (stable; other modules import these names)
   = 11 internal gains ``K``), ``reference_assignment_fn (x, u1) -> refs`` (``y1r^(i) = y1^(i)``
   from the controller's own model with ``c2 = 0``, ``y1r^(rho1) = u1``),
   ``internal_derivatives_fn (x1) -> y1_derivs``, ``open_loop_fn (x, v1, u2) -> xdot``;
-- ``internal_controller``: an :class:`ioext_pin.engine.systems.InternalController` with default gains
+- ``internal_controller``: an :class:`ioext_pin.engine.systems.InternalController` with default
+  gains
   (``controller(x1, refs) -> v1``; ``.function()`` gives ``(x1, refs) -> v1`` with the gains baked
   in; build another with ``InternalController(problem.system, gains)``);
 - ``check(problem, envelope, samples=, seed=)`` in :mod:`ioext_pin.engine.theorem`;
@@ -78,7 +80,8 @@ from ioext_pin.platforms.model import AUXILIARY_OUTPUTS, Platform, load_platform
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 
 __all__ = ["QuadrotorProblem", "load_problem", "build_problem", "build_system", "state_names",
-           "aux_channel_names", "input_weights", "default_envelope", "wrench_state_names", "output_expression", "AUX_KINDS",
+           "aux_channel_names", "input_weights", "default_envelope", "wrench_state_names",
+           "output_expression", "AUX_KINDS",
            "PLANT_STATES", "PRIMARY_OUTPUTS", "REFERENCE_NAMES", "STATE_NAMES", "OUTPUT_NAMES",
            "INPUT_NAMES"]
 

@@ -20,7 +20,8 @@ __all__ = [
 
 
 def rotation_rpy(rpy: ca.SX) -> ca.SX:
-    """World-from-body rotation ``Rz(psi) Ry(theta) Rx(phi)`` of ``rpy = [phi, theta, psi]`` (rad)."""
+    """World-from-body rotation ``Rz(psi) Ry(theta) Rx(phi)`` of ``rpy = [phi, theta, psi]``
+    (rad)."""
     phi, theta, psi = rpy[0], rpy[1], rpy[2]
     cf, sf = ca.cos(phi), ca.sin(phi)
     ct, st = ca.cos(theta), ca.sin(theta)

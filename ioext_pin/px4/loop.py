@@ -215,7 +215,8 @@ class Px4Loop:
         """The held rotor commands as the collective thrust (N) and torque (3, N m, FLU, about
         the CoM) they produce."""
         thrusts = self.actuators * self.airframe.thrust_max
-        return float(self.airframe.wrench_rows[0] @ thrusts), self.airframe.wrench_rows[1:] @ thrusts
+        return (float(self.airframe.wrench_rows[0] @ thrusts),
+                self.airframe.wrench_rows[1:] @ thrusts)
 
     def _velocity_loop(self, t: float, dt: float, vel: np.ndarray, refs: np.ndarray) -> None:
         vx, vy, vz, yaw = self.slots
@@ -250,7 +251,8 @@ class Px4Loop:
                                              self.rate_gains, self.int_limit, *self.saturated)
         control = np.concatenate([torque, [0.0, 0.0, -self.thrust]])
         self.actuators = allocate(self.mix, control)
-        unallocated = control[:3] - (self.airframe.effectiveness @ self.actuators)[:3] * self.scale[:3]
+        unallocated = (control[:3]
+                       - (self.airframe.effectiveness @ self.actuators)[:3] * self.scale[:3])
         achieved = unallocated @ unallocated < 1e-6
         self.saturated = (~achieved & (unallocated > 1.1920929e-07),
                           ~achieved & (unallocated < -1.1920929e-07))

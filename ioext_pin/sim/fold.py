@@ -11,7 +11,8 @@ the step function emitted once) at ``-O`` :data:`FOLD_OPT_LEVEL` by
 memory, block after block, writing the run's arrays in place (the compiled code releases the
 GIL).
 
-A fold depends on values only: the controller (a frozen dataclass, :mod:`ioext_pin.sim.controllers`),
+A fold depends on values only: the controller (a frozen dataclass,
+:mod:`ioext_pin.sim.controllers`),
 the plant's structure (:class:`~ioext_pin.sim.plant.PlantKey`: everything but mass and inertia,
 which are inputs), the wall, ``dt``, ``substeps`` and the block size, and is built once per
 distinct value and process (:func:`compiled_folds`, which compiles the missing libraries of many
@@ -202,7 +203,8 @@ _FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CH
 _FOLDS_KEPT = 32          # values memoised per process (the oldest is forgotten first)
 
 
-def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None) -> list[dict[int, ca.Function]]:
+def compiled_folds(keys: Sequence[FoldKey],
+                   jobs: int | None = None) -> list[dict[int, ca.Function]]:
     """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of each key: taken from this process's
     memo, else built and compiled (or loaded from the disk cache), the libraries missing from
     the cache compiled by up to ``jobs`` concurrent compilers

@@ -80,7 +80,8 @@ class Model:
 
     @property
     def com_offset(self) -> bool:
-        """True when the CoM is not at the body origin (the controller needs :meth:`sensed_state`)."""
+        """True when the CoM is not at the body origin (the controller needs
+        :meth:`sensed_state`)."""
         return bool(np.any(self.com != 0.0))
 
     def sensed_state(self, x: ca.SX) -> ca.SX:

@@ -13,7 +13,8 @@ the auxiliary command ``u2`` (k, N/s^2) and the actuation noise
 
 Actuation (both back-ends): the commanded collective thrust and torque ``[f3 + n_f3, tau + n_tau]``
 (about the CoM, the model's convention) are mixed to the legacy rotors with the pseudo-inverse of
-the rows ``[f_z, tau]`` of the legacy wrench matrix about the CoM, optionally clipped to the rotors' thrust limits, and mapped
+the rows ``[f_z, tau]`` of the legacy wrench matrix about the CoM, optionally clipped to the rotors'
+thrust limits, and mapped
 back through the full 6xN wrench matrix; the auxiliary thrusts ``f_aux + n_aux`` are optionally
 clipped to their limits. Without saturation the legacy wrench about the CoM is exactly
 ``[0, 0, f3, tau]``. The

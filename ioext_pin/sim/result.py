@@ -10,7 +10,8 @@ thrusts (N); ``rotor_thrust`` (N, r) demanded thrust of every rotor, legacy then
 ``rotor_limits`` (r, 2); ``v1`` (N, 4) the internal controller's output ``[d2f3 (N/s^2),
 tau (N m, body)]`` and ``internal_reference`` (N, s) the reference slots it received (after the
 assignment and the perturbation; output-major ``y1^(0..rho1)``), both absent from run files
-written before they were recorded (loaded as None); ``status`` (str); ``config`` (JSON str: the scenario, the seed, the
+written before they were recorded (loaded as None); ``status`` (str); ``config`` (JSON str: the
+scenario, the seed, the
 model and plant platform files with their SHA-256, the mismatch applied). Arrays are truncated
 at the first bad step, so a saved run never contains NaN.
 """

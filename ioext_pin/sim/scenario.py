@@ -33,10 +33,12 @@ Every relative path in a scenario file (``platform``, ``plant``, ``controller_li
 ``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
 with ``--set``, to the current folder. A bundled platform name (``quad_io``, ``quad_io_tool``,
 ``quad_io_tool_tip``, ...) is the bundled platform unless written as a path (``./quad_io.toml``).
-The files are loaded by :func:`ioext_pin.sim.setup.resolve`, once. The mismatch keys apply on top of the true plant.
+The files are loaded by :func:`ioext_pin.sim.setup.resolve`, once. The mismatch keys apply on top of
+the true plant.
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
 literals, bare words are strings; an override of ``reference.kind`` drops the file's
-``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind is one), wrong
+``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind
+is one), wrong
 types, out-of-range values and gains whose error polynomials are not Hurwitz raise
 :class:`ConfigError`.
 """

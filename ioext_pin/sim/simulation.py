@@ -233,7 +233,8 @@ class Simulator:
         problem = controller.model.problem
         if plant.state_names != problem.state_names:
             raise ConfigError(
-                f"the plant ({plant.n_aux} auxiliary rotors, states {', '.join(plant.state_names)}) "
+                f"the plant ({plant.n_aux} auxiliary rotors, states "
+                f"{', '.join(plant.state_names)}) "
                 f"does not match the model {controller.model.platform.name} (states "
                 f"{', '.join(problem.state_names)})")
         self.controller, self.plant, self.wall = controller, plant, wall
@@ -261,7 +262,8 @@ class Simulator:
 
     def run(self, setup: Setup | Scenario, *, seed: int | None = None,
             workspace: Workspace | None = None, background: bool = True) -> SimResult:
-        """Fly ``setup`` (a scenario is resolved first; its mismatch, noise, perturbations, initial state, limits and
+        """Fly ``setup`` (a scenario is resolved first; its mismatch, noise, perturbations, initial
+        state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
         input buffers of ``workspace`` (default: the simulator's own when no other run holds
         them, else fresh ones). ``background``: finish the inputs in a helper thread while the

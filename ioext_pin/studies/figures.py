@@ -247,7 +247,8 @@ def seed_table_lines(study: dict[str, Any]) -> list[str]:
             nf = cell["noise_free"]
             touched = "-" if nf["t_first_contact"] is None else f"{nf['t_first_contact']:.2f}"
             lines.append(f"      noise-free: contact {touched} s, peak "
-                         f"{nf['peak_contact_force']:.0f} N, max |roll| {nf['max_abs_roll_deg']:.1f} deg, {nf['status']}")
+                         f"{nf['peak_contact_force']:.0f} N, max |roll| "
+                         f"{nf['max_abs_roll_deg']:.1f} deg, {nf['status']}")
     return lines
 
 

@@ -148,7 +148,8 @@ def _y_to(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return Rotation.from_rotvec(unit * angle[:, None]).as_quat(), length
 
 
-def _homogeneous(rotation: np.ndarray | None = None, translation: Any = (0.0, 0.0, 0.0)) -> np.ndarray:
+def _homogeneous(rotation: np.ndarray | None = None,
+                 translation: Any = (0.0, 0.0, 0.0)) -> np.ndarray:
     out = np.eye(4)
     if rotation is not None:
         out[:3, :3] = rotation
@@ -161,7 +162,8 @@ def _colour_hex(colour: int) -> str:
 
 
 def _rgba(colour: int, alpha: float) -> np.ndarray:
-    return np.array([(colour >> 16 & 255) / 255, (colour >> 8 & 255) / 255, (colour & 255) / 255, alpha])
+    return np.array([(colour >> 16 & 255) / 255, (colour >> 8 & 255) / 255, (colour & 255) / 255,
+                     alpha])
 
 
 def _material(colour: int, opacity: float = 1.0) -> Any:
@@ -298,12 +300,14 @@ def _visual_urdf(platform: Platform) -> str:
     if missing and str(platform.urdf_path) not in _WARNED_MISSING:
         _WARNED_MISSING.add(str(platform.urdf_path))
         print(f"ioext: warning: {platform.urdf_path}: {len(missing)} mesh file(s) not found "
-              f"(or outside the platform's folders), drawn as boxes ({'; '.join(missing[:3])}{'; ...' if len(missing) > 3 else ''})",
+              f"(or outside the platform's folders), drawn as boxes ({'; '.join(missing[:3])}"
+              f"{'; ...' if len(missing) > 3 else ''})",
               file=sys.stderr)
     return ElementTree.tostring(robot, encoding="unicode")
 
 
-def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colour: int, ghost: bool) -> None:
+def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colour: int,
+                   ghost: bool) -> None:
     """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``
     (missing meshes drawn as boxes, :func:`_visual_urdf`)."""
     import warnings
@@ -366,8 +370,8 @@ def _draw_wall(vis: meshcat.Visualizer, normal: np.ndarray, offset: float, centr
     return {"normal": normal.tolist(), "offset": offset}
 
 
-def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, index: int, anchor: np.ndarray,
-              offset: np.ndarray, opts: PlaybackOptions, force_scale: float,
+def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, index: int,
+              anchor: np.ndarray, offset: np.ndarray, opts: PlaybackOptions, force_scale: float,
               thrust_scale: float, animation: Any) -> dict[str, Any]:
     import meshcat.geometry as mg
 
@@ -485,7 +489,8 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms:
     walls: list[dict[str, Any]] = []
     seen = set()
     for run in runs:
-        if run.wall is not None and (key := (tuple(np.round(run.wall[0], 9)), run.wall[1])) not in seen:
+        if (run.wall is not None
+                and (key := (tuple(np.round(run.wall[0], 9)), run.wall[1])) not in seen):
             seen.add(key)
             walls.append(_draw_wall(vis["walls"][f"w{len(walls)}"], run.wall[0], run.wall[1],
                                     anchor, half + np.abs(offsets[-1])))
