@@ -30,8 +30,12 @@ demo: $(STAMP)
 	$(VENV)/bin/ioext demo --out $(DEMO)
 
 # the layer contract ([tool.importlinter] in pyproject.toml) first: an upward import fails at once
+# Lint (ruff, with import sorting), the layer contract (import-linter), types (mypy), then the
+# suite; every one must pass.
 test: $(STAMP) browser
+	$(VENV)/bin/ruff check ioext_pin tests analysis docs
 	$(VENV)/bin/lint-imports --no-cache
+	$(VENV)/bin/mypy
 	$(PY) -m pytest -n 2 -q
 
 # The suite with every kernel built for AVX2 (CI runs it beside `make test` on AVX-512 machines:
