@@ -12,10 +12,12 @@ multi-start worst case over the envelope) into ``--out``. Mounting study::
               [--samples N] [--seed S] [--out DIR]
 
 writes ``mount.png/.npz/.json/.html``. Without ``--out`` the files go to a fresh folder
-``$IOEXT_RUNS_DIR/map-<platform>-<UTC time>`` (:func:`ioext_pin.outputs.output_dir`). ``--json`` prints one strict JSON object instead of the
+``$IOEXT_RUNS_DIR/map-<platform>-<UTC time>`` (:func:`ioext_pin.outputs.output_dir`). ``--json``
+prints one strict JSON object instead of the
 text: ``kind`` (``state_map`` / ``mount_study``), ``platform`` (file, URDF and their SHA-256),
 the map's settings and statistics (:meth:`MapResult.to_dict`, :meth:`MountStudy.to_dict`), the
-closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are in rad, mount angles in deg, mount
+closed-form check, ``worst_case``, ``files`` (relative to ``out``) and ``out``. Angles of states are
+in rad, mount angles in deg, mount
 offsets in m. Exit code 1 when Γ is singular at every point of the state map (structurally
 singular, e.g. both auxiliary rotors along one axis, or tall: fewer auxiliary rotors than
 auxiliary outputs), else 0; 2 for bad input.
@@ -40,6 +42,7 @@ from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.engine.theorem import IOExtProblem
     from ioext_pin.platforms.model import Platform
 
 NAME = "map"
@@ -68,7 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="map Gamma's conditioning over the auxiliary rotors' mounting")
     parser.add_argument("--samples", type=positive_int, default=256,
                         help="--mount: envelope states per mounting (default 256)")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random sample")
+    parser.add_argument("--seed", type=non_negative_int, default=0,
+                        help="seed of every random sample")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object (what was computed, the files written) and "
                              "nothing else on stdout")
@@ -90,7 +94,18 @@ def run(args: argparse.Namespace) -> int:
                         points * _SECONDS_PER_EVALUATION, hint="lower --res")
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
-    platform = load_platform(args.platform)
+    from ioext_pin.platforms.manipulator import is_manipulator
+
+    problem = None
+    if is_manipulator(args.platform):   # an aerial manipulator: its problem, its vehicle
+        from ioext_pin.platforms.manipulator_problem import load_manipulator_problem
+
+        if args.mount:
+            raise ConfigError("--mount: an aerial manipulator has no auxiliary rotors to mount")
+        problem = load_manipulator_problem(args.platform, aux=args.aux)
+        platform = problem.platform
+    else:
+        platform = load_platform(args.platform)
     envelope = Envelope.load(args.envelope) if args.envelope else None
     xr = parse_range(args.range_x, "--range-x") if args.range_x is not None else None
     yr = parse_range(args.range_y, "--range-y") if args.range_y is not None else None
@@ -109,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     command = f"ioext map {shlex.join(_argv(args))}"
     if args.mount:
         return _mount(args, platform, envelope, xr, yr, out, command)
-    return _states(args, platform, envelope, xr, yr, res, out, command)
+    return _states(args, platform, envelope, xr, yr, res, out, command, problem)
 
 
 Range = tuple[float, float] | None
@@ -126,14 +141,18 @@ _SMALLEST_SPAN = 1.0e-9
 
 
 def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | None, xr: Range,
-            yr: Range, res: int, out: Path, command: str) -> int:
+            yr: Range, res: int, out: Path, command: str,
+            problem: IOExtProblem | None = None) -> int:
+    """The state map of ``platform``'s problem, or of ``problem`` when given (an aerial
+    manipulator's: its joints are states to sweep, no closed forms)."""
     from ioext_pin.gamma.maps import compute_map, map_statistics, parse_fixed
     from ioext_pin.gamma.pages import save_map
     from ioext_pin.gamma.worst_case import problem_worst_case
     from ioext_pin.outputs import write_json
     from ioext_pin.platforms.quadrotor import build_problem
 
-    problem = build_problem(platform, aux=args.aux)
+    closed_form = problem is None and args.aux == "double_integrator"
+    problem = problem if problem is not None else build_problem(platform, aux=args.aux)
     data = _header(args, platform, out, command, "state_map")
     if problem.defect is not None:  # e.g. fewer auxiliary rotors than outputs: Γ is tall
         data.update(everywhere_singular=True, singular_reason=problem.defect, files={})
@@ -141,7 +160,7 @@ def _states(args: argparse.Namespace, platform: Platform, envelope: Envelope | N
                        f"{problem.defect}", EXIT_NEGATIVE)
     result = compute_map(problem, args.x, args.y, x_range=xr, y_range=yr, res=res,
                          metric=args.metric, fix=parse_fixed(args.fix), envelope=envelope,
-                         platform=platform if args.aux == "double_integrator" else None,
+                         platform=platform if closed_form else None,
                          command=command)
     files = save_map(result, out, compress=args.compress)
     data.update(result.to_dict(), worst_case=None)

@@ -62,6 +62,7 @@ from ioext_pin.commands._args import (
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
 if TYPE_CHECKING:
+    from ioext_pin.sim.scenario import Scenario
     from ioext_pin.sim.setup import Setup
 
 NAME = "simulate"
@@ -73,6 +74,9 @@ _VALUES_PER_STEP = 96
 #: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
 #: used for the up-front time refusal.
 _SECONDS_PER_STEP = 1.0e-6
+#: An aerial manipulator's step (Python, Pinocchio; measured ~1.5 ms for Borinot, with margin):
+#: the up-front time refusal of its runs.
+_ARM_SECONDS_PER_STEP = 2.0e-3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -111,6 +115,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compress", action="store_true",
                         help="deflate the run files (NPZ; ~3x smaller, ~10x slower to write: "
                              "for archives)")
+    parser.add_argument("--strict", action="store_true",
+                        help="a run of the scenario's baseline (Scenario 2's Quad, expected to "
+                             "lose the wall) that does not complete fails the command too")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     add_keys_argument(parser, "scenario file (and --set)")
 
@@ -273,6 +280,72 @@ def _interrupted(scenario: Setup, payload: dict[str, Any], out: Path | None,
     return EXIT_INTERRUPTED
 
 
+def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
+    """An aerial manipulator's run (:mod:`ioext_pin.sim.manipulator`): NPZ, the run figure and
+    the arm's figure (``<stem>_arm.png``), ``summary.json``."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        safe_name,
+        strict_json_dumps,
+        write_json,
+    )
+    from ioext_pin.sim.manipulator import ArmSimulation
+    from ioext_pin.studies.figures import plot_arm_run, plot_run
+
+    for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
+        if given:
+            raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
+    seed = scenario.seed if args.seed is None else args.seed
+    simulation = ArmSimulation(scenario)           # bad settings refused before any file
+    steps = scenario.steps + 1
+    refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
+                        estimate_memory((steps, _VALUES_PER_STEP)),
+                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP,
+                        hint="lower duration or raise dt")
+    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
+              disable=args.json, bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
+        result = simulation.run(seed=seed, progress=lambda t: bar.update(t - bar.n))
+    stem = f"{safe_name(scenario.name)}_{safe_name('quad-io')}"
+    files = []
+    for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
+                          (".png", partial(plot_run, result)),
+                          ("_arm.png", partial(plot_arm_run, result))):
+        with atomic_target(out / f"{stem}{suffix}") as tmp:
+            write(tmp)
+        files.append(out / f"{stem}{suffix}")
+    run_record: dict[str, Any] = result.summary() | {"seed": seed}
+    errors = result.error_stats()
+    payload = {"scenario": scenario.name, "seed": seed, "config": result.config,
+               "runs": [run_record], "out": str(out)}
+    write_json(out / "summary.json", payload)
+    files.append(out / "summary.json")
+    if args.json:
+        print(strict_json_dumps(payload, indent=1))
+    else:
+        print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
+              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
+              f"step), noise off\n")
+        print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
+        tail = result.t >= result.t_end - 2.0
+        for i, n in enumerate(result.output_names):
+            late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
+            print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
+        print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
+    for line in _actuator_warnings([run_record]):
+        print(line, file=sys.stderr)
+    if result.status != "completed":
+        print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
+        return EXIT_NEGATIVE
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import ConfigError
     from ioext_pin.outputs import (
@@ -305,7 +378,16 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.internal import internal_spec_from
 
         scenario = scenario.replace(internal=internal_spec_from(args.internal))
-    setup = resolve(scenario)                      # every file read once, from here on
+    from ioext_pin.errors import PlatformError
+
+    try:
+        setup = resolve(scenario)                  # every file read once, from here on
+    except PlatformError:                          # an aerial manipulator is not a Platform
+        from ioext_pin.platforms.manipulator import is_manipulator
+
+        if not is_manipulator(scenario.platform_path):
+            raise
+        return _run_manipulator(scenario, args)
     seed = setup.seed if args.seed is None else args.seed
     _refuse_too_large(setup, args)
     if args.ulog and args.mc is not None and not args.study:
@@ -373,7 +455,11 @@ def run(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr)
     failed = [r for r in runs if r["status"] != "completed"]
     for r in failed[:3]:
-        print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}", file=sys.stderr)
+        expected = (" (the scenario's baseline: expected, not counted without --strict)"
+                    if r["controller"] == setup.baseline and not args.strict else "")
+        print(f"ioext: run {r['controller']} (seed {r['seed']}) {r['status']}{expected}",
+              file=sys.stderr)
     if len(failed) > 3:
         print(f"ioext: ... {len(failed) - 3} more runs did not complete", file=sys.stderr)
-    return EXIT_NEGATIVE if failed else 0
+    counted = [r for r in failed if args.strict or r["controller"] != setup.baseline]
+    return EXIT_NEGATIVE if counted else 0

@@ -4,6 +4,7 @@ A scenario file has top-level run settings and a few tables (every key optional,
 paper's set-up)::
 
     name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
+    baseline = ""                 # a controller expected to fail (Scenario 2: "quad")
     platform = "quad_io"          # the controllers' model: bundled name or platform file
     plant = ""                    # the true plant (default "": the same platform)
     duration = 40.0  dt = 0.001   backend = "compiled"     # or "pinocchio"
@@ -28,15 +29,18 @@ paper's set-up)::
                 internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
+    [arm]  line, line_start, line_duration, follow_base   (aerial manipulators: the arm's motion)
 
 Every relative path in a scenario file (``platform``, ``plant``, ``controller_library``,
 ``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
 with ``--set``, to the current folder. A bundled platform name (``quad_io``, ``quad_io_tool``,
 ``quad_io_tool_tip``, ...) is the bundled platform unless written as a path (``./quad_io.toml``).
-The files are loaded by :func:`ioext_pin.sim.setup.resolve`, once. The mismatch keys apply on top of the true plant.
+The files are loaded by :func:`ioext_pin.sim.setup.resolve`, once. The mismatch keys apply on top of
+the true plant.
 Overrides use dotted keys (``reference.amplitude=2``, ``wall.stiffness=5e3``); values are TOML
 literals, bare words are strings; an override of ``reference.kind`` drops the file's
-``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind is one), wrong
+``[reference]`` keys that the new kind does not have. Unknown keys (a key of another reference kind
+is one), wrong
 types, out-of-range values and gains whose error polynomials are not Hurwitz raise
 :class:`ConfigError`.
 """
@@ -57,8 +61,10 @@ import numpy as np
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
+from ioext_pin.platforms.files import BUNDLED_MANIPULATORS
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, platform_path
 from ioext_pin.schema import did_you_mean, finite_numbers
+from ioext_pin.sim.arm_reference import ArmMotion
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -232,6 +238,9 @@ class Scenario:
     name: str = "custom"
     description: str = ""
     controller: str = "quad-io"
+    #: the controller whose runs are the comparison the scenario expects to fail (Scenario 2's
+    #: plain Quad): reported, not counted in ``simulate``'s exit code (``--strict`` counts them)
+    baseline: str = ""
     platform: str = "quad_io"
     plant: str = ""
     duration: float = 40.0
@@ -255,6 +264,8 @@ class Scenario:
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
     wall: Wall | None = None
+    #: the arm's motion (aerial manipulators, ``ioext_pin.sim.arm_reference``)
+    arm: ArmMotion = field(default_factory=ArmMotion)
     #: folder of an exported library flying the Quad-IO loop
     #: (``ioext_pin.export.sim_controller``), or ""
     controller_library: str = ""
@@ -267,6 +278,8 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_NAMES + ("both",):
             raise ConfigError(f"controller must be quad, quad-io or both, got {self.controller!r}")
+        if self.baseline not in CONTROLLER_NAMES + ("",):
+            raise ConfigError(f"baseline must be \"\", quad or quad-io, got {self.baseline!r}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if self.reference.needs_wall and self.wall is None:
@@ -374,7 +387,8 @@ def _override_path(key: str, value: Any) -> Any:
     file is relative to the file's folder; one on the command line to where it was typed);
     a bundled platform name stays a name."""
     if (not isinstance(value, str) or not value or key not in _path_keys()
-            or (key in ("platform", "plant") and value in BUNDLED_PLATFORMS)):
+            or (key in ("platform", "plant")
+                and (value in BUNDLED_PLATFORMS or value in BUNDLED_MANIPULATORS))):
         return value
     return _relative_to(Path.cwd(), value)
 
@@ -477,7 +491,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask,
 
 
 _TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits,
-           "wall": Wall}
+           "wall": Wall, "arm": ArmMotion}
 
 
 #: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
@@ -588,6 +602,7 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "name": ("-", "scenario name (file names: passed through outputs.safe_name)"),
     "description": ("-", "free text"),
     "controller": ("-", "quad, quad-io or both"),
+    "baseline": ("-", "a controller expected to fail (reported, not in the exit code), or \"\""),
     "platform": ("-", "controllers' model: bundled name or platform file"),
     "plant": ("-", "true plant's platform file (default: the model's)"),
     "duration": ("s", "simulated time, in [dt, 1e5]"),
@@ -655,6 +670,10 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
     "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
     "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
+    "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
+    "arm.line_start": ("s", "when the move starts"),
+    "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
+    "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
 }
 
 
@@ -685,7 +704,8 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
               "realism": base.realism, "initial": base.initial, "limits": base.limits,
-              "gains": base.gains, "force_task": base.force_task, "wall": Wall()}
+              "gains": base.gains, "force_task": base.force_task, "wall": Wall(),
+              "arm": base.arm}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
         doc = (type(instance).__doc__ or "").strip().splitlines()[0]
