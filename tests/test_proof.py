@@ -73,12 +73,15 @@ def test_thin_slab_is_found_where_samples_miss_it(a: float) -> None:
     assert np.linalg.svd(M, compute_uv=False)[-1] <= SINGULAR_SIGMA
 
 
-def _near_singular_function(a: float) -> ca.Function:
+def _near_singular_function(a: float, expanded: bool = False) -> ca.Function:
     """F(x) = [[(x0 - a)^2 + 1e-4, 0.01 x1], [0, 1 + x1^2]]: nonsingular (sigma_min about 1e-4
-    near x0 = a), but no box much wider than 0.01 around x0 = a can be proven."""
+    near x0 = a). ``expanded``: the first entry written ``x0^2 - 2 a x0 + a^2 + 1e-4``, whose
+    natural inclusion reaches below 0 on every box much wider than 1e-4 around x0 = a (the
+    dependency problem), so that no small budget can prove it."""
     x = ca.SX.sym("x", 2)
     F = ca.SX(2, 2)
-    F[0, 0] = (x[0] - a) ** 2 + 1e-4
+    F[0, 0] = (x[0] * x[0] - 2 * a * x[0] + a * a + 1e-4 if expanded
+               else (x[0] - a) ** 2 + 1e-4)
     F[0, 1] = 0.01 * x[1]
     F[1, 1] = 1 + x[1] ** 2
     return ca.Function("F", [x], [F])
@@ -87,7 +90,7 @@ def _near_singular_function(a: float) -> ca.Function:
 def test_exhausted_budget_is_undecided_never_proven() -> None:
     """With a budget of a few boxes the answer is undecided, with an open volume; with the
     default budget proven, below the sampled minimum and within the stated factor 3."""
-    fn = _near_singular_function(0.7316952)
+    fn = _near_singular_function(0.7316952, expanded=True)
     small = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
                             budget=ProofBudget(max_boxes=3))
     assert small.status == "undecided" and small.open_fraction > 0.0
@@ -103,7 +106,7 @@ def test_exhausted_budget_is_undecided_never_proven() -> None:
 
 
 def test_depth_limit_is_undecided() -> None:
-    fn = _near_singular_function(0.7316952)
+    fn = _near_singular_function(0.7316952, expanded=True)
     res = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
                           budget=ProofBudget(max_depth=1))
     assert res.status == "undecided" and 0.0 < res.open_fraction <= 1.0

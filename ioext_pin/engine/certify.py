@@ -7,6 +7,9 @@ prove_full_rank` on both over the envelope box. Both matrices are equilibrated f
 (:mod:`ioext_pin.engine.operating`: unit-free, singular at ``sigma_min <= SINGULAR_SIGMA``).
 The raw bound quoted beside the equilibrated one follows from ``Γ = S_r^-1 Γ~ S_c^-1``:
 ``sigma_min(Γ) >= sigma_min(Γ~) / (max S_r * max S_c)`` (exact: the scales are powers of two).
+Where the problem declares a world-frame row block (``frame_rotation``), both proofs run on the
+exact body-frame rewriting (:mod:`ioext_pin.engine.frame`: fewer states, far smaller
+expressions) and their bounds carry its factor ``kappa``.
 
 ``status``: ``"violated"`` when an operating point is singular or undefined or a proof found a
 singular state; ``"proven"`` when both proofs hold (``prove=True``); ``"undecided"`` when a
@@ -16,16 +19,18 @@ proof ran out of budget; ``"unproven"`` when no proof was asked for (sampled che
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.frame import kappa, reduce_frame
 from ioext_pin.engine.operating import (SCALE_SAMPLES, SINGULAR_SIGMA, PointCheck, check_point,
                                         equilibration, hover_state)
 from ioext_pin.engine.proof import ProofBudget, ProofResult, point_values, prove_full_rank
+from ioext_pin.engine.symbolic import Rewritten
 
 __all__ = ["Certificate", "MatrixCertificate", "certify", "describe"]
 
@@ -100,7 +105,9 @@ class Certificate:
 
 def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
                     points: list[tuple[str, np.ndarray]], lo: np.ndarray, hi: np.ndarray,
-                    prove: bool, budget: ProofBudget | None) -> MatrixCertificate:
+                    prove: bool, budget: ProofBudget | None,
+                    rewritten: tuple[Rewritten, tuple[int, ...], bool] | None = None
+                    ) -> MatrixCertificate:
     rng = np.random.default_rng(0)
     X = np.vstack([np.array([x for _, x in points]),
                    lo + (hi - lo) * rng.random((SCALE_SAMPLES, lo.size))])
@@ -109,9 +116,29 @@ def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
                    for label, x in points)
     proof = None
     if prove and all(pt.holds for pt in checks):
-        proof = prove_full_rank(fn, problem.state_names, lo, hi, threshold=SINGULAR_SIGMA,
-                                row_scale=r, col_scale=c, budget=budget)
+        proof = _prove(fn, problem, lo, hi, r, c, budget, rewritten)
     return MatrixCertificate(matrix, checks, tuple(map(float, r)), tuple(map(float, c)), proof)
+
+
+def _prove(fn: ca.Function, problem: _Problem, lo: np.ndarray, hi: np.ndarray, r: np.ndarray,
+           c: np.ndarray, budget: ProofBudget | None,
+           rewritten: tuple[Rewritten, tuple[int, ...], bool] | None) -> ProofResult:
+    """The proof on the body-frame rewriting when there is one (:mod:`ioext_pin.engine.frame`:
+    the bound times ``kappa``), else (or when it finds a singular state: the counterexample
+    must be the matrix's own) on ``fn`` itself."""
+    if rewritten is not None:
+        body, rows, columns_rotate = rewritten
+        k = kappa(r, rows) * (kappa(c, rows) if columns_rotate else 1.0)
+        res = prove_full_rank(body.fn, problem.state_names, lo, hi, threshold=SINGULAR_SIGMA / k,
+                              row_scale=r, col_scale=c, budget=budget, constants=body.constants)
+        if res.status != "violated":
+            note = f"proof on the body-frame rewriting (bound x {k:g})"
+            return replace(res, bound=None if res.bound is None else res.bound * k,
+                           threshold=SINGULAR_SIGMA, tight=res.tight and k == 1.0,
+                           smallest_seen=None,
+                           message=f"{res.message}; {note}" if res.message else note)
+    return prove_full_rank(fn, problem.state_names, lo, hi, threshold=SINGULAR_SIGMA,
+                           row_scale=r, col_scale=c, budget=budget)
 
 
 def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
@@ -121,9 +148,12 @@ def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
     lo, hi = envelope.bounds(problem)
     hover = hover_state(problem)
     points = [("hover trim", hover)] + envelope.operating_points(problem, hover)
-    gamma = _certify_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi, prove, budget)
+    frame = reduce_frame(problem) if prove else None
+    gamma = _certify_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi, prove, budget,
+                            None if frame is None else (frame.gamma, frame.rows, True))
     internal = _certify_matrix(problem.internal_A_fn, "internal A", problem, points, lo, hi,
-                               prove, budget)
+                               prove, budget,
+                               None if frame is None else (frame.internal, frame.rows, False))
     return Certificate(gamma, internal)
 
 

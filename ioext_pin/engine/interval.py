@@ -320,15 +320,22 @@ class IntervalProgram:
     """Interval evaluation of a one-input (dense vector), one-output SX Function.
 
     ``evaluate(lo, hi)`` takes ``(N, n_in)`` bounds of N boxes and returns ``(N, rows, cols)``
-    lower and upper bounds of the output (zero where the output is structurally zero).
+    lower and upper bounds of the output (zero where the output is structurally zero). With
+    ``constants=(k_lo, k_hi)`` the Function has a second input ``k`` held in those bounds
+    for every box (exact constants a double cannot hold, :mod:`ioext_pin.engine.symbolic`).
     Raises :class:`UnsupportedOperation` (at construction) naming an opcode it cannot bound.
     """
 
-    def __init__(self, fn: ca.Function) -> None:
+    def __init__(self, fn: ca.Function,
+                 constants: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         if not fn.is_a("SXFunction"):
             fn = fn.expand()
-        if fn.n_in() != 1 or fn.n_out() != 1:
-            raise ValueError(f"{fn.name()}: interval evaluation needs one input and one output")
+        n_in = 1 if constants is None else 2
+        if fn.n_in() != n_in or fn.n_out() != 1:
+            raise ValueError(f"{fn.name()}: interval evaluation needs one input (and a second "
+                             "one with constants=) and one output")
+        self._k = (np.zeros(0), np.zeros(0)) if constants is None else \
+            (np.asarray(constants[0], float), np.asarray(constants[1], float))
         self.n_in = fn.nnz_in(0)
         sp = fn.sparsity_out(0)
         self.shape = (sp.size1(), sp.size2())
@@ -343,9 +350,7 @@ class IntervalProgram:
             ins = tuple(int(v) for v in fn.instruction_input(k))
             outs = [int(v) for v in fn.instruction_output(k)]
             if op == ca.OP_INPUT:
-                if ins[0] != 0:
-                    raise ValueError(f"{fn.name()}: only one input is supported")
-                program.append((op, (ins[1],), outs[0], 0.0))
+                program.append((op, (ins[1],) if ins[0] == 0 else (-1 - ins[1],), outs[0], 0.0))
             elif op == ca.OP_OUTPUT:
                 program.append((op, (ins[0],), outs[1], 0.0))
             elif op == ca.OP_CONST:
@@ -372,7 +377,10 @@ class IntervalProgram:
         nz_lo = np.zeros((self._out_index.size, n_boxes))
         nz_hi = np.zeros((self._out_index.size, n_boxes))
         for op, ins, out, const in self._program:
-            if op == ca.OP_INPUT:
+            if op == ca.OP_INPUT and ins[0] < 0:  # a constant of the second input
+                j = -1 - ins[0]
+                work[out] = (np.full(n_boxes, self._k[0][j]), np.full(n_boxes, self._k[1][j]))
+            elif op == ca.OP_INPUT:
                 work[out] = (lo[:, ins[0]], hi[:, ins[0]])
             elif op == ca.OP_CONST:
                 c = np.full(n_boxes, const)

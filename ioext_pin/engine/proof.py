@@ -116,7 +116,7 @@ def depends_on(fn: ca.Function) -> np.ndarray:
     """Indices of the entries of ``fn``'s (only) input its output depends on (expression
     graph, ``casadi.which_depends``)."""
     x = fn.sx_in(0)
-    expr = fn.call([x])[0]
+    expr = fn.call([x] + [fn.sx_in(i) for i in range(1, fn.n_in())])[0]
     if expr.nnz() == 0:
         return np.zeros(0, int)
     flags = ca.which_depends(ca.vec(expr), x, 1, False)  # per entry of x
@@ -173,7 +173,7 @@ def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Y = M.transpose(0, 2, 1) @ np.linalg.inv(Gs)
         absY = np.abs(Y)
         ER = (np.abs(np.eye(p)[None] - M @ Y) + R @ absY) * up * up
-        eta = np.sqrt(np.sum(ER * ER, axis=(1, 2))) * up
+        eta = _norm2_upper(ER) * up
         norm1 = absY.sum(axis=1).max(axis=1) * up
         norm_inf = absY.sum(axis=2).max(axis=1) * up
         y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
@@ -200,6 +200,14 @@ def centered_bounds(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarr
     cancellations (a rotation's derivative times its inverse), which makes this far tighter
     than the entrywise bounds of :func:`box_bounds` on ill-conditioned matrices.
     """
+    return centered_terms(Lc, Hc, JL, JH, h)[0]
+
+
+def centered_terms(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarray,
+                   h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centered_bounds` and, per box and state (N, d), the share of ``eta`` that state's
+    half width contributes (``|| |Jm_k Y| + Jr_k |Y| ||_F h_k``; NaN where the form is not
+    defined): the state to bisect is the one that widens the bound most."""
     n, p, m = Lc.shape
     finite = (np.isfinite(Lc).all(axis=(1, 2)) & np.isfinite(Hc).all(axis=(1, 2))
               & np.isfinite(JL).all(axis=(1, 2, 3)) & np.isfinite(JH).all(axis=(1, 2, 3)))
@@ -221,14 +229,34 @@ def centered_bounds(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarr
         Jt = np.moveaxis(Jm, 3, 1)                      # (N, d, p, m)
         JY = np.abs(Jt @ Y[:, None]) + 2.0 * m * _EPS * (np.abs(Jt) @ absY[:, None])
         JrY = np.moveaxis(Jr, 3, 1) @ absY[:, None]     # (N, d, p, p)
-        err = err + np.einsum("ndij,nd->nij", (JY + JrY) * up, h)
-        eta = np.sqrt(np.sum(err * err, axis=(1, 2))) * up * up
+        terms = (JY + JrY) * up
+        err = err + np.einsum("ndij,nd->nij", terms, h)
+        eta = _norm2_upper(err) * up * up
+        smear = np.where(ok[:, None], np.sqrt(np.sum(terms * terms, axis=(2, 3))) * h, np.nan)
         norm1 = absY.sum(axis=1).max(axis=1) * up
         norm_inf = absY.sum(axis=2).max(axis=1) * up
         y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
         bound = np.where(ok & (eta < 1.0), (1.0 - eta) / (y2 * up * up), -np.inf)
     bound = np.where(np.isfinite(bound), bound, -np.inf)
-    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf)
+    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf), smear
+
+
+def _norm2_upper(E: np.ndarray) -> np.ndarray:
+    """Per matrix of ``E`` (N, p, q, entries >= 0, finite): an upper bound of its spectral norm
+    (hence of that of every matrix whose entries are bounded by it in magnitude), the smaller
+    of the Frobenius norm and ``sqrt(lambda_max(E^T E))``. Forming ``E^T E`` sums nonnegative
+    products (relative error at most ``(q + 1) eps`` per entry, and ``lambda_max`` of a
+    nonnegative matrix grows with its entries), and the symmetric eigensolver's error is a
+    small multiple of ``eps ||E^T E||``: :data:`SVD_ALLOWANCE` ``* p q eps * trace`` covers both
+    (``trace >= lambda_max``)."""
+    p, q = E.shape[1:]
+    frob2 = np.sum(E * E, axis=(1, 2))
+    up = 1.0 + 4.0 * (p * q + 2) * _EPS
+    G = E.transpose(0, 2, 1) @ E if q <= p else E @ E.transpose(0, 2, 1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        lam = np.linalg.eigvalsh(G)[:, -1] if np.all(np.isfinite(G)) else np.full(E.shape[0], np.inf)
+    lam = np.where(np.isfinite(lam), lam + SVD_ALLOWANCE * p * q * _EPS * frob2 * up, np.inf)
+    return np.sqrt(np.minimum(frob2, lam) * up) * up
 
 
 def point_values(fn: ca.Function, X: np.ndarray) -> np.ndarray:
@@ -251,13 +279,16 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                     hi: np.ndarray, *, threshold: float,
                     row_scale: np.ndarray | None = None, col_scale: np.ndarray | None = None,
                     budget: ProofBudget | None = None,
-                    tightness: float = DEFAULT_TIGHTNESS, centered: bool = True) -> ProofResult:
+                    tightness: float = DEFAULT_TIGHTNESS, centered: bool = True,
+                    constants: tuple[np.ndarray, np.ndarray] | None = None) -> ProofResult:
     """Prove ``sigma_min(S_r fn(x) S_c) > threshold`` on the box ``[lo, hi]`` (SI, in the order
     of ``state_names``), or find a state where it fails (module docstring).
 
     ``threshold`` >= 0 in the units of the scaled matrix; ``budget`` bounds the search (an
     exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring;
     ``centered`` adds the mean-value bound (:func:`centered_bounds`) to the entrywise one.
+    ``constants=(k_lo, k_hi)``: ``fn`` is ``(x, k)`` with its constants ``k`` enclosed by
+    those bounds (:class:`~ioext_pin.engine.symbolic.Rewritten`); point values use ``k_lo``.
     """
     start, cpu_start = time.perf_counter(), time.process_time()
     budget = budget or ProofBudget()
@@ -284,10 +315,14 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                            cex, message, seen, tight and tightness == DEFAULT_TIGHTNESS)
 
     try:
-        program = IntervalProgram(fn)
-        jacobian = IntervalProgram(_jacobian_function(fn, dep)) if centered else None
+        program = IntervalProgram(fn, constants)
+        jacobian = (IntervalProgram(_jacobian_function(fn, dep), constants) if centered
+                    else None)
     except UnsupportedOperation as exc:
         return result("undecided", None, 0, 0, 1.0, message=str(exc))
+    if constants is not None:
+        xs = ca.SX.sym("x", fn.nnz_in(0))
+        fn = ca.Function(fn.name(), [xs], [fn(xs, ca.DM(constants[0]))])
 
     def full_states(sub: np.ndarray) -> np.ndarray:
         X = np.repeat(center[None, :], sub.shape[0], axis=0)
@@ -346,9 +381,11 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         Lo, Hi = program.evaluate(full_states(b_lo), full_states(b_hi))
         Lo, Hi = _scaled_bounds(Lo, Hi, r_s, c_s)
         bound, smid = box_bounds(Lo, Hi)
+        smear = np.full(b_lo.shape, np.nan)
         if jacobian is not None:
-            bound = np.maximum(bound, _centered(program, jacobian, full_states, b_lo, b_hi,
-                                                r_s, c_s, rows_n, cols_n))
+            c_bound, smear = _centered(program, jacobian, full_states, b_lo, b_hi,
+                                       r_s, c_s, rows_n, cols_n)
+            bound = np.maximum(bound, c_bound)
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
@@ -376,7 +413,8 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         split = ~tight & ~at_limit
         # A loose box keeps its own bound for its children; a failing one passes -inf.
         inherit = np.where(above, bound, -np.inf)[split]
-        c_lo, c_hi, c_depth = _bisect(b_lo[split], b_hi[split], b_depth[split], norm)
+        c_lo, c_hi, c_depth = _bisect(b_lo[split], b_hi[split], b_depth[split], norm,
+                                      smear[split])
         q_lo = np.concatenate([rest[0], c_lo])
         q_hi = np.concatenate([rest[1], c_hi])
         q_depth = np.concatenate([rest[2], c_depth])
@@ -411,15 +449,16 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
 
 def _jacobian_function(fn: ca.Function, dep: np.ndarray) -> ca.Function:
     """``x -> d vec(F) / d x[dep]`` ((p m) x d, column-major ``vec``)."""
-    x = fn.sx_in(0)
-    expr = ca.vec(fn.call([x])[0])
-    return ca.Function("jacobian", [x], [ca.densify(ca.jacobian(expr, x[[int(i) for i in dep]]))])
+    x, rest = fn.sx_in(0), [fn.sx_in(i) for i in range(1, fn.n_in())]
+    expr = ca.vec(fn.call([x] + rest)[0])
+    return ca.Function("jacobian", [x] + rest,
+                       [ca.densify(ca.jacobian(expr, x[[int(i) for i in dep]]))])
 
 
 def _centered(program: IntervalProgram, jacobian: IntervalProgram, full_states: Any,
               lo: np.ndarray, hi: np.ndarray, r_s: np.ndarray, c_s: np.ndarray, p: int,
-              m: int) -> np.ndarray:
-    """:func:`centered_bounds` for sub-boxes ``[lo, hi]`` of the scaled matrix."""
+              m: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centered_terms` for sub-boxes ``[lo, hi]`` of the scaled matrix."""
     c = 0.5 * lo + 0.5 * hi
     h = np.nextafter(np.maximum(hi - c, c - lo), np.inf)
     Xc = full_states(c)
@@ -430,15 +469,19 @@ def _centered(program: IntervalProgram, jacobian: IntervalProgram, full_states: 
     JH = JH.reshape(-1, m, p, d).transpose(0, 2, 1, 3)
     scale = (r_s[:, None] * c_s[None, :])[None, :, :, None]
     JL, JH = _scaled_bounds(JL, JH, scale, np.ones(1))
-    return centered_bounds(Lc, Hc, JL, JH, h)
+    return centered_terms(Lc, Hc, JL, JH, h)
 
 
-def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray,
-            norm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Both halves of every box, cut at the midpoint of its widest (normalised) side."""
+def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray, norm: np.ndarray,
+            smear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Both halves of every box, cut at the midpoint of the side whose width widens the
+    mean-value bound most (``smear``, see :func:`centered_terms`), or of its widest
+    (normalised) side where that is undefined (any cut is sound: both halves are kept)."""
     if lo.shape[0] == 0:
         return lo, hi, depth
     axis = np.argmax((hi - lo) / norm, axis=1)
+    defined = np.isfinite(smear).all(axis=1) & (smear.max(axis=1, initial=0.0) > 0.0)
+    axis = np.where(defined, np.argmax(np.where(np.isfinite(smear), smear, 0.0), axis=1), axis)
     rows = np.arange(lo.shape[0])
     mid = 0.5 * (lo[rows, axis] + hi[rows, axis])
     left_hi = hi.copy()

@@ -153,6 +153,8 @@ class IOExtProblem:
         w = ca.SX.sym("w", self.p)
         l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
         open_loop = self._open_loop_decoupling()
+        #: the open-loop factor M of Γ = [M1 A^-1, M2] (SX in ``system.x``), or None
+        self.open_loop_M: ca.SX | None = None if open_loop is None else open_loop[0]
         if open_loop is None:  # the compact system's own chains (Condition 1 fails)
             Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
             u = self._solve(Gamma, w - l)

@@ -258,6 +258,9 @@ class QuadrotorProblem(IOExtProblem):
             input_weights=input_weights(platform, aux),
             auxiliary_input_labels=tuple(f"{u} of rotor {r}" for u, r in
                                          zip(system.input_names[4:], self.auxiliary_rotor_names)))
+        #: the world-frame velocity rows of Γ and A and the body-to-world rotation R(phi,
+        #: theta, psi): the body-frame rewriting of the proof (:mod:`ioext_pin.engine.frame`)
+        self.frame_rotation = ((0, 1, 2), rotation_rpy(system.x[6:9]))
 
 
 def build_problem(platform: Platform, *, aux: str = "double_integrator",

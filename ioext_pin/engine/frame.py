@@ -1,0 +1,110 @@
+"""Γ and the internal A rewritten in the body frame: the same singular values, fewer states.
+
+When the first primary outputs are a world-frame vector (a platform's velocity ``v``) with the
+body-to-world rotation ``R(x)`` (``problem.frame_rotation = (rows, R)``), the open-loop
+decoupling matrix ``M`` (``Γ = [M1 A^-1, M2]``) and the internal ``A`` have ``R`` as a left
+factor of those rows: ``M = Q N``, ``A = Q_A Â`` with ``Q = blockdiag(R on rows)``, and
+
+    Γ = Q Γ_b blockdiag(Q_A^T, I),    Γ_b = N blockdiag(Â^-1, I).
+
+:func:`reduce_frame` computes ``N = Q^T M``, ``Â = Q_A^T A`` and ``Γ_b`` exactly with
+:mod:`ioext_pin.engine.symbolic` (sympy, exact rationals, canonical modulo ``cos^2 + sin^2 =
+1``): an identity, not an approximation, checked to hold only after ``R^T R - I`` has reduced to
+exactly zero (``R`` orthogonal); the angles that cancel (yaw, and roll and pitch in the velocity
+rows of the paper's platform) leave the expression graph, so a proof runs over fewer states on
+expressions of tens instead of hundreds of operations. With the equilibration's positive
+diagonal scales ``S_r``, ``S_c`` (powers of two), ``S_r Q S_r^-1`` has ``sigma_min >= kappa(S_r)
+= min / max`` of the rotated rows' scales, so
+
+    sigma_min(S_r Γ S_c) >= kappa(S_r) kappa(S_c) sigma_min(S_r Γ_b S_c)
+
+(``kappa(S_c)`` over the rotated columns; ``= 1`` when those scales are equal), and likewise
+``sigma_min(S_r A S_c) >= kappa(S_r) sigma_min(S_r Â S_c)``. ``None`` when a problem has no
+``frame_rotation``, no open-loop factor, or an expression sympy cannot take exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ioext_pin.engine.symbolic import Rewritten
+
+__all__ = ["FrameReduction", "reduce_frame", "kappa"]
+
+
+@dataclass(frozen=True)
+class FrameReduction:
+    """``Γ_b`` and ``Â`` (module docstring) and the rotated rows (of Γ and of A; the same
+    indices are Γ's rotated columns)."""
+
+    gamma: Rewritten
+    internal: Rewritten
+    rows: tuple[int, ...]
+
+
+def kappa(scale: np.ndarray, rows: tuple[int, ...]) -> float:
+    """``min / max`` of ``scale`` over ``rows`` (1 for no rows): a power of two when the scales
+    are, so multiplying by it is exact."""
+    if not rows:
+        return 1.0
+    block = np.asarray(scale, float)[list(rows)]
+    return float(block.min() / block.max())
+
+
+def reduce_frame(problem: Any) -> FrameReduction | None:
+    """The body-frame rewriting of ``problem``'s Γ and internal A (module docstring); derived
+    once per problem (about a second of sympy) and kept on it."""
+    cached = problem.__dict__.get("_frame_reduction", False)
+    if cached is not False:
+        return cached
+    out = _derive(problem)
+    problem.__dict__["_frame_reduction"] = out
+    return out
+
+
+def _derive(problem: Any) -> FrameReduction | None:
+    spec = getattr(problem, "frame_rotation", None)
+    M = getattr(problem, "open_loop_M", None)
+    if spec is None or M is None:
+        return None
+    rows, R = tuple(int(i) for i in spec[0]), spec[1]
+    if not rows or max(rows) >= problem.p1 or R.shape != (len(rows), len(rows)):
+        return None
+    import sympy as sp
+
+    from ioext_pin.engine.symbolic import reduce_trig, to_casadi, to_sympy, trig_symbols
+
+    x = problem.system.x
+    symbols = sp.symbols(list(problem.state_names))
+    try:
+        Ms = to_sympy(ca.Function("M", [x], [M]), symbols)
+        As = to_sympy(problem.internal_A_fn, symbols)
+        Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
+    except ValueError:
+        return None
+    try:
+        names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
+    except ValueError:
+        return None
+    reduce = np.vectorize(lambda e: reduce_trig(e, names), otypes=[object])
+    if any(e != 0 for e in reduce(np.array(Rs.T * Rs - sp.eye(len(rows)), dtype=object)).ravel()):
+        return None  # not orthogonal: no rewriting
+
+    def rotated(mat: sp.Matrix) -> sp.Matrix:
+        Q = sp.eye(mat.shape[0])
+        for a, i in enumerate(rows):
+            for b, j in enumerate(rows):
+                Q[i, j] = Rs[a, b]
+        return sp.Matrix(reduce(np.array(Q.T * mat, dtype=object)))
+
+    N, Ah = rotated(Ms), rotated(As)
+    p1 = problem.p1
+    block = sp.eye(N.shape[1])
+    block[:p1, :p1] = Ah.inv(method="LU")
+    Gb = sp.Matrix(reduce(np.array(N * block, dtype=object)))
+    return FrameReduction(to_casadi(Gb, symbols, names, "Gamma_body"),
+                          to_casadi(Ah, symbols, names, "internal_A_body"), rows)

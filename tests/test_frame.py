@@ -1,0 +1,140 @@
+"""The body-frame rewriting of the proof (ioext_pin.engine.symbolic, ioext_pin.engine.frame):
+exact identities reduce to zero and nothing else does, the rewritten matrices have Γ's and A's
+singular values (numpy's SVD of the engine's own Γ), the states they no longer depend on are
+the yaw (and for the velocity rows roll and pitch), the interval enclosure of a rewritten
+matrix contains the original matrix, a rotation that is not orthogonal is refused, and the
+proof on the rewriting is below numpy's minimum of the real Γ."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+from ioext_pin.engine.certify import certify
+from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.frame import kappa, reduce_frame
+from ioext_pin.engine.interval import IntervalProgram
+from ioext_pin.engine.operating import hover_state
+from ioext_pin.engine.proof import ProofBudget, _polish, depends_on, point_values
+from ioext_pin.engine.symbolic import reduce_trig, to_casadi, to_sympy
+from ioext_pin.platforms.model import bundled_platform
+from ioext_pin.platforms.quadrotor import load_problem
+from ioext_pin.platforms.rigid_body import rotation_rpy
+
+
+@pytest.fixture(scope="module")
+def quad():
+    return load_problem(bundled_platform("quad_io"))
+
+
+def _states(problem, n: int, seed: int) -> np.ndarray:
+    lo, hi = problem.default_envelope.bounds(problem)
+    return lo + (hi - lo) * np.random.default_rng(seed).random((n, lo.size))
+
+
+def test_exact_identities_reduce_to_zero_and_others_do_not():
+    a, b = sp.symbols("a b")
+    x = sp.symbols("x0:3")
+    R = to_sympy(ca.Function("R", [v := ca.SX.sym("x", 3)], [rotation_rpy(v)]), x)
+    assert all(reduce_trig(e) == 0 for e in R.T * R - sp.eye(3))
+    assert reduce_trig(sp.tan(a) * sp.cos(a) - sp.sin(a)) == 0
+    assert reduce_trig(sp.cos(a) ** 2 - sp.sin(a) ** 2) != 0        # cos 2a, not zero
+    assert reduce_trig(sp.sin(a) * sp.cos(b) - sp.sin(b) * sp.cos(a)) != 0
+    # a float constant is kept as the exact rational it stores
+    f = ca.Function("f", [v], [0.1 * v[0]])
+    assert to_sympy(f, x)[0, 0] == sp.Rational(0.1) * x[0] != sp.Rational(1, 10) * x[0]
+
+
+def test_rewritten_constants_enclose_the_exact_values():
+    x = sp.symbols("x0:2")
+    third = sp.Rational(1, 3)
+    rw = to_casadi(sp.Matrix([[third * x[0], sp.cos(x[1])]]), x, {}, "t")
+    assert rw.k_lo.size == 1 and np.nextafter(rw.k_lo[0], 1.0) == rw.k_hi[0]
+    from fractions import Fraction
+    assert Fraction(rw.k_lo[0]) < Fraction(1, 3) < Fraction(rw.k_hi[0])
+    prog = IntervalProgram(rw.fn, rw.constants)
+    L, H = prog.evaluate(np.array([[3.0, 0.0]]), np.array([[3.0, 0.0]]))
+    assert L[0, 0, 0] < 1.0 < H[0, 0, 0]
+
+
+def test_body_frame_matrices_have_the_engines_singular_values(quad):
+    fr = reduce_frame(quad)
+    assert fr is not None and fr.rows == (0, 1, 2)
+    X = _states(quad, 5000, seed=3)
+    for fn, body in ((quad.Gamma_fn, fr.gamma), (quad.internal_A_fn, fr.internal)):
+        s = np.linalg.svd(point_values(fn, X), compute_uv=False)
+        sb = np.linalg.svd(point_values(body.point, X), compute_uv=False)
+        assert np.max(np.abs(s - sb) / s[:, :1]) < 1e-10   # two float paths, one function
+    names = {f: [quad.state_names[i] for i in depends_on(f)] for f in
+             (quad.Gamma_fn, fr.gamma.fn, fr.internal.fn)}
+    assert "psi" in names[quad.Gamma_fn]
+    assert names[fr.gamma.fn] == ["phi", "theta", "f3", "f1", "f2"]
+    assert names[fr.internal.fn] == ["phi", "theta", "f3"]
+    assert fr.gamma.fn.n_instructions() < quad.Gamma_fn.n_instructions() / 5
+
+
+def test_interval_enclosure_of_the_rewriting_contains_the_real_gamma(quad):
+    fr = reduce_frame(quad)
+    prog = IntervalProgram(fr.gamma.fn, fr.gamma.constants)
+    rng = np.random.default_rng(4)
+    lo, hi = quad.default_envelope.bounds(quad)
+    for _ in range(20):
+        a = lo + (hi - lo) * rng.random(lo.size)
+        b = np.minimum(a + 0.05 * (hi - lo) * rng.random(lo.size), hi)
+        L, H = prog.evaluate(a[None], b[None])
+        X = a + (b - a) * rng.random((500, lo.size))
+        R = point_values(ca.Function("R", [quad.system.x], [rotation_rpy(quad.system.x[6:9])]), X)
+        G = point_values(quad.Gamma_fn, X)
+        body = G.copy()                       # R^T Γ blockdiag(R, 1, I): the body frame
+        body[:, :3] = np.einsum("nji,njk->nik", R, G[:, :3])
+        body[:, :, :3] = np.einsum("nij,njk->nik", body[:, :, :3], R)
+        tol = 1e-12 * np.abs(G).max()
+        assert np.all(body >= L[0] - tol) and np.all(body <= H[0] + tol)
+
+
+def test_a_rotation_that_is_not_orthogonal_is_refused(quad):
+    twice = load_problem(bundled_platform("quad_io"))
+    twice.frame_rotation = ((0, 1, 2), 2 * rotation_rpy(twice.system.x[6:9]))
+    assert reduce_frame(twice) is None
+    none = load_problem(bundled_platform("quad_io"))
+    none.frame_rotation = None
+    assert reduce_frame(none) is None
+    # an orthogonal matrix that is not the platform's rotation is still exact (only useless):
+    # yaw stays in the graph, and the singular values are still Γ's
+    other = load_problem(bundled_platform("quad_io"))
+    other.frame_rotation = ((0, 1, 2), rotation_rpy(ca.vertcat(other.system.x[8], 0, 0)))
+    fr = reduce_frame(other)
+    assert fr is not None and "psi" in [other.state_names[i] for i in depends_on(fr.gamma.fn)]
+    X = _states(other, 500, seed=5)
+    s = np.linalg.svd(point_values(other.Gamma_fn, X), compute_uv=False)
+    sb = np.linalg.svd(point_values(fr.gamma.point, X), compute_uv=False)
+    assert np.max(np.abs(s - sb) / s[:, :1]) < 1e-6    # longer expressions: more rounding
+
+
+def test_kappa_is_the_scale_ratio_of_the_rotated_rows():
+    assert kappa(np.array([0.25, 0.125, 0.125, 1.0]), (0, 1, 2)) == 0.5
+    assert kappa(np.array([0.25, 0.125]), ()) == 1.0
+
+
+def test_proof_on_the_rewriting_is_below_numpys_minimum_of_the_real_gamma(quad):
+    lo, hi = quad.default_envelope.bounds(quad)
+    x0, half = hover_state(quad), 0.1 * (hi - lo)
+    a, b = np.maximum(lo, x0 - half), np.minimum(hi, x0 + half)
+    env = Envelope.from_mapping({"state": {n: [float(p), float(q)] for n, p, q in
+                                           zip(quad.state_names, a, b)}}, "around hover")
+    cert = certify(quad, env, budget=ProofBudget(seconds=60.0))
+    assert cert.status == "proven"
+    for mc, fn in ((cert.gamma, quad.Gamma_fn), (cert.internal, quad.internal_A_fn)):
+        assert "body-frame" in mc.proof.message
+        r, c = np.array(mc.row_scale), np.array(mc.col_scale)
+
+        def smin(X: np.ndarray) -> np.ndarray:
+            mats = r[None, :, None] * point_values(fn, X) * c[None, None, :]
+            return np.linalg.svd(mats, compute_uv=False)[:, -1]
+
+        X = a + (b - a) * np.random.default_rng(6).random((100_000, a.size))
+        vals = smin(X)
+        _, polished = _polish(smin, X[np.argsort(vals)[:5]], a, b)
+        assert 1e-6 < mc.proof.bound <= min(float(vals.min()), polished)
