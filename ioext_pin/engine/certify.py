@@ -111,7 +111,9 @@ def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
     rng = np.random.default_rng(0)
     X = np.vstack([np.array([x for _, x in points]),
                    lo + (hi - lo) * rng.random((SCALE_SAMPLES, lo.size))])
-    r, c = equilibration(point_values(fn, X))
+    spec = getattr(problem, "frame_rotation", None)
+    rows = () if spec is None else tuple(int(i) for i in spec[0])
+    r, c = equilibration(point_values(fn, X), rows, rows if matrix == "Gamma" else ())
     checks = tuple(check_point(fn, label, matrix, x, problem.state_names, r, c)
                    for label, x in points)
     proof = None

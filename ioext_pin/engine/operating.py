@@ -66,9 +66,14 @@ def hover_state(problem: _Problem) -> np.ndarray:
     return x
 
 
-def equilibration(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def equilibration(mats: np.ndarray, shared: tuple[int, ...] = (),
+                  shared_columns: tuple[int, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """``(S_r, S_c)`` of the module docstring from matrices ``(K, p, m)`` (non-finite ones are
-    skipped); powers of two, so that scaling is exact in floating point."""
+    skipped); powers of two, so that scaling is exact in floating point. The rows ``shared``
+    (the components of one world-frame vector, e.g. ``vx, vy, vz``: one unit) take one scale,
+    the smallest of theirs, and so do the columns ``shared_columns`` (Γ's columns of that
+    vector's references), so that the scaling commutes with a rotation of that vector
+    (:mod:`ioext_pin.engine.frame`)."""
     mats = np.asarray(mats, float).reshape((-1,) + np.shape(mats)[-2:])
     mats = mats[np.isfinite(mats).all(axis=(1, 2))]
     p, m = mats.shape[1:]
@@ -76,8 +81,12 @@ def equilibration(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.ones(p), np.ones(m)
     rows = np.linalg.norm(mats, axis=2).max(axis=0)
     r = np.where(rows > 0, 2.0 ** -np.round(np.log2(np.where(rows > 0, rows, 1.0))), 1.0)
+    if shared:
+        r[list(shared)] = r[list(shared)].min()
     cols = np.linalg.norm(r[None, :, None] * mats, axis=1).max(axis=0)
     c = np.where(cols > 0, 2.0 ** -np.round(np.log2(np.where(cols > 0, cols, 1.0))), 1.0)
+    if shared_columns:
+        c[list(shared_columns)] = c[list(shared_columns)].min()
     return r, c
 
 

@@ -46,9 +46,12 @@ from ioext_pin.outputs import finite_or_none
 
 __all__ = ["ProofBudget", "ProofResult", "Counterexample", "prove_full_rank", "depends_on",
            "point_values", "box_bounds",
-           "SVD_ALLOWANCE", "DEFAULT_TIGHTNESS", "STATUSES"]
+           "SVD_ALLOWANCE", "POLISH_DROP", "DEFAULT_TIGHTNESS", "STATUSES"]
 
 SVD_ALLOWANCE = 16.0
+#: A box centre's sigma_min is polished (local minimisation towards a counterexample) when it
+#: is at most this share of the value last polished (and always when at most the threshold).
+POLISH_DROP = 0.5
 DEFAULT_TIGHTNESS = 0.5
 STATUSES = ("proven", "violated", "undecided")
 _EPS = float(np.finfo(float).eps)
@@ -353,6 +356,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     boxes, max_depth = 0, 0
     batch = min(budget.batch, 256)  # grows once the cost of a box is known
     seen = math.inf
+    polished = math.inf            # the smallest value seen when the search last polished
     stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
     stuck_bound = math.inf
     refined = False                # the tightness phase ran to its end
@@ -389,9 +393,11 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
-        if np.any(sc <= threshold) or float(sc.min()) < seen:
-            # a new smallest value: polish it (a thin singular set is found from nearby)
-            seen = min(seen, float(sc.min()))
+        seen = min(seen, float(sc.min()))
+        if np.any(sc <= threshold) or seen <= POLISH_DROP * polished:
+            # a smallest value well below the last one polished: polish it (a thin singular set
+            # is found from nearby; polishing every new minimum cost more than the proof)
+            polished = seen
             bad = mid[np.argsort(sc)[:2]]
             cex = counterexample_from(bad)
             if cex is not None:
