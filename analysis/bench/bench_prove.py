@@ -4,7 +4,8 @@ For each platform (bundled quad_io, hexa_io, quad_io_single and the PVTOL exampl
 CPU time of the sampled check (:func:`ioext_pin.engine.theorem.check` with 10^5 samples, the
 operating points included, no proof) and of the proof of Γ and of the internal A over the
 default envelope (:func:`ioext_pin.engine.certify.certify`), with its status, bound, boxes and
-depth. The proof's budget per matrix (CPU seconds) is 10x the sampled check's CPU time, so that
+depth; the CPU time of the body-frame rewriting (:func:`ioext_pin.engine.frame.reduce_frame`,
+sympy, once per problem) is printed apart ("rewrite s"), like a cold compile. The proof's budget per matrix (CPU seconds) is 10x the sampled check's CPU time, so that
 the two proofs together stay within issue 22's ceiling of 20x, unless ``--budget`` is given; goals and ratios use CPU time (the machine is shared). Problems are built and every CasADi Function used once first, so no
 build or cold compile is timed. Goals (issue 22): Quad-IO proven in <= 2 s on one core, hexa_io
 and quad_io_single in <= 5 s, never slower than 20x the sampled check.
@@ -40,6 +41,7 @@ def main() -> None:
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     from ioext_pin.engine.certify import certify
+    from ioext_pin.engine.frame import reduce_frame
     from ioext_pin.engine.proof import ProofBudget
     from ioext_pin.engine.theorem import check
     from ioext_pin.platforms.model import bundled_platform
@@ -48,7 +50,8 @@ def main() -> None:
 
     print(f"load average {os.getloadavg()[0]:.2f} (shared machine: wall times inflate, CPU "
           "times much less)")
-    print(f"{'platform':<15} {'sampled 1e5 wall/CPU s':>22} {'proof wall s':>13} {'CPU s':>7} "
+    print(f"{'platform':<15} {'sampled 1e5 wall/CPU s':>22} {'rewrite s':>9} "
+          f"{'proof wall s':>13} {'CPU s':>7} "
           f"{'x CPU':>9}  status (Gamma / A), bound, boxes, depth   goal")
     for name in args.platforms.split(","):
         problem = load_pvtol() if name == "pvtol" else load_problem(bundled_platform(name))
@@ -58,7 +61,8 @@ def main() -> None:
         assert envelope is not None
         budget = ProofBudget(seconds=args.budget if args.budget is not None
                              else 10 * sampled_cpu)
-        certify(problem, envelope, budget=ProofBudget(max_boxes=1))  # warm: the body-frame rewriting (sympy) is derived once per problem
+        # the body-frame rewriting (sympy, once per problem, kept on it): timed apart
+        _, _, rewrite_cpu = _timed(lambda: reduce_frame(problem))
         cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget))
         parts = []
         for mc in (cert.gamma, cert.internal):
@@ -71,8 +75,9 @@ def main() -> None:
         goal = GOALS.get(name)
         met = cert.status == "proven" and cpu <= (goal or 0.0)
         goal_text = "-" if goal is None else f"<= {goal:g} CPU s: {'met' if met else 'NOT met'}"
-        print(f"{name:<15} {sampled:>11.2f} / {sampled_cpu:>8.2f} {wall:>13.2f} {cpu:>7.2f} "
-              f"{cpu / sampled_cpu:>9.1f}  {' / '.join(parts)}   {goal_text}")
+        print(f"{name:<15} {sampled:>11.2f} / {sampled_cpu:>8.2f} {rewrite_cpu:>9.2f} "
+              f"{wall:>13.2f} {cpu:>7.2f} {cpu / sampled_cpu:>9.1f}  {' / '.join(parts)}   "
+              f"{goal_text}")
 
 
 if __name__ == "__main__":

@@ -25,9 +25,12 @@ are the exact ones of ``M + dM`` with ``||dM||_2`` a small multiple of ``eps ||M
 bound subtracts the allowance :data:`SVD_ALLOWANCE` ``* max(p, m)^2 * eps * ||M||_F`` and is
 rounded down. A box whose bound is at most ``threshold`` is bisected along its widest side
 (relative to the whole box). Once every box is above the threshold, the boxes whose bound is
-the current minimum are refined until their bound is at least ``tightness * sigma_min(M)``:
-the reported bound is then within a factor ``(2 - tightness) / tightness`` (3 for the default
-0.5) of the true minimum of ``sigma_min`` over the box.
+the current minimum are refined until their bound is at least ``tightness * sigma_min(M)``,
+or until the smallest bound is at least ``tightness / (2 - tightness)`` times the smallest
+``sigma_min`` evaluated at a point (box centres and polished states: an upper bound of the true
+minimum, up to LAPACK's rounding), whichever comes first: the reported
+bound is then within a factor ``(2 - tightness) / tightness`` (3 for the default 0.5) of the
+true minimum of ``sigma_min`` over the box.
 """
 
 from __future__ import annotations
@@ -342,7 +345,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     total_volume = 1.0  # volumes are normalised by the searched box
 
     def counterexample_from(points: np.ndarray) -> Counterexample | None:
+        nonlocal seen
         x, value = _polish(scaled_sigma, points, d_lo, d_hi)
+        seen = min(seen, value)
         if value <= threshold:
             return Counterexample(dict(zip(state_names, map(float, full_states(x[None])[0]))),
                                   float(value))
@@ -367,7 +372,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
             order = np.flatnonzero(need)
         else:
             order = np.flatnonzero(q_inh <= closed_min)  # boxes that may hold the minimum
-            if order.size == 0:
+            low = min([closed_min] + ([float(q_inh.min())] if q_inh.size else []))
+            # seen >= the true minimum: within the stated factor once low >= seen / factor
+            if order.size == 0 or low * (2.0 - tightness) >= tightness * seen:
                 refined = True
                 break
             order = order[np.argsort(q_inh[order])]
