@@ -58,6 +58,7 @@ POLISH_DROP = 0.5
 DEFAULT_TIGHTNESS = 0.5
 STATUSES = ("proven", "violated", "undecided")
 _EPS = float(np.finfo(float).eps)
+_TINY_NORMAL = float(np.finfo(float).tiny)
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,17 @@ def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
     if np.all(rows == 1.0) and np.all(cols == 1.0):
         return Lo, Hi
     s = rows[:, None] * cols[None, :] if rows.ndim == 1 else rows * cols
+    if np.all(np.frexp(s)[0] == 0.5) and np.all(s > 0):
+        # powers of two (the equilibration's): the products are exact unless they leave the
+        # normal range, where one ulp outwards covers the subnormal rounding
+        with np.errstate(over="ignore"):
+            lo, hi = Lo * s, Hi * s
+        big = float(np.finfo(float).max)  # an overflow towards the inside is not a bound
+        lo = np.where(np.isposinf(lo) & np.isfinite(Lo), big, lo)
+        hi = np.where(np.isneginf(hi) & np.isfinite(Hi), -big, hi)
+        small = _TINY_NORMAL
+        return (np.where(np.abs(lo) < small, np.nextafter(lo, -np.inf), lo),
+                np.where(np.abs(hi) < small, np.nextafter(hi, np.inf), hi))
     s_hi = np.nextafter(s, np.inf)
     lo = np.where(Lo >= 0, Lo * s, Lo * s_hi)
     hi = np.where(Hi >= 0, Hi * s_hi, Hi * s)
@@ -233,9 +245,10 @@ def centered_terms(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarra
         absY = np.abs(Y)
         err = np.abs(np.eye(p)[None] - M @ Y) + Rc @ absY
         Jt = np.moveaxis(Jm, 3, 1)                      # (N, d, p, m)
-        JY = np.abs(Jt @ Y[:, None]) + 2.0 * m * _EPS * (np.abs(Jt) @ absY[:, None])
-        JrY = np.moveaxis(Jr, 3, 1) @ absY[:, None]     # (N, d, p, p)
-        terms = (JY + JrY) * up
+        # |Jm_k Y| (with the rounding of that product, 2 m eps |Jm_k| |Y|) + Jr_k |Y|: the two
+        # nonnegative products with |Y| as one, (N, d, p, p)
+        wide = 2.0 * m * _EPS * np.abs(Jt) + np.moveaxis(Jr, 3, 1)
+        terms = (np.abs(Jt @ Y[:, None]) + wide @ absY[:, None]) * up
         err = err + np.einsum("ndij,nd->nij", terms, h)
         eta = _norm2_upper(err) * up * up
         smear = np.where(ok[:, None], np.sqrt(np.sum(terms * terms, axis=(2, 3))) * h, np.nan)
@@ -389,14 +402,16 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         rest = (q_lo[keep], q_hi[keep], q_depth[keep], q_inh[keep])
         boxes += take.size
         max_depth = max(max_depth, int(b_depth.max()))
-        Lo, Hi = program.evaluate(full_states(b_lo), full_states(b_hi))
-        Lo, Hi = _scaled_bounds(Lo, Hi, r_s, c_s)
-        bound, smid = box_bounds(Lo, Hi)
         smear = np.full(b_lo.shape, np.nan)
+        bound = np.full(take.size, -np.inf)
         if jacobian is not None:
-            c_bound, smear = _centered(program, jacobian, full_states, b_lo, b_hi,
-                                       r_s, c_s, rows_n, cols_n)
-            bound = np.maximum(bound, c_bound)
+            bound, smear = _centered(program, jacobian, full_states, b_lo, b_hi,
+                                     r_s, c_s, rows_n, cols_n)
+        weak = bound <= threshold  # the entrywise bounds where the mean-value one fails
+        if weak.any():
+            Lo, Hi = program.evaluate(full_states(b_lo[weak]), full_states(b_hi[weak]))
+            bound[weak] = np.maximum(bound[weak], box_bounds(*_scaled_bounds(Lo, Hi, r_s,
+                                                                             c_s))[0])
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
@@ -413,7 +428,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         spent = cpu()
         per_box = max(spent, 1e-6) / boxes
         batch = int(max(16, min(budget.batch, (budget.seconds - spent) / (4.0 * per_box))))
-        tight = (bound > threshold) & (bound >= tightness * smid)
+        tight = (bound > threshold) & (bound >= tightness * sc)  # sc >= the box's minimum
         above = bound > threshold
         at_limit = b_depth >= budget.max_depth
         loose_at_limit = loose_at_limit or bool(np.any(above & at_limit & ~tight))
