@@ -118,6 +118,22 @@ def test_kappa_is_the_scale_ratio_of_the_rotated_rows():
     assert kappa(np.array([0.25, 0.125]), ()) == 1.0
 
 
+def _numpy_minimum(mc, fn, lo: np.ndarray, hi: np.ndarray, seed: int) -> float:
+    """The equilibrated sigma_min of the engine's own matrix (numpy's SVD, the certificate's
+    scales) minimised over 10^5 random states and L-BFGS-B from the five smallest: an upper
+    bound of its true minimum over the box."""
+    r, c = np.array(mc.row_scale), np.array(mc.col_scale)
+
+    def smin(X: np.ndarray) -> np.ndarray:
+        mats = r[None, :, None] * point_values(fn, X) * c[None, None, :]
+        return np.linalg.svd(mats, compute_uv=False)[:, -1]
+
+    X = lo + (hi - lo) * np.random.default_rng(seed).random((100_000, lo.size))
+    vals = smin(X)
+    _, polished = _polish(smin, X[np.argsort(vals)[:5]], lo, hi)
+    return min(float(vals.min()), polished)
+
+
 def test_proof_on_the_rewriting_is_below_numpys_minimum_of_the_real_gamma(quad):
     lo, hi = quad.default_envelope.bounds(quad)
     x0, half = hover_state(quad), 0.1 * (hi - lo)
@@ -128,13 +144,53 @@ def test_proof_on_the_rewriting_is_below_numpys_minimum_of_the_real_gamma(quad):
     assert cert.status == "proven"
     for mc, fn in ((cert.gamma, quad.Gamma_fn), (cert.internal, quad.internal_A_fn)):
         assert "body-frame" in mc.proof.message
-        r, c = np.array(mc.row_scale), np.array(mc.col_scale)
+        assert 1e-6 < mc.proof.bound <= _numpy_minimum(mc, fn, a, b, seed=6)
 
-        def smin(X: np.ndarray) -> np.ndarray:
-            mats = r[None, :, None] * point_values(fn, X) * c[None, None, :]
-            return np.linalg.svd(mats, compute_uv=False)[:, -1]
 
-        X = a + (b - a) * np.random.default_rng(6).random((100_000, a.size))
-        vals = smin(X)
-        _, polished = _polish(smin, X[np.argsort(vals)[:5]], a, b)
-        assert 1e-6 < mc.proof.bound <= min(float(vals.min()), polished)
+def _with_aux_limits(folder, limit: float):
+    """The bundled Quad-IO with both auxiliary rotors limited to +-limit (N): the default
+    envelope's f1, f2 ranges follow."""
+    import re
+
+    from _platform_files import bundled_text
+    text = bundled_text()
+    aux = text.index("[[auxiliary_rotors]]")
+    head, tail = text[:aux], text[aux:]
+    tail, n_min = re.subn(r"thrust_min = -?[0-9.]+", f"thrust_min = {-limit}", tail)
+    tail, n_max = re.subn(r"thrust_max = -?[0-9.]+", f"thrust_max = {limit}", tail)
+    assert n_min == n_max == 2
+    path = folder / f"quad_io_aux{limit:g}.toml"
+    path.write_text(head + tail)
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("limit", [None, 8.0, 24.0])
+def test_default_envelope_is_proven_below_numpys_minimum_for_any_aux_limits(limit, tmp_path):
+    problem = load_problem(bundled_platform("quad_io") if limit is None
+                           else _with_aux_limits(tmp_path, limit))
+    env = problem.default_envelope
+    lo, hi = env.bounds(problem)
+    if limit is not None:
+        assert hi[problem.state_names.index("f1")] == limit
+    cert = certify(problem, env, budget=ProofBudget(seconds=120.0))
+    assert cert.status == "proven"
+    for mc, fn in ((cert.gamma, problem.Gamma_fn), (cert.internal, problem.internal_A_fn)):
+        assert "psi" not in mc.proof.depends_on and mc.proof.tight
+        true_min = _numpy_minimum(mc, fn, lo, hi, seed=8)
+        assert 1e-6 < mc.proof.bound <= true_min <= mc.proof.factor * mc.proof.bound
+
+
+def test_shared_scales_make_the_equilibrated_sigma_independent_of_yaw(quad):
+    cert = certify(quad, quad.default_envelope, prove=False)
+    r, c = np.array(cert.gamma.row_scale), np.array(cert.gamma.col_scale)
+    assert len(set(r[:3])) == 1 and len(set(c[:3])) == 1
+    X = _states(quad, 200, seed=9)
+    base = np.linalg.svd(r[None, :, None] * point_values(quad.Gamma_fn, X) * c[None, None, :],
+                         compute_uv=False)
+    for psi in (-3.0, 0.7, 2.5):
+        Y = X.copy()
+        Y[:, quad.state_names.index("psi")] = psi
+        turned = np.linalg.svd(r[None, :, None] * point_values(quad.Gamma_fn, Y)
+                               * c[None, None, :], compute_uv=False)
+        assert np.max(np.abs(turned - base) / base[:, :1]) < 1e-10

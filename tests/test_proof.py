@@ -250,3 +250,30 @@ def test_operating_points_are_checked_exactly() -> None:
     assert bad is not None and bad.name == "idle" and bad.state["f"] == 0.0
     assert [pt.name for pt in cert.gamma.points] == ["hover trim", "idle", "fast"]
     assert math.isclose(cert.gamma.points[0].state["f"], problem.weight)
+
+
+def test_spectral_norm_bound_is_above_numpys_and_below_frobenius() -> None:
+    from ioext_pin.engine.proof import _norm2_upper
+    rng = np.random.default_rng(11)
+    E = np.abs(rng.standard_normal((5000, 6, 7))) * 10.0 ** rng.uniform(-6, 6, (5000, 1, 1))
+    E[:100, :, 0] *= 1e12                             # one dominant column
+    bound = _norm2_upper(E)
+    assert np.all(bound >= np.linalg.norm(E, 2, axis=(1, 2)))
+    assert np.all(bound <= np.sqrt(np.sum(E * E, axis=(1, 2))) * (1 + 1e-12))
+
+
+def test_power_of_two_scaling_is_exact_and_rounds_only_outside_the_normal_range() -> None:
+    from ioext_pin.engine.proof import _scaled_bounds
+    rng = np.random.default_rng(12)
+    Lo = rng.standard_normal((50, 3, 4))
+    Hi = Lo + np.abs(rng.standard_normal((50, 3, 4)))
+    rows, cols = 2.0 ** rng.integers(-20, 20, 3), 2.0 ** rng.integers(-20, 20, 4)
+    lo, hi = _scaled_bounds(Lo, Hi, rows, cols)
+    s = rows[:, None] * cols[None, :]
+    assert np.array_equal(lo, Lo * s) and np.array_equal(hi, Hi * s)
+    tiny = np.full((1, 3, 4), 3e-300)
+    lo, hi = _scaled_bounds(tiny, tiny, 2.0 ** -60 * np.ones(3), np.ones(4))
+    assert np.all(lo < tiny * 2.0 ** -60) and np.all(hi > tiny * 2.0 ** -60)  # subnormal: widened
+    huge = np.full((1, 3, 4), 1e300)
+    lo, hi = _scaled_bounds(huge, huge, 2.0 ** 60 * np.ones(3), np.ones(4))
+    assert np.all(np.isfinite(lo)) and np.all(hi == np.inf)   # overflow: never an inf lower bound

@@ -357,6 +357,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     norm = np.where(width > 0, width, 1.0)
     total_volume = 1.0  # volumes are normalised by the searched box
 
+    seen = math.inf                # smallest point value of sigma_min
+    polished = math.inf            # the smallest value seen when the search last polished
+
     def counterexample_from(points: np.ndarray) -> Counterexample | None:
         nonlocal seen
         x, value = _polish(scaled_sigma, points, d_lo, d_hi)
@@ -373,8 +376,6 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     closed_min = math.inf          # smallest bound among tight (closed) boxes
     boxes, max_depth = 0, 0
     batch = min(budget.batch, 256)  # grows once the cost of a box is known
-    seen = math.inf
-    polished = math.inf            # the smallest value seen when the search last polished
     stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
     stuck_bound = math.inf
     refined = False                # the tightness phase ran to its end
