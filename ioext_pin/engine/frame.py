@@ -61,7 +61,11 @@ def reduce_frame(problem: Any) -> FrameReduction | None:
     cached = problem.__dict__.get("_frame_reduction", False)
     if cached is not False:
         return cached
-    out = _derive(problem)
+    import sympy as sp
+    try:
+        out = _derive(problem)
+    except (ValueError, ZeroDivisionError, sp.PolynomialError):
+        out = None  # an expression sympy cannot take exactly, or A not invertible symbolically
     problem.__dict__["_frame_reduction"] = out
     return out
 
@@ -80,16 +84,10 @@ def _derive(problem: Any) -> FrameReduction | None:
 
     x = problem.system.x
     symbols = sp.symbols(list(problem.state_names))
-    try:
-        Ms = to_sympy(ca.Function("M", [x], [M]), symbols)
-        As = to_sympy(problem.internal_A_fn, symbols)
-        Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
-    except ValueError:
-        return None
-    try:
-        names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
-    except ValueError:
-        return None
+    Ms = to_sympy(ca.Function("M", [x], [M]), symbols)
+    As = to_sympy(problem.internal_A_fn, symbols)
+    Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
+    names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
     reduce = np.vectorize(lambda e: reduce_trig(e, names), otypes=[object])
     if any(e != 0 for e in reduce(np.array(Rs.T * Rs - sp.eye(len(rows)), dtype=object)).ravel()):
         return None  # not orthogonal: no rewriting

@@ -23,9 +23,11 @@ change ``F``. Per box, :class:`~ioext_pin.engine.interval.IntervalProgram` gives
 ``sigma_min(M)`` comes from ``numpy.linalg.svd`` (LAPACK, backward stable: the computed values
 are the exact ones of ``M + dM`` with ``||dM||_2`` a small multiple of ``eps ||M||_2``), so the
 bound subtracts the allowance :data:`SVD_ALLOWANCE` ``* max(p, m)^2 * eps * ||M||_F`` and is
-rounded down. A box whose bound is at most ``threshold`` is bisected along its widest side
-(relative to the whole box). Once every box is above the threshold, the boxes whose bound is
-the current minimum are refined until their bound is at least ``tightness * sigma_min(M)``,
+rounded down. A box whose bound is at most ``threshold`` is bisected along the state whose
+half width contributes most to the mean-value form's ``eta`` (:func:`centered_terms`; its
+widest side, relative to the whole box, where that form is undefined). Once every box is above
+the threshold, the boxes whose bound is the current minimum are refined until their bound is
+at least ``tightness`` times ``sigma_min`` at the box centre,
 or until the smallest bound is at least ``tightness / (2 - tightness)`` times the smallest
 ``sigma_min`` evaluated at a point (box centres and polished states: an upper bound of the true
 minimum, up to LAPACK's rounding), whichever comes first: the reported
