@@ -78,12 +78,15 @@ def test_thin_slab_is_found_where_samples_miss_it(a: float) -> None:
     assert np.linalg.svd(M, compute_uv=False)[-1] <= SINGULAR_SIGMA
 
 
-def _near_singular_function(a: float) -> ca.Function:
+def _near_singular_function(a: float, expanded: bool = False) -> ca.Function:
     """F(x) = [[(x0 - a)^2 + 1e-4, 0.01 x1], [0, 1 + x1^2]]: nonsingular (sigma_min about 1e-4
-    near x0 = a), but no box much wider than 0.01 around x0 = a can be proven."""
+    near x0 = a). ``expanded``: the first entry written ``x0^2 - 2 a x0 + a^2 + 1e-4``, whose
+    natural inclusion reaches below 0 on every box much wider than 1e-4 around x0 = a (the
+    dependency problem), so that no small budget can prove it."""
     x = ca.SX.sym("x", 2)
     F = ca.SX(2, 2)
-    F[0, 0] = (x[0] - a) ** 2 + 1e-4
+    F[0, 0] = (x[0] * x[0] - 2 * a * x[0] + a * a + 1e-4 if expanded
+               else (x[0] - a) ** 2 + 1e-4)
     F[0, 1] = 0.01 * x[1]
     F[1, 1] = 1 + x[1] ** 2
     return ca.Function("F", [x], [F])
@@ -92,7 +95,7 @@ def _near_singular_function(a: float) -> ca.Function:
 def test_exhausted_budget_is_undecided_never_proven() -> None:
     """With a budget of a few boxes the answer is undecided, with an open volume; with the
     default budget proven, below the sampled minimum and within the stated factor 3."""
-    fn = _near_singular_function(0.7316952)
+    fn = _near_singular_function(0.7316952, expanded=True)
     small = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
                             budget=ProofBudget(max_boxes=3))
     assert small.status == "undecided" and small.open_fraction > 0.0
@@ -108,7 +111,7 @@ def test_exhausted_budget_is_undecided_never_proven() -> None:
 
 
 def test_depth_limit_is_undecided() -> None:
-    fn = _near_singular_function(0.7316952)
+    fn = _near_singular_function(0.7316952, expanded=True)
     res = prove_full_rank(fn, ("x0", "x1"), LO2, HI2, threshold=SINGULAR_SIGMA,
                           budget=ProofBudget(max_depth=1))
     assert res.status == "undecided" and 0.0 < res.open_fraction <= 1.0
@@ -251,3 +254,30 @@ def test_operating_points_are_checked_exactly() -> None:
     assert bad is not None and bad.name == "idle" and bad.state["f"] == 0.0
     assert [pt.name for pt in cert.gamma.points] == ["hover trim", "idle", "fast"]
     assert math.isclose(cert.gamma.points[0].state["f"], problem.weight)
+
+
+def test_spectral_norm_bound_is_above_numpys_and_below_frobenius() -> None:
+    from ioext_pin.engine.proof import _norm2_upper
+    rng = np.random.default_rng(11)
+    E = np.abs(rng.standard_normal((5000, 6, 7))) * 10.0 ** rng.uniform(-6, 6, (5000, 1, 1))
+    E[:100, :, 0] *= 1e12                             # one dominant column
+    bound = _norm2_upper(E)
+    assert np.all(bound >= np.linalg.norm(E, 2, axis=(1, 2)))
+    assert np.all(bound <= np.sqrt(np.sum(E * E, axis=(1, 2))) * (1 + 1e-12))
+
+
+def test_power_of_two_scaling_is_exact_and_rounds_only_outside_the_normal_range() -> None:
+    from ioext_pin.engine.proof import _scaled_bounds
+    rng = np.random.default_rng(12)
+    Lo = rng.standard_normal((50, 3, 4))
+    Hi = Lo + np.abs(rng.standard_normal((50, 3, 4)))
+    rows, cols = 2.0 ** rng.integers(-20, 20, 3), 2.0 ** rng.integers(-20, 20, 4)
+    lo, hi = _scaled_bounds(Lo, Hi, rows, cols)
+    s = rows[:, None] * cols[None, :]
+    assert np.array_equal(lo, Lo * s) and np.array_equal(hi, Hi * s)
+    tiny = np.full((1, 3, 4), 3e-300)
+    lo, hi = _scaled_bounds(tiny, tiny, 2.0 ** -60 * np.ones(3), np.ones(4))
+    assert np.all(lo < tiny * 2.0 ** -60) and np.all(hi > tiny * 2.0 ** -60)  # subnormal: widened
+    huge = np.full((1, 3, 4), 1e300)
+    lo, hi = _scaled_bounds(huge, huge, 2.0 ** 60 * np.ones(3), np.ones(4))
+    assert np.all(np.isfinite(lo)) and np.all(hi == np.inf)   # overflow: never an inf lower bound

@@ -23,11 +23,16 @@ change ``F``. Per box, :class:`~ioext_pin.engine.interval.IntervalProgram` gives
 ``sigma_min(M)`` comes from ``numpy.linalg.svd`` (LAPACK, backward stable: the computed values
 are the exact ones of ``M + dM`` with ``||dM||_2`` a small multiple of ``eps ||M||_2``), so the
 bound subtracts the allowance :data:`SVD_ALLOWANCE` ``* max(p, m)^2 * eps * ||M||_F`` and is
-rounded down. A box whose bound is at most ``threshold`` is bisected along its widest side
-(relative to the whole box). Once every box is above the threshold, the boxes whose bound is
-the current minimum are refined until their bound is at least ``tightness * sigma_min(M)``:
-the reported bound is then within a factor ``(2 - tightness) / tightness`` (3 for the default
-0.5) of the true minimum of ``sigma_min`` over the box.
+rounded down. A box whose bound is at most ``threshold`` is bisected along the state whose
+half width contributes most to the mean-value form's ``eta`` (:func:`centered_terms`; its
+widest side, relative to the whole box, where that form is undefined). Once every box is above
+the threshold, the boxes whose bound is the current minimum are refined until their bound is
+at least ``tightness`` times ``sigma_min`` at the box centre,
+or until the smallest bound is at least ``tightness / (2 - tightness)`` times the smallest
+``sigma_min`` evaluated at a point (box centres and polished states: an upper bound of the true
+minimum, up to LAPACK's rounding), whichever comes first: the reported
+bound is then within a factor ``(2 - tightness) / tightness`` (3 for the default 0.5) of the
+true minimum of ``sigma_min`` over the box.
 """
 
 from __future__ import annotations
@@ -46,12 +51,16 @@ from ioext_pin.outputs import finite_or_none
 
 __all__ = ["ProofBudget", "ProofResult", "Counterexample", "prove_full_rank", "depends_on",
            "point_values", "box_bounds",
-           "SVD_ALLOWANCE", "DEFAULT_TIGHTNESS", "STATUSES"]
+           "SVD_ALLOWANCE", "POLISH_DROP", "DEFAULT_TIGHTNESS", "STATUSES"]
 
 SVD_ALLOWANCE = 16.0
+#: A box centre's sigma_min is polished (local minimisation towards a counterexample) when it
+#: is at most this share of the value last polished (and always when at most the threshold).
+POLISH_DROP = 0.5
 DEFAULT_TIGHTNESS = 0.5
 STATUSES = ("proven", "violated", "undecided")
 _EPS = float(np.finfo(float).eps)
+_TINY_NORMAL = float(np.finfo(float).tiny)
 
 
 @dataclass(frozen=True)
@@ -116,7 +125,7 @@ def depends_on(fn: ca.Function) -> np.ndarray:
     """Indices of the entries of ``fn``'s (only) input its output depends on (expression
     graph, ``casadi.which_depends``)."""
     x = fn.sx_in(0)
-    expr = fn.call([x])[0]
+    expr = fn.call([x] + [fn.sx_in(i) for i in range(1, fn.n_in())])[0]
     if expr.nnz() == 0:
         return np.zeros(0, int)
     flags = ca.which_depends(ca.vec(expr), x, 1, False)  # per entry of x
@@ -130,6 +139,17 @@ def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
     if np.all(rows == 1.0) and np.all(cols == 1.0):
         return Lo, Hi
     s = rows[:, None] * cols[None, :] if rows.ndim == 1 else rows * cols
+    if np.all(np.frexp(s)[0] == 0.5) and np.all(s > 0):
+        # powers of two (the equilibration's): the products are exact unless they leave the
+        # normal range, where one ulp outwards covers the subnormal rounding
+        with np.errstate(over="ignore"):
+            lo, hi = Lo * s, Hi * s
+        big = float(np.finfo(float).max)  # an overflow towards the inside is not a bound
+        lo = np.where(np.isposinf(lo) & np.isfinite(Lo), big, lo)
+        hi = np.where(np.isneginf(hi) & np.isfinite(Hi), -big, hi)
+        small = _TINY_NORMAL
+        return (np.where(np.abs(lo) < small, np.nextafter(lo, -np.inf), lo),
+                np.where(np.abs(hi) < small, np.nextafter(hi, np.inf), hi))
     s_hi = np.nextafter(s, np.inf)
     lo = np.where(Lo >= 0, Lo * s, Lo * s_hi)
     hi = np.where(Hi >= 0, Hi * s_hi, Hi * s)
@@ -173,7 +193,7 @@ def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Y = M.transpose(0, 2, 1) @ np.linalg.inv(Gs)
         absY = np.abs(Y)
         ER = (np.abs(np.eye(p)[None] - M @ Y) + R @ absY) * up * up
-        eta = np.sqrt(np.sum(ER * ER, axis=(1, 2))) * up
+        eta = _norm2_upper(ER) * up
         norm1 = absY.sum(axis=1).max(axis=1) * up
         norm_inf = absY.sum(axis=2).max(axis=1) * up
         y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
@@ -200,6 +220,14 @@ def centered_bounds(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarr
     cancellations (a rotation's derivative times its inverse), which makes this far tighter
     than the entrywise bounds of :func:`box_bounds` on ill-conditioned matrices.
     """
+    return centered_terms(Lc, Hc, JL, JH, h)[0]
+
+
+def centered_terms(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarray,
+                   h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centered_bounds` and, per box and state (N, d), the share of ``eta`` that state's
+    half width contributes (``|| |Jm_k Y| + Jr_k |Y| ||_F h_k``; NaN where the form is not
+    defined): the state to bisect is the one that widens the bound most."""
     n, p, m = Lc.shape
     finite = (np.isfinite(Lc).all(axis=(1, 2)) & np.isfinite(Hc).all(axis=(1, 2))
               & np.isfinite(JL).all(axis=(1, 2, 3)) & np.isfinite(JH).all(axis=(1, 2, 3)))
@@ -219,16 +247,37 @@ def centered_bounds(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarr
         absY = np.abs(Y)
         err = np.abs(np.eye(p)[None] - M @ Y) + Rc @ absY
         Jt = np.moveaxis(Jm, 3, 1)                      # (N, d, p, m)
-        JY = np.abs(Jt @ Y[:, None]) + 2.0 * m * _EPS * (np.abs(Jt) @ absY[:, None])
-        JrY = np.moveaxis(Jr, 3, 1) @ absY[:, None]     # (N, d, p, p)
-        err = err + np.einsum("ndij,nd->nij", (JY + JrY) * up, h)
-        eta = np.sqrt(np.sum(err * err, axis=(1, 2))) * up * up
+        # |Jm_k Y| (with the rounding of that product, 2 m eps |Jm_k| |Y|) + Jr_k |Y|: the two
+        # nonnegative products with |Y| as one, (N, d, p, p)
+        wide = 2.0 * m * _EPS * np.abs(Jt) + np.moveaxis(Jr, 3, 1)
+        terms = (np.abs(Jt @ Y[:, None]) + wide @ absY[:, None]) * up
+        err = err + np.einsum("ndij,nd->nij", terms, h)
+        eta = _norm2_upper(err) * up * up
+        smear = np.where(ok[:, None], np.sqrt(np.sum(terms * terms, axis=(2, 3))) * h, np.nan)
         norm1 = absY.sum(axis=1).max(axis=1) * up
         norm_inf = absY.sum(axis=2).max(axis=1) * up
         y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
         bound = np.where(ok & (eta < 1.0), (1.0 - eta) / (y2 * up * up), -np.inf)
     bound = np.where(np.isfinite(bound), bound, -np.inf)
-    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf)
+    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf), smear
+
+
+def _norm2_upper(E: np.ndarray) -> np.ndarray:
+    """Per matrix of ``E`` (N, p, q, entries >= 0, finite): an upper bound of its spectral norm
+    (hence of that of every matrix whose entries are bounded by it in magnitude), the smaller
+    of the Frobenius norm and ``sqrt(lambda_max(E^T E))``. Forming ``E^T E`` sums nonnegative
+    products (relative error at most ``(q + 1) eps`` per entry, and ``lambda_max`` of a
+    nonnegative matrix grows with its entries), and the symmetric eigensolver's error is a
+    small multiple of ``eps ||E^T E||``: :data:`SVD_ALLOWANCE` ``* p q eps * trace`` covers both
+    (``trace >= lambda_max``)."""
+    p, q = E.shape[1:]
+    frob2 = np.sum(E * E, axis=(1, 2))
+    up = 1.0 + 4.0 * (p * q + 2) * _EPS
+    G = E.transpose(0, 2, 1) @ E if q <= p else E @ E.transpose(0, 2, 1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        lam = np.linalg.eigvalsh(G)[:, -1] if np.all(np.isfinite(G)) else np.full(E.shape[0], np.inf)
+    lam = np.where(np.isfinite(lam), lam + SVD_ALLOWANCE * p * q * _EPS * frob2 * up, np.inf)
+    return np.sqrt(np.minimum(frob2, lam) * up) * up
 
 
 def point_values(fn: ca.Function, X: np.ndarray) -> np.ndarray:
@@ -251,13 +300,16 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                     hi: np.ndarray, *, threshold: float,
                     row_scale: np.ndarray | None = None, col_scale: np.ndarray | None = None,
                     budget: ProofBudget | None = None,
-                    tightness: float = DEFAULT_TIGHTNESS, centered: bool = True) -> ProofResult:
+                    tightness: float = DEFAULT_TIGHTNESS, centered: bool = True,
+                    constants: tuple[np.ndarray, np.ndarray] | None = None) -> ProofResult:
     """Prove ``sigma_min(S_r fn(x) S_c) > threshold`` on the box ``[lo, hi]`` (SI, in the order
     of ``state_names``), or find a state where it fails (module docstring).
 
     ``threshold`` >= 0 in the units of the scaled matrix; ``budget`` bounds the search (an
     exhausted budget gives "undecided"); ``tightness`` in (0, 1] as in the module docstring;
     ``centered`` adds the mean-value bound (:func:`centered_bounds`) to the entrywise one.
+    ``constants=(k_lo, k_hi)``: ``fn`` is ``(x, k)`` with its constants ``k`` enclosed by
+    those bounds (:class:`~ioext_pin.engine.symbolic.Rewritten`); point values use ``k_lo``.
     """
     start, cpu_start = time.perf_counter(), time.process_time()
     budget = budget or ProofBudget()
@@ -284,10 +336,14 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
                            cex, message, seen, tight and tightness == DEFAULT_TIGHTNESS)
 
     try:
-        program = IntervalProgram(fn)
-        jacobian = IntervalProgram(_jacobian_function(fn, dep)) if centered else None
+        program = IntervalProgram(fn, constants)
+        jacobian = (IntervalProgram(_jacobian_function(fn, dep), constants) if centered
+                    else None)
     except UnsupportedOperation as exc:
         return result("undecided", None, 0, 0, 1.0, message=str(exc))
+    if constants is not None:
+        xs = ca.SX.sym("x", fn.nnz_in(0))
+        fn = ca.Function(fn.name(), [xs], [fn(xs, ca.DM(constants[0]))])
 
     def full_states(sub: np.ndarray) -> np.ndarray:
         X = np.repeat(center[None, :], sub.shape[0], axis=0)
@@ -303,8 +359,13 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     norm = np.where(width > 0, width, 1.0)
     total_volume = 1.0  # volumes are normalised by the searched box
 
+    seen = math.inf                # smallest point value of sigma_min
+    polished = math.inf            # the smallest value seen when the search last polished
+
     def counterexample_from(points: np.ndarray) -> Counterexample | None:
+        nonlocal seen
         x, value = _polish(scaled_sigma, points, d_lo, d_hi)
+        seen = min(seen, value)
         if value <= threshold:
             return Counterexample(dict(zip(state_names, map(float, full_states(x[None])[0]))),
                                   float(value))
@@ -317,7 +378,6 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     closed_min = math.inf          # smallest bound among tight (closed) boxes
     boxes, max_depth = 0, 0
     batch = min(budget.batch, 256)  # grows once the cost of a box is known
-    seen = math.inf
     stuck_volume = 0.0             # boxes at the depth limit whose bound is not above threshold
     stuck_bound = math.inf
     refined = False                # the tightness phase ran to its end
@@ -328,7 +388,9 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
             order = np.flatnonzero(need)
         else:
             order = np.flatnonzero(q_inh <= closed_min)  # boxes that may hold the minimum
-            if order.size == 0:
+            low = min([closed_min] + ([float(q_inh.min())] if q_inh.size else []))
+            # seen >= the true minimum: within the stated factor once low >= seen / factor
+            if order.size == 0 or low * (2.0 - tightness) >= tightness * seen:
                 refined = True
                 break
             order = order[np.argsort(q_inh[order])]
@@ -343,18 +405,24 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         rest = (q_lo[keep], q_hi[keep], q_depth[keep], q_inh[keep])
         boxes += take.size
         max_depth = max(max_depth, int(b_depth.max()))
-        Lo, Hi = program.evaluate(full_states(b_lo), full_states(b_hi))
-        Lo, Hi = _scaled_bounds(Lo, Hi, r_s, c_s)
-        bound, smid = box_bounds(Lo, Hi)
+        smear = np.full(b_lo.shape, np.nan)
+        bound = np.full(take.size, -np.inf)
         if jacobian is not None:
-            bound = np.maximum(bound, _centered(program, jacobian, full_states, b_lo, b_hi,
-                                                r_s, c_s, rows_n, cols_n))
+            bound, smear = _centered(program, jacobian, full_states, b_lo, b_hi,
+                                     r_s, c_s, rows_n, cols_n)
+        weak = bound <= threshold  # the entrywise bounds where the mean-value one fails
+        if weak.any():
+            Lo, Hi = program.evaluate(full_states(b_lo[weak]), full_states(b_hi[weak]))
+            bound[weak] = np.maximum(bound[weak], box_bounds(*_scaled_bounds(Lo, Hi, r_s,
+                                                                             c_s))[0])
         bound = np.maximum(bound, b_inh)  # the parent's bound holds on its children too
         mid = 0.5 * (b_lo + b_hi)
         sc = scaled_sigma(mid)
-        if np.any(sc <= threshold) or float(sc.min()) < seen:
-            # a new smallest value: polish it (a thin singular set is found from nearby)
-            seen = min(seen, float(sc.min()))
+        seen = min(seen, float(sc.min()))
+        if np.any(sc <= threshold) or seen <= POLISH_DROP * polished:
+            # a smallest value well below the last one polished: polish it (a thin singular set
+            # is found from nearby; polishing every new minimum cost more than the proof)
+            polished = seen
             bad = mid[np.argsort(sc)[:2]]
             cex = counterexample_from(bad)
             if cex is not None:
@@ -363,7 +431,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         spent = cpu()
         per_box = max(spent, 1e-6) / boxes
         batch = int(max(16, min(budget.batch, (budget.seconds - spent) / (4.0 * per_box))))
-        tight = (bound > threshold) & (bound >= tightness * smid)
+        tight = (bound > threshold) & (bound >= tightness * sc)  # sc >= the box's minimum
         above = bound > threshold
         at_limit = b_depth >= budget.max_depth
         loose_at_limit = loose_at_limit or bool(np.any(above & at_limit & ~tight))
@@ -376,7 +444,8 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         split = ~tight & ~at_limit
         # A loose box keeps its own bound for its children; a failing one passes -inf.
         inherit = np.where(above, bound, -np.inf)[split]
-        c_lo, c_hi, c_depth = _bisect(b_lo[split], b_hi[split], b_depth[split], norm)
+        c_lo, c_hi, c_depth = _bisect(b_lo[split], b_hi[split], b_depth[split], norm,
+                                      smear[split])
         q_lo = np.concatenate([rest[0], c_lo])
         q_hi = np.concatenate([rest[1], c_hi])
         q_depth = np.concatenate([rest[2], c_depth])
@@ -411,15 +480,16 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
 
 def _jacobian_function(fn: ca.Function, dep: np.ndarray) -> ca.Function:
     """``x -> d vec(F) / d x[dep]`` ((p m) x d, column-major ``vec``)."""
-    x = fn.sx_in(0)
-    expr = ca.vec(fn.call([x])[0])
-    return ca.Function("jacobian", [x], [ca.densify(ca.jacobian(expr, x[[int(i) for i in dep]]))])
+    x, rest = fn.sx_in(0), [fn.sx_in(i) for i in range(1, fn.n_in())]
+    expr = ca.vec(fn.call([x] + rest)[0])
+    return ca.Function("jacobian", [x] + rest,
+                       [ca.densify(ca.jacobian(expr, x[[int(i) for i in dep]]))])
 
 
 def _centered(program: IntervalProgram, jacobian: IntervalProgram, full_states: Any,
               lo: np.ndarray, hi: np.ndarray, r_s: np.ndarray, c_s: np.ndarray, p: int,
-              m: int) -> np.ndarray:
-    """:func:`centered_bounds` for sub-boxes ``[lo, hi]`` of the scaled matrix."""
+              m: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`centered_terms` for sub-boxes ``[lo, hi]`` of the scaled matrix."""
     c = 0.5 * lo + 0.5 * hi
     h = np.nextafter(np.maximum(hi - c, c - lo), np.inf)
     Xc = full_states(c)
@@ -430,15 +500,19 @@ def _centered(program: IntervalProgram, jacobian: IntervalProgram, full_states: 
     JH = JH.reshape(-1, m, p, d).transpose(0, 2, 1, 3)
     scale = (r_s[:, None] * c_s[None, :])[None, :, :, None]
     JL, JH = _scaled_bounds(JL, JH, scale, np.ones(1))
-    return centered_bounds(Lc, Hc, JL, JH, h)
+    return centered_terms(Lc, Hc, JL, JH, h)
 
 
-def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray,
-            norm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Both halves of every box, cut at the midpoint of its widest (normalised) side."""
+def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray, norm: np.ndarray,
+            smear: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Both halves of every box, cut at the midpoint of the side whose width widens the
+    mean-value bound most (``smear``, see :func:`centered_terms`), or of its widest
+    (normalised) side where that is undefined (any cut is sound: both halves are kept)."""
     if lo.shape[0] == 0:
         return lo, hi, depth
     axis = np.argmax((hi - lo) / norm, axis=1)
+    defined = np.isfinite(smear).all(axis=1) & (smear.max(axis=1, initial=0.0) > 0.0)
+    axis = np.where(defined, np.argmax(np.where(np.isfinite(smear), smear, 0.0), axis=1), axis)
     rows = np.arange(lo.shape[0])
     mid = 0.5 * (lo[rows, axis] + hi[rows, axis])
     left_hi = hi.copy()
