@@ -275,7 +275,8 @@ def _norm2_upper(E: np.ndarray) -> np.ndarray:
     up = 1.0 + 4.0 * (p * q + 2) * _EPS
     G = E.transpose(0, 2, 1) @ E if q <= p else E @ E.transpose(0, 2, 1)
     with np.errstate(invalid="ignore", over="ignore"):
-        lam = np.linalg.eigvalsh(G)[:, -1] if np.all(np.isfinite(G)) else np.full(E.shape[0], np.inf)
+        lam = (np.linalg.eigvalsh(G)[:, -1] if np.all(np.isfinite(G))
+               else np.full(E.shape[0], np.inf))
     lam = np.where(np.isfinite(lam), lam + SVD_ALLOWANCE * p * q * _EPS * frob2 * up, np.inf)
     return np.sqrt(np.minimum(frob2, lam) * up) * up
 
