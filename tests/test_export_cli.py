@@ -122,3 +122,29 @@ def test_export_without_integral_action(tmp_path, capsys, monkeypatch):
     assert "0 mismatches" in data["test"] and data["cost"]["bench"]["calls"] == 1000
     assert "#define IOEXT_N_ZETA 0" in (out / "ioext.h").read_text()
     assert "none (exported without integral action)" in (out / "README.md").read_text()
+
+
+def test_the_export_proves_condition_2_and_says_when_it_could_not(tmp_path, capsys,
+                                                                   monkeypatch):
+    """The export's check proves Condition 2 over the envelope (the bundled Quad-IO: proven, no
+    note); when the proof's budget runs out the export still goes ahead on the sampled check and
+    says so in one note on standard error (never a silent green)."""
+    from ioext_pin.commands import export as export_command
+    from ioext_pin.engine import theorem
+
+    verdicts: list[str] = []
+    real_check = theorem.check
+
+    def recording_check(*args, **kwargs):
+        report = real_check(*args, **kwargs)
+        verdicts.append(report.status)
+        return report
+
+    monkeypatch.setattr(theorem, "check", recording_check)
+    assert main(["export", "--json", "--out", str(tmp_path / "a"), *FAST]) == 0
+    assert verdicts == ["proven"] and "not proven" not in capsys.readouterr().err
+    monkeypatch.setattr(export_command, "EXPORT_PROOF_SECONDS", 1e-4)
+    assert main(["export", "--json", "--out", str(tmp_path / "b"), *FAST]) == 0
+    err = capsys.readouterr().err
+    assert verdicts[-1] == "undecided"
+    assert "ioext: note:" in err and "Condition 2 not proven over the envelope" in err

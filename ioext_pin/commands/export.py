@@ -9,9 +9,10 @@ Scenario 1 run of ``--duration`` s, default the whole 40 s), a bench program, an
 README with the measured cost. With a C compiler it also runs ``make test`` (exit 1 if it fails).
 
 The platform is checked first (:func:`theorem_refusal`: :func:`ioext_pin.engine.theorem.check`
-with ``--samples``, ``--seed``, Γ and the internal A at the hover trim exactly first): when
-Theorem 1 does not hold the export is refused with the verdict (``singular at the hover trim``
-with the state), exit 1.
+with ``--samples``, ``--seed``, Γ and the internal A at the hover trim exactly first, then the
+proof of Condition 2 over the envelope): when Theorem 1 is violated the export is refused with the
+verdict (``singular at the hover trim`` with the state, or the proof's counterexample), exit 1;
+an undecided proof exports with a note.
 
 ``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
 assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
@@ -118,16 +119,32 @@ def _summary_text(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: CPU seconds per matrix the export's proof of Condition 2 may take before it is "undecided"
+EXPORT_PROOF_SECONDS = 10.0
+
+
 def theorem_refusal(problem: Any, *, samples: int, seed: int
                     ) -> tuple[str, dict[str, Any]] | None:
     """Why Theorem 1 does not hold for ``problem`` -- ``(verdict line, JSON fields)`` -- or None
     when the export may go ahead. The one place the export asks:
-    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope, which
-    evaluates Γ and the internal A exactly at the hover trim first (the criterion of
-    :mod:`ioext_pin.engine.hover_trim`, shared with ``verify``)."""
+    :func:`ioext_pin.engine.theorem.check` over the platform's default envelope with the proof
+    of Condition 2 (:data:`EXPORT_PROOF_SECONDS` per matrix), which evaluates Γ and the internal
+    A exactly at the hover trim first (the criterion of :mod:`ioext_pin.engine.hover_trim`,
+    shared with ``verify``). ``violated`` (a sample, an operating point or the proof's
+    counterexample) refuses; ``undecided`` (the proof's budget ran out) exports and says so on
+    standard error: the library's runtime guard (``--max-condition``) is then what stands between
+    a near-singular Γ and the rotors."""
+    from ioext_pin.engine.proof import ProofBudget
     from ioext_pin.engine.theorem import check
+    from ioext_pin.escape import printable
 
-    report = check(problem, samples=samples, seed=seed)
+    report = check(problem, samples=samples, seed=seed, prove=True,
+                   budget=ProofBudget(seconds=EXPORT_PROOF_SECONDS))
+    if getattr(report, "status", "violated") == "undecided":
+        print(f"ioext: note: {printable(problem.description)}: Condition 2 not proven over the "
+              f"envelope within {EXPORT_PROOF_SECONDS:g} CPU s ({printable(report.verdict_line())}"
+              "); exported on the sampled check and the operating points", file=sys.stderr)
+        return None
     if not report.holds:
         return report.verdict_line(), {"check": report.to_dict()}
     return None
