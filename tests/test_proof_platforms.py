@@ -108,3 +108,29 @@ def test_check_prove_on_the_wide_platform_says_proven(tmp_path, capsys):
     code = main(["check", str(platform), "--envelope", str(path), "--prove", "--samples", "100"])
     out = capsys.readouterr().out
     assert code == 0 and "Gamma proven: sigma_min >= " in out and "verdict: proven" in out
+
+
+def test_the_hovercraft_example_is_proven_with_constant_matrices():
+    """analysis/custom_system.py's hovercraft with a lagged bow thruster: its internal A depends
+    on no state (read from the graph), so its proof is one exact evaluation (it used to crash on
+    the empty state set) within rounding of the sampled value; Γ's bound lies below the sampled
+    check's equilibrated minimum and within the proof's stated factor 3 of it."""
+    import importlib.util
+    from pathlib import Path
+
+    from ioext_pin.engine.proof import ProofBudget, depends_on
+    from ioext_pin.engine.theorem import check
+
+    path = Path(__file__).resolve().parents[1] / "analysis" / "custom_system.py"
+    spec = importlib.util.spec_from_file_location("custom_system", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    problem = module.build_problem()
+    assert len(depends_on(problem.internal_A_fn)) == 0
+    proven = check(problem, module.ENVELOPE, prove=True, budget=ProofBudget(seconds=20))
+    sampled = check(problem, module.ENVELOPE, samples=500, seed=1)
+    assert proven.status == "proven" and sampled.status == "satisfied"
+    for part, factor in (("condition2", 1 / 3), ("internal_A", 1 - 1e-9)):
+        bound = proven.to_dict()[part]["bound"]
+        smallest = sampled.to_dict()[part]["sigma_min_equilibrated"]
+        assert smallest * factor <= bound <= smallest, part

@@ -345,6 +345,19 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     if constants is not None:
         xs = ca.SX.sym("x", fn.nnz_in(0))
         fn = ca.Function(fn.name(), [xs], [fn(xs, ca.DM(constants[0]))])
+    if len(dep) == 0:      # a constant matrix: its enclosure at one state is the whole answer
+        x = center[None, :]
+        Lo, Hi = program.evaluate(x, x)
+        bound = float(box_bounds(*_scaled_bounds(Lo, Hi, r_s, c_s))[0][0])
+        value = float(_sigma_min(point_values(fn, x) * r_s[None, :, None]
+                                 * c_s[None, None, :])[0])
+        if bound > threshold:
+            return result("proven", bound, 1, 0, 0.0, seen=value, tight=True)
+        if value <= threshold:
+            cex = Counterexample(dict(zip(state_names, map(float, x[0]))), value)
+            return result("violated", None, 1, 0, 1.0, cex, seen=value)
+        return result("undecided", None, 1, 0, 1.0, message="a constant matrix within rounding "
+                      "of the threshold", seen=value)
 
     def full_states(sub: np.ndarray) -> np.ndarray:
         X = np.repeat(center[None, :], sub.shape[0], axis=0)
