@@ -348,14 +348,14 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
     if len(dep) == 0:      # a constant matrix: its enclosure at one state is the whole answer
         x = center[None, :]
         Lo, Hi = program.evaluate(x, x)
-        bound = float(box_bounds(*_scaled_bounds(Lo, Hi, r_s, c_s))[0][0])
+        exact = float(box_bounds(*_scaled_bounds(Lo, Hi, r_s, c_s))[0][0])
         value = float(_sigma_min(point_values(fn, x) * r_s[None, :, None]
                                  * c_s[None, None, :])[0])
-        if bound > threshold:
-            return result("proven", bound, 1, 0, 0.0, seen=value, tight=True)
+        if exact > threshold:
+            return result("proven", exact, 1, 0, 0.0, seen=value, tight=True)
         if value <= threshold:
-            cex = Counterexample(dict(zip(state_names, map(float, x[0]))), value)
-            return result("violated", None, 1, 0, 1.0, cex, seen=value)
+            at = Counterexample(dict(zip(state_names, map(float, x[0]))), value)
+            return result("violated", None, 1, 0, 1.0, at, seen=value)
         return result("undecided", None, 1, 0, 1.0, message="a constant matrix within rounding "
                       "of the threshold", seen=value)
 
