@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.envelope import Envelope
-from ioext_pin.engine.frame import kappa, reduce_frame
 from ioext_pin.engine.operating import (
     SCALE_SAMPLES,
     SINGULAR_SIGMA,
@@ -36,7 +35,9 @@ from ioext_pin.engine.operating import (
     hover_state,
 )
 from ioext_pin.engine.proof import ProofBudget, ProofResult, point_values, prove_full_rank
-from ioext_pin.engine.symbolic import Rewritten
+
+if TYPE_CHECKING:       # sympy (the body-frame rewriting) is imported only by a proof
+    from ioext_pin.engine.symbolic import Rewritten
 
 __all__ = ["Certificate", "MatrixCertificate", "certify", "describe"]
 
@@ -135,6 +136,8 @@ def _prove(fn: ca.Function, problem: _Problem, lo: np.ndarray, hi: np.ndarray, r
     the bound times ``kappa``), else (or when it finds a singular state: the counterexample
     must be the matrix's own) on ``fn`` itself."""
     if rewritten is not None:
+        from ioext_pin.engine.frame import kappa
+
         body, rows, columns_rotate = rewritten
         k = kappa(r, rows) * (kappa(c, rows) if columns_rotate else 1.0)
         res = prove_full_rank(body.fn, problem.state_names, lo, hi, threshold=SINGULAR_SIGMA / k,
@@ -156,6 +159,8 @@ def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
     lo, hi = envelope.bounds(problem)
     hover = hover_state(problem)
     points = [("hover trim", hover)] + envelope.operating_points(problem, hover)
+    from ioext_pin.engine.frame import reduce_frame  # sympy: only for a proof
+
     frame = reduce_frame(problem) if prove else None
     gamma = _certify_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi, prove, budget,
                             None if frame is None else (frame.gamma, frame.rows, True))
