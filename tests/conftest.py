@@ -74,16 +74,9 @@ def _runs_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
     os.environ[RUNS_DIR_ENV] = str(tmp_path_factory.mktemp("ioext-runs"))
 
 
-_AUX_ROTORS = """
+_AUX_ROTOR = """
 [[auxiliary_rotors]]
-frame = "aux_x"
-spin = "ccw"
-drag_torque_per_thrust = 0.0
-thrust_min = -{limit}
-thrust_max = {limit}
-
-[[auxiliary_rotors]]
-frame = "aux_y"
+frame = "{frame}"
 spin = "ccw"
 drag_torque_per_thrust = 0.0
 thrust_min = -{limit}
@@ -100,6 +93,7 @@ def aux8(tmp_path: Path) -> list[str]:
     for parent in ("quad_io", "quad_io_tool"):
         path = tmp_path / f"{parent}_aux8.toml"
         path.write_text(f'extends = "{parent}"\nname = "{parent}, +-8 N auxiliary rotors"\n'
-                        + _AUX_ROTORS.format(limit=8.0))
+                        + "".join(_AUX_ROTOR.format(frame=f, limit=8.0)
+                                  for f in ("aux_x", "aux_y")))
         files.append(path)
     return ["--set", f"platform={files[0]}", "--set", f"plant={files[1]}"]

@@ -67,22 +67,27 @@ class StateRange:
         return self.lo, self.hi
 
 
+def _unit_table(where: str, spec: Any, key: str, form: str, list_keys: bool) -> tuple[Any, str]:
+    """``(payload, unit)`` of an entry written bare or as ``{ KEY = ..., unit = ... }`` (``form``
+    shows the table in messages; ``list_keys``: a missing KEY names the keys given)."""
+    if not isinstance(spec, Mapping):
+        return spec, "si"
+    for k in spec:
+        if k not in (key, "unit"):
+            raise ConfigError(f"{where}: unknown key '{k}'{did_you_mean(k, (key, 'unit'))} "
+                              f"(expected {form})")
+    if key not in spec:
+        raise ConfigError(f"{where}: expected {form}"
+                          + (f", got keys {sorted(spec)}" if list_keys else ""))
+    unit = spec.get("unit", "si")
+    if unit not in UNITS:
+        raise ConfigError(f"{where}: unknown unit {unit!r} (one of {', '.join(UNITS)})")
+    return spec[key], unit
+
+
 def _parse_range(source: str, name: str, spec: Any) -> StateRange:
     where = f"{source}: state.{name}"
-    unit = "si"
-    if isinstance(spec, Mapping):
-        for key in spec:
-            if key not in ("range", "unit"):
-                raise ConfigError(f"{where}: unknown key '{key}'"
-                                  f"{did_you_mean(key, ('range', 'unit'))} (expected "
-                                  "{ range = [lo, hi], unit = ... })")
-        if "range" not in spec:
-            raise ConfigError(f"{where}: expected {{ range = [lo, hi], unit = ... }}, "
-                              f"got keys {sorted(spec)}")
-        unit = spec.get("unit", "si")
-        spec = spec["range"]
-        if unit not in UNITS:
-            raise ConfigError(f"{where}: unknown unit {unit!r} (one of {', '.join(UNITS)})")
+    spec, unit = _unit_table(where, spec, "range", "{ range = [lo, hi], unit = ... }", True)
     if (not isinstance(spec, list) or len(spec) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec)):
         raise ConfigError(f"{where}: range must be [lo, hi] with two numbers, got {spec!r}")
@@ -95,19 +100,7 @@ def _parse_range(source: str, name: str, spec: Any) -> StateRange:
 
 
 def _parse_value(source: str, where: str, spec: Any) -> tuple[float, str]:
-    unit = "si"
-    if isinstance(spec, Mapping):
-        for key in spec:
-            if key not in ("value", "unit"):
-                raise ConfigError(f"{where}: unknown key '{key}'"
-                                  f"{did_you_mean(key, ('value', 'unit'))} (expected "
-                                  "{ value = v, unit = ... })")
-        if "value" not in spec:
-            raise ConfigError(f"{where}: expected {{ value = v, unit = ... }}")
-        unit = spec.get("unit", "si")
-        if unit not in UNITS:
-            raise ConfigError(f"{where}: unknown unit {unit!r} (one of {', '.join(UNITS)})")
-        spec = spec["value"]
+    spec, unit = _unit_table(where, spec, "value", "{ value = v, unit = ... }", False)
     if not isinstance(spec, (int, float)) or isinstance(spec, bool) or not math.isfinite(spec):
         raise ConfigError(f"{where}: expected a finite number, got {spec!r}")
     return float(spec), unit
