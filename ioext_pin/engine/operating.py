@@ -18,14 +18,15 @@ of at least about ``1e6``), or where an entry is not finite (undefined).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["SINGULAR_SIGMA", "PointCheck", "hover_state", "equilibration", "check_point"]
+__all__ = ["SINGULAR_SIGMA", "PointCheck", "hover_state", "named_state", "equilibration",
+           "check_point"]
 
 #: sigma_min of the equilibrated matrix at or below which it counts as singular.
 SINGULAR_SIGMA = 1e-6
@@ -63,6 +64,31 @@ def hover_state(problem: _Problem) -> np.ndarray:
             best, best_res = j, res
     if best is not None and best_res <= _EQUILIBRIUM_RTOL * max(1.0, float(problem.weight)):
         x[best] = float(problem.weight)
+    return x
+
+
+def named_state(names: Sequence[str], base: np.ndarray, values: Mapping[str, float],
+                what: str = "state") -> np.ndarray:
+    """A copy of ``base`` (one entry per name of ``names``) with the entries named in ``values``
+    replaced (SI units: m, m/s, rad, rad/s, N, N/s, ...).
+
+    Raises :class:`~ioext_pin.errors.ConfigError` (one line) for a name ``names`` lacks (with the
+    closest name, ``did you mean``) or a value that is not a finite real number."""
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.schema import did_you_mean
+
+    x = np.array(base, dtype=float)
+    index = {n: i for i, n in enumerate(names)}
+    for name, value in values.items():
+        if name not in index:
+            raise ConfigError(f"unknown {what} {name!r}{did_you_mean(name, tuple(names))}; "
+                              f"{what}s: {', '.join(names)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                            np.integer)):
+            raise ConfigError(f"{what} {name} must be a number, got {type(value).__name__}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{what} {name} must be finite, got {float(value)}")
+        x[index[name]] = float(value)
     return x
 
 

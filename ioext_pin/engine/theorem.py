@@ -228,9 +228,45 @@ class IOExtProblem:
         WGt = ca.mtimes(ca.diag(ca.DM(self.input_weights)), Gamma.T)
         return ca.mtimes(WGt, ca.solve(ca.mtimes(Gamma, WGt), rhs))
 
+    # -- states by name (notebooks) ----------------------------------------------------------
+    def hover_state(self) -> np.ndarray:
+        """The hover trim (SI, layout of :attr:`state_names`): every state 0 but the thrust
+        state holding the weight (:func:`ioext_pin.engine.operating.hover_state`)."""
+        return hover_state(self)
+
+    def state(self, **values: float) -> np.ndarray:
+        """A state vector (SI, layout of :attr:`state_names`) from named components, the rest at
+        the hover trim: ``problem.state(phi=0.2, f3=30.0)`` (rad, N).
+
+        Raises :class:`ConfigError` (one line, the closest name) for a name the problem's
+        states lack, or a value that is not a finite number."""
+        from ioext_pin.engine.operating import named_state
+
+        return named_state(self.state_names, self.hover_state(), values)
+
+    def named(self, x: ArrayLike) -> dict[str, float]:
+        """``{state name: value}`` of a state vector ``x`` (SI)."""
+        return dict(zip(self.state_names, self._x(x).tolist()))
+
+    # -- notebook representations -------------------------------------------------------------
+    def _facts(self) -> list[tuple[str, object]]:
+        rho = tuple("none" if r is None else r for r in self.relative_degree)
+        return [("states", self.n), ("outputs", self.output_names), ("relative degree", rho),
+                ("inputs", self.input_names)] + ([("defect", self.defect)] if self.defect else [])
+
     def __repr__(self) -> str:
-        return (f"IOExtProblem({self.description!r}, n={self.n}, outputs={self.output_names}, "
-                f"rho={self.relative_degree})")
+        from ioext_pin.reprs import one_line
+
+        return one_line(type(self).__name__, self.description, self._facts())
+
+    def _repr_html_(self) -> str:
+        from ioext_pin.reprs import html_table
+
+        facts = [f for f in self._facts() if f[0] not in ("outputs", "relative degree")]
+        return html_table(self.description, facts + [("state names", self.state_names)],
+                          columns=("output", "relative degree"),
+                          table=[(o, "none" if r is None else r) for o, r in
+                                 zip(self.output_names, self.relative_degree)])
 
     def _x(self, x: ArrayLike) -> np.ndarray:
         return _as_vector(x, self.n, "state x")
@@ -500,6 +536,24 @@ class CheckReport:
             "tolerance": {"relative": self.tol, "zero_threshold": self.zero_threshold},
         }
 
+    def _facts(self) -> list[tuple[str, object]]:
+        c1 = ("holds exactly" if self.condition1_holds else
+              "violated" if self.violations else "unproven")
+        return [("verdict", self.status), ("Condition 1", c1),
+                ("Gamma sigma_min (min over samples)", self.condition2.sigma_min[0]),
+                ("internal A sigma_min (min over samples)", self.internal.sigma_min[0]),
+                ("samples", self.samples), ("seed", self.seed)]
+
+    def __repr__(self) -> str:
+        from ioext_pin.reprs import one_line
+
+        return one_line(type(self).__name__, self.problem, self._facts()[:2])
+
+    def _repr_html_(self) -> str:
+        from ioext_pin.reprs import html_table
+
+        return html_table(f"{self.problem}: {self.verdict_line()}", self._facts())
+
     def verdict_line(self) -> str:
         status = self.status
         gamma, internal = self.certificate.gamma, self.certificate.internal
@@ -623,6 +677,17 @@ class StructuralFailure:
 
     def verdict_line(self) -> str:
         return f"verdict: violated ({self.reason})"
+
+    def __repr__(self) -> str:
+        from ioext_pin.reprs import one_line
+
+        return one_line(type(self).__name__, self.problem, [("verdict", "violated"),
+                                                            ("reason", self.reason)])
+
+    def _repr_html_(self) -> str:
+        from ioext_pin.reprs import html_table
+
+        return html_table(self.problem, [("verdict", "violated"), ("reason", self.reason)])
 
     def summary_text(self) -> str:
         names = ", ".join(f"{n}: {'none' if r is None else r}"

@@ -11,7 +11,9 @@ rotors, rotor constants and limits, the tool tip and the declared auxiliary outp
 - the rotor values and wrenches: :mod:`~ioext_pin.platforms.rotors`.
 
 Only kinematics and inertias are read from the URDF (Pinocchio's URDF parser): visual and
-collision meshes are never loaded, so a mesh path that does not exist here never stops a command.
+collision meshes are never loaded by the commands, so a mesh path that does not exist here never
+stops one; :attr:`Platform.visual_model` / :attr:`Platform.collision_model` build Pinocchio
+``GeometryModel``s on demand (:mod:`~ioext_pin.platforms.geometry`).
 
 Everything physical is derived from Pinocchio, not by re-reading the XML: total mass, CoM and
 inertia about the CoM of the (single, after locking) rigid body, the tool-tip placement, and every
@@ -260,6 +262,52 @@ class Platform:
     def weight(self) -> float:
         """Weight ``m g`` (N)."""
         return self.mass * self.gravity
+
+    @cached_property
+    def visual_model(self) -> pin.GeometryModel:
+        """The URDF's ``<visual>`` elements as a ``pinocchio.GeometryModel`` on :attr:`model`
+        (meshes from example-robot-data where the URDF names them, a box for a mesh missing
+        here: :func:`ioext_pin.platforms.geometry.geometry_model`)."""
+        from ioext_pin.platforms.geometry import geometry_model
+
+        return geometry_model(self, "visual")
+
+    @cached_property
+    def collision_model(self) -> pin.GeometryModel:
+        """The URDF's ``<collision>`` elements as a ``pinocchio.GeometryModel`` on
+        :attr:`model` (empty when the URDF declares none)."""
+        from ioext_pin.platforms.geometry import geometry_model
+
+        return geometry_model(self, "collision")
+
+    def robot_wrapper(self) -> pin.RobotWrapper:
+        """A ``pinocchio.RobotWrapper`` of :attr:`model`, :attr:`visual_model` and
+        :attr:`collision_model` (``.initViewer``, ``.display(q)``, ``.play(q, dt)``)."""
+        return pin.RobotWrapper(self.model, self.collision_model, self.visual_model)
+
+    def _facts(self) -> list[tuple[str, object]]:
+        return [("mass [kg]", self.mass), ("legacy rotors", len(self.legacy_rotors)),
+                ("auxiliary rotors", [r.name for r in self.auxiliary_rotors]),
+                ("auxiliary outputs", self.auxiliary_outputs),
+                ("tool tip [m]", "none" if self.tip is None else list(self.tip)),
+                ("file", self.platform_file.name)]
+
+    def __repr__(self) -> str:
+        from ioext_pin.reprs import one_line
+
+        return one_line("Platform", self.name, self._facts())
+
+    def _repr_html_(self) -> str:
+        from ioext_pin.reprs import html_table
+
+        return html_table(f"Platform {self.name}", self._facts()[:1] + [
+            ("inertia about the CoM [kg m^2]", [f"{v:.4g}" for v in self.inertia.ravel()]),
+            ("tool tip [m]", "none" if self.tip is None else list(self.tip)),
+            ("file", str(self.platform_file))],
+            columns=("rotor", "role", "position [m]", "thrust range [N]"),
+            table=[(r.name, r.role, [float(v) for v in r.position],
+                    [r.thrust_min, r.thrust_max])
+                   for r in self.legacy_rotors + self.auxiliary_rotors])
 
     def with_mismatch(self, delta_m: float, delta_J: np.ndarray | None = None) -> Platform:
         """Return the platform with ``m = (1 + delta_m) m`` and ``J = (I + delta_J) J``.

@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene", "mesh_folders"]
+__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene"]
 
 PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
 _FORCE_ARROW_M = 1.5      # the largest contact force of all runs is drawn this long (m)
@@ -230,80 +230,25 @@ def _arrow_clips(path: Any, times: Sequence[float], vectors: np.ndarray,
 _MIN_ARROW_M = 1e-4
 
 
-#: Primitive drawn where a URDF mesh does not exist on this machine (m).
-_MISSING_MESH_BOX = "0.2 0.2 0.05"
 _WARNED_MISSING: set[str] = set()   # URDFs whose missing meshes were reported (once each)
 
 
-def mesh_folders(platform: Platform) -> tuple[Path, ...]:
-    """The folders meshes may be read from: the URDF's own folder tree and the platform's
-    package folders (example-robot-data's), links resolved."""
-    folders = [platform.urdf_path.parent, *map(Path, platform.package_dirs)]
-    return tuple(folder.resolve() for folder in folders)
-
-
-_COLLADA_IMAGES = "{http://www.collada.org/2005/11/COLLADASchema}library_images"
-
-
-def _textures_inside(dae: Path, folders: tuple[Path, ...]) -> bool:
-    """True when every texture a Collada file names (``library_images/init_from``, which
-    Pinocchio's viewer embeds) is a file inside ``folders``; False too when it cannot parse."""
-    from xml.etree import ElementTree
-
-    from ioext_pin.folder_files import inside
-
-    try:
-        images = ElementTree.parse(dae).find(_COLLADA_IMAGES)
-    except (ElementTree.ParseError, OSError):
-        return False
-    names = ([e.text or "" for e in images.iter() if "init_from" in e.tag]
-             if images is not None else [])
-    return all(inside(dae.parent / name, folders) for name in names)
-
-
-def _mesh_file(platform: Platform, uri: str) -> Path | None:
-    """The mesh file ``uri`` names when it is a regular file inside :func:`mesh_folders`
-    (after resolving every link), and so are a Collada file's textures; None when missing or
-    elsewhere (``/etc/...``, ``file:///...``, ``../..``): its bytes would be copied into the
-    page."""
-    from ioext_pin.folder_files import inside
-
-    found, folders = platform.resolve_mesh(uri), mesh_folders(platform)
-    if found is None or not inside(found, folders):
-        return None
-    if found.suffix.lower() == ".dae" and not _textures_inside(found, folders):
-        return None
-    return found
-
-
 def _visual_urdf(platform: Platform) -> str:
-    """The platform's URDF text with every mesh URI resolved to its file here, and a box
-    (:data:`_MISSING_MESH_BOX`) in place of each mesh that does not exist or lies outside the
-    platform's folders (:func:`_mesh_file`; one warning line)."""
+    """The platform's URDF text with every visual mesh URI resolved to its file here, and a
+    box in place of each mesh that does not exist or lies outside the platform's folders
+    (:func:`ioext_pin.platforms.geometry.geometry_urdf`; one warning line)."""
     import sys
-    from xml.etree import ElementTree
 
-    robot = (ElementTree.fromstring(platform.urdf_text) if platform.urdf_text  # xacro: expanded
-             else ElementTree.parse(platform.urdf_path).getroot())
-    missing = []
-    for link in robot.findall("link"):
-        for geometry in link.findall("visual/geometry"):
-            for mesh in geometry.findall("mesh"):
-                uri = mesh.get("filename", "")
-                found = _mesh_file(platform, uri)
-                if found is not None:
-                    mesh.set("filename", str(found))
-                    continue
-                missing.append(f"{link.get('name')}: {uri}")
-                geometry.remove(mesh)
-                ElementTree.SubElement(geometry, "box", size=_MISSING_MESH_BOX)
+    from ioext_pin.platforms.geometry import geometry_urdf
+
+    text, missing = geometry_urdf(platform, "visual")
     if missing and str(platform.urdf_path) not in _WARNED_MISSING:
         _WARNED_MISSING.add(str(platform.urdf_path))
         print(f"ioext: warning: {platform.urdf_path}: {len(missing)} mesh file(s) not found "
               f"(or outside the platform's folders), drawn as boxes ({'; '.join(missing[:3])}"
               f"{'; ...' if len(missing) > 3 else ''})",
               file=sys.stderr)
-    return ElementTree.tostring(robot, encoding="unicode")
+    return text
 
 
 def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colour: int,
@@ -316,6 +261,7 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
     from pinocchio.visualize import MeshcatVisualizer
 
     from ioext_pin.folder_files import inside
+    from ioext_pin.platforms.geometry import mesh_folders
 
     visual_model = pin.buildGeomFromUrdfString(platform.model, _visual_urdf(platform),
                                                pin.GeometryType.VISUAL)
