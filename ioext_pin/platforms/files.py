@@ -16,7 +16,7 @@ from typing import Any
 
 from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.inputs import read_toml_file
-from ioext_pin.schema import REQUIRED, Key, Schema, non_negative, one_of, positive
+from ioext_pin.schema import REQUIRED, Key, Schema, did_you_mean, non_negative, one_of, positive
 
 __all__ = [
     "URDF_DIR", "BUNDLED_PLATFORMS", "BUNDLED_MANIPULATORS", "AUXILIARY_OUTPUTS", "TIP_OUTPUTS",
@@ -188,8 +188,8 @@ def bundled_platform(name: str = "quad_io") -> Path:
     try:
         return URDF_DIR / _BUNDLED[name]
     except KeyError:
-        raise ConfigError(f"unknown bundled platform {name!r}; choose one of "
-                          f"{', '.join(_BUNDLED)}") from None
+        raise ConfigError(f"unknown bundled platform {name!r}{did_you_mean(name, tuple(_BUNDLED))}"
+                          f"; choose one of {', '.join(_BUNDLED)}") from None
 
 
 def resolved(path: Path) -> Path:
@@ -220,6 +220,12 @@ def platform_path(name_or_path: str | Path | None, base: str | Path = ".") -> Pa
     path = Path(name_or_path)
     if not path.is_absolute():
         path = Path(base) / path
+    if isinstance(name_or_path, str) and not path.exists() and Path(name_or_path).name == \
+            name_or_path and not Path(name_or_path).suffix:
+        hint = did_you_mean(name_or_path, tuple(_BUNDLED))
+        if hint:                            # a bare word close to a bundled name: a typo
+            raise PlatformError(path, f"no such file, and no bundled platform {name_or_path!r}"
+                                f"{hint}")
     return resolved(path)
 
 

@@ -18,6 +18,7 @@ at the first bad step, so a saved run never contains NaN.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.errors import SimulationError
 from ioext_pin.outputs import strict_json_dumps, write_with
+from ioext_pin.schema import did_you_mean
 
 __all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "actuator_usage"]
 
@@ -353,16 +355,49 @@ class SimResult:
     # ----------------------------------------------------------------- interop
 
     @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the columns of :attr:`u`: the problem's inputs (``snap_x, snap_y, snap_z,
+        yaw_acc, d2f1, d2f2`` for the paper's platform; m/s^4, rad/s^2, N/s^2) as the run
+        recorded them (``config["input_names"]``); ``u[i]`` for a run file written before they
+        were recorded."""
+        recorded = self.config.get("input_names")
+        if (isinstance(recorded, list) and len(recorded) == self.u.shape[1]
+                and all(isinstance(n, str) for n in recorded)):
+            return tuple(recorded)
+        return tuple(f"u[{i}]" for i in range(self.u.shape[1]))
+
+    @property
     def q(self) -> np.ndarray:
         """(N, 7) configurations in Pinocchio's free-flyer convention: ``[p (m, world),
         quaternion x, y, z, w]`` of the body frame (``R = Rz(psi) Ry(theta) Rx(phi)``), so that
         ``pinocchio.forwardKinematics(platform.model, data, q[k])`` and
-        ``MeshcatVisualizer.play(q, dt)`` work on the run directly."""
+        ``MeshcatVisualizer.play(q, dt)`` work on the run directly; positions relative to
+        another origin: :meth:`configurations`."""
         from scipy.spatial.transform import Rotation
 
         rpy = self._states("phi", "theta", "psi")
         quat = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_quat()      # scalar last: x y z w
         return np.column_stack([self._states("px", "py", "pz"), quat])
+
+    def configurations(self, origin: str | Sequence[float] = "start") -> np.ndarray:
+        """:attr:`q` with the positions relative to ``origin`` (world axes, m): ``"start"``
+        (the first sample's position: the vehicle starts at the viewer's origin, where a
+        Pinocchio viewer looks), ``"world"`` (:attr:`q` itself) or a point ``(x, y, z)``."""
+        q = self.q
+        if isinstance(origin, str):
+            if origin not in ("start", "world"):
+                from ioext_pin.errors import ConfigError
+                raise ConfigError(f"origin must be 'start', 'world' or a point (x, y, z), got "
+                                  f"{origin!r}{did_you_mean(origin, ('start', 'world'))}")
+            point = (q[0, :3] if len(q) else np.zeros(3)) if origin == "start" else np.zeros(3)
+        else:
+            point = np.asarray(origin, dtype=float)
+            if point.shape != (3,) or not np.all(np.isfinite(point)):
+                from ioext_pin.errors import ConfigError
+                raise ConfigError(f"origin must be a finite point (x, y, z) in m, got shape "
+                                  f"{point.shape}")
+        q[:, :3] -= point
+        return q
 
     @property
     def v(self) -> np.ndarray:
@@ -379,15 +414,62 @@ class SimResult:
 
     def to_timeresp(self) -> Any:
         """The run as a :class:`control.TimeResponseData`: outputs are the tracked outputs and
-        their references (``<name>_ref``; m/s, rad), inputs the outer-loop inputs ``u[i]``
-        (names from ``config["input_names"]`` when recorded), states ``state_names``; so
-        ``.plot()`` and ``.to_pandas()`` (pandas installed) work."""
+        their references (``<name>_ref``; m/s, rad), inputs the outer-loop inputs named by
+        :attr:`input_names`, states ``state_names``; so ``.plot()`` and ``.to_pandas()``
+        (pandas installed) work. The arrays are the run's own (``outputs[i] = y[:, i]``)."""
         import control
 
-        inputs = self.config.get("input_names") or [f"u[{i}]" for i in range(self.u.shape[1])]
         return control.TimeResponseData(
             self.t, np.vstack([self.y.T, self.yd.T]), states=self.x.T, inputs=self.u.T,
             output_labels=list(self.output_names) + [f"{n}_ref" for n in self.output_names],
-            state_labels=list(self.state_names), input_labels=list(inputs),
-            title=f"{self.config.get('scenario', '')} / {self.config.get('controller', '')}",
-            sysname=str(self.config.get("controller", "run")))
+            state_labels=list(self.state_names), input_labels=list(self.input_names),
+            title=self._title(), sysname=str(self.config.get("controller", "run")))
+
+    def to_dataframe(self) -> Any:
+        """The run as a ``pandas.DataFrame`` indexed by ``t`` (s): the outputs, their
+        references (``<name>_ref``), the inputs (:attr:`input_names`) and the states (columns
+        ``x_<name>``, SI). Needs pandas (``pip install 'ioext-pin[pandas]'``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            from ioext_pin.errors import ConfigError
+            raise ConfigError("to_dataframe needs pandas: pip install 'ioext-pin[pandas]' (or "
+                              "pip install pandas)") from None
+        columns = {**{n: self.y[:, i] for i, n in enumerate(self.output_names)},
+                   **{f"{n}_ref": self.yd[:, i] for i, n in enumerate(self.output_names)},
+                   **{n: self.u[:, i] for i, n in enumerate(self.input_names)},
+                   **{f"x_{n}": self.x[:, i] for i, n in enumerate(self.state_names)}}
+        return pd.DataFrame(columns, index=pd.Index(self.t, name="t"))
+
+    def plot(self, path: str | Path | None = None, *, title: str | None = None) -> Any:
+        """The run's figure (:func:`ioext_pin.sim.run_figure.plot_run`): velocities (m/s) and
+        attitude (deg) over their references, the contact force (N, runs with a wall) and the
+        auxiliary thrusts (N, limits dashed), the contact phase shaded; returns the matplotlib
+        Figure (with ``path``: saved there, pyplot untouched)."""
+        from ioext_pin.sim.run_figure import plot_run
+
+        return plot_run(self, path, title=title)
+
+    # ----------------------------------------------------------------- notebooks
+
+    def _title(self) -> str:
+        return f"{self.config.get('scenario', '')} / {self.config.get('controller', '')}"
+
+    def _facts(self) -> list[tuple[str, object]]:
+        stats = self.error_stats()
+        return ([("status", self.status), ("t_end [s]", self.t_end), ("samples", len(self.t))]
+                + ([("peak contact force [N]", self.peak_contact_force)]
+                   if self.config.get("wall") else [])
+                + [(f"mean |e_{n}| [{'rad' if n in ANGLE_OUTPUTS else 'm/s'}]",
+                    "none" if stats[n]["mean"] is None else stats[n]["mean"])
+                   for n in self.output_names if n in ("vx", "vy", "vz", *ANGLE_OUTPUTS)])
+
+    def __repr__(self) -> str:
+        from ioext_pin.reprs import one_line
+
+        return one_line("SimResult", self._title(), self._facts()[:3])
+
+    def _repr_html_(self) -> str:
+        from ioext_pin.reprs import html_table
+
+        return html_table(f"run {self._title()}", self._facts())

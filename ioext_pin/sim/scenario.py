@@ -354,7 +354,14 @@ class Scenario:
         return self._resolve(self.plant or self.platform)
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with top-level fields changed (validated again)."""
+        """A copy with top-level fields changed (validated again); :class:`ConfigError` (one
+        line, the closest key) for a key that is not a field (nested keys: ``load_scenario``'s
+        dotted overrides, or ``replace(wall=...)`` with a whole table)."""
+        fields = tuple(f.name for f in dataclasses.fields(self) if f.init)
+        for key in changes:
+            if key not in fields:
+                raise ConfigError(f"Scenario.replace: unknown key {key!r}"
+                                  f"{did_you_mean(key, fields)}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -571,7 +578,8 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
         if not path.exists() and path.is_symlink():
             raise ConfigError(f"scenario file {path}: {missing_path_problem(path)}")
         if not path.exists():
-            raise ConfigError(f"scenario file not found: {path} (or use "
+            raise ConfigError(f"scenario file not found: {path}"
+                              f"{did_you_mean(str(source), BUNDLED_SCENARIOS)} (or use "
                               f"{' / '.join(BUNDLED_SCENARIOS)})")
         text = read_text_file(path, "scenario file")
         base_dir, where = path.resolve().parent, str(path)

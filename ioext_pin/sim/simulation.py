@@ -405,6 +405,7 @@ class Simulator:
                                              channel_q.tolist()))
         _, tip_source = _tool_tip(setup, self.controller.model)
         config.update(controller=self.controller.name, seed=seed, backend=self.backend,
+                      input_names=list(self.controller.model.problem.input_names),
                       delta_J=delta_J.tolist(), true_mass=params.mass,
                       true_inertia=params.inertia.tolist(), controller_info=self.law.info,
                       model_platform=platform_record(self.controller.model.platform),

@@ -1,12 +1,12 @@
 """Presentation of simulation studies: the paper's figures (PNG) and one-screen summaries.
 
-:func:`plot_run` (one run: outputs, references, thrusts), :func:`plot_arm_run` (an aerial
+:func:`plot_run` (one run: outputs, references, thrusts; with :func:`shade_phase` it lives in
+:mod:`ioext_pin.sim.run_figure`, as ``SimResult.plot``), :func:`plot_arm_run` (an aerial
 manipulator's run: errors, joints, end effector), :func:`plot_robustness` /
 :func:`robustness_figure` (the Scenario 1 figure),
 :func:`plot_comparison` / :func:`comparison_figure` (runs side by side, contact phase shaded;
-figures on their own Agg canvas, pyplot untouched), :func:`shade_phase`,
-:func:`robustness_lines` and :func:`contact_lines`
-(text). Data and statistics live in :mod:`ioext_pin.studies.paper` and
+figures on their own Agg canvas, pyplot untouched), :func:`robustness_lines` and
+:func:`contact_lines` (text). Data and statistics live in :mod:`ioext_pin.studies.paper` and
 :mod:`ioext_pin.studies.statistics`.
 """
 
@@ -20,6 +20,7 @@ import numpy as np
 
 from ioext_pin.figure_style import DPI, drawn_in_style, save_figure
 from ioext_pin.sim.result import SimResult
+from ioext_pin.sim.run_figure import plot_run, shade_phase
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -173,13 +174,6 @@ def _limit_lines(ax: Any, limits: np.ndarray) -> None:
         ax.axhline(value, color="tab:red", ls="--", lw=0.8)
 
 
-def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblue") -> None:
-    """Shade the time intervals where ``mask`` is true on a matplotlib axis."""
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.4, lw=0)
-
-
 def robustness_lines(report: dict[str, Any]) -> list[str]:
     """One-screen summary of :func:`~ioext_pin.studies.paper.robustness_report`."""
     b = report["bounds"]
@@ -288,76 +282,6 @@ def contact_lines(summary: dict[str, Any]) -> list[str]:
         lines += seed_table_lines(summary["seed_study"])
     lines.append(f"wrote {len(summary['files'])} files to {Path(summary['files'][0]).parent}")
     return lines
-
-
-@drawn_in_style
-def plot_run(result: SimResult, path: str | Path | None = None, *,
-             title: str | None = None) -> Any:
-    """A run's tracked outputs vs their references (velocities in m/s; φ, θ, ψ in deg), the
-    contact force (N; only when the run has a wall) and the auxiliary thrusts (N, limits dashed),
-    the contact phase shaded. Returns the matplotlib Figure; with ``path`` it is drawn on
-    its own Agg canvas and saved (pyplot and the caller's backend are not touched), each
-    line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
-    every peak kept, a cost independent of the duration); without it comes from pyplot
-    with every sample (``plt.show()`` displays it, zoomable)."""
-    from ioext_pin.figures import column_extrema
-
-    wall = bool(result.config.get("wall"))
-    size = (11, 9 if wall else 7)
-    if path is None:
-        import matplotlib.pyplot as plt
-        fig = plt.figure(figsize=size)
-    else:
-        from ioext_pin.figures import agg_figure
-        fig = agg_figure(figsize=size)
-    axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
-    t, names = result.t, result.output_names
-    columns = int(size[0] * _PLOT_DPI)
-
-    def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = column_extrema(t, y, columns) if path is not None else slice(None)
-        return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
-
-    for name in ("vx", "vy", "vz"):
-        i = names.index(name)
-        drawn = line(axes[0], result.y[:, i], label=name)
-        line(axes[0], result.yd[:, i], "--", color=drawn.get_color(), lw=0.8)
-    axes[0].set_ylabel("velocity [m/s]")
-    for name in ("phi", "theta", "psi"):
-        if name in names:                 # a tracked output: drawn with its reference
-            i = names.index(name)
-            drawn = line(axes[1], np.degrees(result.y[:, i]), label=name)
-            line(axes[1], np.degrees(result.yd[:, i]), "--", color=drawn.get_color(), lw=0.8)
-        else:
-            line(axes[1], np.degrees(result.x[:, result.state_names.index(name)]),
-                 label=f"{name} (not tracked)")
-    axes[1].set_ylabel("attitude [deg]")
-    if wall:
-        line(axes[2], result.contact_normal_force, color="k")
-        axes[2].set_ylabel("|contact force| [N]")
-    ax = axes[-1]
-    k = result.aux_thrust.shape[1]
-    aux_names = (result.rotor_names[len(result.rotor_names) - k:] if result.rotor_names
-                 else result.state_names[14:14 + k])
-    for i, name in enumerate(aux_names):
-        line(ax, result.aux_thrust[:, i], label=name)
-    for value in np.unique(result.rotor_limits[len(result.rotor_limits) - k:]):
-        ax.axhline(value, color="tab:red", ls="--", lw=0.8)
-    ax.set_ylabel("auxiliary thrust [N]")
-    ax.set_xlabel("t [s]")
-    for a in axes:
-        a.grid(True, alpha=0.3)
-        if (a is not axes[2] or not wall) and a.get_legend_handles_labels()[0]:
-            a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
-        if result.in_contact.any():
-            shade_phase(a, t, result.in_contact)
-    axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
-    fig.suptitle(title or f"{result.config.get('scenario', '')} / "
-                          f"{result.config.get('controller', '')}: {result.status}")
-    fig.tight_layout()
-    if path is not None:
-        save_figure(fig, path, dpi=_PLOT_DPI)
-    return fig
 
 
 @drawn_in_style
