@@ -53,6 +53,7 @@ nav:
   - Export: export.md
   - Flight logs & PX4: flightlogs-px4.md
   - Manipulators: manipulators.md
+  - Python API (notebooks): python-api.md
   - Security: security.md
   - Performance: performance.md
   - Paper readings: paper-readings.md
