@@ -54,6 +54,9 @@ def _setup(source: Any) -> tuple[Setup, Platform | None]:
 
     if isinstance(source, (Setup, Scenario)):
         return as_setup(source), None
+    if hasattr(source, "manipulator"):
+        raise ConfigError("an aerial manipulator's hover loop is ioext verify's arm analysis "
+                          "(ioext_pin.linear.arm), not this rigid-body loop")
     platform = getattr(source, "platform", source)
     if isinstance(platform, Platform):
         file = platform.platform_file

@@ -382,7 +382,8 @@ class SimResult:
     def configurations(self, origin: str | Sequence[float] = "start") -> np.ndarray:
         """:attr:`q` with the positions relative to ``origin`` (world axes, m): ``"start"``
         (the first sample's position: the vehicle starts at the viewer's origin, where a
-        Pinocchio viewer looks), ``"world"`` (:attr:`q` itself) or a point ``(x, y, z)``."""
+        Pinocchio viewer looks), ``"world"`` (:attr:`q` itself) or a point ``(x, y, z)``.
+        The floating base only (7 entries): an aerial manipulator's joints are not in it."""
         q = self.q
         if isinstance(origin, str):
             if origin not in ("start", "world"):
