@@ -148,6 +148,14 @@ def test_run_inputs_are_named_and_time_response_holds_the_run(run):
     assert np.array_equal(response.time, run.t)
 
 
+def test_the_simulator_records_the_input_names_and_run_files_keep_them(problem, tmp_path):
+    run = ioext_pin.simulate(ioext_pin.load_scenario("scenario1").replace(duration=0.05))
+    assert run.input_names == problem.input_names
+    again = ioext_pin.SimResult.load(run.save(tmp_path / "run.npz"))
+    assert again.input_names == problem.input_names
+    assert again.to_timeresp().input_labels == list(problem.input_names)
+
+
 def test_dataframe_with_pandas_and_one_line_without(run):
     pytest.importorskip("pandas")
     frame = run.to_dataframe()
@@ -199,9 +207,10 @@ def test_reprs_are_short_and_html_is_escaped(problem, run):
         assert "\n" not in text and len(text) < 400 and "array(" not in text, text
         assert "<table" in obj._repr_html_()
     assert repr(run).startswith("SimResult(scenario2 / quad-io: status completed")
-    hostile = dataclasses.replace(platform, name="<script>alert(1)</script>")
+    hostile = dataclasses.replace(platform, name="<script>alert(1)</script>\x1b[2J")
     page = hostile._repr_html_()
-    assert "<script>" not in page and "&lt;script&gt;" in page
+    assert "<script>" not in page and "&lt;script&gt;" in page and "\x1b" not in page
+    assert "\x1b" not in repr(hostile) and "\\x1b" in repr(hostile)   # terminal-safe
 
 
 # -- Pinocchio geometry -------------------------------------------------------------------------
