@@ -306,6 +306,11 @@ auxiliary = ["theta"]
     assert [(link, uri) for link, uri, _ in meshes][:2] == [
         ("base_link", "meshes/does_not_exist.dae"), ("rotor_0", "meshes/prop.dae")]
     assert all(path is None for _, _, path in meshes)
+    # Pinocchio geometry: the missing visual meshes and the collision mesh outside the folders
+    # (../nowhere) are boxes, one geometry per URDF element
+    for model, count in ((platform.visual_model, 5), (platform.collision_model, 1)):
+        assert model.ngeoms == count
+        assert {type(g.geometry).__name__ for g in model.geometryObjects} == {"Box"}
     assert [t.thrust for t in platform.hover_trim()][:4] == pytest.approx([1.5 * 9.81 / 4] * 4)
     assert main(["check", str(tmp_path / "platform.toml"), "--samples", "100"]) == 0
     assert "verdict: satisfied" in capsys.readouterr().out
