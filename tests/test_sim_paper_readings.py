@@ -60,7 +60,9 @@ def test_quad_fails_through_the_contact_by_losing_roll() -> None:
     quad, quad_io = (simulate(scenario, controller=c) for c in ("quad", "quad-io"))
     row = contact_row(quad)
     assert row["t_first_contact"] is not None and not quad.completed
-    assert row["cause"] == "loss of roll/pitch" and row["t_diverged"] > row["t_first_contact"]
+    # the limit that stopped the run is named (not "diverged"), the reading beside it
+    assert row["cause"] == "stopped by limits.max_attitude_deg (loss of roll/pitch)"
+    assert row["t_failed"] > row["t_first_contact"]
     assert quad.status.startswith("stopped by limits.max_attitude_deg") and "> 45" in quad.status
     good = contact_row(quad_io)
     # Quad-IO flies the whole run level, pushing on the wall within its +-16 N aux_y (the
@@ -68,13 +70,21 @@ def test_quad_fails_through_the_contact_by_losing_roll() -> None:
     assert quad_io.completed and quad_io.t_end == pytest.approx(8.0)
     assert good["max_abs_roll_deg"] < 10.0
     table = contact_table([row, row])
-    assert table["causes"] == {"loss of roll/pitch": 2} and table["completed"] == 0
-    assert table["t_diverged"]["min"] == table["t_diverged"]["max"] == row["t_diverged"]
-    # a yaw failure is named as the loss of the contact direction
+    assert table["causes"] == {row["cause"]: 2} and table["completed"] == 0
+    assert table["t_failed"]["min"] == table["t_failed"]["max"] == row["t_failed"]
+    # a yaw failure is named as the loss of the contact direction, under the limit that fired
     yawed = dataclasses.replace(
-        quad, status="diverged at t = 1 s: attitude error 50 deg > limits",
+        quad, status="stopped by limits.max_attitude_error_deg at t = 1.000 s: attitude error "
+                     "50.0 deg > 45",
         yd=quad.yd - np.where(np.array(quad.output_names) == "psi", 1.2, 0.0))
-    assert divergence_cause(yawed) == "loss of contact direction (yaw)"
+    assert divergence_cause(yawed) == ("stopped by limits.max_attitude_error_deg (loss of "
+                                       "contact direction (yaw))")
+    # a physical divergence keeps its cause; a speed limit reads as a runaway
+    gone = dataclasses.replace(quad, status="diverged at t = 1.000 s: non-finite state")
+    assert divergence_cause(gone) == "diverged: non-finite state"
+    fast = dataclasses.replace(quad, status="stopped by limits.max_speed at t = 1.000 s: speed "
+                                            "60.0 m/s > 50")
+    assert divergence_cause(fast) == "stopped by limits.max_speed (runaway)"
 
 
 def test_fixed_mismatch_study_and_uniform_option() -> None:

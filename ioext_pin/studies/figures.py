@@ -237,8 +237,8 @@ def seed_table_lines(study: dict[str, Any]) -> list[str]:
             lines += [f"  {variant:<9} {c:<8} completed {t['completed']}/{t['runs']}, touched "
                       f"{t['touched']}, in contact at end {t['in_contact_at_end']}; failures: "
                       f"{causes}",
-                      f"      first contact {_span(t['t_first_contact'])} s, diverged "
-                      f"{_span(t['t_diverged'])} s, in contact after touching "
+                      f"      first contact {_span(t['t_first_contact'])} s, failed runs ended "
+                      f"{_span(t['t_failed'])} s, in contact after touching "
                       f"{_span(t['contact_fraction'])} of the time, peak force "
                       f"{_span(t['peak_contact_force'], '.0f')} N",
                       f"      max |roll| {_span(t['max_abs_roll_deg'], '.1f')}, |pitch| "

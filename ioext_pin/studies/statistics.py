@@ -1,7 +1,7 @@
 """Statistics of simulation runs and studies (numbers only; no files, no drawing).
 
 - :func:`aggregate`: mean and standard deviation over Monte-Carlo runs of ``|e_i(t)|`` per
-  output (NaN-aware: diverged runs drop out after their end);
+  output (NaN-aware: a run that did not complete drops out after its end);
 - :func:`robustness_table`: per case and output, the time averages the paper's figure shows;
 - :func:`status_counts`: how the runs of each case ended;
 - :func:`force_task_metrics`: how well a force-task run holds its force.
@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from collections.abc import Sequence
 from typing import Any, TypedDict
@@ -17,7 +18,7 @@ from typing import Any, TypedDict
 import numpy as np
 
 from ioext_pin.sim.result import SimResult
-from ioext_pin.sim.status import STATUS_KINDS, status_kind
+from ioext_pin.sim.status import DIVERGED, SINGULAR, STATUS_KINDS, STOPPED, status_kind
 from ioext_pin.studies.montecarlo import RunDigest
 
 __all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "status_counts",
@@ -25,7 +26,7 @@ __all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "
 
 
 def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
-    """Mean and std over runs of ``|e(t)|`` (NaN-aware: diverged runs drop out after their end).
+    """Mean and std over runs of ``|e(t)|`` (NaN-aware: a run that did not complete drops out after its end).
 
     Returns ``{"t", "mean", "std", "count"}`` with ``mean``/``std`` of shape (M, p).
     """
@@ -129,24 +130,37 @@ def force_task_metrics(result: SimResult, force: float, hold_delay: float = 3.0,
 
 
 def divergence_cause(result: SimResult) -> str | None:
-    """The physical failure behind a run's end, or None when it completed: ``"flip"``
-    (``|phi|`` or ``|theta|`` beyond 90 deg), ``"loss of roll/pitch"`` (beyond the attitude
-    limit), ``"loss of contact direction (yaw)"`` (the yaw error is the attitude error that
-    broke the limit: the tool turns away from the wall), ``"runaway"`` (speed or velocity
-    error), ``"singular decoupling matrix"``, ``"non-finite state"``."""
+    """Why a run ended early, or None when it completed, in the status vocabulary
+    (:mod:`ioext_pin.sim.status`): a run a scenario limit stopped is ``"stopped by limits.KEY
+    (<reading>)"``, never "diverged", the reading being what the vehicle was doing: ``flip``
+    (``|phi|`` or ``|theta|`` beyond 90 deg), ``loss of roll/pitch``, ``loss of contact direction
+    (yaw)`` (the yaw error is the attitude error that broke the limit: the tool turns away from
+    the wall) or ``runaway`` (speed or velocity error); a physical divergence keeps its cause
+    (``"diverged: non-finite state"``); ``"singular decoupling matrix"``; any other status its
+    vocabulary word (``infeasible``, ``undefined``)."""
     status = result.status
     if result.completed:
         return None
-    if status.startswith("singular"):
+    kind = status_kind(status)
+    if kind == SINGULAR:
         return "singular decoupling matrix"
-    if "non-finite" in status:
-        return "non-finite state"
-    if "speed" in status or "velocity error" in status:
+    if kind == DIVERGED:
+        return f"{DIVERGED}: {status.split(': ', 1)[1] if ': ' in status else status}"
+    if kind != STOPPED:
+        return kind
+    limit = re.match(r"stopped by (limits\.\w+)", status)
+    key = limit.group(1) if limit else "limits"
+    return f"{STOPPED} by {key} ({_reading(result, key)})"
+
+
+def _reading(result: SimResult, key: str) -> str:
+    """What the vehicle was doing when ``limits.KEY`` stopped the run (:func:`divergence_cause`)."""
+    if key in ("limits.max_speed", "limits.max_velocity_error"):
         return "runaway"
     tilt = float(np.degrees(np.abs(result.x[-1, 6:8])).max()) if len(result.t) else 0.0
     if tilt > 90.0:
         return "flip"
-    if "attitude error" in status:
+    if key == "limits.max_attitude_error_deg":
         names = result.output_names
         err = np.degrees(np.abs(result.errors[-1]))
         yaw = err[names.index("psi")]
@@ -157,8 +171,9 @@ def divergence_cause(result: SimResult) -> str | None:
 
 
 def contact_row(result: SimResult) -> dict[str, Any]:
-    """One Scenario 2 run in numbers: first contact (s, None without), end (``t_diverged``,
-    None when completed) and :func:`divergence_cause`, peak contact force (N), max ``|roll|``,
+    """One Scenario 2 run in numbers: first contact (s, None without), end of a run that did
+    not complete (``t_failed``, None when completed: diverged or stopped by a limit) and
+    :func:`divergence_cause`, peak contact force (N), max ``|roll|``,
     ``|pitch|``, ``|yaw|`` (deg), whether it still touches the wall at its end, and per rotor
     the peak demanded thrust (N) and the fraction of samples outside its range;
     ``contact_fraction``: the share of the samples from first contact to the end that touch
@@ -170,7 +185,7 @@ def contact_row(result: SimResult) -> dict[str, Any]:
             "saturation": bool(result.config.get("saturation")),
             "status": result.status, "completed": result.completed, "t_end": result.t_end,
             "t_first_contact": float(result.t[contact][0]) if contact.any() else None,
-            "t_diverged": None if result.completed else result.t_end,
+            "t_failed": None if result.completed else result.t_end,
             "cause": divergence_cause(result),
             "peak_contact_force": result.peak_contact_force,
             "max_abs_roll_deg": float(deg[0]), "max_abs_pitch_deg": float(deg[1]),
@@ -183,7 +198,7 @@ def contact_row(result: SimResult) -> dict[str, Any]:
                        for a in result.actuators()}}
 
 
-_TABLE_KEYS = ("t_first_contact", "t_diverged", "contact_fraction", "peak_contact_force",
+_TABLE_KEYS = ("t_first_contact", "t_failed", "contact_fraction", "peak_contact_force",
                "max_abs_roll_deg",
                "max_abs_pitch_deg", "max_abs_yaw_deg")
 
