@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -104,3 +105,37 @@ def test_subprocess_exit_code():
                            "--samples", "50"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1, proc.stderr
     assert "verdict: violated" in proc.stdout
+
+
+def test_static_counterexample_prints_the_rho_gamma_is_built_at(capsys):
+    """The Remark counterexample (static auxiliary inputs): its outputs have relative degree
+    (1, 1, 1, 2) over the envelope, Theorem 1 builds Γ at the internal design's rho1
+    (3, 3, 3, 2) and rho2; the printout names the rho Γ is evaluated at, and Γ's rows are the
+    Lie derivatives L_G L_f^(r_i - 1) h_i at exactly that rho (second derivation with CasADi
+    jacobians, not the engine's Lie chains)."""
+    import casadi as ca
+    import numpy as np
+
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    code, out, _ = _run(capsys, "--aux", "static")
+    assert code == 1
+    assert "primary (vx, vy, vz, psi) = (1, 1, 1, 2)" in out       # over the envelope
+    printed = re.search(r"Theorem 1 uses rho = \(([\d, ]+)\)", out).group(1)
+    rho = tuple(int(r) for r in printed.split(","))
+    assert f"Condition 2 (Gamma at rho = ({printed}) nonsingular)" in out
+    problem = load_problem(None, aux="static")
+    system = problem.system
+    G = ca.horzcat(system.G1, system.G2)
+    x0 = np.asarray(problem.default_envelope.sample(problem, 3, 1), float)
+    gamma = ca.Function("g", [system.x], [problem.Gamma_fn(system.x)])
+    for i, r in enumerate(rho):
+        lie = system.h[i]
+        for _ in range(r - 1):
+            lie = ca.mtimes(ca.jacobian(lie, system.x), system.f)
+        row = ca.Function("row", [system.x], [ca.mtimes(ca.jacobian(lie, system.x), G)])
+        for x in x0:
+            want = np.asarray(row(x)).ravel()
+            got = np.asarray(gamma(x))[i]
+            assert np.allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
+    assert rho == (3, 3, 3, 2, 2, 2)

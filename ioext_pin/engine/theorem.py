@@ -541,9 +541,12 @@ class CheckReport:
 
         lines = [f"{self.problem}: {self.samples} samples, seed {self.seed}, "
                  f"envelope {self.envelope.get('source', '?')}",
-                 f"relative degree  primary {tup(names[:p1])} = {tup(rd[:p1])}"
-                 f" (internal design rho1 = {tup(self.rho[:p1])})",
-                 f"                 auxiliary {tup(names[p1:])} = {tup(rd[p1:])}"]
+                 f"relative degree  primary {tup(names[:p1])} = {tup(rd[:p1])}, auxiliary "
+                 f"{tup(names[p1:])} = {tup(rd[p1:])} (over the envelope)",
+                 f"                 Theorem 1 uses rho = {tup(self.rho)} (rho1 = "
+                 f"{tup(self.rho[:p1])}: the internal controller's design) in Condition 1 and "
+                 f"Gamma" + ("" if tuple(rd) == tuple(self.rho) else
+                             ": not the relative degree over the envelope")]
         for name, counts in zip(names, self.relative_degree_counts):
             if len(counts) > 1:
                 lines.append(f"  {name}: relative degree varies over the envelope {counts}")
@@ -569,8 +572,10 @@ class CheckReport:
               "VIOLATED" if self.violations else "UNPROVEN (a term is not symbolically zero)")
         lines.append(f"  -> {c1}")
         n_rows, n_cols = self.condition2.shape
-        gamma_title = ("Condition 2 (Gamma nonsingular)" if n_rows == n_cols else
-                       f"Condition 2 (Gamma {n_rows}x{n_cols} of full row rank)")
+        gamma_title = (f"Condition 2 (Gamma at rho = {tup(self.rho)} nonsingular)"
+                       if n_rows == n_cols else
+                       f"Condition 2 (Gamma {n_rows}x{n_cols} at rho = {tup(self.rho)} of full "
+                       "row rank)")
         for title, st in ((gamma_title, self.condition2),
                           ("Internal controller A (well-posedness)", self.internal)):
             lines.append(f"{title}: rank min {st.rank_min}/{st.size}, sigma_min min/median/max = "
