@@ -43,6 +43,7 @@ from ioext_pin.errors import (
     IOExtError,
     SingularityError,
 )
+from ioext_pin.commands._args import merge_platform, print_keys
 from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
 from ioext_pin.terminal import no_progress
 
@@ -321,6 +322,9 @@ def _run_command(argv: Sequence[str] | None) -> int:
     try:
         # a stage run by ``ioext demo --format svg`` keeps the demo's formats
         formats = dict.fromkeys([*requested_formats(), *getattr(args, "figure_formats", [])])
+        if getattr(args, "keys", False):               # --keys: the file's keys, nothing run
+            return print_keys(args._keys(), getattr(args, "json", False), args._keys_of)
+        merge_platform(args)
         with extra_formats(list(formats)), no_progress(getattr(args, "no_progress", False)):
             code = int(args._run(args) or 0)
         sys.stdout.flush()

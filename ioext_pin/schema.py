@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 __all__ = ["REQUIRED", "Key", "Schema", "did_you_mean", "finite_numbers", "positive",
            "non_negative", "one_of",
-           "format_rows", "MASS_RANGE", "INERTIA_RANGE", "rigid_body_problem"]
+           "format_rows", "toml_value", "MASS_RANGE", "INERTIA_RANGE", "rigid_body_problem"]
 
 
 class _Required:
@@ -38,6 +38,28 @@ def did_you_mean(word: str, choices: list[str] | tuple[str, ...]) -> str:
     """`` (did you mean 'X'?)`` for the closest of ``choices`` (difflib), else ``""``."""
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def toml_value(value: object) -> str:
+    """``value`` (bool, int, float, str, tuple/list, mapping) as a TOML literal, the text a user
+    can paste after ``key = `` (``--keys`` prints defaults so)."""
+    import json
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else
+                                                          "inf" if value > 0 else "-inf")
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)     # a TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(v)}"
+                               for k, v in value.items()) + "}" if value else "{}"
+    raise TypeError(f"no TOML literal for {value!r}")
 
 
 def _number(value: object) -> TypeGuard[int | float]:
@@ -225,13 +247,14 @@ class Schema:
         return out
 
     def rows(self, prefix: str = "") -> list[tuple[str, str, str, str, str]]:
-        """``(key, type, unit, default, doc)`` of every key, sub-tables' keys dotted after it."""
+        """``(key, type, unit, default, doc)`` of every key, sub-tables' keys dotted after it;
+        ``default`` a TOML literal (:func:`toml_value`), ``-`` when absence has its own meaning
+        (the doc says which), ``required``."""
         rows = []
         for key in self.keys:
             name = f"{prefix}{key.name}"
-            default = "-" if key.default is None else repr(key.default)
-            if key.default is REQUIRED:
-                default = "required"
+            default = ("-" if key.default is None else "required" if key.default is REQUIRED
+                       else toml_value(key.default))
             rows.append((name, key.type, key.unit or "-", default, key.doc))
             if key.schema is not None:
                 sub = f"{name}[]." if key.type == "tables" else f"{name}."

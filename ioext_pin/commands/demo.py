@@ -42,7 +42,7 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import TextIO
 
-from ioext_pin.commands._args import add_platform_argument, int_at_least, non_negative_int
+from ioext_pin.commands._args import add_jobs_argument, add_platform_argument, non_negative_int
 
 NAME = "demo"
 HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
@@ -63,9 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=None,
                         help="seed passed to every stage that samples (default: each "
                              "command's own default)")
-    parser.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
-                        help="independent stages run at once, each in its own process "
-                             "(default: the usable cores; 1: one after the other)")
+    add_jobs_argument(parser, "independent stages run at once, each in its own process (1: "
+                              "one after the other)", "the usable cores")
     parser.add_argument("--json", action="store_true",
                         help="print the report path and the stages run as one JSON object")
 

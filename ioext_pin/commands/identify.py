@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands.log import add_log_arguments
+from ioext_pin.commands.log import add_log_arguments, require_log
 from ioext_pin.errors import EXIT_NEGATIVE
 from ioext_pin.figure_style import drawn_in_style
 
@@ -150,6 +150,7 @@ def _run_px4(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    require_log(args)
     if args.internal == "px4":
         return _run_px4(args)
     import numpy as np

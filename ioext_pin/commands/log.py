@@ -19,7 +19,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ioext_pin.commands._args import add_output_arguments, positive_float
+from ioext_pin.commands._args import (
+    add_keys_argument,
+    add_output_arguments,
+    add_platform_option,
+    platform_keys,
+    positive_float,
+)
 from ioext_pin.figure_style import drawn_in_style
 
 if TYPE_CHECKING:
@@ -35,9 +41,10 @@ HELP = "read a PX4 ULog flight log: airborne segments, states, Γ conditioning, 
 
 def add_log_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments shared by ``log`` and ``identify``."""
-    parser.add_argument("file", metavar="FILE.ulg", help="PX4 ULog file")
-    parser.add_argument("--platform", default=None, metavar="FILE",
-                        help="platform file (TOML) of the vehicle; default the bundled Quad-IO")
+    parser.add_argument("file", metavar="FILE.ulg", nargs="?", default=None,
+                        help="PX4 ULog file")
+    add_platform_option(parser, "the vehicle")
+    add_keys_argument(parser, "platform file", platform_keys)
     parser.add_argument("--segment", type=int, default=None, metavar="I",
                         help="airborne segment index (default: the longest)")
     parser.add_argument("--min-duration", type=positive_float, default=2.0, metavar="S",
@@ -122,6 +129,14 @@ def _px4_controller(path: str) -> dict[str, object]:
         return {"problem": str(exc)}
 
 
+def require_log(args: argparse.Namespace) -> None:
+    """One line (exit 2) when no ``FILE.ulg`` was named (it is optional only for ``--keys``)."""
+    if args.file is None:
+        from ioext_pin.errors import ConfigError
+
+        raise ConfigError(f"{args.command} needs a PX4 log FILE.ulg")
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -138,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.platforms.quadrotor import build_problem
 
+    require_log(args)
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
     platform = load_platform(args.platform)

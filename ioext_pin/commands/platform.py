@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from ioext_pin.commands._args import add_keys_argument, print_keys
+from ioext_pin.commands._args import add_platform_argument
 
 NAME = "platform"
 HELP = "print a platform's summary: mass, CoM, inertia, rotor table, tool tip"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("platform", nargs="?", default=None,
-                        help="platform file (TOML); default: the bundled Quad-IO")
+    add_platform_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_keys_argument(parser, "platform file")
 
 
 def _mass_lines(values: dict, title: str) -> list[str]:
@@ -70,10 +68,8 @@ def format_summary(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.manipulator import is_manipulator, load_manipulator
-    from ioext_pin.platforms.model import PLATFORM_SCHEMA, load_platform
+    from ioext_pin.platforms.model import load_platform
 
-    if args.keys:
-        return print_keys(PLATFORM_SCHEMA.rows(), args.json)
     if is_manipulator(args.platform):
         summary = load_manipulator(args.platform).summary()
         text = format_summary(summary) + "\n" + format_joints(summary)

@@ -1,9 +1,11 @@
-"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--plant FILE]
-[--mc N] [--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--ulog [PROFILE]]
-[--json]``.
+"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--platform NAME]
+[--plant NAME] [--mc N] [--seed S] [--jobs N] [--scheduler ADDR] [--out DIR] [--study]
+[--ulog [PROFILE]] [--json] [--keys]``.
 
-The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the scenario key
-``plant``) flies another true plant, the mismatch keys applying on top of it.
+The scenario's ``platform`` is the controllers' model (``--platform NAME``: the same as ``--set
+platform=NAME``, a file or a bundled name); ``--plant NAME`` (the scenario key ``plant``) flies
+another true plant, the mismatch keys applying on top of it. ``--jobs N`` (``--workers`` is
+its old spelling) is the number of local worker processes of ``--mc`` and ``--study``.
 
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
@@ -53,11 +55,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (
+    add_jobs_argument,
     add_keys_argument,
     add_output_arguments,
+    add_plant_option,
+    add_platform_option,
     non_negative_int,
     positive_int,
-    print_keys,
 )
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
@@ -86,9 +90,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
                              "repeatable")
-    parser.add_argument("--plant", default=None, metavar="FILE",
-                        help="the true plant's platform file (default: the scenario's plant, "
-                             "else its platform, the controllers' model)")
+    add_platform_option(parser, "the controllers' model (the scenario key platform; same as "
+                                "--set platform=NAME)", default="the scenario's")
+    add_plant_option(parser, "the scenario's plant, else its platform, the controllers' model")
     parser.add_argument("--internal", default=None, metavar="FILE",
                         help="the internal controller that flies: an identified model file "
                              "(ioext-internal-controller/1; same as --set internal=FILE)")
@@ -97,8 +101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "mass_mismatch / inertia_mismatch bounds")
     parser.add_argument("--seed", type=non_negative_int, default=None, metavar="S",
                         help="seed (default: the scenario's); run i of --mc uses S + i")
-    parser.add_argument("--workers", type=positive_int, default=None, metavar="W",
-                        help="local worker processes for --mc (default: all CPUs)")
+    add_jobs_argument(parser, "local worker processes that --mc and --study run at once",
+                      "all CPUs")
+    parser.add_argument("--workers", type=positive_int, dest="jobs", help=argparse.SUPPRESS)
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address (tcp://host:port) for --mc")
     add_output_arguments(parser)
@@ -119,7 +124,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a run of the scenario's baseline (Scenario 2's Quad, expected to "
                              "lose the wall) that does not complete fails the command too")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_keys_argument(parser, "scenario file (and --set)")
+    add_keys_argument(parser, "scenario file (and --set)", _scenario_keys)
+
+
+def _scenario_keys() -> list[tuple[str, str, str, str, str]]:
+    from ioext_pin.sim.scenario import scenario_keys
+
+    return scenario_keys()
 
 
 def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -> str:
@@ -212,7 +223,7 @@ def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
     if scenario.wall is None:
         from ioext_pin.studies.montecarlo import make_executor
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             report = studies.robustness_report(
                 scenario, args.mc or 20, seed, out,
@@ -227,7 +238,7 @@ def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
     else:
         from ioext_pin.studies.montecarlo import make_executor
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             report = studies.contact_study(scenario, out, seed=seed,
                                            force_task=studies.force_task_scenario(scenario),
@@ -257,8 +268,8 @@ def _refuse_too_large(scenario: Setup, args: argparse.Namespace) -> None:
         nbytes = estimate_memory((steps, _VALUES_PER_STEP))
     else:   # every digest (decimated errors) is kept, plus one full-rate run per worker
         nbytes = (estimate_memory((runs, steps // 10 + 1, 8))
-                  + worker_count(args.workers, runs) * estimate_memory((steps, _VALUES_PER_STEP)))
-    parallel = 1 if args.scheduler else worker_count(args.workers, runs)
+                  + worker_count(args.jobs, runs) * estimate_memory((steps, _VALUES_PER_STEP)))
+    parallel = 1 if args.scheduler else worker_count(args.jobs, runs)
     seconds = runs * steps * _SECONDS_PER_STEP / parallel
     what = "simulate" + (f" --mc {args.mc}" if args.mc else "") + f" ({runs} runs of {steps} steps)"
     refuse_if_too_large(what, nbytes, None if args.scheduler else seconds,
@@ -356,17 +367,19 @@ def run(args: argparse.Namespace) -> int:
         strict_json_dumps,
         write_json,
     )
-    from ioext_pin.sim.scenario import scenario_keys
     from ioext_pin.studies.setup import load_scenario, resolve
 
-    if args.keys:
-        return print_keys(scenario_keys(), args.json)
     if args.scenario is None:
         raise ConfigError("simulate needs a scenario: scenario1, scenario2 or a scenario file "
                           "(--keys lists the settable keys)")
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
-    scenario = load_scenario(args.scenario, args.overrides)
+    import json
+
+    overrides = list(args.overrides)
+    if args.platform is not None:                 # as --set platform=..., after the file's
+        overrides.append(f"platform={json.dumps(args.platform)}")
+    scenario = load_scenario(args.scenario, overrides)
     if args.plant is not None:
         from ioext_pin.platforms.model import platform_path
 
@@ -405,8 +418,9 @@ def run(args: argparse.Namespace) -> int:
         "model_platform": platform_record(setup.platform),
         "plant_platform": platform_record(setup.plant), "out": str(out)}
     if args.mc is None:
-        if args.scheduler or args.workers:
-            print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
+        if args.scheduler or args.jobs:
+            print("ioext: note: --jobs/--scheduler only apply to --mc and --study",
+                  file=sys.stderr)
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 
@@ -430,7 +444,7 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
         from ioext_pin.studies.paper import monte_carlo_specs, write_run_index
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             specs = monte_carlo_specs(setup, args.mc, seed, archive=out)
             digests = run_study(specs, executor, progress=True, desc=f"{setup.name} runs")

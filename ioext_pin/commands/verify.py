@@ -37,7 +37,13 @@ import argparse
 import sys
 from typing import Any
 
-from ioext_pin.commands._args import add_output_arguments, finite_float, non_negative_int
+from ioext_pin.commands._args import (
+    add_output_arguments,
+    add_plant_option,
+    add_platform_argument,
+    finite_float,
+    non_negative_int,
+)
 from ioext_pin.errors import EXIT_NEGATIVE
 
 NAME = "verify"
@@ -46,11 +52,8 @@ HELP = "verify the closed loop's linearized error dynamics (poles, modes, robust
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("platform", nargs="?", default=None,
-                        help="the controllers' model platform file (TOML); default: the bundled "
-                             "Quad-IO")
-    parser.add_argument("--plant", default=None, metavar="FILE",
-                        help="the true plant's platform file (default: the model's)")
+    add_platform_argument(parser, "the controllers' model: platform file")
+    add_plant_option(parser, "the model")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     add_output_arguments(parser)
     parser.add_argument("--quick", action="store_true",

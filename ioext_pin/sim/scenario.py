@@ -63,7 +63,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
 from ioext_pin.platforms.files import BUNDLED_MANIPULATORS
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, platform_path
-from ioext_pin.schema import did_you_mean, finite_numbers
+from ioext_pin.schema import did_you_mean, finite_numbers, toml_value
 from ioext_pin.sim.arm_reference import ArmMotion
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
@@ -614,8 +614,27 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "mass_mismatch": ("fraction of m", "true plant m = (1 + dm) m, |dm| < 1 (--mc: bound)"),
     "inertia_mismatch": ("fraction of ||J||", "||dJ|| in [0, 1) (--mc: bound)"),
     "integral": ("-", "integral action in the outer loop"),
+    "integral_outputs": ("-", "with integral = true: \"all\" or the outputs that carry it, "
+                              "comma-separated (e.g. \"vz\" or \"vx, vy, vz\")"),
     "saturation": ("-", "clip rotor thrusts to [thrust_min, thrust_max] in the plant"),
     "seed": ("-", "seed of noise, perturbations and draws, >= 0"),
+    "controller_library": ("-", "folder of a C library written by `ioext export`: it flies the "
+                                "Quad-IO loop in place of the built-in law (\"\": none)"),
+    "internal": ("-", "the internal controller that flies, when not the model's: an identified "
+                      "model file (ioext-internal-controller/1) or a table [internal] (mass, "
+                      "inertia, gains; or kind = \"px4\"); absent: the model's"),
+    "internal_model": ("-", "the internal controller the Quad-IO outer loop is built for: a "
+                            "model file or a table [internal_model] (mass, inertia, gains); "
+                            "absent: the model's"),
+    "internal.mass": ("kg", "m_c of the flying internal controller (absent: the model's)"),
+    "internal.inertia": ("kg m^2", "J_c: 3 diagonal entries or a 3x3 symmetric matrix"),
+    "internal.gains": ("-", "\"default\" ((s + 2)^r), \"outer\" (the [gains] rows) or a "
+                            "table of K_0 .. K_{r-1} per output vx, vy, vz, psi"),
+    "internal.kind": ("-", "\"px4\": PX4 v1.15.2's multicopter controller flies instead"),
+    "internal.motor_time_constant": ("s", "kind = \"px4\": the legacy rotors' thrust "
+                                          "response"),
+    "internal.parameters": ("-", "kind = \"px4\": a table of PX4 parameters (PX4's names) or "
+                                 "a ULog file whose stored parameters are used"),
     "noise_model.q": ("-", "std of the noise's white input mu"),
     "noise_model.k": ("1/s", "low-pass pole of the noise filter"),
     "noise_model.discretisation": ("-", "paper, euler-maruyama or exact"),
@@ -652,8 +671,8 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "gains.attitude": ("-", "L0, L1 of psi, phi, theta"),
     "wall.normal": ("-", "unit normal of the wall, world frame"),
     "wall.offset": ("m", "wall plane: normal . p = offset"),
-    "wall.stiffness": ("N/m", "Hunt-Crossley k_c"),
-    "wall.damping": ("N s/m", "Hunt-Crossley b_c"),
+    "wall.stiffness": ("N/m^1.5", "Hunt-Crossley k_c: F = k_c d^1.5 + b_c d^1.5 d'"),
+    "wall.damping": ("N s/m^2.5", "Hunt-Crossley b_c (d: penetration, m)"),
     "wall.friction": ("-", "Coulomb coefficient mu"),
     "wall.friction_velocity": ("m/s", "friction regularisation v_reg"),
     "reference.yaw": ("rad", "desired yaw"),
@@ -664,17 +683,56 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "reference.approach_speed": ("m/s", "speed towards the wall"),
     "reference.contact_speed": ("m/s", "speed at contact"),
     "reference.contact_damping": ("N s/m", "damping along the wall normal"),
+    "reference.approach_gain": ("1/s", "k_a: how fast the approach slows near the wall, > 0"),
+    "reference.force_gain": ("1/s", "k_i: integral gain of the force error, > 0"),
+    "reference.ramp_factor": ("-", "the force command's filter poles at -ramp_factor k_i, > 0"),
+    "reference.thrust_factor": ("-", "k_T = thrust_factor L2 of the thrust integral, in (0, 1)"),
+    "reference.file": ("-", "kind = \"log\": the PX4 ULog whose velocity and yaw set-points "
+                            "are flown"),
+    "reference.cutoff": ("Hz", "kind = \"log\": half-power frequency of the set-points' "
+                               "smoothing splines, > 0"),
+    "reference.duration": ("s", "kind = \"ident\": length of the multisine excitation (its "
+                                "fade out ends there: set it to the scenario's duration)"),
+    "reference.seed": ("-", "kind = \"ident\": seed of the multisines' phases, >= 0"),
     "force_task.force": ("N", "pushing force on the wall"),
     "force_task.approach_speed": ("m/s", "speed towards the wall"),
     "force_task.contact_speed": ("m/s", "speed at contact"),
     "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
     "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
     "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
+    "force_task.approach_gain": ("1/s", "k_a: how fast the approach slows near the wall, > 0"),
+    "force_task.force_gain": ("1/s", "k_i: integral gain of the force error, > 0"),
+    "force_task.ramp_factor": ("-", "the force command's filter poles at -ramp_factor k_i, > 0"),
+    "force_task.thrust_factor": ("-", "k_T = thrust_factor L2 of the thrust integral, in (0, 1)"),
+    "force_task.force_sensor": ("-", "the controllers measure the contact force (false: the "
+                                     "same law flown blind, F_n = 0)"),
     "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
     "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
 }
+
+
+#: the ``--keys`` line of a table whose class docstring does not start with a short sentence
+_TABLE_DOCS = {
+    "limits": "when a run is stopped (stopped by limits.KEY), called singular, or infeasible",
+    "gains": "the Quad-IO outer loop's tracking gains L_0 .. L_{r-1} (order-0 first), by output",
+    "force_task": "the force task's outer-loop gains and force-law constants",
+    "arm": "the arm's motion (aerial manipulators): the end effector's straight move",
+}
+#: the type of a key whose default (None) does not show it
+_KEY_TYPES = {"internal": "string or table", "internal_model": "string or table"}
+#: the sub-keys of ``[internal]`` (:mod:`ioext_pin.sim.internal`; absent: the model's)
+_INTERNAL_KEYS = (("mass", "number"), ("inertia", "list of 3 numbers or 3x3 list"),
+                  ("gains", "string or table"), ("kind", "string"),
+                  ("motor_time_constant", "number"), ("parameters", "table or string"))
+
+
+def _summary(doc: str | None) -> str:
+    """The first sentence of a docstring as one line, without reST markup."""
+    text = " ".join((doc or "").strip().split("\n\n")[0].split()).replace("``", "")
+    end = text.find(". ")
+    return text if end < 0 else text[:end + 1]
 
 
 def _type_name(value: Any) -> str:
@@ -694,13 +752,19 @@ def _field_rows(instance: Any, prefix: str,
             continue
         key = f"{prefix}{f.name}"
         unit, doc = _KEY_DOCS.get(key, ("-", ""))
-        rows.append((key, _type_name(value), unit, repr(value), doc))
+        rows.append((key, _KEY_TYPES.get(key, _type_name(value)), unit,
+                     "-" if value is None else toml_value(value), doc))
+        if key == "internal":
+            rows += [(f"internal.{name}", kind, *_KEY_DOCS[f"internal.{name}"][:1], "-",
+                      _KEY_DOCS[f"internal.{name}"][1]) for name, kind in _INTERNAL_KEYS]
     return rows
 
 
 def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     """``(key, type, unit, default, doc)`` of every settable scenario key (``--set`` / file):
-    the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``)."""
+    the top-level keys, then each table's keys dotted (``[reference]`` per kind, ``[wall]``);
+    ``default`` a TOML literal (``key = default`` pastes into a scenario file: a dotted key is
+    its table's key), ``-`` when absence has its own meaning (the doc says which)."""
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
               "realism": base.realism, "initial": base.initial, "limits": base.limits,
@@ -708,8 +772,8 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
               "arm": base.arm}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
-        doc = (type(instance).__doc__ or "").strip().splitlines()[0]
-        rows.append((f"[{table}]", "table", "-", "-", doc))
+        rows.append((f"[{table}]", "table", "-", "-",
+                     _TABLE_DOCS.get(table) or _summary(type(instance).__doc__)))
         rows += _field_rows(instance, f"{table}.",
                             skip=("outputs", "channels", "motor_time_constants"))
         if table in _NAMED:
@@ -717,7 +781,8 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
             rows.append((sub, "table", _KEY_DOCS[sub][0], "-", _KEY_DOCS[sub][1]))
     for kind, cls in REFERENCE_KINDS.items():
         instance = ForceTask().reference() if cls is ForceReference else cls()
-        rows.append(("[reference]", "table", "-", "-", f"kind = {kind!r}: "
-                     + (cls.__doc__ or "").strip().splitlines()[0]))
+        rows.append(("reference.kind", "string", "-", toml_value(kind),
+                      f"the [reference] kind ({', '.join(REFERENCE_KINDS)}); this one: "
+                      + _summary(cls.__doc__) + " Its keys:"))
         rows += _field_rows(instance, "reference.")
     return rows
