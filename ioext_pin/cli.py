@@ -24,12 +24,14 @@ import pkgutil
 import signal
 import sys
 import textwrap
+import time
 from collections.abc import Iterator, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import NoReturn
 
 from ioext_pin import __version__, commands
+from ioext_pin.commands._args import merge_platform, print_keys
 from ioext_pin.errors import (
     EXIT_BAD_INPUT,
     EXIT_BROKEN_PIPE,
@@ -43,9 +45,8 @@ from ioext_pin.errors import (
     IOExtError,
     SingularityError,
 )
-from ioext_pin.commands._args import merge_platform, print_keys
 from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
-from ioext_pin.terminal import no_progress
+from ioext_pin.terminal import QUIET, VERBOSE, detail, no_progress, verbosity, verbosity_level
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -152,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"ioext-pin {_version()}")
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    _add_verbosity(parser, default=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in _command_modules():
         cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
@@ -159,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
         # ``ioext map ... --debug`` as well as ``ioext --debug map ...``
         cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                          help="show full tracebacks on errors")
+        _add_verbosity(cmd, default=argparse.SUPPRESS)
         cmd.add_argument("--no-progress", action="store_true", dest="no_progress",
                          help="no progress bars (they are drawn only on a terminal anyway)")
         if module.NAME in FIGURE_COMMANDS:
@@ -168,6 +171,37 @@ def build_parser() -> argparse.ArgumentParser:
                                   "(repeatable)")
         cmd.set_defaults(_run=module.run, _main=main)   # the demo runs stages through main
     return parser
+
+
+def _add_verbosity(parser: argparse.ArgumentParser, default: object) -> None:
+    """``-q`` / ``-v`` (:mod:`ioext_pin.terminal`): on the top-level parser and on every
+    command's (``default`` SUPPRESS there, so that ``ioext -q map`` and ``ioext map -q`` both
+    count)."""
+    parser.add_argument("-q", "--quiet", action="store_true", default=default,
+                        help="no notes or progress bars (results, warnings and errors still "
+                             "print)")
+    parser.add_argument("-v", "--verbose", action="store_true", default=default,
+                        help="more detail on standard error (timings, cache folders)")
+
+
+def _verbosity(args: argparse.Namespace) -> int:
+    """The level ``-q`` / ``-v`` ask for (both: a one-line usage error)."""
+    if args.quiet and args.verbose:
+        raise ConfigError("-q (quiet) and -v (verbose) contradict each other: give one")
+    # neither: the level of the caller (a demo stage keeps the demo's -q)
+    return QUIET if args.quiet else VERBOSE if args.verbose else verbosity()
+
+
+def _details(args: argparse.Namespace, wall: float, cpu: os.times_result) -> None:
+    """``-v``: the command's wall and CPU time, and the compile cache it used."""
+    now = os.times()
+    used = (now.user + now.system + now.children_user + now.children_system
+            - cpu.user - cpu.system - cpu.children_user - cpu.children_system)
+    detail(f"ioext {args.command}: {wall:.2f} s wall, {used:.2f} s CPU")
+    if "ioext_pin.codegen" in sys.modules:                   # compiled kernels were used
+        from ioext_pin.codegen import cache_directory
+
+        detail(f"ioext {args.command}: compile cache {cache_directory()}")
 
 
 def _named_paths(args: argparse.Namespace) -> Iterator[Path]:
@@ -325,8 +359,11 @@ def _run_command(argv: Sequence[str] | None) -> int:
         if getattr(args, "keys", False):               # --keys: the file's keys, nothing run
             return print_keys(args._keys(), getattr(args, "json", False), args._keys_of)
         merge_platform(args)
-        with extra_formats(list(formats)), no_progress(getattr(args, "no_progress", False)):
+        start, cpu = time.perf_counter(), os.times()
+        with extra_formats(list(formats)), no_progress(getattr(args, "no_progress", False)), \
+                verbosity_level(_verbosity(args)):
             code = int(args._run(args) or 0)
+            _details(args, time.perf_counter() - start, cpu)
         sys.stdout.flush()
         return code
     except BrokenPipeError:

@@ -31,7 +31,6 @@ import re
 import secrets
 import shutil
 import stat
-import sys
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -433,7 +432,9 @@ def output_dir(out: str | Path | None, command: str, subject: str, *,
             _FRESH.append(folder)
         return folder
     folder = fresh_output_dir(command, subject)
-    print(f"ioext {command}: writing into {folder} (no --out given)", file=sys.stderr)
+    from ioext_pin.terminal import note
+
+    note(f"ioext {command}: writing into {folder} (no --out given)")
     return folder
 
 

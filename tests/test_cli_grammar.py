@@ -130,3 +130,48 @@ def test_hunt_crossley_units_are_those_of_the_contact_law():
     assert f1 == pytest.approx(wall.stiffness * 1e-3 ** 1.5, rel=1e-12)
     damped = Wall(stiffness=0.0, damping=2.0e3)
     assert damped.normal_force(1e-2, 0.5) == pytest.approx(2.0e3 * 1e-2 ** 1.5 * 0.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("flag, dest", [("-q", "quiet"), ("--quiet", "quiet"),
+                                        ("-v", "verbose"), ("--verbose", "verbose")])
+def test_quiet_and_verbose_anywhere(flag, dest):
+    assert getattr(build_parser().parse_args([flag, "platform"]), dest) is True
+    assert getattr(build_parser().parse_args(["platform", flag]), dest) is True
+    assert getattr(build_parser().parse_args(["platform"]), dest) is False
+
+
+def test_quiet_silences_notes_not_errors_verbose_adds_timings(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("IOEXT_RUNS_DIR", str(tmp_path / "runs"))
+    argv = ["map", "--x", "phi", "--y", "theta", "--res", "4"]
+    assert main(argv) == 0
+    normal = capsys.readouterr().err
+    assert "writing into" in normal and " s wall" not in normal
+    assert main(["-q", *argv]) == 0
+    assert capsys.readouterr().err == ""                      # no note, no progress
+    assert main([*argv, "-v"]) == 0
+    verbose = capsys.readouterr().err
+    assert "writing into" in verbose and "ioext map: " in verbose and " s CPU" in verbose
+    assert "compile cache" in verbose
+    assert main(["platform", str(tmp_path / "nope.toml"), "-q"]) == 2   # errors still print
+    assert capsys.readouterr().err.startswith("ioext: error:")
+    assert main(["-q", "platform", "-v"]) == 2
+    assert "contradict" in capsys.readouterr().err
+
+
+def test_quiet_draws_no_progress_bar_even_on_a_terminal(monkeypatch):
+    import io
+
+    from ioext_pin.terminal import QUIET, VERBOSE, progress_enabled, verbosity_level
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.setattr("sys.stderr", Tty())
+    assert progress_enabled() is True
+    with verbosity_level(QUIET):
+        assert progress_enabled() is False
+    with verbosity_level(VERBOSE):
+        assert progress_enabled() is True

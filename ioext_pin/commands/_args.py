@@ -7,9 +7,9 @@ import math
 from collections.abc import Callable
 
 __all__ = ["int_at_least", "positive_int", "non_negative_int", "finite_float", "positive_float",
-           "BUNDLED_NAMES", "add_platform_argument", "add_platform_option", "add_plant_option", "platform_names",
-           "merge_platform", "add_aux_argument", "add_output_arguments", "add_keys_argument",
-           "add_jobs_argument", "print_keys", "platform_keys"]
+           "BUNDLED_NAMES", "add_platform_argument", "add_platform_option", "add_plant_option",
+           "platform_names", "merge_platform", "add_aux_argument", "add_output_arguments",
+           "add_keys_argument", "add_jobs_argument", "print_keys", "platform_keys"]
 
 AUX_CHOICES = ("double_integrator", "single_integrator", "static")
 
@@ -63,7 +63,7 @@ def platform_names() -> str:
 
 
 def platform_keys() -> list[tuple[str, str, str, str, str]]:
-    """The ``--keys`` rows of a platform file (:data:`ioext_pin.platforms.files.PLATFORM_SCHEMA`)."""
+    """The ``--keys`` rows of a platform file (``ioext_pin.platforms.files.PLATFORM_SCHEMA``)."""
     from ioext_pin.platforms.files import PLATFORM_SCHEMA
 
     return PLATFORM_SCHEMA.rows()

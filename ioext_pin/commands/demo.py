@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import TextIO
 
 from ioext_pin.commands._args import add_jobs_argument, add_platform_argument, non_negative_int
+from ioext_pin.terminal import note
 
 NAME = "demo"
 HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
@@ -213,9 +214,8 @@ def run(args: argparse.Namespace) -> int:
     clock = time.perf_counter()
 
     def record(stage: Stage, outcome: _Outcome) -> None:
-        print(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
-              f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}", file=sys.stderr,
-              flush=True)
+        note(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
+             f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}")
         entry = {"command": stage.command(".", args.quick, seed, args.platform),
                  "exit": outcome.code, "seconds": round(outcome.seconds, 1),
                  "cpu_seconds": round(outcome.cpu_seconds, 1),
@@ -250,8 +250,7 @@ def run(args: argparse.Namespace) -> int:
                 target = stage.output_file(out)
                 target.parent.mkdir(parents=True, exist_ok=True)
                 argv = stage.arguments(out, args.quick, seed, args.platform)
-                print(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}",
-                      file=sys.stderr, flush=True)
+                note(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}")
                 began = time.perf_counter()
                 if jobs == 1:
                     code, cpu = _run_here(args._main, argv, target,

@@ -141,9 +141,11 @@ def theorem_refusal(problem: Any, *, samples: int, seed: int
     report = check(problem, samples=samples, seed=seed, prove=True,
                    budget=ProofBudget(seconds=EXPORT_PROOF_SECONDS))
     if getattr(report, "status", "violated") == "undecided":
-        print(f"ioext: note: {printable(problem.description)}: Condition 2 not proven over the "
-              f"envelope within {EXPORT_PROOF_SECONDS:g} CPU s ({printable(report.verdict_line())}"
-              "); exported on the sampled check and the operating points", file=sys.stderr)
+        from ioext_pin.terminal import note
+
+        note(f"ioext: note: {printable(problem.description)}: Condition 2 not proven over the "
+             f"envelope within {EXPORT_PROOF_SECONDS:g} CPU s ({printable(report.verdict_line())}"
+             "); exported on the sampled check and the operating points")
         return None
     if not report.holds:
         return report.verdict_line(), {"check": report.to_dict()}

@@ -419,8 +419,9 @@ def run(args: argparse.Namespace) -> int:
         "plant_platform": platform_record(setup.plant), "out": str(out)}
     if args.mc is None:
         if args.scheduler or args.jobs:
-            print("ioext: note: --jobs/--scheduler only apply to --mc and --study",
-                  file=sys.stderr)
+            from ioext_pin.terminal import note
+
+            note("ioext: note: --jobs/--scheduler only apply to --mc and --study")
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 

@@ -45,6 +45,7 @@ from ioext_pin.commands._args import (
     non_negative_int,
 )
 from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.terminal import note
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
@@ -278,7 +279,7 @@ def _tolerance(args: argparse.Namespace) -> int:
         prepare_output_dir(args.out, force=args.force, create=False)
     report, curves = tolerance_report(
         scenario, duration=args.duration,
-        progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
+        progress=lambda msg: note(f"ioext verify: {msg}"))
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     report["files"] = ["tolerance.json", "tolerance.npz", "tolerance.png"]
     write_json(out / "tolerance.json", report)
@@ -393,7 +394,7 @@ def run(args: argparse.Namespace) -> int:
                                   ("min_phase_margin_deg", args.min_phase_margin))
                 if v is not None}
     report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
-                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr),
+                            progress=lambda msg: note(f"ioext verify: {msg}"),
                             **minimums)
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     if "status" in report:                         # singular at hover: the verdict alone

@@ -33,7 +33,6 @@ import ctypes
 import json
 import os
 import stat
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -103,8 +102,10 @@ class LibraryController:
         path = os.path.abspath(library_file(self.directory))
         if path not in _announced:
             _announced.add(path)
-            print(f"ioext: loading the exported library {printable(path)} (its code runs in "
-                  "this process)", file=sys.stderr)
+            from ioext_pin.terminal import note
+
+            note(f"ioext: loading the exported library {printable(path)} (its code runs in "
+                 "this process)")
         lib = ctypes.CDLL(path)
         if not hasattr(lib, "ioext_law_digest"):
             raise ConfigError(f"{printable(path)} has no ioext_law_digest(): not an export of "

@@ -658,10 +658,13 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "initial.velocity": ("m/s", "world frame"),
     "initial.rpy": ("rad", "roll, pitch, yaw"),
     "initial.omega": ("rad/s", "body rates"),
-    "limits.max_attitude_deg": ("deg", "|phi|, |theta| beyond which a run is stopped by this limit, > 0"),
-    "limits.max_attitude_error_deg": ("deg", "wrapped attitude tracking error beyond which a run is stopped by this limit (180: off), > 0"),
+    "limits.max_attitude_deg": ("deg", "|phi|, |theta| beyond which a run is stopped by this "
+                                       "limit, > 0"),
+    "limits.max_attitude_error_deg": ("deg", "wrapped attitude tracking error beyond which a "
+                                             "run is stopped by this limit (180: off), > 0"),
     "limits.max_speed": ("m/s", "speed beyond which a run is stopped by this limit, > 0"),
-    "limits.max_velocity_error": ("m/s", "|v - v_d| (norm over vx, vy, vz) beyond which a run is stopped by this limit, > 0"),
+    "limits.max_velocity_error": ("m/s", "|v - v_d| (norm over vx, vy, vz) beyond which a run "
+                                         "is stopped by this limit, > 0"),
     "limits.max_condition": ("-", "condition number of Gamma beyond which a run is singular"),
     "limits.max_thrust_outside_fraction": ("-", "share of a run a rotor's demanded thrust may "
                                                 "spend outside its range, > 0 (default 0.02)"),

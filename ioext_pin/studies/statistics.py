@@ -26,7 +26,8 @@ __all__ = ["aggregate", "ErrorSummary", "robustness_table", "mismatch_impact", "
 
 
 def aggregate(digests: Sequence[RunDigest]) -> dict[str, np.ndarray]:
-    """Mean and std over runs of ``|e(t)|`` (NaN-aware: a run that did not complete drops out after its end).
+    """Mean and std over runs of ``|e(t)|`` (NaN-aware: a run that did not complete drops out
+    after its end).
 
     Returns ``{"t", "mean", "std", "count"}`` with ``mean``/``std`` of shape (M, p).
     """
