@@ -1,6 +1,7 @@
 """ULog writer and reader: pyulog opens what we write (topics, fields, rates), values survive the
 round trip, real PX4 logs that cannot be used are one line, exit 2."""
 
+import dataclasses
 import io
 import json
 from pathlib import Path
@@ -215,8 +216,51 @@ def test_another_vehicle_type_is_one_line(tmp_path, platform, capsys):
 
 def test_a_flight_that_never_takes_off(tmp_path, platform):
     path = write_ulog(_record(platform, seconds=6.0, landed_until=99.0), tmp_path / "g.ulg")
-    with pytest.raises(FlightLogError, match="no airborne multirotor segment of at least 2 s"):
+    with pytest.raises(FlightLogError, match="recorded on the ground: it never left the ground "
+                                             r"\(vehicle_land_detected.landed throughout\)"):
         read_ulog(path, platform)
+
+
+def _ground_log(path, record, *, armed: bool, land_topic: bool):
+    """A log of a vehicle on the ground as PX4 writes one (the project's own ULog writer): the
+    estimator's topics, no thrust set-point (a disarmed PX4 publishes none), the vehicle
+    status disarmed (or armed) and, with ``land_topic``, landed throughout."""
+    from ioext_pin.flightlog.ulog_format import Topic, write_ulog_file
+    from ioext_pin.flightlog.ulog_io import _topics
+
+    topics = []
+    for name, (fields, values) in _topics(record).items():
+        if name in ("vehicle_thrust_setpoint", "vehicle_torque_setpoint", "actuator_motors",
+                    "trajectory_setpoint") or (name == "vehicle_land_detected"
+                                                and not land_topic):
+            continue
+        if name == "vehicle_status":
+            values = {**values, "arming_state": np.full(len(record.t), 2 if armed else 1)}
+        topics.append(Topic(name, fields, values["timestamp"], values))
+    return write_ulog_file(path, topics, info={"sys_name": "PX4"}, parameters={"MAV_TYPE": 2})
+
+
+@pytest.mark.parametrize("armed, land_topic, reason", [
+    (False, True, r"the vehicle was never armed \(vehicle_status.arming_state never ARMED\)"),
+    (True, True, r"it never left the ground \(vehicle_land_detected.landed throughout\)"),
+    (True, False, r"it never left the ground \(the height of vehicle_local_position varies by "
+                  r"0.00 m <= 0.3 m\)"),
+])
+def test_a_log_recorded_on_the_ground_says_so(tmp_path, platform, capsys, armed, land_topic,
+                                              reason):
+    """Not "missing topics vehicle_thrust_setpoint": the user's file is a ground log (exit 2)."""
+    still = dataclasses.replace(_record(platform, seconds=6.0, landed_until=99.0),
+                                position=np.tile([1.0, 2.0, 0.0], (6000, 1)),
+                                velocity=np.zeros((6000, 3)))
+    path = _ground_log(tmp_path / "ground.ulg", still, armed=armed, land_topic=land_topic)
+    with pytest.raises(FlightLogError, match="recorded on the ground: " + reason) as info:
+        read_ulog(path, platform)
+    assert "missing topics" not in str(info.value)
+    for command in ("log", "identify"):
+        assert main([command, str(path), "--out", str(tmp_path / command)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "recorded on the ground" in err
+        assert not (tmp_path / command).exists()
 
 
 def test_scales_from_a_users_platform_when_the_log_has_none(tmp_path, platform):

@@ -8,8 +8,8 @@ membership along the flight. It writes into ``--out DIR`` (default: a fresh fold
 σ_min, cond, inside), ``summary.json`` and,
 when the log has ``trajectory_setpoint``, ``reference.npz`` (``t``, ``slots``: the logged
 velocity and yaw with spline derivatives, the simulator's ``reference.kind = "log"`` input).
-Exit 0; a log that cannot be used (missing topics, no airborne segment, another vehicle) is one
-line and exit 2.
+Exit 0; a log that cannot be used (recorded on the ground: never armed or never left the
+ground; missing topics, no airborne segment, another vehicle) is one line and exit 2.
 """
 
 from __future__ import annotations

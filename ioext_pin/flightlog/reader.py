@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from ioext_pin.errors import FlightLogError
 from ioext_pin.flightlog import frames
 from ioext_pin.flightlog.record import FlightRecord, thrust_full_scales
-from ioext_pin.flightlog.segments import MIN_DURATION, Segment, airborne_segments
+from ioext_pin.flightlog.segments import MIN_DURATION, MIN_HEIGHT, Segment, airborne_segments
 from ioext_pin.flightlog.ulog_io import AUX_TOPIC, INTERNAL_TOPIC, SCALE_PARAMETERS
 from ioext_pin.inputs import missing_path_problem
 
@@ -163,6 +163,34 @@ def _open_ulog(path: Path) -> tuple[Any, list[str]]:
     return ulog, messages
 
 
+#: ``vehicle_status.arming_state`` of an armed vehicle (PX4's ARMING_STATE_ARMED)
+ARMED = 2
+
+
+def _never_flew(ulog) -> str | None:
+    """Why a log was recorded on the ground, or None when it may hold a flight: the vehicle
+    was never armed (``vehicle_status.arming_state`` never :data:`ARMED`), or never left the
+    ground (``vehicle_land_detected.landed`` throughout; without that topic, the height of
+    ``vehicle_local_position`` varying by less than ``MIN_HEIGHT``)."""
+    status = _dataset(ulog, "vehicle_status")
+    if status is not None and "arming_state" in status and len(status["arming_state"]):
+        if not np.any(np.asarray(status["arming_state"]) == ARMED):
+            return "the vehicle was never armed (vehicle_status.arming_state never ARMED)"
+    land = _dataset(ulog, "vehicle_land_detected")
+    if land is not None and "landed" in land and len(land["landed"]):
+        if np.all(np.asarray(land["landed"]).astype(bool)):
+            return "it never left the ground (vehicle_land_detected.landed throughout)"
+        return None
+    lpos = _dataset(ulog, "vehicle_local_position")
+    if lpos is not None and "z" in lpos and len(lpos["z"]):
+        z = np.asarray(lpos["z"], float)
+        z = z[np.isfinite(z)]
+        if len(z) and np.ptp(z) <= MIN_HEIGHT:
+            return (f"it never left the ground (the height of vehicle_local_position varies by "
+                    f"{np.ptp(z):.2f} m <= {MIN_HEIGHT:g} m)")
+    return None
+
+
 def _present(data: dict[str, dict[str, np.ndarray] | None], name: str,
              source: str) -> dict[str, np.ndarray]:
     """``data[name]``, a topic :func:`read_ulog` has found (one-line error if it is not)."""
@@ -268,7 +296,8 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
     Raises
     ------
     FlightLogError : one line naming everything that is missing (unreadable file, vehicle type,
-        required topics, airborne segment).
+        required topics, airborne segment); a log recorded on the ground (never armed, or never
+        left the ground: :func:`_never_flew`) says so before any missing topic.
     """
     path = Path(path)
     ulog, notes = _open_checked(path)
@@ -277,6 +306,10 @@ def read_ulog(path: str | Path, platform: Platform, *, min_duration: float = MIN
     if mav_type is not None and mav_type not in MAV_TYPES:
         raise FlightLogError(f"{path}: vehicle type {vehicle} is not a multirotor "
                              f"(accepted MAV_TYPE: {sorted(MAV_TYPES)})")
+    grounded = _never_flew(ulog)
+    if grounded is not None:             # before the topics: a disarmed PX4 logs no set-points
+        raise FlightLogError(f"{path}: recorded on the ground: {grounded}; no airborne "
+                             "multirotor segment to read (log a flight)")
     missing = [n for n in REQUIRED_TOPICS if n not in topics
                and not (n == "vehicle_thrust_setpoint" and LEGACY_CONTROLS in topics)]
     rates_data = _dataset(ulog, "vehicle_angular_velocity")
