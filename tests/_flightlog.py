@@ -31,8 +31,11 @@ def _study_module():
 STUDY = _study_module()
 
 
-def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True):
-    """``(IdentificationData, truth vector, (mass, inertia, gains))``."""
+def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True,
+                   tilt_inertia: float = 0.0):
+    """``(IdentificationData, truth vector, (mass, inertia, gains))``; ``tilt_inertia`` (rad)
+    turns the hidden inertia's principal axes about (1, 1, 1) (products of inertia: a
+    vehicle whose inertia is not diagonal in the body axes)."""
     rng = np.random.default_rng(seed)
     problem = build_problem(platform)
     X = Envelope.default().sample(problem, samples, seed)[:, :14]
@@ -44,7 +47,12 @@ def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True)
         refs[:, k + r] = rng.normal(0, 10, samples)
         k, j = k + r + 1, j + r
     mass, inertia, gains = STUDY.hidden_model(platform, rng)
-    pc = ParametricController.build(platform)
+    if tilt_inertia:
+        from scipy.spatial.transform import Rotation
+
+        R = Rotation.from_rotvec(np.full(3, tilt_inertia / np.sqrt(3.0))).as_matrix()
+        inertia = R @ inertia @ R.T
+    pc = ParametricController.build(platform, inertia="full" if tilt_inertia else "diagonal")
     model = pc.model_vector(mass, inertia)
     v1 = np.asarray(pc.fn.map(samples)(X.T, refs.T, gains, model)).T
     if noise:                            # channels f3, tau_x, tau_y, tau_z of the paper's noise

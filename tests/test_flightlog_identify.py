@@ -136,3 +136,49 @@ def test_identification_flight_short_version(tmp_path):
     assert run["full"]["model_rel_err_max"] < 1e-4 and run["full"]["gain_rel_err_max"] < 1e-4
     assert run["px4"]["fits"]
     assert run["px4"]["model_rel_err_max"] < 0.02 and run["px4"]["gain_rel_err_max"] < 0.10
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_diagonal_vehicle_keeps_the_diagonal_inertia(platform, seed):
+    """The paper's noise, a diagonal hidden inertia: the criterion prefers the diagonal
+    structure (the 3 products of inertia are not worth their parameters)."""
+    from ioext_pin.flightlog.identify import BIC_MARGIN, compare_inertia, information_criterion
+
+    data, _, _ = synthetic_data(platform, seed)
+    est = identify(data, platform)
+    checked, comparison = compare_inertia(data, platform, est)
+    assert comparison.preferred == "diagonal" and checked.fits, comparison.line()
+    assert comparison.bic["diagonal"] == pytest.approx(information_criterion(est), rel=1e-12)
+    assert comparison.bic["diagonal"] < comparison.bic["full"] + BIC_MARGIN
+    # BIC from its definition, independently: M ln(RSS / M) + P ln(M) on the residuals
+    pc = ParametricController.build(platform)
+    n_model = len(pc.model_names)
+    model = np.asarray(pc.fn.map(len(data.t))(data.x1.T, data.refs.T, est.values[n_model:],
+                                              est.values[:n_model])).T
+    scaled = (model - data.v1) / data.v1.std(axis=0)
+    m = scaled.size
+    assert comparison.bic["diagonal"] == pytest.approx(
+        m * np.log(np.sum(scaled ** 2) / m) + len(est.names) * np.log(m), rel=1e-9)
+
+
+def test_products_of_inertia_reject_the_diagonal_structure(tmp_path, platform, capsys):
+    """A vehicle whose inertia is not diagonal in the body axes (principal axes turned 0.2 rad,
+    products ~6 % of the smallest moment): the diagonal fit keeps R^2 > 0.95 on every channel,
+    yet the criterion prefers the full structure, so `ioext identify` (diagonal by default)
+    says NO FIT and exits 1; `--inertia full` fits and recovers the products of inertia."""
+    data, truth, (mass, inertia, gains) = synthetic_data(platform, 1, tilt_inertia=0.2)
+    assert np.abs(inertia - np.diag(np.diag(inertia))).max() > 0.05 * np.diag(inertia).min()
+    path = write_ulog(record_of(data, platform), tmp_path / "tilted.ulg", profile="sysid")
+    assert main(["identify", str(path), "--json", "--out", str(tmp_path / "diag")]) == 1
+    result = json.loads(capsys.readouterr().out)
+    comparison = result["inertia_comparison"]
+    assert min(q["r2"] for q in result["fit"].values()) > 0.95      # R^2 alone would accept
+    assert comparison["preferred"] == "full" and result["fits"] is False
+    assert comparison["bic"]["diagonal"] - comparison["bic"]["full"] > 100
+    assert "--inertia full" in result["message"] and "BIC" in comparison["criterion"]
+    products = comparison["products_of_inertia"]
+    for (i, j), name in (((0, 1), "Jxy"), ((0, 2), "Jxz"), ((1, 2), "Jyz")):
+        assert products[name]["value"] == pytest.approx(inertia[i, j], rel=0.1, abs=1e-4)
+    assert main(["identify", str(path), "--inertia", "full", "--out", str(tmp_path / "full")]) == 0
+    text = capsys.readouterr().out
+    assert "inertia    full inertia fits (BIC full" in text and "\nfit        " in text

@@ -5,9 +5,11 @@ commercial platform flying on its own (:mod:`ioext_pin.flightlog.identify`). It 
 ``--out DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/identify-<log file>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) ``internal_controller.toml`` (the identified model,
 format in :mod:`ioext_pin.platforms.internal_file`), ``identify.json`` and ``fit.png`` /
-``fit.npz`` (logged vs model set-points per channel). Exit 0 when the log fits the model class,
-1 when it does not,
-2 for a log that cannot be used.
+``fit.npz`` (logged vs model set-points per channel). Both inertia structures are fitted and
+compared by an information criterion (:func:`ioext_pin.flightlog.identify.compare_inertia`):
+the ``inertia`` line and ``inertia_comparison`` in the JSON say which fits. Exit 0 when the log
+fits the model class, 1 when it does not (an R^2 below ``--r2-min``, or a diagonal inertia the
+data reject for the full one), 2 for a log that cannot be used.
 
 ``--internal px4``: PX4's controller (PX4 v1.15.2's cascade, :mod:`ioext_pin.px4`) built from
 the parameters the log stored; the flight fits what they leave open (mass, hover thrust,
@@ -40,7 +42,8 @@ HELP = "identify the internal controller's mass, inertia and gains from a PX4 UL
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_log_arguments(parser)
     parser.add_argument("--inertia", choices=("diagonal", "full"), default="diagonal",
-                        help="inertia model of the internal controller (default diagonal)")
+                        help="inertia model of the internal controller (default diagonal); the "
+                             "other one is fitted too and the two compared (BIC)")
     parser.add_argument("--r2-min", type=float, default=None, metavar="R2",
                         help="smallest per-channel R^2 for the log to fit the class (default 0.8)")
     parser.add_argument("--internal", choices=("certified", "px4"), default="certified",
@@ -155,7 +158,13 @@ def run(args: argparse.Namespace) -> int:
         return _run_px4(args)
     import numpy as np
 
-    from ioext_pin.flightlog.identify import CHANNELS, R2_THRESHOLD, identification_data, identify
+    from ioext_pin.flightlog.identify import (
+        CHANNELS,
+        R2_THRESHOLD,
+        compare_inertia,
+        identification_data,
+        identify,
+    )
     from ioext_pin.flightlog.reader import read_ulog
     from ioext_pin.outputs import atomic_target, output_dir, prepare_output_dir, strict_json_dumps
     from ioext_pin.platforms.internal_file import write_model
@@ -170,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
                                reference_cutoff_hz=args.reference_cutoff)
     estimate = identify(data, platform, inertia=args.inertia,
                         r2_threshold=R2_THRESHOLD if args.r2_min is None else args.r2_min)
+    estimate, comparison = compare_inertia(data, platform, estimate)
     result = {**estimate.to_dict(),
               "log": {"file": str(args.file), "segment": flight.summary["segment_used"],
                       "topics_used": flight.summary["topics_used"]}}
@@ -196,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
                   for n, v, s in zip(estimate.names, estimate.values, estimate.std)]
         lines += [f"{'channel':<10} {'rms':>12} {'R^2':>12}"]
         lines += [f"{c:<10} {q['rms']:12.4g} {q['r2']:12.4f}" for c, q in estimate.fit.items()]
+        lines.append(f"inertia    {comparison.line()}")
         lines.append(("fit        " if estimate.fits else "NO FIT     ") + estimate.message)
         lines.append(f"wrote      {out}/internal_controller.toml, identify.json, "
                      "fit.png, fit.npz")

@@ -16,11 +16,24 @@ the residuals ``(v1_model - v1_logged) / s_c``, ``s_c`` the standard deviation o
 low-pass noise they are optimistic). Fit: per channel RMS residual and ``R^2 = 1 - SS_res /
 SS_tot``; the log *fits the class* when every ``R^2 >= r2_threshold`` (default 0.8: the
 paper's actuation noise alone leaves R^2 near 0.9 on weakly excited torque channels).
+
+Inertia structure (:func:`compare_inertia`): R^2 cannot tell a wrong structure (a diagonal
+``J_c`` fitted to a vehicle with products of inertia keeps R^2 ~0.97: the gains absorb most of
+it), so both structures are fitted and compared by the Bayesian information criterion of the
+channel-scaled residuals, ``BIC = M ln(RSS / M) + P ln(M)`` (``M = 4 N`` residuals, ``P``
+parameters; Gaussian residuals of one variance). The structure with the lower BIC fits; a
+difference below :data:`BIC_MARGIN` is a tie, which the smaller (diagonal) structure wins.
+A diagonal identification whose data prefer the full structure does not fit the class (the
+message says to re-run with ``inertia="full"``); a full one whose data need no products of
+inertia still fits (the diagonal structure is its special case). With the paper's low-pass
+noise (correlated residuals) the criterion preferred the true structure by 21 to 26 (diagonal
+vehicle, 3 seeds) and by 50 to 1600 (products of inertia 1.5 % to 6 % of the smallest
+principal moment); ``tests/test_flightlog_identify.py`` checks both.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
@@ -42,10 +55,13 @@ if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
 __all__ = ["IdentificationData", "Estimate", "identification_data", "identify", "CHANNELS",
-           "default_gains", "R2_THRESHOLD"]
+           "default_gains", "R2_THRESHOLD", "InertiaComparison", "compare_inertia",
+           "information_criterion", "BIC_MARGIN"]
 
 CHANNELS = ("d2f3", "tau_x", "tau_y", "tau_z")
 R2_THRESHOLD = 0.8
+#: BIC difference below which two inertia structures tie (the smaller one is kept)
+BIC_MARGIN = 10.0
 
 
 def default_gains() -> np.ndarray:
@@ -153,12 +169,15 @@ class Estimate:
         ``fit`` (per channel), ``fits``, ``message``, ``derived``, ``samples``, ``inertia``."""
         def finite(v: float) -> float | None:
             return float(v) if np.isfinite(v) else None
-        return {"parameters": {n: {"value": float(v), "std": finite(s)}
-                               for n, v, s in zip(self.names, self.values, self.std)},
-                "fit": self.fit, "fits": self.fits, "message": self.message,
-                "derived": list(self.derived), "samples": self.samples,
-                "inertia": self.inertia_kind, "cost": self.cost, "solver": self.solver,
-                "r2_threshold": self.r2_threshold}
+        out = {"parameters": {n: {"value": float(v), "std": finite(s)}
+                              for n, v, s in zip(self.names, self.values, self.std)},
+               "fit": self.fit, "fits": self.fits, "message": self.message,
+               "derived": list(self.derived), "samples": self.samples,
+               "inertia": self.inertia_kind, "cost": self.cost, "solver": self.solver,
+               "r2_threshold": self.r2_threshold}
+        if "inertia_comparison" in self.extra:
+            out["inertia_comparison"] = self.extra["inertia_comparison"]
+        return out
 
 
 def _model_and_jacobian(pc: ParametricController, data: IdentificationData) -> ca.Function:
@@ -255,3 +274,82 @@ def identify(data: IdentificationData, platform: Platform, *, inertia: str = "di
     return Estimate(names, sol.x.copy(), std, inertia, fit, fits, message, data.derived,
                     len(data.t), float(sol.cost), str(sol.message), r2_threshold,
                     {"n_model": n_model, "nfev": int(sol.nfev)})
+
+
+def information_criterion(estimate: Estimate) -> float:
+    """``BIC = M ln(RSS / M) + P ln(M)`` of an estimate's channel-scaled residuals (module
+    docstring: ``M = 4 N`` residuals, ``RSS = 2 cost``, ``P`` parameters)."""
+    m = len(CHANNELS) * estimate.samples
+    rss = max(2.0 * estimate.cost, 1e-300)
+    return float(m * np.log(rss / m) + len(estimate.names) * np.log(m))
+
+
+@dataclass(frozen=True)
+class InertiaComparison:
+    """Both inertia structures fitted to one log (:func:`compare_inertia`).
+
+    Attributes
+    ----------
+    bic, r2_min : per structure (``diagonal``, ``full``) the information criterion and the
+        lowest channel R^2.
+    preferred : the structure that fits (lower BIC by more than :data:`BIC_MARGIN`, else
+        ``diagonal``).
+    products : the full fit's products of inertia ``Jxy, Jxz, Jyz`` (kg m^2) with their
+        standard errors (None when not estimable).
+    """
+
+    bic: dict[str, float]
+    r2_min: dict[str, float]
+    preferred: str
+    products: dict[str, dict[str, float | None]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready, with the criterion's definition."""
+        return {"criterion": "BIC = M ln(RSS/M) + P ln(M) over the M = 4 N channel-scaled "
+                             f"residuals; a difference below {BIC_MARGIN:g} is a tie (diagonal)",
+                "bic": self.bic, "r2_min": self.r2_min, "preferred": self.preferred,
+                "products_of_inertia": self.products}
+
+    def line(self) -> str:
+        """One line: which structure fits and by how much."""
+        gap = self.bic["diagonal"] - self.bic["full"]
+        products = ", ".join(f"{n} {p['value']:.3g}" + ("" if p["std"] is None else
+                                                         f" (std {p['std']:.2g})")
+                             for n, p in self.products.items())
+        reason = (f"BIC full {self.bic['full']:.1f} vs diagonal {self.bic['diagonal']:.1f}, "
+                  f"lower by {gap:.1f}" if self.preferred == "full" else
+                  f"BIC diagonal {self.bic['diagonal']:.1f} vs full {self.bic['full']:.1f}: "
+                  f"the products of inertia lower it by {gap:.1f} < {BIC_MARGIN:g}, not "
+                  "worth their 3 parameters")
+        return (f"{self.preferred} inertia fits ({reason}; lowest R^2 diagonal "
+                f"{self.r2_min['diagonal']:.4f}, full {self.r2_min['full']:.4f}; full fit's "
+                f"products {products} kg m^2)")
+
+
+def compare_inertia(data: IdentificationData, platform: Platform, estimate: Estimate
+                    ) -> tuple[Estimate, InertiaComparison]:
+    """Fit the other inertia structure than ``estimate``'s (started from it), compare both
+    (module docstring) and return ``estimate`` with the comparison in ``extra`` and in its
+    verdict: a diagonal estimate whose data prefer the full structure does not fit."""
+    kind = estimate.inertia_kind
+    other = "full" if kind == "diagonal" else "diagonal"
+    pc = ParametricController.build(platform, inertia=other)
+    start = np.concatenate([pc.model_vector(estimate.mass, estimate.inertia), estimate.gains])
+    fitted = {kind: estimate, other: identify(data, platform, inertia=other, initial=start,
+                                              r2_threshold=estimate.r2_threshold)}
+    bic = {k: information_criterion(fitted[k]) for k in ("diagonal", "full")}
+    full = fitted["full"]
+    products = {}
+    for n in ("Jxy", "Jxz", "Jyz"):
+        std = float(full.std[full.names.index(n)])
+        products[n] = {"value": full.value(n), "std": std if np.isfinite(std) else None}
+    comparison = InertiaComparison(
+        bic, {k: min(q["r2"] for q in fitted[k].fit.values()) for k in ("diagonal", "full")},
+        "full" if bic["diagonal"] - bic["full"] > BIC_MARGIN else "diagonal", products)
+    fits, message = estimate.fits, estimate.message
+    if kind == "diagonal" and comparison.preferred == "full":
+        fits = False
+        message = ("the log does NOT fit the class with a diagonal inertia: " + comparison.line()
+                   + "; identify with the full inertia (--inertia full)")
+    extra = {**estimate.extra, "inertia_comparison": comparison.to_dict()}
+    return replace(estimate, fits=fits, message=message, extra=extra), comparison
