@@ -99,3 +99,20 @@ def test_readme_own_vehicle_steps(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "-> holds (exactly)" in out
     assert "sigma_min min/median/max = 0.0255 /" in out
     assert "verdict: satisfied" in out and "feasibility: feasible" in out
+
+
+def test_the_vz_bias_formula_evaluates_to_the_quoted_number() -> None:
+    """The docs' formula for Scenario 1's vz bias (``L1 g Δm / L0`` with the shipped vz gains)
+    gives the 0.654 m/s it quotes, and the gains it names are the scenario's (an earlier text's
+    formula gave 0.030)."""
+    from ioext_pin.sim.scenario import Gains
+
+    text = " ".join((ROOT / "docs" / "simulate.md").read_text().split())
+    quoted = re.search(r"\*\*([\d.]+) m/s\*\* = `L1 g Δm / L0` with the vz gains of "
+                       r"`s³ \+ ([\d.]+) s² \+ ([\d.]+) s \+ ([\d.]+)`, i\.e\. "
+                       r"([\d.]+) · ([\d.]+) · ([\d.]+) / ([\d.]+)", text)
+    assert quoted is not None
+    value, l2, l1, l0, a, g, dm, b = (float(x) for x in quoted.groups())
+    assert (l0, l1, l2) == Gains().velocity                   # the shipped vz gains
+    assert (a, b) == (l1, l0) and g == 9.81 and dm == 0.1
+    assert round(l1 * g * dm / l0, 3) == value == 0.654
