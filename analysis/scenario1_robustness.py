@@ -10,7 +10,7 @@ Same functions as ``ioext simulate scenario1 --study``
 (:func:`ioext_pin.studies.paper.robustness_report`).
 
 Usage: python analysis/scenario1_robustness.py [--runs 20] [--draw fixed|uniform] [--seed 0]
-       [--mass-bound 0.1] [--inertia-bound 0.3] [--duration 40] [--workers W]
+       [--mass-bound 0.1] [--inertia-bound 0.3] [--duration 40] [--jobs N]
        [--scheduler ADDR] [--set KEY=VALUE ...] [--out DIR]
 """
 
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--inertia-bound", type=float, default=0.3)
     parser.add_argument("--duration", type=float, default=40.0)
     parser.add_argument("--draw", choices=("fixed", "uniform"), default="fixed")
-    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--jobs", "-j", "--workers", type=int, default=None, dest="jobs")
     parser.add_argument("--scheduler", default=None)
     parser.add_argument("--out", default="analysis/out/scenario1")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     scenario = load_setup("scenario1", [f"duration={args.duration}", *args.overrides])
-    executor = make_executor(args.workers, args.scheduler)
+    executor = make_executor(args.jobs, args.scheduler)
     try:
         report = robustness_report(scenario, args.runs, args.seed, args.out,
                                    mass_bound=args.mass_bound, inertia_bound=args.inertia_bound,

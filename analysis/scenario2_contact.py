@@ -10,7 +10,7 @@ Writes run files (NPZ), ``scenario2_comparison.png``, ``force_task.png`` (contac
 (:func:`ioext_pin.studies.paper.contact_study`).
 
 Usage: python analysis/scenario2_contact.py [--seed 0] [--duration 20] [--force 5]
-       [--task-duration 30] [--seeds 20] [--workers W] [--set KEY=VALUE ...] [--out DIR]
+       [--task-duration 30] [--seeds 20] [--jobs N] [--set KEY=VALUE ...] [--out DIR]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--force", type=float, default=5.0)
     parser.add_argument("--task-duration", type=float, default=30.0)
     parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--jobs", "-j", "--workers", type=int, default=None, dest="jobs")
     parser.add_argument("--out", default="analysis/out/scenario2")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a scenario key (repeatable)")
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
                                         f"force_task.force={args.force}", *args.overrides])
     task = force_task_scenario(scenario, duration=args.task_duration)
     summary = contact_study(scenario, args.out, seed=args.seed, force_task=task,
-                            seeds=args.seeds, executor=LocalExecutor(args.workers),
+                            seeds=args.seeds, executor=LocalExecutor(args.jobs),
                             progress=True)
     print("\n".join(contact_lines(summary)))
     return summary

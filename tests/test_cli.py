@@ -235,7 +235,7 @@ def test_progress_bars_only_on_a_terminal(monkeypatch):
     import io
 
     from ioext_pin.cli import build_parser
-    from ioext_pin.terminal import no_progress, progress_enabled
+    from ioext_pin.terminal import QUIET, VERBOSE, no_progress, progress_enabled, verbosity_level
 
     class Tty(io.StringIO):
         def isatty(self):
@@ -249,6 +249,10 @@ def test_progress_bars_only_on_a_terminal(monkeypatch):
     assert progress_enabled() is True
     with no_progress():
         assert progress_enabled() is False                  # --no-progress
+    with verbosity_level(QUIET):
+        assert progress_enabled() is False                  # -q, even on a terminal
+    with verbosity_level(VERBOSE):
+        assert progress_enabled() is True
     monkeypatch.setenv("NO_COLOR", "1")
     assert progress_enabled() is False
     assert build_parser().parse_args(["map", "--no-progress"]).no_progress is True

@@ -157,21 +157,3 @@ def test_quiet_silences_notes_not_errors_verbose_adds_timings(tmp_path, monkeypa
     assert main(["-q", "platform", "-v"]) == 2
     assert "contradict" in capsys.readouterr().err
 
-
-def test_quiet_draws_no_progress_bar_even_on_a_terminal(monkeypatch):
-    import io
-
-    from ioext_pin.terminal import QUIET, VERBOSE, progress_enabled, verbosity_level
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    monkeypatch.delenv("NO_COLOR", raising=False)
-    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
-    monkeypatch.setattr("sys.stderr", Tty())
-    assert progress_enabled() is True
-    with verbosity_level(QUIET):
-        assert progress_enabled() is False
-    with verbosity_level(VERBOSE):
-        assert progress_enabled() is True

@@ -596,6 +596,18 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> Scenario
     return scenario_from_dict(raw, base_dir)
 
 
+#: the force law's constants (:class:`~ioext_pin.sim.reference.ForceLaw`): keys of both
+#: ``[reference]`` (kind "force") and ``[force_task]``
+_LAW_DOCS: dict[str, tuple[str, str]] = {
+    "force": ("N", "pushing force on the wall"),
+    "approach_speed": ("m/s", "speed towards the wall"),
+    "approach_gain": ("1/s", "k_a: how fast the approach slows near the wall, > 0"),
+    "contact_speed": ("m/s", "speed at contact"),
+    "force_gain": ("1/s", "k_i: integral gain of the force error, > 0"),
+    "ramp_factor": ("-", "the force command's filter poles at -ramp_factor k_i, > 0"),
+    "thrust_factor": ("-", "k_T = thrust_factor L2 of the thrust integral, in (0, 1)"),
+    "contact_damping": ("N s/m", "damping along the wall normal"),
+}
 #: Unit and one-line doc of the scenario keys (``--keys``); their types and defaults come from the
 #: dataclasses above, which are the scenario's schema.
 _KEY_DOCS: dict[str, tuple[str, str]] = {
@@ -682,14 +694,6 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "reference.amplitude": ("m", "Lissajous amplitude A"),
     "reference.frequency": ("rad/s", "Lissajous frequency w"),
     "reference.velocity": ("m/s", "constant (line) or tangential (force) velocity"),
-    "reference.force": ("N", "pushing force on the wall"),
-    "reference.approach_speed": ("m/s", "speed towards the wall"),
-    "reference.contact_speed": ("m/s", "speed at contact"),
-    "reference.contact_damping": ("N s/m", "damping along the wall normal"),
-    "reference.approach_gain": ("1/s", "k_a: how fast the approach slows near the wall, > 0"),
-    "reference.force_gain": ("1/s", "k_i: integral gain of the force error, > 0"),
-    "reference.ramp_factor": ("-", "the force command's filter poles at -ramp_factor k_i, > 0"),
-    "reference.thrust_factor": ("-", "k_T = thrust_factor L2 of the thrust integral, in (0, 1)"),
     "reference.file": ("-", "kind = \"log\": the PX4 ULog whose velocity and yaw set-points "
                             "are flown"),
     "reference.cutoff": ("Hz", "kind = \"log\": half-power frequency of the set-points' "
@@ -697,22 +701,16 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "reference.duration": ("s", "kind = \"ident\": length of the multisine excitation (its "
                                 "fade out ends there: set it to the scenario's duration)"),
     "reference.seed": ("-", "kind = \"ident\": seed of the multisines' phases, >= 0"),
-    "force_task.force": ("N", "pushing force on the wall"),
-    "force_task.approach_speed": ("m/s", "speed towards the wall"),
-    "force_task.contact_speed": ("m/s", "speed at contact"),
-    "force_task.contact_damping": ("N s/m", "damping along the wall normal"),
     "force_task.velocity": ("-", "force-task gains of vx, vy, vz"),
     "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
-    "force_task.approach_gain": ("1/s", "k_a: how fast the approach slows near the wall, > 0"),
-    "force_task.force_gain": ("1/s", "k_i: integral gain of the force error, > 0"),
-    "force_task.ramp_factor": ("-", "the force command's filter poles at -ramp_factor k_i, > 0"),
-    "force_task.thrust_factor": ("-", "k_T = thrust_factor L2 of the thrust integral, in (0, 1)"),
     "force_task.force_sensor": ("-", "the controllers measure the contact force (false: the "
                                      "same law flown blind, F_n = 0)"),
     "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
     "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
+    **{f"{table}.{key}": doc for table in ("reference", "force_task")
+       for key, doc in _LAW_DOCS.items()},
 }
 
 

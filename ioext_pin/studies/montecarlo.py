@@ -145,7 +145,7 @@ class LocalExecutor:
 
     def __init__(self, workers: int | None = None) -> None:
         if workers is not None and workers < 1:
-            raise ConfigError(f"--workers must be >= 1, got {workers}")
+            raise ConfigError(f"--jobs must be >= 1, got {workers}")
         self.workers = workers
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any], *,
