@@ -74,20 +74,20 @@ def add_platform_argument(parser: argparse.ArgumentParser, what: str = "platform
     PLATFORM or ``--platform NAME`` (the same; :func:`merge_platform` joins them into
     ``args.platform``), a file or a bundled name (default: the bundled nominal Quad-IO), and
     ``--keys`` (the platform file's keys)."""
-    parser.add_argument("platform", nargs="?", default=None,
+    parser.add_argument("platform", nargs="?", default=None, metavar="PLATFORM",
                         help=f"{what} (TOML) or a bundled platform's name ({platform_names()}); "
                              "default: the bundled Quad-IO (urdf/quad_io.toml); the same as "
                              "--platform")
-    add_platform_option(parser, f"{what} (the same as the positional PLATFORM)",
-                        dest="platform_option")
+    parser.add_argument("--platform", default=None, metavar="PLATFORM", dest="platform_option",
+                        help="the same as the positional PLATFORM")
     add_keys_argument(parser, "platform file", platform_keys)
 
 
-def add_platform_option(parser: argparse.ArgumentParser, what: str, dest: str = "platform",
+def add_platform_option(parser: argparse.ArgumentParser, what: str,
                         default: str = "the bundled Quad-IO") -> None:
     """``--platform NAME``: a platform file or a bundled name (commands whose positional is
     something else: a log, a scenario)."""
-    parser.add_argument("--platform", default=None, metavar="PLATFORM", dest=dest,
+    parser.add_argument("--platform", default=None, metavar="PLATFORM",
                         help=f"{what}: a platform file (TOML) or a bundled name; default: "
                              f"{default}")
 
