@@ -316,11 +316,14 @@ class InertiaComparison:
         products = ", ".join(f"{n} {p['value']:.3g}" + ("" if p["std"] is None else
                                                          f" (std {p['std']:.2g})")
                              for n, p in self.products.items())
-        reason = (f"BIC full {self.bic['full']:.1f} vs diagonal {self.bic['diagonal']:.1f}, "
-                  f"lower by {gap:.1f}" if self.preferred == "full" else
-                  f"BIC diagonal {self.bic['diagonal']:.1f} vs full {self.bic['full']:.1f}: "
-                  f"the products of inertia lower it by {gap:.1f} < {BIC_MARGIN:g}, not "
-                  "worth their 3 parameters")
+        if self.preferred == "full":
+            reason = (f"BIC full {self.bic['full']:.1f} vs diagonal "
+                      f"{self.bic['diagonal']:.1f}, lower by {gap:.1f}")
+        else:
+            reason = (f"BIC diagonal {self.bic['diagonal']:.1f} vs full {self.bic['full']:.1f}"
+                      + (f": the full one is higher by {-gap:.1f}" if gap < 0 else
+                         f", lower by only {gap:.1f} < {BIC_MARGIN:g}")
+                      + ", the products of inertia are not worth their 3 parameters")
         return (f"{self.preferred} inertia fits ({reason}; lowest R^2 diagonal "
                 f"{self.r2_min['diagonal']:.4f}, full {self.r2_min['full']:.4f}; full fit's "
                 f"products {products} kg m^2)")
@@ -349,7 +352,8 @@ def compare_inertia(data: IdentificationData, platform: Platform, estimate: Esti
     fits, message = estimate.fits, estimate.message
     if kind == "diagonal" and comparison.preferred == "full":
         fits = False
-        message = ("the log does NOT fit the class with a diagonal inertia: " + comparison.line()
-                   + "; identify with the full inertia (--inertia full)")
+        message = ("the log does NOT fit the class with a diagonal inertia: the full inertia "
+                   f"fits (BIC lower by {bic['diagonal'] - bic['full']:.1f}); identify with "
+                   "--inertia full")
     extra = {**estimate.extra, "inertia_comparison": comparison.to_dict()}
     return replace(estimate, fits=fits, message=message, extra=extra), comparison
