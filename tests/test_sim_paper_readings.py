@@ -72,6 +72,13 @@ def test_quad_fails_through_the_contact_by_losing_roll() -> None:
     table = contact_table([row, row])
     assert table["causes"] == {row["cause"]: 2} and table["completed"] == 0
     assert table["t_failed"]["min"] == table["t_failed"]["max"] == row["t_failed"]
+    # the seed table's text names the limit, never "diverged"
+    from ioext_pin.studies.figures import seed_table_lines
+
+    text = "\n".join(seed_table_lines({"seeds": 2, "first_seed": 0, "table": {
+        "plain": {"quad": {"noise": table, "noise_free": row}}}}))
+    assert "failures: stopped by limits.max_attitude_deg (loss of roll/pitch) x2" in text
+    assert "failed runs ended" in text and "diverged" not in text
     # a yaw failure is named as the loss of the contact direction, under the limit that fired
     yawed = dataclasses.replace(
         quad, status="stopped by limits.max_attitude_error_deg at t = 1.000 s: attitude error "
