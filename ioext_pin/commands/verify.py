@@ -37,8 +37,15 @@ import argparse
 import sys
 from typing import Any
 
-from ioext_pin.commands._args import add_output_arguments, finite_float, non_negative_int
+from ioext_pin.commands._args import (
+    add_output_arguments,
+    add_plant_option,
+    add_platform_argument,
+    finite_float,
+    non_negative_int,
+)
 from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.terminal import note
 
 NAME = "verify"
 HELP = "verify the closed loop's linearized error dynamics (poles, modes, robustness, zeros)"
@@ -46,11 +53,8 @@ HELP = "verify the closed loop's linearized error dynamics (poles, modes, robust
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("platform", nargs="?", default=None,
-                        help="the controllers' model platform file (TOML); default: the bundled "
-                             "Quad-IO")
-    parser.add_argument("--plant", default=None, metavar="FILE",
-                        help="the true plant's platform file (default: the model's)")
+    add_platform_argument(parser, "the controllers' model: platform file")
+    add_plant_option(parser, "the model")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
     add_output_arguments(parser)
     parser.add_argument("--quick", action="store_true",
@@ -275,7 +279,7 @@ def _tolerance(args: argparse.Namespace) -> int:
         prepare_output_dir(args.out, force=args.force, create=False)
     report, curves = tolerance_report(
         scenario, duration=args.duration,
-        progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr))
+        progress=lambda msg: note(f"ioext verify: {msg}"))
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     report["files"] = ["tolerance.json", "tolerance.npz", "tolerance.png"]
     write_json(out / "tolerance.json", report)
@@ -390,7 +394,7 @@ def run(args: argparse.Namespace) -> int:
                                   ("min_phase_margin_deg", args.min_phase_margin))
                 if v is not None}
     report, arrays = verify(args.platform, args.plant, quick=args.quick, seed=args.seed,
-                            progress=lambda msg: print(f"ioext verify: {msg}", file=sys.stderr),
+                            progress=lambda msg: note(f"ioext verify: {msg}"),
                             **minimums)
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=args.force)
     if "status" in report:                         # singular at hover: the verdict alone
