@@ -64,7 +64,7 @@ from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_r
 from ioext_pin.platforms.rotors import wrench_matrix
 
 __all__ = ["ManipulatorProblem", "build_system", "load_manipulator_problem", "load_any_problem",
-           "plant_state_names",
+           "plant_state_names", "plant_kinematics",
            "TORQUE_RATE_PER_EFFORT"]
 
 #: Envelope of a torque channel's derivative: +- this many efforts per second (assumed).
@@ -117,6 +117,28 @@ def _internal_plant(manip: Manipulator) -> Plant:
                                PRIMARY_OUTPUTS)
 
 
+def plant_kinematics(manip: Manipulator, mb: Multibody,
+                     z: ca.SX) -> tuple[Kinematics, ca.SX, ca.SX]:
+    """The kinematics of every joint, the base's rotation ``R`` (world from base) and local
+    velocity ``nu = [v_b, w_b]`` at the plant state ``z`` (module docstring; with ``internal_velocity = "com"`` the base's position
+    and velocity follow from the CoM's and its offset ``c(q)`` in the base frame)."""
+    nj = mb.nj
+    p, v, omega = z[0:3], z[3:6], z[9:12]
+    q, dq = z[12:12 + nj], z[12 + nj:12 + 2 * nj]
+    R = rotation_rpy(z[6:9])
+    if manip.internal_velocity == "com":
+        # z holds the CoM's position and velocity: the base's follow from the CoM's offset
+        # c(q) in the base frame, and the CoM accelerates by the external force alone.
+        local = mb.kinematics(ca.SX.eye(3), ca.SX.zeros(3), ca.SX.zeros(6), q, dq)
+        c_q, dc_q = mb.com(local)
+        p_base = p - ca.mtimes(R, c_q)
+        v_base = v - ca.mtimes(R, ca.cross(omega, c_q) + dc_q)
+    else:
+        p_base, v_base = p, v
+    nu = ca.vertcat(ca.mtimes(R.T, v_base), omega)
+    return mb.kinematics(R, p_base, nu, q, dq), R, nu
+
+
 def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> CompactSystem:
     """The compact system of an aerial manipulator (module docstring)."""
     if aux not in AUX_KINDS:
@@ -130,9 +152,9 @@ def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> Compa
     k = len(rotors)
     z = ca.SX.sym("z", 12 + 2 * nj)
     c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", nj + k)
-    p, v, rpy, omega = z[0:3], z[3:6], z[6:9], z[9:12]
+    v, rpy, omega = z[3:6], z[6:9], z[9:12]
     q, dq = z[12:12 + nj], z[12 + nj:]
-    R = rotation_rpy(rpy)
+    kin, R, nu = plant_kinematics(manip, mb, z)
     inputs = []
     for i, joint in enumerate(manip.joints):
         if joint.actuator == "torque":
@@ -144,16 +166,6 @@ def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> Compa
     wrench = ca.vertcat(0, 0, c1[0], c1[1:4])
     if k:
         wrench += ca.mtimes(ca.DM(wrench_matrix(rotors, np.zeros(3))), c2[nj:])
-    if manip.internal_velocity == "com":
-        # z holds the CoM's position and velocity: the base's follow from the CoM's offset
-        # c(q) in the base frame, and the CoM accelerates by the external force alone.
-        local = mb.kinematics(ca.SX.eye(3), ca.SX.zeros(3), ca.SX.zeros(6), q, dq)
-        c_q, dc_q = mb.com(local)
-        p_base = p - ca.mtimes(R, c_q)
-        v_base = v - ca.mtimes(R, ca.cross(omega, c_q) + dc_q)
-    else:
-        p_base, v_base = p, v
-    nu = ca.vertcat(ca.mtimes(R.T, v_base), omega)
     acc = mb.forward_dynamics(R, nu, q, dq, ca.vertcat(*inputs),
                               [j.actuator == "servo" for j in manip.joints], wrench)
     if manip.internal_velocity == "com":
@@ -161,7 +173,6 @@ def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> Compa
     else:
         v_dot = ca.mtimes(R, acc.base[:3] + ca.cross(omega, nu[:3]))
     zdot = ca.vertcat(v, v_dot, euler_rates(rpy, omega), acc.base[3:], dq, acc.joints)
-    kin = mb.kinematics(R, p_base, nu, q, dq)
     plant = Plant.from_dynamics(z, c1, c2, zdot, ca.vertcat(v, rpy[2]),
                                 plant_state_names(manip), PRIMARY_OUTPUTS)
     internal = InternalModel(_internal_plant(manip),

@@ -59,13 +59,45 @@ class ArmMotion:
 
 def snap_profile(t: float, start: float, duration: float, order: int) -> np.ndarray:
     """``[s, s', ..., s^(order)]`` (1/s^k) of the minimum-snap profile at time ``t`` (s)."""
-    tau = (t - start) / duration
-    if tau <= 0.0:
-        return np.zeros(order + 1)
-    if tau >= 1.0:
-        return np.r_[1.0, np.zeros(order)]
-    return np.array([_SNAP.deriv(k)(tau) / duration ** k if k else _SNAP(tau)
-                     for k in range(order + 1)])
+    return snap_profiles(np.array([t], float), start, duration, order)[0]
+
+
+def snap_profiles(t: np.ndarray, start: float, duration: float, order: int) -> np.ndarray:
+    """(N, order + 1) :func:`snap_profile` at each of the times ``t`` (s)."""
+    tau = (np.asarray(t, float) - start) / duration
+    inside = np.clip(tau, 0.0, 1.0)
+    out = np.stack([_SNAP.deriv(k)(inside) / duration ** k if k else _SNAP(inside)
+                    for k in range(order + 1)], axis=1)
+    out[tau <= 0.0] = 0.0
+    out[tau >= 1.0] = np.r_[1.0, np.zeros(order)]
+    return out
+
+
+#: times evaluated by one mapped call of a reference function (:func:`_evaluate_at`)
+_CHUNK = 4096
+
+
+def _evaluate_at(fn: ca.Function, t: np.ndarray) -> np.ndarray:
+    """(N, rows, cols) the matrix ``fn(t)`` at each of the times ``t``: one mapped evaluation
+    per :data:`_CHUNK` times on NumPy memory (``Function.buffer``, no ``DM`` conversion; the
+    output densified: the buffer writes nonzeros only)."""
+    t = np.asarray(t, float).ravel()
+    rows, cols = fn.size1_out(0), fn.size2_out(0)
+    size = min(_CHUNK, max(t.size, 1))
+    s = ca.SX.sym("t")
+    dense = ca.Function(fn.name(), [s], [ca.densify(fn(s))])
+    buffer, trigger = dense.map(size).buffer()
+    out = np.empty((t.size, cols, rows))
+    chunk_in, chunk_out = np.empty(size), np.empty((size, cols, rows))
+    for start in range(0, t.size, size):
+        m = min(size, t.size - start)
+        chunk_in[:m] = t[start:start + m]
+        chunk_in[m:] = t[start + m - 1]
+        buffer.set_arg(0, chunk_in.data)  # type: ignore[call-arg]  # the binding takes the size
+        buffer.set_res(0, chunk_out.data)  # type: ignore[call-arg]  # the binding takes the size
+        trigger()
+        out[start:start + m] = chunk_out[:m]
+    return out.transpose(0, 2, 1)
 
 
 class ArmReference:
@@ -98,6 +130,10 @@ class ArmReference:
         """(order + 1, 3) ``v_d^(k)`` of the base (m/s^(k+1), world)."""
         return np.asarray(self._velocity(t), float)
 
+    def _velocities(self, t: np.ndarray) -> np.ndarray:
+        """(N, order + 1, 3) :meth:`velocity` at each of the times ``t``."""
+        return _evaluate_at(self._velocity, t)
+
     def advance(self, dt: float) -> None:
         """Integrate the base's desired displacement ``F`` over ``[t, t + dt]`` (Simpson)."""
         t = self.t
@@ -107,25 +143,45 @@ class ArmReference:
 
     def slots(self) -> np.ndarray:
         """The desired slots at the current time :attr:`t`."""
-        t, arm = self.t, self.arm
-        vel = self.velocity(t)
-        yaw = np.asarray(self._yaw(t), float).ravel()
+        yaw = np.asarray(self._yaw(self.t), float).ravel()
+        return self._rows(np.array([self.t]), self.velocity(self.t)[None], yaw[None],
+                          self.displacement[None])[0]
+
+    def table(self, steps: int, dt: float) -> np.ndarray:
+        """(steps + 1, slots) the desired slots at ``t_k = t + k dt`` (s), ``k = 0..steps``:
+        what :meth:`slots` gives after ``k`` calls of ``advance(dt)`` (to rounding: the times
+        are ``t + k dt``, not sums), all at once; the state is left unchanged."""
+        t = self.t + dt * np.arange(steps + 1)
+        vel = self._velocities(np.r_[t, t[:-1] + dt / 2])
+        v0 = vel[:steps + 1, 0]
+        increments = dt / 6 * (v0[:-1] + 4 * vel[steps + 1:, 0] + v0[1:])
+        displacement = self.displacement + np.vstack([np.zeros((1, 3)),
+                                                      np.cumsum(increments, axis=0)])
+        return self._rows(t, vel[:steps + 1], _evaluate_at(self._yaw, t)[:, :, 0], displacement)
+
+    def _rows(self, t: np.ndarray, vel: np.ndarray, yaw: np.ndarray,
+              displacement: np.ndarray) -> np.ndarray:
+        """(N, slots) the desired slots at the times ``t`` (s) from the base's ``v_d^(k)``
+        (N, order + 1, 3), yaw ``psi_d^(k)`` (N, order + 1) and desired displacement (N, 3)
+        there."""
+        arm = self.arm
         follow = 1.0 if arm.follow_base else 0.0
-        s = snap_profile(t, arm.line_start, arm.line_duration, self.order)
-        out: list[float] = []
+        s = snap_profiles(t, arm.line_start, arm.line_duration, self.order)
+        zeros = np.zeros((t.size, max(self.rho)))
+        out: list[np.ndarray] = []
         for name, r, y0 in zip(self.outputs, self.rho, self.y0):
             if name in ("vx", "vy", "vz"):
-                row = vel[:r + 1, "xyz".index(name[-1])]
+                block = vel[:, :r + 1, "xyz".index(name[-1])]
             elif name == "psi":
-                row = yaw[:r + 1]
+                block = yaw[:, :r + 1]
             elif name.startswith(("ee_p", "ee_v")) and name[-1] in "xyz":
                 a = "xyz".index(name[-1])
                 # the position path and its derivatives, orders 0..r+1
-                path = (np.r_[self.displacement[a], vel[:r + 1, a]] * follow
-                        + arm.line[a] * s[:r + 2])
-                row = (path[:r + 1] + np.r_[y0, np.zeros(r)] if name.startswith("ee_p")
-                       else path[1:r + 2])
+                path = (np.column_stack([displacement[:, a], vel[:, :r + 1, a]]) * follow
+                        + arm.line[a] * s[:, :r + 2])
+                block = (path[:, :r + 1] + np.r_[y0, np.zeros(r)] if name.startswith("ee_p")
+                         else path[:, 1:r + 2])
             else:
-                row = np.r_[y0, np.zeros(r)]
-            out.extend(row)
-        return np.array(out, float)
+                block = np.column_stack([np.full(t.size, y0), zeros[:, :r]])
+            out.append(block)
+        return np.hstack(out)

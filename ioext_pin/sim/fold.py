@@ -50,6 +50,7 @@ from ioext_pin.sim.plant import (
 from ioext_pin.sim.realism import ESTIMATED_STATES, PlantDynamics
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
+           "BoundFold", "run_blocks", "rk4_function", "rk4_substeps", "sim_step_function",
            "extra_states", "measurement_channels",
            "InputPipeline", "CHUNK", "TAIL", "FOLD_OPT_LEVEL"]
 
@@ -71,21 +72,25 @@ FOLD_OPT_LEVEL = 3
 def _rk4_function(plant: ca.Function, h: float, n_held: int | None = None) -> ca.Function:
     """One classical RK4 step of length ``h`` with held inputs: ``(x, v1, u2, n, theta) -> x+``
     (and the delayed command ``held`` last when ``n_held`` is given: the truer plant's)."""
-    x, v1 = ca.SX.sym("x", plant.size1_in(0)), ca.SX.sym("v1", plant.size1_in(1))
-    u2, n = ca.SX.sym("u2", plant.size1_in(2)), ca.SX.sym("n", plant.size1_in(3))
-    theta = ca.SX.sym("theta", N_THETA)
-    extra = [] if n_held is None else [ca.SX.sym("held", n_held)]
+    return rk4_function(plant, h, ["x", "v1", "u2", "n", "theta"]
+                        + ([] if n_held is None else ["held"]))
+
+
+def rk4_function(derivative: ca.Function, h: float, names: Sequence[str]) -> ca.Function:
+    """One classical RK4 step of length ``h`` of ``x' = derivative(x, *held)`` (its first
+    output) with the other inputs held: ``rk4(x, *held) -> x_next``; ``names`` name the
+    inputs (``x`` first)."""
+    x, *held = (ca.SX.sym(name, derivative.size1_in(i)) for i, name in enumerate(names))
 
     def f(xs: ca.SX) -> ca.SX:
-        return plant(xs, v1, u2, n, theta, *extra)[0]
+        return derivative.call([xs, *held])[0]
 
     k1 = f(x)
     k2 = f(x + 0.5 * h * k1)
     k3 = f(x + 0.5 * h * k2)
     k4 = f(x + h * k3)
     x_next = ca.cse(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-    return ca.Function("rk4", [x, v1, u2, n, theta, *extra], [x_next],
-                       ["x", "v1", "u2", "n", "theta"] + ["held"] * len(extra), ["x_next"])
+    return ca.Function("rk4", [x, *held], [x_next], list(names), ["x_next"])
 
 
 def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, dt: float,
@@ -111,13 +116,13 @@ def step_function(law: ControlLaw, params: PlantParameters, wall: Wall | None, d
     _, fc, tip, aux, thrust = plant(x, ca.SX.zeros(4), ca.SX.zeros(params.n_aux), n, theta)
     v1, u2, u, y, yd, zdot, refs = law.function(x, t, z, delta, fc)
     rk4 = _rk4_function(plant, dt / substeps)
-    x_next = _substeps(rk4, substeps, x, (v1, u2, n, theta))
+    x_next = rk4_substeps(rk4, substeps, x, (v1, u2, n, theta))
     X_next = ca.vertcat(x_next, z + dt * zdot)
     rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust, v1, refs)
-    return _sim_step(X, theta, t, n, delta, X_next, rec)
+    return sim_step_function(X, theta, t, n, delta, X_next, rec)
 
 
-def _substeps(rk4: ca.Function, substeps: int, x: ca.SX, held: tuple[ca.SX, ...]) -> ca.SX:
+def rk4_substeps(rk4: ca.Function, substeps: int, x: ca.SX, held: tuple[ca.SX, ...]) -> ca.SX:
     """``substeps`` calls of ``rk4`` from ``x`` with the inputs ``held``."""
     if substeps == 1:
         return rk4(x, *held)
@@ -125,12 +130,14 @@ def _substeps(rk4: ca.Function, substeps: int, x: ca.SX, held: tuple[ca.SX, ...]
     return sub(x, *[ca.repmat(v, 1, substeps) for v in held])[:, -1]
 
 
-def _sim_step(X: ca.SX, theta: ca.SX, t: ca.SX, n: ca.SX, delta: ca.SX, X_next: ca.SX,
-              rec: ca.SX) -> ca.Function:
+def sim_step_function(X: ca.SX, theta: ca.SX, t: ca.SX, n: ca.SX, delta: ca.SX,
+                      X_next: ca.SX, rec: ca.SX, name: str = "sim_step") -> ca.Function:
+    """``name(X, theta, t, n, delta) -> (X_next, rec)``: the signature every fold is built
+    on (:class:`BoundFold` binds it)."""
     # dense outputs (Function.buffer writes nonzeros only, structural zeros would shift columns);
     # common subexpressions of controller and plant merged (halves the instruction count)
     X_next, rec = ca.cse([ca.densify(X_next), ca.densify(rec)])
-    return ca.Function("sim_step", [X, theta, t, n, delta], [X_next, rec],
+    return ca.Function(name, [X, theta, t, n, delta], [X_next, rec],
                        ["X", "theta", "t", "n", "delta"], ["X_next", "rec"])
 
 
@@ -181,10 +188,10 @@ def _realism_step_function(law: ControlLaw, params: PlantParameters, wall: Wall 
     else:
         line_next = ca.SX.zeros(0)
     rk4 = _rk4_function(plant, dt / substeps, held.numel())
-    xa_next = _substeps(rk4, substeps, xa, (v1, u2, na_noise, theta, held))
+    xa_next = rk4_substeps(rk4, substeps, xa, (v1, u2, na_noise, theta, held))
     X_next = ca.vertcat(xa_next[:ns], z + dt * zdot, xa_next[ns:], line_next, xh)
     rec = ca.vertcat(y, yd, u, fc, tip, aux, thrust, v1, refs)
-    return _sim_step(X, theta, t, n, delta, X_next, rec)
+    return sim_step_function(X, theta, t, n, delta, X_next, rec)
 
 
 class FoldKey(NamedTuple):
@@ -238,7 +245,7 @@ def compiled_fold(controller: Controller, plant: PlantKey, wall: Wall | None, dt
     return compiled_folds([FoldKey(controller, plant, wall, dt, substeps, dynamics)])[0][size]
 
 
-class _Fold:
+class BoundFold:
     """One compiled fold bound to NumPy memory through ``Function.buffer``; a partial block is
     padded (held last time, zero noise and perturbation) and its extra steps discarded."""
 
@@ -284,28 +291,36 @@ class Folds:
         (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps,
                                               dynamics)])
         channels = params.n_noise + measurement_channels(dynamics)
-        self.folds = {size: _Fold(fn, size, width, channels, law.n_slots, n_rec,
+        self.folds = {size: BoundFold(fn, size, width, channels, law.n_slots, n_rec,
                                   params.theta) for size, fn in compiled.items()}
 
     def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
             delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
             ready: Callable[[int], None] = lambda rows: None) -> None:
-        """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
-        steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
-        ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
-        by returning True; ``ready(n)`` returns once the first ``n`` rows of ``noise`` and
-        ``delta`` are final (:meth:`InputPipeline.wait`)."""
-        steps = len(times)
-        done = 0
-        while done < steps:
-            size = CHUNK if steps - done >= CHUNK else TAIL
-            end = min(done + size, steps)
-            ready(end)
-            self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
-                                 xs[done + 1:end + 1], recs[done:end])
-            if check(xs[done:end], recs[done:end], done):
-                break
-            done = end
+        """:func:`run_blocks` over this simulator's folds."""
+        run_blocks(self.folds, xs, recs, times, noise, delta, check, ready)
+
+
+def run_blocks(folds: dict[int, BoundFold], xs: np.ndarray, recs: np.ndarray,
+               times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+               check: Callable[[np.ndarray, np.ndarray, int], bool],
+               ready: Callable[[int], None] = lambda rows: None) -> None:
+    """Fill ``xs[1:]`` (from ``xs[0]``) and ``recs`` for ``len(times)`` steps with the bound
+    ``folds`` (:data:`CHUNK` and :data:`TAIL` steps): blocks of ``CHUNK`` steps, the remainder
+    in blocks of ``TAIL``. ``check(xs, recs, offset)`` sees each block before the next one
+    starts and stops the run by returning True; ``ready(n)`` returns once the first ``n`` rows
+    of ``noise`` and ``delta`` are final (:meth:`InputPipeline.wait`)."""
+    steps = len(times)
+    done = 0
+    while done < steps:
+        size = CHUNK if steps - done >= CHUNK else TAIL
+        end = min(done + size, steps)
+        ready(end)
+        folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
+                        xs[done + 1:end + 1], recs[done:end])
+        if check(xs[done:end], recs[done:end], done):
+            break
+        done = end
 
 
 class InputPipeline:

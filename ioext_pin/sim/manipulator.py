@@ -30,23 +30,35 @@ about the base origin).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from ioext_pin.engine.tracking import tracking_law
 from ioext_pin.errors import ConfigError, SingularityError
+from ioext_pin.gamma.batch import batch_kernel
+from ioext_pin.platforms.joint_torques import joint_unit, torque_joints
 from ioext_pin.platforms.manipulator import Manipulator, load_manipulator
 from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
 from ioext_pin.sim.arm_reference import ArmReference
+from ioext_pin.sim.manipulator_kernel import ArmFolds
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import Scenario
-from ioext_pin.sim.status import SINGULAR, STOPPED, StatusChecker, feasibility_status
+from ioext_pin.sim.status import (
+    SINGULAR,
+    STOPPED,
+    MatrixMetric,
+    StatusChecker,
+    feasibility_status,
+)
 
 __all__ = ["ArmSimulation", "simulate_manipulator", "GammaCondition", "unsupported_settings"]
 
-#: samples checked together by the status checker
+#: samples checked together by the status checker (the stepped back-end)
 _BLOCK = 250
+#: a stop the status checker does not see: (sample, status), or None
+_Stop = tuple[int, str] | None
 
 
 class GammaCondition:
@@ -114,6 +126,10 @@ class ArmSimulation:
         self.controller = self.problem.internal_controller
         self.mixer = manip.vehicle.mixer(np.zeros(3))
         self.nz = self.problem.system.n1 - 2
+        names = self.problem.state_names
+        self._joint_columns = [names.index(f"q_{j.alias}") for j in manip.joints]
+        self._joint_lower = np.array([j.lower for j in manip.joints])
+        self._joint_upper = np.array([j.upper for j in manip.joints])
 
     def initial_state(self) -> np.ndarray:
         """``[z, f3, df3]`` at ``t = 0``: the scenario's ``[initial]`` position, velocity,
@@ -131,15 +147,22 @@ class ArmSimulation:
         zdot = self.plant.derivative(x[:nz], np.r_[x[nz], v1[1:4]], u2)
         return np.r_[zdot, x[nz + 1], v1[0]]
 
-    def _joint_outside(self, x: np.ndarray) -> str:
-        """``q_ALIAS = v outside [lower, upper]`` for the first joint beyond its position
-        limits (the platform file's, within the URDF's), else ``""``."""
-        names = self.problem.state_names
-        for j in self.manip.joints:
-            q = x[names.index(f"q_{j.alias}")]
+    def _joints_outside(self, x: np.ndarray) -> np.ndarray:
+        """(N,) True at the states ``x`` (N, n) where a joint is beyond its position limits
+        (the platform file's, within the URDF's)."""
+        q = x[:, self._joint_columns]
+        return np.any((q < self._joint_lower) | (q > self._joint_upper), axis=1)
+
+    def _joint_stop(self, k: int, x: np.ndarray, times: np.ndarray) -> tuple[int, str]:
+        """The stop at sample ``k`` (state ``x``) for the first joint beyond its limits:
+        ``stopped by the joint limits at t = ... s: q_ALIAS = v outside [lower, upper]``."""
+        for j, column in zip(self.manip.joints, self._joint_columns):
+            q = x[column]
             if not j.lower <= q <= j.upper:
-                return f"q_{j.alias} = {q:.4g} outside [{j.lower:.4g}, {j.upper:.4g}]"
-        return ""
+                return k, (f"{STOPPED} by the joint limits at t = {times[k]:.3f} s: "
+                           f"q_{j.alias} = {q:.4g} outside [{j.lower:.4g}, {j.upper:.4g}] "
+                           "(platform file)")
+        raise AssertionError("no joint outside its limits")
 
     def _step(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, dt: float,
               substeps: int) -> np.ndarray:
@@ -155,34 +178,80 @@ class ArmSimulation:
 
     def run(self, seed: int | None = None,
             progress: Callable[[float], None] | None = None) -> SimResult:
-        """Fly the scenario; ``progress(t)`` is called every block of samples."""
+        """Fly the scenario with the scenario's ``backend`` (module docstring);
+        ``progress(t)`` is called every block of samples."""
         scenario, problem, nz = self.scenario, self.problem, self.nz
         dt, steps, sub = scenario.dt, scenario.steps, scenario.substeps
-        p, m = problem.p, problem.m
         x = self.initial_state()
         y0 = self.plant.outputs(x[:nz], problem.output_names)
         ref = ArmReference(scenario.reference, scenario.arm, problem.output_names, self.rho, y0)
         n_refs = problem.system.internal_controller_fn.size1_in(1)
-        layout = RecordLayout(p=p, m=m, k=0, r=len(self.mixer), v=4, s=n_refs)
-        sl = layout.slices
+        layout = RecordLayout(p=problem.p, m=problem.m, k=0, r=len(self.mixer), v=4, s=n_refs)
         times = np.arange(steps + 1) * dt
-        xs = np.full((steps + 1, problem.n), np.nan)
+        xs = np.full((steps + 2, problem.n), np.nan)   # one more: the compiled fold's last
         recs = np.full((steps + 1, layout.width), np.nan)
-        checker = StatusChecker(scenario.limits, times, GammaCondition(problem), "Gamma",
-                                layout, problem.output_names, problem.state_names)
+        xs[0] = x
+        compiled = scenario.backend == "compiled"
+        evaluator: MatrixMetric = (batch_kernel(problem.Gamma_fn) if compiled
+                                   else GammaCondition(problem))
+        checker = StatusChecker(scenario.limits, times, evaluator, "Gamma", layout,
+                                problem.output_names, problem.state_names)
+        run = self._run_compiled if compiled else self._run_stepped
+        end, stop = run(ref, xs, recs, layout, checker, progress)
+        if checker.bad is None and stop is not None:
+            checker.mark(*stop)
+        n = checker.bad if checker.bad is not None else end
+        return self._result(checker.status, times[:n], xs[:n], recs[:n], layout, seed)
+
+    def _run_compiled(self, ref: ArmReference, xs: np.ndarray, recs: np.ndarray,
+                      layout: RecordLayout, checker: StatusChecker,
+                      progress: Callable[[float], None] | None) -> tuple[int, _Stop]:
+        """The compiled loop (:mod:`ioext_pin.sim.manipulator_kernel`): ``(end, stop)``, the
+        samples flown and a stop the checker does not see (the joint limits)."""
+        scenario = self.scenario
+        steps = scenario.steps
+        times = checker.times
+        folds = ArmFolds(self.problem, self.gains, scenario.dt, scenario.substeps,
+                         layout.width)
+        yd = ref.table(steps, scenario.dt)
+        outcome: list[tuple[int, _Stop]] = [(steps + 1, None)]
+
+        def check(x: np.ndarray, r: np.ndarray, offset: int) -> bool:
+            outside = self._joints_outside(x)
+            k = int(np.argmax(outside)) if outside.any() else len(x)
+            if k and checker(x[:k], r[:k], offset):
+                return True
+            if k < len(x):
+                outcome[0] = (offset + k, self._joint_stop(offset + k, x[k], times))
+                return True
+            if progress is not None:
+                progress(float(times[min(offset + len(x), steps)]))
+            return False
+
+        folds.run(xs, recs, times, yd, check)
+        return outcome[0]
+
+    def _run_stepped(self, ref: ArmReference, xs: np.ndarray, recs: np.ndarray,
+                     layout: RecordLayout, checker: StatusChecker,
+                     progress: Callable[[float], None] | None) -> tuple[int, _Stop]:
+        """The reference loop, step by step in Python on Pinocchio's plant: ``(end, stop)``
+        as :meth:`_run_compiled`."""
+        scenario, problem, nz = self.scenario, self.problem, self.nz
+        dt, steps, sub = scenario.dt, scenario.steps, scenario.substeps
+        sl = layout.slices
+        times = checker.times
         fid = self.manip.model.getFrameId(self.manip.end_effector)
         first = np.r_[0, np.cumsum(np.array(self.rho) + 1)][:-1]     # order-0 slots of yd
-        stop: tuple[int, str] | None = None      # a bad sample the checker does not see
+        stop: _Stop = None                       # a bad sample the checker does not see
         start, end = 0, steps + 1
+        x = xs[0].copy()
         for k in range(steps + 1):
             xs[k] = x
             if not np.all(np.isfinite(x)):
                 end = k + 1                      # the checker names it: diverged
                 break
-            outside = self._joint_outside(x)
-            if outside:
-                stop, end = (k, f"{STOPPED} by the joint limits at t = {times[k]:.3f} s: "
-                                f"{outside} (platform file)"), k
+            if self._joints_outside(x[None])[0]:
+                stop, end = self._joint_stop(k, x, times), k
                 break
             try:
                 yd = ref.slots()
@@ -214,33 +283,51 @@ class ArmSimulation:
                     progress(float(times[k + 1]))
         if checker.bad is None and end > start:
             checker(xs[start:end], recs[start:end], start)
-        if checker.bad is None and stop is not None:
-            checker.mark(*stop)
-        n = checker.bad if checker.bad is not None else end
-        status = checker.status
+        return end, stop
+
+    def _result(self, status: str, times: np.ndarray, xs: np.ndarray, recs: np.ndarray,
+                layout: RecordLayout, seed: int | None) -> SimResult:
+        """The run's :class:`SimResult`; a completed run judged for the rotors' thrusts and
+        the torque joints' efforts (:func:`~ioext_pin.sim.status.feasibility_status`)."""
+        scenario, problem = self.scenario, self.problem
+        sl = layout.slices
         limits = self.manip.vehicle.legacy_rotors
         rotor_limits = np.array([[r.thrust_min, r.thrust_max] for r in limits])
         rotor_names = tuple(r.name for r in limits)
+        joints = self.joint_usage(recs[:, sl["u"]])
         if status == "completed":
-            usage = actuator_usage(recs[:n, sl["rotor_thrust"]], rotor_limits, rotor_names)
-            status = feasibility_status(usage, scenario.limits) or status
+            usage = actuator_usage(recs[:, sl["rotor_thrust"]], rotor_limits, rotor_names)
+            status = feasibility_status(usage + joints, scenario.limits) or status
         config = {"scenario": scenario.name, "controller": "quad-io", "seed": seed,
-                  "platform": str(scenario.platform_path), "backend": "pinocchio",
-                  "dt": dt, "substeps": sub, "duration": scenario.duration,
+                  "platform": str(scenario.platform_path), "backend": scenario.backend,
+                  "dt": scenario.dt, "substeps": scenario.substeps,
+                  "duration": scenario.duration,
                   "input_names": list(problem.input_names), "manipulator": True,
                   "end_effector": self.manip.end_effector,
                   "relative_degree": list(self.rho), "arm": {
                       "line": list(scenario.arm.line), "line_start": scenario.arm.line_start,
                       "line_duration": scenario.arm.line_duration,
-                      "follow_base": scenario.arm.follow_base}}
-        return SimResult(t=times[:n], x=xs[:n], y=recs[:n, sl["y"]], yd=recs[:n, sl["yd"]],
-                         u=recs[:n, sl["u"]], contact_force=recs[:n, sl["contact_force"]],
-                         tip_position=recs[:n, sl["tip_position"]],
-                         aux_thrust=np.zeros((n, 0)),
-                         rotor_thrust=recs[:n, sl["rotor_thrust"]], status=status,
+                      "follow_base": scenario.arm.follow_base},
+                  "joint_torques": joints}
+        return SimResult(t=times, x=xs, y=recs[:, sl["y"]], yd=recs[:, sl["yd"]],
+                         u=recs[:, sl["u"]], contact_force=recs[:, sl["contact_force"]],
+                         tip_position=recs[:, sl["tip_position"]],
+                         aux_thrust=np.zeros((len(times), 0)),
+                         rotor_thrust=recs[:, sl["rotor_thrust"]], status=status,
                          state_names=problem.state_names, output_names=problem.output_names,
                          rotor_names=rotor_names, rotor_limits=rotor_limits, config=config,
-                         v1=recs[:n, sl["v1"]], internal_reference=recs[:n, sl["refs"]])
+                         v1=recs[:, sl["v1"]], internal_reference=recs[:, sl["refs"]])
+
+    def joint_usage(self, u: np.ndarray) -> list[dict[str, Any]]:
+        """Per torque-actuated joint, the rows of :func:`~ioext_pin.sim.result.actuator_usage`
+        of the torques ``u`` demanded (columns of the inputs, N m or N) against ``[-effort,
+        effort]``, marked ``kind = "joint"`` with their ``unit``."""
+        joints = torque_joints(self.manip)
+        columns = [self.problem.p1 + k for k, _ in joints]
+        limits = np.array([[-j.effort, j.effort] for _, j in joints]).reshape(-1, 2)
+        rows = actuator_usage(u[:, columns], limits, tuple(j.alias for _, j in joints))
+        return [row | {"kind": "joint", "unit": joint_unit(j)}
+                for row, (_, j) in zip(rows, joints)]
 
 
 def simulate_manipulator(scenario: Scenario, *, seed: int | None = None,
