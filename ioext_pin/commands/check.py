@@ -9,13 +9,15 @@ bound, :mod:`ioext_pin.engine.certify`; ``--budget`` seconds per matrix): proven
 the state) / undecided (open volume, smallest bound). Then feasibility: the hover trim of every
 rotor and the thrust range each rotor must cover over the envelope (the collective thrust ``f3``
 through the legacy mixer at zero torque, the auxiliary thrusts directly) against its range
-``[thrust_min, thrust_max]`` (both limits).
+``[thrust_min, thrust_max]`` (both limits); for an aerial manipulator also the torque each
+torque-actuated joint gives at hover with the arm at home against its effort
+(:mod:`ioext_pin.platforms.joint_torques`).
 
 Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1's (``proven``,
 ``satisfied`` for a sampled check without failure, ``violated``, ``undecided``),
 ``feasibility.status`` is ``feasible`` / ``infeasible``. Exit code 0 when Theorem 1 is shown
 (proven, or satisfied on the samples) and the platform is feasible; 1 when Theorem 1 is violated
-or undecided, or a rotor's range cannot hold the demand (or the problem is structurally
+or undecided, or a rotor's range (or a joint's effort) cannot hold the demand (or the problem is structurally
 defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller model) adds
 its comparison with the platform's model and the outer loop's hover poles and steady-state error
 when it flies (``internal_controller`` in the JSON; not part of the verdict).
@@ -37,6 +39,7 @@ from ioext_pin.errors import EXIT_NEGATIVE
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
+    from ioext_pin.platforms.joint_torques import JointTorque
     from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
     from ioext_pin.platforms.model import ThrustDemand, TrimThrust
     from ioext_pin.platforms.quadrotor import QuadrotorProblem
@@ -81,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.engine.theorem import check
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
     from ioext_pin.outputs import strict_json_dumps
+    from ioext_pin.platforms.joint_torques import hover_joint_torques
     from ioext_pin.platforms.manipulator_problem import load_any_problem
 
     refuse_if_too_large(f"check --samples {args.samples}",
@@ -94,17 +98,21 @@ def run(args: argparse.Namespace) -> int:
     assert envelope is not None  # check() raised a ConfigError otherwise
     trim = problem.platform.hover_trim()
     demand = envelope_thrust_demand(problem, envelope)
-    problems = feasibility_problems(trim, demand)
+    joints = hover_joint_torques(problem.manipulator) if hasattr(problem, "manipulator") else ()
+    problems = feasibility_problems(trim, demand) + joint_problems(joints)
     internal = internal_report(args.platform, args.internal) if args.internal else None
     feasible_line = ("feasibility: feasible (hover trim and envelope demand inside every "
-                     "rotor's range)" if not problems else
+                     f"rotor's range{', hover joint torques within their efforts' if joints else ''})"
+                     if not problems else
                      "feasibility: infeasible (" + "; ".join(problems) + ")")
     if args.json:
         data = report.to_dict()
         data["platform"] = args.platform or "bundled quad_io"
         data["aux"] = args.aux
-        data["hover_trim"] = {"within_limits": all(t.within_limits for t in trim),
+        data["hover_trim"] = {"within_limits": all(t.within_limits for t in trim + joints),
                               "rotors": [t.to_dict() for t in trim]}
+        if joints:
+            data["hover_trim"]["joints"] = [j.to_dict() for j in joints]
         data["envelope_thrust"] = {"within_limits": all(d.within_limits for d in demand),
                                    "rotors": [d.to_dict() for d in demand]}
         data["feasibility"] = {"status": "infeasible" if problems else "feasible",
@@ -115,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         lines = report.summary_text().splitlines()
         lines[-1:-1] = [format_trim(trim), format_demand(demand)] + (
+            [format_joint_torques(joints)] if joints else []) + (
             [str(internal["line"])] if internal is not None else [])
         lines.append(feasible_line)
         print("\n".join(lines))
@@ -141,6 +150,21 @@ def feasibility_problems(trim: tuple[TrimThrust, ...],
             out.append(f"rotor {d.name}: the envelope needs {d.high:.4g} N, above its maximum "
                        f"{d.thrust_max:g} N")
     return out
+
+
+def joint_problems(joints: tuple[JointTorque, ...]) -> list[str]:
+    """One phrase per torque-actuated joint whose hover torque exceeds its effort."""
+    return [f"joint {j.name}: hover torque {j.torque:.4g} {j.unit} beyond its effort "
+            f"{j.effort:g} {j.unit}" for j in joints if not j.within_limits]
+
+
+def format_joint_torques(joints: tuple[JointTorque, ...]) -> str:
+    """One line: every torque-actuated joint's hover torque against its effort."""
+    cells = ", ".join(f"{j.name} {j.torque:.3g} of {j.effort:g} {j.unit}"
+                      f"{'' if j.within_limits else ' (OUTSIDE)'}" for j in joints)
+    ok = all(j.within_limits for j in joints)
+    return (f"Hover joint torques (arm at home): {cells} -> "
+            f"{'within' if ok else 'OUTSIDE'} the efforts")
 
 
 def internal_report(platform: str | None, path: str) -> dict[str, object]:

@@ -74,9 +74,9 @@ _VALUES_PER_STEP = 96
 #: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
 #: used for the up-front time refusal.
 _SECONDS_PER_STEP = 1.0e-6
-#: An aerial manipulator's step (Python, Pinocchio; measured ~1.5 ms for Borinot, with margin):
-#: the up-front time refusal of its runs.
-_ARM_SECONDS_PER_STEP = 2.0e-3
+#: An aerial manipulator's step per back-end (compiled: ~4-7 us for Borinot and Hextilt; Python
+#: with Pinocchio: ~1.5 ms for Borinot; with margin): the up-front time refusal of its runs.
+_ARM_SECONDS_PER_STEP = {"compiled": 2.0e-5, "pinocchio": 2.0e-3}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -306,7 +306,7 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
                         estimate_memory((steps, _VALUES_PER_STEP)),
-                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP,
+                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP[scenario.backend],
                         hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
@@ -330,8 +330,8 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         print(strict_json_dumps(payload, indent=1))
     else:
         print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
-              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
-              f"step), noise off\n")
+              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend "
+              f"{scenario.backend}, noise off\n")
         print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
         tail = result.t >= result.t_end - 2.0
         for i, n in enumerate(result.output_names):

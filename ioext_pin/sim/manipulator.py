@@ -15,16 +15,28 @@ One step from ``t_k`` (step ``dt``), as for a rigid platform (:mod:`ioext_pin.si
    integrated over ``[t_k, t_k + dt]`` with classical RK4 (``substeps`` steps), ``v1`` and the
    joint commands ``u2`` held; ``f3`` integrates ``d2f3`` twice.
 
-Back-end: this loop in Python, step by step (the scenario's ``backend`` is not used). Not
-modelled here (refused with one line): noise, reference perturbations, mismatch, a wall,
+Back-ends (the scenario's ``backend``):
+
+- ``"compiled"`` (the default): the whole loop, with the CasADi multibody ABA of the problem as
+  the plant, compiled and folded over blocks of steps (:mod:`ioext_pin.sim.manipulator_kernel`);
+  the desired slots of every step computed at once (:meth:`ArmReference.table`); a 40 s run of
+  Borinot takes ~0.2 s (``analysis/bench/bench_manipulator.py``);
+- ``"pinocchio"``: the reference, this loop in Python step by step with Pinocchio's plant
+  (``--set backend=pinocchio``), ~1 ms per step. The tests compare both to 1e-9 relative.
+
+Not modelled here (refused with one line): noise, reference perturbations, mismatch, a wall,
 ``[realism]``, integral action, another flying internal controller or plant, an exported
 library, the plain Quad (``controller = "quad"``), joint integrators and auxiliary rotors.
 The run is judged by :class:`~ioext_pin.sim.status.StatusChecker` (the one status vocabulary;
-``Gamma``'s condition number at every sample), stopped when a joint leaves its position limits
+``Gamma``'s condition number: :class:`GammaCondition` stepped, the compiled batch kernel of
+:mod:`ioext_pin.gamma.batch` compiled), stopped when a joint leaves its position limits
 (``stopped by the joint limits at t = ... s: q_ALIAS = ... outside [lo, hi]``: the arm cannot
 go there, and the bundled limits keep the elbows off their stretched singularity), and, when it
-completed, judged for the rotors' thrust feasibility (legacy rotors through the vehicle's mixer
-about the base origin).
+completed, judged for feasibility as a rigid platform's rotors are
+(:func:`~ioext_pin.sim.status.feasibility_status`, the same tolerances): the legacy rotors'
+thrusts (through the vehicle's mixer about the base origin) and each torque-actuated joint's
+demanded torque against ``[-effort, effort]`` (``infeasible: joint j1 demanded ... N m``;
+:mod:`ioext_pin.platforms.joint_torques`; the rows are ``config["joint_torques"]``).
 """
 
 from __future__ import annotations

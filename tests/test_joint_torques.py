@@ -1,0 +1,110 @@
+"""Issue 26 item 5: joint-torque limits accounted as for the rotors
+(:mod:`ioext_pin.platforms.joint_torques`, ``ioext check``, ``ioext simulate``).
+
+- the hover torque of every torque joint (subtrees' weights) equals the joint entries of
+  ``pin.computeGeneralizedGravity`` at home (an independent computation), on Borinot and on a
+  variant of Hextilt whose five joints (three parallel axes, two others) are torque-driven;
+- a Borinot whose elbow's effort is below its hover torque is infeasible at ``check`` (exit 1,
+  the joint named) and in ``simulate`` (the run's demanded torque, the rotors' thresholds); the
+  bundled one is feasible in both.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ioext_pin.cli import main
+from ioext_pin.platforms.joint_torques import hover_joint_torques
+from ioext_pin.platforms.manipulator import load_manipulator
+from ioext_pin.sim.manipulator import ArmSimulation
+from ioext_pin.sim.scenario import load_scenario
+
+BORINOT_JOINTS = """
+[[joints]]
+name = "flying_arm_2__j_bl_link1"
+alias = "j1"
+actuator = "torque"
+home = {home1}
+
+[[joints]]
+name = "flying_arm_2__j_link1_link2"
+alias = "j2"
+actuator = "torque"
+home = 0.8
+limits = [0.3, 1.6707963267948966]
+{effort}
+"""
+
+
+def _borinot(tmp_path, effort: str = "", home1: float = 0.0):
+    path = tmp_path / "borinot_weak.toml"
+    path.write_text('extends = "borinot_fa2_com"\nname = "Borinot weak elbow"\n'
+                    + BORINOT_JOINTS.format(effort=effort, home1=home1))
+    return path
+
+
+def _hextilt_torque(tmp_path):
+    joints = "".join(
+        f'\n[[joints]]\nname = "{name}"\nalias = "j{k + 1}"\nactuator = "torque"\n'
+        f"home = {home}\n"
+        for k, (name, home) in enumerate([
+            ("flying_arm_5__j_base_link_link_1", 0.4),
+            ("flying_arm_5__j_link_1_link_2", 0.8),
+            ("flying_arm_5__j_link_2_link_3", -0.8),
+            ("flying_arm_5__j_link_3_link_4", 0.5),
+            ("flying_arm_5__j_link_4_link_5", -0.3)]))
+    path = tmp_path / "hextilt_torque.toml"
+    path.write_text('extends = "hextilt_fa5_com"\nname = "Hextilt torque arm"\n' + joints)
+    return path
+
+
+@pytest.mark.parametrize("which", ["borinot", "borinot_bent", "hextilt"])
+def test_hover_torques_are_pinocchios_generalized_gravity(tmp_path, which):
+    path = (_hextilt_torque(tmp_path) if which == "hextilt"
+            else _borinot(tmp_path, home1=0.6 if which == "borinot_bent" else 0.0))
+    manip = load_manipulator(path)
+    torques = hover_joint_torques(manip)
+    assert [t.name for t in torques] == [j.alias for j in manip.joints]
+    gravity = pin.computeGeneralizedGravity(manip.model, manip.model.createData(),
+                                            manip.home_configuration())
+    got = np.array([t.torque for t in torques])
+    expected = gravity[6:]
+    assert np.abs(expected).max() > 1e-2           # the arm is loaded: not a trivial zero
+    assert np.allclose(got, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_servo_joints_are_not_judged():
+    assert hover_joint_torques(load_manipulator("hextilt_fa5_com")) == ()
+
+
+def test_small_effort_is_infeasible_at_check(tmp_path, capsys):
+    weak = _borinot(tmp_path, effort="effort = 0.05")
+    assert main(["check", str(weak), "--samples", "100", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["feasibility"]["status"] == "infeasible"
+    assert any(p.startswith("joint j2: hover torque 0.09") and "effort 0.05 N m" in p
+               for p in data["feasibility"]["problems"])
+    joints = {j["name"]: j for j in data["hover_trim"]["joints"]}
+    assert not joints["j2"]["within_limits"] and joints["j1"]["within_limits"]
+    assert main(["check", str(_borinot(tmp_path)), "--samples", "100"]) == 0
+    assert "hover joint torques within their efforts" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
+def test_small_effort_is_infeasible_in_simulate(tmp_path, backend):
+    sets = ["noise=false", "ref_perturbation=false", "duration=0.5", f"backend={backend}"]
+    weak = ArmSimulation(load_scenario("scenario1", [f"platform={_borinot(tmp_path, 'effort = 0.05')}",
+                                                     *sets])).run()
+    assert weak.status.startswith("infeasible: joint j2 demanded 0.0")
+    assert "N m against [-0.05, 0.05] N m, outside for 100.0 % of the run" in weak.status
+    assert "limits.max_thrust_outside_fraction" in weak.status
+    row = {r["name"]: r for r in weak.config["joint_torques"]}["j2"]
+    assert row["fraction_outside"] == 1.0 and row["excess"] > 0.03
+    nominal = ArmSimulation(load_scenario("scenario1", [f"platform={_borinot(tmp_path)}",
+                                                        *sets])).run()
+    assert nominal.status == "completed"
+    assert all(r["fraction_outside"] == 0.0 for r in nominal.config["joint_torques"])
