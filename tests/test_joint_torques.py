@@ -97,8 +97,8 @@ def test_small_effort_is_infeasible_at_check(tmp_path, capsys):
 @pytest.mark.parametrize("backend", ["compiled", "pinocchio"])
 def test_small_effort_is_infeasible_in_simulate(tmp_path, backend):
     sets = ["noise=false", "ref_perturbation=false", "duration=0.5", f"backend={backend}"]
-    weak = ArmSimulation(load_scenario("scenario1", [f"platform={_borinot(tmp_path, 'effort = 0.05')}",
-                                                     *sets])).run()
+    weak_file = _borinot(tmp_path, "effort = 0.05")
+    weak = ArmSimulation(load_scenario("scenario1", [f"platform={weak_file}", *sets])).run()
     assert weak.status.startswith("infeasible: joint j2 demanded 0.0")
     assert "N m against [-0.05, 0.05] N m, outside for 100.0 % of the run" in weak.status
     assert "limits.max_thrust_outside_fraction" in weak.status

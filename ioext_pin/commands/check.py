@@ -17,10 +17,10 @@ Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1'
 ``satisfied`` for a sampled check without failure, ``violated``, ``undecided``),
 ``feasibility.status`` is ``feasible`` / ``infeasible``. Exit code 0 when Theorem 1 is shown
 (proven, or satisfied on the samples) and the platform is feasible; 1 when Theorem 1 is violated
-or undecided, or a rotor's range (or a joint's effort) cannot hold the demand (or the problem is structurally
-defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller model) adds
-its comparison with the platform's model and the outer loop's hover poles and steady-state error
-when it flies (``internal_controller`` in the JSON; not part of the verdict).
+or undecided, or a rotor's range (or a joint's effort) cannot hold the demand (or the problem is
+structurally defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller
+model) adds its comparison with the platform's model and the outer loop's hover poles and
+steady-state error when it flies (``internal_controller`` in the JSON; not part of the verdict).
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
     from ioext_pin.outputs import strict_json_dumps
     from ioext_pin.platforms.joint_torques import hover_joint_torques
-    from ioext_pin.platforms.manipulator_problem import load_any_problem
+    from ioext_pin.platforms.manipulator_problem import ManipulatorProblem, load_any_problem
 
     refuse_if_too_large(f"check --samples {args.samples}",
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
@@ -98,12 +98,13 @@ def run(args: argparse.Namespace) -> int:
     assert envelope is not None  # check() raised a ConfigError otherwise
     trim = problem.platform.hover_trim()
     demand = envelope_thrust_demand(problem, envelope)
-    joints = hover_joint_torques(problem.manipulator) if hasattr(problem, "manipulator") else ()
+    joints = (hover_joint_torques(problem.manipulator)
+              if isinstance(problem, ManipulatorProblem) else ())
     problems = feasibility_problems(trim, demand) + joint_problems(joints)
     internal = internal_report(args.platform, args.internal) if args.internal else None
+    arm = ", hover joint torques within their efforts" if joints else ""
     feasible_line = ("feasibility: feasible (hover trim and envelope demand inside every "
-                     f"rotor's range{', hover joint torques within their efforts' if joints else ''})"
-                     if not problems else
+                     f"rotor's range{arm})" if not problems else
                      "feasibility: infeasible (" + "; ".join(problems) + ")")
     if args.json:
         data = report.to_dict()

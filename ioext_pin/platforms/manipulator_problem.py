@@ -120,8 +120,9 @@ def _internal_plant(manip: Manipulator) -> Plant:
 def plant_kinematics(manip: Manipulator, mb: Multibody,
                      z: ca.SX) -> tuple[Kinematics, ca.SX, ca.SX]:
     """The kinematics of every joint, the base's rotation ``R`` (world from base) and local
-    velocity ``nu = [v_b, w_b]`` at the plant state ``z`` (module docstring; with ``internal_velocity = "com"`` the base's position
-    and velocity follow from the CoM's and its offset ``c(q)`` in the base frame)."""
+    velocity ``nu = [v_b, w_b]`` at the plant state ``z`` (module docstring; with
+    ``internal_velocity = "com"`` the base's position and velocity follow from the CoM's and
+    its offset ``c(q)`` in the base frame)."""
     nj = mb.nj
     p, v, omega = z[0:3], z[3:6], z[9:12]
     q, dq = z[12:12 + nj], z[12 + nj:12 + 2 * nj]

@@ -193,7 +193,7 @@ class ArmSimulation:
         """Fly the scenario with the scenario's ``backend`` (module docstring);
         ``progress(t)`` is called every block of samples."""
         scenario, problem, nz = self.scenario, self.problem, self.nz
-        dt, steps, sub = scenario.dt, scenario.steps, scenario.substeps
+        dt, steps = scenario.dt, scenario.steps
         x = self.initial_state()
         y0 = self.plant.outputs(x[:nz], problem.output_names)
         ref = ArmReference(scenario.reference, scenario.arm, problem.output_names, self.rho, y0)
