@@ -116,3 +116,23 @@ def test_nested_fold_equals_the_flat_fold():
         scale = np.maximum(np.abs(a).max(axis=1, keepdims=True), 1.0)
         assert (np.abs(a - b) / scale).max() < 1e-13
     assert isinstance(flat[0], ca.DM)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_gamma_batch_kernel_of_a_manipulator_is_compiled_and_exact(name):
+    """The map's and the compiled loop's checker's Γ path (:mod:`ioext_pin.gamma.batch`) on a
+    manipulator's Γ: native code, sigma_min and sigma_max as NumPy's SVD of the problem's Γ
+    (10 digits) at random envelope states."""
+    from ioext_pin.gamma.batch import batch_kernel
+
+    problem = load_manipulator_problem(name)
+    kernel = batch_kernel(problem.Gamma_fn)
+    assert kernel.compiled
+    lo, hi = problem.default_envelope.bounds(problem)
+    X = lo + (hi - lo) * np.random.default_rng(5).uniform(size=(40, problem.n))
+    smin, smax = kernel.singular_values(X)
+    s = np.linalg.svd(np.stack([problem.Gamma(x) for x in X]), compute_uv=False)
+    assert np.allclose(smin, s[:, -1], rtol=1e-10, atol=0)
+    assert np.allclose(smax, s[:, 0], rtol=1e-10, atol=0)
+    fast, _ = kernel.sigma_min(X)
+    assert np.allclose(fast, s[:, -1], rtol=1e-10, atol=0)

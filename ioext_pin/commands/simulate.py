@@ -300,7 +300,7 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
 
     for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
         if given:
-            raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
+            raise ConfigError(f"{flag}: not for an aerial manipulator (one noise-free run)")
     seed = scenario.seed if args.seed is None else args.seed
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
     steps = scenario.steps + 1
