@@ -136,3 +136,28 @@ def test_gamma_batch_kernel_of_a_manipulator_is_compiled_and_exact(name):
     assert np.allclose(smax, s[:, 0], rtol=1e-10, atol=0)
     fast, _ = kernel.sigma_min(X)
     assert np.allclose(fast, s[:, -1], rtol=1e-10, atol=0)
+
+
+def test_cached_folds_are_the_built_folds():
+    """The folds read back from the cache folder are the ones the loop builds (the same
+    serialization); a damaged entry is rebuilt, not trusted."""
+    from ioext_pin import codegen
+    from ioext_pin.sim import manipulator_kernel as kernel
+    from ioext_pin.sim.fold import CHUNK, TAIL
+
+    problem = load_manipulator_problem("borinot_fa2_com")
+    scenario = load_scenario("scenario1", ["platform=borinot_fa2_com", *QUIET])
+    gains = scenario.gains.tracking(problem.output_names, problem.defined_relative_degree())
+    step = arm_step_function(problem, gains, 1e-3, 1)
+    built = (step.mapaccum(f"arm_fold{CHUNK}", CHUNK, {"base": TAIL}),
+             step.mapaccum(f"arm_fold{TAIL}", TAIL))
+    kernel.fold_functions(problem, gains, 1e-3, 1)                   # writes the entry
+    cached = kernel.fold_functions(problem, gains, 1e-3, 1)
+    assert [f.serialize() for f in cached] == [f.serialize() for f in built]
+    name = f"arm_folds_{kernel._folds_key(problem, gains, 1e-3, 1)}.json"
+    for garbage in (b"not json", b'["not a function", "x"]', b"[]"):
+        codegen.write_cache_file(name, garbage)
+        again = kernel.fold_functions(problem, gains, 1e-3, 1)
+        assert [f.serialize() for f in again] == [f.serialize() for f in built]
+    other = kernel._folds_key(problem, gains, 2e-3, 1)
+    assert other != kernel._folds_key(problem, gains, 1e-3, 1)

@@ -23,17 +23,28 @@ compiled into one library by :func:`ioext_pin.codegen.compile_libraries` at
 :data:`~ioext_pin.sim.fold.FOLD_OPT_LEVEL` (cached on disk by the function's value) and bound to
 NumPy memory (:class:`~ioext_pin.sim.fold.BoundFold`); :func:`arm_folds` memoises them per
 process by the loop's value (platform file, outputs, tracking gains, ``dt``, ``substeps``).
+Building the folds' expressions costs ~0.25 s (Borinot: the SX step 0.1 s, CasADi's fold of it
+0.15 s), half of a 40 s run: the serialized folds are kept in the cache folder too
+(:func:`ioext_pin.codegen.write_cache_file`, JSON; read back only from a folder and a file of
+this user, :func:`~ioext_pin.codegen.read_cache_file`, as the libraries are), keyed by a hash of
+everything they are made of: the serialized functions of the problem they call, the mixer, the
+gains, ``dt``, ``substeps``, the fold sizes, CasADi's version and the text of this module and of
+:mod:`ioext_pin.sim.fold`; an entry that does not read back as the two folds is rebuilt.
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import json
 from collections.abc import Callable
 from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from ioext_pin.codegen import Library, compile_libraries
+from ioext_pin.codegen import Library, compile_libraries, read_cache_file, write_cache_file
+from ioext_pin.sim import fold
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem, plant_kinematics
 from ioext_pin.platforms.multibody import Multibody
@@ -48,7 +59,8 @@ from ioext_pin.sim.fold import (
     sim_step_function,
 )
 
-__all__ = ["ArmFolds", "ArmKey", "arm_step_function", "arm_folds", "end_effector_position"]
+__all__ = ["ArmFolds", "ArmKey", "arm_step_function", "arm_folds", "fold_functions",
+           "end_effector_position"]
 
 
 def end_effector_position(problem: ManipulatorProblem) -> ca.Function:
@@ -111,14 +123,51 @@ def arm_folds(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
     manip = problem.manipulator
     key = ArmKey(str(manip.platform_file), problem.output_names, gains, dt, substeps)
     if key not in _FOLDS:
-        step = arm_step_function(problem, gains, dt, substeps)
-        folds = tuple(step.mapaccum(f"arm_fold{size}", size, {"base": _BASE})
-                      for size in (CHUNK, TAIL))
-        (compiled,) = compile_libraries([Library(folds, FOLD_OPT_LEVEL)])
+        (compiled,) = compile_libraries([Library(fold_functions(problem, gains, dt, substeps),
+                                                 FOLD_OPT_LEVEL)])
         _FOLDS[key] = dict(zip((CHUNK, TAIL), compiled))
         while len(_FOLDS) > _FOLDS_KEPT:
             del _FOLDS[next(iter(_FOLDS))]
     return _FOLDS[key]
+
+
+def _folds_key(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
+                substeps: int) -> str:
+    """SHA-256 of everything the folds are made of (module docstring)."""
+    digest = hashlib.sha256()
+    functions = (problem.output_derivatives_fn, problem.compensator_fn,
+                 problem.reference_assignment_fn, problem.internal_controller.function(),
+                 problem.system.open_loop_fn, problem.h_fn, end_effector_position(problem))
+    for fn in functions:
+        digest.update(fn.serialize().encode())
+    mixer = problem.manipulator.vehicle.mixer(np.zeros(3))
+    digest.update(repr((mixer.shape, mixer.tobytes().hex(), gains, dt.hex(), substeps, CHUNK,
+                        TAIL, _BASE, ca.__version__)).encode())
+    for module in (fold, inspect.getmodule(_folds_key)):
+        digest.update(inspect.getsource(module).encode())
+    return digest.hexdigest()
+
+
+def fold_functions(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
+                   substeps: int) -> tuple[ca.Function, ca.Function]:
+    """The folds of :data:`~ioext_pin.sim.fold.CHUNK` and :data:`~ioext_pin.sim.fold.TAIL`
+    steps of :func:`arm_step_function`, read from the cache folder or built (and kept there)."""
+    name = f"arm_folds_{_folds_key(problem, gains, dt, substeps)}.json"
+    n_yd = sum(problem.defined_relative_degree()) + problem.p
+    cached = read_cache_file(name)
+    if cached is not None:
+        try:
+            folds = tuple(ca.Function.deserialize(text) for text in json.loads(cached))
+            if [(f.name(), f.size_in(0), f.size_in(4)) for f in folds] == [
+                    (f"arm_fold{size}", (problem.n, 1), (n_yd, size)) for size in (CHUNK, TAIL)]:
+                return folds[0], folds[1]
+        except (ValueError, TypeError, RuntimeError):
+            pass                                  # not the two folds: rebuilt below
+    step = arm_step_function(problem, gains, dt, substeps)
+    built = (step.mapaccum(f"arm_fold{CHUNK}", CHUNK, {"base": _BASE}),
+             step.mapaccum(f"arm_fold{TAIL}", TAIL))
+    write_cache_file(name, json.dumps([f.serialize() for f in built]).encode())
+    return built[0], built[1]
 
 
 class ArmFolds:
