@@ -22,7 +22,7 @@ Both folds (:data:`~ioext_pin.sim.fold.CHUNK` and :data:`~ioext_pin.sim.fold.TAI
 compiled into one library by :func:`ioext_pin.codegen.compile_libraries` at
 :data:`~ioext_pin.sim.fold.FOLD_OPT_LEVEL` (cached on disk by the function's value) and bound to
 NumPy memory (:class:`~ioext_pin.sim.fold.BoundFold`); :func:`arm_folds` memoises them per
-process by the loop's value (platform file, outputs, tracking gains, ``dt``, ``substeps``).
+process by the same key as the cache entry below.
 Building the folds' expressions costs ~0.25 s (Borinot: the SX step 0.1 s, CasADi's fold of it
 0.15 s), half of a 40 s run: the serialized folds are kept in the cache folder too
 (:func:`ioext_pin.codegen.write_cache_file`, JSON; read back only from a folder and a file of
@@ -37,17 +37,17 @@ from __future__ import annotations
 import hashlib
 import inspect
 import json
+import sys
 from collections.abc import Callable
-from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.codegen import Library, compile_libraries, read_cache_file, write_cache_file
-from ioext_pin.sim import fold
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem, plant_kinematics
 from ioext_pin.platforms.multibody import Multibody
+from ioext_pin.sim import fold
 from ioext_pin.sim.fold import (
     CHUNK,
     FOLD_OPT_LEVEL,
@@ -59,7 +59,7 @@ from ioext_pin.sim.fold import (
     sim_step_function,
 )
 
-__all__ = ["ArmFolds", "ArmKey", "arm_step_function", "arm_folds", "fold_functions",
+__all__ = ["ArmFolds", "arm_step_function", "arm_folds", "fold_functions",
            "end_effector_position"]
 
 
@@ -101,18 +101,7 @@ def arm_step_function(problem: ManipulatorProblem, gains: TrackingGains, dt: flo
 _BASE = TAIL
 
 
-class ArmKey(NamedTuple):
-    """What an aerial manipulator's compiled folds depend on besides the platform's numbers
-    (which the function's value carries: the disk cache is keyed by it)."""
-
-    platform: str
-    outputs: tuple[str, ...]
-    gains: TrackingGains
-    dt: float
-    substeps: int
-
-
-_FOLDS: dict[ArmKey, dict[int, ca.Function]] = {}
+_FOLDS: dict[str, dict[int, ca.Function]] = {}     # by _folds_key
 _FOLDS_KEPT = 8            # values memoised per process (the oldest is forgotten first)
 
 
@@ -120,11 +109,10 @@ def arm_folds(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
               substeps: int) -> dict[int, ca.Function]:
     """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of the loop (from this process's memo,
     else built and compiled or loaded from the disk cache)."""
-    manip = problem.manipulator
-    key = ArmKey(str(manip.platform_file), problem.output_names, gains, dt, substeps)
+    key = _folds_key(problem, gains, dt, substeps)
     if key not in _FOLDS:
-        (compiled,) = compile_libraries([Library(fold_functions(problem, gains, dt, substeps),
-                                                 FOLD_OPT_LEVEL)])
+        (compiled,) = compile_libraries([Library(fold_functions(problem, gains, dt, substeps,
+                                                                key), FOLD_OPT_LEVEL)])
         _FOLDS[key] = dict(zip((CHUNK, TAIL), compiled))
         while len(_FOLDS) > _FOLDS_KEPT:
             del _FOLDS[next(iter(_FOLDS))]
@@ -142,17 +130,18 @@ def _folds_key(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
         digest.update(fn.serialize().encode())
     mixer = problem.manipulator.vehicle.mixer(np.zeros(3))
     digest.update(repr((mixer.shape, mixer.tobytes().hex(), gains, dt.hex(), substeps, CHUNK,
-                        TAIL, _BASE, ca.__version__)).encode())
-    for module in (fold, inspect.getmodule(_folds_key)):
+                        TAIL, _BASE, ca.CasadiMeta.version())).encode())
+    for module in (fold, sys.modules[__name__]):
         digest.update(inspect.getsource(module).encode())
     return digest.hexdigest()
 
 
 def fold_functions(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
-                   substeps: int) -> tuple[ca.Function, ca.Function]:
+                   substeps: int, key: str | None = None) -> tuple[ca.Function, ca.Function]:
     """The folds of :data:`~ioext_pin.sim.fold.CHUNK` and :data:`~ioext_pin.sim.fold.TAIL`
-    steps of :func:`arm_step_function`, read from the cache folder or built (and kept there)."""
-    name = f"arm_folds_{_folds_key(problem, gains, dt, substeps)}.json"
+    steps of :func:`arm_step_function`, read from the cache folder or built (and kept there);
+    ``key``: their :func:`_folds_key` when known."""
+    name = f"arm_folds_{key or _folds_key(problem, gains, dt, substeps)}.json"
     n_yd = sum(problem.defined_relative_degree()) + problem.p
     cached = read_cache_file(name)
     if cached is not None:
