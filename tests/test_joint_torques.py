@@ -108,3 +108,14 @@ def test_small_effort_is_infeasible_in_simulate(tmp_path, backend):
                                                         *sets])).run()
     assert nominal.status == "completed"
     assert all(r["fraction_outside"] == 0.0 for r in nominal.config["joint_torques"])
+
+
+def test_cli_simulate_weak_joint_is_exit_1(tmp_path, capsys):
+    weak = _borinot(tmp_path, effort="effort = 0.05")
+    args = ["simulate", "scenario1", "--set", f"platform={weak}", "--set", "noise=false",
+            "--set", "ref_perturbation=false", "--set", "duration=0.3",
+            "--out", str(tmp_path / "run")]
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert "warning: quad-io: joint j2 demanded 0.09 N m, outside [-0.05, 0.05] N m" in err
+    assert "run quad-io (seed 0) infeasible: joint j2 demanded" in err

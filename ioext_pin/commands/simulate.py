@@ -190,7 +190,8 @@ def _mean(values: list[float | None]) -> float | None:
 
 
 def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
-    """One line per rotor (and controller) whose demanded thrust left its range."""
+    """One line per rotor (and controller) whose demanded thrust left its range (per torque
+    joint of an aerial manipulator, rows with ``kind`` and ``unit``, its demanded torque)."""
     worst: dict[tuple[str, str], dict[str, Any]] = {}
     for r in runs:
         for a in r.get("actuators", []):
@@ -198,8 +199,9 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             if a["fraction_outside"] > 0.0 and (key not in worst or a["fraction_outside"]
                                                 > worst[key]["fraction_outside"]):
                 worst[key] = a
-    return [f"ioext: warning: {c}: rotor {name} demanded {a['peak_thrust']:.2f} N, outside "
-            f"[{a['range'][0]:g}, {a['range'][1]:g}] N for {100 * a['fraction_outside']:.1f} % "
+    return [f"ioext: warning: {c}: {a.get('kind', 'rotor')} {name} demanded "
+            f"{a['peak_thrust']:.2f} {a.get('unit', 'N')}, outside [{a['range'][0]:g}, "
+            f"{a['range'][1]:g}] {a.get('unit', 'N')} for {100 * a['fraction_outside']:.1f} % "
             f"of the run" for (c, name), a in worst.items()]
 
 
@@ -338,7 +340,8 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
             late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
             print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
         print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
-    for line in _actuator_warnings([run_record]):
+    joints = {"controller": "quad-io", "actuators": result.config["joint_torques"]}
+    for line in _actuator_warnings([run_record, joints]):
         print(line, file=sys.stderr)
     if result.status != "completed":
         print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
