@@ -77,6 +77,9 @@ _SECONDS_PER_STEP = 1.0e-6
 #: An aerial manipulator's step per back-end (compiled: ~4-7 us for Borinot and Hextilt; Python
 #: with Pinocchio: ~1.5 ms for Borinot; with margin): the up-front time refusal of its runs.
 _ARM_SECONDS_PER_STEP = {"compiled": 2.0e-5, "pinocchio": 2.0e-3}
+#: Float64 values an aerial manipulator's run holds per step (states, records, the reference
+#: table and its velocities: ~200 for Hextilt), the memory estimate.
+_ARM_VALUES_PER_STEP = 256
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -307,7 +310,7 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
-                        estimate_memory((steps, _VALUES_PER_STEP)),
+                        estimate_memory((steps, _ARM_VALUES_PER_STEP)),
                         steps * scenario.substeps * _ARM_SECONDS_PER_STEP[scenario.backend],
                         hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
