@@ -78,9 +78,12 @@ _VALUES_PER_STEP = 96
 #: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
 #: used for the up-front time refusal.
 _SECONDS_PER_STEP = 1.0e-6
-#: An aerial manipulator's step (Python, Pinocchio; measured ~1.5 ms for Borinot, with margin):
-#: the up-front time refusal of its runs.
-_ARM_SECONDS_PER_STEP = 2.0e-3
+#: An aerial manipulator's step per back-end (compiled: ~4-7 us for Borinot and Hextilt; Python
+#: with Pinocchio: ~1.5 ms for Borinot; with margin): the up-front time refusal of its runs.
+_ARM_SECONDS_PER_STEP = {"compiled": 2.0e-5, "pinocchio": 2.0e-3}
+#: Float64 values an aerial manipulator's run holds per step (states, records, the reference
+#: table and its velocities: ~200 for Hextilt), the memory estimate.
+_ARM_VALUES_PER_STEP = 256
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -201,7 +204,8 @@ def _mean(values: list[float | None]) -> float | None:
 
 
 def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
-    """One line per rotor (and controller) whose demanded thrust left its range."""
+    """One line per rotor (and controller) whose demanded thrust left its range (per torque
+    joint of an aerial manipulator, rows with ``kind`` and ``unit``, its demanded torque)."""
     worst: dict[tuple[str, str], dict[str, Any]] = {}
     for r in runs:
         for a in r.get("actuators", []):
@@ -209,8 +213,9 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             if a["fraction_outside"] > 0.0 and (key not in worst or a["fraction_outside"]
                                                 > worst[key]["fraction_outside"]):
                 worst[key] = a
-    return [f"ioext: warning: {c}: rotor {name} demanded {a['peak_thrust']:.2f} N, outside "
-            f"[{a['range'][0]:g}, {a['range'][1]:g}] N for {100 * a['fraction_outside']:.1f} % "
+    return [f"ioext: warning: {c}: {a.get('kind', 'rotor')} {name} demanded "
+            f"{a['peak_thrust']:.2f} {a.get('unit', 'N')}, outside [{a['range'][0]:g}, "
+            f"{a['range'][1]:g}] {a.get('unit', 'N')} for {100 * a['fraction_outside']:.1f} % "
             f"of the run" for (c, name), a in worst.items()]
 
 
@@ -311,13 +316,13 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
 
     for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
         if given:
-            raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
+            raise ConfigError(f"{flag}: not for an aerial manipulator (one noise-free run)")
     seed = scenario.seed if args.seed is None else args.seed
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
-                        estimate_memory((steps, _VALUES_PER_STEP)),
-                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP,
+                        estimate_memory((steps, _ARM_VALUES_PER_STEP)),
+                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP[scenario.backend],
                         hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
@@ -341,15 +346,16 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         print(strict_json_dumps(payload, indent=1))
     else:
         print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
-              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
-              f"step), noise off\n")
+              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend "
+              f"{scenario.backend}, noise off\n")
         print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
         tail = result.t >= result.t_end - 2.0
         for i, n in enumerate(result.output_names):
             late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
             print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
         print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
-    for line in _actuator_warnings([run_record]):
+    joints = {"controller": "quad-io", "actuators": result.config["joint_torques"]}
+    for line in _actuator_warnings([run_record, joints]):
         print(line, file=sys.stderr)
     if result.status != "completed":
         print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
