@@ -190,7 +190,7 @@ def test_inputs_are_the_documented_draws(monkeypatch) -> None:
         pass
 
     class Spy(fold.Folds):
-        def run(self, xs, recs, times, noise, delta, check, ready):
+        def run(self, x0, times, noise, delta, check, sink, ready):
             ready(len(times))
             seen.update(noise=noise.copy(), delta=delta.copy())
             raise Seen

@@ -410,15 +410,18 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 
-        results = {c: simulate(setup, controller=c, seed=seed) for c in setup.controllers}
-        runs = [result.summary() | {"seed": seed} for result in results.values()]
-        for controller, result in results.items():
+        results = {}
+        for controller in setup.controllers:
             stem = f"{safe_name(setup.name)}_{safe_name(controller)}"
-            for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
-                                  (".png", partial(plot_run, result))):
-                with atomic_target(out / f"{stem}{suffix}") as tmp:
-                    write(tmp)
-                files.append(out / f"{stem}{suffix}")
+            with atomic_target(out / f"{stem}.npz") as tmp:     # streamed while it runs
+                result = results[controller] = simulate(
+                    setup, controller=controller, seed=seed,
+                    run_file=None if args.compress else tmp)
+                if args.compress:
+                    result.save(tmp, compress=True)
+            with atomic_target(out / f"{stem}.png") as tmp:
+                plot_run(result, tmp)
+            files += [out / f"{stem}.npz", out / f"{stem}.png"]
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog
 
@@ -426,6 +429,7 @@ def run(args: argparse.Namespace) -> int:
                 files.append(write_run_ulog(result, setup.platform,
                                             out / f"{stem}.ulg", args.ulog,
                                             None if px4 is None else dict(px4.values)))
+        runs = [result.summary() | {"seed": seed} for result in results.values()]
     else:
         from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
         from ioext_pin.studies.paper import monte_carlo_specs, write_run_index

@@ -287,24 +287,34 @@ class Folds:
         self.folds = {size: _Fold(fn, size, width, channels, law.n_slots, n_rec,
                                   params.theta) for size, fn in compiled.items()}
 
-    def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
-            delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
+    def run(self, x0: np.ndarray, times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+            check: Callable[[np.ndarray, np.ndarray, int], bool],
+            sink: Callable[[int, np.ndarray, np.ndarray], None],
             ready: Callable[[int], None] = lambda rows: None) -> None:
-        """Fill ``xs[1:]`` (from ``xs[0] = [x, zeta]``) and ``recs`` for ``len(times)``
-        steps: blocks of ``CHUNK`` steps, the remainder in blocks of ``TAIL``.
-        ``check(xs, recs, offset)`` sees each block before the next one starts and stops the run
-        by returning True; ``ready(n)`` returns once the first ``n`` rows of ``noise`` and
-        ``delta`` are final (:meth:`InputPipeline.wait`)."""
+        """Advance ``len(times)`` steps from ``x0 = [x, zeta]`` in blocks of ``CHUNK`` steps
+        (the remainder in blocks of ``TAIL``), each computed into one small buffer: the block's
+        states (at its sample times, before each step) and records go to ``check(xs, recs,
+        offset)``, which stops the run by returning True, then to ``sink(offset, xs, recs)``
+        (which copies or writes them: the buffers are reused). ``ready(n)`` returns once the
+        first ``n`` rows of ``noise`` and ``delta`` are final (:meth:`InputPipeline.wait`)."""
         steps = len(times)
+        fold = self.folds[CHUNK]
+        xs = np.empty((CHUNK + 1, fold.pad_out[0].shape[1]))
+        recs = np.empty((CHUNK, fold.pad_out[1].shape[1]))
+        xs[0] = x0
         done = 0
         while done < steps:
             size = CHUNK if steps - done >= CHUNK else TAIL
             end = min(done + size, steps)
+            m = end - done
             ready(end)
-            self.folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
-                                 xs[done + 1:end + 1], recs[done:end])
-            if check(xs[done:end], recs[done:end], done):
+            self.folds[size].run(xs[0], times[done:end], noise[done:end], delta[done:end],
+                                 xs[1:m + 1], recs[:m])
+            stop = check(xs[:m], recs[:m], done)
+            sink(done, xs[:m], recs[:m])
+            if stop:
                 break
+            xs[0] = xs[m]
             done = end
 
 

@@ -27,9 +27,10 @@ import numpy as np
 
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.errors import SimulationError
+from ioext_pin.npz_stream import StreamedNpz
 from ioext_pin.outputs import strict_json_dumps, write_with
 
-__all__ = ["SimResult", "RecordLayout", "ANGLE_OUTPUTS", "actuator_usage"]
+__all__ = ["SimResult", "RecordLayout", "RunFileStream", "ANGLE_OUTPUTS", "actuator_usage"]
 
 #: outputs that are angles (their errors are wrapped)
 ANGLE_OUTPUTS = ("psi", "phi", "theta")
@@ -90,10 +91,66 @@ class RecordLayout:
             start += width
         return out
 
+    @cached_property
+    def fields(self) -> dict[str, slice]:
+        """Column slice of each recorded :class:`SimResult` field (``y`` .. ``rotor_thrust``,
+        ``v1``, ``internal_reference``: the ``refs`` columns)."""
+        return {name: self.slices["refs" if name == "internal_reference" else name]
+                for name in _ARRAYS[2:] + _OPTIONAL_ARRAYS}
+
     @property
     def width(self) -> int:
         """Number of columns."""
         return 2 * self.p + self.m + 6 + self.k + self.r + self.v + self.s
+
+
+class RunFileStream:
+    """A run file (the layout of :meth:`SimResult.save`, uncompressed) written while the run
+    proceeds: ``t`` at once, then every block of states and records (the simulator's rows: the
+    record columns of ``layout``) as it is computed (:class:`ioext_pin.npz_stream.StreamedNpz`),
+    so a long run is neither held twice in memory nor written after it ends. :meth:`arrays`
+    maps the written samples back; :meth:`finish` completes the file with the result's named
+    arrays, or rewrites it from the result when the run stopped early (the file was laid out
+    for every sample)."""
+
+    def __init__(self, path: str | Path, times: np.ndarray, n_state: int,
+                 layout: RecordLayout) -> None:
+        self.path = Path(path)
+        self.n_state = n_state
+        self.columns = layout.fields
+        self.npz = StreamedNpz(self.path)
+        steps = self.steps = len(times)
+        self.npz.reserve("t", (steps,))
+        self.npz.reserve("x", (steps, n_state))
+        for name, columns in self.columns.items():
+            self.npz.reserve(name, (steps, columns.stop - columns.start))
+        self.npz.write_rows("t", 0, times)
+
+    def __call__(self, offset: int, xs: np.ndarray, recs: np.ndarray) -> None:
+        """Write one block: ``xs`` its rows of ``[x, ...]``, ``recs`` its records, from sample
+        ``offset``."""
+        self.npz.write_rows("x", offset, xs[:, :self.n_state])
+        for name, columns in self.columns.items():
+            self.npz.write_rows(name, offset, recs[:, columns])
+
+    def arrays(self, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` samples of every per-sample array, mapped from the file
+        (copy-on-write), keyed as :class:`SimResult`'s fields."""
+        return {name: value[:rows] for name, value in self.npz.mapped().items()}
+
+    def finish(self, result: SimResult) -> None:
+        """Complete the file for ``result`` (every sample written: its named arrays appended;
+        a run that stopped early: the file rewritten by :meth:`SimResult.save`)."""
+        if len(result.t) == self.steps:
+            self.npz.close(result.named_arrays())
+            return
+        self.npz.abort()
+        self.path.unlink()
+        result.save(self.path)
+
+    def abort(self) -> None:
+        """Close the file unfinished (the caller removes it)."""
+        self.npz.abort()
 
 
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
@@ -301,11 +358,16 @@ class SimResult:
         arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
                   if getattr(self, name) is not None}
         write = np.savez_compressed if compress else np.savez
-        return write_with(path, lambda tmp: write(
-            tmp, **arrays, state_names=np.array(self.state_names),
-            output_names=np.array(self.output_names), rotor_names=np.array(self.rotor_names),
-            rotor_limits=self.rotor_limits, status=np.array(self.status),
-            config=np.array(strict_json_dumps(self.config))))
+        return write_with(path, lambda tmp: write(tmp, **arrays, **self.named_arrays()))
+
+    def named_arrays(self) -> dict[str, np.ndarray]:
+        """The run file's arrays after the per-sample ones: the names, ``rotor_limits``, the
+        status and the configuration (JSON text)."""
+        return {"state_names": np.array(self.state_names),
+                "output_names": np.array(self.output_names),
+                "rotor_names": np.array(self.rotor_names), "rotor_limits": self.rotor_limits,
+                "status": np.array(self.status),
+                "config": np.array(strict_json_dumps(self.config))}
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:

@@ -38,7 +38,8 @@ import math
 import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
+from pathlib import Path
 
 import numpy as np
 
@@ -72,7 +73,7 @@ from ioext_pin.sim.plant import (
     trim_thrusts,
 )
 from ioext_pin.sim.realism import ESTIMATED_STATES, MEASUREMENT_SEED_TAG, PlantDynamics
-from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
+from ioext_pin.sim.result import RecordLayout, RunFileStream, SimResult, actuator_usage
 from ioext_pin.sim.scenario import BACKENDS, Scenario
 from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.status import StatusChecker, decoupling_evaluator, feasibility_status
@@ -261,13 +262,17 @@ class Simulator:
         return _simulator(_loop_key(as_setup(setup), controller, backend))
 
     def run(self, setup: Setup | Scenario, *, seed: int | None = None,
-            workspace: Workspace | None = None, background: bool = True) -> SimResult:
+            workspace: Workspace | None = None, background: bool = True,
+            run_file: str | Path | None = None) -> SimResult:
         """Fly ``setup`` (a scenario is resolved first; its mismatch, noise, perturbations, initial
         state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
         input buffers of ``workspace`` (default: the simulator's own when no other run holds
         them, else fresh ones). ``background``: finish the inputs in a helper thread while the
         compiled fold runs (:class:`~ioext_pin.sim.fold.InputPipeline`; the same numbers).
+        ``run_file``: also write the run file (:meth:`SimResult.save`, uncompressed) to this new
+        path; the compiled back-end streams it block by block while it runs
+        (:class:`~ioext_pin.sim.result.RunFileStream`) and the result's arrays then map it.
 
         Returns
         -------
@@ -278,7 +283,7 @@ class Simulator:
         if workspace is None and self._workspace_free.acquire(blocking=False):
             try:                                 # the simulator's own buffers, when free
                 return self.run(setup, seed=seed, workspace=self.workspace,
-                                background=background)
+                                background=background, run_file=run_file)
             finally:
                 self._workspace_free.release()
         scenario = setup.scenario
@@ -300,8 +305,12 @@ class Simulator:
         n = params.n_state
         work = Workspace() if workspace is None else workspace
         work.reserve(steps, params.n_noise, law.n_slots)
-        xs = np.empty((steps + 1, n + law.n_integral + self.n_extra))
-        recs = np.empty((steps, self.layout.width))
+        compiled = self.backend == "compiled"
+        stream = (RunFileStream(run_file, times, n, self.layout)
+                  if compiled and run_file is not None else None)
+        # the compiled back-end computes in blocks: kept here, or only written (stream)
+        xs = np.empty((1 if stream else steps + 1, n + law.n_integral + self.n_extra))
+        recs = np.empty((0 if stream else steps, self.layout.width))
         channel_q = self.channel_q(scenario)
         if scenario.noise:
             scenario.noise_model.draw(rng, steps, params.n_noise, out=work.noise, q=channel_q)
@@ -321,35 +330,41 @@ class Simulator:
                 meas = np.random.default_rng([seed, MEASUREMENT_SEED_TAG]).standard_normal(
                     (steps, measured)) * np.repeat(self.dynamics.estimator_noise, 3)
                 noise = np.ascontiguousarray(np.hstack([work.noise, meas]))
-            if self.backend == "compiled":
+            if compiled:
                 folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
                               self.layout.width, self.dynamics)
-                folds.run(xs, recs, times, noise, work.delta, check, inputs.wait)
+                folds.run(xs[0], times, noise, work.delta, check,
+                          stream or partial(_keep_block, xs, recs), inputs.wait)
             else:
                 self._run_pinocchio(platform, params, noise, work.delta, xs, recs, times, check)
+        except BaseException:
+            if stream is not None:
+                stream.abort()
+            raise
         finally:
             inputs.join()                   # the workspace is free again for the next run
         m = steps if check.bad is None else check.bad
-        rec = recs[:m]
-        sl = self.layout.slices
+        arrays = (stream.arrays(m) if stream is not None else
+                  {"x": xs[:m, :n]} | {name: recs[:m, columns]
+                                       for name, columns in self.layout.fields.items()})
         status = check.status
         if check.bad is None:         # a completed run: is its thrust demand within reach?
-            status = feasibility_status(actuator_usage(rec[:, sl["rotor_thrust"]], params.limits,
+            status = feasibility_status(actuator_usage(arrays["rotor_thrust"], params.limits,
                                                        params.rotor_names),
                                         scenario.limits) or status
             reason = self.controller.undefined_reason()
             if reason is not None and status == "completed":
                 status = f"undefined: {reason}"
-        return SimResult(t=times[:m], x=xs[:m, :n], y=rec[:, sl["y"]], yd=rec[:, sl["yd"]],
-                         u=rec[:, sl["u"]], contact_force=rec[:, sl["contact_force"]],
-                         tip_position=rec[:, sl["tip_position"]],
-                         aux_thrust=rec[:, sl["aux_thrust"]],
-                         rotor_thrust=rec[:, sl["rotor_thrust"]], status=status,
-                         state_names=params.state_names,
-                         output_names=self.controller.model.problem.output_names,
-                         rotor_names=params.rotor_names, rotor_limits=params.limits,
-                         config=self._config(setup, seed, params, delta_J, channel_q),
-                         v1=rec[:, sl["v1"]], internal_reference=rec[:, sl["refs"]])
+        arrays["t"] = times[:m]
+        result = SimResult(**arrays, status=status, state_names=params.state_names,
+                           output_names=self.controller.model.problem.output_names,
+                           rotor_names=params.rotor_names, rotor_limits=params.limits,
+                           config=self._config(setup, seed, params, delta_J, channel_q))
+        if stream is not None:
+            stream.finish(result)
+        elif run_file is not None:
+            result.save(run_file)
+        return result
 
     def channel_q(self, scenario: Scenario) -> np.ndarray:
         """The actuation noise's per-channel ``q`` in channel units (N, N m) for this vehicle
@@ -497,6 +512,13 @@ def prepare_simulators(runs: Iterable[tuple[Setup | Scenario, str]]) -> None:
         _simulator(key)
 
 
+def _keep_block(xs: np.ndarray, recs: np.ndarray, offset: int, block_xs: np.ndarray,
+                block_recs: np.ndarray) -> None:
+    """Copy one block of the compiled folds' rows into the run's arrays, from ``offset``."""
+    xs[offset:offset + len(block_xs)] = block_xs
+    recs[offset:offset + len(block_recs)] = block_recs
+
+
 @lru_cache(maxsize=16)
 def _simulator(key: _LoopKey) -> Simulator:
     return Simulator(key.controller, key.plant.params, key.wall, key.dt, key.substeps,
@@ -504,7 +526,8 @@ def _simulator(key: _LoopKey) -> Simulator:
 
 
 def simulate(setup: Setup | Scenario, *, controller: str | None = None,
-             seed: int | None = None, backend: str | None = None) -> SimResult:
+             seed: int | None = None, backend: str | None = None,
+             run_file: str | Path | None = None) -> SimResult:
     """Run one closed-loop simulation.
 
     Parameters
@@ -515,6 +538,8 @@ def simulate(setup: Setup | Scenario, *, controller: str | None = None,
         ``"both"``).
     seed : overrides ``scenario.seed``; all randomness of the run derives from it.
     backend : overrides ``scenario.backend`` (``"compiled"`` or ``"pinocchio"``).
+    run_file : a new path: the run file is written there as the run proceeds
+        (:meth:`Simulator.run`), as :meth:`SimResult.save` would write it.
 
     Returns
     -------
@@ -531,7 +556,8 @@ def simulate(setup: Setup | Scenario, *, controller: str | None = None,
     controller = controller or setup.scenario.controller
     if controller not in CONTROLLERS:
         raise ConfigError(f"simulate() runs one controller (quad or quad-io), got {controller!r}")
-    return Simulator.for_scenario(setup, controller, backend).run(setup, seed=seed)
+    return Simulator.for_scenario(setup, controller, backend).run(setup, seed=seed,
+                                                                  run_file=run_file)
 
 
 def run_scenario(setup: Setup | Scenario, *, seed: int | None = None) -> list[SimResult]:
