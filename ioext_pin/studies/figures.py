@@ -300,7 +300,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
     every peak kept, a cost independent of the duration); without it comes from pyplot
     with every sample (``plt.show()`` displays it, zoomable)."""
-    from ioext_pin.figures import column_extrema
+    from ioext_pin.figures import PixelColumns
 
     wall = bool(result.config.get("wall"))
     size = (11, 9 if wall else 7)
@@ -312,10 +312,10 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         fig = agg_figure(figsize=size)
     axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
     t, names = result.t, result.output_names
-    columns = int(size[0] * _PLOT_DPI)
+    columns = PixelColumns(t, int(size[0] * _PLOT_DPI))
 
     def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = column_extrema(t, y, columns) if path is not None else slice(None)
+        keep = columns.extrema(y) if path is not None else slice(None)
         return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
 
     for name in ("vx", "vy", "vz"):
@@ -367,14 +367,14 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
     end-effector's world displacement from its start (m, references dashed where they are
     outputs). Saved to
     ``path`` from its own Agg canvas; returns the Figure."""
-    from ioext_pin.figures import agg_figure, column_extrema
+    from ioext_pin.figures import PixelColumns, agg_figure
 
     fig = agg_figure(figsize=(11, 8))
     axes = list(fig.subplots(3, 1, sharex=True))
-    t, names, columns = result.t, result.output_names, 11 * _PLOT_DPI
+    t, names, columns = result.t, result.output_names, PixelColumns(result.t, 11 * _PLOT_DPI)
 
     def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = column_extrema(t, y, columns)
+        keep = columns.extrema(y)
         return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
 
     floor = 1e-12                       # exact zeros (the start) drawn at the floor
