@@ -44,7 +44,7 @@ from ioext_pin.errors import (
     SingularityError,
 )
 from ioext_pin.figure_style import FORMATS, extra_formats, requested_formats
-from ioext_pin.terminal import no_progress
+from ioext_pin.terminal import no_progress, reset_compile_notice
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -318,6 +318,7 @@ def _run_command(argv: Sequence[str] | None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a usage error (2, printed in one line)
         return int(exc.code or 0)
+    reset_compile_notice()                 # this command's first long compile is announced
     try:
         # a stage run by ``ioext demo --format svg`` keeps the demo's formats
         formats = dict.fromkeys([*requested_formats(), *getattr(args, "figure_formats", [])])

@@ -33,6 +33,13 @@ are generated in the calling thread (CasADi), the missing libraries are compiled
 :class:`Library` may hold several functions (one ``gcc`` run; shared dependencies are emitted
 once), e.g. a simulation fold of 2000 and of 50 steps around the same step function.
 
+Before a compile expected to take a second or more, :func:`announce_compiles` prints the
+one-line notice of :func:`ioext_pin.terminal.compile_notice` (``ioext: compiling N kernels
+(first run, ~M s)``, once per command): N counts the entries missing from the cache, M comes
+from what each kernel took the last time it was built here (:func:`record_compile_seconds`,
+the cache's data file ``compile_seconds.json``; a default per kind for a kernel never built),
+shared among the concurrent compilers.
+
 Without a compiler, or when compilation fails, the CasADi virtual machine is used with a
 :class:`CodegenWarning`. The same plumbing serves the SIMD batch kernels of
 :mod:`ioext_pin.gamma.batch`.
@@ -74,6 +81,7 @@ import stat
 import subprocess
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -84,6 +92,8 @@ from typing import TypeVar
 import casadi as ca
 
 from ioext_pin.instruction_set import instruction_set
+from ioext_pin.outputs import strict_json_dumps, strict_json_loads
+from ioext_pin.terminal import compile_notice
 
 __all__ = [
     "CodegenWarning",
@@ -103,6 +113,10 @@ __all__ = [
     "Library",
     "compile_libraries",
     "compile_function",
+    "is_cached",
+    "record_compile_seconds",
+    "announce_compiles",
+    "LIBRARY_COMPILE_SECONDS",
 ]
 
 #: Optimisation level of :func:`compile_function` unless the kernel chooses another.
@@ -317,6 +331,51 @@ def _cached(name: str) -> Path | None:
     return None
 
 
+def is_cached(name: str) -> bool:
+    """Whether the cache holds a verified entry ``name`` (nothing to compile for it)."""
+    return _cached(name) is not None
+
+
+#: The cache's data file of compile times: ``{label: seconds}``.
+_COMPILE_SECONDS = "compile_seconds.json"
+#: Expected compile time (s) of a CasADi library never built here.
+LIBRARY_COMPILE_SECONDS = 2.0
+_costs_lock = threading.Lock()
+
+
+def _recorded_seconds() -> dict[str, float]:
+    """The compile times recorded in the cache (an unreadable or damaged file: none)."""
+    data = read_cache_file(_COMPILE_SECONDS)
+    try:
+        costs = strict_json_loads(data) if data is not None else {}
+    except ValueError:
+        return {}
+    if not isinstance(costs, dict):
+        return {}
+    return {str(k): float(v) for k, v in costs.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v < 1e6}
+
+
+def record_compile_seconds(label: str, seconds: float) -> None:
+    """Remember that building the kernel ``label`` (a name without the cache key: the
+    functions, the level, the instruction set) took ``seconds`` (wall, s)."""
+    with _costs_lock:
+        costs = _recorded_seconds()
+        costs[label] = round(float(seconds), 2)
+        write_cache_file(_COMPILE_SECONDS, strict_json_dumps(costs, indent=1).encode())
+
+
+def announce_compiles(labels: Sequence[str], default: float, jobs: int = 1) -> None:
+    """Announce (:func:`ioext_pin.terminal.compile_notice`) the compile of the missing kernels
+    ``labels``: each expected to take its recorded time (:func:`record_compile_seconds`) or
+    ``default`` s, ``jobs`` of them at once."""
+    if not labels:
+        return
+    costs = _recorded_seconds()
+    each = [costs.get(label, default) for label in labels]
+    compile_notice(len(labels), max(max(each), sum(each) / max(1, min(jobs, len(each)))))
+
+
 def cached_library(name: str, build: Callable[[Path], None]) -> Path:
     """Path of the verified cache entry ``name`` (a shared library, or an object file that
     libraries link), built when missing or damaged.
@@ -509,6 +568,12 @@ class Library:
         """The functions' names, for messages."""
         return "+".join(f.name() for f in self.functions)
 
+    @property
+    def cost_label(self) -> str:
+        """The label of its compile time (:func:`record_compile_seconds`): the functions, the
+        level and the instruction set."""
+        return f"{self.label} -O{self.opt_level} {instruction_set().name}"
+
 
 @dataclass
 class _Request:
@@ -536,34 +601,41 @@ def _build(request: _Request, compiler: str) -> None:
     level = request.library.opt_level
 
     def build(target: Path) -> None:
+        began = time.perf_counter()
         try:
             build_library(request.source, target, compiler, function_flags(level), ("-lm",))
         except RuntimeError:                     # e.g. a compiler without -march=x86-64-v3
             build_library(request.source, target, compiler, function_flags(level, True),
                           ("-lm",))
+        record_compile_seconds(request.library.cost_label, time.perf_counter() - began)
     try:
         request.path = cached_library(request.name, build)
     except RuntimeError as exc:
         request.problem = f"compiling {request.library.label} failed ({exc})"
 
 
+def _missing(request: _Request) -> bool:
+    """Whether ``request``'s library must be built (its ``path`` set when it is cached)."""
+    request.path = _cached(request.name)
+    return request.path is None
+
+
 def _build_all(requests: Sequence[_Request], compiler: str, jobs: int | None) -> None:
     """Find or build every request: the sources of the missing ones generated here, then up
     to ``jobs`` compilers at once (default: the usable cores)."""
-    todo = []
-    for request in requests:
-        request.path = _cached(request.name)
-        if request.path is None:
-            request.source = request.source or _generate(request.library,
-                                                         Path(request.name).stem)
-            todo.append(request)
-    if len(todo) <= 1 or jobs == 1:
+    from ioext_pin.limits import worker_count
+
+    todo = [request for request in requests if _missing(request)]
+    workers = 1 if jobs == 1 else worker_count(jobs, max(1, len(todo)))
+    unique = {r.name: r.library.cost_label for r in todo}       # one build per entry
+    announce_compiles(list(unique.values()), LIBRARY_COMPILE_SECONDS, workers)
+    for request in todo:
+        request.source = request.source or _generate(request.library, Path(request.name).stem)
+    if len(todo) <= 1 or workers == 1:
         for request in todo:
             _build(request, compiler)
         return
-    from ioext_pin.limits import worker_count
-
-    pool = ThreadPoolExecutor(worker_count(jobs, len(todo)))
+    pool = ThreadPoolExecutor(workers)
     try:
         list(pool.map(lambda request: _build(request, compiler), todo))
     except BaseException:                 # Ctrl-C: stop the workers' compilers, start no more

@@ -157,7 +157,7 @@ class StreamedNpz:
                              f"(n, {', '.join(map(str, member.shape[1:]))}) {member.dtype}")
         if start + len(rows) > member.shape[0]:
             raise ValueError(f"{key}: rows beyond the reserved {member.shape[0]}")
-        data = memoryview(np.ascontiguousarray(rows).reshape(-1).view(np.uint8))
+        data = np.ascontiguousarray(rows).reshape(-1).view(np.uint8).data
         member.crc = zlib.crc32(data, member.crc)
         offset = member.data_offset + start * member.row_bytes
         while data:

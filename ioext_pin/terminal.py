@@ -1,17 +1,27 @@
 """Whether long work draws progress bars: only on an interactive terminal, never with
 ``--no-progress`` (any command) or with ``NO_COLOR`` / ``IOEXT_NO_PROGRESS`` set in the
 environment; ``IOEXT_PROGRESS=1`` draws them on a pipe too (watching a long run through
-``| tee``). A bar in a log file is otherwise a screenful of carriage returns."""
+``| tee``). A bar in a log file is otherwise a screenful of carriage returns.
+
+:func:`compile_notice` says, once per command and where a bar would be drawn, that the first
+run compiles kernels and about how long that takes (the compile cache,
+:mod:`ioext_pin.codegen`, knows what is missing and what it cost before)."""
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
-__all__ = ["progress_enabled", "no_progress"]
+__all__ = ["progress_enabled", "no_progress", "compile_notice", "reset_compile_notice",
+           "NOTICE_SECONDS"]
+
+#: Compiles expected to take less than this (s) pass without a notice.
+NOTICE_SECONDS = 1.0
 
 _disabled: ContextVar[bool] = ContextVar("ioext_no_progress", default=False)
 
@@ -36,3 +46,33 @@ def no_progress(disabled: bool = True) -> Iterator[None]:
         yield
     finally:
         _disabled.reset(token)
+
+
+_notice_lock = threading.Lock()
+_notice_shown = False
+
+
+def compile_notice(kernels: int, seconds: float) -> bool:
+    """Print ``ioext: compiling N kernels (first run, ~M s)`` on standard error before a
+    compile of ``kernels`` kernels expected to take ``seconds`` (wall, s): only the first time
+    in a command (:func:`reset_compile_notice`), only when ``seconds`` reaches
+    :data:`NOTICE_SECONDS` and a progress bar may be drawn (:func:`progress_enabled`).
+    Returns whether it was printed."""
+    global _notice_shown
+    if kernels <= 0 or seconds < NOTICE_SECONDS or not progress_enabled():
+        return False
+    with _notice_lock:
+        if _notice_shown:
+            return False
+        _notice_shown = True
+    what = "kernel" if kernels == 1 else "kernels"
+    print(f"ioext: compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)",
+          file=sys.stderr, flush=True)
+    return True
+
+
+def reset_compile_notice() -> None:
+    """A new command begins: its first long compile is announced again."""
+    global _notice_shown
+    with _notice_lock:
+        _notice_shown = False

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import json
+import math
 import os
 import subprocess
 import sys
@@ -284,3 +286,50 @@ def test_concurrent_builds_compile_each_entry_once(fresh_cache, monkeypatch):
     for (compiled,), fn in zip(results, (same, same, other)):
         _assert_compiled_and_correct(fn, compiled)
     assert len(list(fresh_cache.glob(".*.lock"))) == 2 and not list(fresh_cache.glob(".build-*"))
+
+
+def _notices(capsys) -> list[str]:
+    return [line for line in capsys.readouterr().err.splitlines()
+            if line.startswith("ioext: compiling")]
+
+
+def test_the_compile_notice_shows_once_before_a_cold_compile_and_never_warm(
+        fresh_cache, monkeypatch, capsys):
+    """Cold: one line naming the missing kernels and the default estimate; the same command
+    compiling more says nothing more; a new command with everything cached says nothing; a
+    kernel whose recorded compile took under a second is built without a notice."""
+    from ioext_pin import terminal
+
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")             # stderr is no terminal here
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    terminal.reset_compile_notice()
+    a, b = matrix_function("Mnote_a"), matrix_function("Mnote_b")
+    codegen.compile_libraries([codegen.Library((a,), 1), codegen.Library((b,), 1)], jobs=2)
+    seconds = math.ceil(codegen.LIBRARY_COMPILE_SECONDS)   # none recorded: the default each
+    assert _notices(capsys) == [f"ioext: compiling 2 kernels (first run, ~{seconds} s)"]
+    recorded = json.loads((fresh_cache / "compile_seconds.json").read_text())
+    level1 = f"-O1 {codegen.instruction_set().name}"
+    assert {f"Mnote_a {level1}", f"Mnote_b {level1}"} <= set(recorded)
+    codegen.compile_function(matrix_function("Mnote_c"), 1)
+    assert _notices(capsys) == []                          # once per command
+    terminal.reset_compile_notice()                        # the next command, warm
+    codegen.compile_libraries([codegen.Library((a,), 1), codegen.Library((b,), 1)])
+    assert _notices(capsys) == []
+    codegen.record_compile_seconds(f"Mnote_d {level1}", 0.3)
+    codegen.compile_function(matrix_function("Mnote_d"), 1)   # short, by its record
+    assert _notices(capsys) == []
+    codegen.compile_function(matrix_function("Mnote_e"), 1)   # unknown: the default again
+    assert _notices(capsys) == [f"ioext: compiling 1 kernel (first run, ~{seconds} s)"]
+
+
+def test_no_compile_notice_off_a_terminal_or_with_no_progress(fresh_cache, monkeypatch, capsys):
+    from ioext_pin import terminal
+
+    monkeypatch.delenv("IOEXT_PROGRESS", raising=False)
+    terminal.reset_compile_notice()
+    codegen.compile_function(matrix_function("Mquiet_a"), 1)
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")
+    with terminal.no_progress():
+        codegen.compile_function(matrix_function("Mquiet_b"), 1)
+    assert capsys.readouterr().err == ""

@@ -47,6 +47,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import inspect
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -54,11 +55,14 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.codegen import (
+    announce_compiles,
     build_library,
     cache_key,
     cached_library,
     cached_load,
     find_compiler,
+    is_cached,
+    record_compile_seconds,
     warn_fallback,
 )
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
@@ -75,6 +79,8 @@ __all__ = ["BatchKernel", "batch_kernel"]
 _OPT_FLAGS = ("-O3", "-fno-math-errno", "-fno-builtin-sin", "-fno-builtin-cos", "-fopenmp-simd",
               "-fPIC", "-shared")
 _VM_CHUNK = 1 << 15
+#: Expected compile time (s) of a batch kernel never built here (the compile notice's estimate).
+BATCH_COMPILE_SECONDS = 5.0
 
 
 def _opt_flags(isa: InstructionSet) -> tuple[str, ...]:
@@ -934,10 +940,18 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     if key in _KERNELS:
         return _KERNELS[key]
     prefix = f"ioext_batch_{key}"
+    label = f"batch {fn.name()} {isa.name}"
+    if not is_cached(f"{prefix}.so"):
+        announce_compiles([label], BATCH_COMPILE_SECONDS)
+
+    def build(path: Path) -> None:
+        began = time.perf_counter()
+        _build_kernel(sx, prefix, path, compiler, isa)
+        record_compile_seconds(label, time.perf_counter() - began)
+
     try:          # a verified cache entry (checksum sidecar), rebuilt when missing, damaged
-        kernel = cached_load(                  # or not loadable
-            f"{prefix}.so", lambda path: _build_kernel(sx, prefix, path, compiler, isa),
-            lambda path: BatchKernel(sx, path, isa))
+        kernel = cached_load(f"{prefix}.so", build,          # or not loadable
+                             lambda path: BatchKernel(sx, path, isa))
     except _Unsupported as exc:
         return _vm_kernel(sx, f"{fn.name()}: {exc}")
     except (RuntimeError, OSError, AttributeError) as exc:

@@ -357,8 +357,9 @@ class SimResult:
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in _ARRAYS + _OPTIONAL_ARRAYS
                   if getattr(self, name) is not None}
+        arrays |= self.named_arrays()
         write = np.savez_compressed if compress else np.savez
-        return write_with(path, lambda tmp: write(tmp, **arrays, **self.named_arrays()))
+        return write_with(path, lambda tmp: write(tmp, **arrays))
 
     def named_arrays(self) -> dict[str, np.ndarray]:
         """The run file's arrays after the per-sample ones: the names, ``rotor_limits``, the

@@ -344,9 +344,10 @@ class Simulator:
         finally:
             inputs.join()                   # the workspace is free again for the next run
         m = steps if check.bad is None else check.bad
-        arrays = (stream.arrays(m) if stream is not None else
-                  {"x": xs[:m, :n]} | {name: recs[:m, columns]
-                                       for name, columns in self.layout.fields.items()})
+        arrays: dict[str, np.ndarray] = (
+            stream.arrays(m) if stream is not None else
+            {"x": xs[:m, :n]} | {name: recs[:m, columns]
+                                 for name, columns in self.layout.fields.items()})
         status = check.status
         if check.bad is None:         # a completed run: is its thrust demand within reach?
             status = feasibility_status(actuator_usage(arrays["rotor_thrust"], params.limits,
