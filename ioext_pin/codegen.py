@@ -365,15 +365,15 @@ def record_compile_seconds(label: str, seconds: float) -> None:
         write_cache_file(_COMPILE_SECONDS, strict_json_dumps(costs, indent=1).encode())
 
 
-def announce_compiles(labels: Sequence[str], default: float, jobs: int = 1) -> None:
-    """Announce (:func:`ioext_pin.terminal.compile_notice`) the compile of the missing kernels
-    ``labels``: each expected to take its recorded time (:func:`record_compile_seconds`) or
-    ``default`` s, ``jobs`` of them at once."""
-    if not labels:
+def announce_compiles(kernels: Sequence[tuple[str, float]], jobs: int = 1) -> None:
+    """Announce (:func:`ioext_pin.terminal.compile_notice`) the compile of the missing
+    ``kernels``, ``(label, default seconds)`` each: each expected to take its recorded time
+    (:func:`record_compile_seconds`) or its default, ``jobs`` of them at once."""
+    if not kernels:
         return
     costs = _recorded_seconds()
-    each = [costs.get(label, default) for label in labels]
-    compile_notice(len(labels), max(max(each), sum(each) / max(1, min(jobs, len(each)))))
+    each = [costs.get(label, default) for label, default in kernels]
+    compile_notice(len(kernels), max(max(each), sum(each) / max(1, min(jobs, len(each)))))
 
 
 def cached_library(name: str, build: Callable[[Path], None]) -> Path:
@@ -544,6 +544,9 @@ def _kill_compilers() -> None:
             proc.wait(timeout=5)
 
 
+atexit.register(lambda: _kill_compilers())    # a helper thread's compiler ends with the process
+
+
 def warn_fallback(message: str) -> None:
     """Issue a :class:`CodegenWarning` attributed to the caller of the compiling function."""
     warnings.warn(message, CodegenWarning, stacklevel=3)
@@ -620,15 +623,17 @@ def _missing(request: _Request) -> bool:
     return request.path is None
 
 
-def _build_all(requests: Sequence[_Request], compiler: str, jobs: int | None) -> None:
+def _build_all(requests: Sequence[_Request], compiler: str, jobs: int | None,
+               others: Sequence[tuple[str, float]] = ()) -> None:
     """Find or build every request: the sources of the missing ones generated here, then up
     to ``jobs`` compilers at once (default: the usable cores)."""
     from ioext_pin.limits import worker_count
 
     todo = [request for request in requests if _missing(request)]
     workers = 1 if jobs == 1 else worker_count(jobs, max(1, len(todo)))
-    unique = {r.name: r.library.cost_label for r in todo}       # one build per entry
-    announce_compiles(list(unique.values()), LIBRARY_COMPILE_SECONDS, workers)
+    unique = {r.name: (r.library.cost_label, LIBRARY_COMPILE_SECONDS) for r in todo}
+    kernels = [*unique.values(), *others]                         # one build per entry
+    announce_compiles(kernels, 1 if jobs == 1 else worker_count(jobs, max(1, len(kernels))))
     for request in todo:
         request.source = request.source or _generate(request.library, Path(request.name).stem)
     if len(todo) <= 1 or workers == 1:
@@ -661,8 +666,9 @@ def _load(request: _Request) -> None:
         request.problem = f"the compiled {request.library.label} does not load ({first})"
 
 
-def compile_libraries(libraries: Sequence[Library],
-                      jobs: int | None = None) -> list[tuple[ca.Function, ...]]:
+def compile_libraries(libraries: Sequence[Library], jobs: int | None = None,
+                      others: Sequence[tuple[str, float]] = ()
+                      ) -> list[tuple[ca.Function, ...]]:
     """Compile each :class:`Library` to C and load its functions back: the same signatures,
     evaluated by native code.
 
@@ -672,6 +678,8 @@ def compile_libraries(libraries: Sequence[Library],
         toolchain, the CPU and its flags) and one ``gcc`` run when missing.
     jobs : compilers run at once for the missing entries (default: the usable cores,
         :func:`ioext_pin.limits.worker_count`); 1 builds them one after the other.
+    others : ``(label, default seconds)`` of kernels the caller compiles beside these (e.g. a
+        batch kernel in a helper thread): counted in the same compile notice.
 
     Returns
     -------
@@ -689,7 +697,7 @@ def compile_libraries(libraries: Sequence[Library],
     requests = [_Request(library, f"{library.functions[0].name()}_" + cache_key(
         library.functions, "casadi-codegen", compiler, function_flags(library.opt_level))
         + ".so") for library in libraries]
-    _build_all(requests, compiler, jobs)
+    _build_all(requests, compiler, jobs, others)
     for request in requests:
         if request.path is not None:
             _load(request)

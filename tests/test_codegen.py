@@ -333,3 +333,33 @@ def test_no_compile_notice_off_a_terminal_or_with_no_progress(fresh_cache, monke
     with terminal.no_progress():
         codegen.compile_function(matrix_function("Mquiet_b"), 1)
     assert capsys.readouterr().err == ""
+
+
+def test_a_batch_kernel_compiled_in_a_helper_thread_beside_a_library_loads(
+        fresh_cache, monkeypatch, capsys):
+    """The simulator's way (a batch kernel's compiler in a helper thread while the libraries
+    compile): one notice counting both, both entries built and loadable, both correct (the
+    batch kernel against the CasADi VM)."""
+    from _matrices import vm_matrices
+
+    from ioext_pin import terminal
+    from ioext_pin.gamma import batch
+
+    monkeypatch.setenv("IOEXT_PROGRESS", "1")
+    monkeypatch.delenv("IOEXT_NO_PROGRESS", raising=False)
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    terminal.reset_compile_notice()
+    matrix, fn = matrix_function("Mthread_batch"), matrix_function("Mthread_lib")
+    pending = batch.start_batch_kernel(matrix, announce=False)
+    assert pending.label is not None and pending.label.startswith("batch Mthread_batch ")
+    (compiled,), = codegen.compile_libraries([codegen.Library((fn,), 1)],
+                                             others=[(pending.label, 5.0)])
+    kernel = pending.finish()
+    assert _notices(capsys) == ["ioext: compiling 2 kernels (first run, ~5 s)"]
+    _assert_compiled_and_correct(fn, compiled)
+    assert kernel.compiled and kernel.library is not None and kernel.library.is_file()
+    X = states(40, seed=4)
+    np.testing.assert_allclose(kernel.evaluate(X), vm_matrices(matrix, X), rtol=1e-12,
+                               atol=1e-12)
+    again = batch.start_batch_kernel(matrix, announce=False)   # memoised: nothing to compile
+    assert again.label is None and again.finish() is kernel

@@ -44,10 +44,13 @@ be expanded to SX, the kernel falls back to the CasADi virtual machine with a
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import inspect
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -928,39 +931,80 @@ def batch_kernel(fn: ca.Function) -> BatchKernel:
     cache (and memoised in the process). Falls back to the VM with a
     :class:`CodegenWarning` when no compiler exists or the function is not expandable to SX.
     """
+    return start_batch_kernel(fn).finish()
+
+
+class PendingKernel:
+    """A batch kernel on its way (:func:`start_batch_kernel`): ``label`` names its compile when
+    it is missing from the cache (None: nothing to compile), :meth:`finish` returns it."""
+
+    def __init__(self, finish: Callable[[], BatchKernel], label: str | None = None,
+                 worker: threading.Thread | None = None) -> None:
+        self.label = label
+        self._finish, self._worker = finish, worker
+
+    def finish(self) -> BatchKernel:
+        """Wait for the compiler (if it runs), then load, check and return the kernel."""
+        if self._worker is not None:
+            self._worker.join()
+        return self._finish()
+
+
+def start_batch_kernel(fn: ca.Function, announce: bool = True) -> PendingKernel:
+    """:func:`batch_kernel` in two steps, so its compiler runs beside other work: the CasADi
+    work (C source) here, the compiler (when the cache lacks the kernel) in a helper thread,
+    the loading in :meth:`PendingKernel.finish`. ``announce``: the compile notice
+    (:func:`ioext_pin.codegen.announce_compiles`) here; False when the caller announces it
+    with the other kernels of its command (``label``)."""
     compiler = find_compiler()
     try:
         sx = _as_sx(fn)
     except _Unsupported as exc:
-        return _vm_kernel(fn, f"{fn.name()}: {exc}")
+        return PendingKernel(functools.partial(_vm_kernel, fn, f"{fn.name()}: {exc}"))
     if compiler is None:
-        return _vm_kernel(sx, f"no C compiler found (set CC) for {fn.name()}")
+        return PendingKernel(functools.partial(
+            _vm_kernel, sx, f"no C compiler found (set CC) for {fn.name()}"))
     isa = instruction_set()
     key = cache_key(sx, "batch", compiler, _opt_flags(isa), _kernel_id(isa))
     if key in _KERNELS:
-        return _KERNELS[key]
+        return PendingKernel(functools.partial(_KERNELS.__getitem__, key))
     prefix = f"ioext_batch_{key}"
     label = f"batch {fn.name()} {isa.name}"
-    if not is_cached(f"{prefix}.so"):
-        announce_compiles([label], BATCH_COMPILE_SECONDS)
 
-    def build(path: Path) -> None:
+    def build(path: Path, sources: KernelSources | None = None) -> None:
         began = time.perf_counter()
-        _build_kernel(sx, prefix, path, compiler, isa)
+        _build_kernel(sx, prefix, path, compiler, isa, sources)
         record_compile_seconds(label, time.perf_counter() - began)
 
-    try:          # a verified cache entry (checksum sidecar), rebuilt when missing, damaged
-        kernel = cached_load(f"{prefix}.so", build,          # or not loadable
-                             lambda path: BatchKernel(sx, path, isa))
-    except _Unsupported as exc:
-        return _vm_kernel(sx, f"{fn.name()}: {exc}")
-    except (RuntimeError, OSError, AttributeError) as exc:
-        return _vm_kernel(sx, f"compiling the batch kernel of {fn.name()} failed ({exc})")
-    problem = _verify(kernel)
-    if problem is not None:
-        return _vm_kernel(sx, f"compiled batch kernel of {fn.name()} {problem}")
-    _KERNELS[key] = kernel
-    return kernel
+    def finish() -> BatchKernel:
+        try:      # a verified cache entry (checksum sidecar), rebuilt when missing, damaged
+            kernel = cached_load(f"{prefix}.so", build,          # or not loadable
+                                 lambda path: BatchKernel(sx, path, isa))
+        except _Unsupported as exc:
+            return _vm_kernel(sx, f"{fn.name()}: {exc}")
+        except (RuntimeError, OSError, AttributeError) as exc:
+            return _vm_kernel(sx, f"compiling the batch kernel of {fn.name()} failed ({exc})")
+        problem = _verify(kernel)
+        if problem is not None:
+            return _vm_kernel(sx, f"compiled batch kernel of {fn.name()} {problem}")
+        _KERNELS[key] = kernel
+        return kernel
+
+    if is_cached(f"{prefix}.so"):
+        return PendingKernel(finish)
+    if announce:
+        announce_compiles([(label, BATCH_COMPILE_SECONDS)])
+    try:
+        sources = _emit_source(sx, prefix, True, isa.lanes)       # CasADi: this thread only
+    except _Unsupported:
+        return PendingKernel(finish, label)                     # finish() says why
+
+    def compile_here() -> None:       # the compiler only; a failure is finish()'s to report
+        with contextlib.suppress(RuntimeError, OSError):
+            cached_library(f"{prefix}.so", functools.partial(build, sources=sources))
+    worker = threading.Thread(target=compile_here, name="ioext-batch-compile", daemon=True)
+    worker.start()
+    return PendingKernel(finish, label, worker)
 
 
 def _kernel_id(isa: InstructionSet) -> str:
@@ -977,17 +1021,20 @@ def _algebra_object(source: str, compiler: str, isa: InstructionSet) -> Path:
 
 
 def _build_kernel(fn: ca.Function, prefix: str, target: Path, compiler: str,
-                  isa: InstructionSet) -> None:
+                  isa: InstructionSet, simd_sources: KernelSources | None = None) -> None:
     """Build for ``isa`` with libmvec SIMD math when the toolchain has it, else with scalar libm
     calls; the output shape's algebra object (built once per shape, zero pattern and instruction
-    set) is linked in."""
-    for simd_math, libs in ((True, ("-lmvec", "-lm")), (False, ("-lm",))):
-        sources = _emit_source(fn, prefix, simd_math, isa.lanes)
+    set) is linked in. ``simd_sources``: the SIMD-math sources already generated (then only
+    those are tried: no CasADi call, safe in a helper thread)."""
+    variants = (((True, ("-lmvec", "-lm")),) if simd_sources is not None
+                else ((True, ("-lmvec", "-lm")), (False, ("-lm",))))
+    for simd_math, libs in variants:
+        sources = simd_sources or _emit_source(fn, prefix, simd_math, isa.lanes)
         try:
             algebra = _algebra_object(sources.algebra, compiler, isa)
             build_library(sources.function, target, compiler, _opt_flags(isa),
                           (str(algebra), *libs))
             return
         except RuntimeError:
-            if not simd_math:
+            if not simd_math or simd_sources is not None:
                 raise

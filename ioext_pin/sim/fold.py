@@ -203,12 +203,13 @@ _FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CH
 _FOLDS_KEPT = 32          # values memoised per process (the oldest is forgotten first)
 
 
-def compiled_folds(keys: Sequence[FoldKey],
-                   jobs: int | None = None) -> list[dict[int, ca.Function]]:
+def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None,
+                   others: Sequence[tuple[str, float]] = ()) -> list[dict[int, ca.Function]]:
     """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of each key: taken from this process's
     memo, else built and compiled (or loaded from the disk cache), the libraries missing from
     the cache compiled by up to ``jobs`` concurrent compilers
-    (:func:`ioext_pin.codegen.compile_libraries`)."""
+    (:func:`ioext_pin.codegen.compile_libraries`; ``others``: the kernels compiled beside
+    them, announced with them)."""
     sizes = (CHUNK, TAIL)
     missing = list(dict.fromkeys(k for k in keys if (k, *sizes) not in _FOLDS))
     libraries = []
@@ -219,7 +220,7 @@ def compiled_folds(keys: Sequence[FoldKey],
         assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
         libraries.append(Library(folds, FOLD_OPT_LEVEL))
     filters = missing_filters(key.plant.params.n_noise for key in keys)   # the noise's, alongside
-    compiled = compile_libraries(libraries + [filter_library(c) for c in filters], jobs)
+    compiled = compile_libraries(libraries + [filter_library(c) for c in filters], jobs, others)
     for key, folds in zip(missing, compiled):
         _FOLDS[(key, *sizes)] = dict(zip(sizes, folds))
     for channels, (fn,) in zip(filters, compiled[len(missing):]):
@@ -278,11 +279,12 @@ class Folds:
 
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
                  dt: float, substeps: int, n_rec: int,
-                 dynamics: PlantDynamics | None = None) -> None:
+                 dynamics: PlantDynamics | None = None,
+                 others: Sequence[tuple[str, float]] = ()) -> None:
         law = controller.law()
         width = params.n_state + law.n_integral + extra_states(params, dynamics, dt)
         (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps,
-                                              dynamics)])
+                                              dynamics)], others=others)
         channels = params.n_noise + measurement_channels(dynamics)
         self.folds = {size: _Fold(fn, size, width, channels, law.n_slots, n_rec,
                                   params.theta) for size, fn in compiled.items()}

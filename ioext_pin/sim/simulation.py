@@ -43,7 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ioext_pin.codegen import announce_compiles
 from ioext_pin.errors import ConfigError
+from ioext_pin.gamma.batch import BATCH_COMPILE_SECONDS
 from ioext_pin.platforms.model import Platform
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.controllers import (
@@ -76,7 +78,7 @@ from ioext_pin.sim.realism import ESTIMATED_STATES, MEASUREMENT_SEED_TAG, PlantD
 from ioext_pin.sim.result import RecordLayout, RunFileStream, SimResult, actuator_usage
 from ioext_pin.sim.scenario import BACKENDS, Scenario
 from ioext_pin.sim.setup import Setup, as_setup
-from ioext_pin.sim.status import StatusChecker, decoupling_evaluator, feasibility_status
+from ioext_pin.sim.status import StatusChecker, feasibility_status, start_decoupling_evaluator
 from ioext_pin.sim.stepping import compiled_law
 
 __all__ = ["simulate", "run_scenario", "Simulator", "prepare_simulators", "Workspace",
@@ -246,14 +248,19 @@ class Simulator:
         self.layout = RecordLayout(p=problem.p, m=len(problem.input_names), k=plant.n_aux,
                                    r=len(plant.rotor_names), v=self.law.function.nnz_out(0),
                                    s=self.law.n_slots)
-        self.evaluator = decoupling_evaluator(controller)
+        # the kernels compiled at once: the decoupling matrix's by a helper thread while the
+        # folds (or the law) compile, one notice for all of them
+        evaluator = start_decoupling_evaluator(controller)
+        others = [] if evaluator.label is None else [(evaluator.label, BATCH_COMPILE_SECONDS)]
         self.workspace = Workspace()
         self._workspace_free = threading.Lock()
         if backend == "compiled":
             Folds(controller, plant, wall, self.dt, self.substeps, self.layout.width,
-                  self.dynamics)                                                # compile
+                  self.dynamics, others)                                        # compile
         else:
+            announce_compiles(others)
             compiled_law(controller)                                            # compile
+        self.evaluator = evaluator.finish()
 
     @classmethod
     def for_scenario(cls, setup: Setup | Scenario, controller: str,

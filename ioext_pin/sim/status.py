@@ -38,20 +38,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
-from functools import lru_cache
 from typing import Any, Protocol
 
 import numpy as np
 
 from ioext_pin.engine.angles import wrap_angle
 from ioext_pin.engine.hover_trim import state_text
-from ioext_pin.gamma.batch import BatchKernel
+from ioext_pin.gamma.batch import PendingKernel, start_batch_kernel
 from ioext_pin.sim.controllers import Controller
 from ioext_pin.sim.result import ANGLE_OUTPUTS, RecordLayout
 from ioext_pin.sim.scenario import Limits
 
-__all__ = ["StatusChecker", "decoupling_evaluator", "COND_STRIDE", "STATUS_KINDS", "COMPLETED",
-           "DIVERGED", "STOPPED", "INFEASIBLE", "SINGULAR", "UNDEFINED", "status_kind",
+__all__ = ["StatusChecker", "start_decoupling_evaluator", "COND_STRIDE", "STATUS_KINDS",
+           "COMPLETED", "DIVERGED", "STOPPED", "INFEASIBLE", "SINGULAR", "UNDEFINED", "status_kind",
            "exit_code", "failed", "MatrixMetric", "feasibility_status", "stopped_by", "singular_at"]
 
 COND_STRIDE = 10
@@ -132,13 +131,12 @@ def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits) -> s
             f"excess = {limits.max_thrust_excess:g} of the range)")
 
 
-@lru_cache(maxsize=16)
-def decoupling_evaluator(controller: Controller) -> BatchKernel:
-    """The batch evaluator (:func:`ioext_pin.gamma.batch.batch_kernel`) of the matrix the
-    controller inverts, ``x -> M`` (plant state in), built once per distinct controller value."""
-    from ioext_pin.gamma.batch import batch_kernel
-
-    return batch_kernel(controller.law().decoupling)
+def start_decoupling_evaluator(controller: Controller) -> PendingKernel:
+    """The batch evaluator (:func:`ioext_pin.gamma.batch.start_batch_kernel`) of the matrix the
+    controller inverts, ``x -> M`` (plant state in), started: its compiler (when the cache lacks
+    it) runs while the caller compiles the rest; ``finish()`` returns it. Not announced: the
+    simulator announces it with its folds."""
+    return start_batch_kernel(controller.law().decoupling, announce=False)
 
 
 def _columns(start: int, indices: list[int]) -> slice | list[int]:
