@@ -111,7 +111,7 @@ class StreamedNpz:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL
-                           | getattr(os, "O_CLOEXEC", 0), 0o666)
+                           | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0), 0o666)
         self._members: list[_Member] = []
         self._by_key: dict[str, _Member] = {}
         self._end = 0
@@ -159,10 +159,7 @@ class StreamedNpz:
             raise ValueError(f"{key}: rows beyond the reserved {member.shape[0]}")
         data = np.ascontiguousarray(rows).reshape(-1).view(np.uint8).data
         member.crc = zlib.crc32(data, member.crc)
-        offset = member.data_offset + start * member.row_bytes
-        while data:
-            written = os.pwrite(self._fd, data, offset)
-            data, offset = data[written:], offset + written
+        self._pwrite(data, member.data_offset + start * member.row_bytes)
         member.rows_written = start + len(rows)
 
     def _unfinished(self) -> list[str]:
@@ -217,10 +214,15 @@ class StreamedNpz:
             os.close(self._fd)
             self._fd = -1
 
-    def _pwrite(self, data: bytes, offset: int) -> None:
+    def _pwrite(self, data: bytes | memoryview, offset: int) -> None:
+        """Write all of ``data`` at ``offset`` (``os.pwrite``; seek and write without it)."""
         view = memoryview(data)
         while view:
-            written = os.pwrite(self._fd, view, offset)
+            if hasattr(os, "pwrite"):
+                written = os.pwrite(self._fd, view, offset)
+            else:                                    # Windows
+                os.lseek(self._fd, offset, os.SEEK_SET)
+                written = os.write(self._fd, view)
             view, offset = view[written:], offset + written
 
     def _local_header(self, m: _Member) -> bytes:

@@ -1,10 +1,11 @@
 """Benchmark: what a long run costs beyond its simulation (figure, run file), warm cache.
 
 Prints the wall and CPU seconds (the child's user + sys) of ``ioext simulate scenario1 --set
-duration=D`` for a short and a long duration, their ratio (issue 28's goal: <= 2 for 400 s vs
-40 s; baseline ~9x when the figure searched a legend place over every sample and the NPZ was
-deflated), the same with ``--compress``, and the load average (wall figures only mean something
-on an idle machine).
+duration=D`` for a short and a long duration, their ratio (issue 28's goals: <= 2 for 400 s vs
+40 s, the 40 s run <= 1.5 s warm; baselines: ~9x when the figure searched a legend place over
+every sample and the NPZ was deflated, 2.2x with the NPZ written uncompressed after the run,
+before it was streamed while the run proceeds), the same with ``--compress``, and the load
+average (wall figures only mean something on an idle machine).
 
 Run: ``.venv/bin/python analysis/bench/bench_outputs.py [--short 40] [--long 400] [--repeats 3]``
 """
@@ -20,7 +21,9 @@ import sys
 import tempfile
 import time
 
-BASELINE_RATIO = "~9x (issue 28: 100 s run 36.7 s wall, of which plot 20.9 s, NPZ 10.3 s)"
+BASELINE_RATIO = ("~9x (issue 28: 100 s run 36.7 s wall, of which plot 20.9 s, NPZ 10.3 s); "
+                  "2.16x wall, 2.04x CPU with the NPZ written after the run (0.91 s / 1.95 s)")
+BASELINE_SHORT = "0.91 s wall, 1.01 s CPU before the run file was streamed"
 
 
 def run(duration: float, extra: list[str], out: str) -> tuple[float, float]:
@@ -60,6 +63,8 @@ def main() -> None:
     (ws, cs), (wl, cl) = medians["short"], medians["long"]
     print(f"{args.long:g} s vs {args.short:g} s (medians): wall {wl / ws:.2f}x, CPU "
           f"{cl / cs:.2f}x; goal <= 2x; baseline {BASELINE_RATIO}")
+    print(f"{args.short:g} s run end to end (median): wall {ws:.2f} s, CPU {cs:.2f} s; goal "
+          f"<= 1.5 s warm; baseline {BASELINE_SHORT}")
 
 
 if __name__ == "__main__":
