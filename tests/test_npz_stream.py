@@ -100,3 +100,23 @@ def test_a_streamed_run_file_holds_the_run_as_save_writes_it(tmp_path, settings)
             assert got[key].dtype == want[key].dtype
             assert np.array_equal(got[key], want[key]), key
     _same_run(SimResult.load(tmp_path / "streamed.npz"), kept)
+
+
+def test_simulate_streams_its_run_file_and_compresses_on_request(tmp_path, capsys):
+    """``ioext simulate``: the run file stored (streamed) by default, deflated with
+    ``--compress``; the same keys and arrays either way, and no temporary file left."""
+    from ioext_pin.cli import main
+
+    for folder, extra in (("plain", []), ("packed", ["--compress"])):
+        assert main(["simulate", "scenario1", "--set", "duration=1.5", "--set",
+                     "controller=quad-io", "--out", str(tmp_path / folder), *extra]) == 0
+    capsys.readouterr()
+    plain, packed = (tmp_path / f / "scenario1_quad-io.npz" for f in ("plain", "packed"))
+    with zipfile.ZipFile(plain) as a, zipfile.ZipFile(packed) as b:
+        assert {i.compress_type for i in a.infolist()} == {zipfile.ZIP_STORED}
+        assert {i.compress_type for i in b.infolist()} == {zipfile.ZIP_DEFLATED}
+    with np.load(plain) as a, np.load(packed) as b:
+        assert a.files == b.files and "x" in a.files and "config" in a.files
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+    assert not [p for p in tmp_path.rglob("*") if ".tmp" in p.name]
