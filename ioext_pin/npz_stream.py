@@ -38,6 +38,7 @@ __all__ = ["StreamedNpz"]
 _ALIGN = 64
 _ZIP64 = 0xFFFFFFFF
 _VERSION = 45                                    # zip64 (APPNOTE 4.5)
+_MADE_BY = (3 << 8) | _VERSION                   # Unix: the mode in the external attributes
 _LOCAL = struct.Struct("<IHHHHHIIIHH")           # local file header, before name and extras
 _CENTRAL = struct.Struct("<IHHHHHHIIIHHHHHII")   # central directory header
 _ZIP64_EXTRA_LOCAL = struct.Struct("<HHQQ")      # sizes
@@ -235,6 +236,6 @@ class StreamedNpz:
 
     def _central_header(self, m: _Member) -> bytes:
         extra = _ZIP64_EXTRA_CENTRAL.pack(1, 24, m.size, m.size, m.offset)
-        return _CENTRAL.pack(0x02014B50, _VERSION, _VERSION, 0, 0, self._time, self._date,
+        return _CENTRAL.pack(0x02014B50, _MADE_BY, _VERSION, 0, 0, self._time, self._date,
                              m.crc, _ZIP64, _ZIP64, len(m.name), len(extra), 0, 0, 0,
                              0o100644 << 16, _ZIP64) + m.name + extra
