@@ -9,21 +9,30 @@ The verbosity (``-q`` / ``-v``, before or after the command, :func:`verbosity_le
 :func:`note` (where the files go, which stage runs, what a flag does not apply to) is printed on
 standard error unless ``-q``; a :func:`detail` (timings, cache folders) only with ``-v``.
 Results, warnings and errors are printed whatever the verbosity.
+
+:func:`compile_notice` says, once per command and where a bar would be drawn, that the first
+run compiles kernels and about how long that takes (the compile cache,
+:mod:`ioext_pin.codegen`, knows what is missing and what it cost before).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
 __all__ = ["progress_enabled", "no_progress", "QUIET", "NORMAL", "VERBOSE", "verbosity",
-           "verbosity_level", "note", "detail"]
+           "verbosity_level", "note", "detail", "compile_notice", "reset_compile_notice",
+           "NOTICE_SECONDS"]
 
 #: the verbosity levels: ``-q``, default, ``-v``
 QUIET, NORMAL, VERBOSE = -1, 0, 1
+#: Compiles expected to take less than this (s) pass without a notice.
+NOTICE_SECONDS = 1.0
 
 _disabled: ContextVar[bool] = ContextVar("ioext_no_progress", default=False)
 _level: ContextVar[int] = ContextVar("ioext_verbosity", default=NORMAL)
@@ -77,3 +86,33 @@ def detail(text: str) -> None:
     """Print ``text`` on standard error only with ``-v``."""
     if _level.get() >= VERBOSE:
         print(text, file=sys.stderr)
+
+
+_notice_lock = threading.Lock()
+_notice_shown = False
+
+
+def compile_notice(kernels: int, seconds: float) -> bool:
+    """Print ``ioext: compiling N kernels (first run, ~M s)`` on standard error before a
+    compile of ``kernels`` kernels expected to take ``seconds`` (wall, s): only the first time
+    in a command (:func:`reset_compile_notice`), only when ``seconds`` reaches
+    :data:`NOTICE_SECONDS` and a progress bar may be drawn (:func:`progress_enabled`).
+    Returns whether it was printed."""
+    global _notice_shown
+    if kernels <= 0 or seconds < NOTICE_SECONDS or not progress_enabled():
+        return False
+    with _notice_lock:
+        if _notice_shown:
+            return False
+        _notice_shown = True
+    what = "kernel" if kernels == 1 else "kernels"
+    print(f"ioext: compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)",
+          file=sys.stderr, flush=True)
+    return True
+
+
+def reset_compile_notice() -> None:
+    """A new command begins: its first long compile is announced again."""
+    global _notice_shown
+    with _notice_lock:
+        _notice_shown = False

@@ -50,7 +50,8 @@ from ioext_pin.sim.plant import (
 from ioext_pin.sim.realism import ESTIMATED_STATES, PlantDynamics
 
 __all__ = ["FoldKey", "compiled_folds", "compiled_fold", "step_function", "Folds",
-           "BoundFold", "run_blocks", "rk4_function", "rk4_substeps", "sim_step_function",
+           "BoundFold", "run_blocks", "keep_block", "rk4_function", "rk4_substeps",
+           "sim_step_function",
            "extra_states", "measurement_channels",
            "InputPipeline", "CHUNK", "TAIL", "FOLD_OPT_LEVEL"]
 
@@ -210,12 +211,13 @@ _FOLDS: dict[tuple[FoldKey, int, int], dict[int, ca.Function]] = {}   # (key, CH
 _FOLDS_KEPT = 32          # values memoised per process (the oldest is forgotten first)
 
 
-def compiled_folds(keys: Sequence[FoldKey],
-                   jobs: int | None = None) -> list[dict[int, ca.Function]]:
+def compiled_folds(keys: Sequence[FoldKey], jobs: int | None = None,
+                   others: Sequence[tuple[str, float]] = ()) -> list[dict[int, ca.Function]]:
     """The compiled folds ``{CHUNK: fold, TAIL: fold}`` of each key: taken from this process's
     memo, else built and compiled (or loaded from the disk cache), the libraries missing from
     the cache compiled by up to ``jobs`` concurrent compilers
-    (:func:`ioext_pin.codegen.compile_libraries`)."""
+    (:func:`ioext_pin.codegen.compile_libraries`; ``others``: the kernels compiled beside
+    them, announced with them)."""
     sizes = (CHUNK, TAIL)
     missing = list(dict.fromkeys(k for k in keys if (k, *sizes) not in _FOLDS))
     libraries = []
@@ -226,7 +228,7 @@ def compiled_folds(keys: Sequence[FoldKey],
         assert all(f.size_in(0) == (step.size1_in(0), 1) for f in folds)  # only X accumulates
         libraries.append(Library(folds, FOLD_OPT_LEVEL))
     filters = missing_filters(key.plant.params.n_noise for key in keys)   # the noise's, alongside
-    compiled = compile_libraries(libraries + [filter_library(c) for c in filters], jobs)
+    compiled = compile_libraries(libraries + [filter_library(c) for c in filters], jobs, others)
     for key, folds in zip(missing, compiled):
         _FOLDS[(key, *sizes)] = dict(zip(sizes, folds))
     for channels, (fn,) in zip(filters, compiled[len(missing):]):
@@ -285,41 +287,54 @@ class Folds:
 
     def __init__(self, controller: Controller, params: PlantParameters, wall: Wall | None,
                  dt: float, substeps: int, n_rec: int,
-                 dynamics: PlantDynamics | None = None) -> None:
+                 dynamics: PlantDynamics | None = None,
+                 others: Sequence[tuple[str, float]] = ()) -> None:
         law = controller.law()
         width = params.n_state + law.n_integral + extra_states(params, dynamics, dt)
         (compiled,) = compiled_folds([FoldKey(controller, params.key, wall, dt, substeps,
-                                              dynamics)])
+                                              dynamics)], others=others)
         channels = params.n_noise + measurement_channels(dynamics)
         self.folds = {size: BoundFold(fn, size, width, channels, law.n_slots, n_rec,
                                   params.theta) for size, fn in compiled.items()}
 
-    def run(self, xs: np.ndarray, recs: np.ndarray, times: np.ndarray, noise: np.ndarray,
-            delta: np.ndarray, check: Callable[[np.ndarray, np.ndarray, int], bool],
+    def run(self, x0: np.ndarray, times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+            check: Callable[[np.ndarray, np.ndarray, int], bool],
+            sink: Callable[[int, np.ndarray, np.ndarray], None],
             ready: Callable[[int], None] = lambda rows: None) -> None:
         """:func:`run_blocks` over this simulator's folds."""
-        run_blocks(self.folds, xs, recs, times, noise, delta, check, ready)
+        run_blocks(self.folds, x0, times, noise, delta, check, sink, ready)
 
 
-def run_blocks(folds: dict[int, BoundFold], xs: np.ndarray, recs: np.ndarray,
-               times: np.ndarray, noise: np.ndarray, delta: np.ndarray,
+def run_blocks(folds: dict[int, BoundFold], x0: np.ndarray, times: np.ndarray,
+               noise: np.ndarray, delta: np.ndarray,
                check: Callable[[np.ndarray, np.ndarray, int], bool],
+               sink: Callable[[int, np.ndarray, np.ndarray], None],
                ready: Callable[[int], None] = lambda rows: None) -> None:
-    """Fill ``xs[1:]`` (from ``xs[0]``) and ``recs`` for ``len(times)`` steps with the bound
-    ``folds`` (:data:`CHUNK` and :data:`TAIL` steps): blocks of ``CHUNK`` steps, the remainder
-    in blocks of ``TAIL``. ``check(xs, recs, offset)`` sees each block before the next one
-    starts and stops the run by returning True; ``ready(n)`` returns once the first ``n`` rows
-    of ``noise`` and ``delta`` are final (:meth:`InputPipeline.wait`)."""
+    """Advance ``len(times)`` steps from ``x0`` with the bound ``folds`` in blocks of
+    :data:`CHUNK` steps (the remainder in blocks of :data:`TAIL`), each computed into one small
+    buffer: the block's states (at its sample times, before each step) and records go to
+    ``check(xs, recs, offset)``, which stops the run by returning True, then to
+    ``sink(offset, xs, recs)`` (which copies or writes them: the buffers are reused).
+    ``ready(n)`` returns once the first ``n`` rows of ``noise`` and ``delta`` are final
+    (:meth:`InputPipeline.wait`)."""
     steps = len(times)
+    fold = folds[CHUNK]
+    xs = np.empty((CHUNK + 1, fold.pad_out[0].shape[1]))
+    recs = np.empty((CHUNK, fold.pad_out[1].shape[1]))
+    xs[0] = x0
     done = 0
     while done < steps:
         size = CHUNK if steps - done >= CHUNK else TAIL
         end = min(done + size, steps)
+        m = end - done
         ready(end)
-        folds[size].run(xs[done], times[done:end], noise[done:end], delta[done:end],
-                        xs[done + 1:end + 1], recs[done:end])
-        if check(xs[done:end], recs[done:end], done):
+        folds[size].run(xs[0], times[done:end], noise[done:end], delta[done:end],
+                        xs[1:m + 1], recs[:m])
+        stop = check(xs[:m], recs[:m], done)
+        sink(done, xs[:m], recs[:m])
+        if stop:
             break
+        xs[0] = xs[m]
         done = end
 
 
@@ -369,3 +384,10 @@ class InputPipeline:
         """Wait for the helper thread (if any) to end."""
         if self._thread is not None:
             self._thread.join()
+
+
+def keep_block(xs: np.ndarray, recs: np.ndarray, offset: int, block_xs: np.ndarray,
+                block_recs: np.ndarray) -> None:
+    """Copy one block of the compiled folds' rows into the run's arrays, from ``offset``."""
+    xs[offset:offset + len(block_xs)] = block_xs
+    recs[offset:offset + len(block_recs)] = block_recs

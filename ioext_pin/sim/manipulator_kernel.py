@@ -39,6 +39,7 @@ import inspect
 import json
 import sys
 from collections.abc import Callable
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -53,6 +54,7 @@ from ioext_pin.sim.fold import (
     FOLD_OPT_LEVEL,
     TAIL,
     BoundFold,
+    keep_block,
     rk4_function,
     rk4_substeps,
     run_blocks,
@@ -174,4 +176,5 @@ class ArmFolds:
         """Fill ``xs[1:]`` (from ``xs[0]``) and ``recs`` for ``len(times)`` steps with the
         desired slots ``yd`` (one row per step); ``check(xs, recs, offset)`` sees each block
         and stops the run by returning True (:func:`ioext_pin.sim.fold.run_blocks`)."""
-        run_blocks(self.folds, xs, recs, times, np.zeros((len(times), 0)), yd, check)
+        run_blocks(self.folds, xs[0], times, np.zeros((len(times), 0)), yd, check,
+                   partial(keep_block, xs, recs))

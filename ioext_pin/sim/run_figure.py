@@ -42,7 +42,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     line decimated to the picture's pixel columns (:func:`ioext_pin.figures.column_extrema`:
     every peak kept, a cost independent of the duration); without it comes from pyplot
     with every sample (``plt.show()`` displays it, zoomable)."""
-    from ioext_pin.figures import column_extrema
+    from ioext_pin.figures import PixelColumns
 
     wall = bool(result.config.get("wall"))
     size = (11, 9 if wall else 7)
@@ -54,10 +54,10 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         fig = agg_figure(figsize=size)
     axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
     t, names = result.t, result.output_names
-    columns = int(size[0] * _PLOT_DPI)
+    columns = PixelColumns(t, int(size[0] * _PLOT_DPI))
 
     def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = column_extrema(t, y, columns) if path is not None else slice(None)
+        keep = columns.extrema(y) if path is not None else slice(None)
         return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
 
     for name in ("vx", "vy", "vz"):

@@ -291,14 +291,14 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
     end-effector's world displacement from its start (m, references dashed where they are
     outputs). Saved to
     ``path`` from its own Agg canvas; returns the Figure."""
-    from ioext_pin.figures import agg_figure, column_extrema
+    from ioext_pin.figures import PixelColumns, agg_figure
 
     fig = agg_figure(figsize=(11, 8))
     axes = list(fig.subplots(3, 1, sharex=True))
-    t, names, columns = result.t, result.output_names, 11 * _PLOT_DPI
+    t, names, columns = result.t, result.output_names, PixelColumns(result.t, 11 * _PLOT_DPI)
 
     def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = column_extrema(t, y, columns)
+        keep = columns.extrema(y)
         return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
 
     floor = 1e-12                       # exact zeros (the start) drawn at the floor
