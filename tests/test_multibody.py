@@ -56,7 +56,8 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 def test_forward_dynamics_matches_pinocchio(robot, kinds):
     """Every joint torque-driven: equal to pin.aba; with prescribed joints (servos): the
     accelerations found satisfy pin.rnea (the base wrench and the torque-driven joints' torques
-    are reproduced, the prescribed accelerations are the ones given)."""
+    are reproduced, the prescribed accelerations are the ones given), and the joint torques it
+    returns (what a servo's motor gives) are the joint rows of pin.rnea there."""
     model = _model(robot)
     data = model.createData()
     mb = Multibody(model)
@@ -66,16 +67,20 @@ def test_forward_dynamics_matches_pinocchio(robot, kinds):
     R, _, nu, q, dq = _symbols(nj)
     u, wrench = ca.SX.sym("u", nj), ca.SX.sym("w", 6)
     acc = mb.forward_dynamics(R, nu, q, dq, u, prescribed, wrench)
-    fd = ca.Function("fd", [R, nu, q, dq, u, wrench], [ca.vertcat(acc.base, acc.joints)])
+    fd = ca.Function("fd", [R, nu, q, dq, u, wrench], [ca.vertcat(acc.base, acc.joints),
+                                                         acc.torques])
     rng = np.random.default_rng(26)
     for _ in range(20):
         qq, vv = _random_state(model, rng)
         uu, ww = rng.normal(size=nj), rng.normal(scale=5.0, size=6)
         Rb = pin.Quaternion(qq[3:7]).toRotationMatrix()
-        a = np.asarray(fd(Rb, vv[:6], qq[7:], vv[6:], uu, ww)).ravel()
+        a, torques = (np.asarray(v).ravel() for v in fd(Rb, vv[:6], qq[7:], vv[6:], uu, ww))
         tau = pin.rnea(model, data, qq, vv, a)
         expected = np.r_[ww, [tau[6 + k] if prescribed[k] else uu[k] for k in range(nj)]]
         assert _rel(tau, expected) < RTOL
+        assert np.abs(tau[6:]).max() > 1e-2            # loaded joints: not a trivial zero
+        scale = np.abs(tau[6:]).max()
+        assert np.abs(torques - tau[6:]).max() < RTOL * scale
         for k in range(nj):
             if prescribed[k]:
                 assert a[6 + k] == uu[k]

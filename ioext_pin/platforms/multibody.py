@@ -17,7 +17,9 @@ Conventions (Pinocchio's): spatial vectors ``[linear; angular]``; the base veloc
   *torque-driven* (its input is the joint torque, N m or N) or *prescribed* (its input is its
   acceleration, rad/s^2 or m/s^2: an ideal position servo); a wrench on the base (base frame,
   about the base origin) and on any joint's body; returns the base's spatial acceleration (local
-  frame) and every joint's acceleration. With every joint torque-driven it is ``pin.aba``.
+  frame), every joint's acceleration and every joint's torque (N m or N: the given one of a
+  torque-driven joint, the one a prescribed joint's motor must give; the joint rows of
+  ``pin.rnea`` at the accelerations found). With every joint torque-driven it is ``pin.aba``.
 - :meth:`Multibody.kinematics`: world placement and velocity of every joint and frame;
   :meth:`Multibody.com`: centre of mass and its velocity (world).
 
@@ -111,10 +113,13 @@ class Kinematics:
 @dataclass(frozen=True)
 class BaseAcceleration:
     """Result of :meth:`Multibody.forward_dynamics`: the base's spatial acceleration
-    ``[dv_b, dw_b]`` (local frame, Pinocchio's ``a``) and the joint accelerations ``ddq``."""
+    ``[dv_b, dw_b]`` (local frame, Pinocchio's ``a``), the joint accelerations ``ddq`` and the
+    joint torques ``tau`` (N m or N) that go with them (inverse dynamics: ``S_i^T f_i``, ``f_i``
+    the force the parent exerts on body ``i`` through its joint)."""
 
     base: ca.SX
     joints: ca.SX
+    torques: ca.SX
 
 
 class Multibody:
@@ -251,7 +256,7 @@ class Multibody:
             pA[lam] = pA[lam] + ca.mtimes(X[i].T, pa)
         a: list[ca.SX] = [ca.SX.zeros(6)] * n
         a[1] = -ca.solve(IA[1], pA[1])
-        ddq = []
+        ddq, tau = [], []
         for k, joint in enumerate(self.joints):
             i, lam = joint.index, joint.parent
             S = ca.DM(joint.subspace)
@@ -259,6 +264,11 @@ class Multibody:
             qdd = inputs[k] if prescribed[k] else (u[i] - ca.mtimes(U[i].T, a_in)) / D[i]
             ddq.append(qdd)
             a[i] = a_in + S * qdd
+            # the subtree's articulated-body equation: f_i = IA_i a_i + pA_i (gravity is in
+            # a_i as the uniform acceleration it is)
+            tau.append(inputs[k] if not prescribed[k]
+                       else ca.mtimes(S.T, ca.mtimes(IA[i], a[i]) + pA[i]))
         gravity = ca.mtimes(R0.T, ca.vertcat(0, 0, -self.gravity))
         return BaseAcceleration(a[1] + ca.vertcat(gravity, ca.SX.zeros(3)),
-                                ca.vertcat(*ddq) if ddq else ca.SX.zeros(0))
+                                ca.vertcat(*ddq) if ddq else ca.SX.zeros(0),
+                                ca.vertcat(*tau) if tau else ca.SX.zeros(0))
