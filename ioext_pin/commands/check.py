@@ -10,7 +10,7 @@ the state) / undecided (open volume, smallest bound). Then feasibility: the hove
 rotor and the thrust range each rotor must cover over the envelope (the collective thrust ``f3``
 through the legacy mixer at zero torque, the auxiliary thrusts directly) against its range
 ``[thrust_min, thrust_max]`` (both limits); for an aerial manipulator also the torque each
-torque-actuated joint gives at hover with the arm at home against its effort
+joint (torque-actuated or servo) gives at hover with the arm at home against its effort
 (:mod:`ioext_pin.platforms.joint_torques`).
 
 Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1's (``proven``,
@@ -154,13 +154,13 @@ def feasibility_problems(trim: tuple[TrimThrust, ...],
 
 
 def joint_problems(joints: tuple[JointTorque, ...]) -> list[str]:
-    """One phrase per torque-actuated joint whose hover torque exceeds its effort."""
+    """One phrase per joint whose hover torque exceeds its effort."""
     return [f"joint {j.name}: hover torque {j.torque:.4g} {j.unit} beyond its effort "
             f"{j.effort:g} {j.unit}" for j in joints if not j.within_limits]
 
 
 def format_joint_torques(joints: tuple[JointTorque, ...]) -> str:
-    """One line: every torque-actuated joint's hover torque against its effort."""
+    """One line: every joint's hover torque against its effort."""
     cells = ", ".join(f"{j.name} {j.torque:.3g} of {j.effort:g} {j.unit}"
                       f"{'' if j.within_limits else ' (OUTSIDE)'}" for j in joints)
     ok = all(j.within_limits for j in joints)

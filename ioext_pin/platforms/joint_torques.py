@@ -1,9 +1,12 @@
 """Joint-torque feasibility of an aerial manipulator's arm: the torques its joints must give.
 
-A torque-actuated joint (``[[joints]] actuator = "torque"``) can give at most its effort
-(``Joint.effort``: the URDF's ``effort``, narrowed by the platform file), in either direction:
-its range is ``[-effort, effort]`` (N m, or N for a prismatic joint). At hover with the arm at
-home the whole robot is at rest, so each joint holds the weight of the bodies beyond it:
+A joint's motor can give at most its effort (``Joint.effort``: the URDF's ``effort``, narrowed by
+the platform file), in either direction: its range is ``[-effort, effort]`` (N m, or N for a
+prismatic joint). A torque-actuated joint (``[[joints]] actuator = "torque"``) gives the torque
+the outer loop commands; a servo (``actuator = "servo"``, a position loop) gives whatever torque
+realises the joint motion its loop prescribes: the joint row of the inverse dynamics
+(``pin.rnea``) at the motion. At hover with the arm at home the whole robot is at rest, so each
+joint, of either kind, holds the weight of the bodies beyond it:
 
     tau_j = -a_j . sum_{b beyond j} (c_b - o_j) x (m_b g)      (revolute; a_j its world axis,
     tau_j = -a_j . sum_{b beyond j} m_b g                        prismatic)   o_j its origin
@@ -11,8 +14,7 @@ home the whole robot is at rest, so each joint holds the weight of the bodies be
 with ``g`` the world gravity vector, ``m_b, c_b`` each body's mass and world centre of mass
 (Pinocchio's forward kinematics of the platform's model at the home configuration, its
 subtrees). This is the joint part of the generalized gravity ``pin.computeGeneralizedGravity``
-(the tests compare both). A servo joint (``actuator = "servo"``) is a position loop whose
-torque the outer loop does not command: it is not judged here.
+(the tests compare both).
 
 ``ioext check`` reports these torques beside the rotors' hover trim and calls the platform
 infeasible when one exceeds its effort; ``ioext simulate`` judges the torques a run demanded
@@ -29,7 +31,7 @@ import pinocchio as pin
 
 from ioext_pin.platforms.manipulator import Joint, Manipulator
 
-__all__ = ["JointTorque", "hover_joint_torques", "torque_joints", "joint_unit"]
+__all__ = ["JointTorque", "hover_joint_torques", "joint_unit"]
 
 
 def joint_unit(joint: Joint) -> str:
@@ -37,22 +39,18 @@ def joint_unit(joint: Joint) -> str:
     return "N m" if joint.revolute else "N"
 
 
-def torque_joints(manip: Manipulator) -> tuple[tuple[int, Joint], ...]:
-    """``(k, joint)`` of the torque-actuated joints, ``k`` the joint's index in
-    ``Manipulator.joints`` (its channel is auxiliary input ``k``)."""
-    return tuple((k, j) for k, j in enumerate(manip.joints) if j.actuator == "torque")
-
-
 @dataclass(frozen=True)
 class JointTorque:
-    """One torque-actuated joint at hover: ``torque`` (N m or N, signed) it must give against
-    its ``effort`` limit (the range is ``[-effort, effort]``)."""
+    """One joint at hover: ``torque`` (N m or N, signed) its motor must give against its
+    ``effort`` limit (the range is ``[-effort, effort]``); ``actuator`` ``"torque"`` or
+    ``"servo"``."""
 
     name: str
     joint: str
     torque: float
     effort: float
     unit: str
+    actuator: str
 
     @property
     def within_limits(self) -> bool:
@@ -60,18 +58,19 @@ class JointTorque:
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "joint": self.joint, "torque": self.torque,
-                "effort": self.effort, "unit": self.unit, "within_limits": self.within_limits}
+                "effort": self.effort, "unit": self.unit, "actuator": self.actuator,
+                "within_limits": self.within_limits}
 
 
 def hover_joint_torques(manip: Manipulator) -> tuple[JointTorque, ...]:
-    """The torque each torque-actuated joint gives at hover with the arm at home (module
-    docstring), from the subtrees' weights."""
+    """The torque each joint gives at hover with the arm at home (module docstring), from the
+    subtrees' weights."""
     model = manip.model
     data = model.createData()
     pin.forwardKinematics(model, data, manip.home_configuration())
     gravity = np.asarray(model.gravity.linear, float)
     out = []
-    for _, joint in torque_joints(manip):
+    for joint in manip.joints:
         jid = model.getJointId(joint.name)
         placement = data.oMi[jid]
         subspace = np.asarray(data.joints[jid].S).reshape(6)
@@ -85,5 +84,5 @@ def hover_joint_torques(manip: Manipulator) -> tuple[JointTorque, ...]:
             moment += np.cross(centre - placement.translation, force)
         torque = -float(axis @ (moment if joint.revolute else weight))
         out.append(JointTorque(joint.alias, joint.name, torque, joint.effort,
-                               joint_unit(joint)))
+                               joint_unit(joint), joint.actuator))
     return tuple(out)

@@ -58,8 +58,10 @@ class ManipulatorPlant:
             p_base, v_base = p, v
         return np.r_[p_base, pin.Quaternion(R).coeffs(), q], np.r_[R.T @ v_base, omega, dq]
 
-    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
-        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``."""
+    def acceleration(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pinocchio ``(q, v, a)`` at ``z`` under ``c1, c2``: ``a`` the generalized
+        acceleration (local base acceleration, then the joints'), servo joints prescribed."""
         nj, model, data = self.nj, self.model, self.data
         qp, vp = self.configuration(z)
         wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
@@ -79,6 +81,19 @@ class ManipulatorPlant:
         nle = pin.nonLinearEffects(model, data, qp, vp)
         free = ~known
         acc[free] = np.linalg.solve(M[np.ix_(free, free)], (tau - nle - M @ acc)[free])
+        return qp, vp, acc
+
+    def joint_torques(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+        """The torque each joint gives at ``z`` under ``c1, c2`` (N m, or N): the joint rows of
+        ``pin.rnea`` at :meth:`acceleration` (a torque joint's command, a servo's motor
+        torque)."""
+        qp, vp, acc = self.acceleration(z, c1, c2)
+        return np.array(pin.rnea(self.model, self.data, qp, vp, acc)[6:])
+
+    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
+        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``."""
+        nj, model, data = self.nj, self.model, self.data
+        qp, vp, acc = self.acceleration(z, c1, c2)
         if self.manip.internal_velocity == "com":
             pin.centerOfMass(model, data, qp, vp, acc)
             v_dot = np.array(data.acom[0])

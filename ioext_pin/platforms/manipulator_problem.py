@@ -30,6 +30,7 @@ Which of them satisfy Theorem 1 is the engine's finding (``ioext check PLATFORM`
 
 from __future__ import annotations
 
+from functools import cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -49,7 +50,7 @@ from ioext_pin.engine.systems import (
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.manipulator import Manipulator, is_manipulator, load_manipulator
-from ioext_pin.platforms.multibody import Kinematics, Multibody
+from ioext_pin.platforms.multibody import BaseAcceleration, Kinematics, Multibody
 from ioext_pin.platforms.quadrotor import (
     AUX_KINDS,
     PLANT_STATES,
@@ -64,7 +65,7 @@ from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_r
 from ioext_pin.platforms.rotors import wrench_matrix
 
 __all__ = ["ManipulatorProblem", "build_system", "load_manipulator_problem", "load_any_problem",
-           "plant_state_names", "plant_kinematics",
+           "plant_state_names", "plant_kinematics", "plant_dynamics", "joint_torque_function",
            "TORQUE_RATE_PER_EFFORT"]
 
 #: Envelope of a torque channel's derivative: +- this many efforts per second (assumed).
@@ -140,21 +141,14 @@ def plant_kinematics(manip: Manipulator, mb: Multibody,
     return mb.kinematics(R, p_base, nu, q, dq), R, nu
 
 
-def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> CompactSystem:
-    """The compact system of an aerial manipulator (module docstring)."""
-    if aux not in AUX_KINDS:
-        raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")
-    mb = Multibody(manip.model)
+def plant_dynamics(manip: Manipulator, mb: Multibody, z: ca.SX, c1: ca.SX, c2: ca.SX
+                   ) -> tuple[Kinematics, ca.SX, ca.SX, ca.SX, BaseAcceleration]:
+    """The multibody dynamics at the plant state ``z`` under ``c1 = [f3, tau]`` and ``c2``
+    (module docstring): the kinematics, ``R``, ``nu`` (:func:`plant_kinematics`), the wrench on
+    the base (base frame, about its origin) and :meth:`Multibody.forward_dynamics`' result
+    (servo joints prescribed by their second-order law)."""
     nj = mb.nj
-    names = [manip.model.names[manip.model.getJointId(j.name)] for j in manip.joints]
-    if tuple(names) != mb.joint_names:
-        raise ConfigError("manipulator: every free joint of the model must be declared")
-    rotors = manip.vehicle.auxiliary_rotors
-    k = len(rotors)
-    z = ca.SX.sym("z", 12 + 2 * nj)
-    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", nj + k)
-    v, rpy, omega = z[3:6], z[6:9], z[9:12]
-    q, dq = z[12:12 + nj], z[12 + nj:]
+    q, dq = z[12:12 + nj], z[12 + nj:12 + 2 * nj]
     kin, R, nu = plant_kinematics(manip, mb, z)
     inputs = []
     for i, joint in enumerate(manip.joints):
@@ -165,10 +159,41 @@ def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> Compa
             wn, zeta = joint.bandwidth, joint.damping_ratio
             inputs.append(wn ** 2 * (c2[i] - q[i]) - 2 * zeta * wn * dq[i])
     wrench = ca.vertcat(0, 0, c1[0], c1[1:4])
-    if k:
+    rotors = manip.vehicle.auxiliary_rotors
+    if rotors:
         wrench += ca.mtimes(ca.DM(wrench_matrix(rotors, np.zeros(3))), c2[nj:])
     acc = mb.forward_dynamics(R, nu, q, dq, ca.vertcat(*inputs),
                               [j.actuator == "servo" for j in manip.joints], wrench)
+    return kin, R, nu, wrench, acc
+
+
+def joint_torque_function(manip: Manipulator) -> ca.Function:
+    """``joint_torques(z, c1, c2) -> tau``: the torque (N m, or N for a prismatic joint) each
+    joint gives at the plant state ``z`` under ``c1, c2`` (module docstring): a torque joint's
+    command, a servo's inverse-dynamics torque (what its motor must give to realise the
+    prescribed acceleration, :meth:`Multibody.forward_dynamics`)."""
+    mb = Multibody(manip.model)
+    z = ca.SX.sym("z", 12 + 2 * mb.nj)
+    c1 = ca.SX.sym("c1", 4)
+    c2 = ca.SX.sym("c2", mb.nj + len(manip.vehicle.auxiliary_rotors))
+    acc = plant_dynamics(manip, mb, z, c1, c2)[4]
+    return ca.Function("joint_torques", [z, c1, c2], [acc.torques], ["z", "c1", "c2"], ["tau"])
+
+
+def build_system(manip: Manipulator, *, aux: str = "double_integrator") -> CompactSystem:
+    """The compact system of an aerial manipulator (module docstring)."""
+    if aux not in AUX_KINDS:
+        raise ConfigError(f"unknown auxiliary actuation {aux!r} (one of {', '.join(AUX_KINDS)})")
+    mb = Multibody(manip.model)
+    nj = mb.nj
+    names = [manip.model.names[manip.model.getJointId(j.name)] for j in manip.joints]
+    if tuple(names) != mb.joint_names:
+        raise ConfigError("manipulator: every free joint of the model must be declared")
+    k = len(manip.vehicle.auxiliary_rotors)
+    z = ca.SX.sym("z", 12 + 2 * nj)
+    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", nj + k)
+    v, rpy, omega, dq = z[3:6], z[6:9], z[9:12], z[12 + nj:]
+    kin, R, nu, wrench, acc = plant_dynamics(manip, mb, z, c1, c2)
     if manip.internal_velocity == "com":
         v_dot = ca.mtimes(R, wrench[:3]) / mb.mass - ca.vertcat(0, 0, mb.gravity)
     else:
@@ -214,6 +239,11 @@ class ManipulatorProblem(IOExtProblem):
         super().__init__(system, weight=float(manip.vehicle.weight),
                          default_envelope=self._envelope(manip, system), description=system.name,
                          auxiliary_input_labels=labels)
+
+    @cached_property
+    def joint_torques_fn(self) -> ca.Function:
+        """:func:`joint_torque_function` of the manipulator (built once)."""
+        return joint_torque_function(self.manipulator)
 
     @staticmethod
     def _envelope(manip: Manipulator, system: CompactSystem) -> Envelope:

@@ -34,9 +34,12 @@ The run is judged by :class:`~ioext_pin.sim.status.StatusChecker` (the one statu
 go there, and the bundled limits keep the elbows off their stretched singularity), and, when it
 completed, judged for feasibility as a rigid platform's rotors are
 (:func:`~ioext_pin.sim.status.feasibility_status`, the same tolerances): the legacy rotors'
-thrusts (through the vehicle's mixer about the base origin) and each torque-actuated joint's
-demanded torque against ``[-effort, effort]`` (``infeasible: joint j1 demanded ... N m``;
-:mod:`ioext_pin.platforms.joint_torques`; the rows are ``config["joint_torques"]``).
+thrusts (through the vehicle's mixer about the base origin) and each joint's torque against
+``[-effort, effort]`` (``infeasible: joint j1 demanded ... N m``;
+:mod:`ioext_pin.platforms.joint_torques`; the rows are ``config["joint_torques"]``): a
+torque-actuated joint's demanded torque, a servo's inverse-dynamics torque (what its motor must
+give to realise the joint motion: ``problem.joint_torques_fn`` in the compiled loop,
+:meth:`ManipulatorPlant.joint_torques`, ``pin.rnea``, stepped).
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ import numpy as np
 from ioext_pin.engine.tracking import tracking_law
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.gamma.batch import batch_kernel
-from ioext_pin.platforms.joint_torques import joint_unit, torque_joints
+from ioext_pin.platforms.joint_torques import joint_unit
 from ioext_pin.platforms.manipulator import Manipulator, load_manipulator
 from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
@@ -198,7 +201,8 @@ class ArmSimulation:
         y0 = self.plant.outputs(x[:nz], problem.output_names)
         ref = ArmReference(scenario.reference, scenario.arm, problem.output_names, self.rho, y0)
         n_refs = problem.system.internal_controller_fn.size1_in(1)
-        layout = RecordLayout(p=problem.p, m=problem.m, k=0, r=len(self.mixer), v=4, s=n_refs)
+        layout = RecordLayout(p=problem.p, m=problem.m, k=0, r=len(self.mixer), v=4, s=n_refs,
+                              j=len(self.manip.joints))
         times = np.arange(steps + 1) * dt
         xs = np.full((steps + 2, problem.n), np.nan)   # one more: the compiled fold's last
         recs = np.full((steps + 1, layout.width), np.nan)
@@ -283,6 +287,8 @@ class ArmSimulation:
             row[sl["rotor_thrust"]] = self.mixer @ np.r_[x[nz], v1[1:4]]
             row[sl["v1"]] = v1
             row[sl["refs"]] = refs
+            row[sl["joint_torque"]] = self.plant.joint_torques(
+                x[:nz], np.r_[x[nz], v1[1:4]], u[problem.p1:])
             if k == steps:
                 break
             x = self._step(x, v1, u[problem.p1:], dt, sub)
@@ -306,7 +312,7 @@ class ArmSimulation:
         limits = self.manip.vehicle.legacy_rotors
         rotor_limits = np.array([[r.thrust_min, r.thrust_max] for r in limits])
         rotor_names = tuple(r.name for r in limits)
-        joints = self.joint_usage(recs[:, sl["u"]])
+        joints = self.joint_usage(recs[:, sl["u"]], recs[:, sl["joint_torque"]])
         if status == "completed":
             usage = actuator_usage(recs[:, sl["rotor_thrust"]], rotor_limits, rotor_names)
             status = feasibility_status(usage + joints, scenario.limits) or status
@@ -330,16 +336,20 @@ class ArmSimulation:
                          rotor_names=rotor_names, rotor_limits=rotor_limits, config=config,
                          v1=recs[:, sl["v1"]], internal_reference=recs[:, sl["refs"]])
 
-    def joint_usage(self, u: np.ndarray) -> list[dict[str, Any]]:
-        """Per torque-actuated joint, the rows of :func:`~ioext_pin.sim.result.actuator_usage`
-        of the torques ``u`` demanded (columns of the inputs, N m or N) against ``[-effort,
-        effort]``, marked ``kind = "joint"`` with their ``unit``."""
-        joints = torque_joints(self.manip)
-        columns = [self.problem.p1 + k for k, _ in joints]
-        limits = np.array([[-j.effort, j.effort] for _, j in joints]).reshape(-1, 2)
-        rows = actuator_usage(u[:, columns], limits, tuple(j.alias for _, j in joints))
+    def joint_usage(self, u: np.ndarray, torques: np.ndarray) -> list[dict[str, Any]]:
+        """Per joint, the rows of :func:`~ioext_pin.sim.result.actuator_usage` of the torque it
+        gave (N m or N) against ``[-effort, effort]``: a torque joint's demanded torque (its
+        column of the inputs ``u``), a servo's inverse-dynamics torque (its column of
+        ``torques``, the recorded joint torques); marked ``kind = "joint"`` with their
+        ``unit``."""
+        joints = self.manip.joints
+        given = np.column_stack([u[:, self.problem.p1 + k] if j.actuator == "torque"
+                                 else torques[:, k] for k, j in enumerate(joints)]
+                                ).reshape(len(u), len(joints))
+        limits = np.array([[-j.effort, j.effort] for j in joints]).reshape(-1, 2)
+        rows = actuator_usage(given, limits, tuple(j.alias for j in joints))
         return [row | {"kind": "joint", "unit": joint_unit(j)}
-                for row, (_, j) in zip(rows, joints)]
+                for row, j in zip(rows, joints)]
 
 
 def simulate_manipulator(scenario: Scenario, *, seed: int | None = None,

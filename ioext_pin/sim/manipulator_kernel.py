@@ -15,8 +15,9 @@ prescribed, ``f3`` through its double integrator; Pinocchio's ABA stepped in Pyt
 
 The record ``rec`` is laid out by :class:`~ioext_pin.sim.result.RecordLayout` as the stepped
 run's: outputs ``y = h(x)``, the order-0 desired slots, ``u``, no contact, the end effector's
-world position (the tip), the legacy rotors' thrusts (mixer about the base origin), ``v1`` and
-the reference slots.
+world position (the tip), the legacy rotors' thrusts (mixer about the base origin), ``v1``,
+the reference slots and every joint's torque at the step's start (``problem.joint_torques_fn``:
+a servo's is the inverse-dynamics torque its motor gives).
 
 Both folds (:data:`~ioext_pin.sim.fold.CHUNK` and :data:`~ioext_pin.sim.fold.TAIL` steps) are
 compiled into one library by :func:`ioext_pin.codegen.compile_libraries` at
@@ -90,7 +91,9 @@ def arm_step_function(problem: ManipulatorProblem, gains: TrackingGains, dt: flo
     mixer = ca.DM(problem.manipulator.vehicle.mixer(np.zeros(3)))
     rec = ca.vertcat(problem.h_fn(x), yd[[int(i) for i in first]], u, ca.SX.zeros(3),
                      end_effector_position(problem)(x[:n1 - 2]),
-                     ca.mtimes(mixer, ca.vertcat(x[n1 - 2], v1[1:4])), v1, refs)
+                     ca.mtimes(mixer, ca.vertcat(x[n1 - 2], v1[1:4])), v1, refs,
+                     problem.joint_torques_fn(x[:n1 - 2], ca.vertcat(x[n1 - 2], v1[1:4]),
+                                              u[p1:]))
     return sim_step_function(x, ca.SX(0, 1), ca.SX.sym("t"), ca.SX(0, 1), yd, x_next, rec,
                              name="arm_step")
 
@@ -125,7 +128,8 @@ def _folds_key(problem: ManipulatorProblem, gains: TrackingGains, dt: float,
     digest = hashlib.sha256()
     functions = (problem.output_derivatives_fn, problem.compensator_fn,
                  problem.reference_assignment_fn, problem.internal_controller.function(),
-                 problem.system.open_loop_fn, problem.h_fn, end_effector_position(problem))
+                 problem.system.open_loop_fn, problem.h_fn, end_effector_position(problem),
+                 problem.joint_torques_fn)
     for fn in functions:
         digest.update(fn.serialize().encode())
     mixer = problem.manipulator.vehicle.mixer(np.zeros(3))

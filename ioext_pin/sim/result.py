@@ -72,7 +72,8 @@ class RecordLayout:
     """Columns of one step's record: ``y``, ``yd`` (p outputs each), ``u`` (m inputs: ``p1 +
     k``, more than p on an over-actuated platform), ``contact_force``, ``tip_position`` (3 each),
     ``aux_thrust`` (k), ``rotor_thrust`` (r), ``v1`` (v: the internal controller's output),
-    ``refs`` (s: the reference slots it received)."""
+    ``refs`` (s: the reference slots it received), ``joint_torque`` (j: an aerial manipulator's
+    joint torques, N m or N)."""
 
     p: int
     m: int
@@ -80,6 +81,7 @@ class RecordLayout:
     r: int
     v: int = 0
     s: int = 0
+    j: int = 0
 
     @cached_property
     def slices(self) -> dict[str, slice]:
@@ -87,7 +89,8 @@ class RecordLayout:
         out, start = {}, 0
         for name, width in (("y", self.p), ("yd", self.p), ("u", self.m), ("contact_force", 3),
                             ("tip_position", 3), ("aux_thrust", self.k),
-                            ("rotor_thrust", self.r), ("v1", self.v), ("refs", self.s)):
+                            ("rotor_thrust", self.r), ("v1", self.v), ("refs", self.s),
+                            ("joint_torque", self.j)):
             out[name] = slice(start, start + width)
             start += width
         return out
@@ -95,7 +98,7 @@ class RecordLayout:
     @property
     def width(self) -> int:
         """Number of columns."""
-        return 2 * self.p + self.m + 6 + self.k + self.r + self.v + self.s
+        return 2 * self.p + self.m + 6 + self.k + self.r + self.v + self.s + self.j
 
 
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
