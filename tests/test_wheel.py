@@ -29,7 +29,14 @@ def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.Complete
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.fixture
+def _strict_json(text: str):
+    """``text`` parsed as strict JSON (no NaN or Infinity)."""
+    def refuse(name: str):
+        raise ValueError(f"not strict JSON: {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
 def venv(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
     built = _run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q",
@@ -50,9 +57,9 @@ def venv(tmp_path_factory) -> Path:
 
 
 def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_path):
-    """One test (one wheel build per test worker): the package is the wheel, not the source
-    tree, and ships ``py.typed``; `ioext check --json` and a 2 s `ioext simulate scenario1
-    --json` exit 0."""
+    """The package is the wheel, not the source tree, and ships ``py.typed``; `ioext check
+    --json` and a 2 s `ioext simulate scenario1 --json` exit 0 (the wheel is built once per
+    test module and worker)."""
     probe = ("import json, sys, ioext_pin, ioext_pin.urdf, ioext_pin.data; "
              "print(json.dumps([ioext_pin.__file__, list(ioext_pin.urdf.__path__), sys.path]))")
     out = _run([str(venv / "bin" / "python"), "-c", probe], cwd=tmp_path)
@@ -89,3 +96,43 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     hexa = _run([ioext, "platform", "--json", "hexa.toml"], cwd=tmp_path)
     assert hexa.returncode == 0, hexa.stderr
     assert len(json.loads(hexa.stdout)["locked_joints"]) == 6
+
+
+def test_the_wheel_runs_example_robot_datas_aerial_manipulators(venv, tmp_path):
+    """Issue 26: the two example-robot-data robots, bundled as platform files, from the
+    installed wheel in a temporary folder: `ioext platform borinot_fa2_com` (the file and the
+    URDF resolved, the arm's joints listed), `ioext check hextilt_fa5_com --json` (strict JSON:
+    satisfied, feasible, the five servos' hover torques within their efforts) and a 2 s
+    `ioext simulate` of Borinot (completed, its run files written)."""
+    ioext = str(venv / "bin" / "ioext")
+    bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
+    platform = _run([ioext, "platform", "borinot_fa2_com"], cwd=tmp_path)
+    assert platform.returncode == 0, platform.stderr
+    head = platform.stdout.splitlines()[0]
+    assert head.startswith("platform  Borinot-FA2 (CoM velocity)")
+    assert str(bundled / "borinot_fa2_com.toml") in head
+    assert "borinot_description/urdf/borinot_flying_arm_2.urdf" in platform.stdout
+    assert [line.split()[:3] for line in platform.stdout.splitlines()
+            if line.startswith("flying_arm_2__j_")] == [
+        ["flying_arm_2__j_bl_link1", "j1", "torque"],
+        ["flying_arm_2__j_link1_link2", "j2", "torque"]]
+    check = _run([ioext, "check", "hextilt_fa5_com", "--json"], cwd=tmp_path)
+    assert check.returncode == 0, check.stderr
+    data = _strict_json(check.stdout)
+    assert data["verdict"] == "satisfied"
+    assert data["feasibility"] == {"status": "feasible", "problems": []}
+    assert data["outputs"]["auxiliary"] == ["ee_px", "ee_py", "ee_pz", "q_j3", "q_j5"]
+    joints = data["hover_trim"]["joints"]
+    assert [(j["name"], j["actuator"], j["within_limits"]) for j in joints] == [
+        (f"j{k}", "servo", True) for k in range(1, 6)]
+    assert 0.1 < joints[1]["torque"] < joints[1]["effort"]      # the elbow holds the arm
+    runs = tmp_path / "runs"
+    sim = _run([ioext, "simulate", "scenario1", "--set", "platform=borinot_fa2_com", "--set",
+                "duration=2", "--set", "noise=false", "--set", "ref_perturbation=false",
+                "--json", "--out", str(runs)], cwd=tmp_path)
+    assert sim.returncode == 0, sim.stderr
+    run = _strict_json(sim.stdout)["runs"][0]
+    assert run["status"] == "completed" and run["t_end"] == pytest.approx(2.0)
+    assert set(run["errors"]) == {"vx", "vy", "vz", "psi", "ee_px", "ee_pz"}
+    for name in ("scenario1_quad-io.npz", "scenario1_quad-io.png", "summary.json"):
+        assert (runs / name).stat().st_size > 0
