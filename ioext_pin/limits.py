@@ -21,6 +21,7 @@ from ioext_pin.errors import ConfigError
 __all__ = [
     "MEMORY_FRACTION",
     "MAX_SECONDS",
+    "PROOF_SECONDS",
     "machine_memory",
     "estimate_memory",
     "format_bytes",
@@ -34,6 +35,11 @@ __all__ = [
 MEMORY_FRACTION = 0.8
 #: Longest run accepted by default (s): 12 hours.
 MAX_SECONDS = 12 * 3600.0
+#: CPU seconds per matrix (Γ, the internal A) the proof of Condition 2 may take before its
+#: answer is "undecided": ``ioext check``'s and ``ioext export``'s default budget. The bundled
+#: rigid platforms are proven in 0.5-4 s; an aerial manipulator (no body-frame rewriting) ends
+#: violated or undecided within it.
+PROOF_SECONDS = 10.0
 
 _CGROUP_LIMITS = (Path("/sys/fs/cgroup/memory.max"),                     # cgroup v2
                   Path("/sys/fs/cgroup/memory/memory.limit_in_bytes"))   # cgroup v1

@@ -136,7 +136,7 @@ _SCENARIO2 = Stage(
 STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), files=("platform.json",), stdout=True,
           on_platform=("{platform}",)),
-    Stage("check", ("check", "--prove", "--json"), files=("check.json",), stdout=True,
+    Stage("check", ("check", "--json"), files=("check.json",), stdout=True,
           quick=("--budget", "10"), seeded=True, on_platform=("{platform}",)),
     Stage("maps", ("map", "--x", "phi", "--y", "theta", "--out", "{folder}", "--force"),
           folder="maps", files=("*.png", "closed_form.json", "worst_case.json", "*.json",

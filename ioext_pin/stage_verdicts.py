@@ -76,7 +76,7 @@ def _check_reasons(data: dict[str, Any]) -> list[str]:
     1's (with the first operating point that failed, or the proof's answer) and feasibility's."""
     out = []
     verdict = data.get("verdict")
-    if verdict not in ("proven", "satisfied"):
+    if verdict != "proven":
         why = ""
         for part in ("condition2", "internal_A"):
             block = data.get(part)

@@ -25,14 +25,14 @@ def test_nominal_human_output(capsys):
     assert "relative degree  primary (vx, vy, vz, psi) = (3, 3, 3, 2)" in out
     assert "auxiliary (phi, theta) = (2, 2)" in out
     assert "Condition 1" in out and "Condition 2" in out
-    assert out.strip().splitlines()[-2].startswith("verdict: satisfied")
+    assert out.strip().splitlines()[-2].startswith("verdict: proven")
     assert out.strip().splitlines()[-1].startswith("feasibility: feasible")
 
 
 def test_json_keys(capsys):
     code, out, _ = _run(capsys, "--json", "--seed", "7")
     data = json.loads(out)
-    assert code == 0 and data["verdict"] == "satisfied"
+    assert code == 0 and data["verdict"] == "proven"
     assert data["relative_degree"]["primary"] == [3, 3, 3, 2]
     assert data["relative_degree"]["auxiliary"] == [2, 2]
     assert data["condition1"]["holds"] is True and data["condition1"]["violations"] == []

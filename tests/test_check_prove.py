@@ -131,10 +131,10 @@ def test_legacy_lower_limit_makes_check_infeasible(capsys, tmp_path):
     line = [ln for ln in out.splitlines() if ln.startswith("feasibility:")][0]
     assert "infeasible" in line and "rotor_front_left: hover trim 5.518 N below its minimum 6 N" \
         in line
-    assert any(ln.startswith("verdict: satisfied") for ln in out.splitlines())
+    assert any(ln.startswith("verdict: proven") for ln in out.splitlines())
     code, out, _ = _run(capsys, str(path), "--samples", "100", "--json")
     data = json.loads(out)
-    assert code == 1 and data["verdict"] == "satisfied"
+    assert code == 1 and data["verdict"] == "proven"
     assert data["feasibility"]["status"] == "infeasible"
 
 
@@ -181,7 +181,7 @@ def test_violated_proof_is_strict_json(capsys, tmp_path):
 
 def test_exhausted_budget_is_undecided_on_the_cli(capsys):
     """Quad-IO's Γ over the default envelope is not proven in 0.2 CPU s: the verdict is
-    undecided (exit 1) with the open volume, never proven nor satisfied."""
+    undecided (exit 1) with the open volume, never proven."""
     code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100", "--json")
     data = json.loads(out)
     assert code == 1 and data["verdict"] == "undecided"
@@ -191,6 +191,27 @@ def test_exhausted_budget_is_undecided_on_the_cli(capsys):
     code, out, _ = _run(capsys, "--prove", "--budget", "0.2", "--samples", "100")
     last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
     assert code == 1 and last.startswith("verdict: undecided") and "Gamma UNDECIDED" in out
+
+
+def test_the_proof_is_the_default_and_a_sample_is_never_green(capsys):
+    """``check`` proves by default (``--prove`` is an alias that changes nothing); ``--no-prove``
+    can only show a violation: no failure on the samples is undecided, exit 1, never proven."""
+    code, out, _ = _run(capsys, "--samples", "100", "--json")
+    default = json.loads(out)
+    assert code == 0 and default["verdict"] == "proven" and default["method"] == "proof"
+    code, out, _ = _run(capsys, "--samples", "100", "--prove", "--json")
+    alias = json.loads(out)
+    assert code == 0 and alias["condition2"]["bound"] == default["condition2"]["bound"]
+    code, out, _ = _run(capsys, "--samples", "100", "--no-prove", "--json")
+    sampled = json.loads(out)
+    assert code == 1 and sampled["verdict"] == "undecided" and sampled["method"] == "samples"
+    assert sampled["condition2"]["holds"] is False and sampled["condition2"]["proof"] is None
+    code, out, _ = _run(capsys, "--samples", "100", "--no-prove")
+    last = [ln for ln in out.splitlines() if ln.startswith("verdict:")][0]
+    assert code == 1 and last.startswith("verdict: undecided")
+    assert "no failure in 100 samples" in last and "a sample, not a proof" in last
+    code, _, err = _run(capsys, "--prove", "--no-prove")
+    assert code == 2 and "not allowed with" in err
 
 
 def test_a_sample_is_singular_by_the_operating_points_criterion():

@@ -33,7 +33,7 @@ def test_every_stage_parses_as_a_command(stage, quick, tmp_path):
 
 def test_command_lines_are_literal(tmp_path):
     out = tmp_path / "o"
-    assert pipeline.stage("check").command(out) == f"ioext check --prove --json > {out}/check.json"
+    assert pipeline.stage("check").command(out) == f"ioext check --json > {out}/check.json"
     assert pipeline.stage("mount").command(out, quick=True) == \
         f"ioext map --mount --out {out}/mount --force --res 25"
     assert shlex.split(pipeline.stage("scenario1").command(out, quick=True)) == [
@@ -113,7 +113,7 @@ def test_report_regenerate_lines_are_the_stage_commands(tmp_path):
     expected = ("ioext map --x phi --y theta --out ./maps --force && ioext map --x phi --y f3 "
                 "--metric cond --no-worst-case --out ./maps_thrust --force")  # from the folder
     assert f"regenerate (from this folder): <code>{html.escape(expected)}</code>" in page
-    check = html.escape("ioext check --prove --json > check.json")
+    check = html.escape("ioext check --json > check.json")
     assert f"regenerate (from this folder): <code>{check}</code>" in page
 
 

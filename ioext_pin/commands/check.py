@@ -1,24 +1,29 @@
-"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--prove] [--budget S] [--samples N]
-[--seed S] [--internal FILE] [--json]``.
+"""``ioext check [PLATFORM] [--envelope FILE] [--aux KIND] [--no-prove] [--budget S]
+[--samples N] [--seed S] [--internal FILE] [--json]``.
 
 Checks Theorem 1's conditions for the Quad-IO problem of a platform over an operating envelope:
 relative degrees, the Condition 1 table (exact: symbolic zeros), Γ and the internal A evaluated
-exactly at the hover trim and at the envelope's ``operating_points``, Condition 2 statistics over
-``--samples`` states and, with ``--prove``, a proof over the whole envelope (interval branch and
-bound, :mod:`ioext_pin.engine.certify`; ``--budget`` seconds per matrix): proven / violated (with
-the state) / undecided (open volume, smallest bound). Then feasibility: the hover trim of every
-rotor and the thrust range each rotor must cover over the envelope (the collective thrust ``f3``
-through the legacy mixer at zero torque, the auxiliary thrusts directly) against its range
+exactly at the hover trim and at the envelope's ``operating_points``, a proof of Condition 2 over
+the whole envelope (interval branch and bound, :mod:`ioext_pin.engine.certify`; ``--budget``
+CPU seconds per matrix, default :data:`~ioext_pin.limits.PROOF_SECONDS`; kept in
+the proof cache, :mod:`ioext_pin.engine.proof_cache`): proven / violated (with the state) /
+undecided (open volume, smallest bound), and Condition 2 statistics over ``--samples`` states.
+``--no-prove`` skips the proof (a fast look): the samples can then show a violation, never that
+Condition 2 holds, so a sampled check without failure is ``undecided``. ``--prove`` (the former
+opt-in) is accepted and changes nothing. Then feasibility: the hover trim of every rotor and the
+thrust range each rotor must cover over the envelope (the collective thrust ``f3`` through the
+legacy mixer at zero torque, the auxiliary thrusts directly) against its range
 ``[thrust_min, thrust_max]`` (both limits).
 
 Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1's (``proven``,
-``satisfied`` for a sampled check without failure, ``violated``, ``undecided``),
-``feasibility.status`` is ``feasible`` / ``infeasible``. Exit code 0 when Theorem 1 is shown
-(proven, or satisfied on the samples) and the platform is feasible; 1 when Theorem 1 is violated
-or undecided, or a rotor's range cannot hold the demand (or the problem is structurally
-defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller model) adds
-its comparison with the platform's model and the outer loop's hover poles and steady-state error
-when it flies (``internal_controller`` in the JSON; not part of the verdict).
+``violated``, ``undecided``; ``method`` says ``proof`` or ``samples``, ``cached`` whether the
+proof was read from the cache), ``feasibility.status`` is ``feasible`` / ``infeasible``. Exit
+code 0 when Theorem 1 is proven and the platform is feasible; 1 when Theorem 1 is violated or
+undecided (a sampled check among them), or a rotor's range cannot hold the demand (or the
+problem is structurally defective); 2 for bad input. ``--internal FILE`` (an identified
+internal-controller model) adds its comparison with the platform's model and the outer loop's
+hover poles and steady-state error when it flies (``internal_controller`` in the JSON; not part
+of the verdict).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from ioext_pin.commands._args import (
     positive_int,
 )
 from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.limits import PROOF_SECONDS
 
 if TYPE_CHECKING:
     from ioext_pin.engine.envelope import Envelope
@@ -52,12 +58,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="operating envelope TOML "
                              "(default: ioext_pin/data/quad_io_envelope.toml)")
     add_aux_argument(parser)
-    parser.add_argument("--prove", action="store_true",
-                        help="prove Condition 2 over the whole envelope (interval branch and "
-                             "bound): proven / violated with the state / undecided")
-    parser.add_argument("--budget", type=positive_float, default=30.0, metavar="SECONDS",
-                        help="CPU-time budget of the proof per matrix (default 30 s); when it "
-                             "runs out the verdict is undecided")
+    proof = parser.add_mutually_exclusive_group()
+    proof.add_argument("--no-prove", dest="prove", action="store_false",
+                       help="skip the proof of Condition 2 (a fast look on the samples: it can "
+                            "show a violation, never a proof; no failure is 'undecided', exit 1)")
+    proof.add_argument("--prove", dest="prove", action="store_true",
+                       help="the default (kept for scripts): prove Condition 2 over the whole "
+                            "envelope: proven / violated with the state / undecided")
+    parser.set_defaults(prove=True)
+    parser.add_argument("--budget", type=positive_float, default=PROOF_SECONDS,
+                        metavar="SECONDS",
+                        help=f"CPU-time budget of the proof per matrix (default "
+                             f"{PROOF_SECONDS:g} s); when it runs out the verdict is "
+                             "undecided")
     parser.add_argument("--samples", type=positive_int, default=2000,
                         help="number of uniform envelope samples (default 2000)")
     parser.add_argument("--seed", type=non_negative_int, default=0,

@@ -43,6 +43,7 @@ from ioext_pin.commands._args import (
     positive_int,
 )
 from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.limits import PROOF_SECONDS
 
 NAME = "export"
 HELP = "export the outer loop as a standalone C99 library (with its test, bench and README)"
@@ -119,8 +120,10 @@ def _summary_text(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-#: CPU seconds per matrix the export's proof of Condition 2 may take before it is "undecided"
-EXPORT_PROOF_SECONDS = 10.0
+#: CPU seconds per matrix the export's proof of Condition 2 may take before it is "undecided":
+#: ``ioext check``'s default budget (:data:`ioext_pin.limits.PROOF_SECONDS`), so that both quote
+#: the same proof (and the export reads check's from the proof cache)
+EXPORT_PROOF_SECONDS = PROOF_SECONDS
 
 
 def theorem_refusal(problem: Any, *, samples: int, seed: int

@@ -11,6 +11,10 @@ Where the problem declares a world-frame row block (``frame_rotation``), both pr
 exact body-frame rewriting (:mod:`ioext_pin.engine.frame`: fewer states, far smaller
 expressions) and their bounds carry its factor ``kappa``.
 
+The proofs are kept in :mod:`ioext_pin.engine.proof_cache` (keyed by the functions, the box,
+the operating points, the scales, the threshold and the budget): a second check of the same
+platform and envelope reads them back, marked as cached.
+
 ``status``: ``"violated"`` when an operating point is singular or undefined or a proof found a
 singular state; ``"proven"`` when both proofs hold (``prove=True``); ``"undecided"`` when a
 proof ran out of budget; ``"unproven"`` when no proof was asked for (sampled check).
@@ -35,6 +39,7 @@ from ioext_pin.engine.operating import (
     hover_state,
 )
 from ioext_pin.engine.proof import ProofBudget, ProofResult, point_values, prove_full_rank
+from ioext_pin.limits import PROOF_SECONDS
 
 if TYPE_CHECKING:       # sympy (the body-frame rewriting) is imported only by a proof
     from ioext_pin.engine.symbolic import Rewritten
@@ -110,11 +115,10 @@ class Certificate:
                 "internal_A": self.internal.to_dict()}
 
 
-def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
-                    points: list[tuple[str, np.ndarray]], lo: np.ndarray, hi: np.ndarray,
-                    prove: bool, budget: ProofBudget | None,
-                    rewritten: tuple[Rewritten, tuple[int, ...], bool] | None = None
-                    ) -> MatrixCertificate:
+def _check_matrix(fn: ca.Function, matrix: str, problem: _Problem,
+                  points: list[tuple[str, np.ndarray]], lo: np.ndarray, hi: np.ndarray
+                  ) -> MatrixCertificate:
+    """The matrix at the operating points, with its equilibration scales; no proof yet."""
     rng = np.random.default_rng(0)
     X = np.vstack([np.array([x for _, x in points]),
                    lo + (hi - lo) * rng.random((SCALE_SAMPLES, lo.size))])
@@ -123,10 +127,7 @@ def _certify_matrix(fn: ca.Function, matrix: str, problem: _Problem,
     r, c = equilibration(point_values(fn, X), rows, rows if matrix == "Gamma" else ())
     checks = tuple(check_point(fn, label, matrix, x, problem.state_names, r, c)
                    for label, x in points)
-    proof = None
-    if prove and all(pt.holds for pt in checks):
-        proof = _prove(fn, problem, lo, hi, r, c, budget, rewritten)
-    return MatrixCertificate(matrix, checks, tuple(map(float, r)), tuple(map(float, c)), proof)
+    return MatrixCertificate(matrix, checks, tuple(map(float, r)), tuple(map(float, c)), None)
 
 
 def _prove(fn: ca.Function, problem: _Problem, lo: np.ndarray, hi: np.ndarray, r: np.ndarray,
@@ -153,21 +154,58 @@ def _prove(fn: ca.Function, problem: _Problem, lo: np.ndarray, hi: np.ndarray, r
 
 
 def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
-            budget: ProofBudget | None = None) -> Certificate:
+            budget: ProofBudget | None = None, use_cache: bool = True) -> Certificate:
     """Operating points (hover trim first) and, with ``prove``, the proof over the envelope
-    for Γ and the internal A. ``budget`` is per matrix."""
+    for Γ and the internal A (of each whose operating points hold). ``budget`` is per matrix
+    (default :data:`ioext_pin.limits.PROOF_SECONDS` of CPU time). With ``use_cache`` the proofs are looked up in, and stored
+    to, :mod:`ioext_pin.engine.proof_cache` (a cached result says so: ``ProofResult.cached``)."""
     lo, hi = envelope.bounds(problem)
     hover = hover_state(problem)
     points = [("hover trim", hover)] + envelope.operating_points(problem, hover)
-    from ioext_pin.engine.frame import reduce_frame  # sympy: only for a proof
+    certs = [_check_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi),
+             _check_matrix(problem.internal_A_fn, "internal A", problem, points, lo, hi)]
+    todo = [prove and all(pt.holds for pt in cert.points) for cert in certs]
+    if not any(todo):
+        return Certificate(*certs)
+    budget = budget or ProofBudget(seconds=PROOF_SECONDS)
+    key = _cache_key(problem, lo, hi, [x for _, x in points], certs, budget) if use_cache else ""
+    from ioext_pin.engine import proof_cache
 
-    frame = reduce_frame(problem) if prove else None
-    gamma = _certify_matrix(problem.Gamma_fn, "Gamma", problem, points, lo, hi, prove, budget,
-                            None if frame is None else (frame.gamma, frame.rows, True))
-    internal = _certify_matrix(problem.internal_A_fn, "internal A", problem, points, lo, hi,
-                               prove, budget,
-                               None if frame is None else (frame.internal, frame.rows, False))
+    proofs = proof_cache.lookup(key, problem.state_names, todo) if use_cache else None
+    if proofs is None:
+        from ioext_pin.engine.frame import reduce_frame  # sympy: only for a proof
+
+        frame = reduce_frame(problem)
+        parts = (None, None) if frame is None else (
+            (frame.gamma, frame.rows, True), (frame.internal, frame.rows, False))
+        proofs = tuple(
+            _prove(fn, problem, lo, hi, np.asarray(cert.row_scale), np.asarray(cert.col_scale),
+                   budget, part) if wanted else None
+            for fn, cert, part, wanted in zip((problem.Gamma_fn, problem.internal_A_fn), certs,
+                                              parts, todo))
+        if use_cache:
+            proof_cache.store(key, proofs)
+    gamma, internal = (replace(cert, proof=proof) for cert, proof in zip(certs, proofs))
     return Certificate(gamma, internal)
+
+
+def _cache_key(problem: _Problem, lo: np.ndarray, hi: np.ndarray, points: list[np.ndarray],
+               certs: list[MatrixCertificate], budget: ProofBudget) -> str:
+    """:func:`ioext_pin.engine.proof_cache.proof_key` of the proofs of ``problem``: Γ, A and
+    the inputs of the body-frame rewriting (the open-loop factor M and the rotation R)."""
+    from ioext_pin.engine.proof_cache import proof_key
+
+    functions = [problem.Gamma_fn, problem.internal_A_fn]
+    spec, M = getattr(problem, "frame_rotation", None), getattr(problem, "open_loop_M", None)
+    system = getattr(problem, "system", None)
+    if spec is not None and M is not None and system is not None:
+        functions += [ca.Function("M", [system.x], [M]), ca.Function("R", [system.x], [spec[1]])]
+        rows = np.asarray(spec[0], float)
+    else:
+        rows = np.zeros(0)
+    scales = [np.asarray(v) for cert in certs for v in (cert.row_scale, cert.col_scale)]
+    return proof_key(functions, problem.state_names, lo, hi, points, scales + [rows],
+                     SINGULAR_SIGMA, budget)
 
 
 def describe(cert: MatrixCertificate) -> str:
@@ -180,6 +218,8 @@ def describe(cert: MatrixCertificate) -> str:
         return f"{cert.matrix}: not proven (sampled check only)"
     dims = ", ".join(proof.depends_on)
     cost = f"{proof.boxes} boxes, depth {proof.depth}, {proof.seconds:.2f} s, over ({dims})"
+    if proof.cached is not None:
+        cost += f"; cached proof {proof.cached[:12]}, not recomputed"
     if proof.status == "proven":
         assert proof.bound is not None
         tight = (f", within a factor {proof.factor:g} of the true minimum" if proof.tight

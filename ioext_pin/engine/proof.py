@@ -102,6 +102,7 @@ class ProofResult:
     message: str = ""
     smallest_seen: float | None = field(default=None)  # smallest point value of sigma_min
     tight: bool = False          # proven and refined until within the stated factor
+    cached: str | None = None    # the key when read from the proof cache (engine.proof_cache)
 
     @property
     def factor(self) -> float | None:
@@ -118,7 +119,8 @@ class ProofResult:
                 "tight": self.tight, "factor": self.factor,
                 "counterexample": None if self.counterexample is None
                 else self.counterexample.to_dict(),
-                "message": self.message}
+                "message": self.message, "cached": self.cached is not None,
+                "cache_key": self.cached}
 
 
 def depends_on(fn: ca.Function) -> np.ndarray:

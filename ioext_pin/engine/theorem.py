@@ -27,7 +27,7 @@ that is not symbolically zero is a violation when it is nonzero on an envelope s
 "unproven" (verdict undecided) when it is tiny on every sample (largest magnitude at most
 ``tol * max(1, max |Gamma|)``, ``tol = DEFAULT_TOL = 1e-9``). Condition 2 and the internal
 matrix A: exact evaluation at the hover trim and the envelope's operating points, then (with
-``prove=True``) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`); the samples
+``prove=True``, the default) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`); the samples
 add statistics (full row rank ``p`` counted with ``SINGULAR_RTOL``,
 :mod:`ioext_pin.engine.conditioning`) and a sample is a violation by the operating points'
 criterion (equilibrated ``sigma_min <= SINGULAR_SIGMA`` with the certificate's scales), so that
@@ -437,21 +437,29 @@ class CheckReport:
 
     @property
     def status(self) -> str:
-        """``proven`` / ``violated`` / ``undecided``, or ``satisfied`` for a sampled check that
-        found no failure (not a proof)."""
+        """``proven`` / ``violated`` / ``undecided``. A sampled check (no proof) can only show a
+        violation: without one it is ``undecided`` (a sample, not a proof)."""
         cert = self.certificate.status
         sampled_fail = not (self.condition2.holds and self.internal.holds)
         if any(t.violated for t in self.condition1) or cert == "violated" or sampled_fail:
             return "violated"
-        if not self.condition1_holds or cert == "undecided":
+        if not self.condition1_holds or cert != "proven":
             return "undecided"
-        return "proven" if cert == "proven" else "satisfied"
+        return "proven"
 
     @property
     def holds(self) -> bool:
-        """Theorem 1's conditions are shown: proven, or (sampled check) no failure found on the
-        samples and at the operating points."""
-        return self.status in ("proven", "satisfied")
+        """Theorem 1's conditions are shown: Condition 1 exactly and Condition 2 proven over the
+        envelope (never on samples alone)."""
+        return self.status == "proven"
+
+    @property
+    def cached(self) -> str | None:
+        """The proof cache's key when the proofs were read from it
+        (:mod:`ioext_pin.engine.proof_cache`), else None."""
+        keys = [c.proof.cached for c in (self.certificate.gamma, self.certificate.internal)
+                if c.proof is not None and c.proof.cached is not None]
+        return keys[0] if keys else None
 
     @property
     def violations(self) -> tuple[Condition1Term, ...]:
@@ -462,18 +470,19 @@ class CheckReport:
         cert = self.certificate.to_dict()
         gamma, internal = cert["gamma"], cert["internal_A"]
         c2 = self.condition2.to_dict() | {
-            "holds": self.condition2.holds and gamma["status"] in ("proven", "unproven"),
+            "holds": self.condition2.holds and gamma["status"] == "proven",
             "status": gamma["status"], "bound": gamma["bound"], "bound_raw": gamma["bound_raw"],
             "proof": gamma["proof"], "operating_points": gamma["operating_points"],
             "equilibration": gamma["equilibration"]}
         ia = self.internal.to_dict() | {
-            "holds": self.internal.holds and internal["status"] in ("proven", "unproven"),
+            "holds": self.internal.holds and internal["status"] == "proven",
             "status": internal["status"], "bound": internal["bound"],
             "bound_raw": internal["bound_raw"], "proof": internal["proof"],
             "operating_points": internal["operating_points"]}
         return {
             "verdict": self.status,
             "method": "proof" if self.proved else "samples",
+            "cached": self.cached is not None, "cache_key": self.cached,
             "problem": self.problem,
             "outputs": {"primary": list(self.output_names[:p1]),
                         "auxiliary": list(self.output_names[p1:])},
@@ -503,15 +512,13 @@ class CheckReport:
     def verdict_line(self) -> str:
         status = self.status
         gamma, internal = self.certificate.gamma, self.certificate.internal
+        cached = (f"cached proof {self.cached[:12]}: " if self.cached is not None else "")
         if status == "proven":
             assert gamma.proof is not None and internal.proof is not None
-            return (f"verdict: proven (Theorem 1 holds on the whole envelope: Condition 1 exactly, "
-                    f"Gamma sigma_min >= {gamma.proof.bound:.3g} and internal A sigma_min >= "
-                    f"{internal.proof.bound:.3g}, equilibrated)")
-        if status == "satisfied":
-            return (f"verdict: satisfied on {self.samples} samples and at the operating points "
-                    "(a sample, not a proof: --prove proves it over the envelope)")
-        why = []
+            return (f"verdict: proven ({cached}Theorem 1 holds on the whole envelope: Condition 1 "
+                    f"exactly, Gamma sigma_min >= {gamma.proof.bound:.3g} and internal A "
+                    f"sigma_min >= {internal.proof.bound:.3g}, equilibrated)")
+        why = [cached[:-2]] if cached else []
         for v in self.violations[:1]:
             why.append(f"Condition 1 fails: {v.input} enters {v.output} at order {v.order}; "
                        f"{v.repair}")
@@ -530,6 +537,10 @@ class CheckReport:
                            f"{stats.rank_min}/{stats.size}, equilibrated sigma_min "
                            f"{stats.sigma_min_equilibrated:.3g} <= {SINGULAR_SIGMA:g} or "
                            f"undefined; worst at {worst})")
+        if status == "undecided" and self.certificate.status == "unproven" \
+                and self.condition1_holds:
+            why.append(f"Condition 2: no failure in {self.samples} samples and at the operating "
+                       "points; a sample, not a proof (run without --no-prove to prove it)")
         return f"verdict: {status} (" + "; ".join(why) + ")"
 
     def summary_text(self) -> str:
@@ -593,6 +604,12 @@ class CheckReport:
             lines.append("Proof over the envelope (interval branch and bound):")
             lines += ["  " + describe(c) for c in (self.certificate.gamma,
                                                    self.certificate.internal)]
+        elif self.violations:
+            lines.append("Proof over the envelope: not run (Condition 1 fails: Theorem 1 is "
+                         "violated whatever Condition 2 says)")
+        else:
+            lines.append("Proof over the envelope: not run (--no-prove: the samples can show a "
+                         "violation, never that Condition 2 holds)")
         lines.append(self.verdict_line())
         return "\n".join(lines)
 
@@ -642,12 +659,15 @@ def _first_nonzero(block: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: int = 2000,
-          seed: int = 0, tol: float = DEFAULT_TOL, prove: bool = False,
+          seed: int = 0, tol: float = DEFAULT_TOL, prove: bool = True,
           budget: ProofBudget | None = None) -> CheckReport | StructuralFailure:
     """Check Theorem 1's conditions for ``problem``: Condition 1 exactly (symbolic zeros), Γ and
     the internal A exactly at the hover trim and the envelope's operating points
     (:mod:`ioext_pin.engine.certify`), with ``prove`` a proof of Condition 2 over the whole
-    envelope (``budget`` per matrix), and statistics over ``samples`` states of ``envelope``.
+    envelope (``budget`` per matrix, default :data:`ioext_pin.limits.PROOF_SECONDS`; cached on disk,
+    :mod:`ioext_pin.engine.proof_cache`; skipped when Condition 1 fails, which decides the
+    verdict), and statistics over ``samples`` states of ``envelope``. Without ``prove`` the
+    verdict is ``violated`` or ``undecided``, never ``proven``.
 
     Parameters
     ----------
@@ -668,7 +688,9 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
     >>> from ioext_pin.platforms.quadrotor import load_problem
     >>> report = check(load_problem(), samples=200, seed=0)
     >>> report.holds, report.status, report.condition2.shape, report.rho
-    (True, 'satisfied', (6, 6), (3, 3, 3, 2, 2, 2))
+    (True, 'proven', (6, 6), (3, 3, 3, 2, 2, 2))
+    >>> check(load_problem(), samples=200, seed=0, prove=False).status
+    'undecided'
     """
     envelope = envelope if envelope is not None else problem.default_envelope
     if envelope is None:
@@ -722,7 +744,8 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                             value, violated, repair))
 
     A = _batch(problem.internal_A_fn, X)
-    cert = certify(problem, envelope, prove=prove, budget=budget)
+    cert = certify(problem, envelope, prove=prove and not any(t.violated for t in cond1),
+                   budget=budget)
     hover = hover_state(problem)
     at_hover = np.asarray(problem.Gamma_fn(hover), float)
     defined_at_hover = tuple(bool(np.any(at_hover[i] != 0.0)) for i in range(problem.p))

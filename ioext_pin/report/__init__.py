@@ -13,7 +13,7 @@ The folder, as the stages write it (each part is optional; a missing part is nam
 report together with the command that produces it, the stage's line; ``ioext demo`` runs them
 all)::
 
-    check.json                        ioext check --prove --json > DIR/check.json
+    check.json                        ioext check --json > DIR/check.json
     maps/*.png, maps/closed_form.json ioext map --x phi --y theta --out DIR/maps --force
     mount/mount.json, mount/*.png     ioext map --mount --out DIR/mount --force
     verify/verify.json, verify/*.png  ioext verify --out DIR/verify --force

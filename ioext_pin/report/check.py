@@ -1,5 +1,5 @@
 """The condition-check section: Theorem 1's verdict, Condition 2's and the internal A's proof
-status and the sampled check, from the check stage's ``check.json`` (``ioext check --prove
+status and the sampled check, from the check stage's ``check.json`` (``ioext check
 --json``)."""
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Plain data in, plain strings out (the template escapes them); nothing here reads
 section readers (:mod:`ioext_pin.report.stages`, :mod:`ioext_pin.report.scenario2`, ...) parse
 ``logs/stages.json``, ``check.json`` and the studies' JSON and pass them in. The words are
 the commands' own (``passed`` / ``failed`` / ``error`` of :mod:`ioext_pin.stage_verdicts`,
-``proven`` / ``violated`` / ``undecided`` of ``check --prove``, the run statuses of
+``proven`` / ``violated`` / ``undecided`` of ``check``, the run statuses of
 :mod:`ioext_pin.sim.status`).
 """
 
@@ -86,7 +86,8 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
     bound = entry.get("bound", proof.get("bound"))
     if status == "proven" and isinstance(bound, (int, float)):
         return (f"σ_min({matrix}) ≥ {format_number(float(bound))} for every state of the "
-                f"envelope: proven (interval branch and bound, {proof.get('boxes', '?')} boxes)")
+                f"envelope: proven (interval branch and bound, {proof.get('boxes', '?')} boxes"
+                + ("; a cached proof" if proof.get("cached") is True else "") + ")")
     failing = [p for p in entry.get("operating_points", []) if isinstance(p, dict)
                and p.get("status") not in (None, "nonsingular")] \
         if isinstance(entry.get("operating_points"), list) else []
@@ -113,7 +114,7 @@ def proof_reading(matrix: str, entry: dict[str, Any]) -> str:
     sampled = entry.get("sigma_min")
     return (f"σ_min({matrix}) not proven: smallest of the sampled states "
             + (format_number(float(sampled)) if isinstance(sampled, (int, float)) else "?")
-            + " (a sample, not a bound; `ioext check --prove` proves it)")
+            + " (a sample, not a bound: the check ran with --no-prove; `ioext check` proves it)")
 
 
 def theorem_line(check: dict[str, Any] | None) -> tuple[str, str]:
