@@ -98,4 +98,4 @@ def test_readme_own_vehicle_steps(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "(vx, vy, vz, psi) = (3, 3, 3, 2)" in out and "(phi, theta) = (2, 2)" in out
     assert "-> holds (exactly)" in out
     assert "sigma_min min/median/max = 0.0255 /" in out
-    assert "verdict: satisfied" in out and "feasibility: feasible" in out
+    assert "verdict: proven" in out and "feasibility: feasible" in out

@@ -27,7 +27,7 @@ from ioext_pin.engine.systems import InternalController
 from ioext_pin.errors import PlatformError
 from ioext_pin.platforms.manipulator import load_manipulator
 from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
-from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
+from ioext_pin.platforms.manipulator_problem import ManipulatorProblem, load_any_problem
 from ioext_pin.platforms.model import load_platform
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
@@ -133,16 +133,19 @@ def test_relative_degrees(problems):
     assert problems["hextilt_fa5_com"].relative_degree == (3, 3, 3, 2, 2, 2, 2, 2, 2)
 
 
-@pytest.mark.parametrize("name, exit_code, verdict, condition1, primary", [
-    ("borinot_fa2", 1, "violated", "violated", [1, 1, 1, 2]),
-    ("borinot_fa2_com", 0, "satisfied", "holds", [3, 3, 3, 2]),
-    ("hextilt_fa5_com", 0, "satisfied", "holds", [3, 3, 3, 2]),
+@pytest.mark.parametrize("name, verdict, condition1, primary", [
+    ("borinot_fa2", "violated", "violated", [1, 1, 1, 2]),
+    ("borinot_fa2_com", "undecided", "holds", [3, 3, 3, 2]),
+    ("hextilt_fa5_com", "undecided", "holds", [3, 3, 3, 2]),
 ])
-def test_check_verdicts(name, exit_code, verdict, condition1, primary, capsys):
+def test_check_verdicts(name, verdict, condition1, primary, capsys):
     """The base's velocity is reached by the controller's own torques at once (the arm puts
     the CoM off the base origin): relative degree 1, not the design's 3, Condition 1 fails on
-    ``L_snap_x vx``; the CoM's velocity keeps the design's relative degree, exactly."""
-    assert main(["check", str(_file(name)), "--samples", "300", "--json"]) == exit_code
+    ``L_snap_x vx``; the CoM's velocity keeps the design's relative degree, exactly. Sampled
+    (``--no-prove``: Condition 1 and the relative degrees are exact either way): no failure on
+    the samples is undecided, exit 1; the proof is
+    :func:`test_the_proof_finds_the_manipulators_singular_states`'."""
+    assert main(["check", str(_file(name)), "--samples", "300", "--no-prove", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["verdict"] == verdict
     assert data["relative_degree"]["primary"] == primary
@@ -154,6 +157,31 @@ def test_check_verdicts(name, exit_code, verdict, condition1, primary, capsys):
             {k: t[k] for k in ("output", "input", "order")} for t in failing]
     else:
         assert all(t["structural_zero"] for t in c1["terms"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["borinot_fa2_com", "hextilt_fa5_com"])
+def test_the_proof_finds_the_manipulators_singular_states(name, capsys):
+    """``check`` (the proof by default) on the CoM-output manipulators: Γ is singular at states
+    inside the default envelope (on this machine found at the arm's joint limit q_j2 = 0.3 rad,
+    raw sigma_min 5e-12 against sigma_max 890 on borinot), which the 2000 samples miss. The
+    counterexample is checked independently: inside the envelope, and numpy's SVD of Γ there,
+    equilibrated with the printed scales, below the threshold."""
+    problem = load_any_problem(_file(name))
+    assert main(["check", str(_file(name)), "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    c2 = data["condition2"]
+    assert data["verdict"] == "violated" and c2["status"] == "violated"
+    assert c2["holds"] is False
+    cex = c2["proof"]["counterexample"]
+    x = np.array([cex["state"][n] for n in problem.state_names])
+    lo, hi = problem.default_envelope.bounds(problem)
+    assert np.all(lo <= x) and np.all(x <= hi)
+    scale = c2["equilibration"]
+    G = (np.array(scale["row_scale"])[:, None] * problem.Gamma(x)
+         * np.array(scale["col_scale"])[None, :])
+    assert np.linalg.svd(G, compute_uv=False)[-1] <= scale["singular_sigma"]
+    assert c2["sigma_min_equilibrated"] > scale["singular_sigma"]   # the samples miss it
 
 
 def test_singular_output_set_is_reported_violated(capsys, tmp_path):

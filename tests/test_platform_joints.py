@@ -285,10 +285,10 @@ def test_iris_urdf_without_locks_is_refused_naming_the_rotor_joints(tmp_path, ca
     assert "movable joints stay free: iris__rotor_0_joint" in err and "4 spin freely" in err
 
 
-def test_iris_check_is_satisfied(capsys):
+def test_iris_check_is_proven(capsys):
     assert main(["check", "iris_io"]) == 0
     out = capsys.readouterr().out
-    assert "verdict: satisfied" in out
+    assert "verdict: proven" in out
 
 
 def test_default_envelope_asks_the_iris_for_no_more_than_its_rotors_give():

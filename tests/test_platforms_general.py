@@ -308,7 +308,7 @@ auxiliary = ["theta"]
     assert all(path is None for _, _, path in meshes)
     assert [t.thrust for t in platform.hover_trim()][:4] == pytest.approx([1.5 * 9.81 / 4] * 4)
     assert main(["check", str(tmp_path / "platform.toml"), "--samples", "100"]) == 0
-    assert "verdict: satisfied" in capsys.readouterr().out
+    assert "verdict: proven" in capsys.readouterr().out
     assert main(["platform", str(tmp_path / "platform.toml")]) == 0
     assert main(["map", str(tmp_path / "platform.toml"), "--x", "phi", "--y", "theta", "--res", "6",
                  "--no-worst-case", "--out", str(tmp_path / "map")]) == 0
@@ -320,14 +320,14 @@ def test_hover_trim_outside_the_range_is_reported(tmp_path, capsys):
     # issue 22: feasibility is a verdict beside Theorem 1's (exit 1), not a warning
     assert main(["check", str(path), "--samples", "50"]) == 1
     out = capsys.readouterr().out
-    assert "verdict: satisfied" in out
+    assert "verdict: proven" in out
     assert "rotor rotor_front_left: hover trim 5.518 N above its maximum 5 N" in out
     # rotors that cannot hold the hover trim (4 x 5 N < m g = 22.07 N) keep the shipped f3 range
     # (0.3 .. 2.0 m g): its demand is reported too
     assert "rotor rotor_front_left: the envelope needs 11.04 N, above its maximum 5 N" in out
     assert main(["check", str(path), "--samples", "50", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
-    assert data["verdict"] == "satisfied" and data["feasibility"]["status"] == "infeasible"
+    assert data["verdict"] == "proven" and data["feasibility"]["status"] == "infeasible"
     trim, demand = data["hover_trim"], data["envelope_thrust"]
     assert trim["within_limits"] is False
     assert [r["thrust_N"] for r in trim["rotors"][:4]] == pytest.approx([2.25 * 9.81 / 4] * 4)
@@ -371,7 +371,7 @@ def test_a_vendor_urdf_as_it_is(tmp_path, capsys):
     assert platform.mass == pytest.approx(1.477) and platform.model.nframes > 2
     assert platform.visual_meshes()[0][2] is not None
     assert main(["check", str(path), "--samples", "200"]) == 0
-    assert "verdict: satisfied" in capsys.readouterr().out
+    assert "verdict: proven" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("allocation", ["min_norm", "thrust_range"])

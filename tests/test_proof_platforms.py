@@ -128,8 +128,8 @@ def test_the_hovercraft_example_is_proven_with_constant_matrices():
     problem = module.build_problem()
     assert len(depends_on(problem.internal_A_fn)) == 0
     proven = check(problem, module.ENVELOPE, prove=True, budget=ProofBudget(seconds=20))
-    sampled = check(problem, module.ENVELOPE, samples=500, seed=1)
-    assert proven.status == "proven" and sampled.status == "satisfied"
+    sampled = check(problem, module.ENVELOPE, samples=500, seed=1, prove=False)
+    assert proven.status == "proven" and sampled.status == "undecided"       # a sample, not a proof
     for part, factor in (("condition2", 1 / 3), ("internal_A", 1 - 1e-9)):
         bound = proven.to_dict()[part]["bound"]
         smallest = sampled.to_dict()[part]["sigma_min_equilibrated"]

@@ -67,7 +67,7 @@ def test_locked_firefly_matches_pinocchios_full_model(firefly):
 def test_firefly_checks_and_flies_scenario1(firefly, tmp_path, capsys):
     assert main(["check", str(firefly), "--json"]) == 0
     data = strict_json_loads(capsys.readouterr().out)
-    assert data["verdict"] == "satisfied" and data["feasibility"]["status"] == "feasible"
+    assert data["verdict"] == "proven" and data["feasibility"]["status"] == "feasible"
     # 6.003 N per rotor (motor_constant 8.54858e-06 x 838^2): the envelope's f3 stops where the
     # most loaded rotor reaches it
     top = max(r["demand_N"][1] for r in data["envelope_thrust"]["rotors"][:6])

@@ -156,7 +156,7 @@ def test_numbers_are_rounded_and_complex_numbers_read_a_plus_minus_bj():
 
 def test_paths_outside_the_folder_show_by_name(tmp_path):
     (tmp_path / "check.json").write_text(json.dumps(
-        {"verdict": "satisfied", "platform": "/home/someone/robots/my.toml",
+        {"verdict": "proven", "platform": "/home/someone/robots/my.toml",
          "out": f"{tmp_path.resolve()}/maps"}))
     page = report.build_report(tmp_path).read_text()
     assert "my.toml" in page and "/home/someone" not in page

@@ -119,10 +119,13 @@ def test_theorem_is_green_only_when_proven_and_quotes_the_bound(tmp_path):
     assert "σ_min(Γ) ≥ 0.000403 for every state of the envelope: proven" in section
     assert "a sample, not a bound" in section           # the map's own minimum is labelled
     assert "min σ(Γ) over the envelope" not in text     # the old sampled headline is gone
-    # a sampled check alone is amber, never green, and says it is a sample
-    _write(tmp_path / "check.json", {"verdict": "satisfied", "condition2": {"sigma_min": 0.0156}})
+    # a sampled check alone (check --no-prove) is undecided: red like check's exit 1, never
+    # green, and says it is a sample
+    _write(tmp_path / "check.json", {"verdict": "undecided", "method": "samples",
+                                     "condition2": {"sigma_min": 0.0156, "status": "unproven"}})
     theorem = _parse(report.build_report(tmp_path)).ids["theorem"]
-    assert "warn" in theorem["cls"] and "a sample, not a bound" in str(theorem["text"])
+    assert "bad" in theorem["cls"] and "a sample, not a bound" in str(theorem["text"])
+    assert "Theorem 1: undecided" in str(theorem["text"])
 
 
 @pytest.mark.parametrize("status, words", [
@@ -210,7 +213,7 @@ def test_formulas_keep_their_slashes_and_only_path_fields_are_rewritten(tmp_path
 
 
 def test_margin_channels_are_named_and_the_sensitivity_peak_is_in_db(tmp_path):
-    _write(tmp_path / "check.json", {"verdict": "satisfied",
+    _write(tmp_path / "check.json", {"verdict": "proven",
                                      "inputs": ["snap_x", "snap_y", "snap_z", "yaw_acc",
                                                 "d2f1", "d2f2"]})
     channels = {f"v1_{n}": {"phase_margin_deg": 70.0 + i, "gain_margin_db": None}

@@ -160,7 +160,7 @@ def test_strings_of_every_artefact_are_escaped(tmp_path, payload, capsys):
 def _wrong_types(out: Path) -> None:
     """Artefacts of the wrong JSON types everywhere the report reads a field."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "check.json").write_text(json.dumps([1, 2, {"verdict": "satisfied"}]))
+    (out / "check.json").write_text(json.dumps([1, 2, {"verdict": "proven"}]))
     (out / "maps").mkdir()
     (out / "maps" / "closed_form.json").write_text(json.dumps(["det_gamma", 3]))
     (out / "maps" / "worst_case.json").write_text(json.dumps({"metric": {"a": 1}, "value": [1],
@@ -303,7 +303,7 @@ def test_report_reads_no_file_through_a_link(tmp_path, secret):
 def test_report_replaces_a_linked_report_html_instead_of_writing_through(tmp_path, secret):
     out = tmp_path / "run"
     out.mkdir()
-    (out / "check.json").write_text('{"verdict": "satisfied"}')       # a folder with results
+    (out / "check.json").write_text('{"verdict": "proven"}')       # a folder with results
     before = secret.read_text()
     (out / "report.html").symlink_to(secret)
     assert main(["report", str(out)]) == 0

@@ -85,7 +85,7 @@ def test_custom_system_example_runs_and_holds(capsys):
     module = runpy.run_path(str(CUSTOM))
     report = module["main"](samples=200, seed=0, simulate_seconds=1.0)
     out = capsys.readouterr().out
-    assert report.holds and "verdict: satisfied" in out and "final tracking errors" in out
+    assert report.holds and "verdict: proven" in out and "final tracking errors" in out
     prob = module["build_problem"]()
     assert prob.rho1 == (1, 2) and prob.relative_degree == (1, 2, 2)
     # y^(rho) = w by differentiating the closed loop composed from the black boxes.

@@ -212,7 +212,7 @@ def test_crazyflie_flights_are_stopped_by_the_attitude_limit_everywhere(folder, 
                                                                         monkeypatch):
     platform = str(crazyflie_platform(folder))
     code, out, err = _run(capsys, "check", platform)
-    assert code == 0 and ("satisfied" in out or "proven" in out)
+    assert code == 0 and "verdict: proven" in out
     code, out, err = _run(capsys, "map", platform, "--x", "phi", "--y", "theta", "--res", "16",
                           "--no-worst-case", "--out", str(folder / "cm"))
     assert code == 0 and "singular 0.00%" in out and "singular set: empty" in out

@@ -66,7 +66,7 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     check = _run([ioext, "check", "--json", "--samples", "200"], cwd=tmp_path)
     assert check.returncode == 0, check.stderr
     data = json.loads(check.stdout)
-    assert data["verdict"] == "satisfied"
+    assert data["verdict"] == "proven"
     assert data["envelope"]["source"].startswith(str(venv))
     bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
     single = _run([ioext, "check", "--json", "--samples", "100",
@@ -81,7 +81,7 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     assert (bundled / "iris_io.toml").is_file()
     iris = _run([ioext, "check", "--json", "--samples", "100", "iris_io"], cwd=tmp_path)
     assert iris.returncode == 0, iris.stderr
-    assert json.loads(iris.stdout)["verdict"] == "satisfied"
+    assert json.loads(iris.stdout)["verdict"] == "proven"
     from test_xacro import _package, _platform_text
 
     _package(tmp_path)
