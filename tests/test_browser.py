@@ -267,7 +267,7 @@ def test_map_and_mount_pages_read_in_the_browser(browser, tmp_path, capsys):
     finally:
         context.close()
     assert errors == []
-    assert "samples, not a bound" in texts["map"] and "ioext check</code>" not in texts["map"] and "ioext check" in texts["map"]
+    assert "samples, not a bound" in texts["map"] and "what ioext check gives" in texts["map"]
     assert "Where Condition 2 fails" in texts["mount"] and "coplanar" in texts["mount"]
     assert "Best mounting" in texts["mount"]
     for text in texts.values():

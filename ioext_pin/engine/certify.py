@@ -157,8 +157,9 @@ def certify(problem: _Problem, envelope: Envelope, *, prove: bool = True,
             budget: ProofBudget | None = None, use_cache: bool = True) -> Certificate:
     """Operating points (hover trim first) and, with ``prove``, the proof over the envelope
     for Γ and the internal A (of each whose operating points hold). ``budget`` is per matrix
-    (default :data:`ioext_pin.limits.PROOF_SECONDS` of CPU time). With ``use_cache`` the proofs are looked up in, and stored
-    to, :mod:`ioext_pin.engine.proof_cache` (a cached result says so: ``ProofResult.cached``)."""
+    (default :data:`ioext_pin.limits.PROOF_SECONDS` of CPU time). With ``use_cache`` the proofs
+    are looked up in, and stored to, :mod:`ioext_pin.engine.proof_cache` (a cached result says
+    so: ``ProofResult.cached``)."""
     lo, hi = envelope.bounds(problem)
     hover = hover_state(problem)
     points = [("hover trim", hover)] + envelope.operating_points(problem, hover)

@@ -25,6 +25,7 @@ import json
 import math
 from collections.abc import Sequence
 from functools import cache
+from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -64,15 +65,13 @@ def proof_key(functions: Sequence[ca.Function], state_names: Sequence[str], lo: 
     """32 hex digits naming a proof (module docstring): the ``functions`` it reads, the box
     ``lo <= x <= hi`` (SI), the operating ``points``, the equilibration ``scales``, the
     ``threshold`` and the ``budget``."""
-    import scipy
-
     digest = hashlib.sha256()
     parts = [f.serialize() for f in functions] + [
         " ".join(state_names), _floats(lo), _floats(hi), *map(_floats, points),
         *map(_floats, scales), float(threshold).hex(),
         f"{budget.max_boxes} {budget.max_depth} {float(budget.seconds).hex()} {budget.batch}",
-        f"format {FORMAT} code {code_version()} casadi {ca.__version__} numpy {np.__version__} "
-        f"scipy {scipy.__version__}"]
+        f"format {FORMAT} code {code_version()} "
+        + " ".join(f"{name} {version(name)}" for name in ("casadi", "numpy", "scipy"))]
     for part in parts:
         digest.update(part.encode())
         digest.update(b"\0")

@@ -27,8 +27,8 @@ that is not symbolically zero is a violation when it is nonzero on an envelope s
 "unproven" (verdict undecided) when it is tiny on every sample (largest magnitude at most
 ``tol * max(1, max |Gamma|)``, ``tol = DEFAULT_TOL = 1e-9``). Condition 2 and the internal
 matrix A: exact evaluation at the hover trim and the envelope's operating points, then (with
-``prove=True``, the default) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`); the samples
-add statistics (full row rank ``p`` counted with ``SINGULAR_RTOL``,
+``prove=True``, the default) a proof over the whole envelope (:mod:`ioext_pin.engine.certify`);
+the samples add statistics (full row rank ``p`` counted with ``SINGULAR_RTOL``,
 :mod:`ioext_pin.engine.conditioning`) and a sample is a violation by the operating points'
 criterion (equilibrated ``sigma_min <= SINGULAR_SIGMA`` with the certificate's scales), so that
 a sampled check and an exact one call the same matrix singular.
