@@ -39,9 +39,9 @@ def main(repeat: int = 5, samples: int = 2000) -> None:
         t1 = time.perf_counter()
         problem = build_problem(platform)
         t2 = time.perf_counter()
-        report = check(problem, samples=samples, seed=0)
+        report = check(problem, samples=samples, seed=0, prove=False)  # the proof: bench_prove
         t3 = time.perf_counter()
-        assert report.holds
+        assert report.status == "undecided"          # no failure on the samples
         rows.append((t1 - t0, t2 - t1, t3 - t2, t3 - t0))
     med = [statistics.median(col) for col in zip(*rows)]
     print(f"Quad-IO from scratch (median of {repeat}, {samples} samples):")

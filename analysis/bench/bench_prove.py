@@ -58,15 +58,17 @@ def main() -> None:
           f"{'x CPU':>9}  status (Gamma / A), bound, boxes, depth   goal")
     for name in args.platforms.split(","):
         problem = load_pvtol() if name == "pvtol" else load_problem(bundled_platform(name))
-        check(problem, samples=100, seed=0)          # warm: every Function built and used once
-        _, sampled, sampled_cpu = _timed(lambda: check(problem, samples=100_000, seed=0))
+        check(problem, samples=100, seed=0, prove=False)   # warm: every Function built once
+        _, sampled, sampled_cpu = _timed(lambda: check(problem, samples=100_000, seed=0,
+                                                       prove=False))
         envelope = problem.default_envelope
         assert envelope is not None
         budget = ProofBudget(seconds=args.budget if args.budget is not None
                              else 10 * sampled_cpu)
         # the body-frame rewriting (sympy, once per problem, kept on it): timed apart
         _, _, rewrite_cpu = _timed(lambda: reduce_frame(problem))
-        cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget))
+        cert, wall, cpu = _timed(lambda: certify(problem, envelope, budget=budget,
+                                                 use_cache=False))   # the proof, not the cache
         parts = []
         for mc in (cert.gamma, cert.internal):
             pr = mc.proof
