@@ -12,6 +12,7 @@ from _platform_files import bundled_text
 from ioext_pin.cli import main
 from ioext_pin.engine.certify import certify
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.proof import ProofBudget
 from ioext_pin.platforms.quadrotor import load_problem
 
 
@@ -108,3 +109,25 @@ def test_foreign_entry_under_another_name_is_ignored(cache):
     other.write_bytes(entry.read_bytes())
     again = certify(problem, wider)
     assert all(p.cached is None for p in _proofs(again))
+
+
+def test_a_violated_proof_is_cached_with_its_counterexample(cache, tmp_path):
+    """f3 reaching 0 (the internal A singular there): the counterexample comes back from the
+    cache as it was found (its open volume undefined: NaN, written as null)."""
+    text = open(str(Envelope.default().source)).read()
+    env_path = tmp_path / "f3_to_zero.toml"
+    env_path.write_text(text.replace('f3 = { range = [0.3, 2.0], unit = "weight" }',
+                                     "f3 = [-1.0, 40.0]"))
+    problem = load_problem("quad_io_single")
+    budget = ProofBudget(seconds=2.0)
+    fresh = certify(problem, Envelope.load(env_path), budget=budget)
+    again = certify(problem, Envelope.load(env_path), budget=budget)
+    assert fresh.status == again.status == "violated"
+    for a, b in zip(_proofs(fresh), _proofs(again)):
+        if a is None:
+            assert b is None
+            continue
+        assert b.cached is not None and a.status == b.status
+        if a.counterexample is not None:
+            assert a.counterexample == b.counterexample
+            assert abs(b.counterexample.state["f3"]) < 1.0

@@ -92,7 +92,7 @@ def _encode(result: ProofResult | None) -> dict[str, Any] | None:
     ce = result.counterexample
     return {"status": result.status, "bound": finite_or_none(result.bound),
             "threshold": result.threshold, "boxes": result.boxes, "depth": result.depth,
-            "seconds": result.seconds, "open_fraction": result.open_fraction,
+            "seconds": result.seconds, "open_fraction": finite_or_none(result.open_fraction),
             "depends_on": list(result.depends_on),
             "counterexample": None if ce is None else {"state": ce.state,
                                                        "sigma_min": ce.sigma_min},
@@ -140,14 +140,16 @@ def _result(data: Any, names: Sequence[str], key: str) -> ProofResult | None:
                                                 for n in depends):
         raise ValueError("depends_on is not a list of state names")
     counterexample = _counterexample(data["counterexample"], names)
-    bound, fraction = _optional(data["bound"]), _finite(data["open_fraction"])
+    bound, fraction = _optional(data["bound"]), _optional(data["open_fraction"])
     if (status == "violated") != (counterexample is not None) or (
-            status == "proven" and bound is None) or not 0.0 <= fraction <= 1.0 \
+            status == "proven" and bound is None) or (
+            fraction is not None and not 0.0 <= fraction <= 1.0) \
             or not isinstance(data["tight"], bool) or not isinstance(data["message"], str):
         raise ValueError("inconsistent proof result")
     return ProofResult(status=status, bound=bound, threshold=_finite(data["threshold"]),
                        boxes=_count(data["boxes"]), depth=_count(data["depth"]),
-                       seconds=_finite(data["seconds"]), open_fraction=fraction,
+                       seconds=_finite(data["seconds"]),
+                       open_fraction=math.nan if fraction is None else fraction,
                        depends_on=tuple(depends), counterexample=counterexample,
                        message=data["message"], smallest_seen=_optional(data["smallest_seen"]),
                        tight=data["tight"], cached=key)
