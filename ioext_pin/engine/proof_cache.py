@@ -8,8 +8,8 @@ compiled code's cache, read and written through its ownership checks and atomica
 :func:`~ioext_pin.codegen.read_cache_file`, :func:`~ioext_pin.codegen.write_cache_file`), named by
 :func:`proof_key`: a SHA-256 of the serialized CasADi functions the proof reads (Γ, the internal
 A and the inputs of the body-frame rewriting), the state names, the envelope box, the operating
-points, the equilibration scales, the threshold, the budget, the versions of casadi, numpy and
-scipy and :func:`code_version` (a digest of the proof's own source). Any change of these misses
+points, the equilibration scales, the threshold, the budget, the versions of casadi, numpy,
+scipy and sympy and :func:`code_version` (a digest of the proof's own source). Any change of these misses
 the cache and proves again.
 
 Nothing read is evaluated: the file is parsed with :func:`json.loads` refusing ``NaN`` and
@@ -71,7 +71,7 @@ def proof_key(functions: Sequence[ca.Function], state_names: Sequence[str], lo: 
         *map(_floats, scales), float(threshold).hex(),
         f"{budget.max_boxes} {budget.max_depth} {float(budget.seconds).hex()} {budget.batch}",
         f"format {FORMAT} code {code_version()} "
-        + " ".join(f"{name} {version(name)}" for name in ("casadi", "numpy", "scipy"))]
+        + " ".join(f"{name} {version(name)}" for name in ("casadi", "numpy", "scipy", "sympy"))]
     for part in parts:
         digest.update(part.encode())
         digest.update(b"\0")
