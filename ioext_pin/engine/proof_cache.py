@@ -9,8 +9,8 @@ compiled code's cache, read and written through its ownership checks and atomica
 :func:`proof_key`: a SHA-256 of the serialized CasADi functions the proof reads (Γ, the internal
 A and the inputs of the body-frame rewriting), the state names, the envelope box, the operating
 points, the equilibration scales, the threshold, the budget, the versions of casadi, numpy,
-scipy and sympy and :func:`code_version` (a digest of the proof's own source). Any change of these misses
-the cache and proves again.
+scipy and sympy and :func:`code_version` (a digest of the proof's own source). Any change of
+these misses the cache and proves again.
 
 Nothing read is evaluated: the file is parsed with :func:`json.loads` refusing ``NaN`` and
 ``Infinity``, every field is checked for its type and range (:func:`_result`), and an entry that
