@@ -73,7 +73,7 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     check = _run([ioext, "check", "--json", "--samples", "200"], cwd=tmp_path)
     assert check.returncode == 0, check.stderr
     data = json.loads(check.stdout)
-    assert data["verdict"] == "satisfied"
+    assert data["verdict"] == "proven"
     assert data["envelope"]["source"].startswith(str(venv))
     bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
     single = _run([ioext, "check", "--json", "--samples", "100",
@@ -88,7 +88,7 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     assert (bundled / "iris_io.toml").is_file()
     iris = _run([ioext, "check", "--json", "--samples", "100", "iris_io"], cwd=tmp_path)
     assert iris.returncode == 0, iris.stderr
-    assert json.loads(iris.stdout)["verdict"] == "satisfied"
+    assert json.loads(iris.stdout)["verdict"] == "proven"
     from test_xacro import _package, _platform_text
 
     _package(tmp_path)
@@ -101,8 +101,9 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
 def test_the_wheel_runs_example_robot_datas_aerial_manipulators(venv, tmp_path):
     """Issue 26: the two example-robot-data robots, bundled as platform files, from the
     installed wheel in a temporary folder: `ioext platform borinot_fa2_com` (the file and the
-    URDF resolved, the arm's joints listed), `ioext check hextilt_fa5_com --json` (strict JSON:
-    satisfied, feasible, the five servos' hover torques within their efforts) and a 2 s
+    URDF resolved, the arm's joints listed), `ioext check hextilt_fa5_com --no-prove --json`
+    (strict JSON: a sampled look, so undecided at best, exit 1; feasible, the five servos' hover
+    torques within their efforts) and a 2 s
     `ioext simulate` of Borinot (completed, its run files written)."""
     ioext = str(venv / "bin" / "ioext")
     bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
@@ -116,10 +117,10 @@ def test_the_wheel_runs_example_robot_datas_aerial_manipulators(venv, tmp_path):
             if line.startswith("flying_arm_2__j_")] == [
         ["flying_arm_2__j_bl_link1", "j1", "torque"],
         ["flying_arm_2__j_link1_link2", "j2", "torque"]]
-    check = _run([ioext, "check", "hextilt_fa5_com", "--json"], cwd=tmp_path)
-    assert check.returncode == 0, check.stderr
+    check = _run([ioext, "check", "hextilt_fa5_com", "--no-prove", "--json"], cwd=tmp_path)
+    assert check.returncode == 1, check.stderr
     data = _strict_json(check.stdout)
-    assert data["verdict"] == "satisfied"
+    assert (data["verdict"], data["method"]) == ("undecided", "samples")
     assert data["feasibility"] == {"status": "feasible", "problems": []}
     assert data["outputs"]["auxiliary"] == ["ee_px", "ee_py", "ee_pz", "q_j3", "q_j5"]
     joints = data["hover_trim"]["joints"]
