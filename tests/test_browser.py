@@ -92,7 +92,7 @@ def test_contact_arrow_points_along_the_force(page, exported):
     tip = np.linalg.inv(_pose(root)) @ _pose(head)
     force = run.contact_force[keys[k]]
     assert np.allclose(tail[:3, 3], run.tip[keys[k]] + entry["offset"], atol=1e-5)
-    assert np.allclose(tip[:3, 3] - tail[:3, 3], force * layout.force_scale, atol=1e-5)
+    assert np.allclose(tip[:3, 3] - tail[:3, 3], force * layout.arrow_scale, atol=1e-5)
 
 
 def test_screenshots_differ_and_are_not_blank(page, exported):

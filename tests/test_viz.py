@@ -124,13 +124,16 @@ def test_contact_arrow_scaled_by_magnitude(run_pair, tmp_path):
     length = np.array([k["value"][1] for k in clips[base + "/contact/shaft"][".scale"]])
     magnitude = np.linalg.norm(run.contact_force[keys], axis=1)
     assert magnitude.max() > 0
-    assert np.allclose(length, magnitude * layout.force_scale, atol=1e-12)
-    peak = np.linalg.norm(run.contact_force, axis=1).max()   # over all samples, not just keys
-    assert layout.force_scale == pytest.approx(scene._FORCE_ARROW_M / peak)
+    assert np.allclose(length, magnitude * layout.arrow_scale, atol=1e-12)
+    # one scale for every arrow of the page: its largest force (over all samples, not just
+    # keys; the auxiliary rotors' thrust limits count) is _ARROW_M long, and the page says so
+    peak = max(np.linalg.norm(run.contact_force, axis=1).max(), 8.0)
+    assert layout.arrow_scale == pytest.approx(scene._ARROW_M / peak)
+    assert f"1 m = {peak:.3g} N" in path.read_text()
     origin = np.array([k["value"] for k in clips[base + "/contact"][".position"]]) + layout.anchor
     assert np.allclose(origin, run.tip[keys], atol=1e-9)
     thrust = np.array([k["value"][1] for k in clips[base + "/airframe/aux/a0/shaft"][".scale"]])
-    assert np.allclose(thrust, np.abs(run.aux_thrust[keys, 0]) * layout.thrust_scale, atol=1e-12)
+    assert np.allclose(thrust, np.abs(run.aux_thrust[keys, 0]) * layout.arrow_scale, atol=1e-12)
     # no arrowhead without a force: the head is a point where the shaft has no length
     head = np.array([k["value"] for k in clips[base + "/contact/head"][".scale"]])
     assert np.all((head[:, 0] == 1.0) == (length > scene._MIN_ARROW_M))

@@ -11,18 +11,17 @@
       <mass value="2.25"/>
       <inertia ixx="0.0207" ixy="0" ixz="0" iyy="0.0207" iyz="0" izz="0.0207"/>
     </inertial>
+    <!-- hector's airframe mesh has its four rotors in "+" layout at 0.263 m: turned by 45 deg
+         and scaled by 0.874527 so they sit on this vehicle's "X" rotors (0.230001 m), the one
+         set of legacy rotors drawn (playback draws no other disc for them) -->
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0" rpy="0 0 0.7853981633974483"/>
       <geometry>
-        <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae"/>
+        <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae" scale="0.874527 0.874527 0.874527"/>
       </geometry>
     </visual>
   </link>
   <link name="rotor_front_left">
-    <visual>
-      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
-      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
-    </visual>
   </link>
   <joint name="rotor_front_left_mount" type="fixed">
     <parent link="base_link"/>
@@ -30,10 +29,6 @@
     <origin xyz="0.162635 0.162635 0.02" rpy="0 0 0"/>
   </joint>
   <link name="rotor_rear_left">
-    <visual>
-      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
-      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
-    </visual>
   </link>
   <joint name="rotor_rear_left_mount" type="fixed">
     <parent link="base_link"/>
@@ -41,10 +36,6 @@
     <origin xyz="-0.162635 0.162635 0.02" rpy="0 0 0"/>
   </joint>
   <link name="rotor_rear_right">
-    <visual>
-      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
-      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
-    </visual>
   </link>
   <joint name="rotor_rear_right_mount" type="fixed">
     <parent link="base_link"/>
@@ -52,10 +43,6 @@
     <origin xyz="-0.162635 -0.162635 0.02" rpy="0 0 0"/>
   </joint>
   <link name="rotor_front_right">
-    <visual>
-      <geometry><cylinder radius="0.1" length="0.01"/></geometry>
-      <material name="legacy_grey"><color rgba="0.3 0.3 0.3 0.6"/></material>
-    </visual>
   </link>
   <joint name="rotor_front_right_mount" type="fixed">
     <parent link="base_link"/>

@@ -9,10 +9,13 @@
       <mass value="1.8"/>
       <inertia ixx="0.016" ixy="0" ixz="0" iyy="0.016" iyz="0" izz="0.029"/>
     </inertial>
+    <!-- hector's airframe mesh has its four rotors in "+" layout at 0.263 m: turned by 45 deg
+         and scaled by 0.860358 so they sit on this vehicle's "X" rotors (0.226274 m), the one
+         set of legacy rotors drawn (playback draws no other disc for them) -->
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0" rpy="0 0 0.7853981633974483"/>
       <geometry>
-        <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae"/>
+        <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae" scale="0.860358 0.860358 0.860358"/>
       </geometry>
     </visual>
   </link>

@@ -1,5 +1,5 @@
 """``ioext play RUN.npz|STUDY_DIR [...] [--run N | --worst] [--html FILE] [--speed X] [--fps N]
-[--ghost] [--open]``.
+[--ghost] [--loop] [--paused] [--open]``.
 
 A study folder (or its ``index.json``, or a data file beside it such as
 ``scenario1_robustness.npz``) written by ``ioext simulate --study`` / ``--mc`` plays its run
@@ -8,7 +8,8 @@ one line lists what to pass.
 
 Plays saved runs in meshcat: with ``--html`` it writes one self-contained HTML file (no network
 access needed to open it); without, it serves a live viewer reachable from this machine only
-(bound to 127.0.0.1) until interrupted.
+(bound to 127.0.0.1) until interrupted. A run of an aerial manipulator draws its arm with the
+URDF's meshes (example-robot-data's), its links moving with the run's joint positions.
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keyframes per second of run time (default 30)")
     parser.add_argument("--ghost", action="store_true",
                         help="overlay the runs; the second and later ones as translucent ghosts")
+    parser.add_argument("--loop", action="store_true",
+                        help="replay the animation endlessly (default: once)")
+    parser.add_argument("--paused", action="store_true",
+                        help="open paused at t = 0 (start it with meshcat's Animation controls)")
     parser.add_argument("--open", action="store_true",
                         help="live mode: also open the viewer in the default web browser")
 
@@ -61,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.studies.archive import select_runs
     from ioext_pin.viz import LiveViewer, PlaybackOptions, playback_run, write_playback_html
 
-    options = PlaybackOptions(fps=args.fps, speed=args.speed, ghost=args.ghost)
+    options = PlaybackOptions(fps=args.fps, speed=args.speed, ghost=args.ghost, loop=args.loop,
+                              paused=args.paused)
     paths = [p for target in args.runs for p in select_runs(target, args.run, args.worst)]
     runs = [playback_run(path) for path in paths]
     if args.html is not None:

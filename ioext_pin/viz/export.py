@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ioext_pin.errors import SimulationError
+from ioext_pin.formatting import format_number
 from ioext_pin.outputs import write_atomic
 from ioext_pin.viz.runs import PlaybackRun, as_playback_runs, run_platforms
 from ioext_pin.viz.scene import PlaybackOptions, SceneLayout, build_scene
@@ -92,12 +93,16 @@ def _legend(layout: SceneLayout) -> str:
         ghost = " (ghost)" if run["ghost"] else ""
         rows.append(f'<div><span class="swatch" style="background:{run["colour"]}"></span>'
                     f'{html.escape(run["label"])}{ghost}: {html.escape(run["status"])}</div>')
-    if layout.force_scale > 0:
-        rows.append(f"<div>red arrow: contact force, 1 m = {1 / layout.force_scale:.3g} N</div>")
-    rows.append(f"<div>body arrows: auxiliary thrust, 1 m = {1 / layout.thrust_scale:.3g} N</div>")
+    if layout.arrow_scale > 0:
+        rows.append(f"<div>arrows (red: contact force; run colour: auxiliary thrust): 1 m = "
+                    f"{html.escape(format_number(1 / layout.arrow_scale))} N</div>")
     rows.append("<div>grey line: reference path; coloured line: tool-tip trail</div>")
     if layout.speed != 1.0:
         rows.append(f"<div>playback speed x{layout.speed:g}</div>")
+    if layout.loop or layout.paused:
+        rows.append("<div>" + ", ".join(w for w, on in (("looping", layout.loop),
+                                                        ("starts paused", layout.paused)) if on)
+                    + " (meshcat's Animation controls: play / pause)</div>")
     return "\n".join(rows)
 
 
@@ -141,8 +146,8 @@ def write_playback_html(runs: Sequence[Any], path: str | Path, *,
         :class:`PlaybackRun` objects.
     path : output file.
     options : drawing options (frame rate, speed, ghosting).
-    platform_loader : maps a run's platform file (or ``None``) to a Platform; default
-        :func:`ioext_pin.platforms.model.load_platform` (``None`` = the bundled Quad-IO).
+    platform_loader : maps a run's platform file (or ``None``) to a Platform or an aerial
+        manipulator; default :func:`ioext_pin.viz.runs.load_flown`.
 
     Returns
     -------

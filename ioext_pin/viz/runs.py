@@ -3,8 +3,10 @@
 A run file (the NPZ written by :meth:`~ioext_pin.sim.result.SimResult.save`) becomes a
 :class:`PlaybackRun`: body-origin pose, tool tip, contact force, auxiliary thrusts, the reference
 path (the integral of the desired velocity from the initial position) and the contact wall, all
-in the world frame. :func:`frame_indices` picks the saved samples shown as keyframes, so every
-keyframe of an animation is a saved sample.
+in the world frame; for an aerial manipulator also its joint positions, and the base origin's
+position recovered from the state (which holds the point the flight controller regulates: the
+base origin or the robot's centre of mass). :func:`frame_indices` picks the saved samples shown as
+keyframes, so every keyframe of an animation is a saved sample.
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ import numpy as np
 from ioext_pin.errors import ConfigError, SimulationError
 
 if TYPE_CHECKING:
+    from ioext_pin.platforms.manipulator import Manipulator
     from ioext_pin.platforms.model import Platform
     from ioext_pin.sim.result import SimResult
 
-__all__ = ["PlaybackRun", "playback_run", "as_playback_runs", "run_platforms", "frame_indices"]
+__all__ = ["PlaybackRun", "playback_run", "as_playback_runs", "run_platforms", "load_flown",
+           "frame_indices"]
 
 _CONTROLLER_LABELS = {"quad-io": "Quad-IO", "quad": "Quad"}
 
@@ -45,6 +49,9 @@ class PlaybackRun:
     wall : ``(normal (3,), offset)`` of the wall ``normal . p = offset``, or ``None``.
     platform_file : platform file named by the run's configuration, or ``None``.
     status : the run's status string.
+    joints : (N, n_joints) positions of an aerial manipulator's actuated joints (rad or m),
+        ``(N, 0)`` for a rigid platform.
+    joint_names : the URDF names of those joints (column order of ``joints``).
     """
 
     label: str
@@ -58,6 +65,8 @@ class PlaybackRun:
     wall: tuple[np.ndarray, float] | None
     platform_file: str | None
     status: str
+    joints: np.ndarray | None = None
+    joint_names: tuple[str, ...] = ()
 
     @property
     def duration(self) -> float:
@@ -97,15 +106,18 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
         raise SimulationError(f"{where}state_names lack px/py/pz/phi/theta/psi") from None
     x = np.asarray(result.x, dtype=float)
     position, rpy = x[:, cols[:3]], x[:, cols[3:]]
-    vd = np.asarray(result.yd, dtype=float)[:, :3]
-    steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
-    reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
     config = dict(result.config)
-    wall = _wall(config.get("wall"), where)
     platform_file = config.get("platform")
     if platform_file is not None and not isinstance(platform_file, str):
         raise SimulationError(f"{where}config 'platform' must be a file name, got "
                               f"{type(platform_file).__name__}")
+    joints, joint_names = np.zeros((len(t), 0)), ()
+    if config.get("manipulator"):
+        position, joints, joint_names = _manipulator_pose(x, names, platform_file, where)
+    vd = np.asarray(result.yd, dtype=float)[:, :3]
+    steps = 0.5 * (vd[1:] + vd[:-1]) * np.diff(t)[:, None]
+    reference = position[0] + np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    wall = _wall(config.get("wall"), where)
     controller = config.get("controller")
     if label is None:
         label = (_CONTROLLER_LABELS.get(controller, controller)
@@ -118,7 +130,32 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
         aux_thrust=np.asarray(result.aux_thrust, dtype=float).reshape(len(t), -1),
         reference=reference, wall=wall,
         platform_file=platform_file, status=str(result.status),
+        joints=joints, joint_names=joint_names,
     )
+
+
+def _manipulator_pose(x: np.ndarray, names: tuple[str, ...], platform_file: str | None,
+                      where: str) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """An aerial manipulator's run: the base origin's world position (m, (N, 3)), the joint
+    positions ((N, n_joints)) and the joints' URDF names, from the saved states ``x`` (columns
+    ``names``) and the run's platform file (:meth:`ManipulatorPlant.configuration`)."""
+    from ioext_pin.platforms.manipulator import load_manipulator
+    from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
+    from ioext_pin.platforms.manipulator_problem import plant_state_names
+
+    if platform_file is None:
+        raise SimulationError(f"{where}an aerial manipulator's run names no platform file")
+    plant = ManipulatorPlant(load_manipulator(platform_file))
+    wanted = plant_state_names(plant.manip)
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        raise SimulationError(f"{where}state_names lack {', '.join(missing[:3])} of the "
+                              f"aerial manipulator {platform_file}")
+    z = x[:, [names.index(n) for n in wanted]]
+    base = np.array([plant.configuration(row)[0][:3] if np.all(np.isfinite(row))
+                     else np.full(3, np.nan) for row in z])
+    nj = len(plant.manip.joints)
+    return base, z[:, 12:12 + nj], tuple(j.name for j in plant.manip.joints)
 
 
 def _wall(wall: Any, where: str) -> tuple[np.ndarray, float] | None:
@@ -144,21 +181,31 @@ def as_playback_runs(runs: Sequence[Any]) -> list[PlaybackRun]:
     return [r if isinstance(r, PlaybackRun) else playback_run(r) for r in runs]
 
 
+def load_flown(platform_file: str | None) -> Platform | Manipulator:
+    """The platform a run flew: an aerial manipulator
+    (:func:`~ioext_pin.platforms.manipulator.load_manipulator`) when its file declares
+    ``[[joints]]``, else :func:`~ioext_pin.platforms.model.load_platform` (``None`` = the
+    bundled Quad-IO)."""
+    from ioext_pin.platforms.manipulator import is_manipulator, load_manipulator
+    from ioext_pin.platforms.model import load_platform
+
+    return (load_manipulator(platform_file) if is_manipulator(platform_file)
+            else load_platform(platform_file))
+
+
 def run_platforms(runs: Sequence[PlaybackRun],
-                  loader: Callable[[str | None], Platform] | None = None) -> list[Platform]:
-    """The Platform flown in each run (same order), each platform file loaded once.
+                  loader: Callable[[str | None], Any] | None = None
+                  ) -> list[Platform | Manipulator]:
+    """The platform flown in each run (same order), each platform file loaded once.
 
     Parameters
     ----------
     runs : prepared runs.
-    loader : maps a run's platform file (or ``None``) to a Platform; default
-        :func:`ioext_pin.platforms.model.load_platform` (``None`` = the bundled Quad-IO).
+    loader : maps a run's platform file (or ``None``) to a Platform or Manipulator; default
+        :func:`load_flown`.
     """
-    if loader is None:
-        from ioext_pin.platforms.model import load_platform
-
-        loader = load_platform
-    cache: dict[str | None, Platform] = {}
+    loader = loader or load_flown
+    cache: dict[str | None, Platform | Manipulator] = {}
     for run in runs:
         if run.platform_file not in cache:
             cache[run.platform_file] = loader(run.platform_file)

@@ -2,17 +2,24 @@
 
 The airframe comes from the platform's URDF through Pinocchio's
 :class:`~pinocchio.visualize.MeshcatVisualizer` (meshes resolved with the platform's
-``package_dirs``). Everything that moves is baked into one :class:`meshcat.animation.Animation`
-(so the timeline is part of the scene and survives export): the airframe pose, the contact force
-at the tool tip (arrow, length proportional to magnitude), the auxiliary rotor thrusts (arrows in
-the body frame), and the growing tool-tip trail. The wall and each run's reference path are
-static.
+``package_dirs``, only from inside the platform's folders: :func:`mesh_folders`). An aerial
+manipulator's airframe is the visual model of its multibody model (the arm's joints free), each
+link's meshes placed by Pinocchio's forward kinematics at the run's joint positions.
+Everything that moves is baked into one :class:`meshcat.animation.Animation`
+(so the timeline is part of the scene and survives export): the airframe pose, the arm's links
+relative to the base, the contact force at the tool tip (arrow, length proportional to
+magnitude), the auxiliary rotor thrusts (arrows in the body frame), and the growing tool-tip
+trail. Every arrow of a page has one scale (m per N, stated in the legend), and an arrow shorter
+than :data:`_MIN_ARROW_M` has no head. The wall and each run's reference path are static. The
+initial camera frames every vehicle (:func:`camera_distance`); the animation plays once, in a
+loop or starts paused (:class:`PlaybackOptions`).
 
 Scene layout (meshcat paths under ``/meshcat``)::
 
     runs/r<i>                   static translation: scene anchor + side-by-side offset (world)
     runs/r<i>/airframe          animated base pose relative to the anchor (body frame)
-    runs/r<i>/airframe/robot    Pinocchio's visuals; aux/<j> thrust arrows; halo (run colour)
+    runs/r<i>/airframe/robot    Pinocchio's visuals (an arm's links animated in the base frame);
+                                aux/<j> thrust arrows; halo (run colour)
     runs/r<i>/contact           animated contact-force arrow at the tool tip
     runs/r<i>/trail/s<k>        tool-tip trail pieces, each shown once its time has passed
     runs/r<i>/reference         reference path
@@ -43,13 +50,14 @@ from ioext_pin.viz.runs import PlaybackRun, frame_indices
 if TYPE_CHECKING:
     import meshcat
 
+    from ioext_pin.platforms.manipulator import Manipulator
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene", "mesh_folders"]
+__all__ = ["PlaybackOptions", "SceneLayout", "rpy_to_quaternion", "build_scene", "mesh_folders",
+           "camera_distance", "CAMERA_FOV_DEG"]
 
 PALETTE = (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x17BECF)
-_FORCE_ARROW_M = 1.5      # the largest contact force of all runs is drawn this long (m)
-_THRUST_ARROW_M = 0.5     # an auxiliary thrust at its limit is drawn this long (m)
+_ARROW_M = 1.0            # the largest force of a page (contact, or a thrust at its limit), m
 _TRAIL_PIECES = 150       # the tool-tip trail grows in at most this many steps
 _GHOST_OPACITY = 0.35
 
@@ -58,6 +66,8 @@ _GHOST_OPACITY = 0.35
 MAX_FPS = 1000.0
 #: Fastest playback speed factor (and 1 / slowest): the page's clock stays a finite number.
 MAX_SPEED = 1.0e4
+#: Vertical field of view of meshcat's default camera (three.js PerspectiveCamera, degrees).
+CAMERA_FOV_DEG = 75.0
 
 
 @dataclass(frozen=True)
@@ -71,12 +81,16 @@ class PlaybackOptions:
     ghost : overlay all runs in place and draw every run after the first as a translucent ghost
         in its colour (default: side by side, ``spacing`` apart along the wall).
     spacing : side-by-side distance between runs (m).
+    loop : replay the animation endlessly (default: once, then back to the start).
+    paused : open the page paused at t = 0 (meshcat's controls start it).
     """
 
     fps: float = 30.0
     speed: float = 1.0
     ghost: bool = False
     spacing: float = 2.0
+    loop: bool = False
+    paused: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.fps <= MAX_FPS:
@@ -101,25 +115,32 @@ class SceneLayout:
     runs : per run: ``label``, ``colour`` (``#rrggbb``), ``airframe`` (meshcat path), ``offset``
         (side-by-side world offset, m), ``key_times`` (playback s) and ``key_samples`` (indices
         into the run), ``status``, ``ghost``.
-    force_scale : contact-force arrow length per newton (m/N).
-    thrust_scale : auxiliary-thrust arrow length per newton (m/N).
+    arrow_scale : length per newton of every arrow of the page (contact force and auxiliary
+        thrusts, m/N); 0 when the page has no force to draw.
     speed : playback speed factor the timeline was built with.
     walls : the walls drawn (``normal``, ``offset``).
+    camera : the initial camera: ``position`` (world axes, m from the viewer origin, which
+        holds ``target``), ``target`` (the scene's world point it looks at at t = 0),
+        ``radius`` (m, the sphere around ``target`` holding every vehicle at t = 0),
+        ``fov_deg``.
+    loop, paused : how the animation starts (:class:`PlaybackOptions`).
     """
 
     duration: float
     anchor: list[float]
     runs: list[dict[str, Any]]
-    force_scale: float
-    thrust_scale: float
+    arrow_scale: float
     speed: float = 1.0
     walls: list[dict[str, Any]] = field(default_factory=list)
+    camera: dict[str, Any] = field(default_factory=dict)
+    loop: bool = False
+    paused: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready copy."""
         return {"duration": self.duration, "anchor": self.anchor, "runs": self.runs,
-                "force_scale": self.force_scale, "thrust_scale": self.thrust_scale,
-                "speed": self.speed, "walls": self.walls}
+                "arrow_scale": self.arrow_scale, "speed": self.speed, "walls": self.walls,
+                "camera": self.camera, "loop": self.loop, "paused": self.paused}
 
 
 def rpy_to_quaternion(rpy: np.ndarray) -> np.ndarray:
@@ -307,9 +328,12 @@ def _visual_urdf(platform: Platform) -> str:
 
 
 def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colour: int,
-                   ghost: bool) -> None:
+                   ghost: bool, model: Any = None,
+                   configuration: np.ndarray | None = None) -> Any:
     """The platform's URDF visuals through Pinocchio's MeshcatVisualizer under ``node``
-    (missing meshes drawn as boxes, :func:`_visual_urdf`)."""
+    (missing meshes drawn as boxes, :func:`_visual_urdf`), on ``model`` (default the platform's
+    rigid model; an aerial manipulator's multibody model) at ``configuration`` (default its
+    neutral one); returns the MeshcatVisualizer."""
     import warnings
 
     import pinocchio as pin
@@ -317,7 +341,8 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
 
     from ioext_pin.folder_files import inside
 
-    visual_model = pin.buildGeomFromUrdfString(platform.model, _visual_urdf(platform),
+    model = platform.model if model is None else model
+    visual_model = pin.buildGeomFromUrdfString(model, _visual_urdf(platform),
                                                pin.GeometryType.VISUAL)
     if ghost:
         for geom in visual_model.geometryObjects:
@@ -327,13 +352,60 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
             if geom.meshPath.lower().endswith(".dae") and stl.is_file() and inside(
                     stl, mesh_folders(platform)):
                 geom.meshPath = str(stl)
-    viewer = MeshcatVisualizer(platform.model, None, visual_model)
+    viewer = MeshcatVisualizer(model, None, visual_model)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)   # "no get_image" on a recording window
         viewer.initViewer(viewer=vis)
     viewer.loadViewerModel(rootNodeName=node,
                            visual_color=list(_rgba(colour, _GHOST_OPACITY)) if ghost else None)
-    viewer.display(pin.neutral(platform.model))
+    viewer.display(pin.neutral(model) if configuration is None else configuration)
+    return viewer
+
+
+def _base_configuration(model: pin.Model, joint_names: Sequence[str],
+                        joints: np.ndarray) -> np.ndarray:
+    """Pinocchio configuration of a free-flyer ``model`` with the base at the origin (identity
+    attitude) and the joints ``joint_names`` at ``joints``."""
+    import pinocchio as pin
+
+    q = pin.neutral(model)
+    for name, value in zip(joint_names, joints):
+        q[model.joints[model.getJointId(name)].idx_q] = value
+    return q
+
+
+def _arm_clips(vis: meshcat.Visualizer, viewer: Any, run: PlaybackRun, keys: np.ndarray,
+               times: np.ndarray) -> tuple[dict[Any, Any], dict[str, str]]:
+    """Clips placing every visual of the arm's links (geometry objects not on the base) in the
+    base frame at each keyframe: Pinocchio's forward kinematics at the run's joint positions.
+    Also ``{joint: meshcat path of the first visual of its child link}``."""
+    import pinocchio as pin
+
+    model, data = viewer.model, viewer.data
+    geometry, geometry_data = viewer.visual_model, viewer.visual_data
+    moving = [i for i, g in enumerate(geometry.geometryObjects) if g.parentJoint > 1]
+    position = np.zeros((len(moving), len(keys), 3))
+    quaternion = np.zeros((len(moving), len(keys), 4))
+    for k, key in enumerate(keys):
+        pin.forwardKinematics(model, data, _base_configuration(model, run.joint_names,
+                                                               run.joints[key]))
+        pin.updateGeometryPlacements(model, data, geometry, geometry_data)
+        for m, i in enumerate(moving):
+            placement = geometry_data.oMg[i]
+            position[m, k] = placement.translation
+            quaternion[m, k] = pin.Quaternion(placement.rotation).coeffs()   # x, y, z, w
+    clips, links = {}, {}
+    for m, i in enumerate(moving):
+        obj = geometry.geometryObjects[i]
+        path = vis[viewer.getViewerNodeName(obj, pin.GeometryType.VISUAL)].path
+        for k in range(1, len(keys)):       # q and -q are one rotation: no flips between keys
+            if quaternion[m, k] @ quaternion[m, k - 1] < 0:
+                quaternion[m, k] *= -1.0
+        clips[path] = _clip(_track("position", "vector3", times, _vec_values(position[m])),
+                            _track("quaternion", "quaternion", times,
+                                   _vec_values(quaternion[m])))
+        links.setdefault(str(model.names[obj.parentJoint]), path.lower())
+    return clips, links
 
 
 def _scene_anchor(runs: Sequence[PlaybackRun]) -> tuple[np.ndarray, np.ndarray]:
@@ -370,10 +442,13 @@ def _draw_wall(vis: meshcat.Visualizer, normal: np.ndarray, offset: float, centr
     return {"normal": normal.tolist(), "offset": offset}
 
 
-def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, index: int,
-              anchor: np.ndarray, offset: np.ndarray, opts: PlaybackOptions, force_scale: float,
-              thrust_scale: float, animation: Any) -> dict[str, Any]:
+def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manipulator,
+              index: int, anchor: np.ndarray, offset: np.ndarray, opts: PlaybackOptions,
+              arrow_scale: float, animation: Any) -> dict[str, Any]:
     import meshcat.geometry as mg
+
+    from ioext_pin.platforms.manipulator import Manipulator
+    from ioext_pin.platforms.model import Platform
 
     colour = PALETTE[index % len(PALETTE)]
     ghost = opts.ghost and index > 0
@@ -383,8 +458,18 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, ind
     times = (run.t[keys] - run.t[0]) / opts.speed
 
     airframe = group["airframe"]
-    _load_airframe(vis, platform, f"{airframe.path.lower().removeprefix('/meshcat/')}/robot",
-                   colour, ghost)
+    arm = flown if isinstance(flown, Manipulator) else None
+    platform = arm.vehicle if arm is not None else flown
+    assert isinstance(platform, Platform)
+    node = f"{airframe.path.lower().removeprefix('/meshcat/')}/robot"
+    if arm is None:
+        _load_airframe(vis, platform, node, colour, ghost)
+    else:
+        if tuple(j.name for j in arm.joints) != run.joint_names:
+            raise ConfigError(f"{run.label}: the run's joints {list(run.joint_names)} are not "
+                              f"those of {arm.platform_file.name}")
+        start = _base_configuration(arm.model, run.joint_names, run.joints[keys[0]])
+        viewer = _load_airframe(vis, platform, node, colour, ghost, arm.model, start)
     airframe["halo"].set_object(mg.Cylinder(0.01, 0.35), _material(colour, 0.35))
     airframe["halo"].set_transform(_homogeneous(
         np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]), (0.0, 0.0, -0.06)))
@@ -397,16 +482,21 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, ind
         arrow = airframe["aux"][f"a{j}"]
         _draw_arrow(arrow, colour, 0.01, 0.03, 0.06)
         arrow.set_transform(_homogeneous(translation=np.asarray(rotor.position, dtype=float)))
-        vectors = run.aux_thrust[keys, j, None] * thrust_scale * np.asarray(rotor.axis, dtype=float)
+        vectors = run.aux_thrust[keys, j, None] * arrow_scale * np.asarray(rotor.axis, dtype=float)
         clips.update(_arrow_clips(arrow.path, times, vectors))
+    links: dict[str, str] = {}
+    if arm is not None:
+        arm_clips, links = _arm_clips(vis, viewer, run, keys, times)
+        clips.update(arm_clips)
 
     if np.any(run.contact_force):
         contact = group["contact"]
         _draw_arrow(contact, 0xD62728 if not ghost else colour, 0.02, 0.06, 0.15)
-        clips.update(_arrow_clips(contact.path, times, run.contact_force[keys] * force_scale,
+        clips.update(_arrow_clips(contact.path, times, run.contact_force[keys] * arrow_scale,
                                   origins=run.tip[keys] - anchor))
 
-    trail = run.tip if platform.tip is not None else run.position   # no tool: the body origin
+    # the trail follows the tool tip (an arm's end effector); without a tool, the body origin
+    trail = run.tip if platform.tip is not None or arm is not None else run.position
     trail_material = mg.LineBasicMaterial(color=colour, linewidth=2)
     pieces = np.array_split(np.arange(len(keys)), min(_TRAIL_PIECES, len(keys) - 1) or 1)
     for k, piece in enumerate(pieces):
@@ -424,6 +514,7 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, platform: Platform, ind
         "label": run.label, "colour": _colour_hex(colour), "ghost": ghost,
         "airframe": airframe.path.lower(), "offset": offset.tolist(),
         "key_times": times.tolist(), "key_samples": keys.tolist(), "status": run.status,
+        "links": links,
     }
 
 
@@ -454,7 +545,25 @@ def _draw_ground(vis: meshcat.Visualizer, centre: np.ndarray, half: np.ndarray) 
                                    mg.LineBasicMaterial(color=0x8899AA, linewidth=1)))
 
 
-def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms: Sequence[Platform],
+def camera_distance(radius: float, fov_deg: float = CAMERA_FOV_DEG) -> float:
+    """Distance (m) from which a camera of vertical field of view ``fov_deg`` sees the whole
+    sphere of ``radius`` (m) around the point it looks at: ``radius / sin(fov / 2)`` (the
+    sphere's tangent cone), at least 0.5 m."""
+    return max(0.5, float(radius) / float(np.sin(np.radians(fov_deg) / 2.0)))
+
+
+def _vehicle_radius(run: PlaybackRun, flown: Platform | Manipulator) -> float:
+    """Largest distance (m) of what is drawn of the vehicle from its base origin: the rotors
+    (their discs, 0.1 m) and the tool tip or end effector over the run."""
+    platform = getattr(flown, "vehicle", flown)
+    rotors = [float(np.linalg.norm(r.position)) + 0.1
+              for r in (*platform.legacy_rotors, *platform.auxiliary_rotors)]
+    reach = np.linalg.norm(run.tip - run.position, axis=1)
+    return max(rotors + [float(np.max(reach[np.isfinite(reach)], initial=0.0)), 0.3])
+
+
+def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun],
+                platforms: Sequence[Platform | Manipulator],
                 options: PlaybackOptions | None = None) -> SceneLayout:
     """Draw ``runs`` into the meshcat visualizer ``vis`` and start their common animation.
 
@@ -462,7 +571,8 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms:
     ----------
     vis : a :class:`meshcat.Visualizer` (live, or recording for export).
     runs : runs from :func:`playback_run`.
-    platforms : the :class:`~ioext_pin.platforms.model.Platform` flown in each run (same order).
+    platforms : the :class:`~ioext_pin.platforms.model.Platform` (or aerial manipulator,
+        :class:`~ioext_pin.platforms.manipulator.Manipulator`) flown in each run (same order).
     options : drawing options.
     """
     from meshcat.animation import Animation
@@ -476,13 +586,13 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms:
     side = _side_direction(runs)
     spacing = 0.0 if options.ghost else options.spacing
     offsets = [(i - 0.5 * (len(runs) - 1)) * spacing * side for i in range(len(runs))]
-    peak_force = max(float(np.linalg.norm(r.contact_force, axis=1).max()) for r in runs)
-    force_scale = _FORCE_ARROW_M / peak_force if peak_force > 0 else 0.0
+    # one arrow scale for the page: its largest force (a contact force, an auxiliary thrust,
+    # or an auxiliary rotor's thrust limit) is drawn _ARROW_M long
     limits = [max(abs(rot.thrust_min), abs(rot.thrust_max)) for p in platforms
-              for rot in p.auxiliary_rotors]
-    peak_thrust = max(limits + [float(np.abs(r.aux_thrust).max(initial=0.0)) for r in runs]
-                      + [1e-9])
-    thrust_scale = _THRUST_ARROW_M / peak_thrust
+              for rot in getattr(p, "vehicle", p).auxiliary_rotors]
+    peak = max(limits + [float(np.abs(r.aux_thrust).max(initial=0.0)) for r in runs]
+               + [float(np.linalg.norm(r.contact_force, axis=1).max()) for r in runs] + [0.0])
+    arrow_scale = _ARROW_M / peak if peak > 0 else 0.0      # 0: no arrow on the page
 
     vis.delete()
     animation = Animation(default_framerate=1)
@@ -494,24 +604,33 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun], platforms:
             seen.add(key)
             walls.append(_draw_wall(vis["walls"][f"w{len(walls)}"], run.wall[0], run.wall[1],
                                     anchor, half + np.abs(offsets[-1])))
-    drawn = [_draw_run(vis, run, platform, i, anchor, offsets[i], options, force_scale,
-                       thrust_scale, animation)
+    drawn = [_draw_run(vis, run, platform, i, anchor, offsets[i], options, arrow_scale,
+                       animation)
              for i, (run, platform) in enumerate(zip(runs, platforms))]
     _draw_ground(vis["ground"], anchor, half + np.abs(offsets[-1]))
     # Follow camera: meshcat's orbit controls aim at the viewer origin, so the whole scene
     # (/meshcat) is shifted to keep the first completed run there; orbit/zoom with the mouse.
     for helper in ("/Grid", "/Axes"):
         vis[helper].set_property("visible", False)
-    view = np.array([-1.0, -0.35, 0.45])
-    _set_camera(vis, (3.0 + spacing * (len(runs) - 1)) * view / np.linalg.norm(view))
     lead = next((r for r in runs if r.status == "completed"), runs[0])
     keys = frame_indices(lead.t, options.fps)
     centre = lead.position[keys] + np.mean(offsets, axis=0)
+    # the initial camera frames every vehicle at t = 0: the sphere around the viewer origin
+    # (the scene's point centre[0]) holding each base and what it carries
+    radius = max(float(np.linalg.norm(run.position[0] + offsets[i] - centre[0]))
+                 + _vehicle_radius(run, platforms[i]) for i, run in enumerate(runs))
+    # looking across the side-by-side direction (the runs left to right), from behind and above
+    view = -np.cross([0.0, 0.0, 1.0], side) - 0.35 * side + np.array([0.0, 0.0, 0.45])
+    eye = 1.1 * camera_distance(radius) * view / np.linalg.norm(view)
+    _set_camera(vis, eye)
     vis.set_transform(_homogeneous(translation=-centre[0]))
     animation.clips[vis.path] = _clip(_track(
         "position", "vector3", (lead.t[keys] - lead.t[0]) / options.speed, _vec_values(-centre)))
-    vis.set_animation(animation, play=True, repetitions=1)
+    vis.set_animation(animation, play=not options.paused,
+                      repetitions=float("inf") if options.loop else 1)
     duration = max(r.duration for r in runs) / options.speed
     return SceneLayout(duration=duration, anchor=anchor.tolist(), runs=drawn,
-                       force_scale=force_scale, thrust_scale=thrust_scale, speed=options.speed,
-                       walls=walls)
+                       arrow_scale=arrow_scale, speed=options.speed, walls=walls,
+                       camera={"position": eye.tolist(), "target": centre[0].tolist(),
+                               "radius": radius, "fov_deg": CAMERA_FOV_DEG},
+                       loop=options.loop, paused=options.paused)
