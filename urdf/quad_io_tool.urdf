@@ -13,9 +13,10 @@
     </inertial>
     <!-- hector's airframe mesh has its four rotors in "+" layout at 0.263 m: turned by 45 deg
          and scaled by 0.874527 so they sit on this vehicle's "X" rotors (0.230001 m), the one
-         set of legacy rotors drawn (playback draws no other disc for them) -->
+         set of legacy rotors drawn (playback draws no other disc for them); lowered so that
+         their propeller plane (0.03 m in the mesh) is the rotor frames' plane (0.02 m) -->
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0.7853981633974483"/>
+      <origin xyz="0 0 -0.006236" rpy="0 0 0.7853981633974483"/>
       <geometry>
         <mesh filename="package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae" scale="0.874527 0.874527 0.874527"/>
       </geometry>
