@@ -3,7 +3,9 @@
 One table (:func:`state_unit`) for the exported C header's comments, every figure's axis labels
 (:func:`ioext_pin.figure_style.axis_label`) and the pages: positions m, velocities m/s, Euler
 angles rad (``R = Rz(psi) Ry(theta) Rx(phi)``), body rates rad/s, the collective thrust ``f3``
-N and its rate N/s, auxiliary thrusts ``f<k>``, ``df<k>``, ``d2f<k>`` in N, N/s, N/s^2.
+N and its rate N/s, auxiliary thrusts ``f<k>``, ``df<k>``, ``d2f<k>`` in N, N/s, N/s^2, an aerial
+manipulator's end-effector outputs ``ee_p*`` m, ``ee_v*`` m/s, ``ee_phi/theta/psi`` rad (its joint
+states' units depend on the joint: :func:`ioext_pin.export.outer_loop.slot_unit`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,11 @@ _STATE_UNITS = {
     "wz": ("rad/s", "angular velocity, body frame"),
     "f3": ("N", "collective thrust of the legacy rotors along body z"),
     "df3": ("N/s", "rate of the collective thrust"),
+    **{f"ee_p{a}": ("m", "position of the end-effector frame, world frame") for a in "xyz"},
+    **{f"ee_v{a}": ("m/s", "velocity of the end-effector frame's origin, world frame")
+       for a in "xyz"},
+    **{f"ee_{a}": ("rad", f"{a} of the end-effector frame, R = Rz(psi) Ry(theta) Rx(phi)")
+       for a in ("phi", "theta", "psi")},
 }
 _RATE = {"": "", "d": "/s", "d2": "/s^2"}
 

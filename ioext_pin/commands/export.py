@@ -14,6 +14,13 @@ proof of Condition 2 over the envelope): when Theorem 1 is violated the export i
 verdict (``singular at the hover trim`` with the state, or the proof's counterexample), exit 1;
 an undecided proof exports with a note.
 
+An aerial manipulator (a platform file with ``[[joints]]``) exports the same way: its state
+vector holds the base's states, then each actuated joint's position and velocity
+(``IOEXT_X_Q_<ALIAS>``, ``IOEXT_X_DQ_<ALIAS>``; the alias defaults to the URDF joint name made an
+identifier), then ``f3, df3``; ``u2`` are the joints' commands. Its reference vectors and
+``--verify`` fly its own noise-free simulation (:mod:`ioext_pin.export.arm`: Scenario 1 only,
+``--duration`` default 4 s); ``--internal`` and integral action are refused.
+
 ``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
 assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
 
@@ -42,7 +49,7 @@ from ioext_pin.commands._args import (
     positive_float,
     positive_int,
 )
-from ioext_pin.errors import EXIT_NEGATIVE
+from ioext_pin.errors import EXIT_NEGATIVE, ConfigError
 
 NAME = "export"
 HELP = "export the outer loop as a standalone C99 library (with its test, bench and README)"
@@ -157,12 +164,17 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.export.library import DEFAULT_BENCH_CALLS, export_library, function_digest
     from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, outer_loop
     from ioext_pin.outputs import output_dir, prepare_output_dir, strict_json_dumps
-    from ioext_pin.platforms.quadrotor import load_problem
+    from ioext_pin.platforms.manipulator_problem import ManipulatorProblem, load_any_problem
 
     reuse = args.verify and args.out is not None and (Path(args.out) / "layout.json").is_file()
     if args.out is not None and not reuse:   # --verify of an existing export re-uses it when
         prepare_output_dir(args.out, force=args.force, create=False)   # its digest matches
-    problem = load_problem(args.platform, aux=args.aux)
+    problem = load_any_problem(args.platform, aux=args.aux)
+    arm = isinstance(problem, ManipulatorProblem)
+    if arm and (args.internal is not None or args.integral):
+        raise ConfigError(f"{'--internal' if args.internal is not None else '--integral'}: not "
+                          "for an aerial manipulator (its simulation, which makes the reference "
+                          "vectors and the closed-loop check, models neither)")
     refusal = theorem_refusal(problem, samples=args.samples, seed=args.seed)
     if refusal is not None:
         if args.json:
@@ -173,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
     gains = export_gains(problem, args.gains, args.integral)
     internal = None
     assignment = None
+    if arm and gains.integral_indices:
+        raise ConfigError(f"{args.gains}: [integral] is not for an aerial manipulator (its "
+                          "simulation models no integral action)")
     if args.internal is not None:
         from ioext_pin.sim.internal import (
             assignment_for,
@@ -189,7 +204,9 @@ def run(args: argparse.Namespace) -> int:
     if reuse and _matches(Path(args.out), function_digest(law)):
         out = Path(args.out)                  # --verify of this very export: re-used as it is
     else:
-        out = output_dir(args.out, NAME, problem.platform.platform_file.stem, force=args.force)
+        stem = (problem.manipulator.platform_file if isinstance(problem, ManipulatorProblem)
+                else problem.platform.platform_file).stem
+        out = output_dir(args.out, NAME, stem, force=args.force)
     result: dict[str, Any] = {"exported": False, "directory": str(out)}
     if not reuse:
         try:
@@ -203,10 +220,15 @@ def run(args: argparse.Namespace) -> int:
             print(_summary_text(result))
     passed = True
     if args.verify:
-        from ioext_pin.export.verify import verify_closed_loop, verify_library
+        from ioext_pin.export.verify import (
+            DEFAULT_SCENARIOS,
+            verify_closed_loop,
+            verify_library,
+        )
 
-        deviations = (verify_library(law, str(out), duration=args.duration)
-                      + verify_closed_loop(law, str(out), duration=args.duration,
+        scenarios = ("scenario1",) if arm else DEFAULT_SCENARIOS   # an arm: no wall contact
+        deviations = (verify_library(law, str(out), scenarios, duration=args.duration)
+                      + verify_closed_loop(law, str(out), scenarios, duration=args.duration,
                                            internal=internal))
         result["verify"] = [d.to_dict() for d in deviations]
         passed = all(d.passed for d in deviations)

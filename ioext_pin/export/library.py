@@ -33,7 +33,14 @@ import casadi as ca
 
 from ioext_pin.codegen import find_compiler
 from ioext_pin.errors import ConfigError
-from ioext_pin.escape import c_comment, c_identifier, c_string, markdown_code, markdown_text
+from ioext_pin.escape import (
+    c_comment,
+    c_identifier,
+    c_string,
+    markdown_code,
+    markdown_text,
+    printable,
+)
 from ioext_pin.export.build import build_shared, make
 from ioext_pin.export.cost import clock_hz, cpu_model, flop_bound_ns, operation_counts, run_bench
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
@@ -75,6 +82,11 @@ def _defines(prefix: str, slots: list[Slot]) -> str:
     if not slots:
         return "/* (none) */\n"
     macros = [c_identifier(prefix + s.macro, f"macro of the slot {s.name}") for s in slots]
+    twice = sorted({m for m in macros if macros.count(m) > 1})
+    if twice:                      # names differing only in case or punctuation (j1 and J1)
+        names = ", ".join(printable(s.name) for s in slots if prefix + s.macro in twice)
+        raise ConfigError(f"the slots {names} would share the C macro {twice[0]}: rename one "
+                          "(an aerial manipulator's [[joints]] alias)")
     width = max(len(m) for m in macros) + 8
     return "".join(f"{f'#define {m}':<{width}} {i:>3}  /* {c_comment(s.name)} "
                    f"[{c_comment(s.unit)}]: {c_comment(s.meaning)} */\n"

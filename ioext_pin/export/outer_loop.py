@@ -39,16 +39,40 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.units import state_unit
 
 __all__ = ["OuterLoop", "outer_loop", "DEFAULT_MAX_CONDITION", "FUNCTION_NAME", "Slot",
-           "state_unit", "output_unit"]
+           "state_unit", "output_unit", "slot_unit"]
 
 #: Largest accepted 1-norm condition number of Gamma (the scenarios' ``max_condition``).
 DEFAULT_MAX_CONDITION = 1e8
 #: Name of the generated C function (and prefix of its symbols).
 FUNCTION_NAME = "ioext_outer_loop"
 
-def output_unit(name: str, order: int) -> str:
-    """Unit of the ``order``-th time derivative of output ``name``."""
-    base = state_unit(name)[0]
+def slot_unit(problem: IOExtProblem, name: str) -> tuple[str, str]:
+    """``(unit, meaning)`` of the state, input or output ``name`` of ``problem``: an aerial
+    manipulator's joint states and commands by the joint (revolute: rad, rad/s, N m; prismatic:
+    m, m/s, N; the meaning names the URDF joint), the point its flight controller regulates for
+    ``p*``, ``v*``; else :func:`ioext_pin.units.state_unit`."""
+    manip = getattr(problem, "manipulator", None)
+    if manip is not None:
+        for j in manip.joints:
+            q, v, f = ("rad", "rad/s", "N m") if j.revolute else ("m", "m/s", "N")
+            kind = "revolute" if j.revolute else "prismatic"
+            table = {f"q_{j.alias}": (q, f"position of the {kind} joint {j.name}"),
+                     f"dq_{j.alias}": (v, f"velocity of the {kind} joint {j.name}"),
+                     f"tau_{j.alias}": (f, f"effort command of the {kind} joint {j.name}"),
+                     f"qr_{j.alias}": (q, f"servo position reference of the {kind} joint "
+                                          f"{j.name}")}
+            if name in table:
+                return table[name]
+        if manip.internal_velocity == "com" and name[:1] in "pv" and name[1:] in ("x", "y", "z"):
+            unit, meaning = state_unit(name)
+            return unit, meaning.replace("the body origin", "the robot's centre of mass")
+    return state_unit(name)
+
+
+def output_unit(name: str, order: int, problem: IOExtProblem | None = None) -> str:
+    """Unit of the ``order``-th time derivative of output ``name`` (of ``problem``:
+    :func:`slot_unit`)."""
+    base = (state_unit(name) if problem is None else slot_unit(problem, name))[0]
     if order == 0:
         return base
     if base.endswith("/s"):
@@ -86,14 +110,16 @@ _ORDER_WORDS = {"m/s": ("velocity", "acceleration", "jerk", "snap"),
                 "rad": ("angle", "rate", "acceleration", "jerk", "snap")}
 
 
-def _order_word(name: str, order: int) -> str:
-    words = _ORDER_WORDS.get(state_unit(name)[0], ())
+def _order_word(unit: str, order: int) -> str:
+    words = _ORDER_WORDS.get(unit, ())
     return words[order] if order < len(words) else f"time derivative {order}"
 
 
-def _derivative_slots(names: tuple[str, ...], orders: tuple[int, ...], what: str) -> list[Slot]:
-    return [Slot(f"{name}^({k})", f"{_macro(name)}_{k}", output_unit(name, k),
-                 f"{what} {name}, order {k}: {_order_word(name, k)}")
+def _derivative_slots(problem: IOExtProblem, names: tuple[str, ...], orders: tuple[int, ...],
+                      what: str) -> list[Slot]:
+    return [Slot(f"{name}^({k})", f"{_macro(name)}_{k}", output_unit(name, k, problem),
+                 f"{what} {name}, order {k}: "
+                 f"{_order_word(slot_unit(problem, name)[0], k)}")
             for name, r in zip(names, orders) for k in range(r + 1)]
 
 
@@ -117,32 +143,33 @@ class OuterLoop:
     @property
     def state_slots(self) -> list[Slot]:
         """The state ``x`` (``problem.state_names``)."""
-        return [Slot(n, _macro(n), *state_unit(n)) for n in self.problem.state_names]
+        return [Slot(n, _macro(n), *slot_unit(self.problem, n)) for n in self.problem.state_names]
 
     @property
     def desired_slots(self) -> list[Slot]:
         """Desired output derivatives ``yd`` (output-major, orders ``0..r_i``)."""
         problem = self.problem
-        return _derivative_slots(problem.output_names, problem.defined_relative_degree(), "desired")
+        return _derivative_slots(problem, problem.output_names, problem.defined_relative_degree(),
+                                 "desired")
 
     @property
     def reference_slots(self) -> list[Slot]:
         """The internal controller's reference slots ``y1r^(k)``, orders ``0..rho1_j``."""
         p1 = self.problem.p1
-        return _derivative_slots(self.problem.output_names[:p1], tuple(self.problem.rho1),
-                                 "internal controller's reference for")
+        return _derivative_slots(self.problem, self.problem.output_names[:p1],
+                                 tuple(self.problem.rho1), "internal controller's reference for")
 
     @property
     def auxiliary_slots(self) -> list[Slot]:
         """The auxiliary inputs ``u2`` (``problem.input_names[p1:]``)."""
-        return [Slot(n, _macro(n), *state_unit(n))
+        return [Slot(n, _macro(n), *slot_unit(self.problem, n))
                 for n in self.problem.input_names[self.problem.p1:]]
 
     @property
     def integral_slots(self) -> list[Slot]:
         """The integral states ``zeta_i`` (integral of ``yd_i - y_i``), one per integral output."""
         names = [self.problem.output_names[i] for i in self.gains.integral_indices]
-        return [Slot(f"zeta_{n}", _macro(n), _integral_unit(output_unit(n, 0)),
+        return [Slot(f"zeta_{n}", _macro(n), _integral_unit(output_unit(n, 0, self.problem)),
                      f"integral of the {n} tracking error yd - y") for n in names]
 
     @property

@@ -3,7 +3,8 @@
 :func:`scenario_replay` runs a scenario with the public simulator (Quad-IO, the bundled nominal
 controller) and returns its recorded states and desired output slots, mapped BY NAME onto the
 exported problem's layout (states and outputs the simulator does not have are 0; desired orders
-above the simulator's are 0). :func:`reference_vectors` replays them open loop through the
+above the simulator's are 0); an aerial manipulator's law replays its own noise-free run
+(:func:`ioext_pin.export.arm.arm_replay`). :func:`reference_vectors` replays them open loop through the
 in-process controller (:class:`~ioext_pin.export.controller.InProcessController`), with *probe*
 steps inserted: Gamma undefined (``f3 = 0``, ``phi = pi/2``, when the problem has those
 states), a NaN desired slot, a negative ``dt``; the expected outputs are then the safe command
@@ -60,10 +61,14 @@ class Replay:
 def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None) -> Replay:
     """Simulate ``scenario`` (name or TOML file; Quad-IO controller) and map its states and
     desired slots onto ``law``'s layout (module docstring)."""
+    from ioext_pin.export.arm import arm_replay, is_arm_law
     from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
     from ioext_pin.sim import build_controller, load_scenario, simulate
     from ioext_pin.sim.setup import resolve
 
+    if is_arm_law(law):                 # an aerial manipulator: its own simulation
+        t, x, yd, source, dt = arm_replay(law, scenario, duration)
+        return Replay(t, np.full(len(t), dt), x, yd, source)
     overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])
     setup = resolve(load_scenario(scenario, overrides))
     if not setup.reference.depends_on_time_only:

@@ -22,7 +22,9 @@ each step (default 1e-9) and the runs end with the same status, which must be ``
 (or ``infeasible``, noted: the Scenario 2 wall push asks more of the auxiliary rotors than
 they have): a closed loop that diverged, was stopped by a limit or met a singular Γ fails the
 check (the library agrees with a law that cannot fly). The run's tracking error over its last
-10 % is reported beside it (the exported law does control the loop).
+10 % is reported beside it (the exported law does control the loop). An aerial manipulator's
+law flies :class:`~ioext_pin.sim.manipulator.ArmSimulation` instead, noise free, Scenario 1 only
+(:mod:`ioext_pin.export.arm`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from ioext_pin.sim.status import COMPLETED, INFEASIBLE, status_kind
 FLOWN = (COMPLETED, INFEASIBLE)
 
 __all__ = ["Deviation", "compare_runs", "verify_library", "verify_closed_loop",
+           "relative_deviations",
            "DEFAULT_SCENARIOS", "DEFAULT_TOL", "DEFAULT_CLOSED_LOOP_TOL"]
 
 DEFAULT_SCENARIOS = ("scenario1", "scenario2")
@@ -113,7 +116,7 @@ class Deviation:
                 "run_status": self.run_status, "passed": self.passed}
 
 
-def _deviations(pairs: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
+def relative_deviations(pairs: list[tuple[np.ndarray, np.ndarray]]) -> tuple[float, float]:
     """Largest ``|a - b|`` and largest ``|a_i - b_i| / max_j |b_j|`` per row (``(N, k)`` pairs:
     one vector per step; a zero row with a non-zero difference counts as relative deviation 1)."""
     max_abs = max_rel = 0.0
@@ -130,7 +133,7 @@ def compare_runs(scenario: str, got: ReferenceVectors, want: ReferenceVectors,
                  tol: float = DEFAULT_TOL) -> Deviation:
     """Deviation of ``got`` from ``want`` (relative to each step's ``refs``, ``u2`` and ``zeta``
     vectors, see the module docstring)."""
-    max_abs, max_rel = _deviations([(got.refs, want.refs), (got.u2, want.u2),
+    max_abs, max_rel = relative_deviations([(got.refs, want.refs), (got.u2, want.u2),
                                     (got.zeta, want.zeta)])
     return Deviation(scenario, len(want.status), int(np.count_nonzero(want.status)),
                      int(np.count_nonzero(got.status != want.status)), max_abs, max_rel, tol)
@@ -179,10 +182,13 @@ def verify_closed_loop(law: OuterLoop, directory: str,
     """Fly each scenario in the simulator with the library and with the in-process law
     (module docstring); ``duration`` (s) shortens every scenario; ``internal``: the law was
     exported for this internal controller, which then also flies."""
+    from ioext_pin.export.arm import is_arm_law, verify_arm_closed_loop
     from ioext_pin.export.sim_controller import ExportedQuadIOController
     from ioext_pin.sim import Simulator
     from ioext_pin.sim.controllers import QuadIOController
 
+    if is_arm_law(law):
+        return [verify_arm_closed_loop(law, directory, name, duration, tol) for name in scenarios]
     out = []
     for name in scenarios:
         setup = _sil_setup(law, name, duration).replace(internal=internal)
@@ -197,7 +203,7 @@ def verify_closed_loop(law: OuterLoop, directory: str,
             runs.append(sim.run(setup))
         want, got = runs
         steps = min(len(want.t), len(got.t))
-        max_abs, max_rel = _deviations([(got.x[:steps], want.x[:steps])])
+        max_abs, max_rel = relative_deviations([(got.x[:steps], want.x[:steps])])
         tail = got.errors[int(0.9 * len(got.t)):, :len(law.problem.output_names)]
         out.append(Deviation(f"{setup.name}, {want.t_end:.3f} s, {want.status}", steps, 0,
                              int(want.status != got.status or len(want.t) != len(got.t)),

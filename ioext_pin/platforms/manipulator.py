@@ -60,7 +60,7 @@ from ioext_pin.platforms.urdf import build_model, lock_joints, movable_joints
 from ioext_pin.schema import did_you_mean
 
 __all__ = ["Joint", "Manipulator", "load_manipulator", "is_manipulator", "output_vocabulary",
-           "EE_OUTPUTS", "BASE_OUTPUTS"]
+           "default_alias", "EE_OUTPUTS", "BASE_OUTPUTS"]
 
 #: End-effector outputs: world position (m), world velocity of the origin (m/s), roll-pitch-yaw
 #: of the frame (rad, ``R = Rz Ry Rx``).
@@ -178,6 +178,15 @@ def output_vocabulary(joints: tuple[Joint, ...]) -> tuple[str, ...]:
     return BASE_OUTPUTS + EE_OUTPUTS + tuple(f"q_{j.alias}" for j in joints)
 
 
+def default_alias(name: str) -> str:
+    """The alias of a joint without one: its URDF name with every character outside
+    ``[A-Za-z0-9_]`` replaced by ``_``, ``j_`` in front when it does not start with a letter, at
+    most 64 characters (a URDF name is any string; an alias names states, outputs and C
+    macros)."""
+    alias = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return (alias if alias[:1].isascii() and alias[:1].isalpha() else f"j_{alias}")[:64]
+
+
 def _srdf(path: Path, urdf: Path) -> tuple[str | None, dict[str, float]]:
     """``(end-effector link, home joint values)`` of the SRDF beside the URDF, if any."""
     srdf = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
@@ -223,7 +232,7 @@ def _joint(path: Path, full: pin.Model, entry: Mapping[str, Any], index: int,
         raise PlatformError(path, f"{where}: '{name}' ({jm.shortname()}) is not a revolute or "
                                   "prismatic joint with limits")
     revolute = bool(np.linalg.norm(S[3:]) > 0.5)
-    alias = str(entry.get("alias", name))
+    alias = str(entry.get("alias", default_alias(name)))
     if not _ALIAS.match(alias):
         raise PlatformError(path, f"{where}: alias {alias!r} must be a letter then letters, "
                                   "digits or '_' (at most 64)")

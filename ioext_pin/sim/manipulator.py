@@ -131,6 +131,16 @@ class ArmSimulation:
         zdot = self.plant.derivative(x[:nz], np.r_[x[nz], v1[1:4]], u2)
         return np.r_[zdot, x[nz + 1], v1[0]]
 
+    def outer_loop(self, t: float, x: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The outer loop at time ``t`` (s), state ``x`` and desired slots ``yd``: the
+        compensator's inputs ``u = Gamma^-1 (w - l)`` (``u[p1:]`` drive the joints) and the
+        certified controller's reference slots. Raises :class:`SingularityError`. (A subclass
+        may put another implementation of the same law here: ``ioext export --verify``.)"""
+        problem = self.problem
+        w = tracking_law(self.gains, yd, problem.output_derivatives(x))
+        u = problem.compensator(x, w)
+        return u, problem.reference_assignment(x, u[:problem.p1])
+
     def _joint_outside(self, x: np.ndarray) -> str:
         """``q_ALIAS = v outside [lower, upper]`` for the first joint beyond its position
         limits (the platform file's, within the URDF's), else ``""``."""
@@ -186,9 +196,7 @@ class ArmSimulation:
                 break
             try:
                 yd = ref.slots()
-                w = tracking_law(self.gains, yd, problem.output_derivatives(x))
-                u = problem.compensator(x, w)
-                refs = problem.reference_assignment(x, u[:problem.p1])
+                u, refs = self.outer_loop(float(times[k]), x, yd)
                 v1 = self.controller(x[:problem.system.n1], refs)
             except SingularityError as exc:
                 stop, end = (k, f"{SINGULAR} at t = {times[k]:.3f} s: {exc}"), k
