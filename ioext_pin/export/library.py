@@ -82,10 +82,10 @@ def _defines(prefix: str, slots: list[Slot]) -> str:
     if not slots:
         return "/* (none) */\n"
     macros = [c_identifier(prefix + s.macro, f"macro of the slot {s.name}") for s in slots]
-    twice = sorted({m for m in macros if macros.count(m) > 1})
-    if twice:                      # names differing only in case or punctuation (j1 and J1)
-        names = ", ".join(printable(s.name) for s in slots if prefix + s.macro in twice)
-        raise ConfigError(f"the slots {names} would share the C macro {twice[0]}: rename one "
+    twice = next((m for m in macros if macros.count(m) > 1), None)
+    if twice is not None:          # names differing only in case or punctuation (j1 and J1)
+        names = " and ".join(printable(s.name) for s, m in zip(slots, macros) if m == twice)
+        raise ConfigError(f"the slots {names} would share the C macro {twice}: rename one "
                           "(an aerial manipulator's [[joints]] alias)")
     width = max(len(m) for m in macros) + 8
     return "".join(f"{f'#define {m}':<{width}} {i:>3}  /* {c_comment(s.name)} "
