@@ -22,7 +22,8 @@ import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Stage", "STAGES", "DEMO_RUNS", "STAGE_LOG", "stage", "prerequisites", "schedule"]
+__all__ = ["Stage", "STAGES", "ARM_STAGES", "DEMO_RUNS", "STAGE_LOG", "stage", "stages_for",
+           "joint_axes", "prerequisites", "schedule"]
 
 #: file (relative to the output folder) in which ``ioext demo`` records the stages it ran
 STAGE_LOG = "logs/stages.json"
@@ -68,14 +69,17 @@ class Stage:
                   platform: str | Path | None = None) -> list[str]:
         """The argument vector for output folder ``out`` (``seed``: the ``--seed`` of a
         seeded stage, ``None`` keeps the command's default; ``platform``: the user's platform,
-        ``None`` the bundled model)."""
+        ``None`` the bundled model; ``{q_x}``, ``{q_y}``: an aerial manipulator's map axes,
+        :func:`joint_axes`)."""
         args = (self.argv + (self.on_platform if platform is not None else ())
                 + (self.quick if quick else ()))
         if seed is not None and self.seeded:
             args += ("--seed", str(seed))
+        axes = joint_axes(platform) if any("{q_" in a for a in args) else ("", "")
         return [a.replace("{folder}", f"{out}/{self.folder}")
                 .replace("{file}", f"{out}/{self.shown()}").replace("{out}", str(out))
-                .replace("{platform}", str(platform)) for a in args]
+                .replace("{platform}", str(platform)).replace("{q_x}", axes[0])
+                .replace("{q_y}", axes[1]) for a in args]
 
     def where(self, out: str | Path) -> Path:
         """The stage's folder in output folder ``out``."""
@@ -164,23 +168,70 @@ STAGES: tuple[Stage, ...] = (
 )
 
 
+#: An aerial manipulator's main job (``ioext demo PLATFORM`` with ``[[joints]]``): the check,
+#: a map over its first two joint angles, the hover verification, one noise-free Scenario 1 run
+#: (its simulation models no noise, no perturbation, no wall: no studies, no Scenario 2), its
+#: playback, the C export with its closed-loop check, the report. The stages shared with
+#: :data:`STAGES` are the same objects; the others have keys of their own.
+_SHARED = {s.key: s for s in STAGES}
+ARM_STAGES: tuple[Stage, ...] = (
+    _SHARED["platform"], _SHARED["check"],
+    Stage("arm_maps", ("map", "--x", "{q_x}", "--y", "{q_y}", "--out", "{folder}", "--force"),
+          folder="arm_maps", files=("*.png", "worst_case.json", "*.json", "*.html", "*.npz"),
+          quick=("--res", "60"), seeded=True, on_platform=("{platform}",), weight=2.0),
+    _SHARED["verify"],
+    Stage("arm_run", ("simulate", "scenario1", "--out", "{folder}", "--force"),
+          folder="arm_run", files=("summary.json", "*.png", "*.npz", "*.json"),
+          quick=("--set", "duration=6"), seeded=True,
+          on_platform=("--set", "platform={platform}", "--set", "noise=false", "--set",
+                       "ref_perturbation=false"), weight=8.0),
+    Stage("arm_playback", ("play", "{out}/arm_run/scenario1_quad-io.npz", "--html", "{file}"),
+          files=("playback.html",), after=("arm_run",)),
+    Stage("export", ("export", "--out", "{out}/export", "--force", "--verify", "--json"),
+          files=("export.json",), stdout=True,
+          quick=("--duration", "1", "--bench-calls", "1000", "--samples", "200"),
+          seeded=True, on_platform=("{platform}",), weight=6.0),
+    _SHARED["report"],
+)
+
+
+def stages_for(platform: str | Path | None) -> tuple[Stage, ...]:
+    """The main job's stages on ``platform`` (None: the bundled Quad-IO): :data:`ARM_STAGES`
+    for an aerial manipulator, else :data:`STAGES`."""
+    from ioext_pin.platforms.manipulator import is_manipulator
+
+    return ARM_STAGES if platform is not None and is_manipulator(platform) else STAGES
+
+
+def joint_axes(platform: str | Path | None) -> tuple[str, str]:
+    """The map axes of an aerial manipulator's ``arm_maps`` stage: its first two joint angles
+    (``q_ALIAS``), or roll and the only joint's angle."""
+    from ioext_pin.platforms.manipulator import load_manipulator
+
+    names = [f"q_{j.alias}" for j in load_manipulator(platform).joints]
+    return (names[0], names[1]) if len(names) > 1 else ("phi", names[0])
+
+
 def stage(key: str) -> Stage:
-    """The stage called ``key``."""
-    for s in STAGES:
+    """The stage called ``key`` (of :data:`STAGES` or :data:`ARM_STAGES`: keys are unique)."""
+    for s in STAGES + ARM_STAGES:
         if s.key == key:
             return s
     raise KeyError(key)
 
 
-def prerequisites(key: str) -> tuple[str, ...]:
-    """Keys of the stages that must finish before stage ``key`` starts (``after``, with
-    ``"*"`` expanded to every earlier stage)."""
-    keys = [s.key for s in STAGES]
+def prerequisites(key: str, stages: tuple[Stage, ...] = STAGES) -> tuple[str, ...]:
+    """Keys of the stages of ``stages`` that must finish before stage ``key`` starts
+    (``after``, with ``"*"`` expanded to every earlier stage)."""
+    keys = [s.key for s in stages]
     mine = stage(key).after
     return tuple(keys[:keys.index(key)]) if "*" in mine else mine
 
 
-def schedule(done: set[str], started: set[str]) -> list[Stage]:
-    """The stages that may start now, in :data:`STAGES` order: not in ``started`` (keys of the
-    stages started so far) and every prerequisite in ``done`` (keys of the finished ones)."""
-    return [s for s in STAGES if s.key not in started and set(prerequisites(s.key)) <= done]
+def schedule(done: set[str], started: set[str],
+             stages: tuple[Stage, ...] = STAGES) -> list[Stage]:
+    """The stages of ``stages`` that may start now, in their order: not in ``started`` (keys of
+    the stages started so far) and every prerequisite in ``done`` (keys of the finished
+    ones)."""
+    return [s for s in stages
+            if s.key not in started and set(prerequisites(s.key, stages)) <= done]

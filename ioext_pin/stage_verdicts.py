@@ -119,8 +119,9 @@ def stage_verdict(key: str, code: int, out: Path, messages: Iterable[str] = ()) 
                 "reasons": failures + reasons, "runs": runs}
     if key == "verify":
         data = _read(out / "verify" / "verify.json")
-        if isinstance(data, dict):
-            return {"status": PASSED if data.get("passed") and not code else FAILED,
+        if isinstance(data, dict):         # an aerial manipulator's verify: its verdict word
+            passed = data.get("passed", data.get("verdict") == "verified")
+            return {"status": PASSED if passed and not code else FAILED,
                     "reasons": list(data.get("reasons", [])) or reasons}
     if key == "check":
         data = _read(out / "check.json")

@@ -8,6 +8,10 @@ report, whose path it prints. ``PLATFORM`` (a file or a bundled name) is the mod
 stage and the true plant of both scenarios (Scenario 2 then flies it into the wall, tool tip from
 its ``[tool]`` when it has one).
 
+An aerial manipulator (a platform file with ``[[joints]]``) runs
+:data:`~ioext_pin.pipeline.ARM_STAGES` instead: the check, a map over two joint angles, the hover
+verification, one noise-free Scenario 1 run, its playback and the C export with ``--verify``.
+
 ``--jobs N`` (default: the usable cores) runs up to N independent stages at once, each in a
 forked process that inherits this one's imports (:func:`ioext_pin.pipeline.schedule`: the
 heaviest ready stage first; playback waits for Scenario 2, the report for every stage). Each
@@ -194,7 +198,7 @@ def _preload() -> None:
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.limits import worker_count
     from ioext_pin.outputs import output_dir, write_json
-    from ioext_pin.pipeline import STAGE_LOG, STAGES, Stage, prerequisites, schedule
+    from ioext_pin.pipeline import STAGE_LOG, Stage, prerequisites, schedule, stages_for
     from ioext_pin.pipeline import stage as stage_named
     from ioext_pin.platforms.model import platform_path
     from ioext_pin.stage_verdicts import stage_verdict
@@ -203,11 +207,12 @@ def run(args: argparse.Namespace) -> int:
     # any other non-empty folder; each stage then writes into its own subfolder
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=True)
     seed = getattr(args, "seed", None)
-    jobs = worker_count(getattr(args, "jobs", 1), len(STAGES)) if _can_fork() else 1
+    plan = stages_for(args.platform)       # an aerial manipulator has its own stages
+    jobs = worker_count(getattr(args, "jobs", 1), len(plan)) if _can_fork() else 1
     stages: dict[str, dict[str, object]] = {}
     log: dict[str, object] = {"quick": bool(args.quick), "seed": seed, "platform": args.platform,
-                              "jobs": jobs, "seconds": 0.0, "failed": False, "failures": [],
-                              "stages": stages}
+                              "arm": plan is not stages_for(None), "jobs": jobs, "seconds": 0.0,
+                              "failed": False, "failures": [], "stages": stages}
     (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
     running: dict[str, _Started] = {}
     failed: list[tuple[str, int]] = []
@@ -223,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
                  "started": round(outcome.started, 1)}
         entry |= stage_verdict(stage.key, outcome.code, out, _messages(
             out / "logs" / f"{stage.key}.stderr.txt", stage.output_file(out), outcome.code))
-        upstream = [k for k in prerequisites(stage.key)
+        upstream = [k for k in prerequisites(stage.key, plan)
                     if k in stages and stages[k]["status"] != "passed"]
         if outcome.code not in VERDICT_CODES and upstream and stage.key != "report":
             # a consequence of an earlier negative verdict (no run to play back): recorded,
@@ -245,7 +250,7 @@ def run(args: argparse.Namespace) -> int:
         _preload()
     try:
         while True:
-            ready = [] if failed else schedule(set(stages), set(stages) | set(running))
+            ready = [] if failed else schedule(set(stages), set(stages) | set(running), plan)
             if ready and len(running) < jobs:
                 stage = ready[0] if jobs == 1 else max(ready, key=lambda s: s.weight)
                 target = stage.output_file(out)

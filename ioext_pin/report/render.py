@@ -19,7 +19,7 @@ from ioext_pin.pipeline import STAGE_LOG, stage
 from ioext_pin.report.captions import figure_caption
 from ioext_pin.report.images import png_uri, thumbnail
 from ioext_pin.report.part import read_json
-from ioext_pin.report.sections import SECTIONS, Section
+from ioext_pin.report.sections import Section, sections_for
 from ioext_pin.report.stages import first_screen, stage_commands
 from ioext_pin.report.views import csv_view, table_view
 
@@ -52,12 +52,13 @@ def _data_entry(path: Path, out: Path, base: Path) -> dict[str, Any]:
 def has_results(out_dir: str | Path) -> bool:
     """Whether ``out_dir`` holds any part of the report or a demo's stage log."""
     out = Path(out_dir)
-    return regular_file(out / STAGE_LOG, out) or len(missing_sections(out)) < len(SECTIONS)
+    return regular_file(out / STAGE_LOG, out) or len(missing_sections(out)) < len(
+        sections_for(out))
 
 
 def missing_sections(out_dir: str | Path) -> list[Section]:
     """The sections whose artifacts are not in ``out_dir``."""
-    return [s for s in SECTIONS if s.render(Path(out_dir)) is None]
+    return [s for s in sections_for(Path(out_dir)) if s.render(Path(out_dir)) is None]
 
 
 def report_data(out_dir: str | Path, base: str | Path) -> dict[str, Any]:
@@ -89,7 +90,7 @@ def report_data(out_dir: str | Path, base: str | Path) -> dict[str, Any]:
     thumbs: list[dict[str, str]] = []
     missing: list[str] = []
     verdict = "not checked"
-    for section in SECTIONS:
+    for section in sections_for(out):
         entry: dict[str, Any] = {
             "key": section.key, "title": section.title, "needs": section.needs,
             "command": " && ".join(commands[key] for key in section.stages)}

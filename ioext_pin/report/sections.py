@@ -9,11 +9,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from ioext_pin.folder_files import regular_folder
 from ioext_pin.pipeline import stage
-from ioext_pin.report import check, maps, mount, playback, scenario1, scenario2, verify
+from ioext_pin.report import arm, check, maps, mount, playback, scenario1, scenario2, verify
 from ioext_pin.report.part import Part
+from ioext_pin.report.stages import stage_log
 
-__all__ = ["Section", "SECTIONS"]
+__all__ = ["Section", "SECTIONS", "ARM_SECTIONS", "sections_for"]
 
 
 @dataclass(frozen=True)
@@ -62,3 +64,27 @@ SECTIONS: tuple[Section, ...] = (
     Section("playback", "Playback (Scenario 2)", ("playback",), ("playback.html",),
             playback.read),
 )
+
+#: The sections of an aerial manipulator's report (:data:`ioext_pin.pipeline.ARM_STAGES`).
+_SHARED = {s.key: s for s in SECTIONS}
+ARM_SECTIONS: tuple[Section, ...] = (
+    _SHARED["check"],
+    Section("arm_maps", "Singularity map over the joint angles", ("arm_maps",), ("*.png",),
+            arm.read_maps),
+    _SHARED["verify"],
+    Section("arm_run", "Scenario 1: the aerial manipulator flies the Lissajous path",
+            ("arm_run",), ("summary.json", "*.png"), arm.read_run),
+    Section("arm_playback", "Playback (Scenario 1, the arm's meshes)", ("arm_playback",),
+            ("playback.html",), arm.read_playback),
+    Section("export", "C export and its closed-loop check", ("export",), ("export.json",),
+            arm.read_export),
+)
+
+
+def sections_for(out: Path) -> tuple[Section, ...]:
+    """The sections of the report of output folder ``out``: :data:`ARM_SECTIONS` when the demo
+    ran an aerial manipulator (its stage log says so; without a log, an ``arm_run`` folder),
+    else :data:`SECTIONS`."""
+    log = stage_log(out)
+    arm_demo = log.get("arm") is True if log else regular_folder(out / "arm_run", out)
+    return ARM_SECTIONS if arm_demo else SECTIONS

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ioext_pin.pipeline import STAGE_LOG, STAGES
+from ioext_pin.pipeline import ARM_STAGES, STAGE_LOG, STAGES, Stage
 from ioext_pin.report.check import check_data
 from ioext_pin.report.part import read_json
 from ioext_pin.report.summary import (
@@ -23,7 +23,7 @@ from ioext_pin.report.summary import (
 )
 from ioext_pin.report.text import as_dict, get, relative_text
 
-__all__ = ["stage_log", "stage_commands", "quick_label", "first_screen"]
+__all__ = ["stage_log", "stage_commands", "logged_stages", "quick_label", "first_screen"]
 
 
 def stage_log(out: Path) -> dict[str, Any]:
@@ -41,7 +41,19 @@ def stage_commands(out_dir: str | Path) -> dict[str, str]:
     log = stage_log(Path(out_dir))
     seed = log.get("seed") if isinstance(log.get("seed"), int) else None
     platform = log.get("platform") if isinstance(log.get("platform"), str) else None
-    return {s.key: s.command(".", log.get("quick") is True, seed, platform) for s in STAGES}
+    recorded = as_dict(log.get("stages"))
+    commands = {}
+    for s in logged_stages(log):
+        line = as_dict(recorded.get(s.key)).get("command")
+        commands[s.key] = (line if isinstance(line, str)
+                           else s.command(".", log.get("quick") is True, seed, platform))
+    return commands
+
+
+def logged_stages(log: dict[str, Any]) -> tuple[Stage, ...]:
+    """The stages of the demo that wrote ``log``: :data:`~ioext_pin.pipeline.ARM_STAGES` when
+    it ran an aerial manipulator, else :data:`~ioext_pin.pipeline.STAGES`."""
+    return ARM_STAGES if log.get("arm") is True else STAGES
 
 
 def quick_label(out: Path, key: str) -> str:
@@ -69,7 +81,7 @@ def first_screen(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
                     None)
     headline_cls = "" if headline is None else (GOOD if "reproduced" in headline else BAD)
     cls = BAD if lines or theorem_cls == BAD else GOOD if theorem_cls == GOOD else WARN
-    rows = stage_rows(log, [s.key for s in STAGES]) if log else []
+    rows = stage_rows(log, [s.key for s in logged_stages(log)]) if log else []
     for row in rows:                                   # messages name files by relative path
         row["reason"] = relative_text(row["reason"], out)
     return {"alarm": [relative_text(line, out) for line in lines], "theorem": theorem,

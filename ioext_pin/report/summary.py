@@ -16,7 +16,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from ioext_pin.formatting import format_number
-from ioext_pin.pipeline import STAGES
+from ioext_pin.pipeline import ARM_STAGES, STAGES
 from ioext_pin.report.text import as_dict, as_list
 
 __all__ = ["stage_rows", "alarm", "logged_option", "theorem_line", "proof_reading", "quick_note",
@@ -56,7 +56,7 @@ def alarm(log: dict[str, Any], check: dict[str, Any] | None) -> list[str]:
     without a demo log)."""
     lines = []
     failures = [as_dict(f) for f in as_list(log.get("failures"))]
-    order = {s.key: i for i, s in enumerate(STAGES)}
+    order = {s.key: i for i, s in enumerate(ARM_STAGES if log.get("arm") is True else STAGES)}
     for failure in sorted(failures, key=lambda f: order.get(str(f.get("stage")), len(order))):
         reasons = as_list(failure.get("reasons"))
         lines.append(f"stage {failure.get('stage')} {failure.get('status')}"
@@ -156,12 +156,19 @@ def quick_note(log: dict[str, Any]) -> str | None:
         seconds = logged_option(command, "--set", "duration=")
         if runs or seconds:
             parts.append(f"{label} {runs or '?'} {unit} × {seconds or 'default'} s")
-    for key, label in (("maps", "maps"), ("mount", "mount study")):
+    for key, label in (("maps", "maps"), ("mount", "mount study"), ("arm_maps", "joint map")):
         res = logged_option(str(as_dict(stages.get(key)).get("command", "")), "--res")
         if res:
             parts.append(f"{label} at {res} points per axis")
-    return ("QUICK RUN (ioext demo --quick), numbers are smoke-test sized, not the paper's: "
-            + "; ".join(parts) + ". Run `ioext demo` without --quick for the full studies.")
+    for key, label in (("arm_run", "Scenario 1 run"), ("export", "export replays")):
+        command = str(as_dict(stages.get(key)).get("command", ""))
+        seconds = (logged_option(command, "--set", "duration=") if key == "arm_run"
+                   else logged_option(command, "--duration"))
+        if seconds:
+            parts.append(f"{label} {seconds} s")
+    return ("QUICK RUN (ioext demo --quick), numbers are smoke-test sized, not the paper's"
+            + (": " + "; ".join(parts) if parts else "")
+            + ". Run `ioext demo` without --quick for the full studies.")
 
 
 def study_counts(rows: Iterable[Any]) -> dict[str, dict[str, int]]:

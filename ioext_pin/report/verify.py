@@ -72,8 +72,10 @@ def read(out: Path) -> Part | None:
     robust = as_dict(data.get("robustness"))
     lower = get(robust, "mass_mismatch_boundary_extended", "lower")
     boundary = float(lower) if is_number(lower) and math.isfinite(float(lower)) else None
+    errors = numbers(data.get("pole_errors"))       # an aerial manipulator's verify.json
     part.facts.append(("max |pole error|, linearization vs design (1/s)",
-                       num(data, "match_error")))
+                       num(data, "match_error") if errors is None or "match_error" in data
+                       else format_number(max(errors, default=math.nan), "error")))
     if boundary is not None:
         part.facts.append(("model mass error at which the loop turns unstable",
                            f"{format_number(100 * boundary)} %"))
