@@ -26,7 +26,7 @@ from ioext_pin.errors import ConfigError, PlatformError
 from ioext_pin.export import library
 from ioext_pin.export.gains import export_gains
 from ioext_pin.export.outer_loop import outer_loop
-from ioext_pin.export.vectors import Replay, ReferenceVectors
+from ioext_pin.export.vectors import ReferenceVectors, Replay
 from ioext_pin.platforms.manipulator import default_alias, load_manipulator
 from ioext_pin.platforms.manipulator_problem import load_manipulator_problem
 from ioext_pin.platforms.model import URDF_DIR

@@ -253,9 +253,9 @@ def _stl_vertices(path: Path) -> np.ndarray:
 @pytest.mark.parametrize("name", ["quad_io", "quad_io_tool", "quad_io_tool_tip", "quad_io_single"])
 def test_airframe_mesh_rotors_sit_on_the_platform_rotors(name):
     """The hector airframe mesh (its STL sibling, read here) placed as the URDF's visual says:
-    its four propeller hubs (the topmost vertices off its central body) lie on the platform's legacy rotors
-    (within 2 mm in the rotor plane, 1 cm in height), and no other visual is drawn at a legacy
-    rotor: one set of rotors, the platform's."""
+    its four propeller hubs (the topmost vertices off its central body) lie on the platform's
+    legacy rotors (within 2 mm in the rotor plane, 1 cm in height), and no other visual is
+    drawn at a legacy rotor: one set of rotors, the platform's."""
     platform = load_platform(OWN_URDF / f"{name}.toml")
     robot = ElementTree.parse(platform.urdf_path).getroot()
     (visual,) = [v for v in robot.iter("visual") if v.find("geometry/mesh") is not None]

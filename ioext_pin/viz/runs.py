@@ -12,9 +12,9 @@ keyframes, so every keyframe of an animation is a saved sample.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -65,7 +65,7 @@ class PlaybackRun:
     wall: tuple[np.ndarray, float] | None
     platform_file: str | None
     status: str
-    joints: np.ndarray | None = None
+    joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     joint_names: tuple[str, ...] = ()
 
     @property
@@ -111,7 +111,7 @@ def playback_run(result: SimResult | str | Path, label: str | None = None) -> Pl
     if platform_file is not None and not isinstance(platform_file, str):
         raise SimulationError(f"{where}config 'platform' must be a file name, got "
                               f"{type(platform_file).__name__}")
-    joints, joint_names = np.zeros((len(t), 0)), ()
+    joints, joint_names = np.zeros((len(t), 0)), cast(tuple[str, ...], ())
     if config.get("manipulator"):
         position, joints, joint_names = _manipulator_pose(x, names, platform_file, where)
     vd = np.asarray(result.yd, dtype=float)[:, :3]

@@ -362,7 +362,7 @@ def _load_airframe(vis: meshcat.Visualizer, platform: Platform, node: str, colou
     return viewer
 
 
-def _base_configuration(model: pin.Model, joint_names: Sequence[str],
+def _base_configuration(model: Any, joint_names: Sequence[str],
                         joints: np.ndarray) -> np.ndarray:
     """Pinocchio configuration of a free-flyer ``model`` with the base at the origin (identity
     attitude) and the joints ``joint_names`` at ``joints``."""
@@ -375,7 +375,7 @@ def _base_configuration(model: pin.Model, joint_names: Sequence[str],
 
 
 def _arm_clips(vis: meshcat.Visualizer, viewer: Any, run: PlaybackRun, keys: np.ndarray,
-               times: np.ndarray) -> tuple[dict[Any, Any], dict[str, str]]:
+               times: Any) -> tuple[dict[Any, Any], dict[str, str]]:
     """Clips placing every visual of the arm's links (geometry objects not on the base) in the
     base frame at each keyframe: Pinocchio's forward kinematics at the run's joint positions.
     Also ``{joint: meshcat path of the first visual of its child link}``."""
@@ -394,7 +394,8 @@ def _arm_clips(vis: meshcat.Visualizer, viewer: Any, run: PlaybackRun, keys: np.
             placement = geometry_data.oMg[i]
             position[m, k] = placement.translation
             quaternion[m, k] = pin.Quaternion(placement.rotation).coeffs()   # x, y, z, w
-    clips, links = {}, {}
+    clips: dict[Any, Any] = {}
+    links: dict[str, str] = {}
     for m, i in enumerate(moving):
         obj = geometry.geometryObjects[i]
         path = vis[viewer.getViewerNodeName(obj, pin.GeometryType.VISUAL)].path
@@ -448,7 +449,6 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
     import meshcat.geometry as mg
 
     from ioext_pin.platforms.manipulator import Manipulator
-    from ioext_pin.platforms.model import Platform
 
     colour = PALETTE[index % len(PALETTE)]
     ghost = opts.ghost and index > 0
@@ -459,8 +459,7 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
 
     airframe = group["airframe"]
     arm = flown if isinstance(flown, Manipulator) else None
-    platform = arm.vehicle if arm is not None else flown
-    assert isinstance(platform, Platform)
+    platform = _vehicle(flown)
     node = f"{airframe.path.lower().removeprefix('/meshcat/')}/robot"
     if arm is None:
         _load_airframe(vis, platform, node, colour, ghost)
@@ -552,10 +551,17 @@ def camera_distance(radius: float, fov_deg: float = CAMERA_FOV_DEG) -> float:
     return max(0.5, float(radius) / float(np.sin(np.radians(fov_deg) / 2.0)))
 
 
+def _vehicle(flown: Platform | Manipulator) -> Platform:
+    """The rigid vehicle of what was flown (an aerial manipulator's: its arm locked at home)."""
+    from ioext_pin.platforms.manipulator import Manipulator
+
+    return flown.vehicle if isinstance(flown, Manipulator) else flown
+
+
 def _vehicle_radius(run: PlaybackRun, flown: Platform | Manipulator) -> float:
     """Largest distance (m) of what is drawn of the vehicle from its base origin: the rotors
     (their discs, 0.1 m) and the tool tip or end effector over the run."""
-    platform = getattr(flown, "vehicle", flown)
+    platform = _vehicle(flown)
     rotors = [float(np.linalg.norm(r.position)) + 0.1
               for r in (*platform.legacy_rotors, *platform.auxiliary_rotors)]
     reach = np.linalg.norm(run.tip - run.position, axis=1)
@@ -589,7 +595,7 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun],
     # one arrow scale for the page: its largest force (a contact force, an auxiliary thrust,
     # or an auxiliary rotor's thrust limit) is drawn _ARROW_M long
     limits = [max(abs(rot.thrust_min), abs(rot.thrust_max)) for p in platforms
-              for rot in getattr(p, "vehicle", p).auxiliary_rotors]
+              for rot in _vehicle(p).auxiliary_rotors]
     peak = max(limits + [float(np.abs(r.aux_thrust).max(initial=0.0)) for r in runs]
                + [float(np.linalg.norm(r.contact_force, axis=1).max()) for r in runs] + [0.0])
     arrow_scale = _ARROW_M / peak if peak > 0 else 0.0      # 0: no arrow on the page
