@@ -6,9 +6,8 @@ exported problem's layout (states and outputs the simulator does not have are 0;
 above the simulator's are 0); an aerial manipulator's law replays its own noise-free run
 (:func:`ioext_pin.export.arm.arm_replay`). :func:`reference_vectors` replays them open loop
 through the in-process controller (:class:`~ioext_pin.export.controller.InProcessController`),
-with *probe*
-steps inserted: Gamma undefined (``f3 = 0``, ``phi = pi/2``, when the problem has those
-states), a NaN desired slot, a negative ``dt``; the expected outputs are then the safe command
+with *probe* steps inserted: Gamma undefined (``f3 = 0``, ``phi = pi/2``, when the problem has
+those states), a NaN desired slot, a negative ``dt``; the expected outputs are then the safe command
 and the integral state stays. The first record is such a probe on a fresh controller (hover
 command expected).
 
