@@ -21,7 +21,8 @@ from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 from ioext_pin.sim.result import SimResult
 
-__all__ = ["synthetic_result", "write_run", "page_commands", "page_clips", "WALL"]
+__all__ = ["synthetic_result", "write_run", "write_arm_run", "page_commands", "page_clips",
+           "WALL"]
 
 WALL = {"normal": [0.0, 1.0, 0.0], "offset": 24.6}
 
@@ -73,6 +74,22 @@ def synthetic_result(duration: float = 12.0, rate: float = 200.0, controller: st
 def write_run(path: str | Path, **kwargs) -> Path:
     """Save :func:`synthetic_result` (``kwargs`` passed on) as a run file at ``path``."""
     return synthetic_result(**kwargs).save(path)
+
+
+def write_arm_run(path: str | Path) -> Path:
+    """1.5 s of Borinot (CoM velocity, ``borinot_fa2_com``) hovering while its end effector
+    moves 5 cm forward and 3 cm up (both joints swing by more than 0.05 rad), noise free, saved
+    at ``path`` (the aerial manipulator's simulator: a real run, not synthetic)."""
+    from ioext_pin.sim.manipulator import ArmSimulation
+    from ioext_pin.sim.scenario import load_scenario
+
+    scenario = load_scenario("scenario1", [
+        "platform=borinot_fa2_com", "noise=false", "ref_perturbation=false", "duration=1.5",
+        "reference={kind='line', velocity=[0, 0, 0]}", "initial.velocity=[0, 0, 0]",
+        "arm.line=[0.05, 0, 0.03]", "arm.line_start=0.1", "arm.line_duration=1.2"])
+    result = ArmSimulation(scenario).run()
+    assert result.status == "completed", result.status
+    return result.save(path)
 
 
 def page_commands(page: str) -> list[dict]:

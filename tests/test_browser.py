@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-from _runs import page_clips
+from _runs import page_clips, write_arm_run
 
 from ioext_pin import viz
 
@@ -272,3 +272,53 @@ def test_map_and_mount_pages_read_in_the_browser(browser, tmp_path, capsys):
     assert "Best mounting" in texts["mount"]
     for text in texts.values():
         assert "{" not in text and "True" not in text and "False" not in text
+
+
+def test_manipulator_links_in_the_browser(browser, tmp_path):
+    """An aerial manipulator's page, opened offline: no errors, and seeking puts each arm
+    link's mesh where Pinocchio's forward kinematics puts it at the saved joint angles and
+    base pose (world matrices read from three.js)."""
+    from ioext_pin.platforms.manipulator import load_manipulator
+    from ioext_pin.sim.result import SimResult
+
+    run_file = write_arm_run(tmp_path / "arm.npz")
+    path, layout = viz.write_playback_html([run_file], tmp_path / "arm.html")
+    result, manip = SimResult.load(run_file), load_manipulator("borinot_fa2_com")
+    model = manip.model
+    data, geometry = model.createData(), pin.buildGeomFromUrdf(
+        model, str(manip.vehicle.urdf_path), pin.GeometryType.VISUAL,
+        package_dirs=list(manip.vehicle.package_dirs))
+    geometry_data = geometry.createData()
+    context = browser.new_context(viewport={"width": 800, "height": 500})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    context.route("http://**/*", lambda route: route.abort())
+    context.route("https://**/*", lambda route: route.abort())
+    try:
+        page.goto(path.as_uri())
+        page.wait_for_function(_READY, timeout=30_000)
+        page.evaluate("viewer.animator.pause()")
+        (entry,) = layout.runs
+        links = entry["links"]
+        keys = entry["key_samples"]
+        run = viz.playback_run(run_file)
+        names = result.state_names
+        for k in (1, len(keys) // 2, len(keys) - 2):
+            time = float(np.float32(entry["key_times"][k]))
+            paths = ["/meshcat", *links.values()]
+            root, *meshes = page.evaluate(_MATRICES, [time, paths])
+            key = keys[k]
+            q = np.r_[run.position[key], pin.Quaternion(pin.rpy.rpyToMatrix(run.rpy[key]))
+                      .coeffs(), [result.x[key, names.index(f"q_{j.alias}")]
+                                  for j in manip.joints]]
+            pin.forwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, geometry, geometry_data)
+            for joint, mesh in zip(links, meshes):
+                gid = next(i for i, g in enumerate(geometry.geometryObjects)
+                           if g.parentJoint == model.getJointId(joint))
+                pose = np.linalg.inv(_pose(root)) @ _pose(mesh)
+                assert np.abs(pose - geometry_data.oMg[gid].homogeneous).max() < 1e-5, joint
+    finally:
+        context.close()
+    assert errors == []

@@ -23,16 +23,14 @@ from xml.etree import ElementTree
 import numpy as np
 import pinocchio as pin
 import pytest
-from _runs import page_clips, page_commands
+from _runs import page_clips, page_commands, write_arm_run
 
 import ioext_pin
 from ioext_pin import viz
 from ioext_pin.cli import main
 from ioext_pin.platforms.manipulator import load_manipulator
 from ioext_pin.platforms.model import URDF_DIR, load_platform
-from ioext_pin.sim.manipulator import ArmSimulation
 from ioext_pin.sim.result import SimResult
-from ioext_pin.sim.scenario import load_scenario
 
 NAME = "borinot_fa2_com"
 #: the worktree's own bundled files (an installed copy resolves ``ioext_pin.urdf`` elsewhere)
@@ -41,15 +39,7 @@ OWN_URDF = Path(ioext_pin.__file__).resolve().parents[1] / "urdf"
 
 @pytest.fixture(scope="module")
 def arm_run(tmp_path_factory):
-    """1.5 s of Borinot (CoM velocity) hovering while its end effector moves 5 cm forward and
-    3 cm up: both joints swing (> 0.05 rad)."""
-    scenario = load_scenario("scenario1", [
-        f"platform={NAME}", "noise=false", "ref_perturbation=false", "duration=1.5",
-        "reference={kind='line', velocity=[0, 0, 0]}", "initial.velocity=[0, 0, 0]",
-        "arm.line=[0.05, 0, 0.03]", "arm.line_start=0.1", "arm.line_duration=1.2"])
-    result = ArmSimulation(scenario).run()
-    assert result.status == "completed"
-    return result.save(tmp_path_factory.mktemp("arm") / "arm.npz")
+    return write_arm_run(tmp_path_factory.mktemp("arm") / "arm.npz")
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ioext_pin.report.check import check_data
+from ioext_pin.report.maps import search_readings
 from ioext_pin.report.part import Part, declared, loaded_object, present, stage_files
 from ioext_pin.report.stages import stage_log
-from ioext_pin.report.summary import proof_reading, quick_note
+from ioext_pin.report.summary import quick_note
 from ioext_pin.report.text import as_dict, as_list, num, text
 
 __all__ = ["read_maps", "read_run", "read_playback", "read_export"]
@@ -25,17 +25,7 @@ def read_maps(out: Path) -> Part | None:
         return None
     part.reading.append("Γ over the arm's joint angles, every other state at the hover trim "
                         "(a grid of samples, not a bound).")
-    if present(out, "arm_maps", "worst_case.json"):
-        found = loaded_object(part, declared(out, "arm_maps", "worst_case.json"), out)
-        if found is not None:
-            part.reading.append(
-                f"Worst case found by local search over the envelope (a sample, not a bound): "
-                f"{text(found.get('metric'), out, default='?')} = {num(found, 'value')} (seed "
-                f"{text(found.get('seed'), out)}).")
-    check = check_data(out)
-    if check is not None:
-        part.reading.append("Over the whole envelope, joints included (ioext check): "
-                            + proof_reading("Γ", as_dict(check.get("condition2"))) + ".")
+    search_readings(part, out, "arm_maps")
     part.data += [p for p in stage_files(out, "arm_maps", "*.json", part) if p not in part.data]
     part.data += stage_files(out, "arm_maps", "*.html", part)
     return part

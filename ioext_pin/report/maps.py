@@ -13,7 +13,7 @@ from ioext_pin.report.part import Part, declared, loaded_object, ordered, presen
 from ioext_pin.report.summary import proof_reading
 from ioext_pin.report.text import as_dict, as_list, num, text
 
-__all__ = ["read"]
+__all__ = ["read", "search_readings"]
 
 
 def read(out: Path) -> Part | None:
@@ -44,8 +44,17 @@ def read(out: Path) -> Part | None:
             f"The closed form matches the numerical grid to "
             f"{num(forms, 'grid_max_rel_error')} (relative) on "
             f"{text(forms.get('grid_points_compared'), out)} points."]
-    if present(out, "maps", "worst_case.json"):
-        found = loaded_object(part, declared(out, "maps", "worst_case.json"), out)
+    search_readings(part, out, "maps")
+    part.data += [p for p in tables if p not in part.data]
+    part.data += stage_files(out, "maps", "*.html", part)
+    return part
+
+
+def search_readings(part: Part, out: Path, key: str) -> None:
+    """Append to ``part.reading`` the worst case of stage ``key``'s ``worst_case.json`` (found
+    by local search: a sample) and the proof of Γ over the envelope from ``check.json``."""
+    if present(out, key, "worst_case.json"):
+        found = loaded_object(part, declared(out, key, "worst_case.json"), out)
         if found is not None:
             bounds = ", ".join(text(b, out) for b in as_list(found.get("at_bounds")))
             part.reading.append(
@@ -56,6 +65,3 @@ def read(out: Path) -> Part | None:
     if check is not None:
         part.reading.append("Over the whole envelope (ioext check): "
                             + proof_reading("Γ", as_dict(check.get("condition2"))) + ".")
-    part.data += [p for p in tables if p not in part.data]
-    part.data += stage_files(out, "maps", "*.html", part)
-    return part
