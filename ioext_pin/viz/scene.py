@@ -5,14 +5,14 @@ The airframe comes from the platform's URDF through Pinocchio's
 ``package_dirs``, only from inside the platform's folders:
 :func:`ioext_pin.platforms.geometry.mesh_folders`). An aerial manipulator's airframe is the
 visual model of its multibody model (the arm's joints free), each link's meshes placed by
-Pinocchio's forward kinematics at the run's joint positions. Everything that moves is baked
-into one :class:`meshcat.animation.Animation` (so the timeline is part of the scene and survives export): the airframe pose, the arm's links
-relative to the base, the contact force at the tool tip (arrow, length proportional to
-magnitude), the auxiliary rotor thrusts (arrows in the body frame), and the growing tool-tip
-trail. Every arrow of a page has one scale (m per N, stated in the legend), and an arrow shorter
-than :data:`_MIN_ARROW_M` has no head. The wall and each run's reference path are static. The
-initial camera frames every vehicle (:func:`camera_distance`); the animation plays once, in a
-loop or starts paused (:class:`PlaybackOptions`).
+Pinocchio's forward kinematics at the run's joint positions. Everything that moves is baked into
+one :class:`meshcat.animation.Animation` (so the timeline is part of the scene and survives
+export): the airframe pose, the arm's links relative to the base, the contact force at the tool
+tip (arrow, length proportional to magnitude), the auxiliary rotor thrusts (arrows in the body
+frame), and the growing tool-tip trail. Every arrow of a page has one scale (m per N, stated in
+the legend), and an arrow shorter than :data:`_MIN_ARROW_M` has no head. The wall and each run's
+reference path are static. The initial camera frames every vehicle (:func:`camera_distance`);
+the animation plays once, in a loop or starts paused (:class:`PlaybackOptions`).
 
 Scene layout (meshcat paths under ``/meshcat``)::
 
