@@ -31,6 +31,7 @@ from ioext_pin.cli import main
 from ioext_pin.platforms.manipulator import load_manipulator
 from ioext_pin.platforms.model import URDF_DIR, load_platform
 from ioext_pin.sim.result import SimResult
+from ioext_pin.viz.runs import run_platforms
 
 NAME = "borinot_fa2_com"
 #: the worktree's own bundled files (an installed copy resolves ``ioext_pin.urdf`` elsewhere)
@@ -219,7 +220,13 @@ def test_camera_frames_every_vehicle(run_pair, arm_run, tmp_path):
         for entry, run_file in zip(layout.runs, runs):
             run = viz.playback_run(run_file)
             centre = run.position[0] + entry["offset"] - np.array(camera["target"])
-            reach = max(np.linalg.norm(run.tip - run.position, axis=1).max(), 0.3)
+            # what is drawn reaches at least the tool tip / end effector and the rotor discs
+            flown = run_platforms([run])[0]
+            vehicle = getattr(flown, "vehicle", flown)             # an arm: its vehicle
+            rotors = max(np.linalg.norm(r.position) + 0.1 for r in vehicle.legacy_rotors)
+            least = max(np.linalg.norm(run.tip - run.position, axis=1).max(), rotors)
+            assert entry["reach"] >= least - 1e-12
+            reach = entry["reach"]
             to_centre = centre - eye
             distance = np.linalg.norm(to_centre)
             off_axis = math.acos(np.clip(to_centre @ -eye / (distance * np.linalg.norm(eye)),

@@ -114,7 +114,9 @@ class SceneLayout:
         frame of the ``/meshcat`` node, which is moved to follow the first completed run.
     runs : per run: ``label``, ``colour`` (``#rrggbb``), ``airframe`` (meshcat path), ``offset``
         (side-by-side world offset, m), ``key_times`` (playback s) and ``key_samples`` (indices
-        into the run), ``status``, ``ghost``.
+        into the run), ``status``, ``ghost``, ``links`` (an arm's joints: the meshcat path of
+        the first visual of each joint's child link), ``reach`` (m: how far what is drawn of the
+        vehicle extends from its base origin, the camera's framing).
     arrow_scale : length per newton of every arrow of the page (contact force and auxiliary
         thrusts, m/N); 0 when the page has no force to draw.
     speed : playback speed factor the timeline was built with.
@@ -408,7 +410,7 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
     platform = _vehicle(flown)
     node = f"{airframe.path.lower().removeprefix('/meshcat/')}/robot"
     if arm is None:
-        _load_airframe(vis, platform, node, colour, ghost)
+        viewer = _load_airframe(vis, platform, node, colour, ghost)
     else:
         if tuple(j.name for j in arm.joints) != run.joint_names:
             raise ConfigError(f"{run.label}: the run's joints {list(run.joint_names)} are not "
@@ -459,7 +461,7 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
         "label": run.label, "colour": _colour_hex(colour), "ghost": ghost,
         "airframe": airframe.path.lower(), "offset": offset.tolist(),
         "key_times": times.tolist(), "key_samples": keys.tolist(), "status": run.status,
-        "links": links,
+        "links": links, "reach": _vehicle_radius(run, platform, viewer),
     }
 
 
@@ -504,14 +506,30 @@ def _vehicle(flown: Platform | Manipulator) -> Platform:
     return flown.vehicle if isinstance(flown, Manipulator) else flown
 
 
-def _vehicle_radius(run: PlaybackRun, flown: Platform | Manipulator) -> float:
-    """Largest distance (m) of what is drawn of the vehicle from its base origin: the rotors
-    (their discs, 0.1 m) and the tool tip or end effector over the run."""
-    platform = _vehicle(flown)
+def _visual_reach(viewer: Any) -> float:
+    """Largest distance (m) from the base origin of the airframe's visuals as first drawn: each
+    geometry's bounding sphere (coal's local AABB, scaled), 0 for one without."""
+    reach = 0.0
+    for g, placement in zip(viewer.visual_model.geometryObjects, viewer.visual_data.oMg):
+        try:
+            g.geometry.computeLocalAABB()
+            centre = np.asarray(g.geometry.aabb_center) * g.meshScale
+            radius = float(g.geometry.aabb_radius) * float(np.max(g.meshScale))
+        except (AttributeError, RuntimeError):
+            continue
+        reach = max(reach, float(np.linalg.norm(placement.act(centre))) + radius)
+    return reach
+
+
+def _vehicle_radius(run: PlaybackRun, platform: Platform, viewer: Any) -> float:
+    """Largest distance (m) of what is drawn of the vehicle from its base origin: its visuals
+    (:func:`_visual_reach`), the rotors (their discs, 0.1 m) and the tool tip or end effector
+    over the run."""
     rotors = [float(np.linalg.norm(r.position)) + 0.1
               for r in (*platform.legacy_rotors, *platform.auxiliary_rotors)]
     reach = np.linalg.norm(run.tip - run.position, axis=1)
-    return max(rotors + [float(np.max(reach[np.isfinite(reach)], initial=0.0)), 0.3])
+    return max(rotors + [float(np.max(reach[np.isfinite(reach)], initial=0.0)),
+                         _visual_reach(viewer), 0.3])
 
 
 def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun],
@@ -570,7 +588,7 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun],
     # the initial camera frames every vehicle at t = 0: the sphere around the viewer origin
     # (the scene's point centre[0]) holding each base and what it carries
     radius = max(float(np.linalg.norm(run.position[0] + offsets[i] - centre[0]))
-                 + _vehicle_radius(run, platforms[i]) for i, run in enumerate(runs))
+                 + drawn[i]["reach"] for i, run in enumerate(runs))
     # looking across the side-by-side direction (the runs left to right), from behind and above
     view = -np.cross([0.0, 0.0, 1.0], side) - 0.35 * side + np.array([0.0, 0.0, 0.45])
     eye = 1.1 * camera_distance(radius) * view / np.linalg.norm(view)
