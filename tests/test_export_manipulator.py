@@ -74,8 +74,12 @@ def _defines(header: str) -> dict[str, int]:
 
 
 @needs_cc
-def test_header_names_the_joint_states_and_commands(tmp_path):
-    problem = load_manipulator_problem("borinot_fa2_com")
+@pytest.mark.parametrize("name, n_x, command, unit", [
+    ("borinot_fa2_com", 18, "tau", "N m"),         # torque-driven joints: u2 their efforts
+    ("hextilt_fa5_com", 24, "qr", "rad"),          # servos: u2 their position references
+])
+def test_header_names_the_joint_states_and_commands(tmp_path, name, n_x, command, unit):
+    problem = load_manipulator_problem(name)
     law = outer_loop(problem, export_gains(problem))
     header = _header(law, tmp_path)
     defines = _defines(_code_of(header, tmp_path))
@@ -84,11 +88,14 @@ def test_header_names_the_joint_states_and_commands(tmp_path):
         alias = j.alias.upper()
         assert defines[f"IOEXT_X_Q_{alias}"] == names.index(f"q_{j.alias}")
         assert defines[f"IOEXT_X_DQ_{alias}"] == names.index(f"dq_{j.alias}")
-        assert defines[f"IOEXT_U2_TAU_{alias}"] == problem.input_names.index(
-            f"tau_{j.alias}") - problem.p1
+        assert defines[f"IOEXT_U2_{command.upper()}_{alias}"] == problem.input_names.index(
+            f"{command}_{j.alias}") - problem.p1
         line = next(x for x in header.splitlines() if f"IOEXT_X_DQ_{alias} " in x)
         assert f"[rad/s]: velocity of the revolute joint {j.name}" in line
-    assert law.sizes["n_x"] == len(names) == 18
+        line = next(x for x in header.splitlines()
+                    if f"IOEXT_U2_{command.upper()}_{alias} " in x)
+        assert f"[{unit}]" in line and j.name in line
+    assert law.sizes["n_x"] == len(names) == n_x
     assert "centre of mass" in next(x for x in header.splitlines() if "IOEXT_X_PX " in x)
 
 
