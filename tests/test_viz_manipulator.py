@@ -15,6 +15,7 @@ back from the exported page's command stream (no browser), and the page-wide pla
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import struct
 from pathlib import Path
@@ -144,9 +145,20 @@ def test_meshes_are_example_robot_data_inlined(arm_page):
     assert viz.external_references(page) == []
 
 
+ELBOW = "flying_arm_2__j_link1_link2"
+MARKUP = '</script><b>x</b><script>alert(1)</script> "elbow" & co'
+
+
+def page_layout(page: str) -> dict:
+    """The layout JSON a playback page embeds (``<script id="ioext-layout">``)."""
+    text = page.split('<script type="application/json" id="ioext-layout">', 1)[1]
+    return json.loads(text.split("</script>", 1)[0])
+
+
 def _hostile_platform(folder: Path) -> tuple[Path, dict[str, bytes]]:
     """Borinot's platform and URDF copied into ``folder``, its three meshes named outside the
-    platform's folders: an absolute path, a ``..`` path and a link out of the URDF's folder.
+    platform's folders: an absolute path, a ``..`` path and a link out of the URDF's folder;
+    its elbow joint named with markup (:data:`MARKUP`).
     Returns the platform file and the outside files' contents."""
     manip = load_manipulator(NAME)
     outside = folder / "outside"
@@ -164,6 +176,9 @@ def _hostile_platform(folder: Path) -> tuple[Path, dict[str, bytes]]:
     assert len(meshes) == 3
     for mesh, uri in zip(meshes, uris):
         mesh.set("filename", uri)
+    for joint in tree.getroot().iter("joint"):          # a joint name that is markup
+        if joint.get("name") == ELBOW:
+            joint.set("name", MARKUP)
     urdf = robot / "borinot.urdf"
     tree.write(urdf)
     text = (URDF_DIR / "borinot_fa2.toml").read_text()
@@ -171,6 +186,7 @@ def _hostile_platform(folder: Path) -> tuple[Path, dict[str, bytes]]:
     text = text.replace(f'urdf = "{own}"', f'urdf = "{urdf}"').replace(
         'internal_velocity = "base"', 'internal_velocity = "com"\n'
                                       'end_effector = "flying_arm_2__ee"')
+    text = text.replace(f'name = "{ELBOW}"', f"name = {json.dumps(MARKUP)}")
     platform = folder / "hostile.toml"
     platform.write_text(text)
     return platform, secrets
@@ -188,6 +204,9 @@ def test_meshes_outside_the_platform_folders_are_not_embedded(arm_run, tmp_path,
     page = out.read_text()
     for secret in secrets.values():
         assert secret.decode() not in page
+    assert "<script>alert" not in page and "</script><b>" not in page   # the joint: data only
+    (entry,) = page_layout(page)["runs"]
+    assert MARKUP in entry["links"]
     boxes = [c for c in page_commands(page) if c["type"] == "set_object" and "/visuals/" in
              c["path"] and c["object"]["geometries"][0]["type"] == "BoxGeometry"]
     assert len(boxes) == 3
