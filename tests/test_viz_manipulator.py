@@ -302,3 +302,15 @@ def test_airframe_mesh_rotors_sit_on_the_platform_rotors(name):
             continue
         centre = g.placement.translation
         assert np.linalg.norm(rotors - centre, axis=1).min() > 0.05, g.name
+
+
+def test_runs_of_different_vehicles_name_them(run_pair, arm_run, tmp_path):
+    """An aerial manipulator beside a rigid Quad-IO: each legend line names its platform (the
+    controller alone would read "Quad-IO" twice); one platform keeps the controller alone."""
+    path, layout = viz.write_playback_html([arm_run, run_pair[0]], tmp_path / "mixed.html")
+    labels = [r["label"] for r in layout.runs]
+    rigid = load_platform(viz.playback_run(run_pair[0]).platform_file).name
+    assert labels == ["Quad-IO (Borinot-FA2 (CoM velocity))", f"Quad-IO ({rigid})"]
+    assert "Borinot-FA2 (CoM velocity)" in path.read_text()
+    _, alone = viz.write_playback_html([run_pair[0], run_pair[1]], tmp_path / "same.html")
+    assert [r["label"] for r in alone.runs] == ["Quad-IO", "Quad"]

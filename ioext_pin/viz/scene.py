@@ -112,7 +112,8 @@ class SceneLayout:
     duration : animation length (s of playback time).
     anchor : world point the run groups are placed relative to (m). The world frame is the
         frame of the ``/meshcat`` node, which is moved to follow the first completed run.
-    runs : per run: ``label``, ``colour`` (``#rrggbb``), ``airframe`` (meshcat path), ``offset``
+    runs : per run: ``label`` (with the platform's name when the runs fly different ones),
+        ``colour`` (``#rrggbb``), ``airframe`` (meshcat path), ``offset``
         (side-by-side world offset, m), ``key_times`` (playback s) and ``key_samples`` (indices
         into the run), ``status``, ``ghost``, ``links`` (an arm's joints: the meshcat path of
         the first visual of each joint's child link), ``reach`` (m: how far what is drawn of the
@@ -577,6 +578,9 @@ def build_scene(vis: meshcat.Visualizer, runs: Sequence[PlaybackRun],
     drawn = [_draw_run(vis, run, platform, i, anchor, offsets[i], options, arrow_scale,
                        animation)
              for i, (run, platform) in enumerate(zip(runs, platforms))]
+    if len({r.platform_file for r in runs}) > 1:        # runs of different vehicles: say which
+        for entry, flown in zip(drawn, platforms):
+            entry["label"] += f" ({flown.name})"
     _draw_ground(vis["ground"], anchor, half + np.abs(offsets[-1]))
     # Follow camera: meshcat's orbit controls aim at the viewer origin, so the whole scene
     # (/meshcat) is shifted to keep the first completed run there; orbit/zoom with the mouse.
