@@ -46,7 +46,8 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import TextIO
 
-from ioext_pin.commands._args import add_platform_argument, int_at_least, non_negative_int
+from ioext_pin.commands._args import add_jobs_argument, add_platform_argument, non_negative_int
+from ioext_pin.terminal import note
 
 NAME = "demo"
 HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
@@ -67,9 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=None,
                         help="seed passed to every stage that samples (default: each "
                              "command's own default)")
-    parser.add_argument("--jobs", type=int_at_least(1), default=None, metavar="N",
-                        help="independent stages run at once, each in its own process "
-                             "(default: the usable cores; 1: one after the other)")
+    add_jobs_argument(parser, "independent stages run at once, each in its own process (1: "
+                              "one after the other)", "the usable cores")
     parser.add_argument("--json", action="store_true",
                         help="print the report path and the stages run as one JSON object")
 
@@ -219,9 +219,8 @@ def run(args: argparse.Namespace) -> int:
     clock = time.perf_counter()
 
     def record(stage: Stage, outcome: _Outcome) -> None:
-        print(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
-              f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}", file=sys.stderr,
-              flush=True)
+        note(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
+             f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}")
         entry = {"command": stage.command(".", args.quick, seed, args.platform),
                  "exit": outcome.code, "seconds": round(outcome.seconds, 1),
                  "cpu_seconds": round(outcome.cpu_seconds, 1),
@@ -256,8 +255,7 @@ def run(args: argparse.Namespace) -> int:
                 target = stage.output_file(out)
                 target.parent.mkdir(parents=True, exist_ok=True)
                 argv = stage.arguments(out, args.quick, seed, args.platform)
-                print(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}",
-                      file=sys.stderr, flush=True)
+                note(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}")
                 began = time.perf_counter()
                 if jobs == 1:
                     code, cpu = _run_here(args._main, argv, target,

@@ -1,9 +1,11 @@
-"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--plant FILE]
-[--mc N] [--seed S] [--workers W] [--scheduler ADDR] [--out DIR] [--study] [--ulog [PROFILE]]
-[--json]``.
+"""``ioext simulate scenario1|scenario2|ident|FILE.toml [--set KEY=VALUE ...] [--platform NAME]
+[--plant NAME] [--mc N] [--seed S] [--jobs N] [--scheduler ADDR] [--out DIR] [--study]
+[--ulog [PROFILE]] [--json] [--keys]``.
 
-The scenario's ``platform`` is the controllers' model; ``--plant FILE`` (the scenario key
-``plant``) flies another true plant, the mismatch keys applying on top of it.
+The scenario's ``platform`` is the controllers' model (``--platform NAME``: the same as ``--set
+platform=NAME``, a file or a bundled name); ``--plant NAME`` (the scenario key ``plant``) flies
+another true plant, the mismatch keys applying on top of it. ``--jobs N`` (``--workers`` is
+its old spelling) is the number of local worker processes of ``--mc`` and ``--study``.
 
 Runs a scenario's controllers once each (Scenario 2: Quad and Quad-IO with identical conditions
 unless ``controller`` is set), or ``--mc N`` Monte-Carlo runs per controller in which
@@ -53,11 +55,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ioext_pin.commands._args import (
+    add_jobs_argument,
     add_keys_argument,
     add_output_arguments,
+    add_plant_option,
+    add_platform_option,
     non_negative_int,
     positive_int,
-    print_keys,
 )
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
 
@@ -74,9 +78,12 @@ _VALUES_PER_STEP = 96
 #: Compiled simulation cost per RK4 step (s), measured ~1 us (a 40 s run at 1 kHz in ~40 ms);
 #: used for the up-front time refusal.
 _SECONDS_PER_STEP = 1.0e-6
-#: An aerial manipulator's step (Python, Pinocchio; measured ~1.5 ms for Borinot, with margin):
-#: the up-front time refusal of its runs.
-_ARM_SECONDS_PER_STEP = 2.0e-3
+#: An aerial manipulator's step per back-end (compiled: ~4-7 us for Borinot and Hextilt; Python
+#: with Pinocchio: ~1.5 ms for Borinot; with margin): the up-front time refusal of its runs.
+_ARM_SECONDS_PER_STEP = {"compiled": 2.0e-5, "pinocchio": 2.0e-3}
+#: Float64 values an aerial manipulator's run holds per step (states, records, the reference
+#: table and its velocities: ~200 for Hextilt), the memory estimate.
+_ARM_VALUES_PER_STEP = 256
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,9 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
                              "repeatable")
-    parser.add_argument("--plant", default=None, metavar="FILE",
-                        help="the true plant's platform file (default: the scenario's plant, "
-                             "else its platform, the controllers' model)")
+    add_platform_option(parser, "the controllers' model (the scenario key platform; same as "
+                                "--set platform=NAME)", default="the scenario's")
+    add_plant_option(parser, "the scenario's plant, else its platform, the controllers' model")
     parser.add_argument("--internal", default=None, metavar="FILE",
                         help="the internal controller that flies: an identified model file "
                              "(ioext-internal-controller/1; same as --set internal=FILE)")
@@ -97,8 +104,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "mass_mismatch / inertia_mismatch bounds")
     parser.add_argument("--seed", type=non_negative_int, default=None, metavar="S",
                         help="seed (default: the scenario's); run i of --mc uses S + i")
-    parser.add_argument("--workers", type=positive_int, default=None, metavar="W",
-                        help="local worker processes for --mc (default: all CPUs)")
+    add_jobs_argument(parser, "local worker processes that --mc and --study run at once",
+                      "all CPUs")
+    parser.add_argument("--workers", type=positive_int, dest="jobs", help=argparse.SUPPRESS)
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="Dask scheduler address (tcp://host:port) for --mc")
     add_output_arguments(parser)
@@ -119,7 +127,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a run of the scenario's baseline (Scenario 2's Quad, expected to "
                              "lose the wall) that does not complete fails the command too")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    add_keys_argument(parser, "scenario file (and --set)")
+    add_keys_argument(parser, "scenario file (and --set)", _scenario_keys)
+
+
+def _scenario_keys() -> list[tuple[str, str, str, str, str]]:
+    from ioext_pin.sim.scenario import scenario_keys
+
+    return scenario_keys()
 
 
 def _fmt_errors(errors: dict[str, dict[str, float | None]], key: str = "mean") -> str:
@@ -190,7 +204,8 @@ def _mean(values: list[float | None]) -> float | None:
 
 
 def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
-    """One line per rotor (and controller) whose demanded thrust left its range."""
+    """One line per rotor (and controller) whose demanded thrust left its range (per torque
+    joint of an aerial manipulator, rows with ``kind`` and ``unit``, its demanded torque)."""
     worst: dict[tuple[str, str], dict[str, Any]] = {}
     for r in runs:
         for a in r.get("actuators", []):
@@ -198,8 +213,9 @@ def _actuator_warnings(runs: list[dict[str, Any]]) -> list[str]:
             if a["fraction_outside"] > 0.0 and (key not in worst or a["fraction_outside"]
                                                 > worst[key]["fraction_outside"]):
                 worst[key] = a
-    return [f"ioext: warning: {c}: rotor {name} demanded {a['peak_thrust']:.2f} N, outside "
-            f"[{a['range'][0]:g}, {a['range'][1]:g}] N for {100 * a['fraction_outside']:.1f} % "
+    return [f"ioext: warning: {c}: {a.get('kind', 'rotor')} {name} demanded "
+            f"{a['peak_thrust']:.2f} {a.get('unit', 'N')}, outside [{a['range'][0]:g}, "
+            f"{a['range'][1]:g}] {a.get('unit', 'N')} for {100 * a['fraction_outside']:.1f} % "
             f"of the run" for (c, name), a in worst.items()]
 
 
@@ -212,7 +228,7 @@ def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
     if scenario.wall is None:
         from ioext_pin.studies.montecarlo import make_executor
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             report = studies.robustness_report(
                 scenario, args.mc or 20, seed, out,
@@ -227,7 +243,7 @@ def _study(scenario: Setup, args: argparse.Namespace, seed: int, out: Path
     else:
         from ioext_pin.studies.montecarlo import make_executor
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             report = studies.contact_study(scenario, out, seed=seed,
                                            force_task=studies.force_task_scenario(scenario),
@@ -257,8 +273,8 @@ def _refuse_too_large(scenario: Setup, args: argparse.Namespace) -> None:
         nbytes = estimate_memory((steps, _VALUES_PER_STEP))
     else:   # every digest (decimated errors) is kept, plus one full-rate run per worker
         nbytes = (estimate_memory((runs, steps // 10 + 1, 8))
-                  + worker_count(args.workers, runs) * estimate_memory((steps, _VALUES_PER_STEP)))
-    parallel = 1 if args.scheduler else worker_count(args.workers, runs)
+                  + worker_count(args.jobs, runs) * estimate_memory((steps, _VALUES_PER_STEP)))
+    parallel = 1 if args.scheduler else worker_count(args.jobs, runs)
     seconds = runs * steps * _SECONDS_PER_STEP / parallel
     what = "simulate" + (f" --mc {args.mc}" if args.mc else "") + f" ({runs} runs of {steps} steps)"
     refuse_if_too_large(what, nbytes, None if args.scheduler else seconds,
@@ -300,13 +316,13 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
 
     for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
         if given:
-            raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
+            raise ConfigError(f"{flag}: not for an aerial manipulator (one noise-free run)")
     seed = scenario.seed if args.seed is None else args.seed
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
-                        estimate_memory((steps, _VALUES_PER_STEP)),
-                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP,
+                        estimate_memory((steps, _ARM_VALUES_PER_STEP)),
+                        steps * scenario.substeps * _ARM_SECONDS_PER_STEP[scenario.backend],
                         hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
@@ -330,15 +346,16 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         print(strict_json_dumps(payload, indent=1))
     else:
         print(f"{scenario.name}: aerial manipulator {scenario.platform_path.name}, "
-              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend pinocchio (step by "
-              f"step), noise off\n")
+              f"{scenario.duration:g} s at {1.0 / scenario.dt:g} Hz, backend "
+              f"{scenario.backend}, noise off\n")
         print(f"{'output':<8} {'mean |e|':>10} {'max |e| last 2 s':>17}")
         tail = result.t >= result.t_end - 2.0
         for i, n in enumerate(result.output_names):
             late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
             print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
         print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
-    for line in _actuator_warnings([run_record]):
+    joints = {"controller": "quad-io", "actuators": result.config["joint_torques"]}
+    for line in _actuator_warnings([run_record, joints]):
         print(line, file=sys.stderr)
     if result.status != "completed":
         print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
@@ -356,17 +373,19 @@ def run(args: argparse.Namespace) -> int:
         strict_json_dumps,
         write_json,
     )
-    from ioext_pin.sim.scenario import scenario_keys
     from ioext_pin.studies.setup import load_scenario, resolve
 
-    if args.keys:
-        return print_keys(scenario_keys(), args.json)
     if args.scenario is None:
         raise ConfigError("simulate needs a scenario: scenario1, scenario2 or a scenario file "
                           "(--keys lists the settable keys)")
     if args.out is not None:
         prepare_output_dir(args.out, force=args.force, create=False)
-    scenario = load_scenario(args.scenario, args.overrides)
+    import json
+
+    overrides = list(args.overrides)
+    if args.platform is not None:                 # as --set platform=..., after the file's
+        overrides.append(f"platform={json.dumps(args.platform)}")
+    scenario = load_scenario(args.scenario, overrides)
     if args.plant is not None:
         from ioext_pin.platforms.model import platform_path
 
@@ -405,8 +424,10 @@ def run(args: argparse.Namespace) -> int:
         "model_platform": platform_record(setup.platform),
         "plant_platform": platform_record(setup.plant), "out": str(out)}
     if args.mc is None:
-        if args.scheduler or args.workers:
-            print("ioext: note: --workers/--scheduler only apply to --mc", file=sys.stderr)
+        if args.scheduler or args.jobs:
+            from ioext_pin.terminal import note
+
+            note("ioext: note: --jobs/--scheduler only apply to --mc and --study")
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 
@@ -430,7 +451,7 @@ def run(args: argparse.Namespace) -> int:
         from ioext_pin.studies.montecarlo import StudyInterrupted, make_executor, run_study
         from ioext_pin.studies.paper import monte_carlo_specs, write_run_index
 
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.jobs, args.scheduler)
         try:
             specs = monte_carlo_specs(setup, args.mc, seed, archive=out)
             digests = run_study(specs, executor, progress=True, desc=f"{setup.name} runs")

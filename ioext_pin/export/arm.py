@@ -38,11 +38,13 @@ if TYPE_CHECKING:
 __all__ = ["ARM_SETTINGS", "ARM_DURATION", "arm_scenario", "arm_replay",
            "LibraryArmSimulation", "verify_arm_closed_loop", "is_arm_law"]
 
-#: Scenario 1's settings an aerial manipulator's simulation flies (it models no noise and no
-#: reference perturbation: :func:`ioext_pin.sim.manipulator.unsupported_settings`).
-ARM_SETTINGS = ("noise=false", "ref_perturbation=false")
-#: Default length (s) of an aerial manipulator's replays: its simulation steps in Python (about
-#: 1.5 ms per 1 ms step for Borinot), so not the scenario's 40 s.
+#: Scenario 1's settings an aerial manipulator's simulation flies here: no noise and no
+#: reference perturbation (not modelled: :func:`ioext_pin.sim.manipulator.unsupported_settings`)
+#: and the step-by-step back-end, whose outer loop the library replaces
+#: (:meth:`~ioext_pin.sim.manipulator.ArmSimulation.outer_loop`).
+ARM_SETTINGS = ("noise=false", "ref_perturbation=false", "backend=pinocchio")
+#: Default length (s) of an aerial manipulator's replays: the step-by-step back-end takes about
+#: 1.5 ms per 1 ms step for Borinot, so not the scenario's 40 s.
 ARM_DURATION = 4.0
 
 
