@@ -51,10 +51,12 @@ def slot_unit(problem: IOExtProblem, name: str) -> tuple[str, str]:
     manipulator's joint states and commands by the joint (revolute: rad, rad/s, N m; prismatic:
     m, m/s, N; the meaning names the URDF joint), the point its flight controller regulates for
     ``p*``, ``v*``; else :func:`ioext_pin.units.state_unit`."""
+    from ioext_pin.platforms.joint_torques import joint_unit
+
     manip = getattr(problem, "manipulator", None)
     if manip is not None:
         for j in manip.joints:
-            q, v, f = ("rad", "rad/s", "N m") if j.revolute else ("m", "m/s", "N")
+            q, v, f = (("rad", "rad/s") if j.revolute else ("m", "m/s")) + (joint_unit(j),)
             kind = "revolute" if j.revolute else "prismatic"
             table = {f"q_{j.alias}": (q, f"position of the {kind} joint {j.name}"),
                      f"dq_{j.alias}": (v, f"velocity of the {kind} joint {j.name}"),
