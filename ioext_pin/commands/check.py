@@ -23,9 +23,9 @@ proof was read from the cache), ``feasibility.status`` is ``feasible`` / ``infea
 code 0 when Theorem 1 is proven and the platform is feasible; 1 when Theorem 1 is violated or
 undecided (a sampled check among them), or a rotor's range (or a joint's effort) cannot hold
 the demand (or the problem is structurally defective); 2 for bad input. ``--internal FILE``
-(an identified internal-controller model) adds its comparison with the platform's model and the outer loop's
-hover poles and steady-state error when it flies (``internal_controller`` in the JSON; not part
-of the verdict).
+(an identified internal-controller model) adds its comparison with the platform's model and
+the outer loop's hover poles and steady-state error when it flies (``internal_controller`` in
+the JSON; not part of the verdict).
 """
 
 from __future__ import annotations
