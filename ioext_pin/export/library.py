@@ -37,6 +37,7 @@ from ioext_pin.escape import c_comment, c_identifier, c_string, markdown_code, m
 from ioext_pin.export.build import build_shared, make
 from ioext_pin.export.cost import clock_hz, cpu_model, flop_bound_ns, operation_counts, run_bench
 from ioext_pin.export.outer_loop import FUNCTION_NAME, OuterLoop, Slot
+from ioext_pin.export.px4_target import NO_PX4, PX4_FILES, Px4Target, px4_files
 from ioext_pin.export.vectors import (
     ReferenceVectors,
     reference_vectors,
@@ -107,7 +108,7 @@ def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[st
     first_ok = int(next(i for i, s in enumerate(vectors.status) if s == 0))
     return {
         "problem": c_comment(law.problem.description), "platform": c_comment(platform),
-        "version": c_comment(_version()),
+        "version": c_comment(_version()), "version_raw": _version(), **NO_PX4,
         "casadi": c_comment(ca.__version__),  # type: ignore[attr-defined]  # not in the stubs
         "function": c_identifier(FUNCTION_NAME, "the generated function"),
         "law_digest": c_string(function_digest(law)),
@@ -138,8 +139,9 @@ def function_digest(law: OuterLoop) -> str:
 
 
 def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
-                  platform: str) -> list[str]:
-    """Write every file but README.md into ``directory`` (created); the file names.
+                  platform: str, extra: dict[str, str] | None = None) -> list[str]:
+    """Write every file but README.md into ``directory`` (created); the file names. ``extra``
+    overrides placeholders (the PX4 target's Makefile rules, :mod:`ioext_pin.export.px4_target`).
 
     Raises :class:`ConfigError` when ``directory`` cannot be created or written.
     """
@@ -150,7 +152,7 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
                                                             "casadi_real": "double"})
         generator.add(law.function)
         generator.generate(str(directory) + "/")
-        values = _values(law, platform, vectors)
+        values = {**_values(law, platform, vectors), **(extra or {})}
         for name in STATIC_FILES:
             write_atomic(directory / name, render(name, values))
         write_vectors(directory / "vectors.bin", vectors)
@@ -199,9 +201,10 @@ def _cost_text(cost: dict[str, Any] | None) -> str:
 
 
 def write_readme(law: OuterLoop, directory: Path, vectors: ReferenceVectors, platform: str,
-                 cost: dict[str, Any] | None) -> None:
-    """Write ``directory/README.md`` with the measured ``cost`` (None: not measured)."""
-    values = _values(law, platform, vectors)
+                 cost: dict[str, Any] | None, extra: dict[str, str] | None = None) -> None:
+    """Write ``directory/README.md`` with the measured ``cost`` (None: not measured); ``extra``
+    as in :func:`write_library`."""
+    values = {**_values(law, platform, vectors), **(extra or {})}
     example = render("ioext_example.c", values).rstrip("\n")
     integral = _table(law.integral_slots, "IOEXT_ZETA_")
     values.update({            # the README is Markdown: its user strings escaped for it
@@ -238,10 +241,13 @@ def _writable(directory: Path) -> None:
 
 def export_library(law: OuterLoop, directory: Path, platform: str, *,
                    scenario: str = "scenario1", duration: float | None = None,
-                   bench_calls: int = DEFAULT_BENCH_CALLS) -> dict[str, object]:
+                   bench_calls: int = DEFAULT_BENCH_CALLS,
+                   px4: Px4Target | None = None) -> dict[str, object]:
     """Export ``law`` into ``directory``: vectors from ``scenario`` (``duration`` s, None = as
     shipped), the sources, then -- with a C compiler and make -- ``make test`` and the cost
-    measurement (``bench_calls`` calls; 0 skips it) for the README. Returns a JSON-ready summary.
+    measurement (``bench_calls`` calls; 0 skips it) for the README. ``px4``: also the PX4
+    offboard adapter (:mod:`ioext_pin.export.px4_target`, its vectors from a PX4 flight of
+    ``scenario``). Returns a JSON-ready summary.
 
     Raises :class:`ConfigError` (unwritable directory) and :class:`SimulationError` (the
     library's own test fails).
@@ -249,12 +255,22 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
     directory = Path(directory)
     _writable(directory)
     vectors = reference_vectors(law, scenario_replay(law, scenario, duration))
-    files = write_library(law, directory, vectors, platform)
+    extra: dict[str, str] = {}
+    px4_summary: dict[str, object] = {}
+    if px4 is not None:
+        try:
+            extra, px4_summary = px4_files(law, directory, _values(law, platform, vectors),
+                                           platform, px4, scenario, duration)
+        except OSError as exc:
+            raise _cannot_write(directory, exc) from None
+    files = write_library(law, directory, vectors, platform, extra)
+    if px4 is not None:
+        files += list(PX4_FILES)
     summary: dict[str, Any] = {
         "directory": str(directory), "files": files, "records": len(vectors.status),
         "error_records": int((vectors.status != 0).sum()), "vectors_source": vectors.inputs.source,
         "layout": law.to_dict(), "operations": operation_counts(law.function),
-        "test": None, "cost": None}
+        "test": None, "cost": None, **px4_summary}
     built = find_compiler() is not None and shutil.which("make") is not None
     if built:               # the Makefile just written; no build product left from before
         make(directory, "clean")
@@ -269,5 +285,5 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
                 "flop_bound_ns": flop_bound_ns(summary["operations"]["flops"], clock),
                 "sz_w": law.function.sz_w(), "load_average": os.getloadavg()[0]}
         summary["cost"] = cost
-    write_readme(law, directory, vectors, platform, cost)
+    write_readme(law, directory, vectors, platform, cost, extra)
     return summary

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -31,8 +32,11 @@ from ioext_pin.export.controller import Controller, InProcessController, Status
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.outputs import atomic_target
 
+if TYPE_CHECKING:
+    from ioext_pin.sim.result import SimResult
+
 __all__ = ["Replay", "scenario_replay", "with_probes", "ReferenceVectors", "run_controller",
-           "reference_vectors", "write_vectors", "read_vectors", "MAGIC"]
+           "reference_vectors", "flight_replay", "write_vectors", "read_vectors", "MAGIC"]
 
 MAGIC = b"IOEXTV01"
 
@@ -60,11 +64,19 @@ class Replay:
 def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None) -> Replay:
     """Simulate ``scenario`` (name or TOML file; Quad-IO controller) and map its states and
     desired slots onto ``law``'s layout (module docstring)."""
+    replay, _ = flight_replay(law, scenario, ["controller=quad-io"]
+                              + ([f"duration={duration}"] if duration else []))
+    return replay
+
+
+def flight_replay(law: OuterLoop, scenario: str,
+                  overrides: list[str]) -> tuple[Replay, SimResult]:
+    """Simulate ``scenario`` with ``overrides`` and map its states and the Quad-IO controller's
+    desired slots onto ``law``'s layout (module docstring); also the run itself."""
     from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
     from ioext_pin.sim import build_controller, load_scenario, simulate
     from ioext_pin.sim.setup import resolve
 
-    overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])
     setup = resolve(load_scenario(scenario, overrides))
     if not setup.reference.depends_on_time_only:
         raise ConfigError(f"{scenario}: reference vectors need a time-only reference "
@@ -94,7 +106,7 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
             yd[:, column:column + k] = sim_yd[:, sim_offsets[i]:sim_offsets[i] + k]
         column += r + 1
     return Replay(run.t.copy(), np.full(n, setup.dt), x, yd,
-                  f"{setup.name}, {run.t[-1]:.3f} s, {run.status}")
+                  f"{setup.name}, {run.t[-1]:.3f} s, {run.status}"), run
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ CFLAGS  += -std=c99 -ffp-contract=off -fPIC -Wall
 LDLIBS  += -lm
 BENCH_CALLS ?= 1000000
 
-OBJS = @{function}.o ioext.o
+OBJS = @{function}.o ioext.o@{px4_objs}
 
 .PHONY: all shared test bench example clean
 
@@ -45,11 +45,12 @@ example: ioext_example
 ioext_bench: ioext_bench.c ioext_vectors.h libioext.a
 	$(CC) $(CFLAGS) ioext_bench.c libioext.a -o $@ $(LDLIBS)
 
-test: ioext_test
-	./ioext_test vectors.bin
+test: ioext_test@{px4_test_deps}
+	./ioext_test vectors.bin@{px4_test_run}
 
 bench: ioext_bench
 	./ioext_bench vectors.bin $(BENCH_CALLS)
 
 clean:
-	rm -f $(OBJS) libioext.a libioext.so ioext_test ioext_bench ioext_example
+	rm -f $(OBJS) libioext.a libioext.so ioext_test ioext_bench ioext_example@{px4_clean}
+@{px4_rules}

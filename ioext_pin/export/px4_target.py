@@ -1,0 +1,115 @@
+"""``ioext export --target px4``: the PX4 offboard adapter's files beside the outer-loop library.
+
+:func:`px4_files` writes ``ioext_px4.h``, ``ioext_px4.c``, ``ioext_px4_test.c``,
+``px4_vectors.bin`` (:mod:`ioext_pin.export.px4_vectors`) and ``README_PX4.md``, and returns the
+Makefile's additions (``make test`` runs the adapter's test too). Every name from the platform
+file that reaches the C is checked as a C identifier or escaped for a comment
+(:mod:`ioext_pin.escape`), the README's for Markdown; files are written atomically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ioext_pin.escape import c_comment, c_identifier, markdown_code, markdown_text
+from ioext_pin.export.outer_loop import OuterLoop, _macro
+from ioext_pin.export.px4_adapter import AdapterLayout, MotorModel
+from ioext_pin.export.px4_vectors import px4_flight, px4_vectors, write_px4_vectors
+from ioext_pin.outputs import write_atomic
+
+__all__ = ["Px4Target", "px4_files", "NO_PX4", "PX4_FILES"]
+
+#: the Makefile placeholders of the plain export (no adapter)
+NO_PX4 = {"px4_objs": "", "px4_test_deps": "", "px4_test_run": "", "px4_clean": "",
+          "px4_rules": "", "px4_section": ""}
+PX4_FILES = ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", "px4_vectors.bin",
+             "README_PX4.md")
+_CORE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz", "f3",
+               "df3")
+_RULES = """
+ioext_px4.o: ioext_px4.c ioext_px4.h ioext.h
+\t$(CC) $(CFLAGS) -c ioext_px4.c -o $@
+
+ioext_px4_test: ioext_px4_test.c ioext_px4.h libioext.a
+\t$(CC) $(CFLAGS) ioext_px4_test.c libioext.a -o $@ $(LDLIBS)
+"""
+
+
+@dataclass(frozen=True)
+class Px4Target:
+    """The adapter's settings.
+
+    Attributes
+    ----------
+    motor : the motor model (thrust scale ``m g / hover_thrust``). hover_thrust : PX4's
+    MPC_THR_HOVER used. hover_source : where it comes from (shown in the README).
+    """
+
+    motor: MotorModel
+    hover_thrust: float
+    hover_source: str
+
+    @classmethod
+    def of(cls, law: OuterLoop, hover_thrust: float, time_constant: float,
+           hover_source: str) -> Px4Target:
+        """Settings for ``law``'s platform (its mass and gravity give the thrust scale)."""
+        platform = law.problem.platform
+        return cls(MotorModel(time_constant, float(platform.mass * platform.gravity)
+                              / hover_thrust), float(hover_thrust), hover_source)
+
+
+def _defines(prefix: str, names: list[str], what: str) -> str:
+    return "".join(f"#define {c_identifier(prefix + _macro(n), what)} {i}  /* {c_comment(n)} */\n"
+                   for i, n in enumerate(names)) or "/* (none) */\n"
+
+
+def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform: str,
+              target: Px4Target, scenario: str,
+              duration: float | None) -> tuple[dict[str, str], dict[str, object]]:
+    """Fly ``scenario`` with PX4 inside, write the adapter's files into ``directory``; the
+    Makefile's placeholders and a summary (records, f3 error). ``values`` are the library's
+    placeholders (:func:`ioext_pin.export.library.render`), ``platform`` its label."""
+    from ioext_pin.export.library import render
+
+    layout = AdapterLayout.of(law)
+    flight = px4_flight(law, scenario, duration, target.hover_thrust,
+                        target.motor.time_constant)
+    vectors = px4_vectors(law, target.motor, flight)
+    write_px4_vectors(directory / "px4_vectors.bin", vectors)
+    valid = (vectors.status == 0) & (vectors.t > 0.1) & np.isfinite(vectors.motor[:, 0])
+    f3_error = float(np.abs(vectors.thrust[valid, 0] - vectors.motor[valid, 0]).max(initial=0.0))
+    core = [*_CORE_NAMES, *layout.aux, *("d" + a for a in layout.aux)]
+    mine = {**values, "n_aux": str(len(layout.aux)), "tau": repr(target.motor.time_constant),
+            "thrust_scale": repr(target.motor.thrust_scale),
+            "hover_thrust": repr(target.hover_thrust),
+            "aux_layout": _defines("IOEXT_PX4_AUX_", list(layout.aux), "auxiliary rotor macro"),
+            "state_map": "".join(f"/*   x[{i}] = {c_comment(law.problem.state_names[i])} <- "
+                                 f"{c_comment(core[j])} */\n"
+                                 for i, j in enumerate(layout.state_index)),
+            "slots": ", ".join(str(s) for s in layout.slots),
+            "state_index": ", ".join(str(j) for j in layout.state_index),
+            "source": c_comment(flight.source)}
+    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c"):
+        write_atomic(directory / name, render(name, mine))
+    readme = {**mine, "problem": markdown_text(law.problem.description),
+              "platform": markdown_code(platform),
+              "version": markdown_text(values["version_raw"]),
+              "n_px4_records": str(len(vectors.t)), "px4_source": markdown_text(flight.source),
+              "aux_names": ", ".join(markdown_code(a) for a in layout.aux) or "none",
+              "hover_source": markdown_text(f", {target.hover_source}"),
+              "f3_error": f"{f3_error:.3g}",
+              "px4_example": render("ioext_px4_example.c", mine).rstrip("\n")}
+    write_atomic(directory / "README_PX4.md", render("README_PX4.md", readme))
+    make = {"px4_objs": " ioext_px4.o", "px4_test_deps": " ioext_px4_test",
+            "px4_test_run": "\n\t./ioext_px4_test px4_vectors.bin", "px4_clean": " ioext_px4_test",
+            "px4_rules": _RULES,
+            "px4_section": "\n## PX4 offboard adapter\n\n`README_PX4.md`: `ioext_px4.h` reads "
+                           "PX4's estimates and writes its `trajectory_setpoint`.\n"}
+    return make, {"px4_records": len(vectors.t), "px4_error_records":
+                  int((vectors.status != 0).sum()), "px4_source": flight.source,
+                  "f3_error_newton": f3_error, "thrust_scale": target.motor.thrust_scale,
+                  "hover_thrust": target.hover_thrust,
+                  "motor_time_constant": target.motor.time_constant}
