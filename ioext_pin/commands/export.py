@@ -1,5 +1,6 @@
 """``ioext export [PLATFORM] [--aux KIND] [--out DIR] [--gains FILE] [--integral]
-[--max-condition C] [--duration S] [--bench-calls N] [--samples N] [--seed S] [--verify] [--json]``.
+[--max-condition C] [--duration S] [--bench-calls N] [--samples N] [--seed S] [--verify]
+[--target c|px4] [--hover-thrust H] [--ulog FILE] [--motor-time-constant S] [--json]``.
 
 Writes into ``DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/export-<platform>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) a standalone C99 library of the platform's
@@ -16,6 +17,11 @@ an undecided proof exports with a note.
 
 ``--internal FILE`` (an identified ``ioext-internal-controller/1`` model) builds the reference
 assignment for that internal controller (:func:`ioext_pin.sim.internal.assignment_for`).
+
+``--target px4`` adds the PX4 offboard adapter (:mod:`ioext_pin.export.px4_target`:
+``ioext_px4.h``, PX4's estimates in, ``trajectory_setpoint`` out; its test on a simulated PX4
+flight runs in ``make test``), with the thrust scale ``m g / MPC_THR_HOVER`` (``--hover-thrust``,
+``--ulog``, else the airframe's own hover thrust) and ``--motor-time-constant``.
 
 ``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
@@ -78,6 +84,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--verify", action="store_true",
                         help="compare the library in DIR with the in-process law over "
                              "Scenario 1 and 2 (exports first if DIR has no library)")
+    parser.add_argument("--target", choices=("c", "px4"), default="c",
+                        help="c: the library alone (default); px4: also the PX4 offboard "
+                             "adapter (ioext_px4.h: PX4's estimates in, trajectory_setpoint out)")
+    parser.add_argument("--hover-thrust", type=positive_float, default=None, metavar="H",
+                        help="--target px4: PX4's MPC_THR_HOVER of the vehicle, for the thrust "
+                             "scale m g / H (default: from --ulog, else the airframe's own)")
+    parser.add_argument("--ulog", default=None, metavar="FILE",
+                        help="--target px4: read MPC_THR_HOVER from this ULog's parameters")
+    parser.add_argument("--motor-time-constant", type=positive_float, default=0.02, metavar="S",
+                        help="--target px4: the rotors' thrust response (s, default 0.02)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -111,6 +127,12 @@ def _summary_text(summary: dict[str, Any]) -> str:
     ops = summary["operations"]
     lines.append(f"generated function: {ops['instructions']} instructions, {ops['flops']} flops")
     lines.append(summary["test"] or "make test: not run (no C compiler or make)")
+    if "px4_records" in summary:
+        lines.append(f"PX4 adapter: {summary['px4_records']} records of a simulated PX4 flight "
+                     f"({printable(summary['px4_source'])}); thrust scale "
+                     f"{summary['thrust_scale']:.6g} N (MPC_THR_HOVER "
+                     f"{summary['hover_thrust']:.6g}), motor-model f3 within "
+                     f"{summary['f3_error_newton']:.3g} N of the simulated motor")
     cost = summary.get("cost")
     if cost:
         b = cost["bench"]
@@ -152,6 +174,38 @@ def theorem_refusal(problem: Any, *, samples: int, seed: int
     return None
 
 
+def _px4_target(args: argparse.Namespace, law: Any) -> Any:
+    """The PX4 adapter's settings of ``--target px4`` (None for ``--target c``); ConfigError
+    (exit 2) for PX4 options without it or a platform the adapter cannot carry."""
+    from ioext_pin.errors import ConfigError
+
+    if args.target != "px4":
+        if args.hover_thrust is not None or args.ulog is not None:
+            raise ConfigError("--hover-thrust and --ulog need --target px4")
+        return None
+    from ioext_pin.export.px4_adapter import AdapterLayout
+    from ioext_pin.export.px4_target import Px4Target
+    from ioext_pin.export.px4_vectors import thrust_per_command
+    from ioext_pin.px4.loop import Airframe
+
+    AdapterLayout.of(law)
+    platform = law.problem.platform
+    if args.hover_thrust is not None:
+        hover, source = args.hover_thrust, "--hover-thrust"
+    elif args.ulog is not None:
+        from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+
+        hover = px4_parameters_from_ulog(args.ulog).parameters.get("MPC_THR_HOVER")
+        source = f"from {args.ulog}"
+    else:
+        hover = float(platform.mass * platform.gravity
+                      / thrust_per_command(Airframe.from_platform(platform)))
+        source = "the airframe's: m g over the rotors' thrust at full command"
+    if not 0.0 < hover < 1.0:
+        raise ConfigError(f"MPC_THR_HOVER must be in (0, 1), got {hover:g} ({source})")
+    return Px4Target.of(law, hover, args.motor_time_constant, source)
+
+
 def run(args: argparse.Namespace) -> int:
     from ioext_pin.errors import SimulationError
     from ioext_pin.escape import printable
@@ -187,6 +241,7 @@ def run(args: argparse.Namespace) -> int:
         model = Model.from_platform(problem.platform)
         assignment = assignment_for(model, internal_controller_function(model, internal))
     law = outer_loop(problem, gains, args.max_condition or DEFAULT_MAX_CONDITION, assignment)
+    px4 = _px4_target(args, law)
     label = args.platform or "the bundled urdf/quad_io.toml"
     if reuse and _matches(Path(args.out), function_digest(law)):
         out = Path(args.out)                  # --verify of this very export: re-used as it is
@@ -197,7 +252,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             result = {"exported": True, **export_library(
                 law, out, label, duration=args.duration,
-                bench_calls=DEFAULT_BENCH_CALLS if args.bench_calls is None else args.bench_calls)}
+                bench_calls=DEFAULT_BENCH_CALLS if args.bench_calls is None else args.bench_calls,
+                px4=px4)}
         except SimulationError as exc:       # the library's own test (or the run) failed
             print(f"ioext: error: {printable(exc)}", file=sys.stderr)
             return EXIT_NEGATIVE
