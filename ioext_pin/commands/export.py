@@ -183,13 +183,13 @@ def _px4_target(args: argparse.Namespace, law: Any) -> Any:
         if args.hover_thrust is not None or args.ulog is not None:
             raise ConfigError("--hover-thrust and --ulog need --target px4")
         return None
-    from ioext_pin.export.px4_adapter import AdapterLayout
+    from ioext_pin.export.px4_adapter import AdapterLayout, platform_of
     from ioext_pin.export.px4_target import Px4Target
     from ioext_pin.export.px4_vectors import thrust_per_command
     from ioext_pin.px4.loop import Airframe
 
     AdapterLayout.of(law)
-    platform = law.problem.platform
+    platform = platform_of(law)
     if args.hover_thrust is not None:
         hover, source = args.hover_thrust, "--hover-thrust"
     elif args.ulog is not None:

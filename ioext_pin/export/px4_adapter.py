@@ -29,6 +29,14 @@ adapter whose inputs are PX4's estimates and whose outputs are PX4's offboard se
    step ``f + dt df + dt^2/2 d2f`` and ``df + dt d2f`` (the double-integrator auxiliary model,
    ``d2f = u2``).
 
+Source: PX4 v1.15.2 (:data:`~ioext_pin.px4.PX4_COMMIT`): the inputs' fields and frames are those
+of ``msg/VehicleLocalPosition.msg``, ``msg/VehicleAttitude.msg`` ("FRD body frame to the NED
+earth frame", Hamilton, ``w, x, y, z``), ``msg/VehicleAngularVelocity.msg`` and
+``msg/VehicleThrustSetpoint.msg`` (``xyz`` in ``[-1, 1]``, body axes); the output's are
+``msg/TrajectorySetpoint.msg`` (``jerk`` "for logging only"): PX4's position controller reads
+``position, velocity, acceleration, yaw, yawspeed`` (``PositionControl::setInputSetpoint``,
+``src/modules/mc_pos_control/PositionControl/PositionControl.cpp``).
+
 Invalid steps: ``dt`` or ``t`` not finite, ``dt < 0`` or ``t`` before the previous step ->
 ``BAD_ARGUMENT``; a non-finite estimate -> ``NON_FINITE``; in both cases the motor model is
 untouched. Any status but OK (the law's too) returns the setpoint of the law's safe command and
@@ -39,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -49,13 +58,21 @@ from ioext_pin.px4.loop import ENU_TO_NED, FLU_TO_FRD
 from ioext_pin.px4.stages import quat_dcm
 from ioext_pin.sim.px4_step import slot_offsets
 
+if TYPE_CHECKING:
+    from ioext_pin.platforms.model import Platform
+
 __all__ = ["MotorModel", "AdapterLayout", "Px4Adapter", "Px4Step", "legacy_state",
-           "chart_angles", "setpoint_of", "N_SETPOINT", "estimate_width"]
+           "chart_angles", "setpoint_of", "N_SETPOINT", "estimate_width", "platform_of"]
 
 #: trajectory_setpoint fields written: position (3), velocity (3), acceleration (3), jerk (3),
 #: yaw, yawspeed
 N_SETPOINT = 14
 _CORE = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz", "f3", "df3")
+
+
+def platform_of(law: OuterLoop) -> Platform:
+    """The :class:`~ioext_pin.platforms.model.Platform` ``law``'s problem was built from."""
+    return cast("Platform", law.problem.platform)
 
 
 def estimate_width(n_aux: int) -> int:
@@ -84,7 +101,8 @@ class MotorModel:
 
     def propagate(self, f: float, df: float, command: float, dt: float) -> tuple[float, float]:
         """``(f, df)`` (N, N/s) after ``dt`` s of ``f'' = w^2 (command - f) - 2 w f'``,
-        ``w = 1 / time_constant``, exactly (the error decays as ``(e0 + (de0 + w e0) t) e^{-wt}``)."""
+        ``w = 1 / time_constant``, exactly (the error decays as
+        ``(e0 + (de0 + w e0) t) e^{-wt}``)."""
         w = 1.0 / self.time_constant
         e = f - command
         b = df + w * e

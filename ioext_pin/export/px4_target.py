@@ -16,7 +16,7 @@ import numpy as np
 
 from ioext_pin.escape import c_comment, c_identifier, markdown_code, markdown_text
 from ioext_pin.export.outer_loop import OuterLoop, _macro
-from ioext_pin.export.px4_adapter import AdapterLayout, MotorModel
+from ioext_pin.export.px4_adapter import AdapterLayout, MotorModel, platform_of
 from ioext_pin.export.px4_vectors import px4_flight, px4_vectors, write_px4_vectors
 from ioext_pin.outputs import write_atomic
 
@@ -56,14 +56,18 @@ class Px4Target:
     def of(cls, law: OuterLoop, hover_thrust: float, time_constant: float,
            hover_source: str) -> Px4Target:
         """Settings for ``law``'s platform (its mass and gravity give the thrust scale)."""
-        platform = law.problem.platform
+        platform = platform_of(law)
         return cls(MotorModel(time_constant, float(platform.mass * platform.gravity)
                               / hover_thrust), float(hover_thrust), hover_source)
 
 
-def _defines(prefix: str, names: list[str], what: str) -> str:
-    return "".join(f"#define {c_identifier(prefix + _macro(n), what)} {i}  /* {c_comment(n)} */\n"
-                   for i, n in enumerate(names)) or "/* (none) */\n"
+def _defines(prefix: str, names: list[str], what: str, notes: list[str] | None = None) -> str:
+    """``#define`` lines of ``names`` (identifiers checked), ``notes`` (the platform file's
+    names) escaped into their comments."""
+    notes = notes or [""] * len(names)
+    return "".join(f"#define {c_identifier(prefix + _macro(n), what)} {i}  /* {c_comment(n)}"
+                   f"{c_comment(note)} */\n"
+                   for i, (n, note) in enumerate(zip(names, notes))) or "/* (none) */\n"
 
 
 def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform: str,
@@ -81,11 +85,14 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
     write_px4_vectors(directory / "px4_vectors.bin", vectors)
     valid = (vectors.status == 0) & (vectors.t > 0.1) & np.isfinite(vectors.motor[:, 0])
     f3_error = float(np.abs(vectors.thrust[valid, 0] - vectors.motor[valid, 0]).max(initial=0.0))
+    rotors = [str(r) for r in getattr(law.problem, "auxiliary_rotor_names", ())]
+    rotors = rotors if len(rotors) == len(layout.aux) else [""] * len(layout.aux)
     core = [*_CORE_NAMES, *layout.aux, *("d" + a for a in layout.aux)]
     mine = {**values, "n_aux": str(len(layout.aux)), "tau": repr(target.motor.time_constant),
             "thrust_scale": repr(target.motor.thrust_scale),
             "hover_thrust": repr(target.hover_thrust),
-            "aux_layout": _defines("IOEXT_PX4_AUX_", list(layout.aux), "auxiliary rotor macro"),
+            "aux_layout": _defines("IOEXT_PX4_AUX_", list(layout.aux), "auxiliary rotor macro",
+                                   [f": rotor {r}" if r else "" for r in rotors]),
             "state_map": "".join(f"/*   x[{i}] = {c_comment(law.problem.state_names[i])} <- "
                                  f"{c_comment(core[j])} */\n"
                                  for i, j in enumerate(layout.state_index)),
@@ -98,7 +105,8 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
               "platform": markdown_code(platform),
               "version": markdown_text(values["version_raw"]),
               "n_px4_records": str(len(vectors.t)), "px4_source": markdown_text(flight.source),
-              "aux_names": ", ".join(markdown_code(a) for a in layout.aux) or "none",
+              "aux_names": ", ".join(markdown_code(a) + (f" (rotor {markdown_code(r)})" if r else "")
+                                   for a, r in zip(layout.aux, rotors)) or "none",
               "hover_source": markdown_text(f", {target.hover_source}"),
               "f3_error": f"{f3_error:.3g}",
               "px4_example": render("ioext_px4_example.c", mine).rstrip("\n")}

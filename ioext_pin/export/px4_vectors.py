@@ -26,7 +26,13 @@ import numpy as np
 
 from ioext_pin.errors import SimulationError
 from ioext_pin.export.outer_loop import OuterLoop
-from ioext_pin.export.px4_adapter import N_SETPOINT, MotorModel, Px4Adapter, estimate_width
+from ioext_pin.export.px4_adapter import (
+    N_SETPOINT,
+    MotorModel,
+    Px4Adapter,
+    estimate_width,
+    platform_of,
+)
 from ioext_pin.export.vectors import flight_replay
 from ioext_pin.outputs import atomic_target
 from ioext_pin.px4.loop import ENU_TO_NED, FLU_TO_FRD, Airframe, ned_attitude
@@ -75,7 +81,7 @@ def px4_flight(law: OuterLoop, scenario: str, duration: float | None, hover_thru
                                 + ([f"duration={duration}"] if duration else []))
     if run.v1 is None:
         raise SimulationError(f"{scenario}: the PX4 run recorded no internal command")
-    scale = thrust_per_command(Airframe.from_platform(law.problem.platform))
+    scale = thrust_per_command(Airframe.from_platform(platform_of(law)))
     names = run.state_names
     col = {n: run.x[:, names.index(n)] for n in names}
     w = 1.0 / time_constant
