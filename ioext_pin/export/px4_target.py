@@ -105,8 +105,9 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
               "platform": markdown_code(platform),
               "version": markdown_text(values["version_raw"]),
               "n_px4_records": str(len(vectors.t)), "px4_source": markdown_text(flight.source),
-              "aux_names": ", ".join(markdown_code(a) + (f" (rotor {markdown_code(r)})" if r else "")
-                                   for a, r in zip(layout.aux, rotors)) or "none",
+              "aux_names": ", ".join(markdown_code(a) + (f" (rotor {markdown_code(r)})"
+                                                         if r else "")
+                                     for a, r in zip(layout.aux, rotors)) or "none",
               "hover_source": markdown_text(f", {target.hover_source}"),
               "f3_error": f"{f3_error:.3g}",
               "px4_example": render("ioext_px4_example.c", mine).rstrip("\n")}
