@@ -10,7 +10,8 @@
   ``sz_arg, sz_res, sz_iw, sz_w``, checked at compile time) and ``ioext_init`` / ``ioext_step``,
   every layout spelt out by name (``IOEXT_X_*``, ``IOEXT_YD_*``, ``IOEXT_REF_*``, ``IOEXT_U2_*``,
   ``IOEXT_ZETA_*``) with units and frames;
-- ``Makefile``, ``CMakeLists.txt``, ``ioext_test.c``, ``ioext_vectors.h``, ``vectors.bin``,
+- ``Makefile``, ``CMakeLists.txt``, ``ioext_test.c``, ``ioext_vectors.h``, ``ioext_compare.h``,
+  ``vectors.bin``,
   ``ioext_bench.c``, ``ioext_example.c``, ``layout.json``;
 - ``README.md`` (:func:`write_readme`, once the cost is measured).
 
@@ -53,8 +54,8 @@ __all__ = ["export_library", "write_library", "write_readme", "render", "STATIC_
 DEFAULT_BENCH_CALLS = 100_000
 
 #: Template files copied with their placeholders filled (README.md is rendered separately).
-STATIC_FILES = ("ioext.h", "ioext.c", "ioext_vectors.h", "ioext_test.c", "ioext_bench.c",
-                "ioext_example.c", "Makefile", "CMakeLists.txt")
+STATIC_FILES = ("ioext.h", "ioext.c", "ioext_vectors.h", "ioext_compare.h", "ioext_test.c",
+                "ioext_bench.c", "ioext_example.c", "Makefile", "CMakeLists.txt")
 
 
 def _version() -> str:

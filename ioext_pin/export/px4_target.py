@@ -24,7 +24,7 @@ __all__ = ["Px4Target", "px4_files", "NO_PX4", "PX4_FILES"]
 
 #: the Makefile placeholders of the plain export (no adapter)
 NO_PX4 = {"px4_objs": "", "px4_test_deps": "", "px4_test_run": "", "px4_clean": "",
-          "px4_rules": "", "px4_section": ""}
+          "px4_rules": "", "px4_section": "", "px4_cmake_sources": "", "px4_cmake_test": ""}
 PX4_FILES = ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", "px4_vectors.bin",
              "README_PX4.md")
 _CORE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz", "f3",
@@ -33,7 +33,7 @@ _RULES = """
 ioext_px4.o: ioext_px4.c ioext_px4.h ioext.h
 \t$(CC) $(CFLAGS) -c ioext_px4.c -o $@
 
-ioext_px4_test: ioext_px4_test.c ioext_px4.h libioext.a
+ioext_px4_test: ioext_px4_test.c ioext_px4.h ioext_compare.h libioext.a
 \t$(CC) $(CFLAGS) ioext_px4_test.c libioext.a -o $@ $(LDLIBS)
 """
 
@@ -114,7 +114,11 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
     write_atomic(directory / "README_PX4.md", render("README_PX4.md", readme))
     make = {"px4_objs": " ioext_px4.o", "px4_test_deps": " ioext_px4_test",
             "px4_test_run": "\n\t./ioext_px4_test px4_vectors.bin", "px4_clean": " ioext_px4_test",
-            "px4_rules": _RULES,
+            "px4_rules": _RULES, "px4_cmake_sources": " ioext_px4.c",
+            "px4_cmake_test": "add_executable(ioext_px4_test ioext_px4_test.c)\n"
+                              "target_link_libraries(ioext_px4_test ioext)\n"
+                              "add_test(NAME ioext_px4_vectors COMMAND ioext_px4_test "
+                              "${CMAKE_CURRENT_SOURCE_DIR}/px4_vectors.bin)\n",
             "px4_section": "\n## PX4 offboard adapter\n\n`README_PX4.md`: `ioext_px4.h` reads "
                            "PX4's estimates and writes its `trajectory_setpoint`.\n"}
     return make, {"px4_records": len(vectors.t), "px4_error_records":

@@ -14,7 +14,7 @@ if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 find_library(MATH_LIBRARY m)
 
-add_library(ioext STATIC ioext.c @{function}.c)
+add_library(ioext STATIC ioext.c @{function}.c@{px4_cmake_sources})
 target_include_directories(ioext PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 if(MATH_LIBRARY)
   target_link_libraries(ioext PUBLIC ${MATH_LIBRARY})
@@ -29,3 +29,4 @@ enable_testing()
 add_test(NAME ioext_vectors COMMAND ioext_test ${CMAKE_CURRENT_SOURCE_DIR}/vectors.bin)
 add_executable(ioext_example ioext_example.c)
 target_link_libraries(ioext_example ioext)
+@{px4_cmake_test}

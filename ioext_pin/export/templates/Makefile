@@ -33,7 +33,7 @@ shared: libioext.so
 libioext.so: $(OBJS)
 	$(CC) -shared $(OBJS) -o $@ $(LDLIBS)
 
-ioext_test: ioext_test.c ioext_vectors.h libioext.a
+ioext_test: ioext_test.c ioext_vectors.h ioext_compare.h libioext.a
 	$(CC) $(CFLAGS) ioext_test.c libioext.a -o $@ $(LDLIBS)
 
 ioext_example: ioext_example.c libioext.a

@@ -19,25 +19,8 @@
 #define N_OUT (14 + 2 * IOEXT_PX4_N_AUX + 2 + IOEXT_N_X)
 #define RECORD (2 + N_EST + IOEXT_N_YD + 1 + N_OUT + 2)
 
-static long mismatches = 0;
-static double worst = 0.0;
-
-static void compare(const char *what, long k, const double *got, const double *want, int n) {
-    int i;
-    double scale = 0.0;
-    for (i = 0; i < n; ++i)
-        if (fabs(want[i]) > scale) scale = fabs(want[i]);
-    for (i = 0; i < n; ++i) {
-        double err = fabs(got[i] - want[i]);
-        if (scale > 0.0 && err / scale > worst) worst = err / scale;
-        if (!(err <= IOEXT_PX4_TEST_TOL * scale)) {
-            if (mismatches < 10)
-                fprintf(stderr, "record %ld: %s[%d] = %.17g, expected %.17g\n", k, what, i, got[i],
-                        want[i]);
-            ++mismatches;
-        }
-    }
-}
+#define IOEXT_COMPARE_TOL IOEXT_PX4_TEST_TOL
+#include "ioext_compare.h"
 
 static int hand_worked(void) {
     static ioext_px4_ctx c;
@@ -143,7 +126,7 @@ int main(int argc, char **argv) {
     if (hand_worked()) ++mismatches;
     printf("ioext_px4_test: %ld records, %ld mismatches, largest deviation %.3g of the vector's size "
            "(tolerance %g); motor-model f3 within %.3g N of the simulated motor after 0.1 s (%.2g of "
-           "its largest %.4g N)\n", n, mismatches, worst, IOEXT_PX4_TEST_TOL, f3_err,
+           "its largest %.4g N)\n", n, mismatches, worst_normwise, IOEXT_PX4_TEST_TOL, f3_err,
            weight > 0 ? f3_err / weight : 0.0, weight);
     return mismatches ? 1 : 0;
 }

@@ -17,28 +17,8 @@
 #define IOEXT_TEST_TOL 1e-12
 #endif
 
-static double worst = 0.0, worst_normwise = 0.0;
-static long mismatches = 0;
-
-static void compare(const char *what, long k, const double *got, const double *want, int n) {
-    int i;
-    double scale = 0.0;
-    for (i = 0; i < n; ++i)
-        if (fabs(want[i]) > scale) scale = fabs(want[i]);
-    for (i = 0; i < n; ++i) {
-        double err = fabs(got[i] - want[i]);
-        double rel = err == 0.0 ? 0.0 : err / fabs(want[i]);
-        double normwise = err == 0.0 ? 0.0 : err / scale;
-        if (rel > worst) worst = rel;
-        if (normwise > worst_normwise) worst_normwise = normwise;
-        if (!(err <= IOEXT_TEST_TOL * scale)) {
-            if (mismatches < 10)
-                fprintf(stderr, "record %ld: %s[%d] = %.17g, expected %.17g\n", k, what, i,
-                        got[i], want[i]);
-            ++mismatches;
-        }
-    }
-}
+#define IOEXT_COMPARE_TOL IOEXT_TEST_TOL
+#include "ioext_compare.h"
 
 static int equal(const double *a, const double *b, int n) {
     int i;
