@@ -232,3 +232,25 @@ def test_hover_thrust_read_from_a_ulog(tmp_path, capsys) -> None:
     assert summary["thrust_scale"] == pytest.approx(platform.mass * platform.gravity / 0.47,
                                                     rel=1e-6)
     assert "from " in (tmp_path / "out" / "README_PX4.md").read_text()
+
+
+@needs_cc
+def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
+    """The README's 250 Hz offboard call compiles (``-Wall -Werror``) against stand-ins of
+    PX4's uORB structs with v1.15.2's field names and float32 types."""
+    directory, _ = exported
+    readme = (directory / "README_PX4.md").read_text()
+    snippet = re.search(r"```c\n(.*?)```", readme, re.S).group(1)
+    stubs = """
+struct vehicle_local_position_s { float x, y, z, vx, vy, vz; };
+struct vehicle_attitude_s { float q[4]; };
+struct vehicle_angular_velocity_s { float xyz[3]; };
+struct vehicle_thrust_setpoint_s { float xyz[3]; };
+struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], jerk[3], yaw,
+                               yawspeed; };
+"""
+    source = tmp_path / "offboard.c"
+    source.write_text(snippet.replace('#include "ioext_px4.h"\n',
+                                      '#include "ioext_px4.h"\n' + stubs))
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{directory}", str(source),
+                    "-o", str(tmp_path / "offboard.o")], check=True, capture_output=True)
