@@ -254,3 +254,32 @@ struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], 
                                       '#include "ioext_px4.h"\n' + stubs))
     subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{directory}", str(source),
                     "-o", str(tmp_path / "offboard.o")], check=True, capture_output=True)
+
+
+def test_invalid_steps_leave_the_adapter_as_it_was(law) -> None:
+    """A NaN quaternion (NON_FINITE), ``dt < 0`` and a time going back (BAD_ARGUMENT) return the
+    safe set-point with the auxiliary thrusts held, and the next valid step equals the one of an
+    adapter that never saw them (motor model and integral state untouched)."""
+    from ioext_pin.export.controller import Status
+    from ioext_pin.export.px4_adapter import Px4Adapter
+
+    motor = MotorModel(0.02, 48.0)
+    estimate = np.array([0, 0, -10, 0.1, 0.2, 0, 1, 0, 0, 0, 0, 0, 0, -0.46, 0.3, 0.1, 0, 0], float)
+    yd = np.zeros(len(law.desired_slots))
+    clean, probed = Px4Adapter(law, motor), Px4Adapter(law, motor)
+    for adapter in (clean, probed):
+        adapter.step(0.0, estimate, yd, 0.004)
+    bad = estimate.copy()
+    bad[6] = math.nan
+    later = estimate.copy()
+    later[13] = -0.5
+    for t, e, dt, status in ((0.004, bad, 0.004, Status.NON_FINITE),
+                             (0.004, later, -0.004, Status.BAD_ARGUMENT),
+                             (-0.004, later, 0.004, Status.BAD_ARGUMENT)):
+        step = probed.step(t, e, yd, dt)
+        assert step.status == status and np.isnan(step.setpoint[:3]).all()
+        assert np.isfinite(step.setpoint[3:]).all()
+        assert list(step.aux_thrust) == [0.3, 0.1] and not step.aux_rate.any()
+    a, b = clean.step(0.004, later, yd, 0.004), probed.step(0.004, later, yd, 0.004)
+    assert a.status == b.status == Status.OK
+    assert (a.f3, a.df3) == (b.f3, b.df3) and np.array_equal(a.setpoint[3:], b.setpoint[3:])

@@ -90,6 +90,11 @@ class InProcessController:
     def zeta(self) -> np.ndarray:
         return self._zeta.copy()
 
+    @property
+    def safe_command(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current safe command ``(refs, u2)`` (copies): the last valid one, else hover."""
+        return self._safe[0].copy(), self._safe[1].copy()
+
     def reset(self) -> None:
         self._zeta = np.zeros(self._zeta_size)
         self._safe = self._hover

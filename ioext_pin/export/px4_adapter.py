@@ -242,8 +242,6 @@ class Px4Adapter:
     def _safe(self, e: np.ndarray, status: Status, x: np.ndarray | None = None) -> Px4Step:
         k = len(self.layout.aux)
         held = e[14:14 + k] if np.isfinite(e[14:14 + k]).all() else np.zeros(k)
-        safe = self.law.step(0.0, np.zeros(len(self.layout.state_index)),
-                             np.zeros(self.law.law.sizes["n_yd"]), math.nan).refs
-        return Px4Step(setpoint_of(self.layout, safe), held.copy(), np.zeros(k), status,
-                       self.f3, self.df3,
+        return Px4Step(setpoint_of(self.layout, self.law.safe_command[0]), held.copy(),
+                       np.zeros(k), status, self.f3, self.df3,
                        np.full(len(self.layout.state_index), math.nan) if x is None else x)
