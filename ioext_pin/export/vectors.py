@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -32,8 +33,11 @@ from ioext_pin.export.controller import Controller, InProcessController, Status
 from ioext_pin.export.outer_loop import OuterLoop
 from ioext_pin.outputs import atomic_target
 
+if TYPE_CHECKING:
+    from ioext_pin.sim.result import SimResult
+
 __all__ = ["Replay", "scenario_replay", "with_probes", "ReferenceVectors", "run_controller",
-           "reference_vectors", "write_vectors", "read_vectors", "MAGIC"]
+           "reference_vectors", "flight_replay", "write_vectors", "read_vectors", "MAGIC"]
 
 MAGIC = b"IOEXTV01"
 
@@ -62,14 +66,23 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
     """Simulate ``scenario`` (name or TOML file; Quad-IO controller) and map its states and
     desired slots onto ``law``'s layout (module docstring)."""
     from ioext_pin.export.arm import arm_replay, is_arm_law
-    from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
-    from ioext_pin.sim import build_controller, load_scenario, simulate
-    from ioext_pin.sim.setup import resolve
 
     if is_arm_law(law):                 # an aerial manipulator: its own simulation
         t, x, yd, source, dt = arm_replay(law, scenario, duration)
         return Replay(t, np.full(len(t), dt), x, yd, source)
-    overrides = ["controller=quad-io"] + ([f"duration={duration}"] if duration else [])
+    replay, _ = flight_replay(law, scenario, ["controller=quad-io"]
+                              + ([f"duration={duration}"] if duration else []))
+    return replay
+
+
+def flight_replay(law: OuterLoop, scenario: str,
+                  overrides: list[str]) -> tuple[Replay, SimResult]:
+    """Simulate ``scenario`` with ``overrides`` and map its states and the Quad-IO controller's
+    desired slots onto ``law``'s layout (module docstring); also the run itself."""
+    from ioext_pin.flightlog import references  # noqa: F401  (the log and ident kinds)
+    from ioext_pin.sim import build_controller, load_scenario, simulate
+    from ioext_pin.sim.setup import resolve
+
     setup = resolve(load_scenario(scenario, overrides))
     if not setup.reference.depends_on_time_only:
         raise ConfigError(f"{scenario}: reference vectors need a time-only reference "
@@ -99,7 +112,7 @@ def scenario_replay(law: OuterLoop, scenario: str, duration: float | None = None
             yd[:, column:column + k] = sim_yd[:, sim_offsets[i]:sim_offsets[i] + k]
         column += r + 1
     return Replay(run.t.copy(), np.full(n, setup.dt), x, yd,
-                  f"{setup.name}, {run.t[-1]:.3f} s, {run.status}")
+                  f"{setup.name}, {run.t[-1]:.3f} s, {run.status}"), run
 
 
 @dataclass(frozen=True)
