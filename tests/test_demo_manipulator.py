@@ -76,17 +76,18 @@ def _arm_folder(tmp_path: Path, check: dict) -> Path:
 
 
 def test_a_sampled_check_of_a_manipulator_is_not_green(tmp_path, capsys):
-    """``ioext check`` without the proof on Borinot's joint outputs says "satisfied" from
-    samples: the report quotes that verdict, amber (not green), and lists the arm's sections."""
+    """``ioext check --no-prove`` on Borinot's joint outputs finds no failure on its samples,
+    which is undecided (exit 1), never more: the report quotes that verdict, not green, and
+    lists the arm's sections."""
     platform = tmp_path / "joints.toml"
     platform.write_text('extends = "borinot_fa2_com"\n\n[outputs]\nauxiliary = ["q_j1", "q_j2"]\n')
-    assert main(["check", str(platform), "--json", "--samples", "200"]) == 0
+    assert main(["check", str(platform), "--json", "--no-prove", "--samples", "200"]) == 1
     check = json.loads(capsys.readouterr().out)
-    assert check["verdict"] == "satisfied"
+    assert (check["verdict"], check["method"]) == ("undecided", "samples")
     out = _arm_folder(tmp_path, check)
     data = report_data(out, out)
     summary = data["summary"]
-    assert summary["theorem"].startswith("Theorem 1: satisfied")
+    assert summary["theorem"].startswith("Theorem 1: undecided")
     assert summary["theorem_cls"] != GOOD and summary["cls"] != GOOD
     assert [s["key"] for s in data["sections"]] == ["check", "arm_maps", "verify", "arm_run",
                                                     "arm_playback", "export"]
