@@ -79,4 +79,5 @@ def test_meshcat_visualizer_plays_a_run(run, platform):
     assert len(sent) == len(run.t[frames])
     for T, x in zip(sent, run.x[frames]):
         expected = pin.SE3(pin.rpy.rpyToMatrix(x[6:9]), x[0:3]) * base.placement
-        assert np.allclose(T, expected.homogeneous, atol=1e-12)
+        scale = np.diag([*base.meshScale, 1.0])       # Meshcat takes the mesh's scale in T
+        assert np.allclose(T, expected.homogeneous @ scale, atol=1e-12)

@@ -109,14 +109,16 @@ def test_weak_servo_is_infeasible_at_check(tmp_path, capsys):
     manip = load_manipulator("hextilt_fa5_com")
     assert {t.actuator for t in hover_joint_torques(manip)} == {"servo"}
     weak = _hextilt_weak_servo(tmp_path, 0.05)
-    assert main(["check", str(weak), "--samples", "50", "--json"]) == 1
+    assert main(["check", str(weak), "--no-prove", "--samples", "50", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["feasibility"]["status"] == "infeasible"
     assert [p for p in data["feasibility"]["problems"] if p.startswith("joint")] == [
         "joint j2: hover torque 0.1109 N m beyond its effort 0.05 N m"]
     joints = {j["name"]: j for j in data["hover_trim"]["joints"]}
     assert joints["j2"]["actuator"] == "servo" and not joints["j2"]["within_limits"]
-    assert main(["check", str(_hextilt_weak_servo(tmp_path, 1.0)), "--samples", "50"]) == 0
+    # feasible: exit 1 only for the sampled look's undecided Theorem 1 verdict
+    assert main(["check", str(_hextilt_weak_servo(tmp_path, 1.0)), "--no-prove",
+                 "--samples", "50"]) == 1
     assert "hover joint torques within their efforts" in capsys.readouterr().out
 
 
@@ -147,15 +149,18 @@ def test_weak_servo_is_infeasible_in_simulate(tmp_path):
 
 def test_small_effort_is_infeasible_at_check(tmp_path, capsys):
     weak = _borinot(tmp_path, effort="effort = 0.05")
-    assert main(["check", str(weak), "--samples", "100", "--json"]) == 1
+    assert main(["check", str(weak), "--no-prove", "--samples", "100", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["feasibility"]["status"] == "infeasible"
     assert any(p.startswith("joint j2: hover torque 0.09") and "effort 0.05 N m" in p
                for p in data["feasibility"]["problems"])
     joints = {j["name"]: j for j in data["hover_trim"]["joints"]}
     assert not joints["j2"]["within_limits"] and joints["j1"]["within_limits"]
-    assert main(["check", str(_borinot(tmp_path)), "--samples", "100"]) == 0
-    assert "hover joint torques within their efforts" in capsys.readouterr().out
+    # feasible: exit 1 only for the sampled look's undecided Theorem 1 verdict
+    assert main(["check", str(_borinot(tmp_path)), "--no-prove", "--samples", "100"]) == 1
+    out = capsys.readouterr().out
+    assert "verdict: undecided" in out and "feasibility: feasible" in out
+    assert "hover joint torques within their efforts" in out
 
 
 @pytest.mark.parametrize("backend", ["compiled", "pinocchio"])

@@ -172,7 +172,7 @@ def test_over_actuated_check_is_full_row_rank(problems):
     report = check(problems["over_min_norm"], samples=200, seed=0)
     assert report.holds
     assert report.condition2.shape == (6, 7) and report.condition2.rank_min == 6
-    assert "6x7 of full row rank" in report.summary_text()
+    assert "Gamma 6x7 at rho = (3, 3, 3, 2, 2, 2) of full row rank" in report.summary_text()
 
 
 def test_single_rotor_platform(problems):

@@ -175,8 +175,8 @@ def _short_demo(monkeypatch: pytest.MonkeyPatch, keys: tuple[str, ...]) -> None:
     keep = set(keys) | {"report"}
     skipped = {s.key for s in pipeline.STAGES} - keep
     schedule = pipeline.schedule
-    monkeypatch.setattr(pipeline, "schedule", lambda done, started: [
-        s for s in schedule(done | skipped, started | skipped) if s.key in keep])
+    monkeypatch.setattr(pipeline, "schedule", lambda done, started, *plan: [
+        s for s in schedule(done | skipped, started | skipped, *plan) if s.key in keep])
 
 
 @pytest.mark.slow
