@@ -18,7 +18,9 @@ Two verdict lines, Theorem 1's and feasibility's; JSON ``verdict`` is Theorem 1'
 or undecided, or a rotor's range cannot hold the demand (or the problem is structurally
 defective); 2 for bad input. ``--internal FILE`` (an identified internal-controller model) adds
 its comparison with the platform's model and the outer loop's hover poles and steady-state error
-when it flies (``internal_controller`` in the JSON; not part of the verdict).
+when it flies (``internal_controller`` in the JSON; not part of the verdict). ``--internal px4``
+(or a PX4 ``FILE.ulg``) checks the vehicle with PX4's controller inside instead
+(:mod:`ioext_pin.px4.composite`: the setpoints dynamically extended; ``px4`` in the JSON).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ if TYPE_CHECKING:
     from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
     from ioext_pin.platforms.model import ThrustDemand, TrimThrust
     from ioext_pin.platforms.quadrotor import QuadrotorProblem
+    from ioext_pin.px4.composite import Px4CompositeProblem
 
 NAME = "check"
 HELP = "check Theorem 1's conditions (relative degree, Condition 1 and 2) over an envelope"
@@ -65,7 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--internal", default=None, metavar="FILE",
                         help="an identified internal-controller model (ioext identify's "
                              "internal_controller.toml): compare it with the platform's model "
-                             "and evaluate the outer loop flying it at hover")
+                             "and evaluate the outer loop flying it at hover; 'px4' (PX4 "
+                             "v1.15.2's defaults) or a PX4 ULog (FILE.ulg: the parameters it "
+                             "stored): check the vehicle with PX4's controller inside")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -86,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     refuse_if_too_large(f"check --samples {args.samples}",
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
                         args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
-    problem = load_any_problem(args.platform, aux=args.aux)
+    px4 = px4_composite(args.platform, args.internal) if is_px4(args.internal) else None
+    problem = px4 if px4 is not None else load_any_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else problem.default_envelope
     budget = ProofBudget(seconds=args.budget)
     report = check(problem, envelope, samples=args.samples, seed=args.seed, prove=args.prove,
@@ -95,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     trim = problem.platform.hover_trim()
     demand = envelope_thrust_demand(problem, envelope)
     problems = feasibility_problems(trim, demand)
-    internal = internal_report(args.platform, args.internal) if args.internal else None
+    internal = (px4_report(px4, envelope, args.samples, args.seed) if px4 is not None
+                else internal_report(args.platform, args.internal) if args.internal else None)
     feasible_line = ("feasibility: feasible (hover trim and envelope demand inside every "
                      "rotor's range)" if not problems else
                      "feasibility: infeasible (" + "; ".join(problems) + ")")
@@ -110,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         data["feasibility"] = {"status": "infeasible" if problems else "feasible",
                                "problems": problems}
         if internal is not None:
-            data["internal_controller"] = internal
+            data["px4" if px4 is not None else "internal_controller"] = internal
         print(strict_json_dumps(data, indent=2))
     else:
         lines = report.summary_text().splitlines()
@@ -141,6 +148,49 @@ def feasibility_problems(trim: tuple[TrimThrust, ...],
             out.append(f"rotor {d.name}: the envelope needs {d.high:.4g} N, above its maximum "
                        f"{d.thrust_max:g} N")
     return out
+
+
+def is_px4(internal: str | None) -> bool:
+    """``--internal px4`` or ``--internal FILE.ulg``: PX4's controller inside the vehicle."""
+    return internal is not None and (internal == "px4" or internal.lower().endswith(".ulg"))
+
+
+def px4_composite(platform: str | None, internal: str) -> Px4CompositeProblem:
+    """The vehicle with PX4 inside (:mod:`ioext_pin.px4.composite`): PX4 v1.15.2's defaults
+    for ``px4``, the parameters a ULog stored at boot for ``FILE.ulg``."""
+    from ioext_pin.platforms.model import load_platform
+    from ioext_pin.px4.composite import build_composite
+
+    params = None
+    if internal != "px4":
+        from ioext_pin.flightlog.px4_log import px4_parameters_from_ulog
+
+        params = px4_parameters_from_ulog(internal).parameters
+    return build_composite(load_platform(platform), params)
+
+
+def px4_report(problem: Px4CompositeProblem, envelope: Envelope, samples: int,
+               seed: int) -> dict[str, object]:
+    """What the check of the PX4 composite means (JSON ``px4``, a ``line`` for the text): the
+    release, the parameters changed, the inputs PX4 reads, and the share of the envelope's
+    samples at which PX4's limits (left out of the model) are all inactive."""
+    from ioext_pin.px4 import PX4_COMMIT, PX4_RELEASE
+
+    X = envelope.sample(problem, samples, seed)
+    inside = float(problem.limits_inactive(X).mean())
+    changed = problem.params.changed()
+    line = (f"PX4 {PX4_RELEASE} inside ({len(changed)} parameters changed from its defaults"
+            f"{': ' + ', '.join(f'{k} {v:g}' for k, v in changed.items()) if changed else ''}); "
+            "u1 are the rates of its acceleration and yaw-rate setpoints (the setpoints are "
+            "states: PX4 reads velocity, acceleration feed-forward, yaw, yaw rate from them); "
+            "internal A = I (PX4 inverts nothing); continuous-time model, saturations off: "
+            f"PX4's limits are all inactive at {100 * inside:.1f} % of the samples (the "
+            "verdict covers the rest as a statement about the model)")
+    return {"release": PX4_RELEASE, "commit": PX4_COMMIT, "parameters_changed": changed,
+            "motor_time_constant": problem.motor_time_constant,
+            "aux_integrators": problem.aux_order,
+            "setpoint_inputs": list(problem.input_names[:4]),
+            "limits_inactive_fraction": inside, "line": line}
 
 
 def internal_report(platform: str | None, path: str) -> dict[str, object]:

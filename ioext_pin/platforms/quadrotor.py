@@ -80,6 +80,7 @@ from ioext_pin.platforms.model import AUXILIARY_OUTPUTS, Platform, load_platform
 from ioext_pin.platforms.rigid_body import euler_rates, newton_euler, rotation_rpy
 
 __all__ = ["QuadrotorProblem", "load_problem", "build_problem", "build_system", "state_names",
+           "rigid_body_plant",
            "aux_channel_names", "input_weights", "default_envelope", "wrench_state_names",
            "output_expression", "AUX_KINDS",
            "PLANT_STATES", "PRIMARY_OUTPUTS", "REFERENCE_NAMES", "STATE_NAMES", "OUTPUT_NAMES",
@@ -194,6 +195,34 @@ def wrench_state_names(k: int) -> tuple[str, ...]:
     return tuple(f"W{q}_{c + 1}" for c in range(k) for q in ("fx", "fy", "fz", "tx", "ty", "tz"))
 
 
+def rigid_body_plant(platform: Platform, *,
+                     wrench_as_states: bool = False) -> tuple[Plant, AuxiliaryOutput]:
+    """The plant ``z = [p, v, phi, theta, psi, Omega]`` with ``c1 = [f3, tau]`` (N, N m, body
+    FLU about the CoM), ``c2`` = the auxiliary thrusts (N), ``y1 = [vx, vy, vz, psi]``, and the
+    declared auxiliary outputs ``y2`` (module docstring; ``wrench_as_states`` as in
+    :func:`build_system`)."""
+    k = len(platform.auxiliary_rotors)
+    outputs = tuple(platform.auxiliary_outputs)
+    n_w = 6 * k if wrench_as_states else 0
+    zw = ca.SX.sym("z", 12 + n_w)
+    z = zw[:12]
+    W = (ca.reshape(zw[12:], 6, k) if wrench_as_states
+         else ca.DM(np.asarray(platform.auxiliary_wrench, float)))
+    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", k)
+    rpy, omega = z[6:9], z[9:12]
+    force = ca.vertcat(0, 0, c1[0]) + ca.mtimes(W[:3, :], c2)
+    torque = c1[1:4] + ca.mtimes(W[3:, :], c2)
+    acc, omega_dot = newton_euler(float(platform.mass), ca.DM.zeros(3),
+                                  ca.DM(np.asarray(platform.inertia, float)),
+                                  float(platform.gravity), rotation_rpy(rpy), omega, force, torque)
+    zdot = ca.vertcat(z[3:6], acc, euler_rates(rpy, omega), omega_dot, ca.SX.zeros(n_w))
+    plant = Plant.from_dynamics(zw, c1, c2, zdot, ca.vertcat(z[3:6], z[8]),
+                                PLANT_STATES + (wrench_state_names(k) if n_w else ()),
+                                PRIMARY_OUTPUTS)
+    h2 = ca.vertcat(*[output_expression(name, z, platform.tip) for name in outputs])
+    return plant, AuxiliaryOutput.from_expression(zw, h2, outputs)
+
+
 def build_system(platform: Platform, *, aux: str = "double_integrator",
                  wrench_as_states: bool = False) -> CompactSystem:
     """The compact Quad-IO system of a :class:`ioext_pin.platforms.model.Platform`.
@@ -216,26 +245,9 @@ def build_system(platform: Platform, *, aux: str = "double_integrator",
     if not outputs:
         raise PlatformError(platform.platform_file, "no auxiliary outputs: declare [outputs] "
                             "auxiliary = [...]")
-    n_w = 6 * k if wrench_as_states else 0
-    zw = ca.SX.sym("z", 12 + n_w)
-    z = zw[:12]
-    W = (ca.reshape(zw[12:], 6, k) if wrench_as_states
-         else ca.DM(np.asarray(platform.auxiliary_wrench, float)))
-    c1, c2 = ca.SX.sym("c1", 4), ca.SX.sym("c2", k)
-    rpy, omega = z[6:9], z[9:12]
-    force = ca.vertcat(0, 0, c1[0]) + ca.mtimes(W[:3, :], c2)
-    torque = c1[1:4] + ca.mtimes(W[3:, :], c2)
-    acc, omega_dot = newton_euler(float(platform.mass), ca.DM.zeros(3),
-                                  ca.DM(np.asarray(platform.inertia, float)),
-                                  float(platform.gravity), rotation_rpy(rpy), omega, force, torque)
-    zdot = ca.vertcat(z[3:6], acc, euler_rates(rpy, omega), omega_dot, ca.SX.zeros(n_w))
-    plant = Plant.from_dynamics(zw, c1, c2, zdot, ca.vertcat(z[3:6], z[8]),
-                                PLANT_STATES + (wrench_state_names(k) if n_w else ()),
-                                PRIMARY_OUTPUTS)
+    plant, aux_output = rigid_body_plant(platform, wrench_as_states=wrench_as_states)
     primary = Actuation.integrator_chains(("f3", "tau_x", "tau_y", "tau_z"), (2, 0, 0, 0))
     auxiliary = Actuation.integrator_chains(aux_channel_names(k), (order,) * k)
-    h2 = ca.vertcat(*[output_expression(name, z, platform.tip) for name in outputs])
-    aux_output = AuxiliaryOutput.from_expression(zw, h2, outputs)
     return compose(plant, primary, auxiliary, aux_output, rho1=(3, 3, 3, 2),
                    reference_names=REFERENCE_NAMES, name=f"{platform.name} (aux: {aux})")
 
