@@ -121,39 +121,34 @@ def test_gamma_factors_through_the_vehicle(composite, platform) -> None:
                                    atol=1e-6 * np.abs(want).max())
 
 
-def _taylor(fun, x0: np.ndarray, h: float, order: int) -> np.ndarray:
-    """The ``order``-th time derivative at t = 0 of ``y(t)`` along ``x' = fun(x)`` from ``x0``:
-    a degree-``order + 4`` polynomial fitted to y on ``[-h, h]`` (DOP853, tight tolerances)."""
-    ts = np.linspace(-h, h, 41)
-    ys = []
-    for span, grid in (((0, -h), ts[20::-1]), ((0, h), ts[20:])):
-        sol = solve_ivp(lambda _t, s: fun(s)[0], span, x0, method="DOP853", t_eval=grid,
-                        rtol=1e-13, atol=1e-13)
-        ys.append(np.array([fun(sol.y[:, i])[1] for i in range(len(grid))]))
-    y = np.vstack([ys[0][::-1], ys[1][1:]])
-    V = np.vander(ts / h, order + 5, increasing=True)
-    coef = np.linalg.lstsq(V, y, rcond=None)[0]
-    return coef[order] * math.factorial(order) / h ** order
+def test_output_derivative_is_w_under_the_compensator(composite) -> None:
+    """Theorem 1's claim on the composite, checked on its outputs alone: under ``u = Γ^-1 (w -
+    l)`` with a constant ``w`` every output is a polynomial of degree ``rho_i`` in time whose
+    top coefficient is ``w_i / rho_i!`` (a least-squares fit of degree ``rho_i + 2`` to 81
+    samples of ``y`` over 0.1 s of DOP853 flight; no Lie derivative is evaluated), from states
+    near the hover trim (PX4's limits inactive there)."""
+    import casadi as ca
 
-
-def test_output_derivative_is_l_plus_gamma_u(composite) -> None:
-    """At a few envelope states and constant random inputs, ``y_i^(rho_i)`` estimated from the
-    outputs along the composite's flow (no Lie derivative used) equals ``l + Γ u``, and the
-    compensator ``u = Γ^-1 (w - l)`` gives ``y^(rho) = w``."""
-    rng = np.random.default_rng(3)
-    rho = composite.relative_degree
-    for x in _inside(composite, 3, 4):
-        w = rng.normal(size=6) * np.array([5, 5, 5, 2, 2, 2])
-        u = composite.compensator(x, w)
-
-        def fun(s: np.ndarray, u: np.ndarray = u) -> tuple[np.ndarray, np.ndarray]:
-            xdot = np.asarray(composite.open_loop_fn(s, u[:4], u[4:]), float).ravel()
-            return xdot, np.asarray(composite.h_fn(s), float).ravel()
-
-        for order in sorted(set(rho)):
-            got = _taylor(fun, x, 0.02, order)
-            idx = [i for i, r in enumerate(rho) if r == order]
-            np.testing.assert_allclose(got[idx], w[idx], rtol=2e-3, atol=2e-3 * np.abs(w).max())
+    x, w = composite.system.x, ca.SX.sym("w", 6)
+    u = composite.compensator_fn(x, w)
+    closed = ca.Function("closed", [x, w], [composite.open_loop_fn(x, u[:4], u[4:])])
+    lo, hi = composite.default_envelope.bounds(composite)
+    rng = np.random.default_rng(5)
+    T, ts = 0.1, np.linspace(0.0, 0.1, 81)
+    near = composite.hover_trim_state() + 0.2 * (hi - lo) / 2 * rng.uniform(-1, 1, (50, lo.size))
+    starts = near[composite.limits_inactive(near)][:3]
+    assert len(starts) == 3
+    for x0 in starts:
+        wv = rng.normal(size=6) * np.array([2, 2, 2, 1, 1, 1])
+        sol = solve_ivp(lambda _t, s, wv=wv: np.asarray(closed(s, wv), float).ravel(), (0, T),
+                        x0, method="DOP853", t_eval=ts, rtol=1e-12, atol=1e-12)
+        Y = np.array([np.asarray(composite.h_fn(sol.y[:, i]), float).ravel()
+                      for i in range(ts.size)])
+        for i, r in enumerate(composite.relative_degree):
+            coef = np.linalg.lstsq(np.vander(ts / T, r + 3, increasing=True), Y[:, i],
+                                   rcond=None)[0] * math.factorial(r) / T ** r
+            assert coef[r] == pytest.approx(wv[i], rel=1e-5, abs=1e-5 * np.abs(wv).max())
+            assert np.abs(coef[r + 1:]).max() <= 1e-5 * np.abs(wv).max()
 
 
 def test_not_a_composite_without_the_gyro_filter(platform) -> None:
@@ -174,3 +169,25 @@ def test_other_platforms() -> None:
         assert np.abs(np.asarray(problem.f_fn(x), float)).max() <= 1e-12 * problem.weight
         assert problem.relative_degree[:4] == (4, 4, 4, 3)
         assert np.linalg.matrix_rank(problem.Gamma(x)) == problem.p
+
+
+def test_check_cli_px4(capsys) -> None:
+    """``ioext check --internal px4``: the composite's verdict (exit 0, satisfied on the
+    samples), its relative degrees and the PX4 section; a PX4 ULog's parameters likewise (the
+    public pyulog sample: a VTOL on v1.11 whose MPC_THR_HOVER is 0.45)."""
+    import json
+    from pathlib import Path
+
+    from ioext_pin.cli import main
+
+    assert main(["check", "--internal", "px4", "--samples", "200", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["verdict"] == "satisfied"
+    assert data["relative_degree"]["theorem"] == [4, 4, 4, 3, 3, 3]
+    assert data["condition1"]["holds"] is True
+    assert data["px4"]["setpoint_inputs"] == ["dasp_x", "dasp_y", "dasp_z", "d2psi_sp"]
+    assert 0.0 < data["px4"]["limits_inactive_fraction"] < 1.0
+    log = Path(__file__).parent / "data" / "sample_log_small.ulg"
+    assert main(["check", "--internal", str(log), "--samples", "100"]) == 0
+    out = capsys.readouterr().out
+    assert "MPC_THR_HOVER 0.45" in out and "verdict: satisfied" in out
