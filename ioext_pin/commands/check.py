@@ -222,8 +222,9 @@ def internal_report(platform: str | None, path: str) -> dict[str, object]:
             "hover": lin, "line": line}
 
 
-def envelope_thrust_demand(problem: QuadrotorProblem | ManipulatorProblem,
-                           envelope: Envelope) -> tuple[ThrustDemand, ...]:
+def envelope_thrust_demand(
+        problem: QuadrotorProblem | ManipulatorProblem | Px4CompositeProblem,
+        envelope: Envelope) -> tuple[ThrustDemand, ...]:
     """Per rotor, the thrust range the envelope asks for (collective thrust ``f3`` through the
     legacy mixer at zero torque; each auxiliary thrust state ``f1, f2, f4, ...`` directly)."""
     lo, hi = envelope.bounds(problem)

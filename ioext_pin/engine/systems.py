@@ -35,12 +35,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.lie import LieChain
 from ioext_pin.errors import ConfigError, GainError
+
+if TYPE_CHECKING:
+    from ioext_pin.engine.known_loop import KnownLoopSystem
 
 __all__ = [
     "Plant",
@@ -383,7 +387,7 @@ class InternalController:
         order-``i`` error); each polynomial ``s^r + K_{r-1} s^{r-1} + ... + K_0`` must be Hurwitz.
     """
 
-    def __init__(self, system: CompactSystem,
+    def __init__(self, system: CompactSystem | KnownLoopSystem,
                  gains: Sequence[Sequence[float] | np.ndarray]) -> None:
         from ioext_pin.engine.tracking import hurwitz_roots_check
 
@@ -397,7 +401,7 @@ class InternalController:
         self._gains_vec = np.concatenate([np.asarray(g) for g in gains])
 
     @classmethod
-    def default(cls, system: CompactSystem) -> InternalController:
+    def default(cls, system: CompactSystem | KnownLoopSystem) -> InternalController:
         """Gains from ``(s + DEFAULT_INTERNAL_POLE)^r_j`` for every primary output."""
         return cls(system, [np.poly(np.full(r, -DEFAULT_INTERNAL_POLE))[1:][::-1]
                             for r in system.rho1])

@@ -50,6 +50,7 @@ from ioext_pin.engine.certify import Certificate, certify, describe
 from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singular_mask
 from ioext_pin.engine.conditioning import rank as numerical_rank
 from ioext_pin.engine.envelope import Envelope
+from ioext_pin.engine.known_loop import KnownLoopSystem
 from ioext_pin.engine.lie import LieChain, is_structural_zero
 from ioext_pin.engine.operating import SINGULAR_SIGMA, hover_state
 from ioext_pin.engine.proof import ProofBudget
@@ -88,8 +89,9 @@ class IOExtProblem:
 
     Parameters
     ----------
-    system : CompactSystem
-        The composed system (:func:`ioext_pin.engine.systems.compose`).
+    system : CompactSystem or KnownLoopSystem
+        The composed system (:func:`ioext_pin.engine.systems.compose`), or a closed loop whose
+        internal controller is given as dynamics (:mod:`ioext_pin.engine.known_loop`).
     weight : float or None
         ``m g`` (N) for envelopes written in units of weight.
     ignored_state_names : sequence of str
@@ -114,7 +116,7 @@ class IOExtProblem:
         :class:`ConfigError` where they are undefined.
     """
 
-    def __init__(self, system: CompactSystem, *, weight: float | None = None,
+    def __init__(self, system: CompactSystem | KnownLoopSystem, *, weight: float | None = None,
                  ignored_state_names: Sequence[str] = (),
                  default_envelope: Envelope | None = None, description: str = "",
                  input_weights: Sequence[float] | None = None,

@@ -188,7 +188,7 @@ class Px4CompositeProblem(IOExtProblem):
         self.auxiliary_rotor_names = tuple(r.name for r in platform.auxiliary_rotors)
         self.signals = signals
         self._trim = trim
-        super().__init__(system, weight=float(platform.weight),  # type: ignore[arg-type]
+        super().__init__(system, weight=float(platform.weight),
                          default_envelope=composite_envelope(platform, params, system.state_names),
                          description=f"{platform.name} with PX4 {_release()} inside "
                                      f"(setpoints extended, aux: {aux_order} integrators)",
@@ -222,7 +222,8 @@ class Px4CompositeProblem(IOExtProblem):
         no_yaw[2] = 0.0                 # the allocator desaturates roll-pitch before adding yaw
         actuators = np.hstack([self._mix @ control, self._mix @ no_yaw])
         return ((np.hypot(vsp_ned[:, 0], vsp_ned[:, 1]) <= g("MPC_XY_VEL_MAX"))
-                & (vsp_ned[:, 2] >= -g("MPC_Z_VEL_MAX_UP")) & (vsp_ned[:, 2] <= g("MPC_Z_VEL_MAX_DN"))
+                & (vsp_ned[:, 2] >= -g("MPC_Z_VEL_MAX_UP"))
+                & (vsp_ned[:, 2] <= g("MPC_Z_VEL_MAX_DN"))
                 & (np.abs(col["vint_d"]) <= ONE_G)
                 & (body_z[2] >= math.cos(math.radians(g("MPC_TILTMAX_AIR"))))
                 & (thrust[0] >= max(g("MPC_THR_MIN"), 1e-3)) & (thrust[0] <= g("MPC_THR_MAX"))
