@@ -42,7 +42,7 @@ It runs step by step outside the compiled law (:class:`ioext_pin.sim.px4_step.Px
 pinocchio back-end), at PX4's loop rates, reading the velocity, acceleration, yaw and yaw-rate
 reference slots. The Theorem 1 outer loop is not valid on top of it (its reference assignment
 writes the top slots, which PX4 does not read): a Quad-IO run with it is reported
-``undefined`` (the analysis of that composite is issue 29's item 3).
+``undefined`` (the outer loop for PX4 is the composite's, :mod:`ioext_pin.px4.composite`).
 
 What the outer loop *assumes* is a separate choice (``internal_model = "FILE.toml"`` or a
 table of the same keys; ``ioext export --internal FILE``): :func:`assignment_for` builds the
@@ -137,7 +137,7 @@ def internal_spec_from(value: Any, base_dir: str | Path = "",
     if "kind" in value:
         if key != "internal":
             raise ConfigError(f"{key}.kind: the outer loop cannot assume PX4's controller "
-                              "(its reference assignment for PX4 is issue 29's item 3); "
+                              "(the loop for PX4 is the composite's: ioext check --internal px4); "
                               "fly it with [internal] kind = \"px4\"")
         return _px4_spec(value, key, base_dir)
     unknown = sorted(set(value) - {"mass", "inertia", "gains"})
