@@ -1,12 +1,16 @@
 """Issue 29 item 4: Scenario 1 flown with PX4's controller inside and the exact outer loop on top.
 
 The outer loop is Theorem 1 on the PX4 composite (:mod:`ioext_pin.px4.composite`): every 4 ms
-(250 Hz, a usual offboard rate; also 500 Hz) it reads the vehicle's measured state (position, velocity,
+(250 Hz, a usual offboard rate) it reads the vehicle's measured state (position, velocity,
 attitude, body rate), completes it with its **mirror** (PX4's integrators and filters, the
 collective thrust and its rate through the motor model, integrated by the loop itself from the
-continuous composite: PX4 does not publish them), computes ``u = Γ^-1 (w - l)`` with the
-engine's tracking law ``w`` on the outputs ``vx, vy, vz, psi, phi, theta``, integrates its own
-setpoint states and auxiliary chains over the period, and sends PX4 what PX4 reads: the
+continuous composite; in the ``synced`` runs the velocity and rate integrals are PX4's, which
+PX4 publishes: ``rate_ctrl_status``, and the acceleration setpoint of
+``vehicle_local_position_setpoint`` less the P, D and feed-forward terms), computes
+``u = Γ^-1 (w - l)`` with the engine's tracking law ``w`` (poles at ``-pole``) on the outputs
+``vx, vy, vz, psi, phi, theta``, integrates its own setpoint states and auxiliary chains over
+the period, and sends PX4 what PX4 reads (the mirror's values at mid-period: PX4 holds them
+until the next): the
 ``trajectory_setpoint`` velocity, acceleration feed-forward, yaw and yaw rate (converted to NED
 inside :class:`~ioext_pin.px4.loop.Px4Loop`), and the auxiliary rotors their ``d2f`` command.
 
@@ -90,26 +94,31 @@ def plant_step(platform: Platform, k: int) -> ca.Function:
 
 
 def mirror_step(problem: Px4CompositeProblem, tick: int) -> ca.Function:
-    """RK4 over one outer-loop period (``tick`` substeps of DT) of the composite, ``u`` held."""
+    """RK4 over one outer-loop period (``tick`` substeps of DT / 2 ... DT) of the composite with
+    ``u`` held: ``(x, u) -> (x at mid-period, x at the end)``."""
     x, u = problem.system.x, ca.SX.sym("u", problem.m)
     f = ca.Function("f", [x, u], [problem.open_loop_fn(x, u[:4], u[4:])])
-    s = x
-    for _ in range(tick):
+    s, h, mid = x, tick * DT / (2 * tick), x
+    for i in range(2 * tick):
         k1 = f(s, u)
-        k2 = f(s + DT / 2 * k1, u)
-        k3 = f(s + DT / 2 * k2, u)
-        k4 = f(s + DT * k3, u)
-        s = s + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("mirror", [x, u], [s])
+        k2 = f(s + h / 2 * k1, u)
+        k3 = f(s + h / 2 * k2, u)
+        k4 = f(s + h * k3, u)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if i == tick - 1:
+            mid = s
+    return ca.Function("mirror", [x, u], [mid, s])
 
 
 def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed: int,
         duration: float, problem: Px4CompositeProblem | None = None,
-        tick: int = 4) -> dict[str, object]:
+        tick: int = 4, pole: float = 3.0) -> dict[str, object]:
     """One flight (``mode`` ``"px4"``: PX4 alone; ``"exact"``: the outer loop on top with its
     mirror; ``"synced"``: the same with the mirror's integrals set to PX4's at every tick,
-    :func:`_sync`), the outer loop every ``tick`` plant steps. A
-    singular Γ ends the run as ``singular``."""
+    :func:`_sync`), the outer loop every ``tick`` plant steps with tracking poles at ``-pole``
+    (``(s + pole)^rho_i``). The setpoints sent are the mirror's at mid-period (PX4 holds
+    them until the next; the mid value halves the hold's lag). A singular Γ ends the run as
+    ``singular``."""
     k = len(model.auxiliary_rotors)
     step = plant_step(truth, k)
     loop = Px4Loop(params, Airframe.from_platform(model), (0, 4, 8, 12), 0.02)
@@ -127,7 +136,9 @@ def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed
         mirror = problem.hover_trim_state()
         mirror[names.index("vy")] = mirror[names.index("vsp_y")] = 1.0
         mirror[names.index("vint_d")] = 0.0                # PX4 boots with empty integrators
-        gains = TrackingGains.defaults(problem.output_names, problem.relative_degree)
+        gains = TrackingGains(problem.output_names, tuple(
+            tuple(float(c) for c in np.poly(np.full(r, -pole))[1:][::-1])
+            for r in problem.relative_degree))
         law = tracking_law_fn(gains)
         advance = mirror_step(problem, tick)
         rho = problem.relative_degree
@@ -156,9 +167,10 @@ def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed
                     status = f"singular at {t:.2f} s (Gamma of the mirror's state)"
                     break
                 log["inside"].append(bool(problem.limits_inactive(mirror[None])[0]))
-                mirror = np.asarray(advance(mirror, u), float).ravel()
-                s = dict(zip(names, mirror))
-                acc_ff = ENU_TO_NED @ np.asarray(ff(mirror)[6], float).ravel()  # NED -> ENU
+                sent, end = advance(mirror, u)
+                sent, mirror = (np.asarray(v, float).ravel() for v in (sent, end))
+                s = dict(zip(names, sent))
+                acc_ff = ENU_TO_NED @ np.asarray(ff(sent)[6], float).ravel()    # NED -> ENU
                 refs[[0, 4, 8]] = [s["vsp_x"], s["vsp_y"], s["vsp_z"]]
                 refs[[1, 5, 9]] = acc_ff
                 refs[12], refs[13] = s["psi_sp"], s["dpsi_sp"]
@@ -229,10 +241,11 @@ def main(seeds: int = 3, duration: float = 40.0) -> dict[str, object]:
         truth = model.with_mismatch(dm, dJ * random_symmetric_direction(
             np.random.default_rng(seed)))
         row: dict[str, object] = {"seed": seed, "mass_mismatch": dm, "inertia_mismatch": dJ}
-        for mode, tick in (("px4", 4), ("exact", 4), ("synced", 4), ("exact", 2), ("synced", 2)):
-            key = mode if mode == "px4" else f"{mode}_{int(round(1 / (tick * DT)))}hz"
+        for mode, tick, pole in (("px4", 4, 0.0), ("exact", 4, 6.0), ("synced", 4, 3.0),
+                                 ("synced", 4, 6.0), ("synced", 4, 10.0)):
+            key = mode if mode == "px4" else f"{mode}_{int(round(1 / (tick * DT)))}hz_pole{pole:g}"
             start = time.process_time()
-            row[key] = fly(model, truth, params, mode, seed, duration, problem, tick)
+            row[key] = fly(model, truth, params, mode, seed, duration, problem, tick, pole)
             row[key]["cpu_s"] = time.process_time() - start      # type: ignore[index]
             print(f"seed {seed} dm {dm:+.3f} dJ {dJ:+.3f} {key}: {row[key]}", flush=True)
         row["certified_quad_io"] = certified(seed, dm, dJ, duration)
@@ -241,7 +254,36 @@ def main(seeds: int = 3, duration: float = 40.0) -> dict[str, object]:
     data = {"duration": duration, "settle": SETTLE, "plant_dt": DT,
             "px4_parameters_changed": params.changed(), "runs": runs}
     (OUT / "px4_outer_loop.json").write_text(json.dumps(data, indent=2))
+    plot(data)
     return data
+
+
+def plot(data: dict[str, object]) -> None:
+    """RMS velocity error and roll/pitch per seed and controller (a diverged or singular run
+    is drawn at its value until it stopped, hollow)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = data["runs"]
+    assert isinstance(runs, list)
+    keys = [k for k in runs[0] if isinstance(runs[0][k], dict)]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, metric, label in ((axes[0], "rms_velocity_error", "RMS |v - v_d| (m/s)"),
+                              (axes[1], "rms_roll_pitch_deg", "RMS roll/pitch (deg)")):
+        for j, key in enumerate(keys):
+            for r in runs:
+                value = r[key].get(metric)
+                if value is None:
+                    continue
+                done = r[key]["status"] == "completed"
+                ax.semilogy(j + 0.1 * r["seed"], value, "o", color=f"C{j}",
+                            mfc=f"C{j}" if done else "none")
+        ax.set_xticks(range(len(keys)), keys, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel(label)
+    fig.suptitle("Scenario 1 with PX4 inside (hollow: the run did not complete)")
+    fig.tight_layout()
+    fig.savefig(OUT / "px4_outer_loop.png", dpi=110)
 
 
 if __name__ == "__main__":
