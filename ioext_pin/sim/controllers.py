@@ -358,9 +358,9 @@ class QuadIOController(Controller):
     def undefined_reason(self) -> str | None:
         if self.px4_inside:
             return ("the Theorem 1 outer loop is not valid with PX4's controller inside (its "
-                    "reference assignment writes the jerk/snap slots PX4 does not read; the loop for "
-                    "PX4 is the composite's: ioext check --internal px4): the run flew, "
-                    "tracking is not claimed")
+                    "reference assignment writes the jerk/snap slots PX4 does not read; the "
+                    "loop for PX4 is the composite's: ioext check --internal px4): the run "
+                    "flew, tracking is not claimed")
         return None
 
     def thrust_gain(self) -> float:
