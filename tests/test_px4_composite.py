@@ -191,3 +191,9 @@ def test_check_cli_px4(capsys) -> None:
     assert main(["check", "--internal", str(log), "--samples", "100"]) == 0
     out = capsys.readouterr().out
     assert "MPC_THR_HOVER 0.45" in out and "verdict: satisfied" in out
+    for bad, words in ((["borinot_fa2", "--internal", "px4"], "rigid platforms only"),
+                       (["--internal", "px4", "--aux", "static"], "does not apply"),
+                       (["--internal", "/no/such.ulg"], "not found")):
+        assert main(["check", *bad]) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1

@@ -91,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     refuse_if_too_large(f"check --samples {args.samples}",
                         estimate_memory((args.samples, _VALUES_PER_SAMPLE)),
                         args.samples * _SECONDS_PER_SAMPLE, hint="lower --samples")
-    px4 = px4_composite(args.platform, args.internal) if is_px4(args.internal) else None
+    px4 = (px4_composite(args.platform, args.internal, args.aux) if is_px4(args.internal)
+           else None)
     problem = px4 if px4 is not None else load_any_problem(args.platform, aux=args.aux)
     envelope = Envelope.load(args.envelope) if args.envelope else problem.default_envelope
     budget = ProofBudget(seconds=args.budget)
@@ -155,11 +156,21 @@ def is_px4(internal: str | None) -> bool:
     return internal is not None and (internal == "px4" or internal.lower().endswith(".ulg"))
 
 
-def px4_composite(platform: str | None, internal: str) -> Px4CompositeProblem:
+def px4_composite(platform: str | None, internal: str, aux: str) -> Px4CompositeProblem:
     """The vehicle with PX4 inside (:mod:`ioext_pin.px4.composite`): PX4 v1.15.2's defaults
-    for ``px4``, the parameters a ULog stored at boot for ``FILE.ulg``."""
+    for ``px4``, the parameters a ULog stored at boot for ``FILE.ulg``; a rigid platform, the
+    auxiliary actuation the composite's own (``--aux`` left at its default)."""
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.platforms.manipulator import is_manipulator
     from ioext_pin.platforms.model import load_platform
     from ioext_pin.px4.composite import build_composite
+
+    if aux != "double_integrator":
+        raise ConfigError(f"--aux {aux} does not apply with --internal {internal}: the PX4 "
+                          "composite puts three integrators on each auxiliary thrust")
+    if is_manipulator(platform):
+        raise ConfigError(f"--internal {internal} takes rigid platforms only: {platform} "
+                          "declares [[joints]]")
 
     params = None
     if internal != "px4":
