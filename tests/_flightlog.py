@@ -3,10 +3,8 @@ hidden parameters, the paper's low-pass actuation noise on the set-points."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
+from _analysis import analysis_module
 
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.flightlog.identify import IdentificationData
@@ -18,17 +16,7 @@ from ioext_pin.sim.noise import ActuationNoise
 DT = 0.004
 
 
-def _study_module():
-    """``analysis/identification_flight.py`` as a module (its hidden-model draw is shared)."""
-    spec = importlib.util.spec_from_file_location(
-        "identification_flight", Path(__file__).resolve().parent.parent / "analysis" /
-        "identification_flight.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-STUDY = _study_module()
+STUDY = analysis_module("identification_flight")
 
 
 def synthetic_data(platform, seed: int, samples: int = 3000, noise: bool = True):

@@ -5,10 +5,8 @@ roll and pitch near zero and tracks the velocity; with the default poles -3 it g
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
+from _analysis import analysis_module
 
 from ioext_pin.platforms.model import load_platform
 from ioext_pin.px4.composite import build_composite
@@ -17,12 +15,7 @@ from ioext_pin.px4.parameters import Px4Parameters
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location(
-        "px4_outer_loop", Path(__file__).resolve().parent.parent / "analysis" /
-        "px4_outer_loop.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return analysis_module("px4_outer_loop")
 
 
 def test_exact_loop_over_px4(study) -> None:
