@@ -295,6 +295,9 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         strict_json_dumps,
         write_json,
     )
+    from ioext_pin.platforms.manipulator import load_manipulator
+    from ioext_pin.sim.arm_hold import hold_scenario
+    from ioext_pin.sim.arm_metrics import arm_metrics
     from ioext_pin.sim.manipulator import ArmSimulation
     from ioext_pin.studies.figures import plot_arm_run, plot_run
 
@@ -302,6 +305,10 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         if given:
             raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
     seed = scenario.seed if args.seed is None else args.seed
+    manip = load_manipulator(scenario.platform_path)
+    reach = None
+    if scenario.arm.reach_fraction:                # scenario (a): the amplitude the arm absorbs
+        scenario, reach = hold_scenario(scenario, manip, manip.auxiliary_outputs)
     simulation = ArmSimulation(scenario)           # bad settings refused before any file
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({steps} steps of an aerial manipulator)",
@@ -320,7 +327,10 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         with atomic_target(out / f"{stem}{suffix}") as tmp:
             write(tmp)
         files.append(out / f"{stem}{suffix}")
-    run_record: dict[str, Any] = result.summary() | {"seed": seed}
+    metrics = arm_metrics(result, manip)
+    run_record: dict[str, Any] = result.summary() | {"seed": seed, "arm": metrics}
+    if reach is not None:
+        run_record["reach"] = reach.to_dict()
     errors = result.error_stats()
     payload = {"scenario": scenario.name, "seed": seed, "config": result.config,
                "runs": [run_record], "out": str(out)}
@@ -337,6 +347,22 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         for i, n in enumerate(result.output_names):
             late = float(np.abs(result.errors[tail, i]).max()) if tail.any() else float("nan")
             print(f"{n:<8} {errors[n]['mean'] or 0.0:10.3g} {late:17.3g}")
+        if reach is not None:
+            print(f"\nend effector held along {', '.join(reach.held)}: Lissajous amplitude "
+                  f"{reach.amplitude:.4g} m = {reach.fraction:g} x {reach.amplitude_max:.4g} m "
+                  f"(larger: {reach.limit})")
+        ee, vel = metrics["ee_position_error"], metrics["base_velocity_error"]
+        for label, entry, unit in (("end-effector position error", ee, "m"),
+                                   ("base velocity error", vel, "m/s")):
+            if entry["max"] is not None:
+                after = entry["max_after_settle"]
+                print(f"{label}: max {entry['max']:.3g} {unit}"
+                      + ("" if after is None else f", after 8 s {after:.3g} {unit}"))
+        print("joint margins (rad to the nearest limit): " + ", ".join(
+            f"{k} {v:.3g}" for k, v in metrics["joint_margins"].items() if v is not None))
+        for k, v in metrics["joint_torques"].items():
+            print(f"{k}: peak {v['peak']:.3g} N m of {v['effort']:g} "
+                  f"({100 * v['fraction_outside']:.3g} % of the run beyond)")
         print(f"status: {result.status}\n\nwrote {len(files)} files to {out}")
     for line in _actuator_warnings([run_record]):
         print(line, file=sys.stderr)

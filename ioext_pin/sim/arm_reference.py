@@ -41,17 +41,23 @@ class ArmMotion:
     """The arm's motion for an aerial manipulator: ``line`` (m, world) the end effector's
     straight move, from ``line_start`` (s) over ``line_duration`` (s, > 0); ``follow_base``:
     the end effector's reference moves with the base's desired path (else it holds its world
-    position)."""
+    position); ``reach_fraction`` in (0, 1]: scenario (a), the Lissajous scaled to this share of
+    the largest amplitude the arm absorbs with the end effector held
+    (:func:`ioext_pin.sim.arm_hold.hold_scenario`; 0: the amplitude as given)."""
 
     line: tuple[float, float, float] = (0.0, 0.0, 0.0)
     line_start: float = 2.0
     line_duration: float = 4.0
     follow_base: bool = True
+    reach_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         if not all(math.isfinite(v) for v in (*self.line, self.line_start)):
             raise ConfigError(f"arm.line and arm.line_start must be finite, got {self.line}, "
                               f"{self.line_start}")
+        if not 0.0 <= self.reach_fraction <= 1.0:
+            raise ConfigError(f"arm.reach_fraction must be in [0, 1] (0: off), got "
+                              f"{self.reach_fraction}")
         if not (math.isfinite(self.line_duration) and self.line_duration > 0.0):
             raise ConfigError(f"arm.line_duration must be a finite number > 0 s, got "
                               f"{self.line_duration}")

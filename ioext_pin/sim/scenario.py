@@ -29,7 +29,7 @@ paper's set-up)::
                 internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
-    [arm]  line, line_start, line_duration, follow_base   (aerial manipulators: the arm's motion)
+    [arm]  line, line_start, line_duration, follow_base, reach_fraction   (aerial manipulators: the arm's motion)
 
 Every relative path in a scenario file (``platform``, ``plant``, ``controller_library``,
 ``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
@@ -75,7 +75,7 @@ __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
-BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
+BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident", "arm_hold")
 CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
 
@@ -674,6 +674,8 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
     "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
+    "arm.reach_fraction": ("-", "scenario (a): the Lissajous scaled to this share of the largest "
+                                "amplitude the arm absorbs, end effector held (0: off)"),
 }
 
 
