@@ -58,12 +58,17 @@ class ManipulatorPlant:
             p_base, v_base = p, v
         return np.r_[p_base, pin.Quaternion(R).coeffs(), q], np.r_[R.T @ v_base, omega, dq]
 
-    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
-        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``."""
+    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                   external: np.ndarray | None = None) -> np.ndarray:
+        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``;
+        ``external``: generalized forces (``model.nv``, Pinocchio's velocity coordinates, e.g.
+        ``J^T F`` of a contact force) added to the actuation."""
         nj, model, data = self.nj, self.model, self.data
         qp, vp = self.configuration(z)
         wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
         tau = np.r_[wrench, np.zeros(nj)]
+        if external is not None:
+            tau = tau + external
         acc = np.zeros(model.nv)
         known = np.zeros(model.nv, bool)
         for k, joint in enumerate(self.manip.joints):

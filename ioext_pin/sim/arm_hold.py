@@ -34,7 +34,8 @@ from ioext_pin.platforms.manipulator import Manipulator
 from ioext_pin.sim.reference import LissajousReference
 from ioext_pin.sim.scenario import Scenario
 
-__all__ = ["HoldReach", "absorbable_amplitude", "hold_scenario", "lissajous_displacement"]
+__all__ = ["HoldReach", "ArmKinematics", "absorbable_amplitude", "hold_scenario",
+           "inverse_kinematics", "lissajous_displacement"]
 
 #: path samples per period in the continuation, Newton iterations per sample, residual (m)
 _SAMPLES, _ITERATIONS, _TOLERANCE = 400, 30, 1e-11
@@ -67,9 +68,10 @@ def lissajous_displacement(amplitude: float, frequency: float, t: np.ndarray) ->
     return amplitude * np.c_[np.cos(wt) - 1.0, 0.5 * np.sin(2.0 * wt), np.zeros_like(wt)]
 
 
-class _ArmKinematics:
-    """``r(q)``: the end effector relative to the regulated point (world axes, base level at
-    yaw ``psi``), as a function of the free joints' angles."""
+class ArmKinematics:
+    """``r(q)`` (m): the end effector relative to the regulated point along the world axes
+    ``held`` (indices of x, y, z), the base level at yaw ``psi`` (rad), as a function of the
+    angles of the joints ``free`` (indices into ``manip.joints``; the others at home)."""
 
     def __init__(self, manip: Manipulator, held: tuple[int, ...], free: tuple[int, ...],
                  psi: float) -> None:
@@ -99,18 +101,26 @@ class _ArmKinematics:
         return np.array(cols).T
 
 
-def _follow(kin: _ArmKinematics, target: np.ndarray, lower: np.ndarray,
+def inverse_kinematics(kin: ArmKinematics, goal: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+    """The free joints' angles with ``kin.r(q) = goal`` by Newton from ``q`` (least squares),
+    or None when it does not converge."""
+    for _ in range(_ITERATIONS):
+        res = kin.r(q) - goal
+        if np.max(np.abs(res)) < _TOLERANCE:
+            return q
+        q = q - np.linalg.lstsq(kin.jacobian(q), res, rcond=None)[0]
+    return None
+
+
+def _follow(kin: ArmKinematics, target: np.ndarray, lower: np.ndarray,
             upper: np.ndarray, times: np.ndarray) -> tuple[bool, str]:
     """Newton continuation of ``r(q) = target[k]`` along the samples; ``(True, "")`` when
     every sample is solved inside the limits, else ``(False, what failed)``."""
-    q = kin.q[list(kin.free)].copy()
+    q: np.ndarray | None = kin.q[list(kin.free)].copy()
     for k, goal in enumerate(target):
-        for _ in range(_ITERATIONS):
-            res = kin.r(q) - goal
-            if np.max(np.abs(res)) < _TOLERANCE:
-                break
-            q = q - np.linalg.lstsq(kin.jacobian(q), res, rcond=None)[0]
-        else:
+        assert q is not None
+        q = inverse_kinematics(kin, goal, q)
+        if q is None:
             return False, f"no inverse kinematics at t = {times[k]:.3g} s (out of reach)"
         outside = [(i, q[i]) for i in range(len(q)) if not lower[i] <= q[i] <= upper[i]]
         if outside:
@@ -138,7 +148,7 @@ def absorbable_amplitude(manip: Manipulator, outputs: tuple[str, ...], frequency
     if len(free) < len(held):
         raise ConfigError(f"arm.reach_fraction: {len(held)} end-effector axes held by "
                           f"{len(free)} free joints")
-    kin = _ArmKinematics(manip, held, free, yaw)
+    kin = ArmKinematics(manip, held, free, yaw)
     lower = np.array([manip.joints[k].lower for k in free])
     upper = np.array([manip.joints[k].upper for k in free])
     span = min(duration, 2.0 * math.pi / frequency)

@@ -30,7 +30,7 @@ import numpy as np
 from ioext_pin.errors import ConfigError
 from ioext_pin.sim.reference import Reference, ReferenceContext
 
-__all__ = ["ArmMotion", "ArmReference", "snap_profile"]
+__all__ = ["ArmMotion", "ArmReference", "ArmWallTask", "snap_profile"]
 
 #: Minimum-snap rest-to-rest profile ``s(tau)``, coefficients of tau^0..tau^7.
 _SNAP = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
@@ -61,6 +61,36 @@ class ArmMotion:
         if not (math.isfinite(self.line_duration) and self.line_duration > 0.0):
             raise ConfigError(f"arm.line_duration must be a finite number > 0 s, got "
                               f"{self.line_duration}")
+
+
+@dataclass(frozen=True)
+class ArmWallTask:
+    """Issue 26 scenario (b), the ``[arm_wall]`` table (:mod:`ioext_pin.sim.arm_wall`): the end
+    effector pushes the scenario's ``[wall]`` with ``force`` (N, > 0 makes a run this task; 0:
+    off). It approaches from ``approach_start`` (s) over ``approach_duration`` (s, minimum-snap)
+    to the depth ``(force / stiffness)^(2/3)`` beyond the wall (Hunt-Crossley's static
+    penetration for that force). Quad-IO adds to that reference the integral of ``force_gain``
+    (m/(N s), >= 0; 0: the depth alone) times the force error once the approach is done; the
+    plain vehicle's arm is its joint PD, ``joint_stiffness`` (N m/rad) and ``joint_damping`` (N m
+    s/rad) with gravity compensation, aimed so that it presses with ``force`` when the base
+    stays where it started."""
+
+    force: float = 0.0
+    approach_start: float = 0.5
+    approach_duration: float = 2.0
+    force_gain: float = 1.0e-3
+    joint_stiffness: float = 20.0
+    joint_damping: float = 1.0
+
+    def __post_init__(self) -> None:
+        for key in ("force", "approach_start", "force_gain"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"arm_wall.{key} must be a finite number >= 0, got {value}")
+        for key in ("approach_duration", "joint_stiffness", "joint_damping"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"arm_wall.{key} must be a finite number > 0, got {value}")
 
 
 def snap_profile(t: float, start: float, duration: float, order: int) -> np.ndarray:

@@ -30,6 +30,8 @@ paper's set-up)::
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
     [arm]  line, line_start, line_duration, follow_base, reach_fraction   (aerial manipulators: the arm's motion)
+    [arm_wall]  force, approach_start, approach_duration, force_gain, joint_stiffness,
+                joint_damping   (aerial manipulators: the end effector pushing the [wall])
 
 Every relative path in a scenario file (``platform``, ``plant``, ``controller_library``,
 ``internal``, ``internal_model``, ``reference.file``) is relative to the file's folder; one given
@@ -64,7 +66,7 @@ from ioext_pin.inputs import missing_path_problem, parse_toml, read_text_file
 from ioext_pin.platforms.files import BUNDLED_MANIPULATORS
 from ioext_pin.platforms.model import BUNDLED_PLATFORMS, platform_path
 from ioext_pin.schema import did_you_mean, finite_numbers
-from ioext_pin.sim.arm_reference import ArmMotion
+from ioext_pin.sim.arm_reference import ArmMotion, ArmWallTask
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, internal_spec_from
 from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
@@ -75,7 +77,7 @@ __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
-BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident", "arm_hold")
+BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident", "arm_hold", "arm_wall")
 CONTROLLER_NAMES = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
 
@@ -266,6 +268,8 @@ class Scenario:
     wall: Wall | None = None
     #: the arm's motion (aerial manipulators, ``ioext_pin.sim.arm_reference``)
     arm: ArmMotion = field(default_factory=ArmMotion)
+    #: the end effector pushing the wall (aerial manipulators, ``ioext_pin.sim.arm_wall``)
+    arm_wall: ArmWallTask = field(default_factory=ArmWallTask)
     #: folder of an exported library flying the Quad-IO loop
     #: (``ioext_pin.export.sim_controller``), or ""
     controller_library: str = ""
@@ -491,7 +495,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask,
 
 
 _TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits,
-           "wall": Wall, "arm": ArmMotion}
+           "wall": Wall, "arm": ArmMotion, "arm_wall": ArmWallTask}
 
 
 #: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
@@ -674,6 +678,14 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
     "arm.follow_base": ("-", "the end effector's reference moves with the base's path"),
+    "arm_wall.force": ("N", "aerial manipulator: the end effector's set force on the wall "
+                            "(0: off)"),
+    "arm_wall.approach_start": ("s", "when the end effector starts towards the wall"),
+    "arm_wall.approach_duration": ("s", "how long the approach lasts (minimum-snap), > 0"),
+    "arm_wall.force_gain": ("m/(N s)", "Quad-IO: integral gain of the force error on the end "
+                                       "effector's depth (0: none)"),
+    "arm_wall.joint_stiffness": ("N m/rad", "plain vehicle: the arm's joint PD stiffness"),
+    "arm_wall.joint_damping": ("N m s/rad", "plain vehicle: the arm's joint PD damping"),
     "arm.reach_fraction": ("-", "scenario (a): the Lissajous scaled to this share of the largest "
                                 "amplitude the arm absorbs, end effector held (0: off)"),
 }
@@ -707,7 +719,7 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
               "realism": base.realism, "initial": base.initial, "limits": base.limits,
               "gains": base.gains, "force_task": base.force_task, "wall": Wall(),
-              "arm": base.arm}
+              "arm": base.arm, "arm_wall": base.arm_wall}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():
         doc = (type(instance).__doc__ or "").strip().splitlines()[0]

@@ -111,20 +111,22 @@ def singular_at(matrix: str, cond: float, threshold: float, x: np.ndarray,
             f"{threshold:g} at x = {state_text(x, names)}")
 
 
-def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits) -> str | None:
+def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits, *,
+                       kind: str = "rotor", unit: str = "N") -> str | None:
     """``infeasible: ...`` naming every rotor whose demanded thrust left its range beyond the
     tolerance (module docstring), or None when each stays within it. ``actuators``: the rows of
-    :func:`~ioext_pin.sim.result.actuator_usage` (``excess`` and ``fraction_outside``)."""
+    :func:`~ioext_pin.sim.result.actuator_usage` (``excess`` and ``fraction_outside``);
+    ``kind``, ``unit``: what they are (an arm's joints: ``"joint"``, ``"N m"``)."""
     bad = []
     for a in actuators:
         lo, hi = a["range"]
         relative = a["excess"] / max(hi - lo, 1e-300)
         if (a["fraction_outside"] > limits.max_thrust_outside_fraction
                 or relative > limits.max_thrust_excess):
-            bad.append(f"rotor {a['name']} demanded {a['min_thrust']:.3g}..{a['max_thrust']:.3g}"
-                       f" N against [{lo:g}, {hi:g}] N, outside for "
-                       f"{100 * a['fraction_outside']:.1f} % of the run, by up to "
-                       f"{a['excess']:.3g} N ({100 * relative:.0f} % of the range)")
+            bad.append(f"{kind} {a['name']} demanded {a['min_thrust']:.3g}.."
+                       f"{a['max_thrust']:.3g} {unit} against [{lo:g}, {hi:g}] {unit}, outside "
+                       f"for {100 * a['fraction_outside']:.1f} % of the run, by up to "
+                       f"{a['excess']:.3g} {unit} ({100 * relative:.0f} % of the range)")
     if not bad:
         return None
     return (f"{INFEASIBLE}: " + "; ".join(bad) + f" (tolerance: limits.max_thrust_outside_"
