@@ -301,6 +301,8 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
     from ioext_pin.sim.manipulator import ArmSimulation
     from ioext_pin.studies.figures import plot_arm_run, plot_run
 
+    if scenario.arm_wall.force > 0.0:
+        return _run_arm_wall(scenario, args)
     for given, flag in ((args.mc, "--mc"), (args.study, "--study"), (args.ulog, "--ulog")):
         if given:
             raise ConfigError(f"{flag}: not for an aerial manipulator (one run, step by step)")
@@ -370,6 +372,99 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
         print(f"ioext: run quad-io (seed {seed}) {result.status}", file=sys.stderr)
         return EXIT_NEGATIVE
     return 0
+
+
+def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
+    """Scenario (b) of an aerial manipulator (:mod:`ioext_pin.sim.arm_wall`): each controller
+    once (``<scenario>_<controller>.npz``, the run and arm figures, ``summary.json``), or with
+    ``--study`` the seeded comparison (:mod:`ioext_pin.studies.arm_wall`, ``--mc N`` seeds from
+    ``--seed``, default 3); exit 1 when a run that is not the baseline failed (``--strict``:
+    any), 0 after a study."""
+    from functools import partial
+
+    from tqdm import tqdm
+
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.limits import estimate_memory, refuse_if_too_large
+    from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
+    from ioext_pin.platforms.manipulator import load_manipulator
+    from ioext_pin.sim.arm_metrics import arm_metrics
+    from ioext_pin.sim.arm_wall import ArmWallSimulation, contact_metrics
+    from ioext_pin.sim.status import failed
+    from ioext_pin.studies.arm_wall import CASES, wall_study
+    from ioext_pin.studies.figures import plot_arm_run, plot_run
+
+    if args.ulog:
+        raise ConfigError("--ulog: not for an aerial manipulator")
+    if args.mc is not None and not args.study:
+        raise ConfigError("--mc: the wall scenario's seeds are a --study (--study --mc N)")
+    seed = scenario.seed if args.seed is None else args.seed
+    controllers = scenario.controllers
+    sims = {c: ArmWallSimulation(scenario, c) for c in controllers}   # bad settings refused
+    seeds = list(range(seed, seed + (args.mc or 3))) if args.study else [seed]
+    runs = len(controllers) * (len(seeds) * (len(CASES) - 1) + 1 if args.study else 1)
+    steps = scenario.steps + 1
+    refuse_if_too_large(f"simulate ({runs} runs of {steps} steps of an aerial manipulator)",
+                        estimate_memory((steps, _VALUES_PER_STEP)),
+                        runs * steps * scenario.substeps * 4 * _ARM_SECONDS_PER_STEP,
+                        hint="lower duration or --mc")
+    out = output_dir(args.out, NAME, scenario.name, force=args.force)
+    if args.study:
+        with tqdm(total=runs, desc=f"{scenario.name} study", unit="run", file=sys.stderr,
+                  disable=args.json) as bar:
+            def done(label: str) -> None:
+                bar.set_postfix_str(label)
+                bar.update(1)
+
+            payload = wall_study(scenario, seeds, out, compress=args.compress, progress=done)
+        if args.json:
+            print(strict_json_dumps(payload, indent=1))
+        else:
+            for key, row in payload["summary"].items():
+                error = row["force_error_mean"]
+                print(f"{key:<24} completed {row['completed']}/{row['runs']}, contact lost in "
+                      f"{row['contact_lost_runs']}, mean |F_n - F| "
+                      f"{'-' if error is None else f'{error:.3g} N'}")
+            print(f"\nwrote the study (seeds {seeds[0]}..{seeds[-1]}) to {out}")
+        return 0
+    task, manip = scenario.arm_wall, load_manipulator(scenario.platform_path)
+    records = []
+    for controller, sim in sims.items():
+        with tqdm(total=scenario.duration, desc=f"{scenario.name} ({controller})", unit="s",
+                  file=sys.stderr, disable=args.json,
+                  bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
+            result = sim.run(seed=seed, progress=lambda t: bar.update(t - bar.n))
+        stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
+        for suffix, write in ((".npz", partial(result.save, compress=args.compress)),
+                              (".png", partial(plot_run, result)),
+                              ("_arm.png", partial(plot_arm_run, result))):
+            with atomic_target(out / f"{stem}{suffix}") as tmp:
+                write(tmp)
+        records.append(result.summary() | {"controller": controller, "seed": seed,
+                                           "arm": arm_metrics(result, manip),
+                                           "contact": contact_metrics(
+                                               result, task.force,
+                                               task.approach_start + task.approach_duration)})
+    payload = {"scenario": scenario.name, "seed": seed, "runs": records, "out": str(out)}
+    write_json(out / "summary.json", payload)
+    if args.json:
+        print(strict_json_dumps(payload, indent=1))
+    else:
+        for r in records:
+            c = r["contact"]
+            error = c["force_error_mean"]
+            print(f"{r['controller']:<8} {r['status']}\n         contact losses {c['contact_losses']}"
+                  f", mean |F_n - {task.force:g} N| "
+                  f"{'-' if error is None else f'{error:.3g} N'} (hold window)")
+        print(f"\nwrote {3 * len(records) + 1} files to {out}")
+    bad = [r for r in records if failed(r["status"])
+           and (args.strict or r["controller"] != scenario.baseline)]
+    for r in records:
+        if failed(r["status"]):
+            print(f"ioext: run {r['controller']} (seed {seed}) {r['status']}"
+                  + ("" if r in bad else " (the scenario's baseline: expected, not counted "
+                     "without --strict)"), file=sys.stderr)
+    return EXIT_NEGATIVE if bad else 0
 
 
 def run(args: argparse.Namespace) -> int:
