@@ -67,8 +67,6 @@ class ManipulatorPlant:
         qp, vp = self.configuration(z)
         wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
         tau = np.r_[wrench, np.zeros(nj)]
-        if external is not None:
-            tau = tau + external
         acc = np.zeros(model.nv)
         known = np.zeros(model.nv, bool)
         for k, joint in enumerate(self.manip.joints):
@@ -79,6 +77,8 @@ class ManipulatorPlant:
                 wn, zeta = joint.bandwidth, joint.damping_ratio
                 acc[6 + k] = wn ** 2 * (c2[k] - z[12 + k]) - 2 * zeta * wn * z[12 + nj + k]
                 known[6 + k] = True
+        if external is not None:
+            tau = tau + external
         M = pin.crba(model, data, qp)
         M = np.triu(M) + np.triu(M, 1).T
         nle = pin.nonLinearEffects(model, data, qp, vp)
