@@ -386,7 +386,13 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
 
     from ioext_pin.errors import ConfigError
     from ioext_pin.limits import estimate_memory, refuse_if_too_large
-    from ioext_pin.outputs import atomic_target, output_dir, safe_name, strict_json_dumps, write_json
+    from ioext_pin.outputs import (
+        atomic_target,
+        output_dir,
+        safe_name,
+        strict_json_dumps,
+        write_json,
+    )
     from ioext_pin.platforms.manipulator import load_manipulator
     from ioext_pin.sim.arm_metrics import arm_metrics
     from ioext_pin.sim.arm_wall import ArmWallSimulation, contact_metrics
@@ -428,7 +434,7 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
             print(f"\nwrote the study (seeds {seeds[0]}..{seeds[-1]}) to {out}")
         return 0
     task, manip = scenario.arm_wall, load_manipulator(scenario.platform_path)
-    records = []
+    records: list[dict[str, Any]] = []
     for controller, sim in sims.items():
         with tqdm(total=scenario.duration, desc=f"{scenario.name} ({controller})", unit="s",
                   file=sys.stderr, disable=args.json,
@@ -453,8 +459,8 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
         for r in records:
             c = r["contact"]
             error = c["force_error_mean"]
-            print(f"{r['controller']:<8} {r['status']}\n         contact losses {c['contact_losses']}"
-                  f", mean |F_n - {task.force:g} N| "
+            print(f"{r['controller']:<8} {r['status']}\n         contact losses "
+                  f"{c['contact_losses']}, mean |F_n - {task.force:g} N| "
                   f"{'-' if error is None else f'{error:.3g} N'} (hold window)")
         print(f"\nwrote {3 * len(records) + 1} files to {out}")
     bad = [r for r in records if failed(r["status"])

@@ -44,7 +44,7 @@ import pinocchio as pin
 
 from ioext_pin.engine.tracking import tracking_law
 from ioext_pin.errors import ConfigError, SingularityError
-from ioext_pin.platforms.manipulator import Manipulator, load_manipulator
+from ioext_pin.platforms.manipulator import Manipulator
 from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
 from ioext_pin.sim.arm_hold import ArmKinematics, inverse_kinematics
@@ -251,7 +251,8 @@ class ArmWallSimulation:
         n = np.array(self.wall.normal)
         start = self._start_depth(x)
         line = (self.wall.offset + self.depth - start) * n
-        motion = ArmMotion(line=tuple(float(v) for v in line), line_start=task.approach_start,
+        motion = ArmMotion(line=(float(line[0]), float(line[1]), float(line[2])),
+                           line_start=task.approach_start,
                            line_duration=task.approach_duration, follow_base=False)
         y0 = sim.plant.outputs(x[:nz], problem.output_names)
         ref = ArmReference(sc.reference, motion, problem.output_names, sim.rho, y0)

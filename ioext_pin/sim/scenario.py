@@ -29,7 +29,8 @@ paper's set-up)::
                 internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
-    [arm]  line, line_start, line_duration, follow_base, reach_fraction   (aerial manipulators: the arm's motion)
+    [arm]  line, line_start, line_duration, follow_base, reach_fraction   (aerial manipulators:
+           the arm's motion)
     [arm_wall]  force, approach_start, approach_duration, force_gain, joint_stiffness,
                 joint_damping   (aerial manipulators: the end effector pushing the [wall])
 
