@@ -186,13 +186,16 @@ def test_wall_refusals():
         load_scenario("arm_wall", ["arm_wall.force=-1"])
 
 
+def _cli_wall_args(out: Path) -> list[str]:
+    return ["simulate", "arm_wall", *sum((["--set", s] for s in QUICK), []), "--out", str(out),
+            "--json"]
+
+
 def test_cli_arm_wall(tmp_path, capsys):
     """Both controllers once: the plain vehicle is the baseline (its failure reported, exit 0
-    without --strict, 1 with it); files and the contact metrics in the summary."""
+    without --strict); files and the contact metrics in the summary."""
     out = tmp_path / "wall"
-    args = ["simulate", "arm_wall", *sum((["--set", s] for s in QUICK), []), "--out", str(out),
-            "--json"]
-    assert main(args) == 0
+    assert main(_cli_wall_args(out)) == 0
     runs = {r["controller"]: r for r in json.loads(capsys.readouterr().out)["runs"]}
     assert runs["quad-io"]["status"] == "completed"
     assert runs["quad"]["status"] != "completed"
@@ -200,7 +203,11 @@ def test_cli_arm_wall(tmp_path, capsys):
     for c in ("quad", "quad-io"):
         for suffix in (".npz", ".png", "_arm.png"):
             assert (out / f"arm_wall_{c}{suffix}").stat().st_size > 0
-    assert main([*args, "--strict", "--force"]) == 1
+
+
+@pytest.mark.slow
+def test_cli_arm_wall_strict_counts_the_baseline(tmp_path, capsys):
+    assert main([*_cli_wall_args(tmp_path / "wall"), "--strict"]) == 1
 
 
 @pytest.mark.slow

@@ -81,7 +81,8 @@ _ARM_SECONDS_PER_STEP = 2.0e-3
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", nargs="?", default=None,
-                        help="scenario1, scenario2, ident or a scenario TOML file")
+                        help="scenario1, scenario2, ident, arm_hold, arm_wall (aerial "
+                             "manipulators) or a scenario TOML file")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scenario key (dotted for tables, e.g. wall.offset=20); "
