@@ -157,21 +157,22 @@ class ArmWallSimulation:
         return F, J.T @ F, p
 
     def derivative(self, x: np.ndarray, c1: np.ndarray, u2: np.ndarray) -> np.ndarray:
-        """``x'`` with the applied ``c1 = [f3, tau]`` and joint torques ``u2`` held, the contact
-        force on the end effector; ``x = [z, f3, df3]``, ``f3``'s rate from ``c1``'s slot
-        ``d2f3`` is the caller's (``c1[0]`` is the applied thrust)."""
+        """``z'`` of the true plant (``x = [z, f3, df3]``, only ``z`` read) under the applied
+        ``c1 = [f3, tau]`` (N, N m), the joint torques ``u2`` (N m) and the contact force on the
+        end effector."""
         nz = self.sim.nz
         _, generalized, _ = self.contact(x[:nz])
         return self.plant.derivative(x[:nz], c1, u2, external=generalized)
 
-    def _step(self, x: np.ndarray, d2f3: float, noise_c1: np.ndarray, u2: np.ndarray,
-              dt: float, substeps: int) -> np.ndarray:
-        """``x(t + dt)``: RK4, ``substeps`` steps, ``[d2f3, tau]`` and ``u2`` held."""
+    def _step(self, x: np.ndarray, d2f3: float, f3_noise: float, tau: np.ndarray,
+              u2: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+        """``x(t + dt)``: RK4, ``substeps`` steps; the thrust is the state ``f3`` plus
+        ``f3_noise`` (N), its second derivative ``d2f3``, the torque ``tau`` and the joint
+        torques ``u2`` held."""
         nz, h = self.sim.nz, dt / substeps
-        tau = noise_c1[1:]
 
         def rate(s: np.ndarray) -> np.ndarray:
-            c1 = np.r_[s[nz] + noise_c1[0], tau]
+            c1 = np.r_[s[nz] + f3_noise, tau]
             return np.r_[self.derivative(s, c1, u2), s[nz + 1], d2f3]
 
         for _ in range(substeps):
@@ -336,7 +337,7 @@ class ArmWallSimulation:
                 zeta = zeta + dt * (yd[first[integral_outputs]] - row[sl["y"]][integral_outputs])
                 if ref.t >= hold_from:
                     correction += dt * task.force_gain * (task.force - fn)
-            x = self._step(x, float(v1[0]), np.r_[noise[k, 0], applied[1:]],
+            x = self._step(x, float(v1[0]), float(noise[k, 0]), applied[1:],
                            u2 + noise[k, 4:4 + nj], dt, sub)
             ref.advance(dt)
             if (k + 1) % _BLOCK == 0:
