@@ -58,10 +58,13 @@ class ManipulatorPlant:
             p_base, v_base = p, v
         return np.r_[p_base, pin.Quaternion(R).coeffs(), q], np.r_[R.T @ v_base, omega, dq]
 
-    def acceleration(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray
+    def acceleration(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                     external: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pinocchio ``(q, v, a)`` at ``z`` under ``c1, c2``: ``a`` the generalized
-        acceleration (local base acceleration, then the joints'), servo joints prescribed."""
+        acceleration (local base acceleration, then the joints'), servo joints prescribed;
+        ``external``: generalized forces (``model.nv``, Pinocchio's velocity coordinates, e.g.
+        ``J^T F`` of a contact force) added to the actuation."""
         nj, model, data = self.nj, self.model, self.data
         qp, vp = self.configuration(z)
         wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
@@ -76,6 +79,8 @@ class ManipulatorPlant:
                 wn, zeta = joint.bandwidth, joint.damping_ratio
                 acc[6 + k] = wn ** 2 * (c2[k] - z[12 + k]) - 2 * zeta * wn * z[12 + nj + k]
                 known[6 + k] = True
+        if external is not None:
+            tau = tau + external
         M = pin.crba(model, data, qp)
         M = np.triu(M) + np.triu(M, 1).T
         nle = pin.nonLinearEffects(model, data, qp, vp)
@@ -90,10 +95,12 @@ class ManipulatorPlant:
         qp, vp, acc = self.acceleration(z, c1, c2)
         return np.array(pin.rnea(self.model, self.data, qp, vp, acc)[6:])
 
-    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
-        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``."""
+    def derivative(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                   external: np.ndarray | None = None) -> np.ndarray:
+        """``z'`` under the primary actuation outputs ``c1`` and the auxiliary ``c2``, plus the
+        generalized forces ``external`` (:meth:`acceleration`)."""
         nj, model, data = self.nj, self.model, self.data
-        qp, vp, acc = self.acceleration(z, c1, c2)
+        qp, vp, acc = self.acceleration(z, c1, c2, external)
         if self.manip.internal_velocity == "com":
             pin.centerOfMass(model, data, qp, vp, acc)
             v_dot = np.array(data.acom[0])

@@ -110,23 +110,24 @@ def singular_at(matrix: str, cond: float, threshold: float, x: np.ndarray,
             f"{threshold:g} at x = {state_text(x, names)}")
 
 
-def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits) -> str | None:
+def feasibility_status(actuators: Sequence[dict[str, Any]], limits: Limits, *,
+                       kind: str = "rotor", unit: str = "N") -> str | None:
     """``infeasible: ...`` naming every rotor whose demanded thrust left its range beyond the
     tolerance (module docstring), or None when each stays within it. ``actuators``: the rows of
-    :func:`~ioext_pin.sim.result.actuator_usage` (``excess`` and ``fraction_outside``); a row
-    with ``kind`` and ``unit`` (an aerial manipulator's torque joint: ``"joint"``, ``"N m"``)
-    is judged the same way and named so (default ``"rotor"``, ``"N"``)."""
+    :func:`~ioext_pin.sim.result.actuator_usage` (``excess`` and ``fraction_outside``);
+    ``kind``, ``unit``: what they are (default ``"rotor"``, ``"N"``; an arm's joints:
+    ``"joint"``, ``"N m"``), unless a row says (its own ``kind`` and ``unit``)."""
     bad = []
     for a in actuators:
         lo, hi = a["range"]
-        kind, unit = a.get("kind", "rotor"), a.get("unit", "N")
+        what, per = a.get("kind", kind), a.get("unit", unit)
         relative = a["excess"] / max(hi - lo, 1e-300)
         if (a["fraction_outside"] > limits.max_thrust_outside_fraction
                 or relative > limits.max_thrust_excess):
-            bad.append(f"{kind} {a['name']} demanded {a['min_thrust']:.3g}.."
-                       f"{a['max_thrust']:.3g} {unit} against [{lo:g}, {hi:g}] {unit}, outside "
+            bad.append(f"{what} {a['name']} demanded {a['min_thrust']:.3g}.."
+                       f"{a['max_thrust']:.3g} {per} against [{lo:g}, {hi:g}] {per}, outside "
                        f"for {100 * a['fraction_outside']:.1f} % of the run, by up to "
-                       f"{a['excess']:.3g} {unit} ({100 * relative:.0f} % of the range)")
+                       f"{a['excess']:.3g} {per} ({100 * relative:.0f} % of the range)")
     if not bad:
         return None
     return (f"{INFEASIBLE}: " + "; ".join(bad) + f" (tolerance: limits.max_thrust_outside_"
