@@ -159,6 +159,7 @@ def test_mass_mismatch_plant_scales_mass_keeps_com(borinot):
 QUICK = ["duration=4", "arm_wall.approach_start=0.2", "arm_wall.approach_duration=1.5"]
 
 
+@pytest.mark.slow
 def test_wall_io_settles_at_the_set_force_plain_does_not():
     """Noise free, nominal plant: Quad-IO's contact force settles within 3 % of the set 1 N
     (last 0.5 s), never losing contact; the plain vehicle (certified controller, joint PD)
@@ -191,6 +192,7 @@ def _cli_wall_args(out: Path) -> list[str]:
             "--json"]
 
 
+@pytest.mark.slow
 def test_cli_arm_wall(tmp_path, capsys):
     """Both controllers once: the plain vehicle is the baseline (its failure reported, exit 0
     without --strict); files and the contact metrics in the summary."""

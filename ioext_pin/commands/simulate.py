@@ -430,7 +430,7 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
     steps = scenario.steps + 1
     refuse_if_too_large(f"simulate ({runs} runs of {steps} steps of an aerial manipulator)",
                         estimate_memory((steps, _VALUES_PER_STEP)),
-                        runs * steps * scenario.substeps * 4 * _ARM_SECONDS_PER_STEP,
+                        runs * steps * scenario.substeps * 4 * _ARM_SECONDS_PER_STEP["pinocchio"],
                         hint="lower duration or --mc")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     if args.study:

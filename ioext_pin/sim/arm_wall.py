@@ -53,7 +53,7 @@ from ioext_pin.sim.manipulator import ArmSimulation, GammaCondition
 from ioext_pin.sim.noise import noise_channels
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import Scenario
-from ioext_pin.sim.status import SINGULAR, STOPPED, StatusChecker, feasibility_status
+from ioext_pin.sim.status import SINGULAR, StatusChecker, feasibility_status
 
 __all__ = ["ArmWallSimulation", "scaled_manipulator", "contact_metrics", "WALL_CONTROLLERS"]
 
@@ -291,10 +291,9 @@ class ArmWallSimulation:
             if not np.all(np.isfinite(x)):
                 end = k + 1
                 break
-            outside = sim._joint_outside(x)
-            if outside:
-                stop, end = (k, f"{STOPPED} by the joint limits at t = {times[k]:.3f} s: "
-                                f"{outside} (platform file)"), k
+            if sim.joints_outside(x[None, :])[0]:
+                stop = sim.joint_stop(k, x, times)
+                end = k
                 break
             F, generalized, p_ee = self.contact(x[:nz])
             fn = max(0.0, -float(np.dot(F, n)))

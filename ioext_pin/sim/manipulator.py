@@ -173,13 +173,13 @@ class ArmSimulation:
         u = problem.compensator(x, w)
         return u, problem.reference_assignment(x, u[:problem.p1])
 
-    def _joints_outside(self, x: np.ndarray) -> np.ndarray:
+    def joints_outside(self, x: np.ndarray) -> np.ndarray:
         """(N,) True at the states ``x`` (N, n) where a joint is beyond its position limits
         (the platform file's, within the URDF's)."""
         q = x[:, self._joint_columns]
         return np.any((q < self._joint_lower) | (q > self._joint_upper), axis=1)
 
-    def _joint_stop(self, k: int, x: np.ndarray, times: np.ndarray) -> tuple[int, str]:
+    def joint_stop(self, k: int, x: np.ndarray, times: np.ndarray) -> tuple[int, str]:
         """The stop at sample ``k`` (state ``x``) for the first joint beyond its limits:
         ``stopped by the joint limits at t = ... s: q_ALIAS = v outside [lower, upper]``."""
         for j, column in zip(self.manip.joints, self._joint_columns):
@@ -244,12 +244,12 @@ class ArmSimulation:
         outcome: list[tuple[int, _Stop]] = [(steps + 1, None)]
 
         def check(x: np.ndarray, r: np.ndarray, offset: int) -> bool:
-            outside = self._joints_outside(x)
+            outside = self.joints_outside(x)
             k = int(np.argmax(outside)) if outside.any() else len(x)
             if k and checker(x[:k], r[:k], offset):
                 return True
             if k < len(x):
-                outcome[0] = (offset + k, self._joint_stop(offset + k, x[k], times))
+                outcome[0] = (offset + k, self.joint_stop(offset + k, x[k], times))
                 return True
             if progress is not None:
                 progress(float(times[min(offset + len(x), steps)]))
@@ -277,8 +277,8 @@ class ArmSimulation:
             if not np.all(np.isfinite(x)):
                 end = k + 1                      # the checker names it: diverged
                 break
-            if self._joints_outside(x[None])[0]:
-                stop, end = self._joint_stop(k, x, times), k
+            if self.joints_outside(x[None])[0]:
+                stop, end = self.joint_stop(k, x, times), k
                 break
             try:
                 yd = ref.slots()
