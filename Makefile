@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
-.PHONY: demo test test-avx2 typecheck docs install browser bench clean
+.PHONY: demo test test-slow test-avx2 typecheck docs install browser bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -31,17 +31,21 @@ demo: $(STAMP)
 
 # the layer contract ([tool.importlinter] in pyproject.toml) first: an upward import fails at once
 # Lint (ruff, with import sorting), the layer contract (import-linter), types (mypy), then the
-# suite; every one must pass.
+# suite without the tests marked slow; every one must pass.
 test: $(STAMP) browser
 	$(VENV)/bin/ruff check ioext_pin tests analysis docs
 	$(VENV)/bin/lint-imports --no-cache
 	$(VENV)/bin/mypy
-	$(PY) -m pytest -n 2 -q
+	$(PY) -m pytest -n 2 -q -m "not slow"
+
+# The tests marked slow (whole demos, long studies, the wheel in a fresh venv; CI runs them)
+test-slow: $(STAMP) browser
+	$(PY) -m pytest -n 2 -q -m slow
 
 # The suite with every kernel built for AVX2 (CI runs it beside `make test` on AVX-512 machines:
 # both instruction sets must pass; IOEXT_ISA is refused where the CPU cannot run it)
 test-avx2: $(STAMP) browser
-	IOEXT_ISA=avx2 $(PY) -m pytest -n 2 -q
+	IOEXT_ISA=avx2 $(PY) -m pytest -n 2 -q -m "not slow"
 
 # mypy on the package (configuration: [tool.mypy] in pyproject.toml)
 typecheck: $(STAMP)
