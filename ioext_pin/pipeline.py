@@ -48,6 +48,9 @@ class Stage:
     seeded : the command samples at random and takes ``--seed`` (``ioext demo --seed S``).
     on_platform : the arguments that name a user's platform (``{platform}`` is replaced by it;
         left out for the bundled model): the platform is the model of every stage.
+    on_plant : the arguments that name a true plant other than the model (``{plant}``,
+        ``ioext demo --plant``): the stages that fly one; left out when ``on_platform``
+        already names ``{plant}`` (which stands for the platform without ``--plant``).
     after : keys of the stages whose output this one reads (``"*"``: every earlier stage);
         it starts only once they have finished.
     weight : its share of a demo's time (measured, rounded): when stages run concurrently the
@@ -62,23 +65,29 @@ class Stage:
     stdout: bool = False
     seeded: bool = False
     on_platform: tuple[str, ...] = ()
+    on_plant: tuple[str, ...] = ()
     after: tuple[str, ...] = ()
     weight: float = 1.0
 
     def arguments(self, out: str | Path, quick: bool = False, seed: int | None = None,
-                  platform: str | Path | None = None) -> list[str]:
+                  platform: str | Path | None = None,
+                  plant: str | Path | None = None) -> list[str]:
         """The argument vector for output folder ``out`` (``seed``: the ``--seed`` of a
         seeded stage, ``None`` keeps the command's default; ``platform``: the user's platform,
-        ``None`` the bundled model; ``{q_x}``, ``{q_y}``: an aerial manipulator's map axes,
-        :func:`joint_axes`)."""
-        args = (self.argv + (self.on_platform if platform is not None else ())
-                + (self.quick if quick else ()))
+        ``None`` the bundled model; ``plant``: the true plant flown, ``None`` the platform;
+        ``{q_x}``, ``{q_y}``: an aerial manipulator's map axes, :func:`joint_axes`)."""
+        args = self.argv + (self.on_platform if platform is not None else ())
+        if plant is not None and not any("{plant}" in a for a in args):
+            args += self.on_plant
+        args += self.quick if quick else ()
         if seed is not None and self.seeded:
             args += ("--seed", str(seed))
         axes = joint_axes(platform) if any("{q_" in a for a in args) else ("", "")
         return [a.replace("{folder}", f"{out}/{self.folder}")
                 .replace("{file}", f"{out}/{self.shown()}").replace("{out}", str(out))
-                .replace("{platform}", str(platform)).replace("{q_x}", axes[0])
+                .replace("{platform}", str(platform))
+                .replace("{plant}", str(platform if plant is None else plant))
+                .replace("{q_x}", axes[0])
                 .replace("{q_y}", axes[1]) for a in args]
 
     def where(self, out: str | Path) -> Path:
@@ -113,9 +122,10 @@ class Stage:
         return self.path(out) if self.stdout else Path(out) / f"logs/{self.key}.txt"
 
     def command(self, out: str | Path = "{out}", quick: bool = False,
-                seed: int | None = None, platform: str | Path | None = None) -> str:
+                seed: int | None = None, platform: str | Path | None = None,
+                plant: str | Path | None = None) -> str:
         """The shell command line that regenerates this stage's part."""
-        line = "ioext " + shlex.join(self.arguments(out, quick, seed, platform))
+        line = "ioext " + shlex.join(self.arguments(out, quick, seed, platform, plant))
         return line + (f" > {self.path(out)}" if self.stdout else "")
 
 
@@ -134,8 +144,8 @@ _SCENARIO2 = Stage(
     "scenario2", ("simulate", "scenario2", "--study", "--mc", str(DEMO_RUNS["scenario2"]),
                   "--out", "{folder}", "--force"), folder="scenario2",
     files=("*.json", "*.png", "*.csv", *PLAYED, "*.npz"), quick=("--set", "duration=12"),
-    seeded=True, on_platform=("--set", "platform={platform}", "--plant", "{platform}"),
-    weight=10.0)
+    seeded=True, on_platform=("--set", "platform={platform}", "--plant", "{plant}"),
+    on_plant=("--plant", "{plant}"), weight=10.0)
 
 STAGES: tuple[Stage, ...] = (
     Stage("platform", ("platform", "--json"), files=("platform.json",), stdout=True,
@@ -155,11 +165,12 @@ STAGES: tuple[Stage, ...] = (
           seeded=True, on_platform=("{platform}",), weight=4.0),
     Stage("verify", ("verify", "--out", "{folder}", "--force"), folder="verify",
           files=("verify.json", "*.png", "*.npz"), quick=("--quick",), seeded=True,
-          on_platform=("{platform}",), weight=6.0),
+          on_platform=("{platform}",), on_plant=("--plant", "{plant}"), weight=6.0),
     Stage("scenario1", ("simulate", "scenario1", "--study", "--mc", str(DEMO_RUNS["scenario1"]),
                         "--out", "{folder}", "--force"), folder="scenario1",
           files=("*.json", "*.png", "*.csv", "*.npz"), quick=("--mc", "2", "--set", "duration=6"),
-          seeded=True, on_platform=("--set", "platform={platform}"), weight=8.0),
+          seeded=True, on_platform=("--set", "platform={platform}"),
+          on_plant=("--plant", "{plant}"), weight=8.0),
     _SCENARIO2,
     Stage("playback", ("play", *("{out}/" + _SCENARIO2.shown(name) for name in PLAYED),
                        "--html", "{file}"), files=("playback.html",),

@@ -12,7 +12,10 @@ Results, warnings and errors are printed whatever the verbosity.
 
 :func:`compile_notice` says, once per command and where a bar would be drawn, that the first
 run compiles kernels and about how long that takes (the compile cache,
-:mod:`ioext_pin.codegen`, knows what is missing and what it cost before).
+:mod:`ioext_pin.codegen`, knows what is missing and what it cost before). A command run by
+another (a stage of ``ioext demo``, whose standard error is a log file) hands its notice to the
+outer command instead (:func:`relayed_compile_notices`), which shows one line for all its
+stages on its own terminal.
 """
 
 from __future__ import annotations
@@ -21,13 +24,13 @@ import math
 import os
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 
 __all__ = ["progress_enabled", "no_progress", "QUIET", "NORMAL", "VERBOSE", "verbosity",
            "verbosity_level", "note", "detail", "compile_notice", "reset_compile_notice",
-           "NOTICE_SECONDS"]
+           "relayed_compile_notices", "compile_notice_line", "NOTICE_SECONDS"]
 
 #: the verbosity levels: ``-q``, default, ``-v``
 QUIET, NORMAL, VERBOSE = -1, 0, 1
@@ -90,25 +93,51 @@ def detail(text: str) -> None:
 
 _notice_lock = threading.Lock()
 _notice_shown = False
+#: where the notices go instead of the terminal (:func:`relayed_compile_notices`); a module
+#: global, not a context variable, so that the compiler threads of a command see it too
+_relay: Callable[[int, float], None] | None = None
+
+
+def compile_notice_line(kernels: int, seconds: float) -> str:
+    """``ioext: compiling N kernels (first run, ~M s)`` for ``kernels`` kernels expected to
+    take ``seconds`` (wall, s; rounded up)."""
+    what = "kernel" if kernels == 1 else "kernels"
+    return f"ioext: compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)"
 
 
 def compile_notice(kernels: int, seconds: float) -> bool:
-    """Print ``ioext: compiling N kernels (first run, ~M s)`` on standard error before a
-    compile of ``kernels`` kernels expected to take ``seconds`` (wall, s): only the first time
-    in a command (:func:`reset_compile_notice`), only when ``seconds`` reaches
-    :data:`NOTICE_SECONDS` and a progress bar may be drawn (:func:`progress_enabled`).
-    Returns whether it was printed."""
+    """Print :func:`compile_notice_line` on standard error before a compile of ``kernels``
+    kernels expected to take ``seconds`` (wall, s): only the first time in a command
+    (:func:`reset_compile_notice`), only when ``seconds`` reaches :data:`NOTICE_SECONDS` and a
+    progress bar may be drawn (:func:`progress_enabled`). Within
+    :func:`relayed_compile_notices` the notice goes to the relay, whatever this command's
+    terminal. Returns whether it was printed or relayed."""
     global _notice_shown
-    if kernels <= 0 or seconds < NOTICE_SECONDS or not progress_enabled():
+    relay = _relay
+    if kernels <= 0 or seconds < NOTICE_SECONDS or (relay is None and not progress_enabled()):
         return False
     with _notice_lock:
         if _notice_shown:
             return False
         _notice_shown = True
-    what = "kernel" if kernels == 1 else "kernels"
-    print(f"ioext: compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)",
-          file=sys.stderr, flush=True)
+    if relay is not None:
+        relay(kernels, seconds)
+    else:
+        print(compile_notice_line(kernels, seconds), file=sys.stderr, flush=True)
     return True
+
+
+@contextmanager
+def relayed_compile_notices(relay: Callable[[int, float], None]) -> Iterator[None]:
+    """Within the block (a command run by another: a stage of ``ioext demo``) each command's
+    first compile notice calls ``relay(kernels, seconds)`` instead of being printed: the outer
+    command decides whether and where it is shown."""
+    global _relay
+    before, _relay = _relay, relay
+    try:
+        yield
+    finally:
+        _relay = before
 
 
 def reset_compile_notice() -> None:

@@ -1,4 +1,4 @@
-"""``ioext demo [PLATFORM] [--out DIR] [--quick] [--jobs N]``: the main job on a platform
+"""``ioext demo [PLATFORM] [--plant PLANT] [--out DIR] [--quick] [--jobs N]``: the main job on a platform
 (default the bundled Quad-IO), writing every report into ``DIR`` (default: a fresh folder
 ``$IOEXT_RUNS_DIR/demo-<platform>-<UTC time>``, :func:`ioext_pin.outputs.output_dir`).
 
@@ -6,7 +6,10 @@ Runs the stages of :mod:`ioext_pin.pipeline` -- the same sub-commands a user wou
 stage's command line is also the way to regenerate its part -- and ends with the one-page
 report, whose path it prints. ``PLATFORM`` (a file or a bundled name) is the model of every
 stage and the true plant of both scenarios (Scenario 2 then flies it into the wall, tool tip from
-its ``[tool]`` when it has one).
+its ``[tool]`` when it has one). ``--plant PLANT`` flies another true plant (a file or a bundled
+name) in the stages that fly one -- the verification and both scenarios (their ``--plant``) --
+with ``PLATFORM`` still the model of every stage; ``logs/stages.json`` (``plant``) and the
+report's first screen say which plant flew. An aerial manipulator's demo takes no ``--plant``.
 
 An aerial manipulator (a platform file with ``[[joints]]``) runs
 :data:`~ioext_pin.pipeline.ARM_STAGES` instead: the check, a map over two joint angles, the hover
@@ -16,7 +19,9 @@ verification, one noise-free Scenario 1 run, its playback and the C export with 
 forked process that inherits this one's imports (:func:`ioext_pin.pipeline.schedule`: the
 heaviest ready stage first; playback waits for Scenario 2, the report for every stage). Each
 stage's standard output goes to its file as in a sequential run; its standard error (progress,
-warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails. ``--jobs 1``
+warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails; the first long compile a stage announces is relayed to
+this process, which prints the one compile notice (:func:`ioext_pin.terminal.compile_notice`)
+for the whole demo. ``--jobs 1``
 (and a platform without ``fork``) runs the stages one after the other in this process, in
 :data:`~ioext_pin.pipeline.STAGES` order, with their standard error on the terminal.
 ``logs/stages.json`` records each stage's command line, exit code, wall time, CPU time (its
@@ -46,8 +51,18 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import TextIO
 
-from ioext_pin.commands._args import add_jobs_argument, add_platform_argument, non_negative_int
-from ioext_pin.terminal import note
+from ioext_pin.commands._args import (
+    add_jobs_argument,
+    add_plant_option,
+    add_platform_argument,
+    non_negative_int,
+)
+from ioext_pin.terminal import (
+    compile_notice_line,
+    note,
+    progress_enabled,
+    relayed_compile_notices,
+)
 
 NAME = "demo"
 HELP = "run the main job on a platform (default the bundled Quad-IO), all reports in one folder"
@@ -58,6 +73,7 @@ VERDICT_CODES = (0, 1)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_platform_argument(parser, "the platform of every stage: platform file")
+    add_plant_option(parser, "the platform; flown by verify, scenario1 and scenario2")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="output folder (default: a fresh folder "
                              "$IOEXT_RUNS_DIR/demo-<platform>-<UTC time>, base ./ioext-runs; "
@@ -107,13 +123,32 @@ class _Tee:
             stream.flush()
 
 
+#: a stage's compile notice handed to the demo: ``relay(kernels, seconds)``
+_Relay = Callable[[int, float], None]
+
+
+class _CompileNotice:
+    """The demo's one compile notice: the first compile any stage announces (relayed,
+    :func:`~ioext_pin.terminal.relayed_compile_notices`) is printed once on the demo's standard
+    error, when a progress bar may be drawn there (not with ``-q``, ``--no-progress``, nor on a
+    pipe: :func:`~ioext_pin.terminal.progress_enabled` where the demo starts)."""
+
+    def __init__(self) -> None:
+        self.stream, self.pending = sys.stderr, progress_enabled()
+
+    def __call__(self, kernels: int, seconds: float) -> None:
+        if self.pending:
+            self.pending = False
+            print(compile_notice_line(kernels, seconds), file=self.stream, flush=True)
+
+
 def _run_here(main: Callable[[list[str]], int], argv: list[str], target: Path,
-              errors: Path | None = None) -> tuple[int, float]:
+              relay: _Relay, errors: Path | None = None) -> tuple[int, float]:
     """Run one stage in this process through the command line's ``main`` (the CLI passes it:
     commands do not import the CLI), its standard output into ``target`` (and a copy of its
-    standard error into ``errors``): (exit, CPU s)."""
+    standard error into ``errors``), its compile notice to ``relay``: (exit, CPU s)."""
     before = os.times()
-    with open(target, "w") as fh, redirect_stdout(fh):
+    with open(target, "w") as fh, redirect_stdout(fh), relayed_compile_notices(relay):
         if errors is None:
             code = main(argv)
         else:
@@ -140,12 +175,15 @@ def _messages(errors: Path, target: Path, code: int) -> list[str]:
 def _child(main: Callable[[list[str]], int], argv: list[str], target: Path, errors: Path,
            result: Connection) -> None:
     """Body of a forked stage process: standard output into ``target``, standard error (also
-    the C level's) into ``errors``; sends (exit, CPU s) back."""
+    the C level's) into ``errors``; sends ``("compile", kernels, seconds)`` before its first
+    long compile and ``("done", exit, CPU s)`` at the end."""
     with open(errors, "w") as err:
         os.dup2(err.fileno(), 2)
         with redirect_stderr(err):
-            outcome = _run_here(main, argv, target)
-    result.send(outcome)
+            code, cpu = _run_here(main, argv, target,
+                                  lambda kernels, seconds: result.send(
+                                      ("compile", kernels, seconds)))
+    result.send(("done", code, cpu))
     result.close()
 
 
@@ -156,6 +194,7 @@ class _Started:
                  target: Path, errors: Path, started: float) -> None:
         self.key, self.errors, self.started = key, errors, started
         self.clock = time.perf_counter()
+        self.code, self.cpu = 3, 0.0
         receive, send = mp.Pipe(duplex=False)
         self.result = receive
         self.process = mp.get_context("fork").Process(
@@ -163,12 +202,22 @@ class _Started:
         self.process.start()
         send.close()
 
-    def finish(self) -> _Outcome:
-        """Wait for the process and return its outcome (exit 3 when it died without one)."""
+    def receive(self, relay: _Relay) -> bool:
+        """Read the stage's next message: a compile it announces goes to ``relay``; True once
+        it has ended (its exit and CPU time read, or exit 3 when it died without them)."""
         try:
-            code, cpu = self.result.recv()
+            message = self.result.recv()
         except EOFError:                               # killed, or crashed in C code
-            code, cpu = 3, 0.0
+            return True
+        if message[0] == "compile":
+            relay(message[1], message[2])
+            return False
+        self.code, self.cpu = message[1], message[2]
+        return True
+
+    def finish(self) -> _Outcome:
+        """Wait for the ended process (:meth:`receive` True) and return its outcome."""
+        code, cpu = self.code, self.cpu
         self.process.join()
         if code == 3 and self.process.exitcode:
             print(f"ioext: internal error: demo stage '{self.key}' ended with exit status "
@@ -203,25 +252,35 @@ def run(args: argparse.Namespace) -> int:
     from ioext_pin.platforms.model import platform_path
     from ioext_pin.stage_verdicts import stage_verdict
 
+    seed = getattr(args, "seed", None)
+    plan = stages_for(args.platform)       # an aerial manipulator has its own stages
+    plant = getattr(args, "plant", None)
+    if plant is not None:
+        from ioext_pin.errors import ConfigError
+
+        if plan is not stages_for(None):
+            raise ConfigError("--plant: an aerial manipulator's demo flies its platform only")
+        if not platform_path(plant).is_file():
+            raise ConfigError(f"plant file not found: {plant}")
     # the demo replaces its own earlier output (a folder carrying ioext's marker) and refuses
     # any other non-empty folder; each stage then writes into its own subfolder
     out = output_dir(args.out, NAME, platform_path(args.platform).stem, force=True)
-    seed = getattr(args, "seed", None)
-    plan = stages_for(args.platform)       # an aerial manipulator has its own stages
     jobs = worker_count(getattr(args, "jobs", 1), len(plan)) if _can_fork() else 1
     stages: dict[str, dict[str, object]] = {}
     log: dict[str, object] = {"quick": bool(args.quick), "seed": seed, "platform": args.platform,
+                              "plant": plant,
                               "arm": plan is not stages_for(None), "jobs": jobs, "seconds": 0.0,
                               "failed": False, "failures": [], "stages": stages}
     (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
     running: dict[str, _Started] = {}
     failed: list[tuple[str, int]] = []
+    notice = _CompileNotice()                  # one compile notice for every stage
     clock = time.perf_counter()
 
     def record(stage: Stage, outcome: _Outcome) -> None:
         note(f"[demo]   {stage.key}: exit {outcome.code} in {outcome.seconds:.1f} s (CPU "
              f"{outcome.cpu_seconds:.1f} s) -> {stage.output_file(out)}")
-        entry = {"command": stage.command(".", args.quick, seed, args.platform),
+        entry = {"command": stage.command(".", args.quick, seed, args.platform, plant),
                  "exit": outcome.code, "seconds": round(outcome.seconds, 1),
                  "cpu_seconds": round(outcome.cpu_seconds, 1),
                  "started": round(outcome.started, 1)}
@@ -254,11 +313,11 @@ def run(args: argparse.Namespace) -> int:
                 stage = ready[0] if jobs == 1 else max(ready, key=lambda s: s.weight)
                 target = stage.output_file(out)
                 target.parent.mkdir(parents=True, exist_ok=True)
-                argv = stage.arguments(out, args.quick, seed, args.platform)
-                note(f"[demo] $ {stage.command(out, args.quick, seed, args.platform)}")
+                argv = stage.arguments(out, args.quick, seed, args.platform, plant)
+                note(f"[demo] $ {stage.command(out, args.quick, seed, args.platform, plant)}")
                 began = time.perf_counter()
                 if jobs == 1:
-                    code, cpu = _run_here(args._main, argv, target,
+                    code, cpu = _run_here(args._main, argv, target, notice,
                                           out / "logs" / f"{stage.key}.stderr.txt")
                     record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
                 else:
@@ -270,7 +329,8 @@ def run(args: argparse.Namespace) -> int:
                 break
             done = wait([r.result for r in running.values()])
             for key in [k for k, r in running.items() if r.result in done]:
-                record(stage_named(key), running.pop(key).finish())
+                if running[key].receive(notice):
+                    record(stage_named(key), running.pop(key).finish())
     except KeyboardInterrupt:
         for started in running.values():       # interrupted too (the same process group)
             started.process.join()
@@ -279,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
         report = stage_named("report")
         began = time.perf_counter()
         code, cpu = _run_here(args._main, report.arguments(out), report.output_file(out),
-                              out / "logs" / "report.stderr.txt")
+                              notice, out / "logs" / "report.stderr.txt")
         record(report, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
     if failed:
         key, code = failed[0]

@@ -17,6 +17,7 @@ from ioext_pin.report.summary import (
     WARN,
     alarm,
     logged_option,
+    plant_note,
     quick_note,
     stage_rows,
     theorem_line,
@@ -41,12 +42,13 @@ def stage_commands(out_dir: str | Path) -> dict[str, str]:
     log = stage_log(Path(out_dir))
     seed = log.get("seed") if isinstance(log.get("seed"), int) else None
     platform = log.get("platform") if isinstance(log.get("platform"), str) else None
+    plant = log.get("plant") if isinstance(log.get("plant"), str) else None
     recorded = as_dict(log.get("stages"))
     commands = {}
     for s in logged_stages(log):
         line = as_dict(recorded.get(s.key)).get("command")
         commands[s.key] = (line if isinstance(line, str)
-                           else s.command(".", log.get("quick") is True, seed, platform))
+                           else s.command(".", log.get("quick") is True, seed, platform, plant))
     return commands
 
 
@@ -70,7 +72,8 @@ def quick_label(out: Path, key: str) -> str:
 
 def first_screen(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
     """The first screen: ``alarm`` lines (red), ``theorem`` line and ``theorem_cls``,
-    ``headline`` (the paper's result) and ``headline_cls``, ``quick`` note, ``stages`` rows,
+    ``headline`` (the paper's result) and ``headline_cls``, ``quick`` note, ``plant`` (the
+    model and the plant flown), ``stages`` rows,
     ``facts`` (the sections' ``facts``, the headline left out) and ``cls`` of the whole (good
     only when nothing failed and Theorem 1 is proven)."""
     log = stage_log(out)
@@ -86,6 +89,6 @@ def first_screen(out: Path, facts: list[tuple[str, str]]) -> dict[str, Any]:
         row["reason"] = relative_text(row["reason"], out)
     return {"alarm": [relative_text(line, out) for line in lines], "theorem": theorem,
             "theorem_cls": theorem_cls, "headline": headline, "headline_cls": headline_cls,
-            "quick": quick_note(log), "stages": rows,
+            "quick": quick_note(log), "plant": plant_note(log), "stages": rows,
             "facts": [(label, value) for label, value in facts
                       if not label.startswith("the paper's result")], "cls": cls}

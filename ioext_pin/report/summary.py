@@ -1,5 +1,6 @@
 """The report's first screen, from parsed artifacts: what failed (in red, first), every stage's
-status, Theorem 1's proof status, the paper's headline result and how quick the run was.
+status, Theorem 1's proof status, the paper's headline result, how quick the run was and which
+plant flew.
 
 Plain data in, plain strings out (the template escapes them); nothing here reads a file: the
 section readers (:mod:`ioext_pin.report.stages`, :mod:`ioext_pin.report.scenario2`, ...) parse
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import shlex
 from collections.abc import Iterable
+from pathlib import PurePath
 from typing import Any
 
 from ioext_pin.formatting import format_number
@@ -20,7 +22,7 @@ from ioext_pin.pipeline import ARM_STAGES, STAGES
 from ioext_pin.report.text import as_dict, as_list
 
 __all__ = ["stage_rows", "alarm", "logged_option", "theorem_line", "proof_reading", "quick_note",
-           "paper_headline", "run_length", "study_counts", "GOOD", "BAD", "WARN"]
+           "plant_note", "paper_headline", "run_length", "study_counts", "GOOD", "BAD", "WARN"]
 
 GOOD, BAD, WARN = "good", "bad", "warn"
 _MAX_REASON = 300          # characters of a stage's reason on the first screen
@@ -170,6 +172,22 @@ def quick_note(log: dict[str, Any]) -> str | None:
     return ("QUICK RUN (ioext demo --quick), numbers are smoke-test sized, not the paper's"
             + (": " + "; ".join(parts) if parts else "")
             + ". Run `ioext demo` without --quick for the full studies.")
+
+
+def plant_note(log: dict[str, Any]) -> str | None:
+    """The model of the demo's stages and the true plant its flying stages (verify, Scenario 1,
+    Scenario 2) flew, from the log's ``platform`` and ``plant`` (``ioext demo PLATFORM --plant
+    PLANT``; file names, not paths); None without a log."""
+    if not log:
+        return None
+    platform, plant = log.get("platform"), log.get("plant")
+    model = PurePath(platform).name if isinstance(platform, str) else "the bundled Quad-IO"
+    if isinstance(plant, str):
+        return (f"Model: {model}; plant flown by verify, Scenario 1 and Scenario 2: "
+                f"{PurePath(plant).name} (--plant)")
+    if isinstance(platform, str):
+        return f"Model and plant flown: {model}"
+    return "Model: the bundled Quad-IO; plant flown: each stage's default"
 
 
 def study_counts(rows: Iterable[Any]) -> dict[str, dict[str, int]]:
