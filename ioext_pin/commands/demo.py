@@ -1,5 +1,5 @@
-"""``ioext demo [PLATFORM] [--plant PLANT] [--out DIR] [--quick] [--jobs N]``: the main job on a platform
-(default the bundled Quad-IO), writing every report into ``DIR`` (default: a fresh folder
+"""``ioext demo [PLATFORM] [--plant PLANT] [--out DIR] [--quick] [--jobs N]``: the main job on
+a platform (default the bundled Quad-IO), writing every report into ``DIR`` (default: a fresh folder
 ``$IOEXT_RUNS_DIR/demo-<platform>-<UTC time>``, :func:`ioext_pin.outputs.output_dir`).
 
 Runs the stages of :mod:`ioext_pin.pipeline` -- the same sub-commands a user would, so each
@@ -19,9 +19,9 @@ verification, one noise-free Scenario 1 run, its playback and the C export with 
 forked process that inherits this one's imports (:func:`ioext_pin.pipeline.schedule`: the
 heaviest ready stage first; playback waits for Scenario 2, the report for every stage). Each
 stage's standard output goes to its file as in a sequential run; its standard error (progress,
-warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails; the first long compile a stage announces is relayed to
-this process, which prints the one compile notice (:func:`ioext_pin.terminal.compile_notice`)
-for the whole demo. ``--jobs 1``
+warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails; the first
+long compile a stage announces is relayed to this process, which prints the one compile notice
+(:func:`ioext_pin.terminal.compile_notice`) for the whole demo. ``--jobs 1``
 (and a platform without ``fork``) runs the stages one after the other in this process, in
 :data:`~ioext_pin.pipeline.STAGES` order, with their standard error on the terminal.
 ``logs/stages.json`` records each stage's command line, exit code, wall time, CPU time (its
