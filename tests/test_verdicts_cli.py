@@ -180,8 +180,21 @@ def _short_demo(monkeypatch: pytest.MonkeyPatch, keys: tuple[str, ...]) -> None:
 
 
 @pytest.mark.slow
-def test_singular_design_export_verify_and_demo_say_singular(folder, capsys, monkeypatch):
+def test_singular_design_every_command_gives_the_same_fact(folder, capsys, monkeypatch):
+    """Issue 22: the singular-at-hover design through check, map, verify, simulate, export
+    --verify and demo in one test: each says singular (at the hover trim / at hover / at t = 0)
+    with exit 1, none exits 2 or 3 (the fast tests above read each command's details)."""
     platform = str(singular_platform(folder))
+    code, out, err = _run(capsys, "check", platform)
+    assert code == 1 and "Gamma singular at the hover trim" in out
+    code, out, err = _run(capsys, "map", platform, "--x", "phi", "--y", "theta", "--res", "16",
+                          "--no-worst-case", "--out", str(folder / "all_m"))
+    assert code == 1 and "singular" in out + err
+    code, out, err = _run(capsys, "verify", platform, "--quick", "--out", str(folder / "all_v"))
+    assert code == 1 and "singular at hover" in err
+    code, out, err = _run(capsys, "simulate", "scenario1", "--set", f"platform={platform}",
+                          "--set", "duration=0.5", "--out", str(folder / "all_s"))
+    assert code == 1 and "singular at t = 0.000 s" in out + err
     code, out, err = _run(capsys, "export", platform, "--verify", "--duration", "1",
                           "--bench-calls", "0", "--out", str(folder / "ev"))
     assert code == 1 and "singular at the hover trim" in err
