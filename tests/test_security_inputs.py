@@ -234,6 +234,11 @@ def test_a_huge_time_span_plays(good_run, tmp_path, capsys):
     code = main(["play", str(path), "--html", str(tmp_path / "p.html")])
     err = capsys.readouterr().err
     assert code in (0, 2) and "Traceback" not in err and "internal error" not in err, err
+    if code == 0:          # drawn: no infinity reached the page (the reference's float32 cast)
+        page = (tmp_path / "p.html").read_text()
+        assert "Infinity" not in page and "NaN" not in page
+    else:
+        assert "beyond what the viewer can draw" in err and len(err.strip().splitlines()) == 1
 
 
 # --------------------------------------------------------------------------- study index.json

@@ -450,11 +450,11 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
     for k, piece in enumerate(pieces):
         lo, hi = piece[0], min(piece[-1] + 1, len(keys) - 1)   # pieces share end points
         segment = group["trail"][f"s{k}"]
-        points = (trail[keys[lo:hi + 1]] - anchor).T.astype(np.float32)
+        points = _viewer_points(trail[keys[lo:hi + 1]] - anchor, run.label)
         segment.set_object(mg.Line(mg.PointsGeometry(points), trail_material))
         clips[segment.path] = _clip(_track("visible", "boolean", [0.0, times[hi]], [False, True]))
 
-    reference = (run.reference[keys] - anchor).T.astype(np.float32)
+    reference = _viewer_points(run.reference[keys] - anchor, run.label)
     group["reference"].set_object(mg.Line(mg.PointsGeometry(reference),
                                           mg.LineBasicMaterial(color=0x333333, linewidth=1)))
     animation.clips.update(clips)
@@ -464,6 +464,17 @@ def _draw_run(vis: meshcat.Visualizer, run: PlaybackRun, flown: Platform | Manip
         "key_times": times.tolist(), "key_samples": keys.tolist(), "status": run.status,
         "links": links, "reach": _vehicle_radius(run, platform, viewer),
     }
+
+
+def _viewer_points(points: np.ndarray, label: str) -> np.ndarray:
+    """``points`` (N, 3; m, relative to the page's anchor) as the viewer's float32 (3, N); a
+    coordinate beyond float32's range is refused (ConfigError) rather than drawn as infinity."""
+    with np.errstate(over="ignore"):
+        out = np.asarray(points, dtype=np.float64).T.astype(np.float32)
+    if not np.all(np.isfinite(out)):
+        raise ConfigError(f"{label}: a path coordinate ({np.nanmax(np.abs(points)):.3g} m) is "
+                          "beyond what the viewer can draw (float32)")
+    return out
 
 
 def _set_camera(vis: meshcat.Visualizer, eye_offset: np.ndarray) -> None:
