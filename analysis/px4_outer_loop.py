@@ -45,13 +45,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ioext_pin.engine.systems import derivative_name
-from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.errors import SingularityError
 from ioext_pin.platforms.model import Platform, load_platform
 from ioext_pin.platforms.quadrotor import rigid_body_plant
 from ioext_pin.px4.composite import Px4CompositeProblem, build_composite
-from ioext_pin.px4.loop import ENU_TO_NED, Airframe, Px4Loop
+from ioext_pin.px4.loop import Airframe, Px4Loop
+from ioext_pin.px4.outer_loop import Px4OuterLoop
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.sim.noise import ActuationNoise
 from ioext_pin.sim.simulation import random_symmetric_direction
@@ -93,29 +92,13 @@ def plant_step(platform: Platform, k: int) -> ca.Function:
                        [x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
 
-def mirror_step(problem: Px4CompositeProblem, tick: int) -> ca.Function:
-    """RK4 over one outer-loop period (``tick`` substeps of DT / 2 ... DT) of the composite with
-    ``u`` held: ``(x, u) -> (x at mid-period, x at the end)``."""
-    x, u = problem.system.x, ca.SX.sym("u", problem.m)
-    f = ca.Function("f", [x, u], [problem.open_loop_fn(x, u[:4], u[4:])])
-    s, h, mid = x, tick * DT / (2 * tick), x
-    for i in range(2 * tick):
-        k1 = f(s, u)
-        k2 = f(s + h / 2 * k1, u)
-        k3 = f(s + h / 2 * k2, u)
-        k4 = f(s + h * k3, u)
-        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if i == tick - 1:
-            mid = s
-    return ca.Function("mirror", [x, u], [mid, s])
-
-
 def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed: int,
         duration: float, problem: Px4CompositeProblem | None = None,
         tick: int = 4, pole: float = 3.0) -> dict[str, object]:
     """One flight (``mode`` ``"px4"``: PX4 alone; ``"exact"``: the outer loop on top with its
     mirror; ``"synced"``: the same with the mirror's integrals set to PX4's at every tick,
-    :func:`_sync`), the outer loop every ``tick`` plant steps with tracking poles at ``-pole``
+    :meth:`~ioext_pin.px4.outer_loop.Px4OuterLoop.tick`), the outer loop every ``tick`` plant
+    steps with tracking poles at ``-pole``
     (``(s + pole)^rho_i``). The setpoints sent are the mirror's at mid-period (PX4 holds
     them until the next; the mid value halves the hold's lag). A singular Γ ends the run as
     ``singular``."""
@@ -132,19 +115,8 @@ def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed
     log = {"t": [], "v": [], "vd": [], "rpy": [], "inside": []}
     if mode in ("exact", "synced"):
         assert problem is not None
-        names = problem.state_names
-        mirror = problem.hover_trim_state()
-        mirror[names.index("vy")] = mirror[names.index("vsp_y")] = 1.0
-        mirror[names.index("vint_d")] = 0.0                # PX4 boots with empty integrators
-        gains = TrackingGains(problem.output_names, tuple(
-            tuple(float(c) for c in np.poly(np.full(r, -pole))[1:][::-1])
-            for r in problem.relative_degree))
-        law = tracking_law_fn(gains)
-        advance = mirror_step(problem, tick)
+        outer = Px4OuterLoop(problem, x, tick * DT, pole, tick)
         rho = problem.relative_degree
-        ff = problem.signals_fn
-        aux = [names.index(derivative_name(c, lvl)) for lvl in (0, 1)
-               for c in problem.aux_channel_names]
     status = "completed"
     for i in range(steps):
         t = i * DT
@@ -153,28 +125,18 @@ def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed
             if mode == "px4":
                 refs[[0, 4, 8]], refs[[1, 5, 9]] = vd[0], vd[1]
             else:
-                mirror[:12] = x[:12]                     # measured; the rest is the mirror's
-                mirror[aux] = x[14:]                     # the aux thrusts: its own commands
-                if mode == "synced":                     # PX4's published integrals
-                    _sync(mirror, names, loop)
                 yd = np.concatenate([vd[:rho[j] + 1, j] for j in range(3)]
                                     + [np.zeros(r + 1) for r in rho[3:]])
-                w = np.asarray(law(yd, problem.output_derivatives_fn(mirror), ca.DM(0, 1))[0],
-                               float).ravel()
                 try:
-                    u = problem.compensator(mirror, w)
+                    sp = outer.tick(x, yd, (loop.vel_int, loop.rate_int)
+                                    if mode == "synced" else None)
                 except SingularityError:
                     status = f"singular at {t:.2f} s (Gamma of the mirror's state)"
                     break
-                log["inside"].append(bool(problem.limits_inactive(mirror[None])[0]))
-                sent, end = advance(mirror, u)
-                sent, mirror = (np.asarray(v, float).ravel() for v in (sent, end))
-                s = dict(zip(names, sent))
-                acc_ff = ENU_TO_NED @ np.asarray(ff(sent)[6], float).ravel()    # NED -> ENU
-                refs[[0, 4, 8]] = [s["vsp_x"], s["vsp_y"], s["vsp_z"]]
-                refs[[1, 5, 9]] = acc_ff
-                refs[12], refs[13] = s["psi_sp"], s["dpsi_sp"]
-                d2fa = np.array([s[f"d2{c}"] for c in problem.aux_channel_names])
+                log["inside"].append(sp.limits_inactive)
+                refs[[0, 4, 8]], refs[[1, 5, 9]] = sp.velocity, sp.acceleration
+                refs[12], refs[13] = sp.yaw, sp.yaw_rate
+                d2fa = sp.d2f_aux
             log["t"].append(t)
             log["v"].append(x[3:6].copy())
             log["vd"].append(vd[0])
@@ -186,16 +148,6 @@ def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed
             status = f"diverged at {t:.2f} s (|v - v_d| {err:.3g} m/s)"
             break
     return _metrics(log, status)
-
-
-def _sync(mirror: np.ndarray, names: tuple[str, ...], loop: Px4Loop) -> None:
-    """The mirror's velocity and rate integrals set to PX4's: what PX4 publishes (the rate
-    integrals in ``rate_ctrl_status``; the velocity integral follows from the acceleration
-    setpoint of ``vehicle_local_position_setpoint`` and the setpoints sent). The filters and
-    the thrust state stay the mirror's."""
-    for key, vec in (("vint", loop.vel_int), ("rint", loop.rate_int)):
-        for a, v in zip("ned" if key == "vint" else "xyz", vec):
-            mirror[names.index(f"{key}_{a}")] = v
 
 
 def _metrics(log: dict[str, list], status: str) -> dict[str, object]:

@@ -211,12 +211,17 @@ class Controller:
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         raise NotImplementedError
 
+    def slot_degrees(self) -> tuple[int, ...]:
+        """The highest order of each output's desired slots (the model's relative degrees;
+        a loop on another system's outputs, e.g. the PX4 composite, may need more)."""
+        return tuple(self.model.problem.defined_relative_degree())
+
     def _desired_slots(self, t: ca.SX, x: ca.SX, fc: ca.SX,
                        states: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Desired slots ``yd_i^(0..r_i)`` (output-major) and the reference states' derivative
         at the sensed state ``x``."""
         problem = self.model.problem
-        rho = problem.defined_relative_degree()
+        rho = self.slot_degrees()
         names = problem.output_names
         vx, vy, vz = (rho[names.index(n)] for n in VELOCITY_OUTPUTS)
         degrees = (vx, vy, vz)
@@ -261,7 +266,7 @@ class Controller:
 
     def _build(self) -> ControlLaw:
         problem = self.model.problem
-        rho = problem.defined_relative_degree()
+        rho = self.slot_degrees()
         n_own, n_ref = self.n_own_states, self.reference.n_states
         nz = n_own + n_ref
         x_plant = ca.SX.sym("x", problem.n)
