@@ -94,19 +94,19 @@ def plant_step(platform: Platform, k: int) -> ca.Function:
 
 def fly(model: Platform, truth: Platform, params: Px4Parameters, mode: str, seed: int,
         duration: float, problem: Px4CompositeProblem | None = None,
-        tick: int = 4, pole: float = 3.0) -> dict[str, object]:
+        tick: int = 4, pole: float = 3.0, q: float = 0.4) -> dict[str, object]:
     """One flight (``mode`` ``"px4"``: PX4 alone; ``"exact"``: the outer loop on top with its
     mirror; ``"synced"``: the same with the mirror's integrals set to PX4's at every tick,
     :meth:`~ioext_pin.px4.outer_loop.Px4OuterLoop.tick`), the outer loop every ``tick`` plant
     steps with tracking poles at ``-pole``
     (``(s + pole)^rho_i``). The setpoints sent are the mirror's at mid-period (PX4 holds
     them until the next; the mid value halves the hold's lag). A singular Γ ends the run as
-    ``singular``."""
+    ``singular``. ``q``: the actuation noise's input std (0: none)."""
     k = len(model.auxiliary_rotors)
     step = plant_step(truth, k)
     loop = Px4Loop(params, Airframe.from_platform(model), (0, 4, 8, 12), 0.02)
     steps = int(round(duration / DT))
-    noise = ActuationNoise(q=0.4, k=0.1, discretisation="paper").sample(
+    noise = ActuationNoise(q=q, k=0.1, discretisation="paper").sample(
         np.random.default_rng(seed), steps, DT, channels=k + 4)
     x = np.zeros(14 + 2 * k)
     x[2], x[4], x[12] = 10.0, 1.0, truth.weight      # Scenario 1's start: vy = 1 m/s

@@ -3,7 +3,7 @@
 A scenario file has top-level run settings and a few tables (every key optional, defaults are the
 paper's set-up)::
 
-    name = "scenario1"            controller = "quad-io"   # "quad" | "quad-io" | "both"
+    name = "scenario1"           controller = "quad-io"  # "quad" | "quad-io" | "both" | "quad-io-px4"
     baseline = ""                 # a controller expected to fail (Scenario 2: "quad")
     platform = "quad_io"          # the controllers' model: bundled name or platform file
     plant = ""                    # the true plant (default "": the same platform)
@@ -76,7 +76,9 @@ __all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
            "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
 BUNDLED_SCENARIOS = ("scenario1", "scenario2", "ident")
-CONTROLLER_NAMES = ("quad", "quad-io")
+CONTROLLER_NAMES = ("quad", "quad-io", "quad-io-px4")
+#: what ``controller = "both"`` runs
+BOTH = ("quad", "quad-io")
 BACKENDS = ("compiled", "pinocchio")
 
 
@@ -277,7 +279,8 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_NAMES + ("both",):
-            raise ConfigError(f"controller must be quad, quad-io or both, got {self.controller!r}")
+            raise ConfigError(f"controller must be quad, quad-io, quad-io-px4 or both, got "
+                              f"{self.controller!r}")
         if self.baseline not in CONTROLLER_NAMES + ("",):
             raise ConfigError(f"baseline must be \"\", quad or quad-io, got {self.baseline!r}")
         if self.backend not in BACKENDS:
@@ -327,7 +330,7 @@ class Scenario:
     @property
     def controllers(self) -> tuple[str, ...]:
         """The controllers this scenario runs (``"both"`` = Quad then Quad-IO)."""
-        return CONTROLLER_NAMES if self.controller == "both" else (self.controller,)
+        return BOTH if self.controller == "both" else (self.controller,)
 
     @property
     def steps(self) -> int:
@@ -621,7 +624,8 @@ _LAW_DOCS: dict[str, tuple[str, str]] = {
 _KEY_DOCS: dict[str, tuple[str, str]] = {
     "name": ("-", "scenario name (file names: passed through outputs.safe_name)"),
     "description": ("-", "free text"),
-    "controller": ("-", "quad, quad-io or both"),
+    "controller": ("-", "quad, quad-io, quad-io-px4 (the exact outer loop over PX4: [internal] "
+                        "kind = \"px4\") or both"),
     "baseline": ("-", "a controller expected to fail (reported, not in the exit code), or \"\""),
     "platform": ("-", "controllers' model: bundled name or platform file"),
     "plant": ("-", "true plant's platform file (default: the model's)"),

@@ -75,12 +75,13 @@ from ioext_pin.sim.plant import (
     auxiliary_names,
     trim_thrusts,
 )
+from ioext_pin.sim.px4_outer import QuadIOPx4Controller
 from ioext_pin.sim.realism import ESTIMATED_STATES, MEASUREMENT_SEED_TAG, PlantDynamics
 from ioext_pin.sim.result import RecordLayout, RunFileStream, SimResult, actuator_usage
-from ioext_pin.sim.scenario import BACKENDS, Scenario
+from ioext_pin.sim.scenario import BACKENDS, CONTROLLER_NAMES, Scenario
 from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.status import StatusChecker, feasibility_status, start_decoupling_evaluator
-from ioext_pin.sim.stepping import compiled_law
+from ioext_pin.sim.stepping import StepStopped, compiled_law
 
 __all__ = ["simulate", "run_scenario", "Simulator", "prepare_simulators", "Workspace",
            "build_controller",
@@ -127,10 +128,10 @@ def _tool_tip(setup: Setup, model: Model) -> tuple[tuple[float, float, float] | 
 
 
 def build_controller(name: str, setup: Setup | Scenario) -> Controller:
-    """The controller ``name`` (``"quad"`` or ``"quad-io"``) of ``setup``, built from its
-    model (:class:`~ioext_pin.sim.model.Model`; a scenario is resolved first)."""
-    if name not in CONTROLLERS:
-        raise ConfigError(f"controller must be quad or quad-io, got {name!r}")
+    """The controller ``name`` (``"quad"``, ``"quad-io"`` or ``"quad-io-px4"``) of ``setup``,
+    built from its model (:class:`~ioext_pin.sim.model.Model`; a scenario is resolved first)."""
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(f"controller must be quad, quad-io or quad-io-px4, got {name!r}")
     setup = as_setup(setup)
     scenario, model = setup.scenario, setup.model
     problem = model.problem
@@ -145,6 +146,9 @@ def build_controller(name: str, setup: Setup | Scenario) -> Controller:
              for n, r in zip(primary, problem.rho1)])
     force_sensor = scenario.force_task.force_sensor or not scenario.reference.needs_wall
     rho = problem.defined_relative_degree()
+    if name == QuadIOPx4Controller.name:
+        return QuadIOPx4Controller(model, scenario.reference, None, tip, internal=internal,
+                                   force_sensor=force_sensor)
     if CONTROLLERS[name] is QuadController:
         L2 = scenario.gains.row("vz", rho[vz])[-1]
         return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2,
@@ -470,7 +474,12 @@ class Simulator:
                     sensed = np.concatenate([xh + noises[step, nn:] if noises.shape[1] > nn
                                              else xh, x[ne:n]])
                 fc = plant.contact_force(x)
-                out = control(times[step], sensed, z, deltas[step], fc)
+                try:
+                    out = control(times[step], sensed, z, deltas[step], fc)
+                except StepStopped as stop:     # the samples before it are checked first
+                    if step == start or not check(xs[start:step], recs[start:step], start):
+                        check.mark(step, stop.status)
+                    break
                 v1, u2 = out.v1, out.u2
                 _, aux, thrust = plant.actuation(x, np.zeros(4), noise, held)
                 rec = recs[step]
@@ -559,8 +568,9 @@ def simulate(setup: Setup | Scenario, *, controller: str | None = None,
     """
     setup = as_setup(setup)
     controller = controller or setup.scenario.controller
-    if controller not in CONTROLLERS:
-        raise ConfigError(f"simulate() runs one controller (quad or quad-io), got {controller!r}")
+    if controller not in CONTROLLER_NAMES:
+        raise ConfigError(f"simulate() runs one controller ({', '.join(CONTROLLER_NAMES)}), got "
+                          f"{controller!r}")
     return Simulator.for_scenario(setup, controller, backend).run(setup, seed=seed,
                                                                   run_file=run_file)
 

@@ -20,7 +20,7 @@ from ioext_pin.codegen import compile_function
 if TYPE_CHECKING:
     from ioext_pin.sim.controllers import Controller
 
-__all__ = ["ControlOutputs", "ControlStep", "LawStep", "compiled_law"]
+__all__ = ["ControlOutputs", "ControlStep", "LawStep", "StepStopped", "compiled_law"]
 
 
 class ControlOutputs(NamedTuple):
@@ -35,6 +35,15 @@ class ControlOutputs(NamedTuple):
     yd: np.ndarray
     refs: np.ndarray
     z_next: np.ndarray
+
+
+class StepStopped(Exception):
+    """A control step cannot give a command (e.g. a singular Γ inside the step's own loop): the
+    run stops there with :attr:`status` (a word of :mod:`ioext_pin.sim.status`)."""
+
+    def __init__(self, status: str) -> None:
+        super().__init__(status)
+        self.status = status
 
 
 class ControlStep(Protocol):
