@@ -3,7 +3,7 @@
 A scenario file has top-level run settings and a few tables (every key optional, defaults are the
 paper's set-up)::
 
-    name = "scenario1"           controller = "quad-io"  # "quad" | "quad-io" | "both" | "quad-io-px4"
+    name = "scenario1"  controller = "quad-io"   # "quad" | "quad-io" | "both" | "quad-io-px4"
     baseline = ""                 # a controller expected to fail (Scenario 2: "quad")
     platform = "quad_io"          # the controllers' model: bundled name or platform file
     plant = ""                    # the true plant (default "": the same platform)

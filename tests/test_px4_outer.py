@@ -1,0 +1,130 @@
+"""The exact outer loop over PX4 as a scenario controller (``controller = "quad-io-px4"``, issue 29
+item 4): the in-package run reproduces the standalone script's flight (an independent plant
+integration: the script's CasADi RK4 on the rigid body, the simulator's Pinocchio plant),
+Scenario 2's contact with it, what it refuses, and the issue's "Done when" chain from the CLI."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _analysis import analysis_module
+
+from ioext_pin.cli import main
+from ioext_pin.errors import ConfigError
+from ioext_pin.platforms.model import load_platform
+from ioext_pin.px4.composite import build_composite
+from ioext_pin.px4.parameters import Px4Parameters
+from ioext_pin.sim import simulate
+from ioext_pin.sim.result import SimResult
+from ioext_pin.sim.simulation import build_controller
+from ioext_pin.studies.setup import load_scenario
+
+PX4 = ['internal={kind="px4", parameters={MPC_USE_HTE=0}}']
+
+
+def test_in_package_loop_reproduces_the_script() -> None:
+    """6 s of Scenario 1 without noise or perturbations: the RMS and max velocity error after
+    5 s of ``ioext simulate``'s run equal the script's to 1 % (the script samples at the ticks,
+    the simulator every step; the plants are integrated by different code)."""
+    script = analysis_module("px4_outer_loop")
+    model = load_platform(None)
+    params = Px4Parameters.from_mapping({"MPC_USE_HTE": 0.0}, "test")
+    expected = script.fly(model, model, params, "exact", 0, 6.0, build_composite(model, params),
+                          4, 6.0, q=0.0)
+    run = simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=6",
+                                               "noise=false", "ref_perturbation=false"]))
+    assert run.status == "completed" and run.config["backend"] == "pinocchio"
+    info = run.config["controller_info"]
+    assert info["kind"] == "quad-io-px4" and info["composite_relative_degree"] == [4, 4, 4, 3, 3, 3]
+    idx = [run.output_names.index(n) for n in ("vx", "vy", "vz")]
+    got = script._metrics({"t": list(run.t), "v": list(run.y[:, idx]),
+                           "vd": list(run.yd[:, idx]), "rpy": list(run.x[:, 6:9]),
+                           "inside": []}, run.status)
+    for key in ("rms_velocity_error", "max_velocity_error", "rms_roll_pitch_deg"):
+        assert got[key] == pytest.approx(expected[key], rel=1e-2), key
+    assert got["rms_velocity_error"] < 0.01          # tracking, not a hover
+
+
+def test_refused_without_px4_inside_and_for_the_force_task() -> None:
+    with pytest.raises(ConfigError, match="kind = \"px4\""):
+        build_controller("quad-io-px4", load_scenario("scenario1", []))
+    with pytest.raises(ConfigError, match="force"):
+        build_controller("quad-io-px4", load_scenario("scenario2", [
+            *PX4, 'reference.kind="force"']))
+    with pytest.raises(ConfigError, match="whole number"):
+        simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=0.1",
+                                             "dt=0.0015"]))
+
+
+def test_scenario2_contact_force_from_the_wall_model() -> None:
+    """Scenario 2 with the exact outer loop over PX4 (noise off, 9 s): the vehicle flies the
+    line at 3 m/s (within 0.05 m/s from 2 to 7 s) and reaches the wall; the recorded normal
+    force is the wall's Hunt-Crossley law at the recorded tip depth and its finite-difference
+    rate (an independent evaluation, 2 %). (It does not settle: the loop bounces on the wall
+    and later loses the attitude, docs/flightlogs-px4.md.)"""
+    from ioext_pin.sim.scenario import load_scenario as raw
+
+    run = simulate(load_scenario("scenario2", [*PX4, "controller=quad-io-px4", "duration=9",
+                                               "noise=false", "ref_perturbation=false"]))
+    wall = raw("scenario2").wall
+    assert wall is not None and run.in_contact.any()
+    n = np.asarray(wall.normal)
+    depth = run.tip_position @ n - wall.offset
+    rate = np.gradient(depth, run.t)
+    fn = -(run.contact_force @ n)
+    assert np.all(fn[depth < 0.0] == 0.0)
+    inside = depth > 1e-4
+    law = wall.stiffness * depth[inside] ** 1.5 + wall.damping * depth[inside] ** 1.5 * rate[
+        inside]
+    assert np.clip(law, 0.0, None) == pytest.approx(fn[inside], rel=2e-2, abs=1e-2)
+    free = (run.t > 2.0) & (run.t < 7.0)
+    assert not run.in_contact[free].any()
+    assert np.abs(run.y[free, run.output_names.index("vy")] - 3.0).max() < 0.05
+
+
+needs_cc = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
+                              reason="no C compiler or make")
+
+
+@pytest.mark.slow
+@needs_cc
+def test_done_when_chain_from_the_cli(tmp_path: Path, capsys) -> None:
+    """Issue 29's "Done when": a simulated PX4 flight with PX4's defaults changed, written as a
+    ULog by ``ioext simulate --ulog``; ``ioext check --internal that.ulg`` analyses it (a
+    verdict, exit 0 or 1); ``ioext simulate`` flies the outer loop over PX4 with those
+    parameters (completed); ``ioext export --target px4 --ulog that.ulg`` exports it and
+    ``make -C DIR test`` passes."""
+    changed = {"MPC_USE_HTE": 0, "MPC_XY_VEL_P_ACC": 2.0, "MC_ROLLRATE_P": 0.17,
+               "MPC_THR_HOVER": 0.46}
+    table = ", ".join(f"{k}={v}" for k, v in changed.items())
+    first = tmp_path / "flight"
+    assert main(["simulate", "scenario1", "--set", "controller=quad", "--set",
+                 f'internal={{kind="px4", parameters={{{table}}}}}', "--set", "duration=3",
+                 "--ulog", "--out", str(first)]) == 0
+    log = first / "scenario1_quad.ulg"
+    assert log.is_file()
+    capsys.readouterr()
+    code = main(["check", "--internal", str(log), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code in (0, 1) and report["verdict"]      # a verdict, not bad input or a crash
+    assert report["relative_degree"]["theorem"] == [4, 4, 4, 3, 3, 3]
+    assert report["px4"]["parameters_changed"] == pytest.approx(changed)
+    flown = tmp_path / "outer"
+    assert main(["simulate", "scenario1", "--set", "controller=quad-io-px4", "--set",
+                 f'internal={{kind="px4", parameters="{log}"}}', "--set", "duration=6",
+                 "--json", "--out", str(flown)]) == 0
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert [r["status"] for r in runs] == ["completed"]
+    saved = SimResult.load(flown / "scenario1_quad-io-px4.npz").config["controller_info"]
+    flew = saved["internal"]["changed"]
+    assert {k: flew[k] for k in changed} == pytest.approx(changed)
+    export = tmp_path / "export"
+    assert main(["export", "--target", "px4", "--ulog", str(log), "--out", str(export)]) == 0
+    done = subprocess.run(["make", "-C", str(export), "test"], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
