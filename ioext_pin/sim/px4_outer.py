@@ -74,7 +74,7 @@ class QuadIOPx4Controller(Controller):
         if composite.output_names != self.model.problem.output_names:
             raise ConfigError(f"the PX4 composite's outputs {composite.output_names} are not "
                               f"the model's {self.model.problem.output_names}")
-        return tuple(int(r) for r in composite.relative_degree)
+        return tuple(int(r) for r in composite.defined_relative_degree())
 
     def _outer(self, x: ca.SX, yd_slots: ca.SX, zeta: ca.SX, fc: ca.SX) -> _Outer:
         """PX4 alone's reference slots (the step replaces them with the mirror's)."""
