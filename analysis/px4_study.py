@@ -14,10 +14,10 @@ Seed ``s`` also draws the mismatch: seed 0 nominal, else ``mass_mismatch ~ U(-0.
 ``t_end``; Scenario 1: RMS and max ``|v - v_d|`` after 5 s (m/s); Scenario 2: mean ``|e|`` of
 ``vx, vz, psi`` (m/s, rad; ``vy`` is stopped by the wall by design), peak and final contact
 force (mean over the last 2 s, N), its standard deviation over the last 2 s (settled when small),
-the share of the run in contact.
+the share of the run in contact and the time in contact (s).
 
-Run: ``python analysis/px4_study.py [--seeds 3]``; writes ``analysis/out/px4_study/px4_study.json``
-and ``px4_study.png``.
+Run: ``python analysis/px4_study.py [--seeds 3] [--plot-only]``; writes
+``analysis/out/px4_study/px4_study.json`` and ``px4_study.png``.
 """
 
 from __future__ import annotations
@@ -67,7 +67,8 @@ def metrics(scenario: str, run: SimResult) -> dict[str, object]:
     last = run.t >= run.t_end - 2.0
     out.update(peak_contact_force=float(force.max()), final_contact_force=float(
         force[last].mean()), final_contact_force_std=float(force[last].std()),
-        contact_fraction=float(np.mean(run.in_contact)))
+        contact_fraction=float(np.mean(run.in_contact)),
+        contact_time=float(np.mean(run.in_contact) * run.t_end))
     return out
 
 
@@ -97,7 +98,7 @@ def main(seeds: int = 3) -> dict[str, object]:
 
 
 def plot(data: dict[str, object]) -> None:
-    """Scenario 1's RMS velocity error and Scenario 2's final contact force per seed and
+    """Scenario 1's RMS velocity error and Scenario 2's time in contact (s) per seed and
     controller (hollow: the run did not complete)."""
     import matplotlib
     matplotlib.use("Agg")
@@ -108,7 +109,7 @@ def plot(data: dict[str, object]) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, scenario, metric, label in (
             (axes[0], "scenario1", "rms_velocity_error", "Scenario 1: RMS |v - v_d| (m/s)"),
-            (axes[1], "scenario2", "final_contact_force", "Scenario 2: final contact force (N)")):
+            (axes[1], "scenario2", "contact_time", "Scenario 2: time in contact (s)")):
         for j, key in enumerate(CONTROLLERS):
             for r in runs:
                 if r["scenario"] != scenario or r[key].get(metric) is None:
@@ -128,5 +129,10 @@ def plot(data: dict[str, object]) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--plot-only", action="store_true",
+                        help="redraw the figure from the JSON the last run wrote")
     args = parser.parse_args()
-    main(args.seeds)
+    if args.plot_only:
+        plot(json.loads((OUT / "px4_study.json").read_text()))
+    else:
+        main(args.seeds)

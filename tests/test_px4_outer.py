@@ -50,6 +50,29 @@ def test_in_package_loop_reproduces_the_script() -> None:
     assert got["rms_velocity_error"] < 0.01          # tracking, not a hover
 
 
+def test_slow_poles_stop_the_run_singular() -> None:
+    """With the engine's default poles -3 the loop's Γ goes singular at the mirror's state
+    (the script's failure, docs/flightlogs-px4.md): the run stops ``singular`` there, its
+    arrays truncated before the step, exit code 1."""
+    import dataclasses
+
+    from ioext_pin.sim.plant import PlantParameters
+    from ioext_pin.sim.simulation import Simulator
+    from ioext_pin.sim.status import exit_code
+
+    scenario = load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=7",
+                                           "ref_perturbation=false", "limits.max_attitude_deg=89",
+                                           "limits.max_velocity_error=50",
+                                           "limits.max_attitude_error_deg=180"])
+    controller = dataclasses.replace(build_controller("quad-io-px4", scenario), pole=3.0)
+    params = PlantParameters.from_platform(load_platform(scenario.plant_path))
+    run = Simulator(controller, params, None, 0.001, 1, "pinocchio").run(scenario)
+    assert run.status.startswith("singular at t = ") and "PX4 composite" in run.status
+    stop = float(run.status.split("t = ")[1].split(" s")[0])
+    assert 0.5 < stop < 7.0 and run.t_end < stop and len(run.t) == len(run.x)
+    assert exit_code([run.status]) == 1
+
+
 def test_refused_without_px4_inside_and_for_the_force_task() -> None:
     with pytest.raises(ConfigError, match="kind = \"px4\""):
         build_controller("quad-io-px4", load_scenario("scenario1", []))
