@@ -485,8 +485,7 @@ def prove_full_rank(fn: ca.Function, state_names: Sequence[str], lo: np.ndarray,
         why = ("depth limit" if stuck_volume > 0 and open_volume <= stuck_volume
                else "budget exhausted")
         return result("undecided", low, boxes, max_depth, open_volume / total_volume,
-                      message=f"{why}: {open_volume / total_volume:.3g} of the searched volume "
-                              "is open", seen=seen)
+                      message=why, seen=seen)
     if not math.isfinite(smallest):
         return result("undecided", None, boxes, max_depth, 1.0, message="no box evaluated",
                       seen=seen)
