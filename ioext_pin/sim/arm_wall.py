@@ -49,7 +49,7 @@ from ioext_pin.platforms.manipulator_plant import ManipulatorPlant
 from ioext_pin.platforms.manipulator_problem import ManipulatorProblem
 from ioext_pin.sim.arm_hold import ArmKinematics, inverse_kinematics
 from ioext_pin.sim.arm_reference import ArmMotion, ArmReference, snap_profile
-from ioext_pin.sim.manipulator import ArmSimulation, GammaCondition
+from ioext_pin.sim.manipulator import ArmSimulation, GammaCondition, SteppedBlocks
 from ioext_pin.sim.noise import noise_channels
 from ioext_pin.sim.result import RecordLayout, SimResult, actuator_usage
 from ioext_pin.sim.scenario import Scenario
@@ -59,8 +59,6 @@ __all__ = ["ArmWallSimulation", "scaled_manipulator", "contact_metrics", "WALL_C
 
 #: the two controllers compared
 WALL_CONTROLLERS = ("quad", "quad-io")
-#: samples checked together by the status checker
-_BLOCK = 250
 
 
 def _slot_jacobian(problem: ManipulatorProblem) -> ca.Function:
@@ -285,7 +283,8 @@ class ArmWallSimulation:
         correction = 0.0
         hold_from = task.approach_start + task.approach_duration
         stop: tuple[int, str] | None = None
-        begin, end = 0, steps + 1
+        blocks = SteppedBlocks(checker, xs, recs, progress)
+        end = steps + 1
         for k in range(steps + 1):
             xs[k] = x
             if not np.all(np.isfinite(x)):
@@ -339,14 +338,9 @@ class ArmWallSimulation:
             x = self._step(x, float(v1[0]), float(noise[k, 0]), applied[1:],
                            u2 + noise[k, 4:4 + nj], dt, sub)
             ref.advance(dt)
-            if (k + 1) % _BLOCK == 0:
-                if checker(xs[begin:k + 1], recs[begin:k + 1], begin):
-                    break
-                begin = k + 1
-                if progress is not None:
-                    progress(float(times[k + 1]))
-        if checker.bad is None and end > begin:
-            checker(xs[begin:end], recs[begin:end], begin)
+            if blocks.stepped(k):
+                break
+        blocks.finish(end)
         if checker.bad is None and stop is not None:
             checker.mark(*stop)
         last = checker.bad if checker.bad is not None else end

@@ -68,10 +68,38 @@ from ioext_pin.sim.status import (
     feasibility_status,
 )
 
-__all__ = ["ArmSimulation", "simulate_manipulator", "GammaCondition", "unsupported_settings"]
+__all__ = ["ArmSimulation", "simulate_manipulator", "GammaCondition", "unsupported_settings",
+           "SteppedBlocks"]
 
 #: samples checked together by the status checker (the stepped back-end)
 _BLOCK = 250
+
+
+class SteppedBlocks:
+    """A stepped run's rows handed to the status checker every :data:`_BLOCK` steps, and the
+    progress reported at each block's end (run time, s)."""
+
+    def __init__(self, checker: StatusChecker, xs: np.ndarray, recs: np.ndarray,
+                 progress: Callable[[float], None] | None) -> None:
+        self.checker, self.xs, self.recs, self.progress = checker, xs, recs, progress
+        self.start = 0
+
+    def stepped(self, k: int) -> bool:
+        """Step ``k`` is done (rows ``0..k`` filled): at a block's end, check the block; True
+        when the checker stops the run."""
+        if (k + 1) % _BLOCK:
+            return False
+        if self.checker(self.xs[self.start:k + 1], self.recs[self.start:k + 1], self.start):
+            return True
+        self.start = k + 1
+        if self.progress is not None:
+            self.progress(float(self.checker.times[k + 1]))
+        return False
+
+    def finish(self, end: int) -> None:
+        """The run ended at row ``end`` (exclusive): check the rows since the last block."""
+        if self.checker.bad is None and end > self.start:
+            self.checker(self.xs[self.start:end], self.recs[self.start:end], self.start)
 #: a stop the status checker does not see: (sample, status), or None
 _Stop = tuple[int, str] | None
 
@@ -270,7 +298,8 @@ class ArmSimulation:
         fid = self.manip.model.getFrameId(self.manip.end_effector)
         first = np.r_[0, np.cumsum(np.array(self.rho) + 1)][:-1]     # order-0 slots of yd
         stop: _Stop = None                       # a bad sample the checker does not see
-        start, end = 0, steps + 1
+        blocks = SteppedBlocks(checker, xs, recs, progress)
+        end = steps + 1
         x = xs[0].copy()
         for k in range(steps + 1):
             xs[k] = x
@@ -302,14 +331,9 @@ class ArmSimulation:
                 break
             x = self._step(x, v1, u[problem.p1:], dt, sub)
             ref.advance(dt)
-            if (k + 1) % _BLOCK == 0:
-                if checker(xs[start:k + 1], recs[start:k + 1], start):
-                    break
-                start = k + 1
-                if progress is not None:
-                    progress(float(times[k + 1]))
-        if checker.bad is None and end > start:
-            checker(xs[start:end], recs[start:end], start)
+            if blocks.stepped(k):
+                break
+        blocks.finish(end)
         return end, stop
 
     def _result(self, status: str, times: np.ndarray, xs: np.ndarray, recs: np.ndarray,
