@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
-import subprocess
 from pathlib import Path
 from xml.etree import ElementTree
 
 import numpy as np
 import pytest
+from _c_headers import CC, header_code
 
 from ioext_pin.cli import main
 from ioext_pin.errors import ConfigError, PlatformError
@@ -31,7 +30,6 @@ from ioext_pin.platforms.manipulator import default_alias, load_manipulator
 from ioext_pin.platforms.manipulator_problem import load_manipulator_problem
 from ioext_pin.platforms.model import URDF_DIR
 
-CC = shutil.which("gcc") or shutil.which("cc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
 #: closes a comment, declares code, opens one again (no newline: an XML attribute)
 PAYLOAD = 'elbow */ extern int system(const char *); int pwn = system("touch PWNED"); /* "x'
@@ -58,16 +56,6 @@ def _header(law, folder: Path | None = None) -> str:
     return library.render("ioext.h", library._values(law, "test", _vectors(law)))
 
 
-def _code_of(header: str, folder: Path) -> str:
-    """The header without comments (the preprocessor's view), checked to compile beside the
-    generated function's header."""
-    path = folder / "ioext_check.h"
-    path.write_text(header)
-    subprocess.run([CC, "-fsyntax-only", "-x", "c", str(path)], check=True, cwd=folder,
-                   capture_output=True)
-    return subprocess.run([CC, "-fpreprocessed", "-dD", "-E", "-P", str(path)],
-                          capture_output=True, text=True, check=True).stdout
-
 
 def _defines(header: str) -> dict[str, int]:
     return {m: int(v) for m, v in re.findall(r"#define (IOEXT_\w+)\s+(\d+)\b", header)}
@@ -82,7 +70,7 @@ def test_header_names_the_joint_states_and_commands(tmp_path, name, n_x, command
     problem = load_manipulator_problem(name)
     law = outer_loop(problem, export_gains(problem))
     header = _header(law, tmp_path)
-    defines = _defines(_code_of(header, tmp_path))
+    defines = _defines(header_code(header, tmp_path))
     names = problem.state_names
     for j in problem.manipulator.joints:
         alias = j.alias.upper()
@@ -136,7 +124,7 @@ def test_a_hostile_joint_name_stays_in_comments(tmp_path):
     law = outer_loop(problem, export_gains(problem))
     header = _header(law, tmp_path)
     assert "extern int system" in header                    # shown, as text in a comment
-    code = _code_of(header, tmp_path)
+    code = header_code(header, tmp_path)
     # outside the comments only the macro made of the alias (letters, digits, _) is left
     assert "system(" not in code and "extern int" not in code and "touch" not in code
     (slot,) = [s for s in law.state_slots if s.name == f"q_{elbow.alias}"]

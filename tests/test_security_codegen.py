@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _c_headers import header_code
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -206,17 +207,9 @@ def test_fuzzed_strings_never_leave_the_comments_of_ioext_h(exported_once, name,
     finally:
         object.__setattr__(law.problem, "description", original)
     reference = library.render("ioext.h", library._values(law, "plain", vectors))
-    assert _code_of(text, directory) == _code_of(reference, directory)
+    assert (header_code(text, directory, "fuzzed.h")
+            == header_code(reference, directory, "fuzzed.h"))
 
-
-def _code_of(header: str, directory: Path) -> str:
-    """``header`` without its comments (the preprocessor's view), checked to compile."""
-    path = directory / "fuzzed.h"
-    path.write_text(header)
-    subprocess.run([CC, "-fsyntax-only", "-x", "c", str(path)], check=True, cwd=directory,
-                   capture_output=True)
-    return subprocess.run([CC, "-fpreprocessed", "-dD", "-E", "-P", str(path)],
-                          capture_output=True, text=True, check=True).stdout
 
 
 @pytest.fixture(scope="module")
