@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from _runs import write_run
+from _wheel import build_wheel, install_wheel
 
 CHROMIUM_ARGS = [
     "--no-sandbox",
@@ -32,12 +33,27 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Modules holding a long test (marked ``slow``) run first, in their own order, so that the
     two workers of ``make test`` (``-n 2 --dist loadgroup``) end together instead of one
     finishing a long test alone; the tests of the headless Chromium share one worker (one
-    browser launch)."""
+    browser launch), and so do the tests of the installed wheel (one build)."""
     for item in items:
         if item.get_closest_marker("browser"):
             item.add_marker(pytest.mark.xdist_group("chromium"))
+        elif "wheel" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("wheel"))
     long_modules = {item.module for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.module not in long_modules)        # a stable sort
+
+
+@pytest.fixture(scope="session")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wheel of the source tree (built once per session and worker; the tests using it
+    share one worker)."""
+    return build_wheel(tmp_path_factory.mktemp("wheel"))
+
+
+@pytest.fixture(scope="session")
+def wheel_venv(wheel: Path) -> Path:
+    """A fresh venv with :func:`wheel` installed (``tests/_wheel.py`` says how)."""
+    return install_wheel(wheel, wheel.parents[1])
 
 
 def chromium_path() -> str | None:

@@ -1,65 +1,38 @@
 """The wheel works on its own: built from the source tree, installed into a fresh venv (not
-editable), run from a temporary folder with no source tree on the path.
-
-To stay lean the fresh venv does not reinstall the dependencies (a full install from pip's warm
-cache takes about 45 s here): a ``.pth`` file lists this interpreter's ``site-packages``
-directories as plain paths. Plain path lines do not run the ``.pth`` files inside those
-directories, so the editable install's finder (which maps ``ioext_pin`` to the source tree) is
-never installed; the test asserts that ``ioext_pin`` and its bundled data come from the venv and
-that no ``sys.path`` entry lies in the source tree.
-"""
+editable), run from a temporary folder with no source tree on the path (``tests/_wheel.py``: how
+the venv finds the dependencies; conftest's ``wheel_venv``: built once per session)."""
 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
+import zipfile
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from _wheel import REPO
+from _wheel import run_clean as _run
+from _wheel import strict_json as _strict_json
 
 pytestmark = pytest.mark.slow
 
 
-def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+def test_the_wheel_holds_every_file_of_the_package(wheel):
+    """Every module and data file of ``ioext_pin/`` (templates, C sources, scenarios, PX4's
+    files) and of the top-level ``urdf/`` (as ``ioext_pin/urdf/``) is in the wheel."""
+    names = set(zipfile.ZipFile(wheel).namelist())
+    wanted = {f"ioext_pin/{p.relative_to(REPO / 'ioext_pin').as_posix()}"
+              for p in (REPO / "ioext_pin").rglob("*")
+              if p.is_file() and "__pycache__" not in p.parts}
+    wanted |= {f"ioext_pin/urdf/{p.relative_to(REPO / 'urdf').as_posix()}"
+               for p in (REPO / "urdf").rglob("*") if p.is_file()}
+    assert any(n.startswith("ioext_pin/export/templates/") for n in wanted)
+    assert sorted(wanted - names) == []
 
 
-def _strict_json(text: str):
-    """``text`` parsed as strict JSON (no NaN or Infinity)."""
-    def refuse(name: str):
-        raise ValueError(f"not strict JSON: {name}")
-    return json.loads(text, parse_constant=refuse)
-
-
-@pytest.fixture(scope="module")
-def venv(tmp_path_factory) -> Path:
-    tmp = tmp_path_factory.mktemp("wheel")
-    built = _run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q",
-                  "-w", str(tmp / "dist")], cwd=tmp)
-    assert built.returncode == 0, built.stderr
-    wheel = next((tmp / "dist").glob("ioext_pin-*.whl"))
-    venv = tmp / "venv"
-    assert _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp).returncode == 0
-    python = venv / "bin" / "python"
-    installed = _run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
-                      "--no-deps", "--no-index", str(wheel)], cwd=tmp)
-    assert installed.returncode == 0, installed.stderr
-    site = _run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                cwd=tmp).stdout.strip()
-    deps = [p for p in sys.path if p.endswith("site-packages")]
-    (Path(site) / "ioext_dependencies.pth").write_text("\n".join(deps) + "\n")
-    return venv
-
-
-def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_path):
+def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(wheel_venv, tmp_path):
     """The package is the wheel, not the source tree, and ships ``py.typed``; `ioext check
-    --json` and a 2 s `ioext simulate scenario1 --json` exit 0 (the wheel is built once per
-    test module and worker)."""
+    --json` and a 2 s `ioext simulate scenario1 --json` exit 0."""
+    venv = wheel_venv
     probe = ("import json, sys, ioext_pin, ioext_pin.urdf, ioext_pin.data; "
              "print(json.dumps([ioext_pin.__file__, list(ioext_pin.urdf.__path__), sys.path]))")
     out = _run([str(venv / "bin" / "python"), "-c", probe], cwd=tmp_path)
@@ -98,13 +71,14 @@ def test_the_wheel_alone_checks_and_simulates_from_a_temporary_folder(venv, tmp_
     assert len(json.loads(hexa.stdout)["locked_joints"]) == 6
 
 
-def test_the_wheel_runs_example_robot_datas_aerial_manipulators(venv, tmp_path):
+def test_the_wheel_runs_example_robot_datas_aerial_manipulators(wheel_venv, tmp_path):
     """Issue 26: the two example-robot-data robots, bundled as platform files, from the
     installed wheel in a temporary folder: `ioext platform borinot_fa2_com` (the file and the
     URDF resolved, the arm's joints listed), `ioext check hextilt_fa5_com --no-prove --json`
     (strict JSON: a sampled look, so undecided at best, exit 1; feasible, the five servos' hover
     torques within their efforts) and a 2 s
     `ioext simulate` of Borinot (completed, its run files written)."""
+    venv = wheel_venv
     ioext = str(venv / "bin" / "ioext")
     bundled = next(venv.glob("lib/python*/site-packages/ioext_pin/urdf"))
     platform = _run([ioext, "platform", "borinot_fa2_com"], cwd=tmp_path)
