@@ -17,10 +17,10 @@ import argparse
 import os
 import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from ioext_pin.sim.scenario import load_scenario
 from ioext_pin.sim.simulation import prepare_simulators
 from ioext_pin.studies.montecarlo import LocalExecutor, RunDigest, run_digest, run_study
 from ioext_pin.studies.paper import monte_carlo_specs
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_gamma import cli_runs  # noqa: E402  (one set of timing helpers)
 
 #: issue 28's figures on a 2-core EPYC (Zen 3): 100 runs 10.4 s CPU, 85-89 ms per run beyond
 #: the simulation, ~1 s to start each worker; the goal: <= 2 s CPU beyond the simulations
@@ -49,20 +52,17 @@ def same(a: list[RunDigest], b: list[RunDigest]) -> bool:
         and np.array_equal(x.t, y.t) for x, y in zip(a, b))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=100, help="runs in all (even)")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
-
+def overhead_figures(runs: int, workers: int, repeat: int) -> dict[str, float]:
+    """Medians (s CPU) of ``runs`` Scenario 2 runs one after another in this process, through
+    the pool of ``workers``, and of ``ioext simulate scenario2 --mc runs/2``, each printed
+    beside the target and the baseline."""
     print("load average (1, 5, 15 min): " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     scenario = load_scenario("scenario2")
-    specs = monte_carlo_specs(scenario, args.runs // 2, seed=0)
+    specs = monte_carlo_specs(scenario, runs // 2, seed=0)
     prepare_simulators((s.scenario, s.controller) for s in specs)      # compiled or cached
     run_digest(specs[0]), run_digest(specs[1])                          # page-in, buffers
     serial_cpu, serial = [], []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         c0 = _cpu()
         serial = [run_digest(s) for s in specs]
         serial_cpu.append(_cpu() - c0)
@@ -70,29 +70,40 @@ def main() -> None:
     print(f"{len(specs)} runs in this process, one after another: {sims:7.2f} s CPU "
           f"({1e3 * sims / len(specs):.1f} ms per run: the simulations' own time)")
     pool_cpu, pool_wall, pooled = [], [], []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         c0, w0 = _cpu(), time.perf_counter()
-        pooled = run_study(specs, LocalExecutor(args.workers))
+        pooled = run_study(specs, LocalExecutor(workers))
         pool_wall.append(time.perf_counter() - w0)
         pool_cpu.append(_cpu() - c0)
     study = statistics.median(pool_cpu)
     beyond = study - sims
-    print(f"{len(specs)} runs, {args.workers} workers: {study:7.2f} s CPU, "
-          f"{statistics.median(pool_wall):6.2f} s wall (medians of {args.repeat})")
+    print(f"{len(specs)} runs, {workers} workers: {study:7.2f} s CPU, "
+          f"{statistics.median(pool_wall):6.2f} s wall (medians of {repeat})")
     print(f"  beyond the simulations: {beyond:6.2f} s CPU, {1e3 * beyond / len(specs):6.1f} ms "
           f"per run   (target <= {TARGET_S:g} s; baseline {BASELINE_S:g} s CPU in all)")
-    print(f"  digests identical to the serial runs: {same(serial, pooled)}")
+    identical = same(serial, pooled)
+    print(f"  digests identical to the serial runs: {identical}")
     command_cpu = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         with tempfile.TemporaryDirectory() as out:
-            c0 = _cpu()
-            subprocess.run([sys.executable, "-m", "ioext_pin", "simulate", "scenario2", "--mc",
-                            str(args.runs // 2), "--seed", "0", "--workers", str(args.workers),
-                            "--out", out, "--force"], capture_output=True, check=False)
-            command_cpu.append(_cpu() - c0)
+            command_cpu += cli_runs([sys.executable, "-m", "ioext_pin", "simulate", "scenario2",
+                                     "--mc", str(runs // 2), "--seed", "0", "--jobs",
+                                     str(workers), "--out", out, "--force"], 1)[1]
     command = statistics.median(command_cpu)
-    print(f"ioext simulate scenario2 --mc {args.runs // 2}: {command:7.2f} s CPU, "
+    print(f"ioext simulate scenario2 --mc {runs // 2}: {command:7.2f} s CPU, "
           f"{command - sims:6.2f} s beyond the simulations   (target <= {TARGET_S:g} s)")
+    return {"runs": len(specs), "simulations_cpu_s": sims, "pool_cpu_s": study,
+            "pool_beyond_cpu_s": beyond, "command_cpu_s": command,
+            "command_beyond_cpu_s": command - sims, "digests_identical": identical}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=100, help="runs in all (even)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    overhead_figures(args.runs, args.workers, args.repeat)
 
 
 if __name__ == "__main__":

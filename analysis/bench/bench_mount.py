@@ -21,13 +21,17 @@ from bench_gamma import cli_runs, cold_cli_runs, figure  # noqa: E402  (one set 
 BASELINE = "~33 s cold (issue 15); 5.5-7.2 s at --res 41 after the engine generalization"
 
 
+def command(root: str) -> list[str]:
+    """The default ``ioext map --mount``, writing into ``root/out`` (replaced by every run)."""
+    return [sys.executable, "-m", "ioext_pin", "map", "--mount", "--out", f"{root}/out", "--force"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as root:
-        cmd = [sys.executable, "-m", "ioext_pin", "map", "--mount", "--out", f"{root}/out",
-               "--force"]                      # every run replaces the previous output
+        cmd = command(root)
         walls, cpus = cold_cli_runs(cmd, args.repeats, root)
         print(f"`ioext map --mount` (default: 121x121 mountings x 256 envelope states + the "
               f"worst-case searches) cold: {figure(walls, cpus, 2)}; baseline {BASELINE}")

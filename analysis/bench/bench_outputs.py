@@ -41,18 +41,18 @@ def run(duration: float, extra: list[str], out: str) -> tuple[float, float]:
     return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--short", type=float, default=40.0)
-    parser.add_argument("--long", type=float, default=400.0)
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
+def duration_figures(short: float, long: float, repeats: int,
+                     compress: bool = True) -> dict[str, float]:
+    """Medians (s) over ``repeats`` warm runs of the ``short`` and the ``long`` run (and the
+    long one with ``--compress`` when ``compress``), each printed with its best and the load
+    average, then their ratios beside the goals and baselines."""
     with tempfile.TemporaryDirectory() as out:
-        run(args.short, [], out)                                 # the kernels compiled once
+        run(short, [], out)                                      # the kernels compiled once
         medians = {}
-        for label, duration, extra in (("short", args.short, []), ("long", args.long, []),
-                                       ("long --compress", args.long, ["--compress"])):
-            runs = [run(duration, extra, out) for _ in range(args.repeats)]
+        cases = [("short", short, []), ("long", long, [])]
+        cases += [("long --compress", long, ["--compress"])] if compress else []
+        for label, duration, extra in cases:
+            runs = [run(duration, extra, out) for _ in range(repeats)]
             walls, cpus = zip(*runs)
             medians[label] = statistics.median(walls), statistics.median(cpus)
             load = "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
@@ -61,10 +61,20 @@ def main() -> None:
                   f"{min(cpus):.2f} s, median {medians[label][1]:.2f} s ({len(runs)} runs; "
                   f"{load})")
     (ws, cs), (wl, cl) = medians["short"], medians["long"]
-    print(f"{args.long:g} s vs {args.short:g} s (medians): wall {wl / ws:.2f}x, CPU "
+    print(f"{long:g} s vs {short:g} s (medians): wall {wl / ws:.2f}x, CPU "
           f"{cl / cs:.2f}x; goal <= 2x; baseline {BASELINE_RATIO}")
-    print(f"{args.short:g} s run end to end (median): wall {ws:.2f} s, CPU {cs:.2f} s; goal "
+    print(f"{short:g} s run end to end (median): wall {ws:.2f} s, CPU {cs:.2f} s; goal "
           f"<= 1.5 s warm; baseline {BASELINE_SHORT}")
+    return {"short_wall_s": ws, "short_cpu_s": cs, "long_wall_s": wl, "long_cpu_s": cl}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--short", type=float, default=40.0)
+    parser.add_argument("--long", type=float, default=400.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    duration_figures(args.short, args.long, args.repeats)
 
 
 if __name__ == "__main__":
