@@ -7,7 +7,6 @@ on the script's own functions."""
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 import os
 import subprocess
@@ -15,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _wheel import strict_json
 
 from ioext_pin.instruction_set import detected_instruction_set
 
@@ -35,12 +35,6 @@ def _script():
         sys.path[:] = path
         del sys.modules["speed_list"]
     return module
-
-
-def _strict(text: str):
-    def refuse(name: str):
-        raise ValueError(f"not strict JSON: {name}")
-    return json.loads(text, parse_constant=refuse)
 
 
 def test_a_row_is_met_on_the_goals_side_only_when_judged():
@@ -72,7 +66,7 @@ def test_the_quick_speed_list_runs_every_figure_and_writes_strict_json(tmp_path)
     done = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    report = _strict(out.read_text())
+    report = strict_json(out.read_text())
     model = next((line.partition(":")[2].strip()
                   for line in Path("/proc/cpuinfo").read_text().splitlines()
                   if line.startswith("model name")), "unknown")
