@@ -32,7 +32,8 @@ def test_done_when_chain_from_the_installed_wheel(wheel_venv: Path, tmp_path: Pa
     the four; ``check --internal that.ulg`` gives rho = (4, 4, 4, 3, 3, 3) and a verdict, the
     exit code the verdict's; ``simulate`` with ``controller = "quad-io-px4"`` and ``[internal]
     parameters = "that.ulg"`` completes and its run file (strict NPZ and JSON) records the four;
-    ``export --target px4 --ulog that.ulg`` exports and ``make -C DIR test`` passes."""
+    ``export --target px4 --ulog that.ulg`` exports and ``make -C DIR test`` passes. The
+    configured compile cache serves (30 s here, the proof cached; ~85 s from an empty one)."""
     assert not tmp_path.resolve().is_relative_to(REPO)
     assert all(DEFAULTS[k] != v for k, v in CHANGED.items())
     ioext = str(wheel_venv / "bin" / "ioext")
@@ -83,7 +84,7 @@ def test_done_when_chain_from_the_installed_wheel(wheel_venv: Path, tmp_path: Pa
         config = strict_json(str(npz["config"]))
     internal = config["controller_info"]["internal"]
     assert internal["kind"] == "px4"
-    assert Path(internal["source"]) == (tmp_path / ulog).resolve()
+    assert Path(internal["source"]).resolve() == (tmp_path / ulog).resolve()
     assert {k: internal["changed"][k] for k in CHANGED} == pytest.approx(CHANGED)
     summary = strict_json((tmp_path / "outer" / "summary.json").read_text())
     assert [r["status"] for r in summary["runs"]] == ["completed"]
