@@ -8,7 +8,9 @@ interactive session nor leaves figures open in pyplot's registry.
 column the samples of its minimum and maximum (in time order), so a line drawn through them
 covers the same pixels as the full series and every peak survives, at a cost (drawing, file
 size) set by the figure's width instead of the run's duration. :class:`PixelColumns` splits
-one time axis into its columns once for all the series drawn against it.
+one time axis into its columns once for all the series drawn against it;
+:class:`StreamedColumns` computes the same picks while a run proceeds, block by block, from
+the time span known in advance, so the figure of a long run never reads its samples again.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["agg_figure", "PixelColumns", "column_extrema"]
+__all__ = ["agg_figure", "PixelColumns", "StreamedColumns", "column_extrema"]
 
 
 def agg_figure(**kwargs: Any) -> Figure:
@@ -85,3 +87,164 @@ def column_extrema(t: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
     columns : pixel columns of the time axis (> 0).
     """
     return PixelColumns(t, columns).extrema(y)
+
+
+class _Extrema:
+    """Per column (rows) and series (columns): the first and last sample (index, value), and
+    the first samples of the minimum and maximum (index -1 and value NaN: none; NaN ignored).
+    A column without samples has ``first_i == -1``."""
+
+    def __init__(self, columns: int, series: int) -> None:
+        shape = (columns, series)
+        self.first_i = np.full(columns, -1, dtype=np.intp)
+        self.last_i = np.full(columns, -1, dtype=np.intp)
+        self.first_v, self.last_v = np.full(shape, np.nan), np.full(shape, np.nan)
+        self.min_i = np.full(shape, -1, dtype=np.intp)
+        self.max_i = np.full(shape, -1, dtype=np.intp)
+        self.min_v, self.max_v = np.full(shape, np.nan), np.full(shape, np.nan)
+
+    def take(self, rows: Any) -> _Extrema:
+        """The columns ``rows`` (an index array or a slice), copied."""
+        out = _Extrema.__new__(_Extrema)
+        for name, value in vars(self).items():
+            setattr(out, name, value[rows].copy())
+        return out
+
+    def put(self, rows: Any, other: _Extrema) -> None:
+        """Overwrite the columns ``rows`` with ``other``'s."""
+        for name, value in vars(other).items():
+            getattr(self, name)[rows] = value
+
+
+def _merged(early: _Extrema, late: _Extrema) -> _Extrema:
+    """Column by column, the extrema of ``early``'s samples followed by ``late``'s (the same
+    shape; on a tie the earlier sample wins, as in :meth:`PixelColumns.extrema`)."""
+    out = early.take(slice(None))
+    fresh = early.first_i < 0
+    out.first_i[fresh] = late.first_i[fresh]
+    out.first_v[fresh] = late.first_v[fresh]
+    later = late.first_i >= 0
+    out.last_i[later] = late.last_i[later]
+    out.last_v[later] = late.last_v[later]
+    for index, value, better in (("min_i", "min_v", np.less), ("max_i", "max_v", np.greater)):
+        old_i, new_i = getattr(early, index), getattr(late, index)
+        old_v, new_v = getattr(early, value), getattr(late, value)
+        wins = (new_i >= 0) & ((old_i < 0) | better(new_v, old_v))
+        getattr(out, index)[wins] = new_i[wins]
+        getattr(out, value)[wins] = new_v[wins]
+    return out
+
+
+def _block_extrema(column: np.ndarray, values: np.ndarray, offset: int
+                   ) -> tuple[np.ndarray, _Extrema]:
+    """The columns a block's samples fall in (``column``: non-decreasing, one per sample of
+    ``values`` (S, m); sample indices from ``offset``) and their extrema. Each column's
+    samples are gathered into one row padded with its last sample (which never wins a tie),
+    so that ``argmin``/``argmax`` find the first extreme sample; a block with a NaN takes the
+    slower path that ignores NaN (``fmin``/``fmax`` per column, then its first equal sample)."""
+    m = len(column)
+    starts = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
+    stops = np.r_[starts[1:], m]
+    ext = _Extrema(len(starts), len(values))
+    ext.first_i, ext.last_i = starts + offset, stops - 1 + offset
+    ext.first_v, ext.last_v = values[:, starts].T, values[:, stops - 1].T
+    if np.isnan(values).any():
+        for index, value, reduce in (("min_i", "min_v", np.fmin), ("max_i", "max_v", np.fmax)):
+            extreme = reduce.reduceat(values, starts, axis=1)
+            hit = np.equal(values, np.repeat(extreme, stops - starts, axis=1))
+            first = np.minimum.reduceat(np.where(hit, np.arange(m), m), starts, axis=1)
+            setattr(ext, index, np.where(first < m, first + offset, -1).T)
+            setattr(ext, value, extreme.T)
+        return column[starts], ext
+    rows = np.minimum(starts[:, None] + np.arange(int((stops - starts).max())), stops[:, None] - 1)
+    padded = values[:, rows]                                  # (S, columns, longest)
+    for index, value, arg in (("min_i", "min_v", np.argmin), ("max_i", "max_v", np.argmax)):
+        where = np.take_along_axis(rows[None], arg(padded, axis=2)[..., None], axis=2)[..., 0]
+        setattr(ext, index, (where + offset).T)
+        setattr(ext, value, np.take_along_axis(values, where, axis=1).T)
+    return column[starts], ext
+
+
+class StreamedColumns:
+    """:meth:`PixelColumns.extrema` of ``S`` series computed while they are produced, block by
+    block, over the sample times ``times`` known in advance (a run's schedule), without
+    keeping the samples.
+
+    The series are binned into ``4 * columns`` bins of the span ``times[-1] - times[0]``, at
+    first ``2**k`` times narrower (the finest bins about one sample each): whenever a sample
+    falls beyond the last bin the bins are widened twice by merging neighbours, which is exact
+    since ``(t - t0) * s * 2**j`` rounds as ``(t - t0) * s`` does. :meth:`picks` then merges
+    neighbours while at least ``2 * columns`` bins hold samples: a series that reached its last
+    time gets the ``columns`` columns of :class:`PixelColumns` over ``times`` (the same picks),
+    one that stopped early (a failed run) between ``columns`` and ``2 * columns`` columns of
+    the span it covers.
+
+    Parameters
+    ----------
+    times : (N,) the scheduled sample times, non-decreasing (any unit).
+    columns : pixel columns of the time axis (> 0).
+    series : number of series (S).
+    """
+
+    def __init__(self, times: np.ndarray, columns: int, series: int) -> None:
+        self.times, self.columns = times, columns
+        self.bins = 4 * columns
+        span = float(times[-1] - times[0]) if len(times) else 0.0
+        self.scale = self.bins / span if span > 0 else 0.0
+        self.level = max(0, int(np.ceil(np.log2(max(1.0, len(times) / self.bins)))))
+        self.rows = 0
+        self._ext = _Extrema(self.bins, series)
+
+    def _columns(self, t: np.ndarray) -> np.ndarray:
+        """The bins of the times ``t`` at the current level (the last one: clamped to it)."""
+        column = ((t - self.times[0]) * (self.scale * 2.0 ** self.level)).astype(np.intp)
+        return np.minimum(column, self.bins - 1) if self.level == 0 else column
+
+    def _widen(self) -> None:
+        """Merge neighbouring bins (the level one coarser)."""
+        half = self.bins // 2
+        merged = _merged(self._ext.take(slice(0, None, 2)), self._ext.take(slice(1, None, 2)))
+        self._ext.put(slice(0, half), merged)
+        self._ext.put(slice(half, None), _Extrema(self.bins - half, self._ext.min_v.shape[1]))
+        self.level -= 1
+
+    def add(self, offset: int, values: np.ndarray) -> None:
+        """Take the samples ``offset .. offset + m - 1`` of every series, ``values`` (S, m)
+        (one row per series); blocks arrive in order, each starting where the last ended."""
+        m = values.shape[1]
+        if not m:
+            return
+        if offset != self.rows:
+            raise ValueError(f"a block from sample {offset}, expected {self.rows}")
+        t = self.times[offset:offset + m]
+        column = self._columns(t)
+        while self.level > 0 and column[-1] >= self.bins:
+            self._widen()
+            column = self._columns(t)
+        bins, ext = _block_extrema(column, np.asarray(values, dtype=float), offset)
+        if self._ext.first_i[bins[0]] >= 0:      # the block's first column began before it
+            ext.put(slice(0, 1), _merged(self._ext.take(bins[:1]), ext.take(slice(0, 1))))
+        self._ext.put(bins, ext)
+        self.rows = offset + m
+
+    def picks(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per series ``(indices, values)``: the sample indices a figure needs (per column the
+        first and last sample and the first of the minimum and maximum, sorted, unique) and
+        the series' values there."""
+        series = self._ext.min_v.shape[1]
+        used = int(np.flatnonzero(self._ext.first_i >= 0)[-1]) + 1 if self.rows else 0
+        ext = self._ext.take(slice(0, used))
+        while used >= 2 * self.columns:          # neighbours merged: (0, 1), (2, 3), ...
+            half = (used + 1) // 2
+            even = _Extrema(2 * half, series)
+            even.put(slice(0, used), ext)
+            ext, used = _merged(even.take(slice(0, None, 2)), even.take(slice(1, None, 2))), half
+        out = []
+        for s in range(series):
+            index = np.concatenate([ext.first_i, ext.last_i, ext.min_i[:, s], ext.max_i[:, s]])
+            value = np.concatenate([ext.first_v[:, s], ext.last_v[:, s], ext.min_v[:, s],
+                                    ext.max_v[:, s]])
+            index, where = np.unique(index, return_index=True)
+            keep = index >= 0
+            out.append((index[keep], value[where][keep]))
+        return out

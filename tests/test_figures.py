@@ -144,3 +144,107 @@ def test_scenario1_bands_never_go_below_zero(tmp_path, pristine_pyplot):
     assert len(bands) == 12
     for band in bands:
         assert band.get_paths()[0].vertices[:, 1].min() >= 0.0
+
+
+def _signals(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Times of a 100 s run of ``n`` samples and three series: two tones with a one-sample
+    spike and a NaN, noise, and a signal of plateaus (ties: the first sample must win)."""
+    t = np.linspace(0.0, 100.0, n)
+    y = np.column_stack([np.sin(2 * np.pi * 0.37 * t) + 0.5 * np.sin(2 * np.pi * 1.3 * t + 0.4),
+                         np.random.default_rng(3).standard_normal(n), np.round(np.sin(t), 1)])
+    y[n // 2 + 7, 0] += 3.0
+    y[5000, 0] = np.nan
+    return t, y
+
+
+def _streamed(t: np.ndarray, y: np.ndarray, stop: int, columns: int):
+    """:class:`StreamedColumns` fed the first ``stop`` samples in blocks of random sizes."""
+    from ioext_pin.figures import StreamedColumns
+
+    streamed = StreamedColumns(t, columns, y.shape[1])
+    sizes = np.random.default_rng(stop).integers(1, 3000, size=stop)
+    offset = 0
+    for size in sizes:
+        streamed.add(offset, y[offset:min(offset + size, stop)].T)
+        offset = min(offset + size, stop)
+        if offset == stop:
+            break
+    return streamed.picks()
+
+
+def _plain_picks(column: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per column (one loop each) its first and last sample and those of its first minimum
+    and maximum (NaN ignored): the reference decimation, sorted."""
+    keep = set()
+    for c in np.unique(column):
+        where = np.flatnonzero(column == c)
+        keep |= {where[0], where[-1]}
+        if not np.isnan(y[where]).all():
+            keep |= {where[np.nanargmin(y[where])], where[np.nanargmax(y[where])]}
+    return np.array(sorted(keep))
+
+
+def test_streamed_columns_are_the_post_run_columns_of_a_completed_run():
+    """Blocks of random sizes through the streamed accumulator give a completed series the
+    post-run decimation's picks exactly (PixelColumns over the same times), with its values."""
+    t, y = _signals(200_001)
+    for s, (index, value) in enumerate(_streamed(t, y, len(t), 1320)):
+        assert np.array_equal(index, column_extrema(t, y[:, s], 1320))
+        assert np.array_equal(value, y[index, s], equal_nan=True)
+
+
+def test_streamed_columns_of_a_run_stopped_early_keep_every_local_extremum():
+    """A series stopped at 60 % of its span: between W and 2W columns over the span it covers
+    (dyadic widths of span / 4W: ``(t - t0) * 4W / span * 2**e``, the finest such grid with
+    fewer than 2W columns), each column's picks those of a plain per-column loop, so every
+    local extremum one column apart survives; a series stopped after a few samples keeps
+    them all."""
+    t, y = _signals(200_001)
+    stop, width = 120_013, 1320
+    scale = 4 * width / (t[-1] - t[0])
+    e = max(e for e in range(-4, 8)
+            if ((t[stop - 1] - t[0]) * scale * 2.0 ** e).astype(int) + 1 < 2 * width)
+    column = ((t[:stop] - t[0]) * scale * 2.0 ** e).astype(int)
+    assert width <= column[-1] + 1 < 2 * width
+    picks = _streamed(t, y, stop, width)
+    for s, (index, value) in enumerate(picks):
+        assert np.array_equal(index, _plain_picks(column, y[:stop, s]))
+        assert np.array_equal(value, y[index, s], equal_nan=True)
+    tone = np.sin(2 * np.pi * 0.37 * t[:stop]) + 0.5 * np.sin(2 * np.pi * 1.3 * t[:stop] + 0.4)
+    alone = _local_extrema(tone)                   # more than a column apart
+    assert len(alone) > 100 and len(set(column[alone])) == len(alone)
+    spiked = np.isin(column[alone], column[[len(t) // 2 + 7, 5000]])
+    assert np.isin(alone[~spiked], picks[0][0]).all() and spiked.sum() <= 2
+    for index, _ in _streamed(t, y, 700, width):
+        assert np.array_equal(index, np.arange(700))
+
+
+@pytest.mark.parametrize("settings", [["duration=12"],
+                                      ["duration=12", "limits.max_attitude_deg=3"]],
+                         ids=["completed", "stopped early"])
+def test_a_run_figure_gathered_while_the_run_flies_draws_the_post_run_lines(
+        tmp_path, pristine_pyplot, settings):
+    """Scenario 2 (12 001 samples into the wall) with its figure gathered block by block: the
+    saved figure's lines and contact shading are those decimated after the run (completed),
+    or between W and 2W columns of the span flown with the same peaks (stopped by a limit:
+    the block past the bad sample left out)."""
+    from ioext_pin.sim import load_scenario, simulate
+    from ioext_pin.sim.run_figure import RunFigureStream, phase_edges
+
+    figure = RunFigureStream()
+    run = simulate(load_scenario("scenario2", settings), controller="quad-io", figure=figure)
+    assert run.completed == (len(settings) == 1) and figure.rows == len(run.t) > 4 * 1210
+    assert all(np.array_equal(a, b) for a, b in zip(figure.phases(),
+                                                    phase_edges(run.in_contact)))
+    streamed = plot_run(run, tmp_path / "streamed.png", streamed=figure)
+    after = plot_run(run, tmp_path / "after.png")
+    for a, b in zip(streamed.axes, after.axes):
+        assert len(a.patches) == len(b.patches) and len(_lines(a)) == len(_lines(b))
+        for mine, theirs in zip(_lines(a), _lines(b)):
+            x, y = mine.get_xdata(), mine.get_ydata()
+            if run.completed:
+                assert np.array_equal(x, theirs.get_xdata())
+                assert np.array_equal(y, theirs.get_ydata())
+            else:
+                assert x[0] == 0.0 and x[-1] == run.t[-1] and np.isin(x, run.t).all()
+                assert y.max() == theirs.get_ydata().max() and y.min() == theirs.get_ydata().min()

@@ -556,20 +556,22 @@ def run(args: argparse.Namespace) -> int:
             from ioext_pin.terminal import note
 
             note("ioext: note: --jobs/--scheduler only apply to --mc and --study")
+        from ioext_pin.sim.run_figure import RunFigureStream
         from ioext_pin.sim.simulation import simulate
         from ioext_pin.studies.figures import plot_run
 
         results = {}
         for controller in setup.controllers:
             stem = f"{safe_name(setup.name)}_{safe_name(controller)}"
+            figure = RunFigureStream()                          # the figure's columns too
             with atomic_target(out / f"{stem}.npz") as tmp:     # streamed while it runs
                 result = results[controller] = simulate(
                     setup, controller=controller, seed=seed,
-                    run_file=None if args.compress else tmp)
+                    run_file=None if args.compress else tmp, figure=figure)
                 if args.compress:
                     result.save(tmp, compress=True)
             with atomic_target(out / f"{stem}.png") as tmp:
-                plot_run(result, tmp)
+                plot_run(result, tmp, streamed=figure)
             files += [out / f"{stem}.npz", out / f"{stem}.png"]
             if args.ulog:
                 from ioext_pin.flightlog.simulated import write_run_ulog

@@ -32,7 +32,8 @@ from ioext_pin.npz_stream import StreamedNpz
 from ioext_pin.outputs import strict_json_dumps, write_with
 from ioext_pin.schema import did_you_mean
 
-__all__ = ["SimResult", "RecordLayout", "RunFileStream", "ANGLE_OUTPUTS", "actuator_usage"]
+__all__ = ["SimResult", "RecordLayout", "RunFileStream", "ANGLE_OUTPUTS", "actuator_usage",
+           "force_magnitude"]
 
 #: outputs that are angles (their errors are wrapped)
 ANGLE_OUTPUTS = ("psi", "phi", "theta")
@@ -156,6 +157,12 @@ class RunFileStream:
     def abort(self) -> None:
         """Close the file unfinished (the caller removes it)."""
         self.npz.abort()
+
+
+def force_magnitude(force: np.ndarray) -> np.ndarray:
+    """(N,) magnitudes of the forces ``force`` (N, 3) (N)."""
+    fx, fy, fz = force.T                  # np.linalg.norm(axis=1)'s values, 6x faster
+    return np.sqrt(fx * fx + fy * fy + fz * fz)
 
 
 def actuator_usage(thrust: np.ndarray, limits: np.ndarray, names: tuple[str, ...]
@@ -312,8 +319,7 @@ class SimResult:
     @property
     def contact_normal_force(self) -> np.ndarray:
         """(N,) magnitude of the contact force (N)."""
-        fx, fy, fz = self.contact_force.T      # np.linalg.norm(axis=1)'s values, 6x faster
-        return np.sqrt(fx * fx + fy * fy + fz * fz)
+        return force_magnitude(self.contact_force)
 
     @property
     def in_contact(self) -> np.ndarray:

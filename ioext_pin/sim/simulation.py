@@ -36,10 +36,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache, partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -82,6 +83,9 @@ from ioext_pin.sim.scenario import BACKENDS, CONTROLLER_NAMES, Scenario
 from ioext_pin.sim.setup import Setup, as_setup
 from ioext_pin.sim.status import StatusChecker, feasibility_status, start_decoupling_evaluator
 from ioext_pin.sim.stepping import StepStopped, compiled_law
+
+if TYPE_CHECKING:
+    from ioext_pin.sim.run_figure import RunFigureStream
 
 __all__ = ["simulate", "run_scenario", "Simulator", "prepare_simulators", "Workspace",
            "build_controller",
@@ -275,7 +279,8 @@ class Simulator:
 
     def run(self, setup: Setup | Scenario, *, seed: int | None = None,
             workspace: Workspace | None = None, background: bool = True,
-            run_file: str | Path | None = None) -> SimResult:
+            run_file: str | Path | None = None,
+            figure: RunFigureStream | None = None) -> SimResult:
         """Fly ``setup`` (a scenario is resolved first; its mismatch, noise, perturbations, initial
         state, limits and
         duration; its dt, substeps, wall and structure must be this simulator's) once, with the
@@ -285,6 +290,9 @@ class Simulator:
         ``run_file``: also write the run file (:meth:`SimResult.save`, uncompressed) to this new
         path; the compiled back-end streams it block by block while it runs
         (:class:`~ioext_pin.sim.result.RunFileStream`) and the result's arrays then map it.
+        ``figure``: gathers the saved run figure's lines block by block as the run proceeds
+        (:class:`~ioext_pin.sim.run_figure.RunFigureStream`; pass it to
+        :func:`~ioext_pin.sim.run_figure.plot_run`).
 
         Returns
         -------
@@ -295,7 +303,7 @@ class Simulator:
         if workspace is None and self._workspace_free.acquire(blocking=False):
             try:                                 # the simulator's own buffers, when free
                 return self.run(setup, seed=seed, workspace=self.workspace,
-                                background=background, run_file=run_file)
+                                background=background, run_file=run_file, figure=figure)
             finally:
                 self._workspace_free.release()
         scenario = setup.scenario
@@ -335,6 +343,12 @@ class Simulator:
                               self.layout, self.controller.model.problem.output_names,
                               params.state_names)
         noise = work.noise
+        sink: Callable[[int, np.ndarray, np.ndarray], None] = (
+            stream or partial(keep_block, xs, recs))
+        if figure is not None:
+            figure.begin(times, self.layout, self.controller.model.problem.output_names,
+                         params.state_names, params.rotor_names, self.wall is not None)
+            sink = _both(sink, figure)
         try:
             if measured:        # the measurement noise follows the actuation noise in n
                 inputs.wait(steps)
@@ -345,10 +359,11 @@ class Simulator:
             if compiled:
                 folds = Folds(self.controller, params, self.wall, self.dt, self.substeps,
                               self.layout.width, self.dynamics)
-                folds.run(xs[0], times, noise, work.delta, check,
-                          stream or partial(keep_block, xs, recs), inputs.wait)
+                folds.run(xs[0], times, noise, work.delta, check, sink, inputs.wait)
             else:
                 self._run_pinocchio(platform, params, noise, work.delta, xs, recs, times, check)
+                if figure is not None:
+                    figure(0, xs[:steps], recs)
         except BaseException:
             if stream is not None:
                 stream.abort()
@@ -356,6 +371,8 @@ class Simulator:
         finally:
             inputs.join()                   # the workspace is free again for the next run
         m = steps if check.bad is None else check.bad
+        if figure is not None:
+            figure.finish(m)
         arrays: dict[str, np.ndarray] = (
             stream.arrays(m) if stream is not None else
             {"x": xs[:m, :n]} | {name: recs[:m, columns]
@@ -508,6 +525,16 @@ class Simulator:
                     start = step + 1
 
 
+def _both(first: Callable[[int, np.ndarray, np.ndarray], None],
+          second: Callable[[int, np.ndarray, np.ndarray], None]
+          ) -> Callable[[int, np.ndarray, np.ndarray], None]:
+    """A sink of blocks handing each to ``first`` then ``second``."""
+    def sink(offset: int, xs: np.ndarray, recs: np.ndarray) -> None:
+        first(offset, xs, recs)
+        second(offset, xs, recs)
+    return sink
+
+
 def _loop_key(setup: Setup, controller: str, backend: str | None = None) -> _LoopKey:
     """The value the simulator of ``setup`` for ``controller`` is built from."""
     scenario, params = setup.scenario, setup.plant_parameters
@@ -541,7 +568,8 @@ def _simulator(key: _LoopKey) -> Simulator:
 
 def simulate(setup: Setup | Scenario, *, controller: str | None = None,
              seed: int | None = None, backend: str | None = None,
-             run_file: str | Path | None = None) -> SimResult:
+             run_file: str | Path | None = None,
+             figure: RunFigureStream | None = None) -> SimResult:
     """Run one closed-loop simulation.
 
     Parameters
@@ -554,6 +582,8 @@ def simulate(setup: Setup | Scenario, *, controller: str | None = None,
     backend : overrides ``scenario.backend`` (``"compiled"`` or ``"pinocchio"``).
     run_file : a new path: the run file is written there as the run proceeds
         (:meth:`Simulator.run`), as :meth:`SimResult.save` would write it.
+    figure : gathers the saved run figure's lines while the run proceeds
+        (:class:`~ioext_pin.sim.run_figure.RunFigureStream`, :meth:`Simulator.run`).
 
     Returns
     -------
@@ -572,7 +602,8 @@ def simulate(setup: Setup | Scenario, *, controller: str | None = None,
         raise ConfigError(f"simulate() runs one controller ({', '.join(CONTROLLER_NAMES)}), got "
                           f"{controller!r}")
     return Simulator.for_scenario(setup, controller, backend).run(setup, seed=seed,
-                                                                  run_file=run_file)
+                                                                  run_file=run_file,
+                                                                  figure=figure)
 
 
 def run_scenario(setup: Setup | Scenario, *, seed: int | None = None) -> list[SimResult]:
