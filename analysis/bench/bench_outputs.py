@@ -4,8 +4,9 @@ Prints the wall and CPU seconds (the child's user + sys) of ``ioext simulate sce
 duration=D`` for a short and a long duration, their ratio (issue 28's goals: <= 2 for 400 s vs
 40 s, the 40 s run <= 1.5 s warm; baselines: ~9x when the figure searched a legend place over
 every sample and the NPZ was deflated, 2.2x with the NPZ written uncompressed after the run,
-before it was streamed while the run proceeds), the same with ``--compress``, and the load
-average (wall figures only mean something on an idle machine).
+before it was streamed while the run proceeds; 1.65x CPU with the figure decimated after the
+run, before its columns were gathered while the run proceeds), the same with ``--compress``,
+and the load average (wall figures only mean something on an idle machine).
 
 Run: ``.venv/bin/python analysis/bench/bench_outputs.py [--short 40] [--long 400] [--repeats 3]``
 """
@@ -22,7 +23,8 @@ import tempfile
 import time
 
 BASELINE_RATIO = ("~9x (issue 28: 100 s run 36.7 s wall, of which plot 20.9 s, NPZ 10.3 s); "
-                  "2.16x wall, 2.04x CPU with the NPZ written after the run (0.91 s / 1.95 s)")
+                  "2.16x wall, 2.04x CPU with the NPZ written after the run (0.91 s / 1.95 s); "
+                  "1.65x CPU with the figure decimated after the run (0.91 s / 1.49 s)")
 BASELINE_SHORT = "0.91 s wall, 1.01 s CPU before the run file was streamed"
 
 
