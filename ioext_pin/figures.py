@@ -174,11 +174,11 @@ class StreamedColumns:
     first ``2**k`` times narrower (the finest bins about one sample each): whenever a sample
     falls beyond the last bin, neighbouring bins are merged into bins twice as wide, which
     bins every sample as binning it anew would (``(t - t0) * s * 2**j`` is ``(t - t0) * s``
-    scaled exactly by the power of two, so ``floor`` then halving gives the coarser bin). :meth:`picks` then merges
-    neighbours while at least ``2 * columns`` bins hold samples: a series that reached its last
-    time gets the ``columns`` columns of :class:`PixelColumns` over ``times`` (the same picks),
-    one that stopped early (a failed run) between ``columns`` and ``2 * columns`` columns of
-    the span it covers.
+    scaled exactly by the power of two, so ``floor`` then halving gives the coarser bin).
+    :meth:`picks` then merges neighbours while at least ``2 * columns`` bins hold samples: a
+    series that reached its last time gets the ``columns`` columns of :class:`PixelColumns`
+    over ``times`` (the same picks), one that stopped early (a failed run) between
+    ``columns`` and ``2 * columns`` columns of the span it covers.
 
     Parameters
     ----------
