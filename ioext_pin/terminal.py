@@ -14,8 +14,8 @@ Results, warnings and errors are printed whatever the verbosity.
 run compiles kernels and about how long that takes (the compile cache,
 :mod:`ioext_pin.codegen`, knows what is missing and what it cost before). A command run by
 another (a stage of ``ioext demo``, whose standard error is a log file) hands its notice to the
-outer command instead (:func:`relayed_compile_notices`), which shows one line for all its
-stages on its own terminal.
+outer command instead (:func:`relayed_compile_notices`), which shows one line per compiling
+stage, naming it, on its own terminal.
 """
 
 from __future__ import annotations
@@ -98,11 +98,13 @@ _notice_shown = False
 _relay: Callable[[int, float], None] | None = None
 
 
-def compile_notice_line(kernels: int, seconds: float) -> str:
+def compile_notice_line(kernels: int, seconds: float, stage: str | None = None) -> str:
     """``ioext: compiling N kernels (first run, ~M s)`` for ``kernels`` kernels expected to
-    take ``seconds`` (wall, s; rounded up)."""
+    take ``seconds`` (wall, s; rounded up); ``ioext: STAGE: compiling ...`` for a stage of
+    ``ioext demo``."""
     what = "kernel" if kernels == 1 else "kernels"
-    return f"ioext: compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)"
+    where = "" if stage is None else f"{stage}: "
+    return f"ioext: {where}compiling {kernels} {what} (first run, ~{math.ceil(seconds):d} s)"
 
 
 def compile_notice(kernels: int, seconds: float) -> bool:

@@ -1,5 +1,5 @@
-"""``ioext demo``: one compile notice for all its stages (issue 28, item 4) and ``--plant``
-beside the platform (issue 27, one CLI grammar)."""
+"""``ioext demo``: one compile notice per compiling stage, naming it (issue 28, item 4), and
+``--plant`` beside the platform (issue 27, one CLI grammar)."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def _demo_args(**values: object) -> argparse.Namespace:
 
 
 def _notices(err: str) -> list[str]:
-    return [line for line in err.splitlines() if line.startswith("ioext: compiling")]
+    return [line for line in err.splitlines() if " compiling " in line]
 
 
 @pytest.fixture
@@ -61,6 +61,7 @@ def _compiling_stages(monkeypatch: pytest.MonkeyPatch, calls: list[list[str]]) -
         calls.append(list(argv))
         terminal.reset_compile_notice()
         terminal.compile_notice(3, 4.2)
+        terminal.compile_notice(2, 9.0)                  # the same command: not announced
         print(f"ran {argv[0]}")
         return 0
 
@@ -70,14 +71,20 @@ def _compiling_stages(monkeypatch: pytest.MonkeyPatch, calls: list[list[str]]) -
 @pytest.mark.parametrize("jobs", [1, 2], ids=["in-process", "forked"])
 def test_a_cold_demo_prints_one_notice_for_all_its_stages(jobs, tmp_path, monkeypatch, capsys,
                                                           progress):
-    """Each stage announces its compile; the demo prints the first once (forked stages send
-    theirs through the stage-status pipe), none in the stages' own logs; nothing with -q."""
+    """Each stage announces its compile (twice: only the first counts); the demo prints one
+    line per stage with the stage's name (forked stages send theirs through the
+    stage-status pipe), none in the stages' own logs; nothing with -q."""
     calls: list[list[str]] = []
     _compiling_stages(monkeypatch, calls)
     terminal.reset_compile_notice()
     demo.run(_demo_args(out=str(tmp_path / "d"), jobs=jobs))
     err = capsys.readouterr().err
-    assert _notices(err) == [NOTICE]
+    keys = [stage.key for stage in pipeline.STAGES]
+    notices = _notices(err)
+    assert sorted(notices) == sorted(f"ioext: {key}: compiling 3 kernels (first run, ~5 s)"
+                                     for key in keys)
+    if jobs == 1:                                       # in order, one per stage
+        assert notices == [f"ioext: {key}: compiling 3 kernels (first run, ~5 s)" for key in keys]
     assert len(calls) == (len(pipeline.STAGES) if jobs == 1 else 0)   # forked: not here
     logs = (tmp_path / "d" / "logs").glob("*.stderr.txt")
     assert not any("compiling" in p.read_text() for p in logs if jobs > 1)
@@ -151,9 +158,10 @@ def test_demo_refuses_a_missing_plant_before_making_a_folder(tmp_path):
 
 
 @pytest.mark.slow
-def test_cold_demo_notice_once_and_the_heavier_plant_flies(tmp_path, monkeypatch, capsys,
+def test_cold_demo_notice_per_stage_and_the_heavier_plant_flies(tmp_path, monkeypatch, capsys,
                                                            progress):
-    """A real quick demo of two stages on an empty cache, forked: one notice; the Scenario 1
+    """A real quick demo of two stages on an empty cache, forked: one notice per compiling
+    stage, naming it; the Scenario 1
     study records the heavier plant; the warm re-run compiles nothing and says nothing."""
     from ioext_pin import codegen
     from ioext_pin.cli import main
@@ -164,10 +172,15 @@ def test_cold_demo_notice_once_and_the_heavier_plant_flies(tmp_path, monkeypatch
         s for s in _schedule(done | _SKIPPED, started | _SKIPPED, *plan)
         if s.key in ("verify", "scenario1", "report")])
     plant = str(heavy_plant(tmp_path))
-    for run, expected in (("cold", 1), ("warm", 0)):
+    for run in ("cold", "warm"):
         main(["demo", "--plant", plant, "--quick", "--jobs", "2", "--out",
               str(tmp_path / run)])
-        assert len(_notices(capsys.readouterr().err)) == expected, run
+        named = [line.split(":")[1].strip() for line in _notices(capsys.readouterr().err)]
+        if run == "cold":
+            assert named and len(set(named)) == len(named), named
+            assert set(named) <= {"verify", "scenario1"}, named
+        else:
+            assert named == []
     study = json.loads(next((tmp_path / "cold" / "scenario1").glob("*.json")).read_text())
     assert Path(study["plant_platform"]["file"]).name == "heavy_io.toml"
     assert "plant flown by verify, Scenario 1 and Scenario 2: heavy_io.toml" in (

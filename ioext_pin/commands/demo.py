@@ -20,8 +20,10 @@ forked process that inherits this one's imports (:func:`ioext_pin.pipeline.sched
 heaviest ready stage first; playback waits for Scenario 2, the report for every stage). Each
 stage's standard output goes to its file as in a sequential run; its standard error (progress,
 warnings) goes to ``logs/<key>.stderr.txt`` and is printed when the stage fails; the first
-long compile a stage announces is relayed to this process, which prints the one compile notice
-(:func:`ioext_pin.terminal.compile_notice`) for the whole demo. ``--jobs 1``
+long compile each stage announces is relayed to this process, which prints it as one line
+naming the stage (:func:`ioext_pin.terminal.compile_notice_line`: ``ioext: verify: compiling 3
+kernels (first run, ~8 s)``; a stage's kernels are known only when it runs, so the demo has no
+one honest total to print before it starts). ``--jobs 1``
 (and a platform without ``fork``) runs the stages one after the other in this process, in
 :data:`~ioext_pin.pipeline.STAGES` order, with their standard error on the terminal.
 ``logs/stages.json`` records each stage's command line, exit code, wall time, CPU time (its
@@ -128,18 +130,24 @@ _Relay = Callable[[int, float], None]
 
 
 class _CompileNotice:
-    """The demo's one compile notice: the first compile any stage announces (relayed,
+    """The demo's compile notices: the first compile each stage announces (relayed,
     :func:`~ioext_pin.terminal.relayed_compile_notices`) is printed once on the demo's standard
-    error, when a progress bar may be drawn there (not with ``-q``, ``--no-progress``, nor on a
-    pipe: :func:`~ioext_pin.terminal.progress_enabled` where the demo starts)."""
+    error with the stage's name (its N and ~M are that stage's, counted from what the cache
+    lacks when it starts), when a progress bar may be drawn there (not with ``-q``,
+    ``--no-progress``, nor on a pipe: :func:`~ioext_pin.terminal.progress_enabled` where the
+    demo starts)."""
 
     def __init__(self) -> None:
-        self.stream, self.pending = sys.stderr, progress_enabled()
+        self.stream, self.enabled = sys.stderr, progress_enabled()
+        self.shown: set[str] = set()
 
-    def __call__(self, kernels: int, seconds: float) -> None:
-        if self.pending:
-            self.pending = False
-            print(compile_notice_line(kernels, seconds), file=self.stream, flush=True)
+    def for_stage(self, key: str) -> _Relay:
+        """The relay of stage ``key``'s notice."""
+        def relay(kernels: int, seconds: float) -> None:
+            if self.enabled and key not in self.shown:
+                self.shown.add(key)
+                print(compile_notice_line(kernels, seconds, key), file=self.stream, flush=True)
+        return relay
 
 
 def _run_here(main: Callable[[list[str]], int], argv: list[str], target: Path,
@@ -274,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
     (out / STAGE_LOG).parent.mkdir(parents=True, exist_ok=True)
     running: dict[str, _Started] = {}
     failed: list[tuple[str, int]] = []
-    notice = _CompileNotice()                  # one compile notice for every stage
+    notice = _CompileNotice()                  # one compile notice per compiling stage
     clock = time.perf_counter()
 
     def record(stage: Stage, outcome: _Outcome) -> None:
@@ -317,7 +325,7 @@ def run(args: argparse.Namespace) -> int:
                 note(f"[demo] $ {stage.command(out, args.quick, seed, args.platform, plant)}")
                 began = time.perf_counter()
                 if jobs == 1:
-                    code, cpu = _run_here(args._main, argv, target, notice,
+                    code, cpu = _run_here(args._main, argv, target, notice.for_stage(stage.key),
                                           out / "logs" / f"{stage.key}.stderr.txt")
                     record(stage, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
                 else:
@@ -329,7 +337,7 @@ def run(args: argparse.Namespace) -> int:
                 break
             done = wait([r.result for r in running.values()])
             for key in [k for k, r in running.items() if r.result in done]:
-                if running[key].receive(notice):
+                if running[key].receive(notice.for_stage(key)):
                     record(stage_named(key), running.pop(key).finish())
     except KeyboardInterrupt:
         for started in running.values():       # interrupted too (the same process group)
@@ -339,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
         report = stage_named("report")
         began = time.perf_counter()
         code, cpu = _run_here(args._main, report.arguments(out), report.output_file(out),
-                              notice, out / "logs" / "report.stderr.txt")
+                              notice.for_stage(report.key), out / "logs" / "report.stderr.txt")
         record(report, _Outcome(code, time.perf_counter() - began, cpu, began - clock))
     if failed:
         key, code = failed[0]
