@@ -14,7 +14,10 @@ generated C, a README, a build file or the terminal as it is. One function per d
 - :func:`c_string`: a C string literal (quotes included), every byte outside printable ASCII
   and ``"``, ``\\``, ``?`` written as an octal escape;
 - :func:`markdown_text` and :func:`markdown_code`: running text (HTML and Markdown syntax
-  escaped) and an inline code span of a README.
+  escaped) and an inline code span of a README;
+- :func:`toml_string`: a TOML basic string (quotes included) of a path the tool passes in a
+  scenario override (``platform = "..."``): every character outside printable ASCII and ``"``,
+  ``\\`` as a ``\\uXXXX`` / ``\\UXXXXXXXX`` escape.
 
 Build files (Makefile, CMakeLists.txt) take no string from a user file: only identifiers
 checked with :func:`c_identifier`.
@@ -29,7 +32,7 @@ import unicodedata
 from ioext_pin.errors import ConfigError
 
 __all__ = ["printable", "c_comment", "c_identifier", "c_string", "markdown_text",
-           "markdown_code"]
+           "markdown_code", "toml_string"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*_\[\]|#!~])")
@@ -86,3 +89,13 @@ def markdown_code(text: object) -> str:
     fence = "`" * (max((len(run) for run in re.findall(r"`+", body)), default=0) + 1)
     pad = " " if body.startswith("`") or body.endswith("`") else ""
     return f"{fence}{pad}{body}{pad}{fence}"
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string, quotes included (module docstring); a lone surrogate
+    (an undecodable file name byte) is refused: TOML cannot carry it."""
+    if any(0xD800 <= ord(c) <= 0xDFFF for c in text):
+        raise ConfigError(f"{printable(text)!r}: not representable in TOML (undecodable bytes)")
+    return '"' + "".join(c if 0x20 <= ord(c) <= 0x7e and c not in '"\\' else
+                         (f"\\u{ord(c):04X}" if ord(c) <= 0xFFFF else f"\\U{ord(c):08X}")
+                         for c in text) + '"'

@@ -1,6 +1,7 @@
 """``ioext export [PLATFORM] [--aux KIND] [--out DIR] [--gains FILE] [--integral]
 [--max-condition C] [--duration S] [--bench-calls N] [--samples N] [--seed S] [--verify]
-[--target c|px4] [--hover-thrust H] [--ulog FILE] [--motor-time-constant S] [--json]``.
+[--target c|px4] [--outer-loop exact|certified] [--pole P] [--rate HZ] [--hover-thrust H]
+[--ulog FILE] [--motor-time-constant S] [--json]``.
 
 Writes into ``DIR`` (default: a fresh folder ``$IOEXT_RUNS_DIR/export-<platform>-<UTC time>``,
 :func:`ioext_pin.outputs.output_dir`) a standalone C99 library of the platform's
@@ -28,7 +29,12 @@ assignment for that internal controller (:func:`ioext_pin.sim.internal.assignmen
 ``--target px4`` adds the PX4 offboard adapter (:mod:`ioext_pin.export.px4_target`:
 ``ioext_px4.h``, PX4's estimates in, ``trajectory_setpoint`` out; its test on a simulated PX4
 flight runs in ``make test``), with the thrust scale ``m g / MPC_THR_HOVER`` (``--hover-thrust``,
-``--ulog``, else the airframe's own hover thrust) and ``--motor-time-constant``.
+``--ulog``, else the airframe's own hover thrust) and ``--motor-time-constant``. Its outer loop
+(``--outer-loop``): ``exact`` (the default; ``certified`` with ``--internal``) generates the
+exact loop over PX4's controller (:mod:`ioext_pin.export.px4_exact_target`: PX4's parameters
+from ``--ulog``, else v1.15.2's defaults with that hover thrust; ``--pole``, ``--rate`` default
+to the scenario's ``quad-io-px4`` settings), tested on flights of that loop over the simulated
+PX4; ``certified`` wraps the library's certified-class law.
 
 ``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
@@ -95,6 +101,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", choices=("c", "px4"), default="c",
                         help="c: the library alone (default); px4: also the PX4 offboard "
                              "adapter (ioext_px4.h: PX4's estimates in, trajectory_setpoint out)")
+    parser.add_argument("--outer-loop", choices=("exact", "certified"), default=None,
+                        help="--target px4: exact = the outer loop over PX4's own controller "
+                             "(default), certified = the library's certified-class law (the "
+                             "default with --internal)")
+    parser.add_argument("--pole", type=positive_float, default=None, metavar="P",
+                        help="--outer-loop exact: tracking poles at -P (1/s; default the "
+                             "scenario's quad-io-px4 setting)")
+    parser.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
+                        help="--outer-loop exact: the loop's rate (Hz, a whole number of "
+                             "simulator steps per period; default the scenario's)")
     parser.add_argument("--hover-thrust", type=positive_float, default=None, metavar="H",
                         help="--target px4: PX4's MPC_THR_HOVER of the vehicle, for the thrust "
                              "scale m g / H (default: from --ulog, else the airframe's own)")
@@ -135,7 +151,15 @@ def _summary_text(summary: dict[str, Any]) -> str:
     ops = summary["operations"]
     lines.append(f"generated function: {ops['instructions']} instructions, {ops['flops']} flops")
     lines.append(summary["test"] or "make test: not run (no C compiler or make)")
-    if "px4_records" in summary:
+    if summary.get("outer_loop") == "exact":
+        loop = summary["exact_loop"]
+        lines.append(f"PX4 adapter, exact outer loop over PX4 ({loop['rate_hz']:g} Hz, poles "
+                     f"-{loop['pole']:g}, {loop['n_mirror']}-state mirror, {loop['instructions']} "
+                     f"instructions per tick): {summary['px4_records']} records of "
+                     f"{printable(summary['px4_source'])}; the replay reproduces the flights' "
+                     f"loop to {summary['flight_deviation']:.2g}; PX4's limits inactive at "
+                     f"{100 * summary['limits_inactive_share']:.1f} % of the steps")
+    elif "px4_records" in summary:
         lines.append(f"PX4 adapter: {summary['px4_records']} records of a simulated PX4 flight "
                      f"({printable(summary['px4_source'])}); thrust scale "
                      f"{summary['thrust_scale']:.6g} N (MPC_THR_HOVER "
@@ -190,9 +214,19 @@ def _px4_target(args: argparse.Namespace, law: Any) -> Any:
     from ioext_pin.errors import ConfigError
 
     if args.target != "px4":
-        if args.hover_thrust is not None or args.ulog is not None:
-            raise ConfigError("--hover-thrust and --ulog need --target px4")
+        given = [f for f, v in (("--hover-thrust", args.hover_thrust), ("--ulog", args.ulog),
+                                ("--outer-loop", args.outer_loop), ("--pole", args.pole),
+                                ("--rate", args.rate)) if v is not None]
+        if given:
+            raise ConfigError(f"{' and '.join(given)} need{'s' if len(given) == 1 else ''} "
+                              "--target px4")
         return None
+    outer = args.outer_loop or ("certified" if args.internal is not None else "exact")
+    if outer == "exact" and args.internal is not None:
+        raise ConfigError("--outer-loop exact flies PX4's own controller: --internal (an "
+                          "identified certified-class model) goes with --outer-loop certified")
+    if outer == "certified" and (args.pole is not None or args.rate is not None):
+        raise ConfigError("--pole and --rate are the exact loop's: --outer-loop exact")
     from ioext_pin.export.px4_adapter import AdapterLayout, platform_of
     from ioext_pin.export.px4_target import Px4Target
     from ioext_pin.export.px4_vectors import thrust_per_command
@@ -213,7 +247,16 @@ def _px4_target(args: argparse.Namespace, law: Any) -> Any:
         source = "the airframe's: m g over the rotors' thrust at full command"
     if not 0.0 < hover < 1.0:
         raise ConfigError(f"MPC_THR_HOVER must be in (0, 1), got {hover:g} ({source})")
-    return Px4Target.of(law, hover, args.motor_time_constant, source)
+    if outer == "certified":
+        return Px4Target.of(law, hover, args.motor_time_constant, source)
+    tau = repr(float(args.motor_time_constant))
+    from ioext_pin.escape import toml_string
+
+    parameters = (toml_string(str(args.ulog)) if args.ulog is not None
+                  else f"{{MPC_THR_HOVER={hover!r}, MPC_USE_HTE=0}}")
+    internal = f'internal={{kind="px4", parameters={parameters}, motor_time_constant={tau}}}'
+    return Px4Target.of(law, hover, args.motor_time_constant, source, outer_loop="exact",
+                        internal=(internal,), pole=args.pole, rate=args.rate)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -278,7 +278,7 @@ def export_library(law: OuterLoop, directory: Path, platform: str, *,
             raise _cannot_write(directory, exc) from None
     files = write_library(law, directory, vectors, platform, extra)
     if px4 is not None:
-        files += list(PX4_FILES)
+        files += [str(f) for f in px4_summary.pop("px4_files", PX4_FILES)]  # type: ignore[attr-defined]
     summary: dict[str, Any] = {
         "directory": str(directory), "files": files, "records": len(vectors.status),
         "error_records": int((vectors.status != 0).sum()), "vectors_source": vectors.inputs.source,

@@ -39,7 +39,7 @@ from ioext_pin.errors import ConfigError
 from ioext_pin.units import state_unit
 
 __all__ = ["OuterLoop", "outer_loop", "DEFAULT_MAX_CONDITION", "FUNCTION_NAME", "Slot",
-           "state_unit", "output_unit", "slot_unit"]
+           "state_unit", "output_unit", "slot_unit", "condition_1"]
 
 #: Largest accepted 1-norm condition number of Gamma (the scenarios' ``max_condition``).
 DEFAULT_MAX_CONDITION = 1e8
@@ -200,7 +200,7 @@ class OuterLoop:
         }
 
 
-def _condition_1(matrix: ca.SX) -> ca.SX:
+def condition_1(matrix: ca.SX) -> ca.SX:
     """``||M||_1 ||M^-1||_1`` (largest absolute column sum of ``M`` and of its inverse); for a
     wide ``M`` (over-actuated, right inverse) ``sqrt(cond_1(M M^T))``, an estimate of its
     2-norm condition number within a factor ``sqrt(p)``."""
@@ -209,7 +209,7 @@ def _condition_1(matrix: ca.SX) -> ca.SX:
 
     if matrix.size1() == matrix.size2():
         return norm(matrix) * norm(ca.inv(matrix))
-    return ca.sqrt(_condition_1(ca.mtimes(matrix, matrix.T)))
+    return ca.sqrt(condition_1(ca.mtimes(matrix, matrix.T)))
 
 
 def outer_loop(problem: IOExtProblem, gains: TrackingGains,
@@ -235,7 +235,7 @@ def outer_loop(problem: IOExtProblem, gains: TrackingGains,
     w, zeta_dot = tracking_law_fn(gains)(yd, problem.output_derivatives_fn(x), zeta)
     u = problem.compensator_fn(x, w)
     refs = (assignment or problem.reference_assignment_fn)(x, u[:problem.p1])
-    cond = _condition_1(problem.Gamma_fn(x))
+    cond = condition_1(problem.Gamma_fn(x))
     outputs = ca.cse([ca.densify(e) for e in (refs, u[problem.p1:], zeta_dot, cond)])
     fn = ca.Function(FUNCTION_NAME, [x, yd, zeta], outputs, ["x", "yd", "zeta"],
                      ["refs", "u2", "zeta_dot", "cond"])

@@ -61,8 +61,9 @@ from ioext_pin.sim.px4_step import slot_offsets
 if TYPE_CHECKING:
     from ioext_pin.platforms.model import Platform
 
-__all__ = ["MotorModel", "AdapterLayout", "Px4Adapter", "Px4Step", "legacy_state",
-           "chart_angles", "setpoint_of", "N_SETPOINT", "estimate_width", "platform_of"]
+__all__ = ["MotorModel", "ThrustEstimate", "AdapterLayout", "Px4Adapter", "Px4Step",
+           "legacy_state", "core_state", "chart_angles", "setpoint_of", "trajectory_setpoint",
+           "N_SETPOINT", "estimate_width", "platform_of"]
 
 #: trajectory_setpoint fields written: position (3), velocity (3), acceleration (3), jerk (3),
 #: yaw, yawspeed
@@ -108,6 +109,30 @@ class MotorModel:
         b = df + w * e
         decay = math.exp(-w * dt)
         return command + (e + b * dt) * decay, (df - w * b * dt) * decay
+
+
+class ThrustEstimate:
+    """The motor model's running estimate of ``f3, df3`` from PX4's thrust set-points (module
+    docstring, step 3): the first update starts it at ``f3 = f3_c``, ``df3 = 0``."""
+
+    def __init__(self, motor: MotorModel) -> None:
+        self.motor = motor
+        self.started = False
+        self.t_last, self.thrust_z, self.f3, self.df3 = 0.0, 0.0, 0.0, 0.0
+
+    def accepts(self, t: float) -> bool:
+        """Whether ``t`` (s) may follow the previous update (not before it)."""
+        return not self.started or t >= self.t_last
+
+    def update(self, t: float, thrust_z: float) -> None:
+        """Advance to ``t`` (s) with the new set-point ``thrust_z`` (normalised, < 0 up)."""
+        scale = self.motor.thrust_scale
+        if self.started:
+            held = -0.5 * (self.thrust_z + thrust_z) * scale
+            self.f3, self.df3 = self.motor.propagate(self.f3, self.df3, held, t - self.t_last)
+        else:
+            self.f3, self.df3, self.started = -thrust_z * scale, 0.0, True
+        self.t_last, self.thrust_z = t, thrust_z
 
 
 @dataclass(frozen=True)
@@ -156,26 +181,39 @@ def chart_angles(q: np.ndarray) -> tuple[float, float, float]:
             math.atan2(R[1, 0], R[0, 0]))
 
 
+def core_state(estimate: np.ndarray, f3: float, df3: float) -> np.ndarray:
+    """``[p, v, phi, theta, psi, w, f3, df3, f_aux, df_aux]`` (ENU/FLU) of one flat PX4
+    estimate (:func:`estimate_width`) and the thrust estimate ``f3`` (N), ``df3`` (N/s)."""
+    e = np.asarray(estimate, float)
+    return np.concatenate([ENU_TO_NED @ e[0:3], ENU_TO_NED @ e[3:6], chart_angles(e[6:10]),
+                           FLU_TO_FRD @ e[10:13], [f3, df3], e[14:]])
+
+
 def legacy_state(layout: AdapterLayout, estimate: np.ndarray, f3: float,
                  df3: float) -> np.ndarray:
-    """The law's state ``x`` of one flat PX4 estimate (:func:`estimate_width`) and the thrust
-    estimate ``f3`` (N), ``df3`` (N/s)."""
-    e = np.asarray(estimate, float)
-    k = len(layout.aux)
-    core = np.concatenate([ENU_TO_NED @ e[0:3], ENU_TO_NED @ e[3:6], chart_angles(e[6:10]),
-                           FLU_TO_FRD @ e[10:13], [f3, df3], e[14:14 + k], e[14 + k:14 + 2 * k]])
-    return core[list(layout.state_index)]
+    """The law's state ``x`` of one flat PX4 estimate and the thrust estimate (:func:`core_state`
+    in the law's layout)."""
+    return core_state(estimate, f3, df3)[list(layout.state_index)]
+
+
+def trajectory_setpoint(velocity: np.ndarray, acceleration: np.ndarray, yaw: float,
+                        yaw_rate: float, jerk: np.ndarray | None) -> np.ndarray:
+    """``trajectory_setpoint`` (:data:`N_SETPOINT`: position NaN, velocity, acceleration, jerk
+    (NaN when None) NED; yaw, yawspeed) of NED ``velocity``, ``acceleration``, ``jerk`` and the
+    ENU ``yaw`` (rad) and ``yaw_rate`` (rad/s): ``yaw = wrap(pi/2 - yaw)``, ``-yaw_rate``."""
+    heading = math.pi / 2.0 - float(yaw)
+    return np.concatenate([np.full(3, math.nan), velocity, acceleration,
+                           np.full(3, math.nan) if jerk is None else jerk,
+                           [math.atan2(math.sin(heading), math.cos(heading)), -float(yaw_rate)]])
 
 
 def setpoint_of(layout: AdapterLayout, refs: np.ndarray) -> np.ndarray:
-    """``trajectory_setpoint`` (:data:`N_SETPOINT`: position NaN, velocity, acceleration, jerk
-    NED; yaw, yawspeed) of the law's reference slots (ENU; module docstring, step 5)."""
+    """``trajectory_setpoint`` (:func:`trajectory_setpoint`) of the law's reference slots (ENU;
+    module docstring, step 5)."""
     vx, vy, vz, yaw = layout.slots
-    order = [refs[[vx + i, vy + i, vz + i]] for i in range(3)]
-    heading = math.pi / 2.0 - float(refs[yaw])
-    return np.concatenate([np.full(3, math.nan), *(ENU_TO_NED @ o for o in order),
-                           [math.atan2(math.sin(heading), math.cos(heading)),
-                            -float(refs[yaw + 1])]])
+    order = [ENU_TO_NED @ refs[[vx + i, vy + i, vz + i]] for i in range(3)]
+    return trajectory_setpoint(order[0], order[1], float(refs[yaw]), float(refs[yaw + 1]),
+                               order[2])
 
 
 @dataclass(frozen=True)
@@ -210,9 +248,7 @@ class Px4Adapter:
     def reset(self) -> None:
         """A fresh start: the law's reset, no motor-model state."""
         self.law.reset()
-        self.started = False
-        self.t_last = 0.0
-        self.f3, self.df3, self.thrust_z = 0.0, 0.0, 0.0
+        self.thrust = ThrustEstimate(self.motor)
 
     def step(self, t: float, estimate: np.ndarray, yd: np.ndarray, dt: float) -> Px4Step:
         """One step at ``t`` (s) with the flat ``estimate``, desired slots ``yd`` and ``dt``
@@ -220,28 +256,23 @@ class Px4Adapter:
         e = np.asarray(estimate, float)
         k = len(self.layout.aux)
         if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0) or (
-                self.started and not t >= self.t_last):
+                not self.thrust.accepts(t)):
             return self._safe(e, Status.BAD_ARGUMENT)
         if not np.isfinite(e).all():
             return self._safe(e, Status.NON_FINITE)
-        command = -float(e[13]) * self.motor.thrust_scale
-        if self.started:
-            held = -0.5 * (self.thrust_z + float(e[13])) * self.motor.thrust_scale
-            self.f3, self.df3 = self.motor.propagate(self.f3, self.df3, held, t - self.t_last)
-        else:
-            self.f3, self.df3, self.started = command, 0.0, True
-        self.t_last, self.thrust_z = t, float(e[13])
-        x = legacy_state(self.layout, e, self.f3, self.df3)
+        self.thrust.update(t, float(e[13]))
+        x = legacy_state(self.layout, e, self.thrust.f3, self.thrust.df3)
         result = self.law.step(t, x, yd, dt)
         if result.status != Status.OK:
             return self._safe(e, result.status, x)
         f, df = e[14:14 + k], e[14 + k:14 + 2 * k]
         return Px4Step(setpoint_of(self.layout, result.refs), f + dt * df + 0.5 * dt * dt *
-                       result.u2, df + dt * result.u2, Status.OK, self.f3, self.df3, x)
+                       result.u2, df + dt * result.u2, Status.OK, self.thrust.f3,
+                       self.thrust.df3, x)
 
     def _safe(self, e: np.ndarray, status: Status, x: np.ndarray | None = None) -> Px4Step:
         k = len(self.layout.aux)
         held = e[14:14 + k] if np.isfinite(e[14:14 + k]).all() else np.zeros(k)
         return Px4Step(setpoint_of(self.layout, self.law.safe_command[0]), held.copy(),
-                       np.zeros(k), status, self.f3, self.df3,
+                       np.zeros(k), status, self.thrust.f3, self.thrust.df3,
                        np.full(len(self.layout.state_index), math.nan) if x is None else x)

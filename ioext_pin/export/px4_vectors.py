@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,8 +39,11 @@ from ioext_pin.outputs import atomic_target
 from ioext_pin.px4.loop import ENU_TO_NED, FLU_TO_FRD, Airframe, ned_attitude
 from ioext_pin.px4.stages import mix_matrix
 
-__all__ = ["Px4Flight", "px4_flight", "thrust_per_command", "Px4Vectors", "px4_vectors",
-           "write_px4_vectors", "MAGIC", "OFFBOARD_HZ"]
+if TYPE_CHECKING:
+    from ioext_pin.sim.result import SimResult
+
+__all__ = ["Px4Flight", "px4_flight", "estimates_of", "thrust_per_command", "Px4Vectors",
+           "px4_vectors", "write_px4_vectors", "MAGIC", "OFFBOARD_HZ"]
 
 MAGIC = b"IOEXTP01"
 #: rate of the logged estimates and of the adapter's steps (Hz)
@@ -70,6 +74,33 @@ class Px4Flight:
     source: str
 
 
+def estimates_of(run: SimResult, aux: list[str], scale: float, time_constant: float,
+                 rows: np.ndarray) -> np.ndarray:
+    """The flat PX4 estimates (:func:`estimate_width`) of ``run``'s samples ``rows`` (module
+    docstring): NED position and velocity, the FRD-to-NED quaternion, the FRD rate, the thrust
+    set-point ``-f3_c / scale`` (``scale`` N per unit; ``f3_c`` recovered from the recorded
+    ``d2f3`` through the motor model of time constant ``time_constant`` s), the auxiliary
+    rotors ``aux`` (``f1, ...``) and their rates."""
+    if run.v1 is None:
+        raise SimulationError("the PX4 run recorded no internal command")
+    names = run.state_names
+    x = run.x[rows]
+
+    def cols(*keys: str) -> np.ndarray:
+        return x[:, [names.index(k) for k in keys]]
+
+    w = 1.0 / time_constant
+    f3, df3 = cols("f3", "df3").T
+    f3_c = f3 + (run.v1[rows, 0] + 2.0 * w * df3) / (w * w)
+    estimate = np.column_stack([
+        cols("px", "py", "pz") @ ENU_TO_NED.T, cols("vx", "vy", "vz") @ ENU_TO_NED.T,
+        np.array([ned_attitude(r) for r in cols("phi", "theta", "psi")]),
+        cols("wx", "wy", "wz") @ FLU_TO_FRD.T, -f3_c / scale,
+        cols(*aux), cols(*("d" + a for a in aux))])
+    assert estimate.shape[1] == estimate_width(len(aux))
+    return estimate
+
+
 def px4_flight(law: OuterLoop, scenario: str, duration: float | None, hover_thrust: float,
                time_constant: float) -> Px4Flight:
     """Fly ``scenario`` with PX4 inside (``MPC_THR_HOVER = hover_thrust``, motor time constant
@@ -79,25 +110,12 @@ def px4_flight(law: OuterLoop, scenario: str, duration: float | None, hover_thru
                  f"internal.motor_time_constant={time_constant!r}"]
     replay, run = flight_replay(law, scenario, overrides
                                 + ([f"duration={duration}"] if duration else []))
-    if run.v1 is None:
-        raise SimulationError(f"{scenario}: the PX4 run recorded no internal command")
-    scale = thrust_per_command(Airframe.from_platform(platform_of(law)))
-    names = run.state_names
-    col = {n: run.x[:, names.index(n)] for n in names}
-    w = 1.0 / time_constant
-    f3_c = col["f3"] + (run.v1[:, 0] + 2.0 * w * col["df3"]) / (w * w)
+    aux = [n[2:] for n in law.problem.input_names[law.problem.p1:]]
     every = max(1, int(round(1.0 / (OFFBOARD_HZ * float(replay.dt[0])))))
     rows = np.arange(0, len(run.t), every)
-    aux = [n[2:] for n in law.problem.input_names[law.problem.p1:]]
-    estimate = np.column_stack([
-        run.x[rows][:, [names.index(n) for n in ("px", "py", "pz")]] @ ENU_TO_NED.T,
-        run.x[rows][:, [names.index(n) for n in ("vx", "vy", "vz")]] @ ENU_TO_NED.T,
-        np.array([ned_attitude(r) for r in
-                  run.x[rows][:, [names.index(n) for n in ("phi", "theta", "psi")]]]),
-        run.x[rows][:, [names.index(n) for n in ("wx", "wy", "wz")]] @ FLU_TO_FRD.T,
-        -f3_c[rows] / scale,
-        *(col[a][rows] for a in aux), *(col["d" + a][rows] for a in aux)])
-    assert estimate.shape[1] == estimate_width(len(aux))
+    estimate = estimates_of(run, aux, thrust_per_command(Airframe.from_platform(
+        platform_of(law))), time_constant, rows)
+    col = {n: run.x[:, run.state_names.index(n)] for n in ("f3", "df3")}
     return Px4Flight(run.t[rows].copy(), estimate, replay.yd[rows].copy(),
                      np.column_stack([col["f3"][rows], col["df3"][rows]]),
                      f"{replay.source} with PX4 inside, logged at {OFFBOARD_HZ:g} Hz")

@@ -4,7 +4,7 @@
 #include <math.h>
 #include <stddef.h>
 
-#define IOEXT_PX4_PI 3.14159265358979323846
+#include "ioext_px4_frames.h"
 
 static const int ioext_px4_slots[4] = {@{slots}}; /* order 0 of vx, vy, vz, psi in refs */
 static const int ioext_px4_state_index[IOEXT_N_X] = {@{state_index}};
@@ -20,71 +20,21 @@ void ioext_px4_init(ioext_px4_ctx *c) {
     for (i = 0; i < IOEXT_N_U2; ++i) c->u2[i] = 0.0;
 }
 
-/* exact response over dt of f'' = w^2 (u - f) - 2 w f' (critically damped) */
-static void motor_propagate(double *f, double *df, double u, double dt) {
-    double w = 1.0 / IOEXT_PX4_TAU, e = *f - u, b = *df + w * e, decay = exp(-w * dt);
-    *f = u + (e + b * dt) * decay;
-    *df = (*df - w * b * dt) * decay;
-}
-
-/* ENU/FLU chart angles (Z-Y-X roll, pitch, yaw) of q (FRD body to NED): R = E R(q) F */
-static void chart_angles(const double q[4], double rpy[3]) {
-    double w = q[0], x = q[1], y = q[2], z = q[3], R[3][3], A[3][3];
-    int j;
-    R[0][0] = 1 - 2 * (y * y + z * z); R[0][1] = 2 * (x * y - w * z); R[0][2] = 2 * (x * z + w * y);
-    R[1][0] = 2 * (x * y + w * z); R[1][1] = 1 - 2 * (x * x + z * z); R[1][2] = 2 * (y * z - w * x);
-    R[2][0] = 2 * (x * z - w * y); R[2][1] = 2 * (y * z + w * x); R[2][2] = 1 - 2 * (x * x + y * y);
-    for (j = 0; j < 3; ++j) {          /* E swaps rows 0 and 1 and negates row 2 */
-        double sign = j == 0 ? 1.0 : -1.0; /* F negates columns 1 and 2 */
-        A[0][j] = R[1][j] * sign;
-        A[1][j] = R[0][j] * sign;
-        A[2][j] = -R[2][j] * sign;
-    }
-    rpy[0] = atan2(A[2][1], A[2][2]);
-    rpy[1] = asin(fmin(1.0, fmax(-1.0, -A[2][0])));
-    rpy[2] = atan2(A[1][0], A[0][0]);
-}
-
-static void enu(const double ned[3], double out[3]) {
-    out[0] = ned[1];
-    out[1] = ned[0];
-    out[2] = -ned[2];
-}
-
 static void setpoint_of(const double *refs, ioext_px4_setpoint *sp) {
+    double v[3][3];
     int k;
-    double heading = IOEXT_PX4_PI / 2.0 - refs[ioext_px4_slots[3]];
-    double *fields[3];
-    fields[0] = sp->velocity;
-    fields[1] = sp->acceleration;
-    fields[2] = sp->jerk;
     for (k = 0; k < 3; ++k) {
-        double v[3];
-        v[0] = refs[ioext_px4_slots[0] + k];
-        v[1] = refs[ioext_px4_slots[1] + k];
-        v[2] = refs[ioext_px4_slots[2] + k];
-        enu(v, fields[k]);  /* E is its own inverse */
-        sp->position[k] = NAN;
+        v[k][0] = refs[ioext_px4_slots[0] + k];
+        v[k][1] = refs[ioext_px4_slots[1] + k];
+        v[k][2] = refs[ioext_px4_slots[2] + k];
     }
-    sp->yaw = atan2(sin(heading), cos(heading));
-    sp->yawspeed = -refs[ioext_px4_slots[3] + 1];
-}
-
-static int finite_all(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; ++i)
-        if (!isfinite(v[i])) return 0;
-    return 1;
+    setpoint_fill(sp, v[0], v[1], v[2], refs[ioext_px4_slots[3]], refs[ioext_px4_slots[3] + 1]);
 }
 
 static int safe(ioext_px4_ctx *c, const ioext_px4_estimates *in, ioext_px4_setpoint *sp,
                 double *aux_thrust, double *aux_rate, int status) {
-    int i, held = in != NULL && finite_all(in->aux_thrust, IOEXT_PX4_N_AUX);
     setpoint_of(c->law.safe_refs, sp);
-    for (i = 0; i < IOEXT_PX4_N_AUX; ++i) {
-        aux_thrust[i] = held ? in->aux_thrust[i] : 0.0;
-        aux_rate[i] = 0.0;
-    }
+    aux_held(in, aux_thrust, aux_rate);
     return status;
 }
 
@@ -92,46 +42,19 @@ int ioext_px4_step(ioext_px4_ctx *c, double t, const ioext_px4_estimates *in,
                    const double yd[IOEXT_N_YD], double dt, ioext_px4_setpoint *sp,
                    double aux_thrust[IOEXT_ALLOC(IOEXT_PX4_N_AUX)],
                    double aux_rate[IOEXT_ALLOC(IOEXT_PX4_N_AUX)]) {
-    double core[14 + 2 * IOEXT_PX4_N_AUX], rpy[3];
+    double core[14 + 2 * IOEXT_PX4_N_AUX];
     int i, status;
     if (c == NULL || sp == NULL || aux_thrust == NULL || aux_rate == NULL) return IOEXT_EARG;
     if (in == NULL || yd == NULL || !isfinite(t) || !isfinite(dt) || !(dt >= 0.0)
         || (c->started && !(t >= c->t_last)))
         return safe(c, in, sp, aux_thrust, aux_rate, IOEXT_EARG);
-    if (!finite_all(in->position, 3) || !finite_all(in->velocity, 3) || !finite_all(in->q, 4)
-        || !finite_all(in->angular_velocity, 3) || !isfinite(in->thrust_z)
-        || !finite_all(in->aux_thrust, IOEXT_PX4_N_AUX) || !finite_all(in->aux_rate, IOEXT_PX4_N_AUX))
-        return safe(c, in, sp, aux_thrust, aux_rate, IOEXT_ENONFINITE);
-    if (c->started) {
-        motor_propagate(&c->f3, &c->df3, -0.5 * (c->thrust_z + in->thrust_z) * IOEXT_PX4_THRUST_SCALE,
-                        t - c->t_last);
-    } else {
-        c->f3 = -in->thrust_z * IOEXT_PX4_THRUST_SCALE;
-        c->df3 = 0.0;
-        c->started = 1;
-    }
-    c->t_last = t;
-    c->thrust_z = in->thrust_z;
-    enu(in->position, core);
-    enu(in->velocity, core + 3);
-    chart_angles(in->q, rpy);
-    core[6] = rpy[0]; core[7] = rpy[1]; core[8] = rpy[2];
-    core[9] = in->angular_velocity[0];      /* F = diag(1, -1, -1) */
-    core[10] = -in->angular_velocity[1];
-    core[11] = -in->angular_velocity[2];
-    core[12] = c->f3;
-    core[13] = c->df3;
-    for (i = 0; i < IOEXT_PX4_N_AUX; ++i) {
-        core[14 + i] = in->aux_thrust[i];
-        core[14 + IOEXT_PX4_N_AUX + i] = in->aux_rate[i];
-    }
+    if (!estimates_finite(in)) return safe(c, in, sp, aux_thrust, aux_rate, IOEXT_ENONFINITE);
+    thrust_update(&c->f3, &c->df3, &c->thrust_z, &c->t_last, &c->started, t, in->thrust_z);
+    core_state(in, c->f3, c->df3, core);
     for (i = 0; i < IOEXT_N_X; ++i) c->x[i] = core[ioext_px4_state_index[i]];
     status = ioext_step(&c->law, t, c->x, yd, dt, c->refs, c->u2);
     if (status != IOEXT_OK) return safe(c, in, sp, aux_thrust, aux_rate, status);
     setpoint_of(c->refs, sp);
-    for (i = 0; i < IOEXT_PX4_N_AUX; ++i) {
-        aux_thrust[i] = in->aux_thrust[i] + dt * in->aux_rate[i] + 0.5 * dt * dt * c->u2[i];
-        aux_rate[i] = in->aux_rate[i] + dt * c->u2[i];
-    }
+    aux_next(in, c->u2, dt, aux_thrust, aux_rate);
     return IOEXT_OK;
 }
