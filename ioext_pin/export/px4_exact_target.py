@@ -137,7 +137,7 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
               "aux_names": ", ".join(f"{markdown_code(a[2:])} (rotor {markdown_code(r)})"
                                      for a, r in zip(c.input_names[4:], rotors)) or "none",
               "hover_source": markdown_text(f", {target.hover_source}"),
-              "f3_error": f"{f3_error:.3g}",
+              "f3_error": f"{f3_error:.3g}", "rk4_steps": str(2 * loop.substeps),
               "limits_share": f"{100.0 * vectors.limits_inactive:.1f}",
               "flight_deviation": f"{vectors.flight_deviation:.2g}",
               "rho": ", ".join(str(int(r)) for r in c.defined_relative_degree()),

@@ -62,13 +62,14 @@ class ExactFlight:
 
 def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str],
                   scale: float, time_constant: float, pole: float | None = None,
-                  rate: float | None = None, substeps: int = 4
-                  ) -> tuple[list[ExactFlight], ExactLoop]:
+                  rate: float | None = None) -> tuple[list[ExactFlight], ExactLoop]:
     """Fly each ``(scenario, duration)`` (None: as shipped) with ``controller = "quad-io-px4"``
     and ``overrides`` (``[internal]`` PX4 settings, the platform), the loop's ``pole`` (1/s)
     and ``rate`` (Hz) when given (else the scenario's); the thrust set-point is ``-f3_c /
-    scale``. Returns the logs and the exact loop of the first flight's composite (every flight
-    must have the same: ConfigError otherwise)."""
+    scale``. Returns the logs and the exact loop of the first flight's composite with the
+    flights' RK4 substeps (as :class:`~ioext_pin.sim.px4_outer.Px4OuterStep`: as many per half
+    period as simulator steps per period); every flight must have the same loop (ConfigError
+    otherwise)."""
     from ioext_pin.errors import ConfigError
     from ioext_pin.sim import build_controller, load_scenario
     from ioext_pin.sim.setup import resolve
@@ -89,9 +90,10 @@ def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str
         ticks = int(round(1.0 / (controller.rate * sc.dt)))
         composite = controller.composite()
         if loop is None:
-            loop = exact_loop(composite, ticks * sc.dt, controller.pole, substeps)
+            loop = exact_loop(composite, ticks * sc.dt, controller.pole, ticks)
         elif composite.description != loop.composite.description or (
-                controller.pole, ticks * sc.dt) != (loop.pole, loop.period):
+                controller.pole, ticks * sc.dt, ticks) != (loop.pole, loop.period,
+                                                           loop.substeps):
             raise ConfigError(f"{scenario}: its exact loop is not the first scenario's")
         rows = np.arange(0, len(run.t) - 1, ticks)      # the last sample has no step
         if len(rows) < 2:
