@@ -219,3 +219,20 @@ def test_certified_path_kept(tmp_path, capsys) -> None:
     assert re.search(r"ioext_px4_test: \d+ records, 0 mismatches", stdout)
     assert not (out / "ioext_px4_loop.c").exists()
     assert "--outer-loop certified" in (out / "README_PX4.md").read_text()
+
+
+def test_toml_string_round_trips_hostile_paths() -> None:
+    """A path the export passes in a scenario override (``platform = "..."``) reads back as
+    itself through TOML, quotes, backslashes, control and non-ASCII characters included; a
+    lone surrogate (undecodable bytes) is refused, one line."""
+    import tomllib
+
+    from ioext_pin.errors import ConfigError
+    from ioext_pin.escape import toml_string
+
+    for text in ('a/b.toml', 'x" = 1\nplatform = "evil', 'c:\\dir\\"q"\t\x1b[31m', 'ü€😀'):
+        quoted = toml_string(text)
+        assert tomllib.loads(f"k = {quoted}")["k"] == text
+        assert "\n" not in quoted and quoted.count('"') == 2
+    with pytest.raises(ConfigError, match="TOML"):
+        toml_string("bad\udcff")
