@@ -234,11 +234,9 @@ def test_hover_thrust_read_from_a_ulog(tmp_path, capsys) -> None:
     assert "from " in (tmp_path / "out" / "README_PX4.md").read_text()
 
 
-@needs_cc
-def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
-    """The README's 250 Hz offboard call compiles (``-Wall -Werror``) against stand-ins of
-    PX4's uORB structs with v1.15.2's field names and float32 types."""
-    directory, _ = exported
+def compile_offboard_snippet(directory, tmp_path) -> None:
+    """Compile the README_PX4.md's offboard call (``-Wall -Werror``) against stand-ins of PX4's
+    uORB structs with v1.15.2's field names and float32 types."""
     readme = (directory / "README_PX4.md").read_text()
     snippet = re.search(r"```c\n(.*?)```", readme, re.S).group(1)
     stubs = """
@@ -254,6 +252,12 @@ struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], 
                                       '#include "ioext_px4.h"\n' + stubs))
     subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{directory}", str(source),
                     "-o", str(tmp_path / "offboard.o")], check=True, capture_output=True)
+
+
+@needs_cc
+def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
+    """The README's 250 Hz offboard call compiles (:func:`compile_offboard_snippet`)."""
+    compile_offboard_snippet(exported[0], tmp_path)
 
 
 def test_invalid_steps_leave_the_adapter_as_it_was(law) -> None:

@@ -177,23 +177,11 @@ def test_header_layouts_against_the_names(exported, composite) -> None:
 
 @needs_cc
 def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
-    """The README's 250 Hz offboard call compiles (``-Wall -Werror``) against stand-ins of
-    PX4's uORB structs with v1.15.2's field names and float32 types."""
-    readme = (exported / "README_PX4.md").read_text()
-    snippet = re.search(r"```c\n(.*?)```", readme, re.S).group(1)
-    stubs = """
-struct vehicle_local_position_s { float x, y, z, vx, vy, vz; };
-struct vehicle_attitude_s { float q[4]; };
-struct vehicle_angular_velocity_s { float xyz[3]; };
-struct vehicle_thrust_setpoint_s { float xyz[3]; };
-struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], jerk[3], yaw,
-                               yawspeed; };
-"""
-    source = tmp_path / "offboard.c"
-    source.write_text(snippet.replace('#include "ioext_px4.h"\n',
-                                      '#include "ioext_px4.h"\n' + stubs))
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{exported}", str(source),
-                    "-o", str(tmp_path / "offboard.o")], check=True, capture_output=True)
+    """The README's 250 Hz offboard call of the exact loop compiles (``-Wall -Werror``) against
+    stand-ins of PX4's uORB structs."""
+    from test_export_px4 import compile_offboard_snippet
+
+    compile_offboard_snippet(exported, tmp_path)
 
 
 @pytest.mark.parametrize("argv, word", [

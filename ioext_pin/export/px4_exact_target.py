@@ -24,7 +24,13 @@ from ioext_pin.export.outer_loop import OuterLoop, output_unit, slot_unit
 from ioext_pin.export.px4_adapter import platform_of
 from ioext_pin.export.px4_exact import N_SENT, ExactLoop
 from ioext_pin.export.px4_exact_vectors import exact_flights, exact_vectors, write_exact_vectors
-from ioext_pin.export.px4_target import PX4_FILES, Px4Target, _defines, make_values
+from ioext_pin.export.px4_target import (
+    PX4_FILES,
+    SHARED_SOURCES,
+    Px4Target,
+    _defines,
+    make_values,
+)
 from ioext_pin.export.px4_vectors import thrust_per_command
 from ioext_pin.outputs import write_atomic
 from ioext_pin.px4.loop import Airframe
@@ -126,7 +132,7 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
     for name, template in (("ioext_px4.h", "ioext_px4_exact.h"),
                            ("ioext_px4.c", "ioext_px4_exact.c"),
                            ("ioext_px4_test.c", "ioext_px4_exact_test.c"),
-                           ("ioext_px4_frames.h", "ioext_px4_frames.h")):
+                           *((n, n) for n in SHARED_SOURCES)):
         write_atomic(directory / name, render(template, mine))
     readme = {**mine, "problem": markdown_text(law.problem.description),
               "composite": markdown_text(c.description),
@@ -142,7 +148,13 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
               "flight_deviation": f"{vectors.flight_deviation:.2g}",
               "rho": ", ".join(str(int(r)) for r in c.defined_relative_degree()),
               "instructions": str(loop.tick.n_instructions()),
-              "px4_example": render("ioext_px4_exact_example.c", mine).rstrip("\n")}
+              "px4_example": render("ioext_px4_example.c", {
+                  **mine, "example_period": "IOEXT_PX4_PERIOD s", "yd_macro": "IOEXT_PX4_YD_",
+                  "n_yd_macro": "IOEXT_PX4_N_YD", "example_dt": "IOEXT_PX4_PERIOD",
+                  "jerk_note": "NaN: not sent",
+                  "status_note": "IOEXT_ESINGULAR: Gamma is singular at the mirror (the last "
+                                 "setpoint is repeated): hand over to PX4 alone (position hold)"
+              }).rstrip("\n")}
     readme["px4_inputs"] = render("README_PX4_inputs.md",
                                   {**readme, "yd_macros": "`IOEXT_PX4_YD_*`"})
     write_atomic(directory / "README_PX4.md", render("README_PX4_exact.md", readme))

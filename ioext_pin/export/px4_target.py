@@ -23,22 +23,26 @@ from ioext_pin.export.px4_adapter import AdapterLayout, MotorModel, platform_of
 from ioext_pin.export.px4_vectors import px4_flight, px4_vectors, write_px4_vectors
 from ioext_pin.outputs import write_atomic
 
-__all__ = ["Px4Target", "px4_files", "NO_PX4", "PX4_FILES", "OUTER_LOOPS", "make_values"]
+__all__ = ["Px4Target", "px4_files", "NO_PX4", "PX4_FILES", "SHARED_SOURCES", "OUTER_LOOPS",
+           "make_values"]
 
 #: the Makefile placeholders of the plain export (no adapter)
 NO_PX4 = {"px4_objs": "", "px4_test_deps": "", "px4_test_run": "", "px4_clean": "",
           "px4_rules": "", "px4_section": "", "px4_cmake_sources": "", "px4_cmake_test": ""}
-PX4_FILES = ("ioext_px4.h", "ioext_px4.c", "ioext_px4_frames.h", "ioext_px4_test.c",
-             "px4_vectors.bin", "README_PX4.md")
+PX4_FILES = ("ioext_px4.h", "ioext_px4.c", "ioext_px4_frames.h", "ioext_px4_io.h",
+             "ioext_px4_records.h", "ioext_px4_test.c", "px4_vectors.bin", "README_PX4.md")
+#: the adapter's sources rendered from templates of the same name, either outer loop
+SHARED_SOURCES = ("ioext_px4_frames.h", "ioext_px4_io.h", "ioext_px4_records.h")
 #: the outer loops of ``--outer-loop``
 OUTER_LOOPS = ("exact", "certified")
 _CORE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "wx", "wy", "wz", "f3",
                "df3")
 _RULES = """
-ioext_px4.o: ioext_px4.c ioext_px4.h ioext_px4_frames.h ioext.h@{loop_header}
+ioext_px4.o: ioext_px4.c ioext_px4.h ioext_px4_io.h ioext_px4_frames.h ioext.h@{loop_header}
 \t$(CC) $(CFLAGS) -c ioext_px4.c -o $@
 
-ioext_px4_test: ioext_px4_test.c ioext_px4.h ioext_compare.h libioext.a
+ioext_px4_test: ioext_px4_test.c ioext_px4.h ioext_px4_io.h ioext_px4_records.h ioext_compare.h \
+        libioext.a
 \t$(CC) $(CFLAGS) ioext_px4_test.c libioext.a -o $@ $(LDLIBS)
 """
 
@@ -117,7 +121,7 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
             "slots": ", ".join(str(s) for s in layout.slots),
             "state_index": ", ".join(str(j) for j in layout.state_index),
             "source": c_comment(flight.source)}
-    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", "ioext_px4_frames.h"):
+    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", *SHARED_SOURCES):
         write_atomic(directory / name, render(name, mine))
     readme = {**mine, "problem": markdown_text(law.problem.description),
               "platform": markdown_code(platform),
@@ -128,7 +132,12 @@ def px4_files(law: OuterLoop, directory: Path, values: dict[str, str], platform:
                                      for a, r in zip(layout.aux, rotors)) or "none",
               "hover_source": markdown_text(f", {target.hover_source}"),
               "f3_error": f"{f3_error:.3g}",
-              "px4_example": render("ioext_px4_example.c", mine).rstrip("\n")}
+              "px4_example": render("ioext_px4_example.c", {
+                  **mine, "example_period": "4 ms", "rate": "250", "yd_macro": "IOEXT_YD_",
+                  "n_yd_macro": "IOEXT_N_YD", "example_dt": "0.004",
+                  "jerk_note": "logged by PX4, not read",
+                  "status_note": "on an error the set-point is the law's safe command"
+              }).rstrip("\n")}
     readme["px4_inputs"] = render("README_PX4_inputs.md", {**readme, "yd_macros": "`IOEXT_YD_*`"})
     write_atomic(directory / "README_PX4.md", render("README_PX4.md", readme))
     return make_values(""), {

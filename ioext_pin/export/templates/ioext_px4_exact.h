@@ -60,24 +60,7 @@ extern "C" {
 /* ---- composite input u[IOEXT_PX4_N_U] (ctx.u) -------------------------------------------- */
 @{u_layout}
 
-typedef struct {
-    double position[3];         /* vehicle_local_position x, y, z (m, NED) */
-    double velocity[3];         /* vehicle_local_position vx, vy, vz (m/s, NED) */
-    double q[4];                /* vehicle_attitude.q: w, x, y, z (FRD body to NED) */
-    double angular_velocity[3]; /* vehicle_angular_velocity.xyz (rad/s, FRD) */
-    double thrust_z;            /* last vehicle_thrust_setpoint.xyz[2] (normalised, < 0 up) */
-    double aux_thrust[IOEXT_ALLOC(IOEXT_PX4_N_AUX)]; /* last auxiliary commands (N) */
-    double aux_rate[IOEXT_ALLOC(IOEXT_PX4_N_AUX)];   /* their rates (N/s) */
-} ioext_px4_estimates;
-
-typedef struct {                /* trajectory_setpoint fields (cast to float for uORB) */
-    double position[3];         /* NaN: velocity control */
-    double velocity[3];         /* m/s, NED */
-    double acceleration[3];     /* m/s^2, NED: feed-forward */
-    double jerk[3];             /* NaN (not sent; PX4's position controller does not read it) */
-    double yaw;                 /* rad, NED heading, (-pi, pi] */
-    double yawspeed;            /* rad/s, about NED down */
-} ioext_px4_setpoint;
+#include "ioext_px4_io.h"  /* ioext_px4_estimates, ioext_px4_setpoint */
 
 typedef struct {
     double mirror[IOEXT_PX4_N_MIRROR]; /* the loop's mirror after the last valid step */

@@ -16,6 +16,7 @@
 #include <time.h>
 
 #include "ioext_px4.h"
+#include "ioext_px4_records.h"
 
 #ifndef IOEXT_PX4_TEST_TOL
 #define IOEXT_PX4_TEST_TOL @{px4_test_tol}
@@ -27,25 +28,16 @@
 #define IOEXT_COMPARE_TOL IOEXT_PX4_TEST_TOL
 #include "ioext_compare.h"
 
-static void fill(ioext_px4_estimates *in, const double *est) {
-    int i;
-    memcpy(in->position, est, 3 * sizeof(double));
-    memcpy(in->velocity, est + 3, 3 * sizeof(double));
-    memcpy(in->q, est + 6, 4 * sizeof(double));
-    memcpy(in->angular_velocity, est + 10, 3 * sizeof(double));
-    in->thrust_z = est[13];
-    for (i = 0; i < IOEXT_PX4_N_AUX; ++i) {
-        in->aux_thrust[i] = est[14 + i];
-        in->aux_rate[i] = est[14 + IOEXT_PX4_N_AUX + i];
-    }
-}
-
 static int finite_sp(const ioext_px4_setpoint *sp) {
     int j;
     for (j = 0; j < 3; ++j)
         if (!isfinite(sp->velocity[j]) || !isfinite(sp->acceleration[j])) return 0;
     return isfinite(sp->yaw) && isfinite(sp->yawspeed);
 }
+
+/* NED (2, 1, -3), level with the nose north (q = 1), FRD rate (1, 2, 3), hover thrust set-point */
+static const double hand_estimate[N_EST] = {2, 1, -3, 2, 1, -3, 1, 0, 0, 0, 1, 2, 3,
+                                            -IOEXT_PX4_HOVER_THRUST};
 
 static int hand_worked(void) {
     static ioext_px4_ctx d;
@@ -59,12 +51,7 @@ static int hand_worked(void) {
                         IOEXT_PX4_M_VY, IOEXT_PX4_M_VZ, IOEXT_PX4_M_PHI, IOEXT_PX4_M_THETA,
                         IOEXT_PX4_M_PSI, IOEXT_PX4_M_WX, IOEXT_PX4_M_WY, IOEXT_PX4_M_WZ};
     int i, bad = 0, status;
-    memset(&in, 0, sizeof in);
-    in.position[0] = 2.0; in.position[1] = 1.0; in.position[2] = -3.0;
-    in.velocity[0] = 2.0; in.velocity[1] = 1.0; in.velocity[2] = -3.0;
-    in.q[0] = 1.0;
-    in.angular_velocity[0] = 1.0; in.angular_velocity[1] = 2.0; in.angular_velocity[2] = 3.0;
-    in.thrust_z = -IOEXT_PX4_HOVER_THRUST;
+    ioext_px4_unflatten(&in, hand_estimate);
     ioext_px4_init(&d);
     status = ioext_px4_step(&d, 0.0, &in, yd, IOEXT_PX4_PERIOD, &first, aux, rate);
     d.arg[0] = d.meas;                 /* the mirror the first step started from */
@@ -106,30 +93,12 @@ static double now_s(void) {
 int main(int argc, char **argv) {
     static ioext_px4_ctx ctx;
     const char *path = argc > 1 ? argv[1] : "px4_vectors.bin";
-    char magic[8];
-    double header[7], *data, out[N_OUT], f3_err = 0.0, weight = 0.0, seconds, digits;
+    const double sizes[5] = {N_EST, IOEXT_PX4_N_YD, IOEXT_PX4_N_AUX, IOEXT_PX4_N_MIRROR, IOEXT_PX4_N_U};
+    double *data, out[N_OUT], f3_err = 0.0, weight = 0.0, seconds, digits;
     long n, k, steps = 0;
     int i, j;
-    FILE *fh = fopen(path, "rb");
-    if (fh == NULL) { fprintf(stderr, "ioext: cannot open %s\n", path); return 2; }
-    if (fread(magic, 1, 8, fh) != 8 || memcmp(magic, "IOEXTX01", 8) != 0
-        || fread(header, sizeof(double), 7, fh) != 7 || header[0] != 1.0
-        || (int)header[2] != N_EST || (int)header[3] != IOEXT_PX4_N_YD
-        || (int)header[4] != IOEXT_PX4_N_AUX || (int)header[5] != IOEXT_PX4_N_MIRROR
-        || (int)header[6] != IOEXT_PX4_N_U) {
-        fprintf(stderr, "ioext: %s is not an exact-loop PX4 vector file of this library\n", path);
-        fclose(fh);
-        return 2;
-    }
-    n = (long)header[1];
-    data = (double *)malloc((size_t)n * RECORD * sizeof(double));
-    if (data == NULL || fread(data, sizeof(double), (size_t)n * RECORD, fh) != (size_t)n * RECORD) {
-        fprintf(stderr, "ioext: %s is truncated\n", path);
-        fclose(fh);
-        free(data);
-        return 2;
-    }
-    fclose(fh);
+    data = read_records(path, "IOEXTX01", sizes, 7, RECORD, &n);
+    if (data == NULL) return 2;
     seconds = 0.0;
     for (k = 0; k < n; ++k) {
         const double *r = data + k * RECORD, *est = r + 2, *yd = r + 2 + N_EST;
@@ -143,7 +112,7 @@ int main(int argc, char **argv) {
             ioext_px4_init(&ctx);
             continue;
         }
-        fill(&in, est);
+        ioext_px4_unflatten(&in, est);
         t0 = now_s();
         status = ioext_px4_step(&ctx, r[0], &in, yd, r[1], &sp, aux, aux + IOEXT_PX4_N_AUX);
         seconds += now_s() - t0;

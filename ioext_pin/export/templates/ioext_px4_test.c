@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "ioext_px4.h"
+#include "ioext_px4_records.h"
 
 #ifndef IOEXT_PX4_TEST_TOL
 #define IOEXT_PX4_TEST_TOL 1e-12
@@ -22,18 +23,17 @@
 #define IOEXT_COMPARE_TOL IOEXT_PX4_TEST_TOL
 #include "ioext_compare.h"
 
+/* NED (2, 1, -3), level with the nose north (q = 1), FRD rate (1, 2, 3), hover thrust set-point */
+static const double hand_estimate[N_EST] = {2, 1, -3, 2, 1, -3, 1, 0, 0, 0, 1, 2, 3,
+                                            -IOEXT_PX4_HOVER_THRUST};
+
 static int hand_worked(void) {
     static ioext_px4_ctx c;
     ioext_px4_estimates in;
     ioext_px4_setpoint sp;
     double yd[IOEXT_N_YD] = {0.0}, aux[IOEXT_ALLOC(IOEXT_PX4_N_AUX)], rate[IOEXT_ALLOC(IOEXT_PX4_N_AUX)];
     int i, bad = 0;
-    memset(&in, 0, sizeof in);
-    in.position[0] = 2.0; in.position[1] = 1.0; in.position[2] = -3.0;
-    in.velocity[0] = 2.0; in.velocity[1] = 1.0; in.velocity[2] = -3.0;
-    in.q[0] = 1.0;
-    in.angular_velocity[0] = 1.0; in.angular_velocity[1] = 2.0; in.angular_velocity[2] = 3.0;
-    in.thrust_z = -IOEXT_PX4_HOVER_THRUST;
+    ioext_px4_unflatten(&in, hand_estimate);
     ioext_px4_init(&c);
     ioext_px4_step(&c, 0.0, &in, yd, 0.004, &sp, aux, rate);
     {
@@ -57,29 +57,12 @@ static int hand_worked(void) {
 int main(int argc, char **argv) {
     static ioext_px4_ctx ctx;
     const char *path = argc > 1 ? argv[1] : "px4_vectors.bin";
-    char magic[8];
-    double header[6], *data, out[N_OUT], f3_err = 0.0, weight = 0.0;
+    const double sizes[4] = {N_EST, IOEXT_N_YD, IOEXT_PX4_N_AUX, IOEXT_N_X};
+    double *data, out[N_OUT], f3_err = 0.0, weight = 0.0;
     long n, k;
-    int i, j;
-    FILE *fh = fopen(path, "rb");
-    if (fh == NULL) { fprintf(stderr, "ioext: cannot open %s\n", path); return 2; }
-    if (fread(magic, 1, 8, fh) != 8 || memcmp(magic, "IOEXTP01", 8) != 0
-        || fread(header, sizeof(double), 6, fh) != 6 || header[0] != 1.0
-        || (int)header[2] != N_EST || (int)header[3] != IOEXT_N_YD
-        || (int)header[4] != IOEXT_PX4_N_AUX || (int)header[5] != IOEXT_N_X) {
-        fprintf(stderr, "ioext: %s is not a PX4 vector file of this library\n", path);
-        fclose(fh);
-        return 2;
-    }
-    n = (long)header[1];
-    data = (double *)malloc((size_t)n * RECORD * sizeof(double));
-    if (data == NULL || fread(data, sizeof(double), (size_t)n * RECORD, fh) != (size_t)n * RECORD) {
-        fprintf(stderr, "ioext: %s is truncated\n", path);
-        fclose(fh);
-        free(data);
-        return 2;
-    }
-    fclose(fh);
+    int j;
+    data = read_records(path, "IOEXTP01", sizes, 6, RECORD, &n);
+    if (data == NULL) return 2;
     ioext_px4_init(&ctx);
     for (k = 0; k < n; ++k) {
         const double *r = data + k * RECORD, *est = r + 2, *yd = r + 2 + N_EST;
@@ -87,15 +70,7 @@ int main(int argc, char **argv) {
         int want_status = (int)r[2 + N_EST + IOEXT_N_YD], status;
         ioext_px4_estimates in;
         ioext_px4_setpoint sp;
-        memcpy(in.position, est, 3 * sizeof(double));
-        memcpy(in.velocity, est + 3, 3 * sizeof(double));
-        memcpy(in.q, est + 6, 4 * sizeof(double));
-        memcpy(in.angular_velocity, est + 10, 3 * sizeof(double));
-        in.thrust_z = est[13];
-        for (i = 0; i < IOEXT_PX4_N_AUX; ++i) {
-            in.aux_thrust[i] = est[14 + i];
-            in.aux_rate[i] = est[14 + IOEXT_PX4_N_AUX + i];
-        }
+        ioext_px4_unflatten(&in, est);
         status = ioext_px4_step(&ctx, r[0], &in, yd, r[1], &sp, out + 14, out + 14 + IOEXT_PX4_N_AUX);
         if (status != want_status) {
             if (mismatches < 10)
