@@ -120,8 +120,8 @@ def test_done_when_chain_from_the_cli(tmp_path: Path, capsys) -> None:
     """Issue 29's "Done when": a simulated PX4 flight with PX4's defaults changed, written as a
     ULog by ``ioext simulate --ulog``; ``ioext check --internal that.ulg`` analyses it (a
     verdict, exit 0 or 1); ``ioext simulate`` flies the outer loop over PX4 with those
-    parameters (completed); ``ioext export --target px4 --ulog that.ulg`` exports it and
-    ``make -C DIR test`` passes."""
+    parameters (completed); ``ioext export --target px4 --ulog that.ulg`` exports it (the exact
+    loop over PX4) and ``make -C DIR test`` passes."""
     changed = {"MPC_USE_HTE": 0, "MPC_XY_VEL_P_ACC": 2.0, "MC_ROLLRATE_P": 0.17,
                "MPC_THR_HOVER": 0.46}
     table = ", ".join(f"{k}={v}" for k, v in changed.items())
@@ -151,3 +151,4 @@ def test_done_when_chain_from_the_cli(tmp_path: Path, capsys) -> None:
     done = subprocess.run(["make", "-C", str(export), "test"], capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert "ioext_px4_test: exact loop" in done.stdout     # the exact loop over PX4 exported

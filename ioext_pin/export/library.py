@@ -26,6 +26,7 @@ import json
 import os
 import re
 import shutil
+import tempfile
 from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
@@ -55,7 +56,7 @@ from ioext_pin.export.vectors import (
 from ioext_pin.outputs import write_atomic
 
 __all__ = ["export_library", "write_library", "write_readme", "render", "STATIC_FILES",
-           "function_digest", "DEFAULT_BENCH_CALLS"]
+           "function_digest", "DEFAULT_BENCH_CALLS", "CODEGEN_OPTIONS", "generate_sources"]
 
 #: Calls of the cost measurement :func:`export_library` writes into the README.
 DEFAULT_BENCH_CALLS = 100_000
@@ -140,6 +141,22 @@ def _values(law: OuterLoop, platform: str, vectors: ReferenceVectors) -> dict[st
     }
 
 
+#: CasADi's code-generator options of every generated source of an export: a header, doubles
+CODEGEN_OPTIONS: dict[str, Any] = {"with_header": True, "casadi_real": "double"}
+
+
+def generate_sources(name: str, functions: list[ca.Function], directory: Path) -> None:
+    """Write ``name.c`` and ``name.h``, CasADi's C of ``functions`` (:data:`CODEGEN_OPTIONS`),
+    into ``directory`` atomically (generated in a private folder there, then moved)."""
+    generator = ca.CodeGenerator(f"{name}.c", dict(CODEGEN_OPTIONS))
+    for fn in functions:
+        generator.add(fn)
+    with tempfile.TemporaryDirectory(prefix=".ioext-codegen-", dir=directory) as tmp:
+        generator.generate(tmp + "/")
+        for part in (f"{name}.c", f"{name}.h"):
+            write_atomic(Path(directory) / part, (Path(tmp) / part).read_text())
+
+
 def _cannot_write(directory: Path, exc: OSError) -> ConfigError:
     return ConfigError(f"--out {directory}: cannot write there ({exc.strerror or exc})")
 
@@ -161,10 +178,7 @@ def write_library(law: OuterLoop, directory: Path, vectors: ReferenceVectors,
     directory = Path(directory)
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        generator = ca.CodeGenerator(f"{FUNCTION_NAME}.c", {"with_header": True,
-                                                            "casadi_real": "double"})
-        generator.add(law.function)
-        generator.generate(str(directory) + "/")
+        generate_sources(FUNCTION_NAME, [law.function], directory)
         values = {**_values(law, platform, vectors), **(extra or {})}
         for name in STATIC_FILES:
             write_atomic(directory / name, render(name, values))

@@ -14,10 +14,7 @@ file that reaches the C is checked as a C identifier or escaped for a comment
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
-
-import casadi as ca
 
 from ioext_pin.escape import c_comment, markdown_code, markdown_text, toml_string
 from ioext_pin.export.outer_loop import OuterLoop, output_unit, slot_unit
@@ -47,15 +44,11 @@ TEST_TOLERANCE = 1e-9
 
 
 def generate_loop(loop: ExactLoop, directory: Path) -> None:
-    """Write ``ioext_px4_loop.c/.h`` (CasADi's C of ``loop.start`` and ``loop.tick``) into
-    ``directory`` atomically (generated in a private folder, then moved)."""
-    generator = ca.CodeGenerator(f"{LOOP_NAME}.c", {"with_header": True, "casadi_real": "double"})
-    generator.add(loop.start)
-    generator.add(loop.tick)
-    with tempfile.TemporaryDirectory(prefix=".ioext-px4-", dir=directory) as tmp:
-        generator.generate(tmp + "/")
-        for name in (f"{LOOP_NAME}.c", f"{LOOP_NAME}.h"):
-            write_atomic(directory / name, (Path(tmp) / name).read_text())
+    """Write ``ioext_px4_loop.c/.h`` (CasADi's C of ``loop.start`` and ``loop.tick``, the
+    library's generator: :func:`ioext_pin.export.library.generate_sources`) into ``directory``."""
+    from ioext_pin.export.library import generate_sources
+
+    generate_sources(LOOP_NAME, [loop.start, loop.tick], directory)
 
 
 def _layouts(loop: ExactLoop) -> dict[str, str]:
@@ -99,7 +92,7 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
                  ("scenario2", min(duration, SCENARIO2_SECONDS) if duration
                   else SCENARIO2_SECONDS)]
     flights, loop = exact_flights(scenarios, overrides, scale, target.motor.time_constant,
-                                  target.pole, target.rate)
+                                  target.pole, target.rate, law.max_condition)
     vectors = exact_vectors(loop, target.motor, flights)
     write_exact_vectors(directory / "px4_vectors.bin", vectors)
     generate_loop(loop, directory)

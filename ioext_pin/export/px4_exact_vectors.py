@@ -30,6 +30,7 @@ import numpy as np
 
 from ioext_pin.errors import SimulationError
 from ioext_pin.export.controller import Status
+from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION
 from ioext_pin.export.px4_adapter import N_SETPOINT, MotorModel
 from ioext_pin.export.px4_exact import ExactLoop, ExactPx4Adapter, exact_loop
 from ioext_pin.export.px4_vectors import estimates_of
@@ -62,14 +63,15 @@ class ExactFlight:
 
 def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str],
                   scale: float, time_constant: float, pole: float | None = None,
-                  rate: float | None = None) -> tuple[list[ExactFlight], ExactLoop]:
+                  rate: float | None = None, max_condition: float = DEFAULT_MAX_CONDITION
+                  ) -> tuple[list[ExactFlight], ExactLoop]:
     """Fly each ``(scenario, duration)`` (None: as shipped) with ``controller = "quad-io-px4"``
     and ``overrides`` (``[internal]`` PX4 settings, the platform), the loop's ``pole`` (1/s)
-    and ``rate`` (Hz) when given (else the scenario's); the thrust set-point is ``-f3_c /
-    scale``. Returns the logs and the exact loop of the first flight's composite with the
-    flights' RK4 substeps (as :class:`~ioext_pin.sim.px4_outer.Px4OuterStep`: as many per half
-    period as simulator steps per period); every flight must have the same loop (ConfigError
-    otherwise)."""
+    and ``rate`` (Hz) when given (else the scenario's), the C's ``max_condition``; the thrust
+    set-point is ``-f3_c / scale``. Returns the logs and the exact loop of the first flight's
+    composite with the flights' RK4 substeps (as :class:`~ioext_pin.sim.px4_outer.Px4OuterStep`:
+    as many per half period as simulator steps per period); every flight must have the same
+    loop (ConfigError otherwise)."""
     from ioext_pin.errors import ConfigError
     from ioext_pin.sim import build_controller, load_scenario
     from ioext_pin.sim.setup import resolve
@@ -90,7 +92,7 @@ def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str
         ticks = int(round(1.0 / (controller.rate * sc.dt)))
         composite = controller.composite()
         if loop is None:
-            loop = exact_loop(composite, ticks * sc.dt, controller.pole, ticks)
+            loop = exact_loop(composite, ticks * sc.dt, controller.pole, ticks, max_condition)
         elif composite.description != loop.composite.description or (
                 controller.pole, ticks * sc.dt, ticks) != (loop.pole, loop.period,
                                                            loop.substeps):
