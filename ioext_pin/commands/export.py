@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -252,7 +253,7 @@ def _px4_target(args: argparse.Namespace, law: Any) -> Any:
     tau = repr(float(args.motor_time_constant))
     from ioext_pin.escape import toml_string
 
-    parameters = (toml_string(str(args.ulog)) if args.ulog is not None
+    parameters = (toml_string(os.path.abspath(args.ulog)) if args.ulog is not None
                   else f"{{MPC_THR_HOVER={hover!r}, MPC_USE_HTE=0}}")
     internal = f'internal={{kind="px4", parameters={parameters}, motor_time_constant={tau}}}'
     return Px4Target.of(law, hover, args.motor_time_constant, source, outer_loop="exact",
