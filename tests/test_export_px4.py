@@ -181,9 +181,10 @@ def test_cli_px4_options_need_the_target(capsys) -> None:
 
 @needs_cc
 def test_export_px4_of_a_hostile_platform_runs_no_code(tmp_path, monkeypatch, capsys) -> None:
-    """``--target px4`` of a platform whose name, auxiliary rotor name and path carry C payloads:
+    """``--target px4`` (the exact loop: the platform's path also reaches the flights' scenario
+    as a TOML string) of a platform whose name, auxiliary rotor name and path carry C payloads:
     the adapter's sources compile and pass ``make test``, nothing ran, and with the comments
-    removed ``ioext_px4.h`` holds none of the payload (the rotor name shows only in a comment)."""
+    removed no source holds the payload (the rotor name shows only in a comment)."""
     from test_security_codegen import CC, INJECTIONS, _hostile_platform
 
     payload = "".join(INJECTIONS)
@@ -194,10 +195,11 @@ def test_export_px4_of_a_hostile_platform_runs_no_code(tmp_path, monkeypatch, ca
                  "0.6", "--bench-calls", "0", "--samples", "50"])
     stdout, stderr = capsys.readouterr()
     assert code == 0, stderr
-    assert "ioext_px4_test: " in stdout and not list(tmp_path.rglob("PWNED"))
+    assert "ioext_px4_test: exact loop" in stdout and not list(tmp_path.rglob("PWNED"))
     header = (out / "ioext_px4.h").read_text()
     assert "rotor Q " in header and "__attribute__((constructor))" in header   # as text
-    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c"):
+    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", "ioext_px4_io.h",
+                 "ioext_px4_frames.h", "ioext_px4_loop.c", "ioext_px4_loop.h"):
         stripped = subprocess.run([CC, "-fpreprocessed", "-dD", "-E", "-P", str(out / name)],
                                   capture_output=True, text=True, check=True).stdout
         assert "constructor" not in stripped and "system" not in stripped
