@@ -51,26 +51,56 @@ def test_in_package_loop_reproduces_the_script() -> None:
 
 
 def test_slow_poles_stop_the_run_singular() -> None:
-    """With the engine's default poles -3 the loop's Γ goes singular at the mirror's state
-    (the script's failure, docs/flightlogs-px4.md): the run stops ``singular`` there, its
-    arrays truncated before the step, exit code 1."""
-    import dataclasses
-
-    from ioext_pin.sim.plant import PlantParameters
-    from ioext_pin.sim.simulation import Simulator
+    """With the engine's default poles -3 (``px4_outer.pole = 3``) the loop's Γ goes singular
+    at the mirror's state (the script's failure, docs/flightlogs-px4.md): the run stops
+    ``singular`` there, its arrays truncated before the step, exit code 1; the poles are
+    recorded with the run."""
     from ioext_pin.sim.status import exit_code
 
-    scenario = load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=7",
-                                           "ref_perturbation=false", "limits.max_attitude_deg=89",
-                                           "limits.max_velocity_error=50",
-                                           "limits.max_attitude_error_deg=180"])
-    controller = dataclasses.replace(build_controller("quad-io-px4", scenario), pole=3.0)
-    params = PlantParameters.from_platform(load_platform(scenario.plant_path))
-    run = Simulator(controller, params, None, 0.001, 1, "pinocchio").run(scenario)
+    run = simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=7",
+                                               "ref_perturbation=false", "px4_outer.pole=3",
+                                               "limits.max_attitude_deg=89",
+                                               "limits.max_velocity_error=50",
+                                               "limits.max_attitude_error_deg=180"]))
     assert run.status.startswith("singular at t = ") and "PX4 composite" in run.status
     stop = float(run.status.split("t = ")[1].split(" s")[0])
     assert 0.5 < stop < 7.0 and run.t_end < stop and len(run.t) == len(run.x)
     assert exit_code([run.status]) == 1
+    info = run.config["controller_info"]
+    assert (info["pole"], info["rate_hz"], info["substeps"]) == (3.0, 250.0, 4)
+    assert run.config["px4_outer"] == {"pole": 3.0, "rate_hz": 250.0, "substeps": 4}
+
+
+def test_the_loop_ticks_at_its_rate() -> None:
+    """``px4_outer.rate_hz = 125`` with ``dt = 1 ms``: the setpoints PX4 receives (recorded,
+    no perturbation) change only every 8th step, on the ticks, and do change there; the rate
+    and substeps are recorded with the run."""
+    run = simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=0.5",
+                                               "noise=false", "ref_perturbation=false",
+                                               "px4_outer.rate_hz=125", "px4_outer.substeps=2"]))
+    assert run.status == "completed"
+    refs = run.internal_reference
+    steps = np.flatnonzero(np.any(np.diff(refs, axis=0) != 0.0, axis=1)) + 1
+    assert len(steps) > 10 and np.all(steps % 8 == 0)
+    info = run.config["controller_info"]
+    assert (info["rate_hz"], info["substeps"], info["pole"]) == (125.0, 2, 6.0)
+
+
+@pytest.mark.parametrize("setting, problem", [
+    ("px4_outer.pole=0", "px4_outer.pole must be in (0, 1000]"),
+    ("px4_outer.pole=-6", "px4_outer.pole must be in (0, 1000]"),
+    ("px4_outer.rate_hz=300", "px4_outer.rate_hz = 300 Hz is not 1 / (dt"),
+    ("px4_outer.rate_hz=2000", "px4_outer.rate_hz = 2000 Hz is not 1 / (dt"),
+    ("px4_outer.substeps=0", "px4_outer.substeps must be in [1, 100]"),
+    ("px4_outer.substeps=2.5", "px4_outer.substeps must be an integer"),
+    ("px4_outer.poles=6", "unknown key 'px4_outer.poles' (did you mean 'pole'?)"),
+    ("px4_outer.rate_hz=nan", "px4_outer.rate_hz must be finite"),
+])
+def test_bad_loop_settings_are_one_line_exit_2(setting: str, problem: str, capsys) -> None:
+    code = main(["simulate", "scenario1", "--set", "controller=quad-io-px4", "--set", PX4[0],
+                 "--set", setting])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and problem in err, err
 
 
 def test_refused_without_px4_inside_and_for_the_force_task() -> None:
@@ -82,6 +112,10 @@ def test_refused_without_px4_inside_and_for_the_force_task() -> None:
     with pytest.raises(ConfigError, match="whole number"):
         simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=0.1",
                                              "dt=0.0015"]))
+    # the rate is checked against dt when the run is built from another scenario's controller
+    with pytest.raises(ConfigError, match="whole number"):
+        simulate(load_scenario("scenario1", [*PX4, "controller=quad", "duration=0.1",
+                                             "px4_outer.rate_hz=300"]), controller="quad-io-px4")
 
 
 def test_scenario2_contact_force_from_the_wall_model() -> None:

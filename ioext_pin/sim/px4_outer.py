@@ -18,6 +18,7 @@ wall) is not offered: its slots are built for the Quad-IO's degrees.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import ClassVar
@@ -30,6 +31,7 @@ from ioext_pin.px4.composite import Px4CompositeProblem, build_composite
 from ioext_pin.px4.outer_loop import Px4OuterLoop
 from ioext_pin.sim.controllers import Controller, _Outer
 from ioext_pin.sim.px4_step import Px4Step, slot_offsets
+from ioext_pin.sim.scenario import Px4Outer
 from ioext_pin.sim.stepping import ControlOutputs, LawStep, StepStopped
 
 __all__ = ["QuadIOPx4Controller", "Px4OuterStep", "composite_for"]
@@ -45,13 +47,12 @@ def composite_for(controller: QuadIOPx4Controller) -> Px4CompositeProblem:
 
 @dataclass(frozen=True)
 class QuadIOPx4Controller(Controller):
-    """The exact outer loop over PX4 (module docstring): tracking poles at ``-pole`` (1/s),
-    ticks at ``rate`` (Hz, a multiple of the step: ``rate * dt`` divides 1)."""
+    """The exact outer loop over PX4 (module docstring) with the ``[px4_outer]`` settings
+    (:class:`~ioext_pin.sim.scenario.Px4Outer`: poles, tick rate, mirror substeps)."""
 
     name: ClassVar[str] = "quad-io-px4"
 
-    pole: float = 6.0
-    rate: float = 250.0
+    settings: Px4Outer = Px4Outer()
 
     def __post_init__(self) -> None:
         if not self.px4_inside:
@@ -61,9 +62,7 @@ class QuadIOPx4Controller(Controller):
             raise ConfigError(f"controller quad-io-px4 does not fly reference.kind = "
                               f"{self.reference.kind!r} (the force task's slots are the "
                               "Quad-IO's)")
-        if not (self.pole > 0.0 and self.rate > 0.0):
-            raise ConfigError(f"quad-io-px4 needs pole > 0 and rate > 0, got {self.pole:g}, "
-                              f"{self.rate:g}")
+        self.settings.check()
 
     def composite(self) -> Px4CompositeProblem:
         """The composite the loop is Theorem 1 on (built once per controller value)."""
@@ -88,7 +87,7 @@ class QuadIOPx4Controller(Controller):
                       zeta_dot=ca.SX(0, 1), decoupling=problem.internal_A_fn,
                       decoupling_name="internal A",
                       info={"outer_loop": "exact over PX4 (mirror of PX4's states)",
-                            "pole": self.pole, "rate_hz": self.rate,
+                            **dataclasses.asdict(self.settings),
                             "composite_relative_degree": list(rho)})
 
     def stepper(self, dt: float) -> Px4OuterStep:
@@ -100,11 +99,8 @@ class Px4OuterStep:
     loop's setpoints every tick, PX4's ``v1`` every step (a fresh PX4 and mirror per run)."""
 
     def __init__(self, controller: QuadIOPx4Controller, law: LawStep) -> None:
-        ticks = 1.0 / (controller.rate * law.dt)
-        if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
-            raise ConfigError(f"quad-io-px4: rate = {controller.rate:g} Hz is not dt = "
-                              f"{law.dt * 1e3:g} ms times a whole number")
-        self.controller, self.law, self.ticks = controller, law, int(round(ticks))
+        self.controller, self.law = controller, law
+        self.ticks = controller.settings.ticks(law.dt)
         self.px4 = Px4Step(controller, law)              # PX4's loop (and its dt check)
         problem = controller.model.problem
         self.offsets = slot_offsets(problem.output_names, tuple(problem.rho1))
@@ -121,8 +117,9 @@ class Px4OuterStep:
         if self.count % self.ticks == 0:
             problem = self.controller.composite()
             if self.outer is None:
+                settings = self.controller.settings
                 self.outer = Px4OuterLoop(problem, x, self.ticks * self.law.dt,
-                                          self.controller.pole, self.ticks)
+                                          settings.pole, settings.substeps)
             yd = np.asarray(self.desired(t, x, contact_force, z)[0], float).ravel()
             try:
                 sp = self.outer.tick(x, yd)

@@ -28,6 +28,7 @@ paper's set-up)::
     [internal]  mass, inertia, gains = "default" | "outer" | [internal.gains] rows, or
                 internal = "FILE.toml" (the certified internal controller that flies)
     [force_task]  velocity, attitude, force, approach_speed, ...   (the force task's settings)
+    [px4_outer]  pole, rate_hz, substeps   (controller = "quad-io-px4": the exact loop over PX4)
     [wall]  normal, offset, stiffness, damping, friction, friction_velocity   (contact runs only)
     [arm]  line, line_start, line_duration, follow_base, reach_fraction   (aerial manipulators:
            the arm's motion)
@@ -74,7 +75,7 @@ from ioext_pin.sim.noise import ActuationNoise, ReferencePerturbation
 from ioext_pin.sim.realism import PlantDynamics
 from ioext_pin.sim.reference import REFERENCE_KINDS, ForceLaw, ForceReference, Reference
 
-__all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask",
+__all__ = ["Scenario", "InitialState", "Limits", "Gains", "ForceTask", "Px4Outer",
            "load_scenario", "scenario_from_dict", "BUNDLED_SCENARIOS",
            "CONTROLLER_NAMES", "BACKENDS", "scenario_keys"]
 
@@ -237,6 +238,39 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class Px4Outer:
+    """The exact outer loop over PX4 (``controller = "quad-io-px4"``,
+    :mod:`ioext_pin.sim.px4_outer`): tracking poles at ``-pole`` (1/s, every output's error
+    polynomial ``(s + pole)^rho_i``), the loop's tick rate ``rate_hz`` (Hz, a whole number of
+    steps ``dt`` per tick) and its mirror's RK4 steps per half tick ``substeps``."""
+
+    pole: float = 6.0
+    rate_hz: float = 250.0
+    substeps: int = 4
+
+    def check(self, dt: float | None = None) -> None:
+        """:class:`ConfigError` naming the first key out of its range; with ``dt`` (s), also
+        when a tick is not a whole number of steps."""
+        if not 0.0 < self.pole <= 1.0e3:
+            raise ConfigError(f"px4_outer.pole must be in (0, 1000] 1/s, got {self.pole!r}")
+        if not 0.0 < self.rate_hz <= 1.0e4:
+            raise ConfigError(f"px4_outer.rate_hz must be in (0, 10000] Hz, got "
+                              f"{self.rate_hz!r}")
+        if not 1 <= self.substeps <= 100:
+            raise ConfigError(f"px4_outer.substeps must be in [1, 100], got {self.substeps!r}")
+        if dt is not None:
+            self.ticks(dt)
+
+    def ticks(self, dt: float) -> int:
+        """Simulator steps of ``dt`` (s) per tick; :class:`ConfigError` unless whole and >= 1."""
+        ticks = 1.0 / (self.rate_hz * dt)
+        if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
+            raise ConfigError(f"px4_outer.rate_hz = {self.rate_hz:g} Hz is not 1 / (dt = "
+                              f"{dt * 1e3:g} ms times a whole number)")
+        return int(round(ticks))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete, validated simulation set-up (see the module docstring for the keys)."""
 
@@ -268,6 +302,8 @@ class Scenario:
     limits: Limits = field(default_factory=Limits)
     gains: Gains = field(default_factory=Gains)
     force_task: ForceTask = field(default_factory=ForceTask)
+    #: the exact outer loop over PX4's settings (``controller = "quad-io-px4"``)
+    px4_outer: Px4Outer = field(default_factory=Px4Outer)
     wall: Wall | None = None
     #: the arm's motion (aerial manipulators, ``ioext_pin.sim.arm_reference``)
     arm: ArmMotion = field(default_factory=ArmMotion)
@@ -313,6 +349,7 @@ class Scenario:
                                   f"{'' if unit == '-' else f' {unit}'}, got {value}")
         _check_gains("gains", self.gains)
         _check_gains("force_task", self.force_task)
+        self.px4_outer.check(self.dt if "quad-io-px4" in self.controllers else None)
         self.realism.delay_steps(self.dt)          # a whole number of control steps
         if not self.integral_outputs.strip():
             raise ConfigError("integral_outputs must be \"all\" or output names separated by "
@@ -506,7 +543,7 @@ def _build_reference(table: Mapping[str, Any], force_task: ForceTask,
 
 
 _TABLES = {"perturbation": ReferencePerturbation, "initial": InitialState, "limits": Limits,
-           "wall": Wall, "arm": ArmMotion, "arm_wall": ArmWallTask}
+           "wall": Wall, "arm": ArmMotion, "arm_wall": ArmWallTask, "px4_outer": Px4Outer}
 
 
 #: tables with a sub-table of named numbers (``[noise_model.channels]``: noise channels,
@@ -722,6 +759,12 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
     "force_task.attitude": ("-", "force-task gains of psi, phi, theta"),
     "force_task.force_sensor": ("-", "the controllers measure the contact force (false: the "
                                      "same law flown blind, F_n = 0)"),
+    "px4_outer.pole": ("1/s", "quad-io-px4: tracking poles at -pole ((s + pole)^rho_i), in "
+                              "(0, 1000]; 3 goes singular within 3 s on Scenario 1"),
+    "px4_outer.rate_hz": ("Hz", "quad-io-px4: the loop's tick rate (setpoints sent, held), "
+                                "1 / (dt times a whole number), <= 10000"),
+    "px4_outer.substeps": ("-", "quad-io-px4: RK4 steps of the mirror per half tick, in "
+                                "[1, 100]"),
     "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),
@@ -746,6 +789,8 @@ _TABLE_DOCS = {
     "limits": "when a run is stopped (stopped by limits.KEY), called singular, or infeasible",
     "gains": "the Quad-IO outer loop's tracking gains L_0 .. L_{r-1} (order-0 first), by output",
     "force_task": "the force task's outer-loop gains and force-law constants",
+    "px4_outer": "controller = \"quad-io-px4\" (the exact outer loop over PX4): its poles, rate "
+                 "and mirror steps",
     "arm": "the arm's motion (aerial manipulators): the end effector's straight move",
 }
 #: the type of a key whose default (None) does not show it
@@ -796,7 +841,8 @@ def scenario_keys() -> list[tuple[str, str, str, str, str]]:
     base = Scenario()
     tables = {"noise_model": base.noise_model, "perturbation": base.perturbation,
               "realism": base.realism, "initial": base.initial, "limits": base.limits,
-              "gains": base.gains, "force_task": base.force_task, "wall": Wall(),
+              "gains": base.gains, "force_task": base.force_task,
+              "px4_outer": base.px4_outer, "wall": Wall(),
               "arm": base.arm, "arm_wall": base.arm_wall}
     rows = _field_rows(base, "", skip=(*tables, "reference", "base_dir"))
     for table, instance in tables.items():

@@ -148,7 +148,7 @@ def build_controller(name: str, setup: Setup | Scenario) -> Controller:
     rho = problem.defined_relative_degree()
     if name == QuadIOPx4Controller.name:
         return QuadIOPx4Controller(model, scenario.reference, None, tip, internal=internal,
-                                   force_sensor=force_sensor)
+                                   force_sensor=force_sensor, settings=scenario.px4_outer)
     if CONTROLLERS[name] is QuadController:
         L2 = scenario.gains.row("vz", rho[vz])[-1]
         return QuadController(model, scenario.reference, wall, tip, thrust_reference_gain=L2,
