@@ -106,14 +106,16 @@ def test_singular_mirror_and_invalid_steps(composite) -> None:
 
 
 def test_poles_and_rate_are_the_flights(tmp_path) -> None:
-    """``pole`` and ``rate`` given to the flights are the exported loop's (period 1 / rate), and
-    the replay on the logged estimates is the flight's own loop (its ``u`` to 1e-9)."""
+    """The flights' ``[px4_outer]`` pole, rate and substeps are the exported loop's (period
+    1 / rate), and the replay on the logged estimates is the flight's own loop (its ``u`` to
+    1e-9)."""
     from ioext_pin.export.px4_exact_vectors import exact_vectors
 
     internal = 'internal={kind="px4", parameters={MPC_USE_HTE=0}, motor_time_constant=0.02}'
-    flights, loop = exact_flights([("scenario1", 0.2)], [internal], 48.0, 0.02, pole=8.0,
-                                  rate=125.0)
-    assert (loop.pole, loop.period) == (8.0, pytest.approx(0.008, rel=1e-12))
+    flights, loop = exact_flights([("scenario1", 0.2)], [internal, "px4_outer.pole=8.0",
+                                                         "px4_outer.rate_hz=125.0",
+                                                         "px4_outer.substeps=3"], 48.0, 0.02)
+    assert (loop.pole, loop.period, loop.substeps) == (8.0, pytest.approx(0.008, rel=1e-12), 3)
     assert len(flights[0].t) == 25 and flights[0].t[1] == pytest.approx(0.008)
     vectors = exact_vectors(loop, MotorModel(0.02, 48.0), flights)
     assert vectors.flight_deviation <= 1e-9
@@ -224,3 +226,18 @@ def test_toml_string_round_trips_hostile_paths() -> None:
         assert "\n" not in quoted and quoted.count('"') == 2
     with pytest.raises(ConfigError, match="TOML"):
         toml_string("bad\udcff")
+
+
+@needs_cc
+def test_cli_pole_and_rate_reach_the_c(tmp_path, capsys) -> None:
+    """``--pole 8 --rate 125``: the flights fly them (the scenario's ``[px4_outer]`` keys) and
+    the generated loop has them (``IOEXT_PX4_POLE``, ``IOEXT_PX4_PERIOD``); ``make test``
+    passes."""
+    out = tmp_path / "out"
+    code = main(["export", "--target", "px4", "--pole", "8", "--rate", "125", "--out", str(out),
+                 "--duration", "0.4", "--bench-calls", "0", "--samples", "50"])
+    stdout = capsys.readouterr().out
+    assert code == 0 and "ioext_px4_test: exact loop" in stdout and "125 Hz, poles -8" in stdout
+    header = (out / "ioext_px4.h").read_text()
+    assert re.search(r"#define IOEXT_PX4_POLE 8\.0\b", header)
+    assert re.search(r"#define IOEXT_PX4_PERIOD 0\.008\b", header)

@@ -33,8 +33,8 @@ flight runs in ``make test``), with the thrust scale ``m g / MPC_THR_HOVER`` (``
 (``--outer-loop``): ``exact`` (the default; ``certified`` with ``--internal``) generates the
 exact loop over PX4's controller (:mod:`ioext_pin.export.px4_exact_target`: PX4's parameters
 from ``--ulog``, else v1.15.2's defaults with that hover thrust; ``--pole``, ``--rate`` default
-to the scenario's ``quad-io-px4`` settings), tested on flights of that loop over the simulated
-PX4; ``certified`` wraps the library's certified-class law.
+to the scenario's ``[px4_outer]`` ``pole``, ``rate_hz``), tested on flights of that loop over
+the simulated PX4; ``certified`` wraps the library's certified-class law.
 
 ``--verify`` compares the library in ``DIR`` (exported first when ``DIR`` has none) with the
 in-process law built from the same options (:mod:`ioext_pin.export.verify`): open loop over
@@ -108,10 +108,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "default with --internal)")
     parser.add_argument("--pole", type=positive_float, default=None, metavar="P",
                         help="--outer-loop exact: tracking poles at -P (1/s; default the "
-                             "scenario's quad-io-px4 setting)")
+                             "scenario's [px4_outer] pole)")
     parser.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
                         help="--outer-loop exact: the loop's rate (Hz, a whole number of "
-                             "simulator steps per period; default the scenario's)")
+                             "simulator steps per period; default the scenario's [px4_outer] "
+                             "rate_hz)")
     parser.add_argument("--hover-thrust", type=positive_float, default=None, metavar="H",
                         help="--target px4: PX4's MPC_THR_HOVER of the vehicle, for the thrust "
                              "scale m g / H (default: from --ulog, else the airframe's own)")

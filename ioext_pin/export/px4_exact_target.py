@@ -3,7 +3,8 @@
 :func:`exact_files` flies the reference flights (Scenario 1 for ``--duration`` and the first
 :data:`SCENARIO2_SECONDS` s of Scenario 2, ``controller = "quad-io-px4"`` over the simulated
 PX4: :mod:`ioext_pin.export.px4_exact_vectors`), builds the loop of their composite
-(:func:`~ioext_pin.export.px4_exact.exact_loop`, the flights' period and poles), generates its
+(:func:`~ioext_pin.export.px4_exact.exact_loop`, the flights' ``[px4_outer]`` poles, rate and
+substeps), generates its
 C with :class:`casadi.CodeGenerator` (``ioext_px4_loop.c/.h``: ``ioext_px4_start``,
 ``ioext_px4_tick``; the same options as the library's law, :mod:`ioext_pin.export.library`),
 and writes ``ioext_px4.h/.c`` (the adapter: mirror in its context), ``ioext_px4_frames.h``,
@@ -87,12 +88,15 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
 
     plat = platform_of(law)
     scale = thrust_per_command(Airframe.from_platform(plat))
-    overrides = [f"platform={toml_string(str(plat.platform_file))}", *target.internal]
+    overrides = [f"platform={toml_string(str(plat.platform_file))}", *target.internal,
+                 *(f"px4_outer.{key}={value!r}" for key, value in (("pole", target.pole),
+                                                                  ("rate_hz", target.rate))
+                   if value is not None)]
     scenarios = [(scenario, duration),
                  ("scenario2", min(duration, SCENARIO2_SECONDS) if duration
                   else SCENARIO2_SECONDS)]
     flights, loop = exact_flights(scenarios, overrides, scale, target.motor.time_constant,
-                                  target.pole, target.rate, law.max_condition)
+                                  law.max_condition)
     vectors = exact_vectors(loop, target.motor, flights)
     write_exact_vectors(directory / "px4_vectors.bin", vectors)
     generate_loop(loop, directory)

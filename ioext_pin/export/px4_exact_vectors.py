@@ -21,7 +21,6 @@ with ``t`` NaN starts a flight (a fresh context).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,20 +61,17 @@ class ExactFlight:
 
 
 def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str],
-                  scale: float, time_constant: float, pole: float | None = None,
-                  rate: float | None = None, max_condition: float = DEFAULT_MAX_CONDITION
+                  scale: float, time_constant: float,
+                  max_condition: float = DEFAULT_MAX_CONDITION
                   ) -> tuple[list[ExactFlight], ExactLoop]:
     """Fly each ``(scenario, duration)`` (None: as shipped) with ``controller = "quad-io-px4"``
-    and ``overrides`` (``[internal]`` PX4 settings, the platform), the loop's ``pole`` (1/s)
-    and ``rate`` (Hz) when given (else the scenario's), the C's ``max_condition``; the thrust
-    set-point is ``-f3_c / scale``. Returns the logs and the exact loop of the first flight's
-    composite with the flights' RK4 substeps (as :class:`~ioext_pin.sim.px4_outer.Px4OuterStep`:
-    as many per half period as simulator steps per period); every flight must have the same
-    loop (ConfigError otherwise)."""
+    and ``overrides`` (``[internal]`` PX4 settings, the platform, ``[px4_outer]`` keys), the
+    C's ``max_condition``; the thrust set-point is ``-f3_c / scale``. Returns the logs and the
+    exact loop of the first flight's composite with its ``[px4_outer]`` settings (poles, rate,
+    substeps); every flight must have the same loop (ConfigError otherwise)."""
     from ioext_pin.errors import ConfigError
-    from ioext_pin.sim import build_controller, load_scenario
+    from ioext_pin.sim import build_controller, load_scenario, simulate
     from ioext_pin.sim.setup import resolve
-    from ioext_pin.sim.simulation import Simulator
 
     flights: list[ExactFlight] = []
     loop: ExactLoop | None = None
@@ -83,20 +79,17 @@ def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str
         setup = resolve(load_scenario(scenario, ["controller=quad-io-px4", *overrides]
                                       + ([f"duration={duration}"] if duration else [])))
         controller = build_controller("quad-io-px4", setup)
-        controller = dataclasses.replace(controller, **{k: v for k, v in (("pole", pole),
-                                                                          ("rate", rate))
-                                                        if v is not None})
-        sc = setup.scenario
-        run = Simulator(controller, setup.plant_parameters, sc.wall, sc.dt, sc.substeps,
-                        "pinocchio", sc.realism if sc.realism.active else None).run(setup)
-        ticks = int(round(1.0 / (controller.rate * sc.dt)))
+        settings, dt = controller.settings, setup.scenario.dt
+        ticks = settings.ticks(dt)
         composite = controller.composite()
         if loop is None:
-            loop = exact_loop(composite, ticks * sc.dt, controller.pole, ticks, max_condition)
+            loop = exact_loop(composite, ticks * dt, settings.pole, settings.substeps,
+                              max_condition)
         elif composite.description != loop.composite.description or (
-                controller.pole, ticks * sc.dt, ticks) != (loop.pole, loop.period,
-                                                           loop.substeps):
+                settings.pole, ticks * dt, settings.substeps) != (loop.pole, loop.period,
+                                                                  loop.substeps):
             raise ConfigError(f"{scenario}: its exact loop is not the first scenario's")
+        run = simulate(setup)
         rows = np.arange(0, len(run.t) - 1, ticks)      # the last sample has no step
         if len(rows) < 2:
             raise SimulationError(f"{scenario}: the exact PX4 loop stopped at once ({run.status})")
@@ -108,7 +101,7 @@ def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str
         flights.append(ExactFlight(
             run.t[rows].copy(), estimates_of(run, aux, scale, time_constant, rows), yd, motor,
             run.u[rows].copy(), f"{setup.name} with quad-io-px4 over PX4, {run.t[-1]:.3f} s, "
-                                f"{run.status}, logged at {controller.rate:g} Hz"))
+                                f"{run.status}, logged at {settings.rate_hz:g} Hz"))
     assert loop is not None
     return flights, loop
 
