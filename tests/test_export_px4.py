@@ -181,9 +181,10 @@ def test_cli_px4_options_need_the_target(capsys) -> None:
 
 @needs_cc
 def test_export_px4_of_a_hostile_platform_runs_no_code(tmp_path, monkeypatch, capsys) -> None:
-    """``--target px4`` of a platform whose name, auxiliary rotor name and path carry C payloads:
+    """``--target px4`` (the exact loop: the platform's path also reaches the flights' scenario
+    as a TOML string) of a platform whose name, auxiliary rotor name and path carry C payloads:
     the adapter's sources compile and pass ``make test``, nothing ran, and with the comments
-    removed ``ioext_px4.h`` holds none of the payload (the rotor name shows only in a comment)."""
+    removed no source holds the payload (the rotor name shows only in a comment)."""
     from test_security_codegen import CC, INJECTIONS, _hostile_platform
 
     payload = "".join(INJECTIONS)
@@ -194,10 +195,11 @@ def test_export_px4_of_a_hostile_platform_runs_no_code(tmp_path, monkeypatch, ca
                  "0.6", "--bench-calls", "0", "--samples", "50"])
     stdout, stderr = capsys.readouterr()
     assert code == 0, stderr
-    assert "ioext_px4_test: " in stdout and not list(tmp_path.rglob("PWNED"))
+    assert "ioext_px4_test: exact loop" in stdout and not list(tmp_path.rglob("PWNED"))
     header = (out / "ioext_px4.h").read_text()
     assert "rotor Q " in header and "__attribute__((constructor))" in header   # as text
-    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c"):
+    for name in ("ioext_px4.h", "ioext_px4.c", "ioext_px4_test.c", "ioext_px4_io.h",
+                 "ioext_px4_frames.h", "ioext_px4_loop.c", "ioext_px4_loop.h"):
         stripped = subprocess.run([CC, "-fpreprocessed", "-dD", "-E", "-P", str(out / name)],
                                   capture_output=True, text=True, check=True).stdout
         assert "constructor" not in stripped and "system" not in stripped
@@ -234,11 +236,9 @@ def test_hover_thrust_read_from_a_ulog(tmp_path, capsys) -> None:
     assert "from " in (tmp_path / "out" / "README_PX4.md").read_text()
 
 
-@needs_cc
-def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
-    """The README's 250 Hz offboard call compiles (``-Wall -Werror``) against stand-ins of
-    PX4's uORB structs with v1.15.2's field names and float32 types."""
-    directory, _ = exported
+def compile_offboard_snippet(directory, tmp_path) -> None:
+    """Compile the README_PX4.md's offboard call (``-Wall -Werror``) against stand-ins of PX4's
+    uORB structs with v1.15.2's field names and float32 types."""
     readme = (directory / "README_PX4.md").read_text()
     snippet = re.search(r"```c\n(.*?)```", readme, re.S).group(1)
     stubs = """
@@ -254,6 +254,12 @@ struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], 
                                       '#include "ioext_px4.h"\n' + stubs))
     subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-c", f"-I{directory}", str(source),
                     "-o", str(tmp_path / "offboard.o")], check=True, capture_output=True)
+
+
+@needs_cc
+def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
+    """The README's 250 Hz offboard call compiles (:func:`compile_offboard_snippet`)."""
+    compile_offboard_snippet(exported[0], tmp_path)
 
 
 def test_invalid_steps_leave_the_adapter_as_it_was(law) -> None:
