@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
-import pytest
-from _runs import write_run
+# One BLAS/OpenMP thread per test process, set before numpy is first imported (by _runs below;
+# xdist's workers inherit it): with `-n 2` on two cores, OpenBLAS's own threads oversubscribe
+# the cores and spin (a 5500x21 SVD of `ioext identify`'s least squares took 0.3 s instead of
+# 4 ms on a loaded machine). A user's own runs keep their threads.
+for _threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_threads, "1")
+
+import pytest  # noqa: E402
+from _runs import write_run  # noqa: E402
 
 CHROMIUM_ARGS = [
     "--no-sandbox",
@@ -67,8 +75,6 @@ def browser():
 @pytest.fixture(autouse=True, scope="session")
 def _runs_dir(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Commands run without ``--out`` write into a temporary folder, not the working directory."""
-    import os
-
     from ioext_pin.outputs import RUNS_DIR_ENV
 
     os.environ[RUNS_DIR_ENV] = str(tmp_path_factory.mktemp("ioext-runs"))

@@ -102,9 +102,11 @@ def test_a_rotation_that_is_not_orthogonal_is_refused(quad):
     none.frame_rotation = None
     assert reduce_frame(none) is None
     # an orthogonal matrix that is not the platform's rotation is still exact (only useless):
-    # yaw stays in the graph, and the singular values are still Γ's
+    # yaw stays in the graph, and the singular values are still Γ's. A quarter turn about z with
+    # exact entries (a state-dependent one, R_x(psi), costs sympy ~15 s CPU; the platform's own
+    # state-dependent rotation is proven orthogonal in the tests above)
     other = load_problem(bundled_platform("quad_io"))
-    other.frame_rotation = ((0, 1, 2), rotation_rpy(ca.vertcat(other.system.x[8], 0, 0)))
+    other.frame_rotation = ((0, 1, 2), ca.SX(ca.DM([[0, -1, 0], [1, 0, 0], [0, 0, 1]])))
     fr = reduce_frame(other)
     assert fr is not None and "psi" in [other.state_names[i] for i in depends_on(fr.gamma.fn)]
     X = _states(other, 500, seed=5)

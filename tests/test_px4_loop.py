@@ -261,7 +261,7 @@ def test_identify_px4_says_when_the_parameters_do_not_explain_the_log(px4_flight
 
 def test_hover_thrust_estimator_takes_over_the_integrator(monkeypatch) -> None:
     """Scenario 1 with PX4's defaults (MPC_THR_HOVER 0.5, MPC_USE_HTE 1) on the quad_io (true
-    hover thrust m g / F = 2.25 * 9.81 / 48 = 0.4598): after 20 s the position controller uses
+    hover thrust m g / F = 2.25 * 9.81 / 48 = 0.4598): after 10 s the position controller uses
     the estimator's valid 0.46 and the vertical integrator is back near 0; without the estimator
     the integrator holds the difference: level hover needs ``a_z h / g - h = -h_true``, so
     ``i_z = g (1 - 0.4598 / 0.5)`` = 0.79 m/s^2 (NED)."""
@@ -277,7 +277,7 @@ def test_hover_thrust_estimator_takes_over_the_integrator(monkeypatch) -> None:
     monkeypatch.setattr(Px4Step, "__init__", keep)
     for hte in (1, 0):
         run = simulate(load_scenario("scenario1", PX4 + [
-            "controller=quad", "duration=20", f"internal.parameters.MPC_USE_HTE={hte}"]))
+            "controller=quad", "duration=10", f"internal.parameters.MPC_USE_HTE={hte}"]))
         assert run.status == "completed"
     with_hte, without = loops[-2], loops[-1]
     assert with_hte.hte.valid and with_hte.limits.hover == pytest.approx(0.4598, abs=2e-3)

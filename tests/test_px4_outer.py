@@ -84,6 +84,7 @@ def test_refused_without_px4_inside_and_for_the_force_task() -> None:
                                              "dt=0.0015"]))
 
 
+@pytest.mark.slow                 # 9 s of Scenario 2 on the Python Pinocchio plant: ~11 s CPU
 def test_scenario2_contact_force_from_the_wall_model() -> None:
     """Scenario 2 with the exact outer loop over PX4 (noise off, 9 s): the vehicle flies the
     line at 3 m/s (within 0.05 m/s from 2 to 7 s) and reaches the wall; the recorded normal

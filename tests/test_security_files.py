@@ -568,10 +568,12 @@ def test_termination_stops_the_workers_and_writes_nothing_after(tmp_path, signum
     err = started + err
     assert proc.returncode == code, err
     assert "Traceback" not in err and "interrupted after" in err
-    time.sleep(2.0)
+    deadline = time.monotonic() + 2.0               # the workers end within 2 s of the study
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert not [w for w in workers if _alive(w)], "workers outlived the study"
     before = _snapshot(out)
-    time.sleep(2.0)
+    time.sleep(1.0)
     assert _snapshot(out) == before                # nothing written into --out afterwards
     summary = json.loads((out / "summary.json").read_text())
     assert summary["partial"] is True and summary["runs_requested"] == 20

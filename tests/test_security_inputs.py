@@ -307,14 +307,15 @@ def test_a_valid_study_still_plays(study, capsys):
 
 @pytest.fixture(scope="module")
 def flight_topics():
-    """The topics of a 6 s airborne flight (tool frames -> PX4), ready to be corrupted."""
+    """The topics of a 3 s airborne flight (tool frames -> PX4), ready to be corrupted (short:
+    `ioext identify` fits every sample)."""
     from test_flightlog_ulog import _record
 
     from ioext_pin.flightlog.ulog_format import Topic
     from ioext_pin.flightlog.ulog_io import _topics
     from ioext_pin.platforms.model import load_platform
 
-    record = _record(load_platform(), seconds=6.0, dt=0.004, landed_until=0.5)
+    record = _record(load_platform(), seconds=3.0, dt=0.004, landed_until=0.5)
     return {name: Topic(name, fields, values["timestamp"], values)
             for name, (fields, values) in _topics(record).items()}
 
