@@ -1,18 +1,21 @@
-"""Benchmark: the test suite as ``make test`` runs it (``pytest -n 2 -q``), empty and warm compile
-cache.
+"""Benchmark: ``make test`` as a fresh clone and a second run see it: the checks (ruff,
+import-linter, mypy) and the suite (``pytest -n 2 -q -m "not slow"``), empty and warm caches.
 
 Each cold run gets a fresh, empty ``IOEXT_CACHE`` (every compiled kernel of the suite is built,
-as on a fresh machine); the warm runs reuse the last cold run's cache (a second ``make test`` on
-the same machine). Prints, beside the goal of issue 15 (<= 90 s on 2 cores) and the baseline
-measured at the start of that work, the best and median wall and CPU time (user + sys of pytest
-and its workers) over ``--repeats`` runs, the number of tests and the load average, and for the
-cold runs the CPU time spent in the C compiler (``CC`` is a small shell wrapper that records the
-user + sys time of each compiler run; the cache keys then name the wrapper, so the warm runs use
-it too). Run from the repository root (the suite is the source tree's ``tests/``); a failing
+as on a fresh machine) and mypy an empty ``--cache-dir``; the warm runs reuse the last cold run's
+caches (a second ``make test`` on the same machine). Prints, beside the goal of issue 28 (<= 5
+min cold, <= 2 min warm on 2 cores) and the baseline measured at the start of that work, the
+best and median wall and CPU time (user + sys of the processes and their children) over
+``--repeats`` runs, the number of tests and the load average, and for the cold runs the CPU
+time spent in the C compiler (``CC`` is a small shell wrapper that records the user + sys time
+of each compiler run; the cache keys then name the wrapper, so the warm runs use it too). On a
+shared machine the CPU figures are the comparable ones (the wall time grows with the load).
+Run from the repository root (the suite is the source tree's ``tests/``); a failing check or
 suite is an error.
 
 Run: ``.venv/bin/python analysis/bench/bench_suite.py [--repeats R]`` (default 2 runs of each:
-one run takes about two minutes, so ``make bench`` stays under half an hour).
+one run takes about two minutes on a quiet machine, so ``make bench`` stays under half an
+hour).
 """
 
 from __future__ import annotations
@@ -30,16 +33,17 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_gamma import cli_runs, cold_cli_runs, figure  # noqa: E402  (one set of timing helpers)
 
-BASELINE = "128 s wall, 224 s CPU warm (681 tests, quiet machine, before issue 15's suite work)"
-GOAL = "<= 90 s on 2 cores"
+BASELINE = ("pytest 1524 tests warm: 158 s wall on a quiet machine; 262 s wall, 320 s CPU at "
+            "load ~3.3 (before issue 28's suite work); 722 s wall cold (issue 28)")
+GOAL = "<= 5 min wall cold, <= 2 min warm on 2 cores (issue 28)"
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_count() -> int:
-    """Number of tests ``make test`` collects."""
-    out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q"], cwd=ROOT,
-                         check=True, capture_output=True, text=True).stdout
-    found = re.search(r"(\d+) tests? collected", out)
+    """Number of tests ``make test`` runs (the slow ones deselected)."""
+    out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m",
+                          "not slow"], cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    found = re.search(r"(\d+)(?:/\d+)? tests? collected", out)
     return int(found.group(1)) if found else -1
 
 
@@ -65,14 +69,27 @@ def compiler_seconds(log: Path) -> tuple[float, int]:
     return total, runs
 
 
+def check_commands(mypy_cache: str) -> list[str]:
+    """``make test``'s three checks as one shell command (each must pass), mypy's cache in
+    ``mypy_cache``."""
+    bin_dir = Path(sys.executable).parent
+    return ["sh", "-c", f'cd "{ROOT}" && "{bin_dir}/ruff" check ioext_pin tests analysis docs && '
+            f'"{bin_dir}/lint-imports" --no-cache && "{bin_dir}/mypy" --cache-dir "{mypy_cache}"']
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
-    cmd = [sys.executable, "-m", "pytest", "-n", "2", "-q", "-p", "no:cacheprovider",
-           str(ROOT / "tests")]
-    print(f"test suite: {test_count()} tests; goal {GOAL}; baseline {BASELINE}")
+    cmd = [sys.executable, "-m", "pytest", "-n", "2", "-q", "-m", "not slow", "-p",
+           "no:cacheprovider", str(ROOT / "tests")]
+    print(f"`make test`: {test_count()} tests; goal {GOAL}; baseline {BASELINE}")
     with tempfile.TemporaryDirectory() as root:
+        checks = check_commands(f"{root}/mypy-cache")
+        walls, cpus = cli_runs(checks, 1)
+        print(f"ruff, lint-imports, mypy, empty mypy cache: {figure(walls, cpus, 1)}")
+        walls, cpus = cli_runs(checks, args.repeats)
+        print(f"the same, warm mypy cache: {figure(walls, cpus, 1)}")
         real = shutil.which(os.environ.get("CC", "gcc")) or "gcc"
         log = Path(root) / "compiler-times.txt"
         wrapper = Path(root) / "cc"
