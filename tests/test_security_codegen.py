@@ -193,7 +193,8 @@ _injections = st.lists(st.sampled_from(_TOKENS), max_size=12).map("".join)
 @settings(max_examples=30, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(name=_injections, label=_injections)
-def test_fuzzed_strings_never_leave_the_comments_of_ioext_h(exported_once, name, label):
+def test_fuzzed_strings_never_leave_the_comments_of_ioext_h(exported_once, plain_header, name,
+                                                           label):
     """Hypothesis: any platform name and path drawn from an injection alphabet, rendered into
     ``ioext.h``: the header compiles and, comments removed, equals the header of a harmless
     name (so nothing of the string is code)."""
@@ -206,9 +207,18 @@ def test_fuzzed_strings_never_leave_the_comments_of_ioext_h(exported_once, name,
         text = library.render("ioext.h", library._values(law, label, vectors))
     finally:
         object.__setattr__(law.problem, "description", original)
+    assert header_code(text, directory, "fuzzed.h") == plain_header
+
+
+@pytest.fixture(scope="module")
+def plain_header(exported_once):
+    """``ioext.h`` of the exported platform's own name and a harmless path, as the compiler
+    sees it (the fuzz test's reference: compiled once, not once per example)."""
+    from ioext_pin.export import library
+
+    law, directory, vectors = exported_once
     reference = library.render("ioext.h", library._values(law, "plain", vectors))
-    assert (header_code(text, directory, "fuzzed.h")
-            == header_code(reference, directory, "fuzzed.h"))
+    return header_code(reference, directory, "fuzzed.h")
 
 
 
