@@ -101,12 +101,25 @@ def test_a_rotation_that_is_not_orthogonal_is_refused(quad):
     none = load_problem(bundled_platform("quad_io"))
     none.frame_rotation = None
     assert reduce_frame(none) is None
-    # an orthogonal matrix that is not the platform's rotation is still exact (only useless):
-    # yaw stays in the graph, and the singular values are still Γ's. A quarter turn about z with
-    # exact entries (a state-dependent one, R_x(psi), costs sympy ~15 s CPU; the platform's own
-    # state-dependent rotation is proven orthogonal in the tests above)
+
+
+def _quarter_turn(x: ca.SX) -> ca.SX:
+    return ca.SX(ca.DM([[0, -1, 0], [1, 0, 0], [0, 0, 1]]))
+
+
+def _roll_by_yaw(x: ca.SX) -> ca.SX:
+    return rotation_rpy(ca.vertcat(x[8], 0, 0))
+
+
+@pytest.mark.parametrize("wrong", [
+    _quarter_turn,
+    pytest.param(_roll_by_yaw, marks=pytest.mark.slow),   # state-dependent: sympy ~15 s CPU
+], ids=["quarter-turn", "R_x(psi)"])
+def test_an_orthogonal_rotation_that_is_not_the_platforms_is_exact_but_useless(wrong):
+    """An orthogonal matrix that is not the platform's rotation (constant, or depending on the
+    state) is still exact: yaw stays in the graph, and the singular values are still Γ's."""
     other = load_problem(bundled_platform("quad_io"))
-    other.frame_rotation = ((0, 1, 2), ca.SX(ca.DM([[0, -1, 0], [1, 0, 0], [0, 0, 1]])))
+    other.frame_rotation = ((0, 1, 2), wrong(other.system.x))
     fr = reduce_frame(other)
     assert fr is not None and "psi" in [other.state_names[i] for i in depends_on(fr.gamma.fn)]
     X = _states(other, 500, seed=5)
