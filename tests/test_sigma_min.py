@@ -19,22 +19,36 @@ URDF = Path(__file__).resolve().parents[1] / "urdf"
 # test_batch.py and test_codegen.py), so a second `make test` does not build them again
 
 
-def reference(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Slow reference: (sigma_min, singular flag), NaN where M has a non-finite entry."""
+#: ulps of sigma_max every backward-stable sigma_min carries beside its relative accuracy (the
+#: rounding of the matrix itself: ~eps |M|_2 absolute, LAPACK's and the kernel's alike, so two
+#: such values of an ill-conditioned matrix differ by a few of them on any CPU)
+ULPS_OF_SIGMA_MAX = 32
+
+
+def reference(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slow reference: (sigma_min, singular flag, sigma_max), NaN where M has a non-finite
+    entry."""
     bad = ~np.isfinite(M).all(axis=(1, 2))
     s = np.linalg.svd(np.where(bad[:, None, None], 0.0, M), compute_uv=False)
     smin = np.where(bad, np.nan, s[:, -1])
     flag = np.where(bad, np.nan, singular_mask(s[:, -1], s[:, 0]).astype(float))
-    return smin, flag
+    return smin, flag, s[:, 0]
 
 
 def check(kernel: batch.BatchKernel, X: np.ndarray, rtol: float = 1e-10) -> None:
+    """The kernel's sigma_min path against numpy's SVD: the same undefined states and singular
+    verdicts, and regular values within ``rtol`` relative plus ULPS_OF_SIGMA_MAX ulps of
+    sigma_max."""
     smin, flag = kernel.sigma_min(X)
-    ref_min, ref_flag = reference(kernel.evaluate(X))
+    ref_min, ref_flag, ref_max = reference(kernel.evaluate(X))
     np.testing.assert_array_equal(np.isnan(smin), np.isnan(ref_min))
     np.testing.assert_array_equal(flag, ref_flag)
     ok = ~np.isnan(ref_min) & (ref_flag == 0)
-    np.testing.assert_allclose(smin[ok], ref_min[ok], rtol=rtol)
+    allowed = rtol * ref_min[ok] + ULPS_OF_SIGMA_MAX * np.finfo(float).eps * ref_max[ok]
+    err = np.abs(smin[ok] - ref_min[ok])
+    assert (err <= allowed).all(), (f"sigma_min off by up to {np.max(err / allowed):.2f}x the "
+                                    f"allowance (rtol {rtol:g} + {ULPS_OF_SIGMA_MAX} ulps of "
+                                    f"sigma_max)")
     np.testing.assert_allclose(kernel.metric(X, "sigma_min"), smin)
 
 

@@ -60,9 +60,7 @@ def reference_sigma_min(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     A = M if M.shape[1] >= M.shape[2] else np.swapaxes(M, 1, 2)
     R = np.linalg.qr(A, mode="r")
     X = np.linalg.inv(R)
-    S = X @ np.swapaxes(X, 1, 2)
-    tr0 = np.trace(S, axis1=1, axis2=2)
-    T, traces = S / tr0[:, None, None], []
+    T, traces = X @ np.swapaxes(X, 1, 2), []                # S, unscaled
 
     def square(T: np.ndarray) -> np.ndarray:
         T = T @ T
@@ -70,8 +68,11 @@ def reference_sigma_min(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
         return T / traces[-1][:, None, None]
 
     T = square(T)
-    top2 = np.argsort(-np.diagonal(T, axis1=1, axis2=2), axis=1, kind="stable")[:, :2]
-    W = T @ np.take_along_axis(T, top2[:, None, :], axis=2)
+    d = np.diagonal(T, axis1=1, axis2=2)            # the start: T's column with the largest
+    top = np.argmax(d, axis=1)                      # diagonal (the first of equal ones), T d^2
+    V = np.stack([np.take_along_axis(T, top[:, None, None], axis=2)[:, :, 0],
+                  np.einsum("nij,nj->ni", T, d * d)], axis=2)
+    W = T @ V
     lam, done, steps = np.zeros(len(M)), np.zeros(len(M), bool), np.zeros(len(M), int)
     for step in range(1, NIT_MAX + 1):
         if step > 2 and step % 2:
@@ -80,11 +81,11 @@ def reference_sigma_min(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
         W = T @ Q
         theta1, bound = plane_bound(T, Q)
         new = ~done & (bound <= CERT_TOL * theta1)
-        for tr in traces[::-1]:                              # mu_1 of T -> lambda_1 / tr S
+        for tr in traces[::-1]:                              # mu_1 of T -> lambda_1 of S
             theta1 = np.sqrt(theta1 * tr)
         lam[new], steps[new] = theta1[new], step
         done |= new
-    return np.where(done, 1.0 / np.sqrt(tr0 * np.where(done, lam, 1.0)), np.nan), done, steps
+    return np.where(done, 1.0 / np.sqrt(np.where(done, lam, 1.0)), np.nan), done, steps
 
 
 def _spd(spectrum: list[float], rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

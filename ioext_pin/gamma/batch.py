@@ -244,6 +244,18 @@ typedef long vl __attribute__((vector_size(8 * L)));
 #define UNROLL _Pragma("GCC unroll 8")
 #define EACH(p, nb) UNROLL for (int p = 0; p < (nb); ++p)
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
+/* res = the sum of EXPR over k = lo .. hi - 1 (hi > lo, constant bounds) in two running sums,
+   the even and the odd terms: half the dependency chain of one running sum (the kernels are
+   bound by such chains; the rounding is that of any summation order, ~n ulps) */
+#define SUM2(res, k, lo, hi, EXPR) do { \
+    vd s0_ = (vd){0}, s1_ = (vd){0}; \
+    UNROLL for (int k = (lo); k < (hi); ++k) { \
+      if (k == (lo)) s0_ = (EXPR); \
+      else if (k == (lo) + 1) s1_ = (EXPR); \
+      else if ((k - (lo)) % 2) s1_ += (EXPR); \
+      else s0_ += (EXPR); \
+    } \
+    res = (hi) - (lo) > 1 ? s0_ + s1_ : s0_; } while (0)
 
 static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
 #if defined(__AVX512F__) && L == 8
@@ -328,10 +340,7 @@ static inline __attribute__((always_inline)) void householder_qr(
     }
     const int hk = pivot ? NM : EXTENT[k];
     vd sig[P], beta[P];
-    EACH(p, nb) {
-      sig[p] = a[p][k][k] * a[p][k][k];
-      UNROLL for (int m = k + 1; m < hk; ++m) sig[p] += a[p][k][m] * a[p][k][m];
-    }
+    EACH(p, nb) SUM2(sig[p], m, k, hk, a[p][k][m] * a[p][k][m]);
     EACH(p, nb) {
       vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
       vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
@@ -343,8 +352,8 @@ static inline __attribute__((always_inline)) void householder_qr(
       a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
     }
     UNROLL for (int j = k + 1; j < NK; ++j) EACH(p, nb) {
-      vd t = a[p][k][k] * a[p][j][k];
-      UNROLL for (int m = k + 1; m < hk; ++m) t += a[p][k][m] * a[p][j][m];
+      vd t;
+      SUM2(t, m, k, hk, a[p][k][m] * a[p][j][m]);
       t *= beta[p];
       UNROLL for (int m = k; m < hk; ++m) a[p][j][m] -= t * a[p][k][m];
       nr[p][j] -= a[p][j][k] * a[p][j][k];

@@ -56,17 +56,19 @@ SIGMA_MIN_SOURCE = r"""/* The certified sigma_min path (ioext_pin/gamma/sigma_mi
 #define CERT_TOL 2e-12
 #define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
 #define R_GUARD 1e-7
+#define S_MIN 1e-140  /* the range of tr S = |R^-1|_F^2 the plane handles (S^2 neither over- */
+#define S_MAX 1e140   /* nor underflows); a lane outside it takes block_svals */
 
 static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
   vd p[NK][NK];
   UNROLL for (int i = 0; i < NK; ++i)
     UNROLL for (int j = i; j < NK; ++j) {
-      vd acc = t[i][0] * t[0][j];
+      vd acc = t[i][0] * t[0][j];                   /* (21 independent sums: one chain each) */
       UNROLL for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
       p[i][j] = acc;
     }
-  vd s = p[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += p[i][i];
+  vd s;
+  SUM2(s, i, 0, NK, p[i][i]);
   vd inv = 1.0 / s;
   UNROLL for (int i = 0; i < NK; ++i)
     UNROLL for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
@@ -80,14 +82,14 @@ static inline vd vsqrt(vd x) {
 }
 
 static inline vd trace(const vd t[NK][NK]) {
-  vd s = t[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += t[i][i];
+  vd s;
+  SUM2(s, i, 0, NK, t[i][i]);
   return s;
 }
 
 static inline vd dot(const vd a[NK], const vd b[NK]) {
-  vd s = a[0] * b[0];
-  UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
+  vd s;
+  SUM2(s, i, 0, NK, a[i] * b[i]);
   return s;
 }
 
@@ -104,7 +106,11 @@ static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
 }
 
 static inline void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
-  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
+  UNROLL for (int i = 0; i < NK; ++i) {        /* (12 independent sums: one chain each) */
+    w[0][i] = t[i][0] * q[0][0];
+    w[1][i] = t[i][0] * q[1][0];
+    UNROLL for (int k = 1; k < NK; ++k) { w[0][i] += t[i][k] * q[0][k]; w[1][i] += t[i][k] * q[1][k]; }
+  }
 }
 
 /* Lanes whose mu_1 the plane q (w = T q) certifies (the two bounds); *mu = their estimate. */
@@ -141,7 +147,7 @@ struct plane {
    lanes with an inf/NaN entry. */
 static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d[NK], vd bad,
                                                               struct plane* s) {
-  vd x[NK][NK], S[NK][NK];
+  vd x[NK][NK];
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
   UNROLL for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
@@ -152,38 +158,35 @@ static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d
     UNROLL for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
     x[j][j] = d[j];
     UNROLL for (int i = j - 1; i >= 0; --i) {
-      vd acc = a[i][i + 1] * x[i + 1][j];
-      UNROLL for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
+      vd acc;
+      SUM2(acc, k, i + 1, j + 1, a[i][k] * x[k][j]);
       x[i][j] = -acc * d[i];
     }
   }
-  UNROLL for (int i = 0; i < NK; ++i)                       /* S = x x^T */
+  UNROLL for (int i = 0; i < NK; ++i)                       /* T = S = x x^T */
     UNROLL for (int j = i; j < NK; ++j) {
       vd acc = x[i][j] * x[j][j];
       UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
-      S[i][j] = S[j][i] = acc;
+      s->T[i][j] = s->T[j][i] = acc;
     }
-  s->tr[0] = trace(S);
-  vd inv0 = 1.0 / s->tr[0];
-  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) s->T[i][j] = S[i][j] * inv0;
+  vd tr_s = trace(s->T);       /* S unscaled: its square and every bound stay in range */
   s->squares = 1;
   sym_square(s->T, &s->tr[1]);
   s->tr_t = trace(s->T);
-  /* the start: the two columns of T with the largest diagonals */
-  vd b1 = s->T[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { s->q[0][i] = s->T[i][0]; s->q[1][i] = s->T[i][0]; }
+  /* the start: T's column with the largest diagonal (the first of equal ones) and T d^2,
+     d = T's diagonal (as good a start as T's two columns with the largest diagonals on
+     Quad-IO, without the second selection's blends) */
+  vd b1 = s->T[0][0], d2[NK];
+  UNROLL for (int i = 0; i < NK; ++i) s->q[0][i] = s->T[i][0];
   UNROLL for (int j = 1; j < NK; ++j) {
-    vd tjj = s->T[j][j];
-    vl first = tjj > b1, second = ~first & (tjj > b2);
-    b2 = vblend(first, b1, vblend(second, tjj, b2));
-    b1 = vblend(first, tjj, b1);
-    UNROLL for (int i = 0; i < NK; ++i) {
-      s->q[1][i] = vblend(first, s->q[0][i], vblend(second, s->T[i][j], s->q[1][i]));
-      s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
-    }
+    vl first = s->T[j][j] > b1;
+    b1 = vblend(first, s->T[j][j], b1);
+    UNROLL for (int i = 0; i < NK; ++i) s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
   }
+  UNROLL for (int j = 0; j < NK; ++j) d2[j] = s->T[j][j] * s->T[j][j];
+  UNROLL for (int i = 0; i < NK; ++i) s->q[1][i] = dot(s->T[i], d2);
   times_plane(s->T, s->q, s->w);        /* (the span of w is T's image of the start's span) */
-  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0);
+  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0) & (tr_s > S_MIN) & (tr_s < S_MAX);
   s->done = (vl){0};
   s->lam = (vd){0};
 }
@@ -208,7 +211,7 @@ static inline __attribute__((always_inline)) int plane_step(struct plane* s, int
    block_svals for the whole block when a lane is left open (fro = sigma_F^2). */
 static inline __attribute__((always_inline)) void plane_result(struct plane* s, vd fro,
     double u[NK][NM][L], double* smin, double* sing) {
-  vd sig = vrsqrt(s->tr[0] * s->lam);                /* 1 / sqrt(lambda_1) */
+  vd sig = vrsqrt(s->lam);                           /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   vl done = s->done & (is_sing | (sig * sig > RTOL * RTOL * fro));
   vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
@@ -232,8 +235,9 @@ static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) 
       UNROLL for (int m = 0; m < NM; ++m) {
         memcpy(&a[p][k][m], u[p][PERM_COL[k]][PERM_ROW[m]], sizeof a[p][k][m]);
         fro[p] += a[p][k][m] * a[p][k][m];
-        bad[p] += a[p][k][m] * 0.0;         /* such a lane stays NaN and takes block_svals */
       }
+    bad[p] = fro[p] * 0.0;     /* NaN for an inf/NaN entry (or sigma_F^2 overflowing): such a
+                                  lane takes block_svals */
   }
   householder_qr(P, a, 0, d);
   EACH(p, P) plane_start(a[p], d[p], bad[p], &s[p]);
