@@ -229,17 +229,18 @@ static inline __attribute__((always_inline)) void plane_result(struct plane* s, 
 static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) {
   vd a[P][NK][NM], d[P][NK], fro[P], bad[P];
   struct plane s[P];
-  EACH(p, P) {
-    fro[p] = bad[p] = (vd){0};
+  EACH(p, P)
     UNROLL for (int k = 0; k < NK; ++k)              /* the order of householder_qr's EXTENT */
-      UNROLL for (int m = 0; m < NM; ++m) {
+      UNROLL for (int m = 0; m < NM; ++m)
         memcpy(&a[p][k][m], u[p][PERM_COL[k]][PERM_ROW[m]], sizeof a[p][k][m]);
-        fro[p] += a[p][k][m] * a[p][k][m];
-      }
-    bad[p] = fro[p] * 0.0;     /* NaN for an inf/NaN entry (or sigma_F^2 overflowing): such a
-                                  lane takes block_svals */
-  }
   householder_qr(P, a, 0, d);
+  EACH(p, P) {                  /* sigma_F^2 = |R|_F^2 (a[i][m] = R(i, m), i <= m < NK) */
+    fro[p] = a[p][0][0] * a[p][0][0];
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int m = i; m < NK; ++m) if (i + m) fro[p] += a[p][i][m] * a[p][i][m];
+    bad[p] = fro[p] * 0.0;    /* NaN where an entry is inf/NaN (R has one then) or sigma_F^2
+                                 overflows: such a lane takes block_svals */
+  }
   EACH(p, P) plane_start(a[p], d[p], bad[p], &s[p]);
   int open[P];
   EACH(p, P) open[p] = 1;
