@@ -219,7 +219,7 @@ int @PREFIX@_grid(const double* x0, int ix, const double* xs, long nx, int iy,
 #: generator): the linear algebra of the blocks, compiled once into an object that every function
 #: of that shape and pattern links (:func:`_algebra_object`).
 _ALGEBRA_TEMPLATE = r"""
-#if defined(__AVX512F__)
+#if defined(__AVX2__)
 #include <immintrin.h>
 #endif
 
@@ -271,10 +271,16 @@ static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
 #endif
 }
 
-static inline int any_lane(vl m) {
+static inline int any_lane(vl m) {   /* whether a lane of the mask m is set */
+#if defined(__AVX512F__) && L == 8
+  return _mm512_test_epi64_mask((__m512i)m, (__m512i)m) != 0;
+#elif defined(__AVX2__) && L == 4
+  return !_mm256_testz_si256((__m256i)m, (__m256i)m);
+#else
   long r = 0;
   for (int l = 0; l < L; ++l) r |= m[l];
   return r != 0;
+#endif
 }
 
 #define GRAM(p, i, j) \
@@ -468,7 +474,12 @@ void ioext_block_emit(double u[P][NK][NM][L], long b, long n, int what, double* 
   if (what == 3) {                          /* smallest singular value, singular flag */
     double smin[P * L], sing[P * L];
     block_sigma_min(u, smin, sing);
-    for (long l = 0; l < P * L && b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+    if (b + P * L <= n) {
+      memcpy(o1 + b, smin, sizeof smin);
+      memcpy(o2 + b, sing, sizeof sing);
+    } else {
+      for (long l = 0; b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+    }
   } else {
     for (int p = 0; p < P; ++p) emit_block(u[p], b + p * L, n, what, o1, o2);
   }
