@@ -87,7 +87,13 @@ static inline vd trace(const vd t[NK][NK]) {
   return s;
 }
 
-static inline vd dot(const vd a[NK], const vd b[NK]) {
+static inline vd dot(const vd a[NK], const vd b[NK]) {   /* one running sum: dots computed */
+  vd s = a[0] * b[0];                                    /* side by side */
+  UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
+  return s;
+}
+
+static inline vd dot2(const vd a[NK], const vd b[NK]) {  /* two (SUM2): a dot on the chain */
   vd s;
   SUM2(s, i, 0, NK, a[i] * b[i]);
   return s;
@@ -97,11 +103,11 @@ static inline vd dot(const vd a[NK], const vd b[NK]) {
    first projection from w[0] . w[1]); where w[1] is parallel to w[0] to rounding, q[1] is any
    unit vector orthogonal to q[0], or 0. */
 static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
-  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300), c = dot(w[0], w[1]) * inv;
+  vd inv = vrsqrt(dot2(w[0], w[0]) + 1e-300), c = dot2(w[0], w[1]) * inv;
   UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i] - c * q[0][i]; }
-  c = dot(q[0], q[1]);
+  c = dot2(q[0], q[1]);
   UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
-  inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
+  inv = vrsqrt(dot2(q[1], q[1]) + 1e-300);
   UNROLL for (int i = 0; i < NK; ++i) q[1][i] *= inv;
 }
 
