@@ -83,6 +83,16 @@ def test_clustered_ill_conditioned_singular_and_undefined():
     assert np.isnan(flag[9:]).all() and np.isnan(smin[9:]).all()
 
 
+def test_scales_on_both_sides_of_the_plane_range():
+    """Matrices scaled by e^x0 from 1e-75 to 1e75: tr S = |R^-1|_F^2 from ~1e150 to ~1e-150,
+    inside the plane's range [1e-140, 1e140] (S^2 unscaled) and outside it (the Jacobi SVD):
+    numpy's values either way."""
+    fn = _scaled("scaled", [lambda x, w=w: w * ca.exp(x[0]) for w in (1.0, 0.7, 0.3, 0.2, 0.1)])
+    kernel = batch.batch_kernel(fn)
+    X = np.array([[-172.0, 0.0], [-138.0, 0.0], [0.0, 0.0], [138.0, 0.0], [172.0, 0.0]] * 3)
+    check(kernel, X)
+
+
 def test_wide_and_tall():
     x = ca.SX.sym("x", 3)
     rows = [ca.horzcat(x[0], 1, ca.sin(x[1]), 0.5), ca.horzcat(ca.cos(x[2]), x[1], 2, x[0] * x[2])]

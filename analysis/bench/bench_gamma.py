@@ -2,7 +2,8 @@
 
 Prints, each beside its baseline from issue 15 and numpy's SVD measured in the same run (best and
 median over ``--repeats`` runs; CPU = process time, robust to other load on a shared machine;
-the load average is printed with every figure):
+the load average is printed with every figure; ``IOEXT_ISA=avx2`` measures the AVX2 kernel on an
+AVX-512 machine):
 - the compiled batch kernel's sigma_min path (Γ + certified sigma_min, Jacobi fallback), the
   evaluation of Γ alone inside the same kernel (so the sigma_min part by difference), and its
   sigma_min + sigma_max path (Γ + one-sided Jacobi SVD) on 10^6 states, and their accuracy
@@ -104,9 +105,11 @@ def main() -> None:
     X = problem.default_envelope.sample(problem, args.states, args.seed)
     w0 = time.perf_counter()
     kernel = batch_kernel(problem.Gamma_fn)
+    isa = kernel.isa.name if kernel.isa is not None else "none"
     print(f"Quad-IO Gamma: {kernel.function.n_instructions()} SX instructions after CSE; "
           f"{args.states} envelope states (seed {args.seed}); kernel ready in "
-          f"{time.perf_counter() - w0:.3f} s (compiled: {kernel.compiled})")
+          f"{time.perf_counter() - w0:.3f} s (compiled: {kernel.compiled}, instruction set "
+          f"{isa})")
 
     walls, cpus, (smin, singular) = timed(args.repeats, lambda: kernel.sigma_min(X))
     print(f"sigma_min of Gamma (sigma_min path): {figure(walls, cpus)}; "
@@ -128,6 +131,11 @@ def main() -> None:
           f"{(np.abs(jmin - s[:, -1]) / s[:, -1]).max():.2e}"
           f", sigma_max {(np.abs(jmax - s[:, 0]) / s[:, 0]).max():.2e}; singular states "
           f"{int(np.nansum(singular))}")
+    per_state = 1e9 * statistics.median(cpus) / args.states
+    print(f"sigma_min path against numpy's SVD (CPU medians, same run): "
+          f"{statistics.median(cpus_n) / statistics.median(cpus):.1f}x (best "
+          f"{min(cpus_n) / min(cpus):.1f}x), {per_state:.0f} ns per state ({isa}); "
+          f"goal >= 30x and <= 100 ns on one AVX2 core")
     numpy_svd = statistics.median(walls_n)
     del G, s
     if args.sigma_min_only:
