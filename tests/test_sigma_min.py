@@ -85,8 +85,8 @@ def test_clustered_ill_conditioned_singular_and_undefined():
 
 def test_scales_on_both_sides_of_the_plane_range():
     """Matrices scaled by e^x0 from 1e-75 to 1e75: tr S = |R^-1|_F^2 from ~1e150 to ~1e-150,
-    inside the plane's range [1e-140, 1e140] (S^2 unscaled) and outside it (the Jacobi SVD):
-    numpy's values either way."""
+    inside the range [1e-140, 1e140] where the kernel squares S unscaled and outside it (S / tr
+    S), lanes of both kinds in one block: numpy's values either way."""
     fn = _scaled("scaled", [lambda x, w=w: w * ca.exp(x[0]) for w in (1.0, 0.7, 0.3, 0.2, 0.1)])
     kernel = batch.batch_kernel(fn)
     X = np.array([[-172.0, 0.0], [-138.0, 0.0], [0.0, 0.0], [138.0, 0.0], [172.0, 0.0]] * 3)

@@ -271,6 +271,12 @@ static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
 #endif
 }
 
+static inline vd vsqrt(vd x) {
+  vd y;
+  for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
+  return y;
+}
+
 static inline int any_lane(vl m) {   /* whether a lane of the mask m is set */
 #if defined(__AVX512F__) && L == 8
   return _mm512_test_epi64_mask((__m512i)m, (__m512i)m) != 0;
@@ -348,13 +354,18 @@ static inline __attribute__((always_inline)) void householder_qr(
     vd sig[P], beta[P];
     EACH(p, nb) SUM2(sig[p], m, k, hk, a[p][k][m] * a[p][k][m]);
     EACH(p, nb) {
-      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
       vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
+#if defined(__AVX512F__) && L == 8        /* 1 / sqrt(sig) without the divider, then 2 / v'v */
+      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
       alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
-      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);                     /* 1e150 when R(k, k) = 0 */
-    }
-    EACH(p, nb) {
       beta[p] = 1.0 / (sig[p] - a[p][k][k] * alpha[p][k] + 1e-300);             /* 2 / v'v */
+#else                 /* a square root and one division for both 2 / v'v and 1 / R(k, k) */
+      vd root = vsqrt(sig[p]), e = root + (vd)((vl)a[p][k][k] & ~SIGN_BIT);   /* |a_kk| */
+      alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
+      beta[p] = 1.0 / (root * e + 1e-300);                                      /* 2 / v'v */
+      vd inv_root = beta[p] * e;                                          /* 0 when R(k, k) = 0 */
+#endif
+      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);
       a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
     }
     UNROLL for (int j = k + 1; j < NK; ++j) EACH(p, nb) {

@@ -6,9 +6,9 @@ entry of every lane), after the unpivoted Householder QR ``A = Q R`` of the gene
 skips the function's
 structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 / sigma_min^2`` is the
 largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = lambda_1^2 / c`` that of
-``T = S^2 / c``, ``c = tr(S^2)`` (one squaring, ``tr T = 1``; S is not scaled first: a lane whose
-``tr S`` lies outside ``[S_MIN, S_MAX] = [1e-140, 1e140]``, where ``S^2`` could leave the
-range of doubles, takes the Jacobi SVD below; T is squared again, ``T <- T^2 / tr T^2``, for
+``T = S^2 / c``, ``c = tr(S^2)`` (one squaring, ``tr T = 1``; S is scaled first, to ``S / tr S``,
+only in a block with a lane whose ``tr S`` lies outside ``[S_MIN, S_MAX] = [1e-140, 1e140]``,
+where ``S^2`` could leave the range of doubles, and only in such lanes; T is squared again, ``T <- T^2 / tr T^2``, for
 lanes still open after two steps, which sharpens both bounds below). A subspace iteration of T on a plane converges to T's top two eigenvectors as
 ``(mu_3 / mu_2)^j`` and needs no gap between ``mu_1`` and ``mu_2`` (Quad-IO: ``sigma_min /
 sigma_2`` ~ 0.8, up to 0.99999; ``mu_3 / mu_2`` ~ 1e-4): ``W = T V``, V = T's column with the
@@ -71,8 +71,8 @@ SIGMA_MIN_SOURCE = r"""/* The certified sigma_min path (ioext_pin/gamma/sigma_mi
 #define CERT_TOL 2e-12
 #define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
 #define R_GUARD 1e-7
-#define S_MIN 1e-140  /* the range of tr S = |R^-1|_F^2 the plane handles (S^2 neither over- */
-#define S_MAX 1e140   /* nor underflows); a lane outside it takes block_svals */
+#define S_MIN 1e-140  /* the range of tr S = |R^-1|_F^2 where S is squared unscaled (S^2 */
+#define S_MAX 1e140   /* neither over- nor underflows); a lane outside it takes S / tr S */
 
 static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
   vd p[NK][NK];
@@ -90,11 +90,6 @@ static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *
   *tr = s;
 }
 
-static inline vd vsqrt(vd x) {
-  vd y;
-  UNROLL for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
-  return y;
-}
 
 static inline vd trace(const vd t[NK][NK]) {
   vd s;
@@ -159,7 +154,7 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
 struct plane {
   vd T[NK][NK], q[2][NK], w[2][NK];
   vd tr[NIT_MAX + 1];           /* tr[k] = tr of the k-th square before scaling (k >= 1) */
-  vd tr_t, lam;                 /* tr T; lambda_1 where certified */
+  vd tr_t, lam, scale;          /* tr T; lambda_1 / scale where certified; 1 or tr S */
   vl usable, done;              /* defined lanes with R not near rank loss; certified lanes */
   int squares;
 };
@@ -190,7 +185,15 @@ static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d
       UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
       s->T[i][j] = s->T[j][i] = acc;
     }
-  vd tr_s = trace(s->T);       /* S unscaled: its square and every bound stay in range */
+  vd tr_s = trace(s->T);
+  vl outside = (tr_s < S_MIN) | (tr_s > S_MAX);   /* S / tr S there, else S itself */
+  s->scale = (vd){0} + 1.0;
+  if (any_lane(outside)) {
+    s->scale = vblend(outside, tr_s, s->scale);
+    vd inv = 1.0 / s->scale;
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int j = i; j < NK; ++j) s->T[i][j] = s->T[j][i] = s->T[i][j] * inv;
+  }
   s->squares = 1;
   sym_square(s->T, &s->tr[1]);
   s->tr_t = trace(s->T);
@@ -207,7 +210,7 @@ static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d
   UNROLL for (int j = 0; j < NK; ++j) d2[j] = s->T[j][j] * s->T[j][j];
   UNROLL for (int i = 0; i < NK; ++i) s->q[1][i] = dot(s->T[i], d2);
   times_plane(s->T, s->q, s->w);        /* (the span of w is T's image of the start's span) */
-  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0) & (tr_s > S_MIN) & (tr_s < S_MAX);
+  s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0);
   s->done = (vl){0};
   s->lam = (vd){0};
 }
@@ -222,7 +225,7 @@ static inline __attribute__((always_inline)) int plane_step(struct plane* s, int
   times_plane(s->T, s->q, s->w);
   vd m;
   vl ok = certify(s->q, s->w, s->tr_t, &m) & s->usable & ~s->done;
-  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* mu_1 -> lambda_1 */
+  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* -> lambda_1 / scale */
   s->lam = vblend(ok, m, s->lam);
   s->done |= ok;
   return any_lane(s->usable & ~s->done);
@@ -232,7 +235,7 @@ static inline __attribute__((always_inline)) int plane_step(struct plane* s, int
    block_svals for the whole block when a lane is left open (fro = sigma_F^2). */
 static inline __attribute__((always_inline)) void plane_result(struct plane* s, vd fro,
     double u[NK][NM][L], double* smin, double* sing) {
-  vd sig = vrsqrt(s->lam);                           /* 1 / sqrt(lambda_1) */
+  vd sig = vrsqrt(s->scale * s->lam);                /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   vl done = s->done & (is_sing | (sig * sig > RTOL * RTOL * fro));
   vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
