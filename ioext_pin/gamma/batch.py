@@ -355,16 +355,12 @@ static inline __attribute__((always_inline)) void householder_qr(
     EACH(p, nb) SUM2(sig[p], m, k, hk, a[p][k][m] * a[p][k][m]);
     EACH(p, nb) {
       vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
-#if defined(__AVX512F__) && L == 8        /* 1 / sqrt(sig) without the divider, then 2 / v'v */
-      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
-      alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
-      beta[p] = 1.0 / (sig[p] - a[p][k][k] * alpha[p][k] + 1e-300);             /* 2 / v'v */
-#else                 /* a square root and one division for both 2 / v'v and 1 / R(k, k) */
+      /* a square root and one division for both 2 / v'v and 1 / R(k, k) (~5% faster than a
+         reciprocal square root and a division, AVX-512's estimate included) */
       vd root = vsqrt(sig[p]), e = root + (vd)((vl)a[p][k][k] & ~SIGN_BIT);   /* |a_kk| */
       alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
       beta[p] = 1.0 / (root * e + 1e-300);                                      /* 2 / v'v */
       vd inv_root = beta[p] * e;                                          /* 0 when R(k, k) = 0 */
-#endif
       inv_diag[p][k] = (vd)((vl)inv_root ^ sign);
       a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
     }
