@@ -63,7 +63,9 @@ def test_best_mounting_is_well_conditioned_and_verified(study):
     else:                 # the optimiser starts from the grid's best cell and keeps improvements
         assert best["worst_sigma_min"] >= grid_best * (1 - 1e-12)
         assert best["worst_case"]["value"] >= study.nominal["worst_case"]["value"]
-    assert best["worst_case"]["value"] <= best["worst_sigma_min"]
+    # the search's numpy SVD against the kernel's certified sigma_min of the sampled states: the
+    # same value where the search keeps a sample, to the kernel's stated 5e-13 relative
+    assert best["worst_case"]["value"] <= best["worst_sigma_min"] * (1 + 1e-12)
     assert study.nominal["worst_case"]["improves_on_sampling"]
 
 

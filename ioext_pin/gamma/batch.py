@@ -24,7 +24,8 @@ dense results: a denominator value used by several divisions gets one reciprocal
 of the sigma_min path skips the output's structural zeros (its entries that are the constant 0)
 in a row and column order that keeps them out of every reflector (:func:`_qr_profile`; Quad-IO's
 Γ = [M1 A^-1, M2] has rows 3-5 of its last two columns zero). Quad-IO, 10^6 states, one core:
-sigma_min 0.080 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
+sigma_min 0.042 s CPU with AVX-512, 0.071 s with AVX2, of which Γ alone 0.019 / 0.026 s
+(``analysis/bench/bench_gamma.py``; numpy's batched SVD ~2.2 s).
 
 Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy

@@ -1,22 +1,22 @@
 """The certified sigma_min path of the batch kernels: C source included by
 :mod:`ioext_pin.gamma.batch` (``BatchKernel.sigma_min``, the ``"sigma_min"`` metric and maps).
 
-Per block of ``L`` states (the instruction set's lanes; a GCC vector ``vd`` holds one matrix
-entry of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which
-skips the function's
-structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 / sigma_min^2`` is the
-largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = lambda_1^2 / c`` that of
-``T = S^2 / c``, ``c = tr(S^2)`` (one squaring, ``tr T = 1``; S is scaled first, to ``S / tr S``,
-only in a block with a lane whose ``tr S`` lies outside ``[S_MIN, S_MAX] = [1e-140, 1e140]``,
-where ``S^2`` could leave the range of doubles, and only in such lanes; T is squared again, ``T <- T^2 / tr T^2``, for
-lanes still open after two steps, which sharpens both bounds below). A subspace iteration of T on a plane converges to T's top two eigenvectors as
-``(mu_3 / mu_2)^j`` and needs no gap between ``mu_1`` and ``mu_2`` (Quad-IO: ``sigma_min /
-sigma_2`` ~ 0.8, up to 0.99999; ``mu_3 / mu_2`` ~ 1e-4): ``W = T V``, V = T's column with the
-largest diagonal and ``T d^2`` (``d`` = T's diagonal; on Quad-IO as good a start as T's two
-columns with the largest diagonals, for one selection instead of two), then steps ``Q <-`` an orthonormal basis of W, ``W = T Q``. After each
-step the top Ritz value ``theta_1`` of the plane (``H = Q'TQ``, 2 x 2, Ritz values ``theta_1 >=
-theta_2``, unit eigenvector z) is certified lane by lane by either bound on ``|mu_1 - theta_1|``,
-both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
+Per block of ``L`` states (the instruction set's lanes; a GCC vector ``vd`` holds one matrix entry
+of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which skips
+the function's structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 /
+sigma_min^2`` is the largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = lambda_1^2
+/ c`` that of ``T = S^2 / c``, ``c = tr(S^2)`` (one squaring, ``tr T = 1``; S is scaled first, to
+``S / tr S``, only in a block with a lane whose ``tr S`` lies outside ``[S_MIN, S_MAX] = [1e-140,
+1e140]``, where ``S^2`` could leave the range of doubles, and only in such lanes; T is squared
+again, ``T <- T^2 / tr T^2``, for lanes still open after two steps, which sharpens both bounds
+below). A subspace iteration of T on a plane converges to T's top two eigenvectors as ``(mu_3 /
+mu_2)^j`` and needs no gap between ``mu_1`` and ``mu_2`` (Quad-IO: ``sigma_min / sigma_2`` ~ 0.8,
+up to 0.99999; ``mu_3 / mu_2`` ~ 1e-4): ``W = T V``, V = T's column with the largest diagonal and
+``T d^2`` (``d`` = T's diagonal; on Quad-IO as good a start as T's two columns with the largest
+diagonals, for one selection instead of two), then steps ``Q <-`` an orthonormal basis of W, ``W =
+T Q``. After each step the top Ritz value ``theta_1`` of the plane (``H = Q'TQ``, 2 x 2, Ritz
+values ``theta_1 >= theta_2``, unit eigenvector z) is certified lane by lane by either bound on
+``|mu_1 - theta_1|``, both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
 
 - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): ``|R|^2 / (theta_2 -
   beta_3)`` if ``theta_2 > beta_3 >= mu_3``; ``beta_3 = tr T - tr H`` is the trace of T
@@ -29,13 +29,13 @@ both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
 A lane is accepted when a bound is ``<= CERT_TOL theta_1`` (``mu_1`` to 2e-12, so sigma_min to
 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided by the
 Frobenius norm (``sigma_F / sqrt(NK) <= sigma_max <= sigma_F``, the rule of
-:mod:`ioext_pin.engine.conditioning`; ``sigma_F = |R|_F``, which is also non-finite, and sends
-the lane to the Jacobi SVD, where an entry is inf or NaN). Any lane still open after ``NIT_MAX`` steps (three or more
-equal smallest singular values, near or exactly singular, undefined) takes the one-sided Jacobi
-SVD of the template's ``block_svals``: the result is always the accurate one, the fast path only
-skips work. Quad-IO, 10^5 envelope states: 95% of the lanes (81% of the blocks of 4) are
-settled by the first step, the rest by the second; ``tests/test_sigma_min_plane.py`` holds a slow numpy reference of the
-algorithm and checks its bounds on adversarial spectra.
+:mod:`ioext_pin.engine.conditioning`; ``sigma_F = |R|_F``, which is also non-finite, and sends the
+lane to the Jacobi SVD, where an entry is inf or NaN). Any lane still open after ``NIT_MAX`` steps
+(three or more equal smallest singular values, near or exactly singular, undefined) takes the
+one-sided Jacobi SVD of the template's ``block_svals``: the result is always the accurate one, the
+fast path only skips work. Quad-IO, 10^5 envelope states: 95% of the lanes (81% of the blocks of 4)
+are settled by the first step, the rest by the second; ``tests/test_sigma_min_plane.py`` holds a
+slow numpy reference of the algorithm and checks its bounds on adversarial spectra.
 
 Cost (Quad-IO's Γ, 10^6 states, one core, ``analysis/bench/bench_gamma.py``, best CPU on a
 shared machine): 0.080 s in all, of which Γ's evaluation 0.033 s. The steps from the former path
@@ -43,19 +43,20 @@ shared machine): 0.080 s in all, of which Γ's evaluation 0.033 s. The steps fro
 plane iteration 0.116 s; every loop unrolled completely (``UNROLL``) and the QR inlined 0.097 s;
 the lane results blended as vectors, the finiteness test in the Frobenius-norm pass 0.091 s; the
 start plane without its own orthonormalisation 0.087 s; two blocks through the QR together
-(``EACH``) 0.080 s. Then on AVX2 (4 lanes, ``IOEXT_ISA=avx2`` on an AMD EPYC Zen 5, where the
-path is bound by its instruction count, ~2.7 per cycle, and by the divider's latency; best CPU
-per state; AVX-512 in brackets): 82 ns (49); two running sums on the dependency chains of the
-QR, R^-1 and the orthonormalisation (``SUM2``) 80; the finiteness test from ``sigma_F^2``
-instead of every entry 77; S unscaled 76; the start's ``T d^2`` instead of a second selection
-75; ``sigma_F`` from R (21 squares, not 36) 73; ``any_lane`` as one vector test 72.5 (43).
-Measured and left out: 1/sqrt by Newton steps from a bit-level estimate (no divider; +5 ns, its
-dependency chain is longer), one block at a time (``P = 1``, +10 ns) or three (no gain), the
-start without T's product (more second steps, +10 ns), the start's steps interleaved over the
-blocks like the QR (no gain), ``tan = sin / cos`` in Γ (+1.5 ns), the library calls first in
-Γ (5% fewer instructions, no faster), Γ of both blocks in one loop (+6 ns),
-``-fschedule-insns``/``-fsched-pressure``, ``-fno-trapping-math``/``-fno-signed-zeros`` and
-the IRA options (no gain; reassociation moves the singular verdict, see the flags in batch.py).
+(``EACH``) 0.080 s. Then on AVX2 (4 lanes, ``IOEXT_ISA=avx2`` on an AMD EPYC Zen 5, where the path
+is bound by its instruction count, ~2.7 per cycle, and by the divider's latency; best CPU per
+state; AVX-512 in brackets): 82 ns (49); two running sums on the dependency chains of the QR, R^-1
+and the orthonormalisation (``SUM2``) 80; the finiteness test from ``sigma_F^2`` instead of every
+entry 77; S unscaled 76; the start's ``T d^2`` instead of a second selection 75; ``sigma_F`` from R
+(21 squares, not 36) 73; ``any_lane`` as one vector test 72.5 (43); in the QR one square root and
+one division per column for ``2 / v'v`` and ``1 / R(k, k)`` (was a reciprocal square root and a
+division) 71 (42). Measured and left out: 1/sqrt by Newton steps from a bit-level estimate (no
+divider; +5 ns, its dependency chain is longer), one block at a time (``P = 1``, +10 ns) or three
+(no gain), the start without T's product (more second steps, +10 ns), the start's steps interleaved
+over the blocks like the QR (no gain), ``tan = sin / cos`` in Γ (+1.5 ns), the library calls first
+in Γ (5% fewer instructions, no faster), Γ of both blocks in one loop (+6 ns),
+``-fschedule-insns``/``-fsched-pressure``, ``-fno-trapping-math``/``-fno-signed-zeros`` and the IRA
+options (no gain; reassociation moves the singular verdict, see the flags in batch.py).
 
 Uses the template's ``vd``, ``vl``, ``L``, ``NK``, ``NM``, ``P``, ``UNROLL``, ``EACH``,
 ``vrsqrt``, ``vblend``, ``any_lane``, ``householder_qr``, ``PERM_ROW``/``PERM_COL`` and
@@ -125,7 +126,10 @@ static inline void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK
   UNROLL for (int i = 0; i < NK; ++i) {        /* (12 independent sums: one chain each) */
     w[0][i] = t[i][0] * q[0][0];
     w[1][i] = t[i][0] * q[1][0];
-    UNROLL for (int k = 1; k < NK; ++k) { w[0][i] += t[i][k] * q[0][k]; w[1][i] += t[i][k] * q[1][k]; }
+    UNROLL for (int k = 1; k < NK; ++k) {
+      w[0][i] += t[i][k] * q[0][k];
+      w[1][i] += t[i][k] * q[1][k];
+    }
   }
 }
 
