@@ -2,7 +2,8 @@
 
 Prints, each beside its baseline from issue 15 and numpy's SVD measured in the same run (best and
 median over ``--repeats`` runs; CPU = process time, robust to other load on a shared machine;
-the load average is printed with every figure):
+the load average is printed with every figure; ``IOEXT_ISA=avx2`` measures the AVX2 kernel on an
+AVX-512 machine):
 - the compiled batch kernel's sigma_min path (Γ + certified sigma_min, Jacobi fallback), the
   evaluation of Γ alone inside the same kernel (so the sigma_min part by difference), and its
   sigma_min + sigma_max path (Γ + one-sided Jacobi SVD) on 10^6 states, and their accuracy
@@ -127,6 +128,11 @@ def sigma_min_figures(states: int, repeats: int, seed: int) -> dict[str, float |
           f"{(np.abs(jmin - s[:, -1]) / s[:, -1]).max():.2e}"
           f", sigma_max {(np.abs(jmax - s[:, 0]) / s[:, 0]).max():.2e}; singular states "
           f"{int(np.nansum(singular))}")
+    per_state = 1e9 * statistics.median(cpus) / states
+    print(f"sigma_min path against numpy's SVD (CPU medians, same run): "
+          f"{statistics.median(cpus_n) / statistics.median(cpus):.1f}x (best "
+          f"{min(cpus_n) / min(cpus):.1f}x), {per_state:.0f} ns per state ({isa.name}); "
+          f"goal >= 30x and <= 100 ns on one AVX2 core")
     return {"states": states, "isa": isa.name, "lanes": isa.lanes,
             "compiled": bool(kernel.compiled),
             "sigma_min_cpu_s": statistics.median(cpus),

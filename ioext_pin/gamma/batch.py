@@ -24,7 +24,8 @@ dense results: a denominator value used by several divisions gets one reciprocal
 of the sigma_min path skips the output's structural zeros (its entries that are the constant 0)
 in a row and column order that keeps them out of every reflector (:func:`_qr_profile`; Quad-IO's
 Γ = [M1 A^-1, M2] has rows 3-5 of its last two columns zero). Quad-IO, 10^6 states, one core:
-sigma_min 0.080 s CPU, of which Γ alone 0.033 s (``analysis/bench/bench_gamma.py``).
+sigma_min 0.042 s CPU with AVX-512, 0.071 s with AVX2, of which Γ alone 0.019 / 0.026 s
+(``analysis/bench/bench_gamma.py``; numpy's batched SVD ~2.2 s).
 
 Every path follows :mod:`ioext_pin.engine.conditioning` (NaN = undefined, singular = defined and
 ``sigma_min <= 1e-9 sigma_max``). The library is loaded with :mod:`ctypes` and called on numpy
@@ -219,7 +220,7 @@ int @PREFIX@_grid(const double* x0, int ix, const double* xs, long nx, int iy,
 #: generator): the linear algebra of the blocks, compiled once into an object that every function
 #: of that shape and pattern links (:func:`_algebra_object`).
 _ALGEBRA_TEMPLATE = r"""
-#if defined(__AVX512F__)
+#if defined(__AVX2__)
 #include <immintrin.h>
 #endif
 
@@ -244,6 +245,18 @@ typedef long vl __attribute__((vector_size(8 * L)));
 #define UNROLL _Pragma("GCC unroll 8")
 #define EACH(p, nb) UNROLL for (int p = 0; p < (nb); ++p)
 #define SIGN_BIT ((vl){0} + (long)0x8000000000000000UL)
+/* res = the sum of EXPR over k = lo .. hi - 1 (hi > lo, constant bounds) in two running sums,
+   the even and the odd terms: half the dependency chain of one running sum (the kernels are
+   bound by such chains; the rounding is that of any summation order, ~n ulps) */
+#define SUM2(res, k, lo, hi, EXPR) do { \
+    vd s0_ = (vd){0}, s1_ = (vd){0}; \
+    UNROLL for (int k = (lo); k < (hi); ++k) { \
+      if (k == (lo)) s0_ = (EXPR); \
+      else if (k == (lo) + 1) s1_ = (EXPR); \
+      else if ((k - (lo)) % 2) s1_ += (EXPR); \
+      else s0_ += (EXPR); \
+    } \
+    res = (hi) - (lo) > 1 ? s0_ + s1_ : s0_; } while (0)
 
 static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
 #if defined(__AVX512F__) && L == 8
@@ -259,10 +272,22 @@ static inline vd vrsqrt(vd x) {             /* 1 / sqrt(x), x > 0 */
 #endif
 }
 
-static inline int any_lane(vl m) {
+static inline vd vsqrt(vd x) {
+  vd y;
+  for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
+  return y;
+}
+
+static inline int any_lane(vl m) {   /* whether a lane of the mask m is set */
+#if defined(__AVX512F__) && L == 8
+  return _mm512_test_epi64_mask((__m512i)m, (__m512i)m) != 0;
+#elif defined(__AVX2__) && L == 4
+  return !_mm256_testz_si256((__m256i)m, (__m256i)m);
+#else
   long r = 0;
   for (int l = 0; l < L; ++l) r |= m[l];
   return r != 0;
+#endif
 }
 
 #define GRAM(p, i, j) \
@@ -328,23 +353,21 @@ static inline __attribute__((always_inline)) void householder_qr(
     }
     const int hk = pivot ? NM : EXTENT[k];
     vd sig[P], beta[P];
+    EACH(p, nb) SUM2(sig[p], m, k, hk, a[p][k][m] * a[p][k][m]);
     EACH(p, nb) {
-      sig[p] = a[p][k][k] * a[p][k][k];
-      UNROLL for (int m = k + 1; m < hk; ++m) sig[p] += a[p][k][m] * a[p][k][m];
-    }
-    EACH(p, nb) {
-      vd inv_root = vrsqrt(sig[p] + 1e-300), root = sig[p] * inv_root;
       vl sign = ((vl)a[p][k][k] & SIGN_BIT) ^ SIGN_BIT;
+      /* a square root and one division for both 2 / v'v and 1 / R(k, k) (~5% faster than a
+         reciprocal square root and a division, AVX-512's estimate included) */
+      vd root = vsqrt(sig[p]), e = root + (vd)((vl)a[p][k][k] & ~SIGN_BIT);   /* |a_kk| */
       alpha[p][k] = (vd)((vl)root ^ sign);                                /* -sign(a_kk) |.| */
-      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);                     /* 1e150 when R(k, k) = 0 */
-    }
-    EACH(p, nb) {
-      beta[p] = 1.0 / (sig[p] - a[p][k][k] * alpha[p][k] + 1e-300);             /* 2 / v'v */
+      beta[p] = 1.0 / (root * e + 1e-300);                                      /* 2 / v'v */
+      vd inv_root = beta[p] * e;                                          /* 0 when R(k, k) = 0 */
+      inv_diag[p][k] = (vd)((vl)inv_root ^ sign);
       a[p][k][k] -= alpha[p][k];                                          /* v = a[k][k:] */
     }
     UNROLL for (int j = k + 1; j < NK; ++j) EACH(p, nb) {
-      vd t = a[p][k][k] * a[p][j][k];
-      UNROLL for (int m = k + 1; m < hk; ++m) t += a[p][k][m] * a[p][j][m];
+      vd t;
+      SUM2(t, m, k, hk, a[p][k][m] * a[p][j][m]);
       t *= beta[p];
       UNROLL for (int m = k; m < hk; ++m) a[p][j][m] -= t * a[p][k][m];
       nr[p][j] -= a[p][j][k] * a[p][j][k];
@@ -459,7 +482,12 @@ void ioext_block_emit(double u[P][NK][NM][L], long b, long n, int what, double* 
   if (what == 3) {                          /* smallest singular value, singular flag */
     double smin[P * L], sing[P * L];
     block_sigma_min(u, smin, sing);
-    for (long l = 0; l < P * L && b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+    if (b + P * L <= n) {
+      memcpy(o1 + b, smin, sizeof smin);
+      memcpy(o2 + b, sing, sizeof sing);
+    } else {
+      for (long l = 0; b + l < n; ++l) { o1[b + l] = smin[l]; o2[b + l] = sing[l]; }
+    }
   } else {
     for (int p = 0; p < P; ++p) emit_block(u[p], b + p * L, n, what, o1, o2);
   }

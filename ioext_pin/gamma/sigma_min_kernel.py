@@ -1,20 +1,22 @@
 """The certified sigma_min path of the batch kernels: C source included by
 :mod:`ioext_pin.gamma.batch` (``BatchKernel.sigma_min``, the ``"sigma_min"`` metric and maps).
 
-Per block of ``L`` states (the instruction set's lanes; a GCC vector ``vd`` holds one matrix
-entry of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which
-skips the function's
-structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 / sigma_min^2`` is the
-largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = (lambda_1 / tr S)^2 / c`` that
-of ``T = (S / tr S)^2 / c``, ``c = tr((S / tr S)^2)`` (one squaring, ``tr T = 1``; T is squared
+Per block of ``L`` states (the instruction set's lanes; a GCC vector ``vd`` holds one matrix entry
+of every lane), after the unpivoted Householder QR ``A = Q R`` of the generic template (which skips
+the function's structural zeros and factorises ``P`` = 2 blocks together), ``lambda_1 = 1 /
+sigma_min^2`` is the largest eigenvalue of ``S = (R^T R)^-1 = R^-1 R^-T``, and ``mu_1 = lambda_1^2
+/ c`` that of ``T = S^2 / c``, ``c = tr(S^2)`` (one squaring, ``tr T = 1``; S is scaled first, to
+``S / tr S``, only in a block with a lane whose ``tr S`` lies outside ``[S_MIN, S_MAX] = [1e-140,
+1e140]``, where ``S^2`` could leave the range of doubles, and only in such lanes; T is squared
 again, ``T <- T^2 / tr T^2``, for lanes still open after two steps, which sharpens both bounds
-below). A subspace iteration of T on a plane converges to T's top two eigenvectors as
-``(mu_3 / mu_2)^j`` and needs no gap between ``mu_1`` and ``mu_2`` (Quad-IO: ``sigma_min /
-sigma_2`` ~ 0.8, up to 0.99999; ``mu_3 / mu_2`` ~ 1e-4): ``W = T V``, V = T's two columns with
-the largest diagonals, then steps ``Q <-`` an orthonormal basis of W, ``W = T Q``. After each
-step the top Ritz value ``theta_1`` of the plane (``H = Q'TQ``, 2 x 2, Ritz values ``theta_1 >=
-theta_2``, unit eigenvector z) is certified lane by lane by either bound on ``|mu_1 - theta_1|``,
-both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
+below). A subspace iteration of T on a plane converges to T's top two eigenvectors as ``(mu_3 /
+mu_2)^j`` and needs no gap between ``mu_1`` and ``mu_2`` (Quad-IO: ``sigma_min / sigma_2`` ~ 0.8,
+up to 0.99999; ``mu_3 / mu_2`` ~ 1e-4): ``W = T V``, V = T's column with the largest diagonal and
+``T d^2`` (``d`` = T's diagonal; on Quad-IO as good a start as T's two columns with the largest
+diagonals, for one selection instead of two), then steps ``Q <-`` an orthonormal basis of W, ``W =
+T Q``. After each step the top Ritz value ``theta_1`` of the plane (``H = Q'TQ``, 2 x 2, Ritz
+values ``theta_1 >= theta_2``, unit eigenvector z) is certified lane by lane by either bound on
+``|mu_1 - theta_1|``, both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
 
 - the plane's quadratic residual bound (Mathias 1998; Li and Li 2005): ``|R|^2 / (theta_2 -
   beta_3)`` if ``theta_2 > beta_3 >= mu_3``; ``beta_3 = tr T - tr H`` is the trace of T
@@ -27,12 +29,13 @@ both from the residual ``R = W - Q H`` (its 2 x 2 Gram matrix ``R'R``):
 A lane is accepted when a bound is ``<= CERT_TOL theta_1`` (``mu_1`` to 2e-12, so sigma_min to
 5e-13 relative, beyond the rounding of S: ~eps cond) and its singular verdict is decided by the
 Frobenius norm (``sigma_F / sqrt(NK) <= sigma_max <= sigma_F``, the rule of
-:mod:`ioext_pin.engine.conditioning`). Any lane still open after ``NIT_MAX`` steps (three or more
-equal smallest singular values, near or exactly singular, undefined) takes the one-sided Jacobi
-SVD of the template's ``block_svals``: the result is always the accurate one, the fast path only
-skips work. Quad-IO, 10^6 envelope states: 98% of the lanes are settled by the first step, the
-rest by the second; ``tests/test_sigma_min_plane.py`` holds a slow numpy reference of the
-algorithm and checks its bounds on adversarial spectra.
+:mod:`ioext_pin.engine.conditioning`; ``sigma_F = |R|_F``, which is also non-finite, and sends the
+lane to the Jacobi SVD, where an entry is inf or NaN). Any lane still open after ``NIT_MAX`` steps
+(three or more equal smallest singular values, near or exactly singular, undefined) takes the
+one-sided Jacobi SVD of the template's ``block_svals``: the result is always the accurate one, the
+fast path only skips work. Quad-IO, 10^5 envelope states: 95% of the lanes (81% of the blocks of 4)
+are settled by the first step, the rest by the second; ``tests/test_sigma_min_plane.py`` holds a
+slow numpy reference of the algorithm and checks its bounds on adversarial spectra.
 
 Cost (Quad-IO's Γ, 10^6 states, one core, ``analysis/bench/bench_gamma.py``, best CPU on a
 shared machine): 0.080 s in all, of which Γ's evaluation 0.033 s. The steps from the former path
@@ -40,7 +43,20 @@ shared machine): 0.080 s in all, of which Γ's evaluation 0.033 s. The steps fro
 plane iteration 0.116 s; every loop unrolled completely (``UNROLL``) and the QR inlined 0.097 s;
 the lane results blended as vectors, the finiteness test in the Frobenius-norm pass 0.091 s; the
 start plane without its own orthonormalisation 0.087 s; two blocks through the QR together
-(``EACH``) 0.080 s.
+(``EACH``) 0.080 s. Then on AVX2 (4 lanes, ``IOEXT_ISA=avx2`` on an AMD EPYC Zen 5, where the path
+is bound by its instruction count, ~2.7 per cycle, and by the divider's latency; best CPU per
+state; AVX-512 in brackets): 82 ns (49); two running sums on the dependency chains of the QR, R^-1
+and the orthonormalisation (``SUM2``) 80; the finiteness test from ``sigma_F^2`` instead of every
+entry 77; S unscaled 76; the start's ``T d^2`` instead of a second selection 75; ``sigma_F`` from R
+(21 squares, not 36) 73; ``any_lane`` as one vector test 72.5 (43); in the QR one square root and
+one division per column for ``2 / v'v`` and ``1 / R(k, k)`` (was a reciprocal square root and a
+division) 71 (42). Measured and left out: 1/sqrt by Newton steps from a bit-level estimate (no
+divider; +5 ns, its dependency chain is longer), one block at a time (``P = 1``, +10 ns) or three
+(no gain), the start without T's product (more second steps, +10 ns), the start's steps interleaved
+over the blocks like the QR (no gain), ``tan = sin / cos`` in Γ (+1.5 ns), the library calls first
+in Γ (5% fewer instructions, no faster), Γ of both blocks in one loop (+6 ns),
+``-fschedule-insns``/``-fsched-pressure``, ``-fno-trapping-math``/``-fno-signed-zeros`` and the IRA
+options (no gain; reassociation moves the singular verdict, see the flags in batch.py).
 
 Uses the template's ``vd``, ``vl``, ``L``, ``NK``, ``NM``, ``P``, ``UNROLL``, ``EACH``,
 ``vrsqrt``, ``vblend``, ``any_lane``, ``householder_qr``, ``PERM_ROW``/``PERM_COL`` and
@@ -56,38 +72,41 @@ SIGMA_MIN_SOURCE = r"""/* The certified sigma_min path (ioext_pin/gamma/sigma_mi
 #define CERT_TOL 2e-12
 #define RND 1e-14     /* rounding allowance of the bounds beta_2, beta_3 (tr T = 1) */
 #define R_GUARD 1e-7
+#define S_MIN 1e-140  /* the range of tr S = |R^-1|_F^2 where S is squared unscaled (S^2 */
+#define S_MAX 1e140   /* neither over- nor underflows); a lane outside it takes S / tr S */
 
 static inline void sym_square(vd t[NK][NK], vd* tr) {   /* t <- t^2 / tr(t^2); *tr = tr(t^2) */
   vd p[NK][NK];
   UNROLL for (int i = 0; i < NK; ++i)
     UNROLL for (int j = i; j < NK; ++j) {
-      vd acc = t[i][0] * t[0][j];
+      vd acc = t[i][0] * t[0][j];                   /* (21 independent sums: one chain each) */
       UNROLL for (int k = 1; k < NK; ++k) acc += t[i][k] * t[k][j];
       p[i][j] = acc;
     }
-  vd s = p[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += p[i][i];
+  vd s;
+  SUM2(s, i, 0, NK, p[i][i]);
   vd inv = 1.0 / s;
   UNROLL for (int i = 0; i < NK; ++i)
     UNROLL for (int j = i; j < NK; ++j) t[i][j] = t[j][i] = p[i][j] * inv;
   *tr = s;
 }
 
-static inline vd vsqrt(vd x) {
-  vd y;
-  UNROLL for (int l = 0; l < L; ++l) y[l] = sqrt(x[l]);
-  return y;
-}
 
 static inline vd trace(const vd t[NK][NK]) {
-  vd s = t[0][0];
-  UNROLL for (int i = 1; i < NK; ++i) s += t[i][i];
+  vd s;
+  SUM2(s, i, 0, NK, t[i][i]);
   return s;
 }
 
-static inline vd dot(const vd a[NK], const vd b[NK]) {
-  vd s = a[0] * b[0];
+static inline vd dot(const vd a[NK], const vd b[NK]) {   /* one running sum: dots computed */
+  vd s = a[0] * b[0];                                    /* side by side */
   UNROLL for (int i = 1; i < NK; ++i) s += a[i] * b[i];
+  return s;
+}
+
+static inline vd dot2(const vd a[NK], const vd b[NK]) {  /* two (SUM2): a dot on the chain */
+  vd s;
+  SUM2(s, i, 0, NK, a[i] * b[i]);
   return s;
 }
 
@@ -95,16 +114,23 @@ static inline vd dot(const vd a[NK], const vd b[NK]) {
    first projection from w[0] . w[1]); where w[1] is parallel to w[0] to rounding, q[1] is any
    unit vector orthogonal to q[0], or 0. */
 static inline void orthonormal_pair(const vd w[2][NK], vd q[2][NK]) {
-  vd inv = vrsqrt(dot(w[0], w[0]) + 1e-300), c = dot(w[0], w[1]) * inv;
+  vd inv = vrsqrt(dot2(w[0], w[0]) + 1e-300), c = dot2(w[0], w[1]) * inv;
   UNROLL for (int i = 0; i < NK; ++i) { q[0][i] = w[0][i] * inv; q[1][i] = w[1][i] - c * q[0][i]; }
-  c = dot(q[0], q[1]);
+  c = dot2(q[0], q[1]);
   UNROLL for (int i = 0; i < NK; ++i) q[1][i] -= c * q[0][i];
-  inv = vrsqrt(dot(q[1], q[1]) + 1e-300);
+  inv = vrsqrt(dot2(q[1], q[1]) + 1e-300);
   UNROLL for (int i = 0; i < NK; ++i) q[1][i] *= inv;
 }
 
 static inline void times_plane(const vd t[NK][NK], const vd q[2][NK], vd w[2][NK]) {   /* w = T q */
-  UNROLL for (int i = 0; i < NK; ++i) { w[0][i] = dot(t[i], q[0]); w[1][i] = dot(t[i], q[1]); }
+  UNROLL for (int i = 0; i < NK; ++i) {        /* (12 independent sums: one chain each) */
+    w[0][i] = t[i][0] * q[0][0];
+    w[1][i] = t[i][0] * q[1][0];
+    UNROLL for (int k = 1; k < NK; ++k) {
+      w[0][i] += t[i][k] * q[0][k];
+      w[1][i] += t[i][k] * q[1][k];
+    }
+  }
 }
 
 /* Lanes whose mu_1 the plane q (w = T q) certifies (the two bounds); *mu = their estimate. */
@@ -131,8 +157,8 @@ static inline vl certify(const vd q[2][NK], const vd w[2][NK], vd tr_t, vd* mu) 
 /* The plane iteration of one block. */
 struct plane {
   vd T[NK][NK], q[2][NK], w[2][NK];
-  vd tr[NIT_MAX + 1];           /* tr[0] = tr S, tr[k] = tr of the k-th square before scaling */
-  vd tr_t, lam;                 /* tr T; lambda_1 / tr S where certified */
+  vd tr[NIT_MAX + 1];           /* tr[k] = tr of the k-th square before scaling (k >= 1) */
+  vd tr_t, lam, scale;          /* tr T; lambda_1 / scale where certified; 1 or tr S */
   vl usable, done;              /* defined lanes with R not near rank loss; certified lanes */
   int squares;
 };
@@ -141,7 +167,7 @@ struct plane {
    lanes with an inf/NaN entry. */
 static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d[NK], vd bad,
                                                               struct plane* s) {
-  vd x[NK][NK], S[NK][NK];
+  vd x[NK][NK];
   vd dmin = a[0][0] * a[0][0], dmax = dmin;
   UNROLL for (int i = 0; i < NK; ++i) {
     vd q = a[i][i] * a[i][i];
@@ -152,36 +178,41 @@ static inline __attribute__((always_inline)) void plane_start(vd a[NK][NM], vd d
     UNROLL for (int i = j + 1; i < NK; ++i) x[i][j] = (vd){0};
     x[j][j] = d[j];
     UNROLL for (int i = j - 1; i >= 0; --i) {
-      vd acc = a[i][i + 1] * x[i + 1][j];
-      UNROLL for (int k = i + 2; k <= j; ++k) acc += a[i][k] * x[k][j];
+      vd acc;
+      SUM2(acc, k, i + 1, j + 1, a[i][k] * x[k][j]);
       x[i][j] = -acc * d[i];
     }
   }
-  UNROLL for (int i = 0; i < NK; ++i)                       /* S = x x^T */
+  UNROLL for (int i = 0; i < NK; ++i)                       /* T = S = x x^T */
     UNROLL for (int j = i; j < NK; ++j) {
       vd acc = x[i][j] * x[j][j];
       UNROLL for (int k = j + 1; k < NK; ++k) acc += x[i][k] * x[j][k];
-      S[i][j] = S[j][i] = acc;
+      s->T[i][j] = s->T[j][i] = acc;
     }
-  s->tr[0] = trace(S);
-  vd inv0 = 1.0 / s->tr[0];
-  UNROLL for (int i = 0; i < NK; ++i) for (int j = 0; j < NK; ++j) s->T[i][j] = S[i][j] * inv0;
+  vd tr_s = trace(s->T);
+  vl outside = (tr_s < S_MIN) | (tr_s > S_MAX);   /* S / tr S there, else S itself */
+  s->scale = (vd){0} + 1.0;
+  if (any_lane(outside)) {
+    s->scale = vblend(outside, tr_s, s->scale);
+    vd inv = 1.0 / s->scale;
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int j = i; j < NK; ++j) s->T[i][j] = s->T[j][i] = s->T[i][j] * inv;
+  }
   s->squares = 1;
   sym_square(s->T, &s->tr[1]);
   s->tr_t = trace(s->T);
-  /* the start: the two columns of T with the largest diagonals */
-  vd b1 = s->T[0][0], b2 = (vd){0} - 1.0;
-  UNROLL for (int i = 0; i < NK; ++i) { s->q[0][i] = s->T[i][0]; s->q[1][i] = s->T[i][0]; }
+  /* the start: T's column with the largest diagonal (the first of equal ones) and T d^2,
+     d = T's diagonal (as good a start as T's two columns with the largest diagonals on
+     Quad-IO, without the second selection's blends) */
+  vd b1 = s->T[0][0], d2[NK];
+  UNROLL for (int i = 0; i < NK; ++i) s->q[0][i] = s->T[i][0];
   UNROLL for (int j = 1; j < NK; ++j) {
-    vd tjj = s->T[j][j];
-    vl first = tjj > b1, second = ~first & (tjj > b2);
-    b2 = vblend(first, b1, vblend(second, tjj, b2));
-    b1 = vblend(first, tjj, b1);
-    UNROLL for (int i = 0; i < NK; ++i) {
-      s->q[1][i] = vblend(first, s->q[0][i], vblend(second, s->T[i][j], s->q[1][i]));
-      s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
-    }
+    vl first = s->T[j][j] > b1;
+    b1 = vblend(first, s->T[j][j], b1);
+    UNROLL for (int i = 0; i < NK; ++i) s->q[0][i] = vblend(first, s->T[i][j], s->q[0][i]);
   }
+  UNROLL for (int j = 0; j < NK; ++j) d2[j] = s->T[j][j] * s->T[j][j];
+  UNROLL for (int i = 0; i < NK; ++i) s->q[1][i] = dot(s->T[i], d2);
   times_plane(s->T, s->q, s->w);        /* (the span of w is T's image of the start's span) */
   s->usable = (dmin > R_GUARD * R_GUARD * dmax) & (bad == 0.0);
   s->done = (vl){0};
@@ -198,7 +229,7 @@ static inline __attribute__((always_inline)) int plane_step(struct plane* s, int
   times_plane(s->T, s->q, s->w);
   vd m;
   vl ok = certify(s->q, s->w, s->tr_t, &m) & s->usable & ~s->done;
-  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* mu_1 -> lambda_1 / tr S */
+  for (int k = s->squares; k >= 1; --k) m = vsqrt(m * s->tr[k]);   /* -> lambda_1 / scale */
   s->lam = vblend(ok, m, s->lam);
   s->done |= ok;
   return any_lane(s->usable & ~s->done);
@@ -208,7 +239,7 @@ static inline __attribute__((always_inline)) int plane_step(struct plane* s, int
    block_svals for the whole block when a lane is left open (fro = sigma_F^2). */
 static inline __attribute__((always_inline)) void plane_result(struct plane* s, vd fro,
     double u[NK][NM][L], double* smin, double* sing) {
-  vd sig = vrsqrt(s->tr[0] * s->lam);                /* 1 / sqrt(lambda_1) */
+  vd sig = vrsqrt(s->scale * s->lam);                /* 1 / sqrt(lambda_1) */
   vl is_sing = sig * sig <= RTOL * RTOL * fro / NK;  /* sigma_F / sqrt(NK) <= sigma_max */
   vl done = s->done & (is_sing | (sig * sig > RTOL * RTOL * fro));
   vd one = (vd){0} + 1.0, flag = vblend(is_sing, one, (vd){0});
@@ -226,16 +257,18 @@ static inline __attribute__((always_inline)) void plane_result(struct plane* s, 
 static void block_sigma_min(double u[P][NK][NM][L], double* smin, double* sing) {
   vd a[P][NK][NM], d[P][NK], fro[P], bad[P];
   struct plane s[P];
-  EACH(p, P) {
-    fro[p] = bad[p] = (vd){0};
+  EACH(p, P)
     UNROLL for (int k = 0; k < NK; ++k)              /* the order of householder_qr's EXTENT */
-      UNROLL for (int m = 0; m < NM; ++m) {
+      UNROLL for (int m = 0; m < NM; ++m)
         memcpy(&a[p][k][m], u[p][PERM_COL[k]][PERM_ROW[m]], sizeof a[p][k][m]);
-        fro[p] += a[p][k][m] * a[p][k][m];
-        bad[p] += a[p][k][m] * 0.0;         /* such a lane stays NaN and takes block_svals */
-      }
-  }
   householder_qr(P, a, 0, d);
+  EACH(p, P) {                  /* sigma_F^2 = |R|_F^2 (a[i][m] = R(i, m), i <= m < NK) */
+    fro[p] = a[p][0][0] * a[p][0][0];
+    UNROLL for (int i = 0; i < NK; ++i)
+      UNROLL for (int m = i; m < NK; ++m) if (i + m) fro[p] += a[p][i][m] * a[p][i][m];
+    bad[p] = fro[p] * 0.0;    /* NaN where an entry is inf/NaN (R has one then) or sigma_F^2
+                                 overflows: such a lane takes block_svals */
+  }
   EACH(p, P) plane_start(a[p], d[p], bad[p], &s[p]);
   int open[P];
   EACH(p, P) open[p] = 1;
