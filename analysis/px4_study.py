@@ -16,7 +16,16 @@ Seed ``s`` also draws the mismatch: seed 0 nominal, else ``mass_mismatch ~ U(-0.
 force (mean over the last 2 s, N), its standard deviation over the last 2 s (settled when small),
 the share of the run in contact and the time in contact (s).
 
-Run: ``python analysis/px4_study.py [--seeds 3] [--plot-only]``; writes
+The force task (``force``: Scenario 2 with ``reference.kind = "force"``, 30 s from y = 18 m,
+the measured contact wrench fed forward): the same three controllers, the certified Quad-IO
+with the force task's gains and integral action (``scenario2.toml``'s recipe), the PX4 ones
+with the force law's slots (``quad-io-px4``: at the composite's degrees, the contact in its
+mirror and ``l``). Metrics: status, share of the run in contact, first contact, the RMS and
+worst error of the normal force from ``reference.force`` over the hold window (3 s after the
+first contact to the end; contact lost counts as force 0), the mean force there,
+``force_task_metrics``' ``held``, max roll.
+
+Run: ``python analysis/px4_study.py [--seeds 3] [--only force] [--plot-only]``; writes
 ``analysis/out/px4_study/px4_study.json`` and ``px4_study.png``.
 """
 
@@ -32,6 +41,7 @@ import numpy as np
 from ioext_pin.sim import simulate
 from ioext_pin.sim.result import SimResult
 from ioext_pin.studies.setup import load_scenario
+from ioext_pin.studies.statistics import force_task_metrics
 
 OUT = Path(__file__).parent / "out" / "px4_study"
 PX4 = ['internal={kind="px4", parameters={MPC_USE_HTE=0}}']
@@ -39,6 +49,13 @@ CONTROLLERS = {"quad over PX4": ["controller=quad", *PX4],
                "quad-io-px4": ["controller=quad-io-px4", *PX4],
                "certified quad-io": ["controller=quad-io"]}
 SETTLE = 5.0
+#: the force task: Scenario 2 with these changes (all controllers), then per controller
+FORCE = ['reference.kind="force"', "initial.position=[0,18,10]", "duration=30"]
+FORCE_CONTROLLERS = {"quad over PX4": [], "quad-io-px4": [],
+                     "certified quad-io": ["integral=true", "gains.velocity=[216,108,18]",
+                                           "gains.attitude=[100,20]"]}
+HOLD_DELAY = 3.0
+SCENARIOS = ("scenario1", "scenario2", "force")
 
 
 def mismatch(seed: int) -> tuple[float, float]:
@@ -49,8 +66,36 @@ def mismatch(seed: int) -> tuple[float, float]:
     return float(rng.uniform(-0.1, 0.1)), float(rng.uniform(0.0, 0.2))
 
 
+def overrides(scenario: str, label: str) -> tuple[str, list[str]]:
+    """The bundled scenario and the ``--set`` overrides of one study cell."""
+    if scenario == "force":
+        return "scenario2", [*CONTROLLERS[label], *FORCE, *FORCE_CONTROLLERS[label]]
+    return scenario, list(CONTROLLERS[label])
+
+
+def force_metrics(run: SimResult) -> dict[str, object]:
+    """The force task's metrics of one run (module docstring)."""
+    force = float(run.config["reference"]["force"])
+    held = force_task_metrics(run, force, hold_delay=HOLD_DELAY)
+    out: dict[str, object] = {"status": run.status, "t_end": float(run.t_end),
+                              "contact_fraction": float(np.mean(run.in_contact)),
+                              "t_first_contact": held["t_first_contact"],
+                              "mean_force": held["mean_force"], "held": held["held"],
+                              "max_roll_deg": held["max_roll_deg"],
+                              "peak_contact_force": held["peak_contact_force"],
+                              "rms_force_error": None, "worst_force_error": None}
+    if held["hold_window_s"] is not None:
+        window = run.t >= held["hold_window_s"][0]
+        err = run.contact_normal_force[window] - force
+        out.update(rms_force_error=float(np.sqrt(np.mean(err ** 2))),
+                   worst_force_error=float(np.abs(err).max()))
+    return out
+
+
 def metrics(scenario: str, run: SimResult) -> dict[str, object]:
     """The study's metrics of one run (module docstring)."""
+    if scenario == "force":
+        return force_metrics(run)
     out: dict[str, object] = {"status": run.status, "t_end": float(run.t_end)}
     names = run.output_names
     e = run.y - run.yd
@@ -72,18 +117,27 @@ def metrics(scenario: str, run: SimResult) -> dict[str, object]:
     return out
 
 
-def main(seeds: int = 3) -> dict[str, object]:
+def main(seeds: int = 3, only: tuple[str, ...] = SCENARIOS) -> dict[str, object]:
+    """Fly the study's cells of the scenarios ``only`` (the other scenarios' rows are kept
+    from the last JSON)."""
     OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / "px4_study.json"
+    kept = ([r for r in json.loads(path.read_text())["runs"] if r["scenario"] not in only]
+            if path.is_file() else [])
     rows = []
-    for scenario in ("scenario1", "scenario2"):
+    for scenario in SCENARIOS:
+        if scenario not in only:
+            rows += [r for r in kept if r["scenario"] == scenario]
+            continue
         for seed in range(seeds):
             dm, dJ = mismatch(seed)
             row: dict[str, object] = {"scenario": scenario, "seed": seed, "mass_mismatch": dm,
                                       "inertia_mismatch": dJ}
-            for label, overrides in CONTROLLERS.items():
+            for label in CONTROLLERS:
                 start = time.process_time()
-                run = simulate(load_scenario(scenario, [
-                    *overrides, f"seed={seed}", f"mass_mismatch={dm}",
+                source, changes = overrides(scenario, label)
+                run = simulate(load_scenario(source, [
+                    *changes, f"seed={seed}", f"mass_mismatch={dm}",
                     f"inertia_mismatch={dJ}"]))
                 m = metrics(scenario, run)
                 m["cpu_s"] = time.process_time() - start
@@ -91,6 +145,8 @@ def main(seeds: int = 3) -> dict[str, object]:
                 print(f"{scenario} seed {seed} dm {dm:+.3f} dJ {dJ:.3f} {label}: {m}", flush=True)
             rows.append(row)
     data = {"controllers": {k: v for k, v in CONTROLLERS.items()}, "settle": SETTLE,
+            "force_task": {"common": FORCE, "per_controller": FORCE_CONTROLLERS,
+                           "hold_delay": HOLD_DELAY},
             "seeds": list(range(seeds)), "runs": rows}
     (OUT / "px4_study.json").write_text(json.dumps(data, indent=2))
     plot(data)
@@ -98,21 +154,23 @@ def main(seeds: int = 3) -> dict[str, object]:
 
 
 def plot(data: dict[str, object]) -> None:
-    """Scenario 1's RMS velocity error and Scenario 2's time in contact (s) per seed and
-    controller (hollow: the run did not complete)."""
+    """Scenario 1's RMS velocity error, Scenario 2's time in contact (s) and the force task's
+    share in contact per seed and controller (hollow: the run did not complete)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     runs = data["runs"]
     assert isinstance(runs, list)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
     for ax, scenario, metric, label in (
             (axes[0], "scenario1", "rms_velocity_error", "Scenario 1: RMS |v - v_d| (m/s)"),
-            (axes[1], "scenario2", "contact_time", "Scenario 2: time in contact (s)")):
+            (axes[1], "scenario2", "contact_time", "Scenario 2: time in contact (s)"),
+            (axes[2], "force", "contact_fraction", "force task: share of the run in contact")):
         for j, key in enumerate(CONTROLLERS):
             for r in runs:
-                if r["scenario"] != scenario or r[key].get(metric) is None:
+                if (r["scenario"] != scenario or key not in r
+                        or r[key].get(metric) is None):
                     continue
                 done = r[key]["status"] == "completed"
                 ax.plot(j + 0.1 * r["seed"], r[key][metric], "o", color=f"C{j}",
@@ -129,10 +187,12 @@ def plot(data: dict[str, object]) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--only", nargs="+", choices=SCENARIOS, default=list(SCENARIOS),
+                        help="fly only these scenarios (the others' rows kept from the JSON)")
     parser.add_argument("--plot-only", action="store_true",
                         help="redraw the figure from the JSON the last run wrote")
     args = parser.parse_args()
     if args.plot_only:
         plot(json.loads((OUT / "px4_study.json").read_text()))
     else:
-        main(args.seeds)
+        main(args.seeds, tuple(args.only))

@@ -68,7 +68,8 @@ def test_slow_poles_stop_the_run_singular() -> None:
     assert exit_code([run.status]) == 1
     info = run.config["controller_info"]
     assert (info["pole"], info["rate_hz"], info["substeps"]) == (3.0, 250.0, 4)
-    assert run.config["px4_outer"] == {"pole": 3.0, "rate_hz": 250.0, "substeps": 4}
+    assert run.config["px4_outer"] == {"pole": 3.0, "rate_hz": 250.0, "substeps": 4,
+                                        "contact_rate": True}
 
 
 def test_the_loop_ticks_at_its_rate() -> None:
@@ -103,12 +104,9 @@ def test_bad_loop_settings_are_one_line_exit_2(setting: str, problem: str, capsy
     assert code == 2 and len(err.splitlines()) == 1 and problem in err, err
 
 
-def test_refused_without_px4_inside_and_for_the_force_task() -> None:
+def test_refused_without_px4_inside() -> None:
     with pytest.raises(ConfigError, match="kind = \"px4\""):
         build_controller("quad-io-px4", load_scenario("scenario1", []))
-    with pytest.raises(ConfigError, match="force"):
-        build_controller("quad-io-px4", load_scenario("scenario2", [
-            *PX4, 'reference.kind="force"']))
     with pytest.raises(ConfigError, match="whole number"):
         simulate(load_scenario("scenario1", [*PX4, "controller=quad-io-px4", "duration=0.1",
                                              "dt=0.0015"]))
@@ -142,6 +140,43 @@ def test_scenario2_contact_force_from_the_wall_model() -> None:
     free = (run.t > 2.0) & (run.t < 7.0)
     assert not run.in_contact[free].any()
     assert np.abs(run.y[free, run.output_names.index("vy")] - 3.0).max() < 0.05
+
+
+FORCE = [*PX4, "controller=quad-io-px4", 'reference.kind="force"', "initial.position=[0,18,10]"]
+
+
+def test_force_task_controller() -> None:
+    """The force task over PX4 builds on the composite with the tool tip's contact states, its
+    slots at the composite's degrees (the order-4 slot the command's), and the thrust
+    integral's gain ``thrust_factor (L3 L2 - L1) / L3^2`` of ``(s + 6)^4``."""
+    controller = build_controller("quad-io-px4", load_scenario("scenario2", FORCE))
+    problem = controller.composite()
+    assert problem.contact_tip == pytest.approx((0.0, 0.5, 0.0))
+    assert {"fc_y", "dfc_y"} <= set(problem.state_names)
+    assert controller.slot_degrees() == (4, 4, 4, 3, 3, 3)
+    assert controller.thrust_gain() == pytest.approx(0.25 * (24 * 216 - 864) / 24 ** 2)
+    assert build_controller("quad-io-px4", load_scenario("scenario2", PX4)).composite() \
+        .contact_tip is None
+
+
+@pytest.mark.slow
+def test_force_task_over_px4_touches_and_pushes() -> None:
+    """Scenario 2's force task over PX4, noise off, 16 s: the approach slows to the wall, the
+    tool touches it after 11-13 s, and from 1.5 to 3.5 s later pushes with 3-8 N (5 N set) while roll
+    stays below 2 deg (the contact moment fed forward with its rate; with
+    ``px4_outer.contact_rate = false`` roll passes 4 deg). (It does not settle: the contact
+    mode grows and the run later loses the wall, docs/flightlogs-px4.md.)"""
+    quiet = ["duration=16", "noise=false", "ref_perturbation=false"]
+    run = simulate(load_scenario("scenario2", [*FORCE, *quiet]))
+    assert run.status == "completed"
+    first = run.t[np.argmax(run.in_contact)]
+    assert run.in_contact.any() and 11.0 < first < 13.0
+    push = (run.t > first + 1.5) & (run.t < first + 3.5)
+    fn = run.contact_normal_force[push]
+    assert 3.0 < fn.min() and fn.max() < 8.0
+    assert np.degrees(np.abs(run.x[:, 6])).max() < 2.0
+    held = simulate(load_scenario("scenario2", [*FORCE, *quiet, "px4_outer.contact_rate=false"]))
+    assert np.degrees(np.abs(held.x[:, 6])).max() > 4.0
 
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,

@@ -14,7 +14,20 @@ IMU_GYRO_CUTOFF Butterworth's output, rad/s FRD, and its derivative, rad/s^2), `
 when that filter is off), ``rint_x/y/z`` (the rate PID's integral, normalized torque); the
 setpoints the outer loop holds, ENU: ``vsp_x/y/z`` (velocity setpoint, m/s), ``asp_x/y/z``
 (PX4's acceleration setpoint ``acc_sp``, m/s^2), ``psi_sp``, ``dpsi_sp`` (yaw and yaw rate
-setpoints, rad, rad/s); then the auxiliary rotors' chains of integrators.
+setpoints, rad, rad/s); with a contact point (``contact_tip``), ``fc_x/y/z`` and
+``dfc_x/y/z``: the measured contact force on the vehicle (N, world frame, at the tip) and its
+rate (N/s), a ramp (``fc' = dfc``, ``dfc' = 0``: a known input the outer loop sets from the
+force sensor at every tick, extrapolated between ticks); then the auxiliary rotors' chains of
+integrators.
+
+The contact wrench ``(R^T F, tip x R^T F)`` (body, about the CoM) adds ``F / m`` to the
+vehicle's acceleration and ``J^-1 (tip x R^T F)`` to its angular acceleration, and so reaches
+PX4's filtered velocity derivative ``vdot`` (PX4 differentiates the measured velocity); it
+enters no input matrix, so Γ and the relative degrees are the contact-free composite's, while
+the output derivatives and ``l`` carry it (exact for a force that is a ramp). The moment
+reaches the angles at order 2 and the velocities at order 3, one order before the inputs: the
+force's rate is part of ``l`` (``y^(rho)`` depends on ``F'``), unlike the certified class,
+where the wrench enters at the inputs' order.
 
 Inputs: ``u1 = [dasp_x, dasp_y, dasp_z, d2psi_sp]`` (the rate of the acceleration setpoint,
 m/s^3, and the yaw-rate setpoint's rate, rad/s^2), ``u2`` the top of each auxiliary chain.
@@ -60,12 +73,14 @@ from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.quadrotor import aux_channel_names, default_envelope, rigid_body_plant
+from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
 from ioext_pin.px4.loop import ENU_TO_NED, FLU_TO_FRD, Airframe, Px4Loop
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.px4.stages import ONE_G
 
 __all__ = ["Px4CompositeProblem", "Px4Signals", "build_composite", "PX4_STATES",
-           "SETPOINT_STATES", "SETPOINT_INPUTS", "quat_rpy", "smooth_attitude_control",
+           "SETPOINT_STATES", "SETPOINT_INPUTS", "CONTACT_STATES", "CONTACT_RATE_STATES",
+           "quat_rpy", "smooth_attitude_control",
            "smooth_thrust_vector", "setpoint_attitude"]
 
 #: PX4's memory (filter states as ``dterm`` only when IMU_DGYRO_CUTOFF filters)
@@ -73,6 +88,10 @@ PX4_STATES = tuple(f"{s}_{a}" for s in ("vint", "vdot") for a in "ned") + tuple(
     f"{s}_{a}" for s in ("gyro", "dgyro", "dterm", "rint") for a in "xyz")
 SETPOINT_STATES = ("vsp_x", "vsp_y", "vsp_z", "asp_x", "asp_y", "asp_z", "psi_sp", "dpsi_sp")
 SETPOINT_INPUTS = ("dasp_x", "dasp_y", "dasp_z", "d2psi_sp")
+#: the measured contact force (N, world, on the vehicle at the tip), with ``contact_tip``
+CONTACT_STATES = ("fc_x", "fc_y", "fc_z")
+#: its rate (N/s)
+CONTACT_RATE_STATES = ("dfc_x", "dfc_y", "dfc_z")
 #: the rate integrator's error scale (rate_control.cpp: ``1 - (e / 400 deg/s)^2``)
 _RATE_I_SCALE = math.radians(400.0)
 
@@ -175,13 +194,16 @@ class Px4CompositeProblem(IOExtProblem):
     ``motor_time_constant`` (s), ``aux_order`` (integrators on each auxiliary thrust),
     ``aux_channel_names``, ``signals`` (:class:`Px4Signals`, in ``system.x``),
     ``signals_fn`` (``x -> [body_z, thrust, rate_sp, torque, f3_c, tau_c, acc_ff, acc_sp]``:
-    NED/FRD, normalized thrust and torque, N and N m FLU for ``f3_c, tau_c``).
+    NED/FRD, normalized thrust and torque, N and N m FLU for ``f3_c, tau_c``),
+    ``contact_tip`` (body frame about the CoM, m; None: no contact states).
     """
 
     def __init__(self, platform: Platform, params: Px4Parameters, motor_time_constant: float,
-                 aux_order: int = 3) -> None:
+                 aux_order: int = 3,
+                 contact_tip: tuple[float, float, float] | None = None) -> None:
         system, signals, trim, self._mix = _build(platform, params, motor_time_constant,
-                                                  aux_order)
+                                                  aux_order, contact_tip)
+        self.contact_tip = None if contact_tip is None else tuple(float(v) for v in contact_tip)
         self.platform, self.params = platform, params
         self.motor_time_constant, self.aux_order = float(motor_time_constant), int(aux_order)
         self.aux_channel_names = aux_channel_names(len(platform.auxiliary_rotors))
@@ -191,7 +213,8 @@ class Px4CompositeProblem(IOExtProblem):
         super().__init__(system, weight=float(platform.weight),
                          default_envelope=composite_envelope(platform, params, system.state_names),
                          description=f"{platform.name} with PX4 {_release()} inside "
-                                     f"(setpoints extended, aux: {aux_order} integrators)",
+                                     f"(setpoints extended, aux: {aux_order} integrators"
+                                     f"{'' if contact_tip is None else ', contact force'})",
                          auxiliary_input_labels=tuple(
                              f"{u} of rotor {r}" for u, r in
                              zip(system.input_names[4:], self.auxiliary_rotor_names)))
@@ -245,18 +268,21 @@ def _release() -> str:
 
 
 def build_composite(platform: Platform, params: Px4Parameters | None = None,
-                    motor_time_constant: float = 0.02, aux_order: int = 3
+                    motor_time_constant: float = 0.02, aux_order: int = 3,
+                    contact_tip: tuple[float, float, float] | None = None
                     ) -> Px4CompositeProblem:
     """The composite problem (module docstring) of ``platform`` with PX4 ``params`` (default:
-    v1.15.2's defaults), the motor model's time constant (s) and ``aux_order`` integrators on
+    v1.15.2's defaults), the motor model's time constant (s), ``aux_order`` integrators on
     each auxiliary thrust (3: the extension that keeps Condition 1; 2: the Quad-IO's own
-    actuation, which then violates it)."""
+    actuation, which then violates it) and, with ``contact_tip`` (the tool tip about the CoM,
+    body frame, m), the measured contact force as held states ``fc_x/y/z``."""
     return Px4CompositeProblem(platform, params or Px4Parameters.defaults(),
-                               motor_time_constant, aux_order)
+                               motor_time_constant, aux_order, contact_tip)
 
 
-def _build(platform: Platform, params: Px4Parameters, tau_m: float,
-           aux_order: int) -> tuple[KnownLoopSystem, Px4Signals, np.ndarray, np.ndarray]:
+def _build(platform: Platform, params: Px4Parameters, tau_m: float, aux_order: int,
+           contact_tip: tuple[float, float, float] | None = None
+           ) -> tuple[KnownLoopSystem, Px4Signals, np.ndarray, np.ndarray]:
     g = params.get
     fs = g("IMU_GYRO_RATEMAX")
     fc, fd = g("IMU_GYRO_CUTOFF"), g("IMU_DGYRO_CUTOFF")
@@ -275,7 +301,9 @@ def _build(platform: Platform, params: Px4Parameters, tau_m: float,
     k = len(platform.auxiliary_rotors)
     aux = Actuation.integrator_chains(aux_channel_names(k), (aux_order,) * k)
     px4_names = tuple(n for n in PX4_STATES if dterm_on or not n.startswith("dterm"))
-    names = (plant.state_names + ("f3", "df3") + px4_names + SETPOINT_STATES + aux.state_names)
+    contact = CONTACT_STATES + CONTACT_RATE_STATES if contact_tip is not None else ()
+    names = (plant.state_names + ("f3", "df3") + px4_names + SETPOINT_STATES + contact
+             + aux.state_names)
     n1 = len(names) - len(aux.state_names)
     x = ca.SX.sym("x", len(names))
     s = {nm: x[i] for i, nm in enumerate(names)}
@@ -311,6 +339,8 @@ def _build(platform: Platform, params: Px4Parameters, tau_m: float,
     c2 = aux.alpha(xi2)
     zdot = plant.d(z) + ca.mtimes(plant.G_s(z), ca.vertcat(s["f3"], tau_c)) + ca.mtimes(
         plant.G_t(z), c2)
+    if contact_tip is not None:
+        zdot = zdot + _contact_rates(platform, z, vec(*CONTACT_STATES), contact_tip)
     w_m = 1.0 / float(tau_m)
     w_v, w_d = 2 * math.pi * g("MPC_VELD_LP"), 2 * math.pi * fd
     w_a = 2.0 * fs * math.tan(math.pi * fc / fs)
@@ -326,6 +356,7 @@ def _build(platform: Platform, params: Px4Parameters, tau_m: float,
                            if key != "dterm" or dterm_on])
     f = ca.vertcat(zdot, s["df3"], w_m * w_m * (f3_c - s["f3"]) - 2.0 * w_m * s["df3"],
                    px4_dot, ca.mtimes(C, acc_ff), ca.SX.zeros(3), s["dpsi_sp"], 0,
+                   *([vec(*CONTACT_RATE_STATES), ca.SX.zeros(3)] if contact else []),
                    aux.phi(xi2))
     G1 = ca.SX.zeros(len(names), 4)
     for j, key in enumerate(("asp_x", "asp_y", "asp_z", "dpsi_sp")):
@@ -337,6 +368,20 @@ def _build(platform: Platform, params: Px4Parameters, tau_m: float,
         input_names=SETPOINT_INPUTS + aux.input_names)
     signals = Px4Signals(acc_sp, body_z, thrust, q, q_d, rate_sp, torque, f3_c, tau_c, acc_ff)
     return system, signals, _trim(platform, names, W4, hover), loop.mix
+
+
+def _contact_rates(platform: Platform, z: ca.SX, force: ca.SX,
+                   tip: tuple[float, float, float]) -> ca.SX:
+    """What the contact force ``force`` (N, world, on the vehicle at the body point ``tip``
+    about the CoM) adds to the 12 rigid-body states' derivative: ``F / m`` to the velocity,
+    ``J^-1 (tip x R^T F)`` to the body rates (no gravity, no gyroscopic term: those are the
+    vehicle's own)."""
+    R = rotation_rpy(z[6:9])
+    force_body = ca.mtimes(R.T, force)
+    acc, alpha = newton_euler(float(platform.mass), ca.DM.zeros(3),
+                              ca.DM(np.asarray(platform.inertia, float)), 0.0, R,
+                              ca.SX.zeros(3), force_body, ca.cross(ca.DM(tip), force_body))
+    return ca.vertcat(ca.SX.zeros(3), acc, ca.SX.zeros(3), alpha)
 
 
 def _trim(platform: Platform, names: tuple[str, ...], W4: np.ndarray,
@@ -365,7 +410,8 @@ def composite_envelope(platform: Platform, params: Px4Parameters,
     ``g tan(MPC_TILTMAX_AIR)`` per axis and a vertical part of +-3 m/s^2, so that PX4's tilt and
     thrust limits are not reached from hover; its memory over ranges it reaches when flying
     the envelope (velocity integral +-3 m/s^2, filtered derivatives as the acceleration,
-    the rate integral within MC_*_INT_LIM)."""
+    the rate integral within MC_*_INT_LIM); a contact force within +-2 m g per axis and its
+    rate within +-20 m g/s."""
     base = default_envelope(platform).ranges
     tilt = math.radians(params.get("MPC_TILTMAX_AIR"))
     lean = math.degrees(2.0 * tilt / 3.0)
@@ -383,6 +429,9 @@ def composite_envelope(platform: Platform, params: Px4Parameters,
     for a, lim in zip("xyz", ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")):
         r[f"rint_{a}"] = StateRange(-params.get(lim), params.get(lim))
     r["psi_sp"], r["dpsi_sp"] = base["psi"], base["wz"]
+    for name in CONTACT_STATES:
+        r[name] = StateRange(-2.0, 2.0, "weight")       # a push of up to twice the weight
+        r[f"d{name}"] = StateRange(-20.0, 20.0, "weight")     # ... reached in 0.1 s
     for n in names:
         if n not in r and n.startswith("d2f"):
             r[n] = StateRange(-100.0, 100.0)

@@ -13,6 +13,11 @@ mirror's values at mid-period (PX4 holds them until the next tick; the mid value
 hold's lag): the ``trajectory_setpoint`` velocity, acceleration feed-forward (ENU, the loop
 converts to NED), yaw and yaw rate, and the auxiliary rotors' ``d2f`` command.
 
+A composite with contact states (``contact_tip``) takes the measured contact force and its
+rate at every tick (``contact_force``, ``contact_rate``) into its ``fc``, ``dfc`` states, a
+ramp over the period: the mirror integrates the contact's effect on the vehicle and on PX4's
+velocity derivative, and ``l`` carries it.
+
 With ``sync`` the mirror's velocity and rate integrals are set to PX4's at every tick (what PX4
 publishes: ``rate_ctrl_status``, and the acceleration setpoint of
 ``vehicle_local_position_setpoint`` less the P, D and feed-forward terms).
@@ -27,7 +32,7 @@ import numpy as np
 
 from ioext_pin.engine.systems import derivative_name
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
-from ioext_pin.px4.composite import Px4CompositeProblem
+from ioext_pin.px4.composite import CONTACT_RATE_STATES, CONTACT_STATES, Px4CompositeProblem
 from ioext_pin.px4.loop import ENU_TO_NED
 
 __all__ = ["Px4OuterLoop", "Px4Setpoints", "mirror_step"]
@@ -100,18 +105,27 @@ class Px4OuterLoop:
                      for c in problem.aux_channel_names]
         self._d2f = [names.index(f"d2{c}") for c in problem.aux_channel_names]
         self._sp = [names.index(n) for n in ("vsp_x", "vsp_y", "vsp_z", "psi_sp", "dpsi_sp")]
+        self._fc = [names.index(n) for n in CONTACT_STATES + CONTACT_RATE_STATES
+                    if n in names]
 
     def tick(self, x: np.ndarray, yd: np.ndarray,
-             integrals: tuple[np.ndarray, np.ndarray] | None = None) -> Px4Setpoints:
+             integrals: tuple[np.ndarray, np.ndarray] | None = None,
+             contact_force: np.ndarray | None = None,
+             contact_rate: np.ndarray | None = None) -> Px4Setpoints:
         """One tick at the plant state ``x`` (its 12 rigid-body states, then ``f3, df3``, the
         auxiliary thrusts and their rates) with the desired slots ``yd`` (output-major,
         ``y_i^(0..rho_i)`` of the composite's outputs); ``integrals``: PX4's velocity (NED)
-        and rate integrals to sync the mirror to, or None. Raises
+        and rate integrals to sync the mirror to, or None; ``contact_force``: the measured
+        contact force (N, world, on the vehicle) and ``contact_rate`` its rate (N/s), for a
+        composite with contact states (None: zero). Raises
         :class:`~ioext_pin.errors.SingularityError` where Γ of the mirror's state is singular."""
         mirror, names = self.mirror, self.names
         x = np.asarray(x, float)
         mirror[:12] = x[:12]                              # measured; the rest is the mirror's
         mirror[self._aux] = x[14:14 + len(self._aux)]     # the aux thrusts: its own commands
+        if self._fc:
+            mirror[self._fc] = np.concatenate([np.zeros(3) if v is None else np.asarray(v, float)
+                                               for v in (contact_force, contact_rate)])
         if integrals is not None:
             for key, vec in zip(("vint", "rint"), integrals):
                 for a, v in zip("ned" if key == "vint" else "xyz", vec):

@@ -12,8 +12,20 @@ perturbations ``delta`` are added to the reference slots PX4 receives. Records: 
 composite's input (setpoint extension, auxiliary ``d3f``), ``refs`` the slots PX4 received.
 
 A singular Γ at the mirror's state stops the run ``singular``
-(:class:`~ioext_pin.sim.stepping.StepStopped`). The force task (a reference that needs the
-wall) is not offered: its slots are built for the Quad-IO's degrees.
+(:class:`~ioext_pin.sim.stepping.StepStopped`).
+
+**The force task** (``reference.kind = "force"``): the composite is built with the tool tip's
+contact states (:func:`~ioext_pin.px4.composite.build_composite` ``contact_tip``) and the loop
+gives it the measured contact force at every tick (``force_task.force_sensor``; false: zero),
+so the mirror and ``l`` carry the contact wrench (exact for a force held over the tick). The
+force law's slots (:class:`~ioext_pin.sim.reference.ForceReference`) are the model's
+(actuator) accelerations; the composite's order-1 derivative with the contact is the vehicle's
+true acceleration, so the loop adds the measured normal force's share ``n (n . F) / m`` to the
+order-1 slots and that of its rate to the order-2 slots (the tangential contact force,
+friction, is compensated as a known input). The force's rate is the backward difference of
+the measured force over a tick (``px4_outer.contact_rate``; false: zero, the force held). Its
+thrust integral's gain is ``thrust_factor`` times the largest gain that keeps ``s^4 + L3 s^3 +
+L2 s^2 + L1 s + L1 k_T`` Hurwitz, ``(L3 L2 - L1) / L3^2`` (:func:`thrust_gain_bound`).
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
+from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.px4.composite import Px4CompositeProblem, build_composite
 from ioext_pin.px4.outer_loop import Px4OuterLoop
@@ -34,7 +47,7 @@ from ioext_pin.sim.px4_step import Px4Step, slot_offsets
 from ioext_pin.sim.scenario import Px4Outer
 from ioext_pin.sim.stepping import ControlOutputs, LawStep, StepStopped
 
-__all__ = ["QuadIOPx4Controller", "Px4OuterStep", "composite_for"]
+__all__ = ["QuadIOPx4Controller", "Px4OuterStep", "composite_for", "thrust_gain_bound"]
 
 
 @lru_cache(maxsize=8)
@@ -42,7 +55,23 @@ def composite_for(controller: QuadIOPx4Controller) -> Px4CompositeProblem:
     """The composite of the controller's model platform with the flying PX4's parameters."""
     spec = controller.internal
     assert spec is not None and spec.px4 is not None
-    return build_composite(controller.model.platform, spec.px4, spec.motor_time_constant)
+    tip = controller.tip if controller.reference.needs_wall else None
+    return build_composite(controller.model.platform, spec.px4, spec.motor_time_constant,
+                           contact_tip=tip)
+
+
+def thrust_gain_bound(gains: tuple[float, ...]) -> float:
+    """The largest ``k_T`` (1/s) for which ``s^4 + L3 s^3 + L2 s^2 + L1 s + L1 k_T`` is Hurwitz
+    (Routh: ``L3 L2 L1 > L1^2 + L3^2 L1 k_T``), ``gains = (L0, L1, L2, L3)`` the tracking law's
+    of a degree-4 output (order-0 error first): the force task's thrust loop in contact, where
+    the normal velocity error is zero by construction. :class:`ConfigError` unless positive."""
+    if len(gains) != 4:
+        raise ConfigError(f"the thrust integral's bound needs 4 gains, got {len(gains)}")
+    _, l1, l2, l3 = gains
+    bound = (l3 * l2 - l1) / l3 ** 2
+    if not (l1 > 0.0 and l3 > 0.0 and bound > 0.0):
+        raise ConfigError(f"no Hurwitz thrust integral for the gains {gains}")
+    return float(bound)
 
 
 @dataclass(frozen=True)
@@ -58,11 +87,24 @@ class QuadIOPx4Controller(Controller):
         if not self.px4_inside:
             raise ConfigError("controller quad-io-px4 needs [internal] kind = \"px4\" (PX4's "
                               "controller inside)")
-        if self.reference.needs_wall:
-            raise ConfigError(f"controller quad-io-px4 does not fly reference.kind = "
-                              f"{self.reference.kind!r} (the force task's slots are the "
-                              "Quad-IO's)")
+        if self.reference.needs_wall and (self.tip is None or self.wall is None):
+            raise ConfigError("controller quad-io-px4: the force task needs a wall and a tool "
+                              "tip")
         self.settings.check()
+
+    def tracking_gains(self) -> TrackingGains:
+        """The loop's tracking gains: ``(s + pole)^rho_i`` on every composite output."""
+        problem = self.composite()
+        return TrackingGains(problem.output_names, tuple(
+            tuple(float(c) for c in np.poly(np.full(r, -self.settings.pole))[1:][::-1])
+            for r in problem.relative_degree))
+
+    def thrust_gain(self) -> float:
+        if not self.reference.needs_wall:
+            return 0.0
+        g = self.tracking_gains()
+        row = g.gains[g.output_names.index("vz")]
+        return float(getattr(self.reference, "thrust_factor", 0.0)) * thrust_gain_bound(row)
 
     def composite(self) -> Px4CompositeProblem:
         """The composite the loop is Theorem 1 on (built once per controller value)."""
@@ -88,6 +130,8 @@ class QuadIOPx4Controller(Controller):
                       decoupling_name="internal A",
                       info={"outer_loop": "exact over PX4 (mirror of PX4's states)",
                             **dataclasses.asdict(self.settings),
+                            "contact_states": self.reference.needs_wall,
+                            "thrust_integral_gain": self.thrust_gain(),
                             "composite_relative_degree": list(rho)})
 
     def stepper(self, dt: float) -> Px4OuterStep:
@@ -110,6 +154,14 @@ class Px4OuterStep:
         k = controller.model.problem.p - len(controller.model.problem.rho1)
         self.d2f, self.u = np.zeros(k), np.zeros(controller.model.problem.p)
         self.sent = np.zeros(8)
+        self.normal = None if controller.wall is None else np.asarray(controller.wall.normal,
+                                                                      float)
+        rho = controller.slot_degrees()
+        starts = np.concatenate([[0], np.cumsum([r + 1 for r in rho])[:-1]]).astype(int)
+        self.acc_slots = [int(starts[problem.output_names.index(n)]) + 1
+                          for n in ("vx", "vy", "vz")]
+        self.jerk_slots = [i + 1 for i in self.acc_slots]
+        self.last_fc: np.ndarray | None = None
 
     def __call__(self, t: float, x: np.ndarray, z: np.ndarray, delta: np.ndarray,
                  contact_force: np.ndarray) -> ControlOutputs:
@@ -121,8 +173,19 @@ class Px4OuterStep:
                 self.outer = Px4OuterLoop(problem, x, self.ticks * self.law.dt,
                                           settings.pole, settings.substeps)
             yd = np.asarray(self.desired(t, x, contact_force, z)[0], float).ravel()
+            fc = rate = None
+            if self.normal is not None:
+                fc = (np.array(contact_force, float) if self.controller.force_sensor
+                      else np.zeros(3))
+                rate = np.zeros(3)
+                if self.controller.settings.contact_rate and self.last_fc is not None:
+                    rate = (fc - self.last_fc) / (self.ticks * self.law.dt)
+                self.last_fc = fc
+                n, mass = self.normal, problem.platform.mass
+                yd[self.acc_slots] += n * (n @ fc) / mass
+                yd[self.jerk_slots] += n * (n @ rate) / mass
             try:
-                sp = self.outer.tick(x, yd)
+                sp = self.outer.tick(x, yd, contact_force=fc, contact_rate=rate)
             except SingularityError as exc:
                 raise StepStopped(f"singular at t = {t:.3f} s: Gamma of the PX4 composite at "
                                   f"the mirror's state ({exc})") from exc

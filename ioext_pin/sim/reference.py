@@ -214,7 +214,9 @@ class ForceReference(LineReference, ForceLaw):
       with ``zeta_F' = F_cmd - F_n`` and ``zeta_T' = (F_cmd + k_i zeta_F) / m - a_n`` (thrust
       integral, ``k_T = thrust_factor L2``), the damping ``D`` injected with its derivatives
       (jerk and snap slots from the measured acceleration ``a_n - F_n / m`` and the model jerk);
-      the normal velocity slot is the measured one.
+      the normal velocity slot is the measured one; a loop on outputs of degree 4 (the PX4
+      composite) gets the command's third derivative over ``m`` as its order-4 slot (the
+      damping's share of that order, the model's snap, is left out).
 
     States ``[zeta_F, F_cmd, F_cmd', F_cmd'', zeta_T]``; constants: :class:`ForceLaw`.
     """
@@ -266,8 +268,9 @@ class ForceReference(LineReference, ForceLaw):
                - contact * d_m * normal_speed) * n
         jerk = (command_rate / mass - contact * d_m * true_acc) * n
         snap = (command_acc / mass - contact * d_m * model_jerk) * n
-        slots = [[vel[i], acc[i], jerk[i], snap[i]][:r + 1] + [ca.SX(0.0)] * max(0, r - 3)
-                 for i, r in enumerate(ctx.degrees)]
+        crackle = command_jerk / mass * n
+        slots = [[vel[i], acc[i], jerk[i], snap[i], crackle[i]][:r + 1]
+                 + [ca.SX(0.0)] * max(0, r - 4) for i, r in enumerate(ctx.degrees)]
         states_dot = ca.vertcat(contact * (command - pushing), command_rate, command_acc,
                                 command_jerk, contact * (push - model_acc))
         return slots, states_dot

@@ -242,11 +242,14 @@ class Px4Outer:
     """The exact outer loop over PX4 (``controller = "quad-io-px4"``,
     :mod:`ioext_pin.sim.px4_outer`): tracking poles at ``-pole`` (1/s, every output's error
     polynomial ``(s + pole)^rho_i``), the loop's tick rate ``rate_hz`` (Hz, a whole number of
-    steps ``dt`` per tick) and its mirror's RK4 steps per half tick ``substeps``."""
+    steps ``dt`` per tick) and its mirror's RK4 steps per half tick ``substeps``; in the force
+    task, whether the loop feeds the measured contact force's rate forward (``contact_rate``,
+    a backward difference over a tick; false: the force held over the tick)."""
 
     pole: float = 6.0
     rate_hz: float = 250.0
     substeps: int = 4
+    contact_rate: bool = True
 
     def check(self, dt: float | None = None) -> None:
         """:class:`ConfigError` naming the first key out of its range; with ``dt`` (s), also
@@ -765,6 +768,9 @@ _KEY_DOCS: dict[str, tuple[str, str]] = {
                                 "1 / (dt times a whole number), <= 10000"),
     "px4_outer.substeps": ("-", "quad-io-px4: RK4 steps of the mirror per half tick, in "
                                 "[1, 100]"),
+    "px4_outer.contact_rate": ("-", "quad-io-px4, force task: feed the measured contact "
+                                    "force's rate forward (backward difference over a tick; "
+                                    "false: the force held)"),
     "arm.line": ("m", "aerial manipulator: the end effector's straight move (world)"),
     "arm.line_start": ("s", "when the move starts"),
     "arm.line_duration": ("s", "how long it lasts (minimum-snap, rest to rest), > 0"),

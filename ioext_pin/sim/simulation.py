@@ -147,7 +147,7 @@ def build_controller(name: str, setup: Setup | Scenario) -> Controller:
     force_sensor = scenario.force_task.force_sensor or not scenario.reference.needs_wall
     rho = problem.defined_relative_degree()
     if name == QuadIOPx4Controller.name:
-        return QuadIOPx4Controller(model, scenario.reference, None, tip, internal=internal,
+        return QuadIOPx4Controller(model, scenario.reference, wall, tip, internal=internal,
                                    force_sensor=force_sensor, settings=scenario.px4_outer)
     if CONTROLLERS[name] is QuadController:
         L2 = scenario.gains.row("vz", rho[vz])[-1]
