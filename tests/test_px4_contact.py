@@ -115,7 +115,8 @@ def test_outputs_are_polynomials_with_a_contact_force_ramp(pair) -> None:
     output of the flown composite (the contact in its vector field) is a polynomial of degree
     ``rho_i`` in time with top coefficient ``w_i / rho_i!`` (a fit to 81 samples over 0.1 s of
     DOP853 flight); with the contact-free ``l`` instead, or with the force's rate left out of
-    it, the fit (over 0.05 s) misses it (the contact moment reaches the outputs before the inputs do)."""
+    it, the fit (over 0.05 s) misses it (the contact moment reaches the outputs before the
+    inputs do)."""
     import casadi as ca
 
     free, contact = pair

@@ -162,8 +162,8 @@ def test_force_task_controller() -> None:
 @pytest.mark.slow
 def test_force_task_over_px4_touches_and_pushes() -> None:
     """Scenario 2's force task over PX4, noise off, 16 s: the approach slows to the wall, the
-    tool touches it after 11-13 s, and from 1.5 to 3.5 s later pushes with 3-8 N (5 N set) while roll
-    stays below 2 deg (the contact moment fed forward with its rate; with
+    tool touches it after 11-13 s, and from 1.5 to 3.5 s later pushes with 3-8 N (5 N set)
+    while roll stays below 2 deg (the contact moment fed forward with its rate; with
     ``px4_outer.contact_rate = false`` roll passes 4 deg). (It does not settle: the contact
     mode grows and the run later loses the wall, docs/flightlogs-px4.md.)"""
     quiet = ["duration=16", "noise=false", "ref_perturbation=false"]
