@@ -19,7 +19,7 @@ at the first bad step, so a saved run never contains NaN.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -245,6 +245,8 @@ class SimResult:
     status : the run's status in the vocabulary of :mod:`ioext_pin.sim.status` (``completed``,
         ``diverged ...``, ``stopped by limits.X ...``, ``infeasible: ...``, ``singular ...``).
     config : the full configuration of the run (platform files, controller, scenario, seed, ...).
+    usage : (init only) the rows of :func:`actuator_usage` of ``rotor_thrust`` when the caller
+        has them already (a completed run judged for feasibility); computed on demand otherwise.
     """
 
     t: np.ndarray
@@ -264,8 +266,9 @@ class SimResult:
     config: dict[str, Any] = field(default_factory=dict)
     v1: np.ndarray | None = None
     internal_reference: np.ndarray | None = None
+    usage: InitVar[list[dict[str, Any]] | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, usage: list[dict[str, Any]] | None) -> None:
         t = np.asarray(self.t, dtype=float)
         if t.ndim != 1:
             raise SimulationError(f"SimResult.t must be one-dimensional, has shape {t.shape}")
@@ -295,6 +298,8 @@ class SimResult:
                 raise SimulationError(f"SimResult.{name} has {value.shape[1]} columns, "
                                       f"{width} {what}")
         object.__setattr__(self, "rotor_limits", np.asarray(self.rotor_limits, dtype=float))
+        if usage is not None:           # the cache of _usage (cached_property's own slot)
+            self.__dict__["_usage"] = usage
 
     @property
     def completed(self) -> bool:
@@ -348,10 +353,15 @@ class SimResult:
                        "mean_last_10s": float(mean_tail[i]) if covers else None}
                 for i, name in enumerate(self.output_names)}
 
+    @cached_property
+    def _usage(self) -> list[dict[str, Any]]:
+        return actuator_usage(self.rotor_thrust, self.rotor_limits, self.rotor_names)
+
     def actuators(self) -> list[dict[str, Any]]:
         """Per rotor (legacy then auxiliary): range, peak demanded thrust and the fraction of
-        samples outside the range (:func:`actuator_usage`)."""
-        return actuator_usage(self.rotor_thrust, self.rotor_limits, self.rotor_names)
+        samples outside the range (:func:`actuator_usage`; one pass per run, fresh rows per
+        call)."""
+        return [row | {"range": list(row["range"])} for row in self._usage]
 
     def summary(self) -> dict[str, Any]:
         """The JSON record of the run used by the CLI (``controller``, ``status``, ``t_end``,

@@ -377,11 +377,10 @@ class Simulator:
             stream.arrays(m) if stream is not None else
             {"x": xs[:m, :n]} | {name: recs[:m, columns]
                                  for name, columns in self.layout.fields.items()})
-        status = check.status
+        status, usage = check.status, None
         if check.bad is None:         # a completed run: is its thrust demand within reach?
-            status = feasibility_status(actuator_usage(arrays["rotor_thrust"], params.limits,
-                                                       params.rotor_names),
-                                        scenario.limits) or status
+            usage = actuator_usage(arrays["rotor_thrust"], params.limits, params.rotor_names)
+            status = feasibility_status(usage, scenario.limits) or status
             reason = self.controller.undefined_reason()
             if reason is not None and status == "completed":
                 status = f"undefined: {reason}"
@@ -389,7 +388,8 @@ class Simulator:
         result = SimResult(**arrays, status=status, state_names=params.state_names,
                            output_names=self.controller.model.problem.output_names,
                            rotor_names=params.rotor_names, rotor_limits=params.limits,
-                           config=self._config(setup, seed, params, delta_J, channel_q))
+                           config=self._config(setup, seed, params, delta_J, channel_q),
+                           usage=usage)
         if stream is not None:
             stream.finish(result)
         elif run_file is not None:
