@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.systems import derivative_name
-from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
+from ioext_pin.engine.tracking import tracking_law_fn
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.export.controller import Status
 from ioext_pin.export.outer_loop import DEFAULT_MAX_CONDITION, condition_1
@@ -42,7 +42,7 @@ from ioext_pin.export.px4_adapter import (
 )
 from ioext_pin.px4.composite import Px4CompositeProblem
 from ioext_pin.px4.loop import ENU_TO_NED
-from ioext_pin.px4.outer_loop import Px4OuterLoop, mirror_step
+from ioext_pin.px4.outer_loop import Px4OuterLoop, mirror_step, pole_gains
 
 __all__ = ["ExactLoop", "exact_loop", "ExactPx4Adapter", "ExactStep", "N_SENT"]
 
@@ -91,13 +91,6 @@ class ExactLoop:
                 "instructions": self.tick.n_instructions(), "composite": c.description}
 
 
-def _gains(composite: Px4CompositeProblem, pole: float) -> TrackingGains:
-    """Gains of ``(s + pole)^rho_i`` per output (Px4OuterLoop's)."""
-    return TrackingGains(composite.output_names, tuple(
-        tuple(float(c) for c in np.poly(np.full(r, -pole))[1:][::-1])
-        for r in composite.defined_relative_degree()))
-
-
 def exact_loop(composite: Px4CompositeProblem, period: float, pole: float, substeps: int = 4,
                max_condition: float = DEFAULT_MAX_CONDITION) -> ExactLoop:
     """The functions of :class:`ExactLoop` for ``composite`` (ConfigError on bad settings)."""
@@ -121,7 +114,7 @@ def exact_loop(composite: Px4CompositeProblem, period: float, pole: float, subst
     m = ca.vertcat(*[index.get(i, mirror[i]) for i in range(composite.n)])
     n_yd = sum(r + 1 for r in composite.defined_relative_degree())
     yd = ca.SX.sym("yd", n_yd)
-    w = tracking_law_fn(_gains(composite, pole))(yd, composite.output_derivatives_fn(m),
+    w = tracking_law_fn(pole_gains(composite, pole))(yd, composite.output_derivatives_fn(m),
                                                  ca.SX(0, 1))[0]
     u = composite.compensator_fn(m, w)
     mid, end = mirror_step(composite, float(period), int(substeps))(m, u)
@@ -201,7 +194,7 @@ class ExactPx4Adapter:
             return self._safe(e, Status.NON_FINITE)
         self.thrust.update(t, float(e[13]))
         core = core_state(e, self.thrust.f3, self.thrust.df3)
-        x = np.concatenate([core[:14], core[14:14 + 2 * k]])
+        x = core[:14 + 2 * k]
         if self.outer is None:
             self.outer = Px4OuterLoop(self.loop.composite, x, period, self.loop.pole,
                                       self.loop.substeps)

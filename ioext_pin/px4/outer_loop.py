@@ -35,7 +35,14 @@ from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.px4.composite import CONTACT_RATE_STATES, CONTACT_STATES, Px4CompositeProblem
 from ioext_pin.px4.loop import ENU_TO_NED
 
-__all__ = ["Px4OuterLoop", "Px4Setpoints", "mirror_step"]
+__all__ = ["Px4OuterLoop", "Px4Setpoints", "mirror_step", "pole_gains"]
+
+
+def pole_gains(problem: Px4CompositeProblem, pole: float) -> TrackingGains:
+    """The tracking gains of ``(s + pole)^rho_i`` per output (``pole`` in 1/s)."""
+    return TrackingGains(problem.output_names, tuple(
+        tuple(float(c) for c in np.poly(np.full(r, -pole))[1:][::-1])
+        for r in problem.defined_relative_degree()))
 
 
 def mirror_step(problem: Px4CompositeProblem, period: float, substeps: int) -> ca.Function:
@@ -96,10 +103,7 @@ class Px4OuterLoop:
         mirror[names.index("vint_d")] = 0.0
         self.mirror = mirror
         self.rho = problem.relative_degree
-        gains = TrackingGains(problem.output_names, tuple(
-            tuple(float(c) for c in np.poly(np.full(r, -self.pole))[1:][::-1])
-            for r in self.rho))
-        self._law = tracking_law_fn(gains)
+        self._law = tracking_law_fn(pole_gains(problem, self.pole))
         self._advance = mirror_step(problem, self.period, substeps)
         self._aux = [names.index(derivative_name(c, lvl)) for lvl in (0, 1)
                      for c in problem.aux_channel_names]
