@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from ioext_pin.escape import c_comment, markdown_code, markdown_text, toml_string
 from ioext_pin.export.outer_loop import OuterLoop, output_unit, slot_unit
 from ioext_pin.export.px4_adapter import platform_of
@@ -105,7 +107,7 @@ def exact_files(law: OuterLoop, directory: Path, values: dict[str, str], platfor
     k = loop.n_aux
     width = records.shape[1]               # ..., f3, df3, mirror (n), f3_true, df3_true
     f3_est, f3_true = records[:, width - loop.composite.n - 4], records[:, width - 2]
-    ok = valid & (records[:, 0] > 0.1) & (f3_true == f3_true)
+    ok = valid & (records[:, 0] > 0.1) & ~np.isnan(f3_true)
     f3_error = float(abs(f3_est[ok] - f3_true[ok]).max(initial=0.0))
     c = loop.composite
     rotors = list(c.auxiliary_rotor_names)

@@ -85,9 +85,9 @@ def exact_flights(scenarios: list[tuple[str, float | None]], overrides: list[str
         if loop is None:
             loop = exact_loop(composite, ticks * dt, settings.pole, settings.substeps,
                               max_condition)
-        elif composite.description != loop.composite.description or (
-                settings.pole, ticks * dt, settings.substeps) != (loop.pole, loop.period,
-                                                                  loop.substeps):
+        elif (composite.description != loop.composite.description
+              or (settings.pole, settings.substeps) != (loop.pole, loop.substeps)
+              or not math.isclose(ticks * dt, loop.period, rel_tol=1e-12)):
             raise ConfigError(f"{scenario}: its exact loop is not the first scenario's")
         run = simulate(setup)
         rows = np.arange(0, len(run.t) - 1, ticks)      # the last sample has no step

@@ -41,7 +41,7 @@ import numpy as np
 from ioext_pin.engine.tracking import TrackingGains
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.px4.composite import Px4CompositeProblem, build_composite
-from ioext_pin.px4.outer_loop import Px4OuterLoop
+from ioext_pin.px4.outer_loop import Px4OuterLoop, pole_gains
 from ioext_pin.sim.controllers import Controller, _Outer
 from ioext_pin.sim.px4_step import Px4Step, slot_offsets
 from ioext_pin.sim.scenario import Px4Outer
@@ -94,10 +94,7 @@ class QuadIOPx4Controller(Controller):
 
     def tracking_gains(self) -> TrackingGains:
         """The loop's tracking gains: ``(s + pole)^rho_i`` on every composite output."""
-        problem = self.composite()
-        return TrackingGains(problem.output_names, tuple(
-            tuple(float(c) for c in np.poly(np.full(r, -self.settings.pole))[1:][::-1])
-            for r in problem.relative_degree))
+        return pole_gains(self.composite(), self.settings.pole)
 
     def thrust_gain(self) -> float:
         if not self.reference.needs_wall:
