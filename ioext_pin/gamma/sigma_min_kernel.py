@@ -59,8 +59,8 @@ in Γ (5% fewer instructions, no faster), Γ of both blocks in one loop (+6 ns),
 options (no gain; reassociation moves the singular verdict, see the flags in batch.py).
 
 Uses the template's ``vd``, ``vl``, ``L``, ``NK``, ``NM``, ``P``, ``UNROLL``, ``EACH``,
-``vrsqrt``, ``vblend``, ``any_lane``, ``householder_qr``, ``PERM_ROW``/``PERM_COL`` and
-``block_svals``; ``@RTOL@`` is replaced by the generator.
+``SUM2``, ``vrsqrt``, ``vsqrt``, ``vblend``, ``any_lane``, ``householder_qr``,
+``PERM_ROW``/``PERM_COL`` and ``block_svals``; ``@RTOL@`` is replaced by the generator.
 """
 
 __all__ = ["SIGMA_MIN_SOURCE"]
