@@ -12,7 +12,6 @@ from the venv and that no ``sys.path`` entry lies in the source tree.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -30,10 +29,11 @@ def run_clean(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.Com
 
 
 def strict_json(text: str) -> Any:
-    """``text`` parsed as strict JSON (no NaN or Infinity)."""
-    def refuse(name: str):
-        raise ValueError(f"not strict JSON: {name}")
-    return json.loads(text, parse_constant=refuse)
+    """``text`` parsed as strict JSON (no NaN or Infinity:
+    :func:`ioext_pin.outputs.strict_json_loads`)."""
+    from ioext_pin.outputs import strict_json_loads
+
+    return strict_json_loads(text)
 
 
 def build_wheel(folder: Path) -> Path:
