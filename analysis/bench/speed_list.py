@@ -98,18 +98,6 @@ def row(figure: str, measured: float, unit: str, goal: float, detail: str, judge
     return Figure(figure, float(measured), unit, goal, at_most, met, detail)
 
 
-def cpu_model() -> str:
-    """The CPU's model name from ``/proc/cpuinfo`` (``unknown`` without it)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name":
-                return value.strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
 @contextlib.contextmanager
 def environment(**values: str | None) -> Iterator[None]:
     """``os.environ`` with ``values`` set (``None``: removed), restored after."""
@@ -268,8 +256,9 @@ def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+    from ioext_pin.export.cost import cpu_model
     from ioext_pin.instruction_set import detected_instruction_set
-    from ioext_pin.outputs import write_atomic
+    from ioext_pin.outputs import strict_json_dumps, write_atomic
 
     sizes, judged = (QUICK, False) if args.quick else (Sizes(), True)
     before, w0 = os.getloadavg(), time.perf_counter()
@@ -307,7 +296,7 @@ def main() -> None:
               "seconds": time.perf_counter() - w0, "sizes": asdict(sizes),
               "figures": [asdict(r) for r in rows]}
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(args.json, json.dumps(report, indent=1, allow_nan=False) + "\n")
+    write_atomic(args.json, strict_json_dumps(report, indent=1) + "\n")
     print(f"wrote {args.json}")
 
 
