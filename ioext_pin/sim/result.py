@@ -429,7 +429,7 @@ class SimResult:
             return cls(**fields, status=_text(data, "status"), config=config,
                        state_names=_strings(data, "state_names"),
                        output_names=_strings(data, "output_names"),
-                       rotor_names=names, rotor_limits=limits)
+                       rotor_names=names, rotor_limits=limits, usage=None)
         except (ValueError, ConfigError, SimulationError) as exc:
             problem = str(exc).removeprefix("SimResult.")
             raise SimulationError(f"{path}: not a run file ({problem})") from None
