@@ -129,9 +129,10 @@ class RunFigureStream:
         ``offset`` (the simulator's reusable buffers: read here, not kept)."""
         self._take()
         force = force_magnitude(recs[:, self._fields["contact_force"]])
-        self._pending = offset, np.stack(
-            [s.values(xs, lambda name: recs[:, self._fields[name]]) for s in self.series]
-            + [force])                                       # (lines + 1, m)
+        self._pending = offset, np.stack(                    # (lines + 1, m); |F| once
+            [force if s.field == "force" else
+             s.values(xs, lambda name: recs[:, self._fields[name]]) for s in self.series]
+            + [force])
 
     def finish(self, rows: int) -> None:
         """The run kept its first ``rows`` samples."""
