@@ -9,6 +9,8 @@ They are checked against ``pinocchio.aba`` in ``tests/test_rigid_body.py``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import casadi as ca
 
 __all__ = [
@@ -16,6 +18,7 @@ __all__ = [
     "euler_rate_matrix",
     "euler_rates",
     "newton_euler",
+    "contact_accelerations",
 ]
 
 
@@ -92,3 +95,14 @@ def newton_euler(
     acc_com = ca.mtimes(rotation, force_body) / mass - ca.vertcat(0, 0, gravity)
     transport = ca.cross(omega_dot, com) + ca.cross(omega, ca.cross(omega, com))
     return acc_com - ca.mtimes(rotation, transport), omega_dot
+
+
+def contact_accelerations(mass: float | ca.SX, inertia_com: ca.SX | ca.DM, rotation: ca.SX,
+                          force: ca.SX, tip: Iterable[float]) -> tuple[ca.SX, ca.SX]:
+    """What a contact force ``force`` (N, world frame, on the body at the body-frame point
+    ``tip`` about the CoM, m) adds to the accelerations: the world-frame ``F / m`` (m/s^2) and
+    the body-frame ``J^-1 (tip x R^T F)`` (rad/s^2) of the wrench ``(R^T F, tip x R^T F)``
+    (:func:`newton_euler` without gravity and gyroscopic term: those are the body's own)."""
+    force_body = ca.mtimes(rotation.T, force)
+    return newton_euler(mass, ca.DM.zeros(3), inertia_com, 0.0, rotation, ca.SX.zeros(3),
+                        force_body, ca.cross(ca.DM([float(v) for v in tip]), force_body))

@@ -73,7 +73,7 @@ from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.errors import ConfigError
 from ioext_pin.platforms.model import Platform
 from ioext_pin.platforms.quadrotor import aux_channel_names, default_envelope, rigid_body_plant
-from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
+from ioext_pin.platforms.rigid_body import contact_accelerations, rotation_rpy
 from ioext_pin.px4.loop import ENU_TO_NED, FLU_TO_FRD, Airframe, Px4Loop
 from ioext_pin.px4.parameters import Px4Parameters
 from ioext_pin.px4.stages import ONE_G
@@ -376,11 +376,9 @@ def _contact_rates(platform: Platform, z: ca.SX, force: ca.SX,
     about the CoM) adds to the 12 rigid-body states' derivative: ``F / m`` to the velocity,
     ``J^-1 (tip x R^T F)`` to the body rates (no gravity, no gyroscopic term: those are the
     vehicle's own)."""
-    R = rotation_rpy(z[6:9])
-    force_body = ca.mtimes(R.T, force)
-    acc, alpha = newton_euler(float(platform.mass), ca.DM.zeros(3),
-                              ca.DM(np.asarray(platform.inertia, float)), 0.0, R,
-                              ca.SX.zeros(3), force_body, ca.cross(ca.DM(tip), force_body))
+    acc, alpha = contact_accelerations(float(platform.mass),
+                                       ca.DM(np.asarray(platform.inertia, float)),
+                                       rotation_rpy(z[6:9]), force, tip)
     return ca.vertcat(ca.SX.zeros(3), acc, ca.SX.zeros(3), alpha)
 
 

@@ -57,7 +57,7 @@ import numpy as np
 from ioext_pin.engine.theorem import IOExtProblem
 from ioext_pin.engine.tracking import TrackingGains, tracking_law_fn
 from ioext_pin.errors import ConfigError
-from ioext_pin.platforms.rigid_body import newton_euler, rotation_rpy
+from ioext_pin.platforms.rigid_body import contact_accelerations, rotation_rpy
 from ioext_pin.sim.contact import Wall
 from ioext_pin.sim.internal import InternalSpec, assignment_for, internal_controller_function
 from ioext_pin.sim.model import Model
@@ -118,11 +118,9 @@ def contact_feedforward(model: Model, x: ca.SX, contact_force: ca.SX, tip: np.nd
     problem = model.problem
     names = problem.state_names
     i_rpy, i_v, i_w = names.index("phi"), names.index("vx"), names.index("wx")
-    R = rotation_rpy(x[i_rpy:i_rpy + 3])
-    force_body = ca.mtimes(R.T, contact_force)
     platform = model.platform
-    acc, alpha = newton_euler(platform.mass, ca.DM.zeros(3), ca.DM(platform.inertia), 0.0, R,
-                              ca.SX.zeros(3), force_body, ca.cross(ca.DM(tip), force_body))
+    acc, alpha = contact_accelerations(platform.mass, ca.DM(platform.inertia),
+                                       rotation_rpy(x[i_rpy:i_rpy + 3]), contact_force, tip)
     entries = [ca.SX(0.0)] * problem.n
     for k in range(3):
         entries[i_v + k], entries[i_w + k] = acc[k], alpha[k]
