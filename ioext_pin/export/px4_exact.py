@@ -198,10 +198,7 @@ class ExactPx4Adapter:
         if self.outer is None:
             self.outer = Px4OuterLoop(self.loop.composite, x, period, self.loop.pole,
                                       self.loop.substeps)
-        trial = self.outer.mirror.copy()
-        trial[:12] = x[:12]
-        trial[list(self.loop.aux_index)] = x[14:14 + 2 * k]
-        cond = float(self._cond(trial))
+        cond = float(self._cond(self.outer.measured(x)))
         if not cond <= self.loop.max_condition:
             return self._safe(e, Status.SINGULAR)
         before = self.outer.mirror.copy()

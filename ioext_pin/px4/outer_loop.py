@@ -112,6 +112,20 @@ class Px4OuterLoop:
         self._fc = [names.index(n) for n in CONTACT_STATES + CONTACT_RATE_STATES
                     if n in names]
 
+    def measured(self, x: np.ndarray, contact_force: np.ndarray | None = None,
+                 contact_rate: np.ndarray | None = None) -> np.ndarray:
+        """A copy of the mirror with what a tick measures put in (:meth:`tick`'s ``x``,
+        ``contact_force``, ``contact_rate``): the 12 rigid-body states, the auxiliary thrusts
+        and their rates (its own commands), the contact force and its rate."""
+        mirror = self.mirror.copy()
+        x = np.asarray(x, float)
+        mirror[:12] = x[:12]                              # measured; the rest is the mirror's
+        mirror[self._aux] = x[14:14 + len(self._aux)]     # the aux thrusts: its own commands
+        if self._fc:
+            mirror[self._fc] = np.concatenate([np.zeros(3) if v is None else np.asarray(v, float)
+                                               for v in (contact_force, contact_rate)])
+        return mirror
+
     def tick(self, x: np.ndarray, yd: np.ndarray,
              integrals: tuple[np.ndarray, np.ndarray] | None = None,
              contact_force: np.ndarray | None = None,
@@ -123,13 +137,8 @@ class Px4OuterLoop:
         contact force (N, world, on the vehicle) and ``contact_rate`` its rate (N/s), for a
         composite with contact states (None: zero). Raises
         :class:`~ioext_pin.errors.SingularityError` where Γ of the mirror's state is singular."""
-        mirror, names = self.mirror, self.names
-        x = np.asarray(x, float)
-        mirror[:12] = x[:12]                              # measured; the rest is the mirror's
-        mirror[self._aux] = x[14:14 + len(self._aux)]     # the aux thrusts: its own commands
-        if self._fc:
-            mirror[self._fc] = np.concatenate([np.zeros(3) if v is None else np.asarray(v, float)
-                                               for v in (contact_force, contact_rate)])
+        mirror, names = self.measured(x, contact_force, contact_rate), self.names
+        self.mirror = mirror
         if integrals is not None:
             for key, vec in zip(("vint", "rint"), integrals):
                 for a, v in zip("ned" if key == "vint" else "xyz", vec):
