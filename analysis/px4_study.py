@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ioext_pin.outputs import strict_json_dumps, write_atomic
 from ioext_pin.sim import simulate
 from ioext_pin.sim.result import SimResult
 from ioext_pin.studies.setup import load_scenario
@@ -148,7 +149,7 @@ def main(seeds: int = 3, only: tuple[str, ...] = SCENARIOS) -> dict[str, object]
             "force_task": {"common": FORCE, "per_controller": FORCE_CONTROLLERS,
                            "hold_delay": HOLD_DELAY},
             "seeds": list(range(seeds)), "runs": rows}
-    (OUT / "px4_study.json").write_text(json.dumps(data, indent=2))
+    write_atomic(path, strict_json_dumps(data, indent=2))      # the rows read back above
     plot(data)
     return data
 
