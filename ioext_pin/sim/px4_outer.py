@@ -161,6 +161,8 @@ class Px4OuterStep:
         self.acc_slots = [int(starts[problem.output_names.index(n)]) + 1
                           for n in ("vx", "vy", "vz")]
         self.jerk_slots = [i + 1 for i in self.acc_slots]
+        self.snap_slots = [i + 2 for i in self.acc_slots]
+        self.damping = float(getattr(controller.reference, "contact_damping", 0.0))
         self.last_fc: np.ndarray | None = None
 
     def __call__(self, t: float, x: np.ndarray, z: np.ndarray, delta: np.ndarray,
@@ -184,6 +186,8 @@ class Px4OuterStep:
                 n, mass = self.normal, problem.platform.mass
                 yd[self.acc_slots] += n * (n @ fc) / mass
                 yd[self.jerk_slots] += n * (n @ rate) / mass
+                if n @ fc < 0.0:        # pushing: the damping's share of the true jerk
+                    yd[self.snap_slots] -= self.damping / mass * n * (n @ rate) / mass
             try:
                 sp = self.outer.tick(x, yd, contact_force=fc, contact_rate=rate)
             except SingularityError as exc:
