@@ -86,7 +86,8 @@ def force_metrics(run: SimResult) -> dict[str, object]:
                               "rms_force_error": None, "worst_force_error": None}
     if held["hold_window_s"] is not None:
         window = run.t >= held["hold_window_s"][0]
-        err = run.contact_normal_force[window] - force
+        normal = np.asarray(run.config["wall"]["normal"], float)
+        err = -run.contact_force[window] @ normal - force          # F_n, not |F| (friction)
         out.update(rms_force_error=float(np.sqrt(np.mean(err ** 2))),
                    worst_force_error=float(np.abs(err).max()))
     return out

@@ -23,6 +23,7 @@ from ioext_pin.sim import simulate
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.simulation import build_controller
 from ioext_pin.studies.setup import load_scenario
+from ioext_pin.studies.statistics import force_task_metrics
 
 PX4 = ['internal={kind="px4", parameters={MPC_USE_HTE=0}}']
 
@@ -161,22 +162,22 @@ def test_force_task_controller() -> None:
 
 
 @pytest.mark.slow
-def test_force_task_over_px4_touches_and_pushes() -> None:
-    """Scenario 2's force task over PX4, noise off, 16 s: the approach slows to the wall, the
-    tool touches it after 11-13 s, and from 1.5 to 3.5 s later pushes with 3-8 N (5 N set)
-    while roll stays below 2 deg (the contact moment fed forward with its rate; with
-    ``px4_outer.contact_rate = false`` roll passes 4 deg). (It does not settle: the contact
-    mode grows and the run later loses the wall, docs/flightlogs-px4.md.)"""
-    quiet = ["duration=16", "noise=false", "ref_perturbation=false"]
-    run = simulate(load_scenario("scenario2", [*FORCE, *quiet]))
+def test_force_task_over_px4_holds_the_wall() -> None:
+    """Scenario 2's force task over PX4, noise off, 30 s: the approach slows to the wall, the
+    tool touches it after 11-13 s, and from 3 s later to the end holds the normal force within
+    10 % of 5 N (``force_task_metrics``' ``held``) while roll stays below 2 deg (the contact
+    moment fed forward with its rate; with ``px4_outer.contact_rate = false`` roll passes 4
+    deg within 16 s). Without the damping's share of the contact rate in the order-3 slot the
+    23 rad/s contact mode grew and the wall was lost at 20 s (docs/flightlogs-px4.md)."""
+    quiet = ["noise=false", "ref_perturbation=false"]
+    run = simulate(load_scenario("scenario2", [*FORCE, *quiet, "duration=30"]))
     assert run.status == "completed"
-    first = run.t[np.argmax(run.in_contact)]
-    assert run.in_contact.any() and 11.0 < first < 13.0
-    push = (run.t > first + 1.5) & (run.t < first + 3.5)
-    fn = run.contact_normal_force[push]
-    assert 3.0 < fn.min() and fn.max() < 8.0
-    assert np.degrees(np.abs(run.x[:, 6])).max() < 2.0
-    held = simulate(load_scenario("scenario2", [*FORCE, *quiet, "px4_outer.contact_rate=false"]))
+    metrics = force_task_metrics(run, 5.0, hold_delay=3.0)
+    assert 11.0 < metrics["t_first_contact"] < 13.0
+    assert metrics["held"] and run.in_contact[run.t >= metrics["t_first_contact"] + 3.0].all()
+    assert metrics["mean_force"] == pytest.approx(5.0, rel=1e-3)
+    held = simulate(load_scenario("scenario2", [*FORCE, *quiet, "duration=16",
+                                                "px4_outer.contact_rate=false"]))
     assert np.degrees(np.abs(held.x[:, 6])).max() > 4.0
 
 

@@ -22,8 +22,12 @@ force law's slots (:class:`~ioext_pin.sim.reference.ForceReference`) are the mod
 (actuator) accelerations; the composite's order-1 derivative with the contact is the vehicle's
 true acceleration, so the loop adds the measured normal force's share ``n (n . F) / m`` to the
 order-1 slots and that of its rate to the order-2 slots (the tangential contact force,
-friction, is compensated as a known input). The force's rate is the backward difference of
-the measured force over a tick (``px4_outer.contact_rate``; false: zero, the force held). Its
+friction, is compensated as a known input); in contact, the damping ``D`` the law injects
+(``- D v_n / m`` in the order-1 slot, its derivatives above) gets the rate's share of the true
+jerk in the order-3 slot, ``- D n (n . F') / m^2`` (the law has the model's jerk there; without
+it the injected damping lags the wall's 23 rad/s contact mode and grows it). The force's rate
+is the backward difference of the measured force over a tick (``px4_outer.contact_rate``;
+false: zero, the force held). Its
 thrust integral's gain is ``thrust_factor`` times the largest gain that keeps ``s^4 + L3 s^3 +
 L2 s^2 + L1 s + L1 k_T`` Hurwitz, ``(L3 L2 - L1) / L3^2`` (:func:`thrust_gain_bound`).
 """
