@@ -170,3 +170,27 @@ def test_thrust_gain_bound_is_the_hurwitz_edge() -> None:
             roots = np.roots([1.0, L3, L2, L1, L1 * k])
             assert bool(roots.real.max() < 0.0) is stable
     assert thrust_gain_bound((1296.0, 864.0, 216.0, 24.0)) == pytest.approx(7.5, rel=1e-12)
+
+
+def test_linear_contact_mode_grows_without_the_true_jerk() -> None:
+    """``analysis/px4_contact_mode.py``: along the wall normal, with the force law's order-3
+    damping term on the model's jerk, poles -6 have a growing mode at the contact's frequency
+    (the wall's stiffness by central differences of :class:`Wall`'s law at 5 N, on Scenario
+    2's plant ``quad_io_tool``; the loop moves it by under 15 %); with the true jerk every mode
+    decays, at poles 6, 8 and 12."""
+    from _analysis import analysis_module
+
+    from ioext_pin.sim.contact import Wall
+    mode = analysis_module("px4_contact_mode")
+    wall = Wall()
+    depth = (5.0 / wall.stiffness) ** (2.0 / 3.0)
+    h = 1e-6 * depth
+    stiffness = (wall.normal_force(depth + h, 0.0) - wall.normal_force(depth - h, 0.0)) / (2 * h)
+    mass = float(load_platform("quad_io_tool").mass)
+    old = np.linalg.eigvals(mode.contact_matrix(6.0, fixed=False, mass=mass))
+    top = old[np.argmax(old.real)]
+    assert top.real > 0.1
+    assert abs(top.imag) == pytest.approx(np.sqrt(stiffness / mass), rel=0.15)
+    for pole in (6.0, 8.0, 12.0):
+        fixed = mode.contact_matrix(pole, fixed=True, mass=mass)
+        assert np.linalg.eigvals(fixed).real.max() < -0.5
