@@ -20,10 +20,10 @@ The force task (``force``: Scenario 2 with ``reference.kind = "force"``, 30 s fr
 the measured contact wrench fed forward): the same three controllers, the certified Quad-IO
 with the force task's gains and integral action (``scenario2.toml``'s recipe), the PX4 ones
 with the force law's slots (``quad-io-px4``: at the composite's degrees, the contact in its
-mirror and ``l``). Metrics: status, share of the run in contact, first contact, the RMS and
-worst error of the normal force from ``reference.force`` over the hold window (3 s after the
-first contact to the end; contact lost counts as force 0), the mean force there,
-``force_task_metrics``' ``held``, max roll.
+mirror and ``l``; and ``quad-io-px4`` with poles -8, ``FORCE_EXTRA``). Metrics: status,
+share of the run in contact, first contact, the RMS and worst error of the normal force from
+``reference.force`` over the hold window (3 s after the first contact to the end; contact
+lost counts as force 0), the mean force there, ``force_task_metrics``' ``held``, max roll.
 
 Run: ``python analysis/px4_study.py [--seeds 3] [--only force] [--plot-only]``; writes
 ``analysis/out/px4_study/px4_study.json`` and ``px4_study.png``.
@@ -54,6 +54,8 @@ FORCE = ['reference.kind="force"', "initial.position=[0,18,10]", "duration=30"]
 FORCE_CONTROLLERS = {"quad over PX4": [], "quad-io-px4": [],
                      "certified quad-io": ["integral=true", "gains.velocity=[216,108,18]",
                                            "gains.attitude=[100,20]"]}
+#: the force task only: the exact loop over PX4 with poles -8 (docs/flightlogs-px4.md)
+FORCE_EXTRA = {"quad-io-px4 poles -8": ["controller=quad-io-px4", *PX4, "px4_outer.pole=8"]}
 HOLD_DELAY = 3.0
 SCENARIOS = ("scenario1", "scenario2", "force")
 
@@ -69,6 +71,8 @@ def mismatch(seed: int) -> tuple[float, float]:
 def overrides(scenario: str, label: str) -> tuple[str, list[str]]:
     """The bundled scenario and the ``--set`` overrides of one study cell."""
     if scenario == "force":
+        if label in FORCE_EXTRA:
+            return "scenario2", [*FORCE_EXTRA[label], *FORCE]
         return "scenario2", [*CONTROLLERS[label], *FORCE, *FORCE_CONTROLLERS[label]]
     return scenario, list(CONTROLLERS[label])
 
@@ -134,7 +138,7 @@ def main(seeds: int = 3, only: tuple[str, ...] = SCENARIOS) -> dict[str, object]
             dm, dJ = mismatch(seed)
             row: dict[str, object] = {"scenario": scenario, "seed": seed, "mass_mismatch": dm,
                                       "inertia_mismatch": dJ}
-            for label in CONTROLLERS:
+            for label in [*CONTROLLERS, *(FORCE_EXTRA if scenario == "force" else ())]:
                 start = time.process_time()
                 source, changes = overrides(scenario, label)
                 run = simulate(load_scenario(source, [
@@ -147,6 +151,7 @@ def main(seeds: int = 3, only: tuple[str, ...] = SCENARIOS) -> dict[str, object]
             rows.append(row)
     data = {"controllers": {k: v for k, v in CONTROLLERS.items()}, "settle": SETTLE,
             "force_task": {"common": FORCE, "per_controller": FORCE_CONTROLLERS,
+                           "force_only": FORCE_EXTRA,
                            "hold_delay": HOLD_DELAY},
             "seeds": list(range(seeds)), "runs": rows}
     (OUT / "px4_study.json").write_text(json.dumps(data, indent=2))
@@ -168,7 +173,8 @@ def plot(data: dict[str, object]) -> None:
             (axes[0], "scenario1", "rms_velocity_error", "Scenario 1: RMS |v - v_d| (m/s)"),
             (axes[1], "scenario2", "contact_time", "Scenario 2: time in contact (s)"),
             (axes[2], "force", "contact_fraction", "force task: share of the run in contact")):
-        for j, key in enumerate(CONTROLLERS):
+        keys = [*CONTROLLERS, *(FORCE_EXTRA if scenario == "force" else ())]
+        for j, key in enumerate(keys):
             for r in runs:
                 if (r["scenario"] != scenario or key not in r
                         or r[key].get(metric) is None):
@@ -176,7 +182,7 @@ def plot(data: dict[str, object]) -> None:
                 done = r[key]["status"] == "completed"
                 ax.plot(j + 0.1 * r["seed"], r[key][metric], "o", color=f"C{j}",
                         mfc=f"C{j}" if done else "none")
-        ax.set_xticks(range(len(CONTROLLERS)), list(CONTROLLERS), fontsize=8)
+        ax.set_xticks(range(len(keys)), keys, fontsize=8)
         ax.set_ylabel(label)
     axes[0].set_yscale("log")
     fig.suptitle("PX4 inside: PX4 alone, the exact outer loop, the certified Quad-IO "
