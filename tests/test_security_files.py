@@ -546,7 +546,8 @@ def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
             for p in folder.rglob("*") if p.is_file()}
 
 
-@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+@pytest.mark.parametrize("signum, code", [                # one handler for both signals
+    (signal.SIGTERM, 143), pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow)])
 def test_termination_stops_the_workers_and_writes_nothing_after(tmp_path, signum, code):
     out = tmp_path / "D"
     proc = subprocess.Popen(

@@ -469,7 +469,8 @@ def _newer_version(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
-@pytest.mark.parametrize("command", ["log", "identify"])
+@pytest.mark.parametrize("command", [                 # identify reads the log as `log` does
+    "log", pytest.param("identify", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("case", ["unknown message ids", "newer file version"])
 def test_pyulog_messages_stay_off_stdout(case, command, flight_topics, tmp_path, capsys):
     """pyulog prints its warnings ("no subscription found for message id ...", "unknown file
