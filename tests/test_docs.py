@@ -25,6 +25,8 @@ def _missing_doc_tools() -> list[str]:
             if importlib.util.find_spec(name) is None]
 
 
+# the whole site built by mkdocs (~3 s): in make test-slow; the fast tests below check the pages
+@pytest.mark.slow
 def test_docs_build_strict(tmp_path: Path) -> None:
     missing = _missing_doc_tools()
     if missing:
