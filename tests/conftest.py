@@ -41,15 +41,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Modules holding a long test (marked ``slow``) run first, in their own order, so that the
     two workers of ``make test`` (``-n 2 --dist loadgroup``) end together instead of one
     finishing a long test alone; the tests of the headless Chromium share one worker (one
-    browser launch), and so do the tests of the installed wheel (one build) and, otherwise,
-    the tests of one module (its module-scoped fixtures are built once, not once per worker)."""
+    browser launch), and so do the tests of the installed wheel (one build)."""
     for item in items:
         if item.get_closest_marker("browser"):
             item.add_marker(pytest.mark.xdist_group("chromium"))
         elif "wheel" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("wheel"))
-        elif not item.get_closest_marker("xdist_group"):    # a module's fixtures built once
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     long_modules = {item.module for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.module not in long_modules)        # a stable sort
 

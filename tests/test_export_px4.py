@@ -105,6 +105,7 @@ def test_motor_model_against_an_ode_solver() -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-certified-export")   # one exported fixture
 def test_make_test_runs_the_adapter_against_python(exported) -> None:
     """``make -C DIR test`` builds both programs and the adapter's test passes: every status and
     output of the C adapter equals the Python adapter's to 1e-12 of the vector's size (12 digits)
@@ -118,6 +119,7 @@ def test_make_test_runs_the_adapter_against_python(exported) -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-certified-export")   # one exported fixture
 def test_the_adapter_test_can_fail(exported, tmp_path) -> None:
     """A perturbed expected velocity (one record, 1e-9 relative) makes ``ioext_px4_test`` exit 1."""
     directory, _ = exported
@@ -136,6 +138,7 @@ def test_the_adapter_test_can_fail(exported, tmp_path) -> None:
     assert run.returncode == 1 and "setpoint[0]" in run.stderr
 
 
+@pytest.mark.xdist_group("px4-certified-export")   # one exported fixture
 def test_thrust_estimate_against_the_simulated_motor(law, exported) -> None:
     """After the first 0.1 s the motor model's f3 is within 1e-4 of the weight of the simulated
     motor state (the model is the simulator's; what remains is the set-point changing between
@@ -145,6 +148,7 @@ def test_thrust_estimate_against_the_simulated_motor(law, exported) -> None:
     assert 0.0 < summary["f3_error_newton"] < 1e-4 * platform.mass * platform.gravity
 
 
+@pytest.mark.xdist_group("px4-certified-export")   # one exported fixture
 def test_header_layout_against_the_names(law, exported) -> None:
     """``ioext_px4.h``'s auxiliary macros and the state map follow the problem's names; the
     adapter's index tables in ``ioext_px4.c`` are the Python layout's."""
@@ -257,6 +261,7 @@ struct trajectory_setpoint_s { float position[3], velocity[3], acceleration[3], 
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-certified-export")   # one exported fixture
 def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
     """The README's 250 Hz offboard call compiles (:func:`compile_offboard_snippet`)."""
     compile_offboard_snippet(exported[0], tmp_path)

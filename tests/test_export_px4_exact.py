@@ -123,6 +123,7 @@ def test_poles_and_rate_are_the_flights(tmp_path) -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-exact-export")   # one exported fixture
 def test_make_test_runs_the_exact_loop_against_python(exported) -> None:
     """``make -C DIR test`` builds the generated loop and the adapter's test passes: every status
     and output of the C equals the Python loop's to 1e-9 of the vector's size (9 digits) over the
@@ -138,6 +139,7 @@ def test_make_test_runs_the_exact_loop_against_python(exported) -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-exact-export")   # one exported fixture
 def test_the_exact_test_can_fail(exported, tmp_path) -> None:
     """A perturbed expected composite input (one record, 1e-7 relative) makes
     ``ioext_px4_test`` exit 1 naming ``u``."""
@@ -158,6 +160,7 @@ def test_the_exact_test_can_fail(exported, tmp_path) -> None:
     assert run.returncode == 1 and "u[0]" in run.stderr
 
 
+@pytest.mark.xdist_group("px4-exact-export")   # one exported fixture
 def test_header_layouts_against_the_names(exported, composite) -> None:
     """``ioext_px4.h``'s mirror, desired-slot and input macros follow the composite's names and
     orders; period and poles are the scenario's quad-io-px4 settings (250 Hz, -6)."""
@@ -178,6 +181,7 @@ def test_header_layouts_against_the_names(exported, composite) -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("px4-exact-export")   # one exported fixture
 def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
     """The README's 250 Hz offboard call of the exact loop compiles (``-Wall -Werror``) against
     stand-ins of PX4's uORB structs."""

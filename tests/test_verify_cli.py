@@ -66,6 +66,7 @@ def test_root_plots_do_not_zoom_into_numerical_splitting():
     assert imaginary_half_span(np.array([], dtype=complex)) == 1.0
 
 
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
 def test_json_report_and_files(verified, capsys):
     out, code = verified
     assert code == 0
@@ -146,6 +147,7 @@ def test_users_platform_matches_the_designed_poles(tmp_path, capsys):
     assert max_re(0.98 * k_margin) > 0.0 and max_re(1.02 * k_margin) < 0.0
 
 
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
 def test_analysis_script_short_run(tmp_path, quick_run, monkeypatch):
     """The script's tables, figures and JSON from ``verify(quick=True)`` on the bundled Quad-IO.
     That verification is the one ``ioext verify --quick`` ran (checked by
@@ -186,6 +188,7 @@ def test_unstable_loop_is_a_verdict_with_its_report(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
 
 
+@pytest.mark.xdist_group("verify-quick")   # one quick_run fixture
 def test_figures_are_labelled_and_fit_their_canvas(quick_run):
     """Every figure of ``verify`` (fixed margins, no layout engine): each plotting axes has axis
     labels with a unit; no axes' labels, ticks or title
