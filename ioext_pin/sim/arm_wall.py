@@ -357,6 +357,7 @@ class ArmWallSimulation:
         torque_limits = np.array([[-j.effort, j.effort] for j in joints])
         torques = recs[:n, sl["u"]][:, problem.p1:problem.p1 + len(joints)]
         joint_usage = actuator_usage(torques, torque_limits, tuple(j.channel for j in joints))
+        usage: list[dict[str, Any]] | None = None
         if status == "completed":
             usage = actuator_usage(recs[:n, sl["rotor_thrust"]], rotor_limits, rotor_names)
             status = (feasibility_status(usage, sc.limits)
@@ -380,7 +381,8 @@ class ArmWallSimulation:
                          rotor_thrust=recs[:n, sl["rotor_thrust"]], status=status,
                          state_names=problem.state_names, output_names=problem.output_names,
                          rotor_names=rotor_names, rotor_limits=rotor_limits, config=config,
-                         v1=recs[:n, sl["v1"]], internal_reference=recs[:n, sl["refs"]])
+                         v1=recs[:n, sl["v1"]], internal_reference=recs[:n, sl["refs"]],
+                         usage=usage)
 
 
 def contact_metrics(result: SimResult, force: float, hold_from: float,

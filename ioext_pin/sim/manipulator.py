@@ -346,6 +346,7 @@ class ArmSimulation:
         rotor_limits = np.array([[r.thrust_min, r.thrust_max] for r in limits])
         rotor_names = tuple(r.name for r in limits)
         joints = self.joint_usage(recs[:, sl["u"]], recs[:, sl["joint_torque"]])
+        usage: list[dict[str, Any]] | None = None
         if status == "completed":
             usage = actuator_usage(recs[:, sl["rotor_thrust"]], rotor_limits, rotor_names)
             status = feasibility_status(usage + joints, scenario.limits) or status
@@ -367,7 +368,8 @@ class ArmSimulation:
                          rotor_thrust=recs[:, sl["rotor_thrust"]], status=status,
                          state_names=problem.state_names, output_names=problem.output_names,
                          rotor_names=rotor_names, rotor_limits=rotor_limits, config=config,
-                         v1=recs[:, sl["v1"]], internal_reference=recs[:, sl["refs"]])
+                         v1=recs[:, sl["v1"]], internal_reference=recs[:, sl["refs"]],
+                         usage=usage)
 
     def joint_usage(self, u: np.ndarray, torques: np.ndarray) -> list[dict[str, Any]]:
         """Per joint, the rows of :func:`~ioext_pin.sim.result.actuator_usage` of the torque it
