@@ -5,6 +5,12 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-output
 
+# Python's bytecode cache (__pycache__, git-ignored) kept even where the environment sets
+# PYTHONDONTWRITEBYTECODE (container images do): the suite starts the tool in dozens of
+# subprocesses and two workers, each of which would otherwise recompile the package and re-rewrite
+# the tests' asserts on every run (~3 s a worker).
+unexport PYTHONDONTWRITEBYTECODE
+
 .PHONY: demo test test-slow test-avx2 typecheck docs install browser bench clean
 
 $(PY):

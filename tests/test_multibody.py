@@ -42,6 +42,9 @@ def _symbols(nj: int):
 
 
 def _random_state(model: pin.Model, rng: np.random.Generator):
+    # Pinocchio's generator is global: seeded from ``rng``, the states are the test's own, not
+    # whatever the worker's earlier tests drew (one such state has joint torques below 1e-2)
+    pin.seed(int(rng.integers(2**31)))
     q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
     q[:3] = rng.normal(size=3)
     return q, rng.normal(scale=1.5, size=model.nv)
