@@ -26,14 +26,22 @@ diagonal scales ``S_r``, ``S_c`` (powers of two), ``S_r Q S_r^-1`` has ``sigma_m
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
 from ioext_pin.engine.symbolic import Rewritten
 
-__all__ = ["FrameReduction", "reduce_frame", "kappa"]
+if TYPE_CHECKING:       # sympy only when a rewriting is derived
+    import sympy as sp
+
+    from ioext_pin.engine.symbolic import Frac
+
+TrigNames = dict[Any, tuple[Any, Any]]
+"""angle symbol -> (C_a, S_a) (:func:`ioext_pin.engine.symbolic.trig_symbols`)."""
+
+__all__ = ["FrameReduction", "reduce_frame", "body_matrices", "kappa"]
 
 
 @dataclass(frozen=True)
@@ -70,7 +78,12 @@ def reduce_frame(problem: Any) -> FrameReduction | None:
     return out
 
 
-def _derive(problem: Any) -> FrameReduction | None:
+def body_matrices(problem: Any) -> tuple[sp.Matrix, sp.Matrix, TrigNames] | None:
+    """``(Γ_b, Â, names)`` of ``problem`` (module docstring): sympy matrices of canonical
+    expressions in the state symbols and the ``C_a``, ``S_a`` of ``names`` (angle -> (C_a,
+    S_a)); None without a rewriting (no ``frame_rotation`` or open-loop factor, or ``R`` not
+    orthogonal). Computed in one :class:`~ioext_pin.engine.symbolic.TrigRing`: every entry
+    converted once, the products and the inverse of ``Â`` formed on reduced polynomials."""
     spec = getattr(problem, "frame_rotation", None)
     M = getattr(problem, "open_loop_M", None)
     if spec is None or M is None:
@@ -80,7 +93,7 @@ def _derive(problem: Any) -> FrameReduction | None:
         return None
     import sympy as sp
 
-    from ioext_pin.engine.symbolic import reduce_trig, to_casadi, to_sympy, trig_symbols
+    from ioext_pin.engine.symbolic import TrigRing, to_sympy, trig_symbols
 
     x = problem.system.x
     symbols = sp.symbols(list(problem.state_names))
@@ -88,21 +101,37 @@ def _derive(problem: Any) -> FrameReduction | None:
     As = to_sympy(problem.internal_A_fn, symbols)
     Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
     names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
-    reduce = np.vectorize(lambda e: reduce_trig(e, names), otypes=[object])
-    if any(e != 0 for e in reduce(np.array(Rs.T * Rs - sp.eye(len(rows)), dtype=object)).ravel()):
+    ring = TrigRing(symbols, names)
+    r = ring.matrix(Rs)
+    rt = [list(col) for col in zip(*r)]
+    gram = ring.matmul(rt, r)
+    if any(e[0] != (1 if i == j else 0) or e[1] != 1
+           for i, row in enumerate(gram) for j, e in enumerate(row)):
         return None  # not orthogonal: no rewriting
 
-    def rotated(mat: sp.Matrix) -> sp.Matrix:
-        Q = sp.eye(mat.shape[0])
-        for a, i in enumerate(rows):
-            for b, j in enumerate(rows):
-                Q[i, j] = Rs[a, b]
-        return sp.Matrix(reduce(np.array(Q.T * mat, dtype=object)))
+    def rotated(mat: sp.Matrix) -> list[list[Frac]]:
+        out = ring.matrix(mat)
+        for i, new in zip(rows, ring.matmul(rt, [out[j] for j in rows])):
+            out[i] = new
+        return [[ring.cancel(e) for e in row] for row in out]
 
     N, Ah = rotated(Ms), rotated(As)
     p1 = problem.p1
-    block = sp.eye(N.shape[1])
-    block[:p1, :p1] = Ah.inv(method="LU")
-    Gb = sp.Matrix(reduce(np.array(N * block, dtype=object)))
+    left = ring.matmul([row[:p1] for row in N], ring.inverse_matrix(Ah))
+    Gb = [head + row[p1:] for head, row in zip(left, N)]
+    return ring.to_matrix(Gb), ring.to_matrix(Ah), names
+
+
+def _derive(problem: Any) -> FrameReduction | None:
+    matrices = body_matrices(problem)
+    if matrices is None:
+        return None
+    import sympy as sp
+
+    from ioext_pin.engine.symbolic import to_casadi
+
+    Gb, Ah, names = matrices
+    symbols = sp.symbols(list(problem.state_names))
     return FrameReduction(to_casadi(Gb, symbols, names, "Gamma_body"),
-                          to_casadi(Ah, symbols, names, "internal_A_body"), rows)
+                          to_casadi(Ah, symbols, names, "internal_A_body"),
+                          tuple(int(i) for i in problem.frame_rotation[0]))
