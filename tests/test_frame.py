@@ -111,10 +111,7 @@ def _roll_by_yaw(x: ca.SX) -> ca.SX:
     return rotation_rpy(ca.vertcat(x[8], 0, 0))
 
 
-@pytest.mark.parametrize("wrong", [
-    _quarter_turn,
-    pytest.param(_roll_by_yaw, marks=pytest.mark.slow),   # state-dependent: sympy ~15 s CPU
-], ids=["quarter-turn", "R_x(psi)"])
+@pytest.mark.parametrize("wrong", [_quarter_turn, _roll_by_yaw], ids=["quarter-turn", "R_x(psi)"])
 def test_an_orthogonal_rotation_that_is_not_the_platforms_is_exact_but_useless(wrong):
     """An orthogonal matrix that is not the platform's rotation (constant, or depending on the
     state) is still exact: yaw stays in the graph, and the singular values are still Γ's."""

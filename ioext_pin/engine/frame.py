@@ -65,7 +65,7 @@ def kappa(scale: np.ndarray, rows: tuple[int, ...]) -> float:
 
 def reduce_frame(problem: Any) -> FrameReduction | None:
     """The body-frame rewriting of ``problem``'s Γ and internal A (module docstring); derived
-    once per problem (about a second of sympy) and kept on it."""
+    once per problem (some 0.05 s of sympy's polynomial rings) and kept on it."""
     cached = problem.__dict__.get("_frame_reduction", False)
     if cached is not False:
         return cached

@@ -3,12 +3,16 @@
 :func:`to_sympy` reads a one-input SX ``Function``'s instruction list into a sympy matrix in the
 state symbols, every float constant as the exact rational it stores (no rounding).
 :func:`reduce_trig` puts an expression in canonical form modulo ``cos(a)^2 + sin(a)^2 = 1`` for
-every angle ``a`` it takes the sine or cosine of (``tan = sin / cos``): over a common
-denominator, numerator and denominator are expanded in the symbols ``C_a = cos a``,
-``S_a = sin a`` and every ``S_a^k`` becomes ``S_a^(k mod 2) (1 - C_a^2)^(k // 2)``. The ring
-``Q[C, S] / (C^2 + S^2 - 1)`` has the basis ``C^i S^(0 or 1)``, so this form is unique: an
+every angle ``a`` it takes the sine or cosine of (``tan = sin / cos``): a fraction of polynomials
+in the state symbols and ``C_a = cos a``, ``S_a = sin a`` (:class:`TrigRing`, sympy's sparse
+``PolyRing`` over QQ) whose numerator has every ``S_a^k`` replaced by ``S_a^(k mod 2) (1 -
+C_a^2)^(k // 2)``, whose denominator contains no ``S_a`` (both sides multiplied by its conjugate
+``S_a -> -S_a`` otherwise), numerator and denominator divided by their gcd and normalised as
+``sp.cancel`` does. The ring ``Q[C, S] / (C^2 + S^2 - 1)`` has the basis ``C^i S^(0 or 1)``, and
+a denominator free of the ``S_a`` commutes with the reduction, so this form is unique: an
 identity such as ``R^T R = I`` reduces to exactly zero, and ``R^T (R N)`` to ``N`` (an angle
 the result no longer contains is gone from the expression graph, not only numerically).
+Products are reduced as they are formed, in the ring, never as expanded expression trees.
 
 :func:`to_casadi` turns a reduced sympy matrix back into an SX ``Function`` of ``(x, k)``:
 rational constants a double cannot hold exactly become entries of the second input ``k``, with
