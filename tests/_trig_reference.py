@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ioext_pin.engine.symbolic import to_sympy, trig_symbols
+from ioext_pin.engine.frame import sympy_inputs
+from ioext_pin.engine.symbolic import trig_symbols
 
 
 def reduce_trig(expr: sp.Basic,
@@ -41,19 +41,10 @@ def reduce_trig(expr: sp.Basic,
 def body_matrices(problem: Any) -> tuple[sp.Matrix, sp.Matrix] | None:
     """``(Γ_b, Â)`` of ``problem`` as the original ``frame._derive`` computed them (sympy
     matrices in the state symbols and ``C_a``, ``S_a``), or None where it gave no rewriting."""
-    spec = getattr(problem, "frame_rotation", None)
-    M = getattr(problem, "open_loop_M", None)
-    if spec is None or M is None:
+    inputs = sympy_inputs(problem)
+    if inputs is None:
         return None
-    rows, R = tuple(int(i) for i in spec[0]), spec[1]
-    if not rows or max(rows) >= problem.p1 or R.shape != (len(rows), len(rows)):
-        return None
-    x = problem.system.x
-    symbols = sp.symbols(list(problem.state_names))
-    Ms = to_sympy(ca.Function("M", [x], [M]), symbols)
-    As = to_sympy(problem.internal_A_fn, symbols)
-    Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
-    names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
+    rows, Ms, As, Rs, names = inputs
     reduce = np.vectorize(lambda e: reduce_trig(e, names), otypes=[object])
     if any(e != 0 for e in reduce(np.array(Rs.T * Rs - sp.eye(len(rows)), dtype=object)).ravel()):
         return None

@@ -41,7 +41,7 @@ if TYPE_CHECKING:       # sympy only when a rewriting is derived
 TrigNames = dict[Any, tuple[Any, Any]]
 """angle symbol -> (C_a, S_a) (:func:`ioext_pin.engine.symbolic.trig_symbols`)."""
 
-__all__ = ["FrameReduction", "reduce_frame", "body_matrices", "kappa"]
+__all__ = ["FrameReduction", "reduce_frame", "body_matrices", "sympy_inputs", "kappa"]
 
 
 @dataclass(frozen=True)
@@ -78,12 +78,12 @@ def reduce_frame(problem: Any) -> FrameReduction | None:
     return out
 
 
-def body_matrices(problem: Any) -> tuple[sp.Matrix, sp.Matrix, TrigNames] | None:
-    """``(Γ_b, Â, names)`` of ``problem`` (module docstring): sympy matrices of canonical
-    expressions in the state symbols and the ``C_a``, ``S_a`` of ``names`` (angle -> (C_a,
-    S_a)); None without a rewriting (no ``frame_rotation`` or open-loop factor, or ``R`` not
-    orthogonal). Computed in one :class:`~ioext_pin.engine.symbolic.TrigRing`: every entry
-    converted once, the products and the inverse of ``Â`` formed on reduced polynomials."""
+def sympy_inputs(problem: Any) -> tuple[tuple[int, ...], sp.Matrix, sp.Matrix, sp.Matrix,
+                                        TrigNames] | None:
+    """``(rows, M, A, R, names)`` of ``problem``: the rotated rows, the open-loop factor ``M``,
+    the internal ``A`` and the rotation ``R`` as sympy matrices in the state symbols
+    (:func:`~ioext_pin.engine.symbolic.to_sympy`, constants exact) and the angles' ``C_a``,
+    ``S_a``; None without ``frame_rotation`` or open-loop factor, or with rows that do not fit."""
     spec = getattr(problem, "frame_rotation", None)
     M = getattr(problem, "open_loop_M", None)
     if spec is None or M is None:
@@ -93,15 +93,31 @@ def body_matrices(problem: Any) -> tuple[sp.Matrix, sp.Matrix, TrigNames] | None
         return None
     import sympy as sp
 
-    from ioext_pin.engine.symbolic import TrigRing, to_sympy, trig_symbols
+    from ioext_pin.engine.symbolic import to_sympy, trig_symbols
 
     x = problem.system.x
     symbols = sp.symbols(list(problem.state_names))
     Ms = to_sympy(ca.Function("M", [x], [M]), symbols)
     As = to_sympy(problem.internal_A_fn, symbols)
     Rs = to_sympy(ca.Function("R", [x], [R]), symbols)
-    names = trig_symbols(sp.Tuple(*Ms, *As, *Rs))
-    ring = TrigRing(symbols, names)
+    return rows, Ms, As, Rs, trig_symbols(sp.Tuple(*Ms, *As, *Rs))
+
+
+def body_matrices(problem: Any) -> tuple[sp.Matrix, sp.Matrix, TrigNames] | None:
+    """``(Γ_b, Â, names)`` of ``problem`` (module docstring): sympy matrices of canonical
+    expressions in the state symbols and the ``C_a``, ``S_a`` of ``names`` (angle -> (C_a,
+    S_a)); None without a rewriting (:func:`sympy_inputs`, or ``R`` not orthogonal). Computed
+    in one :class:`~ioext_pin.engine.symbolic.TrigRing`: every entry converted once, the
+    products and the inverse of ``Â`` formed on reduced polynomials."""
+    inputs = sympy_inputs(problem)
+    if inputs is None:
+        return None
+    import sympy as sp
+
+    from ioext_pin.engine.symbolic import TrigRing
+
+    rows, Ms, As, Rs, names = inputs
+    ring = TrigRing(sp.symbols(list(problem.state_names)), names)
     r = ring.matrix(Rs)
     rt = [list(col) for col in zip(*r)]
     gram = ring.matmul(rt, r)
