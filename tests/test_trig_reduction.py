@@ -132,10 +132,12 @@ def test_random_trig_fractions_reduce_as_the_reference(expr):
 @_PROFILE
 @given(_polynomials(), _polynomials())
 def test_the_reduction_is_modulo_the_circle_only(p, q):
-    """Adding a multiple of ``sin^2 + cos^2 - 1`` does not change the form; the form is zero
-    exactly when the reference reduces to zero."""
+    """Adding a multiple of ``sin^2 + cos^2 - 1`` does not change the form, reducing a form
+    again gives it back, and the form is zero exactly when the reference reduces to zero."""
     unit = sp.sin(a) ** 2 + sp.cos(a) ** 2 - 1
-    assert reduce_trig(p + q * unit) == reduce_trig(p)
+    form = reduce_trig(p + q * unit)
+    assert form == reduce_trig(p)
+    assert reduce_trig(form, trig_symbols(p + q * unit)) == form       # a fixed point
     assert (reduce_trig(p - q) == 0) == (ref.reduce_trig(p - q) == 0)
 
 
