@@ -2,7 +2,7 @@
 
 :func:`certify <ioext_pin.engine.certify.certify>` looks its two
 :class:`~ioext_pin.engine.proof.ProofResult` up here before it proves (the proof is 0.5-5 CPU s
-on the bundled platforms, plus a second of sympy for the body-frame rewriting) and stores them
+on the bundled platforms, plus ~0.05 s of sympy for the body-frame rewriting) and stores them
 after. An entry is a strict-JSON file under :func:`ioext_pin.codegen.cache_directory` (the
 compiled code's cache, read and written through its ownership checks and atomically:
 :func:`~ioext_pin.codegen.read_cache_file`, :func:`~ioext_pin.codegen.write_cache_file`), named by
