@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ioext_pin.engine.frame import body_matrices, reduce_frame
-from ioext_pin.engine.symbolic import reduce_trig, to_sympy, trig_symbols
+from ioext_pin.engine.symbolic import TrigRing, reduce_trig, to_sympy, trig_symbols
 from ioext_pin.platforms.model import bundled_platform
 from ioext_pin.platforms.quadrotor import load_problem
 from ioext_pin.platforms.rigid_body import rotation_rpy
@@ -171,3 +171,19 @@ def test_what_the_ring_cannot_hold_exactly_is_refused():
     v = problem.system.x
     problem.frame_rotation = ((0, 1, 2), rotation_rpy(v[6:9]) * ca.sqrt(1 + v[0] ** 2))
     assert reduce_frame(problem) is None
+
+
+def test_the_ring_inverse_is_exact_and_refuses_a_matrix_singular_on_the_circle():
+    """``A A^-1 = I`` exactly for a matrix with a sine on its diagonal (a denominator with a
+    sine, made free of it); a matrix whose rows agree modulo the circle has no inverse."""
+    m = sp.Matrix([[sp.sin(a) + 2, sp.cos(a) * x], [sp.tan(b), 1 / (sp.cos(b) + 3)]])
+    ring = TrigRing([x], trig_symbols(m))
+    inv = ring.inverse_matrix(ring.matrix(m))
+    identity = ring.to_matrix(ring.matmul(ring.matrix(m), inv))
+    assert identity == sp.eye(2)
+    sines = {s for _, s in trig_symbols(m).values()}
+    assert not any(sp.fraction(e)[1].free_symbols & sines for e in ring.to_matrix(inv))
+    singular = sp.Matrix([[sp.sin(a) ** 2, x], [1 - sp.cos(a) ** 2, x]])
+    ring = TrigRing([x], trig_symbols(singular))
+    with pytest.raises(ZeroDivisionError):
+        ring.inverse_matrix(ring.matrix(singular))

@@ -105,10 +105,10 @@ Frac = tuple[PolyElement, PolyElement]
 class TrigRing:
     """Exact rational functions of ``symbols`` and the ``C_a``, ``S_a`` of ``names``, as pairs of
     sparse polynomials over QQ (sympy's ``PolyRing``, generators in sympy's own order, that of
-    ``sp.cancel``), kept in the canonical form of the module docstring: every denominator free of
-    the ``S_a`` (multiplied by its conjugate ``S_a -> -S_a`` otherwise), every ``S_a`` of degree
-    at most one, numerator and denominator without common factor. Products are reduced as they
-    are formed, so no ``S_a^k`` with ``k > 2`` is ever expanded."""
+    ``sp.cancel``): every result has its denominator free of the ``S_a`` (multiplied by its
+    conjugate ``S_a -> -S_a`` otherwise) and every ``S_a`` of degree at most one; :meth:`cancel`
+    removes the common factor, which gives the canonical form of the module docstring. Products
+    are reduced as they are formed, so no ``S_a^k`` with ``k > 2`` is ever expanded."""
 
     def __init__(self, symbols: Iterable[sp.Symbol],
                  names: dict[sp.Symbol, tuple[sp.Symbol, sp.Symbol]]) -> None:
@@ -127,7 +127,8 @@ class TrigRing:
 
     def from_expr(self, expr: sp.Basic) -> Frac:
         """``expr`` (+, *, integer powers of symbols, rationals and sin/cos/tan of an angle of
-        ``names``) as a canonical :data:`Frac`; ValueError on anything else."""
+        ``names``) as a :data:`Frac` reduced by :meth:`normal` (:meth:`cancel` makes it
+        canonical); subexpressions converted once; ValueError on anything else."""
         memo = self._memo
         if expr in memo:
             return memo[expr]
@@ -234,7 +235,7 @@ class TrigRing:
         constant denominator folded into the numerator (no gcd: :meth:`cancel`)."""
         num, den = frac
         den = self.reduce(den)
-        for c, s in self._pairs:
+        for _, s in self._pairs:
             if any(m[s] for m in den.itermonoms()):
                 conj = den.ring({m: -v if m[s] % 2 else v for m, v in den.items()})
                 num, den = num * conj, self.reduce(den * conj)
