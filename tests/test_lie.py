@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ioext_pin.engine.lie import LieChain, is_structural_zero, lie_derivatives
+from ioext_pin.engine.lie import LieChain, input_rows, is_structural_zero, lie_derivatives
 
 
 def _pendulum():
@@ -49,3 +49,23 @@ def test_structural_zero():
     assert is_structural_zero(ca.sin(x[0]) ** 2 + ca.cos(x[0]) ** 2 - 1)  # simplify knows this
     # numerically zero but not provably: left to the sampled test of the theorem module
     assert not is_structural_zero(ca.sin(2 * x[0]) - 2 * ca.sin(x[0]) * ca.cos(x[0]))
+
+
+def test_joint_rows_are_the_chains_rows_in_a_smaller_graph():
+    """:func:`input_rows` of three outputs sharing the dynamics against one LieChain each (the
+    independent derivation): the same values (within 4 ulps) at random states, every order
+    asked and no more, and fewer instructions than the separate chains'."""
+    x = ca.SX.sym("x", 4)
+    f = ca.vertcat(x[1], -ca.sin(x[0]) * ca.exp(x[2]), x[3], ca.cos(x[0] * x[2]))
+    G = ca.horzcat(ca.vertcat(0, 1 + x[2] ** 2, 0, 0), ca.vertcat(0, 0, 0, ca.cosh(x[1])))
+    h, orders = [x[0], x[0] + x[2], x[0] * x[2]], [4, 3, 4]
+    rows = input_rows(h, x, f, G, orders)
+    assert [len(r) for r in rows] == orders
+    chains = [LieChain(hi, x, f, G) for hi in h]
+    joint = ca.Function("j", [x], [ca.vertcat(*[r for rs in rows for r in rs])])
+    apart = ca.Function("a", [x], [ca.vertcat(*[c.inputs(k) for c, r in zip(chains, orders)
+                                                for k in range(r)])])
+    assert joint.n_instructions() < apart.n_instructions()
+    for state in np.random.default_rng(1).uniform(-1.5, 1.5, (20, 4)):
+        a, b = np.asarray(joint(state)), np.asarray(apart(state))
+        assert np.all(np.abs(a - b) <= 4 * np.finfo(float).eps * np.abs(b)), (a, b)

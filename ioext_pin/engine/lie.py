@@ -4,6 +4,9 @@ For ``x' = f(x) + G(x) u`` and a scalar output ``h(x)`` the chain ``L_f^k h`` an
 ``L_G L_f^k h = [L_g1 L_f^k h, ..., L_gp L_f^k h]`` are computed with one forward-mode
 Jacobian-vector product per order (``casadi.jtimes`` with the directions ``[f, G]``), so no full
 Jacobian of a vector field is ever formed and the expression graph stays small.
+:func:`input_rows` derives several outputs' chains together (one product per order for all of
+them): the subexpressions the chains share (the derivatives of ``f`` and ``G`` along ``f``) are
+built once, where one :class:`LieChain` per output builds them once per output.
 
 A term is *structurally zero* when CasADi's simplification reduces every entry to the constant 0
 (it folds ``0*a``, ``a-a`` and the structural zeros of sparse matrices); anything else is decided
@@ -12,15 +15,35 @@ numerically by :mod:`ioext_pin.engine.theorem` over envelope samples.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import casadi as ca
 
-__all__ = ["LieChain", "lie_derivatives", "is_structural_zero"]
+__all__ = ["LieChain", "input_rows", "lie_derivatives", "is_structural_zero"]
 
 
 def lie_derivatives(phi: ca.SX, x: ca.SX, f: ca.SX, G: ca.SX) -> tuple[ca.SX, ca.SX]:
     """``(L_f phi, L_G phi)`` of a scalar ``phi(x)``: a scalar and a ``1 x p`` row."""
     both = ca.jtimes(phi, x, ca.horzcat(f, G))
     return both[0, 0], both[0, 1:]
+
+
+def input_rows(h: Sequence[ca.SX], x: ca.SX, f: ca.SX, G: ca.SX, orders: Sequence[int]
+               ) -> list[list[ca.SX]]:
+    """``rows[i][k] = L_G L_f^k h_i`` (``1 x p``) for ``k < orders[i]``: the rows of one
+    :class:`LieChain` per output, derived with one ``jtimes`` per order over every output still
+    short of its order. Forward-mode products compute each entry by the same operations either
+    way, so the values are the chains' own; only the shared subexpressions are built once
+    (a graph a third the size for the aerial manipulators' compact chains)."""
+    drift = [ca.SX(hi) for hi in h]
+    rows: list[list[ca.SX]] = [[] for _ in h]
+    for k in range(max(orders, default=0)):
+        todo = [i for i, r in enumerate(orders) if k < r]
+        both = ca.jtimes(ca.vertcat(*[drift[i] for i in todo]), x, ca.horzcat(f, G))
+        for j, i in enumerate(todo):
+            drift[i] = both[j, 0]
+            rows[i].append(both[j, 1:])
+    return rows
 
 
 def is_structural_zero(expr: ca.SX) -> bool:

@@ -19,7 +19,8 @@ compact system's own Lie chains define Condition 1 and ``l``, and the tests comp
 - ``output_derivatives_fn``: ``x -> y_derivs`` = ``y_i^(k)`` for ``k < r_i`` (output-major),
 - ``lie_terms_fn``: ``x -> terms``: every ``L_G L_f^k h_i``, ``k < r_i``, as a flat vector
   (row-major over ``(i, k)`` blocks of ``p`` entries; the last block of each output is a row of
-  Gamma).
+  Gamma), derived for all outputs together (:func:`~ioext_pin.engine.lie.input_rows`: the
+  chains' values in a graph without their repeated subexpressions).
 
 :func:`check` decides the conditions. Condition 1 is exact: a Lie term counts as zero only when
 CasADi reduces it to the constant 0 (:func:`~ioext_pin.engine.lie.is_structural_zero`); a term
@@ -51,9 +52,9 @@ from ioext_pin.engine.conditioning import SINGULAR_RTOL, condition_number, singu
 from ioext_pin.engine.conditioning import rank as numerical_rank
 from ioext_pin.engine.envelope import Envelope
 from ioext_pin.engine.known_loop import KnownLoopSystem
-from ioext_pin.engine.lie import LieChain, is_structural_zero
+from ioext_pin.engine.lie import LieChain, input_rows, is_structural_zero
 from ioext_pin.engine.operating import SINGULAR_SIGMA, hover_state
-from ioext_pin.engine.proof import ProofBudget
+from ioext_pin.engine.proof import ProofBudget, point_values
 from ioext_pin.engine.systems import CompactSystem, InternalController
 from ioext_pin.errors import ConfigError, SingularityError
 from ioext_pin.outputs import finite_or_none
@@ -179,7 +180,8 @@ class IOExtProblem:
         self._functions["output_derivatives_fn"] = ca.Function(
             "output_derivatives", [x], [ca.vertcat(*derivs)], ["x"], ["y_derivs"])
         self.term_index = [(i, k) for i, r in enumerate(rho) for k in range(r)]
-        terms = [self.chains[i].inputs(k).T for i, k in self.term_index]
+        rows = input_rows([system.h[i] for i in range(self.p)], x, system.f, system.G, rho)
+        terms = [rows[i][k].T for i, k in self.term_index]
         self._functions["lie_terms_fn"] = ca.Function("lie_terms", [x], [ca.vertcat(*terms)],
                                                       ["x"], ["terms"])
 
@@ -719,12 +721,6 @@ class StructuralFailure:
         return f"{self.problem}: relative degrees {names}\n{self.verdict_line()}"
 
 
-def _batch(fn: ca.Function, X: np.ndarray) -> np.ndarray:
-    """Evaluate a one-input Function on the rows of ``X`` in one mapped call (N, rows, cols)."""
-    out = np.asarray(fn.map(X.shape[0])(X.T), dtype=float)
-    return out.reshape(fn.size1_out(0), X.shape[0], fn.size2_out(0)).transpose(1, 0, 2)
-
-
 def _first_nonzero(block: np.ndarray, threshold: float) -> np.ndarray:
     """Per sample: is any entry of ``block`` (N, p) above ``threshold`` (or non-finite)?"""
     return np.any(~(np.abs(block) <= threshold), axis=1)
@@ -773,7 +769,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                                  envelope.to_dict(problem))
     X = envelope.sample(problem, samples, seed)
     N, m, rho = X.shape[0], problem.m, problem.defined_relative_degree()
-    terms = _batch(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), m)
+    terms = point_values(problem.lie_terms_fn, X).reshape(N, len(problem.term_index), m)
     index = {ik: m for m, ik in enumerate(problem.term_index)}
     Gam = terms[:, [index[(i, r - 1)] for i, r in enumerate(rho)], :]
     finite = Gam[np.isfinite(Gam)]
@@ -790,7 +786,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
         while (rd == 0).any() and k < problem.n:
             pending = np.flatnonzero(rd == 0)
             fn = ca.Function("lie_term", [problem.system.x], [problem.chains[i].inputs(k)])
-            block = _batch(fn, X[pending]).reshape(pending.size, m)
+            block = point_values(fn, X[pending]).reshape(pending.size, m)
             rd[pending[_first_nonzero(block, threshold)]] = k + 1
             k += 1
         c = Counter(int(v) for v in rd)
@@ -815,7 +811,7 @@ def check(problem: IOExtProblem, envelope: Envelope | None = None, *, samples: i
                 cond1.append(Condition1Term(problem.output_names[i], jname, k, structural,
                                             value, violated, repair))
 
-    A = _batch(problem.internal_A_fn, X)
+    A = point_values(problem.internal_A_fn, X)
     cert = certify(problem, envelope, prove=prove and not any(t.violated for t in cond1),
                    budget=budget)
     hover = hover_state(problem)
