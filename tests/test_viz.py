@@ -240,3 +240,28 @@ def test_show_plays_in_a_given_visualizer_or_inline(run_pair):
     cell = inline._repr_html_()
     assert cell.startswith("<iframe srcdoc=") and "&lt;script" in cell
     assert viz.external_references(inline.page) == []
+
+
+def test_recorded_stream_is_meshcats_own_packing(run_pair):
+    """The playback page's command bytes (msgpack's C packer) equal what meshcat's own packer
+    (umsgpack) writes for the same commands: scene objects, meshes, arrays and the animation."""
+    import meshcat
+    import umsgpack
+
+    from ioext_pin.sim.result import SimResult
+    from ioext_pin.viz.export import _CommandRecorder
+
+    class Keeping(_CommandRecorder):
+        def __init__(self) -> None:
+            super().__init__()
+            self.lowered: list = []
+
+        def send(self, command) -> None:
+            super().send(command)
+            self.lowered.append(command.lower())
+
+    recorder = Keeping()
+    viz.show([SimResult.load(p) for p in run_pair], meshcat.Visualizer(window=recorder))
+    kinds = {c["type"] for c in recorder.lowered}
+    assert {"set_object", "set_animation"} <= kinds, kinds
+    assert recorder.commands == [umsgpack.packb(c) for c in recorder.lowered]

@@ -25,6 +25,25 @@ from ioext_pin.viz.scene import PlaybackOptions, SceneLayout, build_scene
 __all__ = ["playback_html", "write_playback_html", "external_references"]
 
 
+def _ext(value: Any) -> Any:
+    """meshcat's arrays (``umsgpack.Ext``) as the C packer's extension type."""
+    import msgpack
+    import umsgpack
+
+    if isinstance(value, umsgpack.Ext):
+        return msgpack.ExtType(value.type, value.data)
+    raise TypeError(f"cannot pack {type(value).__name__}")
+
+
+def _pack_command(data: Any) -> bytes:
+    """The MessagePack bytes of one lowered meshcat command: what meshcat's own packer
+    (``umsgpack``, pure Python) writes, by msgpack's C packer (the animation's keyframes are
+    millions of small values; tests compare the two byte for byte)."""
+    import msgpack
+
+    return msgpack.packb(data, default=_ext)
+
+
 class _CommandRecorder:
     """Stands in for meshcat's ``ViewerWindow``: keeps the packed command stream, no server."""
 
@@ -32,9 +51,7 @@ class _CommandRecorder:
         self.commands: list[bytes] = []
 
     def send(self, command: Any) -> None:
-        import umsgpack
-
-        self.commands.append(umsgpack.packb(command.lower()))
+        self.commands.append(_pack_command(command.lower()))
 
 
 def _viewer_bundle() -> str:
