@@ -8,6 +8,7 @@ contain the exact real result (rational arithmetic), which fails without outward
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import casadi as ca
@@ -163,3 +164,53 @@ def test_unsupported_opcode_is_refused() -> None:
     x = ca.SX.sym("x", 1)
     with pytest.raises(UnsupportedOperation, match="OP_"):
         IntervalProgram(ca.Function("f", [x], [ca.erf(x)]))
+
+
+def test_product_and_quotient_are_the_rounded_hull_of_the_corners() -> None:
+    """``*`` and ``/`` give exactly the textbook inclusion: the min and max of the four corner
+    values (all four formed and compared one by one here, in Python floats), unbounded where a
+    corner is NaN (``0 * inf``) or the divisor box holds 0, then one ulp outwards; on boxes
+    with zero, signed-zero, infinite and ordinary bounds."""
+    rng = np.random.default_rng(3)
+    pool = np.array([0.0, -0.0, np.inf, -np.inf, 1.0, -2.5, 1e-310, -1e300, 3.0, 0.5])
+    ends = np.concatenate([rng.choice(pool, (400, 4)), rng.normal(size=(400, 4))])
+    a, b = np.sort(ends[:, :2], axis=1), np.sort(ends[:, 2:], axis=1)
+    x = ca.SX.sym("x", 4)
+    fn = ca.Function("f", [x], [ca.vertcat(x[0] * x[1], x[2] / x[3])])
+    Lo, Hi = IntervalProgram(fn).evaluate(np.column_stack([a[:, 0], b[:, 0]] * 2),  # x0, x2 in a
+                                          np.column_stack([a[:, 1], b[:, 1]] * 2))
+    for k, ((a0, a1), (b0, b1)) in enumerate(zip(a, b)):
+        for j, (op, pole) in enumerate([(lambda u, v: u * v, False),
+                                        (lambda u, v: u / v if v != 0 else math.nan,
+                                         b0 <= 0.0 <= b1)]):
+            with np.errstate(all="ignore"):
+                corners = [float(np.float64(op(np.float64(u), np.float64(v))))
+                           for u in (a0, a1) for v in (b0, b1)]
+            if pole or any(math.isnan(c) for c in corners):
+                want = (-math.inf, math.inf)
+            else:
+                want = (float(np.nextafter(min(corners), -np.inf)),
+                        float(np.nextafter(max(corners), np.inf)))
+            assert (Lo[k, j, 0], Hi[k, j, 0]) == want, (k, j, a0, a1, b0, b1)
+
+
+def test_outward_rounding_is_nextafter_bit_for_bit() -> None:
+    """The rounding's one step down (and, by negation, up) equals ``numpy.nextafter`` on every
+    kind of double: 10^6 random bit patterns (every exponent, subnormals), signed zeros, the
+    smallest subnormals, the largest finite values and the infinities."""
+    from ioext_pin.engine.interval import _round
+
+    rng = np.random.default_rng(5)
+    bits = rng.integers(np.iinfo(np.int64).min, np.iinfo(np.int64).max, 10**6, dtype=np.int64)
+    big, tiny = np.finfo(float).max, np.nextafter(0.0, 1.0)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, tiny, -tiny, 2 * tiny, -2 * tiny, big, -big,
+                        np.finfo(float).tiny, -np.finfo(float).tiny, 1.0, -1.0, 0.5, -2.0])
+    x = np.concatenate([bits.view(np.float64), special])
+    x = x[~np.isnan(x)]
+    lo, hi = _round(x, x)
+    with np.errstate(over="ignore"):
+        want_lo, want_hi = np.nextafter(x, -np.inf), np.nextafter(x, np.inf)
+    assert np.array_equal(lo.view(np.int64), want_lo.view(np.int64))
+    assert np.array_equal(hi.view(np.int64), want_hi.view(np.int64))
+    nan_lo, nan_hi = _round(np.array([np.nan]), np.array([np.nan]))
+    assert nan_lo[0] == -np.inf and nan_hi[0] == np.inf   # "no information"

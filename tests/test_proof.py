@@ -281,3 +281,27 @@ def test_power_of_two_scaling_is_exact_and_rounds_only_outside_the_normal_range(
     huge = np.full((1, 3, 4), 1e300)
     lo, hi = _scaled_bounds(huge, huge, 2.0 ** 60 * np.ones(3), np.ones(4))
     assert np.all(np.isfinite(lo)) and np.all(hi == np.inf)   # overflow: never an inf lower bound
+
+
+def test_polish_runs_blas_on_one_thread_and_restores_it():
+    """The counterexample's local minimisation runs with one BLAS thread (its products are of
+    a few states) and finds the minimum of a smooth function inside its box; the pools are
+    as before afterwards."""
+    from threadpoolctl import threadpool_info
+
+    from ioext_pin.engine.proof import _polish
+
+    before = [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+    seen: list[int] = []
+
+    def sigma(x: np.ndarray) -> np.ndarray:
+        if len(seen) < 8:         # (reading the pools is slow)
+            seen.extend(pool["num_threads"] for pool in threadpool_info()
+                        if pool["user_api"] == "blas")
+        return np.sqrt(np.sum((x - [0.3, -0.2]) ** 2, axis=1) + 0.01)
+
+    x, value = _polish(sigma, np.array([[1.0, 1.0]]), np.array([-1.0, -1.0]), np.ones(2))
+    assert seen and set(seen) == {1}
+    assert np.allclose(x, [0.3, -0.2], atol=1e-4) and value == pytest.approx(0.1, rel=1e-6)
+    assert [pool["num_threads"] for pool in threadpool_info()
+            if pool["user_api"] == "blas"] == before

@@ -32,6 +32,7 @@ __all__ = ["IntervalProgram", "UnsupportedOperation", "LIBM_ULPS", "opcode_name"
 LIBM_ULPS = 8
 _EPS = np.finfo(float).eps
 _TINY = np.nextafter(0.0, 1.0)
+_MAX = float(np.finfo(float).max)
 _PI_LO = np.nextafter(math.pi, 0.0)
 _PI_HI = np.nextafter(math.pi, 4.0)
 
@@ -51,14 +52,26 @@ def opcode_name(op: int) -> str:
 
 
 def _clean(lo: np.ndarray, hi: np.ndarray) -> Pair:
-    """NaN bounds mean "no information": ``-inf`` / ``+inf``."""
-    return np.where(np.isnan(lo), -np.inf, lo), np.where(np.isnan(hi), np.inf, hi)
+    """NaN bounds mean "no information": ``-inf`` / ``+inf`` (``fmax``/``fmin`` return the
+    other operand for a NaN, and ``lo``/``hi`` unchanged otherwise)."""
+    return np.fmax(lo, -np.inf), np.fmin(hi, np.inf)
+
+
+def _down(x: np.ndarray) -> np.ndarray:
+    """``numpy.nextafter(x, -inf)`` bit for bit at a third of its cost, with NaN read as
+    ``-inf`` ("no information"). On ``y = fmax(x, -max)`` (NaN and -inf become the largest
+    negative double, whose neighbour below is -inf) the neighbour below is the bit pattern one
+    step away from zero (negative ``y``) or towards it (positive); the step gives a NaN only for
+    ``y = +0``, where ``fmin`` with ``y - tiny`` (``y`` itself for every other ``y``) answers."""
+    y = np.fmax(np.asarray(x, dtype=float), -_MAX)
+    i = y.view(np.int64)
+    return np.fmin((i - ((i >> 63) | 1)).view(np.float64), y - _TINY)
 
 
 def _round(lo: np.ndarray, hi: np.ndarray) -> Pair:
-    """One ulp outwards (correctly rounded IEEE operations)."""
-    lo, hi = _clean(lo, hi)
-    return np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+    """One ulp outwards (correctly rounded IEEE operations), NaN bounds unbounded;
+    ``nextafter(hi, inf)`` is ``-nextafter(-hi, -inf)`` (IEEE is symmetric under negation)."""
+    return _down(lo), -_down(-hi)
 
 
 def _widen(lo: np.ndarray, hi: np.ndarray) -> Pair:
@@ -81,23 +94,24 @@ def _sub(a: Pair, b: Pair) -> Pair:
     return _round(a[0] - b[1], a[1] - b[0])
 
 
+def _hull4(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -> Pair:
+    """Elementwise min and max of four arrays; NaN where any of them is NaN (``minimum`` and
+    ``maximum`` propagate it), which :func:`_round` turns into ``-inf`` / ``+inf``."""
+    return (np.minimum(np.minimum(np.minimum(p, q), r), s),
+            np.maximum(np.maximum(np.maximum(p, q), r), s))
+
+
 def _mul(a: Pair, b: Pair) -> Pair:
-    with np.errstate(invalid="ignore", over="ignore"):
-        p = np.stack([a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]])
     # 0 * inf is NaN: the product of a zero bound with an unbounded one is unbounded.
-    bad = np.isnan(p).any(axis=0)
-    lo, hi = np.min(np.where(np.isnan(p), 0.0, p), axis=0), np.max(np.where(np.isnan(p), 0.0, p),
-                                                                  axis=0)
-    return _round(*_unbounded_where(bad, lo, hi))
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _round(*_hull4(a[0] * b[0], a[0] * b[1], a[1] * b[0], a[1] * b[1]))
 
 
 def _div(a: Pair, b: Pair) -> Pair:
     zero = (b[0] <= 0.0) & (b[1] >= 0.0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        q = np.stack([a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1]])
-    bad = zero | np.isnan(q).any(axis=0)
-    q = np.where(np.isnan(q), 0.0, q)
-    return _round(*_unbounded_where(bad, q.min(axis=0), q.max(axis=0)))
+        lo, hi = _hull4(a[0] / b[0], a[0] / b[1], a[1] / b[0], a[1] / b[1])
+    return _round(*_unbounded_where(zero, lo, hi))
 
 
 def _neg(a: Pair) -> Pair:

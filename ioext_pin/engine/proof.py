@@ -41,6 +41,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from typing import Any
 
 import casadi as ca
@@ -538,11 +539,30 @@ def _bisect(lo: np.ndarray, hi: np.ndarray, depth: np.ndarray, norm: np.ndarray,
             np.concatenate([depth + 1, depth + 1]))
 
 
+@cache
+def _blas_pools() -> Any:
+    """The BLAS thread pools of the loaded libraries (numpy's and scipy's OpenBLAS), read
+    once, after scipy's is loaded."""
+    import scipy.optimize  # noqa: F401  (loads scipy's BLAS)
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
 def _polish(sigma: Any, starts: np.ndarray, lo: np.ndarray,
             hi: np.ndarray) -> tuple[np.ndarray, float]:
     """Local minimisation of ``sigma(x)`` (one state per row) from each start, inside
     ``[lo, hi]`` (L-BFGS-B on ``sigma^2``, smooth near a simple singular point, with a
-    finite-difference gradient); the best point and its value."""
+    finite-difference gradient); the best point and its value. BLAS runs on one thread here:
+    L-BFGS-B's products are of a few states, where OpenBLAS's thread hand-offs cost 7x the CPU
+    time of the work (the same operations, so the same result)."""
+    with _blas_pools().limit(limits=1, user_api="blas"):
+        return _polish_from(sigma, starts, lo, hi)
+
+
+def _polish_from(sigma: Any, starts: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`_polish` at the current BLAS threading."""
     from scipy.optimize import minimize
 
     best_x, best = starts[0], float(sigma(starts[:1])[0])
