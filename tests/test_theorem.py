@@ -122,3 +122,24 @@ def test_output_without_relative_degree_is_a_structural_failure():
     json.dumps(data, allow_nan=False)
     with pytest.raises(ConfigError, match="Gamma is undefined: auxiliary output y2"):
         prob.Gamma_fn
+
+
+def test_functions_are_built_on_first_use_once_per_problem():
+    """A sampled check builds the Lie terms but no compensator; the compensator is built on
+    first use, once (the same Function after), per problem; its values match the Lie terms'
+    Γ (u = Γ^-1 (w - l), so Γ u + l = w) at a random state, an independent route."""
+    from ioext_pin.platforms.quadrotor import load_problem
+
+    problem = load_problem()
+    check(problem, samples=50, seed=0, prove=False)
+    assert "lie_terms_fn" in problem._functions and "compensator_fn" not in problem._functions
+    u_fn = problem.compensator_fn
+    assert problem.compensator_fn is u_fn and load_problem().compensator_fn is not u_fn
+    x = problem.default_envelope.sample(problem, 1, 3)[0]
+    w = np.random.default_rng(3).normal(size=problem.p)
+    u = np.asarray(u_fn(x, w)).ravel()
+    terms = np.asarray(problem.lie_terms_fn(x)).reshape(len(problem.term_index), problem.m)
+    rho = problem.relative_degree
+    gamma = terms[[problem.term_index.index((i, r - 1)) for i, r in enumerate(rho)]]
+    l = np.asarray(problem.l_fn(x)).ravel()
+    np.testing.assert_allclose(gamma @ u + l, w, rtol=1e-9, atol=1e-9 * np.abs(w).max())

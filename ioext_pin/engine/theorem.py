@@ -38,8 +38,9 @@ a sampled check and an exact one call the same matrix singular.
 from __future__ import annotations
 
 import math
+import threading
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,48 +151,70 @@ class IOExtProblem:
                      "reference_assignment_fn", "open_loop_fn"):
             setattr(self, attr, getattr(system, attr))
         self._functions: dict[str, ca.Function] = {}
+        #: how each of the Functions below is built, on first use (:meth:`__getattr__`)
+        self._builders: dict[str, Callable[[], ca.Function]] = {}
         if None in self.relative_degree:
             return  # nothing below is defined; check() reports the defect
         rho = self.defined_relative_degree()
         w = ca.SX.sym("w", self.p)
-        l = ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
+
+        def drift() -> ca.SX:
+            return ca.vertcat(*[self.chains[i].drift(r) for i, r in enumerate(rho)])
+
         open_loop = self._open_loop_decoupling()
         #: the open-loop factor M of Γ = [M1 A^-1, M2] (SX in ``system.x``), or None
         self.open_loop_M: ca.SX | None = None if open_loop is None else open_loop[0]
         if open_loop is None:  # the compact system's own chains (Condition 1 fails)
             Gamma = ca.vertcat(*[self.chains[i].inputs(r - 1) for i, r in enumerate(rho)])
-            u = self._solve(Gamma, w - l)
+
+            def compensator() -> ca.SX:
+                u = self._solve(Gamma, w - drift())
+                assert u is not None  # p <= m (built only then)
+                return u
         else:
             M, l0 = open_loop
             p1 = self.p1
             Gamma = ca.horzcat(ca.mtimes(M[:, :p1], ca.solve(system.A, ca.SX.eye(p1))),
                                M[:, p1:])
-            if self.p == self.m:
-                v = ca.solve(M, w - l0)
-                u = ca.vertcat(ca.mtimes(system.A, v[:p1]) + system.b1, v[p1:])
-            else:  # l = l0 - M1 A^-1 b1 (the compact chains' drift, smaller expressions)
-                u = self._solve(Gamma, w - l0 + ca.mtimes(M[:, :p1], ca.solve(system.A, system.b1)))
+
+            def compensator() -> ca.SX:
+                if self.p == self.m:
+                    v = ca.solve(M, w - l0)
+                    return ca.vertcat(ca.mtimes(system.A, v[:p1]) + system.b1, v[p1:])
+                # l = l0 - M1 A^-1 b1 (the compact chains' drift, smaller expressions)
+                u = self._solve(Gamma, w - l0 + ca.mtimes(M[:, :p1], ca.solve(system.A,
+                                                                              system.b1)))
+                assert u is not None  # p <= m (built only then)
+                return u
         self._functions["Gamma_fn"] = ca.Function("Gamma", [x], [Gamma], ["x"], ["Gamma"])
-        self._functions["l_fn"] = ca.Function("l", [x], [l], ["x"], ["l"])
-        if u is not None:
-            self._functions["compensator_fn"] = ca.Function("compensator", [x, w], [u],
-                                                            ["x", "w"], ["u"])
-        derivs = [self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)]
-        self._functions["output_derivatives_fn"] = ca.Function(
-            "output_derivatives", [x], [ca.vertcat(*derivs)], ["x"], ["y_derivs"])
+        self._builders["l_fn"] = lambda: ca.Function("l", [x], [drift()], ["x"], ["l"])
+        if self.p <= self.m:
+            self._builders["compensator_fn"] = lambda: ca.Function(
+                "compensator", [x, w], [compensator()], ["x", "w"], ["u"])
+        self._builders["output_derivatives_fn"] = lambda: ca.Function(
+            "output_derivatives", [x],
+            [ca.vertcat(*[self.chains[i].drift(k) for i, r in enumerate(rho) for k in range(r)])],
+            ["x"], ["y_derivs"])
         self.term_index = [(i, k) for i, r in enumerate(rho) for k in range(r)]
-        rows = input_rows([system.h[i] for i in range(self.p)], x, system.f, system.G, rho)
-        terms = [rows[i][k].T for i, k in self.term_index]
-        self._functions["lie_terms_fn"] = ca.Function("lie_terms", [x], [ca.vertcat(*terms)],
-                                                      ["x"], ["terms"])
+
+        def lie_terms() -> ca.Function:
+            rows = input_rows([system.h[i] for i in range(self.p)], x, system.f, system.G, rho)
+            return ca.Function("lie_terms", [x], [ca.vertcat(*[rows[i][k].T for i, k in
+                                                               self.term_index])],
+                               ["x"], ["terms"])
+        self._builders["lie_terms_fn"] = lie_terms
 
     def __getattr__(self, name: str) -> ca.Function:
         """The Functions that need every relative degree (and, for the compensator, p <= m):
-        ``Gamma_fn``, ``l_fn``, ``compensator_fn``, ``output_derivatives_fn``, ``lie_terms_fn``;
-        :class:`ConfigError` naming the structural defect when they do not exist."""
+        ``Gamma_fn``, ``l_fn``, ``compensator_fn``, ``output_derivatives_fn``, ``lie_terms_fn``
+        (each but Γ built on first use: a check needs no compensator, a simulation no Lie
+        terms); :class:`ConfigError` naming the structural defect when they do not exist."""
         functions = self.__dict__.get("_functions")
         if name not in _DERIVED or functions is None:
             raise AttributeError(name)
+        with _BUILDING:
+            if name not in functions and name in self.__dict__.get("_builders", {}):
+                functions[name] = self._builders.pop(name)()
         if name in functions:
             return functions[name]
         raise ConfigError(f"{self.description}: {name[:-3]} is undefined: {self.defect}")
@@ -348,6 +371,8 @@ class IOExtProblem:
         return np.asarray(self.compensator_fn(x, w), dtype=float).ravel()
 
 
+#: held while a Function of :class:`IOExtProblem` is built (one build when threads share it)
+_BUILDING = threading.RLock()
 _DERIVED = ("Gamma_fn", "l_fn", "compensator_fn", "output_derivatives_fn", "lie_terms_fn")
 
 
