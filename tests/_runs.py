@@ -14,6 +14,7 @@ import json
 import re
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import umsgpack
 
@@ -95,7 +96,14 @@ def write_arm_run(path: str | Path) -> Path:
 def page_commands(page: str) -> list[dict]:
     """The meshcat commands embedded in an exported playback page, decoded."""
     blob = re.search(r"var commands = (\[.*?\]);", page, re.S).group(1)
-    return [umsgpack.unpackb(base64.b64decode(c)) for c in json.loads(blob)]
+    return [unpack_command(base64.b64decode(c)) for c in json.loads(blob)]
+
+
+def unpack_command(raw: bytes) -> dict:
+    """One packed meshcat command, decoded as ``umsgpack.unpackb`` does (arrays as
+    ``umsgpack.Ext``) by msgpack's C reader."""
+    return msgpack.unpackb(raw, strict_map_key=False,
+                           ext_hook=lambda code, data: umsgpack.Ext(code, data))
 
 
 def page_clips(page: str) -> dict[str, dict[str, list]]:

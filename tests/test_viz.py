@@ -10,7 +10,7 @@ import urllib.request
 import numpy as np
 import pinocchio as pin
 import pytest
-from _runs import page_clips, page_commands, synthetic_result, write_run
+from _runs import page_clips, page_commands, synthetic_result, unpack_command, write_run
 
 from ioext_pin import viz
 from ioext_pin.cli import main
@@ -265,3 +265,6 @@ def test_recorded_stream_is_meshcats_own_packing(run_pair):
     kinds = {c["type"] for c in recorder.lowered}
     assert {"set_object", "set_animation"} <= kinds, kinds
     assert recorder.commands == [umsgpack.packb(c) for c in recorder.lowered]
+    # and the pages' reader (msgpack's C unpacker) gives back what umsgpack reads
+    assert [unpack_command(c) for c in recorder.commands] == \
+        [umsgpack.unpackb(c) for c in recorder.commands]
