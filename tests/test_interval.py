@@ -198,7 +198,7 @@ def test_outward_rounding_is_nextafter_bit_for_bit() -> None:
     """The rounding's one step down (and, by negation, up) equals ``numpy.nextafter`` on every
     kind of double: 10^6 random bit patterns (every exponent, subnormals), signed zeros, the
     smallest subnormals, the largest finite values and the infinities."""
-    from ioext_pin.engine.interval import _round
+    from ioext_pin.engine.interval import _round, next_down, next_up
 
     rng = np.random.default_rng(5)
     bits = rng.integers(np.iinfo(np.int64).min, np.iinfo(np.int64).max, 10**6, dtype=np.int64)
@@ -212,5 +212,7 @@ def test_outward_rounding_is_nextafter_bit_for_bit() -> None:
         want_lo, want_hi = np.nextafter(x, -np.inf), np.nextafter(x, np.inf)
     assert np.array_equal(lo.view(np.int64), want_lo.view(np.int64))
     assert np.array_equal(hi.view(np.int64), want_hi.view(np.int64))
+    assert np.array_equal(next_down(x).view(np.int64), want_lo.view(np.int64))
+    assert np.array_equal(next_up(x).view(np.int64), want_hi.view(np.int64))
     nan_lo, nan_hi = _round(np.array([np.nan]), np.array([np.nan]))
     assert nan_lo[0] == -np.inf and nan_hi[0] == np.inf   # "no information"

@@ -26,7 +26,8 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-__all__ = ["IntervalProgram", "UnsupportedOperation", "LIBM_ULPS", "opcode_name"]
+__all__ = ["IntervalProgram", "UnsupportedOperation", "LIBM_ULPS", "opcode_name", "next_down",
+           "next_up"]
 
 #: Widening (ulps, relative) of the bounds of a transcendental function's value.
 LIBM_ULPS = 8
@@ -57,7 +58,7 @@ def _clean(lo: np.ndarray, hi: np.ndarray) -> Pair:
     return np.fmax(lo, -np.inf), np.fmin(hi, np.inf)
 
 
-def _down(x: np.ndarray) -> np.ndarray:
+def next_down(x: np.ndarray) -> np.ndarray:
     """``numpy.nextafter(x, -inf)`` bit for bit at a third of its cost, with NaN read as
     ``-inf`` ("no information"). On ``y = fmax(x, -max)`` (NaN and -inf become the largest
     negative double, whose neighbour below is -inf) the neighbour below is the bit pattern one
@@ -68,10 +69,15 @@ def _down(x: np.ndarray) -> np.ndarray:
     return np.fmin((i - ((i >> 63) | 1)).view(np.float64), y - _TINY)
 
 
+def next_up(x: np.ndarray) -> np.ndarray:
+    """``numpy.nextafter(x, inf)`` bit for bit, NaN read as ``+inf``: ``-next_down(-x)`` (IEEE
+    is symmetric under negation)."""
+    return -next_down(-np.asarray(x, dtype=float))
+
+
 def _round(lo: np.ndarray, hi: np.ndarray) -> Pair:
-    """One ulp outwards (correctly rounded IEEE operations), NaN bounds unbounded;
-    ``nextafter(hi, inf)`` is ``-nextafter(-hi, -inf)`` (IEEE is symmetric under negation)."""
-    return _down(lo), -_down(-hi)
+    """One ulp outwards (correctly rounded IEEE operations), NaN bounds unbounded."""
+    return next_down(lo), next_up(hi)
 
 
 def _widen(lo: np.ndarray, hi: np.ndarray) -> Pair:

@@ -47,7 +47,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ioext_pin.engine.interval import IntervalProgram, UnsupportedOperation
+from ioext_pin.engine.interval import IntervalProgram, UnsupportedOperation, next_down, next_up
 from ioext_pin.outputs import finite_or_none
 
 __all__ = ["ProofBudget", "ProofResult", "Counterexample", "prove_full_rank", "depends_on",
@@ -151,8 +151,8 @@ def _scaled_bounds(Lo: np.ndarray, Hi: np.ndarray, rows: np.ndarray,
         lo = np.where(np.isposinf(lo) & np.isfinite(Lo), big, lo)
         hi = np.where(np.isneginf(hi) & np.isfinite(Hi), -big, hi)
         small = _TINY_NORMAL
-        return (np.where(np.abs(lo) < small, np.nextafter(lo, -np.inf), lo),
-                np.where(np.abs(hi) < small, np.nextafter(hi, np.inf), hi))
+        return (np.where(np.abs(lo) < small, next_down(lo), lo),
+                np.where(np.abs(hi) < small, next_up(hi), hi))
     s_hi = np.nextafter(s, np.inf)
     lo = np.where(Lo >= 0, Lo * s, Lo * s_hi)
     hi = np.where(Hi >= 0, Hi * s_hi, Hi * s)
@@ -181,7 +181,7 @@ def box_bounds(Lo: np.ndarray, Hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Lo = np.where(finite[:, None, None], Lo, 0.0)
     Hi = np.where(finite[:, None, None], Hi, 0.0)
     M = 0.5 * Lo + 0.5 * Hi
-    R = np.maximum(np.nextafter(np.maximum(Hi - M, M - Lo), np.inf), 0.0)
+    R = np.maximum(next_up(np.maximum(Hi - M, M - Lo)), 0.0)
     up = 1.0 + 4.0 * (p * m + 2) * _EPS
     G = M @ M.transpose(0, 2, 1)
     lam = np.linalg.eigvalsh(G)[:, 0]
@@ -239,9 +239,9 @@ def centered_terms(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarra
     JL, JH = np.where(z4, JL, 0.0), np.where(z4, JH, 0.0)
     up = 1.0 + 4.0 * (p * m + 2) * _EPS
     M = 0.5 * Lc + 0.5 * Hc
-    Rc = np.maximum(np.nextafter(np.maximum(Hc - M, M - Lc), np.inf), 0.0)
+    Rc = np.maximum(next_up(np.maximum(Hc - M, M - Lc)), 0.0)
     Jm = 0.5 * JL + 0.5 * JH
-    Jr = np.maximum(np.nextafter(np.maximum(JH - Jm, Jm - JL), np.inf), 0.0)
+    Jr = np.maximum(next_up(np.maximum(JH - Jm, Jm - JL)), 0.0)
     G = M @ M.transpose(0, 2, 1)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         lam = np.linalg.eigvalsh(G)[:, 0]
@@ -262,7 +262,7 @@ def centered_terms(Lc: np.ndarray, Hc: np.ndarray, JL: np.ndarray, JH: np.ndarra
         y2 = np.minimum(np.sqrt(np.sum(absY * absY, axis=(1, 2))), np.sqrt(norm1 * norm_inf))
         bound = np.where(ok & (eta < 1.0), (1.0 - eta) / (y2 * up * up), -np.inf)
     bound = np.where(np.isfinite(bound), bound, -np.inf)
-    return np.nextafter(bound * (1.0 - 4.0 * _EPS), -np.inf), smear
+    return next_down(bound * (1.0 - 4.0 * _EPS)), smear
 
 
 def _norm2_upper(E: np.ndarray) -> np.ndarray:
