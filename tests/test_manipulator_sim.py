@@ -18,6 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ioext_pin.cli import main
+from ioext_pin.platforms.manipulator_plant import rpy_rates
 from ioext_pin.platforms.manipulator_problem import load_manipulator_problem
 from ioext_pin.sim.arm_reference import ArmMotion, ArmReference
 from ioext_pin.sim.manipulator import ArmSimulation
@@ -84,6 +85,22 @@ def test_plant_integration_against_pinocchio_aba(name):
     assert np.max(np.abs(R_sim - R_aba)) < 1e-8
     assert np.max(np.abs(q_sim[7:] - qT[7:])) < 1e-8
     assert np.max(np.abs(q_sim[:3] - q0[:3])) > 1e-2     # it moved
+
+
+def test_rpy_rates_invert_the_papers_T():
+    """``rpy_rates`` (Pinocchio's closed-form inverse) is ``dPhi/dt`` with
+    ``Omega = T(Phi) dPhi/dt``, ``T`` written out as in the paper (the forward product, no
+    inverse), to a few ulps of ``Omega`` times ``T``'s condition number."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        phi, theta, psi = rng.uniform(-1.4, 1.4, 3)
+        omega = rng.normal(size=3)
+        T = np.array([[1.0, 0.0, -np.sin(theta)],
+                      [0.0, np.cos(phi), np.cos(theta) * np.sin(phi)],
+                      [0.0, -np.sin(phi), np.cos(theta) * np.cos(phi)]])
+        back = T @ rpy_rates(np.array([phi, theta, psi]), omega)
+        bound = 16 * np.finfo(float).eps * np.linalg.cond(T) * np.max(np.abs(omega))
+        assert np.max(np.abs(back - omega)) <= bound
 
 
 def test_arm_reference_slots_are_derivatives():

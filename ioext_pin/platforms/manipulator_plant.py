@@ -20,13 +20,19 @@ from ioext_pin.platforms.rotors import wrench_matrix
 __all__ = ["ManipulatorPlant", "rpy_rates"]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of two 3-vectors: ``numpy.cross``'s arithmetic on Python floats (a twentieth of
+    its call cost)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def rpy_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """``dPhi/dt`` from the body angular velocity: ``T(Phi)^-1 Omega`` (the paper's ``T``)."""
-    phi, theta = rpy[0], rpy[1]
-    T = np.array([[1.0, 0.0, -np.sin(theta)],
-                  [0.0, np.cos(phi), np.cos(theta) * np.sin(phi)],
-                  [0.0, -np.sin(phi), np.cos(theta) * np.cos(phi)]])
-    return np.linalg.solve(T, omega)
+    """``dPhi/dt`` (rad/s) from the body angular velocity ``Omega`` (rad/s): ``T(Phi)^-1 Omega``
+    (the paper's ``T``, ``Omega = T(Phi) dPhi/dt``), Pinocchio's closed-form inverse of the
+    RPY Jacobian in the body (LOCAL) frame, as the rigid-body plant's."""
+    return pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL).dot(omega)
 
 
 class ManipulatorPlant:
@@ -35,6 +41,10 @@ class ManipulatorPlant:
     ``c1 = [f3, tau]`` (N, N m: thrust along the base's z axis, torque about the base origin,
     base frame); ``c2`` = per joint its torque (N m) or servo reference (rad), then the auxiliary
     rotors' thrusts (N).
+
+    The right-hand side is stepped in Python (the reference back-end): what depends on the
+    model only is read once here, small products are ``A.dot(v)`` (the same product as
+    ``A @ v``, a third of its call cost on 3-vectors).
     """
 
     def __init__(self, manip: Manipulator) -> None:
@@ -43,6 +53,16 @@ class ManipulatorPlant:
         self.data = self.model.createData()
         self.nj = len(manip.joints)
         self.aux_wrench = wrench_matrix(manip.vehicle.auxiliary_rotors, np.zeros(3))
+        self._com = manip.internal_velocity == "com"
+        nv = self.model.nv
+        self._origin = np.r_[np.zeros(6), 1.0]      # the base at the origin, level
+        self._servos = [(6 + k, j.bandwidth, j.damping_ratio)
+                        for k, j in enumerate(manip.joints) if j.actuator != "torque"]
+        self._torques = [6 + k for k, j in enumerate(manip.joints) if j.actuator == "torque"]
+        free = np.ones(nv, bool)                     # accelerations solved for, not prescribed
+        free[[i for i, _, _ in self._servos]] = False
+        self._free, self._free_block = free, np.ix_(free, free)
+        self._lower = np.tril_indices(nv, -1)
 
     def configuration(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio ``(q, v)`` (free-flyer configuration, local base velocity) of ``z``."""
@@ -50,13 +70,15 @@ class ManipulatorPlant:
         p, v, rpy, omega = z[0:3], z[3:6], z[6:9], z[9:12]
         q, dq = z[12:12 + nj], z[12 + nj:12 + 2 * nj]
         R = pin.rpy.rpyToMatrix(rpy)
-        if self.manip.internal_velocity == "com":
-            c = pin.centerOfMass(model, data, np.r_[np.zeros(6), 1.0, q], np.r_[np.zeros(6), dq])
-            p_base = p - R @ c
-            v_base = v - R @ (np.cross(omega, c) + data.vcom[0])
+        if self._com:
+            c = pin.centerOfMass(model, data, np.concatenate([self._origin, q]),
+                                 np.concatenate([np.zeros(6), dq]))
+            p_base = p - R.dot(c)
+            v_base = v - R.dot(_cross(omega, c) + data.vcom[0])
         else:
             p_base, v_base = p, v
-        return np.r_[p_base, pin.Quaternion(R).coeffs(), q], np.r_[R.T @ v_base, omega, dq]
+        return (np.concatenate([pin.SE3ToXYZQUAT(pin.SE3(R, p_base)), q]),
+                np.concatenate([R.T.dot(v_base), omega, dq]))
 
     def acceleration(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray,
                      external: np.ndarray | None = None
@@ -67,25 +89,23 @@ class ManipulatorPlant:
         ``J^T F`` of a contact force) added to the actuation."""
         nj, model, data = self.nj, self.model, self.data
         qp, vp = self.configuration(z)
-        wrench = np.r_[0.0, 0.0, c1[0], c1[1:4]] + self.aux_wrench @ np.asarray(c2[nj:], float)
-        tau = np.r_[wrench, np.zeros(nj)]
+        tau = np.zeros(model.nv)                     # the base's wrench, then the joints'
+        tau[2], tau[3:6] = c1[0], c1[1:4]
+        tau[:6] += self.aux_wrench.dot(np.asarray(c2[nj:], float))
         acc = np.zeros(model.nv)
-        known = np.zeros(model.nv, bool)
-        for k, joint in enumerate(self.manip.joints):
-            if joint.actuator == "torque":
-                tau[6 + k] = c2[k]
-            else:
-                assert joint.bandwidth is not None
-                wn, zeta = joint.bandwidth, joint.damping_ratio
-                acc[6 + k] = wn ** 2 * (c2[k] - z[12 + k]) - 2 * zeta * wn * z[12 + nj + k]
-                known[6 + k] = True
+        for i in self._torques:
+            tau[i] = c2[i - 6]
+        for i, wn, zeta in self._servos:             # servo joints: acceleration prescribed
+            assert wn is not None
+            k = i - 6
+            acc[i] = wn ** 2 * (c2[k] - z[12 + k]) - 2 * zeta * wn * z[12 + nj + k]
         if external is not None:
             tau = tau + external
-        M = pin.crba(model, data, qp)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(model, data, qp))      # the upper triangle, mirrored below
+        M[self._lower] = M.T[self._lower]
         nle = pin.nonLinearEffects(model, data, qp, vp)
-        free = ~known
-        acc[free] = np.linalg.solve(M[np.ix_(free, free)], (tau - nle - M @ acc)[free])
+        free = self._free
+        acc[free] = np.linalg.solve(M[self._free_block], (tau - nle - M.dot(acc))[free])
         return qp, vp, acc
 
     def joint_torques(self, z: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
@@ -101,14 +121,14 @@ class ManipulatorPlant:
         generalized forces ``external`` (:meth:`acceleration`)."""
         nj, model, data = self.nj, self.model, self.data
         qp, vp, acc = self.acceleration(z, c1, c2, external)
-        if self.manip.internal_velocity == "com":
+        if self._com:
             pin.centerOfMass(model, data, qp, vp, acc)
             v_dot = np.array(data.acom[0])
         else:
             R = pin.rpy.rpyToMatrix(z[6:9])
-            v_dot = R @ (acc[:3] + np.cross(vp[3:6], vp[:3]))
-        return np.r_[z[3:6], v_dot, rpy_rates(z[6:9], z[9:12]), acc[3:6],
-                     z[12 + nj:12 + 2 * nj], acc[6:]]
+            v_dot = R.dot(acc[:3] + _cross(vp[3:6], vp[:3]))
+        return np.concatenate([z[3:6], v_dot, rpy_rates(z[6:9], z[9:12]), acc[3:6],
+                               z[12 + nj:12 + 2 * nj], acc[6:]])
 
     def outputs(self, z: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         """The outputs ``names`` at ``z`` from Pinocchio's kinematics (``vx .. psi``, ``phi``,

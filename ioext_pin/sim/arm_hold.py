@@ -81,16 +81,21 @@ class ArmKinematics:
         self.fid = self.model.getFrameId(manip.end_effector)
         self.R = pin.rpy.rpyToMatrix(np.array([0.0, 0.0, psi]))
         self.q = np.array([j.home for j in manip.joints])
+        # read once (r is called ~10^5 times by the continuation): the rows of R held, the
+        # configuration at home with the base at the origin, level, and the free joints' slots
+        self._rows = self.R[list(held)]
+        self._home = np.concatenate([np.zeros(6), [1.0], self.q])
+        self._slots = 7 + np.array(free, dtype=int)
+        self._com = manip.internal_velocity == "com"
 
     def r(self, q_free: np.ndarray) -> np.ndarray:
-        q = self.q.copy()
-        q[list(self.free)] = q_free
-        qp = np.r_[np.zeros(6), 1.0, q]
+        qp = self._home.copy()
+        qp[self._slots] = q_free
         pin.framesForwardKinematics(self.model, self.data, qp)
         rel = self.data.oMf[self.fid].translation.copy()
-        if self.manip.internal_velocity == "com":
+        if self._com:
             rel -= pin.centerOfMass(self.model, self.data, qp)
-        return (self.R @ rel)[list(self.held)]
+        return self._rows.dot(rel)
 
     def jacobian(self, q_free: np.ndarray, h: float = 1e-7) -> np.ndarray:
         cols = []

@@ -151,7 +151,7 @@ class ArmWallSimulation:
         J = pin.computeFrameJacobian(plant.model, plant.data, qp, self.fid,
                                      pin.LOCAL_WORLD_ALIGNED)[:3]
         p = plant.data.oMf[self.fid].translation.copy()
-        F = np.array(self.wall.force(p, J @ vp))
+        F = np.array(self.wall.force(p.tolist(), (J @ vp).tolist()))   # the law on floats
         return F, J.T @ F, p
 
     def derivative(self, x: np.ndarray, c1: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -170,8 +170,8 @@ class ArmWallSimulation:
         nz, h = self.sim.nz, dt / substeps
 
         def rate(s: np.ndarray) -> np.ndarray:
-            c1 = np.r_[s[nz] + f3_noise, tau]
-            return np.r_[self.derivative(s, c1, u2), s[nz + 1], d2f3]
+            c1 = np.concatenate([[s[nz] + f3_noise], tau])
+            return np.concatenate([self.derivative(s, c1, u2), [s[nz + 1], d2f3]])
 
         for _ in range(substeps):
             k1 = rate(x)

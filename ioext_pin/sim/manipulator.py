@@ -187,8 +187,10 @@ class ArmSimulation:
     def derivative(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray) -> np.ndarray:
         """``x'`` with the certified controller's ``v1`` and the joint commands ``u2`` held."""
         nz = self.nz
-        zdot = self.plant.derivative(x[:nz], np.r_[x[nz], v1[1:4]], u2)
-        return np.r_[zdot, x[nz + 1], v1[0]]
+        c1 = np.array(v1, dtype=float)  # [f3, tau]: the thrust from the state
+        c1[0] = x[nz]
+        zdot = self.plant.derivative(x[:nz], c1, u2)
+        return np.concatenate([zdot, x[nz + 1:nz + 2], v1[0:1]])
 
     def outer_loop(self, t: float, x: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The stepped loop's outer loop at time ``t`` (s), state ``x`` and desired slots
@@ -322,11 +324,11 @@ class ArmSimulation:
             row[sl["u"]] = u
             row[sl["contact_force"]] = 0.0
             row[sl["tip_position"]] = self.plant.data.oMf[fid].translation
-            row[sl["rotor_thrust"]] = self.mixer @ np.r_[x[nz], v1[1:4]]
+            c1 = np.concatenate([x[nz:nz + 1], v1[1:4]])       # [f3, tau] applied
+            row[sl["rotor_thrust"]] = self.mixer @ c1
             row[sl["v1"]] = v1
             row[sl["refs"]] = refs
-            row[sl["joint_torque"]] = self.plant.joint_torques(
-                x[:nz], np.r_[x[nz], v1[1:4]], u[problem.p1:])
+            row[sl["joint_torque"]] = self.plant.joint_torques(x[:nz], c1, u[problem.p1:])
             if k == steps:
                 break
             x = self._step(x, v1, u[problem.p1:], dt, sub)

@@ -31,7 +31,7 @@ Two back-ends integrate the same ODE in the same chart:
 
 - :class:`PinocchioPlant` (the reference, written for clarity): ``pinocchio.aba`` on the
   platform's free-flyer model, the configuration from ``pin.rpy.rpyToMatrix`` and
-  ``pin.Quaternion``, the RPY rates from ``pin.rpy.computeRpyJacobianInverse``;
+  ``pin.SE3ToXYZQUAT``, the RPY rates from ``pin.rpy.computeRpyJacobianInverse``;
 - :func:`casadi_plant`: the same equations in CasADi through
   :func:`ioext_pin.platforms.rigid_body.newton_euler` with mass, CoM and inertia read from the
   Pinocchio model.
@@ -370,7 +370,9 @@ def trim_thrusts(params: PlantParameters, x: np.ndarray) -> np.ndarray:
 class PinocchioPlant:
     """The reference plant: ``pinocchio.aba`` on the free-flyer model, in the Quad-IO chart.
 
-    Written for clarity, not speed (the compiled back-end is the fast one). The model stays
+    Written for clarity, not speed (the compiled back-end is the fast one), with one habit of
+    the stepped loops: small products as ``A.dot(v)``, the same product as ``A @ v`` at a third
+    of its call cost on 3-vectors (``analysis/bench/bench_plant_rhs.py``). The model stays
     untouched; ``data`` is this plant's Pinocchio workspace. ``dynamics``: the truer plant of
     :mod:`ioext_pin.sim.realism` (``x`` then carries the rotor thrusts with motor lag, and
     ``held`` is the delayed command), as :func:`casadi_plant`.
@@ -388,6 +390,10 @@ class PinocchioPlant:
         self.dynamics = dynamics if dynamics is not None and dynamics.active else None
         if self.dynamics is not None and self.dynamics.motors:
             self.time_constants = self.dynamics.time_constants(params.rotor_names)
+        # read once, not per call of the right-hand side
+        self._limited = params.saturation or (self.dynamics is not None and self.dynamics.motors)
+        self.auxiliary_wrench = params.auxiliary_wrench
+        self.n_state = params.n_state
 
     def _command(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
                  held: np.ndarray | None = None) -> np.ndarray:
@@ -396,7 +402,9 @@ class PinocchioPlant:
         k = self.k
         if held is not None:
             return held[0:4] + n[k:k + 4]
-        return np.concatenate([[x[12] + n[k]], v1[1:4] + n[k + 1:k + 4]])
+        command = v1 + n[k:k + 4]           # v1[0] (d2f3) is replaced by the state's f3
+        command[0] = x[12] + n[k]
+        return command
 
     def setpoints(self, x: np.ndarray, v1: np.ndarray, n: np.ndarray,
                   held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -430,25 +438,30 @@ class PinocchioPlant:
         """Body wrench of the rotors about the origin (6): :meth:`actuation`'s, through
         :attr:`PlantParameters.actuation_matrix` when no limit or motor applies (as the compiled
         plant)."""
-        if self.params.saturation or (self.dynamics is not None and self.dynamics.motors):
+        if self._limited:
             return self.actuation(x, v1, n, held)[0]
         k = self.k
         aux = (x[14:14 + k] if held is None else held[4:]) + n[:k]
-        return (self.actuation_matrix @ self._command(x, v1, n, held)
-                + self.params.auxiliary_wrench @ aux)
+        return (self.actuation_matrix.dot(self._command(x, v1, n, held))
+                + self.auxiliary_wrench.dot(aux))
 
-    def tip_motion(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World position (m) and velocity (m/s) of the tool tip."""
-        R = pin.rpy.rpyToMatrix(x[6:9])
+    def tip_motion(self, x: np.ndarray, R: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """World position (m) and velocity (m/s) of the tool tip (``R``: the body's rotation
+        at ``x`` when the caller has it)."""
+        if R is None:
+            R = pin.rpy.rpyToMatrix(x[6:9])
         tip = self.params.tip
-        return x[0:3] + R @ tip, x[3:6] + R @ (pin.skew(x[9:12]) @ tip)
+        return x[0:3] + R.dot(tip), x[3:6] + R.dot(pin.skew(x[9:12]).dot(tip))
 
-    def contact_force(self, x: np.ndarray) -> np.ndarray:
-        """Force on the robot at the tool tip (N, world frame); zeros without a wall."""
+    def contact_force(self, x: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+        """Force on the robot at the tool tip (N, world frame); zeros without a wall (``R`` as
+        :meth:`tip_motion`)."""
         if self.wall is None:
             return np.zeros(3)
-        position, velocity = self.tip_motion(x)
-        return np.array(self.wall.force(position, velocity, np), dtype=float)
+        position, velocity = self.tip_motion(x, R)
+        # the contact law on Python floats: the same operations, without NumPy's per-scalar cost
+        return np.array(self.wall.force(position.tolist(), velocity.tolist(), np), dtype=float)
 
     def rhs(self, x: np.ndarray, v1: np.ndarray, u2: np.ndarray, n: np.ndarray,
             held: np.ndarray | None = None) -> np.ndarray:
@@ -459,24 +472,24 @@ class PinocchioPlant:
         R = pin.rpy.rpyToMatrix(rpy)
         wrench = self.wrench(x, v1, n, held)
         if self.wall is not None:
-            force_body = R.T @ self.contact_force(x)
+            force_body = R.T.dot(self.contact_force(x, R))
             wrench[:3] += force_body
-            wrench[3:] += self.tip_moment @ force_body
+            wrench[3:] += self.tip_moment.dot(force_body)
         dyn = self.dynamics
-        motor_rates = np.zeros(0)
+        tail = []
         if dyn is not None:
             setpoint = self.setpoints(x, v1, n, held)[0]
-            applied = x[self.params.n_state:] if dyn.motors else setpoint
+            applied = x[self.n_state:] if dyn.motors else setpoint
             if dyn.motors:
-                motor_rates = (setpoint - applied) / self.time_constants
+                tail.append((setpoint - applied) / self.time_constants)     # motor rates
             if dyn.drag:
                 force, torque = drag_wrench(self.params, dyn, R.T @ x[3:6], omega, applied, np.abs)
                 wrench = wrench + np.concatenate([force, torque])
-        q = np.concatenate([x[0:3], pin.Quaternion(R).coeffs()])
-        v_local = np.concatenate([R.T @ x[3:6], omega])      # free-flyer velocity, LOCAL
+        q = pin.SE3ToXYZQUAT(pin.SE3(R, x[0:3]))             # free-flyer configuration
+        v_local = np.concatenate([R.T.dot(x[3:6]), omega])      # free-flyer velocity, LOCAL
         ddq = pin.aba(self.model, self.data, q, v_local, wrench)
         # spatial (LOCAL) acceleration -> world acceleration of the origin: R (a + Omega x v)
-        acc = R @ (ddq[:3] + pin.skew(omega) @ v_local[:3])
-        rpy_rate = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL) @ omega
-        return np.concatenate([x[3:6], acc, rpy_rate, ddq[3:6], [x[13], v1[0]],
-                               x[14 + k:14 + 2 * k], u2, motor_rates])
+        acc = R.dot(ddq[:3] + pin.skew(omega).dot(v_local[:3]))
+        rpy_rate = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL).dot(omega)
+        return np.concatenate([x[3:6], acc, rpy_rate, ddq[3:6], x[13:14], v1[0:1],
+                               x[14 + k:14 + 2 * k], u2, *tail])

@@ -480,6 +480,7 @@ class Simulator:
         line = [c for c in xs[0, n + nz + na - n:n + nz + na - n + d * (4 + k)].reshape(d, 4 + k)]
         xh = xs[0, xs.shape[1] - ne:].copy()
         h = self.dt / self.substeps
+        half, sixth, rhs = 0.5 * h, h / 6.0, plant.rhs      # read once for the RK4 stages
         start = 0
         with np.errstate(over="ignore", invalid="ignore"):   # a diverging run is caught
             for step in range(len(times)):
@@ -508,11 +509,11 @@ class Simulator:
                     line = line[1:] + [actuator_command(x, v1, k)]
                 args = (v1, u2, noise) if dyn is None else (v1, u2, noise, held)
                 for _ in range(self.substeps):
-                    k1 = plant.rhs(x, *args)  # (v1, u2 held over the step)
-                    k2 = plant.rhs(x + 0.5 * h * k1, *args)
-                    k3 = plant.rhs(x + 0.5 * h * k2, *args)
-                    k4 = plant.rhs(x + h * k3, *args)
-                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    k1 = rhs(x, *args)  # (v1, u2 held over the step)
+                    k2 = rhs(x + half * k1, *args)
+                    k3 = rhs(x + half * k2, *args)
+                    k4 = rhs(x + h * k3, *args)
+                    x = x + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 z = out.z_next
                 xs[step + 1] = np.concatenate([x[:n], z, x[n:], *line, xh])
                 finite = math.isfinite(x.sum())
