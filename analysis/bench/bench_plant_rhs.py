@@ -8,9 +8,10 @@ kinematics), each at random states (seeded), as CPU microseconds per call (best 
 ``--repeat``).
 
 Each figure is printed beside the previous implementation's measured in the same run: the
-commit ``--base`` (default :data:`BASE`, the last commit before the speed-up) is checked out with
-``git worktree`` into a temporary folder and this script run there with ``--measure`` (its
-``ioext_pin`` imported from that tree), so both see the same machine load. ``--no-base`` prints
+commit ``--base`` (default :data:`BASE`, the last commit before the speed-up) has its
+``ioext_pin`` extracted (``git archive``) into a temporary folder and this script run on it with
+``--measure``, so both see the same machine load, and the two results compared (the largest
+difference in ulps of each result's largest entry). ``--no-base`` prints
 the recorded baseline (:data:`BASELINE_US`, measured with ``BASE`` on the CPU named) instead.
 Usage: ``python analysis/bench/bench_plant_rhs.py [--calls N] [--repeat R] [--base COMMIT]``.
 """
@@ -18,10 +19,12 @@ Usage: ``python analysis/bench/bench_plant_rhs.py [--calls N] [--repeat R] [--ba
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from collections.abc import Callable
@@ -32,11 +35,13 @@ import numpy as np
 #: the implementation before the speed-up (issue 28, the simulators' Python overhead)
 BASE = "4ed9407"
 #: microseconds CPU per call at BASE (AMD EPYC, AVX-512, 2 cores shared with 4 sessions)
-BASELINE_US = {"scenario1 PinocchioPlant.rhs": 0.0, "scenario2 PinocchioPlant.rhs": 0.0,
-               "borinot_fa2 ManipulatorPlant.derivative": 0.0,
-               "borinot_fa2_com ManipulatorPlant.derivative": 0.0,
-               "borinot_fa2_com ArmSimulation.derivative": 0.0,
-               "borinot_fa2_com ArmKinematics.r": 0.0}
+BASELINE_US = {"scenario1 PinocchioPlant.rhs": 11.7, "scenario2 PinocchioPlant.rhs": 21.5,
+               "borinot_fa2 ManipulatorPlant.derivative": 63.4,
+               "borinot_fa2_com ManipulatorPlant.derivative": 73.8,
+               "borinot_fa2_com ArmSimulation.derivative": 81.1,
+               "borinot_fa2_com ArmKinematics.r": 7.0}
+#: calls whose results are compared with the previous implementation's
+COMPARED = 100
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -120,34 +125,42 @@ def workloads(calls: int) -> dict[str, Callable[[int], object]]:
     return out
 
 
-def measure(calls: int, repeat: int) -> dict[str, float]:
-    """Microseconds CPU per call of every workload (:func:`workloads`)."""
-    figures = {}
+def measure(calls: int, repeat: int) -> dict[str, dict]:
+    """``{"us": label -> microseconds CPU per call, "values": label -> the results of the first
+    :data:`COMPARED` calls}`` of every workload (:func:`workloads`)."""
+    figures, values = {}, {}
     for label, fn in workloads(calls).items():
-        fn(0)                                            # first call: caches, page-in
+        values[label] = [np.asarray(fn(i), float).tolist() for i in range(min(calls, COMPARED))]
         figures[label] = per_call(fn, calls, repeat)
-    return figures
+    return {"us": figures, "values": values}
 
 
-def measure_base(commit: str, calls: int, repeat: int) -> dict[str, float] | None:
-    """The figures of ``commit``'s implementation: this script run in a temporary worktree of
-    that commit (``None`` when git cannot give it)."""
-    with tempfile.TemporaryDirectory(prefix="bench-plant-base-") as tmp:
-        tree = Path(tmp) / "tree"
-        add = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree),
-                              commit], capture_output=True, text=True)
-        if add.returncode:
-            print(f"(no base run: git worktree add {commit}: {add.stderr.strip()})")
-            return None
-        try:
-            env = dict(os.environ, PYTHONPATH=str(tree))
-            run = subprocess.run([sys.executable, __file__, "--measure", "--calls", str(calls),
-                                  "--repeat", str(repeat)], cwd=tree, env=env,
-                                 capture_output=True, text=True, check=True)
-            return json.loads(run.stdout.splitlines()[-1])
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
-                           capture_output=True)
+def ulps(now: list, before: list) -> float:
+    """The largest difference of two runs' results, in ulps of each result's largest entry."""
+    worst = 0.0
+    for a, b in zip(now, before):
+        a, b = np.asarray(a), np.asarray(b)
+        worst = max(worst, float(np.max(np.abs(a - b)) / np.spacing(np.max(np.abs(b)))))
+    return worst
+
+
+def measure_base(commit: str, calls: int, repeat: int) -> dict[str, dict] | None:
+    """The figures of ``commit``'s implementation: this script run on that commit's
+    ``ioext_pin`` (``git archive`` into a temporary folder); ``None`` when git cannot give
+    it."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "ioext_pin"],
+                             capture_output=True)
+    if archive.returncode:
+        print(f"(no base run: git archive {commit}: {archive.stderr.decode().strip()})")
+        return None
+    with tempfile.TemporaryDirectory(prefix="bench-plant-base-") as tree:
+        with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+            tar.extractall(tree, filter="data")
+        env = dict(os.environ, PYTHONPATH=tree)
+        run = subprocess.run([sys.executable, __file__, "--measure", "--calls", str(calls),
+                              "--repeat", str(repeat)], cwd=tree, env=env,
+                             capture_output=True, text=True, check=True)
+        return json.loads(run.stdout.splitlines()[-1])
 
 
 def main() -> None:
@@ -167,13 +180,14 @@ def main() -> None:
     now = measure(args.calls, args.repeat)
     base = None if args.no_base else measure_base(args.base, args.calls, args.repeat)
     source = f"{args.base}, this run" if base is not None else f"{BASE}, recorded"
-    base = base if base is not None else BASELINE_US
     print(f"CPU microseconds per call, best of {args.repeat} x {args.calls} calls "
-          f"(previous implementation: {source})")
-    for label, us in now.items():
-        before = base.get(label, float("nan"))
-        print(f"  {label:44s} {us:8.1f} us   previous {before:8.1f} us   x{before / us:5.2f}")
-
+          f"(previous implementation: {source}; results compared over {COMPARED} calls)")
+    for label, us in now["us"].items():
+        before = (base["us"] if base is not None else BASELINE_US).get(label, float("nan"))
+        same = ("" if base is None else
+                f"   results within {ulps(now['values'][label], base['values'][label]):.0f} ulp")
+        print(f"  {label:44s} {us:8.1f} us   previous {before:8.1f} us   "
+              f"x{before / us:5.2f}{same}")
 
 if __name__ == "__main__":
     main()
