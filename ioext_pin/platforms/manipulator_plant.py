@@ -63,6 +63,9 @@ class ManipulatorPlant:
         free[[i for i, _, _ in self._servos]] = False
         self._free, self._free_block = free, np.ix_(free, free)
         self._lower = np.tril_indices(nv, -1)
+        self._end_effector = self.model.getFrameId(manip.end_effector)
+        self._plain = {"vx": 3, "vy": 4, "vz": 5, "phi": 6, "theta": 7, "psi": 8}  # z's entries
+        self._plain.update({f"q_{j.alias}": 12 + k for k, j in enumerate(manip.joints)})
 
     def configuration(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio ``(q, v)`` (free-flyer configuration, local base velocity) of ``z``."""
@@ -136,19 +139,18 @@ class ManipulatorPlant:
         qp, vp = self.configuration(z)
         pin.forwardKinematics(self.model, self.data, qp, vp)
         pin.updateFramePlacements(self.model, self.data)
-        fid = self.model.getFrameId(self.manip.end_effector)
-        plain = {"vx": 3, "vy": 4, "vz": 5, "phi": 6, "theta": 7, "psi": 8}
-        plain.update({f"q_{j.alias}": 12 + k for k, j in enumerate(self.manip.joints)})
+        fid, plain = self._end_effector, self._plain
+        placement = self.data.oMf[fid]
         out = []
         for name in names:
             if name in plain:
                 out.append(z[plain[name]])
             elif name.startswith("ee_p"):
-                out.append(self.data.oMf[fid].translation["xyz".index(name[-1])])
+                out.append(placement.translation["xyz".index(name[-1])])
             elif name.startswith("ee_v"):
                 vel = pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
                 out.append(vel.linear["xyz".index(name[-1])])
             else:  # ee_phi, ee_theta, ee_psi
-                rpy = pin.rpy.matrixToRpy(self.data.oMf[fid].rotation)
+                rpy = pin.rpy.matrixToRpy(placement.rotation)
                 out.append(rpy[("ee_phi", "ee_theta", "ee_psi").index(name)])
         return np.array(out, dtype=float)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -34,6 +35,13 @@ __all__ = ["ArmMotion", "ArmReference", "ArmWallTask", "snap_profile"]
 
 #: Minimum-snap rest-to-rest profile ``s(tau)``, coefficients of tau^0..tau^7.
 _SNAP = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+
+
+@lru_cache(maxsize=None)
+def _snap_derivative(k: int) -> np.polynomial.Polynomial:
+    """``s^(k)`` of :data:`_SNAP` (built once per order: the stepped loop evaluates it every
+    step)."""
+    return _SNAP.deriv(k)
 
 
 @dataclass(frozen=True)
@@ -102,7 +110,7 @@ def snap_profiles(t: np.ndarray, start: float, duration: float, order: int) -> n
     """(N, order + 1) :func:`snap_profile` at each of the times ``t`` (s)."""
     tau = (np.asarray(t, float) - start) / duration
     inside = np.clip(tau, 0.0, 1.0)
-    out = np.stack([_SNAP.deriv(k)(inside) / duration ** k if k else _SNAP(inside)
+    out = np.stack([_snap_derivative(k)(inside) / duration ** k if k else _SNAP(inside)
                     for k in range(order + 1)], axis=1)
     out[tau <= 0.0] = 0.0
     out[tau >= 1.0] = np.r_[1.0, np.zeros(order)]
@@ -136,6 +144,26 @@ def _evaluate_at(fn: ca.Function, t: np.ndarray) -> np.ndarray:
     return out.transpose(0, 2, 1)
 
 
+class _AtTime:
+    """``fn(t)`` (dense, rows x cols) of a function of time alone, one time per call on NumPy
+    memory (``Function.buffer``: no ``DM`` conversion, a hundredth of ``fn(t)``'s call cost;
+    the stepped loop calls it every step); each result a fresh array."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        s = ca.SX.sym("t")
+        dense = ca.Function(fn.name(), [s], [ca.densify(fn(s))])
+        self._buffer, self._trigger = dense.buffer()
+        self._t = np.zeros(1)
+        self._out = np.zeros((fn.size2_out(0), fn.size1_out(0)))     # column-major
+        self._buffer.set_arg(0, self._t.data)  # type: ignore[call-arg]  # the binding takes the size
+        self._buffer.set_res(0, self._out.data)  # type: ignore[call-arg]  # the binding takes the size
+
+    def __call__(self, t: float) -> np.ndarray:
+        self._t[0] = t
+        self._trigger()
+        return self._out.T.copy()
+
+
 class ArmReference:
     """Desired output slots ``yd_i^(0..r_i)`` (output-major) of an aerial manipulator (module
     docstring). ``outputs``, ``rho``: the problem's output names and relative degrees;
@@ -159,12 +187,13 @@ class ArmReference:
         yaw = reference.yaw_slots(t, self.order)
         self._velocity = ca.Function("v_d", [t], [ca.horzcat(*[ca.vertcat(*s) for s in slots])])
         self._yaw = ca.Function("psi_d", [t], [ca.vertcat(*yaw)])
+        self._velocity_at, self._yaw_at = _AtTime(self._velocity), _AtTime(self._yaw)
         self.displacement = np.zeros(3)
         self.t = 0.0
 
     def velocity(self, t: float) -> np.ndarray:
         """(order + 1, 3) ``v_d^(k)`` of the base (m/s^(k+1), world)."""
-        return np.asarray(self._velocity(t), float)
+        return self._velocity_at(t)
 
     def _velocities(self, t: np.ndarray) -> np.ndarray:
         """(N, order + 1, 3) :meth:`velocity` at each of the times ``t``."""
@@ -179,7 +208,7 @@ class ArmReference:
 
     def slots(self) -> np.ndarray:
         """The desired slots at the current time :attr:`t`."""
-        yaw = np.asarray(self._yaw(self.t), float).ravel()
+        yaw = self._yaw_at(self.t).ravel()
         return self._rows(np.array([self.t]), self.velocity(self.t)[None], yaw[None],
                           self.displacement[None])[0]
 
