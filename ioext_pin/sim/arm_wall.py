@@ -314,16 +314,16 @@ class ArmWallSimulation:
                     s = snap_profile(ref.t, task.approach_start, task.approach_duration, 0)[0]
                     refs = yd[:n_primary] + perturb[k]
                     u2 = self._plain_torques(x, q_home + (q_r_end - q_home) * s)
-                    u = np.r_[yd[first[:p1] + rho[:p1]], u2]
+                    u = np.concatenate([yd[first[:p1] + rho[:p1]], u2])
                 v1 = sim.controller(x[:problem.system.n1], refs)
             except SingularityError as exc:
                 stop, end = (k, f"{SINGULAR} at t = {times[k]:.3f} s: {exc}"), k
                 break
-            applied = np.r_[x[nz], v1[1:4] + self.trim] + noise[k, :4]
+            applied = np.concatenate([x[nz:nz + 1], v1[1:4] + self.trim]) + noise[k, :4]
             row = recs[k]
             row[sl["y"]] = sim.plant.outputs(x[:nz], problem.output_names)
             row[sl["yd"]] = yd[first]
-            row[sl["u"]] = np.r_[u[:p1], u2]
+            row[sl["u"]] = np.concatenate([u[:p1], u2])
             row[sl["contact_force"]] = F
             row[sl["tip_position"]] = p_ee
             row[sl["rotor_thrust"]] = sim.mixer @ applied
