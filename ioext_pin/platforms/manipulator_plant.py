@@ -11,6 +11,8 @@ point the flight controller regulates, ``phi, theta, psi``, ``Omega``, ``q``, ``
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 
@@ -61,7 +63,9 @@ class ManipulatorPlant:
         self._torques = [6 + k for k, j in enumerate(manip.joints) if j.actuator == "torque"]
         free = np.ones(nv, bool)                     # accelerations solved for, not prescribed
         free[[i for i, _, _ in self._servos]] = False
-        self._free, self._free_block = free, np.ix_(free, free)
+        # without servos every one: slices (views, the same numbers) in place of masks (copies)
+        self._free: Any = free if self._servos else slice(None)
+        self._free_block: Any = np.ix_(free, free) if self._servos else slice(None)
         self._lower = np.tril_indices(nv, -1)
         self._end_effector = self.model.getFrameId(manip.end_effector)
         self._plain = {"vx": 3, "vy": 4, "vz": 5, "phi": 6, "theta": 7, "psi": 8}  # z's entries

@@ -235,7 +235,7 @@ class Px4CompositeProblem(IOExtProblem):
         g, names = self.params.get, self.state_names
         out = np.asarray(self.signals_fn.map(X.shape[0])(X.T)[0:4], dtype=object)
         body_z, thrust, rate_sp, torque = (np.asarray(v, float) for v in out)
-        col = {n: X[:, names.index(n)] for n in names}
+        vint_d = X[:, names.index("vint_d")]
         vsp_ned = X[:, [names.index(f"vsp_{a}") for a in "yxz"]] * [1.0, 1.0, -1.0]
         rate_max = np.radians([g("MC_ROLLRATE_MAX"), g("MC_PITCHRATE_MAX"), g("MC_YAWRATE_MAX")])
         int_lim = np.array([g("MC_RR_INT_LIM"), g("MC_PR_INT_LIM"), g("MC_YR_INT_LIM")])
@@ -247,7 +247,7 @@ class Px4CompositeProblem(IOExtProblem):
         return ((np.hypot(vsp_ned[:, 0], vsp_ned[:, 1]) <= g("MPC_XY_VEL_MAX"))
                 & (vsp_ned[:, 2] >= -g("MPC_Z_VEL_MAX_UP"))
                 & (vsp_ned[:, 2] <= g("MPC_Z_VEL_MAX_DN"))
-                & (np.abs(col["vint_d"]) <= ONE_G)
+                & (np.abs(vint_d) <= ONE_G)
                 & (body_z[2] >= math.cos(math.radians(g("MPC_TILTMAX_AIR"))))
                 & (thrust[0] >= max(g("MPC_THR_MIN"), 1e-3)) & (thrust[0] <= g("MPC_THR_MAX"))
                 & np.all(np.abs(rate_sp) <= rate_max[:, None], axis=0)
