@@ -151,7 +151,7 @@ class ArmWallSimulation:
         J = pin.computeFrameJacobian(plant.model, plant.data, qp, self.fid,
                                      pin.LOCAL_WORLD_ALIGNED)[:3]
         p = plant.data.oMf[self.fid].translation.copy()
-        F = np.array(self.wall.force(p, J @ vp))
+        F = np.array(self.wall.force(p.tolist(), (J @ vp).tolist()))   # the law on floats
         return F, J.T @ F, p
 
     def derivative(self, x: np.ndarray, c1: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -170,8 +170,8 @@ class ArmWallSimulation:
         nz, h = self.sim.nz, dt / substeps
 
         def rate(s: np.ndarray) -> np.ndarray:
-            c1 = np.r_[s[nz] + f3_noise, tau]
-            return np.r_[self.derivative(s, c1, u2), s[nz + 1], d2f3]
+            c1 = np.concatenate([[s[nz] + f3_noise], tau])
+            return np.concatenate([self.derivative(s, c1, u2), [s[nz + 1], d2f3]])
 
         for _ in range(substeps):
             k1 = rate(x)
@@ -314,16 +314,16 @@ class ArmWallSimulation:
                     s = snap_profile(ref.t, task.approach_start, task.approach_duration, 0)[0]
                     refs = yd[:n_primary] + perturb[k]
                     u2 = self._plain_torques(x, q_home + (q_r_end - q_home) * s)
-                    u = np.r_[yd[first[:p1] + rho[:p1]], u2]
+                    u = np.concatenate([yd[first[:p1] + rho[:p1]], u2])
                 v1 = sim.controller(x[:problem.system.n1], refs)
             except SingularityError as exc:
                 stop, end = (k, f"{SINGULAR} at t = {times[k]:.3f} s: {exc}"), k
                 break
-            applied = np.r_[x[nz], v1[1:4] + self.trim] + noise[k, :4]
+            applied = np.concatenate([x[nz:nz + 1], v1[1:4] + self.trim]) + noise[k, :4]
             row = recs[k]
             row[sl["y"]] = sim.plant.outputs(x[:nz], problem.output_names)
             row[sl["yd"]] = yd[first]
-            row[sl["u"]] = np.r_[u[:p1], u2]
+            row[sl["u"]] = np.concatenate([u[:p1], u2])
             row[sl["contact_force"]] = F
             row[sl["tip_position"]] = p_ee
             row[sl["rotor_thrust"]] = sim.mixer @ applied
