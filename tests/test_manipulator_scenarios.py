@@ -97,6 +97,23 @@ def test_cli_arm_hold(tmp_path, capsys):
     assert np.abs(tip[:, [0, 2]] - tip[0, [0, 2]]).max() < 1e-4
 
 
+def test_arm_run_draws_no_bar_when_asked_not_to(tmp_path, monkeypatch):
+    """On a terminal, the aerial manipulator's run honours ``--no-progress`` as the other
+    commands do, through :func:`~ioext_pin.terminal.progress_enabled` (which ``-q`` also turns
+    off; its bar was drawn regardless)."""
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.delenv("NO_COLOR", raising=False)
+    monkeypatch.setattr("sys.stderr", err := Tty())
+    assert main(["simulate", "arm_hold", "--set", "duration=0.1", "--out", str(tmp_path / "h"),
+                 "--no-progress"]) == 0
+    assert "(arm)" not in err.getvalue() and "it/s" not in err.getvalue()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("platform, dt", [
     ("borinot_fa2_com", 0.001),

@@ -64,6 +64,7 @@ from ioext_pin.commands._args import (
     positive_int,
 )
 from ioext_pin.errors import EXIT_INTERRUPTED, EXIT_NEGATIVE
+from ioext_pin.terminal import progress_enabled
 
 if TYPE_CHECKING:
     from ioext_pin.sim.scenario import Scenario
@@ -336,7 +337,8 @@ def _run_manipulator(scenario: Scenario, args: argparse.Namespace) -> int:
                         hint="lower duration or raise dt")
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     with tqdm(total=scenario.duration, desc=f"{scenario.name} (arm)", unit="s", file=sys.stderr,
-              disable=args.json, bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
+              disable=args.json or not progress_enabled(),
+              bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
         result = simulation.run(seed=seed, progress=lambda t: bar.update(t - bar.n))
     stem = f"{safe_name(scenario.name)}_{safe_name('quad-io')}"
     files = []
@@ -435,7 +437,7 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
     out = output_dir(args.out, NAME, scenario.name, force=args.force)
     if args.study:
         with tqdm(total=runs, desc=f"{scenario.name} study", unit="run", file=sys.stderr,
-                  disable=args.json) as bar:
+                  disable=args.json or not progress_enabled()) as bar:
             def done(label: str) -> None:
                 bar.set_postfix_str(label)
                 bar.update(1)
@@ -455,7 +457,7 @@ def _run_arm_wall(scenario: Scenario, args: argparse.Namespace) -> int:
     records: list[dict[str, Any]] = []
     for controller, sim in sims.items():
         with tqdm(total=scenario.duration, desc=f"{scenario.name} ({controller})", unit="s",
-                  file=sys.stderr, disable=args.json,
+                  file=sys.stderr, disable=args.json or not progress_enabled(),
                   bar_format="{l_bar}{bar}| {n:.1f}/{total:g} s") as bar:
             result = sim.run(seed=seed, progress=lambda t: bar.update(t - bar.n))
         stem = f"{safe_name(scenario.name)}_{safe_name(controller)}"
