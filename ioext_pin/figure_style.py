@@ -35,6 +35,9 @@ STYLE: dict[str, Any] = {
     "xtick.labelsize": 8, "ytick.labelsize": 8, "legend.fontsize": 8, "axes.grid": True,
     "grid.alpha": 0.3, "lines.linewidth": 1.2, "savefig.dpi": DPI, "figure.dpi": DPI,
     "svg.fonttype": "none", "pdf.fonttype": 42,
+    # titles at a fixed height above their axes (no figure has top tick labels): matplotlib
+    # otherwise measures the tick labels of every titled axes on each draw to lift them
+    "axes.titley": 1.0,
 }
 _PNG_OPTIONS = {"compress_level": 3}
 P = ParamSpec("P")

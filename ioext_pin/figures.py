@@ -2,19 +2,24 @@
 
 :func:`agg_figure` is a :class:`matplotlib.figure.Figure` on its own Agg canvas: it never goes
 through pyplot, so saving a picture neither switches the backend (``matplotlib.use``) of an
-interactive session nor leaves figures open in pyplot's registry.
+interactive session nor leaves figures open in pyplot's registry. :func:`axes_grid` places its
+axes with fixed margins in inches, laid out once, so that saving it draws it once (no tight or
+constrained layout measuring every tick label first).
 
 :func:`column_extrema` decimates a long time series to the pixel columns of its figure: per
 column the samples of its minimum and maximum (in time order), so a line drawn through them
 covers the same pixels as the full series and every peak survives, at a cost (drawing, file
 size) set by the figure's width instead of the run's duration. :class:`PixelColumns` splits
-one time axis into its columns once for all the series drawn against it;
+one time axis into its columns once for all the series drawn against it
+(:meth:`PixelColumns.plot` draws one; :func:`axes_columns` gives an axes' width in columns);
 :class:`StreamedColumns` computes the same picks while a run proceeds, block by block, from
 the time span known in advance, so the figure of a long run never reads its samples again.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,7 +27,77 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["agg_figure", "PixelColumns", "StreamedColumns", "column_extrema"]
+__all__ = ["agg_figure", "axes_grid", "axes_columns", "log_scale", "two_lines",
+           "PixelColumns", "StreamedColumns", "column_extrema"]
+
+
+#: at most this many intervals between the major ticks of a linear x / y axis of
+#: :func:`axes_grid` (each tick is a set of matplotlib artists made when first drawn)
+XTICK_BINS = 7
+YTICK_BINS = 6
+
+
+@functools.cache
+def _in_view_locator() -> Any:
+    """The locator class of :func:`axes_grid` (made once matplotlib is imported: importing
+    this module does not import it)."""
+    from matplotlib.ticker import MaxNLocator
+
+    class InViewLocator(MaxNLocator):
+        """Matplotlib's default ticks (steps 1, 2, 2.5, 5, 10) at most ``nbins`` intervals
+        apart, without the ticks beyond the view (matplotlib makes and then hides one on
+        each side)."""
+
+        def __init__(self, nbins: int) -> None:
+            super().__init__(nbins=nbins, steps=[1, 2, 2.5, 5, 10])
+
+        def __call__(self) -> Any:
+            locs = np.asarray(super().__call__())
+            low, high = sorted(self.axis.get_view_interval())
+            slack = 1e-10 * (high - low)
+            return locs[(locs >= low - slack) & (locs <= high + slack)]
+
+    return InViewLocator
+
+
+_SUPERSCRIPTS = str.maketrans("0123456789-+.", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺·")
+
+
+def _unicode_label(label: str) -> str:
+    """A mathtext tick label of matplotlib's log formatters (``$\\mathdefault{2\\times10^{-3}}$``)
+    in plain Unicode (``2×10⁻³``); any other label unchanged."""
+    import re
+
+    match = re.fullmatch(r"\$\\mathdefault\{(.*)\}\$", label)
+    if match is None:
+        return label
+    body = match.group(1).replace("\\times", "×").replace("-", "−")
+    return re.sub(r"\^\{([^}]*)\}", lambda m: m.group(1).replace("−", "-").translate(
+        _SUPERSCRIPTS), body)
+
+
+@functools.cache
+def _unicode_log_formatter() -> Any:
+    """The tick formatter class of :func:`log_scale` (made once matplotlib is imported)."""
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    class UnicodeLogFormatter(LogFormatterSciNotation):
+        """Matplotlib's log-axis labels (decades, and the minor ticks of a short span), as
+        text, not mathtext: matplotlib parses mathtext anew for every figure's renderer."""
+
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            return _unicode_label(super().__call__(x, pos))
+
+    return UnicodeLogFormatter
+
+
+def log_scale(ax: Any, which: str = "y") -> None:
+    """Put the ``which`` (``"x"`` or ``"y"``) axis of ``ax`` on a log scale (matplotlib's
+    ticks) labelled in Unicode (``10⁻³``, ``2×10⁻³``)."""
+    getattr(ax, f"set_{which}scale")("log")
+    axis, formatter = getattr(ax, f"{which}axis"), _unicode_log_formatter()
+    axis.set_major_formatter(formatter())
+    axis.set_minor_formatter(formatter(labelOnlyBase=False))
 
 
 def agg_figure(**kwargs: Any) -> Figure:
@@ -33,6 +108,44 @@ def agg_figure(**kwargs: Any) -> Figure:
     fig = Figure(**kwargs)
     FigureCanvasAgg(fig)
     return fig
+
+
+def axes_grid(fig: Figure, nrows: int, ncols: int, *, left: float = 0.85, right: float = 0.2,
+              bottom: float = 0.55, top: float = 0.35, wgap: float = 1.0, hgap: float = 0.75,
+              width_ratios: Sequence[float] | None = None, **subplots: Any) -> np.ndarray:
+    """``(nrows, ncols)`` axes on ``fig`` with fixed margins (``left`` .. ``top``) and gaps
+    between axes (``wgap``, ``hgap``) in inches: room for tick labels, axis labels, titles,
+    legends and colorbars laid out once, instead of matplotlib's tight or constrained layout,
+    which measure every tick label of every axes (a draw without rendering) before each save.
+    ``width_ratios`` of the columns (the gaps stay fixed); ``subplots`` (``sharex``,
+    ``sharey``) passed to :meth:`~matplotlib.figure.Figure.subplots`."""
+    width, height = fig.get_size_inches()
+    axes_width = (width - left - right - (ncols - 1) * wgap) / ncols     # their mean
+    axes_height = (height - bottom - top - (nrows - 1) * hgap) / nrows
+    axes = fig.subplots(nrows, ncols, squeeze=False, **subplots, gridspec_kw=dict(
+        left=left / width, right=1.0 - right / width, bottom=bottom / height,
+        top=1.0 - top / height, wspace=wgap / axes_width, hspace=hgap / axes_height,
+        width_ratios=width_ratios))
+    locator = _in_view_locator()
+    for ax in axes.ravel():
+        ax.xaxis.set_major_locator(locator(XTICK_BINS))
+        ax.yaxis.set_major_locator(locator(YTICK_BINS))
+    return axes
+
+
+def two_lines(text: str, width: int) -> str:
+    """``text`` wrapped to ``width`` characters and cut to two lines (`` ...`` marks the cut):
+    a title that never runs off its figure or into its neighbour's."""
+    import textwrap
+
+    lines = textwrap.wrap(text, width)
+    return "\n".join(lines[:2]) + (" ..." if len(lines) > 2 else "")
+
+
+def axes_columns(ax: Any) -> int:
+    """The pixel columns of the axes ``ax``: its width at its figure's dpi."""
+    fig = ax.get_figure()
+    return max(1, round(ax.get_position().width * fig.get_figwidth() * fig.dpi))
 
 
 class PixelColumns:
@@ -46,6 +159,7 @@ class PixelColumns:
     """
 
     def __init__(self, t: np.ndarray, columns: int) -> None:
+        self.t = t
         n = self.n = len(t)
         self.starts = self.stops = np.zeros(0, dtype=np.intp)
         if n <= 4 * columns or n < 2:            # every sample kept
@@ -67,6 +181,12 @@ class PixelColumns:
         picks = [self.starts, self.stops - 1] + [self._first(np.equal(values, np.repeat(
             reduce.reduceat(values, self.starts), self.lengths))) for reduce in (np.fmin, np.fmax)]
         return np.unique(np.concatenate(picks))
+
+    def plot(self, ax: Any, y: np.ndarray, *style: Any, **kwargs: Any) -> Any:
+        """``ax.plot(t, y, *style, **kwargs)`` of the samples of ``y`` (N,) the columns need
+        (:meth:`extrema`); returns the line."""
+        keep = self.extrema(y)
+        return ax.plot(self.t[keep], np.asarray(y)[keep], *style, **kwargs)[0]
 
     def _first(self, hit: np.ndarray) -> np.ndarray:
         """Per column the index of its first True sample of ``hit`` (columns without one: none)."""

@@ -59,27 +59,28 @@ _CHANNEL_UNITS = {"d2f3": "N/s^2", "tau_x": "N m", "tau_y": "N m", "tau_z": "N m
 def _plot(path: Path, t: np.ndarray, logged: np.ndarray, model: np.ndarray,
           channels: Sequence[str], r2: dict[str, float]) -> Figure:
     """``fit.png``: per channel (rows) the logged and identified-model set-points (left) and
-    their residual, logged minus model, with the channel's R^2 (right)."""
+    their residual, logged minus model, with the channel's R^2 (right), each line decimated
+    to its panel's pixel columns (:class:`ioext_pin.figures.PixelColumns`: every peak kept)."""
     from ioext_pin.figure_style import axis_label, save_figure
-    from ioext_pin.figures import agg_figure
+    from ioext_pin.figures import PixelColumns, agg_figure, axes_columns, axes_grid
 
     fig = agg_figure(figsize=(12, 8))
-    axes = fig.subplots(len(channels), 2, sharex=True, squeeze=False,
-                        gridspec_kw={"width_ratios": (3, 2)})
+    axes = axes_grid(fig, len(channels), 2, sharex=True, width_ratios=(3, 2), left=0.8,
+                     right=0.15, top=0.35, bottom=0.5, wgap=0.95, hgap=0.4)
+    plot = PixelColumns(t, axes_columns(axes[0, 0])).plot      # the wider column's
     for i, c in enumerate(channels):
         unit = _CHANNEL_UNITS.get(c, "SI")
         fit, resid = axes[i]
-        fit.plot(t, logged[:, i], lw=0.8, label="logged")
-        fit.plot(t, model[:, i], "--", lw=0.8, label="identified model")
+        plot(fit, logged[:, i], lw=0.8, label="logged")
+        plot(fit, model[:, i], "--", lw=0.8, label="identified model")
         fit.set_ylabel(axis_label(c, unit))
-        resid.plot(t, logged[:, i] - model[:, i], lw=0.6, color="tab:red")
+        plot(resid, logged[:, i] - model[:, i], lw=0.6, color="tab:red")
         resid.axhline(0.0, color="k", lw=0.6)
         resid.set_ylabel(axis_label(f"residual {c}", unit))
         resid.set_title(f"R² = {r2[c]:.4f}" if c in r2 else "", fontsize=8)   # as printed
-    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[0, 0].legend(loc="upper right", fontsize=8)     # "best" searches every sample
     for ax in axes[-1]:
         ax.set_xlabel("t [s] (since boot)")
-    fig.tight_layout()
     save_figure(fig, path)
     return fig
 

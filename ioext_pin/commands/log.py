@@ -70,45 +70,51 @@ def _plot(path: Path, record: FlightRecord, X: np.ndarray, names: Sequence[str],
           cond: FlightConditioning) -> Figure:
     """``flight.png``: estimated velocity with the logged set-points dashed, attitude (yaw
     set-point dashed), the collective thrust and the rotors' thrusts, σ_min(Γ) and the envelope
-    membership (over the states Γ depends on) over time."""
+    membership (over the states Γ depends on) over time, each series decimated to the pixel
+    columns (:class:`ioext_pin.figures.PixelColumns`: every peak kept)."""
     import numpy as np
 
     from ioext_pin.figure_style import save_figure
-    from ioext_pin.figures import agg_figure
+    from ioext_pin.figures import PixelColumns, agg_figure, axes_columns, axes_grid, log_scale
 
     t = record.t
     col = {n: i for i, n in enumerate(names)}
     fig = agg_figure(figsize=(10, 11))
-    axes = fig.subplots(5, 1, sharex=True)
+    axes = axes_grid(fig, 5, 1, sharex=True, left=1.0, right=0.15, top=0.35, bottom=0.5,
+                     hgap=0.22)[:, 0]                    # left: the log axis' 2×10⁻² labels
+    columns = PixelColumns(t, axes_columns(axes[0]))
+    plot = columns.plot
     for i, n in enumerate(("vx", "vy", "vz")):
-        line, = axes[0].plot(t, X[:, col[n]], label=n)
+        line = plot(axes[0], X[:, col[n]], label=n)
         if record.velocity_setpoint is not None:
-            axes[0].plot(t, record.velocity_setpoint[:, i], "--", lw=0.8, color=line.get_color())
+            plot(axes[0], record.velocity_setpoint[:, i], "--", lw=0.8, color=line.get_color())
     axes[0].set_ylabel("velocity ENU [m/s]")
     axes[0].set_title("dashed: logged set-points", fontsize=8)
     for n in ("phi", "theta", "psi"):
         angle = np.unwrap(X[:, col[n]]) if n == "psi" else X[:, col[n]]   # as the set-point
-        line, = axes[1].plot(t, np.degrees(angle), label=n)
+        line = plot(axes[1], np.degrees(angle), label=n)
         if n == "psi" and record.yaw_setpoint is not None:
-            axes[1].plot(t, np.degrees(np.unwrap(record.yaw_setpoint)), "--", lw=0.8,
-                         color=line.get_color())
+            plot(axes[1], np.degrees(np.unwrap(record.yaw_setpoint)), "--", lw=0.8,
+                 color=line.get_color())
     axes[1].set_ylabel("RPY [deg]")
-    axes[2].plot(t, record.thrust, color="k", label="f3 (collective)")
+    plot(axes[2], record.thrust, color="k", label="f3 (collective)")
     if record.motor_thrust is not None:
         for k in range(record.motor_thrust.shape[1]):
-            axes[2].plot(t, record.motor_thrust[:, k], lw=0.6, label=f"rotor {k + 1}")
+            plot(axes[2], record.motor_thrust[:, k], lw=0.6, label=f"rotor {k + 1}")
     if record.aux_thrust is not None and np.any(record.aux_thrust):
         for k in range(record.aux_thrust.shape[1]):
-            axes[2].plot(t, record.aux_thrust[:, k], "--", lw=0.8, label=f"aux {k + 1}")
+            plot(axes[2], record.aux_thrust[:, k], "--", lw=0.8, label=f"aux {k + 1}")
     axes[2].set_ylabel("thrust [N]")
-    axes[3].semilogy(t, cond.sigma_min, color="k")
+    plot(axes[3], cond.sigma_min, color="k")
+    log_scale(axes[3])
     axes[3].set_ylabel("σ_min(Γ) [SI]")
-    axes[4].fill_between(t, 0, cond.inside.astype(float), step="post", color="tab:green")
+    inside = cond.inside.astype(float)
+    keep = columns.extrema(inside)
+    axes[4].fill_between(t[keep], 0, inside[keep], step="post", color="tab:green")
     axes[4].set_ylabel("inside envelope [-]")
     axes[4].set_xlabel("t [s] (since boot)")
     for a in axes[:3]:
         a.legend(loc="upper right", fontsize=7, ncol=3)
-    fig.tight_layout()
     save_figure(fig, path)
     return fig
 

@@ -41,8 +41,19 @@ def phase_edges(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _shade(ax: Any, t: np.ndarray, starts: np.ndarray, stops: np.ndarray,
            color: str = "lightblue") -> None:
-    for start, stop in zip(starts, stops):
-        ax.axvspan(t[start], t[min(stop, len(t) - 1)], color=color, alpha=0.4, lw=0)
+    """Shade ``t[start] .. t[stop]`` (the last sample at most) of every interval over the
+    axes' height: one collection of rectangles (x in data, y in axes coordinates), not a
+    patch per interval, each of which would update the data limits when added."""
+    if not len(starts):
+        return
+    from matplotlib.collections import PolyCollection
+
+    x0, x1 = t[starts], t[np.minimum(stops, len(t) - 1)]
+    low, high = np.zeros_like(x0), np.ones_like(x0)
+    corners = np.stack([np.column_stack(c) for c in ((x0, low), (x0, high), (x1, high),
+                                                     (x1, low))], axis=1)   # (k, 4, 2)
+    ax.add_collection(PolyCollection(corners, facecolors=color, alpha=0.4, linewidths=0,
+                                     transform=ax.get_xaxis_transform()), autolim=False)
 
 
 def shade_phase(ax: Any, t: np.ndarray, mask: np.ndarray, color: str = "lightblue") -> None:
@@ -180,7 +191,7 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     while this run proceeded) when it holds every sample of the result, without reading the
     samples again; without ``path`` it comes from pyplot with every sample (``plt.show()``
     displays it, zoomable)."""
-    from ioext_pin.figures import PixelColumns
+    from ioext_pin.figures import PixelColumns, axes_grid, two_lines
 
     wall = bool(result.config.get("wall"))
     size = _figure_size(wall)
@@ -190,7 +201,10 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
     else:
         from ioext_pin.figures import agg_figure
         fig = agg_figure(figsize=size)
-    axes = list(fig.subplots(4 if wall else 3, 1, sharex=True))
+    heading = two_lines(title or f"{result.config.get('scenario', '')} / "
+                                 f"{result.config.get('controller', '')}: {result.status}", 110)
+    axes = list(axes_grid(fig, 4 if wall else 3, 1, sharex=True, bottom=0.5, right=0.15,
+                          top=0.62 + 0.2 * heading.count("\n"), hgap=0.22)[:, 0])
     t = result.t
     columns = int(size[0] * _PLOT_DPI)
     series = _series(result.output_names, result.state_names, result.rotor_names,
@@ -225,16 +239,13 @@ def plot_run(result: SimResult, path: str | Path | None = None, *,
         ax.axhline(value, color="tab:red", ls="--", lw=0.8)
     ax.set_ylabel("auxiliary thrust [N]")
     ax.set_xlabel("t [s]")
-    for a in axes:
-        a.grid(True, alpha=0.3)
+    for a in axes:                                    # the grid: STYLE's
         if (a is not axes[2] or not wall) and a.get_legend_handles_labels()[0]:
             a.legend(loc="upper right", fontsize=8)   # "best" searches every sample
         if len(starts):
             _shade(a, t, starts, stops)
     axes[0].set_title("dashed: references; red dashed: thrust limits", fontsize=8)
-    fig.suptitle(title or f"{result.config.get('scenario', '')} / "
-                          f"{result.config.get('controller', '')}: {result.status}")
-    fig.tight_layout()
+    fig.suptitle(heading)
     if path is not None:
         save_figure(fig, path, dpi=_PLOT_DPI)
     return fig

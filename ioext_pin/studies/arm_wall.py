@@ -21,14 +21,18 @@ import csv
 import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ioext_pin.figure_style import drawn_in_style, save_figure
 from ioext_pin.outputs import atomic_target, write_atomic, write_json
 from ioext_pin.sim.arm_wall import WALL_CONTROLLERS, ArmWallSimulation, contact_metrics
 from ioext_pin.sim.result import SimResult
 from ioext_pin.sim.scenario import Scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["CASES", "wall_study", "plot_wall_force"]
 
@@ -100,14 +104,16 @@ def wall_study(scenario: Scenario, seeds: Sequence[int], out: Path, *, compress:
     return payload
 
 
+@drawn_in_style
 def plot_wall_force(forces: dict[str, list[tuple[str, int, SimResult]]], force: float,
-                    path: Path) -> None:
-    """The normal contact force (N) of every run, one panel per case, the set force dashed."""
-    from ioext_pin.figure_style import save_figure
-    from ioext_pin.figures import agg_figure
+                    path: Path) -> Figure:
+    """The normal contact force (N) of every run, one panel per case, the set force dashed
+    (drawn in :data:`ioext_pin.figure_style.STYLE`), saved to ``path``; returns the Figure."""
+    from ioext_pin.figures import agg_figure, axes_grid
 
     fig = agg_figure(figsize=(11, 3.2 * len(forces)))
-    axes = np.atleast_1d(fig.subplots(len(forces), 1, sharex=True))
+    axes = axes_grid(fig, len(forces), 1, sharex=True, left=0.8, right=0.15, top=0.3,
+                     bottom=0.5, hgap=0.35)[:, 0]
     colors = {"quad": "tab:red", "quad-io": "tab:blue"}
     for ax, (case, runs) in zip(axes, forces.items()):
         for controller, seed, result in runs:
@@ -117,10 +123,9 @@ def plot_wall_force(forces: dict[str, list[tuple[str, int, SimResult]]], force: 
         ax.axhline(force, color="k", ls="--", lw=0.8, label="set force")
         ax.set_ylabel("F_n (N)")
         ax.set_title(case)
-        ax.grid(True, alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
         unique = dict(zip(labels, handles))
         ax.legend(unique.values(), unique.keys(), loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
     save_figure(fig, path)
+    return fig

@@ -58,11 +58,12 @@ def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
     """|e| over time under the ``case`` ("mass" or "inertia") mismatch: mean +- one std over
     the runs (blue solid with integral action, black dashed without, grey dotted nominal).
     |e| >= 0, so the band is clipped at 0 (the title says so)."""
-    from ioext_pin.figures import agg_figure
+    from ioext_pin.figures import agg_figure, axes_grid
 
     title = {"mass": "Mass uncertainty", "inertia": "Inertia uncertainty"}[case]
     fig = agg_figure(figsize=(10, 8))
-    axes = fig.subplots(3, 2, sharex=True)
+    axes = axes_grid(fig, 3, 2, sharex=True, left=0.75, right=0.15, top=0.7, bottom=0.5,
+                     wgap=0.85, hgap=0.2)
     integral_label = f"with integral ({', '.join(study.integral_outputs)})"
     for key, color, style, label in (
             (f"{case}/integral", "tab:blue", "-", integral_label),
@@ -87,7 +88,6 @@ def robustness_figure(study: RobustnessStudy, case: str) -> Figure:
     fig.suptitle(f"Scenario 1, {title.lower()} ({symbol} {relation} {bound:g}{direction}, "
                  f"{study.runs} runs, seed {study.seed})\nmean ± std of |e| over the runs, "
                  f"band clipped at 0")
-    fig.tight_layout()
     return fig
 
 
@@ -103,10 +103,9 @@ def plot_comparison(results: Sequence[SimResult], path: str | Path, title: str,
 def _column_title(run: SimResult, width: int = 60) -> str:
     """A run's column title: the controller and its status, wrapped to ``width`` characters
     and cut to two lines (the full status is in the run's JSON), so columns never overlap."""
-    import textwrap
+    from ioext_pin.figures import two_lines
 
-    lines = textwrap.wrap(f"{run.config.get('controller')}: {run.status}", width)
-    return "\n".join(lines[:2]) + (" ..." if len(lines) > 2 else "")
+    return two_lines(f"{run.config.get('controller')}: {run.status}", width)
 
 
 @drawn_in_style
@@ -115,57 +114,71 @@ def comparison_figure(results: Sequence[SimResult], title: str,
     """Contact force, velocity, attitude, legacy and auxiliary rotor thrusts of several runs
     over time (one column per run, rows share their y axis), each run's contact phase shaded,
     thrust limits dashed red; ``force`` draws the force set-point (and its +-10 % band). A run
-    whose auxiliary rotors stay at zero (the Quad) says so instead of drawing flat lines."""
-    from ioext_pin.figures import agg_figure
+    whose auxiliary rotors stay at zero (the Quad) says so instead of drawing flat lines. Each
+    line is decimated to its panel's pixel columns (:class:`ioext_pin.figures.PixelColumns`:
+    every peak kept)."""
+    from ioext_pin.figures import PixelColumns, agg_figure, axes_columns, axes_grid
 
     fig = agg_figure(figsize=(6 * len(results), 12))
-    axes = fig.subplots(5, len(results), sharex=True, sharey="row", squeeze=False)
+    titles = [_column_title(r) for r in results]
+    lines = max(title.count("\n") + 1 for title in titles)      # room for the column titles
+    axes = axes_grid(fig, 5, len(results), sharex=True, sharey="row", left=0.8, right=1.5,
+                     top=0.7 + 0.17 * lines, bottom=0.5, wgap=0.3, hgap=0.25)
     for col, r in enumerate(results):
         ax = axes[:, col]
-        ax[0].plot(r.t, r.contact_normal_force, "k", lw=0.8)
+        plot = PixelColumns(r.t, axes_columns(ax[0])).plot    # each line at pixel width
+        plot(ax[0], r.contact_normal_force, "k", lw=0.8)
         if force is not None:
             ax[0].axhline(force, color="tab:red", lw=0.8)
             ax[0].axhspan(0.9 * force, 1.1 * force, color="tab:red", alpha=0.15)
         for name in ("vx", "vy", "vz"):
             i = r.output_names.index(name)
-            line, = ax[1].plot(r.t, r.y[:, i], lw=0.9, label=name)
-            ax[1].plot(r.t, r.yd[:, i], "--", color=line.get_color(), lw=0.7)
+            line = plot(ax[1], r.y[:, i], lw=0.9, label=name)
+            plot(ax[1], r.yd[:, i], "--", color=line.get_color(), lw=0.7)
         for i, name in ((6, "roll"), (7, "pitch"), (8, "yaw")):
-            ax[2].plot(r.t, np.degrees(r.x[:, i]), lw=0.9, label=name)
+            plot(ax[2], np.degrees(r.x[:, i]), lw=0.9, label=name)
         k = r.aux_thrust.shape[1]
         legacy = len(r.rotor_names) - k
         for j in range(legacy):
-            ax[3].plot(r.t, r.rotor_thrust[:, j], lw=0.8, label=r.rotor_names[j])
+            plot(ax[3], r.rotor_thrust[:, j], lw=0.8, label=r.rotor_names[j])
         _limit_lines(ax[3], r.rotor_limits[:legacy])
         if not np.any(r.aux_thrust):
             ax[4].text(0.5, 0.5, "auxiliary rotors idle\n(not used by this controller)",
                        transform=ax[4].transAxes, ha="center", va="center", color="0.3")
         else:
             for j in range(k):
-                line, = ax[4].plot(r.t, r.aux_thrust[:, j], lw=0.9,
-                                   label=f"{r.rotor_names[-k + j]} applied" if r.rotor_names
-                                   else r.state_names[14 + j])
+                line = plot(ax[4], r.aux_thrust[:, j], lw=0.9,
+                            label=f"{r.rotor_names[-k + j]} applied" if r.rotor_names
+                            else r.state_names[14 + j])
                 if r.rotor_names:
-                    ax[4].plot(r.t, r.rotor_thrust[:, legacy + j], ":", color=line.get_color(),
-                               lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
+                    plot(ax[4], r.rotor_thrust[:, legacy + j], ":", color=line.get_color(),
+                         lw=0.8, label=f"{r.rotor_names[-k + j]} demanded")
         _limit_lines(ax[4], r.rotor_limits[legacy:])
         ax[4].set_xlabel("t [s]")
-        ax[0].set_title(_column_title(r), fontsize=9)
-        for a in ax:
-            a.grid(True, alpha=0.3)
+        ax[0].set_title(titles[col], fontsize=9)
+        for a in ax:                                  # the grid: STYLE's
             shade_phase(a, r.t, r.in_contact)
+    legends = []
     for row in axes:     # one legend per row, right of the last column (a fixed place:
         labelled = [a for a in row if a.get_legend_handles_labels()[0]]   # "best" costs ~0.5 s)
         if labelled:
-            row[-1].legend(*labelled[-1].get_legend_handles_labels(), fontsize=7,
-                           loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            legends.append(row[-1].legend(*labelled[-1].get_legend_handles_labels(), fontsize=7,
+                                          loc="upper left", bbox_to_anchor=(1.01, 1.0)))
+    _room_on_the_right(fig, legends)
     for a, label in zip(axes[:, 0], ("|contact force| [N]", "velocity [m/s] (dashed: reference)",
                                      "attitude [deg]", "legacy rotor thrust [N]",
                                      "auxiliary thrust [N]")):
         a.set_ylabel(label)
     fig.suptitle(f"{title}\n(shaded: in contact; red dashed: thrust limits)")
-    fig.tight_layout()
     return fig
+
+
+def _room_on_the_right(fig: Figure, legends: Sequence[Any], gap: float = 0.2) -> None:
+    """The right margin set to the widest of ``legends`` (placed right of the axes; their
+    texts measured, nothing else) plus ``gap`` inches."""
+    renderer = fig.canvas.get_renderer()
+    widest = max((legend.get_window_extent(renderer).width for legend in legends), default=0.0)
+    fig.subplots_adjust(right=1.0 - (widest / fig.dpi + gap) / fig.get_figwidth())
 
 
 def _limit_lines(ax: Any, limits: np.ndarray) -> None:
@@ -291,20 +304,26 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
     end-effector's world displacement from its start (m, references dashed where they are
     outputs). Saved to
     ``path`` from its own Agg canvas; returns the Figure."""
-    from ioext_pin.figures import PixelColumns, agg_figure
+    from ioext_pin.figures import (
+        PixelColumns,
+        agg_figure,
+        axes_columns,
+        axes_grid,
+        log_scale,
+        two_lines,
+    )
 
     fig = agg_figure(figsize=(11, 8))
-    axes = list(fig.subplots(3, 1, sharex=True))
-    t, names, columns = result.t, result.output_names, PixelColumns(result.t, 11 * _PLOT_DPI)
-
-    def line(ax: Any, y: np.ndarray, *style: str, **kwargs: Any) -> Any:
-        keep = columns.extrema(y)
-        return ax.plot(t[keep], y[keep], *style, **kwargs)[0]
+    heading = two_lines(f"{result.config.get('scenario', '')} / arm: {result.status}", 110)
+    axes = list(axes_grid(fig, 3, 1, sharex=True, left=0.85, right=0.15, bottom=0.5,
+                          top=0.45 + 0.2 * heading.count("\n"), hgap=0.22)[:, 0])
+    t, names = result.t, result.output_names
+    line = PixelColumns(t, axes_columns(axes[0])).plot
 
     floor = 1e-12                       # exact zeros (the start) drawn at the floor
     for i, name in enumerate(names):
         line(axes[0], np.maximum(np.abs(result.errors[:, i]), floor), label=name)
-    axes[0].set_yscale("log")
+    log_scale(axes[0])
     axes[0].set_ylabel("|y - yd|")
     for i, name in enumerate(result.state_names):
         if name.startswith("q_"):
@@ -318,10 +337,8 @@ def plot_arm_run(result: SimResult, path: str | Path) -> Figure:
                  color=drawn.get_color(), lw=0.8)
     axes[2].set_ylabel("end effector - start (m, world)")
     axes[2].set_xlabel("t (s)")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
+    for ax in axes:                                   # the grid: STYLE's
         ax.legend(loc="upper right", fontsize=8, ncol=3)
-    fig.suptitle(f"{result.config.get('scenario', '')} / arm: {result.status}")
-    fig.tight_layout()
+    fig.suptitle(heading)
     save_figure(fig, path, dpi=_PLOT_DPI)
     return fig
