@@ -53,6 +53,7 @@ def _in_view_locator() -> Any:
 
         def __call__(self) -> Any:
             locs = np.asarray(super().__call__())
+            assert self.axis is not None                      # set when installed
             low, high = sorted(self.axis.get_view_interval())
             slack = 1e-10 * (high - low)
             return locs[(locs >= low - slack) & (locs <= high + slack)]

@@ -2,8 +2,9 @@
 
 File names are stable (the one-page report reads them): see :data:`FIGURES`. Figures are drawn
 on :func:`ioext_pin.figures.agg_figure`: the caller's pyplot backend and state are never touched.
-Axes sit on a grid with fixed margins in inches (:func:`_axes_grid`), not matplotlib's constrained
-layout, which measured every tick label of every axes on each save (~40 % of the figures' CPU).
+Axes sit on a grid with fixed margins in inches (:func:`ioext_pin.figures.axes_grid`), not
+matplotlib's constrained layout, which measured every tick label of every axes on each save (~40 %
+of the figures' CPU).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from ioext_pin.figures import axes_grid, log_scale
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -60,19 +63,6 @@ def imaginary_half_span(roots: np.ndarray) -> float:
                      1.0))
 
 
-def _axes_grid(fig: Any, nrows: int, ncols: int, *, left: float = 0.85, right: float = 0.2,
-               bottom: float = 0.55, top: float = 0.35, wgap: float = 1.0,
-               hgap: float = 0.75) -> np.ndarray:
-    """``(nrows, ncols)`` axes on ``fig`` with fixed margins and gaps between axes in inches
-    (room for tick labels, axis labels, titles and, in ``wgap``, colorbars)."""
-    width, height = fig.get_size_inches()
-    axes_width = (width - left - right - (ncols - 1) * wgap) / ncols
-    axes_height = (height - bottom - top - (nrows - 1) * hgap) / nrows
-    return fig.subplots(nrows, ncols, squeeze=False, gridspec_kw=dict(
-        left=left / width, right=1.0 - right / width, bottom=bottom / height,
-        top=1.0 - top / height, wspace=wgap / axes_width, hspace=hgap / axes_height))
-
-
 def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
     half = imaginary_half_span(np.concatenate([np.asarray(r, dtype=complex).ravel()
                                                for r in roots]))
@@ -82,7 +72,7 @@ def _imaginary_axis(ax: Any, *roots: np.ndarray) -> None:
 def _responses(fig: Any, arrays: dict[str, Any]) -> None:
     t = np.linspace(0.0, 6.0, 601)
     shown = ("vx", "vz", "psi")              # vz: where the scenario's integral action acts
-    axes = _axes_grid(fig, 2, len(shown))
+    axes = axes_grid(fig, 2, len(shown))
     for label in _LOOPS:
         designed = arrays[label]["responses"]
         names = designed.gains.output_names
@@ -105,7 +95,7 @@ def _responses(fig: Any, arrays: dict[str, Any]) -> None:
 
 
 def _poles(fig: Any, arrays: dict[str, Any]) -> None:
-    axes = _axes_grid(fig, 1, len(_LOOPS), wgap=0.7)[0]   # one Im label, left
+    axes = axes_grid(fig, 1, len(_LOOPS), wgap=0.7)[0]   # one Im label, left
     for ax, label in zip(axes, _LOOPS):
         data = arrays[label]
         for k, (poles, name) in enumerate(zip(data["points"], data["point_labels"])):
@@ -123,7 +113,7 @@ def _poles(fig: Any, arrays: dict[str, Any]) -> None:
 
 
 def _mass(fig: Any, arrays: dict[str, Any]) -> None:
-    axes = _axes_grid(fig, 2, len(_LOOPS), right=1.05)
+    axes = axes_grid(fig, 2, len(_LOOPS), right=1.05)
     _pole_migrations(axes[0], arrays, "mass_poles", "dm", "dm", "coolwarm", 10)
     for ax, label in zip(axes[1], _LOOPS):
         data = arrays[label]
@@ -162,12 +152,12 @@ def _pole_migrations(axes: np.ndarray, arrays: dict[str, Any], poles_key: str, v
 
 def _inertia(fig: Any, arrays: dict[str, Any]) -> None:
     # inertia_poles: (seeded direction of dJ, ||dJ||, pole)
-    _pole_migrations(_axes_grid(fig, 1, len(_LOOPS), right=1.05)[0], arrays, "inertia_poles",
+    _pole_migrations(axes_grid(fig, 1, len(_LOOPS), right=1.05)[0], arrays, "inertia_poles",
                      "norms", "||dJ||", "viridis", 8)
 
 
 def _steady(fig: Any, arrays: dict[str, Any]) -> None:
-    ax = _axes_grid(fig, 1, 1)[0, 0]
+    ax = axes_grid(fig, 1, 1)[0, 0]
     for label in _LOOPS:
         rows = arrays[label]["steady"]
         dm = [r["delta_m"] for r in rows]
@@ -183,7 +173,7 @@ def _steady(fig: Any, arrays: dict[str, Any]) -> None:
 
 def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
     zeros, sweep = arrays["zeros"], arrays["zeros_sweep"]
-    axes = _axes_grid(fig, 1, len(zeros))[0]
+    axes = axes_grid(fig, 1, len(zeros))[0]
     for ax, (kind, z) in zip(axes, zeros.items()):
         tip = ", ".join(f"{v:g}" for v in z.tip)
         ax.plot(z.zeros.real, z.zeros.imag, "ko", ms=10, mfc="none",
@@ -209,16 +199,17 @@ def _zeros(fig: Any, arrays: dict[str, Any]) -> None:
 def _sensitivity(fig: Any, arrays: dict[str, Any]) -> None:
     from ioext_pin.formatting import format_number
 
-    axes = _axes_grid(fig, 1, len(_LOOPS))[0]
+    axes = axes_grid(fig, 1, len(_LOOPS))[0]
     for ax, label in zip(axes, _LOOPS):
         curves = arrays[label]["sensitivity"]
         c = _LOOP_COLORS[label]
         with np.errstate(divide="ignore"):
             db = {k: 20 * np.log10(np.asarray(curves[k], float)) for k in
                   ("unscaled", "scaled_max", "scaled_min")}
-        ax.semilogx(curves["w"], db["scaled_max"], "-", color=c, label="σ_max, inputs scaled")
-        ax.semilogx(curves["w"], db["scaled_min"], "--", color=c, label="σ_min, inputs scaled")
-        ax.semilogx(curves["w"], db["unscaled"], ":", color="0.4", label="σ_max, unscaled")
+        ax.plot(curves["w"], db["scaled_max"], "-", color=c, label="σ_max, inputs scaled")
+        ax.plot(curves["w"], db["scaled_min"], "--", color=c, label="σ_min, inputs scaled")
+        ax.plot(curves["w"], db["unscaled"], ":", color="0.4", label="σ_max, unscaled")
+        log_scale(ax, "x")
         ax.axhline(0.0, color="k", lw=0.8)
         peak = round(float(np.nanmax(db["scaled_max"])), 2)          # 0.01 dB is plenty
         ax.set_title(f"{label}: peak {format_number(peak)} dB scaled")
@@ -237,16 +228,11 @@ _WRITERS = {"designed_responses.png": (_responses, (14, 7)), "poles.png": (_pole
 def draw_figure(name: str, arrays: dict[str, Any]) -> Figure:
     """The figure ``name`` (a key of :data:`FIGURES`) of ``arrays`` (from
     :func:`~ioext_pin.linear.verification.verify`), drawn but not saved."""
-    from matplotlib import rc_context
-
-    from ioext_pin.figure_style import STYLE
+    from ioext_pin.figure_style import styled
     from ioext_pin.figures import agg_figure
 
     draw, size = _WRITERS[name]
-    # titles at a fixed height above the axes (no top tick labels here; read when axes are
-    # made): matplotlib otherwise measures every axes' tick labels on each draw to lift them
-    settings: Any = {**STYLE, "axes.titley": 1.0}
-    with rc_context(settings):
+    with styled():                 # titles at a fixed height (STYLE): no tick labels measured
         fig = agg_figure(figsize=size)
         draw(fig, arrays)
     return fig
@@ -279,7 +265,7 @@ def write_arm_poles(designed: np.ndarray, poles: np.ndarray, zero_dynamics: np.n
     settings: Any = dict(STYLE)
     with rc_context(settings):
         fig = agg_figure(figsize=(7, 5))
-        ax = _axes_grid(fig, 1, 1)[0, 0]
+        ax = axes_grid(fig, 1, 1)[0, 0]
         ax.plot(poles.real, poles.imag, "o", mfc="none", ms=9, label="closed loop (Pinocchio)")
         ax.plot(designed.real, designed.imag, "x", color="k", ms=7, label="designed")
         ax.plot(zero_dynamics.real, zero_dynamics.imag, "s", mfc="none", color="tab:red", ms=11,

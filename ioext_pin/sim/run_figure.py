@@ -52,7 +52,7 @@ def _shade(ax: Any, t: np.ndarray, starts: np.ndarray, stops: np.ndarray,
     low, high = np.zeros_like(x0), np.ones_like(x0)
     corners = np.stack([np.column_stack(c) for c in ((x0, low), (x0, high), (x1, high),
                                                      (x1, low))], axis=1)   # (k, 4, 2)
-    ax.add_collection(PolyCollection(corners, facecolors=color, alpha=0.4, linewidths=0,
+    ax.add_collection(PolyCollection(list(corners), facecolors=color, alpha=0.4, linewidths=0,
                                      transform=ax.get_xaxis_transform()), autolim=False)
 
 

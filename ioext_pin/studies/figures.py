@@ -176,7 +176,7 @@ def comparison_figure(results: Sequence[SimResult], title: str,
 def _room_on_the_right(fig: Figure, legends: Sequence[Any], gap: float = 0.2) -> None:
     """The right margin set to the widest of ``legends`` (placed right of the axes; their
     texts measured, nothing else) plus ``gap`` inches."""
-    renderer = fig.canvas.get_renderer()
+    renderer = fig.canvas.get_renderer()        # type: ignore[attr-defined]  # an Agg canvas
     widest = max((legend.get_window_extent(renderer).width for legend in legends), default=0.0)
     fig.subplots_adjust(right=1.0 - (widest / fig.dpi + gap) / fig.get_figwidth())
 
