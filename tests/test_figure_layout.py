@@ -168,3 +168,29 @@ def test_a_figure_that_does_not_fit_is_caught(tmp_path):
     problems = layout_problems(fig)
     assert any("outside the figure" in p for p in problems)
     assert any("overlaps" in p or "on axes" in p for p in problems)
+
+
+def test_grid_ticks_stay_in_view_and_log_axes_read_in_unicode(tmp_path):
+    """:func:`~ioext_pin.figures.axes_grid`'s axes make only the ticks they draw (at most
+    XTICK_BINS / YTICK_BINS + 1 of them); :func:`~ioext_pin.figures.log_scale` labels decades
+    and, on a short span, the ticks between them as matplotlib's mathtext would read."""
+    from ioext_pin.figures import XTICK_BINS, YTICK_BINS, agg_figure, axes_grid, log_scale
+
+    fig = agg_figure(figsize=(6, 4))
+    (lin,), (log,) = axes_grid(fig, 2, 1)
+    lin.plot([0.0, 12.3], [-0.37, 2.9])
+    log.plot([1.0, 2.0, 3.0], [1e-12, 3e-3, 1e2])
+    log_scale(log)
+    short = fig.add_axes((0.7, 0.7, 0.2, 0.2))
+    short.plot([0, 1], [0.02, 0.07])
+    log_scale(short)
+    save_figure(fig, tmp_path / "ticks.png")
+    for axis, bins in ((lin.xaxis, XTICK_BINS), (lin.yaxis, YTICK_BINS)):
+        low, high = sorted(axis.get_view_interval())
+        locs = axis.get_majorticklocs()
+        assert 2 <= len(locs) <= bins + 1 and np.all((locs >= low) & (locs <= high))
+        assert len(axis.majorTicks) == len(locs)              # none made beyond the view
+    labels = {tick.label1.get_text() for tick in log.yaxis.get_major_ticks()}
+    assert {"10⁻¹²", "10⁻⁸", "10⁰"} <= labels and not any("$" in s for s in labels)
+    minor = {tick.label1.get_text() for tick in short.yaxis.get_minor_ticks()} - {""}
+    assert minor and minor <= {f"{k}×10⁻²" for k in range(2, 10)}
