@@ -35,8 +35,10 @@ __all__ = ["plot_run", "plot_arm_run", "plot_robustness", "robustness_figure", "
 #: resolution of the saved run figure (:func:`plot_run`)
 _PLOT_DPI = DPI
 
-_LABELS = {"vx": "$e_{v_x}$ [m/s]", "vy": "$e_{v_y}$ [m/s]", "vz": "$e_{v_z}$ [m/s]",
-           "psi": r"$e_\psi$ [rad]", "phi": r"$e_\phi$ [rad]", "theta": r"$e_\theta$ [rad]"}
+#: |e| axis labels of the Scenario 1 figure, as the verification's figures name the errors
+#: (plain text: mathtext is parsed anew for every figure)
+_LABELS = {"vx": "e_vx [m/s]", "vy": "e_vy [m/s]", "vz": "e_vz [m/s]", "psi": "e_ψ [rad]",
+           "phi": "e_φ [rad]", "theta": "e_θ [rad]"}
 
 
 def plot_robustness(study: RobustnessStudy, out: str | Path) -> list[Path]:
