@@ -47,12 +47,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")           # numpy/LAPACK on one co
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: ms CPU per figure of the old code (commit 4ed9407: tight_layout, then savefig's second
-#: layout pass; titles lifted over the tick labels; ticks beyond the view; mathtext log labels;
-#: a patch per contact phase; the flight, fit and comparison lines at every sample; the fit
-#: legend searching its place): this bench's best of 5 on it, AMD EPYC (Zen 4, AVX-512), two
-#: cores shared with other sessions (load average ~2)
-BASELINE_4ED9407 = {"run": 187.6, "flight": 217.0, "fit": 285.6, "comparison": 394.3,
-                    "robustness": 216.9, "arm": 199.8, "wall force": 101.1}
+#: layout pass; titles lifted over the tick labels; ticks beyond the view; mathtext log and
+#: error labels; a patch per contact phase; the flight, fit and comparison lines at every
+#: sample; the fit legend searching its place): this bench's best of 5 on it, AMD EPYC
+#: (Zen 4, AVX-512), two cores shared with other sessions (load average 2.3 -> 0.8), just
+#: before the same measurement of this code gave 102 / 130 / 160 / 206 / 127 / 120 / 55 ms
+BASELINE_4ED9407 = {"run": 198.2, "flight": 220.3, "fit": 279.4, "comparison": 367.9,
+                    "robustness": 206.2, "arm": 193.8, "wall force": 98.8}
 
 Draw = Callable[[Path], object]
 
