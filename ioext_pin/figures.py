@@ -92,11 +92,44 @@ def _unicode_log_formatter() -> Any:
     return UnicodeLogFormatter
 
 
-def log_scale(ax: Any, which: str = "y") -> None:
-    """Put the ``which`` (``"x"`` or ``"y"``) axis of ``ax`` on a log scale (matplotlib's
-    ticks) labelled in Unicode (``10⁻³``, ``2×10⁻³``)."""
+#: a log axis spanning more decades than this has no minor ticks by default (their marks
+#: would crowd; matplotlib's own limit is 10)
+MINOR_LOG_DECADES = 3
+
+
+@functools.cache
+def _in_view_log_locator() -> Any:
+    """The log locator class of :func:`log_scale` (made once matplotlib is imported)."""
+    from matplotlib.ticker import LogLocator
+
+    class InViewLogLocator(LogLocator):
+        """Matplotlib's log ticks (``subs``: ``(1.0,)`` decades, ``"auto"`` the minor ticks
+        between them) inside the view only, and none over more than ``decades`` decades."""
+
+        def __init__(self, subs: Any, decades: float = float("inf")) -> None:
+            super().__init__(subs=subs)
+            self.decades = decades
+
+        def __call__(self) -> Any:
+            assert self.axis is not None                      # set when installed
+            low, high = sorted(self.axis.get_view_interval())
+            if low > 0 and np.log10(high / low) > self.decades:
+                return np.zeros(0)
+            locs = np.asarray(super().__call__())
+            return locs[(locs >= low * (1 - 1e-10)) & (locs <= high * (1 + 1e-10))]
+
+    return InViewLogLocator
+
+
+def log_scale(ax: Any, which: str = "y", minor_decades: float = MINOR_LOG_DECADES) -> None:
+    """Put the ``which`` (``"x"`` or ``"y"``) axis of ``ax`` on a log scale labelled in
+    Unicode (``10⁻³``, ``2×10⁻³``): matplotlib's decades and, on a span of at most
+    ``minor_decades`` decades, the ticks between them, only those in view."""
     getattr(ax, f"set_{which}scale")("log")
-    axis, formatter = getattr(ax, f"{which}axis"), _unicode_log_formatter()
+    axis, formatter, locator = (getattr(ax, f"{which}axis"), _unicode_log_formatter(),
+                                _in_view_log_locator())
+    axis.set_major_locator(locator((1.0,)))
+    axis.set_minor_locator(locator("auto", minor_decades))
     axis.set_major_formatter(formatter())
     axis.set_minor_formatter(formatter(labelOnlyBase=False))
 

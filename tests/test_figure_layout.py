@@ -173,7 +173,7 @@ def test_a_figure_that_does_not_fit_is_caught(tmp_path):
 def test_grid_ticks_stay_in_view_and_log_axes_read_in_unicode(tmp_path):
     """:func:`~ioext_pin.figures.axes_grid`'s axes make only the ticks they draw (at most
     XTICK_BINS / YTICK_BINS + 1 of them); :func:`~ioext_pin.figures.log_scale` labels decades
-    and, on a short span, the ticks between them as matplotlib's mathtext would read."""
+    and, on a short span only, the ticks between them as matplotlib's mathtext would read."""
     from ioext_pin.figures import XTICK_BINS, YTICK_BINS, agg_figure, axes_grid, log_scale
 
     fig = agg_figure(figsize=(6, 4))
@@ -190,6 +190,7 @@ def test_grid_ticks_stay_in_view_and_log_axes_read_in_unicode(tmp_path):
         locs = axis.get_majorticklocs()
         assert 2 <= len(locs) <= bins + 1 and np.all((locs >= low) & (locs <= high))
         assert len(axis.majorTicks) == len(locs)              # none made beyond the view
+    assert len(log.yaxis.get_minorticklocs()) == 0               # 14 decades: no minor marks
     labels = {tick.label1.get_text() for tick in log.yaxis.get_major_ticks()}
     assert {"10⁻¹²", "10⁻⁸", "10⁰"} <= labels and not any("$" in s for s in labels)
     minor = {tick.label1.get_text() for tick in short.yaxis.get_minor_ticks()} - {""}

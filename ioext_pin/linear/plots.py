@@ -209,7 +209,7 @@ def _sensitivity(fig: Any, arrays: dict[str, Any]) -> None:
         ax.plot(curves["w"], db["scaled_max"], "-", color=c, label="σ_max, inputs scaled")
         ax.plot(curves["w"], db["scaled_min"], "--", color=c, label="σ_min, inputs scaled")
         ax.plot(curves["w"], db["unscaled"], ":", color="0.4", label="σ_max, unscaled")
-        log_scale(ax, "x")
+        log_scale(ax, "x", minor_decades=10)        # the minor grid of a Bode plot
         ax.axhline(0.0, color="k", lw=0.8)
         peak = round(float(np.nanmax(db["scaled_max"])), 2)          # 0.01 dB is plenty
         ax.set_title(f"{label}: peak {format_number(peak)} dB scaled")
