@@ -4,7 +4,10 @@
 through pyplot, so saving a picture neither switches the backend (``matplotlib.use``) of an
 interactive session nor leaves figures open in pyplot's registry. :func:`axes_grid` places its
 axes with fixed margins in inches, laid out once, so that saving it draws it once (no tight or
-constrained layout measuring every tick label first).
+constrained layout measuring every tick label first), with ticks only inside the view (each
+tick is a set of artists made at the first draw); :func:`log_scale` labels a log axis in
+Unicode (matplotlib parses its mathtext labels anew for every figure); :func:`two_lines` keeps
+a title to two lines.
 
 :func:`column_extrema` decimates a long time series to the pixel columns of its figure: per
 column the samples of its minimum and maximum (in time order), so a line drawn through them
