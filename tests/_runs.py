@@ -26,6 +26,9 @@ __all__ = ["synthetic_result", "write_run", "write_arm_run", "page_commands", "p
 
 WALL = {"normal": [0.0, 1.0, 0.0], "offset": 24.6}
 
+#: true in an exported playback page once its viewer has built the scene and its animation
+PLAYBACK_READY = "window.viewer && viewer.animator && viewer.animator.actions.length > 0"
+
 
 def _rotation(rpy: np.ndarray) -> np.ndarray:
     r, p, y = rpy

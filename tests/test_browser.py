@@ -8,13 +8,13 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-from _runs import page_clips, write_arm_run
+from _runs import PLAYBACK_READY, page_clips, write_arm_run
 
 from ioext_pin import viz
 
 pytestmark = pytest.mark.browser
 
-_READY = "window.viewer && viewer.animator && viewer.animator.actions.length > 0"
+_READY = PLAYBACK_READY
 _MATRICES = """([time, paths]) => {
   viewer.animator.seek(time);
   viewer.scene.updateMatrixWorld(true);

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _processes import busy_children
 
 from ioext_pin.cli import main
 from ioext_pin.outputs import OUTPUT_MARKER, strict_json_loads
@@ -286,7 +287,7 @@ def test_sigint_stops_a_monte_carlo_study_and_keeps_its_index(tmp_path):
     started = ""                  # the progress bar: the runs are submitted to the two workers
     while "runs:" not in started and proc.poll() is None:
         started += proc.stderr.read(1)
-    time.sleep(1.5)               # the workers are busy (starting, compiling, flying)
+    busy_children(proc.pid, 2)    # the two workers are busy flying (each used 0.3 s of CPU)
     sent = time.perf_counter()
     proc.send_signal(signal.SIGINT)
     try:

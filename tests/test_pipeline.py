@@ -152,22 +152,40 @@ def test_schedule_waits_for_the_stages_a_stage_reads():
                                              started | {"playback"})] == ["report"]
 
 
-def _sleepy_main(argv):
-    """A stand-in for ``ioext``: the simulations take a second, everything else is instant."""
-    import sys
-    import time
+def _meeting_main(folder):
+    """A stand-in for ``ioext``: each simulation marks its start in ``folder``, waits (up to
+    30 s) until the other one has started too (they cannot meet unless they run at once), holds
+    0.3 s and marks its end; the playback fails (exit 3) unless Scenario 2 had ended when it
+    started; everything else is instant."""
+    def main(argv):
+        import sys
+        import time
 
-    print(f"ran {argv[0]}")
-    print(f"progress of {argv[0]}", file=sys.stderr)
-    if argv[0] == "simulate":
-        time.sleep(1.0)
-    return 1 if argv[0] == "check" else 0
+        print(f"ran {argv[0]}")
+        print(f"progress of {argv[0]}", file=sys.stderr)
+        if argv[0] == "simulate":
+            (folder / f"{argv[1]}.started").touch()
+            deadline = time.monotonic() + 30.0
+            while len(list(folder.glob("*.started"))) < 2:
+                if time.monotonic() > deadline:
+                    return 3
+                time.sleep(0.01)
+            time.sleep(0.3)
+            (folder / f"{argv[1]}.ended").touch()
+        if argv[0] == "play" and not (folder / "scenario2.ended").exists():
+            return 3
+        return 1 if argv[0] == "check" else 0
+
+    return main
 
 
 def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys):
     """--jobs 2: each stage in a forked process (stdout to its file, stderr to its log), the
-    two studies at once (the heaviest first), playback after Scenario 2, the report last."""
-    monkeypatch.setattr("ioext_pin.cli.main", _sleepy_main)
+    two studies at once (the heaviest first; they meet while both run), playback after
+    Scenario 2, the report last."""
+    meeting = tmp_path / "meeting"
+    meeting.mkdir()
+    monkeypatch.setattr("ioext_pin.cli.main", _meeting_main(meeting))
     out = tmp_path / "demo"
     assert demo.run(_demo_args(out=str(out), quick=True, platform=None, jobs=2)) == 1
     log = json.loads((out / "logs" / "stages.json").read_text())
@@ -177,10 +195,11 @@ def test_demo_runs_independent_stages_concurrently(tmp_path, monkeypatch, capsys
     assert (out / "logs" / "maps.txt").read_text() == "ran map\n"
     assert (out / "logs" / "maps.stderr.txt").read_text() == "progress of map\n"
     s1, s2 = entries["scenario1"], entries["scenario2"]
-    assert abs(s1["started"] - s2["started"]) < 0.5                # started together, first
-    assert all(e["started"] >= s2["started"] for e in entries.values())
-    assert s1["seconds"] >= 1.0 and s2["seconds"] >= 1.0
-    assert entries["playback"]["started"] >= s2["started"] + 1.0
+    assert s1["exit"] == s2["exit"] == 0                            # they met: concurrent
+    assert all(e["started"] >= s2["started"] for e in entries.values())     # the first
+    assert s1["seconds"] >= 0.3 and s2["seconds"] >= 0.3
+    assert entries["playback"]["exit"] == 0                       # after Scenario 2 ended
+    assert entries["playback"]["started"] >= s2["started"] + 0.2   # (0.1 s rounding)
     assert all(entries["report"]["started"] >= e["started"] for e in entries.values())
     assert all(e["cpu_seconds"] >= 0.0 for e in entries.values())
     assert entries["check"]["status"] == "failed" and entries["maps"]["status"] == "passed"

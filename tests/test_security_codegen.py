@@ -18,6 +18,7 @@ ran. The tests that hand a file to another user need root (``chown``) and skip o
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -33,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _c_headers import header_code
+from _processes import cmdline, live_pids, wait_for
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -450,10 +452,8 @@ def test_ctrl_c_during_a_cold_compile_ends_within_a_second(tmp_path):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert proc.stdout.readline().strip() == "compiling"
-        deadline = time.monotonic() + 60
-        while not list((tmp_path / "cache").glob(".build-*/*.c")) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(1.0)                        # the compilers are busy
+        busy = wait_for(lambda: _compilers(tmp_path), 60, "the two compilers running")
+        assert len(busy) >= 2, busy             # the compilers are busy
         assert not list((tmp_path / "cache").glob("*.so")), "compiled too fast to interrupt"
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
@@ -464,17 +464,22 @@ def test_ctrl_c_during_a_cold_compile_ends_within_a_second(tmp_path):
     err = proc.stderr.read()
     assert proc.returncode != 0 and "KeyboardInterrupt" in err
     assert stopped < 1.5, stopped
-    time.sleep(0.2)
-    left = [p for p in Path("/proc").glob("[0-9]*")
-            if str(tmp_path) in _cmdline(p)]
-    assert left == [], [_cmdline(p) for p in left]
+    with contextlib.suppress(AssertionError):          # the killed compilers are reaped
+        wait_for(lambda: not _running_in(tmp_path), 1.0, "no compiler left running")
+    left = _running_in(tmp_path)
+    assert left == [], [cmdline(p) for p in left]
 
 
-def _cmdline(proc_dir: Path) -> str:
-    try:
-        return (proc_dir / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return ""
+def _running_in(folder: Path) -> list[int]:
+    """The live processes naming ``folder`` on their command line (the compilers do)."""
+    return [p for p in live_pids() if str(folder) in cmdline(p)]
+
+
+def _compilers(folder: Path) -> list[int]:
+    """The compilers proper (gcc's ``cc1``, ``clang -cc1``) compiling sources under ``folder``;
+    empty until two run (one per library)."""
+    found = [p for p in _running_in(folder) if "cc1" in cmdline(p)]
+    return found if len(found) >= 2 else []
 
 
 # --- the closed forms' cache ---------------------------------------------------------------

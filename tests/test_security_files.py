@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _platform_files import bundled_text
-from _runs import page_commands, synthetic_result
+from _processes import alive, busy_children, cmdline, inside, live_pids
+from _runs import PLAYBACK_READY, page_commands, synthetic_result
 
 from ioext_pin import viz
 from ioext_pin.cli import main
@@ -203,6 +204,20 @@ def test_artefacts_of_the_wrong_types_are_rendered_not_a_crash(tmp_path):
     _markup(page)                                         # well-formed enough to parse
 
 
+_TWO_TURNS = "() => new Promise((done) => setTimeout(() => setTimeout(done, 0), 0))"
+
+
+def _settled(page) -> None:
+    """Wait (after the load event: images decoded, frames loaded) until every playback on
+    ``page`` or in its frames has built its scene from the run's labels, then two turns of
+    each frame's event loop (the tasks those queued ran): what a payload needs to fire."""
+    for frame in page.frames:
+        if frame.url.endswith("playback.html"):
+            frame.wait_for_function(PLAYBACK_READY, timeout=30_000)
+    for frame in page.frames:
+        frame.evaluate(_TWO_TURNS)
+
+
 @pytest.mark.browser
 def test_no_payload_fires_in_a_browser(browser, tmp_path):
     """Chromium opens the report of a folder with both payloads in every string field (and
@@ -221,13 +236,14 @@ def test_no_payload_fires_in_a_browser(browser, tmp_path):
     context.route("http://**/*", lambda route: route.abort())
     context.route("https://**/*", lambda route: route.abort())
     try:
-        page.goto((out / "report.html").as_uri(), wait_until="domcontentloaded")
-        page.wait_for_timeout(1500)                  # images decoded, the iframe started
+        report = out / "report.html"
+        page.goto(report.as_uri(), wait_until="load")
+        _settled(page)                               # images decoded, the iframe's playback built
         # the reading shows the payload as text (up to its "/script", shown as a path's name)
         assert payload.split("</")[0] in page.inner_text("#check")
-        for html_file in sorted(out.rglob("*.html")):
-            page.goto(html_file.as_uri(), wait_until="domcontentloaded")
-            page.wait_for_timeout(500)
+        for html_file in sorted(set(out.rglob("*.html")) - {report}):     # the others, alone
+            page.goto(html_file.as_uri(), wait_until="load")
+            _settled(page)
     finally:
         context.close()
     assert dialogs == []
@@ -526,21 +542,6 @@ def test_the_lock_is_released_after_each_in_process_command(tmp_path):
 
 # ------------------------------------------------------------------ 5. SIGTERM / SIGHUP on --mc
 
-def _children(pid: int) -> set[int]:
-    found: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        found |= {int(c) for c in (task / "children").read_text().split()}
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except FileNotFoundError:
-        return False
-    return state != "Z"
-
-
 def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in folder.rglob("*") if p.is_file()}
@@ -559,8 +560,7 @@ def test_termination_stops_the_workers_and_writes_nothing_after(tmp_path, signum
         started = ""
         while "runs:" not in started and proc.poll() is None:
             started += proc.stderr.read(1)
-        time.sleep(1.5)                            # the workers are busy
-        workers = _children(proc.pid)
+        workers = busy_children(proc.pid, 2)       # the workers are busy flying
         assert len(workers) >= 2, workers
         proc.send_signal(signum)
         _, err = proc.communicate(timeout=20)
@@ -570,12 +570,16 @@ def test_termination_stops_the_workers_and_writes_nothing_after(tmp_path, signum
     assert proc.returncode == code, err
     assert "Traceback" not in err and "interrupted after" in err
     deadline = time.monotonic() + 2.0               # the workers end within 2 s of the study
-    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not [w for w in workers if _alive(w)], "workers outlived the study"
+    assert not [w for w in workers if alive(w)], "workers outlived the study"
+    # nothing can write into --out afterwards: no process of the study is left (the forks of
+    # the study run in tmp_path or name it), and nothing was written meanwhile
     before = _snapshot(out)
-    time.sleep(1.0)
-    assert _snapshot(out) == before                # nothing written into --out afterwards
+    left = [p for p in live_pids() if p != os.getpid() and inside(p, tmp_path)]
+    assert left == [], [cmdline(p) for p in left]
+    time.sleep(0.2)
+    assert _snapshot(out) == before
     summary = json.loads((out / "summary.json").read_text())
     assert summary["partial"] is True and summary["runs_requested"] == 20
     shutil.rmtree(out)
