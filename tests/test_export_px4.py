@@ -212,34 +212,6 @@ def test_export_px4_of_a_hostile_platform_runs_no_code(tmp_path, monkeypatch, ca
     assert "<script>" not in readme and "\x1b" not in readme
 
 
-@needs_cc
-def test_hover_thrust_read_from_a_ulog(tmp_path, capsys) -> None:
-    """``--ulog FILE``: the thrust scale comes from the MPC_THR_HOVER the log stored (0.47 on a
-    simulated PX4 flight written as ``ioext simulate --ulog`` does), ``m g / 0.47`` N."""
-    import json
-
-    from ioext_pin.flightlog.simulated import write_run_ulog
-    from ioext_pin.platforms.model import load_platform
-    from ioext_pin.sim import simulate
-    from ioext_pin.studies.setup import load_scenario
-
-    scenario = load_scenario("scenario1", ['internal.kind="px4"', "controller=quad",
-                                           "duration=1", "internal.parameters.MPC_THR_HOVER=0.47"])
-    run = simulate(scenario)
-    assert scenario.internal is not None and scenario.internal.px4 is not None
-    platform = load_platform(scenario.platform_path)
-    log = write_run_ulog(run, platform, tmp_path / "px4.ulg", "sysid",
-                         dict(scenario.internal.px4.values))
-    code = main(["export", "--target", "px4", "--ulog", str(log), "--out", str(tmp_path / "out"),
-                 "--duration", "0.4", "--bench-calls", "0", "--samples", "50", "--json"])
-    summary = json.loads(capsys.readouterr().out)
-    assert code == 0
-    assert summary["hover_thrust"] == pytest.approx(0.47, rel=1e-6)
-    assert summary["thrust_scale"] == pytest.approx(platform.mass * platform.gravity / 0.47,
-                                                    rel=1e-6)
-    assert "from " in (tmp_path / "out" / "README_PX4.md").read_text()
-
-
 def compile_offboard_snippet(directory, tmp_path) -> None:
     """Compile the README_PX4.md's offboard call (``-Wall -Werror``) against stand-ins of PX4's
     uORB structs with v1.15.2's field names and float32 types."""

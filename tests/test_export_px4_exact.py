@@ -5,6 +5,8 @@ the layouts, the CLI's choices."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import re
 import shutil
@@ -33,13 +35,35 @@ def composite():
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    """``ioext export --target px4`` (the exact loop by default), 1 s of each flight."""
-    out = tmp_path_factory.mktemp("px4x") / "out"
-    code = main(["export", "--target", "px4", "--out", str(out), "--duration", "1",
-                 "--bench-calls", "0", "--samples", "50"])
+def export_run(tmp_path_factory):
+    """``ioext export --target px4 --ulog FILE --json`` (the exact loop by default), 1 s of each
+    flight: the output folder and the printed summary. The ULog is a simulated PX4 flight written
+    as ``ioext simulate --ulog`` does, with MPC_THR_HOVER = 0.47 (the airframe's own is not):
+    one export serves the loop's tests and :func:`test_hover_thrust_read_from_a_ulog`."""
+    import json
+
+    from ioext_pin.flightlog.simulated import write_run_ulog
+    from ioext_pin.sim import simulate
+    from ioext_pin.studies.setup import load_scenario
+
+    folder = tmp_path_factory.mktemp("px4x")
+    scenario = load_scenario("scenario1", ['internal.kind="px4"', "controller=quad",
+                                           "duration=1", "internal.parameters.MPC_THR_HOVER=0.47"])
+    assert scenario.internal is not None and scenario.internal.px4 is not None
+    log = write_run_ulog(simulate(scenario), load_platform(scenario.platform_path),
+                         folder / "px4.ulg", "sysid", dict(scenario.internal.px4.values))
+    out, printed = folder / "out", io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["export", "--target", "px4", "--ulog", str(log), "--out", str(out),
+                     "--duration", "1", "--bench-calls", "0", "--samples", "50", "--json"])
     assert code == 0
-    return out
+    return out, json.loads(printed.getvalue())
+
+
+@pytest.fixture(scope="module")
+def exported(export_run):
+    """The folder of :func:`export_run`."""
+    return export_run[0]
 
 
 def test_generated_tick_is_the_python_loop(composite) -> None:
@@ -188,6 +212,19 @@ def test_readme_offboard_snippet_compiles(exported, tmp_path) -> None:
     from test_export_px4 import compile_offboard_snippet
 
     compile_offboard_snippet(exported, tmp_path)
+
+
+@needs_cc
+@pytest.mark.xdist_group("px4-exact-export")   # one exported fixture
+def test_hover_thrust_read_from_a_ulog(export_run) -> None:
+    """``--ulog FILE``: the thrust scale comes from the MPC_THR_HOVER the log stored (0.47 on a
+    simulated PX4 flight written as ``ioext simulate --ulog`` does), ``m g / 0.47`` N."""
+    out, summary = export_run
+    platform = load_platform()
+    assert summary["hover_thrust"] == pytest.approx(0.47, rel=1e-6)
+    assert summary["thrust_scale"] == pytest.approx(platform.mass * platform.gravity / 0.47,
+                                                    rel=1e-6)
+    assert "from " in (out / "README_PX4.md").read_text()
 
 
 @pytest.mark.parametrize("argv, word", [
