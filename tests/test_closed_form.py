@@ -29,6 +29,7 @@ def problem(platform):
     return build_problem(platform)
 
 
+@pytest.mark.xdist_group("quad-io-closed-form")   # one form and problem fixture
 def test_shipped_platform_closed_forms_are_exact(form, platform):
     s = form.symbols
     m = sp.Rational(9, 4)
@@ -42,6 +43,7 @@ def test_shipped_platform_closed_forms_are_exact(form, platform):
     assert set(map(str, form.pole_factors)) == {"cos(theta)"}
 
 
+@pytest.mark.xdist_group("quad-io-closed-form")   # one form and problem fixture
 def test_second_derivation_matches_engine_gamma(form, problem):
     rng = np.random.default_rng(11)
     for _ in range(8):
@@ -52,6 +54,7 @@ def test_second_derivation_matches_engine_gamma(form, problem):
                                    rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.xdist_group("quad-io-closed-form")   # one form and problem fixture
 def test_closed_form_matches_numeric_map(form, problem):
     """det Γ and det A over a (phi, f3) and a (phi, theta) grid, compiled numerics vs formula."""
     g, a = batch_kernel(problem.Gamma_fn), batch_kernel(problem.internal_A_fn)
@@ -69,6 +72,7 @@ def test_closed_form_matches_numeric_map(form, problem):
                                    form.det_A_at(states), rtol=1e-9)
 
 
+@pytest.mark.xdist_group("quad-io-closed-form")   # one form and problem fixture
 def test_undefined_set_is_where_the_numeric_gamma_is_undefined(problem):
     """f3 = 0 (A singular): the engine's Gamma is non-finite there and finite nearby."""
     g = batch_kernel(problem.Gamma_fn)

@@ -186,6 +186,7 @@ def test_operation_counts_add_up(law):
 
 
 @needs_cc
+@pytest.mark.xdist_group("c-export-library")   # one library fixture
 def test_library_passes_its_own_test(library):
     directory, summary = library
     assert "0 mismatches" in summary["test"] and "0 safe-command failures" in summary["test"]
@@ -203,6 +204,7 @@ def test_library_passes_its_own_test(library):
 
 
 @needs_cc
+@pytest.mark.xdist_group("c-export-library")   # one library fixture
 def test_library_test_fails_on_a_wrong_vector(library, tmp_path):
     """The C test can fail: the largest expected reference of one record changed by 1e-10
     relative -> exit 1 naming it."""
@@ -220,6 +222,7 @@ def test_library_test_fails_on_a_wrong_vector(library, tmp_path):
 
 
 @needs_cc
+@pytest.mark.xdist_group("c-export-library")   # one library fixture
 def test_readme_example_runs(library, tmp_path):
     directory, _ = library
     readme = (directory / "README.md").read_text()
@@ -235,6 +238,7 @@ def test_readme_example_runs(library, tmp_path):
 
 
 @needs_cc
+@pytest.mark.xdist_group("c-export-library")   # one library fixture
 def test_readme_python_example_runs(library):
     directory, _ = library
     code = re.search(r"```python\n(.*?)```", (directory / "README.md").read_text(), re.S).group(1)
@@ -245,6 +249,7 @@ def test_readme_python_example_runs(library):
 
 
 @needs_cc
+@pytest.mark.xdist_group("c-export-library")   # one library fixture
 def test_cmake_build(library, tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("no cmake")

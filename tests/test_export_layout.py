@@ -54,6 +54,7 @@ def _expected(problem) -> dict[str, dict[str, int]]:
             "U2": {_upper(n): i for i, n in enumerate(problem.input_names[problem.p1:])}}
 
 
+@pytest.mark.xdist_group("layout-export")   # one exported fixture
 def test_every_header_index_is_the_problems(exported) -> None:
     problem, _, directory = exported
     header = (directory / "ioext.h").read_text()
@@ -67,6 +68,7 @@ def test_every_header_index_is_the_problems(exported) -> None:
 
 
 @needs_cc
+@pytest.mark.xdist_group("layout-export")   # one exported fixture
 def test_a_program_written_against_the_macros_gets_the_laws_command(exported, tmp_path) -> None:
     problem, law, directory = exported
     layout = _expected(problem)

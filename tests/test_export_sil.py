@@ -36,6 +36,7 @@ def exported(tmp_path_factory):
     return law, directory
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_sil_matches_in_process_over_a_run(exported):
     """Scenario 1 (3 s) with probes: statuses equal, refs, u2 and the integral state to 1e-12."""
     law, directory = exported
@@ -50,6 +51,7 @@ def test_sil_matches_in_process_over_a_run(exported):
     assert deviation.passed and deviation.max_rel <= 1e-12
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_compare_runs_detects_a_deviation(exported):
     law, directory = exported
     inputs = with_probes(law, scenario_replay(law, "scenario1", 0.5))
@@ -62,6 +64,7 @@ def test_compare_runs_detects_a_deviation(exported):
     assert not d.passed and d.status_mismatches == 1 and d.max_rel == pytest.approx(1e-9, rel=1e-3)
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_verify_both_scenarios(exported):
     law, directory = exported
     deviations = verify_library(law, str(directory), duration=0.5)
@@ -69,6 +72,7 @@ def test_verify_both_scenarios(exported):
     assert all(d.error_steps == 9 and d.steps == 510 for d in deviations)
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_closed_loop_library_equals_in_process_and_tracks(exported):
     """The simulator flies Scenario 1 (noise and perturbations on) with the library and with
     the in-process law identically; the exported law keeps the loop flying (with the paper's
@@ -79,6 +83,7 @@ def test_closed_loop_library_equals_in_process_and_tracks(exported):
     assert deviation.steps == 4001 and 0.0 < deviation.tracking_error < 1.0
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_binding_errors(exported, tmp_path):
     law, directory = exported
     controller = LibraryController(directory)
@@ -91,6 +96,7 @@ def test_binding_errors(exported, tmp_path):
 
 
 @pytest.mark.parametrize("name, duration", [("scenario1", 1.5), ("scenario2", 0.6)])
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_sil_trajectory_equals_in_process(exported, name, duration, monkeypatch):
     """The simulator flying the library (integral action on) against the in-process law: same
     back-end (pinocchio), same seed, states (integral states included), v1 and the received
@@ -117,6 +123,7 @@ def test_sil_trajectory_equals_in_process(exported, name, duration, monkeypatch)
     assert np.abs(got.internal_reference - want.internal_reference).max() <= 1e-9
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_library_for_another_platform_is_refused(exported, tmp_path):
     library = exported[1]
     single = bundled_platform("quad_io_single")
@@ -144,6 +151,7 @@ def test_library_for_another_platform_is_refused(exported, tmp_path):
                                              f"controller_library={copy}"]))
 
 
+@pytest.mark.xdist_group("sil-export")   # one exported fixture
 def test_cli_simulate_with_library(exported, tmp_path, capsys):
     from ioext_pin.cli import main
 

@@ -211,6 +211,7 @@ def px4_flight_log(tmp_path_factory) -> tuple[str, object]:
     return str(path), scenario
 
 
+@pytest.mark.xdist_group("px4-flight-log")   # one px4_flight_log fixture
 def test_identify_px4_recovers_mass_and_hover_and_explains_the_setpoints(px4_flight_log,
                                                                           capsys, tmp_path):
     """``ioext identify --internal px4`` on that log: the changed parameters come back, the
@@ -240,6 +241,7 @@ def test_identify_px4_recovers_mass_and_hover_and_explains_the_setpoints(px4_fli
     assert (tmp_path / "id" / "fit.png").is_file()
 
 
+@pytest.mark.xdist_group("px4-flight-log")   # one px4_flight_log fixture
 def test_identify_px4_says_when_the_parameters_do_not_explain_the_log(px4_flight_log,
                                                                       tmp_path, capsys):
     """The same flight logged with other attitude and velocity gains than it flew: the replay

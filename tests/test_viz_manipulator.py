@@ -64,6 +64,7 @@ def _poses(track: dict, keys_n: int) -> list[np.ndarray]:
     return out
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_links_turn_by_the_saved_joint_angles(arm_run, arm_page):
     page, layout = arm_page
     (entry,) = layout.runs
@@ -87,6 +88,7 @@ def test_links_turn_by_the_saved_joint_angles(arm_run, arm_page):
         previous = poses
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_end_effector_through_the_animation_is_the_recorded_one(arm_run, arm_page):
     """Animated base pose (world) o animated last-link visual o the model's constant placements
     = the end effector the simulator recorded (``tip_position``, Pinocchio's ``oMf``)."""
@@ -115,6 +117,7 @@ def test_end_effector_through_the_animation_is_the_recorded_one(arm_run, arm_pag
         assert np.allclose(T[:3, 3], result.tip_position[key], rtol=0, atol=1e-7)
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_base_pose_puts_the_centre_of_mass_on_the_state(arm_run, arm_page):
     page, layout = arm_page
     (entry,) = layout.runs
@@ -132,6 +135,7 @@ def test_base_pose_puts_the_centre_of_mass_on_the_state(arm_run, arm_page):
         assert np.allclose(pin.rpy.matrixToRpy(base[k][:3, :3]), result.x[key, 6:9], atol=1e-9)
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_meshes_are_example_robot_data_inlined(arm_page):
     page, _ = arm_page
     meshes = [c for c in page_commands(page) if c["type"] == "set_object"
@@ -192,6 +196,7 @@ def _hostile_platform(folder: Path) -> tuple[Path, dict[str, bytes]]:
     return platform, secrets
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_meshes_outside_the_platform_folders_are_not_embedded(arm_run, tmp_path, capsys):
     platform, secrets = _hostile_platform(tmp_path)
     result = SimResult.load(arm_run)
@@ -212,6 +217,7 @@ def test_meshes_outside_the_platform_folders_are_not_embedded(arm_run, tmp_path,
     assert len(boxes) == 3
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_cli_plays_a_manipulator_looping_and_paused(arm_run, tmp_path, capsys):
     out = tmp_path / "loop.html"
     assert main(["play", str(arm_run), "--html", str(out), "--loop", "--paused"]) == 0
@@ -227,6 +233,7 @@ def test_cli_plays_a_manipulator_looping_and_paused(arm_run, tmp_path, capsys):
     assert animation["options"] == {"play": True, "repetitions": 1}
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_camera_frames_every_vehicle(run_pair, arm_run, tmp_path):
     """At t = 0 the sphere around each vehicle (its base plus rotors and tool) lies inside the
     camera's view cone (vertical field of view, the narrower one in a landscape page), and the
@@ -304,6 +311,7 @@ def test_airframe_mesh_rotors_sit_on_the_platform_rotors(name):
         assert np.linalg.norm(rotors - centre, axis=1).min() > 0.05, g.name
 
 
+@pytest.mark.xdist_group("arm-run")   # one arm_run fixture
 def test_runs_of_different_vehicles_name_them(run_pair, arm_run, tmp_path):
     """An aerial manipulator beside a rigid Quad-IO: each legend line names its platform (the
     controller alone would read "Quad-IO" twice); one platform keeps the controller alone."""
