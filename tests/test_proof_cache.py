@@ -1,9 +1,13 @@
 """The proof cache (:mod:`ioext_pin.engine.proof_cache`): a cached proof equals the fresh one and
-says so; a changed envelope or platform misses; a corrupt or foreign entry is proven again."""
+says so; a changed envelope or platform misses; a corrupt or foreign entry is proven again.
+
+The fresh proof of quad_io_single's default envelope is certified once (fixture ``proven``);
+each test starts from a copy of the cache folder that proof left."""
 
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -27,13 +31,36 @@ def _entries(folder):
     return sorted(folder.glob("proof-*.json"))
 
 
+@pytest.fixture(scope="module")
+def proven(tmp_path_factory):
+    """The fresh proof of the bundled quad_io_single over its default envelope, certified once
+    into an empty cache folder, which then holds its one entry: ``(certificate, folder)``."""
+    folder = tmp_path_factory.mktemp("cache")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("IOEXT_CACHE", str(folder))
+        problem = load_problem("quad_io_single")
+        fresh = certify(problem, problem.default_envelope)
+    assert fresh.status == "proven" and all(p.cached is None for p in _proofs(fresh))
+    (entry,) = _entries(folder)
+    return fresh, folder
+
+
+@pytest.fixture
+def fresh(cache, proven):
+    """``cache`` as the fresh proof of :func:`proven` left its folder (a copy: modes, times
+    and the one entry); that proof."""
+    certificate, folder = proven
+    shutil.copytree(folder, cache)
+    return certificate
+
+
 def _proofs(cert):
     return [c.proof for c in (cert.gamma, cert.internal)]
 
 
-def test_cached_proof_equals_the_fresh_one_and_says_so(cache, capsys):
+@pytest.mark.xdist_group("quad-io-single-proof")   # one proven fixture
+def test_cached_proof_equals_the_fresh_one_and_says_so(cache, fresh, capsys):
     problem = load_problem("quad_io_single")
-    fresh = certify(problem, problem.default_envelope)
     assert fresh.status == "proven" and len(_entries(cache)) == 1
     again = certify(load_problem("quad_io_single"), problem.default_envelope)
     for a, b in zip(_proofs(fresh), _proofs(again)):
@@ -50,9 +77,9 @@ def test_cached_proof_equals_the_fresh_one_and_says_so(cache, capsys):
     assert verdict[0].startswith("verdict: proven (cached proof ")
 
 
-def test_changed_envelope_or_platform_misses(cache, tmp_path):
+@pytest.mark.xdist_group("quad-io-single-proof")   # one proven fixture
+def test_changed_envelope_or_platform_misses(cache, fresh, tmp_path):
     problem = load_problem("quad_io_single")
-    certify(problem, problem.default_envelope)
     text = open(str(Envelope.default().source)).read()
     narrow = tmp_path / "narrow.toml"
     narrow.write_text(text.replace('phi = { range = [-60.0, 60.0], unit = "deg" }',
@@ -76,9 +103,9 @@ def test_changed_envelope_or_platform_misses(cache, tmp_path):
     lambda raw: raw.replace(b'"tight": true', b'"tight": "yes"', 1),          # a wrong type
     lambda raw: b"__import__('os').system('false')",                          # not JSON at all
 ])
-def test_corrupt_entry_is_proven_again_and_replaced(cache, damage):
+@pytest.mark.xdist_group("quad-io-single-proof")   # one proven fixture
+def test_corrupt_entry_is_proven_again_and_replaced(cache, fresh, damage):
     problem = load_problem("quad_io_single")
-    fresh = certify(problem, problem.default_envelope)
     (entry,) = _entries(cache)
     raw = entry.read_bytes()
     damaged = damage(raw)
@@ -92,10 +119,10 @@ def test_corrupt_entry_is_proven_again_and_replaced(cache, damage):
     assert [r["bound"] for r in replaced["results"]] == [p.bound for p in _proofs(again)]
 
 
-def test_foreign_entry_under_another_name_is_ignored(cache):
+@pytest.mark.xdist_group("quad-io-single-proof")   # one proven fixture
+def test_foreign_entry_under_another_name_is_ignored(cache, fresh):
     """An entry copied to another key's name (its own key inside) is not taken for that key."""
     problem = load_problem("quad_io_single")
-    certify(problem, problem.default_envelope)
     (entry,) = _entries(cache)
     lo, hi = problem.default_envelope.bounds(problem)
     text = open(str(Envelope.default().source)).read()
