@@ -140,13 +140,15 @@ def test_foreign_entry_under_another_name_is_ignored(cache, fresh):
 
 def test_a_violated_proof_is_cached_with_its_counterexample(cache, tmp_path):
     """f3 reaching 0 (the internal A singular there): the counterexample comes back from the
-    cache as it was found (its open volume undefined: NaN, written as null)."""
+    cache as it was found (its open volume undefined: NaN, written as null). Γ's proof runs to
+    its budget and is undecided (cached as such too) at 0.5 s of CPU as at 2 s; the internal
+    A's counterexample is found long before."""
     text = open(str(Envelope.default().source)).read()
     env_path = tmp_path / "f3_to_zero.toml"
     env_path.write_text(text.replace('f3 = { range = [0.3, 2.0], unit = "weight" }',
                                      "f3 = [-1.0, 40.0]"))
     problem = load_problem("quad_io_single")
-    budget = ProofBudget(seconds=2.0)
+    budget = ProofBudget(seconds=0.5)
     fresh = certify(problem, Envelope.load(env_path), budget=budget)
     again = certify(problem, Envelope.load(env_path), budget=budget)
     assert fresh.status == again.status == "violated"

@@ -159,12 +159,14 @@ def test_monte_carlo_on_a_local_dask_cluster() -> None:
 
 
 def test_unreachable_scheduler_is_a_config_error() -> None:
+    """Nothing listens on port 9: the connection attempt ends at the bound given (0.2 s: the
+    refusal is the same at any bound) with a one-line ConfigError naming the address."""
     pytest.importorskip("distributed")
     from ioext_pin.errors import ConfigError
     from ioext_pin.studies.montecarlo import DaskExecutor
 
     with pytest.raises(ConfigError, match="cannot reach Dask scheduler tcp://127.0.0.1:9"):
-        DaskExecutor("tcp://127.0.0.1:9", timeout=1.0)
+        DaskExecutor("tcp://127.0.0.1:9", timeout=0.2)
 
 
 def test_console_script_subprocess(tmp_path: Path) -> None:
