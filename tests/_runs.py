@@ -14,6 +14,7 @@ import json
 import re
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import umsgpack
 
@@ -22,7 +23,7 @@ from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["synthetic_result", "write_run", "write_arm_run", "page_commands", "page_clips",
-           "WALL"]
+           "WALL", "PLAYBACK_READY"]
 
 WALL = {"normal": [0.0, 1.0, 0.0], "offset": 24.6}
 
@@ -96,9 +97,13 @@ def write_arm_run(path: str | Path) -> Path:
 
 
 def page_commands(page: str) -> list[dict]:
-    """The meshcat commands embedded in an exported playback page, decoded."""
+    """The meshcat commands embedded in an exported playback page, decoded by msgpack's C
+    reader (a reader other than the pure-Python umsgpack meshcat writes with, and ~10x faster
+    on a page's animation clips); extension types (meshcat's typed arrays) as ``umsgpack.Ext``,
+    as umsgpack decodes them."""
     blob = re.search(r"var commands = (\[.*?\]);", page, re.S).group(1)
-    return [umsgpack.unpackb(base64.b64decode(c)) for c in json.loads(blob)]
+    return [msgpack.unpackb(base64.b64decode(c), raw=False, strict_map_key=False,
+                            ext_hook=umsgpack.Ext) for c in json.loads(blob)]
 
 
 def page_clips(page: str) -> dict[str, dict[str, list]]:
