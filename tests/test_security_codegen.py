@@ -192,6 +192,7 @@ _TOKENS = ["*/", "/*", "//", "*", "/", "??/", "??=", "?", "\\", "\n", "\r", "\t"
 _injections = st.lists(st.sampled_from(_TOKENS), max_size=12).map("".join)
 
 
+@pytest.mark.xdist_group("security-export-once")   # one exported_once fixture
 @settings(max_examples=30, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(name=_injections, label=_injections)
@@ -524,6 +525,7 @@ def test_malformed_trees_are_refused(tree):
 
 # --- controller_library ----------------------------------------------------------------------
 
+@pytest.mark.xdist_group("security-export-once")   # one exported_once fixture
 def test_simulate_never_builds_a_controller_library(exported_once, tmp_path, capsys):
     """A folder with the export's files but no libioext.so and a Makefile whose ``shared``
     target runs a command: ``simulate`` refuses it in one line and runs nothing."""
@@ -543,6 +545,7 @@ def test_simulate_never_builds_a_controller_library(exported_once, tmp_path, cap
     assert code == 2 and "libioext.so does not exist" in err and "make -C" in err
 
 
+@pytest.mark.xdist_group("security-export-once")   # one exported_once fixture
 def test_a_loaded_library_is_named_on_stderr_and_must_carry_the_law_digest(exported_once,
                                                                           tmp_path, capsys):
     from ioext_pin.export.build import make
