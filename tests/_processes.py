@@ -97,3 +97,26 @@ def busy_children(pid: int, count: int, cpu: float = 0.3, timeout: float = 60.0)
         return found if sum(cpu_seconds(c) >= cpu for c in found) >= count else set()
 
     return wait_for(working, timeout, f"{count} children of {pid} busy for {cpu} s of CPU")
+
+
+def state(pid: int) -> str:
+    """The one-letter state of ``pid`` (R running, S sleeping, T stopped, Z zombie...); "" gone."""
+    fields = _stat(pid)
+    return "" if fields is None else fields[0]
+
+
+def flock_holders(path: Path) -> set[int]:
+    """The processes holding a ``flock`` on ``path`` (from ``/proc/locks``)."""
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        return set()
+    holders = set()
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[4].isdigit():
+            major, minor, inode = fields[5].split(":")
+            if (int(inode) == info.st_ino and int(major, 16) == os.major(info.st_dev)
+                    and int(minor, 16) == os.minor(info.st_dev)):
+                holders.add(int(fields[4]))
+    return holders

@@ -24,7 +24,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _platform_files import bundled_text
-from _processes import alive, busy_children, cmdline, inside, live_pids
+from _processes import (
+    alive,
+    busy_children,
+    cmdline,
+    flock_holders,
+    inside,
+    live_pids,
+    state,
+    wait_for,
+)
 from _runs import PLAYBACK_READY, page_commands, synthetic_result
 
 from ioext_pin import viz
@@ -514,17 +523,46 @@ def test_a_second_command_into_a_folder_in_use_is_refused(tmp_path):
     assert proc.returncode == 0, proc.stderr
 
 
+def _stopped_holding(proc: subprocess.Popen, folder: Path) -> bool:
+    """Stop ``proc`` (SIGSTOP) at a moment it holds the lock of ``folder``: True, or False when
+    it ended first. Once the folder exists, polls: stop, look at ``/proc/locks``, go on if it
+    does not hold it yet."""
+    wait_for(lambda: folder.exists() or proc.poll() is not None, 120, "the map's folder")
+    while proc.poll() is None:
+        proc.send_signal(signal.SIGSTOP)
+        wait_for(lambda: state(proc.pid) in ("T", "Z", ""), 10, "the map stopped", 0.001)
+        if proc.pid in flock_holders(folder):
+            return True
+        proc.send_signal(signal.SIGCONT)
+        time.sleep(0.005)
+    return False
+
+
 def test_two_concurrent_maps_into_one_folder_one_is_refused(tmp_path):
+    """Two maps into one folder: the second, run while the first holds the folder (the first
+    stopped there, so that the overlap does not depend on the machine's load), is refused in
+    one line; the first then completes."""
     out = tmp_path / "D"
     argv = [sys.executable, "-m", "ioext_pin", "map", "--x", "phi", "--y", "theta", "--res",
             "150", "--no-worst-case", "--out", str(out), "--force"]
-    procs = [subprocess.Popen(argv + ["--seed", str(s)], stderr=subprocess.PIPE,
-                              stdout=subprocess.DEVNULL, text=True, cwd=tmp_path)
-             for s in (1, 2)]
-    codes = sorted(p.wait(timeout=300) for p in procs)
-    errors = [p.stderr.read() for p in procs]
-    assert codes == [0, 2], errors
-    assert any("another ioext command" in e for e in errors), errors
+    for _ in range(5):                                 # the first may end before it is caught
+        first = subprocess.Popen(argv + ["--seed", "1"], stderr=subprocess.PIPE,
+                                 stdout=subprocess.DEVNULL, text=True, cwd=tmp_path)
+        try:
+            if _stopped_holding(first, out):
+                second = subprocess.run(argv + ["--seed", "2"], stderr=subprocess.PIPE,
+                                        stdout=subprocess.DEVNULL, text=True, cwd=tmp_path,
+                                        timeout=300)
+                break
+        finally:
+            first.send_signal(signal.SIGCONT)
+        first.wait(timeout=300)
+        shutil.rmtree(out, ignore_errors=True)
+    else:
+        pytest.fail("the first map never held its folder when looked at")
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    assert second.returncode == 2, second.stderr
+    assert "another ioext command" in _one_line_error(second)
 
 
 def test_the_lock_is_released_after_each_in_process_command(tmp_path):
