@@ -23,9 +23,12 @@ from ioext_pin.platforms.quadrotor import OUTPUT_NAMES, STATE_NAMES
 from ioext_pin.sim.result import SimResult
 
 __all__ = ["synthetic_result", "write_run", "write_arm_run", "page_commands", "page_clips",
-           "WALL"]
+           "WALL", "PLAYBACK_READY"]
 
 WALL = {"normal": [0.0, 1.0, 0.0], "offset": 24.6}
+
+#: true in an exported playback page once its viewer has built the scene and its animation
+PLAYBACK_READY = "window.viewer && viewer.animator && viewer.animator.actions.length > 0"
 
 
 def _rotation(rpy: np.ndarray) -> np.ndarray:
@@ -94,7 +97,10 @@ def write_arm_run(path: str | Path) -> Path:
 
 
 def page_commands(page: str) -> list[dict]:
-    """The meshcat commands embedded in an exported playback page, decoded."""
+    """The meshcat commands embedded in an exported playback page, decoded by msgpack's C
+    reader (a reader other than the pure-Python umsgpack meshcat writes with, and ~10x faster
+    on a page's animation clips); extension types (meshcat's typed arrays) as ``umsgpack.Ext``,
+    as umsgpack decodes them."""
     blob = re.search(r"var commands = (\[.*?\]);", page, re.S).group(1)
     return [unpack_command(base64.b64decode(c)) for c in json.loads(blob)]
 
