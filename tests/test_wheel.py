@@ -24,7 +24,8 @@ def test_the_wheel_holds_every_file_of_the_package(wheel):
               for p in (REPO / "ioext_pin").rglob("*")
               if p.is_file() and "__pycache__" not in p.parts}
     wanted |= {f"ioext_pin/urdf/{p.relative_to(REPO / 'urdf').as_posix()}"
-               for p in (REPO / "urdf").rglob("*") if p.is_file()}
+               for p in (REPO / "urdf").rglob("*")
+               if p.is_file() and "__pycache__" not in p.parts}
     assert any(n.startswith("ioext_pin/export/templates/") for n in wanted)
     assert sorted(wanted - names) == []
 
