@@ -257,13 +257,10 @@ def write_arm_poles(designed: np.ndarray, poles: np.ndarray, zero_dynamics: np.n
     """An aerial manipulator's hover poles (:mod:`ioext_pin.linear.arm`; 1/s): the designed
     error poles (crosses), every closed-loop eigenvalue (circles), the zero dynamics
     (squares), written to ``path`` (PNG)."""
-    from matplotlib import rc_context
-
-    from ioext_pin.figure_style import STYLE, save_figure
+    from ioext_pin.figure_style import save_figure, styled
     from ioext_pin.figures import agg_figure
 
-    settings: Any = dict(STYLE)
-    with rc_context(settings):
+    with styled():
         fig = agg_figure(figsize=(7, 5))
         ax = axes_grid(fig, 1, 1)[0, 0]
         ax.plot(poles.real, poles.imag, "o", mfc="none", ms=9, label="closed loop (Pinocchio)")
