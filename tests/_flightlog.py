@@ -61,3 +61,19 @@ def record_of(data: IdentificationData, platform) -> FlightRecord:
         yawspeed_setpoint=data.refs[:, 13], aux_thrust=np.zeros((len(data.t), 2)),
         landed=np.zeros(len(data.t), bool), thrust_full_scale=F, torque_full_scale=T,
         source="synthetic")
+
+
+def flight_figure(path):
+    """``ioext log``'s ``flight.png`` (:func:`ioext_pin.commands.log._plot`) of a synthetic
+    400-sample flight of the bundled platform, saved to ``path``: ``(figure, record)``."""
+    from ioext_pin.commands.log import _plot
+    from ioext_pin.flightlog.trajectory import flight_conditioning, state_trajectory
+    from ioext_pin.platforms.model import load_platform
+
+    platform = load_platform()
+    data, _, _ = synthetic_data(platform, 1, samples=400)
+    record = record_of(data, platform)
+    problem = build_problem(platform)
+    X = state_trajectory(record, problem.state_names)
+    cond = flight_conditioning(problem, Envelope.default(), record.t, X)
+    return _plot(path, record, X, problem.state_names, cond), record

@@ -131,23 +131,11 @@ def test_the_identify_fit_figure_fits(tmp_path, scale):
 
 
 def test_the_flight_and_wall_force_figures_fit(tmp_path):
-    from _flightlog import record_of, synthetic_data
+    from _flightlog import flight_figure
 
-    from ioext_pin.commands.log import _plot
-    from ioext_pin.engine.envelope import Envelope
-    from ioext_pin.flightlog.trajectory import flight_conditioning, state_trajectory
-    from ioext_pin.platforms.model import load_platform
-    from ioext_pin.platforms.quadrotor import build_problem
     from ioext_pin.studies.arm_wall import plot_wall_force
 
-    platform = load_platform()
-    data, _, _ = synthetic_data(platform, 1, samples=400)
-    record = record_of(data, platform)
-    problem = build_problem(platform)
-    X = state_trajectory(record, problem.state_names)
-    cond = flight_conditioning(problem, Envelope.default(), record.t, X)
-    assert layout_problems(_plot(tmp_path / "flight.png", record, X, problem.state_names,
-                                 cond)) == []
+    assert layout_problems(flight_figure(tmp_path / "flight.png")[0]) == []
     run = synthetic_result(duration=4.0, rate=50.0)
     fig = plot_wall_force({"nominal": [("quad", 0, run), ("quad-io", 0, run)],
                            "mass": [("quad-io", 1, run)]}, 20.0, tmp_path / "wall.png")

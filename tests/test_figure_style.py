@@ -171,21 +171,9 @@ def test_flight_envelope_share_counts_only_the_states_gamma_depends_on():
 
 
 def test_flight_figure_draws_set_points_over_estimates_and_a_thrust_panel(tmp_path):
-    from _flightlog import record_of, synthetic_data
+    from _flightlog import flight_figure
 
-    from ioext_pin.commands.log import _plot
-    from ioext_pin.engine.envelope import Envelope
-    from ioext_pin.flightlog.trajectory import flight_conditioning, state_trajectory
-    from ioext_pin.platforms.model import load_platform
-    from ioext_pin.platforms.quadrotor import build_problem
-
-    platform = load_platform()
-    data, _, _ = synthetic_data(platform, 1, samples=400)
-    record = record_of(data, platform)
-    problem = build_problem(platform)
-    X = state_trajectory(record, problem.state_names)
-    cond = flight_conditioning(problem, Envelope.default(), record.t, X)
-    fig = _plot(tmp_path / "flight.png", record, X, problem.state_names, cond)
+    fig, record = flight_figure(tmp_path / "flight.png")
     assert (tmp_path / "flight.png").stat().st_size > 0
     velocity, _, thrust, _, _ = fig.axes
     for ax, xlabel, ylabel in _labelled_axes(fig):
