@@ -14,7 +14,6 @@ from ioext_pin import viz
 
 pytestmark = pytest.mark.browser
 
-_READY = PLAYBACK_READY
 _MATRICES = """([time, paths]) => {
   viewer.animator.seek(time);
   viewer.scene.updateMatrixWorld(true);
@@ -40,7 +39,7 @@ def page(browser, exported):
     context.route("http://**/*", lambda route: route.abort())
     context.route("https://**/*", lambda route: route.abort())
     page.goto(exported[0].as_uri())
-    page.wait_for_function(_READY, timeout=30_000)
+    page.wait_for_function(PLAYBACK_READY, timeout=30_000)
     page.evaluate("viewer.animator.pause()")
     yield page
     context.close()
@@ -130,7 +129,7 @@ def test_live_viewer_in_the_browser(browser, run_pair):
         with viz.LiveViewer() as live:
             layout = live.show([run_pair[0]])
             page.goto(live.web_url)
-            page.wait_for_function(_READY, timeout=30_000)
+            page.wait_for_function(PLAYBACK_READY, timeout=30_000)
             assert page.evaluate("viewer.animator.duration") == pytest.approx(layout.duration,
                                                                               abs=1e-5)
             names = page.evaluate("Object.keys(viewer.scene_tree.find(['meshcat', 'runs'])"
@@ -161,7 +160,7 @@ def test_report_embeds_the_playback(browser, run_pair, tmp_path):
         frame = page.frame_locator("iframe.playback")
         frame.locator("#ioext-legend").wait_for(timeout=30_000)
         (playback,) = [f for f in page.frames if f.url.endswith("playback.html")]
-        playback.wait_for_function(_READY, timeout=30_000)
+        playback.wait_for_function(PLAYBACK_READY, timeout=30_000)
         assert playback.evaluate("viewer.animator.duration") == pytest.approx(12.0, abs=1e-5)
         assert "Quad-IO" in frame.locator("#ioext-legend").inner_text()
     finally:
@@ -297,7 +296,7 @@ def test_manipulator_links_in_the_browser(browser, tmp_path):
     context.route("https://**/*", lambda route: route.abort())
     try:
         page.goto(path.as_uri())
-        page.wait_for_function(_READY, timeout=30_000)
+        page.wait_for_function(PLAYBACK_READY, timeout=30_000)
         page.evaluate("viewer.animator.pause()")
         (entry,) = layout.runs
         links = entry["links"]
