@@ -126,9 +126,10 @@ class TrigRing:
     # -- conversion ------------------------------------------------------------------------
 
     def from_expr(self, expr: sp.Basic) -> Frac:
-        """``expr`` (+, *, integer powers of symbols, rationals and sin/cos/tan of an angle of
+        """``expr`` (symbols, rationals, +, *, integer powers and sin/cos/tan of an angle of
         ``names``) as a :data:`Frac` reduced by :meth:`normal` (:meth:`cancel` makes it
-        canonical); subexpressions converted once; ValueError on anything else."""
+        canonical); subexpressions converted once; ValueError on anything else,
+        ZeroDivisionError on a negative power of zero."""
         memo = self._memo
         if expr in memo:
             return memo[expr]
