@@ -121,6 +121,12 @@ def snap_profiles(t: np.ndarray, start: float, duration: float, order: int) -> n
 _CHUNK = 4096
 
 
+def _densified(fn: ca.Function) -> ca.Function:
+    """``fn`` (of the time alone) with a dense output: a buffer writes the nonzeros only."""
+    s = ca.SX.sym("t")
+    return ca.Function(fn.name(), [s], [ca.densify(fn(s))])
+
+
 def _evaluate_at(fn: ca.Function, t: np.ndarray) -> np.ndarray:
     """(N, rows, cols) the matrix ``fn(t)`` at each of the times ``t``: one mapped evaluation
     per :data:`_CHUNK` times on NumPy memory (``Function.buffer``, no ``DM`` conversion; the
@@ -128,9 +134,7 @@ def _evaluate_at(fn: ca.Function, t: np.ndarray) -> np.ndarray:
     t = np.asarray(t, float).ravel()
     rows, cols = fn.size1_out(0), fn.size2_out(0)
     size = min(_CHUNK, max(t.size, 1))
-    s = ca.SX.sym("t")
-    dense = ca.Function(fn.name(), [s], [ca.densify(fn(s))])
-    buffer, trigger = dense.map(size).buffer()
+    buffer, trigger = _densified(fn).map(size).buffer()
     out = np.empty((t.size, cols, rows))
     chunk_in, chunk_out = np.empty(size), np.empty((size, cols, rows))
     for start in range(0, t.size, size):
@@ -150,9 +154,7 @@ class _AtTime:
     the stepped loop calls it every step); each result a fresh array."""
 
     def __init__(self, fn: ca.Function) -> None:
-        s = ca.SX.sym("t")
-        dense = ca.Function(fn.name(), [s], [ca.densify(fn(s))])
-        self._buffer, self._trigger = dense.buffer()
+        self._buffer, self._trigger = _densified(fn).buffer()
         self._t = np.zeros(1)
         self._out = np.zeros((fn.size2_out(0), fn.size1_out(0)))     # column-major
         self._buffer.set_arg(0, self._t.data)  # type: ignore[call-arg]  # the binding takes the size
