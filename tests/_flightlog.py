@@ -1,5 +1,6 @@
 """Synthetic identification data: envelope states, references, the internal controller with
-hidden parameters, the paper's low-pass actuation noise on the set-points."""
+hidden parameters, the paper's low-pass actuation noise on the set-points; the flight record
+and ``ioext log``'s figure of it."""
 
 from __future__ import annotations
 
