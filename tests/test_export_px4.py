@@ -8,6 +8,7 @@ import math
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,13 +130,20 @@ def test_the_adapter_test_can_fail(exported, tmp_path) -> None:
     n_est, n_yd = int(header[2]), int(header[3])
     record = 2 + n_est + n_yd + 1 + 14 + 2 * int(header[4]) + 2 + int(header[5]) + 2
     at = 56 + 8 * (100 * record + 2 + n_est + n_yd + 1 + 3)        # record 100, velocity[0]
+    run = run_on_perturbed_vectors(directory, raw, at, 1e-9, tmp_path)
+    assert run.returncode == 1 and "setpoint[0]" in run.stderr
+
+
+def run_on_perturbed_vectors(directory: Path, raw: bytearray, at: int, rel: float,
+                             tmp_path: Path) -> subprocess.CompletedProcess:
+    """``ioext_px4_test`` of ``directory`` on a copy of the vector file ``raw`` whose double at
+    byte ``at`` is moved by ``rel`` (relative, plus ``rel`` absolute)."""
     value = np.frombuffer(bytes(raw[at:at + 8]), "<f8")[0]
-    raw[at:at + 8] = np.array([value * (1 + 1e-9) + 1e-9], "<f8").tobytes()
+    raw[at:at + 8] = np.array([value * (1 + rel) + rel], "<f8").tobytes()
     bad = tmp_path / "bad.bin"
     bad.write_bytes(bytes(raw))
-    run = subprocess.run([str(directory / "ioext_px4_test"), str(bad)], capture_output=True,
-                         text=True)
-    assert run.returncode == 1 and "setpoint[0]" in run.stderr
+    return subprocess.run([str(directory / "ioext_px4_test"), str(bad)], capture_output=True,
+                          text=True)
 
 
 @pytest.mark.xdist_group("px4-certified-export")   # one exported fixture

@@ -175,12 +175,9 @@ def test_the_exact_test_can_fail(exported, tmp_path) -> None:
     n_est, n_yd, k, n, m = (int(v) for v in h[2:7])
     record = 2 + n_est + n_yd + 1 + 14 + 3 * k + m + 2 + n + 2
     at = 64 + 8 * (100 * record + 2 + n_est + n_yd + 1 + 14 + 3 * k)   # record 100, u[0]
-    value = np.frombuffer(bytes(raw[at:at + 8]), "<f8")[0]
-    raw[at:at + 8] = np.array([value * (1 + 1e-7) + 1e-7], "<f8").tobytes()
-    bad = tmp_path / "bad.bin"
-    bad.write_bytes(bytes(raw))
-    run = subprocess.run([str(exported / "ioext_px4_test"), str(bad)], capture_output=True,
-                         text=True)
+    from test_export_px4 import run_on_perturbed_vectors
+
+    run = run_on_perturbed_vectors(exported, raw, at, 1e-7, tmp_path)
     assert run.returncode == 1 and "u[0]" in run.stderr
 
 
